@@ -1,0 +1,60 @@
+"""Embree through embreex: one scene per render, batched closest-hit and occlusion queries.
+
+embreex's quirks (see the light-transport doc, section 7): float32 C-contiguous inputs,
+tnear fixed at 0 (callers offset origins), stale u/v/Ng on misses, and OCCLUDED must never
+be asked for output. One run() releases the GIL, so two threads keep both cores busy."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from embreex import rtcore_scene as rtcs
+from embreex.mesh_construction import TriangleMesh
+
+
+class Accel:
+    def __init__(self, triangles: np.ndarray):
+        """triangles: (M, 3, 3) world-space vertex positions."""
+        self._scene = rtcs.EmbreeScene()
+        self.n_triangles = len(triangles)
+        if self.n_triangles:
+            TriangleMesh(self._scene, np.ascontiguousarray(triangles, dtype=np.float32))
+        self._lock = threading.Lock()
+        self.seconds = 0.0          # thread-seconds spent inside embree
+        self.counts = {"camera": 0, "light": 0, "shadow": 0}
+
+    def _account(self, dt: float, n: int, kind: str) -> None:
+        with self._lock:
+            self.seconds += dt
+            self.counts[kind] += n
+
+    def intersect(self, origins: np.ndarray, dirs: np.ndarray, kind: str = "camera"):
+        """Closest hits. Returns (tri, t, u, v); tri = -1 on a miss. `kind` ('camera' or
+        'light') only labels the ray count."""
+        n = len(origins)
+        if n == 0 or self.n_triangles == 0:
+            z = np.zeros(n, np.float32)
+            return np.full(n, -1, np.int32), z, z, z
+        o = np.ascontiguousarray(origins, dtype=np.float32)
+        d = np.ascontiguousarray(dirs, dtype=np.float32)
+        t0 = time.perf_counter()
+        res = self._scene.run(o, d, query="INTERSECT", output=1)
+        self._account(time.perf_counter() - t0, n, kind)
+        tri = res["primID"]
+        hit = res["geomID"] >= 0
+        tri = np.where(hit, tri, -1).astype(np.int32)
+        return tri, res["tfar"], res["u"], res["v"]
+
+    def visible(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:
+        """True where nothing blocks the segment origin + [0, tmax) * dir."""
+        n = len(origins)
+        if n == 0 or self.n_triangles == 0:
+            return np.ones(n, bool)
+        o = np.ascontiguousarray(origins, dtype=np.float32)
+        d = np.ascontiguousarray(dirs, dtype=np.float32)
+        dist = np.ascontiguousarray(np.maximum(tmax, 0), dtype=np.float32)
+        t0 = time.perf_counter()
+        res = self._scene.run(o, d, dists=dist, query="OCCLUDED")
+        self._account(time.perf_counter() - t0, n, "shadow")
+        return res != 0

@@ -1,0 +1,81 @@
+"""BSDFs, one file each, one vectorised protocol.
+
+Every BSDF module provides, over batches of surface points (rows):
+  sample(wg, ns, ng, color, ior, u, mode) -> (ws, weight, pdf, delta)
+  evaluate(wg, ws, ns, ng, color, ior, mode) -> f            (no cosine; 0 for delta lobes)
+  pdf(wg, ws, ns, ng, color, ior) -> density of sampling ws given wg
+`wg` is the given direction (where the walk came from), `ws` the sampled one; both point
+away from the surface. `mode` is RADIANCE on camera walks (wg looks towards the camera) and
+IMPORTANCE on light walks (wg looks towards the light). `weight` = f |ws.ns| / pdf.
+The reverse density is pdf() with the arguments swapped.
+
+Delta lobes return, in place of the Dirac density, the pseudo-density
+    P * (eta_sampled / eta_given) / |wg.ns|
+with P the lobe's discrete probability. Used consistently on both sides of every MIS ratio
+it makes the weights those of a vanishingly rough lobe (the refraction Jacobian included),
+and any consistent choice keeps the weights a partition of unity.
+
+The geometric-versus-shading normal correction for light paths is not a BSDF property and
+lives in core.paths (Veach's adjoint factor)."""
+from __future__ import annotations
+
+import numpy as np
+
+RADIANCE = 0
+IMPORTANCE = 1
+
+from . import black, diffuse, glass, mirror  # noqa: E402  (they import the mode constants)
+
+DIFFUSE, MIRROR, GLASS, BLACK = 0, 1, 2, 3
+MODULES = {DIFFUSE: diffuse, MIRROR: mirror, GLASS: glass, BLACK: black}
+IS_DELTA = {DIFFUSE: False, MIRROR: True, GLASS: True, BLACK: False}
+
+
+def _groups(kind: np.ndarray):
+    kinds = np.unique(kind)
+    if len(kinds) == 1:
+        yield int(kinds[0]), None
+    else:
+        for k in kinds:
+            yield int(k), np.nonzero(kind == k)[0]
+
+
+def sample(kind, wg, ns, ng, color, ior, u, mode):
+    n = len(kind)
+    ws = np.zeros((n, 3), np.float32)
+    weight = np.zeros((n, 3), np.float32)
+    pdf = np.zeros(n, np.float64)
+    delta = np.zeros(n, bool)
+    for k, idx in _groups(kind):
+        mod = MODULES[k]
+        if idx is None:
+            return mod.sample(wg, ns, ng, color, ior, u, mode)
+        r = mod.sample(wg[idx], ns[idx], ng[idx], color[idx], ior[idx], u[idx], mode)
+        ws[idx], weight[idx], pdf[idx], delta[idx] = r
+    return ws, weight, pdf, delta
+
+
+def evaluate(kind, wg, ws, ns, ng, color, ior, mode):
+    f = np.zeros((len(kind), 3), np.float32)
+    for k, idx in _groups(kind):
+        if IS_DELTA[k] or k == BLACK:
+            continue
+        mod = MODULES[k]
+        if idx is None:
+            return mod.evaluate(wg, ws, ns, ng, color, ior, mode)
+        f[idx] = mod.evaluate(wg[idx], ws[idx], ns[idx], ng[idx], color[idx], ior[idx], mode)
+    return f
+
+
+def pdf(kind, wg, ws, ns, ng, color, ior):
+    out = np.zeros(len(kind), np.float64)
+    for k, idx in _groups(kind):
+        mod = MODULES[k]
+        if idx is None:
+            return mod.pdf(wg, ws, ns, ng, color, ior)
+        out[idx] = mod.pdf(wg[idx], ws[idx], ns[idx], ng[idx], color[idx], ior[idx])
+    return out
+
+
+def is_delta(kind: np.ndarray) -> np.ndarray:
+    return (kind == MIRROR) | (kind == GLASS)

@@ -1,0 +1,34 @@
+"""Lambertian reflection, two-sided: f = color / pi on the side the given direction is on."""
+import numpy as np
+
+from ..geometry import dot, to_world
+from ..sampling import cosine_hemisphere
+
+INV_PI = np.float32(1 / np.pi)
+
+
+def _side_normal(wg, ns, ng):
+    side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
+    return side, ns * side[:, None]
+
+
+def sample(wg, ns, ng, color, ior, u, mode):
+    side, nsf = _side_normal(wg, ns, ng)
+    local = cosine_hemisphere(u[:, 0], u[:, 1])
+    ws = to_world(local, nsf)
+    cos_s = local[:, 2]
+    ok = (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (cos_s > 0)
+    weight = color * ok[:, None].astype(np.float32)
+    pdf = cos_s.astype(np.float64) * (1 / np.pi)
+    return ws, weight, pdf, np.zeros(len(wg), bool)
+
+
+def evaluate(wg, ws, ns, ng, color, ior, mode):
+    side, nsf = _side_normal(wg, ns, ng)
+    ok = (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (dot(ws, nsf) > 0)
+    return color * (INV_PI * ok)[:, None]
+
+
+def pdf(wg, ws, ns, ng, color, ior):
+    side, nsf = _side_normal(wg, ns, ng)
+    return np.maximum(dot(ws, nsf), 0).astype(np.float64) * (1 / np.pi)

@@ -1,0 +1,26 @@
+"""Ideal mirror about the shading normal, scaled by an RGB reflectance."""
+import numpy as np
+
+from ..geometry import dot, reflect
+
+
+def sample(wg, ns, ng, color, ior, u, mode):
+    side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
+    nsf = ns * side[:, None]
+    cos_g = dot(wg, nsf)
+    ws = reflect(wg, nsf)
+    ok = (dot(ws, ng) * side > 0) & (cos_g > 0)
+    weight = color * ok[:, None].astype(np.float32)
+    return ws, weight, _pseudo(cos_g), np.ones(len(wg), bool)
+
+
+def _pseudo(cos_g):
+    return 1.0 / np.maximum(np.abs(cos_g).astype(np.float64), 1e-8)
+
+
+def evaluate(wg, ws, ns, ng, color, ior, mode):
+    return np.zeros((len(wg), 3), np.float32)
+
+
+def pdf(wg, ws, ns, ng, color, ior):
+    return _pseudo(dot(wg, ns))

@@ -1,0 +1,56 @@
+"""Emissive triangles: mesh emission (two-sided, as Blender's Emission shader) and the
+one-sided rectangle and disk area lights, which the scene preparation tessellates.
+Uniform area sampling; emission is cosine-distributed about the geometric normal."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import luminance, to_world
+from ..sampling import cosine_hemisphere, uniform_triangle
+
+
+class EmissiveTriangles:
+    def __init__(self, tri_ids, p0, e1, e2, ng, area, radiance, two_sided, n_scene_tris):
+        self.tri_ids = np.asarray(tri_ids, np.int64)
+        self.p0, self.e1, self.e2, self.ng = p0, e1, e2, ng
+        self.area = np.asarray(area, np.float64)
+        self.L = np.asarray(radiance, np.float32).reshape(-1, 3)
+        self.two_sided = np.asarray(two_sided, bool)
+        self.n_scene_tris = n_scene_tris
+        # per scene triangle lookups for camera-path hits
+        self._slot = np.full(n_scene_tris, -1, np.int64)
+        self._slot[self.tri_ids] = np.arange(len(self.tri_ids))
+
+    def power(self) -> np.ndarray:
+        sides = np.where(self.two_sided, 2.0, 1.0)
+        return np.pi * self.area * sides * np.maximum(luminance(self.L.astype(np.float64)), 0)
+
+    def scatter_select(self, select: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.n_scene_tris, np.float64)
+        out[self.tri_ids] = select
+        return out
+
+    def sample(self, k, u1, u2):
+        b1, b2 = uniform_triangle(u1, u2)
+        p = self.p0[k] + b1[:, None] * self.e1[k] + b2[:, None] * self.e2[k]
+        return p.astype(np.float32), self.ng[k], self.L[k], self.two_sided[k], 1.0 / self.area[k]
+
+    def lookup(self, tri):
+        """Radiance, sidedness and area of scene triangles (zero radiance if not emissive)."""
+        slot = self._slot[tri]
+        em = slot >= 0
+        s = np.where(em, slot, 0)
+        if len(self.tri_ids) == 0:
+            n = len(tri)
+            return np.zeros((n, 3), np.float32), np.ones(n, bool), np.ones(n)
+        L = np.where(em[:, None], self.L[s], 0).astype(np.float32)
+        return L, np.where(em, self.two_sided[s], True), np.where(em, self.area[s], 1.0)
+
+
+def sample_direction(n, two_sided, u1, u2):
+    """Cosine-weighted about n; two-sided emitters pick a side with probability 1/2."""
+    flip = two_sided & (u1 < 0.5)
+    u1 = np.where(two_sided, np.where(flip, 2 * u1, 2 * u1 - 1), u1).astype(np.float32)
+    u1 = np.clip(u1, 0, np.float32(0.99999994))
+    nn = np.where(flip[:, None], -n, n)
+    return to_world(cosine_hemisphere(u1, u2), nn)

@@ -1,0 +1,44 @@
+"""Films: the combined image and, on request, one MIS-weighted and one unweighted image per
+technique (s, t). Sums are float64 (float32 sums over thousands of samples drift by ~1e-4)
+and are added in batch order, so the image does not depend on the thread count.
+Every film is divided by the samples per pixel: camera samples and light-tracing splats
+alike (one light path per camera sample)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _bincount3(pixel, rgb, n):
+    out = np.empty((n, 3))
+    for c in range(3):
+        out[:, c] = np.bincount(pixel, weights=rgb[:, c], minlength=n)
+    return out
+
+
+class Film:
+    def __init__(self, width: int, height: int, techniques=(), unweighted: bool = False):
+        self.width, self.height = width, height
+        self.n = width * height
+        self.combined = np.zeros((self.n, 3))
+        self.weighted = {st: np.zeros((self.n, 3)) for st in techniques}
+        self.unweighted = {st: np.zeros((self.n, 3)) for st in techniques} if unweighted else {}
+        self.samples = 0              # camera samples (= light paths) accumulated
+        self.dropped = 0              # non-finite contributions discarded
+
+    def add(self, batch) -> None:
+        """batch: (n_samples, [(s, t, pixel, value, weight)]) from one render batch."""
+        n_samples, items = batch
+        if items:
+            pix = np.concatenate([it[2] for it in items])
+            val = np.concatenate([it[3] * it[4][:, None] for it in items])
+            self.combined += _bincount3(pix, val, self.n)
+        for s, t, pixel, value, weight in items:
+            if (s, t) in self.weighted:
+                self.weighted[(s, t)] += _bincount3(pixel, value * weight[:, None], self.n)
+            if (s, t) in self.unweighted:
+                self.unweighted[(s, t)] += _bincount3(pixel, value, self.n)
+        self.samples += n_samples
+
+    def image(self, data: np.ndarray) -> np.ndarray:
+        spp = self.samples / self.n if self.samples else 1.0
+        return (data / spp).reshape(self.height, self.width, 3).astype(np.float32)

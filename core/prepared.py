@@ -1,0 +1,188 @@
+"""A Scene made ready to render: world-space triangle arrays, material tables, the emitter
+list, the sensor and one Embree scene, plus the surface-interaction lookup every walk uses."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import bsdfs
+from .accel import Accel
+from .emitters import Emitters
+from .emitters.triangles import EmissiveTriangles
+from .geometry import dot
+from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
+from .sensors import Pinhole
+
+DISK_SEGMENTS = 96
+
+
+@dataclass
+class Surface:
+    """Surface points hit by rays (structure of arrays)."""
+    tri: np.ndarray     # (N,) scene triangle
+    p: np.ndarray       # (N, 3)
+    ng: np.ndarray      # (N, 3) unit geometric normal (triangle winding)
+    ns: np.ndarray      # (N, 3) unit shading normal, in ng's hemisphere
+    mat: np.ndarray     # (N,) material index
+
+
+def _bsdf_table(materials):
+    kind = np.zeros(len(materials), np.int8)
+    color = np.zeros((len(materials), 3), np.float32)
+    ior = np.ones(len(materials), np.float32)
+    for i, m in enumerate(materials):
+        b = m.bsdf
+        if isinstance(b, Diffuse):
+            kind[i] = bsdfs.DIFFUSE
+        elif isinstance(b, Mirror):
+            kind[i] = bsdfs.MIRROR
+        elif isinstance(b, Glass):
+            kind[i], ior[i] = bsdfs.GLASS, b.ior
+        elif isinstance(b, Black):
+            kind[i] = bsdfs.BLACK
+        if not isinstance(b, Black):
+            color[i] = b.color
+    return kind, color, ior
+
+
+def _rect_triangles(light: RectLight):
+    c = np.asarray(light.corner, np.float64)
+    u = np.asarray(light.edge_u, np.float64)
+    v = np.asarray(light.edge_v, np.float64)
+    pts = np.array([c, c + u, c + u + v, c + v])
+    return pts, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def _disk_triangles(light: DiskLight):
+    n = np.asarray(light.normal, np.float64)
+    n /= np.linalg.norm(n)
+    a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+    t = np.cross(n, a)
+    t /= np.linalg.norm(t)
+    b = np.cross(n, t)
+    k = DISK_SEGMENTS
+    # the polygon's radius is enlarged so its area is exactly pi r^2 (power is preserved)
+    r = float(light.radius) * np.sqrt(2 * np.pi / (k * np.sin(2 * np.pi / k)))
+    phi = 2 * np.pi * np.arange(k) / k
+    ring = np.asarray(light.center, np.float64) + r * (np.cos(phi)[:, None] * t + np.sin(phi)[:, None] * b)
+    pts = np.vstack([np.asarray(light.center, np.float64), ring])
+    idx = np.array([[0, 1 + i, 1 + (i + 1) % k] for i in range(k)])
+    return pts, idx
+
+
+class PreparedScene:
+    def __init__(self, scene: Scene):
+        scene.validate()
+        self.scene = scene
+        materials = list(scene.materials)
+        tris, norms, has_n, mats = [], [], [], []
+
+        def add(pts, idx, normals, mat, xform=None):
+            pts = np.asarray(pts, np.float64)
+            idx = np.asarray(idx, np.int64)
+            if xform is not None:
+                xform = np.asarray(xform, np.float64)
+                pts = pts @ xform[:3, :3].T + xform[:3, 3]
+                if normals is not None:   # normals transform with the inverse transpose
+                    normals = np.asarray(normals, np.float64) @ np.linalg.inv(xform[:3, :3])
+                # a mirroring transform flips the winding: re-wind to keep ng pointing outside
+                if np.linalg.det(xform[:3, :3]) < 0:
+                    idx = idx[:, [0, 2, 1]]
+            tris.append(pts[idx])
+            if normals is not None:
+                nn = np.asarray(normals, np.float64)
+                nn = nn / np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-30)
+                norms.append(nn[idx])
+                has_n.append(np.ones(len(idx), bool))
+            else:
+                norms.append(np.zeros((len(idx), 3, 3)))
+                has_n.append(np.zeros(len(idx), bool))
+            mats.append(np.broadcast_to(np.asarray(mat), (len(idx),)).astype(np.int32))
+
+        for mesh in scene.meshes:
+            add(mesh.positions, mesh.indices, mesh.normals, mesh.material, mesh.transform)
+
+        points = [l for l in scene.lights if isinstance(l, PointLight)]
+        for light in scene.lights:
+            if isinstance(light, (RectLight, DiskLight)):
+                materials.append(Material(name=f"{light.name} (emitter)", bsdf=Black(),
+                                          emission=light.radiance, emission_two_sided=False))
+                pts, idx = _rect_triangles(light) if isinstance(light, RectLight) else _disk_triangles(light)
+                add(pts, idx, None, len(materials) - 1)
+
+        tri = np.concatenate(tris) if tris else np.zeros((0, 3, 3))
+        if len(tri) == 0 and not points:
+            raise SceneError("scene is empty: no geometry and no lights")
+        self.n_triangles = len(tri)
+        self.tri_mat = np.concatenate(mats) if mats else np.zeros(0, np.int32)
+        self.p0 = tri[:, 0].astype(np.float32)
+        e1 = tri[:, 1] - tri[:, 0]
+        e2 = tri[:, 2] - tri[:, 0]
+        self.e1, self.e2 = e1.astype(np.float32), e2.astype(np.float32)
+        c = np.cross(e1, e2)
+        area2 = np.linalg.norm(c, axis=1)
+        bad = ~(area2 > 0)
+        if bad.any():   # degenerate triangles are harmless for Embree but have no normal
+            c[bad] = [0, 0, 1]
+            area2[bad] = 1
+        self.area = np.where(bad, 0.0, 0.5 * area2)
+        self.ng = (c / area2[:, None]).astype(np.float32)
+        self.vn = np.concatenate(norms).astype(np.float32) if norms else np.zeros((0, 3, 3), np.float32)
+        self.has_normals = np.concatenate(has_n) if has_n else np.zeros(0, bool)
+
+        self.materials = materials
+        self.mat_kind, self.mat_color, self.mat_ior = _bsdf_table(materials)
+        self.mat_emission = np.array([np.asarray(m.emission, np.float32) for m in materials], np.float32).reshape(-1, 3)
+        self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
+
+        # scale-aware ray offset: float32 keeps ~7 digits of the largest coordinate
+        if len(tri):
+            lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
+        else:
+            lo = hi = np.zeros(3)
+        cam = np.asarray(scene.camera.position, np.float64)
+        lo, hi = np.minimum(lo, cam), np.maximum(hi, cam)
+        self.bounds = (lo, hi)
+        self.extent = float(np.linalg.norm(hi - lo))
+        self.eps = np.float32(max(1e-5 * (self.extent + np.abs(np.concatenate([lo, hi])).max()), 1e-7))
+
+        emissive = np.nonzero((self.mat_emission[self.tri_mat].max(1) > 0) & ~bad)[0] if len(tri) else np.zeros(0, np.int64)
+        em_tris = EmissiveTriangles(
+            emissive, self.p0[emissive], self.e1[emissive], self.e2[emissive], self.ng[emissive],
+            self.area[emissive], self.mat_emission[self.tri_mat[emissive]],
+            self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles)
+        self.emitters = Emitters([l.position for l in points], [l.intensity for l in points], em_tris)
+        self.warnings = []
+        if self.emitters.empty:
+            self.warnings.append("scene has no light: no emitter with positive power, the image is black")
+
+        self.camera = Pinhole(scene.camera)
+        self.accel = Accel(tri)
+
+    # ------------------------------------------------------------------ surface lookup
+    def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> Surface:
+        p = self.p0[tri] + u[:, None] * self.e1[tri] + v[:, None] * self.e2[tri]
+        ng = self.ng[tri]
+        ns = ng
+        smooth = self.has_normals[tri]
+        if smooth.any():
+            i = np.nonzero(smooth)[0]
+            t = tri[i]
+            w0 = (1 - u[i] - v[i])[:, None]
+            n = w0 * self.vn[t, 0] + u[i, None] * self.vn[t, 1] + v[i, None] * self.vn[t, 2]
+            ln = np.sqrt(dot(n, n))
+            n = np.where((ln > 0)[:, None], n / np.where(ln > 0, ln, 1)[:, None], ng[i])
+            # keep the shading normal in the geometric hemisphere (winding defines outside)
+            n = np.where((dot(n, ng[i]) < 0)[:, None], -n, n)
+            ns = ng.copy()
+            ns[i] = n
+        return Surface(tri, p.astype(np.float32), ng, ns.astype(np.float32), self.tri_mat[tri])
+
+    def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Move ray origins off the surface, to the side direction d leaves towards."""
+        s = np.where(dot(d, ng) >= 0, self.eps, -self.eps).astype(np.float32)
+        return p + s[:, None] * ng
+
+    def bsdf_params(self, mat: np.ndarray):
+        return self.mat_kind[mat], self.mat_color[mat], self.mat_ior[mat]

@@ -1,0 +1,185 @@
+"""render(scene, settings) -> RenderResult: batching, threads, progress, cancel, statistics.
+
+Samples are numbered pass-major (sample i is pixel i % P of pass i // P, P = crop pixels)
+and cut into fixed batches; batch b draws from its own random stream (seed, b) and the film
+adds batches in order, so the same seed gives the same image with any thread count. Two
+worker threads keep both cores busy: Embree and numpy release the GIL."""
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .film import Film
+from .integrators import bpt, lt, pt
+from .paths import BALANCE, POWER, UNIFORM
+from .prepared import PreparedScene
+from .sampling import batch_rng
+from .scene import Scene, SceneError
+
+INTEGRATORS = {"pt": pt, "lt": lt, "bpt": bpt}
+
+
+@dataclass
+class RenderSettings:
+    integrator: str = "bpt"            # 'pt', 'lt' or 'bpt'
+    spp: int = 16                      # samples per pixel
+    max_length: int = 8                # longest path, in edges
+    rr_start: int = 3                  # Russian roulette from this many edges on
+    mis: str = BALANCE                 # 'balance', 'power' (beta = 2) or 'uniform'
+    seed: int = 0
+    threads: int = 0                   # 0: all cores
+    technique_films: bool = False      # per-(s,t) films ...
+    technique_max_length: int = 4      # ... for path lengths up to this
+    technique_unweighted: bool = True  # ... and their unweighted versions
+    time_limit: float = 0.0            # seconds, 0 = none; stops at a pass boundary
+    batch_size: int = 1 << 15          # samples per batch
+
+    def validate(self) -> None:
+        self.integrator = str(self.integrator).lower()
+        self.mis = str(self.mis).lower()
+        if self.integrator not in INTEGRATORS:
+            raise SceneError(f"render settings: integrator must be one of pt, lt, bpt, got {self.integrator!r}")
+        if self.mis not in (BALANCE, POWER, UNIFORM):
+            raise SceneError(f"render settings: mis must be balance, power or uniform, got {self.mis!r}")
+        for name, lo in (("spp", 1), ("max_length", 1), ("rr_start", 0), ("batch_size", 1), ("technique_max_length", 1)):
+            if int(getattr(self, name)) < lo:
+                raise SceneError(f"render settings: {name} must be >= {lo}, got {getattr(self, name)!r}")
+        if self.threads < 0 or self.time_limit < 0:
+            raise SceneError("render settings: threads and time_limit must not be negative")
+
+
+@dataclass
+class Progress:
+    samples_done: int
+    samples_total: int
+    spp_done: float
+    elapsed: float
+    film: Film
+
+
+@dataclass
+class RenderResult:
+    image: np.ndarray                              # (H, W, 3) float32, top row first (crop size)
+    spp: float                                     # samples per pixel rendered
+    techniques: dict = field(default_factory=dict) # (s, t) -> weighted image
+    unweighted: dict = field(default_factory=dict) # (s, t) -> unweighted image
+    stats: dict = field(default_factory=dict)
+    crop: tuple = (0, 0, 0, 0)                     # (x0, y0, x1, y1) within the full frame
+    cancelled: bool = False
+    warnings: list = field(default_factory=list)
+
+
+def technique_list(max_length: int, integrator: str = "bpt"):
+    """The techniques (s, t) an integrator uses for path lengths 1..max_length."""
+    out = []
+    for k in range(1, max_length + 1):
+        for s in range(0, k + 1):
+            t = k + 1 - s
+            if integrator == "pt" and s > 1 or integrator == "lt" and t != 1:
+                continue
+            out.append((s, t))
+    return out
+
+
+def _plan(n_pix: int, spp: int, batch: int):
+    """Batches as (first sample, count); a batch never straddles a pass unless it holds
+    whole passes, so stopping at a pass boundary is always possible."""
+    total = n_pix * spp
+    if n_pix >= batch:
+        chunks = -(-n_pix // batch)
+        step = -(-n_pix // chunks)
+        out = []
+        for p in range(spp):
+            for c in range(chunks):
+                a = c * step
+                out.append((p * n_pix + a, min(step, n_pix - a)))
+        return out
+    per = max(1, batch // n_pix) * n_pix
+    return [(a, min(per, total - a)) for a in range(0, total, per)]
+
+
+def render(scene, settings: Optional[RenderSettings] = None,
+           progress: Optional[Callable[[Progress], None]] = None,
+           cancel: Optional[Callable[[], bool]] = None) -> RenderResult:
+    """Render `scene` (a Scene or PreparedScene). `progress` is called after every batch
+    (in order); `cancel` is polled between batches and stops the render when it is true."""
+    settings = settings or RenderSettings()
+    settings.validate()
+    t_start = time.perf_counter()
+    prep = scene if isinstance(scene, PreparedScene) else PreparedScene(scene)
+    t_prep = time.perf_counter() - t_start
+    cam = prep.camera
+    n_pix = cam.n_pixels
+    techniques = technique_list(settings.technique_max_length, settings.integrator) if settings.technique_films else []
+    film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted)
+    integrator = INTEGRATORS[settings.integrator]
+    plan = _plan(n_pix, int(settings.spp), int(settings.batch_size))
+    threads = settings.threads or min(2, os.cpu_count() or 1)
+    accel = prep.accel
+    counts0, embree0 = dict(accel.counts), accel.seconds
+
+    def run_batch(b: int):
+        first, count = plan[b]
+        rng = batch_rng(settings.seed, b)
+        pixel = (np.arange(first, first + count) % n_pix).astype(np.int64)
+        return count, integrator.render_batch(prep, settings, pixel, rng)
+
+    cancelled = False
+    t_render = time.perf_counter()
+    if not prep.emitters.empty:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            pending = {}
+            nxt = 0
+            for b in range(len(plan)):
+                while nxt < len(plan) and nxt < b + threads + 1:
+                    pending[nxt] = pool.submit(run_batch, nxt)
+                    nxt += 1
+                film.add(pending.pop(b).result())
+                elapsed = time.perf_counter() - t_render
+                if progress is not None:
+                    progress(Progress(film.samples, n_pix * settings.spp, film.samples / n_pix, elapsed, film))
+                at_pass_end = film.samples % n_pix == 0
+                if cancel is not None and cancel():
+                    cancelled = True
+                elif settings.time_limit and elapsed >= settings.time_limit and at_pass_end:
+                    cancelled = False
+                else:
+                    continue
+                for f in pending.values():
+                    f.cancel()
+                break
+    else:
+        film.samples = n_pix * settings.spp
+    wall = time.perf_counter() - t_render
+    counts = {k: accel.counts[k] - counts0[k] for k in counts0}
+    embree = accel.seconds - embree0
+    rays = sum(counts.values())
+    stats = {
+        "integrator": settings.integrator,
+        "wall_seconds": wall,
+        "prepare_seconds": t_prep,
+        "samples": film.samples,
+        "spp": film.samples / n_pix,
+        "samples_per_second": film.samples / wall if wall > 0 else 0.0,
+        "camera_rays": counts["camera"],
+        "light_rays": counts["light"],
+        "shadow_rays": counts["shadow"],
+        "rays": rays,
+        "rays_per_second": rays / wall if wall > 0 else 0.0,
+        "embree_seconds": embree,
+        "embree_share": embree / (wall * threads) if wall > 0 else 0.0,
+        "threads": threads,
+        "triangles": prep.n_triangles,
+        "dropped_nonfinite": film.dropped,
+    }
+    return RenderResult(
+        image=film.image(film.combined),
+        spp=film.samples / n_pix,
+        techniques={st: film.image(a) for st, a in film.weighted.items()},
+        unweighted={st: film.image(a) for st, a in film.unweighted.items()},
+        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=list(prep.warnings))

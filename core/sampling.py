@@ -1,0 +1,43 @@
+"""Random numbers and warps from the unit square.
+
+Every batch of paths draws from its own PCG64 stream keyed by (seed, pass, batch), so an
+image depends only on the seed, never on the thread count or the scheduling order."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def batch_rng(seed: int, *key: int) -> np.random.Generator:
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *map(int, key)])))
+
+
+def uniform(rng: np.random.Generator, n: int, k: int | None = None) -> np.ndarray:
+    shape = (n,) if k is None else (n, k)
+    return rng.random(shape, dtype=np.float32)
+
+
+def cosine_hemisphere(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """Local direction around +z with density cos(theta)/pi."""
+    r = np.sqrt(u1)
+    phi = np.float32(2 * np.pi) * u2
+    z = np.sqrt(np.maximum(0.0, 1.0 - u1))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1).astype(np.float32)
+
+
+def uniform_sphere(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    z = 1.0 - 2.0 * u1
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = np.float32(2 * np.pi) * u2
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1).astype(np.float32)
+
+
+def uniform_triangle(u1: np.ndarray, u2: np.ndarray):
+    """Barycentrics (b1, b2) uniform over a triangle (the weight of vertex 0 is 1-b1-b2)."""
+    su = np.sqrt(u1)
+    return u2 * su, 1.0 - su
+
+
+def sample_discrete(cdf: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Indices drawn from a normalised CDF (last entry 1)."""
+    idx = np.searchsorted(cdf, u, side="right")
+    return np.minimum(idx, len(cdf) - 1)

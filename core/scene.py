@@ -1,0 +1,238 @@
+"""The scene as the renderer's callers describe it: plain dataclasses of numpy arrays.
+
+Nothing here traces rays; `core.prepared.PreparedScene` turns a Scene into the flat
+arrays and the Embree scene the integrators use. Units are the renderer's own:
+lengths in scene units, radiance in W/(m² sr), intensity in W/sr (the add-on converts
+Blender's light powers).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+
+class SceneError(ValueError):
+    """Bad scene input: the message names the object, material or file at fault."""
+
+
+def _rgb(value, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.size == 1:
+        arr = np.repeat(arr, 3)
+    if arr.size != 3 or not np.all(np.isfinite(arr)):
+        raise SceneError(f"{what}: expected a finite RGB triple, got {value!r}")
+    if np.any(arr < 0):
+        raise SceneError(f"{what}: negative colour {tuple(arr)}")
+    return arr
+
+
+def _vec3(value, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.size != 3 or not np.all(np.isfinite(arr)):
+        raise SceneError(f"{what}: expected a finite 3-vector, got {value!r}")
+    return arr
+
+
+# ----------------------------------------------------------------------------- BSDFs
+
+@dataclass
+class Diffuse:
+    """Lambertian reflection, two-sided."""
+    color: Sequence[float] = (0.8, 0.8, 0.8)
+
+
+@dataclass
+class Mirror:
+    """Ideal specular reflection scaled by an RGB reflectance."""
+    color: Sequence[float] = (1.0, 1.0, 1.0)
+
+
+@dataclass
+class Glass:
+    """Smooth dielectric: Fresnel-weighted specular reflection and refraction.
+
+    The geometric normal (triangle winding) points to the outside (IOR 1)."""
+    ior: float = 1.5
+    color: Sequence[float] = (1.0, 1.0, 1.0)
+
+
+@dataclass
+class Black:
+    """Absorbs everything (the backing of an area light)."""
+
+
+@dataclass
+class Material:
+    name: str = "material"
+    bsdf: object = field(default_factory=Diffuse)
+    emission: Sequence[float] = (0.0, 0.0, 0.0)     # radiance, W/(m² sr)
+    emission_two_sided: bool = True                 # Blender's Emission shader is two-sided
+
+    def validate(self) -> None:
+        where = f"material '{self.name}'"
+        if not isinstance(self.bsdf, (Diffuse, Mirror, Glass, Black)):
+            raise SceneError(f"{where}: unsupported BSDF {type(self.bsdf).__name__}")
+        if not isinstance(self.bsdf, Black):
+            self.bsdf.color = _rgb(self.bsdf.color, f"{where} colour")
+        if isinstance(self.bsdf, Glass):
+            ior = float(self.bsdf.ior)
+            if not np.isfinite(ior) or ior <= 0:
+                raise SceneError(f"{where}: IOR must be positive, got {self.bsdf.ior!r}")
+        self.emission = _rgb(self.emission, f"{where} emission")
+
+
+# ----------------------------------------------------------------------------- geometry
+
+@dataclass
+class Mesh:
+    """A triangle mesh. `transform` (4x4, object to world) is applied when the scene is
+    prepared; `normals` are per-vertex shading normals (None: flat shading);
+    `material` is one index into Scene.materials or one per triangle."""
+    positions: np.ndarray
+    indices: np.ndarray
+    material: object = 0
+    normals: Optional[np.ndarray] = None
+    transform: Optional[np.ndarray] = None
+    name: str = "mesh"
+
+    def validate(self, n_materials: int) -> None:
+        where = f"mesh '{self.name}'"
+        p = np.asarray(self.positions, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise SceneError(f"{where}: positions must have shape (N, 3), got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise SceneError(f"{where}: positions contain NaN or Inf")
+        idx = np.asarray(self.indices)
+        if idx.ndim != 2 or idx.shape[1] != 3 or not np.issubdtype(idx.dtype, np.integer):
+            raise SceneError(f"{where}: indices must be integer with shape (M, 3), got {idx.dtype} {idx.shape}")
+        if idx.size and (idx.min() < 0 or idx.max() >= len(p)):
+            raise SceneError(f"{where}: triangle indices out of range 0..{len(p) - 1}")
+        mat = np.asarray(self.material)
+        if mat.ndim == 0:
+            mat = np.full(len(idx), int(mat))
+        if mat.shape != (len(idx),):
+            raise SceneError(f"{where}: material must be one index or one per triangle ({len(idx)})")
+        if mat.size and (mat.min() < 0 or mat.max() >= n_materials):
+            raise SceneError(f"{where}: material index out of range 0..{n_materials - 1}")
+        if self.normals is not None:
+            n = np.asarray(self.normals, dtype=np.float64)
+            if n.shape != p.shape or not np.all(np.isfinite(n)):
+                raise SceneError(f"{where}: normals must be finite with the shape of positions {p.shape}")
+        if self.transform is not None:
+            t = np.asarray(self.transform, dtype=np.float64)
+            if t.shape != (4, 4) or not np.all(np.isfinite(t)):
+                raise SceneError(f"{where}: transform must be a finite 4x4 matrix")
+
+
+# ----------------------------------------------------------------------------- emitters
+
+@dataclass
+class PointLight:
+    """Delta-position light of radiant intensity `intensity` (W/sr), isotropic."""
+    position: Sequence[float]
+    intensity: Sequence[float]
+    name: str = "point"
+
+
+@dataclass
+class RectLight:
+    """One-sided rectangle: corner + edge_u + edge_v, emitting `radiance` along
+    normalize(cross(edge_u, edge_v))."""
+    corner: Sequence[float]
+    edge_u: Sequence[float]
+    edge_v: Sequence[float]
+    radiance: Sequence[float]
+    name: str = "rect"
+
+
+@dataclass
+class DiskLight:
+    """One-sided disk emitting `radiance` along `normal`."""
+    center: Sequence[float]
+    normal: Sequence[float]
+    radius: float
+    radiance: Sequence[float]
+    name: str = "disk"
+
+
+# ----------------------------------------------------------------------------- sensor
+
+@dataclass
+class PinholeCamera:
+    """A pinhole camera. `fov` (radians) spans the film along `fov_axis` ('x', 'y', or
+    'auto' = the larger film dimension, as Blender's sensor fit AUTO). `shift` moves the
+    film window in units of its larger dimension (Blender's lens shift). `crop` =
+    (x0, y0, x1, y1) in pixels, top-left origin, end exclusive: only that window is rendered."""
+    position: Sequence[float]
+    look_at: Sequence[float]
+    up: Sequence[float] = (0.0, 1.0, 0.0)
+    width: int = 256
+    height: int = 256
+    fov: float = np.radians(40.0)
+    fov_axis: str = "auto"
+    shift: Sequence[float] = (0.0, 0.0)
+    pixel_aspect: float = 1.0                       # pixel width / pixel height
+    crop: Optional[Sequence[int]] = None
+    name: str = "camera"
+
+    def validate(self) -> None:
+        where = f"camera '{self.name}'"
+        p = _vec3(self.position, f"{where} position")
+        t = _vec3(self.look_at, f"{where} look_at")
+        u = _vec3(self.up, f"{where} up")
+        f = t - p
+        if np.linalg.norm(f) == 0:
+            raise SceneError(f"{where}: look_at equals position")
+        if np.linalg.norm(np.cross(f, u)) < 1e-9 * np.linalg.norm(f) * max(np.linalg.norm(u), 1e-30):
+            raise SceneError(f"{where}: up vector is parallel to the view direction")
+        if int(self.width) < 1 or int(self.height) < 1:
+            raise SceneError(f"{where}: resolution must be positive, got {self.width}x{self.height}")
+        if not (0 < float(self.fov) < np.pi):
+            raise SceneError(f"{where}: field of view must be in (0, pi) radians, got {self.fov}")
+        if self.fov_axis not in ("x", "y", "auto"):
+            raise SceneError(f"{where}: fov_axis must be 'x', 'y' or 'auto', got {self.fov_axis!r}")
+        if not float(self.pixel_aspect) > 0:
+            raise SceneError(f"{where}: pixel_aspect must be positive")
+        if self.crop is not None:
+            x0, y0, x1, y1 = (int(c) for c in self.crop)
+            if not (0 <= x0 < x1 <= self.width and 0 <= y0 < y1 <= self.height):
+                raise SceneError(f"{where}: crop {tuple(self.crop)} is not inside {self.width}x{self.height}")
+
+
+@dataclass
+class Scene:
+    meshes: list = field(default_factory=list)
+    materials: list = field(default_factory=list)
+    lights: list = field(default_factory=list)
+    camera: Optional[PinholeCamera] = None
+
+    def validate(self) -> None:
+        if self.camera is None:
+            raise SceneError("scene has no camera")
+        self.camera.validate()
+        for m in self.materials:
+            m.validate()
+        for mesh in self.meshes:
+            mesh.validate(len(self.materials))
+        for light in self.lights:
+            where = f"light '{getattr(light, 'name', '?')}'"
+            if isinstance(light, PointLight):
+                _vec3(light.position, f"{where} position")
+                light.intensity = _rgb(light.intensity, f"{where} intensity")
+            elif isinstance(light, RectLight):
+                _vec3(light.corner, f"{where} corner")
+                eu, ev = _vec3(light.edge_u, f"{where} edge_u"), _vec3(light.edge_v, f"{where} edge_v")
+                if np.linalg.norm(np.cross(eu, ev)) <= 0:
+                    raise SceneError(f"{where}: edges are parallel or zero (no area)")
+                light.radiance = _rgb(light.radiance, f"{where} radiance")
+            elif isinstance(light, DiskLight):
+                _vec3(light.center, f"{where} center")
+                if np.linalg.norm(_vec3(light.normal, f"{where} normal")) == 0:
+                    raise SceneError(f"{where}: zero normal")
+                if not float(light.radius) > 0:
+                    raise SceneError(f"{where}: radius must be positive, got {light.radius}")
+                light.radiance = _rgb(light.radiance, f"{where} radiance")
+            else:
+                raise SceneError(f"{where}: unsupported light type {type(light).__name__}")
