@@ -1,0 +1,70 @@
+"""Image files through OpenImageIO: a multi-layer EXR (the combined image and one named
+layer per technique) and a tonemapped sRGB PNG."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import OpenImageIO as oiio
+
+
+def technique_name(s: int, t: int, unweighted: bool = False) -> str:
+    return f"s{s}_t{t}" + ("_unweighted" if unweighted else "")
+
+
+def _write(path: str, pixels: np.ndarray, channels: list, fmt: str) -> None:
+    h, w, c = pixels.shape
+    spec = oiio.ImageSpec(w, h, c, fmt)
+    spec.channelnames = tuple(channels)
+    if path.lower().endswith(".exr"):
+        spec.attribute("compression", "zip")
+    out = oiio.ImageOutput.create(path)
+    if out is None:
+        raise OSError(f"cannot write image '{path}': {oiio.geterror()}")
+    try:
+        if not out.open(path, spec):
+            raise OSError(f"cannot write image '{path}': {out.geterror()}")
+        if not out.write_image(np.ascontiguousarray(pixels)):
+            raise OSError(f"cannot write image '{path}': {out.geterror()}")
+    finally:
+        out.close()
+
+
+def write_exr(path: str, result) -> None:
+    """Combined as R, G, B; each technique as layer 's{s}_t{t}[_unweighted].R/G/B'."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    layers = [result.image]
+    names = ["R", "G", "B"]
+    for (s, t), img in sorted(result.techniques.items()):
+        layers.append(img)
+        names += [f"{technique_name(s, t)}.{c}" for c in "RGB"]
+    for (s, t), img in sorted(result.unweighted.items()):
+        layers.append(img)
+        names += [f"{technique_name(s, t, True)}.{c}" for c in "RGB"]
+    _write(path, np.concatenate(layers, axis=2).astype(np.float32), names, "float")
+
+
+def srgb(linear: np.ndarray, exposure: float = 0.0) -> np.ndarray:
+    """Linear RGB to 8-bit sRGB (clamped, no tone curve beyond the transfer function)."""
+    x = np.clip(np.nan_to_num(linear * (2.0 ** exposure)), 0, 1)
+    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return (s * 255 + 0.5).astype(np.uint8)
+
+
+def write_png(path: str, image: np.ndarray, exposure: float = 0.0) -> None:
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    _write(path, srgb(image, exposure), ["R", "G", "B"], "uint8")
+
+
+def read_image(path: str) -> dict:
+    """All channels of an image file as {channel name: (H, W) float32 array}."""
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise OSError(f"cannot read image '{path}': {oiio.geterror()}")
+    try:
+        spec = inp.spec()
+        px = inp.read_image(0, 0, 0, spec.nchannels, "float")
+    finally:
+        inp.close()
+    px = np.asarray(px).reshape(spec.height, spec.width, spec.nchannels)
+    return {name: px[:, :, i] for i, name in enumerate(spec.channelnames)}
