@@ -184,6 +184,7 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     rec, d, pdf_d = scene.emitters.sample_emission(rng.random((n, 5), dtype=np.float32))
     sub.light = rec
     sub.p[0], sub.ng[0], sub.ns[0] = rec.p, rec.n, rec.n
+    sub.tri[0] = rec.tri
     beta0 = (1.0 / rec.pdf_origin).astype(np.float32)
     sub.beta[0] = beta0[:, None]
     sub.length[:] = 1

@@ -29,10 +29,12 @@ class EmitterSample:
     two_sided: np.ndarray    # (N,) bool
     is_point: np.ndarray     # (N,) bool: delta position, never hit by a camera path
     pdf_origin: np.ndarray   # (N,) selection probability x positional density (float64)
+    tri: np.ndarray          # (N,) scene triangle of area emitters, -1 for point lights
 
 
 def take(rec: EmitterSample, idx) -> EmitterSample:
-    return EmitterSample(rec.p[idx], rec.n[idx], rec.L[idx], rec.two_sided[idx], rec.is_point[idx], rec.pdf_origin[idx])
+    return EmitterSample(rec.p[idx], rec.n[idx], rec.L[idx], rec.two_sided[idx], rec.is_point[idx],
+                         rec.pdf_origin[idx], rec.tri[idx])
 
 
 def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
@@ -95,6 +97,7 @@ class Emitters:
         L = np.zeros((n, 3), np.float32)
         two = np.zeros(n, bool)
         pdf = self.select[idx].astype(np.float64)
+        tri = np.full(n, -1, np.int64)
         if self.n_points:
             i = np.nonzero(is_pt)[0]
             p[i], L[i] = self.point_pos[idx[i]], self.point_I[idx[i]]
@@ -103,7 +106,8 @@ class Emitters:
             k = idx[i] - self.n_points
             p[i], nrm[i], L[i], two[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
             pdf[i] *= dens
-        return EmitterSample(p, nrm, L, two, is_pt, pdf)
+            tri[i] = self.tris.tri_ids[k]
+        return EmitterSample(p, nrm, L, two, is_pt, pdf, tri)
 
     def sample_emission(self, u: np.ndarray):
         """Start of a light path (u: (N, 5)): the light vertex, a direction, its density."""
@@ -121,4 +125,4 @@ class Emitters:
         """The emitter record of camera-path hits on scene triangles (for s = 0)."""
         L, two, area = self.tris.lookup(tri)
         pdf = self.tri_select[tri] / area
-        return EmitterSample(p, ng, L, two, np.zeros(len(tri), bool), pdf)
+        return EmitterSample(p, ng, L, two, np.zeros(len(tri), bool), pdf, tri)

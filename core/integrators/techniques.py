@@ -103,11 +103,18 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     idx = np.nonzero(sel)[0]
     if not len(idx):
         return None
-    camera = scene.camera
-
-    # light end y
+    rec = None
     if s == 1:
         rec = take(light.light, idx) if t == 1 else scene.emitters.sample_position(rng.random((len(idx), 3), dtype=np.float32))
+    return join(scene, cam, light, s, t, idx, rec, heuristic, scope)
+
+
+def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str):
+    """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
+    `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1)."""
+    camera = scene.camera
+    # light end y
+    if s == 1:
         y, ng_y = rec.p, rec.n
     else:
         y, ng_y, ns_y = light.p[s - 1, idx], light.ng[s - 1, idx], light.ns[s - 1, idx]

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs Debian's `blender` package when no `blender` is on PATH, for the end-to-end test
+# (tests/addon/test_e2e_blender.py). Idempotent and quiet: prints one line, or apt's errors.
+# Deliberately does not install python3-numpy: the add-on zip must work on a clean Debian
+# Blender (system Python without numpy), and that is the case the test should exercise.
+set -euo pipefail
+
+if command -v blender >/dev/null 2>&1; then
+    exit 0
+fi
+if ! command -v apt-get >/dev/null 2>&1; then
+    echo "install_blender: no blender and no apt-get; the end-to-end test will be skipped" >&2
+    exit 0
+fi
+SUDO=""
+if [ "$(id -u)" != 0 ]; then
+    if command -v sudo >/dev/null 2>&1; then SUDO="sudo -n"; else
+        echo "install_blender: not root and no sudo; the end-to-end test will be skipped" >&2
+        exit 0
+    fi
+fi
+export DEBIAN_FRONTEND=noninteractive
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+# A failed install is reported but not fatal: the test then skips with its own reason.
+if ! { $SUDO apt-get update -qq && \
+       $SUDO apt-get install -y -qq --no-install-recommends blender; } >"$log" 2>&1; then
+    echo "install_blender: apt-get could not install blender:" >&2
+    tail -n 20 "$log" >&2
+    exit 0
+fi
+echo "install_blender: $(blender --version 2>/dev/null | head -n 1) installed"
