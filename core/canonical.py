@@ -78,7 +78,7 @@ def uv_sphere(center, radius, n_u=48, n_v=24, smooth=False, inward=False):
 def furnace(width=32, height=32, emitting_walls=False) -> Scene:
     """Inside a closed diffuse sphere of radius 1 and albedo 0.5, lit either by a point light
     of intensity pi at its centre or by walls emitting 0.5: every pixel converges to 1."""
-    pts, idx, _ = uv_sphere((0, 0, 0), 1.0, 64, 32, inward=True)
+    pts, idx, _ = uv_sphere((0, 0, 0), 1.0, 128, 64, inward=True)
     mat = Material("wall", Diffuse((0.5, 0.5, 0.5)), emission=(0.5, 0.5, 0.5) if emitting_walls else (0, 0, 0))
     lights = [] if emitting_walls else [PointLight((0, 0, 0), (np.pi, np.pi, np.pi), "centre")]
     cam = PinholeCamera(position=(0, 0, 0.3), look_at=(0.3, 0.2, 1.0), up=(0, 1, 0),

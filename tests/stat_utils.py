@@ -1,0 +1,79 @@
+"""Statistical comparison of renders with tolerances from measured standard errors.
+
+An estimator is rendered R times with independent seeds; the spread of the R images gives
+the standard error of their mean, per block of pixels. Two estimators agree when every
+block mean differs by less than z standard errors of the difference, with z from Student's
+t (Welch's degrees of freedom) at a family-wise false-alarm rate ALPHA split over the
+blocks (Bonferroni). The whole-image mean uses the plain 3-standard-error rule."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+from scipy import stats
+
+from core.render import RenderSettings, render
+
+ALPHA = 1e-3
+
+
+def runs(scene, seeds, **settings):
+    """Independent renders (one per seed): images (R, H, W, 3) and the last result."""
+    out, res = [], None
+    for seed in seeds:
+        res = render(copy.deepcopy(scene), RenderSettings(seed=int(seed), **settings))
+        out.append(res.image.astype(np.float64))
+    return np.stack(out), res
+
+
+def blocks(images: np.ndarray, grid: int = 8) -> np.ndarray:
+    """Luminance-free per-channel block means on a grid x grid partition: (R, grid*grid*3)."""
+    R, H, W, C = images.shape
+    by, bx = H // grid, W // grid
+    x = images[:, : by * grid, : bx * grid].reshape(R, grid, by, grid, bx, C).mean(axis=(2, 4))
+    return x.reshape(R, -1)
+
+
+def mean_se(samples: np.ndarray):
+    """Mean over the first axis and its standard error."""
+    R = samples.shape[0]
+    return samples.mean(axis=0), samples.std(axis=0, ddof=1) / np.sqrt(R)
+
+
+def welch(a: np.ndarray, b: np.ndarray):
+    """z-scores of mean(a) - mean(b) and Welch's degrees of freedom, per column."""
+    ma, sa = mean_se(a)
+    mb, sb = mean_se(b)
+    se2 = sa ** 2 + sb ** 2
+    z = (ma - mb) / np.sqrt(np.maximum(se2, 1e-300))
+    dof = se2 ** 2 / np.maximum(sa ** 4 / (len(a) - 1) + sb ** 4 / (len(b) - 1), 1e-300)
+    return z, dof, np.sqrt(se2)
+
+
+def assert_agree(a_images, b_images, what: str, grid: int = 8, min_rel_se: float = 0.0):
+    """Image mean within 3 standard errors; grid x grid block means within the
+    Bonferroni-corrected Student-t bound. Returns the mean z and the worst block z."""
+    ma = a_images.reshape(len(a_images), -1).mean(axis=1, keepdims=True)
+    mb = b_images.reshape(len(b_images), -1).mean(axis=1, keepdims=True)
+    z, dof, se = welch(ma, mb)
+    assert abs(z[0]) < 3, f"{what}: image means differ by {z[0]:.2f} standard errors ({ma.mean():.5g} vs {mb.mean():.5g}, se {se[0]:.3g})"
+    ba, bb = blocks(a_images, grid), blocks(b_images, grid)
+    keep = (ba.mean(0) + bb.mean(0)) > 0
+    zb, dofb, seb = welch(ba[:, keep], bb[:, keep])
+    n = int(keep.sum())
+    crit = stats.t.ppf(1 - ALPHA / (2 * max(n, 1)), np.maximum(dofb, 1))
+    worst = int(np.argmax(np.abs(zb) / crit))
+    assert np.all(np.abs(zb) < crit), (
+        f"{what}: block {worst} differs by {zb[worst]:.2f} standard errors (bound {crit[worst]:.2f}; "
+        f"{ba[:, keep][:, worst].mean():.5g} vs {bb[:, keep][:, worst].mean():.5g})")
+    return float(z[0]), float(np.max(np.abs(zb)))
+
+
+def assert_value(images, expected, what: str, rel_tol: float):
+    """Image mean equals an analytic value within 3 standard errors and rel_tol."""
+    m = images.reshape(len(images), -1).mean(axis=1)
+    mean, se = m.mean(), m.std(ddof=1) / np.sqrt(len(m))
+    assert abs(mean - expected) < 3 * se + 1e-12 or abs(mean - expected) < 1e-12, \
+        f"{what}: mean {mean:.5f} vs {expected} is {abs(mean - expected) / se:.1f} standard errors off (se {se:.2g})"
+    assert abs(mean - expected) <= rel_tol * expected, f"{what}: mean {mean:.5f} vs {expected}: more than {rel_tol:.0%} off"
+    return mean, se
