@@ -26,12 +26,19 @@ def runs(scene, seeds, **settings):
     return np.stack(out), res
 
 
-def blocks(images: np.ndarray, grid: int = 8) -> np.ndarray:
-    """Luminance-free per-channel block means on a grid x grid partition: (R, grid*grid*3)."""
+def blocks(images: np.ndarray, grid: int = 8, mask=None) -> np.ndarray:
+    """Per-channel block means on a grid x grid partition: (R, grid*grid*3). With a pixel
+    mask (H, W), the means run over masked pixels; blocks with fewer than 4 are dropped."""
     R, H, W, C = images.shape
     by, bx = H // grid, W // grid
-    x = images[:, : by * grid, : bx * grid].reshape(R, grid, by, grid, bx, C).mean(axis=(2, 4))
-    return x.reshape(R, -1)
+    m = np.ones((H, W)) if mask is None else mask.astype(np.float64)
+    m = m[: by * grid, : bx * grid].reshape(grid, by, grid, bx)
+    x = images[:, : by * grid, : bx * grid].reshape(R, grid, by, grid, bx, C)
+    cnt = m.sum(axis=(1, 3))
+    sums = (x * m[None, :, :, :, :, None]).sum(axis=(2, 4))
+    means = sums / np.maximum(cnt, 1)[None, :, :, None]
+    keep = np.repeat((cnt >= 4).reshape(-1), C)
+    return means.reshape(R, -1)[:, keep]
 
 
 def mean_se(samples: np.ndarray):
@@ -50,15 +57,16 @@ def welch(a: np.ndarray, b: np.ndarray):
     return z, dof, np.sqrt(se2)
 
 
-def assert_agree(a_images, b_images, what: str, grid: int = 8, min_rel_se: float = 0.0):
-    """Image mean within 3 standard errors; grid x grid block means within the
-    Bonferroni-corrected Student-t bound. Returns the mean z and the worst block z."""
-    ma = a_images.reshape(len(a_images), -1).mean(axis=1, keepdims=True)
-    mb = b_images.reshape(len(b_images), -1).mean(axis=1, keepdims=True)
+def assert_agree(a_images, b_images, what: str, grid: int = 8, mask=None):
+    """Image (or masked region) mean within 3 standard errors; grid x grid block means
+    within the Bonferroni-corrected Student-t bound. Returns the mean z and the worst block z."""
+    ma = blocks(a_images, 1, mask).mean(axis=1, keepdims=True)
+    mb = blocks(b_images, 1, mask).mean(axis=1, keepdims=True)
     z, dof, se = welch(ma, mb)
     assert abs(z[0]) < 3, f"{what}: image means differ by {z[0]:.2f} standard errors ({ma.mean():.5g} vs {mb.mean():.5g}, se {se[0]:.3g})"
-    ba, bb = blocks(a_images, grid), blocks(b_images, grid)
+    ba, bb = blocks(a_images, grid, mask), blocks(b_images, grid, mask)
     keep = (ba.mean(0) + bb.mean(0)) > 0
+    assert keep.any(), f"{what}: both images are black: nothing to compare"
     zb, dofb, seb = welch(ba[:, keep], bb[:, keep])
     n = int(keep.sum())
     crit = stats.t.ppf(1 - ALPHA / (2 * max(n, 1)), np.maximum(dofb, 1))
