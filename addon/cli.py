@@ -1,0 +1,417 @@
+"""The `duality` command: `duality render SCENE.blend ...` and `duality package ...`.
+
+`render` goes through the bpy module with the add-on's own engine (the same code as F12 and
+`blender -b`): open the file, register the add-on, select the DUALITY engine, override only the
+settings given on the command line (the rest keep the values saved in the file's scene.duality),
+and let Blender write the image: a multilayer EXR with every pass, or a PNG of Combined.
+
+User errors (a missing file, a bad option, a scene without camera, an engine error) end with one
+line on stderr and exit status 1 (2 for usage errors, as argparse does); never a traceback.
+Set DUALITY_DEBUG=1 to get the traceback of an unexpected error.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+PROG = "duality"
+
+# CLI option -> (scene.duality property, conversion). Only options given are applied.
+OVERRIDES = (
+    ("integrator", "integrator", str.upper),
+    ("samples", "samples", int),
+    ("max_length", "max_length", int),
+    ("rr_start", "rr_start", int),
+    ("mis", "mis", str.upper),
+    ("seed", "seed", int),
+    ("time_limit", "time_limit", float),
+    ("threads", "threads", int),
+    ("strategy_passes", "strategy_passes", bool),
+    ("strategy_max_length", "strategy_max_length", int),
+    ("unweighted", "strategy_unweighted", bool),
+)
+SETTINGS = [prop for _, prop, _ in OVERRIDES]
+
+# The first bytes of a .blend: plain, gzip-compressed (Blender < 3.0) or zstd-compressed (>= 3.0).
+BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
+
+
+class CLIError(Exception):
+    """A problem the user can fix; its message is all they see."""
+
+
+# --------------------------------------------------------------------------- arguments
+
+def _positive(name, lo=1, kind=int):
+    def conv(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
+        if v < lo or kind is int and v > 2**31 - 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {lo}, got {text!r}")
+        return v
+    return conv
+
+
+def _resolution(text):
+    parts = text.lower().split("x")
+    try:
+        w, h = (int(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"resolution must be WIDTHxHEIGHT, like 640x480, got {text!r}")
+    if not (1 <= w <= 65536 and 1 <= h <= 65536):
+        raise argparse.ArgumentTypeError(f"resolution must be between 1x1 and 65536x65536, got {text!r}")
+    return w, h
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Duality: a bidirectional path tracer for Blender. Render .blend files "
+                    "through the bpy module, or package the add-on for Blender.")
+    p.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    r = sub.add_parser(
+        "render", help="render a .blend file with the Duality engine",
+        description="Render SCENE.blend with the Duality engine through the bpy module. "
+                    "Options not given keep the values saved in the file (Render properties > Duality).")
+    r.add_argument("scene", metavar="SCENE.blend", help="the .blend file to render")
+    r.add_argument("--scene-name", metavar="NAME", help="the scene to render (default: the file's active scene)")
+    r.add_argument("--integrator", type=str.lower, choices=("pt", "lt", "bpt"),
+                   help="path tracing, light tracing or bidirectional path tracing")
+    r.add_argument("--samples", type=_positive("samples"), metavar="N", help="samples per pixel")
+    r.add_argument("--max-length", type=_positive("max-length"), metavar="K", help="longest path, in edges")
+    r.add_argument("--rr-start", type=_positive("rr-start", 0), metavar="K",
+                   help="Russian roulette from this many edges on")
+    r.add_argument("--mis", type=str.lower, choices=("balance", "power", "uniform"),
+                   help="multiple importance sampling heuristic (bpt)")
+    r.add_argument("--seed", type=_positive("seed", 0), metavar="S", help="random seed")
+    r.add_argument("--time-limit", type=_positive("time-limit", 0, float), metavar="SECONDS",
+                   help="stop after this many seconds (0: no limit)")
+    r.add_argument("--threads", type=_positive("threads", 0), metavar="N", help="render threads (0: all cores)")
+    r.add_argument("--strategy-passes", action=argparse.BooleanOptionalAction, default=None,
+                   help="add one pass per technique s{s}_t{t} (--no-strategy-passes: none)")
+    r.add_argument("--strategy-max-length", type=_positive("strategy-max-length"), metavar="K",
+                   help="technique passes for path lengths up to K")
+    r.add_argument("--unweighted", action=argparse.BooleanOptionalAction, default=None,
+                   help="also add the unweighted technique passes s{s}_t{t}_unweighted")
+    r.add_argument("--resolution", type=_resolution, metavar="WxH",
+                   help="image size in pixels (sets the resolution percentage to 100)")
+    r.add_argument("--output", "-o", metavar="OUT.exr|OUT.png",
+                   help="multilayer EXR with every pass, or PNG of Combined (default: SCENE.exr here)")
+    r.add_argument("--stats", metavar="OUT.json",
+                   help="write render time, samples, rays, rays/s and time inside Embree as JSON")
+    r.set_defaults(func=cmd_render)
+
+    k = sub.add_parser(
+        "package", help="write the installable add-on zip",
+        description="Write a zip that Blender >= 4.2 installs as an extension (Install from Disk) "
+                    "and Blender 3.4 as a legacy add-on (Preferences > Add-ons > Install), with the "
+                    "renderer and the Linux x86-64 wheels of embreex, OpenImageIO and numpy bundled.")
+    k.add_argument("--output", "-o", metavar="DIR", default="dist", help="folder for the zip (default: dist)")
+    k.add_argument("--blender-python", default="3.11", choices=("3.11", "3.13"),
+                   help="the Python version of the target Blender: 3.11 for Blender 4.2-5.0 and "
+                        "Debian 12's Blender 3.4, 3.13 for Debian 13's (default: 3.11)")
+    k.add_argument("--wheel-cache", metavar="DIR",
+                   help="where downloaded wheels are kept (default: ~/.cache/duality/wheels)")
+    k.add_argument("--offline", action="store_true", help="use only wheels already in the cache")
+    k.set_defaults(func=cmd_package)
+    return p
+
+
+# --------------------------------------------------------------------------- render
+
+def _check_blend(path: str) -> str:
+    path = os.path.abspath(os.path.expanduser(path))
+    if not os.path.exists(path):
+        raise CLIError(f"no such file: {path}")
+    if not os.path.isfile(path):
+        raise CLIError(f"not a file: {path}")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError as e:
+        raise CLIError(f"cannot read {path}: {e.strerror}")
+    if not head.startswith(BLEND_MAGIC):
+        raise CLIError(f"not a .blend file: {path}")
+    return path
+
+
+def _check_output(path: str | None, blend: str) -> tuple:
+    if path is None:
+        path = os.path.splitext(os.path.basename(blend))[0] + ".exr"
+    path = os.path.abspath(os.path.expanduser(path))
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".exr", ".png"):
+        raise CLIError(f"--output must end in .exr (multilayer EXR) or .png, got {path}")
+    folder = os.path.dirname(path)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as e:
+        raise CLIError(f"cannot create the output folder {folder}: {e.strerror}")
+    if not os.access(folder, os.W_OK):
+        raise CLIError(f"cannot write into {folder}")
+    return path, ext
+
+
+def _import_bpy():
+    try:
+        import bpy
+    except ImportError as e:
+        raise CLIError(f"the bpy module is not available in {sys.executable} ({e}); "
+                       "install the project with its 'blender' extra (bpy==5.0.1)")
+    return bpy
+
+
+def _register_addon(bpy):
+    """Register the add-on of this repository (the engine, scene.duality, the panels)."""
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if repo not in sys.path:             # `core` and `addon` import from the repository root
+        sys.path.insert(0, repo)
+    try:
+        import addon
+    except Exception as e:
+        raise CLIError(f"the Duality add-on does not import: {type(e).__name__}: {e}")
+    if getattr(addon, "_duality_cli_registered", False):
+        return addon
+    if not hasattr(addon, "register"):
+        raise CLIError("addon/__init__.py has no register(): the add-on is not ready")
+    try:
+        addon.register()
+    except Exception as e:
+        raise CLIError(f"registering the Duality add-on failed: {type(e).__name__}: {e}")
+    addon._duality_cli_registered = True
+    # deps.ensure() leaves a message when numpy / embreex / OpenImageIO do not load.
+    msg = getattr(sys.modules.get("addon.deps"), "MESSAGE", None)
+    if msg:
+        raise CLIError(msg)
+    return addon
+
+
+def _blender_error(e: Exception) -> str:
+    """bpy.ops raise RuntimeError('Error: ...\\n') for operator and engine error reports."""
+    text = str(e).strip()
+    lines = [l.strip() for l in text.splitlines() if l.strip()]
+    lines = [l[len("Error: "):] if l.startswith("Error: ") else l for l in lines]
+    return "; ".join(lines) or type(e).__name__
+
+
+def _open(bpy, path: str):
+    try:
+        bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+    except RuntimeError as e:
+        raise CLIError(f"Blender cannot open {path}: {_blender_error(e)}")
+
+
+def _scene(bpy, name: str | None):
+    if name is None:
+        scene = bpy.context.scene
+        if scene is None:
+            raise CLIError("the file has no scene")
+        return scene
+    scene = bpy.data.scenes.get(name)
+    if scene is None:
+        names = ", ".join(repr(s.name) for s in bpy.data.scenes)
+        raise CLIError(f"no scene named {name!r} (the file has {names})")
+    return scene
+
+
+def _apply_settings(scene, args) -> dict:
+    """Set the options given, check Blender kept them (properties clamp silently), and return
+    every setting as the render will use it."""
+    try:
+        scene.render.engine = "DUALITY"
+    except TypeError:
+        raise CLIError("the DUALITY render engine is not registered (the add-on did not register it)")
+    props = getattr(scene, "duality", None)
+    if props is None:
+        raise CLIError("the add-on registered no scene.duality settings")
+    for opt, prop, conv in OVERRIDES:
+        value = getattr(args, opt)
+        if value is None:
+            continue
+        if not hasattr(props, prop):
+            raise CLIError(f"--{opt.replace('_', '-')}: the add-on has no setting scene.duality.{prop}")
+        value = conv(value)
+        try:
+            setattr(props, prop, value)
+        except (TypeError, ValueError) as e:
+            raise CLIError(f"--{opt.replace('_', '-')} {value}: {e}")
+        got = getattr(props, prop)
+        if (abs(got - value) > 1e-6 if isinstance(value, float) else got != value):
+            raise CLIError(f"--{opt.replace('_', '-')} {getattr(args, opt)} is out of the range the add-on "
+                           f"allows for scene.duality.{prop} (it became {got})")
+    if args.resolution:
+        scene.render.resolution_x, scene.render.resolution_y = args.resolution
+        scene.render.resolution_percentage = 100
+    used = {p: getattr(props, p) for p in SETTINGS if hasattr(props, p)}
+    for k, v in used.items():
+        if isinstance(v, str):
+            used[k] = v.lower()
+    pct = scene.render.resolution_percentage / 100.0
+    used["resolution"] = [int(scene.render.resolution_x * pct), int(scene.render.resolution_y * pct)]
+    return used
+
+
+def _set_output(scene, path: str, ext: str) -> None:
+    r = scene.render
+    im = r.image_settings
+    r.filepath = path
+    r.use_file_extension = True          # `path` already ends in it, so Blender keeps it as is
+    multilayer = ext == ".exr"
+    if hasattr(im, "media_type"):        # Blender >= 5.0 picks the media type before the format
+        im.media_type = "MULTI_LAYER_IMAGE" if multilayer else "IMAGE"
+    im.file_format = "OPEN_EXR_MULTILAYER" if multilayer else "PNG"
+    if multilayer:
+        im.color_depth = "32"            # full float: the passes are measurements
+        im.exr_codec = "ZIP"
+
+
+def _engine_stats():
+    """The core's RenderResult.stats of the last render, as the engine keeps it
+    (addon.engine.LAST_STATS: a dict, or an object with .stats)."""
+    eng = sys.modules.get("addon.engine")
+    stats = getattr(eng, "LAST_STATS", None)
+    stats = getattr(stats, "stats", stats)
+    return dict(stats) if isinstance(stats, dict) else None
+
+
+def _json_safe(v):
+    if isinstance(v, dict):
+        return {str(k): _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, (bool, int, float, str)) or v is None:
+        return v
+    try:
+        return v.item()                  # numpy scalars
+    except Exception:
+        return str(v)
+
+
+def cmd_render(args) -> int:
+    blend = _check_blend(args.scene)
+    out, ext = _check_output(args.output, blend)
+    stats_path = None
+    if args.stats:
+        stats_path = os.path.abspath(os.path.expanduser(args.stats))
+        if not os.path.isdir(os.path.dirname(stats_path)):
+            raise CLIError(f"--stats: no such folder: {os.path.dirname(stats_path)}")
+
+    bpy = _import_bpy()
+    _register_addon(bpy)
+    _open(bpy, blend)
+    scene = _scene(bpy, args.scene_name)
+    if scene.camera is None:
+        raise CLIError(f"scene {scene.name!r} has no camera")
+    used = _apply_settings(scene, args)
+    _set_output(scene, out, ext)
+
+    eng = sys.modules.get("addon.engine")
+    if eng is not None and hasattr(eng, "LAST_STATS"):
+        eng.LAST_STATS = None            # so stale stats of an earlier render are never reported
+    before = os.stat(out).st_mtime_ns if os.path.exists(out) else None
+    t0 = time.perf_counter()
+    try:
+        result = bpy.ops.render.render(write_still=True, scene=scene.name)
+    except RuntimeError as e:
+        raise CLIError(f"render failed: {_blender_error(e)}")
+    total = time.perf_counter() - t0
+    if "FINISHED" not in result:
+        raise CLIError(f"render did not finish ({', '.join(sorted(result))})")
+    if not os.path.exists(out) or os.stat(out).st_mtime_ns == before:
+        raise CLIError(f"Blender did not write {out}")
+
+    stats = _engine_stats()
+    summary = f"{used['resolution'][0]}x{used['resolution'][1]}, {used.get('integrator', '?')}"
+    if stats:
+        summary += f", {stats.get('spp', 0):g} spp, {stats.get('rays_per_second', 0) / 1e6:.2f} Mrays/s"
+    print(f"{PROG} render: wrote {out} ({summary}) in {total:.2f} s")
+    if stats_path:
+        doc = {
+            "scene": blend,
+            "scene_name": scene.name,
+            "output": out,
+            "blender_version": bpy.app.version_string,
+            "settings": used,
+            "total_seconds": total,                  # export + render + writing the file
+            "render_seconds": None, "samples": None, "spp": None, "rays": None,
+            "rays_per_second": None, "embree_seconds": None,
+            "engine_stats": None,
+        }
+        if stats:
+            doc.update({
+                "render_seconds": stats.get("wall_seconds"),
+                "samples": stats.get("samples"),
+                "spp": stats.get("spp"),
+                "rays": stats.get("rays"),
+                "rays_per_second": stats.get("rays_per_second"),
+                "embree_seconds": stats.get("embree_seconds"),
+                "engine_stats": stats,
+            })
+        else:
+            doc["warning"] = "the engine kept no statistics (addon.engine.LAST_STATS)"
+            print(f"{PROG} render: warning: {doc['warning']}", file=sys.stderr)
+        try:
+            with open(stats_path, "w") as f:
+                json.dump(_json_safe(doc), f, indent=2)
+                f.write("\n")
+        except OSError as e:
+            raise CLIError(f"cannot write {stats_path}: {e.strerror}")
+    return 0
+
+
+# --------------------------------------------------------------------------- package
+
+def cmd_package(args) -> int:
+    from . import packaging
+    try:
+        path = packaging.build(args.output, args.blender_python, args.wheel_cache, args.offline)
+    except packaging.PackageError as e:
+        raise CLIError(str(e))
+    size = os.path.getsize(path) / 2**20
+    print(path)
+    print(f"{PROG} package: wrote {path} ({size:.1f} MiB) for Blender with Python {args.blender_python}",
+          file=sys.stderr)
+    return 0
+
+
+# --------------------------------------------------------------------------- main
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        from . import packaging
+        try:
+            print(f"{PROG} {packaging.project_version()}")
+        except packaging.PackageError as e:
+            print(f"{PROG}: {e}", file=sys.stderr)
+            return 1
+        return 0
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except CLIError as e:
+        print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if os.environ.get("DUALITY_DEBUG"):
+            raise
+        print(f"{PROG} {args.command}: unexpected error: {type(e).__name__}: {e} "
+              "(set DUALITY_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
