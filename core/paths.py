@@ -63,19 +63,25 @@ def _adjoint_correction(wg, ws, ns, ng):
 
 def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_vertices: int) -> None:
     """Extend every path from vertex 0 along rays (o, d) carrying throughput `beta` (the
-    value vertex 1 receives). Fills vertices 1.. until a miss, absorption, Russian roulette
-    or max_vertices."""
+    value vertex 1 receives); sub.pdf_dir0 is the density of d. Fills vertices 1.. with
+    their forward area densities until a miss, absorption, Russian roulette or max_vertices."""
     idx = np.arange(sub.N)
+    pdf_dir = sub.pdf_dir0
     depth = 1
     while len(idx) and depth < max_vertices:
-        tri, _, u, v = scene.accel.intersect(o, d, "light" if mode == bsdfs.IMPORTANCE else "camera")
+        tri, dist, u, v = scene.accel.intersect(o, d, "light" if mode == bsdfs.IMPORTANCE else "camera")
         hit = tri >= 0
         if not hit.all():
-            idx, d, beta = idx[hit], d[hit], beta[hit]
-            tri, u, v = tri[hit], u[hit], v[hit]
+            idx, d, beta, pdf_dir = idx[hit], d[hit], beta[hit], pdf_dir[hit]
+            tri, dist, u, v = tri[hit], dist[hit], u[hit], v[hit]
         if not len(idx):
             break
         s = scene.surface(tri, u, v)
+        # distance between the stored vertices, not from the offset ray origin, so forward
+        # and reverse densities see the same geometry
+        seg = s.p - sub.p[depth - 1, idx]
+        d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
+        sub.pdf_fwd[depth, idx] = pdf_dir * np.abs(dot(seg, s.ng)) / (d2 * np.sqrt(d2))
         sub.p[depth, idx], sub.ng[depth, idx], sub.ns[depth, idx] = s.p, s.ng, s.ns
         sub.mat[depth, idx] = s.mat
         sub.tri[depth, idx] = s.tri
@@ -98,6 +104,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             weight = weight / np.where(q > 0, q, 1)[:, None]
         keep = np.nonzero(alive)[0]
         idx = idx[keep]
+        pdf_dir = pdf[keep]
         beta = (beta[keep] * weight[keep]).astype(np.float32)
         d = np.ascontiguousarray(ws[keep])
         o = scene.offset(s.p[keep], s.ng[keep], d)
@@ -125,27 +132,28 @@ def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
     return bsdfs.pdf(kind, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx], color, ior)
 
 
-def finish(scene, sub: Subpath, pdf_origin: np.ndarray, heuristic: str) -> None:
-    """Fill pdf_fwd, pdf_rev, v and S from the stored vertices (see the module docstring)."""
-    sub.pdf_fwd[0] = pdf_origin
+def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
+    """Fill pdf_rev, v and S from the stored vertices (see the module docstring); with
+    `forward`, recompute pdf_fwd from the vertices as well (for subpaths built by hand:
+    the walk stores the densities it sampled with)."""
     L = sub.length
     for j in range(1, sub.V):
         idx = np.nonzero(L > j)[0]
         if not len(idx):
             break
+        if j < 2 and not forward:
+            continue
         w, d2 = _dir(sub.p[j - 1, idx], sub.p[j, idx])
-        cos_j = np.abs(dot(w, sub.ng[j, idx])).astype(np.float64)
-        if j == 1:
-            pdf = sub.pdf_dir0[idx]
-        else:
-            w_back, _ = _dir(sub.p[j - 1, idx], sub.p[j - 2, idx])
-            pdf = bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
-        sub.pdf_fwd[j, idx] = pdf * cos_j / d2
+        if j >= 2:
+            w_back, d2p = _dir(sub.p[j - 1, idx], sub.p[j - 2, idx])
+        if forward:
+            cos_j = np.abs(dot(w, sub.ng[j, idx])).astype(np.float64)
+            pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
+            sub.pdf_fwd[j, idx] = pdf * cos_j / d2
         # reverse density of vertex j-2 through vertex j-1 (needs vertex j as given direction)
         if j >= 2:
-            w_prev, d2p = _dir(sub.p[j - 1, idx], sub.p[j - 2, idx])
-            pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, w, w_prev)
-            sub.pdf_rev[j - 2, idx] = pdf_r * vertex_cos(sub, j - 2, idx, -w_prev) / d2p
+            pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, w, w_back)
+            sub.pdf_rev[j - 2, idx] = pdf_r * vertex_cos(sub, j - 2, idx, w_back) / d2p
     # connectability flags and running MIS sums
     sub.v[0] = sub.hittable0
     sub.v[1:] = ~sub.delta[1:] & ~sub.delta[:-1]
@@ -160,7 +168,8 @@ def finish(scene, sub: Subpath, pdf_origin: np.ndarray, heuristic: str) -> None:
 
 def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: int, heuristic: str | None) -> Subpath:
     """Trace camera subpaths through crop pixels `pixel`; vertex 0 is the pinhole.
-    W_e cos / pdf = 1 for the primary ray, so vertex 1 receives beta = 1."""
+    W_e cos / pdf = 1 for the primary ray, so vertex 1 receives beta = 1. `heuristic`
+    None skips the MIS bookkeeping (path and light tracing need only forward densities)."""
     cam = scene.camera
     sub = Subpath(max_vertices, len(pixel))
     sub.pixel = pixel
@@ -169,11 +178,12 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
     sub.ng[0] = sub.ns[0] = cam.forward
     sub.beta[0] = 1.0
     sub.length[:] = 1
+    sub.pdf_fwd[0] = 1.0                       # the pinhole: a delta position
     sub.pdf_dir0 = cam.pdf_dir(d)
     sub.hittable0[:] = not cam.delta_position
     random_walk(scene, sub, o, d, np.ones((len(pixel), 3), np.float32), bsdfs.RADIANCE, rng, rr_start, max_vertices)
     if heuristic is not None:
-        finish(scene, sub, np.ones(sub.N), heuristic)
+        finish(scene, sub, heuristic)
     return sub
 
 
@@ -188,6 +198,7 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     beta0 = (1.0 / rec.pdf_origin).astype(np.float32)
     sub.beta[0] = beta0[:, None]
     sub.length[:] = 1
+    sub.pdf_fwd[0] = rec.pdf_origin
     sub.pdf_dir0 = pdf_d
     sub.hittable0 = ~rec.is_point
     ok = pdf_d > 0
@@ -195,5 +206,5 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     o = scene.offset(rec.p, rec.n, d)
     random_walk(scene, sub, o, d, beta1.astype(np.float32), bsdfs.IMPORTANCE, rng, rr_start, max_vertices)
     if heuristic is not None:
-        finish(scene, sub, rec.pdf_origin, heuristic)
+        finish(scene, sub, heuristic)
     return sub

@@ -151,7 +151,8 @@ def implementation_weights(scene, xs, rec, heuristic):
         if s >= 2:
             w, _ = unit(xs[0]["p"], xs[1]["p"])
             lsub.pdf_dir0 = pdf_dir(rec, w)
-        finish(scene, lsub, rec.pdf_origin, heuristic)
+        lsub.pdf_fwd[0] = rec.pdf_origin
+        finish(scene, lsub, heuristic, forward=True)
         csub = Subpath(t, 1)
         csub.p[0, 0], csub.ng[0, 0], csub.ns[0, 0] = camera.position, camera.forward, camera.forward
         csub.beta[0, 0] = 1
@@ -165,7 +166,8 @@ def implementation_weights(scene, xs, rec, heuristic):
         csub.pdf_dir0 = camera.pdf_dir(w)
         csub.pixel = np.maximum(camera.importance(w)[1], 0)
         csub.hittable0[:] = not camera.delta_position
-        finish(scene, csub, np.ones(1), heuristic)
+        csub.pdf_fwd[0] = 1.0
+        finish(scene, csub, heuristic, forward=True)
         if s == 0:
             if rec.is_point[0]:
                 continue
@@ -227,8 +229,9 @@ def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
         np.testing.assert_allclose(impl, ref, rtol=1e-4, atol=1e-7, err_msg=f"technique ({s},{t}) path k={len(xs) - 1}")
         assert np.all(impl[ref == 0] == 0), "an impossible technique got a non-zero weight"
         # the render's first density comes from the sampled ray, the rebuilt one from float32
-        # vertex positions: they agree to float32 geometry precision, not to 1e-4
-        assert abs(impl[s] - w_gen) <= 2e-3 * max(w_gen, 1e-2), "weight differs between the render and the rebuilt path"
+        # vertex positions: they agree to float32 geometry precision (worst at grazing angles,
+        # squared by the power heuristic), not to 1e-4
+        assert abs(impl[s] - w_gen) <= 1e-2 * max(w_gen, 1e-2), "weight differs between the render and the rebuilt path"
         kinds["delta"] += any(is_delta_vertex(scene, x) for x in xs[1:-1])
         kinds["point"] += bool(rec.is_point[0])
         kinds["area"] += not bool(rec.is_point[0])

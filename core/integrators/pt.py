@@ -7,7 +7,7 @@ from .techniques import connect, hit_emitter
 
 def render_batch(scene, settings, pixel, rng):
     K = settings.max_length
-    cam = camera_subpath(scene, pixel, rng, K + 1, settings.rr_start, settings.mis)
+    cam = camera_subpath(scene, pixel, rng, K + 1, settings.rr_start, None)
     items = []
     for t in range(2, K + 2):          # path length k = t - 1
         collect(items, 0, t, hit_emitter(scene, cam, t, settings.mis, "pt"))
