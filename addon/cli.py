@@ -186,8 +186,10 @@ def _register_addon(bpy):
     except Exception as e:
         raise CLIError(f"registering the Duality add-on failed: {type(e).__name__}: {e}")
     addon._duality_cli_registered = True
-    # deps.ensure() leaves a message when numpy / embreex / OpenImageIO do not load.
-    msg = getattr(sys.modules.get("addon.deps"), "MESSAGE", None)
+    # Say what is missing before opening the file, not after an empty render.
+    eng = sys.modules.get("addon.engine")
+    check = getattr(eng, "dependency_problem", None)
+    msg = check() if callable(check) else getattr(sys.modules.get("addon.deps"), "MESSAGE", None)
     if msg:
         raise CLIError(msg)
     return addon
@@ -272,13 +274,16 @@ def _set_output(scene, path: str, ext: str) -> None:
         im.exr_codec = "ZIP"
 
 
-def _engine_stats():
-    """The core's RenderResult.stats of the last render, as the engine keeps it
-    (addon.engine.LAST_STATS: a dict, or an object with .stats)."""
+def _engine_record():
+    """What the engine recorded about its last render: addon.engine.LAST_RENDER (a dict with
+    ok, error, cancelled, warnings and the core's stats), or None if it records nothing."""
     eng = sys.modules.get("addon.engine")
-    stats = getattr(eng, "LAST_STATS", None)
+    rec = getattr(eng, "LAST_RENDER", None)
+    if isinstance(rec, dict) and rec:
+        return rec
+    stats = getattr(eng, "LAST_STATS", None)         # an older engine's name for the stats alone
     stats = getattr(stats, "stats", stats)
-    return dict(stats) if isinstance(stats, dict) else None
+    return {"stats": dict(stats)} if isinstance(stats, dict) else None
 
 
 def _json_safe(v):
@@ -313,8 +318,9 @@ def cmd_render(args) -> int:
     _set_output(scene, out, ext)
 
     eng = sys.modules.get("addon.engine")
-    if eng is not None and hasattr(eng, "LAST_STATS"):
-        eng.LAST_STATS = None            # so stale stats of an earlier render are never reported
+    for name in ("LAST_RENDER", "LAST_STATS"):       # never report an earlier render's stats
+        if isinstance(getattr(eng, name, None), dict):
+            getattr(eng, name).clear()
     before = os.stat(out).st_mtime_ns if os.path.exists(out) else None
     t0 = time.perf_counter()
     try:
@@ -322,12 +328,19 @@ def cmd_render(args) -> int:
     except RuntimeError as e:
         raise CLIError(f"render failed: {_blender_error(e)}")
     total = time.perf_counter() - t0
+    record = _engine_record() or {}
+    for w in record.get("warnings") or ():
+        print(f"{PROG} render: warning: {w}", file=sys.stderr)
+    if record.get("error"):
+        raise CLIError(f"render failed: {record['error']}")
+    if record.get("cancelled"):
+        raise CLIError("the render was cancelled")
     if "FINISHED" not in result:
         raise CLIError(f"render did not finish ({', '.join(sorted(result))})")
     if not os.path.exists(out) or os.stat(out).st_mtime_ns == before:
         raise CLIError(f"Blender did not write {out}")
 
-    stats = _engine_stats()
+    stats = record.get("stats") or None
     summary = f"{used['resolution'][0]}x{used['resolution'][1]}, {used.get('integrator', '?')}"
     if stats:
         summary += f", {stats.get('spp', 0):g} spp, {stats.get('rays_per_second', 0) / 1e6:.2f} Mrays/s"
@@ -355,7 +368,7 @@ def cmd_render(args) -> int:
                 "engine_stats": stats,
             })
         else:
-            doc["warning"] = "the engine kept no statistics (addon.engine.LAST_STATS)"
+            doc["warning"] = "the engine kept no statistics (addon.engine.LAST_RENDER['stats'])"
             print(f"{PROG} render: warning: {doc['warning']}", file=sys.stderr)
         try:
             with open(stats_path, "w") as f:

@@ -22,19 +22,23 @@ import sys
 import tempfile
 import zipfile
 
-# (import name, wheel distribution name, what it is for): numpy first, the others import it.
+# (import name, wheel distribution name, what it is for, needed to render): numpy first, the
+# others import it. OpenImageIO only writes the core's own image files; inside Blender,
+# Blender writes the render's files, so without it the add-on still renders.
 REQUIRED = (
-    ("numpy", "numpy", "arrays"),
-    ("embreex", "embreex", "Embree ray tracing"),
-    ("OpenImageIO", "openimageio", "image files"),
+    ("numpy", "numpy", "arrays", True),
+    ("embreex", "embreex", "Embree ray tracing", True),
+    ("OpenImageIO", "openimageio", "the core's image files", False),
 )
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 _WHEEL_DIRS = ("wheels", "fallback_wheels")
 _WHEEL_RE = re.compile(r"^(?P<dist>[^-]+)-(?P<ver>[^-]+)(-\d[^-]*)?-(?P<py>[^-]+)-(?P<abi>[^-]+)-(?P<plat>[^-]+)\.whl$")
 
-# The last result of ensure(): None when everything imports, else the message for the user.
+# The last result of ensure(): None when the modules needed to render import, else the message
+# for the user; WARNING names an optional module that does not import.
 MESSAGE: str | None = None
+WARNING: str | None = None
 
 
 def python_tag() -> str:
@@ -107,9 +111,45 @@ def _unpack(wheel: str, addon_dir: str) -> str:
     raise OSError("cannot unpack " + os.path.basename(wheel) + ": " + "; ".join(errors))
 
 
+def _foreign_embree() -> bool:
+    """True when another Embree's symbols are in the process's global scope: Debian's Blender
+    links libembree3, and embreex's modules would then bind their rtc* calls to Embree 3
+    instead of their own Embree 4 (same names, different ABI) and crash in rtcCommitScene."""
+    if not sys.platform.startswith("linux") or not hasattr(os, "RTLD_DEEPBIND"):
+        return False
+    try:
+        import ctypes
+        return hasattr(ctypes.CDLL(None), "rtcNewDevice")
+    except Exception:
+        return False
+
+
+def _import_embreex() -> None:
+    """Import embreex and its native modules; with a foreign Embree loaded, with RTLD_DEEPBIND so
+    they resolve symbols in their own libraries (the wheel's libembree4) first. numpy is imported
+    before, normally: deep-binding it would mix allocators with Blender's jemalloc."""
+    import embreex
+    folder = os.path.dirname(embreex.__file__)
+    natives = sorted(f"embreex.{n.split('.')[0]}" for n in os.listdir(folder) if n.endswith(".so"))
+    if not _foreign_embree():
+        for m in natives:
+            importlib.import_module(m)
+        return
+    old = sys.getdlopenflags()
+    sys.setdlopenflags(os.RTLD_NOW | os.RTLD_DEEPBIND)
+    try:
+        for m in natives:
+            importlib.import_module(m)
+    finally:
+        sys.setdlopenflags(old)
+
+
 def _try_import(name: str):
     try:
-        importlib.import_module(name)
+        if name == "embreex":
+            _import_embreex()
+        else:
+            importlib.import_module(name)
         return None
     except Exception as e:          # a broken native library raises ImportError or OSError
         return f"{type(e).__name__}: {e}"
@@ -122,42 +162,47 @@ def _core_on_path(addon_dir: str) -> None:
         sys.path.insert(0, addon_dir)
 
 
+def _provide(module: str, dist: str, purpose: str, wheels: dict, addon_dir: str) -> str | None:
+    """Import `module`, unpacking its bundled wheel first when it is not installed; None on
+    success, else why not."""
+    err = _try_import(module)
+    if err is None:
+        return None
+    fits = [w for w in wheels.get(dist, []) if wheel_matches(w)]
+    if not fits:
+        have = sorted({_WHEEL_RE.match(os.path.basename(w))["py"] for w in wheels.get(dist, [])})
+        why = (f"the zip bundles {dist} only for {', '.join(have)}, and this Blender runs Python "
+               f"{sys.version_info.major}.{sys.version_info.minor} on {sys.platform}/{platform.machine()}"
+               if have else "the add-on bundles no wheel for it")
+        return f"{module} ({purpose}) is missing: {err}; {why}"
+    try:
+        path = _unpack(fits[0], addon_dir)
+    except OSError as e:
+        return f"{module} ({purpose}) is missing and {e}"
+    if path not in sys.path:
+        sys.path.insert(0, path)
+    importlib.invalidate_caches()
+    err = _try_import(module)
+    if err is not None:
+        return f"{module} ({purpose}) from the bundled {os.path.basename(fits[0])} does not load: {err}"
+    return None
+
+
 def ensure(addon_dir: str = HERE) -> str | None:
     """Make numpy, embreex and OpenImageIO (and the vendored core) importable. Returns None
-    when they import, else one message naming each missing module and why. Never raises."""
-    global MESSAGE
+    when the modules needed to render import, else one message naming each missing module and
+    why (MESSAGE; an optional one goes to WARNING). Never raises."""
+    global MESSAGE, WARNING
     try:
         _core_on_path(addon_dir)
         wheels = bundled_wheels(addon_dir)
-        problems = []
-        for module, dist, purpose in REQUIRED:
-            err = _try_import(module)
-            if err is None:
-                continue
-            fits = [w for w in wheels.get(dist, []) if wheel_matches(w)]
-            if not fits:
-                have = sorted({_WHEEL_RE.match(os.path.basename(w))["py"] for w in wheels.get(dist, [])})
-                why = (f"the zip bundles {dist} only for {', '.join(have)}, and this Blender runs Python "
-                       f"{sys.version_info.major}.{sys.version_info.minor} on {sys.platform}/{platform.machine()}"
-                       if have else "the add-on bundles no wheel for it")
-                problems.append(f"{module} ({purpose}) is missing: {err}; {why}")
-                continue
-            try:
-                path = _unpack(fits[0], addon_dir)
-            except OSError as e:
-                problems.append(f"{module} ({purpose}) is missing and {e}")
-                continue
-            if path not in sys.path:
-                sys.path.insert(0, path)
-            importlib.invalidate_caches()
-            err2 = _try_import(module)
-            if err2 is not None:
-                problems.append(f"{module} ({purpose}) from the bundled {os.path.basename(fits[0])} "
-                                f"does not load: {err2}")
-        if problems:
-            MESSAGE = "Duality cannot render: " + "; ".join(problems) + "."
-        else:
-            MESSAGE = None
+        needed, optional = [], []
+        for module, dist, purpose, required in REQUIRED:
+            problem = _provide(module, dist, purpose, wheels, addon_dir)
+            if problem:
+                (needed if required else optional).append(problem)
+        MESSAGE = ("Duality cannot render: " + "; ".join(needed) + ".") if needed else None
+        WARNING = ("Duality: " + "; ".join(optional) + ".") if optional else None
     except Exception as e:              # the add-on must still enable and say what went wrong
         MESSAGE = f"Duality cannot render: checking its dependencies failed: {type(e).__name__}: {e}."
     return MESSAGE

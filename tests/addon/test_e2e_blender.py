@@ -172,7 +172,7 @@ def test_render_with_the_real_binary_writes_combined_and_technique_layers(instal
 
 
 def test_missing_native_dependency_still_enables_and_says_what(installed, tmp_path_factory):
-    """A zip without its wheels on a Python without numpy/embreex/OpenImageIO: the add-on enables,
+    """A zip without its wheels on a Python without embreex: the add-on enables,
     names what is missing, and a render reports it instead of crashing."""
     _, scene = installed
     home = str(tmp_path_factory.mktemp("blender_home_nowheels"))
@@ -184,10 +184,12 @@ def test_missing_native_dependency_still_enables_and_says_what(installed, tmp_pa
                 dst.writestr(item, src.read(item))
     out = install(stripped, home)
     msg = [l for l in out.splitlines() if l.startswith("DEPS ")][0]
-    assert "embreex" in msg and "OpenImageIO" in msg, out
+    assert "embreex" in msg, out
     assert "Traceback" not in out, out
 
     r, log = blender(["-b", scene, "-E", "DUALITY", "-o", os.path.join(home, "out", "f_####"),
                       "-F", "OPEN_EXR_MULTILAYER", "-f", "1"], home)
-    assert "embreex" in log, f"the render did not say what is missing:\n{log}"
+    missing = [m for m in ("numpy", "embreex") if m in msg]
+    assert "cannot render" in log and any(m in log for m in missing), \
+        f"the render did not say what is missing ({missing}):\n{log}"
     assert "Traceback" not in log, log

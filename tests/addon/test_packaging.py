@@ -176,13 +176,15 @@ def test_deps_names_what_is_missing_and_never_raises(tmp_path):
     d = tmp_path / "addon"
     d.mkdir()
     (d / "deps.py").write_text(open(os.path.join(REPO, "addon", "deps.py")).read())
-    code = ("import sys; sys.path.insert(0, %r); import deps; m = deps.ensure(); print(m)" % str(d))
+    code = ("import sys; sys.path.insert(0, %r); import deps; m = deps.ensure(); print(m); print(deps.WARNING)"
+            % str(d))
     r = run([SYSTEM_PY, "-S", "-I", "-c", code], cwd="/", env={"PYTHONPATH": ""})
     assert r.returncode == 0, r.stderr
-    msg = r.stdout.strip()
-    assert msg.startswith("Duality cannot render:")
-    for module in ("numpy", "embreex", "OpenImageIO"):
-        assert module in msg
+    msg, warning = r.stdout.strip().splitlines()
+    assert msg.startswith("Duality cannot render:") and "numpy" in msg and "embreex" in msg, msg
+    assert "no wheel" in msg
+    # Blender writes the render's files itself: without OpenImageIO the add-on still renders
+    assert "OpenImageIO" not in msg and "OpenImageIO" in warning
     assert "Traceback" not in r.stdout + r.stderr
 
 
