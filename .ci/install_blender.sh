@@ -22,11 +22,12 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
-# A failed install is reported but not fatal: the test then skips with its own reason.
+# A failed install fails (exit 1): otherwise the end-to-end test would only skip, and a green
+# run would hide that it never ran. A caller that accepts the skip can add `|| true`.
 if ! { $SUDO apt-get update -qq && \
        $SUDO apt-get install -y -qq --no-install-recommends blender; } >"$log" 2>&1; then
     echo "install_blender: apt-get could not install blender:" >&2
     tail -n 20 "$log" >&2
-    exit 0
+    exit 1
 fi
 echo "install_blender: $(blender --version 2>/dev/null | head -n 1) installed"

@@ -79,13 +79,15 @@ print("SAVED")
 """
 
 
-def built_zip(tmp_path_factory) -> str:
-    """The zip of `duality package`, built once per session (shared with test_packaging)."""
+def built_zip(tmp_path_factory, python="3.11") -> str:
+    """The zip of `duality package` for a Blender Python version, built once per session
+    (test_packaging builds the same 3.11 one)."""
     out = tmp_path_factory.getbasetemp() / "duality_package"
-    found = glob.glob(str(out / "duality-*.zip"))
+    tag = "py" + python.replace(".", "")
+    found = glob.glob(str(out / f"duality-*-{tag}-*.zip"))
     if found:
         return found[0]
-    r = subprocess.run([PY, "-m", "addon.cli", "package", "--output", str(out), "--blender-python", "3.11"],
+    r = subprocess.run([PY, "-m", "addon.cli", "package", "--output", str(out), "--blender-python", python],
                        cwd=REPO, env=dict(os.environ, PYTHONPATH=REPO), capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, f"duality package failed:\n{r.stdout}\n{r.stderr}"
@@ -140,10 +142,9 @@ def installed(tmp_path_factory):
     """(user home with the add-on enabled, the scene saved by this Blender)."""
     home = str(tmp_path_factory.mktemp("blender_home"))
     ver = python_version_of_blender(home)
-    if ver != "3.11":
-        pytest.skip(f"{BLENDER} runs Python {ver}; this test packages for 3.11 "
-                    f"(`duality package --blender-python {ver}` makes its zip)")
-    out = install(built_zip(tmp_path_factory), home)
+    if ver not in ("3.11", "3.13"):
+        pytest.skip(f"{BLENDER} runs Python {ver}; `duality package` targets 3.11 and 3.13")
+    out = install(built_zip(tmp_path_factory, ver), home)
     assert "DEPS None" in out, f"the add-on enabled but its dependencies did not load:\n{out}"
     scene = os.path.join(home, "e2e.blend")
     r, log = blender(["-b", "--python-expr", SCENE.format(settings=SETTINGS, path=scene)], home)
@@ -174,9 +175,9 @@ def test_render_with_the_real_binary_writes_combined_and_technique_layers(instal
 def test_missing_native_dependency_still_enables_and_says_what(installed, tmp_path_factory):
     """A zip without its wheels on a Python without embreex: the add-on enables,
     names what is missing, and a render reports it instead of crashing."""
-    _, scene = installed
+    first_home, scene = installed
     home = str(tmp_path_factory.mktemp("blender_home_nowheels"))
-    full = built_zip(tmp_path_factory)
+    full = built_zip(tmp_path_factory, python_version_of_blender(first_home))
     stripped = os.path.join(home, "duality-nowheels.zip")
     with zipfile.ZipFile(full) as src, zipfile.ZipFile(stripped, "w") as dst:
         for item in src.infolist():

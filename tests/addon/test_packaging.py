@@ -28,7 +28,7 @@ def run(args, **kw):
 def built_zip(tmp_path_factory) -> str:
     """Build the zip once per test session (the wheels come from pip's cache after the first run)."""
     out = tmp_path_factory.getbasetemp() / "duality_package"
-    found = glob.glob(str(out / "duality-*.zip"))
+    found = glob.glob(str(out / "duality-*-py311-*.zip"))
     if found:
         return found[0]
     r = run([PY, "-m", "addon.cli", "package", "--output", str(out), "--blender-python", "3.11"])
