@@ -103,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resolution", type=_resolution, metavar="WxH",
                    help="image size in pixels (sets the resolution percentage to 100)")
     r.add_argument("--output", "-o", metavar="OUT.exr|OUT.png",
-                   help="multilayer EXR with every pass, or PNG of Combined (default: SCENE.exr here)")
+                   help="multilayer EXR with every pass, or PNG of Combined; '//' means beside "
+                        "the .blend (default: SCENE.exr in the current folder)")
     r.add_argument("--stats", metavar="OUT.json",
                    help="write render time, samples, rays, rays/s and time inside Embree as JSON")
     r.set_defaults(func=cmd_render)
@@ -145,6 +146,8 @@ def _check_blend(path: str) -> str:
 def _check_output(path: str | None, blend: str) -> tuple:
     if path is None:
         path = os.path.splitext(os.path.basename(blend))[0] + ".exr"
+    if path.startswith("//"):            # Blender's "relative to the .blend" prefix
+        path = os.path.join(os.path.dirname(blend), path[2:])
     path = os.path.abspath(os.path.expanduser(path))
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".exr", ".png"):

@@ -172,9 +172,9 @@ def test_png_and_overrides(blends, tmp_path):
 
 def test_unweighted_passes_on_request(blends, tmp_path):
     scene, _ = blends
-    out = tmp_path / "uw.exr"
+    out = os.path.join(os.path.dirname(scene), "uw.exr")       # '//': beside the .blend, as in Blender
     r = run("render", scene, "--integrator", "bpt", "--samples", "1", "--strategy-max-length", "2",
-            "--unweighted", "--resolution", "8x8", "--output", str(out))
+            "--unweighted", "--resolution", "8x8", "--output", "//uw.exr", cwd=str(tmp_path))
     assert r.returncode == 0, r.stdout + r.stderr
     layers = set(exr_layers(str(out)))
     want = {"s0_t2", "s1_t1", "s0_t3", "s1_t2", "s2_t1"}

@@ -145,6 +145,10 @@ def installed(tmp_path_factory):
     if ver not in ("3.11", "3.13"):
         pytest.skip(f"{BLENDER} runs Python {ver}; `duality package` targets 3.11 and 3.13")
     out = install(built_zip(tmp_path_factory, ver), home)
+    assert "DEPS no deps module" not in out, (
+        "the add-on never ran addon/deps.py: addon/__init__.py must `from . import deps` and call "
+        f"deps.ensure() before importing the core (it puts the vendored core/ on sys.path and "
+        f"unpacks the bundled wheels for Blender 3.4):\n{out}")
     assert "DEPS None" in out, f"the add-on enabled but its dependencies did not load:\n{out}"
     scene = os.path.join(home, "e2e.blend")
     r, log = blender(["-b", "--python-expr", SCENE.format(settings=SETTINGS, path=scene)], home)
