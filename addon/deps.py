@@ -9,6 +9,11 @@ Three ways an add-on can find numpy, embreex and OpenImageIO:
     wheels (`wheels/`, `fallback_wheels/` beside this file) into a private folder and put it on
     sys.path. A wheel is a zip of an installed package, so unpacking it is installing it.
 
+Two more jobs: the zip vendors the renderer as core/ beside this file, which must be on
+sys.path (the add-on imports `core`); and Debian's Blender links its own Embree 3, whose
+symbols would capture embreex's calls (see _import_embreex).
+
+Call ensure() first, before anything imports numpy, embreex or core.
 Standard library only, and no bpy, so it runs before anything else of the add-on and in tests.
 """
 from __future__ import annotations
