@@ -41,6 +41,8 @@ class Subpath:
         self.ns = np.zeros((V, N, 3), np.float32)
         self.mat = np.full((V, N), -1, np.int32)
         self.tri = np.full((V, N), -1, np.int32)
+        self.wprev = np.zeros((V, N, 3), np.float32)   # unit direction from vertex j to j-1
+        self.d2prev = np.ones((V, N), np.float64)      # squared distance from vertex j to j-1
         self.beta = np.zeros((V, N, 3), np.float32)
         self.delta = np.zeros((V, N), bool)
         self.length = np.zeros(N, np.int32)
@@ -79,9 +81,12 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         s = scene.surface(tri, u, v)
         # distance between the stored vertices, not from the offset ray origin, so forward
         # and reverse densities see the same geometry
-        seg = s.p - sub.p[depth - 1, idx]
+        seg = sub.p[depth - 1, idx] - s.p
         d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
-        sub.pdf_fwd[depth, idx] = pdf_dir * np.abs(dot(seg, s.ng)) / (d2 * np.sqrt(d2))
+        dist = np.sqrt(d2)
+        wprev = (seg / dist.astype(np.float32)[:, None]).astype(np.float32)
+        sub.wprev[depth, idx], sub.d2prev[depth, idx] = wprev, d2
+        sub.pdf_fwd[depth, idx] = pdf_dir * np.abs(dot(wprev, s.ng)) / d2
         sub.p[depth, idx], sub.ng[depth, idx], sub.ns[depth, idx] = s.p, s.ng, s.ns
         sub.mat[depth, idx] = s.mat
         sub.tri[depth, idx] = s.tri
@@ -91,7 +96,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         sub.delta[depth, idx] = bsdfs.is_delta(kind)
         if depth + 1 >= max_vertices:
             break
-        wg = -d
+        wg = wprev
         rnd = rng.random((len(idx), 4), dtype=np.float32)
         ws, weight, pdf, delta = bsdfs.sample(kind, wg, s.ns, s.ng, color, ior, rnd[:, :3], mode)
         sub.delta[depth, idx] = delta
@@ -132,24 +137,34 @@ def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
     return bsdfs.pdf(kind, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx], color, ior)
 
 
+def link(sub: Subpath) -> None:
+    """wprev and d2prev from the vertex positions (the walk stores them as it goes; this
+    serves subpaths built by hand)."""
+    for j in range(1, sub.V):
+        w, d2 = _dir(sub.p[j], sub.p[j - 1])
+        sub.wprev[j], sub.d2prev[j] = w, d2
+
+
 def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     """Fill pdf_rev, v and S from the stored vertices (see the module docstring); with
-    `forward`, recompute pdf_fwd from the vertices as well (for subpaths built by hand:
-    the walk stores the densities it sampled with)."""
+    `forward`, recompute the links and pdf_fwd from the vertices as well (for subpaths built
+    by hand: the walk stores the densities it sampled with)."""
     L = sub.length
+    if forward:
+        link(sub)
     for j in range(1, sub.V):
         idx = np.nonzero(L > j)[0]
         if not len(idx):
             break
         if j < 2 and not forward:
             continue
-        w, d2 = _dir(sub.p[j - 1, idx], sub.p[j, idx])
+        w = -sub.wprev[j, idx]                      # from vertex j-1 towards j
         if j >= 2:
-            w_back, d2p = _dir(sub.p[j - 1, idx], sub.p[j - 2, idx])
+            w_back, d2p = sub.wprev[j - 1, idx], sub.d2prev[j - 1, idx]
         if forward:
             cos_j = np.abs(dot(w, sub.ng[j, idx])).astype(np.float64)
             pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
-            sub.pdf_fwd[j, idx] = pdf * cos_j / d2
+            sub.pdf_fwd[j, idx] = pdf * cos_j / sub.d2prev[j, idx]
         # reverse density of vertex j-2 through vertex j-1 (needs vertex j as given direction)
         if j >= 2:
             pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, w, w_back)

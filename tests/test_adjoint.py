@@ -129,10 +129,12 @@ def direct_view_mask(scene, material, supersample=3):
 
 
 def test_glass_slab_pt_lt_bpt_agree():
+    # PT through glass is heavy-tailed (light hit by chance after two refractions): many
+    # short runs give its standard error enough degrees of freedom
     scene = slab_scene()
-    pt, _ = runs(scene, range(12), integrator="pt", spp=16, max_length=5)
+    pt, _ = runs(scene, range(24), integrator="pt", spp=8, max_length=5)
     lt, _ = runs(scene, range(12), integrator="lt", spp=16, max_length=5)
-    bpt, _ = runs(scene, range(12), integrator="bpt", spp=8, max_length=5)
+    bpt, _ = runs(scene, range(24), integrator="bpt", spp=4, max_length=5)
     floor = direct_view_mask(scene, 0)
     assert floor.mean() > 0.3
     assert_agree(lt, pt, "slab lt vs pt (floor seen directly)", grid=4, mask=floor)

@@ -4,6 +4,8 @@ Every BSDF module provides, over batches of surface points (rows):
   sample(wg, ns, ng, color, ior, u, mode) -> (ws, weight, pdf, delta)
   evaluate(wg, ws, ns, ng, color, ior, mode) -> f            (no cosine; 0 for delta lobes)
   pdf(wg, ws, ns, ng, color, ior) -> density of sampling ws given wg
+  eval_pdf(wg, ws, ns, ng, color, ior, mode) -> (f, pdf(wg -> ws), pdf(ws -> wg))
+                                              (what a connection needs, in one pass)
 `wg` is the given direction (where the walk came from), `ws` the sampled one; both point
 away from the surface. `mode` is RADIANCE on camera walks (wg looks towards the camera) and
 IMPORTANCE on light walks (wg looks towards the light). `weight` = f |ws.ns| / pdf.
@@ -32,11 +34,15 @@ IS_DELTA = {DIFFUSE: False, MIRROR: True, GLASS: True, BLACK: False}
 
 
 def _groups(kind: np.ndarray):
-    kinds = np.unique(kind)
-    if len(kinds) == 1:
-        yield int(kinds[0]), None
+    """(kind, row indices) per BSDF kind present; indices None when one kind covers all."""
+    if len(kind) == 0:
+        return
+    counts = np.bincount(kind, minlength=len(MODULES))
+    present = np.flatnonzero(counts)
+    if len(present) == 1:
+        yield int(present[0]), None
     else:
-        for k in kinds:
+        for k in present:
             yield int(k), np.nonzero(kind == k)[0]
 
 
@@ -75,6 +81,19 @@ def pdf(kind, wg, ws, ns, ng, color, ior):
             return mod.pdf(wg, ws, ns, ng, color, ior)
         out[idx] = mod.pdf(wg[idx], ws[idx], ns[idx], ng[idx], color[idx], ior[idx])
     return out
+
+
+def eval_pdf(kind, wg, ws, ns, ng, color, ior, mode):
+    n = len(kind)
+    f = np.zeros((n, 3), np.float32)
+    fwd = np.zeros(n, np.float64)
+    rev = np.zeros(n, np.float64)
+    for k, idx in _groups(kind):
+        mod = MODULES[k]
+        if idx is None:
+            return mod.eval_pdf(wg, ws, ns, ng, color, ior, mode)
+        f[idx], fwd[idx], rev[idx] = mod.eval_pdf(wg[idx], ws[idx], ns[idx], ng[idx], color[idx], ior[idx], mode)
+    return f, fwd, rev
 
 
 def is_delta(kind: np.ndarray) -> np.ndarray:

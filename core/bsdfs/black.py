@@ -13,3 +13,8 @@ def evaluate(wg, ws, ns, ng, color, ior, mode):
 
 def pdf(wg, ws, ns, ng, color, ior):
     return np.zeros(len(wg))
+
+
+def eval_pdf(wg, ws, ns, ng, color, ior, mode):
+    n = len(wg)
+    return np.zeros((n, 3), np.float32), np.zeros(n), np.zeros(n)

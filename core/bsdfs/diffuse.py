@@ -32,3 +32,13 @@ def evaluate(wg, ws, ns, ng, color, ior, mode):
 def pdf(wg, ws, ns, ng, color, ior):
     side, nsf = _side_normal(wg, ns, ng)
     return np.maximum(dot(ws, nsf), 0).astype(np.float64) * (1 / np.pi)
+
+
+def eval_pdf(wg, ws, ns, ng, color, ior, mode):
+    side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
+    cos_g = dot(wg, ns) * side
+    cos_s = dot(ws, ns) * side
+    ok = (dot(ws, ng) * side > 0) & (cos_g > 0) & (cos_s > 0)
+    f = color * (INV_PI * ok)[:, None]
+    # the reverse density flips to ws's side; where that differs from wg's, f is 0 anyway
+    return f, np.maximum(cos_s, 0).astype(np.float64) * (1 / np.pi), np.maximum(cos_g, 0).astype(np.float64) * (1 / np.pi)

@@ -62,3 +62,7 @@ def pdf(wg, ws, ns, ng, color, ior):
     refl = dot(ws, ng) * side > 0
     prob = np.where(refl, F, 1.0 - F)
     return _pseudo(prob, np.where(refl, eta_g, eta_o), eta_g, cos_g)
+
+
+def eval_pdf(wg, ws, ns, ng, color, ior, mode):
+    return evaluate(wg, ws, ns, ng, color, ior, mode), pdf(wg, ws, ns, ng, color, ior), pdf(ws, wg, ns, ng, color, ior)

@@ -24,3 +24,7 @@ def evaluate(wg, ws, ns, ng, color, ior, mode):
 
 def pdf(wg, ws, ns, ng, color, ior):
     return _pseudo(dot(wg, ns))
+
+
+def eval_pdf(wg, ws, ns, ng, color, ior, mode):
+    return evaluate(wg, ws, ns, ng, color, ior, mode), pdf(wg, ws, ns, ng, color, ior), pdf(ws, wg, ns, ng, color, ior)

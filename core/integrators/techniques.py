@@ -22,7 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot
-from ..paths import bsdf_pdf_at, mis_power, vertex_cos
+from ..paths import mis_power, vertex_cos
 
 
 @dataclass
@@ -71,7 +71,7 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
         return None
     z = cam.p[t - 1, idx]
     rec = scene.emitters.at_hit(tri, z, cam.ng[t - 1, idx])
-    w_zc, d2c = _unit(z, cam.p[t - 2, idx])
+    w_zc, d2c = cam.wprev[t - 1, idx], cam.d2prev[t - 1, idx]
     value = cam.beta[t - 1, idx] * radiance(rec, w_zc)
     keep = value.max(axis=1) > 0
     if not keep.all():
@@ -113,41 +113,42 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
     `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1)."""
     camera = scene.camera
-    # light end y
+    mis = scope != "lt"
+    # light end y, camera end z, and the new edge between them
     if s == 1:
         y, ng_y = rec.p, rec.n
     else:
         y, ng_y, ns_y = light.p[s - 1, idx], light.ng[s - 1, idx], light.ns[s - 1, idx]
-    # camera end z
     if t == 1:
         z = np.broadcast_to(camera.position, y.shape)
-        ng_z = np.zeros_like(y)
     else:
         z, ng_z, ns_z = cam.p[t - 1, idx], cam.ng[t - 1, idx], cam.ns[t - 1, idx]
     w_zy, d2 = _unit(z, y)
     w_yz = -w_zy
 
+    # camera end: importance at the pinhole, or the BSDF (radiance mode) at z
     if t == 1:
         we, pixel, cos_cam = camera.importance(w_zy)
         fac_z = (we * np.maximum(cos_cam, 0)).astype(np.float32)[:, None]
     else:
         pixel = cam.pixel[idx]
-        w_zc, d2c = _unit(z, cam.p[t - 2, idx])
+        w_zc = cam.wprev[t - 1, idx]
         kz, cz, iz = scene.bsdf_params(cam.mat[t - 1, idx])
-        f_z = bsdfs.evaluate(kz, w_zc, w_zy, ns_z, ng_z, cz, iz, bsdfs.RADIANCE)
+        f_z, pdf_z_to_y, pdf_z_to_c = bsdfs.eval_pdf(kz, w_zc, w_zy, ns_z, ng_z, cz, iz, bsdfs.RADIANCE)
         fac_z = cam.beta[t - 1, idx] * f_z * np.abs(dot(w_zy, ns_z))[:, None]
+    # light end: emitted radiance, or the BSDF (importance mode) with Veach's adjoint factor
     if s == 1:
         fac_y = emitted_cos(rec, w_yz) / rec.pdf_origin.astype(np.float32)[:, None]
     else:
-        w_yl, d2l = _unit(y, light.p[s - 2, idx])
+        w_yl = light.wprev[s - 1, idx]
         ky, cy, iy = scene.bsdf_params(light.mat[s - 1, idx])
-        f_y = bsdfs.evaluate(ky, w_yl, w_yz, ns_y, ng_y, cy, iy, bsdfs.IMPORTANCE)
+        f_y, pdf_y_to_z, pdf_y_to_l = bsdfs.eval_pdf(ky, w_yl, w_yz, ns_y, ng_y, cy, iy, bsdfs.IMPORTANCE)
         den = np.abs(dot(w_yl, ng_y))
         corr = np.abs(dot(w_yl, ns_y)) * np.abs(dot(w_yz, ng_y)) / np.where(den > 0, den, 1)
         fac_y = light.beta[s - 1, idx] * f_y * (corr * (den > 0))[:, None]
     value = (fac_z * fac_y / d2.astype(np.float32)[:, None]).astype(np.float32)
 
-    keep = (value.max(axis=1) > 0) & (pixel >= 0) & np.isfinite(value).all(axis=1)
+    keep = (value.max(axis=1) > 0) & (pixel >= 0)
     # shadow ray from z to y, both ends nudged off their surfaces
     if keep.any():
         k = np.nonzero(keep)[0]
@@ -161,12 +162,11 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         return None
     kk = np.nonzero(keep)[0]
     idx, value, pixel = idx[kk], value[kk], pixel[kk]
-    if scope == "lt":
+    if not mis:
         return Contribution(idx, pixel, value, np.ones(len(idx)))
 
-    sub = lambda a: a[kk]
-    w_zy, w_yz, d2 = sub(w_zy), sub(w_yz), sub(d2)
-    # density with which the light side generates z, and the camera side generates y
+    # MIS: densities with which the other side would generate each endpoint (area measure)
+    w_zy, w_yz, d2 = w_zy[kk], w_yz[kk], d2[kk]
     if s == 1:
         rec = take(rec, kk)
         pdf_y_to_z = pdf_dir(rec, w_yz)
@@ -174,18 +174,16 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         pdf_fwd_y = rec.pdf_origin
         hittable_y = ~rec.is_point
     else:
-        w_yl, d2l, ng_y, ns_y = sub(w_yl), sub(d2l), sub(ng_y), sub(ns_y)
-        pdf_y_to_z = bsdf_pdf_at(scene, light, s - 1, idx, w_yl, w_yz)
-        cos_y = np.abs(dot(w_zy, ng_y)).astype(np.float64)
+        pdf_y_to_z, pdf_y_to_l = pdf_y_to_z[kk], pdf_y_to_l[kk]
+        cos_y = np.abs(dot(w_zy, ng_y[kk])).astype(np.float64)
         pdf_fwd_y = light.pdf_fwd[s - 1, idx]
         hittable_y = None
     if t == 1:
         pdf_z_to_y = camera.pdf_dir(w_zy)
         cos_z = np.ones(len(idx))
     else:
-        w_zc, d2c, ng_z = sub(w_zc), sub(d2c), sub(ng_z)
-        pdf_z_to_y = bsdf_pdf_at(scene, cam, t - 1, idx, w_zc, w_zy)
-        cos_z = np.abs(dot(w_zy, ng_z)).astype(np.float64)
+        pdf_z_to_y, pdf_z_to_c = pdf_z_to_y[kk], pdf_z_to_c[kk]
+        cos_z = np.abs(dot(w_zy, ng_z[kk])).astype(np.float64)
     m_z = mis_power(pdf_y_to_z * cos_z / d2 / cam.pdf_fwd[t - 1, idx], heuristic)
     m_y = mis_power(pdf_z_to_y * cos_y / d2 / pdf_fwd_y, heuristic)
 
@@ -193,12 +191,12 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     if scope == "bpt":                     # path tracing's s = 1 has no camera-side rival
         m_zp = None
         if t >= 2:
-            rev_c = bsdf_pdf_at(scene, cam, t - 1, idx, w_zy, w_zc) * vertex_cos(cam, t - 2, idx, w_zc) / d2c
+            rev_c = pdf_z_to_c * vertex_cos(cam, t - 2, idx, cam.wprev[t - 1, idx]) / cam.d2prev[t - 1, idx]
             m_zp = mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
         sc = _camera_sum(cam, idx, t, m_z, m_zp)
     m_yp = None
     if s >= 2:
-        rev_l = bsdf_pdf_at(scene, light, s - 1, idx, w_yz, w_yl) * vertex_cos(light, s - 2, idx, w_yl) / d2l
+        rev_l = pdf_y_to_l * vertex_cos(light, s - 2, idx, light.wprev[s - 1, idx]) / light.d2prev[s - 1, idx]
         m_yp = mis_power(rev_l / light.pdf_fwd[s - 2, idx], heuristic)
     sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
     w = 1.0 / (1.0 + sc + sl)
