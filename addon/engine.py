@@ -1,0 +1,271 @@
+"""The Duality RenderEngine: depsgraph -> export -> core.render -> Blender render result.
+
+One render path serves F12, `bpy.ops.render.render()` in the bpy module and `blender -b`:
+Blender calls `DualityRenderEngine.render(depsgraph)` once per view layer, which calls
+`render_depsgraph(engine, depsgraph)`. Reuse (the CLI): set `scene.render.engine = 'DUALITY'`
+and the `scene.duality` settings, run `bpy.ops.render.render(write_still=True)` (Blender
+writes the multilayer EXR with every pass), then read `LAST_RENDER`:
+
+    LAST_RENDER = {
+        "ok": bool, "cancelled": bool, "error": str | None, "warnings": [str],
+        "view_layer": str, "size": (w, h) rendered, "frame": (W, H), "crop": (x0, y0, x1, y1) | None,
+        "passes": [pass names], "settings": {RenderSettings fields},
+        "stats": core stats (wall_seconds, samples, spp, rays, rays_per_second,
+                 embree_seconds, ...) + export_seconds, prepare_seconds, total_seconds,
+        "result": core.render.RenderResult (None on error),
+        "status": [the last 100 update_stats lines], "image_updates": progressive updates shown,
+        "export": addon.export.ExportResult (the core Scene, film window, export stats),
+    }
+
+`settings_from_scene(scene)` gives the core RenderSettings the engine would use; the
+core is imported lazily so the add-on registers (and says what is missing) without it.
+"""
+from __future__ import annotations
+
+import time
+import traceback
+
+import bpy
+
+from . import passes as passes_mod
+from .properties import settings_dict
+
+# Samples per core batch: the core polls cancel between batches, so a batch must take well
+# under a second (~0.1 s for a small BPT scene on one core). Fixed, because the image of a
+# seed depends on the batch plan: the engine and the CLI give the same pixels.
+BATCH_SIZE = 4096
+UPDATE_INTERVAL = 0.5         # seconds between progressive image updates
+
+LAST_RENDER: dict = {}
+
+
+def dependency_problem():
+    """None when the core and its native modules import; else a message naming what is
+    missing (deps.ensure's account, which says why, when it has one)."""
+    problem = None
+    for module in ("numpy", "embreex", "core.render"):
+        try:
+            __import__(module)
+        except ImportError as exc:
+            name = getattr(exc, "name", None) or module
+            problem = f"Python module '{name}' cannot be imported ({exc})"
+        except Exception as exc:       # a native library that fails to load raises other errors
+            problem = f"Python module '{module}' failed to load ({type(exc).__name__}: {exc})"
+        if problem:
+            break
+    if problem is None:
+        return None
+    try:
+        from . import deps
+        if deps.MESSAGE:
+            return f"{problem}. {deps.MESSAGE}"
+    except ImportError:
+        pass
+    return problem
+
+
+def cancel_requested(engine) -> bool:
+    """Whether the user pressed Esc: the one place the engine asks Blender (tests replace
+    it; Python cannot override RNA functions such as test_break on the engine class)."""
+    return engine.test_break()
+
+
+def _status(engine, text):
+    """update_stats, also kept in LAST_RENDER["status"] (the last 100 lines) for tools and tests."""
+    engine.update_stats("", text)
+    lines = LAST_RENDER.setdefault("status", [])
+    lines.append(text)
+    del lines[:-100]
+
+
+def settings_from_scene(scene):
+    from core.render import RenderSettings
+    return RenderSettings(**settings_dict(scene.duality), batch_size=BATCH_SIZE)
+
+
+def _write(render_pass, image):
+    """Write an (H, W, 3) top-row-first image into a pass (Blender's rows run bottom-up)."""
+    import numpy as np
+    h, w, _ = image.shape
+    ch = render_pass.channels
+    data = np.ones((h, w, ch), np.float32)
+    data[:, :, :min(ch, 3)] = image[::-1, :, :min(ch, 3)]
+    try:
+        render_pass.rect.foreach_set(data.ravel())
+    except (AttributeError, TypeError):            # older bpy without foreach_set on arrays
+        render_pass.rect = data.reshape(-1, ch).tolist()
+
+
+def _hms(seconds):
+    seconds = max(0, int(round(seconds)))
+    return f"{seconds // 3600:02d}:{seconds // 60 % 60:02d}:{seconds % 60:02d}" if seconds >= 3600 \
+        else f"{seconds // 60:02d}:{seconds % 60:02d}"
+
+
+def _rate(rays_per_second):
+    return f"{rays_per_second / 1e6:.2f} Mrays/s" if rays_per_second >= 1e5 else f"{rays_per_second / 1e3:.1f} krays/s"
+
+
+class _Progress:
+    """The core's progress callback: stats line, progress bar, and the image every 0.5 s."""
+
+    def __init__(self, engine, result, prep, settings):
+        self.engine, self.result, self.prep, self.settings = engine, result, prep, settings
+        self.label = f"Duality {settings.integrator.upper()}"
+        self.last_image = 0.0
+        self.spp_total = settings.spp
+
+    def __call__(self, p):
+        eng = self.engine
+        frac = p.samples_done / p.samples_total if p.samples_total else 1.0
+        eng.update_progress(min(frac, 1.0))
+        accel = getattr(self.prep, "accel", None)
+        rays = sum(accel.counts.values()) if accel is not None else 0
+        rate = rays / p.elapsed if p.elapsed > 0 else 0.0
+        remaining = p.elapsed / frac * (1 - frac) if frac > 0 else 0.0
+        if self.settings.time_limit:
+            remaining = min(remaining, max(self.settings.time_limit - p.elapsed, 0.0))
+        _status(eng, f"{self.label} | Sample {p.spp_done:.0f}/{self.spp_total} | {_rate(rate)} | "
+                     f"Remaining {_hms(remaining)}")
+        now = time.perf_counter()
+        if now - self.last_image >= UPDATE_INTERVAL and frac < 1.0:
+            self.last_image = now
+            combined = self.result.layers[0].passes.get(passes_mod.COMBINED)
+            if combined is not None:
+                _write(combined, p.film.image(p.film.combined))
+                eng.update_result(self.result)
+                LAST_RENDER["image_updates"] += 1
+
+
+def render_depsgraph(engine, depsgraph):
+    """Render one view layer of `depsgraph` into Blender's render result. Never raises:
+    problems go to engine.report and LAST_RENDER["error"]."""
+    # numpy and the core are imported here, not at module level, so that the add-on
+    # registers without them (Debian's Blender has no numpy unless python3-numpy is installed)
+    t_start = time.perf_counter()
+    view_layer = depsgraph.view_layer.name
+    record = {"ok": False, "cancelled": False, "error": None, "warnings": [], "view_layer": view_layer,
+              "size": None, "frame": None, "crop": None, "passes": [], "settings": {}, "stats": {}, "result": None, "export": None,
+              "status": [], "image_updates": 0}
+    LAST_RENDER.clear()
+    LAST_RENDER.update(record)
+    result = None
+
+    def fail(msg):
+        LAST_RENDER["error"] = msg
+        engine.report({"ERROR"}, msg)
+
+    problem = dependency_problem()
+    if problem is not None:
+        fail(f"Duality cannot render: {problem}. Reinstall the add-on package for this Blender's Python.")
+        return
+    import numpy as np
+    from core.prepared import PreparedScene
+    from core.render import render as core_render
+    from core.scene import SceneError
+    from .export import ExportCancelled, export_scene
+
+    def warn(msg):
+        engine.report({"WARNING"}, msg)
+
+    try:
+        scene = depsgraph.scene
+        settings = settings_from_scene(scene)
+        LAST_RENDER["settings"] = dict(vars(settings))
+        cancel = lambda: cancel_requested(engine)  # noqa: E731
+        _status(engine, "Duality | Exporting scene")
+        res_x, res_y = getattr(engine, "resolution_x", 0), getattr(engine, "resolution_y", 0)
+        exported = export_scene(depsgraph, camera=getattr(engine, "camera_override", None),
+                                resolution=(res_x, res_y) if res_x > 0 and res_y > 0 else None,
+                                cancel=cancel, warn=warn)
+        LAST_RENDER["warnings"] = list(exported.warnings)
+        LAST_RENDER["export"] = exported         # the core Scene as exported (tests, debugging)
+        if cancel():
+            raise ExportCancelled()
+        _status(engine, "Duality | Building acceleration structure")
+        t_prep = time.perf_counter()
+        prep = PreparedScene(exported.scene)
+        prepare_seconds = time.perf_counter() - t_prep
+        for w in prep.warnings:
+            warn(w)
+            LAST_RENDER["warnings"].append(w)
+        if cancel():
+            raise ExportCancelled()
+
+        tech_passes = passes_mod.render_passes(scene.duality)
+        for tp in tech_passes:
+            engine.add_pass(tp.name, 3, "RGB", layer=view_layer)
+        width, height = exported.film.size
+        result = engine.begin_result(0, 0, width, height, layer=view_layer)
+        if (result.resolution_x, result.resolution_y) != (width, height):
+            raise SceneError(f"render window mismatch: Blender's result is {result.resolution_x}x{result.resolution_y}, "
+                             f"the exported camera window {width}x{height} (border {exported.film.crop})")
+        LAST_RENDER.update(size=(width, height), frame=(exported.film.width, exported.film.height),
+                           crop=exported.film.crop, passes=[passes_mod.COMBINED] + [p.name for p in tech_passes])
+
+        out = core_render(prep, settings, progress=_Progress(engine, result, prep, settings), cancel=cancel)
+
+        layer = result.layers[0]
+        _write(layer.passes[passes_mod.COMBINED], out.image)
+        for tp in tech_passes:
+            images = out.unweighted if tp.unweighted else out.techniques
+            img = images.get((tp.s, tp.t))
+            rp = layer.passes.get(tp.name)
+            if rp is not None:
+                _write(rp, img if img is not None else np.zeros_like(out.image))
+        engine.end_result(result)
+        result = None
+        stats = dict(out.stats)
+        stats.update(exported.stats)
+        stats["prepare_seconds"] = prepare_seconds
+        stats["total_seconds"] = time.perf_counter() - t_start
+        LAST_RENDER.update(ok=True, cancelled=out.cancelled, stats=stats, result=out)
+        for w in out.warnings:
+            if w not in LAST_RENDER["warnings"]:
+                LAST_RENDER["warnings"].append(w)
+        rate = stats.get("rays_per_second", 0.0)
+        _status(engine, f"Duality {settings.integrator.upper()} | {'Cancelled' if out.cancelled else 'Done'} | "
+                        f"{out.spp:.0f} spp in {stats['wall_seconds']:.2f} s | {_rate(rate)}")
+        engine.update_progress(1.0)
+    except ExportCancelled:
+        LAST_RENDER["cancelled"] = True
+    except SceneError as exc:
+        fail(f"Duality: {exc}")
+    except Exception as exc:        # a bug must end the render cleanly, not hang Blender
+        traceback.print_exc()
+        fail(f"Duality: internal error {type(exc).__name__}: {exc}")
+    finally:
+        if result is not None:
+            engine.end_result(result)
+
+
+class DualityRenderEngine(bpy.types.RenderEngine):
+    bl_idname = "DUALITY"
+    bl_label = "Duality"
+    bl_use_preview = False
+    bl_use_shading_nodes_custom = False      # materials use Blender's standard shader nodes
+    bl_use_eevee_viewport = True             # Material Preview in the viewport keeps working
+
+    def render(self, depsgraph):
+        render_depsgraph(self, depsgraph)
+
+    def update_render_passes(self, scene=None, renderlayer=None):
+        if scene is None or renderlayer is None:
+            return
+        self.register_pass(scene, renderlayer, passes_mod.COMBINED, 4, "RGBA", "COLOR")
+        props = getattr(scene, "duality", None)
+        for tp in passes_mod.render_passes(props):
+            self.register_pass(scene, renderlayer, tp.name, 3, "RGB", "COLOR")
+
+
+classes = (DualityRenderEngine,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,122 @@
+"""Blender depsgraph -> core.scene.Scene.
+
+`export_scene(depsgraph, ...)` is the one entry point: every instance the render depsgraph
+holds (objects, collection / geometry-nodes / particle instances, each with its world
+matrix) becomes core meshes or emitters; objects hidden from render are not in a render
+depsgraph at all. Unsupported features never raise: they give one warning each (naming
+the object, material or node) and the nearest supported behaviour. Bad input that cannot
+be rendered (no camera) raises core.scene.SceneError with a message naming the culprit.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from .camera import Film, export_camera, film_from_render
+from .lights import export_light
+from .materials import MaterialTable
+from .meshes import CONVERTED, GeometryCache
+from .world import export_world
+
+
+class ExportCancelled(Exception):
+    """The cancel callback asked to stop (Esc during export)."""
+
+
+@dataclass
+class ExportResult:
+    scene: object                         # core.scene.Scene
+    film: Film
+    warnings: list = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+
+
+class _Warnings(list):
+    """Collects each distinct warning once, in order."""
+
+    def __init__(self, sink=None):
+        super().__init__()
+        self._seen = set()
+        self._sink = sink
+
+    def __call__(self, msg: str) -> None:
+        if msg not in self._seen:
+            self._seen.add(msg)
+            self.append(msg)
+            if self._sink is not None:
+                self._sink(msg)
+
+
+def _render_warnings(scene, warn):
+    r = scene.render
+    if getattr(r, "film_transparent", False):
+        warn("render: transparent film is not supported yet; the background is rendered opaque")
+    if getattr(r, "use_motion_blur", False):
+        warn("render: motion blur is not supported by the core yet; rendering the current frame instant")
+    if getattr(r, "use_multiview", False):
+        warn("render: stereoscopy / multi-view is not supported; only the first view is rendered")
+
+
+def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Callable[[], bool]] = None,
+                 warn: Optional[Callable[[str], None]] = None) -> ExportResult:
+    """Export the evaluated scene of `depsgraph`.
+
+    camera: camera object to render from (default: the scene camera; the engine passes its
+    camera_override). resolution: (width, height) of the full frame (default: from the
+    render settings with the percentage). cancel: polled once per object; when it returns
+    True, ExportCancelled is raised. warn: also called with each warning as it arises."""
+    from core.scene import Scene, SceneError
+
+    t0 = time.perf_counter()
+    warnings = _Warnings(warn)
+    scene = depsgraph.scene
+    cam_obj = camera or scene.camera
+    if cam_obj is None:
+        raise SceneError(f"scene '{scene.name}' has no camera: add one and set it as the scene camera")
+    cam_eval = cam_obj.evaluated_get(depsgraph) if hasattr(cam_obj, "evaluated_get") else cam_obj
+    film = film_from_render(scene.render, resolution)
+    sensor = export_camera(cam_eval, scene.render, film, warnings)
+    _render_warnings(scene, warnings)
+
+    materials = MaterialTable(warnings)
+    geometry = GeometryCache(materials, warnings)
+    meshes, lights = [], []
+    # Curves, text, surfaces and metaballs: recent Blenders also present their evaluated
+    # geometry as a separate MESH instance (whose `original` is the curve object), older
+    # ones only the object itself. Both are read; the converted object is kept only when
+    # no such mesh instance appeared, so nothing is rendered twice.
+    converted, presented = [], set()
+    n_seen = 0
+    for inst in depsgraph.object_instances:
+        n_seen += 1
+        if cancel is not None and cancel():
+            raise ExportCancelled()
+        obj = inst.object
+        if not getattr(inst, "show_self", True):
+            continue          # an instancer whose own geometry is hidden (it shows its instances)
+        if obj.type == "LIGHT":
+            lights += export_light(obj, inst.matrix_world, warnings)
+            continue
+        if obj.type in ("CAMERA", "EMPTY"):
+            continue
+        original = obj.original
+        if obj.type == "MESH" and original is not None and original.type in CONVERTED:
+            presented.add(original.as_pointer())
+        if not getattr(obj, "visible_camera", True):
+            warnings(f"object '{obj.name}': 'visible to camera' off is not supported yet; the object is shown")
+        if obj.type in CONVERTED:
+            out = []
+            geometry.add_instance(obj, inst.matrix_world, out)
+            converted += [(original.as_pointer(), m) for m in out]
+        else:
+            geometry.add_instance(obj, inst.matrix_world, meshes)
+    meshes += [m for ptr, m in converted if ptr not in presented]
+    lights += export_world(scene.world, warnings)
+    if not meshes and not lights:
+        raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
+    out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor)
+    stats = {"export_seconds": time.perf_counter() - t0, "instances": n_seen, "mesh_instances": len(meshes),
+             "triangles": sum(len(m.indices) for m in meshes), "lights": len(lights),
+             "materials": len(materials.materials)}
+    return ExportResult(out, film, list(warnings), stats)

@@ -1,0 +1,104 @@
+"""The Blender camera and render window to a core PinholeCamera.
+
+Blender's view plane (BKE_camera_params_compute_viewplane, mirrored by Cycles): the sensor
+fit picks the axis the sensor size spans (AUTO: the larger of width x pixel_aspect_x and
+height x pixel_aspect_y, with sensor_width); fov = 2 atan(sensor / 2 / lens) along it; the
+lens shift is in units of that fitted extent. The core measures shift in units of the
+larger film extent, so the shift is rescaled when the fitted axis is the smaller one.
+
+Border render: Blender renders only the border window (pixel bounds truncated from the
+border fractions times the resolution, y counted from the bottom) and itself places it
+into the full frame unless use_crop_to_border; the core renders the same window as its
+crop (top-left origin), so the result matches Blender's render result size exactly.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+
+@dataclass
+class Film:
+    width: int
+    height: int
+    crop: Optional[tuple]     # (x0, y0, x1, y1), top-left origin, end exclusive; None = full frame
+
+    @property
+    def size(self):
+        """(width, height) of the rendered window."""
+        if self.crop is None:
+            return self.width, self.height
+        x0, y0, x1, y1 = self.crop
+        return x1 - x0, y1 - y0
+
+
+def film_from_render(render, resolution=None) -> Film:
+    """Resolution (with percentage) and border window of scene.render. `resolution`
+    (width, height) overrides the computed size (the engine knows Blender's own)."""
+    if resolution is None:
+        pct = int(render.resolution_percentage)
+        resolution = (int(render.resolution_x) * pct // 100, int(render.resolution_y) * pct // 100)
+    w, h = (max(int(v), 1) for v in resolution)
+    crop = None
+    if render.use_border:
+        x0, x1 = int(render.border_min_x * w), int(render.border_max_x * w)
+        ymin, ymax = int(render.border_min_y * h), int(render.border_max_y * h)
+        x0, x1 = max(0, min(x0, w)), max(0, min(x1, w))
+        ymin, ymax = max(0, min(ymin, h)), max(0, min(ymax, h))
+        if (x0, ymin, x1, ymax) != (0, 0, w, h) and x1 > x0 and ymax > ymin:
+            crop = (x0, h - ymax, x1, h - ymin)
+    return Film(w, h, crop)
+
+
+def fov_and_shift(cam, render, width, height):
+    """(fov radians, fov_axis 'x'|'y', core shift (sx, sy)) for a Blender camera data-block."""
+    aspx, aspy = float(render.pixel_aspect_x), float(render.pixel_aspect_y)
+    fx, fy = width * aspx, height * aspy          # film extents in comparable units
+    fit = cam.sensor_fit
+    if fit == "AUTO":
+        axis, sensor = ("x" if fx >= fy else "y"), cam.sensor_width
+    elif fit == "HORIZONTAL":
+        axis, sensor = "x", cam.sensor_width
+    else:
+        axis, sensor = "y", cam.sensor_height
+    fov = 2 * math.atan(0.5 * float(sensor) / float(cam.lens))
+    fitted = fx if axis == "x" else fy
+    scale = fitted / max(fx, fy)
+    return fov, axis, (float(cam.shift_x) * scale, float(cam.shift_y) * scale)
+
+
+def export_camera(cam_obj, render, film: Film, warn):
+    """PinholeCamera for the camera object (evaluated, so constraints and animation apply)."""
+    from core.scene import PinholeCamera, SceneError
+
+    cam = cam_obj.data
+    where = f"camera '{cam_obj.name}'"
+    if cam_obj.type != "CAMERA":
+        raise SceneError(f"{where}: the scene camera is a {cam_obj.type.lower()} object, not a camera")
+    if cam.type != "PERSP":
+        warn(f"{where}: {cam.type.lower()} cameras are not supported by the core yet; rendering a perspective view with the same lens")
+    dof = getattr(cam, "dof", None)
+    if dof is not None and getattr(dof, "use_dof", False):
+        warn(f"{where}: depth of field is not supported by the core yet; rendering with a pinhole")
+    if not float(cam.lens) > 0 or not float(cam.sensor_width) > 0 or not float(cam.sensor_height) > 0:
+        raise SceneError(f"{where}: focal length and sensor size must be positive")
+    m = np.array(cam_obj.matrix_world, np.float64)
+    # Blender ignores the camera's scale: only its position and orientation matter
+    right, up, back = (m[:3, i] for i in range(3))
+    if min(np.linalg.norm(right), np.linalg.norm(up), np.linalg.norm(back)) < 1e-12:
+        raise SceneError(f"{where}: the camera has zero scale, so it has no orientation")
+    back = back / np.linalg.norm(back)
+    up = up - back * (up @ back)
+    up = up / np.linalg.norm(up)
+    pos = m[:3, 3]
+    fov, axis, shift = fov_and_shift(cam, render, film.width, film.height)
+    if not fov < math.pi * 0.999:
+        raise SceneError(f"{where}: field of view {math.degrees(fov):.1f} deg is too wide for a pinhole")
+    return PinholeCamera(
+        position=pos, look_at=pos - back, up=up, width=film.width, height=film.height,
+        fov=fov, fov_axis=axis, shift=shift,
+        pixel_aspect=float(render.pixel_aspect_x) / float(render.pixel_aspect_y),
+        crop=film.crop, name=cam_obj.name)

@@ -1,0 +1,170 @@
+"""Blender lights in the units Cycles gives them (light-transport doc, section 6).
+
+Every unit conversion lives here, as small pure functions of floats/arrays (tested
+without Blender), followed by `export_light`, which reads a Blender light object and
+builds the core's emitters. Where the core lacks an emitter (sphere, spot cone, sun,
+ellipse) the exact Cycles quantity is still computed and the nearest supported emitter is
+used, with a warning; when the core grows those emitters only `export_light` changes.
+
+Symbols: P = strength in W (color x energy x 2^exposure x light-node emission),
+A = world-space area of an area light, r = radius.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# ----------------------------------------------------------------------------- conversions
+
+
+def point_intensity(power):
+    """Point light of radius 0: intensity I = P / (4 pi) W/sr."""
+    return np.asarray(power, np.float64) / (4 * math.pi)
+
+
+def sphere_radiance(power, radius, normalize=True):
+    """Point/spot light of radius r > 0 (a sphere): L = P / (4 pi^2 r^2).
+    normalize=False (Blender >= 4.0 option): Cycles drops the 1/(pi r^2), L = P / (4 pi)."""
+    p = np.asarray(power, np.float64)
+    if not normalize:
+        return p / (4 * math.pi)
+    return p / (4 * math.pi ** 2 * float(radius) ** 2)
+
+
+def area_radiance(power, area, normalize=True, legacy=False):
+    """Area light, one-sided: L = P / (pi A) (Blender >= 4.0); legacy (< 4.0): L = P / (4 A).
+    normalize=False: Cycles takes A = 1, L = P / pi."""
+    p = np.asarray(power, np.float64)
+    a = float(area) if normalize else 1.0
+    return p / (4 * a) if legacy else p / (math.pi * a)
+
+
+def sun_radiance(irradiance, angle):
+    """Sun: strength = irradiance E (W/m^2 at normal incidence). For angle > 0 the disc of
+    half-angle angle/2 carries L = E / (pi sin^2(angle/2)); angle 0 is a delta direction
+    (None here)."""
+    if angle <= 0:
+        return None
+    return np.asarray(irradiance, np.float64) / (math.pi * math.sin(angle / 2) ** 2)
+
+
+def area_of(shape, size_u, size_v):
+    """Area of an area light with edge lengths / diameters size_u, size_v (world space)."""
+    if shape in ("DISK", "ELLIPSE"):
+        return math.pi * size_u * size_v / 4
+    return size_u * size_v
+
+
+def legacy_area_units() -> bool:
+    """True when Blender gives area lights P / (4A) (before 4.0). This is a change of
+    behaviour with no API to test for, so it is the one place that reads the version."""
+    import bpy
+    return bpy.app.version < (4, 0, 0)
+
+
+# ----------------------------------------------------------------------------- Blender side
+
+
+def _light_node_factor(light, where, warn):
+    """Colour x strength of the Emission node feeding a node-based light (1 without nodes)."""
+    from .materials import SocketReader, uses_nodes
+    if not uses_nodes(light):
+        return np.ones(3)
+    tree = light.node_tree
+    out = None
+    for node in tree.nodes:
+        if node.type == "OUTPUT_LIGHT" and (out is None or getattr(node, "is_active_output", False)):
+            out = node
+    if out is None:
+        return np.ones(3)
+    reader = SocketReader(where, warn)
+    node, _ = reader.source(out.inputs["Surface"])
+    if node is None:
+        warn(f"{where}: nothing is connected to the light output, so the light emits nothing (as in Cycles)")
+        return np.zeros(3)
+    if node.type in ("EMISSION", "BACKGROUND"):
+        return reader.color(node.inputs["Color"], node) * reader.value(node.inputs["Strength"], node)
+    warn(f"{where}: light node '{node.name}' ({node.bl_idname}) is not supported; using the light's own colour and power")
+    return np.ones(3)
+
+
+def light_power(light, where, warn):
+    """P as RGB: color (x blackbody temperature colour) x energy x 2^exposure x node emission."""
+    color = np.array(light.color[:3], np.float64)
+    if getattr(light, "use_temperature", False) and hasattr(light, "temperature_color"):
+        color = color * np.array(light.temperature_color[:3], np.float64)
+    power = color * float(light.energy) * 2.0 ** float(getattr(light, "exposure", 0.0))
+    power = power * _light_node_factor(light, where, warn)
+    if np.any(power < 0):
+        warn(f"{where}: negative light power {tuple(power)} is clamped to 0")
+        power = np.maximum(power, 0)
+    return power
+
+
+def export_light(obj, matrix, warn):
+    """Core emitters for one light instance. `matrix` is the instance's 4x4 world matrix."""
+    from core.scene import DiskLight, PointLight, RectLight
+
+    light = obj.data
+    where = f"light '{obj.name}'"
+    m = np.asarray(matrix, np.float64)
+    pos = m[:3, 3]
+    power = light_power(light, where, warn)
+    if not np.any(power > 0):
+        return []
+    normalize = bool(getattr(light, "normalize", True))
+    kind = light.type
+
+    if kind in ("POINT", "SPOT"):
+        radius = float(getattr(light, "shadow_soft_size", 0.0))
+        intensity = point_intensity(power)
+        if kind == "SPOT":
+            warn(f"{where}: spot cone (size {math.degrees(light.spot_size):.1f} deg) is not supported by the core "
+                 f"yet; rendered as a point light of the same on-axis intensity")
+        if radius > 0:
+            if not normalize:
+                # a sphere of radiance P/(4 pi) seen from afar has intensity L pi r^2
+                intensity = sphere_radiance(power, radius, False) * math.pi * radius ** 2
+            warn(f"{where}: radius {radius:g} (sphere light) is not supported by the core yet; "
+                 f"rendered as a point light of the same intensity")
+        return [PointLight(position=pos, intensity=intensity, name=obj.name)]
+
+    if kind == "AREA":
+        shape = light.shape
+        # the light's edges follow the object's X and Y axes, scaled; it emits along -Z
+        sx = float(light.size)
+        sy = float(light.size_y) if shape in ("RECTANGLE", "ELLIPSE") else sx
+        eu = m[:3, 0] * sx
+        ev = m[:3, 1] * sy
+        lu, lv = float(np.linalg.norm(eu)), float(np.linalg.norm(ev))
+        if lu <= 0 or lv <= 0:
+            warn(f"{where}: area light has zero size; skipped")
+            return []
+        direction = -m[:3, 2]
+        if np.linalg.norm(direction) == 0:
+            direction = np.cross(eu, ev)
+        direction = direction / np.linalg.norm(direction)
+        area = area_of(shape, lu, lv)
+        radiance = area_radiance(power, area, normalize, legacy_area_units())
+        spread = getattr(light, "spread", math.pi)
+        if spread < math.pi - 1e-6:
+            warn(f"{where}: spread {math.degrees(spread):.1f} deg is not supported by the core yet; emitting a full hemisphere")
+        if shape in ("DISK", "ELLIPSE"):
+            if abs(lu - lv) > 1e-6 * max(lu, lv):
+                warn(f"{where}: elliptical area light ({lu:g} x {lv:g}) is not supported by the core yet; "
+                     f"rendered as a disk of the same area and radiance")
+            radius = math.sqrt(area / math.pi)
+            return [DiskLight(center=pos, normal=direction, radius=radius, radiance=radiance, name=obj.name)]
+        # wind the rectangle so cross(edge_u, edge_v) points along the emitting side
+        if np.dot(np.cross(eu, ev), direction) < 0:
+            ev = -ev
+        corner = pos - 0.5 * eu - 0.5 * ev
+        return [RectLight(corner=corner, edge_u=eu, edge_v=ev, radiance=radiance, name=obj.name)]
+
+    if kind == "SUN":
+        warn(f"{where}: sun lights are not supported by the core yet; the sun is not rendered")
+        return []
+
+    warn(f"{where}: light type {kind} is not supported; skipped")
+    return []

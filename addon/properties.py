@@ -1,0 +1,84 @@
+"""`scene.duality`: the render settings stored in the .blend.
+
+The enum identifiers are upper case in Blender's style; `settings_dict` turns them into
+the core's lower-case RenderSettings values (engine.settings_from_scene uses it)."""
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+
+
+def _update_passes(self, context):
+    # the compositor and the View Layer list passes only after the engine is asked again
+    view_layer = getattr(context, "view_layer", None)
+    if view_layer is not None and hasattr(view_layer, "update_render_passes"):
+        view_layer.update_render_passes()
+
+
+class DualitySceneSettings(bpy.types.PropertyGroup):
+    integrator: EnumProperty(
+        name="Integrator",
+        description="Light transport algorithm",
+        items=(
+            ("PT", "Path Tracing", "Camera paths with next-event estimation (techniques s = 0, 1)"),
+            ("LT", "Light Tracing", "Light paths connected to the camera (techniques t = 1)"),
+            ("BPT", "Bidirectional", "Bidirectional path tracing: every technique (s, t), combined with MIS"),
+        ),
+        default="BPT", update=_update_passes)
+    samples: IntProperty(
+        name="Samples", description="Samples per pixel (one light path per camera sample)",
+        default=16, min=1, soft_max=4096)
+    max_length: IntProperty(
+        name="Max Path Length", description="Longest path in edges (2 = direct lighting only)",
+        default=8, min=1, soft_max=64)
+    rr_start: IntProperty(
+        name="Russian Roulette", description="Russian roulette starts after this many edges",
+        default=3, min=0, soft_max=64)
+    mis: EnumProperty(
+        name="MIS", description="Multiple importance sampling heuristic combining the techniques",
+        items=(
+            ("BALANCE", "Balance", "Balance heuristic"),
+            ("POWER", "Power", "Power heuristic (beta = 2)"),
+            ("UNIFORM", "Uniform", "Equal weights for every technique able to make the path"),
+        ),
+        default="BALANCE")
+    seed: IntProperty(name="Seed", description="Random seed (same seed, same image)", default=0, min=0)
+    time_limit: FloatProperty(
+        name="Time Limit", description="Stop after this many seconds (0 = no limit); stops at a whole pass",
+        default=0.0, min=0.0, soft_max=3600.0)
+    threads: IntProperty(name="Threads", description="Render threads (0 = all cores)", default=0, min=0, soft_max=64)
+    strategy_passes: BoolProperty(
+        name="Strategy Passes", description="Write one render pass per technique (s, t): its MIS-weighted contribution",
+        default=False, update=_update_passes)
+    strategy_max_length: IntProperty(
+        name="Max Pass Length", description="Strategy passes for path lengths up to this many edges",
+        default=4, min=1, soft_max=16, update=_update_passes)
+    strategy_unweighted: BoolProperty(
+        name="Unweighted", description="Also write each technique's unweighted estimate (s{s}_t{t}_unweighted)",
+        default=False, update=_update_passes)
+
+
+def settings_dict(props) -> dict:
+    """Keyword arguments for core.render.RenderSettings from a DualitySceneSettings."""
+    return dict(
+        integrator=props.integrator.lower(), spp=int(props.samples), max_length=int(props.max_length),
+        rr_start=int(props.rr_start), mis=props.mis.lower(), seed=int(props.seed),
+        threads=int(props.threads), time_limit=float(props.time_limit),
+        technique_films=bool(props.strategy_passes), technique_max_length=int(props.strategy_max_length),
+        technique_unweighted=bool(props.strategy_passes and props.strategy_unweighted))
+
+
+classes = (DualitySceneSettings,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.duality = PointerProperty(type=DualitySceneSettings)
+
+
+def unregister():
+    if hasattr(bpy.types.Scene, "duality"):
+        del bpy.types.Scene.duality
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,180 @@
+"""Duality's panels in the Render and Light properties, and Blender's own panels that apply.
+
+Blender's generic panels (output, format, dimensions, colour management, camera lens,
+object data, ...) list 'BLENDER_RENDER' in COMPAT_ENGINES; Duality joins those, plus the
+few EEVEE panels that only draw engine-neutral data (material slots and surface node,
+world surface, spot shape). Cycles' panels list only 'CYCLES' and stay hidden.
+"""
+from __future__ import annotations
+
+import bpy
+
+ENGINE = "DUALITY"
+
+# generic panels that do not apply to Duality (no preview renders, freestyle, light type only)
+EXCLUDE = {"DATA_PT_light", "DATA_PT_preview", "NODE_DATA_PT_light", "MATERIAL_PT_preview",
+           "RENDER_PT_freestyle", "VIEWLAYER_PT_freestyle"}
+EXTRA = ("EEVEE_MATERIAL_PT_context_material", "EEVEE_MATERIAL_PT_surface", "EEVEE_WORLD_PT_surface",
+         "DATA_PT_spot", "VIEWLAYER_PT_filter")
+
+_added = []      # panels whose COMPAT_ENGINES we extended, to undo on unregister
+
+
+class DualityPanel:
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+    COMPAT_ENGINES = {ENGINE}
+
+    @classmethod
+    def poll(cls, context):
+        return context.engine in cls.COMPAT_ENGINES
+
+
+class DUALITY_RENDER_PT_sampling(DualityPanel, bpy.types.Panel):
+    bl_label = "Sampling"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.duality
+        from .engine import dependency_problem
+        problem = dependency_problem()
+        if problem:
+            box = layout.box()
+            box.alert = True
+            box.label(text="Duality cannot render:", icon="ERROR")
+            box.label(text=problem)
+        col = layout.column()
+        col.prop(props, "integrator")
+        col.prop(props, "samples")
+        col.prop(props, "time_limit")
+        col.prop(props, "seed")
+
+
+class DUALITY_RENDER_PT_light_paths(DualityPanel, bpy.types.Panel):
+    bl_label = "Light Paths"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.duality
+        col = layout.column()
+        col.prop(props, "max_length")
+        col.prop(props, "rr_start")
+        sub = col.column()
+        sub.active = props.integrator == "BPT"       # PT and LT have one technique per length
+        sub.prop(props, "mis")
+
+
+class DUALITY_RENDER_PT_strategy_passes(DualityPanel, bpy.types.Panel):
+    bl_label = "Strategy Passes"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.duality, "strategy_passes", text="")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.duality
+        layout.active = props.strategy_passes
+        col = layout.column()
+        col.prop(props, "strategy_max_length")
+        col.prop(props, "strategy_unweighted")
+        from .passes import render_passes
+        n = len(render_passes(props)) if props.strategy_passes else 0
+        col.label(text=f"{n} passes: s{{s}}_t{{t}} (s light, t camera vertices)")
+
+
+class DUALITY_RENDER_PT_performance(DualityPanel, bpy.types.Panel):
+    bl_label = "Performance"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        layout.prop(context.scene.duality, "threads")
+
+
+class DUALITY_LIGHT_PT_light(bpy.types.Panel):
+    """Only the light settings Duality reads (what each version of Blender has)."""
+    bl_label = "Light"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "data"
+    COMPAT_ENGINES = {ENGINE}
+
+    @classmethod
+    def poll(cls, context):
+        return context.light is not None and context.engine in cls.COMPAT_ENGINES
+
+    def draw(self, context):
+        layout = self.layout
+        light = context.light
+        layout.row().prop(light, "type", expand=True)
+        layout.use_property_split = True
+        col = layout.column()
+        if hasattr(light, "use_temperature"):
+            row = col.row(heading="Temperature")
+            row.prop(light, "use_temperature", text="")
+            sub = row.row()
+            sub.active = light.use_temperature
+            sub.prop(light, "temperature", text="")
+        col.prop(light, "color")
+        col.prop(light, "energy")
+        for name in ("exposure", "normalize"):
+            if hasattr(light, name):
+                col.prop(light, name)
+        col.separator()
+        if light.type in {"POINT", "SPOT"}:
+            col.prop(light, "shadow_soft_size", text="Radius")
+        elif light.type == "SUN":
+            col.prop(light, "angle")
+        elif light.type == "AREA":
+            col.prop(light, "shape")
+            sub = col.column(align=True)
+            if light.shape in {"SQUARE", "DISK"}:
+                sub.prop(light, "size")
+            else:
+                sub.prop(light, "size", text="Size X")
+                sub.prop(light, "size_y", text="Y")
+        if light.type in {"SPOT", "SUN"}:
+            col.label(text="Not supported by the core yet: rendered as a point light" if light.type == "SPOT"
+                      else "Not supported by the core yet: not rendered", icon="INFO")
+
+
+classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_strategy_passes,
+           DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light)
+
+
+def _compatible_panels():
+    out = []
+    for name in dir(bpy.types):
+        if name in EXCLUDE:
+            continue
+        cls = getattr(bpy.types, name, None)
+        engines = getattr(cls, "COMPAT_ENGINES", None)
+        if isinstance(engines, set) and ("BLENDER_RENDER" in engines or name in EXTRA):
+            out.append(cls)
+    return out
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    for panel in _compatible_panels():
+        if ENGINE not in panel.COMPAT_ENGINES:
+            panel.COMPAT_ENGINES.add(ENGINE)
+            _added.append(panel)
+
+
+def unregister():
+    while _added:
+        _added.pop().COMPAT_ENGINES.discard(ENGINE)
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,244 @@
+"""Small Blender scenes built in code for the add-on tests, and helpers to render and read them.
+
+All scenes use Diffuse / Emission nodes (nothing the core must approximate) unless a test
+wants a warning. Units are Blender's: metres, watts."""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+
+import numpy as np
+
+import bpy
+
+
+def empty_scene(width=24, height=24, samples=4, integrator="BPT"):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    sc.render.engine = "DUALITY"
+    sc.render.resolution_x, sc.render.resolution_y = width, height
+    sc.render.resolution_percentage = 100
+    d = sc.duality
+    d.samples, d.integrator, d.max_length, d.seed = samples, integrator, 4, 0
+    return sc
+
+
+def link(obj):
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def diffuse_material(name, color):
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:                 # Blender < 5 creates materials without nodes
+        mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    bsdf = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    bsdf.inputs["Color"].default_value = (*color, 1.0)
+    nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    return mat
+
+
+def emission_material(name, color, strength):
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:                 # Blender < 5 creates materials without nodes
+        mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    em = nt.nodes.new("ShaderNodeEmission")
+    em.inputs["Color"].default_value = (*color, 1.0)
+    em.inputs["Strength"].default_value = strength
+    nt.links.new(em.outputs[0], out.inputs["Surface"])
+    return mat
+
+
+def mesh_object(name, verts, faces, material=None, smooth=False):
+    me = bpy.data.meshes.new(name)
+    me.from_pydata([tuple(v) for v in verts], [], [tuple(f) for f in faces])
+    me.update()
+    if smooth:
+        for p in me.polygons:
+            p.use_smooth = True
+    if material is not None:
+        me.materials.append(material)
+    return link(bpy.data.objects.new(name, me))
+
+
+def quad(name, corners, material=None):
+    return mesh_object(name, corners, [(0, 1, 2, 3)], material)
+
+
+def camera(location, look_at, lens=35.0, sensor=36.0, name="Camera"):
+    from mathutils import Vector
+    cam = bpy.data.cameras.new(name)
+    cam.lens, cam.sensor_width = lens, sensor
+    obj = link(bpy.data.objects.new(name, cam))
+    obj.location = location
+    d = Vector(look_at) - Vector(location)
+    obj.rotation_euler = d.to_track_quat("-Z", "Y").to_euler()
+    bpy.context.scene.camera = obj
+    return obj
+
+
+def light(kind, location, energy, name=None, rotation=(0, 0, 0), **settings):
+    data = bpy.data.lights.new(name or kind.lower(), kind)
+    data.energy = energy
+    for k, v in settings.items():
+        setattr(data, k, v)
+    obj = link(bpy.data.objects.new(name or kind.lower(), data))
+    obj.location = location
+    obj.rotation_euler = rotation
+    return obj
+
+
+def open_box(light_kind="AREA_SQUARE", albedo=0.5):
+    """A 2 x 2 x 1.6 m box without a ceiling (floor at z = 0, walls red / green / white) and
+    one light above the wall tops, shining down; the camera looks in through the open front.
+    Without a ceiling, Cycles' transparent lights and the core's opaque area-light backs
+    see the same (black) sky above the light, and the camera never sees a light."""
+    white = diffuse_material("white", (albedo,) * 3)
+    red = diffuse_material("red", (0.6, 0.1, 0.1))
+    green = diffuse_material("green", (0.1, 0.5, 0.1))
+    h = 1.6
+    quad("floor", [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)], white)
+    quad("back", [(-1, 1, 0), (1, 1, 0), (1, 1, h), (-1, 1, h)], white)
+    quad("left", [(-1, -1, 0), (-1, 1, 0), (-1, 1, h), (-1, -1, h)], red)
+    quad("right", [(1, 1, 0), (1, -1, 0), (1, -1, h), (1, 1, h)], green)
+    # a block on the floor for shadows
+    s = 0.3
+    verts = [(x, y, z) for z in (0, 0.6) for y in (-s, s) for x in (-s, s)]
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh_object("block", [(x + 0.25, y + 0.1, z) for x, y, z in verts], faces, white)
+    top = 2.4
+    if light_kind == "AREA_SQUARE":
+        light("AREA", (0, 0, top), 100.0, "key", shape="SQUARE", size=0.6)
+    elif light_kind == "AREA_DISK":
+        light("AREA", (0, 0, top), 100.0, "key", shape="DISK", size=0.7)
+    elif light_kind == "POINT":
+        light("POINT", (0, -0.2, 1.4), 60.0, "key", shadow_soft_size=0.0)
+    elif light_kind == "EMISSION":
+        quad("lamp", [(-0.3, -0.3, top), (-0.3, 0.3, top), (0.3, 0.3, top), (0.3, -0.3, top)],
+             emission_material("lamp", (1.0, 0.9, 0.8), 12.0))
+    else:
+        raise ValueError(light_kind)
+    # the lights stay out of view: Blender hides lights from the camera by default
+    camera((0, -2.6, 1.4), (0, 0.3, 0.2), lens=28)
+
+
+def set_exr_output(scene, path):
+    s = scene.render.image_settings
+    if hasattr(s, "media_type"):              # Blender >= 5.0
+        s.media_type = "MULTI_LAYER_IMAGE"
+    else:
+        s.file_format = "OPEN_EXR_MULTILAYER"
+    s.color_depth = "32"
+    scene.render.filepath = path
+    scene.render.use_file_extension = False
+
+
+def read_exr_layers(path):
+    """Every channel of a (multi-part) EXR as {name: (H, W) float32}, top row first.
+    Blender 5 writes one EXR part per pass, so all subimages are read."""
+    import OpenImageIO as oiio
+    inp = oiio.ImageInput.open(path)
+    assert inp is not None, oiio.geterror()
+    out = {}
+    try:
+        sub = 0
+        while inp.seek_subimage(sub, 0):
+            spec = inp.spec()
+            px = np.asarray(inp.read_image(sub, 0, 0, spec.nchannels, "float")).reshape(spec.height, spec.width, -1)
+            for i, name in enumerate(spec.channelnames):
+                out[name] = px[:, :, i]
+            sub += 1
+    finally:
+        inp.close()
+    return out
+
+
+def rgb(layers, view_layer, pass_name):
+    return np.stack([layers[f"{view_layer}.{pass_name}.{c}"] for c in "RGB"], -1)
+
+
+def render_to_exr(scene, name="render"):
+    """bpy.ops.render.render(write_still=True) into a temporary multilayer EXR; its layers."""
+    path = os.path.join(tempfile.mkdtemp(prefix="duality_"), name + ".exr")
+    set_exr_output(scene, path)
+    bpy.ops.render.render(write_still=True)
+    return read_exr_layers(path)
+
+
+def pixel_grid_scene(width, height, aspect_x=1.0, aspect_y=1.0, shift=(0.0, 0.0), fit="AUTO", seed_cells=7):
+    """A camera at z = 10 looking down -Z at emissive cells laid out exactly on its pixel
+    grid (a plane parallel to the film maps to pixels linearly), so the image is exact at
+    any sample count: pixel (x, y) (top row first) shows the radiance of the cell under it.
+    Returns the expected (H, W) radiance image (red channel), computed from Blender's
+    camera model independently of the exporter."""
+    sc = bpy.context.scene
+    sc.render.resolution_x, sc.render.resolution_y = width, height
+    sc.render.pixel_aspect_x, sc.render.pixel_aspect_y = aspect_x, aspect_y
+    cam = camera((0, 0, 10), (0, 0, 0), lens=50.0, sensor=36.0)
+    cam.rotation_euler = (0, 0, 0)
+    cam.data.sensor_fit = fit
+    cam.data.sensor_height = 24.0
+    cam.data.shift_x, cam.data.shift_y = shift
+    # Blender's view plane at distance 10
+    fx, fy = width * aspect_x, height * aspect_y
+    horizontal = fit == "HORIZONTAL" or (fit == "AUTO" and fx >= fy)
+    sensor = cam.data.sensor_width if fit != "VERTICAL" else cam.data.sensor_height
+    extent_fit = 10 * sensor / cam.data.lens
+    if horizontal:
+        plane_w, plane_h = extent_fit, extent_fit * fy / fx
+    else:
+        plane_h, plane_w = extent_fit, extent_fit * fx / fy
+    cx, cy = shift[0] * extent_fit, shift[1] * extent_fit
+    pw, ph = plane_w / width, plane_h / height
+    x0, y_top = cx - plane_w / 2, cy + plane_h / 2
+    # cells: a pattern with no symmetry (catches flips, swaps and offsets)
+    rng = np.random.default_rng(seed_cells)
+    level = rng.integers(0, 4, size=(height, width))
+    expected = np.zeros((height, width))
+    verts, faces, mats = [], [], []
+    strengths = [0.0, 1.0, 2.0, 4.0]
+    materials = [None] + [emission_material(f"cell{k}", (1.0, 1.0, 1.0), strengths[k]) for k in (1, 2, 3)]
+    for yy in range(height):
+        for xx in range(width):
+            k = level[yy, xx]
+            if k == 0:
+                continue
+            expected[yy, xx] = strengths[k]
+            xa, xb = x0 + xx * pw, x0 + (xx + 1) * pw
+            ya, yb = y_top - (yy + 1) * ph, y_top - yy * ph
+            base = len(verts)
+            verts += [(xa, ya, 0), (xb, ya, 0), (xb, yb, 0), (xa, yb, 0)]
+            faces.append((base, base + 1, base + 2, base + 3))
+            mats.append(k - 1)
+    me = bpy.data.meshes.new("cells")
+    me.from_pydata(verts, [], faces)
+    for m in materials[1:]:
+        me.materials.append(m)
+    me.polygons.foreach_set("material_index", np.array(mats, np.int32))
+    me.update()
+    link(bpy.data.objects.new("cells", me))
+    sc.duality.max_length = 1          # only the camera seeing the emitters: no noise
+    return expected
+
+
+def sphere_mesh(name, radius=1.0, location=(0, 0, 0), material=None, smooth=True, segments=24, rings=12):
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=radius, location=location, segments=segments, ring_count=rings)
+    obj = bpy.context.object
+    obj.name = name
+    if smooth:
+        for p in obj.data.polygons:
+            p.use_smooth = True
+    if material is not None:
+        obj.data.materials.append(material)
+    return obj
+
+
+def angle(deg):
+    return math.radians(deg)

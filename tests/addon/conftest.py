@@ -1,0 +1,37 @@
+"""Shared fixtures for the add-on tests (Blender as the bpy module).
+
+Nothing here is autouse, so test files that run the real Blender binary are unaffected.
+Tests skip cleanly when bpy is not installed."""
+from __future__ import annotations
+
+import os
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+if ROOT not in sys.path:                 # `core` and `addon` are top-level packages of the repo
+    sys.path.insert(0, ROOT)
+
+try:
+    import bpy  # noqa: F401
+except ImportError:                      # pragma: no cover - depends on the environment
+    bpy = None
+
+
+@pytest.fixture(scope="session")
+def duality():
+    """The add-on, registered once for the session (tests may unregister / re-register it,
+    but must leave it registered)."""
+    if bpy is None:
+        pytest.skip("bpy (Blender as a Python module) is not installed")
+    import addon
+    addon.register()
+    yield addon
+
+
+@pytest.fixture
+def scene(duality):
+    """An empty factory scene rendering with Duality, tiny and quick by default."""
+    from bpy_scenes import empty_scene
+    return empty_scene()

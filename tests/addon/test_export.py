@@ -1,0 +1,357 @@
+"""Depsgraph export: light units (light-transport doc section 6), geometry, normals,
+instances, materials and warnings. Scenes are exported through a real (tiny) render so the
+render depsgraph decides visibility; the engine keeps the exported core Scene in
+LAST_RENDER["export"]."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import bpy_scenes as S  # noqa: E402
+
+
+def export(scene, expect_ok=True):
+    from addon.engine import LAST_RENDER
+    scene.render.resolution_x = scene.render.resolution_y = 8
+    scene.duality.samples = 1
+    scene.duality.max_length = 2
+    bpy.ops.render.render()
+    assert LAST_RENDER["ok"] == expect_ok, LAST_RENDER["error"]
+    return LAST_RENDER["export"]
+
+
+def by_name(items, name):
+    found = [x for x in items if x.name == name]
+    assert found, f"{name} not in {[x.name for x in items]}"
+    return found
+
+
+# ----------------------------------------------------------------------------- light units
+
+def test_unit_formulas():
+    """The conversion functions against the doc's formulas, written out independently."""
+    from addon.export import lights as L
+    P = np.array([100.0, 50.0, 25.0])
+    assert np.allclose(L.point_intensity(P), P / (4 * np.pi))
+    assert np.allclose(L.sphere_radiance(P, 0.5), P / (4 * np.pi ** 2 * 0.25))
+    assert np.allclose(L.area_radiance(P, 2.0), P / (np.pi * 2.0))
+    assert np.allclose(L.area_radiance(P, 2.0, legacy=True), P / (4 * 2.0))
+    assert np.allclose(L.sun_radiance(P, np.radians(10)), P / (np.pi * np.sin(np.radians(5)) ** 2))
+    assert L.sun_radiance(P, 0.0) is None
+    assert L.area_of("SQUARE", 2, 2) == 4 and L.area_of("RECTANGLE", 2, 3) == 6
+    assert np.isclose(L.area_of("DISK", 2, 2), np.pi) and np.isclose(L.area_of("ELLIPSE", 2, 4), 2 * np.pi)
+    # a sphere light has the intensity of the point light of equal power, seen from afar
+    r = 0.3
+    assert np.allclose(L.sphere_radiance(P, r) * np.pi * r ** 2, L.point_intensity(P))
+
+
+def test_point_and_area_lights_in_cycles_units(scene):
+    from core.scene import DiskLight, PointLight, RectLight
+    P = 120.0
+    S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
+    S.camera((0, -8, 3), (0, 0, 0))
+    pt = S.light("POINT", (1, 2, 3), P, "pt", shadow_soft_size=0.0, color=(1.0, 0.5, 0.25))
+    sq = S.light("AREA", (0, 0, 4), P, "sq", shape="SQUARE", size=0.5)
+    sq.scale = (2.0, 1.0, 1.0)                    # the object scale sizes the light
+    sq.rotation_euler = (math.radians(90), 0, 0)  # emits along the object's -Z: here +Y
+    S.light("AREA", (0, 0, 5), P, "rect", shape="RECTANGLE", size=1.0, size_y=0.25)
+    S.light("AREA", (0, 1, 5), P, "disk", shape="DISK", size=0.8)
+    if hasattr(pt.data, "exposure"):
+        pt.data.exposure = 1.0                    # strength x 2^exposure
+    ex = export(scene)
+    lights = ex.scene.lights
+    exposure = 2.0 if hasattr(pt.data, "exposure") else 1.0
+    (p,) = by_name(lights, "pt")
+    assert isinstance(p, PointLight)
+    assert np.allclose(p.position, (1, 2, 3))
+    assert np.allclose(p.intensity, exposure * P * np.array([1.0, 0.5, 0.25]) / (4 * np.pi))
+    legacy = bpy.app.version < (4, 0, 0)
+    def area_L(a):
+        return P / (4 * a) if legacy else P / (np.pi * a)
+    (q,) = by_name(lights, "sq")
+    assert isinstance(q, RectLight)
+    eu, ev = np.asarray(q.edge_u), np.asarray(q.edge_v)
+    area = np.linalg.norm(np.cross(eu, ev))
+    assert np.isclose(area, 1.0 * 0.5)
+    assert np.allclose(q.radiance, area_L(0.5))
+    n = np.cross(eu, ev) / area
+    assert np.allclose(n, (0, 1, 0), atol=1e-6)   # -Z of a light rotated 90 deg about X
+    assert np.allclose(np.asarray(q.corner) + 0.5 * (eu + ev), (0, 0, 4), atol=1e-6)
+    (r,) = by_name(lights, "rect")
+    assert np.allclose(r.radiance, area_L(0.25))
+    assert np.allclose(np.cross(r.edge_u, r.edge_v) / 0.25, (0, 0, -1))
+    (d,) = by_name(lights, "disk")
+    assert isinstance(d, DiskLight)
+    assert np.isclose(d.radius, 0.4) and np.allclose(d.normal, (0, 0, -1))
+    assert np.allclose(d.radiance, area_L(np.pi * 0.16))
+
+
+def test_unsupported_lights_warn_and_fall_back(scene):
+    from core.scene import PointLight
+    S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
+    S.camera((0, -8, 3), (0, 0, 0))
+    S.light("SPOT", (0, 0, 3), 80.0, "spot", shadow_soft_size=0.0)
+    S.light("POINT", (0, 1, 3), 80.0, "ball", shadow_soft_size=0.2)
+    S.light("SUN", (0, 0, 9), 3.0, "sun")
+    S.light("AREA", (0, 0, 4), 50.0, "oval", shape="ELLIPSE", size=1.0, size_y=0.5)
+    world = bpy.data.worlds.new("sky")
+    world.color = (0.2, 0.3, 0.4)
+    scene.world = world
+    ex = export(scene)
+    text = "\n".join(ex.warnings)
+    for name in ("light 'spot'", "light 'ball'", "light 'sun'", "light 'oval'", "world 'sky'"):
+        assert name in text, name
+    (spot,) = by_name(ex.scene.lights, "spot")
+    (ball,) = by_name(ex.scene.lights, "ball")
+    assert isinstance(spot, PointLight) and np.allclose(spot.intensity, 80 / (4 * np.pi))
+    assert isinstance(ball, PointLight) and np.allclose(ball.intensity, 80 / (4 * np.pi))
+    (oval,) = by_name(ex.scene.lights, "oval")     # a disk of the ellipse's area and radiance
+    assert np.isclose(np.pi * oval.radius ** 2, np.pi * 0.5 * 0.25)
+    assert not [l for l in ex.scene.lights if l.name == "sun"]
+
+
+def test_emission_mesh_radiance(scene):
+    S.quad("lamp", [(-1, -1, 2), (1, -1, 2), (1, 1, 2), (-1, 1, 2)], S.emission_material("glow", (1.0, 0.5, 0.2), 7.0))
+    S.camera((0, -6, 1), (0, 0, 1))
+    ex = export(scene)
+    (m,) = by_name(ex.scene.materials, "glow")
+    assert np.allclose(m.emission, 7.0 * np.array([1.0, 0.5, 0.2]))
+    assert m.emission_two_sided
+    assert type(m.bsdf).__name__ == "Black"     # an Emission shader alone does not reflect
+
+
+# ----------------------------------------------------------------------------- geometry
+
+def _mesh(ex, name):
+    (m,) = by_name(ex.scene.meshes, name)
+    return m
+
+
+def test_flat_smooth_sharp_and_custom_normals(scene):
+    S.camera((0, -10, 2), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    bpy.ops.mesh.primitive_cube_add(location=(-3, 0, 0))
+    bpy.context.object.name = "flat"
+    S.sphere_mesh("smooth", location=(0, 0, 0))
+    S.sphere_mesh("mixed", location=(3, 0, 0))
+    mixed = bpy.data.objects["mixed"].data
+    for i, p in enumerate(mixed.polygons):
+        p.use_smooth = i % 2 == 0
+    bpy.ops.mesh.primitive_cube_add(location=(0, 3, 0))
+    cube = bpy.context.object
+    cube.name = "custom"
+    me = cube.data
+    for p in me.polygons:
+        p.use_smooth = True
+    if hasattr(me, "use_auto_smooth"):           # Blender < 4.1 needs auto smooth for custom normals
+        me.use_auto_smooth = True
+    me.normals_split_custom_set([(0.0, 0.0, 1.0)] * len(me.loops))
+    ex = export(scene)
+
+    flat = _mesh(ex, "flat")
+    assert flat.normals is None and len(flat.indices) == 12
+    smooth = _mesh(ex, "smooth")
+    assert smooth.normals is not None and len(smooth.normals) == len(smooth.positions)
+    blender_vn = np.array([v.normal[:] for v in bpy.data.objects["smooth"].data.vertices])
+    n = np.asarray(smooth.normals, np.float64)
+    assert np.allclose(n / np.linalg.norm(n, axis=1, keepdims=True), blender_vn, atol=1e-5)
+    m = _mesh(ex, "mixed")                       # split per corner; flat triangles get their own normal
+    pos = np.asarray(m.positions, np.float64).reshape(-1, 3, 3)
+    nrm = np.asarray(m.normals, np.float64).reshape(-1, 3, 3)
+    tri_n = np.cross(pos[:, 1] - pos[:, 0], pos[:, 2] - pos[:, 0])
+    tri_n /= np.linalg.norm(tri_n, axis=1, keepdims=True)
+    unit = nrm / np.linalg.norm(nrm, axis=2, keepdims=True)
+    flat_tris = np.all(np.isclose(unit, tri_n[:, None, :], atol=1e-5), axis=(1, 2))
+    assert 0 < flat_tris.sum() < len(flat_tris)
+    c = _mesh(ex, "custom")
+    cn = np.asarray(c.normals, np.float64)
+    assert np.allclose(cn / np.linalg.norm(cn, axis=1, keepdims=True), (0, 0, 1), atol=2e-3)   # stored quantised
+
+
+def test_sharp_edges_split_normals(scene):
+    S.camera((0, -10, 2), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    bpy.ops.mesh.primitive_cube_add()
+    cube = bpy.context.object
+    cube.name = "sharp"
+    me = cube.data
+    for p in me.polygons:
+        p.use_smooth = True
+    if hasattr(me, "use_auto_smooth"):
+        me.use_auto_smooth = True
+    me.edges.foreach_set("use_edge_sharp", np.ones(len(me.edges), bool))
+    me.update()
+    ex = export(scene)
+    m = _mesh(ex, "sharp")
+    pos = np.asarray(m.positions, np.float64).reshape(-1, 3, 3)
+    nrm = np.asarray(m.normals, np.float64).reshape(-1, 3, 3)
+    tri_n = np.cross(pos[:, 1] - pos[:, 0], pos[:, 2] - pos[:, 0])
+    tri_n /= np.linalg.norm(tri_n, axis=1, keepdims=True)
+    unit = nrm / np.linalg.norm(nrm, axis=2, keepdims=True)
+    assert np.allclose(unit, tri_n[:, None, :], atol=1e-5)     # all edges sharp: shaded flat
+
+
+def test_instances_negative_scale_modifiers_and_hidden(scene):
+    S.camera((0, -12, 3), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    coll = bpy.data.collections.new("parts")
+    bpy.ops.mesh.primitive_cube_add()
+    part = bpy.context.object
+    part.name = "part"
+    for c in part.users_collection:
+        c.objects.unlink(part)
+    coll.objects.link(part)
+    scene.collection.children.link(coll)
+    bpy.context.view_layer.layer_collection.children["parts"].exclude = True   # only its instances render
+    for i, x in enumerate((-3.0, 3.0)):
+        e = bpy.data.objects.new(f"inst{i}", None)
+        e.instance_type = "COLLECTION"
+        e.instance_collection = coll
+        e.location = (x, 0, 0)
+        S.link(e)
+    bpy.ops.mesh.primitive_cube_add(location=(0, 3, 0))
+    mirrored = bpy.context.object
+    mirrored.name = "mirrored"
+    mirrored.scale = (-1.0, 1.0, 1.0)
+    bpy.ops.mesh.primitive_cube_add(location=(0, 6, 0))
+    sub = bpy.context.object
+    sub.name = "subdivided"
+    mod = sub.modifiers.new("sub", "SUBSURF")
+    mod.levels = mod.render_levels = 2
+    bpy.ops.mesh.primitive_cube_add(location=(0, -3, 0))
+    hidden = bpy.context.object
+    hidden.name = "hidden"
+    hidden.hide_render = True
+    bpy.ops.object.text_add(location=(0, 0, 3))
+    bpy.context.object.name = "label"
+    ex = export(scene)
+    parts = by_name(ex.scene.meshes, "part")
+    assert len(parts) == 2
+    xs = sorted(np.asarray(p.transform)[0, 3] for p in parts)
+    assert np.allclose(xs, (-3, 3))
+    assert parts[0].positions is parts[1].positions          # one geometry, read once
+    m = _mesh(ex, "mirrored")
+    assert np.linalg.det(np.asarray(m.transform)[:3, :3]) < 0
+    assert len(_mesh(ex, "subdivided").indices) == 6 * 16 * 2   # subdivision level 2 (render level)
+    assert not [x for x in ex.scene.meshes if x.name == "hidden"]
+    assert len(_mesh(ex, "label").indices) > 0                # text converted to a mesh
+
+
+# ----------------------------------------------------------------------------- materials
+
+def _node_material(name, build):
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    nt.links.new(build(nt), out.inputs["Surface"])
+    return mat
+
+
+def _principled(nt, **inputs):
+    node = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    aliases = {"Transmission": ("Transmission Weight", "Transmission")}
+    for k, v in inputs.items():
+        for name in aliases.get(k, (k,)):
+            if name in node.inputs:
+                node.inputs[name].default_value = v
+                break
+    return node.outputs[0]
+
+
+def test_material_mapping_and_warnings(scene):
+    from core.scene import Diffuse, Glass, Mirror
+    S.camera((0, -12, 3), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+
+    def glass(nt):
+        return _principled(nt, **{"Base Color": (0.9, 0.9, 1.0, 1.0), "Transmission": 1.0, "IOR": 1.45})
+
+    def metal(nt):
+        return _principled(nt, **{"Base Color": (0.9, 0.6, 0.2, 1.0), "Metallic": 1.0, "Roughness": 0.05})
+
+    def plastic(nt):
+        return _principled(nt, **{"Base Color": (0.2, 0.4, 0.6, 1.0)})
+
+    def mixed(nt):
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        mix.inputs[0].default_value = 0.3
+        d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        rgb = nt.nodes.new("ShaderNodeRGB")
+        rgb.outputs[0].default_value = (0.7, 0.1, 0.1, 1.0)
+        nt.links.new(rgb.outputs[0], d.inputs["Color"])
+        g = nt.nodes.new("ShaderNodeBsdfGlossy" if hasattr(bpy.types, "ShaderNodeBsdfGlossy") else "ShaderNodeBsdfAnisotropic")
+        g.name = "Gloss"
+        nt.links.new(d.outputs[0], mix.inputs[1])
+        nt.links.new(g.outputs[0], mix.inputs[2])
+        return mix.outputs[0]
+
+    def diffuse_pair(nt):          # two Lambertian lobes merge exactly: no warning
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        mix.inputs[0].default_value = 0.25
+        a, b = nt.nodes.new("ShaderNodeBsdfDiffuse"), nt.nodes.new("ShaderNodeBsdfDiffuse")
+        a.inputs["Color"].default_value = (0.8, 0.0, 0.0, 1.0)
+        b.inputs["Color"].default_value = (0.0, 0.4, 0.0, 1.0)
+        nt.links.new(a.outputs[0], mix.inputs[1])
+        nt.links.new(b.outputs[0], mix.inputs[2])
+        return mix.outputs[0]
+
+    def textured(nt):
+        d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        d.inputs["Color"].default_value = (0.3, 0.3, 0.3, 1.0)
+        tex = nt.nodes.new("ShaderNodeTexChecker")
+        tex.name = "Checks"
+        nt.links.new(tex.outputs[0], d.inputs["Color"])
+        return d.outputs[0]
+
+    def glowing(nt):
+        e = nt.nodes.new("ShaderNodeEmission")
+        val = nt.nodes.new("ShaderNodeValue")
+        val.outputs[0].default_value = 3.0
+        nt.links.new(val.outputs[0], e.inputs["Strength"])
+        return e.outputs[0]
+
+    def toon(nt):
+        node = nt.nodes.new("ShaderNodeBsdfToon") if hasattr(bpy.types, "ShaderNodeBsdfToon") else nt.nodes.new("ShaderNodeBsdfTranslucent")
+        node.name = "Odd"
+        return node.outputs[0]
+
+    builders = dict(glass=glass, metal=metal, plastic=plastic, mixed=mixed, diffuse_pair=diffuse_pair,
+                    textured=textured, glowing=glowing, toon=toon)
+    for i, (name, build) in enumerate(builders.items()):
+        bpy.ops.mesh.primitive_cube_add(location=(3 * i - 10, 0, 0))
+        bpy.context.object.data.materials.append(_node_material(name, build))
+    ex = export(scene)
+    mats = {m.name: m for m in ex.scene.materials}
+    text = "\n".join(ex.warnings)
+    assert isinstance(mats["glass"].bsdf, Glass) and np.isclose(mats["glass"].bsdf.ior, 1.45)
+    assert isinstance(mats["metal"].bsdf, Mirror) and np.allclose(mats["metal"].bsdf.color, (0.9, 0.6, 0.2), atol=1e-6)
+    assert isinstance(mats["plastic"].bsdf, Diffuse) and np.allclose(mats["plastic"].bsdf.color, (0.2, 0.4, 0.6), atol=1e-6)
+    assert "material 'plastic', node 'Principled BSDF'" in text
+    assert isinstance(mats["mixed"].bsdf, Diffuse)             # the dominant side (weight 0.7)
+    assert np.allclose(mats["mixed"].bsdf.color, (0.7, 0.1, 0.1), atol=1e-6)
+    assert "material 'mixed': mixes diffuse with mirror ('Gloss')" in text
+    assert np.allclose(mats["diffuse_pair"].bsdf.color, (0.6, 0.1, 0.0), atol=1e-6)
+    assert "material 'diffuse_pair'" not in text
+    assert np.allclose(mats["textured"].bsdf.color, (0.3, 0.3, 0.3), atol=1e-6)
+    assert "material 'textured': node 'Checks'" in text
+    assert np.allclose(mats["glowing"].emission, 3.0)
+    assert "material 'glowing'" not in text
+    assert isinstance(mats["toon"].bsdf, Diffuse) and "material 'toon', node 'Odd'" in text
+
+
+def test_bad_input_names_the_object(scene):
+    S.camera((0, -6, 1), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    obj = S.quad("broken", [(-1, 0, -1), (1, 0, -1), (1, 0, 1), (-1, 0, 1)])
+    obj.data.vertices[0].co = (float("nan"), 0.0, 0.0)
+    from addon.engine import LAST_RENDER
+    with pytest.raises(RuntimeError, match="mesh 'broken'"):
+        bpy.ops.render.render()
+    assert "broken" in LAST_RENDER["error"]

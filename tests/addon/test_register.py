@@ -1,0 +1,108 @@
+"""Registering the add-on: twice in one process, panels, settings, missing dependencies."""
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import bpy_scenes as S  # noqa: E402
+
+
+def _engine_registered():
+    from addon.engine import DualityRenderEngine
+    return DualityRenderEngine.is_registered
+
+
+def _set_engine(scene):
+    try:
+        scene.render.engine = "DUALITY"
+        return True
+    except TypeError:
+        return False
+
+
+def test_register_unregister_twice(duality):
+    """Unregister and register twice in one process; each state is complete and clean."""
+    sc = S.empty_scene()
+    generic = bpy.types.DATA_PT_lens             # a Blender panel that applies to every renderer
+    eevee_surface = getattr(bpy.types, "EEVEE_MATERIAL_PT_surface", None)
+    for _ in range(2):
+        duality.unregister()
+        assert not _engine_registered()
+        assert not hasattr(bpy.types.Scene, "duality")
+        assert getattr(bpy.types, "DUALITY_RENDER_PT_sampling", None) is None
+        assert "DUALITY" not in generic.COMPAT_ENGINES
+        if eevee_surface is not None:
+            assert "DUALITY" not in eevee_surface.COMPAT_ENGINES
+        sc.render.engine = "BLENDER_WORKBENCH"
+        assert not _set_engine(sc)
+        duality.unregister()                     # a second unregister is harmless
+
+        duality.register()
+        duality.register()                       # and so is a second register
+        assert _engine_registered()
+        assert hasattr(sc, "duality")
+        assert getattr(bpy.types, "DUALITY_RENDER_PT_sampling", None) is not None
+        assert "DUALITY" in generic.COMPAT_ENGINES
+        if eevee_surface is not None:
+            assert "DUALITY" in eevee_surface.COMPAT_ENGINES
+        assert _set_engine(sc)
+    # still renders after the cycles
+    S.open_box("POINT")
+    sc.render.resolution_x = sc.render.resolution_y = 16
+    sc.duality.samples = 1
+    bpy.ops.render.render()
+    from addon.engine import LAST_RENDER
+    assert LAST_RENDER["ok"] and LAST_RENDER["error"] is None
+
+
+def test_cycles_panels_stay_hidden(duality):
+    for name in dir(bpy.types):
+        engines = getattr(getattr(bpy.types, name), "COMPAT_ENGINES", None)
+        if isinstance(engines, set) and name.startswith("CYCLES_"):
+            assert "DUALITY" not in engines, name
+    assert "DUALITY" in bpy.types.RENDER_PT_format.COMPAT_ENGINES
+    assert "DUALITY" in bpy.types.RENDER_PT_color_management.COMPAT_ENGINES
+    assert "DUALITY" in bpy.types.DATA_PT_camera.COMPAT_ENGINES
+
+
+def test_settings_defaults_and_core_settings(scene):
+    d = scene.duality
+    d.property_unset("integrator")
+    assert d.integrator == "BPT"
+    assert {i.identifier for i in d.bl_rna.properties["integrator"].enum_items} == {"PT", "LT", "BPT"}
+    assert {i.identifier for i in d.bl_rna.properties["mis"].enum_items} == {"BALANCE", "POWER", "UNIFORM"}
+    for name in ("samples", "max_length", "rr_start", "seed", "time_limit", "threads",
+                 "strategy_passes", "strategy_max_length", "strategy_unweighted"):
+        assert name in d.bl_rna.properties, name
+    d.integrator, d.mis, d.samples, d.max_length, d.seed = "LT", "POWER", 7, 5, 3
+    d.strategy_passes, d.strategy_unweighted, d.time_limit, d.threads = True, True, 2.5, 1
+    from addon.engine import settings_from_scene
+    s = settings_from_scene(scene)
+    assert (s.integrator, s.mis, s.spp, s.max_length, s.seed) == ("lt", "power", 7, 5, 3)
+    assert s.technique_films and s.technique_unweighted and s.time_limit == 2.5 and s.threads == 1
+    d.strategy_passes = False
+    assert not settings_from_scene(scene).technique_unweighted     # no films, no unweighted films
+
+
+def test_missing_native_module_is_named(scene, monkeypatch):
+    """With embreex unimportable the add-on still registers, and a render fails with a
+    message naming the module."""
+    import addon
+    from addon import engine
+    monkeypatch.setitem(sys.modules, "embreex", None)
+    monkeypatch.setitem(sys.modules, "core.render", None)
+    assert "embreex" in engine.dependency_problem()
+    addon.unregister()
+    addon.register()
+    scene.render.engine = "DUALITY"
+    S.open_box("POINT")
+    with pytest.raises(RuntimeError, match="embreex"):
+        bpy.ops.render.render()
+    assert "embreex" in engine.LAST_RENDER["error"]
+    monkeypatch.undo()
+    assert engine.dependency_problem() is None
+    bpy.ops.render.render()
+    assert engine.LAST_RENDER["ok"]
