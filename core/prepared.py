@@ -40,7 +40,8 @@ def _bsdf_table(materials):
         elif isinstance(b, Glass):
             kind[i], ior[i] = bsdfs.GLASS, b.ior
         elif isinstance(b, Black):
-            kind[i] = bsdfs.BLACK
+            # a black diffuse surface: one BSDF kind less to dispatch over, same result
+            kind[i] = bsdfs.DIFFUSE
         if not isinstance(b, Black):
             color[i] = b.color
     return kind, color, ior

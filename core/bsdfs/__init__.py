@@ -26,11 +26,11 @@ import numpy as np
 RADIANCE = 0
 IMPORTANCE = 1
 
-from . import black, diffuse, glass, mirror  # noqa: E402  (they import the mode constants)
+from . import diffuse, glass, mirror  # noqa: E402  (they import the mode constants)
 
-DIFFUSE, MIRROR, GLASS, BLACK = 0, 1, 2, 3
-MODULES = {DIFFUSE: diffuse, MIRROR: mirror, GLASS: glass, BLACK: black}
-IS_DELTA = {DIFFUSE: False, MIRROR: True, GLASS: True, BLACK: False}
+DIFFUSE, MIRROR, GLASS = 0, 1, 2
+MODULES = {DIFFUSE: diffuse, MIRROR: mirror, GLASS: glass}
+IS_DELTA = {DIFFUSE: False, MIRROR: True, GLASS: True}
 
 
 def _groups(kind: np.ndarray):
@@ -64,7 +64,7 @@ def sample(kind, wg, ns, ng, color, ior, u, mode):
 def evaluate(kind, wg, ws, ns, ng, color, ior, mode):
     f = np.zeros((len(kind), 3), np.float32)
     for k, idx in _groups(kind):
-        if IS_DELTA[k] or k == BLACK:
+        if IS_DELTA[k]:
             continue
         mod = MODULES[k]
         if idx is None:
