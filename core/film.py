@@ -26,13 +26,14 @@ class Film:
         self.dropped = 0              # non-finite contributions discarded
 
     def add(self, batch) -> None:
-        """batch: (n_samples, [(s, t, pixel, value, weight)]) from one render batch."""
+        """batch: (n_samples, [(s, t, pixel, value, weight, dropped)]) from one render batch."""
         n_samples, items = batch
         if items:
             pix = np.concatenate([it[2] for it in items])
             val = np.concatenate([it[3] * it[4][:, None] for it in items])
             self.combined += _bincount3(pix, val, self.n)
-        for s, t, pixel, value, weight in items:
+        for s, t, pixel, value, weight, dropped in items:
+            self.dropped += dropped
             if (s, t) in self.weighted:
                 self.weighted[(s, t)] += _bincount3(pixel, value * weight[:, None], self.n)
             if (s, t) in self.unweighted:

@@ -1,18 +1,20 @@
 """Three integrators over one path space, sharing the walk (core.paths) and the
 techniques (techniques.py): path tracing, light tracing and bidirectional path tracing.
-Each `render_batch(scene, settings, pixel, rng)` returns (s, t, pixel, value, weight)
-entries for the film."""
+Each `render_batch(scene, settings, pixel, rng)` returns (s, t, pixel, value, weight,
+dropped) entries for the film."""
 from __future__ import annotations
 
 import numpy as np
 
 
 def collect(items: list, s: int, t: int, c) -> None:
-    """Keep a technique's contributions, dropping any non-finite value (never filmed)."""
+    """Keep a technique's contributions, dropping any non-finite value (never filmed; the
+    film counts them)."""
     if c is None or not len(c.sample):
         return
-    value, weight = c.value, c.weight
+    value, weight, pixel = c.value, c.weight, c.pixel
     ok = np.isfinite(value).all(axis=1) & np.isfinite(weight)
-    if not ok.all():
-        c.pixel, value, weight = c.pixel[ok], value[ok], weight[ok]
-    items.append((s, t, c.pixel, value.astype(np.float32), weight.astype(np.float32)))
+    dropped = int(len(ok) - ok.sum())
+    if dropped:
+        pixel, value, weight = pixel[ok], value[ok], weight[ok]
+    items.append((s, t, pixel, value.astype(np.float32), weight.astype(np.float32), dropped))

@@ -1,0 +1,92 @@
+"""The render call itself: determinism, statistics, files, and clear errors for bad input."""
+import copy
+
+import numpy as np
+import pytest
+
+from core.canonical import cornell_box
+from core.imageio import read_image, write_exr, write_png
+from core.render import RenderSettings, render, technique_list
+from core.scene import Diffuse, Material, Mesh, PointLight, SceneError
+
+
+def small(**kw):
+    return render(cornell_box(16, 16), RenderSettings(**{"spp": 2, "max_length": 4, "batch_size": 100, **kw}))
+
+
+@pytest.mark.parametrize("integrator", ["pt", "lt", "bpt"])
+def test_same_seed_same_image_whatever_the_thread_count(integrator):
+    a = small(integrator=integrator, seed=5, threads=1, technique_films=True)
+    b = small(integrator=integrator, seed=5, threads=2, technique_films=True)
+    c = small(integrator=integrator, seed=6, threads=2)
+    assert np.array_equal(a.image, b.image)
+    for st in a.techniques:
+        assert np.array_equal(a.techniques[st], b.techniques[st])
+    assert not np.array_equal(a.image, c.image)
+
+
+def test_statistics_and_films_are_finite():
+    r = small(integrator="bpt", technique_films=True, technique_max_length=3)
+    s = r.stats
+    for key in ("wall_seconds", "camera_rays", "light_rays", "shadow_rays", "embree_seconds", "samples_per_second"):
+        assert s[key] > 0, key
+    assert s["samples"] == 16 * 16 * 2 and r.spp == 2
+    assert sorted(r.techniques) == sorted(technique_list(3)) == sorted(r.unweighted)
+    assert all(np.isfinite(img).all() for img in [r.image, *r.techniques.values(), *r.unweighted.values()])
+    assert r.image.shape == (16, 16, 3) and r.image.dtype == np.float32
+
+
+def test_exr_layers_and_png(tmp_path):
+    r = small(integrator="bpt", technique_films=True, technique_max_length=2)
+    exr, png = tmp_path / "x.exr", tmp_path / "x.png"
+    write_exr(str(exr), r)
+    write_png(str(png), r.image)
+    ch = read_image(str(exr))
+    assert {"R", "G", "B", "s1_t2.R", "s0_t3.G", "s2_t1_unweighted.B"} <= set(ch)
+    np.testing.assert_allclose(ch["R"], r.image[:, :, 0])
+    np.testing.assert_allclose(ch["s1_t2.G"], r.techniques[(1, 2)][:, :, 1])
+    assert read_image(str(png))["R"].shape == (16, 16)
+
+
+def test_progress_and_cancel():
+    seen = []
+    r = render(cornell_box(16, 16), RenderSettings(spp=8, batch_size=256), progress=lambda p: seen.append(p.samples_done),
+               cancel=lambda: len(seen) >= 3)
+    assert r.cancelled and seen == sorted(seen) and len(seen) == 3
+    assert np.isfinite(r.image).all() and r.spp < 8
+
+
+def test_time_limit_stops_at_a_pass_boundary():
+    r = render(cornell_box(16, 16), RenderSettings(spp=10000, time_limit=0.5, batch_size=128))
+    assert r.spp == int(r.spp) and 1 <= r.spp < 10000 and not r.cancelled
+
+
+def bad(scene_edit, match):
+    scene = cornell_box(8, 8)
+    scene_edit(scene)
+    with pytest.raises(SceneError, match=match):
+        render(scene, RenderSettings(spp=1))
+
+
+def test_bad_input_names_what_and_where():
+    def nan_vertex(s):
+        s.meshes[0].positions[0, 0] = np.nan
+    bad(nan_vertex, "mesh 'floor'.*NaN")
+    bad(lambda s: setattr(s.meshes[1], "indices", np.array([[0, 1, 99]])), "mesh 'ceiling'.*out of range")
+    bad(lambda s: setattr(s.meshes[2], "material", 7), "mesh 'back'.*material index")
+    bad(lambda s: s.materials.append(Material("bogus", Diffuse((1, -1, 0)))), "material 'bogus'.*negative")
+    bad(lambda s: s.lights.append(PointLight((0, 0, 0), (1, 1, np.inf), "hot")), "light 'hot'")
+    bad(lambda s: setattr(s, "camera", None), "no camera")
+    bad(lambda s: setattr(s.camera, "crop", (0, 0, 99, 4)), "crop")
+    with pytest.raises(SceneError, match="integrator"):
+        render(cornell_box(8, 8), RenderSettings(integrator="mlt"))
+    with pytest.raises(SceneError, match="spp"):
+        render(cornell_box(8, 8), RenderSettings(spp=0))
+
+
+def test_scene_without_light_warns_and_is_black():
+    scene = cornell_box(8, 8)
+    scene.lights = []
+    r = render(scene, RenderSettings(spp=1))
+    assert r.warnings and "no light" in r.warnings[0]
+    assert not r.image.any()
