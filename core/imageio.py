@@ -57,14 +57,25 @@ def write_png(path: str, image: np.ndarray, exposure: float = 0.0) -> None:
 
 
 def read_image(path: str) -> dict:
-    """All channels of an image file as {channel name: (H, W) float32 array}."""
+    """All channels of an image file, every part of a multi-part EXR included (Blender 5
+    writes one part per pass), as {channel name: (H, W) float32 array}."""
     inp = oiio.ImageInput.open(path)
     if inp is None:
         raise OSError(f"cannot read image '{path}': {oiio.geterror()}")
+    out = {}
     try:
-        spec = inp.spec()
-        px = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        part = 0
+        while inp.seek_subimage(part, 0):
+            spec = inp.spec()
+            px = np.asarray(inp.read_image(part, 0, 0, spec.nchannels, "float"))
+            px = px.reshape(spec.height, spec.width, spec.nchannels)
+            prefix = ""
+            name = spec.getattribute("name")
+            for i, ch in enumerate(spec.channelnames):
+                # parts named after a layer may carry bare channel names
+                key = ch if ("." in ch or not name or part == 0) else f"{name}.{ch}"
+                out.setdefault(prefix + key, px[:, :, i])
+            part += 1
     finally:
         inp.close()
-    px = np.asarray(px).reshape(spec.height, spec.width, spec.nchannels)
-    return {name: px[:, :, i] for i, name in enumerate(spec.channelnames)}
+    return out

@@ -41,6 +41,7 @@ class Subpath:
         self.ns = np.zeros((V, N, 3), np.float32)
         self.mat = np.full((V, N), -1, np.int32)
         self.tri = np.full((V, N), -1, np.int32)
+        self.color = np.zeros((V, N, 3), np.float32)    # shading colour at each vertex
         self.wprev = np.zeros((V, N, 3), np.float32)   # unit direction from vertex j to j-1
         self.d2prev = np.ones((V, N), np.float64)      # squared distance from vertex j to j-1
         self.beta = np.zeros((V, N, 3), np.float32)
@@ -92,13 +93,14 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         sub.tri[depth, idx] = s.tri
         sub.beta[depth, idx] = beta
         sub.length[idx] = depth + 1
-        kind, color, ior = scene.bsdf_params(s.mat)
-        sub.delta[depth, idx] = bsdfs.is_delta(kind)
+        m = scene.bsdf_params(s.mat)
+        sub.color[depth, idx] = m.color
+        sub.delta[depth, idx] = bsdfs.is_delta(m.kind)
         if depth + 1 >= max_vertices:
             break
         wg = wprev
         rnd = rng.random((len(idx), 4), dtype=np.float32)
-        ws, weight, pdf, delta = bsdfs.sample(kind, wg, s.ns, s.ng, color, ior, rnd[:, :3], mode)
+        ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], mode)
         sub.delta[depth, idx] = delta
         if mode == bsdfs.IMPORTANCE:
             weight = weight * _adjoint_correction(wg, ws, s.ns, s.ng)[:, None]
@@ -132,9 +134,12 @@ def vertex_cos(sub: Subpath, j: int, idx: np.ndarray, w: np.ndarray) -> np.ndarr
 
 
 def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
-    mat = sub.mat[j, idx]
-    kind, color, ior = scene.bsdf_params(mat)
-    return bsdfs.pdf(kind, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx], color, ior)
+    m = vertex_bsdf(scene, sub, j, idx)
+    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx])
+
+
+def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:
+    return scene.bsdf_params(sub.mat[j, idx], sub.color[j, idx])
 
 
 def link(sub: Subpath) -> None:

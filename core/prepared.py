@@ -185,5 +185,7 @@ class PreparedScene:
         s = np.where(dot(d, ng) >= 0, self.eps, -self.eps).astype(np.float32)
         return p + s[:, None] * ng
 
-    def bsdf_params(self, mat: np.ndarray):
-        return self.mat_kind[mat], self.mat_color[mat], self.mat_ior[mat]
+    def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:
+        """Material parameters of surface points; `color` overrides the materials' own
+        (the subpaths store each vertex's shading colour)."""
+        return bsdfs.BsdfParams(self.mat_kind[mat], self.mat_color[mat] if color is None else color, self.mat_ior[mat])

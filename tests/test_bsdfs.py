@@ -147,13 +147,13 @@ def test_diffuse_sampling_chi_square(theta, side, tilt):
     wg, ns, ng = surface(theta, side, tilt, n)
     kind, color, ior = params(bsdfs.DIFFUSE, n)
     rng = np.random.default_rng(900 + DIFFUSE_CASES.index((theta, side, tilt)))
-    ws, weight, pdf, delta = bsdfs.sample(kind, wg, ns, ng, color, ior,
+    ws, weight, pdf, delta = bsdfs.sample(bsdfs.BsdfParams(kind, color, ior), wg, ns, ng,
                                           rng.random((n, 3), dtype=np.float32), bsdfs.RADIANCE)
     assert not delta.any()
     rep = lambda a, m: a[:1].repeat(m, 0)
     p_value, total, bins = chi_square_directions(
-        ws, lambda d: bsdfs.pdf(rep(kind, len(d)), rep(wg, len(d)), d, rep(ns, len(d)), rep(ng, len(d)),
-                                rep(color, len(d)), rep(ior, len(d))))
+        ws, lambda d: bsdfs.pdf(bsdfs.BsdfParams(rep(kind, len(d)), rep(color, len(d)), rep(ior, len(d))),
+                                rep(wg, len(d)), d, rep(ns, len(d)), rep(ng, len(d))))
     assert abs(total - 1) < 2e-3, f"pdf() integrates to {total}"
     assert p_value > P_MIN, f"chi-square p = {p_value:.3g} over {bins} bins (need > {P_MIN:.2g})"
 
@@ -176,11 +176,11 @@ def test_diffuse_weight_is_f_cos_over_pdf(theta, side, tilt, mode):
         wg, ns, ng = surface(theta, side, tilt, n)
     kind, color, ior = params(bsdfs.DIFFUSE, n)
     rng = np.random.default_rng([1900 + theta + 100 * tilt, side + 1, mode])
-    ws, weight, pdf, _ = bsdfs.sample(kind, wg, ns, ng, color, ior, rng.random((n, 3), dtype=np.float32), mode)
+    ws, weight, pdf, _ = bsdfs.sample(bsdfs.BsdfParams(kind, color, ior), wg, ns, ng, rng.random((n, 3), dtype=np.float32), mode)
     np.testing.assert_allclose(np.linalg.norm(ws, axis=1), 1, atol=1e-5)
-    pdf2 = bsdfs.pdf(kind, wg, ws, ns, ng, color, ior)
+    pdf2 = bsdfs.pdf(bsdfs.BsdfParams(kind, color, ior), wg, ws, ns, ng)
     np.testing.assert_allclose(pdf2, pdf, rtol=1e-4, atol=1e-6)
-    f = bsdfs.evaluate(kind, wg, ws, ns, ng, color, ior, mode).astype(np.float64)
+    f = bsdfs.evaluate(bsdfs.BsdfParams(kind, color, ior), wg, ws, ns, ng, mode).astype(np.float64)
     cos = np.abs(dot(ws, ns))
     expect = np.where((pdf2 > 0)[:, None], f * cos[:, None] / np.where(pdf2 > 0, pdf2, 1)[:, None], 0)
     np.testing.assert_allclose(weight, expect, rtol=1e-4, atol=1e-5)
@@ -241,8 +241,8 @@ def test_glass_sampling(ior, theta, side, tilt):
     wg, ns, ng = surface(theta, side, tilt, n)
     kind, color, iors = params(bsdfs.GLASS, n, ior)
     u = np.random.default_rng(3000 + GLASS_CASES.index((ior, theta, side, tilt))).random((n, 3), dtype=np.float32)
-    ws, w_rad, pdf, delta = bsdfs.sample(kind, wg, ns, ng, color, iors, u, bsdfs.RADIANCE)
-    ws_i, w_imp, pdf_i, _ = bsdfs.sample(kind, wg, ns, ng, color, iors, u, bsdfs.IMPORTANCE)
+    ws, w_rad, pdf, delta = bsdfs.sample(bsdfs.BsdfParams(kind, color, iors), wg, ns, ng, u, bsdfs.RADIANCE)
+    ws_i, w_imp, pdf_i, _ = bsdfs.sample(bsdfs.BsdfParams(kind, color, iors), wg, ns, ng, u, bsdfs.IMPORTANCE)
     assert delta.all()
     np.testing.assert_array_equal(ws, ws_i)
     np.testing.assert_array_equal(pdf, pdf_i)
@@ -279,8 +279,9 @@ def test_glass_sampling(ior, theta, side, tilt):
     pseudo = prob * np.where(refl, 1.0, eta_s / eta_g) / abs(cos_g)
     np.testing.assert_allclose(pdf, pseudo, rtol=1e-4)
     g = geo_ok
-    np.testing.assert_allclose(bsdfs.pdf(kind[g], wg[g], ws[g], ns[g], ng[g], color[g], iors[g]), pdf[g], rtol=1e-4)
-    rev = bsdfs.pdf(kind[g], ws[g], wg[g], ns[g], ng[g], color[g], iors[g])
+    mg = bsdfs.BsdfParams(kind[g], color[g], iors[g])
+    np.testing.assert_allclose(bsdfs.pdf(mg, wg[g], ws[g], ns[g], ng[g]), pdf[g], rtol=1e-4)
+    rev = bsdfs.pdf(mg, ws[g], wg[g], ns[g], ng[g])
     cos_s = np.abs(dot(ws[g], nsf[g]))
     ratio = np.where(refl[g], 1.0, (eta_g / eta_s) ** 2 * abs(cos_g) / cos_s)
     np.testing.assert_allclose(rev / pdf[g], ratio, rtol=1e-4)
@@ -297,13 +298,14 @@ def test_mirror_sampling(theta, side, tilt):
     u = np.random.default_rng(7).random((n, 3), dtype=np.float32)
     nsf = np.repeat(side * ns[:1].astype(np.float64), n, axis=0)
     for mode in (bsdfs.RADIANCE, bsdfs.IMPORTANCE):
-        ws, weight, pdf, delta = bsdfs.sample(kind, wg, ns, ng, color, ior, u, mode)
+        ws, weight, pdf, delta = bsdfs.sample(bsdfs.BsdfParams(kind, color, ior), wg, ns, ng, u, mode)
         assert delta.all()
         assert_reflection(wg, ws, nsf)
         ok = np.sign(dot(ws, ng)) == side
         np.testing.assert_allclose(weight, ok[:, None] * TINT, rtol=1e-6)
         cos_g = dot(wg, nsf)
         np.testing.assert_allclose(pdf, 1 / cos_g, rtol=1e-5)
-        np.testing.assert_allclose(bsdfs.pdf(kind, wg, ws, ns, ng, color, ior), pdf, rtol=1e-5)
-        np.testing.assert_allclose(bsdfs.pdf(kind, ws, wg, ns, ng, color, ior), pdf, rtol=1e-4)
-        assert not bsdfs.evaluate(kind, wg, ws, ns, ng, color, ior, mode).any()
+        m = bsdfs.BsdfParams(kind, color, ior)
+        np.testing.assert_allclose(bsdfs.pdf(m, wg, ws, ns, ng), pdf, rtol=1e-5)
+        np.testing.assert_allclose(bsdfs.pdf(m, ws, wg, ns, ng), pdf, rtol=1e-4)
+        assert not bsdfs.evaluate(m, wg, ws, ns, ng, mode).any()

@@ -84,8 +84,8 @@ def unit(a, b):
 
 
 def bsdf_pdf(scene, x, w_given, w_sampled):
-    kind, color, ior = scene.bsdf_params(np.array([x["mat"]]))
-    return float(bsdfs.pdf(kind, w_given, w_sampled, x["ns"][None], x["ng"][None], color, ior)[0])
+    m = scene.bsdf_params(np.array([x["mat"]]))
+    return float(bsdfs.pdf(m, w_given, w_sampled, x["ns"][None], x["ng"][None])[0])
 
 
 def brute_force_weights(scene, xs, rec, heuristic):
@@ -145,6 +145,7 @@ def implementation_weights(scene, xs, rec, heuristic):
             x = xs[j]
             lsub.p[j, 0], lsub.ng[j, 0], lsub.ns[j, 0], lsub.mat[j, 0], lsub.tri[j, 0] = x["p"], x["ng"], x["ns"], x["mat"], x["tri"]
             lsub.beta[j, 0] = 1
+            lsub.color[j, 0] = scene.mat_color[x["mat"]] if x["mat"] >= 0 else 0
             lsub.delta[j, 0] = j > 0 and is_delta_vertex(scene, x)
         lsub.length[0] = s
         lsub.hittable0 = ~rec.is_point
@@ -160,6 +161,7 @@ def implementation_weights(scene, xs, rec, heuristic):
             x = xs[k - j]
             csub.p[j, 0], csub.ng[j, 0], csub.ns[j, 0], csub.mat[j, 0], csub.tri[j, 0] = x["p"], x["ng"], x["ns"], x["mat"], x["tri"]
             csub.beta[j, 0] = 1
+            csub.color[j, 0] = scene.mat_color[x["mat"]]
             csub.delta[j, 0] = is_delta_vertex(scene, x)
         csub.length[0] = t
         w, _ = unit(xs[k]["p"], xs[k - 1]["p"])

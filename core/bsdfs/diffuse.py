@@ -12,33 +12,33 @@ def _side_normal(wg, ns, ng):
     return side, ns * side[:, None]
 
 
-def sample(wg, ns, ng, color, ior, u, mode):
+def sample(wg, ns, ng, m, u, mode):
     side, nsf = _side_normal(wg, ns, ng)
     local = cosine_hemisphere(u[:, 0], u[:, 1])
     ws = to_world(local, nsf)
     cos_s = local[:, 2]
     ok = (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (cos_s > 0)
-    weight = color * ok[:, None].astype(np.float32)
+    weight = m.color * ok[:, None].astype(np.float32)
     pdf = cos_s.astype(np.float64) * (1 / np.pi)
     return ws, weight, pdf, np.zeros(len(wg), bool)
 
 
-def evaluate(wg, ws, ns, ng, color, ior, mode):
+def evaluate(wg, ws, ns, ng, m, mode):
     side, nsf = _side_normal(wg, ns, ng)
     ok = (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (dot(ws, nsf) > 0)
-    return color * (INV_PI * ok)[:, None]
+    return m.color * (INV_PI * ok)[:, None]
 
 
-def pdf(wg, ws, ns, ng, color, ior):
+def pdf(wg, ws, ns, ng, m):
     side, nsf = _side_normal(wg, ns, ng)
     return np.maximum(dot(ws, nsf), 0).astype(np.float64) * (1 / np.pi)
 
 
-def eval_pdf(wg, ws, ns, ng, color, ior, mode):
+def eval_pdf(wg, ws, ns, ng, m, mode):
     side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
     cos_g = dot(wg, ns) * side
     cos_s = dot(ws, ns) * side
     ok = (dot(ws, ng) * side > 0) & (cos_g > 0) & (cos_s > 0)
-    f = color * (INV_PI * ok)[:, None]
+    f = m.color * (INV_PI * ok)[:, None]
     # the reverse density flips to ws's side; where that differs from wg's, f is 0 anyway
     return f, np.maximum(cos_s, 0).astype(np.float64) * (1 / np.pi), np.maximum(cos_g, 0).astype(np.float64) * (1 / np.pi)

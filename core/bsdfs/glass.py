@@ -35,8 +35,8 @@ def _pseudo(prob, eta_s, eta_g, cos_g):
     return prob.astype(np.float64) * (eta_s / eta_g).astype(np.float64) / np.maximum(np.abs(cos_g), 1e-8)
 
 
-def sample(wg, ns, ng, color, ior, u, mode):
-    side, nsf, eta_g, eta_o, cos_g = _setup(wg, ns, ng, ior)
+def sample(wg, ns, ng, m, u, mode):
+    side, nsf, eta_g, eta_o, cos_g = _setup(wg, ns, ng, m.ior)
     F, cos_t = fresnel(cos_g, eta_g, eta_o)
     refl = u[:, 2] < F
     eta = eta_g / eta_o
@@ -46,23 +46,23 @@ def sample(wg, ns, ng, color, ior, u, mode):
     geo = dot(ws, ng) * side
     ok = np.where(refl, geo > 0, geo < 0) & (cos_g > 0)
     scale = np.ones(len(wg), np.float32) if mode == IMPORTANCE else np.where(refl, 1.0, eta * eta).astype(np.float32)
-    weight = color * (ok * scale)[:, None]
+    weight = m.color * (ok * scale)[:, None]
     prob = np.where(refl, F, 1.0 - F)
     pdf = _pseudo(prob, np.where(refl, eta_g, eta_o), eta_g, cos_g)
     return ws, weight.astype(np.float32), pdf, np.ones(len(wg), bool)
 
 
-def evaluate(wg, ws, ns, ng, color, ior, mode):
+def evaluate(wg, ws, ns, ng, m, mode):
     return np.zeros((len(wg), 3), np.float32)
 
 
-def pdf(wg, ws, ns, ng, color, ior):
-    side, nsf, eta_g, eta_o, cos_g = _setup(wg, ns, ng, ior)
+def pdf(wg, ws, ns, ng, m):
+    side, nsf, eta_g, eta_o, cos_g = _setup(wg, ns, ng, m.ior)
     F, _ = fresnel(np.abs(cos_g), eta_g, eta_o)
     refl = dot(ws, ng) * side > 0
     prob = np.where(refl, F, 1.0 - F)
     return _pseudo(prob, np.where(refl, eta_g, eta_o), eta_g, cos_g)
 
 
-def eval_pdf(wg, ws, ns, ng, color, ior, mode):
-    return evaluate(wg, ws, ns, ng, color, ior, mode), pdf(wg, ws, ns, ng, color, ior), pdf(ws, wg, ns, ng, color, ior)
+def eval_pdf(wg, ws, ns, ng, m, mode):
+    return evaluate(wg, ws, ns, ng, m, mode), pdf(wg, ws, ns, ng, m), pdf(ws, wg, ns, ng, m)

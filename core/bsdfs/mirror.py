@@ -4,13 +4,13 @@ import numpy as np
 from ..geometry import dot, reflect
 
 
-def sample(wg, ns, ng, color, ior, u, mode):
+def sample(wg, ns, ng, m, u, mode):
     side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
     nsf = ns * side[:, None]
     cos_g = dot(wg, nsf)
     ws = reflect(wg, nsf)
     ok = (dot(ws, ng) * side > 0) & (cos_g > 0)
-    weight = color * ok[:, None].astype(np.float32)
+    weight = m.color * ok[:, None].astype(np.float32)
     return ws, weight, _pseudo(cos_g), np.ones(len(wg), bool)
 
 
@@ -18,13 +18,13 @@ def _pseudo(cos_g):
     return 1.0 / np.maximum(np.abs(cos_g).astype(np.float64), 1e-8)
 
 
-def evaluate(wg, ws, ns, ng, color, ior, mode):
+def evaluate(wg, ws, ns, ng, m, mode):
     return np.zeros((len(wg), 3), np.float32)
 
 
-def pdf(wg, ws, ns, ng, color, ior):
+def pdf(wg, ws, ns, ng, m):
     return _pseudo(dot(wg, ns))
 
 
-def eval_pdf(wg, ws, ns, ng, color, ior, mode):
-    return evaluate(wg, ws, ns, ng, color, ior, mode), pdf(wg, ws, ns, ng, color, ior), pdf(ws, wg, ns, ng, color, ior)
+def eval_pdf(wg, ws, ns, ng, m, mode):
+    return evaluate(wg, ws, ns, ng, m, mode), pdf(wg, ws, ns, ng, m), pdf(ws, wg, ns, ng, m)

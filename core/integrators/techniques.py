@@ -22,7 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot
-from ..paths import mis_power, vertex_cos
+from ..paths import mis_power, vertex_bsdf, vertex_cos
 
 
 @dataclass
@@ -133,16 +133,16 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     else:
         pixel = cam.pixel[idx]
         w_zc = cam.wprev[t - 1, idx]
-        kz, cz, iz = scene.bsdf_params(cam.mat[t - 1, idx])
-        f_z, pdf_z_to_y, pdf_z_to_c = bsdfs.eval_pdf(kz, w_zc, w_zy, ns_z, ng_z, cz, iz, bsdfs.RADIANCE)
+        mz = vertex_bsdf(scene, cam, t - 1, idx)
+        f_z, pdf_z_to_y, pdf_z_to_c = bsdfs.eval_pdf(mz, w_zc, w_zy, ns_z, ng_z, bsdfs.RADIANCE)
         fac_z = cam.beta[t - 1, idx] * f_z * np.abs(dot(w_zy, ns_z))[:, None]
     # light end: emitted radiance, or the BSDF (importance mode) with Veach's adjoint factor
     if s == 1:
         fac_y = emitted_cos(rec, w_yz) / rec.pdf_origin.astype(np.float32)[:, None]
     else:
         w_yl = light.wprev[s - 1, idx]
-        ky, cy, iy = scene.bsdf_params(light.mat[s - 1, idx])
-        f_y, pdf_y_to_z, pdf_y_to_l = bsdfs.eval_pdf(ky, w_yl, w_yz, ns_y, ng_y, cy, iy, bsdfs.IMPORTANCE)
+        my = vertex_bsdf(scene, light, s - 1, idx)
+        f_y, pdf_y_to_z, pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, w_yz, ns_y, ng_y, bsdfs.IMPORTANCE)
         den = np.abs(dot(w_yl, ng_y))
         corr = np.abs(dot(w_yl, ns_y)) * np.abs(dot(w_yz, ng_y)) / np.where(den > 0, den, 1)
         fac_y = light.beta[s - 1, idx] * f_y * (corr * (den > 0))[:, None]
