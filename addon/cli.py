@@ -102,9 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also add the unweighted technique passes s{s}_t{t}_unweighted")
     r.add_argument("--resolution", type=_resolution, metavar="WxH",
                    help="image size in pixels (sets the resolution percentage to 100)")
-    r.add_argument("--output", "-o", metavar="OUT.exr|OUT.png",
+    r.add_argument("--output", "-o", metavar="OUT.exr|OUT.png", action="append",
                    help="multilayer EXR with every pass, or PNG of Combined; '//' means beside "
-                        "the .blend (default: SCENE.exr in the current folder)")
+                        "the .blend (default: SCENE.exr in the current folder); give it twice "
+                        "for both files from one render")
     r.add_argument("--stats", metavar="OUT.json",
                    help="write render time, samples, rays, rays/s and time inside Embree as JSON")
     r.set_defaults(func=cmd_render)
@@ -304,7 +305,8 @@ def _json_safe(v):
 
 def cmd_render(args) -> int:
     blend = _check_blend(args.scene)
-    out, ext = _check_output(args.output, blend)
+    outputs = [_check_output(o, blend) for o in (args.output or [None])]
+    out, ext = outputs[0]
     stats_path = None
     if args.stats:
         stats_path = os.path.abspath(os.path.expanduser(args.stats))
@@ -342,6 +344,14 @@ def cmd_render(args) -> int:
         raise CLIError(f"render did not finish ({', '.join(sorted(result))})")
     if not os.path.exists(out) or os.stat(out).st_mtime_ns == before:
         raise CLIError(f"Blender did not write {out}")
+
+    for extra, extra_ext in outputs[1:]:      # further files from the same render result
+        _set_output(scene, extra, extra_ext)
+        try:
+            bpy.data.images["Render Result"].save_render(filepath=extra, scene=scene)
+        except (RuntimeError, KeyError) as e:
+            raise CLIError(f"cannot write {extra}: {_blender_error(e) if isinstance(e, RuntimeError) else e}")
+        print(f"{PROG} render: wrote {extra}")
 
     stats = record.get("stats") or None
     summary = f"{used['resolution'][0]}x{used['resolution'][1]}, {used.get('integrator', '?')}"
