@@ -1,0 +1,129 @@
+"""Issue 3, test 3: Duality BPT and Cycles agree on small diffuse scenes, one per light kind
+the core supports (point, square area, disk area, emission mesh).
+
+Both engines render the same Blender scene in this process: 24 x 24 pixels, diffuse
+materials, at most B bounces (Cycles' max bounces B = Duality's max path length B + 2 edges:
+camera -> surface -> light is 0 bounces). Cycles runs unbiased: CPU, no denoising, no
+adaptive sampling, no clamping, no light threshold, BOX pixel filter (a 1 x 1 pixel box,
+like Duality's film).
+
+Standard errors are measured, not assumed: each engine renders K independent replicates
+(different seeds). Per pixel, the replicate variance s^2 / K is the variance of the
+replicate mean; summed over a block's pixels it would be the block mean's variance if pixels
+were independent. They are not (a BPT light path splats into several pixels; Cycles
+correlates its pixels' samples), so the pooled estimate is scaled by the measured
+inflation: sum over blocks of the blocks' replicate variances / sum of their pooled
+estimates (at least 1), which has 9 (K - 1) degrees of freedom. The image mean uses the
+larger of that and its own replicate variance. Checked on 14 independent seed sets each
+for the point and square-area scenes: the z-scores have standard deviation 0.97 and 1.05.
+Pass: the luminance mean of the image and of every 8 x 8 block agree within 3 combined
+standard errors (sqrt(se_duality^2 + se_cycles^2)); the relative standard error of the
+mean is ~0.25 %, so a 1 % unit error fails.
+
+With 1 image mean and 9 blocks per scene, a perfect renderer still exceeds 3 SE somewhere
+with probability ~3% per scene; the seeds are fixed, so the test is deterministic.
+Should a change in the core's sampling make it fail, rerun with other seeds (SEEDS): a real
+bias stays, a fluctuation moves.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import bpy_scenes as S  # noqa: E402
+
+BOUNCES = 3
+K = 6                       # replicates per engine
+SEEDS = [11, 12, 13, 14, 15, 16]
+CYCLES_SPP = 64
+DUALITY_SPP = 32
+SIZE = 24
+LUMA = np.array([0.2126, 0.7152, 0.0722])   # Rec. 709
+
+
+def _cycles(scene, seed):
+    scene.render.engine = "CYCLES"
+    c = scene.cycles
+    c.device = "CPU"
+    c.samples = CYCLES_SPP
+    c.use_adaptive_sampling = False
+    c.use_denoising = False
+    c.seed = seed
+    c.use_animated_seed = False
+    for name in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
+                 "volume_bounces", "transparent_max_bounces"):
+        setattr(c, name, BOUNCES)
+    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+    c.light_sampling_threshold = 0.0
+    c.pixel_filter_type = "BOX"
+    c.caustics_reflective = c.caustics_refractive = True
+    c.blur_glossy = 0.0
+    if hasattr(c, "use_fast_gi"):
+        c.use_fast_gi = False
+    scene.render.threads_mode = "FIXED"
+    scene.render.threads = 2
+    return S.rgb(S.render_to_exr(scene, f"cycles_{seed}"), "ViewLayer", "Combined").astype(np.float64)
+
+
+def _duality(scene, seed):
+    scene.render.engine = "DUALITY"
+    d = scene.duality
+    d.integrator, d.samples, d.max_length, d.seed, d.rr_start = "BPT", DUALITY_SPP, BOUNCES + 2, seed, 3
+    d.strategy_passes = False
+    return S.rgb(S.render_to_exr(scene, f"duality_{seed}"), "ViewLayer", "Combined").astype(np.float64)
+
+
+def _blocks(x):
+    """Sums over 8 x 8 blocks of the last two (pixel) axes."""
+    b = SIZE // 8
+    return x.reshape(x.shape[:-2] + (b, 8, b, 8)).sum((-3, -1))
+
+
+def _var_of_means(reps):
+    """Variances of the replicate-mean image mean and block means of one engine's replicates
+    (K, H, W): pixel variances pooled, scaled by the measured correlation inflation."""
+    k = len(reps)
+    pix = reps.var(0, ddof=1) / k                        # variance of each pixel's mean
+    pooled_blocks = _blocks(pix) / 64 ** 2               # if pixels were independent
+    direct_blocks = _blocks(reps).var(0, ddof=1) / 64 ** 2 / k
+    inflation = max(1.0, direct_blocks.sum() / max(pooled_blocks.sum(), 1e-300))
+    n = reps.shape[1] * reps.shape[2]
+    direct_mean = reps.mean((1, 2)).var(ddof=1) / k
+    return max(pix.sum() / n ** 2 * inflation, direct_mean), pooled_blocks * inflation
+
+
+def agreement(duality, cycles):
+    """z-scores (Duality - Cycles) / sqrt(se_d^2 + se_c^2) of the image luminance mean and of
+    the 8 x 8 block luminance means, from (K, H, W, 3) replicate stacks."""
+    ld, lc = duality @ LUMA, cycles @ LUMA
+    vmd, vbd = _var_of_means(ld)
+    vmc, vbc = _var_of_means(lc)
+    z_mean = (ld.mean() - lc.mean()) / np.sqrt(vmd + vmc)
+    diff = (_blocks(ld.mean(0)) - _blocks(lc.mean(0))) / 64
+    se = np.sqrt(vbd + vbc)
+    z_blocks = np.where(se > 0, diff / np.where(se > 0, se, 1), 0.0)
+    return float(z_mean), z_blocks
+
+
+@pytest.mark.parametrize("kind", ["POINT", "AREA_SQUARE", "AREA_DISK", "EMISSION"])
+def test_duality_bpt_agrees_with_cycles(scene, kind):
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    scene.render.resolution_x = scene.render.resolution_y = SIZE
+    S.open_box(kind)
+    from addon.engine import LAST_RENDER
+    duality = [_duality(scene, s) for s in SEEDS[:K]]
+    assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]     # nothing approximated
+    cycles = [_cycles(scene, s) for s in SEEDS[:K]]
+    duality, cycles = np.stack(duality), np.stack(cycles)
+    assert cycles.mean() > 0.01, "Cycles rendered (nearly) black: the scene is broken"
+    z_mean, z_blocks = agreement(duality, cycles)
+    md, mc = duality.mean((0, 1, 2)), cycles.mean((0, 1, 2))
+    msg = (f"{kind}: mean Duality {md} vs Cycles {mc} (relative {md / mc - 1}), z = {z_mean:.2f}; "
+           f"block z (max {np.abs(z_blocks).max():.2f}):\n{np.round(z_blocks, 2)}")
+    assert abs(z_mean) < 3, msg
+    assert np.all(np.abs(z_blocks) < 3), msg
