@@ -147,6 +147,11 @@ def export_light(obj, matrix, warn):
         direction = direction / np.linalg.norm(direction)
         area = area_of(shape, lu, lv)
         radiance = area_radiance(power, area, normalize, legacy_area_units())
+        if not getattr(obj, "visible_camera", True):
+            # Blender (>= 4) hides lights from the camera by default; the core's area lights are
+            # emitting surfaces that camera rays can hit
+            warn(f"{where}: hidden from the camera in Blender, but the core's area lights are visible to "
+                 f"camera rays (no per-light camera visibility yet); keep it out of view")
         spread = getattr(light, "spread", math.pi)
         if spread < math.pi - 1e-6:
             warn(f"{where}: spread {math.degrees(spread):.1f} deg is not supported by the core yet; emitting a full hemisphere")

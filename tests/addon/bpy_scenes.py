@@ -92,6 +92,8 @@ def light(kind, location, energy, name=None, rotation=(0, 0, 0), **settings):
     obj = link(bpy.data.objects.new(name or kind.lower(), data))
     obj.location = location
     obj.rotation_euler = rotation
+    if hasattr(obj, "visible_camera"):
+        obj.visible_camera = True       # as the core shows area lights (Blender >= 4 hides them)
     return obj
 
 

@@ -97,7 +97,9 @@ def test_unsupported_lights_warn_and_fall_back(scene):
     S.light("SPOT", (0, 0, 3), 80.0, "spot", shadow_soft_size=0.0)
     S.light("POINT", (0, 1, 3), 80.0, "ball", shadow_soft_size=0.2)
     S.light("SUN", (0, 0, 9), 3.0, "sun")
-    S.light("AREA", (0, 0, 4), 50.0, "oval", shape="ELLIPSE", size=1.0, size_y=0.5)
+    oval = S.light("AREA", (0, 0, 4), 50.0, "oval", shape="ELLIPSE", size=1.0, size_y=0.5)
+    if hasattr(oval, "visible_camera"):
+        oval.visible_camera = False
     world = bpy.data.worlds.new("sky")
     world.color = (0.2, 0.3, 0.4)
     scene.world = world
@@ -105,6 +107,9 @@ def test_unsupported_lights_warn_and_fall_back(scene):
     text = "\n".join(ex.warnings)
     for name in ("light 'spot'", "light 'ball'", "light 'sun'", "light 'oval'", "world 'sky'"):
         assert name in text, name
+    assert "elliptical" in text and "cone" in text and "sphere light" in text
+    if hasattr(oval, "visible_camera"):
+        assert "light 'oval': hidden from the camera" in text
     (spot,) = by_name(ex.scene.lights, "spot")
     (ball,) = by_name(ex.scene.lights, "ball")
     assert isinstance(spot, PointLight) and np.allclose(spot.intensity, 80 / (4 * np.pi))
@@ -228,7 +233,19 @@ def test_instances_negative_scale_modifiers_and_hidden(scene):
     hidden.hide_render = True
     bpy.ops.object.text_add(location=(0, 0, 3))
     bpy.context.object.name = "label"
+    # vertex instancing: a child cube on each of a plane's 4 vertices; the plane itself hidden
+    carrier = S.quad("carrier", [(-1, -1, 5), (1, -1, 5), (1, 1, 5), (-1, 1, 5)])
+    carrier.instance_type = "VERTS"
+    carrier.show_instancer_for_render = False
+    bpy.ops.mesh.primitive_cube_add(size=0.2)
+    pip = bpy.context.object
+    pip.name = "pip"
+    pip.parent = carrier
     ex = export(scene)
+    pips = by_name(ex.scene.meshes, "pip")
+    corners = sorted(tuple(np.round(np.asarray(p.transform)[:3, 3], 6)) for p in pips)
+    assert corners == sorted((x, y, 5.0) for x in (-1.0, 1.0) for y in (-1.0, 1.0))
+    assert not [x for x in ex.scene.meshes if x.name == "carrier"]
     parts = by_name(ex.scene.meshes, "part")
     assert len(parts) == 2
     xs = sorted(np.asarray(p.transform)[0, 3] for p in parts)
@@ -355,3 +372,17 @@ def test_bad_input_names_the_object(scene):
     with pytest.raises(RuntimeError, match="mesh 'broken'"):
         bpy.ops.render.render()
     assert "broken" in LAST_RENDER["error"]
+
+
+def test_world_radiance_is_color_times_strength(scene):
+    from addon.export.world import world_radiance
+    world = bpy.data.worlds.new("sky")
+    if world.node_tree is None:
+        world.use_nodes = True
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    bg.inputs["Color"].default_value = (0.2, 0.3, 0.4, 1.0)
+    bg.inputs["Strength"].default_value = 2.0
+    assert np.allclose(world_radiance(world, lambda m: None), (0.4, 0.6, 0.8))
+    tex = world.node_tree.nodes.new("ShaderNodeTexSky")
+    world.node_tree.links.new(tex.outputs[0], bg.inputs["Color"])
+    assert world_radiance(world, lambda m: None) is None          # not a constant colour

@@ -118,6 +118,15 @@ def test_border_render(scene, crop_to_border):
         np.testing.assert_allclose(img, full, atol=1e-5)
 
 
+def test_every_view_layer_gets_its_passes(scene):
+    S.open_box("POINT")
+    scene.view_layers.new("Second")
+    scene.duality.samples, scene.duality.strategy_passes, scene.duality.strategy_max_length = 1, True, 2
+    names = {k.rsplit(".", 1)[0] for k in S.render_to_exr(scene)}
+    for layer in ("ViewLayer", "Second"):
+        assert {f"{layer}.{p}" for p in ["Combined"] + _technique_names("BPT", 2, False)} <= names
+
+
 def test_resolution_percentage(scene):
     from addon.engine import LAST_RENDER
     S.open_box("POINT")
