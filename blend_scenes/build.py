@@ -67,7 +67,7 @@ def register_addon() -> bool:
 
 
 def _engines():
-    return {cls.bl_idname for cls in bpy.types.RenderEngine.__subclasses__()}
+    return {getattr(cls, "bl_idname", None) for cls in bpy.types.RenderEngine.__subclasses__()}
 
 
 def new_scene(name, width, height, settings):
