@@ -79,12 +79,12 @@ def _light_node_factor(light, where, warn):
     if out is None:
         return np.ones(3)
     reader = SocketReader(where, warn)
-    node, _ = reader.source(out.inputs["Surface"])
+    node, _, stack = reader.source(out.inputs["Surface"])
     if node is None:
         warn(f"{where}: nothing is connected to the light output, so the light emits nothing (as in Cycles)")
         return np.zeros(3)
     if node.type in ("EMISSION", "BACKGROUND"):
-        return reader.color(node.inputs["Color"], node) * reader.value(node.inputs["Strength"], node)
+        return reader.color(node.inputs["Color"], node, stack) * reader.value(node.inputs["Strength"], node, stack)
     warn(f"{where}: light node '{node.name}' ({node.bl_idname}) is not supported; using the light's own colour and power")
     return np.ones(3)
 

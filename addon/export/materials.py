@@ -40,47 +40,72 @@ def uses_nodes(idblock) -> bool:
     return value
 
 
+def _live_links(socket):
+    return [l for l in socket.links if not getattr(l, "is_muted", False)] if socket.is_linked else []
+
+
+def _by_identifier(sockets, identifier):
+    return next((x for x in sockets if x.identifier == identifier), None)
+
+
 class SocketReader:
-    """Reads socket values through links; `where` names the owner in warnings."""
+    """Reads socket values through links; `where` names the owner in warnings.
+
+    Links are followed through reroutes, muted nodes and node groups. `stack` is the tuple
+    of group nodes the walk is inside, so a Group Input leads back to the right group node."""
 
     def __init__(self, where: str, warn):
         self.where, self.warn = where, warn
 
-    def source(self, socket):
-        """(node, output socket) feeding `socket`, through reroutes and muted nodes; (None, None)."""
-        links = [l for l in socket.links if not getattr(l, "is_muted", False)] if socket.is_linked else []
-        seen = 0
-        while links and seen < 64:
-            seen += 1
+    def source(self, socket, stack=()):
+        """(node, output socket, stack) of the node feeding `socket`. When the chain ends at an
+        unlinked input (of a reroute, a muted node, a group's output or interface) the node is
+        None and the socket is that input, whose value applies; (None, None, stack) if none."""
+        links = _live_links(socket)
+        if not links:
+            return None, socket, stack
+        for _ in range(256):
             link = links[0]
             node, out = link.from_node, link.from_socket
-            if node.type == "REROUTE" or node.mute:
-                # a muted node passes its first internal link through (no link: nothing)
-                inp = node.inputs[0] if node.type == "REROUTE" else next(
-                    (il.from_socket for il in node.internal_links if il.to_socket == out), None)
-                if inp is None or not inp.is_linked:
-                    return (None, None) if inp is None else (node, inp)
-                links = [l for l in inp.links if not getattr(l, "is_muted", False)]
-                continue
-            return node, out
-        return None, None
+            nxt = None
+            if node.type == "REROUTE":
+                nxt = node.inputs[0]
+            elif node.mute:
+                # a muted node passes through its internal link to this output (none: nothing)
+                nxt = next((il.from_socket for il in node.internal_links if il.to_socket == out), None)
+                if nxt is None:
+                    return None, None, stack
+            elif node.type == "GROUP" and getattr(node, "node_tree", None) is not None:
+                gout = [n for n in node.node_tree.nodes if n.type == "GROUP_OUTPUT"]
+                gout = next((n for n in gout if getattr(n, "is_active_output", False)), gout[0] if gout else None)
+                nxt = _by_identifier(gout.inputs, out.identifier) if gout is not None else None
+                if nxt is None:
+                    return None, None, stack
+                stack = stack + (node,)
+            elif node.type == "GROUP_INPUT" and stack:
+                nxt = _by_identifier(stack[-1].inputs, out.identifier)
+                stack = stack[:-1]
+                if nxt is None:
+                    return None, None, stack
+            else:
+                return node, out, stack
+            links = _live_links(nxt)
+            if not links:
+                return None, nxt, stack
+        return None, None, stack
 
-    def _linked_value(self, socket, owner):
-        node, out = self.source(socket)
+    def _value(self, socket, owner, stack):
+        node, sock, _ = self.source(socket, stack)
         if node is None:
-            return None
-        if node.type == "REROUTE" or node.mute:           # unlinked pass-through: its value
-            return out.default_value
+            return (sock if sock is not None else socket).default_value
         if node.type in ("RGB", "VALUE"):
-            return out.default_value
+            return sock.default_value
         self.warn(f"{self.where}: node '{node.name}' ({node.bl_idname}) feeding '{socket.name}' of "
                   f"'{owner.name}' is not supported yet; using the socket's value")
-        return None
+        return socket.default_value
 
-    def color(self, socket, owner) -> np.ndarray:
-        v = self._linked_value(socket, owner) if socket.is_linked else None
-        if v is None:
-            v = socket.default_value
+    def color(self, socket, owner, stack=()) -> np.ndarray:
+        v = self._value(socket, owner, stack)
         try:
             arr = np.array(v[:3], np.float64)
             if arr.size == 1:
@@ -89,15 +114,12 @@ class SocketReader:
             arr = np.full(3, float(v))
         return arr
 
-    def value(self, socket, owner) -> float:
-        v = self._linked_value(socket, owner) if socket.is_linked else None
-        if v is None:
-            v = socket.default_value
+    def value(self, socket, owner, stack=()) -> float:
+        v = self._value(socket, owner, stack)
         try:
             return float(v)
         except TypeError:                      # a colour fed into a float socket
-            c = np.array(v[:3], np.float64)
-            return float(c @ LUMA)
+            return float(np.array(v[:3], np.float64) @ LUMA)
 
 
 def _input(node, *names):
@@ -160,59 +182,68 @@ class MaterialReader:
                 self.note(out, f"{name.lower()} is not supported by the core yet; ignored")
         return self.closure(out.inputs["Surface"], depth=0)
 
-    def closure(self, socket, depth) -> Surface:
-        node, _ = self.sockets.source(socket)
+    def closure(self, socket, depth, stack=()) -> Surface:
+        node, _, stack = self.sockets.source(socket, stack)
         if node is None:
             return Surface()
         if depth > 32:
             self.note(node, "shader tree is too deep; ignored below this node")
             return Surface()
-        c, v, t = self.sockets.color, self.sockets.value, node.type
+        t = node.type
+
+        def c(name_or_socket):
+            sock = node.inputs[name_or_socket] if isinstance(name_or_socket, (str, int)) else name_or_socket
+            return self.sockets.color(sock, node, stack)
+
+        def v(name_or_socket):
+            sock = node.inputs[name_or_socket] if isinstance(name_or_socket, (str, int)) else name_or_socket
+            return self.sockets.value(sock, node, stack)
+
         if t == "MIX_SHADER":
-            f = min(max(v(node.inputs[0], node), 0.0), 1.0)
-            return self.closure(node.inputs[1], depth + 1).scaled(1 - f) + self.closure(node.inputs[2], depth + 1).scaled(f)
+            f = min(max(v(0), 0.0), 1.0)
+            return (self.closure(node.inputs[1], depth + 1, stack).scaled(1 - f)
+                    + self.closure(node.inputs[2], depth + 1, stack).scaled(f))
         if t == "ADD_SHADER":
-            return self.closure(node.inputs[0], depth + 1) + self.closure(node.inputs[1], depth + 1)
+            return self.closure(node.inputs[0], depth + 1, stack) + self.closure(node.inputs[1], depth + 1, stack)
         if t == "EMISSION":
-            return Surface([], c(node.inputs["Color"], node) * v(node.inputs["Strength"], node))
+            return Surface([], c("Color") * v("Strength"))
         if t == "BSDF_DIFFUSE":
             rough = _input(node, "Roughness")
-            if rough is not None and v(rough, node) > 0:
+            if rough is not None and v(rough) > 0:
                 self.note(node, "Oren-Nayar roughness is not supported by the core yet; rendered Lambertian")
-            return Surface([Lobe("diffuse", 1.0, c(node.inputs["Color"], node), node.name)])
+            return Surface([Lobe("diffuse", 1.0, c("Color"), node.name)])
         if t in GLOSSY_NODES:
             rough = _input(node, "Roughness")
-            if rough is not None and v(rough, node) > 1e-3:
+            if rough is not None and v(rough) > 1e-3:
                 self.note(node, "rough glossy reflection is not supported by the core yet; rendered as a mirror")
-            return Surface([Lobe("mirror", 1.0, c(node.inputs["Color"], node), node.name)])
+            return Surface([Lobe("mirror", 1.0, c("Color"), node.name)])
         if t in ("BSDF_GLASS", "BSDF_REFRACTION"):
             rough = _input(node, "Roughness")
-            if rough is not None and v(rough, node) > 1e-3:
+            if rough is not None and v(rough) > 1e-3:
                 self.note(node, "rough glass is not supported by the core yet; rendered smooth")
             if t == "BSDF_REFRACTION":
                 self.note(node, "pure refraction is not supported by the core yet; rendered as glass (with Fresnel reflection)")
-            return Surface([Lobe("glass", 1.0, c(node.inputs["Color"], node), node.name, v(node.inputs["IOR"], node))])
+            return Surface([Lobe("glass", 1.0, c("Color"), node.name, v("IOR"))])
         if t == "BSDF_PRINCIPLED":
-            return self.principled(node)
+            return self.principled(node, c, v)
         if t in ("BSDF_TRANSPARENT", "HOLDOUT"):
             self.note(node, f"{node.bl_label} is not supported by the core yet; it contributes nothing")
             return Surface()
         color = _input(node, "Color", "Base Color")
-        col = c(color, node) if color is not None else np.array(DEFAULT_GREY)
+        col = c(color) if color is not None else np.array(DEFAULT_GREY)
         if t in FALLBACK_NODES:
             self.note(node, f"{node.bl_label} is not supported by the core yet; rendered as diffuse")
         else:
             self.note(node, f"node type {node.bl_idname} is not supported as a shader; rendered as diffuse")
         return Surface([Lobe("diffuse", 1.0, col, node.name)])
 
-    def principled(self, node) -> Surface:
-        c, v = self.sockets.color, self.sockets.value
-        base = c(node.inputs["Base Color"], node)
-        metallic = min(max(v(node.inputs["Metallic"], node), 0.0), 1.0)
-        rough = v(node.inputs["Roughness"], node)
+    def principled(self, node, c, v) -> Surface:
+        base = c("Base Color")
+        metallic = min(max(v("Metallic"), 0.0), 1.0)
+        rough = v("Roughness")
         trans_s = _input(node, "Transmission Weight", "Transmission")
-        trans = min(max(v(trans_s, node), 0.0), 1.0) if trans_s is not None else 0.0
-        ior = v(node.inputs["IOR"], node)
+        trans = min(max(v(trans_s), 0.0), 1.0) if trans_s is not None else 0.0
+        ior = v("IOR")
         lobes = []
         if metallic > 0:
             lobes.append(Lobe("mirror" if rough < SHARP else "diffuse", metallic, base, node.name))
@@ -222,9 +253,9 @@ class MaterialReader:
             lobes.append(Lobe("diffuse", (1 - metallic) * (1 - trans), base, node.name))
         em_c = _input(node, "Emission Color", "Emission")
         em_s = _input(node, "Emission Strength")
-        emission = c(em_c, node) * (v(em_s, node) if em_s is not None else 1.0) if em_c is not None else np.zeros(3)
+        emission = c(em_c) * (v(em_s) if em_s is not None else 1.0) if em_c is not None else np.zeros(3)
         alpha = _input(node, "Alpha")
-        if alpha is not None and v(alpha, node) < 1:
+        if alpha is not None and v(alpha) < 1:
             self.note(node, "alpha (transparency) is not supported by the core yet; rendered opaque")
         kinds = sorted({l.kind for l in lobes})
         rough_note = f", roughness {rough:.2f} ignored" if rough >= SHARP or "glass" in kinds else ""

@@ -22,16 +22,16 @@ def world_radiance(world, warn):
     if out is None:
         return np.zeros(3)
     reader = SocketReader(where, warn)
-    node, _ = reader.source(out.inputs["Surface"])
+    node, _, stack = reader.source(out.inputs["Surface"])
     if node is None:
         return np.zeros(3)
     if node.type in ("BACKGROUND", "EMISSION"):
         color = node.inputs["Color"]
         if color.is_linked:
-            src, _ = reader.source(color)
+            src, _, _ = reader.source(color, stack)
             if src is not None and src.type not in ("RGB", "VALUE"):
                 return None                     # a texture: not a constant colour
-        return reader.color(color, node) * reader.value(node.inputs["Strength"], node)
+        return reader.color(color, node, stack) * reader.value(node.inputs["Strength"], node, stack)
     return None
 
 

@@ -386,3 +386,77 @@ def test_world_radiance_is_color_times_strength(scene):
     tex = world.node_tree.nodes.new("ShaderNodeTexSky")
     world.node_tree.links.new(tex.outputs[0], bg.inputs["Color"])
     assert world_radiance(world, lambda m: None) is None          # not a constant colour
+
+
+def _shader_group(name):
+    """A node group: Diffuse BSDF whose colour is the group input 'Tint', out as 'BSDF'."""
+    group = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    if hasattr(group, "interface"):                      # Blender >= 4.0
+        group.interface.new_socket("Tint", in_out="INPUT", socket_type="NodeSocketColor")
+        group.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader")
+    else:
+        group.inputs.new("NodeSocketColor", "Tint")
+        group.outputs.new("NodeSocketShader", "BSDF")
+    gin = group.nodes.new("NodeGroupInput")
+    gout = group.nodes.new("NodeGroupOutput")
+    d = group.nodes.new("ShaderNodeBsdfDiffuse")
+    reroute = group.nodes.new("NodeReroute")
+    group.links.new(gin.outputs[0], reroute.inputs[0])
+    group.links.new(reroute.outputs[0], d.inputs["Color"])
+    group.links.new(d.outputs[0], gout.inputs[0])
+    return group
+
+
+def test_node_groups_reroutes_and_muted_nodes(scene):
+    from core.scene import Diffuse
+    S.camera((0, -12, 3), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    group = _shader_group("tinted")
+
+    def plain(nt):
+        g = nt.nodes.new("ShaderNodeGroup")
+        g.node_tree = group
+        g.inputs[0].default_value = (0.1, 0.6, 0.3, 1.0)
+        return g.outputs[0]
+
+    def fed(nt):
+        g = nt.nodes.new("ShaderNodeGroup")
+        g.node_tree = group
+        rgb = nt.nodes.new("ShaderNodeRGB")
+        rgb.outputs[0].default_value = (0.5, 0.25, 0.125, 1.0)
+        nt.links.new(rgb.outputs[0], g.inputs[0])
+        return g.outputs[0]
+
+    def muted_mix(nt):             # a muted Mix Shader passes its first shader input through
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        a = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        a.inputs["Color"].default_value = (0.2, 0.2, 0.9, 1.0)
+        b = nt.nodes.new("ShaderNodeEmission")
+        nt.links.new(a.outputs[0], mix.inputs[1])
+        nt.links.new(b.outputs[0], mix.inputs[2])
+        mix.mute = True
+        return mix.outputs[0]
+
+    for i, (name, build) in enumerate(dict(plain=plain, fed=fed, muted_mix=muted_mix).items()):
+        bpy.ops.mesh.primitive_cube_add(location=(3 * i - 3, 0, 0))
+        bpy.context.object.data.materials.append(_node_material(name, build))
+    ex = export(scene)
+    mats = {m.name: m for m in ex.scene.materials}
+    assert not ex.warnings, ex.warnings
+    assert isinstance(mats["plain"].bsdf, Diffuse) and np.allclose(mats["plain"].bsdf.color, (0.1, 0.6, 0.3), atol=1e-6)
+    assert np.allclose(mats["fed"].bsdf.color, (0.5, 0.25, 0.125), atol=1e-6)
+    assert np.allclose(mats["muted_mix"].bsdf.color, (0.2, 0.2, 0.9), atol=1e-6)
+    assert np.allclose(mats["muted_mix"].emission, 0)
+
+
+def test_light_node_emission_multiplies(scene):
+    S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
+    S.camera((0, -8, 3), (0, 0, 0))
+    lamp = S.light("POINT", (0, 0, 3), 100.0, "lamp", shadow_soft_size=0.0)
+    lamp.data.use_nodes = True
+    em = next(n for n in lamp.data.node_tree.nodes if n.type == "EMISSION")
+    em.inputs["Strength"].default_value = 2.0
+    em.inputs["Color"].default_value = (1.0, 0.5, 1.0, 1.0)
+    ex = export(scene)
+    (p,) = by_name(ex.scene.lights, "lamp")
+    assert np.allclose(p.intensity, 100 * 2 * np.array([1.0, 0.5, 1.0]) / (4 * np.pi))

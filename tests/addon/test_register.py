@@ -106,3 +106,48 @@ def test_missing_native_module_is_named(scene, monkeypatch):
     assert engine.dependency_problem() is None
     bpy.ops.render.render()
     assert engine.LAST_RENDER["ok"]
+
+
+class _Layout:
+    """Stands in for a UILayout: checks every prop() names a real property of its data."""
+
+    def __init__(self, seen):
+        self.seen = seen
+        self.use_property_split = self.use_property_decorate = self.active = self.alert = False
+
+    def prop(self, data, name, **kw):
+        assert name in data.bl_rna.properties, f"{type(data).__name__} has no property {name!r}"
+        self.seen.append(name)
+
+    def label(self, **kw):
+        pass
+
+    def separator(self, **kw):
+        pass
+
+    def column(self, **kw):
+        return _Layout(self.seen)
+
+    row = box = split = column
+
+
+class _Context:
+    def __init__(self, scene, light=None):
+        self.scene, self.light, self.engine = scene, light, "DUALITY"
+
+
+def test_panels_draw_real_properties(scene):
+    """Every Duality panel draws (for each light type) with properties that exist in this Blender."""
+    from addon import ui
+    seen = []
+    for cls in ui.classes:
+        for kind in ("POINT", "SPOT", "SUN", "AREA"):
+            light = bpy.data.lights.new(kind.lower(), kind)
+            ctx = _Context(scene, light)
+            assert cls.poll(ctx)
+            panel = type("P", (), {"layout": _Layout(seen)})()
+            if hasattr(cls, "draw_header"):
+                cls.draw_header(panel, ctx)
+            cls.draw(panel, ctx)
+    for name in ("integrator", "samples", "max_length", "mis", "strategy_max_length", "threads", "energy", "size"):
+        assert name in seen, name
