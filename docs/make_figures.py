@@ -1,0 +1,382 @@
+"""Renders the README's figures into docs/ (PNG) from the blend_scenes/*.blend files.
+
+    .venv/bin/python docs/make_figures.py            # all figures, ~5 minutes on 2 cores
+    .venv/bin/python docs/make_figures.py --quick    # tiny sizes and samples: checks the script
+    .venv/bin/python docs/make_figures.py --only 1 3 # some of them
+
+Every scene is read the way the add-on reads it: the .blend is opened with the bpy module
+and the evaluated depsgraph goes through addon.export.export_scene (the exporter of the
+engine) to a core Scene, which core.render.render renders with settings chosen here (the
+figures need technique films, restricted integrators and progress snapshots that a .blend
+cannot ask for). Times are core render wall-clock seconds (BVH build excluded) on the
+machine that ran the script; docs/figures.json keeps them, docs/figures.md holds the
+captions (copied into the README's Figures section).
+
+Figures
+  1. fig1_pt_lt_bpt.png      glass_caustic: PT | LT | BPT at equal samples.
+  2. fig2_pyramid_{weighted,unweighted}.png   cornell_box: techniques (s, t), one row per
+     path length k = s + t - 1 (Veach's figure 10.3).
+  3. fig3_mis.png            veach_mis, direct lighting (paths of 2 edges) with path tracing:
+     BSDF sampling only (technique s = 0 unweighted), light sampling only (s = 1 unweighted),
+     balance and power heuristic.
+  4. fig4_convergence.png    relative RMSE against a long BPT reference vs wall time, PT and
+     BPT, on glass_caustic, lamp_room and cornell_box.
+  5. fig5_technique_map.png  per pixel, the technique with the largest MIS-weighted
+     contribution (BPT), colour-coded.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+if REPO not in sys.path:
+    sys.path.insert(0, REPO)
+
+import numpy as np  # noqa: E402
+
+import matplotlib  # noqa: E402
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter  # noqa: E402
+
+SCENES = os.path.join(REPO, "blend_scenes")
+
+# (full, quick) sizes: image widths, samples per pixel, seconds
+FULL = dict(w1=192, spp1=16, w2=128, spp2=32, w3=192, spp3=16, w4=96, ref4=256, t4=10.0, seed=1)
+QUICK = dict(w1=48, spp1=2, w2=32, spp2=2, w3=48, spp3=2, w4=24, ref4=8, t4=0.5, seed=1)
+
+
+# ----------------------------------------------------------------------------- scenes and renders
+
+_exports = {}
+
+
+def load(name: str, width: int):
+    """The core Scene of blend_scenes/NAME.blend at `width` pixels (height by the file's
+    aspect), exported by the add-on's exporter, and its export warnings."""
+    key = (name, width)
+    if key not in _exports:
+        import bpy
+        import addon
+        if not hasattr(bpy.types.Scene, "duality"):
+            addon.register()
+        from addon.export import export_scene
+        bpy.ops.wm.open_mainfile(filepath=os.path.join(SCENES, name + ".blend"))
+        sc = bpy.context.scene
+        r = sc.render
+        aspect = r.resolution_y / r.resolution_x
+        r.resolution_x, r.resolution_y, r.resolution_percentage = width, max(1, round(width * aspect)), 100
+        ex = export_scene(bpy.context.evaluated_depsgraph_get())
+        for w in ex.warnings:
+            print(f"  [{name}] {w}")
+        _exports[key] = ex
+    return _exports[key].scene, _exports[key].warnings
+
+
+_prepared = {}
+
+
+def prepared(name, width):
+    from core.prepared import PreparedScene
+    key = (name, width)
+    if key not in _prepared:
+        _prepared[key] = PreparedScene(load(name, width)[0])
+    return _prepared[key]
+
+
+def run(name, width, log, label, progress=None, **settings):
+    """core.render of a scene with RenderSettings(**settings); logs time and samples."""
+    from core.render import RenderSettings, render
+    s = RenderSettings(**settings)
+    res = render(prepared(name, width), s, progress=progress)
+    st = res.stats
+    entry = dict(scene=name, integrator=s.integrator, spp=round(res.spp, 2), seconds=round(st["wall_seconds"], 2),
+                 width=res.image.shape[1], height=res.image.shape[0], max_length=s.max_length, mis=s.mis)
+    log.setdefault(label, []).append(entry)
+    print(f"  {label}: {name} {s.integrator} {res.spp:g} spp {st['wall_seconds']:.1f} s")
+    return res
+
+
+def luminance(img):
+    return img @ np.array([0.2126, 0.7152, 0.0722])
+
+
+def exposure_scale(img, pct=99.0):
+    """A linear scale putting the `pct` percentile of luminance at 0.9 (white)."""
+    lum = luminance(img)
+    v = np.percentile(lum[lum > 0], pct) if np.any(lum > 0) else 1.0
+    return 0.9 / v if v > 0 else 1.0
+
+
+def to_srgb(img, scale=1.0):
+    from core.imageio import srgb
+    return srgb(img * scale)
+
+
+def fmt_s(x):
+    return f"{x:.1f} s" if x < 100 else f"{x:.0f} s"
+
+
+def save(fig, path):
+    fig.savefig(path, dpi=100, bbox_inches="tight", facecolor="white")
+    plt.close(fig)
+    print(f"  wrote {os.path.relpath(path, REPO)}")
+
+
+# ----------------------------------------------------------------------------- figure 1
+
+def figure1(P, out, log, store):
+    name, w, spp = "glass_caustic", P["w1"], P["spp1"]
+    results = {}
+    for integ in ("pt", "lt", "bpt"):
+        films = integ == "bpt"          # the BPT render also feeds the technique map (figure 5)
+        results[integ] = run(name, w, log, "fig1", integrator=integ, spp=spp, max_length=8, seed=P["seed"],
+                             technique_films=films, technique_max_length=4, technique_unweighted=False)
+    store["fig1_bpt"] = results["bpt"]
+    scale = exposure_scale(results["bpt"].image)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 2.9))
+    for ax, integ, title in zip(axes, ("pt", "lt", "bpt"), ("Path tracing (PT)", "Light tracing (LT)", "Bidirectional (BPT)")):
+        r = results[integ]
+        ax.imshow(to_srgb(r.image, scale), interpolation="nearest")
+        ax.set_title(f"{title}\n{r.spp:g} spp, {fmt_s(r.stats['wall_seconds'])}", fontsize=10)
+        ax.axis("off")
+    save(fig, os.path.join(out, "fig1_pt_lt_bpt.png"))
+    t = {k: r.stats["wall_seconds"] for k, r in results.items()}
+    return (f"**Figure 1.** The lecture's figure 1 (`glass_caustic.blend`: point light, glass sphere, diffuse floor), "
+            f"{results['pt'].image.shape[1]}×{results['pt'].image.shape[0]}, {spp} samples per pixel each, paths up to 8 edges. "
+            f"PT ({fmt_s(t['pt'])}) cannot sample the caustic under the sphere: a delta light seen through "
+            f"specular glass has no path-tracing technique. LT ({fmt_s(t['lt'])}) draws the caustic but the sphere is "
+            f"black: a light path cannot hit the pinhole after a specular bounce. BPT ({fmt_s(t['bpt'])}) shows both.")
+
+
+# ----------------------------------------------------------------------------- figure 2
+
+def figure2(P, out, log, store):
+    name, w, spp, K = "cornell_box", P["w2"], P["spp2"], 4
+    r = run(name, w, log, "fig2", integrator="bpt", spp=spp, max_length=K, seed=P["seed"],
+            technique_films=True, technique_max_length=K, technique_unweighted=True)
+    store["fig2_bpt"] = r
+    secs = r.stats["wall_seconds"]
+    for kind, films in (("weighted", r.techniques), ("unweighted", r.unweighted)):
+        half = 2 * (K + 1)
+        fig = plt.figure(figsize=((K + 1) * 1.9 + 0.6, K * 2.05))
+        gs = fig.add_gridspec(K, half, wspace=0.05, hspace=0.3, left=0.06, right=0.995, bottom=0.01, top=0.92)
+        for k in range(1, K + 1):
+            row = [(s, k + 1 - s) for s in range(k + 1)]
+            # one exposure per row: the row's sum (weighted) or the light-sampling estimate (unweighted)
+            ref = sum(films[st] for st in row) if kind == "weighted" else films[(1, k)]
+            scale = exposure_scale(ref, 99.5)
+            offset = K - k            # centre the k + 1 images: a pyramid, as in Veach's figure
+            for i, (s, t) in enumerate(row):
+                ax = fig.add_subplot(gs[k - 1, offset + 2 * i:offset + 2 * i + 2])
+                ax.imshow(to_srgb(films[(s, t)], scale), interpolation="nearest")
+                ax.set_title(f"s={s}, t={t}", fontsize=9)
+                ax.axis("off")
+            fig.text(0.005, 0.92 - (k - 0.5) * 0.91 / K, f"k = {k}", fontsize=11, ha="left", va="center")
+        fig.suptitle(f"Cornell box: BPT techniques, {kind}. {r.spp:g} spp, {fmt_s(secs)}", fontsize=12)
+        save(fig, os.path.join(out, f"fig2_pyramid_{kind}.png"))
+    h = r.image.shape[0]
+    return (f"**Figure 2.** The techniques of BPT on `cornell_box.blend` in the layout of Veach's figure 10.3: row k holds "
+            f"the k + 1 techniques (s, t) with s + t − 1 = k (s light vertices, t camera vertices) for paths of k = 1…4 edges. "
+            f"Left: MIS-weighted (balance heuristic; each row adds up to the image of that path length). Right: unweighted, "
+            f"each an unbiased estimate of the same image by one technique alone (s = 0: the camera path hits the light; "
+            f"t = 1: light tracing). One exposure per row. {w}×{h}, {r.spp:g} spp, one BPT render of {fmt_s(secs)}.")
+
+
+# ----------------------------------------------------------------------------- figure 3
+
+def figure3(P, out, log, store):
+    name, w, spp = "veach_mis", P["w3"], P["spp3"]
+    # direct lighting only (2 edges), as in Veach's figure: PT's techniques are (0, 2) for the
+    # camera seeing a light, and for the reflected light (0, 3) = BSDF sampling, (1, 2) = light sampling
+    rb = run(name, w, log, "fig3", integrator="pt", spp=spp, max_length=2, seed=P["seed"], mis="balance",
+             technique_films=True, technique_max_length=2, technique_unweighted=True)
+    rp = run(name, w, log, "fig3", integrator="pt", spp=spp, max_length=2, seed=P["seed"], mis="power")
+    direct = rb.unweighted.get((0, 2), 0)
+    panels = [("BSDF sampling only", direct + rb.unweighted[(0, 3)], rb),
+              ("Light sampling only", direct + rb.unweighted[(1, 2)], rb),
+              ("MIS: balance heuristic", rb.image, rb),
+              ("MIS: power heuristic", rp.image, rp)]
+    scale = exposure_scale(rp.image, 99.0)
+    fig, axes = plt.subplots(2, 2, figsize=(9.5, 6.8), gridspec_kw=dict(wspace=0.03, hspace=0.16))
+    for ax, (title, img, r) in zip(axes.ravel(), panels):
+        ax.imshow(to_srgb(img, scale), interpolation="nearest")
+        ax.set_title(title, fontsize=10)
+        ax.axis("off")
+    save(fig, os.path.join(out, "fig3_mis.png"))
+    h = rb.image.shape[0]
+    return (f"**Figure 3.** Multiple importance sampling on `veach_mis.blend` (Veach's scene: plates of Blender roughness "
+            f"0.05, 0.1, 0.2, 0.4 from the back, sphere lights of radius 0.0333, 0.1, 0.3, 0.9 and equal power), direct "
+            f"lighting only (paths of 2 edges), path tracing, {w}×{h}, {spp} spp each. BSDF sampling only and light "
+            f"sampling only are PT's unweighted techniques s = 0 and s = 1 of one balance-heuristic render "
+            f"({fmt_s(rb.stats['wall_seconds'])}); the power heuristic is a second render ({fmt_s(rp.stats['wall_seconds'])}). "
+            f"BSDF sampling wins on sharp plates and large lights, light sampling on rough plates and small lights; "
+            f"MIS is close to the better of the two everywhere.")
+
+
+# ----------------------------------------------------------------------------- figure 4
+
+def figure4(P, out, log, store):
+    w, ref_spp, budget = P["w4"], P["ref4"], P["t4"]
+    names = ["glass_caustic", "lamp_room", "cornell_box"]
+    curves, info = {}, {}
+    for name in names:
+        prep = prepared(name, w)
+        n_pix = prep.camera.n_pixels
+        batch = n_pix * max(1, 16384 // n_pix)
+        # reference: two independent BPT halves; their difference measures the reference's
+        # own variance, which is removed from the squared errors below
+        halves = [run(name, w, log, "fig4_reference", integrator="bpt", spp=ref_spp // 2, max_length=8,
+                      seed=1000 + i, batch_size=batch) for i in range(2)]
+        ref = 0.5 * (halves[0].image + halves[1].image)
+        ref_var = float(np.mean((halves[0].image.astype(np.float64) - halves[1].image) ** 2)) / 4
+        mean_ref = float(ref.mean())
+        info[name] = dict(ref_spp=ref_spp, ref_seconds=sum(h.stats["wall_seconds"] for h in halves))
+        for integ in ("pt", "bpt"):
+            pts = []
+
+            def progress(p, pts=pts):
+                img = p.film.image(p.film.combined)
+                mse = float(np.mean((img.astype(np.float64) - ref) ** 2)) - ref_var
+                pts.append((p.elapsed, p.spp_done, math.sqrt(max(mse, 0.0)) / mean_ref))
+
+            r = run(name, w, log, "fig4", progress=progress, integrator=integ, spp=1 << 14, max_length=8,
+                    seed=P["seed"], time_limit=budget, batch_size=batch)
+            curves[(name, integ)] = pts
+            info[name][integ + "_spp"] = r.spp
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, name in zip(axes, names):
+        for integ, color in (("pt", "tab:blue"), ("bpt", "tab:red")):
+            pts = np.array(curves[(name, integ)]).reshape(-1, 3)
+            pts = pts[(pts[:, 0] > 0) & (pts[:, 2] > 0)]       # log axes
+            ax.loglog(pts[:, 0], pts[:, 2], ".-", markersize=3, color=color, label=f"{integ.upper()} ({info[name][integ + '_spp']:g} spp)")
+        ax.set_title(name, fontsize=11)
+        ax.set_xlabel("render time (s)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.legend(fontsize=9)
+    axes[0].set_ylabel("relative RMSE")
+    save(fig, os.path.join(out, "fig4_convergence.png"))
+    ref_t = sum(v["ref_seconds"] for v in info.values())
+    h = prepared(names[0], w).camera.height
+    store["fig4_info"] = info
+    return (f"**Figure 4.** Convergence: relative RMSE (RMS error over the mean of the reference) against render wall "
+            f"time for PT and BPT, {w} pixels wide, paths up to 8 edges, {fmt_s(budget)} each. The reference is BPT with "
+            f"{ref_spp} spp in two independent halves ({fmt_s(ref_t)} for the three scenes); the halves' difference "
+            f"estimates the reference's own variance, which is subtracted from the squared error. PT on `glass_caustic` "
+            f"levels off: it has no technique for the caustic of a point light seen through glass, so it converges to the "
+            f"wrong image. In `lamp_room` most visible surfaces are lit only indirectly and BPT pulls ahead; on the Cornell "
+            f"box PT is competitive per second (cheaper samples).")
+
+
+# ----------------------------------------------------------------------------- figure 5
+
+def technique_map(r, K):
+    """(H, W) index into the technique list of the largest weighted luminance, -1 where black."""
+    sts = sorted(r.techniques, key=lambda st: (st[0] + st[1], st[0]))
+    sts = [st for st in sts if st[0] + st[1] - 1 <= K]
+    lum = np.stack([luminance(r.techniques[st]) for st in sts], -1)
+    idx = np.argmax(lum, -1)
+    idx[lum.max(-1) <= 0] = -1
+    return sts, idx
+
+
+def figure5(P, out, log, store):
+    K = 4
+    panels = []
+    if "fig1_bpt" in store:
+        panels.append(("glass_caustic", store["fig1_bpt"]))
+    else:
+        panels.append(("glass_caustic", run("glass_caustic", P["w1"], log, "fig5", integrator="bpt", spp=P["spp1"],
+                                            max_length=8, seed=P["seed"], technique_films=True,
+                                            technique_max_length=K, technique_unweighted=False)))
+    if "fig2_bpt" in store:
+        panels.append(("cornell_box", store["fig2_bpt"]))
+    else:
+        panels.append(("cornell_box", run("cornell_box", P["w2"], log, "fig5", integrator="bpt", spp=P["spp2"],
+                                          max_length=4, seed=P["seed"], technique_films=True,
+                                          technique_max_length=K, technique_unweighted=False)))
+    from core.render import technique_list
+    all_sts = technique_list(K, "bpt")
+    cmap = plt.get_cmap("tab20")
+    colors = {st: cmap(i % 20)[:3] for i, st in enumerate(all_sts)}
+    fig, axes = plt.subplots(1, 2 * len(panels), figsize=(4.2 * 2 * len(panels) * 0.75, 3.6),
+                             gridspec_kw=dict(wspace=0.04))
+    used = set()
+    for j, (name, r) in enumerate(panels):
+        sts, idx = technique_map(r, K)
+        rgb = np.zeros(idx.shape + (3,))
+        for i, st in enumerate(sts):
+            m = idx == i
+            if m.any():
+                used.add(st)
+                rgb[m] = colors[st]
+        axes[2 * j].imshow(to_srgb(r.image, exposure_scale(r.image)), interpolation="nearest")
+        axes[2 * j].set_title(f"{name}: BPT, {r.spp:g} spp, {fmt_s(r.stats['wall_seconds'])}", fontsize=9)
+        axes[2 * j + 1].imshow(rgb, interpolation="nearest")
+        axes[2 * j + 1].set_title("largest weighted technique", fontsize=9)
+        for a in axes[2 * j:2 * j + 2]:
+            a.axis("off")
+    handles = [Patch(color=colors[st], label=f"s={st[0]}, t={st[1]} (k={st[0] + st[1] - 1})")
+               for st in all_sts if st in used]
+    fig.legend(handles=handles, loc="lower center", ncol=min(7, len(handles)), fontsize=8, frameon=False,
+               bbox_to_anchor=(0.5, -0.12))
+    save(fig, os.path.join(out, "fig5_technique_map.png"))
+    return (f"**Figure 5.** Which technique carries the light: per pixel, the technique (s, t) with the largest "
+            f"MIS-weighted contribution among paths of up to {K} edges (BPT, balance heuristic), colour-coded, next to "
+            f"the image (the BPT renders of figures 1 and 2). On the floor of `glass_caustic` light tracing "
+            f"(t = 1) carries the caustic, next-event estimation (s = 1) the directly lit floor, and inside the sphere "
+            f"the camera-side techniques; in the Cornell box s = 1 (direct light) and s = 2 dominate.")
+
+
+FIGURES = {1: figure1, 2: figure2, 3: figure3, 4: figure4, 5: figure5}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=HERE, help="output directory (default: docs/)")
+    ap.add_argument("--only", nargs="*", type=int, choices=sorted(FIGURES), help="render only these figures")
+    ap.add_argument("--quick", action="store_true", help="tiny sizes and samples (a check of the script)")
+    args = ap.parse_args(argv)
+    P = QUICK if args.quick else FULL
+    os.makedirs(args.out, exist_ok=True)
+    log, store, captions = {}, {}, {}
+    t0 = time.perf_counter()
+    for n in args.only or sorted(FIGURES):
+        print(f"figure {n}")
+        captions[n] = FIGURES[n](P, args.out, log, store)
+    total = time.perf_counter() - t0
+    meta_path = os.path.join(args.out, "figures.json")
+    meta = {}
+    if os.path.isfile(meta_path) and args.only:
+        with open(meta_path) as f:
+            meta = json.load(f)
+    meta.setdefault("captions", {}).update({str(k): v for k, v in captions.items()})
+    meta.setdefault("renders", {}).update(log)
+    meta["settings"] = P
+    meta["last_run_seconds"] = round(total, 1)
+    import platform
+    meta["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    with open(meta_path, "w") as f:
+        json.dump(meta, f, indent=1, default=str)
+    files = {1: ["fig1_pt_lt_bpt.png"], 2: ["fig2_pyramid_weighted.png", "fig2_pyramid_unweighted.png"],
+             3: ["fig3_mis.png"], 4: ["fig4_convergence.png"], 5: ["fig5_technique_map.png"]}
+    with open(os.path.join(args.out, "figures.md"), "w") as f:
+        for k in sorted(meta["captions"], key=int):
+            for fn in files[int(k)]:
+                f.write(f"![figure {k}](docs/{fn})\n")
+            f.write("\n" + meta["captions"][k] + "\n\n")
+    print(f"done in {total:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
