@@ -42,7 +42,7 @@ LAST_RENDER: dict = {}
 def dependency_problem():
     """None when the core and its native modules import; else a message naming what is
     missing (deps.ensure's account, which says why, when it has one)."""
-    problem = None
+    problem = name = None
     for module in ("numpy", "embreex", "core.render"):
         try:
             __import__(module)
@@ -50,6 +50,7 @@ def dependency_problem():
             name = getattr(exc, "name", None) or module
             problem = f"Python module '{name}' cannot be imported ({exc})"
         except Exception as exc:       # a native library that fails to load raises other errors
+            name = module
             problem = f"Python module '{module}' failed to load ({type(exc).__name__}: {exc})"
         if problem:
             break
@@ -57,8 +58,9 @@ def dependency_problem():
         return None
     try:
         from . import deps
-        if deps.MESSAGE:
-            return f"{problem}. {deps.MESSAGE}"
+        # deps.ensure (at register) also says why, e.g. no bundled wheel for this Python
+        if deps.MESSAGE and name.split(".")[0] in deps.MESSAGE:
+            return deps.MESSAGE.replace("Duality cannot render: ", "", 1).rstrip(".")
     except ImportError:
         pass
     return problem
