@@ -94,3 +94,34 @@ def test_build_script_runs_in_bpy_5(duality, tmp_path):
     sc = bpy.context.scene
     assert sc.render.engine == "DUALITY" and sc.duality.mis == "POWER"
     assert len([o for o in sc.objects if o.type == "LIGHT"]) == 4
+
+
+OPEN_IN_BLENDER = """
+import sys, bpy
+sys.path.insert(0, {repo!r})
+import addon
+addon.register()
+for name in {names!r}:
+    bpy.ops.wm.open_mainfile(filepath={dir!r} + "/" + name + ".blend")
+    sc = bpy.context.scene
+    print("SCENE", name, sc.render.engine, sc.duality.integrator, sc.duality.samples, len(sc.objects),
+          "%d.%d" % tuple(bpy.data.version[:2]))
+"""
+
+
+def test_blend_files_open_in_the_blender_binary():
+    """The files open in the system's Blender (Debian 12: 3.4) with Duality and its settings."""
+    import shutil
+    import subprocess
+    blender = shutil.which("blender")
+    if blender is None:
+        pytest.skip("no `blender` binary on PATH (.ci/install_blender.sh installs Debian's)")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    expr = OPEN_IN_BLENDER.format(repo=ROOT, names=NAMES, dir=SCENE_DIR)
+    r = subprocess.run([blender, "-b", "--factory-startup", "--python-expr", expr], env=env,
+                       capture_output=True, text=True, timeout=120)
+    out = r.stdout + r.stderr
+    rows = [line.split() for line in out.splitlines() if line.startswith("SCENE ")]
+    assert [row[1] for row in rows] == NAMES, out
+    for row in rows:
+        assert row[2:4] == ["DUALITY", "BPT"] and int(row[4]) >= 16 and int(row[5]) > 0, (row, out)
