@@ -49,7 +49,7 @@ from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter  # n
 SCENES = os.path.join(REPO, "blend_scenes")
 
 # (full, quick) sizes: image widths, samples per pixel, seconds
-FULL = dict(w1=192, spp1=16, w2=128, spp2=32, w3=192, spp3=16, w4=96, ref4=256, t4=10.0, seed=1)
+FULL = dict(w1=256, spp1=32, w2=160, spp2=64, w3=256, spp3=32, w4=128, ref4=384, t4=15.0, seed=1)
 QUICK = dict(w1=48, spp1=2, w2=32, spp2=2, w3=48, spp3=2, w4=24, ref4=8, t4=0.5, seed=1)
 
 
