@@ -321,7 +321,7 @@ def veach_mis():
     new_scene("veach_mis", 384, 256, dict(samples=64, max_length=4, mis="POWER", strategy_max_length=2))
     cam_p = Vector((0.0, 2.0, 15.0))
     light_line = Vector((0.0, 0.0, 0.0))
-    colors = [(1.0, 0.35, 0.2), (1.0, 0.85, 0.25), (0.35, 1.0, 0.35), (0.35, 0.55, 1.0)]
+    colors = [(1.0, 1.0, 1.0)] * 4          # white: equal power in every channel
     for i, (x, r, col) in enumerate(zip((-3.75, -1.25, 1.25, 3.75), (0.0333, 0.1, 0.3, 0.9), colors)):
         light("POINT", f"light_{i + 1}_r{r:g}", yup((x, 0.0, 0.0)), 100.0, color=col, shadow_soft_size=r,
               visible_camera=True)
@@ -370,7 +370,7 @@ def lamp_room():
     tube("lamp_shade", lamp[:2], 0.22, 1.35, 1.95, diffuse("shade", (0.5, 0.45, 0.4)))
     box("lamp_pole", (lamp[0] - 0.015, lamp[1] - 0.015, 1.95), (lamp[0] + 0.015, lamp[1] + 0.015, Z), diffuse("pole", (0.2, 0.2, 0.2)))
     light("POINT", "bulb", lamp, 150.0, color=(1.0, 0.85, 0.65), shadow_soft_size=0.04)
-    camera((-2.6, -2.2, 1.55), (0.9, 1.2, 1.1), lens=20.0)
+    camera((-1.4, -1.7, 1.5), (1.6, 1.3, 1.1), lens=22.0)
 
 
 SCENES = {"cornell_box": cornell_box, "glass_caustic": glass_caustic, "veach_mis": veach_mis,
