@@ -60,6 +60,8 @@ class Progress:
     spp_done: float
     elapsed: float
     film: Film
+    rays: int = 0                  # rays traced so far (camera + light + shadow)
+    embree_seconds: float = 0.0    # thread-seconds inside Embree so far
 
 
 @dataclass
@@ -74,11 +76,12 @@ class RenderResult:
     warnings: list = field(default_factory=list)
 
 
-def technique_list(max_length: int, integrator: str = "bpt"):
-    """The techniques (s, t) an integrator uses for path lengths 1..max_length."""
+def technique_list(max_length: int, integrator: str = "bpt", lens: bool = False):
+    """The techniques (s, t) an integrator uses for path lengths 1..max_length (with a
+    hittable lens BPT adds t = 0: the light path hits the lens)."""
     out = []
     for k in range(1, max_length + 1):
-        for s in range(0, k + 1):
+        for s in range(0, k + 2 if lens and integrator == "bpt" else k + 1):
             t = k + 1 - s
             if integrator == "pt" and s > 1 or integrator == "lt" and t != 1:
                 continue
@@ -115,7 +118,8 @@ def render(scene, settings: Optional[RenderSettings] = None,
     t_prep = time.perf_counter() - t_start
     cam = prep.camera
     n_pix = cam.n_pixels
-    techniques = technique_list(settings.technique_max_length, settings.integrator) if settings.technique_films else []
+    techniques = (technique_list(settings.technique_max_length, settings.integrator, getattr(cam, "hittable", False))
+                  if settings.technique_films else [])
     film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted)
     integrator = INTEGRATORS[settings.integrator]
     plan = _plan(n_pix, int(settings.spp), int(settings.batch_size))
@@ -142,7 +146,9 @@ def render(scene, settings: Optional[RenderSettings] = None,
                 film.add(pending.pop(b).result())
                 elapsed = time.perf_counter() - t_render
                 if progress is not None:
-                    progress(Progress(film.samples, n_pix * settings.spp, film.samples / n_pix, elapsed, film))
+                    traced = sum(accel.counts.values()) - sum(counts0.values())
+                    progress(Progress(film.samples, n_pix * settings.spp, film.samples / n_pix, elapsed, film,
+                                      traced, accel.seconds - embree0))
                 at_pass_end = film.samples % n_pix == 0
                 if cancel is not None and cancel():
                     cancelled = True
