@@ -31,9 +31,9 @@ from . import passes as passes_mod
 from .properties import settings_dict
 
 # Samples per core batch: the core polls cancel between batches, so a batch must take well
-# under a second (~0.1 s for a small BPT scene on one core). Fixed, because the image of a
+# under a second (~0.2 s for a small BPT scene on one core). Fixed, because the image of a
 # seed depends on the batch plan: the engine and the CLI give the same pixels.
-BATCH_SIZE = 4096
+BATCH_SIZE = 16384
 UPDATE_INTERVAL = 0.5         # seconds between progressive image updates
 
 LAST_RENDER: dict = {}
