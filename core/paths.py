@@ -17,10 +17,11 @@ from __future__ import annotations
 import numpy as np
 
 from . import bsdfs
-from .emitters import cos_at, emitted_cos, take
+from .emitters import SPHERE, cos_at, emitted_cos, take
 from .geometry import dot
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
+ESCAPED = -2
 
 
 def mis_power(r: np.ndarray, heuristic: str) -> np.ndarray:
@@ -55,6 +56,14 @@ class Subpath:
         self.hittable0 = np.zeros(N, bool)         # endpoint can be hit by the other side
         self.light = None                          # EmitterSample of vertex 0 (light paths)
         self.pixel = None                          # crop pixel of each camera path
+        # analytic emitter hit at a vertex: a sphere light's index, ESCAPED (the vertex is a
+        # direction at infinity, stored in p), or -1
+        self.light_id = np.full((V, N), -1, np.int32)
+        # vertex 0 is a direction at infinity (sun, environment, orthographic camera): ng[0]
+        # holds the unit direction from vertex 1 towards it, vertex 1 a planar density
+        self.inf0 = np.zeros(N, bool)
+        self.area0 = False        # vertex 0 has an area density about ng[0] (thin lens)
+        self.lens_hits = []       # light paths crossing the lens: (slot, idx, z, beta, pdf_dir, d)
 
 
 def _adjoint_correction(wg, ws, ns, ng):
@@ -67,30 +76,76 @@ def _adjoint_correction(wg, ws, ns, ng):
 def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_vertices: int) -> None:
     """Extend every path from vertex 0 along rays (o, d) carrying throughput `beta` (the
     value vertex 1 receives); sub.pdf_dir0 is the density of d. Fills vertices 1.. with
-    their forward area densities until a miss, absorption, Russian roulette or max_vertices."""
+    their forward area densities until a miss, absorption, Russian roulette or max_vertices.
+    Sphere lights are intersected analytically; camera rays that leave the scene become a
+    vertex at infinity when a light there can be hit (s = 0); light rays crossing a thin
+    lens are recorded for t = 0 (they continue: the lens blocks nothing)."""
     idx = np.arange(sub.N)
     pdf_dir = sub.pdf_dir0
     depth = 1
+    em = scene.emitters
+    camera_walk = mode != bsdfs.IMPORTANCE
+    record_escapes = camera_walk and len(em.escape_lights) > 0
+    lens = None if camera_walk or not getattr(scene.camera, "hittable", False) else scene.camera
     while len(idx) and depth < max_vertices:
-        tri, dist, u, v = scene.accel.intersect(o, d, "light" if mode == bsdfs.IMPORTANCE else "camera")
-        hit = tri >= 0
+        tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
+        tmax = np.where(tri >= 0, dist, np.inf)
+        lid, tl = em.intersect(o, d, tmax, float(scene.eps))
+        if lens is not None:
+            crossed, z = lens.intersect_lens(o, d, np.minimum(tmax, tl))
+            if crossed.any():
+                c = np.nonzero(crossed)[0]
+                sub.lens_hits.append((depth, idx[c], z[c], beta[c], pdf_dir[c], d[c]))
+        on_sphere = lid >= 0
+        hit = (tri >= 0) | on_sphere
+        if record_escapes and not hit.all():
+            e = np.nonzero(~hit)[0]
+            ie = idx[e]
+            sub.p[depth, ie] = d[e]
+            sub.ng[depth, ie] = sub.ns[depth, ie] = -d[e]
+            sub.wprev[depth, ie], sub.d2prev[depth, ie] = -d[e], 1.0
+            sub.pdf_fwd[depth, ie] = pdf_dir[e]           # solid angle: a vertex at infinity
+            sub.beta[depth, ie] = beta[e]
+            sub.light_id[depth, ie] = ESCAPED
+            sub.delta[depth, ie] = True                   # no connection to a direction
+            sub.tri[depth, ie] = -1
+            sub.mat[depth, ie] = -1
+            sub.length[ie] = depth + 1
         if not hit.all():
-            idx, d, beta, pdf_dir = idx[hit], d[hit], beta[hit], pdf_dir[hit]
-            tri, dist, u, v = tri[hit], dist[hit], u[hit], v[hit]
+            idx, d, beta, pdf_dir, o = idx[hit], d[hit], beta[hit], pdf_dir[hit], o[hit]
+            tri, dist, u, v, lid, tl, on_sphere = tri[hit], dist[hit], u[hit], v[hit], lid[hit], tl[hit], on_sphere[hit]
         if not len(idx):
             break
-        s = scene.surface(tri, u, v)
+        s = scene.surface(np.where(on_sphere, 0, tri), u, v)
+        if on_sphere.any():
+            k = np.nonzero(on_sphere)[0]
+            li = lid[k]
+            c = em.pos[li]
+            q = o[k].astype(np.float64) + tl[k, None] * d[k].astype(np.float64) - c
+            n = (q / np.linalg.norm(q, axis=1, keepdims=True))
+            s.p[k] = (c + em.rad[li, None] * n).astype(np.float32)
+            s.ng[k] = s.ns[k] = n.astype(np.float32)
+            s.mat[k] = em.sphere_material[li]
+            s.tri[k] = -1
+            if getattr(s, "color", None) is not None:
+                s.color[k] = 0
         # distance between the stored vertices, not from the offset ray origin, so forward
         # and reverse densities see the same geometry
         seg = sub.p[depth - 1, idx] - s.p
         d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
         dist = np.sqrt(d2)
         wprev = (seg / dist.astype(np.float32)[:, None]).astype(np.float32)
+        if depth == 1 and sub.inf0.any():
+            # after a vertex at infinity: the direction is exact, the density planar
+            inf = sub.inf0[idx]
+            wprev = np.where(inf[:, None], -d, wprev).astype(np.float32)
+            d2 = np.where(inf, 1.0, d2)
         sub.wprev[depth, idx], sub.d2prev[depth, idx] = wprev, d2
         sub.pdf_fwd[depth, idx] = pdf_dir * np.abs(dot(wprev, s.ng)) / d2
         sub.p[depth, idx], sub.ng[depth, idx], sub.ns[depth, idx] = s.p, s.ng, s.ns
         sub.mat[depth, idx] = s.mat
         sub.tri[depth, idx] = s.tri
+        sub.light_id[depth, idx] = np.where(on_sphere, lid, -1)
         sub.beta[depth, idx] = beta
         sub.length[idx] = depth + 1
         m = scene.bsdf_params(s.mat)
@@ -125,12 +180,16 @@ def _dir(a, b):
 
 
 def vertex_cos(sub: Subpath, j: int, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """|cos| at vertex j for converting a density to area there (endpoints: see emitters)."""
+    """|cos| at vertex j for converting a density to area there (endpoints: see emitters;
+    a vertex at infinity: 1)."""
     if j == 0 and sub.light is not None:
         return cos_at(take(sub.light, idx), w)
     if j == 0:
-        return np.ones(len(idx))      # the pinhole: a delta position, never converted
-    return np.abs(dot(w, sub.ng[j, idx])).astype(np.float64)
+        if sub.area0:                 # the thin lens: a disk facing ng[0]
+            return np.abs(dot(w, sub.ng[0, idx])).astype(np.float64)
+        return np.ones(len(idx))      # the pinhole / ortho direction: never converted
+    c = np.abs(dot(w, sub.ng[j, idx])).astype(np.float64)
+    return np.where(sub.light_id[j, idx] == ESCAPED, 1.0, c)
 
 
 def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
@@ -144,10 +203,34 @@ def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:
 
 def link(sub: Subpath) -> None:
     """wprev and d2prev from the vertex positions (the walk stores them as it goes; this
-    serves subpaths built by hand)."""
+    serves subpaths built by hand). Vertices at infinity hold their direction in p (escaped
+    vertices) or ng[0] (inf0 endpoints): their links are that direction at distance 1."""
     for j in range(1, sub.V):
         w, d2 = _dir(sub.p[j], sub.p[j - 1])
+        if j == 1 and sub.inf0.any():
+            w = np.where(sub.inf0[:, None], sub.ng[0], w)
+            d2 = np.where(sub.inf0, 1.0, d2)
+        esc = sub.light_id[j] == ESCAPED
+        if esc.any():
+            w = np.where(esc[:, None], -sub.p[j], w)
+            d2 = np.where(esc, 1.0, d2)
         sub.wprev[j], sub.d2prev[j] = w, d2
+
+
+def _nee_rescale(scene, sub: Subpath) -> None:
+    """Light subpaths from sphere lights: technique s = 1 picks vertex 0 by the cone from
+    vertex 1, not by area. The MIS ratios see this when vertex 0 carries the next-event
+    density and vertex 1 the factor that keeps their product the light path's density."""
+    if sub.light is None:
+        return
+    i = np.nonzero((sub.light.kind == SPHERE) & (sub.length >= 2))[0]
+    if not len(i):
+        return
+    rec = take(sub.light, i)
+    nee = scene.emitters.nee_density(rec, sub.p[1, i])
+    ok = nee > 0
+    sub.pdf_fwd[1, i] *= np.where(ok, rec.pdf_origin / np.where(ok, nee, 1), 1.0)
+    sub.pdf_fwd[0, i] = np.where(ok, nee, sub.pdf_fwd[0, i])
 
 
 def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
@@ -167,13 +250,14 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         if j >= 2:
             w_back, d2p = sub.wprev[j - 1, idx], sub.d2prev[j - 1, idx]
         if forward:
-            cos_j = np.abs(dot(w, sub.ng[j, idx])).astype(np.float64)
+            cos_j = vertex_cos(sub, j, idx, w)
             pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
             sub.pdf_fwd[j, idx] = pdf * cos_j / sub.d2prev[j, idx]
         # reverse density of vertex j-2 through vertex j-1 (needs vertex j as given direction)
         if j >= 2:
             pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, w, w_back)
             sub.pdf_rev[j - 2, idx] = pdf_r * vertex_cos(sub, j - 2, idx, w_back) / d2p
+    _nee_rescale(scene, sub)
     # connectability flags and running MIS sums
     sub.v[0] = sub.hittable0
     sub.v[1:] = ~sub.delta[1:] & ~sub.delta[:-1]
@@ -187,20 +271,23 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
 
 
 def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: int, heuristic: str | None) -> Subpath:
-    """Trace camera subpaths through crop pixels `pixel`; vertex 0 is the pinhole.
+    """Trace camera subpaths through crop pixels `pixel`; vertex 0 is on the sensor (the
+    pinhole, a lens point, or the orthographic camera's direction).
     W_e cos / pdf = 1 for the primary ray, so vertex 1 receives beta = 1. `heuristic`
     None skips the MIS bookkeeping (path and light tracing need only forward densities)."""
     cam = scene.camera
     sub = Subpath(max_vertices, len(pixel))
     sub.pixel = pixel
-    o, d, _ = cam.sample_rays(pixel, rng.random((len(pixel), 2), dtype=np.float32))
-    sub.p[0] = cam.position
-    sub.ng[0] = sub.ns[0] = cam.forward
+    o, d, p0, pdf_pos, pdf_d = cam.generate(pixel, rng)
+    sub.p[0] = p0
+    sub.ng[0] = sub.ns[0] = -cam.forward if cam.inf else cam.forward
     sub.beta[0] = 1.0
     sub.length[:] = 1
-    sub.pdf_fwd[0] = 1.0                       # the pinhole: a delta position
-    sub.pdf_dir0 = cam.pdf_dir(d)
-    sub.hittable0[:] = not cam.delta_position
+    sub.pdf_fwd[0] = pdf_pos                   # 1 for the pinhole's delta position
+    sub.pdf_dir0 = pdf_d
+    sub.hittable0[:] = cam.hittable
+    sub.inf0[:] = cam.inf
+    sub.area0 = cam.area0
     random_walk(scene, sub, o, d, np.ones((len(pixel), 3), np.float32), bsdfs.RADIANCE, rng, rr_start, max_vertices)
     if heuristic is not None:
         finish(scene, sub, heuristic)
@@ -208,8 +295,8 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
 
 
 def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristic: str | None) -> Subpath:
-    """Trace light subpaths from emitters chosen by power; vertex 0 is on the emitter and
-    carries beta = 1 / (selection x position density)."""
+    """Trace light subpaths from emitters chosen by power; vertex 0 is on the emitter (or a
+    direction at infinity) and carries beta = 1 / (selection x position density)."""
     sub = Subpath(max_vertices, n)
     rec, d, pdf_d = scene.emitters.sample_emission(rng.random((n, 5), dtype=np.float32))
     sub.light = rec
@@ -220,7 +307,8 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     sub.length[:] = 1
     sub.pdf_fwd[0] = rec.pdf_origin
     sub.pdf_dir0 = pdf_d
-    sub.hittable0 = ~rec.is_point
+    sub.hittable0 = ~rec.is_point & ~rec.delta_dir
+    sub.inf0 = rec.inf.copy()
     ok = pdf_d > 0
     beta1 = emitted_cos(rec, d) * (beta0 / np.where(ok, pdf_d, 1)).astype(np.float32)[:, None]
     o = scene.offset(rec.p, rec.n, d)

@@ -12,7 +12,8 @@ from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
 from .geometry import dot
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
-from .sensors import Pinhole
+from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
+from .sensors import Orthographic, Pinhole, ThinLens
 
 DISK_SEGMENTS = 96
 
@@ -105,6 +106,13 @@ class PreparedScene:
             add(mesh.positions, mesh.indices, mesh.normals, mesh.material, mesh.transform)
 
         points = [l for l in scene.lights if isinstance(l, PointLight)]
+        # lights the emitter list handles analytically (points, spheres, spots, sun, world)
+        analytic = [l for l in scene.lights if isinstance(l, (PointLight, SphereLight, SpotLight, SunLight, Environment))]
+        spheres = [l for l in analytic if isinstance(l, SphereLight) or isinstance(l, SpotLight) and float(l.radius) > 0]
+        self.sphere_material = -1
+        if spheres:    # what a path hitting a sphere light sees: it absorbs, and emits (s = 0)
+            materials.append(Material(name="(sphere lights)", bsdf=Black()))
+            self.sphere_material = len(materials) - 1
         for light in scene.lights:
             if isinstance(light, (RectLight, DiskLight)):
                 materials.append(Material(name=f"{light.name} (emitter)", bsdf=Black(),
@@ -113,7 +121,7 @@ class PreparedScene:
                 add(pts, idx, None, len(materials) - 1)
 
         tri = np.concatenate(tris) if tris else np.zeros((0, 3, 3))
-        if len(tri) == 0 and not points:
+        if len(tri) == 0 and not analytic:
             raise SceneError("scene is empty: no geometry and no lights")
         self.n_triangles = len(tri)
         self.tri_mat = np.concatenate(mats) if mats else np.zeros(0, np.int32)
@@ -144,6 +152,13 @@ class PreparedScene:
             lo = hi = np.zeros(3)
         cam = np.asarray(scene.camera.position, np.float64)
         lo, hi = np.minimum(lo, cam), np.maximum(hi, cam)
+        for l in analytic:     # point and sphere lights belong to the scene's extent
+            if hasattr(l, "position"):
+                r = float(getattr(l, "radius", 0.0))
+                lo = np.minimum(lo, np.asarray(l.position, np.float64) - r)
+                hi = np.maximum(hi, np.asarray(l.position, np.float64) + r)
+        if len(tri) == 0 and not any(hasattr(l, "position") for l in analytic):
+            lo, hi = cam - 1, cam + 1
         self.bounds = (lo, hi)
         self.extent = float(np.linalg.norm(hi - lo))
         self.eps = np.float32(max(1e-5 * (self.extent + np.abs(np.concatenate([lo, hi])).max()), 1e-7))
@@ -153,12 +168,21 @@ class PreparedScene:
             emissive, self.p0[emissive], self.e1[emissive], self.e2[emissive], self.ng[emissive],
             self.area[emissive], self.mat_emission[self.tri_mat[emissive]],
             self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles)
-        self.emitters = Emitters([l.position for l in points], [l.intensity for l in points], em_tris)
+        # the bounding sphere lights at infinity start their paths from (slightly enlarged)
+        self.bound_center = 0.5 * (lo + hi)
+        self.bound_radius = max(0.5 * self.extent * 1.01, 1e-3)
+        self.emitters = Emitters(tris=em_tris, lights=analytic, center=self.bound_center, radius=self.bound_radius)
+        self.emitters.sphere_material[:] = self.sphere_material
         self.warnings = []
         if self.emitters.empty:
             self.warnings.append("scene has no light: no emitter with positive power, the image is black")
 
-        self.camera = Pinhole(scene.camera)
+        if isinstance(scene.camera, ThinLensCamera):
+            self.camera = ThinLens(scene.camera)
+        elif isinstance(scene.camera, OrthographicCamera):
+            self.camera = Orthographic(scene.camera)
+        else:
+            self.camera = Pinhole(scene.camera)
         self.accel = Accel(tri)
 
     # ------------------------------------------------------------------ surface lookup

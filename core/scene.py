@@ -157,6 +157,106 @@ class DiskLight:
     name: str = "disk"
 
 
+@dataclass
+class SphereLight:
+    """Sphere of radius `radius` emitting `radiance` (W/(m² sr)) outwards, uniformly
+    (Blender's point light with a radius: L = P / (4 pi² r²), the add-on converts)."""
+    position: Sequence[float]
+    radius: float
+    radiance: Sequence[float]
+    name: str = "sphere"
+
+    def validate(self) -> None:
+        where = f"light '{self.name}'"
+        self.position = _vec3(self.position, f"{where} position")
+        if not (np.isfinite(float(self.radius)) and float(self.radius) > 0):
+            raise SceneError(f"{where}: sphere radius must be positive, got {self.radius!r}")
+        self.radiance = _rgb(self.radiance, f"{where} radiance")
+
+
+@dataclass
+class SpotLight:
+    """Blender's spot: a point light (radius 0: `intensity` in W/sr on the axis) or a sphere
+    light (radius > 0: `radiance`), masked by the cone of full angle `spot_size` around
+    `direction` with Cycles' smoothstep edge of relative width `spot_blend`. The mask does
+    not concentrate power: on the axis it equals the unmasked light."""
+    position: Sequence[float]
+    direction: Sequence[float]
+    spot_size: float
+    spot_blend: float = 0.15
+    intensity: Sequence[float] = (0.0, 0.0, 0.0)    # radius 0
+    radius: float = 0.0
+    radiance: Sequence[float] = (0.0, 0.0, 0.0)     # radius > 0
+    name: str = "spot"
+
+    def validate(self) -> None:
+        where = f"light '{self.name}'"
+        self.position = _vec3(self.position, f"{where} position")
+        d = _vec3(self.direction, f"{where} direction")
+        if np.linalg.norm(d) == 0:
+            raise SceneError(f"{where}: zero spot direction")
+        if not (0 < float(self.spot_size) <= np.pi):
+            raise SceneError(f"{where}: spot_size must be in (0, pi] radians, got {self.spot_size!r}")
+        if not (0 <= float(self.spot_blend) <= 1):
+            raise SceneError(f"{where}: spot_blend must be in [0, 1], got {self.spot_blend!r}")
+        if not (np.isfinite(float(self.radius)) and float(self.radius) >= 0):
+            raise SceneError(f"{where}: radius must be >= 0, got {self.radius!r}")
+        self.intensity = _rgb(self.intensity, f"{where} intensity")
+        self.radiance = _rgb(self.radiance, f"{where} radiance")
+
+
+@dataclass
+class SunLight:
+    """Directional light arriving from `direction` (pointing from the scene towards the
+    sun) with irradiance `irradiance` (W/m², at normal incidence). `angle` is the sun's
+    full angular diameter: 0 is a delta direction, > 0 a uniform cone of radiance
+    L = E / (pi sin²(angle/2))."""
+    direction: Sequence[float]
+    irradiance: Sequence[float]
+    angle: float = 0.0
+    name: str = "sun"
+
+    def validate(self) -> None:
+        where = f"light '{self.name}'"
+        d = _vec3(self.direction, f"{where} direction")
+        if np.linalg.norm(d) == 0:
+            raise SceneError(f"{where}: zero sun direction")
+        if not (0 <= float(self.angle) < np.pi):
+            raise SceneError(f"{where}: angle must be in [0, pi) radians, got {self.angle!r}")
+        self.irradiance = _rgb(self.irradiance, f"{where} irradiance")
+
+
+@dataclass
+class Environment:
+    """Distant light from every direction (Blender's World): radiance color x strength,
+    times an optional equirectangular image (H, W, 3) float32 in Blender's Environment
+    Texture mapping (u = 0.5 looks along +X, u = 0.25 along +Y, top row +Z). `rotation`
+    (3x3, optional) maps world directions into the image's frame."""
+    color: Sequence[float] = (1.0, 1.0, 1.0)
+    strength: float = 1.0
+    image: Optional[np.ndarray] = None
+    rotation: Optional[np.ndarray] = None
+    name: str = "world"
+
+    def validate(self) -> None:
+        where = f"environment '{self.name}'"
+        self.color = _rgb(self.color, f"{where} color")
+        if not (np.isfinite(float(self.strength)) and float(self.strength) >= 0):
+            raise SceneError(f"{where}: strength must be finite and >= 0, got {self.strength!r}")
+        if self.image is not None:
+            img = np.asarray(self.image, np.float32)
+            if img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 1 or img.shape[1] < 1:
+                raise SceneError(f"{where}: image must have shape (H, W, 3), got {img.shape}")
+            if not np.all(np.isfinite(img)) or np.any(img < 0):
+                raise SceneError(f"{where}: image holds NaN, Inf or negative values")
+            self.image = img
+        if self.rotation is not None:
+            r = np.asarray(self.rotation, np.float64)
+            if r.shape != (3, 3) or not np.allclose(r @ r.T, np.eye(3), atol=1e-5):
+                raise SceneError(f"{where}: rotation must be a 3x3 rotation matrix")
+            self.rotation = r
+
+
 # ----------------------------------------------------------------------------- sensor
 
 @dataclass
@@ -202,6 +302,36 @@ class PinholeCamera:
 
 
 @dataclass
+class ThinLensCamera(PinholeCamera):
+    """A pinhole camera with a thin lens of radius `aperture_radius` focused at
+    `focus_distance` along the view axis (Blender: radius = lens mm 1e-3 / (2 fstop))."""
+    aperture_radius: float = 0.01
+    focus_distance: float = 1.0
+
+    def validate(self) -> None:
+        super().validate()
+        where = f"camera '{self.name}'"
+        if not (np.isfinite(float(self.aperture_radius)) and float(self.aperture_radius) > 0):
+            raise SceneError(f"{where}: aperture_radius must be positive, got {self.aperture_radius!r}")
+        if not (np.isfinite(float(self.focus_distance)) and float(self.focus_distance) > 0):
+            raise SceneError(f"{where}: focus_distance must be positive, got {self.focus_distance!r}")
+
+
+@dataclass
+class OrthographicCamera(PinholeCamera):
+    """Parallel projection along the view axis; `ortho_scale` is the film's extent along
+    the fitted axis (Blender's Orthographic Scale, sensor fit as `fov_axis`); `fov` unused.
+    Rays start on the plane through `position`."""
+    ortho_scale: float = 1.0
+
+    def validate(self) -> None:
+        super().validate()
+        where = f"camera '{self.name}'"
+        if not (np.isfinite(float(self.ortho_scale)) and float(self.ortho_scale) > 0):
+            raise SceneError(f"{where}: ortho_scale must be positive, got {self.ortho_scale!r}")
+
+
+@dataclass
 class Scene:
     meshes: list = field(default_factory=list)
     materials: list = field(default_factory=list)
@@ -234,5 +364,9 @@ class Scene:
                 if not float(light.radius) > 0:
                     raise SceneError(f"{where}: radius must be positive, got {light.radius}")
                 light.radiance = _rgb(light.radiance, f"{where} radiance")
+            elif isinstance(light, (SphereLight, SpotLight, SunLight, Environment)):
+                light.validate()
             else:
                 raise SceneError(f"{where}: unsupported light type {type(light).__name__}")
+        if sum(isinstance(l, Environment) for l in self.lights) > 1:
+            raise SceneError("scene has more than one Environment (the World is one light)")

@@ -1,73 +1,191 @@
-"""Emitters of radiance: point lights and emissive triangles (meshes, rectangles, disks).
+"""Emitters of radiance: point and spot lights, sphere lights, emissive triangles (meshes,
+rectangles, disks), the sun and the environment.
 
 All of them sit in one list from which both light paths and next-event estimation pick an
-emitter with probability proportional to its power, so the selection probability is the
-same factor in the light-path start pdf, in s = 1 and in s = 0.
+emitter with probability proportional to its power (lights at infinity: the power through
+the disk of the scene's bounding sphere), so the selection probability is the same factor
+in the light-path start pdf, in s = 1 and in s = 0.
 
-A light vertex (the first vertex of a light subpath or a next-event sample) is an
-`EmitterSample`; the three functions every technique needs are
-    emitted_cos(rec, d)  Le(y -> d) |cos theta_y|   (a point light: its intensity)
-    pdf_dir(rec, d)      density of emitting direction d (solid angle)
-    cos_at(rec, d)       |cos theta_y| for converting a density to area at y (point: 1)
+A light vertex (the first vertex of a light subpath, a next-event sample or an emitter hit
+by a camera path) is an `EmitterSample`; the functions every technique needs are
+    emitted_cos(rec, d)  Le(y -> d) |cos theta_y|   (a point light: its intensity; a light
+                         at infinity: the radiance it sends along d)
+    pdf_dir(rec, d)      density of emitting direction d (solid angle; lights at infinity:
+                         the planar density 1 / (pi R²) of the light path's origin)
+    cos_at(rec, d)       |cos theta_y| for converting a density to area at y (point and
+                         infinity: 1)
+pdf_origin is the density of the light-path start (selection x area, or x solid angle at
+infinity); pdf_nee the area density with which next-event estimation from the connected
+vertex picks y (they differ only for sphere lights, which next-event samples by cone).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import luminance
-from ..sampling import sample_discrete
-from . import point, triangles
+from ..geometry import dot, luminance, to_world
+from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
+from . import infinite, point, sphere, triangles
+
+TRI, POINT, SPHERE, SUN, ENV = 0, 1, 2, 3, 4
 
 
 @dataclass
 class EmitterSample:
-    p: np.ndarray            # (N, 3) position
-    n: np.ndarray            # (N, 3) geometric normal (zero for point lights)
-    L: np.ndarray            # (N, 3) radiance (area) or intensity (point)
+    p: np.ndarray            # (N, 3) position (at infinity: the light path's origin, if any)
+    n: np.ndarray            # (N, 3) geometric normal; at infinity the direction towards the light
+    L: np.ndarray            # (N, 3) radiance (area, sphere, infinity) or intensity (point)
     two_sided: np.ndarray    # (N,) bool
     is_point: np.ndarray     # (N,) bool: delta position, never hit by a camera path
     pdf_origin: np.ndarray   # (N,) selection probability x positional density (float64)
-    tri: np.ndarray          # (N,) scene triangle of area emitters, -1 for point lights
+    tri: np.ndarray          # (N,) scene triangle of area emitters, -1 otherwise
+    kind: np.ndarray = None  # (N,) int8 TRI/POINT/SPHERE/SUN/ENV
+    light: np.ndarray = None # (N,) index into Emitters' analytic lights, -1 for triangles
+    pdf_nee: np.ndarray = None   # (N,) next-event area density of y (see module docstring)
+    inf: np.ndarray = None       # (N,) bool: a direction at infinity (sun, environment)
+    delta_dir: np.ndarray = None # (N,) bool: a delta direction (sun of angle 0)
+    pdf_plane: np.ndarray = None # (N,) 1 / (pi R²) at infinity, else 0
+    spot_axis: np.ndarray = None # (N, 3) spot cone axis
+    spot_cos: np.ndarray = None  # (N,) cos of the cone's half angle; -2: no mask
+    spot_k: np.ndarray = None    # (N,) 1 / smoothstep width in cos
+
+    def __post_init__(self):
+        n = len(self.p)
+        if self.kind is None:
+            self.kind = np.where(self.is_point, POINT, TRI).astype(np.int8)
+        for name, val in (("light", -1), ("spot_cos", -2.0), ("spot_k", 0.0), ("pdf_plane", 0.0)):
+            if getattr(self, name) is None:
+                setattr(self, name, np.full(n, val, np.int64 if name == "light" else np.float64))
+        if self.pdf_nee is None:
+            self.pdf_nee = np.asarray(self.pdf_origin, np.float64).copy()
+        if self.inf is None:
+            self.inf = np.zeros(n, bool)
+        if self.delta_dir is None:
+            self.delta_dir = np.zeros(n, bool)
+        if self.spot_axis is None:
+            self.spot_axis = np.zeros((n, 3), np.float32)
 
 
 def take(rec: EmitterSample, idx) -> EmitterSample:
-    return EmitterSample(rec.p[idx], rec.n[idx], rec.L[idx], rec.two_sided[idx], rec.is_point[idx],
-                         rec.pdf_origin[idx], rec.tri[idx])
+    return EmitterSample(**{f.name: getattr(rec, f.name)[idx] for f in dataclasses.fields(rec)})
+
+
+def concat(recs) -> EmitterSample:
+    return EmitterSample(**{f.name: np.concatenate([getattr(r, f.name) for r in recs])
+                            for f in dataclasses.fields(EmitterSample)})
+
+
+def spot_mask(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
+    """Cycles' spot mask smoothstep((cos - cos_half) k), k = 1 / ((1 - cos_half) blend);
+    1 where there is no spot."""
+    has = rec.spot_cos > -1.5
+    c = dot(d.astype(np.float64), rec.spot_axis.astype(np.float64))
+    x = np.clip((c - rec.spot_cos) * np.where(np.isfinite(rec.spot_k), rec.spot_k, 1.0), 0, 1)
+    x = np.where(np.isinf(rec.spot_k), (c > rec.spot_cos).astype(np.float64), x)
+    m = np.where(c > rec.spot_cos, x * x * (3 - 2 * x), 0.0)
+    return np.where(has, m, 1.0)
 
 
 def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    """Le(y -> d) of area emitters (zero behind a one-sided one)."""
+    """Le(y -> d) of surface emitters and lights at infinity (zero behind a one-sided one)."""
     c = np.einsum("ij,ij->i", rec.n, d)
-    return rec.L * (rec.two_sided | (c > 0)).astype(np.float32)[:, None]
+    side = (rec.two_sided | (c > 0)).astype(np.float64)
+    f = np.where(rec.inf, 1.0, side * spot_mask(rec, d))
+    return rec.L * f.astype(np.float32)[:, None]
 
 
 def emitted_cos(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     c = np.einsum("ij,ij->i", rec.n, d)
     side_ok = rec.two_sided | (c > 0)
-    factor = np.where(rec.is_point, 1.0, np.abs(c) * side_ok).astype(np.float32)
-    return rec.L * factor[:, None]
+    factor = np.where(rec.is_point, spot_mask(rec, d), np.abs(c) * side_ok * spot_mask(rec, d))
+    factor = np.where(rec.inf, 1.0, factor)
+    return rec.L * factor.astype(np.float32)[:, None]
 
 
 def pdf_dir(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     c = np.einsum("ij,ij->i", rec.n, d).astype(np.float64)
     area = np.where(rec.two_sided, 0.5 * np.abs(c), np.maximum(c, 0)) / np.pi
-    return np.where(rec.is_point, 1 / (4 * np.pi), area)
+    has_spot = rec.spot_cos > -1.5
+    ca = dot(d.astype(np.float64), rec.spot_axis.astype(np.float64))
+    cone = np.where(ca >= rec.spot_cos, 1.0 / (2 * np.pi * np.maximum(1 - rec.spot_cos, 1e-300)), 0.0)
+    pt = np.where(has_spot, cone, 1 / (4 * np.pi))
+    return np.where(rec.inf, rec.pdf_plane, np.where(rec.is_point, pt, area))
 
 
 def cos_at(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     c = np.abs(np.einsum("ij,ij->i", rec.n, d)).astype(np.float64)
-    return np.where(rec.is_point, 1.0, c)
+    return np.where(rec.is_point | rec.inf, 1.0, c)
+
+
+def _spot_params(light):
+    d = np.asarray(light.direction, np.float64)
+    cos_o = float(np.cos(0.5 * float(light.spot_size)))
+    width = (1 - cos_o) * float(light.spot_blend)
+    k = 1.0 / width if width > 0 else np.inf
+    return d / np.linalg.norm(d), cos_o, k
+
+
+def _mask_fraction(cos_o, k):
+    """(1 / 4 pi) x integral of the spot mask over the sphere: the power a mask keeps."""
+    c = np.linspace(cos_o, 1.0, 4097)
+    x = np.clip((c - cos_o) * (k if np.isfinite(k) else 1.0), 0, 1)
+    x = x if np.isfinite(k) else (c > cos_o).astype(float)
+    m = x * x * (3 - 2 * x)
+    return 0.5 * float(np.sum(0.5 * (m[1:] + m[:-1]) * np.diff(c)))
 
 
 class Emitters:
-    def __init__(self, point_pos, point_I, tris: "triangles.EmissiveTriangles"):
-        self.point_pos = np.asarray(point_pos, np.float32).reshape(-1, 3)
-        self.point_I = np.asarray(point_I, np.float32).reshape(-1, 3)
+    def __init__(self, point_pos=(), point_I=(), tris: "triangles.EmissiveTriangles" = None,
+                 lights=(), center=(0.0, 0.0, 0.0), radius=1.0):
+        """`lights`: scene light objects other than triangles (PointLight, SphereLight,
+        SpotLight, SunLight, Environment); point_pos / point_I: extra point lights.
+        center / radius: the scene's bounding sphere (lights at infinity)."""
+        from ..scene import Environment, PointLight, SphereLight, SpotLight, SunLight
         self.tris = tris
-        self.n_points = len(self.point_pos)
-        power = np.concatenate([point.power(self.point_I), tris.power()])
+        self.center = np.asarray(center, np.float64)
+        self.radius = float(radius)
+        rows = []
+        for p, I in zip(np.asarray(point_pos, np.float64).reshape(-1, 3), np.asarray(point_I, np.float64).reshape(-1, 3)):
+            rows.append(dict(kind=POINT, pos=p, L=I))
+        for l in lights:
+            if isinstance(l, PointLight):
+                rows.append(dict(kind=POINT, pos=np.asarray(l.position, np.float64), L=np.asarray(l.intensity, np.float64)))
+            elif isinstance(l, SphereLight):
+                rows.append(dict(kind=SPHERE, pos=np.asarray(l.position, np.float64), r=float(l.radius),
+                                 L=np.asarray(l.radiance, np.float64)))
+            elif isinstance(l, SpotLight):
+                axis, cos_o, k = _spot_params(l)
+                r = float(l.radius)
+                rows.append(dict(kind=SPHERE if r > 0 else POINT, pos=np.asarray(l.position, np.float64), r=r,
+                                 L=np.asarray(l.radiance if r > 0 else l.intensity, np.float64),
+                                 axis=axis, cos_o=cos_o, k=k))
+            elif isinstance(l, SunLight):
+                rows.append(dict(kind=SUN, obj=infinite.Sun(l.direction, l.irradiance, l.angle)))
+            elif isinstance(l, Environment):
+                rows.append(dict(kind=ENV, obj=infinite.Environment(l.color, l.strength, l.image, l.rotation)))
+        self.rows = rows
+        n = len(rows)
+        self.n_lights = n
+        self.kind = np.array([r["kind"] for r in rows], np.int8)
+        self.pos = np.array([r.get("pos", np.zeros(3)) for r in rows], np.float64).reshape(n, 3)
+        self.rad = np.array([r.get("r", 0.0) for r in rows], np.float64)
+        self.L = np.array([r.get("L", np.zeros(3)) for r in rows], np.float32).reshape(n, 3)
+        self.axis = np.array([r.get("axis", np.zeros(3)) for r in rows], np.float32).reshape(n, 3)
+        self.cos_o = np.array([r.get("cos_o", -2.0) for r in rows], np.float64)
+        self.k = np.array([r.get("k", 0.0) for r in rows], np.float64)
+        self.plane = 1.0 / (np.pi * self.radius ** 2)
+        power = np.zeros(n)
+        for i, r in enumerate(rows):
+            if r["kind"] in (POINT, SPHERE):
+                frac = _mask_fraction(r["cos_o"], r["k"]) if "axis" in r else 1.0
+                lum = max(float(luminance(r["L"])), 0)
+                power[i] = frac * (4 * np.pi * lum if r["kind"] == POINT else 4 * np.pi ** 2 * r["r"] ** 2 * lum)
+            else:
+                power[i] = np.pi * self.radius ** 2 * r["obj"].luminance_integral()
+        tri_power = tris.power() if tris is not None else np.zeros(0)
+        power = np.concatenate([power, tri_power])
         self.total_power = float(power.sum())
         self.count = len(power)
         if self.total_power > 0:
@@ -78,51 +196,203 @@ class Emitters:
             self.select = np.zeros(len(power))
             self.cdf = np.ones(len(power))
         # selection probability of each scene triangle (0 where it does not emit), for s = 0
-        self.tri_select = tris.scatter_select(self.select[self.n_points:])
+        self.tri_select = tris.scatter_select(self.select[n:]) if tris is not None else np.zeros(0)
+        self.spheres = np.nonzero(self.kind == SPHERE)[0]
+        # lights a ray leaving the scene can reach (the delta sun cannot be hit)
+        self.escape_lights = [i for i in range(n) if self.kind[i] == ENV or
+                              (self.kind[i] == SUN and not rows[i]["obj"].delta)]
+        self.has_infinite = bool(np.any((self.kind == SUN) | (self.kind == ENV)))
+        self.sphere_material = np.full(n, -1, np.int32)   # set by the scene preparation
+
+    @property
+    def n_points(self):       # kept for callers counting the non-triangle emitters
+        return self.n_lights
 
     @property
     def empty(self) -> bool:
         return self.total_power <= 0
 
+    # ------------------------------------------------------------------ records
+    def _blank(self, n):
+        return EmitterSample(np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32),
+                             np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.full(n, -1, np.int64))
+
+    def _fill_light(self, rec, i, li):
+        """Common per-light fields of records i (light indices li)."""
+        k = self.kind[li]
+        rec.kind[i] = k
+        rec.light[i] = li
+        rec.is_point[i] = k == POINT
+        rec.L[i] = self.L[li]
+        rec.spot_axis[i] = self.axis[li]
+        rec.spot_cos[i] = self.cos_o[li]
+        rec.spot_k[i] = self.k[li]
+        rec.inf[i] = (k == SUN) | (k == ENV)
+        rec.pdf_plane[i] = np.where(rec.inf[i], self.plane, 0.0)
+
+    def _infinite(self, rec, i, li, w, pdf_w):
+        """Fill records i of light li at infinity with direction w (towards the light)."""
+        obj = self.rows[li]["obj"]
+        rec.n[i] = w
+        rec.p[i] = (self.center + 2 * self.radius * w.astype(np.float64)).astype(np.float32)
+        if self.kind[li] == SUN:
+            rec.L[i] = obj.L.astype(np.float32)
+            rec.delta_dir[i] = obj.delta
+        else:
+            rec.L[i] = obj.eval(w)
+        rec.pdf_origin[i] = self.select[li] * pdf_w
+        rec.pdf_nee[i] = rec.pdf_origin[i]
+
     def _pick(self, u):
         idx = sample_discrete(self.cdf, u)
-        return idx, idx < self.n_points
+        return idx, idx < self.n_lights
 
     def sample_position(self, u: np.ndarray) -> EmitterSample:
-        """A point on an emitter, chosen by power (u: (N, 3)); used by s = 1 and light paths."""
+        """A point on an emitter (or a direction at infinity), chosen by power (u: (N, 3));
+        the start of light paths."""
         n = len(u)
-        idx, is_pt = self._pick(u[:, 0])
-        p = np.zeros((n, 3), np.float32)
-        nrm = np.zeros((n, 3), np.float32)
-        L = np.zeros((n, 3), np.float32)
-        two = np.zeros(n, bool)
-        pdf = self.select[idx].astype(np.float64)
-        tri = np.full(n, -1, np.int64)
-        if self.n_points:
-            i = np.nonzero(is_pt)[0]
-            p[i], L[i] = self.point_pos[idx[i]], self.point_I[idx[i]]
-        i = np.nonzero(~is_pt)[0]
+        idx, analytic = self._pick(u[:, 0])
+        rec = self._blank(n)
+        rec.pdf_origin[:] = self.select[idx]
+        if self.n_lights:
+            a = np.nonzero(analytic)[0]
+            li = idx[a]
+            self._fill_light(rec, a, li)
+            pt = a[self.kind[li] == POINT]
+            rec.p[pt] = self.pos[idx[pt]]
+            sp = a[self.kind[li] == SPHERE]
+            if len(sp):
+                nrm = uniform_sphere(u[sp, 1], u[sp, 2])
+                rec.n[sp] = nrm
+                rec.p[sp] = (self.pos[idx[sp]] + self.rad[idx[sp], None] * nrm).astype(np.float32)
+                rec.pdf_origin[sp] /= 4 * np.pi * self.rad[idx[sp]] ** 2
+            for li_ in set(idx[a[np.isin(self.kind[li], (SUN, ENV))]].tolist()):
+                i = np.nonzero(idx == li_)[0]
+                w, pw = self.rows[li_]["obj"].sample(u[i, 1], u[i, 2])
+                self._infinite(rec, i, li_, w, pw)
+        i = np.nonzero(~analytic)[0]
         if len(i):
-            k = idx[i] - self.n_points
-            p[i], nrm[i], L[i], two[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
-            pdf[i] *= dens
-            tri[i] = self.tris.tri_ids[k]
-        return EmitterSample(p, nrm, L, two, is_pt, pdf, tri)
+            k = idx[i] - self.n_lights
+            rec.p[i], rec.n[i], rec.L[i], rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
+            rec.pdf_origin[i] *= dens
+            rec.tri[i] = self.tris.tri_ids[k]
+        rec.pdf_nee[:] = rec.pdf_origin
+        return rec
+
+    def sample_direct(self, x: np.ndarray, u: np.ndarray) -> EmitterSample:
+        """Next-event estimation from shading points x (N, 3): like sample_position, but
+        sphere lights are sampled by the cone they subtend from x."""
+        rec = self.sample_position(u)
+        sp = np.nonzero(rec.kind == SPHERE)[0]
+        if len(sp):
+            li = rec.light[sp]
+            y, nrm, pw = sphere.sample_cone(x[sp], self.pos[li], self.rad[li], u[sp, 1], u[sp, 2])
+            rec.p[sp], rec.n[sp] = y, nrm
+            rec.pdf_nee[sp] = self.select[li] * self._area(pw, x[sp], y, nrm)
+            rec.L[sp] *= (pw > 0).astype(np.float32)[:, None]
+        return rec
+
+    @staticmethod
+    def _area(pdf_w, x, y, n):
+        v = y.astype(np.float64) - x.astype(np.float64)
+        d2 = np.maximum(np.einsum("ij,ij->i", v, v), 1e-30)
+        c = np.abs(np.einsum("ij,ij->i", v, n.astype(np.float64))) / np.sqrt(d2)
+        return pdf_w * c / d2
+
+    def nee_density(self, rec: EmitterSample, x: np.ndarray) -> np.ndarray:
+        """Area density with which sample_direct from points x picks the points of rec."""
+        out = np.asarray(rec.pdf_origin, np.float64).copy()
+        sp = np.nonzero(rec.kind == SPHERE)[0]
+        if len(sp):
+            li = rec.light[sp]
+            pw = sphere.cone_pdf(x[sp], self.pos[li], self.rad[li])
+            out[sp] = self.select[li] * self._area(pw, x[sp], rec.p[sp], rec.n[sp])
+        return out
 
     def sample_emission(self, u: np.ndarray):
-        """Start of a light path (u: (N, 5)): the light vertex, a direction, its density."""
+        """Start of a light path (u: (N, 5)): the light vertex, a direction, its density
+        (solid angle; planar 1 / (pi R²) for lights at infinity, whose origin is on the
+        disk of the bounding sphere facing the light)."""
         rec = self.sample_position(u[:, :3])
         d = np.zeros((len(u), 3), np.float32)
         pt = np.nonzero(rec.is_point)[0]
         if len(pt):
+            spot = rec.spot_cos[pt] > -1.5
             d[pt] = point.sample_direction(u[pt, 3], u[pt, 4])
-        ar = np.nonzero(~rec.is_point)[0]
+            s = pt[spot]
+            if len(s):   # spots emit only inside their cone: sample it uniformly
+                d[s] = self._cone_many(rec, s, u)
+        sp = np.nonzero(rec.kind == SPHERE)[0]
+        if len(sp):
+            d[sp] = to_world(cosine_hemisphere(np.minimum(u[sp, 3], np.float32(0.99999994)), u[sp, 4]), rec.n[sp])
+        inf = np.nonzero(rec.inf)[0]
+        if len(inf):
+            w = rec.n[inf].astype(np.float64)
+            d[inf] = -rec.n[inf]
+            t, b = _frame(w)
+            rr = self.radius * np.sqrt(u[inf, 3].astype(np.float64))
+            phi = 2 * np.pi * u[inf, 4].astype(np.float64)
+            o = self.center + self.radius * 1.01 * w + rr[:, None] * (np.cos(phi)[:, None] * t + np.sin(phi)[:, None] * b)
+            rec.p[inf] = o.astype(np.float32)
+        ar = np.nonzero(rec.kind == TRI)[0]
         if len(ar):
             d[ar] = triangles.sample_direction(rec.n[ar], rec.two_sided[ar], u[ar, 3], u[ar, 4])
         return rec, d, pdf_dir(rec, d)
 
+    def _cone_many(self, rec, s, u):
+        out = np.zeros((len(s), 3), np.float32)
+        for li in set(rec.light[s].tolist()):
+            m = rec.light[s] == li
+            j = s[m]
+            out[m] = infinite.cone_sample(self.axis[li].astype(np.float64), self.cos_o[li], u[j, 3], u[j, 4])
+        return out
+
+    # ------------------------------------------------------------------ hits
     def at_hit(self, tri: np.ndarray, p: np.ndarray, ng: np.ndarray) -> EmitterSample:
         """The emitter record of camera-path hits on scene triangles (for s = 0)."""
         L, two, area = self.tris.lookup(tri)
         pdf = self.tri_select[tri] / area
         return EmitterSample(p, ng, L, two, np.zeros(len(tri), bool), pdf, tri)
+
+    def at_light_hit(self, li: np.ndarray, p: np.ndarray, n: np.ndarray) -> EmitterSample:
+        """Records of camera-path hits on sphere lights li at points p, outward normals n."""
+        rec = self._blank(len(li))
+        self._fill_light(rec, np.arange(len(li)), li)
+        rec.p[:], rec.n[:] = p, n
+        rec.pdf_origin[:] = self.select[li] / (4 * np.pi * self.rad[li] ** 2)
+        rec.pdf_nee[:] = rec.pdf_origin
+        return rec
+
+    def at_escape(self, li: int, w: np.ndarray) -> EmitterSample:
+        """Records of light li at infinity for escaped directions w (towards the light)."""
+        rec = self._blank(len(w))
+        self._fill_light(rec, np.arange(len(w)), np.full(len(w), li))
+        obj = self.rows[li]["obj"]
+        self._infinite(rec, np.arange(len(w)), li, w, obj.pdf(w))
+        rec.L[:] = obj.eval(w)
+        return rec
+
+    def intersect(self, o, d, tmax, tmin):
+        """Nearest sphere light along rays within (tmin, tmax): (light index or -1, t)."""
+        best = np.asarray(tmax, np.float64).copy()
+        li = np.full(len(o), -1, np.int64)
+        for i in self.spheres:
+            t = sphere.intersect(o, d, self.pos[i], self.rad[i], tmin)
+            closer = t < best
+            best = np.where(closer, t, best)
+            li[closer] = i
+        return li, best
+
+    def occluded(self, o, d, dist, tmin):
+        """True where a sphere light blocks the segment o + (tmin, dist) d."""
+        if not len(self.spheres):
+            return np.zeros(len(o), bool)
+        li, _ = self.intersect(o, d, dist, tmin)
+        return li >= 0
+
+
+def _frame(w):
+    a = np.where(np.abs(w[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    t = np.cross(w, a)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    return t, np.cross(w, t)

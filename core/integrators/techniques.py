@@ -22,7 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot
-from ..paths import mis_power, vertex_bsdf, vertex_cos
+from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos
 
 
 @dataclass
@@ -61,75 +61,152 @@ def _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope):
     return m_y * (v_last + m_yp * inner)
 
 
+FAR = 1e30     # shadow rays towards lights at infinity
+
+
+def _concat(parts):
+    parts = [c for c in parts if c is not None and len(c.sample)]
+    if not parts:
+        return None
+    if len(parts) == 1:
+        return parts[0]
+    return Contribution(*(np.concatenate([getattr(c, f) for c in parts]) for f in ("sample", "pixel", "value", "weight")))
+
+
 def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
-    """s = 0: camera vertex t-1 lies on an emitter."""
+    """s = 0: camera vertex t-1 lies on an emitter: an emissive triangle, a sphere light,
+    or (a vertex at infinity) the environment or a sun with a non-zero angle."""
+    em = scene.emitters
     idx = np.nonzero(cam.length >= t)[0]
-    tri = cam.tri[t - 1, idx]
-    emissive = scene.emitters.tri_select[tri] > 0
-    idx, tri = idx[emissive], tri[emissive]
     if not len(idx):
         return None
-    z = cam.p[t - 1, idx]
-    rec = scene.emitters.at_hit(tri, z, cam.ng[t - 1, idx])
+    tri = cam.tri[t - 1, idx]
+    lid = cam.light_id[t - 1, idx]
+    parts = []
+    on_tri = np.nonzero((tri >= 0) & (lid == -1))[0]
+    if len(on_tri):
+        i = on_tri[em.tri_select[tri[on_tri]] > 0]
+        if len(i):
+            rec = em.at_hit(tri[i], cam.p[t - 1, idx[i]], cam.ng[t - 1, idx[i]])
+            parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
+    i = np.nonzero(lid >= 0)[0]
+    if len(i):
+        rec = em.at_light_hit(lid[i].astype(np.int64), cam.p[t - 1, idx[i]], cam.ng[t - 1, idx[i]])
+        parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
+    i = np.nonzero(lid == ESCAPED)[0]
+    if len(i):
+        for li in em.escape_lights:      # each light at infinity is its own emitter
+            rec = em.at_escape(li, cam.p[t - 1, idx[i]])
+            parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
+    return _concat(parts)
+
+
+def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope):
     w_zc, d2c = cam.wprev[t - 1, idx], cam.d2prev[t - 1, idx]
     value = cam.beta[t - 1, idx] * radiance(rec, w_zc)
     keep = value.max(axis=1) > 0
+    if not keep.any():
+        return None
     if not keep.all():
         idx, value, w_zc, d2c = idx[keep], value[keep], w_zc[keep], d2c[keep]
         rec = take(rec, keep)
     if scope == "lt" or (scope == "pt" and t == 2):   # PT has no t = 1 to compete with
         w = np.ones(len(idx))
     else:
-        m_z = mis_power(rec.pdf_origin / cam.pdf_fwd[t - 1, idx], heuristic)
+        # the rival s = 1 picks this point by next-event estimation from vertex t-2 (t >= 3)
+        # or, for t = 2, as a light path's origin joined to the camera
+        if t >= 3:
+            pick = scene.emitters.nee_density(rec, cam.p[t - 2, idx])
+        else:
+            pick = rec.pdf_origin
+        m_z = mis_power(np.divide(pick, cam.pdf_fwd[t - 1, idx]), heuristic)
+        if t == 2 and scene.camera.inf:       # a direction joined to the ortho camera: never
+            m_z = m_z * ~rec.inf
         rev_c = pdf_dir(rec, w_zc) * vertex_cos(cam, t - 2, idx, w_zc) / d2c
+        rev_c = rev_c * np.divide(rec.pdf_origin, pick, out=np.zeros(len(idx)), where=pick > 0)
         m_zp = None if scope == "pt" else mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
         w = 1.0 / (1.0 + _camera_sum(cam, idx, t, m_z, m_zp))
     return Contribution(idx, cam.pixel[idx], value, w)
 
 
+def _delta_light(rec):
+    """Lights whose vertex 0 cannot be joined straight to the camera (nor hit the lens):
+    delta positions and delta directions, invisible to the camera as in Cycles."""
+    return rec.is_point | rec.delta_dir
+
+
 def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     """s >= 1, t >= 1: join light vertex s-1 (or a fresh emitter point when s = 1, t > 1)
-    to camera vertex t-1 (the pinhole when t = 1) with a shadow ray."""
+    to camera vertex t-1 (a fresh sensor point when t = 1) with a shadow ray."""
     N = cam.N
     sel = np.ones(N, bool)
+    # vertices on a sphere light absorb (black): nothing to connect
     if t >= 2:
         sel &= (cam.length >= t)
-        sel &= ~cam.delta[t - 1]
+        sel &= ~cam.delta[t - 1] & (cam.light_id[t - 1] == -1)
     if s >= 2:
         sel &= (light.length >= s)
-        sel &= ~light.delta[s - 1]
+        sel &= ~light.delta[s - 1] & (light.light_id[s - 1] == -1)
     elif t == 1:
-        sel &= ~light.light.is_point          # point lights are invisible to the camera
+        sel &= ~_delta_light(light.light)
+        if scene.camera.inf:                  # a direction meets the ortho camera's: never
+            sel &= ~light.light.inf
     idx = np.nonzero(sel)[0]
     if not len(idx):
         return None
     rec = None
     if s == 1:
-        rec = take(light.light, idx) if t == 1 else scene.emitters.sample_position(rng.random((len(idx), 3), dtype=np.float32))
-    return join(scene, cam, light, s, t, idx, rec, heuristic, scope)
+        if t == 1:
+            rec = take(light.light, idx)
+        else:
+            rec = scene.emitters.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32))
+    return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
 
 
-def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str):
+def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str, rng=None, lens_z=None):
     """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
-    `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1)."""
+    `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1). For
+    t = 1 the sensor point is sampled (thin lens) unless `lens_z` gives it."""
     camera = scene.camera
     mis = scope != "lt"
+    n = len(idx)
     # light end y, camera end z, and the new edge between them
     if s == 1:
         y, ng_y = rec.p, rec.n
+        inf_y = rec.inf
     else:
         y, ng_y, ns_y = light.p[s - 1, idx], light.ng[s - 1, idx], light.ns[s - 1, idx]
+        inf_y = np.zeros(n, bool)
+    any_inf = bool(inf_y.any())
     if t == 1:
-        z = np.broadcast_to(camera.position, y.shape)
+        target = y
+        if any_inf:    # a direction: aim at a far point along it, then make it exact
+            target = np.where(inf_y[:, None], camera.position + rec.n.astype(np.float64) * 1e6, y).astype(np.float32)
+        conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0))
+        if lens_z is not None:
+            conn = _camera_at(camera, target, lens_z)
+        z = conn["z"]
+        w_zy, d2 = conn["w"], conn["d2"]
+        if any_inf:
+            w_zy = np.where(inf_y[:, None], rec.n, w_zy).astype(np.float32)
+            d2 = np.where(inf_y, 1.0, d2)
+            we, pixel, cos_cam = camera.importance_at(z, w_zy)
+            conn["we"] = np.where(inf_y, we, conn["we"])
+            conn["pixel"] = np.where(inf_y, pixel, conn["pixel"])
+            conn["cos"] = np.where(inf_y, cos_cam, conn["cos"])
+            conn["pdf_dir"] = np.where(inf_y, camera.pdf_dir_at(z, w_zy), conn["pdf_dir"])
     else:
         z, ng_z, ns_z = cam.p[t - 1, idx], cam.ng[t - 1, idx], cam.ns[t - 1, idx]
-    w_zy, d2 = _unit(z, y)
+        w_zy, d2 = _unit(z, y)
+        if any_inf:    # a light at infinity: the edge is its direction, G has no distance
+            w_zy = np.where(inf_y[:, None], rec.n, w_zy).astype(np.float32)
+            d2 = np.where(inf_y, 1.0, d2)
     w_yz = -w_zy
 
-    # camera end: importance at the pinhole, or the BSDF (radiance mode) at z
+    # camera end: importance at the sensor point, or the BSDF (radiance mode) at z
     if t == 1:
-        we, pixel, cos_cam = camera.importance(w_zy)
-        fac_z = (we * np.maximum(cos_cam, 0)).astype(np.float32)[:, None]
+        pixel = conn["pixel"]
+        fac_z = (conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]).astype(np.float32)[:, None]
     else:
         pixel = cam.pixel[idx]
         w_zc = cam.wprev[t - 1, idx]
@@ -138,7 +215,9 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         fac_z = cam.beta[t - 1, idx] * f_z * np.abs(dot(w_zy, ns_z))[:, None]
     # light end: emitted radiance, or the BSDF (importance mode) with Veach's adjoint factor
     if s == 1:
-        fac_y = emitted_cos(rec, w_yz) / rec.pdf_origin.astype(np.float32)[:, None]
+        pick = rec.pdf_nee if t >= 2 else rec.pdf_origin     # how y was chosen
+        ok = pick > 0
+        fac_y = emitted_cos(rec, w_yz) * (ok / np.where(ok, pick, 1)).astype(np.float32)[:, None]
     else:
         w_yl = light.wprev[s - 1, idx]
         my = vertex_bsdf(scene, light, s - 1, idx)
@@ -149,14 +228,20 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     value = (fac_z * fac_y / d2.astype(np.float32)[:, None]).astype(np.float32)
 
     keep = (value.max(axis=1) > 0) & (pixel >= 0)
-    # shadow ray from z to y, both ends nudged off their surfaces
+    # shadow ray from z to y, both ends nudged off their surfaces (the sensor needs none)
     if keep.any():
         k = np.nonzero(keep)[0]
         o = z[k] if t == 1 else scene.offset(z[k], ng_z[k], w_zy[k])
-        target = scene.offset(y[k], ng_y[k], w_yz[k])
-        seg = target - o
+        tgt = scene.offset(y[k], ng_y[k], w_yz[k])
+        seg = tgt - o
         dist = np.sqrt(dot(seg, seg))
-        vis = scene.accel.visible(o, seg / np.maximum(dist, 1e-30)[:, None], dist)
+        dirs = seg / np.maximum(dist, 1e-30)[:, None]
+        if any_inf:
+            fin = ~inf_y[k]
+            dirs = np.where(fin[:, None], dirs, w_zy[k]).astype(np.float32)
+            dist = np.where(fin, dist, FAR).astype(np.float32)
+        vis = scene.accel.visible(o, dirs, dist)
+        vis &= ~scene.emitters.occluded(o, dirs, dist, float(scene.eps))
         keep[k[~vis]] = False
     if not keep.any():
         return None
@@ -167,24 +252,29 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
 
     # MIS: densities with which the other side would generate each endpoint (area measure)
     w_zy, w_yz, d2 = w_zy[kk], w_yz[kk], d2[kk]
+    corr_z = 1.0
     if s == 1:
         rec = take(rec, kk)
         pdf_y_to_z = pdf_dir(rec, w_yz)
         cos_y = cos_at(rec, w_zy)
-        pdf_fwd_y = rec.pdf_origin
-        hittable_y = ~rec.is_point
+        pdf_fwd_y = rec.pdf_nee if t >= 2 else rec.pdf_origin
+        hittable_y = ~_delta_light(rec)
+        if t >= 2:       # the rival s = 2 starts the light path by area, not by the cone
+            corr_z = np.divide(rec.pdf_origin, rec.pdf_nee, out=np.zeros(len(kk)), where=rec.pdf_nee > 0)
     else:
         pdf_y_to_z, pdf_y_to_l = pdf_y_to_z[kk], pdf_y_to_l[kk]
         cos_y = np.abs(dot(w_zy, ng_y[kk])).astype(np.float64)
         pdf_fwd_y = light.pdf_fwd[s - 1, idx]
         hittable_y = None
     if t == 1:
-        pdf_z_to_y = camera.pdf_dir(w_zy)
-        cos_z = np.ones(len(idx))
+        pdf_z_to_y = conn["pdf_dir"][kk]
+        cos_z = np.abs(conn["cos"][kk]).astype(np.float64) if camera.area0 else np.ones(len(idx))
+        pdf_fwd_z = conn["pdf_pos"][kk]
     else:
         pdf_z_to_y, pdf_z_to_c = pdf_z_to_y[kk], pdf_z_to_c[kk]
         cos_z = np.abs(dot(w_zy, ng_z[kk])).astype(np.float64)
-    m_z = mis_power(pdf_y_to_z * cos_z / d2 / cam.pdf_fwd[t - 1, idx], heuristic)
+        pdf_fwd_z = cam.pdf_fwd[t - 1, idx]
+    m_z = mis_power(pdf_y_to_z * cos_z / d2 / pdf_fwd_z * corr_z, heuristic)
     m_y = mis_power(pdf_z_to_y * cos_y / d2 / pdf_fwd_y, heuristic)
 
     sc = 0.0
@@ -201,3 +291,60 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
     w = 1.0 / (1.0 + sc + sl)
     return Contribution(idx, pixel, value, w)
+
+
+def _camera_at(camera, y, z):
+    """camera.connect with a given sensor point z (thin lens; tests rebuild paths)."""
+    w = (y - z).astype(np.float32)
+    d2 = dot(w, w).astype(np.float64)
+    w = w / np.sqrt(np.maximum(d2, 1e-30)).astype(np.float32)[:, None]
+    we, pixel, cos = camera.importance_at(z, w)
+    return dict(z=z, w=w, d2=d2, dist=np.sqrt(d2), we=we, cos=cos, pixel=pixel,
+                pdf_pos=np.full(len(y), 1 / camera.lens_area), pdf_dir=camera.pdf_dir_at(z, w))
+
+
+def hit_lens(scene, light, j_max: int, heuristic: str):
+    """t = 0: light paths crossing the thin lens (recorded by the walk at slot j: the light
+    vertices 0..j-1 and the lens point z make technique (j + 1, 0), path length j).
+    Returns [(s, Contribution)]."""
+    camera = scene.camera
+    out = []
+    for j, idx, z, beta, pdf_d, d in light.lens_hits:
+        if j > j_max:
+            continue
+        w_out = (-d).astype(np.float32)                 # from the lens back into the scene
+        we, pixel, cos = camera.importance_at(z, w_out)
+        ok = (pixel >= 0) & (we > 0)
+        if j == 1:
+            ok &= ~_delta_light(take(light.light, idx))
+        if not ok.any():
+            continue
+        sel = np.nonzero(ok)[0]
+        idx, z, beta, pdf_d, w_out, we, pixel, cos = idx[sel], z[sel], beta[sel], pdf_d[sel], w_out[sel], we[sel], pixel[sel], cos[sel]
+        value = (beta * we.astype(np.float32)[:, None]).astype(np.float32)
+        # light-side density of z, and the camera's of the light vertex before it
+        seg = (z - light.p[j - 1, idx]).astype(np.float64)
+        d2 = np.einsum("ij,ij->i", seg, seg)
+        if j == 1:
+            d2 = np.where(light.inf0[idx], 1.0, d2)
+        l_z = pdf_d * np.abs(cos) / d2
+        m_z = mis_power(np.divide(1 / camera.lens_area, l_z, out=np.zeros(len(idx)), where=l_z > 0), heuristic)
+        c_y = camera.pdf_dir_at(z, w_out) * vertex_cos(light, j - 1, idx, w_out) / d2
+        fwd_y = light.light.pdf_origin[idx] if j == 1 else light.pdf_fwd[j - 1, idx]
+        m_zp = mis_power(c_y / fwd_y, heuristic)
+        v_last = ~light.delta[j - 1, idx]
+        inner = light.v[j - 1, idx].astype(np.float64)
+        if j >= 2:
+            w_back, d2p = light.wprev[j - 1, idx], light.d2prev[j - 1, idx]
+            pdf_r = bsdf_pdf_at_light(scene, light, j - 1, idx, d[sel], w_back)
+            rev = pdf_r * vertex_cos(light, j - 2, idx, w_back) / d2p
+            prev = light.S[j - 3, idx] if j >= 3 else 0.0
+            inner = inner + mis_power(rev / light.pdf_fwd[j - 2, idx], heuristic) * (light.v[j - 2, idx] + prev)
+        w = 1.0 / (1.0 + m_z * (v_last + m_zp * inner))
+        out.append((j + 1, Contribution(idx, pixel, value, w)))
+    return out
+
+
+def bsdf_pdf_at_light(scene, sub, j, idx, w_given, w_sampled):
+    m = vertex_bsdf(scene, sub, j, idx)
+    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx])

@@ -1,3 +1,4 @@
 """Sensors: emitters of importance W_e. Each provides primary-ray sampling, W_e, the
 directional pdf, and the connection light tracing needs (project a point to the raster)."""
+from .lens import Orthographic, ThinLens  # noqa: F401
 from .pinhole import Pinhole  # noqa: F401

@@ -14,6 +14,14 @@ from ..geometry import dot  # noqa: F401
 
 class Pinhole:
     delta_position = True          # technique t = 0 is impossible
+    hittable = False               # a light path cannot hit it (no t = 0)
+    inf = False                    # not a delta direction
+    area0 = False                  # vertex 0 is a point, no density to convert there
+
+    @staticmethod
+    def _half_extent(cam):
+        """Half the film's extent along the fitted axis (on the plane at distance 1)."""
+        return np.tan(float(cam.fov) / 2)
 
     def __init__(self, cam):
         pos = np.asarray(cam.position, np.float64)
@@ -28,7 +36,7 @@ class Pinhole:
         fx = self.width * float(cam.pixel_aspect)
         fy = float(self.height)
         axis = cam.fov_axis if cam.fov_axis != "auto" else ("x" if fx >= fy else "y")
-        half = np.tan(float(cam.fov) / 2)
+        half = self._half_extent(cam)
         if axis == "x":
             self.half_w, self.half_h = half, half * fy / fx
         else:
@@ -93,3 +101,28 @@ class Pinhole:
         x = (d @ self.right) / cos
         y = (d @ self.up) / cos
         return (x - (self.center_x - self.half_w)) / self.pixel_w, ((self.center_y + self.half_h) - y) / self.pixel_h
+
+    # --- the interface the walks and techniques use (shared with the thin lens and ortho)
+    def generate(self, pixel: np.ndarray, rng):
+        """Primary rays: origins, directions, vertex-0 positions, the density of vertex 0
+        (1: a delta position) and of the direction (solid angle)."""
+        o, d, _ = self.sample_rays(pixel, rng.random((len(pixel), 2), dtype=np.float32))
+        return o, d, o, np.ones(len(pixel)), self.pdf_dir(d)
+
+    def importance_at(self, z, d):
+        return self.importance(d)
+
+    def pdf_dir_at(self, z, d):
+        return self.pdf_dir(d)
+
+    def connect(self, y: np.ndarray, rng):
+        """Technique t = 1 towards points y: the camera point z, unit w from z to y, the
+        squared distance in G, W_e, cos at z, the crop pixel, z's density (1: the pinhole)
+        and the camera-side density of y's direction (for MIS)."""
+        z = np.broadcast_to(self.position, y.shape)
+        w = (y - z).astype(np.float32)
+        d2 = dot(w, w).astype(np.float64)
+        w = w / np.sqrt(np.maximum(d2, 1e-30)).astype(np.float32)[:, None]
+        we, pixel, cos = self.importance(w)
+        return dict(z=z, w=w, d2=d2, dist=np.sqrt(d2), we=we, cos=cos, pixel=pixel,
+                    pdf_pos=np.ones(len(y)), pdf_dir=we * np.maximum(cos, 0))

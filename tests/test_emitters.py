@@ -1,0 +1,361 @@
+"""Emitters of issue 4: sphere, spot, sun and environment lights.
+
+  * chi-square of every new sampling routine against its own pdf(): the cone a sphere
+    subtends (next-event), the spot's emission cone, the sun's cone, the environment image
+    (next-event and light-path directions) and the disk the environment's light paths start
+    from; bins aligned with where the densities are piecewise constant, expected counts
+    integrated from pdf() by the midpoint rule, p > 0.01 after Bonferroni over all tests;
+    the sampler's returned density equals pdf() for the same direction;
+  * PT = LT = BPT on a small diffuse box for each light (stat_utils.assert_agree, standard
+    errors measured from independent seeds);
+  * the sun on a plane: radiance E cos(theta) albedo / pi (angle 0 and > 0);
+  * the environment: an image of constant colour renders as the constant environment, and
+    a single diffuse plane facing up under a constant sky has radiance albedo x L.
+"""
+import copy
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from core.canonical import quads
+from core.emitters import Emitters, infinite, sphere
+from core.geometry import frame
+from core.prepared import PreparedScene
+from core.render import RenderSettings, render
+from core.scene import (Diffuse, Environment, Material, Mesh, PinholeCamera, SphereLight, SpotLight,
+                        SunLight, Scene)
+from stat_utils import assert_agree, assert_value, runs
+
+N_CHI2 = 10                 # chi-square tests in this file (Bonferroni)
+ALPHA = 0.01 / N_CHI2
+
+
+def chi2_cone(w, pdf_fn, axis, cos_max, n_theta=12, n_phi=16, sub=6):
+    """Chi-square p-value of unit directions w against density pdf_fn (solid angle) on
+    (theta, phi) bins around axis for theta in [0, acos(cos_max)]."""
+    axis = np.asarray(axis, np.float64)
+    axis = axis / np.linalg.norm(axis)
+    t, b = frame(axis[None])
+    t, b = t[0], b[0]
+    w = w.astype(np.float64)
+    th = np.arccos(np.clip(w @ axis, -1, 1))
+    ph = np.mod(np.arctan2(w @ b, w @ t), 2 * np.pi)
+    tmax = np.arccos(np.clip(cos_max, -1, 1))
+    assert np.all(th <= tmax + 1e-6), "a sample lies outside the distribution's support"
+    it = np.minimum((th / tmax * n_theta).astype(int), n_theta - 1)
+    ip = np.minimum((ph / (2 * np.pi) * n_phi).astype(int), n_phi - 1)
+    obs = np.bincount(it * n_phi + ip, minlength=n_theta * n_phi).astype(float)
+    # expected: midpoint rule of pdf sin(theta) on a sub-grid of every bin
+    gt = (np.arange(n_theta * sub) + 0.5) / (n_theta * sub) * tmax
+    gp = (np.arange(n_phi * sub) + 0.5) / (n_phi * sub) * 2 * np.pi
+    T, P = np.meshgrid(gt, gp, indexing="ij")
+    d = (np.sin(T)[..., None] * (np.cos(P)[..., None] * t + np.sin(P)[..., None] * b) + np.cos(T)[..., None] * axis)
+    dens = pdf_fn(d.reshape(-1, 3).astype(np.float32)).reshape(T.shape) * np.sin(T)
+    cell = (tmax / (n_theta * sub)) * (2 * np.pi / (n_phi * sub))
+    exp = (dens * cell).reshape(n_theta, sub, n_phi, sub).sum(axis=(1, 3)).reshape(-1) * len(w)
+    assert abs(exp.sum() / len(w) - 1) < 2e-2, f"pdf integrates to {exp.sum() / len(w):.4f}, not 1"
+    keep = exp > 5
+    obs_k, exp_k = obs[keep], exp[keep]
+    assert obs[~keep].sum() <= max(20, 3 * exp[~keep].sum() + 10), "samples where pdf() is ~0"
+    exp_k = exp_k * obs_k.sum() / exp_k.sum()
+    return stats.chisquare(obs_k, exp_k).pvalue
+
+
+def rng(seed=0):
+    return np.random.default_rng(seed)
+
+
+# ------------------------------------------------------------------ sampling routines
+
+@pytest.mark.parametrize("dist", [0.5, 3.0], ids=["near", "far"])
+def test_sphere_cone_sampling(dist):
+    c, r = np.array([0.2, -0.1, 0.4]), 0.4
+    x0 = c + np.array([0.3, dist, -0.2]) / np.linalg.norm([0.3, dist, -0.2]) * (r + dist)
+    n = 100_000
+    x = np.tile(x0, (n, 1)).astype(np.float32)
+    u = rng(1).random((n, 2), dtype=np.float32)
+    y, nrm, pw = sphere.sample_cone(x, np.tile(c, (n, 1)), np.full(n, r), u[:, 0], u[:, 1])
+    # on the sphere, on the side facing x
+    np.testing.assert_allclose(np.linalg.norm(y - c, axis=1), r, rtol=1e-5)
+    assert np.all(np.einsum("ij,ij->i", nrm, x - y) > -1e-5)
+    w = (y - x) / np.linalg.norm(y - x, axis=1, keepdims=True)
+    d2 = np.sum((c - x0) ** 2)
+    cos_max = np.sqrt(1 - r * r / d2)
+    pdf_fn = lambda d: np.where(d.astype(np.float64) @ ((c - x0) / np.sqrt(d2)) >= cos_max,
+                                sphere.cone_pdf(np.tile(x0, (len(d), 1)), np.tile(c, (len(d), 1)), np.full(len(d), r)), 0)
+    np.testing.assert_allclose(pw, pdf_fn(w), rtol=1e-6)
+    p = chi2_cone(w, pdf_fn, c - x0, cos_max)
+    assert p > ALPHA, f"sphere cone sampling: chi-square p = {p:.2g}"
+
+
+def _emitters(lights, radius=5.0):
+    return Emitters(lights=lights, center=(0, 0, 0), radius=radius)
+
+
+def test_sphere_nee_density_matches_sampling():
+    """sample_direct's pdf_nee is the area density nee_density() gives for the same point
+    (the number s = 0 uses when a camera path hits that point)."""
+    em = _emitters([SphereLight((0, 1, 0), 0.3, (1, 1, 1)), SphereLight((1, 0, 0), 0.1, (3, 3, 3))])
+    n = 20000
+    x = rng(2).normal(size=(n, 3)).astype(np.float32) * 0.3 + np.array([0, -1, 0], np.float32)
+    rec = em.sample_direct(x, rng(3).random((n, 3), dtype=np.float32))
+    np.testing.assert_allclose(em.nee_density(rec, x), rec.pdf_nee, rtol=1e-4)
+    # solid-angle density x (d² / cos) recovers the cone pdf times the selection
+    v = rec.p.astype(np.float64) - x
+    d2 = np.sum(v * v, 1)
+    cosy = np.abs(np.sum(v * rec.n, 1)) / np.sqrt(d2)
+    pw = sphere.cone_pdf(x, em.pos[rec.light], em.rad[rec.light])
+    np.testing.assert_allclose(rec.pdf_nee * d2 / cosy, em.select[rec.light] * pw, rtol=1e-3)
+
+
+def test_spot_emission_cone_sampling():
+    axis = np.array([0.3, -1.0, 0.2])
+    spot = SpotLight((0, 0, 0), axis, np.radians(50), 0.3, intensity=(1, 1, 1))
+    em = _emitters([spot])
+    n = 100_000
+    rec, d, pdf = em.sample_emission(rng(4).random((n, 5), dtype=np.float32))
+    cos_o = np.cos(np.radians(25))
+    from core.emitters import pdf_dir
+    one = lambda w: pdf_dir(_rep(rec, len(w)), w)
+    np.testing.assert_allclose(pdf, one(d), rtol=1e-6)
+    p = chi2_cone(d, one, axis, cos_o)
+    assert p > ALPHA, f"spot emission sampling: chi-square p = {p:.2g}"
+
+
+def _rep(rec, n):
+    from core.emitters import take
+    return take(rec, np.zeros(n, np.int64))
+
+
+def test_spot_mask_and_power():
+    """Cycles' mask: 1 on the axis and inside the blend-free core, 0 outside the cone,
+    smoothstep in between; the selection power is the masked integral."""
+    spot = SpotLight((0, 0, 0), (0, 0, -1), np.radians(60), 0.5, intensity=(2, 2, 2))
+    em = _emitters([spot, SpotLight((0, 0, 0), (0, 0, -1), np.pi, 0.0, intensity=(2, 2, 2))])
+    rec = em.sample_position(np.array([[0.0, 0.5, 0.5]], np.float32))
+    from core.emitters import spot_mask
+    th = np.radians([0, 10, 20, 29, 31, 90])
+    w = np.stack([np.sin(th), 0 * th, -np.cos(th)], 1).astype(np.float32)
+    m = spot_mask(_rep(rec, len(w)), w)
+    assert m[0] == pytest.approx(1) and m[4] == 0 and m[5] == 0 and 0 < m[3] < m[2] <= m[1] <= 1
+    # power ratio = integral of the masks (numerical check on a fine grid)
+    c = np.linspace(np.cos(np.radians(30)), 1, 200001)
+    k = 1 / ((1 - np.cos(np.radians(30))) * 0.5)
+    x = np.clip((c - np.cos(np.radians(30))) * k, 0, 1)
+    frac = np.trapz(x * x * (3 - 2 * x), c) / 1.0       # vs the hemisphere spot: integral 1
+    assert em.select[0] / em.select[1] == pytest.approx(frac, rel=1e-3)
+
+
+@pytest.mark.parametrize("angle", [np.radians(2.0), np.radians(40.0)])
+def test_sun_cone_sampling(angle):
+    w_sun = np.array([0.3, 0.2, 1.0])
+    sun = infinite.Sun(w_sun, (1, 1, 1), angle)
+    n = 100_000
+    u = rng(5).random((n, 2), dtype=np.float32)
+    w, pw = sun.sample(u[:, 0], u[:, 1])
+    np.testing.assert_allclose(pw, sun.pdf(w), rtol=1e-6)
+    p = chi2_cone(w, sun.pdf, w_sun, np.cos(angle / 2))
+    assert p > ALPHA, f"sun cone sampling ({np.degrees(angle):.0f} deg): chi-square p = {p:.2g}"
+    # irradiance at normal incidence: integral of L cos over the cone equals E
+    cos = w.astype(np.float64) @ (w_sun / np.linalg.norm(w_sun))
+    E = np.mean(sun.eval(w)[:, 0] * cos / pw)
+    assert E == pytest.approx(1.0, rel=3e-3)
+
+
+def sky_image(H=8, W=16, seed=7):
+    img = rng(seed).random((H, W, 3)).astype(np.float32) ** 3 * 4
+    img[1, 3] = (40, 30, 20)            # a bright sun-like pixel
+    return img
+
+
+def _env_chi2(w, env, n_theta=16, n_phi=32, sub=4):
+    """Bins aligned with the image's rows/columns (2 x 2 bins per pixel): the density is
+    constant in (u, v) within a bin, so the midpoint rule on pdf sin(theta) is exact."""
+    w = w.astype(np.float64)
+    th = np.arccos(np.clip(w[:, 2], -1, 1))
+    ph = np.mod(np.arctan2(w[:, 1], w[:, 0]), 2 * np.pi)
+    it = np.minimum((th / np.pi * n_theta).astype(int), n_theta - 1)
+    ip = np.minimum((ph / (2 * np.pi) * n_phi).astype(int), n_phi - 1)
+    obs = np.bincount(it * n_phi + ip, minlength=n_theta * n_phi).astype(float)
+    gt = (np.arange(n_theta * sub) + 0.5) / (n_theta * sub) * np.pi
+    gp = (np.arange(n_phi * sub) + 0.5) / (n_phi * sub) * 2 * np.pi
+    T, P = np.meshgrid(gt, gp, indexing="ij")
+    d = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1).reshape(-1, 3)
+    dens = env.pdf(d.astype(np.float32)).reshape(T.shape) * np.sin(T)
+    cell = (np.pi / (n_theta * sub)) * (2 * np.pi / (n_phi * sub))
+    exp = (dens * cell).reshape(n_theta, sub, n_phi, sub).sum(axis=(1, 3)).reshape(-1) * len(w)
+    assert abs(exp.sum() / len(w) - 1) < 1e-3, f"environment pdf integrates to {exp.sum() / len(w)}"
+    keep = exp > 5
+    assert obs[~keep].sum() <= 3 * exp[~keep].sum() + 10
+    return stats.chisquare(obs[keep], exp[keep] * obs[keep].sum() / exp[keep].sum()).pvalue
+
+
+def test_environment_image_sampling_and_mapping():
+    img = sky_image()
+    env = infinite.Environment((1, 0.5, 0.25), 2.0, img)
+    n = 200_000
+    u = rng(8).random((n, 2), dtype=np.float32)
+    w, pw = env.sample(u[:, 0], u[:, 1])
+    np.testing.assert_allclose(pw, env.pdf(w), rtol=1e-4)
+    p = _env_chi2(w, env)
+    assert p > ALPHA, f"environment importance sampling: chi-square p = {p:.2g}"
+    # density on the image proportional to luminance x sin(theta of the row centre)
+    from core.geometry import luminance
+    H, W = img.shape[:2]
+    th = np.arccos(np.clip(w[:, 2].astype(np.float64), -1, 1))
+    row = np.minimum((th / np.pi * H).astype(int), H - 1)
+    ratio = pw * np.sin(th) / (luminance(env.eval(w).astype(np.float64)) * np.sin(np.pi * (row + 0.5) / H))
+    ok = np.sin(th) > 1e-3
+    np.testing.assert_allclose(ratio[ok], ratio[ok][0], rtol=1e-3)
+    # Blender's mapping: u = 0.5 is +X, u = 0.25 is +Y, u = 0 is -X, the top row is +Z
+    H, W = img.shape[:2]
+    scale = np.array([1, 0.5, 0.25]) * 2
+    look = lambda v: env.eval(np.array([v], np.float32))[0]
+    np.testing.assert_allclose(look([1, 0, 0]), img[H // 2, W // 2] * scale, rtol=1e-6)
+    np.testing.assert_allclose(look([0, 1, 1e-3]), img[H // 2 - 1, W // 4] * scale, rtol=1e-6)
+    np.testing.assert_allclose(look([-1, 0, 1e-3]), img[H // 2 - 1, 0] * scale, rtol=1e-6)
+    np.testing.assert_allclose(look([0, -1, 1e-3]), img[H // 2 - 1, 3 * W // 4] * scale, rtol=1e-6)
+    np.testing.assert_allclose(look([0, 0.01, 1]), img[0, W // 4] * scale, rtol=1e-6)
+    # the power integral: sum of luminance x pixel solid angle
+    th = np.pi * np.arange(H + 1) / H
+    dom = (2 * np.pi / W) * (np.cos(th[:-1]) - np.cos(th[1:]))
+    lum = luminance(img.astype(np.float64) * scale)
+    assert env.luminance_integral() == pytest.approx(float((lum * dom[:, None]).sum()), rel=1e-9)
+
+
+def test_environment_emission_sampling():
+    """Light paths from the environment: directions by the image, origins uniform on the
+    disk of the bounding sphere facing the direction, planar density 1 / (pi R²)."""
+    R = 3.0
+    env = Environment((1, 1, 1), 1.0, sky_image())
+    em = Emitters(lights=[env], center=(1, 2, 3), radius=R)
+    n = 200_000
+    rec, d, pdf = em.sample_emission(rng(9).random((n, 5), dtype=np.float32))
+    assert np.all(rec.inf)
+    np.testing.assert_allclose(pdf, 1 / (np.pi * R * R), rtol=1e-6)
+    np.testing.assert_allclose(d, -rec.n, atol=1e-7)
+    envobj = em.rows[0]["obj"]
+    np.testing.assert_allclose(rec.pdf_origin, envobj.pdf(rec.n), rtol=1e-4)
+    p = _env_chi2(rec.n, envobj)
+    assert p > ALPHA, f"environment emission directions: chi-square p = {p:.2g}"
+    # origins: outside the bounding sphere, on the disk facing the direction
+    q = rec.p.astype(np.float64) - np.array([1, 2, 3])
+    along = np.sum(q * rec.n, 1)
+    assert np.all(along >= R * 0.999)
+    perp = q - along[:, None] * rec.n
+    r2 = np.sum(perp * perp, 1) / R ** 2
+    assert np.all(r2 <= 1 + 1e-4)
+    ang = np.arctan2(*(np.stack([np.sum(perp * frame(rec.n.astype(np.float64))[k], 1) for k in (1, 0)])))
+    b = np.minimum((r2 * 8).astype(int), 7) * 8 + np.minimum(((ang + np.pi) / (2 * np.pi) * 8).astype(int), 7)
+    p = stats.chisquare(np.bincount(b, minlength=64)).pvalue
+    assert p > ALPHA, f"environment emission origins not uniform on the disk: p = {p:.2g}"
+
+
+# ------------------------------------------------------------------ renders
+
+W = H = 12
+MAXLEN = 4
+SEEDS = range(10)
+
+
+def box(lights, open_top=False, albedo=0.6):
+    s = 2.0
+    q = [[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],
+         [[-s, -s, s], [s, -s, s], [s, s, s], [-s, s, s]],
+         [[-s, -s, -s], [-s, -s, s], [-s, s, s], [-s, s, -s]],
+         [[s, -s, -s], [s, s, -s], [s, s, s], [s, -s, s]]]
+    if not open_top:
+        q += [[[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],
+              [[-s, -s, -s], [-s, s, -s], [s, s, -s], [s, -s, -s]]]
+    p, i = quads(q)
+    cam = PinholeCamera((0, 0.3, -1.9), (0, 0, 0.5), (0, 1, 0), W, H, np.radians(80))
+    return Scene([Mesh(p, i, 0, name="box")], [Material("wall", Diffuse((albedo,) * 3))], lights, cam)
+
+
+LIGHTS = {
+    "sphere": (lambda: [SphereLight((0.3, 1.0, 0.8), 0.35, (4, 4, 4))], False),
+    "spot": (lambda: [SpotLight((0, 1.6, 0.5), (0.2, -1, 0.1), np.radians(70), 0.4, intensity=(6, 6, 6))], False),
+    "spot_sphere": (lambda: [SpotLight((0, 1.4, 0.5), (0.3, -1, 0.2), np.radians(80), 0.3, radius=0.25,
+                                       radiance=(25, 25, 25))], False),
+    "sun_delta": (lambda: [SunLight((0.4, 1, -0.3), (3, 3, 3), 0.0)], True),
+    "sun_cone": (lambda: [SunLight((0.4, 1, -0.3), (3, 3, 3), np.radians(30))], True),
+    "environment": (lambda: [Environment((0.5, 0.7, 1.0), 1.5, sky_image())], True),
+    "mixed": (lambda: [SphereLight((-1, 1.2, 1), 0.2, (8, 8, 8)), SunLight((0.2, 1, 0.4), (1, 1, 1), np.radians(10)),
+                       Environment((0.2, 0.3, 0.4), 1.0)], True),
+}
+
+
+@pytest.mark.parametrize("name", list(LIGHTS))
+def test_pt_lt_bpt_agree(name):
+    make, open_top = LIGHTS[name]
+    scene = box(make(), open_top)
+    imgs = {}
+    for integ, spp in (("pt", 8), ("lt", 16), ("bpt", 8)):
+        imgs[integ], res = runs(scene, SEEDS, integrator=integ, spp=spp, max_length=MAXLEN)
+        assert res.stats["dropped_nonfinite"] == 0, (name, integ)
+    assert imgs["pt"].mean() > 1e-3, f"{name}: the box is black"
+    assert_agree(imgs["lt"], imgs["pt"], f"{name}: lt vs pt", grid=4)
+    assert_agree(imgs["bpt"], imgs["pt"], f"{name}: bpt vs pt", grid=4)
+
+
+def plane_scene(lights, albedo=0.5, size=1.5):
+    """A square plane filling an 8 x 8 view from above (small, so that light tracing from
+    the bounding disk lands in view often)."""
+    p, i = quads([[[-size, 0, -size], [-size, 0, size], [size, 0, size], [size, 0, -size]]])
+    cam = PinholeCamera((0, 3, 0.1), (0, 0, 0), (0, 0, 1), 8, 8, np.radians(30))
+    return Scene([Mesh(p, i, 0, name="plane")], [Material("plane", Diffuse((albedo,) * 3))], lights, cam)
+
+
+@pytest.mark.parametrize("angle", [0.0, np.radians(25)], ids=["delta", "cone"])
+def test_sun_irradiance_on_plane(angle):
+    """One bounce: L = E cos(theta) albedo / pi, from every integrator."""
+    theta = np.radians(50)
+    E, albedo = 2.0, 0.5
+    sun = SunLight((np.sin(theta), np.cos(theta), 0), (E, E, E), angle)
+    scene = plane_scene([sun], albedo)
+    expected = E * np.cos(theta) * albedo / np.pi
+    for integ, spp in (("pt", 4), ("lt", 64), ("bpt", 4)):
+        imgs, _ = runs(scene, range(6), integrator=integ, spp=spp, max_length=3)
+        check_value(imgs, expected, f"sun ({integ})", rel_tol=0.01 if integ != "lt" else 0.03)
+
+
+def check_value(imgs, expected, what, rel_tol):
+    if np.ptp(imgs.reshape(len(imgs), -1).mean(1)) == 0:     # a noiseless estimator (PT's sun NEE)
+        assert imgs.mean() == pytest.approx(expected, rel=1e-4), what
+    else:
+        assert_value(imgs, expected, what, rel_tol)
+
+
+def test_constant_sky_on_a_plane():
+    """A diffuse plane under a constant sky sees the upper hemisphere: L = albedo x L_env."""
+    albedo, L = 0.5, 1.3
+    scene = plane_scene([Environment((L, L, L), 1.0)], albedo)
+    for integ, spp in (("pt", 4), ("bpt", 4), ("lt", 64)):
+        imgs, _ = runs(scene, range(6), integrator=integ, spp=spp, max_length=3)
+        check_value(imgs, albedo * L, f"sky on a plane ({integ})", rel_tol=0.01 if integ != "lt" else 0.03)
+
+
+def test_constant_image_equals_constant_environment():
+    img = np.ones((4, 8, 3), np.float32)
+    a = box([Environment((0.4, 0.6, 0.9), 2.0, img)], True)
+    b = box([Environment((0.4, 0.6, 0.9), 2.0)], True)
+    for integ in ("pt", "bpt"):
+        ia, _ = runs(a, SEEDS, integrator=integ, spp=8, max_length=MAXLEN)
+        ib, _ = runs(b, SEEDS, integrator=integ, spp=8, max_length=MAXLEN)
+        assert_agree(ia, ib, f"constant image vs constant colour ({integ})", grid=4)
+
+
+def test_selection_by_power_across_kinds():
+    """Point, sphere, spot, sun and environment in one list: selection proportional to
+    power (sun: E pi R², environment: pi R² x integral of L, sphere: 4 pi² r² L)."""
+    R = 2.0
+    lights = [SphereLight((0, 0, 0), 0.5, (1, 1, 1)), SunLight((0, 0, 1), (2, 2, 2), 0.0),
+              Environment((0.5, 0.5, 0.5), 1.0), SpotLight((0, 0, 0), (0, 0, -1), np.pi, 0.0, intensity=(1, 1, 1))]
+    em = Emitters(lights=lights, center=(0, 0, 0), radius=R)
+    P = np.array([4 * np.pi ** 2 * 0.25, 2 * np.pi * R * R, np.pi * R * R * 4 * np.pi * 0.5, 2 * np.pi])
+    np.testing.assert_allclose(em.select, P / P.sum(), rtol=1e-3)
+    n = 200_000
+    rec = em.sample_position(rng(10).random((n, 3), dtype=np.float32))
+    counts = np.bincount(rec.light, minlength=4)
+    assert stats.chisquare(counts, em.select * n).pvalue > ALPHA
