@@ -19,6 +19,21 @@ with P the lobe's discrete probability. Used consistently on both sides of every
 it makes the weights those of a vanishingly rough lobe (the refraction Jacobian included),
 and any consistent choice keeps the weights a partition of unity.
 
+Mixtures (PRINCIPLED with roughness 0, MIX of a delta and a non-delta material) have delta
+and non-delta lobes. sample() reports `delta` for a sample from a delta lobe, with the
+pseudo-density sum_l P_l * pseudo_l over the mixture's delta lobes on ws's side (P_l the
+lobe-selection probability); otherwise pdf = sum_l P_l pdf_l over the non-delta lobes and
+weight = f |ws.ns| / pdf with f the non-delta part. evaluate() and eval_pdf() cover only
+the non-delta part. pdf(..., delta) takes the vertex's flag ("the lobe used there was
+delta"): True gives the delta pseudo-density, False the non-delta density, None (the
+default) the material's own kind (delta for pure-delta materials). A path through a mixed
+vertex that used a delta lobe is a delta vertex for MIS: no connection can produce it
+(connections evaluate only the non-delta part), and every technique that can produce it
+passes that vertex by sampling, forward with the pseudo-density sample() returned and
+backward with pdf(delta=True): the same function of (wg, ws), so the weights stay a
+partition of unity. A vertex is connectable when its material has a non-delta part
+(`is_delta` is "no non-delta lobe").
+
 The geometric-versus-shading normal correction for light paths is not a BSDF property and
 lives in core.paths (Veach's adjoint factor)."""
 from __future__ import annotations
@@ -30,27 +45,55 @@ import numpy as np
 RADIANCE = 0
 IMPORTANCE = 1
 
-from . import diffuse, glass, mirror  # noqa: E402  (they import the mode constants)
+from . import conductor, dielectric, diffuse, glass, mirror, mix, principled  # noqa: E402  (they import the mode constants)
 
-DIFFUSE, MIRROR, GLASS = 0, 1, 2
+DIFFUSE, MIRROR, GLASS, CONDUCTOR, DIELECTRIC, PRINCIPLED, MIX = 0, 1, 2, 3, 4, 5, 6
 
 
 @dataclass
 class BsdfParams:
-    """Material parameters of a batch of surface points (one row each)."""
+    """Material parameters of a batch of surface points (one row each). Fields after `ior`
+    default to neutral values, so kinds that ignore them need not pass them."""
     kind: np.ndarray        # (n,) BSDF kind
-    color: np.ndarray       # (n, 3) albedo / reflectance / tint
+    color: np.ndarray       # (n, 3) albedo / reflectance / tint (Principled: base colour)
     ior: np.ndarray         # (n,) index of refraction inside the surface
+    alpha: np.ndarray = None              # (n,) GGX alpha = roughness^2
+    metallic: np.ndarray = None           # (n,) Principled metallic blend
+    transmission: np.ndarray = None       # (n,) Principled transmission blend
+    specular: np.ndarray = None           # (n,) Principled: scale of the dielectric Fresnel
+    transmission_only: np.ndarray = None  # (n,) bool: Refraction BSDF (no reflection lobe)
+    mix_a: np.ndarray = None              # (n,) MIX: first material (row of `table`)
+    mix_b: np.ndarray = None              # (n,) MIX: second material
+    mix_factor: np.ndarray = None         # (n,) MIX: weight of mix_b (Blender's Fac)
+    delta_only: np.ndarray = None         # (n,) bool: the material has no non-delta lobe
+    table: "BsdfParams" = None            # MIX: every material's parameters (not per row)
+
+    def __post_init__(self):
+        n = len(self.kind)
+        zero = lambda dt: np.zeros(n, dt)
+        for name, dt in (("alpha", np.float32), ("metallic", np.float32), ("transmission", np.float32),
+                         ("transmission_only", bool), ("mix_a", np.int32), ("mix_b", np.int32),
+                         ("mix_factor", np.float32)):
+            if getattr(self, name) is None:
+                setattr(self, name, zero(dt))
+        if self.specular is None:
+            self.specular = np.ones(n, np.float32)
+        if self.delta_only is None:
+            self.delta_only = (self.kind == MIRROR) | (self.kind == GLASS)
 
     def take(self, idx) -> "BsdfParams":
-        return BsdfParams(*(getattr(self, f.name)[idx] for f in fields(self)))
+        return BsdfParams(*(getattr(self, f.name) if f.name == "table" else getattr(self, f.name)[idx]
+                            for f in fields(self)))
 
     def __len__(self) -> int:
         return len(self.kind)
 
 
-MODULES = {DIFFUSE: diffuse, MIRROR: mirror, GLASS: glass}
-IS_DELTA = {DIFFUSE: False, MIRROR: True, GLASS: True}
+MODULES = {DIFFUSE: diffuse, MIRROR: mirror, GLASS: glass, CONDUCTOR: conductor, DIELECTRIC: dielectric,
+           PRINCIPLED: principled, MIX: mix}
+IS_DELTA = {DIFFUSE: False, MIRROR: True, GLASS: True, CONDUCTOR: False, DIELECTRIC: False,
+            PRINCIPLED: False, MIX: False}
+MIXED = {PRINCIPLED, MIX}       # kinds whose rows may hold delta and non-delta lobes
 
 
 def _groups(kind: np.ndarray):
@@ -93,13 +136,23 @@ def evaluate(m, wg, ws, ns, ng, mode):
     return f
 
 
-def pdf(m, wg, ws, ns, ng):
+def _pdf_kind(k, wg, ws, ns, ng, m, d):
+    mod = MODULES[k]
+    if k in MIXED:
+        return mod.pdf(wg, ws, ns, ng, m, d)
+    p = mod.pdf(wg, ws, ns, ng, m)
+    return np.where(d, p, 0.0) if IS_DELTA[k] else np.where(d, 0.0, p)
+
+
+def pdf(m, wg, ws, ns, ng, delta=None):
+    """Density of ws given wg; `delta` (per row) picks the delta or the non-delta part
+    (see the module docstring), None the material's own kind."""
+    d = m.delta_only if delta is None else np.broadcast_to(np.asarray(delta, bool), (len(m),))
     out = np.zeros(len(m), np.float64)
     for k, idx in _groups(m.kind):
-        mod = MODULES[k]
         if idx is None:
-            return mod.pdf(wg, ws, ns, ng, m)
-        out[idx] = mod.pdf(wg[idx], ws[idx], ns[idx], ng[idx], m.take(idx))
+            return _pdf_kind(k, wg, ws, ns, ng, m, d)
+        out[idx] = _pdf_kind(k, wg[idx], ws[idx], ns[idx], ng[idx], m.take(idx), d[idx])
     return out
 
 
@@ -116,5 +169,9 @@ def eval_pdf(m, wg, ws, ns, ng, mode):
     return f, fwd, rev
 
 
-def is_delta(kind: np.ndarray) -> np.ndarray:
-    return (kind == MIRROR) | (kind == GLASS)
+def is_delta(m) -> np.ndarray:
+    """Rows without a non-delta lobe (not connectable); takes BsdfParams or a kind array
+    (kinds alone cannot tell a MIX of two delta materials: use the params)."""
+    if isinstance(m, BsdfParams):
+        return m.delta_only
+    return (m == MIRROR) | (m == GLASS)

@@ -2,7 +2,9 @@
 
 The geometric normal points to the outside (IOR 1); `ior` is the inside. The RGB colour
 tints both lobes, as Cycles' Glass BSDF does. On camera paths (RADIANCE) refraction scales
-radiance by (eta_given / eta_sampled)^2; importance is not scaled (Veach, ch. 5)."""
+radiance by (eta_given / eta_sampled)^2; importance is not scaled (Veach, ch. 5).
+With `transmission_only` (Cycles' Refraction BSDF at roughness 0) it always refracts, with
+no Fresnel factor; under total internal reflection the sample is lost."""
 import numpy as np
 
 from ..geometry import dot, reflect
@@ -38,13 +40,16 @@ def _pseudo(prob, eta_s, eta_g, cos_g):
 def sample(wg, ns, ng, m, u, mode):
     side, nsf, eta_g, eta_o, cos_g = _setup(wg, ns, ng, m.ior)
     F, cos_t = fresnel(cos_g, eta_g, eta_o)
+    tonly = m.transmission_only.astype(bool)
+    tir_lost = tonly & (F >= 1.0)
+    F = np.where(tonly, 0.0, F)
     refl = u[:, 2] < F
     eta = eta_g / eta_o
     ws_r = reflect(wg, nsf)
     ws_t = -eta[:, None] * wg + (eta * cos_g - cos_t)[:, None] * nsf
     ws = np.where(refl[:, None], ws_r, ws_t).astype(np.float32)
     geo = dot(ws, ng) * side
-    ok = np.where(refl, geo > 0, geo < 0) & (cos_g > 0)
+    ok = np.where(refl, geo > 0, geo < 0) & (cos_g > 0) & ~tir_lost
     scale = np.ones(len(wg), np.float32) if mode == IMPORTANCE else np.where(refl, 1.0, eta * eta).astype(np.float32)
     weight = m.color * (ok * scale)[:, None]
     prob = np.where(refl, F, 1.0 - F)
@@ -59,6 +64,7 @@ def evaluate(wg, ws, ns, ng, m, mode):
 def pdf(wg, ws, ns, ng, m):
     side, nsf, eta_g, eta_o, cos_g = _setup(wg, ns, ng, m.ior)
     F, _ = fresnel(np.abs(cos_g), eta_g, eta_o)
+    F = np.where(m.transmission_only.astype(bool), 0.0, F)
     refl = dot(ws, ng) * side > 0
     prob = np.where(refl, F, 1.0 - F)
     return _pseudo(prob, np.where(refl, eta_g, eta_o), eta_g, cos_g)

@@ -1,0 +1,70 @@
+"""Rough conductor (Cycles' Glossy BSDF, distribution GGX): single-scattering GGX
+reflection with visible-normal sampling, alpha = roughness^2 (the table stores alpha).
+
+Fresnel: Schlick-style RGB tint F = c + (1 - c)(1 - wo.h)^5 with c = the colour (Cycles'
+Glossy with a colour tints this way, F0 = colour, white at grazing).
+
+Two-sided like Diffuse: the side of wg's geometric normal picks the hemisphere. Symmetric in
+its arguments, so both transport modes evaluate the same f.
+
+What single scattering loses: light that bounces more than once between microfacets is
+dropped, so the albedo of a white conductor falls below 1 as roughness grows (~1% at
+roughness 0.3, ~10% at 0.8, ~20% at 1 at normal incidence, more at grazing). Blender's
+default 'Multiscatter GGX' adds that energy back; this BSDF is darker there and equal to
+Cycles' plain 'GGX'. Rows with alpha < microfacet.ALPHA_DELTA become MIRROR in the
+material table."""
+import numpy as np
+
+from ..geometry import dot
+from . import microfacet as mf
+
+
+def _valid(wg, ws, ng, side, nsf):
+    return (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (dot(ws, nsf) > 0)
+
+
+def lobe_sample(wo, alpha, u):
+    h = mf.sample_vndf(wo, alpha, u[:, 0], u[:, 1])
+    return mf.reflect_local(wo, h)
+
+
+def sample(wg, ns, ng, m, u, mode):
+    side, nsf, t, b = mf.setup(wg, ns, ng)
+    wo = mf.to_local(wg, t, b, nsf)
+    alpha = m.alpha.astype(np.float64)
+    wo_ok = wo[:, 2] > 0
+    wo[:, 2] = np.maximum(wo[:, 2], 1e-9)
+    wi = lobe_sample(wo, alpha, u)
+    ws = mf.to_world(wi, t, b, nsf)
+    f, pdf = _f_pdf(wo, wi, m, alpha * alpha)
+    ok = wo_ok & (pdf > 0)        # pdf 0: below the shading horizon, lost
+    lit = ok & _valid(wg, ws, ng, side, nsf)     # the wrong geometric side: weight 0
+    weight = np.where(lit[:, None], f * np.abs(wi[:, 2:3]) / np.where(ok, pdf, 1)[:, None], 0.0)
+    return ws, weight.astype(np.float32), np.where(ok, pdf, 0.0), np.zeros(len(wg), bool)
+
+
+def _f_pdf(wo, wi, m, a2):
+    pdf, h, woh, ok = mf.reflection_pdf(wo, wi, a2)
+    base, _ = mf.reflection_f(wo, wi, a2)
+    f = mf.schlick(m.color.astype(np.float64), woh) * base[:, None]
+    return f, pdf
+
+
+def evaluate(wg, ws, ns, ng, m, mode):
+    return eval_pdf(wg, ws, ns, ng, m, mode)[0]
+
+
+def pdf(wg, ws, ns, ng, m):
+    side, nsf, t, b = mf.setup(wg, ns, ng)
+    a2 = m.alpha.astype(np.float64) ** 2
+    return mf.reflection_pdf(mf.to_local(wg, t, b, nsf), mf.to_local(ws, t, b, nsf), a2)[0]
+
+
+def eval_pdf(wg, ws, ns, ng, m, mode):
+    side, nsf, t, b = mf.setup(wg, ns, ng)
+    a2 = m.alpha.astype(np.float64) ** 2
+    wo, wi = mf.to_local(wg, t, b, nsf), mf.to_local(ws, t, b, nsf)
+    f, fwd = _f_pdf(wo, wi, m, a2)
+    ok = _valid(wg, ws, ng, side, nsf)
+    rev = pdf(ws, wg, ns, ng, m)     # ws's own side picks the frame (f is 0 where they differ)
+    return (f * ok[:, None]).astype(np.float32), fwd, rev

@@ -1,0 +1,161 @@
+"""Principled-style layered material (what the add-on maps Blender's Principled BSDF onto).
+
+With base colour c, metallic m, transmission t, alpha, IOR and specular scale s:
+  f = (1-m)(1-t) [ (1 - Fd(wg))(1 - Fd(ws)) c / pi  +  Fd(wg.h) D G2 / (4 |wg.n||ws.n|) ]
+    + m  Schlick(c, wg.h) D G2 / (4 |wg.n||ws.n|)                     (rough conductor)
+    + (1-m) t  c  f_dielectric(alpha, IOR)                             (rough glass)
+Fd = min(1, s F_dielectric(cos, 1 -> IOR)) is the specular coating's Fresnel (untinted);
+the diffuse base gets what the coating transmits on the way in and out, a symmetric factor
+(so f stays reciprocal and one formula serves both transport modes) that keeps the sum
+<= 1 (tested in the white furnace). Emission is the material's, not the BSDF's. Unlike
+Cycles, the glass lobe's reflection is tinted too and there is no multiple-scattering
+energy compensation, sheen, coat, subsurface or anisotropy.
+
+Lobes diffuse D, specular S, metal M, glass T are picked with probabilities proportional
+to (1-m)(1-t)(1-Fd(wg)) mean(c), (1-m)(1-t) Fd(wg), m max(mean Schlick(c, wg.n), 1e-3),
+(1-m) t mean(c) (zero only where that lobe's f is zero); the density of a non-delta sample
+is the mixture sum_l P_l pdf_l so MIS sees the whole material. With alpha below
+microfacet.ALPHA_DELTA the S, M and T lobes are delta (mirror, smooth glass) and D stays
+non-delta: the delta samples carry the pseudo-density sum over the delta lobes on ws's side
+(reflection: (P_S + P_M + P_T F) / |wg.n|; refraction: P_T (1-F) (eta_s/eta_g) / |wg.n|)."""
+import numpy as np
+
+from ..geometry import dot
+from ..sampling import cosine_hemisphere
+from . import IMPORTANCE
+from . import dielectric
+from . import microfacet as mf
+
+INV_PI = 1.0 / np.pi
+
+
+class _At:
+    """Everything about the rows that depends on wg only."""
+
+    def __init__(self, wg, ns, ng, m):
+        self.side, self.nsf, self.t, self.b = mf.setup(wg, ns, ng)
+        ior = m.ior.astype(np.float64)
+        outside = self.side > 0
+        self.eta_g = np.where(outside, 1.0, ior)
+        self.eta_s = np.where(outside, ior, 1.0)
+        self.wo = mf.to_local(wg, self.t, self.b, self.nsf)
+        self.wo_ok = self.wo[:, 2] > 0
+        self.wo[:, 2] = np.maximum(self.wo[:, 2], 1e-9)
+        self.smooth = m.alpha >= mf.ALPHA_DELTA               # rough lobes (not delta)
+        self.alpha = np.maximum(m.alpha.astype(np.float64), mf.ALPHA_DELTA)
+        self.a2 = self.alpha ** 2
+        met = m.metallic.astype(np.float64)
+        tr = m.transmission.astype(np.float64)
+        self.w_b, self.w_m, self.w_t = (1 - met) * (1 - tr), met, (1 - met) * tr
+        self.color = m.color.astype(np.float64)
+        self.ior, self.spec = ior, m.specular.astype(np.float64)
+        cz = self.wo[:, 2]
+        self.Fd_o = self.coat(cz)
+        cmean = self.color.mean(1)
+        e = np.stack([self.w_b * (1 - self.Fd_o) * cmean, self.w_b * self.Fd_o,
+                      self.w_m * np.maximum(mf.schlick(self.color, cz).mean(1), 1e-3), self.w_t * cmean], 1)
+        tot = e.sum(1, keepdims=True)
+        self.P = np.where(tot > 0, e / np.where(tot > 0, tot, 1), 0.0)
+
+    def coat(self, cos):
+        F, _ = mf.fresnel_dielectric(np.abs(cos), np.ones_like(self.ior), self.ior)
+        return np.minimum(self.spec * F, 1.0)
+
+
+def _smooth_f_pdf(a: _At, wi, mode):
+    """Non-delta f (n, 3) and the mixture density of local direction wi."""
+    wo = a.wo
+    refl = wi[:, 2] > 0
+    kd = a.w_b * (1 - a.Fd_o) * (1 - a.coat(wi[:, 2])) * INV_PI * refl
+    f = a.color * kd[:, None]
+    pdf = a.P[:, 0] * np.maximum(wi[:, 2], 0) * INV_PI
+    r_pdf, _, woh, _ = mf.reflection_pdf(wo, wi, a.a2)
+    r_f, _ = mf.reflection_f(wo, wi, a.a2)
+    f_sm = (a.w_b * a.coat(woh) * r_f)[:, None] + a.w_m[:, None] * mf.schlick(a.color, woh) * r_f[:, None]
+    f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, np.zeros(len(wo), bool), mode)
+    f_sm = f_sm + a.color * (a.w_t * f_t)[:, None]
+    pdf_sm = (a.P[:, 1] + a.P[:, 2]) * r_pdf + a.P[:, 3] * pdf_t
+    f = f + np.where(a.smooth[:, None], f_sm, 0.0)
+    pdf = pdf + np.where(a.smooth, pdf_sm, 0.0)
+    return f, pdf
+
+
+def _delta_pdf(a: _At, wi):
+    cz = a.wo[:, 2]
+    F, _ = mf.fresnel_dielectric(cz, a.eta_g, a.eta_s)
+    r = (a.P[:, 1] + a.P[:, 2] + a.P[:, 3] * F) / cz
+    t = a.P[:, 3] * (1 - F) * (a.eta_s / a.eta_g) / cz
+    return np.where(a.smooth, 0.0, np.where(wi[:, 2] > 0, r, t)), F
+
+
+def _geo_ok(wg, ws, ng, side, wi):
+    g = dot(ws, ng) * side
+    return np.where(wi[:, 2] > 0, g > 0, g < 0) & (dot(wg, ng) * side > 0)
+
+
+def sample(wg, ns, ng, m, u, mode):
+    a = _At(wg, ns, ng, m)
+    wo, n = a.wo, len(wg)
+    u2 = u[:, 2].astype(np.float64)
+    cdf = np.cumsum(a.P, 1)
+    lobe = np.minimum((u2[:, None] >= cdf[:, :3]).sum(1), 3)
+    lo = np.where(lobe > 0, cdf[np.arange(n), np.maximum(lobe - 1, 0)], 0.0)
+    pl = a.P[np.arange(n), lobe]
+    u_re = np.clip((u2 - lo) / np.where(pl > 0, pl, 1), 0.0, 1.0 - 1e-7)
+
+    wi_d = cosine_hemisphere(u[:, 0], u[:, 1]).astype(np.float64)
+    wi_r = mf.reflect_local(wo, mf.sample_vndf(wo, a.alpha, u[:, 0], u[:, 1]))
+    wi_t, ok_t = dielectric.lobe_sample(wo, a.eta_g, a.eta_s, a.alpha, np.zeros(n, bool),
+                                        np.stack([u[:, 0], u[:, 1], u_re], 1))
+    # delta directions: mirror about n, and Snell refraction
+    F_n, cos_t = mf.fresnel_dielectric(wo[:, 2], a.eta_g, a.eta_s)
+    eta = a.eta_g / a.eta_s
+    wi_m = wo * np.array([-1.0, -1.0, 1.0])
+    wi_n = np.stack([-eta * wo[:, 0], -eta * wo[:, 1], -cos_t], 1)
+    t_refl = u_re < F_n
+    wi_dt = np.where(t_refl[:, None], wi_m, wi_n)
+    sm = a.smooth[:, None]
+    wi = np.where((lobe == 0)[:, None], wi_d,
+                  np.where((lobe < 3)[:, None], np.where(sm, wi_r, wi_m), np.where(sm, wi_t, wi_dt)))
+    ws = mf.to_world(wi, a.t, a.b, a.nsf)
+    is_delta = ~a.smooth & (lobe > 0)
+
+    f, pdf_s = _smooth_f_pdf(a, wi, mode)
+    w_s = f * np.abs(wi[:, 2:3]) / np.where(pdf_s > 0, pdf_s, 1)[:, None]
+    pdf_d, _ = _delta_pdf(a, wi)
+    inv = 1.0 / np.where(pl > 0, pl, 1)
+    scale_t = np.where(t_refl, 1.0, 1.0 if mode == IMPORTANCE else eta * eta)
+    w_d = np.where((lobe == 1)[:, None], (a.w_b * a.Fd_o * inv)[:, None] * np.ones((1, 3)),
+                   np.where((lobe == 2)[:, None], (a.w_m * inv)[:, None] * mf.schlick(a.color, wo[:, 2]),
+                            a.color * (a.w_t * scale_t * inv)[:, None]))
+    pdf = np.where(is_delta, pdf_d, pdf_s)
+    weight = np.where(is_delta[:, None], w_d, w_s)
+    # lost: a refraction that reflects totally or ends above n, a reflection that ends below
+    ok = a.wo_ok & (pdf > 0) & (pl > 0) & ~((lobe == 3) & a.smooth & ~ok_t)
+    ok &= ~((lobe == 1) | (lobe == 2)) | ~a.smooth | (wi[:, 2] > 0)
+    lit = ok & _geo_ok(wg, ws, ng, a.side, wi)  # the wrong geometric side keeps its density
+    return ws, np.where(lit[:, None], weight, 0.0).astype(np.float32), np.where(ok, pdf, 0.0), is_delta
+
+
+def _f_pdf(wg, ws, ns, ng, m, mode):
+    a = _At(wg, ns, ng, m)
+    wi = mf.to_local(ws, a.t, a.b, a.nsf)
+    f, pdf = _smooth_f_pdf(a, wi, mode)
+    f = f * (_geo_ok(wg, ws, ng, a.side, wi) & a.wo_ok)[:, None]
+    return f.astype(np.float32), np.where(a.wo_ok, pdf, 0.0), a, wi
+
+
+def evaluate(wg, ws, ns, ng, m, mode):
+    return _f_pdf(wg, ws, ns, ng, m, mode)[0]
+
+
+def pdf(wg, ws, ns, ng, m, delta):
+    _, p, a, wi = _f_pdf(wg, ws, ns, ng, m, IMPORTANCE)
+    pd, _ = _delta_pdf(a, wi)
+    return np.where(delta, np.where(a.wo_ok, pd, 0.0), p)
+
+
+def eval_pdf(wg, ws, ns, ng, m, mode):
+    f, fwd, _, _ = _f_pdf(wg, ws, ns, ng, m, mode)
+    rev = _f_pdf(ws, wg, ns, ng, m, mode)[1]
+    return f, fwd, rev
