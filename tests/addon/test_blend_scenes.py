@@ -66,7 +66,13 @@ def test_blend_scene_renders_with_every_technique_pass(duality, name, integrator
     d.time_limit = 0.0
     layers = S.render_to_exr(sc, name)
     assert LAST_RENDER["ok"], LAST_RENDER.get("error")
-    sts = technique_list(MAX_LENGTH, integrator.lower())
+    # a thin-lens camera (dof_caustic, once the add-on exports depth of field) is hittable:
+    # BPT adds the techniques t = 0
+    camera = LAST_RENDER["export"].scene.camera
+    lens = type(camera).__name__ == "ThinLensCamera"
+    if name == "dof_caustic" and not lens:
+        assert any("depth of field" in w for w in LAST_RENDER["warnings"]), LAST_RENDER["warnings"]
+    sts = technique_list(MAX_LENGTH, integrator.lower(), lens=lens) if lens else technique_list(MAX_LENGTH, integrator.lower())
     weighted = [technique_name(s, t) for s, t in sts]
     names = weighted + [technique_name(s, t, True) for s, t in sts]
     assert LAST_RENDER["passes"] == ["Combined"] + names
