@@ -240,3 +240,352 @@ def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
     # the sample must exercise what the test claims to
     assert kinds["delta"] > 10 and kinds["point"] > 10 and kinds["area"] > 10, kinds
     assert len(techniques) >= 20, sorted(techniques)
+
+
+# ------------------------------------------------------------------ issue 4: new emitters, thin lens
+#
+# The box gets a hole in the ceiling (the sun and the sky shine in), a sphere light, a
+# point spot, a sphere spot, a delta sun, a sun of 8 degrees and an environment image; the
+# camera is the pinhole or a thin lens. Paths may now start (or end) at infinity, on an
+# analytic sphere, or on the lens (t = 0). Brute force below knows the densities from
+# first principles: a vertex at infinity has a solid-angle density and the vertex after it
+# a planar one (|cos| / pi R²); s = 1 picks a sphere light's point by the subtended cone
+# (t >= 2) but a light path starts by area; a lens point has 1 / (pi r²) from the camera
+# and the light walk's area density from the other side.
+
+from core.emitters import SPHERE as K_SPHERE, Emitters  # noqa: E402
+from core.integrators.techniques import _emitter_hit, hit_lens  # noqa: E402
+from core.paths import ESCAPED  # noqa: E402
+from core.scene import Environment, SphereLight, SpotLight, SunLight, ThinLensCamera  # noqa: E402
+
+
+def mis_box_open(lens: bool) -> PreparedScene:
+    s, h = 4.0, 1.2
+    walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],
+                   [[-s, -s, s], [s, -s, s], [s, s, s], [-s, s, s]],
+                   [[-s, -s, -s], [-s, s, -s], [s, s, -s], [s, -s, -s]],
+                   [[-s, -s, -s], [-s, -s, s], [-s, s, s], [-s, s, -s]],
+                   [[s, -s, -s], [s, s, -s], [s, s, s], [s, -s, s]],
+                   # the ceiling around a square hole
+                   [[-s, s, -s], [-s, s, -h], [s, s, -h], [s, s, -s]],
+                   [[-s, s, h], [-s, s, s], [s, s, s], [s, s, h]],
+                   [[-s, s, -h], [-s, s, h], [-h, s, h], [-h, s, -h]],
+                   [[h, s, -h], [h, s, h], [s, s, h], [s, s, -h]]])
+    block = quads([[[1, -4, 1], [3, -4, 1], [3, -1, 1], [1, -1, 1]],
+                   [[1, -1, 1], [3, -1, 1], [3, -1, 3], [1, -1, 3]]])
+    sp, si, sn = uv_sphere((-1.5, -2.5, 1.0), 1.3, 16, 8, smooth=True)
+    mats = [Material("wall", Diffuse((0.7, 0.6, 0.5))), Material("mirror", Mirror((0.9, 0.9, 0.9))),
+            Material("glass", Glass(1.5))]
+    meshes = [Mesh(*walls, 0, name="walls"), Mesh(*block, 1, name="mirror_block"),
+              Mesh(sp, si, 2, normals=sn, name="glass_ball")]
+    sky = np.random.default_rng(3).random((4, 8, 3)).astype(np.float32) + 0.2
+    lights = [SphereLight((2.0, 1.5, 2.0), 0.4, (6, 6, 6), "sphere"),
+              SpotLight((-2.5, 2.5, 0.0), (0.3, -1, 0.2), np.radians(70), 0.3, intensity=(60, 60, 60), name="spot"),
+              SpotLight((2.5, 2.5, -2.0), (-0.3, -1, 0.4), np.radians(90), 0.2, radius=0.3, radiance=(8, 8, 8), name="ball_spot"),
+              SunLight((0.2, 1, 0.3), (2, 2, 2), 0.0, "sun0"),
+              SunLight((-0.3, 1, 0.1), (2, 2, 2), np.radians(8), "sun8"),
+              Environment((0.3, 0.3, 0.3), 1.0, sky, name="sky")]
+    kw = dict(aperture_radius=0.8, focus_distance=4.0) if lens else {}
+    cls = ThinLensCamera if lens else PinholeCamera
+    cam = cls((0, 0, -3.5), (0, -1, 0), (0, 1, 0), 48, 48, np.radians(80), **kw)
+    return PreparedScene(Scene(meshes, mats, lights, cam))
+
+
+def _vx(p, ng=None, ns=None, mat=-1, tri=-1, inf=False, lid=-1):
+    z = np.zeros(3, np.float32)
+    return dict(p=np.asarray(p, np.float32), ng=z if ng is None else ng, ns=z if ns is None else ns,
+                mat=int(mat), tri=int(tri), inf=inf, lid=int(lid))
+
+
+def _sub_vx(sub, j, i):
+    inf = sub.light_id[j, i] == ESCAPED
+    return _vx(sub.p[j, i], sub.ng[j, i], sub.ns[j, i], sub.mat[j, i], sub.tri[j, i], inf, sub.light_id[j, i])
+
+
+def _dirn(a, b):
+    """Unit direction from vertex a to vertex b and the squared distance (1 at infinity)."""
+    if b["inf"]:
+        return b["p"].astype(np.float32)[None], 1.0
+    if a["inf"]:
+        return (-a["p"]).astype(np.float32)[None], 1.0
+    return unit(a["p"], b["p"])
+
+
+def _cos(x, w, rec=None, camera=None):
+    if x["inf"]:
+        return 1.0
+    if rec is not None:
+        return float(cos_at(rec, w)[0])
+    if camera is not None:
+        return abs(float(w[0] @ camera.forward)) if camera.area0 else 1.0
+    return abs(float(w[0] @ x["ng"]))
+
+
+def brute_open(scene, xs, rec, heuristic):
+    """Technique densities p_s of a full path x_0 (light) .. x_k (camera) from explicit
+    per-vertex densities; impossible techniques exactly 0."""
+    k = len(xs) - 1
+    cam = scene.camera
+    em = scene.emitters
+    pl, pc = np.zeros(k + 1), np.zeros(k + 1)
+    pl[0] = rec.pdf_origin[0]
+    for i in range(1, k + 1):
+        w, d2 = _dirn(xs[i - 1], xs[i])
+        cos_i = _cos(xs[i], w, camera=cam if i == k else None)
+        if i == 1:
+            dens = float(pdf_dir(rec, w)[0])
+        else:
+            wb, _ = _dirn(xs[i - 1], xs[i - 2])
+            dens = bsdf_pdf(scene, xs[i - 1], wb, w)
+        pl[i] = dens * cos_i / d2
+    pc[k] = 1.0 / cam.lens_area if cam.hittable else 1.0
+    for i in range(k - 1, -1, -1):
+        w, d2 = _dirn(xs[i + 1], xs[i])
+        cos_i = _cos(xs[i], w, rec=rec if i == 0 else None)
+        if i == k - 1:
+            dens = float(cam.pdf_dir_at(xs[k]["p"][None], w)[0])
+        else:
+            wf, _ = _dirn(xs[i + 1], xs[i + 2])
+            dens = bsdf_pdf(scene, xs[i + 1], wf, w)
+        pc[i] = dens * cos_i / d2
+    nee0 = pl[0]
+    if k >= 2 and rec.kind[0] == K_SPHERE:       # s = 1 picks a sphere's point by the cone
+        nee0 = float(em.nee_density(rec, xs[1]["p"][None])[0])
+    delta_light = bool(rec.is_point[0] or rec.delta_dir[0])
+    p = np.zeros(k + 2)
+    for s in range(0, k + 2):
+        t = k + 1 - s
+        if s == 0:
+            possible = not delta_light
+        elif t == 0:
+            possible = cam.hittable and not (k == 1 and delta_light)
+        else:
+            possible = not is_delta_vertex(scene, xs[s - 1]) and not is_delta_vertex(scene, xs[s])
+            if s == 1 and t == 1 and delta_light:
+                possible = False
+        if possible:
+            lp = pl[:s].copy()
+            if s == 1 and t >= 2:
+                lp[0] = nee0
+            p[s] = np.prod(lp) * np.prod(pc[s:])
+    m = {"balance": p, "power": p * p, "uniform": (p > 0).astype(float)}[heuristic]
+    return m / m.sum()
+
+
+def _source_rec(scene, x0, li):
+    em = scene.emitters
+    if x0["inf"]:
+        return em.at_escape(li, x0["p"][None])
+    if x0["lid"] >= 0:
+        return em.at_light_hit(np.array([x0["lid"]]), x0["p"][None], x0["ng"][None])
+    return em.at_hit(np.array([x0["tri"]]), x0["p"][None], x0["ng"][None])
+
+
+def impl_open(scene, xs, rec, li, heuristic):
+    """The renderer's own weight for every split of the path, on hand-built subpaths."""
+    k = len(xs) - 1
+    camera = scene.camera
+    if li is None and rec.inf[0]:
+        li = int(rec.light[0])
+    out = np.zeros(k + 2)
+    for s in range(0, k + 2):
+        t = k + 1 - s
+        if s >= 1 and t >= 1 and (is_delta_vertex(scene, xs[s - 1]) or t >= 2 and is_delta_vertex(scene, xs[s])):
+            continue
+        ns_ = min(s, k)                  # light vertices stored (t = 0: the lens is not one)
+        lsub = Subpath(max(ns_, 1) + 1, 1)
+        lsub.light = rec
+        for j in range(ns_):
+            x = xs[j]
+            lsub.p[j, 0], lsub.ng[j, 0], lsub.ns[j, 0], lsub.mat[j, 0], lsub.tri[j, 0] = x["p"], x["ng"], x["ns"], x["mat"], x["tri"]
+            lsub.beta[j, 0] = 1
+            lsub.color[j, 0] = scene.mat_color[x["mat"]] if x["mat"] >= 0 else 0
+            lsub.delta[j, 0] = j > 0 and is_delta_vertex(scene, x)
+        if rec.inf[0]:
+            lsub.ng[0, 0] = rec.n[0]
+            lsub.inf0[:] = True
+        lsub.length[0] = ns_
+        lsub.hittable0 = ~rec.is_point & ~rec.delta_dir
+        if ns_ >= 2:
+            w, _ = _dirn(xs[0], xs[1])
+            lsub.pdf_dir0 = pdf_dir(rec, w)
+        lsub.pdf_fwd[0] = rec.pdf_origin
+        finish(scene, lsub, heuristic, forward=True)
+        csub = Subpath(max(t, 1), 1)
+        csub.p[0, 0] = xs[k]["p"]
+        csub.ng[0, 0] = csub.ns[0, 0] = camera.forward
+        csub.beta[0, 0] = 1
+        for j in range(1, t):
+            x = xs[k - j]
+            csub.p[j, 0], csub.ng[j, 0], csub.ns[j, 0], csub.mat[j, 0], csub.tri[j, 0] = x["p"], x["ng"], x["ns"], x["mat"], x["tri"]
+            csub.beta[j, 0] = 1
+            csub.color[j, 0] = scene.mat_color[x["mat"]] if x["mat"] >= 0 else 0
+            csub.delta[j, 0] = is_delta_vertex(scene, x) or x["inf"]
+            csub.light_id[j, 0] = ESCAPED if x["inf"] else x["lid"]
+        csub.length[0] = t
+        w, _ = _dirn(xs[k], xs[k - 1])
+        csub.pdf_dir0 = camera.pdf_dir_at(xs[k]["p"][None], w)
+        csub.pixel = np.maximum(camera.importance_at(xs[k]["p"][None], w)[1], 0)
+        csub.hittable0[:] = camera.hittable
+        csub.area0 = camera.area0
+        csub.pdf_fwd[0] = 1 / camera.lens_area if camera.hittable else 1.0
+        finish(scene, csub, heuristic, forward=True)
+        if s == 0:
+            if rec.is_point[0] or rec.delta_dir[0]:
+                continue
+            c = _emitter_hit(scene, csub, t, np.array([0]), _source_rec(scene, xs[0], li), heuristic, "bpt")
+        elif t == 0:
+            if not camera.hittable:
+                continue
+            j = k
+            w, _ = _dirn(xs[j - 1], xs[j])
+            if j == 1:
+                pd = pdf_dir(rec, w)
+            else:
+                wb, _ = _dirn(xs[j - 1], xs[j - 2])
+                pd = np.array([bsdf_pdf(scene, xs[j - 1], wb, w)])
+            lsub.lens_hits = [(j, np.array([0]), xs[k]["p"][None], np.ones((1, 3), np.float32), pd, w)]
+            res = hit_lens(scene, lsub, k, heuristic)
+            if not res:
+                continue
+            c = res[0][1]
+        else:
+            if s == 1 and t == 1 and (rec.is_point[0] or rec.delta_dir[0]):
+                continue
+            lz = xs[k]["p"][None] if (t == 1 and camera.hittable) else None
+            r = None
+            if s == 1:     # as next-event estimation from x_1 would have picked x_0
+                r = take(rec, np.array([0]))
+                if t >= 2:
+                    r.pdf_nee = scene.emitters.nee_density(r, xs[1]["p"][None])
+            c = join(scene, csub, lsub, s, t, np.array([0]), r, heuristic, "bpt", lens_z=lz)
+        assert c is not None and len(c.weight) == 1, f"technique ({s},{t}) produced nothing for a path it can sample"
+        out[s] = c.weight[0]
+    return out
+
+
+def _paths_open(scene, heuristic, seed, limit=4):
+    """Full paths from every technique of a real BPT sample (x_0 .. x_k, the x_0 record,
+    the light at infinity it belongs to, the render's weight)."""
+    rng = batch_rng(seed, 0)
+    n = 4000
+    camera = scene.camera
+    em = scene.emitters
+    pixel = rng.integers(0, camera.n_pixels, n)
+    cam = camera_subpath(scene, pixel, rng, K + 1, 99, heuristic)
+    light = light_subpath(scene, n, rng, K + 1, 99, heuristic)
+    found = []
+
+    def lvx(j, i):
+        if j == 0 and light.light.inf[i]:
+            return _vx(light.light.n[i], inf=True)
+        x = _sub_vx(light, j, i)
+        if j == 0 and light.light.kind[i] == K_SPHERE:
+            x["lid"] = int(light.light.light[i])
+        return x
+
+    def cvx(j, i):
+        return _sub_vx(cam, j, i)
+
+    for k in range(1, K + 1):
+        for s in range(0, k + 1):
+            t = k + 1 - s
+            if s == 0:
+                idx = np.nonzero(cam.length >= t)[0]
+                lid = cam.light_id[t - 1, idx]
+                tri = cam.tri[t - 1, idx]
+                groups = [(idx[(lid == -1) & (tri >= 0)], None), (idx[lid >= 0], None)]
+                groups += [(idx[lid == ESCAPED], li) for li in em.escape_lights]
+                for g, li in groups:
+                    if li is None and len(g):
+                        g = g[(cam.light_id[t - 1, g] >= 0) | (em.tri_select[np.maximum(cam.tri[t - 1, g], 0)] > 0)]
+                    if not len(g):
+                        continue
+                    x0s = [cvx(t - 1, i) for i in g]
+                    recs = [_source_rec(scene, x0, li) for x0 in x0s]
+                    from core.emitters import concat
+                    c = _emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt")
+                    if c is None:
+                        continue
+                    for m, i in enumerate(c.sample[:limit]):
+                        pos = int(np.searchsorted(g, i))
+                        xs = [x0s[pos]] + [cvx(j, i) for j in range(t - 2, -1, -1)]
+                        found.append((s, t, c.weight[m], xs, recs[pos], li))
+                continue
+            sel = np.ones(n, bool)
+            if t >= 2:
+                sel &= (cam.length >= t) & ~cam.delta[t - 1] & (cam.light_id[t - 1] == -1)
+            if s >= 2:
+                sel &= (light.length >= s) & ~light.delta[s - 1] & (light.light_id[s - 1] == -1)
+            elif t == 1:
+                sel &= ~(light.light.is_point | light.light.delta_dir)
+            idx = np.nonzero(sel)[0]
+            if not len(idx):
+                continue
+            if s == 1 and t > 1:
+                rec = em.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32))
+            elif s == 1:
+                rec = take(light.light, idx)
+            else:
+                rec = None
+            lz = camera.lens_point(rng.random((len(idx), 2), dtype=np.float32)) if (t == 1 and camera.hittable) else None
+            c = join(scene, cam, light, s, t, idx, rec, heuristic, "bpt", lens_z=lz)
+            if c is None:
+                continue
+            for m, i in enumerate(c.sample[:limit]):
+                pos = int(np.searchsorted(idx, i))
+                if s == 1 and t > 1:
+                    r0 = take(rec, np.array([pos]))
+                    x0 = _vx(r0.n[0], inf=True) if r0.inf[0] else _vx(r0.p[0], r0.n[0], r0.n[0], -1, r0.tri[0],
+                                                                      lid=r0.light[0] if r0.kind[0] == K_SPHERE else -1)
+                    xs = [x0]
+                else:
+                    r0 = take(light.light, np.array([i]))
+                    xs = [lvx(j, i) for j in range(s)]
+                if t == 1:
+                    zc = lz[pos] if lz is not None else camera.position
+                    xs.append(_vx(zc))
+                else:
+                    xs += [cvx(j, i) for j in range(t - 1, -1, -1)]
+                found.append((s, t, c.weight[m], xs, r0, None))
+    if camera.hittable:
+        for s, c in hit_lens(scene, light, K, heuristic):
+            j = s - 1
+            for m, i in enumerate(c.sample[:limit]):
+                rec_i = take(light.light, np.array([i]))
+                hits = [h for h in light.lens_hits if h[0] == j and i in h[1]]
+                z = hits[0][2][list(hits[0][1]).index(i)]
+                xs = [lvx(jj, i) for jj in range(j)] + [_vx(z)]
+                found.append((s, 0, c.weight[m], xs, rec_i, None))
+    return found
+
+
+@pytest.mark.parametrize("lens", [False, True], ids=["pinhole", "thin_lens"])
+@pytest.mark.parametrize("heuristic", ["balance", "power"])
+def test_weights_new_emitters_and_thin_lens(heuristic, lens):
+    scene = mis_box_open(lens)
+    found = _paths_open(scene, heuristic, seed=5, limit=6)
+    kinds = {}
+    techniques = set()
+    for s, t, w_gen, xs, rec, li in found:
+        techniques.add((s, t))
+        impl = impl_open(scene, xs, rec, li, heuristic)
+        ref = brute_open(scene, xs, rec, heuristic)
+        tag = f"technique ({s},{t}) k={len(xs) - 1} light kind {int(rec.kind[0])}"
+        assert np.all(impl >= 0) and np.all(impl <= 1 + 1e-6), (tag, impl)
+        assert abs(impl.sum() - 1) < 1e-4, f"{tag}: weights sum to {impl.sum()}: {impl}"
+        np.testing.assert_allclose(impl, ref, rtol=1e-4, atol=1e-7, err_msg=tag)
+        assert np.all(impl[ref == 0] == 0), f"{tag}: an impossible technique got a non-zero weight"
+        # float32 vertices: the render's densities come from the sampled rays (see above);
+        # long paths from infinity add up more rounding
+        tol = 2e-2 if len(xs) <= 5 else 5e-2
+        assert abs(impl[s] - w_gen) <= tol * max(w_gen, 1e-2), f"{tag}: render weight {w_gen} vs rebuilt {impl[s]}"
+        kind = int(rec.kind[0])
+        name = {1: "point", 2: "sphere", 0: "tri", 4: "sky"}.get(kind) or ("sun0" if rec.delta_dir[0] else "sun8")
+        kinds[name] = kinds.get(name, 0) + 1
+        kinds["delta"] = kinds.get("delta", 0) + any(is_delta_vertex(scene, x) for x in xs[1:-1] if not x["inf"])
+    for name in ("sphere", "point", "sun0", "sun8", "sky", "delta"):
+        assert kinds.get(name, 0) >= 5, kinds
+    assert (0, 3) in techniques and (1, 1) in techniques and (2, 1) in techniques
+    if lens:
+        assert any(t == 0 for s, t in techniques), sorted(techniques)
