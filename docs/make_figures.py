@@ -305,12 +305,19 @@ def figure5(P, out, log, store):
         panels.append(("cornell_box", run("cornell_box", P["w2"], log, "fig5", integrator="bpt", spp=P["spp2"],
                                           max_length=4, seed=P["seed"], technique_films=True,
                                           technique_max_length=K, technique_unweighted=False)))
+    dof_scene, _ = load("dof_caustic", P["w1"])
+    lens = type(dof_scene.camera).__name__ == "ThinLensCamera"
+    if lens:                    # the thin lens is hittable: BPT's techniques t = 0 join in
+        panels.append(("dof_caustic", run("dof_caustic", P["w1"], log, "fig5", integrator="bpt", spp=P["spp1"],
+                                          max_length=8, seed=P["seed"], technique_films=True,
+                                          technique_max_length=K, technique_unweighted=False)))
     from core.render import technique_list
-    all_sts = technique_list(K, "bpt")
+    all_sts = technique_list(K, "bpt", lens=True)
     cmap = plt.get_cmap("tab20")
-    colors = {st: cmap(i % 20)[:3] for i, st in enumerate(all_sts)}
-    fig, axes = plt.subplots(1, 2 * len(panels), figsize=(4.2 * 2 * len(panels) * 0.75, 3.6),
-                             gridspec_kw=dict(wspace=0.04))
+    palette = [cmap(i)[:3] for i in range(0, 20, 2)] + [cmap(i)[:3] for i in range(1, 20, 2)]  # saturated first
+    colors = {st: palette[i % 20] for i, st in enumerate(all_sts)}
+    fig, axes = plt.subplots(len(panels), 2, figsize=(8.4, 3.0 * len(panels)),
+                             gridspec_kw=dict(wspace=0.04, hspace=0.15))
     used = set()
     for j, (name, r) in enumerate(panels):
         sts, idx = technique_map(r, K)
@@ -320,20 +327,21 @@ def figure5(P, out, log, store):
             if m.any():
                 used.add(st)
                 rgb[m] = colors[st]
-        axes[2 * j].imshow(to_srgb(r.image, exposure_scale(r.image)), interpolation="nearest")
-        axes[2 * j].set_title(f"{name}: BPT, {r.spp:g} spp, {fmt_s(r.stats['wall_seconds'])}", fontsize=9)
-        axes[2 * j + 1].imshow(rgb, interpolation="nearest")
-        axes[2 * j + 1].set_title("largest weighted technique", fontsize=9)
-        for a in axes[2 * j:2 * j + 2]:
+        axes[j, 0].imshow(to_srgb(r.image, exposure_scale(r.image)), interpolation="nearest")
+        axes[j, 0].set_title(f"{name}: BPT, {r.spp:g} spp, {fmt_s(r.stats['wall_seconds'])}", fontsize=9)
+        axes[j, 1].imshow(rgb, interpolation="nearest")
+        axes[j, 1].set_title("largest weighted technique", fontsize=9)
+        for a in axes[j]:
             a.axis("off")
     handles = [Patch(color=colors[st], label=f"s={st[0]}, t={st[1]} (k={st[0] + st[1] - 1})")
                for st in all_sts if st in used]
-    fig.legend(handles=handles, loc="lower center", ncol=min(7, len(handles)), fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, -0.12))
+    fig.legend(handles=handles, loc="center left", ncol=1, fontsize=8, frameon=False, bbox_to_anchor=(0.91, 0.5))
     save(fig, os.path.join(out, "fig5_technique_map.png"))
+    dof_note = ("; `dof_caustic.blend` through its thin lens, where light paths hitting the lens (t = 0) join in, "
+                f"{panels[-1][1].spp:g} spp, {fmt_s(panels[-1][1].stats['wall_seconds'])}") if lens else ""
     return (f"**Figure 5.** Which technique carries the light: per pixel, the technique (s, t) with the largest "
             f"MIS-weighted contribution among paths of up to {K} edges (BPT, balance heuristic), colour-coded, next to "
-            f"the image (the BPT renders of figures 1 and 2). On the floor of `glass_caustic` light tracing "
+            f"the image (the BPT renders of figures 1 and 2{dof_note}). On the floor of `glass_caustic` light tracing "
             f"(t = 1) carries the caustic, next-event estimation (s = 1) the directly lit floor, and inside the sphere "
             f"the camera-side techniques; in the Cornell box s = 1 (direct light) and s = 2 dominate.")
 
