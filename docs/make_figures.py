@@ -49,7 +49,7 @@ from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter  # n
 SCENES = os.path.join(REPO, "blend_scenes")
 
 # (full, quick) sizes: image widths, samples per pixel, seconds
-FULL = dict(w1=256, spp1=32, w2=160, spp2=64, w3=256, spp3=32, w4=128, ref4=384, t4=15.0, seed=1)
+FULL = dict(w1=256, spp1=32, w2=160, spp2=64, w3=256, spp3=32, w4=96, ref4=256, t4=12.0, seed=1)
 QUICK = dict(w1=48, spp1=2, w2=32, spp2=2, w3=48, spp3=2, w4=24, ref4=8, t4=0.5, seed=1)
 
 
@@ -354,8 +354,15 @@ def main(argv=None):
     ap.add_argument("--out", default=HERE, help="output directory (default: docs/)")
     ap.add_argument("--only", nargs="*", type=int, choices=sorted(FIGURES), help="render only these figures")
     ap.add_argument("--quick", action="store_true", help="tiny sizes and samples (a check of the script)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help=f"override a size/sample/time setting ({', '.join(FULL)})")
     args = ap.parse_args(argv)
-    P = QUICK if args.quick else FULL
+    P = dict(QUICK if args.quick else FULL)
+    for item in args.set:
+        k, v = item.split("=", 1)
+        if k not in P:
+            ap.error(f"--set: unknown setting {k!r}; one of {', '.join(P)}")
+        P[k] = type(P[k])(float(v)) if isinstance(P[k], int) else float(v)
     os.makedirs(args.out, exist_ok=True)
     log, store, captions = {}, {}, {}
     t0 = time.perf_counter()
