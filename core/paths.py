@@ -2,7 +2,8 @@
 
 A Subpath holds V vertex slots for N paths; vertex 0 is the endpoint on the sensor or the
 emitter. Per vertex it stores the position, normals, material, throughput `beta`, the
-`delta` flag (the lobe sampled there was specular), and, once `finish` has run:
+`delta` flag (the lobe sampled there was specular; at the last vertex, which is not
+sampled: its material has no non-delta lobe), and, once `finish` has run:
     pdf_fwd[j]  area density with which this walk generated vertex j
     pdf_rev[j]  area density with which a walk from the other end generates vertex j
                 (known for j <= length-3; the last two are set by each connection)
@@ -148,9 +149,11 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         sub.light_id[depth, idx] = np.where(on_sphere, lid, -1)
         sub.beta[depth, idx] = beta
         sub.length[idx] = depth + 1
-        m = scene.bsdf_params(s.mat)
+        m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
         sub.color[depth, idx] = m.color
-        sub.delta[depth, idx] = bsdfs.is_delta(m.kind)
+        # the last vertex is not sampled: delta there means "no non-delta lobe"; a sampled
+        # vertex gets the flag of the lobe it sampled (mixtures may have both)
+        sub.delta[depth, idx] = bsdfs.is_delta(m)
         if depth + 1 >= max_vertices:
             break
         wg = wprev
@@ -193,8 +196,9 @@ def vertex_cos(sub: Subpath, j: int, idx: np.ndarray, w: np.ndarray) -> np.ndarr
 
 
 def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
+    """Density through vertex j with the lobe kind the walk used there (delta or not)."""
     m = vertex_bsdf(scene, sub, j, idx)
-    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx])
+    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx], sub.delta[j, idx])
 
 
 def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:

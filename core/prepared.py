@@ -26,26 +26,118 @@ class Surface:
     ng: np.ndarray      # (N, 3) unit geometric normal (triangle winding)
     ns: np.ndarray      # (N, 3) unit shading normal, in ng's hemisphere
     mat: np.ndarray     # (N,) material index
+    color: np.ndarray = None   # (N, 3) shading colour (material x texture x vertex colour)
+
+
+def srgb_to_linear(c):
+    c = np.asarray(c, np.float32)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def _texture_array(tex):
+    """Linear float32 (H, W, 3): converted before interpolation, as Blender filters the
+    colour-managed float buffer."""
+    px = np.asarray(tex.pixels)
+    px = px.astype(np.float32) / 255.0 if px.dtype == np.uint8 else px.astype(np.float32)
+    px = px[..., :3]
+    return np.ascontiguousarray(srgb_to_linear(np.clip(px, 0, None)) if tex.srgb else px)
+
+
+def bilinear(img, uv):
+    """Bilinear lookup with REPEAT wrapping; texel centres at ((i + 0.5)/W, (j + 0.5)/H),
+    row 0 at v = 0."""
+    h, w = img.shape[:2]
+    x = uv[:, 0].astype(np.float64) * w - 0.5
+    y = uv[:, 1].astype(np.float64) * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    x0, y0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
+    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
+    c = (img[y0, x0] * (1 - fx) + img[y0, x1] * fx) * (1 - fy) + (img[y1, x0] * (1 - fx) + img[y1, x1] * fx) * fy
+    return c.astype(np.float32)
+
+
+class _Table:
+    """Per-material BSDF parameters (the rows of bsdfs.BsdfParams). Each material maps to
+    the simplest kind that describes it (a smooth Glossy is a MIRROR, a Principled with
+    metallic 1 a CONDUCTOR, ...), so pure-delta materials have delta kinds; inline Mix
+    components become extra rows after the scene's materials."""
+
+    def __init__(self, materials):
+        self.rows = []
+        self.n_scene = len(materials)
+        for m in materials:
+            self.rows.append(None)
+        for i, m in enumerate(materials):
+            self.rows[i] = self.row(m.bsdf)
+
+    def add(self, bsdf) -> int:
+        self.rows.append(None)
+        i = len(self.rows) - 1
+        self.rows[i] = self.row(bsdf)
+        return i
+
+    def row(self, b):
+        from .scene import Glossy, Mix, Principled, RoughGlass
+        from .bsdfs.microfacet import ALPHA_DELTA
+        r = dict(kind=bsdfs.DIFFUSE, color=(0.0, 0.0, 0.0), ior=1.0, alpha=0.0, metallic=0.0,
+                 transmission=0.0, specular=1.0, transmission_only=False, mix_a=0, mix_b=0, mix_factor=0.0)
+        if isinstance(b, Black):
+            return r    # a black diffuse surface: one BSDF kind less to dispatch over
+        if isinstance(b, Mix):
+            a = int(b.a) if isinstance(b.a, (int, np.integer)) else self.add(b.a)
+            c = int(b.b) if isinstance(b.b, (int, np.integer)) else self.add(b.b)
+            r.update(kind=bsdfs.MIX, mix_a=a, mix_b=c, mix_factor=float(b.factor))
+            return r
+        r["color"] = tuple(np.asarray(b.color, np.float64))
+        if isinstance(b, Diffuse):
+            pass
+        elif isinstance(b, Mirror):
+            r["kind"] = bsdfs.MIRROR
+        elif isinstance(b, Glass):
+            r.update(kind=bsdfs.GLASS, ior=float(b.ior))
+        elif isinstance(b, Glossy):
+            alpha = float(b.roughness) ** 2
+            r.update(kind=bsdfs.CONDUCTOR if alpha >= ALPHA_DELTA else bsdfs.MIRROR, alpha=alpha)
+        elif isinstance(b, RoughGlass):
+            alpha = float(b.roughness) ** 2
+            r.update(kind=bsdfs.DIELECTRIC if alpha >= ALPHA_DELTA else bsdfs.GLASS, alpha=alpha,
+                     ior=float(b.ior), transmission_only=bool(b.refraction_only))
+        elif isinstance(b, Principled):
+            alpha = float(b.roughness) ** 2
+            met, tr = float(b.metallic), float(b.transmission)
+            r.update(kind=bsdfs.PRINCIPLED, alpha=alpha, ior=float(b.ior), metallic=met,
+                     transmission=tr, specular=float(b.specular))
+            rough = alpha >= ALPHA_DELTA
+            if met == 1.0:      # the pure lobes have their own kinds (cheaper, delta when smooth)
+                r.update(kind=bsdfs.CONDUCTOR if rough else bsdfs.MIRROR, metallic=0.0)
+            elif tr == 1.0:
+                r.update(kind=bsdfs.DIELECTRIC if rough else bsdfs.GLASS, transmission=0.0,
+                         color=tuple(np.asarray(r["color"]) * 1.0))
+        return r
+
+    def params(self) -> bsdfs.BsdfParams:
+        R = self.rows
+        col = lambda k, dt: np.array([r[k] for r in R], dt)
+        p = bsdfs.BsdfParams(col("kind", np.int8), col("color", np.float32).reshape(-1, 3), col("ior", np.float32),
+                             col("alpha", np.float32), col("metallic", np.float32), col("transmission", np.float32),
+                             col("specular", np.float32), col("transmission_only", bool), col("mix_a", np.int32),
+                             col("mix_b", np.int32), col("mix_factor", np.float32))
+        # pure delta: delta kinds, and Mixes whose weighted components are all pure delta
+        d = p.delta_only.copy()
+        for _ in range(len(R)):
+            mixd = (p.kind == bsdfs.MIX) & np.where(p.mix_factor < 1, d[p.mix_a], True) & np.where(p.mix_factor > 0, d[p.mix_b], True)
+            new = np.where(p.kind == bsdfs.MIX, mixd, d)
+            if np.array_equal(new, d):
+                break
+            d = new
+        p.delta_only = d
+        return p
 
 
 def _bsdf_table(materials):
-    kind = np.zeros(len(materials), np.int8)
-    color = np.zeros((len(materials), 3), np.float32)
-    ior = np.ones(len(materials), np.float32)
-    for i, m in enumerate(materials):
-        b = m.bsdf
-        if isinstance(b, Diffuse):
-            kind[i] = bsdfs.DIFFUSE
-        elif isinstance(b, Mirror):
-            kind[i] = bsdfs.MIRROR
-        elif isinstance(b, Glass):
-            kind[i], ior[i] = bsdfs.GLASS, b.ior
-        elif isinstance(b, Black):
-            # a black diffuse surface: one BSDF kind less to dispatch over, same result
-            kind[i] = bsdfs.DIFFUSE
-        if not isinstance(b, Black):
-            color[i] = b.color
-    return kind, color, ior
+    t = _Table(materials).params()
+    return t.kind, t.color, t.ior
 
 
 def _rect_triangles(light: RectLight):
@@ -79,8 +171,9 @@ class PreparedScene:
         self.scene = scene
         materials = list(scene.materials)
         tris, norms, has_n, mats = [], [], [], []
+        uvs, has_uv, cols, has_col = [], [], [], []
 
-        def add(pts, idx, normals, mat, xform=None):
+        def add(pts, idx, normals, mat, xform=None, uv=None, color=None):
             pts = np.asarray(pts, np.float64)
             idx = np.asarray(idx, np.int64)
             if xform is not None:
@@ -101,9 +194,13 @@ class PreparedScene:
                 norms.append(np.zeros((len(idx), 3, 3)))
                 has_n.append(np.zeros(len(idx), bool))
             mats.append(np.broadcast_to(np.asarray(mat), (len(idx),)).astype(np.int32))
+            uvs.append(np.zeros((len(idx), 3, 2), np.float32) if uv is None else np.asarray(uv, np.float32)[idx])
+            has_uv.append(np.full(len(idx), uv is not None))
+            cols.append(np.ones((len(idx), 3, 3), np.float32) if color is None else np.asarray(color, np.float32)[:, :3][idx])
+            has_col.append(np.full(len(idx), color is not None))
 
         for mesh in scene.meshes:
-            add(mesh.positions, mesh.indices, mesh.normals, mesh.material, mesh.transform)
+            add(mesh.positions, mesh.indices, mesh.normals, mesh.material, mesh.transform, mesh.uvs, mesh.colors)
 
         points = [l for l in scene.lights if isinstance(l, PointLight)]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
@@ -141,7 +238,24 @@ class PreparedScene:
         self.has_normals = np.concatenate(has_n) if has_n else np.zeros(0, bool)
 
         self.materials = materials
-        self.mat_kind, self.mat_color, self.mat_ior = _bsdf_table(materials)
+        cat = lambda a, shape, dt: np.concatenate(a).astype(dt) if a else np.zeros(shape, dt)
+        self.tri_uv = cat(uvs, (0, 3, 2), np.float32)
+        self.tri_has_uv = cat(has_uv, (0,), bool)
+        self.tri_col = cat(cols, (0, 3, 3), np.float32)
+        self.tri_has_col = cat(has_col, (0,), bool)
+        table = _Table(materials)
+        self.table = table.params()
+        self.table.table = self.table
+        self.mat_kind, self.mat_color, self.mat_ior = self.table.kind, self.table.color, self.table.ior
+        self.mat_delta = self.table.delta_only          # no non-delta lobe: not connectable
+        self.textures = []
+        self.mat_texture = np.full(len(self.mat_kind), -1, np.int32)
+        self.mat_vcol = np.zeros(len(self.mat_kind), bool)
+        for i, m in enumerate(materials):
+            if getattr(m, "base_color_texture", None) is not None:
+                self.mat_texture[i] = len(self.textures)
+                self.textures.append(_texture_array(m.base_color_texture))
+            self.mat_vcol[i] = bool(getattr(m, "use_vertex_color", False))
         self.mat_emission = np.array([np.asarray(m.emission, np.float32) for m in materials], np.float32).reshape(-1, 3)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
 
@@ -202,7 +316,31 @@ class PreparedScene:
             n = np.where((dot(n, ng[i]) < 0)[:, None], -n, n)
             ns = ng.copy()
             ns[i] = n
-        return Surface(tri, p.astype(np.float32), ng, ns.astype(np.float32), self.tri_mat[tri])
+        mat = self.tri_mat[tri]
+        return Surface(tri, p.astype(np.float32), ng, ns.astype(np.float32), mat, self.shading_color(tri, mat, u, v))
+
+    def shading_color(self, tri, mat, u, v) -> np.ndarray:
+        """Per-hit colour: the material's, times its texture at the interpolated UV, times
+        the interpolated vertex colour (for materials that use them)."""
+        color = self.mat_color[mat]
+        tex = self.mat_texture[mat]
+        vcol = self.mat_vcol[mat] & self.tri_has_col[tri]
+        if not ((tex >= 0).any() or vcol.any()):
+            return color
+        color = color.copy()
+        w = np.stack([1 - u - v, u, v], 1).astype(np.float32)
+        for k in np.unique(tex[tex >= 0]):
+            i = np.nonzero(tex == k)[0]
+            uv = np.einsum("ij,ijk->ik", w[i], self.tri_uv[tri[i]])
+            color[i] *= bilinear(self.textures[k], uv)
+        if vcol.any():
+            i = np.nonzero(vcol)[0]
+            color[i] *= np.einsum("ij,ijk->ik", w[i], self.tri_col[tri[i]])
+        return color
+
+    def connectable(self, mat: np.ndarray) -> np.ndarray:
+        """Vertices whose material has a non-delta part (a connection can end there)."""
+        return ~self.mat_delta[mat]
 
     def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Move ray origins off the surface, to the side direction d leaves towards."""
@@ -212,4 +350,7 @@ class PreparedScene:
     def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:
         """Material parameters of surface points; `color` overrides the materials' own
         (the subpaths store each vertex's shading colour)."""
-        return bsdfs.BsdfParams(self.mat_kind[mat], self.mat_color[mat] if color is None else color, self.mat_ior[mat])
+        m = self.table.take(mat)
+        if color is not None:
+            m.color = color
+        return m

@@ -64,22 +64,136 @@ class Black:
 
 
 @dataclass
+class Glossy:
+    """Rough conductor (Blender's Glossy BSDF, GGX): alpha = roughness^2, Schlick-style
+    tint F = color + (1 - color)(1 - cos)^5, single scattering (Blender's 'Multiscatter
+    GGX' maps here too, darker at high roughness). Roughness < ~0.03 is the ideal mirror."""
+    color: Sequence[float] = (0.8, 0.8, 0.8)
+    roughness: float = 0.5
+
+
+@dataclass
+class RoughGlass:
+    """Blender's Glass BSDF (reflection + refraction, `refraction_only=False`) or
+    Refraction BSDF (`refraction_only=True`: transmission only, no Fresnel) with GGX
+    roughness; roughness < ~0.03 is the smooth one. Normals point to the outside (IOR 1)."""
+    ior: float = 1.5
+    color: Sequence[float] = (1.0, 1.0, 1.0)
+    roughness: float = 0.0
+    refraction_only: bool = False
+
+
+@dataclass
+class Principled:
+    """Principled-style layered BSDF (Blender's Principled BSDF inputs of the same names):
+    diffuse base under a GGX dielectric coating of the IOR, blended to a rough conductor
+    by `metallic` and to rough glass by `transmission`. `specular` scales the coating's
+    Fresnel (Blender's Specular IOR Level 0.5 -> 1.0). Emission is Material.emission."""
+    base_color: Sequence[float] = (0.8, 0.8, 0.8)
+    metallic: float = 0.0
+    roughness: float = 0.5
+    ior: float = 1.5
+    transmission: float = 0.0
+    specular: float = 1.0
+
+    @property
+    def color(self):
+        return self.base_color
+
+    @color.setter
+    def color(self, value):
+        self.base_color = value
+
+
+@dataclass
+class Mix:
+    """Blender's Mix Shader: (1 - factor) a + factor b. `a` and `b` are indices into
+    Scene.materials or BSDF objects (Diffuse, Glossy, Mix, ...) given inline; the
+    components' own textures and emission are not used (the Mix material's are)."""
+    a: object = 0
+    b: object = 0
+    factor: float = 0.5
+
+
+@dataclass
+class Texture:
+    """An image for a material's base colour, looked up bilinearly at the mesh's UVs with
+    REPEAT wrapping (Blender's Image Texture defaults: Linear, Repeat). `pixels` is
+    (H, W, 3 or 4), float or uint8 (uint8 / 255), row 0 at v = 0 (the bottom row, the
+    order of Blender's Image.pixels); alpha is ignored. `srgb`: the pixels are sRGB
+    encoded (Blender's colour space 'sRGB'); False for linear data ('Non-Color', EXR)."""
+    pixels: np.ndarray
+    srgb: bool = True
+    name: str = "texture"
+
+    def validate(self, where: str) -> None:
+        px = np.asarray(self.pixels)
+        if px.ndim != 3 or px.shape[2] not in (3, 4) or px.shape[0] < 1 or px.shape[1] < 1:
+            raise SceneError(f"{where}: texture '{self.name}' pixels must have shape (H, W, 3 or 4), got {px.shape}")
+        if not (np.issubdtype(px.dtype, np.floating) or px.dtype == np.uint8):
+            raise SceneError(f"{where}: texture '{self.name}' pixels must be float or uint8, got {px.dtype}")
+        if np.issubdtype(px.dtype, np.floating) and not np.all(np.isfinite(px)):
+            raise SceneError(f"{where}: texture '{self.name}' pixels contain NaN or Inf")
+
+
+def _unit_interval(value, what: str) -> float:
+    v = float(value)
+    if not (np.isfinite(v) and 0.0 <= v <= 1.0):
+        raise SceneError(f"{what} must be in [0, 1], got {value!r}")
+    return v
+
+
+BSDF_TYPES = (Diffuse, Mirror, Glass, Black, Glossy, RoughGlass, Principled, Mix)
+
+
+def validate_bsdf(b, where: str, n_materials: int, depth: int = 0) -> None:
+    if not isinstance(b, BSDF_TYPES):
+        raise SceneError(f"{where}: unsupported BSDF {type(b).__name__}")
+    if isinstance(b, Mix):
+        if depth > 16:
+            raise SceneError(f"{where}: Mix nested deeper than 16 levels")
+        b.factor = _unit_interval(b.factor, f"{where}: Mix factor")
+        for part in (b.a, b.b):
+            if isinstance(part, (int, np.integer)):
+                if not 0 <= int(part) < n_materials:
+                    raise SceneError(f"{where}: Mix component index {part} out of range 0..{n_materials - 1}")
+            else:
+                validate_bsdf(part, where, n_materials, depth + 1)
+        return
+    if not isinstance(b, Black):
+        b.color = _rgb(b.color, f"{where} colour")
+    if isinstance(b, (Glass, RoughGlass, Principled)):
+        ior = float(b.ior)
+        if not np.isfinite(ior) or ior <= 0:
+            raise SceneError(f"{where}: IOR must be positive, got {b.ior!r}")
+    if isinstance(b, (Glossy, RoughGlass, Principled)):
+        b.roughness = _unit_interval(b.roughness, f"{where}: roughness")
+    if isinstance(b, Principled):
+        b.metallic = _unit_interval(b.metallic, f"{where}: metallic")
+        b.transmission = _unit_interval(b.transmission, f"{where}: transmission")
+        sp = float(b.specular)
+        if not (np.isfinite(sp) and sp >= 0):
+            raise SceneError(f"{where}: specular must be >= 0, got {b.specular!r}")
+
+
+@dataclass
 class Material:
     name: str = "material"
     bsdf: object = field(default_factory=Diffuse)
     emission: Sequence[float] = (0.0, 0.0, 0.0)     # radiance, W/(m² sr)
     emission_two_sided: bool = True                 # Blender's Emission shader is two-sided
+    # the shading colour is bsdf colour x texture(uv) x vertex colour, each factor when
+    # given (a node that replaces Base Color: pass the BSDF colour (1, 1, 1))
+    base_color_texture: Optional[Texture] = None
+    use_vertex_color: bool = False
 
-    def validate(self) -> None:
+    def validate(self, n_materials: int = 0) -> None:
         where = f"material '{self.name}'"
-        if not isinstance(self.bsdf, (Diffuse, Mirror, Glass, Black)):
-            raise SceneError(f"{where}: unsupported BSDF {type(self.bsdf).__name__}")
-        if not isinstance(self.bsdf, Black):
-            self.bsdf.color = _rgb(self.bsdf.color, f"{where} colour")
-        if isinstance(self.bsdf, Glass):
-            ior = float(self.bsdf.ior)
-            if not np.isfinite(ior) or ior <= 0:
-                raise SceneError(f"{where}: IOR must be positive, got {self.bsdf.ior!r}")
+        validate_bsdf(self.bsdf, where, n_materials)
+        if self.base_color_texture is not None:
+            if not isinstance(self.base_color_texture, Texture):
+                raise SceneError(f"{where}: base_color_texture must be a Texture, got {type(self.base_color_texture).__name__}")
+            self.base_color_texture.validate(where)
         self.emission = _rgb(self.emission, f"{where} emission")
 
 
@@ -96,6 +210,8 @@ class Mesh:
     normals: Optional[np.ndarray] = None
     transform: Optional[np.ndarray] = None
     name: str = "mesh"
+    uvs: Optional[np.ndarray] = None        # (N, 2) per vertex: texture coordinates
+    colors: Optional[np.ndarray] = None     # (N, 3) per vertex: linear RGB vertex colour
 
     def validate(self, n_materials: int) -> None:
         where = f"mesh '{self.name}'"
@@ -120,10 +236,28 @@ class Mesh:
             n = np.asarray(self.normals, dtype=np.float64)
             if n.shape != p.shape or not np.all(np.isfinite(n)):
                 raise SceneError(f"{where}: normals must be finite with the shape of positions {p.shape}")
+        if self.uvs is not None:
+            uv = np.asarray(self.uvs, dtype=np.float64)
+            if uv.shape != (len(p), 2) or not np.all(np.isfinite(uv)):
+                raise SceneError(f"{where}: uvs must be finite with shape ({len(p)}, 2) (one per vertex), got {uv.shape}")
+        if self.colors is not None:
+            c = np.asarray(self.colors, dtype=np.float64)
+            if c.ndim != 2 or c.shape[0] != len(p) or c.shape[1] not in (3, 4) or not np.all(np.isfinite(c)):
+                raise SceneError(f"{where}: colors must be finite with shape ({len(p)}, 3) (one RGB per vertex), got {c.shape}")
+            if np.any(c < 0):
+                raise SceneError(f"{where}: colors must not be negative")
         if self.transform is not None:
             t = np.asarray(self.transform, dtype=np.float64)
             if t.shape != (4, 4) or not np.all(np.isfinite(t)):
                 raise SceneError(f"{where}: transform must be a finite 4x4 matrix")
+
+    def check_materials(self, materials) -> None:
+        """A material with a texture needs UVs (named errors, at prepare time)."""
+        mat = np.unique(np.asarray(self.material).reshape(-1))
+        for i in mat:
+            m = materials[int(i)]
+            if m.base_color_texture is not None and self.uvs is None:
+                raise SceneError(f"mesh '{self.name}': material '{m.name}' has a base colour texture but the mesh has no uvs")
 
 
 # ----------------------------------------------------------------------------- emitters
@@ -343,9 +477,10 @@ class Scene:
             raise SceneError("scene has no camera")
         self.camera.validate()
         for m in self.materials:
-            m.validate()
+            m.validate(len(self.materials))
         for mesh in self.meshes:
             mesh.validate(len(self.materials))
+            mesh.check_materials(self.materials)
         for light in self.lights:
             where = f"light '{getattr(light, 'name', '?')}'"
             if isinstance(light, PointLight):

@@ -140,13 +140,15 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     to camera vertex t-1 (a fresh sensor point when t = 1) with a shadow ray."""
     N = cam.N
     sel = np.ones(N, bool)
-    # vertices on a sphere light absorb (black): nothing to connect
+    # vertices on a sphere light absorb (black): nothing to connect; elsewhere a connection
+    # uses the non-delta part of the endpoint's material, whatever lobe the walk sampled
+    # there to continue (mixtures have both)
     if t >= 2:
         sel &= (cam.length >= t)
-        sel &= ~cam.delta[t - 1] & (cam.light_id[t - 1] == -1)
+        sel &= scene.connectable(cam.mat[t - 1]) & (cam.light_id[t - 1] == -1)
     if s >= 2:
         sel &= (light.length >= s)
-        sel &= ~light.delta[s - 1] & (light.light_id[s - 1] == -1)
+        sel &= scene.connectable(light.mat[s - 1]) & (light.light_id[s - 1] == -1)
     elif t == 1:
         sel &= ~_delta_light(light.light)
         if scene.camera.inf:                  # a direction meets the ortho camera's: never
@@ -347,4 +349,5 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
 
 def bsdf_pdf_at_light(scene, sub, j, idx, w_given, w_sampled):
     m = vertex_bsdf(scene, sub, j, idx)
-    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx])
+    # with the lobe kind the walk sampled at j (mixtures have delta and non-delta lobes)
+    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx], sub.delta[j, idx])
