@@ -110,14 +110,19 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             sub.light_id[depth, ie] = ESCAPED
             sub.delta[depth, ie] = True                   # no connection to a direction
             sub.tri[depth, ie] = -1
-            sub.mat[depth, ie] = -1
+            sub.mat[depth, ie] = em.sphere_material[0]      # black: nothing to connect
             sub.length[ie] = depth + 1
         if not hit.all():
             idx, d, beta, pdf_dir, o = idx[hit], d[hit], beta[hit], pdf_dir[hit], o[hit]
             tri, dist, u, v, lid, tl, on_sphere = tri[hit], dist[hit], u[hit], v[hit], lid[hit], tl[hit], on_sphere[hit]
         if not len(idx):
             break
-        s = scene.surface(np.where(on_sphere, 0, tri), u, v)
+        if scene.n_triangles:
+            s = scene.surface(np.where(on_sphere, 0, tri), u, v)
+        else:        # only analytic spheres to hit: a blank record, filled below
+            z3 = np.zeros((len(idx), 3), np.float32)
+            s = type(scene.surface(np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)))(
+                tri.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(len(idx), np.int32))
         if on_sphere.any():
             k = np.nonzero(on_sphere)[0]
             li = lid[k]
@@ -306,7 +311,8 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     sub.light = rec
     sub.p[0], sub.ng[0], sub.ns[0] = rec.p, rec.n, rec.n
     sub.tri[0] = rec.tri
-    beta0 = (1.0 / rec.pdf_origin).astype(np.float32)
+    # a zero density (a direction rounded onto a black pixel or the pole): a dead path
+    beta0 = np.divide(1.0, rec.pdf_origin, out=np.zeros(n), where=rec.pdf_origin > 0).astype(np.float32)
     sub.beta[0] = beta0[:, None]
     sub.length[:] = 1
     sub.pdf_fwd[0] = rec.pdf_origin

@@ -205,9 +205,8 @@ class PreparedScene:
         points = [l for l in scene.lights if isinstance(l, PointLight)]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
         analytic = [l for l in scene.lights if isinstance(l, (PointLight, SphereLight, SpotLight, SunLight, Environment))]
-        spheres = [l for l in analytic if isinstance(l, SphereLight) or isinstance(l, SpotLight) and float(l.radius) > 0]
         self.sphere_material = -1
-        if spheres:    # what a path hitting a sphere light sees: it absorbs, and emits (s = 0)
+        if analytic:   # what a path hitting a sphere light (or leaving the scene) sees: it absorbs
             materials.append(Material(name="(sphere lights)", bsdf=Black()))
             self.sphere_material = len(materials) - 1
         for light in scene.lights:
