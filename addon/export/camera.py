@@ -1,4 +1,4 @@
-"""The Blender camera and render window to a core PinholeCamera.
+"""The Blender camera and render window to a core camera (pinhole, thin lens, orthographic).
 
 Blender's view plane (BKE_camera_params_compute_viewplane, mirrored by Cycles): the sensor
 fit picks the axis the sensor size spans (AUTO: the larger of width x pixel_aspect_x and
@@ -70,19 +70,48 @@ def fov_and_shift(cam, render, width, height):
     return fov, axis, (float(cam.shift_x) * scale, float(cam.shift_y) * scale)
 
 
+def focus_distance(cam, cam_obj):
+    """Blender's focus distance: to the focus object's origin along the view axis when one is
+    set (as Cycles: the distance projected on the camera's -Z), else dof.focus_distance."""
+    dof = cam.dof
+    target = getattr(dof, "focus_object", None)
+    if target is not None:
+        m = np.array(cam_obj.matrix_world, np.float64)
+        back = m[:3, 2] / np.linalg.norm(m[:3, 2])
+        t = np.array(target.matrix_world, np.float64)[:3, 3]
+        sub = getattr(dof, "focus_subtarget", "")
+        if sub and getattr(target, "type", "") == "ARMATURE" and target.pose is not None:
+            bone = target.pose.bones.get(sub)
+            if bone is not None:
+                t = np.array(target.matrix_world, np.float64) @ np.append(np.array(bone.head, np.float64), 1.0)
+                t = t[:3]
+        return float(-(t - m[:3, 3]) @ back)
+    return float(dof.focus_distance)
+
+
+def aperture_radius(lens_mm, fstop):
+    """Thin-lens aperture radius in metres (scene units): lens 1e-3 / (2 fstop) (doc section 6)."""
+    return float(lens_mm) * 1e-3 / (2.0 * float(fstop))
+
+
+def ortho_extent(cam):
+    """Film extent along the fitted axis of an orthographic camera (Blender's ortho_scale)."""
+    return float(cam.ortho_scale)
+
+
 def export_camera(cam_obj, render, film: Film, warn):
-    """PinholeCamera for the camera object (evaluated, so constraints and animation apply)."""
-    from core.scene import PinholeCamera, SceneError
+    """Core camera for the camera object (evaluated, so constraints and animation apply):
+    PinholeCamera, ThinLensCamera with depth of field, OrthographicCamera."""
+    from core.scene import OrthographicCamera, PinholeCamera, SceneError, ThinLensCamera
 
     cam = cam_obj.data
     where = f"camera '{cam_obj.name}'"
     if cam_obj.type != "CAMERA":
         raise SceneError(f"{where}: the scene camera is a {cam_obj.type.lower()} object, not a camera")
-    if cam.type != "PERSP":
-        warn(f"{where}: {cam.type.lower()} cameras are not supported by the core yet; rendering a perspective view with the same lens")
-    dof = getattr(cam, "dof", None)
-    if dof is not None and getattr(dof, "use_dof", False):
-        warn(f"{where}: depth of field is not supported by the core yet; rendering with a pinhole")
+    kind = cam.type
+    if kind not in ("PERSP", "ORTHO"):
+        warn(f"{where}: {kind.lower()} cameras are not supported by the core yet; rendering a perspective view with the same lens")
+        kind = "PERSP"
     if not float(cam.lens) > 0 or not float(cam.sensor_width) > 0 or not float(cam.sensor_height) > 0:
         raise SceneError(f"{where}: focal length and sensor size must be positive")
     m = np.array(cam_obj.matrix_world, np.float64)
@@ -95,10 +124,33 @@ def export_camera(cam_obj, render, film: Film, warn):
     up = up / np.linalg.norm(up)
     pos = m[:3, 3]
     fov, axis, shift = fov_and_shift(cam, render, film.width, film.height)
+    common = dict(position=pos, look_at=pos - back, up=up, width=film.width, height=film.height,
+                  fov_axis=axis, shift=shift,
+                  pixel_aspect=float(render.pixel_aspect_x) / float(render.pixel_aspect_y),
+                  crop=film.crop, name=cam_obj.name)
+    dof = getattr(cam, "dof", None)
+    use_dof = dof is not None and getattr(dof, "use_dof", False)
+    if kind == "ORTHO":
+        if use_dof:
+            warn(f"{where}: depth of field with an orthographic camera is not supported by the core; rendered sharp")
+        scale = ortho_extent(cam)
+        if not scale > 0:
+            raise SceneError(f"{where}: orthographic scale must be positive")
+        if float(getattr(cam, "clip_start", 0.0)) > 1e-3:
+            pass    # the core starts ortho rays on the camera plane, as Cycles does before clipping
+        return OrthographicCamera(fov=math.radians(40.0), ortho_scale=scale, **common)
     if not fov < math.pi * 0.999:
         raise SceneError(f"{where}: field of view {math.degrees(fov):.1f} deg is too wide for a pinhole")
-    return PinholeCamera(
-        position=pos, look_at=pos - back, up=up, width=film.width, height=film.height,
-        fov=fov, fov_axis=axis, shift=shift,
-        pixel_aspect=float(render.pixel_aspect_x) / float(render.pixel_aspect_y),
-        crop=film.crop, name=cam_obj.name)
+    if use_dof:
+        fstop = float(dof.aperture_fstop)
+        if getattr(dof, "aperture_blades", 0) >= 3:
+            warn(f"{where}: polygonal aperture ({dof.aperture_blades} blades) is not supported by the core; using a round one")
+        if abs(float(getattr(dof, "aperture_ratio", 1.0)) - 1.0) > 1e-6:
+            warn(f"{where}: anamorphic aperture ratio {dof.aperture_ratio:g} is not supported by the core; using a round one")
+        dist = focus_distance(cam, cam_obj)
+        if fstop > 0 and dist > 0:
+            return ThinLensCamera(fov=fov, aperture_radius=aperture_radius(cam.lens, fstop),
+                                  focus_distance=dist, **common)
+        warn(f"{where}: depth of field with f-stop {fstop:g} and focus distance {dist:g} cannot be rendered; "
+             f"rendering with a pinhole")
+    return PinholeCamera(fov=fov, **common)

@@ -2,9 +2,11 @@
 
 Every unit conversion lives here, as small pure functions of floats/arrays (tested
 without Blender), followed by `export_light`, which reads a Blender light object and
-builds the core's emitters. Where the core lacks an emitter (sphere, spot cone, sun,
-ellipse) the exact Cycles quantity is still computed and the nearest supported emitter is
-used, with a warning; when the core grows those emitters only `export_light` changes.
+builds the core's emitters, converting once into what each core class takes:
+PointLight and SpotLight (radius 0) an intensity in W/sr, SphereLight and SpotLight
+(radius > 0) a radiance, RectLight / DiskLight a radiance, SunLight an irradiance in W/m^2.
+Where the core lacks a feature (ellipses, spread, Cycles < 4's spot cosine) the nearest
+supported emitter is used, with a warning.
 
 Symbols: P = strength in W (color x energy x 2^exposure x light-node emission),
 A = world-space area of an area light, r = radius.
@@ -56,6 +58,13 @@ def area_of(shape, size_u, size_v):
     return size_u * size_v
 
 
+def legacy_spot_cosine() -> bool:
+    """True when Cycles multiplies a spot's cone mask by the cosine to the axis (before 4.0:
+    spot_light_attenuation returned dot(dir, N) x smoothstep). A behaviour, not an API."""
+    import bpy
+    return bpy.app.version < (4, 0, 0)
+
+
 def legacy_area_units() -> bool:
     """True when Blender gives area lights P / (4A) (before 4.0). This is a change of
     behaviour with no API to test for, so it is the one place that reads the version."""
@@ -102,9 +111,14 @@ def light_power(light, where, warn):
     return power
 
 
+def _unit(v):
+    n = float(np.linalg.norm(v))
+    return v / n if n > 0 else None
+
+
 def export_light(obj, matrix, warn):
     """Core emitters for one light instance. `matrix` is the instance's 4x4 world matrix."""
-    from core.scene import DiskLight, PointLight, RectLight
+    from core.scene import DiskLight, PointLight, RectLight, SphereLight, SpotLight, SunLight
 
     light = obj.data
     where = f"light '{obj.name}'"
@@ -115,20 +129,41 @@ def export_light(obj, matrix, warn):
         return []
     normalize = bool(getattr(light, "normalize", True))
     kind = light.type
+    axis = _unit(-m[:3, 2])                 # Blender lights shine along their object's -Z
 
     if kind in ("POINT", "SPOT"):
-        radius = float(getattr(light, "shadow_soft_size", 0.0))
+        radius = max(float(getattr(light, "shadow_soft_size", 0.0)), 0.0)
         intensity = point_intensity(power)
-        if kind == "SPOT":
-            warn(f"{where}: spot cone (size {math.degrees(light.spot_size):.1f} deg) is not supported by the core "
-                 f"yet; rendered as a point light of the same on-axis intensity")
+        radiance = sphere_radiance(power, radius, normalize) if radius > 0 else None
+        if kind == "POINT":
+            if radius > 0:
+                return [SphereLight(position=pos, radius=radius, radiance=radiance, name=obj.name)]
+            return [PointLight(position=pos, intensity=intensity, name=obj.name)]
+        if axis is None:
+            warn(f"{where}: spot light has a zero-scale orientation; rendered as a point light")
+            return [PointLight(position=pos, intensity=intensity, name=obj.name)]
+        scale = np.linalg.norm(m[:3, :2], axis=0)
+        if abs(scale[0] - scale[1]) > 1e-6 * max(scale.max(), 1e-30):
+            warn(f"{where}: non-uniform X/Y scale (an elliptical spot cone) is not supported by the core; "
+                 f"using a round cone of spot size {math.degrees(light.spot_size):.1f} deg")
+        if legacy_spot_cosine():
+            warn(f"{where}: this Blender's Cycles multiplies the spot cone by the cosine to its axis, "
+                 f"the core's spot (as Cycles >= 4.0) does not; off-axis light is brighter than in Cycles here")
+        spot_size = min(max(float(light.spot_size), 1e-6), math.pi)
+        blend = min(max(float(light.spot_blend), 0.0), 1.0)
         if radius > 0:
-            if not normalize:
-                # a sphere of radiance P/(4 pi) seen from afar has intensity L pi r^2
-                intensity = sphere_radiance(power, radius, False) * math.pi * radius ** 2
-            warn(f"{where}: radius {radius:g} (sphere light) is not supported by the core yet; "
-                 f"rendered as a point light of the same intensity")
-        return [PointLight(position=pos, intensity=intensity, name=obj.name)]
+            return [SpotLight(position=pos, direction=axis, spot_size=spot_size, spot_blend=blend,
+                              radius=radius, radiance=radiance, name=obj.name)]
+        return [SpotLight(position=pos, direction=axis, spot_size=spot_size, spot_blend=blend,
+                          intensity=intensity, name=obj.name)]
+
+    if kind == "SUN":
+        if axis is None:
+            warn(f"{where}: sun has a zero-scale orientation; skipped")
+            return []
+        angle = min(max(float(getattr(light, "angle", 0.0)), 0.0), math.pi - 1e-6)
+        # strength is the irradiance at normal incidence; the core wants the direction to the sun
+        return [SunLight(direction=-axis, irradiance=power, angle=angle, name=obj.name)]
 
     if kind == "AREA":
         shape = light.shape
@@ -141,10 +176,7 @@ def export_light(obj, matrix, warn):
         if lu <= 0 or lv <= 0:
             warn(f"{where}: area light has zero size; skipped")
             return []
-        direction = -m[:3, 2]
-        if np.linalg.norm(direction) == 0:
-            direction = np.cross(eu, ev)
-        direction = direction / np.linalg.norm(direction)
+        direction = axis if axis is not None else _unit(np.cross(eu, ev))
         area = area_of(shape, lu, lv)
         radiance = area_radiance(power, area, normalize, legacy_area_units())
         if not getattr(obj, "visible_camera", True):
@@ -166,10 +198,6 @@ def export_light(obj, matrix, warn):
             ev = -ev
         corner = pos - 0.5 * eu - 0.5 * ev
         return [RectLight(corner=corner, edge_u=eu, edge_v=ev, radiance=radiance, name=obj.name)]
-
-    if kind == "SUN":
-        warn(f"{where}: sun lights are not supported by the core yet; the sun is not rendered")
-        return []
 
     warn(f"{where}: light type {kind} is not supported; skipped")
     return []

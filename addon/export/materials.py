@@ -1,25 +1,30 @@
 """Blender materials (Cycles node trees) to core Materials.
 
-A surface is read as a weighted list of lobes plus an emitted radiance, walking back from
-the material output: Mix Shader scales both sides by (1 - fac, fac), Add Shader adds them,
-and emission adds linearly, so emission is always exact. Lobes of one kind merge exactly
-(a sum of Lambertian lobes is one Lambertian lobe; likewise mirrors and glasses of one
-IOR). Until the core can mix BSDFs of different kinds, the kind with the largest weight
-wins and the material gets one warning naming it and the nodes. Socket values are read
-when unlinked or fed by RGB / Value nodes; any other input node (a texture, a math node)
-gives a warning and the socket's own value. Nothing here raises on an unsupported node.
+A surface is read walking back from the material output into a core BSDF tree plus an
+emitted radiance: Principled BSDF -> core Principled, Diffuse -> Diffuse, Glossy -> Glossy
+(Sharp or roughness 0: Mirror), Glass -> Glass / RoughGlass, Refraction -> RoughGlass
+(refraction only), Mix Shader -> core Mix with its factor (two plain Diffuse sides merge
+exactly into one Diffuse), Add Shader: emission adds, a BSDF plus nothing stays itself.
+Emission adds linearly (Mix scales it by (1 - fac, fac)), so emission is always exact.
+
+Colour sockets fed by an Image Texture (UV map from the mesh) or a Color Attribute /
+Attribute node become the material's base-colour texture / per-vertex colour (the core
+multiplies them into the BSDF colour per hit); the core resolves these only for the
+material's top BSDF, so a texture inside a Mix Shader is replaced by its mean colour with
+a warning. Other socket values are read when unlinked or fed by RGB / Value nodes; any other
+input node gives one warning and the socket's own value. Nothing here raises.
 """
 from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 
 # Rec. 709 luminance: Blender's colour-to-float socket conversion in the default colour space
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 DEFAULT_GREY = (0.8, 0.8, 0.8)         # Cycles' surface for a missing material
-SHARP = 0.25                           # roughness below which glossy / metal becomes a mirror
 GLOSSY_NODES = {"BSDF_GLOSSY", "BSDF_ANISOTROPIC"}
 FALLBACK_NODES = {
     "BSDF_TRANSLUCENT", "SUBSURFACE_SCATTERING", "BSDF_VELVET", "BSDF_SHEEN", "BSDF_TOON",
@@ -132,64 +137,147 @@ def _input(node, *names):
 
 
 @dataclass
-class Lobe:
-    kind: str              # 'diffuse', 'mirror', 'glass'
-    weight: float
-    color: np.ndarray
-    node: str              # node name, for messages
-    ior: float = 1.5
+class ImageRef:
+    """An Image Texture feeding a colour socket: the core Texture and the UV map it reads
+    ('' = the mesh's active render UV map)."""
+    texture: object              # core.scene.Texture
+    uv_map: str
+    node: str
+
+    def mean(self) -> np.ndarray:
+        from .world import srgb_to_linear
+        px = np.asarray(self.texture.pixels, np.float32)[..., :3]
+        if self.texture.srgb:
+            px = srgb_to_linear(np.clip(px, 0, None))
+        return px.reshape(-1, 3).mean(0).astype(np.float64)
 
 
 @dataclass
-class Surface:
-    lobes: list = field(default_factory=list)
+class Shade:
+    """What a shader socket produces: a core BSDF (None: nothing reflects), the emitted
+    radiance, and the per-hit colour sources multiplying the BSDF's colour."""
+    bsdf: object = None
     emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    image: Optional[ImageRef] = None
+    attribute: Optional[str] = None     # vertex colour attribute ('' = the default one)
 
-    def scaled(self, f: float) -> "Surface":
-        return Surface([Lobe(l.kind, l.weight * f, l.color, l.node, l.ior) for l in self.lobes], self.emission * f)
 
-    def __add__(self, other: "Surface") -> "Surface":
-        return Surface(self.lobes + other.lobes, self.emission + other.emission)
+def _scale_emission(shade: Shade, f: float) -> Shade:
+    return Shade(shade.bsdf, shade.emission * f, shade.image, shade.attribute)
+
+
+def _plain_diffuse(shade: Shade) -> bool:
+    from core.scene import Diffuse
+    return isinstance(shade.bsdf, Diffuse) and shade.image is None and shade.attribute is None
 
 
 class MaterialReader:
-    """Reads one material's node tree into a Surface, collecting warnings."""
+    """Reads one material's node tree into a Shade, collecting warnings."""
 
-    def __init__(self, material, warn):
+    def __init__(self, material, warn, images=None):
         self.mat = material
         self.where = f"material '{material.name}'"
         self.warn = warn
         self.sockets = SocketReader(self.where, warn)
+        self.images = images if images is not None else {}
 
     def note(self, node, text):
         self.warn(f"{self.where}, node '{node.name}': {text}")
 
-    def surface(self) -> Surface:
+    def surface(self) -> Shade:
+        from core.scene import Diffuse
         mat = self.mat
         tree = mat.node_tree if uses_nodes(mat) else None
         if tree is None:
             # no node tree: Cycles shades with a diffuse BSDF of the viewport colour
-            return Surface([Lobe("diffuse", 1.0, np.array(mat.diffuse_color[:3], np.float64), "diffuse_color")])
+            return Shade(Diffuse(np.array(mat.diffuse_color[:3], np.float64)))
         out = tree.get_output_node("CYCLES") if hasattr(tree, "get_output_node") else None
         if out is None:
             out = next((n for n in tree.nodes if n.type == "OUTPUT_MATERIAL"), None)
         if out is None:
             self.warn(f"{self.where}: no Material Output node; rendered black (as in Cycles)")
-            return Surface()
+            return Shade()
         for name in ("Volume", "Displacement"):
             s = out.inputs.get(name)
             if s is not None and s.is_linked:
                 self.note(out, f"{name.lower()} is not supported by the core yet; ignored")
         return self.closure(out.inputs["Surface"], depth=0)
 
-    def closure(self, socket, depth, stack=()) -> Surface:
+    # ------------------------------------------------------------------ colour sources
+    def color_source(self, socket, node, stack):
+        """(rgb, ImageRef or None, attribute name or None) of a colour socket: a texture or a
+        colour attribute replaces the colour (rgb 1), anything else is read as a value."""
+        src, out, sstack = self.sockets.source(socket, stack)
+        if src is not None and src.type == "TEX_IMAGE" and out is not None and out.name == "Color":
+            ref = self.image_ref(src, sstack)
+            if ref is not None:
+                return np.ones(3), ref, None
+            return self.sockets.color(socket, node, stack), None, None
+        if src is not None and src.type == "VERTEX_COLOR" and out is not None and out.name == "Color":
+            return np.ones(3), None, str(getattr(src, "layer_name", ""))
+        if src is not None and src.type == "ATTRIBUTE" and out is not None and out.name in ("Color", "Vector"):
+            if getattr(src, "attribute_type", "GEOMETRY") == "GEOMETRY" and src.attribute_name:
+                return np.ones(3), None, str(src.attribute_name)
+            self.note(src, f"{src.attribute_type.lower()} attributes are not supported; using the socket's value")
+            return np.array(socket.default_value[:3], np.float64), None, None
+        return self.sockets.color(socket, node, stack), None, None
+
+    def image_ref(self, tex, stack):
+        """ImageRef of an Image Texture node, or None with a warning."""
+        from core.scene import Texture
+        from .world import image_is_srgb, image_pixels
+        image = getattr(tex, "image", None)
+        if image is None:
+            self.note(tex, "image texture without an image; using the socket's value")
+            return None
+        uv_map = ""
+        vec = tex.inputs.get("Vector")
+        if vec is not None and vec.is_linked:
+            src, out, _ = self.sockets.source(vec, stack)
+            if src is not None and src.type == "UVMAP":
+                uv_map = str(src.uv_map)
+            elif src is not None and src.type == "TEX_COORD" and out is not None and out.name == "UV":
+                uv_map = ""
+            elif src is not None:
+                self.note(tex, f"texture coordinates from '{src.name}' ({src.bl_idname}) are not supported; "
+                               f"using the mesh's UV map")
+        if getattr(tex, "projection", "FLAT") != "FLAT":
+            self.note(tex, f"{tex.projection.lower()} projection is not supported; using flat (UV)")
+        if getattr(tex, "extension", "REPEAT") != "REPEAT":
+            self.note(tex, f"extension {tex.extension.lower()} is not supported; using repeat")
+        if getattr(tex, "interpolation", "Linear") != "Linear":
+            self.note(tex, f"{tex.interpolation} interpolation is not supported; using linear")
+        key = image.name_full if hasattr(image, "name_full") else image.name
+        if key not in self.images:
+            px = image_pixels(image)
+            if px is None:
+                self.images[key] = None
+            else:
+                if px.shape[2] < 3:
+                    px = np.repeat(px[..., :1], 3, axis=2)
+                px = np.ascontiguousarray(np.nan_to_num(px[..., :3], nan=0.0, posinf=0.0, neginf=0.0), np.float32)
+                srgb = image_is_srgb(image, f"{self.where}, node '{tex.name}'", self.warn)
+                self.images[key] = Texture(pixels=px, srgb=srgb, name=image.name)
+        texture = self.images[key]
+        if texture is None:
+            self.note(tex, f"image '{image.name}' has no pixels (missing file?); using the socket's value")
+            return None
+        return ImageRef(texture, uv_map, tex.name)
+
+    # ------------------------------------------------------------------ shaders
+    def closure(self, socket, depth, stack=()) -> Shade:
+        from core.scene import Diffuse, Glass, Glossy, Mirror, RoughGlass
         node, _, stack = self.sockets.source(socket, stack)
         if node is None:
-            return Surface()
+            return Shade()
         if depth > 32:
             self.note(node, "shader tree is too deep; ignored below this node")
-            return Surface()
+            return Shade()
         t = node.type
+
+        def cs(name_or_socket):
+            sock = node.inputs[name_or_socket] if isinstance(name_or_socket, (str, int)) else name_or_socket
+            return self.color_source(sock, node, stack)
 
         def c(name_or_socket):
             sock = node.inputs[name_or_socket] if isinstance(name_or_socket, (str, int)) else name_or_socket
@@ -199,135 +287,206 @@ class MaterialReader:
             sock = node.inputs[name_or_socket] if isinstance(name_or_socket, (str, int)) else name_or_socket
             return self.sockets.value(sock, node, stack)
 
+        def colored(bsdf_of_color):
+            rgb, img, attr = cs("Color")
+            return Shade(bsdf_of_color(np.clip(rgb, 0, None)), np.zeros(3), img, attr)
+
         if t == "MIX_SHADER":
             f = min(max(v(0), 0.0), 1.0)
-            return (self.closure(node.inputs[1], depth + 1, stack).scaled(1 - f)
-                    + self.closure(node.inputs[2], depth + 1, stack).scaled(f))
+            a = self.closure(node.inputs[1], depth + 1, stack)
+            b = self.closure(node.inputs[2], depth + 1, stack)
+            return self.mix(node, a, b, f)
         if t == "ADD_SHADER":
-            return self.closure(node.inputs[0], depth + 1, stack) + self.closure(node.inputs[1], depth + 1, stack)
+            a = self.closure(node.inputs[0], depth + 1, stack)
+            b = self.closure(node.inputs[1], depth + 1, stack)
+            return self.add(node, a, b)
         if t == "EMISSION":
-            return Surface([], c("Color") * v("Strength"))
+            rgb, img, attr = cs("Color")
+            if img is not None:
+                self.note(node, f"a texture ('{img.node}') on emission is not supported; using its mean colour")
+                rgb = img.mean()
+            if attr is not None:
+                self.note(node, "a colour attribute on emission is not supported; using white")
+            return Shade(None, rgb * v("Strength"))
         if t == "BSDF_DIFFUSE":
             rough = _input(node, "Roughness")
             if rough is not None and v(rough) > 0:
                 self.note(node, "Oren-Nayar roughness is not supported by the core yet; rendered Lambertian")
-            return Surface([Lobe("diffuse", 1.0, c("Color"), node.name)])
+            return colored(lambda col: Diffuse(np.minimum(col, 1)))
         if t in GLOSSY_NODES:
-            rough = _input(node, "Roughness")
-            if rough is not None and v(rough) > 1e-3:
-                self.note(node, "rough glossy reflection is not supported by the core yet; rendered as a mirror")
-            return Surface([Lobe("mirror", 1.0, c("Color"), node.name)])
+            rough_s = _input(node, "Roughness")
+            rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
+            dist = getattr(node, "distribution", "GGX")
+            aniso = _input(node, "Anisotropy")
+            if aniso is not None and abs(v(aniso)) > 1e-6:
+                self.note(node, "anisotropy is not supported by the core; rendered isotropic")
+            if dist == "SHARP" or rough <= 0:
+                return colored(lambda col: Mirror(np.minimum(col, 1)))
+            if dist not in ("GGX", "MULTI_GGX"):
+                self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
+            return colored(lambda col: Glossy(np.minimum(col, 1), rough))
         if t in ("BSDF_GLASS", "BSDF_REFRACTION"):
-            rough = _input(node, "Roughness")
-            if rough is not None and v(rough) > 1e-3:
-                self.note(node, "rough glass is not supported by the core yet; rendered smooth")
+            rough_s = _input(node, "Roughness")
+            rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
+            dist = getattr(node, "distribution", "GGX")
+            ior = v("IOR")
+            if not ior > 0:
+                self.note(node, f"IOR {ior} is not positive; using 1.5")
+                ior = 1.5
+            if dist == "SHARP":
+                rough = 0.0
+            elif dist not in ("GGX", "MULTI_GGX") and rough > 0:
+                self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
             if t == "BSDF_REFRACTION":
-                self.note(node, "pure refraction is not supported by the core yet; rendered as glass (with Fresnel reflection)")
-            return Surface([Lobe("glass", 1.0, c("Color"), node.name, v("IOR"))])
+                return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough, refraction_only=True))
+            if rough > 0:
+                return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough))
+            return colored(lambda col: Glass(ior, np.minimum(col, 1)))
         if t == "BSDF_PRINCIPLED":
-            return self.principled(node, c, v)
+            return self.principled(node, cs, c, v)
         if t in ("BSDF_TRANSPARENT", "HOLDOUT"):
             self.note(node, f"{node.bl_label} is not supported by the core yet; it contributes nothing")
-            return Surface()
+            return Shade()
         color = _input(node, "Color", "Base Color")
         col = c(color) if color is not None else np.array(DEFAULT_GREY)
         if t in FALLBACK_NODES:
             self.note(node, f"{node.bl_label} is not supported by the core yet; rendered as diffuse")
         else:
             self.note(node, f"node type {node.bl_idname} is not supported as a shader; rendered as diffuse")
-        return Surface([Lobe("diffuse", 1.0, col, node.name)])
+        return Shade(Diffuse(np.clip(col, 0, 1)))
 
-    def principled(self, node, c, v) -> Surface:
-        base = c("Base Color")
+    def principled(self, node, cs, c, v) -> Shade:
+        from core.scene import Principled
+        base, img, attr = cs("Base Color")
         metallic = min(max(v("Metallic"), 0.0), 1.0)
-        rough = v("Roughness")
+        rough = min(max(v("Roughness"), 0.0), 1.0)
         trans_s = _input(node, "Transmission Weight", "Transmission")
         trans = min(max(v(trans_s), 0.0), 1.0) if trans_s is not None else 0.0
         ior = v("IOR")
-        lobes = []
-        if metallic > 0:
-            lobes.append(Lobe("mirror" if rough < SHARP else "diffuse", metallic, base, node.name))
-        if (1 - metallic) * trans > 0:
-            lobes.append(Lobe("glass", (1 - metallic) * trans, base, node.name, ior))
-        if (1 - metallic) * (1 - trans) > 0:
-            lobes.append(Lobe("diffuse", (1 - metallic) * (1 - trans), base, node.name))
+        if not ior > 0:
+            self.note(node, f"IOR {ior} is not positive; using 1.5")
+            ior = 1.5
+        # Blender >= 4: Specular IOR Level (0.5 = the IOR's own Fresnel); < 4: Specular (0.5 = F0 0.04)
+        spec_s = _input(node, "Specular IOR Level", "Specular")
+        specular = 2.0 * max(v(spec_s), 0.0) if spec_s is not None else 1.0
         em_c = _input(node, "Emission Color", "Emission")
         em_s = _input(node, "Emission Strength")
         emission = c(em_c) * (v(em_s) if em_s is not None else 1.0) if em_c is not None else np.zeros(3)
         alpha = _input(node, "Alpha")
         if alpha is not None and v(alpha) < 1:
             self.note(node, "alpha (transparency) is not supported by the core yet; rendered opaque")
-        kinds = sorted({l.kind for l in lobes})
-        rough_note = f", roughness {rough:.2f} ignored" if rough >= SHARP or "glass" in kinds else ""
-        self.note(node, "Principled BSDF approximated by " + " + ".join(kinds)
-                  + " (the core has no microfacet BSDF yet: specular, coat, sheen, subsurface ignored"
-                  + rough_note + ")")
-        return Surface(lobes, emission)
+        ignored = []
+        for label, names in (("subsurface", ("Subsurface Weight", "Subsurface")), ("coat", ("Coat Weight", "Clearcoat")),
+                             ("sheen", ("Sheen Weight", "Sheen")), ("anisotropy", ("Anisotropic",)),
+                             ("thin film", ("Thin Film Thickness",))):
+            s = _input(node, *names)
+            if s is not None and abs(v(s)) > 1e-6:
+                ignored.append(label)
+        if ignored:
+            self.note(node, f"Principled {', '.join(ignored)} not supported by the core yet; ignored")
+        bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
+                          transmission=trans, specular=specular)
+        return Shade(bsdf, emission, img, attr)
+
+    # ------------------------------------------------------------------ combining
+    def _flatten(self, node, shade: Shade):
+        """A component of a Mix: the core ignores components' textures, so they become the
+        texture's mean colour (vertex colours: white)."""
+        if shade.bsdf is None or (shade.image is None and shade.attribute is None):
+            return shade.bsdf
+        b = shade.bsdf
+        if shade.image is not None:
+            mean = shade.image.mean()
+            self.note(node, f"texture '{shade.image.node}' inside a mix is not supported by the core; "
+                            f"using its mean colour {tuple(np.round(mean, 3))}")
+            b = _with_color(b, np.asarray(b.color, np.float64) * mean)
+        if shade.attribute is not None:
+            self.note(node, "a colour attribute inside a mix is not supported by the core; using white")
+        return b
+
+    def mix(self, node, a: Shade, b: Shade, f: float) -> Shade:
+        from core.scene import Black, Diffuse, Mix
+        emission = a.emission * (1 - f) + b.emission * f
+        if f <= 0 or b.bsdf is None and a.bsdf is None:
+            return Shade(a.bsdf, emission, a.image, a.attribute) if f <= 0 else Shade(None, emission)
+        if f >= 1:
+            return Shade(b.bsdf, emission, b.image, b.attribute)
+        if _plain_diffuse(a) and _plain_diffuse(b):      # Lambertian lobes add exactly
+            col = (1 - f) * np.asarray(a.bsdf.color, np.float64) + f * np.asarray(b.bsdf.color, np.float64)
+            return Shade(Diffuse(col), emission)
+        ba = self._flatten(node, a) if a.bsdf is not None else Black()
+        bb = self._flatten(node, b) if b.bsdf is not None else Black()
+        return Shade(Mix(ba, bb, f), emission)
+
+    def add(self, node, a: Shade, b: Shade) -> Shade:
+        from core.scene import Diffuse, Mix
+        emission = a.emission + b.emission
+        if b.bsdf is None:
+            return Shade(a.bsdf, emission, a.image, a.attribute)
+        if a.bsdf is None:
+            return Shade(b.bsdf, emission, b.image, b.attribute)
+        if _plain_diffuse(a) and _plain_diffuse(b):
+            col = np.asarray(a.bsdf.color, np.float64) + np.asarray(b.bsdf.color, np.float64)
+            if np.any(col > 1):
+                self.note(node, f"added diffuse albedo {tuple(np.round(col, 3))} above 1 is clamped")
+            return Shade(Diffuse(np.minimum(col, 1)), emission)
+        self.note(node, "adding two BSDFs is not supported by the core (it would not conserve energy); "
+                        "rendered as their average (Mix Shader 0.5)")
+        return Shade(Mix(self._flatten(node, a), self._flatten(node, b), 0.5), emission)
 
 
-def core_material(name, surface: Surface, warn, where):
-    """Core Material from a Surface: merge lobes of one kind, keep the dominant kind."""
-    from core.scene import Black, Diffuse, Glass, Material, Mirror
+def _with_color(bsdf, color):
+    import copy
+    from core.scene import Mix
+    if isinstance(bsdf, Mix) or not hasattr(bsdf, "color"):
+        return bsdf
+    out = copy.copy(bsdf)
+    out.color = np.clip(color, 0, 1)
+    return out
 
-    lobes = [l for l in surface.lobes if l.weight > 0]
-    emission = np.maximum(surface.emission, 0)
-    if not lobes:
-        return Material(name=name, bsdf=Black(), emission=emission)
-    groups = {}
-    for l in lobes:
-        key = (l.kind, round(l.ior, 6) if l.kind == "glass" else None)
-        groups.setdefault(key, []).append(l)
-    total = sum(l.weight for l in lobes)
-    key, group = max(groups.items(), key=lambda kv: sum(l.weight for l in kv[1]))
-    w = sum(l.weight for l in group)
-    if len(groups) > 1:
-        others = sorted({f"{l.kind} ('{l.node}')" for k, g in groups.items() if k != key for l in g})
-        warn(f"{where}: mixes {key[0]} with {', '.join(others)}; the core cannot mix BSDFs of different kinds yet, "
-             f"using {key[0]} (weight {w / total:.2f})")
-    # one kind: the exact sum of its lobes; several: the dominant kind takes the total
-    # weight, so the material keeps its brightness
-    color = sum(l.weight * np.asarray(l.color, np.float64) for l in group) / w * total
-    color = np.clip(color, 0, None)
-    if key[0] == "diffuse":
-        if np.any(color > 1):
-            warn(f"{where}: diffuse albedo {tuple(np.round(color, 3))} above 1 is clamped (it would create energy)")
-            color = np.minimum(color, 1)
-        bsdf = Diffuse(color)
-    elif key[0] == "mirror":
-        bsdf = Mirror(np.minimum(color, 1))
-    else:
-        ior = float(group[0].ior)
-        if not ior > 0:
-            warn(f"{where}: IOR {ior} is not positive; using 1.5")
-            ior = 1.5
-        bsdf = Glass(ior, np.minimum(color, 1))
-    return Material(name=name, bsdf=bsdf, emission=emission)
+
+def core_material(name, shade: Shade, warn, where):
+    """Core Material from a Shade."""
+    from core.scene import Black, Material
+    emission = np.maximum(shade.emission, 0)
+    bsdf = shade.bsdf if shade.bsdf is not None else Black()
+    texture = shade.image.texture if shade.image is not None and shade.bsdf is not None else None
+    return Material(name=name, bsdf=bsdf, emission=emission, base_color_texture=texture,
+                    use_vertex_color=shade.attribute is not None and shade.bsdf is not None)
 
 
 class MaterialTable:
-    """Core materials in the order meshes index them; one entry per Blender material."""
+    """Core materials in the order meshes index them; one entry per Blender material.
+    `needs[i]` = (uv map, colour attribute) the mesh must export for material i (None: not
+    needed; '' = the mesh's default one)."""
 
     def __init__(self, warn):
         self.warn = warn
         self.materials = []
+        self.needs = []
         self._index = {}
+        self._images = {}
 
     def index(self, material) -> int:
         key = None if material is None else material.original.name_full if hasattr(material, "original") else material.name_full
         if key in self._index:
             return self._index[key]
+        need = (None, None)
         if material is None:
             from core.scene import Diffuse, Material
             mat = Material(name="(no material)", bsdf=Diffuse(DEFAULT_GREY))
         else:
             where = f"material '{material.name}'"
             try:
-                surface = MaterialReader(material, self.warn).surface()
-                mat = core_material(material.name, surface, self.warn, where)
+                shade = MaterialReader(material, self.warn, self._images).surface()
+                mat = core_material(material.name, shade, self.warn, where)
+                need = (shade.image.uv_map if mat.base_color_texture is not None else None,
+                        shade.attribute if mat.use_vertex_color else None)
             except Exception as exc:      # a node layout nobody foresaw must not stop the render
                 self.warn(f"{where}: could not be read ({type(exc).__name__}: {exc}); rendered as grey diffuse")
                 from core.scene import Diffuse, Material
                 mat = Material(name=material.name, bsdf=Diffuse(DEFAULT_GREY))
         self._index[key] = len(self.materials)
         self.materials.append(mat)
+        self.needs.append(need)
         return self._index[key]

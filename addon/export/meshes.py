@@ -9,6 +9,11 @@ shades flat); a mesh shaded by vertex normals only shares vertices; anything els
 edges, auto smooth, custom normals, mixed flat and smooth faces) is split per triangle
 corner with the corner normals, flat triangles getting their own triangle normal as in
 Cycles.
+
+UVs and vertex colours are read only for meshes whose materials use them (an Image Texture
+or a Color Attribute / Attribute node): the core takes them per vertex, while Blender's UVs
+(and corner-domain colours) live on face corners, so such meshes are split per triangle
+corner, each corner carrying its own UV, colour and normal.
 """
 from __future__ import annotations
 
@@ -28,6 +33,8 @@ class MeshArrays:
     indices: np.ndarray              # (M, 3) int64
     normals: Optional[np.ndarray]    # (N, 3) float32 or None (flat)
     material_slot: np.ndarray        # (M,) material slot index per triangle
+    uvs: Optional[np.ndarray] = None     # (N, 2) float32 per vertex
+    colors: Optional[np.ndarray] = None  # (N, 3) float32 linear, per vertex
 
 
 def _get(collection, attr, n, dtype, width=1):
@@ -57,8 +64,64 @@ def _shaded_by_vertex_normals(mesh) -> bool:
     return True     # callers check that every face is smooth
 
 
-def mesh_arrays(mesh) -> Optional[MeshArrays]:
-    """Triangles of an evaluated mesh; None when it has none."""
+def _uv_corners(mesh, name, n_loops, where, warn):
+    """(n_loops, 2) float32 UVs of the named UV map ('' = the active render one), or None."""
+    layers = getattr(mesh, "uv_layers", None)
+    if layers is None or len(layers) == 0:
+        warn(f"{where}: has no UV map but its material uses an image texture; the texture is read at UV (0, 0)")
+        return np.zeros((n_loops, 2), np.float32)
+    layer = layers.get(name) if name else None
+    if name and layer is None:
+        warn(f"{where}: has no UV map '{name}'; using the default one")
+    if layer is None:
+        layer = next((l for l in layers if getattr(l, "active_render", False)), None) or layers.active or layers[0]
+    return _get(layer.data, "uv", n_loops, np.float32, 2)
+
+
+def _default_color_name(mesh):
+    ca = getattr(mesh, "color_attributes", None)
+    if ca is None:
+        return None
+    name = getattr(ca, "default_color_name", None)      # Blender >= 3.5
+    if name:
+        return name
+    idx = getattr(ca, "render_color_index", -1)
+    if 0 <= idx < len(ca):
+        return ca[idx].name
+    return ca[0].name if len(ca) else None
+
+
+def _color_attribute(mesh, name, n_vert, n_loops, where, warn):
+    """('POINT' | 'CORNER', (n, 3) float32 linear colours) of a colour attribute ('' = the
+    default colour attribute), or None with a warning."""
+    if not name:
+        name = _default_color_name(mesh)
+    attrs = getattr(mesh, "attributes", None)
+    attr = attrs.get(name) if (attrs is not None and name) else None
+    if attr is None:
+        warn(f"{where}: has no colour attribute '{name or ''}' that its material reads; black, as in Cycles")
+        return "POINT", np.zeros((n_vert, 3), np.float32)
+    domain = attr.domain
+    n = {"POINT": n_vert, "CORNER": n_loops}.get(domain)
+    if n is None:
+        warn(f"{where}: attribute '{name}' on the {domain.lower()} domain is not supported; using white")
+        return None
+    dt = attr.data_type
+    if dt in ("FLOAT_COLOR", "BYTE_COLOR"):
+        col = _get(attr.data, "color", n, np.float32, 4)[:, :3]      # scene linear in both cases
+    elif dt == "FLOAT_VECTOR":
+        col = _get(attr.data, "vector", n, np.float32, 3)
+    elif dt == "FLOAT":
+        col = np.repeat(_get(attr.data, "value", n, np.float32)[:, None], 3, axis=1)
+    else:
+        warn(f"{where}: attribute '{name}' of type {dt.lower()} is not supported as a colour; using white")
+        return None
+    return domain, np.clip(np.nan_to_num(col, nan=0.0, posinf=0.0), 0, None)
+
+
+def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m: None) -> Optional[MeshArrays]:
+    """Triangles of an evaluated mesh; None when it has none. uv_map / color_attr: names
+    ('' = default) of the UVs / colour attribute to export, None: not needed."""
     mesh.calc_loop_triangles()
     tris = mesh.loop_triangles
     n_tri = len(tris)
@@ -70,25 +133,43 @@ def mesh_arrays(mesh) -> Optional[MeshArrays]:
     slot = _get(tris, "material_index", n_tri, np.int32)
     smooth = _get(tris, "use_smooth", n_tri, bool)
     custom = bool(getattr(mesh, "has_custom_normals", False))
-    if not smooth.any() and not custom:
-        return MeshArrays(co, tv, None, slot)
-    if smooth.all() and _shaded_by_vertex_normals(mesh):
-        vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)
-        return MeshArrays(co, tv, vn, slot)
     n_loops = len(mesh.loops)
-    cn = _corner_normals(mesh, n_loops)
-    pos = co[tv].reshape(-1, 3)
-    if cn is None:
-        return MeshArrays(co, tv, None, slot)
+    colors = None
+    if color_attr is not None:
+        colors = _color_attribute(mesh, color_attr, n_vert, n_loops, where, warn)
+    per_corner = uv_map is not None or (colors is not None and colors[0] == "CORNER")
+    all_flat = not smooth.any() and not custom
+    by_vertex = smooth.all() and _shaded_by_vertex_normals(mesh)
+    if not per_corner:
+        vcol = colors[1] if colors is not None else None
+        if all_flat:
+            return MeshArrays(co, tv, None, slot, None, vcol)
+        if by_vertex:
+            vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)
+            return MeshArrays(co, tv, vn, slot, None, vcol)
     tl = _get(tris, "loops", n_tri, np.int32, 3)
+    pos = co[tv].reshape(-1, 3)
+    idx = np.arange(3 * n_tri, dtype=np.int64).reshape(n_tri, 3)
+    uvs = _uv_corners(mesh, uv_map, n_loops, where, warn)[tl].reshape(-1, 2) if uv_map is not None else None
+    vcol = None
+    if colors is not None:
+        domain, col = colors
+        vcol = (col[tl] if domain == "CORNER" else col[tv]).reshape(-1, 3)
+    if all_flat:
+        return MeshArrays(pos, idx, None, slot, uvs, vcol)
+    if by_vertex:
+        vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)
+        return MeshArrays(pos, idx, vn[tv].reshape(-1, 3), slot, uvs, vcol)
+    cn = _corner_normals(mesh, n_loops)
+    if cn is None:
+        return MeshArrays(pos, idx, None, slot, uvs, vcol)
     nrm = cn[tl].reshape(n_tri, 3, 3)
     flat = ~smooth
     if flat.any():
         p = pos.reshape(n_tri, 3, 3)[flat].astype(np.float64)
         fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
         nrm[flat] = fn[:, None, :].astype(np.float32)       # the core normalises
-    idx = np.arange(3 * n_tri, dtype=np.int64).reshape(n_tri, 3)
-    return MeshArrays(pos, idx, nrm.reshape(-1, 3), slot)
+    return MeshArrays(pos, idx, nrm.reshape(-1, 3), slot, uvs, vcol)
 
 
 class GeometryCache:
@@ -107,16 +188,32 @@ class GeometryCache:
         # converted geometry belongs to the evaluated object (its modifiers), not only its data
         return (obj.type, obj.original.as_pointer(), data.as_pointer() if data else 0, mats)
 
+    def _needs(self, obj, mat_ids):
+        """The UV map and colour attribute this object's materials read (None: none)."""
+        uv, col = None, None
+        for i in np.unique(mat_ids):
+            u, c = self.materials.needs[int(i)]
+            for want, have, what in ((u, uv, "UV map"), (c, col, "colour attribute")):
+                if want is not None and have is not None and want != have:
+                    self.warn(f"object '{obj.name}': its materials read different {what}s ('{have}', '{want}'); "
+                              f"using '{have}' for all")
+            uv = u if uv is None else uv
+            col = c if col is None else col
+        return uv, col
+
     def _read(self, obj):
+        where = f"object '{obj.name}'"
         if obj.type == "MESH":
-            arrays = mesh_arrays(obj.data)
             mat_ids = self._material_ids(obj, obj.data)
-            return arrays, mat_ids
+            uv, col = self._needs(obj, mat_ids)
+            return mesh_arrays(obj.data, uv, col, where, self.warn), mat_ids
         mesh = obj.to_mesh()
         try:
             if mesh is None:
                 return None, None
-            return mesh_arrays(mesh), self._material_ids(obj, mesh)
+            mat_ids = self._material_ids(obj, mesh)
+            uv, col = self._needs(obj, mat_ids)
+            return mesh_arrays(mesh, uv, col, where, self.warn), mat_ids
         finally:
             obj.to_mesh_clear()
 
@@ -153,4 +250,4 @@ class GeometryCache:
             self.warn(f"object '{obj.name}': degenerate transform (zero scale); skipped")
             return
         out.append(Mesh(arrays.positions, arrays.indices, materials, normals=arrays.normals,
-                        transform=m, name=obj.name))
+                        transform=m, name=obj.name, uvs=arrays.uvs, colors=arrays.colors))

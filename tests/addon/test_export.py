@@ -44,6 +44,8 @@ def test_unit_formulas():
     assert L.sun_radiance(P, 0.0) is None
     assert L.area_of("SQUARE", 2, 2) == 4 and L.area_of("RECTANGLE", 2, 3) == 6
     assert np.isclose(L.area_of("DISK", 2, 2), np.pi) and np.isclose(L.area_of("ELLIPSE", 2, 4), 2 * np.pi)
+    from addon.export.camera import aperture_radius
+    assert np.isclose(aperture_radius(50.0, 2.0), 0.05 / 4)       # lens 1e-3 / (2 fstop), metres
     # a sphere light has the intensity of the point light of equal power, seen from afar
     r = 0.3
     assert np.allclose(L.sphere_radiance(P, r) * np.pi * r ** 2, L.point_intensity(P))
@@ -90,33 +92,70 @@ def test_point_and_area_lights_in_cycles_units(scene):
     assert np.allclose(d.radiance, area_L(np.pi * 0.16))
 
 
-def test_unsupported_lights_warn_and_fall_back(scene):
-    from core.scene import PointLight
+def _world(name, color, strength):
+    """A node world: Background of `color` x `strength`."""
+    world = bpy.data.worlds.new(name)
+    if world.node_tree is None:                   # Blender < 5 creates worlds without nodes
+        world.use_nodes = True
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    bg.inputs["Color"].default_value = (*color, 1.0)
+    bg.inputs["Strength"].default_value = strength
+    return world
+
+
+def test_sphere_spot_sun_world_in_cycles_units(scene):
+    """Point with a radius -> SphereLight (L = P / (4 pi^2 r^2)); spot -> SpotLight with a point's
+    on-axis intensity P / (4 pi) (radius 0) or the sphere radiance; sun -> SunLight of
+    irradiance = strength, pointing at the sun; world colour x strength -> Environment."""
+    from core.scene import DiskLight, Environment, SphereLight, SpotLight, SunLight
+    from addon.export.lights import legacy_spot_cosine
     S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
     S.camera((0, -8, 3), (0, 0, 0))
-    S.light("SPOT", (0, 0, 3), 80.0, "spot", shadow_soft_size=0.0)
+    tilt = (math.radians(30), 0, 0)                       # -Z turned towards +Y
+    axis = np.array([0, math.sin(math.radians(30)), -math.cos(math.radians(30))])
+    S.light("SPOT", (0, 0, 3), 80.0, "spot", rotation=tilt, shadow_soft_size=0.0,
+            spot_size=math.radians(50), spot_blend=0.3, color=(1.0, 0.5, 0.25))
+    S.light("SPOT", (1, 0, 3), 80.0, "soft_spot", shadow_soft_size=0.25, spot_size=math.radians(70))
     S.light("POINT", (0, 1, 3), 80.0, "ball", shadow_soft_size=0.2)
-    S.light("SUN", (0, 0, 9), 3.0, "sun")
+    S.light("SUN", (0, 0, 9), 3.0, "sun", rotation=tilt, angle=math.radians(4), color=(1.0, 0.9, 0.8))
+    S.light("SUN", (0, 0, 9), 2.0, "sharp_sun", angle=0.0)
     oval = S.light("AREA", (0, 0, 4), 50.0, "oval", shape="ELLIPSE", size=1.0, size_y=0.5)
     if hasattr(oval, "visible_camera"):
         oval.visible_camera = False
-    world = bpy.data.worlds.new("sky")
-    world.color = (0.2, 0.3, 0.4)
-    scene.world = world
+    scene.world = _world("sky", (0.2, 0.3, 0.4), 2.0)
     ex = export(scene)
     text = "\n".join(ex.warnings)
-    for name in ("light 'spot'", "light 'ball'", "light 'sun'", "light 'oval'", "world 'sky'"):
-        assert name in text, name
-    assert "elliptical" in text and "cone" in text and "sphere light" in text
-    if hasattr(oval, "visible_camera"):
-        assert "light 'oval': hidden from the camera" in text
+    spot_warned = [w for w in ex.warnings if "cosine" in w]
+    assert bool(spot_warned) == legacy_spot_cosine()
+    others = [w for w in ex.warnings if "cosine" not in w and "light 'oval'" not in w and "world 'sky'" not in w]
+    assert not others, others
     (spot,) = by_name(ex.scene.lights, "spot")
+    assert isinstance(spot, SpotLight) and spot.radius == 0
+    assert np.allclose(spot.intensity, 80 * np.array([1.0, 0.5, 0.25]) / (4 * np.pi))
+    assert np.allclose(spot.direction, axis, atol=1e-6) and np.allclose(spot.position, (0, 0, 3))
+    assert np.isclose(spot.spot_size, math.radians(50)) and np.isclose(spot.spot_blend, 0.3)
+    (soft,) = by_name(ex.scene.lights, "soft_spot")
+    assert isinstance(soft, SpotLight) and np.isclose(soft.radius, 0.25)
+    assert np.allclose(soft.radiance, 80 / (4 * np.pi ** 2 * 0.25 ** 2))
+    assert np.allclose(soft.direction, (0, 0, -1), atol=1e-6)
     (ball,) = by_name(ex.scene.lights, "ball")
-    assert isinstance(spot, PointLight) and np.allclose(spot.intensity, 80 / (4 * np.pi))
-    assert isinstance(ball, PointLight) and np.allclose(ball.intensity, 80 / (4 * np.pi))
+    assert isinstance(ball, SphereLight) and np.isclose(ball.radius, 0.2)
+    assert np.allclose(ball.radiance, 80 / (4 * np.pi ** 2 * 0.04))
+    assert np.allclose(ball.position, (0, 1, 3))
+    (sun,) = by_name(ex.scene.lights, "sun")
+    assert isinstance(sun, SunLight)
+    assert np.allclose(sun.irradiance, 3.0 * np.array([1.0, 0.9, 0.8]))
+    assert np.allclose(sun.direction, -axis, atol=1e-6) and np.isclose(sun.angle, math.radians(4))
+    (sharp,) = by_name(ex.scene.lights, "sharp_sun")
+    assert sharp.angle == 0 and np.allclose(sharp.direction, (0, 0, 1), atol=1e-6)
     (oval,) = by_name(ex.scene.lights, "oval")     # a disk of the ellipse's area and radiance
-    assert np.isclose(np.pi * oval.radius ** 2, np.pi * 0.5 * 0.25)
-    assert not [l for l in ex.scene.lights if l.name == "sun"]
+    assert isinstance(oval, DiskLight) and np.isclose(np.pi * oval.radius ** 2, np.pi * 0.5 * 0.25)
+    assert "elliptical" in text
+    if hasattr(bpy.data.objects["oval"], "visible_camera"):
+        assert "light 'oval': hidden from the camera" in text
+    (env,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
+    assert env.image is None and np.allclose(np.asarray(env.color) * env.strength, (0.4, 0.6, 0.8))
+    assert "world 'sky'" not in text
 
 
 def test_emission_mesh_radiance(scene):
@@ -282,19 +321,26 @@ def _principled(nt, **inputs):
     return node.outputs[0]
 
 
+def _glossy_node(nt):
+    return nt.nodes.new("ShaderNodeBsdfGlossy" if hasattr(bpy.types, "ShaderNodeBsdfGlossy") else "ShaderNodeBsdfAnisotropic")
+
+
 def test_material_mapping_and_warnings(scene):
-    from core.scene import Diffuse, Glass, Mirror
+    from core.scene import Black, Diffuse, Glass, Glossy, Mirror, Mix, Principled, RoughGlass
     S.camera((0, -12, 3), (0, 0, 0))
     S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
 
     def glass(nt):
-        return _principled(nt, **{"Base Color": (0.9, 0.9, 1.0, 1.0), "Transmission": 1.0, "IOR": 1.45})
+        return _principled(nt, **{"Base Color": (0.9, 0.9, 1.0, 1.0), "Transmission": 1.0, "IOR": 1.45,
+                                  "Roughness": 0.0})
 
     def metal(nt):
         return _principled(nt, **{"Base Color": (0.9, 0.6, 0.2, 1.0), "Metallic": 1.0, "Roughness": 0.05})
 
     def plastic(nt):
-        return _principled(nt, **{"Base Color": (0.2, 0.4, 0.6, 1.0)})
+        return _principled(nt, **{"Base Color": (0.2, 0.4, 0.6, 1.0), "Roughness": 0.3, "Metallic": 0.25,
+                                  "Transmission": 0.5, "IOR": 1.6, "Emission Color": (1.0, 0.5, 0.0, 1.0),
+                                  "Emission": (1.0, 0.5, 0.0, 1.0), "Emission Strength": 2.0})
 
     def mixed(nt):
         mix = nt.nodes.new("ShaderNodeMixShader")
@@ -303,10 +349,22 @@ def test_material_mapping_and_warnings(scene):
         rgb = nt.nodes.new("ShaderNodeRGB")
         rgb.outputs[0].default_value = (0.7, 0.1, 0.1, 1.0)
         nt.links.new(rgb.outputs[0], d.inputs["Color"])
-        g = nt.nodes.new("ShaderNodeBsdfGlossy" if hasattr(bpy.types, "ShaderNodeBsdfGlossy") else "ShaderNodeBsdfAnisotropic")
+        g = _glossy_node(nt)
         g.name = "Gloss"
+        g.inputs["Roughness"].default_value = 0.4
+        g.inputs["Color"].default_value = (0.9, 0.8, 0.7, 1.0)
         nt.links.new(d.outputs[0], mix.inputs[1])
         nt.links.new(g.outputs[0], mix.inputs[2])
+        return mix.outputs[0]
+
+    def half_glow(nt):             # Mix of a BSDF and an emission: Mix(Diffuse, Black), emission scaled
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        mix.inputs[0].default_value = 0.25
+        d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        e = nt.nodes.new("ShaderNodeEmission")
+        e.inputs["Strength"].default_value = 4.0
+        nt.links.new(d.outputs[0], mix.inputs[1])
+        nt.links.new(e.outputs[0], mix.inputs[2])
         return mix.outputs[0]
 
     def diffuse_pair(nt):          # two Lambertian lobes merge exactly: no warning
@@ -318,6 +376,32 @@ def test_material_mapping_and_warnings(scene):
         nt.links.new(a.outputs[0], mix.inputs[1])
         nt.links.new(b.outputs[0], mix.inputs[2])
         return mix.outputs[0]
+
+    def rough_gloss(nt):
+        g = _glossy_node(nt)
+        g.inputs["Roughness"].default_value = 0.35
+        g.inputs["Color"].default_value = (0.5, 0.6, 0.7, 1.0)
+        return g.outputs[0]
+
+    def sharp_gloss(nt):
+        g = _glossy_node(nt)
+        g.inputs["Roughness"].default_value = 0.0
+        return g.outputs[0]
+
+    def rough_glass(nt):
+        g = nt.nodes.new("ShaderNodeBsdfGlass")
+        g.inputs["Roughness"].default_value = 0.2
+        g.inputs["IOR"].default_value = 1.33
+        if "SHARP" in [i.identifier for i in g.bl_rna.properties["distribution"].enum_items]:
+            g.distribution = "GGX"           # Blender < 4 defaults to Sharp
+        return g.outputs[0]
+
+    def refraction(nt):
+        g = nt.nodes.new("ShaderNodeBsdfRefraction")
+        g.inputs["Roughness"].default_value = 0.1
+        g.inputs["IOR"].default_value = 1.5
+        g.distribution = "GGX"
+        return g.outputs[0]
 
     def textured(nt):
         d = nt.nodes.new("ShaderNodeBsdfDiffuse")
@@ -339,28 +423,222 @@ def test_material_mapping_and_warnings(scene):
         node.name = "Odd"
         return node.outputs[0]
 
-    builders = dict(glass=glass, metal=metal, plastic=plastic, mixed=mixed, diffuse_pair=diffuse_pair,
-                    textured=textured, glowing=glowing, toon=toon)
+    builders = dict(glass=glass, metal=metal, plastic=plastic, mixed=mixed, half_glow=half_glow,
+                    diffuse_pair=diffuse_pair, rough_gloss=rough_gloss, sharp_gloss=sharp_gloss,
+                    rough_glass=rough_glass, refraction=refraction, textured=textured, glowing=glowing, toon=toon)
     for i, (name, build) in enumerate(builders.items()):
         bpy.ops.mesh.primitive_cube_add(location=(3 * i - 10, 0, 0))
         bpy.context.object.data.materials.append(_node_material(name, build))
     ex = export(scene)
     mats = {m.name: m for m in ex.scene.materials}
     text = "\n".join(ex.warnings)
-    assert isinstance(mats["glass"].bsdf, Glass) and np.isclose(mats["glass"].bsdf.ior, 1.45)
-    assert isinstance(mats["metal"].bsdf, Mirror) and np.allclose(mats["metal"].bsdf.color, (0.9, 0.6, 0.2), atol=1e-6)
-    assert isinstance(mats["plastic"].bsdf, Diffuse) and np.allclose(mats["plastic"].bsdf.color, (0.2, 0.4, 0.6), atol=1e-6)
-    assert "material 'plastic', node 'Principled BSDF'" in text
-    assert isinstance(mats["mixed"].bsdf, Diffuse)             # the dominant side (weight 0.7)
-    assert np.allclose(mats["mixed"].bsdf.color, (0.7, 0.1, 0.1), atol=1e-6)
-    assert "material 'mixed': mixes diffuse with mirror ('Gloss')" in text
+    g = mats["glass"].bsdf
+    assert isinstance(g, Principled) and g.transmission == 1 and np.isclose(g.ior, 1.45) and g.roughness == 0
+    m = mats["metal"].bsdf
+    assert isinstance(m, Principled) and m.metallic == 1 and np.isclose(m.roughness, 0.05)
+    assert np.allclose(m.base_color, (0.9, 0.6, 0.2), atol=1e-6)
+    p = mats["plastic"].bsdf
+    assert isinstance(p, Principled) and np.allclose(p.base_color, (0.2, 0.4, 0.6), atol=1e-6)
+    assert np.isclose(p.roughness, 0.3) and np.isclose(p.metallic, 0.25) and np.isclose(p.transmission, 0.5)
+    assert np.isclose(p.ior, 1.6) and np.isclose(p.specular, 1.0)       # Specular (IOR Level) 0.5 -> 1
+    assert np.allclose(mats["plastic"].emission, (2.0, 1.0, 0.0), atol=1e-6)
+    assert "material 'plastic'" not in text and "material 'glass'" not in text and "material 'metal'" not in text
+    mx = mats["mixed"].bsdf
+    assert isinstance(mx, Mix) and np.isclose(mx.factor, 0.3)
+    assert isinstance(mx.a, Diffuse) and np.allclose(mx.a.color, (0.7, 0.1, 0.1), atol=1e-6)
+    assert isinstance(mx.b, Glossy) and np.isclose(mx.b.roughness, 0.4) and np.allclose(mx.b.color, (0.9, 0.8, 0.7), atol=1e-6)
+    assert "material 'mixed'" not in text
+    hg = mats["half_glow"]
+    assert isinstance(hg.bsdf, Mix) and isinstance(hg.bsdf.b, Black) and np.isclose(hg.bsdf.factor, 0.25)
+    assert np.allclose(hg.emission, 0.25 * 4.0)
+    assert isinstance(mats["diffuse_pair"].bsdf, Diffuse)
     assert np.allclose(mats["diffuse_pair"].bsdf.color, (0.6, 0.1, 0.0), atol=1e-6)
     assert "material 'diffuse_pair'" not in text
+    rg = mats["rough_gloss"].bsdf
+    assert isinstance(rg, Glossy) and np.isclose(rg.roughness, 0.35) and np.allclose(rg.color, (0.5, 0.6, 0.7), atol=1e-6)
+    assert isinstance(mats["sharp_gloss"].bsdf, Mirror)
+    rgl = mats["rough_glass"].bsdf
+    assert isinstance(rgl, RoughGlass) and np.isclose(rgl.roughness, 0.2) and np.isclose(rgl.ior, 1.33)
+    assert not rgl.refraction_only
+    rf = mats["refraction"].bsdf
+    assert isinstance(rf, RoughGlass) and rf.refraction_only and np.isclose(rf.roughness, 0.1)
+    for name in ("rough_gloss", "sharp_gloss", "rough_glass", "refraction", "half_glow"):
+        assert f"material '{name}'" not in text, text
     assert np.allclose(mats["textured"].bsdf.color, (0.3, 0.3, 0.3), atol=1e-6)
     assert "material 'textured': node 'Checks'" in text
     assert np.allclose(mats["glowing"].emission, 3.0)
     assert "material 'glowing'" not in text
     assert isinstance(mats["toon"].bsdf, Diffuse) and "material 'toon', node 'Odd'" in text
+
+
+def _image(name, pixels, float_buffer, colorspace=None):
+    """A generated Blender image holding `pixels` (H, W, 4), rows bottom-up."""
+    h, w = pixels.shape[:2]
+    img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=float_buffer)
+    if colorspace is not None:
+        img.colorspace_settings.name = colorspace
+    img.pixels.foreach_set(np.ascontiguousarray(pixels, np.float32).reshape(-1))
+    return img
+
+
+def test_image_texture_uvs_and_color_attributes(scene):
+    """Image Texture into Base Color / Color -> Material.base_color_texture (Blender's pixels,
+    rows bottom-up = the core's row 0 at v = 0; sRGB vs Non-Color); the mesh's UV map per
+    triangle corner as per-vertex uvs; Color Attribute / Attribute -> Mesh.colors."""
+    from core.scene import Diffuse, Mix, Principled
+    S.camera((0, -12, 3), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    rng = np.random.default_rng(3)
+    px = np.concatenate([rng.random((2, 4, 3)), np.ones((2, 4, 1))], 2)
+    srgb_img = _image("paint", px, False)
+    data_img = _image("data", px, True, "Non-Color")
+
+    def textured(img, uv_node=None):
+        def build(nt):
+            b = nt.nodes.new("ShaderNodeBsdfPrincipled")
+            t = nt.nodes.new("ShaderNodeTexImage")
+            t.image = img
+            nt.links.new(t.outputs["Color"], b.inputs["Base Color"])
+            if uv_node is not None:
+                uvm = nt.nodes.new("ShaderNodeUVMap")
+                uvm.uv_map = uv_node
+                nt.links.new(uvm.outputs[0], t.inputs["Vector"])
+            return b.outputs[0]
+        return build
+
+    def by_attribute(nt):
+        d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        a = nt.nodes.new("ShaderNodeAttribute")
+        a.attribute_name = "tint"
+        nt.links.new(a.outputs["Color"], d.inputs["Color"])
+        return d.outputs[0]
+
+    def by_color_attribute(nt):
+        d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        a = nt.nodes.new("ShaderNodeVertexColor")
+        a.layer_name = "tint"
+        nt.links.new(a.outputs["Color"], d.inputs["Color"])
+        return d.outputs[0]
+
+    def mixed_texture(nt):         # the core resolves no texture inside a Mix: its mean colour
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        t = nt.nodes.new("ShaderNodeTexImage")
+        t.image = data_img
+        t.name = "Inside"
+        nt.links.new(t.outputs["Color"], d.inputs["Color"])
+        nt.links.new(d.outputs[0], mix.inputs[1])
+        nt.links.new(_glossy_node(nt).outputs[0], mix.inputs[2])
+        return mix.outputs[0]
+
+    specs = dict(srgb=textured(srgb_img), linear=textured(data_img, "second"), attr=by_attribute,
+                 vcol=by_color_attribute, mixed_texture=mixed_texture)
+    for i, (name, build) in enumerate(specs.items()):
+        obj = S.quad(name, [(3 * i, 0, 0), (3 * i + 1, 0, 0), (3 * i + 1, 0, 1), (3 * i, 0, 1)],
+                     _node_material(name, build))
+        me = obj.data
+        for k, layer in enumerate(("first", "second")):
+            uv = me.uv_layers.new(name=layer)
+            uv.data.foreach_set("uv", (np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32) * (k + 1)).reshape(-1))
+        me.uv_layers.active = me.uv_layers["first"]
+        ca = me.color_attributes.new("tint", "FLOAT_COLOR", "POINT")
+        ca.data.foreach_set("color", np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 0, 1, 1], [1, 1, 1, 1]], np.float32).reshape(-1))
+    ex = export(scene)
+    mats = {m.name: m for m in ex.scene.materials}
+    text = "\n".join(ex.warnings)
+    t = mats["srgb"].base_color_texture
+    assert isinstance(mats["srgb"].bsdf, Principled) and np.allclose(mats["srgb"].bsdf.base_color, 1)
+    assert t is not None and t.srgb and t.pixels.shape == (2, 4, 3)
+    assert np.allclose(t.pixels, px[..., :3], atol=1 / 255 + 1e-6)      # byte image: quantised
+    tl = mats["linear"].base_color_texture
+    assert not tl.srgb and np.allclose(tl.pixels, px[..., :3], atol=1e-6)
+    for name, scale in (("srgb", 1), ("linear", 2)):                     # active UV map / named 'second'
+        m = _mesh(ex, name)
+        pos = np.asarray(m.positions, np.float64)[:, [0, 2]] - [3 * list(specs).index(name), 0]
+        assert m.uvs is not None and m.uvs.shape == (len(m.positions), 2)
+        assert np.allclose(m.uvs, pos * scale, atol=1e-6)                # this quad's UV = its position x scale
+    for name in ("attr", "vcol"):
+        assert mats[name].use_vertex_color and isinstance(mats[name].bsdf, Diffuse)
+        assert np.allclose(mats[name].bsdf.color, 1)
+        m = _mesh(ex, name)
+        pos = np.asarray(m.positions, np.float64)[:, [0, 2]] - [3 * list(specs).index(name), 0]
+        expect = {(0, 0): (1, 0, 0), (1, 0): (0, 1, 0), (1, 1): (0, 0, 1), (0, 1): (1, 1, 1)}
+        for p, c in zip(np.round(pos).astype(int), np.asarray(m.colors)):
+            assert np.allclose(c, expect[tuple(p)], atol=1e-6)
+        assert _mesh(ex, name).uvs is None
+    mt = mats["mixed_texture"]
+    assert isinstance(mt.bsdf, Mix) and mt.base_color_texture is None
+    assert np.allclose(mt.bsdf.a.color, px[..., :3].reshape(-1, 3).mean(0), atol=1e-5)
+    assert "material 'mixed_texture', node 'Mix Shader': texture 'Inside'" in text
+    assert "material 'srgb'" not in text and "material 'linear'" not in text and "'attr'" not in text and "'vcol'" not in text
+
+
+def test_world_environment_texture(scene):
+    """An Environment Texture on the Background -> Environment with the image's pixels, top
+    row first (Blender's rows run bottom-up), times the strength; byte sRGB images decoded."""
+    from core.scene import Environment
+    S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
+    S.camera((0, -8, 3), (0, 0, 0))
+    rng = np.random.default_rng(5)
+    px = np.concatenate([rng.random((4, 8, 3)) * 3, np.ones((4, 8, 1))], 2)
+    world = _world("hdri", (1, 1, 1), 1.5)
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+    env.image = _image("sky.exr", px, True)
+    world.node_tree.links.new(env.outputs["Color"], bg.inputs["Color"])
+    scene.world = world
+    ex = export(scene)
+    (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
+    assert e.strength == pytest.approx(1.5) and np.allclose(e.color, 1)
+    assert e.image.shape == (4, 8, 3) and e.image.dtype == np.float32
+    assert np.allclose(e.image, px[::-1, :, :3], atol=1e-6)
+    assert not ex.warnings, ex.warnings
+    # a byte image in sRGB is decoded to linear
+    px8 = np.concatenate([rng.random((4, 8, 3)), np.ones((4, 8, 1))], 2)
+    env.image = _image("sky.png", px8, False)
+    ex = export(scene)
+    (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
+    q = np.round(px8[::-1, :, :3] * 255) / 255
+    lin = np.where(q <= 0.04045, q / 12.92, ((q + 0.055) / 1.055) ** 2.4)
+    assert np.allclose(e.image, lin, atol=1e-5)
+    # an unsupported colour source: one warning, the constant colour
+    sky = world.node_tree.nodes.new("ShaderNodeTexSky")
+    sky.name = "Sky"
+    world.node_tree.links.new(sky.outputs[0], bg.inputs["Color"])
+    ex = export(scene)
+    (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
+    assert e.image is None and np.allclose(np.asarray(e.color) * e.strength, 1.5)
+    assert len([w for w in ex.warnings if "world 'hdri'" in w and "'Sky'" in w]) == 1
+
+
+def test_depth_of_field_and_orthographic_cameras(scene):
+    from core.scene import OrthographicCamera, PinholeCamera, ThinLensCamera
+    S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    cam = S.camera((0, -8, 3), (0, 0, 0), lens=50.0)
+    cam.data.dof.use_dof = True
+    cam.data.dof.aperture_fstop = 2.8
+    cam.data.dof.focus_distance = 6.5
+    ex = export(scene)
+    c = ex.scene.camera
+    assert isinstance(c, ThinLensCamera) and not ex.warnings, ex.warnings
+    assert np.isclose(c.aperture_radius, 50e-3 / (2 * 2.8)) and np.isclose(c.focus_distance, 6.5)
+    assert np.isclose(c.fov, 2 * math.atan(18 / 50))
+    target = bpy.data.objects.new("target", None)
+    S.link(target)
+    target.location = (0, 0, 0)
+    cam.data.dof.focus_object = target
+    ex = export(scene)
+    assert np.isclose(ex.scene.camera.focus_distance, math.sqrt(8 ** 2 + 3 ** 2), atol=1e-5)   # on the view axis
+    cam.data.dof.use_dof = False
+    assert type(export(scene).scene.camera) is PinholeCamera
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 7.5
+    cam.data.sensor_fit = "VERTICAL"
+    ex = export(scene)
+    c = ex.scene.camera
+    assert isinstance(c, OrthographicCamera) and np.isclose(c.ortho_scale, 7.5) and c.fov_axis == "y"
+    assert not ex.warnings, ex.warnings
 
 
 def test_bad_input_names_the_object(scene):
