@@ -372,3 +372,79 @@ def test_lights_without_geometry():
     pt, _ = runs(scene, range(6), integrator="pt", spp=4, max_length=3)
     bpt, _ = runs(scene, range(6), integrator="bpt", spp=16, max_length=3)
     assert_agree(bpt, pt, "no geometry: bpt vs pt", grid=2)
+
+
+# ------------------------------------------------------------------ Veach's MIS scene
+
+def veach_mis_scene(W=96, H=64, power=100.0):
+    """Light-transport doc section 8 (the geometry of blend_scenes/build.py, Y up): four
+    GGX plates (Blender roughness 0.05, 0.1, 0.2, 0.4 from the back), four sphere lights of
+    equal power, radii 0.0333, 0.1, 0.3, 0.9, a dark diffuse backdrop."""
+    from core.scene import Glossy
+    cam_p, line = np.array([0.0, 2.0, 15.0]), np.zeros(3)
+    lights = [SphereLight((x, 0, 0), r, (power / (4 * np.pi ** 2 * r * r),) * 3, f"light_r{r}")
+              for x, r in zip((-3.75, -1.25, 1.25, 3.75), (0.0333, 0.1, 0.3, 0.9))]
+    mats, meshes = [], []
+    for i, (c, rough) in enumerate(zip(((0.0, -0.85, 3.9), (0.0, -1.45, 5.3), (0.0, -2.0, 6.75), (0.0, -2.5, 8.25)),
+                                       (0.05, 0.1, 0.2, 0.4))):
+        c = np.array(c)
+        n = (cam_p - c) / np.linalg.norm(cam_p - c) + (line - c) / np.linalg.norm(line - c)
+        n /= np.linalg.norm(n)          # mirrors the line of lights into the camera
+        tx = np.array([1.0, 0, 0])
+        tz = np.cross(tx, n)
+        tz /= np.linalg.norm(tz)
+        cs = [c - 4 * tx - tz, c + 4 * tx - tz, c + 4 * tx + tz, c - 4 * tx + tz]
+        if np.dot(np.cross(cs[1] - cs[0], cs[2] - cs[0]), n) < 0:
+            cs.reverse()
+        mats.append(Material(f"plate{i}", Glossy((0.7, 0.7, 0.7), rough)))
+        meshes.append(Mesh(*quads([cs]), i, name=f"plate{i}"))
+    mats.append(Material("dark", Diffuse((0.1, 0.1, 0.1))))
+    meshes.append(Mesh(*quads([[(-12, -4, -6), (-12, -4, 20), (12, -4, 20), (12, -4, -6)],
+                               [(-12, -4, -6), (12, -4, -6), (12, 10, -6), (-12, 10, -6)]]), 4, name="backdrop"))
+    cam = PinholeCamera(tuple(cam_p), (0, -2, 2.5), (0, 1, 0), W, H, np.radians(41), fov_axis="x")
+    return Scene(meshes, mats, lights, cam)
+
+
+def _plate_map(scene):
+    """Which plate (0-3, 4: backdrop or nothing) each pixel centre sees; crop to the plates."""
+    prep = PreparedScene(copy.deepcopy(scene))
+    cam = prep.camera
+    pix = np.arange(cam.n_pixels)
+    o, d, _ = cam.sample_rays(pix, np.full((len(pix), 2), 0.5, np.float32))
+    tri, *_ = prep.accel.intersect(o, d)
+    plate = np.where(tri >= 0, np.minimum(tri // 2, 4), 4).reshape(cam.height, cam.width)
+    ys, xs = np.nonzero(plate < 4)
+    crop = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
+    return crop, plate[crop[1]:crop[3], crop[0]:crop[2]]
+
+
+def test_veach_mis_scene():
+    """Direct light on the plates (path length 2) three ways from one path-tracing render:
+    light sampling only (unweighted s = 1 film), BSDF sampling only (unweighted s = 0) and
+    MIS (power heuristic, the weighted sum). All three agree in mean on every plate; at
+    equal samples MIS has the lowest RMSE against a long MIS reference on every plate."""
+    pytest.importorskip("core.bsdfs.conductor")
+    scene = veach_mis_scene()
+    scene.camera.crop, plate = _plate_map(scene)
+
+    def est(seed, spp):
+        r = render(copy.deepcopy(scene), RenderSettings(integrator="pt", spp=spp, max_length=2, mis="power", seed=seed,
+                                                        technique_films=True, technique_max_length=2))
+        return [r.unweighted[(1, 2)], r.unweighted[(0, 3)], r.techniques[(1, 2)] + r.techniques[(0, 3)]]
+
+    ref = np.mean([est(1000 + s, 64)[2] for s in range(8)], axis=0).astype(np.float64)
+    E = [est(s, 4) for s in range(24)]
+    names = ("light sampling", "BSDF sampling", "MIS")
+    imgs = [np.stack([e[k] for e in E]).astype(np.float64) for k in range(3)]
+    for p in range(4):
+        m = plate == p
+        assert m.sum() > 50
+        rmse = [float(np.sqrt(((im[:, m] - ref[m]) ** 2).mean())) for im in imgs]
+        assert rmse[2] < rmse[0] and rmse[2] < rmse[1], (
+            f"plate {p}: RMSE light {rmse[0]:.4g}, BSDF {rmse[1]:.4g}, MIS {rmse[2]:.4g}: MIS is not the lowest")
+        means = [im[:, m].mean(axis=1) for im in imgs]       # per-seed plate means
+        for k in (0, 1):
+            a, b = means[k], means[2]
+            se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+            z = (a.mean() - b.mean()) / se
+            assert abs(z) < 3.5, f"plate {p}: {names[k]} mean {a.mean():.4g} vs MIS {b.mean():.4g} ({z:.1f} SE)"
