@@ -194,7 +194,8 @@ def render_depsgraph(engine, depsgraph):
         if cancel():
             raise ExportCancelled()
 
-        tech_passes = passes_mod.render_passes(scene.duality)
+        lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
+        tech_passes = passes_mod.render_passes(scene.duality, lens)
         for tp in tech_passes:
             engine.add_pass(tp.name, 3, "RGB", layer=view_layer)
         width, height = exported.film.size
@@ -256,7 +257,7 @@ class DualityRenderEngine(bpy.types.RenderEngine):
             return
         self.register_pass(scene, renderlayer, passes_mod.COMBINED, 4, "RGBA", "COLOR")
         props = getattr(scene, "duality", None)
-        for tp in passes_mod.render_passes(props):
+        for tp in passes_mod.render_passes(props, passes_mod.camera_has_lens(getattr(scene, "camera", None))):
             self.register_pass(scene, renderlayer, tp.name, 3, "RGB", "COLOR")
 
 

@@ -21,19 +21,31 @@ class TechniquePass:
     unweighted: bool
 
 
-def techniques(integrator: str, max_length: int):
-    """(s, t) pairs the integrator ('PT', 'LT', 'BPT', any case) uses up to max_length edges.
-    None when the core cannot be imported (then only Combined is offered)."""
+def techniques(integrator: str, max_length: int, lens: bool = False):
+    """(s, t) pairs the integrator ('PT', 'LT', 'BPT', any case) uses up to max_length edges;
+    with a hittable lens (depth of field) BPT adds t = 0. None when the core cannot be
+    imported (then only Combined is offered)."""
     try:
         from core.render import technique_list
     except ImportError:
         return None
+    if lens:
+        return technique_list(int(max_length), str(integrator).lower(), lens=True)
     return technique_list(int(max_length), str(integrator).lower())
 
 
-def technique_passes(integrator: str, max_length: int, unweighted: bool):
+def camera_has_lens(camera) -> bool:
+    """Whether a Blender camera object exports as the core's thin lens (see export.camera)."""
+    cam = getattr(camera, "data", None)
+    if getattr(camera, "type", None) != "CAMERA" or cam is None or getattr(cam, "type", "PERSP") != "PERSP":
+        return False
+    dof = getattr(cam, "dof", None)
+    return bool(dof is not None and getattr(dof, "use_dof", False) and float(getattr(dof, "aperture_fstop", 0)) > 0)
+
+
+def technique_passes(integrator: str, max_length: int, unweighted: bool, lens: bool = False):
     """The per-technique passes, weighted first, then (optionally) the unweighted ones."""
-    sts = techniques(integrator, max_length)
+    sts = techniques(integrator, max_length, lens)
     if not sts:
         return []
     try:
@@ -47,8 +59,9 @@ def technique_passes(integrator: str, max_length: int, unweighted: bool):
     return out
 
 
-def render_passes(props):
-    """Technique passes for a `scene.duality` property group (empty when strategy passes are off)."""
+def render_passes(props, lens: bool = False):
+    """Technique passes for a `scene.duality` property group (empty when strategy passes are
+    off); `lens`: the camera is a thin lens (depth of field), so BPT has techniques t = 0."""
     if props is None or not props.strategy_passes:
         return []
-    return technique_passes(props.integrator, props.strategy_max_length, props.strategy_unweighted)
+    return technique_passes(props.integrator, props.strategy_max_length, props.strategy_unweighted, lens)

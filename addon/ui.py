@@ -85,8 +85,8 @@ class DUALITY_RENDER_PT_strategy_passes(DualityPanel, bpy.types.Panel):
         col = layout.column()
         col.prop(props, "strategy_max_length")
         col.prop(props, "strategy_unweighted")
-        from .passes import render_passes
-        n = len(render_passes(props)) if props.strategy_passes else 0
+        from .passes import camera_has_lens, render_passes
+        n = len(render_passes(props, camera_has_lens(context.scene.camera))) if props.strategy_passes else 0
         col.label(text=f"{n} passes: s{{s}}_t{{t}} (s light, t camera vertices)")
 
 

@@ -122,6 +122,21 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5):
         light("AREA", (0, 0, top), 100.0, "key", shape="DISK", size=0.7)
     elif light_kind == "POINT":
         light("POINT", (0, -0.2, 1.4), 60.0, "key", shadow_soft_size=0.0)
+    elif light_kind == "SPOT":
+        # tilted towards the back wall, so the cone's edge (and blend) crosses floor and walls
+        light("SPOT", (0, -0.3, 1.5), 150.0, "key", rotation=(math.radians(-25), 0, 0), shadow_soft_size=0.0,
+              spot_size=math.radians(70), spot_blend=0.3)
+    elif light_kind == "SUN":
+        # slanted, so the walls cast shadows on the floor; angle > 0: a soft-edged cone
+        light("SUN", (0, 0, 5), 3.0, "key", rotation=(math.radians(-30), math.radians(15), 0), angle=math.radians(8))
+    elif light_kind == "WORLD":
+        world = bpy.data.worlds.new("sky")
+        if world.node_tree is None:           # Blender < 5 creates worlds without nodes
+            world.use_nodes = True
+        bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+        bg.inputs["Color"].default_value = (0.6, 0.7, 0.9, 1.0)
+        bg.inputs["Strength"].default_value = 1.5
+        bpy.context.scene.world = world
     elif light_kind == "EMISSION":
         quad("lamp", [(-0.3, -0.3, top), (-0.3, 0.3, top), (0.3, 0.3, top), (0.3, -0.3, top)],
              emission_material("lamp", (1.0, 0.9, 0.8), 12.0))

@@ -1,5 +1,5 @@
 """Issue 3, test 3: Duality BPT and Cycles agree on small diffuse scenes, one per light kind
-the core supports (point, square area, disk area, emission mesh).
+(point, spot, sun, square area, disk area, emission mesh, world colour).
 
 Both engines render the same Blender scene in this process: 24 x 24 pixels, diffuse
 materials, at most B bounces (Cycles' max bounces B = Duality's max path length B + 2 edges:
@@ -19,6 +19,15 @@ for the point and square-area scenes: the z-scores have standard deviation 0.97 
 Pass: the luminance mean of the image and of every 8 x 8 block agree within 3 combined
 standard errors (sqrt(se_duality^2 + se_cycles^2)); the relative standard error of the
 mean is ~0.25 %, so a 1 % unit error fails.
+
+Spot, sun and world (added with the core's emitters), measured at these seeds in bpy 5.0:
+relative mean differences -0.14 %, -0.36 %, -0.01 % (z -0.50, -0.62, 0.08); scaling the
+exported light by 1.01 moves z to 2.15, 1.28, 6.90 (the sun scene is the noisiest, ~0.5 %
+relative standard error). In Blender 3.4 the spot scene is skipped: its Cycles multiplies
+the cone mask by the cosine to the axis (measured: Duality 7.9 % brighter, z = 20), which
+the core's Cycles >= 4.0 spot does not model. All lights stay out of the camera's view and
+no light lies between a surface and what it sees: the core's area lights are opaque, visible
+geometry while Cycles' lights are camera-invisible and do not block rays.
 
 With 1 image mean and 9 blocks per scene, a perfect renderer still exceeds 3 SE somewhere
 with probability ~3% per scene; the seeds are fixed, so the test is deterministic.
@@ -107,12 +116,16 @@ def agreement(duality, cycles):
     return float(z_mean), z_blocks
 
 
-@pytest.mark.parametrize("kind", ["POINT", "AREA_SQUARE", "AREA_DISK", "EMISSION"])
+@pytest.mark.parametrize("kind", ["POINT", "SPOT", "SUN", "AREA_SQUARE", "AREA_DISK", "EMISSION", "WORLD"])
 def test_duality_bpt_agrees_with_cycles(scene, kind):
     try:
         scene.render.engine = "CYCLES"
     except TypeError:
         pytest.skip("Cycles is not available in this Blender")
+    from addon.export.lights import legacy_spot_cosine
+    if kind == "SPOT" and legacy_spot_cosine():
+        pytest.skip("this Blender's Cycles multiplies the spot cone by the cosine to the axis; the core "
+                    "models Cycles >= 4.0's mask (the exporter warns)")
     scene.render.resolution_x = scene.render.resolution_y = SIZE
     S.open_box(kind)
     from addon.engine import LAST_RENDER
