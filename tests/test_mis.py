@@ -256,10 +256,11 @@ def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
 from core.emitters import SPHERE as K_SPHERE, Emitters  # noqa: E402
 from core.integrators.techniques import _emitter_hit, hit_lens  # noqa: E402
 from core.paths import ESCAPED  # noqa: E402
-from core.scene import Environment, SphereLight, SpotLight, SunLight, ThinLensCamera  # noqa: E402
+from core.scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera  # noqa: E402
 
 
-def mis_box_open(lens: bool) -> PreparedScene:
+def mis_box_open(lens) -> PreparedScene:
+    """lens: False (pinhole), True (thin lens) or 'ortho'."""
     s, h = 4.0, 1.2
     walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],
                    [[-s, -s, s], [s, -s, s], [s, s, s], [-s, s, s]],
@@ -285,9 +286,13 @@ def mis_box_open(lens: bool) -> PreparedScene:
               SunLight((0.2, 1, 0.3), (2, 2, 2), 0.0, "sun0"),
               SunLight((-0.3, 1, 0.1), (2, 2, 2), np.radians(8), "sun8"),
               Environment((0.3, 0.3, 0.3), 1.0, sky, name="sky")]
-    kw = dict(aperture_radius=0.8, focus_distance=4.0) if lens else {}
-    cls = ThinLensCamera if lens else PinholeCamera
-    cam = cls((0, 0, -3.5), (0, -1, 0), (0, 1, 0), 48, 48, np.radians(80), **kw)
+    if lens == "ortho":      # a delta direction: the camera vertex is a direction at infinity
+        # looking up through the hole: camera rays escape straight to the sky (s = 0, t = 2)
+        cam = OrthographicCamera((0.3, -3.0, 0.2), (0.3, 1, 0.6), (0, 0, 1), 48, 48, ortho_scale=6.0)
+    else:
+        kw = dict(aperture_radius=0.8, focus_distance=4.0) if lens else {}
+        cls = ThinLensCamera if lens else PinholeCamera
+        cam = cls((0, 0, -3.5), (0, -1, 0), (0, 1, 0), 48, 48, np.radians(80), **kw)
     return PreparedScene(Scene(meshes, mats, lights, cam))
 
 
@@ -361,7 +366,7 @@ def brute_open(scene, xs, rec, heuristic):
             possible = cam.hittable and not (k == 1 and delta_light)
         else:
             possible = not is_delta_vertex(scene, xs[s - 1]) and not is_delta_vertex(scene, xs[s])
-            if s == 1 and t == 1 and delta_light:
+            if s == 1 and t == 1 and (delta_light or cam.inf and rec.inf[0]):
                 possible = False
         if possible:
             lp = pl[:s].copy()
@@ -412,8 +417,9 @@ def impl_open(scene, xs, rec, li, heuristic):
         lsub.pdf_fwd[0] = rec.pdf_origin
         finish(scene, lsub, heuristic, forward=True)
         csub = Subpath(max(t, 1), 1)
-        csub.p[0, 0] = xs[k]["p"]
-        csub.ng[0, 0] = csub.ns[0, 0] = camera.forward
+        csub.p[0, 0] = camera.position if camera.inf else xs[k]["p"]
+        csub.ng[0, 0] = csub.ns[0, 0] = -camera.forward if camera.inf else camera.forward
+        csub.inf0[:] = camera.inf
         csub.beta[0, 0] = 1
         for j in range(1, t):
             x = xs[k - j]
@@ -425,7 +431,10 @@ def impl_open(scene, xs, rec, li, heuristic):
         csub.length[0] = t
         w, _ = _dirn(xs[k], xs[k - 1])
         csub.pdf_dir0 = camera.pdf_dir_at(xs[k]["p"][None], w)
-        csub.pixel = np.maximum(camera.importance_at(xs[k]["p"][None], w)[1], 0)
+        if camera.inf:
+            csub.pixel = np.maximum(camera.connect(xs[k - 1]["p"][None], None)["pixel"], 0)
+        else:
+            csub.pixel = np.maximum(camera.importance_at(xs[k]["p"][None], w)[1], 0)
         csub.hittable0[:] = camera.hittable
         csub.area0 = camera.area0
         csub.pdf_fwd[0] = 1 / camera.lens_area if camera.hittable else 1.0
@@ -450,7 +459,7 @@ def impl_open(scene, xs, rec, li, heuristic):
                 continue
             c = res[0][1]
         else:
-            if s == 1 and t == 1 and (rec.is_point[0] or rec.delta_dir[0]):
+            if s == 1 and t == 1 and (rec.is_point[0] or rec.delta_dir[0] or camera.inf and rec.inf[0]):
                 continue
             lz = xs[k]["p"][None] if (t == 1 and camera.hittable) else None
             r = None
@@ -485,6 +494,8 @@ def _paths_open(scene, heuristic, seed, limit=4):
         return x
 
     def cvx(j, i):
+        if j == 0 and camera.inf:
+            return _vx(-camera.forward, inf=True)
         return _sub_vx(cam, j, i)
 
     for k in range(1, K + 1):
@@ -519,6 +530,8 @@ def _paths_open(scene, heuristic, seed, limit=4):
                 sel &= (light.length >= s) & ~light.delta[s - 1] & (light.light_id[s - 1] == -1)
             elif t == 1:
                 sel &= ~(light.light.is_point | light.light.delta_dir)
+                if camera.inf:
+                    sel &= ~light.light.inf
             idx = np.nonzero(sel)[0]
             if not len(idx):
                 continue
@@ -542,7 +555,9 @@ def _paths_open(scene, heuristic, seed, limit=4):
                 else:
                     r0 = take(light.light, np.array([i]))
                     xs = [lvx(j, i) for j in range(s)]
-                if t == 1:
+                if t == 1 and camera.inf:
+                    xs.append(_vx(-camera.forward, inf=True))
+                elif t == 1:
                     zc = lz[pos] if lz is not None else camera.position
                     xs.append(_vx(zc))
                 else:
@@ -560,7 +575,7 @@ def _paths_open(scene, heuristic, seed, limit=4):
     return found
 
 
-@pytest.mark.parametrize("lens", [False, True], ids=["pinhole", "thin_lens"])
+@pytest.mark.parametrize("lens", [False, True, "ortho"], ids=["pinhole", "thin_lens", "ortho"])
 @pytest.mark.parametrize("heuristic", ["balance", "power"])
 def test_weights_new_emitters_and_thin_lens(heuristic, lens):
     scene = mis_box_open(lens)
@@ -585,7 +600,11 @@ def test_weights_new_emitters_and_thin_lens(heuristic, lens):
         kinds[name] = kinds.get(name, 0) + 1
         kinds["delta"] = kinds.get("delta", 0) + any(is_delta_vertex(scene, x) for x in xs[1:-1] if not x["inf"])
     for name in ("sphere", "point", "sun0", "sun8", "sky", "delta"):
-        assert kinds.get(name, 0) >= 5, kinds
+        assert kinds.get(name, 0) >= (2 if lens == "ortho" else 5), kinds
     assert (0, 3) in techniques and (1, 1) in techniques and (2, 1) in techniques
-    if lens:
+    if lens == "ortho":
+        assert any(s == 0 and t == 2 and rec.inf[0] for s, t, _, _, rec, _ in found)
+    if lens is True:
         assert any(t == 0 for s, t in techniques), sorted(techniques)
+    else:
+        assert not any(t == 0 for s, t in techniques)
