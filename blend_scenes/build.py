@@ -300,15 +300,16 @@ def glass_caustic():
 
 
 def dof_caustic():
-    """glass_caustic seen through a thin lens: focused on the sphere's front, f/0.4
-    (aperture radius lens / (2 fstop) = 54 mm), so light paths can hit the lens (t = 0)."""
+    """glass_caustic seen through a thin lens: focused on the sphere's front, f/0.1
+    (aperture radius lens / (2 fstop) = 0.22 m: a strong blur off the focus plane, and a
+    lens big enough for light paths to hit it often: technique t = 0)."""
     new_scene("dof_caustic", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
     _caustic_objects()
     cam = camera(yup((0, 3.2, 7.0)), yup((0, 0.6, 0)), fov_deg=45.0)
     dof = cam.data.dof
     dof.use_dof = True
     dof.focus_distance = (Vector(cam.location) - Vector((0, 0, 1))).length - 1.0
-    dof.aperture_fstop = 0.4
+    dof.aperture_fstop = 0.1
 
 
 def veach_mis():

@@ -269,13 +269,17 @@ def figure4(P, out, log, store):
     ref_t = sum(v["ref_seconds"] for v in info.values())
     h = prepared(names[0], w).camera.height
     store["fig4_info"] = info
+    finals = "; ".join(
+        f"`{name}` PT {curves[(name, 'pt')][-1][2]:.2f} ({info[name]['pt_spp']:g} spp), "
+        f"BPT {curves[(name, 'bpt')][-1][2]:.2f} ({info[name]['bpt_spp']:g} spp)" for name in names)
     return (f"**Figure 4.** Convergence: relative RMSE (RMS error over the mean of the reference) against render wall "
             f"time for PT and BPT, {w} pixels wide, paths up to 8 edges, {fmt_s(budget)} each. The reference is BPT with "
             f"{ref_spp} spp in two independent halves ({fmt_s(ref_t)} for the three scenes); the halves' difference "
-            f"estimates the reference's own variance, which is subtracted from the squared error. PT on `glass_caustic` "
-            f"levels off: it has no technique for the caustic of a point light seen through glass, so it converges to the "
-            f"wrong image. In `lamp_room` most visible surfaces are lit only indirectly and BPT pulls ahead; on the Cornell "
-            f"box PT is competitive per second (cheaper samples).")
+            f"estimates the reference's own variance, which is subtracted from the squared error. At the end: {finals}. "
+            f"PT on `glass_caustic` does not converge: it has no technique for the caustic of a point light seen through "
+            f"glass, so its error stays put however long it runs. In `lamp_room` most visible surfaces are lit only "
+            f"indirectly, through the small patches the shade lets the light reach, and BPT is far ahead; on the Cornell "
+            f"box PT makes several times more samples per second and the two are closer.")
 
 
 # ----------------------------------------------------------------------------- figure 5
@@ -341,9 +345,12 @@ def figure5(P, out, log, store):
                 f"{panels[-1][1].spp:g} spp, {fmt_s(panels[-1][1].stats['wall_seconds'])}") if lens else ""
     return (f"**Figure 5.** Which technique carries the light: per pixel, the technique (s, t) with the largest "
             f"MIS-weighted contribution among paths of up to {K} edges (BPT, balance heuristic), colour-coded, next to "
-            f"the image (the BPT renders of figures 1 and 2{dof_note}). On the floor of `glass_caustic` light tracing "
-            f"(t = 1) carries the caustic, next-event estimation (s = 1) the directly lit floor, and inside the sphere "
-            f"the camera-side techniques; in the Cornell box s = 1 (direct light) and s = 2 dominate.")
+            f"the image (the BPT renders of figures 1 and 2{dof_note}). On `glass_caustic` next-event estimation "
+            f"(s = 1, t = 2) carries the directly lit floor, light tracing (s = 4, t = 1: light, two refractions, floor, "
+            f"camera) the caustic, and camera paths through the glass ending in next-event estimation (s = 1, t = 3 "
+            f"and 4) the sphere. In the Cornell box next-event estimation carries the directly lit floor and back wall, "
+            f"light tracing (s = 2, t = 1) much of the side walls, and the ceiling, lit only indirectly, goes to "
+            f"s = 3, t = 1 and s = 2, t = 2.")
 
 
 FIGURES = {1: figure1, 2: figure2, 3: figure3, 4: figure4, 5: figure5}
