@@ -20,8 +20,8 @@ Scene data is given in Blender units (metres, watts, Z up). The scenes from
 core/canonical.py and the light-transport doc (section 8) are y-up; `yup()` maps them with a
 +90 degree rotation about X: (x, y, z) -> (x, -z, y), a proper rotation, so the images keep
 their handedness. Light powers follow Cycles >= 4.0 units (doc, section 6): area light
-radiance L = P / (pi A) -- Blender 3.4's Cycles renders the same file's area light 4/pi
-brighter (L = P / (4 A)); Duality follows the running Blender's rule too.
+radiance L = P / (pi A) -- Blender 3.4's Cycles renders the same file's area light at
+pi/4 of that radiance (L = P / (4 A)); Duality follows the running Blender's rule too.
 """
 from __future__ import annotations
 
