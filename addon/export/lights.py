@@ -135,6 +135,11 @@ def export_light(obj, matrix, warn):
         radius = max(float(getattr(light, "shadow_soft_size", 0.0)), 0.0)
         intensity = point_intensity(power)
         radiance = sphere_radiance(power, radius, normalize) if radius > 0 else None
+        if radius > 0 and getattr(light, "use_soft_falloff", True):
+            what = ("Soft Falloff (on)" if hasattr(light, "use_soft_falloff")
+                    else "this Blender's Cycles model of a point light with a radius (a disk facing each shading point)")
+            warn(f"{where}: {what} darkens surfaces near the light in Cycles; the core's sphere light is a true "
+                 f"sphere (Cycles' Soft Falloff off), up to a few percent brighter within a few radii")
         if kind == "POINT":
             if radius > 0:
                 return [SphereLight(position=pos, radius=radius, radiance=radiance, name=obj.name)]

@@ -97,6 +97,44 @@ def light(kind, location, energy, name=None, rotation=(0, 0, 0), **settings):
     return obj
 
 
+def image_from_pixels(name, pixels, float_buffer=True):
+    """A generated image holding `pixels` (H, W, 4), rows bottom-up as Blender stores them."""
+    h, w = pixels.shape[:2]
+    img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=float_buffer)
+    img.pixels.foreach_set(np.ascontiguousarray(pixels, np.float32).reshape(-1))
+    return img
+
+
+def textured_material(name, image):
+    """Diffuse BSDF whose colour is an Image Texture on the mesh's UV map."""
+    mat = diffuse_material(name, (1.0, 1.0, 1.0))
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    nt.links.new(tex.outputs["Color"], nt.nodes["Diffuse BSDF"].inputs["Color"])
+    return mat
+
+
+def vertex_color_material(name, attribute):
+    mat = diffuse_material(name, (1.0, 1.0, 1.0))
+    nt = mat.node_tree
+    node = nt.nodes.new("ShaderNodeVertexColor")
+    node.layer_name = attribute
+    nt.links.new(node.outputs["Color"], nt.nodes["Diffuse BSDF"].inputs["Color"])
+    return mat
+
+
+def _world_background(color, strength):
+    world = bpy.data.worlds.new("sky")
+    if world.node_tree is None:           # Blender < 5 creates worlds without nodes
+        world.use_nodes = True
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    bg.inputs["Color"].default_value = (*color, 1.0)
+    bg.inputs["Strength"].default_value = strength
+    bpy.context.scene.world = world
+    return world, bg
+
+
 def open_box(light_kind="AREA_SQUARE", albedo=0.5):
     """A 2 x 2 x 1.6 m box without a ceiling (floor at z = 0, walls red / green / white) and
     one light above the wall tops, shining down; the camera looks in through the open front.
@@ -130,13 +168,61 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5):
         # slanted, so the walls cast shadows on the floor; angle > 0: a soft-edged cone
         light("SUN", (0, 0, 5), 3.0, "key", rotation=(math.radians(-30), math.radians(15), 0), angle=math.radians(8))
     elif light_kind == "WORLD":
-        world = bpy.data.worlds.new("sky")
-        if world.node_tree is None:           # Blender < 5 creates worlds without nodes
-            world.use_nodes = True
-        bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
-        bg.inputs["Color"].default_value = (0.6, 0.7, 0.9, 1.0)
-        bg.inputs["Strength"].default_value = 1.5
-        bpy.context.scene.world = world
+        _world_background((0.6, 0.7, 0.9), 1.5)
+    elif light_kind == "WORLD_IMAGE":
+        # an equirect sky with bright patches in distinct directions: the walls see them
+        # differently, so a flipped or turned mapping shows in the blocks
+        h, w = 16, 32
+        px = np.full((h, w, 4), 0.2, np.float32)
+        px[..., 3] = 1
+        px[h // 2:h - 2, 14:18, :3] = (6.0, 1.0, 0.5)      # around +X (u = 0.5), above the horizon
+        px[h - 4:, 6:10, :3] = (0.5, 1.0, 8.0)             # around +Y (u = 0.25), high (rows bottom-up)
+        px[h // 2 + 1:h // 2 + 4, 22:26, :3] = (1.0, 5.0, 1.0)   # around -Y (u = 0.75), low
+        # 4 x 4 texels per patch cell: Cycles filters bilinearly, the core looks up the nearest
+        # texel; at this resolution they differ only along the patch edges
+        px = np.kron(px, np.ones((4, 4, 1), np.float32))
+        world, bg = _world_background((1.0, 1.0, 1.0), 1.0)
+        env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+        env.image = image_from_pixels("sky_image", px)
+        world.node_tree.links.new(env.outputs["Color"], bg.inputs["Color"])
+        wc = getattr(world, "cycles", None)
+        if wc is not None and hasattr(wc, "sample_map_resolution"):
+            wc.sampling_method = "MANUAL"         # Cycles' importance map: sampling only, not the mean
+            wc.sample_map_resolution = 128
+    elif light_kind == "SPHERE":
+        # Soft Falloff off: Cycles' true sphere, which the core models (Blender < 4 has none)
+        key = light("POINT", (0.2, 0.0, 2.05), 60.0, "key", shadow_soft_size=0.15)
+        if hasattr(key.data, "use_soft_falloff"):
+            key.data.use_soft_falloff = False
+    elif light_kind == "SPOT_SOFT":
+        key = light("SPOT", (0, -0.3, 1.5), 150.0, "key", rotation=(math.radians(-25), 0, 0), shadow_soft_size=0.1,
+                    spot_size=math.radians(70), spot_blend=0.3)
+        if hasattr(key.data, "use_soft_falloff"):
+            key.data.use_soft_falloff = False
+    elif light_kind == "TEXTURED":
+        # the floor carries a 6 x 6 float (linear) image texture on its UVs, bilinear-filtered
+        # across the floor; the left wall an sRGB byte image of four flat quadrants (decoding and
+        # orientation; byte textures are filtered only along the quadrant edges, because Cycles
+        # filters the sRGB bytes and decodes after, the core decodes first); the back wall
+        # vertex colours
+        light("AREA", (0, 0, top), 100.0, "key", shape="SQUARE", size=0.6)
+        rng = np.random.default_rng(1)
+        px = np.concatenate([rng.random((6, 6, 3)), np.ones((6, 6, 1))], 2)
+        px[0, :, :3] = (0.9, 0.1, 0.1)                     # bottom row red (v = 0: the front edge)
+        quads = np.ones((32, 32, 4))
+        quads[:16, :16, :3], quads[:16, 16:, :3] = (0.9, 0.9, 0.2), (0.2, 0.3, 0.9)
+        quads[16:, :16, :3], quads[16:, 16:, :3] = (0.8, 0.2, 0.6), (0.1, 0.7, 0.3)
+        unit_square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32).reshape(-1)
+        for name, mat in (("floor", textured_material("paint", image_from_pixels("paint", px))),
+                          ("left", textured_material("quadrants", image_from_pixels("quadrants", quads, False)))):
+            obj = bpy.data.objects[name]
+            obj.data.materials[0] = mat
+            obj.data.uv_layers.new(name="UVMap").data.foreach_set("uv", unit_square)
+        back = bpy.data.objects["back"]
+        col = back.data.color_attributes.new("tint", "FLOAT_COLOR", "POINT")
+        col.data.foreach_set("color", np.array([[0.9, 0.2, 0.1, 1], [0.1, 0.8, 0.2, 1], [0.2, 0.3, 0.9, 1],
+                                                [0.9, 0.9, 0.9, 1]], np.float32).reshape(-1))
+        back.data.materials[0] = vertex_color_material("tinted", "tint")
     elif light_kind == "EMISSION":
         quad("lamp", [(-0.3, -0.3, top), (-0.3, 0.3, top), (0.3, 0.3, top), (0.3, -0.3, top)],
              emission_material("lamp", (1.0, 0.9, 0.8), 12.0))

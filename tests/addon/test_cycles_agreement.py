@@ -20,6 +20,13 @@ Pass: the luminance mean of the image and of every 8 x 8 block agree within 3 co
 standard errors (sqrt(se_duality^2 + se_cycles^2)); the relative standard error of the
 mean is ~0.25 %, so a 1 % unit error fails.
 
+The sphere and soft-spot scenes turn Cycles' Soft Falloff off (on, Cycles darkens surfaces
+near the light: measured +0.8 % overall, +1.5 % near the light for Duality, z = 4.2; the
+exporter warns). The sky image is 128 x 64 with 4 x 4-texel patches and the floor texture
+is float: the core looks environment texels up nearest and decodes sRGB byte textures before
+filtering, Cycles filters bilinearly and decodes after (a magnified 6 x 6 byte texture came
+out 24 % brighter), so the scenes keep those effects to texel edges.
+
 Spot, sun and world (added with the core's emitters), measured at these seeds in bpy 5.0:
 relative mean differences -0.14 %, -0.36 %, -0.01 % (z -0.50, -0.62, 0.08); scaling the
 exported light by 1.01 moves z to 2.15, 1.28, 6.90 (the sun scene is the noisiest, ~0.5 %
@@ -116,16 +123,25 @@ def agreement(duality, cycles):
     return float(z_mean), z_blocks
 
 
-@pytest.mark.parametrize("kind", ["POINT", "SPOT", "SUN", "AREA_SQUARE", "AREA_DISK", "EMISSION", "WORLD"])
+KINDS = ["POINT", "SPOT", "SUN", "AREA_SQUARE", "AREA_DISK", "EMISSION", "WORLD",
+         # beyond issue 3's list: sphere lights, a spot with a radius, an equirect sky image,
+         # image textures on UVs and vertex colours
+         "SPHERE", "SPOT_SOFT", "WORLD_IMAGE", "TEXTURED"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_duality_bpt_agrees_with_cycles(scene, kind):
     try:
         scene.render.engine = "CYCLES"
     except TypeError:
         pytest.skip("Cycles is not available in this Blender")
     from addon.export.lights import legacy_spot_cosine
-    if kind == "SPOT" and legacy_spot_cosine():
+    if kind in ("SPOT", "SPOT_SOFT") and legacy_spot_cosine():
         pytest.skip("this Blender's Cycles multiplies the spot cone by the cosine to the axis; the core "
                     "models Cycles >= 4.0's mask (the exporter warns)")
+    if kind in ("SPHERE", "SPOT_SOFT") and "use_soft_falloff" not in bpy.types.PointLight.bl_rna.properties:
+        pytest.skip("this Blender's Cycles shades a light with a radius as a disk facing the shading point, "
+                    "not the sphere the core has (the exporter warns)")
     scene.render.resolution_x = scene.render.resolution_y = SIZE
     S.open_box(kind)
     from addon.engine import LAST_RENDER

@@ -115,8 +115,10 @@ def test_sphere_spot_sun_world_in_cycles_units(scene):
     axis = np.array([0, math.sin(math.radians(30)), -math.cos(math.radians(30))])
     S.light("SPOT", (0, 0, 3), 80.0, "spot", rotation=tilt, shadow_soft_size=0.0,
             spot_size=math.radians(50), spot_blend=0.3, color=(1.0, 0.5, 0.25))
-    S.light("SPOT", (1, 0, 3), 80.0, "soft_spot", shadow_soft_size=0.25, spot_size=math.radians(70))
-    S.light("POINT", (0, 1, 3), 80.0, "ball", shadow_soft_size=0.2)
+    soft_spot = S.light("SPOT", (1, 0, 3), 80.0, "soft_spot", shadow_soft_size=0.25, spot_size=math.radians(70))
+    if hasattr(soft_spot.data, "use_soft_falloff"):
+        soft_spot.data.use_soft_falloff = False       # Cycles' true sphere: what the core models
+    S.light("POINT", (0, 1, 3), 80.0, "ball", shadow_soft_size=0.2)   # soft falloff on (or Blender < 4): warns
     S.light("SUN", (0, 0, 9), 3.0, "sun", rotation=tilt, angle=math.radians(4), color=(1.0, 0.9, 0.8))
     S.light("SUN", (0, 0, 9), 2.0, "sharp_sun", angle=0.0)
     oval = S.light("AREA", (0, 0, 4), 50.0, "oval", shape="ELLIPSE", size=1.0, size_y=0.5)
@@ -127,7 +129,11 @@ def test_sphere_spot_sun_world_in_cycles_units(scene):
     text = "\n".join(ex.warnings)
     spot_warned = [w for w in ex.warnings if "cosine" in w]
     assert bool(spot_warned) == legacy_spot_cosine()
-    others = [w for w in ex.warnings if "cosine" not in w and "light 'oval'" not in w and "world 'sky'" not in w]
+    assert len([w for w in ex.warnings if w.startswith("light 'ball'") and "true sphere" in w]) == 1
+    soft_warned = [w for w in ex.warnings if w.startswith("light 'soft_spot'") and "true sphere" in w]
+    assert bool(soft_warned) == (not hasattr(soft_spot.data, "use_soft_falloff"))
+    others = [w for w in ex.warnings if "cosine" not in w and "true sphere" not in w
+              and "light 'oval'" not in w and "world 'sky'" not in w]
     assert not others, others
     (spot,) = by_name(ex.scene.lights, "spot")
     assert isinstance(spot, SpotLight) and spot.radius == 0
