@@ -23,11 +23,11 @@ from core.emitters import Emitters, infinite, sphere
 from core.geometry import frame
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
-from core.scene import (Diffuse, Environment, Material, Mesh, PinholeCamera, SphereLight, SpotLight,
+from core.scene import (Diffuse, Environment, Material, Mesh, PinholeCamera, PointLight, SphereLight, SpotLight,
                         SunLight, Scene)
 from stat_utils import assert_agree, assert_value, runs
 
-N_CHI2 = 10                 # chi-square tests in this file (Bonferroni)
+N_CHI2 = 11                 # chi-square tests in this file (Bonferroni)
 ALPHA = 0.01 / N_CHI2
 
 
@@ -448,3 +448,41 @@ def test_veach_mis_scene():
             se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
             z = (a.mean() - b.mean()) / se
             assert abs(z) < 3.5, f"plate {p}: {names[k]} mean {a.mean():.4g} vs MIS {b.mean():.4g} ({z:.1f} SE)"
+
+
+def test_environment_rotation():
+    """`rotation` maps world directions into the image's frame: eval and pdf of the
+    rotated sky at w are the unrotated sky's at R w; samples follow the rotated pdf."""
+    c, s_ = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]]) @ np.array([[1, 0, 0], [0, np.cos(0.3), -np.sin(0.3)], [0, np.sin(0.3), np.cos(0.3)]])
+    img = sky_image()
+    a = infinite.Environment((1, 1, 1), 1.0, img, R)
+    b = infinite.Environment((1, 1, 1), 1.0, img)
+    w = rng(11).normal(size=(1000, 3))
+    w = (w / np.linalg.norm(w, axis=1, keepdims=True)).astype(np.float32)
+    np.testing.assert_allclose(a.eval(w), b.eval((w.astype(np.float64) @ R.T).astype(np.float32)), rtol=1e-5)
+    np.testing.assert_allclose(a.pdf(w), b.pdf((w.astype(np.float64) @ R.T).astype(np.float32)), rtol=1e-4)
+    u = rng(12).random((50_000, 2), dtype=np.float32)
+    ws, pw = a.sample(u[:, 0], u[:, 1])
+    np.testing.assert_allclose(pw, a.pdf(ws), rtol=1e-6)
+    # in the image frame the samples are the unrotated distribution's
+    p = _env_chi2((ws.astype(np.float64) @ R.T), b)
+    assert p > ALPHA, f"rotated environment sampling: chi-square p = {p:.2g}"
+
+
+def test_spot_has_the_point_lights_intensity_inside_its_cone():
+    """The mask does not concentrate power: inside the blend-free core a spot lights a
+    plane exactly as a point light of the same intensity (direct light, PT's NEE); outside
+    the cone it is dark."""
+    I = (3.0, 3.0, 3.0)
+    point = plane_scene([PointLight((0, 1.0, 0), I)])
+    spot = plane_scene([SpotLight((0, 1.0, 0), (0, -1, 0), np.radians(120), 0.1, intensity=I)])
+    narrow = plane_scene([SpotLight((0, 1.0, 0), (0, -1, 0), np.radians(10), 0.0, intensity=I)])
+    kw = dict(integrator="pt", spp=4, max_length=2)
+    a = render(point, RenderSettings(**kw)).image
+    b = render(spot, RenderSettings(**kw)).image
+    c = render(narrow, RenderSettings(**kw)).image
+    np.testing.assert_allclose(b[2:6, 2:6], a[2:6, 2:6], rtol=1e-5)
+    assert a.mean() > 0.05
+    # a 10-degree cone lights a disk of radius tan(5 deg) ~ 0.087 around the axis only
+    assert c[0, 0].max() == 0 and c.mean() < 0.2 * a.mean()
