@@ -135,7 +135,7 @@ def _world_background(color, strength):
     return world, bg
 
 
-def open_box(light_kind="AREA_SQUARE", albedo=0.5):
+def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP"):
     """A 2 x 2 x 1.6 m box without a ceiling (floor at z = 0, walls red / green / white) and
     one light above the wall tops, shining down; the camera looks in through the open front.
     Without a ceiling, Cycles' transparent lights and the core's opaque area-light backs
@@ -229,7 +229,14 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5):
     else:
         raise ValueError(light_kind)
     # the lights stay out of view: Blender hides lights from the camera by default
-    camera((0, -2.6, 1.4), (0, 0.3, 0.2), lens=28)
+    cam = camera((0, -2.6, 1.4), (0, 0.3, 0.2), lens=28)
+    if camera_kind == "DOF":              # focused on the block's front, f/0.5 (28 mm radius): the walls blur
+        cam.data.dof.use_dof = True
+        cam.data.dof.aperture_fstop = 0.5
+        cam.data.dof.focus_distance = 2.4
+    elif camera_kind == "ORTHO":
+        cam.data.type = "ORTHO"
+        cam.data.ortho_scale = 2.6
 
 
 def set_exr_output(scene, path):

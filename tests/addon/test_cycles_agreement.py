@@ -142,8 +142,26 @@ def test_duality_bpt_agrees_with_cycles(scene, kind):
     if kind in ("SPHERE", "SPOT_SOFT") and "use_soft_falloff" not in bpy.types.PointLight.bl_rna.properties:
         pytest.skip("this Blender's Cycles shades a light with a radius as a disk facing the shading point, "
                     "not the sphere the core has (the exporter warns)")
+    _check_agreement(scene, kind)
+
+
+@pytest.mark.parametrize("camera_kind", ["DOF", "ORTHO"])
+def test_thin_lens_and_orthographic_agree_with_cycles(scene, camera_kind):
+    """The square-area scene through Blender's depth of field (f/0.5, focus on the block:
+    the core's thin lens, BPT with its t = 0 techniques) and an orthographic camera."""
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    from addon.engine import LAST_RENDER
+    _check_agreement(scene, "AREA_SQUARE", camera_kind)
+    expected = {"DOF": "ThinLensCamera", "ORTHO": "OrthographicCamera"}[camera_kind]
+    assert type(LAST_RENDER["export"].scene.camera).__name__ == expected
+
+
+def _check_agreement(scene, kind, camera_kind="PERSP"):
     scene.render.resolution_x = scene.render.resolution_y = SIZE
-    S.open_box(kind)
+    S.open_box(kind, camera_kind=camera_kind)
     from addon.engine import LAST_RENDER
     duality = [_duality(scene, s) for s in SEEDS[:K]]
     assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]     # nothing approximated
@@ -152,7 +170,7 @@ def test_duality_bpt_agrees_with_cycles(scene, kind):
     assert cycles.mean() > 0.01, "Cycles rendered (nearly) black: the scene is broken"
     z_mean, z_blocks = agreement(duality, cycles)
     md, mc = duality.mean((0, 1, 2)), cycles.mean((0, 1, 2))
-    msg = (f"{kind}: mean Duality {md} vs Cycles {mc} (relative {md / mc - 1}), z = {z_mean:.2f}; "
+    msg = (f"{kind} ({camera_kind}): mean Duality {md} vs Cycles {mc} (relative {md / mc - 1}), z = {z_mean:.2f}; "
            f"block z (max {np.abs(z_blocks).max():.2f}):\n{np.round(z_blocks, 2)}")
     assert abs(z_mean) < 3, msg
     assert np.all(np.abs(z_blocks) < 3), msg
