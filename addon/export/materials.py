@@ -25,6 +25,7 @@ import numpy as np
 # Rec. 709 luminance: Blender's colour-to-float socket conversion in the default colour space
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 DEFAULT_GREY = (0.8, 0.8, 0.8)         # Cycles' surface for a missing material
+MULTISCATTER_ROUGHNESS = 0.3           # above it single-scattering GGX is visibly darker
 GLOSSY_NODES = {"BSDF_GLOSSY", "BSDF_ANISOTROPIC"}
 FALLBACK_NODES = {
     "BSDF_TRANSLUCENT", "SUBSURFACE_SCATTERING", "BSDF_VELVET", "BSDF_SHEEN", "BSDF_TOON",
@@ -324,6 +325,7 @@ class MaterialReader:
                 return colored(lambda col: Mirror(np.minimum(col, 1)))
             if dist not in ("GGX", "MULTI_GGX"):
                 self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
+            self.multiscatter(node, dist, rough)
             return colored(lambda col: Glossy(np.minimum(col, 1), rough))
         if t in ("BSDF_GLASS", "BSDF_REFRACTION"):
             rough_s = _input(node, "Roughness")
@@ -337,6 +339,7 @@ class MaterialReader:
                 rough = 0.0
             elif dist not in ("GGX", "MULTI_GGX") and rough > 0:
                 self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
+            self.multiscatter(node, dist, rough)
             if t == "BSDF_REFRACTION":
                 return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough, refraction_only=True))
             if rough > 0:
@@ -384,9 +387,19 @@ class MaterialReader:
                 ignored.append(label)
         if ignored:
             self.note(node, f"Principled {', '.join(ignored)} not supported by the core yet; ignored")
+        if metallic > 0 or trans > 0:     # the dielectric coat alone loses little
+            self.multiscatter(node, getattr(node, "distribution", "GGX"), rough)
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
                           transmission=trans, specular=specular)
         return Shade(bsdf, emission, img, attr)
+
+    def multiscatter(self, node, dist, rough):
+        """Cycles' Multiscatter GGX keeps the energy single-scattering GGX (the core's) loses
+        between microfacets: noticeable from roughness ~0.3 (measured on a Glossy floor at
+        roughness 0.5: 10 % darker than Cycles)."""
+        if dist == "MULTI_GGX" and round(float(rough), 4) > MULTISCATTER_ROUGHNESS:
+            self.note(node, f"Multiscatter GGX is rendered as single-scattering GGX (the core's): darker than "
+                            f"Cycles at roughness {rough:.2f} (about 10 % at 0.5); choose GGX to match exactly")
 
     # ------------------------------------------------------------------ combining
     def _flatten(self, node, shade: Shade):

@@ -135,7 +135,43 @@ def _world_background(color, strength):
     return world, bg
 
 
-def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP"):
+def surface_material(kind):
+    """Non-diffuse floor materials for the agreement scenes, all in what the core models
+    exactly (GGX, not Multiscatter GGX)."""
+    mat = bpy.data.materials.new(kind.lower())
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    if kind == "GLOSSY":
+        node = nt.nodes.new("ShaderNodeBsdfGlossy")
+        node.distribution = "GGX"
+        node.inputs["Roughness"].default_value = 0.5
+        node.inputs["Color"].default_value = (0.8, 0.7, 0.6, 1.0)
+    elif kind == "METAL":
+        node = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        node.distribution = "GGX"
+        node.inputs["Base Color"].default_value = (0.8, 0.6, 0.3, 1.0)
+        node.inputs["Metallic"].default_value = 1.0
+        node.inputs["Roughness"].default_value = 0.4
+    elif kind == "MIX":
+        node = nt.nodes.new("ShaderNodeMixShader")
+        node.inputs[0].default_value = 0.4
+        d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        d.inputs["Color"].default_value = (0.2, 0.5, 0.7, 1.0)
+        g = nt.nodes.new("ShaderNodeBsdfGlossy")
+        g.distribution = "GGX"
+        g.inputs["Roughness"].default_value = 0.3
+        nt.links.new(d.outputs[0], node.inputs[1])
+        nt.links.new(g.outputs[0], node.inputs[2])
+    else:
+        raise ValueError(kind)
+    nt.links.new(node.outputs[0], out.inputs["Surface"])
+    return mat
+
+
+def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP", floor=None):
     """A 2 x 2 x 1.6 m box without a ceiling (floor at z = 0, walls red / green / white) and
     one light above the wall tops, shining down; the camera looks in through the open front.
     Without a ceiling, Cycles' transparent lights and the core's opaque area-light backs
@@ -228,6 +264,8 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP"):
              emission_material("lamp", (1.0, 0.9, 0.8), 12.0))
     else:
         raise ValueError(light_kind)
+    if floor is not None:
+        bpy.data.objects["floor"].data.materials[0] = surface_material(floor)
     # the lights stay out of view: Blender hides lights from the camera by default
     cam = camera((0, -2.6, 1.4), (0, 0.3, 0.2), lens=28)
     if camera_kind == "DOF":              # focused on the block's front, f/0.5 (28 mm radius): the walls blur

@@ -159,9 +159,23 @@ def test_thin_lens_and_orthographic_agree_with_cycles(scene, camera_kind):
     assert type(LAST_RENDER["export"].scene.camera).__name__ == expected
 
 
-def _check_agreement(scene, kind, camera_kind="PERSP"):
+@pytest.mark.parametrize("floor", ["GLOSSY", "METAL", "MIX"])
+def test_glossy_metal_and_mix_floors_agree_with_cycles(scene, floor):
+    """The square-area scene with a non-diffuse floor: Glossy BSDF (GGX, roughness 0.5) ->
+    core Glossy, Principled metallic 1 (GGX, roughness 0.4) -> core Principled, Mix Shader
+    of Diffuse and Glossy -> core Mix. (Multiscatter GGX and the Principled dielectric coat
+    are left out: the core's single-scattering GGX and layering differ there, see the report
+    in the exporter's warnings.)"""
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    _check_agreement(scene, "AREA_SQUARE", floor=floor)
+
+
+def _check_agreement(scene, kind, camera_kind="PERSP", floor=None):
     scene.render.resolution_x = scene.render.resolution_y = SIZE
-    S.open_box(kind, camera_kind=camera_kind)
+    S.open_box(kind, camera_kind=camera_kind, floor=floor)
     from addon.engine import LAST_RENDER
     duality = [_duality(scene, s) for s in SEEDS[:K]]
     assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]     # nothing approximated
@@ -170,7 +184,7 @@ def _check_agreement(scene, kind, camera_kind="PERSP"):
     assert cycles.mean() > 0.01, "Cycles rendered (nearly) black: the scene is broken"
     z_mean, z_blocks = agreement(duality, cycles)
     md, mc = duality.mean((0, 1, 2)), cycles.mean((0, 1, 2))
-    msg = (f"{kind} ({camera_kind}): mean Duality {md} vs Cycles {mc} (relative {md / mc - 1}), z = {z_mean:.2f}; "
+    msg = (f"{kind} ({camera_kind}, floor {floor}): mean Duality {md} vs Cycles {mc} (relative {md / mc - 1}), z = {z_mean:.2f}; "
            f"block z (max {np.abs(z_blocks).max():.2f}):\n{np.round(z_blocks, 2)}")
     assert abs(z_mean) < 3, msg
     assert np.all(np.abs(z_blocks) < 3), msg

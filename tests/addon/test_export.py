@@ -327,8 +327,10 @@ def _principled(nt, **inputs):
     return node.outputs[0]
 
 
-def _glossy_node(nt):
-    return nt.nodes.new("ShaderNodeBsdfGlossy" if hasattr(bpy.types, "ShaderNodeBsdfGlossy") else "ShaderNodeBsdfAnisotropic")
+def _glossy_node(nt, distribution="GGX"):
+    node = nt.nodes.new("ShaderNodeBsdfGlossy" if hasattr(bpy.types, "ShaderNodeBsdfGlossy") else "ShaderNodeBsdfAnisotropic")
+    node.distribution = distribution
+    return node
 
 
 def test_material_mapping_and_warnings(scene):
@@ -429,7 +431,14 @@ def test_material_mapping_and_warnings(scene):
         node.name = "Odd"
         return node.outputs[0]
 
+    def multiscatter(nt):          # Blender's default distribution: the core's GGX is darker, warns
+        g = _glossy_node(nt, "MULTI_GGX")
+        g.name = "Frosted"
+        g.inputs["Roughness"].default_value = 0.5
+        return g.outputs[0]
+
     builders = dict(glass=glass, metal=metal, plastic=plastic, mixed=mixed, half_glow=half_glow,
+                    multiscatter=multiscatter,
                     diffuse_pair=diffuse_pair, rough_gloss=rough_gloss, sharp_gloss=sharp_gloss,
                     rough_glass=rough_glass, refraction=refraction, textured=textured, glowing=glowing, toon=toon)
     for i, (name, build) in enumerate(builders.items()):
@@ -463,6 +472,8 @@ def test_material_mapping_and_warnings(scene):
     rg = mats["rough_gloss"].bsdf
     assert isinstance(rg, Glossy) and np.isclose(rg.roughness, 0.35) and np.allclose(rg.color, (0.5, 0.6, 0.7), atol=1e-6)
     assert isinstance(mats["sharp_gloss"].bsdf, Mirror)
+    assert isinstance(mats["multiscatter"].bsdf, Glossy) and np.isclose(mats["multiscatter"].bsdf.roughness, 0.5)
+    assert len([w for w in ex.warnings if w.startswith("material 'multiscatter', node 'Frosted': Multiscatter GGX")]) == 1
     rgl = mats["rough_glass"].bsdf
     assert isinstance(rgl, RoughGlass) and np.isclose(rgl.roughness, 0.2) and np.isclose(rgl.ior, 1.33)
     assert not rgl.refraction_only
