@@ -147,17 +147,19 @@ def test_progressive_updates_and_stats(scene):
     """The image is updated while rendering, and the stats line shows samples, rays/s and
     the time remaining (the engine keeps its update_stats lines in LAST_RENDER)."""
     from addon import engine
-    _slow_scene(scene, samples=100)
+    _slow_scene(scene, samples=300)
     bpy.ops.render.render()
     rec = engine.LAST_RENDER
     assert rec["ok"]
-    # the first batch is shown at once, then at most every UPDATE_INTERVAL
+    # the first batch is shown at once, then at most every UPDATE_INTERVAL; a second update
+    # is certain only when the render outlasts a few intervals (300 spp here: ~2 s idle, 21 batches)
     wall = rec["stats"]["wall_seconds"]
-    assert 2 <= rec["image_updates"] <= 1 + wall / engine.UPDATE_INTERVAL, (rec["image_updates"], wall)
+    lower = 2 if wall >= 3 * engine.UPDATE_INTERVAL else 1
+    assert lower <= rec["image_updates"] <= 1 + wall / engine.UPDATE_INTERVAL, (rec["image_updates"], wall)
     sampling = [s for s in rec["status"] if "Sample" in s]
     assert len(sampling) > 2 and "rays/s" in sampling[-1] and "Remaining" in sampling[0]
-    assert "Sample 100/100" in sampling[-1]
-    assert rec["status"][-1].startswith("Duality BPT | Done | 100 spp")
+    assert "Sample 300/300" in sampling[-1]
+    assert rec["status"][-1].startswith("Duality BPT | Done | 300 spp")
 
 
 def test_cancel_returns_quickly_and_next_render_works(scene, monkeypatch):
