@@ -5,7 +5,9 @@ Environment; an Environment Texture node feeding its Color becomes an Environmen
 the image's pixels (float32, linear: byte images in sRGB are decoded here, float images are
 already scene linear), rows flipped from Blender's bottom-up order to the core's top row =
 +Z. The core's equirect mapping is Blender's default (u = 0.5 along +X, u = 0.25 along +Y).
-Any other world setup gives one warning and the constant colour of the Background node."""
+A Mapping node on the texture's vector becomes the Environment's rotation. Any other world
+setup gives one warning and the constant colour of the Background node (for shader mixes:
+the first Background along the first shader inputs; else the world's viewport colour)."""
 from __future__ import annotations
 
 import numpy as np
@@ -54,15 +56,15 @@ def world_output_surface(world):
 
 
 def world_light(world, warn):
-    """(radiance rgb, strength, image or None) of the world: the constant colour when there is
-    no image. None when the world emits nothing."""
+    """(radiance rgb, strength, image or None, rotation or None) of the world: the constant
+    colour when there is no image. None when the world emits nothing."""
     if world is None:
         return None
     where = f"world '{world.name}'"
     from .materials import SocketReader
     tree, out = world_output_surface(world)
     if tree is None:
-        return np.array(world.color[:3], np.float64), 1.0, None
+        return np.array(world.color[:3], np.float64), 1.0, None, None
     if out is None:
         return None
     reader = SocketReader(where, warn)
@@ -70,21 +72,34 @@ def world_light(world, warn):
     if node is None:
         return None
     if node.type not in ("BACKGROUND", "EMISSION"):
-        warn(f"{where}: world shader '{node.name}' ({node.bl_idname}) is not supported; rendered black")
-        return None
+        # e.g. a Mix Shader of two backgrounds (light-path tricks): the first background found
+        # along the first shader inputs stands for the world
+        first = node
+        for _ in range(32):
+            if first is None or first.type in ("BACKGROUND", "EMISSION"):
+                break
+            shader_in = next((i for i in first.inputs if i.type == "SHADER"), None)
+            first, _, stack = reader.source(shader_in, stack) if shader_in is not None else (None, None, stack)
+        if first is None or first.type not in ("BACKGROUND", "EMISSION"):
+            warn(f"{where}: world shader '{node.name}' ({node.bl_idname}) is not supported; "
+                 f"using the world colour {tuple(np.round(world.color[:3], 4))}")
+            return np.array(world.color[:3], np.float64), 1.0, None, None
+        warn(f"{where}: world shader '{node.name}' ({node.bl_idname}) is not supported; "
+             f"using its first background '{first.name}'")
+        node = first
     strength = reader.value(node.inputs["Strength"], node, stack)
     color = node.inputs["Color"]
     src, sock, sstack = reader.source(color, stack)
     if src is not None and src.type == "TEX_ENVIRONMENT":
-        img = _environment_image(src, reader, sstack, where, warn)
+        img, rotation = _environment_image(src, reader, sstack, where, warn)
         if img is not None:
-            return np.ones(3), strength, img
-        return np.array(color.default_value[:3], np.float64), strength, None
+            return np.ones(3), strength, img, rotation
+        return np.array(color.default_value[:3], np.float64), strength, None, None
     if src is not None and src.type not in ("RGB", "VALUE"):
         warn(f"{where}: node '{src.name}' ({src.bl_idname}) feeding the background colour is not supported; "
              f"using the constant colour {tuple(np.round(color.default_value[:3], 4))}")
-        return np.array(color.default_value[:3], np.float64), strength, None
-    return reader.color(color, node, stack), strength, None
+        return np.array(color.default_value[:3], np.float64), strength, None, None
+    return reader.color(color, node, stack), strength, None, None
 
 
 def _environment_image(node, reader, stack, where, warn):
@@ -99,15 +114,18 @@ def _environment_image(node, reader, stack, where, warn):
         warn(f"{label}: {node.projection.lower()} projection is not supported (equirectangular only); "
              f"using the background's constant colour")
         return None
+    rotation = None
     vec = node.inputs.get("Vector")
     if vec is not None and vec.is_linked:
-        src, _, _ = reader.source(vec, stack)
-        if src is not None:
-            warn(f"{label}: a mapped texture vector ('{src.name}') is not supported; using the default mapping")
+        src, out, sstack = reader.source(vec, stack)
+        if src is not None and src.type == "MAPPING":
+            rotation = _mapping_rotation(src, reader, sstack, label, warn)
+        elif src is not None and not (src.type == "TEX_COORD" and out is not None and out.name == "Generated"):
+            warn(f"{label}: texture vector from '{src.name}' ({src.bl_idname}) is not supported; using the default mapping")
     px = image_pixels(image)
     if px is None:
         warn(f"{label}: image '{image.name}' has no pixels (missing file?); using the background's constant colour")
-        return None
+        return None, None
     if px.shape[2] >= 3:
         rgb = px[..., :3]
     else:
@@ -115,7 +133,44 @@ def _environment_image(node, reader, stack, where, warn):
     if image_is_srgb(image, label, warn):
         rgb = srgb_to_linear(rgb)
     rgb = np.nan_to_num(np.maximum(rgb, 0), nan=0.0, posinf=0.0)
-    return np.ascontiguousarray(rgb[::-1], np.float32)       # Blender's rows run bottom-up
+    return np.ascontiguousarray(rgb[::-1], np.float32), rotation      # Blender's rows run bottom-up
+
+
+def euler_xyz(rx, ry, rz):
+    """Blender's XYZ Euler rotation matrix Rz Ry Rx."""
+    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def _mapping_rotation(node, reader, stack, label, warn):
+    """The rotation a Mapping node applies to the world direction before the Environment
+    Texture looks it up (the core's Environment.rotation: world -> image frame), or None.
+    Point / Vector / Normal types rotate by R, Texture by R^-1; a location or a non-uniform or
+    negative scale is not a rotation of directions and gives a warning."""
+    where = f"{label}, mapping '{node.name}'"
+    inner = node.inputs.get("Vector")
+    if inner is not None and inner.is_linked:
+        src, out, _ = reader.source(inner, stack)
+        if src is not None and not (src.type == "TEX_COORD" and out is not None and out.name == "Generated"):
+            warn(f"{where}: vector from '{src.name}' is not supported; using the view direction")
+    kind = getattr(node, "vector_type", "POINT")
+    rot = node.inputs.get("Rotation")
+    loc = node.inputs.get("Location")
+    scale = node.inputs.get("Scale")
+    r = np.array(reader.color(rot, node, stack) if rot is not None else np.zeros(3), np.float64)
+    if loc is not None and kind in ("POINT", "TEXTURE") and np.any(np.abs(reader.color(loc, node, stack)) > 1e-9):
+        warn(f"{where}: a location offset does not rotate directions; ignored")
+    if scale is not None:
+        sc = np.array(reader.color(scale, node, stack), np.float64)
+        if np.any(sc <= 0) or np.ptp(sc) > 1e-6 * np.abs(sc).max():
+            warn(f"{where}: non-uniform or negative scale {tuple(np.round(sc, 4))} is not supported; ignored")
+    R = euler_xyz(*r)
+    if kind == "TEXTURE":
+        R = R.T
+    return None if np.allclose(R, np.eye(3), atol=1e-12) else R
 
 
 def world_radiance(world, warn):
@@ -125,7 +180,7 @@ def world_radiance(world, warn):
     lit = world_light(world, lambda m: None)
     if lit is None:
         return np.zeros(3)
-    color, strength, image = lit
+    color, strength, image, _ = lit
     tree, out = world_output_surface(world)
     if image is not None:
         return None
@@ -133,7 +188,8 @@ def world_radiance(world, warn):
         from .materials import SocketReader
         reader = SocketReader("", lambda m: None)
         node, _, stack = reader.source(out.inputs["Surface"])
-        src, _, _ = reader.source(node.inputs["Color"], stack) if node is not None else (None, None, None)
+        col = node.inputs.get("Color") if node is not None else None
+        src, _, _ = reader.source(col, stack) if col is not None else (None, None, None)
         if src is not None and src.type not in ("RGB", "VALUE"):
             return None
     return np.asarray(color, np.float64) * strength
@@ -145,9 +201,9 @@ def export_world(world, warn):
     lit = world_light(world, warn)
     if lit is None:
         return []
-    color, strength, image = lit
+    color, strength, image, rotation = lit
     color = np.maximum(np.asarray(color, np.float64), 0)
     strength = max(float(strength), 0.0)
     if strength <= 0 or not np.any(color > 0) or (image is not None and not np.any(image > 0)):
         return []
-    return [Environment(color=color, strength=strength, image=image, name=world.name)]
+    return [Environment(color=color, strength=strength, image=image, rotation=rotation, name=world.name)]

@@ -205,7 +205,7 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP", floor=No
         light("SUN", (0, 0, 5), 3.0, "key", rotation=(math.radians(-30), math.radians(15), 0), angle=math.radians(8))
     elif light_kind == "WORLD":
         _world_background((0.6, 0.7, 0.9), 1.5)
-    elif light_kind == "WORLD_IMAGE":
+    elif light_kind in ("WORLD_IMAGE", "WORLD_IMAGE_MAPPED"):
         # an equirect sky with bright patches in distinct directions: the walls see them
         # differently, so a flipped or turned mapping shows in the blocks
         h, w = 16, 32
@@ -221,6 +221,14 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP", floor=No
         env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
         env.image = image_from_pixels("sky_image", px)
         world.node_tree.links.new(env.outputs["Color"], bg.inputs["Color"])
+        if light_kind == "WORLD_IMAGE_MAPPED":
+            # Generated coordinates through a Mapping node turning the sky about Z and then
+            # tilting it about X: a wrong angle sign or Euler order moves the patches
+            coords = world.node_tree.nodes.new("ShaderNodeTexCoord")
+            mapping = world.node_tree.nodes.new("ShaderNodeMapping")
+            mapping.inputs["Rotation"].default_value = (math.radians(20), 0.0, math.radians(70))
+            world.node_tree.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+            world.node_tree.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
         wc = getattr(world, "cycles", None)
         if wc is not None and hasattr(wc, "sample_map_resolution"):
             wc.sampling_method = "MANUAL"         # Cycles' importance map: sampling only, not the mean

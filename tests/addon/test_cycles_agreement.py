@@ -126,7 +126,7 @@ def agreement(duality, cycles):
 KINDS = ["POINT", "SPOT", "SUN", "AREA_SQUARE", "AREA_DISK", "EMISSION", "WORLD",
          # beyond issue 3's list: sphere lights, a spot with a radius, an equirect sky image,
          # image textures on UVs and vertex colours
-         "SPHERE", "SPOT_SOFT", "WORLD_IMAGE", "TEXTURED"]
+         "SPHERE", "SPOT_SOFT", "WORLD_IMAGE", "WORLD_IMAGE_MAPPED", "TEXTURED"]
 
 
 @pytest.mark.parametrize("kind", KINDS)

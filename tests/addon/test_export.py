@@ -628,6 +628,55 @@ def test_world_environment_texture(scene):
     assert len([w for w in ex.warnings if "world 'hdri'" in w and "'Sky'" in w]) == 1
 
 
+def test_world_mapping_rotation_and_mixed_backgrounds(scene):
+    """A Mapping node on the sky's vector becomes Environment.rotation (Blender's XYZ Euler,
+    Rz Ry Rx; the Texture type applies the inverse); a location offset warns. A Mix Shader of
+    two Backgrounds (a light-path trick) renders with its first Background and one warning."""
+    from addon.export.world import euler_xyz
+    from core.scene import Environment
+    S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
+    S.camera((0, -8, 3), (0, 0, 0))
+    world = _world("hdri", (1, 1, 1), 1.0)
+    nt = world.node_tree
+    bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = _image("sky.exr", np.ones((4, 8, 4)), True)
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    coords, mapping = nt.nodes.new("ShaderNodeTexCoord"), nt.nodes.new("ShaderNodeMapping")
+    nt.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    rot = (0.3, -0.2, 1.1)
+    mapping.inputs["Rotation"].default_value = rot
+    scene.world = world
+    ex = export(scene)
+    (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
+    assert np.allclose(e.rotation, euler_xyz(*rot)) and not ex.warnings, ex.warnings
+    # Rz Ry Rx: a quarter turn about Z takes +X to +Y
+    assert np.allclose(euler_xyz(0, 0, math.pi / 2) @ [1, 0, 0], [0, 1, 0])
+    mapping.vector_type = "TEXTURE"
+    ex = export(scene)
+    (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
+    assert np.allclose(e.rotation, euler_xyz(*rot).T)
+    mapping.vector_type = "POINT"
+    mapping.inputs["Location"].default_value = (1.0, 0.0, 0.0)
+    ex = export(scene)
+    assert len([w for w in ex.warnings if "location offset" in w]) == 1
+    # Mix Shader of two Backgrounds: the first one stands for the world
+    out = next(n for n in nt.nodes if n.type == "OUTPUT_WORLD")
+    second = nt.nodes.new("ShaderNodeBackground")
+    second.inputs["Color"].default_value = (0.0, 0.0, 5.0, 1.0)
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    nt.nodes.remove(env)
+    nt.links.new(bg.outputs[0], mix.inputs[1])
+    nt.links.new(second.outputs[0], mix.inputs[2])
+    nt.links.new(mix.outputs[0], out.inputs["Surface"])
+    bg.inputs["Color"].default_value = (0.25, 0.5, 0.75, 1.0)
+    ex = export(scene)
+    (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
+    assert e.image is None and np.allclose(np.asarray(e.color) * e.strength, (0.25, 0.5, 0.75))
+    assert len([w for w in ex.warnings if "first background" in w]) == 1, ex.warnings
+
+
 def test_depth_of_field_and_orthographic_cameras(scene):
     from core.scene import OrthographicCamera, PinholeCamera, ThinLensCamera
     S.quad("floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)])
