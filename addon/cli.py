@@ -172,6 +172,13 @@ def _import_bpy():
     return bpy
 
 
+def _unregister_quietly(addon):
+    try:
+        addon.unregister()
+    except Exception:            # already unregistered, or Blender is shutting down: nothing to undo
+        pass
+
+
 def _register_addon(bpy):
     """Register the add-on of this repository (the engine, scene.duality, the panels)."""
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -190,6 +197,10 @@ def _register_addon(bpy):
     except Exception as e:
         raise CLIError(f"registering the Duality add-on failed: {type(e).__name__}: {e}")
     addon._duality_cli_registered = True
+    # The bpy module of Blender 4.2 crashes at interpreter exit (SIGSEGV) while a Python
+    # RenderEngine is still registered; unregister first.
+    import atexit
+    atexit.register(_unregister_quietly, addon)
     # Say what is missing before opening the file, not after an empty render.
     eng = sys.modules.get("addon.engine")
     check = getattr(eng, "dependency_problem", None)

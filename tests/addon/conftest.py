@@ -28,6 +28,12 @@ def duality():
     import addon
     addon.register()
     yield addon
+    # leave nothing registered at exit: the bpy 4.2 module segfaults at interpreter exit
+    # while a Python RenderEngine is registered
+    try:
+        addon.unregister()
+    except Exception:
+        pass
 
 
 @pytest.fixture
