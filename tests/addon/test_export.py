@@ -303,6 +303,94 @@ def test_instances_negative_scale_modifiers_and_hidden(scene):
     assert len(_mesh(ex, "label").indices) > 0                # text converted to a mesh
 
 
+def _instance_on_grid_group(instance_obj):
+    """Geometry nodes: a 2 x 2 grid's points, each carrying an instance of `instance_obj`
+    (Object Info), replacing the modifier's input geometry."""
+    group = bpy.data.node_groups.new("scatter", "GeometryNodeTree")
+    if hasattr(group, "interface"):                      # Blender >= 4.0
+        group.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+        group.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    else:
+        group.inputs.new("NodeSocketGeometry", "Geometry")
+        group.outputs.new("NodeSocketGeometry", "Geometry")
+    group.nodes.new("NodeGroupInput")
+    gout = group.nodes.new("NodeGroupOutput")
+    grid = group.nodes.new("GeometryNodeMeshGrid")
+    grid.inputs["Size X"].default_value = grid.inputs["Size Y"].default_value = 2.0
+    grid.inputs["Vertices X"].default_value = grid.inputs["Vertices Y"].default_value = 2
+    info = group.nodes.new("GeometryNodeObjectInfo")
+    info.inputs["Object"].default_value = instance_obj
+    place = group.nodes.new("GeometryNodeInstanceOnPoints")
+    group.links.new(grid.outputs["Mesh"], place.inputs["Points"])
+    group.links.new(info.outputs["Geometry"], place.inputs["Instance"])
+    group.links.new(place.outputs["Instances"], gout.inputs[0])
+    return group
+
+
+def test_curves_metaballs_geometry_nodes_and_particle_instances(scene):
+    """Mesh-like objects other than meshes become triangles (a bevelled curve, a metaball);
+    geometry-nodes instances and hair particles rendered as objects come through the
+    depsgraph's instances with their world matrices."""
+    S.camera((0, -14, 4), (0, 0, 0))
+    S.light("POINT", (0, -3, 6), 100.0, "pt", shadow_soft_size=0.0)
+    curve = bpy.data.curves.new("tube", "CURVE")
+    curve.dimensions = "3D"
+    curve.bevel_depth = 0.1
+    spline = curve.splines.new("POLY")
+    spline.points.add(2)
+    for p, co in zip(spline.points, [(-1, 0, 0, 1), (0, 0, 1, 1), (1, 0, 0, 1)]):
+        p.co = co
+    tube = bpy.data.objects.new("tube", curve)
+    S.link(tube)
+    meta = bpy.data.metaballs.new("blob")
+    meta.elements.new().radius = 1.0
+    meta.render_resolution = 0.2
+    blob = bpy.data.objects.new("blob", meta)
+    blob.location = (-4, 0, 0)
+    S.link(blob)
+    # the object the instances copy: a small cube, itself not rendered at the origin
+    # (excluded collection), so every 'seed' in the export is an instance
+    coll = bpy.data.collections.new("library")
+    scene.collection.children.link(coll)
+    bpy.ops.mesh.primitive_cube_add(size=0.2)
+    seed = bpy.context.object
+    seed.name = "seed"
+    for c in seed.users_collection:
+        c.objects.unlink(seed)
+    coll.objects.link(seed)
+    bpy.context.view_layer.layer_collection.children["library"].exclude = True
+    bpy.ops.mesh.primitive_plane_add(location=(4, 0, 0))
+    scatter = bpy.context.object
+    scatter.name = "scatter"
+    scatter.modifiers.new("gn", "NODES").node_group = _instance_on_grid_group(seed)
+    bpy.ops.mesh.primitive_plane_add(size=2, location=(0, 4, 0))
+    lawn = bpy.context.object
+    lawn.name = "lawn"
+    lawn.modifiers.new("hair", "PARTICLE_SYSTEM")
+    ps = lawn.particle_systems[0].settings
+    ps.type = "HAIR"
+    ps.count = 7
+    ps.render_type = "OBJECT"
+    ps.instance_object = seed
+    ps.particle_size = 1.0
+    lawn.show_instancer_for_render = True
+    ex = export(scene)
+    assert len(_mesh(ex, "tube").indices) > 0 and len(_mesh(ex, "blob").indices) > 0
+    blob_pos = np.asarray(_mesh(ex, "blob").positions, np.float64)
+    assert np.allclose(blob_pos.mean(0) + np.asarray(_mesh(ex, "blob").transform)[:3, 3], (-4, 0, 0), atol=0.1)
+    # geometry-nodes instances carry the instancer's name (as Cycles' object info does)
+    # and the instanced cube's 12 triangles; the plane they replace is gone
+    origin = lambda m: tuple(np.round(np.asarray(m.transform)[:3, 3], 6))
+    grid = [m for m in ex.scene.meshes if m.name in ("scatter", "seed") and abs(origin(m)[0] - 4) <= 1 + 1e-6]
+    assert sorted(origin(m) for m in grid) == sorted((4 + x, y, 0.0) for x in (-1.0, 1.0) for y in (-1.0, 1.0))
+    assert all(len(m.indices) == 12 for m in grid)
+    hairs = [m for m in by_name(ex.scene.meshes, "seed") if abs(origin(m)[1] - 4) <= 1 + 1e-6]
+    assert len(hairs) == 7 and all(abs(origin(m)[2]) < 1e-5 and len(m.indices) == 12 for m in hairs)
+    assert len(grid) + len(hairs) == len([m for m in ex.scene.meshes if len(m.indices) == 12 and m.name != "lawn"])
+    assert len(_mesh(ex, "lawn").indices) == 2                      # the emitter shown as well
+    assert not ex.warnings, ex.warnings
+
+
 # ----------------------------------------------------------------------------- materials
 
 def _node_material(name, build):
