@@ -1,11 +1,54 @@
-"""Vector helpers on structure-of-arrays batches: (N, 3) float32 arrays, one row a vector."""
+"""Vector helpers on structure-of-arrays batches: (N, 3) float32 arrays, one row a vector.
+
+numpy walks an (N, 3) array row by row whenever an operation cannot treat it as one flat
+run: fancy indexing along axis 0, reductions over axis 1, broadcasting an (N,) column.
+Each row then costs ~5-40 ns of iterator overhead, 5-30x the flat operation. The helpers
+below (`rows`, `put_rows`, `max3`, `scale`, `dot`) do those operations per component or
+through np.take instead, which is what the hot loops use."""
 from __future__ import annotations
 
 import numpy as np
 
+_V12 = np.dtype((np.void, 12))
+
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", a, b)
+    p = a * b
+    return p[:, 0] + p[:, 1] + p[:, 2]
+
+
+def dotc(a: np.ndarray, c) -> np.ndarray:
+    """a . c for a constant 3-vector c (float64 c promotes, as a @ c would)."""
+    return a[:, 0] * c[0] + a[:, 1] * c[1] + a[:, 2] * c[2]
+
+
+def rows(a: np.ndarray, idx) -> np.ndarray:
+    """a[idx] for integer row indices (np.take is ~5x faster than fancy indexing)."""
+    return np.take(a, idx, axis=0)
+
+
+def put_rows(dst: np.ndarray, idx, src) -> None:
+    """dst[idx] = src for (N, 3) float32 arrays and integer row indices."""
+    if dst.ndim == 2 and dst.dtype == np.float32 and dst.shape[1] == 3 and dst.flags.c_contiguous:
+        s = np.ascontiguousarray(src, np.float32)
+        if s.shape == (len(idx), 3):
+            dst.view(_V12)[idx, 0] = s.view(_V12)[:, 0]
+            return
+    dst[idx] = src
+
+
+def max3(a: np.ndarray) -> np.ndarray:
+    """a.max(axis=1) of an (N, 3) array (the reduction over a short axis is ~30x slower)."""
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def scale(a: np.ndarray, s: np.ndarray, dtype=np.float32) -> np.ndarray:
+    """a * s[:, None] in `dtype`, one component at a time."""
+    out = np.empty(a.shape, dtype)
+    s = np.asarray(s, dtype)
+    for c in range(a.shape[1]):
+        np.multiply(a[:, c], s, out=out[:, c])
+    return out
 
 
 def norm(a: np.ndarray) -> np.ndarray:
@@ -32,8 +75,17 @@ def frame(n: np.ndarray):
 
 
 def to_world(local: np.ndarray, n: np.ndarray) -> np.ndarray:
-    t, b = frame(n)
-    return local[:, 0:1] * t + local[:, 1:2] * b + local[:, 2:3] * n
+    """local[:, 0] t + local[:, 1] b + local[:, 2] n with frame(n)'s tangents, per component."""
+    nx, ny, nz = n[:, 0], n[:, 1], n[:, 2]
+    sign = np.where(nz >= 0, 1.0, -1.0).astype(n.dtype)
+    a = -1.0 / (sign + nz)
+    bxy = nx * ny * a
+    lx, ly, lz = local[:, 0], local[:, 1], local[:, 2]
+    out = np.empty(n.shape, np.result_type(local.dtype, n.dtype))
+    out[:, 0] = lx * (1.0 + sign * nx * nx * a) + ly * bxy + lz * nx
+    out[:, 1] = lx * (sign * bxy) + ly * (sign + ny * ny * a) + lz * ny
+    out[:, 2] = lx * (-sign * nx) + ly * (-ny) + lz * nz
+    return out
 
 
 def reflect(w: np.ndarray, n: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import bsdfs
 from .emitters import SPHERE, cos_at, emitted_cos, take
-from .geometry import dot
+from .geometry import dot, max3, put_rows, rows, scale
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
 ESCAPED = -2
@@ -53,6 +53,8 @@ class Subpath:
         self.pdf_rev = np.zeros((V, N), np.float64)
         self.v = np.zeros((V, N), bool)
         self.S = np.zeros((V, N), np.float64)
+        # g_rev[j]: |cos| at vertex j-1 towards j over their squared distance (set by finish)
+        self.g_rev = None
         self.pdf_dir0 = np.zeros(N, np.float64)    # solid-angle density of the first direction
         self.hittable0 = np.zeros(N, bool)         # endpoint can be hit by the other side
         self.light = None                          # EmitterSample of vertex 0 (light paths)
@@ -81,17 +83,29 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     Sphere lights are intersected analytically; camera rays that leave the scene become a
     vertex at infinity when a light there can be hit (s = 0); light rays crossing a thin
     lens are recorded for t = 0 (they continue: the lens blocks nothing)."""
-    idx = np.arange(sub.N)
+    N = sub.N
+    idx = np.arange(N)
     pdf_dir = sub.pdf_dir0
+    prev_p = sub.p[0]          # the position of vertex depth-1 of each live path
     depth = 1
     em = scene.emitters
     camera_walk = mode != bsdfs.IMPORTANCE
     record_escapes = camera_walk and len(em.escape_lights) > 0
     lens = None if camera_walk or not getattr(scene.camera, "hittable", False) else scene.camera
+    eps = float(scene.eps)
+
+    def put(a, vals):          # a[depth, idx] = vals, without numpy's slow row scatter
+        if len(idx) == N:
+            a[depth] = vals
+        elif a.ndim == 3:
+            put_rows(a[depth], idx, vals)
+        else:
+            a[depth, idx] = vals
+
     while len(idx) and depth < max_vertices:
         tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
         tmax = np.where(tri >= 0, dist, np.inf)
-        lid, tl = em.intersect(o, d, tmax, float(scene.eps))
+        lid, tl = em.intersect(o, d, tmax, eps)
         if lens is not None:
             crossed, z = lens.intersect_lens(o, d, np.minimum(tmax, tl))
             if crossed.any():
@@ -99,31 +113,37 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
                 sub.lens_hits.append((depth, idx[c], z[c], beta[c], pdf_dir[c], d[c]))
         on_sphere = lid >= 0
         hit = (tri >= 0) | on_sphere
-        if record_escapes and not hit.all():
+        all_hit = bool(hit.all())
+        if record_escapes and not all_hit:
             e = np.nonzero(~hit)[0]
             ie = idx[e]
-            sub.p[depth, ie] = d[e]
-            sub.ng[depth, ie] = sub.ns[depth, ie] = -d[e]
-            sub.wprev[depth, ie], sub.d2prev[depth, ie] = -d[e], 1.0
+            de = rows(d, e)
+            put_rows(sub.p[depth], ie, de)
+            put_rows(sub.ng[depth], ie, -de)
+            put_rows(sub.ns[depth], ie, -de)
+            put_rows(sub.wprev[depth], ie, -de)
+            sub.d2prev[depth, ie] = 1.0
             sub.pdf_fwd[depth, ie] = pdf_dir[e]           # solid angle: a vertex at infinity
-            sub.beta[depth, ie] = beta[e]
+            put_rows(sub.beta[depth], ie, rows(beta, e))
             sub.light_id[depth, ie] = ESCAPED
             sub.delta[depth, ie] = True                   # no connection to a direction
             sub.tri[depth, ie] = -1
             sub.mat[depth, ie] = em.sphere_material[0]      # black: nothing to connect
             sub.length[ie] = depth + 1
-        if not hit.all():
-            idx, d, beta, pdf_dir, o = idx[hit], d[hit], beta[hit], pdf_dir[hit], o[hit]
-            tri, dist, u, v, lid, tl, on_sphere = tri[hit], dist[hit], u[hit], v[hit], lid[hit], tl[hit], on_sphere[hit]
+        if not all_hit:
+            h = np.flatnonzero(hit)
+            idx, d, beta, pdf_dir, o, prev_p = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(o, h), rows(prev_p, h)
+            tri, dist, u, v, lid, tl, on_sphere = tri[h], dist[h], u[h], v[h], lid[h], tl[h], on_sphere[h]
         if not len(idx):
             break
+        any_sphere = bool(on_sphere.any())
         if scene.n_triangles:
-            s = scene.surface(np.where(on_sphere, 0, tri), u, v)
+            s = scene.surface(np.where(on_sphere, 0, tri) if any_sphere else tri, u, v)
         else:        # only analytic spheres to hit: a blank record, filled below
             z3 = np.zeros((len(idx), 3), np.float32)
             s = type(scene.surface(np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)))(
                 tri.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(len(idx), np.int32))
-        if on_sphere.any():
+        if any_sphere:
             k = np.nonzero(on_sphere)[0]
             li = lid[k]
             c = em.pos[li]
@@ -137,47 +157,58 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
                 s.color[k] = 0
         # distance between the stored vertices, not from the offset ray origin, so forward
         # and reverse densities see the same geometry
-        seg = sub.p[depth - 1, idx] - s.p
+        seg = prev_p - s.p
         d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
         dist = np.sqrt(d2)
-        wprev = (seg / dist.astype(np.float32)[:, None]).astype(np.float32)
+        wprev = scale(seg, 1.0 / dist)
         if depth == 1 and sub.inf0.any():
             # after a vertex at infinity: the direction is exact, the density planar
             inf = sub.inf0[idx]
             wprev = np.where(inf[:, None], -d, wprev).astype(np.float32)
             d2 = np.where(inf, 1.0, d2)
-        sub.wprev[depth, idx], sub.d2prev[depth, idx] = wprev, d2
-        sub.pdf_fwd[depth, idx] = pdf_dir * np.abs(dot(wprev, s.ng)) / d2
-        sub.p[depth, idx], sub.ng[depth, idx], sub.ns[depth, idx] = s.p, s.ng, s.ns
-        sub.mat[depth, idx] = s.mat
-        sub.tri[depth, idx] = s.tri
-        sub.light_id[depth, idx] = np.where(on_sphere, lid, -1)
-        sub.beta[depth, idx] = beta
+        put(sub.wprev, wprev)
+        put(sub.d2prev, d2)
+        put(sub.pdf_fwd, pdf_dir * np.abs(dot(wprev, s.ng)) / d2)
+        put(sub.p, s.p)
+        put(sub.ng, s.ng)
+        put(sub.ns, s.ns)
+        put(sub.mat, s.mat)
+        put(sub.tri, s.tri)
+        put(sub.light_id, np.where(on_sphere, lid, -1) if any_sphere else -1)
+        put(sub.beta, beta)
         sub.length[idx] = depth + 1
         m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
-        sub.color[depth, idx] = m.color
+        put(sub.color, m.color)
         # the last vertex is not sampled: delta there means "no non-delta lobe"; a sampled
         # vertex gets the flag of the lobe it sampled (mixtures may have both)
-        sub.delta[depth, idx] = bsdfs.is_delta(m)
+        put(sub.delta, bsdfs.is_delta(m))
         if depth + 1 >= max_vertices:
             break
         wg = wprev
         rnd = rng.random((len(idx), 4), dtype=np.float32)
         ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], mode)
-        sub.delta[depth, idx] = delta
+        put(sub.delta, delta)
         if mode == bsdfs.IMPORTANCE:
-            weight = weight * _adjoint_correction(wg, ws, s.ns, s.ng)[:, None]
-        alive = (weight.max(axis=1) > 0) & (pdf > 0)
+            weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
+        wmax = max3(weight)
+        alive = (wmax > 0) & (pdf > 0)
         if depth >= rr_start:
-            q = np.minimum(weight.max(axis=1), 1.0)
+            q = np.minimum(wmax, 1.0)
             alive &= rnd[:, 3] < q
-            weight = weight / np.where(q > 0, q, 1)[:, None]
-        keep = np.nonzero(alive)[0]
-        idx = idx[keep]
-        pdf_dir = pdf[keep]
-        beta = (beta[keep] * weight[keep]).astype(np.float32)
-        d = np.ascontiguousarray(ws[keep])
-        o = scene.offset(s.p[keep], s.ng[keep], d)
+            weight = scale(weight, 1.0 / np.where(q > 0, q, 1))
+        beta = (beta * weight).astype(np.float32, copy=False)
+        if alive.all():
+            keep = None
+            pdf_dir, d, prev_p = pdf, np.ascontiguousarray(ws, np.float32), s.p
+            o = scene.offset(s.p, s.ng, d)
+        else:
+            keep = np.flatnonzero(alive)
+            idx = idx[keep]
+            pdf_dir = pdf[keep]
+            beta = rows(beta, keep)
+            d = rows(ws, keep)
+            prev_p = rows(s.p, keep)
+            o = scene.offset(prev_p, rows(s.ng, keep), d)
         depth += 1
 
 
@@ -194,20 +225,20 @@ def vertex_cos(sub: Subpath, j: int, idx: np.ndarray, w: np.ndarray) -> np.ndarr
         return cos_at(take(sub.light, idx), w)
     if j == 0:
         if sub.area0:                 # the thin lens: a disk facing ng[0]
-            return np.abs(dot(w, sub.ng[0, idx])).astype(np.float64)
+            return np.abs(dot(w, rows(sub.ng[0], idx))).astype(np.float64)
         return np.ones(len(idx))      # the pinhole / ortho direction: never converted
-    c = np.abs(dot(w, sub.ng[j, idx])).astype(np.float64)
+    c = np.abs(dot(w, rows(sub.ng[j], idx))).astype(np.float64)
     return np.where(sub.light_id[j, idx] == ESCAPED, 1.0, c)
 
 
 def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
     """Density through vertex j with the lobe kind the walk used there (delta or not)."""
     m = vertex_bsdf(scene, sub, j, idx)
-    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx], sub.delta[j, idx])
+    return bsdfs.pdf(m, w_given, w_sampled, rows(sub.ns[j], idx), rows(sub.ng[j], idx), sub.delta[j, idx])
 
 
 def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:
-    return scene.bsdf_params(sub.mat[j, idx], sub.color[j, idx])
+    return scene.bsdf_params(sub.mat[j, idx], rows(sub.color[j], idx))
 
 
 def link(sub: Subpath) -> None:
@@ -249,15 +280,23 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     L = sub.length
     if forward:
         link(sub)
+    # the geometry factor of every edge at its earlier end (connections use it too)
+    g_rev = np.zeros((sub.V, sub.N), np.float64)
+    for j in range(1, sub.V):
+        idx = np.nonzero(L > j)[0]
+        if not len(idx):
+            break
+        g_rev[j, idx] = vertex_cos(sub, j - 1, idx, rows(sub.wprev[j], idx)) / sub.d2prev[j, idx]
+    sub.g_rev = g_rev
     for j in range(1, sub.V):
         idx = np.nonzero(L > j)[0]
         if not len(idx):
             break
         if j < 2 and not forward:
             continue
-        w = -sub.wprev[j, idx]                      # from vertex j-1 towards j
+        w = -rows(sub.wprev[j], idx)                # from vertex j-1 towards j
         if j >= 2:
-            w_back, d2p = sub.wprev[j - 1, idx], sub.d2prev[j - 1, idx]
+            w_back = rows(sub.wprev[j - 1], idx)
         if forward:
             cos_j = vertex_cos(sub, j, idx, w)
             pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
@@ -265,7 +304,7 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         # reverse density of vertex j-2 through vertex j-1 (needs vertex j as given direction)
         if j >= 2:
             pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, w, w_back)
-            sub.pdf_rev[j - 2, idx] = pdf_r * vertex_cos(sub, j - 2, idx, w_back) / d2p
+            sub.pdf_rev[j - 2, idx] = pdf_r * g_rev[j - 1, idx]
     _nee_rescale(scene, sub)
     # connectability flags and running MIS sums
     sub.v[0] = sub.hittable0

@@ -10,7 +10,7 @@ from . import bsdfs
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import dot
+from .geometry import dot, rows, scale
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
@@ -235,6 +235,7 @@ class PreparedScene:
         self.ng = (c / area2[:, None]).astype(np.float32)
         self.vn = np.concatenate(norms).astype(np.float32) if norms else np.zeros((0, 3, 3), np.float32)
         self.has_normals = np.concatenate(has_n) if has_n else np.zeros(0, bool)
+        self.any_normals = bool(self.has_normals.any())
 
         self.materials = materials
         cat = lambda a, shape, dt: np.concatenate(a).astype(dt) if a else np.zeros(shape, dt)
@@ -300,11 +301,11 @@ class PreparedScene:
 
     # ------------------------------------------------------------------ surface lookup
     def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> Surface:
-        p = self.p0[tri] + u[:, None] * self.e1[tri] + v[:, None] * self.e2[tri]
-        ng = self.ng[tri]
+        p = rows(self.p0, tri) + scale(rows(self.e1, tri), u) + scale(rows(self.e2, tri), v)
+        ng = rows(self.ng, tri)
         ns = ng
-        smooth = self.has_normals[tri]
-        if smooth.any():
+        smooth = self.has_normals[tri] if self.any_normals else None
+        if smooth is not None and smooth.any():
             i = np.nonzero(smooth)[0]
             t = tri[i]
             w0 = (1 - u[i] - v[i])[:, None]
@@ -316,12 +317,20 @@ class PreparedScene:
             ns = ng.copy()
             ns[i] = n
         mat = self.tri_mat[tri]
-        return Surface(tri, p.astype(np.float32), ng, ns.astype(np.float32), mat, self.shading_color(tri, mat, u, v))
+        return Surface(tri, p.astype(np.float32, copy=False), ng, ns.astype(np.float32, copy=False), mat,
+                       self.shading_color(tri, mat, u, v))
+
+    @property
+    def any_shading_maps(self) -> bool:
+        """Some material uses a texture or vertex colours."""
+        return bool((self.mat_texture >= 0).any() or self.mat_vcol.any())
 
     def shading_color(self, tri, mat, u, v) -> np.ndarray:
         """Per-hit colour: the material's, times its texture at the interpolated UV, times
         the interpolated vertex colour (for materials that use them)."""
-        color = self.mat_color[mat]
+        color = rows(self.mat_color, mat)
+        if not self.any_shading_maps:
+            return color
         tex = self.mat_texture[mat]
         vcol = self.mat_vcol[mat] & self.tri_has_col[tri]
         if not ((tex >= 0).any() or vcol.any()):
@@ -344,7 +353,7 @@ class PreparedScene:
     def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Move ray origins off the surface, to the side direction d leaves towards."""
         s = np.where(dot(d, ng) >= 0, self.eps, -self.eps).astype(np.float32)
-        return p + s[:, None] * ng
+        return p + scale(ng, s)
 
     def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:
         """Material parameters of surface points; `color` overrides the materials' own

@@ -82,11 +82,38 @@ class BsdfParams:
             self.delta_only = (self.kind == MIRROR) | (self.kind == GLASS)
 
     def take(self, idx) -> "BsdfParams":
-        return BsdfParams(*(getattr(self, f.name) if f.name == "table" else getattr(self, f.name)[idx]
-                            for f in fields(self)))
+        """Rows idx; each field is gathered when first read (a diffuse walk reads 3 of 13)."""
+        return _Rows(self, idx)
 
     def __len__(self) -> int:
         return len(self.kind)
+
+
+_FIELDS = frozenset(f.name for f in fields(BsdfParams)) - {"table"}
+
+
+class _Rows(BsdfParams):
+    """BsdfParams of some rows of another (a material table, or rows of rows), gathering a
+    field on first access; assigning a field (e.g. the per-hit colour) overrides it."""
+
+    def __init__(self, src: BsdfParams, idx):
+        d = self.__dict__
+        idx = np.asarray(idx)
+        d["_src"], d["_idx"], d["table"] = src, np.flatnonzero(idx) if idx.dtype == bool else idx, src.table
+
+    def __getattribute__(self, name):
+        d = object.__getattribute__(self, "__dict__")
+        if name in d:
+            return d[name]
+        if name in _FIELDS:
+            a = getattr(d["_src"], name)
+            v = np.take(a, d["_idx"], axis=0)
+            d[name] = v
+            return v
+        return object.__getattribute__(self, name)
+
+    def __len__(self) -> int:
+        return len(self.__dict__["_idx"])
 
 
 MODULES = {DIFFUSE: diffuse, MIRROR: mirror, GLASS: glass, CONDUCTOR: conductor, DIELECTRIC: dielectric,

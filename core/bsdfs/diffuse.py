@@ -1,7 +1,7 @@
 """Lambertian reflection, two-sided: f = color / pi on the side the given direction is on."""
 import numpy as np
 
-from ..geometry import dot, to_world
+from ..geometry import dot, scale, to_world
 from ..sampling import cosine_hemisphere
 
 INV_PI = np.float32(1 / np.pi)
@@ -9,7 +9,7 @@ INV_PI = np.float32(1 / np.pi)
 
 def _side_normal(wg, ns, ng):
     side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
-    return side, ns * side[:, None]
+    return side, scale(ns, side)
 
 
 def sample(wg, ns, ng, m, u, mode):
@@ -18,7 +18,7 @@ def sample(wg, ns, ng, m, u, mode):
     ws = to_world(local, nsf)
     cos_s = local[:, 2]
     ok = (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (cos_s > 0)
-    weight = m.color * ok[:, None].astype(np.float32)
+    weight = scale(m.color, ok)
     pdf = cos_s.astype(np.float64) * (1 / np.pi)
     return ws, weight, pdf, np.zeros(len(wg), bool)
 
@@ -26,12 +26,12 @@ def sample(wg, ns, ng, m, u, mode):
 def evaluate(wg, ws, ns, ng, m, mode):
     side, nsf = _side_normal(wg, ns, ng)
     ok = (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (dot(ws, nsf) > 0)
-    return m.color * (INV_PI * ok)[:, None]
+    return scale(m.color, INV_PI * ok)
 
 
 def pdf(wg, ws, ns, ng, m):
-    side, nsf = _side_normal(wg, ns, ng)
-    return np.maximum(dot(ws, nsf), 0).astype(np.float64) * (1 / np.pi)
+    side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
+    return np.maximum(dot(ws, ns) * side, 0).astype(np.float64) * (1 / np.pi)
 
 
 def eval_pdf(wg, ws, ns, ng, m, mode):
@@ -39,6 +39,6 @@ def eval_pdf(wg, ws, ns, ng, m, mode):
     cos_g = dot(wg, ns) * side
     cos_s = dot(ws, ns) * side
     ok = (dot(ws, ng) * side > 0) & (cos_g > 0) & (cos_s > 0)
-    f = m.color * (INV_PI * ok)[:, None]
+    f = scale(m.color, INV_PI * ok)
     # the reverse density flips to ws's side; where that differs from wg's, f is 0 anyway
     return f, np.maximum(cos_s, 0).astype(np.float64) * (1 / np.pi), np.maximum(cos_g, 0).astype(np.float64) * (1 / np.pi)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import dot, luminance, to_world
+from ..geometry import dot, luminance, scale, to_world
 from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
 from . import infinite, point, sphere, triangles
 
@@ -68,8 +68,36 @@ class EmitterSample:
             self.spot_axis = np.zeros((n, 3), np.float32)
 
 
+_FIELDS = tuple(f.name for f in dataclasses.fields(EmitterSample))
+
+
+class _Taken(EmitterSample):
+    """Rows of another record, each field gathered when first read (a connection's MIS
+    reads a handful of the sixteen); assigning a field replaces it."""
+
+    def __init__(self, src: EmitterSample, idx):
+        d = self.__dict__
+        d["_src"], d["_idx"] = src, idx
+
+    def __getattribute__(self, name):
+        d = object.__getattribute__(self, "__dict__")
+        if name in d:
+            return d[name]
+        if name in _FIELD_SET:
+            v = np.take(getattr(d["_src"], name), d["_idx"], axis=0)
+            d[name] = v
+            return v
+        return object.__getattribute__(self, name)
+
+
+_FIELD_SET = frozenset(_FIELDS)
+
+
 def take(rec: EmitterSample, idx) -> EmitterSample:
-    return EmitterSample(**{f.name: getattr(rec, f.name)[idx] for f in dataclasses.fields(rec)})
+    idx = np.asarray(idx)
+    if idx.dtype == bool:
+        idx = np.flatnonzero(idx)
+    return _Taken(rec, idx)
 
 
 def concat(recs) -> EmitterSample:
@@ -81,6 +109,8 @@ def spot_mask(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     """Cycles' spot mask smoothstep((cos - cos_half) k), k = 1 / ((1 - cos_half) blend);
     1 where there is no spot."""
     has = rec.spot_cos > -1.5
+    if not has.any():
+        return np.ones(len(has))
     c = dot(d.astype(np.float64), rec.spot_axis.astype(np.float64))
     x = np.clip((c - rec.spot_cos) * np.where(np.isfinite(rec.spot_k), rec.spot_k, 1.0), 0, 1)
     x = np.where(np.isinf(rec.spot_k), (c > rec.spot_cos).astype(np.float64), x)
@@ -90,23 +120,26 @@ def spot_mask(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
 
 def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     """Le(y -> d) of surface emitters and lights at infinity (zero behind a one-sided one)."""
-    c = np.einsum("ij,ij->i", rec.n, d)
+    c = dot(rec.n, d)
     side = (rec.two_sided | (c > 0)).astype(np.float64)
     f = np.where(rec.inf, 1.0, side * spot_mask(rec, d))
-    return rec.L * f.astype(np.float32)[:, None]
+    return scale(rec.L, f)
 
 
 def emitted_cos(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    c = np.einsum("ij,ij->i", rec.n, d)
+    c = dot(rec.n, d)
     side_ok = rec.two_sided | (c > 0)
-    factor = np.where(rec.is_point, spot_mask(rec, d), np.abs(c) * side_ok * spot_mask(rec, d))
+    mask = spot_mask(rec, d)
+    factor = np.where(rec.is_point, mask, np.abs(c) * side_ok * mask)
     factor = np.where(rec.inf, 1.0, factor)
-    return rec.L * factor.astype(np.float32)[:, None]
+    return scale(rec.L, factor)
 
 
 def pdf_dir(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    c = np.einsum("ij,ij->i", rec.n, d).astype(np.float64)
+    c = dot(rec.n, d).astype(np.float64)
     area = np.where(rec.two_sided, 0.5 * np.abs(c), np.maximum(c, 0)) / np.pi
+    if not (rec.is_point.any() or rec.inf.any()):
+        return area
     has_spot = rec.spot_cos > -1.5
     ca = dot(d.astype(np.float64), rec.spot_axis.astype(np.float64))
     cone = np.where(ca >= rec.spot_cos, 1.0 / (2 * np.pi * np.maximum(1 - rec.spot_cos, 1e-300)), 0.0)
@@ -115,7 +148,7 @@ def pdf_dir(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
 
 
 def cos_at(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    c = np.abs(np.einsum("ij,ij->i", rec.n, d)).astype(np.float64)
+    c = np.abs(dot(rec.n, d)).astype(np.float64)
     return np.where(rec.is_point | rec.inf, 1.0, c)
 
 
@@ -270,12 +303,18 @@ class Emitters:
                 i = np.nonzero(idx == li_)[0]
                 w, pw = self.rows[li_]["obj"].sample(u[i, 1], u[i, 2])
                 self._infinite(rec, i, li_, w, pw)
-        i = np.nonzero(~analytic)[0]
-        if len(i):
-            k = idx[i] - self.n_lights
-            rec.p[i], rec.n[i], rec.L[i], rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
-            rec.pdf_origin[i] *= dens
-            rec.tri[i] = self.tris.tri_ids[k]
+        if not self.n_lights:          # triangles only: whole arrays, no scatter
+            k = idx
+            rec.p, rec.n, rec.L, rec.two_sided, dens = self.tris.sample(k, u[:, 1], u[:, 2])
+            rec.pdf_origin *= dens
+            rec.tri = self.tris.tri_ids[k]
+        else:
+            i = np.nonzero(~analytic)[0]
+            if len(i):
+                k = idx[i] - self.n_lights
+                rec.p[i], rec.n[i], rec.L[i], rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
+                rec.pdf_origin[i] *= dens
+                rec.tri[i] = self.tris.tri_ids[k]
         rec.pdf_nee[:] = rec.pdf_origin
         return rec
 
@@ -374,6 +413,8 @@ class Emitters:
 
     def intersect(self, o, d, tmax, tmin):
         """Nearest sphere light along rays within (tmin, tmax): (light index or -1, t)."""
+        if not len(self.spheres):
+            return np.full(len(o), -1, np.int64), np.asarray(tmax, np.float64)
         best = np.asarray(tmax, np.float64).copy()
         li = np.full(len(o), -1, np.int64)
         for i in self.spheres:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import luminance, to_world
+from ..geometry import luminance, rows, scale, to_world
 from ..sampling import cosine_hemisphere, uniform_triangle
 
 
@@ -32,8 +32,8 @@ class EmissiveTriangles:
 
     def sample(self, k, u1, u2):
         b1, b2 = uniform_triangle(u1, u2)
-        p = self.p0[k] + b1[:, None] * self.e1[k] + b2[:, None] * self.e2[k]
-        return p.astype(np.float32), self.ng[k], self.L[k], self.two_sided[k], 1.0 / self.area[k]
+        p = rows(self.p0, k) + scale(rows(self.e1, k), b1) + scale(rows(self.e2, k), b2)
+        return p, rows(self.ng, k), rows(self.L, k), self.two_sided[k], 1.0 / self.area[k]
 
     def lookup(self, tri):
         """Radiance, sidedness and area of scene triangles (zero radiance if not emissive)."""

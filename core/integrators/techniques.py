@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
-from ..geometry import dot
+from ..geometry import dot, max3, rows, scale
 from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos
 
 
@@ -34,9 +34,9 @@ class Contribution:
 
 
 def _unit(a, b):
-    w = (b - a).astype(np.float32)
+    w = (b - a).astype(np.float32, copy=False)
     d2 = dot(w, w).astype(np.float64)
-    return w / np.sqrt(np.maximum(d2, 1e-30)).astype(np.float32)[:, None], d2
+    return scale(w, 1.0 / np.sqrt(np.maximum(d2, 1e-30))), d2
 
 
 def _camera_sum(cam, idx, t, m_z, m_zp):
@@ -102,13 +102,14 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
 
 
 def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope):
-    w_zc, d2c = cam.wprev[t - 1, idx], cam.d2prev[t - 1, idx]
-    value = cam.beta[t - 1, idx] * radiance(rec, w_zc)
-    keep = value.max(axis=1) > 0
+    w_zc = rows(cam.wprev[t - 1], idx)
+    value = rows(cam.beta[t - 1], idx) * radiance(rec, w_zc)
+    keep = max3(value) > 0
     if not keep.any():
         return None
     if not keep.all():
-        idx, value, w_zc, d2c = idx[keep], value[keep], w_zc[keep], d2c[keep]
+        keep = np.flatnonzero(keep)
+        idx, value, w_zc = idx[keep], rows(value, keep), rows(w_zc, keep)
         rec = take(rec, keep)
     if scope == "lt" or (scope == "pt" and t == 2):   # PT has no t = 1 to compete with
         w = np.ones(len(idx))
@@ -122,9 +123,11 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope):
         m_z = mis_power(np.divide(pick, cam.pdf_fwd[t - 1, idx]), heuristic)
         if t == 2 and scene.camera.inf:       # a direction joined to the ortho camera: never
             m_z = m_z * ~rec.inf
-        rev_c = pdf_dir(rec, w_zc) * vertex_cos(cam, t - 2, idx, w_zc) / d2c
-        rev_c = rev_c * np.divide(rec.pdf_origin, pick, out=np.zeros(len(idx)), where=pick > 0)
-        m_zp = None if scope == "pt" else mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
+        m_zp = None
+        if scope != "pt":
+            rev_c = pdf_dir(rec, w_zc) * _g_rev(cam, t - 1, idx)
+            rev_c = rev_c * np.divide(rec.pdf_origin, pick, out=np.zeros(len(idx)), where=pick > 0)
+            m_zp = mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
         w = 1.0 / (1.0 + _camera_sum(cam, idx, t, m_z, m_zp))
     return Contribution(idx, cam.pixel[idx], value, w)
 
@@ -177,9 +180,9 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         y, ng_y = rec.p, rec.n
         inf_y = rec.inf
     else:
-        y, ng_y, ns_y = light.p[s - 1, idx], light.ng[s - 1, idx], light.ns[s - 1, idx]
-        inf_y = np.zeros(n, bool)
-    any_inf = bool(inf_y.any())
+        y, ng_y, ns_y = rows(light.p[s - 1], idx), rows(light.ng[s - 1], idx), rows(light.ns[s - 1], idx)
+        inf_y = None
+    any_inf = inf_y is not None and bool(inf_y.any())
     if t == 1:
         target = y
         if any_inf:    # a direction: aim at a far point along it, then make it exact
@@ -198,65 +201,88 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
             conn["cos"] = np.where(inf_y, cos_cam, conn["cos"])
             conn["pdf_dir"] = np.where(inf_y, camera.pdf_dir_at(z, w_zy), conn["pdf_dir"])
     else:
-        z, ng_z, ns_z = cam.p[t - 1, idx], cam.ng[t - 1, idx], cam.ns[t - 1, idx]
+        z, ng_z, ns_z = rows(cam.p[t - 1], idx), rows(cam.ng[t - 1], idx), rows(cam.ns[t - 1], idx)
         w_zy, d2 = _unit(z, y)
         if any_inf:    # a light at infinity: the edge is its direction, G has no distance
             w_zy = np.where(inf_y[:, None], rec.n, w_zy).astype(np.float32)
             d2 = np.where(inf_y, 1.0, d2)
     w_yz = -w_zy
+    # cosines with the geometric normals: ray offsets, Veach's adjoint factor and MIS
+    cg_z = dot(w_zy, ng_z) if t >= 2 else None
+    cg_y = dot(w_zy, ng_y) if s >= 2 else None
 
     # camera end: importance at the sensor point, or the BSDF (radiance mode) at z
     if t == 1:
         pixel = conn["pixel"]
-        fac_z = (conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]).astype(np.float32)[:, None]
+        fac_z = conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]     # (n,) scalar factor
+        cam_beta = None
     else:
         pixel = cam.pixel[idx]
-        w_zc = cam.wprev[t - 1, idx]
+        w_zc = rows(cam.wprev[t - 1], idx)
         mz = vertex_bsdf(scene, cam, t - 1, idx)
         f_z, pdf_z_to_y, pdf_z_to_c = bsdfs.eval_pdf(mz, w_zc, w_zy, ns_z, ng_z, bsdfs.RADIANCE)
-        fac_z = cam.beta[t - 1, idx] * f_z * np.abs(dot(w_zy, ns_z))[:, None]
+        fac_z = np.abs(dot(w_zy, ns_z))
+        cam_beta = rows(cam.beta[t - 1], idx) * f_z
     # light end: emitted radiance, or the BSDF (importance mode) with Veach's adjoint factor
     if s == 1:
         pick = rec.pdf_nee if t >= 2 else rec.pdf_origin     # how y was chosen
         ok = pick > 0
-        fac_y = emitted_cos(rec, w_yz) * (ok / np.where(ok, pick, 1)).astype(np.float32)[:, None]
+        fac_y = ok / np.where(ok, pick, 1)
+        light_rgb = emitted_cos(rec, w_yz)
     else:
-        w_yl = light.wprev[s - 1, idx]
+        w_yl = rows(light.wprev[s - 1], idx)
         my = vertex_bsdf(scene, light, s - 1, idx)
         f_y, pdf_y_to_z, pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, w_yz, ns_y, ng_y, bsdfs.IMPORTANCE)
         den = np.abs(dot(w_yl, ng_y))
-        corr = np.abs(dot(w_yl, ns_y)) * np.abs(dot(w_yz, ng_y)) / np.where(den > 0, den, 1)
-        fac_y = light.beta[s - 1, idx] * f_y * (corr * (den > 0))[:, None]
-    value = (fac_z * fac_y / d2.astype(np.float32)[:, None]).astype(np.float32)
+        corr = np.abs(dot(w_yl, ns_y)) * np.abs(cg_y) / np.where(den > 0, den, 1)
+        fac_y = corr * (den > 0)
+        light_rgb = rows(light.beta[s - 1], idx) * f_y
+    rgb = light_rgb if cam_beta is None else cam_beta * light_rgb
+    value = scale(rgb, (fac_z * fac_y / d2).astype(np.float32))
 
-    keep = (value.max(axis=1) > 0) & (pixel >= 0)
+    keep = (max3(value) > 0) & (pixel >= 0)
     # shadow ray from z to y, both ends nudged off their surfaces (the sensor needs none)
-    if keep.any():
-        k = np.nonzero(keep)[0]
-        o = z[k] if t == 1 else scene.offset(z[k], ng_z[k], w_zy[k])
-        tgt = scene.offset(y[k], ng_y[k], w_yz[k])
+    k = np.flatnonzero(keep)
+    if len(k):
+        all_k = len(k) == n
+        sub = (lambda a: a) if all_k else (lambda a: rows(a, k))
+        sub1 = (lambda a: a) if all_k else (lambda a: a[k])
+        eps = scene.eps
+        if t == 1:
+            o = sub(z)
+        else:
+            o = sub(z) + scale(sub(ng_z), np.where(sub1(cg_z) >= 0, eps, -eps))
+        if s >= 2:
+            tgt = sub(y) + scale(sub(ng_y), np.where(sub1(cg_y) <= 0, eps, -eps))
+        else:
+            tgt = scene.offset(sub(y), sub(ng_y), sub(w_yz))
         seg = tgt - o
         dist = np.sqrt(dot(seg, seg))
-        dirs = seg / np.maximum(dist, 1e-30)[:, None]
+        dirs = scale(seg, 1.0 / np.maximum(dist, 1e-30))
         if any_inf:
             fin = ~inf_y[k]
             dirs = np.where(fin[:, None], dirs, w_zy[k]).astype(np.float32)
             dist = np.where(fin, dist, FAR).astype(np.float32)
         vis = scene.accel.visible(o, dirs, dist)
-        vis &= ~scene.emitters.occluded(o, dirs, dist, float(scene.eps))
-        keep[k[~vis]] = False
+        if len(scene.emitters.spheres):
+            vis &= ~scene.emitters.occluded(o, dirs, dist, float(scene.eps))
+        if not vis.all():
+            keep[k[~vis]] = False
     if not keep.any():
         return None
-    kk = np.nonzero(keep)[0]
-    idx, value, pixel = idx[kk], value[kk], pixel[kk]
+    kk = np.flatnonzero(keep)
+    all_kk = len(kk) == n
+    g3 = (lambda a: a) if all_kk else (lambda a: rows(a, kk))
+    g1 = (lambda a: a) if all_kk else (lambda a: a[kk])
+    idx, value, pixel = g1(idx), g3(value), g1(pixel)
     if not mis:
         return Contribution(idx, pixel, value, np.ones(len(idx)))
 
     # MIS: densities with which the other side would generate each endpoint (area measure)
-    w_zy, w_yz, d2 = w_zy[kk], w_yz[kk], d2[kk]
+    w_zy, w_yz, d2 = g3(w_zy), g3(w_yz), g1(d2)
     corr_z = 1.0
     if s == 1:
-        rec = take(rec, kk)
+        rec = rec if all_kk else take(rec, kk)
         pdf_y_to_z = pdf_dir(rec, w_yz)
         cos_y = cos_at(rec, w_zy)
         pdf_fwd_y = rec.pdf_nee if t >= 2 else rec.pdf_origin
@@ -264,17 +290,17 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         if t >= 2:       # the rival s = 2 starts the light path by area, not by the cone
             corr_z = np.divide(rec.pdf_origin, rec.pdf_nee, out=np.zeros(len(kk)), where=rec.pdf_nee > 0)
     else:
-        pdf_y_to_z, pdf_y_to_l = pdf_y_to_z[kk], pdf_y_to_l[kk]
-        cos_y = np.abs(dot(w_zy, ng_y[kk])).astype(np.float64)
+        pdf_y_to_z, pdf_y_to_l = g1(pdf_y_to_z), g1(pdf_y_to_l)
+        cos_y = np.abs(g1(cg_y)).astype(np.float64)
         pdf_fwd_y = light.pdf_fwd[s - 1, idx]
         hittable_y = None
     if t == 1:
-        pdf_z_to_y = conn["pdf_dir"][kk]
-        cos_z = np.abs(conn["cos"][kk]).astype(np.float64) if camera.area0 else np.ones(len(idx))
-        pdf_fwd_z = conn["pdf_pos"][kk]
+        pdf_z_to_y = g1(conn["pdf_dir"])
+        cos_z = np.abs(g1(conn["cos"])).astype(np.float64) if camera.area0 else np.ones(len(idx))
+        pdf_fwd_z = g1(conn["pdf_pos"])
     else:
-        pdf_z_to_y, pdf_z_to_c = pdf_z_to_y[kk], pdf_z_to_c[kk]
-        cos_z = np.abs(dot(w_zy, ng_z[kk])).astype(np.float64)
+        pdf_z_to_y, pdf_z_to_c = g1(pdf_z_to_y), g1(pdf_z_to_c)
+        cos_z = np.abs(g1(cg_z)).astype(np.float64)
         pdf_fwd_z = cam.pdf_fwd[t - 1, idx]
     m_z = mis_power(pdf_y_to_z * cos_z / d2 / pdf_fwd_z * corr_z, heuristic)
     m_y = mis_power(pdf_z_to_y * cos_y / d2 / pdf_fwd_y, heuristic)
@@ -283,16 +309,24 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     if scope == "bpt":                     # path tracing's s = 1 has no camera-side rival
         m_zp = None
         if t >= 2:
-            rev_c = pdf_z_to_c * vertex_cos(cam, t - 2, idx, cam.wprev[t - 1, idx]) / cam.d2prev[t - 1, idx]
+            rev_c = pdf_z_to_c * _g_rev(cam, t - 1, idx)
             m_zp = mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
         sc = _camera_sum(cam, idx, t, m_z, m_zp)
     m_yp = None
     if s >= 2:
-        rev_l = pdf_y_to_l * vertex_cos(light, s - 2, idx, light.wprev[s - 1, idx]) / light.d2prev[s - 1, idx]
+        rev_l = pdf_y_to_l * _g_rev(light, s - 1, idx)
         m_yp = mis_power(rev_l / light.pdf_fwd[s - 2, idx], heuristic)
     sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
     w = 1.0 / (1.0 + sc + sl)
     return Contribution(idx, pixel, value, w)
+
+
+def _g_rev(sub, j, idx):
+    """|cos| at vertex j-1 towards vertex j over their squared distance: turns a solid-angle
+    density at j into an area density at j-1 (cached by finish, else computed)."""
+    if sub.g_rev is not None:
+        return sub.g_rev[j, idx]
+    return vertex_cos(sub, j - 1, idx, rows(sub.wprev[j], idx)) / sub.d2prev[j, idx]
 
 
 def _camera_at(camera, y, z):

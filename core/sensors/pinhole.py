@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import dot  # noqa: F401
+from ..geometry import dot, dotc, scale
 
 
 class Pinhole:
@@ -65,19 +65,22 @@ class Pinhole:
         px = self.crop[0] + pixel % self.crop_width
         py = self.crop[1] + pixel // self.crop_width
         x, y = self._plane(px + u[:, 0], py + u[:, 1])
-        d = (x[:, None] * self.right + y[:, None] * self.up + self.forward).astype(np.float32)
+        d = np.empty((len(pixel), 3), np.float32)
+        r, up, f = (v.astype(np.float64) for v in (self.right, self.up, self.forward))
+        for c in range(3):
+            d[:, c] = x * r[c] + y * up[c] + f[c]
         inv = 1.0 / np.sqrt(dot(d, d))
-        d *= inv[:, None]
-        o = np.broadcast_to(self.position, d.shape)
-        return np.ascontiguousarray(o), d, inv.astype(np.float32)
+        d = scale(d, inv)
+        o = np.repeat(self.position[None], len(pixel), axis=0)
+        return o, d, inv.astype(np.float32)
 
     def importance(self, d: np.ndarray):
         """W_e for unit directions d leaving the pinhole, and the crop pixel each lands in
         (-1 when off the film or behind the camera)."""
-        cos = d @ self.forward
+        cos = dotc(d, self.forward)
         safe = np.where(cos > 1e-8, cos, 1.0)
-        x = (d @ self.right) / safe
-        y = (d @ self.up) / safe
+        x = dotc(d, self.right) / safe
+        y = dotc(d, self.up) / safe
         rx = (x - (self.center_x - self.half_w)) / self.pixel_w
         ry = ((self.center_y + self.half_h) - y) / self.pixel_h
         px = np.floor(rx).astype(np.int64)
@@ -120,9 +123,11 @@ class Pinhole:
         squared distance in G, W_e, cos at z, the crop pixel, z's density (1: the pinhole)
         and the camera-side density of y's direction (for MIS)."""
         z = np.broadcast_to(self.position, y.shape)
-        w = (y - z).astype(np.float32)
+        w = np.empty(y.shape, np.float32)
+        for c in range(3):
+            np.subtract(y[:, c], self.position[c], out=w[:, c])
         d2 = dot(w, w).astype(np.float64)
-        w = w / np.sqrt(np.maximum(d2, 1e-30)).astype(np.float32)[:, None]
+        w = scale(w, 1.0 / np.sqrt(np.maximum(d2, 1e-30)))
         we, pixel, cos = self.importance(w)
         return dict(z=z, w=w, d2=d2, dist=np.sqrt(d2), we=we, cos=cos, pixel=pixel,
                     pdf_pos=np.ones(len(y)), pdf_dir=we * np.maximum(cos, 0))
