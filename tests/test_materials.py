@@ -17,7 +17,15 @@ Also: pdf() = the sampling pdf, f |cos| / pdf = the weight, eval_pdf = (evaluate
 swapped pdf), and the adjoint: f(wg, ws) in IMPORTANCE mode equals f(ws, wg) in RADIANCE
 mode (the eta^2 only where the walk carries radiance).
 
-Breakages seen to fail (patched into scratch copies, not committed): see BREAKAGES at the end."""
+White furnace (test 2 of the issue): see the section's comment further down.
+
+Breakages seen to fail (each patched into core for one run, then restored):
+  the separable G1 G1 in place of the height-correlated G2 (conductor furnace at 45-85
+  degrees and the loss trend, 13 tests); the eta^2 of the rough dielectric in the wrong
+  transport mode (both-mode furnace, 32 tests); the Principled diffuse base without the
+  coating's transmission on the way in (albedo 1.15 at 85 degrees, specular 2); the metal
+  lobe of the Principled 5% too bright (metallic 1 no longer equals the conductor); the
+  Mix picking its components with 1 - k in place of k (albedo 0.81 vs 0.69)."""
 import sys
 
 import numpy as np
@@ -261,4 +269,212 @@ def test_weights_and_densities(name, theta, side, tilt, mode):
         np.testing.assert_allclose(rev_d[refl], pdf[i][refl], rtol=1e-4)
 
 
-BREAKAGES = """see module docstring"""
+
+# ----------------------------------------------------------------------------- white furnace
+#
+# Issue 4, test 2. A white (colour 1) surface lit from every direction reflects (and
+# transmits) its directional albedo E(wg) = integral of f |cos| dws, estimated here as the
+# mean sample weight of N_FURNACE samples (the estimator the walks use). Its standard error
+# se is measured from the same samples; every comparison allows Z_FURNACE se, z from the
+# normal quantile at a family-wise false alarm of 1e-2 over all M_FURNACE comparisons of
+# this section (Bonferroni, two-sided), plus 2e-6 (float32 rounding of the weights, which
+# are exact for the smooth lobes and have se 0). Against a reference value se is at least
+# sqrt(E_ref (1 - E_ref) / N) (see within()).
+#
+# The reference E_ref is an independent numeric integral of the same single-scattering
+# model (the formulas below, not core's code): over microfacet normals h,
+#   E = int D(h) |wg.h| / |wg.n| [F G2(wg, w_r) 1{w_r above} + (1-F) G2(wg, w_t) 1{w_t below}] dh
+# (the conductor has F = 1; the Refraction BSDF drops the reflection term and the 1 - F),
+# which is the importance-mode albedo (the radiance mode multiplies transmission by
+# (eta_g / eta_s)^2). The h integral uses D(h) cos(h) dh = dxi dphi / 2pi with
+# tan^2(theta_h) = alpha^2 xi / (1 - xi), then xi = 1 - s^2 (the integrand grows like
+# 1 / sqrt(1 - xi) at the horizon), midpoint rule 768 x 768: converged to ~1e-5, far below se.
+# Known figure: at alpha = 1 and normal incidence D = 1/pi, Lambda = (1/cos - 1) / 2 and
+# E = 1 - ln 2 exactly.
+
+N_FURNACE = 40_000
+FURNACE_ROUGH = (0.05, 0.3, 0.5, 0.8, 1.0)
+FURNACE_THETA = (0, 45, 70, 85)
+# single-scattering GGX loses energy: 1 - E at normal incidence per roughness (from the
+# reference integral; Multiscatter GGX gives these back), checked against core below
+LOSS_NORMAL = {0.05: 0.0, 0.3: 0.0093, 0.5: 0.0842, 0.8: 0.4448, 1.0: 0.6931}
+SIDES = (1, -1)
+DIELECTRIC_CASES = ([(r, th, side, 1.5, False) for r in (0.05, 0.3, 0.8) for th in (0, 45, 85) for side in SIDES]
+                    + [(0.3, th, side, 1.33, False) for th in (45, 85) for side in SIDES]
+                    + [(r, th, side, 1.5, True) for r in (0.3, 0.8) for th in (0, 85) for side in SIDES])
+# edge values: metallic, transmission 0 / 1, roughness 0 / 1, specular scale 0 / 2
+# (Blender's Specular IOR Level 0 / 1), and roughness 0.5 with specular 2
+PRINCIPLED_EDGES = ([(met, tr, r, spec) for met in (0.0, 1.0) for tr in (0.0, 1.0) for r in (0.0, 1.0)
+                     for spec in (0.0, 2.0)] + [(met, tr, 0.5, 2.0) for met in (0.0, 1.0) for tr in (0.0, 1.0)])
+PRINCIPLED_ANGLES = [(0, 1), (60, 1), (85, 1), (45, -1), (85, -1)]
+M_FURNACE = (len(FURNACE_ROUGH) * len(FURNACE_THETA) + 1 + 2 * len(DIELECTRIC_CASES)
+             + len(PRINCIPLED_EDGES) * len(PRINCIPLED_ANGLES) + 2 * 3 + 2)
+Z_FURNACE = stats.norm.isf(0.01 / (2 * M_FURNACE))
+
+
+def ggx_albedo(theta, alpha, eta_g=1.0, eta_s=None, transmission_only=False, n=768):
+    """Independent reference: directional albedo (importance mode) of single-scattering
+    GGX with height-correlated Smith G2; eta_s None is the conductor (F = 1)."""
+    wo = np.array([np.sin(theta), 0.0, np.cos(theta)])
+    sq = (np.arange(n) + 0.5) / n
+    S, P = np.meshgrid(sq, (np.arange(n) + 0.5) / n * 2 * np.pi, indexing="ij")
+    xi = 1 - S * S
+    tan2 = alpha ** 2 * xi / (1 - xi)
+    ch = 1 / np.sqrt(1 + tan2)
+    sh = np.sqrt(tan2) * ch
+    h = np.stack([sh * np.cos(P), sh * np.sin(P), ch], -1)
+    woh = h @ wo
+
+    def lam(w):
+        c2 = np.maximum(w[..., 2] ** 2, 1e-30)
+        return 0.5 * (np.sqrt(1 + alpha ** 2 * np.maximum(1 - c2, 0) / c2) - 1)
+
+    wr = 2 * woh[..., None] * h - wo
+    refl = (wr[..., 2] > 0) / (1 + lam(wo) + lam(wr))
+    if eta_s is None:
+        val = refl
+    else:
+        eta = eta_g / eta_s
+        c = np.clip(woh, 0, 1)
+        s2t = eta * eta * (1 - c * c)
+        tir = s2t >= 1
+        ct = np.sqrt(np.maximum(0, 1 - s2t))
+        rs = (eta * c - ct) / np.maximum(eta * c + ct, 1e-300)
+        rp = (c - eta * ct) / np.maximum(c + eta * ct, 1e-300)
+        F = np.where(tir, 1.0, 0.5 * (rs * rs + rp * rp))
+        wt = -eta * wo + (eta * c - ct)[..., None] * h
+        trans = (~tir & (wt[..., 2] < 0)) / (1 + lam(wo) + lam(wt))
+        val = trans if transmission_only else F * refl + (1 - F) * trans
+    integrand = np.where(woh > 0, woh / (wo[2] * ch), 0.0) * val
+    return float((integrand * 2 * S).mean())
+
+
+def white_albedo(m, theta, side, mode, seed):
+    """(mean weight, its standard error, per-sample weights, ws, wg, ns) of a white surface."""
+    n = len(m)
+    wg, ns, ng = surface(theta, side, 0, n)
+    u = np.random.default_rng([seed, theta, side + 1]).random((n, 3), dtype=np.float32)
+    ws, weight, pdf, delta = bsdfs.sample(m, wg, ns, ng, u, mode)
+    assert np.all(np.isfinite(weight)) and np.all(weight >= 0)
+    x = weight.astype(np.float64).mean(1)
+    return x.mean(), x.std(ddof=1) / np.sqrt(n), x, ws, wg, ns
+
+
+def within(est, se, ref, what, n=N_FURNACE):
+    # a loss of probability ~1e-5 (a near-mirror's GGX tail below the horizon) is seldom
+    # seen in n samples, so the measured se can be ~0 while the estimate is off by ~1e-5:
+    # weights in [0, 1] have variance <= E (1 - E) (Bhatia-Davis), the floor used here
+    se = max(se, np.sqrt(max(ref * (1 - ref), 0.0) / n))
+    tol = Z_FURNACE * se + 2e-6
+    assert abs(est - ref) <= tol, f"{what}: albedo {est:.5f} vs reference {ref:.5f} ({(est - ref) / max(se, 1e-12):.1f} se, se {se:.2g})"
+
+
+def test_ggx_reference_known_figures():
+    """The reference integral itself: 1 - ln 2 at alpha 1, normal incidence (closed form);
+    a near-mirror keeps everything; a smooth-ish dielectric at normal incidence splits into
+    R + T = 1 with no loss."""
+    assert ggx_albedo(0.0, 1.0) == pytest.approx(1 - np.log(2), abs=1e-5)
+    assert ggx_albedo(0.0, 1e-4) == pytest.approx(1.0, abs=1e-5)
+    assert ggx_albedo(0.0, 1e-4, 1.0, 1.5) == pytest.approx(1.0, abs=1e-4)
+    for r, loss in LOSS_NORMAL.items():
+        assert 1 - ggx_albedo(0.0, r * r) == pytest.approx(loss, abs=1e-4)
+
+
+@pytest.mark.parametrize("rough", FURNACE_ROUGH)
+def test_white_furnace_rough_conductor(rough):
+    """Colour 1: the albedo is <= 1 at every angle, equals the independent single-scattering
+    integral at every angle, and the loss grows with roughness at normal incidence (and at
+    45 degrees); at roughness 1 and normal incidence it is 1 - ln 2. Both modes give the
+    same weights (the BRDF is symmetric)."""
+    alpha = rough * rough
+    m = params(bsdfs.CONDUCTOR, N_FURNACE, color=(1, 1, 1), alpha=alpha)
+    for th in FURNACE_THETA:
+        est, se, x, *_ = white_albedo(m, th, 1, bsdfs.RADIANCE, 7)
+        assert est <= 1 + Z_FURNACE * se + 2e-6, f"roughness {rough}, {th} deg: albedo {est:.5f} > 1"
+        within(est, se, ggx_albedo(np.radians(th), alpha), f"conductor roughness {rough} at {th} deg")
+        est_i, _, x_i, *_ = white_albedo(m, th, 1, bsdfs.IMPORTANCE, 7)
+        np.testing.assert_allclose(x_i, x, rtol=1e-6)
+        if rough == 1.0 and th == 0:
+            within(est, se, 1 - np.log(2), "conductor roughness 1, normal incidence (1 - ln 2)")
+
+
+def test_conductor_loss_grows_with_roughness():
+    """The single-scattering loss 1 - E grows with roughness at 0 and 45 degrees (at
+    grazing angles it does not: roughness 0.5 loses less than 0.3 at 85 degrees, as the
+    reference integral says too); consecutive roughnesses differ by >> se."""
+    for th in (0, 45):
+        E = [white_albedo(params(bsdfs.CONDUCTOR, N_FURNACE, color=(1, 1, 1), alpha=r * r), th, 1,
+                          bsdfs.RADIANCE, 8)[:2] for r in FURNACE_ROUGH]
+        for (e0, s0), (e1, s1) in zip(E[:-1], E[1:]):
+            assert e1 < e0 - Z_FURNACE * np.hypot(s0, s1) or (e0 == e1 == 1.0), f"{th} deg: albedo {e0:.5f} -> {e1:.5f}"
+
+
+@pytest.mark.parametrize("rough,theta,side,ior,tonly", DIELECTRIC_CASES)
+def test_white_furnace_rough_dielectric(rough, theta, side, ior, tonly):
+    """Colour 1 Glass (reflection + transmission) and Refraction BSDFs, from either side:
+    importance mode reflects + transmits the reference albedo (<= 1); radiance mode carries
+    the same energy once the transmitted samples' (eta_g / eta_s)^2 is divided out (sample
+    by sample, the same random numbers)."""
+    alpha = rough * rough
+    m = params(bsdfs.DIELECTRIC, N_FURNACE, color=(1, 1, 1), alpha=alpha, ior=ior, transmission_only=tonly)
+    eta_g, eta_s = (1.0, ior) if side > 0 else (ior, 1.0)
+    est, se, x_i, ws, wg, ns = white_albedo(m, theta, side, bsdfs.IMPORTANCE, 9)
+    ref = ggx_albedo(np.radians(theta), alpha, eta_g, eta_s, tonly)
+    assert est <= 1 + Z_FURNACE * se + 2e-6, f"albedo {est:.5f} > 1"
+    within(est, se, ref, f"dielectric roughness {rough} IOR {ior} side {side} at {theta} deg")
+    _, _, x_r, ws_r, _, _ = white_albedo(m, theta, side, bsdfs.RADIANCE, 9)
+    np.testing.assert_array_equal(ws_r, ws)
+    transmitted = np.sign(dot(ws, ns)) != side
+    scale = np.where(transmitted, (eta_s / eta_g) ** 2, 1.0)
+    np.testing.assert_allclose(x_r * scale, x_i, rtol=1e-5, atol=1e-7)
+    if not tonly and rough == 0.05 and theta == 0:
+        assert est == pytest.approx(1.0, abs=1e-3)      # no loss when nearly smooth
+
+
+@pytest.mark.parametrize("met,tr,rough,spec", PRINCIPLED_EDGES)
+def test_white_furnace_principled_edges(met, tr, rough, spec):
+    """Principled with base colour 1 and metallic, transmission, roughness and the specular
+    scale at their edge values (and roughness 0.5): albedo <= 1 at normal, oblique and
+    grazing incidence from outside and inside, in both modes (radiance: refraction's
+    (eta_g / eta_s)^2 divided out)."""
+    m = params(bsdfs.PRINCIPLED, N_FURNACE // 2, color=(1, 1, 1), alpha=rough * rough, metallic=met,
+               transmission=tr, specular=spec, ior=1.5)
+    for th, side in PRINCIPLED_ANGLES:
+        eta_g, eta_s = (1.0, 1.5) if side > 0 else (1.5, 1.0)
+        for mode in (bsdfs.IMPORTANCE, bsdfs.RADIANCE):
+            est, se, x, ws, wg, ns = white_albedo(m, th, side, mode, 10)
+            if mode == bsdfs.RADIANCE:
+                x = x * np.where(np.sign(dot(ws, ns)) != side, (eta_s / eta_g) ** 2, 1.0)
+                est, se = x.mean(), x.std(ddof=1) / np.sqrt(len(x))
+            assert est <= 1 + Z_FURNACE * se + 2e-6, (
+                f"metallic {met} transmission {tr} roughness {rough} specular {spec}, {th} deg side {side} "
+                f"mode {mode}: albedo {est:.5f} (se {se:.2g}) > 1")
+
+
+@pytest.mark.parametrize("rough", (0.3, 0.8))
+def test_principled_pure_lobes_are_the_pure_bsdfs(rough):
+    """Metallic 1 is the rough conductor and transmission 1 the rough glass (the material
+    table maps them to those kinds; the Principled code must agree): equal albedos within
+    the standard error of the difference, at normal and grazing incidence."""
+    a = rough * rough
+    for th in (0, 80):
+        for kw, pure in ((dict(metallic=1.0), params(bsdfs.CONDUCTOR, N_FURNACE, color=(1, 1, 1), alpha=a)),
+                         (dict(transmission=1.0), params(bsdfs.DIELECTRIC, N_FURNACE, color=(1, 1, 1), alpha=a))):
+            pr = params(bsdfs.PRINCIPLED, N_FURNACE, color=(1, 1, 1), alpha=a, **kw)
+            e1, s1, *_ = white_albedo(pr, th, 1, bsdfs.IMPORTANCE, 11)
+            e2, s2, *_ = white_albedo(pure, th, 1, bsdfs.IMPORTANCE, 12)
+            assert abs(e1 - e2) <= Z_FURNACE * np.hypot(s1, s2), f"{kw} at {th} deg: {e1:.5f} vs {e2:.5f}"
+
+
+def test_white_furnace_mix():
+    """Mix of a white rough conductor and white diffuse by 0.3: the albedo is the mixture of
+    theirs, (0.7 E_conductor + 0.3) (the diffuse reflects all); with a smooth mirror in
+    place of the conductor (a delta component) it is exactly 1."""
+    n = N_FURNACE
+    for th in (0, 70):
+        m = mix_params(n, params(bsdfs.CONDUCTOR, 1, color=(1, 1, 1), alpha=0.64), params(bsdfs.DIFFUSE, 1, color=(1, 1, 1)), 0.3)
+        est, se, *_ = white_albedo(m, th, 1, bsdfs.RADIANCE, 13)
+        within(est, se, 0.7 * ggx_albedo(np.radians(th), 0.64) + 0.3, f"mix at {th} deg")
+    m = mix_params(n, params(bsdfs.MIRROR, 1, color=(1, 1, 1)), params(bsdfs.DIFFUSE, 1, color=(1, 1, 1)), 0.3)
+    est, se, *_ = white_albedo(m, 45, 1, bsdfs.RADIANCE, 14)
+    within(est, se, 1.0, "mix of mirror and diffuse")

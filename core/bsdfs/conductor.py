@@ -1,18 +1,26 @@
 """Rough conductor (Cycles' Glossy BSDF, distribution GGX): single-scattering GGX
 reflection with visible-normal sampling, alpha = roughness^2 (the table stores alpha).
 
-Fresnel: Schlick-style RGB tint F = c + (1 - c)(1 - wo.h)^5 with c = the colour (Cycles'
-Glossy with a colour tints this way, F0 = colour, white at grazing).
+Fresnel: Schlick-style RGB tint F = c + (1 - c)(1 - wo.h)^5 with c = the colour (F0 =
+colour, white at grazing). Cycles' Glossy BSDF instead multiplies a Fresnel-free GGX lobe by
+the colour: the two agree at normal incidence and for colour 1; towards grazing the tint is
+brighter (colour 0.8: 0.88 at 80 degrees). The ideal mirror a roughness-0 Glossy becomes
+reflects the colour itself, as Cycles does.
 
 Two-sided like Diffuse: the side of wg's geometric normal picks the hemisphere. Symmetric in
 its arguments, so both transport modes evaluate the same f.
 
 What single scattering loses: light that bounces more than once between microfacets is
-dropped, so the albedo of a white conductor falls below 1 as roughness grows (~1% at
-roughness 0.3, ~10% at 0.8, ~20% at 1 at normal incidence, more at grazing). Blender's
-default 'Multiscatter GGX' adds that energy back; this BSDF is darker there and equal to
-Cycles' plain 'GGX'. Rows with alpha < microfacet.ALPHA_DELTA become MIRROR in the
-material table."""
+dropped, so the albedo of a white conductor falls below 1 as roughness grows. The loss
+1 - E (tests/test_materials.py, an independent integral of this model, and 1 - ln 2 at
+roughness 1, normal incidence):
+    roughness      0.2    0.3    0.5    0.8    1.0
+    0 degrees      0.2%   0.9%   8.4%   44%    69%
+    45 degrees     0.3%   1.5%   11%    42%    62%
+    85 degrees     8%     11%    10%    15%    22%
+Blender's default 'Multiscatter GGX' adds that energy back (a white Multiscatter GGX
+surface reflects ~all of it); this BSDF is darker there and equal to Cycles' plain
+'GGX'. Rows with alpha < microfacet.ALPHA_DELTA become MIRROR in the material table."""
 import numpy as np
 
 from ..geometry import dot
