@@ -326,13 +326,15 @@ def veach_mis():
     for i, (x, r, col) in enumerate(zip((-3.75, -1.25, 1.25, 3.75), (0.0333, 0.1, 0.3, 0.9), colors)):
         light("POINT", f"light_{i + 1}_r{r:g}", yup((x, 0.0, 0.0)), 100.0, color=col, shadow_soft_size=r,
               visible_camera=True)
-    # plates: centres along the view, from the back (sharpest) to the front (roughest)
-    centres = [Vector((0.0, -0.85, 3.9)), Vector((0.0, -1.45, 5.3)), Vector((0.0, -2.0, 6.75)), Vector((0.0, -2.5, 8.25))]
+    # plates: 8 x 1 m, centres from the back (sharpest) to the front (roughest) as in the
+    # pbrt / Mitsuba versions of the scene (all four within the camera's 28-degree vertical view)
+    centres = [Vector((0.0, -2.39513, -0.13512)), Vector((0.0, -3.06341, 0.92313)),
+               Vector((0.0, -3.58237, 2.22305)), Vector((0.0, -3.90842, 3.57446))]
     for i, (c, rough) in enumerate(zip(centres, (0.05, 0.1, 0.2, 0.4))):
         n = ((cam_p - c).normalized() + (light_line - c).normalized()).normalized()
         tx = Vector((1.0, 0.0, 0.0))
         tz = tx.cross(n).normalized()
-        half_w, half_d = 4.0, 1.0
+        half_w, half_d = 4.0, 0.5
         corners = [c - tx * half_w - tz * half_d, c + tx * half_w - tz * half_d,
                    c + tx * half_w + tz * half_d, c - tx * half_w + tz * half_d]
         # the face's normal (Blender: counter-clockwise) must point along n
