@@ -8,10 +8,13 @@ from __future__ import annotations
 import numpy as np
 
 
-def _bincount3(pixel, rgb, n):
+def _bincount3(pixel, rgb, n, weight=None):
+    """Per-pixel sums of rgb (times weight), one channel at a time (numpy is slow on
+    (N, 3) arrays broadcast against an (N,) column)."""
     out = np.empty((n, 3))
     for c in range(3):
-        out[:, c] = np.bincount(pixel, weights=rgb[:, c], minlength=n)
+        w = rgb[:, c] if weight is None else rgb[:, c] * weight
+        out[:, c] = np.bincount(pixel, weights=w, minlength=n)
     return out
 
 
@@ -30,12 +33,13 @@ class Film:
         n_samples, items = batch
         if items:
             pix = np.concatenate([it[2] for it in items])
-            val = np.concatenate([it[3] * it[4][:, None] for it in items])
-            self.combined += _bincount3(pix, val, self.n)
+            for c in range(3):
+                w = np.concatenate([it[3][:, c] * it[4] for it in items])
+                self.combined[:, c] += np.bincount(pix, weights=w, minlength=self.n)
         for s, t, pixel, value, weight, dropped in items:
             self.dropped += dropped
             if (s, t) in self.weighted:
-                self.weighted[(s, t)] += _bincount3(pixel, value * weight[:, None], self.n)
+                self.weighted[(s, t)] += _bincount3(pixel, value, self.n, weight)
             if (s, t) in self.unweighted:
                 self.unweighted[(s, t)] += _bincount3(pixel, value, self.n)
         self.samples += n_samples

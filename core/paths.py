@@ -35,18 +35,44 @@ def mis_power(r: np.ndarray, heuristic: str) -> np.ndarray:
     raise ValueError(f"unknown MIS heuristic {heuristic!r}")
 
 
+VECTOR_FIELDS = ("p", "ng", "ns", "color", "wprev", "beta")
+
+
+def _vector_field(name: str, doc: str):
+    def get(self):
+        a = self._full.get(name)
+        if a is None:
+            a = self._materialize(name)
+        return a
+
+    def put(self, value):
+        self._full[name] = value
+        for _, f in self.live.values():
+            f.pop(name, None)
+    return property(get, put, doc=doc)
+
+
 class Subpath:
+    """The (V, N, 3) fields p, ng, ns, color, wprev and beta exist as arrays only once read
+    (or assigned): the walk keeps, per vertex slot j, the rows of the paths that reached
+    it (`live[j]`), and connections read those through `vertex_rows` without gathering
+    them back; reading sub.p (say) scatters them into a full array, which then holds them."""
+    p = _vector_field("p", "vertex positions (at infinity: the direction)")
+    ng = _vector_field("ng", "geometric normals")
+    ns = _vector_field("ns", "shading normals")
+    color = _vector_field("color", "shading colour at each vertex")
+    wprev = _vector_field("wprev", "unit direction from vertex j to j-1")
+    beta = _vector_field("beta", "throughput arriving at vertex j")
+
     def __init__(self, V: int, N: int):
         self.V, self.N = V, N
-        self.p = np.zeros((V, N, 3), np.float32)
-        self.ng = np.zeros((V, N, 3), np.float32)
-        self.ns = np.zeros((V, N, 3), np.float32)
+        self._full = {}
+        # live[j] = (paths, {field: rows}, inverse map or None): vertex j of the paths that
+        # reached it, as the walk computed them
+        self.live = {}
         self.mat = np.full((V, N), -1, np.int32)
         self.tri = np.full((V, N), -1, np.int32)
-        self.color = np.zeros((V, N, 3), np.float32)    # shading colour at each vertex
-        self.wprev = np.zeros((V, N, 3), np.float32)   # unit direction from vertex j to j-1
         self.d2prev = np.ones((V, N), np.float64)      # squared distance from vertex j to j-1
-        self.beta = np.zeros((V, N, 3), np.float32)
         self.delta = np.zeros((V, N), bool)
         self.length = np.zeros(N, np.int32)
         self.pdf_fwd = np.zeros((V, N), np.float64)
@@ -68,6 +94,31 @@ class Subpath:
         self.area0 = False        # vertex 0 has an area density about ng[0] (thin lens)
         self.lens_hits = []       # light paths crossing the lens: (slot, idx, z, beta, pdf_dir, d)
 
+    def _materialize(self, name: str) -> np.ndarray:
+        a = np.zeros((self.V, self.N, 3), np.float32)
+        for j, (idx, f, _) in self.live.items():
+            rows_j = f.pop(name, None)
+            if rows_j is not None:
+                if len(idx) == self.N:
+                    a[j] = rows_j
+                else:
+                    put_rows(a[j], idx, rows_j)
+        self._full[name] = a
+        return a
+
+    def store(self, j: int, idx: np.ndarray, **fields) -> None:
+        """Vertex slot j of paths idx (sorted): fields as (len(idx), 3) rows."""
+        keep = {}
+        for name, rows_j in fields.items():
+            a = self._full.get(name)
+            if a is None:
+                keep[name] = rows_j
+            elif len(idx) == self.N:
+                a[j] = rows_j
+            else:
+                put_rows(a[j], idx, rows_j)
+        self.live[j] = (idx, keep, None)
+
 
 def _adjoint_correction(wg, ws, ns, ng):
     """Veach's shading-normal factor for light paths: |wg.ns| |ws.ng| / (|wg.ng| |ws.ns|)."""
@@ -86,7 +137,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     N = sub.N
     idx = np.arange(N)
     pdf_dir = sub.pdf_dir0
-    prev_p = sub.p[0]          # the position of vertex depth-1 of each live path
+    prev_p = vertex_rows(sub, "p", 0, idx)     # the position of vertex depth-1 of each live path
     depth = 1
     em = scene.emitters
     camera_walk = mode != bsdfs.IMPORTANCE
@@ -166,19 +217,14 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             inf = sub.inf0[idx]
             wprev = np.where(inf[:, None], -d, wprev).astype(np.float32)
             d2 = np.where(inf, 1.0, d2)
-        put(sub.wprev, wprev)
         put(sub.d2prev, d2)
         put(sub.pdf_fwd, pdf_dir * np.abs(dot(wprev, s.ng)) / d2)
-        put(sub.p, s.p)
-        put(sub.ng, s.ng)
-        put(sub.ns, s.ns)
         put(sub.mat, s.mat)
         put(sub.tri, s.tri)
         put(sub.light_id, np.where(on_sphere, lid, -1) if any_sphere else -1)
-        put(sub.beta, beta)
         sub.length[idx] = depth + 1
         m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
-        put(sub.color, m.color)
+        sub.store(depth, idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=beta, color=m.color)
         # the last vertex is not sampled: delta there means "no non-delta lobe"; a sampled
         # vertex gets the flag of the lobe it sampled (mixtures may have both)
         put(sub.delta, bsdfs.is_delta(m))
@@ -225,20 +271,40 @@ def vertex_cos(sub: Subpath, j: int, idx: np.ndarray, w: np.ndarray) -> np.ndarr
         return cos_at(take(sub.light, idx), w)
     if j == 0:
         if sub.area0:                 # the thin lens: a disk facing ng[0]
-            return np.abs(dot(w, rows(sub.ng[0], idx))).astype(np.float64)
+            return np.abs(dot(w, vertex_rows(sub, "ng", 0, idx))).astype(np.float64)
         return np.ones(len(idx))      # the pinhole / ortho direction: never converted
-    c = np.abs(dot(w, rows(sub.ng[j], idx))).astype(np.float64)
+    c = np.abs(dot(w, vertex_rows(sub, "ng", j, idx))).astype(np.float64)
     return np.where(sub.light_id[j, idx] == ESCAPED, 1.0, c)
 
 
 def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
     """Density through vertex j with the lobe kind the walk used there (delta or not)."""
     m = vertex_bsdf(scene, sub, j, idx)
-    return bsdfs.pdf(m, w_given, w_sampled, rows(sub.ns[j], idx), rows(sub.ng[j], idx), sub.delta[j, idx])
+    return bsdfs.pdf(m, w_given, w_sampled, vertex_rows(sub, "ns", j, idx), vertex_rows(sub, "ng", j, idx),
+                     sub.delta[j, idx])
+
+
+def vertex_rows(sub: Subpath, name: str, j: int, idx) -> np.ndarray:
+    """sub.<name>[j, idx] for an (N, 3) field, from the walk's own rows where it has them
+    (no scatter into a full array and no gather back when idx are the paths it kept)."""
+    live = sub.live.get(j)
+    if live is not None and name in live[1]:
+        lidx, f, inv = live
+        if idx is lidx:
+            return f[name]
+        if inv is None:
+            inv = np.full(sub.N, -1, np.int64)
+            inv[lidx] = np.arange(len(lidx))
+            sub.live[j] = (lidx, f, inv)
+        pos = inv[idx]
+        if len(pos) == 0 or pos.min() >= 0:
+            # idx (sorted) within lidx (sorted): the same rows when the counts agree
+            return f[name] if len(pos) == len(lidx) else rows(f[name], pos)
+    return rows(getattr(sub, name)[j], idx)
 
 
 def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:
-    return scene.bsdf_params(sub.mat[j, idx], rows(sub.color[j], idx))
+    return scene.bsdf_params(sub.mat[j, idx], vertex_rows(sub, "color", j, idx))
 
 
 def link(sub: Subpath) -> None:
@@ -267,7 +333,7 @@ def _nee_rescale(scene, sub: Subpath) -> None:
     if not len(i):
         return
     rec = take(sub.light, i)
-    nee = scene.emitters.nee_density(rec, sub.p[1, i])
+    nee = scene.emitters.nee_density(rec, vertex_rows(sub, "p", 1, i))
     ok = nee > 0
     sub.pdf_fwd[1, i] *= np.where(ok, rec.pdf_origin / np.where(ok, nee, 1), 1.0)
     sub.pdf_fwd[0, i] = np.where(ok, nee, sub.pdf_fwd[0, i])
@@ -286,7 +352,7 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         idx = np.nonzero(L > j)[0]
         if not len(idx):
             break
-        g_rev[j, idx] = vertex_cos(sub, j - 1, idx, rows(sub.wprev[j], idx)) / sub.d2prev[j, idx]
+        g_rev[j, idx] = vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / sub.d2prev[j, idx]
     sub.g_rev = g_rev
     for j in range(1, sub.V):
         idx = np.nonzero(L > j)[0]
@@ -294,9 +360,9 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
             break
         if j < 2 and not forward:
             continue
-        w = -rows(sub.wprev[j], idx)                # from vertex j-1 towards j
+        w = -vertex_rows(sub, "wprev", j, idx)     # from vertex j-1 towards j
         if j >= 2:
-            w_back = rows(sub.wprev[j - 1], idx)
+            w_back = vertex_rows(sub, "wprev", j - 1, idx)
         if forward:
             cos_j = vertex_cos(sub, j, idx, w)
             pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
@@ -327,9 +393,8 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
     sub = Subpath(max_vertices, len(pixel))
     sub.pixel = pixel
     o, d, p0, pdf_pos, pdf_d = cam.generate(pixel, rng)
-    sub.p[0] = p0
-    sub.ng[0] = sub.ns[0] = -cam.forward if cam.inf else cam.forward
-    sub.beta[0] = 1.0
+    n0 = np.broadcast_to(-cam.forward if cam.inf else cam.forward, (len(pixel), 3))
+    sub.store(0, np.arange(len(pixel)), p=p0, ng=n0, ns=n0, beta=np.ones((len(pixel), 3), np.float32))
     sub.length[:] = 1
     sub.pdf_fwd[0] = pdf_pos                   # 1 for the pinhole's delta position
     sub.pdf_dir0 = pdf_d
@@ -348,11 +413,10 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     sub = Subpath(max_vertices, n)
     rec, d, pdf_d = scene.emitters.sample_emission(rng.random((n, 5), dtype=np.float32))
     sub.light = rec
-    sub.p[0], sub.ng[0], sub.ns[0] = rec.p, rec.n, rec.n
     sub.tri[0] = rec.tri
     # a zero density (a direction rounded onto a black pixel or the pole): a dead path
     beta0 = np.divide(1.0, rec.pdf_origin, out=np.zeros(n), where=rec.pdf_origin > 0).astype(np.float32)
-    sub.beta[0] = beta0[:, None]
+    sub.store(0, np.arange(n), p=rec.p, ng=rec.n, ns=rec.n, beta=np.repeat(beta0[:, None], 3, axis=1))
     sub.length[:] = 1
     sub.pdf_fwd[0] = rec.pdf_origin
     sub.pdf_dir0 = pdf_d

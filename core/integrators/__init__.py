@@ -13,8 +13,10 @@ def collect(items: list, s: int, t: int, c) -> None:
     if c is None or not len(c.sample):
         return
     value, weight, pixel = c.value, c.weight, c.pixel
-    ok = np.isfinite(value).all(axis=1) & np.isfinite(weight)
+    f = np.isfinite(value)
+    ok = f[:, 0] & f[:, 1] & f[:, 2] & np.isfinite(weight)
     dropped = int(len(ok) - ok.sum())
     if dropped:
-        pixel, value, weight = pixel[ok], value[ok], weight[ok]
+        ok = np.flatnonzero(ok)
+        pixel, value, weight = pixel[ok], np.take(value, ok, axis=0), weight[ok]
     items.append((s, t, pixel, value.astype(np.float32), weight.astype(np.float32), dropped))

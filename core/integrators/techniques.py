@@ -22,7 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale
-from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos
+from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
 @dataclass
@@ -87,11 +87,12 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
     if len(on_tri):
         i = on_tri[em.tri_select[tri[on_tri]] > 0]
         if len(i):
-            rec = em.at_hit(tri[i], cam.p[t - 1, idx[i]], cam.ng[t - 1, idx[i]])
+            rec = em.at_hit(tri[i], vertex_rows(cam, "p", t - 1, idx[i]), vertex_rows(cam, "ng", t - 1, idx[i]))
             parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
     i = np.nonzero(lid >= 0)[0]
     if len(i):
-        rec = em.at_light_hit(lid[i].astype(np.int64), cam.p[t - 1, idx[i]], cam.ng[t - 1, idx[i]])
+        rec = em.at_light_hit(lid[i].astype(np.int64), vertex_rows(cam, "p", t - 1, idx[i]),
+                              vertex_rows(cam, "ng", t - 1, idx[i]))
         parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
     i = np.nonzero(lid == ESCAPED)[0]
     if len(i):
@@ -102,8 +103,8 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
 
 
 def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope):
-    w_zc = rows(cam.wprev[t - 1], idx)
-    value = rows(cam.beta[t - 1], idx) * radiance(rec, w_zc)
+    w_zc = vertex_rows(cam, "wprev", t - 1, idx)
+    value = vertex_rows(cam, "beta", t - 1, idx) * radiance(rec, w_zc)
     keep = max3(value) > 0
     if not keep.any():
         return None
@@ -117,7 +118,7 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope):
         # the rival s = 1 picks this point by next-event estimation from vertex t-2 (t >= 3)
         # or, for t = 2, as a light path's origin joined to the camera
         if t >= 3:
-            pick = scene.emitters.nee_density(rec, cam.p[t - 2, idx])
+            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx))
         else:
             pick = rec.pdf_origin
         m_z = mis_power(np.divide(pick, cam.pdf_fwd[t - 1, idx]), heuristic)
@@ -164,7 +165,7 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
         if t == 1:
             rec = take(light.light, idx)
         else:
-            rec = scene.emitters.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32))
+            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), rng.random((len(idx), 3), dtype=np.float32))
     return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
 
 
@@ -180,7 +181,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         y, ng_y = rec.p, rec.n
         inf_y = rec.inf
     else:
-        y, ng_y, ns_y = rows(light.p[s - 1], idx), rows(light.ng[s - 1], idx), rows(light.ns[s - 1], idx)
+        y, ng_y, ns_y = (vertex_rows(light, f, s - 1, idx) for f in ("p", "ng", "ns"))
         inf_y = None
     any_inf = inf_y is not None and bool(inf_y.any())
     if t == 1:
@@ -201,7 +202,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
             conn["cos"] = np.where(inf_y, cos_cam, conn["cos"])
             conn["pdf_dir"] = np.where(inf_y, camera.pdf_dir_at(z, w_zy), conn["pdf_dir"])
     else:
-        z, ng_z, ns_z = rows(cam.p[t - 1], idx), rows(cam.ng[t - 1], idx), rows(cam.ns[t - 1], idx)
+        z, ng_z, ns_z = (vertex_rows(cam, f, t - 1, idx) for f in ("p", "ng", "ns"))
         w_zy, d2 = _unit(z, y)
         if any_inf:    # a light at infinity: the edge is its direction, G has no distance
             w_zy = np.where(inf_y[:, None], rec.n, w_zy).astype(np.float32)
@@ -218,11 +219,11 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         cam_beta = None
     else:
         pixel = cam.pixel[idx]
-        w_zc = rows(cam.wprev[t - 1], idx)
+        w_zc = vertex_rows(cam, "wprev", t - 1, idx)
         mz = vertex_bsdf(scene, cam, t - 1, idx)
         f_z, pdf_z_to_y, pdf_z_to_c = bsdfs.eval_pdf(mz, w_zc, w_zy, ns_z, ng_z, bsdfs.RADIANCE)
         fac_z = np.abs(dot(w_zy, ns_z))
-        cam_beta = rows(cam.beta[t - 1], idx) * f_z
+        cam_beta = vertex_rows(cam, "beta", t - 1, idx) * f_z
     # light end: emitted radiance, or the BSDF (importance mode) with Veach's adjoint factor
     if s == 1:
         pick = rec.pdf_nee if t >= 2 else rec.pdf_origin     # how y was chosen
@@ -230,13 +231,13 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         fac_y = ok / np.where(ok, pick, 1)
         light_rgb = emitted_cos(rec, w_yz)
     else:
-        w_yl = rows(light.wprev[s - 1], idx)
+        w_yl = vertex_rows(light, "wprev", s - 1, idx)
         my = vertex_bsdf(scene, light, s - 1, idx)
         f_y, pdf_y_to_z, pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, w_yz, ns_y, ng_y, bsdfs.IMPORTANCE)
         den = np.abs(dot(w_yl, ng_y))
         corr = np.abs(dot(w_yl, ns_y)) * np.abs(cg_y) / np.where(den > 0, den, 1)
         fac_y = corr * (den > 0)
-        light_rgb = rows(light.beta[s - 1], idx) * f_y
+        light_rgb = vertex_rows(light, "beta", s - 1, idx) * f_y
     rgb = light_rgb if cam_beta is None else cam_beta * light_rgb
     value = scale(rgb, (fac_z * fac_y / d2).astype(np.float32))
 
@@ -326,7 +327,7 @@ def _g_rev(sub, j, idx):
     density at j into an area density at j-1 (cached by finish, else computed)."""
     if sub.g_rev is not None:
         return sub.g_rev[j, idx]
-    return vertex_cos(sub, j - 1, idx, rows(sub.wprev[j], idx)) / sub.d2prev[j, idx]
+    return vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / sub.d2prev[j, idx]
 
 
 def _camera_at(camera, y, z):
@@ -384,4 +385,5 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
 def bsdf_pdf_at_light(scene, sub, j, idx, w_given, w_sampled):
     m = vertex_bsdf(scene, sub, j, idx)
     # with the lobe kind the walk sampled at j (mixtures have delta and non-delta lobes)
-    return bsdfs.pdf(m, w_given, w_sampled, sub.ns[j, idx], sub.ng[j, idx], sub.delta[j, idx])
+    return bsdfs.pdf(m, w_given, w_sampled, vertex_rows(sub, "ns", j, idx), vertex_rows(sub, "ng", j, idx),
+                     sub.delta[j, idx])
