@@ -57,13 +57,14 @@ def welch(a: np.ndarray, b: np.ndarray):
     return z, dof, np.sqrt(se2)
 
 
-def assert_agree(a_images, b_images, what: str, grid: int = 8, mask=None):
-    """Image (or masked region) mean within 3 standard errors; grid x grid block means
-    within the Bonferroni-corrected Student-t bound. Returns the mean z and the worst block z."""
+def assert_agree(a_images, b_images, what: str, grid: int = 8, mask=None, mean_z: float = 3.0):
+    """Image (or masked region) mean within mean_z (default 3) standard errors; grid x grid
+    block means within the Bonferroni-corrected Student-t bound. Returns the mean z and the
+    worst block z. A file making many mean comparisons passes mean_z = mean_bound(...)."""
     ma = blocks(a_images, 1, mask).mean(axis=1, keepdims=True)
     mb = blocks(b_images, 1, mask).mean(axis=1, keepdims=True)
     z, dof, se = welch(ma, mb)
-    assert abs(z[0]) < 3, f"{what}: image means differ by {z[0]:.2f} standard errors ({ma.mean():.5g} vs {mb.mean():.5g}, se {se[0]:.3g})"
+    assert abs(z[0]) < mean_z, f"{what}: image means differ by {z[0]:.2f} standard errors ({ma.mean():.5g} vs {mb.mean():.5g}, se {se[0]:.3g})"
     ba, bb = blocks(a_images, grid, mask), blocks(b_images, grid, mask)
     keep = (ba.mean(0) + bb.mean(0)) > 0
     assert keep.any(), f"{what}: both images are black: nothing to compare"
@@ -75,6 +76,12 @@ def assert_agree(a_images, b_images, what: str, grid: int = 8, mask=None):
         f"{what}: block {worst} differs by {zb[worst]:.2f} standard errors (bound {crit[worst]:.2f}; "
         f"{ba[:, keep][:, worst].mean():.5g} vs {bb[:, keep][:, worst].mean():.5g})")
     return float(z[0]), float(np.max(np.abs(zb)))
+
+
+def mean_bound(n_checks: int, n_seeds: int, alpha: float = 1e-2) -> float:
+    """The z bound for n_checks image-mean comparisons at a family-wise false alarm alpha
+    (Bonferroni, two-sided), Student t with the smallest Welch dof (n_seeds - 1)."""
+    return float(stats.t.ppf(1 - alpha / (2 * n_checks), n_seeds - 1))
 
 
 def assert_value(images, expected, what: str, rel_tol: float):

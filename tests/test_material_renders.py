@@ -4,8 +4,11 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
   * PT = LT = BPT (power heuristic) on a small diffuse box holding a smooth-shaded ball of
     each new material (rough conductor, rough Glass, Refraction, Principled with rough and
     with delta lobes, Mix with a delta component, nested Mix); image and 4x4-block means
-    within the bounds of stat_utils.assert_agree (standard errors measured over 10 seeds;
-    3 se for the mean, Bonferroni-corrected Student t for the blocks, family-wise 1e-3).
+    within the bounds of stat_utils.assert_agree (standard errors measured over 16 seeds;
+    the image mean within MEAN_Z = 4.5 se, the Student-t bound at a family-wise 1e-2 over
+    the file's 32 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
+    time: seen once when a scene change re-rolled the samples.
     LT is compared where it can sample (see MATERIALS).
   * With a rough Principled ball (every vertex connectable), every unweighted (s, t) film
     of length 2 and 3 agrees with path tracing restricted to that length (the densities of
@@ -40,9 +43,12 @@ from core.prepared import PreparedScene, bilinear
 from core.render import RenderSettings, render
 from core.scene import (Diffuse, Glass, Glossy, Material, Mesh, Mirror, Mix, OrthographicCamera, PinholeCamera,
                         Principled, RectLight, RoughGlass, Scene, SunLight, Texture)
-from stat_utils import assert_agree, runs
+from stat_utils import assert_agree, mean_bound, runs
 
-SEEDS = range(10)
+SEEDS = range(16)
+# image-mean comparisons in this file: 8 materials x 2, 7 unweighted films, 2 x 2 textured
+# planes, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
+MEAN_Z = mean_bound(32, len(SEEDS))
 W = H = 12
 MAXLEN = 4
 COL = (0.9, 0.6, 0.3)
@@ -105,8 +111,8 @@ def test_pt_lt_bpt_agree(name):
     assert imgs["pt"].mean() > 1e-2
     mask = None if lt_everywhere else off_ball_mask(scene)
     assert mask is None or 40 < mask.sum() < 130
-    assert_agree(imgs["lt"], imgs["pt"], f"{name}: lt vs pt", grid=4, mask=mask)
-    assert_agree(imgs["bpt"], imgs["pt"], f"{name}: bpt vs pt", grid=4)
+    assert_agree(imgs["lt"], imgs["pt"], f"{name}: lt vs pt", grid=4, mask=mask, mean_z=MEAN_Z)
+    assert_agree(imgs["bpt"], imgs["pt"], f"{name}: bpt vs pt", grid=4, mean_z=MEAN_Z)
 
 
 def test_unweighted_techniques_with_a_rough_principled_ball():
@@ -130,7 +136,8 @@ def test_unweighted_techniques_with_a_rough_principled_ball():
             t = k + 1 - s
             if t == 0:
                 continue        # a pinhole: t = 0 cannot sample anything
-            assert_agree(np.stack(unw[(s, t)]), ref, f"unweighted ({s},{t}) vs pt length {k}", grid=2)
+            assert_agree(np.stack(unw[(s, t)]), ref, f"unweighted ({s},{t}) vs pt length {k}", grid=2,
+                         mean_z=MEAN_Z)
             checked += 1
     assert checked == 7
 
@@ -280,10 +287,10 @@ def test_textured_plane_under_the_sun(what):
         expected = SUN_E * np.cos(SUN_THETA) / np.pi * base * at_centre
     imgs = {}
     for integ, spp in (("pt", 16), ("lt", 64), ("bpt", 16)):
-        imgs[integ], _ = runs(scene, range(16), integrator=integ, spp=spp, max_length=2)
+        imgs[integ], _ = runs(scene, SEEDS, integrator=integ, spp=spp, max_length=2)
     _pixel_check(imgs["pt"], expected, f"{what}: pt")
-    assert_agree(imgs["lt"], imgs["pt"], f"{what}: lt vs pt", grid=4)
-    assert_agree(imgs["bpt"], imgs["pt"], f"{what}: bpt vs pt", grid=4)
+    assert_agree(imgs["lt"], imgs["pt"], f"{what}: lt vs pt", grid=4, mean_z=MEAN_Z)
+    assert_agree(imgs["bpt"], imgs["pt"], f"{what}: bpt vs pt", grid=4, mean_z=MEAN_Z)
 
 
 # ------------------------------------------------------------------ one- and two-sided emission
@@ -332,6 +339,7 @@ def test_emission_sides_as_blender():
     for name, sc in (("two-sided up", up2), ("rect down", down_rect)):
         for integ, spp in (("pt", 8), ("lt", 16), ("bpt", 8)):
             res[name, integ], _ = runs(sc, SEEDS, integrator=integ, spp=spp, max_length=3)
-        assert_agree(res[name, "lt"], res[name, "pt"], f"{name}: lt vs pt", grid=4)
-        assert_agree(res[name, "bpt"], res[name, "pt"], f"{name}: bpt vs pt", grid=4)
-    assert_agree(res["two-sided up", "pt"], res["rect down", "pt"], "two-sided up vs one-sided down", grid=4)
+        assert_agree(res[name, "lt"], res[name, "pt"], f"{name}: lt vs pt", grid=4, mean_z=MEAN_Z)
+        assert_agree(res[name, "bpt"], res[name, "pt"], f"{name}: bpt vs pt", grid=4, mean_z=MEAN_Z)
+    assert_agree(res["two-sided up", "pt"], res["rect down", "pt"], "two-sided up vs one-sided down", grid=4,
+                 mean_z=MEAN_Z)
