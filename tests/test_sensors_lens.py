@@ -8,7 +8,10 @@ Thin lens:
   * the focus plane is sharp: every lens point sees a focus-plane point in one pixel, the
     pinhole's;
   * PT = LT = BPT on a box lit by an area light, and the unweighted t = 0 film (a light path
-    hits the lens) agrees with path tracing for the same path length.
+    hits the lens) agrees with path tracing for the same path length, as does every other
+    unweighted film of that length (BPT at 256 spp: the t = 0 film's se is ~5%; seen to
+    fail with the lens 20% smaller for hits than for sampling, 4.3 se, and with the t = 1
+    lens-point density 20% off, 10 se).
 Orthographic:
   * rays are parallel to the axis and start on the film rectangle (ortho_scale wide);
     connect() projects along the axis into the pixel raster() names;
@@ -154,23 +157,32 @@ def test_thin_lens_integrators_agree():
 
 def test_thin_lens_t0_film():
     """Light paths that hit the lens (t = 0) estimate all light of their length: their
-    unweighted film agrees with path tracing's image of that length, and with a lens the
+    unweighted film agrees with path tracing's image of that length, as does every other
+    technique's of that length (t = 1 connects to a lens point), and with a lens the
     weighted films (t = 0 included) still sum to the combined image."""
     scene = box_scene(lens_cam(aperture_radius=0.6, focus_distance=2.0, width=6, height=5))
     k = 2
-    pt_k, t0 = [], []
+    pt_k, t0, unw = [], [], {}
     for seed in SEEDS:
         r = render(copy.deepcopy(scene), RenderSettings(integrator="pt", spp=8, max_length=k, seed=seed,
                                                         technique_films=True, technique_max_length=k))
         pt_k.append(sum(img for (s, t), img in r.techniques.items() if s + t - 1 == k).astype(np.float64))
-        b = render(copy.deepcopy(scene), RenderSettings(integrator="bpt", spp=64, max_length=k, seed=seed,
+        b = render(copy.deepcopy(scene), RenderSettings(integrator="bpt", spp=256, max_length=k, seed=seed,
                                                         technique_films=True, technique_max_length=k))
         assert (k + 1, 0) in b.unweighted and (2, 0) in b.techniques
         total = sum(img.astype(np.float64) for img in b.techniques.values())
         np.testing.assert_allclose(total, b.image, rtol=1e-4, atol=1e-6 * max(b.image.max(), 1e-12))
         t0.append(b.unweighted[(k + 1, 0)].astype(np.float64))
+        for st, img in b.unweighted.items():
+            if sum(st) - 1 == k:
+                unw.setdefault(st, []).append(img.astype(np.float64))
     assert np.stack(t0).mean() > 0
     assert_agree(np.stack(t0), np.stack(pt_k), "unweighted t = 0 film vs pt, length 2", grid=1)
+    # every technique of that length, each on its own (the lens is a hittable surface: all of
+    # (0,3), (1,2), (2,1), (3,0) sample every length-2 path of this diffuse box)
+    assert sorted(unw) == [(0, 3), (1, 2), (2, 1), (3, 0)]
+    for st, v in unw.items():
+        assert_agree(np.stack(v), np.stack(pt_k), f"thin lens: unweighted {st} vs pt, length 2", grid=1)
 
 
 def ortho_cam(**kw):
