@@ -47,9 +47,14 @@ def _vector_field(name: str, doc: str):
 
     def put(self, value):
         self._full[name] = value
-        for _, f in self.live.values():
-            f.pop(name, None)
+        for _, f, _ in self.live.values():
+            for k in (name,) + _DERIVED[name]:
+                f.pop(k, None)
     return property(get, put, doc=doc)
+
+
+# live fields computed from a vector field (dropped with it)
+_DERIVED = {"p": (), "ng": ("cg",), "ns": ("cs",), "wprev": ("cg", "cs"), "beta": ("bc",), "color": ("bc",)}
 
 
 class Subpath:
@@ -67,6 +72,7 @@ class Subpath:
     def __init__(self, V: int, N: int):
         self.V, self.N = V, N
         self._full = {}
+        self._pos_memo = None
         # live[j] = (paths, {field: rows}, inverse map or None): vertex j of the paths that
         # reached it, as the walk computed them
         self.live = {}
@@ -97,6 +103,8 @@ class Subpath:
     def _materialize(self, name: str) -> np.ndarray:
         a = np.zeros((self.V, self.N, 3), np.float32)
         for j, (idx, f, _) in self.live.items():
+            for derived in _DERIVED[name]:     # the full array may be edited: drop products
+                f.pop(derived, None)
             rows_j = f.pop(name, None)
             if rows_j is not None:
                 if len(idx) == self.N:
@@ -107,7 +115,8 @@ class Subpath:
         return a
 
     def store(self, j: int, idx: np.ndarray, **fields) -> None:
-        """Vertex slot j of paths idx (sorted): fields as (len(idx), 3) rows."""
+        """Vertex slot j of paths idx (sorted): fields as (len(idx), 3) rows (and, kept
+        only here, cg = wprev.ng, cs = wprev.ns and bc = beta * color)."""
         keep = {}
         for name, rows_j in fields.items():
             a = self._full.get(name)
@@ -218,13 +227,15 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             wprev = np.where(inf[:, None], -d, wprev).astype(np.float32)
             d2 = np.where(inf, 1.0, d2)
         put(sub.d2prev, d2)
-        put(sub.pdf_fwd, pdf_dir * np.abs(dot(wprev, s.ng)) / d2)
+        cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
+        put(sub.pdf_fwd, pdf_dir * np.abs(cg) / d2)
         put(sub.mat, s.mat)
         put(sub.tri, s.tri)
         put(sub.light_id, np.where(on_sphere, lid, -1) if any_sphere else -1)
         sub.length[idx] = depth + 1
         m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
-        sub.store(depth, idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=beta, color=m.color)
+        sub.store(depth, idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=beta, color=m.color,
+                  cg=cg, cs=dot(wprev, s.ns), bc=beta * m.color)
         # the last vertex is not sampled: delta there means "no non-delta lobe"; a sampled
         # vertex gets the flag of the lobe it sampled (mixtures may have both)
         put(sub.delta, bsdfs.is_delta(m))
@@ -284,23 +295,44 @@ def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
                      sub.delta[j, idx])
 
 
+def _live_pos(sub: Subpath, j: int, idx):
+    """Rows of paths idx within live[j] ("all": every one of them, None: not all there);
+    remembered for the last idx asked about, which a connection asks about a dozen times."""
+    memo = sub._pos_memo
+    if memo is not None and memo[0] == j and memo[1] is idx:
+        return memo[2]
+    lidx, f, inv = sub.live[j]
+    if idx is lidx or len(idx) == 0:
+        pos = "all" if idx is lidx else np.zeros(0, np.int32)
+    else:
+        if inv is None:
+            inv = np.full(sub.N, -1, np.int32)
+            inv[lidx] = np.arange(len(lidx), dtype=np.int32)
+            sub.live[j] = (lidx, f, inv)
+        pos = inv[idx]
+        # idx (sorted) within lidx (sorted): the same rows when the counts agree
+        pos = None if pos.min() < 0 else ("all" if len(pos) == len(lidx) else pos)
+    sub._pos_memo = (j, idx, pos)
+    return pos
+
+
 def vertex_rows(sub: Subpath, name: str, j: int, idx) -> np.ndarray:
     """sub.<name>[j, idx] for an (N, 3) field, from the walk's own rows where it has them
     (no scatter into a full array and no gather back when idx are the paths it kept)."""
     live = sub.live.get(j)
     if live is not None and name in live[1]:
-        lidx, f, inv = live
-        if idx is lidx:
-            return f[name]
-        if inv is None:
-            inv = np.full(sub.N, -1, np.int64)
-            inv[lidx] = np.arange(len(lidx))
-            sub.live[j] = (lidx, f, inv)
-        pos = inv[idx]
-        if len(pos) == 0 or pos.min() >= 0:
-            # idx (sorted) within lidx (sorted): the same rows when the counts agree
-            return f[name] if len(pos) == len(lidx) else rows(f[name], pos)
+        pos = _live_pos(sub, j, idx)
+        if pos is not None:
+            return live[1][name] if isinstance(pos, str) else rows(live[1][name], pos)
     return rows(getattr(sub, name)[j], idx)
+
+
+def vertex_cosines(sub: Subpath, j: int, idx, wprev, ng, ns):
+    """(wprev.ng, wprev.ns) at vertex j of paths idx: the walk's, else computed."""
+    live = sub.live.get(j)
+    if live is not None and "cg" in live[1]:
+        return vertex_rows(sub, "cg", j, idx), vertex_rows(sub, "cs", j, idx)
+    return dot(wprev, ng), dot(wprev, ns)
 
 
 def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:

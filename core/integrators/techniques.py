@@ -22,7 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale
-from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos, vertex_rows
+from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos, vertex_cosines, vertex_rows
 
 
 @dataclass
@@ -176,6 +176,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     camera = scene.camera
     mis = scope != "lt"
     n = len(idx)
+    diffuse = getattr(scene, "all_diffuse", False)
     # light end y, camera end z, and the new edge between them
     if s == 1:
         y, ng_y = rec.p, rec.n
@@ -217,6 +218,13 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         pixel = conn["pixel"]
         fac_z = conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]     # (n,) scalar factor
         cam_beta = None
+    elif diffuse:      # Lambert inline, with the cosines the walk kept at z
+        pixel = cam.pixel[idx]
+        w_zc = vertex_rows(cam, "wprev", t - 1, idx)
+        side, cos_g, cos_s, ok = _lambert(vertex_cosines(cam, t - 1, idx, w_zc, ng_z, ns_z), cg_z, dot(w_zy, ns_z))
+        pdf_z_to_y, pdf_z_to_c = _cos_pdf(cos_s), _cos_pdf(cos_g)
+        fac_z = np.abs(cos_s) * (INV_PI * ok)
+        cam_beta = _beta_color(cam, t - 1, idx)
     else:
         pixel = cam.pixel[idx]
         w_zc = vertex_rows(cam, "wprev", t - 1, idx)
@@ -230,6 +238,15 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         ok = pick > 0
         fac_y = ok / np.where(ok, pick, 1)
         light_rgb = emitted_cos(rec, w_yz)
+    elif diffuse:      # Lambert inline (symmetric), wg = w_yl, ws = w_yz = -w_zy
+        w_yl = vertex_rows(light, "wprev", s - 1, idx)
+        cgl, csl = vertex_cosines(light, s - 1, idx, w_yl, ng_y, ns_y)
+        side, cos_g, cos_s, ok = _lambert((cgl, csl), -cg_y, -dot(w_zy, ns_y))
+        pdf_y_to_z, pdf_y_to_l = _cos_pdf(cos_s), _cos_pdf(cos_g)
+        den = np.abs(cgl)
+        corr = np.abs(csl) * np.abs(cg_y) / np.where(den > 0, den, 1)
+        fac_y = corr * ((den > 0) & ok) * INV_PI
+        light_rgb = _beta_color(light, s - 1, idx)
     else:
         w_yl = vertex_rows(light, "wprev", s - 1, idx)
         my = vertex_bsdf(scene, light, s - 1, idx)
@@ -328,6 +345,31 @@ def _g_rev(sub, j, idx):
     if sub.g_rev is not None:
         return sub.g_rev[j, idx]
     return vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / sub.d2prev[j, idx]
+
+
+INV_PI = np.float32(1 / np.pi)
+
+
+def _beta_color(sub, j, idx):
+    """beta x shading colour at vertex j (the walk keeps the product)."""
+    live = sub.live.get(j)
+    if live is not None and "bc" in live[1]:
+        return vertex_rows(sub, "bc", j, idx)
+    return vertex_rows(sub, "beta", j, idx) * vertex_rows(sub, "color", j, idx)
+
+
+def _lambert(cos_given, cg_s, cs_s):
+    """The two-sided Lambert BSDF's terms (bsdfs.diffuse.eval_pdf) from the cosines of the
+    given direction with ng and ns (cos_given) and of the sampled one (cg_s, cs_s):
+    side, cos_given and cos_sampled on that side, and where f is non-zero."""
+    cg_g, cs_g = cos_given
+    side = (cg_g >= 0) * np.float32(2) - np.float32(1)
+    cos_g, cos_s = cs_g * side, cs_s * side
+    return side, cos_g, cos_s, (cg_s * side > 0) & (cos_g > 0) & (cos_s > 0)
+
+
+def _cos_pdf(c):
+    return np.maximum(c, 0).astype(np.float64) * (1 / np.pi)
 
 
 def _camera_at(camera, y, z):
