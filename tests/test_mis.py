@@ -9,7 +9,9 @@ per-vertex area densities (p_s = prod of light-side densities of x_0..x_{s-1} ti
 camera-side densities of x_s..x_k). Checked: the implementation equals brute force (1e-4
 relative), the weights of all techniques sum to 1 (1e-4), each lies in [0, 1], and the
 impossible ones (a connection touching a delta vertex, s = 0 at a point light, t = 0 at
-the pinhole) get exactly 0 from both."""
+the pinhole) get exactly 0 from both. The same box with issue 4's rough materials (rough
+conductor, rough Principled with transmission, an emissive Mix with rough glass) runs the same
+checks; a Principled or Mix reverse density from the wrong direction fails it."""
 import numpy as np
 import pytest
 
@@ -25,7 +27,10 @@ from core.scene import Diffuse, Glass, Material, Mesh, Mirror, PinholeCamera, Po
 K = 6   # longest path (edges) in this test
 
 
-def mis_box() -> PreparedScene:
+def mis_box(rough=False) -> PreparedScene:
+    """rough: the mirror block becomes a rough conductor, the glass ball a rough Principled
+    (metallic 0.2, transmission 0.8), the glowing patch a Mix of diffuse and rough glass
+    (issue 4's materials; every lobe non-delta, so each vertex's kind says it all)."""
     s = 4.0
     walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],      # floor
                    [[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],          # ceiling
@@ -40,6 +45,11 @@ def mis_box() -> PreparedScene:
     glow = quads([[[-3.9, 1, 2], [-3.9, 2, 2], [-3.9, 2, 3], [-3.9, 1, 3]]])
     mats = [Material("wall", Diffuse((0.7, 0.6, 0.5))), Material("mirror", Mirror((0.9, 0.9, 0.9))),
             Material("glass", Glass(1.5)), Material("glow", Diffuse((0.3, 0.3, 0.3)), emission=(2, 2, 2))]
+    if rough:
+        from core.scene import Glossy, Mix, Principled, RoughGlass
+        mats = [mats[0], Material("metal", Glossy((0.9, 0.7, 0.5), 0.3)),
+                Material("layered", Principled((0.8, 0.5, 0.3), metallic=0.2, roughness=0.4, transmission=0.8)),
+                Material("glow", Mix(Diffuse((0.3, 0.3, 0.3)), RoughGlass(1.5, (1, 1, 1), 0.5), 0.5), emission=(2, 2, 2))]
     meshes = [Mesh(*walls, 0, name="walls"), Mesh(*block, 1, name="mirror_block"),
               Mesh(sp, si, 2, normals=sn, name="glass_ball"), Mesh(*glow, 3, name="glow")]
     lights = [RectLight((-1, 3.95, -1), (0, 0, 2), (2, 0, 0), (5, 5, 5), "rect"),
@@ -219,8 +229,37 @@ def _paths(scene, heuristic, seed, limit=6):
 
 @pytest.mark.parametrize("heuristic", ["balance", "power", "uniform"])
 def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
-    found = _paths(scene, heuristic, seed=11)
-    kinds = {"delta": 0, "point": 0, "area": 0}
+    kinds, techniques = _check_weights(scene, _paths(scene, heuristic, seed=11), heuristic)
+    # the sample must exercise what the test claims to
+    assert kinds["delta"] > 10 and kinds["point"] > 10 and kinds["area"] > 10, kinds
+    assert len(techniques) >= 20, sorted(techniques)
+
+
+@pytest.mark.parametrize("heuristic", ["balance", "power"])
+def test_weights_with_rough_materials(heuristic):
+    """The same box with issue 4's rough conductor, rough Principled (reflection and
+    transmission: paths pass through the ball) and an emissive Mix of diffuse and rough
+    glass: every vertex connectable, reverse densities from each BSDF's pdf() both ways."""
+    scene = mis_box(rough=True)
+    # the render's densities come from the sampled float32 directions, the rebuilt path's
+    # from float32 vertex positions: through rough lobes (and refraction near the critical
+    # angle, where test_materials bounds the pdf() round trip at 5%) the generating weight
+    # matches to 5% (measured: 99% of paths within 1.3%, worst 3.1% with the power heuristic)
+    found = _paths(scene, heuristic, seed=12, limit=25)
+    # keep the paths touching the ball or the Mix patch, and every 8th of the others
+    special = lambda xs: any(x["mat"] >= 0 and int(scene.mat_kind[x["mat"]]) in (bsdfs.PRINCIPLED, bsdfs.MIX)
+                             for x in xs[1:-1])
+    found = [f for i, f in enumerate(found) if special(f[3][0]) or i % 8 == 0]
+    kinds, techniques = _check_weights(scene, found, heuristic, gen_tol=5e-2)
+    assert kinds["delta"] == 0 and kinds["point"] > 10 and kinds["area"] > 10, kinds
+    for kind in (bsdfs.CONDUCTOR, bsdfs.PRINCIPLED, bsdfs.MIX):
+        assert kinds[kind] > 10, (kind, kinds)
+    assert kinds["inside"] > 5, kinds       # paths through the Principled ball
+    assert len(techniques) >= 20, sorted(techniques)
+
+
+def _check_weights(scene, found, heuristic, gen_tol=1e-2):
+    kinds = {"delta": 0, "point": 0, "area": 0, "inside": 0, bsdfs.CONDUCTOR: 0, bsdfs.PRINCIPLED: 0, bsdfs.MIX: 0}
     techniques = set()
     for s, t, w_gen, (xs, rec) in found:
         techniques.add((s, t))
@@ -233,13 +272,15 @@ def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
         # the render's first density comes from the sampled ray, the rebuilt one from float32
         # vertex positions: they agree to float32 geometry precision (worst at grazing angles,
         # squared by the power heuristic), not to 1e-4
-        assert abs(impl[s] - w_gen) <= 1e-2 * max(w_gen, 1e-2), "weight differs between the render and the rebuilt path"
+        assert abs(impl[s] - w_gen) <= gen_tol * max(w_gen, 1e-2), "weight differs between the render and the rebuilt path"
         kinds["delta"] += any(is_delta_vertex(scene, x) for x in xs[1:-1])
         kinds["point"] += bool(rec.is_point[0])
         kinds["area"] += not bool(rec.is_point[0])
-    # the sample must exercise what the test claims to
-    assert kinds["delta"] > 10 and kinds["point"] > 10 and kinds["area"] > 10, kinds
-    assert len(techniques) >= 20, sorted(techniques)
+        inner = [int(scene.mat_kind[x["mat"]]) for x in xs[1:-1] if x["mat"] >= 0]
+        for kind in (bsdfs.CONDUCTOR, bsdfs.PRINCIPLED, bsdfs.MIX):
+            kinds[kind] += kind in inner
+        kinds["inside"] += any(inner[i] == inner[i + 1] == bsdfs.PRINCIPLED for i in range(len(inner) - 1))
+    return kinds, techniques
 
 
 # ------------------------------------------------------------------ issue 4: new emitters, thin lens
