@@ -2,8 +2,10 @@
 
   * chi-square of every new sampling routine against its own pdf(): the cone a sphere
     subtends (next-event), the spot's emission cone, the sun's cone, the environment image
-    (next-event and light-path directions) and the disk the environment's light paths start
-    from; bins aligned with where the densities are piecewise constant, expected counts
+    (next-event and light-path directions), the disk the environment's light paths start
+    from, and the starts of sphere-light and sun light paths (sphere surface and cosine
+    directions; disk and cone; seen to fail with u^1.1 in the cosine sampler, 9.9e-140, and
+    r ~ u^0.45 on the disk); bins aligned with where the densities are piecewise constant, expected counts
     integrated from pdf() by the midpoint rule, p > 0.01 after Bonferroni over all tests;
     the sampler's returned density equals pdf() for the same direction;
   * PT = LT = BPT on a small diffuse box for each light (stat_utils.assert_agree, standard
@@ -27,7 +29,7 @@ from core.scene import (Diffuse, Environment, Material, Mesh, PinholeCamera, Poi
                         SunLight, Scene)
 from stat_utils import assert_agree, assert_value, runs
 
-N_CHI2 = 11                 # chi-square tests in this file (Bonferroni)
+N_CHI2 = 15                 # chi-square tests in this file (Bonferroni)
 ALPHA = 0.01 / N_CHI2
 
 
@@ -250,6 +252,59 @@ def test_environment_emission_sampling():
     b = np.minimum((r2 * 8).astype(int), 7) * 8 + np.minimum(((ang + np.pi) / (2 * np.pi) * 8).astype(int), 7)
     p = stats.chisquare(np.bincount(b, minlength=64)).pvalue
     assert p > ALPHA, f"environment emission origins not uniform on the disk: p = {p:.2g}"
+
+
+def _uniform_p(a, b, na, nb):
+    """Chi-square p of points uniform on [0, 1)^2 in na x nb equal bins."""
+    ia = np.minimum((np.asarray(a) * na).astype(int), na - 1)
+    ib = np.minimum((np.asarray(b) * nb).astype(int), nb - 1)
+    return stats.chisquare(np.bincount(ia * nb + ib, minlength=na * nb)).pvalue
+
+
+def test_sphere_and_sun_emission_sampling():
+    """Light paths from a sphere light start uniformly on its surface (cos(polar) and
+    azimuth uniform), leave cosine-distributed about the normal (cos^2 and azimuth uniform)
+    with pdf_dir = cos / pi and pdf_origin = 1 / (4 pi r^2); a sun's start on the disk of the
+    bounding sphere facing it (r^2 and angle uniform, planar density 1 / (pi R^2)) with
+    directions from the sun's cone (its own sampler, chi-squared above) pointing away from it."""
+    c, r = np.array([0.5, -1.0, 2.0]), 0.7
+    em = Emitters(lights=[SphereLight(tuple(c), r, (1, 1, 1))], center=(0, 0, 0), radius=5.0)
+    n = 100_000
+    rec, d, pdf = em.sample_emission(rng(21).random((n, 5), dtype=np.float32))
+    q = (rec.p.astype(np.float64) - c) / r
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1, atol=1e-5)
+    np.testing.assert_allclose(rec.n, q, atol=1e-5)
+    np.testing.assert_allclose(rec.pdf_origin, 1 / (4 * np.pi * r * r), rtol=1e-5)
+    p1 = _uniform_p((q[:, 2] + 1) / 2, (np.arctan2(q[:, 1], q[:, 0]) + np.pi) / (2 * np.pi), 10, 12)
+    cos = np.einsum("ij,ij->i", d.astype(np.float64), rec.n)
+    assert cos.min() > -1e-6
+    np.testing.assert_allclose(pdf, np.maximum(cos, 0) / np.pi, rtol=1e-4, atol=1e-6)
+    t, b = frame(rec.n.astype(np.float64))
+    az = np.arctan2(np.einsum("ij,ij->i", d, b), np.einsum("ij,ij->i", d, t))
+    p2 = _uniform_p(np.clip(cos, 0, 1) ** 2, (az + np.pi) / (2 * np.pi), 10, 12)
+
+    R = 3.0
+    w_sun = np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])
+    em = Emitters(lights=[SunLight(tuple(w_sun), (2, 2, 2), np.radians(20))], center=(1, 2, 3), radius=R)
+    rec, d, pdf = em.sample_emission(rng(22).random((n, 5), dtype=np.float32))
+    assert np.all(rec.inf)
+    np.testing.assert_allclose(d, -rec.n, atol=1e-7)
+    np.testing.assert_allclose(pdf, 1 / (np.pi * R * R), rtol=1e-6)
+    sun = em.rows[0]["obj"]
+    np.testing.assert_allclose(rec.pdf_origin, sun.pdf(rec.n), rtol=1e-4)
+    assert np.all(rec.n.astype(np.float64) @ w_sun >= np.cos(np.radians(10)) - 1e-6)
+    o = rec.p.astype(np.float64) - np.array([1, 2, 3])
+    along = np.sum(o * rec.n, 1)
+    assert np.all(along >= R * 0.999)                  # in front of the bounding sphere
+    perp = o - along[:, None] * rec.n
+    t, b = frame(rec.n.astype(np.float64))
+    r2 = np.sum(perp * perp, 1) / R ** 2
+    assert r2.max() <= 1 + 1e-4
+    ang = np.arctan2(np.sum(perp * b, 1), np.sum(perp * t, 1))
+    p3 = _uniform_p(np.clip(r2, 0, 1 - 1e-12), (ang + np.pi) / (2 * np.pi), 8, 8)
+    p4 = chi2_cone(rec.n, sun.pdf, w_sun, np.cos(np.radians(10)))
+    for name, p in (("sphere positions", p1), ("sphere directions", p2), ("sun origins", p3), ("sun directions", p4)):
+        assert p > ALPHA, f"{name}: chi-square p = {p:.2g}"
 
 
 # ------------------------------------------------------------------ renders
