@@ -10,6 +10,8 @@
 2. A closed glass slab between an area light and a diffuse floor: PT = LT = BPT.
 3. A low-poly diffuse sphere with smooth shading normals: PT = LT = BPT, which fails without
    Veach's shading-normal correction on light paths.
+4. (issue 4) The half-space with the rough dielectric (roughness 0.2, 0.5): PT = LT = BPT;
+   the eta^2 in the wrong transport mode, or in both, puts LT 25-38 se off.
 Tolerances: stat_utils (3 measured standard errors for means, Bonferroni t for blocks)."""
 import numpy as np
 import pytest
@@ -185,3 +187,18 @@ def test_light_walk_throughput_carries_the_shading_normal_factor():
     # directions rebuilt from float32 vertices: agreement to ~1e-3, worse at grazing angles
     np.testing.assert_allclose(sub.beta[2, i, 0], expected, rtol=1e-2)
     assert np.median(np.abs(sub.beta[2, i, 0] / expected - 1)) < 1e-4
+
+
+@pytest.mark.parametrize("roughness", [0.2, 0.5])
+def test_rough_refraction_half_space_pt_lt_bpt_agree(roughness):
+    """Issue 4's rough dielectric in the half-space (camera and floor inside the glass, light
+    in air), where the eta^2 radiance scaling does not cancel: PT = LT = BPT. With eta^2
+    applied in importance mode (or in both) LT and BPT's light-side techniques are off by up
+    to 2.25x (seen to fail)."""
+    from core.scene import RoughGlass
+    scene = half_space_scene(12, 12)
+    scene.materials[0] = Material("rough glass", RoughGlass(ETA, (1, 1, 1), roughness))
+    imgs = {i: runs(scene, range(12), integrator=i, spp=s, max_length=3)[0] for i, s in (("pt", 16), ("lt", 16), ("bpt", 8))}
+    assert imgs["pt"].mean() > 1e-3
+    assert_agree(imgs["lt"], imgs["pt"], f"rough half-space {roughness}: lt vs pt", grid=4)
+    assert_agree(imgs["bpt"], imgs["pt"], f"rough half-space {roughness}: bpt vs pt", grid=4)
