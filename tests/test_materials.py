@@ -270,6 +270,22 @@ def test_weights_and_densities(name, theta, side, tilt, mode):
 
 
 
+@pytest.mark.parametrize("name", SAMPLED)
+def test_sampling_is_the_same_in_both_modes(name):
+    """The sampled directions, densities and delta flags do not depend on the transport
+    mode (only the weights do): the chi-square tests above, run in RADIANCE mode, cover
+    IMPORTANCE mode too."""
+    for theta, side, tilt in ANGLES:
+        wg, ns, ng = surface(theta, side, tilt, 4000)
+        m = material(name, 4000)
+        u = np.random.default_rng([7, theta, side + 1, tilt]).random((4000, 3), dtype=np.float32)
+        a = bsdfs.sample(m, wg, ns, ng, u, bsdfs.RADIANCE)
+        b = bsdfs.sample(m, wg, ns, ng, u, bsdfs.IMPORTANCE)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[2], b[2])
+        np.testing.assert_array_equal(a[3], b[3])
+
+
 # ----------------------------------------------------------------------------- white furnace
 #
 # Issue 4, test 2. A white (colour 1) surface lit from every direction reflects (and
