@@ -380,13 +380,28 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         link(sub)
     # the geometry factor of every edge at its earlier end (connections use it too)
     g_rev = np.zeros((sub.V, sub.N), np.float64)
+    sub.g_rev = g_rev
+    lambert = not forward and getattr(scene, "all_diffuse", False)
     for j in range(1, sub.V):
         idx = np.nonzero(L > j)[0]
         if not len(idx):
             break
-        g_rev[j, idx] = vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / sub.d2prev[j, idx]
-    sub.g_rev = g_rev
-    for j in range(1, sub.V):
+        w = vertex_rows(sub, "wprev", j, idx)
+        if not lambert or j < 2 or "cs" not in sub.live.get(j - 1, (None, {}))[1]:
+            g_rev[j, idx] = vertex_cos(sub, j - 1, idx, w) / sub.d2prev[j, idx]
+            if lambert and j >= 2:
+                pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, -w, vertex_rows(sub, "wprev", j - 1, idx))
+                sub.pdf_rev[j - 2, idx] = pdf_r * g_rev[j - 1, idx]
+            continue
+        # every material Lambertian: the reverse density through j-1 is bsdfs.diffuse.pdf
+        # with the given direction towards j (c below, negated) and the sampled one
+        # towards j-2 (whose cosine with ns the walk kept)
+        c = dot(w, vertex_rows(sub, "ng", j - 1, idx))
+        g_rev[j, idx] = np.abs(c).astype(np.float64) / sub.d2prev[j, idx]
+        side = (-c >= 0) * np.float32(2) - np.float32(1)
+        pdf_r = np.maximum(vertex_rows(sub, "cs", j - 1, idx) * side, 0).astype(np.float64) * (1 / np.pi)
+        sub.pdf_rev[j - 2, idx] = pdf_r * g_rev[j - 1, idx]
+    for j in range(1, sub.V) if not lambert else ():
         idx = np.nonzero(L > j)[0]
         if not len(idx):
             break
