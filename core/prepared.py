@@ -87,7 +87,9 @@ class _Table:
         if isinstance(b, Mix):
             a = int(b.a) if isinstance(b.a, (int, np.integer)) else self.add(b.a)
             c = int(b.b) if isinstance(b.b, (int, np.integer)) else self.add(b.b)
-            r.update(kind=bsdfs.MIX, mix_a=a, mix_b=c, mix_factor=float(b.factor))
+            # colour 1: the per-hit colour of a Mix row is its material's texture x vertex
+            # colour, which bsdfs.mix multiplies into both components' colours
+            r.update(kind=bsdfs.MIX, mix_a=a, mix_b=c, mix_factor=float(b.factor), color=(1.0, 1.0, 1.0))
             return r
         r["color"] = tuple(np.asarray(b.color, np.float64))
         if isinstance(b, Diffuse):

@@ -109,7 +109,8 @@ class Principled:
 class Mix:
     """Blender's Mix Shader: (1 - factor) a + factor b. `a` and `b` are indices into
     Scene.materials or BSDF objects (Diffuse, Glossy, Mix, ...) given inline; the
-    components' own textures and emission are not used (the Mix material's are)."""
+    components' own textures, vertex colours and emission are not used, the Mix material's
+    are (its texture x vertex colour multiplies both components' colours)."""
     a: object = 0
     b: object = 0
     factor: float = 0.5

@@ -6,7 +6,7 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
     with delta lobes, Mix with a delta component, nested Mix); image and 4x4-block means
     within the bounds of stat_utils.assert_agree (standard errors measured over 16 seeds;
     the image mean within MEAN_Z = 4.5 se, the Student-t bound at a family-wise 1e-2 over
-    the file's 32 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    the file's 34 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
     family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
     time: seen once when a scene change re-rolled the samples.
     LT is compared where it can sample (see MATERIALS).
@@ -47,8 +47,8 @@ from stat_utils import assert_agree, mean_bound, runs
 
 SEEDS = range(16)
 # image-mean comparisons in this file: 8 materials x 2, 7 unweighted films, 2 x 2 textured
-# planes, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
-MEAN_Z = mean_bound(32, len(SEEDS))
+# planes and 2 for the Mix one, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
+MEAN_Z = mean_bound(34, len(SEEDS))
 W = H = 12
 MAXLEN = 4
 COL = (0.9, 0.6, 0.3)
@@ -273,14 +273,21 @@ def _pixel_check(imgs, expected, what):
                            f"(se {se[bad].max():.2g})")
 
 
-@pytest.mark.parametrize("what", ["texture", "vertex_colour"])
+@pytest.mark.parametrize("what", ["texture", "vertex_colour", "mix_texture"])
 def test_textured_plane_under_the_sun(what):
+    """mix_texture: a Mix material's texture tints both components (a Mix of two diffuse
+    components 0.9 and 1.0 renders as a textured diffuse of their mean)."""
     uvs = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64)
     base = np.array([0.9, 1.0, 0.7])
     if what == "texture":
         px = texture_pixels()
         scene = sun_plane(Material("tex", Diffuse(base), base_color_texture=Texture(px)), uvs)
         expected = expected_textured(px, base)
+    elif what == "mix_texture":
+        px = texture_pixels()
+        mix = Mix(Diffuse(base * 0.9), Mix(Diffuse(base), Diffuse(base), 0.5), 0.5)
+        scene = sun_plane(Material("mix", mix, base_color_texture=Texture(px)), uvs)
+        expected = expected_textured(px, base * 0.95)
     else:
         cols, at_centre = vertex_colors()
         scene = sun_plane(Material("vcol", Diffuse(base), use_vertex_color=True), colors=cols)

@@ -55,7 +55,7 @@ def mix_params(n, a, b, factor):
     table = bsdfs.BsdfParams(*[np.concatenate([getattr(r, f) for r in rows]) for f in
                                ("kind", "color", "ior", "alpha", "metallic", "transmission", "specular",
                                 "transmission_only", "mix_a", "mix_b", "mix_factor", "delta_only")])
-    m = bsdfs.BsdfParams(np.full(n, bsdfs.MIX, np.int8), np.zeros((n, 3), np.float32), np.ones(n, np.float32),
+    m = bsdfs.BsdfParams(np.full(n, bsdfs.MIX, np.int8), np.ones((n, 3), np.float32), np.ones(n, np.float32),
                          mix_a=np.zeros(n, np.int32), mix_b=np.ones(n, np.int32),
                          mix_factor=np.full(n, factor, np.float32), delta_only=np.zeros(n, bool))
     m.table = table

@@ -4,13 +4,21 @@ A component is picked with probability 1-k / k (the mixing weight, so a delta sa
 weight is the component's own); a non-delta sample gets the mixture density
 (1-k) pdf_a + k pdf_b and f |cos| / pdf over the non-delta parts of both; a delta sample
 gets the mixture pseudo-density (1-k) pdf_a(delta) + k pdf_b(delta). Components may be
-any kind, MIX included (nested Mix Shaders); they take their own table parameters
-(textures and vertex colours of the components are not resolved per hit)."""
+any kind, MIX included (nested Mix Shaders); they take their own table parameters, with
+their colours multiplied by the Mix row's colour (1, or the Mix material's texture x vertex
+colour at the hit: it tints both components; the components' own textures and vertex
+colours are not resolved per hit)."""
 import numpy as np
 
 
+def _component(m, which):
+    c = m.table.take(which)
+    c.color = (c.color * m.color).astype(np.float32)
+    return c
+
+
 def _parts(m):
-    return m.table.take(m.mix_a), m.table.take(m.mix_b), m.mix_factor.astype(np.float64)
+    return _component(m, m.mix_a), _component(m, m.mix_b), m.mix_factor.astype(np.float64)
 
 
 def sample(wg, ns, ng, m, u, mode):
@@ -21,7 +29,7 @@ def sample(wg, ns, ng, m, u, mode):
     pick_b = ub < k
     u_re = np.where(pick_b, ub / np.where(k > 0, k, 1), (ub - k) / np.where(k < 1, 1 - k, 1))
     u2 = np.concatenate([u[:, :2], np.clip(u_re, 0, 1 - 1e-7).astype(np.float32)[:, None]], 1)
-    pc = m.table.take(np.where(pick_b, m.mix_b, m.mix_a))
+    pc = _component(m, np.where(pick_b, m.mix_b, m.mix_a))
     ws, w_c, p_c, delta = smp(pc, wg, ns, ng, u2, mode)
     f = (1 - k)[:, None] * ev(pa, wg, ws, ns, ng, mode) + k[:, None] * ev(pb, wg, ws, ns, ng, mode)
     p_s = (1 - k) * pd(pa, wg, ws, ns, ng, np.zeros(n, bool)) + k * pd(pb, wg, ws, ns, ng, np.zeros(n, bool))
