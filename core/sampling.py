@@ -38,6 +38,13 @@ def uniform_triangle(u1: np.ndarray, u2: np.ndarray):
 
 
 def sample_discrete(cdf: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Indices drawn from a normalised CDF (last entry 1)."""
+    """Indices drawn from a normalised CDF (last entry 1): the number of entries <= u, as
+    np.searchsorted(side='right') counts them (for a few entries, by comparisons)."""
+    if len(cdf) <= 8:
+        u = np.asarray(u, np.float64)
+        idx = np.zeros(len(u), np.int64)
+        for c in cdf[:-1]:
+            idx += u >= c
+        return idx
     idx = np.searchsorted(cdf, u, side="right")
     return np.minimum(idx, len(cdf) - 1)

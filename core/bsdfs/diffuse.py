@@ -13,11 +13,23 @@ def _side_normal(wg, ns, ng):
 
 
 def sample(wg, ns, ng, m, u, mode):
-    side, nsf = _side_normal(wg, ns, ng)
-    local = cosine_hemisphere(u[:, 0], u[:, 1])
-    ws = to_world(local, nsf)
-    cos_s = local[:, 2]
-    ok = (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (cos_s > 0)
+    # cosine_hemisphere about ns on wg's side and geometry.to_world, one component at a
+    # time (the (N, 3) temporaries cost more than the arithmetic)
+    side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
+    nx, ny, nz = ns[:, 0] * side, ns[:, 1] * side, ns[:, 2] * side
+    u1, u2 = u[:, 0], u[:, 1]
+    r = np.sqrt(u1)
+    phi = np.float32(2 * np.pi) * u2
+    lx, ly, cos_s = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u1))
+    sign = np.where(nz >= 0, 1.0, -1.0).astype(np.float32)
+    a = -1.0 / (sign + nz)
+    bxy = nx * ny * a
+    ws = np.empty(ns.shape, np.float32)
+    ws[:, 0] = lx * (1.0 + sign * nx * nx * a) + ly * bxy + cos_s * nx
+    ws[:, 1] = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
+    ws[:, 2] = lx * (-sign * nx) + ly * (-ny) + cos_s * nz
+    cos_g = wg[:, 0] * nx + wg[:, 1] * ny + wg[:, 2] * nz
+    ok = (dot(ws, ng) * side > 0) & (cos_g > 0) & (cos_s > 0)
     weight = scale(m.color, ok)
     pdf = cos_s.astype(np.float64) * (1 / np.pi)
     return ws, weight, pdf, np.zeros(len(wg), bool)

@@ -285,6 +285,10 @@ class Emitters:
         the start of light paths."""
         n = len(u)
         idx, analytic = self._pick(u[:, 0])
+        if not self.n_lights:          # emissive triangles only: build the record directly
+            p, nrm, L, two, dens = self.tris.sample(idx, u[:, 1], u[:, 2])
+            pdf = self.select[idx] * dens
+            return EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, self.tris.tri_ids[idx])
         rec = self._blank(n)
         rec.pdf_origin[:] = self.select[idx]
         if self.n_lights:
@@ -303,18 +307,12 @@ class Emitters:
                 i = np.nonzero(idx == li_)[0]
                 w, pw = self.rows[li_]["obj"].sample(u[i, 1], u[i, 2])
                 self._infinite(rec, i, li_, w, pw)
-        if not self.n_lights:          # triangles only: whole arrays, no scatter
-            k = idx
-            rec.p, rec.n, rec.L, rec.two_sided, dens = self.tris.sample(k, u[:, 1], u[:, 2])
-            rec.pdf_origin *= dens
-            rec.tri = self.tris.tri_ids[k]
-        else:
-            i = np.nonzero(~analytic)[0]
-            if len(i):
-                k = idx[i] - self.n_lights
-                rec.p[i], rec.n[i], rec.L[i], rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
-                rec.pdf_origin[i] *= dens
-                rec.tri[i] = self.tris.tri_ids[k]
+        i = np.nonzero(~analytic)[0]
+        if len(i):
+            k = idx[i] - self.n_lights
+            rec.p[i], rec.n[i], rec.L[i], rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
+            rec.pdf_origin[i] *= dens
+            rec.tri[i] = self.tris.tri_ids[k]
         rec.pdf_nee[:] = rec.pdf_origin
         return rec
 
