@@ -153,6 +153,10 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     record_escapes = camera_walk and len(em.escape_lights) > 0
     lens = None if camera_walk or not getattr(scene.camera, "hittable", False) else scene.camera
     eps = float(scene.eps)
+    # camera walks note the vertices on emissive triangles (for s = 0)
+    note_emissive = camera_walk and scene.n_triangles > 0 and len(em.tri_select) == scene.n_triangles
+    if note_emissive:
+        sub.emissive = {}
 
     def put(a, vals):          # a[depth, idx] = vals, without numpy's slow row scatter
         if len(idx) == N:
@@ -233,6 +237,8 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         put(sub.tri, s.tri)
         put(sub.light_id, np.where(on_sphere, lid, -1) if any_sphere else -1)
         sub.length[idx] = depth + 1
+        if note_emissive:
+            sub.emissive[depth] = idx[(s.tri >= 0) & (em.tri_select[np.maximum(s.tri, 0)] > 0)]
         m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
         sub.store(depth, idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=beta, color=m.color,
                   cg=cg, cs=dot(wprev, s.ns), bc=beta * m.color)

@@ -77,6 +77,13 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
     """s = 0: camera vertex t-1 lies on an emitter: an emissive triangle, a sphere light,
     or (a vertex at infinity) the environment or a sun with a non-zero angle."""
     em = scene.emitters
+    hits = cam.__dict__.get("emissive", {}).get(t - 1)
+    if hits is not None and not len(em.spheres) and not em.escape_lights:
+        # the walk noted which vertices landed on emissive triangles (nothing else emits)
+        if not len(hits):
+            return None
+        rec = em.at_hit(cam.tri[t - 1, hits], vertex_rows(cam, "p", t - 1, hits), vertex_rows(cam, "ng", t - 1, hits))
+        return _concat([_emitter_hit(scene, cam, t, hits, rec, heuristic, scope)])
     idx = np.nonzero(cam.length >= t)[0]
     if not len(idx):
         return None
@@ -143,21 +150,24 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     """s >= 1, t >= 1: join light vertex s-1 (or a fresh emitter point when s = 1, t > 1)
     to camera vertex t-1 (a fresh sensor point when t = 1) with a shadow ray."""
     N = cam.N
-    sel = np.ones(N, bool)
     # vertices on a sphere light absorb (black): nothing to connect; elsewhere a connection
     # uses the non-delta part of the endpoint's material, whatever lobe the walk sampled
     # there to continue (mixtures have both)
-    if t >= 2:
-        sel &= (cam.length >= t)
-        sel &= scene.connectable(cam.mat[t - 1]) & (cam.light_id[t - 1] == -1)
-    if s >= 2:
-        sel &= (light.length >= s)
-        sel &= scene.connectable(light.mat[s - 1]) & (light.light_id[s - 1] == -1)
-    elif t == 1:
-        sel &= ~_delta_light(light.light)
-        if scene.camera.inf:                  # a direction meets the ortho camera's: never
-            sel &= ~light.light.inf
-    idx = np.nonzero(sel)[0]
+    if t >= 2 and s == 1:
+        idx = _joinable(scene, cam, t - 1)[1]
+    elif s >= 2 and t == 1:
+        idx = _joinable(scene, light, s - 1)[1]
+    else:
+        sel = np.ones(N, bool)
+        if t >= 2:
+            sel &= _joinable(scene, cam, t - 1)[0]
+        if s >= 2:
+            sel &= _joinable(scene, light, s - 1)[0]
+        elif t == 1:
+            sel &= ~_delta_light(light.light)
+            if scene.camera.inf:                  # a direction meets the ortho camera's: never
+                sel &= ~light.light.inf
+        idx = np.nonzero(sel)[0]
     if not len(idx):
         return None
     rec = None
@@ -167,6 +177,21 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
         else:
             rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), rng.random((len(idx), 3), dtype=np.float32))
     return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
+
+
+def _joinable(scene, sub, j):
+    """(mask, indices) of the paths whose vertex j exists, has a non-delta part and is not
+    on a sphere light; the indices are the walk's own array for slot j when they are all
+    of its paths (vertex_rows then reads its rows as they are). Kept per subpath."""
+    memo = sub.__dict__.setdefault("_joinable", {})
+    if j not in memo:
+        mask = (sub.length > j) & scene.connectable(sub.mat[j]) & (sub.light_id[j] == -1)
+        idx = np.flatnonzero(mask)
+        live = sub.live.get(j)
+        if live is not None and len(live[0]) == len(idx) and np.array_equal(live[0], idx):
+            idx = live[0]
+        memo[j] = (mask, idx)
+    return memo[j]
 
 
 def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str, rng=None, lens_z=None):
