@@ -1,6 +1,6 @@
 """Renders the README's figures into docs/ (PNG) from the blend_scenes/*.blend files.
 
-    .venv/bin/python docs/make_figures.py            # all figures, ~5 minutes on 2 cores
+    .venv/bin/python docs/make_figures.py            # all figures, ~10 minutes on 2 busy cores (half of it figure 4)
     .venv/bin/python docs/make_figures.py --quick    # tiny sizes and samples: checks the script
     .venv/bin/python docs/make_figures.py --only 1 3 # some of them
 
@@ -13,7 +13,8 @@ machine that ran the script; docs/figures.json keeps them, docs/figures.md holds
 captions (copied into the README's Figures section).
 
 Figures
-  1. fig1_pt_lt_bpt.png      glass_caustic: PT | LT | BPT at equal samples.
+  1. fig1_pt_lt_bpt.png      glass_caustic: PT | LT | BPT at equal samples, and a zoom into the
+     caustic at a lower exposure.
   2. fig2_pyramid_{weighted,unweighted}.png   cornell_box: techniques (s, t), one row per
      path length k = s + t - 1 (Veach's figure 10.3).
   3. fig3_mis.png            veach_mis, direct lighting (paths of 2 edges) with path tracing:
@@ -22,7 +23,7 @@ Figures
   4. fig4_convergence.png    relative RMSE against a long BPT reference vs wall time, PT and
      BPT, on glass_caustic, lamp_room and cornell_box.
   5. fig5_technique_map.png  per pixel, the technique with the largest MIS-weighted
-     contribution (BPT), colour-coded.
+     contribution (BPT), colour-coded: glass_caustic, cornell_box, lamp_room, dof_caustic.
 """
 from __future__ import annotations
 
@@ -49,8 +50,8 @@ from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter  # n
 SCENES = os.path.join(REPO, "blend_scenes")
 
 # (full, quick) sizes: image widths, samples per pixel, seconds
-FULL = dict(w1=256, spp1=32, w2=160, spp2=64, w3=256, spp3=32, w4=96, ref4=256, t4=12.0, seed=1)
-QUICK = dict(w1=48, spp1=2, w2=32, spp2=2, w3=48, spp3=2, w4=24, ref4=8, t4=0.5, seed=1)
+FULL = dict(w1=384, spp1=32, w2=160, spp2=64, w3=384, spp3=32, w4=96, ref4=1024, t4=12.0, w5=256, spp5=16, seed=1)
+QUICK = dict(w1=48, spp1=2, w2=32, spp2=2, w3=48, spp3=2, w4=24, ref4=8, t4=0.5, w5=32, spp5=2, seed=1)
 
 
 # ----------------------------------------------------------------------------- scenes and renders
@@ -125,12 +126,21 @@ def fmt_s(x):
 
 
 def save(fig, path):
+    """The figure as a 256-colour PNG (median cut, Floyd-Steinberg dithering): noisy renders
+    make true-colour PNGs of 0.4-0.6 MB; the palette version is a third of that and looks the same."""
+    from PIL import Image
     fig.savefig(path, dpi=100, bbox_inches="tight", facecolor="white")
     plt.close(fig)
-    print(f"  wrote {os.path.relpath(path, REPO)}")
+    im = Image.open(path).convert("RGB")
+    im.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.FLOYDSTEINBERG).save(path, optimize=True)
+    print(f"  wrote {os.path.relpath(path, REPO)} ({os.path.getsize(path) // 1024} KB)")
 
 
 # ----------------------------------------------------------------------------- figure 1
+
+# the caustic's neighbourhood in glass_caustic (fractions of width and height), zoomed in figure 1
+CAUSTIC_CROP = (0.34, 0.66, 0.60, 0.80)
+
 
 def figure1(P, out, log, store):
     name, w, spp = "glass_caustic", P["w1"], P["spp1"]
@@ -140,20 +150,48 @@ def figure1(P, out, log, store):
         results[integ] = run(name, w, log, "fig1", integrator=integ, spp=spp, max_length=8, seed=P["seed"],
                              technique_films=films, technique_max_length=4, technique_unweighted=False)
     store["fig1_bpt"] = results["bpt"]
-    scale = exposure_scale(results["bpt"].image)
-    fig, axes = plt.subplots(1, 3, figsize=(12, 2.9))
-    for ax, integ, title in zip(axes, ("pt", "lt", "bpt"), ("Path tracing (PT)", "Light tracing (LT)", "Bidirectional (BPT)")):
+    # exposure from PT's directly lit floor (the brightest thing PT can render), so the floor is
+    # a light grey and the caustic, ~15 times brighter, stands out as white
+    scale = exposure_scale(results["pt"].image, 99.0) * 0.6
+    H, W = results["pt"].image.shape[:2]
+    x0, x1, y0, y1 = (round(CAUSTIC_CROP[0] * W), round(CAUSTIC_CROP[1] * W),
+                      round(CAUSTIC_CROP[2] * H), round(CAUSTIC_CROP[3] * H))
+    # the zoomed crops: an exposure that resolves the caustic itself (from LT, which sees it best)
+    crop_scale = exposure_scale(results["lt"].image[y0:y1, x0:x1], 99.9)
+    ratio = scale / crop_scale
+    aspect_full, aspect_crop = H / W, (y1 - y0) / (x1 - x0)
+    fig_w = 12.0
+    panel_w = fig_w / 3
+    fig, axes = plt.subplots(2, 3, figsize=(fig_w, panel_w * (aspect_full + aspect_crop) + 0.4),
+                             gridspec_kw=dict(height_ratios=[aspect_full, aspect_crop], wspace=0.03, hspace=0.04))
+    titles = ("Path tracing (PT)", "Light tracing (LT)", "Bidirectional (BPT)")
+    for j, (integ, title) in enumerate(zip(("pt", "lt", "bpt"), titles)):
         r = results[integ]
+        ax = axes[0, j]
         ax.imshow(to_srgb(r.image, scale), interpolation="nearest")
-        ax.set_title(f"{title}\n{r.spp:g} spp, {fmt_s(r.stats['wall_seconds'])}", fontsize=10)
+        ax.add_patch(plt.Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, ec="tab:orange", lw=1.0))
+        ax.set_title(f"{title}\n{r.spp:g} spp, {fmt_s(r.stats['wall_seconds'])}", fontsize=11)
         ax.axis("off")
+        ax = axes[1, j]
+        ax.imshow(to_srgb(r.image[y0:y1, x0:x1], crop_scale), interpolation="nearest")
+        for side in ax.spines.values():
+            side.set_edgecolor("tab:orange")
+        ax.set_xticks([]), ax.set_yticks([])
+        if j == 0:
+            ax.set_ylabel(f"zoom,\nexposure 1/{ratio:.0f}", fontsize=9)
     save(fig, os.path.join(out, "fig1_pt_lt_bpt.png"))
     t = {k: r.stats["wall_seconds"] for k, r in results.items()}
-    return (f"**Figure 1.** The lecture's figure 1 (`glass_caustic.blend`: point light, glass sphere, diffuse floor), "
-            f"{results['pt'].image.shape[1]}×{results['pt'].image.shape[0]}, {spp} samples per pixel each, paths up to 8 edges. "
-            f"PT ({fmt_s(t['pt'])}) cannot sample the caustic under the sphere: a delta light seen through "
-            f"specular glass has no path-tracing technique. LT ({fmt_s(t['lt'])}) draws the caustic but the sphere is "
-            f"black: a light path cannot hit the pinhole after a specular bounce. BPT ({fmt_s(t['bpt'])}) shows both.")
+    return (f"**Figure 1.** The lecture's figure 1 (`glass_caustic.blend`: a point light above a glass sphere on a "
+            f"diffuse floor, pinhole camera), {W}×{H}, {spp} samples per pixel each, paths up to 8 edges; the bottom "
+            f"row zooms into the orange box at an exposure {ratio:.0f} times darker, to resolve the caustic. "
+            f"PT ({fmt_s(t['pt'])}) has no caustic under the sphere: its paths run camera, floor, glass, glass, point "
+            f"light, and from the floor next-event estimation cannot connect through the glass while a BSDF-sampled "
+            f"ray never hits a point light. LT "
+            f"({fmt_s(t['lt'])}) draws the focused caustic, but the sphere is black: a light path cannot reach the "
+            f"pinhole after a specular bounce. BPT ({fmt_s(t['bpt'])}) combines the two and shows both. Only the caustic's "
+            f"front part shows: the rest, right under the sphere, the camera sees through the glass, a path with "
+            f"specular vertices on both sides of the diffuse one that no technique samples with a pinhole and a "
+            f"point light.")
 
 
 # ----------------------------------------------------------------------------- figure 2
@@ -185,9 +223,12 @@ def figure2(P, out, log, store):
     h = r.image.shape[0]
     return (f"**Figure 2.** The techniques of BPT on `cornell_box.blend` in the layout of Veach's figure 10.3: row k holds "
             f"the k + 1 techniques (s, t) with s + t − 1 = k (s light vertices, t camera vertices) for paths of k = 1…4 edges. "
-            f"Left: MIS-weighted (balance heuristic; each row adds up to the image of that path length). Right: unweighted, "
-            f"each an unbiased estimate of the same image by one technique alone (s = 0: the camera path hits the light; "
-            f"t = 1: light tracing). One exposure per row. {w}×{h}, {r.spp:g} spp, one BPT render of {fmt_s(secs)}.")
+            f"First: MIS-weighted (balance heuristic; each row adds up to the image of that path length). Second: "
+            f"unweighted, each an unbiased estimate of the same image by one technique alone (s = 0: the camera path "
+            f"hits the light; t = 1: light tracing). One exposure per row. Weighted, the light's own image (k = 1) goes "
+            f"to s = 1, t = 1: a light-path start samples a point of the light far more densely than a camera ray that "
+            f"happens to hit it; the unweighted s = 0 images are the noisiest, and the weighted ones nearly black. "
+            f"{w}×{h}, {r.spp:g} spp, one BPT render of {fmt_s(secs)}.")
 
 
 # ----------------------------------------------------------------------------- figure 3
@@ -204,7 +245,9 @@ def figure3(P, out, log, store):
               ("Light sampling only", direct + rb.unweighted[(1, 2)], rb),
               ("MIS: balance heuristic", rb.image, rb),
               ("MIS: power heuristic", rp.image, rp)]
-    scale = exposure_scale(rp.image, 99.0)
+    # the largest light (3 % of the image) just white: the small lights and the sharp highlights
+    # clip, the rough plates' wide highlights stay visible
+    scale = exposure_scale(rp.image, 97.0)
     fig, axes = plt.subplots(2, 2, figsize=(9.5, 6.8), gridspec_kw=dict(wspace=0.03, hspace=0.16))
     for ax, (title, img, r) in zip(axes.ravel(), panels):
         ax.imshow(to_srgb(img, scale), interpolation="nearest")
@@ -251,18 +294,27 @@ def figure4(P, out, log, store):
                     seed=P["seed"], time_limit=budget, batch_size=batch)
             curves[(name, integ)] = pts
             info[name][integ + "_spp"] = r.spp
+            # how concentrated the final error is: the share of the squared error in the 5 worst pixels
+            err = ((r.image.astype(np.float64) - ref) ** 2).sum(-1).ravel()
+            info[name][integ + "_top5"] = float(np.sort(err)[-5:].sum() / err.sum()) if err.sum() > 0 else 0.0
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for ax, name in zip(axes, names):
         for integ, color in (("pt", "tab:blue"), ("bpt", "tab:red")):
             pts = np.array(curves[(name, integ)]).reshape(-1, 3)
             pts = pts[(pts[:, 0] > 0) & (pts[:, 2] > 0)]       # log axes
             ax.loglog(pts[:, 0], pts[:, 2], ".-", markersize=3, color=color, label=f"{integ.upper()} ({info[name][integ + '_spp']:g} spp)")
+        # an unbiased estimator's RMSE falls as 1/sqrt(time): a guide through BPT's last point
+        bpt = np.array(curves[(name, "bpt")]).reshape(-1, 3)
+        last = bpt[-1]
+        tt = np.array([bpt[0, 0], last[0]])
+        ax.loglog(tt, last[2] * np.sqrt(last[0] / tt), "--", color="0.5", lw=1, label="∝ 1/√time")
         ax.set_title(name, fontsize=11)
         ax.set_xlabel("render time (s)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
-        ax.xaxis.set_minor_formatter(NullFormatter())
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(FormatStrFormatter("%g"))
+            axis.set_minor_formatter(NullFormatter())
         ax.legend(fontsize=9)
     axes[0].set_ylabel("relative RMSE")
     save(fig, os.path.join(out, "fig4_convergence.png"))
@@ -272,26 +324,70 @@ def figure4(P, out, log, store):
     finals = "; ".join(
         f"`{name}` PT {curves[(name, 'pt')][-1][2]:.2f} ({info[name]['pt_spp']:g} spp), "
         f"BPT {curves[(name, 'bpt')][-1][2]:.2f} ({info[name]['bpt_spp']:g} spp)" for name in names)
+
+    def bpt_ahead(name):
+        """Where the two curves overlap in time: the share of PT's snapshots at which BPT's
+        error (interpolated in log-log) is the lower."""
+        pt, bp = (np.array(curves[(name, i)]).reshape(-1, 3) for i in ("pt", "bpt"))
+        pt, bp = pt[(pt[:, 0] > 0) & (pt[:, 2] > 0)], bp[(bp[:, 0] > 0) & (bp[:, 2] > 0)]
+        if len(pt) == 0 or len(bp) == 0:
+            return 0.0
+        if len(bp) == 1:
+            return float(bp[-1, 2] < pt[-1, 2])
+        m = (pt[:, 0] >= bp[0, 0]) & (pt[:, 0] <= bp[-1, 0])
+        if not m.any():
+            return float(bp[-1, 2] < pt[-1, 2])
+        e = np.exp(np.interp(np.log(pt[m, 0]), np.log(bp[:, 0]), np.log(bp[:, 2])))
+        return float(np.mean(e < pt[m, 2]))
+
+    def lead(name):
+        a = bpt_ahead(name)
+        return ("BPT's error is the lower at every time" if a == 1 else
+                f"BPT's error is the lower {100 * a:.0f}% of the time" if a > 0 else "PT's error is the lower throughout")
+
+    n_pix_4 = prepared("lamp_room", w).camera.n_pixels
+    ratio_cb = info["cornell_box"]["pt_spp"] / max(info["cornell_box"]["bpt_spp"], 1e-9)
     return (f"**Figure 4.** Convergence: relative RMSE (RMS error over the mean of the reference) against render wall "
-            f"time for PT and BPT, {w} pixels wide, paths up to 8 edges, {fmt_s(budget)} each. The reference is BPT with "
-            f"{ref_spp} spp in two independent halves ({fmt_s(ref_t)} for the three scenes); the halves' difference "
-            f"estimates the reference's own variance, which is subtracted from the squared error. At the end: {finals}. "
-            f"PT on `glass_caustic` does not converge: it has no technique for the caustic of a point light seen through "
-            f"glass, so its error stays put however long it runs. In `lamp_room` most visible surfaces are lit only "
-            f"indirectly, through the small patches the shade lets the light reach, and BPT is far ahead; on the Cornell "
-            f"box PT makes several times more samples per second and the two are closer.")
+            f"time for PT and BPT, {w} pixels wide, paths up to 8 edges, {fmt_s(budget)} each, one run per curve "
+            f"(the dashed line is the 1/√time slope of an unbiased estimator, through BPT's last point). The "
+            f"reference is BPT with {ref_spp} spp in two independent halves ({fmt_s(ref_t)} for the three scenes); "
+            f"the halves' difference estimates the reference's own variance, which is subtracted from the squared "
+            f"error. At the end: {finals}. PT on `glass_caustic` does not converge: it has no technique for the "
+            f"caustic of a point light seen through glass, so its error stays put however long it runs. In "
+            f"`lamp_room` most visible surfaces are lit only indirectly, through the patches the shade lets the "
+            f"light reach; {lead('lamp_room')}, but both curves jump: a pixel of the glass sphere shows the bulb "
+            f"through the glass (camera, glass, glass, bulb: a path only the technique s = 0 samples, in PT as in "
+            f"BPT), and a rare hit of that small, bright image moves the error of the whole image (at the end the 5 "
+            f"worst of the {n_pix_4} pixels hold {100 * info['lamp_room']['bpt_top5']:.0f}% of BPT's squared error "
+            f"and {100 * info['lamp_room']['pt_top5']:.0f}% of PT's). On the Cornell "
+            f"box PT makes {ratio_cb:.1f} times more samples in the same time; {lead('cornell_box')}.")
 
 
 # ----------------------------------------------------------------------------- figure 5
 
+def box3(img):
+    """A 3 x 3 box filter (edge pixels averaged over their in-image neighbours)."""
+    pad = np.pad(img, 1, mode="edge")
+    H, W = img.shape
+    return sum(pad[i:i + H, j:j + W] for i in range(3) for j in range(3)) / 9.0
+
+
 def technique_map(r, K):
-    """(H, W) index into the technique list of the largest weighted luminance, -1 where black."""
+    """(H, W) index into the technique list of the largest weighted luminance (each film
+    box-filtered 3 x 3 first, so that one noisy sample does not decide a pixel), -1 where black."""
     sts = sorted(r.techniques, key=lambda st: (st[0] + st[1], st[0]))
     sts = [st for st in sts if st[0] + st[1] - 1 <= K]
-    lum = np.stack([luminance(r.techniques[st]) for st in sts], -1)
+    lum = np.stack([box3(luminance(r.techniques[st])) for st in sts], -1)
     idx = np.argmax(lum, -1)
     idx[lum.max(-1) <= 0] = -1
     return sts, idx
+
+
+# Kelly's colours of maximum contrast (without white and black), in his order: consecutive
+# colours differ most, so the techniques that occur get the most distinct ones
+KELLY = ["#F3C300", "#875692", "#F38400", "#A1CAF1", "#BE0032", "#C2B280", "#848482", "#008856", "#E68FAC",
+         "#0067A5", "#F99379", "#604E97", "#F6A600", "#B3446C", "#DCD300", "#882D17", "#8DB600", "#654522",
+         "#E25822", "#2B3D26"]
 
 
 def figure5(P, out, log, store):
@@ -309,48 +405,73 @@ def figure5(P, out, log, store):
         panels.append(("cornell_box", run("cornell_box", P["w2"], log, "fig5", integrator="bpt", spp=P["spp2"],
                                           max_length=4, seed=P["seed"], technique_films=True,
                                           technique_max_length=K, technique_unweighted=False)))
+    panels.append(("lamp_room", run("lamp_room", P["w5"], log, "fig5", integrator="bpt", spp=P["spp5"],
+                                    max_length=8, seed=P["seed"], technique_films=True,
+                                    technique_max_length=K, technique_unweighted=False)))
     dof_scene, _ = load("dof_caustic", P["w1"])
     lens = type(dof_scene.camera).__name__ == "ThinLensCamera"
+    t0_share = None
     if lens:                    # the thin lens is hittable: BPT's techniques t = 0 join in
-        panels.append(("dof_caustic", run("dof_caustic", P["w1"], log, "fig5", integrator="bpt", spp=P["spp1"],
-                                          max_length=8, seed=P["seed"], technique_films=True,
-                                          technique_max_length=K, technique_unweighted=False)))
-    from core.render import technique_list
-    all_sts = technique_list(K, "bpt", lens=True)
-    cmap = plt.get_cmap("tab20")
-    palette = [cmap(i)[:3] for i in range(0, 20, 2)] + [cmap(i)[:3] for i in range(1, 20, 2)]  # saturated first
-    colors = {st: palette[i % 20] for i, st in enumerate(all_sts)}
-    fig, axes = plt.subplots(len(panels), 2, figsize=(8.4, 3.0 * len(panels)),
+        rd = run("dof_caustic", P["w1"], log, "fig5", integrator="bpt", spp=P["spp1"], max_length=8,
+                 seed=P["seed"], technique_films=True, technique_max_length=K, technique_unweighted=False)
+        panels.append(("dof_caustic", rd))
+        lum_all = sum(luminance(f).sum() for st, f in rd.techniques.items())
+        lum_t0 = sum(luminance(f).sum() for st, f in rd.techniques.items() if st[1] == 0)
+        t0_share = lum_t0 / lum_all if lum_all > 0 else 0.0
+    maps = [(name, r) + technique_map(r, K) for name, r in panels]
+    used = sorted({sts[i] for _, _, sts, idx in maps for i in np.unique(idx) if i >= 0},
+                  key=lambda st: (st[0] + st[1], st[0]))
+    # the techniques covering most pixels get the first (most distinct) colours
+    counts = {st: 0 for st in used}
+    for _, _, sts, idx in maps:
+        for i, st in enumerate(sts):
+            if st in counts:
+                counts[st] += int((idx == i).sum())
+    by_count = sorted(used, key=lambda st: -counts[st])
+    colors = {st: matplotlib.colors.to_rgb(KELLY[i % len(KELLY)]) for i, st in enumerate(by_count)}
+    fig, axes = plt.subplots(len(panels), 2, figsize=(8.4, 2.95 * len(panels)),
                              gridspec_kw=dict(wspace=0.04, hspace=0.15))
-    used = set()
-    for j, (name, r) in enumerate(panels):
-        sts, idx = technique_map(r, K)
+    for j, (name, r, sts, idx) in enumerate(maps):
         rgb = np.zeros(idx.shape + (3,))
         for i, st in enumerate(sts):
-            m = idx == i
-            if m.any():
-                used.add(st)
-                rgb[m] = colors[st]
+            if st in colors:
+                rgb[idx == i] = colors[st]
         axes[j, 0].imshow(to_srgb(r.image, exposure_scale(r.image)), interpolation="nearest")
-        axes[j, 0].set_title(f"{name}: BPT, {r.spp:g} spp, {fmt_s(r.stats['wall_seconds'])}", fontsize=9)
+        axes[j, 0].set_title(f"{name}: BPT, {r.image.shape[1]}×{r.image.shape[0]}, {r.spp:g} spp, "
+                             f"{fmt_s(r.stats['wall_seconds'])}", fontsize=9)
         axes[j, 1].imshow(rgb, interpolation="nearest")
-        axes[j, 1].set_title("largest weighted technique", fontsize=9)
+        axes[j, 1].set_title("technique with the largest weighted contribution", fontsize=9)
         for a in axes[j]:
             a.axis("off")
-    handles = [Patch(color=colors[st], label=f"s={st[0]}, t={st[1]} (k={st[0] + st[1] - 1})")
-               for st in all_sts if st in used]
-    fig.legend(handles=handles, loc="center left", ncol=1, fontsize=8, frameon=False, bbox_to_anchor=(0.91, 0.5))
+    handles = [Patch(color=colors[st], label=f"s={st[0]}, t={st[1]}  (k={st[0] + st[1] - 1})") for st in used]
+    handles.append(Patch(facecolor="black", label=f"none (no path of ≤ {K} edges)"))
+    fig.legend(handles=handles, loc="center left", ncol=1, fontsize=9, frameon=False, bbox_to_anchor=(0.91, 0.5),
+               title="technique (s, t)\npath length k", title_fontsize=9)
     save(fig, os.path.join(out, "fig5_technique_map.png"))
-    dof_note = ("; `dof_caustic.blend` through its thin lens, where light paths hitting the lens (t = 0) join in, "
-                f"{panels[-1][1].spp:g} spp, {fmt_s(panels[-1][1].stats['wall_seconds'])}") if lens else ""
+    store["fig5_counts"] = {f"{st[0]},{st[1]}": counts[st] for st in used}
+    _, _, lsts, lidx = next(m for m in maps if m[0] == "lamp_room")
+    shares = sorted(((float((lidx == i).mean()), st) for i, st in enumerate(lsts)), reverse=True)[:3]
+    lamp_top = ", ".join(f"s = {st[0]}, t = {st[1]}: {100 * f:.0f}%" for f, st in shares)
+    desc = ", ".join(f"{name} {r.image.shape[1]}×{r.image.shape[0]} {r.spp:g} spp {fmt_s(r.stats['wall_seconds'])}"
+                     for name, r in panels)
+    dof_note = (f" Through the thin lens of `dof_caustic.blend` (f/0.1) BPT adds the techniques t = 0 (a light "
+                f"path hits the lens); they carry {100 * t0_share:.2g}% of that image's light within {K} edges and "
+                f"win almost no pixel: connecting to the lens (t = 1) samples the same paths far better."
+                if t0_share is not None else "")
     return (f"**Figure 5.** Which technique carries the light: per pixel, the technique (s, t) with the largest "
-            f"MIS-weighted contribution among paths of up to {K} edges (BPT, balance heuristic), colour-coded, next to "
-            f"the image (the BPT renders of figures 1 and 2{dof_note}). On `glass_caustic` next-event estimation "
-            f"(s = 1, t = 2) carries the directly lit floor, light tracing (s = 4, t = 1: light, two refractions, floor, "
-            f"camera) the caustic, and camera paths through the glass ending in next-event estimation (s = 1, t = 3 "
-            f"and 4) the sphere. In the Cornell box next-event estimation carries the directly lit floor and back wall, "
-            f"light tracing (s = 2, t = 1) much of the side walls, and the ceiling, lit only indirectly, goes to "
-            f"s = 3, t = 1 and s = 2, t = 2.")
+            f"MIS-weighted contribution (BPT, balance heuristic) among paths of up to {K} edges, each technique's "
+            f"image box-filtered over 3×3 pixels before the comparison, colour-coded, next to the image ({desc}; "
+            f"`glass_caustic` and `cornell_box` are the renders of figures 1 and 2). On `glass_caustic` "
+            f"next-event estimation (s = 1, t = 2) carries the directly lit floor and light tracing (s = 4, t = 1: "
+            f"light, two refractions, floor, camera) the caustic; on the sphere, s = 1, t = 4 (through the glass to "
+            f"the floor behind it, then next-event estimation) above and s = 1, t = 3 (the floor reflected in the "
+            f"glass) below, where the refracted view falls into the shadow. In the Cornell box next-event "
+            f"estimation carries what the light sees, light tracing (s = 2, t = 1) much of the side walls, and the "
+            f"ceiling and the short block's front face, lit only indirectly, go to paths of 3 edges. In `lamp_room`, "
+            f"Veach's bidirectional test, the camera-side techniques s ≤ 1 (all that PT has) win only on the glass sphere: "
+            f"the ceiling patch lit through the shade goes to light tracing (s = 2, t = 1), and the walls and the "
+            f"floor, lit only indirectly, to techniques whose light subpath leaves the shade before the connection "
+            f"({lamp_top} of the pixels)." + dof_note)
 
 
 FIGURES = {1: figure1, 2: figure2, 3: figure3, 4: figure4, 5: figure5}
