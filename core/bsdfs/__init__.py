@@ -138,16 +138,18 @@ def _groups(kind: np.ndarray):
 
 def sample(m, wg, ns, ng, u, mode):
     n = len(m)
-    ws = np.zeros((n, 3), np.float32)
-    weight = np.zeros((n, 3), np.float32)
-    pdf = np.zeros(n, np.float64)
-    delta = np.zeros(n, bool)
+    ws = weight = pdf = delta = None
     for k, idx in _groups(m.kind):
         mod = MODULES[k]
         if idx is None:
             return mod.sample(wg, ns, ng, m, u, mode)
+        if ws is None:
+            ws, weight = np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32)
+            pdf, delta = np.zeros(n, np.float64), np.zeros(n, bool)
         r = mod.sample(wg[idx], ns[idx], ng[idx], m.take(idx), u[idx], mode)
         ws[idx], weight[idx], pdf[idx], delta[idx] = r
+    if ws is None:        # no rows
+        return np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32), np.zeros(n, np.float64), np.zeros(n, bool)
     return ws, weight, pdf, delta
 
 
