@@ -14,12 +14,21 @@ from embreex.mesh_construction import TriangleMesh
 
 
 class Accel:
-    def __init__(self, triangles: np.ndarray):
-        """triangles: (M, 3, 3) world-space vertex positions."""
+    def __init__(self, triangles: np.ndarray, n_blockers: int | None = None):
+        """triangles: (M, 3, 3) world-space vertex positions. The first n_blockers (default:
+        all) are geometry; the rest are light shapes, which block nothing and have a scene
+        of their own (`intersect_lights`). Both report triangle indices into `triangles`."""
+        n_blockers = len(triangles) if n_blockers is None else int(n_blockers)
         self._scene = rtcs.EmbreeScene()
-        self.n_triangles = len(triangles)
+        self.n_triangles = n_blockers
         if self.n_triangles:
-            TriangleMesh(self._scene, np.ascontiguousarray(triangles, dtype=np.float32))
+            TriangleMesh(self._scene, np.ascontiguousarray(triangles[:n_blockers], dtype=np.float32))
+        self.n_light_triangles = len(triangles) - n_blockers
+        self._lights = None
+        if self.n_light_triangles:
+            self._lights = rtcs.EmbreeScene()
+            TriangleMesh(self._lights, np.ascontiguousarray(triangles[n_blockers:], dtype=np.float32))
+        self._light_base = n_blockers
         self._lock = threading.Lock()
         self.seconds = 0.0          # thread-seconds spent inside embree
         self.counts = {"camera": 0, "light": 0, "shadow": 0}
@@ -45,6 +54,22 @@ class Accel:
         hit = res["geomID"] >= 0
         tri = np.where(hit, tri, -1).astype(np.int32)
         return tri, res["tfar"], res["u"], res["v"]
+
+    def intersect_lights(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
+        """Nearest light-shape triangle before tmax: (tri or -1, t). Counted with the
+        camera rays (only camera paths look for lights they cross)."""
+        n = len(origins)
+        if n == 0 or self._lights is None:
+            return np.full(n, -1, np.int32), np.full(n, np.inf, np.float32)
+        o = np.ascontiguousarray(origins, dtype=np.float32)
+        d = np.ascontiguousarray(dirs, dtype=np.float32)
+        far = np.ascontiguousarray(np.minimum(tmax, np.float32(3e38)), dtype=np.float32)
+        t0 = time.perf_counter()
+        res = self._lights.run(o, d, dists=far, query="INTERSECT", output=1)
+        self._account(time.perf_counter() - t0, n, "camera")
+        hit = res["geomID"] >= 0
+        tri = np.where(hit, res["primID"] + self._light_base, -1).astype(np.int32)
+        return tri, np.where(hit, res["tfar"], np.inf).astype(np.float32)
 
     def visible(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:
         """True where nothing blocks the segment origin + [0, tmax) * dir."""

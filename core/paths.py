@@ -99,6 +99,7 @@ class Subpath:
         self.inf0 = np.zeros(N, bool)
         self.area0 = False        # vertex 0 has an area density about ng[0] (thin lens)
         self.lens_hits = []       # light paths crossing the lens: (slot, idx, z, beta, pdf_dir, d)
+        self.crossings = []       # camera rays crossing lights: Crossing records
 
     def _materialize(self, name: str) -> np.ndarray:
         a = np.zeros((self.V, self.N, 3), np.float32)
@@ -129,6 +130,78 @@ class Subpath:
         self.live[j] = (idx, keep, None)
 
 
+MAX_CROSSINGS = 8      # lights one ray segment can pass through (per kind: shapes, spheres)
+
+
+class Crossing:
+    """Camera rays that crossed a light before reaching vertex `slot` (lights are not
+    vertices: they block nothing). For s = 0 the light point stands in for vertex `slot`:
+    technique (0, slot + 1) with the prefix 0..slot-1 of the stored subpath."""
+    __slots__ = ("slot", "idx", "tri", "light", "p", "n", "wprev", "d2prev", "beta", "pdf_fwd")
+
+    def __init__(self, slot, idx, tri, light, p, n, wprev, d2prev, beta, pdf_fwd):
+        self.slot, self.idx, self.tri, self.light = slot, idx, tri, light
+        self.p, self.n, self.wprev, self.d2prev, self.beta, self.pdf_fwd = p, n, wprev, d2prev, beta, pdf_fwd
+
+
+def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
+    """Find the lights (shapes, spheres) camera rays o + (0, tmax) d pass through and keep
+    a Crossing for those whose emitting side faces the ray (prev: the rays' last vertex).
+    Paths of one edge skip lights hidden from the camera."""
+    em = scene.emitters
+    eps = float(scene.eps)
+    inf = sub.inf0[idx] if depth == 1 else None
+
+    def keep(sel, kind_ids, p, n, on_tri):
+        facing = dot(n, d[sel]) < 0                      # one-sided: the front faces the ray
+        if depth == 1:
+            facing &= em.tri_camera_visible[kind_ids] if on_tri else em.camera_visible[kind_ids]
+        if not facing.any():
+            return
+        f = np.nonzero(facing)[0]
+        sel, kind_ids, p, n = sel[f], kind_ids[f], p[f], n[f]
+        seg = (prev[sel] - p).astype(np.float32)
+        d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
+        w = (seg / np.sqrt(d2).astype(np.float32)[:, None]).astype(np.float32)
+        if inf is not None and inf[sel].any():         # after a direction at infinity
+            i = inf[sel]
+            w = np.where(i[:, None], -d[sel], w).astype(np.float32)
+            d2 = np.where(i, 1.0, d2)
+        fwd = pdf_dir[sel] * np.abs(dot(w, n)) / d2
+        sub.crossings.append(Crossing(depth, idx[sel], kind_ids if on_tri else None, None if on_tri else kind_ids,
+                                      p, n, w, d2, beta[sel], fwd))
+
+    if scene.accel.n_light_triangles:
+        sel = np.arange(len(idx))
+        oo, far = o, tmax
+        for _ in range(MAX_CROSSINGS):
+            ltri, lt = scene.accel.intersect_lights(oo, d[sel], far)
+            h = np.nonzero(ltri >= 0)[0]
+            if not len(h):
+                break
+            sel, oo, far, ltri, lt = sel[h], oo[h], far[h], ltri[h], lt[h]
+            p = (oo + lt[:, None] * d[sel]).astype(np.float32)
+            n = scene.ng[ltri]
+            keep(sel, ltri, p, n, True)
+            oo = scene.offset(p, n, d[sel])                 # through the shape, on along the ray
+            far = (far - lt).astype(np.float32)
+    if len(em.spheres):
+        sel = np.arange(len(idx))
+        tmin = np.full(len(idx), eps)
+        for _ in range(MAX_CROSSINGS):
+            lid, ts = em.intersect(o[sel], d[sel], tmax[sel], tmin)
+            h = np.nonzero(lid >= 0)[0]
+            if not len(h):
+                break
+            sel, lid, ts = sel[h], lid[h], ts[h]
+            c = em.pos[lid]
+            q = o[sel].astype(np.float64) + ts[:, None] * d[sel].astype(np.float64) - c
+            n = q / np.linalg.norm(q, axis=1, keepdims=True)
+            p = (c + em.rad[lid, None] * n).astype(np.float32)
+            keep(sel, lid, p, n.astype(np.float32), False)
+            tmin = ts + eps
+
+
 def _adjoint_correction(wg, ws, ns, ng):
     """Veach's shading-normal factor for light paths: |wg.ns| |ws.ng| / (|wg.ng| |ws.ns|)."""
     num = np.abs(dot(wg, ns)) * np.abs(dot(ws, ng))
@@ -140,9 +213,10 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     """Extend every path from vertex 0 along rays (o, d) carrying throughput `beta` (the
     value vertex 1 receives); sub.pdf_dir0 is the density of d. Fills vertices 1.. with
     their forward area densities until a miss, absorption, Russian roulette or max_vertices.
-    Sphere lights are intersected analytically; camera rays that leave the scene become a
-    vertex at infinity when a light there can be hit (s = 0); light rays crossing a thin
-    lens are recorded for t = 0 (they continue: the lens blocks nothing)."""
+    Lights block nothing: camera rays record the lights they cross (Crossing, for s = 0)
+    and go on; camera rays that leave the scene become a vertex at infinity (a light there
+    can be hit, or a light was crossed on the way: s = 0 needs the stored direction); light
+    rays crossing a thin lens are recorded for t = 0 (the lens blocks nothing either)."""
     N = sub.N
     idx = np.arange(N)
     pdf_dir = sub.pdf_dir0
@@ -150,7 +224,8 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     depth = 1
     em = scene.emitters
     camera_walk = mode != bsdfs.IMPORTANCE
-    record_escapes = camera_walk and len(em.escape_lights) > 0
+    crossings = camera_walk and scene.has_light_shapes
+    record_escapes = camera_walk and (len(em.escape_lights) > 0 or crossings)
     lens = None if camera_walk or not getattr(scene.camera, "hittable", False) else scene.camera
     eps = float(scene.eps)
     # camera walks note the vertices on emissive triangles (for s = 0)
@@ -168,15 +243,15 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
 
     while len(idx) and depth < max_vertices:
         tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
-        tmax = np.where(tri >= 0, dist, np.inf)
-        lid, tl = em.intersect(o, d, tmax, eps)
+        tmax = np.where(tri >= 0, dist, np.inf).astype(np.float32)
+        if crossings:
+            _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev_p)
         if lens is not None:
-            crossed, z = lens.intersect_lens(o, d, np.minimum(tmax, tl))
+            crossed, z = lens.intersect_lens(o, d, tmax)
             if crossed.any():
                 c = np.nonzero(crossed)[0]
                 sub.lens_hits.append((depth, idx[c], z[c], beta[c], pdf_dir[c], d[c]))
-        on_sphere = lid >= 0
-        hit = (tri >= 0) | on_sphere
+        hit = tri >= 0
         all_hit = bool(hit.all())
         if record_escapes and not all_hit:
             e = np.nonzero(~hit)[0]
@@ -192,33 +267,15 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             sub.light_id[depth, ie] = ESCAPED
             sub.delta[depth, ie] = True                   # no connection to a direction
             sub.tri[depth, ie] = -1
-            sub.mat[depth, ie] = em.sphere_material[0]      # black: nothing to connect
+            sub.mat[depth, ie] = scene.black_material       # black: nothing to connect
             sub.length[ie] = depth + 1
         if not all_hit:
             h = np.flatnonzero(hit)
             idx, d, beta, pdf_dir, o, prev_p = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(o, h), rows(prev_p, h)
-            tri, dist, u, v, lid, tl, on_sphere = tri[h], dist[h], u[h], v[h], lid[h], tl[h], on_sphere[h]
+            tri, dist, u, v = tri[h], dist[h], u[h], v[h]
         if not len(idx):
             break
-        any_sphere = bool(on_sphere.any())
-        if scene.n_triangles:
-            s = scene.surface(np.where(on_sphere, 0, tri) if any_sphere else tri, u, v)
-        else:        # only analytic spheres to hit: a blank record, filled below
-            z3 = np.zeros((len(idx), 3), np.float32)
-            s = type(scene.surface(np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)))(
-                tri.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(len(idx), np.int32))
-        if any_sphere:
-            k = np.nonzero(on_sphere)[0]
-            li = lid[k]
-            c = em.pos[li]
-            q = o[k].astype(np.float64) + tl[k, None] * d[k].astype(np.float64) - c
-            n = (q / np.linalg.norm(q, axis=1, keepdims=True))
-            s.p[k] = (c + em.rad[li, None] * n).astype(np.float32)
-            s.ng[k] = s.ns[k] = n.astype(np.float32)
-            s.mat[k] = em.sphere_material[li]
-            s.tri[k] = -1
-            if getattr(s, "color", None) is not None:
-                s.color[k] = 0
+        s = scene.surface(tri, u, v)
         # distance between the stored vertices, not from the offset ray origin, so forward
         # and reverse densities see the same geometry
         seg = prev_p - s.p
@@ -235,7 +292,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         put(sub.pdf_fwd, pdf_dir * np.abs(cg) / d2)
         put(sub.mat, s.mat)
         put(sub.tri, s.tri)
-        put(sub.light_id, np.where(on_sphere, lid, -1) if any_sphere else -1)
+        put(sub.light_id, -1)
         sub.length[idx] = depth + 1
         if note_emissive:
             sub.emissive[depth] = idx[(s.tri >= 0) & (em.tri_select[np.maximum(s.tri, 0)] > 0)]

@@ -207,16 +207,22 @@ class PreparedScene:
         points = [l for l in scene.lights if isinstance(l, PointLight)]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
         analytic = [l for l in scene.lights if isinstance(l, (PointLight, SphereLight, SpotLight, SunLight, Environment))]
+        # light shapes (rectangles, disks) come after all geometry: the Embree scene of the
+        # geometry is the first n_blockers triangles, the light shapes have their own
+        self.n_blockers = sum(len(t) for t in tris)
+        shapes = [l for l in scene.lights if isinstance(l, (RectLight, DiskLight))]
         self.sphere_material = -1
-        if analytic:   # what a path hitting a sphere light (or leaving the scene) sees: it absorbs
-            materials.append(Material(name="(sphere lights)", bsdf=Black()))
+        if analytic or shapes:   # what an escaped camera path's last vertex is: it absorbs
+            materials.append(Material(name="(lights)", bsdf=Black()))
             self.sphere_material = len(materials) - 1
-        for light in scene.lights:
-            if isinstance(light, (RectLight, DiskLight)):
-                materials.append(Material(name=f"{light.name} (emitter)", bsdf=Black(),
-                                          emission=light.radiance, emission_two_sided=False))
-                pts, idx = _rect_triangles(light) if isinstance(light, RectLight) else _disk_triangles(light)
-                add(pts, idx, None, len(materials) - 1)
+        self.black_material = self.sphere_material
+        shape_visible = []
+        for light in shapes:
+            materials.append(Material(name=f"{light.name} (emitter)", bsdf=Black(),
+                                      emission=light.radiance, emission_two_sided=False))
+            pts, idx = _rect_triangles(light) if isinstance(light, RectLight) else _disk_triangles(light)
+            add(pts, idx, None, len(materials) - 1)
+            shape_visible.append(np.full(len(idx), bool(getattr(light, "camera_visible", True))))
 
         tri = np.concatenate(tris) if tris else np.zeros((0, 3, 3))
         if len(tri) == 0 and not analytic:
@@ -288,6 +294,10 @@ class PreparedScene:
         self.bound_center = 0.5 * (lo + hi)
         self.bound_radius = max(0.5 * self.extent * 1.01, 1e-3)
         self.emitters = Emitters(tris=em_tris, lights=analytic, center=self.bound_center, radius=self.bound_radius)
+        # which scene triangles camera rays see (all geometry; light shapes by their flag)
+        self.emitters.tri_camera_visible = np.concatenate([np.ones(self.n_blockers, bool)] + shape_visible)
+        # camera rays may cross lights (shapes or spheres) on their way: the walk looks
+        self.has_light_shapes = len(tri) > self.n_blockers or len(self.emitters.spheres) > 0
         self.emitters.sphere_material[:] = self.sphere_material
         self.warnings = []
         if self.emitters.empty:
@@ -299,7 +309,7 @@ class PreparedScene:
             self.camera = Orthographic(scene.camera)
         else:
             self.camera = Pinhole(scene.camera)
-        self.accel = Accel(tri)
+        self.accel = Accel(tri, self.n_blockers)
 
     # ------------------------------------------------------------------ surface lookup
     def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> Surface:

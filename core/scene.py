@@ -262,6 +262,10 @@ class Mesh:
 
 
 # ----------------------------------------------------------------------------- emitters
+# Light objects (rectangles, disks, spheres, spots) are not geometry, as in Cycles: they block
+# no ray, a ray that meets one collects its emission and goes on. `camera_visible` False
+# hides a light from camera rays only (Blender's Ray Visibility > Camera, off by default for
+# lights): paths of one edge, camera to light, are left out of every technique.
 
 @dataclass
 class PointLight:
@@ -280,6 +284,7 @@ class RectLight:
     edge_v: Sequence[float]
     radiance: Sequence[float]
     name: str = "rect"
+    camera_visible: bool = True
 
 
 @dataclass
@@ -290,6 +295,7 @@ class DiskLight:
     radius: float
     radiance: Sequence[float]
     name: str = "disk"
+    camera_visible: bool = True
 
 
 @dataclass
@@ -300,6 +306,7 @@ class SphereLight:
     radius: float
     radiance: Sequence[float]
     name: str = "sphere"
+    camera_visible: bool = True
 
     def validate(self) -> None:
         where = f"light '{self.name}'"
@@ -323,6 +330,7 @@ class SpotLight:
     radius: float = 0.0
     radiance: Sequence[float] = (0.0, 0.0, 0.0)     # radius > 0
     name: str = "spot"
+    camera_visible: bool = True
 
     def validate(self) -> None:
         where = f"light '{self.name}'"

@@ -171,7 +171,7 @@ def test_light_walk_throughput_carries_the_shading_normal_factor():
     from core.paths import light_subpath
     from core.sampling import batch_rng
     prep = PreparedScene(smooth_sphere_scene())
-    sub = light_subpath(prep, 20000, batch_rng(3, 0), 4, 99, None)
+    sub = light_subpath(prep, 60000, batch_rng(3, 0), 4, 99, None)
     on_ball = (sub.length >= 3) & (sub.mat[1] == 1)
     i = np.nonzero(on_ball)[0]
     assert len(i) > 100
@@ -185,7 +185,9 @@ def test_light_walk_throughput_carries_the_shading_normal_factor():
     assert np.ptp(factor) > 0.2, "the scene must exercise shading normals"
     expected = sub.beta[1, i, 0] * 0.8 * factor
     # directions rebuilt from float32 vertices: agreement to ~1e-3, worse at grazing angles
-    np.testing.assert_allclose(sub.beta[2, i, 0], expected, rtol=1e-2)
+    # (the error grows as 1 / cos), so the elementwise bound leaves cosines below 0.1 out
+    steep = (dot(ws, ng) > 0.1) & (dot(wg, ng) > 0.1)
+    np.testing.assert_allclose(sub.beta[2, i, 0][steep], expected[steep], rtol=1e-2)
     assert np.median(np.abs(sub.beta[2, i, 0] / expected - 1)) < 1e-4
 
 

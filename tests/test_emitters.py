@@ -418,11 +418,12 @@ def test_selection_by_power_across_kinds():
 
 def test_lights_without_geometry():
     """No meshes at all: a sphere light in front of a sky. PT sees exactly the sphere's
-    radiance and the sky's; LT and BPT agree with it."""
+    radiance plus the sky behind it (lights block nothing, as in Cycles) and the sky's
+    elsewhere; LT and BPT agree with it."""
     cam = PinholeCamera((0, 0, -3), (0, 0, 0), (0, 1, 0), 8, 8, np.radians(40))
     scene = Scene([], [], [SphereLight((0, 0, 0), 0.5, (2, 2, 2)), Environment((0.1, 0.1, 0.1), 1.0)], cam)
     r = render(copy.deepcopy(scene), RenderSettings(integrator="pt", spp=4, max_length=3))
-    np.testing.assert_allclose(r.image[4, 4], 2.0, rtol=1e-6)
+    np.testing.assert_allclose(r.image[4, 4], 2.0 + 0.1, rtol=1e-6)
     np.testing.assert_allclose(r.image[0, 0], 0.1, rtol=1e-6)
     pt, _ = runs(scene, range(6), integrator="pt", spp=4, max_length=3)
     bpt, _ = runs(scene, range(6), integrator="bpt", spp=16, max_length=3)

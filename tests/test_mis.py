@@ -218,7 +218,12 @@ def _paths(scene, heuristic, seed, limit=6):
                     pos = np.searchsorted(idx, c.sample)
                     c.rec_for_test = [take(rec, np.array([p])) for p in pos[:limit]]
             elif s == 0:
+                # emitters the walk's vertices lie on; then the light shapes its rays crossed
+                # (lights block nothing: the crossing point stands in for vertex t-1)
+                crossings, cam.crossings = cam.crossings, []
                 c = hit_emitter(scene, cam, t, heuristic, "bpt")
+                cam.crossings = crossings
+                found += _crossing_paths(scene, cam, t, heuristic, limit)
             else:
                 c = connect(scene, cam, light, s, t, heuristic, "bpt", rng)
             if c is None:
@@ -227,11 +232,31 @@ def _paths(scene, heuristic, seed, limit=6):
     return found
 
 
+def _crossing_paths(scene, cam, t, heuristic, limit):
+    from core.integrators.techniques import _emitter_hit
+    out = []
+    for cr in cam.crossings:
+        if cr.slot != t - 1 or cr.tri is None:
+            continue
+        rec = scene.emitters.at_hit(cr.tri, cr.p, cr.n)
+        c = _emitter_hit(scene, cam, t, cr.idx, rec, heuristic, "bpt", vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd))
+        if c is None:
+            continue
+        for n, i in enumerate(c.sample[:limit]):
+            pos = int(np.searchsorted(cr.idx, i))
+            tri = int(cr.tri[pos])
+            xs = [dict(p=cr.p[pos], ng=cr.n[pos], ns=cr.n[pos], mat=scene.tri_mat[tri], tri=tri)]
+            xs += [dict(p=cam.p[j, i], ng=cam.ng[j, i], ns=cam.ns[j, i], mat=cam.mat[j, i], tri=cam.tri[j, i])
+                   for j in range(t - 2, -1, -1)]
+            out.append((0, t, c.weight[n], (xs, take(rec, np.array([pos])))))
+    return out
+
+
 @pytest.mark.parametrize("heuristic", ["balance", "power", "uniform"])
 def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
     kinds, techniques = _check_weights(scene, _paths(scene, heuristic, seed=11), heuristic)
     # the sample must exercise what the test claims to
-    assert kinds["delta"] > 10 and kinds["point"] > 10 and kinds["area"] > 10, kinds
+    assert kinds["delta"] > 10 and kinds["point"] > 10 and kinds["area"] > 10 and kinds["crossed"] > 10, kinds
     assert len(techniques) >= 20, sorted(techniques)
 
 
@@ -280,6 +305,8 @@ def _check_weights(scene, found, heuristic, gen_tol=1e-2):
         for kind in (bsdfs.CONDUCTOR, bsdfs.PRINCIPLED, bsdfs.MIX):
             kinds[kind] += kind in inner
         kinds["inside"] += any(inner[i] == inner[i + 1] == bsdfs.PRINCIPLED for i in range(len(inner) - 1))
+        # s = 0 through a light shape the camera ray crossed (lights block nothing)
+        kinds["crossed"] = kinds.get("crossed", 0) + (s == 0 and int(xs[0]["tri"]) >= scene.n_blockers)
     return kinds, techniques
 
 
@@ -563,6 +590,25 @@ def _paths_open(scene, heuristic, seed, limit=4):
                         pos = int(np.searchsorted(g, i))
                         xs = [x0s[pos]] + [cvx(j, i) for j in range(t - 2, -1, -1)]
                         found.append((s, t, c.weight[m], xs, recs[pos], li))
+                # lights the camera rays passed through (they block nothing): the light
+                # point stands in for vertex t-1, the prefix is the stored subpath
+                from core.emitters import concat
+                for cr in cam.crossings:
+                    if cr.slot != t - 1:
+                        continue
+                    g = cr.idx
+                    on_tri = cr.tri is not None
+                    x0s = [_vx(cr.p[m], cr.n[m], cr.n[m], scene.tri_mat[cr.tri[m]] if on_tri else scene.black_material,
+                               cr.tri[m] if on_tri else -1, lid=-1 if on_tri else cr.light[m]) for m in range(len(g))]
+                    recs = [_source_rec(scene, x0, None) for x0 in x0s]
+                    c = _emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt",
+                                     vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd))
+                    if c is None:
+                        continue
+                    for m, i in enumerate(c.sample[:limit]):
+                        pos = int(np.searchsorted(g, i))
+                        xs = [x0s[pos]] + [cvx(j, i) for j in range(t - 2, -1, -1)]
+                        found.append((s, t, c.weight[m], xs, recs[pos], None))
                 continue
             sel = np.ones(n, bool)
             if t >= 2:
@@ -586,7 +632,14 @@ def _paths_open(scene, heuristic, seed, limit=4):
             c = join(scene, cam, light, s, t, idx, rec, heuristic, "bpt", lens_z=lz)
             if c is None:
                 continue
-            for m, i in enumerate(c.sample[:limit]):
+            # up to `limit` paths of each light kind (delta and soft suns apart), so every
+            # kind is checked whichever the first samples happen to pick
+            pos_all = np.searchsorted(idx, c.sample)
+            src = take(rec, pos_all) if (s == 1 and t > 1) else take(light.light, c.sample)
+            kind_key = src.kind.astype(np.int64) * 2 + src.delta_dir
+            chosen = np.concatenate([np.nonzero(kind_key == kk)[0][:limit] for kk in np.unique(kind_key)])
+            for m in np.sort(chosen):
+                i = c.sample[m]
                 pos = int(np.searchsorted(idx, i))
                 if s == 1 and t > 1:
                     r0 = take(rec, np.array([pos]))

@@ -122,6 +122,9 @@ def export_light(obj, matrix, warn):
 
     light = obj.data
     where = f"light '{obj.name}'"
+    # Ray Visibility > Camera (off by default for lights): the core hides the light from
+    # camera rays only, as Cycles does; lights block no ray in either
+    seen = bool(getattr(obj, "visible_camera", True))
     m = np.asarray(matrix, np.float64)
     pos = m[:3, 3]
     power = light_power(light, where, warn)
@@ -142,7 +145,7 @@ def export_light(obj, matrix, warn):
                  f"sphere (Cycles' Soft Falloff off), up to a few percent brighter within a few radii")
         if kind == "POINT":
             if radius > 0:
-                return [SphereLight(position=pos, radius=radius, radiance=radiance, name=obj.name)]
+                return [SphereLight(position=pos, radius=radius, radiance=radiance, name=obj.name, camera_visible=seen)]
             return [PointLight(position=pos, intensity=intensity, name=obj.name)]
         if axis is None:
             warn(f"{where}: spot light has a zero-scale orientation; rendered as a point light")
@@ -158,7 +161,7 @@ def export_light(obj, matrix, warn):
         blend = min(max(float(light.spot_blend), 0.0), 1.0)
         if radius > 0:
             return [SpotLight(position=pos, direction=axis, spot_size=spot_size, spot_blend=blend,
-                              radius=radius, radiance=radiance, name=obj.name)]
+                              radius=radius, radiance=radiance, name=obj.name, camera_visible=seen)]
         return [SpotLight(position=pos, direction=axis, spot_size=spot_size, spot_blend=blend,
                           intensity=intensity, name=obj.name)]
 
@@ -184,11 +187,6 @@ def export_light(obj, matrix, warn):
         direction = axis if axis is not None else _unit(np.cross(eu, ev))
         area = area_of(shape, lu, lv)
         radiance = area_radiance(power, area, normalize, legacy_area_units())
-        if not getattr(obj, "visible_camera", True):
-            # Blender (>= 4) hides lights from the camera by default; the core's area lights are
-            # emitting surfaces that camera rays can hit
-            warn(f"{where}: hidden from the camera in Blender, but the core's area lights are visible to "
-                 f"camera rays (no per-light camera visibility yet); keep it out of view")
         spread = getattr(light, "spread", math.pi)
         if spread < math.pi - 1e-6:
             warn(f"{where}: spread {math.degrees(spread):.1f} deg is not supported by the core yet; emitting a full hemisphere")
@@ -197,12 +195,13 @@ def export_light(obj, matrix, warn):
                 warn(f"{where}: elliptical area light ({lu:g} x {lv:g}) is not supported by the core yet; "
                      f"rendered as a disk of the same area and radiance")
             radius = math.sqrt(area / math.pi)
-            return [DiskLight(center=pos, normal=direction, radius=radius, radiance=radiance, name=obj.name)]
+            return [DiskLight(center=pos, normal=direction, radius=radius, radiance=radiance, name=obj.name,
+                              camera_visible=seen)]
         # wind the rectangle so cross(edge_u, edge_v) points along the emitting side
         if np.dot(np.cross(eu, ev), direction) < 0:
             ev = -ev
         corner = pos - 0.5 * eu - 0.5 * ev
-        return [RectLight(corner=corner, edge_u=eu, edge_v=ev, radiance=radiance, name=obj.name)]
+        return [RectLight(corner=corner, edge_u=eu, edge_v=ev, radiance=radiance, name=obj.name, camera_visible=seen)]
 
     warn(f"{where}: light type {kind} is not supported; skipped")
     return []

@@ -50,6 +50,7 @@ class EmitterSample:
     spot_axis: np.ndarray = None # (N, 3) spot cone axis
     spot_cos: np.ndarray = None  # (N,) cos of the cone's half angle; -2: no mask
     spot_k: np.ndarray = None    # (N,) 1 / smoothstep width in cos
+    camera_visible: np.ndarray = None   # (N,) bool: camera rays see this light (Blender's ray visibility)
 
     def __post_init__(self):
         n = len(self.p)
@@ -66,6 +67,8 @@ class EmitterSample:
             self.delta_dir = np.zeros(n, bool)
         if self.spot_axis is None:
             self.spot_axis = np.zeros((n, 3), np.float32)
+        if self.camera_visible is None:
+            self.camera_visible = np.ones(n, bool)
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(EmitterSample))
@@ -182,7 +185,9 @@ class Emitters:
         rows = []
         for p, I in zip(np.asarray(point_pos, np.float64).reshape(-1, 3), np.asarray(point_I, np.float64).reshape(-1, 3)):
             rows.append(dict(kind=POINT, pos=p, L=I))
+        visible = [True] * len(rows)
         for l in lights:
+            visible.append(bool(getattr(l, "camera_visible", True)))
             if isinstance(l, PointLight):
                 rows.append(dict(kind=POINT, pos=np.asarray(l.position, np.float64), L=np.asarray(l.intensity, np.float64)))
             elif isinstance(l, SphereLight):
@@ -200,6 +205,7 @@ class Emitters:
                 rows.append(dict(kind=ENV, obj=infinite.Environment(l.color, l.strength, l.image, l.rotation)))
         self.rows = rows
         n = len(rows)
+        self.camera_visible = np.array(visible, bool).reshape(n)
         self.n_lights = n
         self.kind = np.array([r["kind"] for r in rows], np.int8)
         self.pos = np.array([r.get("pos", np.zeros(3)) for r in rows], np.float64).reshape(n, 3)
@@ -236,6 +242,8 @@ class Emitters:
                               (self.kind[i] == SUN and not rows[i]["obj"].delta)]
         self.has_infinite = bool(np.any((self.kind == SUN) | (self.kind == ENV)))
         self.sphere_material = np.full(n, -1, np.int32)   # set by the scene preparation
+        # per scene triangle: camera rays see it (set by the scene preparation)
+        self.tri_camera_visible = np.ones(0, bool)
 
     @property
     def n_points(self):       # kept for callers counting the non-triangle emitters
@@ -261,6 +269,7 @@ class Emitters:
         rec.spot_cos[i] = self.cos_o[li]
         rec.spot_k[i] = self.k[li]
         rec.inf[i] = (k == SUN) | (k == ENV)
+        rec.camera_visible[i] = self.camera_visible[li]
         rec.pdf_plane[i] = np.where(rec.inf[i], self.plane, 0.0)
 
     def _infinite(self, rec, i, li, w, pdf_w):
@@ -288,7 +297,9 @@ class Emitters:
         if not self.n_lights:          # emissive triangles only: build the record directly
             p, nrm, L, two, dens = self.tris.sample(idx, u[:, 1], u[:, 2])
             pdf = self.select[idx] * dens
-            return EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, self.tris.tri_ids[idx])
+            tri = self.tris.tri_ids[idx]
+            seen = self.tri_camera_visible[tri] if len(self.tri_camera_visible) else None
+            return EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, tri, camera_visible=seen)
         rec = self._blank(n)
         rec.pdf_origin[:] = self.select[idx]
         if self.n_lights:
@@ -313,6 +324,8 @@ class Emitters:
             rec.p[i], rec.n[i], rec.L[i], rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
             rec.pdf_origin[i] *= dens
             rec.tri[i] = self.tris.tri_ids[k]
+            if len(self.tri_camera_visible):
+                rec.camera_visible[i] = self.tri_camera_visible[rec.tri[i]]
         rec.pdf_nee[:] = rec.pdf_origin
         return rec
 
@@ -421,13 +434,6 @@ class Emitters:
             best = np.where(closer, t, best)
             li[closer] = i
         return li, best
-
-    def occluded(self, o, d, dist, tmin):
-        """True where a sphere light blocks the segment o + (tmin, dist) d."""
-        if not len(self.spheres):
-            return np.zeros(len(o), bool)
-        li, _ = self.intersect(o, d, dist, tmin)
-        return li >= 0
 
 
 def _frame(w):

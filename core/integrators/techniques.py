@@ -74,11 +74,12 @@ def _concat(parts):
 
 
 def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
-    """s = 0: camera vertex t-1 lies on an emitter: an emissive triangle, a sphere light,
+    """s = 0: camera vertex t-1 lies on an emitter (an emissive triangle, a sphere light in
+    hand-built subpaths,
     or (a vertex at infinity) the environment or a sun with a non-zero angle."""
     em = scene.emitters
     hits = cam.__dict__.get("emissive", {}).get(t - 1)
-    if hits is not None and not len(em.spheres) and not em.escape_lights:
+    if hits is not None and not len(em.spheres) and not em.escape_lights and not cam.crossings:
         # the walk noted which vertices landed on emissive triangles (nothing else emits)
         if not len(hits):
             return None
@@ -106,18 +107,32 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
         for li in em.escape_lights:      # each light at infinity is its own emitter
             rec = em.at_escape(li, cam.p[t - 1, idx[i]])
             parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
+    for c in cam.crossings:              # lights crossed on the way to vertex t-1
+        if c.slot != t - 1:
+            continue
+        rec = em.at_hit(c.tri, c.p, c.n) if c.tri is not None else em.at_light_hit(c.light, c.p, c.n)
+        parts.append(_emitter_hit(scene, cam, t, c.idx, rec, heuristic, scope,
+                                  vertex=(c.wprev, c.d2prev, c.beta, c.pdf_fwd)))
     return _concat(parts)
 
 
-def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope):
-    w_zc = vertex_rows(cam, "wprev", t - 1, idx)
-    value = vertex_rows(cam, "beta", t - 1, idx) * radiance(rec, w_zc)
+def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
+    """s = 0 with emitter point `rec` as camera vertex t-1: the stored vertex, or `vertex`
+    = (wprev, d2prev, beta, pdf_fwd) of a light crossed on the way to it (the prefix
+    0..t-2 is the stored subpath either way)."""
+    if vertex is None:
+        w_zc, d2c = vertex_rows(cam, "wprev", t - 1, idx), None
+        beta, fwd = vertex_rows(cam, "beta", t - 1, idx), cam.pdf_fwd[t - 1, idx]
+    else:
+        w_zc, d2c, beta, fwd = vertex
+    value = beta * radiance(rec, w_zc)
     keep = max3(value) > 0
     if not keep.any():
         return None
     if not keep.all():
         keep = np.flatnonzero(keep)
-        idx, value, w_zc = idx[keep], rows(value, keep), rows(w_zc, keep)
+        idx, value, w_zc, fwd = idx[keep], rows(value, keep), rows(w_zc, keep), fwd[keep]
+        d2c = None if d2c is None else d2c[keep]
         rec = take(rec, keep)
     if scope == "lt" or (scope == "pt" and t == 2):   # PT has no t = 1 to compete with
         w = np.ones(len(idx))
@@ -128,12 +143,14 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope):
             pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx))
         else:
             pick = rec.pdf_origin
-        m_z = mis_power(np.divide(pick, cam.pdf_fwd[t - 1, idx]), heuristic)
+        m_z = mis_power(np.divide(pick, fwd), heuristic)
         if t == 2 and scene.camera.inf:       # a direction joined to the ortho camera: never
             m_z = m_z * ~rec.inf
         m_zp = None
         if scope != "pt":
-            rev_c = pdf_dir(rec, w_zc) * _g_rev(cam, t - 1, idx)
+            # a crossed light is not stored: its edge's geometry factor comes from `vertex`
+            g = _g_rev(cam, t - 1, idx) if d2c is None else vertex_cos(cam, t - 2, idx, w_zc) / d2c
+            rev_c = pdf_dir(rec, w_zc) * g
             rev_c = rev_c * np.divide(rec.pdf_origin, pick, out=np.zeros(len(idx)), where=pick > 0)
             m_zp = mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
         w = 1.0 / (1.0 + _camera_sum(cam, idx, t, m_z, m_zp))
@@ -164,7 +181,8 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
         if s >= 2:
             sel &= _joinable(scene, light, s - 1)[0]
         elif t == 1:
-            sel &= ~_delta_light(light.light)
+            # one edge from a light to the camera: not for delta lights, nor lights hidden from it
+            sel &= ~_delta_light(light.light) & light.light.camera_visible
             if scene.camera.inf:                  # a direction meets the ortho camera's: never
                 sel &= ~light.light.inf
         idx = np.nonzero(sel)[0]
@@ -306,9 +324,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
             fin = ~inf_y[k]
             dirs = np.where(fin[:, None], dirs, w_zy[k]).astype(np.float32)
             dist = np.where(fin, dist, FAR).astype(np.float32)
-        vis = scene.accel.visible(o, dirs, dist)
-        if len(scene.emitters.spheres):
-            vis &= ~scene.emitters.occluded(o, dirs, dist, float(scene.eps))
+        vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
         if not vis.all():
             keep[k[~vis]] = False
     if not keep.any():
@@ -420,7 +436,8 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
         we, pixel, cos = camera.importance_at(z, w_out)
         ok = (pixel >= 0) & (we > 0)
         if j == 1:
-            ok &= ~_delta_light(take(light.light, idx))
+            rec0 = take(light.light, idx)
+            ok &= ~_delta_light(rec0) & rec0.camera_visible
         if not ok.any():
             continue
         sel = np.nonzero(ok)[0]

@@ -93,7 +93,7 @@ def light(kind, location, energy, name=None, rotation=(0, 0, 0), **settings):
     obj.location = location
     obj.rotation_euler = rotation
     if hasattr(obj, "visible_camera"):
-        obj.visible_camera = True       # as the core shows area lights (Blender >= 4 hides them)
+        obj.visible_camera = True       # Blender hides lights from the camera by default
     return obj
 
 
@@ -173,9 +173,10 @@ def surface_material(kind):
 
 def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP", floor=None):
     """A 2 x 2 x 1.6 m box without a ceiling (floor at z = 0, walls red / green / white) and
-    one light above the wall tops, shining down; the camera looks in through the open front.
-    Without a ceiling, Cycles' transparent lights and the core's opaque area-light backs
-    see the same (black) sky above the light, and the camera never sees a light."""
+    one light above the wall tops, shining down; the camera looks in through the open front
+    and sees no light, except for AREA_IN_VIEW (a tilted square light inside the box, facing
+    the camera, hidden from it as Blender's default) and AREA_IN_VIEW_SHOWN (the same, shown):
+    lights block nothing, and camera visibility concerns the first edge only."""
     white = diffuse_material("white", (albedo,) * 3)
     red = diffuse_material("red", (0.6, 0.1, 0.1))
     green = diffuse_material("green", (0.1, 0.5, 0.1))
@@ -192,6 +193,13 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP", floor=No
     top = 2.4
     if light_kind == "AREA_SQUARE":
         light("AREA", (0, 0, top), 100.0, "key", shape="SQUARE", size=0.6)
+    elif light_kind in ("AREA_IN_VIEW", "AREA_IN_VIEW_SHOWN"):
+        # inside the box, left of the block, tilted to face the camera and the floor; the
+        # floor and back wall behind it show through it when hidden (and through its back)
+        key = light("AREA", (-0.4, 0.2, 0.9), 40.0, "key", rotation=(math.radians(-60), 0, math.radians(15)),
+                    shape="SQUARE", size=0.5)
+        if hasattr(key, "visible_camera"):
+            key.visible_camera = light_kind.endswith("SHOWN")
     elif light_kind == "AREA_DISK":
         light("AREA", (0, 0, top), 100.0, "key", shape="DISK", size=0.7)
     elif light_kind == "POINT":

@@ -126,7 +126,10 @@ def agreement(duality, cycles):
 KINDS = ["POINT", "SPOT", "SUN", "AREA_SQUARE", "AREA_DISK", "EMISSION", "WORLD",
          # beyond issue 3's list: sphere lights, a spot with a radius, an equirect sky image,
          # image textures on UVs and vertex colours
-         "SPHERE", "SPOT_SOFT", "WORLD_IMAGE", "WORLD_IMAGE_MAPPED", "TEXTURED"]
+         "SPHERE", "SPOT_SOFT", "WORLD_IMAGE", "WORLD_IMAGE_MAPPED", "TEXTURED",
+         # an area light in view: hidden from the camera (Blender's default) and shown;
+         # Cycles' lights block nothing either way
+         "AREA_IN_VIEW", "AREA_IN_VIEW_SHOWN"]
 
 
 @pytest.mark.parametrize("kind", KINDS)

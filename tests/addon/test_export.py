@@ -157,8 +157,9 @@ def test_sphere_spot_sun_world_in_cycles_units(scene):
     (oval,) = by_name(ex.scene.lights, "oval")     # a disk of the ellipse's area and radiance
     assert isinstance(oval, DiskLight) and np.isclose(np.pi * oval.radius ** 2, np.pi * 0.5 * 0.25)
     assert "elliptical" in text
-    if hasattr(bpy.data.objects["oval"], "visible_camera"):
-        assert "light 'oval': hidden from the camera" in text
+    assert "hidden from the camera" not in text
+    assert oval.camera_visible is (not hasattr(bpy.data.objects["oval"], "visible_camera"))   # Ray Visibility > Camera
+    assert ball.camera_visible and soft.camera_visible
     (env,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
     assert env.image is None and np.allclose(np.asarray(env.color) * env.strength, (0.4, 0.6, 0.8))
     assert "world 'sky'" not in text
