@@ -133,6 +133,8 @@ class DUALITY_LIGHT_PT_light(bpy.types.Panel):
         col.separator()
         if light.type in {"POINT", "SPOT"}:
             col.prop(light, "shadow_soft_size", text="Radius")
+            if hasattr(light, "use_soft_falloff"):
+                col.prop(light, "use_soft_falloff")
         elif light.type == "SUN":
             col.prop(light, "angle")
         elif light.type == "AREA":
@@ -143,9 +145,11 @@ class DUALITY_LIGHT_PT_light(bpy.types.Panel):
             else:
                 sub.prop(light, "size", text="Size X")
                 sub.prop(light, "size_y", text="Y")
-        if light.type in {"SPOT", "SUN"}:
-            col.label(text="Not supported by the core yet: rendered as a point light" if light.type == "SPOT"
-                      else "Not supported by the core yet: not rendered", icon="INFO")
+        obj = context.object
+        if obj is not None and hasattr(obj, "visible_camera"):
+            # Cycles draws ray visibility in a panel of its own; Duality reads the camera flag
+            col.separator()
+            col.prop(obj, "visible_camera", text="Visible to Camera")
 
 
 classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_strategy_passes,

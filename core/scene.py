@@ -358,6 +358,7 @@ class SunLight:
     irradiance: Sequence[float]
     angle: float = 0.0
     name: str = "sun"
+    camera_visible: bool = True       # the sun's disc seen straight from the camera (angle > 0)
 
     def validate(self) -> None:
         where = f"light '{self.name}'"
@@ -380,6 +381,7 @@ class Environment:
     image: Optional[np.ndarray] = None
     rotation: Optional[np.ndarray] = None
     name: str = "world"
+    camera_visible: bool = True       # False: camera rays that leave the scene see black
 
     def validate(self) -> None:
         where = f"environment '{self.name}'"

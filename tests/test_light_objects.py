@@ -125,3 +125,30 @@ def test_hidden_light_still_shows_in_a_mirror():
     assert (reflection & outside).sum() >= 8, "the mirror must show the panel"
     assert (pt.mean(0).max(-1)[_light_pixels(hidden)] < 1e-6).all(), "the wall behind the hidden panel is dark here"
     assert_agree(pt, shown, "outside the direct view, hidden vs visible panel", grid=4, mask=outside)
+
+
+def sky_over_floor(camera_visible):
+    """A diffuse floor under a constant sky and an 8-degree sun, the camera looking at the
+    horizon: half the image is sky (and the sun's disc in it)."""
+    from core.scene import Environment, SunLight
+    floor = quads([[[-50, 0, -50], [-50, 0, 50], [50, 0, 50], [50, 0, -50]]])
+    cam = PinholeCamera((0, 1.0, 0), (0, 1.0, -5.0), (0, 1, 0), 16, 16, np.radians(50))
+    lights = [Environment((0.4, 0.5, 0.6), 1.0, camera_visible=camera_visible),
+              SunLight((0, 0.25, -1.0), (3.0,) * 3, np.radians(8), "sun", camera_visible=camera_visible)]
+    return Scene([Mesh(*floor, 0, name="floor")], [Material("floor", Diffuse((RHO,) * 3))], lights, cam)
+
+
+@pytest.mark.parametrize("integrator", ["pt", "bpt", "lt"])
+def test_hidden_sky_and_sun_still_light_the_floor(integrator):
+    """A sky and a sun hidden from the camera leave the sky black in the image, sun disc
+    included, and light the floor exactly as when they are shown."""
+    spp = {"pt": 8, "lt": 16, "bpt": 4}[integrator]
+    hidden, _ = runs(sky_over_floor(False), range(8), integrator=integrator, spp=spp, max_length=2)
+    shown, _ = runs(sky_over_floor(True), range(8, 16), integrator=integrator, spp=spp, max_length=2)
+    sky = np.zeros((16, 16), bool)
+    sky[:7] = True                                     # above the horizon (row 8)
+    assert hidden[:, sky].max() == 0.0
+    assert shown[:, sky].mean() > 0.3                  # light tracing too: light paths from infinity (s = 1, t = 1)
+    floor = np.zeros((16, 16), bool)
+    floor[10:] = True
+    assert_agree(hidden, shown, f"{integrator}: floor under hidden vs shown sky", grid=4, mask=floor)

@@ -171,7 +171,7 @@ def export_light(obj, matrix, warn):
             return []
         angle = min(max(float(getattr(light, "angle", 0.0)), 0.0), math.pi - 1e-6)
         # strength is the irradiance at normal incidence; the core wants the direction to the sun
-        return [SunLight(direction=-axis, irradiance=power, angle=angle, name=obj.name)]
+        return [SunLight(direction=-axis, irradiance=power, angle=angle, name=obj.name, camera_visible=seen)]
 
     if kind == "AREA":
         shape = light.shape

@@ -206,4 +206,7 @@ def export_world(world, warn):
     strength = max(float(strength), 0.0)
     if strength <= 0 or not np.any(color > 0) or (image is not None and not np.any(image > 0)):
         return []
-    return [Environment(color=color, strength=strength, image=image, rotation=rotation, name=world.name)]
+    vis = getattr(world, "cycles_visibility", None)     # World > Ray Visibility > Camera
+    seen = bool(getattr(vis, "camera", True))
+    return [Environment(color=color, strength=strength, image=image, rotation=rotation, name=world.name,
+                        camera_visible=seen)]

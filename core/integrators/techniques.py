@@ -105,6 +105,8 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
     i = np.nonzero(lid == ESCAPED)[0]
     if len(i):
         for li in em.escape_lights:      # each light at infinity is its own emitter
+            if t == 2 and not em.camera_visible[li]:
+                continue                 # the sky or sun straight from the camera: hidden
             rec = em.at_escape(li, cam.p[t - 1, idx[i]])
             parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
     for c in cam.crossings:              # lights crossed on the way to vertex t-1

@@ -120,7 +120,9 @@ def test_sphere_spot_sun_world_in_cycles_units(scene):
         soft_spot.data.use_soft_falloff = False       # Cycles' true sphere: what the core models
     S.light("POINT", (0, 1, 3), 80.0, "ball", shadow_soft_size=0.2)   # soft falloff on (or Blender < 4): warns
     S.light("SUN", (0, 0, 9), 3.0, "sun", rotation=tilt, angle=math.radians(4), color=(1.0, 0.9, 0.8))
-    S.light("SUN", (0, 0, 9), 2.0, "sharp_sun", angle=0.0)
+    sharp_obj = S.light("SUN", (0, 0, 9), 2.0, "sharp_sun", angle=0.0)
+    if hasattr(sharp_obj, "visible_camera"):
+        sharp_obj.visible_camera = False
     oval = S.light("AREA", (0, 0, 4), 50.0, "oval", shape="ELLIPSE", size=1.0, size_y=0.5)
     if hasattr(oval, "visible_camera"):
         oval.visible_camera = False
@@ -154,6 +156,7 @@ def test_sphere_spot_sun_world_in_cycles_units(scene):
     assert np.allclose(sun.direction, -axis, atol=1e-6) and np.isclose(sun.angle, math.radians(4))
     (sharp,) = by_name(ex.scene.lights, "sharp_sun")
     assert sharp.angle == 0 and np.allclose(sharp.direction, (0, 0, 1), atol=1e-6)
+    assert sun.camera_visible and sharp.camera_visible is (not hasattr(sharp_obj, "visible_camera"))
     (oval,) = by_name(ex.scene.lights, "oval")     # a disk of the ellipse's area and radiance
     assert isinstance(oval, DiskLight) and np.isclose(np.pi * oval.radius ** 2, np.pi * 0.5 * 0.25)
     assert "elliptical" in text

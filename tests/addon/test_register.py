@@ -132,8 +132,8 @@ class _Layout:
 
 
 class _Context:
-    def __init__(self, scene, light=None):
-        self.scene, self.light, self.engine = scene, light, "DUALITY"
+    def __init__(self, scene, light=None, obj=None):
+        self.scene, self.light, self.object, self.engine = scene, light, obj, "DUALITY"
 
 
 def test_panels_draw_real_properties(scene):
@@ -143,11 +143,12 @@ def test_panels_draw_real_properties(scene):
     for cls in ui.classes:
         for kind in ("POINT", "SPOT", "SUN", "AREA"):
             light = bpy.data.lights.new(kind.lower(), kind)
-            ctx = _Context(scene, light)
+            ctx = _Context(scene, light, bpy.data.objects.new(kind.lower(), light))
             assert cls.poll(ctx)
             panel = type("P", (), {"layout": _Layout(seen)})()
             if hasattr(cls, "draw_header"):
                 cls.draw_header(panel, ctx)
             cls.draw(panel, ctx)
-    for name in ("integrator", "samples", "max_length", "mis", "strategy_max_length", "threads", "energy", "size"):
+    for name in ("integrator", "samples", "max_length", "mis", "strategy_max_length", "threads", "energy", "size",
+                 "visible_camera"):
         assert name in seen, name
