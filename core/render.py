@@ -37,7 +37,13 @@ class RenderSettings:
     technique_max_length: int = 4      # ... for path lengths up to this
     technique_unweighted: bool = True  # ... and their unweighted versions
     time_limit: float = 0.0            # seconds, 0 = none; stops at a pass boundary
-    batch_size: int = 1 << 15          # samples per batch
+    batch_size: int = 1 << 17          # samples per batch (see below)
+
+    # Batches are large because the two worker threads share the GIL: every numpy call
+    # takes and drops it, and the handovers, not the arithmetic, limit two threads; 2^17
+    # samples per batch renders BPT ~1.3x and PT ~1.2x faster than 2^15 with two threads
+    # (one thread alone: ~8% slower, the arrays outgrow the cache). A BPT batch of the
+    # Cornell box takes ~1 s, which bounds how soon cancel and progress are seen.
 
     def validate(self) -> None:
         self.integrator = str(self.integrator).lower()
