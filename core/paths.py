@@ -50,6 +50,9 @@ def _vector_field(name: str, doc: str):
         for _, f, _ in self.live.values():
             for k in (name,) + _DERIVED[name]:
                 f.pop(k, None)
+        for _, f in self.esc.values():
+            f.pop(name, None)
+        self._union.clear()
     return property(get, put, doc=doc)
 
 
@@ -73,6 +76,8 @@ class Subpath:
         self.V, self.N = V, N
         self._full = {}
         self._pos_memo = None
+        self.esc = {}             # esc[j] = (paths, {field: rows}) of escaped vertices in slot j
+        self._union = {}          # (j, field) -> rows of live[j] then esc[j]; j -> inverse map
         # live[j] = (paths, {field: rows}, inverse map or None): vertex j of the paths that
         # reached it, as the walk computed them
         self.live = {}
@@ -103,6 +108,11 @@ class Subpath:
 
     def _materialize(self, name: str) -> np.ndarray:
         a = np.zeros((self.V, self.N, 3), np.float32)
+        for j, (idx, f) in self.esc.items():
+            rows_j = f.pop(name, None)
+            if rows_j is not None:
+                put_rows(a[j], idx, rows_j)
+        self._union.clear()
         for j, (idx, f, _) in self.live.items():
             for derived in _DERIVED[name]:     # the full array may be edited: drop products
                 f.pop(derived, None)
@@ -114,6 +124,18 @@ class Subpath:
                     put_rows(a[j], idx, rows_j)
         self._full[name] = a
         return a
+
+    def store_escaped(self, j: int, idx: np.ndarray, **fields) -> None:
+        """Vertex slot j of paths idx that left the scene (stored apart from live[j]; read
+        through vertex_rows like them)."""
+        keep = {}
+        for name, rows_j in fields.items():
+            a = self._full.get(name)
+            if a is None:
+                keep[name] = rows_j
+            else:
+                put_rows(a[j], idx, rows_j)
+        self.esc[j] = (idx, keep)
 
     def store(self, j: int, idx: np.ndarray, **fields) -> None:
         """Vertex slot j of paths idx (sorted): fields as (len(idx), 3) rows (and, kept
@@ -257,13 +279,9 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             e = np.nonzero(~hit)[0]
             ie = idx[e]
             de = rows(d, e)
-            put_rows(sub.p[depth], ie, de)
-            put_rows(sub.ng[depth], ie, -de)
-            put_rows(sub.ns[depth], ie, -de)
-            put_rows(sub.wprev[depth], ie, -de)
+            sub.store_escaped(depth, ie, p=de, ng=-de, ns=-de, wprev=-de, beta=rows(beta, e))
             sub.d2prev[depth, ie] = 1.0
             sub.pdf_fwd[depth, ie] = pdf_dir[e]           # solid angle: a vertex at infinity
-            put_rows(sub.beta[depth], ie, rows(beta, e))
             sub.light_id[depth, ie] = ESCAPED
             sub.delta[depth, ie] = True                   # no connection to a direction
             sub.tri[depth, ie] = -1
@@ -387,7 +405,36 @@ def vertex_rows(sub: Subpath, name: str, j: int, idx) -> np.ndarray:
         pos = _live_pos(sub, j, idx)
         if pos is not None:
             return live[1][name] if isinstance(pos, str) else rows(live[1][name], pos)
+        esc = sub.esc.get(j)
+        if esc is not None and name in esc[1]:      # some of idx left the scene at slot j
+            pos = _union_pos(sub, j, idx)
+            if pos is not None:
+                key = (j, name)
+                u = sub._union.get(key)
+                if u is None:
+                    u = sub._union[key] = np.concatenate([live[1][name], esc[1][name]])
+                return rows(u, pos)
+    if name not in VECTOR_FIELDS:       # products kept by the walk: from the full arrays
+        w = vertex_rows(sub, "wprev", j, idx)
+        if name == "cg":
+            return dot(w, vertex_rows(sub, "ng", j, idx))
+        if name == "cs":
+            return dot(w, vertex_rows(sub, "ns", j, idx))
+        return vertex_rows(sub, "beta", j, idx) * vertex_rows(sub, "color", j, idx)
     return rows(getattr(sub, name)[j], idx)
+
+
+def _union_pos(sub: Subpath, j: int, idx):
+    """Rows of paths idx within live[j] followed by esc[j] (None: not all there)."""
+    inv = sub._union.get(j)
+    if inv is None:
+        lidx, eidx = sub.live[j][0], sub.esc[j][0]
+        inv = np.full(sub.N, -1, np.int32)
+        inv[lidx] = np.arange(len(lidx), dtype=np.int32)
+        inv[eidx] = len(lidx) + np.arange(len(eidx), dtype=np.int32)
+        sub._union[j] = inv
+    pos = inv[idx]
+    return None if len(pos) and pos.min() < 0 else pos
 
 
 def vertex_cosines(sub: Subpath, j: int, idx, wprev, ng, ns):
