@@ -19,7 +19,7 @@ import numpy as np
 
 from . import bsdfs
 from .emitters import SPHERE, cos_at, emitted_cos, take
-from .geometry import dot, max3, put_rows, rows, scale
+from .geometry import dot, dotc, max3, put_rows, rows, scale
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
 ESCAPED = -2
@@ -194,8 +194,8 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
                                       p, n, w, d2, beta[sel], fwd))
 
     if scene.accel.n_light_triangles:
-        sel = np.arange(len(idx))
-        oo, far = o, tmax
+        sel = _may_face_light_shape(scene, o, d)
+        oo, far = o[sel], tmax[sel]
         for _ in range(MAX_CROSSINGS):
             ltri, lt = scene.accel.intersect_lights(oo, d[sel], far)
             h = np.nonzero(ltri >= 0)[0]
@@ -222,6 +222,39 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
             p = (c + em.rad[lid, None] * n).astype(np.float32)
             keep(sel, lid, p, n.astype(np.float32), False)
             tmin = ts + eps
+
+
+MAX_LIGHT_PLANES = 16
+
+
+def _light_planes(scene):
+    """The distinct planes (unit normal, offset) of the light-shape triangles, or None when
+    there are more than MAX_LIGHT_PLANES (a rectangle or a disk is one plane)."""
+    planes = scene.__dict__.get("_light_planes_cache", False)
+    if planes is False:
+        base = scene.accel.n_triangles
+        n = scene.ng[base:].astype(np.float64)
+        off = np.einsum("ij,ij->i", n, scene.p0[base:].astype(np.float64))
+        key = np.round(np.column_stack([n, off / max(scene.extent, 1e-30)]), 6)
+        _, first = np.unique(key, axis=0, return_index=True)
+        planes = (n[first], off[first]) if len(first) <= MAX_LIGHT_PLANES else None
+        scene.__dict__["_light_planes_cache"] = planes
+    return planes
+
+
+def _may_face_light_shape(scene, o, d):
+    """Rays (indices) that can meet the emitting front of a light shape: moving against
+    its normal from in front of its plane (the rest only pass backs, which record nothing
+    and stay behind every front they could meet). All rays when there are many planes."""
+    planes = _light_planes(scene)
+    if planes is None:
+        return np.arange(len(o))
+    tol = 4.0 * float(scene.eps)
+    may = np.zeros(len(o), bool)
+    for n, off in zip(*planes):
+        n32 = n.astype(np.float32)
+        may |= (dotc(d, n32) < 0) & (dotc(o, n) - off > -tol)
+    return np.flatnonzero(may)
 
 
 def _adjoint_correction(wg, ws, ns, ng):
