@@ -82,16 +82,21 @@ def _status(engine, text):
 
 def settings_from_scene(scene):
     from core.render import RenderSettings
-    return RenderSettings(**settings_dict(scene.duality), batch_size=BATCH_SIZE)
+    # Film > Transparent: Combined's alpha is the coverage the core estimates
+    return RenderSettings(**settings_dict(scene.duality), batch_size=BATCH_SIZE,
+                          alpha=bool(getattr(scene.render, "film_transparent", False)))
 
 
-def _write(render_pass, image):
-    """Write an (H, W, 3) top-row-first image into a pass (Blender's rows run bottom-up)."""
+def _write(render_pass, image, alpha=None):
+    """Write an (H, W, 3) top-row-first image into a pass (Blender's rows run bottom-up);
+    a fourth channel gets `alpha` (H, W), or 1."""
     import numpy as np
     h, w, _ = image.shape
     ch = render_pass.channels
     data = np.ones((h, w, ch), np.float32)
     data[:, :, :min(ch, 3)] = image[::-1, :, :min(ch, 3)]
+    if alpha is not None and ch >= 4:
+        data[:, :, 3] = alpha[::-1]
     try:
         render_pass.rect.foreach_set(data.ravel())
     except (AttributeError, TypeError):            # older bpy without foreach_set on arrays
@@ -134,7 +139,7 @@ class _Progress:
             self.last_image = now
             combined = self.result.layers[0].passes.get(passes_mod.COMBINED)
             if combined is not None:
-                _write(combined, p.film.image(p.film.combined))
+                _write(combined, p.film.image(p.film.combined), p.film.alpha_image() if self.settings.alpha else None)
                 eng.update_result(self.result)
                 LAST_RENDER["image_updates"] += 1
 
@@ -209,7 +214,7 @@ def render_depsgraph(engine, depsgraph):
         out = core_render(prep, settings, progress=_Progress(engine, result, prep, settings), cancel=cancel)
 
         layer = result.layers[0]
-        _write(layer.passes[passes_mod.COMBINED], out.image)
+        _write(layer.passes[passes_mod.COMBINED], out.image, out.alpha)
         for tp in tech_passes:
             images = out.unweighted if tp.unweighted else out.techniques
             img = images.get((tp.s, tp.t))

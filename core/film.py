@@ -25,12 +25,17 @@ class Film:
         self.combined = np.zeros((self.n, 3))
         self.weighted = {st: np.zeros((self.n, 3)) for st in techniques}
         self.unweighted = {st: np.zeros((self.n, 3)) for st in techniques} if unweighted else {}
+        self.alpha = np.zeros(self.n)  # coverage sums (when the render estimates them)
         self.samples = 0              # camera samples (= light paths) accumulated
         self.dropped = 0              # non-finite contributions discarded
 
     def add(self, batch) -> None:
-        """batch: (n_samples, [(s, t, pixel, value, weight, dropped)]) from one render batch."""
-        n_samples, items = batch
+        """batch: (n_samples, [(s, t, pixel, value, weight, dropped)][, (pixel, coverage)])
+        from one render batch."""
+        n_samples, items = batch[0], batch[1]
+        if len(batch) > 2:
+            pix, cov = batch[2]
+            self.alpha += np.bincount(pix, weights=cov, minlength=self.n)
         if items:
             pix = np.concatenate([it[2] for it in items])
             for c in range(3):
@@ -43,6 +48,10 @@ class Film:
             if (s, t) in self.unweighted:
                 self.unweighted[(s, t)] += _bincount3(pixel, value, self.n)
         self.samples += n_samples
+
+    def alpha_image(self) -> np.ndarray:
+        spp = self.samples / self.n if self.samples else 1.0
+        return np.clip(self.alpha / spp, 0, 1).reshape(self.height, self.width).astype(np.float32)
 
     def image(self, data: np.ndarray) -> np.ndarray:
         spp = self.samples / self.n if self.samples else 1.0

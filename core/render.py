@@ -37,6 +37,7 @@ class RenderSettings:
     technique_max_length: int = 4      # ... for path lengths up to this
     technique_unweighted: bool = True  # ... and their unweighted versions
     time_limit: float = 0.0            # seconds, 0 = none; stops at a pass boundary
+    alpha: bool = False                # estimate coverage: the share of camera rays that hit geometry
     batch_size: int = 1 << 17          # samples per batch (see below)
 
     # Batches are large because the two worker threads share the GIL: every numpy call
@@ -78,6 +79,7 @@ class RenderResult:
     unweighted: dict = field(default_factory=dict) # (s, t) -> unweighted image
     stats: dict = field(default_factory=dict)
     crop: tuple = (0, 0, 0, 0)                     # (x0, y0, x1, y1) within the full frame
+    alpha: Optional[np.ndarray] = None             # (H, W) float32 coverage, with settings.alpha
     cancelled: bool = False
     warnings: list = field(default_factory=list)
 
@@ -137,7 +139,10 @@ def render(scene, settings: Optional[RenderSettings] = None,
         first, count = plan[b]
         rng = batch_rng(settings.seed, b)
         pixel = (np.arange(first, first + count) % n_pix).astype(np.int64)
-        return count, integrator.render_batch(prep, settings, pixel, rng)
+        items = integrator.render_batch(prep, settings, pixel, rng)
+        if settings.alpha:
+            return count, items, _coverage(prep, pixel, batch_rng(settings.seed, b, 1))
+        return count, items
 
     cancelled = False
     t_render = time.perf_counter()
@@ -194,4 +199,14 @@ def render(scene, settings: Optional[RenderSettings] = None,
         spp=film.samples / n_pix,
         techniques={st: film.image(a) for st, a in film.weighted.items()},
         unweighted={st: film.image(a) for st, a in film.unweighted.items()},
-        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=list(prep.warnings))
+        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=list(prep.warnings),
+        alpha=film.alpha_image() if settings.alpha else None)
+
+
+def _coverage(prep, pixel, rng):
+    """Per camera sample, 1 where a primary ray (its own, from a stream of its own: light
+    tracing has none) hits geometry, else 0: the film's alpha, as a transparent film has
+    it. Lights and the sky are not coverage."""
+    o, d, *_ = prep.camera.generate(pixel, rng)
+    tri = prep.accel.intersect(o, d, "camera")[0]
+    return pixel, (tri >= 0).astype(np.float64)

@@ -152,3 +152,26 @@ def test_hidden_sky_and_sun_still_light_the_floor(integrator):
     floor = np.zeros((16, 16), bool)
     floor[10:] = True
     assert_agree(hidden, shown, f"{integrator}: floor under hidden vs shown sky", grid=4, mask=floor)
+
+
+@pytest.mark.parametrize("integrator", ["pt", "lt", "bpt"])
+def test_alpha_is_coverage(integrator):
+    """With settings.alpha the render estimates each pixel's coverage: the share of its
+    area whose camera ray hits geometry (a transparent film's alpha; lights and the sky are
+    not coverage). A wall covering the left 5.5 of 12 columns: 1, 0 and 0.5 in the column
+    it halves, within 3 binomial standard errors; light tracing gets it too."""
+    wall = quads([[[-5, -5, 0], [-0.25, -5, 0], [-0.25, 5, 0], [-5, 5, 0]]])
+    half = 3.0                                         # the view's half width at z = 0
+    cam = PinholeCamera((0, 0, 3.0), (0, 0, 0), (0, 1, 0), 12, 12, 2 * np.arctan(half / 3.0))
+    lights = [PointLight((0, 0, 2.0), (5.0,) * 3), RectLight((0.5, -0.5, 1.0), (1.0, 0, 0), (0, 1.0, 0), (2.0,) * 3)]
+    scene = Scene([Mesh(*wall, 0, name="wall")], [Material("wall", Diffuse((0.5,) * 3))], lights, cam)
+    spp = 64
+    r = render(copy.deepcopy(scene), RenderSettings(integrator=integrator, spp=spp, max_length=2, alpha=True, seed=3))
+    x_edges = np.linspace(-half, half, 13)
+    expected = np.clip((-0.25 - x_edges[:-1]) / (x_edges[1] - x_edges[0]), 0, 1)     # per column
+    se = np.sqrt(expected * (1 - expected) / (spp * 12))                              # a column's 12 pixels
+    col = r.alpha.mean(axis=0)
+    assert r.alpha.shape == (12, 12) and r.image.shape == (12, 12, 3)
+    assert np.all(np.abs(col - expected) <= 3 * se + 1e-9), (col, expected)
+    assert np.all(r.alpha[:, expected == 1] == 1) and np.all(r.alpha[:, expected == 0] == 0)
+    assert render(copy.deepcopy(scene), RenderSettings(integrator=integrator, spp=1, max_length=2)).alpha is None

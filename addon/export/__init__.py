@@ -50,8 +50,6 @@ class _Warnings(list):
 
 def _render_warnings(scene, warn):
     r = scene.render
-    if getattr(r, "film_transparent", False):
-        warn("render: transparent film is not supported yet; the background is rendered opaque")
     if getattr(r, "use_motion_blur", False):
         warn("render: motion blur is not supported by the core yet; rendering the current frame instant")
     if getattr(r, "use_multiview", False):
@@ -112,7 +110,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         else:
             geometry.add_instance(obj, inst.matrix_world, meshes)
     meshes += [m for ptr, m in converted if ptr not in presented]
-    lights += export_world(scene.world, warnings)
+    lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)))
     if not meshes and not lights:
         raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
     out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor)

@@ -195,7 +195,7 @@ def world_radiance(world, warn):
     return np.asarray(color, np.float64) * strength
 
 
-def export_world(world, warn):
+def export_world(world, warn, transparent=False):
     """The core Environment of the world (a list of at most one), nothing when it is black."""
     from core.scene import Environment
     lit = world_light(world, warn)
@@ -207,6 +207,7 @@ def export_world(world, warn):
     if strength <= 0 or not np.any(color > 0) or (image is not None and not np.any(image > 0)):
         return []
     vis = getattr(world, "cycles_visibility", None)     # World > Ray Visibility > Camera
-    seen = bool(getattr(vis, "camera", True))
+    # a transparent film shows no sky (alpha 0 there); the world still lights the scene
+    seen = bool(getattr(vis, "camera", True)) and not transparent
     return [Environment(color=color, strength=strength, image=image, rotation=rotation, name=world.name,
                         camera_visible=seen)]

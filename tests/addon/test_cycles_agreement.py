@@ -80,7 +80,15 @@ def _cycles(scene, seed):
         c.use_fast_gi = False
     scene.render.threads_mode = "FIXED"
     scene.render.threads = 2
-    return S.rgb(S.render_to_exr(scene, f"cycles_{seed}"), "ViewLayer", "Combined").astype(np.float64)
+    return _combined(S.render_to_exr(scene, f"cycles_{seed}"))
+
+
+def _combined(layers):
+    """Combined RGB, and with a transparent film its alpha as a 4th channel."""
+    rgb = S.rgb(layers, "ViewLayer", "Combined").astype(np.float64)
+    if bpy.context.scene.render.film_transparent:
+        return np.concatenate([rgb, layers["ViewLayer.Combined.A"][..., None].astype(np.float64)], -1)
+    return rgb
 
 
 def _duality(scene, seed):
@@ -88,7 +96,7 @@ def _duality(scene, seed):
     d = scene.duality
     d.integrator, d.samples, d.max_length, d.seed, d.rr_start = "BPT", DUALITY_SPP, BOUNCES + 2, seed, 3
     d.strategy_passes = False
-    return S.rgb(S.render_to_exr(scene, f"duality_{seed}"), "ViewLayer", "Combined").astype(np.float64)
+    return _combined(S.render_to_exr(scene, f"duality_{seed}"))
 
 
 def _blocks(x):
@@ -146,6 +154,31 @@ def test_duality_bpt_agrees_with_cycles(scene, kind):
         pytest.skip("this Blender's Cycles shades a light with a radius as a disk facing the shading point, "
                     "not the sphere the core has (the exporter warns)")
     _check_agreement(scene, kind)
+
+
+def test_transparent_film_agrees_with_cycles(scene):
+    """Film > Transparent on the box under a coloured sky: the sky seen straight from the
+    camera is black with alpha 0, the box is lit by it as before; Duality's RGB and alpha
+    (the coverage it estimates from camera rays of their own) agree with Cycles'."""
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    scene.render.resolution_x = scene.render.resolution_y = SIZE
+    S.open_box("WORLD")
+    scene.render.film_transparent = True
+    from addon.engine import LAST_RENDER
+    duality = np.stack([_duality(scene, s) for s in SEEDS[:K]])
+    assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
+    cycles = np.stack([_cycles(scene, s) for s in SEEDS[:K]])
+    sky = cycles[..., 3].mean(0) < 1e-6
+    assert sky.sum() >= 24 and (cycles[..., 3].mean(0) > 1 - 1e-6).sum() >= 200, "the view must hold sky and box"
+    assert np.all(duality[:, sky, :3] == 0) and np.all(duality[:, sky, 3] == 0)
+    for what, d, c in (("rgb", duality[..., :3], cycles[..., :3]),
+                       ("alpha", np.repeat(duality[..., 3:], 3, -1), np.repeat(cycles[..., 3:], 3, -1))):
+        z_mean, z_blocks = agreement(d, c)
+        msg = f"transparent film, {what}: mean Duality {d.mean():.5f} vs Cycles {c.mean():.5f}, z = {z_mean:.2f}; blocks {np.round(z_blocks, 2)}"
+        assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < 3), msg
 
 
 @pytest.mark.parametrize("camera_kind", ["DOF", "ORTHO"])
