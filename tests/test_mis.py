@@ -566,6 +566,13 @@ def _paths_open(scene, heuristic, seed, limit=4):
             return _vx(-camera.forward, inf=True)
         return _sub_vx(cam, j, i)
 
+    def keep_s0(c, t, g, x0s, recs, li):
+        """The first `limit` s = 0 contributions c over paths g, x0s their emitter vertices."""
+        for m, i in enumerate(c.sample[:limit] if c is not None else ()):
+            pos = int(np.searchsorted(g, i))
+            xs = [x0s[pos]] + [cvx(j, i) for j in range(t - 2, -1, -1)]
+            found.append((0, t, c.weight[m], xs, recs[pos], li))
+
     for k in range(1, K + 1):
         for s in range(0, k + 1):
             t = k + 1 - s
@@ -583,13 +590,7 @@ def _paths_open(scene, heuristic, seed, limit=4):
                     x0s = [cvx(t - 1, i) for i in g]
                     recs = [_source_rec(scene, x0, li) for x0 in x0s]
                     from core.emitters import concat
-                    c = _emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt")
-                    if c is None:
-                        continue
-                    for m, i in enumerate(c.sample[:limit]):
-                        pos = int(np.searchsorted(g, i))
-                        xs = [x0s[pos]] + [cvx(j, i) for j in range(t - 2, -1, -1)]
-                        found.append((s, t, c.weight[m], xs, recs[pos], li))
+                    keep_s0(_emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt"), t, g, x0s, recs, li)
                 # lights the camera rays passed through (they block nothing): the light
                 # point stands in for vertex t-1, the prefix is the stored subpath
                 from core.emitters import concat
@@ -601,14 +602,8 @@ def _paths_open(scene, heuristic, seed, limit=4):
                     x0s = [_vx(cr.p[m], cr.n[m], cr.n[m], scene.tri_mat[cr.tri[m]] if on_tri else scene.black_material,
                                cr.tri[m] if on_tri else -1, lid=-1 if on_tri else cr.light[m]) for m in range(len(g))]
                     recs = [_source_rec(scene, x0, None) for x0 in x0s]
-                    c = _emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt",
-                                     vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd))
-                    if c is None:
-                        continue
-                    for m, i in enumerate(c.sample[:limit]):
-                        pos = int(np.searchsorted(g, i))
-                        xs = [x0s[pos]] + [cvx(j, i) for j in range(t - 2, -1, -1)]
-                        found.append((s, t, c.weight[m], xs, recs[pos], None))
+                    keep_s0(_emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt",
+                                         vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd)), t, g, x0s, recs, None)
                 continue
             sel = np.ones(n, bool)
             if t >= 2:
