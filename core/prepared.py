@@ -211,11 +211,10 @@ class PreparedScene:
         # geometry is the first n_blockers triangles, the light shapes have their own
         self.n_blockers = sum(len(t) for t in tris)
         shapes = [l for l in scene.lights if isinstance(l, (RectLight, DiskLight))]
-        self.sphere_material = -1
+        self.black_material = -1
         if analytic or shapes:   # what an escaped camera path's last vertex is: it absorbs
             materials.append(Material(name="(lights)", bsdf=Black()))
-            self.sphere_material = len(materials) - 1
-        self.black_material = self.sphere_material
+            self.black_material = len(materials) - 1
         shape_visible = []
         for light in shapes:
             materials.append(Material(name=f"{light.name} (emitter)", bsdf=Black(),
@@ -298,7 +297,6 @@ class PreparedScene:
         self.emitters.tri_camera_visible = np.concatenate([np.ones(self.n_blockers, bool)] + shape_visible)
         # camera rays may cross lights (shapes or spheres) on their way: the walk looks
         self.has_light_shapes = len(tri) > self.n_blockers or len(self.emitters.spheres) > 0
-        self.emitters.sphere_material[:] = self.sphere_material
         self.warnings = []
         if self.emitters.empty:
             self.warnings.append("scene has no light: no emitter with positive power, the image is black")

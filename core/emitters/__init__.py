@@ -241,7 +241,6 @@ class Emitters:
         self.escape_lights = [i for i in range(n) if self.kind[i] == ENV or
                               (self.kind[i] == SUN and not rows[i]["obj"].delta)]
         self.has_infinite = bool(np.any((self.kind == SUN) | (self.kind == ENV)))
-        self.sphere_material = np.full(n, -1, np.int32)   # set by the scene preparation
         # per scene triangle: camera rays see it (set by the scene preparation)
         self.tri_camera_visible = np.ones(0, bool)
 

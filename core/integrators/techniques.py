@@ -169,9 +169,9 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     """s >= 1, t >= 1: join light vertex s-1 (or a fresh emitter point when s = 1, t > 1)
     to camera vertex t-1 (a fresh sensor point when t = 1) with a shadow ray."""
     N = cam.N
-    # vertices on a sphere light absorb (black): nothing to connect; elsewhere a connection
-    # uses the non-delta part of the endpoint's material, whatever lobe the walk sampled
-    # there to continue (mixtures have both)
+    # escaped vertices (directions) and emitter vertices of hand-built subpaths are not
+    # joined; elsewhere a connection uses the non-delta part of the endpoint's material,
+    # whatever lobe the walk sampled there to continue (mixtures have both)
     if t >= 2 and s == 1:
         idx = _joinable(scene, cam, t - 1)[1]
     elif s >= 2 and t == 1:
@@ -200,8 +200,8 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
 
 
 def _joinable(scene, sub, j):
-    """(mask, indices) of the paths whose vertex j exists, has a non-delta part and is not
-    on a sphere light; the indices are the walk's own array for slot j when they are all
+    """(mask, indices) of the paths whose vertex j exists, has a non-delta part and is a
+    surface point (not a direction, nor a hand-built sphere-light vertex); the indices are the walk's own array for slot j when they are all
     of its paths (vertex_rows then reads its rows as they are). Kept per subpath."""
     memo = sub.__dict__.setdefault("_joinable", {})
     if j not in memo:
