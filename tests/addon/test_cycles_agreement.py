@@ -16,9 +16,11 @@ inflation: sum over blocks of the blocks' replicate variances / sum of their poo
 estimates (at least 1), which has 9 (K - 1) degrees of freedom. The image mean uses the
 larger of that and its own replicate variance. Checked on 14 independent seed sets each
 for the point and square-area scenes: the z-scores have standard deviation 0.97 and 1.05.
-Pass: the luminance mean of the image and of every 8 x 8 block agree within 3 combined
-standard errors (sqrt(se_duality^2 + se_cycles^2)); the relative standard error of the
-mean is ~0.25 %, so a 1 % unit error fails.
+Pass: the luminance mean of the image agrees within 3 combined standard errors
+(sqrt(se_duality^2 + se_cycles^2)), and every 8 x 8 block within the Bonferroni-corrected
+bound of the scene's 9 blocks at a family-wise false-alarm rate of 1e-3 (z < 3.86; the core
+tests use the same rule); the relative standard error of the mean is ~0.25 %, so a 1 % unit
+error fails.
 
 The sphere and soft-spot scenes turn Cycles' Soft Falloff off (on, Cycles darkens surfaces
 near the light: measured +0.8 % overall, +1.5 % near the light for Duality, z = 4.2; the
@@ -32,16 +34,17 @@ relative mean differences -0.14 %, -0.36 %, -0.01 % (z -0.50, -0.62, 0.08); scal
 exported light by 1.01 moves z to 2.15, 1.28, 6.90 (the sun scene is the noisiest, ~0.5 %
 relative standard error). In Blender 3.4 the spot scene is skipped: its Cycles multiplies
 the cone mask by the cosine to the axis (measured: Duality 7.9 % brighter, z = 20), which
-the core's Cycles >= 4.0 spot does not model. All lights stay out of the camera's view and
-no light lies between a surface and what it sees: the core's area lights are opaque, visible
-geometry while Cycles' lights are camera-invisible and do not block rays.
+the core's Cycles >= 4.0 spot does not model. Lights block no ray in either engine and are
+hidden from the camera as Blender's Ray Visibility says (AREA_IN_VIEW: hidden and shown).
 
-With 1 image mean and 9 blocks per scene, a perfect renderer still exceeds 3 SE somewhere
-with probability ~3% per scene; the seeds are fixed, so the test is deterministic.
-Should a change in the core's sampling make it fail, rerun with other seeds (SEEDS): a real
-bias stays, a fluctuation moves.
+A perfect renderer still fails a scene with probability ~0.4 % (0.27 % for the mean, 0.1 %
+for the blocks); the seeds are fixed, so the test is deterministic. Should a change in the
+core's sampling make it fail, rerun with other seeds (SEEDS): a real bias stays, a
+fluctuation moves.
 """
 from __future__ import annotations
+
+from statistics import NormalDist
 
 import numpy as np
 import pytest
@@ -52,6 +55,7 @@ import bpy_scenes as S  # noqa: E402
 
 BOUNCES = 3
 K = 6                       # replicates per engine
+BLOCK_Z = NormalDist().inv_cdf(1 - 1e-3 / (2 * 9))    # Bonferroni over a scene's 9 blocks: 3.86
 SEEDS = [11, 12, 13, 14, 15, 16]
 CYCLES_SPP = 64
 DUALITY_SPP = 32
@@ -171,14 +175,18 @@ def test_transparent_film_agrees_with_cycles(scene):
     duality = np.stack([_duality(scene, s) for s in SEEDS[:K]])
     assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
     cycles = np.stack([_cycles(scene, s) for s in SEEDS[:K]])
-    sky = cycles[..., 3].mean(0) < 1e-6
-    assert sky.sum() >= 24 and (cycles[..., 3].mean(0) > 1 - 1e-6).sum() >= 200, "the view must hold sky and box"
+    # sky: pixels without coverage in Cycles, nor in their 8 neighbours (an edge pixel's
+    # sliver of wall may be hit by one renderer's samples and missed by the other's)
+    bare = np.pad(cycles[..., 3].mean(0) < 1e-6, 1, constant_values=True)
+    sky = np.logical_and.reduce([bare[1 + dy:bare.shape[0] - 1 + dy, 1 + dx:bare.shape[1] - 1 + dx]
+                                 for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+    assert sky.sum() >= 16 and (cycles[..., 3].mean(0) > 1 - 1e-6).sum() >= 200, "the view must hold sky and box"
     assert np.all(duality[:, sky, :3] == 0) and np.all(duality[:, sky, 3] == 0)
     for what, d, c in (("rgb", duality[..., :3], cycles[..., :3]),
                        ("alpha", np.repeat(duality[..., 3:], 3, -1), np.repeat(cycles[..., 3:], 3, -1))):
         z_mean, z_blocks = agreement(d, c)
         msg = f"transparent film, {what}: mean Duality {d.mean():.5f} vs Cycles {c.mean():.5f}, z = {z_mean:.2f}; blocks {np.round(z_blocks, 2)}"
-        assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < 3), msg
+        assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < BLOCK_Z), msg
 
 
 @pytest.mark.parametrize("camera_kind", ["DOF", "ORTHO"])
@@ -223,4 +231,4 @@ def _check_agreement(scene, kind, camera_kind="PERSP", floor=None):
     msg = (f"{kind} ({camera_kind}, floor {floor}): mean Duality {md} vs Cycles {mc} (relative {md / mc - 1}), z = {z_mean:.2f}; "
            f"block z (max {np.abs(z_blocks).max():.2f}):\n{np.round(z_blocks, 2)}")
     assert abs(z_mean) < 3, msg
-    assert np.all(np.abs(z_blocks) < 3), msg
+    assert np.all(np.abs(z_blocks) < BLOCK_Z), msg
