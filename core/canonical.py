@@ -20,6 +20,16 @@ def quads(quads_list):
     return pts, np.array(idx)
 
 
+def box_walls(s=2.0):
+    """The six walls of the cube [-s, s]^3 as quads wound to face inwards (a closed room)."""
+    return quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],
+                  [[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],
+                  [[-s, -s, s], [s, -s, s], [s, s, s], [-s, s, s]],
+                  [[-s, -s, -s], [-s, s, -s], [s, s, -s], [s, -s, -s]],
+                  [[-s, -s, -s], [-s, -s, s], [-s, s, s], [-s, s, -s]],
+                  [[s, -s, -s], [s, s, -s], [s, s, s], [s, -s, s]]])
+
+
 def cornell_box(width=256, height=256, light_radiance=(17.0, 12.0, 4.0), fov_deg=39.3) -> Scene:
     """The Cornell box with the official measured geometry (mm) and camera."""
     floor = [[552.8, 0, 0], [0, 0, 0], [0, 0, 559.2], [549.6, 0, 559.2]]

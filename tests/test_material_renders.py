@@ -38,7 +38,7 @@ import numpy as np
 import pytest
 
 from core import bsdfs
-from core.canonical import quads, uv_sphere
+from core.canonical import box_walls, quads, uv_sphere
 from core.prepared import PreparedScene, bilinear
 from core.render import RenderSettings, render
 from core.scene import (Diffuse, Glass, Glossy, Material, Mesh, Mirror, Mix, OrthographicCamera, PinholeCamera,
@@ -74,12 +74,7 @@ def ball_box(bsdf, width=W, height=H):
     """A closed diffuse box (walls 0.6), a rectangle light facing down from the ceiling, a
     smooth-shaded ball of `bsdf` on the floor, a pinhole camera inside."""
     s = 2.0
-    walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],
-                   [[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],
-                   [[-s, -s, s], [s, -s, s], [s, s, s], [-s, s, s]],
-                   [[-s, -s, -s], [-s, s, -s], [s, s, -s], [s, -s, -s]],
-                   [[-s, -s, -s], [-s, -s, s], [-s, s, s], [-s, s, -s]],
-                   [[s, -s, -s], [s, s, -s], [s, s, s], [s, -s, s]]])
+    walls = box_walls(s)
     bp, bi, bn = uv_sphere((0.2, -1.1, 0.6), 0.9, 16, 8, smooth=True)
     light = RectLight((-0.7, 1.95, -0.3), (1.4, 0, 0), (0, 0, 1.4), (6, 6, 6), "light")
     mats = [Material("wall", Diffuse((0.6, 0.6, 0.6))), Material("ball", bsdf)]

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from core.canonical import quads
+from core.canonical import box_walls, quads
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.scene import (Diffuse, Material, Mesh, OrthographicCamera, RectLight, Scene, SceneError,
@@ -129,12 +129,7 @@ def test_focus_plane_is_sharp():
 
 def box_scene(cam):
     s = 2.0
-    walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],
-                   [[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],
-                   [[-s, -s, s], [s, -s, s], [s, s, s], [-s, s, s]],
-                   [[-s, -s, -s], [-s, s, -s], [s, s, -s], [s, -s, -s]],
-                   [[-s, -s, -s], [-s, -s, s], [-s, s, s], [-s, s, -s]],
-                   [[s, -s, -s], [s, s, -s], [s, s, s], [s, -s, s]]])
+    walls = box_walls(s)
     block = quads([[[-0.5, -2, 0.3], [0.5, -2, 0.3], [0.5, -0.8, 0.3], [-0.5, -0.8, 0.3]],
                    [[-0.5, -0.8, 0.3], [0.5, -0.8, 0.3], [0.5, -0.8, 1.3], [-0.5, -0.8, 1.3]]])
     light = RectLight((-0.6, 1.95, -0.2), (1.2, 0, 0), (0, 0, 1.0), (8, 8, 8), "light")   # facing down
