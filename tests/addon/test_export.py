@@ -307,16 +307,22 @@ def test_instances_negative_scale_modifiers_and_hidden(scene):
     assert len(_mesh(ex, "label").indices) > 0                # text converted to a mesh
 
 
+def _node_group(name, tree_type, inp, out):
+    """A node group with one input and one output socket, each (name, socket type)."""
+    group = bpy.data.node_groups.new(name, tree_type)
+    if hasattr(group, "interface"):                      # Blender >= 4.0
+        group.interface.new_socket(inp[0], in_out="INPUT", socket_type=inp[1])
+        group.interface.new_socket(out[0], in_out="OUTPUT", socket_type=out[1])
+    else:
+        group.inputs.new(inp[1], inp[0])
+        group.outputs.new(out[1], out[0])
+    return group
+
+
 def _instance_on_grid_group(instance_obj):
     """Geometry nodes: a 2 x 2 grid's points, each carrying an instance of `instance_obj`
     (Object Info), replacing the modifier's input geometry."""
-    group = bpy.data.node_groups.new("scatter", "GeometryNodeTree")
-    if hasattr(group, "interface"):                      # Blender >= 4.0
-        group.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
-        group.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
-    else:
-        group.inputs.new("NodeSocketGeometry", "Geometry")
-        group.outputs.new("NodeSocketGeometry", "Geometry")
+    group = _node_group("scatter", "GeometryNodeTree", ("Geometry", "NodeSocketGeometry"), ("Geometry", "NodeSocketGeometry"))
     group.nodes.new("NodeGroupInput")
     gout = group.nodes.new("NodeGroupOutput")
     grid = group.nodes.new("GeometryNodeMeshGrid")
@@ -826,13 +832,7 @@ def test_world_radiance_is_color_times_strength(scene):
 
 def _shader_group(name):
     """A node group: Diffuse BSDF whose colour is the group input 'Tint', out as 'BSDF'."""
-    group = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    if hasattr(group, "interface"):                      # Blender >= 4.0
-        group.interface.new_socket("Tint", in_out="INPUT", socket_type="NodeSocketColor")
-        group.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader")
-    else:
-        group.inputs.new("NodeSocketColor", "Tint")
-        group.outputs.new("NodeSocketShader", "BSDF")
+    group = _node_group(name, "ShaderNodeTree", ("Tint", "NodeSocketColor"), ("BSDF", "NodeSocketShader"))
     gin = group.nodes.new("NodeGroupInput")
     gout = group.nodes.new("NodeGroupOutput")
     d = group.nodes.new("ShaderNodeBsdfDiffuse")
