@@ -152,6 +152,20 @@ class Subpath:
         self.live[j] = (idx, keep, None)
 
 
+def _link(prev, p, d, inf=None):
+    """Unit direction from points p back to the previous vertices prev, and their squared
+    distance: between the stored vertices, not from the offset ray origin, so forward and
+    reverse densities see the same geometry. `inf`: paths whose previous vertex is a
+    direction at infinity (the direction is exact, -d, and the density planar: d2 = 1)."""
+    seg = prev - p
+    d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
+    w = scale(seg, 1.0 / np.sqrt(d2))
+    if inf is not None:
+        w = np.where(inf[:, None], -d, w).astype(np.float32)
+        d2 = np.where(inf, 1.0, d2)
+    return w, d2
+
+
 MAX_CROSSINGS = 8      # lights one ray segment can pass through (per kind: shapes, spheres)
 
 
@@ -182,13 +196,7 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
             return
         f = np.nonzero(facing)[0]
         sel, kind_ids, p, n = sel[f], kind_ids[f], p[f], n[f]
-        seg = (prev[sel] - p).astype(np.float32)
-        d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
-        w = (seg / np.sqrt(d2).astype(np.float32)[:, None]).astype(np.float32)
-        if inf is not None and inf[sel].any():         # after a direction at infinity
-            i = inf[sel]
-            w = np.where(i[:, None], -d[sel], w).astype(np.float32)
-            d2 = np.where(i, 1.0, d2)
+        w, d2 = _link(prev[sel], p, d[sel], inf[sel] if inf is not None and inf[sel].any() else None)
         fwd = pdf_dir[sel] * np.abs(dot(w, n)) / d2
         sub.crossings.append(Crossing(depth, idx[sel], kind_ids if on_tri else None, None if on_tri else kind_ids,
                                       p, n, w, d2, beta[sel], fwd))
@@ -327,17 +335,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         if not len(idx):
             break
         s = scene.surface(tri, u, v)
-        # distance between the stored vertices, not from the offset ray origin, so forward
-        # and reverse densities see the same geometry
-        seg = prev_p - s.p
-        d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
-        dist = np.sqrt(d2)
-        wprev = scale(seg, 1.0 / dist)
-        if depth == 1 and sub.inf0.any():
-            # after a vertex at infinity: the direction is exact, the density planar
-            inf = sub.inf0[idx]
-            wprev = np.where(inf[:, None], -d, wprev).astype(np.float32)
-            d2 = np.where(inf, 1.0, d2)
+        wprev, d2 = _link(prev_p, s.p, d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
         put(sub.d2prev, d2)
         cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
         put(sub.pdf_fwd, pdf_dir * np.abs(cg) / d2)

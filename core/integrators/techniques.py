@@ -74,9 +74,9 @@ def _concat(parts):
 
 
 def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
-    """s = 0: camera vertex t-1 lies on an emitter (an emissive triangle, a sphere light in
-    hand-built subpaths,
-    or (a vertex at infinity) the environment or a sun with a non-zero angle."""
+    """s = 0: camera vertex t-1 lies on an emitter (an emissive triangle; a sphere light in
+    hand-built subpaths; at infinity the environment or a sun with a non-zero angle), or
+    the ray to it crossed a light (`cam.crossings`: lights block nothing)."""
     em = scene.emitters
     hits = cam.__dict__.get("emissive", {}).get(t - 1)
     if hits is not None and not len(em.spheres) and not em.escape_lights and not cam.crossings:
@@ -201,8 +201,8 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
 
 def _joinable(scene, sub, j):
     """(mask, indices) of the paths whose vertex j exists, has a non-delta part and is a
-    surface point (not a direction, nor a hand-built sphere-light vertex); the indices are the walk's own array for slot j when they are all
-    of its paths (vertex_rows then reads its rows as they are). Kept per subpath."""
+    surface point (not a direction, nor a hand-built sphere-light vertex); the indices are
+    the walk's own array for slot j when they are all of its paths (vertex_rows then reads its rows as they are). Kept per subpath."""
     memo = sub.__dict__.setdefault("_joinable", {})
     if j not in memo:
         mask = (sub.length > j) & scene.connectable(sub.mat[j]) & (sub.light_id[j] == -1)
