@@ -103,17 +103,18 @@ def world_light(world, warn):
 
 
 def _environment_image(node, reader, stack, where, warn):
-    """Linear float32 (H, W, 3), top row first, of an Environment Texture node; None (with a
-    warning) when it cannot be used."""
+    """(pixels, rotation): linear float32 (H, W, 3), top row first, of an Environment Texture
+    node and the rotation of a Mapping node on its vector (or None); pixels None (with a
+    warning) when the image cannot be used."""
     label = f"{where}, node '{node.name}'"
     image = getattr(node, "image", None)
     if image is None:
         warn(f"{label}: no image; using the background's constant colour")
-        return None
+        return None, None
     if getattr(node, "projection", "EQUIRECTANGULAR") != "EQUIRECTANGULAR":
         warn(f"{label}: {node.projection.lower()} projection is not supported (equirectangular only); "
              f"using the background's constant colour")
-        return None
+        return None, None
     rotation = None
     vec = node.inputs.get("Vector")
     if vec is not None and vec.is_linked:
