@@ -29,6 +29,7 @@ OVERRIDES = (
     ("seed", "seed", int),
     ("time_limit", "time_limit", float),
     ("threads", "threads", int),
+    ("workers", "parallel", str.upper),
     ("strategy_passes", "strategy_passes", bool),
     ("strategy_max_length", "strategy_max_length", int),
     ("unweighted", "strategy_unweighted", bool),
@@ -94,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--time-limit", type=_positive("time-limit", 0, float), metavar="SECONDS",
                    help="stop after this many seconds (0: no limit)")
     r.add_argument("--threads", type=_positive("threads", 0), metavar="N", help="render threads (0: all cores)")
+    r.add_argument("--workers", choices=("processes", "threads"),
+                   help="render in worker processes (default: faster) or in threads of one process")
     r.add_argument("--strategy-passes", action=argparse.BooleanOptionalAction, default=None,
                    help="add one pass per technique s{s}_t{t} (--no-strategy-passes: none)")
     r.add_argument("--strategy-max-length", type=_positive("strategy-max-length"), metavar="K",
@@ -368,6 +371,8 @@ def cmd_render(args) -> int:
     summary = f"{used['resolution'][0]}x{used['resolution'][1]}, {used.get('integrator', '?')}"
     if stats:
         summary += f", {stats.get('spp', 0):g} spp, {stats.get('rays_per_second', 0) / 1e6:.2f} Mrays/s"
+        if stats.get("threads", 1) > 1:
+            summary += f", {stats['threads']} {stats.get('parallel', 'threads')}"
     print(f"{PROG} render: wrote {out} ({summary}) in {total:.2f} s")
     if stats_path:
         doc = {

@@ -75,6 +75,11 @@ def cancel_requested(engine) -> bool:
     return engine.test_break()
 
 
+def _workers(stats) -> str:
+    n = stats.get("threads", 1)
+    return f" | {n} {stats.get('parallel', 'threads')}" if n > 1 else ""
+
+
 def _status(engine, text):
     """update_stats, also kept in LAST_RENDER["status"] (the last 100 lines) for tools and tests."""
     engine.update_stats("", text)
@@ -129,9 +134,7 @@ class _Progress:
         eng = self.engine
         frac = p.samples_done / p.samples_total if p.samples_total else 1.0
         eng.update_progress(min(frac, 1.0))
-        accel = getattr(self.prep, "accel", None)
-        rays = sum(accel.counts.values()) if accel is not None else 0
-        rate = rays / p.elapsed if p.elapsed > 0 else 0.0
+        rate = p.rays / p.elapsed if p.elapsed > 0 else 0.0
         remaining = p.elapsed / frac * (1 - frac) if frac > 0 else 0.0
         if self.settings.time_limit:
             remaining = min(remaining, max(self.settings.time_limit - p.elapsed, 0.0))
@@ -232,11 +235,13 @@ def render_depsgraph(engine, depsgraph):
         stats["total_seconds"] = time.perf_counter() - t_start
         LAST_RENDER.update(ok=True, cancelled=out.cancelled, stats=stats, result=out)
         for w in out.warnings:
-            if w not in LAST_RENDER["warnings"]:
+            if w not in LAST_RENDER["warnings"]:      # the render's own, e.g. workers that did not start
+                warn(w)
                 LAST_RENDER["warnings"].append(w)
         rate = stats.get("rays_per_second", 0.0)
         _status(engine, f"Duality {settings.integrator.upper()} | {'Cancelled' if out.cancelled else 'Done'} | "
-                        f"{out.spp:.0f} spp in {stats['wall_seconds']:.2f} s | {_rate(rate)}")
+                        f"{out.spp:.0f} spp in {stats['wall_seconds']:.2f} s | {_rate(rate)}"
+                        f"{_workers(stats)}")
         engine.update_progress(1.0)
     except ExportCancelled:
         LAST_RENDER["cancelled"] = True

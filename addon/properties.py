@@ -47,6 +47,14 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
         name="Time Limit", description="Stop after this many seconds (0 = no limit); stops at a whole pass",
         default=0.0, min=0.0, soft_max=3600.0)
     threads: IntProperty(name="Threads", description="Render threads (0 = all cores)", default=0, min=0, soft_max=64)
+    parallel: EnumProperty(
+        name="Workers", description="Where the threads render: in worker processes of their own or in Blender's process",
+        items=(
+            ("PROCESSES", "Processes", "Worker processes (one Python each: faster), starting while the first "
+                                  "samples render in Blender; threads when they cannot start"),
+            ("THREADS", "Threads", "Threads in Blender's process (one Python shared: slower, no extra memory)"),
+        ),
+        default="PROCESSES")
     strategy_passes: BoolProperty(
         name="Strategy Passes", description="Write one render pass per technique (s, t): its MIS-weighted contribution",
         default=False, update=_update_passes)
@@ -63,7 +71,7 @@ def settings_dict(props) -> dict:
     return dict(
         integrator=props.integrator.lower(), spp=int(props.samples), max_length=int(props.max_length),
         rr_start=int(props.rr_start), mis=props.mis.lower(), seed=int(props.seed),
-        threads=int(props.threads), time_limit=float(props.time_limit),
+        threads=int(props.threads), parallel="threads" if props.parallel == "THREADS" else "auto", time_limit=float(props.time_limit),
         technique_films=bool(props.strategy_passes), technique_max_length=int(props.strategy_max_length),
         technique_unweighted=bool(props.strategy_passes and props.strategy_unweighted))
 

@@ -99,6 +99,7 @@ class DUALITY_RENDER_PT_performance(DualityPanel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         layout.prop(context.scene.duality, "threads")
+        layout.prop(context.scene.duality, "parallel")
 
 
 class DUALITY_LIGHT_PT_light(bpy.types.Panel):

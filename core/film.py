@@ -2,19 +2,77 @@
 technique (s, t). Sums are float64 (float32 sums over thousands of samples drift by ~1e-4)
 and are added in batch order, so the image does not depend on the thread count.
 Every film is divided by the samples per pixel: camera samples and light-tracing splats
-alike (one light path per camera sample)."""
+alike (one light path per camera sample).
+
+A batch is first reduced to its per-pixel sums (`batch_sums`, where the batch was rendered:
+a worker thread or process), over the pixels it touched only; `Film.add` then adds them.
+Both halves do the same float64 additions in the same order wherever a batch was rendered,
+so threads and processes give the same image bit for bit."""
 from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 
 
-def _bincount3(pixel, rgb, n, weight=None):
-    """Per-pixel sums of rgb (times weight), one channel at a time (numpy is slow on
-    (N, 3) arrays broadcast against an (N,) column)."""
-    out = np.empty((n, 3))
-    for c in range(3):
-        w = rgb[:, c] if weight is None else rgb[:, c] * weight
-        out[:, c] = np.bincount(pixel, weights=w, minlength=n)
+def _pixel_sums(pixel, columns, n):
+    """(touched pixels, their (m, k) sums of k weight columns) over a film of n pixels.
+    Either way a pixel's values are added in the same order as a bincount over the whole film
+    adds them: where the batch covers the film, by that bincount (then dropping pixels that
+    got nothing); where it is sparse, over the indices of np.unique (sorting costs more than
+    a film-sized bincount, but allocates only what the batch touched)."""
+    dense = 4 * len(pixel) >= n
+    if dense:
+        slot, m = pixel, n
+    else:
+        touched, slot = np.unique(pixel, return_inverse=True)
+        m = len(touched)
+    out = np.empty((m, len(columns)))
+    for c, w in enumerate(columns):
+        out[:, c] = np.bincount(slot, weights=w, minlength=m)
+    if dense:
+        touched = np.flatnonzero(np.any(out != 0, axis=1))
+        out = out[touched]
+    return touched, out
+
+
+def _rgb(value, weight=None):
+    """The three channels (times weight) as columns: numpy is slow on (N, 3) arrays
+    broadcast against an (N,) column."""
+    return [value[:, c] if weight is None else value[:, c] * weight for c in range(3)]
+
+
+@dataclass
+class BatchSums:
+    """One batch reduced to per-pixel sums: each film entry is (touched pixels, sums)."""
+    samples: int
+    combined: tuple
+    weighted: dict = field(default_factory=dict)
+    unweighted: dict = field(default_factory=dict)
+    alpha: Optional[tuple] = None
+    dropped: int = 0
+
+
+def batch_sums(n: int, n_samples: int, items, weighted=(), unweighted=(), coverage=None) -> BatchSums:
+    """Reduce one render batch on a film of n pixels: items are (s, t, pixel, value, weight,
+    dropped) entries (see core.integrators); weighted / unweighted name the techniques that
+    have films; coverage is (pixel, 0/1 per sample) when the render estimates alpha."""
+    if items:
+        pix = np.concatenate([it[2] for it in items])
+        value = np.concatenate([it[3] for it in items])
+        weight = np.concatenate([it[4] for it in items])
+        combined = _pixel_sums(pix, _rgb(value, weight), n)
+    else:
+        combined = (np.zeros(0, np.int64), np.zeros((0, 3)))
+    out = BatchSums(n_samples, combined, dropped=sum(it[5] for it in items))
+    for s, t, pixel, value, weight, _ in items:
+        if (s, t) in weighted:
+            out.weighted[(s, t)] = _pixel_sums(pixel, _rgb(value, weight), n)
+        if (s, t) in unweighted:
+            out.unweighted[(s, t)] = _pixel_sums(pixel, _rgb(value), n)
+    if coverage is not None:
+        out.alpha = _pixel_sums(coverage[0], [coverage[1]], n)
     return out
 
 
@@ -29,25 +87,18 @@ class Film:
         self.samples = 0              # camera samples (= light paths) accumulated
         self.dropped = 0              # non-finite contributions discarded
 
-    def add(self, batch) -> None:
-        """batch: (n_samples, [(s, t, pixel, value, weight, dropped)][, (pixel, coverage)])
-        from one render batch."""
-        n_samples, items = batch[0], batch[1]
-        if len(batch) > 2:
-            pix, cov = batch[2]
-            self.alpha += np.bincount(pix, weights=cov, minlength=self.n)
-        if items:
-            pix = np.concatenate([it[2] for it in items])
-            for c in range(3):
-                w = np.concatenate([it[3][:, c] * it[4] for it in items])
-                self.combined[:, c] += np.bincount(pix, weights=w, minlength=self.n)
-        for s, t, pixel, value, weight, dropped in items:
-            self.dropped += dropped
-            if (s, t) in self.weighted:
-                self.weighted[(s, t)] += _bincount3(pixel, value, self.n, weight)
-            if (s, t) in self.unweighted:
-                self.unweighted[(s, t)] += _bincount3(pixel, value, self.n)
-        self.samples += n_samples
+    def add(self, sums: BatchSums) -> None:
+        """Add one batch's sums (batches in order: see the module docstring)."""
+        idx, val = sums.combined
+        self.combined[idx] += val
+        for films, part in ((self.weighted, sums.weighted), (self.unweighted, sums.unweighted)):
+            for st, (idx, val) in part.items():
+                films[st][idx] += val
+        if sums.alpha is not None:
+            idx, val = sums.alpha
+            self.alpha[idx] += val[:, 0]
+        self.dropped += sums.dropped
+        self.samples += sums.samples
 
     def alpha_image(self) -> np.ndarray:
         spp = self.samples / self.n if self.samples else 1.0

@@ -2,11 +2,13 @@
 
 Samples are numbered pass-major (sample i is pixel i % P of pass i // P, P = crop pixels)
 and cut into fixed batches; batch b draws from its own random stream (seed, b) and the film
-adds batches in order, so the same seed gives the same image with any thread count. Two
-worker threads keep both cores busy: Embree and numpy release the GIL."""
+adds batches in order, so the same seed gives the same image with any thread count. Batches
+run in worker processes (core.workers: one GIL each) or in worker threads (Embree and numpy
+release the GIL, but two threads still reach only ~1.45x one); both give the same image."""
 from __future__ import annotations
 
 import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -14,7 +16,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .film import Film
+from . import workers
+from .film import BatchSums, Film, batch_sums
 from .integrators import bpt, lt, pt
 from .paths import BALANCE, POWER, UNIFORM
 from .prepared import PreparedScene
@@ -39,6 +42,8 @@ class RenderSettings:
     time_limit: float = 0.0            # seconds, 0 = none; stops at a pass boundary
     alpha: bool = False                # estimate coverage: the share of camera rays that hit geometry
     batch_size: int = 1 << 17          # samples per batch (see below)
+    parallel: str = "auto"             # 'processes', 'threads', or 'auto': processes where
+                                       # they are available and there is more than one batch
 
     # Batches are large because the two worker threads share the GIL: every numpy call
     # takes and drops it, and the handovers, not the arithmetic, limit two threads; 2^17
@@ -49,6 +54,9 @@ class RenderSettings:
     def validate(self) -> None:
         self.integrator = str(self.integrator).lower()
         self.mis = str(self.mis).lower()
+        self.parallel = str(self.parallel).lower()
+        if self.parallel not in ("auto", "processes", "threads"):
+            raise SceneError(f"render settings: parallel must be auto, processes or threads, got {self.parallel!r}")
         if self.integrator not in INTEGRATORS:
             raise SceneError(f"render settings: integrator must be one of pt, lt, bpt, got {self.integrator!r}")
         if self.mis not in (BALANCE, POWER, UNIFORM):
@@ -114,6 +122,18 @@ def _plan(n_pix: int, spp: int, batch: int):
     return [(a, min(per, total - a)) for a in range(0, total, per)]
 
 
+def render_batch_sums(prep: PreparedScene, settings: RenderSettings, plan, films, b: int) -> BatchSums:
+    """Render batch b of `plan` and reduce it to film sums; films = (techniques with a
+    weighted film, techniques with an unweighted film). Threads and processes both call this."""
+    first, count = plan[b]
+    n_pix = prep.camera.n_pixels
+    rng = batch_rng(settings.seed, b)
+    pixel = (np.arange(first, first + count) % n_pix).astype(np.int64)
+    items = INTEGRATORS[settings.integrator].render_batch(prep, settings, pixel, rng)
+    coverage = _coverage(prep, pixel, batch_rng(settings.seed, b, 1)) if settings.alpha else None
+    return batch_sums(n_pix, count, items, films[0], films[1], coverage)
+
+
 def render(scene, settings: Optional[RenderSettings] = None,
            progress: Optional[Callable[[Progress], None]] = None,
            cancel: Optional[Callable[[], bool]] = None) -> RenderResult:
@@ -129,37 +149,26 @@ def render(scene, settings: Optional[RenderSettings] = None,
     techniques = (technique_list(settings.technique_max_length, settings.integrator, getattr(cam, "hittable", False))
                   if settings.technique_films else [])
     film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted)
-    integrator = INTEGRATORS[settings.integrator]
+    films = (tuple(film.weighted), tuple(film.unweighted))
     plan = _plan(n_pix, int(settings.spp), int(settings.batch_size))
     threads = settings.threads or min(2, os.cpu_count() or 1)
-    accel = prep.accel
-    counts0, embree0 = dict(accel.counts), accel.seconds
-
-    def run_batch(b: int):
-        first, count = plan[b]
-        rng = batch_rng(settings.seed, b)
-        pixel = (np.arange(first, first + count) % n_pix).astype(np.int64)
-        items = integrator.render_batch(prep, settings, pixel, rng)
-        if settings.alpha:
-            return count, items, _coverage(prep, pixel, batch_rng(settings.seed, b, 1))
-        return count, items
-
-    cancelled = False
+    warnings = list(prep.warnings)
     t_render = time.perf_counter()
+    runner = _Runner(prep, settings, plan, films, threads, warnings)
+    cancelled = False
     if not prep.emitters.empty:
-        with ThreadPoolExecutor(max_workers=threads) as pool:
+        with runner, ThreadPoolExecutor(max_workers=threads) as pool:
             pending = {}
             nxt = 0
             for b in range(len(plan)):
                 while nxt < len(plan) and nxt < b + threads + 1:
-                    pending[nxt] = pool.submit(run_batch, nxt)
+                    pending[nxt] = pool.submit(runner, nxt)
                     nxt += 1
                 film.add(pending.pop(b).result())
                 elapsed = time.perf_counter() - t_render
                 if progress is not None:
-                    traced = sum(accel.counts.values()) - sum(counts0.values())
                     progress(Progress(film.samples, n_pix * settings.spp, film.samples / n_pix, elapsed, film,
-                                      traced, accel.seconds - embree0))
+                                      *runner.traced()))
                 at_pass_end = film.samples % n_pix == 0
                 if cancel is not None and cancel():
                     cancelled = True
@@ -173,9 +182,8 @@ def render(scene, settings: Optional[RenderSettings] = None,
     else:
         film.samples = n_pix * settings.spp
     wall = time.perf_counter() - t_render
-    counts = {k: accel.counts[k] - counts0[k] for k in counts0}
-    embree = accel.seconds - embree0
-    rays = sum(counts.values())
+    counts = runner.counts()
+    rays, embree = runner.traced()
     stats = {
         "integrator": settings.integrator,
         "wall_seconds": wall,
@@ -191,6 +199,7 @@ def render(scene, settings: Optional[RenderSettings] = None,
         "embree_seconds": embree,
         "embree_share": embree / (wall * threads) if wall > 0 else 0.0,
         "threads": threads,
+        "parallel": "processes" if runner.used_processes else "threads",
         "triangles": prep.n_triangles,
         "dropped_nonfinite": film.dropped,
     }
@@ -199,8 +208,86 @@ def render(scene, settings: Optional[RenderSettings] = None,
         spp=film.samples / n_pix,
         techniques={st: film.image(a) for st, a in film.weighted.items()},
         unweighted={st: film.image(a) for st, a in film.unweighted.items()},
-        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=list(prep.warnings),
+        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=warnings,
         alpha=film.alpha_image() if settings.alpha else None)
+
+
+class _Runner:
+    """Renders batch b (`runner(b)` -> BatchSums) in the worker processes once they hold the
+    render, else in this process's threads, and counts the rays and Embree time of both.
+    As a context manager it starts the workers (core.workers) and releases them after."""
+
+    def __init__(self, prep, settings, plan, films, threads, warnings):
+        self.prep, self.settings, self.plan, self.films = prep, settings, plan, films
+        self.threads, self.warnings = threads, warnings
+        self.accel = prep.accel
+        self.counts0, self.embree0 = dict(self.accel.counts), self.accel.seconds
+        self.remote_counts = dict.fromkeys(self.counts0, 0)
+        self.remote_embree = 0.0
+        self.lock = threading.Lock()
+        self.pool = None            # the leased workers, once they hold this render
+        self.leased = None
+        self.loader = None
+        self.used_processes = False
+
+    def __enter__(self):
+        if self._processes_wanted():
+            self.loader = threading.Thread(target=self._load, name="duality-workers", daemon=True)
+            self.loader.start()
+            if self.settings.parallel == "processes":
+                self.loader.join()
+            # else threads render the first batches while the workers start (~0.3 s of
+            # imports); a batch is the same wherever it is rendered, so the hand-over
+            # cannot change the image
+        return self
+
+    def __exit__(self, *exc):
+        if self.loader is not None:
+            self.loader.join()
+        if self.leased is not None:
+            workers.release(self.leased)
+            self.leased = self.pool = None
+
+    def _processes_wanted(self) -> bool:
+        s = self.settings
+        if s.parallel == "threads" or self.threads < 2 or not workers.available():
+            return False
+        return s.parallel == "processes" or len(self.plan) > 1
+
+    def _load(self):
+        try:
+            self.leased = workers.lease(self.threads)
+            self.leased.load(self.prep.scene, self.settings, self.plan, self.films)
+            self.pool = self.leased
+        except Exception as e:      # noqa: BLE001 - whatever fails, threads render
+            self.warnings.append(f"render workers: {e}; rendering with threads")
+
+    def __call__(self, b: int) -> BatchSums:
+        pool = self.pool
+        if pool is not None:
+            try:
+                sums, rays, seconds = pool.run(b)
+            except workers.WorkerError as e:
+                with self.lock:
+                    if self.pool is not None:
+                        self.pool = None
+                        self.warnings.append(f"render workers: {e}; the render goes on in threads")
+            else:
+                with self.lock:
+                    self.used_processes = True
+                    for k, n in rays.items():
+                        self.remote_counts[k] += n
+                    self.remote_embree += seconds
+                return sums
+        return render_batch_sums(self.prep, self.settings, self.plan, self.films, b)
+
+    def counts(self) -> dict:
+        """Rays traced by kind in this render so far."""
+        return {k: self.accel.counts[k] - self.counts0[k] + self.remote_counts[k] for k in self.counts0}
+
+    def traced(self):
+        """(rays, Embree thread-seconds) of this render so far."""
+        return sum(self.counts().values()), self.accel.seconds - self.embree0 + self.remote_embree
 
 
 def _coverage(prep, pixel, rng):

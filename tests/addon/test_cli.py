@@ -113,7 +113,8 @@ def test_help_lists_the_commands_and_options():
     r = run("render", "--help")
     assert r.returncode == 0
     for opt in ("--integrator", "--samples", "--max-length", "--mis", "--seed", "--strategy-passes",
-                "--strategy-max-length", "--unweighted", "--resolution", "--threads", "--output", "--stats"):
+                "--strategy-max-length", "--unweighted", "--resolution", "--threads", "--workers", "--output",
+                "--stats"):
         assert opt in r.stdout, opt
     r = run()
     assert r.returncode == 2 and "render" in r.stderr
@@ -168,6 +169,24 @@ def test_png_and_overrides(blends, tmp_path):
     assert (s["integrator"], s["samples"], s["mis"], s["max_length"], s["seed"]) == ("bpt", 2, "power", 4, 3)
     assert s["strategy_max_length"] == SAVED["strategy_max_length"]      # not given: kept
     assert doc["spp"] == 2 and doc["samples"] == 8 * 6 * 2
+
+
+def test_workers_processes_and_threads_write_the_same_image(blends, tmp_path):
+    """--workers: processes (the default; the first batches may render in threads while the
+    workers start) and threads give the same pixels, bit for bit."""
+    scene, _ = blends
+    images = {}
+    for mode in ("processes", "threads"):
+        out = tmp_path / f"{mode}.exr"
+        r = run("render", scene, "--samples", "16", "--resolution", "64x64", "--threads", "2",
+                "--workers", mode, "--output", str(out))     # 2 engine batches of 32768 samples
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "render workers" not in r.stderr, r.stderr      # they started (no fallback warning)
+        if mode == "threads":
+            assert "2 threads" in r.stdout, r.stdout
+        images[mode] = exr_layers(str(out))["Combined"]
+    assert np.array_equal(images["processes"], images["threads"])
+    assert_clean_failure(run("render", scene, "--workers", "fibres"), 2, "invalid choice")
 
 
 def test_unweighted_passes_on_request(blends, tmp_path):

@@ -85,6 +85,12 @@ def test_settings_defaults_and_core_settings(scene):
     assert s.technique_films and s.technique_unweighted and s.time_limit == 2.5 and s.threads == 1
     d.strategy_passes = False
     assert not settings_from_scene(scene).technique_unweighted     # no films, no unweighted films
+    assert {i.identifier for i in d.bl_rna.properties["parallel"].enum_items} == {"PROCESSES", "THREADS"}
+    d.property_unset("parallel")
+    assert d.parallel == "PROCESSES" and settings_from_scene(scene).parallel == "auto"
+    d.parallel = "THREADS"
+    assert settings_from_scene(scene).parallel == "threads"
+    d.property_unset("parallel")
 
 
 def test_missing_native_module_is_named(scene, monkeypatch):
