@@ -47,6 +47,8 @@ def _vector_field(name: str, doc: str):
 
     def put(self, value):
         self._full[name] = value
+        if name in ("ng", "ns"):
+            self.flat_normals = False      # set by hand: ns may differ from ng
         for _, f, _ in self.live.values():
             for k in (name,) + _DERIVED[name]:
                 f.pop(k, None)
@@ -104,6 +106,7 @@ class Subpath:
         self.inf0 = np.zeros(N, bool)
         self.area0 = False        # vertex 0 has an area density about ng[0] (thin lens)
         self.lens_hits = []       # light paths crossing the lens: (slot, idx, z, beta, pdf_dir, d)
+        self.flat_normals = False  # ns = ng at every vertex (walks in scenes without smooth normals)
         self.crossings = []       # camera rays crossing lights: Crossing records
 
     def _materialize(self, name: str) -> np.ndarray:
@@ -159,7 +162,7 @@ def _link(prev, p, d, inf=None):
     direction at infinity (the direction is exact, -d, and the density planar: d2 = 1)."""
     seg = prev - p
     d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
-    w = scale(seg, 1.0 / np.sqrt(d2))
+    w = scale(seg, np.float32(1) / np.sqrt(d2.astype(np.float32)))
     if inf is not None:
         w = np.where(inf[:, None], -d, w).astype(np.float32)
         d2 = np.where(inf, 1.0, d2)
@@ -194,26 +197,26 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
             facing &= em.tri_camera_visible[kind_ids] if on_tri else em.camera_visible[kind_ids]
         if not facing.any():
             return
-        f = np.nonzero(facing)[0]
-        sel, kind_ids, p, n = sel[f], kind_ids[f], p[f], n[f]
-        w, d2 = _link(prev[sel], p, d[sel], inf[sel] if inf is not None and inf[sel].any() else None)
+        f = np.flatnonzero(facing)
+        sel, kind_ids, p, n = sel[f], kind_ids[f], rows(p, f), rows(n, f)
+        w, d2 = _link(rows(prev, sel), p, rows(d, sel), inf[sel] if inf is not None and inf[sel].any() else None)
         fwd = pdf_dir[sel] * np.abs(dot(w, n)) / d2
         sub.crossings.append(Crossing(depth, idx[sel], kind_ids if on_tri else None, None if on_tri else kind_ids,
-                                      p, n, w, d2, beta[sel], fwd))
+                                      p, n, w, d2, rows(beta, sel), fwd))
 
     if scene.accel.n_light_triangles:
         sel = _may_face_light_shape(scene, o, d)
-        oo, far = o[sel], tmax[sel]
+        oo, far, ds = rows(o, sel), tmax[sel], rows(d, sel)
         for _ in range(MAX_CROSSINGS):
-            ltri, lt = scene.accel.intersect_lights(oo, d[sel], far)
-            h = np.nonzero(ltri >= 0)[0]
+            ltri, lt = scene.accel.intersect_lights(oo, ds, far)
+            h = np.flatnonzero(ltri >= 0)
             if not len(h):
                 break
-            sel, oo, far, ltri, lt = sel[h], oo[h], far[h], ltri[h], lt[h]
-            p = (oo + lt[:, None] * d[sel]).astype(np.float32)
-            n = scene.ng[ltri]
+            sel, oo, far, ltri, lt, ds = sel[h], rows(oo, h), far[h], ltri[h], lt[h], rows(ds, h)
+            p = oo + scale(ds, lt)
+            n = rows(scene.ng, ltri)
             keep(sel, ltri, p, n, True)
-            oo = scene.offset(p, n, d[sel])                 # through the shape, on along the ray
+            oo = scene.offset(p, n, ds)                     # through the shape, on along the ray
             far = (far - lt).astype(np.float32)
     if len(em.spheres):
         sel = np.arange(len(idx))
@@ -260,8 +263,9 @@ def _may_face_light_shape(scene, o, d):
     tol = 4.0 * float(scene.eps)
     may = np.zeros(len(o), bool)
     for n, off in zip(*planes):
+        # in float32 (no promotion of o): its rounding is far below the tolerance
         n32 = n.astype(np.float32)
-        may |= (dotc(d, n32) < 0) & (dotc(o, n) - off > -tol)
+        may |= (dotc(d, n32) < 0) & (dotc(o, n32) > np.float32(off - tol))
     return np.flatnonzero(may)
 
 
@@ -282,6 +286,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     rays crossing a thin lens are recorded for t = 0 (the lens blocks nothing either)."""
     N = sub.N
     idx = np.arange(N)
+    sub.flat_normals = not getattr(scene, "any_normals", True)
     pdf_dir = sub.pdf_dir0
     prev_p = vertex_rows(sub, "p", 0, idx)     # the position of vertex depth-1 of each live path
     depth = 1
@@ -304,9 +309,12 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         else:
             a[depth, idx] = vals
 
+    tri_emits = em.tri_select > 0 if note_emissive else None
+    inf32 = np.float32(np.inf)
     while len(idx) and depth < max_vertices:
         tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
-        tmax = np.where(tri >= 0, dist, np.inf).astype(np.float32)
+        if crossings or lens is not None:
+            tmax = np.where(tri >= 0, dist, inf32)
         if crossings:
             _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev_p)
         if lens is not None:
@@ -317,10 +325,11 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         hit = tri >= 0
         all_hit = bool(hit.all())
         if record_escapes and not all_hit:
-            e = np.nonzero(~hit)[0]
+            e = np.flatnonzero(~hit)
             ie = idx[e]
             de = rows(d, e)
-            sub.store_escaped(depth, ie, p=de, ng=-de, ns=-de, wprev=-de, beta=rows(beta, e))
+            nde = -de
+            sub.store_escaped(depth, ie, p=de, ng=nde, ns=nde, wprev=nde, beta=rows(beta, e))
             sub.d2prev[depth, ie] = 1.0
             sub.pdf_fwd[depth, ie] = pdf_dir[e]           # solid angle: a vertex at infinity
             sub.light_id[depth, ie] = ESCAPED
@@ -329,55 +338,65 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             sub.mat[depth, ie] = scene.black_material       # black: nothing to connect
             sub.length[ie] = depth + 1
         if not all_hit:
+            # the hits go on (the origins and distances are not needed past this point)
             h = np.flatnonzero(hit)
-            idx, d, beta, pdf_dir, o, prev_p = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(o, h), rows(prev_p, h)
-            tri, dist, u, v = tri[h], dist[h], u[h], v[h]
+            idx, d, beta, pdf_dir, prev_p = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(prev_p, h)
+            tri, u, v = tri[h], u[h], v[h]
         if not len(idx):
             break
         s = scene.surface(tri, u, v)
         wprev, d2 = _link(prev_p, s.p, d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
         put(sub.d2prev, d2)
         cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
+        cs = cg if s.ns is s.ng else dot(wprev, s.ns)
         put(sub.pdf_fwd, pdf_dir * np.abs(cg) / d2)
         put(sub.mat, s.mat)
-        put(sub.tri, s.tri)
-        put(sub.light_id, -1)
+        put(sub.tri, s.tri)            # light_id stays -1 (as Subpath made it): a surface vertex
         sub.length[idx] = depth + 1
         if note_emissive:
-            sub.emissive[depth] = idx[(s.tri >= 0) & (em.tri_select[np.maximum(s.tri, 0)] > 0)]
+            sub.emissive[depth] = idx[np.take(tri_emits, s.tri)]
         m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
         sub.store(depth, idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=beta, color=m.color,
-                  cg=cg, cs=dot(wprev, s.ns), bc=beta * m.color)
-        # the last vertex is not sampled: delta there means "no non-delta lobe"; a sampled
-        # vertex gets the flag of the lobe it sampled (mixtures may have both)
-        put(sub.delta, bsdfs.is_delta(m))
+                  cg=cg, cs=cs, bc=beta * m.color)
         if depth + 1 >= max_vertices:
+            # the last vertex is not sampled: delta there means "no non-delta lobe"
+            put(sub.delta, bsdfs.is_delta(m))
             break
         wg = wprev
         rnd = rng.random((len(idx), 4), dtype=np.float32)
-        ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], mode)
-        put(sub.delta, delta)
+        ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], mode, (cg, cs))
+        put(sub.delta, delta)          # a sampled vertex: the flag of the lobe it sampled
         if mode == bsdfs.IMPORTANCE:
-            weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
+            if s.ns is s.ng:           # the adjoint factor is 1, or 0 where a cosine is
+                flat = (cg == 0) | (dot(ws, s.ng) == 0)
+                if flat.any():
+                    weight = weight.copy()
+                    weight[np.flatnonzero(flat)] = 0
+            else:
+                weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
         wmax = max3(weight)
         alive = (wmax > 0) & (pdf > 0)
         if depth >= rr_start:
-            q = np.minimum(wmax, 1.0)
+            q = np.minimum(wmax, np.float32(1))
             alive &= rnd[:, 3] < q
-            weight = scale(weight, 1.0 / np.where(q > 0, q, 1))
-        beta = (beta * weight).astype(np.float32, copy=False)
+        # compact first: dead paths need no throughput, direction or origin
         if alive.all():
             keep = None
-            pdf_dir, d, prev_p = pdf, np.ascontiguousarray(ws, np.float32), s.p
-            o = scene.offset(s.p, s.ng, d)
+            pdf_dir, d, prev_p, ng = pdf, ws, s.p, s.ng
+            beta = beta * weight
         else:
             keep = np.flatnonzero(alive)
             idx = idx[keep]
             pdf_dir = pdf[keep]
-            beta = rows(beta, keep)
+            beta = rows(beta, keep) * rows(weight, keep)
             d = rows(ws, keep)
             prev_p = rows(s.p, keep)
-            o = scene.offset(prev_p, rows(s.ng, keep), d)
+            ng = rows(s.ng, keep)
+        if depth >= rr_start:
+            beta = scale(beta, np.float32(1) / (q if keep is None else q[keep]))
+        d = np.ascontiguousarray(d, np.float32)
+        beta = beta.astype(np.float32, copy=False)
+        o = scene.offset(prev_p, ng, d)
         depth += 1
 
 
@@ -466,14 +485,6 @@ def _union_pos(sub: Subpath, j: int, idx):
         sub._union[j] = inv
     pos = inv[idx]
     return None if len(pos) and pos.min() < 0 else pos
-
-
-def vertex_cosines(sub: Subpath, j: int, idx, wprev, ng, ns):
-    """(wprev.ng, wprev.ns) at vertex j of paths idx: the walk's, else computed."""
-    live = sub.live.get(j)
-    if live is not None and "cg" in live[1]:
-        return vertex_rows(sub, "cg", j, idx), vertex_rows(sub, "cs", j, idx)
-    return dot(wprev, ng), dot(wprev, ns)
 
 
 def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:

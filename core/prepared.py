@@ -367,7 +367,8 @@ class PreparedScene:
 
     def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Move ray origins off the surface, to the side direction d leaves towards."""
-        s = np.where(dot(d, ng) >= 0, self.eps, -self.eps).astype(np.float32)
+        # the sign by arithmetic: np.where is slow on masks that mix both sides
+        s = (dot(d, ng) >= 0) * np.float32(2 * self.eps) - np.float32(self.eps)
         return p + scale(ng, s)
 
     def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:

@@ -136,12 +136,15 @@ def _groups(kind: np.ndarray):
             yield int(k), np.nonzero(kind == k)[0]
 
 
-def sample(m, wg, ns, ng, u, mode):
+def sample(m, wg, ns, ng, u, mode, cos_wg=None):
+    """cos_wg: optionally (wg.ng, wg.ns), which the Lambertian sampler reuses."""
     n = len(m)
     ws = weight = pdf = delta = None
     for k, idx in _groups(m.kind):
         mod = MODULES[k]
         if idx is None:
+            if k == DIFFUSE:
+                return mod.sample(wg, ns, ng, m, u, mode, cos_wg)
             return mod.sample(wg, ns, ng, m, u, mode)
         if ws is None:
             ws, weight = np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32)

@@ -12,25 +12,34 @@ def _side_normal(wg, ns, ng):
     return side, scale(ns, side)
 
 
-def sample(wg, ns, ng, m, u, mode):
+def sample(wg, ns, ng, m, u, mode, cos_wg=None):
+    """cos_wg: (wg.ng, wg.ns) when the caller has them (the walk keeps both)."""
     # cosine_hemisphere about ns on wg's side and geometry.to_world, one component at a
-    # time (the (N, 3) temporaries cost more than the arithmetic)
-    side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
+    # time (the (N, 3) temporaries cost more than the arithmetic); signs by arithmetic, as
+    # np.where is slow on unpredictable masks
+    cg, cs = cos_wg if cos_wg is not None else (dot(wg, ng), dot(wg, ns))
+    side = (cg >= 0) * np.float32(2) - np.float32(1)
     nx, ny, nz = ns[:, 0] * side, ns[:, 1] * side, ns[:, 2] * side
-    u1, u2 = u[:, 0], u[:, 1]
+    u1 = np.ascontiguousarray(u[:, 0])
     r = np.sqrt(u1)
-    phi = np.float32(2 * np.pi) * u2
-    lx, ly, cos_s = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u1))
-    sign = np.where(nz >= 0, 1.0, -1.0).astype(np.float32)
-    a = -1.0 / (sign + nz)
+    phi = np.float32(2 * np.pi) * u[:, 1]
+    lx, ly, cos_s = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(np.float32(0), np.float32(1) - u1))
+    sign = (nz >= 0) * np.float32(2) - np.float32(1)
+    a = np.float32(-1) / (sign + nz)
     bxy = nx * ny * a
+    snx = sign * nx
+    wx = lx * (np.float32(1) + snx * nx * a) + ly * bxy + cos_s * nx
+    wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
+    wz = cos_s * nz - lx * snx - ly * ny
     ws = np.empty(ns.shape, np.float32)
-    ws[:, 0] = lx * (1.0 + sign * nx * nx * a) + ly * bxy + cos_s * nx
-    ws[:, 1] = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
-    ws[:, 2] = lx * (-sign * nx) + ly * (-ny) + cos_s * nz
-    cos_g = wg[:, 0] * nx + wg[:, 1] * ny + wg[:, 2] * nz
-    ok = (dot(ws, ng) * side > 0) & (cos_g > 0) & (cos_s > 0)
-    weight = scale(m.color, ok)
+    ws[:, 0], ws[:, 1], ws[:, 2] = wx, wy, wz
+    # wg.(side ns) > 0, ws on wg's side of the geometry, and a non-degenerate sample
+    ok = ((wx * ng[:, 0] + wy * ng[:, 1] + wz * ng[:, 2]) * side > 0) & (cs * side > 0) & (cos_s > 0)
+    if ok.all():
+        weight = m.color        # f cos / pdf = colour (never modified in place)
+    else:
+        weight = m.color.copy()
+        weight[np.flatnonzero(~ok)] = 0
     pdf = cos_s.astype(np.float64) * (1 / np.pi)
     return ws, weight, pdf, np.zeros(len(wg), bool)
 

@@ -22,7 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale
-from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos, vertex_cosines, vertex_rows
+from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
 @dataclass
@@ -222,12 +222,16 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     mis = scope != "lt"
     n = len(idx)
     diffuse = getattr(scene, "all_diffuse", False)
+    # shading normals are the geometric ones on both subpaths (no smooth meshes): the
+    # cosines with ns are those with ng
+    flat = cam.flat_normals and (light is None or light.flat_normals)
     # light end y, camera end z, and the new edge between them
     if s == 1:
         y, ng_y = rec.p, rec.n
         inf_y = rec.inf
     else:
-        y, ng_y, ns_y = (vertex_rows(light, f, s - 1, idx) for f in ("p", "ng", "ns"))
+        y, ng_y = vertex_rows(light, "p", s - 1, idx), vertex_rows(light, "ng", s - 1, idx)
+        ns_y = ng_y if flat else vertex_rows(light, "ns", s - 1, idx)
         inf_y = None
     any_inf = inf_y is not None and bool(inf_y.any())
     if t == 1:
@@ -248,12 +252,13 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
             conn["cos"] = np.where(inf_y, cos_cam, conn["cos"])
             conn["pdf_dir"] = np.where(inf_y, camera.pdf_dir_at(z, w_zy), conn["pdf_dir"])
     else:
-        z, ng_z, ns_z = (vertex_rows(cam, f, t - 1, idx) for f in ("p", "ng", "ns"))
+        z, ng_z = vertex_rows(cam, "p", t - 1, idx), vertex_rows(cam, "ng", t - 1, idx)
+        ns_z = ng_z if flat else vertex_rows(cam, "ns", t - 1, idx)
         w_zy, d2 = _unit(z, y)
         if any_inf:    # a light at infinity: the edge is its direction, G has no distance
             w_zy = np.where(inf_y[:, None], rec.n, w_zy).astype(np.float32)
             d2 = np.where(inf_y, 1.0, d2)
-    w_yz = -w_zy
+    w_yz = -w_zy if s == 1 or not diffuse else None
     # cosines with the geometric normals: ray offsets, Veach's adjoint factor and MIS
     cg_z = dot(w_zy, ng_z) if t >= 2 else None
     cg_y = dot(w_zy, ng_y) if s >= 2 else None
@@ -265,8 +270,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         cam_beta = None
     elif diffuse:      # Lambert inline, with the cosines the walk kept at z
         pixel = cam.pixel[idx]
-        w_zc = vertex_rows(cam, "wprev", t - 1, idx)
-        side, cos_g, cos_s, ok = _lambert(vertex_cosines(cam, t - 1, idx, w_zc, ng_z, ns_z), cg_z, dot(w_zy, ns_z))
+        side, cos_g, cos_s, ok = _lambert(_cosines(cam, t - 1, idx, flat), cg_z, cg_z if flat else dot(w_zy, ns_z))
         pdf_z_to_y, pdf_z_to_c = _cos_pdf(cos_s), _cos_pdf(cos_g)
         fac_z = np.abs(cos_s) * (INV_PI * ok)
         cam_beta = _beta_color(cam, t - 1, idx)
@@ -284,9 +288,8 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         fac_y = ok / np.where(ok, pick, 1)
         light_rgb = emitted_cos(rec, w_yz)
     elif diffuse:      # Lambert inline (symmetric), wg = w_yl, ws = w_yz = -w_zy
-        w_yl = vertex_rows(light, "wprev", s - 1, idx)
-        cgl, csl = vertex_cosines(light, s - 1, idx, w_yl, ng_y, ns_y)
-        side, cos_g, cos_s, ok = _lambert((cgl, csl), -cg_y, -dot(w_zy, ns_y))
+        cgl, csl = _cosines(light, s - 1, idx, flat)
+        side, cos_g, cos_s, ok = _lambert((cgl, csl), -cg_y, -cg_y if flat else -dot(w_zy, ns_y))
         pdf_y_to_z, pdf_y_to_l = _cos_pdf(cos_s), _cos_pdf(cos_g)
         den = np.abs(cgl)
         corr = np.abs(csl) * np.abs(cg_y) / np.where(den > 0, den, 1)
@@ -314,9 +317,9 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         if t == 1:
             o = sub(z)
         else:
-            o = sub(z) + scale(sub(ng_z), np.where(sub1(cg_z) >= 0, eps, -eps))
+            o = sub(z) + scale(sub(ng_z), _signed(sub1(cg_z) >= 0, eps))
         if s >= 2:
-            tgt = sub(y) + scale(sub(ng_y), np.where(sub1(cg_y) <= 0, eps, -eps))
+            tgt = sub(y) + scale(sub(ng_y), _signed(sub1(cg_y) <= 0, eps))
         else:
             tgt = scene.offset(sub(y), sub(ng_y), sub(w_yz))
         seg = tgt - o
@@ -340,9 +343,10 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         return Contribution(idx, pixel, value, np.ones(len(idx)))
 
     # MIS: densities with which the other side would generate each endpoint (area measure)
-    w_zy, w_yz, d2 = g3(w_zy), g3(w_yz), g1(d2)
+    d2 = g1(d2)
     corr_z = 1.0
     if s == 1:
+        w_zy, w_yz = g3(w_zy), g3(w_yz)
         rec = rec if all_kk else take(rec, kk)
         pdf_y_to_z = pdf_dir(rec, w_yz)
         cos_y = cos_at(rec, w_zy)
@@ -399,6 +403,17 @@ def _beta_color(sub, j, idx):
     if live is not None and "bc" in live[1]:
         return vertex_rows(sub, "bc", j, idx)
     return vertex_rows(sub, "beta", j, idx) * vertex_rows(sub, "color", j, idx)
+
+
+def _cosines(sub, j, idx, flat):
+    """(wprev.ng, wprev.ns) at vertex j >= 1 of paths idx (the walk keeps them)."""
+    cg = vertex_rows(sub, "cg", j, idx)
+    return cg, cg if flat else vertex_rows(sub, "cs", j, idx)
+
+
+def _signed(positive, eps):
+    """eps where `positive`, else -eps (float32; np.where is slow on mixed masks)."""
+    return positive * np.float32(2 * eps) - np.float32(eps)
 
 
 def _lambert(cos_given, cg_s, cs_s):
