@@ -100,7 +100,9 @@ def take(rec: EmitterSample, idx) -> EmitterSample:
     idx = np.asarray(idx)
     if idx.dtype == bool:
         idx = np.flatnonzero(idx)
-    return _Taken(rec, idx)
+    t = _Taken(rec, idx)
+    t.__dict__["plain"] = is_plain(rec)
+    return t
 
 
 def concat(recs) -> EmitterSample:
@@ -121,6 +123,12 @@ def spot_mask(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     return np.where(has, m, 1.0)
 
 
+def is_plain(rec) -> bool:
+    """Records of emissive triangles only (no point, spot or light at infinity): the
+    functions below reduce to the cosine at y."""
+    return rec.__dict__.get("plain", False)
+
+
 def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     """Le(y -> d) of surface emitters and lights at infinity (zero behind a one-sided one)."""
     c = dot(rec.n, d)
@@ -129,19 +137,22 @@ def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     return scale(rec.L, f)
 
 
-def emitted_cos(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    c = dot(rec.n, d)
+def emitted_cos(rec: EmitterSample, d: np.ndarray, c=None) -> np.ndarray:
+    """c: rec.n . d, when the caller has it."""
+    c = dot(rec.n, d) if c is None else c
     side_ok = rec.two_sided | (c > 0)
+    if is_plain(rec):
+        return scale(rec.L, np.abs(c) * side_ok)
     mask = spot_mask(rec, d)
     factor = np.where(rec.is_point, mask, np.abs(c) * side_ok * mask)
     factor = np.where(rec.inf, 1.0, factor)
     return scale(rec.L, factor)
 
 
-def pdf_dir(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    c = dot(rec.n, d).astype(np.float64)
+def pdf_dir(rec: EmitterSample, d: np.ndarray, c=None) -> np.ndarray:
+    c = (dot(rec.n, d) if c is None else c).astype(np.float64)
     area = np.where(rec.two_sided, 0.5 * np.abs(c), np.maximum(c, 0)) / np.pi
-    if not (rec.is_point.any() or rec.inf.any()):
+    if is_plain(rec) or not (rec.is_point.any() or rec.inf.any()):
         return area
     has_spot = rec.spot_cos > -1.5
     ca = dot(d.astype(np.float64), rec.spot_axis.astype(np.float64))
@@ -150,9 +161,9 @@ def pdf_dir(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     return np.where(rec.inf, rec.pdf_plane, np.where(rec.is_point, pt, area))
 
 
-def cos_at(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    c = np.abs(dot(rec.n, d)).astype(np.float64)
-    return np.where(rec.is_point | rec.inf, 1.0, c)
+def cos_at(rec: EmitterSample, d: np.ndarray, c=None) -> np.ndarray:
+    c = np.abs(dot(rec.n, d) if c is None else c).astype(np.float64)
+    return c if is_plain(rec) else np.where(rec.is_point | rec.inf, 1.0, c)
 
 
 def _spot_params(light):
@@ -298,7 +309,9 @@ class Emitters:
             pdf = self.select[idx] * dens
             tri = self.tris.tri_ids[idx]
             seen = self.tri_camera_visible[tri] if len(self.tri_camera_visible) else None
-            return EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, tri, camera_visible=seen)
+            rec = EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, tri, camera_visible=seen)
+            rec.plain = True
+            return rec
         rec = self._blank(n)
         rec.pdf_origin[:] = self.select[idx]
         if self.n_lights:
@@ -401,7 +414,9 @@ class Emitters:
         """The emitter record of camera-path hits on scene triangles (for s = 0)."""
         L, two, area = self.tris.lookup(tri)
         pdf = self.tri_select[tri] / area
-        return EmitterSample(p, ng, L, two, np.zeros(len(tri), bool), pdf, tri)
+        rec = EmitterSample(p, ng, L, two, np.zeros(len(tri), bool), pdf, tri)
+        rec.plain = True
+        return rec
 
     def at_light_hit(self, li: np.ndarray, p: np.ndarray, n: np.ndarray) -> EmitterSample:
         """Records of camera-path hits on sphere lights li at points p, outward normals n."""

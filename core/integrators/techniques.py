@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import bsdfs
-from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
+from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale
 from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
@@ -286,7 +286,8 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         pick = rec.pdf_nee if t >= 2 else rec.pdf_origin     # how y was chosen
         ok = pick > 0
         fac_y = ok / np.where(ok, pick, 1)
-        light_rgb = emitted_cos(rec, w_yz)
+        c_y = dot(rec.n, w_yz)         # the cosine at y, for MIS too
+        light_rgb = emitted_cos(rec, w_yz, c_y)
     elif diffuse:      # Lambert inline (symmetric), wg = w_yl, ws = w_yz = -w_zy
         cgl, csl = _cosines(light, s - 1, idx, flat)
         side, cos_g, cos_s, ok = _lambert((cgl, csl), -cg_y, -cg_y if flat else -dot(w_zy, ns_y))
@@ -346,10 +347,12 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     d2 = g1(d2)
     corr_z = 1.0
     if s == 1:
-        w_zy, w_yz = g3(w_zy), g3(w_yz)
         rec = rec if all_kk else take(rec, kk)
-        pdf_y_to_z = pdf_dir(rec, w_yz)
-        cos_y = cos_at(rec, w_zy)
+        c_y = g1(c_y)
+        if not is_plain(rec):          # spots and lights at infinity need the direction
+            w_zy, w_yz = g3(w_zy), g3(w_yz)
+        pdf_y_to_z = pdf_dir(rec, w_yz, c_y)
+        cos_y = cos_at(rec, w_zy, c_y)
         pdf_fwd_y = rec.pdf_nee if t >= 2 else rec.pdf_origin
         hittable_y = ~_delta_light(rec)
         if t >= 2:       # the rival s = 2 starts the light path by area, not by the cone
