@@ -574,11 +574,17 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     # connectability flags and running MIS sums
     sub.v[0] = sub.hittable0
     sub.v[1:] = ~sub.delta[1:] & ~sub.delta[:-1]
-    r = np.divide(sub.pdf_rev, sub.pdf_fwd, out=np.zeros_like(sub.pdf_rev), where=sub.pdf_fwd > 0)
-    m = mis_power(r, heuristic)
+    # r = pdf_rev / pdf_fwd, 0 where pdf_fwd = 0 (densities are never negative), for the
+    # slots that can be valid (j <= V-3); arithmetic, as np.divide(where=) is slow
+    fwd, rev = sub.pdf_fwd[:sub.V - 2], sub.pdf_rev[:sub.V - 2]
+    pos = fwd > 0
+    m = mis_power(rev * pos / (fwd + ~pos), heuristic)
+    sub.S[:] = 0.0
     prev = np.zeros(sub.N)
-    for j in range(sub.V):
+    for j in range(sub.V - 2):
         valid = L - 3 >= j          # pdf_rev[j] is intrinsic only up to length-3
+        if not valid.any():
+            break
         sub.S[j] = np.where(valid, m[j] * (sub.v[j] + prev), 0.0)
         prev = sub.S[j]
 
