@@ -25,6 +25,12 @@ BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
 ESCAPED = -2
 
 
+def at(a: np.ndarray, j: int, idx: np.ndarray) -> np.ndarray:
+    """a[j, idx] for a (V, N) per-vertex array: np.take of row j is ~2x faster than the
+    two-index form (writes likewise use a[j][idx] = ...)."""
+    return np.take(a[j], idx)
+
+
 def mis_power(r: np.ndarray, heuristic: str) -> np.ndarray:
     if heuristic == BALANCE:
         return r
@@ -307,7 +313,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         elif a.ndim == 3:
             put_rows(a[depth], idx, vals)
         else:
-            a[depth, idx] = vals
+            a[depth][idx] = vals
 
     tri_emits = em.tri_select > 0 if note_emissive else None
     inf32 = np.float32(np.inf)
@@ -330,12 +336,12 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             de = rows(d, e)
             nde = -de
             sub.store_escaped(depth, ie, p=de, ng=nde, ns=nde, wprev=nde, beta=rows(beta, e))
-            sub.d2prev[depth, ie] = 1.0
-            sub.pdf_fwd[depth, ie] = pdf_dir[e]           # solid angle: a vertex at infinity
-            sub.light_id[depth, ie] = ESCAPED
-            sub.delta[depth, ie] = True                   # no connection to a direction
-            sub.tri[depth, ie] = -1
-            sub.mat[depth, ie] = scene.black_material       # black: nothing to connect
+            sub.d2prev[depth][ie] = 1.0
+            sub.pdf_fwd[depth][ie] = pdf_dir[e]           # solid angle: a vertex at infinity
+            sub.light_id[depth][ie] = ESCAPED
+            sub.delta[depth][ie] = True                   # no connection to a direction
+            sub.tri[depth][ie] = -1
+            sub.mat[depth][ie] = scene.black_material       # black: nothing to connect
             sub.length[ie] = depth + 1
         if not all_hit:
             # the hits go on (the origins and distances are not needed past this point)
@@ -416,14 +422,14 @@ def vertex_cos(sub: Subpath, j: int, idx: np.ndarray, w: np.ndarray) -> np.ndarr
             return np.abs(dot(w, vertex_rows(sub, "ng", 0, idx))).astype(np.float64)
         return np.ones(len(idx))      # the pinhole / ortho direction: never converted
     c = np.abs(dot(w, vertex_rows(sub, "ng", j, idx))).astype(np.float64)
-    return np.where(sub.light_id[j, idx] == ESCAPED, 1.0, c)
+    return np.where(at(sub.light_id, j, idx) == ESCAPED, 1.0, c)
 
 
 def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
     """Density through vertex j with the lobe kind the walk used there (delta or not)."""
     m = vertex_bsdf(scene, sub, j, idx)
     return bsdfs.pdf(m, w_given, w_sampled, vertex_rows(sub, "ns", j, idx), vertex_rows(sub, "ng", j, idx),
-                     sub.delta[j, idx])
+                     at(sub.delta, j, idx))
 
 
 def _live_pos(sub: Subpath, j: int, idx):
@@ -488,7 +494,7 @@ def _union_pos(sub: Subpath, j: int, idx):
 
 
 def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:
-    return scene.bsdf_params(sub.mat[j, idx], vertex_rows(sub, "color", j, idx))
+    return scene.bsdf_params(at(sub.mat, j, idx), vertex_rows(sub, "color", j, idx))
 
 
 def link(sub: Subpath) -> None:
@@ -540,19 +546,19 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
             break
         w = vertex_rows(sub, "wprev", j, idx)
         if not lambert or j < 2 or "cs" not in sub.live.get(j - 1, (None, {}))[1]:
-            g_rev[j, idx] = vertex_cos(sub, j - 1, idx, w) / sub.d2prev[j, idx]
+            g_rev[j][idx] = vertex_cos(sub, j - 1, idx, w) / at(sub.d2prev, j, idx)
             if lambert and j >= 2:
                 pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, -w, vertex_rows(sub, "wprev", j - 1, idx))
-                sub.pdf_rev[j - 2, idx] = pdf_r * g_rev[j - 1, idx]
+                sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
             continue
         # every material Lambertian: the reverse density through j-1 is bsdfs.diffuse.pdf
         # with the given direction towards j (c below, negated) and the sampled one
         # towards j-2 (whose cosine with ns the walk kept)
         c = dot(w, vertex_rows(sub, "ng", j - 1, idx))
-        g_rev[j, idx] = np.abs(c).astype(np.float64) / sub.d2prev[j, idx]
+        g_rev[j][idx] = np.abs(c).astype(np.float64) / at(sub.d2prev, j, idx)
         side = (-c >= 0) * np.float32(2) - np.float32(1)
         pdf_r = np.maximum(vertex_rows(sub, "cs", j - 1, idx) * side, 0).astype(np.float64) * (1 / np.pi)
-        sub.pdf_rev[j - 2, idx] = pdf_r * g_rev[j - 1, idx]
+        sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
     for j in range(1, sub.V) if not lambert else ():
         idx = np.nonzero(L > j)[0]
         if not len(idx):
@@ -565,11 +571,11 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         if forward:
             cos_j = vertex_cos(sub, j, idx, w)
             pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
-            sub.pdf_fwd[j, idx] = pdf * cos_j / sub.d2prev[j, idx]
+            sub.pdf_fwd[j][idx] = pdf * cos_j / at(sub.d2prev, j, idx)
         # reverse density of vertex j-2 through vertex j-1 (needs vertex j as given direction)
         if j >= 2:
             pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, w, w_back)
-            sub.pdf_rev[j - 2, idx] = pdf_r * g_rev[j - 1, idx]
+            sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
     _nee_rescale(scene, sub)
     # connectability flags and running MIS sums
     sub.v[0] = sub.hittable0

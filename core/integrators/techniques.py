@@ -22,7 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale
-from ..paths import ESCAPED, mis_power, vertex_bsdf, vertex_cos, vertex_rows
+from ..paths import ESCAPED, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
 @dataclass
@@ -43,10 +43,10 @@ def _camera_sum(cam, idx, t, m_z, m_zp):
     """SC: techniques with fewer camera vertices (t-1, t-2, ...)."""
     if t == 1:
         return m_z * cam.hittable0[idx]
-    v_last = ~cam.delta[t - 2, idx]
+    v_last = ~at(cam.delta, t - 2, idx)
     if m_zp is None:                       # path tracing: only s + 1 competes
         return m_z * v_last
-    inner = cam.v[t - 2, idx] + (cam.S[t - 3, idx] if t >= 3 else 0.0)
+    inner = at(cam.v, t - 2, idx) + (at(cam.S, t - 3, idx) if t >= 3 else 0.0)
     return m_z * (v_last + m_zp * inner)
 
 
@@ -56,8 +56,8 @@ def _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope):
         return 0.0
     if s == 1:
         return m_y * hittable_y
-    v_last = ~light.delta[s - 2, idx]
-    inner = light.v[s - 2, idx] + (light.S[s - 3, idx] if s >= 3 else 0.0)
+    v_last = ~at(light.delta, s - 2, idx)
+    inner = at(light.v, s - 2, idx) + (at(light.S, s - 3, idx) if s >= 3 else 0.0)
     return m_y * (v_last + m_yp * inner)
 
 
@@ -88,8 +88,8 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
     idx = np.nonzero(cam.length >= t)[0]
     if not len(idx):
         return None
-    tri = cam.tri[t - 1, idx]
-    lid = cam.light_id[t - 1, idx]
+    tri = at(cam.tri, t - 1, idx)
+    lid = at(cam.light_id, t - 1, idx)
     parts = []
     on_tri = np.nonzero((tri >= 0) & (lid == -1))[0]
     if len(on_tri):
@@ -124,7 +124,7 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
     0..t-2 is the stored subpath either way)."""
     if vertex is None:
         w_zc, d2c = vertex_rows(cam, "wprev", t - 1, idx), None
-        beta, fwd = vertex_rows(cam, "beta", t - 1, idx), cam.pdf_fwd[t - 1, idx]
+        beta, fwd = vertex_rows(cam, "beta", t - 1, idx), at(cam.pdf_fwd, t - 1, idx)
     else:
         w_zc, d2c, beta, fwd = vertex
     value = beta * radiance(rec, w_zc)
@@ -154,7 +154,7 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
             g = _g_rev(cam, t - 1, idx) if d2c is None else vertex_cos(cam, t - 2, idx, w_zc) / d2c
             rev_c = pdf_dir(rec, w_zc) * g
             rev_c = rev_c * np.divide(rec.pdf_origin, pick, out=np.zeros(len(idx)), where=pick > 0)
-            m_zp = mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
+            m_zp = mis_power(rev_c / at(cam.pdf_fwd, t - 2, idx), heuristic)
         w = 1.0 / (1.0 + _camera_sum(cam, idx, t, m_z, m_zp))
     return Contribution(idx, cam.pixel[idx], value, w)
 
@@ -360,7 +360,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     else:
         pdf_y_to_z, pdf_y_to_l = g1(pdf_y_to_z), g1(pdf_y_to_l)
         cos_y = np.abs(g1(cg_y)).astype(np.float64)
-        pdf_fwd_y = light.pdf_fwd[s - 1, idx]
+        pdf_fwd_y = at(light.pdf_fwd, s - 1, idx)
         hittable_y = None
     if t == 1:
         pdf_z_to_y = g1(conn["pdf_dir"])
@@ -369,7 +369,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     else:
         pdf_z_to_y, pdf_z_to_c = g1(pdf_z_to_y), g1(pdf_z_to_c)
         cos_z = np.abs(g1(cg_z)).astype(np.float64)
-        pdf_fwd_z = cam.pdf_fwd[t - 1, idx]
+        pdf_fwd_z = at(cam.pdf_fwd, t - 1, idx)
     m_z = mis_power(pdf_y_to_z * cos_z / d2 / pdf_fwd_z * corr_z, heuristic)
     m_y = mis_power(pdf_z_to_y * cos_y / d2 / pdf_fwd_y, heuristic)
 
@@ -378,12 +378,12 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         m_zp = None
         if t >= 2:
             rev_c = pdf_z_to_c * _g_rev(cam, t - 1, idx)
-            m_zp = mis_power(rev_c / cam.pdf_fwd[t - 2, idx], heuristic)
+            m_zp = mis_power(rev_c / at(cam.pdf_fwd, t - 2, idx), heuristic)
         sc = _camera_sum(cam, idx, t, m_z, m_zp)
     m_yp = None
     if s >= 2:
         rev_l = pdf_y_to_l * _g_rev(light, s - 1, idx)
-        m_yp = mis_power(rev_l / light.pdf_fwd[s - 2, idx], heuristic)
+        m_yp = mis_power(rev_l / at(light.pdf_fwd, s - 2, idx), heuristic)
     sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
     w = 1.0 / (1.0 + sc + sl)
     return Contribution(idx, pixel, value, w)
@@ -393,8 +393,8 @@ def _g_rev(sub, j, idx):
     """|cos| at vertex j-1 towards vertex j over their squared distance: turns a solid-angle
     density at j into an area density at j-1 (cached by finish, else computed)."""
     if sub.g_rev is not None:
-        return sub.g_rev[j, idx]
-    return vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / sub.d2prev[j, idx]
+        return at(sub.g_rev, j, idx)
+    return vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / at(sub.d2prev, j, idx)
 
 
 INV_PI = np.float32(1 / np.pi)
@@ -471,16 +471,16 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
         l_z = pdf_d * np.abs(cos) / d2
         m_z = mis_power(np.divide(1 / camera.lens_area, l_z, out=np.zeros(len(idx)), where=l_z > 0), heuristic)
         c_y = camera.pdf_dir_at(z, w_out) * vertex_cos(light, j - 1, idx, w_out) / d2
-        fwd_y = light.light.pdf_origin[idx] if j == 1 else light.pdf_fwd[j - 1, idx]
+        fwd_y = light.light.pdf_origin[idx] if j == 1 else at(light.pdf_fwd, j - 1, idx)
         m_zp = mis_power(c_y / fwd_y, heuristic)
-        v_last = ~light.delta[j - 1, idx]
-        inner = light.v[j - 1, idx].astype(np.float64)
+        v_last = ~at(light.delta, j - 1, idx)
+        inner = at(light.v, j - 1, idx).astype(np.float64)
         if j >= 2:
-            w_back, d2p = light.wprev[j - 1, idx], light.d2prev[j - 1, idx]
+            w_back, d2p = light.wprev[j - 1, idx], at(light.d2prev, j - 1, idx)
             pdf_r = bsdf_pdf_at_light(scene, light, j - 1, idx, d[sel], w_back)
             rev = pdf_r * vertex_cos(light, j - 2, idx, w_back) / d2p
-            prev = light.S[j - 3, idx] if j >= 3 else 0.0
-            inner = inner + mis_power(rev / light.pdf_fwd[j - 2, idx], heuristic) * (light.v[j - 2, idx] + prev)
+            prev = at(light.S, j - 3, idx) if j >= 3 else 0.0
+            inner = inner + mis_power(rev / at(light.pdf_fwd, j - 2, idx), heuristic) * (at(light.v, j - 2, idx) + prev)
         w = 1.0 / (1.0 + m_z * (v_last + m_zp * inner))
         out.append((j + 1, Contribution(idx, pixel, value, w)))
     return out
@@ -490,4 +490,4 @@ def bsdf_pdf_at_light(scene, sub, j, idx, w_given, w_sampled):
     m = vertex_bsdf(scene, sub, j, idx)
     # with the lobe kind the walk sampled at j (mixtures have delta and non-delta lobes)
     return bsdfs.pdf(m, w_given, w_sampled, vertex_rows(sub, "ns", j, idx), vertex_rows(sub, "ng", j, idx),
-                     sub.delta[j, idx])
+                     at(sub.delta, j, idx))
