@@ -95,9 +95,7 @@ class Subpath:
         self.delta = np.zeros((V, N), bool)
         self.length = np.zeros(N, np.int32)
         self.pdf_fwd = np.zeros((V, N), np.float64)
-        self.pdf_rev = np.zeros((V, N), np.float64)
-        self.v = np.zeros((V, N), bool)
-        self.S = np.zeros((V, N), np.float64)
+        # pdf_rev, v and S are made when first used (path tracing never reads them)
         # g_rev[j]: |cos| at vertex j-1 towards j over their squared distance (set by finish)
         self.g_rev = None
         self.pdf_dir0 = np.zeros(N, np.float64)    # solid-angle density of the first direction
@@ -114,6 +112,16 @@ class Subpath:
         self.lens_hits = []       # light paths crossing the lens: (slot, idx, z, beta, pdf_dir, d)
         self.flat_normals = False  # ns = ng at every vertex (walks in scenes without smooth normals)
         self.crossings = []       # camera rays crossing lights: Crossing records
+
+    _LAZY = {"pdf_rev": np.float64, "v": bool, "S": np.float64}
+
+    def __getattr__(self, name):       # only for attributes not yet set
+        dt = Subpath._LAZY.get(name)
+        if dt is None:
+            raise AttributeError(name)
+        a = np.zeros((self.V, self.N), dt)
+        setattr(self, name, a)
+        return a
 
     def _materialize(self, name: str) -> np.ndarray:
         a = np.zeros((self.V, self.N, 3), np.float32)

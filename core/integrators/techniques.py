@@ -79,12 +79,14 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
     the ray to it crossed a light (`cam.crossings`: lights block nothing)."""
     em = scene.emitters
     hits = cam.__dict__.get("emissive", {}).get(t - 1)
-    if hits is not None and not len(em.spheres) and not em.escape_lights and not cam.crossings:
-        # the walk noted which vertices landed on emissive triangles (nothing else emits)
-        if not len(hits):
-            return None
-        rec = em.at_hit(cam.tri[t - 1, hits], vertex_rows(cam, "p", t - 1, hits), vertex_rows(cam, "ng", t - 1, hits))
-        return _concat([_emitter_hit(scene, cam, t, hits, rec, heuristic, scope)])
+    if hits is not None and not len(em.spheres) and not em.escape_lights:
+        # the walk noted which vertices landed on emissive triangles; the light shapes it
+        # crossed are its crossings (nothing else emits)
+        parts = _crossed(scene, cam, t, heuristic, scope)
+        if len(hits):
+            rec = em.at_hit(at(cam.tri, t - 1, hits), vertex_rows(cam, "p", t - 1, hits), vertex_rows(cam, "ng", t - 1, hits))
+            parts.insert(0, _emitter_hit(scene, cam, t, hits, rec, heuristic, scope))
+        return _concat(parts)
     idx = np.nonzero(cam.length >= t)[0]
     if not len(idx):
         return None
@@ -109,13 +111,20 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
                 continue                 # the sky or sun straight from the camera: hidden
             rec = em.at_escape(li, cam.p[t - 1, idx[i]])
             parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
-    for c in cam.crossings:              # lights crossed on the way to vertex t-1
+    return _concat(parts + _crossed(scene, cam, t, heuristic, scope))
+
+
+def _crossed(scene, cam, t, heuristic, scope):
+    """s = 0 parts of the lights crossed on the way to camera vertex t-1."""
+    em = scene.emitters
+    parts = []
+    for c in cam.crossings:
         if c.slot != t - 1:
             continue
         rec = em.at_hit(c.tri, c.p, c.n) if c.tri is not None else em.at_light_hit(c.light, c.p, c.n)
         parts.append(_emitter_hit(scene, cam, t, c.idx, rec, heuristic, scope,
                                   vertex=(c.wprev, c.d2prev, c.beta, c.pdf_fwd)))
-    return _concat(parts)
+    return parts
 
 
 def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
