@@ -352,13 +352,13 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             sub.mat[depth][ie] = scene.black_material       # black: nothing to connect
             sub.length[ie] = depth + 1
         if not all_hit:
-            # the hits go on (the origins and distances are not needed past this point)
             h = np.flatnonzero(hit)
-            idx, d, beta, pdf_dir, prev_p = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(prev_p, h)
-            tri, u, v = tri[h], u[h], v[h]
+            idx, d, beta, pdf_dir, prev_p, o = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(prev_p, h), rows(o, h)
+            tri, dist, u, v = tri[h], dist[h], u[h], v[h]
         if not len(idx):
             break
-        s = scene.surface(tri, u, v)
+        # the hit point along the ray: its float32 error (~1e-7 t) is far below the offsets
+        s = scene.surface(tri, u, v, o + scale(d, dist))
         wprev, d2 = _link(prev_p, s.p, d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
         put(sub.d2prev, d2)
         cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections

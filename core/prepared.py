@@ -310,8 +310,11 @@ class PreparedScene:
         self.accel = Accel(tri, self.n_blockers)
 
     # ------------------------------------------------------------------ surface lookup
-    def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> Surface:
-        p = rows(self.p0, tri) + scale(rows(self.e1, tri), u) + scale(rows(self.e2, tri), v)
+    def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray, p=None) -> Surface:
+        """Surface points of triangles tri at barycentrics (u, v); `p`: the positions when
+        the caller has them (the walk takes o + t d: three row gathers fewer)."""
+        if p is None:
+            p = rows(self.p0, tri) + scale(rows(self.e1, tri), u) + scale(rows(self.e2, tri), v)
         ng = rows(self.ng, tri)
         ns = ng
         smooth = self.has_normals[tri] if self.any_normals else None
