@@ -49,6 +49,8 @@ class EmissiveTriangles:
 
 def sample_direction(n, two_sided, u1, u2):
     """Cosine-weighted about n; two-sided emitters pick a side with probability 1/2."""
+    if not two_sided.any():        # one-sided lights (rectangles, disks): no side to pick
+        return to_world(cosine_hemisphere(np.minimum(u1, np.float32(0.99999994)), u2), n)
     flip = two_sided & (u1 < 0.5)
     u1 = np.where(two_sided, np.where(flip, 2 * u1, 2 * u1 - 1), u1).astype(np.float32)
     u1 = np.clip(u1, 0, np.float32(0.99999994))

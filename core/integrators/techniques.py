@@ -35,8 +35,8 @@ class Contribution:
 
 def _unit(a, b):
     w = (b - a).astype(np.float32, copy=False)
-    d2 = dot(w, w).astype(np.float64)
-    return scale(w, 1.0 / np.sqrt(np.maximum(d2, 1e-30))), d2
+    d2 = dot(w, w)
+    return scale(w, np.float32(1) / np.sqrt(np.maximum(d2, np.float32(1e-30)))), d2.astype(np.float64)
 
 
 def _camera_sum(cam, idx, t, m_z, m_zp):
