@@ -537,6 +537,16 @@ def _nee_rescale(scene, sub: Subpath) -> None:
     sub.pdf_fwd[0, i] = np.where(ok, nee, sub.pdf_fwd[0, i])
 
 
+def _reached(sub: Subpath, j: int) -> np.ndarray:
+    """Paths that have a vertex j (length > j): the walk's own index array of slot j when
+    none of them left the scene there (vertex_rows then reads its rows as they are)."""
+    reached = sub.length > j
+    live = sub.live.get(j)
+    if live is not None and j not in sub.esc and len(live[0]) == np.count_nonzero(reached):
+        return live[0]
+    return np.flatnonzero(reached)
+
+
 def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     """Fill pdf_rev, v and S from the stored vertices (see the module docstring); with
     `forward`, recompute the links and pdf_fwd from the vertices as well (for subpaths built
@@ -549,7 +559,7 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     sub.g_rev = g_rev
     lambert = not forward and getattr(scene, "all_diffuse", False)
     for j in range(1, sub.V):
-        idx = np.nonzero(L > j)[0]
+        idx = _reached(sub, j)
         if not len(idx):
             break
         w = vertex_rows(sub, "wprev", j, idx)
@@ -568,7 +578,7 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         pdf_r = np.maximum(vertex_rows(sub, "cs", j - 1, idx) * side, 0).astype(np.float64) * (1 / np.pi)
         sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
     for j in range(1, sub.V) if not lambert else ():
-        idx = np.nonzero(L > j)[0]
+        idx = _reached(sub, j)
         if not len(idx):
             break
         if j < 2 and not forward:
@@ -589,17 +599,17 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     sub.v[0] = sub.hittable0
     sub.v[1:] = ~sub.delta[1:] & ~sub.delta[:-1]
     # r = pdf_rev / pdf_fwd, 0 where pdf_fwd = 0 (densities are never negative), for the
-    # slots that can be valid (j <= V-3); arithmetic, as np.divide(where=) is slow
-    fwd, rev = sub.pdf_fwd[:sub.V - 2], sub.pdf_rev[:sub.V - 2]
+    # slots some path can use: S[j] needs j <= length-3 (pdf_rev[j] is intrinsic only up
+    # to there); arithmetic, as np.divide(where=) is slow
+    J = max(int(L.max()) - 2, 0) if sub.N else 0
+    fwd, rev = sub.pdf_fwd[:J], sub.pdf_rev[:J]
     pos = fwd > 0
     m = mis_power(rev * pos / (fwd + ~pos), heuristic)
-    sub.S[:] = 0.0
+    # pdf_rev[j] is 0 past length-3 (finish sets no more), so m is, and so is S there; S
+    # past length-3 is never read either, and slots from J on stay 0
     prev = np.zeros(sub.N)
-    for j in range(sub.V - 2):
-        valid = L - 3 >= j          # pdf_rev[j] is intrinsic only up to length-3
-        if not valid.any():
-            break
-        sub.S[j] = np.where(valid, m[j] * (sub.v[j] + prev), 0.0)
+    for j in range(J):
+        np.multiply(m[j], sub.v[j] + prev, out=sub.S[j])
         prev = sub.S[j]
 
 
