@@ -19,4 +19,4 @@ def collect(items: list, s: int, t: int, c) -> None:
     if dropped:
         ok = np.flatnonzero(ok)
         pixel, value, weight = pixel[ok], np.take(value, ok, axis=0), weight[ok]
-    items.append((s, t, pixel, value.astype(np.float32), weight.astype(np.float32), dropped))
+    items.append((s, t, pixel, value.astype(np.float32, copy=False), weight.astype(np.float32), dropped))

@@ -330,8 +330,8 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
             o = sub(z) + scale(sub(ng_z), _signed(sub1(cg_z) >= 0, eps))
         if s >= 2:
             tgt = sub(y) + scale(sub(ng_y), _signed(sub1(cg_y) <= 0, eps))
-        else:
-            tgt = scene.offset(sub(y), sub(ng_y), sub(w_yz))
+        else:          # scene.offset towards w_yz, whose cosine with ng_y is c_y
+            tgt = sub(y) + scale(sub(ng_y), _signed(sub1(c_y) >= 0, eps))
         seg = tgt - o
         dist = np.sqrt(dot(seg, seg))
         dirs = scale(seg, 1.0 / np.maximum(dist, 1e-30))

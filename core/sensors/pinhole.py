@@ -62,9 +62,8 @@ class Pinhole:
     def sample_rays(self, pixel: np.ndarray, u: np.ndarray):
         """Primary rays for crop-window pixel indices (row-major) with jitter u (N, 2).
         Returns origins, unit directions and cos(theta) to the view axis."""
-        px = self.crop[0] + pixel % self.crop_width
-        py = self.crop[1] + pixel // self.crop_width
-        x, y = self._plane(px + u[:, 0], py + u[:, 1])
+        py, px = np.divmod(pixel, self.crop_width)
+        x, y = self._plane(px + u[:, 0] + self.crop[0], py + u[:, 1] + self.crop[1])
         d = np.empty((len(pixel), 3), np.float32)
         r, up, f = (v.astype(np.float64) for v in (self.right, self.up, self.forward))
         for c in range(3):
@@ -109,8 +108,11 @@ class Pinhole:
     def generate(self, pixel: np.ndarray, rng):
         """Primary rays: origins, directions, vertex-0 positions, the density of vertex 0
         (1: a delta position) and of the direction (solid angle)."""
-        o, d, _ = self.sample_rays(pixel, rng.random((len(pixel), 2), dtype=np.float32))
-        return o, d, o, np.ones(len(pixel)), self.pdf_dir(d)
+        o, d, cos = self.sample_rays(pixel, rng.random((len(pixel), 2), dtype=np.float32))
+        # pdf_dir(d) = 1 / (A cos^3): the rays are on the film by construction, and their
+        # cos to the view axis is the normalisation sample_rays applied
+        c = cos.astype(np.float64)
+        return o, d, o, np.ones(len(pixel)), 1.0 / (self.area * (c * c * c))
 
     def importance_at(self, z, d):
         return self.importance(d)
