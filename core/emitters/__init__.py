@@ -132,7 +132,9 @@ def is_plain(rec) -> bool:
 def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     """Le(y -> d) of surface emitters and lights at infinity (zero behind a one-sided one)."""
     c = dot(rec.n, d)
-    side = (rec.two_sided | (c > 0)).astype(np.float64)
+    side = rec.two_sided | (c > 0)
+    if is_plain(rec):
+        return scale(rec.L, side)
     f = np.where(rec.inf, 1.0, side * spot_mask(rec, d))
     return scale(rec.L, f)
 
