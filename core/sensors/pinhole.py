@@ -77,7 +77,9 @@ class Pinhole:
         """W_e for unit directions d leaving the pinhole, and the crop pixel each lands in
         (-1 when off the film or behind the camera)."""
         cos = dotc(d, self.forward)
-        safe = np.where(cos > 1e-8, cos, 1.0)
+        # directions behind the camera are masked off below; clamping their cosine keeps
+        # the arithmetic finite (masks by arithmetic: np.where is slow on mixed masks)
+        safe = np.maximum(cos, np.float32(1e-8))
         x = dotc(d, self.right) / safe
         y = dotc(d, self.up) / safe
         rx = (x - (self.center_x - self.half_w)) / self.pixel_w
@@ -87,8 +89,8 @@ class Pinhole:
         x0, y0, x1, y1 = self.crop
         on = (cos > 1e-8) & (px >= x0) & (px < x1) & (py >= y0) & (py < y1)
         c2 = safe.astype(np.float64) ** 2
-        we = np.where(on, 1.0 / (self.area * c2 * c2), 0.0)
-        pixel = np.where(on, (py - y0) * self.crop_width + (px - x0), -1)
+        we = on / (self.area * c2 * c2)
+        pixel = on * ((py - y0) * self.crop_width + (px - x0) + 1) - 1
         return we, pixel, cos
 
     def pdf_dir(self, d: np.ndarray) -> np.ndarray:
