@@ -327,6 +327,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     inf32 = np.float32(np.inf)
     while len(idx) and depth < max_vertices:
         tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
+        tri = tri.astype(np.intp)      # numpy indexes with int32 arrays ~3x slower
         if crossings or lens is not None:
             tmax = np.where(tri >= 0, dist, inf32)
         if crossings:
@@ -448,11 +449,11 @@ def _live_pos(sub: Subpath, j: int, idx):
         return memo[2]
     lidx, f, inv = sub.live[j]
     if idx is lidx or len(idx) == 0:
-        pos = "all" if idx is lidx else np.zeros(0, np.int32)
+        pos = "all" if idx is lidx else np.zeros(0, np.intp)
     else:
-        if inv is None:
-            inv = np.full(sub.N, -1, np.int32)
-            inv[lidx] = np.arange(len(lidx), dtype=np.int32)
+        if inv is None:      # intp: numpy indexes with int32 arrays ~3x slower
+            inv = np.full(sub.N, -1, np.intp)
+            inv[lidx] = np.arange(len(lidx), dtype=np.intp)
             sub.live[j] = (lidx, f, inv)
         pos = inv[idx]
         # idx (sorted) within lidx (sorted): the same rows when the counts agree
@@ -493,9 +494,9 @@ def _union_pos(sub: Subpath, j: int, idx):
     inv = sub._union.get(j)
     if inv is None:
         lidx, eidx = sub.live[j][0], sub.esc[j][0]
-        inv = np.full(sub.N, -1, np.int32)
-        inv[lidx] = np.arange(len(lidx), dtype=np.int32)
-        inv[eidx] = len(lidx) + np.arange(len(eidx), dtype=np.int32)
+        inv = np.full(sub.N, -1, np.intp)
+        inv[lidx] = np.arange(len(lidx), dtype=np.intp)
+        inv[eidx] = len(lidx) + np.arange(len(eidx), dtype=np.intp)
         sub._union[j] = inv
     pos = inv[idx]
     return None if len(pos) and pos.min() < 0 else pos

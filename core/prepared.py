@@ -366,7 +366,7 @@ class PreparedScene:
 
     def connectable(self, mat: np.ndarray) -> np.ndarray:
         """Vertices whose material has a non-delta part (a connection can end there)."""
-        return ~self.mat_delta[mat]
+        return ~self.mat_delta[mat.astype(np.intp, copy=False)]    # int32 indices are slow
 
     def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Move ray origins off the surface, to the side direction d leaves towards."""
