@@ -45,11 +45,11 @@ class RenderSettings:
     parallel: str = "auto"             # 'processes', 'threads', or 'auto': processes where
                                        # they are available and there is more than one batch
 
-    # Batches are large because the two worker threads share the GIL: every numpy call
-    # takes and drops it, and the handovers, not the arithmetic, limit two threads; 2^17
-    # samples per batch renders BPT ~1.3x and PT ~1.2x faster than 2^15 with two threads
-    # (one thread alone: ~8% slower, the arrays outgrow the cache). A BPT batch of the
-    # Cornell box takes ~1 s, which bounds how soon cancel and progress are seen.
+    # Worker processes render as fast with 2^15 samples per batch as with 2^17 (within 3%,
+    # the Cornell box); threads share the GIL, which every numpy call takes and drops, and
+    # there 2^17 renders PT ~1.3x and BPT ~1.3x faster than 2^15. So batches are large, for
+    # the renders that fall back to threads. A BPT batch of the Cornell box takes ~0.7 s on
+    # one core, which bounds how soon cancel and progress are seen.
 
     def validate(self) -> None:
         self.integrator = str(self.integrator).lower()
