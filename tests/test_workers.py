@@ -116,3 +116,15 @@ def test_workers_start_where_the_core_comes_from_an_editable_install(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], cwd=str(tmp_path), env=env, capture_output=True,
                        text=True, timeout=120)
     assert "PARALLEL processes []" in r.stdout, r.stdout + r.stderr
+
+
+def test_cancel_with_workers_stops_at_the_next_batch_and_the_workers_serve_the_next_render(box):
+    seen = []
+    r = render(box, RenderSettings(integrator="pt", spp=64, seed=7, batch_size=1200, threads=2,
+                                   parallel="processes"),
+               progress=lambda p: seen.append(p.samples_done), cancel=lambda: len(seen) >= 2)
+    assert r.cancelled and r.stats["parallel"] == "processes"
+    assert len(seen) == 2 and r.spp == 2 * 1200 / (40 * 30)        # two batches, none after
+    again = _render(box, "pt", threads=2, parallel="processes")
+    assert again.stats["parallel"] == "processes" and not again.warnings
+    _same(_render(box, "pt", threads=1), again)
