@@ -2,6 +2,7 @@
 list, the sensor and one Embree scene, plus the surface-interaction lookup every walk uses."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -169,6 +170,7 @@ def _disk_triangles(light: DiskLight):
 
 class PreparedScene:
     def __init__(self, scene: Scene):
+        t_start = time.perf_counter()
         scene.validate()
         self.scene = scene
         materials = list(scene.materials)
@@ -308,6 +310,8 @@ class PreparedScene:
         else:
             self.camera = Pinhole(scene.camera)
         self.accel = Accel(tri, self.n_blockers)
+        # what a worker process pays to hold this scene (render.py weighs it against the render)
+        self.build_seconds = time.perf_counter() - t_start
 
     # ------------------------------------------------------------------ surface lookup
     def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray, p=None) -> Surface:

@@ -43,7 +43,8 @@ class RenderSettings:
     alpha: bool = False                # estimate coverage: the share of camera rays that hit geometry
     batch_size: int = 1 << 17          # samples per batch (see below)
     parallel: str = "auto"             # 'processes', 'threads', or 'auto': processes where
-                                       # they are available and there is more than one batch
+                                       # they are available and the render outweighs their
+                                       # start-up (see _Runner)
 
     # Worker processes render as fast with 2^15 samples per batch as with 2^17 (within 3%,
     # the Cornell box); threads share the GIL, which every numpy call takes and drops, and
@@ -215,7 +216,15 @@ def render(scene, settings: Optional[RenderSettings] = None,
 class _Runner:
     """Renders batch b (`runner(b)` -> BatchSums) in the worker processes once they hold the
     render, else in this process's threads, and counts the rays and Embree time of both.
-    As a context manager it starts the workers (core.workers) and releases them after."""
+    As a context manager it starts the workers (core.workers) and releases them after.
+
+    'auto' starts them only when the render is long enough to pay for it: once the first
+    batch is done, when the rest would take more than WORTH times what a worker needs to
+    start and build the scene (a 1M-triangle scene takes seconds to build; a short render of
+    it is faster in threads). Until they are ready, threads render."""
+
+    WORTH = 4.0
+    START_SECONDS = 0.5         # a new worker's imports
 
     def __init__(self, prep, settings, plan, films, threads, warnings):
         self.prep, self.settings, self.plan, self.films = prep, settings, plan, films
@@ -228,25 +237,22 @@ class _Runner:
         self.pool = None            # the leased workers, once they hold this render
         self.leased = None
         self.loader = None
+        self.done = False           # the render has ended (a late loader releases the lease)
         self.used_processes = False
+        self.wanted = self._processes_wanted()
 
     def __enter__(self):
-        if self._processes_wanted():
-            self.loader = threading.Thread(target=self._load, name="duality-workers", daemon=True)
-            self.loader.start()
-            if self.settings.parallel == "processes":
-                self.loader.join()
-            # else threads render the first batches while the workers start (~0.3 s of
-            # imports); a batch is the same wherever it is rendered, so the hand-over
-            # cannot change the image
+        if self.wanted and self.settings.parallel == "processes":
+            self._start_loader()
+            self.loader.join()
         return self
 
     def __exit__(self, *exc):
-        if self.loader is not None:
-            self.loader.join()
-        if self.leased is not None:
-            workers.release(self.leased)
-            self.leased = self.pool = None
+        with self.lock:
+            self.done = True
+            leased, self.leased, self.pool = self.leased, None, None
+        if leased is not None:
+            workers.release(leased)
 
     def _processes_wanted(self) -> bool:
         s = self.settings
@@ -254,13 +260,41 @@ class _Runner:
             return False
         return s.parallel == "processes" or len(self.plan) > 1
 
+    def _start_loader(self):
+        self.loader = threading.Thread(target=self._load, name="duality-workers", daemon=True)
+        self.loader.start()
+
     def _load(self):
         try:
-            self.leased = workers.lease(self.threads)
-            self.leased.load(self.prep.scene, self.settings, self.plan, self.films)
-            self.pool = self.leased
+            leased = workers.lease(self.threads)
+        except workers.WorkerError as e:
+            if self.settings.parallel == "processes":
+                self.warnings.append(f"render workers: {e}; rendering with threads")
+            return
         except Exception as e:      # noqa: BLE001 - whatever fails, threads render
             self.warnings.append(f"render workers: {e}; rendering with threads")
+            return
+        try:
+            leased.load(self.prep.scene, self.settings, self.plan, self.films)
+            ok = True
+        except Exception as e:      # noqa: BLE001
+            self.warnings.append(f"render workers: {e}; rendering with threads")
+            ok = False
+        with self.lock:
+            late = self.done
+            if not late:
+                self.leased = leased
+                self.pool = leased if ok else None
+        if late:                    # the render ended while the workers loaded it
+            workers.release(leased)
+
+    def _consider(self, batch_seconds: float) -> None:
+        """After the first batch in 'auto': start the workers if the rest of the render
+        is long enough to pay for them."""
+        rest = batch_seconds * (len(self.plan) - 1) / self.threads
+        cost = getattr(self.prep, "build_seconds", 0.0) + (0.0 if workers.running(self.threads) else self.START_SECONDS)
+        if rest > self.WORTH * cost:
+            self._start_loader()
 
     def __call__(self, b: int) -> BatchSums:
         pool = self.pool
@@ -279,7 +313,16 @@ class _Runner:
                         self.remote_counts[k] += n
                     self.remote_embree += seconds
                 return sums
-        return render_batch_sums(self.prep, self.settings, self.plan, self.films, b)
+        t0 = time.perf_counter()
+        sums = render_batch_sums(self.prep, self.settings, self.plan, self.films, b)
+        if self.wanted and self.loader is None:
+            with self.lock:
+                start = self.loader is None and not self.done
+                if start:
+                    self.loader = False     # decided once: the first batch to finish
+            if start:
+                self._consider(time.perf_counter() - t0)
+        return sums
 
     def counts(self) -> dict:
         """Rays traced by kind in this render so far."""

@@ -219,6 +219,12 @@ def shutdown() -> None:
             _POOL = None
 
 
+def running(n: int) -> bool:
+    """True when a pool of n live workers is already started."""
+    pool = _POOL
+    return pool is not None and not pool.broken and len(pool.workers) == n
+
+
 def available() -> bool:
     return os.name == "posix" and bool(sys.executable)
 

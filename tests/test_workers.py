@@ -128,3 +128,16 @@ def test_cancel_with_workers_stops_at_the_next_batch_and_the_workers_serve_the_n
     again = _render(box, "pt", threads=2, parallel="processes")
     assert again.stats["parallel"] == "processes" and not again.warnings
     _same(_render(box, "pt", threads=1), again)
+
+
+def test_auto_keeps_a_short_render_of_a_costly_scene_in_threads():
+    """'auto' starts workers only when the rest of the render outweighs their start-up and
+    scene build (a big scene's short render is faster in threads); otherwise they take over."""
+    prep = PreparedScene(cornell_box(40, 30))
+    prep.build_seconds = 1e6                   # as if the scene took ages to build
+    r = _render(prep, "pt", threads=2, parallel="auto")
+    assert r.stats["parallel"] == "threads" and not r.warnings
+    prep.build_seconds = 0.0
+    _render(prep, "pt", threads=2, parallel="processes")     # a pool is running: no start-up to pay
+    r2 = render(prep, RenderSettings(integrator="pt", spp=32, seed=7, batch_size=1200, threads=2, parallel="auto"))
+    assert r2.stats["parallel"] == "processes", r2.warnings
