@@ -1,6 +1,6 @@
 """Renders the README's figures into docs/ (PNG) from the blend_scenes/*.blend files.
 
-    .venv/bin/python docs/make_figures.py            # all figures, ~10 minutes on 2 busy cores (half of it figure 4)
+    .venv/bin/python docs/make_figures.py            # all figures, 3-6 minutes on 2 cores (half of it figure 4)
     .venv/bin/python docs/make_figures.py --quick    # tiny sizes and samples: checks the script
     .venv/bin/python docs/make_figures.py --only 1 3 # some of them
 
