@@ -44,7 +44,9 @@ class RenderSettings:
     batch_size: int = 1 << 17          # samples per batch (see below)
     parallel: str = "auto"             # 'processes', 'threads', or 'auto': processes where
                                        # they are available and the render outweighs their
-                                       # start-up (see _Runner)
+                                       # start-up (see _Runner); the environment variable
+                                       # DUALITY_PARALLEL=processes|threads overrides 'auto'
+                                       # (render farms, tests of the binary)
 
     # Worker processes render as fast with 2^15 samples per batch as with 2^17 (within 3%,
     # the Cornell box); threads share the GIL, which every numpy call takes and drops, and
@@ -56,6 +58,11 @@ class RenderSettings:
         self.integrator = str(self.integrator).lower()
         self.mis = str(self.mis).lower()
         self.parallel = str(self.parallel).lower()
+        if self.parallel == "auto":
+            forced = os.environ.get("DUALITY_PARALLEL", "").strip().lower()
+            if forced not in ("", "auto", "processes", "threads"):
+                raise SceneError(f"environment: DUALITY_PARALLEL must be processes, threads or auto, got {forced!r}")
+            self.parallel = forced or "auto"
         if self.parallel not in ("auto", "processes", "threads"):
             raise SceneError(f"render settings: parallel must be auto, processes or threads, got {self.parallel!r}")
         if self.integrator not in INTEGRATORS:

@@ -141,3 +141,16 @@ def test_auto_keeps_a_short_render_of_a_costly_scene_in_threads():
     _render(prep, "pt", threads=2, parallel="processes")     # a pool is running: no start-up to pay
     r2 = render(prep, RenderSettings(integrator="pt", spp=32, seed=7, batch_size=1200, threads=2, parallel="auto"))
     assert r2.stats["parallel"] == "processes", r2.warnings
+
+
+def test_duality_parallel_overrides_auto_and_says_what_is_wrong(box, monkeypatch):
+    monkeypatch.setenv("DUALITY_PARALLEL", "threads")
+    r = _render(box, "pt", threads=2, spp=32)
+    assert r.stats["parallel"] == "threads"
+    monkeypatch.setenv("DUALITY_PARALLEL", "processes")
+    assert _render(box, "pt", threads=2, spp=2).stats["parallel"] == "processes"
+    assert _render(box, "pt", threads=2, spp=2, parallel="threads").stats["parallel"] == "threads"  # explicit wins
+    monkeypatch.setenv("DUALITY_PARALLEL", "fibres")
+    from core.scene import SceneError
+    with pytest.raises(SceneError, match="DUALITY_PARALLEL"):
+        _render(box, "pt", threads=2)

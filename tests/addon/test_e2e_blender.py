@@ -94,9 +94,9 @@ def built_zip(tmp_path_factory, python="3.11") -> str:
     return r.stdout.strip().splitlines()[-1]
 
 
-def blender(args, home, timeout=300):
+def blender(args, home, timeout=300, **extra_env):
     """Run the binary with a user config inside `home`, so nothing of the machine's is used or touched."""
-    env = dict(os.environ)
+    env = dict(os.environ, **extra_env)
     for k in ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES"):
         env[k] = os.path.join(home, k.lower())
     env["XDG_CACHE_HOME"] = os.path.join(home, "cache")
@@ -198,3 +198,25 @@ def test_missing_native_dependency_still_enables_and_says_what(installed, tmp_pa
     assert "cannot render" in log and any(m in log for m in missing), \
         f"the render did not say what is missing ({missing}):\n{log}"
     assert "Traceback" not in log, log
+
+
+def test_the_real_binary_renders_in_worker_processes(installed):
+    """Worker processes start inside the real binary too (Debian's Blender names an unrelated
+    python3.11 as sys.executable: the workers keep their own standard library) and render
+    the pixels threads render. DUALITY_PARALLEL forces the mode: this render is too short
+    for 'auto' to start workers."""
+    home, scene = installed
+    grow = "import bpy; s = bpy.context.scene; s.duality.samples = 256"    # 2 batches of 32768
+    images = {}
+    for mode in ("processes", "threads"):
+        out_dir = os.path.join(home, f"out_{mode}")
+        r, log = blender(["-b", scene, "--python-expr", grow, "-E", "DUALITY", "-o", os.path.join(out_dir, "frame_####"),
+                          "-F", "OPEN_EXR_MULTILAYER", "-f", "1"], home, DUALITY_PARALLEL=mode)
+        assert r.returncode == 0 and "Traceback" not in log, log
+        done = [line for line in log.splitlines() if "| Done |" in line]
+        assert done and f"2 {mode}" in done[-1], log
+        assert "render workers" not in log, log        # no fall-back warning
+        images[mode] = exr_layers(os.path.join(out_dir, "frame_0001.exr"))
+    assert images["processes"].keys() == images["threads"].keys()
+    for name in images["threads"]:
+        assert np.array_equal(images["processes"][name], images["threads"][name]), name
