@@ -244,6 +244,7 @@ class _Runner:
         self.pool = None            # the leased workers, once they hold this render
         self.leased = None
         self.loader = None
+        self.considered = False     # 'auto' has weighed starting the workers (once)
         self.done = False           # the render has ended (a late loader releases the lease)
         self.used_processes = False
         self.wanted = self._processes_wanted()
@@ -322,11 +323,10 @@ class _Runner:
                 return sums
         t0 = time.perf_counter()
         sums = render_batch_sums(self.prep, self.settings, self.plan, self.films, b)
-        if self.wanted and self.loader is None:
-            with self.lock:
-                start = self.loader is None and not self.done
-                if start:
-                    self.loader = False     # decided once: the first batch to finish
+        if self.wanted and not self.considered:
+            with self.lock:             # the first batch to finish decides
+                start = not self.considered and self.loader is None and not self.done
+                self.considered = True
             if start:
                 self._consider(time.perf_counter() - t0)
         return sums

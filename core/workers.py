@@ -1,6 +1,7 @@
 """Render worker processes: the batches the worker threads would render, rendered in
-processes of their own, so that two cores are not held back by one GIL (two threads render
-the Cornell box ~1.45x faster than one; two processes 2x).
+processes of their own, so that two cores are not held back by one GIL (numpy takes and
+drops it on every call: two threads render the Cornell box ~1.8x faster than one at the core's
+batch size, ~1.3x at the add-on's; two processes ~1.9x at either).
 
 A worker is a fresh Python (this interpreter, the parent's sys.path) connected to the parent
 by a socket pair. Per render it gets the scene and the settings, builds its own PreparedScene
@@ -62,7 +63,6 @@ class _Worker:
         self.proc.stdin.close()
         child.close()
         self.conn = Connection(parent.detach())
-        self.scene_token = None
         t0 = time.monotonic()
         while not self.conn.poll(0.05):
             if self.proc.poll() is not None or time.monotonic() - t0 > START_TIMEOUT:
