@@ -85,9 +85,13 @@ def mean_bound(n_checks: int, n_seeds: int, alpha: float = 1e-2) -> float:
 
 
 def assert_value(images, expected, what: str, rel_tol: float):
-    """Image mean equals an analytic value within 3 standard errors and rel_tol."""
+    """Image mean equals an analytic value within 3 standard errors and rel_tol. The render
+    must resolve rel_tol (3 standard errors within it): a noisier one would fail the
+    relative bound by chance however right the estimator."""
     m = images.reshape(len(images), -1).mean(axis=1)
     mean, se = m.mean(), m.std(ddof=1) / np.sqrt(len(m))
+    assert 3 * se <= rel_tol * abs(expected), \
+        f"{what}: too few samples to resolve {rel_tol:.0%}: 3 standard errors are {3 * se / abs(expected):.1%}"
     assert abs(mean - expected) < 3 * se + 1e-12 or abs(mean - expected) < 1e-12, \
         f"{what}: mean {mean:.5f} vs {expected} is {abs(mean - expected) / se:.1f} standard errors off (se {se:.2g})"
     assert abs(mean - expected) <= rel_tol * expected, f"{what}: mean {mean:.5f} vs {expected}: more than {rel_tol:.0%} off"

@@ -67,6 +67,11 @@ def test_unweighted_techniques_agree_with_pt_per_length(scene, reference):
             # s = 0 hits the small light by chance: too noisy at this sample count beyond k = 2
             if s == 0 and k > 2:
                 continue
-            assert_agree(unweighted[(s, t)], pt_k, f"unweighted ({s},{t}) vs pt length {k}", grid=4)
+            # a block's measured standard error means something only when its mean is near
+            # normal: s = 0 hits the light rarely (a block may see none), and a connection
+            # between two surface vertices carries G's 1/d^2, huge near the box's edges
+            # (heavy-tailed unweighted samples). Those on quadrants, the rest on 8x8 blocks.
+            rough = s == 0 or (s >= 2 and t >= 2)
+            assert_agree(unweighted[(s, t)], pt_k, f"unweighted ({s},{t}) vs pt length {k}", grid=2 if rough else 4)
             checked += 1
     assert checked >= 10

@@ -370,7 +370,8 @@ def test_sun_irradiance_on_plane(angle):
     sun = SunLight((np.sin(theta), np.cos(theta), 0), (E, E, E), angle)
     scene = plane_scene([sun], albedo)
     expected = E * np.cos(theta) * albedo / np.pi
-    for integ, spp in (("pt", 4), ("lt", 64), ("bpt", 4)):
+    # sample counts that resolve the tolerances (3 standard errors at ~60% of them)
+    for integ, spp in (("pt", 16), ("lt", 768), ("bpt", 64)):
         imgs, _ = runs(scene, range(6), integrator=integ, spp=spp, max_length=3)
         check_value(imgs, expected, f"sun ({integ})", rel_tol=0.01 if integ != "lt" else 0.03)
 
@@ -386,7 +387,8 @@ def test_constant_sky_on_a_plane():
     """A diffuse plane under a constant sky sees the upper hemisphere: L = albedo x L_env."""
     albedo, L = 0.5, 1.3
     scene = plane_scene([Environment((L, L, L), 1.0)], albedo)
-    for integ, spp in (("pt", 4), ("bpt", 4), ("lt", 64)):
+    # light tracing finds the camera from a sky only by chance: it needs many samples
+    for integ, spp in (("pt", 192), ("bpt", 96), ("lt", 8192)):
         imgs, _ = runs(scene, range(6), integrator=integ, spp=spp, max_length=3)
         check_value(imgs, albedo * L, f"sky on a plane ({integ})", rel_tol=0.01 if integ != "lt" else 0.03)
 
@@ -478,7 +480,10 @@ def test_veach_mis_scene():
     """Direct light on the plates (path length 2) three ways from one path-tracing render:
     light sampling only (unweighted s = 1 film), BSDF sampling only (unweighted s = 0) and
     MIS (power heuristic, the weighted sum). All three agree in mean on every plate; at
-    equal samples MIS has the lowest RMSE against a long MIS reference on every plate."""
+    equal samples, against a long MIS reference, MIS has a lower RMSE than the worse
+    technique on every plate and is no worse than the better one: the per-seed squared
+    errors of the same renders, paired, differ by less than 3 standard errors (where one
+    technique is nearly ideal, MIS only matches it; the theory promises no more)."""
     pytest.importorskip("core.bsdfs.conductor")
     scene = veach_mis_scene()
     scene.camera.crop, plate = _plate_map(scene)
@@ -488,22 +493,33 @@ def test_veach_mis_scene():
                                                         technique_films=True, technique_max_length=2))
         return [r.unweighted[(1, 2)], r.unweighted[(0, 3)], r.techniques[(1, 2)] + r.techniques[(0, 3)]]
 
-    ref = np.mean([est(1000 + s, 64)[2] for s in range(8)], axis=0).astype(np.float64)
+    long = [est(1000 + s, 64) for s in range(8)]
+    ref = np.mean([e[2] for e in long], axis=0).astype(np.float64)
     E = [est(s, 4) for s in range(24)]
     names = ("light sampling", "BSDF sampling", "MIS")
     imgs = [np.stack([e[k] for e in E]).astype(np.float64) for k in range(3)]
     for p in range(4):
         m = plate == p
         assert m.sum() > 50
-        rmse = [float(np.sqrt(((im[:, m] - ref[m]) ** 2).mean())) for im in imgs]
-        assert rmse[2] < rmse[0] and rmse[2] < rmse[1], (
-            f"plate {p}: RMSE light {rmse[0]:.4g}, BSDF {rmse[1]:.4g}, MIS {rmse[2]:.4g}: MIS is not the lowest")
-        means = [im[:, m].mean(axis=1) for im in imgs]       # per-seed plate means
+        mse = np.array([((im[:, m] - ref[m]) ** 2).mean(axis=(1, 2)) for im in imgs])     # (3, seeds)
+        rmse = np.sqrt(mse.mean(axis=1))
+        worse, better = (0, 1) if rmse[0] > rmse[1] else (1, 0)
+        assert rmse[2] < rmse[worse], (
+            f"plate {p}: RMSE light {rmse[0]:.4g}, BSDF {rmse[1]:.4g}, MIS {rmse[2]:.4g}: MIS is worse than {names[worse]}")
+        d = mse[2] - mse[better]
+        z = d.mean() / (d.std(ddof=1) / np.sqrt(len(d)))
+        assert z < 3, (f"plate {p}: MIS RMSE {rmse[2]:.4g} above {names[better]}'s {rmse[better]:.4g} "
+                       f"by {z:.1f} standard errors")
+        # means from the long renders: at 4 spp a tiny light found by BSDF sampling is a
+        # rare, huge sample, and a few seeds' means are far from normal. Paired per seed
+        # (the three films of one render), Student t at 1e-3 over the 8 comparisons.
+        means = [np.array([e[k][m].mean() for e in long], np.float64) for k in range(3)]
+        bound = stats.t.ppf(1 - 1e-3 / 16, len(long) - 1)
         for k in (0, 1):
-            a, b = means[k], means[2]
-            se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
-            z = (a.mean() - b.mean()) / se
-            assert abs(z) < 3.5, f"plate {p}: {names[k]} mean {a.mean():.4g} vs MIS {b.mean():.4g} ({z:.1f} SE)"
+            d = means[k] - means[2]
+            z = d.mean() / (d.std(ddof=1) / np.sqrt(len(d)))
+            assert abs(z) < bound, (f"plate {p}: {names[k]} mean {means[k].mean():.4g} vs MIS {means[2].mean():.4g} "
+                                    f"({z:.1f} SE, bound {bound:.1f})")
 
 
 def test_environment_rotation():

@@ -10,7 +10,7 @@ from core.canonical import furnace
 from stat_utils import assert_value, blocks, mean_se, runs
 
 SEEDS = range(10)
-SPP = {"pt": 8, "lt": 32, "bpt": 8}     # light tracing is noisier per sample here, and cheaper
+SPP = {"pt": 8, "lt": 192, "bpt": 8}    # light tracing is noisier per sample here, and cheaper
 
 
 @pytest.mark.parametrize("integrator", ["pt", "lt", "bpt"])

@@ -57,7 +57,7 @@ def test_lights_block_nothing(integrator):
     irradiance plus the sphere's (analytic); a light that blocked rays would shadow it."""
     scene = floor_under_lights()
     expected = floor_radiance_expected(scene).mean()
-    spp = {"pt": 16, "lt": 32, "bpt": 8}[integrator]
+    spp = {"pt": 16, "lt": 96, "bpt": 8}[integrator]
     imgs, _ = runs(scene, range(8), integrator=integrator, spp=spp, max_length=2)
     assert_value(imgs, expected, f"{integrator}: floor under the lights", rel_tol=0.02)
 

@@ -30,7 +30,7 @@ from core.render import RenderSettings, render
 from core.scene import (Diffuse, Material, Mesh, OrthographicCamera, RectLight, Scene, SceneError,
                         ThinLensCamera)
 from core.sensors import Orthographic, ThinLens
-from stat_utils import assert_agree, runs
+from stat_utils import assert_agree, mean_bound, runs
 
 ALPHA = 0.01 / 3
 
@@ -159,10 +159,10 @@ def test_thin_lens_t0_film():
     k = 2
     pt_k, t0, unw = [], [], {}
     for seed in SEEDS:
-        r = render(copy.deepcopy(scene), RenderSettings(integrator="pt", spp=8, max_length=k, seed=seed,
+        r = render(copy.deepcopy(scene), RenderSettings(integrator="pt", spp=32, max_length=k, seed=seed,
                                                         technique_films=True, technique_max_length=k))
         pt_k.append(sum(img for (s, t), img in r.techniques.items() if s + t - 1 == k).astype(np.float64))
-        b = render(copy.deepcopy(scene), RenderSettings(integrator="bpt", spp=256, max_length=k, seed=seed,
+        b = render(copy.deepcopy(scene), RenderSettings(integrator="bpt", spp=1024, max_length=k, seed=seed,
                                                         technique_films=True, technique_max_length=k))
         assert (k + 1, 0) in b.unweighted and (2, 0) in b.techniques
         total = sum(img.astype(np.float64) for img in b.techniques.values())
@@ -172,12 +172,15 @@ def test_thin_lens_t0_film():
             if sum(st) - 1 == k:
                 unw.setdefault(st, []).append(img.astype(np.float64))
     assert np.stack(t0).mean() > 0
-    assert_agree(np.stack(t0), np.stack(pt_k), "unweighted t = 0 film vs pt, length 2", grid=1)
+    # five mean comparisons over len(SEEDS) seeds: Student t, not 3 sigma (a lens hit is a
+    # rare event, so the t = 0 means are far from normal at these counts)
+    z = mean_bound(5, len(SEEDS))
+    assert_agree(np.stack(t0), np.stack(pt_k), "unweighted t = 0 film vs pt, length 2", grid=1, mean_z=z)
     # every technique of that length, each on its own (the lens is a hittable surface: all of
     # (0,3), (1,2), (2,1), (3,0) sample every length-2 path of this diffuse box)
     assert sorted(unw) == [(0, 3), (1, 2), (2, 1), (3, 0)]
     for st, v in unw.items():
-        assert_agree(np.stack(v), np.stack(pt_k), f"thin lens: unweighted {st} vs pt, length 2", grid=1)
+        assert_agree(np.stack(v), np.stack(pt_k), f"thin lens: unweighted {st} vs pt, length 2", grid=1, mean_z=z)
 
 
 def ortho_cam(**kw):

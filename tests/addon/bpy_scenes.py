@@ -261,9 +261,12 @@ def open_box(light_kind="AREA_SQUARE", albedo=0.5, camera_kind="PERSP", floor=No
         rng = np.random.default_rng(1)
         px = np.concatenate([rng.random((6, 6, 3)), np.ones((6, 6, 1))], 2)
         px[0, :, :3] = (0.9, 0.1, 0.1)                     # bottom row red (v = 0: the front edge)
-        quads = np.ones((32, 32, 4))
-        quads[:16, :16, :3], quads[:16, 16:, :3] = (0.9, 0.9, 0.2), (0.2, 0.3, 0.9)
-        quads[16:, :16, :3], quads[16:, 16:, :3] = (0.8, 0.2, 0.6), (0.1, 0.7, 0.3)
+        # 256 texels a side: the filtering-order difference lives within a texel of the
+        # quadrant edges and the wrapped border, 1 % of the wall (32 texels made it 6 %: the
+        # wall's blocks came out ~2 % apart, z ~ 4 over 10 seeds, in Blender 3.4 and 5.0)
+        quads = np.ones((256, 256, 4))
+        quads[:128, :128, :3], quads[:128, 128:, :3] = (0.9, 0.9, 0.2), (0.2, 0.3, 0.9)
+        quads[128:, :128, :3], quads[128:, 128:, :3] = (0.8, 0.2, 0.6), (0.1, 0.7, 0.3)
         unit_square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32).reshape(-1)
         for name, mat in (("floor", textured_material("paint", image_from_pixels("paint", px))),
                           ("left", textured_material("quadrants", image_from_pixels("quadrants", quads, False)))):
