@@ -1,6 +1,7 @@
 """Embree through embreex: one scene per render, batched closest-hit and occlusion queries.
 
-embreex's quirks (see the light-transport doc, section 7): float32 C-contiguous inputs,
+embreex's quirks (see the light-transport doc, section 7): float32 inputs (it reads them
+through strided buffers, so column-major batches go in without a copy),
 tnear fixed at 0 (callers offset origins), stale u/v/Ng on misses, and OCCLUDED must never
 be asked for output. One run() releases the GIL, so two threads keep both cores busy."""
 from __future__ import annotations
@@ -11,6 +12,15 @@ import time
 import numpy as np
 from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
+
+
+def _rays(a: np.ndarray) -> np.ndarray:
+    """An (N, 3) float32 batch embreex can read as it is: C or Fortran order (a copy only
+    for other strides or dtypes)."""
+    a = np.asarray(a, np.float32)
+    if not (a.flags.c_contiguous or a.flags.f_contiguous):
+        a = np.asfortranarray(a)
+    return a
 
 
 class Accel:
@@ -45,8 +55,7 @@ class Accel:
         if n == 0 or self.n_triangles == 0:
             z = np.zeros(n, np.float32)
             return np.full(n, -1, np.int32), z, z, z
-        o = np.ascontiguousarray(origins, dtype=np.float32)
-        d = np.ascontiguousarray(dirs, dtype=np.float32)
+        o, d = _rays(origins), _rays(dirs)
         t0 = time.perf_counter()
         res = self._scene.run(o, d, query="INTERSECT", output=1)
         self._account(time.perf_counter() - t0, n, kind)
@@ -61,8 +70,7 @@ class Accel:
         n = len(origins)
         if n == 0 or self._lights is None:
             return np.full(n, -1, np.int32), np.full(n, np.inf, np.float32)
-        o = np.ascontiguousarray(origins, dtype=np.float32)
-        d = np.ascontiguousarray(dirs, dtype=np.float32)
+        o, d = _rays(origins), _rays(dirs)
         far = np.ascontiguousarray(np.minimum(tmax, np.float32(3e38)), dtype=np.float32)
         t0 = time.perf_counter()
         res = self._lights.run(o, d, dists=far, query="INTERSECT", output=1)
@@ -76,8 +84,7 @@ class Accel:
         n = len(origins)
         if n == 0 or self.n_triangles == 0:
             return np.ones(n, bool)
-        o = np.ascontiguousarray(origins, dtype=np.float32)
-        d = np.ascontiguousarray(dirs, dtype=np.float32)
+        o, d = _rays(origins), _rays(dirs)
         dist = np.ascontiguousarray(np.maximum(tmax, 0), dtype=np.float32)
         t0 = time.perf_counter()
         res = self._scene.run(o, d, dists=dist, query="OCCLUDED")

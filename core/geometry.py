@@ -1,10 +1,15 @@
-"""Vector helpers on structure-of-arrays batches: (N, 3) float32 arrays, one row a vector.
+"""Vector helpers on structure-of-arrays batches: (N, 3) float32 arrays, one row a vector,
+stored column-major (Fortran order: x, y and z each one contiguous run).
 
-numpy walks an (N, 3) array row by row whenever an operation cannot treat it as one flat
-run: fancy indexing along axis 0, reductions over axis 1, broadcasting an (N,) column.
-Each row then costs ~5-40 ns of iterator overhead, 5-30x the flat operation. The helpers
-below (`rows`, `put_rows`, `max3`, `scale`, `dot`) do those operations per component or
-through np.take instead, which is what the hot loops use."""
+In C order numpy walks an (N, 3) array element-strided whenever it reads one component,
+broadcasts an (N,) column or reduces over axis 1. Measured on 131k vectors, column-major
+makes reading one component 4.5x faster, a broadcast column 5x and a dot product 1.4x.
+Column-major batches keep numpy's indexing (a[:, 0], a[i], a * s[:, None]) while every
+component is a flat array, and embreex reads them as they are (it takes strided buffers).
+The helpers below make and keep that layout: `vectors` and `stack3` make batches, `rows`
+and `put_rows` gather and scatter them, `scale`, `dot` and `max3` work per component. An
+operation on two batches of different layouts is still right, only slower, so a C-order
+input (a user's array) is never an error."""
 from __future__ import annotations
 
 import numpy as np
@@ -22,13 +27,48 @@ def dotc(a: np.ndarray, c) -> np.ndarray:
     return a[:, 0] * c[0] + a[:, 1] * c[1] + a[:, 2] * c[2]
 
 
+def vectors(n: int, dtype=np.float32) -> np.ndarray:
+    """An uninitialised (n, 3) batch, column-major."""
+    return np.empty((3, n), dtype).T
+
+
+def columns(a, dtype=np.float32) -> np.ndarray:
+    """`a` as an (N, 3) column-major batch of `dtype` (no copy when it is one)."""
+    a = np.asarray(a, dtype)
+    if a.ndim == 2 and not a.flags.f_contiguous:
+        a = np.asfortranarray(a)
+    return a
+
+
+def zero_vectors(n: int, dtype=np.float32) -> np.ndarray:
+    return np.zeros((3, n), dtype).T
+
+
+def stack3(x, y, z, dtype=np.float32) -> np.ndarray:
+    """The batch with columns x, y, z (column-major; scalars broadcast)."""
+    n = max(np.size(x), np.size(y), np.size(z))
+    out = np.empty((3, n), dtype)
+    out[0], out[1], out[2] = x, y, z
+    return out.T
+
+
+def _column_major(a: np.ndarray) -> bool:
+    return a.ndim == 2 and a.flags.f_contiguous and a.shape[0] > 1
+
+
 def rows(a: np.ndarray, idx) -> np.ndarray:
-    """a[idx] for integer row indices (np.take is ~5x faster than fancy indexing)."""
+    """a[idx] for integer row indices, in a's layout (np.take is ~5x faster than fancy
+    indexing; on a column-major batch it gathers the three contiguous components)."""
+    if _column_major(a):
+        return np.take(a.T, idx, axis=1).T
     return np.take(a, idx, axis=0)
 
 
 def put_rows(dst: np.ndarray, idx, src) -> None:
     """dst[idx] = src for (N, 3) float32 arrays and integer row indices."""
+    if _column_major(dst):
+        dst.T[:, idx] = np.asarray(src).T
+        return
     if dst.ndim == 2 and dst.dtype == np.float32 and dst.shape[1] == 3 and dst.flags.c_contiguous:
         s = np.ascontiguousarray(src, np.float32)
         if s.shape == (len(idx), 3):
@@ -43,12 +83,25 @@ def max3(a: np.ndarray) -> np.ndarray:
 
 
 def scale(a: np.ndarray, s: np.ndarray, dtype=np.float32) -> np.ndarray:
-    """a * s[:, None] in `dtype`, one component at a time."""
-    out = np.empty(a.shape, dtype)
+    """a * s[:, None] in `dtype`, one component at a time, column-major."""
+    out = np.empty(a.shape[::-1], dtype).T
     s = np.asarray(s, dtype)
     for c in range(a.shape[1]):
         np.multiply(a[:, c], s, out=out[:, c])
     return out
+
+
+def where3(mask: np.ndarray, a, b, dtype=np.float32) -> np.ndarray:
+    """np.where(mask[:, None], a, b) for (N, 3) batches, 3-vectors or scalars, as a
+    column-major batch whatever the inputs' layouts."""
+    n = len(mask)
+    out = np.empty((3, n), dtype)
+    a2, b2 = np.asarray(a), np.asarray(b)
+    for c in range(3):
+        ac = a2[..., c] if a2.ndim else a2
+        bc = b2[..., c] if b2.ndim else b2
+        out[c] = np.where(mask, ac, bc)
+    return out.T
 
 
 def norm(a: np.ndarray) -> np.ndarray:
@@ -57,11 +110,19 @@ def norm(a: np.ndarray) -> np.ndarray:
 
 def normalize(a: np.ndarray) -> np.ndarray:
     n = norm(a)
-    return a / np.where(n > 0, n, 1)[:, None]
+    n = np.where(n > 0, n, 1)
+    out = vectors(len(a), np.result_type(a.dtype, n.dtype))
+    for c in range(3):
+        np.divide(a[:, c], n, out=out[:, c])
+    return out
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.cross(a, b)
+    if a.ndim != 2 or b.ndim != 2:
+        return np.cross(a, b)
+    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
+    bx, by, bz = b[:, 0], b[:, 1], b[:, 2]
+    return stack3(ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx, np.result_type(a.dtype, b.dtype))
 
 
 def frame(n: np.ndarray):
@@ -69,8 +130,8 @@ def frame(n: np.ndarray):
     sign = np.where(n[:, 2] >= 0, 1.0, -1.0).astype(n.dtype)
     a = -1.0 / (sign + n[:, 2])
     bxy = n[:, 0] * n[:, 1] * a
-    t = np.stack([1.0 + sign * n[:, 0] * n[:, 0] * a, sign * bxy, -sign * n[:, 0]], axis=1)
-    b = np.stack([bxy, sign + n[:, 1] * n[:, 1] * a, -n[:, 1]], axis=1)
+    t = stack3(1.0 + sign * n[:, 0] * n[:, 0] * a, sign * bxy, -sign * n[:, 0], n.dtype)
+    b = stack3(bxy, sign + n[:, 1] * n[:, 1] * a, -n[:, 1], n.dtype)
     return t, b
 
 
@@ -81,7 +142,7 @@ def to_world(local: np.ndarray, n: np.ndarray) -> np.ndarray:
     a = -1.0 / (sign + nz)
     bxy = nx * ny * a
     lx, ly, lz = local[:, 0], local[:, 1], local[:, 2]
-    out = np.empty(n.shape, np.result_type(local.dtype, n.dtype))
+    out = vectors(len(n), np.result_type(local.dtype, n.dtype))
     out[:, 0] = lx * (1.0 + sign * nx * nx * a) + ly * bxy + lz * nx
     out[:, 1] = lx * (sign * bxy) + ly * (sign + ny * ny * a) + lz * ny
     out[:, 2] = lx * (-sign * nx) + ly * (-ny) + lz * nz
@@ -90,7 +151,7 @@ def to_world(local: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 def reflect(w: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Mirror direction of w (pointing away from the surface) about n."""
-    return 2.0 * dot(w, n)[:, None] * n - w
+    return scale(n, 2.0 * dot(w, n), np.result_type(w.dtype, n.dtype)) - w
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:

@@ -19,7 +19,8 @@ import numpy as np
 
 from . import bsdfs
 from .emitters import SPHERE, cos_at, emitted_cos, take
-from .geometry import dot, dotc, max3, put_rows, rows, scale
+from .geometry import columns, dot, dotc, max3, put_rows, rows, scale, stack3, vectors, where3
+from .sampling import uniform
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
 ESCAPED = -2
@@ -124,7 +125,8 @@ class Subpath:
         return a
 
     def _materialize(self, name: str) -> np.ndarray:
-        a = np.zeros((self.V, self.N, 3), np.float32)
+        # each slot a column-major (N, 3) batch, as the walk's rows
+        a = np.zeros((self.V, 3, self.N), np.float32).transpose(0, 2, 1)
         for j, (idx, f) in self.esc.items():
             rows_j = f.pop(name, None)
             if rows_j is not None:
@@ -169,6 +171,10 @@ class Subpath:
         self.live[j] = (idx, keep, None)
 
 
+def ones_vectors(n: int) -> np.ndarray:
+    return np.ones((3, n), np.float32).T
+
+
 def _link(prev, p, d, inf=None):
     """Unit direction from points p back to the previous vertices prev, and their squared
     distance: between the stored vertices, not from the offset ray origin, so forward and
@@ -178,7 +184,7 @@ def _link(prev, p, d, inf=None):
     d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
     w = scale(seg, np.float32(1) / np.sqrt(d2.astype(np.float32)))
     if inf is not None:
-        w = np.where(inf[:, None], -d, w).astype(np.float32)
+        w = where3(inf, -d, w)
         d2 = np.where(inf, 1.0, d2)
     return w, d2
 
@@ -378,14 +384,14 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             put(sub.delta, bsdfs.is_delta(m))
             break
         wg = wprev
-        rnd = rng.random((len(idx), 4), dtype=np.float32)
+        rnd = uniform(rng, len(idx), 4)
         ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], mode, (cg, cs))
         put(sub.delta, delta)          # a sampled vertex: the flag of the lobe it sampled
         if mode == bsdfs.IMPORTANCE:
             if s.ns is s.ng:           # the adjoint factor is 1, or 0 where a cosine is
                 flat = (cg == 0) | (dot(ws, s.ng) == 0)
                 if flat.any():
-                    weight = weight.copy()
+                    weight = np.copy(weight)
                     weight[np.flatnonzero(flat)] = 0
             else:
                 weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
@@ -409,7 +415,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             ng = rows(s.ng, keep)
         if depth >= rr_start:
             beta = scale(beta, np.float32(1) / (q if keep is None else q[keep]))
-        d = np.ascontiguousarray(d, np.float32)
+        d = columns(d)
         beta = beta.astype(np.float32, copy=False)
         o = scene.offset(prev_p, ng, d)
         depth += 1
@@ -623,15 +629,16 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
     sub = Subpath(max_vertices, len(pixel))
     sub.pixel = pixel
     o, d, p0, pdf_pos, pdf_d = cam.generate(pixel, rng)
-    n0 = np.broadcast_to(-cam.forward if cam.inf else cam.forward, (len(pixel), 3))
-    sub.store(0, np.arange(len(pixel)), p=p0, ng=n0, ns=n0, beta=np.ones((len(pixel), 3), np.float32))
+    n0 = vectors(len(pixel))
+    n0[:] = -cam.forward if cam.inf else cam.forward
+    sub.store(0, np.arange(len(pixel)), p=p0, ng=n0, ns=n0, beta=ones_vectors(len(pixel)))
     sub.length[:] = 1
     sub.pdf_fwd[0] = pdf_pos                   # 1 for the pinhole's delta position
     sub.pdf_dir0 = pdf_d
     sub.hittable0[:] = cam.hittable
     sub.inf0[:] = cam.inf
     sub.area0 = cam.area0
-    random_walk(scene, sub, o, d, np.ones((len(pixel), 3), np.float32), bsdfs.RADIANCE, rng, rr_start, max_vertices)
+    random_walk(scene, sub, o, d, ones_vectors(len(pixel)), bsdfs.RADIANCE, rng, rr_start, max_vertices)
     if heuristic is not None:
         finish(scene, sub, heuristic)
     return sub
@@ -641,19 +648,19 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     """Trace light subpaths from emitters chosen by power; vertex 0 is on the emitter (or a
     direction at infinity) and carries beta = 1 / (selection x position density)."""
     sub = Subpath(max_vertices, n)
-    rec, d, pdf_d = scene.emitters.sample_emission(rng.random((n, 5), dtype=np.float32))
+    rec, d, pdf_d = scene.emitters.sample_emission(uniform(rng, n, 5))
     sub.light = rec
     sub.tri[0] = rec.tri
     # a zero density (a direction rounded onto a black pixel or the pole): a dead path
     beta0 = np.divide(1.0, rec.pdf_origin, out=np.zeros(n), where=rec.pdf_origin > 0).astype(np.float32)
-    sub.store(0, np.arange(n), p=rec.p, ng=rec.n, ns=rec.n, beta=np.repeat(beta0[:, None], 3, axis=1))
+    sub.store(0, np.arange(n), p=rec.p, ng=rec.n, ns=rec.n, beta=stack3(beta0, beta0, beta0))
     sub.length[:] = 1
     sub.pdf_fwd[0] = rec.pdf_origin
     sub.pdf_dir0 = pdf_d
     sub.hittable0 = ~rec.is_point & ~rec.delta_dir
     sub.inf0 = rec.inf.copy()
     ok = pdf_d > 0
-    beta1 = emitted_cos(rec, d) * (beta0 / np.where(ok, pdf_d, 1)).astype(np.float32)[:, None]
+    beta1 = scale(emitted_cos(rec, d), beta0 / np.where(ok, pdf_d, 1))
     o = scene.offset(rec.p, rec.n, d)
     random_walk(scene, sub, o, d, beta1.astype(np.float32), bsdfs.IMPORTANCE, rng, rr_start, max_vertices)
     if heuristic is not None:

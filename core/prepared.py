@@ -11,7 +11,7 @@ from . import bsdfs
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import dot, rows, scale
+from .geometry import columns, dot, put_rows, rows, scale, where3
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
@@ -230,10 +230,11 @@ class PreparedScene:
             raise SceneError("scene is empty: no geometry and no lights")
         self.n_triangles = len(tri)
         self.tri_mat = np.concatenate(mats) if mats else np.zeros(0, np.int32)
-        self.p0 = tri[:, 0].astype(np.float32)
+        # per-triangle tables column-major, as the batches gathered from them (geometry.py)
+        self.p0 = columns(tri[:, 0])
         e1 = tri[:, 1] - tri[:, 0]
         e2 = tri[:, 2] - tri[:, 0]
-        self.e1, self.e2 = e1.astype(np.float32), e2.astype(np.float32)
+        self.e1, self.e2 = columns(e1), columns(e2)
         c = np.cross(e1, e2)
         area2 = np.linalg.norm(c, axis=1)
         bad = ~(area2 > 0)
@@ -241,7 +242,7 @@ class PreparedScene:
             c[bad] = [0, 0, 1]
             area2[bad] = 1
         self.area = np.where(bad, 0.0, 0.5 * area2)
-        self.ng = (c / area2[:, None]).astype(np.float32)
+        self.ng = columns(c / area2[:, None])
         self.vn = np.concatenate(norms).astype(np.float32) if norms else np.zeros((0, 3, 3), np.float32)
         self.has_normals = np.concatenate(has_n) if has_n else np.zeros(0, bool)
         self.any_normals = bool(self.has_normals.any())
@@ -255,6 +256,7 @@ class PreparedScene:
         table = _Table(materials)
         self.table = table.params()
         self.table.table = self.table
+        self.table.color = columns(self.table.color)
         self.mat_kind, self.mat_color, self.mat_ior = self.table.kind, self.table.color, self.table.ior
         self.mat_delta = self.table.delta_only          # no non-delta lobe: not connectable
         self.textures = []
@@ -266,6 +268,7 @@ class PreparedScene:
                 self.textures.append(_texture_array(m.base_color_texture))
             self.mat_vcol[i] = bool(getattr(m, "use_vertex_color", False))
         self.mat_emission = np.array([np.asarray(m.emission, np.float32) for m in materials], np.float32).reshape(-1, 3)
+        self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
 
         # scale-aware ray offset: float32 keeps ~7 digits of the largest coordinate
@@ -326,13 +329,14 @@ class PreparedScene:
             i = np.nonzero(smooth)[0]
             t = tri[i]
             w0 = (1 - u[i] - v[i])[:, None]
-            n = w0 * self.vn[t, 0] + u[i, None] * self.vn[t, 1] + v[i, None] * self.vn[t, 2]
+            n = columns(w0 * self.vn[t, 0] + u[i, None] * self.vn[t, 1] + v[i, None] * self.vn[t, 2])
             ln = np.sqrt(dot(n, n))
-            n = np.where((ln > 0)[:, None], n / np.where(ln > 0, ln, 1)[:, None], ng[i])
+            ngi = rows(ng, i)
+            n = where3(ln > 0, n / np.where(ln > 0, ln, 1)[:, None], ngi)
             # keep the shading normal in the geometric hemisphere (winding defines outside)
-            n = np.where((dot(n, ng[i]) < 0)[:, None], -n, n)
-            ns = ng.copy()
-            ns[i] = n
+            n = where3(dot(n, ngi) < 0, -n, n)
+            ns = np.copy(ng)
+            put_rows(ns, i, n)
         mat = self.tri_mat[tri]
         return Surface(tri, p.astype(np.float32, copy=False), ng, ns.astype(np.float32, copy=False), mat,
                        self.shading_color(tri, mat, u, v))
@@ -352,7 +356,7 @@ class PreparedScene:
         vcol = self.mat_vcol[mat] & self.tri_has_col[tri]
         if not ((tex >= 0).any() or vcol.any()):
             return color
-        color = color.copy()
+        color = np.copy(color)
         w = np.stack([1 - u - v, u, v], 1).astype(np.float32)
         for k in np.unique(tex[tex >= 0]):
             i = np.nonzero(tex == k)[0]

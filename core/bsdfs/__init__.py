@@ -42,6 +42,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ..geometry import rows, zero_vectors
+
 RADIANCE = 0
 IMPORTANCE = 1
 
@@ -107,7 +109,7 @@ class _Rows(BsdfParams):
             return d[name]
         if name in _FIELDS:
             a = getattr(d["_src"], name)
-            v = np.take(a, d["_idx"], axis=0)
+            v = rows(a, d["_idx"])
             d[name] = v
             return v
         return object.__getattribute__(self, name)
@@ -147,17 +149,17 @@ def sample(m, wg, ns, ng, u, mode, cos_wg=None):
                 return mod.sample(wg, ns, ng, m, u, mode, cos_wg)
             return mod.sample(wg, ns, ng, m, u, mode)
         if ws is None:
-            ws, weight = np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32)
+            ws, weight = zero_vectors(n), zero_vectors(n)
             pdf, delta = np.zeros(n, np.float64), np.zeros(n, bool)
         r = mod.sample(wg[idx], ns[idx], ng[idx], m.take(idx), u[idx], mode)
         ws[idx], weight[idx], pdf[idx], delta[idx] = r
     if ws is None:        # no rows
-        return np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32), np.zeros(n, np.float64), np.zeros(n, bool)
+        return zero_vectors(n), zero_vectors(n), np.zeros(n, np.float64), np.zeros(n, bool)
     return ws, weight, pdf, delta
 
 
 def evaluate(m, wg, ws, ns, ng, mode):
-    f = np.zeros((len(m), 3), np.float32)
+    f = zero_vectors(len(m))
     for k, idx in _groups(m.kind):
         if IS_DELTA[k]:
             continue
@@ -190,7 +192,7 @@ def pdf(m, wg, ws, ns, ng, delta=None):
 
 def eval_pdf(m, wg, ws, ns, ng, mode):
     n = len(m)
-    f = np.zeros((n, 3), np.float32)
+    f = zero_vectors(n)
     fwd = np.zeros(n, np.float64)
     rev = np.zeros(n, np.float64)
     for k, idx in _groups(m.kind):

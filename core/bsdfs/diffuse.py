@@ -1,7 +1,7 @@
 """Lambertian reflection, two-sided: f = color / pi on the side the given direction is on."""
 import numpy as np
 
-from ..geometry import dot, scale, to_world
+from ..geometry import dot, scale, to_world, vectors
 from ..sampling import cosine_hemisphere
 
 INV_PI = np.float32(1 / np.pi)
@@ -31,14 +31,14 @@ def sample(wg, ns, ng, m, u, mode, cos_wg=None):
     wx = lx * (np.float32(1) + snx * nx * a) + ly * bxy + cos_s * nx
     wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
     wz = cos_s * nz - lx * snx - ly * ny
-    ws = np.empty(ns.shape, np.float32)
+    ws = vectors(len(ns))
     ws[:, 0], ws[:, 1], ws[:, 2] = wx, wy, wz
     # wg.(side ns) > 0, ws on wg's side of the geometry, and a non-degenerate sample
     ok = ((wx * ng[:, 0] + wy * ng[:, 1] + wz * ng[:, 2]) * side > 0) & (cs * side > 0) & (cos_s > 0)
     if ok.all():
         weight = m.color        # f cos / pdf = colour (never modified in place)
     else:
-        weight = m.color.copy()
+        weight = np.copy(m.color)
         weight[np.flatnonzero(~ok)] = 0
     pdf = cos_s.astype(np.float64) * (1 / np.pi)
     return ws, weight, pdf, np.zeros(len(wg), bool)

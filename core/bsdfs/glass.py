@@ -7,7 +7,7 @@ With `transmission_only` (Cycles' Refraction BSDF at roughness 0) it always refr
 no Fresnel factor; under total internal reflection the sample is lost."""
 import numpy as np
 
-from ..geometry import dot, reflect
+from ..geometry import dot, reflect, zero_vectors
 from . import IMPORTANCE
 
 
@@ -58,7 +58,7 @@ def sample(wg, ns, ng, m, u, mode):
 
 
 def evaluate(wg, ws, ns, ng, m, mode):
-    return np.zeros((len(wg), 3), np.float32)
+    return zero_vectors(len(wg))
 
 
 def pdf(wg, ws, ns, ng, m):

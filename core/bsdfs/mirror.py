@@ -1,7 +1,7 @@
 """Ideal mirror about the shading normal, scaled by an RGB reflectance."""
 import numpy as np
 
-from ..geometry import dot, reflect
+from ..geometry import dot, reflect, zero_vectors
 
 
 def sample(wg, ns, ng, m, u, mode):
@@ -19,7 +19,7 @@ def _pseudo(cos_g):
 
 
 def evaluate(wg, ws, ns, ng, m, mode):
-    return np.zeros((len(wg), 3), np.float32)
+    return zero_vectors(len(wg))
 
 
 def pdf(wg, ws, ns, ng, m):

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import dot, luminance, scale, to_world
+from ..geometry import dot, luminance, scale, to_world, zero_vectors
 from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
 from . import infinite, point, sphere, triangles
 
@@ -66,7 +66,7 @@ class EmitterSample:
         if self.delta_dir is None:
             self.delta_dir = np.zeros(n, bool)
         if self.spot_axis is None:
-            self.spot_axis = np.zeros((n, 3), np.float32)
+            self.spot_axis = zero_vectors(n)
         if self.camera_visible is None:
             self.camera_visible = np.ones(n, bool)
 
@@ -267,7 +267,7 @@ class Emitters:
 
     # ------------------------------------------------------------------ records
     def _blank(self, n):
-        return EmitterSample(np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32),
+        return EmitterSample(zero_vectors(n), zero_vectors(n), zero_vectors(n),
                              np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.full(n, -1, np.int64))
 
     def _fill_light(self, rec, i, li):
@@ -378,7 +378,7 @@ class Emitters:
         (solid angle; planar 1 / (pi R²) for lights at infinity, whose origin is on the
         disk of the bounding sphere facing the light)."""
         rec = self.sample_position(u[:, :3])
-        d = np.zeros((len(u), 3), np.float32)
+        d = zero_vectors(len(u))
         pt = np.nonzero(rec.is_point)[0]
         if len(pt):
             spot = rec.spot_cos[pt] > -1.5
@@ -404,7 +404,7 @@ class Emitters:
         return rec, d, pdf_dir(rec, d)
 
     def _cone_many(self, rec, s, u):
-        out = np.zeros((len(s), 3), np.float32)
+        out = zero_vectors(len(s))
         for li in set(rec.light[s].tolist()):
             m = rec.light[s] == li
             j = s[m]

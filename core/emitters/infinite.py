@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import luminance, to_world
+from ..geometry import luminance, to_world, zero_vectors
 
 
 def cone_sample(axis, cos_max, u1, u2):
@@ -71,7 +71,7 @@ class Sun:
 
     def eval(self, w):
         if self.delta:
-            return np.zeros((len(w), 3), np.float32)
+            return zero_vectors(len(w))
         return np.where(self.inside(w)[:, None], self.L, 0.0).astype(np.float32)
 
 

@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import luminance, rows, scale, to_world
+from ..geometry import columns, luminance, rows, scale, to_world, where3, zero_vectors
 from ..sampling import cosine_hemisphere, uniform_triangle
 
 
 class EmissiveTriangles:
     def __init__(self, tri_ids, p0, e1, e2, ng, area, radiance, two_sided, n_scene_tris):
         self.tri_ids = np.asarray(tri_ids, np.int64)
-        self.p0, self.e1, self.e2, self.ng = p0, e1, e2, ng
+        self.p0, self.e1, self.e2, self.ng = columns(p0), columns(e1), columns(e2), columns(ng)
         self.area = np.asarray(area, np.float64)
-        self.L = np.asarray(radiance, np.float32).reshape(-1, 3)
+        self.L = columns(np.asarray(radiance, np.float32).reshape(-1, 3))
         self.two_sided = np.asarray(two_sided, bool)
         self.n_scene_tris = n_scene_tris
         # per scene triangle lookups for camera-path hits
@@ -42,8 +42,8 @@ class EmissiveTriangles:
         s = np.where(em, slot, 0)
         if len(self.tri_ids) == 0:
             n = len(tri)
-            return np.zeros((n, 3), np.float32), np.ones(n, bool), np.ones(n)
-        L = np.where(em[:, None], self.L[s], 0).astype(np.float32)
+            return zero_vectors(n), np.ones(n, bool), np.ones(n)
+        L = where3(em, rows(self.L, s), 0)
         return L, np.where(em, self.two_sided[s], True), np.where(em, self.area[s], 1.0)
 
 
@@ -54,5 +54,5 @@ def sample_direction(n, two_sided, u1, u2):
     flip = two_sided & (u1 < 0.5)
     u1 = np.where(two_sided, np.where(flip, 2 * u1, 2 * u1 - 1), u1).astype(np.float32)
     u1 = np.clip(u1, 0, np.float32(0.99999994))
-    nn = np.where(flip[:, None], -n, n)
+    nn = where3(flip, -n, n, n.dtype)
     return to_world(cosine_hemisphere(u1, u2), nn)

@@ -22,6 +22,7 @@ import numpy as np
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale
+from ..sampling import uniform
 from ..paths import ESCAPED, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
@@ -204,7 +205,7 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
         if t == 1:
             rec = take(light.light, idx)
         else:
-            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), rng.random((len(idx), 3), dtype=np.float32))
+            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), uniform(rng, len(idx), 3))
     return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import dot
+from ..sampling import uniform
 from .pinhole import Pinhole
 
 
@@ -39,8 +40,8 @@ class ThinLens(Pinhole):
         return (self.position + off).astype(np.float32)
 
     def generate(self, pixel, rng):
-        _, dp, _ = self.sample_rays(pixel, rng.random((len(pixel), 2), dtype=np.float32))
-        z = self.lens_point(rng.random((len(pixel), 2), dtype=np.float32))
+        _, dp, _ = self.sample_rays(pixel, uniform(rng, len(pixel), 2))
+        z = self.lens_point(uniform(rng, len(pixel), 2))
         # dp has forward component cos; the focus-plane point lies at focus / cos along it
         cos_p = (dp.astype(np.float64) @ self.forward.astype(np.float64))
         F = self.position + (self.focus / cos_p)[:, None] * dp
@@ -70,7 +71,7 @@ class ThinLens(Pinhole):
         return we * self.lens_area * np.maximum(cos, 0)
 
     def connect(self, y, rng):
-        z = self.lens_point(rng.random((len(y), 2), dtype=np.float32))
+        z = self.lens_point(uniform(rng, len(y), 2))
         w = (y - z).astype(np.float32)
         d2 = dot(w, w).astype(np.float64)
         w = w / np.sqrt(np.maximum(d2, 1e-30)).astype(np.float32)[:, None]
@@ -120,7 +121,7 @@ class Orthographic(Pinhole):
         return o, d, np.ones(len(o), np.float32)
 
     def generate(self, pixel, rng):
-        o, d, _ = self.sample_rays(pixel, rng.random((len(pixel), 2), dtype=np.float32))
+        o, d, _ = self.sample_rays(pixel, uniform(rng, len(pixel), 2))
         # vertex 0 is a direction (pseudo-density 1); the first hit gets |cos| / A
         return o, d, o, np.ones(len(pixel)), np.full(len(pixel), 1 / self.area)
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import dot, dotc, scale
+from ..geometry import dot, dotc, scale, vectors
+from ..sampling import uniform
 
 
 class Pinhole:
@@ -64,13 +65,14 @@ class Pinhole:
         Returns origins, unit directions and cos(theta) to the view axis."""
         py, px = np.divmod(pixel, self.crop_width)
         x, y = self._plane(px + u[:, 0] + self.crop[0], py + u[:, 1] + self.crop[1])
-        d = np.empty((len(pixel), 3), np.float32)
+        d = vectors(len(pixel))
         r, up, f = (v.astype(np.float64) for v in (self.right, self.up, self.forward))
         for c in range(3):
             d[:, c] = x * r[c] + y * up[c] + f[c]
         inv = 1.0 / np.sqrt(dot(d, d))
         d = scale(d, inv)
-        o = np.repeat(self.position[None], len(pixel), axis=0)
+        o = vectors(len(pixel))
+        o[:] = self.position
         return o, d, inv.astype(np.float32)
 
     def importance(self, d: np.ndarray):
@@ -110,7 +112,7 @@ class Pinhole:
     def generate(self, pixel: np.ndarray, rng):
         """Primary rays: origins, directions, vertex-0 positions, the density of vertex 0
         (1: a delta position) and of the direction (solid angle)."""
-        o, d, cos = self.sample_rays(pixel, rng.random((len(pixel), 2), dtype=np.float32))
+        o, d, cos = self.sample_rays(pixel, uniform(rng, len(pixel), 2))
         # pdf_dir(d) = 1 / (A cos^3): the rays are on the film by construction, and their
         # cos to the view axis is the normalisation sample_rays applied
         c = cos.astype(np.float64)
@@ -126,8 +128,9 @@ class Pinhole:
         """Technique t = 1 towards points y: the camera point z, unit w from z to y, the
         squared distance in G, W_e, cos at z, the crop pixel, z's density (1: the pinhole)
         and the camera-side density of y's direction (for MIS)."""
-        z = np.broadcast_to(self.position, y.shape)
-        w = np.empty(y.shape, np.float32)
+        z = vectors(len(y))
+        z[:] = self.position
+        w = vectors(len(y))
         for c in range(3):
             np.subtract(y[:, c], self.position[c], out=w[:, c])
         d2 = dot(w, w).astype(np.float64)
