@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import dot, luminance, scale, to_world, zero_vectors
+from ..geometry import dot, luminance, rows, scale, to_world, zero_vectors
 from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
 from . import infinite, point, sphere, triangles
 
@@ -53,22 +53,21 @@ class EmitterSample:
     camera_visible: np.ndarray = None   # (N,) bool: camera rays see this light (Blender's ray visibility)
 
     def __post_init__(self):
+        # fields not given hold their neutral value as read-only broadcasts (no memory, no
+        # time: a next-event record of a triangle light reads few of them); records that
+        # are filled in place (Emitters._blank) pass writable arrays
         n = len(self.p)
         if self.kind is None:
             self.kind = np.where(self.is_point, POINT, TRI).astype(np.int8)
-        for name, val in (("light", -1), ("spot_cos", -2.0), ("spot_k", 0.0), ("pdf_plane", 0.0)):
+        for name, val, dt in (("light", -1, np.int64), ("spot_cos", -2.0, np.float64), ("spot_k", 0.0, np.float64),
+                              ("pdf_plane", 0.0, np.float64), ("inf", False, bool), ("delta_dir", False, bool),
+                              ("camera_visible", True, bool)):
             if getattr(self, name) is None:
-                setattr(self, name, np.full(n, val, np.int64 if name == "light" else np.float64))
+                setattr(self, name, np.broadcast_to(np.array(val, dt), (n,)))
         if self.pdf_nee is None:
             self.pdf_nee = np.asarray(self.pdf_origin, np.float64).copy()
-        if self.inf is None:
-            self.inf = np.zeros(n, bool)
-        if self.delta_dir is None:
-            self.delta_dir = np.zeros(n, bool)
         if self.spot_axis is None:
-            self.spot_axis = zero_vectors(n)
-        if self.camera_visible is None:
-            self.camera_visible = np.ones(n, bool)
+            self.spot_axis = np.broadcast_to(np.zeros(3, np.float32), (n, 3))
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(EmitterSample))
@@ -87,7 +86,7 @@ class _Taken(EmitterSample):
         if name in d:
             return d[name]
         if name in _FIELD_SET:
-            v = np.take(getattr(d["_src"], name), d["_idx"], axis=0)
+            v = rows(getattr(d["_src"], name), d["_idx"])
             d[name] = v
             return v
         return object.__getattribute__(self, name)
@@ -267,8 +266,13 @@ class Emitters:
 
     # ------------------------------------------------------------------ records
     def _blank(self, n):
+        """A record to fill in place: every field writable."""
         return EmitterSample(zero_vectors(n), zero_vectors(n), zero_vectors(n),
-                             np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.full(n, -1, np.int64))
+                             np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.full(n, -1, np.int64),
+                             kind=np.zeros(n, np.int8), light=np.full(n, -1, np.int64), pdf_nee=np.zeros(n),
+                             inf=np.zeros(n, bool), delta_dir=np.zeros(n, bool), pdf_plane=np.zeros(n),
+                             spot_axis=zero_vectors(n), spot_cos=np.full(n, -2.0), spot_k=np.zeros(n),
+                             camera_visible=np.ones(n, bool))
 
     def _fill_light(self, rec, i, li):
         """Common per-light fields of records i (light indices li)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import columns, luminance, rows, scale, to_world, where3, zero_vectors
+from ..geometry import columns, luminance, rows, scale, to_world, vectors, where3, zero_vectors
 from ..sampling import cosine_hemisphere, uniform_triangle
 
 
@@ -17,6 +17,10 @@ class EmissiveTriangles:
         self.L = columns(np.asarray(radiance, np.float32).reshape(-1, 3))
         self.two_sided = np.asarray(two_sided, bool)
         self.n_scene_tris = n_scene_tris
+        # rows every triangle shares (one light's radiance, a rectangle's normal): filled
+        # rather than gathered, 1/6 of the cost
+        self._same = {name: a[0] for name, a in (("ng", self.ng), ("L", self.L), ("area", self.area),
+                                                 ("two_sided", self.two_sided)) if len(a) and (a == a[0]).all()}
         # per scene triangle lookups for camera-path hits
         self._slot = np.full(n_scene_tris, -1, np.int64)
         self._slot[self.tri_ids] = np.arange(len(self.tri_ids))
@@ -33,7 +37,19 @@ class EmissiveTriangles:
     def sample(self, k, u1, u2):
         b1, b2 = uniform_triangle(u1, u2)
         p = rows(self.p0, k) + scale(rows(self.e1, k), b1) + scale(rows(self.e2, k), b2)
-        return p, rows(self.ng, k), rows(self.L, k), self.two_sided[k], 1.0 / self.area[k]
+        return (p, self._per_row("ng", k), self._per_row("L", k), self._per_row("two_sided", k),
+                1.0 / self._per_row("area", k))
+
+    def _per_row(self, name, k):
+        same = self._same.get(name)
+        if same is None:
+            a = getattr(self, name)
+            return rows(a, k) if a.ndim == 2 else a[k]
+        if np.ndim(same):
+            out = vectors(len(k), same.dtype)
+            out[:] = same
+            return out
+        return np.full(len(k), same)
 
     def lookup(self, tri):
         """Radiance, sidedness and area of scene triangles (zero radiance if not emissive)."""
