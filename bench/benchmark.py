@@ -6,6 +6,10 @@ worker threads. Figures only: nothing here is asserted.
 The workers are started (and their start-up timed) before the measured renders: a Python
 session, or a Blender, pays that once; renders after the first reuse them.
 
+Last, one thread each, Duality's path tracer against `bare_walk`: the least numpy a diffuse
+path tracer with next-event estimation needs, so the Embree share it reaches bounds what
+this numpy design can.
+
     .venv/bin/python bench/benchmark.py [--spp 64] [--size 256] [--threads 0] [--parallel processes,threads]
 """
 from __future__ import annotations
@@ -18,9 +22,71 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+import numpy as np  # noqa: E402
+
 from core.canonical import cornell_box  # noqa: E402
+from core.geometry import dot, rows, scale, vectors  # noqa: E402
 from core.prepared import PreparedScene  # noqa: E402
 from core.render import RenderSettings, render  # noqa: E402
+from core.sampling import batch_rng  # noqa: E402
+
+
+def bare_walk(prep: PreparedScene, n: int, batches: int, max_length: int):
+    """Calibration, not a renderer: the least numpy a wavefront path tracer with next-event
+    estimation does per bounce in a diffuse scene lit by emissive triangles (hit point,
+    normal, albedo, one light point, a shadow ray, a cosine-sampled bounce, Russian
+    roulette; no MIS, no s = 0, no vertex records, no light crossings, no film). What share
+    of its time Embree gets bounds what this design can reach. Returns (samples/s, share)."""
+    acc, cam, lt = prep.accel, prep.camera, prep.emitters.tris
+    inv_pi, n_lt = np.float32(1 / np.pi), len(lt.area)
+    area = lt.area.astype(np.float32)
+    e0, t0 = acc.seconds, time.perf_counter()
+    for b in range(batches):
+        rng = batch_rng(1, b)
+        pix = np.arange(n) % cam.n_pixels
+        o, d, _ = cam.sample_rays(pix, rng.random((2, n), dtype=np.float32).T)
+        beta = np.ones((3, n), np.float32).T
+        radiance = np.zeros((3, n), np.float32).T
+        idx = np.arange(n)
+        for depth in range(max_length):
+            tri, t, _, _ = acc.intersect(o, d)
+            h = np.flatnonzero(tri >= 0)
+            if len(h) < len(idx):
+                idx, o, d, beta, tri, t = idx[h], rows(o, h), rows(d, h), rows(beta, h), tri[h], t[h]
+            tri = tri.astype(np.intp)
+            p = o + scale(d, t)
+            ng = rows(prep.ng, tri)
+            nrm = scale(ng, (dot(d, ng) < 0) * np.float32(2) - np.float32(1))
+            beta = beta * rows(prep.mat_color, prep.tri_mat[tri])
+            u = rng.random((4, len(idx)), dtype=np.float32)
+            k = np.minimum((u[0] * n_lt).astype(np.intp), n_lt - 1)
+            su = np.sqrt(u[1])
+            y = rows(lt.p0, k) + scale(rows(lt.e1, k), u[2] * su) + scale(rows(lt.e2, k), 1 - su)
+            po = p + scale(nrm, prep.eps)
+            seg = y - po
+            d2 = dot(seg, seg)
+            dist = np.sqrt(d2)
+            w = scale(seg, 1 / dist)
+            g = np.maximum(dot(w, nrm), 0) * np.maximum(-dot(w, rows(lt.ng, k)), 0) / d2 * inv_pi * area[k] * n_lt
+            vis = acc.visible(po, w, dist)
+            radiance[idx] += scale(beta * rows(lt.L, k), g * vis)
+            r, phi = np.sqrt(u[1]), np.float32(2 * np.pi) * u[3]
+            lx, ly, lz = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0, 1 - u[1]))
+            nx, ny, nz = nrm[:, 0], nrm[:, 1], nrm[:, 2]
+            sign = (nz >= 0) * np.float32(2) - 1
+            a = -1 / (sign + nz)
+            bxy = nx * ny * a
+            dn = vectors(len(idx))
+            dn[:, 0] = lx * (1 + sign * nx * nx * a) + ly * bxy + lz * nx
+            dn[:, 1] = lx * (sign * bxy) + ly * (sign + ny * ny * a) + lz * ny
+            dn[:, 2] = -lx * sign * nx - ly * ny + lz * nz
+            o, d = po, dn
+            if depth >= 2:
+                q = np.minimum(np.maximum(np.maximum(beta[:, 0], beta[:, 1]), beta[:, 2]), 1)
+                keep = np.flatnonzero(rng.random(len(idx), dtype=np.float32) < q)
+                idx, o, d, beta = idx[keep], rows(o, keep), rows(d, keep), scale(rows(beta, keep), 1 / q[keep])
+    wall = time.perf_counter() - t0
+    return n * batches / wall, (acc.seconds - e0) / wall
 
 
 def main(argv=None) -> int:
@@ -32,6 +98,7 @@ def main(argv=None) -> int:
     ap.add_argument("--integrators", default="pt,bpt")
     ap.add_argument("--parallel", default="processes,threads", help="worker kinds to measure, in order")
     ap.add_argument("--json", help="also write the figures to this file")
+    ap.add_argument("--no-calibration", action="store_true", help="skip the one-thread bare-walk comparison")
     args = ap.parse_args(argv)
     scene = PreparedScene(cornell_box(args.size, args.size))
     modes = args.parallel.split(",")
@@ -59,6 +126,17 @@ def main(argv=None) -> int:
         for name in args.integrators.split(","):
             a, b = rows[f"{name}/{modes[0]}"], rows[f"{name}/{modes[1]}"]
             print(f"{name} {modes[0]} / {modes[1]}: {a['samples_per_second'] / b['samples_per_second']:.2f}x")
+    if not args.no_calibration:
+        # one thread each: Duality's path tracer against the bare walk (see bare_walk)
+        n, batches = 131072, 8
+        r = render(scene, RenderSettings(integrator="pt", spp=max(1, n * batches // scene.camera.n_pixels),
+                                         max_length=args.max_length, threads=1, seed=1, parallel="threads"))
+        bare_walk(scene, n, 1, args.max_length)          # warm-up
+        rate, share = bare_walk(scene, n, batches, args.max_length)
+        s = r.stats
+        print(f"one thread: Duality PT {s['samples_per_second'] / 1e6:.3f} M samples/s, {s['embree_share']:.0%} in Embree; "
+              f"bare diffuse walk {rate / 1e6:.3f} M samples/s, {share:.0%} in Embree")
+        rows["calibration"] = {"pt_one_thread": s, "bare_walk_samples_per_second": rate, "bare_walk_embree_share": share}
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=2)
