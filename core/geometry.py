@@ -6,10 +6,13 @@ broadcasts an (N,) column or reduces over axis 1. Measured on 131k vectors, colu
 makes reading one component 4.5x faster, a broadcast column 5x and a dot product 1.4x.
 Column-major batches keep numpy's indexing (a[:, 0], a[i], a * s[:, None]) while every
 component is a flat array, and embreex reads them as they are (it takes strided buffers).
-The helpers below make and keep that layout: `vectors` and `stack3` make batches, `rows`
-and `put_rows` gather and scatter them, `scale`, `dot` and `max3` work per component. An
-operation on two batches of different layouts is still right, only slower, so a C-order
-input (a user's array) is never an error."""
+The helpers below make and keep that layout: `vectors`, `stack3`, `full_vectors` and
+`outer` make batches, `rows` and `put_rows` gather and scatter them, `scale`, `dot` and
+`max3` work per component. An operation on two batches of different layouts is still
+right, only slower, so a C-order input (a user's array) is never an error.
+Two numpy operations sum in an order that depends on the layout: a @ b (BLAS) and
+np.einsum. The code that used them keeps its values: its matrix products still take C
+order, and `dot_xzy` sums as einsum did on C order."""
 from __future__ import annotations
 
 import numpy as np
@@ -20,6 +23,15 @@ _V12 = np.dtype((np.void, 12))
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     p = a * b
     return p[:, 0] + p[:, 1] + p[:, 2]
+
+
+def dot_xzy(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row dot products summed (x + z) + y: what np.einsum("ij,ij->i", a, b) gives for two
+    C-order float64 batches (its SIMD loop adds the lanes pairwise; on column-major ones it
+    sums in dot's order), in either layout. For the code that used that einsum: moving its
+    batches to column-major then changes no value."""
+    p = a * b
+    return (p[:, 0] + p[:, 2]) + p[:, 1]
 
 
 def dotc(a: np.ndarray, c) -> np.ndarray:
@@ -44,6 +56,25 @@ def zero_vectors(n: int, dtype=np.float32) -> np.ndarray:
     return np.zeros((3, n), dtype).T
 
 
+def full_vectors(n: int, v, dtype=np.float32) -> np.ndarray:
+    """n copies of the 3-vector v, column-major (np.tile and np.broadcast_to make C order
+    or stride 0)."""
+    out = np.empty((3, n), dtype)
+    out[:] = np.asarray(v)[:, None]
+    return out.T
+
+
+def outer(s, v, dtype=None) -> np.ndarray:
+    """s[:, None] * v for an (N,) s and a 3-vector v, column-major (numpy makes that
+    product C order); computed in the dtype numpy would use (default)."""
+    s, v = np.asarray(s), np.asarray(v)
+    dtype = np.result_type(s, v) if dtype is None else dtype
+    out = np.empty((3, len(s)), dtype)
+    for c in range(3):
+        np.multiply(s, v[c], out=out[c], dtype=dtype)
+    return out.T
+
+
 def stack3(x, y, z, dtype=np.float32) -> np.ndarray:
     """The batch with columns x, y, z (column-major; scalars broadcast)."""
     n = max(np.size(x), np.size(y), np.size(z))
@@ -53,7 +84,8 @@ def stack3(x, y, z, dtype=np.float32) -> np.ndarray:
 
 
 def _column_major(a: np.ndarray) -> bool:
-    return a.ndim == 2 and a.flags.f_contiguous and a.shape[0] > 1
+    # a one-row table is both C and F contiguous: its gathers are column-major batches too
+    return a.ndim == 2 and a.flags.f_contiguous
 
 
 def rows(a: np.ndarray, idx) -> np.ndarray:

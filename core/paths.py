@@ -212,7 +212,7 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
     inf = sub.inf0[idx] if depth == 1 else None
 
     def keep(sel, kind_ids, p, n, on_tri):
-        facing = dot(n, d[sel]) < 0                      # one-sided: the front faces the ray
+        facing = dot(n, rows(d, sel)) < 0                # one-sided: the front faces the ray
         if depth == 1:
             facing &= em.tri_camera_visible[kind_ids] if on_tri else em.camera_visible[kind_ids]
         if not facing.any():
@@ -242,13 +242,13 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
         sel = np.arange(len(idx))
         tmin = np.full(len(idx), eps)
         for _ in range(MAX_CROSSINGS):
-            lid, ts = em.intersect(o[sel], d[sel], tmax[sel], tmin)
+            lid, ts = em.intersect(rows(o, sel), rows(d, sel), tmax[sel], tmin)
             h = np.nonzero(lid >= 0)[0]
             if not len(h):
                 break
             sel, lid, ts = sel[h], lid[h], ts[h]
-            c = em.pos[lid]
-            q = o[sel].astype(np.float64) + ts[:, None] * d[sel].astype(np.float64) - c
+            c = rows(em.pos, lid)
+            q = rows(o, sel).astype(np.float64) + ts[:, None] * rows(d, sel).astype(np.float64) - c
             n = q / np.linalg.norm(q, axis=1, keepdims=True)
             p = (c + em.rad[lid, None] * n).astype(np.float32)
             keep(sel, lid, p, n.astype(np.float32), False)
@@ -342,7 +342,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             crossed, z = lens.intersect_lens(o, d, tmax)
             if crossed.any():
                 c = np.nonzero(crossed)[0]
-                sub.lens_hits.append((depth, idx[c], z[c], beta[c], pdf_dir[c], d[c]))
+                sub.lens_hits.append((depth, idx[c], rows(z, c), rows(beta, c), pdf_dir[c], rows(d, c)))
         hit = tri >= 0
         all_hit = bool(hit.all())
         if record_escapes and not all_hit:
@@ -424,7 +424,11 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
 def _dir(a, b):
     w = b - a
     d2 = dot(w, w).astype(np.float64)
-    return w / np.sqrt(np.maximum(d2, 1e-30))[:, None].astype(np.float32), d2
+    length = np.sqrt(np.maximum(d2, 1e-30)).astype(np.float32)
+    out = vectors(len(w), w.dtype)     # column-major whatever the layout of hand-built p
+    for c in range(3):
+        np.divide(w[:, c], length, out=out[:, c])
+    return out, d2
 
 
 def vertex_cos(sub: Subpath, j: int, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -519,11 +523,11 @@ def link(sub: Subpath) -> None:
     for j in range(1, sub.V):
         w, d2 = _dir(sub.p[j], sub.p[j - 1])
         if j == 1 and sub.inf0.any():
-            w = np.where(sub.inf0[:, None], sub.ng[0], w)
+            w = where3(sub.inf0, sub.ng[0], w, np.result_type(sub.ng.dtype, w.dtype))
             d2 = np.where(sub.inf0, 1.0, d2)
         esc = sub.light_id[j] == ESCAPED
         if esc.any():
-            w = np.where(esc[:, None], -sub.p[j], w)
+            w = where3(esc, -sub.p[j], w, np.result_type(sub.p.dtype, w.dtype))
             d2 = np.where(esc, 1.0, d2)
         sub.wprev[j], sub.d2prev[j] = w, d2
 

@@ -11,7 +11,7 @@ from . import bsdfs
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import columns, dot, put_rows, rows, scale, where3
+from .geometry import columns, dot, put_rows, rows, scale, vectors, where3
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
@@ -46,16 +46,19 @@ def _texture_array(tex):
 
 def bilinear(img, uv):
     """Bilinear lookup with REPEAT wrapping; texel centres at ((i + 0.5)/W, (j + 0.5)/H),
-    row 0 at v = 0."""
+    row 0 at v = 0. Returns a column-major batch (one channel at a time)."""
     h, w = img.shape[:2]
     x = uv[:, 0].astype(np.float64) * w - 0.5
     y = uv[:, 1].astype(np.float64) * h - 0.5
     x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    fx, fy = x - x0, y - y0
     x0, y0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
     x1, y1 = (x0 + 1) % w, (y0 + 1) % h
-    c = (img[y0, x0] * (1 - fx) + img[y0, x1] * fx) * (1 - fy) + (img[y1, x0] * (1 - fx) + img[y1, x1] * fx) * fy
-    return c.astype(np.float32)
+    out = vectors(len(uv))
+    for k in range(3):
+        ch = img[..., k]
+        out[:, k] = (ch[y0, x0] * (1 - fx) + ch[y0, x1] * fx) * (1 - fy) + (ch[y1, x0] * (1 - fx) + ch[y1, x1] * fx) * fy
+    return out
 
 
 class _Table:
@@ -244,6 +247,8 @@ class PreparedScene:
         self.area = np.where(bad, 0.0, 0.5 * area2)
         self.ng = columns(c / area2[:, None])
         self.vn = np.concatenate(norms).astype(np.float32) if norms else np.zeros((0, 3, 3), np.float32)
+        # the vertex normals of each corner as column-major tables (the smooth-normal gathers)
+        self._vn_corner = [columns(self.vn[:, k]) for k in range(3)]
         self.has_normals = np.concatenate(has_n) if has_n else np.zeros(0, bool)
         self.any_normals = bool(self.has_normals.any())
 
@@ -329,7 +334,8 @@ class PreparedScene:
             i = np.nonzero(smooth)[0]
             t = tri[i]
             w0 = (1 - u[i] - v[i])[:, None]
-            n = columns(w0 * self.vn[t, 0] + u[i, None] * self.vn[t, 1] + v[i, None] * self.vn[t, 2])
+            n0, n1, n2 = (rows(c, t) for c in self._vn_corner)
+            n = w0 * n0 + u[i, None] * n1 + v[i, None] * n2
             ln = np.sqrt(dot(n, n))
             ngi = rows(ng, i)
             n = where3(ln > 0, n / np.where(ln > 0, ln, 1)[:, None], ngi)

@@ -42,7 +42,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..geometry import rows, zero_vectors
+from ..geometry import put_rows, rows, zero_vectors
 
 RADIANCE = 0
 IMPORTANCE = 1
@@ -151,8 +151,10 @@ def sample(m, wg, ns, ng, u, mode, cos_wg=None):
         if ws is None:
             ws, weight = zero_vectors(n), zero_vectors(n)
             pdf, delta = np.zeros(n, np.float64), np.zeros(n, bool)
-        r = mod.sample(wg[idx], ns[idx], ng[idx], m.take(idx), u[idx], mode)
-        ws[idx], weight[idx], pdf[idx], delta[idx] = r
+        r = mod.sample(rows(wg, idx), rows(ns, idx), rows(ng, idx), m.take(idx), rows(u, idx), mode)
+        put_rows(ws, idx, r[0])
+        put_rows(weight, idx, r[1])
+        pdf[idx], delta[idx] = r[2], r[3]
     if ws is None:        # no rows
         return zero_vectors(n), zero_vectors(n), np.zeros(n, np.float64), np.zeros(n, bool)
     return ws, weight, pdf, delta
@@ -166,7 +168,7 @@ def evaluate(m, wg, ws, ns, ng, mode):
         mod = MODULES[k]
         if idx is None:
             return mod.evaluate(wg, ws, ns, ng, m, mode)
-        f[idx] = mod.evaluate(wg[idx], ws[idx], ns[idx], ng[idx], m.take(idx), mode)
+        put_rows(f, idx, mod.evaluate(rows(wg, idx), rows(ws, idx), rows(ns, idx), rows(ng, idx), m.take(idx), mode))
     return f
 
 
@@ -186,7 +188,7 @@ def pdf(m, wg, ws, ns, ng, delta=None):
     for k, idx in _groups(m.kind):
         if idx is None:
             return _pdf_kind(k, wg, ws, ns, ng, m, d)
-        out[idx] = _pdf_kind(k, wg[idx], ws[idx], ns[idx], ng[idx], m.take(idx), d[idx])
+        out[idx] = _pdf_kind(k, rows(wg, idx), rows(ws, idx), rows(ns, idx), rows(ng, idx), m.take(idx), d[idx])
     return out
 
 
@@ -199,7 +201,8 @@ def eval_pdf(m, wg, ws, ns, ng, mode):
         mod = MODULES[k]
         if idx is None:
             return mod.eval_pdf(wg, ws, ns, ng, m, mode)
-        f[idx], fwd[idx], rev[idx] = mod.eval_pdf(wg[idx], ws[idx], ns[idx], ng[idx], m.take(idx), mode)
+        fi, fwd[idx], rev[idx] = mod.eval_pdf(rows(wg, idx), rows(ws, idx), rows(ns, idx), rows(ng, idx), m.take(idx), mode)
+        put_rows(f, idx, fi)
     return f, fwd, rev
 
 

@@ -6,10 +6,11 @@ Smith form G2 = 1 / (1 + Lambda(wo) + Lambda(wi)) that Cycles' 'GGX' uses (the s
 G1 G1 is a few percent darker at high roughness, light-transport doc section 6).
 Visible normals are sampled as Heitz 2018 ("Sampling the GGX distribution of visible
 normals"): density D_wo(h) = G1(wo) max(0, wo.h) D(h) / wo.z.
-All densities are computed in float64: at alpha ~1e-3 D peaks at 1/(pi alpha^2) ~ 3e5."""
+All densities are computed in float64: at alpha ~1e-3 D peaks at 1/(pi alpha^2) ~ 3e5.
+Local vectors are (N, 3) column-major batches like the world ones (core.geometry)."""
 import numpy as np
 
-from ..geometry import frame
+from ..geometry import cross, dot, dot_xzy, frame, stack3, where3
 
 # Below this alpha a lobe is the ideal (delta) one. Its width (~alpha radians: 0.06 degrees)
 # is below any pixel footprint and float32 direction noise is ~1e-7, so the switch is
@@ -19,8 +20,7 @@ ALPHA_DELTA = 1e-3
 
 
 def to_local(w, t, b, n):
-    return np.stack([np.einsum("ij,ij->i", w, t), np.einsum("ij,ij->i", w, b),
-                     np.einsum("ij,ij->i", w, n)], axis=1).astype(np.float64)
+    return stack3(dot(w, t), dot(w, b), dot(w, n), np.float64)
 
 
 def local_frame(n):
@@ -54,33 +54,32 @@ def G2(cz_o, cz_i, a2):
 
 def sample_vndf(wo, alpha, u1, u2):
     """Microfacet normal h (local, unit) visible from wo (wo.z > 0), Heitz 2018."""
-    a = alpha[:, None]
-    vh = np.stack([alpha * wo[:, 0], alpha * wo[:, 1], wo[:, 2]], axis=1)
+    vh = stack3(alpha * wo[:, 0], alpha * wo[:, 1], wo[:, 2], np.float64)
     vh /= np.linalg.norm(vh, axis=1, keepdims=True)
     lensq = vh[:, 0] ** 2 + vh[:, 1] ** 2
     inv = np.where(lensq > 0, 1.0 / np.sqrt(np.where(lensq > 0, lensq, 1)), 0.0)
-    t1 = np.where((lensq > 0)[:, None], np.stack([-vh[:, 1] * inv, vh[:, 0] * inv, np.zeros_like(inv)], 1),
-                  np.array([1.0, 0.0, 0.0]))
-    t2 = np.cross(vh, t1)
+    t1 = where3(lensq > 0, stack3(-vh[:, 1] * inv, vh[:, 0] * inv, 0.0, np.float64), np.array([1.0, 0.0, 0.0]),
+                np.float64)
+    t2 = cross(vh, t1)
     r = np.sqrt(u1.astype(np.float64))
     phi = 2 * np.pi * u2.astype(np.float64)
     p1, p2 = r * np.cos(phi), r * np.sin(phi)
     s = 0.5 * (1.0 + vh[:, 2])
     p2 = (1.0 - s) * np.sqrt(np.maximum(0.0, 1.0 - p1 * p1)) + s * p2
     nh = p1[:, None] * t1 + p2[:, None] * t2 + np.sqrt(np.maximum(0.0, 1.0 - p1 * p1 - p2 * p2))[:, None] * vh
-    h = np.concatenate([a * nh[:, :2], np.maximum(nh[:, 2:3], 1e-12)], axis=1)
+    h = stack3(alpha * nh[:, 0], alpha * nh[:, 1], np.maximum(nh[:, 2], 1e-12), np.float64)
     return h / np.linalg.norm(h, axis=1, keepdims=True)
 
 
 def vndf_pdf(wo, h, a2):
     """Density of h from sample_vndf (solid angle of h)."""
-    woh = np.einsum("ij,ij->i", wo, h)
+    woh = dot_xzy(wo, h)
     ok = (wo[:, 2] > 0) & (woh > 0)
     return np.where(ok, G1(wo[:, 2], a2) * np.maximum(woh, 0) * D(h[:, 2], a2) / np.where(ok, wo[:, 2], 1), 0.0)
 
 
 def reflect_local(wo, h):
-    return 2.0 * np.einsum("ij,ij->i", wo, h)[:, None] * h - wo
+    return 2.0 * dot_xzy(wo, h)[:, None] * h - wo
 
 
 def schlick(color, cos):
@@ -109,7 +108,7 @@ def reflection_pdf(wo, wi, a2):
     hl = np.linalg.norm(h, axis=1)
     ok = (wo[:, 2] > 0) & (wi[:, 2] > 0) & (hl > 0)
     h = h / np.where(hl > 0, hl, 1)[:, None]
-    woh = np.einsum("ij,ij->i", wo, h)
+    woh = dot_xzy(wo, h)
     pdf = G1(wo[:, 2], a2) * D(h[:, 2], a2) / (4.0 * np.where(ok, wo[:, 2], 1))
     return np.where(ok & (woh > 0), pdf, 0.0), h, woh, ok
 
@@ -127,11 +126,11 @@ def refraction_half(wo, wi, eta_g, eta_s):
     """Generalised half vector (Walter et al. 2007) of a refraction pair, on wo's side;
     ok where wo and wi lie on opposite sides of both n and h."""
     h = -(eta_g[:, None] * wo + eta_s[:, None] * wi)
-    h = np.where((h[:, 2] < 0)[:, None], -h, h)
+    h = where3(h[:, 2] < 0, -h, h, np.float64)
     hl = np.linalg.norm(h, axis=1)
     h = h / np.where(hl > 0, hl, 1)[:, None]
-    woh = np.einsum("ij,ij->i", wo, h)
-    wih = np.einsum("ij,ij->i", wi, h)
+    woh = dot_xzy(wo, h)
+    wih = dot_xzy(wi, h)
     ok = (wo[:, 2] > 0) & (wi[:, 2] < 0) & (woh > 0) & (wih < 0) & (hl > 0)
     return h, woh, wih, ok
 
@@ -153,7 +152,7 @@ def refraction_terms(wo, wi, eta_g, eta_s, a2):
 
 def refract_local(wo, h, eta):
     """wo refracted through microfacet h (eta = eta_given / eta_sampled); valid if no TIR."""
-    c = np.einsum("ij,ij->i", wo, h)
+    c = dot_xzy(wo, h)
     s2 = eta * eta * np.maximum(0.0, 1.0 - c * c)
     ct = np.sqrt(np.maximum(0.0, 1.0 - s2))
     return -eta[:, None] * wo + (eta * c - ct)[:, None] * h, s2 < 1.0
@@ -161,7 +160,7 @@ def refract_local(wo, h, eta):
 
 def setup(wg, ns, ng):
     """side (+1 when wg is outside), the side's shading normal and its tangent frame."""
-    side = np.where(np.einsum("ij,ij->i", wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
+    side = np.where(dot(wg, ng) >= 0, 1.0, -1.0).astype(np.float32)
     nsf = (ns * side[:, None]).astype(np.float32)
     t, b = local_frame(nsf)
     return side, nsf, t, b

@@ -10,6 +10,8 @@ colour at the hit: it tints both components; the components' own textures and ve
 colours are not resolved per hit)."""
 import numpy as np
 
+from ..geometry import dot, stack3
+
 
 def _component(m, which):
     c = m.table.take(which)
@@ -28,13 +30,13 @@ def sample(wg, ns, ng, m, u, mode):
     ub = u[:, 2].astype(np.float64)
     pick_b = ub < k
     u_re = np.where(pick_b, ub / np.where(k > 0, k, 1), (ub - k) / np.where(k < 1, 1 - k, 1))
-    u2 = np.concatenate([u[:, :2], np.clip(u_re, 0, 1 - 1e-7).astype(np.float32)[:, None]], 1)
+    u2 = stack3(u[:, 0], u[:, 1], np.clip(u_re, 0, 1 - 1e-7).astype(np.float32))
     pc = _component(m, np.where(pick_b, m.mix_b, m.mix_a))
     ws, w_c, p_c, delta = smp(pc, wg, ns, ng, u2, mode)
     f = (1 - k)[:, None] * ev(pa, wg, ws, ns, ng, mode) + k[:, None] * ev(pb, wg, ws, ns, ng, mode)
     p_s = (1 - k) * pd(pa, wg, ws, ns, ng, np.zeros(n, bool)) + k * pd(pb, wg, ws, ns, ng, np.zeros(n, bool))
     p_d = (1 - k) * pd(pa, wg, ws, ns, ng, np.ones(n, bool)) + k * pd(pb, wg, ws, ns, ng, np.ones(n, bool))
-    cos = np.abs(np.einsum("ij,ij->i", ws, ns))
+    cos = np.abs(dot(ws, ns))
     w_s = f * (cos / np.where(p_s > 0, p_s, 1))[:, None]
     ok = p_c > 0      # a lost component sample (no density there) is lost for the mixture
     pdf = np.where(delta, p_d, p_s)

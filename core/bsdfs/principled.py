@@ -20,7 +20,7 @@ non-delta: the delta samples carry the pseudo-density sum over the delta lobes o
 (reflection: (P_S + P_M + P_T F) / |wg.n|; refraction: P_T (1-F) (eta_s/eta_g) / |wg.n|)."""
 import numpy as np
 
-from ..geometry import dot
+from ..geometry import dot, stack3
 from ..sampling import cosine_hemisphere
 from . import IMPORTANCE
 from . import dielectric
@@ -52,8 +52,9 @@ class _At:
         cz = self.wo[:, 2]
         self.Fd_o = self.coat(cz)
         cmean = self.color.mean(1)
+        # lobe energies (N, 4), column-major like the vector batches (P is read by column)
         e = np.stack([self.w_b * (1 - self.Fd_o) * cmean, self.w_b * self.Fd_o,
-                      self.w_m * np.maximum(mf.schlick(self.color, cz).mean(1), 1e-3), self.w_t * cmean], 1)
+                      self.w_m * np.maximum(mf.schlick(self.color, cz).mean(1), 1e-3), self.w_t * cmean]).T
         tot = e.sum(1, keepdims=True)
         self.P = np.where(tot > 0, e / np.where(tot > 0, tot, 1), 0.0)
 
@@ -106,12 +107,12 @@ def sample(wg, ns, ng, m, u, mode):
     wi_d = cosine_hemisphere(u[:, 0], u[:, 1]).astype(np.float64)
     wi_r = mf.reflect_local(wo, mf.sample_vndf(wo, a.alpha, u[:, 0], u[:, 1]))
     wi_t, ok_t = dielectric.lobe_sample(wo, a.eta_g, a.eta_s, a.alpha, np.zeros(n, bool),
-                                        np.stack([u[:, 0], u[:, 1], u_re], 1))
+                                        stack3(u[:, 0], u[:, 1], u_re, np.float64))
     # delta directions: mirror about n, and Snell refraction
     F_n, cos_t = mf.fresnel_dielectric(wo[:, 2], a.eta_g, a.eta_s)
     eta = a.eta_g / a.eta_s
     wi_m = wo * np.array([-1.0, -1.0, 1.0])
-    wi_n = np.stack([-eta * wo[:, 0], -eta * wo[:, 1], -cos_t], 1)
+    wi_n = stack3(-eta * wo[:, 0], -eta * wo[:, 1], -cos_t, np.float64)
     t_refl = u_re < F_n
     wi_dt = np.where(t_refl[:, None], wi_m, wi_n)
     sm = a.smooth[:, None]
@@ -125,7 +126,7 @@ def sample(wg, ns, ng, m, u, mode):
     pdf_d, _ = _delta_pdf(a, wi)
     inv = 1.0 / np.where(pl > 0, pl, 1)
     scale_t = np.where(t_refl, 1.0, 1.0 if mode == IMPORTANCE else eta * eta)
-    w_d = np.where((lobe == 1)[:, None], (a.w_b * a.Fd_o * inv)[:, None] * np.ones((1, 3)),
+    w_d = np.where((lobe == 1)[:, None], (a.w_b * a.Fd_o * inv)[:, None],
                    np.where((lobe == 2)[:, None], (a.w_m * inv)[:, None] * mf.schlick(a.color, wo[:, 2]),
                             a.color * (a.w_t * scale_t * inv)[:, None]))
     pdf = np.where(is_delta, pdf_d, pdf_s)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import dot, luminance, rows, scale, to_world, zero_vectors
+from ..geometry import columns, cross, dot, dot_xzy, luminance, put_rows, rows, scale, to_world, where3, zero_vectors
 from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
 from . import infinite, point, sphere, triangles
 
@@ -220,10 +220,11 @@ class Emitters:
         self.camera_visible = np.array(visible, bool).reshape(n)
         self.n_lights = n
         self.kind = np.array([r["kind"] for r in rows], np.int8)
-        self.pos = np.array([r.get("pos", np.zeros(3)) for r in rows], np.float64).reshape(n, 3)
+        # per-light tables column-major, as the batches gathered from them (geometry.py)
+        self.pos = columns(np.array([r.get("pos", np.zeros(3)) for r in rows], np.float64).reshape(n, 3), np.float64)
         self.rad = np.array([r.get("r", 0.0) for r in rows], np.float64)
-        self.L = np.array([r.get("L", np.zeros(3)) for r in rows], np.float32).reshape(n, 3)
-        self.axis = np.array([r.get("axis", np.zeros(3)) for r in rows], np.float32).reshape(n, 3)
+        self.L = columns(np.array([r.get("L", np.zeros(3)) for r in rows], np.float32).reshape(n, 3))
+        self.axis = columns(np.array([r.get("axis", np.zeros(3)) for r in rows], np.float32).reshape(n, 3))
         self.cos_o = np.array([r.get("cos_o", -2.0) for r in rows], np.float64)
         self.k = np.array([r.get("k", 0.0) for r in rows], np.float64)
         self.plane = 1.0 / (np.pi * self.radius ** 2)
@@ -280,8 +281,8 @@ class Emitters:
         rec.kind[i] = k
         rec.light[i] = li
         rec.is_point[i] = k == POINT
-        rec.L[i] = self.L[li]
-        rec.spot_axis[i] = self.axis[li]
+        put_rows(rec.L, i, rows(self.L, li))
+        put_rows(rec.spot_axis, i, rows(self.axis, li))
         rec.spot_cos[i] = self.cos_o[li]
         rec.spot_k[i] = self.k[li]
         rec.inf[i] = (k == SUN) | (k == ENV)
@@ -291,13 +292,13 @@ class Emitters:
     def _infinite(self, rec, i, li, w, pdf_w):
         """Fill records i of light li at infinity with direction w (towards the light)."""
         obj = self.rows[li]["obj"]
-        rec.n[i] = w
-        rec.p[i] = (self.center + 2 * self.radius * w.astype(np.float64)).astype(np.float32)
+        put_rows(rec.n, i, w)
+        put_rows(rec.p, i, (self.center + 2 * self.radius * w.astype(np.float64)).astype(np.float32))
         if self.kind[li] == SUN:
             rec.L[i] = obj.L.astype(np.float32)
             rec.delta_dir[i] = obj.delta
         else:
-            rec.L[i] = obj.eval(w)
+            put_rows(rec.L, i, obj.eval(w))
         rec.pdf_origin[i] = self.select[li] * pdf_w
         rec.pdf_nee[i] = rec.pdf_origin[i]
 
@@ -325,12 +326,12 @@ class Emitters:
             li = idx[a]
             self._fill_light(rec, a, li)
             pt = a[self.kind[li] == POINT]
-            rec.p[pt] = self.pos[idx[pt]]
+            put_rows(rec.p, pt, rows(self.pos, idx[pt]))
             sp = a[self.kind[li] == SPHERE]
             if len(sp):
                 nrm = uniform_sphere(u[sp, 1], u[sp, 2])
-                rec.n[sp] = nrm
-                rec.p[sp] = (self.pos[idx[sp]] + self.rad[idx[sp], None] * nrm).astype(np.float32)
+                put_rows(rec.n, sp, nrm)
+                put_rows(rec.p, sp, (rows(self.pos, idx[sp]) + self.rad[idx[sp], None] * nrm).astype(np.float32))
                 rec.pdf_origin[sp] /= 4 * np.pi * self.rad[idx[sp]] ** 2
             for li_ in set(idx[a[np.isin(self.kind[li], (SUN, ENV))]].tolist()):
                 i = np.nonzero(idx == li_)[0]
@@ -339,7 +340,10 @@ class Emitters:
         i = np.nonzero(~analytic)[0]
         if len(i):
             k = idx[i] - self.n_lights
-            rec.p[i], rec.n[i], rec.L[i], rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
+            p, nrm, L, rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
+            put_rows(rec.p, i, p)
+            put_rows(rec.n, i, nrm)
+            put_rows(rec.L, i, L)
             rec.pdf_origin[i] *= dens
             rec.tri[i] = self.tris.tri_ids[k]
             if len(self.tri_camera_visible):
@@ -354,17 +358,19 @@ class Emitters:
         sp = np.nonzero(rec.kind == SPHERE)[0]
         if len(sp):
             li = rec.light[sp]
-            y, nrm, pw = sphere.sample_cone(x[sp], self.pos[li], self.rad[li], u[sp, 1], u[sp, 2])
-            rec.p[sp], rec.n[sp] = y, nrm
-            rec.pdf_nee[sp] = self.select[li] * self._area(pw, x[sp], y, nrm)
+            xs = rows(x, sp)
+            y, nrm, pw = sphere.sample_cone(xs, rows(self.pos, li), self.rad[li], u[sp, 1], u[sp, 2])
+            put_rows(rec.p, sp, y)
+            put_rows(rec.n, sp, nrm)
+            rec.pdf_nee[sp] = self.select[li] * self._area(pw, xs, y, nrm)
             rec.L[sp] *= (pw > 0).astype(np.float32)[:, None]
         return rec
 
     @staticmethod
     def _area(pdf_w, x, y, n):
         v = y.astype(np.float64) - x.astype(np.float64)
-        d2 = np.maximum(np.einsum("ij,ij->i", v, v), 1e-30)
-        c = np.abs(np.einsum("ij,ij->i", v, n.astype(np.float64))) / np.sqrt(d2)
+        d2 = np.maximum(dot_xzy(v, v), 1e-30)
+        c = np.abs(dot_xzy(v, n.astype(np.float64))) / np.sqrt(d2)
         return pdf_w * c / d2
 
     def nee_density(self, rec: EmitterSample, x: np.ndarray) -> np.ndarray:
@@ -373,8 +379,9 @@ class Emitters:
         sp = np.nonzero(rec.kind == SPHERE)[0]
         if len(sp):
             li = rec.light[sp]
-            pw = sphere.cone_pdf(x[sp], self.pos[li], self.rad[li])
-            out[sp] = self.select[li] * self._area(pw, x[sp], rec.p[sp], rec.n[sp])
+            xs = rows(x, sp)
+            pw = sphere.cone_pdf(xs, rows(self.pos, li), self.rad[li])
+            out[sp] = self.select[li] * self._area(pw, xs, rows(rec.p, sp), rows(rec.n, sp))
         return out
 
     def sample_emission(self, u: np.ndarray):
@@ -386,25 +393,27 @@ class Emitters:
         pt = np.nonzero(rec.is_point)[0]
         if len(pt):
             spot = rec.spot_cos[pt] > -1.5
-            d[pt] = point.sample_direction(u[pt, 3], u[pt, 4])
+            put_rows(d, pt, point.sample_direction(u[pt, 3], u[pt, 4]))
             s = pt[spot]
             if len(s):   # spots emit only inside their cone: sample it uniformly
-                d[s] = self._cone_many(rec, s, u)
+                put_rows(d, s, self._cone_many(rec, s, u))
         sp = np.nonzero(rec.kind == SPHERE)[0]
         if len(sp):
-            d[sp] = to_world(cosine_hemisphere(np.minimum(u[sp, 3], np.float32(0.99999994)), u[sp, 4]), rec.n[sp])
+            put_rows(d, sp, to_world(cosine_hemisphere(np.minimum(u[sp, 3], np.float32(0.99999994)), u[sp, 4]),
+                                     rows(rec.n, sp)))
         inf = np.nonzero(rec.inf)[0]
         if len(inf):
-            w = rec.n[inf].astype(np.float64)
-            d[inf] = -rec.n[inf]
+            n_inf = rows(rec.n, inf)
+            w = n_inf.astype(np.float64)
+            put_rows(d, inf, -n_inf)
             t, b = _frame(w)
             rr = self.radius * np.sqrt(u[inf, 3].astype(np.float64))
             phi = 2 * np.pi * u[inf, 4].astype(np.float64)
             o = self.center + self.radius * 1.01 * w + rr[:, None] * (np.cos(phi)[:, None] * t + np.sin(phi)[:, None] * b)
-            rec.p[inf] = o.astype(np.float32)
+            put_rows(rec.p, inf, o.astype(np.float32))
         ar = np.nonzero(rec.kind == TRI)[0]
         if len(ar):
-            d[ar] = triangles.sample_direction(rec.n[ar], rec.two_sided[ar], u[ar, 3], u[ar, 4])
+            put_rows(d, ar, triangles.sample_direction(rows(rec.n, ar), rec.two_sided[ar], u[ar, 3], u[ar, 4]))
         return rec, d, pdf_dir(rec, d)
 
     def _cone_many(self, rec, s, u):
@@ -457,7 +466,7 @@ class Emitters:
 
 
 def _frame(w):
-    a = np.where(np.abs(w[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    t = np.cross(w, a)
+    a = where3(np.abs(w[:, 0]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.float64)
+    t = cross(w, a)
     t /= np.linalg.norm(t, axis=1, keepdims=True)
-    return t, np.cross(w, t)
+    return t, cross(w, t)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import luminance, to_world, zero_vectors
+from ..geometry import columns, full_vectors, luminance, rows, stack3, to_world, where3, zero_vectors
 
 
 def cone_sample(axis, cos_max, u1, u2):
@@ -18,10 +18,9 @@ def cone_sample(axis, cos_max, u1, u2):
     c = 1.0 - u1.astype(np.float64) * (1.0 - cos_max)
     s = np.sqrt(np.maximum(0.0, 1.0 - c * c))
     phi = 2 * np.pi * u2.astype(np.float64)
-    local = np.stack([s * np.cos(phi), s * np.sin(phi), c], axis=1)
+    local = stack3(s * np.cos(phi), s * np.sin(phi), c, np.float64)
     a = np.asarray(axis, np.float64)
-    n = np.broadcast_to(a, local.shape)
-    w = to_world(local, n)
+    w = to_world(local, full_vectors(len(local), a, np.float64))
     out = w.astype(np.float32)
     # float32 rounding can put a direction on the cone's rim just outside it: pull those
     # towards the axis, so every sample lies where pdf() and eval() are non-zero
@@ -57,12 +56,14 @@ class Sun:
     def sample(self, u1, u2):
         n = len(u1)
         if self.delta:
-            return np.tile(self.w.astype(np.float32), (n, 1)), np.ones(n)
+            return full_vectors(n, self.w.astype(np.float32)), np.ones(n)
         w = cone_sample(self.w, self.cos_max, u1, u2)
         return w, np.full(n, 1.0 / (2 * np.pi * self.one_minus))
 
     def inside(self, w):
-        return (w.astype(np.float64) @ self.w) >= self.cos_max
+        # BLAS sums a @ b in an order that depends on a's layout: C order, as ever, keeps
+        # the values (the cast copies w anyway)
+        return (np.ascontiguousarray(w, np.float64) @ self.w) >= self.cos_max
 
     def pdf(self, w):
         if self.delta:
@@ -72,7 +73,7 @@ class Sun:
     def eval(self, w):
         if self.delta:
             return zero_vectors(len(w))
-        return np.where(self.inside(w)[:, None], self.L, 0.0).astype(np.float32)
+        return where3(self.inside(w), self.L, 0.0)
 
 
 class Environment:
@@ -92,6 +93,7 @@ class Environment:
         self.H, self.W = H, W
         rad = self.image.astype(np.float64) * self.scale
         self.rad = rad.astype(np.float32)
+        self._rad_texels = columns(self.rad.reshape(H * W, 3))    # gathers of it: batches
         lum = np.maximum(luminance(rad), 0)
         th0 = np.pi * np.arange(H) / H
         th1 = np.pi * np.arange(1, H + 1) / H
@@ -119,12 +121,15 @@ class Environment:
         return self._integral
 
     # --- direction <-> image
+    # BLAS sums a @ R in an order that depends on a's layout: the rotations take C order,
+    # as they always did, which keeps their values
     def _to_img(self, w):
-        w = w.astype(np.float64)
-        return w if self.R is None else w @ self.R.T
+        if self.R is None:
+            return w.astype(np.float64)
+        return np.ascontiguousarray(w, np.float64) @ self.R.T
 
     def _from_img(self, d):
-        return d if self.R is None else d @ self.R
+        return d if self.R is None else np.ascontiguousarray(d) @ self.R
 
     def _uv(self, w):
         d = self._to_img(w)
@@ -140,10 +145,10 @@ class Environment:
 
     def eval(self, w):
         if self.image is None:
-            return np.broadcast_to(self.scale.astype(np.float32), (len(w), 3)).copy()
+            return full_vectors(len(w), self.scale.astype(np.float32))
         u, v, _ = self._uv(w)
         i, j = self._pixel(u, v)
-        return self.rad[i, j]
+        return rows(self._rad_texels, i * self.W + j)
 
     def pdf(self, w):
         if self.image is None:
@@ -159,8 +164,7 @@ class Environment:
             z = 1 - 2 * u1
             r = np.sqrt(np.maximum(0, 1 - z * z))
             phi = 2 * np.pi * u2
-            w = np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
-            return w.astype(np.float32), np.full(len(u1), 1 / (4 * np.pi))
+            return stack3(r * np.cos(phi), r * np.sin(phi), z), np.full(len(u1), 1 / (4 * np.pi))
         i = np.minimum(np.searchsorted(self.row_cdf, u1, side="right"), self.H - 1)
         lo = np.where(i > 0, self.row_cdf[np.maximum(i - 1, 0)], 0.0)
         fv = np.clip((u1 - lo) / np.maximum(self.row_p[i], 1e-300), 0, 1 - 1e-9)
@@ -174,8 +178,8 @@ class Environment:
         theta = np.pi * v
         phi = 2 * np.pi * (0.5 - u)
         s = np.sin(theta)
-        d = np.stack([s * np.cos(phi), s * np.sin(phi), np.cos(theta)], 1)
-        w = self._from_img(d).astype(np.float32)
+        d = stack3(s * np.cos(phi), s * np.sin(phi), np.cos(theta), np.float64)
+        w = columns(self._from_img(d))
         # the density of the float32 direction the caller gets (it may round into the
         # neighbouring pixel): pdf() and eval() agree with it exactly
         return w, self.pdf(w)

@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
-from ..geometry import dot, max3, rows, scale
+from ..geometry import dot, dot_xzy, max3, rows, scale, where3
 from ..sampling import uniform
 from ..paths import ESCAPED, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
@@ -110,7 +110,7 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
         for li in em.escape_lights:      # each light at infinity is its own emitter
             if t == 2 and not em.camera_visible[li]:
                 continue                 # the sky or sun straight from the camera: hidden
-            rec = em.at_escape(li, cam.p[t - 1, idx[i]])
+            rec = em.at_escape(li, vertex_rows(cam, "p", t - 1, idx[i]))
             parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
     return _concat(parts + _crossed(scene, cam, t, heuristic, scope))
 
@@ -247,14 +247,14 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     if t == 1:
         target = y
         if any_inf:    # a direction: aim at a far point along it, then make it exact
-            target = np.where(inf_y[:, None], camera.position + rec.n.astype(np.float64) * 1e6, y).astype(np.float32)
+            target = where3(inf_y, camera.position + rec.n.astype(np.float64) * 1e6, y)
         conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0))
         if lens_z is not None:
             conn = _camera_at(camera, target, lens_z)
         z = conn["z"]
         w_zy, d2 = conn["w"], conn["d2"]
         if any_inf:
-            w_zy = np.where(inf_y[:, None], rec.n, w_zy).astype(np.float32)
+            w_zy = where3(inf_y, rec.n, w_zy)
             d2 = np.where(inf_y, 1.0, d2)
             we, pixel, cos_cam = camera.importance_at(z, w_zy)
             conn["we"] = np.where(inf_y, we, conn["we"])
@@ -266,7 +266,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         ns_z = ng_z if flat else vertex_rows(cam, "ns", t - 1, idx)
         w_zy, d2 = _unit(z, y)
         if any_inf:    # a light at infinity: the edge is its direction, G has no distance
-            w_zy = np.where(inf_y[:, None], rec.n, w_zy).astype(np.float32)
+            w_zy = where3(inf_y, rec.n, w_zy)
             d2 = np.where(inf_y, 1.0, d2)
     w_yz = -w_zy if s == 1 or not diffuse else None
     # cosines with the geometric normals: ray offsets, Veach's adjoint factor and MIS
@@ -338,7 +338,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         dirs = scale(seg, 1.0 / np.maximum(dist, 1e-30))
         if any_inf:
             fin = ~inf_y[k]
-            dirs = np.where(fin[:, None], dirs, w_zy[k]).astype(np.float32)
+            dirs = where3(fin, dirs, rows(w_zy, k))
             dist = np.where(fin, dist, FAR).astype(np.float32)
         vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
         if not vis.all():
@@ -471,11 +471,12 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
         if not ok.any():
             continue
         sel = np.nonzero(ok)[0]
-        idx, z, beta, pdf_d, w_out, we, pixel, cos = idx[sel], z[sel], beta[sel], pdf_d[sel], w_out[sel], we[sel], pixel[sel], cos[sel]
+        idx, pdf_d, we, pixel, cos = idx[sel], pdf_d[sel], we[sel], pixel[sel], cos[sel]
+        z, beta, w_out = rows(z, sel), rows(beta, sel), rows(w_out, sel)
         value = (beta * we.astype(np.float32)[:, None]).astype(np.float32)
         # light-side density of z, and the camera's of the light vertex before it
-        seg = (z - light.p[j - 1, idx]).astype(np.float64)
-        d2 = np.einsum("ij,ij->i", seg, seg)
+        seg = (z - vertex_rows(light, "p", j - 1, idx)).astype(np.float64)
+        d2 = dot_xzy(seg, seg)
         if j == 1:
             d2 = np.where(light.inf0[idx], 1.0, d2)
         l_z = pdf_d * np.abs(cos) / d2
@@ -486,8 +487,8 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
         v_last = ~at(light.delta, j - 1, idx)
         inner = at(light.v, j - 1, idx).astype(np.float64)
         if j >= 2:
-            w_back, d2p = light.wprev[j - 1, idx], at(light.d2prev, j - 1, idx)
-            pdf_r = bsdf_pdf_at_light(scene, light, j - 1, idx, d[sel], w_back)
+            w_back, d2p = vertex_rows(light, "wprev", j - 1, idx), at(light.d2prev, j - 1, idx)
+            pdf_r = bsdf_pdf_at_light(scene, light, j - 1, idx, rows(d, sel), w_back)
             rev = pdf_r * vertex_cos(light, j - 2, idx, w_back) / d2p
             prev = at(light.S, j - 3, idx) if j >= 3 else 0.0
             inner = inner + mis_power(rev / at(light.pdf_fwd, j - 2, idx), heuristic) * (at(light.v, j - 2, idx) + prev)

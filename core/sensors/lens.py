@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import dot
+from ..geometry import dot, full_vectors, outer
 from ..sampling import uniform
 from .pinhole import Pinhole
 
@@ -36,7 +36,7 @@ class ThinLens(Pinhole):
     def lens_point(self, u):
         r = self.radius * np.sqrt(u[:, 0].astype(np.float64))
         phi = 2 * np.pi * u[:, 1].astype(np.float64)
-        off = (r * np.cos(phi))[:, None] * self.right + (r * np.sin(phi))[:, None] * self.up
+        off = outer(r * np.cos(phi), self.right) + outer(r * np.sin(phi), self.up)
         return (self.position + off).astype(np.float32)
 
     def generate(self, pixel, rng):
@@ -51,9 +51,12 @@ class ThinLens(Pinhole):
 
     def _focus_direction(self, z, d):
         """The pinhole direction through the focus-plane point of rays (z, d)."""
-        cos = d.astype(np.float64) @ self.forward.astype(np.float64)
+        # BLAS sums a @ b in an order that depends on a's layout: C order, as these products
+        # always had, keeps their values (the casts copy anyway)
+        cos = np.ascontiguousarray(d, np.float64) @ self.forward.astype(np.float64)
         safe = np.where(cos > 1e-8, cos, 1.0)
-        F = z.astype(np.float64) + ((self.focus - (z - self.position).astype(np.float64) @ self.forward) / safe)[:, None] * d
+        depth = np.ascontiguousarray(z - self.position, np.float64) @ self.forward
+        F = z.astype(np.float64) + ((self.focus - depth) / safe)[:, None] * d
         q = F - self.position
         q /= np.linalg.norm(q, axis=1, keepdims=True)
         return q.astype(np.float32), cos
@@ -86,7 +89,8 @@ class ThinLens(Pinhole):
         safe = np.where(den < 0, den, -1.0)
         t = ((self.position - o).astype(np.float64) @ f) / safe
         z = o.astype(np.float64) + t[:, None] * d
-        r2 = np.einsum("ij,ij->i", z - self.position, z - self.position)
+        q = z - self.position
+        r2 = dot(q, q)
         hit = (den < 0) & (t > 0) & (t < tmax) & (r2 <= self.radius ** 2)
         return hit, z.astype(np.float32)
 
@@ -116,9 +120,8 @@ class Orthographic(Pinhole):
         px = self.crop[0] + pixel % self.crop_width
         py = self.crop[1] + pixel // self.crop_width
         x, y = self._plane(px + u[:, 0], py + u[:, 1])
-        o = (self.position + x[:, None] * self.right + y[:, None] * self.up).astype(np.float32)
-        d = np.ascontiguousarray(np.broadcast_to(self.forward, o.shape), dtype=np.float32)
-        return o, d, np.ones(len(o), np.float32)
+        o = (self.position + outer(x, self.right) + outer(y, self.up)).astype(np.float32)
+        return o, full_vectors(len(o), self.forward), np.ones(len(o), np.float32)
 
     def generate(self, pixel, rng):
         o, d, _ = self.sample_rays(pixel, uniform(rng, len(pixel), 2))
@@ -142,9 +145,9 @@ class Orthographic(Pinhole):
     def connect(self, y, rng):
         x, yy, depth = self._film(y)
         pixel = np.where(depth > 0, self._pixel(x, yy), -1)
-        z = (y - depth[:, None] * self.forward).astype(np.float32)
+        z = (y - outer(depth, self.forward)).astype(np.float32)
         n = len(y)
-        w = np.ascontiguousarray(np.broadcast_to(self.forward, y.shape), dtype=np.float32)
+        w = full_vectors(n, self.forward)
         return dict(z=z, w=w, d2=np.ones(n), dist=np.maximum(depth, 0), we=np.where(pixel >= 0, 1 / self.area, 0.0),
                     cos=np.ones(n), pixel=pixel, pdf_pos=np.ones(n), pdf_dir=np.full(n, 1 / self.area))
 
