@@ -9,10 +9,7 @@ component is a flat array, and embreex reads them as they are (it takes strided 
 The helpers below make and keep that layout: `vectors`, `stack3`, `full_vectors` and
 `outer` make batches, `rows` and `put_rows` gather and scatter them, `scale`, `dot` and
 `max3` work per component. An operation on two batches of different layouts is still
-right, only slower, so a C-order input (a user's array) is never an error.
-Two numpy operations sum in an order that depends on the layout: a @ b (BLAS) and
-np.einsum. The code that used them keeps its values: its matrix products still take C
-order, and `dot_xzy` sums as einsum did on C order."""
+right, only slower, so a C-order input (a user's array) is never an error."""
 from __future__ import annotations
 
 import numpy as np
@@ -23,15 +20,6 @@ _V12 = np.dtype((np.void, 12))
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     p = a * b
     return p[:, 0] + p[:, 1] + p[:, 2]
-
-
-def dot_xzy(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row dot products summed (x + z) + y: what np.einsum("ij,ij->i", a, b) gives for two
-    C-order float64 batches (its SIMD loop adds the lanes pairwise; on column-major ones it
-    sums in dot's order), in either layout. For the code that used that einsum: moving its
-    batches to column-major then changes no value."""
-    p = a * b
-    return (p[:, 0] + p[:, 2]) + p[:, 1]
 
 
 def dotc(a: np.ndarray, c) -> np.ndarray:

@@ -11,7 +11,7 @@ import pytest
 from core import accel as accel_mod, bsdfs
 from core import paths as paths_mod
 from core.canonical import box_walls, cornell_box, quads, uv_sphere
-from core.geometry import (cross, dot, dot_xzy, full_vectors, max3, normalize, outer, put_rows, rows, scale, stack3,
+from core.geometry import (cross, dot, full_vectors, max3, normalize, outer, put_rows, rows, scale, stack3,
                            vectors, where3)
 from core.scene import (Diffuse, Environment, Glass, Glossy, Material, Mesh, Mix, OrthographicCamera, PinholeCamera,
                         PointLight, Principled, RectLight, RoughGlass, Scene, SphereLight, SpotLight, SunLight,
@@ -68,12 +68,6 @@ def test_helpers_match_numpy_in_either_layout(data):
     assert column_major(full_vectors(7, v32))
     one = np.asfortranarray(a[:1])                         # a one-row table gathers column-major
     assert column_major(rows(one, np.zeros(9, np.intp))) and column_major(rows(a[:1].copy(), [0, 0]))
-    a64, b64 = a.astype(np.float64), b.astype(np.float64)
-    xzy = (a64 * b64)[:, 0] + (a64 * b64)[:, 2] + (a64 * b64)[:, 1]
-    for x in both(a64):
-        for y in both(b64):
-            np.testing.assert_array_equal(dot_xzy(x, y), xzy)
-    np.testing.assert_allclose(dot_xzy(a64, b64), np.einsum("ij,ij->i", a64, b64), rtol=1e-12, atol=1e-12)
     u = uniform(np.random.default_rng(0), 10, 4)
     assert u.shape == (10, 4) and column_major(u) and u.dtype == np.float32
 

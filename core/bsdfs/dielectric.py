@@ -21,7 +21,7 @@ its density and gets weight 0. Rows with
 alpha < microfacet.ALPHA_DELTA become GLASS in the material table."""
 import numpy as np
 
-from ..geometry import dot, dot_xzy
+from ..geometry import dot
 from . import IMPORTANCE
 from . import microfacet as mf
 
@@ -54,7 +54,7 @@ def lobe_sample(wo, eta_g, eta_s, alpha, tonly, u):
     """Sampled local direction (VNDF h, then Fresnel choice between mirror and refraction
     about h); ok False where a Refraction BSDF's h reflects totally."""
     h = mf.sample_vndf(wo, alpha, u[:, 0], u[:, 1])
-    woh = dot_xzy(wo, h)
+    woh = dot(wo, h)
     F, _ = mf.fresnel_dielectric(woh, eta_g, eta_s)
     refl = (u[:, 2] < F) & ~tonly
     wi_t, ok_t = mf.refract_local(wo, h, eta_g / eta_s)

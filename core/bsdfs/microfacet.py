@@ -10,7 +10,7 @@ All densities are computed in float64: at alpha ~1e-3 D peaks at 1/(pi alpha^2) 
 Local vectors are (N, 3) column-major batches like the world ones (core.geometry)."""
 import numpy as np
 
-from ..geometry import cross, dot, dot_xzy, frame, stack3, where3
+from ..geometry import cross, dot, frame, stack3, where3
 
 # Below this alpha a lobe is the ideal (delta) one. Its width (~alpha radians: 0.06 degrees)
 # is below any pixel footprint and float32 direction noise is ~1e-7, so the switch is
@@ -73,13 +73,13 @@ def sample_vndf(wo, alpha, u1, u2):
 
 def vndf_pdf(wo, h, a2):
     """Density of h from sample_vndf (solid angle of h)."""
-    woh = dot_xzy(wo, h)
+    woh = dot(wo, h)
     ok = (wo[:, 2] > 0) & (woh > 0)
     return np.where(ok, G1(wo[:, 2], a2) * np.maximum(woh, 0) * D(h[:, 2], a2) / np.where(ok, wo[:, 2], 1), 0.0)
 
 
 def reflect_local(wo, h):
-    return 2.0 * dot_xzy(wo, h)[:, None] * h - wo
+    return 2.0 * dot(wo, h)[:, None] * h - wo
 
 
 def schlick(color, cos):
@@ -108,7 +108,7 @@ def reflection_pdf(wo, wi, a2):
     hl = np.linalg.norm(h, axis=1)
     ok = (wo[:, 2] > 0) & (wi[:, 2] > 0) & (hl > 0)
     h = h / np.where(hl > 0, hl, 1)[:, None]
-    woh = dot_xzy(wo, h)
+    woh = dot(wo, h)
     pdf = G1(wo[:, 2], a2) * D(h[:, 2], a2) / (4.0 * np.where(ok, wo[:, 2], 1))
     return np.where(ok & (woh > 0), pdf, 0.0), h, woh, ok
 
@@ -129,8 +129,8 @@ def refraction_half(wo, wi, eta_g, eta_s):
     h = where3(h[:, 2] < 0, -h, h, np.float64)
     hl = np.linalg.norm(h, axis=1)
     h = h / np.where(hl > 0, hl, 1)[:, None]
-    woh = dot_xzy(wo, h)
-    wih = dot_xzy(wi, h)
+    woh = dot(wo, h)
+    wih = dot(wi, h)
     ok = (wo[:, 2] > 0) & (wi[:, 2] < 0) & (woh > 0) & (wih < 0) & (hl > 0)
     return h, woh, wih, ok
 
@@ -152,7 +152,7 @@ def refraction_terms(wo, wi, eta_g, eta_s, a2):
 
 def refract_local(wo, h, eta):
     """wo refracted through microfacet h (eta = eta_given / eta_sampled); valid if no TIR."""
-    c = dot_xzy(wo, h)
+    c = dot(wo, h)
     s2 = eta * eta * np.maximum(0.0, 1.0 - c * c)
     ct = np.sqrt(np.maximum(0.0, 1.0 - s2))
     return -eta[:, None] * wo + (eta * c - ct)[:, None] * h, s2 < 1.0

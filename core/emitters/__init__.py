@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import columns, cross, dot, dot_xzy, luminance, put_rows, rows, scale, to_world, where3, zero_vectors
+from ..geometry import columns, cross, dot, luminance, put_rows, rows, scale, to_world, where3, zero_vectors
 from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
 from . import infinite, point, sphere, triangles
 
@@ -369,8 +369,8 @@ class Emitters:
     @staticmethod
     def _area(pdf_w, x, y, n):
         v = y.astype(np.float64) - x.astype(np.float64)
-        d2 = np.maximum(dot_xzy(v, v), 1e-30)
-        c = np.abs(dot_xzy(v, n.astype(np.float64))) / np.sqrt(d2)
+        d2 = np.maximum(dot(v, v), 1e-30)
+        c = np.abs(dot(v, n.astype(np.float64))) / np.sqrt(d2)
         return pdf_w * c / d2
 
     def nee_density(self, rec: EmitterSample, x: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import columns, full_vectors, luminance, rows, stack3, to_world, where3, zero_vectors
+from ..geometry import columns, dotc, full_vectors, luminance, rows, stack3, to_world, where3, zero_vectors
 
 
 def cone_sample(axis, cos_max, u1, u2):
@@ -61,9 +61,7 @@ class Sun:
         return w, np.full(n, 1.0 / (2 * np.pi * self.one_minus))
 
     def inside(self, w):
-        # BLAS sums a @ b in an order that depends on a's layout: C order, as ever, keeps
-        # the values (the cast copies w anyway)
-        return (np.ascontiguousarray(w, np.float64) @ self.w) >= self.cos_max
+        return dotc(w.astype(np.float64), self.w) >= self.cos_max
 
     def pdf(self, w):
         if self.delta:
@@ -121,15 +119,13 @@ class Environment:
         return self._integral
 
     # --- direction <-> image
-    # BLAS sums a @ R in an order that depends on a's layout: the rotations take C order,
-    # as they always did, which keeps their values
     def _to_img(self, w):
         if self.R is None:
             return w.astype(np.float64)
-        return np.ascontiguousarray(w, np.float64) @ self.R.T
+        return w.astype(np.float64) @ self.R.T
 
     def _from_img(self, d):
-        return d if self.R is None else np.ascontiguousarray(d) @ self.R
+        return d if self.R is None else d @ self.R
 
     def _uv(self, w):
         d = self._to_img(w)

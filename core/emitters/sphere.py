@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import dot_xzy, stack3, to_world
+from ..geometry import dot, stack3, to_world
 
 
 def _one_minus_cos_max(d2, r2):
@@ -23,7 +23,7 @@ def _one_minus_cos_max(d2, r2):
 def cone_pdf(x, c, r):
     """Solid-angle density of the cone sampling from points x (0 inside the sphere)."""
     v = c.astype(np.float64) - x.astype(np.float64)
-    d2 = dot_xzy(v, v)
+    d2 = dot(v, v)
     r2 = np.asarray(r, np.float64) ** 2
     out = d2 > r2
     om = _one_minus_cos_max(np.where(out, d2, 1), np.where(out, r2, 0))
@@ -37,7 +37,7 @@ def sample_cone(x, c, r, u1, u2):
     c = c.astype(np.float64)
     r = np.asarray(r, np.float64)
     v = c - x
-    d2 = dot_xzy(v, v)
+    d2 = dot(v, v)
     out = d2 > r * r
     dc = np.sqrt(np.maximum(d2, 1e-300))
     axis = v / dc[:, None]
@@ -63,8 +63,8 @@ def intersect(o, d, c, r, tmin):
     """Nearest t > tmin of rays (o, d unit) with one sphere (c (3,), r); inf on a miss."""
     oc = o.astype(np.float64) - c
     dd = d.astype(np.float64)
-    b = dot_xzy(oc, dd)
-    cc = dot_xzy(oc, oc) - r * r
+    b = dot(oc, dd)
+    cc = dot(oc, oc) - r * r
     disc = b * b - cc
     ok = disc >= 0
     sq = np.sqrt(np.where(ok, disc, 0))

@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import bsdfs
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
-from ..geometry import dot, dot_xzy, max3, rows, scale, where3
+from ..geometry import dot, max3, rows, scale, where3
 from ..sampling import uniform
 from ..paths import ESCAPED, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
@@ -476,7 +476,7 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
         value = (beta * we.astype(np.float32)[:, None]).astype(np.float32)
         # light-side density of z, and the camera's of the light vertex before it
         seg = (z - vertex_rows(light, "p", j - 1, idx)).astype(np.float64)
-        d2 = dot_xzy(seg, seg)
+        d2 = dot(seg, seg)
         if j == 1:
             d2 = np.where(light.inf0[idx], 1.0, d2)
         l_z = pdf_d * np.abs(cos) / d2

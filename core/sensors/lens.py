@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import dot, full_vectors, outer
+from ..geometry import dot, dotc, full_vectors, outer
 from ..sampling import uniform
 from .pinhole import Pinhole
 
@@ -51,11 +51,9 @@ class ThinLens(Pinhole):
 
     def _focus_direction(self, z, d):
         """The pinhole direction through the focus-plane point of rays (z, d)."""
-        # BLAS sums a @ b in an order that depends on a's layout: C order, as these products
-        # always had, keeps their values (the casts copy anyway)
-        cos = np.ascontiguousarray(d, np.float64) @ self.forward.astype(np.float64)
+        cos = dotc(d.astype(np.float64), self.forward.astype(np.float64))
         safe = np.where(cos > 1e-8, cos, 1.0)
-        depth = np.ascontiguousarray(z - self.position, np.float64) @ self.forward
+        depth = dotc((z - self.position).astype(np.float64), self.forward)
         F = z.astype(np.float64) + ((self.focus - depth) / safe)[:, None] * d
         q = F - self.position
         q /= np.linalg.norm(q, axis=1, keepdims=True)
