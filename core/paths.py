@@ -19,11 +19,12 @@ import numpy as np
 
 from . import bsdfs
 from .emitters import SPHERE, cos_at, emitted_cos, take
-from .geometry import columns, dot, dotc, max3, put_rows, rows, scale, stack3, vectors, where3
+from .geometry import columns, dot, dotc, full_vectors, max3, put_rows, rows, scale, stack3, vectors, where3
 from .sampling import uniform
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
 ESCAPED = -2
+ONE = np.ones(3, np.float32)     # the throughput a camera path starts with
 
 
 def at(a: np.ndarray, j: int, idx: np.ndarray) -> np.ndarray:
@@ -169,10 +170,6 @@ class Subpath:
             else:
                 put_rows(a[j], idx, rows_j)
         self.live[j] = (idx, keep, None)
-
-
-def ones_vectors(n: int) -> np.ndarray:
-    return np.ones((3, n), np.float32).T
 
 
 def _link(prev, p, d, inf=None):
@@ -633,16 +630,15 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
     sub = Subpath(max_vertices, len(pixel))
     sub.pixel = pixel
     o, d, p0, pdf_pos, pdf_d = cam.generate(pixel, rng)
-    n0 = vectors(len(pixel))
-    n0[:] = -cam.forward if cam.inf else cam.forward
-    sub.store(0, np.arange(len(pixel)), p=p0, ng=n0, ns=n0, beta=ones_vectors(len(pixel)))
+    n0 = full_vectors(len(pixel), -cam.forward if cam.inf else cam.forward)
+    sub.store(0, np.arange(len(pixel)), p=p0, ng=n0, ns=n0, beta=full_vectors(len(pixel), ONE))
     sub.length[:] = 1
     sub.pdf_fwd[0] = pdf_pos                   # 1 for the pinhole's delta position
     sub.pdf_dir0 = pdf_d
     sub.hittable0[:] = cam.hittable
     sub.inf0[:] = cam.inf
     sub.area0 = cam.area0
-    random_walk(scene, sub, o, d, ones_vectors(len(pixel)), bsdfs.RADIANCE, rng, rr_start, max_vertices)
+    random_walk(scene, sub, o, d, full_vectors(len(pixel), ONE), bsdfs.RADIANCE, rng, rr_start, max_vertices)
     if heuristic is not None:
         finish(scene, sub, heuristic)
     return sub

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import columns, luminance, rows, scale, to_world, vectors, where3, zero_vectors
+from ..geometry import columns, full_vectors, luminance, rows, scale, to_world, where3, zero_vectors
 from ..sampling import cosine_hemisphere, uniform_triangle
 
 
@@ -45,11 +45,7 @@ class EmissiveTriangles:
         if same is None:
             a = getattr(self, name)
             return rows(a, k) if a.ndim == 2 else a[k]
-        if np.ndim(same):
-            out = vectors(len(k), same.dtype)
-            out[:] = same
-            return out
-        return np.full(len(k), same)
+        return full_vectors(len(k), same, same.dtype) if np.ndim(same) else np.full(len(k), same)
 
     def lookup(self, tri):
         """Radiance, sidedness and area of scene triangles (zero radiance if not emissive)."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import dot, dotc, scale, vectors
+from ..geometry import dot, dotc, full_vectors, scale, vectors
 from ..sampling import uniform
 
 
@@ -71,8 +71,7 @@ class Pinhole:
             d[:, c] = x * r[c] + y * up[c] + f[c]
         inv = 1.0 / np.sqrt(dot(d, d))
         d = scale(d, inv)
-        o = vectors(len(pixel))
-        o[:] = self.position
+        o = full_vectors(len(pixel), self.position)
         return o, d, inv.astype(np.float32)
 
     def importance(self, d: np.ndarray):
@@ -128,8 +127,7 @@ class Pinhole:
         """Technique t = 1 towards points y: the camera point z, unit w from z to y, the
         squared distance in G, W_e, cos at z, the crop pixel, z's density (1: the pinhole)
         and the camera-side density of y's direction (for MIS)."""
-        z = vectors(len(y))
-        z[:] = self.position
+        z = full_vectors(len(y), self.position)
         w = vectors(len(y))
         for c in range(3):
             np.subtract(y[:, c], self.position[c], out=w[:, c])
