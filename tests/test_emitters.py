@@ -481,9 +481,11 @@ def test_veach_mis_scene():
     light sampling only (unweighted s = 1 film), BSDF sampling only (unweighted s = 0) and
     MIS (power heuristic, the weighted sum). All three agree in mean on every plate; at
     equal samples, against a long MIS reference, MIS has a lower RMSE than the worse
-    technique on every plate and is no worse than the better one: the per-seed squared
-    errors of the same renders, paired, differ by less than 3 standard errors (where one
-    technique is nearly ideal, MIS only matches it; the theory promises no more)."""
+    technique on every plate and at most 1.25x the better one's. (Where one technique is
+    nearly ideal MIS only matches it, and the theory promises no more. Measured over four
+    sets of 24 seeds: on plate 0, where BSDF sampling is nearly ideal, the ratio was
+    0.89-1.02 and moved by at most 0.07 between seed halves; elsewhere 0.28-0.91; the
+    largest over any half set 1.09. Uniform weights give 2.4 on plate 0, 3.1 on plate 3.)"""
     pytest.importorskip("core.bsdfs.conductor")
     scene = veach_mis_scene()
     scene.camera.crop, plate = _plate_map(scene)
@@ -506,10 +508,8 @@ def test_veach_mis_scene():
         worse, better = (0, 1) if rmse[0] > rmse[1] else (1, 0)
         assert rmse[2] < rmse[worse], (
             f"plate {p}: RMSE light {rmse[0]:.4g}, BSDF {rmse[1]:.4g}, MIS {rmse[2]:.4g}: MIS is worse than {names[worse]}")
-        d = mse[2] - mse[better]
-        z = d.mean() / (d.std(ddof=1) / np.sqrt(len(d)))
-        assert z < 3, (f"plate {p}: MIS RMSE {rmse[2]:.4g} above {names[better]}'s {rmse[better]:.4g} "
-                       f"by {z:.1f} standard errors")
+        assert rmse[2] <= 1.25 * rmse[better], (
+            f"plate {p}: MIS RMSE {rmse[2]:.4g} is {rmse[2] / rmse[better]:.2f}x {names[better]}'s {rmse[better]:.4g}")
         # means from the long renders: at 4 spp a tiny light found by BSDF sampling is a
         # rare, huge sample, and a few seeds' means are far from normal. Paired per seed
         # (the three films of one render), Student t at 1e-3 over the 8 comparisons.
