@@ -94,7 +94,9 @@ def test_hidden_light_shows_what_is_behind_it(integrator):
     """Hidden from the camera, the panel in front of the wall leaves the image as if it were
     not there (it emits away from the wall); visible, it adds its radiance on top of the
     wall behind it (PT and BPT: that path has one edge, which light tracing joins too)."""
-    spp = {"pt": 8, "lt": 16, "bpt": 4}[integrator]
+    # sample counts that resolve the 2% bound below: at 16 spp light tracing's 3 standard
+    # errors were 6.6% (it reaches the panel's pixels only by chance), BPT's 2.2% at 4 spp
+    spp = {"pt": 8, "lt": 1024, "bpt": 16}[integrator]
     hidden, _ = runs(wall_behind_light(False), range(8), integrator=integrator, spp=spp, max_length=2)
     none = wall_behind_light(False)
     none.lights = none.lights[:1]
@@ -105,6 +107,7 @@ def test_hidden_light_shows_what_is_behind_it(integrator):
     assert inside.sum() >= 16
     diff = (shown - hidden)[:, inside].mean(axis=(1, 2))
     mean, se = diff.mean(), diff.std(ddof=1) / np.sqrt(len(diff))
+    assert 3 * se <= 0.02 * 4.0, f"{integrator}: too few samples to resolve 2%: 3 standard errors are {3 * se:.3g}"
     assert abs(mean - 4.0) < 3 * se + 1e-6 and abs(mean - 4.0) < 0.02 * 4.0, \
         f"{integrator}: a visible panel adds {mean:.4f} (se {se:.2g}) over the wall, expected its radiance 4"
 
