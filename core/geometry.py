@@ -14,9 +14,6 @@ from __future__ import annotations
 
 import numpy as np
 
-_V12 = np.dtype((np.void, 12))
-
-
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     p = a * b
     return p[:, 0] + p[:, 1] + p[:, 2]
@@ -89,11 +86,6 @@ def put_rows(dst: np.ndarray, idx, src) -> None:
     if _column_major(dst):
         dst.T[:, idx] = np.asarray(src).T
         return
-    if dst.ndim == 2 and dst.dtype == np.float32 and dst.shape[1] == 3 and dst.flags.c_contiguous:
-        s = np.ascontiguousarray(src, np.float32)
-        if s.shape == (len(idx), 3):
-            dst.view(_V12)[idx, 0] = s.view(_V12)[:, 0]
-            return
     dst[idx] = src
 
 

@@ -120,9 +120,8 @@ class Environment:
 
     # --- direction <-> image
     def _to_img(self, w):
-        if self.R is None:
-            return w.astype(np.float64)
-        return w.astype(np.float64) @ self.R.T
+        w = w.astype(np.float64)
+        return w if self.R is None else w @ self.R.T
 
     def _from_img(self, d):
         return d if self.R is None else d @ self.R
