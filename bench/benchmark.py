@@ -25,10 +25,10 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 from core.canonical import cornell_box  # noqa: E402
-from core.geometry import dot, rows, scale, vectors  # noqa: E402
+from core.geometry import dot, full_vectors, max3, rows, scale, to_world, zero_vectors  # noqa: E402
 from core.prepared import PreparedScene  # noqa: E402
 from core.render import RenderSettings, render  # noqa: E402
-from core.sampling import batch_rng  # noqa: E402
+from core.sampling import batch_rng, cosine_hemisphere, uniform  # noqa: E402
 
 
 def bare_walk(prep: PreparedScene, n: int, batches: int, max_length: int):
@@ -39,14 +39,13 @@ def bare_walk(prep: PreparedScene, n: int, batches: int, max_length: int):
     of its time Embree gets bounds what this design can reach. Returns (samples/s, share)."""
     acc, cam, lt = prep.accel, prep.camera, prep.emitters.tris
     inv_pi, n_lt = np.float32(1 / np.pi), len(lt.area)
-    area = lt.area.astype(np.float32)
     e0, t0 = acc.seconds, time.perf_counter()
     for b in range(batches):
         rng = batch_rng(1, b)
         pix = np.arange(n) % cam.n_pixels
-        o, d, _ = cam.sample_rays(pix, rng.random((2, n), dtype=np.float32).T)
-        beta = np.ones((3, n), np.float32).T
-        radiance = np.zeros((3, n), np.float32).T
+        o, d, _ = cam.sample_rays(pix, uniform(rng, n, 2))
+        beta = full_vectors(n, (1.0, 1.0, 1.0))
+        radiance = zero_vectors(n)
         idx = np.arange(n)
         for depth in range(max_length):
             tri, t, _, _ = acc.intersect(o, d)
@@ -58,32 +57,21 @@ def bare_walk(prep: PreparedScene, n: int, batches: int, max_length: int):
             ng = rows(prep.ng, tri)
             nrm = scale(ng, (dot(d, ng) < 0) * np.float32(2) - np.float32(1))
             beta = beta * rows(prep.mat_color, prep.tri_mat[tri])
-            u = rng.random((4, len(idx)), dtype=np.float32)
+            u = uniform(rng, len(idx), 6).T
             k = np.minimum((u[0] * n_lt).astype(np.intp), n_lt - 1)
-            su = np.sqrt(u[1])
-            y = rows(lt.p0, k) + scale(rows(lt.e1, k), u[2] * su) + scale(rows(lt.e2, k), 1 - su)
+            y, ny, le, _, inv_area = lt.sample(k, u[1], u[2])       # the renderer's own light point
             po = p + scale(nrm, prep.eps)
             seg = y - po
             d2 = dot(seg, seg)
             dist = np.sqrt(d2)
             w = scale(seg, 1 / dist)
-            g = np.maximum(dot(w, nrm), 0) * np.maximum(-dot(w, rows(lt.ng, k)), 0) / d2 * inv_pi * area[k] * n_lt
+            g = np.maximum(dot(w, nrm), 0) * np.maximum(-dot(w, ny), 0) / d2 * inv_pi * (n_lt / inv_area).astype(np.float32)
             vis = acc.visible(po, w, dist)
-            radiance[idx] += scale(beta * rows(lt.L, k), g * vis)
-            r, phi = np.sqrt(u[1]), np.float32(2 * np.pi) * u[3]
-            lx, ly, lz = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0, 1 - u[1]))
-            nx, ny, nz = nrm[:, 0], nrm[:, 1], nrm[:, 2]
-            sign = (nz >= 0) * np.float32(2) - 1
-            a = -1 / (sign + nz)
-            bxy = nx * ny * a
-            dn = vectors(len(idx))
-            dn[:, 0] = lx * (1 + sign * nx * nx * a) + ly * bxy + lz * nx
-            dn[:, 1] = lx * (sign * bxy) + ly * (sign + ny * ny * a) + lz * ny
-            dn[:, 2] = -lx * sign * nx - ly * ny + lz * nz
-            o, d = po, dn
+            radiance[idx] += scale(beta * le, g * vis)
+            o, d = po, to_world(cosine_hemisphere(u[3], u[4]), nrm)
             if depth >= 2:
-                q = np.minimum(np.maximum(np.maximum(beta[:, 0], beta[:, 1]), beta[:, 2]), 1)
-                keep = np.flatnonzero(rng.random(len(idx), dtype=np.float32) < q)
+                q = np.minimum(max3(beta), 1)
+                keep = np.flatnonzero(u[5] < q)
                 idx, o, d, beta = idx[keep], rows(o, keep), rows(d, keep), scale(rows(beta, keep), 1 / q[keep])
     wall = time.perf_counter() - t0
     return n * batches / wall, (acc.seconds - e0) / wall
