@@ -15,10 +15,11 @@ from embreex.mesh_construction import TriangleMesh
 
 
 def _rays(a: np.ndarray) -> np.ndarray:
-    """An (N, 3) float32 batch embreex can read as it is: C or Fortran order (a copy only
-    for other strides or dtypes)."""
+    """An (N, 3) float32 batch embreex can read as it is: C order, or each component
+    contiguous (column-major, also the first rows of a longer column-major batch); a copy
+    only for other strides or dtypes."""
     a = np.asarray(a, np.float32)
-    if not (a.flags.c_contiguous or a.flags.f_contiguous):
+    if not (a.flags.c_contiguous or a.flags.f_contiguous or a.strides[0] == a.itemsize):
         a = np.asfortranarray(a)
     return a
 

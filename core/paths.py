@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import bsdfs
+from . import bsdfs, kernels
 from .emitters import SPHERE, cos_at, emitted_cos, take
 from .geometry import columns, dot, dotc, full_vectors, max3, put_rows, rows, scale, stack3, vectors, where3
 from .sampling import uniform
@@ -580,6 +580,8 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         # every material Lambertian: the reverse density through j-1 is bsdfs.diffuse.pdf
         # with the given direction towards j (c below, negated) and the sampled one
         # towards j-2 (whose cosine with ns the walk kept)
+        if kernels.ENABLED and _fused_reverse(sub, j, idx, g_rev):
+            continue
         c = dot(w, vertex_rows(sub, "ng", j - 1, idx))
         g_rev[j][idx] = np.abs(c).astype(np.float64) / at(sub.d2prev, j, idx)
         side = (-c >= 0) * np.float32(2) - np.float32(1)
@@ -610,6 +612,9 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     # slots some path can use: S[j] needs j <= length-3 (pdf_rev[j] is intrinsic only up
     # to there); arithmetic, as np.divide(where=) is slow
     J = max(int(L.max()) - 2, 0) if sub.N else 0
+    if kernels.ENABLED:
+        kernels.mis_sums(sub.pdf_fwd, sub.pdf_rev, sub.v, sub.S, J, kernels.HEURISTIC_CODE[heuristic])
+        return
     fwd, rev = sub.pdf_fwd[:J], sub.pdf_rev[:J]
     pos = fwd > 0
     m = mis_power(rev * pos / (fwd + ~pos), heuristic)
@@ -619,6 +624,24 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     for j in range(J):
         np.multiply(m[j], sub.v[j] + prev, out=sub.S[j])
         prev = sub.S[j]
+
+
+def _fused_reverse(sub: Subpath, j: int, idx, g_rev) -> bool:
+    """finish's Lambert step for slot j by one kernel (core.kernels.lambert_reverse), reading
+    the walk's own rows; False (nothing done) when they are not all there."""
+    live_j, live_p = sub.live.get(j), sub.live.get(j - 1)
+    if live_j is None or live_p is None or "wprev" not in live_j[1] or "ng" not in live_p[1]:
+        return False
+    wpos = _live_pos(sub, j, idx)
+    ppos = _live_pos(sub, j - 1, idx) if wpos is not None else None
+    if ppos is None:
+        return False
+    everyone = np.arange(len(idx))
+    wpos = everyone if isinstance(wpos, str) else wpos
+    ppos = everyone if isinstance(ppos, str) else ppos
+    kernels.lambert_reverse(live_j[1]["wprev"], wpos, live_p[1]["ng"], live_p[1]["cs"], ppos, idx,
+                            sub.d2prev[j], g_rev[j - 1], g_rev[j], sub.pdf_rev[j - 2])
+    return True
 
 
 def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: int, heuristic: str | None) -> Subpath:

@@ -84,6 +84,12 @@ def test_embree_reads_column_major_rays_as_they_are():
         np.testing.assert_array_equal(x, y)
     far = np.full(len(o), 0.5, np.float32)
     np.testing.assert_array_equal(prep.accel.visible(o, d, far), prep.accel.visible(np.asfortranarray(o), np.asfortranarray(d), far))
+    # the first rows of longer column-major batches: strided, read without a copy
+    head = [np.asfortranarray(np.concatenate([a, a]))[:len(a)] for a in (o, d)]
+    assert not head[0].flags.f_contiguous and accel_mod._rays(head[0]) is head[0]
+    np.testing.assert_array_equal(prep.accel.visible(*head, far), prep.accel.visible(o, d, far))
+    for x, y in zip(prep.accel.intersect(*head), hits[0]):
+        np.testing.assert_array_equal(x, y)
 
 
 W = H = 12
@@ -157,7 +163,9 @@ def test_walks_hand_embree_column_major_batches(monkeypatch, integrator, scene):
     def spy(where, fn):
         def wrapped(*args, **kw):
             out = fn(*args, **kw)
-            n = sum(not a.flags.f_contiguous for a in _batches((args, kw, out)))
+            # column-major: each component one contiguous run (the first rows of a longer
+            # batch, which the connection kernels hand to Embree, are that too)
+            n = sum(not (a.flags.f_contiguous or a.strides[0] == a.itemsize) for a in _batches((args, kw, out)))
             c_order[where] = c_order.get(where, 0) + n
             return out
         return wrapped

@@ -1,6 +1,7 @@
 """Lambertian reflection, two-sided: f = color / pi on the side the given direction is on."""
 import numpy as np
 
+from .. import kernels
 from ..geometry import dot, scale, to_world, vectors
 from ..sampling import cosine_hemisphere
 
@@ -18,6 +19,11 @@ def sample(wg, ns, ng, m, u, mode, cos_wg=None):
     # time (the (N, 3) temporaries cost more than the arithmetic); signs by arithmetic, as
     # np.where is slow on unpredictable masks
     cg, cs = cos_wg if cos_wg is not None else (dot(wg, ng), dot(wg, ns))
+    if kernels.ENABLED and m.color.ndim == 2:      # the same steps in one pass (core.kernels)
+        n = len(cg)
+        ws, weight, pdf = vectors(n), vectors(n), np.empty(n)
+        kernels.lambert_sample(cg, cs, ns, ng, m.color, u, ws, weight, pdf)
+        return ws, weight, pdf, np.zeros(n, bool)
     side = (cg >= 0) * np.float32(2) - np.float32(1)
     nx, ny, nz = ns[:, 0] * side, ns[:, 1] * side, ns[:, 2] * side
     u1 = np.ascontiguousarray(u[:, 0])

@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import bsdfs
+from .. import bsdfs, kernels
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
-from ..geometry import dot, max3, rows, scale, where3
+from ..geometry import dot, max3, rows, scale, vectors, where3
 from ..sampling import uniform
-from ..paths import ESCAPED, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
+from ..paths import ESCAPED, _live_pos, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
 @dataclass
@@ -235,6 +235,14 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     # shading normals are the geometric ones on both subpaths (no smooth meshes): the
     # cosines with ns are those with ng
     flat = cam.flat_normals and (light is None or light.flat_normals)
+    if diffuse and s >= 2 and t >= 2 and scope == "bpt" and kernels.ENABLED:
+        c = _fused_lambert_join(scene, cam, light, s, t, idx, heuristic)
+        if c is not False:
+            return c
+    if diffuse and s == 1 and t >= 2 and scope != "lt" and is_plain(rec) and kernels.ENABLED:
+        c = _fused_lambert_nee(scene, cam, t, idx, rec, heuristic, scope)
+        if c is not False:
+            return c
     # light end y, camera end z, and the new edge between them
     if s == 1:
         y, ng_y = rec.p, rec.n
@@ -397,6 +405,86 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
     w = 1.0 / (1.0 + sc + sl)
     return Contribution(idx, pixel, value, w)
+
+
+def _kernel_rows(sub, j, idx):
+    """The walk's own rows of vertex j (p, ng, ns, beta x colour, wprev.ng, wprev.ns) and
+    the position of each of paths idx among them, for a kernel that gathers as it goes;
+    None when some are not kept there (hand-built subpaths, fields read since)."""
+    live = sub.live.get(j)
+    pos = _live_pos(sub, j, idx) if live is not None else None
+    if pos is None:
+        return None
+    f = live[1]
+    names = ("p", "ng", "ng", "bc", "cg", "cg") if sub.flat_normals else ("p", "ng", "ns", "bc", "cg", "cs")
+    if any(k not in f for k in names):
+        return None
+    pos = np.arange(len(idx)) if isinstance(pos, str) else pos
+    return tuple(f[k] for k in names) + (pos,)
+
+
+def _mis_slots(sub, j, zeros):
+    """Per-vertex scalars a connection at vertex j reads for MIS: pdf_fwd at j and j-1,
+    g_rev at j, delta and v at j-1, and S at j-2 (with whether it exists)."""
+    return (sub.pdf_fwd[j], sub.pdf_fwd[j - 1], sub.g_rev[j], sub.delta[j - 1], sub.v[j - 1],
+            sub.S[j - 2] if j >= 2 else zeros, j >= 2)
+
+
+def _fused_outputs(n):
+    """Outputs of a connection kernel: (index into idx, value, weight, shadow ray o, d, t)."""
+    return (np.empty(n, np.intp), vectors(n), np.empty(n), vectors(n), vectors(n), np.empty(n, np.float32))
+
+
+def _fused_visible(scene, cam, idx, m, out):
+    """The Contribution of the m rows a connection kernel kept whose shadow ray is clear."""
+    out_i, value, weight, ray_o, ray_d, ray_t = out
+    if m == 0:
+        return None
+    # the first m rows of each output (views: Embree reads strided batches)
+    vis = scene.accel.visible(ray_o[:m], ray_d[:m], ray_t[:m])
+    if vis.all():
+        k, value, weight = out_i[:m], value[:m], weight[:m]
+    else:
+        v = np.flatnonzero(vis)
+        if not len(v):
+            return None
+        k, value, weight = out_i[v], rows(value, v), weight[v]
+    sample = idx[k]
+    return Contribution(sample, cam.pixel[sample], value, weight)
+
+
+def _fused_lambert_nee(scene, cam, t, idx, rec, heuristic, scope):
+    """join for s = 1, t >= 2 towards emissive triangles in a scene of Lambertian materials,
+    by one kernel (core.kernels.lambert_nee); False when the kernel cannot read the
+    camera vertices."""
+    z_rows = _kernel_rows(cam, t - 1, idx)
+    if z_rows is None:
+        return False
+    bpt = scope == "bpt"
+    if bpt and cam.g_rev is None:
+        return False
+    zeros = np.zeros(cam.N)
+    slots = _mis_slots(cam, t - 1, zeros) if bpt else (cam.pdf_fwd[t - 1], zeros, zeros, zeros, zeros, zeros, False)
+    out = _fused_outputs(len(idx))
+    m = kernels.lambert_nee(*z_rows, rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_nee, rec.pdf_origin,
+                            idx, cam.pixel, float(scene.eps), kernels.HEURISTIC_CODE[heuristic], bpt, *slots, *out)
+    return _fused_visible(scene, cam, idx, m, out)
+
+
+def _fused_lambert_join(scene, cam, light, s, t, idx, heuristic):
+    """join for s, t >= 2 in a scene of Lambertian materials, evaluated by one kernel
+    (core.kernels.lambert_join: the same formulas as join's Lambert branches); False
+    when the kernel cannot read the vertices (join's general code then runs)."""
+    if cam.g_rev is None or light.g_rev is None:
+        return False
+    z_rows, y_rows = _kernel_rows(cam, t - 1, idx), _kernel_rows(light, s - 1, idx)
+    if z_rows is None or y_rows is None:
+        return False
+    zeros = np.zeros(cam.N)
+    out = _fused_outputs(len(idx))
+    m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, float(scene.eps), kernels.HEURISTIC_CODE[heuristic],
+                             *_mis_slots(cam, t - 1, zeros), *_mis_slots(light, s - 1, zeros), *out)
+    return _fused_visible(scene, cam, idx, m, out)
 
 
 def _g_rev(sub, j, idx):

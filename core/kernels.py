@@ -1,0 +1,269 @@
+"""Fused loops for the hottest steps of Lambertian scenes, compiled by numba when it is
+installed.
+
+numpy evaluates an expression one operation at a time, each a pass over the whole batch,
+so a connection (a few dozen operations on gathered rows) spends most of its time
+reading and writing memory. A kernel here does the same arithmetic in one pass per path,
+gathering its inputs as it goes. Each kernel has a general twin in numpy (the code that
+calls it), which runs whenever numba is missing, `DUALITY_JIT=0` is set, or the inputs
+are not the kernel's case; both compute the same formulas, and tests/test_kernels.py
+checks that they agree.
+
+Kernels are batch functions (loops over paths inside compiled code, never Python loops
+over rays), release the GIL (two worker threads), follow IEEE arithmetic (a division by
+zero gives inf or NaN, as in numpy, and the film drops non-finite samples) and are cached
+on disk after their first compilation."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+try:
+    if os.environ.get("DUALITY_JIT", "1") == "0":
+        raise ImportError("disabled by DUALITY_JIT=0")
+    import numba
+except ImportError:        # numpy alone: the general code paths
+    numba = None
+
+ENABLED = numba is not None
+
+HEURISTIC_CODE = {"balance": 0, "power": 1, "uniform": 2}
+
+
+def _jit(fn, **options):
+    if numba is None:
+        return None
+    return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+
+
+def _mis(r, h):
+    if h == 0:
+        return r
+    if h == 1:
+        return r * r
+    return 1.0 if r > 0 else 0.0
+
+
+mis = _jit(_mis, inline="always")     # a call per path costs a third of a kernel
+
+
+def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs, ypos,
+                  idx, pixel_of, eps, h,
+                  cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
+                  ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
+                  out_i, out_value, out_weight, ray_o, ray_d, ray_t):
+    """Technique (s, t), s >= 2 and t >= 2, between Lambertian vertices z (camera vertex
+    t-1) and y (light vertex s-1) of paths idx, as techniques.join computes it: the value
+    f / p, the MIS weight (balance, power or uniform: h = 0, 1, 2) and the shadow ray from
+    z to y, both ends nudged off their surfaces. Rows of z live at zpos in the z arrays,
+    of y at ypos; per-vertex scalars are the (N,) slots of the subpaths' arrays. Writes
+    the paths whose value is non-zero and whose pixel exists to the front of the outputs
+    and returns their count."""
+    inv_pi = np.float32(1.0 / np.pi)
+    m = 0
+    for i in range(len(idx)):
+        a, b, k = zpos[i], ypos[i], idx[i]
+        px = pixel_of[k]
+        if px < 0:
+            continue
+        wx = yp[b, 0] - zp[a, 0]
+        wy = yp[b, 1] - zp[a, 1]
+        wz = yp[b, 2] - zp[a, 2]
+        d2f = wx * wx + wy * wy + wz * wz
+        inv = np.float32(1.0) / np.sqrt(max(d2f, np.float32(1e-30)))
+        wx, wy, wz = wx * inv, wy * inv, wz * inv
+        d2 = np.float64(d2f)
+        # camera end: Lambert at z with the arriving cosines the walk kept
+        cg_z = wx * zng[a, 0] + wy * zng[a, 1] + wz * zng[a, 2]
+        cs_z = wx * zns[a, 0] + wy * zns[a, 1] + wz * zns[a, 2]
+        side = np.float32(1.0) if zcg[a] >= 0 else np.float32(-1.0)
+        cos_g, cos_s = zcs[a] * side, cs_z * side
+        if not (cg_z * side > 0 and cos_g > 0 and cos_s > 0):
+            continue
+        pdf_z_to_y = np.float64(cos_s) * (1 / np.pi)
+        pdf_z_to_c = np.float64(cos_g) * (1 / np.pi)
+        fac_z = abs(cos_s) * inv_pi
+        # light end: Lambert at y (importance mode) with Veach's adjoint factor
+        cg_y = wx * yng[b, 0] + wy * yng[b, 1] + wz * yng[b, 2]
+        cs_y = wx * yns[b, 0] + wy * yns[b, 1] + wz * yns[b, 2]
+        side = np.float32(1.0) if ycg[b] >= 0 else np.float32(-1.0)
+        cos_g_y, cos_s_y = ycs[b] * side, -cs_y * side
+        den = abs(ycg[b])
+        if not (-cg_y * side > 0 and cos_g_y > 0 and cos_s_y > 0 and den > 0):
+            continue
+        pdf_y_to_z = np.float64(cos_s_y) * (1 / np.pi)
+        pdf_y_to_l = np.float64(cos_g_y) * (1 / np.pi)
+        fac_y = abs(ycs[b]) * abs(cg_y) / den * inv_pi
+        f = np.float32(np.float64(fac_z * fac_y) / d2)
+        vr = zbc[a, 0] * ybc[b, 0] * f
+        vg = zbc[a, 1] * ybc[b, 1] * f
+        vb = zbc[a, 2] * ybc[b, 2] * f
+        if not max(vr, vg, vb) > 0:
+            continue
+        # MIS: the densities with which the other side would generate each endpoint
+        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k], h)
+        m_y = mis(pdf_z_to_y * abs(np.float64(cg_y)) / d2 / ly_fwd[k], h)
+        m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
+        m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
+        inner_z = (1.0 if cz_v_prev[k] else 0.0) + (cz_s_prev[k] if cz_has_s else 0.0)
+        inner_y = (1.0 if ly_v_prev[k] else 0.0) + (ly_s_prev[k] if ly_has_s else 0.0)
+        sc = m_z * ((0.0 if cz_delta_prev[k] else 1.0) + m_zp * inner_z)
+        sl = m_y * ((0.0 if ly_delta_prev[k] else 1.0) + m_yp * inner_y)
+        out_i[m] = i
+        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
+        out_weight[m] = 1.0 / (1.0 + sc + sl)
+        # shadow ray from z to y, each end nudged to the side the edge leaves from
+        ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
+        ey = np.float32(eps) if cg_y <= 0 else np.float32(-eps)
+        ox, oy, oz = zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez
+        sx = yp[b, 0] + yng[b, 0] * ey - ox
+        sy = yp[b, 1] + yng[b, 1] * ey - oy
+        sz = yp[b, 2] + yng[b, 2] * ey - oz
+        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
+        r = np.float32(1.0) / max(dist, np.float32(1e-30))
+        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
+        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
+        ray_t[m] = dist
+        m += 1
+    return m
+
+
+lambert_join = _jit(_lambert_join)
+
+
+def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yL, y_two, y_nee, y_origin,
+                 idx, pixel_of, eps, h, bpt,
+                 cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
+                 out_i, out_value, out_weight, ray_o, ray_d, ray_t):
+    """Technique (1, t), t >= 2: camera vertex t-1 (Lambertian) of paths idx joined to the
+    next-event points y on emissive triangles (row i of the y arrays for path idx[i]), as
+    techniques.join computes it; `bpt`: the camera-side rivals count too (else path
+    tracing's s = 0 alone competes). Outputs as lambert_join."""
+    inv_pi = np.float32(1.0 / np.pi)
+    m = 0
+    for i in range(len(idx)):
+        a, k = zpos[i], idx[i]
+        px = pixel_of[k]
+        if px < 0:
+            continue
+        wx = yp[i, 0] - zp[a, 0]
+        wy = yp[i, 1] - zp[a, 1]
+        wz = yp[i, 2] - zp[a, 2]
+        d2f = wx * wx + wy * wy + wz * wz
+        inv = np.float32(1.0) / np.sqrt(max(d2f, np.float32(1e-30)))
+        wx, wy, wz = wx * inv, wy * inv, wz * inv
+        d2 = np.float64(d2f)
+        cg_z = wx * zng[a, 0] + wy * zng[a, 1] + wz * zng[a, 2]
+        cs_z = wx * zns[a, 0] + wy * zns[a, 1] + wz * zns[a, 2]
+        side = np.float32(1.0) if zcg[a] >= 0 else np.float32(-1.0)
+        cos_g, cos_s = zcs[a] * side, cs_z * side
+        if not (cg_z * side > 0 and cos_g > 0 and cos_s > 0):
+            continue
+        pdf_z_to_y = np.float64(cos_s) * (1 / np.pi)
+        pdf_z_to_c = np.float64(cos_g) * (1 / np.pi)
+        fac_z = abs(cos_s) * inv_pi
+        # the emitter: Le |cos| at y towards z, over the density that picked y
+        c_y = -(wx * yng[i, 0] + wy * yng[i, 1] + wz * yng[i, 2])
+        pick = y_nee[i]
+        if not (pick > 0 and (y_two[i] or c_y > 0)):
+            continue
+        le = abs(c_y)
+        f = np.float32(np.float64(fac_z) * (1.0 / pick) / d2)
+        vr = zbc[a, 0] * (yL[i, 0] * le) * f
+        vg = zbc[a, 1] * (yL[i, 1] * le) * f
+        vb = zbc[a, 2] * (yL[i, 2] * le) * f
+        if not max(vr, vg, vb) > 0:
+            continue
+        c64 = np.float64(c_y)
+        pdf_y_to_z = (0.5 * abs(c64) if y_two[i] else max(c64, 0.0)) / np.pi
+        corr_z = y_origin[i] / pick
+        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * corr_z, h)
+        m_y = mis(pdf_z_to_y * abs(c64) / d2 / pick, h)
+        sc = 0.0
+        if bpt:
+            m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
+            inner_z = (1.0 if cz_v_prev[k] else 0.0) + (cz_s_prev[k] if cz_has_s else 0.0)
+            sc = m_z * ((0.0 if cz_delta_prev[k] else 1.0) + m_zp * inner_z)
+        out_i[m] = i
+        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
+        out_weight[m] = 1.0 / (1.0 + sc + m_y)
+        ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
+        ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
+        ox, oy, oz = zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez
+        sx = yp[i, 0] + yng[i, 0] * ey - ox
+        sy = yp[i, 1] + yng[i, 1] * ey - oy
+        sz = yp[i, 2] + yng[i, 2] * ey - oz
+        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
+        r = np.float32(1.0) / max(dist, np.float32(1e-30))
+        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
+        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
+        ray_t[m] = dist
+        m += 1
+    return m
+
+
+lambert_nee = _jit(_lambert_nee)
+
+
+def _lambert_sample(cg, cs, ns, ng, color, u, ws, weight, pdf):
+    """bsdfs.diffuse.sample in one pass: a cosine-distributed direction about the shading
+    normal on the side of the given direction (its cosines with ng and ns: cg, cs), the
+    weight f cos / pdf (the colour, or 0 for a sample below the geometry) and the density."""
+    two_pi = np.float32(2 * np.pi)
+    one = np.float32(1.0)
+    for i in range(len(cg)):
+        side = one if cg[i] >= 0 else -one
+        nx, ny, nz = ns[i, 0] * side, ns[i, 1] * side, ns[i, 2] * side
+        u1 = u[i, 0]
+        r = np.sqrt(u1)
+        phi = two_pi * u[i, 1]
+        lx, ly = r * np.cos(phi), r * np.sin(phi)
+        cos_s = np.sqrt(max(np.float32(0.0), one - u1))
+        sign = one if nz >= 0 else -one
+        a = -one / (sign + nz)
+        bxy = nx * ny * a
+        snx = sign * nx
+        wx = lx * (one + snx * nx * a) + ly * bxy + cos_s * nx
+        wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
+        wz = cos_s * nz - lx * snx - ly * ny
+        ws[i, 0], ws[i, 1], ws[i, 2] = wx, wy, wz
+        ok = (wx * ng[i, 0] + wy * ng[i, 1] + wz * ng[i, 2]) * side > 0 and cs[i] * side > 0 and cos_s > 0
+        for c in range(3):
+            weight[i, c] = color[i, c] if ok else np.float32(0.0)
+        pdf[i] = np.float64(cos_s) * (1 / np.pi)
+
+
+lambert_sample = _jit(_lambert_sample)
+
+
+def _lambert_reverse(w, wpos, ng_prev, cs_prev, ppos, idx, d2prev, g_rev_prev, g_rev, pdf_rev):
+    """One slot j >= 2 of paths.finish in a Lambertian scene: for paths idx, g_rev at j
+    (|cos| at vertex j-1 towards j over their squared distance) and the reverse area
+    density of vertex j-2 through the Lambert lobe at j-1 (w: wprev rows of vertex j at
+    wpos; ng_prev, cs_prev: rows of vertex j-1 at ppos)."""
+    for i in range(len(idx)):
+        a, b, k = wpos[i], ppos[i], idx[i]
+        c = w[a, 0] * ng_prev[b, 0] + w[a, 1] * ng_prev[b, 1] + w[a, 2] * ng_prev[b, 2]
+        g_rev[k] = np.float64(abs(c)) / d2prev[k]
+        side = np.float32(1.0) if -c >= 0 else np.float32(-1.0)
+        pdf_rev[k] = np.float64(max(cs_prev[b] * side, np.float32(0.0))) * (1 / np.pi) * g_rev_prev[k]
+
+
+lambert_reverse = _jit(_lambert_reverse)
+
+
+def _mis_sums(fwd, rev, v, S, J, h):
+    """paths.finish's running MIS sums S[j] = m(pdf_rev[j] / pdf_fwd[j]) (v[j] + S[j-1])
+    for slots j < J (the ratio 0 where pdf_fwd is 0)."""
+    N = fwd.shape[1]
+    for j in range(J):
+        for k in range(N):
+            f = fwd[j, k]
+            pos = f > 0
+            r = rev[j, k] * (1.0 if pos else 0.0) / (f + (0.0 if pos else 1.0))
+            prev = S[j - 1, k] if j > 0 else 0.0
+            S[j, k] = mis(r, h) * ((1.0 if v[j, k] else 0.0) + prev)
+
+
+mis_sums = _jit(_mis_sums)

@@ -1,0 +1,98 @@
+"""The compiled kernels (core.kernels) compute what the numpy code they stand in for
+computes: the same render with the kernels on and off agrees to float rounding, image and
+per-technique films, in scenes that reach every kernel (flat and smooth normals, one- and
+two-sided emitters, each MIS heuristic). The kernels use libm's sin and cos where numpy
+uses its own, so the two differ in the last bits of sampled directions; a kernel with a
+wrong factor anywhere is off by far more than the 1e-4 allowed here."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import kernels
+from core.canonical import cornell_box
+from core.integrators import techniques
+from core import paths
+from core.bsdfs import diffuse
+from core.render import RenderSettings, render
+from core.scene import Material
+
+from test_adjoint import smooth_sphere_scene
+
+pytestmark = pytest.mark.skipif(kernels.numba is None, reason="numba is not installed (numpy code paths only)")
+
+
+def _glowing_box():
+    """The Cornell box whose short block emits too (two-sided mesh emission)."""
+    scene = cornell_box(20, 20)
+    scene.materials.append(Material("glow", scene.materials[0].bsdf, emission=(2.0, 2.0, 2.0)))
+    for m in scene.meshes:
+        if m.name == "short_block":
+            m.material = len(scene.materials) - 1
+    return scene
+
+
+SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box}
+KERNELS = {"join": (techniques, "_fused_lambert_join"), "nee": (techniques, "_fused_lambert_nee"),
+           "reverse": (paths, "_fused_reverse")}
+
+
+@pytest.mark.parametrize("scene", list(SCENES))
+@pytest.mark.parametrize("integrator,mis", [("pt", "balance"), ("bpt", "balance"), ("bpt", "power"), ("bpt", "uniform")])
+def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
+    used = {}
+
+    def spy(name, fn):
+        def wrapped(*a, **kw):
+            out = fn(*a, **kw)
+            used[name] = used.get(name, 0) + (out is not False)
+            return out
+        return wrapped
+
+    for name, (mod, fn) in KERNELS.items():
+        monkeypatch.setattr(mod, fn, spy(name, getattr(mod, fn)))
+    monkeypatch.setattr(kernels, "lambert_sample", spy("sample", kernels.lambert_sample))
+    s = SCENES[scene]()
+    settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
+                              parallel="threads", technique_films=True, technique_max_length=4)
+    on = render(s, settings)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    off = render(s, settings)
+    expected = {"nee", "sample"} | ({"join", "reverse"} if integrator == "bpt" else set())
+    assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
+    scale = float(off.image.max())
+    assert scale > 0
+    np.testing.assert_allclose(on.image, off.image, rtol=0, atol=1e-4 * scale)
+    for key in off.techniques:
+        np.testing.assert_allclose(on.techniques[key], off.techniques[key], rtol=0, atol=1e-4 * scale, err_msg=str(key))
+        np.testing.assert_allclose(on.unweighted[key], off.unweighted[key], rtol=0, atol=1e-4 * max(scale, float(off.unweighted[key].max())),
+                                   err_msg=f"unweighted {key}")
+
+
+def test_lambert_sample_matches_numpy():
+    """bsdfs.diffuse.sample with and without its kernel, on random frames and both sides."""
+    rng = np.random.default_rng(7)
+    n = 4096
+    ng = rng.normal(size=(n, 3)).astype(np.float32)
+    ng /= np.linalg.norm(ng, axis=1, keepdims=True)
+    ns = ng + 0.3 * rng.normal(size=(n, 3)).astype(np.float32)
+    ns /= np.linalg.norm(ns, axis=1, keepdims=True)
+    wg = rng.normal(size=(n, 3)).astype(np.float32)
+    wg /= np.linalg.norm(wg, axis=1, keepdims=True)
+    u = rng.random((n, 3), dtype=np.float32)
+
+    class M:
+        color = np.asfortranarray(rng.random((n, 3), dtype=np.float32))
+
+    a = diffuse.sample(np.asfortranarray(wg), np.asfortranarray(ns), np.asfortranarray(ng), M, u, 0)
+    saved, kernels.ENABLED = kernels.ENABLED, False
+    try:
+        b = diffuse.sample(np.asfortranarray(wg), np.asfortranarray(ns), np.asfortranarray(ng), M, u, 0)
+    finally:
+        kernels.ENABLED = saved
+    np.testing.assert_allclose(a[0], b[0], atol=2e-6)
+    # the weight is zero exactly where a sample falls below the surface
+    assert 0.05 < (b[1][:, 0] == 0).mean() < 0.95
+    np.testing.assert_array_equal(a[1] == 0, b[1] == 0)
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_allclose(a[2], b[2], rtol=1e-6)
