@@ -267,3 +267,80 @@ def _mis_sums(fwd, rev, v, S, J, h):
 
 
 mis_sums = _jit(_mis_sums)
+
+
+def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, eps, h, weighted,
+                   ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
+                   out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
+    """Technique (s, 1), s >= 2: Lambertian light vertex s-1 of paths idx joined to a
+    pinhole camera, as techniques.join and sensors.pinhole compute it: W_e and the crop
+    pixel the direction lands in, the value, the MIS weight (`weighted`; light tracing's
+    own weight is 1, as no other technique competes) and the shadow ray from the pinhole.
+    cam: position, forward, right and up (rows 0-3) and, in row 4, the film's left and top
+    edges and a pixel's width and height on the plane at distance 1 (float32). Outputs as
+    lambert_join, and the pixel of each in out_px."""
+    inv_pi = np.float32(1.0 / np.pi)
+    tiny = np.float32(1e-8)
+    left, top, pw, ph = cam[4, 0], cam[4, 1], cam[4, 2], cam[4, 3]
+    m = 0
+    for i in range(len(idx)):
+        b, k = ypos[i], idx[i]
+        wx = yp[b, 0] - cam[0, 0]
+        wy = yp[b, 1] - cam[0, 1]
+        wz = yp[b, 2] - cam[0, 2]
+        d2 = np.float64(wx * wx + wy * wy + wz * wz)
+        inv = np.float32(1.0 / np.sqrt(max(d2, 1e-30)))
+        wx, wy, wz = wx * inv, wy * inv, wz * inv
+        # where the direction lands on the film
+        cos = wx * cam[1, 0] + wy * cam[1, 1] + wz * cam[1, 2]
+        if not cos > tiny:
+            continue
+        x = (wx * cam[2, 0] + wy * cam[2, 1] + wz * cam[2, 2]) / cos
+        y = (wx * cam[3, 0] + wy * cam[3, 1] + wz * cam[3, 2]) / cos
+        px = np.int64(np.floor((x - left) / pw))
+        py = np.int64(np.floor((top - y) / ph))
+        if not (px >= crop[0] and px < crop[2] and py >= crop[1] and py < crop[3]):
+            continue
+        c2 = np.float64(cos) * np.float64(cos)
+        we = 1.0 / (area * c2 * c2)
+        fac_z = we * np.float64(cos)
+        # light end: Lambert at y (importance mode) with Veach's adjoint factor
+        cg_y = wx * yng[b, 0] + wy * yng[b, 1] + wz * yng[b, 2]
+        cs_y = wx * yns[b, 0] + wy * yns[b, 1] + wz * yns[b, 2]
+        side = np.float32(1.0) if ycg[b] >= 0 else np.float32(-1.0)
+        cos_g_y, cos_s_y = ycs[b] * side, -cs_y * side
+        den = abs(ycg[b])
+        if not (-cg_y * side > 0 and cos_g_y > 0 and cos_s_y > 0 and den > 0):
+            continue
+        fac_y = abs(ycs[b]) * abs(cg_y) / den * inv_pi
+        f = np.float32(fac_z * fac_y / d2)
+        vr, vg, vb = ybc[b, 0] * f, ybc[b, 1] * f, ybc[b, 2] * f
+        if not max(vr, vg, vb) > 0:
+            continue
+        w = 1.0
+        if weighted:
+            pdf_y_to_l = np.float64(cos_g_y) * (1 / np.pi)
+            # the pinhole cannot be hit: no camera-side rival (SC = 0)
+            m_y = mis(fac_z * abs(np.float64(cg_y)) / d2 / ly_fwd[k], h)
+            m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
+            inner_y = (1.0 if ly_v_prev[k] else 0.0) + (ly_s_prev[k] if ly_has_s else 0.0)
+            w = 1.0 / (1.0 + m_y * ((0.0 if ly_delta_prev[k] else 1.0) + m_yp * inner_y))
+        out_i[m] = i
+        out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
+        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
+        out_weight[m] = w
+        # shadow ray from the pinhole to y, nudged off y's surface towards the camera
+        ey = np.float32(eps) if cg_y <= 0 else np.float32(-eps)
+        sx = yp[b, 0] + yng[b, 0] * ey - cam[0, 0]
+        sy = yp[b, 1] + yng[b, 1] * ey - cam[0, 1]
+        sz = yp[b, 2] + yng[b, 2] * ey - cam[0, 2]
+        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
+        r = np.float32(1.0) / max(dist, np.float32(1e-30))
+        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = cam[0, 0], cam[0, 1], cam[0, 2]
+        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
+        ray_t[m] = dist
+        m += 1
+    return m
+
+
+lambert_splat = _jit(_lambert_splat)

@@ -34,11 +34,12 @@ def _glowing_box():
 
 SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box}
 KERNELS = {"join": (techniques, "_fused_lambert_join"), "nee": (techniques, "_fused_lambert_nee"),
+           "splat": (techniques, "_fused_lambert_splat"),
            "reverse": (paths, "_fused_reverse")}
 
 
 @pytest.mark.parametrize("scene", list(SCENES))
-@pytest.mark.parametrize("integrator,mis", [("pt", "balance"), ("bpt", "balance"), ("bpt", "power"), ("bpt", "uniform")])
+@pytest.mark.parametrize("integrator,mis", [("pt", "balance"), ("lt", "balance"), ("bpt", "balance"), ("bpt", "power"), ("bpt", "uniform")])
 def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     used = {}
 
@@ -58,7 +59,8 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     on = render(s, settings)
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
-    expected = {"nee", "sample"} | ({"join", "reverse"} if integrator == "bpt" else set())
+    expected = {"pt": {"nee", "sample"}, "lt": {"splat", "sample"},
+                "bpt": {"nee", "sample", "join", "splat", "reverse"}}[integrator]
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0

@@ -23,6 +23,7 @@ from .. import bsdfs, kernels
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale, vectors, where3
 from ..sampling import uniform
+from ..sensors.pinhole import Pinhole
 from ..paths import ESCAPED, _live_pos, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
@@ -239,6 +240,10 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         c = _fused_lambert_join(scene, cam, light, s, t, idx, heuristic)
         if c is not False:
             return c
+    if diffuse and s >= 2 and t == 1 and type(camera) is Pinhole and kernels.ENABLED:
+        c = _fused_lambert_splat(scene, light, s, idx, heuristic, mis)
+        if c is not False:
+            return c
     if diffuse and s == 1 and t >= 2 and scope != "lt" and is_plain(rec) and kernels.ENABLED:
         c = _fused_lambert_nee(scene, cam, t, idx, rec, heuristic, scope)
         if c is not False:
@@ -435,8 +440,9 @@ def _fused_outputs(n):
     return (np.empty(n, np.intp), vectors(n), np.empty(n), vectors(n), vectors(n), np.empty(n, np.float32))
 
 
-def _fused_visible(scene, cam, idx, m, out):
-    """The Contribution of the m rows a connection kernel kept whose shadow ray is clear."""
+def _fused_visible(scene, cam, idx, m, out, pixel=None):
+    """The Contribution of the m rows a connection kernel kept whose shadow ray is clear
+    (pixel: the kernel's own, else the camera paths')."""
     out_i, value, weight, ray_o, ray_d, ray_t = out
     if m == 0:
         return None
@@ -444,13 +450,38 @@ def _fused_visible(scene, cam, idx, m, out):
     vis = scene.accel.visible(ray_o[:m], ray_d[:m], ray_t[:m])
     if vis.all():
         k, value, weight = out_i[:m], value[:m], weight[:m]
+        pixel = pixel[:m] if pixel is not None else None
     else:
         v = np.flatnonzero(vis)
         if not len(v):
             return None
         k, value, weight = out_i[v], rows(value, v), weight[v]
+        pixel = pixel[v] if pixel is not None else None
     sample = idx[k]
-    return Contribution(sample, cam.pixel[sample], value, weight)
+    return Contribution(sample, cam.pixel[sample] if pixel is None else pixel, value, weight)
+
+
+def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
+    """join for s >= 2, t = 1 (a Lambertian light vertex to the pinhole), by one kernel
+    (core.kernels.lambert_splat); False when the kernel cannot read the light vertices."""
+    if weighted and light.g_rev is None:
+        return False
+    y_rows = _kernel_rows(light, s - 1, idx)
+    if y_rows is None:
+        return False
+    c = scene.camera
+    cam = np.zeros((5, 4), np.float32)
+    cam[:4, :3] = c.position, c.forward, c.right, c.up
+    cam[4] = c.center_x - c.half_w, c.center_y + c.half_h, c.pixel_w, c.pixel_h
+    zeros = np.zeros(light.N)
+    slots = _mis_slots(light, s - 1, zeros) if weighted else (zeros,) * 6 + (False,)
+    n = len(idx)
+    out = _fused_outputs(n)
+    px = np.empty(n, np.int64)
+    m = kernels.lambert_splat(*y_rows, idx, cam, np.array(c.crop, np.int64), c.crop_width, float(c.area),
+                              float(scene.eps), kernels.HEURISTIC_CODE[heuristic], weighted, *slots,
+                              out[0], px, *out[1:])
+    return _fused_visible(scene, light, idx, m, out, px)
 
 
 def _fused_lambert_nee(scene, cam, t, idx, rec, heuristic, scope):
