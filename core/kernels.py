@@ -344,3 +344,35 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
 
 
 lambert_splat = _jit(_lambert_splat)
+
+
+def _triangle_points(cdf, select, p0, e1, e2, ng, L, two_sided, area, tri_ids, seen, u,
+                     p, n, le, two, pdf, tri, visible):
+    """Emitters.sample_position for scenes whose emitters are all triangles: pick one by
+    power (u[:, 0], as sampling.sample_discrete), a uniform point on it (u[:, 1:3], as
+    sampling.uniform_triangle) and the record's fields (seen: per scene triangle, camera
+    rays see it; empty: all do)."""
+    last = len(cdf) - 1
+    for i in range(u.shape[0]):
+        x = np.float64(u[i, 0])
+        lo, hi = 0, last          # the number of cdf[:-1] entries <= x
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if cdf[mid] <= x:
+                lo = mid + 1
+            else:
+                hi = mid
+        k = lo
+        su = np.sqrt(u[i, 1])
+        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
+        for c in range(3):
+            p[i, c] = p0[k, c] + e1[k, c] * b1 + e2[k, c] * b2
+            n[i, c] = ng[k, c]
+            le[i, c] = L[k, c]
+        two[i] = two_sided[k]
+        pdf[i] = select[k] * (1.0 / area[k])
+        tri[i] = tri_ids[k]
+        visible[i] = seen[tri_ids[k]] if len(seen) else True
+
+
+triangle_points = _jit(_triangle_points)

@@ -14,7 +14,9 @@ from core.canonical import cornell_box
 from core.integrators import techniques
 from core import paths
 from core.bsdfs import diffuse
+from core.prepared import PreparedScene
 from core.render import RenderSettings, render
+from core.sampling import uniform
 from core.scene import Material
 
 from test_adjoint import smooth_sphere_scene
@@ -53,14 +55,15 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     for name, (mod, fn) in KERNELS.items():
         monkeypatch.setattr(mod, fn, spy(name, getattr(mod, fn)))
     monkeypatch.setattr(kernels, "lambert_sample", spy("sample", kernels.lambert_sample))
+    monkeypatch.setattr(kernels, "triangle_points", spy("points", kernels.triangle_points))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
                               parallel="threads", technique_films=True, technique_max_length=4)
     on = render(s, settings)
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
-    expected = {"pt": {"nee", "sample"}, "lt": {"splat", "sample"},
-                "bpt": {"nee", "sample", "join", "splat", "reverse"}}[integrator]
+    expected = {"pt": {"nee", "sample", "points"}, "lt": {"splat", "sample", "points"},
+                "bpt": {"nee", "sample", "join", "splat", "reverse", "points"}}[integrator]
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0
@@ -98,3 +101,20 @@ def test_lambert_sample_matches_numpy():
     np.testing.assert_array_equal(a[1] == 0, b[1] == 0)
     np.testing.assert_array_equal(a[1], b[1])
     np.testing.assert_allclose(a[2], b[2], rtol=1e-6)
+
+
+@pytest.mark.parametrize("scene", ["cornell", "glowing"])
+def test_triangle_points_match_numpy(monkeypatch, scene):
+    """Emitters.sample_position with and without its kernel: the same emitter, point and
+    densities (the glowing box has 12 emissive triangles: the binary search's case)."""
+    prep = PreparedScene(SCENES[scene]())
+    em = prep.emitters
+    assert em.n_lights == 0 and (len(em.cdf) > 8) == (scene == "glowing")
+    u = uniform(np.random.default_rng(5), 20000, 3)
+    a = em.sample_position(u)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    b = em.sample_position(u)
+    assert len(np.unique(b.tri)) == len(em.cdf)
+    for name in ("p", "n", "L", "two_sided", "is_point", "pdf_origin", "pdf_nee", "tri", "camera_visible"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.plain and b.plain

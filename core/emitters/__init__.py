@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import columns, cross, dot, luminance, put_rows, rows, scale, to_world, where3, zero_vectors
+from .. import kernels
+from ..geometry import columns, cross, dot, luminance, put_rows, rows, scale, to_world, vectors, where3, zero_vectors
 from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
 from . import infinite, point, sphere, triangles
 
@@ -309,6 +310,8 @@ class Emitters:
     def sample_position(self, u: np.ndarray) -> EmitterSample:
         """A point on an emitter (or a direction at infinity), chosen by power (u: (N, 3));
         the start of light paths."""
+        if not self.n_lights and kernels.ENABLED and self.tris is not None:
+            return self._triangle_points(u)      # the lines below for triangles, in one pass
         n = len(u)
         idx, analytic = self._pick(u[:, 0])
         if not self.n_lights:          # emissive triangles only: build the record directly
@@ -349,6 +352,18 @@ class Emitters:
             if len(self.tri_camera_visible):
                 rec.camera_visible[i] = self.tri_camera_visible[rec.tri[i]]
         rec.pdf_nee[:] = rec.pdf_origin
+        return rec
+
+    def _triangle_points(self, u):
+        t = self.tris
+        n = len(u)
+        p, nrm, L = vectors(n), vectors(n), vectors(n)
+        two, pdf, tri, seen = np.empty(n, bool), np.empty(n), np.empty(n, np.int64), np.empty(n, bool)
+        kernels.triangle_points(self.cdf, self.select, t.p0, t.e1, t.e2, t.ng, t.L, t.two_sided, t.area, t.tri_ids,
+                                self.tri_camera_visible, u, p, nrm, L, two, pdf, tri, seen)
+        rec = EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, tri,
+                            camera_visible=seen if len(self.tri_camera_visible) else None)
+        rec.plain = True
         return rec
 
     def sample_direct(self, x: np.ndarray, u: np.ndarray) -> EmitterSample:
