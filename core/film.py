@@ -15,6 +15,8 @@ from typing import Optional
 
 import numpy as np
 
+from . import kernels
+
 
 def _pixel_sums(pixel, columns, n):
     """(touched pixels, their (m, k) sums of k weight columns) over a film of n pixels.
@@ -58,7 +60,15 @@ def batch_sums(n: int, n_samples: int, items, weighted=(), unweighted=(), covera
     """Reduce one render batch on a film of n pixels: items are (s, t, pixel, value, weight,
     dropped) entries (see core.integrators); weighted / unweighted name the techniques that
     have films; coverage is (pixel, 0/1 per sample) when the render estimates alpha."""
-    if items:
+    if items and kernels.ENABLED and 4 * sum(len(it[2]) for it in items) >= n:
+        # _pixel_sums's dense case by kernel: the same additions in the same order, without
+        # concatenating the items
+        acc = np.zeros((n, 3))
+        for it in items:
+            kernels.rgb_accumulate(it[2], it[3], it[4], acc)
+        touched = kernels.nonzero_rows(acc)
+        combined = (touched, acc[touched])
+    elif items:
         pix = np.concatenate([it[2] for it in items])
         value = np.concatenate([it[3] for it in items])
         weight = np.concatenate([it[4] for it in items])

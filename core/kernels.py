@@ -376,3 +376,29 @@ def _triangle_points(cdf, select, p0, e1, e2, ng, L, two_sided, area, tri_ids, s
 
 
 triangle_points = _jit(_triangle_points)
+
+
+def _rgb_accumulate(pixel, value, weight, out):
+    """out[pixel[i]] += value[i] * weight[i] in sample order, as film._pixel_sums's
+    bincount adds them (float32 products, float64 sums)."""
+    for i in range(len(pixel)):
+        q = pixel[i]
+        for c in range(3):
+            out[q, c] += np.float64(value[i, c] * weight[i])
+
+
+rgb_accumulate = _jit(_rgb_accumulate)
+
+
+def _nonzero_rows(out):
+    """Indices of the rows of out with a non-zero entry."""
+    keep = np.empty(out.shape[0], np.int64)
+    m = 0
+    for q in range(out.shape[0]):
+        if out[q, 0] != 0 or out[q, 1] != 0 or out[q, 2] != 0:
+            keep[m] = q
+            m += 1
+    return keep[:m]
+
+
+nonzero_rows = _jit(_nonzero_rows)

@@ -12,7 +12,7 @@ import pytest
 from core import kernels
 from core.canonical import cornell_box
 from core.integrators import techniques
-from core import paths
+from core import film, paths
 from core.bsdfs import diffuse
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
@@ -118,3 +118,21 @@ def test_triangle_points_match_numpy(monkeypatch, scene):
     for name in ("p", "n", "L", "two_sided", "is_point", "pdf_origin", "pdf_nee", "tri", "camera_visible"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert a.plain and b.plain
+
+
+def test_film_sums_match_numpy(monkeypatch):
+    """The combined film's per-pixel sums, by kernel and by bincount: bit for bit (the
+    same float64 additions in the same order), touched pixels alike."""
+    rng = np.random.default_rng(9)
+    n = 500
+    items = []
+    for s in range(4):
+        m = int(rng.integers(100, 400))
+        value = np.asfortranarray(rng.random((m, 3), dtype=np.float32) * (rng.random((m, 1)) < 0.8))
+        items.append((s, 2, rng.integers(0, n - 50, m), value, rng.random(m, dtype=np.float32), 0))
+    a = film.batch_sums(n, 1000, items)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    b = film.batch_sums(n, 1000, items)
+    np.testing.assert_array_equal(a.combined[0], b.combined[0])
+    np.testing.assert_array_equal(a.combined[1], b.combined[1])
+    assert len(a.combined[0]) <= n - 50
