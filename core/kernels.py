@@ -402,3 +402,50 @@ def _nonzero_rows(out):
 
 
 nonzero_rows = _jit(_nonzero_rows)
+
+
+def _surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, ng_tab, tri_mat, mat_color, depth,
+                  d2prev, pdf_fwd, mat_row, tri_row, length,
+                  out_idx, out_tri, out_mat, p, ng, wprev, cg, color, beta_h, bc):
+    """The walk's step from Embree's hits to stored vertices, for flat-shaded scenes
+    without textures (paths.random_walk does the same in numpy otherwise): for every ray
+    i that hit triangle tri[i], the hit point, its normal, material and colour, the unit
+    direction back to the previous vertex and their squared distance, the cosine there
+    and the forward area density; slot `depth` of the per-path arrays (d2prev, pdf_fwd,
+    mat_row, tri_row: rows of the subpath's (V, N) arrays; length) is written for paths
+    idx[i]; the results (path, triangle, material and the (N, 3) rows) are compacted to
+    the front. Returns the hit count."""
+    m = 0
+    for i in range(len(tri)):
+        t = tri[i]
+        if t < 0:
+            continue
+        k = idx[i]
+        px = o[i, 0] + d[i, 0] * dist[i]
+        py = o[i, 1] + d[i, 1] * dist[i]
+        pz = o[i, 2] + d[i, 2] * dist[i]
+        sx, sy, sz = prev_p[i, 0] - px, prev_p[i, 1] - py, prev_p[i, 2] - pz
+        d2 = max(np.float64(sx * sx + sy * sy + sz * sz), 1e-30)
+        inv = np.float32(1.0) / np.sqrt(np.float32(d2))
+        wx, wy, wz = sx * inv, sy * inv, sz * inv
+        c = wx * ng_tab[t, 0] + wy * ng_tab[t, 1] + wz * ng_tab[t, 2]
+        mt = tri_mat[t]
+        d2prev[k] = d2
+        pdf_fwd[k] = pdf_dir[i] * np.float64(abs(c)) / d2
+        mat_row[k] = mt
+        tri_row[k] = t
+        length[k] = depth + 1
+        out_idx[m], out_tri[m], out_mat[m] = k, t, mt
+        p[m, 0], p[m, 1], p[m, 2] = px, py, pz
+        wprev[m, 0], wprev[m, 1], wprev[m, 2] = wx, wy, wz
+        cg[m] = c
+        for j in range(3):
+            ng[m, j] = ng_tab[t, j]
+            color[m, j] = mat_color[mt, j]
+            beta_h[m, j] = beta[i, j]
+            bc[m, j] = beta[i, j] * mat_color[mt, j]
+        m += 1
+    return m
+
+
+surface_hits = _jit(_surface_hits)

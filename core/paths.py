@@ -20,6 +20,7 @@ import numpy as np
 from . import bsdfs, kernels
 from .emitters import SPHERE, cos_at, emitted_cos, take
 from .geometry import columns, dot, dotc, full_vectors, max3, put_rows, rows, scale, stack3, vectors, where3
+from .prepared import Surface
 from .sampling import uniform
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
@@ -327,6 +328,8 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             a[depth][idx] = vals
 
     tri_emits = em.tri_select > 0 if note_emissive else None
+    fused_hits = (kernels.ENABLED and not getattr(scene, "any_normals", True) and hasattr(scene, "mat_color")
+                  and not scene.any_shading_maps)
     inf32 = np.float32(np.inf)
     while len(idx) and depth < max_vertices:
         tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
@@ -342,7 +345,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
                 sub.lens_hits.append((depth, idx[c], rows(z, c), rows(beta, c), pdf_dir[c], rows(d, c)))
         hit = tri >= 0
         all_hit = bool(hit.all())
-        if record_escapes and not all_hit:
+        if record_escapes and not all_hit:      # (before the hits: the kernel below compacts)
             e = np.flatnonzero(~hit)
             ie = idx[e]
             de = rows(d, e)
@@ -355,27 +358,41 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             sub.tri[depth][ie] = -1
             sub.mat[depth][ie] = scene.black_material       # black: nothing to connect
             sub.length[ie] = depth + 1
-        if not all_hit:
-            h = np.flatnonzero(hit)
-            idx, d, beta, pdf_dir, prev_p, o = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(prev_p, h), rows(o, h)
-            tri, dist, u, v = tri[h], dist[h], u[h], v[h]
-        if not len(idx):
-            break
-        # the hit point along the ray: its float32 error (~1e-7 t) is far below the offsets
-        s = scene.surface(tri, u, v, o + scale(d, dist))
-        wprev, d2 = _link(prev_p, s.p, d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
-        put(sub.d2prev, d2)
-        cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
-        cs = cg if s.ns is s.ng else dot(wprev, s.ns)
-        put(sub.pdf_fwd, pdf_dir * np.abs(cg) / d2)
-        put(sub.mat, s.mat)
-        put(sub.tri, s.tri)            # light_id stays -1 (as Subpath made it): a surface vertex
-        sub.length[idx] = depth + 1
+        if fused_hits and not (depth == 1 and sub.inf0.any()):
+            # the lines below for flat, untextured scenes, in one pass (core.kernels)
+            n = len(tri) if all_hit else int(np.count_nonzero(hit))
+            if not n:
+                break
+            hit_idx, hit_tri, hit_mat, cg = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), np.empty(n, np.float32)
+            p, ng, wprev, color, beta_h, bc = (vectors(n) for _ in range(6))
+            kernels.surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, scene.ng, scene.tri_mat, scene.mat_color,
+                                 depth, sub.d2prev[depth], sub.pdf_fwd[depth], sub.mat[depth], sub.tri[depth], sub.length,
+                                 hit_idx, hit_tri, hit_mat, p, ng, wprev, cg, color, beta_h, bc)
+            idx, beta, cs = hit_idx, beta_h, cg
+            s = Surface(hit_tri, p, ng, ng, hit_mat, color)
+        else:
+            if not all_hit:
+                h = np.flatnonzero(hit)
+                idx, d, beta, pdf_dir, prev_p, o = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(prev_p, h), rows(o, h)
+                tri, dist, u, v = tri[h], dist[h], u[h], v[h]
+            if not len(idx):
+                break
+            # the hit point along the ray: its float32 error (~1e-7 t) is far below the offsets
+            s = scene.surface(tri, u, v, o + scale(d, dist))
+            wprev, d2 = _link(prev_p, s.p, d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
+            put(sub.d2prev, d2)
+            cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
+            cs = cg if s.ns is s.ng else dot(wprev, s.ns)
+            put(sub.pdf_fwd, pdf_dir * np.abs(cg) / d2)
+            put(sub.mat, s.mat)
+            put(sub.tri, s.tri)            # light_id stays -1 (as Subpath made it): a surface vertex
+            sub.length[idx] = depth + 1
+            bc = None
         if note_emissive:
             sub.emissive[depth] = idx[np.take(tri_emits, s.tri)]
         m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
         sub.store(depth, idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=beta, color=m.color,
-                  cg=cg, cs=cs, bc=beta * m.color)
+                  cg=cg, cs=cs, bc=beta * m.color if bc is None else bc)
         if depth + 1 >= max_vertices:
             # the last vertex is not sampled: delta there means "no non-delta lobe"
             put(sub.delta, bsdfs.is_delta(m))

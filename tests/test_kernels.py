@@ -56,6 +56,7 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
         monkeypatch.setattr(mod, fn, spy(name, getattr(mod, fn)))
     monkeypatch.setattr(kernels, "lambert_sample", spy("sample", kernels.lambert_sample))
     monkeypatch.setattr(kernels, "triangle_points", spy("points", kernels.triangle_points))
+    monkeypatch.setattr(kernels, "surface_hits", spy("hits", kernels.surface_hits))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
                               parallel="threads", technique_films=True, technique_max_length=4)
@@ -64,6 +65,8 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     off = render(s, settings)
     expected = {"pt": {"nee", "sample", "points"}, "lt": {"splat", "sample", "points"},
                 "bpt": {"nee", "sample", "join", "splat", "reverse", "points"}}[integrator]
+    if scene != "smooth":            # the walk's hit kernel is for flat shading
+        expected.add("hits")
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0
