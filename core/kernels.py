@@ -449,3 +449,47 @@ def _surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, ng_tab, tri_mat, 
 
 
 surface_hits = _jit(_surface_hits)
+
+
+def _survivors(weight, pdf, u, rr, alive):
+    """Paths that go on after sampling a direction: a non-zero weight and density and, with
+    Russian roulette (rr), u below the survival probability min(max weight, 1). Fills
+    alive and returns the count."""
+    m = 0
+    for i in range(len(pdf)):
+        w = max(weight[i, 0], weight[i, 1], weight[i, 2])
+        ok = w > 0 and pdf[i] > 0
+        if rr:
+            ok = ok and u[i] < min(w, np.float32(1.0))
+        alive[i] = ok
+        m += ok
+    return m
+
+
+survivors = _jit(_survivors)
+
+
+def _extend(alive, idx, ws, weight, pdf, beta, p, ng, eps, rr, out_idx, out_pdf, out_beta, out_d, out_p, out_o):
+    """The walk's next rays for the paths `alive` keeps: throughput beta x weight (over the
+    survival probability with Russian roulette), the sampled direction, the origin nudged
+    off the surface to the side the direction leaves towards, and the vertex it leaves."""
+    m = 0
+    for i in range(len(alive)):
+        if not alive[i]:
+            continue
+        out_idx[m], out_pdf[m] = idx[i], pdf[i]
+        inv_q = np.float32(1.0)
+        if rr:
+            inv_q = np.float32(1.0) / min(max(weight[i, 0], weight[i, 1], weight[i, 2]), np.float32(1.0))
+        c = ws[i, 0] * ng[i, 0] + ws[i, 1] * ng[i, 1] + ws[i, 2] * ng[i, 2]
+        e = np.float32(eps) if c >= 0 else np.float32(-eps)
+        for j in range(3):
+            b = beta[i, j] * weight[i, j]
+            out_beta[m, j] = b * inv_q if rr else b
+            out_d[m, j] = ws[i, j]
+            out_p[m, j] = p[i, j]
+            out_o[m, j] = p[i, j] + ng[i, j] * e
+        m += 1
+
+
+extend = _jit(_extend)

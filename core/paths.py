@@ -409,6 +409,17 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
                     weight[np.flatnonzero(flat)] = 0
             else:
                 weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
+        if kernels.ENABLED:        # the lines below in two passes (core.kernels)
+            rr = depth >= rr_start
+            alive = np.empty(len(idx), bool)
+            n = kernels.survivors(weight, pdf, rnd[:, 3], rr, alive)
+            if not n:
+                break
+            nxt = (np.empty(n, np.intp), np.empty(n)) + tuple(vectors(n) for _ in range(4))
+            kernels.extend(alive, idx, ws, weight, pdf, beta, s.p, s.ng, eps, rr, *nxt)
+            idx, pdf_dir, beta, d, prev_p, o = nxt
+            depth += 1
+            continue
         wmax = max3(weight)
         alive = (wmax > 0) & (pdf > 0)
         if depth >= rr_start:

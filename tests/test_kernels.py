@@ -57,14 +57,15 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     monkeypatch.setattr(kernels, "lambert_sample", spy("sample", kernels.lambert_sample))
     monkeypatch.setattr(kernels, "triangle_points", spy("points", kernels.triangle_points))
     monkeypatch.setattr(kernels, "surface_hits", spy("hits", kernels.surface_hits))
+    monkeypatch.setattr(kernels, "extend", spy("extend", kernels.extend))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
                               parallel="threads", technique_films=True, technique_max_length=4)
     on = render(s, settings)
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
-    expected = {"pt": {"nee", "sample", "points"}, "lt": {"splat", "sample", "points"},
-                "bpt": {"nee", "sample", "join", "splat", "reverse", "points"}}[integrator]
+    expected = {"pt": {"nee", "sample", "points", "extend"}, "lt": {"splat", "sample", "points", "extend"},
+                "bpt": {"nee", "sample", "join", "splat", "reverse", "points", "extend"}}[integrator]
     if scene != "smooth":            # the walk's hit kernel is for flat shading
         expected.add("hits")
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
