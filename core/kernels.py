@@ -132,14 +132,30 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
 lambert_join = _jit(_lambert_join)
 
 
-def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yL, y_two, y_nee, y_origin,
+def _pick(cdf, x):
+    """The number of entries of cdf[:-1] that are <= x (sampling.sample_discrete)."""
+    lo, hi = 0, len(cdf) - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cdf[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+pick = _jit(_pick, inline="always")
+
+
+def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
                  idx, pixel_of, eps, h, bpt,
                  cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
                  out_i, out_value, out_weight, ray_o, ray_d, ray_t):
-    """Technique (1, t), t >= 2: camera vertex t-1 (Lambertian) of paths idx joined to the
-    next-event points y on emissive triangles (row i of the y arrays for path idx[i]), as
-    techniques.join computes it; `bpt`: the camera-side rivals count too (else path
-    tracing's s = 0 alone competes). Outputs as lambert_join."""
+    """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
+    (Lambertian) of paths idx joined to a point y on an emitter chosen by power and
+    uniform on it (u, as Emitters.sample_direct draws it), as techniques.join computes it;
+    `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes).
+    Outputs as lambert_join."""
     inv_pi = np.float32(1.0 / np.pi)
     m = 0
     for i in range(len(idx)):
@@ -147,9 +163,17 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yL, y_two, y_nee, y
         px = pixel_of[k]
         if px < 0:
             continue
-        wx = yp[i, 0] - zp[a, 0]
-        wy = yp[i, 1] - zp[a, 1]
-        wz = yp[i, 2] - zp[a, 2]
+        # the emitter point (Emitters.sample_position)
+        e = pick(cdf, np.float64(u[i, 0]))
+        su = np.sqrt(u[i, 1])
+        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
+        yx = p0[e, 0] + e1[e, 0] * b1 + e2[e, 0] * b2
+        yy = p0[e, 1] + e1[e, 1] * b1 + e2[e, 1] * b2
+        yz = p0[e, 2] + e1[e, 2] * b1 + e2[e, 2] * b2
+        pick_pdf = select[e] * (1.0 / tarea[e])
+        wx = yx - zp[a, 0]
+        wy = yy - zp[a, 1]
+        wz = yz - zp[a, 2]
         d2f = wx * wx + wy * wy + wz * wz
         inv = np.float32(1.0) / np.sqrt(max(d2f, np.float32(1e-30)))
         wx, wy, wz = wx * inv, wy * inv, wz * inv
@@ -164,22 +188,21 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yL, y_two, y_nee, y
         pdf_z_to_c = np.float64(cos_g) * (1 / np.pi)
         fac_z = abs(cos_s) * inv_pi
         # the emitter: Le |cos| at y towards z, over the density that picked y
-        c_y = -(wx * yng[i, 0] + wy * yng[i, 1] + wz * yng[i, 2])
-        pick = y_nee[i]
-        if not (pick > 0 and (y_two[i] or c_y > 0)):
+        c_y = -(wx * tng[e, 0] + wy * tng[e, 1] + wz * tng[e, 2])
+        if not (pick_pdf > 0 and (ttwo[e] or c_y > 0)):
             continue
         le = abs(c_y)
-        f = np.float32(np.float64(fac_z) * (1.0 / pick) / d2)
-        vr = zbc[a, 0] * (yL[i, 0] * le) * f
-        vg = zbc[a, 1] * (yL[i, 1] * le) * f
-        vb = zbc[a, 2] * (yL[i, 2] * le) * f
+        f = np.float32(np.float64(fac_z) * (1.0 / pick_pdf) / d2)
+        vr = zbc[a, 0] * (tL[e, 0] * le) * f
+        vg = zbc[a, 1] * (tL[e, 1] * le) * f
+        vb = zbc[a, 2] * (tL[e, 2] * le) * f
         if not max(vr, vg, vb) > 0:
             continue
         c64 = np.float64(c_y)
-        pdf_y_to_z = (0.5 * abs(c64) if y_two[i] else max(c64, 0.0)) / np.pi
-        corr_z = y_origin[i] / pick
-        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * corr_z, h)
-        m_y = mis(pdf_z_to_y * abs(c64) / d2 / pick, h)
+        pdf_y_to_z = (0.5 * abs(c64) if ttwo[e] else max(c64, 0.0)) / np.pi
+        # next-event and light-path densities of y agree for triangles (the ratio is 1)
+        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * 1.0, h)
+        m_y = mis(pdf_z_to_y * abs(c64) / d2 / pick_pdf, h)
         sc = 0.0
         if bpt:
             m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
@@ -191,9 +214,9 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yL, y_two, y_nee, y
         ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
         ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
         ox, oy, oz = zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez
-        sx = yp[i, 0] + yng[i, 0] * ey - ox
-        sy = yp[i, 1] + yng[i, 1] * ey - oy
-        sz = yp[i, 2] + yng[i, 2] * ey - oz
+        sx = yx + tng[e, 0] * ey - ox
+        sy = yy + tng[e, 1] * ey - oy
+        sz = yz + tng[e, 2] * ey - oz
         dist = np.sqrt(sx * sx + sy * sy + sz * sz)
         r = np.float32(1.0) / max(dist, np.float32(1e-30))
         ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
@@ -352,17 +375,8 @@ def _triangle_points(cdf, select, p0, e1, e2, ng, L, two_sided, area, tri_ids, s
     power (u[:, 0], as sampling.sample_discrete), a uniform point on it (u[:, 1:3], as
     sampling.uniform_triangle) and the record's fields (seen: per scene triangle, camera
     rays see it; empty: all do)."""
-    last = len(cdf) - 1
     for i in range(u.shape[0]):
-        x = np.float64(u[i, 0])
-        lo, hi = 0, last          # the number of cdf[:-1] entries <= x
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if cdf[mid] <= x:
-                lo = mid + 1
-            else:
-                hi = mid
-        k = lo
+        k = pick(cdf, np.float64(u[i, 0]))
         su = np.sqrt(u[i, 1])
         b1, b2 = u[i, 2] * su, np.float32(1.0) - su
         for c in range(3):

@@ -64,7 +64,7 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     on = render(s, settings)
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
-    expected = {"pt": {"nee", "sample", "points", "extend"}, "lt": {"splat", "sample", "points", "extend"},
+    expected = {"pt": {"nee", "sample", "extend"}, "lt": {"splat", "sample", "points", "extend"},
                 "bpt": {"nee", "sample", "join", "splat", "reverse", "points", "extend"}}[integrator]
     if scene != "smooth":            # the walk's hit kernel is for flat shading
         expected.add("hits")

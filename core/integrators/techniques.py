@@ -206,7 +206,12 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
         if t == 1:
             rec = take(light.light, idx)
         else:
-            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), uniform(rng, len(idx), 3))
+            u = uniform(rng, len(idx), 3)
+            if scope != "lt" and getattr(scene, "all_diffuse", False) and _nee_kernel(scene):
+                c = _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope)
+                if c is not False:
+                    return c
+            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u)
     return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
 
 
@@ -242,10 +247,6 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
             return c
     if diffuse and s >= 2 and t == 1 and type(camera) is Pinhole and kernels.ENABLED:
         c = _fused_lambert_splat(scene, light, s, idx, heuristic, mis)
-        if c is not False:
-            return c
-    if diffuse and s == 1 and t >= 2 and scope != "lt" and is_plain(rec) and kernels.ENABLED:
-        c = _fused_lambert_nee(scene, cam, t, idx, rec, heuristic, scope)
         if c is not False:
             return c
     # light end y, camera end z, and the new edge between them
@@ -484,10 +485,17 @@ def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
     return _fused_visible(scene, light, idx, m, out, px)
 
 
-def _fused_lambert_nee(scene, cam, t, idx, rec, heuristic, scope):
-    """join for s = 1, t >= 2 towards emissive triangles in a scene of Lambertian materials,
-    by one kernel (core.kernels.lambert_nee); False when the kernel cannot read the
-    camera vertices."""
+def _nee_kernel(scene) -> bool:
+    """Next-event estimation can run as one kernel: every emitter is a triangle."""
+    em = scene.emitters
+    return kernels.ENABLED and not em.n_lights and em.tris is not None
+
+
+def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
+    """Next-event estimation (s = 1, t >= 2) towards emissive triangles in a scene of
+    Lambertian materials, the emitter point included (u: its uniforms), by one kernel
+    (core.kernels.lambert_nee: Emitters.sample_direct and join's formulas); False when
+    the kernel cannot read the camera vertices."""
     z_rows = _kernel_rows(cam, t - 1, idx)
     if z_rows is None:
         return False
@@ -497,7 +505,8 @@ def _fused_lambert_nee(scene, cam, t, idx, rec, heuristic, scope):
     zeros = np.zeros(cam.N)
     slots = _mis_slots(cam, t - 1, zeros) if bpt else (cam.pdf_fwd[t - 1], zeros, zeros, zeros, zeros, zeros, False)
     out = _fused_outputs(len(idx))
-    m = kernels.lambert_nee(*z_rows, rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_nee, rec.pdf_origin,
+    em, tr = scene.emitters, scene.emitters.tris
+    m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
                             idx, cam.pixel, float(scene.eps), kernels.HEURISTIC_CODE[heuristic], bpt, *slots, *out)
     return _fused_visible(scene, cam, idx, m, out)
 
