@@ -93,7 +93,10 @@ def main(argv=None) -> int:
     print(f"Cornell box {args.size}x{args.size}, {args.spp} spp, max length {args.max_length}")
     if "processes" in modes:
         t0 = time.perf_counter()
-        warm = render(scene, RenderSettings(integrator="pt", spp=1, threads=args.threads, parallel="processes"))
+        # one pass of each integrator: the workers load (or, after a code change, compile)
+        # the kernels each uses (core/kernels.py)
+        for name in args.integrators.split(","):
+            warm = render(scene, RenderSettings(integrator=name, spp=1, threads=args.threads, parallel="processes"))
         print(f"worker start-up (once per session): {time.perf_counter() - t0:.2f} s"
               + (f"; {warm.warnings}" if warm.warnings else ""))
     print(f"{'integrator':>10} {'workers':>10} {'wall s':>8} {'Msamples/s':>11} {'Mrays/s':>8} {'embree share':>13}")
@@ -105,7 +108,7 @@ def main(argv=None) -> int:
             s = r.stats
             rows[f"{name}/{mode}"] = s
             print(f"{name:>10} {s['threads']} {s['parallel']:>8} {s['wall_seconds']:8.2f} "
-                  f"{s['samples_per_second'] / 1e6:11.3f} {s['rays_per_second'] / 1e6:8.2f} {s['embree_share']:12.0%}")
+                  f"{s['samples_per_second'] / 1e6:11.3f} {s['rays_per_second'] / 1e6:8.2f} {s['embree_share']:12.1%}")
     for mode in modes:
         if f"pt/{mode}" in rows and f"bpt/{mode}" in rows:
             ratio = rows[f"bpt/{mode}"]["samples_per_second"] / rows[f"pt/{mode}"]["samples_per_second"]
@@ -122,8 +125,8 @@ def main(argv=None) -> int:
         bare_walk(scene, n, 1, args.max_length)          # warm-up
         rate, share = bare_walk(scene, n, batches, args.max_length)
         s = r.stats
-        print(f"one thread: Duality PT {s['samples_per_second'] / 1e6:.3f} M samples/s, {s['embree_share']:.0%} in Embree; "
-              f"bare diffuse walk {rate / 1e6:.3f} M samples/s, {share:.0%} in Embree")
+        print(f"one thread: Duality PT {s['samples_per_second'] / 1e6:.3f} M samples/s, {s['embree_share']:.1%} in Embree; "
+              f"bare diffuse walk {rate / 1e6:.3f} M samples/s, {share:.1%} in Embree")
         rows["calibration"] = {"pt_one_thread": s, "bare_walk_samples_per_second": rate, "bare_walk_embree_share": share}
     if args.json:
         with open(args.json, "w") as f:

@@ -34,7 +34,10 @@ HEURISTIC_CODE = {"balance": 0, "power": 1, "uniform": 2}
 def _jit(fn, **options):
     if numba is None:
         return None
-    return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+    except RuntimeError:       # no writable cache folder: compile in each process instead
+        return numba.njit(nogil=True, error_model="numpy", **options)(fn)
 
 
 def _mis(r, h):
@@ -507,3 +510,20 @@ def _extend(alive, idx, ws, weight, pdf, beta, p, ng, eps, rr, out_idx, out_pdf,
 
 
 extend = _jit(_extend)
+
+
+def _pair_rows(zmask, ymask, zinv, yinv, idx, zpos, ypos):
+    """Paths whose camera and light vertices can both be joined (zmask, ymask), with the
+    row of each vertex among its slot's rows (zinv, yinv: path -> row); returns the count,
+    or -1 when a vertex has no row there (the caller's general code then runs)."""
+    m = 0
+    for k in range(len(zmask)):
+        if zmask[k] and ymask[k]:
+            if zinv[k] < 0 or yinv[k] < 0:
+                return -1
+            idx[m], zpos[m], ypos[m] = k, zinv[k], yinv[k]
+            m += 1
+    return m
+
+
+pair_rows = _jit(_pair_rows)

@@ -188,6 +188,10 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     elif s >= 2 and t == 1:
         idx = _joinable(scene, light, s - 1)[1]
     else:
+        if s >= 2 and t >= 2 and scope == "bpt" and kernels.ENABLED and getattr(scene, "all_diffuse", False):
+            c = _fused_lambert_join(scene, cam, light, s, t, heuristic)
+            if c is not False:
+                return c
         sel = np.ones(N, bool)
         if t >= 2:
             sel &= _joinable(scene, cam, t - 1)[0]
@@ -241,10 +245,6 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     # shading normals are the geometric ones on both subpaths (no smooth meshes): the
     # cosines with ns are those with ng
     flat = cam.flat_normals and (light is None or light.flat_normals)
-    if diffuse and s >= 2 and t >= 2 and scope == "bpt" and kernels.ENABLED:
-        c = _fused_lambert_join(scene, cam, light, s, t, idx, heuristic)
-        if c is not False:
-            return c
     if diffuse and s >= 2 and t == 1 and type(camera) is Pinhole and kernels.ENABLED:
         c = _fused_lambert_splat(scene, light, s, idx, heuristic, mis)
         if c is not False:
@@ -429,6 +429,15 @@ def _kernel_rows(sub, j, idx):
     return tuple(f[k] for k in names) + (pos,)
 
 
+def _zeros(sub):
+    """An (N,) float64 zero row, made once per subpath: a kernel's stand-in for a slot a
+    technique does not read."""
+    z = sub.__dict__.get("_zero_row")
+    if z is None:
+        z = sub.__dict__["_zero_row"] = np.zeros(sub.N)
+    return z
+
+
 def _mis_slots(sub, j, zeros):
     """Per-vertex scalars a connection at vertex j reads for MIS: pdf_fwd at j and j-1,
     g_rev at j, delta and v at j-1, and S at j-2 (with whether it exists)."""
@@ -474,7 +483,7 @@ def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
     cam = np.zeros((5, 4), np.float32)
     cam[:4, :3] = c.position, c.forward, c.right, c.up
     cam[4] = c.center_x - c.half_w, c.center_y + c.half_h, c.pixel_w, c.pixel_h
-    zeros = np.zeros(light.N)
+    zeros = _zeros(light)
     slots = _mis_slots(light, s - 1, zeros) if weighted else (zeros,) * 6 + (False,)
     n = len(idx)
     out = _fused_outputs(n)
@@ -502,8 +511,10 @@ def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
     bpt = scope == "bpt"
     if bpt and cam.g_rev is None:
         return False
-    zeros = np.zeros(cam.N)
-    slots = _mis_slots(cam, t - 1, zeros) if bpt else (cam.pdf_fwd[t - 1], zeros, zeros, zeros, zeros, zeros, False)
+    zeros = _zeros(cam)
+    # path tracing reads only pdf_fwd (the rest: stand-ins of the same types, one compilation)
+    flags = cam.delta[t - 2]
+    slots = _mis_slots(cam, t - 1, zeros) if bpt else (cam.pdf_fwd[t - 1], zeros, zeros, flags, flags, zeros, False)
     out = _fused_outputs(len(idx))
     em, tr = scene.emitters, scene.emitters.tris
     m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
@@ -511,16 +522,41 @@ def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
     return _fused_visible(scene, cam, idx, m, out)
 
 
-def _fused_lambert_join(scene, cam, light, s, t, idx, heuristic):
-    """join for s, t >= 2 in a scene of Lambertian materials, evaluated by one kernel
+def _slot_rows(sub, j):
+    """The walk's rows of vertex j as _kernel_rows gives them, without the positions, and
+    the map path -> row (-1: none); None when the kernel cannot read them."""
+    live = sub.live.get(j)
+    if live is None:
+        return None
+    names = ("p", "ng", "ng", "bc", "cg", "cg") if sub.flat_normals else ("p", "ng", "ns", "bc", "cg", "cs")
+    if any(k not in live[1] for k in names):
+        return None
+    lidx, f, inv = live
+    if inv is None:          # as _live_pos makes it (and keeps it)
+        inv = np.full(sub.N, -1, np.intp)
+        inv[lidx] = np.arange(len(lidx), dtype=np.intp)
+        sub.live[j] = (lidx, f, inv)
+    return tuple(f[k] for k in names), inv
+
+
+def _fused_lambert_join(scene, cam, light, s, t, heuristic):
+    """connect for s, t >= 2 in a scene of Lambertian materials: the paths whose two
+    vertices can be joined, and the technique evaluated by one kernel
     (core.kernels.lambert_join: the same formulas as join's Lambert branches); False
-    when the kernel cannot read the vertices (join's general code then runs)."""
+    when the kernel cannot read the vertices (the general code then runs)."""
     if cam.g_rev is None or light.g_rev is None:
         return False
-    z_rows, y_rows = _kernel_rows(cam, t - 1, idx), _kernel_rows(light, s - 1, idx)
-    if z_rows is None or y_rows is None:
+    z, y = _slot_rows(cam, t - 1), _slot_rows(light, s - 1)
+    if z is None or y is None:
         return False
-    zeros = np.zeros(cam.N)
+    N = cam.N
+    idx, zpos, ypos = np.empty(N, np.intp), np.empty(N, np.intp), np.empty(N, np.intp)
+    n = kernels.pair_rows(_joinable(scene, cam, t - 1)[0], _joinable(scene, light, s - 1)[0], z[1], y[1], idx, zpos, ypos)
+    if n <= 0:
+        return None if n == 0 else False
+    idx, zpos, ypos = idx[:n], zpos[:n], ypos[:n]
+    z_rows, y_rows = z[0] + (zpos,), y[0] + (ypos,)
+    zeros = _zeros(cam)
     out = _fused_outputs(len(idx))
     m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, float(scene.eps), kernels.HEURISTIC_CODE[heuristic],
                              *_mis_slots(cam, t - 1, zeros), *_mis_slots(light, s - 1, zeros), *out)
