@@ -598,6 +598,8 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         idx = _reached(sub, j)
         if not len(idx):
             break
+        if lambert and j >= 2 and kernels.ENABLED and _fused_reverse(sub, j, idx, g_rev):
+            continue          # the Lambert lines below, by kernel
         w = vertex_rows(sub, "wprev", j, idx)
         if not lambert or j < 2 or "cs" not in sub.live.get(j - 1, (None, {}))[1]:
             g_rev[j][idx] = vertex_cos(sub, j - 1, idx, w) / at(sub.d2prev, j, idx)
@@ -608,8 +610,6 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         # every material Lambertian: the reverse density through j-1 is bsdfs.diffuse.pdf
         # with the given direction towards j (c below, negated) and the sampled one
         # towards j-2 (whose cosine with ns the walk kept)
-        if kernels.ENABLED and _fused_reverse(sub, j, idx, g_rev):
-            continue
         c = dot(w, vertex_rows(sub, "ng", j - 1, idx))
         g_rev[j][idx] = np.abs(c).astype(np.float64) / at(sub.d2prev, j, idx)
         side = (-c >= 0) * np.float32(2) - np.float32(1)
@@ -656,19 +656,26 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
 
 def _fused_reverse(sub: Subpath, j: int, idx, g_rev) -> bool:
     """finish's Lambert step for slot j by one kernel (core.kernels.lambert_reverse), reading
-    the walk's own rows; False (nothing done) when they are not all there."""
+    the walk's own rows: vertex j of the paths that hit a surface there and of those that
+    left the scene (idx: both), vertex j-1 a surface point of each; False (nothing done)
+    when the rows are not all there."""
     live_j, live_p = sub.live.get(j), sub.live.get(j - 1)
-    if live_j is None or live_p is None or "wprev" not in live_j[1] or "ng" not in live_p[1]:
+    if live_j is None or live_p is None or "ng" not in live_p[1] or "cs" not in live_p[1]:
         return False
-    wpos = _live_pos(sub, j, idx)
-    ppos = _live_pos(sub, j - 1, idx) if wpos is not None else None
-    if ppos is None:
+    parts = [(live_j[0], live_j[1].get("wprev"))]
+    if j in sub.esc:
+        parts.append((sub.esc[j][0], sub.esc[j][1].get("wprev")))
+    if any(w is None for _, w in parts) or sum(len(i) for i, _ in parts) != len(idx):
         return False
-    everyone = np.arange(len(idx))
-    wpos = everyone if isinstance(wpos, str) else wpos
-    ppos = everyone if isinstance(ppos, str) else ppos
-    kernels.lambert_reverse(live_j[1]["wprev"], wpos, live_p[1]["ng"], live_p[1]["cs"], ppos, idx,
-                            sub.d2prev[j], g_rev[j - 1], g_rev[j], sub.pdf_rev[j - 2])
+    where = []
+    for part, _ in parts:
+        pos = _live_pos(sub, j - 1, part)
+        if pos is None:
+            return False
+        where.append(np.arange(len(part)) if isinstance(pos, str) else pos)
+    for (part, w), ppos in zip(parts, where):
+        kernels.lambert_reverse(w, np.arange(len(part)), live_p[1]["ng"], live_p[1]["cs"], ppos, part,
+                                sub.d2prev[j], g_rev[j - 1], g_rev[j], sub.pdf_rev[j - 2])
     return True
 
 
