@@ -232,19 +232,19 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
 lambert_nee = _jit(_lambert_nee)
 
 
-def _lambert_sample(cg, cs, ns, ng, color, u, ws, weight, pdf):
+def _lambert_sample(cg, cs, ns, ng, color, u, cos_phi, sin_phi, ws, weight, pdf):
     """bsdfs.diffuse.sample in one pass: a cosine-distributed direction about the shading
     normal on the side of the given direction (its cosines with ng and ns: cg, cs), the
-    weight f cos / pdf (the colour, or 0 for a sample below the geometry) and the density."""
-    two_pi = np.float32(2 * np.pi)
+    weight f cos / pdf (the colour, or 0 for a sample below the geometry) and the density.
+    cos_phi, sin_phi: of 2 pi u[:, 1], from numpy (its SIMD sin and cos are faster than
+    the scalar ones a loop with branches gets)."""
     one = np.float32(1.0)
     for i in range(len(cg)):
         side = one if cg[i] >= 0 else -one
         nx, ny, nz = ns[i, 0] * side, ns[i, 1] * side, ns[i, 2] * side
         u1 = u[i, 0]
         r = np.sqrt(u1)
-        phi = two_pi * u[i, 1]
-        lx, ly = r * np.cos(phi), r * np.sin(phi)
+        lx, ly = r * cos_phi[i], r * sin_phi[i]
         cos_s = np.sqrt(max(np.float32(0.0), one - u1))
         sign = one if nz >= 0 else -one
         a = -one / (sign + nz)

@@ -1,9 +1,10 @@
 """The compiled kernels (core.kernels) compute what the numpy code they stand in for
-computes: the same render with the kernels on and off agrees to float rounding, image and
-per-technique films, in scenes that reach every kernel (flat and smooth normals, one- and
-two-sided emitters, each MIS heuristic). The kernels use libm's sin and cos where numpy
-uses its own, so the two differ in the last bits of sampled directions; a kernel with a
-wrong factor anywhere is off by far more than the 1e-4 allowed here."""
+computes: the same render with the kernels on and off agrees, image and per-technique
+films, in scenes that reach every kernel (flat and smooth normals, one- and two-sided
+emitters, each MIS heuristic). The kernels do the same float operations in the same
+order, so today the renders are equal bit for bit; the test allows 1e-6 of the image's
+maximum (a compiler that contracts or reorders differently stays far inside it, while a
+0.1% error anywhere in a kernel fails)."""
 from __future__ import annotations
 
 import numpy as np
@@ -71,10 +72,10 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0
-    np.testing.assert_allclose(on.image, off.image, rtol=0, atol=1e-4 * scale)
+    np.testing.assert_allclose(on.image, off.image, rtol=0, atol=1e-6 * scale)
     for key in off.techniques:
-        np.testing.assert_allclose(on.techniques[key], off.techniques[key], rtol=0, atol=1e-4 * scale, err_msg=str(key))
-        np.testing.assert_allclose(on.unweighted[key], off.unweighted[key], rtol=0, atol=1e-4 * max(scale, float(off.unweighted[key].max())),
+        np.testing.assert_allclose(on.techniques[key], off.techniques[key], rtol=0, atol=1e-6 * scale, err_msg=str(key))
+        np.testing.assert_allclose(on.unweighted[key], off.unweighted[key], rtol=0, atol=1e-6 * max(scale, float(off.unweighted[key].max())),
                                    err_msg=f"unweighted {key}")
 
 
@@ -99,7 +100,7 @@ def test_lambert_sample_matches_numpy():
         b = diffuse.sample(np.asfortranarray(wg), np.asfortranarray(ns), np.asfortranarray(ng), M, u, 0)
     finally:
         kernels.ENABLED = saved
-    np.testing.assert_allclose(a[0], b[0], atol=2e-6)
+    np.testing.assert_allclose(a[0], b[0], atol=1e-7)
     # the weight is zero exactly where a sample falls below the surface
     assert 0.05 < (b[1][:, 0] == 0).mean() < 0.95
     np.testing.assert_array_equal(a[1] == 0, b[1] == 0)

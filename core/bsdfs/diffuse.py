@@ -22,7 +22,8 @@ def sample(wg, ns, ng, m, u, mode, cos_wg=None):
     if kernels.ENABLED and m.color.ndim == 2:      # the same steps in one pass (core.kernels)
         n = len(cg)
         ws, weight, pdf = vectors(n), vectors(n), np.empty(n)
-        kernels.lambert_sample(cg, cs, ns, ng, m.color, u, ws, weight, pdf)
+        phi = np.float32(2 * np.pi) * u[:, 1]
+        kernels.lambert_sample(cg, cs, ns, ng, m.color, u, np.cos(phi), np.sin(phi), ws, weight, pdf)
         return ws, weight, pdf, np.zeros(n, bool)
     side = (cg >= 0) * np.float32(2) - np.float32(1)
     nx, ny, nz = ns[:, 0] * side, ns[:, 1] * side, ns[:, 2] * side
