@@ -527,3 +527,38 @@ def _pair_rows(zmask, ymask, zinv, yinv, idx, zpos, ypos):
 
 
 pair_rows = _jit(_pair_rows)
+
+
+def _joinable(length, mat_row, light_row, mat_delta, j, mask, idx):
+    """Paths whose vertex j exists, is a surface point (light_row -1) and has a non-delta
+    part (mat_delta false): the mask and, compacted, the indices; returns their count."""
+    n = 0
+    for k in range(len(length)):
+        ok = length[k] > j and light_row[k] == -1 and not mat_delta[mat_row[k]]
+        mask[k] = ok
+        if ok:
+            idx[n] = k
+            n += 1
+    return n
+
+
+joinable = _jit(_joinable)
+
+
+def _pinhole_rays(pixel, u, crop_w, crop_x, crop_y, left, top, pw, ph, right, up, fwd, d, cos):
+    """sensors.pinhole.sample_rays: the unit direction through crop pixel `pixel` jittered
+    by u (film plane at distance 1: left and top edges, pixel size pw, ph; the camera's
+    right, up and forward axes, float64) and its cosine to the view axis."""
+    for i in range(len(pixel)):
+        py, px = pixel[i] // crop_w, pixel[i] % crop_w
+        x = left + ((px + np.float64(u[i, 0])) + crop_x) * pw
+        y = top - ((py + np.float64(u[i, 1])) + crop_y) * ph
+        dx = np.float32(x * right[0] + y * up[0] + fwd[0])
+        dy = np.float32(x * right[1] + y * up[1] + fwd[1])
+        dz = np.float32(x * right[2] + y * up[2] + fwd[2])
+        inv = np.float32(1.0) / np.sqrt(dx * dx + dy * dy + dz * dz)
+        d[i, 0], d[i, 1], d[i, 2] = dx * inv, dy * inv, dz * inv
+        cos[i] = inv
+
+
+pinhole_rays = _jit(_pinhole_rays)

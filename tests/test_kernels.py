@@ -18,7 +18,8 @@ from core.bsdfs import diffuse
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.sampling import uniform
-from core.scene import Material
+from core.scene import Material, PinholeCamera
+from core.sensors.pinhole import Pinhole
 
 from test_adjoint import smooth_sphere_scene
 
@@ -59,14 +60,16 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     monkeypatch.setattr(kernels, "triangle_points", spy("points", kernels.triangle_points))
     monkeypatch.setattr(kernels, "surface_hits", spy("hits", kernels.surface_hits))
     monkeypatch.setattr(kernels, "extend", spy("extend", kernels.extend))
+    monkeypatch.setattr(kernels, "joinable", spy("joinable", kernels.joinable))
+    monkeypatch.setattr(kernels, "pinhole_rays", spy("rays", kernels.pinhole_rays))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
                               parallel="threads", technique_films=True, technique_max_length=4)
     on = render(s, settings)
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
-    expected = {"pt": {"nee", "sample", "extend"}, "lt": {"splat", "sample", "points", "extend"},
-                "bpt": {"nee", "sample", "join", "splat", "reverse", "points", "extend"}}[integrator]
+    expected = {"pt": {"nee", "joinable", "rays", "sample", "extend"}, "lt": {"splat", "joinable", "sample", "points", "extend"},
+                "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "reverse", "points", "extend"}}[integrator]
     if scene != "smooth":            # the walk's hit kernel is for flat shading
         expected.add("hits")
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
@@ -141,3 +144,16 @@ def test_film_sums_match_numpy(monkeypatch):
     np.testing.assert_array_equal(a.combined[0], b.combined[0])
     np.testing.assert_array_equal(a.combined[1], b.combined[1])
     assert len(a.combined[0]) <= n - 50
+
+
+def test_pinhole_rays_match_numpy(monkeypatch):
+    """Primary rays by kernel and by numpy, with a crop window, lens shift and a wide film."""
+    cam = Pinhole(PinholeCamera((1, 2, 3), (0, 0.5, -1), (0, 1, 0), 40, 24, np.radians(55), "auto",
+                                shift=(0.1, -0.05), crop=(5, 3, 33, 20)))
+    pixel = np.arange(cam.n_pixels).repeat(3)
+    u = uniform(np.random.default_rng(2), len(pixel), 2)
+    a = cam.sample_rays(pixel, u)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    b = cam.sample_rays(pixel, u)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)

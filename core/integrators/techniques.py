@@ -225,8 +225,12 @@ def _joinable(scene, sub, j):
     the walk's own array for slot j when they are all of its paths (vertex_rows then reads its rows as they are). Kept per subpath."""
     memo = sub.__dict__.setdefault("_joinable", {})
     if j not in memo:
-        mask = (sub.length > j) & scene.connectable(sub.mat[j]) & (sub.light_id[j] == -1)
-        idx = np.flatnonzero(mask)
+        if kernels.ENABLED and hasattr(scene, "mat_delta"):       # the two lines below, in one pass
+            mask, idx = np.empty(sub.N, bool), np.empty(sub.N, np.intp)
+            idx = idx[:kernels.joinable(sub.length, sub.mat[j], sub.light_id[j], scene.mat_delta, j, mask, idx)]
+        else:
+            mask = (sub.length > j) & scene.connectable(sub.mat[j]) & (sub.light_id[j] == -1)
+            idx = np.flatnonzero(mask)
         live = sub.live.get(j)
         if live is not None and len(live[0]) == len(idx) and np.array_equal(live[0], idx):
             idx = live[0]
