@@ -7,8 +7,8 @@ The workers are started (and their start-up timed) before the measured renders: 
 session, or a Blender, pays that once; renders after the first reuse them.
 
 Last, one thread each, Duality's path tracer against `bare_walk`: the least numpy a diffuse
-path tracer with next-event estimation needs, so the Embree share it reaches bounds what
-this numpy design can.
+path tracer with next-event estimation needs, a reference for the Embree share a walk of
+whole-batch numpy passes reaches (Duality's hot steps are compiled kernels: core/kernels.py).
 
     .venv/bin/python bench/benchmark.py [--spp 64] [--size 256] [--threads 0] [--parallel processes,threads]
 """
@@ -35,8 +35,8 @@ def bare_walk(prep: PreparedScene, n: int, batches: int, max_length: int):
     """Calibration, not a renderer: the least numpy a wavefront path tracer with next-event
     estimation does per bounce in a diffuse scene lit by emissive triangles (hit point,
     normal, albedo, one light point, a shadow ray, a cosine-sampled bounce, Russian
-    roulette; no MIS, no s = 0, no vertex records, no light crossings, no film). What share
-    of its time Embree gets bounds what this design can reach. Returns (samples/s, share)."""
+    roulette; no MIS, no s = 0, no vertex records, no light crossings, no film), in numpy
+    alone. Returns (samples/s, share of its time in Embree)."""
     acc, cam, lt = prep.accel, prep.camera, prep.emitters.tris
     inv_pi, n_lt = np.float32(1 / np.pi), len(lt.area)
     e0, t0 = acc.seconds, time.perf_counter()

@@ -23,7 +23,7 @@ from core.sensors.pinhole import Pinhole
 
 from test_adjoint import smooth_sphere_scene
 
-pytestmark = pytest.mark.skipif(kernels.numba is None, reason="numba is not installed (numpy code paths only)")
+pytestmark = pytest.mark.skipif(kernels.numba is None, reason="kernels off (numba not installed, or DUALITY_JIT=0): numpy code paths only")
 
 
 def _glowing_box():
