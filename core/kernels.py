@@ -1,5 +1,5 @@
-"""Fused loops for the hottest steps of Lambertian scenes, compiled by numba when it is
-installed.
+"""Fused loops for the renderer's hottest steps (most of them for Lambertian scenes),
+compiled by numba when it is installed.
 
 numpy evaluates an expression one operation at a time, each a pass over the whole batch,
 so a connection (a few dozen operations on gathered rows) spends most of its time
@@ -40,7 +40,11 @@ def _jit(fn, **options):
         return numba.njit(nogil=True, error_model="numpy", **options)(fn)
 
 
+# --- shared
+
+
 def _mis(r, h):
+    """paths.mis_power for one ratio: r (balance, h = 0), r² (power, 1), [r > 0] (uniform, 2)."""
     if h == 0:
         return r
     if h == 1:
@@ -48,7 +52,342 @@ def _mis(r, h):
     return 1.0 if r > 0 else 0.0
 
 
-mis = _jit(_mis, inline="always")     # a call per path costs a third of a kernel
+mis = _jit(_mis, inline="always")
+
+
+def _pick(cdf, x):
+    """The number of entries of cdf[:-1] that are <= x (sampling.sample_discrete)."""
+    lo, hi = 0, len(cdf) - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cdf[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+pick = _jit(_pick, inline="always")
+
+
+# --- the walk: primary rays, hits to vertices, Lambert sampling, the next rays
+
+
+def _pinhole_rays(pixel, u, crop_w, crop_x, crop_y, left, top, pw, ph, right, up, fwd, d, cos):
+    """sensors.pinhole.sample_rays: the unit direction through crop pixel `pixel` jittered
+    by u (film plane at distance 1: left and top edges, pixel size pw, ph; the camera's
+    right, up and forward axes, float64) and its cosine to the view axis."""
+    for i in range(len(pixel)):
+        py, px = pixel[i] // crop_w, pixel[i] % crop_w
+        x = left + ((px + np.float64(u[i, 0])) + crop_x) * pw
+        y = top - ((py + np.float64(u[i, 1])) + crop_y) * ph
+        dx = np.float32(x * right[0] + y * up[0] + fwd[0])
+        dy = np.float32(x * right[1] + y * up[1] + fwd[1])
+        dz = np.float32(x * right[2] + y * up[2] + fwd[2])
+        inv = np.float32(1.0) / np.sqrt(dx * dx + dy * dy + dz * dz)
+        d[i, 0], d[i, 1], d[i, 2] = dx * inv, dy * inv, dz * inv
+        cos[i] = inv
+
+
+pinhole_rays = _jit(_pinhole_rays)
+
+
+def _surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, ng_tab, tri_mat, mat_color, depth,
+                  d2prev, pdf_fwd, mat_row, tri_row, length,
+                  out_idx, out_tri, out_mat, p, ng, wprev, cg, color, beta_h, bc):
+    """The walk's step from Embree's hits to stored vertices, for flat-shaded scenes
+    without textures (paths.random_walk does the same in numpy otherwise): for every ray
+    i that hit triangle tri[i], the hit point, its normal, material and colour, the unit
+    direction back to the previous vertex and their squared distance, the cosine there
+    and the forward area density; slot `depth` of the per-path arrays (d2prev, pdf_fwd,
+    mat_row, tri_row: rows of the subpath's (V, N) arrays; length) is written for paths
+    idx[i]; the results (path, triangle, material and the (N, 3) rows) are compacted to
+    the front. Returns the hit count."""
+    m = 0
+    for i in range(len(tri)):
+        t = tri[i]
+        if t < 0:
+            continue
+        k = idx[i]
+        px = o[i, 0] + d[i, 0] * dist[i]
+        py = o[i, 1] + d[i, 1] * dist[i]
+        pz = o[i, 2] + d[i, 2] * dist[i]
+        sx, sy, sz = prev_p[i, 0] - px, prev_p[i, 1] - py, prev_p[i, 2] - pz
+        d2 = max(np.float64(sx * sx + sy * sy + sz * sz), 1e-30)
+        inv = np.float32(1.0) / np.sqrt(np.float32(d2))
+        wx, wy, wz = sx * inv, sy * inv, sz * inv
+        c = wx * ng_tab[t, 0] + wy * ng_tab[t, 1] + wz * ng_tab[t, 2]
+        mt = tri_mat[t]
+        d2prev[k] = d2
+        pdf_fwd[k] = pdf_dir[i] * np.float64(abs(c)) / d2
+        mat_row[k] = mt
+        tri_row[k] = t
+        length[k] = depth + 1
+        out_idx[m], out_tri[m], out_mat[m] = k, t, mt
+        p[m, 0], p[m, 1], p[m, 2] = px, py, pz
+        wprev[m, 0], wprev[m, 1], wprev[m, 2] = wx, wy, wz
+        cg[m] = c
+        for j in range(3):
+            ng[m, j] = ng_tab[t, j]
+            color[m, j] = mat_color[mt, j]
+            beta_h[m, j] = beta[i, j]
+            bc[m, j] = beta[i, j] * mat_color[mt, j]
+        m += 1
+    return m
+
+
+surface_hits = _jit(_surface_hits)
+
+
+def _lambert_sample(cg, cs, ns, ng, color, u, cos_phi, sin_phi, ws, weight, pdf):
+    """bsdfs.diffuse.sample in one pass: a cosine-distributed direction about the shading
+    normal on the side of the given direction (its cosines with ng and ns: cg, cs), the
+    weight f cos / pdf (the colour, or 0 for a sample below the geometry) and the density.
+    cos_phi, sin_phi: of 2 pi u[:, 1], from numpy (its SIMD sin and cos are faster than
+    the scalar ones a loop with branches gets)."""
+    one = np.float32(1.0)
+    for i in range(len(cg)):
+        side = one if cg[i] >= 0 else -one
+        nx, ny, nz = ns[i, 0] * side, ns[i, 1] * side, ns[i, 2] * side
+        u1 = u[i, 0]
+        r = np.sqrt(u1)
+        lx, ly = r * cos_phi[i], r * sin_phi[i]
+        cos_s = np.sqrt(max(np.float32(0.0), one - u1))
+        sign = one if nz >= 0 else -one
+        a = -one / (sign + nz)
+        bxy = nx * ny * a
+        snx = sign * nx
+        wx = lx * (one + snx * nx * a) + ly * bxy + cos_s * nx
+        wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
+        wz = cos_s * nz - lx * snx - ly * ny
+        ws[i, 0], ws[i, 1], ws[i, 2] = wx, wy, wz
+        ok = (wx * ng[i, 0] + wy * ng[i, 1] + wz * ng[i, 2]) * side > 0 and cs[i] * side > 0 and cos_s > 0
+        for c in range(3):
+            weight[i, c] = color[i, c] if ok else np.float32(0.0)
+        pdf[i] = np.float64(cos_s) * (1 / np.pi)
+
+
+lambert_sample = _jit(_lambert_sample)
+
+
+def _survivors(weight, pdf, u, rr, alive):
+    """Paths that go on after sampling a direction: a non-zero weight and density and, with
+    Russian roulette (rr), u below the survival probability min(max weight, 1). Fills
+    alive and returns the count."""
+    m = 0
+    for i in range(len(pdf)):
+        w = max(weight[i, 0], weight[i, 1], weight[i, 2])
+        ok = w > 0 and pdf[i] > 0
+        if rr:
+            ok = ok and u[i] < min(w, np.float32(1.0))
+        alive[i] = ok
+        m += ok
+    return m
+
+
+survivors = _jit(_survivors)
+
+
+def _extend(alive, idx, ws, weight, pdf, beta, p, ng, eps, rr, out_idx, out_pdf, out_beta, out_d, out_p, out_o):
+    """The walk's next rays for the paths `alive` keeps: throughput beta x weight (over the
+    survival probability with Russian roulette), the sampled direction, the origin nudged
+    off the surface to the side the direction leaves towards, and the vertex it leaves."""
+    m = 0
+    for i in range(len(alive)):
+        if not alive[i]:
+            continue
+        out_idx[m], out_pdf[m] = idx[i], pdf[i]
+        inv_q = np.float32(1.0)
+        if rr:
+            inv_q = np.float32(1.0) / min(max(weight[i, 0], weight[i, 1], weight[i, 2]), np.float32(1.0))
+        c = ws[i, 0] * ng[i, 0] + ws[i, 1] * ng[i, 1] + ws[i, 2] * ng[i, 2]
+        e = np.float32(eps) if c >= 0 else np.float32(-eps)
+        for j in range(3):
+            b = beta[i, j] * weight[i, j]
+            out_beta[m, j] = b * inv_q if rr else b
+            out_d[m, j] = ws[i, j]
+            out_p[m, j] = p[i, j]
+            out_o[m, j] = p[i, j] + ng[i, j] * e
+        m += 1
+
+
+extend = _jit(_extend)
+
+
+def _triangle_points(cdf, select, p0, e1, e2, ng, L, two_sided, area, tri_ids, seen, u,
+                     p, n, le, two, pdf, tri, visible):
+    """Emitters.sample_position for scenes whose emitters are all triangles: pick one by
+    power (u[:, 0], as sampling.sample_discrete), a uniform point on it (u[:, 1:3], as
+    sampling.uniform_triangle) and the record's fields (seen: per scene triangle, camera
+    rays see it; empty: all do)."""
+    for i in range(u.shape[0]):
+        k = pick(cdf, np.float64(u[i, 0]))
+        su = np.sqrt(u[i, 1])
+        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
+        for c in range(3):
+            p[i, c] = p0[k, c] + e1[k, c] * b1 + e2[k, c] * b2
+            n[i, c] = ng[k, c]
+            le[i, c] = L[k, c]
+        two[i] = two_sided[k]
+        pdf[i] = select[k] * (1.0 / area[k])
+        tri[i] = tri_ids[k]
+        visible[i] = seen[tri_ids[k]] if len(seen) else True
+
+
+triangle_points = _jit(_triangle_points)
+
+
+# --- MIS bookkeeping of finished subpaths (paths.finish)
+
+
+def _lambert_reverse(w, wpos, ng_prev, cs_prev, ppos, idx, d2prev, g_rev_prev, g_rev, pdf_rev):
+    """One slot j >= 2 of paths.finish in a Lambertian scene: for paths idx, g_rev at j
+    (|cos| at vertex j-1 towards j over their squared distance) and the reverse area
+    density of vertex j-2 through the Lambert lobe at j-1 (w: wprev rows of vertex j at
+    wpos; ng_prev, cs_prev: rows of vertex j-1 at ppos)."""
+    for i in range(len(idx)):
+        a, b, k = wpos[i], ppos[i], idx[i]
+        c = w[a, 0] * ng_prev[b, 0] + w[a, 1] * ng_prev[b, 1] + w[a, 2] * ng_prev[b, 2]
+        g_rev[k] = np.float64(abs(c)) / d2prev[k]
+        side = np.float32(1.0) if -c >= 0 else np.float32(-1.0)
+        pdf_rev[k] = np.float64(max(cs_prev[b] * side, np.float32(0.0))) * (1 / np.pi) * g_rev_prev[k]
+
+
+lambert_reverse = _jit(_lambert_reverse)
+
+
+def _mis_sums(fwd, rev, v, S, J, h):
+    """paths.finish's running MIS sums S[j] = m(pdf_rev[j] / pdf_fwd[j]) (v[j] + S[j-1])
+    for slots j < J (the ratio 0 where pdf_fwd is 0)."""
+    N = fwd.shape[1]
+    for j in range(J):
+        for k in range(N):
+            f = fwd[j, k]
+            pos = f > 0
+            r = rev[j, k] * (1.0 if pos else 0.0) / (f + (0.0 if pos else 1.0))
+            prev = S[j - 1, k] if j > 0 else 0.0
+            S[j, k] = mis(r, h) * ((1.0 if v[j, k] else 0.0) + prev)
+
+
+mis_sums = _jit(_mis_sums)
+
+
+# --- connections (techniques.connect and join)
+
+
+def _joinable(length, mat_row, light_row, mat_delta, j, mask, idx):
+    """Paths whose vertex j exists, is a surface point (light_row -1) and has a non-delta
+    part (mat_delta false): the mask and, compacted, the indices; returns their count."""
+    n = 0
+    for k in range(len(length)):
+        ok = length[k] > j and light_row[k] == -1 and not mat_delta[mat_row[k]]
+        mask[k] = ok
+        if ok:
+            idx[n] = k
+            n += 1
+    return n
+
+
+joinable = _jit(_joinable)
+
+
+def _pair_rows(zmask, ymask, zinv, yinv, idx, zpos, ypos):
+    """Paths whose camera and light vertices can both be joined (zmask, ymask), with the
+    row of each vertex among its slot's rows (zinv, yinv: path -> row); returns the count,
+    or -1 when a vertex has no row there (the caller's general code then runs)."""
+    m = 0
+    for k in range(len(zmask)):
+        if zmask[k] and ymask[k]:
+            if zinv[k] < 0 or yinv[k] < 0:
+                return -1
+            idx[m], zpos[m], ypos[m] = k, zinv[k], yinv[k]
+            m += 1
+    return m
+
+
+pair_rows = _jit(_pair_rows)
+
+
+def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
+                 idx, pixel_of, eps, h, bpt,
+                 cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
+                 out_i, out_value, out_weight, ray_o, ray_d, ray_t):
+    """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
+    (Lambertian) of paths idx joined to a point y on an emitter chosen by power and
+    uniform on it (u, as Emitters.sample_direct draws it), as techniques.join computes it;
+    `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes).
+    Outputs as lambert_join."""
+    inv_pi = np.float32(1.0 / np.pi)
+    m = 0
+    for i in range(len(idx)):
+        a, k = zpos[i], idx[i]
+        px = pixel_of[k]
+        if px < 0:
+            continue
+        # the emitter point (Emitters.sample_position)
+        e = pick(cdf, np.float64(u[i, 0]))
+        su = np.sqrt(u[i, 1])
+        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
+        yx = p0[e, 0] + e1[e, 0] * b1 + e2[e, 0] * b2
+        yy = p0[e, 1] + e1[e, 1] * b1 + e2[e, 1] * b2
+        yz = p0[e, 2] + e1[e, 2] * b1 + e2[e, 2] * b2
+        pick_pdf = select[e] * (1.0 / tarea[e])
+        wx = yx - zp[a, 0]
+        wy = yy - zp[a, 1]
+        wz = yz - zp[a, 2]
+        d2f = wx * wx + wy * wy + wz * wz
+        inv = np.float32(1.0) / np.sqrt(max(d2f, np.float32(1e-30)))
+        wx, wy, wz = wx * inv, wy * inv, wz * inv
+        d2 = np.float64(d2f)
+        cg_z = wx * zng[a, 0] + wy * zng[a, 1] + wz * zng[a, 2]
+        cs_z = wx * zns[a, 0] + wy * zns[a, 1] + wz * zns[a, 2]
+        side = np.float32(1.0) if zcg[a] >= 0 else np.float32(-1.0)
+        cos_g, cos_s = zcs[a] * side, cs_z * side
+        if not (cg_z * side > 0 and cos_g > 0 and cos_s > 0):
+            continue
+        pdf_z_to_y = np.float64(cos_s) * (1 / np.pi)
+        pdf_z_to_c = np.float64(cos_g) * (1 / np.pi)
+        fac_z = abs(cos_s) * inv_pi
+        # the emitter: Le |cos| at y towards z, over the density that picked y
+        c_y = -(wx * tng[e, 0] + wy * tng[e, 1] + wz * tng[e, 2])
+        if not (pick_pdf > 0 and (ttwo[e] or c_y > 0)):
+            continue
+        le = abs(c_y)
+        f = np.float32(np.float64(fac_z) * (1.0 / pick_pdf) / d2)
+        vr = zbc[a, 0] * (tL[e, 0] * le) * f
+        vg = zbc[a, 1] * (tL[e, 1] * le) * f
+        vb = zbc[a, 2] * (tL[e, 2] * le) * f
+        if not max(vr, vg, vb) > 0:
+            continue
+        c64 = np.float64(c_y)
+        pdf_y_to_z = (0.5 * abs(c64) if ttwo[e] else max(c64, 0.0)) / np.pi
+        # next-event and light-path densities of y agree for triangles (the ratio is 1)
+        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * 1.0, h)
+        m_y = mis(pdf_z_to_y * abs(c64) / d2 / pick_pdf, h)
+        sc = 0.0
+        if bpt:
+            m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
+            inner_z = (1.0 if cz_v_prev[k] else 0.0) + (cz_s_prev[k] if cz_has_s else 0.0)
+            sc = m_z * ((0.0 if cz_delta_prev[k] else 1.0) + m_zp * inner_z)
+        out_i[m] = i
+        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
+        out_weight[m] = 1.0 / (1.0 + sc + m_y)
+        ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
+        ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
+        ox, oy, oz = zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez
+        sx = yx + tng[e, 0] * ey - ox
+        sy = yy + tng[e, 1] * ey - oy
+        sz = yz + tng[e, 2] * ey - oz
+        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
+        r = np.float32(1.0) / max(dist, np.float32(1e-30))
+        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
+        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
+        ray_t[m] = dist
+        m += 1
+    return m
+
+
+lambert_nee = _jit(_lambert_nee)
 
 
 def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs, ypos,
@@ -135,166 +474,6 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
 lambert_join = _jit(_lambert_join)
 
 
-def _pick(cdf, x):
-    """The number of entries of cdf[:-1] that are <= x (sampling.sample_discrete)."""
-    lo, hi = 0, len(cdf) - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if cdf[mid] <= x:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-pick = _jit(_pick, inline="always")
-
-
-def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
-                 idx, pixel_of, eps, h, bpt,
-                 cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
-                 out_i, out_value, out_weight, ray_o, ray_d, ray_t):
-    """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
-    (Lambertian) of paths idx joined to a point y on an emitter chosen by power and
-    uniform on it (u, as Emitters.sample_direct draws it), as techniques.join computes it;
-    `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes).
-    Outputs as lambert_join."""
-    inv_pi = np.float32(1.0 / np.pi)
-    m = 0
-    for i in range(len(idx)):
-        a, k = zpos[i], idx[i]
-        px = pixel_of[k]
-        if px < 0:
-            continue
-        # the emitter point (Emitters.sample_position)
-        e = pick(cdf, np.float64(u[i, 0]))
-        su = np.sqrt(u[i, 1])
-        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
-        yx = p0[e, 0] + e1[e, 0] * b1 + e2[e, 0] * b2
-        yy = p0[e, 1] + e1[e, 1] * b1 + e2[e, 1] * b2
-        yz = p0[e, 2] + e1[e, 2] * b1 + e2[e, 2] * b2
-        pick_pdf = select[e] * (1.0 / tarea[e])
-        wx = yx - zp[a, 0]
-        wy = yy - zp[a, 1]
-        wz = yz - zp[a, 2]
-        d2f = wx * wx + wy * wy + wz * wz
-        inv = np.float32(1.0) / np.sqrt(max(d2f, np.float32(1e-30)))
-        wx, wy, wz = wx * inv, wy * inv, wz * inv
-        d2 = np.float64(d2f)
-        cg_z = wx * zng[a, 0] + wy * zng[a, 1] + wz * zng[a, 2]
-        cs_z = wx * zns[a, 0] + wy * zns[a, 1] + wz * zns[a, 2]
-        side = np.float32(1.0) if zcg[a] >= 0 else np.float32(-1.0)
-        cos_g, cos_s = zcs[a] * side, cs_z * side
-        if not (cg_z * side > 0 and cos_g > 0 and cos_s > 0):
-            continue
-        pdf_z_to_y = np.float64(cos_s) * (1 / np.pi)
-        pdf_z_to_c = np.float64(cos_g) * (1 / np.pi)
-        fac_z = abs(cos_s) * inv_pi
-        # the emitter: Le |cos| at y towards z, over the density that picked y
-        c_y = -(wx * tng[e, 0] + wy * tng[e, 1] + wz * tng[e, 2])
-        if not (pick_pdf > 0 and (ttwo[e] or c_y > 0)):
-            continue
-        le = abs(c_y)
-        f = np.float32(np.float64(fac_z) * (1.0 / pick_pdf) / d2)
-        vr = zbc[a, 0] * (tL[e, 0] * le) * f
-        vg = zbc[a, 1] * (tL[e, 1] * le) * f
-        vb = zbc[a, 2] * (tL[e, 2] * le) * f
-        if not max(vr, vg, vb) > 0:
-            continue
-        c64 = np.float64(c_y)
-        pdf_y_to_z = (0.5 * abs(c64) if ttwo[e] else max(c64, 0.0)) / np.pi
-        # next-event and light-path densities of y agree for triangles (the ratio is 1)
-        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * 1.0, h)
-        m_y = mis(pdf_z_to_y * abs(c64) / d2 / pick_pdf, h)
-        sc = 0.0
-        if bpt:
-            m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
-            inner_z = (1.0 if cz_v_prev[k] else 0.0) + (cz_s_prev[k] if cz_has_s else 0.0)
-            sc = m_z * ((0.0 if cz_delta_prev[k] else 1.0) + m_zp * inner_z)
-        out_i[m] = i
-        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
-        out_weight[m] = 1.0 / (1.0 + sc + m_y)
-        ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
-        ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
-        ox, oy, oz = zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez
-        sx = yx + tng[e, 0] * ey - ox
-        sy = yy + tng[e, 1] * ey - oy
-        sz = yz + tng[e, 2] * ey - oz
-        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
-        r = np.float32(1.0) / max(dist, np.float32(1e-30))
-        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
-        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
-        ray_t[m] = dist
-        m += 1
-    return m
-
-
-lambert_nee = _jit(_lambert_nee)
-
-
-def _lambert_sample(cg, cs, ns, ng, color, u, cos_phi, sin_phi, ws, weight, pdf):
-    """bsdfs.diffuse.sample in one pass: a cosine-distributed direction about the shading
-    normal on the side of the given direction (its cosines with ng and ns: cg, cs), the
-    weight f cos / pdf (the colour, or 0 for a sample below the geometry) and the density.
-    cos_phi, sin_phi: of 2 pi u[:, 1], from numpy (its SIMD sin and cos are faster than
-    the scalar ones a loop with branches gets)."""
-    one = np.float32(1.0)
-    for i in range(len(cg)):
-        side = one if cg[i] >= 0 else -one
-        nx, ny, nz = ns[i, 0] * side, ns[i, 1] * side, ns[i, 2] * side
-        u1 = u[i, 0]
-        r = np.sqrt(u1)
-        lx, ly = r * cos_phi[i], r * sin_phi[i]
-        cos_s = np.sqrt(max(np.float32(0.0), one - u1))
-        sign = one if nz >= 0 else -one
-        a = -one / (sign + nz)
-        bxy = nx * ny * a
-        snx = sign * nx
-        wx = lx * (one + snx * nx * a) + ly * bxy + cos_s * nx
-        wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
-        wz = cos_s * nz - lx * snx - ly * ny
-        ws[i, 0], ws[i, 1], ws[i, 2] = wx, wy, wz
-        ok = (wx * ng[i, 0] + wy * ng[i, 1] + wz * ng[i, 2]) * side > 0 and cs[i] * side > 0 and cos_s > 0
-        for c in range(3):
-            weight[i, c] = color[i, c] if ok else np.float32(0.0)
-        pdf[i] = np.float64(cos_s) * (1 / np.pi)
-
-
-lambert_sample = _jit(_lambert_sample)
-
-
-def _lambert_reverse(w, wpos, ng_prev, cs_prev, ppos, idx, d2prev, g_rev_prev, g_rev, pdf_rev):
-    """One slot j >= 2 of paths.finish in a Lambertian scene: for paths idx, g_rev at j
-    (|cos| at vertex j-1 towards j over their squared distance) and the reverse area
-    density of vertex j-2 through the Lambert lobe at j-1 (w: wprev rows of vertex j at
-    wpos; ng_prev, cs_prev: rows of vertex j-1 at ppos)."""
-    for i in range(len(idx)):
-        a, b, k = wpos[i], ppos[i], idx[i]
-        c = w[a, 0] * ng_prev[b, 0] + w[a, 1] * ng_prev[b, 1] + w[a, 2] * ng_prev[b, 2]
-        g_rev[k] = np.float64(abs(c)) / d2prev[k]
-        side = np.float32(1.0) if -c >= 0 else np.float32(-1.0)
-        pdf_rev[k] = np.float64(max(cs_prev[b] * side, np.float32(0.0))) * (1 / np.pi) * g_rev_prev[k]
-
-
-lambert_reverse = _jit(_lambert_reverse)
-
-
-def _mis_sums(fwd, rev, v, S, J, h):
-    """paths.finish's running MIS sums S[j] = m(pdf_rev[j] / pdf_fwd[j]) (v[j] + S[j-1])
-    for slots j < J (the ratio 0 where pdf_fwd is 0)."""
-    N = fwd.shape[1]
-    for j in range(J):
-        for k in range(N):
-            f = fwd[j, k]
-            pos = f > 0
-            r = rev[j, k] * (1.0 if pos else 0.0) / (f + (0.0 if pos else 1.0))
-            prev = S[j - 1, k] if j > 0 else 0.0
-            S[j, k] = mis(r, h) * ((1.0 if v[j, k] else 0.0) + prev)
-
-
-mis_sums = _jit(_mis_sums)
-
-
 def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, eps, h, weighted,
                    ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
@@ -372,27 +551,7 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
 lambert_splat = _jit(_lambert_splat)
 
 
-def _triangle_points(cdf, select, p0, e1, e2, ng, L, two_sided, area, tri_ids, seen, u,
-                     p, n, le, two, pdf, tri, visible):
-    """Emitters.sample_position for scenes whose emitters are all triangles: pick one by
-    power (u[:, 0], as sampling.sample_discrete), a uniform point on it (u[:, 1:3], as
-    sampling.uniform_triangle) and the record's fields (seen: per scene triangle, camera
-    rays see it; empty: all do)."""
-    for i in range(u.shape[0]):
-        k = pick(cdf, np.float64(u[i, 0]))
-        su = np.sqrt(u[i, 1])
-        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
-        for c in range(3):
-            p[i, c] = p0[k, c] + e1[k, c] * b1 + e2[k, c] * b2
-            n[i, c] = ng[k, c]
-            le[i, c] = L[k, c]
-        two[i] = two_sided[k]
-        pdf[i] = select[k] * (1.0 / area[k])
-        tri[i] = tri_ids[k]
-        visible[i] = seen[tri_ids[k]] if len(seen) else True
-
-
-triangle_points = _jit(_triangle_points)
+# --- the film
 
 
 def _rgb_accumulate(pixel, value, weight, out):
@@ -419,146 +578,3 @@ def _nonzero_rows(out):
 
 
 nonzero_rows = _jit(_nonzero_rows)
-
-
-def _surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, ng_tab, tri_mat, mat_color, depth,
-                  d2prev, pdf_fwd, mat_row, tri_row, length,
-                  out_idx, out_tri, out_mat, p, ng, wprev, cg, color, beta_h, bc):
-    """The walk's step from Embree's hits to stored vertices, for flat-shaded scenes
-    without textures (paths.random_walk does the same in numpy otherwise): for every ray
-    i that hit triangle tri[i], the hit point, its normal, material and colour, the unit
-    direction back to the previous vertex and their squared distance, the cosine there
-    and the forward area density; slot `depth` of the per-path arrays (d2prev, pdf_fwd,
-    mat_row, tri_row: rows of the subpath's (V, N) arrays; length) is written for paths
-    idx[i]; the results (path, triangle, material and the (N, 3) rows) are compacted to
-    the front. Returns the hit count."""
-    m = 0
-    for i in range(len(tri)):
-        t = tri[i]
-        if t < 0:
-            continue
-        k = idx[i]
-        px = o[i, 0] + d[i, 0] * dist[i]
-        py = o[i, 1] + d[i, 1] * dist[i]
-        pz = o[i, 2] + d[i, 2] * dist[i]
-        sx, sy, sz = prev_p[i, 0] - px, prev_p[i, 1] - py, prev_p[i, 2] - pz
-        d2 = max(np.float64(sx * sx + sy * sy + sz * sz), 1e-30)
-        inv = np.float32(1.0) / np.sqrt(np.float32(d2))
-        wx, wy, wz = sx * inv, sy * inv, sz * inv
-        c = wx * ng_tab[t, 0] + wy * ng_tab[t, 1] + wz * ng_tab[t, 2]
-        mt = tri_mat[t]
-        d2prev[k] = d2
-        pdf_fwd[k] = pdf_dir[i] * np.float64(abs(c)) / d2
-        mat_row[k] = mt
-        tri_row[k] = t
-        length[k] = depth + 1
-        out_idx[m], out_tri[m], out_mat[m] = k, t, mt
-        p[m, 0], p[m, 1], p[m, 2] = px, py, pz
-        wprev[m, 0], wprev[m, 1], wprev[m, 2] = wx, wy, wz
-        cg[m] = c
-        for j in range(3):
-            ng[m, j] = ng_tab[t, j]
-            color[m, j] = mat_color[mt, j]
-            beta_h[m, j] = beta[i, j]
-            bc[m, j] = beta[i, j] * mat_color[mt, j]
-        m += 1
-    return m
-
-
-surface_hits = _jit(_surface_hits)
-
-
-def _survivors(weight, pdf, u, rr, alive):
-    """Paths that go on after sampling a direction: a non-zero weight and density and, with
-    Russian roulette (rr), u below the survival probability min(max weight, 1). Fills
-    alive and returns the count."""
-    m = 0
-    for i in range(len(pdf)):
-        w = max(weight[i, 0], weight[i, 1], weight[i, 2])
-        ok = w > 0 and pdf[i] > 0
-        if rr:
-            ok = ok and u[i] < min(w, np.float32(1.0))
-        alive[i] = ok
-        m += ok
-    return m
-
-
-survivors = _jit(_survivors)
-
-
-def _extend(alive, idx, ws, weight, pdf, beta, p, ng, eps, rr, out_idx, out_pdf, out_beta, out_d, out_p, out_o):
-    """The walk's next rays for the paths `alive` keeps: throughput beta x weight (over the
-    survival probability with Russian roulette), the sampled direction, the origin nudged
-    off the surface to the side the direction leaves towards, and the vertex it leaves."""
-    m = 0
-    for i in range(len(alive)):
-        if not alive[i]:
-            continue
-        out_idx[m], out_pdf[m] = idx[i], pdf[i]
-        inv_q = np.float32(1.0)
-        if rr:
-            inv_q = np.float32(1.0) / min(max(weight[i, 0], weight[i, 1], weight[i, 2]), np.float32(1.0))
-        c = ws[i, 0] * ng[i, 0] + ws[i, 1] * ng[i, 1] + ws[i, 2] * ng[i, 2]
-        e = np.float32(eps) if c >= 0 else np.float32(-eps)
-        for j in range(3):
-            b = beta[i, j] * weight[i, j]
-            out_beta[m, j] = b * inv_q if rr else b
-            out_d[m, j] = ws[i, j]
-            out_p[m, j] = p[i, j]
-            out_o[m, j] = p[i, j] + ng[i, j] * e
-        m += 1
-
-
-extend = _jit(_extend)
-
-
-def _pair_rows(zmask, ymask, zinv, yinv, idx, zpos, ypos):
-    """Paths whose camera and light vertices can both be joined (zmask, ymask), with the
-    row of each vertex among its slot's rows (zinv, yinv: path -> row); returns the count,
-    or -1 when a vertex has no row there (the caller's general code then runs)."""
-    m = 0
-    for k in range(len(zmask)):
-        if zmask[k] and ymask[k]:
-            if zinv[k] < 0 or yinv[k] < 0:
-                return -1
-            idx[m], zpos[m], ypos[m] = k, zinv[k], yinv[k]
-            m += 1
-    return m
-
-
-pair_rows = _jit(_pair_rows)
-
-
-def _joinable(length, mat_row, light_row, mat_delta, j, mask, idx):
-    """Paths whose vertex j exists, is a surface point (light_row -1) and has a non-delta
-    part (mat_delta false): the mask and, compacted, the indices; returns their count."""
-    n = 0
-    for k in range(len(length)):
-        ok = length[k] > j and light_row[k] == -1 and not mat_delta[mat_row[k]]
-        mask[k] = ok
-        if ok:
-            idx[n] = k
-            n += 1
-    return n
-
-
-joinable = _jit(_joinable)
-
-
-def _pinhole_rays(pixel, u, crop_w, crop_x, crop_y, left, top, pw, ph, right, up, fwd, d, cos):
-    """sensors.pinhole.sample_rays: the unit direction through crop pixel `pixel` jittered
-    by u (film plane at distance 1: left and top edges, pixel size pw, ph; the camera's
-    right, up and forward axes, float64) and its cosine to the view axis."""
-    for i in range(len(pixel)):
-        py, px = pixel[i] // crop_w, pixel[i] % crop_w
-        x = left + ((px + np.float64(u[i, 0])) + crop_x) * pw
-        y = top - ((py + np.float64(u[i, 1])) + crop_y) * ph
-        dx = np.float32(x * right[0] + y * up[0] + fwd[0])
-        dy = np.float32(x * right[1] + y * up[1] + fwd[1])
-        dz = np.float32(x * right[2] + y * up[2] + fwd[2])
-        inv = np.float32(1.0) / np.sqrt(dx * dx + dy * dy + dz * dz)
-        d[i, 0], d[i, 1], d[i, 2] = dx * inv, dy * inv, dz * inv
-        cos[i] = inv
-
-
-pinhole_rays = _jit(_pinhole_rays)
