@@ -308,6 +308,69 @@ def _pair_rows(zmask, ymask, zinv, yinv, idx, zpos, ypos):
 pair_rows = _jit(_pair_rows)
 
 
+def _edge(ax, ay, az, bx, by, bz):
+    """The unit direction from a to b and their squared distance (float32, as join's
+    _unit, returned as float64)."""
+    wx, wy, wz = bx - ax, by - ay, bz - az
+    d2 = wx * wx + wy * wy + wz * wz
+    inv = np.float32(1.0) / np.sqrt(max(d2, np.float32(1e-30)))
+    return wx * inv, wy * inv, wz * inv, np.float64(d2)
+
+
+edge = _jit(_edge, inline="always")
+
+
+def _lambert_end(wx, wy, wz, ng, ns, cg, cs, a):
+    """The two-sided Lambert BSDF at row a of a vertex for a new direction w, on the side
+    the walk arrived from (its cosines cg, cs with ng, ns; join's _lambert and _cos_pdf):
+    w . ng, the densities of w and of the arriving direction, |cos| / pi of w, and
+    whether f is non-zero."""
+    c_g = wx * ng[a, 0] + wy * ng[a, 1] + wz * ng[a, 2]
+    c_s = wx * ns[a, 0] + wy * ns[a, 1] + wz * ns[a, 2]
+    side = np.float32(1.0) if cg[a] >= 0 else np.float32(-1.0)
+    cos_w, cos_in = c_s * side, cs[a] * side
+    ok = c_g * side > 0 and cos_in > 0 and cos_w > 0
+    return (c_g, np.float64(cos_w) * (1 / np.pi), np.float64(cos_in) * (1 / np.pi),
+            abs(cos_w) * np.float32(1.0 / np.pi), ok)
+
+
+lambert_end = _jit(_lambert_end, inline="always")
+
+
+def _rivals(m_near, m_far, delta_prev, v_prev, s_prev, has_s):
+    """One side's MIS sum (join's _camera_sum, _light_sum): the technique one vertex
+    shorter on that side (m_near, if the edge before is not delta) and, through it, the
+    rest (m_far times v and the subpath's running S)."""
+    inner = (1.0 if v_prev else 0.0) + (s_prev if has_s else 0.0)
+    return m_near * ((0.0 if delta_prev else 1.0) + m_far * inner)
+
+
+rivals = _jit(_rivals, inline="always")
+
+
+def _keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight):
+    """Row m of a connection kernel's outputs: path i (of idx), its value and MIS weight."""
+    out_i[m] = i
+    out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
+    out_weight[m] = w
+
+
+keep = _jit(_keep, inline="always")
+
+
+def _shadow_ray(ox, oy, oz, tx, ty, tz, m, ray_o, ray_d, ray_t):
+    """Row m of a shadow-ray batch from o to the target t (join: seg / max(|seg|, 1e-30))."""
+    sx, sy, sz = tx - ox, ty - oy, tz - oz
+    dist = np.sqrt(sx * sx + sy * sy + sz * sz)
+    r = np.float32(1.0) / max(dist, np.float32(1e-30))
+    ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
+    ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
+    ray_t[m] = dist
+
+
+shadow_ray = _jit(_shadow_ray, inline="always")
+
+
 def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
                  idx, pixel_of, eps, h, bpt,
                  cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
@@ -317,12 +380,10 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
     uniform on it (u, as Emitters.sample_direct draws it), as techniques.join computes it;
     `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes).
     Outputs as lambert_join."""
-    inv_pi = np.float32(1.0 / np.pi)
     m = 0
     for i in range(len(idx)):
         a, k = zpos[i], idx[i]
-        px = pixel_of[k]
-        if px < 0:
+        if pixel_of[k] < 0:
             continue
         # the emitter point (Emitters.sample_position)
         e = pick(cdf, np.float64(u[i, 0]))
@@ -332,22 +393,10 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
         yy = p0[e, 1] + e1[e, 1] * b1 + e2[e, 1] * b2
         yz = p0[e, 2] + e1[e, 2] * b1 + e2[e, 2] * b2
         pick_pdf = select[e] * (1.0 / tarea[e])
-        wx = yx - zp[a, 0]
-        wy = yy - zp[a, 1]
-        wz = yz - zp[a, 2]
-        d2f = wx * wx + wy * wy + wz * wz
-        inv = np.float32(1.0) / np.sqrt(max(d2f, np.float32(1e-30)))
-        wx, wy, wz = wx * inv, wy * inv, wz * inv
-        d2 = np.float64(d2f)
-        cg_z = wx * zng[a, 0] + wy * zng[a, 1] + wz * zng[a, 2]
-        cs_z = wx * zns[a, 0] + wy * zns[a, 1] + wz * zns[a, 2]
-        side = np.float32(1.0) if zcg[a] >= 0 else np.float32(-1.0)
-        cos_g, cos_s = zcs[a] * side, cs_z * side
-        if not (cg_z * side > 0 and cos_g > 0 and cos_s > 0):
+        wx, wy, wz, d2 = edge(zp[a, 0], zp[a, 1], zp[a, 2], yx, yy, yz)
+        cg_z, pdf_z_to_y, pdf_z_to_c, fac_z, ok = lambert_end(wx, wy, wz, zng, zns, zcg, zcs, a)
+        if not ok:
             continue
-        pdf_z_to_y = np.float64(cos_s) * (1 / np.pi)
-        pdf_z_to_c = np.float64(cos_g) * (1 / np.pi)
-        fac_z = abs(cos_s) * inv_pi
         # the emitter: Le |cos| at y towards z, over the density that picked y
         c_y = -(wx * tng[e, 0] + wy * tng[e, 1] + wz * tng[e, 2])
         if not (pick_pdf > 0 and (ttwo[e] or c_y > 0)):
@@ -367,22 +416,12 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
         sc = 0.0
         if bpt:
             m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
-            inner_z = (1.0 if cz_v_prev[k] else 0.0) + (cz_s_prev[k] if cz_has_s else 0.0)
-            sc = m_z * ((0.0 if cz_delta_prev[k] else 1.0) + m_zp * inner_z)
-        out_i[m] = i
-        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
-        out_weight[m] = 1.0 / (1.0 + sc + m_y)
+            sc = rivals(m_z, m_zp, cz_delta_prev[k], cz_v_prev[k], cz_s_prev[k], cz_has_s)
+        keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + m_y), out_i, out_value, out_weight)
         ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
         ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
-        ox, oy, oz = zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez
-        sx = yx + tng[e, 0] * ey - ox
-        sy = yy + tng[e, 1] * ey - oy
-        sz = yz + tng[e, 2] * ey - oz
-        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
-        r = np.float32(1.0) / max(dist, np.float32(1e-30))
-        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
-        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
-        ray_t[m] = dist
+        shadow_ray(zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez,
+                   yx + tng[e, 0] * ey, yy + tng[e, 1] * ey, yz + tng[e, 2] * ey, m, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -406,37 +445,19 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
     m = 0
     for i in range(len(idx)):
         a, b, k = zpos[i], ypos[i], idx[i]
-        px = pixel_of[k]
-        if px < 0:
+        if pixel_of[k] < 0:
             continue
-        wx = yp[b, 0] - zp[a, 0]
-        wy = yp[b, 1] - zp[a, 1]
-        wz = yp[b, 2] - zp[a, 2]
-        d2f = wx * wx + wy * wy + wz * wz
-        inv = np.float32(1.0) / np.sqrt(max(d2f, np.float32(1e-30)))
-        wx, wy, wz = wx * inv, wy * inv, wz * inv
-        d2 = np.float64(d2f)
+        wx, wy, wz, d2 = edge(zp[a, 0], zp[a, 1], zp[a, 2], yp[b, 0], yp[b, 1], yp[b, 2])
         # camera end: Lambert at z with the arriving cosines the walk kept
-        cg_z = wx * zng[a, 0] + wy * zng[a, 1] + wz * zng[a, 2]
-        cs_z = wx * zns[a, 0] + wy * zns[a, 1] + wz * zns[a, 2]
-        side = np.float32(1.0) if zcg[a] >= 0 else np.float32(-1.0)
-        cos_g, cos_s = zcs[a] * side, cs_z * side
-        if not (cg_z * side > 0 and cos_g > 0 and cos_s > 0):
+        cg_z, pdf_z_to_y, pdf_z_to_c, fac_z, ok = lambert_end(wx, wy, wz, zng, zns, zcg, zcs, a)
+        if not ok:
             continue
-        pdf_z_to_y = np.float64(cos_s) * (1 / np.pi)
-        pdf_z_to_c = np.float64(cos_g) * (1 / np.pi)
-        fac_z = abs(cos_s) * inv_pi
-        # light end: Lambert at y (importance mode) with Veach's adjoint factor
-        cg_y = wx * yng[b, 0] + wy * yng[b, 1] + wz * yng[b, 2]
-        cs_y = wx * yns[b, 0] + wy * yns[b, 1] + wz * yns[b, 2]
-        side = np.float32(1.0) if ycg[b] >= 0 else np.float32(-1.0)
-        cos_g_y, cos_s_y = ycs[b] * side, -cs_y * side
+        # light end: Lambert at y towards z (importance mode) with Veach's adjoint factor
+        cy, pdf_y_to_z, pdf_y_to_l, _, ok = lambert_end(-wx, -wy, -wz, yng, yns, ycg, ycs, b)
         den = abs(ycg[b])
-        if not (-cg_y * side > 0 and cos_g_y > 0 and cos_s_y > 0 and den > 0):
+        if not (ok and den > 0):
             continue
-        pdf_y_to_z = np.float64(cos_s_y) * (1 / np.pi)
-        pdf_y_to_l = np.float64(cos_g_y) * (1 / np.pi)
-        fac_y = abs(ycs[b]) * abs(cg_y) / den * inv_pi
+        fac_y = abs(ycs[b]) * abs(cy) / den * inv_pi
         f = np.float32(np.float64(fac_z * fac_y) / d2)
         vr = zbc[a, 0] * ybc[b, 0] * f
         vg = zbc[a, 1] * ybc[b, 1] * f
@@ -445,28 +466,18 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
             continue
         # MIS: the densities with which the other side would generate each endpoint
         m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k], h)
-        m_y = mis(pdf_z_to_y * abs(np.float64(cg_y)) / d2 / ly_fwd[k], h)
+        m_y = mis(pdf_z_to_y * abs(np.float64(cy)) / d2 / ly_fwd[k], h)
         m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
         m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
-        inner_z = (1.0 if cz_v_prev[k] else 0.0) + (cz_s_prev[k] if cz_has_s else 0.0)
-        inner_y = (1.0 if ly_v_prev[k] else 0.0) + (ly_s_prev[k] if ly_has_s else 0.0)
-        sc = m_z * ((0.0 if cz_delta_prev[k] else 1.0) + m_zp * inner_z)
-        sl = m_y * ((0.0 if ly_delta_prev[k] else 1.0) + m_yp * inner_y)
-        out_i[m] = i
-        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
-        out_weight[m] = 1.0 / (1.0 + sc + sl)
+        sc = rivals(m_z, m_zp, cz_delta_prev[k], cz_v_prev[k], cz_s_prev[k], cz_has_s)
+        sl = rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s)
+        keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + sl), out_i, out_value, out_weight)
         # shadow ray from z to y, each end nudged to the side the edge leaves from
         ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
-        ey = np.float32(eps) if cg_y <= 0 else np.float32(-eps)
-        ox, oy, oz = zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez
-        sx = yp[b, 0] + yng[b, 0] * ey - ox
-        sy = yp[b, 1] + yng[b, 1] * ey - oy
-        sz = yp[b, 2] + yng[b, 2] * ey - oz
-        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
-        r = np.float32(1.0) / max(dist, np.float32(1e-30))
-        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
-        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
-        ray_t[m] = dist
+        ey = np.float32(eps) if cy >= 0 else np.float32(-eps)
+        shadow_ray(zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez,
+                   yp[b, 0] + yng[b, 0] * ey, yp[b, 1] + yng[b, 1] * ey, yp[b, 2] + yng[b, 2] * ey,
+                   m, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -490,6 +501,7 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
     m = 0
     for i in range(len(idx)):
         b, k = ypos[i], idx[i]
+        # the direction and distance as Pinhole.connect has them (normalised in float64)
         wx = yp[b, 0] - cam[0, 0]
         wy = yp[b, 1] - cam[0, 1]
         wz = yp[b, 2] - cam[0, 2]
@@ -509,41 +521,28 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
         c2 = np.float64(cos) * np.float64(cos)
         we = 1.0 / (area * c2 * c2)
         fac_z = we * np.float64(cos)
-        # light end: Lambert at y (importance mode) with Veach's adjoint factor
-        cg_y = wx * yng[b, 0] + wy * yng[b, 1] + wz * yng[b, 2]
-        cs_y = wx * yns[b, 0] + wy * yns[b, 1] + wz * yns[b, 2]
-        side = np.float32(1.0) if ycg[b] >= 0 else np.float32(-1.0)
-        cos_g_y, cos_s_y = ycs[b] * side, -cs_y * side
+        # light end: Lambert at y towards the camera (importance mode), Veach's adjoint factor
+        cy, _, pdf_y_to_l, _, ok = lambert_end(-wx, -wy, -wz, yng, yns, ycg, ycs, b)
         den = abs(ycg[b])
-        if not (-cg_y * side > 0 and cos_g_y > 0 and cos_s_y > 0 and den > 0):
+        if not (ok and den > 0):
             continue
-        fac_y = abs(ycs[b]) * abs(cg_y) / den * inv_pi
+        fac_y = abs(ycs[b]) * abs(cy) / den * inv_pi
         f = np.float32(fac_z * fac_y / d2)
         vr, vg, vb = ybc[b, 0] * f, ybc[b, 1] * f, ybc[b, 2] * f
         if not max(vr, vg, vb) > 0:
             continue
         w = 1.0
         if weighted:
-            pdf_y_to_l = np.float64(cos_g_y) * (1 / np.pi)
             # the pinhole cannot be hit: no camera-side rival (SC = 0)
-            m_y = mis(fac_z * abs(np.float64(cg_y)) / d2 / ly_fwd[k], h)
+            m_y = mis(fac_z * abs(np.float64(cy)) / d2 / ly_fwd[k], h)
             m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
-            inner_y = (1.0 if ly_v_prev[k] else 0.0) + (ly_s_prev[k] if ly_has_s else 0.0)
-            w = 1.0 / (1.0 + m_y * ((0.0 if ly_delta_prev[k] else 1.0) + m_yp * inner_y))
-        out_i[m] = i
+            w = 1.0 / (1.0 + rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s))
+        keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
         out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
-        out_value[m, 0], out_value[m, 1], out_value[m, 2] = vr, vg, vb
-        out_weight[m] = w
         # shadow ray from the pinhole to y, nudged off y's surface towards the camera
-        ey = np.float32(eps) if cg_y <= 0 else np.float32(-eps)
-        sx = yp[b, 0] + yng[b, 0] * ey - cam[0, 0]
-        sy = yp[b, 1] + yng[b, 1] * ey - cam[0, 1]
-        sz = yp[b, 2] + yng[b, 2] * ey - cam[0, 2]
-        dist = np.sqrt(sx * sx + sy * sy + sz * sz)
-        r = np.float32(1.0) / max(dist, np.float32(1e-30))
-        ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = cam[0, 0], cam[0, 1], cam[0, 2]
-        ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
-        ray_t[m] = dist
+        ey = np.float32(eps) if cy >= 0 else np.float32(-eps)
+        shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], yp[b, 0] + yng[b, 0] * ey, yp[b, 1] + yng[b, 1] * ey,
+                   yp[b, 2] + yng[b, 2] * ey, m, ray_o, ray_d, ray_t)
         m += 1
     return m
 
