@@ -291,13 +291,15 @@ def _joinable(length, mat_row, light_row, mat_delta, j, mask, idx):
 joinable = _jit(_joinable)
 
 
-def _pair_rows(zmask, ymask, zinv, yinv, idx, zpos, ypos):
-    """Paths whose camera and light vertices can both be joined (zmask, ymask), with the
-    row of each vertex among its slot's rows (zinv, yinv: path -> row); returns the count,
-    or -1 when a vertex has no row there (the caller's general code then runs)."""
+def _pair_rows(first, other_mask, zinv, yinv, idx, zpos, ypos):
+    """Paths whose camera and light vertices can both be joined: those of `first` (the
+    sorted joinable paths of one side) that other_mask admits, with the row of each vertex
+    among its slot's rows (zinv, yinv: path -> row); returns the count, or -1 when a vertex
+    has no row there (the caller's general code then runs)."""
     m = 0
-    for k in range(len(zmask)):
-        if zmask[k] and ymask[k]:
+    for i in range(len(first)):
+        k = first[i]
+        if other_mask[k]:
             if zinv[k] < 0 or yinv[k] < 0:
                 return -1
             idx[m], zpos[m], ypos[m] = k, zinv[k], yinv[k]

@@ -553,9 +553,11 @@ def _fused_lambert_join(scene, cam, light, s, t, heuristic):
     z, y = _slot_rows(cam, t - 1), _slot_rows(light, s - 1)
     if z is None or y is None:
         return False
-    N = cam.N
-    idx, zpos, ypos = np.empty(N, np.intp), np.empty(N, np.intp), np.empty(N, np.intp)
-    n = kernels.pair_rows(_joinable(scene, cam, t - 1)[0], _joinable(scene, light, s - 1)[0], z[1], y[1], idx, zpos, ypos)
+    (zmask, zidx), (ymask, yidx) = _joinable(scene, cam, t - 1), _joinable(scene, light, s - 1)
+    first, other = (zidx, ymask) if len(zidx) <= len(yidx) else (yidx, zmask)    # the shorter list
+    n = len(first)
+    idx, zpos, ypos = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.intp)
+    n = kernels.pair_rows(first, other, z[1], y[1], idx, zpos, ypos)
     if n <= 0:
         return None if n == 0 else False
     idx, zpos, ypos = idx[:n], zpos[:n], ypos[:n]
