@@ -13,6 +13,8 @@ import numpy as np
 from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 
+from . import kernels
+
 
 def _rays(a: np.ndarray) -> np.ndarray:
     """An (N, 3) float32 batch embreex can read as it is: C order, or each component
@@ -50,8 +52,8 @@ class Accel:
             self.counts[kind] += n
 
     def intersect(self, origins: np.ndarray, dirs: np.ndarray, kind: str = "camera"):
-        """Closest hits. Returns (tri, t, u, v); tri = -1 on a miss. `kind` ('camera' or
-        'light') only labels the ray count."""
+        """Closest hits. Returns (tri, t, u, v); tri = -1 on a miss (integer: intp with the
+        kernels, else int32). `kind` ('camera' or 'light') only labels the ray count."""
         n = len(origins)
         if n == 0 or self.n_triangles == 0:
             z = np.zeros(n, np.float32)
@@ -60,9 +62,11 @@ class Accel:
         t0 = time.perf_counter()
         res = self._scene.run(o, d, query="INTERSECT", output=1)
         self._account(time.perf_counter() - t0, n, kind)
-        tri = res["primID"]
-        hit = res["geomID"] >= 0
-        tri = np.where(hit, tri, -1).astype(np.int32)
+        if kernels.ENABLED:        # the lines below in one pass, as the walk indexes (intp)
+            tri = np.empty(n, np.intp)
+            kernels.hit_triangles(res["primID"], res["geomID"], tri)
+        else:
+            tri = np.where(res["geomID"] >= 0, res["primID"], -1).astype(np.int32)
         return tri, res["tfar"], res["u"], res["v"]
 
     def intersect_lights(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):

@@ -579,3 +579,33 @@ def _nonzero_rows(out):
 
 
 nonzero_rows = _jit(_nonzero_rows)
+
+
+# --- ray queries
+
+
+def _hit_triangles(prim, geom, tri):
+    """Embree's closest hits as scene triangles: prim where a geometry was hit, else -1
+    (embreex leaves a stale primID on misses)."""
+    for i in range(len(prim)):
+        tri[i] = prim[i] if geom[i] >= 0 else -1
+
+
+hit_triangles = _jit(_hit_triangles)
+
+
+def _facing_planes(o, d, normals, offsets, out):
+    """paths._may_face_light_shape: the rays moving against one of the planes' normals
+    from in front of it (offsets include the tolerance), compacted; returns the count."""
+    m = 0
+    for i in range(o.shape[0]):
+        for q in range(normals.shape[0]):
+            nx, ny, nz = normals[q, 0], normals[q, 1], normals[q, 2]
+            if d[i, 0] * nx + d[i, 1] * ny + d[i, 2] * nz < 0 and o[i, 0] * nx + o[i, 1] * ny + o[i, 2] * nz > offsets[q]:
+                out[m] = i
+                m += 1
+                break
+    return m
+
+
+facing_planes = _jit(_facing_planes)

@@ -279,6 +279,11 @@ def _may_face_light_shape(scene, o, d):
     if planes is None:
         return np.arange(len(o))
     tol = 4.0 * float(scene.eps)
+    if kernels.ENABLED:        # the loop below in one pass
+        normals = np.ascontiguousarray(planes[0], np.float32)
+        offsets = np.array([np.float32(off - tol) for off in planes[1]], np.float32)
+        out = np.empty(len(o), np.intp)
+        return out[:kernels.facing_planes(o, d, normals, offsets, out)]
     may = np.zeros(len(o), bool)
     for n, off in zip(*planes):
         # in float32 (no promotion of o): its rounding is far below the tolerance
@@ -333,7 +338,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     inf32 = np.float32(np.inf)
     while len(idx) and depth < max_vertices:
         tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
-        tri = tri.astype(np.intp)      # numpy indexes with int32 arrays ~3x slower
+        tri = tri.astype(np.intp, copy=False)      # numpy indexes with int32 arrays ~3x slower
         if crossings or lens is not None:
             tmax = np.where(tri >= 0, dist, inf32)
         if crossings:

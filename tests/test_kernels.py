@@ -62,6 +62,8 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     monkeypatch.setattr(kernels, "extend", spy("extend", kernels.extend))
     monkeypatch.setattr(kernels, "joinable", spy("joinable", kernels.joinable))
     monkeypatch.setattr(kernels, "pinhole_rays", spy("rays", kernels.pinhole_rays))
+    monkeypatch.setattr(kernels, "hit_triangles", spy("triangles", kernels.hit_triangles))
+    monkeypatch.setattr(kernels, "facing_planes", spy("planes", kernels.facing_planes))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
                               parallel="threads", technique_films=True, technique_max_length=4)
@@ -70,6 +72,9 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     off = render(s, settings)
     expected = {"pt": {"nee", "joinable", "rays", "sample", "extend"}, "lt": {"splat", "joinable", "sample", "points", "extend"},
                 "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "reverse", "points", "extend"}}[integrator]
+    expected.add("triangles")
+    if integrator != "lt":           # camera rays look for the light shapes they cross
+        expected.add("planes")
     if scene != "smooth":            # the walk's hit kernel is for flat shading
         expected.add("hits")
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
@@ -157,3 +162,23 @@ def test_pinhole_rays_match_numpy(monkeypatch):
     b = cam.sample_rays(pixel, u)
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
+
+
+def test_ray_query_kernels_match_numpy(monkeypatch):
+    """Closest-hit triangles and the rays that may face a light shape, by kernel and by
+    numpy, on random rays in the Cornell box (hits, misses, both sides of the light)."""
+    prep = PreparedScene(SCENES["cornell"]())
+    rng = np.random.default_rng(11)
+    n = 20000
+    o = np.asfortranarray(rng.uniform(-200, 760, (n, 3)).astype(np.float32))
+    d = rng.normal(size=(n, 3)).astype(np.float32)
+    d = np.asfortranarray(d / np.linalg.norm(d, axis=1, keepdims=True))
+    a = prep.accel.intersect(o, d)
+    sel_a = paths._may_face_light_shape(prep, o, d)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    b = prep.accel.intersect(o, d)
+    sel_b = paths._may_face_light_shape(prep, o, d)
+    assert 0.1 < (b[0] >= 0).mean() < 0.9
+    np.testing.assert_array_equal(a[0], b[0])
+    assert 0 < len(sel_b) < n
+    np.testing.assert_array_equal(sel_a, sel_b)
