@@ -609,3 +609,37 @@ def _facing_planes(o, d, normals, offsets, out):
 
 
 facing_planes = _jit(_facing_planes)
+
+
+def _emission_directions(n, two_sided, u, cos_phi, sin_phi, d, pdf):
+    """emitters.triangles.sample_direction and pdf_dir for emissive triangles: a cosine-
+    distributed direction about the normal (two-sided: a side picked with u[:, 3] < 1/2,
+    which is then rescaled), as to_world(cosine_hemisphere(...)) computes it, and its
+    solid-angle density. cos_phi, sin_phi: of 2 pi u[:, 4], from numpy."""
+    top = np.float32(0.99999994)
+    one = np.float32(1.0)
+    for i in range(len(pdf)):
+        u1 = u[i, 3]
+        nx, ny, nz = n[i, 0], n[i, 1], n[i, 2]
+        if two_sided[i]:
+            flip = u1 < 0.5
+            u1 = np.float32(2) * u1 if flip else np.float32(2) * u1 - one
+            u1 = min(max(u1, np.float32(0.0)), top)
+            if flip:
+                nx, ny, nz = -nx, -ny, -nz
+        else:
+            u1 = min(u1, top)
+        r = np.sqrt(u1)
+        lx, ly, lz = r * cos_phi[i], r * sin_phi[i], np.sqrt(max(np.float32(0.0), one - u1))
+        sign = one if nz >= 0 else -one
+        a = -one / (sign + nz)
+        bxy = nx * ny * a
+        wx = lx * (one + sign * nx * nx * a) + ly * bxy + lz * nx
+        wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + lz * ny
+        wz = lx * (-sign * nx) + ly * (-ny) + lz * nz
+        d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
+        c = np.float64(n[i, 0] * wx + n[i, 1] * wy + n[i, 2] * wz)
+        pdf[i] = (0.5 * abs(c) if two_sided[i] else max(c, 0.0)) / np.pi
+
+
+emission_directions = _jit(_emission_directions)

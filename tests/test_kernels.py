@@ -64,6 +64,7 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     monkeypatch.setattr(kernels, "pinhole_rays", spy("rays", kernels.pinhole_rays))
     monkeypatch.setattr(kernels, "hit_triangles", spy("triangles", kernels.hit_triangles))
     monkeypatch.setattr(kernels, "facing_planes", spy("planes", kernels.facing_planes))
+    monkeypatch.setattr(kernels, "emission_directions", spy("emission", kernels.emission_directions))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
                               parallel="threads", technique_films=True, technique_max_length=4)
@@ -73,6 +74,8 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     expected = {"pt": {"nee", "joinable", "rays", "sample", "extend"}, "lt": {"splat", "joinable", "sample", "points", "extend"},
                 "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "reverse", "points", "extend"}}[integrator]
     expected.add("triangles")
+    if integrator != "pt":           # light paths start by kernel
+        expected.add("emission")
     if integrator != "lt":           # camera rays look for the light shapes they cross
         expected.add("planes")
     if scene != "smooth":            # the walk's hit kernel is for flat shading

@@ -404,6 +404,12 @@ class Emitters:
         (solid angle; planar 1 / (pi R²) for lights at infinity, whose origin is on the
         disk of the bounding sphere facing the light)."""
         rec = self.sample_position(u[:, :3])
+        if not self.n_lights and kernels.ENABLED and self.tris is not None:
+            # emissive triangles alone: their branch below and pdf_dir, in one pass
+            d, pdf = vectors(len(u)), np.empty(len(u))
+            phi = np.float32(2 * np.pi) * u[:, 4]
+            kernels.emission_directions(rec.n, rec.two_sided, u, np.cos(phi), np.sin(phi), d, pdf)
+            return rec, d, pdf
         d = zero_vectors(len(u))
         pt = np.nonzero(rec.is_point)[0]
         if len(pt):
