@@ -75,12 +75,14 @@ def test_a_worker_that_dies_mid_render_leaves_the_rest_to_threads(box):
             pool.workers[0].proc.kill()
             killed.append(True)
 
-    r = render(box, RenderSettings(integrator="bpt", spp=4, seed=7, batch_size=1200, max_length=5,
+    # enough batches that many are still to come when the first one is filmed (at most
+    # threads + 1 run ahead), however fast each renders: the dead worker is asked again
+    r = render(box, RenderSettings(integrator="bpt", spp=16, seed=7, batch_size=1200, max_length=5,
                                    threads=2, parallel="processes"), progress=kill_one)
     assert killed
-    assert not r.cancelled and r.spp == 4
+    assert not r.cancelled and r.spp == 16
     assert any("exited" in w for w in r.warnings), r.warnings
-    ref = render(box, RenderSettings(integrator="bpt", spp=4, seed=7, batch_size=1200, max_length=5, threads=1))
+    ref = render(box, RenderSettings(integrator="bpt", spp=16, seed=7, batch_size=1200, max_length=5, threads=1))
     assert np.array_equal(ref.image, r.image)
     # the next render starts new workers
     again = _render(box, "pt", threads=2, parallel="processes")
