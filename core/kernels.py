@@ -70,6 +70,19 @@ def _pick(cdf, x):
 pick = _jit(_pick, inline="always")
 
 
+def _emitter_point(cdf, select, p0, e1, e2, area, u0, u1, u2):
+    """Emitters.sample_position for emissive triangles: the triangle picked by power (u0),
+    a uniform point on it (sampling.uniform_triangle) and the density of both."""
+    k = pick(cdf, np.float64(u0))
+    su = np.sqrt(u1)
+    b1, b2 = u2 * su, np.float32(1.0) - su
+    return (k, p0[k, 0] + e1[k, 0] * b1 + e2[k, 0] * b2, p0[k, 1] + e1[k, 1] * b1 + e2[k, 1] * b2,
+            p0[k, 2] + e1[k, 2] * b1 + e2[k, 2] * b2, select[k] * (1.0 / area[k]))
+
+
+emitter_point = _jit(_emitter_point, inline="always")
+
+
 # --- the walk: primary rays, hits to vertices, Lambert sampling, the next rays
 
 
@@ -221,15 +234,11 @@ def _triangle_points(cdf, select, p0, e1, e2, ng, L, two_sided, area, tri_ids, s
     sampling.uniform_triangle) and the record's fields (seen: per scene triangle, camera
     rays see it; empty: all do)."""
     for i in range(u.shape[0]):
-        k = pick(cdf, np.float64(u[i, 0]))
-        su = np.sqrt(u[i, 1])
-        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
+        k, p[i, 0], p[i, 1], p[i, 2], pdf[i] = emitter_point(cdf, select, p0, e1, e2, area, u[i, 0], u[i, 1], u[i, 2])
         for c in range(3):
-            p[i, c] = p0[k, c] + e1[k, c] * b1 + e2[k, c] * b2
             n[i, c] = ng[k, c]
             le[i, c] = L[k, c]
         two[i] = two_sided[k]
-        pdf[i] = select[k] * (1.0 / area[k])
         tri[i] = tri_ids[k]
         visible[i] = seen[tri_ids[k]] if len(seen) else True
 
@@ -388,13 +397,7 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
         if pixel_of[k] < 0:
             continue
         # the emitter point (Emitters.sample_position)
-        e = pick(cdf, np.float64(u[i, 0]))
-        su = np.sqrt(u[i, 1])
-        b1, b2 = u[i, 2] * su, np.float32(1.0) - su
-        yx = p0[e, 0] + e1[e, 0] * b1 + e2[e, 0] * b2
-        yy = p0[e, 1] + e1[e, 1] * b1 + e2[e, 1] * b2
-        yz = p0[e, 2] + e1[e, 2] * b1 + e2[e, 2] * b2
-        pick_pdf = select[e] * (1.0 / tarea[e])
+        e, yx, yy, yz, pick_pdf = emitter_point(cdf, select, p0, e1, e2, tarea, u[i, 0], u[i, 1], u[i, 2])
         wx, wy, wz, d2 = edge(zp[a, 0], zp[a, 1], zp[a, 2], yx, yy, yz)
         cg_z, pdf_z_to_y, pdf_z_to_c, fac_z, ok = lambert_end(wx, wy, wz, zng, zns, zcg, zcs, a)
         if not ok:

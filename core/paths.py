@@ -481,21 +481,28 @@ def bsdf_pdf_at(scene, sub: Subpath, j: int, idx, w_given, w_sampled):
                      at(sub.delta, j, idx))
 
 
+def live_inverse(sub: Subpath, j: int) -> np.ndarray:
+    """The map path -> row of live[j] (-1: not there), made once per slot (intp: numpy
+    indexes with int32 arrays ~3x slower)."""
+    lidx, f, inv = sub.live[j]
+    if inv is None:
+        inv = np.full(sub.N, -1, np.intp)
+        inv[lidx] = np.arange(len(lidx), dtype=np.intp)
+        sub.live[j] = (lidx, f, inv)
+    return inv
+
+
 def _live_pos(sub: Subpath, j: int, idx):
     """Rows of paths idx within live[j] ("all": every one of them, None: not all there);
     remembered for the last idx asked about, which a connection asks about a dozen times."""
     memo = sub._pos_memo
     if memo is not None and memo[0] == j and memo[1] is idx:
         return memo[2]
-    lidx, f, inv = sub.live[j]
+    lidx = sub.live[j][0]
     if idx is lidx or len(idx) == 0:
         pos = "all" if idx is lidx else np.zeros(0, np.intp)
     else:
-        if inv is None:      # intp: numpy indexes with int32 arrays ~3x slower
-            inv = np.full(sub.N, -1, np.intp)
-            inv[lidx] = np.arange(len(lidx), dtype=np.intp)
-            sub.live[j] = (lidx, f, inv)
-        pos = inv[idx]
+        pos = live_inverse(sub, j)[idx]
         # idx (sorted) within lidx (sorted): the same rows when the counts agree
         pos = None if pos.min() < 0 else ("all" if len(pos) == len(lidx) else pos)
     sub._pos_memo = (j, idx, pos)

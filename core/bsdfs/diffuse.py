@@ -2,8 +2,7 @@
 import numpy as np
 
 from .. import kernels
-from ..geometry import dot, scale, to_world, vectors
-from ..sampling import cosine_hemisphere
+from ..geometry import dot, scale, vectors
 
 INV_PI = np.float32(1 / np.pi)
 

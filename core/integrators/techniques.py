@@ -24,7 +24,7 @@ from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale, vectors, where3
 from ..sampling import uniform
 from ..sensors.pinhole import Pinhole
-from ..paths import ESCAPED, _live_pos, at, mis_power, vertex_bsdf, vertex_cos, vertex_rows
+from ..paths import ESCAPED, _live_pos, at, live_inverse, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
 @dataclass
@@ -421,16 +421,22 @@ def _kernel_rows(sub, j, idx):
     """The walk's own rows of vertex j (p, ng, ns, beta x colour, wprev.ng, wprev.ns) and
     the position of each of paths idx among them, for a kernel that gathers as it goes;
     None when some are not kept there (hand-built subpaths, fields read since)."""
-    live = sub.live.get(j)
-    pos = _live_pos(sub, j, idx) if live is not None else None
+    fields = _kernel_fields(sub, j)
+    pos = _live_pos(sub, j, idx) if fields is not None else None
     if pos is None:
         return None
-    f = live[1]
-    names = ("p", "ng", "ng", "bc", "cg", "cg") if sub.flat_normals else ("p", "ng", "ns", "bc", "cg", "cs")
-    if any(k not in f for k in names):
+    return fields + (np.arange(len(idx)) if isinstance(pos, str) else pos,)
+
+
+def _kernel_fields(sub, j):
+    """The rows of live[j] a connection kernel reads (p, ng, ns, beta x colour, wprev.ng,
+    wprev.ns; flat shading: ng and wprev.ng twice), or None when some are not kept there."""
+    live = sub.live.get(j)
+    if live is None:
         return None
-    pos = np.arange(len(idx)) if isinstance(pos, str) else pos
-    return tuple(f[k] for k in names) + (pos,)
+    names = ("p", "ng", "ng", "bc", "cg", "cg") if sub.flat_normals else ("p", "ng", "ns", "bc", "cg", "cs")
+    f = live[1]
+    return tuple(f[k] for k in names) if all(k in f for k in names) else None
 
 
 def _zeros(sub):
@@ -527,20 +533,10 @@ def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
 
 
 def _slot_rows(sub, j):
-    """The walk's rows of vertex j as _kernel_rows gives them, without the positions, and
-    the map path -> row (-1: none); None when the kernel cannot read them."""
-    live = sub.live.get(j)
-    if live is None:
-        return None
-    names = ("p", "ng", "ng", "bc", "cg", "cg") if sub.flat_normals else ("p", "ng", "ns", "bc", "cg", "cs")
-    if any(k not in live[1] for k in names):
-        return None
-    lidx, f, inv = live
-    if inv is None:          # as _live_pos makes it (and keeps it)
-        inv = np.full(sub.N, -1, np.intp)
-        inv[lidx] = np.arange(len(lidx), dtype=np.intp)
-        sub.live[j] = (lidx, f, inv)
-    return tuple(f[k] for k in names), inv
+    """_kernel_fields of vertex j and the map path -> row (-1: none); None when the kernel
+    cannot read them."""
+    fields = _kernel_fields(sub, j)
+    return None if fields is None else (fields, live_inverse(sub, j))
 
 
 def _fused_lambert_join(scene, cam, light, s, t, heuristic):
