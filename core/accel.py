@@ -86,12 +86,17 @@ class Accel:
 
     def visible(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:
         """True where nothing blocks the segment origin + [0, tmax) * dir."""
+        return self.occlusion(origins, dirs, tmax) != 0
+
+    def occlusion(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:
+        """visible() as Embree answers it: an integer per segment, non-zero where it is clear
+        (a kernel reads it without a boolean copy)."""
         n = len(origins)
         if n == 0 or self.n_triangles == 0:
-            return np.ones(n, bool)
+            return np.ones(n, np.int32)
         o, d = _rays(origins), _rays(dirs)
         dist = np.ascontiguousarray(np.maximum(tmax, 0), dtype=np.float32)
         t0 = time.perf_counter()
         res = self._scene.run(o, d, dists=dist, query="OCCLUDED")
         self._account(time.perf_counter() - t0, n, "shadow")
-        return res != 0
+        return res

@@ -490,6 +490,31 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
 lambert_join = _jit(_lambert_join)
 
 
+def _pinhole_land(yx, yy, yz, cam, crop, area):
+    """Pinhole.connect for one point y: the unit direction from the pinhole to y
+    (normalised in float64, as connect does), their squared distance, the cosine with the
+    view axis, the film pixel (px, py) the direction lands in and W_e there; `ok` is false
+    behind the camera and off the crop window. cam: as lambert_splat's."""
+    left, top, pw, ph = cam[4, 0], cam[4, 1], cam[4, 2], cam[4, 3]
+    wx, wy, wz = yx - cam[0, 0], yy - cam[0, 1], yz - cam[0, 2]
+    d2 = np.float64(wx * wx + wy * wy + wz * wz)
+    inv = np.float32(1.0 / np.sqrt(max(d2, 1e-30)))
+    wx, wy, wz = wx * inv, wy * inv, wz * inv
+    cos = wx * cam[1, 0] + wy * cam[1, 1] + wz * cam[1, 2]
+    if not cos > np.float32(1e-8):
+        return False, wx, wy, wz, d2, cos, np.int64(0), np.int64(0), 0.0
+    x = (wx * cam[2, 0] + wy * cam[2, 1] + wz * cam[2, 2]) / cos
+    y = (wx * cam[3, 0] + wy * cam[3, 1] + wz * cam[3, 2]) / cos
+    px = np.int64(np.floor((x - left) / pw))
+    py = np.int64(np.floor((top - y) / ph))
+    ok = px >= crop[0] and px < crop[2] and py >= crop[1] and py < crop[3]
+    c2 = np.float64(cos) * np.float64(cos)
+    return ok, wx, wy, wz, d2, cos, px, py, 1.0 / (area * c2 * c2)
+
+
+pinhole_land = _jit(_pinhole_land, inline="always")
+
+
 def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, eps, h, weighted,
                    ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
@@ -501,30 +526,12 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
     edges and a pixel's width and height on the plane at distance 1 (float32). Outputs as
     lambert_join, and the pixel of each in out_px."""
     inv_pi = np.float32(1.0 / np.pi)
-    tiny = np.float32(1e-8)
-    left, top, pw, ph = cam[4, 0], cam[4, 1], cam[4, 2], cam[4, 3]
     m = 0
     for i in range(len(idx)):
         b, k = ypos[i], idx[i]
-        # the direction and distance as Pinhole.connect has them (normalised in float64)
-        wx = yp[b, 0] - cam[0, 0]
-        wy = yp[b, 1] - cam[0, 1]
-        wz = yp[b, 2] - cam[0, 2]
-        d2 = np.float64(wx * wx + wy * wy + wz * wz)
-        inv = np.float32(1.0 / np.sqrt(max(d2, 1e-30)))
-        wx, wy, wz = wx * inv, wy * inv, wz * inv
-        # where the direction lands on the film
-        cos = wx * cam[1, 0] + wy * cam[1, 1] + wz * cam[1, 2]
-        if not cos > tiny:
+        ok, wx, wy, wz, d2, cos, px, py, we = pinhole_land(yp[b, 0], yp[b, 1], yp[b, 2], cam, crop, area)
+        if not ok:
             continue
-        x = (wx * cam[2, 0] + wy * cam[2, 1] + wz * cam[2, 2]) / cos
-        y = (wx * cam[3, 0] + wy * cam[3, 1] + wz * cam[3, 2]) / cos
-        px = np.int64(np.floor((x - left) / pw))
-        py = np.int64(np.floor((top - y) / ph))
-        if not (px >= crop[0] and px < crop[2] and py >= crop[1] and py < crop[3]):
-            continue
-        c2 = np.float64(cos) * np.float64(cos)
-        we = 1.0 / (area * c2 * c2)
         fac_z = we * np.float64(cos)
         # light end: Lambert at y towards the camera (importance mode), Veach's adjoint factor
         cy, _, pdf_y_to_l, _, ok = lambert_end(-wx, -wy, -wz, yng, yns, ycg, ycs, b)
@@ -553,6 +560,74 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
 
 
 lambert_splat = _jit(_lambert_splat)
+
+
+def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area, eps, h, weighted,
+                   out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
+    """Technique (1, 1) with emissive triangles alone: light vertex 0 of every path (its
+    record p, n, L, two_sided, pdf_origin; seen: camera rays see it, empty: all do) joined
+    to a pinhole camera, as techniques.join computes it: Le |cos| W_e cos / (pdf d²), the
+    MIS weight against the camera ray that hits the emitter (s = 0, t = 2; the pinhole
+    itself cannot be hit) and the shadow ray from the pinhole. Outputs as lambert_splat."""
+    m = 0
+    for i in range(len(pdf_origin)):
+        if len(seen) and not seen[i]:
+            continue
+        ok, wx, wy, wz, d2, cos, px, py, we = pinhole_land(p[i, 0], p[i, 1], p[i, 2], cam, crop, area)
+        pick = pdf_origin[i]
+        if not (ok and pick > 0):
+            continue
+        fac_z = we * np.float64(cos)
+        # the emitter towards the camera: Le |cos| where it emits on that side
+        c_y = -(wx * n[i, 0] + wy * n[i, 1] + wz * n[i, 2])
+        if not (two_sided[i] or c_y > 0):
+            continue
+        le = abs(c_y)
+        f = np.float32(fac_z * (1.0 / pick) / d2)
+        vr, vg, vb = (L[i, 0] * le) * f, (L[i, 1] * le) * f, (L[i, 2] * le) * f
+        if not max(vr, vg, vb) > 0:
+            continue
+        w = 1.0
+        if weighted:
+            w = 1.0 / (1.0 + mis(fac_z * abs(np.float64(c_y)) / d2 / pick, h))
+        keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
+        out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
+        ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
+        shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], p[i, 0] + n[i, 0] * ey, p[i, 1] + n[i, 1] * ey,
+                   p[i, 2] + n[i, 2] * ey, m, ray_o, ray_d, ray_t)
+        m += 1
+    return m
+
+
+emitter_splat = _jit(_emitter_splat)
+
+
+def _clear_rows(clear, out_i, value, weight, idx, pixel_of, px, sample, pixel, val, wt):
+    """The rows of a connection kernel's outputs whose shadow ray is clear (Embree's
+    occlusion answer `clear` non-zero) and whose value and weight are finite (the film
+    never sees others: integrators.collect), compacted: the camera sample idx[out_i], its
+    pixel (px: the kernel's own, if any; else pixel_of[sample]), the value and the weight
+    as float32. Returns the count kept and the count dropped as non-finite."""
+    n = 0
+    dropped = 0
+    own = len(px) > 0
+    for r in range(len(clear)):
+        if clear[r] == 0:
+            continue
+        vr, vg, vb, w = value[r, 0], value[r, 1], value[r, 2], weight[r]
+        if not (np.isfinite(vr) and np.isfinite(vg) and np.isfinite(vb) and np.isfinite(w)):
+            dropped += 1
+            continue
+        k = idx[out_i[r]]
+        sample[n] = k
+        pixel[n] = px[r] if own else pixel_of[k]
+        val[n, 0], val[n, 1], val[n, 2] = vr, vg, vb
+        wt[n] = np.float32(w)
+        n += 1
+    return n, dropped
+
+
+clear_rows = _jit(_clear_rows)
 
 
 # --- the film

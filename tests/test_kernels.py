@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from core import kernels
-from core.canonical import cornell_box
+from core.canonical import cornell_box, quads
 from core.integrators import techniques
 from core import film, paths
 from core.bsdfs import diffuse
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.sampling import uniform
-from core.scene import Material, PinholeCamera
+from core.scene import Material, Mesh, PinholeCamera
 from core.sensors.pinhole import Pinhole
 
 from test_adjoint import smooth_sphere_scene
@@ -27,18 +27,21 @@ pytestmark = pytest.mark.skipif(kernels.numba is None, reason="kernels off (numb
 
 
 def _glowing_box():
-    """The Cornell box whose short block emits too (two-sided mesh emission)."""
+    """The Cornell box whose short block emits too (two-sided mesh emission), and a glowing
+    panel whose normal faces away from the camera (it is seen by its back)."""
     scene = cornell_box(20, 20)
     scene.materials.append(Material("glow", scene.materials[0].bsdf, emission=(2.0, 2.0, 2.0)))
     for m in scene.meshes:
         if m.name == "short_block":
             m.material = len(scene.materials) - 1
+    p, i = quads([[[380, 350, 100], [480, 350, 100], [480, 450, 100], [380, 450, 100]]])    # normal +z
+    scene.meshes.append(Mesh(p, i, len(scene.materials) - 1, name="panel"))
     return scene
 
 
 SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box}
 KERNELS = {"join": (techniques, "_fused_lambert_join"), "nee": (techniques, "_fused_lambert_nee"),
-           "splat": (techniques, "_fused_lambert_splat"),
+           "splat": (techniques, "_fused_lambert_splat"), "emitter_splat": (techniques, "_fused_emitter_splat"),
            "reverse": (paths, "_fused_reverse")}
 
 
@@ -71,8 +74,9 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     on = render(s, settings)
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
-    expected = {"pt": {"nee", "joinable", "rays", "sample", "extend"}, "lt": {"splat", "joinable", "sample", "points", "extend"},
-                "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "reverse", "points", "extend"}}[integrator]
+    expected = {"pt": {"nee", "joinable", "rays", "sample", "extend"},
+                "lt": {"splat", "emitter_splat", "joinable", "sample", "points", "extend"},
+                "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "emitter_splat", "reverse", "points", "extend"}}[integrator]
     expected.add("triangles")
     if integrator != "pt":           # light paths start by kernel
         expected.add("emission")
@@ -122,7 +126,7 @@ def test_lambert_sample_matches_numpy():
 @pytest.mark.parametrize("scene", ["cornell", "glowing"])
 def test_triangle_points_match_numpy(monkeypatch, scene):
     """Emitters.sample_position with and without its kernel: the same emitter, point and
-    densities (the glowing box has 12 emissive triangles: the binary search's case)."""
+    densities (the glowing box has 14 emissive triangles: the binary search's case)."""
     prep = PreparedScene(SCENES[scene]())
     em = prep.emitters
     assert em.n_lights == 0 and (len(em.cdf) > 8) == (scene == "glowing")
@@ -185,3 +189,44 @@ def test_ray_query_kernels_match_numpy(monkeypatch):
     np.testing.assert_array_equal(a[0], b[0])
     assert 0 < len(sel_b) < n
     np.testing.assert_array_equal(sel_a, sel_b)
+
+
+@pytest.mark.parametrize("own_pixels", [False, True])
+def test_clear_rows_match_numpy(monkeypatch, own_pixels):
+    """A connection kernel's outputs to the film's entries (shadow rays, then the drop of
+    non-finite rows that integrators.collect counts), by kernel and by numpy: the same
+    samples, pixels, values and weights, and the same count dropped."""
+    from core.integrators import collect
+    from core.geometry import vectors
+    prep = PreparedScene(SCENES["cornell"]())
+    rng = np.random.default_rng(13)
+    m, N = 6000, 9000
+    o = np.asfortranarray(rng.uniform(0, 550, (m, 3)).astype(np.float32))
+    d = rng.normal(size=(m, 3)).astype(np.float32)
+    d = np.asfortranarray(d / np.linalg.norm(d, axis=1, keepdims=True))
+    value = vectors(m)
+    value[:] = rng.random((m, 3), dtype=np.float32)
+    value[rng.random(m) < 0.05, 1] = np.nan
+    value[rng.random(m) < 0.05, 2] = np.inf
+    weight = rng.random(m)
+    weight[rng.random(m) < 0.05] = np.nan
+    out = (rng.permutation(m).astype(np.intp), value, weight, o, d, rng.uniform(1, 400, m).astype(np.float32))
+
+    class Cam:
+        pixel = rng.integers(0, 400, N)
+
+    idx = np.sort(rng.choice(N, m, replace=False)).astype(np.intp)
+    px = rng.integers(0, 400, m) if own_pixels else None
+
+    def entries():
+        items = []
+        collect(items, 2, 2, techniques._fused_visible(prep, Cam, idx, m - 7, out, px))
+        return items[0]
+
+    a = entries()
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    b = entries()
+    assert 0 < b[5] < m and 0.1 * m < len(b[2]) < 0.9 * m       # some dropped, some blocked
+    assert a[5] == b[5]
+    for x, y in zip(a[2:5], b[2:5]):
+        np.testing.assert_array_equal(x, y)

@@ -10,7 +10,13 @@ import numpy as np
 def collect(items: list, s: int, t: int, c) -> None:
     """Keep a technique's contributions, dropping any non-finite value (never filmed; the
     film counts them)."""
-    if c is None or not len(c.sample):
+    if c is None:
+        return
+    if getattr(c, "dropped", -1) >= 0:         # checked by the kernel that compacted it
+        if len(c.sample) or c.dropped:
+            items.append((s, t, c.pixel, c.value, c.weight, c.dropped))
+        return
+    if not len(c.sample):
         return
     value, weight, pixel = c.value, c.weight, c.pixel
     f = np.isfinite(value)

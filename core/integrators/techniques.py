@@ -33,6 +33,7 @@ class Contribution:
     pixel: np.ndarray      # (M,) crop pixel it lands in
     value: np.ndarray      # (M, 3) unweighted estimate f / p of the technique
     weight: np.ndarray     # (M,) MIS weight
+    dropped: int = -1      # non-finite rows already taken out (by a kernel), or -1: not checked
 
 
 def _unit(a, b):
@@ -192,6 +193,8 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
             c = _fused_lambert_join(scene, cam, light, s, t, heuristic)
             if c is not False:
                 return c
+        if s == 1 and t == 1 and kernels.ENABLED and type(scene.camera) is Pinhole and is_plain(light.light):
+            return _fused_emitter_splat(scene, light, heuristic, scope != "lt")
         sel = np.ones(N, bool)
         if t >= 2:
             sel &= _joinable(scene, cam, t - 1)[0]
@@ -467,6 +470,15 @@ def _fused_visible(scene, cam, idx, m, out, pixel=None):
     if m == 0:
         return None
     # the first m rows of each output (views: Embree reads strided batches)
+    if kernels.ENABLED:     # the lines below and collect's finiteness check, in one pass
+        clear = scene.accel.occlusion(ray_o[:m], ray_d[:m], ray_t[:m])
+        sample, px, val, wt = np.empty(m, np.intp), np.empty(m, np.int64), vectors(m), np.empty(m, np.float32)
+        none = np.empty(0, np.int64)
+        n, dropped = kernels.clear_rows(clear, out_i, value, weight, idx, cam.pixel if pixel is None else none,
+                                        none if pixel is None else pixel[:m], sample, px, val, wt)
+        if n == 0 and dropped == 0:
+            return None
+        return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
     vis = scene.accel.visible(ray_o[:m], ray_d[:m], ray_t[:m])
     if vis.all():
         k, value, weight = out_i[:m], value[:m], weight[:m]
@@ -490,18 +502,44 @@ def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
     if y_rows is None:
         return False
     c = scene.camera
-    cam = np.zeros((5, 4), np.float32)
-    cam[:4, :3] = c.position, c.forward, c.right, c.up
-    cam[4] = c.center_x - c.half_w, c.center_y + c.half_h, c.pixel_w, c.pixel_h
     zeros = _zeros(light)
     slots = _mis_slots(light, s - 1, zeros) if weighted else (zeros,) * 6 + (False,)
     n = len(idx)
     out = _fused_outputs(n)
     px = np.empty(n, np.int64)
-    m = kernels.lambert_splat(*y_rows, idx, cam, np.array(c.crop, np.int64), c.crop_width, float(c.area),
+    m = kernels.lambert_splat(*y_rows, idx, _pinhole_table(c), np.array(c.crop, np.int64), c.crop_width, float(c.area),
                               float(scene.eps), kernels.HEURISTIC_CODE[heuristic], weighted, *slots,
                               out[0], px, *out[1:])
     return _fused_visible(scene, light, idx, m, out, px)
+
+
+def _pinhole_table(c):
+    """A pinhole as the splat kernels read it: position, forward, right and up (rows 0-3)
+    and the film's left and top edges and a pixel's width and height on the plane at
+    distance 1 (row 4)."""
+    cam = np.zeros((5, 4), np.float32)
+    cam[:4, :3] = c.position, c.forward, c.right, c.up
+    cam[4] = c.center_x - c.half_w, c.center_y + c.half_h, c.pixel_w, c.pixel_h
+    return cam
+
+
+def _fused_emitter_splat(scene, light, heuristic, weighted):
+    """connect for s = t = 1 (light vertex 0 to the pinhole) when every light vertex 0 is
+    on an emissive triangle, by one kernel (core.kernels.emitter_splat: join's formulas
+    for them)."""
+    rec, c = light.light, scene.camera
+    seen = rec.camera_visible
+    if seen.strides[0] == 0:          # one flag for all (a broadcast)
+        if len(seen) and not seen[0]:
+            return None
+        seen = np.empty(0, bool)
+    n = light.N
+    out = _fused_outputs(n)
+    px = np.empty(n, np.int64)
+    m = kernels.emitter_splat(rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_origin, seen, _pinhole_table(c),
+                              np.array(c.crop, np.int64), c.crop_width, float(c.area), float(scene.eps),
+                              kernels.HEURISTIC_CODE[heuristic], weighted, out[0], px, *out[1:])
+    return _fused_visible(scene, light, np.arange(n), m, out, px)
 
 
 def _nee_kernel(scene) -> bool:
