@@ -69,8 +69,9 @@ def stack3(x, y, z, dtype=np.float32) -> np.ndarray:
 
 
 def _column_major(a: np.ndarray) -> bool:
-    # a one-row table is both C and F contiguous: its gathers are column-major batches too
-    return a.ndim == 2 and a.flags.f_contiguous
+    # each component one contiguous run: column-major batches and their first rows (a
+    # one-row table is both C and F contiguous: its gathers are column-major batches too)
+    return a.ndim == 2 and (a.flags.f_contiguous or (a.strides[0] == a.itemsize and a.shape[1] > 1))
 
 
 def rows(a: np.ndarray, idx) -> np.ndarray:

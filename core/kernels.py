@@ -672,21 +672,27 @@ def _hit_triangles(prim, geom, tri):
 hit_triangles = _jit(_hit_triangles)
 
 
-def _facing_planes(o, d, normals, offsets, out):
-    """paths._may_face_light_shape: the rays moving against one of the planes' normals
-    from in front of it (offsets include the tolerance), compacted; returns the count."""
+def _facing_rays(o, d, tri, dist, normals, offsets, sel, oo, ds, far):
+    """paths._may_face_light_shape and the gathers after it: the rays moving against one
+    of the planes' normals from in front of it (offsets include the tolerance), compacted
+    with their origin, direction and the distance to their hit (inf on a miss: tri -1);
+    returns the count."""
     m = 0
     for i in range(o.shape[0]):
         for q in range(normals.shape[0]):
             nx, ny, nz = normals[q, 0], normals[q, 1], normals[q, 2]
             if d[i, 0] * nx + d[i, 1] * ny + d[i, 2] * nz < 0 and o[i, 0] * nx + o[i, 1] * ny + o[i, 2] * nz > offsets[q]:
-                out[m] = i
+                sel[m] = i
+                for j in range(3):
+                    oo[m, j] = o[i, j]
+                    ds[m, j] = d[i, j]
+                far[m] = dist[i] if tri[i] >= 0 else np.float32(np.inf)
                 m += 1
                 break
     return m
 
 
-facing_planes = _jit(_facing_planes)
+facing_rays = _jit(_facing_rays)
 
 
 def _emission_directions(n, two_sided, u, cos_phi, sin_phi, d, pdf):

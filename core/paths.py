@@ -201,11 +201,13 @@ class Crossing:
         self.p, self.n, self.wprev, self.d2prev, self.beta, self.pdf_fwd = p, n, wprev, d2prev, beta, pdf_fwd
 
 
-def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
-    """Find the lights (shapes, spheres) camera rays o + (0, tmax) d pass through and keep
-    a Crossing for those whose emitting side faces the ray (prev: the rays' last vertex).
-    Paths of one edge skip lights hidden from the camera."""
+def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, prev):
+    """Find the lights (shapes, spheres) camera rays o + (0, tmax) d pass through, tmax
+    the distance to their hit (tri, dist; inf on a miss), and keep a Crossing for those
+    whose emitting side faces the ray (prev: the rays' last vertex). Paths of one edge
+    skip lights hidden from the camera."""
     em = scene.emitters
+    tmax = None
     eps = float(scene.eps)
     inf = sub.inf0[idx] if depth == 1 else None
 
@@ -223,8 +225,16 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
                                       p, n, w, d2, rows(beta, sel), fwd))
 
     if scene.accel.n_light_triangles:
-        sel = _may_face_light_shape(scene, o, d)
-        oo, far, ds = rows(o, sel), tmax[sel], rows(d, sel)
+        normals, offsets = _light_plane_rows(scene)
+        if kernels.ENABLED and normals is not None:    # the lines below in one pass
+            n = len(o)
+            sel, oo, ds, far = np.empty(n, np.intp), vectors(n), vectors(n), np.empty(n, np.float32)
+            m = kernels.facing_rays(o, d, tri, dist, normals, offsets, sel, oo, ds, far)
+            sel, oo, ds, far = sel[:m], oo[:m], ds[:m], far[:m]
+        else:
+            tmax = np.where(tri >= 0, dist, np.float32(np.inf))
+            sel = _may_face_light_shape(scene, o, d)
+            oo, far, ds = rows(o, sel), tmax[sel], rows(d, sel)
         for _ in range(MAX_CROSSINGS):
             ltri, lt = scene.accel.intersect_lights(oo, ds, far)
             h = np.flatnonzero(ltri >= 0)
@@ -237,6 +247,8 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
             oo = scene.offset(p, n, ds)                     # through the shape, on along the ray
             far = (far - lt).astype(np.float32)
     if len(em.spheres):
+        if tmax is None:
+            tmax = np.where(tri >= 0, dist, np.float32(np.inf))
         sel = np.arange(len(idx))
         tmin = np.full(len(idx), eps)
         for _ in range(MAX_CROSSINGS):
@@ -271,6 +283,22 @@ def _light_planes(scene):
     return planes
 
 
+def _light_plane_rows(scene):
+    """The light planes as the kernels read them: float32 unit normals and offsets less
+    _may_face_light_shape's tolerance; (None, None) when there are too many planes."""
+    rows_ = scene.__dict__.get("_light_plane_rows")
+    if rows_ is None:
+        planes = _light_planes(scene)
+        if planes is None:
+            rows_ = (None, None)
+        else:
+            tol = 4.0 * float(scene.eps)
+            rows_ = (np.ascontiguousarray(planes[0], np.float32),
+                     np.array([np.float32(off - tol) for off in planes[1]], np.float32))
+        scene.__dict__["_light_plane_rows"] = rows_
+    return rows_
+
+
 def _may_face_light_shape(scene, o, d):
     """Rays (indices) that can meet the emitting front of a light shape: moving against
     its normal from in front of its plane (the rest only pass backs, which record nothing
@@ -279,11 +307,6 @@ def _may_face_light_shape(scene, o, d):
     if planes is None:
         return np.arange(len(o))
     tol = 4.0 * float(scene.eps)
-    if kernels.ENABLED:        # the loop below in one pass
-        normals = np.ascontiguousarray(planes[0], np.float32)
-        offsets = np.array([np.float32(off - tol) for off in planes[1]], np.float32)
-        out = np.empty(len(o), np.intp)
-        return out[:kernels.facing_planes(o, d, normals, offsets, out)]
     may = np.zeros(len(o), bool)
     for n, off in zip(*planes):
         # in float32 (no promotion of o): its rounding is far below the tolerance
@@ -339,11 +362,10 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     while len(idx) and depth < max_vertices:
         tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
         tri = tri.astype(np.intp, copy=False)      # numpy indexes with int32 arrays ~3x slower
-        if crossings or lens is not None:
-            tmax = np.where(tri >= 0, dist, inf32)
         if crossings:
-            _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev_p)
+            _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, prev_p)
         if lens is not None:
+            tmax = np.where(tri >= 0, dist, inf32)
             crossed, z = lens.intersect_lens(o, d, tmax)
             if crossed.any():
                 c = np.nonzero(crossed)[0]

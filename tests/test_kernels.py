@@ -18,7 +18,7 @@ from core.bsdfs import diffuse
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.sampling import uniform
-from core.scene import Material, Mesh, PinholeCamera
+from core.scene import Environment, Material, Mesh, PinholeCamera
 from core.sensors.pinhole import Pinhole
 
 from test_adjoint import smooth_sphere_scene
@@ -39,7 +39,17 @@ def _glowing_box():
     return scene
 
 
-SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box}
+def _sky_box():
+    """The Cornell box under an environment light: camera rays that leave by the open
+    front become vertices at infinity between the hits the walk's kernel stores, and s = 0
+    reads them."""
+    scene = cornell_box(20, 20)
+    scene.lights.append(Environment(color=(0.3, 0.4, 0.5), strength=2.0))
+    return scene
+
+
+SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box,
+          "sky": _sky_box}
 KERNELS = {"join": (techniques, "_fused_lambert_join"), "nee": (techniques, "_fused_lambert_nee"),
            "splat": (techniques, "_fused_lambert_splat"), "emitter_splat": (techniques, "_fused_emitter_splat"),
            "reverse": (paths, "_fused_reverse")}
@@ -66,7 +76,7 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     monkeypatch.setattr(kernels, "joinable", spy("joinable", kernels.joinable))
     monkeypatch.setattr(kernels, "pinhole_rays", spy("rays", kernels.pinhole_rays))
     monkeypatch.setattr(kernels, "hit_triangles", spy("triangles", kernels.hit_triangles))
-    monkeypatch.setattr(kernels, "facing_planes", spy("planes", kernels.facing_planes))
+    monkeypatch.setattr(kernels, "facing_rays", spy("planes", kernels.facing_rays))
     monkeypatch.setattr(kernels, "emission_directions", spy("emission", kernels.emission_directions))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
@@ -84,6 +94,8 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
         expected.add("planes")
     if scene != "smooth":            # the walk's hit kernel is for flat shading
         expected.add("hits")
+    if scene == "sky":               # the emitter kernels are for scenes lit by triangles alone
+        expected -= {"nee", "points", "emission", "emitter_splat"}
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0
@@ -181,14 +193,21 @@ def test_ray_query_kernels_match_numpy(monkeypatch):
     d = rng.normal(size=(n, 3)).astype(np.float32)
     d = np.asfortranarray(d / np.linalg.norm(d, axis=1, keepdims=True))
     a = prep.accel.intersect(o, d)
-    sel_a = paths._may_face_light_shape(prep, o, d)
     monkeypatch.setattr(kernels, "ENABLED", False)
     b = prep.accel.intersect(o, d)
-    sel_b = paths._may_face_light_shape(prep, o, d)
     assert 0.1 < (b[0] >= 0).mean() < 0.9
     np.testing.assert_array_equal(a[0], b[0])
-    assert 0 < len(sel_b) < n
-    np.testing.assert_array_equal(sel_a, sel_b)
+    # the rays that may face a light shape, with their segments up to the hit
+    tri, dist = b[0], b[1]
+    sel = paths._may_face_light_shape(prep, o, d)
+    assert 0 < len(sel) < n
+    expected = (sel, o[sel], d[sel], np.where(tri >= 0, dist, np.float32(np.inf))[sel])
+    normals, offsets = paths._light_plane_rows(prep)
+    got = (np.empty(n, np.intp), np.asfortranarray(np.empty((n, 3), np.float32)), np.asfortranarray(np.empty((n, 3), np.float32)),
+           np.empty(n, np.float32))
+    m = kernels.facing_rays(o, d, tri, dist, normals, offsets, *got)
+    for x, y in zip(got, expected):
+        np.testing.assert_array_equal(x[:m], y)
 
 
 @pytest.mark.parametrize("own_pixels", [False, True])
