@@ -3,8 +3,8 @@ PT and BPT (technique films off). Prints samples/s, rays/s and the share of wall
 inside Embree, for worker processes (the default) and, as the baseline of the same run,
 worker threads. Figures only: nothing here is asserted.
 
-The workers are started (and their start-up timed) before the measured renders: a Python
-session, or a Blender, pays that once; renders after the first reuse them.
+The workers are started and warmed (a full batch each; timed) before the measured renders:
+a Python session, or a Blender, pays that once; renders after the first reuse them.
 
 Last, one thread each, Duality's path tracer against `bare_walk`: the least numpy a diffuse
 path tracer with next-event estimation needs, a reference for the Embree share a walk of
@@ -91,14 +91,21 @@ def main(argv=None) -> int:
     scene = PreparedScene(cornell_box(args.size, args.size))
     modes = args.parallel.split(",")
     print(f"Cornell box {args.size}x{args.size}, {args.spp} spp, max length {args.max_length}")
-    if "processes" in modes:
-        t0 = time.perf_counter()
-        # one pass of each integrator: the workers load (or, after a code change, compile)
-        # the kernels each uses (core/kernels.py)
+    # warm-up, as a session's first render: a full batch of each integrator on every
+    # worker (process or thread), which loads (after a code change, compiles) the kernels
+    # it uses (core/kernels.py) and grows the memory to a batch's size. A single 1-spp batch
+    # warmed one worker only: the other paid its start in the measured render (~3 points)
+    t0 = time.perf_counter()
+    workers = args.threads or min(2, os.cpu_count() or 1)
+    warm_spp = -(-workers * RenderSettings().batch_size // scene.camera.n_pixels)
+    warnings = []
+    for mode in modes:
         for name in args.integrators.split(","):
-            warm = render(scene, RenderSettings(integrator=name, spp=1, threads=args.threads, parallel="processes"))
-        print(f"worker start-up (once per session): {time.perf_counter() - t0:.2f} s"
-              + (f"; {warm.warnings}" if warm.warnings else ""))
+            warm = render(scene, RenderSettings(integrator=name, spp=warm_spp, max_length=args.max_length,
+                                                threads=args.threads, parallel=mode))
+            warnings += warm.warnings
+    print(f"start-up and warm-up (once per session): {time.perf_counter() - t0:.2f} s"
+          + (f"; {warnings}" if warnings else ""))
     print(f"{'integrator':>10} {'workers':>10} {'wall s':>8} {'Msamples/s':>11} {'Mrays/s':>8} {'embree share':>13}")
     rows = {}
     for name in args.integrators.split(","):
