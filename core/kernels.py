@@ -515,6 +515,20 @@ def _pinhole_land(yx, yy, yz, cam, crop, area):
 pinhole_land = _jit(_pinhole_land, inline="always")
 
 
+def _splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yx, yy, yz, nx, ny, nz, c, eps,
+               out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
+    """Row m of a splat kernel's outputs: keep's row, the crop pixel (px, py) and the
+    shadow ray from the pinhole to y, nudged off y's surface (normal n) to the side that
+    faces the camera (c: the cosine there)."""
+    keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
+    out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
+    e = np.float32(eps) if c >= 0 else np.float32(-eps)
+    shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], yx + nx * e, yy + ny * e, yz + nz * e, m, ray_o, ray_d, ray_t)
+
+
+splat_row = _jit(_splat_row, inline="always")
+
+
 def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, eps, h, weighted,
                    ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
@@ -549,12 +563,8 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
             m_y = mis(fac_z * abs(np.float64(cy)) / d2 / ly_fwd[k], h)
             m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
             w = 1.0 / (1.0 + rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s))
-        keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
-        out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
-        # shadow ray from the pinhole to y, nudged off y's surface towards the camera
-        ey = np.float32(eps) if cy >= 0 else np.float32(-eps)
-        shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], yp[b, 0] + yng[b, 0] * ey, yp[b, 1] + yng[b, 1] * ey,
-                   yp[b, 2] + yng[b, 2] * ey, m, ray_o, ray_d, ray_t)
+        splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yp[b, 0], yp[b, 1], yp[b, 2],
+                  yng[b, 0], yng[b, 1], yng[b, 2], cy, eps, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -590,11 +600,8 @@ def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area
         w = 1.0
         if weighted:
             w = 1.0 / (1.0 + mis(fac_z * abs(np.float64(c_y)) / d2 / pick, h))
-        keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
-        out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
-        ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
-        shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], p[i, 0] + n[i, 0] * ey, p[i, 1] + n[i, 1] * ey,
-                   p[i, 2] + n[i, 2] * ey, m, ray_o, ray_d, ray_t)
+        splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, p[i, 0], p[i, 1], p[i, 2],
+                  n[i, 0], n[i, 1], n[i, 2], c_y, eps, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
         m += 1
     return m
 
