@@ -3,8 +3,9 @@ PT and BPT (technique films off). Prints samples/s, rays/s and the share of wall
 inside Embree, for worker processes (the default) and, as the baseline of the same run,
 worker threads. Figures only: nothing here is asserted.
 
-The workers are started and warmed (a full batch each; timed) before the measured renders:
-a Python session, or a Blender, pays that once; renders after the first reuse them.
+First a session's first render (the workers start inside it), then the workers are warmed
+(a full batch each) before the measured renders: a Python session, or a Blender, pays that
+once; renders after the first reuse them.
 
 Last, one thread each, Duality's path tracer against `bare_walk`: the least numpy a diffuse
 path tracer with next-event estimation needs, a reference for the Embree share a walk of
@@ -91,6 +92,13 @@ def main(argv=None) -> int:
     scene = PreparedScene(cornell_box(args.size, args.size))
     modes = args.parallel.split(",")
     print(f"Cornell box {args.size}x{args.size}, {args.spp} spp, max length {args.max_length}")
+    first = args.integrators.split(",")[0]
+    if modes[0] == "processes":
+        # a session's first render, as an artist's first F12: the workers start inside it
+        s = render(scene, RenderSettings(integrator=first, spp=args.spp, max_length=args.max_length,
+                                         threads=args.threads, seed=1, parallel="processes")).stats
+        print(f"session's first render ({first}, workers starting): {s['wall_seconds']:.2f} s, "
+              f"{s['samples_per_second'] / 1e6:.3f} M samples/s, {s['embree_share']:.1%} in Embree")
     # warm-up, as a session's first render: a full batch of each integrator on every
     # worker (process or thread), which loads (after a code change, compiles) the kernels
     # it uses (core/kernels.py) and grows the memory to a batch's size. A single 1-spp batch
@@ -104,7 +112,7 @@ def main(argv=None) -> int:
             warm = render(scene, RenderSettings(integrator=name, spp=warm_spp, max_length=args.max_length,
                                                 threads=args.threads, parallel=mode))
             warnings += warm.warnings
-    print(f"start-up and warm-up (once per session): {time.perf_counter() - t0:.2f} s"
+    print(f"warm-up (a full batch per worker and integrator): {time.perf_counter() - t0:.2f} s"
           + (f"; {warnings}" if warnings else ""))
     print(f"{'integrator':>10} {'workers':>10} {'wall s':>8} {'Msamples/s':>11} {'Mrays/s':>8} {'embree share':>13}")
     rows = {}
