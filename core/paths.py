@@ -284,8 +284,9 @@ def _light_planes(scene):
 
 
 def _light_plane_rows(scene):
-    """The light planes as the kernels read them: float32 unit normals and offsets less
-    _may_face_light_shape's tolerance; (None, None) when there are too many planes."""
+    """The light planes in float32, as the ray tests read them: unit normals and offsets
+    less a tolerance of 4 eps (a ray starting on a plane counts as in front of it);
+    (None, None) when there are too many planes."""
     rows_ = scene.__dict__.get("_light_plane_rows")
     if rows_ is None:
         planes = _light_planes(scene)
@@ -303,15 +304,13 @@ def _may_face_light_shape(scene, o, d):
     """Rays (indices) that can meet the emitting front of a light shape: moving against
     its normal from in front of its plane (the rest only pass backs, which record nothing
     and stay behind every front they could meet). All rays when there are many planes."""
-    planes = _light_planes(scene)
-    if planes is None:
+    normals, offsets = _light_plane_rows(scene)
+    if normals is None:
         return np.arange(len(o))
-    tol = 4.0 * float(scene.eps)
     may = np.zeros(len(o), bool)
-    for n, off in zip(*planes):
+    for n32, off32 in zip(normals, offsets):
         # in float32 (no promotion of o): its rounding is far below the tolerance
-        n32 = n.astype(np.float32)
-        may |= (dotc(d, n32) < 0) & (dotc(o, n32) > np.float32(off - tol))
+        may |= (dotc(d, n32) < 0) & (dotc(o, n32) > off32)
     return np.flatnonzero(may)
 
 
