@@ -32,8 +32,14 @@ def _venv(version):
     if os.path.exists(marker) and open(marker).read().split() == pins:
         return python
     subprocess.run([sys.executable, "-m", "venv", "--clear", path], check=True, timeout=300)
-    r = subprocess.run([python, "-m", "pip", "install", "-q", "--disable-pip-version-check"] + pins,
-                       capture_output=True, text=True, timeout=1200)
+    for retry in (False, True):
+        # a second try downloads afresh: a ~300 MB wheel once arrived corrupted (pip: "do not
+        # match the hashes") and installed fine a minute later
+        r = subprocess.run([python, "-m", "pip", "install", "-q", "--disable-pip-version-check"]
+                           + (["--no-cache-dir"] if retry else []) + pins,
+                           capture_output=True, text=True, timeout=1200)
+        if r.returncode == 0:
+            break
     if r.returncode != 0:
         pytest.fail(f"could not install {' '.join(pins)} into {path} (set DUALITY_SKIP_LTS=1 "
                     f"to skip):\n{r.stderr[-3000:]}")
@@ -48,7 +54,7 @@ def test_addon_suites_in_lts_bpy_module(version, tmp_path):
     python = _venv(version)
     env = dict(os.environ, PYTHONPATH=ROOT, HOME=str(tmp_path),
                BLENDER_USER_CONFIG=str(tmp_path / "config"), BLENDER_USER_SCRIPTS=str(tmp_path / "scripts"))
-    r = subprocess.run([python, "-c", f"import bpy; print('BLENDER', bpy.app.version_string)"],
+    r = subprocess.run([python, "-c", "import bpy; print('BLENDER', bpy.app.version_string)"],
                        capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0 and f"BLENDER {version[:3]}" in r.stdout, r.stdout + r.stderr
     r = subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--rootdir", ROOT]
