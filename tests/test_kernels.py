@@ -211,12 +211,13 @@ def test_ray_query_kernels_match_numpy(monkeypatch):
 
 
 @pytest.mark.parametrize("own_pixels", [False, True])
-def test_clear_rows_match_numpy(monkeypatch, own_pixels):
-    """A connection kernel's outputs to the film's entries (shadow rays, then the drop of
-    non-finite rows that integrators.collect counts), by kernel and by numpy: the same
-    samples, pixels, values and weights, and the same count dropped."""
+def test_clear_rows_match_numpy(own_pixels):
+    """A connection kernel's outputs to the film's entries by kernel (shadow rays, then
+    the drop of non-finite rows that integrators.collect does for numpy contributions)
+    and by numpy (Accel.visible, the gathers, collect): the same pixels, values and
+    weights, and the same count dropped."""
     from core.integrators import collect
-    from core.geometry import vectors
+    from core.geometry import rows, vectors
     prep = PreparedScene(SCENES["cornell"]())
     rng = np.random.default_rng(13)
     m, N = 6000, 9000
@@ -229,22 +230,23 @@ def test_clear_rows_match_numpy(monkeypatch, own_pixels):
     value[rng.random(m) < 0.05, 2] = np.inf
     weight = rng.random(m)
     weight[rng.random(m) < 0.05] = np.nan
-    out = (rng.permutation(m).astype(np.intp), value, weight, o, d, rng.uniform(1, 400, m).astype(np.float32))
+    out_i = rng.permutation(m).astype(np.intp)
+    out = (out_i, value, weight, o, d, rng.uniform(1, 400, m).astype(np.float32))
 
     class Cam:
         pixel = rng.integers(0, 400, N)
 
     idx = np.sort(rng.choice(N, m, replace=False)).astype(np.intp)
     px = rng.integers(0, 400, m) if own_pixels else None
-
-    def entries():
-        items = []
-        collect(items, 2, 2, techniques._fused_visible(prep, Cam, idx, m - 7, out, px))
-        return items[0]
-
-    a = entries()
-    monkeypatch.setattr(kernels, "ENABLED", False)
-    b = entries()
+    n = m - 7                        # the kernel's count: its outputs are longer
+    a = []
+    collect(a, 2, 2, techniques._fused_visible(prep, Cam, idx, n, out, px))
+    # numpy: the clear rows, their paths' pixels, then collect's check of a plain Contribution
+    v = np.flatnonzero(prep.accel.visible(o[:n], d[:n], out[5][:n]))
+    sample = idx[out_i[v]]
+    b = []
+    collect(b, 2, 2, techniques.Contribution(sample, Cam.pixel[sample] if px is None else px[v], rows(value, v), weight[v]))
+    a, b = a[0], b[0]
     assert 0 < b[5] < m and 0.1 * m < len(b[2]) < 0.9 * m       # some dropped, some blocked
     assert a[5] == b[5]
     for x, y in zip(a[2:5], b[2:5]):

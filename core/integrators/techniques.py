@@ -465,32 +465,20 @@ def _fused_outputs(n):
 
 def _fused_visible(scene, cam, idx, m, out, pixel=None):
     """The Contribution of the m rows a connection kernel kept whose shadow ray is clear
-    (pixel: the kernel's own, else the camera paths')."""
+    and whose value and weight are finite (pixel: the kernel's own, else the camera
+    paths'), compacted by core.kernels.clear_rows; `dropped` counts the non-finite ones."""
     out_i, value, weight, ray_o, ray_d, ray_t = out
     if m == 0:
         return None
     # the first m rows of each output (views: Embree reads strided batches)
-    if kernels.ENABLED:     # the lines below and collect's finiteness check, in one pass
-        clear = scene.accel.occlusion(ray_o[:m], ray_d[:m], ray_t[:m])
-        sample, px, val, wt = np.empty(m, np.intp), np.empty(m, np.int64), vectors(m), np.empty(m, np.float32)
-        none = np.empty(0, np.int64)
-        n, dropped = kernels.clear_rows(clear, out_i, value, weight, idx, cam.pixel if pixel is None else none,
-                                        none if pixel is None else pixel[:m], sample, px, val, wt)
-        if n == 0 and dropped == 0:
-            return None
-        return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
-    vis = scene.accel.visible(ray_o[:m], ray_d[:m], ray_t[:m])
-    if vis.all():
-        k, value, weight = out_i[:m], value[:m], weight[:m]
-        pixel = pixel[:m] if pixel is not None else None
-    else:
-        v = np.flatnonzero(vis)
-        if not len(v):
-            return None
-        k, value, weight = out_i[v], rows(value, v), weight[v]
-        pixel = pixel[v] if pixel is not None else None
-    sample = idx[k]
-    return Contribution(sample, cam.pixel[sample] if pixel is None else pixel, value, weight)
+    clear = scene.accel.occlusion(ray_o[:m], ray_d[:m], ray_t[:m])
+    sample, px, val, wt = np.empty(m, np.intp), np.empty(m, np.int64), vectors(m), np.empty(m, np.float32)
+    none = np.empty(0, np.int64)
+    n, dropped = kernels.clear_rows(clear, out_i, value, weight, idx, cam.pixel if pixel is None else none,
+                                    none if pixel is None else pixel[:m], sample, px, val, wt)
+    if n == 0 and dropped == 0:
+        return None
+    return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
 
 
 def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
