@@ -9,10 +9,13 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 
 
 def _update_passes(self, context):
-    # the compositor and the View Layer list passes only after the engine is asked again
-    view_layer = getattr(context, "view_layer", None)
-    if view_layer is not None and hasattr(view_layer, "update_render_passes"):
-        view_layer.update_render_passes()
+    # The compositor and the View Layer list passes only after the engine is asked again:
+    # every view layer of the scene these settings belong to (the context's view layer may
+    # be another scene's, e.g. a script setting another scene, or the CLI's --scene-name).
+    scene = self.id_data
+    for view_layer in getattr(scene, "view_layers", ()):
+        if hasattr(view_layer, "update_render_passes"):
+            view_layer.update_render_passes()
 
 
 class DualitySceneSettings(bpy.types.PropertyGroup):
