@@ -1,10 +1,11 @@
 """Duality: a bidirectional path tracer as a Blender render engine.
 
 register() always succeeds, even when the core's native modules (numpy, embreex) are
-missing: deps.ensure() (the packaging side) first makes the vendored core and bundled wheels
-importable; whatever still fails is reported by the engine when asked to render, and the
-Sampling panel says so. Blender >= 4.2 reads blender_manifest.toml; bl_info serves the
-legacy add-on installer (3.4 - 4.1).
+missing: deps.ensure() (the packaging side) first makes the bundled wheels importable;
+whatever still fails is reported by the engine when asked to render, and the Sampling panel
+says so. The renderer is imported through _core.py (in the zip, the add-on's own subpackage).
+Blender >= 4.2 reads blender_manifest.toml; bl_info serves the legacy add-on installer
+(3.4 - 4.1).
 """
 
 bl_info = {
@@ -24,7 +25,7 @@ def register():
     global _registered
     if _registered:
         return
-    # deps first: it puts the vendored core/ and the bundled wheels on sys.path (zip installs)
+    # deps first: it makes the bundled wheels importable (zip installs)
     try:
         from . import deps
     except ImportError:               # a source checkout without the packaging helper
@@ -32,9 +33,15 @@ def register():
     if deps is not None:
         deps.ensure()
     from . import engine, properties, ui
-    properties.register()
-    engine.register()
-    ui.register()
+    done = []
+    try:
+        for part in (properties, engine, ui):
+            part.register()
+            done.append(part)
+    except Exception:
+        for part in reversed(done):   # leave nothing half-registered
+            part.unregister()
+        raise
     _registered = True
     problem = engine.dependency_problem()
     if problem:
@@ -42,6 +49,8 @@ def register():
 
 
 def unregister():
+    """Undo everything register() and rendering did: classes, scene.duality, panels, the idle
+    worker processes, the last render's record and the wheels' folders on sys.path."""
     global _registered
     if not _registered:
         return
@@ -49,4 +58,10 @@ def unregister():
     ui.unregister()
     engine.unregister()
     properties.unregister()
+    engine.release()
+    try:
+        from . import deps
+        deps.forget()
+    except ImportError:
+        pass
     _registered = False

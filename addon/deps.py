@@ -9,20 +9,29 @@ Three ways an add-on can find numpy, embreex and OpenImageIO:
     wheels (`wheels/`, `fallback_wheels/` beside this file) into a private folder and put it on
     sys.path. A wheel is a zip of an installed package, so unpacking it is installing it.
 
-Two more jobs: the zip vendors the renderer as core/ beside this file, which must be on
-sys.path (the add-on imports `core`); and Debian's Blender links its own Embree 3, whose
-symbols would capture embreex's calls (see _import_embreex).
+The unpacked folders are trusted only as far as they are checked: each one holds a manifest
+of the files unpacked into it and their sha256, and is verified against it before it goes on
+sys.path (a changed, missing or added file: it is unpacked again); and a folder that another
+user could write into is never used (see _private_folder).
+
+One more job: Debian's Blender links its own Embree 3, whose symbols would capture embreex's
+calls (see _import_embreex). (The vendored renderer needs nothing: the add-on imports it as its
+own subpackage, see _core.py.)
 
 Call ensure() first, before anything imports numpy, embreex or core.
 Standard library only, and no bpy, so it runs before anything else of the add-on and in tests.
 """
 from __future__ import annotations
 
+import atexit
+import hashlib
 import importlib
+import json
 import os
 import platform
 import re
 import shutil
+import stat
 import sys
 import tempfile
 import zipfile
@@ -44,6 +53,7 @@ _WHEEL_RE = re.compile(r"^(?P<dist>[^-]+)-(?P<ver>[^-]+)(-\d[^-]*)?-(?P<py>[^-]+
 # for the user; WARNING names an optional module that does not import.
 MESSAGE: str | None = None
 WARNING: str | None = None
+ADDED_PATHS: list = []      # the unpacked folders ensure() put on sys.path (forget() takes them off)
 
 
 def python_tag() -> str:
@@ -84,32 +94,177 @@ def bundled_wheels(addon_dir: str = HERE) -> dict:
 
 def _vendor_roots(addon_dir: str) -> list:
     """Where unpacked wheels may live: inside the add-on (removed with it), else a user cache
-    for a read-only system-wide install."""
+    for a read-only system-wide install (the last resort, a private temporary folder, is
+    _session_root)."""
     cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return [os.path.join(addon_dir, "_vendor"), os.path.join(cache, "duality", "vendor")]
 
 
+MANIFEST = ".duality-manifest.json"     # inside each unpacked folder: {"wheel", "files": {path: sha256}}
+_SESSION_ROOT: list = []                # the private temporary root, once made
+
+
+def _session_root() -> str:
+    """A folder of this process only (mkdtemp: mode 0700), removed at exit: used when neither
+    the add-on's folder nor the user cache may be used. Unpacks again in every session."""
+    if not _SESSION_ROOT:
+        root = tempfile.mkdtemp(prefix="duality-vendor-")
+        atexit.register(shutil.rmtree, root, True)
+        _SESSION_ROOT.append(root)
+    return _SESSION_ROOT[0]
+
+
+def _unsafe(path: str, own: bool) -> str | None:
+    """Why another user could change what is in the folder `path`, or None. Our own folders
+    (`own`) must belong to this user and be writable by no one else; a folder above them must
+    belong to this user or root and be writable by others only with the sticky bit (as /tmp),
+    so that no one else can rename or replace what is below it."""
+    if not hasattr(os, "getuid"):       # no POSIX owners (the zip bundles Linux wheels only)
+        return None
+    st = os.stat(path)
+    if not stat.S_ISDIR(st.st_mode):
+        return f"{path} is not a folder"
+    uid = os.getuid()
+    open_to_others = st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+    if own:
+        if st.st_uid != uid:
+            return f"{path} belongs to another user (uid {st.st_uid})"
+        if open_to_others:
+            return f"{path} is writable by other users (mode {stat.S_IMODE(st.st_mode):o})"
+        return None
+    if st.st_uid not in (uid, 0):
+        return f"{path} belongs to another user (uid {st.st_uid})"
+    if open_to_others and not st.st_mode & stat.S_ISVTX:
+        return f"{path} is writable by other users (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _private_folder(root: str, sub: str) -> str:
+    """root/sub, made if missing (mode 0700), when only this user can change what is in it
+    (checked up to /, through symbolic links); else OSError saying why."""
+    folder = os.path.join(root, sub)
+    missing = []
+    path = os.path.abspath(folder)
+    while not os.path.exists(path):
+        missing.append(path)
+        path = os.path.dirname(path)
+    for path in reversed(missing):      # os.makedirs gives the folders above the last one umask's mode
+        os.mkdir(path, 0o700)
+    real_root, real = os.path.realpath(root), os.path.realpath(folder)
+    path = real
+    while True:
+        ours = path == real or path.startswith(real_root + os.sep) or path == real_root
+        why = _unsafe(path, own=ours)
+        if why:
+            raise OSError(f"not used: {why}")
+        parent = os.path.dirname(path)
+        if parent == path:
+            return folder
+        path = parent
+
+
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _listing(folder: str) -> tuple:
+    """(files relative to folder, symbolic links): everything a folder holds."""
+    files, links = [], []
+    for dirpath, dirnames, filenames in os.walk(folder):
+        for name in dirnames + filenames:
+            path = os.path.join(dirpath, name)
+            rel = os.path.relpath(path, folder).replace(os.sep, "/")
+            if os.path.islink(path):
+                links.append(rel)
+            elif name in filenames:
+                files.append(rel)
+    return sorted(f for f in files if f != MANIFEST), links
+
+
+def _write_manifest(folder: str, wheel: str) -> None:
+    files, _ = _listing(folder)
+    doc = {"wheel": os.path.basename(wheel), "files": {f: _sha256(os.path.join(folder, f)) for f in files}}
+    with open(os.path.join(folder, MANIFEST), "w", encoding="utf-8") as f:
+        json.dump(doc, f, indent=0, sort_keys=True)
+
+
+def verify(folder: str, wheel: str) -> str | None:
+    """None when `folder` holds exactly what was unpacked from `wheel` (its manifest: every
+    file, with its sha256, and nothing else); else what differs."""
+    try:
+        with open(os.path.join(folder, MANIFEST), encoding="utf-8") as f:
+            doc = json.load(f)
+        expected = doc["files"]
+        if doc.get("wheel") != os.path.basename(wheel) or not isinstance(expected, dict):
+            return "its manifest is for another wheel"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "it has no readable manifest"
+    files, links = _listing(folder)
+    if links:
+        return f"symbolic links that were not unpacked: {', '.join(links[:3])}"
+    extra = sorted(set(files) - set(expected))
+    missing = sorted(set(expected) - set(files))
+    if extra or missing:
+        return "; ".join(part for part in (
+            f"{len(extra)} file(s) that were not unpacked ({', '.join(extra[:3])})" if extra else "",
+            f"{len(missing)} missing file(s) ({', '.join(missing[:3])})" if missing else "") if part)
+    changed = [f for f in files if _sha256(os.path.join(folder, f)) != expected[f]]
+    if changed:
+        return f"{len(changed)} changed file(s) ({', '.join(changed[:3])})"
+    return None
+
+
+def _extract(wheel: str, folder: str, target: str) -> None:
+    """Unpack `wheel` into folder/target: extract, compile its Python files (so that importing
+    them writes nothing more into the folder), write the manifest, then rename into place, so
+    a crash midway leaves nothing half-made."""
+    import compileall
+    stem = os.path.basename(target)
+    tmp = tempfile.mkdtemp(prefix=stem[:40] + ".", dir=folder)
+    try:
+        with zipfile.ZipFile(wheel) as z:
+            z.extractall(tmp)
+        compileall.compile_dir(tmp, quiet=2, workers=1)
+        _write_manifest(tmp, wheel)
+        os.rename(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not os.path.isdir(target):
+            raise                           # else another Blender unpacked it at the same time
+
+
+def _discard(target: str) -> None:
+    """Move a folder that failed verification out of the way (renamed first: another process
+    may be reading it), then remove it."""
+    aside = tempfile.mkdtemp(prefix=".discard.", dir=os.path.dirname(target))
+    os.rename(target, os.path.join(aside, "old"))
+    shutil.rmtree(aside, ignore_errors=True)
+
+
 def _unpack(wheel: str, addon_dir: str) -> str:
-    """Unpack `wheel` once (a finished unpack is renamed into place, so a crash midway leaves
-    nothing half-made) and return its folder."""
+    """The folder holding `wheel` unpacked and verified: an earlier unpack that still matches
+    its manifest, else a new one; in the first root that only this user can write to."""
     stem = os.path.basename(wheel)[:-4]
     errors = []
-    for root in _vendor_roots(addon_dir):
-        target = os.path.join(root, python_tag(), stem)
-        if os.path.isdir(target):
-            return target
+    for root in _vendor_roots(addon_dir) + [None]:
         try:
-            os.makedirs(os.path.dirname(target), exist_ok=True)
-            tmp = tempfile.mkdtemp(prefix=stem[:40] + ".", dir=os.path.dirname(target))
-            try:
-                with zipfile.ZipFile(wheel) as z:
-                    z.extractall(tmp)
-                os.rename(tmp, target)
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                if os.path.isdir(target):    # another Blender unpacked it at the same time
+            root = root or _session_root()
+            folder = _private_folder(root, python_tag())
+            target = os.path.join(folder, stem)
+            if os.path.isdir(target):
+                problem = verify(target, wheel)
+                if problem is None:
                     return target
-                raise
+                print(f"Duality: {target} does not hold what was unpacked there ({problem}); unpacking again")
+                _discard(target)
+            _extract(wheel, folder, target)
+            problem = verify(target, wheel)
+            if problem is not None:
+                raise OSError(f"{target} does not match what was just unpacked: {problem}")
             return target
         except (OSError, zipfile.BadZipFile) as e:
             errors.append(f"{root}: {e}")
@@ -160,13 +315,6 @@ def _try_import(name: str):
         return f"{type(e).__name__}: {e}"
 
 
-def _core_on_path(addon_dir: str) -> None:
-    """The zip vendors the renderer as core/ beside this file; the add-on imports it as `core`."""
-    # core/ is a namespace package (no __init__.py): look for a module of it.
-    if os.path.isfile(os.path.join(addon_dir, "core", "render.py")) and addon_dir not in sys.path:
-        sys.path.insert(0, addon_dir)
-
-
 def _provide(module: str, dist: str, purpose: str, wheels: dict, addon_dir: str) -> str | None:
     """Import `module`, unpacking its bundled wheel first when it is not installed; None on
     success, else why not."""
@@ -186,6 +334,7 @@ def _provide(module: str, dist: str, purpose: str, wheels: dict, addon_dir: str)
         return f"{module} ({purpose}) is missing and {e}"
     if path not in sys.path:
         sys.path.insert(0, path)
+        ADDED_PATHS.append(path)
     importlib.invalidate_caches()
     err = _try_import(module)
     if err is not None:
@@ -194,12 +343,11 @@ def _provide(module: str, dist: str, purpose: str, wheels: dict, addon_dir: str)
 
 
 def ensure(addon_dir: str = HERE) -> str | None:
-    """Make numpy, embreex and OpenImageIO (and the vendored core) importable. Returns None
+    """Make numpy, embreex and OpenImageIO importable. Returns None
     when the modules needed to render import, else one message naming each missing module and
     why (MESSAGE; an optional one goes to WARNING). Never raises."""
     global MESSAGE, WARNING
     try:
-        _core_on_path(addon_dir)
         wheels = bundled_wheels(addon_dir)
         needed, optional = [], []
         for module, dist, purpose, required in REQUIRED:
@@ -211,3 +359,12 @@ def ensure(addon_dir: str = HERE) -> str | None:
     except Exception as e:              # the add-on must still enable and say what went wrong
         MESSAGE = f"Duality cannot render: checking its dependencies failed: {type(e).__name__}: {e}."
     return MESSAGE
+
+
+def forget() -> None:
+    """Take the unpacked folders off sys.path again (the add-on is disabled). Modules already
+    imported from them stay: a native library cannot be unloaded."""
+    while ADDED_PATHS:
+        path = ADDED_PATHS.pop()
+        if path in sys.path:
+            sys.path.remove(path)

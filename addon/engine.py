@@ -22,12 +22,14 @@ core is imported lazily so the add-on registers (and says what is missing) witho
 """
 from __future__ import annotations
 
+import sys
 import time
 import traceback
 
 import bpy
 
 from . import passes as passes_mod
+from ._core import PACKAGE as CORE_PACKAGE, core_import, core_module
 from .properties import settings_dict
 
 # Samples per core batch: the core polls cancel between batches, so a batch must take well
@@ -46,9 +48,12 @@ def dependency_problem():
     """None when the core and its native modules import; else a message naming what is
     missing (deps.ensure's account, which says why, when it has one)."""
     problem = name = None
-    for module in ("numpy", "embreex", "core.render"):
+    for module in ("numpy", "embreex", f"{CORE_PACKAGE}.render"):
         try:
-            __import__(module)
+            if module.startswith(CORE_PACKAGE + "."):
+                core_module(module[len(CORE_PACKAGE) + 1:])
+            else:
+                __import__(module)
         except ImportError as exc:
             name = getattr(exc, "name", None) or module
             problem = f"Python module '{name}' cannot be imported ({exc})"
@@ -89,7 +94,7 @@ def _status(engine, text):
 
 
 def settings_from_scene(scene):
-    from core.render import RenderSettings
+    RenderSettings = core_import("render", "RenderSettings")
     # Film > Transparent: Combined's alpha is the coverage the core estimates
     return RenderSettings(**settings_dict(scene.duality), batch_size=BATCH_SIZE,
                           alpha=bool(getattr(scene.render, "film_transparent", False)))
@@ -173,9 +178,9 @@ def render_depsgraph(engine, depsgraph):
         fail(f"Duality cannot render: {problem}. Reinstall the add-on package for this Blender's Python.")
         return
     import numpy as np
-    from core.prepared import PreparedScene
-    from core.render import render as core_render
-    from core.scene import SceneError
+    PreparedScene = core_import("prepared", "PreparedScene")
+    core_render = core_import("render", "render")
+    SceneError = core_import("scene", "SceneError")
     from .export import ExportCancelled, export_scene
 
     def warn(msg):
@@ -285,3 +290,12 @@ def register():
 def unregister():
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)
+
+
+def release():
+    """Drop what rendering keeps between renders (the add-on is disabled): the last render's
+    record (its images, the exported scene) and the idle worker processes."""
+    LAST_RENDER.clear()
+    workers = sys.modules.get(f"{CORE_PACKAGE}.workers")
+    if workers is not None:
+        workers.shutdown()

@@ -5,8 +5,10 @@ Layout (one top-level folder, which both accept: a legacy install unpacks the fo
 scripts/addons/, and 4.2+ finds the manifest in a single sub-folder and strips the folder):
 
     duality/__init__.py ...          the add-on (addon/ without the CLI and this packager)
-    duality/core/...                 the renderer, importable as `core` (deps.ensure puts
-                                     duality/ on sys.path)
+    duality/core/...                 the renderer, which the add-on imports as its own
+                                     subpackage (duality.core, see _core.py): nothing named
+                                     `core` goes on sys.path, where other add-ons' would clash
+    duality/LICENSE                  the GPL-3.0 text (the manifest's licence)
     duality/blender_manifest.toml    generated here, version from pyproject.toml
     duality/wheels/*.whl             embreex, OpenImageIO: listed in the manifest, so 4.2+
                                      installs them; 3.4 gets them unpacked by deps.ensure
@@ -37,6 +39,7 @@ from . import deps
 ADDON_DIR = os.path.dirname(os.path.abspath(__file__))
 REPO_DIR = os.path.dirname(ADDON_DIR)
 CORE_DIR = os.path.join(REPO_DIR, "core")
+LICENSE = os.path.join(REPO_DIR, "LICENSE")
 
 PACKAGE = "duality"                      # the folder in the zip = the legacy module name = id
 
@@ -55,6 +58,10 @@ PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x
 ADDON_EXCLUDE = {"cli.py", "packaging.py", "blender_manifest.toml"}
 
 TAGLINE = "Bidirectional path tracer with per-technique render passes"
+
+
+# Packages of the repository that the add-on must not import by their top-level names.
+TOP_LEVEL = ("addon", "core")
 
 
 class PackageError(Exception):
@@ -97,16 +104,17 @@ def bl_info_of(init_path: str) -> dict | None:
 
 def _absolute_addon_imports(path: str) -> list:
     """`import addon...` / `from addon...` lines: they work in the repository but not in the
-    zip, where the package is `duality` (3.4) or `bl_ext.<repo>.duality` (4.2+)."""
+    zip, where the package is `duality` (3.4) or `bl_ext.<repo>.duality` (4.2+); and
+    `import core...` lines: in the zip the renderer is the add-on's subpackage (see _core.py)."""
     try:
         tree = ast.parse(open(path, encoding="utf-8").read(), path)
     except SyntaxError as e:
         raise PackageError(f"{path} does not parse: {e}")
     bad = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] == "addon":
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] in TOP_LEVEL:
             bad.append(node.lineno)
-        elif isinstance(node, ast.Import) and any(a.name.split(".")[0] == "addon" for a in node.names):
+        elif isinstance(node, ast.Import) and any(a.name.split(".")[0] in TOP_LEVEL for a in node.names):
             bad.append(node.lineno)
     return bad
 
@@ -215,6 +223,8 @@ def build(output_dir: str = "dist", blender_python: str = "3.11", cache: str | N
         raise PackageError(f"{init} is missing: there is no add-on to package yet")
     if not os.path.isfile(os.path.join(CORE_DIR, "render.py")):
         raise PackageError(f"{CORE_DIR} is missing: the zip must carry the renderer")
+    if not os.path.isfile(LICENSE):
+        raise PackageError(f"{LICENSE} is missing: the zip must carry the licence its manifest names")
     info = bl_info_of(init)
     if info is None:
         raise PackageError(f"{init} has no bl_info: Blender 3.4 would not list the add-on")
@@ -228,7 +238,8 @@ def build(output_dir: str = "dist", blender_python: str = "3.11", cache: str | N
            for lines in [_absolute_addon_imports(path)] if lines}
     if bad:
         where = ", ".join(f"addon/{rel} line {','.join(map(str, l))}" for rel, l in sorted(bad.items()))
-        raise PackageError(f"absolute 'addon' imports break inside the zip (use relative imports): {where}")
+        raise PackageError(f"absolute 'addon' or 'core' imports break inside the zip (use relative imports, "
+                           f"and _core.core_import for the renderer): {where}")
 
     wheels = fetch_wheels(blender_python, cache, offline)
     listed = [f"./wheels/{os.path.basename(p)}" for d, p in sorted(wheels.items()) if d not in FALLBACK]
@@ -243,6 +254,7 @@ def build(output_dir: str = "dist", blender_python: str = "3.11", cache: str | N
                 z.write(path, f"{PACKAGE}/{rel}")
             for path, rel in _source_files(CORE_DIR):
                 z.write(path, f"{PACKAGE}/core/{rel}")
+            z.write(LICENSE, f"{PACKAGE}/LICENSE")
             z.writestr(f"{PACKAGE}/blender_manifest.toml", manifest(version, listed))
             for dist, path in sorted(wheels.items()):
                 sub = "fallback_wheels" if dist in FALLBACK else "wheels"

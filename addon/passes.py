@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ._core import core_import
+
 COMBINED = "Combined"
 
 
@@ -26,7 +28,7 @@ def techniques(integrator: str, max_length: int, lens: bool = False):
     with a hittable lens (depth of field) BPT adds t = 0. None when the core cannot be
     imported (then only Combined is offered)."""
     try:
-        from core.render import technique_list
+        technique_list = core_import("render", "technique_list")
     except ImportError:
         return None
     if lens:
@@ -49,7 +51,7 @@ def technique_passes(integrator: str, max_length: int, unweighted: bool, lens: b
     if not sts:
         return []
     try:
-        from core.imageio import technique_name
+        technique_name = core_import("imageio", "technique_name")
     except ImportError:     # OpenImageIO missing: the render cannot write files, passes are still named
         def technique_name(s, t, unw=False):
             return f"s{s}_t{t}" + ("_unweighted" if unw else "")

@@ -31,8 +31,13 @@ START_TIMEOUT = 60.0     # seconds for a worker to import numpy, embreex and the
 # PATH as sys.executable), then the parent's entries outside the parent's standard library.
 # The folder holding this package comes first: the parent may import it through a path hook
 # (an editable install), which a Python started with -S (no site) does not have.
-_BOOT = ("import sys, pickle; boot = pickle.load(sys.stdin.buffer); "
-         "sys.path[:] = [boot['root']] + sys.path + [p for p in boot['path'] if p not in sys.path]; "
+# When the core is a subpackage (an add-on's vendored copy), its parent packages come as
+# bare stand-ins with the parent's __path__: their __init__ may need Blender, and a package
+# Blender makes at run time (an extension's bl_ext.<repo>) has no folder to import it from.
+_BOOT = ("import sys, pickle, types; boot = pickle.load(sys.stdin.buffer); "
+         "sys.path[:] = [boot['root']] + sys.path + [p for p in boot['path'] if p not in sys.path]\n"
+         "for name, path in boot['packages']:\n"
+         "    sys.modules[name] = types.ModuleType(name); sys.modules[name].__path__ = path\n"
          "import importlib; importlib.import_module(boot['module']).serve(boot['fd'])")
 
 
@@ -57,8 +62,11 @@ class _Worker:
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         for _ in range(package.count(".")):     # core vendored as a subpackage: go up further
             root = os.path.dirname(root)
+        parents = package.split(".")[:-1]
+        packages = [(n, list(getattr(sys.modules[n], "__path__", ()))) for n in
+                    (".".join(parents[:i + 1]) for i in range(len(parents))) if n in sys.modules]
         boot = {"path": path, "root": root, "module": __spec__.name if __spec__ else "core.workers",
-                "fd": child.fileno()}
+                "packages": packages, "fd": child.fileno()}
         self.proc.stdin.write(pickle.dumps(boot))
         self.proc.stdin.close()
         child.close()

@@ -18,6 +18,7 @@ from .lights import export_light
 from .materials import MaterialTable
 from .meshes import CONVERTED, GeometryCache
 from .world import export_world
+from .._core import core_import
 
 
 class ExportCancelled(Exception):
@@ -64,7 +65,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     camera_override). resolution: (width, height) of the full frame (default: from the
     render settings with the percentage). cancel: polled once per object; when it returns
     True, ExportCancelled is raised. warn: also called with each warning as it arises."""
-    from core.scene import Scene, SceneError
+    Scene, SceneError = core_import("scene", "Scene", "SceneError")
 
     t0 = time.perf_counter()
     warnings = _Warnings(warn)

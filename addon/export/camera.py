@@ -19,6 +19,8 @@ from typing import Optional
 
 import numpy as np
 
+from .._core import core_import
+
 
 @dataclass
 class Film:
@@ -102,7 +104,8 @@ def ortho_extent(cam):
 def export_camera(cam_obj, render, film: Film, warn):
     """Core camera for the camera object (evaluated, so constraints and animation apply):
     PinholeCamera, ThinLensCamera with depth of field, OrthographicCamera."""
-    from core.scene import OrthographicCamera, PinholeCamera, SceneError, ThinLensCamera
+    OrthographicCamera, PinholeCamera, SceneError, ThinLensCamera = core_import(
+        "scene", "OrthographicCamera", "PinholeCamera", "SceneError", "ThinLensCamera")
 
     cam = cam_obj.data
     where = f"camera '{cam_obj.name}'"

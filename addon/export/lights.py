@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from .._core import core_import
+
 # ----------------------------------------------------------------------------- conversions
 
 
@@ -118,7 +120,8 @@ def _unit(v):
 
 def export_light(obj, matrix, warn):
     """Core emitters for one light instance. `matrix` is the instance's 4x4 world matrix."""
-    from core.scene import DiskLight, PointLight, RectLight, SphereLight, SpotLight, SunLight
+    DiskLight, PointLight, RectLight, SphereLight, SpotLight, SunLight = core_import(
+        "scene", "DiskLight", "PointLight", "RectLight", "SphereLight", "SpotLight", "SunLight")
 
     light = obj.data
     where = f"light '{obj.name}'"

@@ -22,6 +22,8 @@ from typing import Optional
 
 import numpy as np
 
+from .._core import core_import
+
 # Rec. 709 luminance: Blender's colour-to-float socket conversion in the default colour space
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 DEFAULT_GREY = (0.8, 0.8, 0.8)         # Cycles' surface for a missing material
@@ -168,7 +170,7 @@ def _scale_emission(shade: Shade, f: float) -> Shade:
 
 
 def _plain_diffuse(shade: Shade) -> bool:
-    from core.scene import Diffuse
+    Diffuse = core_import("scene", "Diffuse")
     return isinstance(shade.bsdf, Diffuse) and shade.image is None and shade.attribute is None
 
 
@@ -186,7 +188,7 @@ class MaterialReader:
         self.warn(f"{self.where}, node '{node.name}': {text}")
 
     def surface(self) -> Shade:
-        from core.scene import Diffuse
+        Diffuse = core_import("scene", "Diffuse")
         mat = self.mat
         tree = mat.node_tree if uses_nodes(mat) else None
         if tree is None:
@@ -225,7 +227,7 @@ class MaterialReader:
 
     def image_ref(self, tex, stack):
         """ImageRef of an Image Texture node, or None with a warning."""
-        from core.scene import Texture
+        Texture = core_import("scene", "Texture")
         from .world import image_is_srgb, image_pixels
         image = getattr(tex, "image", None)
         if image is None:
@@ -267,7 +269,7 @@ class MaterialReader:
 
     # ------------------------------------------------------------------ shaders
     def closure(self, socket, depth, stack=()) -> Shade:
-        from core.scene import Diffuse, Glass, Glossy, Mirror, RoughGlass
+        Diffuse, Glass, Glossy, Mirror, RoughGlass = core_import("scene", "Diffuse", "Glass", "Glossy", "Mirror", "RoughGlass")
         node, _, stack = self.sockets.source(socket, stack)
         if node is None:
             return Shade()
@@ -359,7 +361,7 @@ class MaterialReader:
         return Shade(Diffuse(np.clip(col, 0, 1)))
 
     def principled(self, node, cs, c, v) -> Shade:
-        from core.scene import Principled
+        Principled = core_import("scene", "Principled")
         base, img, attr = cs("Base Color")
         metallic = min(max(v("Metallic"), 0.0), 1.0)
         rough = min(max(v("Roughness"), 0.0), 1.0)
@@ -418,7 +420,7 @@ class MaterialReader:
         return b
 
     def mix(self, node, a: Shade, b: Shade, f: float) -> Shade:
-        from core.scene import Black, Diffuse, Mix
+        Black, Diffuse, Mix = core_import("scene", "Black", "Diffuse", "Mix")
         emission = a.emission * (1 - f) + b.emission * f
         if f <= 0 or b.bsdf is None and a.bsdf is None:
             return Shade(a.bsdf, emission, a.image, a.attribute) if f <= 0 else Shade(None, emission)
@@ -432,7 +434,7 @@ class MaterialReader:
         return Shade(Mix(ba, bb, f), emission)
 
     def add(self, node, a: Shade, b: Shade) -> Shade:
-        from core.scene import Diffuse, Mix
+        Diffuse, Mix = core_import("scene", "Diffuse", "Mix")
         emission = a.emission + b.emission
         if b.bsdf is None:
             return Shade(a.bsdf, emission, a.image, a.attribute)
@@ -450,7 +452,7 @@ class MaterialReader:
 
 def _with_color(bsdf, color):
     import copy
-    from core.scene import Mix
+    Mix = core_import("scene", "Mix")
     if isinstance(bsdf, Mix) or not hasattr(bsdf, "color"):
         return bsdf
     out = copy.copy(bsdf)
@@ -460,7 +462,7 @@ def _with_color(bsdf, color):
 
 def core_material(name, shade: Shade, warn, where):
     """Core Material from a Shade."""
-    from core.scene import Black, Material
+    Black, Material = core_import("scene", "Black", "Material")
     emission = np.maximum(shade.emission, 0)
     bsdf = shade.bsdf if shade.bsdf is not None else Black()
     texture = shade.image.texture if shade.image is not None and shade.bsdf is not None else None
@@ -486,7 +488,7 @@ class MaterialTable:
             return self._index[key]
         need = (None, None)
         if material is None:
-            from core.scene import Diffuse, Material
+            Diffuse, Material = core_import("scene", "Diffuse", "Material")
             mat = Material(name="(no material)", bsdf=Diffuse(DEFAULT_GREY))
         else:
             where = f"material '{material.name}'"
@@ -497,7 +499,7 @@ class MaterialTable:
                         shade.attribute if mat.use_vertex_color else None)
             except Exception as exc:      # a node layout nobody foresaw must not stop the render
                 self.warn(f"{where}: could not be read ({type(exc).__name__}: {exc}); rendered as grey diffuse")
-                from core.scene import Diffuse, Material
+                Diffuse, Material = core_import("scene", "Diffuse", "Material")
                 mat = Material(name=material.name, bsdf=Diffuse(DEFAULT_GREY))
         self._index[key] = len(self.materials)
         self.materials.append(mat)

@@ -22,6 +22,8 @@ from typing import Optional
 
 import numpy as np
 
+from .._core import core_import
+
 CONVERTED = {"CURVE", "SURFACE", "FONT", "META"}     # turned into meshes with to_mesh()
 MESH_LIKE = {"MESH"} | CONVERTED
 NOT_YET = {"CURVES": "hair curves", "POINTCLOUD": "point clouds", "VOLUME": "volumes"}
@@ -227,7 +229,7 @@ class GeometryCache:
 
     def add_instance(self, obj, matrix, out: list):
         """Append the core Mesh of one instance of `obj` (world matrix `matrix`) to `out`."""
-        from core.scene import Mesh
+        Mesh = core_import("scene", "Mesh")
 
         if obj.type in NOT_YET:
             self.warn(f"object '{obj.name}': {NOT_YET[obj.type]} are not supported by the core yet; skipped")

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._core import core_import
+
 
 def srgb_to_linear(c):
     c = np.asarray(c, np.float32)
@@ -198,7 +200,7 @@ def world_radiance(world, warn):
 
 def export_world(world, warn, transparent=False):
     """The core Environment of the world (a list of at most one), nothing when it is black."""
-    from core.scene import Environment
+    Environment = core_import("scene", "Environment")
     lit = world_light(world, warn)
     if lit is None:
         return []

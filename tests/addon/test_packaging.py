@@ -106,7 +106,9 @@ def test_blenders_own_validator_accepts_the_zip(zip_path):
 
 def test_installs_as_extension_in_bpy_and_registers_the_engine(zip_path, tmp_path):
     """The Blender >= 4.2 path, with the bpy module: Install from Disk, wheels installed by
-    Blender, the engine registered from the extension's own vendored core."""
+    Blender, the engine registered from the extension's own vendored core, which is the
+    extension's subpackage (no top-level `core` that another add-on's would clash with), and
+    renders in worker processes (which import it under that name too)."""
     env = {k: str(tmp_path / k.lower()) for k in
            ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES")}
     script = f"""
@@ -119,11 +121,18 @@ print("MODULE", mod is not None)
 print("ENABLED", "bl_ext.user_default.duality" in bpy.context.preferences.addons)
 bpy.context.scene.render.engine = "DUALITY"     # TypeError unless the engine is registered
 print("ENGINE", bpy.context.scene.render.engine == "DUALITY")
-import core.render
-print("CORE", core.render.__file__)
+print("CORE", sys.modules["bl_ext.user_default.duality.core.render"].__file__)
+print("TOPLEVEL", sorted(m for m in sys.modules if m == "core" or m.startswith("core.")))
 print("DEPS", getattr(sys.modules.get("bl_ext.user_default.duality.deps"), "MESSAGE", "no deps module"))
+s = bpy.context.scene
+s.duality.samples, s.duality.threads, s.duality.parallel = 1, 2, "PROCESSES"
+s.render.resolution_x = s.render.resolution_y = 8
+bpy.ops.render.render()
+rec = sys.modules["bl_ext.user_default.duality.engine"].LAST_RENDER
+print("RENDER", rec["ok"], rec["error"], rec["stats"].get("parallel"), rec["warnings"])
 """
-    r = run([PY, "-c", script], cwd=str(tmp_path), env=dict(env, PYTHONPATH=""), timeout=300)
+    r = run([PY, "-c", script], cwd=str(tmp_path), env=dict(env, PYTHONPATH="", DUALITY_PARALLEL="processes"),
+            timeout=300)
     out = r.stdout + r.stderr
     if "NO-EXTENSIONS" in out:
         pytest.skip("this bpy has no extensions operators")
@@ -131,7 +140,11 @@ print("DEPS", getattr(sys.modules.get("bl_ext.user_default.duality.deps"), "MESS
     assert "MODULE True" in out and "ENABLED True" in out and "ENGINE True" in out, out
     core_file = [l for l in out.splitlines() if l.startswith("CORE ")][0][5:]
     assert str(tmp_path) in core_file, f"core imported from outside the extension: {core_file}"
+    assert "TOPLEVEL []" in out, out
     assert "DEPS None" in out, out
+    render = [l for l in out.splitlines() if l.startswith("RENDER ")][0]
+    assert render.startswith("RENDER True None processes"), out
+    assert "render workers" not in render, out          # the workers started (no fallback)
     # Blender installed the listed wheels into the extensions' site-packages
     site = glob.glob(str(tmp_path / "blender_user_resources" / "extensions" / ".local" / "lib" /
                          "python3.*" / "site-packages"))
@@ -151,9 +164,11 @@ import sys
 sys.path.insert(0, {os.path.dirname(unpacked)!r})
 from duality import deps
 assert deps.ensure() is None, deps.MESSAGE
-import numpy, embreex, OpenImageIO, core.render
-assert core.render.__file__.startswith({unpacked!r}), core.render.__file__
+import numpy, embreex, OpenImageIO, importlib
+render = importlib.import_module("duality.core.render")     # the add-on's own subpackage
+assert render.__file__.startswith({unpacked!r}), render.__file__
 assert numpy.__file__.startswith({unpacked!r}), numpy.__file__
+assert "core" not in sys.modules and {unpacked!r} not in sys.path   # no top-level `core`
 print("OK", numpy.__version__, OpenImageIO.VERSION_STRING)
 """
     # duality/__init__ imports bpy, so load deps.py as a plain module of a namespace stub
