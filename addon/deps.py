@@ -139,28 +139,34 @@ def _unsafe(path: str, own: bool) -> str | None:
     return None
 
 
-def _private_folder(root: str, sub: str) -> str:
-    """root/sub, made if missing (mode 0700), when only this user can change what is in it
-    (checked up to /, through symbolic links); else OSError saying why."""
-    folder = os.path.join(root, sub)
-    missing = []
-    path = os.path.abspath(folder)
-    while not os.path.exists(path):
-        missing.append(path)
-        path = os.path.dirname(path)
-    for path in reversed(missing):      # os.makedirs gives the folders above the last one umask's mode
-        os.mkdir(path, 0o700)
-    real_root, real = os.path.realpath(root), os.path.realpath(folder)
-    path = real
+def _check_chain(path: str, root: str) -> None:
+    """OSError unless `path` and every folder above it pass _unsafe (those from `root` down
+    as our own), through symbolic links."""
+    real_root, path = os.path.realpath(root), os.path.realpath(path)
     while True:
-        ours = path == real or path.startswith(real_root + os.sep) or path == real_root
-        why = _unsafe(path, own=ours)
+        why = _unsafe(path, own=path == real_root or path.startswith(real_root + os.sep))
         if why:
             raise OSError(f"not used: {why}")
         parent = os.path.dirname(path)
         if parent == path:
-            return folder
+            return
         path = parent
+
+
+def _private_folder(root: str, sub: str) -> str:
+    """root/sub, made if missing (mode 0700), when only this user can change what is in it
+    (checked before anything is made in it, and after); else OSError saying why."""
+    folder = os.path.abspath(os.path.join(root, sub))
+    missing = []
+    while not os.path.exists(folder):
+        missing.append(folder)
+        folder = os.path.dirname(folder)
+    _check_chain(folder, root)
+    for path in reversed(missing):      # os.makedirs gives the folders above the last one umask's mode
+        os.mkdir(path, 0o700)
+    folder = os.path.join(root, sub)
+    _check_chain(folder, root)
+    return folder
 
 
 def _sha256(path: str) -> str:

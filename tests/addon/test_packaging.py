@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import ast
 import glob
+import json
 import os
+import stat
 import subprocess
 import sys
 import tomllib
@@ -90,6 +92,18 @@ def test_layout_one_folder_with_manifest_bl_info_core_and_wheels(zip_path):
         # the numpy that official Blender builds bring.
         fallback = [n for n in names if n.startswith("duality/fallback_wheels/")]
         assert len(fallback) == 1 and "numpy-1.26.4-cp311" in fallback[0]
+        # the licence the manifest names, as a file
+        assert "SPDX:GPL-3.0-or-later" in m["license"]
+        text = z.read("duality/LICENSE").decode()
+        assert "GNU GENERAL PUBLIC LICENSE" in text and "Version 3, 29 June 2007" in text
+        assert text == open(os.path.join(REPO, "LICENSE"), encoding="utf-8").read()
+        # the add-on imports the renderer as its own subpackage, never as a top-level `core`
+        for name in names:
+            if name.endswith(".py") and not name.startswith("duality/core/"):
+                tree = ast.parse(z.read(name), name)
+                tops = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+                tops += [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 0]
+                assert not [t for t in tops if t and t.split(".")[0] == "core"], name
 
 
 def test_blenders_own_validator_accepts_the_zip(zip_path):
@@ -220,3 +234,100 @@ def test_package_errors_are_clear(tmp_path):
              "--output", str(tmp_path)])
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "--offline" in r.stderr and "embreex" in r.stderr
+
+
+# ---- the unpacked wheels' folders: a manifest, verified; private folders only --------------
+
+def _deps(tmp_path, monkeypatch):
+    """addon/deps.py as a module of its own (standard library only), with the user cache and
+    the temporary folder inside tmp_path, and a small wheel beside a fake add-on folder."""
+    import importlib.util
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    spec = importlib.util.spec_from_file_location("deps_under_test", os.path.join(REPO, "addon", "deps.py"))
+    deps = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(deps)
+    monkeypatch.setattr(deps.tempfile, "tempdir", str(tmp_path))
+    addon_dir = tmp_path / "addon"
+    addon_dir.mkdir(mode=0o700)
+    wheel = tmp_path / "probe-1.0-py3-none-any.whl"
+    with zipfile.ZipFile(wheel, "w") as z:
+        z.writestr("probe/__init__.py", "WHO = 'wheel'\n")
+        z.writestr("probe/data.txt", "unpacked\n")
+        z.writestr("probe-1.0.dist-info/METADATA", "Name: probe\nVersion: 1.0\n")
+    return deps, str(addon_dir), str(wheel)
+
+
+def test_unpacked_wheel_is_verified_and_a_planted_file_is_not_kept(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    target = deps._unpack(wheel, addon_dir)
+    assert target.startswith(os.path.join(addon_dir, "_vendor"))
+    manifest = json.load(open(os.path.join(target, deps.MANIFEST)))
+    assert manifest["wheel"] == os.path.basename(wheel)
+    assert {"probe/__init__.py", "probe/data.txt", "probe-1.0.dist-info/METADATA"} <= set(manifest["files"])
+    # compiled at unpack time, so importing it adds nothing to the folder
+    assert any(f.startswith("probe/__pycache__/") for f in manifest["files"])
+    assert deps.verify(target, wheel) is None
+
+    planted = os.path.join(target, "probe", "planted.py")
+    with open(planted, "w") as f:
+        f.write("raise SystemExit('planted code ran')\n")
+    assert "not unpacked" in deps.verify(target, wheel)
+    assert deps._unpack(wheel, addon_dir) == target         # unpacked again: the file is gone
+    assert not os.path.exists(planted) and deps.verify(target, wheel) is None
+
+    with open(os.path.join(target, "probe", "__init__.py"), "a") as f:
+        f.write("WHO = 'planted'\n")
+    assert "changed" in deps.verify(target, wheel)
+    deps._unpack(wheel, addon_dir)
+    assert open(os.path.join(target, "probe", "__init__.py")).read() == "WHO = 'wheel'\n"
+
+    os.remove(os.path.join(target, "probe", "data.txt"))
+    assert "missing" in deps.verify(target, wheel)
+    os.remove(os.path.join(target, deps.MANIFEST))
+    assert "manifest" in deps.verify(target, wheel)
+    deps._unpack(wheel, addon_dir)
+    assert deps.verify(target, wheel) is None
+
+    os.symlink("/etc", os.path.join(target, "probe", "linked"))
+    assert "symbolic link" in deps.verify(target, wheel)
+
+
+def test_a_folder_other_users_can_write_is_not_used(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    vendor = os.path.join(addon_dir, "_vendor")
+    os.mkdir(vendor)
+    os.chmod(vendor, 0o777)
+    target = deps._unpack(wheel, addon_dir)
+    assert not target.startswith(vendor) and target.startswith(str(tmp_path / "cache"))
+    assert os.listdir(vendor) == []
+
+    # the cache below a world-writable folder without the sticky bit: a private temporary one
+    os.chmod(vendor, 0o700)
+    open_parent = tmp_path / "open"
+    open_parent.mkdir()
+    os.chmod(open_parent, 0o777)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(open_parent / "cache"))
+    monkeypatch.setattr(deps, "_vendor_roots", lambda d: [os.path.join(d, "_vendor_open"), str(open_parent / "cache")])
+    os.mkdir(os.path.join(addon_dir, "_vendor_open"), 0o700)
+    os.chmod(os.path.join(addon_dir, "_vendor_open"), 0o770)      # group-writable: not ours alone
+    target = deps._unpack(wheel, addon_dir)
+    assert target.startswith(deps._SESSION_ROOT[0]) and deps.verify(target, wheel) is None
+    assert stat.S_IMODE(os.stat(deps._SESSION_ROOT[0]).st_mode) == 0o700
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid") or os.getuid() != 0, reason="needs root to give a folder away")
+def test_a_folder_of_another_user_is_not_used(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    vendor = os.path.join(addon_dir, "_vendor")
+    os.mkdir(vendor, 0o700)
+    os.chown(vendor, 65534, 65534)
+    target = deps._unpack(wheel, addon_dir)
+    assert not target.startswith(vendor)
+
+
+def test_packaging_refuses_top_level_core_imports_in_the_addon(tmp_path):
+    sys.path.insert(0, REPO)
+    from addon import packaging
+    bad = tmp_path / "bad.py"
+    bad.write_text("import os\nfrom core.scene import Mesh\nimport core.render\nfrom . import passes\n")
+    assert packaging._absolute_addon_imports(str(bad)) == [2, 3]
