@@ -17,57 +17,13 @@ import pytest
 if importlib.util.find_spec("bpy") is None:
     pytest.skip("the bpy module is not installed", allow_module_level=True)
 
-from core.render import technique_list  # noqa: E402
+from other_engine_scenes import BUILD, assert_layers_sum_to_combined, expected  # noqa: E402
 from test_cli import exr_layers  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PY = sys.executable
 
-# Factory settings (EEVEE), a plane lit by an area light, a camera; saved by a Blender without
-# the add-on, with the engine left as it is or set to Cycles.
-BUILD = """
-import sys, bpy
-engine, path = sys.argv[-2:]
-bpy.ops.wm.read_factory_settings()
-scene = bpy.context.scene
-for ob in list(bpy.data.objects):
-    bpy.data.objects.remove(ob)
-bpy.ops.mesh.primitive_plane_add(size=4.0)
-light = bpy.data.lights.new("Area", "AREA")
-light.energy, light.size = 200.0, 1.0
-lo = bpy.data.objects.new("Area", light)
-lo.location = (0.0, 0.0, 2.0)
-scene.collection.objects.link(lo)
-cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-cam.location = (2.0, -2.0, 2.0)
-cam.rotation_euler = (-cam.location).to_track_quat("-Z", "Y").to_euler()
-scene.collection.objects.link(cam)
-scene.camera = cam
-scene.render.resolution_x = scene.render.resolution_y = 8
-scene.render.resolution_percentage = 100
-if engine != "FACTORY":
-    scene.render.engine = engine
-if getattr(scene, "duality", None) is not None:      # saved with the add-on enabled
-    d = scene.duality
-    d.strategy_passes, d.strategy_unweighted, d.strategy_max_length, d.max_length = True, True, 3, 3
-    d.samples = 2
-print("SAVED", scene.render.engine)
-bpy.ops.wm.save_as_mainfile(filepath=path)
-"""
 ENGINES = {"eevee": "FACTORY", "cycles": "CYCLES"}
-
-
-def expected(integrator: str, length: int, unweighted: bool) -> set:
-    names = {f"s{s}_t{t}" for s, t in technique_list(length, integrator.lower())}
-    return names | ({n + "_unweighted" for n in names} if unweighted else set())
-
-
-def assert_layers_sum_to_combined(layers: dict, integrator: str, length: int, unweighted: bool):
-    assert set(layers) == {"Combined"} | expected(integrator, length, unweighted), sorted(layers)
-    combined = layers["Combined"][..., :3]
-    assert np.isfinite(combined).all() and combined.max() > 0
-    total = sum(layers[n][..., :3] for n in expected(integrator, length, False))
-    np.testing.assert_allclose(total, combined, rtol=1e-4, atol=1e-5 * combined.max())
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +33,8 @@ def saved(tmp_path_factory):
     out = {}
     for name, engine in ENGINES.items():
         path = str(d / f"{name}.blend")
-        r = subprocess.run([PY, "-c", BUILD, engine, path], capture_output=True, text=True, timeout=300)
+        r = subprocess.run([PY, "-c", BUILD, "--", "reset", engine, path], capture_output=True, text=True,
+                           timeout=300)
         assert "SAVED" in r.stdout and os.path.isfile(path), r.stdout + r.stderr
         assert ("SAVED CYCLES" if engine == "CYCLES" else "SAVED BLENDER_EEVEE") in r.stdout, r.stdout
         out[name] = path
