@@ -321,11 +321,25 @@ def _try_import(name: str):
         return f"{type(e).__name__}: {e}"
 
 
+def _restore_path(module: str) -> None:
+    """A module imported from an unpacked folder earlier in this process (the add-on was
+    disabled, and forget() took the folder off sys.path): put the folder back, as worker
+    processes start from this process's sys.path."""
+    path = getattr(sys.modules.get(module), "__file__", None)
+    if not path:
+        return
+    folder = os.path.dirname(os.path.dirname(os.path.abspath(path)))     # .../<folder>/<package>/__init__.py
+    if os.path.isfile(os.path.join(folder, MANIFEST)) and folder not in sys.path:
+        sys.path.insert(0, folder)
+        ADDED_PATHS.append(folder)
+
+
 def _provide(module: str, dist: str, purpose: str, wheels: dict, addon_dir: str) -> str | None:
     """Import `module`, unpacking its bundled wheel first when it is not installed; None on
     success, else why not."""
     err = _try_import(module)
     if err is None:
+        _restore_path(module)
         return None
     fits = [w for w in wheels.get(dist, []) if wheel_matches(w)]
     if not fits:

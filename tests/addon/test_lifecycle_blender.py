@@ -42,7 +42,8 @@ def children():
     return out
 """
 
-# Enabled at start-up; render in worker processes, then disable: nothing of the add-on stays.
+# Enabled at start-up; render in worker processes, then disable: nothing of the add-on stays;
+# enabled again, it renders in worker processes again.
 DISABLE = CHILDREN + """
 import sys, time, threading, bpy, addon_utils
 scene = bpy.context.scene
@@ -67,6 +68,11 @@ print("AFTER panels", [n for n in dir(bpy.types) if n.startswith("DUALITY")])
 print("AFTER paths", [p for p in vendor if p in sys.path])
 print("AFTER threads", [t.name for t in threading.enumerate() if t is not threading.main_thread()])
 print("AFTER record", dict(engine.LAST_RENDER))
+addon_utils.enable("duality", default_set=False)      # and again: the workers start as before
+scene.render.engine = "DUALITY"
+bpy.ops.render.render()
+rec = sys.modules["duality.engine"].LAST_RENDER
+print("AGAIN", rec["ok"], rec["stats"].get("parallel"), [w for w in rec["warnings"] if "workers" in w])
 """
 
 # Another add-on's top-level package named `core`, imported before and after Duality's renderer.
@@ -133,7 +139,7 @@ def test_disabling_leaves_nothing_behind(home, tmp_path):
     assert r.returncode == 0, (r.returncode, out)
     assert "RENDERED True processes" in out and "WORKERS 2" in out, out
     for line in ("AFTER workers 0", "AFTER settings False", "AFTER engine False", "AFTER panels []",
-                 "AFTER paths []", "AFTER threads []", "AFTER record {}"):
+                 "AFTER paths []", "AFTER threads []", "AFTER record {}", "AGAIN True processes []"):
         assert line in out, f"{line!r} not in:\n{out}"
 
 
