@@ -141,16 +141,20 @@ def _unsafe(path: str, own: bool) -> str | None:
 
 def _check_chain(path: str, root: str) -> None:
     """OSError unless `path` and every folder above it pass _unsafe (those from `root` down
-    as our own), through symbolic links."""
-    real_root, path = os.path.realpath(root), os.path.realpath(path)
+    as our own), through symbolic links; a `path` below `root` must stay below it."""
+    def below(p, top):
+        return p == top or p.startswith(top + os.sep)
+    real_root, real = os.path.realpath(root), os.path.realpath(path)
+    if below(os.path.abspath(path), os.path.abspath(root)) and not below(real, real_root):
+        raise OSError(f"not used: {path} leads out of {root} (a symbolic link)")
     while True:
-        why = _unsafe(path, own=path == real_root or path.startswith(real_root + os.sep))
+        why = _unsafe(real, own=below(real, real_root))
         if why:
             raise OSError(f"not used: {why}")
-        parent = os.path.dirname(path)
-        if parent == path:
+        parent = os.path.dirname(real)
+        if parent == real:
             return
-        path = parent
+        real = parent
 
 
 def _private_folder(root: str, sub: str) -> str:
@@ -178,17 +182,18 @@ def _sha256(path: str) -> str:
 
 
 def _listing(folder: str) -> tuple:
-    """(files relative to folder, symbolic links): everything a folder holds."""
-    files, links = [], []
+    """(regular files relative to folder, anything else: symbolic links, devices, pipes)."""
+    files, other = [], []
     for dirpath, dirnames, filenames in os.walk(folder):
         for name in dirnames + filenames:
             path = os.path.join(dirpath, name)
             rel = os.path.relpath(path, folder).replace(os.sep, "/")
-            if os.path.islink(path):
-                links.append(rel)
-            elif name in filenames:
+            mode = os.lstat(path).st_mode
+            if stat.S_ISREG(mode):
                 files.append(rel)
-    return sorted(f for f in files if f != MANIFEST), links
+            elif not stat.S_ISDIR(mode):
+                other.append(rel)
+    return sorted(f for f in files if f != MANIFEST), other
 
 
 def _write_manifest(folder: str, wheel: str) -> None:
@@ -201,6 +206,8 @@ def _write_manifest(folder: str, wheel: str) -> None:
 def verify(folder: str, wheel: str) -> str | None:
     """None when `folder` holds exactly what was unpacked from `wheel` (its manifest: every
     file, with its sha256, and nothing else); else what differs."""
+    if os.path.islink(folder):
+        return "it is a symbolic link"
     try:
         with open(os.path.join(folder, MANIFEST), encoding="utf-8") as f:
             doc = json.load(f)
@@ -209,9 +216,9 @@ def verify(folder: str, wheel: str) -> str | None:
             return "its manifest is for another wheel"
     except (OSError, ValueError, KeyError, TypeError):
         return "it has no readable manifest"
-    files, links = _listing(folder)
-    if links:
-        return f"symbolic links that were not unpacked: {', '.join(links[:3])}"
+    files, other = _listing(folder)
+    if other:
+        return f"symbolic links or special files that were not unpacked: {', '.join(other[:3])}"
     extra = sorted(set(files) - set(expected))
     missing = sorted(set(expected) - set(files))
     if extra or missing:
@@ -246,6 +253,9 @@ def _extract(wheel: str, folder: str, target: str) -> None:
 def _discard(target: str) -> None:
     """Move a folder that failed verification out of the way (renamed first: another process
     may be reading it), then remove it."""
+    if os.path.islink(target):
+        os.remove(target)
+        return
     aside = tempfile.mkdtemp(prefix=".discard.", dir=os.path.dirname(target))
     os.rename(target, os.path.join(aside, "old"))
     shutil.rmtree(aside, ignore_errors=True)
@@ -261,7 +271,7 @@ def _unpack(wheel: str, addon_dir: str) -> str:
             root = root or _session_root()
             folder = _private_folder(root, python_tag())
             target = os.path.join(folder, stem)
-            if os.path.isdir(target):
+            if os.path.lexists(target):
                 problem = verify(target, wheel)
                 if problem is None:
                     return target

@@ -7,6 +7,7 @@ import ast
 import glob
 import json
 import os
+import shutil
 import stat
 import subprocess
 import sys
@@ -290,6 +291,26 @@ def test_unpacked_wheel_is_verified_and_a_planted_file_is_not_kept(tmp_path, mon
 
     os.symlink("/etc", os.path.join(target, "probe", "linked"))
     assert "symbolic link" in deps.verify(target, wheel)
+    os.remove(os.path.join(target, "probe", "linked"))
+    os.mkfifo(os.path.join(target, "probe", "pipe"))          # never opened (it would block)
+    assert "special files" in deps.verify(target, wheel)
+
+
+def test_a_wheels_folder_that_leads_elsewhere_is_not_used(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir(mode=0o700)
+    os.mkdir(os.path.join(addon_dir, "_vendor"), 0o700)
+    os.symlink(str(elsewhere), os.path.join(addon_dir, "_vendor", deps.python_tag()))
+    target = deps._unpack(wheel, addon_dir)
+    assert target.startswith(str(tmp_path / "cache")) and os.listdir(elsewhere) == []
+    # an unpacked folder replaced by a link to a copy of itself (manifest and all): unpacked again
+    shutil.copytree(target, elsewhere / "copy")
+    shutil.rmtree(target)
+    os.symlink(str(elsewhere / "copy"), target)
+    assert "symbolic link" in deps.verify(target, wheel)
+    assert deps._unpack(wheel, addon_dir) == target
+    assert not os.path.islink(target) and deps.verify(target, wheel) is None
 
 
 def test_a_folder_other_users_can_write_is_not_used(tmp_path, monkeypatch):
