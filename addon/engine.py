@@ -22,6 +22,7 @@ core is imported lazily so the add-on registers (and says what is missing) witho
 """
 from __future__ import annotations
 
+import threading
 import time
 import traceback
 
@@ -40,6 +41,9 @@ BATCH_SIZE = 32768
 UPDATE_INTERVAL = 0.5         # seconds between progressive image updates
 
 LAST_RENDER: dict = {}
+
+# Set from outside Blender's UI to cancel as Esc does: the `duality render` Ctrl-C handler.
+CANCEL = threading.Event()
 
 
 def dependency_problem():
@@ -71,8 +75,9 @@ def dependency_problem():
 
 def cancel_requested(engine) -> bool:
     """Whether the user pressed Esc: the one place the engine asks Blender (tests replace
-    it; Python cannot override RNA functions such as test_break on the engine class)."""
-    return engine.test_break()
+    it; Python cannot override RNA functions such as test_break on the engine class), and
+    CANCEL, which the command line sets on Ctrl-C."""
+    return CANCEL.is_set() or engine.test_break()
 
 
 def _workers(stats) -> str:
