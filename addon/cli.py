@@ -5,6 +5,11 @@
 settings given on the command line (the rest keep the values saved in the file's scene.duality),
 and let Blender write the image: a multilayer EXR with every pass, or a PNG of Combined.
 
+Nothing the user had is lost: every file is written under a temporary name beside its final
+one and moved onto it (os.replace) only once the render finished, was not cancelled and every
+file was written; an output that is the scene itself, or another output, is refused before
+rendering. Ctrl-C cancels the render (exit status 130), leaving the previous files as they were.
+
 User errors (a missing file, a bad option, a scene without camera, an engine error) end with one
 line on stderr and exit status 1 (2 for usage errors, as argparse does); never a traceback.
 Set DUALITY_DEBUG=1 to get the traceback of an unexpected error.
@@ -13,8 +18,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import signal
 import sys
+import tempfile
+import threading
 import time
 
 PROG = "duality"
@@ -36,6 +45,8 @@ OVERRIDES = (
 )
 SETTINGS = [prop for _, prop, _ in OVERRIDES]
 
+INT_MAX = 2**31 - 1                  # Blender's IntProperty limit
+
 # The first bytes of a .blend: plain, gzip-compressed (Blender < 3.0) or zstd-compressed (>= 3.0).
 BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
 
@@ -52,8 +63,10 @@ def _positive(name, lo=1, kind=int):
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
-        if v < lo or kind is int and v > 2**31 - 1:
-            raise argparse.ArgumentTypeError(f"{name} must be >= {lo}, got {text!r}")
+        if kind is int and not lo <= v <= INT_MAX:
+            raise argparse.ArgumentTypeError(f"{name} must be between {lo} and {INT_MAX}, got {text!r}")
+        if kind is float and not (math.isfinite(v) and v >= lo):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= {lo}, got {text!r}")
         return v
     return conv
 
@@ -94,7 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_positive("seed", 0), metavar="S", help="random seed")
     r.add_argument("--time-limit", type=_positive("time-limit", 0, float), metavar="SECONDS",
                    help="stop after this many seconds (0: no limit)")
-    r.add_argument("--threads", type=_positive("threads", 0), metavar="N", help="render threads (0: all cores)")
+    r.add_argument("--threads", type=_positive("threads", 0), metavar="N",
+                   help="render threads (0: all cores; more than the machine's cores: as many as it has)")
     r.add_argument("--workers", choices=("processes", "threads"),
                    help="render in worker processes (default: faster) or in threads of one process")
     r.add_argument("--strategy-passes", action=argparse.BooleanOptionalAction, default=None,
@@ -104,7 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--unweighted", action=argparse.BooleanOptionalAction, default=None,
                    help="also add the unweighted technique passes s{s}_t{t}_unweighted")
     r.add_argument("--resolution", type=_resolution, metavar="WxH",
-                   help="image size in pixels (sets the resolution percentage to 100)")
+                   help="image size in pixels (sets the resolution percentage to 100, or to 25 "
+                        "for a side under 4 pixels, the least Blender stores)")
     r.add_argument("--output", "-o", metavar="OUT.exr|OUT.png", action="append",
                    help="multilayer EXR with every pass, or PNG of Combined; '//' means beside "
                         "the .blend (default: SCENE.exr in the current folder); give it twice "
@@ -147,23 +162,144 @@ def _check_blend(path: str) -> str:
     return path
 
 
-def _check_output(path: str | None, blend: str) -> tuple:
+def _output_path(path: str | None, blend: str) -> str:
     if path is None:
         path = os.path.splitext(os.path.basename(blend))[0] + ".exr"
     if path.startswith("//"):            # Blender's "relative to the .blend" prefix
         path = os.path.join(os.path.dirname(blend), path[2:])
-    path = os.path.abspath(os.path.expanduser(path))
+    return os.path.abspath(os.path.expanduser(path))
+
+
+def _check_writable(path: str, option: str) -> None:
+    """`path` can be replaced by a new file: it is no folder, and its folder takes a new file
+    for real (os.access says yes to root on /proc or a read-only mount)."""
+    real = os.path.realpath(path)
+    if os.path.isdir(real):
+        raise CLIError(f"{option} {path} is a folder")
+    folder = os.path.dirname(real)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".duality-", suffix=".probe", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise CLIError(f"{option}: cannot write into {folder}: {e.strerror or e}")
+
+
+def _check_output(path: str | None, blend: str) -> tuple:
+    path = _output_path(path, blend)
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".exr", ".png"):
         raise CLIError(f"--output must end in .exr (multilayer EXR) or .png, got {path}")
-    folder = os.path.dirname(path)
+    folder = os.path.dirname(os.path.realpath(path))
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError as e:
         raise CLIError(f"cannot create the output folder {folder}: {e.strerror}")
-    if not os.access(folder, os.W_OK):
-        raise CLIError(f"cannot write into {folder}")
+    _check_writable(path, "--output")
     return path, ext
+
+
+def _check_stats(path: str | None) -> str | None:
+    if path is None:
+        return None
+    path = os.path.abspath(os.path.expanduser(path))
+    if not path.lower().endswith(".json"):
+        raise CLIError(f"--stats must end in .json, got {path}")
+    if not os.path.isdir(os.path.dirname(os.path.realpath(path))):
+        raise CLIError(f"--stats: no such folder: {os.path.dirname(path)}")
+    _check_writable(path, "--stats")
+    return path
+
+
+def _same_file(a: str, b: str) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):      # symlinks resolved, the file may not exist
+        return True
+    try:
+        return os.path.samefile(a, b)                    # hard links, case-insensitive file systems
+    except OSError:
+        return False
+
+
+def _check_distinct(files) -> None:
+    """No file written is the scene or another file written: `files` is [(what, path)], the
+    scene first."""
+    for i, (what_a, a) in enumerate(files):
+        for what_b, b in files[i + 1:]:
+            if not _same_file(a, b):
+                continue
+            if i == 0:
+                raise CLIError(f"{what_b} {b} is the scene file {a}: rendering would overwrite it")
+            raise CLIError(f"{what_a} {a} and {what_b} {b} are the same file")
+
+
+def _temp_path(path: str, n: int) -> str:
+    """Where `path` is written before it replaces the file: beside the real file (os.replace
+    stays on one file system), hidden, named after this process, ending in the extension that
+    tells Blender the format, and without '#', which Blender turns into the frame number;
+    `n` tells apart the files of one render."""
+    folder, name = os.path.split(os.path.realpath(path))
+    stem, ext = os.path.splitext(name)
+    return os.path.join(folder, f".{stem.replace('#', '_')[:200]}.tmp-{os.getpid()}-{n}{ext}")
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:                      # never written, or already moved onto its final name
+        pass
+
+
+def _write_json(tmp: str, doc: dict, path: str) -> None:
+    try:
+        with open(tmp, "w") as f:
+            json.dump(_json_safe(doc), f, indent=2)
+            f.write("\n")
+    except OSError as e:
+        raise CLIError(f"cannot write {path}: {e.strerror}")
+
+
+def _move_into_place(moves) -> None:
+    """The last step: each finished temporary file replaces its final name (through a symlink,
+    onto the file it points to)."""
+    for tmp, final in moves:
+        try:
+            os.replace(tmp, os.path.realpath(final))
+        except OSError as e:
+            raise CLIError(f"cannot write {final}: {e.strerror}")
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+
+_INTERRUPTED = threading.Event()
+
+
+def _on_sigint(signum, frame):
+    # Flags only: a KeyboardInterrupt raised inside the engine escapes into Blender, which
+    # prints it and writes the half-rendered image as if the render had finished.
+    _INTERRUPTED.set()
+    flag = getattr(sys.modules.get("addon.engine"), "CANCEL", None)
+    if flag is not None:
+        flag.set()
+
+
+def _catch_sigint():
+    """Install the Ctrl-C handler (again once bpy is imported and the file loaded, in case
+    they set their own); returns the handler it replaced (None off the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGINT, _on_sigint)
+
+
+def _check_interrupt() -> None:
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
+
+
+def _reset_interrupt() -> None:
+    _INTERRUPTED.clear()
+    flag = getattr(sys.modules.get("addon.engine"), "CANCEL", None)
+    if flag is not None:
+        flag.clear()
 
 
 def _import_bpy():
@@ -266,9 +402,12 @@ def _apply_settings(scene, args) -> dict:
         if (abs(got - value) > 1e-6 if isinstance(value, float) else got != value):
             raise CLIError(f"--{opt.replace('_', '-')} {getattr(args, opt)} is out of the range the add-on "
                            f"allows for scene.duality.{prop} (it became {got})")
+    if args.workers == "processes":
+        # the core reads scene.duality's PROCESSES as 'auto' (processes only when the render
+        # outweighs their start-up); asked for by name, they are forced
+        os.environ["DUALITY_PARALLEL"] = "processes"
     if args.resolution:
-        scene.render.resolution_x, scene.render.resolution_y = args.resolution
-        scene.render.resolution_percentage = 100
+        _set_resolution(scene.render, *args.resolution)
     used = {p: getattr(props, p) for p in SETTINGS if hasattr(props, p)}
     for k, v in used.items():
         if isinstance(v, str):
@@ -276,6 +415,29 @@ def _apply_settings(scene, args) -> dict:
     pct = scene.render.resolution_percentage / 100.0
     used["resolution"] = [int(scene.render.resolution_x * pct), int(scene.render.resolution_y * pct)]
     return used
+
+
+def _set_resolution(render, w: int, h: int) -> None:
+    """Blender stores resolution_x/y >= 4 and clamps smaller values silently: a side under
+    4 pixels is rendered as 4x the size at 25 %, which Blender scales down exactly."""
+    scale = 1 if min(w, h) >= 4 else 4
+    if max(w, h) * scale > 65536:
+        raise CLIError(f"--resolution {w}x{h}: Blender stores at least 4 pixels a side, so an image "
+                       f"with a side under 4 pixels can be at most {65536 // 4} pixels on its other side")
+    render.resolution_x, render.resolution_y = w * scale, h * scale
+    render.resolution_percentage = 100 // scale
+    pct = render.resolution_percentage
+    got = (render.resolution_x * pct // 100, render.resolution_y * pct // 100)
+    if got != (w, h):
+        raise CLIError(f"--resolution {w}x{h}: Blender kept {got[0]}x{got[1]}")
+
+
+def _cap_threads(args) -> None:
+    cores = os.cpu_count() or 1
+    if args.threads is not None and args.threads > cores:
+        print(f"{PROG} render: warning: --threads {args.threads} is more than the {cores} cores of "
+              f"this machine; rendering with {cores}", file=sys.stderr)
+        args.threads = cores
 
 
 def _set_output(scene, path: str, ext: str) -> None:
@@ -317,36 +479,32 @@ def _json_safe(v):
         return str(v)
 
 
-def cmd_render(args) -> int:
-    blend = _check_blend(args.scene)
-    outputs = [_check_output(o, blend) for o in (args.output or [None])]
-    out, ext = outputs[0]
-    stats_path = None
-    if args.stats:
-        stats_path = os.path.abspath(os.path.expanduser(args.stats))
-        if not os.path.isdir(os.path.dirname(stats_path)):
-            raise CLIError(f"--stats: no such folder: {os.path.dirname(stats_path)}")
+def _render_result_image(bpy):
+    """The image holding the render result: found by its type, as Blender finds it (a file
+    may have renamed "Render Result")."""
+    for img in bpy.data.images:
+        if img.type == "RENDER_RESULT":
+            return img
+    raise CLIError("Blender kept no render result image")
 
-    bpy = _import_bpy()
-    _register_addon(bpy)
-    _open(bpy, blend)
-    scene = _scene(bpy, args.scene_name)
-    if scene.camera is None:
-        raise CLIError(f"scene {scene.name!r} has no camera")
-    used = _apply_settings(scene, args)
-    _set_output(scene, out, ext)
 
+def _render(bpy, scene, path: str, ext: str, tmp: str):
+    """Render, Blender writing the first output to `tmp`; returns the engine's record and the
+    seconds taken. Raises unless the render finished, uncancelled, and `tmp` was written."""
+    _set_output(scene, tmp, ext)
     eng = sys.modules.get("addon.engine")
     for name in ("LAST_RENDER", "LAST_STATS"):       # never report an earlier render's stats
         if isinstance(getattr(eng, name, None), dict):
             getattr(eng, name).clear()
-    before = os.stat(out).st_mtime_ns if os.path.exists(out) else None
+    _check_interrupt()
     t0 = time.perf_counter()
     try:
         result = bpy.ops.render.render(write_still=True, scene=scene.name)
     except RuntimeError as e:
+        _check_interrupt()
         raise CLIError(f"render failed: {_blender_error(e)}")
     total = time.perf_counter() - t0
+    _check_interrupt()                    # Ctrl-C during the render: whatever was written goes
     record = _engine_record() or {}
     for w in record.get("warnings") or ():
         print(f"{PROG} render: warning: {w}", file=sys.stderr)
@@ -356,56 +514,120 @@ def cmd_render(args) -> int:
         raise CLIError("the render was cancelled")
     if "FINISHED" not in result:
         raise CLIError(f"render did not finish ({', '.join(sorted(result))})")
-    if not os.path.exists(out) or os.stat(out).st_mtime_ns == before:
-        raise CLIError(f"Blender did not write {out}")
+    if not os.path.isfile(tmp) or os.path.getsize(tmp) == 0:
+        raise CLIError(f"Blender did not write {path}")
+    return record, total
 
-    for extra, extra_ext in outputs[1:]:      # further files from the same render result
-        _set_output(scene, extra, extra_ext)
-        try:
-            bpy.data.images["Render Result"].save_render(filepath=extra, scene=scene)
-        except (RuntimeError, KeyError) as e:
-            raise CLIError(f"cannot write {extra}: {_blender_error(e) if isinstance(e, RuntimeError) else e}")
+
+def _save_extra(bpy, scene, path: str, ext: str, tmp: str) -> None:
+    """A further output from the same render result, written to `tmp`."""
+    _set_output(scene, tmp, ext)
+    try:
+        _render_result_image(bpy).save_render(filepath=tmp, scene=scene)
+    except RuntimeError as e:
+        raise CLIError(f"cannot write {path}: {_blender_error(e)}")
+    if not os.path.isfile(tmp) or os.path.getsize(tmp) == 0:
+        raise CLIError(f"Blender did not write {path}")
+
+
+def _stats_doc(bpy, blend, scene, outputs, used, total, stats) -> dict:
+    doc = {
+        "scene": blend,
+        "scene_name": scene.name,
+        "output": outputs[0],
+        "outputs": list(outputs),
+        "blender_version": bpy.app.version_string,
+        "settings": used,
+        "total_seconds": total,                  # export + render + writing the file
+        "render_seconds": None, "samples": None, "spp": None, "rays": None,
+        "rays_per_second": None, "embree_seconds": None,
+        "engine_stats": None,
+    }
+    if stats:
+        doc.update({
+            "render_seconds": stats.get("wall_seconds"),
+            "samples": stats.get("samples"),
+            "spp": stats.get("spp"),
+            "rays": stats.get("rays"),
+            "rays_per_second": stats.get("rays_per_second"),
+            "embree_seconds": stats.get("embree_seconds"),
+            "engine_stats": stats,
+        })
+    else:
+        doc["warning"] = "the engine kept no statistics (addon.engine.LAST_RENDER['stats'])"
+        print(f"{PROG} render: warning: {doc['warning']}", file=sys.stderr)
+    return doc
+
+
+def _start(args):
+    """Everything before the render: check the files, import bpy, register the add-on, open
+    the scene and apply the options; Ctrl-C is looked at between the steps."""
+    blend = _check_blend(args.scene)
+    outputs = [_check_output(o, blend) for o in (args.output or [None])]
+    stats_path = _check_stats(args.stats)
+    _check_distinct([("the scene", blend)]
+                    + [("--output" if args.output else "the default output", p) for p, _ in outputs]
+                    + ([("--stats", stats_path)] if stats_path else []))
+    _cap_threads(args)
+    _check_interrupt()
+    bpy = _import_bpy()
+    _catch_sigint()
+    _check_interrupt()
+    _register_addon(bpy)
+    _check_interrupt()
+    _open(bpy, blend)
+    _catch_sigint()
+    _check_interrupt()
+    scene = _scene(bpy, args.scene_name)
+    if scene.camera is None:
+        raise CLIError(f"scene {scene.name!r} has no camera")
+    used = _apply_settings(scene, args)
+    return bpy, blend, scene, outputs, stats_path, used
+
+
+def _render_and_write(args) -> int:
+    bpy, blend, scene, outputs, stats_path, used = _start(args)
+    finals = [p for p, _ in outputs] + ([stats_path] if stats_path else [])
+    moves = [(_temp_path(p, n), p) for n, p in enumerate(finals)]
+    try:
+        (out, ext), tmp = outputs[0], moves[0][0]
+        record, total = _render(bpy, scene, out, ext, tmp)
+        for (extra, extra_ext), (extra_tmp, _) in zip(outputs[1:], moves[1:]):
+            _save_extra(bpy, scene, extra, extra_ext, extra_tmp)
+        stats = record.get("stats") or None
+        if stats_path:
+            doc = _stats_doc(bpy, blend, scene, [p for p, _ in outputs], used, total, stats)
+            _write_json(moves[-1][0], doc, stats_path)
+        _check_interrupt()
+        _move_into_place(moves)
+    finally:
+        for tmp, _ in moves:
+            _remove_quietly(tmp)
+
+    for extra, _ in outputs[1:]:
         print(f"{PROG} render: wrote {extra}")
-
-    stats = record.get("stats") or None
     summary = f"{used['resolution'][0]}x{used['resolution'][1]}, {used.get('integrator', '?')}"
     if stats:
         summary += f", {stats.get('spp', 0):g} spp, {stats.get('rays_per_second', 0) / 1e6:.2f} Mrays/s"
         if stats.get("threads", 1) > 1:
             summary += f", {stats['threads']} {stats.get('parallel', 'threads')}"
     print(f"{PROG} render: wrote {out} ({summary}) in {total:.2f} s")
-    if stats_path:
-        doc = {
-            "scene": blend,
-            "scene_name": scene.name,
-            "output": out,
-            "blender_version": bpy.app.version_string,
-            "settings": used,
-            "total_seconds": total,                  # export + render + writing the file
-            "render_seconds": None, "samples": None, "spp": None, "rays": None,
-            "rays_per_second": None, "embree_seconds": None,
-            "engine_stats": None,
-        }
-        if stats:
-            doc.update({
-                "render_seconds": stats.get("wall_seconds"),
-                "samples": stats.get("samples"),
-                "spp": stats.get("spp"),
-                "rays": stats.get("rays"),
-                "rays_per_second": stats.get("rays_per_second"),
-                "embree_seconds": stats.get("embree_seconds"),
-                "engine_stats": stats,
-            })
-        else:
-            doc["warning"] = "the engine kept no statistics (addon.engine.LAST_RENDER['stats'])"
-            print(f"{PROG} render: warning: {doc['warning']}", file=sys.stderr)
-        try:
-            with open(stats_path, "w") as f:
-                json.dump(_json_safe(doc), f, indent=2)
-                f.write("\n")
-        except OSError as e:
-            raise CLIError(f"cannot write {stats_path}: {e.strerror}")
     return 0
+
+
+def cmd_render(args) -> int:
+    _reset_interrupt()
+    previous = _catch_sigint()
+    forced = os.environ.get("DUALITY_PARALLEL")      # --workers processes sets it
+    try:
+        return _render_and_write(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+        if forced is None:
+            os.environ.pop("DUALITY_PARALLEL", None)
+        else:
+            os.environ["DUALITY_PARALLEL"] = forced
 
 
 # --------------------------------------------------------------------------- package

@@ -208,7 +208,7 @@ def test_user_errors_are_one_clear_line(blends, tmp_path):
     text.write_text("not a blend file")
     assert_clean_failure(run("render", str(text)), 1, "not a .blend file")
     assert_clean_failure(run("render", scene, "--integrator", "mlt"), 2, "invalid choice")
-    assert_clean_failure(run("render", scene, "--samples", "0"), 2, "samples must be >= 1")
+    assert_clean_failure(run("render", scene, "--samples", "0"), 2, "samples must be between 1 and 2147483647")
     assert_clean_failure(run("render", scene, "--samples", "many"), 2, "samples must be a number")
     assert_clean_failure(run("render", scene, "--resolution", "16by16"), 2, "WIDTHxHEIGHT")
     assert_clean_failure(run("render", scene, "--output", str(tmp_path / "x.jpg")), 1, ".exr", ".png")
