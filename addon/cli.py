@@ -590,6 +590,8 @@ def _render_and_write(args) -> int:
     finals = [p for p, _ in outputs] + ([stats_path] if stats_path else [])
     moves = [(_temp_path(p, n), p) for n, p in enumerate(finals)]
     try:
+        for tmp, _ in moves:             # a killed earlier process of the same id left it
+            _remove_quietly(tmp)
         (out, ext), tmp = outputs[0], moves[0][0]
         record, total = _render(bpy, scene, out, ext, tmp)
         for (extra, extra_ext), (extra_tmp, _) in zip(outputs[1:], moves[1:]):
