@@ -17,6 +17,8 @@ from .camera import Film, export_camera, film_from_render
 from .lights import export_light
 from .materials import MaterialTable
 from .meshes import CONVERTED, GeometryCache
+from .report import Warnings
+from .settings import camera_clip, collection_settings, object_settings, render_settings
 from .world import export_world
 
 
@@ -30,22 +32,6 @@ class ExportResult:
     film: Film
     warnings: list = field(default_factory=list)
     stats: dict = field(default_factory=dict)
-
-
-class _Warnings(list):
-    """Collects each distinct warning once, in order."""
-
-    def __init__(self, sink=None):
-        super().__init__()
-        self._seen = set()
-        self._sink = sink
-
-    def __call__(self, msg: str) -> None:
-        if msg not in self._seen:
-            self._seen.add(msg)
-            self.append(msg)
-            if self._sink is not None:
-                self._sink(msg)
 
 
 def _render_warnings(scene, warn):
@@ -67,7 +53,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     from core.scene import Scene, SceneError
 
     t0 = time.perf_counter()
-    warnings = _Warnings(warn)
+    warnings = Warnings(warn)
     scene = depsgraph.scene
     cam_obj = camera or scene.camera
     if cam_obj is None:
@@ -76,6 +62,10 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     film = film_from_render(scene.render, resolution)
     sensor = export_camera(cam_eval, scene.render, film, warnings)
     _render_warnings(scene, warnings)
+    view_layer = getattr(depsgraph, "view_layer", None)
+    render_settings(scene, view_layer, warnings)
+    if view_layer is not None:
+        collection_settings(view_layer.layer_collection, warnings)
 
     materials = MaterialTable(warnings)
     geometry = GeometryCache(materials, warnings)
@@ -93,16 +83,15 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         obj = inst.object
         if not getattr(inst, "show_self", True):
             continue          # an instancer whose own geometry is hidden (it shows its instances)
+        if obj.type in ("CAMERA", "EMPTY"):
+            continue
+        object_settings(obj, warnings)
         if obj.type == "LIGHT":
             lights += export_light(obj, inst.matrix_world, warnings)
-            continue
-        if obj.type in ("CAMERA", "EMPTY"):
             continue
         original = obj.original
         if obj.type == "MESH" and original is not None and original.type in CONVERTED:
             presented.add(original.as_pointer())
-        if not getattr(obj, "visible_camera", True):
-            warnings(f"object '{obj.name}': 'visible to camera' off is not supported yet; the object is shown")
         if obj.type in CONVERTED:
             out = []
             geometry.add_instance(obj, inst.matrix_world, out)
@@ -111,6 +100,8 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
             geometry.add_instance(obj, inst.matrix_world, meshes)
     meshes += [m for ptr, m in converted if ptr not in presented]
     lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)))
+    camera_clip(cam_eval, meshes, warnings)
+    warnings.flush()
     if not meshes and not lights:
         raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
     out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor)

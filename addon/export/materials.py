@@ -25,6 +25,9 @@ import numpy as np
 # Rec. 709 luminance: Blender's colour-to-float socket conversion in the default colour space
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 DEFAULT_GREY = (0.8, 0.8, 0.8)         # Cycles' surface for a missing material
+MISSING_IMAGE = (1.0, 0.0, 1.0)        # what Cycles and EEVEE render for an image without pixels
+NO_SURFACE = "no surface"              # Shade.passthrough when there is nothing more to say
+NORMAL_INPUTS = ("Normal", "Coat Normal", "Clearcoat Normal", "Tangent")
 MULTISCATTER_ROUGHNESS = 0.3           # above it single-scattering GGX is visibly darker
 GLOSSY_NODES = {"BSDF_GLOSSY", "BSDF_ANISOTROPIC"}
 FALLBACK_NODES = {
@@ -161,6 +164,9 @@ class Shade:
     emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
     image: Optional[ImageRef] = None
     attribute: Optional[str] = None     # vertex colour attribute ('' = the default one)
+    # not empty: there is no surface (rays pass straight through, as Cycles' volume-only and
+    # fully transparent materials), and this says why; the faces are left out of the export
+    passthrough: str = ""
 
 
 def _scale_emission(shade: Shade, f: float) -> Shade:
@@ -170,6 +176,14 @@ def _scale_emission(shade: Shade, f: float) -> Shade:
 def _plain_diffuse(shade: Shade) -> bool:
     from core.scene import Diffuse
     return isinstance(shade.bsdf, Diffuse) and shade.image is None and shade.attribute is None
+
+
+def image_source(image) -> str:
+    """Where an image's pixels should come from, for warnings."""
+    if getattr(image, "packed_file", None) is not None:
+        return "packed"
+    path = str(getattr(image, "filepath", "") or "")
+    return f"file '{path}'" if path else f"source {str(getattr(image, 'source', '?')).lower()}"
 
 
 class MaterialReader:
@@ -198,10 +212,18 @@ class MaterialReader:
         if out is None:
             self.warn(f"{self.where}: no Material Output node; rendered black (as in Cycles)")
             return Shade()
-        for name in ("Volume", "Displacement"):
-            s = out.inputs.get(name)
-            if s is not None and s.is_linked:
-                self.note(out, f"{name.lower()} is not supported by the core yet; ignored")
+        disp = out.inputs.get("Displacement")
+        if disp is not None and self.sockets.source(disp)[0] is not None:
+            self.note(out, "displacement is not supported by the core yet; ignored")
+        vol = out.inputs.get("Volume")
+        if vol is not None and self.sockets.source(vol)[0] is not None:
+            if self.sockets.source(out.inputs["Surface"])[0] is None:
+                # Cycles: no surface at all, only the boundary of a medium
+                return Shade(passthrough=f"{self.where} has only a Volume shader (nothing in Surface): as in "
+                                         f"Cycles its faces have no surface (rays pass through them), but the "
+                                         f"volume medium itself is not rendered (the core has no volumes)")
+            self.note(out, "the volume shader (the medium inside the surface) is not rendered by the core; "
+                           "only the surface is")
         return self.closure(out.inputs["Surface"], depth=0)
 
     # ------------------------------------------------------------------ colour sources
@@ -211,8 +233,10 @@ class MaterialReader:
         src, out, sstack = self.sockets.source(socket, stack)
         if src is not None and src.type == "TEX_IMAGE" and out is not None and out.name == "Color":
             ref = self.image_ref(src, sstack)
-            if ref is not None:
+            if isinstance(ref, ImageRef):
                 return np.ones(3), ref, None
+            if ref is MISSING_IMAGE:
+                return np.array(MISSING_IMAGE), None, None
             return self.sockets.color(socket, node, stack), None, None
         if src is not None and src.type == "VERTEX_COLOR" and out is not None and out.name == "Color":
             return np.ones(3), None, str(getattr(src, "layer_name", ""))
@@ -224,7 +248,8 @@ class MaterialReader:
         return self.sockets.color(socket, node, stack), None, None
 
     def image_ref(self, tex, stack):
-        """ImageRef of an Image Texture node, or None with a warning."""
+        """ImageRef of an Image Texture node; MISSING_IMAGE (with a warning) when its image
+        has no pixels; None (with a warning) when it has no image."""
         from core.scene import Texture
         from .world import image_is_srgb, image_pixels
         image = getattr(tex, "image", None)
@@ -248,6 +273,7 @@ class MaterialReader:
             self.note(tex, f"extension {tex.extension.lower()} is not supported; using repeat")
         if getattr(tex, "interpolation", "Linear") != "Linear":
             self.note(tex, f"{tex.interpolation} interpolation is not supported; using linear")
+        self.udim_tiles(tex, image)
         key = image.name_full if hasattr(image, "name_full") else image.name
         if key not in self.images:
             px = image_pixels(image)
@@ -261,9 +287,63 @@ class MaterialReader:
                 self.images[key] = Texture(pixels=px, srgb=srgb, name=image.name)
         texture = self.images[key]
         if texture is None:
-            self.note(tex, f"image '{image.name}' has no pixels (missing file?); using the socket's value")
-            return None
+            self.note(tex, f"image '{image.name}' ({image_source(image)}) has no pixels (file not found or "
+                           f"packed data missing): rendered magenta {MISSING_IMAGE}, as Cycles does")
+            return MISSING_IMAGE
         return ImageRef(texture, uv_map, tex.name)
+
+    def udim_tiles(self, tex, image):
+        if getattr(image, "source", "FILE") != "TILED":
+            return
+        tiles = sorted(int(t.number) for t in getattr(image, "tiles", ()))
+        others = [n for n in tiles if n != 1001]
+        if others:
+            shown = ", ".join(map(str, others[:5])) + (" ..." if len(others) > 5 else "")
+            self.note(tex, f"UDIM image '{image.name}': tiles {shown} are not supported by the core; only the "
+                           f"first tile is read, repeated over every tile")
+
+    def unsupported_inputs(self, node, stack):
+        """Normal / tangent inputs (Normal Map, Bump, ...): the core shades with the mesh's normal."""
+        for name in NORMAL_INPUTS:
+            sock = node.inputs.get(name)
+            src = self.sockets.source(sock, stack)[0] if sock is not None else None
+            if src is not None:
+                self.note(node, f"'{name}' input from '{src.name}' ({src.bl_label}) is not supported by the core; "
+                                f"shaded with the mesh's own normal")
+
+    def principled_unsupported(self, node, v):
+        """Principled inputs the core mapping does not read, and clamped values."""
+        tint = _input(node, "Specular Tint")
+        if tint is not None:
+            val = np.atleast_1d(np.array(tint.default_value[:3] if tint.type == "RGBA" else [v(tint)], np.float64))
+            if tint.is_linked or not np.allclose(val, 1.0 if tint.type == "RGBA" else 0.0, atol=1e-6):
+                self.note(node, "Principled Specular Tint is not supported by the core yet; ignored (untinted specular)")
+        rough = _input(node, "Diffuse Roughness")
+        if rough is not None and (rough.is_linked or abs(v(rough)) > 1e-6):
+            self.note(node, "Principled Diffuse Roughness is not supported by the core yet; rendered Lambertian")
+        metallic = v("Metallic")
+        if not 0.0 <= metallic <= 1.0:
+            self.note(node, f"Metallic {metallic:g} is outside 0..1; clamped to {min(max(metallic, 0.0), 1.0):g}")
+
+    def transparent(self, node, c) -> Shade:
+        """Transparent BSDF alone: white means no surface at all in Cycles (rays pass through);
+        the core cannot tint what passes, so a coloured one is passed through or black."""
+        col = np.clip(c("Color"), 0, None)
+        if np.allclose(col, 1.0, atol=1e-4):
+            return Shade(passthrough=NO_SURFACE)
+        if float(col @ LUMA) >= 0.5:
+            self.note(node, f"Transparent BSDF colour {tuple(np.round(col, 3))} is not supported by the core: "
+                            f"rendered as no surface (rays pass through untinted)")
+            return Shade(passthrough=NO_SURFACE)
+        self.note(node, f"Transparent BSDF colour {tuple(np.round(col, 3))} is not supported by the core: "
+                        f"rendered black and opaque")
+        return Shade()
+
+    def opaque(self, node, *shades):
+        """A transparent part inside a Mix / Add Shader: the core has no partial transparency."""
+        if any(sh.passthrough for sh in shades):
+            self.note(node, "a Transparent BSDF inside a shader mix is not supported by the "
+                            "core: the surface renders opaque, the transparent share black")
 
     # ------------------------------------------------------------------ shaders
     def closure(self, socket, depth, stack=()) -> Shade:
@@ -292,6 +372,7 @@ class MaterialReader:
             rgb, img, attr = cs("Color")
             return Shade(bsdf_of_color(np.clip(rgb, 0, None)), np.zeros(3), img, attr)
 
+        self.unsupported_inputs(node, stack)
         if t == "MIX_SHADER":
             f = min(max(v(0), 0.0), 1.0)
             a = self.closure(node.inputs[1], depth + 1, stack)
@@ -346,9 +427,13 @@ class MaterialReader:
                 return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough))
             return colored(lambda col: Glass(ior, np.minimum(col, 1)))
         if t == "BSDF_PRINCIPLED":
+            self.principled_unsupported(node, v)
             return self.principled(node, cs, c, v)
-        if t in ("BSDF_TRANSPARENT", "HOLDOUT"):
-            self.note(node, f"{node.bl_label} is not supported by the core yet; it contributes nothing")
+        if t == "BSDF_TRANSPARENT":
+            return self.transparent(node, c)
+        if t == "HOLDOUT":
+            self.note(node, "Holdout is not supported by the core: its share renders black and opaque (alpha 1), "
+                            "where Cycles cuts a hole in the film (alpha 0)")
             return Shade()
         color = _input(node, "Color", "Base Color")
         col = c(color) if color is not None else np.array(DEFAULT_GREY)
@@ -419,6 +504,11 @@ class MaterialReader:
 
     def mix(self, node, a: Shade, b: Shade, f: float) -> Shade:
         from core.scene import Black, Diffuse, Mix
+        picked = a if f <= 0 else b if f >= 1 else None
+        if picked is not None and picked.passthrough or a.passthrough and b.passthrough:
+            return picked if picked is not None else a
+        if picked is None:
+            self.opaque(node, a, b)
         emission = a.emission * (1 - f) + b.emission * f
         if f <= 0 or b.bsdf is None and a.bsdf is None:
             return Shade(a.bsdf, emission, a.image, a.attribute) if f <= 0 else Shade(None, emission)
@@ -433,6 +523,9 @@ class MaterialReader:
 
     def add(self, node, a: Shade, b: Shade) -> Shade:
         from core.scene import Diffuse, Mix
+        if a.passthrough and b.passthrough:
+            return a
+        self.opaque(node, a, b)
         emission = a.emission + b.emission
         if b.bsdf is None:
             return Shade(a.bsdf, emission, a.image, a.attribute)
@@ -461,6 +554,9 @@ def _with_color(bsdf, color):
 def core_material(name, shade: Shade, warn, where):
     """Core Material from a Shade."""
     from core.scene import Black, Material
+    if np.any(shade.emission < 0):
+        warn(f"{where}: negative emission {tuple(np.round(shade.emission, 4))} is not supported by the core; "
+             f"clamped to 0")
     emission = np.maximum(shade.emission, 0)
     bsdf = shade.bsdf if shade.bsdf is not None else Black()
     texture = shade.image.texture if shade.image is not None and shade.bsdf is not None else None
@@ -471,7 +567,8 @@ def core_material(name, shade: Shade, warn, where):
 class MaterialTable:
     """Core materials in the order meshes index them; one entry per Blender material.
     `needs[i]` = (uv map, colour attribute) the mesh must export for material i (None: not
-    needed; '' = the mesh's default one)."""
+    needed; '' = the mesh's default one). `no_surface[i]`: why material i has no surface
+    (its faces are not exported), for the materials that have none."""
 
     def __init__(self, warn):
         self.warn = warn
@@ -479,6 +576,7 @@ class MaterialTable:
         self.needs = []
         self._index = {}
         self._images = {}
+        self.no_surface = {}
 
     def index(self, material) -> int:
         key = None if material is None else material.original.name_full if hasattr(material, "original") else material.name_full
@@ -495,6 +593,8 @@ class MaterialTable:
                 mat = core_material(material.name, shade, self.warn, where)
                 need = (shade.image.uv_map if mat.base_color_texture is not None else None,
                         shade.attribute if mat.use_vertex_color else None)
+                if shade.passthrough:
+                    self.no_surface[len(self.materials)] = shade.passthrough
             except Exception as exc:      # a node layout nobody foresaw must not stop the render
                 self.warn(f"{where}: could not be read ({type(exc).__name__}: {exc}); rendered as grey diffuse")
                 from core.scene import Diffuse, Material

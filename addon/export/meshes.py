@@ -14,10 +14,14 @@ UVs and vertex colours are read only for meshes whose materials use them (an Ima
 or a Color Attribute / Attribute node): the core takes them per vertex, while Blender's UVs
 (and corner-domain colours) live on face corners, so such meshes are split per triangle
 corner, each corner carrying its own UV, colour and normal.
+
+A shading normal more than 90 degrees from its face (custom normals bent too far) would
+shade the face black; it is mirrored into the face's side, with a warning. Faces whose
+material has no surface (volume only, transparent) are left out, as Cycles lets rays pass.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
@@ -119,6 +123,33 @@ def _color_attribute(mesh, name, n_vert, n_loops, where, warn):
     return domain, np.clip(np.nan_to_num(col, nan=0.0, posinf=0.0), 0, None)
 
 
+BENT_COS = -1e-3      # cosine to the face below which a normal is behind it (90 deg: quantised normals)
+
+
+def _face_dots(pos, nrm):
+    """(T, 3) cosines of the corner normals `nrm` to their triangle's unit face normal, and
+    those face normals (T, 3); pos, nrm: (T, 3, 3). Degenerate triangles give 0."""
+    p = np.asarray(pos, np.float64)
+    n = np.asarray(nrm, np.float64)
+    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    n = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+    return np.einsum("tij,tj->ti", n, fn), fn
+
+
+def _into_face_side(pos, nrm, where, mesh_name, warn):
+    """Corner normals (T, 3, 3) with those pointing away from their face mirrored across the
+    face plane: behind the face they shade it black (light on its side is below them)."""
+    d, fn = _face_dots(pos, nrm)
+    bad = d < BENT_COS
+    if not bad.any():
+        return nrm
+    warn(f"{where}: {int(bad.sum())} shading normals of mesh '{mesh_name}' point more than 90 deg away from "
+         f"their face (custom normals?) and would shade black; mirrored into the face's side")
+    n = nrm / np.maximum(np.linalg.norm(nrm, axis=2, keepdims=True), 1e-30)
+    return np.where(bad[..., None], n - (2 * d)[..., None] * fn[:, None, :], nrm).astype(np.float32)
+
+
 def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m: None) -> Optional[MeshArrays]:
     """Triangles of an evaluated mesh; None when it has none. uv_map / color_attr: names
     ('' = default) of the UVs / colour attribute to export, None: not needed."""
@@ -146,7 +177,8 @@ def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m:
             return MeshArrays(co, tv, None, slot, None, vcol)
         if by_vertex:
             vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)
-            return MeshArrays(co, tv, vn, slot, None, vcol)
+            if not (_face_dots(co[tv], vn[tv])[0] < BENT_COS).any():
+                return MeshArrays(co, tv, vn, slot, None, vcol)
     tl = _get(tris, "loops", n_tri, np.int32, 3)
     pos = co[tv].reshape(-1, 3)
     idx = np.arange(3 * n_tri, dtype=np.int64).reshape(n_tri, 3)
@@ -158,8 +190,9 @@ def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m:
     if all_flat:
         return MeshArrays(pos, idx, None, slot, uvs, vcol)
     if by_vertex:
-        vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)
-        return MeshArrays(pos, idx, vn[tv].reshape(-1, 3), slot, uvs, vcol)
+        vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)[tv]
+        vn = _into_face_side(pos.reshape(n_tri, 3, 3), vn, where, mesh.name, warn)
+        return MeshArrays(pos, idx, vn.reshape(-1, 3), slot, uvs, vcol)
     cn = _corner_normals(mesh, n_loops)
     if cn is None:
         return MeshArrays(pos, idx, None, slot, uvs, vcol)
@@ -169,6 +202,7 @@ def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m:
         p = pos.reshape(n_tri, 3, 3)[flat].astype(np.float64)
         fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
         nrm[flat] = fn[:, None, :].astype(np.float32)       # the core normalises
+    nrm = _into_face_side(pos.reshape(n_tri, 3, 3), nrm, where, mesh.name, warn)
     return MeshArrays(pos, idx, nrm.reshape(-1, 3), slot, uvs, vcol)
 
 
@@ -225,6 +259,25 @@ class GeometryCache:
             slots = [None]
         return np.array([self.materials.index(m) for m in slots], np.int64)
 
+    def _with_surface(self, arrays, materials):
+        """(arrays, per-triangle materials) without the faces of materials that have no
+        surface; None when no face is left."""
+        drop = list(self.materials.no_surface)
+        keep = ~np.isin(materials, drop) if drop else np.ones(len(materials), bool)
+        if keep.all():
+            return arrays, materials
+        if not keep.any():
+            return None
+        return replace(arrays, indices=arrays.indices[keep], material_slot=arrays.material_slot[keep]), materials[keep]
+
+    def _warn_no_surface(self, obj, mat_ids):
+        from .materials import NO_SURFACE
+        from .report import grouped
+        for i in np.unique(mat_ids) if mat_ids is not None else ():
+            why = self.materials.no_surface.get(int(i))
+            if why and why != NO_SURFACE:
+                grouped(self.warn, "object", obj.name, why)
+
     def add_instance(self, obj, matrix, out: list):
         """Append the core Mesh of one instance of `obj` (world matrix `matrix`) to `out`."""
         from core.scene import Mesh
@@ -239,9 +292,10 @@ class GeometryCache:
             arrays, mat_ids = self._read(obj)
             if arrays is not None:
                 slot = np.clip(arrays.material_slot, 0, len(mat_ids) - 1)
-                arrays = (arrays, mat_ids[slot])
-            self._arrays[key] = arrays
-        entry = self._arrays[key]
+                arrays = self._with_surface(arrays, mat_ids[slot])
+            self._arrays[key] = arrays, mat_ids
+        entry, mat_ids = self._arrays[key]
+        self._warn_no_surface(obj, mat_ids)
         if entry is None:
             return
         arrays, materials = entry

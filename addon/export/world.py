@@ -92,6 +92,9 @@ def world_light(world, warn):
     src, sock, sstack = reader.source(color, stack)
     if src is not None and src.type == "TEX_ENVIRONMENT":
         img, rotation = _environment_image(src, reader, sstack, where, warn)
+        if img is MISSING:
+            from .materials import MISSING_IMAGE
+            return np.array(MISSING_IMAGE), strength, None, None
         if img is not None:
             return np.ones(3), strength, img, rotation
         return np.array(color.default_value[:3], np.float64), strength, None, None
@@ -102,10 +105,13 @@ def world_light(world, warn):
     return reader.color(color, node, stack), strength, None, None
 
 
+MISSING = "missing"        # _environment_image's pixels when the image has none (Cycles: magenta)
+
+
 def _environment_image(node, reader, stack, where, warn):
     """(pixels, rotation): linear float32 (H, W, 3), top row first, of an Environment Texture
     node and the rotation of a Mapping node on its vector (or None); pixels None (with a
-    warning) when the image cannot be used."""
+    warning) when the image cannot be used, MISSING when it has no pixels."""
     label = f"{where}, node '{node.name}'"
     image = getattr(node, "image", None)
     if image is None:
@@ -125,8 +131,10 @@ def _environment_image(node, reader, stack, where, warn):
             warn(f"{label}: texture vector from '{src.name}' ({src.bl_idname}) is not supported; using the default mapping")
     px = image_pixels(image)
     if px is None:
-        warn(f"{label}: image '{image.name}' has no pixels (missing file?); using the background's constant colour")
-        return None, None
+        from .materials import MISSING_IMAGE, image_source
+        warn(f"{label}: image '{image.name}' ({image_source(image)}) has no pixels (file not found or packed "
+             f"data missing): rendered magenta {MISSING_IMAGE}, as Cycles does")
+        return MISSING, None
     if px.shape[2] >= 3:
         rgb = px[..., :3]
     else:
@@ -199,6 +207,11 @@ def world_radiance(world, warn):
 def export_world(world, warn, transparent=False):
     """The core Environment of the world (a list of at most one), nothing when it is black."""
     from core.scene import Environment
+    _, out = world_output_surface(world) if world is not None else (None, None)
+    vol = out.inputs.get("Volume") if out is not None else None
+    if vol is not None and vol.is_linked:
+        warn(f"world '{world.name}': the world volume (a medium filling the scene) is not rendered by the core; "
+             f"ignored")
     lit = world_light(world, warn)
     if lit is None:
         return []

@@ -21,6 +21,8 @@ def empty_scene(width=24, height=24, samples=4, integrator="BPT"):
     sc.render.resolution_percentage = 100
     d = sc.duality
     d.samples, d.integrator, d.max_length, d.seed = samples, integrator, 4, 0
+    if hasattr(sc, "cycles"):
+        sc.cycles.pixel_filter_type = "BOX"       # Duality's own filter: no warning about Cycles' default
     return sc
 
 

@@ -223,7 +223,15 @@ def test_flat_smooth_sharp_and_custom_normals(scene):
     assert 0 < flat_tris.sum() < len(flat_tris)
     c = _mesh(ex, "custom")
     cn = np.asarray(c.normals, np.float64)
-    assert np.allclose(cn / np.linalg.norm(cn, axis=1, keepdims=True), (0, 0, 1), atol=2e-3)   # stored quantised
+    cn /= np.linalg.norm(cn, axis=1, keepdims=True)
+    # up everywhere (stored quantised), except on the bottom face, where up points away from
+    # the face (it would shade black): mirrored into the face's side, with one warning
+    p = np.asarray(c.positions, np.float64).reshape(-1, 3, 3)
+    bottom = np.repeat(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])[:, 2] < -1e-9, 3)
+    assert bottom.sum() == 6
+    assert np.allclose(cn[~bottom], (0, 0, 1), atol=2e-3) and np.allclose(cn[bottom], (0, 0, -1), atol=2e-3)
+    bent = [w for w in ex.warnings if "more than 90 deg" in w]
+    assert len(bent) == 1 and bent[0].startswith("object 'custom': 6 shading normals of mesh 'Cube.001'"), ex.warnings
 
 
 def test_sharp_edges_split_normals(scene):
