@@ -43,6 +43,10 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
         ),
         default="BALANCE")
     seed: IntProperty(name="Seed", description="Random seed (same seed, same image)", default=0, min=0)
+    use_animated_seed: BoolProperty(
+        name="Animated Seed", description="Mix the frame number into the seed (as Cycles), so that an animation's "
+                                          "noise changes from frame to frame instead of staying fixed",
+        default=False)
     time_limit: FloatProperty(
         name="Time Limit", description="Stop after this many seconds (0 = no limit); stops at a whole pass",
         default=0.0, min=0.0, soft_max=3600.0)
@@ -66,11 +70,57 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
         default=False, update=_update_passes)
 
 
+M32 = 0xFFFFFFFF
+
+
+def _rot(x, k):
+    return ((x << k) | (x >> (32 - k))) & M32
+
+
+def hash_uint2(kx: int, ky: int) -> int:
+    """Cycles' hash_uint2 (Bob Jenkins' lookup3 final mix) on 32-bit unsigned integers."""
+    a = b = c = (0xDEADBEEF + (2 << 2) + 13) & M32
+    b = (b + ky) & M32
+    a = (a + kx) & M32
+    c ^= b
+    c = (c - _rot(b, 14)) & M32
+    a ^= c
+    a = (a - _rot(c, 11)) & M32
+    b ^= a
+    b = (b - _rot(a, 25)) & M32
+    c ^= b
+    c = (c - _rot(b, 16)) & M32
+    a ^= c
+    a = (a - _rot(c, 4)) & M32
+    b ^= a
+    b = (b - _rot(a, 14)) & M32
+    c ^= b
+    c = (c - _rot(b, 24)) & M32
+    return c
+
+
+def animated_seed(seed: int, frame: int, subframe: float = 0.0) -> int:
+    """The seed Cycles renders a frame with when Animated Seed is on (its Blender sync)."""
+    out = hash_uint2(int(frame) & M32, int(seed) & M32)
+    if subframe != 0.0:
+        out += hash_uint2(int(subframe * 2147483647.0) & M32, int(seed) & M32)
+    return out & M32
+
+
+def frame_seed(props) -> int:
+    """The seed to render with: the scene's frame mixed in when Animated Seed is on."""
+    seed = int(props.seed)
+    scene = getattr(props, "id_data", None)
+    if not getattr(props, "use_animated_seed", False) or scene is None:
+        return seed
+    return animated_seed(seed, scene.frame_current, float(getattr(scene, "frame_subframe", 0.0)))
+
+
 def settings_dict(props) -> dict:
     """Keyword arguments for core.render.RenderSettings from a DualitySceneSettings."""
     return dict(
         integrator=props.integrator.lower(), spp=int(props.samples), max_length=int(props.max_length),
-        rr_start=int(props.rr_start), mis=props.mis.lower(), seed=int(props.seed),
+        rr_start=int(props.rr_start), mis=props.mis.lower(), seed=frame_seed(props),
         threads=int(props.threads), parallel="threads" if props.parallel == "THREADS" else "auto", time_limit=float(props.time_limit),
         technique_films=bool(props.strategy_passes), technique_max_length=int(props.strategy_max_length),
         technique_unweighted=bool(props.strategy_passes and props.strategy_unweighted))

@@ -14,8 +14,9 @@ ENGINE = "DUALITY"
 # generic panels that do not apply to Duality (no preview renders, freestyle, light type only)
 EXCLUDE = {"DATA_PT_light", "DATA_PT_preview", "NODE_DATA_PT_light", "MATERIAL_PT_preview",
            "RENDER_PT_freestyle", "VIEWLAYER_PT_freestyle"}
+# (not VIEWLAYER_PT_filter: the core honours none of its toggles; the export warns when one is off)
 EXTRA = ("EEVEE_MATERIAL_PT_context_material", "EEVEE_MATERIAL_PT_surface", "EEVEE_WORLD_PT_surface",
-         "DATA_PT_spot", "VIEWLAYER_PT_filter")
+         "DATA_PT_spot")
 
 _added = []      # panels whose COMPAT_ENGINES we extended, to undo on unregister
 
@@ -50,7 +51,9 @@ class DUALITY_RENDER_PT_sampling(DualityPanel, bpy.types.Panel):
         col.prop(props, "integrator")
         col.prop(props, "samples")
         col.prop(props, "time_limit")
-        col.prop(props, "seed")
+        row = col.row(align=True)
+        row.prop(props, "seed")
+        row.prop(props, "use_animated_seed", text="", icon="TIME")
 
 
 class DUALITY_RENDER_PT_light_paths(DualityPanel, bpy.types.Panel):

@@ -235,9 +235,7 @@ class MaterialReader:
             ref = self.image_ref(src, sstack)
             if isinstance(ref, ImageRef):
                 return np.ones(3), ref, None
-            if ref is MISSING_IMAGE:
-                return np.array(MISSING_IMAGE), None, None
-            return self.sockets.color(socket, node, stack), None, None
+            return np.array(MISSING_IMAGE), None, None
         if src is not None and src.type == "VERTEX_COLOR" and out is not None and out.name == "Color":
             return np.ones(3), None, str(getattr(src, "layer_name", ""))
         if src is not None and src.type == "ATTRIBUTE" and out is not None and out.name in ("Color", "Vector"):
@@ -248,14 +246,14 @@ class MaterialReader:
         return self.sockets.color(socket, node, stack), None, None
 
     def image_ref(self, tex, stack):
-        """ImageRef of an Image Texture node; MISSING_IMAGE (with a warning) when its image
-        has no pixels; None (with a warning) when it has no image."""
+        """ImageRef of an Image Texture node; MISSING_IMAGE (with a warning) when it has no
+        image or its image has no pixels."""
         from core.scene import Texture
         from .world import image_is_srgb, image_pixels
         image = getattr(tex, "image", None)
         if image is None:
-            self.note(tex, "image texture without an image; using the socket's value")
-            return None
+            self.note(tex, f"image texture without an image: rendered magenta {MISSING_IMAGE}, as Cycles does")
+            return MISSING_IMAGE
         uv_map = ""
         vec = tex.inputs.get("Vector")
         if vec is not None and vec.is_linked:

@@ -1,0 +1,383 @@
+"""What the export does with what the core cannot render: never a silent wrong picture.
+
+Volume-only and fully transparent materials have no surface (their faces are left out, as
+Cycles lets rays pass); missing images render magenta as in Cycles; light portals emit
+nothing; every other setting the core does not honour is named in one warning per render,
+the same setting on many objects grouped into one line. Each scene is tiny (8 x 8 pixels,
+one sample) unless it compares images."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import bpy_scenes as S  # noqa: E402
+
+
+def render(scene, size=8, spp=1):
+    from addon.engine import LAST_RENDER
+    scene.render.resolution_x = scene.render.resolution_y = size
+    scene.duality.samples = spp
+    scene.duality.max_length = 3
+    bpy.ops.render.render()
+    assert LAST_RENDER["ok"], LAST_RENDER["error"]
+    return LAST_RENDER
+
+
+def export(scene):
+    return render(scene)["export"]
+
+
+def one(warnings, *parts):
+    """The single warning containing every one of `parts`."""
+    found = [w for w in warnings if all(p in w for p in parts)]
+    assert len(found) == 1, (parts, warnings)
+    return found[0]
+
+
+def node_material(name, build, output="Surface"):
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    nt.links.new(build(nt), out.inputs[output])
+    return mat
+
+
+def volume_material(name):
+    return node_material(name, lambda nt: nt.nodes.new("ShaderNodeVolumeScatter").outputs[0], "Volume")
+
+
+def cube(name, size, location=(0, 0, 0), materials=()):
+    bpy.ops.mesh.primitive_cube_add(size=size, location=location)
+    obj = bpy.context.object
+    obj.name = name
+    for m in materials:
+        obj.data.materials.append(m)
+    return obj
+
+
+def lit_floor():
+    """A grey floor lit by a point light at (0, 0, 1), seen from above."""
+    S.quad("floor", [(-2, -2, 0), (2, -2, 0), (2, 2, 0), (-2, 2, 0)], S.diffuse_material("grey", (0.5, 0.5, 0.5)))
+    S.light("POINT", (0, 0, 1.0), 50.0, "bulb", shadow_soft_size=0.0)
+    S.camera((0, -0.01, 6), (0, 0, 0), lens=30)
+
+
+# ----------------------------------------------------------------------------- no surface
+
+def test_volume_only_cube_renders_as_if_absent(scene):
+    """A fog cube (Volume only, nothing in Surface) around the light: in Cycles the cube has no
+    surface, so light leaves it; Duality leaves its faces out. The image is the one without
+    the cube, pixel for pixel (the same seed), and one warning names object and material."""
+    lit_floor()
+    scene.duality.seed = 3
+    without = render(scene, 12, 4)["result"].image.copy()
+    fog = cube("fog", 1.5, (0, 0, 1.0), [volume_material("fog")])
+    ex = render(scene, 12, 4)
+    assert np.array_equal(ex["result"].image, without)
+    assert without.mean() > 0.01
+    assert not [m for m in ex["export"].scene.meshes if m.name == "fog"]
+    one(ex["warnings"], "object 'fog'", "material 'fog'", "only a Volume shader", "not rendered")
+    # multi-material: only the faces of the volume material go
+    fog.data.materials.append(S.diffuse_material("solid", (0.5, 0.5, 0.5)))
+    fog.data.polygons[0].material_index = 1
+    fog.data.update()
+    ex = export(scene)
+    (m,) = [m for m in ex.scene.meshes if m.name == "fog"]
+    assert len(m.indices) == 2
+    assert {ex.scene.materials[i].name for i in np.asarray(m.material)} == {"solid"}
+
+
+def test_world_volume_warns(scene):
+    lit_floor()
+    world = bpy.data.worlds.new("foggy")
+    if world.node_tree is None:
+        world.use_nodes = True
+    nt = world.node_tree
+    out = next(n for n in nt.nodes if n.type == "OUTPUT_WORLD")
+    nt.links.new(nt.nodes.new("ShaderNodeVolumeScatter").outputs[0], out.inputs["Volume"])
+    scene.world = world
+    one(export(scene).warnings, "world 'foggy'", "world volume", "not rendered")
+
+
+def test_transparent_and_holdout_say_what_renders(scene):
+    """A white Transparent BSDF alone is no surface (exact: no warning); a dark one renders
+    black, a mix with transparency opaque, a Holdout black with alpha 1: each says so."""
+    from core.scene import Black
+    lit_floor()
+
+    def transparent(color):
+        def build(nt):
+            t = nt.nodes.new("ShaderNodeBsdfTransparent")
+            t.inputs["Color"].default_value = (*color, 1.0)
+            return t.outputs[0]
+        return build
+
+    def mixed(nt):
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        nt.links.new(nt.nodes.new("ShaderNodeBsdfTransparent").outputs[0], mix.inputs[1])
+        nt.links.new(nt.nodes.new("ShaderNodeBsdfDiffuse").outputs[0], mix.inputs[2])
+        return mix.outputs[0]
+
+    specs = dict(clear=transparent((1, 1, 1)), dark=transparent((0.1, 0.1, 0.1)), mixed=mixed,
+                 hole=lambda nt: nt.nodes.new("ShaderNodeHoldout").outputs[0])
+    for i, (name, build) in enumerate(specs.items()):
+        cube(name, 0.2, (0.5 * i - 0.75, 0.5, 0.1), [node_material(name, build)])
+    ex = export(scene)
+    names = {m.name for m in ex.scene.meshes}
+    assert "clear" not in names and {"dark", "mixed", "hole"} <= names
+    assert not [w for w in ex.warnings if "'clear'" in w], ex.warnings
+    mats = {m.name: m for m in ex.scene.materials}
+    assert isinstance(mats["dark"].bsdf, Black)
+    one(ex.warnings, "material 'dark'", "rendered black and opaque")
+    one(ex.warnings, "material 'mixed'", "Transparent BSDF inside a shader mix", "renders opaque")
+    one(ex.warnings, "material 'hole'", "Holdout", "black and opaque (alpha 1)")
+    assert not [w for w in ex.warnings if "contributes nothing" in w]
+
+
+# ----------------------------------------------------------------------------- images
+
+def _missing_image():
+    img = bpy.data.images.new("gone", 4, 4)
+    img.source = "FILE"
+    img.filepath = "/nonexistent/dir/gone.png"
+    assert tuple(img.size) == (0, 0)
+    return img
+
+
+def test_missing_image_is_magenta_as_in_cycles(scene):
+    """An Image Texture whose file is missing: Cycles renders magenta (1, 0, 1), so does Duality,
+    with one warning naming image, path, material and node."""
+    lit_floor()
+    img = _missing_image()
+
+    def emitting(nt):
+        e = nt.nodes.new("ShaderNodeEmission")
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.name = "Albedo"
+        tex.image = img
+        nt.links.new(tex.outputs["Color"], e.inputs["Color"])
+        return e.outputs[0]
+
+    bpy.data.objects["floor"].data.materials[0] = S.textured_material("painted", img)
+    ex = export(scene)
+    (m,) = [m for m in ex.scene.materials if m.name == "painted"]
+    assert m.base_color_texture is None and np.allclose(m.bsdf.color, (1, 0, 1))
+    one(ex.warnings, "material 'painted'", "image 'gone'", "/nonexistent/dir/gone.png", "magenta")
+    # the same in Cycles: an emission fed by the missing image, seen head on
+    bpy.data.objects["floor"].data.materials[0] = node_material("glow", emitting)
+    scene.cycles.samples = 1
+    scene.cycles.device = "CPU"
+    scene.cycles.use_denoising = False
+    scene.render.resolution_x = scene.render.resolution_y = 8
+    tex = bpy.data.materials["glow"].node_tree.nodes["Albedo"]
+    for image in (img, None):                 # a missing file; no image at all
+        tex.image = image
+        scene.render.engine = "CYCLES"
+        layers = S.render_to_exr(scene, "cycles_missing")
+        scene.render.engine = "DUALITY"
+        centre = S.rgb(layers, "ViewLayer", "Combined")[3:5, 3:5].reshape(-1, 3)
+        assert np.allclose(centre, (1, 0, 1), atol=1e-3), (image, centre)
+        ex = export(scene)
+        (m,) = [m for m in ex.scene.materials if m.name == "glow"]
+        assert np.allclose(m.emission, (1, 0, 1)), image
+        one(ex.warnings, "material 'glow', node 'Albedo'", "magenta")
+    tex.image = img
+    # a world's environment image, likewise
+    world = bpy.data.worlds.new("sky")
+    if world.node_tree is None:
+        world.use_nodes = True
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+    env.image = img
+    world.node_tree.links.new(env.outputs["Color"], bg.inputs["Color"])
+    scene.world = world
+    ex = export(scene)
+    (e,) = [x for x in ex.scene.lights if type(x).__name__ == "Environment"]
+    assert e.image is None and np.allclose(e.color, (1, 0, 1))
+    one(ex.warnings, "world 'sky'", "image 'gone'", "magenta")
+
+
+# ----------------------------------------------------------------------------- lights
+
+def test_portal_emits_nothing(scene):
+    lit_floor()
+    portal = S.light("AREA", (0, 0, 2), 1000.0, "window", shape="SQUARE", size=1.0)
+    portal.data.cycles.is_portal = True
+    ex = export(scene)
+    assert not [x for x in ex.scene.lights if x.name == "window"]
+    one(ex.warnings, "light 'window'", "portal", "ignored")
+
+
+# ----------------------------------------------------------------------------- many settings
+
+def _shader_warnings_material(udim):
+    """A Principled BSDF with a Normal Map on Normal, a Bump on Coat Normal, Specular Tint,
+    Diffuse Roughness (where it exists), a UDIM texture on Base Color."""
+    def build(nt):
+        p = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        p.name = "Shiny"
+        nmap, bump = nt.nodes.new("ShaderNodeNormalMap"), nt.nodes.new("ShaderNodeBump")
+        nt.links.new(nmap.outputs[0], p.inputs["Normal"])
+        coat = p.inputs.get("Coat Normal") or p.inputs.get("Clearcoat Normal")
+        nt.links.new(bump.outputs[0], coat)
+        tint = p.inputs["Specular Tint"]
+        tint.default_value = (0.5, 0.2, 0.2, 1.0) if tint.type == "RGBA" else 0.5
+        if "Diffuse Roughness" in p.inputs:
+            p.inputs["Diffuse Roughness"].default_value = 0.5
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.name = "Tiles"
+        tex.image = udim
+        nt.links.new(tex.outputs["Color"], p.inputs["Base Color"])
+        return p.outputs[0]
+    return node_material("shiny", build)
+
+
+def test_unhonoured_settings_each_warn_once(scene):
+    lit_floor()
+    udim = bpy.data.images.new("udim", 4, 4, tiled=True)
+    udim.tiles.new(1002)
+    box = cube("box", 0.3, (0, 0.5, 0.15), [_shader_warnings_material(udim)])
+    box.data.uv_layers.new(name="UVMap")
+    # five objects with Holdout: one warning naming three and counting two
+    for i in range(5):
+        o = cube(f"hold{i}", 0.1, (-1 + 0.3 * i, -1, 0.05))
+        o.is_holdout = True
+    catcher = cube("catcher", 0.1, (1, 1, 0.05))
+    catcher.is_shadow_catcher = True
+    catcher.visible_glossy = catcher.visible_shadow = False
+    far = cube("far", 0.5, (0, 0, -2000))              # beyond the camera's clip end (1000)
+    far.data.materials.append(S.diffuse_material("far", (0.5, 0.5, 0.5)))
+    bulb = bpy.data.objects["bulb"]
+    bulb.visible_diffuse = False
+    if hasattr(bulb.data.cycles, "cast_shadow"):
+        bulb.data.cycles.cast_shadow = False
+    else:
+        bulb.data.use_shadow = False
+    linked = hasattr(bulb, "light_linking")
+    if linked:
+        coll = bpy.data.collections.new("lit")
+        bulb.light_linking.receiver_collection = coll
+    bulb.lightgroup = "key"
+    # hair drawn as strands, and a hair curves object
+    lawn = cube("lawn", 0.2, (1, -1, 0.1))
+    lawn.modifiers.new("hair", "PARTICLE_SYSTEM")
+    lawn.particle_systems[0].settings.type = "HAIR"
+    hair = S.link(bpy.data.objects.new("fur", bpy.data.hair_curves.new("fur")))
+    assert hair.type == "CURVES"
+    # collections, view layer, passes, pixel filter
+    group = bpy.data.collections.new("masked")
+    scene.collection.children.link(group)
+    group.objects.link(cube("masked_cube", 0.1, (0.5, -1, 0.05)))
+    bpy.context.view_layer.layer_collection.children["masked"].holdout = True
+    vl = bpy.context.view_layer
+    vl.use_sky = False
+    vl.material_override = bpy.data.materials["grey"]
+    vl.use_pass_z = vl.use_pass_mist = True
+    vl.cycles.use_pass_shadow_catcher = True
+    vl.aovs.add().name = "dirt"
+    scene.cycles.pixel_filter_type = "GAUSSIAN"
+    ex = export(scene)
+    w = ex.warnings
+    one(w, "material 'shiny', node 'Shiny'", "'Normal' input from 'Normal Map'")
+    one(w, "material 'shiny', node 'Shiny'", "Normal' input from 'Bump'")
+    one(w, "material 'shiny'", "Specular Tint")
+    if "Diffuse Roughness" in bpy.data.materials["shiny"].node_tree.nodes["Shiny"].inputs:
+        one(w, "material 'shiny'", "Diffuse Roughness")
+    one(w, "material 'shiny', node 'Tiles'", "UDIM image 'udim'", "1002")
+    one(w, "objects 'hold0', 'hold1', 'hold2' and 2 more: Holdout")
+    one(w, "object 'catcher'", "Shadow Catcher")
+    one(w, "object 'catcher'", "ray visibility off (glossy, shadow)")
+    one(w, "camera 'Camera'", "clip end 1000", "object 'far'")
+    one(w, "object 'bulb'", "ray visibility off (diffuse)")
+    one(w, "light 'bulb'", "Cast Shadow off")
+    if linked:
+        one(w, "object 'bulb'", "light linking (collection 'lit')")
+    one(w, "object 'bulb'", "light group 'key'")
+    one(w, "object 'lawn'", "hair particles", "not rendered")
+    one(w, "object 'fur'", "hair curves", "skipped")
+    one(w, "collection 'masked'", "Holdout")
+    one(w, "view layer 'ViewLayer'", "Filter > Environment off")
+    one(w, "view layer 'ViewLayer'", "Material Override 'grey'")
+    one(w, "view layer 'ViewLayer'", "render passes", "z", "mist", "shadow_catcher")
+    one(w, "view layer 'ViewLayer'", "shader AOVs 'dirt'")
+    one(w, "render: pixel filter Gaussian 1.5 px")
+    assert len(w) == len(set(w))
+
+
+def test_negative_emission_and_metallic_warn(scene):
+    lit_floor()
+
+    def dark_glow(nt):
+        e = nt.nodes.new("ShaderNodeEmission")
+        e.inputs["Strength"].default_value = -2.0
+        return e.outputs[0]
+
+    def odd_metal(nt):
+        p = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        v = nt.nodes.new("ShaderNodeValue")
+        v.outputs[0].default_value = -0.25
+        nt.links.new(v.outputs[0], p.inputs["Metallic"])
+        return p.outputs[0]
+
+    cube("glow", 0.2, (0.5, 0.5, 0.1), [node_material("dark_glow", dark_glow)])
+    cube("metal", 0.2, (-0.5, 0.5, 0.1), [node_material("odd_metal", odd_metal)])
+    ex = export(scene)
+    (m,) = [m for m in ex.scene.materials if m.name == "dark_glow"]
+    assert np.allclose(m.emission, 0)
+    one(ex.warnings, "material 'dark_glow'", "negative emission", "clamped to 0")
+    one(ex.warnings, "material 'odd_metal'", "Metallic -0.25", "clamped to 0")
+
+
+def test_grouped_warning_names_the_first_few_and_counts():
+    from addon.export.report import Warnings
+    said = []
+    w = Warnings(said.append)
+    for i in range(500):
+        w.group("object", f"o{i}", "Holdout is not supported")
+        w.group("object", f"o{i}", "Holdout is not supported")      # an instance of the same object
+    w.group("object", "lone", "Shadow Catcher is not supported")
+    w.flush()
+    assert list(w) == said == ["objects 'o0', 'o1', 'o2' and 497 more: Holdout is not supported",
+                               "object 'lone': Shadow Catcher is not supported"]
+
+
+def test_filter_panel_is_not_shown(duality):
+    """The core honours none of the view layer's Filter toggles: the panel stays hidden (the
+    export warns when one is off)."""
+    panel = getattr(bpy.types, "VIEWLAYER_PT_filter", None)
+    if panel is not None:
+        assert "DUALITY" not in panel.COMPAT_ENGINES
+
+
+# ----------------------------------------------------------------------------- animated seed
+
+def test_cycles_hash_and_animated_seed(scene):
+    from addon.engine import settings_from_scene
+    from addon.properties import animated_seed, hash_uint2
+    # Cycles' hash_uint2, computed by its C code
+    assert (hash_uint2(1, 0), hash_uint2(2, 0), hash_uint2(250, 12345)) == (1267069554, 1001505576, 3116574286)
+    d = scene.duality
+    assert not d.use_animated_seed
+    d.seed = 12345
+    scene.frame_set(250)
+    assert settings_from_scene(scene).seed == 12345
+    d.use_animated_seed = True
+    assert settings_from_scene(scene).seed == animated_seed(12345, 250) == 3116574286
+
+
+def test_animated_seed_changes_the_noise_between_frames(scene):
+    lit_floor()
+    d = scene.duality
+    images = {}
+    for animated in (False, True):
+        d.use_animated_seed = animated
+        for frame in (1, 2):
+            scene.frame_set(frame)
+            images[animated, frame] = render(scene, 8, 1)["result"].image.copy()
+    assert np.array_equal(images[False, 1], images[False, 2])
+    assert not np.array_equal(images[True, 1], images[True, 2])
