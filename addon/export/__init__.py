@@ -74,7 +74,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     # geometry as a separate MESH instance (whose `original` is the curve object), older
     # ones only the object itself. Both are read; the converted object is kept only when
     # no such mesh instance appeared, so nothing is rendered twice.
-    converted, presented = [], set()
+    converted, presented, checked = [], set(), set()
     n_seen = 0
     for inst in depsgraph.object_instances:
         n_seen += 1
@@ -85,7 +85,9 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
             continue          # an instancer whose own geometry is hidden (it shows its instances)
         if obj.type in ("CAMERA", "EMPTY"):
             continue
-        object_settings(obj, warnings)
+        if obj.as_pointer() not in checked:      # once per object, not per instance of it
+            checked.add(obj.as_pointer())
+            object_settings(obj, warnings)
         if obj.type == "LIGHT":
             lights += export_light(obj, inst.matrix_world, warnings)
             continue

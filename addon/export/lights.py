@@ -116,20 +116,27 @@ def _unit(v):
     return v / n if n > 0 else None
 
 
+def _portal(obj, warn) -> bool:
+    """Whether the light is a portal (which must never add light: in Cycles it only guides the
+    world's sampling); says what else of the light the core ignores."""
+    from .report import grouped
+    from .settings import is_portal, light_settings
+    if obj.data.type == "AREA" and is_portal(obj.data):
+        grouped(warn, "light", obj.name, "a portal only guides Cycles' sampling of the world and emits nothing; "
+                                         "ignored by the core")
+        return True
+    light_settings(obj, warn)
+    return False
+
+
 def export_light(obj, matrix, warn):
     """Core emitters for one light instance. `matrix` is the instance's 4x4 world matrix."""
     from core.scene import DiskLight, PointLight, RectLight, SphereLight, SpotLight, SunLight
 
-    from .report import grouped
-    from .settings import is_portal, light_settings
+    if _portal(obj, warn):
+        return []
     light = obj.data
     where = f"light '{obj.name}'"
-    if light.type == "AREA" and is_portal(light):
-        # a portal must never add light: it is not an emitter in Cycles
-        grouped(warn, "light", obj.name, "a portal only guides Cycles' sampling of the world and emits nothing; "
-                                         "ignored by the core")
-        return []
-    light_settings(obj, warn)
     # Ray Visibility > Camera (off by default for lights): the core hides the light from
     # camera rays only, as Cycles does; lights block no ray in either
     seen = bool(getattr(obj, "visible_camera", True))

@@ -130,20 +130,24 @@ def camera_clip(cam_obj, meshes, warn) -> None:
     cam = cam_obj.data
     start, end = float(getattr(cam, "clip_start", 0.0)), float(getattr(cam, "clip_end", np.inf))
     m = np.array(cam_obj.matrix_world, np.float64)
-    axis = -m[:3, 2] / np.linalg.norm(m[:3, 2])
-    origin = m[:3, 3]
+    view = _View(m[:3, 3], -m[:3, 2] / np.linalg.norm(m[:3, 2]), start, end,
+                 float(cam.ortho_scale) if cam.type == "ORTHO" else None)
+    boxes = {}
     near, far = [], []
     for mesh in meshes:
-        depth, lateral = _view_coordinates(mesh, origin, axis)
-        if depth.size == 0:
-            continue
-        if depth.max() > end:
-            far.append(mesh.name)
-        # in front of the camera, nearer than clip start, and inside a wide (127 deg) view cone
-        # (orthographic: inside the view's extent)
-        wide = float(cam.ortho_scale) if cam.type == "ORTHO" else 2 * depth
-        if np.any((depth > 0) & (depth < start) & (lateral < wide)):
-            near.append(mesh.name)
+        key = id(mesh.positions)
+        if key not in boxes:
+            p = np.asarray(mesh.positions, np.float64)
+            lo, hi = p.min(0), p.max(0)
+            boxes[key] = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        t = np.asarray(mesh.transform, np.float64) if mesh.transform is not None else np.eye(4)
+        # the bounding box first: only meshes that may cross a clip plane are read vertex by vertex
+        if view.may_clip(boxes[key] @ t[:3, :3].T + t[:3, 3]):
+            v_far, v_near = view.clipped(np.asarray(mesh.positions, np.float64) @ t[:3, :3].T + t[:3, 3])
+            if v_far:
+                far.append(mesh.name)
+            if v_near:
+                near.append(mesh.name)
     where = f"camera '{cam_obj.name}'"
     for names, what in ((far, f"clip end {end:g}"), (near, f"clip start {start:g}")):
         if names:
@@ -151,12 +155,30 @@ def camera_clip(cam_obj, meshes, warn) -> None:
                  f"reach beyond it, where Cycles cuts them away and the core does not")
 
 
-def _view_coordinates(mesh, origin, axis):
-    """View depths and distances from the view axis of a core mesh's vertices."""
-    p = np.asarray(mesh.positions, np.float64)
-    if mesh.transform is not None:
-        t = np.asarray(mesh.transform, np.float64)
-        p = p @ t[:3, :3].T + t[:3, 3]
-    rel = p - origin
-    depth = rel @ axis
-    return depth, np.linalg.norm(rel - depth[:, None] * axis, axis=1)
+class _View:
+    """Which points Cycles' camera clipping removes: beyond clip end, or in front of the
+    camera nearer than clip start inside a wide (127 deg) view cone (orthographic: inside
+    the view's extent)."""
+
+    def __init__(self, origin, axis, start, end, ortho_scale):
+        self.origin, self.axis, self.start, self.end, self.ortho = origin, axis, start, end, ortho_scale
+
+    def may_clip(self, corners):
+        """Whether anything inside the box of these world points (N, 3) may be clipped: its
+        farthest corner beyond clip end, or the box within reach of the near region."""
+        if np.any((corners - self.origin) @ self.axis > self.end):
+            return True
+        lo, hi = corners.min(0), corners.max(0)
+        gap = np.linalg.norm(np.maximum(np.maximum(lo - self.origin, self.origin - hi), 0))
+        reach = np.hypot(self.start, self.ortho if self.ortho is not None else 2 * self.start)
+        return gap <= reach
+
+    def clipped(self, points):
+        """(any beyond clip end, any nearer than clip start) of world points (N, 3)."""
+        rel = points - self.origin
+        depth = rel @ self.axis
+        lateral = np.linalg.norm(rel - depth[:, None] * self.axis, axis=1)
+        wide = self.ortho if self.ortho is not None else 2 * np.maximum(depth, self.start)
+        far = bool(np.any(depth > self.end))
+        near = bool(np.any((depth > 0) & (depth < self.start) & (lateral < wide)))
+        return far, near

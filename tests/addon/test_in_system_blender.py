@@ -17,7 +17,7 @@ import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_cycles_agreement.py"]
+SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_warnings.py", "test_cycles_agreement.py"]
 
 
 def _blender_python(blender):

@@ -252,6 +252,7 @@ def test_unhonoured_settings_each_warn_once(scene):
     catcher.visible_glossy = catcher.visible_shadow = False
     far = cube("far", 0.5, (0, 0, -2000))              # beyond the camera's clip end (1000)
     far.data.materials.append(S.diffuse_material("far", (0.5, 0.5, 0.5)))
+    cube("speck", 0.02, (0, -0.01, 5.95))              # nearer than clip start (0.1), in view
     bulb = bpy.data.objects["bulb"]
     bulb.visible_diffuse = False
     if hasattr(bulb.data.cycles, "cast_shadow"):
@@ -293,6 +294,8 @@ def test_unhonoured_settings_each_warn_once(scene):
     one(w, "object 'catcher'", "Shadow Catcher")
     one(w, "object 'catcher'", "ray visibility off (glossy, shadow)")
     one(w, "camera 'Camera'", "clip end 1000", "object 'far'")
+    one(w, "camera 'Camera'", "clip start 0.1", "object 'speck'")
+    assert not [x for x in w if "clip" in x and "'box'" in x]
     one(w, "object 'bulb'", "ray visibility off (diffuse)")
     one(w, "light 'bulb'", "Cast Shadow off")
     if linked:
