@@ -111,12 +111,14 @@ MISSING = "missing"        # _environment_image's pixels when the image has none
 def _environment_image(node, reader, stack, where, warn):
     """(pixels, rotation): linear float32 (H, W, 3), top row first, of an Environment Texture
     node and the rotation of a Mapping node on its vector (or None); pixels None (with a
-    warning) when the image cannot be used, MISSING when it has no pixels."""
+    warning) when the image cannot be used, MISSING when there are no pixels (Cycles renders
+    magenta)."""
     label = f"{where}, node '{node.name}'"
     image = getattr(node, "image", None)
     if image is None:
-        warn(f"{label}: no image; using the background's constant colour")
-        return None, None
+        from .materials import MISSING_IMAGE
+        warn(f"{label}: no image: rendered magenta {MISSING_IMAGE}, as Cycles does")
+        return MISSING, None
     if getattr(node, "projection", "EQUIRECTANGULAR") != "EQUIRECTANGULAR":
         warn(f"{label}: {node.projection.lower()} projection is not supported (equirectangular only); "
              f"using the background's constant colour")

@@ -724,14 +724,15 @@ def test_world_environment_texture(scene):
     q = np.round(px8[::-1, :, :3] * 255) / 255
     lin = np.where(q <= 0.04045, q / 12.92, ((q + 0.055) / 1.055) ** 2.4)
     assert np.allclose(e.image, lin, atol=1e-5)
-    # no image, or a projection other than equirectangular: one warning, the constant colour
-    for what, setup in (("no image", lambda: setattr(env, "image", None)),
-                        ("mirror_ball projection", lambda: setattr(env, "projection", "MIRROR_BALL"))):
+    # no image (magenta, as in Cycles), or a projection other than equirectangular (the
+    # constant colour): one warning
+    for what, setup, color in (("no image", lambda: setattr(env, "image", None), (1.5, 0, 1.5)),
+                               ("mirror_ball projection", lambda: setattr(env, "projection", "MIRROR_BALL"), 1.5)):
         keep = env.image
         setup()
         ex = export(scene)
         (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
-        assert e.image is None and np.allclose(np.asarray(e.color) * e.strength, 1.5), what
+        assert e.image is None and np.allclose(np.asarray(e.color) * e.strength, color), what
         assert len([w for w in ex.warnings if "world 'hdri'" in w and what in w]) == 1, (what, ex.warnings)
         env.image, env.projection = keep, "EQUIRECTANGULAR"
     # an unsupported colour source: one warning, the constant colour

@@ -202,6 +202,28 @@ def test_missing_image_is_magenta_as_in_cycles(scene):
     one(ex.warnings, "world 'sky'", "image 'gone'", "magenta")
 
 
+def test_world_without_image_is_magenta_as_in_cycles(scene):
+    S.camera((0, 0, 0), (0, 1, 0))
+    world = bpy.data.worlds.new("sky")
+    if world.node_tree is None:
+        world.use_nodes = True
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    bg.inputs["Color"].default_value = (0.2, 0.4, 0.6, 1.0)
+    env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+    world.node_tree.links.new(env.outputs["Color"], bg.inputs["Color"])
+    scene.world = world
+    scene.render.resolution_x = scene.render.resolution_y = 8
+    scene.render.engine = "CYCLES"
+    scene.cycles.device, scene.cycles.samples, scene.cycles.use_denoising = "CPU", 1, False
+    cycles = S.rgb(S.render_to_exr(scene, "cycles_sky"), "ViewLayer", "Combined")
+    scene.render.engine = "DUALITY"
+    assert np.allclose(cycles, (1, 0, 1), atol=1e-3)
+    scene.duality.integrator = "PT"           # the sky seen directly: exact with camera paths alone
+    r = render(scene)
+    assert np.allclose(r["result"].image, (1, 0, 1), atol=1e-5)
+    one(r["warnings"], "world 'sky'", "no image", "magenta")
+
+
 # ----------------------------------------------------------------------------- lights
 
 def test_portal_emits_nothing(scene):
