@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from .report import grouped
+
 # ----------------------------------------------------------------------------- conversions
 
 
@@ -119,7 +121,6 @@ def _unit(v):
 def _portal(obj, warn) -> bool:
     """Whether the light is a portal (which must never add light: in Cycles it only guides the
     world's sampling); says what else of the light the core ignores."""
-    from .report import grouped
     from .settings import is_portal, light_settings
     if obj.data.type == "AREA" and is_portal(obj.data):
         grouped(warn, "light", obj.name, "a portal only guides Cycles' sampling of the world and emits nothing; "
@@ -156,8 +157,9 @@ def export_light(obj, matrix, warn):
         if radius > 0 and getattr(light, "use_soft_falloff", True):
             what = ("Soft Falloff (on)" if hasattr(light, "use_soft_falloff")
                     else "this Blender's Cycles model of a point light with a radius (a disk facing each shading point)")
-            warn(f"{where}: {what} darkens surfaces near the light in Cycles; the core's sphere light is a true "
-                 f"sphere (Cycles' Soft Falloff off), up to a few percent brighter within a few radii")
+            grouped(warn, "light", obj.name, f"{what} darkens surfaces near the light in Cycles; the core's sphere "
+                                             f"light is a true sphere (Cycles' Soft Falloff off), up to a few percent "
+                                             f"brighter within a few radii")
         if kind == "POINT":
             if radius > 0:
                 return [SphereLight(position=pos, radius=radius, radiance=radiance, name=obj.name, camera_visible=seen)]
@@ -170,8 +172,9 @@ def export_light(obj, matrix, warn):
             warn(f"{where}: non-uniform X/Y scale (an elliptical spot cone) is not supported by the core; "
                  f"using a round cone of spot size {math.degrees(light.spot_size):.1f} deg")
         if legacy_spot_cosine():
-            warn(f"{where}: this Blender's Cycles multiplies the spot cone by the cosine to its axis, "
-                 f"the core's spot (as Cycles >= 4.0) does not; off-axis light is brighter than in Cycles here")
+            grouped(warn, "light", obj.name, "this Blender's Cycles multiplies the spot cone by the cosine to its "
+                                             "axis, the core's spot (as Cycles >= 4.0) does not; off-axis light is "
+                                             "brighter than in Cycles here")
         spot_size = min(max(float(light.spot_size), 1e-6), math.pi)
         blend = min(max(float(light.spot_blend), 0.0), 1.0)
         if radius > 0:

@@ -131,8 +131,9 @@ def test_sphere_spot_sun_world_in_cycles_units(scene):
     text = "\n".join(ex.warnings)
     spot_warned = [w for w in ex.warnings if "cosine" in w]
     assert bool(spot_warned) == legacy_spot_cosine()
-    assert len([w for w in ex.warnings if w.startswith("light 'ball'") and "true sphere" in w]) == 1
-    soft_warned = [w for w in ex.warnings if w.startswith("light 'soft_spot'") and "true sphere" in w]
+    # lights with the same warning share one line naming them
+    assert len([w for w in ex.warnings if "'ball'" in w and "true sphere" in w]) == 1
+    soft_warned = [w for w in ex.warnings if "'soft_spot'" in w and "true sphere" in w]
     assert bool(soft_warned) == (not hasattr(soft_spot.data, "use_soft_falloff"))
     others = [w for w in ex.warnings if "cosine" not in w and "true sphere" not in w
               and "light 'oval'" not in w and "world 'sky'" not in w]
