@@ -13,6 +13,10 @@ multiplies them into the BSDF colour per hit); the core resolves these only for 
 material's top BSDF, so a texture inside a Mix Shader is replaced by its mean colour with
 a warning. Other socket values are read when unlinked or fed by RGB / Value nodes; any other
 input node gives one warning and the socket's own value. Nothing here raises.
+
+As in Cycles, a material with only a Volume shader, or a white Transparent BSDF, has no
+surface: rays pass through, so its faces are left out of the export (the medium itself is
+not rendered, with a warning); an Image Texture without pixels renders magenta.
 """
 from __future__ import annotations
 
