@@ -131,8 +131,9 @@ def test_sphere_spot_sun_world_in_cycles_units(scene):
     text = "\n".join(ex.warnings)
     spot_warned = [w for w in ex.warnings if "cosine" in w]
     assert bool(spot_warned) == legacy_spot_cosine()
-    assert len([w for w in ex.warnings if w.startswith("light 'ball'") and "true sphere" in w]) == 1
-    soft_warned = [w for w in ex.warnings if w.startswith("light 'soft_spot'") and "true sphere" in w]
+    # lights with the same warning share one line naming them
+    assert len([w for w in ex.warnings if "'ball'" in w and "true sphere" in w]) == 1
+    soft_warned = [w for w in ex.warnings if "'soft_spot'" in w and "true sphere" in w]
     assert bool(soft_warned) == (not hasattr(soft_spot.data, "use_soft_falloff"))
     others = [w for w in ex.warnings if "cosine" not in w and "true sphere" not in w
               and "light 'oval'" not in w and "world 'sky'" not in w]
@@ -223,7 +224,15 @@ def test_flat_smooth_sharp_and_custom_normals(scene):
     assert 0 < flat_tris.sum() < len(flat_tris)
     c = _mesh(ex, "custom")
     cn = np.asarray(c.normals, np.float64)
-    assert np.allclose(cn / np.linalg.norm(cn, axis=1, keepdims=True), (0, 0, 1), atol=2e-3)   # stored quantised
+    cn /= np.linalg.norm(cn, axis=1, keepdims=True)
+    # up everywhere (stored quantised), except on the bottom face, where up points away from
+    # the face (it would shade black): mirrored into the face's side, with one warning
+    p = np.asarray(c.positions, np.float64).reshape(-1, 3, 3)
+    bottom = np.repeat(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])[:, 2] < -1e-9, 3)
+    assert bottom.sum() == 6
+    assert np.allclose(cn[~bottom], (0, 0, 1), atol=2e-3) and np.allclose(cn[bottom], (0, 0, -1), atol=2e-3)
+    bent = [w for w in ex.warnings if "more than 90 deg" in w]
+    assert len(bent) == 1 and bent[0].startswith("object 'custom': 6 shading normals of mesh 'Cube.001'"), ex.warnings
 
 
 def test_sharp_edges_split_normals(scene):
@@ -716,14 +725,15 @@ def test_world_environment_texture(scene):
     q = np.round(px8[::-1, :, :3] * 255) / 255
     lin = np.where(q <= 0.04045, q / 12.92, ((q + 0.055) / 1.055) ** 2.4)
     assert np.allclose(e.image, lin, atol=1e-5)
-    # no image, or a projection other than equirectangular: one warning, the constant colour
-    for what, setup in (("no image", lambda: setattr(env, "image", None)),
-                        ("mirror_ball projection", lambda: setattr(env, "projection", "MIRROR_BALL"))):
+    # no image (magenta, as in Cycles), or a projection other than equirectangular (the
+    # constant colour): one warning
+    for what, setup, color in (("no image", lambda: setattr(env, "image", None), (1.5, 0, 1.5)),
+                               ("mirror_ball projection", lambda: setattr(env, "projection", "MIRROR_BALL"), 1.5)):
         keep = env.image
         setup()
         ex = export(scene)
         (e,) = [l for l in ex.scene.lights if isinstance(l, Environment)]
-        assert e.image is None and np.allclose(np.asarray(e.color) * e.strength, 1.5), what
+        assert e.image is None and np.allclose(np.asarray(e.color) * e.strength, color), what
         assert len([w for w in ex.warnings if "world 'hdri'" in w and what in w]) == 1, (what, ex.warnings)
         env.image, env.projection = keep, "EQUIRECTANGULAR"
     # an unsupported colour source: one warning, the constant colour
