@@ -26,7 +26,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 from core.canonical import cornell_box  # noqa: E402
-from core.geometry import dot, full_vectors, max3, rows, scale, to_world, zero_vectors  # noqa: E402
+from core.geometry import dot, full_vectors, max3, offset_bound, rows, scale, to_world, zero_vectors  # noqa: E402
 from core.prepared import PreparedScene  # noqa: E402
 from core.render import RenderSettings, render  # noqa: E402
 from core.sampling import batch_rng, cosine_hemisphere, uniform  # noqa: E402
@@ -61,7 +61,7 @@ def bare_walk(prep: PreparedScene, n: int, batches: int, max_length: int):
             u = uniform(rng, len(idx), 6).T
             k = np.minimum((u[0] * n_lt).astype(np.intp), n_lt - 1)
             y, ny, le, _, inv_area = lt.sample(k, u[1], u[2])       # the renderer's own light point
-            po = p + scale(nrm, prep.eps)
+            po = p + scale(nrm, offset_bound(p, nrm))
             seg = y - po
             d2 = dot(seg, seg)
             dist = np.sqrt(d2)

@@ -70,11 +70,12 @@ class Accel:
         return tri, res["tfar"], res["u"], res["v"]
 
     def intersect_lights(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
-        """Nearest light-shape triangle before tmax: (tri or -1, t). Counted with the
+        """Nearest light-shape triangle before tmax: (tri or -1, t, u, v). Counted with the
         camera rays (only camera paths look for lights they cross)."""
         n = len(origins)
         if n == 0 or self._lights is None:
-            return np.full(n, -1, np.int32), np.full(n, np.inf, np.float32)
+            z = np.zeros(n, np.float32)
+            return np.full(n, -1, np.int32), np.full(n, np.inf, np.float32), z, z
         o, d = _rays(origins), _rays(dirs)
         far = np.ascontiguousarray(np.minimum(tmax, np.float32(3e38)), dtype=np.float32)
         t0 = time.perf_counter()
@@ -82,7 +83,7 @@ class Accel:
         self._account(time.perf_counter() - t0, n, "camera")
         hit = res["geomID"] >= 0
         tri = np.where(hit, res["primID"] + self._light_base, -1).astype(np.int32)
-        return tri, np.where(hit, res["tfar"], np.inf).astype(np.float32)
+        return tri, np.where(hit, res["tfar"], np.inf).astype(np.float32), res["u"], res["v"]
 
     def visible(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:
         """True where nothing blocks the segment origin + [0, tmax) * dir."""

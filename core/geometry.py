@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kernels import OFFSET_FLOOR, OFFSET_REL
+
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     p = a * b
     return p[:, 0] + p[:, 1] + p[:, 2]
@@ -174,3 +176,35 @@ def luminance(rgb: np.ndarray) -> np.ndarray:
 def area_density(pdf_solid_angle, cos_at_target, dist2):
     """Convert a solid-angle density at one vertex into an area density at the next."""
     return pdf_solid_angle * np.abs(cos_at_target) / dist2
+
+
+# --- ray offsets: the rule of core.kernels (offset_bound, spawn_step, shadow_ray), in numpy,
+# the same float32 operations in the same order
+
+
+def offset_bound(p: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """How far off its surface a float32 point p may lie along the unit normal n, as Embree
+    sees it: OFFSET_REL dot(|n|, |p|) + OFFSET_FLOOR (see core.kernels). Each point its own
+    magnitude: a far-away object leaves the offsets near the origin as they were."""
+    a = np.abs(n[:, 0]) * np.abs(p[:, 0]) + np.abs(n[:, 1]) * np.abs(p[:, 1]) + np.abs(n[:, 2]) * np.abs(p[:, 2])
+    return a * OFFSET_REL + OFFSET_FLOOR
+
+
+def spawn(p: np.ndarray, n: np.ndarray, positive: np.ndarray) -> np.ndarray:
+    """Origins of rays leaving surface points p: p moved by its offset_bound along n where
+    `positive` (the ray leaves to n's side: a reflection off the front, a transmission
+    out of the back), against n elsewhere."""
+    e = offset_bound(p, n)
+    return p + scale(n, positive * (e + e) - e)
+
+
+def shadow_segment(o: np.ndarray, target: np.ndarray):
+    """Unit directions and tmax of shadow rays from o to target, both off their surfaces
+    (spawn): tmax stops short of the target by the float32 bound of a point as far out as
+    |o| + the segment, so Embree's rounding of the distance cannot reach the target's own
+    surface."""
+    seg = target - o
+    dist = np.sqrt(dot(seg, seg))
+    dirs = scale(seg, 1.0 / np.maximum(dist, 1e-30))
+    far = np.maximum(np.maximum(np.abs(o[:, 0]), np.abs(o[:, 1])), np.abs(o[:, 2])) + dist
+    return dirs, dist - (far * OFFSET_REL + OFFSET_FLOOR)

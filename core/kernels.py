@@ -83,6 +83,38 @@ def _emitter_point(cdf, select, p0, e1, e2, area, u0, u1, u2):
 emitter_point = _jit(_emitter_point, inline="always")
 
 
+# --- ray offsets (the one rule; core.geometry's offset_bound, spawn and shadow_segment are
+# its numpy twins, and they read these constants: numba freezes a module's globals into its
+# cached code, so they live in this file, whose edits recompile it)
+
+# Embree intersects in float32: a coordinate x is known to half an ulp, 2^-24 |x|, and
+# Embree's test of a ray leaving a point rounds the point and the triangle's vertices
+# alike. The bound on that error along a normal n is OFFSET_REL dot(|n|, |p|), 32 ulps of
+# each coordinate (Cycles' ray_offset steps 32 ulps; pbrt-v4's OffsetRayOrigin takes
+# dot(|n|, pError)), plus OFFSET_FLOOR for points near the origin, where the rounding of
+# the triangle's plane (its edges, not the point) is what is left.
+OFFSET_REL = np.float32(2.0 ** -18)
+OFFSET_FLOOR = np.float32(1e-6)
+
+
+def _offset_bound(px, py, pz, nx, ny, nz):
+    """The float32 error bound of point p along unit normal n (geometry.offset_bound)."""
+    return (abs(nx) * abs(px) + abs(ny) * abs(py) + abs(nz) * abs(pz)) * OFFSET_REL + OFFSET_FLOOR
+
+
+offset_bound = _jit(_offset_bound, inline="always")
+
+
+def _spawn_step(px, py, pz, nx, ny, nz, c):
+    """The signed distance along n a ray leaving p moves its origin: the bound, on the side
+    of n where the ray's direction has cosine c >= 0 with it (geometry.spawn)."""
+    e = offset_bound(px, py, pz, nx, ny, nz)
+    return e if c >= 0 else -e
+
+
+spawn_step = _jit(_spawn_step, inline="always")
+
+
 # --- the walk: primary rays, hits to vertices, Lambert sampling, the next rays
 
 
@@ -105,13 +137,15 @@ def _pinhole_rays(pixel, u, crop_w, crop_x, crop_y, left, top, pw, ph, right, up
 pinhole_rays = _jit(_pinhole_rays)
 
 
-def _surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, ng_tab, tri_mat, mat_color, depth,
+def _surface_hits(tri, u, v, prev_p, pdf_dir, beta, idx, p0, e1, e2, ng_tab, tri_mat, mat_color, depth,
                   d2prev, pdf_fwd, mat_row, tri_row, length,
                   out_idx, out_tri, out_mat, p, ng, wprev, cg, color, beta_h, bc):
     """The walk's step from Embree's hits to stored vertices, for flat-shaded scenes
     without textures (paths.random_walk does the same in numpy otherwise): for every ray
-    i that hit triangle tri[i], the hit point, its normal, material and colour, the unit
-    direction back to the previous vertex and their squared distance, the cosine there
+    i that hit triangle tri[i], the hit point (from the barycentrics u, v, as
+    PreparedScene.surface: its error depends on the triangle, not on the ray's origin),
+    its normal, material and colour, the unit direction back to the previous vertex and
+    their squared distance, the cosine there
     and the forward area density; slot `depth` of the per-path arrays (d2prev, pdf_fwd,
     mat_row, tri_row: rows of the subpath's (V, N) arrays; length) is written for paths
     idx[i]; the results (path, triangle, material and the (N, 3) rows) are compacted to
@@ -122,9 +156,9 @@ def _surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, ng_tab, tri_mat, 
         if t < 0:
             continue
         k = idx[i]
-        px = o[i, 0] + d[i, 0] * dist[i]
-        py = o[i, 1] + d[i, 1] * dist[i]
-        pz = o[i, 2] + d[i, 2] * dist[i]
+        px = p0[t, 0] + e1[t, 0] * u[i] + e2[t, 0] * v[i]
+        py = p0[t, 1] + e1[t, 1] * u[i] + e2[t, 1] * v[i]
+        pz = p0[t, 2] + e1[t, 2] * u[i] + e2[t, 2] * v[i]
         sx, sy, sz = prev_p[i, 0] - px, prev_p[i, 1] - py, prev_p[i, 2] - pz
         d2 = max(np.float64(sx * sx + sy * sy + sz * sz), 1e-30)
         inv = np.float32(1.0) / np.sqrt(np.float32(d2))
@@ -201,10 +235,11 @@ def _survivors(weight, pdf, u, rr, alive):
 survivors = _jit(_survivors)
 
 
-def _extend(alive, idx, ws, weight, pdf, beta, p, ng, eps, rr, out_idx, out_pdf, out_beta, out_d, out_p, out_o):
+def _extend(alive, idx, ws, weight, pdf, beta, p, ng, rr, out_idx, out_pdf, out_beta, out_d, out_p, out_o):
     """The walk's next rays for the paths `alive` keeps: throughput beta x weight (over the
     survival probability with Russian roulette), the sampled direction, the origin nudged
-    off the surface to the side the direction leaves towards, and the vertex it leaves."""
+    off the surface to the side the direction leaves towards (spawn_step), and the vertex
+    it leaves."""
     m = 0
     for i in range(len(alive)):
         if not alive[i]:
@@ -214,7 +249,7 @@ def _extend(alive, idx, ws, weight, pdf, beta, p, ng, eps, rr, out_idx, out_pdf,
         if rr:
             inv_q = np.float32(1.0) / min(max(weight[i, 0], weight[i, 1], weight[i, 2]), np.float32(1.0))
         c = ws[i, 0] * ng[i, 0] + ws[i, 1] * ng[i, 1] + ws[i, 2] * ng[i, 2]
-        e = np.float32(eps) if c >= 0 else np.float32(-eps)
+        e = spawn_step(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], c)
         for j in range(3):
             b = beta[i, j] * weight[i, j]
             out_beta[m, j] = b * inv_q if rr else b
@@ -370,20 +405,34 @@ keep = _jit(_keep, inline="always")
 
 
 def _shadow_ray(ox, oy, oz, tx, ty, tz, m, ray_o, ray_d, ray_t):
-    """Row m of a shadow-ray batch from o to the target t (join: seg / max(|seg|, 1e-30))."""
+    """Row m of a shadow-ray batch from o to the target t, both already off their surfaces
+    (geometry.shadow_segment: seg / max(|seg|, 1e-30), and tmax short of t by the float32
+    bound of a point as far out as |o| + |seg|: Embree's distances along the ray are only
+    that exact)."""
     sx, sy, sz = tx - ox, ty - oy, tz - oz
     dist = np.sqrt(sx * sx + sy * sy + sz * sz)
     r = np.float32(1.0) / max(dist, np.float32(1e-30))
     ray_o[m, 0], ray_o[m, 1], ray_o[m, 2] = ox, oy, oz
     ray_d[m, 0], ray_d[m, 1], ray_d[m, 2] = sx * r, sy * r, sz * r
-    ray_t[m] = dist
+    ray_t[m] = dist - ((max(abs(ox), abs(oy), abs(oz)) + dist) * OFFSET_REL + OFFSET_FLOOR)
+
+
+def _shadow_between(ax, ay, az, anx, any_, anz, ca, bx, by, bz, bnx, bny, bnz, cb, m, ray_o, ray_d, ray_t):
+    """Row m of a shadow-ray batch between surface points a and b, each moved off its
+    surface by its own bound (spawn_step) to the side the segment leaves it from (ca, cb:
+    the cosines of the segment's direction away from a, b with their normals)."""
+    ea = spawn_step(ax, ay, az, anx, any_, anz, ca)
+    eb = spawn_step(bx, by, bz, bnx, bny, bnz, cb)
+    shadow_ray(ax + anx * ea, ay + any_ * ea, az + anz * ea, bx + bnx * eb, by + bny * eb, bz + bnz * eb,
+               m, ray_o, ray_d, ray_t)
 
 
 shadow_ray = _jit(_shadow_ray, inline="always")
+shadow_between = _jit(_shadow_between, inline="always")
 
 
 def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
-                 idx, pixel_of, eps, h, bpt,
+                 idx, pixel_of, h, bpt,
                  cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
                  out_i, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
@@ -423,10 +472,8 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
             m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
             sc = rivals(m_z, m_zp, cz_delta_prev[k], cz_v_prev[k], cz_s_prev[k], cz_has_s)
         keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + m_y), out_i, out_value, out_weight)
-        ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
-        ey = np.float32(eps) if c_y >= 0 else np.float32(-eps)
-        shadow_ray(zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez,
-                   yx + tng[e, 0] * ey, yy + tng[e, 1] * ey, yz + tng[e, 2] * ey, m, ray_o, ray_d, ray_t)
+        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z,
+                       yx, yy, yz, tng[e, 0], tng[e, 1], tng[e, 2], c_y, m, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -435,7 +482,7 @@ lambert_nee = _jit(_lambert_nee)
 
 
 def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs, ypos,
-                  idx, pixel_of, eps, h,
+                  idx, pixel_of, h,
                   cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
                   ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
                   out_i, out_value, out_weight, ray_o, ray_d, ray_t):
@@ -478,11 +525,8 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
         sl = rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s)
         keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + sl), out_i, out_value, out_weight)
         # shadow ray from z to y, each end nudged to the side the edge leaves from
-        ez = np.float32(eps) if cg_z >= 0 else np.float32(-eps)
-        ey = np.float32(eps) if cy >= 0 else np.float32(-eps)
-        shadow_ray(zp[a, 0] + zng[a, 0] * ez, zp[a, 1] + zng[a, 1] * ez, zp[a, 2] + zng[a, 2] * ez,
-                   yp[b, 0] + yng[b, 0] * ey, yp[b, 1] + yng[b, 1] * ey, yp[b, 2] + yng[b, 2] * ey,
-                   m, ray_o, ray_d, ray_t)
+        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z,
+                       yp[b, 0], yp[b, 1], yp[b, 2], yng[b, 0], yng[b, 1], yng[b, 2], cy, m, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -515,21 +559,21 @@ def _pinhole_land(yx, yy, yz, cam, crop, area):
 pinhole_land = _jit(_pinhole_land, inline="always")
 
 
-def _splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yx, yy, yz, nx, ny, nz, c, eps,
+def _splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yx, yy, yz, nx, ny, nz, c,
                out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
     """Row m of a splat kernel's outputs: keep's row, the crop pixel (px, py) and the
     shadow ray from the pinhole to y, nudged off y's surface (normal n) to the side that
     faces the camera (c: the cosine there)."""
     keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
     out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
-    e = np.float32(eps) if c >= 0 else np.float32(-eps)
+    e = spawn_step(yx, yy, yz, nx, ny, nz, c)
     shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], yx + nx * e, yy + ny * e, yz + nz * e, m, ray_o, ray_d, ray_t)
 
 
 splat_row = _jit(_splat_row, inline="always")
 
 
-def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, eps, h, weighted,
+def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, h, weighted,
                    ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (s, 1), s >= 2: Lambertian light vertex s-1 of paths idx joined to a
@@ -564,7 +608,7 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
             m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
             w = 1.0 / (1.0 + rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s))
         splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yp[b, 0], yp[b, 1], yp[b, 2],
-                  yng[b, 0], yng[b, 1], yng[b, 2], cy, eps, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
+                  yng[b, 0], yng[b, 1], yng[b, 2], cy, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -572,7 +616,7 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
 lambert_splat = _jit(_lambert_splat)
 
 
-def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area, eps, h, weighted,
+def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area, h, weighted,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (1, 1) with emissive triangles alone: light vertex 0 of every path (its
     record p, n, L, two_sided, pdf_origin; seen: camera rays see it, empty: all do) joined
@@ -601,7 +645,7 @@ def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area
         if weighted:
             w = 1.0 / (1.0 + mis(fac_z * abs(np.float64(c_y)) / d2 / pick, h))
         splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, p[i, 0], p[i, 1], p[i, 2],
-                  n[i, 0], n[i, 1], n[i, 2], c_y, eps, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
+                  n[i, 0], n[i, 1], n[i, 2], c_y, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
         m += 1
     return m
 

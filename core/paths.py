@@ -19,7 +19,7 @@ import numpy as np
 
 from . import bsdfs, kernels
 from .emitters import SPHERE, cos_at, emitted_cos, take
-from .geometry import columns, dot, dotc, full_vectors, max3, put_rows, rows, scale, stack3, vectors, where3
+from .geometry import columns, dot, dotc, full_vectors, max3, offset_bound, put_rows, rows, scale, stack3, vectors, where3
 from .prepared import Surface
 from .sampling import uniform
 
@@ -208,7 +208,6 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
     skip lights hidden from the camera."""
     em = scene.emitters
     tmax = None
-    eps = float(scene.eps)
     inf = sub.inf0[idx] if depth == 1 else None
 
     def keep(sel, kind_ids, p, n, on_tri):
@@ -236,12 +235,13 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
             sel = _may_face_light_shape(scene, o, d)
             oo, far, ds = rows(o, sel), tmax[sel], rows(d, sel)
         for _ in range(MAX_CROSSINGS):
-            ltri, lt = scene.accel.intersect_lights(oo, ds, far)
+            ltri, lt, lu, lv = scene.accel.intersect_lights(oo, ds, far)
             h = np.flatnonzero(ltri >= 0)
             if not len(h):
                 break
             sel, oo, far, ltri, lt, ds = sel[h], rows(oo, h), far[h], ltri[h], lt[h], rows(ds, h)
-            p = oo + scale(ds, lt)
+            # the point from its barycentrics, as the walk's hits (its error is the shape's)
+            p = scene.surface_points(ltri, lu[h], lv[h])
             n = rows(scene.ng, ltri)
             keep(sel, ltri, p, n, True)
             oo = scene.offset(p, n, ds)                     # through the shape, on along the ray
@@ -250,7 +250,7 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
         if tmax is None:
             tmax = np.where(tri >= 0, dist, np.float32(np.inf))
         sel = np.arange(len(idx))
-        tmin = np.full(len(idx), eps)
+        tmin = offset_bound(o, d)     # origins nudged off a surface: not on a sphere there
         for _ in range(MAX_CROSSINGS):
             lid, ts = em.intersect(rows(o, sel), rows(d, sel), tmax[sel], tmin)
             h = np.nonzero(lid >= 0)[0]
@@ -261,8 +261,9 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
             q = rows(o, sel).astype(np.float64) + ts[:, None] * rows(d, sel).astype(np.float64) - c
             n = q / np.linalg.norm(q, axis=1, keepdims=True)
             p = (c + em.rad[lid, None] * n).astype(np.float32)
-            keep(sel, lid, p, n.astype(np.float32), False)
-            tmin = ts + eps
+            n = n.astype(np.float32)
+            keep(sel, lid, p, n, False)
+            tmin = ts + offset_bound(p, n)
 
 
 MAX_LIGHT_PLANES = 16
@@ -285,19 +286,28 @@ def _light_planes(scene):
 
 def _light_plane_rows(scene):
     """The light planes in float32, as the ray tests read them: unit normals and offsets
-    less a tolerance of 4 eps (a ray starting on a plane counts as in front of it);
-    (None, None) when there are too many planes."""
+    less a tolerance (a ray starting on a plane counts as in front of it) of 4 offset
+    bounds of the plane's farthest shape vertex, far above the float32 rounding of o . n
+    for origins near the shape; (None, None) when there are too many planes."""
     rows_ = scene.__dict__.get("_light_plane_rows")
     if rows_ is None:
         planes = _light_planes(scene)
         if planes is None:
             rows_ = (None, None)
         else:
-            tol = 4.0 * float(scene.eps)
             rows_ = (np.ascontiguousarray(planes[0], np.float32),
-                     np.array([np.float32(off - tol) for off in planes[1]], np.float32))
+                     np.array([np.float32(off - 4.0 * _plane_bound(scene, n)) for n, off in zip(*planes)], np.float32))
         scene.__dict__["_light_plane_rows"] = rows_
     return rows_
+
+
+def _plane_bound(scene, n):
+    """The largest offset bound along normal n among the light shapes' vertices (all of
+    them: a larger tolerance only lets more rays through to the exact test)."""
+    base = scene.accel.n_triangles
+    p0 = scene.p0[base:]
+    pts = columns(np.concatenate([p0, p0 + scene.e1[base:], p0 + scene.e2[base:]]))
+    return float(offset_bound(pts, full_vectors(len(pts), n)).max())
 
 
 def _may_face_light_shape(scene, o, d):
@@ -340,7 +350,6 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     crossings = camera_walk and scene.has_light_shapes
     record_escapes = camera_walk and (len(em.escape_lights) > 0 or crossings)
     lens = None if camera_walk or not getattr(scene.camera, "hittable", False) else scene.camera
-    eps = float(scene.eps)
     # camera walks note the vertices on emissive triangles (for s = 0)
     note_emissive = camera_walk and scene.n_triangles > 0 and len(em.tri_select) == scene.n_triangles
     if note_emissive:
@@ -391,7 +400,8 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
                 break
             hit_idx, hit_tri, hit_mat, cg = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), np.empty(n, np.float32)
             p, ng, wprev, color, beta_h, bc = (vectors(n) for _ in range(6))
-            kernels.surface_hits(tri, dist, o, d, prev_p, pdf_dir, beta, idx, scene.ng, scene.tri_mat, scene.mat_color,
+            kernels.surface_hits(tri, u, v, prev_p, pdf_dir, beta, idx, scene.p0, scene.e1, scene.e2, scene.ng,
+                                 scene.tri_mat, scene.mat_color,
                                  depth, sub.d2prev[depth], sub.pdf_fwd[depth], sub.mat[depth], sub.tri[depth], sub.length,
                                  hit_idx, hit_tri, hit_mat, p, ng, wprev, cg, color, beta_h, bc)
             idx, beta, cs = hit_idx, beta_h, cg
@@ -403,8 +413,9 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
                 tri, dist, u, v = tri[h], dist[h], u[h], v[h]
             if not len(idx):
                 break
-            # the hit point along the ray: its float32 error (~1e-7 t) is far below the offsets
-            s = scene.surface(tri, u, v, o + scale(d, dist))
+            # the hit point from its barycentrics: o + t d would carry the rounding of a far
+            # origin (a distant camera), the triangle's own point only the triangle's
+            s = scene.surface(tri, u, v)
             wprev, d2 = _link(prev_p, s.p, d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
             put(sub.d2prev, d2)
             cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
@@ -442,7 +453,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             if not n:
                 break
             nxt = (np.empty(n, np.intp), np.empty(n)) + tuple(vectors(n) for _ in range(4))
-            kernels.extend(alive, idx, ws, weight, pdf, beta, s.p, s.ng, eps, rr, *nxt)
+            kernels.extend(alive, idx, ws, weight, pdf, beta, s.p, s.ng, rr, *nxt)
             idx, pdf_dir, beta, d, prev_p, o = nxt
             depth += 1
             continue

@@ -11,12 +11,15 @@ from . import bsdfs
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import columns, dot, put_rows, rows, scale, vectors, where3
+from .geometry import columns, dot, put_rows, rows, scale, spawn, vectors, where3
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
 
 DISK_SEGMENTS = 96
+# Embree works in float32 (24 bits, about 7 digits): at 1e7 a coordinate is known to 1, so
+# farther geometry is refused rather than rendered with offsets as coarse as that
+MAX_COORDINATE = 1e7
 
 
 @dataclass
@@ -28,6 +31,18 @@ class Surface:
     ns: np.ndarray      # (N, 3) unit shading normal, in ng's hemisphere
     mat: np.ndarray     # (N,) material index
     color: np.ndarray = None   # (N, 3) shading colour (material x texture x vertex colour)
+
+
+def check_coordinates(pts: np.ndarray, where: str, what: str = "a vertex lies") -> None:
+    """Refuse world-space points beyond MAX_COORDINATE (and NaN or Inf, which a transform
+    can make of finite vertices), naming `where`."""
+    bad = ~(np.abs(pts) <= MAX_COORDINATE).all(axis=1) if len(pts) else np.zeros(0, bool)
+    if bad.any():
+        p = tuple(float(f"{x:.4g}") for x in pts[np.flatnonzero(bad)[0]])
+        raise SceneError(f"{where}: {what} at {p} in world space, beyond the {MAX_COORDINATE:.0e} "
+                         f"from the origin Duality supports: rays are traced in float32 (about 7 significant "
+                         f"digits), too coarse to place surfaces that far out; move the object closer to the "
+                         f"origin or scale the scene down")
 
 
 def srgb_to_linear(c):
@@ -180,12 +195,15 @@ class PreparedScene:
         tris, norms, has_n, mats = [], [], [], []
         uvs, has_uv, cols, has_col = [], [], [], []
 
-        def add(pts, idx, normals, mat, xform=None, uv=None, color=None):
+        def add(pts, idx, normals, mat, where, xform=None, uv=None, color=None):
             pts = np.asarray(pts, np.float64)
             idx = np.asarray(idx, np.int64)
             if xform is not None:
                 xform = np.asarray(xform, np.float64)
-                pts = pts @ xform[:3, :3].T + xform[:3, 3]
+                with np.errstate(over="ignore", invalid="ignore"):    # refused just below
+                    pts = pts @ xform[:3, :3].T + xform[:3, 3]
+            check_coordinates(pts, where)
+            if xform is not None:
                 if normals is not None:   # normals transform with the inverse transpose
                     normals = np.asarray(normals, np.float64) @ np.linalg.inv(xform[:3, :3])
                 # a mirroring transform flips the winding: re-wind to keep ng pointing outside
@@ -207,7 +225,8 @@ class PreparedScene:
             has_col.append(np.full(len(idx), color is not None))
 
         for mesh in scene.meshes:
-            add(mesh.positions, mesh.indices, mesh.normals, mesh.material, mesh.transform, mesh.uvs, mesh.colors)
+            add(mesh.positions, mesh.indices, mesh.normals, mesh.material, f"mesh '{mesh.name}'", mesh.transform,
+                mesh.uvs, mesh.colors)
 
         points = [l for l in scene.lights if isinstance(l, PointLight)]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
@@ -225,7 +244,7 @@ class PreparedScene:
             materials.append(Material(name=f"{light.name} (emitter)", bsdf=Black(),
                                       emission=light.radiance, emission_two_sided=False))
             pts, idx = _rect_triangles(light) if isinstance(light, RectLight) else _disk_triangles(light)
-            add(pts, idx, None, len(materials) - 1)
+            add(pts, idx, None, len(materials) - 1, f"light '{light.name}'")
             shape_visible.append(np.full(len(idx), bool(getattr(light, "camera_visible", True))))
 
         tri = np.concatenate(tris) if tris else np.zeros((0, 3, 3))
@@ -276,15 +295,16 @@ class PreparedScene:
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
 
-        # scale-aware ray offset: float32 keeps ~7 digits of the largest coordinate
         if len(tri):
             lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
         else:
             lo = hi = np.zeros(3)
         cam = np.asarray(scene.camera.position, np.float64)
+        check_coordinates(cam[None], "camera", "its position is")
         lo, hi = np.minimum(lo, cam), np.maximum(hi, cam)
         for l in analytic:     # point and sphere lights belong to the scene's extent
             if hasattr(l, "position"):
+                check_coordinates(np.asarray(l.position, np.float64)[None], f"light '{l.name}'", "its position is")
                 r = float(getattr(l, "radius", 0.0))
                 lo = np.minimum(lo, np.asarray(l.position, np.float64) - r)
                 hi = np.maximum(hi, np.asarray(l.position, np.float64) + r)
@@ -292,7 +312,6 @@ class PreparedScene:
             lo, hi = cam - 1, cam + 1
         self.bounds = (lo, hi)
         self.extent = float(np.linalg.norm(hi - lo))
-        self.eps = np.float32(max(1e-5 * (self.extent + np.abs(np.concatenate([lo, hi])).max()), 1e-7))
 
         emissive = np.nonzero((self.mat_emission[self.tri_mat].max(1) > 0) & ~bad)[0] if len(tri) else np.zeros(0, np.int64)
         em_tris = EmissiveTriangles(
@@ -324,9 +343,9 @@ class PreparedScene:
     # ------------------------------------------------------------------ surface lookup
     def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray, p=None) -> Surface:
         """Surface points of triangles tri at barycentrics (u, v); `p`: the positions when
-        the caller has them (the walk takes o + t d: three row gathers fewer)."""
+        the caller has them (else surface_points)."""
         if p is None:
-            p = rows(self.p0, tri) + scale(rows(self.e1, tri), u) + scale(rows(self.e2, tri), v)
+            p = self.surface_points(tri, u, v)
         ng = rows(self.ng, tri)
         ns = ng
         smooth = self.has_normals[tri] if self.any_normals else None
@@ -346,6 +365,11 @@ class PreparedScene:
         mat = self.tri_mat[tri]
         return Surface(tri, p.astype(np.float32, copy=False), ng, ns.astype(np.float32, copy=False), mat,
                        self.shading_color(tri, mat, u, v))
+
+    def surface_points(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Points of triangles tri at barycentrics (u, v), float32 (kernels.surface_hits
+        computes them alike)."""
+        return rows(self.p0, tri) + scale(rows(self.e1, tri), u) + scale(rows(self.e2, tri), v)
 
     @property
     def any_shading_maps(self) -> bool:
@@ -383,10 +407,9 @@ class PreparedScene:
         return ~self.mat_delta[mat.astype(np.intp, copy=False)]    # int32 indices are slow
 
     def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """Move ray origins off the surface, to the side direction d leaves towards."""
-        # the sign by arithmetic: np.where is slow on masks that mix both sides
-        s = (dot(d, ng) >= 0) * np.float32(2 * self.eps) - np.float32(self.eps)
-        return p + scale(ng, s)
+        """Move ray origins off the surface, each by its own float32 bound (geometry.spawn),
+        to the side direction d leaves towards (a reflection's or a transmission's)."""
+        return spawn(p, ng, dot(d, ng) >= 0)
 
     def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:
         """Material parameters of surface points; `color` overrides the materials' own

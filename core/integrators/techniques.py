@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import bsdfs, kernels
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
-from ..geometry import dot, max3, rows, scale, vectors, where3
+from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
 from ..sampling import uniform
 from ..sensors.pinhole import Pinhole
 from ..paths import ESCAPED, _live_pos, at, live_inverse, mis_power, vertex_bsdf, vertex_cos, vertex_rows
@@ -345,18 +345,10 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         all_k = len(k) == n
         sub = (lambda a: a) if all_k else (lambda a: rows(a, k))
         sub1 = (lambda a: a) if all_k else (lambda a: a[k])
-        eps = scene.eps
-        if t == 1:
-            o = sub(z)
-        else:
-            o = sub(z) + scale(sub(ng_z), _signed(sub1(cg_z) >= 0, eps))
-        if s >= 2:
-            tgt = sub(y) + scale(sub(ng_y), _signed(sub1(cg_y) <= 0, eps))
-        else:          # scene.offset towards w_yz, whose cosine with ng_y is c_y
-            tgt = sub(y) + scale(sub(ng_y), _signed(sub1(c_y) >= 0, eps))
-        seg = tgt - o
-        dist = np.sqrt(dot(seg, seg))
-        dirs = scale(seg, 1.0 / np.maximum(dist, 1e-30))
+        o = sub(z) if t == 1 else spawn(sub(z), sub(ng_z), sub1(cg_z) >= 0)
+        # y moves to the side w_yz = -w_zy leaves it from (c_y: their cosine, for s = 1)
+        tgt = spawn(sub(y), sub(ng_y), sub1(cg_y) <= 0 if s >= 2 else sub1(c_y) >= 0)
+        dirs, dist = shadow_segment(o, tgt)
         if any_inf:
             fin = ~inf_y[k]
             dirs = where3(fin, dirs, rows(w_zy, k))
@@ -496,7 +488,7 @@ def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
     out = _fused_outputs(n)
     px = np.empty(n, np.int64)
     m = kernels.lambert_splat(*y_rows, idx, _pinhole_table(c), np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              float(scene.eps), kernels.HEURISTIC_CODE[heuristic], weighted, *slots,
+                              kernels.HEURISTIC_CODE[heuristic], weighted, *slots,
                               out[0], px, *out[1:])
     return _fused_visible(scene, light, idx, m, out, px)
 
@@ -525,7 +517,7 @@ def _fused_emitter_splat(scene, light, heuristic, weighted):
     out = _fused_outputs(n)
     px = np.empty(n, np.int64)
     m = kernels.emitter_splat(rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_origin, seen, _pinhole_table(c),
-                              np.array(c.crop, np.int64), c.crop_width, float(c.area), float(scene.eps),
+                              np.array(c.crop, np.int64), c.crop_width, float(c.area),
                               kernels.HEURISTIC_CODE[heuristic], weighted, out[0], px, *out[1:])
     return _fused_visible(scene, light, np.arange(n), m, out, px)
 
@@ -554,7 +546,7 @@ def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
     out = _fused_outputs(len(idx))
     em, tr = scene.emitters, scene.emitters.tris
     m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
-                            idx, cam.pixel, float(scene.eps), kernels.HEURISTIC_CODE[heuristic], bpt, *slots, *out)
+                            idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], bpt, *slots, *out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
@@ -586,7 +578,7 @@ def _fused_lambert_join(scene, cam, light, s, t, heuristic):
     z_rows, y_rows = z[0] + (zpos,), y[0] + (ypos,)
     zeros = _zeros(cam)
     out = _fused_outputs(len(idx))
-    m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, float(scene.eps), kernels.HEURISTIC_CODE[heuristic],
+    m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic],
                              *_mis_slots(cam, t - 1, zeros), *_mis_slots(light, s - 1, zeros), *out)
     return _fused_visible(scene, cam, idx, m, out)
 
@@ -614,11 +606,6 @@ def _cosines(sub, j, idx, flat):
     """(wprev.ng, wprev.ns) at vertex j >= 1 of paths idx (the walk keeps them)."""
     cg = vertex_rows(sub, "cg", j, idx)
     return cg, cg if flat else vertex_rows(sub, "cs", j, idx)
-
-
-def _signed(positive, eps):
-    """eps where `positive`, else -eps (float32; np.where is slow on mixed masks)."""
-    return positive * np.float32(2 * eps) - np.float32(eps)
 
 
 def _lambert(cos_given, cg_s, cs_s):
