@@ -190,11 +190,14 @@ def offset_bound(p: np.ndarray, n: np.ndarray) -> np.ndarray:
     return a * OFFSET_REL + OFFSET_FLOOR
 
 
-def spawn(p: np.ndarray, n: np.ndarray, positive: np.ndarray) -> np.ndarray:
-    """Origins of rays leaving surface points p: p moved by its offset_bound along n where
+def spawn(p: np.ndarray, n: np.ndarray, positive: np.ndarray, floor=None) -> np.ndarray:
+    """Origins of rays leaving surface points p: p moved by its offset_bound (at least
+    `floor`, the bound of each point's triangle: PreparedScene.tri_bound) along n where
     `positive` (the ray leaves to n's side: a reflection off the front, a transmission
     out of the back), against n elsewhere."""
     e = offset_bound(p, n)
+    if floor is not None:
+        e = np.maximum(e, floor)
     return p + scale(n, positive * (e + e) - e)
 
 

@@ -91,8 +91,10 @@ emitter_point = _jit(_emitter_point, inline="always")
 # Embree's test of a ray leaving a point rounds the point and the triangle's vertices
 # alike. The bound on that error along a normal n is OFFSET_REL dot(|n|, |p|), 32 ulps of
 # each coordinate (Cycles' ray_offset steps 32 ulps; pbrt-v4's OffsetRayOrigin takes
-# dot(|n|, pError)), plus OFFSET_FLOOR for points near the origin, where the rounding of
-# the triangle's plane (its edges, not the point) is what is left.
+# dot(|n|, pError)), plus OFFSET_FLOOR for points near the origin. A point on a triangle
+# is bounded by its triangle's vertices too (PreparedScene.tri_bound: the same bound at
+# their largest coordinates), which a triangle far larger than the point's distance from
+# the origin needs: Embree rounds the vertices, not the point.
 OFFSET_REL = np.float32(2.0 ** -18)
 OFFSET_FLOOR = np.float32(1e-6)
 
@@ -105,10 +107,11 @@ def _offset_bound(px, py, pz, nx, ny, nz):
 offset_bound = _jit(_offset_bound, inline="always")
 
 
-def _spawn_step(px, py, pz, nx, ny, nz, c):
-    """The signed distance along n a ray leaving p moves its origin: the bound, on the side
-    of n where the ray's direction has cosine c >= 0 with it (geometry.spawn)."""
-    e = offset_bound(px, py, pz, nx, ny, nz)
+def _spawn_step(px, py, pz, nx, ny, nz, c, floor):
+    """The signed distance along n a ray leaving p moves its origin: the bound (at least
+    `floor`, its triangle's), on the side of n where the ray's direction has cosine c >= 0
+    with it (geometry.spawn)."""
+    e = max(offset_bound(px, py, pz, nx, ny, nz), floor)
     return e if c >= 0 else -e
 
 
@@ -235,11 +238,12 @@ def _survivors(weight, pdf, u, rr, alive):
 survivors = _jit(_survivors)
 
 
-def _extend(alive, idx, ws, weight, pdf, beta, p, ng, rr, out_idx, out_pdf, out_beta, out_d, out_p, out_o):
+def _extend(alive, idx, ws, weight, pdf, beta, p, ng, tri, tri_bound, rr, out_idx, out_pdf, out_beta, out_d, out_p,
+            out_o):
     """The walk's next rays for the paths `alive` keeps: throughput beta x weight (over the
     survival probability with Russian roulette), the sampled direction, the origin nudged
-    off the surface to the side the direction leaves towards (spawn_step), and the vertex
-    it leaves."""
+    off the surface to the side the direction leaves towards (spawn_step; tri: the
+    triangles of p, tri_bound: their bounds), and the vertex it leaves."""
     m = 0
     for i in range(len(alive)):
         if not alive[i]:
@@ -249,7 +253,7 @@ def _extend(alive, idx, ws, weight, pdf, beta, p, ng, rr, out_idx, out_pdf, out_
         if rr:
             inv_q = np.float32(1.0) / min(max(weight[i, 0], weight[i, 1], weight[i, 2]), np.float32(1.0))
         c = ws[i, 0] * ng[i, 0] + ws[i, 1] * ng[i, 1] + ws[i, 2] * ng[i, 2]
-        e = spawn_step(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], c)
+        e = spawn_step(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], c, tri_bound[tri[i]])
         for j in range(3):
             b = beta[i, j] * weight[i, j]
             out_beta[m, j] = b * inv_q if rr else b
@@ -417,12 +421,13 @@ def _shadow_ray(ox, oy, oz, tx, ty, tz, m, ray_o, ray_d, ray_t):
     ray_t[m] = dist - ((max(abs(ox), abs(oy), abs(oz)) + dist) * OFFSET_REL + OFFSET_FLOOR)
 
 
-def _shadow_between(ax, ay, az, anx, any_, anz, ca, bx, by, bz, bnx, bny, bnz, cb, m, ray_o, ray_d, ray_t):
+def _shadow_between(ax, ay, az, anx, any_, anz, ca, fa, bx, by, bz, bnx, bny, bnz, cb, fb, m, ray_o, ray_d, ray_t):
     """Row m of a shadow-ray batch between surface points a and b, each moved off its
-    surface by its own bound (spawn_step) to the side the segment leaves it from (ca, cb:
-    the cosines of the segment's direction away from a, b with their normals)."""
-    ea = spawn_step(ax, ay, az, anx, any_, anz, ca)
-    eb = spawn_step(bx, by, bz, bnx, bny, bnz, cb)
+    surface by its own bound (spawn_step; fa, fb: their triangles' bounds) to the side the
+    segment leaves it from (ca, cb: the cosines of the segment's direction away from a, b
+    with their normals)."""
+    ea = spawn_step(ax, ay, az, anx, any_, anz, ca, fa)
+    eb = spawn_step(bx, by, bz, bnx, bny, bnz, cb, fb)
     shadow_ray(ax + anx * ea, ay + any_ * ea, az + anz * ea, bx + bnx * eb, by + bny * eb, bz + bnz * eb,
                m, ray_o, ray_d, ray_t)
 
@@ -432,7 +437,7 @@ shadow_between = _jit(_shadow_between, inline="always")
 
 
 def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
-                 idx, pixel_of, h, bpt,
+                 idx, pixel_of, h, bpt, z_tri, t_ids, tri_bound,
                  cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
                  out_i, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
@@ -472,8 +477,8 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
             m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
             sc = rivals(m_z, m_zp, cz_delta_prev[k], cz_v_prev[k], cz_s_prev[k], cz_has_s)
         keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + m_y), out_i, out_value, out_weight)
-        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z,
-                       yx, yy, yz, tng[e, 0], tng[e, 1], tng[e, 2], c_y, m, ray_o, ray_d, ray_t)
+        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z, tri_bound[z_tri[k]],
+                       yx, yy, yz, tng[e, 0], tng[e, 1], tng[e, 2], c_y, tri_bound[t_ids[e]], m, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -482,7 +487,7 @@ lambert_nee = _jit(_lambert_nee)
 
 
 def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs, ypos,
-                  idx, pixel_of, h,
+                  idx, pixel_of, h, z_tri, y_tri, tri_bound,
                   cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
                   ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
                   out_i, out_value, out_weight, ray_o, ray_d, ray_t):
@@ -525,8 +530,9 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
         sl = rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s)
         keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + sl), out_i, out_value, out_weight)
         # shadow ray from z to y, each end nudged to the side the edge leaves from
-        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z,
-                       yp[b, 0], yp[b, 1], yp[b, 2], yng[b, 0], yng[b, 1], yng[b, 2], cy, m, ray_o, ray_d, ray_t)
+        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z, tri_bound[z_tri[k]],
+                       yp[b, 0], yp[b, 1], yp[b, 2], yng[b, 0], yng[b, 1], yng[b, 2], cy, tri_bound[y_tri[k]],
+                       m, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -559,21 +565,21 @@ def _pinhole_land(yx, yy, yz, cam, crop, area):
 pinhole_land = _jit(_pinhole_land, inline="always")
 
 
-def _splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yx, yy, yz, nx, ny, nz, c,
+def _splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yx, yy, yz, nx, ny, nz, c, floor,
                out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
     """Row m of a splat kernel's outputs: keep's row, the crop pixel (px, py) and the
-    shadow ray from the pinhole to y, nudged off y's surface (normal n) to the side that
-    faces the camera (c: the cosine there)."""
+    shadow ray from the pinhole to y, nudged off y's surface (normal n; floor: its
+    triangle's bound) to the side that faces the camera (c: the cosine there)."""
     keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
     out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
-    e = spawn_step(yx, yy, yz, nx, ny, nz, c)
+    e = spawn_step(yx, yy, yz, nx, ny, nz, c, floor)
     shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], yx + nx * e, yy + ny * e, yz + nz * e, m, ray_o, ray_d, ray_t)
 
 
 splat_row = _jit(_splat_row, inline="always")
 
 
-def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, h, weighted,
+def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, h, weighted, y_tri, tri_bound,
                    ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (s, 1), s >= 2: Lambertian light vertex s-1 of paths idx joined to a
@@ -608,7 +614,7 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
             m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
             w = 1.0 / (1.0 + rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s))
         splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yp[b, 0], yp[b, 1], yp[b, 2],
-                  yng[b, 0], yng[b, 1], yng[b, 2], cy, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
+                  yng[b, 0], yng[b, 1], yng[b, 2], cy, tri_bound[y_tri[k]], out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
         m += 1
     return m
 
@@ -616,7 +622,7 @@ def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, ar
 lambert_splat = _jit(_lambert_splat)
 
 
-def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area, h, weighted,
+def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area, h, weighted, tri, tri_bound,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (1, 1) with emissive triangles alone: light vertex 0 of every path (its
     record p, n, L, two_sided, pdf_origin; seen: camera rays see it, empty: all do) joined
@@ -645,7 +651,7 @@ def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area
         if weighted:
             w = 1.0 / (1.0 + mis(fac_z * abs(np.float64(c_y)) / d2 / pick, h))
         splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, p[i, 0], p[i, 1], p[i, 2],
-                  n[i, 0], n[i, 1], n[i, 2], c_y, out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
+                  n[i, 0], n[i, 1], n[i, 2], c_y, tri_bound[tri[i]], out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
         m += 1
     return m
 

@@ -244,7 +244,7 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
             p = scene.surface_points(ltri, lu[h], lv[h])
             n = rows(scene.ng, ltri)
             keep(sel, ltri, p, n, True)
-            oo = scene.offset(p, n, ds)                     # through the shape, on along the ray
+            oo = scene.offset(p, n, ds, ltri)               # through the shape, on along the ray
             far = (far - lt).astype(np.float32)
     if len(em.spheres):
         if tmax is None:
@@ -453,7 +453,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             if not n:
                 break
             nxt = (np.empty(n, np.intp), np.empty(n)) + tuple(vectors(n) for _ in range(4))
-            kernels.extend(alive, idx, ws, weight, pdf, beta, s.p, s.ng, rr, *nxt)
+            kernels.extend(alive, idx, ws, weight, pdf, beta, s.p, s.ng, s.tri, scene.tri_bound, rr, *nxt)
             idx, pdf_dir, beta, d, prev_p, o = nxt
             depth += 1
             continue
@@ -465,7 +465,7 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         # compact first: dead paths need no throughput, direction or origin
         if alive.all():
             keep = None
-            pdf_dir, d, prev_p, ng = pdf, ws, s.p, s.ng
+            pdf_dir, d, prev_p, ng, from_tri = pdf, ws, s.p, s.ng, s.tri
             beta = beta * weight
         else:
             keep = np.flatnonzero(alive)
@@ -475,11 +475,12 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
             d = rows(ws, keep)
             prev_p = rows(s.p, keep)
             ng = rows(s.ng, keep)
+            from_tri = s.tri[keep]
         if depth >= rr_start:
             beta = scale(beta, np.float32(1) / (q if keep is None else q[keep]))
         d = columns(d)
         beta = beta.astype(np.float32, copy=False)
-        o = scene.offset(prev_p, ng, d)
+        o = scene.offset(prev_p, ng, d, from_tri)
         depth += 1
 
 
@@ -763,7 +764,7 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     sub.inf0 = rec.inf.copy()
     ok = pdf_d > 0
     beta1 = scale(emitted_cos(rec, d), beta0 / np.where(ok, pdf_d, 1))
-    o = scene.offset(rec.p, rec.n, d)
+    o = scene.offset(rec.p, rec.n, d, rec.tri)
     random_walk(scene, sub, o, d, beta1.astype(np.float32), bsdfs.IMPORTANCE, rng, rr_start, max_vertices)
     if heuristic is not None:
         finish(scene, sub, heuristic)

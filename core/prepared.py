@@ -11,7 +11,7 @@ from . import bsdfs
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import columns, dot, put_rows, rows, scale, spawn, vectors, where3
+from .geometry import columns, dot, offset_bound, put_rows, rows, scale, spawn, vectors, where3
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
@@ -265,6 +265,10 @@ class PreparedScene:
             area2[bad] = 1
         self.area = np.where(bad, 0.0, 0.5 * area2)
         self.ng = columns(c / area2[:, None])
+        # each triangle's offset bound at its vertices' largest coordinates (geometry.spawn's
+        # floor for its points); one more entry, 0, for points on no triangle (index -1)
+        far = np.abs(tri.astype(np.float32)).max(axis=1) if len(tri) else np.zeros((0, 3), np.float32)
+        self.tri_bound = np.append(offset_bound(columns(far), self.ng), np.float32(0))
         self.vn = np.concatenate(norms).astype(np.float32) if norms else np.zeros((0, 3, 3), np.float32)
         # the vertex normals of each corner as column-major tables (the smooth-normal gathers)
         self._vn_corner = [columns(self.vn[:, k]) for k in range(3)]
@@ -406,10 +410,11 @@ class PreparedScene:
         """Vertices whose material has a non-delta part (a connection can end there)."""
         return ~self.mat_delta[mat.astype(np.intp, copy=False)]    # int32 indices are slow
 
-    def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """Move ray origins off the surface, each by its own float32 bound (geometry.spawn),
-        to the side direction d leaves towards (a reflection's or a transmission's)."""
-        return spawn(p, ng, dot(d, ng) >= 0)
+    def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray, tri=None) -> np.ndarray:
+        """Move ray origins off the surface, each by its own float32 bound (geometry.spawn;
+        tri: the points' triangles, -1 for none), to the side direction d leaves towards
+        (a reflection's or a transmission's)."""
+        return spawn(p, ng, dot(d, ng) >= 0, None if tri is None else self.tri_bound[tri])
 
     def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:
         """Material parameters of surface points; `color` overrides the materials' own

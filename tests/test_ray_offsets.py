@@ -66,15 +66,17 @@ def _signed_distance(scene, tri, q):
 
 @pytest.mark.parametrize("M", MAGNITUDES)
 def test_spawned_rays_leave_their_triangle(M):
-    """Rays off triangles of size 0.3 M and 1e-3 M and off a ground plane, reflected and
-    transmitted, grazing too: Embree never reports their own triangle, and the origin
-    lies strictly on the side the direction goes to."""
+    """Rays off triangles of size 0.3 M and 1e-3 M, off triangles 10 M wide whose points
+    come as close as M to the origin (their vertices, not the point, set the rounding)
+    and off a ground plane, reflected and transmitted, grazing too: Embree never reports
+    their own triangle, and the origin lies strictly on the side the direction goes to."""
     rng = np.random.default_rng(int(np.log10(M)) + 10)
-    for size, plane in ((0.3 * M, M < 1e7), (1e-3 * M, False)):
+    sizes = [(0.3 * M, M < 1e7), (1e-3 * M, False)] + ([(10 * M, False)] if 21 * M <= 1e7 else [])
+    for size, plane in sizes:
         scene = _triangles_scene(M, size, plane=plane)
         tri, p, ng = _points(scene, 20, rng)
         d = _directions(ng, rng)
-        o = scene.offset(p, ng, d)
+        o = scene.offset(p, ng, d, tri)
         hit, _, _, _ = scene.accel.intersect(o, d)
         again = np.flatnonzero(hit == tri)
         assert not len(again), f"M={M:g}, size {size:g}: {len(again)} of {len(tri)} rays hit their own triangle again"
@@ -101,7 +103,8 @@ def test_shadow_rays_between_facing_surfaces_are_clear(M):
     a, b = scene.surface_points(a_tri, ua[:, 0], ua[:, 1]), scene.surface_points(b_tri, ub[:, 0], ub[:, 1])
     na, nb = rows(scene.ng, a_tri), rows(scene.ng, b_tri)
     w = b - a
-    o, target = spawn(a, na, dot(w, na) >= 0), spawn(b, nb, dot(w, nb) <= 0)
+    fa, fb = scene.tri_bound[a_tri], scene.tri_bound[b_tri]
+    o, target = spawn(a, na, dot(w, na) >= 0, fa), spawn(b, nb, dot(w, nb) <= 0, fb)
     dirs, tmax = shadow_segment(o, target)
     blocked = np.flatnonzero(~scene.accel.visible(o, dirs, tmax))
     assert not len(blocked), f"M={M:g}: {len(blocked)} of {n} shadow rays blocked by their own ends"
@@ -120,24 +123,26 @@ def test_kernels_offset_as_numpy():
     alive = np.ones(n, bool)
     w, pdf, beta = columns(np.ones((n, 3))), np.ones(n), columns(np.ones((n, 3)))
     out = (np.empty(n, np.intp), np.empty(n)) + tuple(columns(np.zeros((n, 3))) for _ in range(4))
-    kernels.extend(alive, np.arange(n), d, w, pdf, beta, p, ng, False, *out)
-    assert np.array_equal(out[5], scene.offset(p, ng, d))
+    kernels.extend(alive, np.arange(n), d, w, pdf, beta, p, ng, tri, scene.tri_bound, False, *out)
+    assert np.array_equal(out[5], scene.offset(p, ng, d, tri))
 
     import numba
 
     @numba.njit
-    def between(a, na, ca, b, nb, cb, ray_o, ray_d, ray_t):
+    def between(a, na, ca, fa, b, nb, cb, fb, ray_o, ray_d, ray_t):
         for m in range(len(ca)):
-            kernels.shadow_between(a[m, 0], a[m, 1], a[m, 2], na[m, 0], na[m, 1], na[m, 2], ca[m],
-                                   b[m, 0], b[m, 1], b[m, 2], nb[m, 0], nb[m, 1], nb[m, 2], cb[m], m, ray_o, ray_d, ray_t)
+            kernels.shadow_between(a[m, 0], a[m, 1], a[m, 2], na[m, 0], na[m, 1], na[m, 2], ca[m], fa[m],
+                                   b[m, 0], b[m, 1], b[m, 2], nb[m, 0], nb[m, 1], nb[m, 2], cb[m], fb[m],
+                                   m, ray_o, ray_d, ray_t)
 
-    b, nb = rows(p, rng.permutation(n)), rows(ng, rng.permutation(n))
+    j = rng.permutation(n)
+    b, nb, fa, fb = rows(p, j), rows(ng, j), scene.tri_bound[tri], scene.tri_bound[tri[j]]
     wab = b - p
     ca, cb = dot(wab, ng), -dot(wab, nb)
     ray_o, ray_d, ray_t = columns(np.zeros((n, 3))), columns(np.zeros((n, 3))), np.zeros(n, np.float32)
-    between(p, ng, ca, b, nb, cb, ray_o, ray_d, ray_t)
-    o = spawn(p, ng, ca >= 0)
-    dirs, tmax = shadow_segment(o, spawn(b, nb, cb >= 0))
+    between(p, ng, ca, fa, b, nb, cb, fb, ray_o, ray_d, ray_t)
+    o = spawn(p, ng, ca >= 0, fa)
+    dirs, tmax = shadow_segment(o, spawn(b, nb, cb >= 0, fb))
     assert np.array_equal(ray_o, o) and np.array_equal(ray_d, dirs) and np.array_equal(ray_t, tmax)
 
 

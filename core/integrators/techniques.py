@@ -345,9 +345,13 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
         all_k = len(k) == n
         sub = (lambda a: a) if all_k else (lambda a: rows(a, k))
         sub1 = (lambda a: a) if all_k else (lambda a: a[k])
-        o = sub(z) if t == 1 else spawn(sub(z), sub(ng_z), sub1(cg_z) >= 0)
+        bound = scene.tri_bound
+        o = sub(z) if t == 1 else spawn(sub(z), sub(ng_z), sub1(cg_z) >= 0, bound[at(cam.tri, t - 1, idx[k])])
         # y moves to the side w_yz = -w_zy leaves it from (c_y: their cosine, for s = 1)
-        tgt = spawn(sub(y), sub(ng_y), sub1(cg_y) <= 0 if s >= 2 else sub1(c_y) >= 0)
+        if s >= 2:
+            tgt = spawn(sub(y), sub(ng_y), sub1(cg_y) <= 0, bound[at(light.tri, s - 1, idx[k])])
+        else:
+            tgt = spawn(sub(y), sub(ng_y), sub1(c_y) >= 0, bound[sub1(rec.tri)])
         dirs, dist = shadow_segment(o, tgt)
         if any_inf:
             fin = ~inf_y[k]
@@ -488,7 +492,7 @@ def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
     out = _fused_outputs(n)
     px = np.empty(n, np.int64)
     m = kernels.lambert_splat(*y_rows, idx, _pinhole_table(c), np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              kernels.HEURISTIC_CODE[heuristic], weighted, *slots,
+                              kernels.HEURISTIC_CODE[heuristic], weighted, light.tri[s - 1], scene.tri_bound, *slots,
                               out[0], px, *out[1:])
     return _fused_visible(scene, light, idx, m, out, px)
 
@@ -518,7 +522,8 @@ def _fused_emitter_splat(scene, light, heuristic, weighted):
     px = np.empty(n, np.int64)
     m = kernels.emitter_splat(rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_origin, seen, _pinhole_table(c),
                               np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              kernels.HEURISTIC_CODE[heuristic], weighted, out[0], px, *out[1:])
+                              kernels.HEURISTIC_CODE[heuristic], weighted, rec.tri, scene.tri_bound, out[0], px,
+                              *out[1:])
     return _fused_visible(scene, light, np.arange(n), m, out, px)
 
 
@@ -546,7 +551,8 @@ def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
     out = _fused_outputs(len(idx))
     em, tr = scene.emitters, scene.emitters.tris
     m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
-                            idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], bpt, *slots, *out)
+                            idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], bpt, cam.tri[t - 1], tr.tri_ids,
+                            scene.tri_bound, *slots, *out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
@@ -578,7 +584,8 @@ def _fused_lambert_join(scene, cam, light, s, t, heuristic):
     z_rows, y_rows = z[0] + (zpos,), y[0] + (ypos,)
     zeros = _zeros(cam)
     out = _fused_outputs(len(idx))
-    m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic],
+    m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], cam.tri[t - 1],
+                             light.tri[s - 1], scene.tri_bound,
                              *_mis_slots(cam, t - 1, zeros), *_mis_slots(light, s - 1, zeros), *out)
     return _fused_visible(scene, cam, idx, m, out)
 
