@@ -826,6 +826,25 @@ def test_bad_input_names_the_object(scene):
     assert "broken" in LAST_RENDER["error"]
 
 
+def test_far_coordinates_name_the_object(scene):
+    """A vertex at Blender's float max (what typing "inf" into a coordinate field stores)
+    is finite, and an object moved 2e7 out is too, but float32 rays cannot resolve them:
+    the render is refused, naming the object, the limit and why."""
+    S.camera((0, -6, 1), (0, 0, 0))
+    S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
+    S.quad("floor", [(-1, 0, -1), (1, 0, -1), (1, 0, 1), (-1, 0, 1)])
+    obj = S.quad("typed_inf", [(-1, 1, -1), (1, 1, -1), (1, 1, 1), (-1, 1, 1)])
+    obj.data.vertices[0].co = (3.4028234663852886e38, 0.0, 0.0)
+    from addon.engine import LAST_RENDER
+    with pytest.raises(RuntimeError, match="mesh 'typed_inf'"):
+        bpy.ops.render.render()
+    assert "1e+07" in LAST_RENDER["error"] and "float32" in LAST_RENDER["error"], LAST_RENDER["error"]
+    obj.data.vertices[0].co = (-1.0, 1.0, -1.0)
+    obj.location = (2e7, 0.0, 0.0)
+    with pytest.raises(RuntimeError, match="mesh 'typed_inf'"):
+        bpy.ops.render.render()
+
+
 def test_world_radiance_is_color_times_strength(scene):
     from addon.export.world import world_radiance
     world = bpy.data.worlds.new("sky")
