@@ -1,8 +1,8 @@
 """Ray offsets follow each point's own magnitude: a ray leaving a surface point neither hits
 its own triangle again nor starts on the wrong side of it, from 1e-3 to 1e7 from the
 origin; shadow rays between two surfaces are not blocked by either; geometry far away
-(a 20 km ground plane, a cube 100 km off) leaves a room's picture as it was; coordinates
-float32 cannot place are refused with the mesh's name."""
+(a 20 km ground plane, a cube 100 km off) leaves a room's picture as it was, and so does
+a camera 1 km away; coordinates float32 cannot place are refused with the mesh's name."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,7 +12,8 @@ from core import kernels
 from core.canonical import box_walls, cornell_box, quads
 from core.geometry import columns, dot, rows, shadow_segment, spawn
 from core.prepared import PreparedScene
-from core.scene import Black, Diffuse, Material, Mesh, PinholeCamera, PointLight, RectLight, Scene, SceneError
+from core.scene import Black, Diffuse, Material, Mesh, OrthographicCamera, PinholeCamera, PointLight, RectLight, Scene
+from core.scene import SceneError
 
 from stat_utils import assert_agree, mean_bound, runs
 
@@ -193,6 +194,23 @@ def test_far_geometry_leaves_the_room_unchanged(integrator, extra):
              "cube 100 km": _with_far_cube}[extra](cornell_box_m())
     other, _ = runs(scene, [s + 100 for s in SEEDS], **settings)
     assert_agree(alone, other, f"{integrator}, box with {extra}", mean_z=mean_bound(6, len(SEEDS)))
+
+
+@pytest.mark.parametrize("integrator", ["pt", "bpt"])
+def test_far_camera_sees_the_room_as_a_near_one(integrator):
+    """An orthographic camera 1 km in front of the box sees what one 0.8 m in front sees
+    (parallel rays): hit points carry no rounding of the far ray origins (they come from
+    barycentrics), and the splats' shadow rays from that far stop short of their target by
+    the bound of a point that far out."""
+    def box(dist):
+        s = cornell_box_m()
+        s.camera = OrthographicCamera(position=(0.278, 0.273, -dist), look_at=(0.278, 0.273, 0), up=(0, 1, 0),
+                                      width=32, height=32, ortho_scale=0.6)
+        return s
+    settings = dict(integrator=integrator, spp=32, max_length=6)
+    near, _ = runs(box(0.8), SEEDS, **settings)
+    far, _ = runs(box(1000.0), [s + 100 for s in SEEDS], **settings)
+    assert_agree(near, far, f"{integrator}, orthographic camera at 1 km", mean_z=mean_bound(2, len(SEEDS)))
 
 
 # ----------------------------------------------------------------------------- refused coordinates
