@@ -148,11 +148,10 @@ def _surface_hits(tri, u, v, prev_p, pdf_dir, beta, idx, p0, e1, e2, ng_tab, tri
     i that hit triangle tri[i], the hit point (from the barycentrics u, v, as
     PreparedScene.surface: its error depends on the triangle, not on the ray's origin),
     its normal, material and colour, the unit direction back to the previous vertex and
-    their squared distance, the cosine there
-    and the forward area density; slot `depth` of the per-path arrays (d2prev, pdf_fwd,
-    mat_row, tri_row: rows of the subpath's (V, N) arrays; length) is written for paths
-    idx[i]; the results (path, triangle, material and the (N, 3) rows) are compacted to
-    the front. Returns the hit count."""
+    their squared distance, the cosine there and the forward area density; slot `depth`
+    of the per-path arrays (d2prev, pdf_fwd, mat_row, tri_row: rows of the subpath's
+    (V, N) arrays; length) is written for paths idx[i]; the results (path, triangle,
+    material and the (N, 3) rows) are compacted to the front. Returns the hit count."""
     m = 0
     for i in range(len(tri)):
         t = tri[i]
@@ -421,6 +420,9 @@ def _shadow_ray(ox, oy, oz, tx, ty, tz, m, ray_o, ray_d, ray_t):
     ray_t[m] = dist - ((max(abs(ox), abs(oy), abs(oz)) + dist) * OFFSET_REL + OFFSET_FLOOR)
 
 
+shadow_ray = _jit(_shadow_ray, inline="always")
+
+
 def _shadow_between(ax, ay, az, anx, any_, anz, ca, fa, bx, by, bz, bnx, bny, bnz, cb, fb, m, ray_o, ray_d, ray_t):
     """Row m of a shadow-ray batch between surface points a and b, each moved off its
     surface by its own bound (spawn_step; fa, fb: their triangles' bounds) to the side the
@@ -432,7 +434,6 @@ def _shadow_between(ax, ay, az, anx, any_, anz, ca, fa, bx, by, bz, bnx, bny, bn
                m, ray_o, ray_d, ray_t)
 
 
-shadow_ray = _jit(_shadow_ray, inline="always")
 shadow_between = _jit(_shadow_between, inline="always")
 
 
@@ -443,8 +444,8 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
     """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
     (Lambertian) of paths idx joined to a point y on an emitter chosen by power and
     uniform on it (u, as Emitters.sample_direct draws it), as techniques.join computes it;
-    `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes).
-    Outputs as lambert_join."""
+    `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes);
+    t_ids: the emitters' scene triangles. Outputs as lambert_join."""
     m = 0
     for i in range(len(idx)):
         a, k = zpos[i], idx[i]
@@ -494,8 +495,10 @@ def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs
     """Technique (s, t), s >= 2 and t >= 2, between Lambertian vertices z (camera vertex
     t-1) and y (light vertex s-1) of paths idx, as techniques.join computes it: the value
     f / p, the MIS weight (balance, power or uniform: h = 0, 1, 2) and the shadow ray from
-    z to y, both ends nudged off their surfaces. Rows of z live at zpos in the z arrays,
-    of y at ypos; per-vertex scalars are the (N,) slots of the subpaths' arrays. Writes
+    z to y, both ends nudged off their surfaces (by spawn_step: z_tri, y_tri are the
+    vertices' triangles, tri_bound PreparedScene.tri_bound). Rows of z live at zpos in
+    the z arrays, of y at ypos; per-vertex scalars are the (N,) slots of the subpaths'
+    arrays. Writes
     the paths whose value is non-zero and whose pixel exists to the front of the outputs
     and returns their count."""
     inv_pi = np.float32(1.0 / np.pi)
