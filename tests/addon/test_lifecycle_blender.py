@@ -6,16 +6,11 @@ with EEVEE or Cycles selected render every technique layer with `-E DUALITY`."""
 from __future__ import annotations
 
 import os
-import sys
 
 import pytest
 
-from test_e2e_blender import blender, built_zip, exr_layers, python_version_of_blender  # noqa: F401
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-if HERE not in sys.path:
-    sys.path.insert(0, HERE)
-from other_engine_scenes import BUILD, assert_layers_sum_to_combined  # noqa: E402
+from other_engine_scenes import BUILD, assert_layers_sum_to_combined
+from test_e2e_blender import blender, built_zip, exr_layers, python_version_of_blender
 
 # Run as a script file (--python FILE), as users and tools do: the crash at quit needed it
 # (Blender empties a --python script's __main__ when the script ends).
