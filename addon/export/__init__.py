@@ -20,6 +20,7 @@ from .meshes import CONVERTED, GeometryCache
 from .report import Warnings
 from .settings import camera_clip, collection_settings, object_settings, render_settings
 from .world import export_world
+from .._core import core_import
 
 
 class ExportCancelled(Exception):
@@ -50,7 +51,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     camera_override). resolution: (width, height) of the full frame (default: from the
     render settings with the percentage). cancel: polled once per object; when it returns
     True, ExportCancelled is raised. warn: also called with each warning as it arises."""
-    from core.scene import Scene, SceneError
+    Scene, SceneError = core_import("scene", "Scene", "SceneError")
 
     t0 = time.perf_counter()
     warnings = Warnings(warn)

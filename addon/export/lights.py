@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from .report import grouped
+from .._core import core_import
 
 # ----------------------------------------------------------------------------- conversions
 
@@ -132,7 +133,8 @@ def _portal(obj, warn) -> bool:
 
 def export_light(obj, matrix, warn):
     """Core emitters for one light instance. `matrix` is the instance's 4x4 world matrix."""
-    from core.scene import DiskLight, PointLight, RectLight, SphereLight, SpotLight, SunLight
+    DiskLight, PointLight, RectLight, SphereLight, SpotLight, SunLight = core_import(
+        "scene", "DiskLight", "PointLight", "RectLight", "SphereLight", "SpotLight", "SunLight")
 
     if _portal(obj, warn):
         return []

@@ -26,6 +26,8 @@ from typing import Optional
 
 import numpy as np
 
+from .._core import core_import
+
 # Rec. 709 luminance: Blender's colour-to-float socket conversion in the default colour space
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 DEFAULT_GREY = (0.8, 0.8, 0.8)         # Cycles' surface for a missing material
@@ -178,7 +180,7 @@ def _scale_emission(shade: Shade, f: float) -> Shade:
 
 
 def _plain_diffuse(shade: Shade) -> bool:
-    from core.scene import Diffuse
+    Diffuse = core_import("scene", "Diffuse")
     return isinstance(shade.bsdf, Diffuse) and shade.image is None and shade.attribute is None
 
 
@@ -204,7 +206,7 @@ class MaterialReader:
         self.warn(f"{self.where}, node '{node.name}': {text}")
 
     def surface(self) -> Shade:
-        from core.scene import Diffuse
+        Diffuse = core_import("scene", "Diffuse")
         mat = self.mat
         tree = mat.node_tree if uses_nodes(mat) else None
         if tree is None:
@@ -252,7 +254,7 @@ class MaterialReader:
     def image_ref(self, tex, stack):
         """ImageRef of an Image Texture node; MISSING_IMAGE (with a warning) when it has no
         image or its image has no pixels."""
-        from core.scene import Texture
+        Texture = core_import("scene", "Texture")
         from .world import image_is_srgb, image_pixels
         image = getattr(tex, "image", None)
         if image is None:
@@ -349,7 +351,8 @@ class MaterialReader:
 
     # ------------------------------------------------------------------ shaders
     def closure(self, socket, depth, stack=()) -> Shade:
-        from core.scene import Diffuse, Glass, Glossy, Mirror, RoughGlass
+        Diffuse, Glass, Glossy, Mirror, RoughGlass = core_import(
+            "scene", "Diffuse", "Glass", "Glossy", "Mirror", "RoughGlass")
         node, _, stack = self.sockets.source(socket, stack)
         if node is None:
             return Shade()
@@ -446,7 +449,7 @@ class MaterialReader:
         return Shade(Diffuse(np.clip(col, 0, 1)))
 
     def principled(self, node, cs, c, v) -> Shade:
-        from core.scene import Principled
+        Principled = core_import("scene", "Principled")
         base, img, attr = cs("Base Color")
         metallic = min(max(v("Metallic"), 0.0), 1.0)
         rough = min(max(v("Roughness"), 0.0), 1.0)
@@ -505,7 +508,7 @@ class MaterialReader:
         return b
 
     def mix(self, node, a: Shade, b: Shade, f: float) -> Shade:
-        from core.scene import Black, Diffuse, Mix
+        Black, Diffuse, Mix = core_import("scene", "Black", "Diffuse", "Mix")
         picked = a if f <= 0 else b if f >= 1 else None
         if picked is not None and picked.passthrough or a.passthrough and b.passthrough:
             return picked if picked is not None else a
@@ -524,7 +527,7 @@ class MaterialReader:
         return Shade(Mix(ba, bb, f), emission)
 
     def add(self, node, a: Shade, b: Shade) -> Shade:
-        from core.scene import Diffuse, Mix
+        Diffuse, Mix = core_import("scene", "Diffuse", "Mix")
         if a.passthrough and b.passthrough:
             return a
         self.opaque(node, a, b)
@@ -545,7 +548,7 @@ class MaterialReader:
 
 def _with_color(bsdf, color):
     import copy
-    from core.scene import Mix
+    Mix = core_import("scene", "Mix")
     if isinstance(bsdf, Mix) or not hasattr(bsdf, "color"):
         return bsdf
     out = copy.copy(bsdf)
@@ -555,7 +558,7 @@ def _with_color(bsdf, color):
 
 def core_material(name, shade: Shade, warn, where):
     """Core Material from a Shade."""
-    from core.scene import Black, Material
+    Black, Material = core_import("scene", "Black", "Material")
     if np.any(shade.emission < 0):
         warn(f"{where}: negative emission {tuple(np.round(shade.emission, 4))} is not supported by the core; "
              f"clamped to 0")
@@ -586,7 +589,7 @@ class MaterialTable:
             return self._index[key]
         need = (None, None)
         if material is None:
-            from core.scene import Diffuse, Material
+            Diffuse, Material = core_import("scene", "Diffuse", "Material")
             mat = Material(name="(no material)", bsdf=Diffuse(DEFAULT_GREY))
         else:
             where = f"material '{material.name}'"
@@ -599,7 +602,7 @@ class MaterialTable:
                     self.no_surface[len(self.materials)] = shade.passthrough
             except Exception as exc:      # a node layout nobody foresaw must not stop the render
                 self.warn(f"{where}: could not be read ({type(exc).__name__}: {exc}); rendered as grey diffuse")
-                from core.scene import Diffuse, Material
+                Diffuse, Material = core_import("scene", "Diffuse", "Material")
                 mat = Material(name=material.name, bsdf=Diffuse(DEFAULT_GREY))
         self._index[key] = len(self.materials)
         self.materials.append(mat)

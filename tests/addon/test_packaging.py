@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import ast
 import glob
+import json
 import os
+import shutil
+import stat
 import subprocess
 import sys
 import tomllib
@@ -90,6 +93,18 @@ def test_layout_one_folder_with_manifest_bl_info_core_and_wheels(zip_path):
         # the numpy that official Blender builds bring.
         fallback = [n for n in names if n.startswith("duality/fallback_wheels/")]
         assert len(fallback) == 1 and "numpy-1.26.4-cp311" in fallback[0]
+        # the licence the manifest names, as a file
+        assert "SPDX:GPL-3.0-or-later" in m["license"]
+        text = z.read("duality/LICENSE").decode()
+        assert "GNU GENERAL PUBLIC LICENSE" in text and "Version 3, 29 June 2007" in text
+        assert text == open(os.path.join(REPO, "LICENSE"), encoding="utf-8").read()
+        # the add-on imports the renderer as its own subpackage, never as a top-level `core`
+        for name in names:
+            if name.endswith(".py") and not name.startswith("duality/core/"):
+                tree = ast.parse(z.read(name), name)
+                tops = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+                tops += [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 0]
+                assert not [t for t in tops if t and t.split(".")[0] == "core"], name
 
 
 def test_blenders_own_validator_accepts_the_zip(zip_path):
@@ -106,7 +121,9 @@ def test_blenders_own_validator_accepts_the_zip(zip_path):
 
 def test_installs_as_extension_in_bpy_and_registers_the_engine(zip_path, tmp_path):
     """The Blender >= 4.2 path, with the bpy module: Install from Disk, wheels installed by
-    Blender, the engine registered from the extension's own vendored core."""
+    Blender, the engine registered from the extension's own vendored core, which is the
+    extension's subpackage (no top-level `core` that another add-on's would clash with), and
+    renders in worker processes (which import it under that name too)."""
     env = {k: str(tmp_path / k.lower()) for k in
            ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES")}
     script = f"""
@@ -119,11 +136,18 @@ print("MODULE", mod is not None)
 print("ENABLED", "bl_ext.user_default.duality" in bpy.context.preferences.addons)
 bpy.context.scene.render.engine = "DUALITY"     # TypeError unless the engine is registered
 print("ENGINE", bpy.context.scene.render.engine == "DUALITY")
-import core.render
-print("CORE", core.render.__file__)
+print("CORE", sys.modules["bl_ext.user_default.duality.core.render"].__file__)
+print("TOPLEVEL", sorted(m for m in sys.modules if m == "core" or m.startswith("core.")))
 print("DEPS", getattr(sys.modules.get("bl_ext.user_default.duality.deps"), "MESSAGE", "no deps module"))
+s = bpy.context.scene
+s.duality.samples, s.duality.threads, s.duality.parallel = 1, 2, "PROCESSES"
+s.render.resolution_x = s.render.resolution_y = 8
+bpy.ops.render.render()
+rec = sys.modules["bl_ext.user_default.duality.engine"].LAST_RENDER
+print("RENDER", rec["ok"], rec["error"], rec["stats"].get("parallel"), rec["warnings"])
 """
-    r = run([PY, "-c", script], cwd=str(tmp_path), env=dict(env, PYTHONPATH=""), timeout=300)
+    r = run([PY, "-c", script], cwd=str(tmp_path), env=dict(env, PYTHONPATH="", DUALITY_PARALLEL="processes"),
+            timeout=300)
     out = r.stdout + r.stderr
     if "NO-EXTENSIONS" in out:
         pytest.skip("this bpy has no extensions operators")
@@ -131,7 +155,11 @@ print("DEPS", getattr(sys.modules.get("bl_ext.user_default.duality.deps"), "MESS
     assert "MODULE True" in out and "ENABLED True" in out and "ENGINE True" in out, out
     core_file = [l for l in out.splitlines() if l.startswith("CORE ")][0][5:]
     assert str(tmp_path) in core_file, f"core imported from outside the extension: {core_file}"
+    assert "TOPLEVEL []" in out, out
     assert "DEPS None" in out, out
+    render = [l for l in out.splitlines() if l.startswith("RENDER ")][0]
+    assert render.startswith("RENDER True None processes"), out
+    assert "render workers" not in render, out          # the workers started (no fallback)
     # Blender installed the listed wheels into the extensions' site-packages
     site = glob.glob(str(tmp_path / "blender_user_resources" / "extensions" / ".local" / "lib" /
                          "python3.*" / "site-packages"))
@@ -151,9 +179,11 @@ import sys
 sys.path.insert(0, {os.path.dirname(unpacked)!r})
 from duality import deps
 assert deps.ensure() is None, deps.MESSAGE
-import numpy, embreex, OpenImageIO, core.render
-assert core.render.__file__.startswith({unpacked!r}), core.render.__file__
+import numpy, embreex, OpenImageIO, importlib
+render = importlib.import_module("duality.core.render")     # the add-on's own subpackage
+assert render.__file__.startswith({unpacked!r}), render.__file__
 assert numpy.__file__.startswith({unpacked!r}), numpy.__file__
+assert "core" not in sys.modules and {unpacked!r} not in sys.path   # no top-level `core`
 print("OK", numpy.__version__, OpenImageIO.VERSION_STRING)
 """
     # duality/__init__ imports bpy, so load deps.py as a plain module of a namespace stub
@@ -205,3 +235,120 @@ def test_package_errors_are_clear(tmp_path):
              "--output", str(tmp_path)])
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "--offline" in r.stderr and "embreex" in r.stderr
+
+
+# ---- the unpacked wheels' folders: a manifest, verified; private folders only --------------
+
+def _deps(tmp_path, monkeypatch):
+    """addon/deps.py as a module of its own (standard library only), with the user cache and
+    the temporary folder inside tmp_path, and a small wheel beside a fake add-on folder."""
+    import importlib.util
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    spec = importlib.util.spec_from_file_location("deps_under_test", os.path.join(REPO, "addon", "deps.py"))
+    deps = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(deps)
+    monkeypatch.setattr(deps.tempfile, "tempdir", str(tmp_path))
+    addon_dir = tmp_path / "addon"
+    addon_dir.mkdir(mode=0o700)
+    wheel = tmp_path / "probe-1.0-py3-none-any.whl"
+    with zipfile.ZipFile(wheel, "w") as z:
+        z.writestr("probe/__init__.py", "WHO = 'wheel'\n")
+        z.writestr("probe/data.txt", "unpacked\n")
+        z.writestr("probe-1.0.dist-info/METADATA", "Name: probe\nVersion: 1.0\n")
+    return deps, str(addon_dir), str(wheel)
+
+
+def test_unpacked_wheel_is_verified_and_a_planted_file_is_not_kept(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    target = deps._unpack(wheel, addon_dir)
+    assert target.startswith(os.path.join(addon_dir, "_vendor"))
+    manifest = json.load(open(os.path.join(target, deps.MANIFEST)))
+    assert manifest["wheel"] == os.path.basename(wheel)
+    assert {"probe/__init__.py", "probe/data.txt", "probe-1.0.dist-info/METADATA"} <= set(manifest["files"])
+    # compiled at unpack time, so importing it adds nothing to the folder
+    assert any(f.startswith("probe/__pycache__/") for f in manifest["files"])
+    assert deps.verify(target, wheel) is None
+
+    planted = os.path.join(target, "probe", "planted.py")
+    with open(planted, "w") as f:
+        f.write("raise SystemExit('planted code ran')\n")
+    assert "not unpacked" in deps.verify(target, wheel)
+    assert deps._unpack(wheel, addon_dir) == target         # unpacked again: the file is gone
+    assert not os.path.exists(planted) and deps.verify(target, wheel) is None
+
+    with open(os.path.join(target, "probe", "__init__.py"), "a") as f:
+        f.write("WHO = 'planted'\n")
+    assert "changed" in deps.verify(target, wheel)
+    deps._unpack(wheel, addon_dir)
+    assert open(os.path.join(target, "probe", "__init__.py")).read() == "WHO = 'wheel'\n"
+
+    os.remove(os.path.join(target, "probe", "data.txt"))
+    assert "missing" in deps.verify(target, wheel)
+    os.remove(os.path.join(target, deps.MANIFEST))
+    assert "manifest" in deps.verify(target, wheel)
+    deps._unpack(wheel, addon_dir)
+    assert deps.verify(target, wheel) is None
+
+    os.symlink("/etc", os.path.join(target, "probe", "linked"))
+    assert "symbolic link" in deps.verify(target, wheel)
+    os.remove(os.path.join(target, "probe", "linked"))
+    os.mkfifo(os.path.join(target, "probe", "pipe"))          # never opened (it would block)
+    assert "special files" in deps.verify(target, wheel)
+
+
+def test_a_wheels_folder_that_leads_elsewhere_is_not_used(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir(mode=0o700)
+    os.mkdir(os.path.join(addon_dir, "_vendor"), 0o700)
+    os.symlink(str(elsewhere), os.path.join(addon_dir, "_vendor", deps.python_tag()))
+    target = deps._unpack(wheel, addon_dir)
+    assert target.startswith(str(tmp_path / "cache")) and os.listdir(elsewhere) == []
+    # an unpacked folder replaced by a link to a copy of itself (manifest and all): unpacked again
+    shutil.copytree(target, elsewhere / "copy")
+    shutil.rmtree(target)
+    os.symlink(str(elsewhere / "copy"), target)
+    assert "symbolic link" in deps.verify(target, wheel)
+    assert deps._unpack(wheel, addon_dir) == target
+    assert not os.path.islink(target) and deps.verify(target, wheel) is None
+
+
+def test_a_folder_other_users_can_write_is_not_used(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    vendor = os.path.join(addon_dir, "_vendor")
+    os.mkdir(vendor)
+    os.chmod(vendor, 0o777)
+    target = deps._unpack(wheel, addon_dir)
+    assert not target.startswith(vendor) and target.startswith(str(tmp_path / "cache"))
+    assert os.listdir(vendor) == []
+
+    # the cache below a world-writable folder without the sticky bit: a private temporary one
+    os.chmod(vendor, 0o700)
+    open_parent = tmp_path / "open"
+    open_parent.mkdir()
+    os.chmod(open_parent, 0o777)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(open_parent / "cache"))
+    monkeypatch.setattr(deps, "_vendor_roots", lambda d: [os.path.join(d, "_vendor_open"), str(open_parent / "cache")])
+    os.mkdir(os.path.join(addon_dir, "_vendor_open"), 0o700)
+    os.chmod(os.path.join(addon_dir, "_vendor_open"), 0o770)      # group-writable: not ours alone
+    target = deps._unpack(wheel, addon_dir)
+    assert target.startswith(deps._SESSION_ROOT[0]) and deps.verify(target, wheel) is None
+    assert stat.S_IMODE(os.stat(deps._SESSION_ROOT[0]).st_mode) == 0o700
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid") or os.getuid() != 0, reason="needs root to give a folder away")
+def test_a_folder_of_another_user_is_not_used(tmp_path, monkeypatch):
+    deps, addon_dir, wheel = _deps(tmp_path, monkeypatch)
+    vendor = os.path.join(addon_dir, "_vendor")
+    os.mkdir(vendor, 0o700)
+    os.chown(vendor, 65534, 65534)
+    target = deps._unpack(wheel, addon_dir)
+    assert not target.startswith(vendor)
+
+
+def test_packaging_refuses_top_level_core_imports_in_the_addon(tmp_path):
+    sys.path.insert(0, REPO)
+    from addon import packaging
+    bad = tmp_path / "bad.py"
+    bad.write_text("import os\nfrom core.scene import Mesh\nimport core.render\nfrom . import passes\n")
+    assert packaging._absolute_addon_imports(str(bad)) == [2, 3]
