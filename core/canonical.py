@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import Diffuse, Glass, Material, Mesh, Mirror, PinholeCamera, PointLight, RectLight, Scene
+from .scene import Diffuse, Glass, Material, Mesh, Mirror, PinholeCamera, PointLight, RectLight, Scene, SphereLight
 
 WHITE, RED, GREEN = (0.73, 0.73, 0.73), (0.63, 0.065, 0.05), (0.14, 0.45, 0.091)
 
@@ -96,12 +96,20 @@ def furnace(width=32, height=32, emitting_walls=False) -> Scene:
     return Scene([Mesh(pts, idx, 0, name="sphere")], [mat], lights, cam)
 
 
-def glass_caustic(width=96, height=64, ior=1.5) -> Scene:
-    """The lecture's figure 1: a point light above a glass sphere on a diffuse plane."""
+def glass_caustic(width=96, height=64, ior=1.5, light_radius=0.0, smooth=True, segments=(64, 32),
+                  crop=None) -> Scene:
+    """The lecture's figure 1: a point light above a glass sphere on a diffuse plane.
+    light_radius > 0 makes the lamp a sphere light of the same intensity seen from afar
+    (L = I / (pi r^2)), which path tracing can hit through the glass; `segments` the UV
+    sphere's (n_u, n_v), `smooth` its interpolated normals (False: flat shading)."""
     floor = quads([[[-4, 0, -4], [-4, 0, 4], [4, 0, 4], [4, 0, -4]]])
-    sp, si, sn = uv_sphere((0, 1.0, 0), 1.0, 64, 32, smooth=True)
+    sp, si, sn = uv_sphere((0, 1.0, 0), 1.0, *segments, smooth=smooth)
     mats = [Material("floor", Diffuse((0.8, 0.8, 0.8))), Material("glass", Glass(ior))]
-    light = PointLight((0.0, 4.0, 0.0), (60.0, 60.0, 60.0), "lamp")
+    intensity = 60.0
+    if light_radius > 0:
+        light = SphereLight((0.0, 4.0, 0.0), light_radius, (intensity / (np.pi * light_radius ** 2),) * 3, "lamp")
+    else:
+        light = PointLight((0.0, 4.0, 0.0), (intensity,) * 3, "lamp")
     cam = PinholeCamera(position=(0, 3.2, 7.0), look_at=(0, 0.6, 0), up=(0, 1, 0),
-                        width=width, height=height, fov=np.radians(45))
+                        width=width, height=height, fov=np.radians(45), crop=crop)
     return Scene([Mesh(*floor, 0, name="floor"), Mesh(sp, si, 1, normals=sn, name="sphere")], mats, [light], cam)

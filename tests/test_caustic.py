@@ -7,7 +7,13 @@ sees directly and PT on the directly lit floor.
 "Directly lit" is taken as the direct light (path length 2): outside the shadow the floor
 also receives the point light mirrored by the sphere's Fresnel reflection (~1% there),
 another path PT cannot sample, so BPT's full image sits above PT's there, and the test
-checks that too. Tolerances: stat_utils."""
+checks that too.
+
+With a small sphere light in place of the point light path tracing samples the caustic too
+(camera, floor, glass, glass, light hit by BSDF sampling), so there PT, LT and BPT must agree,
+on a flat-shaded and on a smooth-shaded sphere: the refraction pdfs and Fresnel weights of
+light paths (no eta^2 in importance transport) and, on the smooth sphere, Veach's
+shading-normal factor at every glass vertex of a light path. Tolerances: stat_utils."""
 import numpy as np
 import pytest
 
@@ -19,10 +25,11 @@ W, H = 72, 48
 
 
 def floor_regions(scene):
-    """Per pixel (all 3x3 sub-rays agreeing): sees the floor directly, and its floor point's
-    distance from the spot below the sphere."""
+    """Per (crop) pixel (all 3x3 sub-rays agreeing): sees the floor directly, and its floor
+    point's distance from the spot below the sphere."""
     prep = PreparedScene(scene)
     cam = prep.camera
+    h, w = cam.crop_height, cam.crop_width
     n = cam.n_pixels
     floor = np.ones(n, bool)
     r = np.zeros(n)
@@ -34,7 +41,7 @@ def floor_regions(scene):
             floor &= (tri >= 0) & (prep.tri_mat[np.maximum(tri, 0)] == 0)
             p = o + t[:, None] * d
             r += np.hypot(p[:, 0], p[:, 2]) / 9
-    return floor.reshape(H, W), r.reshape(H, W)
+    return floor.reshape(h, w), r.reshape(h, w)
 
 
 @pytest.fixture(scope="module")
@@ -90,3 +97,34 @@ def test_bpt_matches_path_tracing_on_the_lit_floor(renders):
     b, p = blocks(renders["bpt"], 1, lit).mean(axis=1), blocks(renders["pt"], 1, lit).mean(axis=1)
     se = np.sqrt(b.var(ddof=1) / len(b) + p.var(ddof=1) / len(p))
     assert b.mean() - p.mean() > 3 * se, f"BPT {b.mean():.5g} vs PT {p.mean():.5g} (se {se:.2g})"
+
+
+# The sphere-light version. A coarse sphere (12 x 6 segments) makes the shading normals matter:
+# on it, dropping the shading-normal factor puts light tracing's caustic ~5% low; on the
+# lecture's 64 x 32 sphere by only ~0.05%. The crop (in the 96 x 64 frame) holds the
+# focused caustic's rim in front of the sphere; its pixels that show the glass drop out.
+LIGHT_RADIUS = 0.5
+SEGMENTS = (12, 6)
+CAUSTIC_CROP = (39, 40, 57, 44)
+SPP = {"pt": 1024, "lt": 4096, "bpt": 1024}
+
+
+@pytest.fixture(scope="module", params=["flat", "smooth"])
+def sphere_light_caustic(request):
+    scene = glass_caustic(96, 64, light_radius=LIGHT_RADIUS, smooth=request.param == "smooth",
+                          segments=SEGMENTS, crop=CAUSTIC_CROP)
+    floor, _ = floor_regions(scene)
+    images = {k: runs(scene, range(16), integrator=k, spp=spp, max_length=6)[0] for k, spp in SPP.items()}
+    return request.param, floor, images
+
+
+def test_sphere_light_caustic_pt_lt_bpt_agree(sphere_light_caustic):
+    shading, floor, images = sphere_light_caustic
+    assert floor.sum() >= 40
+    # a focused caustic: brighter than the floor straight below the lamp with no sphere
+    # at all (rho / pi * I / d^2, d = 4)
+    unoccluded = 0.8 / np.pi * 60.0 / 4.0 ** 2
+    pt_caustic = region_mean(images["pt"], floor)
+    assert pt_caustic > 2 * unoccluded, f"{shading} sphere: the crop misses the caustic ({pt_caustic:.3g})"
+    assert_agree(images["lt"], images["pt"], f"{shading} sphere, sphere light: lt vs pt in the caustic", grid=2, mask=floor)
+    assert_agree(images["bpt"], images["pt"], f"{shading} sphere, sphere light: bpt vs pt in the caustic", grid=2, mask=floor)
