@@ -11,9 +11,10 @@ checks that too.
 
 With a small sphere light in place of the point light path tracing samples the caustic too
 (camera, floor, glass, glass, light hit by BSDF sampling), so there PT, LT and BPT must agree,
-on a flat-shaded and on a smooth-shaded sphere: the refraction pdfs and Fresnel weights of
-light paths (no eta^2 in importance transport) and, on the smooth sphere, Veach's
-shading-normal factor at every glass vertex of a light path. Tolerances: stat_utils."""
+on a flat-shaded and on a smooth-shaded sphere: the refraction, Fresnel weights and pdfs
+of light paths (through a sphere the eta^2 of radiance transport cancels, in and out:
+test_adjoint's half-space sees that) and, on the smooth sphere, Veach's shading-normal
+factor at every glass vertex of a light path. Tolerances: stat_utils."""
 import numpy as np
 import pytest
 
@@ -100,8 +101,8 @@ def test_bpt_matches_path_tracing_on_the_lit_floor(renders):
 
 
 # The sphere-light version. A coarse sphere (12 x 6 segments) makes the shading normals matter:
-# on it, dropping the shading-normal factor puts light tracing's caustic ~5% low; on the
-# lecture's 64 x 32 sphere by only ~0.05%. The crop (in the 96 x 64 frame) holds the
+# on it, dropping the shading-normal factor puts light tracing's caustic 6% low (7 standard
+# errors); on the lecture's 64 x 32 sphere by only ~0.05%. The crop (in the 96 x 64 frame) holds the
 # focused caustic's rim in front of the sphere; its pixels that show the glass drop out.
 LIGHT_RADIUS = 0.5
 SEGMENTS = (12, 6)
