@@ -86,6 +86,16 @@ def batch_sums(n: int, n_samples: int, items, weighted=(), unweighted=(), covera
     return out
 
 
+def estimate_bytes(width: int, height: int, n_films: int = 1, alpha: bool = False) -> int:
+    """Bytes a render's films take at their peak: Film's float64 sums (n_films images of
+    three channels, and the coverage sums), the float32 images a RenderResult keeps of
+    them (and of the coverage with alpha), and the float64 image being divided."""
+    n = int(width) * int(height)
+    sums = n_films * n * 3 * 8 + n * 8
+    images = n_films * n * 3 * 4 + (n * 4 if alpha else 0)
+    return sums + images + n * 3 * 8
+
+
 class Film:
     def __init__(self, width: int, height: int, techniques=(), unweighted: bool = False):
         self.width, self.height = width, height

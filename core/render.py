@@ -10,13 +10,16 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FuturesTimeout
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
 from . import workers
+from . import film as film_mod
 from .film import BatchSums, Film, batch_sums
 from .integrators import bpt, lt, pt
 from .paths import BALANCE, POWER, UNIFORM
@@ -25,6 +28,7 @@ from .sampling import batch_rng
 from .scene import Scene, SceneError
 
 INTEGRATORS = {"pt": pt, "lt": lt, "bpt": bpt}
+POLL = 0.1          # seconds between the checks of cancel while a batch is awaited
 
 
 @dataclass
@@ -113,21 +117,82 @@ def technique_list(max_length: int, integrator: str = "bpt", lens: bool = False)
     return out
 
 
-def _plan(n_pix: int, spp: int, batch: int):
-    """Batches as (first sample, count); a batch never straddles a pass unless it holds
-    whole passes, so stopping at a pass boundary is always possible."""
-    total = n_pix * spp
-    if n_pix >= batch:
-        chunks = -(-n_pix // batch)
-        step = -(-n_pix // chunks)
-        out = []
-        for p in range(spp):
-            for c in range(chunks):
-                a = c * step
-                out.append((p * n_pix + a, min(step, n_pix - a)))
-        return out
-    per = max(1, batch // n_pix) * n_pix
-    return [(a, min(per, total - a)) for a in range(0, total, per)]
+MEMORY_ADVICE = ("turn off technique_films or technique_unweighted, lower technique_max_length, "
+                 "or render a smaller resolution")
+
+
+def film_count(settings: RenderSettings, lens: bool = False) -> int:
+    """How many images the films of a render hold: Combined, and per technique one
+    weighted and (with technique_unweighted) one unweighted."""
+    if not settings.technique_films:
+        return 1
+    n = len(technique_list(int(settings.technique_max_length), str(settings.integrator).lower(), lens))
+    return 1 + n * (2 if settings.technique_unweighted else 1)
+
+
+def estimate_bytes(settings: RenderSettings, width: int, height: int, lens: bool = False) -> int:
+    """Memory the films of a width x height render take (core.film.estimate_bytes)."""
+    return film_mod.estimate_bytes(width, height, film_count(settings, lens), bool(settings.alpha))
+
+
+def available_memory() -> Optional[int]:
+    """Bytes this machine can still give (MemAvailable; free pages where there is no
+    /proc/meminfo); None when it does not say."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _gb(n: float) -> str:
+    return f"{n / 2 ** 30:.1f} GB"
+
+
+def check_memory(needed: int, what: str, advice: str) -> None:
+    """SceneError, before anything is allocated, when `what` needs more memory than is available."""
+    free = available_memory()
+    if free is not None and needed > free:
+        raise SceneError(f"not enough memory: {what} need about {_gb(needed)}, {_gb(free)} is available; {advice}")
+
+
+class Plan:
+    """Batches as (first sample, count), computed from the batch number, so the plan takes
+    the same few bytes at any spp (it is sent to every worker). A batch never straddles a
+    pass unless it holds whole passes, so stopping at a pass boundary is always possible."""
+
+    def __init__(self, n_pix: int, spp: int, batch: int):
+        self.n_pix, self.spp = int(n_pix), int(spp)
+        self.total = self.n_pix * self.spp
+        if self.n_pix >= batch:         # each pass cut into `chunks` batches of `step` pixels
+            self.chunks = -(-self.n_pix // batch)
+            self.step = -(-self.n_pix // self.chunks)
+            self.per = 0
+            self.length = self.spp * self.chunks
+        else:                           # each batch holds whole passes
+            self.chunks = self.step = 0
+            self.per = max(1, batch // self.n_pix) * self.n_pix
+            self.length = -(-self.total // self.per)
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __getitem__(self, b: int):
+        b = int(b)
+        if not 0 <= b < self.length:
+            raise IndexError(f"batch {b} is not in a plan of {self.length}")
+        if self.per:
+            a = b * self.per
+            return a, min(self.per, self.total - a)
+        p, c = divmod(b, self.chunks)
+        a = c * self.step
+        return p * self.n_pix + a, min(self.step, self.n_pix - a)
 
 
 def render_batch_sums(prep: PreparedScene, settings: RenderSettings, plan, films, b: int) -> BatchSums:
@@ -146,7 +211,8 @@ def render(scene, settings: Optional[RenderSettings] = None,
            progress: Optional[Callable[[Progress], None]] = None,
            cancel: Optional[Callable[[], bool]] = None) -> RenderResult:
     """Render `scene` (a Scene or PreparedScene). `progress` is called after every batch
-    (in order); `cancel` is polled between batches and stops the render when it is true."""
+    (in order); `cancel` is polled while batches render (every POLL seconds, from the
+    calling thread) and stops the render, within about that long, when it is true."""
     settings = settings or RenderSettings()
     settings.validate()
     t_start = time.perf_counter()
@@ -154,45 +220,88 @@ def render(scene, settings: Optional[RenderSettings] = None,
     t_prep = time.perf_counter() - t_start
     cam = prep.camera
     n_pix = cam.n_pixels
-    techniques = (technique_list(settings.technique_max_length, settings.integrator, getattr(cam, "hittable", False))
-                  if settings.technique_films else [])
+    lens = getattr(cam, "hittable", False)
+    techniques = technique_list(settings.technique_max_length, settings.integrator, lens) if settings.technique_films else []
+    check_memory(estimate_bytes(settings, cam.crop_width, cam.crop_height, lens),
+                 f"the films of a {cam.crop_width}x{cam.crop_height} render", MEMORY_ADVICE)
     film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted)
     films = (tuple(film.weighted), tuple(film.unweighted))
-    plan = _plan(n_pix, int(settings.spp), int(settings.batch_size))
-    threads = settings.threads or min(2, os.cpu_count() or 1)
+    plan = Plan(n_pix, int(settings.spp), int(settings.batch_size))
+    threads, cores = worker_count(settings.threads)
     warnings = list(prep.warnings)
     t_render = time.perf_counter()
     runner = _Runner(prep, settings, plan, films, threads, warnings)
     cancelled = False
     if not prep.emitters.empty:
-        with runner, ThreadPoolExecutor(max_workers=threads) as pool:
-            pending = {}
-            nxt = 0
-            for b in range(len(plan)):
-                while nxt < len(plan) and nxt < b + threads + 1:
-                    pending[nxt] = pool.submit(runner, nxt)
-                    nxt += 1
-                film.add(pending.pop(b).result())
-                elapsed = time.perf_counter() - t_render
-                if progress is not None:
-                    progress(Progress(film.samples, n_pix * settings.spp, film.samples / n_pix, elapsed, film,
-                                      *runner.traced()))
-                at_pass_end = film.samples % n_pix == 0
-                if cancel is not None and cancel():
-                    cancelled = True
-                elif settings.time_limit and elapsed >= settings.time_limit and at_pass_end:
-                    cancelled = False
-                else:
-                    continue
-                for f in pending.values():
-                    f.cancel()
-                break
+        with runner:
+            cancelled = _film_batches(runner, film, progress, cancel, t_render)
     else:
         film.samples = n_pix * settings.spp
-    wall = time.perf_counter() - t_render
+    stats = _stats(settings, prep, film, runner, time.perf_counter() - t_render, t_prep)
+    stats.update(threads_requested=int(settings.threads), threads_capped=threads < (settings.threads or 0), cores=cores)
+    return RenderResult(
+        image=film.image(film.combined),
+        spp=film.samples / n_pix,
+        techniques={st: film.image(a) for st, a in film.weighted.items()},
+        unweighted={st: film.image(a) for st, a in film.unweighted.items()},
+        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=warnings,
+        alpha=film.alpha_image() if settings.alpha else None)
+
+
+def worker_count(requested: int):
+    """(threads or workers to render with, cores): 0 asks for the default (two, or one on
+    one core); more than the cores would only share them, so the count is capped there."""
+    cores = os.cpu_count() or 1
+    return min(int(requested) or min(2, cores), cores), cores
+
+
+def _film_batches(runner, film: Film, progress, cancel, t_render: float) -> bool:
+    """Render the plan's batches (at most threads + 1 ahead) and film them in order, until
+    the plan ends, the time limit passes at a pass boundary, or cancel. True if cancelled.
+    However it ends (also by an exception, or Ctrl-C), batches still out are given up."""
+    plan, settings, threads = runner.plan, runner.settings, runner.threads
+    n_pix = film.n
+    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="duality-batch")
+    pending = {}
+    nxt = 0
+    try:
+        for b in range(len(plan)):
+            while nxt < len(plan) and nxt < b + threads + 1:
+                pending[nxt] = pool.submit(runner, nxt)
+                nxt += 1
+            sums = _wait(pending.pop(b), cancel)
+            if sums is None:
+                return True
+            film.add(sums)
+            elapsed = time.perf_counter() - t_render
+            if progress is not None:
+                progress(Progress(film.samples, n_pix * settings.spp, film.samples / n_pix, elapsed, film,
+                                  *runner.traced()))
+            if cancel is not None and cancel():
+                return True
+            if settings.time_limit and elapsed >= settings.time_limit and film.samples % n_pix == 0:
+                return False
+        return False
+    finally:
+        runner.abort()
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _wait(future, cancel):
+    """The future's result, polling cancel every POLL s meanwhile; None when cancelled."""
+    while True:
+        try:
+            return future.result(timeout=POLL)
+        except FuturesTimeout:
+            if cancel is not None and cancel():
+                return None
+
+
+def _stats(settings, prep, film, runner, wall: float, t_prep: float) -> dict:
+    n_pix, threads = film.n, runner.threads
     counts = runner.counts()
     rays, embree = runner.traced()
-    stats = {
+    return {
         "integrator": settings.integrator,
         "wall_seconds": wall,
         "prepare_seconds": t_prep,
@@ -211,13 +320,6 @@ def render(scene, settings: Optional[RenderSettings] = None,
         "triangles": prep.n_triangles,
         "dropped_nonfinite": film.dropped,
     }
-    return RenderResult(
-        image=film.image(film.combined),
-        spp=film.samples / n_pix,
-        techniques={st: film.image(a) for st, a in film.weighted.items()},
-        unweighted={st: film.image(a) for st, a in film.unweighted.items()},
-        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=warnings,
-        alpha=film.alpha_image() if settings.alpha else None)
 
 
 class _Runner:
@@ -228,10 +330,19 @@ class _Runner:
     'auto' starts them only when the render is long enough to pay for it: once the first
     batch is done, when the rest would take more than WORTH times what a worker needs to
     start and build the scene (a 1M-triangle scene takes seconds to build; a short render of
-    it is faster in threads). Until they are ready, threads render."""
+    it is faster in threads). Until they are ready, threads render.
+
+    A worker that stops answering for STALL_FACTOR times the median batch time (at least
+    STALL_FLOOR seconds; STALL_FIRST before any batch is back) is killed and its batch
+    rendered here: batch b is the same sums wherever it renders, so the image is too.
+    `abort()` (the render has ended) makes every wait on the workers give up."""
 
     WORTH = 4.0
     START_SECONDS = 0.5         # a new worker's imports
+    STALL_FACTOR = 10.0
+    STALL_FLOOR = 5.0
+    STALL_FIRST = 60.0
+    LOAD_SECONDS = 60.0         # at least, for the workers to build the scene (see _load_limit)
 
     def __init__(self, prep, settings, plan, films, threads, warnings):
         self.prep, self.settings, self.plan, self.films = prep, settings, plan, films
@@ -247,20 +358,39 @@ class _Runner:
         self.considered = False     # 'auto' has weighed starting the workers (once)
         self.done = False           # the render has ended (a late loader releases the lease)
         self.used_processes = False
+        self.times = deque(maxlen=64)   # seconds of the last batches (the stall limit)
+        self._ended = threading.Event()
         self.wanted = self._processes_wanted()
 
     def __enter__(self):
         if self.wanted and self.settings.parallel == "processes":
-            self._start_loader()
-            self.loader.join()
+            self._start_loader()        # batches wait for it (see _pool), cancel does not
         return self
 
     def __exit__(self, *exc):
+        self.abort()
         with self.lock:
             self.done = True
             leased, self.leased, self.pool = self.leased, None, None
         if leased is not None:
-            workers.release(leased)
+            workers.release(leased, self.stall_limit())
+
+    def abort(self) -> None:
+        self._ended.set()
+
+    def aborted(self) -> bool:
+        return self._ended.is_set()
+
+    def stall_limit(self) -> float:
+        """Seconds a worker may take over a batch before it counts as stalled."""
+        with self.lock:
+            times = sorted(self.times)
+        if not times:
+            return self.STALL_FIRST
+        return max(self.STALL_FLOOR, self.STALL_FACTOR * times[len(times) // 2])
+
+    def _load_limit(self) -> float:
+        return max(self.LOAD_SECONDS, self.STALL_FACTOR * getattr(self.prep, "build_seconds", 0.0))
 
     def _processes_wanted(self) -> bool:
         s = self.settings
@@ -274,7 +404,9 @@ class _Runner:
 
     def _load(self):
         try:
-            leased = workers.lease(self.threads)
+            leased = workers.lease(self.threads, self.aborted)
+        except workers.Abandoned:
+            return
         except workers.WorkerError as e:
             if self.settings.parallel == "processes":
                 self.warnings.append(f"render workers: {e}; rendering with threads")
@@ -283,8 +415,10 @@ class _Runner:
             self.warnings.append(f"render workers: {e}; rendering with threads")
             return
         try:
-            leased.load(self.prep.scene, self.settings, self.plan, self.films)
+            leased.load(self.prep.scene, self.settings, self.plan, self.films, self.aborted, self._load_limit)
             ok = True
+        except workers.Abandoned:
+            ok = False
         except Exception as e:      # noqa: BLE001
             self.warnings.append(f"render workers: {e}; rendering with threads")
             ok = False
@@ -294,7 +428,7 @@ class _Runner:
                 self.leased = leased
                 self.pool = leased if ok else None
         if late:                    # the render ended while the workers loaded it
-            workers.release(leased)
+            workers.release(leased, self._load_limit())
 
     def _consider(self, batch_seconds: float) -> None:
         """After the first batch in 'auto': start the workers if the rest of the render
@@ -304,31 +438,62 @@ class _Runner:
         if rest > self.WORTH * cost:
             self._start_loader()
 
+    def _pool(self):
+        """The workers that hold the render, if any; with 'processes' after their load."""
+        loader = self.loader
+        if self.settings.parallel == "processes" and loader is not None:
+            while loader.is_alive():
+                loader.join(workers.POLL)
+                if self.aborted():
+                    raise workers.Abandoned()
+        return self.pool
+
     def __call__(self, b: int) -> BatchSums:
-        pool = self.pool
+        if self.aborted():
+            raise workers.Abandoned()
+        pool = self._pool()
         if pool is not None:
-            try:
-                sums, rays, seconds = pool.run(b)
-            except workers.WorkerError as e:
-                with self.lock:
-                    if self.pool is not None:
-                        self.pool = None
-                        self.warnings.append(f"render workers: {e}; the render goes on in threads")
-            else:
-                with self.lock:
-                    self.used_processes = True
-                    for k, n in rays.items():
-                        self.remote_counts[k] += n
-                    self.remote_embree += seconds
+            sums = self._remote(pool, b)
+            if sums is not None:
                 return sums
+        return self._local(b)
+
+    def _remote(self, pool, b: int) -> Optional[BatchSums]:
+        """Batch b from a worker; None when it is to render here (no worker free after
+        some failed, or this one failed: it has left the pool)."""
+        t0 = time.perf_counter()
+        try:
+            out = pool.run(b, self.aborted, self.stall_limit)
+        except workers.WorkerError as e:
+            with self.lock:
+                if not pool.workers and self.pool is pool:
+                    self.pool = None
+                rest = "the render goes on in threads" if not pool.workers else "the others and this process go on"
+                self.warnings.append(f"render workers: {e}; {rest}")
+            return None
+        if out is None:
+            return None
+        sums, rays, seconds = out
+        with self.lock:
+            self.times.append(time.perf_counter() - t0)
+            self.used_processes = True
+            for k, n in rays.items():
+                self.remote_counts[k] += n
+            self.remote_embree += seconds
+        return sums
+
+    def _local(self, b: int) -> BatchSums:
         t0 = time.perf_counter()
         sums = render_batch_sums(self.prep, self.settings, self.plan, self.films, b)
+        seconds = time.perf_counter() - t0
+        with self.lock:
+            self.times.append(seconds)
         if self.wanted and not self.considered:
             with self.lock:             # the first batch to finish decides
                 start = not self.considered and self.loader is None and not self.done
                 self.considered = True
             if start:
-                self._consider(time.perf_counter() - t0)
+                self._consider(seconds)
         return sums
 
     def counts(self) -> dict:

@@ -8,7 +8,13 @@ by a socket pair. Per render it gets the scene and the settings, builds its own 
 (its own Embree scene), and then renders batches by number: each answer is the batch's film
 sums (film.BatchSums) and the rays and Embree seconds it took. The parent adds the sums in
 batch order, so the image is bit for bit the one threads render. Workers outlive a render
-(starting one costs ~0.3 s of imports) and exit when the parent's end of the socket closes.
+(starting one costs ~0.3 s of imports) and exit, quietly, when the parent's end of the socket
+closes; they ignore Ctrl-C (the terminal sends it to them too: the parent decides).
+
+The parent never waits on a worker without a limit: every wait polls (POLL seconds) whether
+the render still wants the answer (cancel) and whether the worker is still answering (a
+stalled worker is killed and its batch rendered elsewhere). An answer the render stopped
+waiting for is read and dropped before the worker's next one (`_Worker.reply`).
 
 POSIX only (the socket is handed down as a file descriptor); elsewhere renders use threads."""
 from __future__ import annotations
@@ -16,7 +22,9 @@ from __future__ import annotations
 import atexit
 import os
 import pickle
+import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -25,6 +33,7 @@ import traceback
 from multiprocessing.connection import Connection
 
 START_TIMEOUT = 60.0     # seconds for a worker to import numpy, embreex and the core
+POLL = 0.1               # seconds between the checks of a wait on a worker
 
 # The worker's sys.path: its own standard library (it may be another build of this Python
 # version: Debian's Blender embeds the system's libpython but names whatever python3.11 is on
@@ -40,7 +49,24 @@ class WorkerError(RuntimeError):
     """A worker could not start, or died: the render goes on in threads."""
 
 
+class WorkerStalled(WorkerError):
+    """A worker did not answer in time (stopped, or stuck); it has been killed."""
+
+
+class Abandoned(Exception):
+    """The render no longer wants the answer (cancelled, or ended): the wait was given up."""
+
+
+def _never() -> bool:
+    return False
+
+
 class _Worker:
+    """The parent's end of one worker. Messages are framed as multiprocessing.Connection
+    frames them (the worker reads and writes with one), but read and written here through
+    the socket with a timeout, so that no wait, even one on half a message from a worker
+    stopped mid-answer, lasts longer than POLL without looking at abort and the limit."""
+
     def __init__(self):
         parent, child = socket.socketpair()
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
@@ -62,21 +88,21 @@ class _Worker:
         self.proc.stdin.write(pickle.dumps(boot))
         self.proc.stdin.close()
         child.close()
-        self.conn = Connection(parent.detach())
-        t0 = time.monotonic()
-        while not self.conn.poll(0.05):
-            if self.proc.poll() is not None or time.monotonic() - t0 > START_TIMEOUT:
-                break
+        self.sock = parent
+        self.sock.settimeout(POLL)
+        self._buf = bytearray()     # bytes read and not yet a whole message
+        self.sent = self.got = 0    # messages sent, answers read (`reply` drops stale answers)
+        self._started()
+
+    def _started(self) -> None:
         try:
-            msg = self.conn.recv() if self.conn.poll(0) else ("timeout",)
-        except (EOFError, OSError):
-            msg = ("exited",)
-        if msg[0] in ("timeout", "exited"):
-            self.close()
+            msg = self._message(self._waiter(limit=lambda: START_TIMEOUT, started=True))
+        except WorkerError:
+            self.kill()
             code = self.proc.poll()
             raise WorkerError(f"a render worker ({sys.executable}) did not start "
-                              + (f"within {START_TIMEOUT:.0f} s" if code is None else
-                                 f"(exit code {code}; its error is printed above)"))
+                              + (f"within {START_TIMEOUT:.0f} s" if code in (None, -signal.SIGKILL) else
+                                 f"(exit code {code}; its error is printed above)")) from None
         if msg[0] != "ready":
             self.close()
             raise WorkerError(f"a render worker failed to start: {msg[1]}")
@@ -88,25 +114,101 @@ class _Worker:
             code = None
         return WorkerError("a render worker exited" + (f" (exit code {code})" if code is not None else ""))
 
-    def _recv(self):
-        try:
-            return self.conn.recv()
-        except (EOFError, OSError):
-            raise self._died() from None
+    def _waiter(self, abort=_never, limit=None, started=False):
+        """What a wait does every POLL s: Abandoned when abort() is true, WorkerStalled
+        (after killing the worker) past limit() seconds, re-read each time (it may change)."""
+        t0 = time.monotonic()
 
-    def call(self, *msg):
-        try:
-            self.conn.send(msg)
-        except OSError:
-            raise self._died() from None
-        reply = self._recv()
+        def wait():
+            if abort():
+                raise Abandoned()
+            waited = time.monotonic() - t0
+            if started and self.proc.poll() is not None:
+                raise self._died()
+            if limit is not None and waited > limit():
+                self.kill()
+                raise WorkerStalled(f"a render worker stopped answering (nothing in {waited:.1f} s); it was stopped")
+        return wait
+
+    def _frame(self):
+        """The first whole message in the buffer (Connection's framing), or None."""
+        buf = self._buf
+        if len(buf) < 4:
+            return None
+        size, head = struct.unpack("!i", buf[:4])[0], 4
+        if size == -1:                      # over 2 GB: an 8-byte size follows
+            if len(buf) < 12:
+                return None
+            size, head = struct.unpack("!Q", buf[4:12])[0], 12
+        if len(buf) < head + size:
+            return None
+        data = bytes(buf[head:head + size])
+        del buf[:head + size]
+        return pickle.loads(data)
+
+    def _message(self, wait):
+        while True:
+            msg = self._frame()
+            if msg is not None:
+                return msg
+            try:
+                chunk = self.sock.recv(1 << 20)
+            except (socket.timeout, BlockingIOError, InterruptedError):
+                wait()
+                continue
+            except OSError:
+                raise self._died() from None
+            if not chunk:
+                raise self._died()
+            self._buf += chunk
+
+    def send(self, *msg, abort=_never, limit=None) -> int:
+        """Send a message; returns its number, which `reply` waits for. A message given up
+        halfway would leave the worker reading garbage: the worker is killed then."""
+        data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
+        head = struct.pack("!i", len(data)) if len(data) <= 0x7FFFFFFF else struct.pack("!iQ", -1, len(data))
+        view, pos, wait = memoryview(head + data), 0, self._waiter(abort, limit)
+        while pos < len(view):
+            try:
+                pos += self.sock.send(view[pos:])
+            except (socket.timeout, BlockingIOError, InterruptedError):
+                try:
+                    wait()
+                except Abandoned:
+                    self.kill()
+                    raise
+            except OSError:
+                raise self._died() from None
+        self.sent += 1
+        return self.sent
+
+    def reply(self, number: int, abort=_never, limit=None):
+        """The answer to message `number` (answers to earlier ones, which a render gave up
+        on, are dropped). Abandoned when abort() turns true (the answer is read before the
+        next one), WorkerStalled past limit() seconds (see _waiter)."""
+        wait = self._waiter(abort, limit)
+        reply = None
+        while self.got < number:
+            reply = self._message(wait)
+            self.got += 1
+        return reply
+
+    def call(self, *msg, abort=_never, limit=None):
+        reply = self.reply(self.send(*msg, abort=abort, limit=limit), abort, limit)
         if reply[0] == "error":
             raise reply[1]
         return reply[1:]
 
+    def kill(self):
+        try:
+            self.proc.kill()        # SIGKILL ends a stopped process too
+        except OSError:
+            pass
+        self.close()
+
     def close(self):
         try:
-            self.conn.close()
+            self.sock.close()
         except OSError:
             pass
         try:
@@ -117,7 +219,9 @@ class _Worker:
 
 class WorkerPool:
     """n workers; `load` gives them a render, `run(b)` renders batch b on an idle one
-    (call it from n threads at a time: each call holds one worker until its batch is back)."""
+    (call it from n threads at a time: each call holds one worker until its batch is back).
+    A worker that dies or stalls leaves the pool (which is then `broken`: the next lease
+    starts a new one); the others go on."""
 
     def __init__(self, n: int):
         self.workers = []
@@ -127,47 +231,85 @@ class WorkerPool:
         except WorkerError:
             self.close()
             raise
+        self.n = n
         self._idle = list(self.workers)
         self._cond = threading.Condition()
         self.broken = False
 
-    def load(self, scene, settings, plan, films) -> None:
-        """Send the render to every worker; each builds its PreparedScene (in parallel)."""
-        blob = pickle.dumps((scene, settings, plan, films), protocol=pickle.HIGHEST_PROTOCOL)
-        try:
-            for w in self.workers:
-                w.conn.send(("load", blob))
-            for w in self.workers:
-                reply = w._recv()
-                if reply[0] == "error":
-                    raise reply[1]
-        except WorkerError:
+    def _drop(self, w: _Worker) -> None:
+        """Take a failed worker out of the pool (killed: it may be stopped, not dead)."""
+        with self._cond:
             self.broken = True
-            raise
+            if w in self.workers:
+                self.workers.remove(w)
+            if w in self._idle:
+                self._idle.remove(w)
+            self._cond.notify_all()
+        w.kill()
+
+    def load(self, scene, settings, plan, films, abort=_never, limit=None) -> None:
+        """Send the render to every worker; each builds its PreparedScene (in parallel).
+        A worker that stalls or dies here leaves the pool; WorkerError when none is left."""
+        blob = pickle.dumps((scene, settings, plan, films), protocol=pickle.HIGHEST_PROTOCOL)
+        sent = []
+        for w in list(self.workers):
+            try:
+                sent.append((w, w.send("load", blob)))
+            except WorkerError:
+                self._drop(w)
+        for w, number in sent:
+            try:
+                reply = w.reply(number, abort, limit)
+            except WorkerError:
+                self._drop(w)
+                continue
+            if reply[0] == "error":
+                raise reply[1]
+        if not self.workers:
+            raise WorkerError("no render worker answered")
 
     def unload(self) -> None:
-        """Let the workers drop the render (its scene and Embree scene) until the next one."""
-        try:
-            for w in self.workers:
-                w.call("unload")
-        except WorkerError:
-            self.broken = True
+        """Let the workers drop the render (its scene and Embree scene) until the next one.
+        Their answers are not waited for (the next `reply` drops them)."""
+        for w in list(self.workers):
+            try:
+                w.send("unload")
+            except WorkerError:
+                self._drop(w)
 
-    def run(self, b: int):
-        """(BatchSums, rays by kind, Embree seconds) of batch b."""
+    def settle(self, timeout: float) -> bool:
+        """Wait until no thread holds a worker (after an abort they let go within POLL)."""
+        with self._cond:
+            return self._cond.wait_for(lambda: len(self._idle) == len(self.workers), timeout)
+
+    def run(self, b: int, abort=_never, limit=None):
+        """(BatchSums, rays by kind, Embree seconds) of batch b; None when no worker is idle
+        and the pool has lost some (the caller renders the batch itself). Abandoned when
+        abort() turns true; WorkerError (the worker has left the pool) when it fails."""
         with self._cond:
             while not self._idle:
-                self._cond.wait()
+                if len(self.workers) < self.n:
+                    return None
+                self._cond.wait(POLL)
+                if abort():
+                    raise Abandoned()
             w = self._idle.pop()
         try:
-            return w.call("batch", b)
+            out = w.call("batch", b, abort=abort, limit=limit)
         except WorkerError:
-            self.broken = True
+            self._drop(w)
             raise
-        finally:
-            with self._cond:
+        except BaseException:
+            self._give_back(w)
+            raise
+        self._give_back(w)
+        return out
+
+    def _give_back(self, w: _Worker) -> None:
+        with self._cond:
+            if w in self.workers:
                 self._idle.append(w)
-                self._cond.notify()
+            self._cond.notify_all()
 
     def close(self) -> None:
         for w in self.workers:
@@ -179,19 +321,24 @@ _POOL: WorkerPool | None = None
 _POOL_LOCK = threading.Lock()
 
 
-_LEASE = threading.Lock()   # one render at a time holds the workers
+_LEASE = threading.Lock()       # one render at a time holds the workers
+_SETTLING = threading.Event()   # a released pool's workers are finishing what they were asked
 
 
-def lease(n: int) -> WorkerPool:
+def lease(n: int, abort=_never) -> WorkerPool:
     """The shared pool of n workers (started on first use, restarted if one died), held by
     the caller until `release`. A second render running at the same time gets WorkerError
-    (and renders with threads)."""
+    (and renders with threads); one that comes while the last render's workers settle
+    waits for them (Abandoned if abort() turns true meanwhile)."""
     global _POOL
-    if not _LEASE.acquire(blocking=False):
-        raise WorkerError("the workers are busy with another render")
+    while not _LEASE.acquire(timeout=POLL):
+        if not _SETTLING.is_set():
+            raise WorkerError("the workers are busy with another render")
+        if abort():
+            raise Abandoned()
     try:
         with _POOL_LOCK:
-            if _POOL is not None and (_POOL.broken or len(_POOL.workers) != n):
+            if _POOL is not None and (_POOL.broken or _POOL.n != n):
                 _POOL.close()
                 _POOL = None
             if _POOL is None:
@@ -202,11 +349,31 @@ def lease(n: int) -> WorkerPool:
         raise
 
 
-def release(pool: WorkerPool | None) -> None:
-    """End a lease: the workers drop the render's scene."""
-    if pool is not None and not pool.broken:
-        pool.unload()
-    _LEASE.release()
+def release(pool: WorkerPool | None, limit: float = 60.0) -> None:
+    """End a lease: the workers drop the render's scene. Threads still waiting on a worker
+    must have been told to give up (their abort) first: they let go within POLL. The
+    workers' last answers (batches the render gave up on) are awaited in the background,
+    for at most `limit` seconds each: a worker that does not answer by then is killed."""
+    if pool is None or pool.broken or not pool.settle(10 * POLL):
+        if pool is not None:
+            pool.broken = True
+        _LEASE.release()
+        return
+    pool.unload()
+    _SETTLING.set()
+    threading.Thread(target=_settle, args=(pool, limit), name="duality-settle", daemon=True).start()
+
+
+def _settle(pool: WorkerPool, limit: float) -> None:
+    try:
+        for w in list(pool.workers):
+            try:
+                w.reply(w.sent, limit=lambda: limit)
+            except WorkerError:
+                pool._drop(w)
+    finally:
+        _SETTLING.clear()
+        _LEASE.release()
 
 
 @atexit.register
@@ -222,7 +389,7 @@ def shutdown() -> None:
 def running(n: int) -> bool:
     """True when a pool of n live workers is already started."""
     pool = _POOL
-    return pool is not None and not pool.broken and len(pool.workers) == n
+    return pool is not None and not pool.broken and pool.n == n
 
 
 def available() -> bool:
@@ -232,14 +399,18 @@ def available() -> bool:
 # ---- the worker's side -------------------------------------------------------------------
 
 def serve(fd: int) -> None:
+    """The worker's loop. It ends, quietly (exit code 0), when the parent's end closes,
+    also halfway through an answer (the parent ended, or gave up on this worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's to answer
     conn = Connection(fd)
     try:
         from .prepared import PreparedScene
         from .render import render_batch_sums
     except Exception as e:                  # noqa: BLE001 - reported to the parent
-        conn.send(("failed", f"{type(e).__name__}: {e}"))
+        _answer(conn, ("failed", f"{type(e).__name__}: {e}"))
         return
-    conn.send(("ready",))
+    if not _answer(conn, ("ready",)):
+        return
     job = None
     while True:
         try:
@@ -248,8 +419,11 @@ def serve(fd: int) -> None:
             return
         try:
             if msg[0] == "load":
+                job = None                  # the last render's scene goes before the next is built
                 scene, settings, plan, films = pickle.loads(msg[1])
-                job = (PreparedScene(scene), settings, plan, films)
+                prep = PreparedScene(scene)
+                _commit(prep)
+                job = (prep, settings, plan, films)
                 reply = ("ok",)
             elif msg[0] == "unload":
                 job = None
@@ -263,7 +437,27 @@ def serve(fd: int) -> None:
                 reply = ("ok", sums, rays, accel.seconds - seconds0)
         except Exception as e:              # noqa: BLE001 - re-raised in the parent
             reply = ("error", _portable(e))
+        if not _answer(conn, reply):
+            return
+
+
+def _answer(conn: Connection, reply) -> bool:
+    """Send a reply; False when the parent's end is gone."""
+    try:
         conn.send(reply)
+        return True
+    except (OSError, EOFError):             # BrokenPipeError, ConnectionResetError
+        return False
+
+
+def _commit(prep) -> None:
+    """Have Embree build its scenes now (it builds them on the first query): the build
+    belongs to the load, not to the first batch, whose time the parent measures."""
+    import numpy as np
+    o = np.zeros((1, 3), np.float32)
+    d = np.array([[0.0, 0.0, 1.0]], np.float32)
+    prep.accel.intersect(o, d)
+    prep.accel.intersect_lights(o, d, np.ones(1, np.float32))
 
 
 def _portable(e: Exception) -> Exception:

@@ -3,8 +3,12 @@ render goes on in threads, with a warning, when workers cannot start or die."""
 from __future__ import annotations
 
 import os
+import pickle
+import signal
 import subprocess
 import sys
+import time
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -12,7 +16,7 @@ import pytest
 from core import workers
 from core.canonical import cornell_box
 from core.prepared import PreparedScene
-from core.render import RenderSettings, render
+from core.render import Plan, RenderSettings, _Runner, render
 
 pytestmark = pytest.mark.skipif(not workers.available(), reason="worker processes need POSIX")
 
@@ -156,3 +160,106 @@ def test_duality_parallel_overrides_auto_and_says_what_is_wrong(box, monkeypatch
     from core.scene import SceneError
     with pytest.raises(SceneError, match="DUALITY_PARALLEL"):
         _render(box, "pt", threads=2)
+
+
+def _stop_first_worker(stopped):
+    """A progress callback that SIGSTOPs one worker (once), as a hung process would be."""
+    def progress(p):
+        pool = workers._POOL
+        if not stopped and pool is not None and pool.workers:
+            w = pool.workers[0]
+            os.kill(w.proc.pid, signal.SIGSTOP)
+            stopped.append(w)
+    return progress
+
+
+def test_a_stopped_worker_is_killed_and_its_batches_render_elsewhere_to_the_same_image(box, monkeypatch):
+    monkeypatch.setattr(_Runner, "STALL_FLOOR", 1.0)
+    monkeypatch.setattr(_Runner, "STALL_FACTOR", 4.0)
+    settings = dict(integrator="bpt", spp=12, seed=3, batch_size=1200, max_length=5)
+    stopped = []
+    r = render(box, RenderSettings(**settings, threads=2, parallel="processes"), progress=_stop_first_worker(stopped))
+    assert stopped
+    w = stopped[0]
+    try:
+        assert w.proc.wait(timeout=5) == -signal.SIGKILL      # killed, not left stopped
+    finally:
+        if w.proc.poll() is None:
+            os.kill(w.proc.pid, signal.SIGKILL)
+    assert not r.cancelled and r.stats["samples"] == 12 * 40 * 30
+    assert any("stopped answering" in m for m in r.warnings), r.warnings
+    ref = render(box, RenderSettings(**settings, threads=1))
+    assert np.array_equal(ref.image, r.image)
+    again = _render(box, "pt", threads=2, parallel="processes")
+    assert again.stats["parallel"] == "processes" and not again.warnings
+
+
+def test_cancel_while_a_worker_is_stopped_is_answered_within_a_second(box):
+    stopped = []
+    stop = _stop_first_worker(stopped)
+    asked = {}
+
+    def cancel():
+        if stopped and "t" not in asked:
+            asked["t"] = time.perf_counter()      # the first time cancel is asked after the stop
+        return "t" in asked and time.perf_counter() - asked["t"] > 0.3
+
+    # default stall limits (seconds): the render waits on the stopped worker when cancel comes
+    r = render(box, RenderSettings(integrator="pt", spp=400, seed=3, batch_size=1200, threads=2, parallel="processes"),
+               progress=stop, cancel=cancel)
+    answered = time.perf_counter() - asked["t"] - 0.3
+    try:
+        assert r.cancelled and 0 < r.spp < 400
+        assert answered < 1.0, answered
+    finally:
+        os.kill(stopped[0].proc.pid, signal.SIGKILL)
+    again = _render(box, "pt", threads=2, parallel="processes")     # the pool starts afresh
+    assert again.stats["parallel"] == "processes" and not again.warnings
+    _same(_render(box, "pt", threads=1), again)
+
+
+def test_workers_exit_quietly_when_the_parent_goes_mid_render(tmp_path):
+    """A parent killed while its workers render: they find the socket closed when they
+    answer, and exit without a traceback (their stderr is the parent's)."""
+    code = ("import os, signal; from core.canonical import cornell_box; "
+            "from core.render import RenderSettings, render; seen = []\n"
+            "def progress(p):\n"
+            "    seen.append(p)\n"
+            "    if len(seen) == 2: os.kill(os.getpid(), signal.SIGKILL)\n"
+            "render(cornell_box(64, 64), RenderSettings(spp=64, batch_size=4096, parallel='processes'), "
+            "progress=progress)\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    # stderr is a pipe the workers inherit: it is at its end only once they have exited
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == -signal.SIGKILL, r.stderr
+    assert r.stderr == "", r.stderr
+
+
+def test_the_plan_is_the_same_few_bytes_at_any_spp():
+    """Batch k is computed from k: what is sent to the workers does not grow with spp."""
+    small, huge = Plan(256, 4, 100), Plan(256, 2 ** 31 - 1, 100)
+    assert len(pickle.dumps(small)) < 200 and len(pickle.dumps(huge)) < 200
+    assert len(huge) == (2 ** 31 - 1) * 3 and huge[len(huge) - 1] == (256 * (2 ** 31 - 1) - 84, 84)
+    tracemalloc.start()
+    try:
+        render(cornell_box(16, 16), RenderSettings(spp=10 ** 9, time_limit=0.01, batch_size=256, threads=1))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 50 * 2 ** 20, peak      # the list plan took 1.3 GB here
+
+
+def test_a_render_of_2_31_spp_with_a_time_limit_stops_with_a_partial_image(box):
+    r = render(box, RenderSettings(integrator="pt", spp=2 ** 31 - 1, time_limit=0.2, seed=1, batch_size=2400,
+                                   threads=2, parallel="processes"))
+    assert not r.cancelled and 1 <= r.spp < 1000 and r.spp == int(r.spp)
+    assert r.stats["samples"] == r.spp * 40 * 30
+    assert np.isfinite(r.image).all() and r.image.max() > 0
+
+
+def test_more_threads_than_cores_are_capped_and_the_stats_say_so(box):
+    cores = os.cpu_count() or 1
+    r = _render(box, "pt", threads=cores + 3, parallel="threads")
+    assert r.stats["threads"] == cores and r.stats["threads_requested"] == cores + 3
+    assert r.stats["threads_capped"] and r.stats["cores"] == cores
+    assert not _render(box, "pt", threads=1).stats["threads_capped"]
