@@ -25,7 +25,7 @@ from .integrators import bpt, lt, pt
 from .paths import BALANCE, POWER, UNIFORM
 from .prepared import PreparedScene
 from .sampling import batch_rng
-from .scene import Scene, SceneError
+from .scene import Scene, SceneError, ThinLensCamera
 
 INTEGRATORS = {"pt": pt, "lt": lt, "bpt": bpt}
 POLL = 0.1          # seconds between the checks of cancel while a batch is awaited
@@ -151,6 +151,18 @@ def available_memory() -> Optional[int]:
         return None
 
 
+def _check_film_memory(settings: RenderSettings, camera) -> None:
+    """Refuse, before the scene is built, a render whose films do not fit in memory."""
+    if camera is None:
+        return                      # the scene's validation says what is missing
+    x0, y0, x1, y1 = camera.crop if camera.crop is not None else (0, 0, camera.width, camera.height)
+    w, h = int(x1) - int(x0), int(y1) - int(y0)
+    lens = isinstance(camera, ThinLensCamera)
+    if w > 0 and h > 0:
+        check_memory(estimate_bytes(settings, w, h, lens),
+                     f"the films of a {w}x{h} render ({film_count(settings, lens)} images)", MEMORY_ADVICE)
+
+
 def _gb(n: float) -> str:
     return f"{n / 2 ** 30:.1f} GB"
 
@@ -215,6 +227,7 @@ def render(scene, settings: Optional[RenderSettings] = None,
     calling thread) and stops the render, within about that long, when it is true."""
     settings = settings or RenderSettings()
     settings.validate()
+    _check_film_memory(settings, scene.scene.camera if isinstance(scene, PreparedScene) else scene.camera)
     t_start = time.perf_counter()
     prep = scene if isinstance(scene, PreparedScene) else PreparedScene(scene)
     t_prep = time.perf_counter() - t_start
@@ -222,8 +235,6 @@ def render(scene, settings: Optional[RenderSettings] = None,
     n_pix = cam.n_pixels
     lens = getattr(cam, "hittable", False)
     techniques = technique_list(settings.technique_max_length, settings.integrator, lens) if settings.technique_films else []
-    check_memory(estimate_bytes(settings, cam.crop_width, cam.crop_height, lens),
-                 f"the films of a {cam.crop_width}x{cam.crop_height} render", MEMORY_ADVICE)
     film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted)
     films = (tuple(film.weighted), tuple(film.unweighted))
     plan = Plan(n_pix, int(settings.spp), int(settings.batch_size))

@@ -152,7 +152,7 @@ class _Worker:
             if msg is not None:
                 return msg
             try:
-                chunk = self.sock.recv(1 << 20)
+                chunk = self.sock.recv(1 << 16)     # a small buffer: waits hold one each
             except (socket.timeout, BlockingIOError, InterruptedError):
                 wait()
                 continue

@@ -1,5 +1,7 @@
 """The render call itself: determinism, statistics, files, and clear errors for bad input."""
 import copy
+import threading
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -90,3 +92,51 @@ def test_scene_without_light_warns_and_is_black():
     r = render(scene, RenderSettings(spp=1))
     assert r.warnings and "no light" in r.warnings[0]
     assert not r.image.any()
+
+
+@pytest.mark.parametrize("technique_films, unweighted", [(False, False), (True, False), (True, True)])
+def test_the_memory_estimate_is_what_a_render_allocates(technique_films, unweighted):
+    """estimate_bytes against the peak tracemalloc sees in a render (films, result images);
+    a small batch keeps the rendering's own arrays out of the count."""
+    from core.prepared import PreparedScene
+    from core.render import estimate_bytes
+    prep = PreparedScene(cornell_box(160, 120))
+    s = RenderSettings(integrator="bpt", spp=1, batch_size=512, threads=1, max_length=4, technique_films=technique_films,
+                       technique_unweighted=unweighted, technique_max_length=4, alpha=True)
+    render(prep, s)                       # the first render compiles and caches what it may
+    for t in threading.enumerate():       # earlier renders' workers settling in the background
+        if t.name.startswith("duality"):
+            t.join(timeout=60)
+    tracemalloc.start()
+    try:
+        render(prep, s)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert 0.8 < peak / estimate_bytes(s, 160, 120) < 1.2, (peak, estimate_bytes(s, 160, 120))
+
+
+def test_a_render_bigger_than_the_memory_is_refused_at_once(monkeypatch):
+    """7680x4320 with technique passes (~30 GB of films) on a machine with 8 GB free: a clear
+    error naming the estimate and what to turn off, before anything is allocated."""
+    import core.render as core_render
+    from core.render import estimate_bytes
+    monkeypatch.setattr(core_render, "available_memory", lambda: 8 * 2 ** 30)
+    s = RenderSettings(spp=1, technique_films=True, technique_unweighted=True, technique_max_length=4)
+    need = estimate_bytes(s, 7680, 4320)
+    assert 25 * 2 ** 30 < need < 40 * 2 ** 30
+    tracemalloc.start()
+    try:
+        with pytest.raises(SceneError) as err:
+            render(cornell_box(7680, 4320), s)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    msg = str(err.value)
+    assert f"{need / 2 ** 30:.1f} GB" in msg and "8.0 GB is available" in msg and "7680x4320" in msg, msg
+    assert "technique_films" in msg and "technique_unweighted" in msg and "technique_max_length" in msg, msg
+    assert peak < 20 * 2 ** 20, peak
+    # what this machine has, whatever it is, does not hold a film of 10^12 pixels
+    monkeypatch.undo()
+    with pytest.raises(SceneError, match="not enough memory"):
+        render(cornell_box(1_000_000, 1_000_000), RenderSettings(spp=1))
