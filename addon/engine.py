@@ -152,107 +152,197 @@ class _Progress:
 
 def render_depsgraph(engine, depsgraph):
     """Render one view layer of `depsgraph` into Blender's render result. Never raises:
-    problems go to engine.report and LAST_RENDER["error"]."""
-    # numpy and the core are imported here, not at module level, so that the add-on
+    problems go to engine.report and LAST_RENDER["error"]; Esc (cancel_requested) and a
+    KeyboardInterrupt end it as a cancel. However it ends, Blender gets a whole result
+    (see _Layer.close)."""
+    # numpy and the core are imported in _Layer, not at module level, so that the add-on
     # registers without them (Debian's Blender has no numpy unless python3-numpy is installed)
-    t_start = time.perf_counter()
-    view_layer = depsgraph.view_layer.name
-    record = {"ok": False, "cancelled": False, "error": None, "warnings": [], "view_layer": view_layer,
+    record = {"ok": False, "cancelled": False, "error": None, "warnings": [], "view_layer": depsgraph.view_layer.name,
               "size": None, "frame": None, "crop": None, "passes": [], "settings": {}, "stats": {}, "result": None, "export": None,
               "status": [], "image_updates": 0}
     LAST_RENDER.clear()
     LAST_RENDER.update(record)
-    result = None
-
-    def fail(msg):
-        LAST_RENDER["error"] = msg
-        engine.report({"ERROR"}, msg)
-
-    problem = dependency_problem()
-    if problem is not None:
-        fail(f"Duality cannot render: {problem}. Reinstall the add-on package for this Blender's Python.")
-        return
-    import numpy as np
-    from core.prepared import PreparedScene
-    from core.render import render as core_render
-    from core.scene import SceneError
-    from .export import ExportCancelled, export_scene
-
-    def warn(msg):
-        engine.report({"WARNING"}, msg)
-
+    layer = _Layer(engine, depsgraph)
     try:
-        scene = depsgraph.scene
-        settings = settings_from_scene(scene)
+        problem = dependency_problem()
+        if problem is not None:
+            layer.fail(f"Duality cannot render: {problem}. Reinstall the add-on package for this Blender's Python.")
+            return
+        layer.run()
+    except KeyboardInterrupt:
+        LAST_RENDER["cancelled"] = True
+    except Exception as exc:        # noqa: BLE001 - sorted in _Layer.failed
+        layer.failed(exc)
+    finally:
+        layer.close()
+
+
+class _Cancelled(Exception):
+    """Esc before the sampling started (export, memory check or the acceleration build)."""
+
+
+class _Layer:
+    """One view layer's render, phase by phase: export, memory check, acceleration build,
+    sampling, writing the passes. Each phase asks cancel_requested (during the long ones
+    every ~0.1 s)."""
+
+    def __init__(self, engine, depsgraph):
+        self.engine, self.depsgraph = engine, depsgraph
+        self.scene = depsgraph.scene
+        self.view_layer = depsgraph.view_layer.name
+        self.t_start = time.perf_counter()
+        self.result = None          # Blender's render result, between begin_result and end_result
+        self.ended = False
+        self.tech_passes = []
+
+    def cancel(self) -> bool:
+        return cancel_requested(self.engine)
+
+    def warn(self, msg) -> None:
+        self.engine.report({"WARNING"}, msg)
+
+    def fail(self, msg) -> None:
+        LAST_RENDER["error"] = msg
+        self.engine.report({"ERROR"}, msg)
+
+    def failed(self, exc) -> None:
+        from core.scene import SceneError
+        if isinstance(exc, _Cancelled) or type(exc).__name__ == "ExportCancelled":
+            LAST_RENDER["cancelled"] = True
+        elif isinstance(exc, SceneError):
+            self.fail(f"Duality: {exc}")
+        else:                       # a bug must end the render cleanly, not hang Blender
+            traceback.print_exc()
+            self.fail(f"Duality: internal error {type(exc).__name__}: {exc}")
+
+    def run(self) -> None:
+        from core.render import prepare
+        settings = settings_from_scene(self.scene)
         LAST_RENDER["settings"] = dict(vars(settings))
-        cancel = lambda: cancel_requested(engine)  # noqa: E731
-        _status(engine, "Duality | Exporting scene")
-        res_x, res_y = getattr(engine, "resolution_x", 0), getattr(engine, "resolution_y", 0)
-        exported = export_scene(depsgraph, camera=getattr(engine, "camera_override", None),
-                                resolution=(res_x, res_y) if res_x > 0 and res_y > 0 else None,
-                                cancel=cancel, warn=warn)
-        LAST_RENDER["warnings"] = list(exported.warnings)
-        LAST_RENDER["export"] = exported         # the core Scene as exported (tests, debugging)
-        if cancel():
-            raise ExportCancelled()
-        _status(engine, "Duality | Building acceleration structure")
+        exported = self._export()
+        lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
+        self.tech_passes = passes_mod.render_passes(self.scene.duality, lens)
+        check_memory(settings, *exported.film.size, len(self.tech_passes), lens)
+        _status(self.engine, "Duality | Building acceleration structure")
         t_prep = time.perf_counter()
-        prep = PreparedScene(exported.scene)
+        prep = prepare(exported.scene, self.cancel)
+        if prep is None or self.cancel():
+            raise _Cancelled()
         prepare_seconds = time.perf_counter() - t_prep
         for w in prep.warnings:
-            warn(w)
+            self.warn(w)
             LAST_RENDER["warnings"].append(w)
-        if cancel():
-            raise ExportCancelled()
+        self._begin(exported)
+        out = self._sample(prep, settings)
+        cancelled = self._write(out) or out.cancelled
+        self._end()
+        stats = dict(out.stats)
+        stats.update(exported.stats)
+        stats["prepare_seconds"] = prepare_seconds
+        stats["total_seconds"] = time.perf_counter() - self.t_start
+        LAST_RENDER.update(ok=True, cancelled=cancelled, stats=stats, result=out)
+        self._report(out, stats, settings, cancelled)
 
-        lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
-        tech_passes = passes_mod.render_passes(scene.duality, lens)
-        for tp in tech_passes:
-            engine.add_pass(tp.name, 3, "RGB", layer=view_layer)
+    def _export(self):
+        from .export import export_scene
+        _status(self.engine, "Duality | Exporting scene")
+        eng = self.engine
+        res_x, res_y = getattr(eng, "resolution_x", 0), getattr(eng, "resolution_y", 0)
+        exported = export_scene(self.depsgraph, camera=getattr(eng, "camera_override", None),
+                                resolution=(res_x, res_y) if res_x > 0 and res_y > 0 else None,
+                                cancel=self.cancel, warn=self.warn)
+        LAST_RENDER["warnings"] = list(exported.warnings)
+        LAST_RENDER["export"] = exported         # the core Scene as exported (tests, debugging)
+        if self.cancel():
+            raise _Cancelled()
+        return exported
+
+    def _add_passes(self) -> None:
+        for tp in self.tech_passes:
+            self.engine.add_pass(tp.name, 3, "RGB", layer=self.view_layer)
+
+    def _begin(self, exported) -> None:
+        from core.scene import SceneError
+        self._add_passes()
         width, height = exported.film.size
-        result = engine.begin_result(0, 0, width, height, layer=view_layer)
-        if (result.resolution_x, result.resolution_y) != (width, height):
-            raise SceneError(f"render window mismatch: Blender's result is {result.resolution_x}x{result.resolution_y}, "
+        self.result = self.engine.begin_result(0, 0, width, height, layer=self.view_layer)
+        r = self.result
+        if (r.resolution_x, r.resolution_y) != (width, height):
+            raise SceneError(f"render window mismatch: Blender's result is {r.resolution_x}x{r.resolution_y}, "
                              f"the exported camera window {width}x{height} (border {exported.film.crop})")
         LAST_RENDER.update(size=(width, height), frame=(exported.film.width, exported.film.height),
-                           crop=exported.film.crop, passes=[passes_mod.COMBINED] + [p.name for p in tech_passes])
+                           crop=exported.film.crop, passes=[passes_mod.COMBINED] + [p.name for p in self.tech_passes])
 
-        out = core_render(prep, settings, progress=_Progress(engine, result, prep, settings), cancel=cancel)
+    def _sample(self, prep, settings):
+        from core.render import render as core_render
+        return core_render(prep, settings, progress=_Progress(self.engine, self.result, prep, settings),
+                           cancel=self.cancel)
 
-        layer = result.layers[0]
+    def _write(self, out) -> bool:
+        """Write the passes into the result, Combined first; True when cancel came before
+        the last (the rest stay black)."""
+        import numpy as np
+        _status(self.engine, "Duality | Writing passes")
+        layer = self.result.layers[0]
         _write(layer.passes[passes_mod.COMBINED], out.image, out.alpha)
-        for tp in tech_passes:
+        for tp in self.tech_passes:
+            if self.cancel():
+                return True
             images = out.unweighted if tp.unweighted else out.techniques
             img = images.get((tp.s, tp.t))
             rp = layer.passes.get(tp.name)
             if rp is not None:
                 _write(rp, img if img is not None else np.zeros_like(out.image))
-        engine.end_result(result)
-        result = None
-        stats = dict(out.stats)
-        stats.update(exported.stats)
-        stats["prepare_seconds"] = prepare_seconds
-        stats["total_seconds"] = time.perf_counter() - t_start
-        LAST_RENDER.update(ok=True, cancelled=out.cancelled, stats=stats, result=out)
+        return False
+
+    def _end(self) -> None:
+        result, self.result = self.result, None
+        self.ended = True
+        # never end_result(cancel=True): Blender 5.0 then crashes writing a multilayer EXR
+        self.engine.end_result(result)
+
+    def close(self) -> None:
+        """End the result Blender has been given, as it is (never end_result(cancel=True):
+        Blender 5.0 then crashes, SIGSEGV, writing a multilayer EXR). A cancel before there
+        was one ends a 1x1 tile: without any result the EXR writer crashes too, and a whole
+        empty result would allocate every pass of the frame. After an error there is none:
+        Blender reports it and writes no file."""
+        if self.ended:
+            return
+        try:
+            if self.result is None and LAST_RENDER.get("error") is None:
+                self.result = self.engine.begin_result(0, 0, 1, 1, layer=self.view_layer)
+            if self.result is not None:
+                self._end()
+        except Exception:               # noqa: BLE001 - nothing more to give Blender
+            traceback.print_exc()
+
+    def _report(self, out, stats, settings, cancelled) -> None:
         for w in out.warnings:
             if w not in LAST_RENDER["warnings"]:      # the render's own, e.g. workers that did not start
-                warn(w)
+                self.warn(w)
                 LAST_RENDER["warnings"].append(w)
         rate = stats.get("rays_per_second", 0.0)
-        _status(engine, f"Duality {settings.integrator.upper()} | {'Cancelled' if out.cancelled else 'Done'} | "
-                        f"{out.spp:.0f} spp in {stats['wall_seconds']:.2f} s | {_rate(rate)}"
-                        f"{_workers(stats)}")
-        engine.update_progress(1.0)
-    except ExportCancelled:
-        LAST_RENDER["cancelled"] = True
-    except SceneError as exc:
-        fail(f"Duality: {exc}")
-    except Exception as exc:        # a bug must end the render cleanly, not hang Blender
-        traceback.print_exc()
-        fail(f"Duality: internal error {type(exc).__name__}: {exc}")
-    finally:
-        if result is not None:
-            engine.end_result(result)
+        _status(self.engine, f"Duality {settings.integrator.upper()} | {'Cancelled' if cancelled else 'Done'} | "
+                             f"{out.spp:.0f} spp in {stats['wall_seconds']:.2f} s | {_rate(rate)}"
+                             f"{_workers(stats)}")
+        self.engine.update_progress(1.0)
+
+
+def blender_pass_bytes(width: int, height: int, n_technique_passes: int) -> int:
+    """Memory Blender's render result takes: 4 bytes per channel, Combined's 4 and each
+    technique pass's 3, and one pass-sized buffer _write fills."""
+    return 4 * width * height * (4 + 3 * n_technique_passes + 4)
+
+
+def check_memory(settings, width: int, height: int, n_technique_passes: int, lens: bool) -> None:
+    """SceneError when the films (core) and Blender's passes do not fit in the memory available."""
+    from core.render import check_memory as check, estimate_bytes
+    films = estimate_bytes(settings, width, height, lens)
+    passes = blender_pass_bytes(width, height, n_technique_passes)
+    check(films + passes, f"{width}x{height} with {n_technique_passes} strategy passes "
+                          f"(films {films / 2 ** 30:.1f} GB, Blender's passes {passes / 2 ** 30:.1f} GB)",
+          "turn off Strategy Passes or their Unweighted versions, lower Strategy Max Length, or lower the resolution")
 
 
 class DualityRenderEngine(bpy.types.RenderEngine):

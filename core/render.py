@@ -219,6 +219,32 @@ def render_batch_sums(prep: PreparedScene, settings: RenderSettings, plan, films
     return batch_sums(n_pix, count, items, films[0], films[1], coverage)
 
 
+def prepare(scene: Scene, cancel: Optional[Callable[[], bool]] = None) -> Optional[PreparedScene]:
+    """PreparedScene(scene), asking `cancel` every POLL s while it builds (in a thread of
+    its own); None when cancelled (the build is left to end on its own, and dropped). Only
+    Embree's own steps hold the GIL throughout (~2.5 us per triangle to copy a mesh in,
+    ~1.2 us to build): a mesh of millions of triangles delays the answer by seconds."""
+    if cancel is None:
+        return PreparedScene(scene)
+    box = {}
+
+    def build():
+        try:
+            box["prep"] = PreparedScene(scene)
+        except BaseException as e:  # noqa: BLE001 - raised in the caller
+            box["error"] = e
+
+    thread = threading.Thread(target=build, name="duality-prepare", daemon=True)
+    thread.start()
+    while thread.is_alive():
+        thread.join(POLL)
+        if thread.is_alive() and cancel():
+            return None
+    if "error" in box:
+        raise box["error"]
+    return box["prep"]
+
+
 def render(scene, settings: Optional[RenderSettings] = None,
            progress: Optional[Callable[[Progress], None]] = None,
            cancel: Optional[Callable[[], bool]] = None) -> RenderResult:

@@ -204,3 +204,30 @@ def test_time_limit(scene):
     assert time.perf_counter() - t < 3.0
     rec = engine.LAST_RENDER
     assert rec["ok"] and 1 <= rec["result"].spp < 2000 and rec["result"].spp == int(rec["result"].spp)
+
+
+def test_a_render_bigger_than_the_memory_is_refused_before_blender_allocates_it(scene, monkeypatch):
+    """7680x4320 with strategy passes on a machine with 8 GB free: the films and Blender's
+    passes are estimated after the export and the render refused with the estimate and
+    what to turn off, before any render result is asked of Blender."""
+    import core.render
+    from addon import engine
+    monkeypatch.setattr(core.render, "available_memory", lambda: 8 * 2 ** 30)
+    S.open_box("AREA_SQUARE")
+    scene.render.resolution_x, scene.render.resolution_y = 7680, 4320
+    d = scene.duality
+    d.strategy_passes, d.strategy_unweighted, d.strategy_max_length = True, True, 4
+    with pytest.raises(RuntimeError, match="not enough memory"):
+        bpy.ops.render.render()
+    rec = engine.LAST_RENDER
+    msg = rec["error"]
+    assert rec["size"] is None and rec["result"] is None           # no result was begun
+    assert "7680x4320" in msg and "8.0 GB is available" in msg and "Blender's passes" in msg, msg
+    assert "Strategy Passes" in msg and "Unweighted" in msg and "Strategy Max Length" in msg, msg
+    films = core.render.estimate_bytes(engine.settings_from_scene(scene), 7680, 4320)
+    passes = engine.blender_pass_bytes(7680, 4320, 28)
+    assert f"{(films + passes) / 2 ** 30:.1f} GB" in msg, msg
+    monkeypatch.undo()
+    scene.render.resolution_x = scene.render.resolution_y = 16
+    bpy.ops.render.render()
+    assert engine.LAST_RENDER["ok"]
