@@ -56,7 +56,7 @@ class RenderSettings:
     # the Cornell box); threads share the GIL, which every numpy call takes and drops, and
     # there 2^17 renders PT ~1.3x and BPT ~1.3x faster than 2^15. So batches are large, for
     # the renders that fall back to threads. A BPT batch of the Cornell box takes ~0.7 s on
-    # one core, which bounds how soon cancel and progress are seen.
+    # one core, which bounds how often progress is seen (cancel is asked every POLL s meanwhile).
 
     def validate(self) -> None:
         self.integrator = str(self.integrator).lower()

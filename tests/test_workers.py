@@ -219,15 +219,15 @@ def test_cancel_while_a_worker_is_stopped_is_answered_within_a_second(box):
 
 
 def test_workers_exit_quietly_when_the_parent_goes_mid_render(tmp_path):
-    """A parent killed while its workers render: they find the socket closed when they
-    answer, and exit without a traceback (their stderr is the parent's)."""
-    code = ("import os, signal; from core.canonical import cornell_box; "
-            "from core.render import RenderSettings, render; seen = []\n"
+    """A parent killed while its workers render (0.2 s after the first batch is filmed, the
+    next ones take ~0.5 s each): they find the socket closed when they answer, and exit
+    without a traceback (their stderr is the parent's)."""
+    code = ("import os, signal, threading; from core.canonical import cornell_box; "
+            "from core.render import RenderSettings, render\n"
             "def progress(p):\n"
-            "    seen.append(p)\n"
-            "    if len(seen) == 2: os.kill(os.getpid(), signal.SIGKILL)\n"
-            "render(cornell_box(64, 64), RenderSettings(spp=64, batch_size=4096, parallel='processes'), "
-            "progress=progress)\n")
+            "    threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGKILL)).start()\n"
+            "render(cornell_box(64, 64), RenderSettings(spp=4096, batch_size=32768, max_length=8, "
+            "parallel='processes'), progress=progress)\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
     # stderr is a pipe the workers inherit: it is at its end only once they have exited
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
