@@ -33,9 +33,10 @@ from .properties import settings_dict
 # Samples per core batch: progress (the image, the time limit) comes once per batch (cancel
 # is asked every 0.1 s), so a batch must take well under a second: measured with BPT on one
 # core, ~0.25 s (veach_mis) to ~0.66 s (lamp_room, 8 edges). Worker processes (the default)
-# render as fast with it as with larger batches; threads (the fallback, or Workers: Threads) would gain ~1.3x from 2^17 (GIL handovers per
-# numpy call weigh less) at ~2 s per lamp_room batch. Fixed, because the image of a seed
-# depends on the batch plan: the engine and the CLI give the same pixels.
+# render as fast with it as with larger batches; threads (the fallback, or Workers: Threads)
+# would gain ~1.3x from 2^17 (GIL handovers per numpy call weigh less) at ~2 s per lamp_room
+# batch. Fixed, because the image of a seed depends on the batch plan: the engine and the CLI
+# give the same pixels.
 BATCH_SIZE = 32768
 UPDATE_INTERVAL = 0.5         # seconds between progressive image updates
 
