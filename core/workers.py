@@ -254,7 +254,7 @@ class WorkerPool:
         sent = []
         for w in list(self.workers):
             try:
-                sent.append((w, w.send("load", blob)))
+                sent.append((w, w.send("load", blob, abort=abort, limit=limit)))
             except WorkerError:
                 self._drop(w)
         for w, number in sent:
@@ -272,8 +272,8 @@ class WorkerPool:
         """Let the workers drop the render (its scene and Embree scene) until the next one.
         Their answers are not waited for (the next `reply` drops them)."""
         for w in list(self.workers):
-            try:
-                w.send("unload")
+            try:            # a small message: only a worker that stopped reading fills the socket
+                w.send("unload", limit=lambda: 10 * POLL)
             except WorkerError:
                 self._drop(w)
 
