@@ -452,7 +452,8 @@ class _Runner:
             self.warnings.append(f"render workers: {e}; rendering with threads")
             return
         try:
-            leased.load(self.prep.scene, self.settings, self.plan, self.films, self.aborted, self._load_limit)
+            for e in leased.load(self.prep.scene, self.settings, self.plan, self.films, self.aborted, self._load_limit):
+                self.warnings.append(f"render workers: {e}; the others and this process go on")
             ok = True
         except workers.Abandoned:
             ok = False

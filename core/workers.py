@@ -247,26 +247,30 @@ class WorkerPool:
             self._cond.notify_all()
         w.kill()
 
-    def load(self, scene, settings, plan, films, abort=_never, limit=None) -> None:
+    def load(self, scene, settings, plan, films, abort=_never, limit=None) -> list:
         """Send the render to every worker; each builds its PreparedScene (in parallel).
-        A worker that stalls or dies here leaves the pool; WorkerError when none is left."""
+        A worker that stalls or dies here leaves the pool (returns what happened to each);
+        WorkerError when none is left."""
         blob = pickle.dumps((scene, settings, plan, films), protocol=pickle.HIGHEST_PROTOCOL)
-        sent = []
+        sent, lost = [], []
         for w in list(self.workers):
             try:
                 sent.append((w, w.send("load", blob, abort=abort, limit=limit)))
-            except WorkerError:
+            except WorkerError as e:
                 self._drop(w)
+                lost.append(str(e))
         for w, number in sent:
             try:
                 reply = w.reply(number, abort, limit)
-            except WorkerError:
+            except WorkerError as e:
                 self._drop(w)
+                lost.append(str(e))
                 continue
             if reply[0] == "error":
                 raise reply[1]
         if not self.workers:
-            raise WorkerError("no render worker answered")
+            raise WorkerError("; ".join(lost) or "no render worker answered")
+        return lost
 
     def unload(self) -> None:
         """Let the workers drop the render (its scene and Embree scene) until the next one.

@@ -263,3 +263,21 @@ def test_more_threads_than_cores_are_capped_and_the_stats_say_so(box):
     assert r.stats["threads"] == cores and r.stats["threads_requested"] == cores + 3
     assert r.stats["threads_capped"] and r.stats["cores"] == cores
     assert not _render(box, "pt", threads=1).stats["threads_capped"]
+
+
+def test_a_worker_stopped_between_renders_is_dropped_when_the_next_one_loads(box, monkeypatch):
+    _render(box, "pt", threads=2, parallel="processes")          # the pool is running
+    while workers._SETTLING.is_set():                              # and has answered its unload
+        time.sleep(0.05)
+    w = workers._POOL.workers[0]
+    os.kill(w.proc.pid, signal.SIGSTOP)
+    monkeypatch.setattr(_Runner, "LOAD_SECONDS", 1.0)
+    try:
+        r = _render(box, "pt", threads=2, parallel="processes")
+        assert w.proc.wait(timeout=5) == -signal.SIGKILL
+    finally:
+        if w.proc.poll() is None:
+            os.kill(w.proc.pid, signal.SIGKILL)
+    assert r.stats["parallel"] == "processes"                     # the other worker rendered
+    assert any("stopped answering" in m and "the others" in m for m in r.warnings), r.warnings
+    _same(_render(box, "pt", threads=1), r)
