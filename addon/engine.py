@@ -154,8 +154,8 @@ class _Progress:
 def render_depsgraph(engine, depsgraph):
     """Render one view layer of `depsgraph` into Blender's render result. Never raises:
     problems go to engine.report and LAST_RENDER["error"]; Esc (cancel_requested) and a
-    KeyboardInterrupt end it as a cancel. However it ends, Blender gets a whole result
-    (see _Layer.close)."""
+    KeyboardInterrupt end it as a cancel. However it ends, it leaves Blender a result it
+    can write (see _Layer.close)."""
     # numpy and the core are imported in _Layer, not at module level, so that the add-on
     # registers without them (Debian's Blender has no numpy unless python3-numpy is installed)
     record = {"ok": False, "cancelled": False, "error": None, "warnings": [], "view_layer": depsgraph.view_layer.name,
