@@ -85,16 +85,19 @@ class RoughGlass:
 
 @dataclass
 class Principled:
-    """Principled-style layered BSDF (Blender's Principled BSDF inputs of the same names):
-    diffuse base under a GGX dielectric coating of the IOR, blended to a rough conductor
-    by `metallic` and to rough glass by `transmission`. `specular` scales the coating's
-    Fresnel (Blender's Specular IOR Level 0.5 -> 1.0). Emission is Material.emission."""
+    """Blender's Principled BSDF (inputs of the same names) as Cycles layers it in Blender
+    >= 4.0 (core.bsdfs.principled): diffuse base under a GGX dielectric specular layer,
+    blended to a rough conductor by `metallic` and to rough glass by `transmission`.
+    `specular` scales the layer's F0 (Blender's Specular IOR Level x 2: 1.0 = the IOR's own
+    Fresnel); `multiscatter`: distribution 'Multiscatter GGX' (Blender's default) rather
+    than 'GGX'. Emission is Material.emission."""
     base_color: Sequence[float] = (0.8, 0.8, 0.8)
     metallic: float = 0.0
     roughness: float = 0.5
     ior: float = 1.5
     transmission: float = 0.0
     specular: float = 1.0
+    multiscatter: bool = True
 
     @property
     def color(self):

@@ -3,10 +3,11 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
 
   * PT = LT = BPT (power heuristic) on a small diffuse box holding a smooth-shaded ball of
     each new material (rough conductor, rough Glass, Refraction, Principled with rough and
-    with delta lobes, Mix with a delta component, nested Mix); image and 4x4-block means
+    with delta lobes, Principled plastic and metal with Multiscatter GGX, Mix with a delta
+    component, nested Mix); image and 4x4-block means
     within the bounds of stat_utils.assert_agree (standard errors measured over 16 seeds;
     the image mean within MEAN_Z = 4.5 se, the Student-t bound at a family-wise 1e-2 over
-    the file's 34 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    the file's 38 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
     family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
     time: seen once when a scene change re-rolled the samples.
     LT is compared where it can sample (see MATERIALS).
@@ -46,9 +47,9 @@ from core.scene import (Diffuse, Glass, Glossy, Material, Mesh, Mirror, Mix, Ort
 from stat_utils import assert_agree, mean_bound, runs
 
 SEEDS = range(16)
-# image-mean comparisons in this file: 8 materials x 2, 7 unweighted films, 2 x 2 textured
+# image-mean comparisons in this file: 10 materials x 2, 7 unweighted films, 2 x 2 textured
 # planes and 2 for the Mix one, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
-MEAN_Z = mean_bound(34, len(SEEDS))
+MEAN_Z = mean_bound(38, len(SEEDS))
 W = H = 12
 MAXLEN = 4
 COL = (0.9, 0.6, 0.3)
@@ -65,6 +66,10 @@ MATERIALS = {
     "refraction.5": (RoughGlass(1.33, COL, 0.5, refraction_only=True), True),
     "principled": (Principled(COL, metallic=0.3, roughness=0.4, ior=1.45, transmission=0.3), True),
     "principled0": (Principled(COL, metallic=0.3, roughness=0.0, ior=1.5, transmission=0.3), False),
+    # Cycles' layering and Multiscatter GGX: f depends on the view direction (wg on camera
+    # paths, ws on light paths), so LT and BPT check the adjoint
+    "plastic.5": (Principled(COL, roughness=0.5), True),
+    "metal.7": (Principled(COL, metallic=1.0, roughness=0.7), True),
     "mix_delta": (Mix(Diffuse(COL), Glass(1.5), 0.5), False),
     "mix_nested": (Mix(Glossy((0.8, 0.8, 0.8), 0.2), Mix(Diffuse(COL), RoughGlass(1.5, (1, 1, 1), 0.3), 0.5), 0.4), False),
 }

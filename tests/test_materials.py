@@ -25,7 +25,11 @@ Breakages seen to fail (each patched into core for one run, then restored):
   transport mode (both-mode furnace, 32 tests); the Principled diffuse base without the
   coating's transmission on the way in (albedo 1.15 at 85 degrees, specular 2); the metal
   lobe of the Principled 5% too bright (metallic 1 no longer equals the conductor); the
-  Mix picking its components with 1 - k in place of k (albedo 0.81 vs 0.69)."""
+  Mix picking its components with 1 - k in place of k (albedo 0.81 vs 0.69); the
+  Principled's or the Multiscatter conductor's view-dependent factors taken at wg in
+  importance mode too (the adjoint check, 40 and 10 tests); the diffuse base not layered
+  under the specular layer, or Multiscatter GGX without its energy factors (white albedo
+  1.1 and 0.6-0.9, 15 and 4 tests)."""
 import sys
 
 import numpy as np
@@ -85,6 +89,9 @@ MATERIALS = {
     "princ.8": (bsdfs.PRINCIPLED, dict(alpha=0.8 ** 2, metallic=0.5, transmission=0.3, ior=1.33)),
     "princ0": (bsdfs.PRINCIPLED, dict(alpha=0.0, metallic=0.3, transmission=0.4)),
     "plastic.05": (bsdfs.PRINCIPLED, dict(alpha=0.05 ** 2)),
+    # Multiscatter GGX: view-dependent energy factors (the adjoint differs from radiance mode)
+    "plastic.5ms": (bsdfs.PRINCIPLED, dict(alpha=0.5 ** 2, metallic=0.3, multiscatter=True)),
+    "cond.5ms": (bsdfs.CONDUCTOR, dict(alpha=0.5 ** 2, multiscatter=True)),
     "mix": ("mix", ("cond.3", "diffuse", 0.6)),
     "mixdelta": ("mix", ("mirror", "glass.3", 0.5)),
     "diffuse": (bsdfs.DIFFUSE, {}),
@@ -92,7 +99,7 @@ MATERIALS = {
 }
 
 SAMPLED = ["cond.05", "cond.3", "cond.8", "glass.05", "glass.3", "glass.8", "glass.3w", "glass.05w", "refr.3",
-           "princ.3", "princ.8", "princ0", "plastic.05", "mix", "mixdelta"]
+           "princ.3", "princ.8", "princ0", "plastic.05", "plastic.5ms", "cond.5ms", "mix", "mixdelta"]
 ANGLES = [(0, 1, 0), (45, 1, 20), (80, 1, 0), (60, -1, 0), (85, -1, 20)]
 CASES = [(name, th, side, tilt) for name in SAMPLED for th, side, tilt in ANGLES]
 # chi-square and binomial per hemisphere (the counts that ran are below M)
@@ -129,7 +136,9 @@ def chi_square_around(ws, pdf_of, nsf, hemi, center, n_bands=8, n_sectors=10, su
     t = np.cross(c, a)
     t /= np.linalg.norm(t)
     frame = (t, np.cross(c, t), c)
-    pe = np.concatenate([[0.0], np.geomspace(1e-6, np.pi, 480)])
+    # plus a uniform grid: a refraction limited by total internal reflection piles up at the
+    # horizon, where the geometric bands alone (5% wide there) misjudge its steep density
+    pe = np.unique(np.concatenate([[0.0], np.geomspace(1e-6, np.pi, 480), np.linspace(0, np.pi, 721)]))
     fe = np.linspace(-np.pi, np.pi, 129)
     P, F = np.meshgrid(0.5 * (pe[1:] + pe[:-1]), 0.5 * (fe[1:] + fe[:-1]), indexing="ij")
     dA = (np.cos(pe[:-1]) - np.cos(pe[1:]))[:, None] * np.diff(fe)[None, :]
@@ -323,8 +332,10 @@ DIELECTRIC_CASES = ([(r, th, side, 1.5, False) for r in (0.05, 0.3, 0.8) for th 
 PRINCIPLED_EDGES = ([(met, tr, r, spec) for met in (0.0, 1.0) for tr in (0.0, 1.0) for r in (0.0, 1.0)
                      for spec in (0.0, 2.0)] + [(met, tr, 0.5, 2.0) for met in (0.0, 1.0) for tr in (0.0, 1.0)])
 PRINCIPLED_ANGLES = [(0, 1), (60, 1), (85, 1), (45, -1), (85, -1)]
+# white Multiscatter Principled keeps (nearly) all energy: (metallic, roughness, view angle)
+WHITE_PRINCIPLED = [(met, r, th) for met in (0.0, 1.0) for r in (0.25, 0.5, 1.0) for th in (0, 45, 70)]
 M_FURNACE = (len(FURNACE_ROUGH) * len(FURNACE_THETA) + 1 + 2 * len(DIELECTRIC_CASES)
-             + len(PRINCIPLED_EDGES) * len(PRINCIPLED_ANGLES) + 2 * 3 + 2)
+             + 2 * len(PRINCIPLED_EDGES) * len(PRINCIPLED_ANGLES) + 2 * 3 + 2 + 2 * 2 * 2 + len(WHITE_PRINCIPLED))
 Z_FURNACE = stats.norm.isf(0.01 / (2 * M_FURNACE))
 
 
@@ -447,39 +458,60 @@ def test_white_furnace_rough_dielectric(rough, theta, side, ior, tonly):
         assert est == pytest.approx(1.0, abs=1e-3)      # no loss when nearly smooth
 
 
+@pytest.mark.parametrize("ms", (False, True))
 @pytest.mark.parametrize("met,tr,rough,spec", PRINCIPLED_EDGES)
-def test_white_furnace_principled_edges(met, tr, rough, spec):
+def test_white_furnace_principled_edges(met, tr, rough, spec, ms):
     """Principled with base colour 1 and metallic, transmission, roughness and the specular
-    scale at their edge values (and roughness 0.5): albedo <= 1 at normal, oblique and
-    grazing incidence from outside and inside, in both modes (radiance: refraction's
-    (eta_g / eta_s)^2 divided out)."""
+    scale at their edge values (and roughness 0.5), GGX and Multiscatter GGX: albedo <= 1 at
+    normal, oblique and grazing view directions from outside and inside (radiance mode,
+    refraction's (eta_g / eta_s)^2 divided out). Only the view direction's albedo is bounded:
+    like Cycles' the layering and energy factors depend on the view direction, so the BSDF
+    is not reciprocal and the adjoint (importance mode) albedo exceeds 1 at grazing light
+    (1.5 for a smooth coat at 85 degrees), as Cycles' BSDF integrated over view directions
+    does. 2e-3 allows the tables' linear interpolation (a white Multiscatter metal reflects
+    E / E_table)."""
     m = params(bsdfs.PRINCIPLED, N_FURNACE // 2, color=(1, 1, 1), alpha=rough * rough, metallic=met,
-               transmission=tr, specular=spec, ior=1.5)
+               transmission=tr, specular=spec, ior=1.5, multiscatter=ms)
     for th, side in PRINCIPLED_ANGLES:
         eta_g, eta_s = (1.0, 1.5) if side > 0 else (1.5, 1.0)
-        for mode in (bsdfs.IMPORTANCE, bsdfs.RADIANCE):
-            est, se, x, ws, wg, ns = white_albedo(m, th, side, mode, 10)
-            if mode == bsdfs.RADIANCE:
-                x = x * np.where(np.sign(dot(ws, ns)) != side, (eta_s / eta_g) ** 2, 1.0)
-                est, se = x.mean(), x.std(ddof=1) / np.sqrt(len(x))
-            assert est <= 1 + Z_FURNACE * se + 2e-6, (
-                f"metallic {met} transmission {tr} roughness {rough} specular {spec}, {th} deg side {side} "
-                f"mode {mode}: albedo {est:.5f} (se {se:.2g}) > 1")
+        est, se, x, ws, wg, ns = white_albedo(m, th, side, bsdfs.RADIANCE, 10)
+        x = x * np.where(np.sign(dot(ws, ns)) != side, (eta_s / eta_g) ** 2, 1.0)
+        est, se = x.mean(), x.std(ddof=1) / np.sqrt(len(x))
+        assert est <= 1 + Z_FURNACE * se + 2e-3 * ms + 2e-6, (
+            f"metallic {met} transmission {tr} roughness {rough} specular {spec} multiscatter {ms}, {th} deg "
+            f"side {side}: albedo {est:.5f} (se {se:.2g}) > 1")
 
 
 @pytest.mark.parametrize("rough", (0.3, 0.8))
 def test_principled_pure_lobes_are_the_pure_bsdfs(rough):
-    """Metallic 1 is the rough conductor and transmission 1 the rough glass (the material
-    table maps them to those kinds; the Principled code must agree): equal albedos within
-    the standard error of the difference, at normal and grazing incidence."""
+    """Metallic 1 is the rough conductor (with Multiscatter GGX: the conductor row with
+    `multiscatter`) and transmission 1 the rough glass (the material table maps them to
+    those kinds; the Principled code must agree): equal albedos within the standard error
+    of the difference, at normal and grazing incidence, in both modes (the metal's energy
+    factor is taken at wg in one, at ws in the other)."""
     a = rough * rough
     for th in (0, 80):
-        for kw, pure in ((dict(metallic=1.0), params(bsdfs.CONDUCTOR, N_FURNACE, color=(1, 1, 1), alpha=a)),
-                         (dict(transmission=1.0), params(bsdfs.DIELECTRIC, N_FURNACE, color=(1, 1, 1), alpha=a))):
-            pr = params(bsdfs.PRINCIPLED, N_FURNACE, color=(1, 1, 1), alpha=a, **kw)
-            e1, s1, *_ = white_albedo(pr, th, 1, bsdfs.IMPORTANCE, 11)
-            e2, s2, *_ = white_albedo(pure, th, 1, bsdfs.IMPORTANCE, 12)
-            assert abs(e1 - e2) <= Z_FURNACE * np.hypot(s1, s2), f"{kw} at {th} deg: {e1:.5f} vs {e2:.5f}"
+        for kw, pure in ((dict(metallic=1.0), params(bsdfs.CONDUCTOR, N_FURNACE, alpha=a)),
+                         (dict(metallic=1.0, multiscatter=True),
+                          params(bsdfs.CONDUCTOR, N_FURNACE, alpha=a, multiscatter=True)),
+                         (dict(transmission=1.0), params(bsdfs.DIELECTRIC, N_FURNACE, alpha=a))):
+            for mode in (bsdfs.IMPORTANCE, bsdfs.RADIANCE):
+                pr = params(bsdfs.PRINCIPLED, N_FURNACE, alpha=a, **kw)
+                e1, s1, *_ = white_albedo(pr, th, 1, mode, 11)
+                e2, s2, *_ = white_albedo(pure, th, 1, mode, 12)
+                assert abs(e1 - e2) <= Z_FURNACE * np.hypot(s1, s2), f"{kw} at {th} deg mode {mode}: {e1:.5f} vs {e2:.5f}"
+
+
+@pytest.mark.parametrize("met,rough,theta", WHITE_PRINCIPLED)
+def test_white_multiscatter_principled_keeps_its_energy(met, rough, theta):
+    """Base colour 1, Multiscatter GGX: the diffuse base gets what the specular layer does
+    not reflect and the metal gets back what single scattering loses, so the albedo (view
+    direction, radiance mode) is 1 within 1% (the tables' interpolation and the layering's
+    estimate of the coat's albedo, as in Cycles), where single-scattering GGX loses up to
+    60% (metal, roughness 1)."""
+    m = params(bsdfs.PRINCIPLED, N_FURNACE, color=(1, 1, 1), alpha=rough * rough, metallic=met, multiscatter=True)
+    est, se, *_ = white_albedo(m, theta, 1, bsdfs.RADIANCE, 15)
+    assert abs(est - 1.0) <= 0.01 + Z_FURNACE * se, f"metallic {met} roughness {rough} at {theta} deg: albedo {est:.5f} (se {se:.2g})"
 
 
 def test_white_furnace_mix():

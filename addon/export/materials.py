@@ -387,10 +387,11 @@ class MaterialReader:
                 ignored.append(label)
         if ignored:
             self.note(node, f"Principled {', '.join(ignored)} not supported by the core yet; ignored")
-        if metallic > 0 or trans > 0:     # the dielectric coat alone loses little
-            self.multiscatter(node, getattr(node, "distribution", "GGX"), rough)
+        dist = getattr(node, "distribution", "GGX")
+        if trans > 0:     # the core compensates the specular layer and the metal, not the glass
+            self.multiscatter(node, dist, rough)
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
-                          transmission=trans, specular=specular)
+                          transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX")
         return Shade(bsdf, emission, img, attr)
 
     def multiscatter(self, node, dist, rough):

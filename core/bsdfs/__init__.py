@@ -68,6 +68,8 @@ class BsdfParams:
     mix_b: np.ndarray = None              # (n,) MIX: second material
     mix_factor: np.ndarray = None         # (n,) MIX: weight of mix_b (Blender's Fac)
     delta_only: np.ndarray = None         # (n,) bool: the material has no non-delta lobe
+    multiscatter: np.ndarray = None       # (n,) bool: Multiscatter GGX energy compensation
+                                          # (PRINCIPLED; CONDUCTOR with the Principled metal's F)
     table: "BsdfParams" = None            # MIX: every material's parameters (not per row)
 
     def __post_init__(self):
@@ -75,7 +77,7 @@ class BsdfParams:
         zero = lambda dt: np.zeros(n, dt)
         for name, dt in (("alpha", np.float32), ("metallic", np.float32), ("transmission", np.float32),
                          ("transmission_only", bool), ("mix_a", np.int32), ("mix_b", np.int32),
-                         ("mix_factor", np.float32)):
+                         ("mix_factor", np.float32), ("multiscatter", bool)):
             if getattr(self, name) is None:
                 setattr(self, name, zero(dt))
         if self.specular is None:

@@ -20,10 +20,15 @@ roughness 1, normal incidence):
     85 degrees     8%     11%    10%    15%    22%
 Blender's default 'Multiscatter GGX' adds that energy back (a white Multiscatter GGX
 surface reflects ~all of it); this BSDF is darker there and equal to Cycles' plain
-'GGX'. Rows with alpha < microfacet.ALPHA_DELTA become MIRROR in the material table."""
+'GGX', except in rows with `multiscatter` (the Principled BSDF's metal, metallic 1): those
+get the Principled metal's energy factor K_m at the view direction (core.bsdfs.albedo;
+wg on camera paths, ws on light paths, so their f is not symmetric). Rows with
+alpha < microfacet.ALPHA_DELTA become MIRROR in the material table."""
 import numpy as np
 
 from ..geometry import dot
+from . import IMPORTANCE
+from . import albedo
 from . import microfacet as mf
 
 
@@ -44,17 +49,22 @@ def sample(wg, ns, ng, m, u, mode):
     wo[:, 2] = np.maximum(wo[:, 2], 1e-9)
     wi = lobe_sample(wo, alpha, u)
     ws = mf.to_world(wi, t, b, nsf)
-    f, pdf = _f_pdf(wo, wi, m, alpha * alpha)
+    f, pdf = _f_pdf(wo, wi, m, alpha * alpha, mode)
     ok = wo_ok & (pdf > 0)        # pdf 0: below the shading horizon, lost
     lit = ok & _valid(wg, ws, ng, side, nsf)     # the wrong geometric side: weight 0
     weight = np.where(lit[:, None], f * np.abs(wi[:, 2:3]) / np.where(ok, pdf, 1)[:, None], 0.0)
     return ws, weight.astype(np.float32), np.where(ok, pdf, 0.0), np.zeros(len(wg), bool)
 
 
-def _f_pdf(wo, wi, m, a2):
+def _f_pdf(wo, wi, m, a2, mode):
     pdf, h, woh, ok = mf.reflection_pdf(wo, wi, a2)
     base, _ = mf.reflection_f(wo, wi, a2)
-    f = mf.schlick(m.color.astype(np.float64), woh) * base[:, None]
+    color = m.color.astype(np.float64)
+    f = mf.schlick(color, woh) * base[:, None]
+    ms = m.multiscatter
+    if ms.any():
+        view = wi[:, 2] if mode == IMPORTANCE else wo[:, 2]
+        f = f * albedo.metal_scale(color, np.sqrt(np.sqrt(a2)), view, ms)
     return f, pdf
 
 
@@ -72,7 +82,7 @@ def eval_pdf(wg, ws, ns, ng, m, mode):
     side, nsf, t, b = mf.setup(wg, ns, ng)
     a2 = m.alpha.astype(np.float64) ** 2
     wo, wi = mf.to_local(wg, t, b, nsf), mf.to_local(ws, t, b, nsf)
-    f, fwd = _f_pdf(wo, wi, m, a2)
+    f, fwd = _f_pdf(wo, wi, m, a2, mode)
     ok = _valid(wg, ws, ng, side, nsf)
     rev = pdf(ws, wg, ns, ng, m)     # ws's own side picks the frame (f is 0 where they differ)
     return (f * ok[:, None]).astype(np.float32), fwd, rev

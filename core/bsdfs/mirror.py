@@ -1,7 +1,10 @@
-"""Ideal mirror about the shading normal, scaled by an RGB reflectance."""
+"""Ideal mirror about the shading normal, scaled by an RGB reflectance: the colour itself
+(Cycles' sharp Glossy), or in rows with `metallic` > 0 (a smooth Principled metal) the
+Schlick tint c + (1 - c)(1 - cos)^5 (Cycles' F82 with a white tint)."""
 import numpy as np
 
 from ..geometry import dot, reflect, zero_vectors
+from .microfacet import schlick
 
 
 def sample(wg, ns, ng, m, u, mode):
@@ -10,7 +13,10 @@ def sample(wg, ns, ng, m, u, mode):
     cos_g = dot(wg, nsf)
     ws = reflect(wg, nsf)
     ok = (dot(ws, ng) * side > 0) & (cos_g > 0)
-    weight = m.color * ok[:, None].astype(np.float32)
+    color = m.color
+    if m.metallic.any():
+        color = np.where((m.metallic > 0)[:, None], schlick(color, cos_g), color).astype(np.float32)
+    weight = color * ok[:, None].astype(np.float32)
     return ws, weight, _pseudo(cos_g), np.ones(len(wg), bool)
 
 

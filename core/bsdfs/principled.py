@@ -1,18 +1,25 @@
-"""Principled-style layered material (what the add-on maps Blender's Principled BSDF onto).
-
-With base colour c, metallic m, transmission t, alpha, IOR and specular scale s:
-  f = (1-m)(1-t) [ (1 - Fd(wg))(1 - Fd(ws)) c / pi  +  Fd(wg.h) D G2 / (4 |wg.n||ws.n|) ]
-    + m  Schlick(c, wg.h) D G2 / (4 |wg.n||ws.n|)                     (rough conductor)
-    + (1-m) t  c  f_dielectric(alpha, IOR)                             (rough glass)
-Fd = min(1, s F_dielectric(cos, 1 -> IOR)) is the specular coating's Fresnel (untinted);
-the diffuse base gets what the coating transmits on the way in and out, a symmetric factor
-(so f stays reciprocal and one formula serves both transport modes) that keeps the sum
-<= 1 (tested in the white furnace). Emission is the material's, not the BSDF's. Unlike
-Cycles, the glass lobe's reflection is tinted too and there is no multiple-scattering
-energy compensation, sheen, coat, subsurface or anisotropy.
+"""Principled BSDF as Cycles layers it in Blender >= 4.0 (what the add-on maps Blender's
+Principled BSDF onto): a dielectric specular layer over a diffuse base, blended to a rough
+conductor by metallic m and to rough glass by transmission t. With base colour c, view
+direction v (towards the camera: wg on camera paths, ws on light paths) and alpha, IOR:
+  f = (1-m)(1-t) [ B(v) c / pi  +  K_s(v) F_s(wg.h) D G2 / (4 |wg.n||ws.n|) ]
+    + m  K_m(v) Schlick(c, wg.h) D G2 / (4 |wg.n||ws.n|)                 (rough conductor)
+    + (1-m) t  c  f_dielectric(alpha, IOR)                                  (rough glass)
+F_s is the dielectric Fresnel of the specular layer's IOR eta: Blender's Specular IOR
+Level 0.5 (`specular` 1) is the IOR itself, otherwise F0 = F0(IOR) * specular and eta the
+IOR of that F0 (0: no specular layer). Layering (Cycles' closure_layering_weight): the base
+keeps B(v) = 1 - A_s(v), A_s the specular layer's directional albedo from the tables of
+core.bsdfs.albedo. Multiscatter GGX (`multiscatter`, Blender's default): K_s, K_m are the
+energy factors 1 + Fms (1 - E(v)) / E(v) (per channel for the metal), and A_s carries the
+same darkening, as in Cycles; plain GGX: K = 1. The factors depend on the view direction
+only, as Cycles' do, so f is not reciprocal: light paths evaluate the adjoint f(ws, wg)
+(the factors at ws), and the albedo is <= 1 for every view direction (not for every light
+direction). Emission is the material's, not the BSDF's. Unlike Cycles, the glass lobe's
+reflection is tinted, it has no energy compensation, and there is no sheen, coat,
+subsurface or anisotropy.
 
 Lobes diffuse D, specular S, metal M, glass T are picked with probabilities proportional
-to (1-m)(1-t)(1-Fd(wg)) mean(c), (1-m)(1-t) Fd(wg), m max(mean Schlick(c, wg.n), 1e-3),
+to (1-m)(1-t) B(wg) mean(c), (1-m)(1-t) A_s(wg), m max(mean Schlick(c, wg.n), 1e-3),
 (1-m) t mean(c) (zero only where that lobe's f is zero); the density of a non-delta sample
 is the mixture sum_l P_l pdf_l so MIS sees the whole material. With alpha below
 microfacet.ALPHA_DELTA the S, M and T lobes are delta (mirror, smooth glass) and D stays
@@ -23,10 +30,20 @@ import numpy as np
 from ..geometry import dot, stack3
 from ..sampling import cosine_hemisphere
 from . import IMPORTANCE
+from . import albedo
 from . import dielectric
 from . import microfacet as mf
 
 INV_PI = 1.0 / np.pi
+
+
+def layer_eta(ior, spec):
+    """IOR of the specular layer and its F0 (Blender's Specular IOR Level, `spec` = 2 x
+    level): the IOR itself at spec 1, else the IOR whose F0 is spec x F0(IOR)."""
+    f0 = np.minimum(albedo.F0_from_ior(ior) * spec, 1.0)
+    eta = albedo.ior_from_F0(f0)
+    eta = np.where(spec == 1.0, ior, np.where(ior < 1.0, 1.0 / eta, eta))
+    return eta, f0
 
 
 class _At:
@@ -42,37 +59,57 @@ class _At:
         self.wo_ok = self.wo[:, 2] > 0
         self.wo[:, 2] = np.maximum(self.wo[:, 2], 1e-9)
         self.smooth = m.alpha >= mf.ALPHA_DELTA               # rough lobes (not delta)
+        self.rough = np.sqrt(m.alpha.astype(np.float64))      # the tables' roughness
         self.alpha = np.maximum(m.alpha.astype(np.float64), mf.ALPHA_DELTA)
         self.a2 = self.alpha ** 2
         met = m.metallic.astype(np.float64)
         tr = m.transmission.astype(np.float64)
         self.w_b, self.w_m, self.w_t = (1 - met) * (1 - tr), met, (1 - met) * tr
         self.color = m.color.astype(np.float64)
-        self.ior, self.spec = ior, m.specular.astype(np.float64)
+        self.ior = ior
+        self.eta_c, self.f0 = layer_eta(ior, m.specular.astype(np.float64))
+        self.has_c = self.eta_c != 1.0
+        F0_eta = albedo.F0_from_ior(self.eta_c)
+        self.fss_c = self.f0 + (1 - self.f0) * np.clip((albedo.fresnel_Fss(self.eta_c) - F0_eta)
+                                                        / np.maximum(1 - F0_eta, 1e-9), 0.0, 1.0)
+        self.ms = m.multiscatter.astype(bool)
         cz = self.wo[:, 2]
-        self.Fd_o = self.coat(cz)
+        self.base_o, self.kc_o, self.km_o, a_c = self.view(cz)
         cmean = self.color.mean(1)
         # lobe energies (N, 4), column-major like the vector batches (P is read by column)
-        e = np.stack([self.w_b * (1 - self.Fd_o) * cmean, self.w_b * self.Fd_o,
+        e = np.stack([self.w_b * self.base_o * cmean, self.w_b * np.maximum(a_c, 1e-3) * self.has_c,
                       self.w_m * np.maximum(mf.schlick(self.color, cz).mean(1), 1e-3), self.w_t * cmean]).T
         tot = e.sum(1, keepdims=True)
         self.P = np.where(tot > 0, e / np.where(tot > 0, tot, 1), 0.0)
 
+    def view(self, mu):
+        """At view cosine mu: the base's weight B, the specular and metal energy factors
+        K_s (n,) and K_m (n, 3), and the specular layer's albedo A_s."""
+        mu = np.clip(mu, 0.0, 1.0)
+        k_c, dark = albedo.ms_scale(self.rough, mu, self.fss_c)
+        k_m = albedo.metal_scale(self.color, self.rough, mu, self.ms)
+        k_c, dark = np.where(self.ms, k_c, 1.0), np.where(self.ms, dark, 1.0)
+        a_c = dark * (self.f0 + (1 - self.f0) * albedo.dielectric_S(self.rough, mu, self.eta_c)) * self.has_c
+        return np.clip(1.0 - a_c, 0.0, 1.0), k_c, k_m, a_c
+
     def coat(self, cos):
-        F, _ = mf.fresnel_dielectric(np.abs(cos), np.ones_like(self.ior), self.ior)
-        return np.minimum(self.spec * F, 1.0)
+        """Fresnel of the specular layer: Cycles' F0-remapped real Fresnel of eta_c."""
+        F, _ = mf.fresnel_dielectric(np.abs(cos), np.ones_like(self.eta_c), self.eta_c)
+        F0_eta = albedo.F0_from_ior(self.eta_c)
+        s = np.clip((F - F0_eta) / np.maximum(1 - F0_eta, 1e-9), 0.0, 1.0)
+        return (self.f0 + (1 - self.f0) * s) * self.has_c
 
 
 def _smooth_f_pdf(a: _At, wi, mode):
     """Non-delta f (n, 3) and the mixture density of local direction wi."""
     wo = a.wo
     refl = wi[:, 2] > 0
-    kd = a.w_b * (1 - a.Fd_o) * (1 - a.coat(wi[:, 2])) * INV_PI * refl
-    f = a.color * kd[:, None]
+    base, k_c, k_m, _ = (a.base_o, a.kc_o, a.km_o, None) if mode != IMPORTANCE else a.view(wi[:, 2])
+    f = a.color * (a.w_b * base * INV_PI * refl)[:, None]
     pdf = a.P[:, 0] * np.maximum(wi[:, 2], 0) * INV_PI
     r_pdf, _, woh, _ = mf.reflection_pdf(wo, wi, a.a2)
     r_f, _ = mf.reflection_f(wo, wi, a.a2)
-    f_sm = (a.w_b * a.coat(woh) * r_f)[:, None] + a.w_m[:, None] * mf.schlick(a.color, woh) * r_f[:, None]
+    f_sm = (a.w_b * k_c * a.coat(woh) * r_f)[:, None] + (a.w_m * r_f)[:, None] * k_m * mf.schlick(a.color, woh)
     f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, np.zeros(len(wo), bool), mode)
     f_sm = f_sm + a.color * (a.w_t * f_t)[:, None]
     pdf_sm = (a.P[:, 1] + a.P[:, 2]) * r_pdf + a.P[:, 3] * pdf_t
@@ -126,8 +163,8 @@ def sample(wg, ns, ng, m, u, mode):
     pdf_d, _ = _delta_pdf(a, wi)
     inv = 1.0 / np.where(pl > 0, pl, 1)
     scale_t = np.where(t_refl, 1.0, 1.0 if mode == IMPORTANCE else eta * eta)
-    w_d = np.where((lobe == 1)[:, None], (a.w_b * a.Fd_o * inv)[:, None],
-                   np.where((lobe == 2)[:, None], (a.w_m * inv)[:, None] * mf.schlick(a.color, wo[:, 2]),
+    w_d = np.where((lobe == 1)[:, None], (a.w_b * a.kc_o * a.coat(wo[:, 2]) * inv)[:, None],
+                   np.where((lobe == 2)[:, None], (a.w_m * inv)[:, None] * a.km_o * mf.schlick(a.color, wo[:, 2]),
                             a.color * (a.w_t * scale_t * inv)[:, None]))
     pdf = np.where(is_delta, pdf_d, pdf_s)
     weight = np.where(is_delta[:, None], w_d, w_s)

@@ -207,9 +207,9 @@ def test_thin_lens_and_orthographic_agree_with_cycles(scene, camera_kind):
 def test_glossy_metal_and_mix_floors_agree_with_cycles(scene, floor):
     """The square-area scene with a non-diffuse floor: Glossy BSDF (GGX, roughness 0.5) ->
     core Glossy, Principled metallic 1 (GGX, roughness 0.4) -> core Principled, Mix Shader
-    of Diffuse and Glossy -> core Mix. (Multiscatter GGX and the Principled dielectric coat
-    are left out: the core's single-scattering GGX and layering differ there, see the report
-    in the exporter's warnings.)"""
+    of Diffuse and Glossy -> core Mix. (The Glossy BSDF's Multiscatter GGX is left out: the
+    core's Glossy is single-scattering GGX, the exporter warns; the Principled BSDF's layering
+    and Multiscatter GGX are checked in test_principled_furnace.py.)"""
     try:
         scene.render.engine = "CYCLES"
     except TypeError:

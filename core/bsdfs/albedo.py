@@ -1,0 +1,184 @@
+"""Directional albedo tables of GGX and the energy bookkeeping Cycles' Principled BSDF
+(Blender >= 4.0) and its 'Multiscatter GGX' build on them.
+
+Tables (our own numbers: midpoint quadrature over microfacet normals, `build()`; stored in
+albedo_tables.npz next to this file and rebuilt when it is missing), on Cycles' grids and
+read with its multilinear interpolation, so the approximations match Cycles' too:
+  E(r, mu)        32 x 32: albedo of white single-scattering GGX (height-correlated Smith),
+                  roughness r = x / 31, mu = cos(view) = y / 31 (both clamped to >= 1e-4)
+  Eavg(r)         32: its cosine-weighted average over mu, 2 int E(r, mu) mu dmu
+  S(r, mu, z)     16 x 16 x 16: mean over visible normals h (sampled from mu) of the real
+                  dielectric Fresnel remapped to [0, 1], (F(mu_h, eta) - F0) / (1 - F0),
+                  a sample that reflects below the horizon counting 0; eta = (1 + z^2) /
+                  (1 - z^2), z = k / 15 in [1e-4, 0.99]. mix(F0, 1, S) is the specular
+                  layer's albedo Cycles subtracts from the diffuse base below it.
+Energy compensation (Kulla-Conty as Cycles applies it): a lobe with average Fresnel Fss is
+scaled by 1 + Fms (1 - E) / E, Fms = Fss Eavg / (1 - Fss (1 - Eavg)), E at the view
+direction (the one towards the camera), so a white lobe reflects everything it would
+without the energy lost between microfacets."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "albedo_tables.npz")
+N_E, N_S = 32, 16
+_TABLES = None
+
+
+def F0_from_ior(eta):
+    return ((eta - 1.0) / (eta + 1.0)) ** 2
+
+
+def ior_from_F0(f0):
+    s = np.sqrt(np.clip(f0, 0.0, 0.99))
+    return (1.0 + s) / (1.0 - s)
+
+
+def fresnel_Fss(eta):
+    """Cosine-weighted average of the dielectric Fresnel reflectance (Kulla and Conty's fit,
+    as Cycles uses it), for a relative IOR eta."""
+    eta = np.asarray(eta, np.float64)
+    inside = 0.997118 + eta * (0.1014 - eta * (0.965241 + eta * 0.130607))
+    return np.where(eta < 1.0, inside, (eta - 1.0) / (4.08567 + 1.00071 * eta))
+
+
+def fms(fss, eavg):
+    """Average Fresnel of the light that scatters more than once between microfacets."""
+    return fss * eavg / (1.0 - fss * (1.0 - eavg))
+
+
+def _axis(t, n):
+    """Index and weight of the lower grid point of t in [0, 1] on an n-point grid."""
+    x = np.clip(t, 0.0, 1.0) * (n - 1)
+    i = np.minimum(x.astype(np.int64), n - 1)
+    return i, np.minimum(i + 1, n - 1), x - i
+
+
+def lookup(table, *coords):
+    """Multilinear interpolation of a table (axes in the order of coords, the last axis
+    first in memory as in Cycles: table[z, y, x]) at coords in [0, 1] (clamped)."""
+    coords = [np.asarray(c, np.float64) for c in coords]
+    out = np.zeros(np.broadcast(*coords).shape)
+    axes = [_axis(c, n) for c, n in zip(coords, reversed(table.shape))]
+    for corner in range(1 << len(coords)):
+        w, idx = 1.0, []
+        for k, (i0, i1, t) in enumerate(axes):
+            hi = (corner >> k) & 1
+            idx.append(i1 if hi else i0)
+            w = w * (t if hi else 1.0 - t)
+        out += w * table[tuple(reversed(idx))]
+    return out
+
+
+def tables():
+    global _TABLES
+    if _TABLES is None:
+        if os.path.exists(PATH):
+            with np.load(PATH) as d:
+                _TABLES = {k: d[k] for k in d.files}
+        else:
+            _TABLES = build()
+            try:
+                np.savez(PATH, **_TABLES)
+            except OSError:
+                pass            # a read-only install computes them once per process
+    return _TABLES
+
+
+def ggx_E(rough, mu):
+    return lookup(tables()["E"], rough, mu)
+
+
+def ggx_Eavg(rough):
+    return lookup(tables()["Eavg"], rough)
+
+
+def dielectric_S(rough, mu, eta):
+    """Table S at the specular layer's IOR (eta < 1 reads the table of 1 / eta)."""
+    eta = np.asarray(eta, np.float64)
+    e = np.where(eta < 1.0, 1.0 / np.maximum(eta, 1e-6), eta)
+    return lookup(tables()["S"], rough, mu, np.sqrt(np.abs((e - 1.0) / (e + 1.0))))
+
+
+def ms_scale(rough, mu, fss):
+    """Multiscatter energy factor 1 + Fms (1 - E) / E of a lobe with average Fresnel fss
+    ((n,) or (n, 3)), view cosine mu, and the darkening E + Fms (1 - E) (the factor over
+    E, the part of the layer's albedo Cycles takes from the layers below)."""
+    E = np.maximum(ggx_E(rough, mu), 1e-4)
+    f = fms(fss, ggx_Eavg(rough) if np.ndim(fss) == 1 else ggx_Eavg(rough)[:, None])
+    if np.ndim(fss) == 2:
+        E = E[:, None]
+    return 1.0 + f * (1.0 - E) / E, E + f * (1.0 - E)
+
+
+def metal_scale(color, rough, mu, multiscatter):
+    """Energy factor K_m (n, 3) of the Principled metal (Schlick F0 = colour, Cycles' F82
+    with a white tint: average Fresnel F0 + (1 - F0) / 21) at view cosine mu; 1 in rows
+    without Multiscatter GGX."""
+    k, _ = ms_scale(rough, np.clip(mu, 0.0, 1.0), color + (1.0 - color) / 21.0)
+    return np.where(np.asarray(multiscatter, bool)[:, None], k, 1.0)
+
+
+# ---------------------------------------------------------------- building the tables
+
+def _h_terms(rough, mu, n):
+    """Quadrature over microfacet normals h for view cosine mu: per node the measure
+    D(h) dh (tan^2 theta_h = alpha^2 xi / (1 - xi), xi = 1 - s^2 on a midpoint grid
+    n x n in (s, phi), phi in [0, pi) by symmetry), wo.h, G1(wo) and G2 of the mirrored
+    direction (0 below the horizon). A grid over the sampler's random numbers instead
+    aliases with the thin band of samples lost below the horizon (0.2% off at
+    roughness 0.2)."""
+    from . import microfacet as mf
+    alpha = max(float(rough), 1e-4) ** 2
+    a2 = alpha * alpha
+    s, phi = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(n) + 0.5) / n * np.pi, indexing="ij")
+    s, phi = s.ravel(), phi.ravel()
+    xi = 1.0 - s * s
+    ch = 1.0 / np.sqrt(1.0 + a2 * xi / np.maximum(1.0 - xi, 1e-300))
+    sh = np.sqrt(np.maximum(0.0, 1.0 - ch * ch))
+    so = np.sqrt(max(0.0, 1.0 - mu * mu))
+    woh = so * sh * np.cos(phi) + mu * ch
+    wr_z = 2.0 * woh * ch - mu
+    ok = (woh > 0) & (wr_z > 0)
+    measure = 2.0 * s / ch                    # D(h) dh per unit grid cell
+    g2 = np.where(ok, mf.G2(mu, np.maximum(wr_z, 1e-12), a2), 0.0)
+    return measure, np.clip(woh, 0.0, 1.0), mf.G1(mu, a2), g2, ok
+
+
+def _grid(n):
+    return np.clip(np.arange(n) / (n - 1), 1e-4, 1.0)
+
+
+def _E(rough, mu, n):
+    measure, woh, _, g2, _ = _h_terms(rough, mu, n)
+    return float(np.mean(measure * woh / mu * g2))
+
+
+def build(n=384, n_mu_avg=48):
+    """Compute the tables (a minute or two in numpy)."""
+    from . import microfacet as mf
+    rough_e, mu_e = _grid(N_E), _grid(N_E)
+    E = np.array([[_E(r, m, n) for r in rough_e] for m in mu_e])
+    x, wq = np.polynomial.legendre.leggauss(n_mu_avg)
+    mus = 0.5 * (x + 1.0)
+    Eavg = np.array([sum(w * m * _E(r, m, n // 2) for m, w in zip(mus, wq)) for r in rough_e])
+    rough_s, mu_s = _grid(N_S), _grid(N_S)
+    etas = ior_from_F0(np.clip(np.arange(N_S) / (N_S - 1), 1e-4, 0.99) ** 4)
+    S = np.zeros((N_S, N_S, N_S))
+    for j, m in enumerate(mu_s):
+        for i, r in enumerate(rough_s):
+            measure, woh, g1, _, ok = _h_terms(r, m, n // 2)
+            vndf = np.where(ok, measure * g1 * woh / m, 0.0)      # visible normals' density
+            for k, eta in enumerate(etas):
+                F, _ = mf.fresnel_dielectric(woh, np.ones_like(woh), np.full_like(woh, eta))
+                f0 = F0_from_ior(eta)
+                S[k, j, i] = np.mean(vndf * np.clip((F - f0) / (1.0 - f0), 0.0, 1.0))
+    return {"E": np.clip(E, 0, 1), "Eavg": np.clip(Eavg, 0, 1), "S": np.clip(S, 0, 1)}
+
+
+if __name__ == "__main__":      # python -m core.bsdfs.albedo: rebuild the stored tables
+    t = build()
+    np.savez(PATH, **t)
+    print({k: v.shape for k, v in t.items()}, "->", PATH)

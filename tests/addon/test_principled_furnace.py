@@ -1,0 +1,111 @@
+"""The Principled BSDF against Cycles in a white furnace, both rendered in this process.
+
+A smooth-shaded UV sphere (128 x 64 segments, radius 1) with a Principled BSDF of base
+colour 0.8 (other inputs default: IOR 1.5, Specular IOR Level 0.5, Multiscatter GGX) in a
+uniform white world (strength 1), seen through an orthographic camera (2.2 m wide), so a
+pixel at distance r from the centre sees the sphere at view cosine sqrt(1 - r^2). A
+convex object in a furnace sees only the world: one bounce decides the image, and it
+holds the whole layering (the specular layer's Fresnel, what the diffuse base keeps, the
+energy Multiscatter GGX gives back). Compared: the mean over the sphere's pixels (r < 0.95)
+and over a rim ring (0.8 < r < 0.95, view angles 53-72 degrees), for roughness 0, 0.25,
+0.5, 1 and metallic 0, 1, Duality PT and BPT against Cycles. Pass: within 1% of Cycles
+plus 3 standard errors of the difference (measured over REPS seeds per engine).
+
+Measured in bpy 5.0 (Duality / Cycles, sphere; PT, BPT agree within 0.1%):
+    roughness       0       0.25    0.5     1
+    metallic 0      0.999   0.999   1.000   1.000
+    metallic 1      1.000   0.999   0.998   0.995
+Before the Cycles layering the dielectric rows were 0.914, 0.914, 0.903, 0.868 and the
+metal rows 0.996, 0.992, 0.905, 0.493 (single scattering, and a smooth metal mirror
+without the Schlick rim). Light tracing is left to the core tests (tests/test_material_renders.py):
+it cannot see the world through a delta lobe and is heavy-tailed through the sharp ones.
+In Blender < 4.0 Cycles' Principled is a different (Disney) model: skipped there."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import bpy_scenes as S  # noqa: E402
+
+SIZE = 32
+SPP = 48
+REPS = (1, 2, 3)
+COMBOS = [(r, m) for m in (0.0, 1.0) for r in (0.0, 0.25, 0.5, 1.0)]
+WIDTH = 2.2
+
+
+def _furnace(rough, metal):
+    sc = S.empty_scene(SIZE, SIZE)
+    mat = bpy.data.materials.new("principled")
+    if mat.node_tree is None:                 # Blender < 5 creates materials without nodes
+        mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    node = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    node.distribution = "MULTI_GGX"
+    node.inputs["Base Color"].default_value = (0.8, 0.8, 0.8, 1.0)
+    node.inputs["Roughness"].default_value = rough
+    node.inputs["Metallic"].default_value = metal
+    nt.links.new(node.outputs[0], out.inputs["Surface"])
+    S.sphere_mesh("ball", 1.0, material=mat, segments=128, rings=64)
+    S._world_background((1.0, 1.0, 1.0), 1.0)
+    cam = S.camera((0, 0, 10), (0, 0, 0))
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = WIDTH
+    return sc
+
+
+def _masks():
+    c = (np.arange(SIZE) + 0.5) / SIZE * WIDTH - WIDTH / 2
+    r = np.hypot(*np.meshgrid(c, c))
+    return {"sphere": r < 0.95, "rim": (r > 0.8) & (r < 0.95)}
+
+
+def _cycles(sc, seed):
+    sc.render.engine = "CYCLES"
+    c = sc.cycles
+    c.device, c.samples, c.seed = "CPU", SPP, seed
+    c.use_adaptive_sampling = c.use_denoising = False
+    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+    c.pixel_filter_type = "BOX"
+    c.caustics_reflective = c.caustics_refractive = True
+    c.blur_glossy = 0.0
+    sc.render.threads_mode, sc.render.threads = "FIXED", 2
+    return S.rgb(S.render_to_exr(sc, f"cycles_{seed}"), "ViewLayer", "Combined").mean(-1)
+
+
+def _duality(sc, seed, integrator):
+    sc.render.engine = "DUALITY"
+    d = sc.duality
+    d.integrator, d.samples, d.max_length, d.seed = integrator, SPP, 3, seed
+    d.strategy_passes = False
+    return S.rgb(S.render_to_exr(sc, f"duality_{seed}"), "ViewLayer", "Combined").mean(-1)
+
+
+def _stats(images, mask):
+    x = np.array([im[mask].mean() for im in images])
+    return x.mean(), x.std(ddof=1) / np.sqrt(len(x))
+
+
+@pytest.mark.parametrize("rough,metal", COMBOS)
+def test_principled_furnace_matches_cycles(scene, rough, metal):
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    if bpy.app.version < (4, 0, 0):
+        pytest.skip("Blender < 4.0: Cycles' Principled BSDF is the older Disney-based model")
+    sc = _furnace(rough, metal)
+    from addon.engine import LAST_RENDER
+    cyc = [_cycles(sc, s) for s in REPS]
+    for integrator in ("PT", "BPT"):
+        dual = [_duality(sc, s, integrator) for s in REPS]
+        assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
+        for where, mask in _masks().items():
+            (md, sd), (mc, sc_) = _stats(dual, mask), _stats(cyc, mask)
+            tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
+            assert abs(md - mc) <= tol, (f"roughness {rough} metallic {metal} {integrator} {where}: Duality {md:.4f} "
+                                         f"vs Cycles {mc:.4f} (ratio {md / mc:.4f}, tolerance {tol:.4f})")
