@@ -86,7 +86,7 @@ class _Table:
         from .bsdfs.microfacet import ALPHA_DELTA
         r = dict(kind=bsdfs.DIFFUSE, color=(0.0, 0.0, 0.0), ior=1.0, alpha=0.0, metallic=0.0,
                  transmission=0.0, specular=1.0, transmission_only=False, mix_a=0, mix_b=0, mix_factor=0.0,
-                 multiscatter=False)
+                 multiscatter=False, principled_v1=False)
         if isinstance(b, Black):
             return r    # a black diffuse surface: one BSDF kind less to dispatch over
         if isinstance(b, Mix):
@@ -114,9 +114,10 @@ class _Table:
             alpha = float(b.roughness) ** 2
             met, tr = float(b.metallic), float(b.transmission)
             r.update(kind=bsdfs.PRINCIPLED, alpha=alpha, ior=float(b.ior), metallic=met,
-                     transmission=tr, specular=float(b.specular), multiscatter=bool(b.multiscatter))
+                     transmission=tr, specular=float(b.specular), multiscatter=bool(b.multiscatter),
+                     principled_v1=bool(b.v1))
             rough = alpha >= ALPHA_DELTA
-            if met == 1.0:      # the pure lobes have their own kinds (cheaper, delta when smooth)
+            if met == 1.0 and not b.v1:   # the pure lobes have their own kinds (cheaper, delta when smooth)
                 # the mirror's metallic 1: the Principled metal's Schlick tint
                 r.update(kind=bsdfs.CONDUCTOR if rough else bsdfs.MIRROR, metallic=0.0 if rough else 1.0)
             elif tr == 1.0:
@@ -131,7 +132,7 @@ class _Table:
                              col("alpha", np.float32), col("metallic", np.float32), col("transmission", np.float32),
                              col("specular", np.float32), col("transmission_only", bool), col("mix_a", np.int32),
                              col("mix_b", np.int32), col("mix_factor", np.float32),
-                             multiscatter=col("multiscatter", bool))
+                             multiscatter=col("multiscatter", bool), principled_v1=col("principled_v1", bool))
         # pure delta: delta kinds, and Mixes whose weighted components are all pure delta
         d = p.delta_only.copy()
         for _ in range(len(R)):

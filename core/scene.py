@@ -90,7 +90,9 @@ class Principled:
     blended to a rough conductor by `metallic` and to rough glass by `transmission`.
     `specular` scales the layer's F0 (Blender's Specular IOR Level x 2: 1.0 = the IOR's own
     Fresnel); `multiscatter`: distribution 'Multiscatter GGX' (Blender's default) rather
-    than 'GGX'. Emission is Material.emission."""
+    than 'GGX'. `v1`: the Principled BSDF of Blender < 4.0 instead (Disney diffuse, an
+    unlayered specular lobe of F0 0.04 x `specular`, no energy compensation).
+    Emission is Material.emission."""
     base_color: Sequence[float] = (0.8, 0.8, 0.8)
     metallic: float = 0.0
     roughness: float = 0.5
@@ -98,6 +100,7 @@ class Principled:
     transmission: float = 0.0
     specular: float = 1.0
     multiscatter: bool = True
+    v1: bool = False
 
     @property
     def color(self):

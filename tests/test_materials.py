@@ -92,6 +92,7 @@ MATERIALS = {
     # Multiscatter GGX: view-dependent energy factors (the adjoint differs from radiance mode)
     "plastic.5ms": (bsdfs.PRINCIPLED, dict(alpha=0.5 ** 2, metallic=0.3, multiscatter=True)),
     "cond.5ms": (bsdfs.CONDUCTOR, dict(alpha=0.5 ** 2, multiscatter=True)),
+    "princ.5v1": (bsdfs.PRINCIPLED, dict(alpha=0.5 ** 2, metallic=0.3, transmission=0.2, principled_v1=True)),
     "mix": ("mix", ("cond.3", "diffuse", 0.6)),
     "mixdelta": ("mix", ("mirror", "glass.3", 0.5)),
     "diffuse": (bsdfs.DIFFUSE, {}),
@@ -99,7 +100,8 @@ MATERIALS = {
 }
 
 SAMPLED = ["cond.05", "cond.3", "cond.8", "glass.05", "glass.3", "glass.8", "glass.3w", "glass.05w", "refr.3",
-           "princ.3", "princ.8", "princ0", "plastic.05", "plastic.5ms", "cond.5ms", "mix", "mixdelta"]
+           "princ.3", "princ.8", "princ0", "plastic.05", "plastic.5ms", "cond.5ms", "princ.5v1",
+           "mix", "mixdelta"]
 ANGLES = [(0, 1, 0), (45, 1, 20), (80, 1, 0), (60, -1, 0), (85, -1, 20)]
 CASES = [(name, th, side, tilt) for name in SAMPLED for th, side, tilt in ANGLES]
 # chi-square and binomial per hemisphere (the counts that ran are below M)
@@ -335,7 +337,7 @@ PRINCIPLED_ANGLES = [(0, 1), (60, 1), (85, 1), (45, -1), (85, -1)]
 # white Multiscatter Principled keeps (nearly) all energy: (metallic, roughness, view angle)
 WHITE_PRINCIPLED = [(met, r, th) for met in (0.0, 1.0) for r in (0.25, 0.5, 1.0) for th in (0, 45, 70)]
 M_FURNACE = (len(FURNACE_ROUGH) * len(FURNACE_THETA) + 1 + 2 * len(DIELECTRIC_CASES)
-             + 2 * len(PRINCIPLED_EDGES) * len(PRINCIPLED_ANGLES) + 2 * 3 + 2 + 2 * 2 * 2 + len(WHITE_PRINCIPLED))
+             + 2 * len(PRINCIPLED_EDGES) * len(PRINCIPLED_ANGLES) + 2 * 3 + 2 + 2 * 2 * 2 + len(WHITE_PRINCIPLED) + 4)
 Z_FURNACE = stats.norm.isf(0.01 / (2 * M_FURNACE))
 
 
@@ -500,6 +502,21 @@ def test_principled_pure_lobes_are_the_pure_bsdfs(rough):
                 e1, s1, *_ = white_albedo(pr, th, 1, mode, 11)
                 e2, s2, *_ = white_albedo(pure, th, 1, mode, 12)
                 assert abs(e1 - e2) <= Z_FURNACE * np.hypot(s1, s2), f"{kw} at {th} deg mode {mode}: {e1:.5f} vs {e2:.5f}"
+
+
+@pytest.mark.parametrize("theta", (0, 45, 70, 85))
+def test_white_furnace_principled_v1_smooth(theta):
+    """Blender < 4.0's Principled at roughness 0, base colour 1: the mirror reflects the
+    real Fresnel F of IOR 1.5 (F0 0.04 at Specular 0.5) and, not layered, the Disney diffuse
+    adds (1 - FV / 2)(1 - 1/42) (its Lambert part, FL averaged over the hemisphere; no
+    retro-reflection at roughness 0): the albedo exceeds 1 towards grazing, as Cycles 3.x's
+    does (no energy conservation in that model)."""
+    m = params(bsdfs.PRINCIPLED, N_FURNACE, color=(1, 1, 1), alpha=0.0, principled_v1=True)
+    est, se, *_ = white_albedo(m, theta, 1, bsdfs.RADIANCE, 16)
+    mu = np.cos(np.radians(theta))
+    F, _ = mf.fresnel_dielectric(np.array([mu]), np.ones(1), np.full(1, 1.5))
+    ref = float(F[0]) + (1 - 0.5 * (1 - mu) ** 5) * (1 - 1 / 42)
+    assert abs(est - ref) <= Z_FURNACE * se + 2e-4, f"{theta} deg: albedo {est:.5f} vs {ref:.5f} (se {se:.2g})"
 
 
 @pytest.mark.parametrize("met,rough,theta", WHITE_PRINCIPLED)

@@ -388,10 +388,12 @@ class MaterialReader:
         if ignored:
             self.note(node, f"Principled {', '.join(ignored)} not supported by the core yet; ignored")
         dist = getattr(node, "distribution", "GGX")
-        if trans > 0:     # the core compensates the specular layer and the metal, not the glass
+        import bpy
+        v1 = bpy.app.version < (4, 0, 0)      # Cycles' older (Disney-based) Principled
+        if trans > 0 or v1:   # the core compensates Blender 4's specular layer and metal, not the glass
             self.multiscatter(node, dist, rough)
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
-                          transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX")
+                          transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX", v1=v1)
         return Shade(bsdf, emission, img, attr)
 
     def multiscatter(self, node, dist, rough):

@@ -70,6 +70,7 @@ class BsdfParams:
     delta_only: np.ndarray = None         # (n,) bool: the material has no non-delta lobe
     multiscatter: np.ndarray = None       # (n,) bool: Multiscatter GGX energy compensation
                                           # (PRINCIPLED; CONDUCTOR with the Principled metal's F)
+    principled_v1: np.ndarray = None      # (n,) bool: PRINCIPLED as Blender < 4.0 defines it
     table: "BsdfParams" = None            # MIX: every material's parameters (not per row)
 
     def __post_init__(self):
@@ -77,7 +78,8 @@ class BsdfParams:
         zero = lambda dt: np.zeros(n, dt)
         for name, dt in (("alpha", np.float32), ("metallic", np.float32), ("transmission", np.float32),
                          ("transmission_only", bool), ("mix_a", np.int32), ("mix_b", np.int32),
-                         ("mix_factor", np.float32), ("multiscatter", bool)):
+                         ("mix_factor", np.float32), ("multiscatter", bool),
+                         ("principled_v1", bool)):
             if getattr(self, name) is None:
                 setattr(self, name, zero(dt))
         if self.specular is None:

@@ -113,10 +113,14 @@ def reflection_pdf(wo, wi, a2):
     return np.where(ok & (woh > 0), pdf, 0.0), h, woh, ok
 
 
-def reflection_f(wo, wi, a2):
-    """D G2 / (4 |wo.z| |wi.z|) (no Fresnel) and the half vector's wo.h."""
+def reflection_f(wo, wi, a2, separable=None):
+    """D G2 / (4 |wo.z| |wi.z|) (no Fresnel) and the half vector's wo.h; in rows
+    `separable` the separable Smith G1(wo) G1(wi) replaces G2 (Cycles before 4.0)."""
     _, h, woh, ok = reflection_pdf(wo, wi, a2)
-    f = D(h[:, 2], a2) * G2(wo[:, 2], wi[:, 2], a2) / (4.0 * np.where(ok, wo[:, 2] * wi[:, 2], 1))
+    G = G2(wo[:, 2], wi[:, 2], a2)
+    if separable is not None and np.any(separable):
+        G = np.where(separable, G1(wo[:, 2], a2) * G1(np.maximum(wi[:, 2], 1e-12), a2), G)
+    f = D(h[:, 2], a2) * G / (4.0 * np.where(ok, wo[:, 2] * wi[:, 2], 1))
     return np.where(ok, f, 0.0), woh
 
 

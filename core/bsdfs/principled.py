@@ -18,6 +18,12 @@ direction). Emission is the material's, not the BSDF's. Unlike Cycles, the glass
 reflection is tinted, it has no energy compensation, and there is no sheen, coat,
 subsurface or anisotropy.
 
+Rows `principled_v1` follow Blender < 4.0 (Cycles' Principled v1, see _At._v1): not
+layered, f = (1-m)(1-t) c / pi Disney(wg, ws) + (1 - (1-m) t) F_1(wg.h) D G1 G1 / (4 ..)
++ glass, with F_1 = mix(F0, 1, the real Fresnel of the IOR of 0.04 specular remapped to
+[0, 1]), F0 = 0.04 specular (1-m) + c m; reciprocal, and its albedo exceeds 1 towards
+grazing (1.28 white at 85 degrees, roughness 0), as Cycles 3.x's does.
+
 Lobes diffuse D, specular S, metal M, glass T are picked with probabilities proportional
 to (1-m)(1-t) B(wg) mean(c), (1-m)(1-t) A_s(wg), m max(mean Schlick(c, wg.n), 1e-3),
 (1-m) t mean(c) (zero only where that lobe's f is zero); the density of a non-delta sample
@@ -29,7 +35,7 @@ import numpy as np
 
 from ..geometry import dot, stack3
 from ..sampling import cosine_hemisphere
-from . import IMPORTANCE
+from . import IMPORTANCE, RADIANCE
 from . import albedo
 from . import dielectric
 from . import microfacet as mf
@@ -73,31 +79,65 @@ class _At:
         self.fss_c = self.f0 + (1 - self.f0) * np.clip((albedo.fresnel_Fss(self.eta_c) - F0_eta)
                                                         / np.maximum(1 - F0_eta, 1e-9), 0.0, 1.0)
         self.ms = m.multiscatter.astype(bool)
+        # specular weight and F0 (RGB; column-major like the vector batches)
+        self.w_s, self.f0c = self.w_b, np.asfortranarray(np.repeat(self.f0[:, None], 3, 1))
+        self.v1 = m.principled_v1.astype(bool)
+        if self.v1.any():
+            self._v1(m, met)
         cz = self.wo[:, 2]
         self.base_o, self.kc_o, self.km_o, a_c = self.view(cz)
         cmean = self.color.mean(1)
         # lobe energies (N, 4), column-major like the vector batches (P is read by column)
-        e = np.stack([self.w_b * self.base_o * cmean, self.w_b * np.maximum(a_c, 1e-3) * self.has_c,
+        e = np.stack([self.w_b * self.base_o * cmean, self.w_s * np.maximum(a_c, 1e-3) * self.has_c,
                       self.w_m * np.maximum(mf.schlick(self.color, cz).mean(1), 1e-3), self.w_t * cmean]).T
         tot = e.sum(1, keepdims=True)
         self.P = np.where(tot > 0, e / np.where(tot > 0, tot, 1), 0.0)
+
+    def _v1(self, m, met):
+        """Blender < 4.0 (Cycles' Principled v1) in rows v1: no layering, a Disney diffuse
+        base, one specular lobe of weight 1 - (1-m) t for the coat and the metal with F0
+        0.04 specular (1 - m) + c m (RGB) remapped on the real Fresnel of the IOR of
+        0.04 specular, separable Smith G1 G1, no energy compensation."""
+        v1 = self.v1
+        f0 = np.minimum(0.04 * m.specular.astype(np.float64), 1.0)
+        eta = albedo.ior_from_F0(f0)
+        self.eta_c, self.f0 = np.where(v1, eta, self.eta_c), np.where(v1, f0, self.f0)
+        self.has_c = np.where(v1, (f0 > 0) | (met > 0), self.has_c)
+        self.f0c = np.where(v1[:, None], f0[:, None] * (1 - met[:, None]) + self.color * met[:, None], self.f0c)
+        self.w_s = np.where(v1, 1.0 - self.w_t, self.w_b)
+        self.w_m = np.where(v1, 0.0, self.w_m)
+        self.ms = self.ms & ~v1
 
     def view(self, mu):
         """At view cosine mu: the base's weight B, the specular and metal energy factors
         K_s (n,) and K_m (n, 3), and the specular layer's albedo A_s."""
         mu = np.clip(mu, 0.0, 1.0)
-        k_c, dark = albedo.ms_scale(self.rough, mu, self.fss_c)
-        k_m = albedo.metal_scale(self.color, self.rough, mu, self.ms)
-        k_c, dark = np.where(self.ms, k_c, 1.0), np.where(self.ms, dark, 1.0)
-        a_c = dark * (self.f0 + (1 - self.f0) * albedo.dielectric_S(self.rough, mu, self.eta_c)) * self.has_c
-        return np.clip(1.0 - a_c, 0.0, 1.0), k_c, k_m, a_c
+        k_c = dark = k_m = 1.0            # plain GGX (and v1): no energy factors
+        if self.ms.any():
+            k_c, dark = albedo.ms_scale(self.rough, mu, self.fss_c)
+            k_c, dark = np.where(self.ms, k_c, 1.0), np.where(self.ms, dark, 1.0)
+            if (self.w_m > 0).any():
+                k_m = albedo.metal_scale(self.color, self.rough, mu, self.ms)
+        f0 = self.f0c.mean(1)
+        a_c = dark * (f0 + (1 - f0) * albedo.dielectric_S(self.rough, mu, self.eta_c)) * self.has_c
+        base = np.where(self.v1, 1.0, np.clip(1.0 - a_c, 0.0, 1.0))   # v1: not layered
+        return base, k_c, k_m, a_c
 
     def coat(self, cos):
-        """Fresnel of the specular layer: Cycles' F0-remapped real Fresnel of eta_c."""
+        """Fresnel (n, 3) of the specular lobe: Cycles' F0-remapped real Fresnel of eta_c."""
         F, _ = mf.fresnel_dielectric(np.abs(cos), np.ones_like(self.eta_c), self.eta_c)
         F0_eta = albedo.F0_from_ior(self.eta_c)
         s = np.clip((F - F0_eta) / np.maximum(1 - F0_eta, 1e-9), 0.0, 1.0)
-        return (self.f0 + (1 - self.f0) * s) * self.has_c
+        return (self.f0c + (1 - self.f0c) * s[:, None]) * self.has_c[:, None]
+
+
+def disney_diffuse(cos_o, cos_i, cos_oi, rough):
+    """Cycles' Principled v1 diffuse over c / pi: (1 - FV/2)(1 - FL/2) + retro-reflection
+    R (FL + FV + FL FV (R - 1)), R = roughness (1 + wo.wi), F = (1 - cos)^5. Symmetric."""
+    fo = (1.0 - np.clip(cos_o, 0.0, 1.0)) ** 5
+    fi = (1.0 - np.clip(cos_i, 0.0, 1.0)) ** 5
+    rr = rough * (cos_oi + 1.0)
+    return (1 - 0.5 * fo) * (1 - 0.5 * fi) + rr * (fo + fi + fo * fi * (rr - 1.0))
 
 
 def _smooth_f_pdf(a: _At, wi, mode):
@@ -105,11 +145,13 @@ def _smooth_f_pdf(a: _At, wi, mode):
     wo = a.wo
     refl = wi[:, 2] > 0
     base, k_c, k_m, _ = (a.base_o, a.kc_o, a.km_o, None) if mode != IMPORTANCE else a.view(wi[:, 2])
+    if a.v1.any():
+        base = np.where(a.v1, disney_diffuse(wo[:, 2], wi[:, 2], dot(wo, wi), a.rough), base)
     f = a.color * (a.w_b * base * INV_PI * refl)[:, None]
     pdf = a.P[:, 0] * np.maximum(wi[:, 2], 0) * INV_PI
     r_pdf, _, woh, _ = mf.reflection_pdf(wo, wi, a.a2)
-    r_f, _ = mf.reflection_f(wo, wi, a.a2)
-    f_sm = (a.w_b * k_c * a.coat(woh) * r_f)[:, None] + (a.w_m * r_f)[:, None] * k_m * mf.schlick(a.color, woh)
+    r_f, _ = mf.reflection_f(wo, wi, a.a2, a.v1)
+    f_sm = (a.w_s * k_c * r_f)[:, None] * a.coat(woh) + (a.w_m * r_f)[:, None] * k_m * mf.schlick(a.color, woh)
     f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, np.zeros(len(wo), bool), mode)
     f_sm = f_sm + a.color * (a.w_t * f_t)[:, None]
     pdf_sm = (a.P[:, 1] + a.P[:, 2]) * r_pdf + a.P[:, 3] * pdf_t
@@ -163,7 +205,7 @@ def sample(wg, ns, ng, m, u, mode):
     pdf_d, _ = _delta_pdf(a, wi)
     inv = 1.0 / np.where(pl > 0, pl, 1)
     scale_t = np.where(t_refl, 1.0, 1.0 if mode == IMPORTANCE else eta * eta)
-    w_d = np.where((lobe == 1)[:, None], (a.w_b * a.kc_o * a.coat(wo[:, 2]) * inv)[:, None],
+    w_d = np.where((lobe == 1)[:, None], (a.w_s * a.kc_o * inv)[:, None] * a.coat(wo[:, 2]),
                    np.where((lobe == 2)[:, None], (a.w_m * inv)[:, None] * a.km_o * mf.schlick(a.color, wo[:, 2]),
                             a.color * (a.w_t * scale_t * inv)[:, None]))
     pdf = np.where(is_delta, pdf_d, pdf_s)
@@ -188,12 +230,13 @@ def evaluate(wg, ws, ns, ng, m, mode):
 
 
 def pdf(wg, ws, ns, ng, m, delta):
-    _, p, a, wi = _f_pdf(wg, ws, ns, ng, m, IMPORTANCE)
+    # densities do not depend on the mode; RADIANCE reads the energy factors at wg only
+    _, p, a, wi = _f_pdf(wg, ws, ns, ng, m, RADIANCE)
     pd, _ = _delta_pdf(a, wi)
     return np.where(delta, np.where(a.wo_ok, pd, 0.0), p)
 
 
 def eval_pdf(wg, ws, ns, ng, m, mode):
     f, fwd, _, _ = _f_pdf(wg, ws, ns, ng, m, mode)
-    rev = _f_pdf(ws, wg, ns, ng, m, mode)[1]
+    rev = _f_pdf(ws, wg, ns, ng, m, RADIANCE)[1]
     return f, fwd, rev

@@ -1,6 +1,7 @@
 """The add-on's bpy tests again, inside the system's Blender binary (Debian 12: Blender 3.4),
 so the feature checks for older APIs (calc_normals_split, use_auto_smooth, Principled socket
-names, area lights in P / (4A), scene.node_tree compositing) run on a real older Blender.
+names, area lights in P / (4A), scene.node_tree compositing) run on a real older Blender,
+and its Cycles' older Principled BSDF against the core's model of it.
 
 The add-on is imported from this checkout (not from the packaged zip: that is the e2e
 test's job); pytest and numpy come from this venv, which only works when Blender runs the
@@ -17,7 +18,8 @@ import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_cycles_agreement.py"]
+SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_cycles_agreement.py",
+          "test_principled_furnace.py"]
 
 
 def _blender_python(blender):

@@ -19,7 +19,14 @@ Before the Cycles layering the dielectric rows were 0.914, 0.914, 0.903, 0.868 a
 metal rows 0.996, 0.992, 0.905, 0.493 (single scattering, and a smooth metal mirror
 without the Schlick rim). Light tracing is left to the core tests (tests/test_material_renders.py):
 it cannot see the world through a delta lobe and is heavy-tailed through the sharp ones.
-In Blender < 4.0 Cycles' Principled is a different (Disney) model: skipped there."""
+
+Blender < 4.0 (Debian's 3.4, through test_in_system_blender.py) has Cycles' older,
+Disney-based Principled (GGX by default, Specular 0.5 = F0 0.04, no layering), which the
+exporter selects there (core Principled v1); Cycles 3.4 gives 0.839-0.856 for metallic 0.
+Measured in Blender 3.4 (PT; BPT within 0.1%):
+    metallic 0      0.999   0.999   1.000   1.000
+    metallic 1      1.000   0.998   0.998   0.994
+(the Blender 4 model there: 0.966, 0.949, 0.937, 0.917 and 1.053 for the metal at 1)."""
 from __future__ import annotations
 
 import numpy as np
@@ -45,7 +52,8 @@ def _furnace(rough, metal):
     nt.nodes.clear()
     out = nt.nodes.new("ShaderNodeOutputMaterial")
     node = nt.nodes.new("ShaderNodeBsdfPrincipled")
-    node.distribution = "MULTI_GGX"
+    # Blender's default: Multiscatter GGX from 4.0 on, GGX before
+    node.distribution = "MULTI_GGX" if bpy.app.version >= (4, 0, 0) else "GGX"
     node.inputs["Base Color"].default_value = (0.8, 0.8, 0.8, 1.0)
     node.inputs["Roughness"].default_value = rough
     node.inputs["Metallic"].default_value = metal
@@ -96,8 +104,6 @@ def test_principled_furnace_matches_cycles(scene, rough, metal):
         scene.render.engine = "CYCLES"
     except TypeError:
         pytest.skip("Cycles is not available in this Blender")
-    if bpy.app.version < (4, 0, 0):
-        pytest.skip("Blender < 4.0: Cycles' Principled BSDF is the older Disney-based model")
     sc = _furnace(rough, metal)
     from addon.engine import LAST_RENDER
     cyc = [_cycles(sc, s) for s in REPS]
