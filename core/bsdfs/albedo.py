@@ -80,10 +80,13 @@ def tables():
                 _TABLES = {k: d[k] for k in d.files}
         else:
             _TABLES = build()
-            try:
-                np.savez(PATH, **_TABLES)
-            except OSError:
-                pass            # a read-only install computes them once per process
+            tmp = f"{PATH}.tmp-{os.getpid()}.npz"
+            try:                # whole or not at all: another process may be reading PATH
+                np.savez(tmp, **_TABLES)
+                os.replace(tmp, PATH)
+            except OSError:     # a read-only install computes them once per process
+                if os.path.exists(tmp):
+                    os.remove(tmp)
     return _TABLES
 
 
