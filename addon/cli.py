@@ -17,6 +17,7 @@ Set DUALITY_DEBUG=1 to get the traceback of an unexpected error.
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import math
 import os
@@ -237,9 +238,36 @@ def _temp_path(path: str, n: int) -> str:
     stays on one file system), hidden, named after this process, ending in the extension that
     tells Blender the format, and without '#', which Blender turns into the frame number;
     `n` tells apart the files of one render."""
+    return _temp_name(path, n, os.getpid())
+
+
+def _temp_name(path: str, n: int, pid) -> str:
     folder, name = os.path.split(os.path.realpath(path))
     stem, ext = os.path.splitext(name)
-    return os.path.join(folder, f".{stem.replace('#', '_')[:200]}.tmp-{os.getpid()}-{n}{ext}")
+    stem = stem.replace('#', '_').encode()[:200].decode(errors="ignore")   # a name is 255 bytes
+    return os.path.join(folder, f".{stem}.tmp-{pid}-{n}{ext}")
+
+
+def _remove_stale_temps(path: str, n: int) -> None:
+    """Temporary files of `path` left by renders that were killed (their process is gone)."""
+    pattern = _temp_name(path, n, "*")
+    prefix, suffix = pattern.split("*")
+    for tmp in glob.glob(glob.escape(prefix) + "*" + glob.escape(suffix)):
+        pid = tmp[len(prefix):len(tmp) - len(suffix)]
+        if pid.isdigit() and not _alive(int(pid)):
+            _remove_quietly(tmp)
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return False                     # this process has not written it yet: an old one's
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:              # another user's live process
+        return True
+    return True
 
 
 def _remove_quietly(path: str) -> None:
@@ -260,7 +288,8 @@ def _write_json(tmp: str, doc: dict, path: str) -> None:
 
 def _move_into_place(moves) -> None:
     """The last step: each finished temporary file replaces its final name (through a symlink,
-    onto the file it points to)."""
+    onto the file it points to). Each move is atomic, the set is not: if a later one fails,
+    the earlier outputs are already the new ones (the command then fails, naming the file)."""
     for tmp, final in moves:
         try:
             os.replace(tmp, os.path.realpath(final))
@@ -271,11 +300,19 @@ def _move_into_place(moves) -> None:
 # --------------------------------------------------------------------------- Ctrl-C
 
 _INTERRUPTED = threading.Event()
+_TEMPS: list = []                        # the temporary files of the render under way
 
 
 def _on_sigint(signum, frame):
     # Flags only: a KeyboardInterrupt raised inside the engine escapes into Blender, which
-    # prints it and writes the half-rendered image as if the render had finished.
+    # prints it and writes the half-rendered image as if the render had finished. A second
+    # Ctrl-C, while the first waits for a step that cannot stop (a huge mesh going into
+    # Embree), ends the process at once.
+    if _INTERRUPTED.is_set():
+        for tmp in list(_TEMPS):
+            _remove_quietly(tmp)
+        print(f"{PROG} render: interrupted", file=sys.stderr, flush=True)
+        os._exit(130)
     _INTERRUPTED.set()
     flag = getattr(sys.modules.get("addon.engine"), "CANCEL", None)
     if flag is not None:
@@ -589,9 +626,10 @@ def _render_and_write(args) -> int:
     bpy, blend, scene, outputs, stats_path, used = _start(args)
     finals = [p for p, _ in outputs] + ([stats_path] if stats_path else [])
     moves = [(_temp_path(p, n), p) for n, p in enumerate(finals)]
+    _TEMPS[:] = [tmp for tmp, _ in moves]
     try:
-        for tmp, _ in moves:             # a killed earlier process of the same id left it
-            _remove_quietly(tmp)
+        for n, (tmp, final) in enumerate(moves):
+            _remove_stale_temps(final, n)
         (out, ext), tmp = outputs[0], moves[0][0]
         record, total = _render(bpy, scene, out, ext, tmp)
         for (extra, extra_ext), (extra_tmp, _) in zip(outputs[1:], moves[1:]):
@@ -605,6 +643,7 @@ def _render_and_write(args) -> int:
     finally:
         for tmp, _ in moves:
             _remove_quietly(tmp)
+        _TEMPS.clear()
 
     for extra, _ in outputs[1:]:
         print(f"{PROG} render: wrote {extra}")
@@ -619,13 +658,16 @@ def _render_and_write(args) -> int:
 
 def cmd_render(args) -> int:
     _reset_interrupt()
-    previous = _catch_sigint()
+    on_main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT) if on_main else None
+    _catch_sigint()
     forced = os.environ.get("DUALITY_PARALLEL")      # --workers processes sets it
     try:
         return _render_and_write(args)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        if on_main:                      # None: a handler set from C; Python's own then
+            signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
+        _reset_interrupt()               # a later render in this process must not see it
         if forced is None:
             os.environ.pop("DUALITY_PARALLEL", None)
         else:

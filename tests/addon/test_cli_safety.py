@@ -46,6 +46,24 @@ if what == "announce":
     bpy.app.handlers.render_pre.append(rendering)
 elif what == "kill-after-write":
     bpy.app.handlers.render_write.append(killed_after_writing)
+elif what == "interrupt-then-render":
+    # Ctrl-C in one render of a script that calls the CLI; what the script does next must
+    # neither be cancelled nor lose Ctrl-C
+    fired = []
+    @persistent
+    def interrupt_once(*_):
+        if not fired:
+            fired.append(1)
+            os.kill(os.getpid(), signal.SIGINT)
+    bpy.app.handlers.render_pre.append(interrupt_once)
+    from addon.cli import main
+    first = main(sys.argv[2:])
+    import addon.engine
+    bpy.ops.render.render()
+    later = addon.engine.LAST_RENDER.get("cancelled")
+    handler = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    sys.stderr.write(f"RESULT {first} {later} {handler}\\n")
+    sys.exit(0)
 elif what == "disk-full-on-json":
     import json
     def dump(*a, **k):
@@ -185,6 +203,10 @@ def test_killed_after_blender_wrote_keeps_the_previous_image(cornell, tmp_path):
     r = run_driver("kill-after-write", "render", str(cornell), "-o", str(out), *QUICK)
     assert r.returncode == -signal.SIGKILL, r.stdout + r.stderr
     assert out.read_bytes() == old
+    assert len(leftovers(tmp_path)) == 1          # the killed process's temporary image ...
+    r = run("render", str(cornell), "-o", str(out), *QUICK)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert leftovers(tmp_path) == []              # ... goes with the next render of that output
 
 
 def test_a_failure_after_the_image_keeps_every_previous_file(cornell, tmp_path):
@@ -288,6 +310,12 @@ def test_ctrl_c_mid_render_cancels_and_keeps_the_previous_files(cornell, tmp_pat
     assert "Traceback" not in se and "wrote" not in so, so + se
     assert out.read_bytes() == old and not png.exists() and not stats.exists()
     assert leftovers(tmp_path) == []
+
+
+def test_ctrl_c_leaves_nothing_set_for_the_next_render_in_the_process(cornell, tmp_path):
+    r = run_driver("interrupt-then-render", "render", str(cornell), "-o", str(tmp_path / "out.exr"), *QUICK)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "RESULT 130 False True" in r.stderr, r.stderr
 
 
 def _bpy_loading(pid) -> bool:
