@@ -115,3 +115,34 @@ def test_principled_furnace_matches_cycles(scene, rough, metal):
             tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
             assert abs(md - mc) <= tol, (f"roughness {rough} metallic {metal} {integrator} {where}: Duality {md:.4f} "
                                          f"vs Cycles {mc:.4f} (ratio {md / mc:.4f}, tolerance {tol:.4f})")
+
+
+def _backface(rough):
+    """A plane whose normal faces away from the camera, seen at 45 degrees. Cycles shades the
+    back of an opaque Principled as its front (measured: 0.810 at roughness 0), not from inside
+    the material (IOR 1/1.5 would reflect everything past 42 degrees: Duality gave 1.74 with
+    the specular layer's IOR inverted on back faces)."""
+    sc = _furnace(rough, 0.0)
+    bpy.data.objects.remove(bpy.data.objects["ball"])
+    mat = bpy.data.materials["principled"]
+    S.quad("back", [(-2, -2, 0), (-2, 2, 0), (2, 2, 0), (2, -2, 0)], material=mat)
+    cam = sc.camera
+    cam.location = (0, -6, 6)                  # 45 degrees: inside the total internal reflection
+    cam.rotation_euler = (np.radians(45), 0, 0)
+    return sc
+
+
+@pytest.mark.parametrize("rough", [0.0, 0.5])
+def test_principled_seen_from_behind_matches_cycles(scene, rough):
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    sc = _backface(rough)
+    mask = np.ones((SIZE, SIZE), bool)
+    cyc = [_cycles(sc, s) for s in REPS]
+    dual = [_duality(sc, s, "PT") for s in REPS]
+    (md, sd), (mc, sc_) = _stats(dual, mask), _stats(cyc, mask)
+    tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
+    assert abs(md - mc) <= tol, (f"roughness {rough} back face: Duality {md:.4f} vs Cycles {mc:.4f} "
+                                 f"(ratio {md / mc:.4f}, tolerance {tol:.4f})")
