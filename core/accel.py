@@ -3,17 +3,31 @@
 embreex's quirks (see the light-transport doc, section 7): float32 inputs (it reads them
 through strided buffers, so column-major batches go in without a copy),
 tnear fixed at 0 (callers offset origins), stale u/v/Ng on misses, and OCCLUDED must never
-be asked for output. One run() releases the GIL, so two threads keep both cores busy."""
+be asked for output. One run() releases the GIL, so two threads keep both cores busy.
+
+Building holds the GIL in embreex (copying a mesh in, ~2.5 us a triangle; the BVH build,
+~1.2 us, at the first run()), which would keep the thread that polls cancel waiting for
+seconds on a mesh of millions of triangles: meshes go in as geometries of at most CHUNK
+triangles (the GIL is free between them), and the BVH is built here, through Embree's own
+rtcCommitScene without the GIL where embreex's object layout can be checked."""
 from __future__ import annotations
 
+import ctypes
+import glob
+import os
 import threading
 import time
 
 import numpy as np
+import embreex
+from embreex import rtcore as rtc
 from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 
 from . import kernels
+
+# triangles per Embree geometry: ~0.25 s of copying with the GIL held
+CHUNK = 100_000
 
 
 def _rays(a: np.ndarray) -> np.ndarray:
@@ -26,22 +40,100 @@ def _rays(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def add_triangles(scene, triangles: np.ndarray) -> np.ndarray:
+    """Copy (M, 3, 3) triangles into an empty Embree scene as geometries of at most CHUNK
+    triangles; returns each geometry's first triangle, indexed by geomID (Embree numbers a
+    scene's geometries 0, 1, ... in the order they are attached)."""
+    starts = np.arange(0, len(triangles), CHUNK, dtype=np.intp)
+    for a in starts:
+        TriangleMesh(scene, np.ascontiguousarray(triangles[a:a + CHUNK], dtype=np.float32))
+    return starts
+
+
+def _embree_library():
+    """Embree's shared library as the embreex wheel ships it (the one its modules use), or
+    None."""
+    here = os.path.dirname(os.path.abspath(embreex.__file__))
+    for folder in (os.path.join(here, os.pardir, "embreex.libs"), os.path.join(here, ".dylibs"), here):
+        for name in ("libembree4*.so*", "libembree4*.dylib", "embree4*.dll"):
+            for path in sorted(glob.glob(os.path.join(folder, name))):
+                try:
+                    lib = ctypes.CDLL(path)
+                    lib.rtcCommitScene.argtypes = [ctypes.c_void_p]
+                    lib.rtcCommitScene.restype = None
+                    return lib
+                except (OSError, AttributeError):
+                    continue
+    return None
+
+
+_EMBREE = _embree_library()
+# the fields of embreex's EmbreeScene after the object header: RTCScene scene_i,
+# int is_committed, EmbreeDevice device (rtcore_scene.pxd)
+_SCENE_FIELDS = object.__basicsize__
+_SCENE_SIZE = _SCENE_FIELDS + 3 * ctypes.sizeof(ctypes.c_void_p)
+
+
+def _scene_handle(scene, device):
+    """The RTCScene inside an embreex EmbreeScene built on `device`, or None unless the
+    object's layout is the one expected: its is_committed and device fields are found
+    where the handle's neighbours should be."""
+    if _EMBREE is None or type(scene).__basicsize__ != _SCENE_SIZE:
+        return None
+    ptr = ctypes.sizeof(ctypes.c_void_p)
+    base = id(scene) + _SCENE_FIELDS
+    flag = ctypes.c_int.from_address(base + ptr)
+    was = scene.is_committed
+    ok = True
+    for probe in (0x5A17, 0):
+        scene.is_committed = probe
+        ok = ok and flag.value == probe
+    scene.is_committed = was
+    if not ok or ctypes.c_void_p.from_address(base + 2 * ptr).value != id(device):
+        return None
+    return ctypes.c_void_p.from_address(base).value
+
+
+def commit(scene, device) -> None:
+    """Build the scene's BVH now, with the GIL released when the layout check allows it
+    (ctypes drops the GIL around a foreign call), else by a one-ray query (embreex commits
+    on the first run(), holding the GIL)."""
+    if scene.is_committed:
+        return
+    handle = _scene_handle(scene, device)
+    if handle:
+        _EMBREE.rtcCommitScene(handle)
+        scene.is_committed = 1
+    else:
+        scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), query="OCCLUDED")
+
+
+def _triangles(res, first: np.ndarray) -> np.ndarray:
+    """Scene triangles of Embree's closest hits (int32), -1 on a miss (embreex leaves a
+    stale primID there); kernels.hit_triangles alike."""
+    geom = res["geomID"]
+    return np.where(geom >= 0, res["primID"] + first[np.maximum(geom, 0)], -1).astype(np.int32)
+
+
 class Accel:
     def __init__(self, triangles: np.ndarray, n_blockers: int | None = None):
         """triangles: (M, 3, 3) world-space vertex positions. The first n_blockers (default:
         all) are geometry; the rest are light shapes, which block nothing and have a scene
         of their own (`intersect_lights`). Both report triangle indices into `triangles`."""
         n_blockers = len(triangles) if n_blockers is None else int(n_blockers)
-        self._scene = rtcs.EmbreeScene()
+        self._device = rtc.EmbreeDevice()
+        self._scene = rtcs.EmbreeScene(self._device)
         self.n_triangles = n_blockers
+        # scene triangle of (geomID, primID): primID + self._first[geomID]
+        self._first = add_triangles(self._scene, triangles[:n_blockers])
         if self.n_triangles:
-            TriangleMesh(self._scene, np.ascontiguousarray(triangles[:n_blockers], dtype=np.float32))
+            commit(self._scene, self._device)
         self.n_light_triangles = len(triangles) - n_blockers
         self._lights = None
         if self.n_light_triangles:
-            self._lights = rtcs.EmbreeScene()
-            TriangleMesh(self._lights, np.ascontiguousarray(triangles[n_blockers:], dtype=np.float32))
-        self._light_base = n_blockers
+            self._lights = rtcs.EmbreeScene(self._device)
+            self._light_first = add_triangles(self._lights, triangles[n_blockers:]) + n_blockers
+            commit(self._lights, self._device)
         self._lock = threading.Lock()
         self.seconds = 0.0          # thread-seconds spent inside embree
         self.counts = {"camera": 0, "light": 0, "shadow": 0}
@@ -64,9 +156,9 @@ class Accel:
         self._account(time.perf_counter() - t0, n, kind)
         if kernels.ENABLED:        # the lines below in one pass, as the walk indexes (intp)
             tri = np.empty(n, np.intp)
-            kernels.hit_triangles(res["primID"], res["geomID"], tri)
+            kernels.hit_triangles(res["primID"], res["geomID"], self._first, tri)
         else:
-            tri = np.where(res["geomID"] >= 0, res["primID"], -1).astype(np.int32)
+            tri = _triangles(res, self._first)
         return tri, res["tfar"], res["u"], res["v"]
 
     def intersect_lights(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
@@ -82,7 +174,7 @@ class Accel:
         res = self._lights.run(o, d, dists=far, query="INTERSECT", output=1)
         self._account(time.perf_counter() - t0, n, "camera")
         hit = res["geomID"] >= 0
-        tri = np.where(hit, res["primID"] + self._light_base, -1).astype(np.int32)
+        tri = _triangles(res, self._light_first)
         return tri, np.where(hit, res["tfar"], np.inf).astype(np.float32), res["u"], res["v"]
 
     def visible(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:

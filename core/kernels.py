@@ -722,11 +722,12 @@ nonzero_rows = _jit(_nonzero_rows)
 # --- ray queries
 
 
-def _hit_triangles(prim, geom, tri):
-    """Embree's closest hits as scene triangles: prim where a geometry was hit, else -1
-    (embreex leaves a stale primID on misses)."""
+def _hit_triangles(prim, geom, first, tri):
+    """Embree's closest hits as scene triangles: prim plus the first triangle of the
+    geometry hit (accel.CHUNK triangles a geometry), else -1 (embreex leaves a stale primID
+    on misses)."""
     for i in range(len(prim)):
-        tri[i] = prim[i] if geom[i] >= 0 else -1
+        tri[i] = prim[i] + first[geom[i]] if geom[i] >= 0 else -1
 
 
 hit_triangles = _jit(_hit_triangles)

@@ -1,0 +1,100 @@
+"""The acceleration build answers cancel: a mesh goes into Embree as geometries of at most
+accel.CHUNK triangles, each hit mapped back to its scene triangle (by the numpy code and
+the kernel alike), and the BVH is built without holding the GIL, so prepare() polling
+cancel returns within a second even while Embree takes in millions of triangles."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from core import accel, kernels
+from core.canonical import cornell_box
+from core.render import RenderSettings, prepare, render
+from core.scene import Material, Mesh, PinholeCamera, PointLight, Scene
+
+# the requirement is 1 s; the margin is for a loaded machine
+BOUND = 1.5
+
+
+def grid_scene(k: int) -> Scene:
+    """A flat k x k grid of 2 k^2 triangles in z = 0, spanning [-1, 1]^2."""
+    x, y = np.meshgrid(np.linspace(-1, 1, k + 1), np.linspace(-1, 1, k + 1))
+    pos = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], 1)
+    i = (np.arange(k)[:, None] * (k + 1) + np.arange(k)[None]).ravel()
+    idx = np.concatenate([np.stack([i, i + 1, i + k + 2], 1), np.stack([i, i + k + 2, i + k + 1], 1)])
+    return Scene(meshes=[Mesh(pos, idx)], materials=[Material()], lights=[PointLight((0, 0, 1), (1, 1, 1))],
+                 camera=PinholeCamera((0, 0, 3), (0, 0, 0), width=8, height=8))
+
+
+@pytest.mark.parametrize("use_kernels", [True, False])
+def test_hits_name_scene_triangles_across_geometries(monkeypatch, use_kernels):
+    if use_kernels and not kernels.ENABLED:
+        pytest.skip("numba is not installed")
+    monkeypatch.setattr(kernels, "ENABLED", use_kernels)
+    monkeypatch.setattr(accel, "CHUNK", 7)
+    rng = np.random.default_rng(3)
+    tri = rng.random((40, 3, 3)) * 0.3 + np.arange(40)[:, None, None] * np.array([1.0, 0, 0])
+    a = accel.Accel(tri, n_blockers=30)
+    assert len(a._first) == 5 and len(a._light_first) == 2       # several Embree geometries each
+    centre = tri.mean(axis=1).astype(np.float32)
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal = (normal / np.linalg.norm(normal, axis=1, keepdims=True)).astype(np.float32)
+    o, d = centre + 0.01 * normal, -normal
+    hit, t, u, v = a.intersect(o[:30], d[:30])
+    np.testing.assert_array_equal(hit, np.arange(30))
+    lights, t, u, v = a.intersect_lights(o[30:], d[30:], np.full(10, 1.0, np.float32))
+    np.testing.assert_array_equal(lights, np.arange(30, 40))
+    miss, *_ = a.intersect(np.array([[0, 5, 0]], np.float32), np.array([[0, 1, 0]], np.float32))
+    assert miss[0] == -1
+
+
+def test_chunked_build_renders_the_same_image(monkeypatch):
+    settings = RenderSettings(integrator="bpt", spp=2, seed=5, threads=1, parallel="threads")
+    whole = render(cornell_box(16, 16), settings).image
+    monkeypatch.setattr(accel, "CHUNK", 5)         # the box's triangles in several geometries
+    chunked = render(cornell_box(16, 16), settings).image
+    np.testing.assert_array_equal(whole, chunked)
+
+
+def test_the_bvh_is_built_without_the_gil():
+    """embreex's own commit (on the first run()) holds the GIL; Accel commits through
+    Embree directly, which it can only do where the layout check passes."""
+    a = accel.Accel(np.zeros((1, 3, 3)))
+    assert a._scene.is_committed
+    assert accel._scene_handle(a._scene, a._device)
+
+
+@pytest.fixture(scope="module")
+def big_scene():
+    return grid_scene(1000)             # 2M triangles
+
+
+def _end_of_builds():
+    """Wait for cancelled builds, left to end on their own, so they do not slow the next."""
+    for t in threading.enumerate():
+        if t.name == "duality-prepare":
+            t.join()
+
+
+@pytest.mark.parametrize("phase", ["add_triangles", "commit"])
+def test_cancel_during_the_embree_build_is_answered_within_a_second(monkeypatch, big_scene, phase):
+    """Cancel turns true as the build thread enters the phase; prepare() must return soon
+    after (the old build held the GIL for seconds copying 2M triangles in, and again for
+    the BVH)."""
+    asked = {}
+    step = getattr(accel, phase)
+
+    def flagged(*a, **kw):
+        asked.setdefault("t", time.perf_counter())
+        return step(*a, **kw)
+
+    monkeypatch.setattr(accel, phase, flagged)
+    try:
+        assert prepare(big_scene, lambda: "t" in asked) is None
+        answered = time.perf_counter() - asked["t"]
+    finally:
+        _end_of_builds()
+    assert answered < BOUND, f"cancel during {phase} answered after {answered:.2f} s"
