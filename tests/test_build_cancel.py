@@ -79,11 +79,11 @@ def _end_of_builds():
             t.join()
 
 
-@pytest.mark.parametrize("phase", ["add_triangles", "commit"])
+@pytest.mark.parametrize("phase", ["TriangleMesh", "commit"])
 def test_cancel_during_the_embree_build_is_answered_within_a_second(monkeypatch, big_scene, phase):
-    """Cancel turns true as the build thread enters the phase; prepare() must return soon
-    after (the old build held the GIL for seconds copying 2M triangles in, and again for
-    the BVH)."""
+    """Cancel turns true as the build thread enters the phase (embreex's copy of a mesh,
+    Embree's BVH build); prepare() must return soon after (copying 2M triangles in as one
+    geometry holds the GIL for seconds)."""
     asked = {}
     step = getattr(accel, phase)
 

@@ -49,11 +49,16 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
 
     camera: camera object to render from (default: the scene camera; the engine passes its
     camera_override). resolution: (width, height) of the full frame (default: from the
-    render settings with the percentage). cancel: polled once per object; when it returns
-    True, ExportCancelled is raised. warn: also called with each warning as it arises."""
+    render settings with the percentage). cancel: polled once per object and between the
+    steps of reading a mesh; when it returns True, ExportCancelled is raised. warn: also called with each warning as it arises."""
     Scene, SceneError = core_import("scene", "Scene", "SceneError")
 
     t0 = time.perf_counter()
+
+    def check():
+        if cancel is not None and cancel():
+            raise ExportCancelled()
+
     warnings = Warnings(warn)
     scene = depsgraph.scene
     cam_obj = camera or scene.camera
@@ -69,7 +74,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         collection_settings(view_layer.layer_collection, warnings)
 
     materials = MaterialTable(warnings)
-    geometry = GeometryCache(materials, warnings)
+    geometry = GeometryCache(materials, warnings, check)
     meshes, lights = [], []
     # Curves, text, surfaces and metaballs: recent Blenders also present their evaluated
     # geometry as a separate MESH instance (whose `original` is the curve object), older
@@ -79,8 +84,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     n_seen = 0
     for inst in depsgraph.object_instances:
         n_seen += 1
-        if cancel is not None and cancel():
-            raise ExportCancelled()
+        check()
         obj = inst.object
         if not getattr(inst, "show_self", True):
             continue          # an instancer whose own geometry is hidden (it shows its instances)

@@ -126,23 +126,31 @@ def _color_attribute(mesh, name, n_vert, n_loops, where, warn):
 
 
 BENT_COS = -1e-3      # cosine to the face below which a normal is behind it (90 deg: quantised normals)
+# triangles per block of the per-triangle numpy steps (cancel is checked between blocks)
+BLOCK = 200_000
 
 
-def _face_dots(pos, nrm):
+def _face_dots(pos, nrm, check=lambda: None):
     """(T, 3) cosines of the corner normals `nrm` to their triangle's unit face normal, and
-    those face normals (T, 3); pos, nrm: (T, 3, 3). Degenerate triangles give 0."""
-    p = np.asarray(pos, np.float64)
-    n = np.asarray(nrm, np.float64)
-    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-    n = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
-    return np.einsum("tij,tj->ti", n, fn), fn
+    those face normals (T, 3); pos, nrm: (T, 3, 3). Degenerate triangles give 0. Computed
+    BLOCK triangles at a time, check() before each block."""
+    d, fn = np.empty((len(pos), 3)), np.empty((len(pos), 3))
+    for a in range(0, len(pos), BLOCK):
+        check()
+        p = np.asarray(pos[a:a + BLOCK], np.float64)
+        n = np.asarray(nrm[a:a + BLOCK], np.float64)
+        f = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-300)
+        n = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+        d[a:a + BLOCK], fn[a:a + BLOCK] = np.einsum("tij,tj->ti", n, f), f
+    return d, fn
 
 
-def _into_face_side(pos, nrm, where, mesh_name, warn):
+def _into_face_side(pos, nrm, where, mesh_name, warn, check=lambda: None):
     """Corner normals (T, 3, 3) with those pointing away from their face mirrored across the
     face plane: behind the face they shade it black (light on its side is below them)."""
-    d, fn = _face_dots(pos, nrm)
+    d, fn = _face_dots(pos, nrm, check)
+    check()
     bad = d < BENT_COS
     if not bad.any():
         return nrm
@@ -152,24 +160,32 @@ def _into_face_side(pos, nrm, where, mesh_name, warn):
     return np.where(bad[..., None], n - (2 * d)[..., None] * fn[:, None, :], nrm).astype(np.float32)
 
 
-def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m: None) -> Optional[MeshArrays]:
+def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m: None,
+                check=lambda: None) -> Optional[MeshArrays]:
     """Triangles of an evaluated mesh; None when it has none. uv_map / color_attr: names
-    ('' = default) of the UVs / colour attribute to export, None: not needed."""
+    ('' = default) of the UVs / colour attribute to export, None: not needed. check: called
+    between the steps (each a fraction of a second for millions of triangles), may raise
+    to stop the export."""
     mesh.calc_loop_triangles()
     tris = mesh.loop_triangles
     n_tri = len(tris)
     if n_tri == 0:
         return None
     n_vert = len(mesh.vertices)
+    check()
     co = _get(mesh.vertices, "co", n_vert, np.float32, 3)
     tv = _get(tris, "vertices", n_tri, np.int32, 3).astype(np.int64)
+    check()
     slot = _get(tris, "material_index", n_tri, np.int32)
+    check()
     smooth = _get(tris, "use_smooth", n_tri, bool)
+    check()
     custom = bool(getattr(mesh, "has_custom_normals", False))
     n_loops = len(mesh.loops)
     colors = None
     if color_attr is not None:
         colors = _color_attribute(mesh, color_attr, n_vert, n_loops, where, warn)
+        check()
     per_corner = uv_map is not None or (colors is not None and colors[0] == "CORNER")
     all_flat = not smooth.any() and not custom
     by_vertex = smooth.all() and _shaded_by_vertex_normals(mesh)
@@ -179,12 +195,16 @@ def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m:
             return MeshArrays(co, tv, None, slot, None, vcol)
         if by_vertex:
             vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)
-            if not (_face_dots(co[tv], vn[tv])[0] < BENT_COS).any():
+            check()
+            if not (_face_dots(co[tv], vn[tv], check)[0] < BENT_COS).any():
                 return MeshArrays(co, tv, vn, slot, None, vcol)
+        check()
     tl = _get(tris, "loops", n_tri, np.int32, 3)
+    check()
     pos = co[tv].reshape(-1, 3)
     idx = np.arange(3 * n_tri, dtype=np.int64).reshape(n_tri, 3)
     uvs = _uv_corners(mesh, uv_map, n_loops, where, warn)[tl].reshape(-1, 2) if uv_map is not None else None
+    check()
     vcol = None
     if colors is not None:
         domain, col = colors
@@ -193,27 +213,31 @@ def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m:
         return MeshArrays(pos, idx, None, slot, uvs, vcol)
     if by_vertex:
         vn = _get(mesh.vertices, "normal", n_vert, np.float32, 3)[tv]
-        vn = _into_face_side(pos.reshape(n_tri, 3, 3), vn, where, mesh.name, warn)
+        check()
+        vn = _into_face_side(pos.reshape(n_tri, 3, 3), vn, where, mesh.name, warn, check)
         return MeshArrays(pos, idx, vn.reshape(-1, 3), slot, uvs, vcol)
     cn = _corner_normals(mesh, n_loops)
     if cn is None:
         return MeshArrays(pos, idx, None, slot, uvs, vcol)
+    check()
     nrm = cn[tl].reshape(n_tri, 3, 3)
     flat = ~smooth
     if flat.any():
         p = pos.reshape(n_tri, 3, 3)[flat].astype(np.float64)
         fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
         nrm[flat] = fn[:, None, :].astype(np.float32)       # the core normalises
-    nrm = _into_face_side(pos.reshape(n_tri, 3, 3), nrm, where, mesh.name, warn)
+        check()
+    nrm = _into_face_side(pos.reshape(n_tri, 3, 3), nrm, where, mesh.name, warn, check)
     return MeshArrays(pos, idx, nrm.reshape(-1, 3), slot, uvs, vcol)
 
 
 class GeometryCache:
     """Reads each evaluated geometry once and makes a core Mesh per instance of it."""
 
-    def __init__(self, materials, warn):
+    def __init__(self, materials, warn, check=lambda: None):
         self.materials = materials
         self.warn = warn
+        self.check = check      # raises to stop the export, also inside a large mesh
         self._arrays = {}
 
     def _key(self, obj):
@@ -242,14 +266,14 @@ class GeometryCache:
         if obj.type == "MESH":
             mat_ids = self._material_ids(obj, obj.data)
             uv, col = self._needs(obj, mat_ids)
-            return mesh_arrays(obj.data, uv, col, where, self.warn), mat_ids
+            return mesh_arrays(obj.data, uv, col, where, self.warn, self.check), mat_ids
         mesh = obj.to_mesh()
         try:
             if mesh is None:
                 return None, None
             mat_ids = self._material_ids(obj, mesh)
             uv, col = self._needs(obj, mat_ids)
-            return mesh_arrays(mesh, uv, col, where, self.warn), mat_ids
+            return mesh_arrays(mesh, uv, col, where, self.warn, self.check), mat_ids
         finally:
             obj.to_mesh_clear()
 
