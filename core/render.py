@@ -221,9 +221,9 @@ def render_batch_sums(prep: PreparedScene, settings: RenderSettings, plan, films
 
 def prepare(scene: Scene, cancel: Optional[Callable[[], bool]] = None) -> Optional[PreparedScene]:
     """PreparedScene(scene), asking `cancel` every POLL s while it builds (in a thread of
-    its own); None when cancelled (the build is left to end on its own, and dropped). Only
-    Embree's own steps hold the GIL throughout (~2.5 us per triangle to copy a mesh in,
-    ~1.2 us to build): a mesh of millions of triangles delays the answer by seconds."""
+    its own); None when cancelled (the build is left to end on its own, and dropped). The
+    build lets this thread run at least every few tenths of a second: Embree takes meshes
+    in as geometries of accel.CHUNK triangles and builds its BVH without the GIL."""
     if cancel is None:
         return PreparedScene(scene)
     box = {}
