@@ -28,7 +28,7 @@ from .sampling import batch_rng
 from .scene import Scene, SceneError, ThinLensCamera
 
 INTEGRATORS = {"pt": pt, "lt": lt, "bpt": bpt}
-POLL = 0.1          # seconds between the checks of cancel while a batch is awaited
+POLL = workers.POLL  # seconds between the checks of cancel while a batch is awaited
 
 
 @dataclass

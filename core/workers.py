@@ -34,6 +34,7 @@ from multiprocessing.connection import Connection
 
 START_TIMEOUT = 60.0     # seconds for a worker to import numpy, embreex and the core
 POLL = 0.1               # seconds between the checks of a wait on a worker
+FIRST_BATCH_SECONDS = 60.0  # at least, for a worker's first batch after a load: it may compile kernels
 
 # The worker's sys.path: its own standard library (it may be another build of this Python
 # version: Debian's Blender embeds the system's libpython but names whatever python3.11 is on
@@ -243,6 +244,8 @@ class WorkerPool:
         self._idle = list(self.workers)
         self._cond = threading.Condition()
         self.broken = False
+        self.closing = False        # the lease is ending: no worker is handed out any more
+        self._fresh = set()         # loaded, no batch back yet: their kernels may still load
 
     def _drop(self, w: _Worker) -> None:
         """Take a failed worker out of the pool (killed: it may be stopped, not dead)."""
@@ -276,6 +279,7 @@ class WorkerPool:
                 continue
             if reply[0] == "error":
                 raise reply[1]
+            self._fresh.add(w)
         if not self.workers:
             raise WorkerError("; ".join(lost) or "no render worker answered")
         return lost
@@ -290,22 +294,36 @@ class WorkerPool:
                 self._drop(w)
 
     def settle(self, timeout: float) -> bool:
-        """Wait until no thread holds a worker (after an abort they let go within POLL)."""
+        """Wait until no thread holds a worker (after an abort they let go within POLL);
+        from then on none is handed out (`run` gives up), so that nothing but the release
+        talks to them."""
         with self._cond:
-            return self._cond.wait_for(lambda: len(self._idle) == len(self.workers), timeout)
+            idle = self._cond.wait_for(lambda: len(self._idle) == len(self.workers), timeout)
+            self.closing = self.closing or idle
+            return idle
+
+    def reopen(self) -> None:
+        """A new lease: workers are handed out again."""
+        with self._cond:
+            self.closing = False
 
     def run(self, b: int, abort=_never, limit=None):
         """(BatchSums, rays by kind, Embree seconds) of batch b; None when no worker is idle
         and the pool has lost some (the caller renders the batch itself). Abandoned when
         abort() turns true; WorkerError (the worker has left the pool) when it fails."""
         with self._cond:
-            while not self._idle:
+            while True:
+                if self.closing or abort():
+                    raise Abandoned()
+                if self._idle:
+                    break
                 if len(self.workers) < self.n:
                     return None
                 self._cond.wait(POLL)
-                if abort():
-                    raise Abandoned()
             w = self._idle.pop()
+            if w in self._fresh:        # its first batch also loads (or compiles) the kernels
+                self._fresh.discard(w)
+                limit = _first_batch_limit(limit)
         try:
             out = w.call("batch", b, abort=abort, limit=limit)
         except WorkerError:
@@ -327,6 +345,12 @@ class WorkerPool:
         for w in self.workers:
             w.close()
         self.workers = []
+
+
+def _first_batch_limit(limit):
+    if limit is None:
+        return None
+    return lambda: max(FIRST_BATCH_SECONDS, limit())
 
 
 _POOL: WorkerPool | None = None
@@ -355,6 +379,7 @@ def lease(n: int, abort=_never) -> WorkerPool:
                 _POOL = None
             if _POOL is None:
                 _POOL = WorkerPool(n)
+            _POOL.reopen()
             return _POOL
     except BaseException:
         _LEASE.release()
@@ -366,13 +391,14 @@ def release(pool: WorkerPool | None, limit: float = 60.0) -> None:
     must have been told to give up (their abort) first: they let go within POLL. The
     workers' last answers (batches the render gave up on) are awaited in the background,
     for at most `limit` seconds each: a worker that does not answer by then is killed."""
+    _SETTLING.set()                 # from the start: a render leased meanwhile waits, not gives up
     if pool is None or pool.broken or not pool.settle(10 * POLL):
         if pool is not None:
             pool.broken = True
         _LEASE.release()
+        _SETTLING.clear()
         return
     pool.unload()
-    _SETTLING.set()
     threading.Thread(target=_settle, args=(pool, limit), name="duality-settle", daemon=True).start()
 
 
@@ -384,8 +410,8 @@ def _settle(pool: WorkerPool, limit: float) -> None:
             except WorkerError:
                 pool._drop(w)
     finally:
+        _LEASE.release()            # before the flag: a render waiting for it sees the lease free
         _SETTLING.clear()
-        _LEASE.release()
 
 
 @atexit.register
