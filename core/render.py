@@ -286,10 +286,10 @@ def render(scene, settings: Optional[RenderSettings] = None,
 
 
 def worker_count(requested: int):
-    """(threads or workers to render with, cores): 0 asks for the default (two, or one on
-    one core); more than the cores would only share them, so the count is capped there."""
+    """(threads or workers to render with, cores): 0 asks for all cores; more than the cores
+    would only share them, so the count is capped there."""
     cores = os.cpu_count() or 1
-    return min(int(requested) or min(2, cores), cores), cores
+    return min(int(requested) or cores, cores), cores
 
 
 def _film_batches(runner, film: Film, progress, cancel, t_render: float) -> bool:

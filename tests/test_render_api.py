@@ -140,3 +140,11 @@ def test_a_render_bigger_than_the_memory_is_refused_at_once(monkeypatch):
     monkeypatch.undo()
     with pytest.raises(SceneError, match="not enough memory"):
         render(cornell_box(1_000_000, 1_000_000), RenderSettings(spp=1))
+
+
+def test_threads_0_means_every_core(monkeypatch):
+    from core import render as render_mod
+    monkeypatch.setattr(render_mod.os, "cpu_count", lambda: 16)
+    assert render_mod.worker_count(0) == (16, 16)
+    assert render_mod.worker_count(3) == (3, 16)
+    assert render_mod.worker_count(40) == (16, 16)
