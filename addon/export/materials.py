@@ -482,6 +482,13 @@ class MaterialReader:
         v1 = bpy.app.version < (4, 0, 0)      # Cycles' older (Disney-based) Principled
         if trans > 0 or v1:   # the core compensates Blender 4's specular layer and metal, not the glass
             self.multiscatter(node, dist, rough)
+        if trans > 0 and not v1:
+            self.note(node, f"Principled Transmission {trans:g}: the glass part's reflection is tinted by Base "
+                            f"Color (Cycles leaves it untinted) and loses the energy Multiscatter GGX keeps")
+        tr_rough = _input(node, "Transmission Roughness")
+        if v1 and trans > 0 and tr_rough is not None and (tr_rough.is_linked or abs(v(tr_rough)) > 1e-6):
+            self.note(node, "Principled Transmission Roughness is not supported by the core; the glass "
+                            "part uses Roughness")
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
                           transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX", v1=v1)
         return Shade(bsdf, emission, img, attr)

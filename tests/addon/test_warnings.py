@@ -358,6 +358,21 @@ def test_negative_emission_and_metallic_warn(scene):
     one(ex.warnings, "material 'odd_metal'", "Metallic -0.25", "clamped to 0")
 
 
+def test_principled_glass_part_says_how_it_differs(scene):
+    if bpy.app.version < (4, 0, 0):
+        pytest.skip("Blender 4's Principled glass; 3.x's (Principled v1) is another model")
+    lit_floor()
+
+    def frosted(nt):
+        p = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        p.inputs["Transmission Weight" if "Transmission Weight" in p.inputs else "Transmission"].default_value = 0.5
+        return p.outputs[0]
+
+    cube("frosted", 0.2, (0.5, 0.5, 0.1), [node_material("frosted", frosted)])
+    ex = export(scene)
+    one(ex.warnings, "material 'frosted'", "Transmission 0.5", "tinted by Base Color")
+
+
 def test_grouped_warning_names_the_first_few_and_counts():
     from addon.export.report import Warnings
     said = []
