@@ -93,6 +93,26 @@ class DUALITY_RENDER_PT_strategy_passes(DualityPanel, bpy.types.Panel):
         col.label(text=f"{n} passes: s{{s}}_t{{t}} (s light, t camera vertices)")
 
 
+class DUALITY_RENDER_PT_pixel_filter(DualityPanel, bpy.types.Panel):
+    """Cycles' pixel filter setting (the one a .blend file carries): Duality filters with a
+    1-pixel box and warns about any other, so the setting is shown where it can be changed."""
+    bl_label = "Pixel Filter"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and hasattr(context.scene, "cycles")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        cyc = context.scene.cycles
+        layout.prop(cyc, "pixel_filter_type", text="Type")
+        if cyc.pixel_filter_type != "BOX":
+            layout.label(text="Duality renders a 1-pixel Box filter", icon="ERROR")
+
+
 class DUALITY_RENDER_PT_performance(DualityPanel, bpy.types.Panel):
     bl_label = "Performance"
     bl_options = {"DEFAULT_CLOSED"}
@@ -157,7 +177,7 @@ class DUALITY_LIGHT_PT_light(bpy.types.Panel):
 
 
 classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_strategy_passes,
-           DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light)
+           DUALITY_RENDER_PT_pixel_filter, DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light)
 
 
 def _compatible_panels():

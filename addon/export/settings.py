@@ -81,7 +81,8 @@ def render_settings(scene, view_layer, warn) -> None:
     kind = getattr(cyc, "pixel_filter_type", "BOX")
     if kind != "BOX":
         warn(f"render: pixel filter {kind.replace('_', '-').title()} {float(cyc.filter_width):g} px is not "
-             f"supported by the core; it filters with a 1-pixel box (Cycles' Box): sharper, with other noise")
+             f"supported by the core; it filters with a 1-pixel box (Cycles' Box): sharper, with other noise "
+             f"(Render properties > Pixel Filter > Box renders the same and says nothing)")
     if view_layer is None:
         return
     where = f"view layer '{view_layer.name}'"

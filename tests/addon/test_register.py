@@ -156,5 +156,5 @@ def test_panels_draw_real_properties(scene):
                 cls.draw_header(panel, ctx)
             cls.draw(panel, ctx)
     for name in ("integrator", "samples", "max_length", "mis", "strategy_max_length", "threads", "energy", "size",
-                 "visible_camera"):
+                 "visible_camera", "pixel_filter_type"):
         assert name in seen, name
