@@ -19,6 +19,7 @@ without the energy lost between microfacets."""
 from __future__ import annotations
 
 import os
+import threading
 
 import numpy as np
 
@@ -80,7 +81,8 @@ def tables():
                 _TABLES = {k: d[k] for k in d.files}
         else:
             _TABLES = build()
-            tmp = f"{PATH}.tmp-{os.getpid()}.npz"
+            folder, name = os.path.split(PATH)     # hidden: never shipped by `duality package`
+            tmp = os.path.join(folder, f".{name}.tmp-{os.getpid()}-{threading.get_ident()}.npz")
             try:                # whole or not at all: another process may be reading PATH
                 np.savez(tmp, **_TABLES)
                 os.replace(tmp, PATH)
