@@ -19,6 +19,8 @@ import OpenImageIO as oiio
 if importlib.util.find_spec("bpy") is None:
     pytest.skip("the bpy module is not installed", allow_module_level=True)
 
+from test_cli import assert_clean_failure  # noqa: E402
+
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PY = sys.executable
 CORNELL = os.path.join(REPO, "blend_scenes", "cornell_box.blend")
@@ -86,14 +88,6 @@ def run(*args, cwd=REPO, timeout=300):
 def run_driver(what, *args, timeout=300):
     return subprocess.run([PY, "-c", DRIVER, what, *args], cwd=REPO, env=env(), capture_output=True,
                           text=True, timeout=timeout)
-
-
-def assert_clean_failure(r, code, *words):
-    out = r.stdout + r.stderr
-    assert r.returncode == code, out
-    assert "Traceback" not in out, out
-    for w in words:
-        assert w in r.stderr, r.stderr
 
 
 def image_size(path):
