@@ -30,7 +30,7 @@ from .._core import core_import
 
 # Rec. 709 luminance: Blender's colour-to-float socket conversion in the default colour space
 LUMA = np.array([0.2126, 0.7152, 0.0722])
-DEFAULT_GREY = (0.8, 0.8, 0.8)         # Cycles' surface for a missing material
+DEFAULT_GREY = (0.8, 0.8, 0.8)         # Cycles' surface colour for a missing material
 MISSING_IMAGE = (1.0, 0.0, 1.0)        # what Cycles and EEVEE render for an image without pixels
 NO_SURFACE = "no surface"              # Shade.passthrough when there is nothing more to say
 NORMAL_INPUTS = ("Normal", "Coat Normal", "Clearcoat Normal", "Tangent")
@@ -482,9 +482,9 @@ class MaterialReader:
         v1 = bpy.app.version < (4, 0, 0)      # Cycles' older (Disney-based) Principled
         if trans > 0 or v1:   # the core compensates Blender 4's specular layer and metal, not the glass
             self.multiscatter(node, dist, rough)
-        if trans > 0 and not v1:
+        if trans > 0 and not v1 and (img is not None or not np.allclose(base, 1.0, atol=1e-3)):
             self.note(node, f"Principled Transmission {trans:g}: the glass part's reflection is tinted by Base "
-                            f"Color (Cycles leaves it untinted) and loses the energy Multiscatter GGX keeps")
+                            f"Color (Cycles leaves it untinted)")
         tr_rough = _input(node, "Transmission Roughness")
         if v1 and trans > 0 and tr_rough is not None and (tr_rough.is_linked or abs(v(tr_rough)) > 1e-6):
             self.note(node, "Principled Transmission Roughness is not supported by the core; the glass "
@@ -579,6 +579,17 @@ def core_material(name, shade: Shade, warn, where):
                     use_vertex_color=shade.attribute is not None and shade.bsdf is not None)
 
 
+
+def default_surface():
+    """What Cycles renders an object without a material with (measured pixel for pixel):
+    from Blender 4.0 on the default Principled BSDF (base 0.8, roughness 0.5, IOR 1.5,
+    Multiscatter GGX: core.scene.Principled's defaults), before it a Diffuse BSDF of 0.8."""
+    import bpy
+    if bpy.app.version >= (4, 0, 0):
+        return core_import("scene", "Principled")(base_color=DEFAULT_GREY)
+    return core_import("scene", "Diffuse")(DEFAULT_GREY)
+
+
 class MaterialTable:
     """Core materials in the order meshes index them; one entry per Blender material.
     `needs[i]` = (uv map, colour attribute) the mesh must export for material i (None: not
@@ -599,8 +610,8 @@ class MaterialTable:
             return self._index[key]
         need = (None, None)
         if material is None:
-            Diffuse, Material = core_import("scene", "Diffuse", "Material")
-            mat = Material(name="(no material)", bsdf=Diffuse(DEFAULT_GREY))
+            Material = core_import("scene", "Material")
+            mat = Material(name="(no material)", bsdf=default_surface())
         else:
             where = f"material '{material.name}'"
             try:

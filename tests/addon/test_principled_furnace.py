@@ -146,3 +146,22 @@ def test_principled_seen_from_behind_matches_cycles(scene, rough):
     tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
     assert abs(md - mc) <= tol, (f"roughness {rough} back face: Duality {md:.4f} vs Cycles {mc:.4f} "
                                  f"(ratio {md / mc:.4f}, tolerance {tol:.4f})")
+
+
+def test_an_object_without_material_renders_as_in_cycles(scene):
+    """Cycles' surface for an object with no material: the default Principled BSDF from
+    Blender 4.0 on (11% darker than a Diffuse 0.8 in this view), a Diffuse 0.8 before."""
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    sc = S.empty_scene(SIZE, SIZE)
+    S.quad("bare", [(-10, -10, 0), (10, -10, 0), (10, 10, 0), (-10, 10, 0)])
+    S.light("SUN", (0, 0, 5), 3.0, rotation=(0.0, 0.3, 0.0))
+    S.camera((0, -8, 1.0), (0, 0, 0))
+    cyc = [_cycles(sc, s) for s in REPS]
+    dual = [_duality(sc, s, "PT") for s in REPS]
+    mask = np.ones((SIZE, SIZE), bool)
+    (md, sd), (mc, sc_) = _stats(dual, mask), _stats(cyc, mask)
+    tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
+    assert abs(md - mc) <= tol, f"no material: Duality {md:.4f} vs Cycles {mc:.4f} (ratio {md / mc:.4f})"
