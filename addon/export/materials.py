@@ -581,11 +581,12 @@ def core_material(name, shade: Shade, warn, where):
 
 
 def default_surface():
-    """What Cycles renders an object without a material with (measured pixel for pixel):
-    from Blender 4.0 on the default Principled BSDF (base 0.8, roughness 0.5, IOR 1.5,
-    Multiscatter GGX: core.scene.Principled's defaults), before it a Diffuse BSDF of 0.8."""
+    """What Cycles renders an object without a material with (measured pixel for pixel in
+    3.4, 4.2, 4.5 and 5.0): from Blender 5.0 on the default Principled BSDF (base 0.8,
+    roughness 0.5, IOR 1.5, Multiscatter GGX: core.scene.Principled's defaults), before it a
+    Diffuse BSDF of 0.8."""
     import bpy
-    if bpy.app.version >= (4, 0, 0):
+    if bpy.app.version >= (5, 0, 0):
         return core_import("scene", "Principled")(base_color=DEFAULT_GREY)
     return core_import("scene", "Diffuse")(DEFAULT_GREY)
 

@@ -150,7 +150,7 @@ def test_principled_seen_from_behind_matches_cycles(scene, rough):
 
 def test_an_object_without_material_renders_as_in_cycles(scene):
     """Cycles' surface for an object with no material: the default Principled BSDF from
-    Blender 4.0 on (11% darker than a Diffuse 0.8 in this view), a Diffuse 0.8 before."""
+    Blender 5.0 on (11% darker than a Diffuse 0.8 in this view), a Diffuse 0.8 before."""
     try:
         scene.render.engine = "CYCLES"
     except TypeError:
