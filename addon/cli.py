@@ -534,12 +534,18 @@ def _render(bpy, scene, path: str, ext: str, tmp: str):
         if isinstance(getattr(eng, name, None), dict):
             getattr(eng, name).clear()
     _check_interrupt()
+    quiet = getattr(eng, "CALLER_PRINTS_WARNINGS", None)
+    if quiet is not None:
+        quiet.set()                       # printed below, once, on stderr
     t0 = time.perf_counter()
     try:
         result = bpy.ops.render.render(write_still=True, scene=scene.name)
     except RuntimeError as e:
         _check_interrupt()
         raise CLIError(f"render failed: {_blender_error(e)}")
+    finally:
+        if quiet is not None:
+            quiet.clear()
     total = time.perf_counter() - t0
     _check_interrupt()                    # Ctrl-C during the render: whatever was written goes
     record = _engine_record() or {}

@@ -47,6 +47,9 @@ LAST_RENDER: dict = {}
 
 # Set from outside Blender's UI to cancel as Esc does: the `duality render` Ctrl-C handler.
 CANCEL = threading.Event()
+# Set by `duality render`, which prints the render's warnings (LAST_RENDER["warnings"]) on
+# stderr itself: reported to Blender too, each would also print on stdout.
+CALLER_PRINTS_WARNINGS = threading.Event()
 
 
 def dependency_problem():
@@ -210,7 +213,8 @@ class _Layer:
         return cancel_requested(self.engine)
 
     def warn(self, msg) -> None:
-        self.engine.report({"WARNING"}, msg)
+        if not CALLER_PRINTS_WARNINGS.is_set():
+            self.engine.report({"WARNING"}, msg)
 
     def fail(self, msg) -> None:
         LAST_RENDER["error"] = msg

@@ -379,3 +379,13 @@ def test_integer_options_name_their_range():
         r = run("render", "x.blend", opt, "3000000000")
         assert_clean_failure(r, 2, f"must be between {lo} and 2147483647")
     assert_clean_failure(run("render", "x.blend", "--time-limit", "inf"), 2, "finite")
+
+
+def test_each_warning_is_printed_once(cornell, tmp_path):
+    r = run("render", str(cornell), "-o", str(tmp_path / "out.exr"), *QUICK)
+    assert r.returncode == 0, r.stdout + r.stderr
+    warnings = [line for line in r.stderr.splitlines() if line.startswith("duality render: warning: ")]
+    assert warnings, r.stderr                     # the file's pixel filter, at least
+    for w in warnings:
+        text = w[len("duality render: warning: "):]
+        assert (r.stdout + r.stderr).count(text) == 1, (text, r.stdout)
