@@ -311,7 +311,7 @@ class MaterialReader:
         for name in NORMAL_INPUTS:
             sock = node.inputs.get(name)
             src = self.sockets.source(sock, stack)[0] if sock is not None else None
-            if src is not None:
+            if src is not None and not _no_effect(src):
                 self.note(node, f"'{name}' input from '{src.name}' ({src.bl_label}) is not supported by the core; "
                                 f"shaded with the mesh's own normal")
 
@@ -578,6 +578,12 @@ def core_material(name, shade: Shade, warn, where):
     return Material(name=name, bsdf=bsdf, emission=emission, base_color_texture=texture,
                     use_vertex_color=shade.attribute is not None and shade.bsdf is not None)
 
+
+
+def _no_effect(node) -> bool:
+    """A Normal Map or Bump node of strength 0 (not linked): it gives the mesh's own normal."""
+    strength = node.inputs.get("Strength") if node.type in ("NORMAL_MAP", "BUMP") else None
+    return strength is not None and not strength.is_linked and abs(strength.default_value) < 1e-9
 
 
 def default_surface():

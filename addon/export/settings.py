@@ -153,7 +153,7 @@ def camera_clip(cam_obj, meshes, warn) -> None:
     for names, what in ((far, f"clip end {end:g}"), (near, f"clip start {start:g}")):
         if names:
             warn(f"{where}: {what} is not supported by the core: {owners('object', list(dict.fromkeys(names)))} "
-                 f"reach beyond it, where Cycles cuts them away and the core does not")
+                 f"extend beyond it: Cycles cuts them off there, the core renders them whole")
 
 
 class _View:

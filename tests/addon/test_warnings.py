@@ -259,6 +259,20 @@ def _shader_warnings_material(udim):
     return node_material("shiny", build)
 
 
+def test_a_normal_map_of_strength_0_changes_nothing_and_says_nothing(scene):
+    lit_floor()
+
+    def flat(nt):
+        p = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        nmap = nt.nodes.new("ShaderNodeNormalMap")
+        nmap.inputs["Strength"].default_value = 0.0
+        nt.links.new(nmap.outputs[0], p.inputs["Normal"])
+        return p.outputs[0]
+
+    cube("flat", 0.2, (0.5, 0.5, 0.1), [node_material("flat", flat)])
+    assert not [w for w in export(scene).warnings if "material 'flat'" in w]
+
+
 def test_unhonoured_settings_each_warn_once(scene):
     lit_floor()
     udim = bpy.data.images.new("udim", 4, 4, tiled=True)
