@@ -75,9 +75,30 @@ def is_portal(light) -> bool:
     return bool(getattr(getattr(light, "cycles", None), "is_portal", False) or getattr(light, "is_portal", False))
 
 
+def cycles_shortcuts(cyc) -> list:
+    """Cycles' Light Paths settings that trade bias for noise, as a file sets them (most keep
+    Cycles' defaults, Clamping Indirect 10 and Filter Glossy 1)."""
+    out = []
+    for prop, label in (("sample_clamp_direct", "Clamping Direct"), ("sample_clamp_indirect", "Clamping Indirect"),
+                        ("blur_glossy", "Filter Glossy")):
+        value = float(getattr(cyc, prop, 0.0) or 0.0)
+        if value > 0:
+            out.append(f"{label} {value:g}")
+    for prop, label in (("caustics_reflective", "Reflective Caustics"), ("caustics_refractive", "Refractive Caustics")):
+        if getattr(cyc, prop, True) is False:
+            out.append(f"{label} off")
+    return out
+
+
 def render_settings(scene, view_layer, warn) -> None:
-    """Pixel filter, view layer filter, material override, passes, AOVs, light groups."""
+    """Pixel filter, Cycles' biased shortcuts, view layer filter, material override, passes,
+    AOVs, light groups."""
     cyc = getattr(scene, "cycles", None)
+    shortcuts = cycles_shortcuts(cyc) if cyc is not None else []
+    if shortcuts:
+        warn(f"render: Cycles' Light Paths {', '.join(shortcuts)} are not applied: Duality renders the unbiased "
+             f"image (highlights and caustics as bright as they are; Render properties > Duality > Light Paths "
+             f"sets the path length)")
     kind = getattr(cyc, "pixel_filter_type", "BOX")
     if kind != "BOX":
         warn(f"render: pixel filter {kind.replace('_', '-').title()} {float(cyc.filter_width):g} px is not "

@@ -22,7 +22,10 @@ def empty_scene(width=24, height=24, samples=4, integrator="BPT"):
     d = sc.duality
     d.samples, d.integrator, d.max_length, d.seed = samples, integrator, 4, 0
     if hasattr(sc, "cycles"):
-        sc.cycles.pixel_filter_type = "BOX"       # Duality's own filter: no warning about Cycles' default
+        # Duality's own filter and unbiased light paths: no warnings about Cycles' defaults
+        c = sc.cycles
+        c.pixel_filter_type = "BOX"
+        c.sample_clamp_direct = c.sample_clamp_indirect = c.blur_glossy = 0.0
     return sc
 
 

@@ -259,6 +259,13 @@ def _shader_warnings_material(udim):
     return node_material("shiny", build)
 
 
+def test_cycles_biased_shortcuts_are_named(scene):
+    lit_floor()
+    c = scene.cycles if hasattr(scene, "cycles") else pytest.skip("no Cycles settings in this Blender")
+    c.sample_clamp_indirect, c.blur_glossy, c.caustics_refractive = 10.0, 1.0, False
+    one(export(scene).warnings, "Clamping Indirect 10", "Filter Glossy 1", "Refractive Caustics off", "unbiased")
+
+
 def test_a_normal_map_of_strength_0_changes_nothing_and_says_nothing(scene):
     lit_floor()
 
