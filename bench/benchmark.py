@@ -1,4 +1,4 @@
-"""Speed benchmark (issue 2): the Cornell box at 256x256, 64 spp, paths up to 8 edges, with
+"""Speed benchmark: the Cornell box at 256x256, 64 spp, paths up to 8 edges, with
 PT and BPT (technique films off). Prints samples/s, rays/s and the share of wall time spent
 inside Embree, for worker processes (the default) and, as the baseline of the same run,
 worker threads. Figures only: nothing here is asserted.

@@ -1,4 +1,4 @@
-"""Adjoint BSDFs (issue 2, test 7): refraction and shading normals on light paths.
+"""Adjoint BSDFs: refraction and shading normals on light paths.
 
 1. A glass half-space: one refracting plane between a small area light (in air) and a
    diffuse floor; floor and camera are in the glass. The floor's radiance follows from flux
@@ -10,7 +10,7 @@
 2. A closed glass slab between an area light and a diffuse floor: PT = LT = BPT.
 3. A low-poly diffuse sphere with smooth shading normals: PT = LT = BPT, which fails without
    Veach's shading-normal correction on light paths.
-4. (issue 4) The half-space with the rough dielectric (roughness 0.2, 0.5): PT = LT = BPT;
+4. The half-space with the rough dielectric (roughness 0.2, 0.5): PT = LT = BPT;
    the eta^2 in the wrong transport mode, or in both, puts LT 25-38 se off.
 Tolerances: stat_utils (3 measured standard errors for means, Bonferroni t for blocks)."""
 import numpy as np
@@ -193,7 +193,7 @@ def test_light_walk_throughput_carries_the_shading_normal_factor():
 
 @pytest.mark.parametrize("roughness", [0.2, 0.5])
 def test_rough_refraction_half_space_pt_lt_bpt_agree(roughness):
-    """Issue 4's rough dielectric in the half-space (camera and floor inside the glass, light
+    """The rough dielectric in the half-space (camera and floor inside the glass, light
     in air), where the eta^2 radiance scaling does not cancel: PT = LT = BPT. With eta^2
     applied in importance mode (or in both) LT and BPT's light-side techniques are off by up
     to 2.25x (seen to fail)."""

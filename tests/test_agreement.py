@@ -1,4 +1,4 @@
-"""Technique agreement on the diffuse Cornell box (issue 2, tests 3 and 4).
+"""Technique agreement on the diffuse Cornell box.
 
 PT, LT and BPT (balance, power, uniform) estimate one image: their image means agree within
 3 standard errors and their 8x8-block means within the Bonferroni-corrected Student-t bound

@@ -1,4 +1,4 @@
-"""BSDF sampling against each BSDF's own densities and against optics (issue 2, test 9).
+"""BSDF sampling against each BSDF's own densities and against optics.
 
 Every configuration is a surface with a geometric normal ng in a generic orientation, a
 shading normal ns equal to ng or tilted from it, and a given direction wg at an angle

@@ -1,4 +1,4 @@
-"""The lecture's figure 1 (issue 2, test 8): a point light above a glass sphere on a diffuse
+"""The lecture's figure 1: a point light above a glass sphere on a diffuse
 floor. Path tracing cannot sample the caustic (light -> glass -> glass -> floor -> camera
 needs a connection next to a delta vertex or a hit on a delta light), so PT's floor under
 the sphere is black; light tracing has the caustic; BPT equals LT on the floor the camera

@@ -1,4 +1,4 @@
-"""Emitters of issue 4: sphere, spot, sun and environment lights.
+"""Emitters: sphere, spot, sun and environment lights.
 
   * chi-square of every new sampling routine against its own pdf(): the cone a sphere
     subtends (next-event), the spot's emission cone, the sun's cone, the environment image

@@ -1,4 +1,4 @@
-"""Furnace (issue 2, test 1): inside a closed diffuse sphere of albedo 0.5 lit by a point
+"""Furnace: inside a closed diffuse sphere of albedo 0.5 lit by a point
 light of intensity pi at its centre, or by walls emitting 0.5, the radiance is 1 everywhere:
 L = rho I / (pi R^2) / (1 - rho) and L = Le / (1 - rho). PT, LT and BPT each give image and
 per-block means within 3 measured standard errors (from independent seeds) and 2% of 1.

@@ -1,4 +1,4 @@
-"""Light-tracing normalisation and crop windows (issue 2, test 6).
+"""Light-tracing normalisation and crop windows.
 
 Statistical method (all tolerances come from measured variance, none is hand-tuned):
 an estimator is rendered R times with independent seeds (disjoint seed ranges for the two

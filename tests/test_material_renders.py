@@ -1,4 +1,4 @@
-"""The materials of issue 4 inside the renderer: all three integrators, MIS and the
+"""The rough materials inside the renderer: all three integrators, MIS and the
 per-technique films; textures, vertex colours and one-/two-sided emission.
 
   * PT = LT = BPT (power heuristic) on a small diffuse box holding a smooth-shaded ball of

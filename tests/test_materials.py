@@ -1,4 +1,4 @@
-"""Materials of issue 4: rough conductor, rough dielectric (Glass / Refraction), the
+"""Materials: rough conductor, rough dielectric (Glass / Refraction), the
 Principled-style layered material, Mix, textures and vertex colours.
 
 Sampling (test 1 of the issue): every configuration is a surface from test_bsdfs
@@ -299,7 +299,7 @@ def test_sampling_is_the_same_in_both_modes(name):
 
 # ----------------------------------------------------------------------------- white furnace
 #
-# Issue 4, test 2. A white (colour 1) surface lit from every direction reflects (and
+# A white (colour 1) surface lit from every direction reflects (and
 # transmits) its directional albedo E(wg) = integral of f |cos| dws, estimated here as the
 # mean sample weight of N_FURNACE samples (the estimator the walks use). Its standard error
 # se is measured from the same samples; every comparison allows Z_FURNACE se, z from the

@@ -1,4 +1,4 @@
-"""MIS weights (issue 2, test 2).
+"""MIS weights.
 
 Full paths come from real bidirectional connections in a closed box holding diffuse walls,
 a mirror block, a smooth-shaded glass sphere, a two-sided emissive mesh, a one-sided
@@ -9,7 +9,7 @@ per-vertex area densities (p_s = prod of light-side densities of x_0..x_{s-1} ti
 camera-side densities of x_s..x_k). Checked: the implementation equals brute force (1e-4
 relative), the weights of all techniques sum to 1 (1e-4), each lies in [0, 1], and the
 impossible ones (a connection touching a delta vertex, s = 0 at a point light, t = 0 at
-the pinhole) get exactly 0 from both. The same box with issue 4's rough materials (rough
+the pinhole) get exactly 0 from both. The same box with the rough materials (rough
 conductor, rough Principled with transmission, an emissive Mix with rough glass) runs the same
 checks; a Principled or Mix reverse density from the wrong direction fails it."""
 import numpy as np
@@ -30,7 +30,7 @@ K = 6   # longest path (edges) in this test
 def mis_box(rough=False) -> PreparedScene:
     """rough: the mirror block becomes a rough conductor, the glass ball a rough Principled
     (metallic 0.2, transmission 0.8), the glowing patch a Mix of diffuse and rough glass
-    (issue 4's materials; every lobe non-delta, so each vertex's kind says it all)."""
+    (the rough materials; every lobe non-delta, so each vertex's kind says it all)."""
     s = 4.0
     walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],      # floor
                    [[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],          # ceiling
@@ -262,7 +262,7 @@ def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
 
 @pytest.mark.parametrize("heuristic", ["balance", "power"])
 def test_weights_with_rough_materials(heuristic):
-    """The same box with issue 4's rough conductor, rough Principled (reflection and
+    """The same box with the rough conductor, rough Principled (reflection and
     transmission: paths pass through the ball) and an emissive Mix of diffuse and rough
     glass: every vertex connectable, reverse densities from each BSDF's pdf() both ways."""
     scene = mis_box(rough=True)
@@ -310,7 +310,7 @@ def _check_weights(scene, found, heuristic, gen_tol=1e-2):
     return kinds, techniques
 
 
-# ------------------------------------------------------------------ issue 4: new emitters, thin lens
+# ------------------------------------------------------------------ more emitters, thin lens
 #
 # The box gets a hole in the ceiling (the sun and the sky shine in), a sphere light, a
 # point spot, a sphere spot, a delta sun, a sun of 8 degrees and an environment image; the

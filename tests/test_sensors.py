@@ -1,4 +1,4 @@
-"""Pinhole camera as an importance emitter (issue 2, test 5).
+"""Pinhole camera as an importance emitter.
 
 The reference model the tests compare against is written here from the camera's
 definition (core.scene.PinholeCamera and light-transport doc, section 4), not taken from

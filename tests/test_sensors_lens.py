@@ -1,4 +1,4 @@
-"""Thin-lens and orthographic cameras (issue 4, sensors).
+"""Thin-lens and orthographic cameras.
 
 Thin lens:
   * ray sampling: lens points uniform on the disk (chi-square on r², phi bins), each ray

@@ -1,4 +1,4 @@
-"""The committed blend_scenes/*.blend files (issue 5; issue 3, test 2): each opens in the bpy
+"""The committed blend_scenes/*.blend files: each opens in the bpy
 5.0 module although Blender 3.4 wrote it, renders with Duality and keeps its stored
 settings, and renders with each integrator through bpy.ops.render.render at a tiny
 resolution with every technique pass present and the MIS-weighted passes summing to

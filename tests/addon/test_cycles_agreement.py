@@ -1,4 +1,4 @@
-"""Issue 3, test 3: Duality BPT and Cycles agree on small diffuse scenes, one per light kind
+"""Duality BPT and Cycles agree on small diffuse scenes, one per light kind
 (point, spot, sun, square area, disk area, emission mesh, world colour).
 
 Both engines render the same Blender scene in this process: 24 x 24 pixels, diffuse
@@ -136,7 +136,7 @@ def agreement(duality, cycles):
 
 
 KINDS = ["POINT", "SPOT", "SUN", "AREA_SQUARE", "AREA_DISK", "EMISSION", "WORLD",
-         # beyond issue 3's list: sphere lights, a spot with a radius, an equirect sky image,
+         # beyond the first list: sphere lights, a spot with a radius, an equirect sky image,
          # image textures on UVs and vertex colours
          "SPHERE", "SPOT_SOFT", "WORLD_IMAGE", "WORLD_IMAGE_MAPPED", "TEXTURED",
          # an area light in view: hidden from the camera (Blender's default) and shown;

@@ -1,4 +1,4 @@
-"""End to end with the real binary (issue 3, test 4): the packaged zip installed into the system's
+"""End to end with the real binary: the packaged zip installed into the system's
 `blender` (Debian 12: Blender 3.4 on the system Python, no numpy) with a throw-away user config,
 enabled, and a tiny scene rendered by `blender -b FILE.blend -E DUALITY -o OUT -F
 OPEN_EXR_MULTILAYER -f 1` into a multilayer EXR holding Combined and every technique pass.
