@@ -131,97 +131,111 @@ def _portal(obj, warn) -> bool:
     return False
 
 
+class _Light:
+    """One light instance as the exporters of its kind read it."""
+
+    def __init__(self, obj, matrix, power):
+        self.obj, self.light, self.name = obj, obj.data, obj.name
+        self.where = f"light '{obj.name}'"
+        # Ray Visibility > Camera (off by default for lights): the core hides the light from
+        # camera rays only, as Cycles does; lights block no ray in either
+        self.seen = bool(getattr(obj, "visible_camera", True))
+        self.m = np.asarray(matrix, np.float64)
+        self.pos = self.m[:3, 3]
+        self.power = power
+        self.normalize = bool(getattr(obj.data, "normalize", True))
+        self.axis = _unit(-self.m[:3, 2])   # Blender lights shine along their object's -Z
+
+
 def export_light(obj, matrix, warn):
     """Core emitters for one light instance. `matrix` is the instance's 4x4 world matrix."""
-    DiskLight, PointLight, RectLight, SphereLight, SpotLight, SunLight = core_import(
-        "scene", "DiskLight", "PointLight", "RectLight", "SphereLight", "SpotLight", "SunLight")
-
     if _portal(obj, warn):
         return []
-    light = obj.data
-    where = f"light '{obj.name}'"
-    # Ray Visibility > Camera (off by default for lights): the core hides the light from
-    # camera rays only, as Cycles does; lights block no ray in either
-    seen = bool(getattr(obj, "visible_camera", True))
-    m = np.asarray(matrix, np.float64)
-    pos = m[:3, 3]
-    power = light_power(light, where, warn)
+    power = light_power(obj.data, f"light '{obj.name}'", warn)
     if not np.any(power > 0):
         return []
-    normalize = bool(getattr(light, "normalize", True))
-    kind = light.type
-    axis = _unit(-m[:3, 2])                 # Blender lights shine along their object's -Z
+    kind = obj.data.type
+    export = {"POINT": _point_or_spot, "SPOT": _point_or_spot, "SUN": _sun, "AREA": _area}.get(kind)
+    if export is None:
+        warn(f"light '{obj.name}': light type {kind} is not supported; skipped")
+        return []
+    return export(_Light(obj, matrix, power), warn)
 
-    if kind in ("POINT", "SPOT"):
-        radius = max(float(getattr(light, "shadow_soft_size", 0.0)), 0.0)
-        intensity = point_intensity(power)
-        radiance = sphere_radiance(power, radius, normalize) if radius > 0 else None
-        if radius > 0 and getattr(light, "use_soft_falloff", True):
-            what = ("Soft Falloff (on)" if hasattr(light, "use_soft_falloff")
-                    else "this Blender's Cycles model of a point light with a radius (a disk facing each shading point)")
-            grouped(warn, "light", obj.name, f"{what} darkens surfaces near the light in Cycles; the core's sphere "
-                                             f"light is a true sphere (Cycles' Soft Falloff off), up to a few percent "
-                                             f"brighter within a few radii")
-        if kind == "POINT":
-            if radius > 0:
-                return [SphereLight(position=pos, radius=radius, radiance=radiance, name=obj.name, camera_visible=seen)]
-            return [PointLight(position=pos, intensity=intensity, name=obj.name)]
-        if axis is None:
-            warn(f"{where}: spot light has a zero-scale orientation; rendered as a point light")
-            return [PointLight(position=pos, intensity=intensity, name=obj.name)]
-        scale = np.linalg.norm(m[:3, :2], axis=0)
-        if abs(scale[0] - scale[1]) > 1e-6 * max(scale.max(), 1e-30):
-            warn(f"{where}: non-uniform X/Y scale (an elliptical spot cone) is not supported by the core; "
-                 f"using a round cone of spot size {math.degrees(light.spot_size):.1f} deg")
-        if legacy_spot_cosine():
-            grouped(warn, "light", obj.name, "this Blender's Cycles multiplies the spot cone by the cosine to its "
-                                             "axis, the core's spot (as Cycles >= 4.0) does not; off-axis light is "
-                                             "brighter than in Cycles here")
-        spot_size = min(max(float(light.spot_size), 1e-6), math.pi)
-        blend = min(max(float(light.spot_blend), 0.0), 1.0)
+
+def _point_or_spot(lt: _Light, warn):
+    PointLight, SphereLight, SpotLight = core_import("scene", "PointLight", "SphereLight", "SpotLight")
+    light, pos, axis = lt.light, lt.pos, lt.axis
+    radius = max(float(getattr(light, "shadow_soft_size", 0.0)), 0.0)
+    intensity = point_intensity(lt.power)
+    radiance = sphere_radiance(lt.power, radius, lt.normalize) if radius > 0 else None
+    if radius > 0 and getattr(light, "use_soft_falloff", True):
+        what = ("Soft Falloff (on)" if hasattr(light, "use_soft_falloff")
+                else "this Blender's Cycles model of a point light with a radius (a disk facing each shading point)")
+        grouped(warn, "light", lt.name, f"{what} darkens surfaces near the light in Cycles; the core's sphere "
+                                        f"light is a true sphere (Cycles' Soft Falloff off), up to a few percent "
+                                        f"brighter within a few radii")
+    if light.type == "POINT":
         if radius > 0:
-            return [SpotLight(position=pos, direction=axis, spot_size=spot_size, spot_blend=blend,
-                              radius=radius, radiance=radiance, name=obj.name, camera_visible=seen)]
+            return [SphereLight(position=pos, radius=radius, radiance=radiance, name=lt.name, camera_visible=lt.seen)]
+        return [PointLight(position=pos, intensity=intensity, name=lt.name)]
+    if axis is None:
+        warn(f"{lt.where}: spot light has a zero-scale orientation; rendered as a point light")
+        return [PointLight(position=pos, intensity=intensity, name=lt.name)]
+    scale = np.linalg.norm(lt.m[:3, :2], axis=0)
+    if abs(scale[0] - scale[1]) > 1e-6 * max(scale.max(), 1e-30):
+        warn(f"{lt.where}: non-uniform X/Y scale (an elliptical spot cone) is not supported by the core; "
+             f"using a round cone of spot size {math.degrees(light.spot_size):.1f} deg")
+    if legacy_spot_cosine():
+        grouped(warn, "light", lt.name, "this Blender's Cycles multiplies the spot cone by the cosine to its "
+                                        "axis, the core's spot (as Cycles >= 4.0) does not; off-axis light is "
+                                        "brighter than in Cycles here")
+    spot_size = min(max(float(light.spot_size), 1e-6), math.pi)
+    blend = min(max(float(light.spot_blend), 0.0), 1.0)
+    if radius > 0:
         return [SpotLight(position=pos, direction=axis, spot_size=spot_size, spot_blend=blend,
-                          intensity=intensity, name=obj.name)]
+                          radius=radius, radiance=radiance, name=lt.name, camera_visible=lt.seen)]
+    return [SpotLight(position=pos, direction=axis, spot_size=spot_size, spot_blend=blend,
+                      intensity=intensity, name=lt.name)]
 
-    if kind == "SUN":
-        if axis is None:
-            warn(f"{where}: sun has a zero-scale orientation; skipped")
-            return []
-        angle = min(max(float(getattr(light, "angle", 0.0)), 0.0), math.pi - 1e-6)
-        # strength is the irradiance at normal incidence; the core wants the direction to the sun
-        return [SunLight(direction=-axis, irradiance=power, angle=angle, name=obj.name, camera_visible=seen)]
 
-    if kind == "AREA":
-        shape = light.shape
-        # the light's edges follow the object's X and Y axes, scaled; it emits along -Z
-        sx = float(light.size)
-        sy = float(light.size_y) if shape in ("RECTANGLE", "ELLIPSE") else sx
-        eu = m[:3, 0] * sx
-        ev = m[:3, 1] * sy
-        lu, lv = float(np.linalg.norm(eu)), float(np.linalg.norm(ev))
-        if lu <= 0 or lv <= 0:
-            warn(f"{where}: area light has zero size; skipped")
-            return []
-        direction = axis if axis is not None else _unit(np.cross(eu, ev))
-        area = area_of(shape, lu, lv)
-        radiance = area_radiance(power, area, normalize, legacy_area_units())
-        spread = getattr(light, "spread", math.pi)
-        if spread < math.pi - 1e-6:
-            warn(f"{where}: spread {math.degrees(spread):.1f} deg is not supported by the core yet; emitting a full hemisphere")
-        if shape in ("DISK", "ELLIPSE"):
-            if abs(lu - lv) > 1e-6 * max(lu, lv):
-                warn(f"{where}: elliptical area light ({lu:g} x {lv:g}) is not supported by the core yet; "
-                     f"rendered as a disk of the same area and radiance")
-            radius = math.sqrt(area / math.pi)
-            return [DiskLight(center=pos, normal=direction, radius=radius, radiance=radiance, name=obj.name,
-                              camera_visible=seen)]
-        # wind the rectangle so cross(edge_u, edge_v) points along the emitting side
-        if np.dot(np.cross(eu, ev), direction) < 0:
-            ev = -ev
-        corner = pos - 0.5 * eu - 0.5 * ev
-        return [RectLight(corner=corner, edge_u=eu, edge_v=ev, radiance=radiance, name=obj.name, camera_visible=seen)]
+def _sun(lt: _Light, warn):
+    SunLight = core_import("scene", "SunLight")
+    if lt.axis is None:
+        warn(f"{lt.where}: sun has a zero-scale orientation; skipped")
+        return []
+    angle = min(max(float(getattr(lt.light, "angle", 0.0)), 0.0), math.pi - 1e-6)
+    # strength is the irradiance at normal incidence; the core wants the direction to the sun
+    return [SunLight(direction=-lt.axis, irradiance=lt.power, angle=angle, name=lt.name, camera_visible=lt.seen)]
 
-    warn(f"{where}: light type {kind} is not supported; skipped")
-    return []
+
+def _area(lt: _Light, warn):
+    DiskLight, RectLight = core_import("scene", "DiskLight", "RectLight")
+    light, m, where = lt.light, lt.m, lt.where
+    shape = light.shape
+    # the light's edges follow the object's X and Y axes, scaled; it emits along -Z
+    sx = float(light.size)
+    sy = float(light.size_y) if shape in ("RECTANGLE", "ELLIPSE") else sx
+    eu = m[:3, 0] * sx
+    ev = m[:3, 1] * sy
+    lu, lv = float(np.linalg.norm(eu)), float(np.linalg.norm(ev))
+    if lu <= 0 or lv <= 0:
+        warn(f"{where}: area light has zero size; skipped")
+        return []
+    direction = lt.axis if lt.axis is not None else _unit(np.cross(eu, ev))
+    area = area_of(shape, lu, lv)
+    radiance = area_radiance(lt.power, area, lt.normalize, legacy_area_units())
+    spread = getattr(light, "spread", math.pi)
+    if spread < math.pi - 1e-6:
+        warn(f"{where}: spread {math.degrees(spread):.1f} deg is not supported by the core yet; emitting a full hemisphere")
+    if shape in ("DISK", "ELLIPSE"):
+        if abs(lu - lv) > 1e-6 * max(lu, lv):
+            warn(f"{where}: elliptical area light ({lu:g} x {lv:g}) is not supported by the core yet; "
+                 f"rendered as a disk of the same area and radiance")
+        radius = math.sqrt(area / math.pi)
+        return [DiskLight(center=lt.pos, normal=direction, radius=radius, radiance=radiance, name=lt.name,
+                          camera_visible=lt.seen)]
+    # wind the rectangle so cross(edge_u, edge_v) points along the emitting side
+    if np.dot(np.cross(eu, ev), direction) < 0:
+        ev = -ev
+    corner = lt.pos - 0.5 * eu - 0.5 * ev
+    return [RectLight(corner=corner, edge_u=eu, edge_v=ev, radiance=radiance, name=lt.name, camera_visible=lt.seen)]
