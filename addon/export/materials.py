@@ -351,8 +351,7 @@ class MaterialReader:
 
     # ------------------------------------------------------------------ shaders
     def closure(self, socket, depth, stack=()) -> Shade:
-        Diffuse, Glass, Glossy, Mirror, RoughGlass = core_import(
-            "scene", "Diffuse", "Glass", "Glossy", "Mirror", "RoughGlass")
+        Diffuse = core_import("scene", "Diffuse")
         node, _, stack = self.sockets.source(socket, stack)
         if node is None:
             return Shade()
@@ -388,49 +387,16 @@ class MaterialReader:
             b = self.closure(node.inputs[1], depth + 1, stack)
             return self.add(node, a, b)
         if t == "EMISSION":
-            rgb, img, attr = cs("Color")
-            if img is not None:
-                self.note(node, f"a texture ('{img.node}') on emission is not supported; using its mean colour")
-                rgb = img.mean()
-            if attr is not None:
-                self.note(node, "a colour attribute on emission is not supported; using white")
-            return Shade(None, rgb * v("Strength"))
+            return self.emission(node, cs, v)
         if t == "BSDF_DIFFUSE":
             rough = _input(node, "Roughness")
             if rough is not None and v(rough) > 0:
                 self.note(node, "Oren-Nayar roughness is not supported by the core yet; rendered Lambertian")
             return colored(lambda col: Diffuse(np.minimum(col, 1)))
         if t in GLOSSY_NODES:
-            rough_s = _input(node, "Roughness")
-            rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
-            dist = getattr(node, "distribution", "GGX")
-            aniso = _input(node, "Anisotropy")
-            if aniso is not None and abs(v(aniso)) > 1e-6:
-                self.note(node, "anisotropy is not supported by the core; rendered isotropic")
-            if dist == "SHARP" or rough <= 0:
-                return colored(lambda col: Mirror(np.minimum(col, 1)))
-            if dist not in ("GGX", "MULTI_GGX"):
-                self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
-            self.multiscatter(node, dist, rough)
-            return colored(lambda col: Glossy(np.minimum(col, 1), rough))
+            return self.glossy(node, v, colored)
         if t in ("BSDF_GLASS", "BSDF_REFRACTION"):
-            rough_s = _input(node, "Roughness")
-            rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
-            dist = getattr(node, "distribution", "GGX")
-            ior = v("IOR")
-            if not ior > 0:
-                self.note(node, f"IOR {ior} is not positive; using 1.5")
-                ior = 1.5
-            if dist == "SHARP":
-                rough = 0.0
-            elif dist not in ("GGX", "MULTI_GGX") and rough > 0:
-                self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
-            self.multiscatter(node, dist, rough)
-            if t == "BSDF_REFRACTION":
-                return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough, refraction_only=True))
-            if rough > 0:
-                return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough))
-            return colored(lambda col: Glass(ior, np.minimum(col, 1)))
+            return self.glass(node, v, colored)
         if t == "BSDF_PRINCIPLED":
             self.principled_unsupported(node, v)
             return self.principled(node, cs, c, v)
@@ -447,6 +413,51 @@ class MaterialReader:
         else:
             self.note(node, f"node type {node.bl_idname} is not supported as a shader; rendered as diffuse")
         return Shade(Diffuse(np.clip(col, 0, 1)))
+
+    def emission(self, node, cs, v) -> Shade:
+        rgb, img, attr = cs("Color")
+        if img is not None:
+            self.note(node, f"a texture ('{img.node}') on emission is not supported; using its mean colour")
+            rgb = img.mean()
+        if attr is not None:
+            self.note(node, "a colour attribute on emission is not supported; using white")
+        return Shade(None, rgb * v("Strength"))
+
+    def glossy(self, node, v, colored) -> Shade:
+        Glossy, Mirror = core_import("scene", "Glossy", "Mirror")
+        rough_s = _input(node, "Roughness")
+        rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
+        dist = getattr(node, "distribution", "GGX")
+        aniso = _input(node, "Anisotropy")
+        if aniso is not None and abs(v(aniso)) > 1e-6:
+            self.note(node, "anisotropy is not supported by the core; rendered isotropic")
+        if dist == "SHARP" or rough <= 0:
+            return colored(lambda col: Mirror(np.minimum(col, 1)))
+        if dist not in ("GGX", "MULTI_GGX"):
+            self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
+        self.multiscatter(node, dist, rough)
+        return colored(lambda col: Glossy(np.minimum(col, 1), rough))
+
+    def glass(self, node, v, colored) -> Shade:
+        """Glass and Refraction BSDFs."""
+        Glass, RoughGlass = core_import("scene", "Glass", "RoughGlass")
+        rough_s = _input(node, "Roughness")
+        rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
+        dist = getattr(node, "distribution", "GGX")
+        ior = v("IOR")
+        if not ior > 0:
+            self.note(node, f"IOR {ior} is not positive; using 1.5")
+            ior = 1.5
+        if dist == "SHARP":
+            rough = 0.0
+        elif dist not in ("GGX", "MULTI_GGX") and rough > 0:
+            self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
+        self.multiscatter(node, dist, rough)
+        if node.type == "BSDF_REFRACTION":
+            return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough, refraction_only=True))
+        if rough > 0:
+            return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough))
+        return colored(lambda col: Glass(ior, np.minimum(col, 1)))
 
     def principled(self, node, cs, c, v) -> Shade:
         Principled = core_import("scene", "Principled")
