@@ -190,54 +190,61 @@ def _disk_triangles(light: DiskLight):
     return pts, idx
 
 
+class _TriangleLists:
+    """World-space triangles and their per-corner data, as meshes and light shapes add them."""
+
+    def __init__(self):
+        self.tris, self.norms, self.has_n, self.mats = [], [], [], []
+        self.uvs, self.has_uv, self.cols, self.has_col = [], [], [], []
+
+    def add(self, pts, idx, normals, mat, where, xform=None, uv=None, color=None):
+        pts = np.asarray(pts, np.float64)
+        idx = np.asarray(idx, np.int64)
+        if xform is not None:
+            xform = np.asarray(xform, np.float64)
+            with np.errstate(over="ignore", invalid="ignore"):    # refused just below
+                pts = pts @ xform[:3, :3].T + xform[:3, 3]
+        check_coordinates(pts, where)
+        if xform is not None:
+            if normals is not None:   # normals transform with the inverse transpose
+                normals = np.asarray(normals, np.float64) @ np.linalg.inv(xform[:3, :3])
+            # a mirroring transform flips the winding: re-wind to keep ng pointing outside
+            if np.linalg.det(xform[:3, :3]) < 0:
+                idx = idx[:, [0, 2, 1]]
+        self.tris.append(pts[idx])
+        if normals is not None:
+            nn = np.asarray(normals, np.float64)
+            nn = nn / np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-30)
+            self.norms.append(nn[idx])
+            self.has_n.append(np.ones(len(idx), bool))
+        else:
+            self.norms.append(np.zeros((len(idx), 3, 3)))
+            self.has_n.append(np.zeros(len(idx), bool))
+        self.mats.append(np.broadcast_to(np.asarray(mat), (len(idx),)).astype(np.int32))
+        self.uvs.append(np.zeros((len(idx), 3, 2), np.float32) if uv is None else np.asarray(uv, np.float32)[idx])
+        self.has_uv.append(np.full(len(idx), uv is not None))
+        self.cols.append(np.ones((len(idx), 3, 3), np.float32) if color is None else np.asarray(color, np.float32)[:, :3][idx])
+        self.has_col.append(np.full(len(idx), color is not None))
+
+
 class PreparedScene:
     def __init__(self, scene: Scene):
         t_start = time.perf_counter()
         scene.validate()
         self.scene = scene
         materials = list(scene.materials)
-        tris, norms, has_n, mats = [], [], [], []
-        uvs, has_uv, cols, has_col = [], [], [], []
-
-        def add(pts, idx, normals, mat, where, xform=None, uv=None, color=None):
-            pts = np.asarray(pts, np.float64)
-            idx = np.asarray(idx, np.int64)
-            if xform is not None:
-                xform = np.asarray(xform, np.float64)
-                with np.errstate(over="ignore", invalid="ignore"):    # refused just below
-                    pts = pts @ xform[:3, :3].T + xform[:3, 3]
-            check_coordinates(pts, where)
-            if xform is not None:
-                if normals is not None:   # normals transform with the inverse transpose
-                    normals = np.asarray(normals, np.float64) @ np.linalg.inv(xform[:3, :3])
-                # a mirroring transform flips the winding: re-wind to keep ng pointing outside
-                if np.linalg.det(xform[:3, :3]) < 0:
-                    idx = idx[:, [0, 2, 1]]
-            tris.append(pts[idx])
-            if normals is not None:
-                nn = np.asarray(normals, np.float64)
-                nn = nn / np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-30)
-                norms.append(nn[idx])
-                has_n.append(np.ones(len(idx), bool))
-            else:
-                norms.append(np.zeros((len(idx), 3, 3)))
-                has_n.append(np.zeros(len(idx), bool))
-            mats.append(np.broadcast_to(np.asarray(mat), (len(idx),)).astype(np.int32))
-            uvs.append(np.zeros((len(idx), 3, 2), np.float32) if uv is None else np.asarray(uv, np.float32)[idx])
-            has_uv.append(np.full(len(idx), uv is not None))
-            cols.append(np.ones((len(idx), 3, 3), np.float32) if color is None else np.asarray(color, np.float32)[:, :3][idx])
-            has_col.append(np.full(len(idx), color is not None))
+        lists = _TriangleLists()
+        add = lists.add
 
         for mesh in scene.meshes:
             add(mesh.positions, mesh.indices, mesh.normals, mesh.material, f"mesh '{mesh.name}'", mesh.transform,
                 mesh.uvs, mesh.colors)
 
-        points = [l for l in scene.lights if isinstance(l, PointLight)]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
         analytic = [l for l in scene.lights if isinstance(l, (PointLight, SphereLight, SpotLight, SunLight, Environment))]
         # light shapes (rectangles, disks) come after all geometry: the Embree scene of the
         # geometry is the first n_blockers triangles, the light shapes have their own
-        self.n_blockers = sum(len(t) for t in tris)
+        self.n_blockers = sum(len(t) for t in lists.tris)
         shapes = [l for l in scene.lights if isinstance(l, (RectLight, DiskLight))]
         self.black_material = -1
         if analytic or shapes:   # what an escaped camera path's last vertex is: it absorbs
@@ -251,12 +258,25 @@ class PreparedScene:
             add(pts, idx, None, len(materials) - 1, f"light '{light.name}'")
             shape_visible.append(np.full(len(idx), bool(getattr(light, "camera_visible", True))))
 
-        tri = np.concatenate(tris) if tris else np.zeros((0, 3, 3))
+        tri = np.concatenate(lists.tris) if lists.tris else np.zeros((0, 3, 3))
         if len(tri) == 0 and not analytic:
             raise SceneError("scene is empty: no geometry and no lights")
         self.n_triangles = len(tri)
-        self.tri_mat = np.concatenate(mats) if mats else np.zeros(0, np.int32)
-        # per-triangle tables column-major, as the batches gathered from them (geometry.py)
+        self.tri_mat = np.concatenate(lists.mats) if lists.mats else np.zeros(0, np.int32)
+        bad = self._triangle_tables(tri, lists.norms, lists.has_n)
+        self.materials = materials
+        cat = lambda a, shape, dt: np.concatenate(a).astype(dt) if a else np.zeros(shape, dt)
+        self.tri_uv = cat(lists.uvs, (0, 3, 2), np.float32)
+        self.tri_has_uv = cat(lists.has_uv, (0,), bool)
+        self.tri_col = cat(lists.cols, (0, 3, 3), np.float32)
+        self.tri_has_col = cat(lists.has_col, (0,), bool)
+        self._material_tables(materials)
+        lo, hi = self._bounds(tri, analytic, scene.camera)
+        self._emitters_camera_accel(scene, tri, bad, analytic, shape_visible, lo, hi, t_start)
+
+    def _triangle_tables(self, tri, norms, has_n):
+        """Per-triangle geometry, column-major as the batches gathered from it (geometry.py);
+        returns which triangles are degenerate (harmless for Embree, but without a normal)."""
         self.p0 = columns(tri[:, 0])
         e1 = tri[:, 1] - tri[:, 0]
         e2 = tri[:, 2] - tri[:, 0]
@@ -278,13 +298,9 @@ class PreparedScene:
         self._vn_corner = [columns(self.vn[:, k]) for k in range(3)]
         self.has_normals = np.concatenate(has_n) if has_n else np.zeros(0, bool)
         self.any_normals = bool(self.has_normals.any())
+        return bad
 
-        self.materials = materials
-        cat = lambda a, shape, dt: np.concatenate(a).astype(dt) if a else np.zeros(shape, dt)
-        self.tri_uv = cat(uvs, (0, 3, 2), np.float32)
-        self.tri_has_uv = cat(has_uv, (0,), bool)
-        self.tri_col = cat(cols, (0, 3, 3), np.float32)
-        self.tri_has_col = cat(has_col, (0,), bool)
+    def _material_tables(self, materials):
         table = _Table(materials)
         self.table = table.params()
         self.table.table = self.table
@@ -303,11 +319,14 @@ class PreparedScene:
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
 
+    def _bounds(self, tri, analytic, camera):
+        """The box around the geometry, the camera and the point-like lights (refusing
+        coordinates the float32 geometry cannot hold)."""
         if len(tri):
             lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
         else:
             lo = hi = np.zeros(3)
-        cam = np.asarray(scene.camera.position, np.float64)
+        cam = np.asarray(camera.position, np.float64)
         check_coordinates(cam[None], "camera", "its position is")
         lo, hi = np.minimum(lo, cam), np.maximum(hi, cam)
         for l in analytic:     # point and sphere lights belong to the scene's extent
@@ -320,7 +339,10 @@ class PreparedScene:
             lo, hi = cam - 1, cam + 1
         self.bounds = (lo, hi)
         self.extent = float(np.linalg.norm(hi - lo))
+        return lo, hi
 
+    def _emitters_camera_accel(self, scene, tri, bad, analytic, shape_visible, lo, hi, t_start):
+        """Emitters, camera and Embree."""
         emissive = np.nonzero((self.mat_emission[self.tri_mat].max(1) > 0) & ~bad)[0] if len(tri) else np.zeros(0, np.int64)
         em_tris = EmissiveTriangles(
             emissive, self.p0[emissive], self.e1[emissive], self.e2[emissive], self.ng[emissive],
