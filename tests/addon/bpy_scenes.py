@@ -34,6 +34,19 @@ def link(obj):
     return obj
 
 
+def node_material(name, build, output="Surface"):
+    """A material whose node tree is `build(node_tree)`'s output socket linked to the
+    Material Output's `output`."""
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:                 # Blender < 5 creates materials without nodes
+        mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    nt.links.new(build(nt), out.inputs[output])
+    return mat
+
+
 def diffuse_material(name, color):
     mat = bpy.data.materials.new(name)
     if mat.node_tree is None:                 # Blender < 5 creates materials without nodes

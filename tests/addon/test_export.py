@@ -413,14 +413,7 @@ def test_curves_metaballs_geometry_nodes_and_particle_instances(scene):
 # ----------------------------------------------------------------------------- materials
 
 def _node_material(name, build):
-    mat = bpy.data.materials.new(name)
-    if mat.node_tree is None:
-        mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    nt.links.new(build(nt), out.inputs["Surface"])
-    return mat
+    return S.node_material(name, build)
 
 
 def _principled(nt, **inputs):

@@ -45,19 +45,17 @@ WIDTH = 2.2
 
 def _furnace(rough, metal):
     sc = S.empty_scene(SIZE, SIZE)
-    mat = bpy.data.materials.new("principled")
-    if mat.node_tree is None:                 # Blender < 5 creates materials without nodes
-        mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    node = nt.nodes.new("ShaderNodeBsdfPrincipled")
-    # Blender's default: Multiscatter GGX from 4.0 on, GGX before
-    node.distribution = "MULTI_GGX" if bpy.app.version >= (4, 0, 0) else "GGX"
-    node.inputs["Base Color"].default_value = (0.8, 0.8, 0.8, 1.0)
-    node.inputs["Roughness"].default_value = rough
-    node.inputs["Metallic"].default_value = metal
-    nt.links.new(node.outputs[0], out.inputs["Surface"])
+
+    def principled(nt):
+        node = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        # Blender's default: Multiscatter GGX from 4.0 on, GGX before
+        node.distribution = "MULTI_GGX" if bpy.app.version >= (4, 0, 0) else "GGX"
+        node.inputs["Base Color"].default_value = (0.8, 0.8, 0.8, 1.0)
+        node.inputs["Roughness"].default_value = rough
+        node.inputs["Metallic"].default_value = metal
+        return node.outputs[0]
+
+    mat = S.node_material("principled", principled)
     S.sphere_mesh("ball", 1.0, material=mat, segments=128, rings=64)
     S._world_background((1.0, 1.0, 1.0), 1.0)
     cam = S.camera((0, 0, 10), (0, 0, 0))

@@ -36,15 +36,7 @@ def one(warnings, *parts):
     return found[0]
 
 
-def node_material(name, build, output="Surface"):
-    mat = bpy.data.materials.new(name)
-    if mat.node_tree is None:
-        mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    nt.links.new(build(nt), out.inputs[output])
-    return mat
+node_material = S.node_material
 
 
 def volume_material(name):
