@@ -331,6 +331,50 @@ def _adjoint_correction(wg, ws, ns, ng):
     return np.where(den > 0, num / np.where(den > 0, den, 1), 0).astype(np.float32)
 
 
+class _Rays:
+    """The rays of the walk's live paths: path indices, origins, directions, the
+    throughput they carry, the solid-angle density of each direction and the vertex each
+    leaves (its position; the origin is offset from it)."""
+    __slots__ = ("idx", "o", "d", "beta", "pdf_dir", "prev_p")
+
+    def __init__(self, idx, o, d, beta, pdf_dir, prev_p):
+        self.idx, self.o, self.d, self.beta, self.pdf_dir, self.prev_p = idx, o, d, beta, pdf_dir, prev_p
+
+    def take(self, h):
+        return _Rays(self.idx[h], rows(self.o, h), rows(self.d, h), rows(self.beta, h), self.pdf_dir[h],
+                     rows(self.prev_p, h))
+
+
+class _Walk:
+    """What a random walk needs of the scene and the subpath, decided once per walk."""
+
+    def __init__(self, scene, sub, mode, rng, rr_start):
+        self.scene, self.sub, self.mode, self.rng, self.rr_start = scene, sub, mode, rng, rr_start
+        em = scene.emitters
+        self.camera_walk = mode != bsdfs.IMPORTANCE
+        self.crossings = self.camera_walk and scene.has_light_shapes
+        self.record_escapes = self.camera_walk and (len(em.escape_lights) > 0 or self.crossings)
+        lens = getattr(scene.camera, "hittable", False) and not self.camera_walk
+        self.lens = scene.camera if lens else None
+        # camera walks note the vertices on emissive triangles (for s = 0)
+        note = self.camera_walk and scene.n_triangles > 0 and len(em.tri_select) == scene.n_triangles
+        self.tri_emits = em.tri_select > 0 if note else None
+        if note:
+            sub.emissive = {}
+        # flat-shaded scenes without textures or shading maps: hits to vertices by kernel
+        self.fused_hits = (not getattr(scene, "any_normals", True) and hasattr(scene, "mat_color")
+                           and not scene.any_shading_maps)
+
+    def put(self, a, depth, idx, vals):
+        """a[depth, idx] = vals, without numpy's slow row scatter."""
+        if len(idx) == self.sub.N:
+            a[depth] = vals
+        elif a.ndim == 3:
+            put_rows(a[depth], idx, vals)
+        else:
+            a[depth][idx] = vals
+
+
 def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_vertices: int) -> None:
     """Extend every path from vertex 0 along rays (o, d) carrying throughput `beta` (the
     value vertex 1 receives); sub.pdf_dir0 is the density of d. Fills vertices 1.. with
@@ -339,149 +383,141 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     and go on; camera rays that leave the scene become a vertex at infinity (a light there
     can be hit, or a light was crossed on the way: s = 0 needs the stored direction); light
     rays crossing a thin lens are recorded for t = 0 (the lens blocks nothing either)."""
-    N = sub.N
-    idx = np.arange(N)
     sub.flat_normals = not getattr(scene, "any_normals", True)
-    pdf_dir = sub.pdf_dir0
-    prev_p = vertex_rows(sub, "p", 0, idx)     # the position of vertex depth-1 of each live path
+    walk = _Walk(scene, sub, mode, rng, rr_start)
+    idx = np.arange(sub.N)
+    rays = _Rays(idx, o, d, beta, sub.pdf_dir0, vertex_rows(sub, "p", 0, idx))
     depth = 1
-    em = scene.emitters
-    camera_walk = mode != bsdfs.IMPORTANCE
-    crossings = camera_walk and scene.has_light_shapes
-    record_escapes = camera_walk and (len(em.escape_lights) > 0 or crossings)
-    lens = None if camera_walk or not getattr(scene.camera, "hittable", False) else scene.camera
-    # camera walks note the vertices on emissive triangles (for s = 0)
-    note_emissive = camera_walk and scene.n_triangles > 0 and len(em.tri_select) == scene.n_triangles
-    if note_emissive:
-        sub.emissive = {}
-
-    def put(a, vals):          # a[depth, idx] = vals, without numpy's slow row scatter
-        if len(idx) == N:
-            a[depth] = vals
-        elif a.ndim == 3:
-            put_rows(a[depth], idx, vals)
-        else:
-            a[depth][idx] = vals
-
-    tri_emits = em.tri_select > 0 if note_emissive else None
-    fused_hits = (kernels.ENABLED and not getattr(scene, "any_normals", True) and hasattr(scene, "mat_color")
-                  and not scene.any_shading_maps)
-    inf32 = np.float32(np.inf)
-    while len(idx) and depth < max_vertices:
-        tri, dist, u, v = scene.accel.intersect(o, d, "camera" if camera_walk else "light")
-        tri = tri.astype(np.intp, copy=False)      # numpy indexes with int32 arrays ~3x slower
-        if crossings:
-            _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, prev_p)
-        if lens is not None:
-            tmax = np.where(tri >= 0, dist, inf32)
-            crossed, z = lens.intersect_lens(o, d, tmax)
-            if crossed.any():
-                c = np.nonzero(crossed)[0]
-                sub.lens_hits.append((depth, idx[c], rows(z, c), rows(beta, c), pdf_dir[c], rows(d, c)))
+    while len(rays.idx) and depth < max_vertices:
+        tri, dist, u, v = _trace(walk, rays, depth)
         hit = tri >= 0
-        all_hit = bool(hit.all())
-        if record_escapes and not all_hit:      # (before the hits: the kernel below compacts)
-            e = np.flatnonzero(~hit)
-            ie = idx[e]
-            de = rows(d, e)
-            nde = -de
-            sub.store_escaped(depth, ie, p=de, ng=nde, ns=nde, wprev=nde, beta=rows(beta, e))
-            sub.d2prev[depth][ie] = 1.0
-            sub.pdf_fwd[depth][ie] = pdf_dir[e]           # solid angle: a vertex at infinity
-            sub.light_id[depth][ie] = ESCAPED
-            sub.delta[depth][ie] = True                   # no connection to a direction
-            sub.tri[depth][ie] = -1
-            sub.mat[depth][ie] = scene.black_material       # black: nothing to connect
-            sub.length[ie] = depth + 1
-        if fused_hits and not (depth == 1 and sub.inf0.any()):
-            # the lines below for flat, untextured scenes, in one pass (core.kernels)
-            n = len(tri) if all_hit else int(np.count_nonzero(hit))
-            if not n:
-                break
-            hit_idx, hit_tri, hit_mat, cg = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), np.empty(n, np.float32)
-            p, ng, wprev, color, beta_h, bc = (vectors(n) for _ in range(6))
-            kernels.surface_hits(tri, u, v, prev_p, pdf_dir, beta, idx, scene.p0, scene.e1, scene.e2, scene.ng,
-                                 scene.tri_mat, scene.mat_color,
-                                 depth, sub.d2prev[depth], sub.pdf_fwd[depth], sub.mat[depth], sub.tri[depth], sub.length,
-                                 hit_idx, hit_tri, hit_mat, p, ng, wprev, cg, color, beta_h, bc)
-            idx, beta, cs = hit_idx, beta_h, cg
-            s = Surface(hit_tri, p, ng, ng, hit_mat, color)
-        else:
-            if not all_hit:
-                h = np.flatnonzero(hit)
-                idx, d, beta, pdf_dir, prev_p, o = idx[h], rows(d, h), rows(beta, h), pdf_dir[h], rows(prev_p, h), rows(o, h)
-                tri, dist, u, v = tri[h], dist[h], u[h], v[h]
-            if not len(idx):
-                break
-            # the hit point from its barycentrics: o + t d would carry the rounding of a far
-            # origin (a distant camera), the triangle's own point only the triangle's
-            s = scene.surface(tri, u, v)
-            wprev, d2 = _link(prev_p, s.p, d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
-            put(sub.d2prev, d2)
-            cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
-            cs = cg if s.ns is s.ng else dot(wprev, s.ns)
-            put(sub.pdf_fwd, pdf_dir * np.abs(cg) / d2)
-            put(sub.mat, s.mat)
-            put(sub.tri, s.tri)            # light_id stays -1 (as Subpath made it): a surface vertex
-            sub.length[idx] = depth + 1
-            bc = None
-        if note_emissive:
-            sub.emissive[depth] = idx[np.take(tri_emits, s.tri)]
-        m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
-        sub.store(depth, idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=beta, color=m.color,
-                  cg=cg, cs=cs, bc=beta * m.color if bc is None else bc)
+        if walk.record_escapes and not hit.all():
+            _store_escapes(walk, rays, depth, np.flatnonzero(~hit))
+        found = _surface_vertices(walk, rays, depth, tri, u, v, hit)
+        if found is None:
+            break
+        s, m, rays, wprev, cos_wg = found
         if depth + 1 >= max_vertices:
             # the last vertex is not sampled: delta there means "no non-delta lobe"
-            put(sub.delta, bsdfs.is_delta(m))
+            walk.put(sub.delta, depth, rays.idx, bsdfs.is_delta(m))
             break
-        wg = wprev
-        rnd = uniform(rng, len(idx), 4)
-        ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], mode, (cg, cs))
-        put(sub.delta, delta)          # a sampled vertex: the flag of the lobe it sampled
-        if mode == bsdfs.IMPORTANCE:
-            if s.ns is s.ng:           # the adjoint factor is 1, or 0 where a cosine is
-                flat = (cg == 0) | (dot(ws, s.ng) == 0)
-                if flat.any():
-                    weight = np.copy(weight)
-                    weight[np.flatnonzero(flat)] = 0
-            else:
-                weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
-        if kernels.ENABLED:        # the lines below in two passes (core.kernels)
-            rr = depth >= rr_start
-            alive = np.empty(len(idx), bool)
-            n = kernels.survivors(weight, pdf, rnd[:, 3], rr, alive)
-            if not n:
-                break
-            nxt = (np.empty(n, np.intp), np.empty(n)) + tuple(vectors(n) for _ in range(4))
-            kernels.extend(alive, idx, ws, weight, pdf, beta, s.p, s.ng, s.tri, scene.tri_bound, rr, *nxt)
-            idx, pdf_dir, beta, d, prev_p, o = nxt
-            depth += 1
-            continue
-        wmax = max3(weight)
-        alive = (wmax > 0) & (pdf > 0)
-        if depth >= rr_start:
-            q = np.minimum(wmax, np.float32(1))
-            alive &= rnd[:, 3] < q
-        # compact first: dead paths need no throughput, direction or origin
-        if alive.all():
-            keep = None
-            pdf_dir, d, prev_p, ng, from_tri = pdf, ws, s.p, s.ng, s.tri
-            beta = beta * weight
-        else:
-            keep = np.flatnonzero(alive)
-            idx = idx[keep]
-            pdf_dir = pdf[keep]
-            beta = rows(beta, keep) * rows(weight, keep)
-            d = rows(ws, keep)
-            prev_p = rows(s.p, keep)
-            ng = rows(s.ng, keep)
-            from_tri = s.tri[keep]
-        if depth >= rr_start:
-            beta = scale(beta, np.float32(1) / (q if keep is None else q[keep]))
-        d = columns(d)
-        beta = beta.astype(np.float32, copy=False)
-        o = scene.offset(prev_p, ng, d, from_tri)
+        rays = _scatter(walk, rays, depth, s, m, wprev, cos_wg)
         depth += 1
+
+
+def _trace(walk, rays, depth):
+    """Embree's hits of the rays (triangle, distance, barycentrics), noting the lights
+    camera rays cross and the lens light rays cross on the way."""
+    scene, sub = walk.scene, walk.sub
+    tri, dist, u, v = scene.accel.intersect(rays.o, rays.d, "camera" if walk.camera_walk else "light")
+    tri = tri.astype(np.intp, copy=False)      # numpy indexes with int32 arrays ~3x slower
+    if walk.crossings:
+        _record_crossings(scene, sub, depth, rays.idx, rays.o, rays.d, tri, dist, rays.beta, rays.pdf_dir,
+                          rays.prev_p)
+    if walk.lens is not None:
+        tmax = np.where(tri >= 0, dist, np.float32(np.inf))
+        crossed, z = walk.lens.intersect_lens(rays.o, rays.d, tmax)
+        if crossed.any():
+            c = np.nonzero(crossed)[0]
+            sub.lens_hits.append((depth, rays.idx[c], rows(z, c), rows(rays.beta, c), rays.pdf_dir[c], rows(rays.d, c)))
+    return tri, dist, u, v
+
+
+def _store_escapes(walk, rays, depth, e):
+    """Rays e left the scene: vertex `depth` of their paths is the direction at infinity."""
+    sub = walk.sub
+    ie = rays.idx[e]
+    de = rows(rays.d, e)
+    nde = -de
+    sub.store_escaped(depth, ie, p=de, ng=nde, ns=nde, wprev=nde, beta=rows(rays.beta, e))
+    sub.d2prev[depth][ie] = 1.0
+    sub.pdf_fwd[depth][ie] = rays.pdf_dir[e]          # solid angle: a vertex at infinity
+    sub.light_id[depth][ie] = ESCAPED
+    sub.delta[depth][ie] = True                       # no connection to a direction
+    sub.tri[depth][ie] = -1
+    sub.mat[depth][ie] = walk.scene.black_material    # black: nothing to connect
+    sub.length[ie] = depth + 1
+
+
+def _surface_vertices(walk, rays, depth, tri, u, v, hit):
+    """Store vertex `depth` of the paths whose rays hit a surface: the point from its
+    barycentrics (o + t d would carry the rounding of a far origin, a distant camera;
+    the triangle's own point only the triangle's), its normals, material and colour,
+    the link back to the previous vertex and the forward area density. Returns the
+    Surface, its BSDF parameters, the rays of those paths, the unit directions back and
+    their cosines with ng, ns; None when no ray hit."""
+    scene, sub = walk.scene, walk.sub
+    if walk.fused_hits and not (depth == 1 and sub.inf0.any()):
+        found = _fused_surface_vertices(walk, rays, depth, tri, u, v, hit)
+        if found is None:
+            return None
+        s, rays, wprev, cg, bc = found
+        cs = cg
+    else:
+        if not hit.all():
+            h = np.flatnonzero(hit)
+            rays, tri, u, v = rays.take(h), tri[h], u[h], v[h]
+        if not len(rays.idx):
+            return None
+        idx = rays.idx
+        s = scene.surface(tri, u, v)
+        wprev, d2 = _link(rays.prev_p, s.p, rays.d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
+        walk.put(sub.d2prev, depth, idx, d2)
+        cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
+        cs = cg if s.ns is s.ng else dot(wprev, s.ns)
+        walk.put(sub.pdf_fwd, depth, idx, rays.pdf_dir * np.abs(cg) / d2)
+        walk.put(sub.mat, depth, idx, s.mat)
+        walk.put(sub.tri, depth, idx, s.tri)       # light_id stays -1 (as Subpath made it): a surface vertex
+        sub.length[idx] = depth + 1
+        bc = None
+    if walk.tri_emits is not None:
+        sub.emissive[depth] = rays.idx[np.take(walk.tri_emits, s.tri)]
+    m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
+    sub.store(depth, rays.idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=rays.beta, color=m.color,
+              cg=cg, cs=cs, bc=rays.beta * m.color if bc is None else bc)
+    return s, m, rays, wprev, (cg, cs)
+
+
+def _fused_surface_vertices(walk, rays, depth, tri, u, v, hit):
+    """_surface_vertices' steps for flat, untextured scenes in one pass (core.kernels)."""
+    scene, sub = walk.scene, walk.sub
+    n = len(tri) if hit.all() else int(np.count_nonzero(hit))
+    if not n:
+        return None
+    hit_idx, hit_tri, hit_mat, cg = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), np.empty(n, np.float32)
+    p, ng, wprev, color, beta_h, bc = (vectors(n) for _ in range(6))
+    kernels.surface_hits(tri, u, v, rays.prev_p, rays.pdf_dir, rays.beta, rays.idx, scene.p0, scene.e1, scene.e2,
+                         scene.ng, scene.tri_mat, scene.mat_color,
+                         depth, sub.d2prev[depth], sub.pdf_fwd[depth], sub.mat[depth], sub.tri[depth], sub.length,
+                         hit_idx, hit_tri, hit_mat, p, ng, wprev, cg, color, beta_h, bc)
+    # the rays' other fields are not read again: the next rays are made from the vertices
+    rays = _Rays(hit_idx, None, None, beta_h, None, None)
+    return Surface(hit_tri, p, ng, ng, hit_mat, color), rays, wprev, cg, bc
+
+
+def _scatter(walk, rays, depth, s, m, wg, cos_wg):
+    """Sample the BSDF at vertex `depth` (with Veach's adjoint factor on light walks),
+    apply Russian roulette and make the rays of the surviving paths."""
+    sub, idx = walk.sub, rays.idx
+    rnd = uniform(walk.rng, len(idx), 4)
+    ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], walk.mode, cos_wg)
+    walk.put(sub.delta, depth, idx, delta)       # a sampled vertex: the flag of the lobe it sampled
+    if walk.mode == bsdfs.IMPORTANCE:
+        if s.ns is s.ng:           # the adjoint factor is 1, or 0 where a cosine is
+            flat = (cos_wg[0] == 0) | (dot(ws, s.ng) == 0)
+            if flat.any():
+                weight = np.copy(weight)
+                weight[np.flatnonzero(flat)] = 0
+        else:
+            weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
+    rr = depth >= walk.rr_start
+    alive = np.empty(len(idx), bool)
+    n = kernels.survivors(weight, pdf, rnd[:, 3], rr, alive)
+    nxt = (np.empty(n, np.intp), np.empty(n)) + tuple(vectors(n) for _ in range(4))
+    if n:
+        kernels.extend(alive, idx, ws, weight, pdf, rays.beta, s.p, s.ng, s.tri, walk.scene.tri_bound, rr, *nxt)
+    idx, pdf_dir, beta, d, prev_p, o = nxt
+    return _Rays(idx, o, d, beta, pdf_dir, prev_p)
 
 
 def _dir(a, b):
@@ -638,44 +674,22 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     # the geometry factor of every edge at its earlier end (connections use it too)
     g_rev = np.zeros((sub.V, sub.N), np.float64)
     sub.g_rev = g_rev
-    lambert = not forward and getattr(scene, "all_diffuse", False)
+    lambert = not forward and getattr(scene, "all_diffuse", False) and kernels.ENABLED
     for j in range(1, sub.V):
         idx = _reached(sub, j)
         if not len(idx):
             break
-        if lambert and j >= 2 and kernels.ENABLED and _fused_reverse(sub, j, idx, g_rev):
-            continue          # the Lambert lines below, by kernel
-        w = vertex_rows(sub, "wprev", j, idx)
-        if not lambert or j < 2 or "cs" not in sub.live.get(j - 1, (None, {}))[1]:
-            g_rev[j][idx] = vertex_cos(sub, j - 1, idx, w) / at(sub.d2prev, j, idx)
-            if lambert and j >= 2:
-                pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, -w, vertex_rows(sub, "wprev", j - 1, idx))
-                sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
-            continue
-        # every material Lambertian: the reverse density through j-1 is bsdfs.diffuse.pdf
-        # with the given direction towards j (c below, negated) and the sampled one
-        # towards j-2 (whose cosine with ns the walk kept)
-        c = dot(w, vertex_rows(sub, "ng", j - 1, idx))
-        g_rev[j][idx] = np.abs(c).astype(np.float64) / at(sub.d2prev, j, idx)
-        side = (-c >= 0) * np.float32(2) - np.float32(1)
-        pdf_r = np.maximum(vertex_rows(sub, "cs", j - 1, idx) * side, 0).astype(np.float64) * (1 / np.pi)
-        sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
-    for j in range(1, sub.V) if not lambert else ():
-        idx = _reached(sub, j)
-        if not len(idx):
-            break
-        if j < 2 and not forward:
-            continue
-        w = -vertex_rows(sub, "wprev", j, idx)     # from vertex j-1 towards j
-        if j >= 2:
-            w_back = vertex_rows(sub, "wprev", j - 1, idx)
+        if lambert and j >= 2 and _fused_reverse(sub, j, idx, g_rev):
+            continue          # the lines below, by kernel
+        w = vertex_rows(sub, "wprev", j, idx)     # from vertex j towards j-1
+        g_rev[j][idx] = vertex_cos(sub, j - 1, idx, w) / at(sub.d2prev, j, idx)
         if forward:
-            cos_j = vertex_cos(sub, j, idx, w)
-            pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, w_back, w)
+            cos_j = vertex_cos(sub, j, idx, -w)
+            pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, vertex_rows(sub, "wprev", j - 1, idx), -w)
             sub.pdf_fwd[j][idx] = pdf * cos_j / at(sub.d2prev, j, idx)
-        # reverse density of vertex j-2 through vertex j-1 (needs vertex j as given direction)
+        # reverse density of vertex j-2 through vertex j-1 (vertex j the given direction)
         if j >= 2:
-            pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, w, w_back)
+            pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, -w, vertex_rows(sub, "wprev", j - 1, idx))
             sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
     _nee_rescale(scene, sub)
     # connectability flags and running MIS sums

@@ -241,179 +241,227 @@ def _joinable(scene, sub, j):
     return memo[j]
 
 
+_EDGE_ROWS = ("idx", "pixel", "d2", "c_y", "cg_y", "cg_z", "pdf_y_to_z", "pdf_y_to_l", "pdf_z_to_y", "pdf_z_to_c")
+_EDGE_VECTORS = ("w_zy", "w_yz")
+
+
+class _Edge:
+    """The new edge of technique (s, t) for paths idx, filled step by step by join: its
+    light end y and camera end z (points, normals, whether y is at infinity), the unit
+    direction w_zy and squared length d2 (1 towards infinity), and per end the factor
+    the estimate takes there, the densities MIS needs and the cosines it converts them
+    with."""
+
+    def __init__(self, s, t, idx):
+        self.s, self.t, self.idx = s, t, idx
+        self.inf_y, self.any_inf, self.conn, self.rec = None, False, None, None
+
+    def take(self, kk):
+        """Keep rows kk of the edge's per-path fields."""
+        for name in _EDGE_ROWS:
+            a = getattr(self, name, None)
+            if a is not None:
+                setattr(self, name, a[kk])
+        for name in _EDGE_VECTORS:
+            a = getattr(self, name, None)
+            if a is not None:
+                setattr(self, name, rows(a, kk))
+        if self.rec is not None:
+            self.rec = take(self.rec, kk)
+        if self.conn is not None:
+            self.conn = {k: v[kk] for k, v in self.conn.items() if k in ("pdf_dir", "cos", "pdf_pos")}
+
+
 def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str, rng=None, lens_z=None):
     """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
     `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1). For
     t = 1 the sensor point is sampled (thin lens) unless `lens_z` gives it."""
-    camera = scene.camera
-    mis = scope != "lt"
-    n = len(idx)
-    diffuse = getattr(scene, "all_diffuse", False)
-    # shading normals are the geometric ones on both subpaths (no smooth meshes): the
-    # cosines with ns are those with ng
-    flat = cam.flat_normals and (light is None or light.flat_normals)
-    if diffuse and s >= 2 and t == 1 and type(camera) is Pinhole and kernels.ENABLED:
-        c = _fused_lambert_splat(scene, light, s, idx, heuristic, mis)
+    if s >= 2 and t == 1 and type(scene.camera) is Pinhole and kernels.ENABLED and getattr(scene, "all_diffuse", False):
+        c = _fused_lambert_splat(scene, light, s, idx, heuristic, scope != "lt")
         if c is not False:
             return c
-    # light end y, camera end z, and the new edge between them
-    if s == 1:
-        y, ng_y = rec.p, rec.n
-        inf_y = rec.inf
-    else:
-        y, ng_y = vertex_rows(light, "p", s - 1, idx), vertex_rows(light, "ng", s - 1, idx)
-        ns_y = ng_y if flat else vertex_rows(light, "ns", s - 1, idx)
-        inf_y = None
-    any_inf = inf_y is not None and bool(inf_y.any())
+    e = _Edge(s, t, idx)
+    e.rec = rec
+    # shading normals are the geometric ones on both subpaths (no smooth meshes)
+    flat = cam.flat_normals and (light is None or light.flat_normals)
+    _light_point(e, light, flat)
     if t == 1:
-        target = y
-        if any_inf:    # a direction: aim at a far point along it, then make it exact
-            target = where3(inf_y, camera.position + rec.n.astype(np.float64) * 1e6, y)
-        conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0))
-        if lens_z is not None:
-            conn = _camera_at(camera, target, lens_z)
-        z = conn["z"]
-        w_zy, d2 = conn["w"], conn["d2"]
-        if any_inf:
-            w_zy = where3(inf_y, rec.n, w_zy)
-            d2 = np.where(inf_y, 1.0, d2)
-            we, pixel, cos_cam = camera.importance_at(z, w_zy)
-            conn["we"] = np.where(inf_y, we, conn["we"])
-            conn["pixel"] = np.where(inf_y, pixel, conn["pixel"])
-            conn["cos"] = np.where(inf_y, cos_cam, conn["cos"])
-            conn["pdf_dir"] = np.where(inf_y, camera.pdf_dir_at(z, w_zy), conn["pdf_dir"])
+        _sensor_point(e, scene.camera, rng, lens_z)
     else:
-        z, ng_z = vertex_rows(cam, "p", t - 1, idx), vertex_rows(cam, "ng", t - 1, idx)
-        ns_z = ng_z if flat else vertex_rows(cam, "ns", t - 1, idx)
-        w_zy, d2 = _unit(z, y)
-        if any_inf:    # a light at infinity: the edge is its direction, G has no distance
-            w_zy = where3(inf_y, rec.n, w_zy)
-            d2 = np.where(inf_y, 1.0, d2)
-    w_yz = -w_zy if s == 1 or not diffuse else None
-    # cosines with the geometric normals: ray offsets, Veach's adjoint factor and MIS
-    cg_z = dot(w_zy, ng_z) if t >= 2 else None
-    cg_y = dot(w_zy, ng_y) if s >= 2 else None
-
-    # camera end: importance at the sensor point, or the BSDF (radiance mode) at z
-    if t == 1:
-        pixel = conn["pixel"]
-        fac_z = conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]     # (n,) scalar factor
-        cam_beta = None
-    elif diffuse:      # Lambert inline, with the cosines the walk kept at z
-        pixel = cam.pixel[idx]
-        side, cos_g, cos_s, ok = _lambert(_cosines(cam, t - 1, idx, flat), cg_z, cg_z if flat else dot(w_zy, ns_z))
-        pdf_z_to_y, pdf_z_to_c = _cos_pdf(cos_s), _cos_pdf(cos_g)
-        fac_z = np.abs(cos_s) * (INV_PI * ok)
-        cam_beta = _beta_color(cam, t - 1, idx)
-    else:
-        pixel = cam.pixel[idx]
-        w_zc = vertex_rows(cam, "wprev", t - 1, idx)
-        mz = vertex_bsdf(scene, cam, t - 1, idx)
-        f_z, pdf_z_to_y, pdf_z_to_c = bsdfs.eval_pdf(mz, w_zc, w_zy, ns_z, ng_z, bsdfs.RADIANCE)
-        fac_z = np.abs(dot(w_zy, ns_z))
-        cam_beta = vertex_rows(cam, "beta", t - 1, idx) * f_z
-    # light end: emitted radiance, or the BSDF (importance mode) with Veach's adjoint factor
-    if s == 1:
-        pick = rec.pdf_nee if t >= 2 else rec.pdf_origin     # how y was chosen
-        ok = pick > 0
-        fac_y = ok / np.where(ok, pick, 1)
-        c_y = dot(rec.n, w_yz)         # the cosine at y, for MIS too
-        light_rgb = emitted_cos(rec, w_yz, c_y)
-    elif diffuse:      # Lambert inline (symmetric), wg = w_yl, ws = w_yz = -w_zy
-        cgl, csl = _cosines(light, s - 1, idx, flat)
-        side, cos_g, cos_s, ok = _lambert((cgl, csl), -cg_y, -cg_y if flat else -dot(w_zy, ns_y))
-        pdf_y_to_z, pdf_y_to_l = _cos_pdf(cos_s), _cos_pdf(cos_g)
-        den = np.abs(cgl)
-        corr = np.abs(csl) * np.abs(cg_y) / np.where(den > 0, den, 1)
-        fac_y = corr * ((den > 0) & ok) * INV_PI
-        light_rgb = _beta_color(light, s - 1, idx)
-    else:
-        w_yl = vertex_rows(light, "wprev", s - 1, idx)
-        my = vertex_bsdf(scene, light, s - 1, idx)
-        f_y, pdf_y_to_z, pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, w_yz, ns_y, ng_y, bsdfs.IMPORTANCE)
-        den = np.abs(dot(w_yl, ng_y))
-        corr = np.abs(dot(w_yl, ns_y)) * np.abs(cg_y) / np.where(den > 0, den, 1)
-        fac_y = corr * (den > 0)
-        light_rgb = vertex_rows(light, "beta", s - 1, idx) * f_y
-    rgb = light_rgb if cam_beta is None else cam_beta * light_rgb
-    value = scale(rgb, (fac_z * fac_y / d2).astype(np.float32))
-
-    keep = (max3(value) > 0) & (pixel >= 0)
-    # shadow ray from z to y, both ends nudged off their surfaces (the sensor needs none)
-    k = np.flatnonzero(keep)
-    if len(k):
-        all_k = len(k) == n
-        sub = (lambda a: a) if all_k else (lambda a: rows(a, k))
-        sub1 = (lambda a: a) if all_k else (lambda a: a[k])
-        bound = scene.tri_bound
-        o = sub(z) if t == 1 else spawn(sub(z), sub(ng_z), sub1(cg_z) >= 0, bound[at(cam.tri, t - 1, idx[k])])
-        # y moves to the side w_yz = -w_zy leaves it from (c_y: their cosine, for s = 1)
-        if s >= 2:
-            tgt = spawn(sub(y), sub(ng_y), sub1(cg_y) <= 0, bound[at(light.tri, s - 1, idx[k])])
-        else:
-            tgt = spawn(sub(y), sub(ng_y), sub1(c_y) >= 0, bound[sub1(rec.tri)])
-        dirs, dist = shadow_segment(o, tgt)
-        if any_inf:
-            fin = ~inf_y[k]
-            dirs = where3(fin, dirs, rows(w_zy, k))
-            dist = np.where(fin, dist, FAR).astype(np.float32)
-        vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
-        if not vis.all():
-            keep[k[~vis]] = False
+        _camera_point(e, cam, flat)
+    rgb_z = _camera_end(e, scene, cam)
+    rgb_y = _light_end(e, scene, light)
+    rgb = rgb_y if rgb_z is None else rgb_z * rgb_y
+    value = scale(rgb, (e.fac_z * e.fac_y / e.d2).astype(np.float32))
+    keep = (max3(value) > 0) & (e.pixel >= 0)
+    _shadow_test(e, scene, cam, light, keep)
     if not keep.any():
         return None
     kk = np.flatnonzero(keep)
-    all_kk = len(kk) == n
-    g3 = (lambda a: a) if all_kk else (lambda a: rows(a, kk))
-    g1 = (lambda a: a) if all_kk else (lambda a: a[kk])
-    idx, value, pixel = g1(idx), g3(value), g1(pixel)
-    if not mis:
-        return Contribution(idx, pixel, value, np.ones(len(idx)))
+    if len(kk) < len(idx):
+        e.take(kk)
+        value = rows(value, kk)
+    if scope == "lt":
+        return Contribution(e.idx, e.pixel, value, np.ones(len(e.idx)))
+    return Contribution(e.idx, e.pixel, value, _join_weight(e, scene, cam, light, heuristic, scope))
 
-    # MIS: densities with which the other side would generate each endpoint (area measure)
-    d2 = g1(d2)
+
+def _light_point(e, light, flat):
+    """y, its normals and whether it is a direction at infinity."""
+    if e.s == 1:
+        e.y, e.ng_y = e.rec.p, e.rec.n
+        e.inf_y = e.rec.inf
+        e.any_inf = bool(e.inf_y.any())
+    else:
+        j = e.s - 1
+        e.y, e.ng_y = vertex_rows(light, "p", j, e.idx), vertex_rows(light, "ng", j, e.idx)
+        e.ns_y = e.ng_y if flat else vertex_rows(light, "ns", j, e.idx)
+
+
+def _sensor_point(e, camera, rng, lens_z):
+    """t = 1: the sensor point z joined to y (camera.connect), the edge and the sensor's
+    importance; a y at infinity is aimed at along its direction."""
+    target = e.y
+    if e.any_inf:    # a direction: aim at a far point along it, then make it exact
+        target = where3(e.inf_y, camera.position + e.rec.n.astype(np.float64) * 1e6, e.y)
+    conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0))
+    if lens_z is not None:
+        conn = _camera_at(camera, target, lens_z)
+    e.z, e.w_zy, e.d2 = conn["z"], conn["w"], conn["d2"]
+    if e.any_inf:
+        e.w_zy = where3(e.inf_y, e.rec.n, e.w_zy)
+        e.d2 = np.where(e.inf_y, 1.0, e.d2)
+        we, pixel, cos_cam = camera.importance_at(e.z, e.w_zy)
+        conn["we"] = np.where(e.inf_y, we, conn["we"])
+        conn["pixel"] = np.where(e.inf_y, pixel, conn["pixel"])
+        conn["cos"] = np.where(e.inf_y, cos_cam, conn["cos"])
+        conn["pdf_dir"] = np.where(e.inf_y, camera.pdf_dir_at(e.z, e.w_zy), conn["pdf_dir"])
+    e.conn = conn
+
+
+def _camera_point(e, cam, flat):
+    """t >= 2: camera vertex z and the edge towards y (towards infinity: y's direction,
+    with no distance in G)."""
+    j = e.t - 1
+    e.z, e.ng_z = vertex_rows(cam, "p", j, e.idx), vertex_rows(cam, "ng", j, e.idx)
+    e.ns_z = e.ng_z if flat else vertex_rows(cam, "ns", j, e.idx)
+    e.w_zy, e.d2 = _unit(e.z, e.y)
+    if e.any_inf:
+        e.w_zy = where3(e.inf_y, e.rec.n, e.w_zy)
+        e.d2 = np.where(e.inf_y, 1.0, e.d2)
+
+
+def _camera_end(e, scene, cam):
+    """The camera end's factor: the importance at the sensor point (t = 1, returns None),
+    or the BSDF at z in radiance mode times the throughput there (returned) and |cos|;
+    with the densities of sampling y from z and z's predecessor from z."""
+    if e.t == 1:
+        conn = e.conn
+        e.pixel = conn["pixel"]
+        e.fac_z = conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]
+        return None
+    j = e.t - 1
+    e.pixel = cam.pixel[e.idx]
+    e.cg_z = dot(e.w_zy, e.ng_z)      # with ng: ray offsets and MIS
+    mz = vertex_bsdf(scene, cam, j, e.idx)
+    f_z, e.pdf_z_to_y, e.pdf_z_to_c = bsdfs.eval_pdf(mz, vertex_rows(cam, "wprev", j, e.idx), e.w_zy, e.ns_z, e.ng_z,
+                                                     bsdfs.RADIANCE)
+    e.fac_z = np.abs(dot(e.w_zy, e.ns_z))
+    return vertex_rows(cam, "beta", j, e.idx) * f_z
+
+
+def _light_end(e, scene, light):
+    """The light end's factor: the emitted radiance over the density that picked y
+    (s = 1), or the BSDF at y in importance mode times the throughput there with Veach's
+    adjoint factor (s >= 2); with the densities of sampling z from y and y's
+    predecessor from y."""
+    e.w_yz = -e.w_zy
+    if e.s == 1:
+        rec = e.rec
+        pick = rec.pdf_nee if e.t >= 2 else rec.pdf_origin     # how y was chosen
+        ok = pick > 0
+        e.fac_y = ok / np.where(ok, pick, 1)
+        e.c_y = dot(rec.n, e.w_yz)         # the cosine at y, for MIS too
+        return emitted_cos(rec, e.w_yz, e.c_y)
+    j = e.s - 1
+    e.cg_y = dot(e.w_zy, e.ng_y)
+    w_yl = vertex_rows(light, "wprev", j, e.idx)
+    my = vertex_bsdf(scene, light, j, e.idx)
+    f_y, e.pdf_y_to_z, e.pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, e.w_yz, e.ns_y, e.ng_y, bsdfs.IMPORTANCE)
+    den = np.abs(dot(w_yl, e.ng_y))
+    corr = np.abs(dot(w_yl, e.ns_y)) * np.abs(e.cg_y) / np.where(den > 0, den, 1)
+    e.fac_y = corr * (den > 0)
+    return vertex_rows(light, "beta", j, e.idx) * f_y
+
+
+def _shadow_test(e, scene, cam, light, keep):
+    """Clear `keep` where the shadow ray from z to y is blocked; both ends are nudged off
+    their surfaces (the sensor needs none), y towards the side w_yz leaves it from."""
+    k = np.flatnonzero(keep)
+    if not len(k):
+        return
+    sub = (lambda a: a) if len(k) == len(e.idx) else (lambda a: rows(a, k))
+    sub1 = (lambda a: a) if len(k) == len(e.idx) else (lambda a: a[k])
+    bound = scene.tri_bound
+    if e.t == 1:
+        o = sub(e.z)
+    else:
+        o = spawn(sub(e.z), sub(e.ng_z), sub1(e.cg_z) >= 0, bound[at(cam.tri, e.t - 1, e.idx[k])])
+    if e.s >= 2:
+        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.cg_y) <= 0, bound[at(light.tri, e.s - 1, e.idx[k])])
+    else:
+        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.c_y) >= 0, bound[sub1(e.rec.tri)])
+    dirs, dist = shadow_segment(o, tgt)
+    if e.any_inf:
+        fin = ~e.inf_y[k]
+        dirs = where3(fin, dirs, rows(e.w_zy, k))
+        dist = np.where(fin, dist, FAR).astype(np.float32)
+    vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
+    if not vis.all():
+        keep[k[~vis]] = False
+
+
+def _join_weight(e, scene, cam, light, heuristic, scope):
+    """The MIS weight 1 / (1 + SC + SL) from the densities with which the other side
+    would generate each endpoint (area measure) and the subpaths' running sums."""
+    idx, d2, s, t = e.idx, e.d2, e.s, e.t
     corr_z = 1.0
     if s == 1:
-        rec = rec if all_kk else take(rec, kk)
-        c_y = g1(c_y)
-        if not is_plain(rec):          # spots and lights at infinity need the direction
-            w_zy, w_yz = g3(w_zy), g3(w_yz)
-        pdf_y_to_z = pdf_dir(rec, w_yz, c_y)
-        cos_y = cos_at(rec, w_zy, c_y)
+        rec = e.rec
+        pdf_y_to_z = pdf_dir(rec, e.w_yz, e.c_y)
+        cos_y = cos_at(rec, e.w_zy, e.c_y)
         pdf_fwd_y = rec.pdf_nee if t >= 2 else rec.pdf_origin
         hittable_y = ~_delta_light(rec)
         if t >= 2:       # the rival s = 2 starts the light path by area, not by the cone
-            corr_z = np.divide(rec.pdf_origin, rec.pdf_nee, out=np.zeros(len(kk)), where=rec.pdf_nee > 0)
+            corr_z = np.divide(rec.pdf_origin, rec.pdf_nee, out=np.zeros(len(idx)), where=rec.pdf_nee > 0)
     else:
-        pdf_y_to_z, pdf_y_to_l = g1(pdf_y_to_z), g1(pdf_y_to_l)
-        cos_y = np.abs(g1(cg_y)).astype(np.float64)
+        pdf_y_to_z = e.pdf_y_to_z
+        cos_y = np.abs(e.cg_y).astype(np.float64)
         pdf_fwd_y = at(light.pdf_fwd, s - 1, idx)
         hittable_y = None
     if t == 1:
-        pdf_z_to_y = g1(conn["pdf_dir"])
-        cos_z = np.abs(g1(conn["cos"])).astype(np.float64) if camera.area0 else np.ones(len(idx))
-        pdf_fwd_z = g1(conn["pdf_pos"])
+        pdf_z_to_y = e.conn["pdf_dir"]
+        cos_z = np.abs(e.conn["cos"]).astype(np.float64) if scene.camera.area0 else np.ones(len(idx))
+        pdf_fwd_z = e.conn["pdf_pos"]
     else:
-        pdf_z_to_y, pdf_z_to_c = g1(pdf_z_to_y), g1(pdf_z_to_c)
-        cos_z = np.abs(g1(cg_z)).astype(np.float64)
+        pdf_z_to_y = e.pdf_z_to_y
+        cos_z = np.abs(e.cg_z).astype(np.float64)
         pdf_fwd_z = at(cam.pdf_fwd, t - 1, idx)
     m_z = mis_power(pdf_y_to_z * cos_z / d2 / pdf_fwd_z * corr_z, heuristic)
     m_y = mis_power(pdf_z_to_y * cos_y / d2 / pdf_fwd_y, heuristic)
-
     sc = 0.0
     if scope == "bpt":                     # path tracing's s = 1 has no camera-side rival
         m_zp = None
         if t >= 2:
-            rev_c = pdf_z_to_c * _g_rev(cam, t - 1, idx)
+            rev_c = e.pdf_z_to_c * _g_rev(cam, t - 1, idx)
             m_zp = mis_power(rev_c / at(cam.pdf_fwd, t - 2, idx), heuristic)
         sc = _camera_sum(cam, idx, t, m_z, m_zp)
     m_yp = None
     if s >= 2:
-        rev_l = pdf_y_to_l * _g_rev(light, s - 1, idx)
+        rev_l = e.pdf_y_to_l * _g_rev(light, s - 1, idx)
         m_yp = mis_power(rev_l / at(light.pdf_fwd, s - 2, idx), heuristic)
     sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
-    w = 1.0 / (1.0 + sc + sl)
-    return Contribution(idx, pixel, value, w)
+    return 1.0 / (1.0 + sc + sl)
 
 
 def _kernel_rows(sub, j, idx):
@@ -596,37 +644,6 @@ def _g_rev(sub, j, idx):
     if sub.g_rev is not None:
         return at(sub.g_rev, j, idx)
     return vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / at(sub.d2prev, j, idx)
-
-
-INV_PI = np.float32(1 / np.pi)
-
-
-def _beta_color(sub, j, idx):
-    """beta x shading colour at vertex j (the walk keeps the product)."""
-    live = sub.live.get(j)
-    if live is not None and "bc" in live[1]:
-        return vertex_rows(sub, "bc", j, idx)
-    return vertex_rows(sub, "beta", j, idx) * vertex_rows(sub, "color", j, idx)
-
-
-def _cosines(sub, j, idx, flat):
-    """(wprev.ng, wprev.ns) at vertex j >= 1 of paths idx (the walk keeps them)."""
-    cg = vertex_rows(sub, "cg", j, idx)
-    return cg, cg if flat else vertex_rows(sub, "cs", j, idx)
-
-
-def _lambert(cos_given, cg_s, cs_s):
-    """The two-sided Lambert BSDF's terms (bsdfs.diffuse.eval_pdf) from the cosines of the
-    given direction with ng and ns (cos_given) and of the sampled one (cg_s, cs_s):
-    side, cos_given and cos_sampled on that side, and where f is non-zero."""
-    cg_g, cs_g = cos_given
-    side = (cg_g >= 0) * np.float32(2) - np.float32(1)
-    cos_g, cos_s = cs_g * side, cs_s * side
-    return side, cos_g, cos_s, (cg_s * side > 0) & (cos_g > 0) & (cos_s > 0)
-
-
-def _cos_pdf(c):
-    return np.maximum(c, 0).astype(np.float64) * (1 / np.pi)
 
 
 def _camera_at(camera, y, z):
