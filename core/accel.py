@@ -108,13 +108,6 @@ def commit(scene, device) -> None:
         scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), query="OCCLUDED")
 
 
-def _triangles(res, first: np.ndarray) -> np.ndarray:
-    """Scene triangles of Embree's closest hits (int32), -1 on a miss (embreex leaves a
-    stale primID there); kernels.hit_triangles alike."""
-    geom = res["geomID"]
-    return np.where(geom >= 0, res["primID"] + first[np.maximum(geom, 0)], -1).astype(np.int32)
-
-
 class Accel:
     def __init__(self, triangles: np.ndarray, n_blockers: int | None = None):
         """triangles: (M, 3, 3) world-space vertex positions. The first n_blockers (default:
@@ -154,11 +147,8 @@ class Accel:
         t0 = time.perf_counter()
         res = self._scene.run(o, d, query="INTERSECT", output=1)
         self._account(time.perf_counter() - t0, n, kind)
-        if kernels.ENABLED:        # the lines below in one pass, as the walk indexes (intp)
-            tri = np.empty(n, np.intp)
-            kernels.hit_triangles(res["primID"], res["geomID"], self._first, tri)
-        else:
-            tri = _triangles(res, self._first)
+        tri = np.empty(n, np.intp)         # intp: as the walk indexes
+        kernels.hit_triangles(res["primID"], res["geomID"], self._first, tri)
         return tri, res["tfar"], res["u"], res["v"]
 
     def intersect_lights(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
@@ -174,7 +164,8 @@ class Accel:
         res = self._lights.run(o, d, dists=far, query="INTERSECT", output=1)
         self._account(time.perf_counter() - t0, n, "camera")
         hit = res["geomID"] >= 0
-        tri = _triangles(res, self._light_first)
+        tri = np.empty(n, np.intp)
+        kernels.hit_triangles(res["primID"], res["geomID"], self._light_first, tri)
         return tri, np.where(hit, res["tfar"], np.inf).astype(np.float32), res["u"], res["v"]
 
     def visible(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:

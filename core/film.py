@@ -60,7 +60,7 @@ def batch_sums(n: int, n_samples: int, items, weighted=(), unweighted=(), covera
     """Reduce one render batch on a film of n pixels: items are (s, t, pixel, value, weight,
     dropped) entries (see core.integrators); weighted / unweighted name the techniques that
     have films; coverage is (pixel, 0/1 per sample) when the render estimates alpha."""
-    if items and kernels.ENABLED and 4 * sum(len(it[2]) for it in items) >= n:
+    if items and 4 * sum(len(it[2]) for it in items) >= n:
         # _pixel_sums's dense case by kernel: the same additions in the same order, without
         # concatenating the items
         acc = np.zeros((n, 3))

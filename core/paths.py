@@ -19,7 +19,7 @@ import numpy as np
 
 from . import bsdfs, kernels
 from .emitters import SPHERE, cos_at, emitted_cos, take
-from .geometry import columns, dot, dotc, full_vectors, max3, offset_bound, put_rows, rows, scale, stack3, vectors, where3
+from .geometry import columns, dot, dotc, full_vectors, offset_bound, put_rows, rows, scale, stack3, vectors, where3
 from .prepared import Surface
 from .sampling import uniform
 
@@ -225,7 +225,7 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
 
     if scene.accel.n_light_triangles:
         normals, offsets = _light_plane_rows(scene)
-        if kernels.ENABLED and normals is not None:    # the lines below in one pass
+        if normals is not None:       # few planes: the rays that may face one, by kernel
             n = len(o)
             sel, oo, ds, far = np.empty(n, np.intp), vectors(n), vectors(n), np.empty(n, np.float32)
             m = kernels.facing_rays(o, d, tri, dist, normals, offsets, sel, oo, ds, far)
@@ -674,7 +674,7 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     # the geometry factor of every edge at its earlier end (connections use it too)
     g_rev = np.zeros((sub.V, sub.N), np.float64)
     sub.g_rev = g_rev
-    lambert = not forward and getattr(scene, "all_diffuse", False) and kernels.ENABLED
+    lambert = not forward and getattr(scene, "all_diffuse", False)
     for j in range(1, sub.V):
         idx = _reached(sub, j)
         if not len(idx):
@@ -699,18 +699,7 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     # slots some path can use: S[j] needs j <= length-3 (pdf_rev[j] is intrinsic only up
     # to there); arithmetic, as np.divide(where=) is slow
     J = max(int(L.max()) - 2, 0) if sub.N else 0
-    if kernels.ENABLED:
-        kernels.mis_sums(sub.pdf_fwd, sub.pdf_rev, sub.v, sub.S, J, kernels.HEURISTIC_CODE[heuristic])
-        return
-    fwd, rev = sub.pdf_fwd[:J], sub.pdf_rev[:J]
-    pos = fwd > 0
-    m = mis_power(rev * pos / (fwd + ~pos), heuristic)
-    # pdf_rev[j] is 0 past length-3 (finish sets no more), so m is, and so is S there; S
-    # past length-3 is never read either, and slots from J on stay 0
-    prev = np.zeros(sub.N)
-    for j in range(J):
-        np.multiply(m[j], sub.v[j] + prev, out=sub.S[j])
-        prev = sub.S[j]
+    kernels.mis_sums(sub.pdf_fwd, sub.pdf_rev, sub.v, sub.S, J, kernels.HEURISTIC_CODE[heuristic])
 
 
 def _fused_reverse(sub: Subpath, j: int, idx, g_rev) -> bool:

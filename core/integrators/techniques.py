@@ -189,11 +189,11 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     elif s >= 2 and t == 1:
         idx = _joinable(scene, light, s - 1)[1]
     else:
-        if s >= 2 and t >= 2 and scope == "bpt" and kernels.ENABLED and getattr(scene, "all_diffuse", False):
+        if s >= 2 and t >= 2 and scope == "bpt" and getattr(scene, "all_diffuse", False):
             c = _fused_lambert_join(scene, cam, light, s, t, heuristic)
             if c is not False:
                 return c
-        if s == 1 and t == 1 and kernels.ENABLED and type(scene.camera) is Pinhole and is_plain(light.light):
+        if s == 1 and t == 1 and type(scene.camera) is Pinhole and is_plain(light.light):
             return _fused_emitter_splat(scene, light, heuristic, scope != "lt")
         sel = np.ones(N, bool)
         if t >= 2:
@@ -228,7 +228,7 @@ def _joinable(scene, sub, j):
     the walk's own array for slot j when they are all of its paths (vertex_rows then reads its rows as they are). Kept per subpath."""
     memo = sub.__dict__.setdefault("_joinable", {})
     if j not in memo:
-        if kernels.ENABLED and hasattr(scene, "mat_delta"):       # the two lines below, in one pass
+        if hasattr(scene, "mat_delta"):       # the two lines below, in one pass
             mask, idx = np.empty(sub.N, bool), np.empty(sub.N, np.intp)
             idx = idx[:kernels.joinable(sub.length, sub.mat[j], sub.light_id[j], scene.mat_delta, j, mask, idx)]
         else:
@@ -276,7 +276,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
     `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1). For
     t = 1 the sensor point is sampled (thin lens) unless `lens_z` gives it."""
-    if s >= 2 and t == 1 and type(scene.camera) is Pinhole and kernels.ENABLED and getattr(scene, "all_diffuse", False):
+    if s >= 2 and t == 1 and type(scene.camera) is Pinhole and getattr(scene, "all_diffuse", False):
         c = _fused_lambert_splat(scene, light, s, idx, heuristic, scope != "lt")
         if c is not False:
             return c
@@ -578,7 +578,7 @@ def _fused_emitter_splat(scene, light, heuristic, weighted):
 def _nee_kernel(scene) -> bool:
     """Next-event estimation can run as one kernel: every emitter is a triangle."""
     em = scene.emitters
-    return kernels.ENABLED and not em.n_lights and em.tris is not None
+    return not em.n_lights and em.tris is not None
 
 
 def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):

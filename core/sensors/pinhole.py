@@ -64,24 +64,13 @@ class Pinhole:
     def sample_rays(self, pixel: np.ndarray, u: np.ndarray):
         """Primary rays for crop-window pixel indices (row-major) with jitter u (N, 2).
         Returns origins, unit directions and cos(theta) to the view axis."""
-        if kernels.ENABLED and type(self) is Pinhole:      # the lines below, in one pass
-            n = len(pixel)
-            d, cos = vectors(n), np.empty(n, np.float32)
-            r, up, f = (v.astype(np.float64) for v in (self.right, self.up, self.forward))
-            kernels.pinhole_rays(np.asarray(pixel, np.int64), u, self.crop_width, self.crop[0], self.crop[1],
-                                 self.center_x - self.half_w, self.center_y + self.half_h, self.pixel_w, self.pixel_h,
-                                 r, up, f, d, cos)
-            return full_vectors(n, self.position), d, cos
-        py, px = np.divmod(pixel, self.crop_width)
-        x, y = self._plane(px + u[:, 0] + self.crop[0], py + u[:, 1] + self.crop[1])
-        d = vectors(len(pixel))
+        n = len(pixel)
+        d, cos = vectors(n), np.empty(n, np.float32)
         r, up, f = (v.astype(np.float64) for v in (self.right, self.up, self.forward))
-        for c in range(3):
-            d[:, c] = x * r[c] + y * up[c] + f[c]
-        inv = 1.0 / np.sqrt(dot(d, d))
-        d = scale(d, inv)
-        o = full_vectors(len(pixel), self.position)
-        return o, d, inv.astype(np.float32)
+        kernels.pinhole_rays(np.asarray(pixel, np.int64), u, self.crop_width, self.crop[0], self.crop[1],
+                             self.center_x - self.half_w, self.center_y + self.half_h, self.pixel_w, self.pixel_h,
+                             r, up, f, d, cos)
+        return full_vectors(n, self.position), d, cos
 
     def importance(self, d: np.ndarray):
         """W_e for unit directions d leaving the pinhole, and the crop pixel each lands in
