@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import bsdfs, kernels
+from . import bsdfs, connections, kernels
 from .emitters import SPHERE, cos_at, emitted_cos, take
 from .geometry import columns, dot, dotc, full_vectors, offset_bound, put_rows, rows, scale, stack3, vectors, where3
 from .prepared import Surface
@@ -674,12 +674,11 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     # the geometry factor of every edge at its earlier end (connections use it too)
     g_rev = np.zeros((sub.V, sub.N), np.float64)
     sub.g_rev = g_rev
-    lambert = not forward and getattr(scene, "all_diffuse", False)
     for j in range(1, sub.V):
         idx = _reached(sub, j)
         if not len(idx):
             break
-        if lambert and j >= 2 and _fused_reverse(sub, j, idx, g_rev):
+        if not forward and j >= 2 and _fused_reverse(scene, sub, j, idx, g_rev):
             continue          # the lines below, by kernel
         w = vertex_rows(sub, "wprev", j, idx)     # from vertex j towards j-1
         g_rev[j][idx] = vertex_cos(sub, j - 1, idx, w) / at(sub.d2prev, j, idx)
@@ -702,13 +701,14 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     kernels.mis_sums(sub.pdf_fwd, sub.pdf_rev, sub.v, sub.S, J, kernels.HEURISTIC_CODE[heuristic])
 
 
-def _fused_reverse(sub: Subpath, j: int, idx, g_rev) -> bool:
-    """finish's Lambert step for slot j by one kernel (core.kernels.lambert_reverse), reading
-    the walk's own rows: vertex j of the paths that hit a surface there and of those that
-    left the scene (idx: both), vertex j-1 a surface point of each; False (nothing done)
-    when the rows are not all there."""
+def _fused_reverse(scene, sub: Subpath, j: int, idx, g_rev) -> bool:
+    """finish's step for slot j >= 2 by one kernel (core.connections.reverse), reading the
+    walk's own rows: vertex j of the paths that hit a surface there and of those that left
+    the scene (idx: both), vertex j-1 a surface point of each; False (nothing done) when
+    the rows are not all there."""
     live_j, live_p = sub.live.get(j), sub.live.get(j - 1)
-    if live_j is None or live_p is None or "ng" not in live_p[1] or "cs" not in live_p[1]:
+    names = ("p", "ng", "ns", "wprev", "beta", "color")
+    if live_j is None or live_p is None or not all(k in live_p[1] for k in names):
         return False
     parts = [(live_j[0], live_j[1].get("wprev"))]
     if j in sub.esc:
@@ -721,9 +721,12 @@ def _fused_reverse(sub: Subpath, j: int, idx, g_rev) -> bool:
         if pos is None:
             return False
         where.append(np.arange(len(part)) if isinstance(pos, str) else pos)
+    f = live_p[1]
+    mt = scene.table.compiled()
     for (part, w), ppos in zip(parts, where):
-        kernels.lambert_reverse(w, np.arange(len(part)), live_p[1]["ng"], live_p[1]["cs"], ppos, part,
-                                sub.d2prev[j], g_rev[j - 1], g_rev[j], sub.pdf_rev[j - 2])
+        prev = connections.Vertex(*(f[k] for k in names), ppos, sub.mat[j - 1], sub.tri[j - 1])
+        connections.reverse(w, np.arange(len(part)), prev, part, sub.delta[j - 1], mt,
+                            sub.d2prev[j], g_rev[j - 1], g_rev[j], sub.pdf_rev[j - 2])
     return True
 
 

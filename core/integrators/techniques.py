@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import bsdfs, kernels
+from .. import bsdfs, connections, kernels
 from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
 from ..sampling import uniform
@@ -189,8 +189,8 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     elif s >= 2 and t == 1:
         idx = _joinable(scene, light, s - 1)[1]
     else:
-        if s >= 2 and t >= 2 and scope == "bpt" and getattr(scene, "all_diffuse", False):
-            c = _fused_lambert_join(scene, cam, light, s, t, heuristic)
+        if s >= 2 and t >= 2 and scope == "bpt":
+            c = _fused_join(scene, cam, light, s, t, heuristic)
             if c is not False:
                 return c
         if s == 1 and t == 1 and type(scene.camera) is Pinhole and is_plain(light.light):
@@ -214,8 +214,8 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
             rec = take(light.light, idx)
         else:
             u = uniform(rng, len(idx), 3)
-            if scope != "lt" and getattr(scene, "all_diffuse", False) and _nee_kernel(scene):
-                c = _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope)
+            if scope != "lt" and _nee_kernel(scene):
+                c = _fused_nee(scene, cam, t, idx, u, heuristic, scope)
                 if c is not False:
                     return c
             rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u)
@@ -276,8 +276,8 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
     `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1). For
     t = 1 the sensor point is sampled (thin lens) unless `lens_z` gives it."""
-    if s >= 2 and t == 1 and type(scene.camera) is Pinhole and getattr(scene, "all_diffuse", False):
-        c = _fused_lambert_splat(scene, light, s, idx, heuristic, scope != "lt")
+    if s >= 2 and t == 1 and type(scene.camera) is Pinhole:
+        c = _fused_splat(scene, light, s, idx, heuristic, scope != "lt")
         if c is not False:
             return c
     e = _Edge(s, t, idx)
@@ -464,26 +464,25 @@ def _join_weight(e, scene, cam, light, heuristic, scope):
     return 1.0 / (1.0 + sc + sl)
 
 
-def _kernel_rows(sub, j, idx):
-    """The walk's own rows of vertex j (p, ng, ns, beta x colour, wprev.ng, wprev.ns) and
-    the position of each of paths idx among them, for a kernel that gathers as it goes;
-    None when some are not kept there (hand-built subpaths, fields read since)."""
-    fields = _kernel_fields(sub, j)
-    pos = _live_pos(sub, j, idx) if fields is not None else None
-    if pos is None:
-        return None
-    return fields + (np.arange(len(idx)) if isinstance(pos, str) else pos,)
-
-
-def _kernel_fields(sub, j):
-    """The rows of live[j] a connection kernel reads (p, ng, ns, beta x colour, wprev.ng,
-    wprev.ns; flat shading: ng and wprev.ng twice), or None when some are not kept there."""
+def _vertex(scene, sub, j, pos):
+    """Vertex slot j as the connection kernels read it (core.connections.Vertex), with
+    the rows of the listed paths at `pos`; None when the walk's rows are not all kept there
+    (hand-built subpaths, fields read since)."""
     live = sub.live.get(j)
     if live is None:
         return None
-    names = ("p", "ng", "ng", "bc", "cg", "cg") if sub.flat_normals else ("p", "ng", "ns", "bc", "cg", "cs")
     f = live[1]
-    return tuple(f[k] for k in names) if all(k in f for k in names) else None
+    if not all(k in f for k in ("p", "ng", "ns", "wprev", "beta", "color")):
+        return None
+    return connections.Vertex(f["p"], f["ng"], f["ns"], f["wprev"], f["beta"], f["color"], pos, sub.mat[j], sub.tri[j])
+
+
+def _listed_vertex(scene, sub, j, idx):
+    """_vertex for paths idx, or None when some of them have no row in slot j."""
+    pos = _live_pos(sub, j, idx) if j in sub.live else None
+    if pos is None:
+        return None
+    return _vertex(scene, sub, j, np.arange(len(idx)) if isinstance(pos, str) else pos)
 
 
 def _zeros(sub):
@@ -495,54 +494,52 @@ def _zeros(sub):
     return z
 
 
-def _mis_slots(sub, j, zeros):
-    """Per-vertex scalars a connection at vertex j reads for MIS: pdf_fwd at j and j-1,
-    g_rev at j, delta and v at j-1, and S at j-2 (with whether it exists)."""
-    return (sub.pdf_fwd[j], sub.pdf_fwd[j - 1], sub.g_rev[j], sub.delta[j - 1], sub.v[j - 1],
-            sub.S[j - 2] if j >= 2 else zeros, j >= 2)
+def _mis_slots(sub, j):
+    """core.connections.Mis of vertex slot j."""
+    zeros = _zeros(sub)
+    return connections.Mis(sub.pdf_fwd[j], sub.pdf_fwd[j - 1], sub.g_rev[j], sub.delta[j - 1], sub.v[j - 1],
+                           sub.S[j - 2] if j >= 2 else zeros, j >= 2)
 
 
-def _fused_outputs(n):
-    """Outputs of a connection kernel: (index into idx, value, weight, shadow ray o, d, t)."""
-    return (np.empty(n, np.intp), vectors(n), np.empty(n), vectors(n), vectors(n), np.empty(n, np.float32))
+def _pt_slots(sub, j):
+    """The Mis path tracing reads (pdf_fwd at j; the rest: stand-ins of the same types,
+    one compilation for both integrators)."""
+    zeros, flags = _zeros(sub), sub.delta[j - 1]
+    return connections.Mis(sub.pdf_fwd[j], zeros, zeros, flags, flags, zeros, False)
 
 
-def _fused_visible(scene, cam, idx, m, out, pixel=None):
+def _fused_visible(scene, cam, idx, m, out, own_pixels=False):
     """The Contribution of the m rows a connection kernel kept whose shadow ray is clear
-    and whose value and weight are finite (pixel: the kernel's own, else the camera
+    and whose value and weight are finite (own_pixels: the kernel's pixels, else the camera
     paths'), compacted by core.kernels.clear_rows; `dropped` counts the non-finite ones."""
-    out_i, value, weight, ray_o, ray_d, ray_t = out
     if m == 0:
         return None
     # the first m rows of each output (views: Embree reads strided batches)
-    clear = scene.accel.occlusion(ray_o[:m], ray_d[:m], ray_t[:m])
+    clear = scene.accel.occlusion(out.ray_o[:m], out.ray_d[:m], out.ray_t[:m])
     sample, px, val, wt = np.empty(m, np.intp), np.empty(m, np.int64), vectors(m), np.empty(m, np.float32)
     none = np.empty(0, np.int64)
-    n, dropped = kernels.clear_rows(clear, out_i, value, weight, idx, cam.pixel if pixel is None else none,
-                                    none if pixel is None else pixel[:m], sample, px, val, wt)
+    n, dropped = kernels.clear_rows(clear, out.i, out.value, out.weight, idx, none if own_pixels else cam.pixel,
+                                    out.px[:m] if own_pixels else none, sample, px, val, wt)
     if n == 0 and dropped == 0:
         return None
     return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
 
 
-def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
-    """join for s >= 2, t = 1 (a Lambertian light vertex to the pinhole), by one kernel
-    (core.kernels.lambert_splat); False when the kernel cannot read the light vertices."""
+def _fused_splat(scene, light, s, idx, heuristic, weighted):
+    """join for s >= 2, t = 1 (a light vertex to the pinhole), by one kernel
+    (core.connections.splat); False when the kernel cannot read the light vertices."""
     if weighted and light.g_rev is None:
         return False
-    y_rows = _kernel_rows(light, s - 1, idx)
-    if y_rows is None:
+    y = _listed_vertex(scene, light, s - 1, idx)
+    if y is None:
         return False
     c = scene.camera
-    zeros = _zeros(light)
-    slots = _mis_slots(light, s - 1, zeros) if weighted else (zeros,) * 6 + (False,)
-    n = len(idx)
-    out = _fused_outputs(n)
-    px = np.empty(n, np.int64)
-    m = kernels.lambert_splat(*y_rows, idx, _pinhole_table(c), np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              kernels.HEURISTIC_CODE[heuristic], weighted, light.tri[s - 1], scene.tri_bound, *slots,
-                              out[0], px, *out[1:])
-    return _fused_visible(scene, light, idx, m, out, px)
+    slots = _mis_slots(light, s - 1) if weighted else _pt_slots(light, s - 1)
+    out = connections.outputs(len(idx))
+    m = connections.splat(y, idx, _pinhole_table(c), np.array(c.crop, np.int64), c.crop_width, float(c.area),
+                          scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic], weighted, scene.tri_bound,
+                          slots, out)
+    return _fused_visible(scene, light, idx, m, out, own_pixels=True)
 
 
 def _pinhole_table(c):
@@ -566,13 +563,12 @@ def _fused_emitter_splat(scene, light, heuristic, weighted):
             return None
         seen = np.empty(0, bool)
     n = light.N
-    out = _fused_outputs(n)
-    px = np.empty(n, np.int64)
+    out = connections.outputs(n)
     m = kernels.emitter_splat(rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_origin, seen, _pinhole_table(c),
                               np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              kernels.HEURISTIC_CODE[heuristic], weighted, rec.tri, scene.tri_bound, out[0], px,
-                              *out[1:])
-    return _fused_visible(scene, light, np.arange(n), m, out, px)
+                              kernels.HEURISTIC_CODE[heuristic], weighted, rec.tri, scene.tri_bound, out.i, out.px,
+                              out.value, out.weight, out.ray_o, out.ray_d, out.ray_t)
+    return _fused_visible(scene, light, np.arange(n), m, out, own_pixels=True)
 
 
 def _nee_kernel(scene) -> bool:
@@ -581,60 +577,50 @@ def _nee_kernel(scene) -> bool:
     return not em.n_lights and em.tris is not None
 
 
-def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
-    """Next-event estimation (s = 1, t >= 2) towards emissive triangles in a scene of
-    Lambertian materials, the emitter point included (u: its uniforms), by one kernel
-    (core.kernels.lambert_nee: Emitters.sample_direct and join's formulas); False when
-    the kernel cannot read the camera vertices."""
-    z_rows = _kernel_rows(cam, t - 1, idx)
-    if z_rows is None:
-        return False
+def _triangle_lights(scene):
+    em, tr = scene.emitters, scene.emitters.tris
+    return connections.TriangleLights(em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
+                                      tr.tri_ids)
+
+
+def _fused_nee(scene, cam, t, idx, u, heuristic, scope):
+    """Next-event estimation (s = 1, t >= 2) towards emissive triangles, the emitter point
+    included (u: its uniforms), by one kernel (core.connections.nee_triangles:
+    Emitters.sample_direct and join's formulas); False when the kernel cannot read the
+    camera vertices."""
     bpt = scope == "bpt"
     if bpt and cam.g_rev is None:
         return False
-    zeros = _zeros(cam)
-    # path tracing reads only pdf_fwd (the rest: stand-ins of the same types, one compilation)
-    flags = cam.delta[t - 2]
-    slots = _mis_slots(cam, t - 1, zeros) if bpt else (cam.pdf_fwd[t - 1], zeros, zeros, flags, flags, zeros, False)
-    out = _fused_outputs(len(idx))
-    em, tr = scene.emitters, scene.emitters.tris
-    m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
-                            idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], bpt, cam.tri[t - 1], tr.tri_ids,
-                            scene.tri_bound, *slots, *out)
+    z = _listed_vertex(scene, cam, t - 1, idx)
+    if z is None:
+        return False
+    slots = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
+    out = connections.outputs(len(idx))
+    m = connections.nee_triangles(z, idx, u, _triangle_lights(scene), cam.pixel, scene.table.compiled(),
+                                  kernels.HEURISTIC_CODE[heuristic], bpt, scene.tri_bound, slots, out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
-def _slot_rows(sub, j):
-    """_kernel_fields of vertex j and the map path -> row (-1: none); None when the kernel
-    cannot read them."""
-    fields = _kernel_fields(sub, j)
-    return None if fields is None else (fields, live_inverse(sub, j))
-
-
-def _fused_lambert_join(scene, cam, light, s, t, heuristic):
-    """connect for s, t >= 2 in a scene of Lambertian materials: the paths whose two
-    vertices can be joined, and the technique evaluated by one kernel
-    (core.kernels.lambert_join: the same formulas as join's Lambert branches); False
-    when the kernel cannot read the vertices (the general code then runs)."""
-    if cam.g_rev is None or light.g_rev is None:
-        return False
-    z, y = _slot_rows(cam, t - 1), _slot_rows(light, s - 1)
-    if z is None or y is None:
+def _fused_join(scene, cam, light, s, t, heuristic):
+    """connect for s, t >= 2: the paths whose two vertices can be joined, and the
+    technique evaluated by one kernel (core.connections.join); False when the kernel
+    cannot read the vertices (the general code then runs)."""
+    if cam.g_rev is None or light.g_rev is None or (t - 1) not in cam.live or (s - 1) not in light.live:
         return False
     (zmask, zidx), (ymask, yidx) = _joinable(scene, cam, t - 1), _joinable(scene, light, s - 1)
     first, other = (zidx, ymask) if len(zidx) <= len(yidx) else (yidx, zmask)    # the shorter list
     n = len(first)
     idx, zpos, ypos = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.intp)
-    n = kernels.pair_rows(first, other, z[1], y[1], idx, zpos, ypos)
+    n = kernels.pair_rows(first, other, live_inverse(cam, t - 1), live_inverse(light, s - 1), idx, zpos, ypos)
     if n <= 0:
         return None if n == 0 else False
-    idx, zpos, ypos = idx[:n], zpos[:n], ypos[:n]
-    z_rows, y_rows = z[0] + (zpos,), y[0] + (ypos,)
-    zeros = _zeros(cam)
-    out = _fused_outputs(len(idx))
-    m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], cam.tri[t - 1],
-                             light.tri[s - 1], scene.tri_bound,
-                             *_mis_slots(cam, t - 1, zeros), *_mis_slots(light, s - 1, zeros), *out)
+    idx = idx[:n]
+    z, y = _vertex(scene, cam, t - 1, zpos[:n]), _vertex(scene, light, s - 1, ypos[:n])
+    if z is None or y is None:
+        return False
+    out = connections.outputs(n)
+    m = connections.join(z, y, idx, cam.pixel, scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic],
+                         scene.tri_bound, _mis_slots(cam, t - 1), _mis_slots(light, s - 1), out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
