@@ -31,13 +31,23 @@ ENABLED = numba is not None
 HEURISTIC_CODE = {"balance": 0, "power": 1, "uniform": 2}
 
 
+def njit(fn=None, **options):
+    """numba.njit with the project's options (no GIL, IEEE arithmetic, cached on disk),
+    whatever DUALITY_JIT says: for code that has no numpy twin (core.bsdfs). Usable as
+    @njit or @njit(inline="always")."""
+    if fn is None:
+        return lambda f: njit(f, **options)
+    import numba as nb
+    try:
+        return nb.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+    except RuntimeError:       # no writable cache folder: compile in each process instead
+        return nb.njit(nogil=True, error_model="numpy", **options)(fn)
+
+
 def _jit(fn, **options):
     if numba is None:
         return None
-    try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
-    except RuntimeError:       # no writable cache folder: compile in each process instead
-        return numba.njit(nogil=True, error_model="numpy", **options)(fn)
+    return njit(fn, **options)
 
 
 # --- shared
@@ -186,37 +196,6 @@ def _surface_hits(tri, u, v, prev_p, pdf_dir, beta, idx, p0, e1, e2, ng_tab, tri
 
 
 surface_hits = _jit(_surface_hits)
-
-
-def _lambert_sample(cg, cs, ns, ng, color, u, cos_phi, sin_phi, ws, weight, pdf):
-    """bsdfs.diffuse.sample in one pass: a cosine-distributed direction about the shading
-    normal on the side of the given direction (its cosines with ng and ns: cg, cs), the
-    weight f cos / pdf (the colour, or 0 for a sample below the geometry) and the density.
-    cos_phi, sin_phi: of 2 pi u[:, 1], from numpy (its SIMD sin and cos are faster than
-    the scalar ones a loop with branches gets)."""
-    one = np.float32(1.0)
-    for i in range(len(cg)):
-        side = one if cg[i] >= 0 else -one
-        nx, ny, nz = ns[i, 0] * side, ns[i, 1] * side, ns[i, 2] * side
-        u1 = u[i, 0]
-        r = np.sqrt(u1)
-        lx, ly = r * cos_phi[i], r * sin_phi[i]
-        cos_s = np.sqrt(max(np.float32(0.0), one - u1))
-        sign = one if nz >= 0 else -one
-        a = -one / (sign + nz)
-        bxy = nx * ny * a
-        snx = sign * nx
-        wx = lx * (one + snx * nx * a) + ly * bxy + cos_s * nx
-        wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + cos_s * ny
-        wz = cos_s * nz - lx * snx - ly * ny
-        ws[i, 0], ws[i, 1], ws[i, 2] = wx, wy, wz
-        ok = (wx * ng[i, 0] + wy * ng[i, 1] + wz * ng[i, 2]) * side > 0 and cs[i] * side > 0 and cos_s > 0
-        for c in range(3):
-            weight[i, c] = color[i, c] if ok else np.float32(0.0)
-        pdf[i] = np.float64(cos_s) * (1 / np.pi)
-
-
-lambert_sample = _jit(_lambert_sample)
 
 
 def _survivors(weight, pdf, u, rr, alive):

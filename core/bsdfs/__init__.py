@@ -1,13 +1,16 @@
-"""BSDFs, one file each, one vectorised protocol.
+"""BSDFs, one file each, written once as scalar compiled (numba) functions over one
+shading point; core.bsdfs.dispatch picks the BSDF of a point by its material kind
+(bsdf_sample, bsdf_eval_pdf, bsdf_pdf: the calls of every compiled kernel, signatures in
+its docstring), reading the material table record of core.bsdfs.table.
 
-Every BSDF module provides, over batches of surface points (rows), with `m` the rows'
-material parameters (a BsdfParams):
-  sample(wg, ns, ng, m, u, mode) -> (ws, weight, pdf, delta)
-  evaluate(wg, ws, ns, ng, m, mode) -> f            (no cosine; 0 for delta lobes)
-  pdf(wg, ws, ns, ng, m) -> density of sampling ws given wg
-  eval_pdf(wg, ws, ns, ng, m, mode) -> (f, pdf(wg -> ws), pdf(ws -> wg))
+This module's functions are their batch form, over surface points (rows) with `m` the
+rows' material parameters (a BsdfParams), each one compiled loop over the rows:
+  sample(m, wg, ns, ng, u, mode) -> (ws, weight, pdf, delta)
+  evaluate(m, wg, ws, ns, ng, mode) -> f            (no cosine; 0 for delta lobes)
+  pdf(m, wg, ws, ns, ng, delta=None) -> density of sampling ws given wg
+  eval_pdf(m, wg, ws, ns, ng, mode) -> (f, pdf(wg -> ws), pdf(ws -> wg))
                                      (what a connection needs, in one pass)
-The functions of this module dispatch on m.kind with the same arguments, m first.
+(directions and weights (n, 3) float32, densities float64, delta bool).
 `wg` is the given direction (where the walk came from), `ws` the sampled one; both point
 away from the surface. `mode` is RADIANCE on camera walks (wg looks towards the camera) and
 IMPORTANCE on light walks (wg looks towards the light). `weight` = f |ws.ns| / pdf.
@@ -42,20 +45,19 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..geometry import put_rows, rows, zero_vectors
+from ..geometry import rows, vectors
 
 RADIANCE = 0
 IMPORTANCE = 1
-
-from . import conductor, dielectric, diffuse, glass, mirror, mix, principled  # noqa: E402  (they import the mode constants)
-
 DIFFUSE, MIRROR, GLASS, CONDUCTOR, DIELECTRIC, PRINCIPLED, MIX = 0, 1, 2, 3, 4, 5, 6
 
 
 @dataclass
 class BsdfParams:
     """Material parameters of a batch of surface points (one row each). Fields after `ior`
-    default to neutral values, so kinds that ignore them need not pass them."""
+    default to neutral values, so kinds that ignore them need not pass them. Fields are
+    not changed after the first BSDF call that reads them, except by assigning a new
+    array (compiled() notices that)."""
     kind: np.ndarray        # (n,) BSDF kind
     color: np.ndarray       # (n, 3) albedo / reflectance / tint (Principled: base colour)
     ior: np.ndarray         # (n,) index of refraction inside the surface
@@ -91,11 +93,25 @@ class BsdfParams:
         """Rows idx; each field is gathered when first read (a diffuse walk reads 3 of 13)."""
         return _Rows(self, idx)
 
+    def compiled(self):
+        """This table as the record compiled code reads (core.bsdfs.table.MaterialTable),
+        built on first use and again only when a field was given a new array."""
+        key = tuple(self.__dict__.get(f) for f in _FIELDS)
+        if self.table is not None and self.table is not self:
+            key += tuple(self.table.__dict__.get(f) for f in _FIELDS)
+        memo = self.__dict__.get("_compiled")
+        if memo is None or len(memo[0]) != len(key) or any(a is not b for a, b in zip(memo[0], key)):
+            from .table import build
+            memo = (key, build(self))
+            self.__dict__["_compiled"] = memo
+        return memo[1]
+
     def __len__(self) -> int:
         return len(self.kind)
 
 
-_FIELDS = frozenset(f.name for f in fields(BsdfParams)) - {"table"}
+_FIELDS = tuple(f.name for f in fields(BsdfParams) if f.name != "table")
+_FIELD_SET = frozenset(_FIELDS)
 
 
 class _Rows(BsdfParams):
@@ -111,7 +127,7 @@ class _Rows(BsdfParams):
         d = object.__getattribute__(self, "__dict__")
         if name in d:
             return d[name]
-        if name in _FIELDS:
+        if name in _FIELD_SET:
             a = getattr(d["_src"], name)
             v = rows(a, d["_idx"])
             d[name] = v
@@ -122,92 +138,60 @@ class _Rows(BsdfParams):
         return len(self.__dict__["_idx"])
 
 
-MODULES = {DIFFUSE: diffuse, MIRROR: mirror, GLASS: glass, CONDUCTOR: conductor, DIELECTRIC: dielectric,
-           PRINCIPLED: principled, MIX: mix}
-IS_DELTA = {DIFFUSE: False, MIRROR: True, GLASS: True, CONDUCTOR: False, DIELECTRIC: False,
-            PRINCIPLED: False, MIX: False}
-MIXED = {PRINCIPLED, MIX}       # kinds whose rows may hold delta and non-delta lobes
+from . import batch  # noqa: E402  (the BSDF modules import the constants above)
 
 
-def _groups(kind: np.ndarray):
-    """(kind, row indices) per BSDF kind present; indices None when one kind covers all."""
-    if len(kind) == 0:
-        return
-    counts = np.bincount(kind, minlength=len(MODULES))
-    present = np.flatnonzero(counts)
-    if len(present) == 1:
-        yield int(present[0]), None
+def _resolve(m):
+    """(table record, material rows int64, per-row colours as (3, n) float32) of m."""
+    if isinstance(m, _Rows):
+        src, idx = m._src, m._idx
+        while isinstance(src, _Rows):
+            src, idx = src._src, np.asarray(src._idx)[idx]
+        mt, idx = src.compiled(), np.ascontiguousarray(idx, np.int64)
     else:
-        for k in present:
-            yield int(k), np.nonzero(kind == k)[0]
+        mt, idx = m.compiled(), np.arange(len(m), dtype=np.int64)
+    return mt, idx, _soa(m.color)
+
+
+def _soa(a, dtype=np.float32):
+    """An (n, 3) batch as the (3, n) C-contiguous array the row loops read (no copy for
+    core.geometry's column-major batches)."""
+    return np.ascontiguousarray(np.asarray(a).T, dtype)
 
 
 def sample(m, wg, ns, ng, u, mode, cos_wg=None):
-    """cos_wg: optionally (wg.ng, wg.ns), which the Lambertian sampler reuses."""
-    n = len(m)
-    ws = weight = pdf = delta = None
-    for k, idx in _groups(m.kind):
-        mod = MODULES[k]
-        if idx is None:
-            if k == DIFFUSE:
-                return mod.sample(wg, ns, ng, m, u, mode, cos_wg)
-            return mod.sample(wg, ns, ng, m, u, mode)
-        if ws is None:
-            ws, weight = zero_vectors(n), zero_vectors(n)
-            pdf, delta = np.zeros(n, np.float64), np.zeros(n, bool)
-        r = mod.sample(rows(wg, idx), rows(ns, idx), rows(ng, idx), m.take(idx), rows(u, idx), mode)
-        put_rows(ws, idx, r[0])
-        put_rows(weight, idx, r[1])
-        pdf[idx], delta[idx] = r[2], r[3]
-    if ws is None:        # no rows
-        return zero_vectors(n), zero_vectors(n), np.zeros(n, np.float64), np.zeros(n, bool)
-    return ws, weight, pdf, delta
+    """cos_wg: optionally (wg.ng, wg.ns) (the walk keeps them); unused, the compiled code
+    forms them itself."""
+    mt, idx, col = _resolve(m)
+    n = len(idx)
+    ws, weight, pdf_, delta = vectors(n), vectors(n), np.empty(n), np.empty(n, bool)
+    batch.sample_rows(mt, idx, col, _soa(wg), _soa(ns), _soa(ng), _soa(u, np.float64), int(mode),
+                      ws.T, weight.T, pdf_, delta)
+    return ws, weight, pdf_, delta
+
+
+def eval_pdf(m, wg, ws, ns, ng, mode):
+    mt, idx, col = _resolve(m)
+    n = len(idx)
+    f, fwd, rev = vectors(n), np.empty(n), np.empty(n)
+    batch.eval_pdf_rows(mt, idx, col, _soa(wg), _soa(ws), _soa(ns), _soa(ng), int(mode), f.T, fwd, rev)
+    return f, fwd, rev
 
 
 def evaluate(m, wg, ws, ns, ng, mode):
-    f = zero_vectors(len(m))
-    for k, idx in _groups(m.kind):
-        if IS_DELTA[k]:
-            continue
-        mod = MODULES[k]
-        if idx is None:
-            return mod.evaluate(wg, ws, ns, ng, m, mode)
-        put_rows(f, idx, mod.evaluate(rows(wg, idx), rows(ws, idx), rows(ns, idx), rows(ng, idx), m.take(idx), mode))
-    return f
-
-
-def _pdf_kind(k, wg, ws, ns, ng, m, d):
-    mod = MODULES[k]
-    if k in MIXED:
-        return mod.pdf(wg, ws, ns, ng, m, d)
-    p = mod.pdf(wg, ws, ns, ng, m)
-    return np.where(d, p, 0.0) if IS_DELTA[k] else np.where(d, 0.0, p)
+    return eval_pdf(m, wg, ws, ns, ng, mode)[0]
 
 
 def pdf(m, wg, ws, ns, ng, delta=None):
     """Density of ws given wg; `delta` (per row) picks the delta or the non-delta part
     (see the module docstring), None the material's own kind."""
-    d = m.delta_only if delta is None else np.broadcast_to(np.asarray(delta, bool), (len(m),))
-    out = np.zeros(len(m), np.float64)
-    for k, idx in _groups(m.kind):
-        if idx is None:
-            return _pdf_kind(k, wg, ws, ns, ng, m, d)
-        out[idx] = _pdf_kind(k, rows(wg, idx), rows(ws, idx), rows(ns, idx), rows(ng, idx), m.take(idx), d[idx])
+    mt, idx, col = _resolve(m)
+    n = len(idx)
+    flag = np.full(n, -1, np.int8) if delta is None else \
+        np.ascontiguousarray(np.broadcast_to(np.asarray(delta, bool), (n,)), np.int8)
+    out = np.empty(n)
+    batch.pdf_rows(mt, idx, col, _soa(wg), _soa(ws), _soa(ns), _soa(ng), flag, out)
     return out
-
-
-def eval_pdf(m, wg, ws, ns, ng, mode):
-    n = len(m)
-    f = zero_vectors(n)
-    fwd = np.zeros(n, np.float64)
-    rev = np.zeros(n, np.float64)
-    for k, idx in _groups(m.kind):
-        mod = MODULES[k]
-        if idx is None:
-            return mod.eval_pdf(wg, ws, ns, ng, m, mode)
-        fi, fwd[idx], rev[idx] = mod.eval_pdf(rows(wg, idx), rows(ws, idx), rows(ns, idx), rows(ng, idx), m.take(idx), mode)
-        put_rows(f, idx, fi)
-    return f, fwd, rev
 
 
 def is_delta(m) -> np.ndarray:

@@ -15,62 +15,112 @@ read with its multilinear interpolation, so the approximations match Cycles' too
 Energy compensation (Kulla-Conty as Cycles applies it): a lobe with average Fresnel Fss is
 scaled by 1 + Fms (1 - E) / E, Fms = Fss Eavg / (1 - Fss (1 - Eavg)), E at the view
 direction (the one towards the camera), so a white lobe reflects everything it would
-without the energy lost between microfacets."""
+without the energy lost between microfacets.
+
+The formulas are scalar compiled functions; the compiled BSDFs take the tables as arrays
+of the material table record (core.bsdfs.table), never as this module's globals (numba
+would freeze those into its cached code). ggx_E, ggx_Eavg and dielectric_S read them over
+arrays (tests)."""
 from __future__ import annotations
 
+import math
 import os
 import threading
 
 import numpy as np
+
+from ..kernels import njit
 
 PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "albedo_tables.npz")
 N_E, N_S = 32, 16
 _TABLES = None
 
 
+@njit
 def F0_from_ior(eta):
     return ((eta - 1.0) / (eta + 1.0)) ** 2
 
 
+@njit
 def ior_from_F0(f0):
-    s = np.sqrt(np.clip(f0, 0.0, 0.99))
+    s = math.sqrt(min(max(f0, 0.0), 0.99))
     return (1.0 + s) / (1.0 - s)
 
 
+@njit
 def fresnel_Fss(eta):
     """Cosine-weighted average of the dielectric Fresnel reflectance (Kulla and Conty's fit,
     as Cycles uses it), for a relative IOR eta."""
-    eta = np.asarray(eta, np.float64)
-    inside = 0.997118 + eta * (0.1014 - eta * (0.965241 + eta * 0.130607))
-    return np.where(eta < 1.0, inside, (eta - 1.0) / (4.08567 + 1.00071 * eta))
+    if eta < 1.0:
+        return 0.997118 + eta * (0.1014 - eta * (0.965241 + eta * 0.130607))
+    return (eta - 1.0) / (4.08567 + 1.00071 * eta)
 
 
+@njit
 def fms(fss, eavg):
     """Average Fresnel of the light that scatters more than once between microfacets."""
     return fss * eavg / (1.0 - fss * (1.0 - eavg))
 
 
+@njit
 def _axis(t, n):
-    """Index and weight of the lower grid point of t in [0, 1] on an n-point grid."""
-    x = np.clip(t, 0.0, 1.0) * (n - 1)
-    i = np.minimum(x.astype(np.int64), n - 1)
-    return i, np.minimum(i + 1, n - 1), x - i
+    """Lower and upper grid index and the weight of the upper one, of t in [0, 1] on an
+    n-point grid."""
+    x = min(max(t, 0.0), 1.0) * (n - 1)
+    i = min(int(x), n - 1)
+    return i, min(i + 1, n - 1), x - i
 
 
-def lookup(table, *coords):
-    """Multilinear interpolation of a table (axes in the order of coords, the last axis
-    first in memory as in Cycles: table[z, y, x]) at coords in [0, 1] (clamped)."""
-    coords = [np.asarray(c, np.float64) for c in coords]
-    out = np.zeros(np.broadcast(*coords).shape)
-    axes = [_axis(c, n) for c, n in zip(coords, reversed(table.shape))]
-    for corner in range(1 << len(coords)):
-        w, idx = 1.0, []
-        for k, (i0, i1, t) in enumerate(axes):
-            hi = (corner >> k) & 1
-            idx.append(i1 if hi else i0)
-            w = w * (t if hi else 1.0 - t)
-        out += w * table[tuple(reversed(idx))]
-    return out
+@njit
+def lookup1(table, x):
+    """Linear interpolation of a 1-d table at x in [0, 1] (clamped)."""
+    i0, i1, t = _axis(x, table.shape[0])
+    return table[i0] * (1.0 - t) + table[i1] * t
+
+
+@njit
+def lookup2(table, x, y):
+    """Bilinear interpolation of table[y, x] (the last axis first in memory, as Cycles)."""
+    x0, x1, tx = _axis(x, table.shape[1])
+    y0, y1, ty = _axis(y, table.shape[0])
+    return ((table[y0, x0] * (1.0 - tx) + table[y0, x1] * tx) * (1.0 - ty)
+            + (table[y1, x0] * (1.0 - tx) + table[y1, x1] * tx) * ty)
+
+
+@njit
+def lookup3(table, x, y, z):
+    """Trilinear interpolation of table[z, y, x]."""
+    z0, z1, tz = _axis(z, table.shape[0])
+    return lookup2(table[z0], x, y) * (1.0 - tz) + lookup2(table[z1], x, y) * tz
+
+
+@njit
+def S_at(S, rough, mu, eta):
+    """Table S at the specular layer's IOR (eta < 1 reads the table of 1 / eta)."""
+    e = 1.0 / max(eta, 1e-6) if eta < 1.0 else eta
+    return lookup3(S, rough, mu, math.sqrt(abs((e - 1.0) / (e + 1.0))))
+
+
+@njit
+def ms_scale(E, Eavg, rough, mu, fss):
+    """Multiscatter energy factor 1 + Fms (1 - E) / E of a lobe with average Fresnel fss
+    at view cosine mu, and the darkening E + Fms (1 - E) (the factor over E, the part of
+    the layer's albedo Cycles takes from the layers below). E, Eavg: the tables."""
+    e = max(lookup2(E, rough, mu), 1e-4)
+    f = fms(fss, lookup1(Eavg, rough))
+    return 1.0 + f * (1.0 - e) / e, e + f * (1.0 - e)
+
+
+@njit
+def metal_scale(E, Eavg, c, rough, mu):
+    """Energy factor K_m (RGB tuple) of the Principled metal of colour c (Schlick F0 = c,
+    Cycles' F82 with a white tint: average Fresnel F0 + (1 - F0) / 21) at view cosine mu."""
+    mu = min(max(mu, 0.0), 1.0)
+    e = max(lookup2(E, rough, mu), 1e-4)
+    eavg = lookup1(Eavg, rough)
+    k = (1.0 - e) / e
+    return (1.0 + fms(c[0] + (1.0 - c[0]) / 21.0, eavg) * k, 1.0 + fms(c[1] + (1.0 - c[1]) / 21.0, eavg) * k,
+            1.0 + fms(c[2] + (1.0 - c[2]) / 21.0, eavg) * k)
 
 
 def tables():
@@ -78,7 +128,7 @@ def tables():
     if _TABLES is None:
         if os.path.exists(PATH):
             with np.load(PATH) as d:
-                _TABLES = {k: d[k] for k in d.files}
+                _TABLES = {k: np.ascontiguousarray(d[k], np.float64) for k in d.files}
         else:
             _TABLES = build()
             folder, name = os.path.split(PATH)     # hidden: never shipped by `duality package`
@@ -92,38 +142,45 @@ def tables():
     return _TABLES
 
 
+@njit
+def _E_rows(table, x, y, out):
+    for i in range(len(out)):
+        out[i] = lookup2(table, x[i], y[i]) if table.shape[0] > 1 else lookup1(table[0], x[i])
+
+
+@njit
+def _S_rows(table, x, y, z, out):
+    for i in range(len(out)):
+        out[i] = S_at(table, x[i], y[i], z[i])
+
+
+def _flat(*args):
+    b = np.broadcast_arrays(*[np.asarray(a, np.float64) for a in args])
+    return b[0].shape, [np.ascontiguousarray(a).ravel() for a in b]
+
+
 def ggx_E(rough, mu):
-    return lookup(tables()["E"], rough, mu)
+    """Table E at arrays of roughness and view cosine (the compiled code reads the tables
+    from the material table record, core.bsdfs.table)."""
+    shape, (x, y) = _flat(rough, mu)
+    out = np.empty(len(x))
+    _E_rows(tables()["E"], x, y, out)
+    return out.reshape(shape)
 
 
 def ggx_Eavg(rough):
-    return lookup(tables()["Eavg"], rough)
+    shape, (x,) = _flat(rough)
+    out = np.empty(len(x))
+    _E_rows(tables()["Eavg"][None], x, x, out)
+    return out.reshape(shape)
 
 
 def dielectric_S(rough, mu, eta):
-    """Table S at the specular layer's IOR (eta < 1 reads the table of 1 / eta)."""
-    eta = np.asarray(eta, np.float64)
-    e = np.where(eta < 1.0, 1.0 / np.maximum(eta, 1e-6), eta)
-    return lookup(tables()["S"], rough, mu, np.sqrt(np.abs((e - 1.0) / (e + 1.0))))
-
-
-def ms_scale(rough, mu, fss):
-    """Multiscatter energy factor 1 + Fms (1 - E) / E of a lobe with average Fresnel fss
-    ((n,) or (n, 3)), view cosine mu, and the darkening E + Fms (1 - E) (the factor over
-    E, the part of the layer's albedo Cycles takes from the layers below)."""
-    E = np.maximum(ggx_E(rough, mu), 1e-4)
-    f = fms(fss, ggx_Eavg(rough) if np.ndim(fss) == 1 else ggx_Eavg(rough)[:, None])
-    if np.ndim(fss) == 2:
-        E = E[:, None]
-    return 1.0 + f * (1.0 - E) / E, E + f * (1.0 - E)
-
-
-def metal_scale(color, rough, mu, multiscatter):
-    """Energy factor K_m (n, 3) of the Principled metal (Schlick F0 = colour, Cycles' F82
-    with a white tint: average Fresnel F0 + (1 - F0) / 21) at view cosine mu; 1 in rows
-    without Multiscatter GGX."""
-    k, _ = ms_scale(rough, np.clip(mu, 0.0, 1.0), color + (1.0 - color) / 21.0)
-    return np.where(np.asarray(multiscatter, bool)[:, None], k, 1.0)
+    """S_at over arrays."""
+    shape, (x, y, z) = _flat(rough, mu, eta)
+    out = np.empty(len(x))
+    _S_rows(tables()["S"], x, y, z, out)
+    return out.reshape(shape)
 
 
 # ---------------------------------------------------------------- building the tables
@@ -170,7 +227,7 @@ def build(n=384, n_mu_avg=48):
     mus = 0.5 * (x + 1.0)
     Eavg = np.array([sum(w * m * _E(r, m, n // 2) for m, w in zip(mus, wq)) for r in rough_e])
     rough_s, mu_s = _grid(N_S), _grid(N_S)
-    etas = ior_from_F0(np.clip(np.arange(N_S) / (N_S - 1), 1e-4, 0.99) ** 4)
+    etas = [ior_from_F0(float(np.clip(k / (N_S - 1), 1e-4, 0.99)) ** 4) for k in range(N_S)]
     S = np.zeros((N_S, N_S, N_S))
     for j, m in enumerate(mu_s):
         for i, r in enumerate(rough_s):

@@ -23,66 +23,60 @@ surface reflects ~all of it); this BSDF is darker there and equal to Cycles' pla
 'GGX', except in rows with `multiscatter` (the Principled BSDF's metal, metallic 1): those
 get the Principled metal's energy factor K_m at the view direction (core.bsdfs.albedo;
 wg on camera paths, ws on light paths, so their f is not symmetric). Rows with
-alpha < microfacet.ALPHA_DELTA become MIRROR in the material table."""
-import numpy as np
+alpha < microfacet.ALPHA_DELTA become MIRROR in the material table.
 
-from ..geometry import dot
+Scalar compiled code over one point; E, Eavg are the albedo tables (core.bsdfs.albedo)."""
+
+import math
+
+from ..kernels import njit
 from . import IMPORTANCE
-from . import albedo
 from . import microfacet as mf
+from .albedo import metal_scale
+from .vec import dot, f32, scale, side_frame, to_local, to_world
 
 
-def _valid(wg, ws, ng, side, nsf):
-    return (dot(ws, ng) * side > 0) & (dot(wg, nsf) > 0) & (dot(ws, nsf) > 0)
+@njit
+def _valid(wg, ws, ng, side, n):
+    return dot(ws, ng) * side > 0 and dot(wg, n) > 0 and dot(ws, n) > 0
 
 
-def lobe_sample(wo, alpha, u):
-    h = mf.sample_vndf(wo, alpha, u[:, 0], u[:, 1])
-    return mf.reflect_local(wo, h)
-
-
-def sample(wg, ns, ng, m, u, mode):
-    side, nsf, t, b = mf.setup(wg, ns, ng)
-    wo = mf.to_local(wg, t, b, nsf)
-    alpha = m.alpha.astype(np.float64)
-    wo_ok = wo[:, 2] > 0
-    wo[:, 2] = np.maximum(wo[:, 2], 1e-9)
-    wi = lobe_sample(wo, alpha, u)
-    ws = mf.to_world(wi, t, b, nsf)
-    f, pdf = _f_pdf(wo, wi, m, alpha * alpha, mode)
-    ok = wo_ok & (pdf > 0)        # pdf 0: below the shading horizon, lost
-    lit = ok & _valid(wg, ws, ng, side, nsf)     # the wrong geometric side: weight 0
-    weight = np.where(lit[:, None], f * np.abs(wi[:, 2:3]) / np.where(ok, pdf, 1)[:, None], 0.0)
-    return ws, weight.astype(np.float32), np.where(ok, pdf, 0.0), np.zeros(len(wg), bool)
-
-
-def _f_pdf(wo, wi, m, a2, mode):
-    pdf, h, woh, ok = mf.reflection_pdf(wo, wi, a2)
-    base, _ = mf.reflection_f(wo, wi, a2)
-    color = m.color.astype(np.float64)
-    f = mf.schlick(color, woh) * base[:, None]
-    ms = m.multiscatter
-    if ms.any():
-        view = wi[:, 2] if mode == IMPORTANCE else wo[:, 2]
-        f = f * albedo.metal_scale(color, np.sqrt(np.sqrt(a2)), view, ms)
+@njit
+def f_pdf(c, alpha, ms, E, Eavg, wo, wi, mode):
+    """f (RGB) and the density of local wi given wo."""
+    pdf, base, woh = mf.reflection(wo, wi, alpha * alpha, False)
+    f = scale(mf.schlick(c, woh), base)
+    if ms:
+        k = metal_scale(E, Eavg, c, math.sqrt(alpha), wi[2] if mode == IMPORTANCE else wo[2])
+        f = (f[0] * k[0], f[1] * k[1], f[2] * k[2])
     return f, pdf
 
 
-def evaluate(wg, ws, ns, ng, m, mode):
-    return eval_pdf(wg, ws, ns, ng, m, mode)[0]
+@njit
+def sample(c, alpha, ms, E, Eavg, wg, ns, ng, u0, u1, mode):
+    """(ws, weight RGB, pdf)."""
+    side, n, t, b = side_frame(wg, ns, ng)
+    wo = to_local(wg, t, b, n)
+    wo_ok = wo[2] > 0
+    wo = (wo[0], wo[1], max(wo[2], 1e-9))
+    wi = mf.reflect_h(wo, mf.vndf_sample(wo, alpha, u0, u1))
+    ws = f32(to_world(wi, t, b, n))
+    f, pdf = f_pdf(c, alpha, ms, E, Eavg, wo, wi, mode)
+    ok = wo_ok and pdf > 0        # pdf 0: below the shading horizon, lost
+    lit = ok and _valid(wg, ws, ng, side, n)     # the wrong geometric side: weight 0
+    return ws, scale(f, abs(wi[2]) / pdf if lit else 0.0), (pdf if ok else 0.0)
 
 
-def pdf(wg, ws, ns, ng, m):
-    side, nsf, t, b = mf.setup(wg, ns, ng)
-    a2 = m.alpha.astype(np.float64) ** 2
-    return mf.reflection_pdf(mf.to_local(wg, t, b, nsf), mf.to_local(ws, t, b, nsf), a2)[0]
+@njit
+def pdf(alpha, wg, ws, ns, ng):
+    side, n, t, b = side_frame(wg, ns, ng)
+    return mf.reflection(to_local(wg, t, b, n), to_local(ws, t, b, n), alpha * alpha, False)[0]
 
 
-def eval_pdf(wg, ws, ns, ng, m, mode):
-    side, nsf, t, b = mf.setup(wg, ns, ng)
-    a2 = m.alpha.astype(np.float64) ** 2
-    wo, wi = mf.to_local(wg, t, b, nsf), mf.to_local(ws, t, b, nsf)
-    f, fwd = _f_pdf(wo, wi, m, a2, mode)
-    ok = _valid(wg, ws, ng, side, nsf)
-    rev = pdf(ws, wg, ns, ng, m)     # ws's own side picks the frame (f is 0 where they differ)
-    return (f * ok[:, None]).astype(np.float32), fwd, rev
+@njit
+def eval_pdf(c, alpha, ms, E, Eavg, wg, ws, ns, ng, mode):
+    """(f RGB, pdf(wg -> ws), pdf(ws -> wg))."""
+    side, n, t, b = side_frame(wg, ns, ng)
+    f, fwd = f_pdf(c, alpha, ms, E, Eavg, to_local(wg, t, b, n), to_local(ws, t, b, n), mode)
+    rev = pdf(alpha, ws, wg, ns, ng)     # ws's own side picks the frame (f is 0 where they differ)
+    return scale(f, 1.0 if _valid(wg, ws, ng, side, n) else 0.0), fwd, rev

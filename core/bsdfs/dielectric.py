@@ -18,89 +18,83 @@ Lobes are told apart by the side of the shading normal ws lies on; the geometric
 must agree or f is 0 (no light leaks through shading normals). sample() returns pdf 0 only
 for lost samples (mass pdf() does not count); a sample on the wrong geometric side keeps
 its density and gets weight 0. Rows with
-alpha < microfacet.ALPHA_DELTA become GLASS in the material table."""
-import numpy as np
+alpha < microfacet.ALPHA_DELTA become GLASS in the material table. Scalar compiled code
+over one point; lobe_f_pdf and lobe_sample serve the Principled BSDF's glass lobe too."""
 
-from ..geometry import dot
+from ..kernels import njit
 from . import IMPORTANCE
 from . import microfacet as mf
+from .vec import dot, f32, scale, side_frame, to_local, to_world
 
 
-def _setup(wg, ns, ng, ior):
-    side, nsf, t, b = mf.setup(wg, ns, ng)
-    ior = ior.astype(np.float64)
-    outside = side > 0
-    eta_g = np.where(outside, 1.0, ior)
-    eta_s = np.where(outside, ior, 1.0)
-    return side, nsf, t, b, eta_g, eta_s
+@njit
+def _setup(ior, wg, ns, ng):
+    side, n, t, b = side_frame(wg, ns, ng)
+    return side, n, t, b, (1.0 if side > 0 else ior), (ior if side > 0 else 1.0)
 
 
+@njit
 def lobe_f_pdf(wo, wi, eta_g, eta_s, a2, tonly, mode):
     """(untinted f, pdf) of the pair in the local frame of wo's side."""
-    refl = wi[:, 2] > 0
-    pdf_r, h_r, woh_r, ok_r = mf.reflection_pdf(wo, wi, a2)
-    f_r, _ = mf.reflection_f(wo, wi, a2)
-    F_r, _ = mf.fresnel_dielectric(woh_r, eta_g, eta_s)
-    F_r = np.where(tonly, 0.0, F_r)
-    pdf_t, base_t, F_t, ok_t = mf.refraction_terms(wo, wi, eta_g, eta_s, a2)
-    T = np.where(tonly, 1.0, 1.0 - F_t)
+    if wi[2] > 0:
+        pdf_r, f_r, woh = mf.reflection(wo, wi, a2, False)
+        F = 0.0 if tonly else mf.fresnel(woh, eta_g, eta_s)[0]
+        return F * f_r, F * pdf_r
+    pdf_t, base_t, F_t = mf.refraction_terms(wo, wi, eta_g, eta_s, a2)
+    T = 1.0 if tonly else 1.0 - F_t
     eta2 = eta_s * eta_s if mode == IMPORTANCE else eta_g * eta_g
-    f = np.where(refl, F_r * f_r, T * base_t * eta2)
-    pdf = np.where(refl, F_r * pdf_r, T * pdf_t)
-    return f, pdf
+    return T * base_t * eta2, T * pdf_t
 
 
-def lobe_sample(wo, eta_g, eta_s, alpha, tonly, u):
+@njit
+def lobe_sample(wo, eta_g, eta_s, alpha, tonly, u0, u1, u2):
     """Sampled local direction (VNDF h, then Fresnel choice between mirror and refraction
     about h); ok False where a Refraction BSDF's h reflects totally."""
-    h = mf.sample_vndf(wo, alpha, u[:, 0], u[:, 1])
-    woh = dot(wo, h)
-    F, _ = mf.fresnel_dielectric(woh, eta_g, eta_s)
-    refl = (u[:, 2] < F) & ~tonly
-    wi_t, ok_t = mf.refract_local(wo, h, eta_g / eta_s)
-    wi = np.where(refl[:, None], mf.reflect_local(wo, h), wi_t)
+    h = mf.vndf_sample(wo, alpha, u0, u1)
+    F, _ = mf.fresnel(dot(wo, h), eta_g, eta_s)
     # a microfacet sample that ends on the other side of the shading normal than its lobe
     # belongs to (rough surfaces do that) is lost: pdf() counts it for the other lobe
-    return wi, np.where(refl, wi[:, 2] > 0, ok_t & (wi[:, 2] < 0))
+    if u2 < F and not tonly:
+        wi = mf.reflect_h(wo, h)
+        return wi, wi[2] > 0
+    wi, ok = mf.refract_h(wo, h, eta_g / eta_s)
+    return wi, ok and wi[2] < 0
 
 
-def _geo_ok(wg, ws, ng, side, wi):
+@njit
+def geo_ok(wg, ws, ng, side, wi_z):
+    """ws on the geometric side its lobe (the side of wi_z) says, and wg above ng."""
     g = dot(ws, ng) * side
-    return np.where(wi[:, 2] > 0, g > 0, g < 0) & (dot(wg, ng) * side > 0)
+    return (g > 0 if wi_z > 0 else g < 0) and dot(wg, ng) * side > 0
 
 
-def sample(wg, ns, ng, m, u, mode):
-    side, nsf, t, b, eta_g, eta_s = _setup(wg, ns, ng, m.ior)
-    wo = mf.to_local(wg, t, b, nsf)
-    wo_ok = wo[:, 2] > 0
-    wo[:, 2] = np.maximum(wo[:, 2], 1e-9)
-    alpha = m.alpha.astype(np.float64)
-    tonly = m.transmission_only.astype(bool)
-    wi, ok = lobe_sample(wo, eta_g, eta_s, alpha, tonly, u)
-    ws = mf.to_world(wi, t, b, nsf)
+@njit
+def sample(c, ior, alpha, tonly, wg, ns, ng, u0, u1, u2, mode):
+    """(ws, weight RGB, pdf)."""
+    side, n, t, b, eta_g, eta_s = _setup(ior, wg, ns, ng)
+    wo = to_local(wg, t, b, n)
+    wo_ok = wo[2] > 0
+    wo = (wo[0], wo[1], max(wo[2], 1e-9))
+    wi, ok = lobe_sample(wo, eta_g, eta_s, alpha, tonly, u0, u1, u2)
+    ws = f32(to_world(wi, t, b, n))
     f, pdf = lobe_f_pdf(wo, wi, eta_g, eta_s, alpha * alpha, tonly, mode)
-    ok &= wo_ok & (pdf > 0)
+    ok = ok and wo_ok and pdf > 0
     # the wrong geometric side (shading normals) carries no light but keeps its density
-    w = np.where(ok & _geo_ok(wg, ws, ng, side, wi), f * np.abs(wi[:, 2]) / np.where(ok, pdf, 1), 0.0)
-    return ws, (m.color * w[:, None]).astype(np.float32), np.where(ok, pdf, 0.0), np.zeros(len(wg), bool)
+    w = f * abs(wi[2]) / pdf if ok and geo_ok(wg, ws, ng, side, wi[2]) else 0.0
+    return ws, scale(c, w), (pdf if ok else 0.0)
 
 
-def _f_pdf(wg, ws, ns, ng, m, mode):
-    side, nsf, t, b, eta_g, eta_s = _setup(wg, ns, ng, m.ior)
-    wo, wi = mf.to_local(wg, t, b, nsf), mf.to_local(ws, t, b, nsf)
-    f, pdf = lobe_f_pdf(wo, wi, eta_g, eta_s, m.alpha.astype(np.float64) ** 2, m.transmission_only.astype(bool), mode)
-    f = f * _geo_ok(wg, ws, ng, side, wi)
-    return (m.color * f[:, None]).astype(np.float32), pdf
+@njit
+def f_pdf(ior, alpha, tonly, wg, ws, ns, ng, mode):
+    """Untinted f and the density of ws given wg."""
+    side, n, t, b, eta_g, eta_s = _setup(ior, wg, ns, ng)
+    wi = to_local(ws, t, b, n)
+    f, pdf = lobe_f_pdf(to_local(wg, t, b, n), wi, eta_g, eta_s, alpha * alpha, tonly, mode)
+    return (f if geo_ok(wg, ws, ng, side, wi[2]) else 0.0), pdf
 
 
-def evaluate(wg, ws, ns, ng, m, mode):
-    return _f_pdf(wg, ws, ns, ng, m, mode)[0]
-
-
-def pdf(wg, ws, ns, ng, m):
-    return _f_pdf(wg, ws, ns, ng, m, IMPORTANCE)[1]
-
-
-def eval_pdf(wg, ws, ns, ng, m, mode):
-    f, fwd = _f_pdf(wg, ws, ns, ng, m, mode)
-    return f, fwd, pdf(ws, wg, ns, ng, m)
+@njit
+def eval_pdf(c, ior, alpha, tonly, wg, ws, ns, ng, mode):
+    """(f RGB, pdf(wg -> ws), pdf(ws -> wg))."""
+    f, fwd = f_pdf(ior, alpha, tonly, wg, ws, ns, ng, mode)
+    return scale(c, f), fwd, f_pdf(ior, alpha, tonly, ws, wg, ns, ng, IMPORTANCE)[1]

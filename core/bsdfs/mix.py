@@ -1,63 +1,69 @@
-"""Mix of two materials by a factor (Blender's Mix Shader): f = (1-k) f_a + k f_b.
+"""Mix of materials by factors (Blender's Mix Shader): f = (1-k) f_a + k f_b.
 
-A component is picked with probability 1-k / k (the mixing weight, so a delta sample's
-weight is the component's own); a non-delta sample gets the mixture density
-(1-k) pdf_a + k pdf_b and f |cos| / pdf over the non-delta parts of both; a delta sample
-gets the mixture pseudo-density (1-k) pdf_a(delta) + k pdf_b(delta). Components may be
-any kind, MIX included (nested Mix Shaders); they take their own table parameters, with
-their colours multiplied by the Mix row's colour (1, or the Mix material's texture x vertex
-colour at the hit: it tints both components; the components' own textures and vertex
-colours are not resolved per hit)."""
-import numpy as np
-
-from ..geometry import dot, stack3
-
-
-def _component(m, which):
-    c = m.table.take(which)
-    c.color = (c.color * m.color).astype(np.float32)
-    return c
+Nested Mix Shaders are flattened when the material table is built (core.bsdfs.table)
+into one mixture over their leaves (the non-Mix materials), with product weights w_l and
+product tints: the same distribution as the nested choice, delta pseudo-densities
+included. A leaf is picked with probability w_l (so a delta sample's weight is the
+leaf's own); a non-delta sample gets the mixture density sum_l w_l pdf_l and f |cos| / pdf
+over the non-delta parts of all leaves; a delta sample gets the mixture pseudo-density
+sum_l w_l pdf_l(delta). A leaf's colour is its own table colour times the colours of the
+Mixes between (the tint) times the Mix row's colour at the hit (1, or the Mix material's
+texture x vertex colour: it tints every leaf; the leaves' own textures and vertex colours
+are not resolved per hit). Leaf j of Mix row k is leaf_start[k] + j, j < leaf_count[k]."""
+from ..kernels import njit
+from . import leaf
+from .vec import dot, scale
 
 
-def _parts(m):
-    return _component(m, m.mix_a), _component(m, m.mix_b), m.mix_factor.astype(np.float64)
+@njit
+def _tint(mt, j, c):
+    return (c[0] * mt.leaf_tint[j, 0], c[1] * mt.leaf_tint[j, 1], c[2] * mt.leaf_tint[j, 2])
 
 
-def sample(wg, ns, ng, m, u, mode):
-    from . import evaluate as ev, pdf as pd, sample as smp
-    pa, pb, k = _parts(m)
-    n = len(wg)
-    ub = u[:, 2].astype(np.float64)
-    pick_b = ub < k
-    u_re = np.where(pick_b, ub / np.where(k > 0, k, 1), (ub - k) / np.where(k < 1, 1 - k, 1))
-    u2 = stack3(u[:, 0], u[:, 1], np.clip(u_re, 0, 1 - 1e-7).astype(np.float32))
-    pc = _component(m, np.where(pick_b, m.mix_b, m.mix_a))
-    ws, w_c, p_c, delta = smp(pc, wg, ns, ng, u2, mode)
-    f = (1 - k)[:, None] * ev(pa, wg, ws, ns, ng, mode) + k[:, None] * ev(pb, wg, ws, ns, ng, mode)
-    p_s = (1 - k) * pd(pa, wg, ws, ns, ng, np.zeros(n, bool)) + k * pd(pb, wg, ws, ns, ng, np.zeros(n, bool))
-    p_d = (1 - k) * pd(pa, wg, ws, ns, ng, np.ones(n, bool)) + k * pd(pb, wg, ws, ns, ng, np.ones(n, bool))
-    cos = np.abs(dot(ws, ns))
-    w_s = f * (cos / np.where(p_s > 0, p_s, 1))[:, None]
-    ok = p_c > 0      # a lost component sample (no density there) is lost for the mixture
-    pdf = np.where(delta, p_d, p_s)
-    weight = np.where(delta[:, None], w_c, w_s * ok[:, None])
-    ok &= pdf > 0
-    return ws, np.where(ok[:, None], weight, 0).astype(np.float32), np.where(ok, pdf, 0.0), delta
+@njit
+def _pick(mt, k, u):
+    """Leaf picked by u over the weights, and u remapped to [0, 1)."""
+    j, end, lo = mt.leaf_start[k], mt.leaf_start[k] + mt.leaf_count[k] - 1, 0.0
+    while j < end and u >= lo + mt.leaf_weight[j]:
+        lo += mt.leaf_weight[j]
+        j += 1
+    w = mt.leaf_weight[j]
+    return j, min(max((u - lo) / w if w > 0 else 0.0, 0.0), 1.0 - 1e-7)
 
 
-def evaluate(wg, ws, ns, ng, m, mode):
-    from . import evaluate as ev
-    pa, pb, k = _parts(m)
-    return ((1 - k)[:, None] * ev(pa, wg, ws, ns, ng, mode) + k[:, None] * ev(pb, wg, ws, ns, ng, mode)).astype(np.float32)
+@njit
+def pdf(mt, k, c, wg, ws, ns, ng, d):
+    p = 0.0
+    for j in range(mt.leaf_start[k], mt.leaf_start[k] + mt.leaf_count[k]):
+        p += mt.leaf_weight[j] * leaf.pdf(mt, mt.leaf_mat[j], _tint(mt, j, c), wg, ws, ns, ng, d)
+    return p
 
 
-def pdf(wg, ws, ns, ng, m, delta):
-    from . import pdf as pd
-    pa, pb, k = _parts(m)
-    return (1 - k) * pd(pa, wg, ws, ns, ng, delta) + k * pd(pb, wg, ws, ns, ng, delta)
+@njit
+def evaluate(mt, k, c, wg, ws, ns, ng, mode):
+    fr = fg = fb = 0.0
+    for j in range(mt.leaf_start[k], mt.leaf_start[k] + mt.leaf_count[k]):
+        f, _, _ = leaf.eval_pdf(mt, mt.leaf_mat[j], _tint(mt, j, c), wg, ws, ns, ng, mode)
+        w = mt.leaf_weight[j]
+        fr, fg, fb = fr + w * f[0], fg + w * f[1], fb + w * f[2]
+    return (fr, fg, fb)
 
 
-def eval_pdf(wg, ws, ns, ng, m, mode):
-    n = len(wg)
-    no = np.zeros(n, bool)
-    return evaluate(wg, ws, ns, ng, m, mode), pdf(wg, ws, ns, ng, m, no), pdf(ws, wg, ns, ng, m, no)
+@njit
+def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
+    """(ws, weight RGB, pdf, delta)."""
+    j, u_re = _pick(mt, k, u2)
+    ws, w, p, delta = leaf.sample(mt, mt.leaf_mat[j], _tint(mt, j, c), wg, ns, ng, u0, u1, u_re, mode)
+    zero = (0.0, 0.0, 0.0)
+    if not p > 0:       # a lost leaf sample (no density there) is lost for the mixture
+        return ws, zero, 0.0, delta
+    p = pdf(mt, k, c, wg, ws, ns, ng, delta)
+    if not delta:
+        w = scale(evaluate(mt, k, c, wg, ws, ns, ng, mode), abs(dot(ws, ns)) / p if p > 0 else 0.0)
+    return ws, (w if p > 0 else zero), (p if p > 0 else 0.0), delta
+
+
+@njit
+def eval_pdf(mt, k, c, wg, ws, ns, ng, mode):
+    return evaluate(mt, k, c, wg, ws, ns, ng, mode), pdf(mt, k, c, wg, ws, ns, ng, False), \
+        pdf(mt, k, c, ws, wg, ns, ng, False)

@@ -18,7 +18,7 @@ direction). Emission is the material's, not the BSDF's. Unlike Cycles, the glass
 reflection is tinted, it has no energy compensation, and there is no sheen, coat,
 subsurface or anisotropy.
 
-Rows `principled_v1` follow Blender < 4.0 (Cycles' Principled v1, see _At._v1): not
+Rows `principled_v1` follow Blender < 4.0 (Cycles' Principled v1, see _v1): not
 layered, f = (1-m)(1-t) c / pi Disney(wg, ws) + (1 - (1-m) t) F_1(wg.h) D G1 G1 / (4 ..)
 + glass, with F_1 = mix(F0, 1, the real Fresnel of the IOR of 0.04 specular remapped to
 [0, 1]), F0 = 0.04 specular (1-m) + c m; reciprocal, and its albedo exceeds 1 towards
@@ -30,213 +30,251 @@ to (1-m)(1-t) B(wg) mean(c), (1-m)(1-t) A_s(wg), m max(mean Schlick(c, wg.n), 1e
 is the mixture sum_l P_l pdf_l so MIS sees the whole material. With alpha below
 microfacet.ALPHA_DELTA the S, M and T lobes are delta (mirror, smooth glass) and D stays
 non-delta: the delta samples carry the pseudo-density sum over the delta lobes on ws's side
-(reflection: (P_S + P_M + P_T F) / |wg.n|; refraction: P_T (1-F) (eta_s/eta_g) / |wg.n|)."""
-import numpy as np
+(reflection: (P_S + P_M + P_T F) / |wg.n|; refraction: P_T (1-F) (eta_s/eta_g) / |wg.n|).
 
-from ..geometry import dot, stack3
-from ..sampling import cosine_hemisphere
+Scalar compiled code over one point of material row k of the table record mt (which
+holds the albedo tables), colour c (RGB tuple); `at` gathers what depends on wg alone."""
+
+import math
+from collections import namedtuple
+
+from ..kernels import njit
 from . import IMPORTANCE, RADIANCE
 from . import albedo
 from . import dielectric
 from . import microfacet as mf
+from .vec import dot, f32, scale, side_frame, to_local, to_world
 
-INV_PI = 1.0 / np.pi
+INV_PI = 1.0 / math.pi
+
+# What depends on wg only. rough_lobes: alpha >= ALPHA_DELTA (the S, M, T lobes are not
+# delta); rough: the tables' roughness; w_b, w_s, w_m, w_t: the layers' weights; eta_c,
+# f0c (RGB), has_c, fss_c: the specular layer; base_o, kc_o, km_o: view() at wo; P: the
+# lobe probabilities (D, S, M, T).
+_At = namedtuple("_At", "side n t b eta_g eta_s wo wo_ok rough_lobes rough alpha a2 color w_b w_s w_m w_t "
+                        "eta_c f0c has_c fss_c ms v1 base_o kc_o km_o P")
 
 
+@njit
 def layer_eta(ior, spec):
     """IOR of the specular layer and its F0 (Blender's Specular IOR Level, `spec` = 2 x
     level): the IOR itself at spec 1, else the IOR whose F0 is spec x F0(IOR)."""
-    f0 = np.minimum(albedo.F0_from_ior(ior) * spec, 1.0)
+    f0 = min(albedo.F0_from_ior(ior) * spec, 1.0)
+    if spec == 1.0:
+        return ior, f0
     eta = albedo.ior_from_F0(f0)
-    eta = np.where(spec == 1.0, ior, np.where(ior < 1.0, 1.0 / eta, eta))
-    return eta, f0
+    return (1.0 / eta if ior < 1.0 else eta), f0
 
 
-class _At:
-    """Everything about the rows that depends on wg only."""
-
-    def __init__(self, wg, ns, ng, m):
-        self.side, self.nsf, self.t, self.b = mf.setup(wg, ns, ng)
-        ior = m.ior.astype(np.float64)
-        outside = self.side > 0
-        self.eta_g = np.where(outside, 1.0, ior)
-        self.eta_s = np.where(outside, ior, 1.0)
-        self.wo = mf.to_local(wg, self.t, self.b, self.nsf)
-        self.wo_ok = self.wo[:, 2] > 0
-        self.wo[:, 2] = np.maximum(self.wo[:, 2], 1e-9)
-        self.smooth = m.alpha >= mf.ALPHA_DELTA               # rough lobes (not delta)
-        self.rough = np.sqrt(m.alpha.astype(np.float64))      # the tables' roughness
-        self.alpha = np.maximum(m.alpha.astype(np.float64), mf.ALPHA_DELTA)
-        self.a2 = self.alpha ** 2
-        met = m.metallic.astype(np.float64)
-        tr = m.transmission.astype(np.float64)
-        self.w_b, self.w_m, self.w_t = (1 - met) * (1 - tr), met, (1 - met) * tr
-        self.color = m.color.astype(np.float64)
-        self.ior = ior
-        self.eta_c, self.f0 = layer_eta(ior, m.specular.astype(np.float64))
-        self.has_c = self.eta_c != 1.0
-        F0_eta = albedo.F0_from_ior(self.eta_c)
-        self.fss_c = self.f0 + (1 - self.f0) * np.clip((albedo.fresnel_Fss(self.eta_c) - F0_eta)
-                                                        / np.maximum(1 - F0_eta, 1e-9), 0.0, 1.0)
-        self.ms = m.multiscatter.astype(bool)
-        # specular weight and F0 (RGB; column-major like the vector batches)
-        self.w_s, self.f0c = self.w_b, np.asfortranarray(np.repeat(self.f0[:, None], 3, 1))
-        self.v1 = m.principled_v1.astype(bool)
-        if self.v1.any():
-            self._v1(m, met)
-        cz = self.wo[:, 2]
-        self.base_o, self.kc_o, self.km_o, a_c = self.view(cz)
-        cmean = self.color.mean(1)
-        # lobe energies (N, 4), column-major like the vector batches (P is read by column)
-        e = np.stack([self.w_b * self.base_o * cmean, self.w_s * np.maximum(a_c, 1e-3) * self.has_c,
-                      self.w_m * np.maximum(mf.schlick(self.color, cz).mean(1), 1e-3), self.w_t * cmean]).T
-        tot = e.sum(1, keepdims=True)
-        self.P = np.where(tot > 0, e / np.where(tot > 0, tot, 1), 0.0)
-
-    def _v1(self, m, met):
-        """Blender < 4.0 (Cycles' Principled v1) in rows v1: no layering, a Disney diffuse
-        base, one specular lobe of weight 1 - (1-m) t for the coat and the metal with F0
-        0.04 specular (1 - m) + c m (RGB) remapped on the real Fresnel of the IOR of
-        0.04 specular, separable Smith G1 G1, no energy compensation."""
-        v1 = self.v1
-        f0 = np.minimum(0.04 * m.specular.astype(np.float64), 1.0)
-        eta = albedo.ior_from_F0(f0)
-        self.eta_c, self.f0 = np.where(v1, eta, self.eta_c), np.where(v1, f0, self.f0)
-        self.has_c = np.where(v1, (f0 > 0) | (met > 0), self.has_c)
-        self.f0c = np.where(v1[:, None], f0[:, None] * (1 - met[:, None]) + self.color * met[:, None], self.f0c)
-        self.w_s = np.where(v1, 1.0 - self.w_t, self.w_b)
-        self.w_m = np.where(v1, 0.0, self.w_m)
-        self.ms = self.ms & ~v1
-
-    def view(self, mu):
-        """At view cosine mu: the base's weight B, the specular and metal energy factors
-        K_s (n,) and K_m (n, 3), and the specular layer's albedo A_s."""
-        mu = np.clip(mu, 0.0, 1.0)
-        k_c = dark = k_m = 1.0            # plain GGX (and v1): no energy factors
-        if self.ms.any():
-            k_c, dark = albedo.ms_scale(self.rough, mu, self.fss_c)
-            k_c, dark = np.where(self.ms, k_c, 1.0), np.where(self.ms, dark, 1.0)
-            if (self.w_m > 0).any():
-                k_m = albedo.metal_scale(self.color, self.rough, mu, self.ms)
-        f0 = self.f0c.mean(1)
-        a_c = dark * (f0 + (1 - f0) * albedo.dielectric_S(self.rough, mu, self.eta_c)) * self.has_c
-        base = np.where(self.v1, 1.0, np.clip(1.0 - a_c, 0.0, 1.0))   # v1: not layered
-        return base, k_c, k_m, a_c
-
-    def coat(self, cos):
-        """Fresnel (n, 3) of the specular lobe: Cycles' F0-remapped real Fresnel of eta_c."""
-        F, _ = mf.fresnel_dielectric(np.abs(cos), np.ones_like(self.eta_c), self.eta_c)
-        F0_eta = albedo.F0_from_ior(self.eta_c)
-        s = np.clip((F - F0_eta) / np.maximum(1 - F0_eta, 1e-9), 0.0, 1.0)
-        return (self.f0c + (1 - self.f0c) * s[:, None]) * self.has_c[:, None]
+@njit
+def _v1(spec, met, tr, c):
+    """Blender < 4.0 (Cycles' Principled v1): no layering, a Disney diffuse base, one
+    specular lobe of weight 1 - (1-m) t for the coat and the metal with F0 0.04 specular
+    (1 - m) + c m (RGB) remapped on the real Fresnel of the IOR of 0.04 specular,
+    separable Smith G1 G1, no energy compensation. (eta_c, f0c, has_c, w_s)."""
+    f0 = min(0.04 * spec, 1.0)
+    f0c = (f0 * (1 - met) + c[0] * met, f0 * (1 - met) + c[1] * met, f0 * (1 - met) + c[2] * met)
+    return albedo.ior_from_F0(f0), f0c, f0 > 0 or met > 0, 1.0 - (1 - met) * tr
 
 
+@njit
+def _view(mt, rough, mu, ms, v1, w_m, c, f0c, eta_c, has_c, fss_c):
+    """At view cosine mu: the base's weight B, the specular and metal energy factors K_s
+    and K_m (RGB), and the specular layer's albedo A_s."""
+    mu = min(max(mu, 0.0), 1.0)
+    k_c, dark, k_m = 1.0, 1.0, (1.0, 1.0, 1.0)     # plain GGX (and v1): no energy factors
+    if ms:
+        k_c, dark = albedo.ms_scale(mt.E, mt.Eavg, rough, mu, fss_c)
+        if w_m > 0:
+            k_m = albedo.metal_scale(mt.E, mt.Eavg, c, rough, mu)
+    f0 = (f0c[0] + f0c[1] + f0c[2]) / 3.0
+    a_c = dark * (f0 + (1 - f0) * albedo.S_at(mt.S, rough, mu, eta_c)) if has_c else 0.0
+    base = 1.0 if v1 else min(max(1.0 - a_c, 0.0), 1.0)     # v1: not layered
+    return base, k_c, k_m, a_c
+
+
+@njit
+def view(mt, a, mu):
+    return _view(mt, a.rough, mu, a.ms, a.v1, a.w_m, a.color, a.f0c, a.eta_c, a.has_c, a.fss_c)
+
+
+@njit
+def _probabilities(e0, e1, e2, e3):
+    tot = e0 + e1 + e2 + e3
+    if tot > 0:
+        return (e0 / tot, e1 / tot, e2 / tot, e3 / tot)
+    return (0.0, 0.0, 0.0, 0.0)
+
+
+@njit
+def at(mt, k, c, wg, ns, ng):
+    side, n, t, b = side_frame(wg, ns, ng)
+    ior, alpha = float(mt.ior[k]), float(mt.alpha[k])
+    met, tr, spec = float(mt.metallic[k]), float(mt.transmission[k]), float(mt.specular[k])
+    wo = to_local(wg, t, b, n)
+    wo_ok = wo[2] > 0
+    wo = (wo[0], wo[1], max(wo[2], 1e-9))
+    alpha_c = max(alpha, mf.ALPHA_DELTA)
+    w_b = (1 - met) * (1 - tr)
+    eta_c, f0 = layer_eta(ior, spec)
+    F0_eta = albedo.F0_from_ior(eta_c)
+    fss_c = f0 + (1 - f0) * min(max((albedo.fresnel_Fss(eta_c) - F0_eta) / max(1 - F0_eta, 1e-9), 0.0), 1.0)
+    v1 = mt.principled_v1[k]
+    ms = mt.multiscatter[k] and not v1
+    if v1:
+        eta_c, f0c, has_c, w_s = _v1(spec, met, tr, c)
+        w_m = 0.0
+    else:
+        f0c, has_c, w_s, w_m = (f0, f0, f0), eta_c != 1.0, w_b, met
+    rough = math.sqrt(alpha)
+    base_o, kc_o, km_o, a_c = _view(mt, rough, wo[2], ms, v1, w_m, c, f0c, eta_c, has_c, fss_c)
+    cmean = (c[0] + c[1] + c[2]) / 3.0
+    sc = mf.schlick(c, wo[2])
+    P = _probabilities(w_b * base_o * cmean, w_s * max(a_c, 1e-3) * (1.0 if has_c else 0.0),
+                       w_m * max((sc[0] + sc[1] + sc[2]) / 3.0, 1e-3), (1 - met) * tr * cmean)
+    return _At(side, n, t, b, (1.0 if side > 0 else ior), (ior if side > 0 else 1.0), wo, wo_ok,
+               alpha >= mf.ALPHA_DELTA, rough, alpha_c, alpha_c * alpha_c, c, w_b, w_s, w_m, (1 - met) * tr,
+               eta_c, f0c, has_c, fss_c, ms, v1, base_o, kc_o, km_o, P)
+
+
+@njit
+def coat(a, cos):
+    """Fresnel (RGB) of the specular lobe: Cycles' F0-remapped real Fresnel of eta_c."""
+    if not a.has_c:
+        return (0.0, 0.0, 0.0)
+    F, _ = mf.fresnel(abs(cos), 1.0, a.eta_c)
+    F0_eta = albedo.F0_from_ior(a.eta_c)
+    s = min(max((F - F0_eta) / max(1 - F0_eta, 1e-9), 0.0), 1.0)
+    f = a.f0c
+    return (f[0] + (1 - f[0]) * s, f[1] + (1 - f[1]) * s, f[2] + (1 - f[2]) * s)
+
+
+@njit
 def disney_diffuse(cos_o, cos_i, cos_oi, rough):
     """Cycles' Principled v1 diffuse over c / pi: (1 - FV/2)(1 - FL/2) + retro-reflection
     R (FL + FV + FL FV (R - 1)), R = roughness (1 + wo.wi), F = (1 - cos)^5. Symmetric."""
-    fo = (1.0 - np.clip(cos_o, 0.0, 1.0)) ** 5
-    fi = (1.0 - np.clip(cos_i, 0.0, 1.0)) ** 5
+    fo = (1.0 - min(max(cos_o, 0.0), 1.0)) ** 5
+    fi = (1.0 - min(max(cos_i, 0.0), 1.0)) ** 5
     rr = rough * (cos_oi + 1.0)
     return (1 - 0.5 * fo) * (1 - 0.5 * fi) + rr * (fo + fi + fo * fi * (rr - 1.0))
 
 
-def _smooth_f_pdf(a: _At, wi, mode):
-    """Non-delta f (n, 3) and the mixture density of local direction wi."""
+@njit
+def smooth_f_pdf(mt, a, wi, mode):
+    """Non-delta f (RGB) and the mixture density of local direction wi."""
+    wo, c, P = a.wo, a.color, a.P
+    if mode == IMPORTANCE:
+        base, k_c, k_m, _ = view(mt, a, wi[2])
+    else:
+        base, k_c, k_m = a.base_o, a.kc_o, a.km_o
+    if a.v1:
+        base = disney_diffuse(wo[2], wi[2], dot(wo, wi), a.rough)
+    f = scale(c, a.w_b * base * INV_PI if wi[2] > 0 else 0.0)
+    pdf = P[0] * max(wi[2], 0.0) * INV_PI
+    if not a.rough_lobes:
+        return f, pdf
+    r_pdf, r_f, woh = mf.reflection(wo, wi, a.a2, a.v1)
+    fc, sm = coat(a, woh), mf.schlick(c, woh)
+    f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, False, mode)
+    ks, km, kt = a.w_s * k_c * r_f, a.w_m * r_f, a.w_t * f_t
+    f = (f[0] + ks * fc[0] + km * k_m[0] * sm[0] + kt * c[0], f[1] + ks * fc[1] + km * k_m[1] * sm[1] + kt * c[1],
+         f[2] + ks * fc[2] + km * k_m[2] * sm[2] + kt * c[2])
+    return f, pdf + (P[1] + P[2]) * r_pdf + P[3] * pdf_t
+
+
+@njit
+def delta_pdf(a, wi_z):
+    """Pseudo-density of the delta lobes on wi's side (0 with rough lobes)."""
+    if a.rough_lobes:
+        return 0.0
+    cz = a.wo[2]
+    F, _ = mf.fresnel(cz, a.eta_g, a.eta_s)
+    if wi_z > 0:
+        return (a.P[1] + a.P[2] + a.P[3] * F) / cz
+    return a.P[3] * (1 - F) * (a.eta_s / a.eta_g) / cz
+
+
+@njit
+def _pick(P, u):
+    """Lobe picked by u over the probabilities P, its probability and u remapped to [0, 1)."""
+    lobe, lo = 0, 0.0
+    while lobe < 3 and u >= lo + P[lobe]:
+        lo += P[lobe]
+        lobe += 1
+    pl = P[lobe]
+    return lobe, pl, min(max((u - lo) / pl if pl > 0 else u - lo, 0.0), 1.0 - 1e-7)
+
+
+@njit
+def _delta_sample(a, lobe, pl, u, mode):
+    """Local direction and weight of a delta lobe (mirror about n, or Snell refraction)."""
     wo = a.wo
-    refl = wi[:, 2] > 0
-    base, k_c, k_m, _ = (a.base_o, a.kc_o, a.km_o, None) if mode != IMPORTANCE else a.view(wi[:, 2])
-    if a.v1.any():
-        base = np.where(a.v1, disney_diffuse(wo[:, 2], wi[:, 2], dot(wo, wi), a.rough), base)
-    f = a.color * (a.w_b * base * INV_PI * refl)[:, None]
-    pdf = a.P[:, 0] * np.maximum(wi[:, 2], 0) * INV_PI
-    r_pdf, _, woh, _ = mf.reflection_pdf(wo, wi, a.a2)
-    r_f, _ = mf.reflection_f(wo, wi, a.a2, a.v1)
-    f_sm = (a.w_s * k_c * r_f)[:, None] * a.coat(woh) + (a.w_m * r_f)[:, None] * k_m * mf.schlick(a.color, woh)
-    f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, np.zeros(len(wo), bool), mode)
-    f_sm = f_sm + a.color * (a.w_t * f_t)[:, None]
-    pdf_sm = (a.P[:, 1] + a.P[:, 2]) * r_pdf + a.P[:, 3] * pdf_t
-    f = f + np.where(a.smooth[:, None], f_sm, 0.0)
-    pdf = pdf + np.where(a.smooth, pdf_sm, 0.0)
-    return f, pdf
-
-
-def _delta_pdf(a: _At, wi):
-    cz = a.wo[:, 2]
-    F, _ = mf.fresnel_dielectric(cz, a.eta_g, a.eta_s)
-    r = (a.P[:, 1] + a.P[:, 2] + a.P[:, 3] * F) / cz
-    t = a.P[:, 3] * (1 - F) * (a.eta_s / a.eta_g) / cz
-    return np.where(a.smooth, 0.0, np.where(wi[:, 2] > 0, r, t)), F
-
-
-def _geo_ok(wg, ws, ng, side, wi):
-    g = dot(ws, ng) * side
-    return np.where(wi[:, 2] > 0, g > 0, g < 0) & (dot(wg, ng) * side > 0)
-
-
-def sample(wg, ns, ng, m, u, mode):
-    a = _At(wg, ns, ng, m)
-    wo, n = a.wo, len(wg)
-    u2 = u[:, 2].astype(np.float64)
-    cdf = np.cumsum(a.P, 1)
-    lobe = np.minimum((u2[:, None] >= cdf[:, :3]).sum(1), 3)
-    lo = np.where(lobe > 0, cdf[np.arange(n), np.maximum(lobe - 1, 0)], 0.0)
-    pl = a.P[np.arange(n), lobe]
-    u_re = np.clip((u2 - lo) / np.where(pl > 0, pl, 1), 0.0, 1.0 - 1e-7)
-
-    wi_d = cosine_hemisphere(u[:, 0], u[:, 1]).astype(np.float64)
-    wi_r = mf.reflect_local(wo, mf.sample_vndf(wo, a.alpha, u[:, 0], u[:, 1]))
-    wi_t, ok_t = dielectric.lobe_sample(wo, a.eta_g, a.eta_s, a.alpha, np.zeros(n, bool),
-                                        stack3(u[:, 0], u[:, 1], u_re, np.float64))
-    # delta directions: mirror about n, and Snell refraction
-    F_n, cos_t = mf.fresnel_dielectric(wo[:, 2], a.eta_g, a.eta_s)
+    inv = 1.0 / pl if pl > 0 else 1.0
+    mirror = (-wo[0], -wo[1], wo[2])
+    if lobe == 1:
+        return mirror, scale(coat(a, wo[2]), a.w_s * a.kc_o * inv)
+    if lobe == 2:
+        sm = mf.schlick(a.color, wo[2])
+        s = a.w_m * inv
+        return mirror, (s * a.km_o[0] * sm[0], s * a.km_o[1] * sm[1], s * a.km_o[2] * sm[2])
+    F, cos_t = mf.fresnel(wo[2], a.eta_g, a.eta_s)
+    if u < F:
+        return mirror, scale(a.color, a.w_t * inv)
     eta = a.eta_g / a.eta_s
-    wi_m = wo * np.array([-1.0, -1.0, 1.0])
-    wi_n = stack3(-eta * wo[:, 0], -eta * wo[:, 1], -cos_t, np.float64)
-    t_refl = u_re < F_n
-    wi_dt = np.where(t_refl[:, None], wi_m, wi_n)
-    sm = a.smooth[:, None]
-    wi = np.where((lobe == 0)[:, None], wi_d,
-                  np.where((lobe < 3)[:, None], np.where(sm, wi_r, wi_m), np.where(sm, wi_t, wi_dt)))
-    ws = mf.to_world(wi, a.t, a.b, a.nsf)
-    is_delta = ~a.smooth & (lobe > 0)
-
-    f, pdf_s = _smooth_f_pdf(a, wi, mode)
-    w_s = f * np.abs(wi[:, 2:3]) / np.where(pdf_s > 0, pdf_s, 1)[:, None]
-    pdf_d, _ = _delta_pdf(a, wi)
-    inv = 1.0 / np.where(pl > 0, pl, 1)
-    scale_t = np.where(t_refl, 1.0, 1.0 if mode == IMPORTANCE else eta * eta)
-    w_d = np.where((lobe == 1)[:, None], (a.w_s * a.kc_o * inv)[:, None] * a.coat(wo[:, 2]),
-                   np.where((lobe == 2)[:, None], (a.w_m * inv)[:, None] * a.km_o * mf.schlick(a.color, wo[:, 2]),
-                            a.color * (a.w_t * scale_t * inv)[:, None]))
-    pdf = np.where(is_delta, pdf_d, pdf_s)
-    weight = np.where(is_delta[:, None], w_d, w_s)
-    # lost: a refraction that reflects totally or ends above n, a reflection that ends below
-    ok = a.wo_ok & (pdf > 0) & (pl > 0) & ~((lobe == 3) & a.smooth & ~ok_t)
-    ok &= ~((lobe == 1) | (lobe == 2)) | ~a.smooth | (wi[:, 2] > 0)
-    lit = ok & _geo_ok(wg, ws, ng, a.side, wi)  # the wrong geometric side keeps its density
-    return ws, np.where(lit[:, None], weight, 0.0).astype(np.float32), np.where(ok, pdf, 0.0), is_delta
+    s = 1.0 if mode == IMPORTANCE else eta * eta
+    return (-eta * wo[0], -eta * wo[1], -cos_t), scale(a.color, a.w_t * s * inv)
 
 
-def _f_pdf(wg, ws, ns, ng, m, mode):
-    a = _At(wg, ns, ng, m)
-    wi = mf.to_local(ws, a.t, a.b, a.nsf)
-    f, pdf = _smooth_f_pdf(a, wi, mode)
-    f = f * (_geo_ok(wg, ws, ng, a.side, wi) & a.wo_ok)[:, None]
-    return f.astype(np.float32), np.where(a.wo_ok, pdf, 0.0), a, wi
+@njit
+def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
+    """(ws, weight RGB, pdf, delta)."""
+    a = at(mt, k, c, wg, ns, ng)
+    wo = a.wo
+    lobe, pl, u_re = _pick(a.P, u2)
+    is_delta = lobe > 0 and not a.rough_lobes
+    ok, w = True, (0.0, 0.0, 0.0)
+    if is_delta:
+        wi, w = _delta_sample(a, lobe, pl, u_re, mode)
+    elif lobe == 0:
+        r, phi = math.sqrt(u0), 2.0 * math.pi * u1
+        wi = (r * math.cos(phi), r * math.sin(phi), math.sqrt(max(0.0, 1.0 - u0)))
+    elif lobe < 3:
+        wi = mf.reflect_h(wo, mf.vndf_sample(wo, a.alpha, u0, u1))
+        ok = wi[2] > 0             # a reflection that ends below n is lost
+    else:
+        wi, ok = dielectric.lobe_sample(wo, a.eta_g, a.eta_s, a.alpha, False, u0, u1, u_re)
+    ws = f32(to_world(wi, a.t, a.b, a.n))
+    if is_delta:
+        pdf = delta_pdf(a, wi[2])
+    else:
+        f, pdf = smooth_f_pdf(mt, a, wi, mode)
+        w = scale(f, abs(wi[2]) / pdf if pdf > 0 else abs(wi[2]))
+    ok = ok and a.wo_ok and pdf > 0 and pl > 0
+    lit = ok and dielectric.geo_ok(wg, ws, ng, a.side, wi[2])  # the wrong geometric side keeps its density
+    return ws, scale(w, 1.0 if lit else 0.0), (pdf if ok else 0.0), is_delta
 
 
-def evaluate(wg, ws, ns, ng, m, mode):
-    return _f_pdf(wg, ws, ns, ng, m, mode)[0]
+@njit
+def f_pdf(mt, k, c, wg, ws, ns, ng, mode):
+    """Non-delta f (RGB), its density, the point's `at` record and local ws."""
+    a = at(mt, k, c, wg, ns, ng)
+    wi = to_local(ws, a.t, a.b, a.n)
+    f, pdf = smooth_f_pdf(mt, a, wi, mode)
+    if not a.wo_ok:
+        return (0.0, 0.0, 0.0), 0.0, a, wi
+    return scale(f, 1.0 if dielectric.geo_ok(wg, ws, ng, a.side, wi[2]) else 0.0), pdf, a, wi
 
 
-def pdf(wg, ws, ns, ng, m, delta):
+@njit
+def pdf(mt, k, c, wg, ws, ns, ng, d):
     # densities do not depend on the mode; RADIANCE reads the energy factors at wg only
-    _, p, a, wi = _f_pdf(wg, ws, ns, ng, m, RADIANCE)
-    pd, _ = _delta_pdf(a, wi)
-    return np.where(delta, np.where(a.wo_ok, pd, 0.0), p)
+    _, p, a, wi = f_pdf(mt, k, c, wg, ws, ns, ng, RADIANCE)
+    if d:
+        return delta_pdf(a, wi[2]) if a.wo_ok else 0.0
+    return p
 
 
-def eval_pdf(wg, ws, ns, ng, m, mode):
-    f, fwd, _, _ = _f_pdf(wg, ws, ns, ng, m, mode)
-    rev = _f_pdf(ws, wg, ns, ng, m, RADIANCE)[1]
-    return f, fwd, rev
+@njit
+def eval_pdf(mt, k, c, wg, ws, ns, ng, mode):
+    f, fwd, _, _ = f_pdf(mt, k, c, wg, ws, ns, ng, mode)
+    return f, fwd, f_pdf(mt, k, c, ws, wg, ns, ng, RADIANCE)[1]

@@ -1,0 +1,60 @@
+"""The BSDF of one shading point, by material kind: what every compiled kernel calls.
+
+    bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode)
+        -> (wsx, wsy, wsz, wr, wg, wb, pdf, delta)
+    bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode)
+        -> (fr, fg, fb, pdf_fwd, pdf_rev)
+    bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag) -> pdf
+
+  mt          the material table record (core.bsdfs.table.MaterialTable; BsdfParams.compiled())
+  k           the material row (any integer type)
+  cr, cg, cb  the hit's colour (texture x vertex colour; mt.color[k] when there is none), float
+  wg, ws      given and sampled directions, unit, pointing away from the surface
+  ns, ng      shading and geometric normals, unit
+              (all four: 3-tuples of floats)
+  u0, u1, u2  uniform numbers in [0, 1) (u0, u1 pick the direction, u2 the lobe)
+  mode        RADIANCE (0, camera walks) or IMPORTANCE (1, light walks), int
+  delta_flag  -1: the material's own kind (mt.delta_only[k]), 0: the non-delta part, 1: the
+              delta part (the pseudo-density), as core.bsdfs.pdf's delta=None/False/True
+Returns float64; (wsx, wsy, wsz) is rounded to float32 values (the validity tests judged
+that direction), weight = f |ws.ns| / pdf, pdf 0 for a lost sample, delta a bool: "the
+sample came from a delta lobe" (the pdf is then its pseudo-density). f has no cosine and
+covers the non-delta part; pdf_rev is the density of wg given ws. The meaning of every
+quantity is core.bsdfs' (its module docstring); the geometric-versus-shading normal
+correction of light paths is the caller's (core.paths). Plain njit functions (not
+inlined: every kernel that calls them links one compiled copy); they widen their
+arguments to float64 and int64 first, so the BSDFs below compile once whatever the
+caller's types."""
+from ..kernels import njit
+from . import MIX
+from . import leaf, mix
+from .vec import f64
+
+
+@njit
+def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
+    row, c, g, s, n = int(k), f64((cr, cg, cb)), f64(wg), f64(ns), f64(ng)
+    if mt.kind[row] == MIX:
+        ws, w, p, d = mix.sample(mt, row, c, g, s, n, float(u0), float(u1), float(u2), int(mode))
+    else:
+        ws, w, p, d = leaf.sample(mt, row, c, g, s, n, float(u0), float(u1), float(u2), int(mode))
+    return ws[0], ws[1], ws[2], w[0], w[1], w[2], p, d
+
+
+@njit
+def bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
+    row, c, g, o, s, n = int(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
+    if mt.kind[row] == MIX:
+        f, fwd, rev = mix.eval_pdf(mt, row, c, g, o, s, n, int(mode))
+    else:
+        f, fwd, rev = leaf.eval_pdf(mt, row, c, g, o, s, n, int(mode))
+    return f[0], f[1], f[2], fwd, rev
+
+
+@njit
+def bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag):
+    row, c, g, o, s, n = int(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
+    d = mt.delta_only[row] if delta_flag < 0 else delta_flag > 0
+    if mt.kind[row] == MIX:
+        return mix.pdf(mt, row, c, g, o, s, n, d)
+    return leaf.pdf(mt, row, c, g, o, s, n, d)

@@ -1,0 +1,84 @@
+"""Scalar 3-vectors for the BSDFs' compiled code: tuples (x, y, z) of float64.
+
+Directions arrive as float32 (the renderer's batches) and are widened on reading; a
+sampled direction is rounded to float32 (`f32`) before its validity tests, so those tests
+judge the direction the renderer will store and trace."""
+import math
+
+import numpy as np
+
+from ..kernels import njit
+
+
+@njit
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit
+def scale(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+@njit
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit
+def normalize(a):
+    """a / |a|, and |a| (a itself when |a| is 0)."""
+    n = math.sqrt(dot(a, a))
+    return (scale(a, 1.0 / n) if n > 0 else a), n
+
+
+@njit
+def f64(a):
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+@njit
+def f32(a):
+    return (np.float64(np.float32(a[0])), np.float64(np.float32(a[1])), np.float64(np.float32(a[2])))
+
+
+@njit
+def reflect(w, n):
+    """Mirror direction of w (pointing away from the surface) about n."""
+    c = 2.0 * dot(w, n)
+    return (n[0] * c - w[0], n[1] * c - w[1], n[2] * c - w[2])
+
+
+@njit
+def frame(n):
+    """Orthonormal tangents (t, b) of unit normal n, branch-free (Duff et al. 2017)."""
+    sign = 1.0 if n[2] >= 0 else -1.0
+    a = -1.0 / (sign + n[2])
+    bxy = n[0] * n[1] * a
+    return (1.0 + sign * n[0] * n[0] * a, sign * bxy, -sign * n[0]), (bxy, sign + n[1] * n[1] * a, -n[1])
+
+
+@njit
+def to_local(w, t, b, n):
+    return (dot(w, t), dot(w, b), dot(w, n))
+
+
+@njit
+def to_world(l, t, b, n):
+    return (l[0] * t[0] + l[1] * b[0] + l[2] * n[0], l[0] * t[1] + l[1] * b[1] + l[2] * n[1],
+            l[0] * t[2] + l[1] * b[2] + l[2] * n[2])
+
+
+@njit
+def side_frame(wg, ns, ng):
+    """side (+1 when wg is on the geometric normal's side), the shading normal on that
+    side and its tangents: the local frame every BSDF works in."""
+    side = 1.0 if dot(wg, ng) >= 0 else -1.0
+    n = scale(ns, side)
+    t, b = frame(n)
+    return side, n, t, b
