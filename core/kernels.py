@@ -266,22 +266,6 @@ triangle_points = _jit(_triangle_points)
 # --- MIS bookkeeping of finished subpaths (paths.finish)
 
 
-def _lambert_reverse(w, wpos, ng_prev, cs_prev, ppos, idx, d2prev, g_rev_prev, g_rev, pdf_rev):
-    """One slot j >= 2 of paths.finish in a Lambertian scene: for paths idx, g_rev at j
-    (|cos| at vertex j-1 towards j over their squared distance) and the reverse area
-    density of vertex j-2 through the Lambert lobe at j-1 (w: wprev rows of vertex j at
-    wpos; ng_prev, cs_prev: rows of vertex j-1 at ppos)."""
-    for i in range(len(idx)):
-        a, b, k = wpos[i], ppos[i], idx[i]
-        c = w[a, 0] * ng_prev[b, 0] + w[a, 1] * ng_prev[b, 1] + w[a, 2] * ng_prev[b, 2]
-        g_rev[k] = np.float64(abs(c)) / d2prev[k]
-        side = np.float32(1.0) if -c >= 0 else np.float32(-1.0)
-        pdf_rev[k] = np.float64(max(cs_prev[b] * side, np.float32(0.0))) * (1 / np.pi) * g_rev_prev[k]
-
-
-lambert_reverse = _jit(_lambert_reverse)
-
-
 def _mis_sums(fwd, rev, v, S, J, h):
     """paths.finish's running MIS sums S[j] = m(pdf_rev[j] / pdf_fwd[j]) (v[j] + S[j-1])
     for slots j < J (the ratio 0 where pdf_fwd is 0)."""
@@ -348,23 +332,6 @@ def _edge(ax, ay, az, bx, by, bz):
 edge = _jit(_edge, inline="always")
 
 
-def _lambert_end(wx, wy, wz, ng, ns, cg, cs, a):
-    """The two-sided Lambert BSDF at row a of a vertex for a new direction w, on the side
-    the walk arrived from (its cosines cg, cs with ng, ns; join's _lambert and _cos_pdf):
-    w . ng, the densities of w and of the arriving direction, |cos| / pi of w, and
-    whether f is non-zero."""
-    c_g = wx * ng[a, 0] + wy * ng[a, 1] + wz * ng[a, 2]
-    c_s = wx * ns[a, 0] + wy * ns[a, 1] + wz * ns[a, 2]
-    side = np.float32(1.0) if cg[a] >= 0 else np.float32(-1.0)
-    cos_w, cos_in = c_s * side, cs[a] * side
-    ok = c_g * side > 0 and cos_in > 0 and cos_w > 0
-    return (c_g, np.float64(cos_w) * (1 / np.pi), np.float64(cos_in) * (1 / np.pi),
-            abs(cos_w) * np.float32(1.0 / np.pi), ok)
-
-
-lambert_end = _jit(_lambert_end, inline="always")
-
-
 def _rivals(m_near, m_far, delta_prev, v_prev, s_prev, has_s):
     """One side's MIS sum (join's _camera_sum, _light_sum): the technique one vertex
     shorter on that side (m_near, if the edge before is not delta) and, through it, the
@@ -416,117 +383,11 @@ def _shadow_between(ax, ay, az, anx, any_, anz, ca, fa, bx, by, bz, bnx, bny, bn
 shadow_between = _jit(_shadow_between, inline="always")
 
 
-def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
-                 idx, pixel_of, h, bpt, z_tri, t_ids, tri_bound,
-                 cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
-                 out_i, out_value, out_weight, ray_o, ray_d, ray_t):
-    """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
-    (Lambertian) of paths idx joined to a point y on an emitter chosen by power and
-    uniform on it (u, as Emitters.sample_direct draws it), as techniques.join computes it;
-    `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes);
-    t_ids: the emitters' scene triangles. Outputs as lambert_join."""
-    m = 0
-    for i in range(len(idx)):
-        a, k = zpos[i], idx[i]
-        if pixel_of[k] < 0:
-            continue
-        # the emitter point (Emitters.sample_position)
-        e, yx, yy, yz, pick_pdf = emitter_point(cdf, select, p0, e1, e2, tarea, u[i, 0], u[i, 1], u[i, 2])
-        wx, wy, wz, d2 = edge(zp[a, 0], zp[a, 1], zp[a, 2], yx, yy, yz)
-        cg_z, pdf_z_to_y, pdf_z_to_c, fac_z, ok = lambert_end(wx, wy, wz, zng, zns, zcg, zcs, a)
-        if not ok:
-            continue
-        # the emitter: Le |cos| at y towards z, over the density that picked y
-        c_y = -(wx * tng[e, 0] + wy * tng[e, 1] + wz * tng[e, 2])
-        if not (pick_pdf > 0 and (ttwo[e] or c_y > 0)):
-            continue
-        le = abs(c_y)
-        f = np.float32(np.float64(fac_z) * (1.0 / pick_pdf) / d2)
-        vr = zbc[a, 0] * (tL[e, 0] * le) * f
-        vg = zbc[a, 1] * (tL[e, 1] * le) * f
-        vb = zbc[a, 2] * (tL[e, 2] * le) * f
-        if not max(vr, vg, vb) > 0:
-            continue
-        c64 = np.float64(c_y)
-        pdf_y_to_z = (0.5 * abs(c64) if ttwo[e] else max(c64, 0.0)) / np.pi
-        # next-event and light-path densities of y agree for triangles (the ratio is 1)
-        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * 1.0, h)
-        m_y = mis(pdf_z_to_y * abs(c64) / d2 / pick_pdf, h)
-        sc = 0.0
-        if bpt:
-            m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
-            sc = rivals(m_z, m_zp, cz_delta_prev[k], cz_v_prev[k], cz_s_prev[k], cz_has_s)
-        keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + m_y), out_i, out_value, out_weight)
-        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z, tri_bound[z_tri[k]],
-                       yx, yy, yz, tng[e, 0], tng[e, 1], tng[e, 2], c_y, tri_bound[t_ids[e]], m, ray_o, ray_d, ray_t)
-        m += 1
-    return m
-
-
-lambert_nee = _jit(_lambert_nee)
-
-
-def _lambert_join(zp, zng, zns, zbc, zcg, zcs, zpos, yp, yng, yns, ybc, ycg, ycs, ypos,
-                  idx, pixel_of, h, z_tri, y_tri, tri_bound,
-                  cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
-                  ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
-                  out_i, out_value, out_weight, ray_o, ray_d, ray_t):
-    """Technique (s, t), s >= 2 and t >= 2, between Lambertian vertices z (camera vertex
-    t-1) and y (light vertex s-1) of paths idx, as techniques.join computes it: the value
-    f / p, the MIS weight (balance, power or uniform: h = 0, 1, 2) and the shadow ray from
-    z to y, both ends nudged off their surfaces (by spawn_step: z_tri, y_tri are the
-    vertices' triangles, tri_bound PreparedScene.tri_bound). Rows of z live at zpos in
-    the z arrays, of y at ypos; per-vertex scalars are the (N,) slots of the subpaths'
-    arrays. Writes
-    the paths whose value is non-zero and whose pixel exists to the front of the outputs
-    and returns their count."""
-    inv_pi = np.float32(1.0 / np.pi)
-    m = 0
-    for i in range(len(idx)):
-        a, b, k = zpos[i], ypos[i], idx[i]
-        if pixel_of[k] < 0:
-            continue
-        wx, wy, wz, d2 = edge(zp[a, 0], zp[a, 1], zp[a, 2], yp[b, 0], yp[b, 1], yp[b, 2])
-        # camera end: Lambert at z with the arriving cosines the walk kept
-        cg_z, pdf_z_to_y, pdf_z_to_c, fac_z, ok = lambert_end(wx, wy, wz, zng, zns, zcg, zcs, a)
-        if not ok:
-            continue
-        # light end: Lambert at y towards z (importance mode) with Veach's adjoint factor
-        cy, pdf_y_to_z, pdf_y_to_l, _, ok = lambert_end(-wx, -wy, -wz, yng, yns, ycg, ycs, b)
-        den = abs(ycg[b])
-        if not (ok and den > 0):
-            continue
-        fac_y = abs(ycs[b]) * abs(cy) / den * inv_pi
-        f = np.float32(np.float64(fac_z * fac_y) / d2)
-        vr = zbc[a, 0] * ybc[b, 0] * f
-        vg = zbc[a, 1] * ybc[b, 1] * f
-        vb = zbc[a, 2] * ybc[b, 2] * f
-        if not max(vr, vg, vb) > 0:
-            continue
-        # MIS: the densities with which the other side would generate each endpoint
-        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k], h)
-        m_y = mis(pdf_z_to_y * abs(np.float64(cy)) / d2 / ly_fwd[k], h)
-        m_zp = mis(pdf_z_to_c * cz_grev[k] / cz_fwd_prev[k], h)
-        m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
-        sc = rivals(m_z, m_zp, cz_delta_prev[k], cz_v_prev[k], cz_s_prev[k], cz_has_s)
-        sl = rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s)
-        keep(m, i, vr, vg, vb, 1.0 / (1.0 + sc + sl), out_i, out_value, out_weight)
-        # shadow ray from z to y, each end nudged to the side the edge leaves from
-        shadow_between(zp[a, 0], zp[a, 1], zp[a, 2], zng[a, 0], zng[a, 1], zng[a, 2], cg_z, tri_bound[z_tri[k]],
-                       yp[b, 0], yp[b, 1], yp[b, 2], yng[b, 0], yng[b, 1], yng[b, 2], cy, tri_bound[y_tri[k]],
-                       m, ray_o, ray_d, ray_t)
-        m += 1
-    return m
-
-
-lambert_join = _jit(_lambert_join)
-
-
 def _pinhole_land(yx, yy, yz, cam, crop, area):
     """Pinhole.connect for one point y: the unit direction from the pinhole to y
     (normalised in float64, as connect does), their squared distance, the cosine with the
     view axis, the film pixel (px, py) the direction lands in and W_e there; `ok` is false
-    behind the camera and off the crop window. cam: as lambert_splat's."""
+    behind the camera and off the crop window. cam: core.integrators.techniques._pinhole_table."""
     left, top, pw, ph = cam[4, 0], cam[4, 1], cam[4, 2], cam[4, 3]
     wx, wy, wz = yx - cam[0, 0], yy - cam[0, 1], yz - cam[0, 2]
     d2 = np.float64(wx * wx + wy * wy + wz * wz)
@@ -561,56 +422,13 @@ def _splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yx, yy, yz, nx, n
 splat_row = _jit(_splat_row, inline="always")
 
 
-def _lambert_splat(yp, yng, yns, ybc, ycg, ycs, ypos, idx, cam, crop, crop_w, area, h, weighted, y_tri, tri_bound,
-                   ly_fwd, ly_fwd_prev, ly_grev, ly_delta_prev, ly_v_prev, ly_s_prev, ly_has_s,
-                   out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
-    """Technique (s, 1), s >= 2: Lambertian light vertex s-1 of paths idx joined to a
-    pinhole camera, as techniques.join and sensors.pinhole compute it: W_e and the crop
-    pixel the direction lands in, the value, the MIS weight (`weighted`; light tracing's
-    own weight is 1, as no other technique competes) and the shadow ray from the pinhole.
-    cam: position, forward, right and up (rows 0-3) and, in row 4, the film's left and top
-    edges and a pixel's width and height on the plane at distance 1 (float32). Outputs as
-    lambert_join, and the pixel of each in out_px."""
-    inv_pi = np.float32(1.0 / np.pi)
-    m = 0
-    for i in range(len(idx)):
-        b, k = ypos[i], idx[i]
-        ok, wx, wy, wz, d2, cos, px, py, we = pinhole_land(yp[b, 0], yp[b, 1], yp[b, 2], cam, crop, area)
-        if not ok:
-            continue
-        fac_z = we * np.float64(cos)
-        # light end: Lambert at y towards the camera (importance mode), Veach's adjoint factor
-        cy, _, pdf_y_to_l, _, ok = lambert_end(-wx, -wy, -wz, yng, yns, ycg, ycs, b)
-        den = abs(ycg[b])
-        if not (ok and den > 0):
-            continue
-        fac_y = abs(ycs[b]) * abs(cy) / den * inv_pi
-        f = np.float32(fac_z * fac_y / d2)
-        vr, vg, vb = ybc[b, 0] * f, ybc[b, 1] * f, ybc[b, 2] * f
-        if not max(vr, vg, vb) > 0:
-            continue
-        w = 1.0
-        if weighted:
-            # the pinhole cannot be hit: no camera-side rival (SC = 0)
-            m_y = mis(fac_z * abs(np.float64(cy)) / d2 / ly_fwd[k], h)
-            m_yp = mis(pdf_y_to_l * ly_grev[k] / ly_fwd_prev[k], h)
-            w = 1.0 / (1.0 + rivals(m_y, m_yp, ly_delta_prev[k], ly_v_prev[k], ly_s_prev[k], ly_has_s))
-        splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yp[b, 0], yp[b, 1], yp[b, 2],
-                  yng[b, 0], yng[b, 1], yng[b, 2], cy, tri_bound[y_tri[k]], out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
-        m += 1
-    return m
-
-
-lambert_splat = _jit(_lambert_splat)
-
-
 def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area, h, weighted, tri, tri_bound,
                    out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (1, 1) with emissive triangles alone: light vertex 0 of every path (its
     record p, n, L, two_sided, pdf_origin; seen: camera rays see it, empty: all do) joined
     to a pinhole camera, as techniques.join computes it: Le |cos| W_e cos / (pdf d²), the
     MIS weight against the camera ray that hits the emitter (s = 0, t = 2; the pinhole
-    itself cannot be hit) and the shadow ray from the pinhole. Outputs as lambert_splat."""
+    itself cannot be hit) and the shadow ray from the pinhole. Outputs as core.connections.splat."""
     m = 0
     for i in range(len(pdf_origin)):
         if len(seen) and not seen[i]:

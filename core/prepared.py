@@ -427,11 +427,6 @@ class PreparedScene:
             color[i] *= np.einsum("ij,ijk->ik", w[i], self.tri_col[tri[i]])
         return color
 
-    @property
-    def all_diffuse(self) -> bool:
-        """Every material is a plain (or black) diffuse one: connections evaluate it inline."""
-        return bool((self.table.kind == bsdfs.DIFFUSE).all())
-
     def connectable(self, mat: np.ndarray) -> np.ndarray:
         """Vertices whose material has a non-delta part (a connection can end there)."""
         return ~self.mat_delta[mat.astype(np.intp, copy=False)]    # int32 indices are slow
