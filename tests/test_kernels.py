@@ -59,7 +59,7 @@ def _materials_box():
             scene.materials.append(Material(m.name, bsdfs[m.name]))
             m.material = len(scene.materials) - 1
     scene.materials.append(Material("glass", Glass(1.5)))
-    sp, si = uv_sphere((180, 80, 120), 70, 16, 8)
+    sp, si, _ = uv_sphere((180, 80, 120), 70, 16, 8)
     scene.meshes.append(Mesh(sp, si, len(scene.materials) - 1, name="ball"))
     return scene
 
@@ -166,7 +166,7 @@ def test_pinhole_rays_match_the_film_plane():
     np.testing.assert_allclose(cos, d.astype(np.float64) @ f, atol=3e-7)
     np.testing.assert_array_equal(o, np.broadcast_to(cam.position.astype(np.float32), o.shape))
     # every ray lands in the pixel it was made for
-    _, landed = cam.importance(d)
+    landed = cam.importance(d)[1]
     np.testing.assert_array_equal(landed, pixel)
 
 
