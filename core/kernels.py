@@ -15,16 +15,16 @@ zero gives inf or NaN, as in numpy, and the film drops non-finite samples) and a
 on disk after their first compilation."""
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 
 import numpy as np
 
-try:
-    if os.environ.get("DUALITY_JIT", "1") == "0":
-        raise ImportError("disabled by DUALITY_JIT=0")
-    import numba
-except ImportError:        # numpy alone: the general code paths
-    numba = None
+import numba as _numba     # a hard dependency: the emitters (core.emitters) are compiled whatever the switch below says
+
+# DUALITY_JIT=0 turns off the optional kernels of this file (their numpy twins run instead)
+numba = None if os.environ.get("DUALITY_JIT", "1") == "0" else _numba
 
 ENABLED = numba is not None
 
@@ -32,12 +32,57 @@ HEURISTIC_CODE = {"balance": 0, "power": 1, "uniform": 2}
 
 
 def _jit(fn, **options):
-    if numba is None:
-        return None
     try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+        return _numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
     except RuntimeError:       # no writable cache folder: compile in each process instead
-        return numba.njit(nogil=True, error_model="numpy", **options)(fn)
+        return _numba.njit(nogil=True, error_model="numpy", **options)(fn)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_sources_stamp(root):
+    """A hash of every core source file that holds compiled code. numba's disk cache checks
+    only the file of the function it compiled, but a kernel carries what it calls from
+    other files (and their constants) in its machine code: an edit in any of them must
+    recompile it."""
+    h = hashlib.sha256()
+    for folder, dirs, files in sorted(os.walk(root)):
+        dirs.sort()
+        for name in sorted(f for f in files if f.endswith(".py")):
+            with open(os.path.join(folder, name), "rb") as f:
+                text = f.read()
+            if b"_jit(" in text:
+                h.update(os.path.relpath(os.path.join(folder, name), root).encode() + text)
+    return h.hexdigest()
+
+
+def _stamp_core_caches():
+    """Puts cache locators for core's files in front of numba's: the same cache folders,
+    with _compiled_sources_stamp added to the freshness numba checks (numba's private
+    caching API: without it caches go stale across files, nothing else breaks)."""
+    root = os.path.dirname(os.path.abspath(__file__))
+    try:
+        from numba.core import caching
+        bases = [getattr(caching, n) for n in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")]
+        classes = caching._CacheImpl._locator_classes
+    except (ImportError, AttributeError):
+        return
+
+    def stamped(base):
+        class CoreLocator(base):
+            @classmethod
+            def from_function(cls, py_func, py_file):
+                if not os.path.abspath(py_file).startswith(root + os.sep):
+                    return None
+                return super().from_function(py_func, py_file)
+
+            def get_source_stamp(self):
+                return super().get_source_stamp(), _compiled_sources_stamp(root)
+        return CoreLocator
+
+    classes[:0] = [stamped(b) for b in bases]
+
+
+_stamp_core_caches()
 
 
 # --- shared
@@ -55,29 +100,13 @@ def _mis(r, h):
 mis = _jit(_mis, inline="always")
 
 
-def _pick(cdf, x):
-    """The number of entries of cdf[:-1] that are <= x (sampling.sample_discrete)."""
-    lo, hi = 0, len(cdf) - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if cdf[mid] <= x:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-pick = _jit(_pick, inline="always")
-
-
 def _emitter_point(cdf, select, p0, e1, e2, area, u0, u1, u2):
-    """Emitters.sample_position for emissive triangles: the triangle picked by power (u0),
-    a uniform point on it (sampling.uniform_triangle) and the density of both."""
-    k = pick(cdf, np.float64(u0))
-    su = np.sqrt(u1)
-    b1, b2 = u2 * su, np.float32(1.0) - su
-    return (k, p0[k, 0] + e1[k, 0] * b1 + e2[k, 0] * b2, p0[k, 1] + e1[k, 1] * b1 + e2[k, 1] * b2,
-            p0[k, 2] + e1[k, 2] * b1 + e2[k, 2] * b2, select[k] * (1.0 / area[k]))
+    """Emitters.sample_position for emissive triangles: the triangle picked by power (u0,
+    by emitters.warps.cdf_index), a uniform point on it (emitters.triangles.triangle_point)
+    and the density of both."""
+    k = cdf_index(cdf, 0, len(cdf), np.float64(u0))
+    px, py, pz = triangle_point(p0, e1, e2, k, u1, u2)
+    return k, px, py, pz, select[k] * (1.0 / area[k])
 
 
 emitter_point = _jit(_emitter_point, inline="always")
@@ -263,25 +292,6 @@ def _extend(alive, idx, ws, weight, pdf, beta, p, ng, tri, tri_bound, rr, out_id
 
 
 extend = _jit(_extend)
-
-
-def _triangle_points(cdf, select, p0, e1, e2, ng, L, two_sided, area, tri_ids, seen, u,
-                     p, n, le, two, pdf, tri, visible):
-    """Emitters.sample_position for scenes whose emitters are all triangles: pick one by
-    power (u[:, 0], as sampling.sample_discrete), a uniform point on it (u[:, 1:3], as
-    sampling.uniform_triangle) and the record's fields (seen: per scene triangle, camera
-    rays see it; empty: all do)."""
-    for i in range(u.shape[0]):
-        k, p[i, 0], p[i, 1], p[i, 2], pdf[i] = emitter_point(cdf, select, p0, e1, e2, area, u[i, 0], u[i, 1], u[i, 2])
-        for c in range(3):
-            n[i, c] = ng[k, c]
-            le[i, c] = L[k, c]
-        two[i] = two_sided[k]
-        tri[i] = tri_ids[k]
-        visible[i] = seen[tri_ids[k]] if len(seen) else True
-
-
-triangle_points = _jit(_triangle_points)
 
 
 # --- MIS bookkeeping of finished subpaths (paths.finish)
@@ -756,35 +766,7 @@ def _facing_rays(o, d, tri, dist, normals, offsets, sel, oo, ds, far):
 facing_rays = _jit(_facing_rays)
 
 
-def _emission_directions(n, two_sided, u, cos_phi, sin_phi, d, pdf):
-    """emitters.triangles.sample_direction and pdf_dir for emissive triangles: a cosine-
-    distributed direction about the normal (two-sided: a side picked with u[:, 3] < 1/2,
-    which is then rescaled), as to_world(cosine_hemisphere(...)) computes it, and its
-    solid-angle density. cos_phi, sin_phi: of 2 pi u[:, 4], from numpy."""
-    top = np.float32(0.99999994)
-    one = np.float32(1.0)
-    for i in range(len(pdf)):
-        u1 = u[i, 3]
-        nx, ny, nz = n[i, 0], n[i, 1], n[i, 2]
-        if two_sided[i]:
-            flip = u1 < 0.5
-            u1 = np.float32(2) * u1 if flip else np.float32(2) * u1 - one
-            u1 = min(max(u1, np.float32(0.0)), top)
-            if flip:
-                nx, ny, nz = -nx, -ny, -nz
-        else:
-            u1 = min(u1, top)
-        r = np.sqrt(u1)
-        lx, ly, lz = r * cos_phi[i], r * sin_phi[i], np.sqrt(max(np.float32(0.0), one - u1))
-        sign = one if nz >= 0 else -one
-        a = -one / (sign + nz)
-        bxy = nx * ny * a
-        wx = lx * (one + sign * nx * nx * a) + ly * bxy + lz * nx
-        wy = lx * (sign * bxy) + ly * (sign + ny * ny * a) + lz * ny
-        wz = lx * (-sign * nx) + ly * (-ny) + lz * nz
-        d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
-        c = np.float64(n[i, 0] * wx + n[i, 1] * wy + n[i, 2] * wz)
-        pdf[i] = (0.5 * abs(c) if two_sided[i] else max(c, 0.0)) / np.pi
-
-
-emission_directions = _jit(_emission_directions)
+# the emitters' own selection and point sampling, for lambert_nee (imported last:
+# core.emitters imports this module's _jit; numba looks the names up when it first compiles)
+from .emitters.triangles import triangle_point  # noqa: E402
+from .emitters.warps import cdf_index  # noqa: E402

@@ -1,19 +1,24 @@
 """Emitters of radiance: point and spot lights, sphere lights, emissive triangles (meshes,
-rectangles, disks), the sun and the environment.
+rectangles, disks), the sun and the environment, one file per kind (point.py, sphere.py,
+triangles.py, infinite.py); their math is compiled code, one scalar function per point
+and kind, dispatched on the kind in dispatch.py (whose docstring lists the functions
+compiled callers use), over rows by the kernels of batch.py.
 
 All of them sit in one list from which both light paths and next-event estimation pick an
-emitter with probability proportional to its power (lights at infinity: the power through
-the disk of the scene's bounding sphere), so the selection probability is the same factor
-in the light-path start pdf, in s = 1 and in s = 0.
+emitter (select.py: with probability proportional to its power; lights at infinity: the
+power through the disk of the scene's bounding sphere), so the selection probability is
+the same factor in the light-path start pdf, in s = 1 and in s = 0.
 
 A light vertex (the first vertex of a light subpath, a next-event sample or an emitter hit
 by a camera path) is an `EmitterSample`; the functions every technique needs are
     emitted_cos(rec, d)  Le(y -> d) |cos theta_y|   (a point light: its intensity; a light
                          at infinity: the radiance it sends along d)
+    radiance(rec, d)     Le(y -> d) (0 behind a one-sided emitter; the spot mask)
     pdf_dir(rec, d)      density of emitting direction d (solid angle; lights at infinity:
                          the planar density 1 / (pi R²) of the light path's origin)
     cos_at(rec, d)       |cos theta_y| for converting a density to area at y (point and
                          infinity: 1)
+    spot_mask(rec, d)    Cycles' spot mask (point.py), 1 for emitters without a spot
 pdf_origin is the density of the light-path start (selection x area, or x solid angle at
 infinity); pdf_nee the area density with which next-event estimation from the connected
 vertex picks y (they differ only for sphere lights, which next-event samples by cone).
@@ -25,12 +30,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import kernels
-from ..geometry import columns, cross, dot, luminance, put_rows, rows, scale, to_world, vectors, where3, zero_vectors
-from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
-from . import infinite, point, sphere, triangles
+from .. import geometry as geo      # a module: core.geometry may be mid-import (it imports core.kernels)
+from . import batch, infinite
+from .point import mask_fraction, spot_params
+from .table import (ENV, POINT, SPHERE, SUN, TRI, EmitterRows, EmitterTable, blank_rows, env_table, light_table,
+                    rows_of, triangle_table)
 
-TRI, POINT, SPHERE, SUN, ENV = 0, 1, 2, 3, 4
+__all__ = ["TRI", "POINT", "SPHERE", "SUN", "ENV", "EmitterSample", "Emitters", "take", "concat", "is_plain",
+           "radiance", "emitted_cos", "pdf_dir", "cos_at", "spot_mask"]
 
 
 @dataclass
@@ -47,36 +54,29 @@ class EmitterSample:
     pdf_nee: np.ndarray = None   # (N,) next-event area density of y (see module docstring)
     inf: np.ndarray = None       # (N,) bool: a direction at infinity (sun, environment)
     delta_dir: np.ndarray = None # (N,) bool: a delta direction (sun of angle 0)
-    pdf_plane: np.ndarray = None # (N,) 1 / (pi R²) at infinity, else 0
-    spot_axis: np.ndarray = None # (N, 3) spot cone axis
-    spot_cos: np.ndarray = None  # (N,) cos of the cone's half angle; -2: no mask
-    spot_k: np.ndarray = None    # (N,) 1 / smoothstep width in cos
     camera_visible: np.ndarray = None   # (N,) bool: camera rays see this light (Blender's ray visibility)
 
     def __post_init__(self):
-        # fields not given hold their neutral value as read-only broadcasts (no memory, no
-        # time: a next-event record of a triangle light reads few of them); records that
-        # are filled in place (Emitters._blank) pass writable arrays
+        # fields not given hold their neutral value as read-only broadcasts (the kernels'
+        # records give them all)
         n = len(self.p)
         if self.kind is None:
             self.kind = np.where(self.is_point, POINT, TRI).astype(np.int8)
-        for name, val, dt in (("light", -1, np.int64), ("spot_cos", -2.0, np.float64), ("spot_k", 0.0, np.float64),
-                              ("pdf_plane", 0.0, np.float64), ("inf", False, bool), ("delta_dir", False, bool),
+        for name, val, dt in (("light", -1, np.int64), ("inf", False, bool), ("delta_dir", False, bool),
                               ("camera_visible", True, bool)):
             if getattr(self, name) is None:
                 setattr(self, name, np.broadcast_to(np.array(val, dt), (n,)))
         if self.pdf_nee is None:
             self.pdf_nee = np.asarray(self.pdf_origin, np.float64).copy()
-        if self.spot_axis is None:
-            self.spot_axis = np.broadcast_to(np.zeros(3, np.float32), (n, 3))
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(EmitterSample))
+_FIELD_SET = frozenset(_FIELDS)
 
 
 class _Taken(EmitterSample):
     """Rows of another record, each field gathered when first read (a connection's MIS
-    reads a handful of the sixteen); assigning a field replaces it."""
+    reads a handful of the thirteen); assigning a field replaces it."""
 
     def __init__(self, src: EmitterSample, idx):
         d = self.__dict__
@@ -87,13 +87,10 @@ class _Taken(EmitterSample):
         if name in d:
             return d[name]
         if name in _FIELD_SET:
-            v = rows(getattr(d["_src"], name), d["_idx"])
+            v = geo.rows(getattr(d["_src"], name), d["_idx"])
             d[name] = v
             return v
         return object.__getattribute__(self, name)
-
-
-_FIELD_SET = frozenset(_FIELDS)
 
 
 def take(rec: EmitterSample, idx) -> EmitterSample:
@@ -102,87 +99,87 @@ def take(rec: EmitterSample, idx) -> EmitterSample:
         idx = np.flatnonzero(idx)
     t = _Taken(rec, idx)
     t.__dict__["plain"] = is_plain(rec)
+    t.__dict__["table"] = _table(rec)
     return t
 
 
 def concat(recs) -> EmitterSample:
-    return EmitterSample(**{f.name: np.concatenate([getattr(r, f.name) for r in recs])
-                            for f in dataclasses.fields(EmitterSample)})
+    out = EmitterSample(**{f: np.concatenate([getattr(r, f) for r in recs]) for f in _FIELDS})
+    out.table = _table(recs[0]) if len(recs) else None
+    return out
+
+
+def is_plain(rec) -> bool:
+    """Records of emissive triangles only (no point, spot or light at infinity): the
+    functions below read no direction when given the cosines."""
+    return rec.__dict__.get("plain", False)
+
+
+def _table(rec):
+    """The EmitterTable a record's light indices refer to (records of triangles alone
+    need none: an empty one)."""
+    t = rec.__dict__.get("table")
+    if t is None:
+        if not _NO_LIGHTS:
+            _NO_LIGHTS.append(Emitters().table)
+        t = _NO_LIGHTS[0]
+    return t
+
+
+def _terms(rec, d, mode, c=None):
+    """One of the record functions (batch.term_rows' modes) for directions d leaving rec."""
+    need = {batch.SPOT_MASK: ("kind", "light")}.get(mode, ("kind", "light", "two_sided", "n"))
+    if mode in (batch.RADIANCE, batch.EMITTED_COS):
+        need = need + ("L",)
+    f = rows_of(rec, need)
+    n = len(f["kind"])
+    empty = rows_of(_EMPTY_ROWS)
+    c = np.zeros(0, np.float32) if c is None else np.ascontiguousarray(c, np.float32)
+    if len(c) and is_plain(rec):
+        d = empty["n"]          # triangles read only the cosines
+    else:
+        d = np.asfortranarray(d, np.float32)
+        if len(d) != n:
+            raise ValueError(f"emitter record of {n} rows, directions of {len(d)}")
+    out1 = np.empty(n) if mode >= batch.PDF_DIR else np.empty(0)
+    out3 = geo.vectors(n) if mode < batch.PDF_DIR else geo.vectors(0)
+    batch.term_rows(_table(rec), f["kind"], f["light"], f.get("two_sided", empty["two_sided"]), f.get("n", empty["n"]),
+                    f.get("L", empty["L"]), d, c, mode, out1, out3)
+    return out3 if mode < batch.PDF_DIR else out1
 
 
 def spot_mask(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     """Cycles' spot mask smoothstep((cos - cos_half) k), k = 1 / ((1 - cos_half) blend);
     1 where there is no spot."""
-    has = rec.spot_cos > -1.5
-    if not has.any():
-        return np.ones(len(has))
-    c = dot(d.astype(np.float64), rec.spot_axis.astype(np.float64))
-    x = np.clip((c - rec.spot_cos) * np.where(np.isfinite(rec.spot_k), rec.spot_k, 1.0), 0, 1)
-    x = np.where(np.isinf(rec.spot_k), (c > rec.spot_cos).astype(np.float64), x)
-    m = np.where(c > rec.spot_cos, x * x * (3 - 2 * x), 0.0)
-    return np.where(has, m, 1.0)
-
-
-def is_plain(rec) -> bool:
-    """Records of emissive triangles only (no point, spot or light at infinity): the
-    functions below reduce to the cosine at y."""
-    return rec.__dict__.get("plain", False)
+    return _terms(rec, d, batch.SPOT_MASK)
 
 
 def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     """Le(y -> d) of surface emitters and lights at infinity (zero behind a one-sided one)."""
-    c = dot(rec.n, d)
-    side = rec.two_sided | (c > 0)
-    if is_plain(rec):
-        return scale(rec.L, side)
-    f = np.where(rec.inf, 1.0, side * spot_mask(rec, d))
-    return scale(rec.L, f)
+    return _terms(rec, d, batch.RADIANCE)
 
 
 def emitted_cos(rec: EmitterSample, d: np.ndarray, c=None) -> np.ndarray:
     """c: rec.n . d, when the caller has it."""
-    c = dot(rec.n, d) if c is None else c
-    side_ok = rec.two_sided | (c > 0)
-    if is_plain(rec):
-        return scale(rec.L, np.abs(c) * side_ok)
-    mask = spot_mask(rec, d)
-    factor = np.where(rec.is_point, mask, np.abs(c) * side_ok * mask)
-    factor = np.where(rec.inf, 1.0, factor)
-    return scale(rec.L, factor)
+    return _terms(rec, d, batch.EMITTED_COS, c)
 
 
 def pdf_dir(rec: EmitterSample, d: np.ndarray, c=None) -> np.ndarray:
-    c = (dot(rec.n, d) if c is None else c).astype(np.float64)
-    area = np.where(rec.two_sided, 0.5 * np.abs(c), np.maximum(c, 0)) / np.pi
-    if is_plain(rec) or not (rec.is_point.any() or rec.inf.any()):
-        return area
-    has_spot = rec.spot_cos > -1.5
-    ca = dot(d.astype(np.float64), rec.spot_axis.astype(np.float64))
-    cone = np.where(ca >= rec.spot_cos, 1.0 / (2 * np.pi * np.maximum(1 - rec.spot_cos, 1e-300)), 0.0)
-    pt = np.where(has_spot, cone, 1 / (4 * np.pi))
-    return np.where(rec.inf, rec.pdf_plane, np.where(rec.is_point, pt, area))
+    return _terms(rec, d, batch.PDF_DIR, c)
 
 
 def cos_at(rec: EmitterSample, d: np.ndarray, c=None) -> np.ndarray:
-    c = np.abs(dot(rec.n, d) if c is None else c).astype(np.float64)
-    return c if is_plain(rec) else np.where(rec.is_point | rec.inf, 1.0, c)
+    return _terms(rec, d, batch.COS_AT, c)
 
 
-def _spot_params(light):
-    d = np.asarray(light.direction, np.float64)
-    cos_o = float(np.cos(0.5 * float(light.spot_size)))
-    width = (1 - cos_o) * float(light.spot_blend)
-    k = 1.0 / width if width > 0 else np.inf
-    return d / np.linalg.norm(d), cos_o, k
+def _record(rows: EmitterRows, table, plain=False) -> EmitterSample:
+    rec = EmitterSample(**rows._asdict())
+    rec.table = table
+    rec.plain = plain
+    return rec
 
 
-def _mask_fraction(cos_o, k):
-    """(1 / 4 pi) x integral of the spot mask over the sphere: the power a mask keeps."""
-    c = np.linspace(cos_o, 1.0, 4097)
-    x = np.clip((c - cos_o) * (k if np.isfinite(k) else 1.0), 0, 1)
-    x = x if np.isfinite(k) else (c > cos_o).astype(float)
-    m = x * x * (3 - 2 * x)
-    return 0.5 * float(np.sum(0.5 * (m[1:] + m[:-1]) * np.diff(c)))
+_EMPTY_ROWS = _record(blank_rows(0), None)
 
 
 class Emitters:
@@ -191,54 +188,19 @@ class Emitters:
         """`lights`: scene light objects other than triangles (PointLight, SphereLight,
         SpotLight, SunLight, Environment); point_pos / point_I: extra point lights.
         center / radius: the scene's bounding sphere (lights at infinity)."""
-        from ..scene import Environment, PointLight, SphereLight, SpotLight, SunLight
         self.tris = tris
         self.center = np.asarray(center, np.float64)
         self.radius = float(radius)
-        rows = []
-        for p, I in zip(np.asarray(point_pos, np.float64).reshape(-1, 3), np.asarray(point_I, np.float64).reshape(-1, 3)):
-            rows.append(dict(kind=POINT, pos=p, L=I))
-        visible = [True] * len(rows)
-        for l in lights:
-            visible.append(bool(getattr(l, "camera_visible", True)))
-            if isinstance(l, PointLight):
-                rows.append(dict(kind=POINT, pos=np.asarray(l.position, np.float64), L=np.asarray(l.intensity, np.float64)))
-            elif isinstance(l, SphereLight):
-                rows.append(dict(kind=SPHERE, pos=np.asarray(l.position, np.float64), r=float(l.radius),
-                                 L=np.asarray(l.radiance, np.float64)))
-            elif isinstance(l, SpotLight):
-                axis, cos_o, k = _spot_params(l)
-                r = float(l.radius)
-                rows.append(dict(kind=SPHERE if r > 0 else POINT, pos=np.asarray(l.position, np.float64), r=r,
-                                 L=np.asarray(l.radiance if r > 0 else l.intensity, np.float64),
-                                 axis=axis, cos_o=cos_o, k=k))
-            elif isinstance(l, SunLight):
-                rows.append(dict(kind=SUN, obj=infinite.Sun(l.direction, l.irradiance, l.angle)))
-            elif isinstance(l, Environment):
-                rows.append(dict(kind=ENV, obj=infinite.Environment(l.color, l.strength, l.image, l.rotation)))
-        self.rows = rows
-        n = len(rows)
+        self.rows, visible = _light_rows(point_pos, point_I, lights)
+        rows, n = self.rows, len(self.rows)
         self.camera_visible = np.array(visible, bool).reshape(n)
         self.n_lights = n
         self.kind = np.array([r["kind"] for r in rows], np.int8)
         # per-light tables column-major, as the batches gathered from them (geometry.py)
-        self.pos = columns(np.array([r.get("pos", np.zeros(3)) for r in rows], np.float64).reshape(n, 3), np.float64)
+        self.pos = geo.columns(np.array([r.get("pos", np.zeros(3)) for r in rows], np.float64).reshape(n, 3), np.float64)
         self.rad = np.array([r.get("r", 0.0) for r in rows], np.float64)
-        self.L = columns(np.array([r.get("L", np.zeros(3)) for r in rows], np.float32).reshape(n, 3))
-        self.axis = columns(np.array([r.get("axis", np.zeros(3)) for r in rows], np.float32).reshape(n, 3))
-        self.cos_o = np.array([r.get("cos_o", -2.0) for r in rows], np.float64)
-        self.k = np.array([r.get("k", 0.0) for r in rows], np.float64)
         self.plane = 1.0 / (np.pi * self.radius ** 2)
-        power = np.zeros(n)
-        for i, r in enumerate(rows):
-            if r["kind"] in (POINT, SPHERE):
-                frac = _mask_fraction(r["cos_o"], r["k"]) if "axis" in r else 1.0
-                lum = max(float(luminance(r["L"])), 0)
-                power[i] = frac * (4 * np.pi * lum if r["kind"] == POINT else 4 * np.pi ** 2 * r["r"] ** 2 * lum)
-            else:
-                power[i] = np.pi * self.radius ** 2 * r["obj"].luminance_integral()
-        tri_power = tris.power() if tris is not None else np.zeros(0)
-        power = np.concatenate([power, tri_power])
+        power = np.concatenate([[self._power(r) for r in rows], tris.power() if tris is not None else np.zeros(0)])
         self.total_power = float(power.sum())
         self.count = len(power)
         if self.total_power > 0:
@@ -255,8 +217,31 @@ class Emitters:
         self.escape_lights = [i for i in range(n) if self.kind[i] == ENV or
                               (self.kind[i] == SUN and not rows[i]["obj"].delta)]
         self.has_infinite = bool(np.any((self.kind == SUN) | (self.kind == ENV)))
-        # per scene triangle: camera rays see it (set by the scene preparation)
-        self.tri_camera_visible = np.ones(0, bool)
+        envs = [r["obj"] for r in rows if r["kind"] == ENV]
+        env_index = np.cumsum(self.kind == ENV) - 1
+        self.table = EmitterTable(
+            lights=light_table(rows, self.camera_visible, np.where(self.kind == ENV, env_index, -1)),
+            tris=triangle_table(tris, self.tri_select, np.ones(0, bool)), env=env_table(envs),
+            select=np.ascontiguousarray(self.select, np.float64), cdf=np.ascontiguousarray(self.cdf, np.float64),
+            n_lights=np.int64(n), center=np.ascontiguousarray(self.center), radius=np.float64(self.radius),
+            plane=np.float64(self.plane))
+
+    def _power(self, r):
+        if r["kind"] in (POINT, SPHERE):
+            frac = mask_fraction(r["cos_o"], r["k"]) if "axis" in r else 1.0
+            lum = max(float(geo.luminance(r["L"])), 0)
+            return frac * (4 * np.pi * lum if r["kind"] == POINT else 4 * np.pi ** 2 * r["r"] ** 2 * lum)
+        return np.pi * self.radius ** 2 * r["obj"].luminance_integral()
+
+    @property
+    def tri_camera_visible(self):
+        """Per scene triangle: camera rays see it (set by the scene preparation; empty: all do)."""
+        return self.table.tris.visible
+
+    @tri_camera_visible.setter
+    def tri_camera_visible(self, visible):
+        tt = self.table.tris._replace(visible=np.ascontiguousarray(visible, bool))
+        self.table = self.table._replace(tris=tt)
 
     @property
     def n_points(self):       # kept for callers counting the non-triangle emitters
@@ -266,228 +251,96 @@ class Emitters:
     def empty(self) -> bool:
         return self.total_power <= 0
 
-    # ------------------------------------------------------------------ records
-    def _blank(self, n):
-        """A record to fill in place: every field writable."""
-        return EmitterSample(zero_vectors(n), zero_vectors(n), zero_vectors(n),
-                             np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.full(n, -1, np.int64),
-                             kind=np.zeros(n, np.int8), light=np.full(n, -1, np.int64), pdf_nee=np.zeros(n),
-                             inf=np.zeros(n, bool), delta_dir=np.zeros(n, bool), pdf_plane=np.zeros(n),
-                             spot_axis=zero_vectors(n), spot_cos=np.full(n, -2.0), spot_k=np.zeros(n),
-                             camera_visible=np.ones(n, bool))
-
-    def _fill_light(self, rec, i, li):
-        """Common per-light fields of records i (light indices li)."""
-        k = self.kind[li]
-        rec.kind[i] = k
-        rec.light[i] = li
-        rec.is_point[i] = k == POINT
-        put_rows(rec.L, i, rows(self.L, li))
-        put_rows(rec.spot_axis, i, rows(self.axis, li))
-        rec.spot_cos[i] = self.cos_o[li]
-        rec.spot_k[i] = self.k[li]
-        rec.inf[i] = (k == SUN) | (k == ENV)
-        rec.camera_visible[i] = self.camera_visible[li]
-        rec.pdf_plane[i] = np.where(rec.inf[i], self.plane, 0.0)
-
-    def _infinite(self, rec, i, li, w, pdf_w):
-        """Fill records i of light li at infinity with direction w (towards the light)."""
-        obj = self.rows[li]["obj"]
-        put_rows(rec.n, i, w)
-        put_rows(rec.p, i, (self.center + 2 * self.radius * w.astype(np.float64)).astype(np.float32))
-        if self.kind[li] == SUN:
-            rec.L[i] = obj.L.astype(np.float32)
-            rec.delta_dir[i] = obj.delta
-        else:
-            put_rows(rec.L, i, obj.eval(w))
-        rec.pdf_origin[i] = self.select[li] * pdf_w
-        rec.pdf_nee[i] = rec.pdf_origin[i]
-
-    def _pick(self, u):
-        idx = sample_discrete(self.cdf, u)
-        return idx, idx < self.n_lights
+    # ------------------------------------------------------------------ sampling
+    def _sample(self, u, x=None, emit=False):
+        n = len(u)
+        out = blank_rows(n)
+        d, pdf = (geo.vectors(n), np.zeros(n)) if emit else (geo.vectors(0), np.zeros(0))
+        xs = geo.vectors(0) if x is None else np.asfortranarray(x, np.float32)
+        batch.sample_rows(self.table, np.asfortranarray(u, np.float32), xs, x is not None, emit, out, d, pdf)
+        return _record(out, self.table, plain=not self.n_lights), d, pdf
 
     def sample_position(self, u: np.ndarray) -> EmitterSample:
         """A point on an emitter (or a direction at infinity), chosen by power (u: (N, 3));
         the start of light paths."""
-        if not self.n_lights and kernels.ENABLED and self.tris is not None:
-            return self._triangle_points(u)      # the lines below for triangles, in one pass
-        n = len(u)
-        idx, analytic = self._pick(u[:, 0])
-        if not self.n_lights:          # emissive triangles only: build the record directly
-            p, nrm, L, two, dens = self.tris.sample(idx, u[:, 1], u[:, 2])
-            pdf = self.select[idx] * dens
-            tri = self.tris.tri_ids[idx]
-            seen = self.tri_camera_visible[tri] if len(self.tri_camera_visible) else None
-            rec = EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, tri, camera_visible=seen)
-            rec.plain = True
-            return rec
-        rec = self._blank(n)
-        rec.pdf_origin[:] = self.select[idx]
-        if self.n_lights:
-            a = np.nonzero(analytic)[0]
-            li = idx[a]
-            self._fill_light(rec, a, li)
-            pt = a[self.kind[li] == POINT]
-            put_rows(rec.p, pt, rows(self.pos, idx[pt]))
-            sp = a[self.kind[li] == SPHERE]
-            if len(sp):
-                nrm = uniform_sphere(u[sp, 1], u[sp, 2])
-                put_rows(rec.n, sp, nrm)
-                put_rows(rec.p, sp, (rows(self.pos, idx[sp]) + self.rad[idx[sp], None] * nrm).astype(np.float32))
-                rec.pdf_origin[sp] /= 4 * np.pi * self.rad[idx[sp]] ** 2
-            for li_ in set(idx[a[np.isin(self.kind[li], (SUN, ENV))]].tolist()):
-                i = np.nonzero(idx == li_)[0]
-                w, pw = self.rows[li_]["obj"].sample(u[i, 1], u[i, 2])
-                self._infinite(rec, i, li_, w, pw)
-        i = np.nonzero(~analytic)[0]
-        if len(i):
-            k = idx[i] - self.n_lights
-            p, nrm, L, rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
-            put_rows(rec.p, i, p)
-            put_rows(rec.n, i, nrm)
-            put_rows(rec.L, i, L)
-            rec.pdf_origin[i] *= dens
-            rec.tri[i] = self.tris.tri_ids[k]
-            if len(self.tri_camera_visible):
-                rec.camera_visible[i] = self.tri_camera_visible[rec.tri[i]]
-        rec.pdf_nee[:] = rec.pdf_origin
-        return rec
-
-    def _triangle_points(self, u):
-        t = self.tris
-        n = len(u)
-        p, nrm, L = vectors(n), vectors(n), vectors(n)
-        two, pdf, tri, seen = np.empty(n, bool), np.empty(n), np.empty(n, np.int64), np.empty(n, bool)
-        kernels.triangle_points(self.cdf, self.select, t.p0, t.e1, t.e2, t.ng, t.L, t.two_sided, t.area, t.tri_ids,
-                                self.tri_camera_visible, u, p, nrm, L, two, pdf, tri, seen)
-        rec = EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, tri,
-                            camera_visible=seen if len(self.tri_camera_visible) else None)
-        rec.plain = True
-        return rec
+        return self._sample(u)[0]
 
     def sample_direct(self, x: np.ndarray, u: np.ndarray) -> EmitterSample:
         """Next-event estimation from shading points x (N, 3): like sample_position, but
         sphere lights are sampled by the cone they subtend from x."""
-        rec = self.sample_position(u)
-        sp = np.nonzero(rec.kind == SPHERE)[0]
-        if len(sp):
-            li = rec.light[sp]
-            xs = rows(x, sp)
-            y, nrm, pw = sphere.sample_cone(xs, rows(self.pos, li), self.rad[li], u[sp, 1], u[sp, 2])
-            put_rows(rec.p, sp, y)
-            put_rows(rec.n, sp, nrm)
-            rec.pdf_nee[sp] = self.select[li] * self._area(pw, xs, y, nrm)
-            rec.L[sp] *= (pw > 0).astype(np.float32)[:, None]
-        return rec
-
-    @staticmethod
-    def _area(pdf_w, x, y, n):
-        v = y.astype(np.float64) - x.astype(np.float64)
-        d2 = np.maximum(dot(v, v), 1e-30)
-        c = np.abs(dot(v, n.astype(np.float64))) / np.sqrt(d2)
-        return pdf_w * c / d2
+        return self._sample(u, x)[0]
 
     def nee_density(self, rec: EmitterSample, x: np.ndarray) -> np.ndarray:
         """Area density with which sample_direct from points x picks the points of rec."""
-        out = np.asarray(rec.pdf_origin, np.float64).copy()
-        sp = np.nonzero(rec.kind == SPHERE)[0]
-        if len(sp):
-            li = rec.light[sp]
-            xs = rows(x, sp)
-            pw = sphere.cone_pdf(xs, rows(self.pos, li), self.rad[li])
-            out[sp] = self.select[li] * self._area(pw, xs, rows(rec.p, sp), rows(rec.n, sp))
+        f = rows_of(rec, ("kind", "light", "pdf_origin", "p", "n"))
+        out = np.empty(len(f["kind"]))
+        batch.nee_rows(self.table, f["kind"], f["light"], f["pdf_origin"], f["p"], f["n"],
+                       np.asfortranarray(x, np.float32), out)
         return out
 
     def sample_emission(self, u: np.ndarray):
         """Start of a light path (u: (N, 5)): the light vertex, a direction, its density
         (solid angle; planar 1 / (pi R²) for lights at infinity, whose origin is on the
         disk of the bounding sphere facing the light)."""
-        rec = self.sample_position(u[:, :3])
-        if not self.n_lights and kernels.ENABLED and self.tris is not None:
-            # emissive triangles alone: their branch below and pdf_dir, in one pass
-            d, pdf = vectors(len(u)), np.empty(len(u))
-            phi = np.float32(2 * np.pi) * u[:, 4]
-            kernels.emission_directions(rec.n, rec.two_sided, u, np.cos(phi), np.sin(phi), d, pdf)
-            return rec, d, pdf
-        d = zero_vectors(len(u))
-        pt = np.nonzero(rec.is_point)[0]
-        if len(pt):
-            spot = rec.spot_cos[pt] > -1.5
-            put_rows(d, pt, point.sample_direction(u[pt, 3], u[pt, 4]))
-            s = pt[spot]
-            if len(s):   # spots emit only inside their cone: sample it uniformly
-                put_rows(d, s, self._cone_many(rec, s, u))
-        sp = np.nonzero(rec.kind == SPHERE)[0]
-        if len(sp):
-            put_rows(d, sp, to_world(cosine_hemisphere(np.minimum(u[sp, 3], np.float32(0.99999994)), u[sp, 4]),
-                                     rows(rec.n, sp)))
-        inf = np.nonzero(rec.inf)[0]
-        if len(inf):
-            n_inf = rows(rec.n, inf)
-            w = n_inf.astype(np.float64)
-            put_rows(d, inf, -n_inf)
-            t, b = _frame(w)
-            rr = self.radius * np.sqrt(u[inf, 3].astype(np.float64))
-            phi = 2 * np.pi * u[inf, 4].astype(np.float64)
-            o = self.center + self.radius * 1.01 * w + rr[:, None] * (np.cos(phi)[:, None] * t + np.sin(phi)[:, None] * b)
-            put_rows(rec.p, inf, o.astype(np.float32))
-        ar = np.nonzero(rec.kind == TRI)[0]
-        if len(ar):
-            put_rows(d, ar, triangles.sample_direction(rows(rec.n, ar), rec.two_sided[ar], u[ar, 3], u[ar, 4]))
-        return rec, d, pdf_dir(rec, d)
-
-    def _cone_many(self, rec, s, u):
-        out = zero_vectors(len(s))
-        for li in set(rec.light[s].tolist()):
-            m = rec.light[s] == li
-            j = s[m]
-            out[m] = infinite.cone_sample(self.axis[li].astype(np.float64), self.cos_o[li], u[j, 3], u[j, 4])
-        return out
+        return self._sample(u, emit=True)
 
     # ------------------------------------------------------------------ hits
     def at_hit(self, tri: np.ndarray, p: np.ndarray, ng: np.ndarray) -> EmitterSample:
         """The emitter record of camera-path hits on scene triangles (for s = 0)."""
-        L, two, area = self.tris.lookup(tri)
-        pdf = self.tri_select[tri] / area
-        rec = EmitterSample(p, ng, L, two, np.zeros(len(tri), bool), pdf, tri)
-        rec.plain = True
-        return rec
+        out = blank_rows(len(tri))._replace(p=geo.columns(p), n=geo.columns(ng))
+        batch.hit_rows(self.table, np.ascontiguousarray(tri, np.int64), out)
+        return _record(out, self.table, plain=True)
 
     def at_light_hit(self, li: np.ndarray, p: np.ndarray, n: np.ndarray) -> EmitterSample:
         """Records of camera-path hits on sphere lights li at points p, outward normals n."""
-        rec = self._blank(len(li))
-        self._fill_light(rec, np.arange(len(li)), li)
-        rec.p[:], rec.n[:] = p, n
-        rec.pdf_origin[:] = self.select[li] / (4 * np.pi * self.rad[li] ** 2)
-        rec.pdf_nee[:] = rec.pdf_origin
-        return rec
+        out = blank_rows(len(li))._replace(p=geo.columns(p), n=geo.columns(n))
+        batch.light_hit_rows(self.table, np.ascontiguousarray(li, np.int64), out)
+        return _record(out, self.table)
 
     def at_escape(self, li: int, w: np.ndarray) -> EmitterSample:
         """Records of light li at infinity for escaped directions w (towards the light)."""
-        rec = self._blank(len(w))
-        self._fill_light(rec, np.arange(len(w)), np.full(len(w), li))
-        obj = self.rows[li]["obj"]
-        self._infinite(rec, np.arange(len(w)), li, w, obj.pdf(w))
-        rec.L[:] = obj.eval(w)
-        return rec
+        out = blank_rows(len(w))
+        batch.escape_rows(self.table, np.int64(li), np.asfortranarray(w, np.float32), out)
+        return _record(out, self.table)
 
     def intersect(self, o, d, tmax, tmin):
         """Nearest sphere light along rays within (tmin, tmax): (light index or -1, t)."""
-        if not len(self.spheres):
-            return np.full(len(o), -1, np.int64), np.asarray(tmax, np.float64)
-        best = np.asarray(tmax, np.float64).copy()
-        li = np.full(len(o), -1, np.int64)
-        for i in self.spheres:
-            t = sphere.intersect(o, d, self.pos[i], self.rad[i], tmin)
-            closer = t < best
-            best = np.where(closer, t, best)
-            li[closer] = i
-        return li, best
+        n = len(o)
+        li, t = np.full(n, -1, np.int64), np.array(np.broadcast_to(tmax, (n,)), np.float64)
+        if len(self.spheres):
+            batch.intersect_rows(self.table, np.asfortranarray(o, np.float32), np.asfortranarray(d, np.float32),
+                                 t.copy(), np.ascontiguousarray(np.broadcast_to(tmin, (n,)), np.float64), li, t)
+        return li, t
 
 
-def _frame(w):
-    a = where3(np.abs(w[:, 0]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.float64)
-    t = cross(w, a)
-    t /= np.linalg.norm(t, axis=1, keepdims=True)
-    return t, cross(w, t)
+def _light_rows(point_pos, point_I, lights):
+    """Per analytic light a dict of what the tables hold, and whether camera rays see it."""
+    from ..scene import Environment, PointLight, SphereLight, SpotLight, SunLight
+    rows = []
+    for p, I in zip(np.asarray(point_pos, np.float64).reshape(-1, 3), np.asarray(point_I, np.float64).reshape(-1, 3)):
+        rows.append(dict(kind=POINT, pos=p, L=I))
+    visible = [True] * len(rows)
+    for l in lights:
+        visible.append(bool(getattr(l, "camera_visible", True)))
+        if isinstance(l, PointLight):
+            rows.append(dict(kind=POINT, pos=np.asarray(l.position, np.float64), L=np.asarray(l.intensity, np.float64)))
+        elif isinstance(l, SphereLight):
+            rows.append(dict(kind=SPHERE, pos=np.asarray(l.position, np.float64), r=float(l.radius),
+                             L=np.asarray(l.radiance, np.float64)))
+        elif isinstance(l, SpotLight):
+            axis, cos_o, k = spot_params(l)
+            r = float(l.radius)
+            rows.append(dict(kind=SPHERE if r > 0 else POINT, pos=np.asarray(l.position, np.float64), r=r,
+                             L=np.asarray(l.radiance if r > 0 else l.intensity, np.float64),
+                             axis=axis, cos_o=cos_o, k=k))
+        elif isinstance(l, SunLight):
+            rows.append(dict(kind=SUN, obj=infinite.Sun(l.direction, l.irradiance, l.angle)))
+        elif isinstance(l, Environment):
+            rows.append(dict(kind=ENV, obj=infinite.Environment(l.color, l.strength, l.image, l.rotation)))
+        else:
+            raise TypeError(f"Emitters: light {getattr(l, 'name', l)!r} of type {type(l).__name__} is not a light "
+                            "the emitters know (PointLight, SphereLight, SpotLight, SunLight, Environment)")
+    return rows, visible
+
+
+_NO_LIGHTS = []       # the table of no emitters, made when first needed

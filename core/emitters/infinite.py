@@ -1,40 +1,215 @@
-"""Lights at infinity: the sun (a delta direction, or a uniform cone of directions) and the
-environment (constant, or an equirectangular image importance-sampled by luminance x sin
-theta). Directions w point from the scene towards the light.
+"""Lights at infinity: the sun and the environment. Directions w point from the scene
+towards the light.
+
+The sun of irradiance E (at normal incidence) and angular diameter `angle`: a delta
+direction when the angle is 0 (never hit, density 1 as a pure selection, radiance E
+standing for the delta), else a uniform disk of directions, the cone of half-angle
+angle / 2 around its direction, with L = E / (pi sin² (angle / 2)) inside and pdf 1 / (2 pi
+(1 - cos)) (1 - cos = 2 sin² (angle / 4), without cancellation).
+
+The environment: radiance color x strength x image(w), or a constant. Blender's
+equirectangular mapping: image u = 0.5 - phi / (2 pi) with phi = atan2(y, x) (u = 0.5
+looks along +X, 0.25 along +Y), v = theta / pi from the top row (+Z), in the image's frame
+d = R w. Nearest-pixel lookup, so the radiance is exactly the piecewise-constant function
+the sampling distribution is built from: a pixel (i, j) is chosen with probability
+proportional to luminance x sin(theta at the row's centre) (rows by their marginal CDF,
+then the column in that row), a uniform point in it, and the density in solid angle is
+pdf_uv / (2 pi² sin theta). A constant environment is sampled uniformly, 1 / (4 pi).
 
 A light vertex at infinity is a direction: its density is a solid-angle density (no cos,
 no distance), and a light path starting there picks its origin uniformly on the disk of
-the scene's bounding sphere facing w, so the first hit gets the planar density
-|cos| / (pi R²) (light-transport doc, section 3, pbrt's convention)."""
+the scene's bounding sphere (centre c, radius R) facing w, 1.01 R out along w, so the
+first hit gets the planar density |cos| / (pi R²) (light-transport doc, section 3, pbrt's
+convention). Its position in a record is c + 2 R w.
+
+Scalar functions (compiled); s = (sx, sy, sz) the sun's unit direction (float64), om =
+1 - cos of its half-angle; env: the EnvTable, j: an environment in it:
+    sun_sample(sx, sy, sz, cos_max, om, delta, u1, u2) -> (w: float32 x 3, pdf_w)
+    sun_pdf(sx, sy, sz, cos_max, om, delta, wx, wy, wz) -> pdf_w (0 for the delta sun)
+    sun_inside(sx, sy, sz, cos_max, delta, wx, wy, wz) -> bool: w sees the sun's disk
+    env_sample(env, j, u1, u2) -> (w: float32 x 3, pdf_w)
+    env_pdf(env, j, wx, wy, wz) -> pdf_w
+    env_eval(env, j, wx, wy, wz) -> (r, g, b) float32 radiance
+    disk_origin(cx, cy, cz, R, wx, wy, wz, u1, u2) -> light-path origin, float32 x 3
+"""
 from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import columns, dotc, full_vectors, luminance, rows, stack3, to_world, where3, zero_vectors
+from .. import geometry as geo      # a module: core.geometry may be mid-import (it imports core.kernels)
+from ..kernels import _jit
+from .table import env_table
+from .warps import cdf_index, cone_about
 
 
-def cone_sample(axis, cos_max, u1, u2):
-    """Uniform directions in the cone around unit `axis` (3,) of half-angle acos(cos_max)."""
-    c = 1.0 - u1.astype(np.float64) * (1.0 - cos_max)
-    s = np.sqrt(np.maximum(0.0, 1.0 - c * c))
-    phi = 2 * np.pi * u2.astype(np.float64)
-    local = stack3(s * np.cos(phi), s * np.sin(phi), c, np.float64)
-    a = np.asarray(axis, np.float64)
-    w = to_world(local, full_vectors(len(local), a, np.float64))
-    out = w.astype(np.float32)
-    # float32 rounding can put a direction on the cone's rim just outside it: pull those
-    # towards the axis, so every sample lies where pdf() and eval() are non-zero
-    for eps in (1e-7, 1e-6, 1e-5):
-        bad = (out.astype(np.float64) * a).sum(axis=-1) < cos_max
-        if not bad.any():
-            break
-        v = w[bad] + eps * a
-        out[bad] = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32)
-    return out
+# --- the sun
 
 
-def cone_solid_angle(cos_max):
-    return 2 * np.pi * (1.0 - cos_max)
+def _sun_inside(sx, sy, sz, cos_max, delta, wx, wy, wz):
+    return not delta and np.float64(wx) * sx + np.float64(wy) * sy + np.float64(wz) * sz >= cos_max
+
+
+sun_inside = _jit(_sun_inside)
+
+
+def _sun_sample(sx, sy, sz, cos_max, om, delta, u1, u2):
+    if delta:
+        return np.float32(sx), np.float32(sy), np.float32(sz), 1.0
+    wx, wy, wz = cone_about(sx, sy, sz, cos_max, u1, u2)
+    return wx, wy, wz, 1.0 / (2 * np.pi * max(om, 1e-300))
+
+
+sun_sample = _jit(_sun_sample)
+
+
+def _sun_pdf(sx, sy, sz, cos_max, om, delta, wx, wy, wz):
+    return 1.0 / (2 * np.pi * max(om, 1e-300)) if sun_inside(sx, sy, sz, cos_max, delta, wx, wy, wz) else 0.0
+
+
+sun_pdf = _jit(_sun_pdf)
+
+
+# --- the environment
+
+
+def _env_pixel(env, j, wx, wy, wz):
+    """Texel index of direction w in environment j and sin(theta) there."""
+    R = env.R
+    w0, w1, w2 = np.float64(wx), np.float64(wy), np.float64(wz)
+    dx = R[j, 0, 0] * w0 + R[j, 0, 1] * w1 + R[j, 0, 2] * w2
+    dy = R[j, 1, 0] * w0 + R[j, 1, 1] * w1 + R[j, 1, 2] * w2
+    dz = R[j, 2, 0] * w0 + R[j, 2, 1] * w1 + R[j, 2, 2] * w2
+    theta = np.arccos(min(max(dz, -1.0), 1.0))
+    u = 0.5 - np.arctan2(dy, dx) / (2 * np.pi)
+    u -= np.floor(u)
+    H, W = env.H[j], env.W[j]
+    fc, fr = u * W, theta / np.pi * H
+    col = min(max(int(fc), 0), W - 1) if fc >= 0 else 0
+    row = min(max(int(fr), 0), H - 1) if fr >= 0 else 0
+    return env.off[j] + row * W + col, np.sin(theta)
+
+
+env_pixel = _jit(_env_pixel)
+
+
+def _env_eval(env, j, wx, wy, wz):
+    if not env.has_image[j]:
+        return env.scale[j, 0], env.scale[j, 1], env.scale[j, 2]
+    t, _ = env_pixel(env, j, wx, wy, wz)
+    return env.rad[t, 0], env.rad[t, 1], env.rad[t, 2]
+
+
+env_eval = _jit(_env_eval)
+
+
+def _env_pdf(env, j, wx, wy, wz):
+    if not env.has_image[j]:
+        return 1 / (4 * np.pi)
+    t, s = env_pixel(env, j, wx, wy, wz)
+    return env.pdf_uv[t] / (2 * np.pi ** 2 * max(s, 1e-300)) if s > 0 else 0.0
+
+
+env_pdf = _jit(_env_pdf)
+
+
+def _env_sample(env, j, u1, u2):
+    u1, u2 = np.float64(u1), np.float64(u2)
+    if not env.has_image[j]:
+        z = 1 - 2 * u1
+        r = np.sqrt(max(0.0, 1 - z * z))
+        phi = 2 * np.pi * u2
+        return np.float32(r * np.cos(phi)), np.float32(r * np.sin(phi)), np.float32(z), 1 / (4 * np.pi)
+    H, W, ro = env.H[j], env.W[j], env.roff[j]
+    i = cdf_index(env.row_cdf, ro, H, u1)
+    lo = env.row_cdf[ro + i - 1] if i > 0 else 0.0
+    fv = min(max((u1 - lo) / max(env.row_p[ro + i], 1e-300), 0.0), 1 - 1e-9)
+    u2 = min(u2, 1 - 1e-12)
+    base = env.off[j] + i * W
+    c = cdf_index(env.col_cdf, base, W, u2)
+    lo_c = env.col_cdf[base + c - 1] if c > 0 else 0.0
+    fu = min(max((u2 - lo_c) / max(env.col_cdf[base + c] - lo_c, 1e-300), 0.0), 1 - 1e-9)
+    theta = np.pi * (i + fv) / H
+    phi = 2 * np.pi * (0.5 - (c + fu) / W)
+    s = np.sin(theta)
+    dx, dy, dz = s * np.cos(phi), s * np.sin(phi), np.cos(theta)
+    R = env.R          # back from the image's frame: w = R^T d
+    wx = np.float32(R[j, 0, 0] * dx + R[j, 1, 0] * dy + R[j, 2, 0] * dz)
+    wy = np.float32(R[j, 0, 1] * dx + R[j, 1, 1] * dy + R[j, 2, 1] * dz)
+    wz = np.float32(R[j, 0, 2] * dx + R[j, 1, 2] * dy + R[j, 2, 2] * dz)
+    # the density of the float32 direction (it may round into the neighbouring pixel):
+    # env_pdf and env_eval agree with it exactly
+    return wx, wy, wz, env_pdf(env, j, wx, wy, wz)
+
+
+env_sample = _jit(_env_sample)
+
+
+# --- light paths from infinity
+
+
+def _disk_origin(cx, cy, cz, R, wx, wy, wz, u1, u2):
+    w0, w1, w2 = np.float64(wx), np.float64(wy), np.float64(wz)
+    a0, a1 = (1.0, 0.0) if abs(w0) < 0.9 else (0.0, 1.0)
+    # t = w x a (normalised), b = w x t
+    t0, t1, t2 = -w2 * a1, w2 * a0, w0 * a1 - w1 * a0
+    ln = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    t0, t1, t2 = t0 / ln, t1 / ln, t2 / ln
+    b0, b1, b2 = w1 * t2 - w2 * t1, w2 * t0 - w0 * t2, w0 * t1 - w1 * t0
+    rr = R * np.sqrt(np.float64(u1))
+    phi = 2 * np.pi * np.float64(u2)
+    cp, sp = rr * np.cos(phi), rr * np.sin(phi)
+    return (np.float32(cx + R * 1.01 * w0 + cp * t0 + sp * b0), np.float32(cy + R * 1.01 * w1 + cp * t1 + sp * b1),
+            np.float32(cz + R * 1.01 * w2 + cp * t2 + sp * b2))
+
+
+disk_origin = _jit(_disk_origin)
+
+
+# --- the objects the scene's lights become (setup in numpy; batches of the functions above)
+
+
+def _sun_rows(s, cos_max, om, delta, L, w, u, mode, pdf, out):
+    """mode 0: sample (u -> w, pdf); 1: pdf of w; 2: radiance towards w."""
+    for i in range(len(pdf)):
+        if mode == 0:
+            w[i, 0], w[i, 1], w[i, 2], pdf[i] = sun_sample(s[0], s[1], s[2], cos_max, om, delta, u[i, 0], u[i, 1])
+        elif mode == 1:
+            pdf[i] = sun_pdf(s[0], s[1], s[2], cos_max, om, delta, w[i, 0], w[i, 1], w[i, 2])
+        else:
+            f = np.float32(1.0) if sun_inside(s[0], s[1], s[2], cos_max, delta, w[i, 0], w[i, 1], w[i, 2]) else np.float32(0.0)
+            out[i, 0], out[i, 1], out[i, 2] = L[0] * f, L[1] * f, L[2] * f
+
+
+_sun_rows_k = _jit(_sun_rows)
+
+
+def _env_rows(env, w, u, mode, pdf, out):
+    """mode 0: sample (u -> w, pdf); 1: pdf of w; 2: radiance towards w (environment 0)."""
+    for i in range(len(pdf)):
+        if mode == 0:
+            w[i, 0], w[i, 1], w[i, 2], pdf[i] = env_sample(env, 0, u[i, 0], u[i, 1])
+        elif mode == 1:
+            pdf[i] = env_pdf(env, 0, w[i, 0], w[i, 1], w[i, 2])
+        else:
+            out[i, 0], out[i, 1], out[i, 2] = env_eval(env, 0, w[i, 0], w[i, 1], w[i, 2])
+
+
+_env_rows_k = _jit(_env_rows)
+
+
+def _batch(kernel, args, w=None, u1=None, u2=None):
+    """Run a rows kernel: mode 0 from uniforms u1, u2, modes 1 and 2 on directions w."""
+    if w is None:
+        n = len(u1)
+        u = np.empty((n, 2), np.float32)
+        u[:, 0], u[:, 1] = u1, u2
+        w, pdf = geo.vectors(n), np.empty(n)
+        kernel(*args, w, u, 0, pdf, geo.vectors(0))
+        return w, pdf
+    w = np.asfortranarray(w, np.float32)
+    n = len(w)
+    pdf, out = np.zeros(n), geo.vectors(n)
+    return w, pdf, out, n
 
 
 class Sun:
@@ -51,48 +226,45 @@ class Sun:
 
     def luminance_integral(self):
         """Integral of luminance over directions (= irradiance at normal incidence)."""
-        return float(max(luminance(self.E), 0))
+        return float(max(geo.luminance(self.E), 0))
+
+    def _args(self):
+        return self.w, self.cos_max, self.one_minus, self.delta, self.L.astype(np.float32)
 
     def sample(self, u1, u2):
-        n = len(u1)
-        if self.delta:
-            return full_vectors(n, self.w.astype(np.float32)), np.ones(n)
-        w = cone_sample(self.w, self.cos_max, u1, u2)
-        return w, np.full(n, 1.0 / (2 * np.pi * self.one_minus))
-
-    def inside(self, w):
-        return dotc(w.astype(np.float64), self.w) >= self.cos_max
+        return _batch(_sun_rows_k, self._args(), u1=u1, u2=u2)
 
     def pdf(self, w):
-        if self.delta:
-            return np.zeros(len(w))
-        return np.where(self.inside(w), 1.0 / (2 * np.pi * self.one_minus), 0.0)
+        w, pdf, out, n = _batch(_sun_rows_k, (), w)
+        _sun_rows_k(*self._args(), w, np.zeros((n, 2), np.float32), 1, pdf, out)
+        return pdf
 
     def eval(self, w):
-        if self.delta:
-            return zero_vectors(len(w))
-        return where3(self.inside(w), self.L, 0.0)
+        w, pdf, out, n = _batch(_sun_rows_k, (), w)
+        _sun_rows_k(*self._args(), w, np.zeros((n, 2), np.float32), 2, pdf, out)
+        return out
 
 
 class Environment:
-    """Radiance color x strength x image(w). Blender's equirectangular mapping: image
-    u = 0.5 - phi / (2 pi) with phi = atan2(y, x) (u = 0.5 looks along +X, 0.25 along +Y),
-    v = theta / pi from the top row (+Z). Nearest-pixel lookup: the radiance is exactly the
-    piecewise-constant function the sampling distribution is built from."""
+    """Radiance color x strength x image(w) (see the module docstring); `rotation` R maps
+    world directions into the image's frame."""
 
     def __init__(self, color, strength, image=None, rotation=None):
         self.scale = np.asarray(color, np.float64) * float(strength)
         self.R = None if rotation is None else np.asarray(rotation, np.float64)
         self.image = None if image is None else np.asarray(image, np.float32)
         if self.image is None:
-            self._integral = 4 * np.pi * max(float(luminance(self.scale)), 0)
-            return
+            self._integral = 4 * np.pi * max(float(geo.luminance(self.scale)), 0)
+        else:
+            self._distribution()
+        self.table = env_table([self])
+
+    def _distribution(self):
         H, W = self.image.shape[:2]
         self.H, self.W = H, W
         rad = self.image.astype(np.float64) * self.scale
         self.rad = rad.astype(np.float32)
-        self._rad_texels = columns(self.rad.reshape(H * W, 3))    # gathers of it: batches
-        lum = np.maximum(luminance(rad), 0)
+        lum = np.maximum(geo.luminance(rad), 0)
         th0 = np.pi * np.arange(H) / H
         th1 = np.pi * np.arange(1, H + 1) / H
         # exact solid angle of each pixel: the integral of the piecewise-constant radiance
@@ -112,69 +284,19 @@ class Environment:
             self.col_cdf = np.cumsum(w, axis=1) / row[:, None]
         self.col_cdf[~(row > 0)] = np.linspace(1.0 / W, 1.0, W)
         self.col_cdf[:, -1] = 1.0
-        # rows offset by their index make one monotone array: one searchsorted for all rows
-        self.flat_cdf = (np.arange(H)[:, None] + self.col_cdf).ravel()
 
     def luminance_integral(self):
         return self._integral
 
-    # --- direction <-> image
-    def _to_img(self, w):
-        w = w.astype(np.float64)
-        return w if self.R is None else w @ self.R.T
-
-    def _from_img(self, d):
-        return d if self.R is None else d @ self.R
-
-    def _uv(self, w):
-        d = self._to_img(w)
-        theta = np.arccos(np.clip(d[:, 2], -1, 1))
-        phi = np.arctan2(d[:, 1], d[:, 0])
-        u = np.mod(0.5 - phi / (2 * np.pi), 1.0)
-        return u, theta / np.pi, np.sin(theta)
-
-    def _pixel(self, u, v):
-        j = np.clip((u * self.W).astype(np.int64), 0, self.W - 1)
-        i = np.clip((v * self.H).astype(np.int64), 0, self.H - 1)
-        return i, j
-
     def eval(self, w):
-        if self.image is None:
-            return full_vectors(len(w), self.scale.astype(np.float32))
-        u, v, _ = self._uv(w)
-        i, j = self._pixel(u, v)
-        return rows(self._rad_texels, i * self.W + j)
+        w, pdf, out, n = _batch(_env_rows_k, (), w)
+        _env_rows_k(self.table, w, np.zeros((n, 2), np.float32), 2, pdf, out)
+        return out
 
     def pdf(self, w):
-        if self.image is None:
-            return np.full(len(w), 1 / (4 * np.pi))
-        u, v, s = self._uv(w)
-        i, j = self._pixel(u, v)
-        return np.where(s > 0, self.pdf_uv[i, j] / (2 * np.pi ** 2 * np.maximum(s, 1e-300)), 0.0)
+        w, pdf, out, n = _batch(_env_rows_k, (), w)
+        _env_rows_k(self.table, w, np.zeros((n, 2), np.float32), 1, pdf, out)
+        return pdf
 
     def sample(self, u1, u2):
-        u1 = u1.astype(np.float64)
-        u2 = u2.astype(np.float64)
-        if self.image is None:
-            z = 1 - 2 * u1
-            r = np.sqrt(np.maximum(0, 1 - z * z))
-            phi = 2 * np.pi * u2
-            return stack3(r * np.cos(phi), r * np.sin(phi), z), np.full(len(u1), 1 / (4 * np.pi))
-        i = np.minimum(np.searchsorted(self.row_cdf, u1, side="right"), self.H - 1)
-        lo = np.where(i > 0, self.row_cdf[np.maximum(i - 1, 0)], 0.0)
-        fv = np.clip((u1 - lo) / np.maximum(self.row_p[i], 1e-300), 0, 1 - 1e-9)
-        u2 = np.minimum(u2, 1 - 1e-12)
-        j = np.clip(np.searchsorted(self.flat_cdf, i + u2, side="right") - i * self.W, 0, self.W - 1)
-        lo_c = np.where(j > 0, self.col_cdf[i, np.maximum(j - 1, 0)], 0.0)
-        pc = self.col_cdf[i, j] - lo_c
-        fu = np.clip((u2 - lo_c) / np.maximum(pc, 1e-300), 0, 1 - 1e-9)
-        u = (j + fu) / self.W
-        v = (i + fv) / self.H
-        theta = np.pi * v
-        phi = 2 * np.pi * (0.5 - u)
-        s = np.sin(theta)
-        d = stack3(s * np.cos(phi), s * np.sin(phi), np.cos(theta), np.float64)
-        w = columns(self._from_img(d))
-        # the density of the float32 direction the caller gets (it may round into the
-        # neighbouring pixel): pdf() and eval() agree with it exactly
-        return w, self.pdf(w)
+        return _batch(_env_rows_k, (self.table,), u1=u1, u2=u2)

@@ -1,0 +1,150 @@
+"""The batch kernels behind Emitters and the record functions: one compiled pass over the
+rows, each row dispatching on its emitter's kind (dispatch.py). `out` is an EmitterRows
+record (table.py) the kernel fills; et the EmitterTable."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels import _jit
+from .dispatch import (emitter_emission, emitter_escape, emitter_flags, emitter_nee_pdf, emitter_sample_direct,
+                       emitter_sample_position, emitter_spot_mask, emitter_terms, far_point, sphere_lights_hit)
+from .select import nee_select_pdf, pick_nee, pick_origin
+from .table import SPHERE, TRI
+
+
+def _put_flags(et, out, i, k):
+    (out.kind[i], out.light[i], out.tri[i], out.two_sided[i], out.is_point[i], out.inf[i], out.delta_dir[i],
+     out.camera_visible[i]) = emitter_flags(et, k)
+
+
+put_flags = _jit(_put_flags)
+
+
+def _sample_rows(et, u, x, direct, emit, out, d, pdf_d):
+    """Emitter points for uniforms u (N, 3): light-path starts, or next-event samples from
+    points x (direct); with `emit` (u: (N, 5)) the light path's first direction d, its
+    density pdf_d, and the origin of paths from infinity (out.p)."""
+    if len(et.cdf) == 0:
+        return
+    for i in range(u.shape[0]):
+        if direct:
+            k, prob = pick_nee(et, u[i, 0], x[i, 0], x[i, 1], x[i, 2])
+            (out.p[i, 0], out.p[i, 1], out.p[i, 2], out.n[i, 0], out.n[i, 1], out.n[i, 2], out.L[i, 0], out.L[i, 1],
+             out.L[i, 2], pdf_nee, pdf_pos) = emitter_sample_direct(et, k, x[i, 0], x[i, 1], x[i, 2], u[i, 1], u[i, 2])
+        else:
+            k, prob = pick_origin(et, u[i, 0])
+            (out.p[i, 0], out.p[i, 1], out.p[i, 2], out.n[i, 0], out.n[i, 1], out.n[i, 2], out.L[i, 0], out.L[i, 1],
+             out.L[i, 2], pdf_pos) = emitter_sample_position(et, k, u[i, 1], u[i, 2])
+            pdf_nee = pdf_pos
+        put_flags(et, out, i, k)
+        out.pdf_origin[i] = et.select[k] * pdf_pos
+        out.pdf_nee[i] = prob * pdf_nee
+        if emit:
+            (out.p[i, 0], out.p[i, 1], out.p[i, 2], d[i, 0], d[i, 1], d[i, 2], pdf_d[i]) = emitter_emission(
+                et, out.kind[i], out.light[i], out.two_sided[i], out.p[i, 0], out.p[i, 1], out.p[i, 2],
+                out.n[i, 0], out.n[i, 1], out.n[i, 2], u[i, 3], u[i, 4])
+
+
+sample_rows = _jit(_sample_rows)
+
+
+def _nee_rows(et, kind, light, pdf_origin, p, n, x, out):
+    """Emitters.nee_density: the area density with which sample_direct from x picks p."""
+    for i in range(len(out)):
+        if kind[i] != SPHERE:
+            out[i] = pdf_origin[i]
+            continue
+        li = light[i]
+        out[i] = nee_select_pdf(et, li, x[i, 0], x[i, 1], x[i, 2]) * emitter_nee_pdf(
+            et, kind[i], li, x[i, 0], x[i, 1], x[i, 2], p[i, 0], p[i, 1], p[i, 2], n[i, 0], n[i, 1], n[i, 2],
+            pdf_origin[i])
+
+
+nee_rows = _jit(_nee_rows)
+
+
+RADIANCE, EMITTED_COS, PDF_DIR, COS_AT, SPOT_MASK = 0, 1, 2, 3, 4
+
+
+def _term_rows(et, kind, light, two_sided, n, L, d, c, mode, out1, out3):
+    """The record functions over rows: mode RADIANCE and EMITTED_COS fill out3 (L x the
+    factor, float32), PDF_DIR, COS_AT and SPOT_MASK out1 (float64). c: the cosines n . d
+    if the caller has them (else empty); d may then be empty too where every row is a
+    triangle (which reads no direction)."""
+    dx = dy = dz = np.float32(0.0)
+    for i in range(len(kind)):
+        if len(d):
+            dx, dy, dz = d[i, 0], d[i, 1], d[i, 2]
+        if mode == SPOT_MASK:
+            out1[i] = emitter_spot_mask(et, kind[i], light[i], dx, dy, dz)
+            continue
+        cos = c[i] if len(c) else n[i, 0] * dx + n[i, 1] * dy + n[i, 2] * dz
+        f_rad, f_emit, pdf, cos_y = emitter_terms(et, kind[i], light[i], two_sided[i], cos, dx, dy, dz)
+        if mode == PDF_DIR:
+            out1[i] = pdf
+        elif mode == COS_AT:
+            out1[i] = cos_y
+        else:
+            f = np.float32(f_rad if mode == RADIANCE else f_emit)
+            out3[i, 0], out3[i, 1], out3[i, 2] = L[i, 0] * f, L[i, 1] * f, L[i, 2] * f
+
+
+term_rows = _jit(_term_rows)
+
+
+def _hit_rows(et, tri, out):
+    """Emitters.at_hit: camera-path hits on scene triangles tri (radiance 0 where one does
+    not emit); out.p and out.n hold the hits."""
+    tt = et.tris
+    for i in range(len(tri)):
+        t = tri[i]
+        s = tt.slot[t] if 0 <= t < len(tt.slot) else -1
+        out.kind[i], out.tri[i], out.light[i] = TRI, t, -1
+        if s >= 0:
+            out.L[i, 0], out.L[i, 1], out.L[i, 2] = tt.L[s, 0], tt.L[s, 1], tt.L[s, 2]
+            out.two_sided[i] = tt.two_sided[s]
+            out.pdf_origin[i] = tt.tri_select[t] / tt.area[s]
+        else:
+            out.L[i, 0], out.L[i, 1], out.L[i, 2] = 0.0, 0.0, 0.0
+            out.two_sided[i] = True
+            out.pdf_origin[i] = tt.tri_select[t] if 0 <= t < len(tt.tri_select) else 0.0
+        out.pdf_nee[i] = out.pdf_origin[i]
+
+
+hit_rows = _jit(_hit_rows)
+
+
+def _light_hit_rows(et, li, out):
+    """Emitters.at_light_hit: camera-path hits on sphere lights li; out.p, out.n hold them."""
+    for i in range(len(li)):
+        k = li[i]
+        put_flags(et, out, i, k)
+        out.L[i, 0], out.L[i, 1], out.L[i, 2] = et.lights.L[k, 0], et.lights.L[k, 1], et.lights.L[k, 2]
+        out.pdf_origin[i] = et.select[k] / (4 * np.pi * et.lights.rad[k] ** 2)
+        out.pdf_nee[i] = out.pdf_origin[i]
+
+
+light_hit_rows = _jit(_light_hit_rows)
+
+
+def _escape_rows(et, li, w, out):
+    """Emitters.at_escape: light li at infinity for directions w (towards the light)."""
+    for i in range(len(w)):
+        put_flags(et, out, i, li)
+        wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
+        out.n[i, 0], out.n[i, 1], out.n[i, 2] = wx, wy, wz
+        out.p[i, 0], out.p[i, 1], out.p[i, 2] = far_point(et, wx, wy, wz)
+        out.L[i, 0], out.L[i, 1], out.L[i, 2], pdf_w = emitter_escape(et, li, wx, wy, wz)
+        out.pdf_origin[i] = et.select[li] * pdf_w
+        out.pdf_nee[i] = out.pdf_origin[i]
+
+
+escape_rows = _jit(_escape_rows)
+
+
+def _intersect_rows(et, o, d, tmax, tmin, li, t):
+    for i in range(len(li)):
+        li[i], t[i] = sphere_lights_hit(et, o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2], tmax[i], tmin[i])
+
+
+intersect_rows = _jit(_intersect_rows)
