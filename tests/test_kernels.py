@@ -70,14 +70,12 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     for name, (mod, fn) in KERNELS.items():
         monkeypatch.setattr(mod, fn, spy(name, getattr(mod, fn)))
     monkeypatch.setattr(kernels, "lambert_sample", spy("sample", kernels.lambert_sample))
-    monkeypatch.setattr(kernels, "triangle_points", spy("points", kernels.triangle_points))
     monkeypatch.setattr(kernels, "surface_hits", spy("hits", kernels.surface_hits))
     monkeypatch.setattr(kernels, "extend", spy("extend", kernels.extend))
     monkeypatch.setattr(kernels, "joinable", spy("joinable", kernels.joinable))
     monkeypatch.setattr(kernels, "pinhole_rays", spy("rays", kernels.pinhole_rays))
     monkeypatch.setattr(kernels, "hit_triangles", spy("triangles", kernels.hit_triangles))
     monkeypatch.setattr(kernels, "facing_rays", spy("planes", kernels.facing_rays))
-    monkeypatch.setattr(kernels, "emission_directions", spy("emission", kernels.emission_directions))
     s = SCENES[scene]()
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
                               parallel="threads", technique_films=True, technique_max_length=4)
@@ -85,17 +83,15 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
     expected = {"pt": {"nee", "joinable", "rays", "sample", "extend"},
-                "lt": {"splat", "emitter_splat", "joinable", "sample", "points", "extend"},
-                "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "emitter_splat", "reverse", "points", "extend"}}[integrator]
+                "lt": {"splat", "emitter_splat", "joinable", "sample", "extend"},
+                "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "emitter_splat", "reverse", "extend"}}[integrator]
     expected.add("triangles")
-    if integrator != "pt":           # light paths start by kernel
-        expected.add("emission")
     if integrator != "lt":           # camera rays look for the light shapes they cross
         expected.add("planes")
     if scene != "smooth":            # the walk's hit kernel is for flat shading
         expected.add("hits")
     if scene == "sky":               # the emitter kernels are for scenes lit by triangles alone
-        expected -= {"nee", "points", "emission", "emitter_splat"}
+        expected -= {"nee", "emitter_splat"}
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0
@@ -133,23 +129,6 @@ def test_lambert_sample_matches_numpy():
     np.testing.assert_array_equal(a[1] == 0, b[1] == 0)
     np.testing.assert_array_equal(a[1], b[1])
     np.testing.assert_allclose(a[2], b[2], rtol=1e-6)
-
-
-@pytest.mark.parametrize("scene", ["cornell", "glowing"])
-def test_triangle_points_match_numpy(monkeypatch, scene):
-    """Emitters.sample_position with and without its kernel: the same emitter, point and
-    densities (the glowing box has 14 emissive triangles: the binary search's case)."""
-    prep = PreparedScene(SCENES[scene]())
-    em = prep.emitters
-    assert em.n_lights == 0 and (len(em.cdf) > 8) == (scene == "glowing")
-    u = uniform(np.random.default_rng(5), 20000, 3)
-    a = em.sample_position(u)
-    monkeypatch.setattr(kernels, "ENABLED", False)
-    b = em.sample_position(u)
-    assert len(np.unique(b.tri)) == len(em.cdf)
-    for name in ("p", "n", "L", "two_sided", "is_point", "pdf_origin", "pdf_nee", "tri", "camera_visible"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert a.plain and b.plain
 
 
 def test_film_sums_match_numpy(monkeypatch):
