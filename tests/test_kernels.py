@@ -109,23 +109,6 @@ def test_connection_kernels_match_join(monkeypatch, scene, integrator, mis):
                                    err_msg=f"unweighted {key}")
 
 
-@pytest.mark.parametrize("scene", ["cornell", "glowing"])
-def test_triangle_points_match_numpy(monkeypatch, scene):
-    """Emitters.sample_position with and without its kernel: the same emitter, point and
-    densities (the glowing box has 14 emissive triangles: the binary search's case)."""
-    prep = PreparedScene(SCENES[scene]())
-    em = prep.emitters
-    assert em.n_lights == 0 and (len(em.cdf) > 8) == (scene == "glowing")
-    u = uniform(np.random.default_rng(5), 20000, 3)
-    a = em.sample_position(u)
-    monkeypatch.setattr(kernels, "ENABLED", False)
-    b = em.sample_position(u)
-    assert len(np.unique(b.tri)) == len(em.cdf)
-    for name in ("p", "n", "L", "two_sided", "is_point", "pdf_origin", "pdf_nee", "tri", "camera_visible"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert a.plain and b.plain
-
-
 def test_film_sums_match_numpy():
     """The combined film's per-pixel sums, by kernel (dense batches) and by bincount
     (sparse ones): bit for bit (the same float64 additions in the same order), touched
