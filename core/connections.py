@@ -21,7 +21,9 @@ import numpy as np
 
 from .bsdfs import IMPORTANCE, RADIANCE
 from .bsdfs.dispatch import bsdf_eval_pdf, bsdf_pdf
-from .kernels import _jit, emitter_point, keep, mis, pinhole_land, rivals, shadow_between, splat_row
+from .emitters.dispatch import emitter_flags, emitter_sample_direct, emitter_terms
+from .emitters.select import pick_nee
+from .kernels import _jit, keep, mis, pinhole_land, rivals, shadow_between, spawn_step, splat_row
 
 Vertex = namedtuple("Vertex", "p ng ns wprev beta color pos mat tri")
 Mis = namedtuple("Mis", "fwd fwd_prev g_rev delta_prev v_prev s_prev has_s")
@@ -162,47 +164,79 @@ def _splat(y, idx, cam, crop, crop_w, area, mt, h, weighted, tri_bound, my, out)
 splat = _jit(_splat)
 
 
-def _nee_triangles(z, idx, u, em, pixel_of, mt, h, bpt, tri_bound, mz, out):
-    """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex
-    z (t-1) of paths idx joined to a point on an emitter chosen by power and uniform on it
-    (u, as Emitters.sample_direct draws it; em: the emissive triangles' table, cdf and
-    select); `bpt`: the camera-side rivals count too (path tracing: s = 0 alone)."""
+def _shadow_along(ox, oy, oz, nx, ny, nz, c, floor, w, m, out):
+    """Row m of a shadow-ray batch from a surface point o (moved off its surface as
+    shadow_between moves it) along unit direction w, as far as rays go (a light at
+    infinity)."""
+    e = spawn_step(ox, oy, oz, nx, ny, nz, c, floor)
+    out.ray_o[m, 0], out.ray_o[m, 1], out.ray_o[m, 2] = ox + nx * e, oy + ny * e, oz + nz * e
+    out.ray_d[m, 0], out.ray_d[m, 1], out.ray_d[m, 2] = w[0], w[1], w[2]
+    out.ray_t[m] = FAR
+
+
+shadow_along = _jit(_shadow_along, inline="always")
+FAR = np.float32(1e30)     # shadow rays towards lights at infinity
+
+
+def _light_point(et, k, x, u1, u2):
+    """A next-event point on emitter k from x (emitter_sample_direct) with its flags."""
+    px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = emitter_sample_direct(et, k, x[0], x[1], x[2], u1, u2)
+    kind, li, tri, two_sided, is_point, inf, delta_dir, _ = emitter_flags(et, k)
+    return (px, py, pz), (nx, ny, nz), (r, g, b), pdf_nee, pdf_pos, kind, li, tri, two_sided, is_point or delta_dir, inf
+
+
+light_point = _jit(_light_point, inline="always")
+
+
+def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
+    """Technique (1, t), t >= 2: camera vertex z (t-1) of paths idx joined to a point on
+    an emitter of any kind (core.emitters.dispatch), chosen and placed by u as
+    Emitters.sample_direct does; `bpt`: the camera-side rivals count too (path tracing:
+    s = 0 alone)."""
     m = 0
     for i in range(len(idx)):
         a, k = z.pos[i], idx[i]
         if pixel_of[k] < 0:
             continue
-        e, yx, yy, yz, pick = emitter_point(em.cdf, em.select, em.p0, em.e1, em.e2, em.area, u[i, 0], u[i, 1], u[i, 2])
-        w, d2 = unit_edge(z, a, (np.float64(yx), np.float64(yy), np.float64(yz)))
-        c_y = -(w[0] * em.ng[e, 0] + w[1] * em.ng[e, 1] + w[2] * em.ng[e, 2])
-        if not (pick > 0 and (em.two_sided[e] or c_y > 0)):
+        x = row(z.p, a)
+        e, prob = pick_nee(et, u[i, 0], x[0], x[1], x[2])
+        p, n, L, pdf_nee, pdf_pos, kind, li, tri, two_sided, delta, inf = light_point(et, e, x, u[i, 1], u[i, 2])
+        pick = prob * pdf_nee                     # how y was chosen (area; solid angle at infinity)
+        if not pick > 0:
             continue
+        if inf:                                   # the edge is the light's direction, G has no distance
+            w, d2 = (np.float64(n[0]), np.float64(n[1]), np.float64(n[2])), 1.0
+        else:
+            w, d2 = unit_edge(z, a, (np.float64(p[0]), np.float64(p[1]), np.float64(p[2])))
+        c_y = np.float32(-(w[0] * n[0] + w[1] * n[1] + w[2] * n[2]))
+        rad, emitted, pdf_y_to_z, cos_y = emitter_terms(et, kind, li, two_sided, c_y, np.float32(-w[0]),
+                                                        np.float32(-w[1]), np.float32(-w[2]))
         fr, fg, fb, pz_y, pz_c, cg_z, cs_z, _, _ = surface_end(z, a, k, mt, w, RADIANCE)
-        f = abs(cs_z) * abs(c_y) / pick / d2       # Le |cos y| |cos z| / (pick d²)
-        vr = z.beta[a, 0] * fr * em.L[e, 0] * f
-        vg = z.beta[a, 1] * fg * em.L[e, 1] * f
-        vb = z.beta[a, 2] * fb * em.L[e, 2] * f
+        f = abs(cs_z) * emitted / pick / d2
+        vr, vg, vb = z.beta[a, 0] * fr * L[0] * f, z.beta[a, 1] * fg * L[1] * f, z.beta[a, 2] * fb * L[2] * f
         if not max(vr, vg, vb) > 0:
             continue
-        pdf_y_to_z = (0.5 * abs(c_y) if em.two_sided[e] else max(c_y, 0.0)) / np.pi
-        # next-event and light-path densities of y agree for triangles
-        m_z = mis(pdf_y_to_z * abs(cg_z) / d2 / mz.fwd[k], h)
-        m_y = mis(pz_y * abs(c_y) / d2 / pick, h)
+        # the rival s = 2 starts the light path by power and area, not as next-event did
+        corr = et.select[e] * pdf_pos / pick
+        m_z = mis(pdf_y_to_z * abs(cg_z) / d2 / mz.fwd[k] * corr, h)
+        m_y = mis(pz_y * cos_y / d2 / pick, h) * (0.0 if delta else 1.0)
         sc = 0.0
         if bpt:
             m_zp = mis(pz_c * mz.g_rev[k] / mz.fwd_prev[k], h)
             sc = rivals(m_z, m_zp, mz.delta_prev[k], mz.v_prev[k], mz.s_prev[k], mz.has_s)
         put_value(out, m, i, vr, vg, vb, 1.0 / (1.0 + sc + m_y))
-        shadow_between(z.p[a, 0], z.p[a, 1], z.p[a, 2], z.ng[a, 0], z.ng[a, 1], z.ng[a, 2], np.float32(cg_z),
-                       tri_bound[z.tri[k]], yx, yy, yz, em.ng[e, 0], em.ng[e, 1], em.ng[e, 2], np.float32(c_y),
-                       tri_bound[em.tri_ids[e]], m, out.ray_o, out.ray_d, out.ray_t)
+        if inf:
+            shadow_along(z.p[a, 0], z.p[a, 1], z.p[a, 2], z.ng[a, 0], z.ng[a, 1], z.ng[a, 2], np.float32(cg_z),
+                         tri_bound[z.tri[k]], w, m, out)
+        else:
+            shadow_between(z.p[a, 0], z.p[a, 1], z.p[a, 2], z.ng[a, 0], z.ng[a, 1], z.ng[a, 2], np.float32(cg_z),
+                           tri_bound[z.tri[k]], p[0], p[1], p[2], n[0], n[1], n[2], c_y,
+                           tri_bound[tri] if tri >= 0 else np.float32(0.0), m, out.ray_o, out.ray_d, out.ray_t)
         m += 1
     return m
 
 
-nee_triangles = _jit(_nee_triangles)
-
-TriangleLights = namedtuple("TriangleLights", "cdf select p0 e1 e2 ng L two_sided area tri_ids")
+nee = _jit(_nee)
 
 
 def _reverse(w, wpos, prev, idx, delta_prev, mt, d2prev, g_rev_prev, g_rev, pdf_rev):

@@ -214,7 +214,7 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
             rec = take(light.light, idx)
         else:
             u = uniform(rng, len(idx), 3)
-            if scope != "lt" and _nee_kernel(scene):
+            if scope != "lt":
                 c = _fused_nee(scene, cam, t, idx, u, heuristic, scope)
                 if c is not False:
                     return c
@@ -410,7 +410,8 @@ def _shadow_test(e, scene, cam, light, keep):
     if e.s >= 2:
         tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.cg_y) <= 0, bound[at(light.tri, e.s - 1, e.idx[k])])
     else:
-        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.c_y) >= 0, bound[sub1(e.rec.tri)])
+        tri = sub1(e.rec.tri)        # -1: not on a triangle (no triangle's bound)
+        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.c_y) >= 0, np.where(tri >= 0, bound[tri], np.float32(0)))
     dirs, dist = shadow_segment(o, tgt)
     if e.any_inf:
         fin = ~e.inf_y[k]
@@ -571,23 +572,10 @@ def _fused_emitter_splat(scene, light, heuristic, weighted):
     return _fused_visible(scene, light, np.arange(n), m, out, own_pixels=True)
 
 
-def _nee_kernel(scene) -> bool:
-    """Next-event estimation can run as one kernel: every emitter is a triangle."""
-    em = scene.emitters
-    return not em.n_lights and em.tris is not None
-
-
-def _triangle_lights(scene):
-    em, tr = scene.emitters, scene.emitters.tris
-    return connections.TriangleLights(em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
-                                      tr.tri_ids)
-
-
 def _fused_nee(scene, cam, t, idx, u, heuristic, scope):
-    """Next-event estimation (s = 1, t >= 2) towards emissive triangles, the emitter point
-    included (u: its uniforms), by one kernel (core.connections.nee_triangles:
-    Emitters.sample_direct and join's formulas); False when the kernel cannot read the
-    camera vertices."""
+    """Next-event estimation (s = 1, t >= 2), the emitter point included (u: its
+    uniforms), by one kernel (core.connections.nee: Emitters.sample_direct and join's
+    formulas); False when the kernel cannot read the camera vertices."""
     bpt = scope == "bpt"
     if bpt and cam.g_rev is None:
         return False
@@ -596,8 +584,8 @@ def _fused_nee(scene, cam, t, idx, u, heuristic, scope):
         return False
     slots = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
     out = connections.outputs(len(idx))
-    m = connections.nee_triangles(z, idx, u, _triangle_lights(scene), cam.pixel, scene.table.compiled(),
-                                  kernels.HEURISTIC_CODE[heuristic], bpt, scene.tri_bound, slots, out)
+    m = connections.nee(z, idx, u, scene.emitters.table, cam.pixel, scene.table.compiled(),
+                        kernels.HEURISTIC_CODE[heuristic], bpt, scene.tri_bound, slots, out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
