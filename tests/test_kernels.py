@@ -1,8 +1,9 @@
 """The compiled connections (core.connections) compute what techniques.join, the general
 connection, computes for the same vertices: the same render with the connection kernels
 on and off agrees, image and per-technique films, in scenes that reach every kernel
-(flat and smooth normals, one- and two-sided emitters, glossy, glass, Principled and mixed
-materials, each MIS heuristic). The kernels work in float64 where join rounds to float32
+(flat and smooth normals, one- and two-sided emissive triangles, point, spot, sphere,
+sun and environment lights, glossy, glass, Principled and mixed materials, each MIS
+heuristic). The kernels work in float64 where join rounds to float32
 (the edge), so the renders differ in rounding only: the test allows 1e-5 of the image's
 maximum (a 0.1% error anywhere in a kernel fails). Other kernels are checked against the
 formulas they implement, written out here."""
@@ -18,7 +19,8 @@ from core import film, paths
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.sampling import uniform
-from core.scene import Environment, Glass, Glossy, Material, Mesh, Mix, PinholeCamera, Principled
+from core.scene import (Environment, Glass, Glossy, Material, Mesh, Mix, PinholeCamera, PointLight, Principled,
+                        SphereLight, SpotLight, SunLight)
 from core.sensors.pinhole import Pinhole
 
 from test_adjoint import smooth_sphere_scene
@@ -64,8 +66,20 @@ def _materials_box():
     return scene
 
 
+def _lamps_box():
+    """The Cornell box of mixed materials lit by every kind of light but triangles: a point,
+    a spot, a sphere light, a sun through the open front and a sun of zero angle."""
+    scene = _materials_box()
+    scene.lights = [PointLight((150, 450, 200), (4e4, 3e4, 2e4)),
+                    SpotLight((400, 500, 150), (0, -1, 0.3), np.radians(50), 0.2, intensity=(6e4, 6e4, 6e4)),
+                    SphereLight((280, 400, 350), 30.0, (40.0, 40.0, 30.0)),
+                    SunLight((0.3, 0.4, -1.0), (2.0, 2.0, 2.0), angle=np.radians(10)),
+                    SunLight((-0.2, 0.5, -1.0), (1.0, 1.0, 1.0))]
+    return scene
+
+
 SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box,
-          "sky": _sky_box, "materials": _materials_box}
+          "sky": _sky_box, "materials": _materials_box, "lamps": _lamps_box}
 CONNECTIONS = {"join": (techniques, "_fused_join"), "nee": (techniques, "_fused_nee"),
                "splat": (techniques, "_fused_splat"), "reverse": (paths, "_fused_reverse")}
 
@@ -97,8 +111,6 @@ def test_connection_kernels_match_join(monkeypatch, scene, integrator, mis):
             mp.setattr(mod, fn, lambda *a, **kw: False)       # the general code runs
         off = render(s, settings)
     expected = {"pt": {"nee"}, "lt": {"splat"}, "bpt": {"nee", "join", "splat", "reverse"}}[integrator]
-    if scene == "sky":               # next-event by kernel is for scenes lit by triangles alone
-        expected -= {"nee"}
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0
