@@ -172,54 +172,6 @@ def _pinhole_rays(pixel, u, crop_w, crop_x, crop_y, left, top, pw, ph, right, up
 pinhole_rays = _jit(_pinhole_rays)
 
 
-def _surface_hits(tri, u, v, prev_p, pdf_dir, beta, idx, p0, e1, e2, ng_tab, tri_mat, mat_color, depth,
-                  d2prev, pdf_fwd, mat_row, tri_row, length,
-                  out_idx, out_tri, out_mat, p, ng, wprev, cg, color, beta_h, bc):
-    """The walk's step from Embree's hits to stored vertices, for flat-shaded scenes
-    without textures (paths.random_walk does the same in numpy otherwise): for every ray
-    i that hit triangle tri[i], the hit point (from the barycentrics u, v, as
-    PreparedScene.surface: its error depends on the triangle, not on the ray's origin),
-    its normal, material and colour, the unit direction back to the previous vertex and
-    their squared distance, the cosine there and the forward area density; slot `depth`
-    of the per-path arrays (d2prev, pdf_fwd, mat_row, tri_row: rows of the subpath's
-    (V, N) arrays; length) is written for paths idx[i]; the results (path, triangle,
-    material and the (N, 3) rows) are compacted to the front. Returns the hit count."""
-    m = 0
-    for i in range(len(tri)):
-        t = tri[i]
-        if t < 0:
-            continue
-        k = idx[i]
-        px = p0[t, 0] + e1[t, 0] * u[i] + e2[t, 0] * v[i]
-        py = p0[t, 1] + e1[t, 1] * u[i] + e2[t, 1] * v[i]
-        pz = p0[t, 2] + e1[t, 2] * u[i] + e2[t, 2] * v[i]
-        sx, sy, sz = prev_p[i, 0] - px, prev_p[i, 1] - py, prev_p[i, 2] - pz
-        d2 = max(np.float64(sx * sx + sy * sy + sz * sz), 1e-30)
-        inv = np.float32(1.0) / np.sqrt(np.float32(d2))
-        wx, wy, wz = sx * inv, sy * inv, sz * inv
-        c = wx * ng_tab[t, 0] + wy * ng_tab[t, 1] + wz * ng_tab[t, 2]
-        mt = tri_mat[t]
-        d2prev[k] = d2
-        pdf_fwd[k] = pdf_dir[i] * np.float64(abs(c)) / d2
-        mat_row[k] = mt
-        tri_row[k] = t
-        length[k] = depth + 1
-        out_idx[m], out_tri[m], out_mat[m] = k, t, mt
-        p[m, 0], p[m, 1], p[m, 2] = px, py, pz
-        wprev[m, 0], wprev[m, 1], wprev[m, 2] = wx, wy, wz
-        cg[m] = c
-        for j in range(3):
-            ng[m, j] = ng_tab[t, j]
-            color[m, j] = mat_color[mt, j]
-            beta_h[m, j] = beta[i, j]
-            bc[m, j] = beta[i, j] * mat_color[mt, j]
-        m += 1
-    return m
-
-
-surface_hits = _jit(_surface_hits)
-
-
 def _survivors(weight, pdf, u, rr, alive):
     """Paths that go on after sampling a direction: a non-zero weight and density and, with
     Russian roulette (rr), u below the survival probability min(max weight, 1). Fills

@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import bsdfs, connections, kernels
+from . import bsdfs, connections, kernels, surfaces
 from .emitters import SPHERE, cos_at, emitted_cos, take
 from .geometry import columns, dot, dotc, full_vectors, offset_bound, put_rows, rows, scale, stack3, vectors, where3
-from .prepared import Surface
 from .sampling import uniform
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
@@ -361,9 +360,7 @@ class _Walk:
         self.tri_emits = em.tri_select > 0 if note else None
         if note:
             sub.emissive = {}
-        # flat-shaded scenes without textures or shading maps: hits to vertices by kernel
-        self.fused_hits = (not getattr(scene, "any_normals", True) and hasattr(scene, "mat_color")
-                           and not scene.any_shading_maps)
+        self.no_inf = np.zeros(sub.N, bool)
 
     def put(self, a, depth, idx, vals):
         """a[depth, idx] = vals, without numpy's slow row scatter."""
@@ -396,12 +393,12 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         found = _surface_vertices(walk, rays, depth, tri, u, v, hit)
         if found is None:
             break
-        s, m, rays, wprev, cos_wg = found
+        s, m, rays = found
         if depth + 1 >= max_vertices:
             # the last vertex is not sampled: delta there means "no non-delta lobe"
             walk.put(sub.delta, depth, rays.idx, bsdfs.is_delta(m))
             break
-        rays = _scatter(walk, rays, depth, s, m, wprev, cos_wg)
+        rays = _scatter(walk, rays, depth, s, m)
         depth += 1
 
 
@@ -442,74 +439,45 @@ def _store_escapes(walk, rays, depth, e):
 def _surface_vertices(walk, rays, depth, tri, u, v, hit):
     """Store vertex `depth` of the paths whose rays hit a surface: the point from its
     barycentrics (o + t d would carry the rounding of a far origin, a distant camera;
-    the triangle's own point only the triangle's), its normals, material and colour,
-    the link back to the previous vertex and the forward area density. Returns the
-    Surface, its BSDF parameters, the rays of those paths, the unit directions back and
-    their cosines with ng, ns; None when no ray hit."""
-    scene, sub = walk.scene, walk.sub
-    if walk.fused_hits and not (depth == 1 and sub.inf0.any()):
-        found = _fused_surface_vertices(walk, rays, depth, tri, u, v, hit)
-        if found is None:
-            return None
-        s, rays, wprev, cg, bc = found
-        cs = cg
-    else:
-        if not hit.all():
-            h = np.flatnonzero(hit)
-            rays, tri, u, v = rays.take(h), tri[h], u[h], v[h]
-        if not len(rays.idx):
-            return None
-        idx = rays.idx
-        s = scene.surface(tri, u, v)
-        wprev, d2 = _link(rays.prev_p, s.p, rays.d, sub.inf0[idx] if depth == 1 and sub.inf0.any() else None)
-        walk.put(sub.d2prev, depth, idx, d2)
-        cg = dot(wprev, s.ng)          # cosines of the arriving direction, kept for connections
-        cs = cg if s.ns is s.ng else dot(wprev, s.ns)
-        walk.put(sub.pdf_fwd, depth, idx, rays.pdf_dir * np.abs(cg) / d2)
-        walk.put(sub.mat, depth, idx, s.mat)
-        walk.put(sub.tri, depth, idx, s.tri)       # light_id stays -1 (as Subpath made it): a surface vertex
-        sub.length[idx] = depth + 1
-        bc = None
-    if walk.tri_emits is not None:
-        sub.emissive[depth] = rays.idx[np.take(walk.tri_emits, s.tri)]
-    m = scene.bsdf_params(s.mat, s.color)      # s.color: textures and vertex colours
-    sub.store(depth, rays.idx, p=s.p, ng=s.ng, ns=s.ns, wprev=wprev, beta=rays.beta, color=m.color,
-              cg=cg, cs=cs, bc=rays.beta * m.color if bc is None else bc)
-    return s, m, rays, wprev, (cg, cs)
-
-
-def _fused_surface_vertices(walk, rays, depth, tri, u, v, hit):
-    """_surface_vertices' steps for flat, untextured scenes in one pass (core.kernels)."""
+    the triangle's own point only the triangle's), its normals, material and shading
+    colour, the link back to the previous vertex and the forward area density, by one
+    kernel (core.surfaces.surface_hits). Returns the hits (core.surfaces.Hits), their
+    BSDF parameters and the rays of those paths; None when no ray hit."""
     scene, sub = walk.scene, walk.sub
     n = len(tri) if hit.all() else int(np.count_nonzero(hit))
     if not n:
         return None
-    hit_idx, hit_tri, hit_mat, cg = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), np.empty(n, np.float32)
-    p, ng, wprev, color, beta_h, bc = (vectors(n) for _ in range(6))
-    kernels.surface_hits(tri, u, v, rays.prev_p, rays.pdf_dir, rays.beta, rays.idx, scene.p0, scene.e1, scene.e2,
-                         scene.ng, scene.tri_mat, scene.mat_color,
-                         depth, sub.d2prev[depth], sub.pdf_fwd[depth], sub.mat[depth], sub.tri[depth], sub.length,
-                         hit_idx, hit_tri, hit_mat, p, ng, wprev, cg, color, beta_h, bc)
+    inf_prev = sub.inf0[rays.idx] if depth == 1 else walk.no_inf[:len(rays.idx)]
+    r = surfaces.Rays(rays.idx, rays.d, rays.prev_p, rays.pdf_dir, rays.beta, inf_prev)
+    slot = surfaces.Slot(depth, sub.d2prev[depth], sub.pdf_fwd[depth], sub.mat[depth], sub.tri[depth], sub.length)
+    h = surfaces.hits_out(n)
+    surfaces.surface_hits(scene.geometry, tri, u, v, r, slot, h)
+    if walk.tri_emits is not None:
+        sub.emissive[depth] = h.idx[np.take(walk.tri_emits, h.tri)]
+    m = scene.bsdf_params(h.mat, h.color)
+    sub.store(depth, h.idx, p=h.p, ng=h.ng, ns=h.ng if sub.flat_normals else h.ns, wprev=h.wprev, beta=h.beta,
+              color=h.color, cg=h.cg, cs=h.cg if sub.flat_normals else h.cs, bc=h.bc)
     # the rays' other fields are not read again: the next rays are made from the vertices
-    rays = _Rays(hit_idx, None, None, beta_h, None, None)
-    return Surface(hit_tri, p, ng, ng, hit_mat, color), rays, wprev, cg, bc
+    return h, m, _Rays(h.idx, None, None, h.beta, None, None)
 
 
-def _scatter(walk, rays, depth, s, m, wg, cos_wg):
+def _scatter(walk, rays, depth, s, m):
     """Sample the BSDF at vertex `depth` (with Veach's adjoint factor on light walks),
     apply Russian roulette and make the rays of the surviving paths."""
     sub, idx = walk.sub, rays.idx
     rnd = uniform(walk.rng, len(idx), 4)
-    ws, weight, pdf, delta = bsdfs.sample(m, wg, s.ns, s.ng, rnd[:, :3], walk.mode, cos_wg)
+    flat = sub.flat_normals
+    wg, ns = s.wprev, s.ng if flat else s.ns
+    ws, weight, pdf, delta = bsdfs.sample(m, wg, ns, s.ng, rnd[:, :3], walk.mode, (s.cg, s.cg if flat else s.cs))
     walk.put(sub.delta, depth, idx, delta)       # a sampled vertex: the flag of the lobe it sampled
     if walk.mode == bsdfs.IMPORTANCE:
-        if s.ns is s.ng:           # the adjoint factor is 1, or 0 where a cosine is
-            flat = (cos_wg[0] == 0) | (dot(ws, s.ng) == 0)
+        if flat:                   # the adjoint factor is 1, or 0 where a cosine is
+            flat = (s.cg == 0) | (dot(ws, s.ng) == 0)
             if flat.any():
                 weight = np.copy(weight)
                 weight[np.flatnonzero(flat)] = 0
         else:
-            weight = scale(weight, _adjoint_correction(wg, ws, s.ns, s.ng))
+            weight = scale(weight, _adjoint_correction(wg, ws, ns, s.ng))
     rr = depth >= walk.rr_start
     alive = np.empty(len(idx), bool)
     n = kernels.survivors(weight, pdf, rnd[:, 3], rr, alive)

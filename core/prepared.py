@@ -7,11 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import bsdfs
+from . import bsdfs, surfaces
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import columns, dot, offset_bound, put_rows, rows, scale, spawn, vectors, where3
+from .geometry import columns, dot, offset_bound, spawn, vectors
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
@@ -57,23 +57,6 @@ def _texture_array(tex):
     px = px.astype(np.float32) / 255.0 if px.dtype == np.uint8 else px.astype(np.float32)
     px = px[..., :3]
     return np.ascontiguousarray(srgb_to_linear(np.clip(px, 0, None)) if tex.srgb else px)
-
-
-def bilinear(img, uv):
-    """Bilinear lookup with REPEAT wrapping; texel centres at ((i + 0.5)/W, (j + 0.5)/H),
-    row 0 at v = 0. Returns a column-major batch (one channel at a time)."""
-    h, w = img.shape[:2]
-    x = uv[:, 0].astype(np.float64) * w - 0.5
-    y = uv[:, 1].astype(np.float64) * h - 0.5
-    x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = x - x0, y - y0
-    x0, y0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
-    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
-    out = vectors(len(uv))
-    for k in range(3):
-        ch = img[..., k]
-        out[:, k] = (ch[y0, x0] * (1 - fx) + ch[y0, x1] * fx) * (1 - fy) + (ch[y1, x0] * (1 - fx) + ch[y1, x1] * fx) * fy
-    return out
 
 
 class _Table:
@@ -271,6 +254,7 @@ class PreparedScene:
         self.tri_col = cat(lists.cols, (0, 3, 3), np.float32)
         self.tri_has_col = cat(lists.has_col, (0,), bool)
         self._material_tables(materials)
+        self.geometry = surfaces.geometry(self)
         lo, hi = self._bounds(tri, analytic, scene.camera)
         self._emitters_camera_accel(scene, tri, bad, analytic, shape_visible, lo, hi, t_start)
 
@@ -371,61 +355,21 @@ class PreparedScene:
         self.build_seconds = time.perf_counter() - t_start
 
     # ------------------------------------------------------------------ surface lookup
-    def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray, p=None) -> Surface:
-        """Surface points of triangles tri at barycentrics (u, v); `p`: the positions when
-        the caller has them (else surface_points)."""
-        if p is None:
-            p = self.surface_points(tri, u, v)
-        ng = rows(self.ng, tri)
-        ns = ng
-        smooth = self.has_normals[tri] if self.any_normals else None
-        if smooth is not None and smooth.any():
-            i = np.nonzero(smooth)[0]
-            t = tri[i]
-            w0 = (1 - u[i] - v[i])[:, None]
-            n0, n1, n2 = (rows(c, t) for c in self._vn_corner)
-            n = w0 * n0 + u[i, None] * n1 + v[i, None] * n2
-            ln = np.sqrt(dot(n, n))
-            ngi = rows(ng, i)
-            n = where3(ln > 0, n / np.where(ln > 0, ln, 1)[:, None], ngi)
-            # keep the shading normal in the geometric hemisphere (winding defines outside)
-            n = where3(dot(n, ngi) < 0, -n, n)
-            ns = np.copy(ng)
-            put_rows(ns, i, n)
-        mat = self.tri_mat[tri]
-        return Surface(tri, p.astype(np.float32, copy=False), ng, ns.astype(np.float32, copy=False), mat,
-                       self.shading_color(tri, mat, u, v))
+    def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> Surface:
+        """Surface points of triangles tri at barycentrics (u, v) (core.surfaces)."""
+        n = len(tri)
+        p, ng, ns, color = vectors(n), vectors(n), vectors(n), vectors(n)
+        mat = np.empty(n, np.int32)
+        tri = np.asarray(tri, np.intp)
+        surfaces.surface_rows(self.geometry, tri, np.asarray(u, np.float32), np.asarray(v, np.float32), p, ng, ns, mat,
+                              color)
+        return Surface(tri, p, ng, ns, mat, color)
 
     def surface_points(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Points of triangles tri at barycentrics (u, v), float32 (kernels.surface_hits
-        computes them alike)."""
-        return rows(self.p0, tri) + scale(rows(self.e1, tri), u) + scale(rows(self.e2, tri), v)
-
-    @property
-    def any_shading_maps(self) -> bool:
-        """Some material uses a texture or vertex colours."""
-        return bool((self.mat_texture >= 0).any() or self.mat_vcol.any())
-
-    def shading_color(self, tri, mat, u, v) -> np.ndarray:
-        """Per-hit colour: the material's, times its texture at the interpolated UV, times
-        the interpolated vertex colour (for materials that use them)."""
-        color = rows(self.mat_color, mat)
-        if not self.any_shading_maps:
-            return color
-        tex = self.mat_texture[mat]
-        vcol = self.mat_vcol[mat] & self.tri_has_col[tri]
-        if not ((tex >= 0).any() or vcol.any()):
-            return color
-        color = np.copy(color)
-        w = np.stack([1 - u - v, u, v], 1).astype(np.float32)
-        for k in np.unique(tex[tex >= 0]):
-            i = np.nonzero(tex == k)[0]
-            uv = np.einsum("ij,ijk->ik", w[i], self.tri_uv[tri[i]])
-            color[i] *= bilinear(self.textures[k], uv)
-        if vcol.any():
-            i = np.nonzero(vcol)[0]
-            color[i] *= np.einsum("ij,ijk->ik", w[i], self.tri_col[tri[i]])
-        return color
+        """Points of triangles tri at barycentrics (u, v), float32 (as the walk's hits)."""
+        p = vectors(len(tri))
+        surfaces.point_rows(self.geometry, np.asarray(tri, np.intp), u, v, p)
+        return p
 
     def connectable(self, mat: np.ndarray) -> np.ndarray:
         """Vertices whose material has a non-delta part (a connection can end there)."""

@@ -40,11 +40,28 @@ import pytest
 
 from core import bsdfs
 from core.canonical import box_walls, quads, uv_sphere
-from core.prepared import PreparedScene, bilinear
+from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.scene import (Diffuse, Glass, Glossy, Material, Mesh, Mirror, Mix, OrthographicCamera, PinholeCamera,
                         Principled, RectLight, RoughGlass, Scene, SunLight, Texture)
 from stat_utils import assert_agree, mean_bound, runs
+
+
+def bilinear(img, uv):
+    """The texture lookup the core implements (core.surfaces), written out: bilinear with
+    REPEAT wrapping, texel centres at ((i + 0.5)/W, (j + 0.5)/H), row 0 at v = 0."""
+    h, w = img.shape[:2]
+    x = uv[:, 0].astype(np.float64) * w - 0.5
+    y = uv[:, 1].astype(np.float64) * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = x - x0, y - y0
+    x0, y0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
+    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
+    out = np.zeros((len(uv), 3), np.float32)
+    for k in range(3):
+        ch = img[..., k]
+        out[:, k] = (ch[y0, x0] * (1 - fx) + ch[y0, x1] * fx) * (1 - fy) + (ch[y1, x0] * (1 - fx) + ch[y1, x1] * fx) * fy
+    return out
 
 SEEDS = range(16)
 # image-mean comparisons in this file: 10 materials x 2, 7 unweighted films, 2 x 2 textured

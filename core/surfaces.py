@@ -1,0 +1,214 @@
+"""Surface points, compiled: where a ray's hit lies, its normals, material and shading
+colour, and the walk's step that turns Embree's hits into stored vertices.
+
+The geometry is one record (Geometry, built once per PreparedScene): per triangle its
+corner p0 and edges e1, e2 (float32: the point from its barycentrics carries the
+triangle's rounding, not the ray origin's), unit normal, vertex normals where the mesh is
+smooth, UVs and vertex colours; per material its colour, texture (-1: none) and whether it
+reads vertex colours; the textures packed into one array of texels (linear RGB, rows from
+v = 0, each at tex_start with its width and height).
+
+    surface_point(g, t, u, v) -> (p, ng, ns, mat, color)
+        p, ng, ns: 3-tuples of float32 (ns the interpolated vertex normal, normalised and
+        turned into ng's hemisphere; ng where the triangle is flat), color: float32 RGB
+        (the material's x its texture at the interpolated UV, bilinear with REPEAT wrap
+        and texel centres at (i + 0.5) / W, x the interpolated vertex colour)."""
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+from .kernels import _jit
+
+Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_texture mat_vcol tri_uv tri_col "
+                                  "tri_has_col tex_texels tex_start tex_w tex_h")
+
+
+def geometry(prep) -> Geometry:
+    """The Geometry record of a PreparedScene."""
+    texels, start, w, h = [np.zeros(0, np.float32)], [], [], []
+    at = 0
+    for img in prep.textures:
+        start.append(at)
+        h.append(img.shape[0])
+        w.append(img.shape[1])
+        texels.append(np.ascontiguousarray(img, np.float32).reshape(-1))
+        at += img.size
+    i64 = lambda a: np.array(a, np.int64)
+    return Geometry(prep.p0, prep.e1, prep.e2, prep.ng, np.ascontiguousarray(prep.has_normals, bool),
+                    np.ascontiguousarray(prep.vn, np.float32), np.ascontiguousarray(prep.tri_mat, np.int32),
+                    prep.mat_color, prep.mat_texture, prep.mat_vcol, np.ascontiguousarray(prep.tri_uv, np.float32),
+                    np.ascontiguousarray(prep.tri_col, np.float32), np.ascontiguousarray(prep.tri_has_col, bool),
+                    np.concatenate(texels), i64(start), i64(w), i64(h))
+
+
+def _texel(g, k, x, y, c):
+    return np.float64(g.tex_texels[g.tex_start[k] + (y * g.tex_w[k] + x) * 3 + c])
+
+
+texel = _jit(_texel, inline="always")
+
+
+def _lerp2(g, k, x0, y0, x1, y1, fx, fy, c):
+    return ((texel(g, k, x0, y0, c) * (1 - fx) + texel(g, k, x1, y0, c) * fx) * (1 - fy)
+            + (texel(g, k, x0, y1, c) * (1 - fx) + texel(g, k, x1, y1, c) * fx) * fy)
+
+
+lerp2 = _jit(_lerp2, inline="always")
+
+
+def _bilinear(g, k, su, sv):
+    """Texture k at (su, sv): bilinear, REPEAT wrapping, texel centres at (i + 0.5) / W."""
+    w, h = g.tex_w[k], g.tex_h[k]
+    x = np.float64(su) * w - 0.5
+    y = np.float64(sv) * h - 0.5
+    fx0, fy0 = np.floor(x), np.floor(y)
+    fx, fy = x - fx0, y - fy0
+    x0, y0 = np.int64(fx0) % w, np.int64(fy0) % h
+    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
+    return (lerp2(g, k, x0, y0, x1, y1, fx, fy, 0), lerp2(g, k, x0, y0, x1, y1, fx, fy, 1),
+            lerp2(g, k, x0, y0, x1, y1, fx, fy, 2))
+
+
+bilinear = _jit(_bilinear)
+
+
+def _shading_normal(g, t, u, v, ng):
+    """The interpolated vertex normal of smooth triangle t, unit, in ng's hemisphere (the
+    winding defines outside); ng where it vanishes."""
+    w0 = np.float32(1.0) - u - v
+    vn = g.vn
+    n = (w0 * vn[t, 0, 0] + u * vn[t, 1, 0] + v * vn[t, 2, 0], w0 * vn[t, 0, 1] + u * vn[t, 1, 1] + v * vn[t, 2, 1],
+         w0 * vn[t, 0, 2] + u * vn[t, 1, 2] + v * vn[t, 2, 2])
+    ln = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    if not ln > 0:
+        return ng
+    s = np.float32(1.0) / ln
+    if (n[0] * ng[0] + n[1] * ng[1] + n[2] * ng[2]) < 0:
+        s = -s
+    return (n[0] * s, n[1] * s, n[2] * s)
+
+
+shading_normal = _jit(_shading_normal, inline="always")
+
+
+def _shading_color(g, t, mat, u, v):
+    """The material's colour x its texture x the vertex colour, at barycentrics (u, v)."""
+    r, gg, b = g.mat_color[mat, 0], g.mat_color[mat, 1], g.mat_color[mat, 2]
+    k = g.mat_texture[mat]
+    vcol = g.mat_vcol[mat] and g.tri_has_col[t]
+    if k < 0 and not vcol:
+        return r, gg, b
+    w0 = np.float32(1.0) - u - v
+    if k >= 0:
+        su = w0 * g.tri_uv[t, 0, 0] + u * g.tri_uv[t, 1, 0] + v * g.tri_uv[t, 2, 0]
+        sv = w0 * g.tri_uv[t, 0, 1] + u * g.tri_uv[t, 1, 1] + v * g.tri_uv[t, 2, 1]
+        tr, tg, tb = bilinear(g, k, su, sv)
+        r, gg, b = np.float32(r * tr), np.float32(gg * tg), np.float32(b * tb)
+    if vcol:
+        r = r * (w0 * g.tri_col[t, 0, 0] + u * g.tri_col[t, 1, 0] + v * g.tri_col[t, 2, 0])
+        gg = gg * (w0 * g.tri_col[t, 0, 1] + u * g.tri_col[t, 1, 1] + v * g.tri_col[t, 2, 1])
+        b = b * (w0 * g.tri_col[t, 0, 2] + u * g.tri_col[t, 1, 2] + v * g.tri_col[t, 2, 2])
+    return r, gg, b
+
+
+shading_color = _jit(_shading_color, inline="always")
+
+
+def _surface_point(g, t, u, v):
+    px = g.p0[t, 0] + g.e1[t, 0] * u + g.e2[t, 0] * v
+    py = g.p0[t, 1] + g.e1[t, 1] * u + g.e2[t, 1] * v
+    pz = g.p0[t, 2] + g.e1[t, 2] * u + g.e2[t, 2] * v
+    ng = (g.ng[t, 0], g.ng[t, 1], g.ng[t, 2])
+    ns = shading_normal(g, t, u, v, ng) if g.smooth[t] else ng
+    mat = g.tri_mat[t]
+    return (px, py, pz), ng, ns, mat, shading_color(g, t, mat, u, v)
+
+
+surface_point = _jit(_surface_point, inline="always")
+
+
+def _point_rows(g, tri, u, v, p):
+    """surface_point's positions for a batch (the lights' crossing points)."""
+    for i in range(len(tri)):
+        t = tri[i]
+        for c in range(3):
+            p[i, c] = g.p0[t, c] + g.e1[t, c] * u[i] + g.e2[t, c] * v[i]
+
+
+point_rows = _jit(_point_rows)
+
+
+def _surface_rows(g, tri, u, v, p, ng, ns, mat, color):
+    """surface_point for a batch."""
+    for i in range(len(tri)):
+        q, n_g, n_s, mat[i], col = surface_point(g, tri[i], u[i], v[i])
+        for c in range(3):
+            p[i, c], ng[i, c], ns[i, c], color[i, c] = q[c], n_g[c], n_s[c], col[c]
+
+
+surface_rows = _jit(_surface_rows)
+
+# What the walk's step reads of its rays and writes: the rays (path, direction, the
+# vertex they left, its density, the throughput and whether that vertex is at infinity),
+# the subpath's slot `depth` (per-path rows of its (V, N) arrays and the lengths), and the
+# hits, compacted to the front.
+Rays = namedtuple("Rays", "idx d prev_p pdf_dir beta inf_prev")
+Slot = namedtuple("Slot", "depth d2prev pdf_fwd mat tri length")
+Hits = namedtuple("Hits", "idx tri mat p ng ns wprev cg cs color beta bc")
+
+
+def hits_out(n: int) -> Hits:
+    vec = lambda: np.empty((n, 3), np.float32, order="F")
+    return Hits(np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), vec(), vec(), vec(), vec(),
+                np.empty(n, np.float32), np.empty(n, np.float32), vec(), vec(), vec())
+
+
+def _link_back(rays, i, p):
+    """The unit direction from hit point p back to ray i's vertex and their squared
+    distance (float32 arithmetic, the distance in float64); a vertex at infinity: -d, 1."""
+    if rays.inf_prev[i]:
+        return -rays.d[i, 0], -rays.d[i, 1], -rays.d[i, 2], 1.0
+    sx, sy, sz = rays.prev_p[i, 0] - p[0], rays.prev_p[i, 1] - p[1], rays.prev_p[i, 2] - p[2]
+    d2 = max(np.float64(sx * sx + sy * sy + sz * sz), 1e-30)
+    inv = np.float32(1.0) / np.sqrt(np.float32(d2))
+    return sx * inv, sy * inv, sz * inv, d2
+
+
+link_back = _jit(_link_back, inline="always")
+
+
+def _surface_hits(g, tri, u, v, rays, slot, out):
+    """The walk's step from Embree's hits to stored vertices: for every ray i that hit
+    triangle tri[i], the surface point, the link back to the previous vertex, the cosines
+    of that direction with ng and ns and the forward area density; slot `depth` of the
+    subpath is written for path rays.idx[i]. Returns the hit count."""
+    m = 0
+    for i in range(len(tri)):
+        t = tri[i]
+        if t < 0:
+            continue
+        k = rays.idx[i]
+        p, ng, ns, mat, color = surface_point(g, t, u[i], v[i])
+        wx, wy, wz, d2 = link_back(rays, i, p)
+        cg = wx * ng[0] + wy * ng[1] + wz * ng[2]
+        slot.d2prev[k] = d2
+        slot.pdf_fwd[k] = rays.pdf_dir[i] * np.float64(abs(cg)) / d2
+        slot.mat[k] = mat
+        slot.tri[k] = t
+        slot.length[k] = slot.depth + 1
+        out.idx[m], out.tri[m], out.mat[m] = k, t, mat
+        out.cg[m] = cg
+        out.cs[m] = wx * ns[0] + wy * ns[1] + wz * ns[2]
+        w = (wx, wy, wz)
+        for c in range(3):
+            out.p[m, c], out.ng[m, c], out.ns[m, c], out.wprev[m, c] = p[c], ng[c], ns[c], w[c]
+            out.color[m, c] = color[c]
+            out.beta[m, c] = rays.beta[i, c]
+            out.bc[m, c] = rays.beta[i, c] * color[c]
+        m += 1
+    return m
+
+
+surface_hits = _jit(_surface_hits)
