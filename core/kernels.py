@@ -15,6 +15,8 @@ zero gives inf or NaN, as in numpy, and the film drops non-finite samples) and a
 on disk after their first compilation."""
 from __future__ import annotations
 
+import glob
+import hashlib
 import os
 
 import numpy as np
@@ -31,6 +33,33 @@ ENABLED = numba is not None
 HEURISTIC_CODE = {"balance": 0, "power": 1, "uniform": 2}
 
 
+def _sources_stamp() -> str:
+    """Hash of the files of compiled code that other files' compiled code calls (this one
+    and core/bsdfs/*.py)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for path in [os.path.join(here, "kernels.py")] + sorted(glob.glob(os.path.join(here, "bsdfs", "*.py"))):
+        with open(path, "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()
+
+
+_STAMP = None
+
+
+def _stamp_cache(disp):
+    """Make the disk cache of `disp` stale whenever any file of _sources_stamp changes:
+    numba judges a cached function by its own file only, but its machine code holds the
+    compiled functions it calls from other files, which would otherwise stay old."""
+    global _STAMP
+    cache_file = getattr(getattr(disp, "_cache", None), "_cache_file", None)
+    if cache_file is None or not hasattr(cache_file, "_source_stamp"):
+        return      # another numba's internals: caches are then per file, as numba has them
+    if _STAMP is None:
+        _STAMP = _sources_stamp()
+    cache_file._source_stamp = (cache_file._source_stamp, _STAMP)
+
+
 def njit(fn=None, **options):
     """numba.njit with the project's options (no GIL, IEEE arithmetic, cached on disk),
     whatever DUALITY_JIT says: for code that has no numpy twin (core.bsdfs). Usable as
@@ -39,9 +68,11 @@ def njit(fn=None, **options):
         return lambda f: njit(f, **options)
     import numba as nb
     try:
-        return nb.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+        disp = nb.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
     except RuntimeError:       # no writable cache folder: compile in each process instead
         return nb.njit(nogil=True, error_model="numpy", **options)(fn)
+    _stamp_cache(disp)
+    return disp
 
 
 def _jit(fn, **options):

@@ -14,7 +14,6 @@ from core import kernels
 from core.canonical import cornell_box, quads
 from core.integrators import techniques
 from core import film, paths
-from core.bsdfs import diffuse
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.sampling import uniform
@@ -69,7 +68,6 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
 
     for name, (mod, fn) in KERNELS.items():
         monkeypatch.setattr(mod, fn, spy(name, getattr(mod, fn)))
-    monkeypatch.setattr(kernels, "lambert_sample", spy("sample", kernels.lambert_sample))
     monkeypatch.setattr(kernels, "triangle_points", spy("points", kernels.triangle_points))
     monkeypatch.setattr(kernels, "surface_hits", spy("hits", kernels.surface_hits))
     monkeypatch.setattr(kernels, "extend", spy("extend", kernels.extend))
@@ -84,9 +82,9 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
     on = render(s, settings)
     monkeypatch.setattr(kernels, "ENABLED", False)
     off = render(s, settings)
-    expected = {"pt": {"nee", "joinable", "rays", "sample", "extend"},
-                "lt": {"splat", "emitter_splat", "joinable", "sample", "points", "extend"},
-                "bpt": {"nee", "joinable", "rays", "sample", "join", "splat", "emitter_splat", "reverse", "points", "extend"}}[integrator]
+    expected = {"pt": {"nee", "joinable", "rays", "extend"},
+                "lt": {"splat", "emitter_splat", "joinable", "points", "extend"},
+                "bpt": {"nee", "joinable", "rays", "join", "splat", "emitter_splat", "reverse", "points", "extend"}}[integrator]
     expected.add("triangles")
     if integrator != "pt":           # light paths start by kernel
         expected.add("emission")
@@ -104,35 +102,6 @@ def test_kernels_match_numpy(monkeypatch, scene, integrator, mis):
         np.testing.assert_allclose(on.techniques[key], off.techniques[key], rtol=0, atol=1e-6 * scale, err_msg=str(key))
         np.testing.assert_allclose(on.unweighted[key], off.unweighted[key], rtol=0, atol=1e-6 * max(scale, float(off.unweighted[key].max())),
                                    err_msg=f"unweighted {key}")
-
-
-def test_lambert_sample_matches_numpy():
-    """bsdfs.diffuse.sample with and without its kernel, on random frames and both sides."""
-    rng = np.random.default_rng(7)
-    n = 4096
-    ng = rng.normal(size=(n, 3)).astype(np.float32)
-    ng /= np.linalg.norm(ng, axis=1, keepdims=True)
-    ns = ng + 0.3 * rng.normal(size=(n, 3)).astype(np.float32)
-    ns /= np.linalg.norm(ns, axis=1, keepdims=True)
-    wg = rng.normal(size=(n, 3)).astype(np.float32)
-    wg /= np.linalg.norm(wg, axis=1, keepdims=True)
-    u = rng.random((n, 3), dtype=np.float32)
-
-    class M:
-        color = np.asfortranarray(rng.random((n, 3), dtype=np.float32))
-
-    a = diffuse.sample(np.asfortranarray(wg), np.asfortranarray(ns), np.asfortranarray(ng), M, u, 0)
-    saved, kernels.ENABLED = kernels.ENABLED, False
-    try:
-        b = diffuse.sample(np.asfortranarray(wg), np.asfortranarray(ns), np.asfortranarray(ng), M, u, 0)
-    finally:
-        kernels.ENABLED = saved
-    np.testing.assert_allclose(a[0], b[0], atol=1e-7)
-    # the weight is zero exactly where a sample falls below the surface
-    assert 0.05 < (b[1][:, 0] == 0).mean() < 0.95
-    np.testing.assert_array_equal(a[1] == 0, b[1] == 0)
-    np.testing.assert_array_equal(a[1], b[1])
-    np.testing.assert_allclose(a[2], b[2], rtol=1e-6)
 
 
 @pytest.mark.parametrize("scene", ["cornell", "glowing"])
