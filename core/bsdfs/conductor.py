@@ -33,7 +33,7 @@ from ..kernels import njit
 from . import IMPORTANCE
 from . import microfacet as mf
 from .albedo import metal_scale
-from .vec import dot, f32, scale, side_frame, to_local, to_world
+from .vec import dot, f32, runtime, scale, side_frame, to_local, to_world
 
 
 @njit
@@ -44,7 +44,7 @@ def _valid(wg, ws, ng, side, n):
 @njit
 def f_pdf(c, alpha, ms, E, Eavg, wo, wi, mode):
     """f (RGB) and the density of local wi given wo."""
-    pdf, base, woh = mf.reflection(wo, wi, alpha * alpha, False)
+    pdf, base, woh = mf.reflection(wo, wi, alpha * alpha, runtime(False))
     f = scale(mf.schlick(c, woh), base)
     if ms:
         k = metal_scale(E, Eavg, c, math.sqrt(alpha), wi[2] if mode == IMPORTANCE else wo[2])
@@ -70,7 +70,7 @@ def sample(c, alpha, ms, E, Eavg, wg, ns, ng, u0, u1, mode):
 @njit
 def pdf(alpha, wg, ws, ns, ng):
     side, n, t, b = side_frame(wg, ns, ng)
-    return mf.reflection(to_local(wg, t, b, n), to_local(ws, t, b, n), alpha * alpha, False)[0]
+    return mf.reflection(to_local(wg, t, b, n), to_local(ws, t, b, n), alpha * alpha, runtime(False))[0]
 
 
 @njit

@@ -24,7 +24,7 @@ over one point; lobe_f_pdf and lobe_sample serve the Principled BSDF's glass lob
 from ..kernels import njit
 from . import IMPORTANCE
 from . import microfacet as mf
-from .vec import dot, f32, scale, side_frame, to_local, to_world
+from .vec import dot, f32, runtime, scale, side_frame, to_local, to_world
 
 
 @njit
@@ -37,7 +37,7 @@ def _setup(ior, wg, ns, ng):
 def lobe_f_pdf(wo, wi, eta_g, eta_s, a2, tonly, mode):
     """(untinted f, pdf) of the pair in the local frame of wo's side."""
     if wi[2] > 0:
-        pdf_r, f_r, woh = mf.reflection(wo, wi, a2, False)
+        pdf_r, f_r, woh = mf.reflection(wo, wi, a2, runtime(False))
         F = 0.0 if tonly else mf.fresnel(woh, eta_g, eta_s)[0]
         return F * f_r, F * pdf_r
     pdf_t, base_t, F_t = mf.refraction_terms(wo, wi, eta_g, eta_s, a2)
@@ -97,4 +97,4 @@ def f_pdf(ior, alpha, tonly, wg, ws, ns, ng, mode):
 def eval_pdf(c, ior, alpha, tonly, wg, ws, ns, ng, mode):
     """(f RGB, pdf(wg -> ws), pdf(ws -> wg))."""
     f, fwd = f_pdf(ior, alpha, tonly, wg, ws, ns, ng, mode)
-    return scale(c, f), fwd, f_pdf(ior, alpha, tonly, ws, wg, ns, ng, IMPORTANCE)[1]
+    return scale(c, f), fwd, f_pdf(ior, alpha, tonly, ws, wg, ns, ng, runtime(IMPORTANCE))[1]

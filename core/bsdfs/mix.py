@@ -12,7 +12,7 @@ texture x vertex colour: it tints every leaf; the leaves' own textures and verte
 are not resolved per hit). Leaf j of Mix row k is leaf_start[k] + j, j < leaf_count[k]."""
 from ..kernels import njit
 from . import leaf
-from .vec import dot, scale
+from .vec import dot, runtime, scale
 
 
 @njit
@@ -65,5 +65,5 @@ def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
 
 @njit
 def eval_pdf(mt, k, c, wg, ws, ns, ng, mode):
-    return evaluate(mt, k, c, wg, ws, ns, ng, mode), pdf(mt, k, c, wg, ws, ns, ng, False), \
-        pdf(mt, k, c, ws, wg, ns, ng, False)
+    no = runtime(False)
+    return evaluate(mt, k, c, wg, ws, ns, ng, mode), pdf(mt, k, c, wg, ws, ns, ng, no), pdf(mt, k, c, ws, wg, ns, ng, no)

@@ -38,12 +38,14 @@ holds the albedo tables), colour c (RGB tuple); `at` gathers what depends on wg 
 import math
 from collections import namedtuple
 
+import numpy as np
+
 from ..kernels import njit
 from . import IMPORTANCE, RADIANCE
 from . import albedo
 from . import dielectric
 from . import microfacet as mf
-from .vec import dot, f32, scale, side_frame, to_local, to_world
+from .vec import dot, f32, runtime, scale, side_frame, to_local, to_world
 
 INV_PI = 1.0 / math.pi
 
@@ -109,8 +111,8 @@ def _probabilities(e0, e1, e2, e3):
 @njit
 def at(mt, k, c, wg, ns, ng):
     side, n, t, b = side_frame(wg, ns, ng)
-    ior, alpha = float(mt.ior[k]), float(mt.alpha[k])
-    met, tr, spec = float(mt.metallic[k]), float(mt.transmission[k]), float(mt.specular[k])
+    ior, alpha = np.float64(mt.ior[k]), np.float64(mt.alpha[k])
+    met, tr, spec = np.float64(mt.metallic[k]), np.float64(mt.transmission[k]), np.float64(mt.specular[k])
     wo = to_local(wg, t, b, n)
     wo_ok = wo[2] > 0
     wo = (wo[0], wo[1], max(wo[2], 1e-9))
@@ -175,7 +177,7 @@ def smooth_f_pdf(mt, a, wi, mode):
         return f, pdf
     r_pdf, r_f, woh = mf.reflection(wo, wi, a.a2, a.v1)
     fc, sm = coat(a, woh), mf.schlick(c, woh)
-    f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, False, mode)
+    f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, runtime(False), mode)
     ks, km, kt = a.w_s * k_c * r_f, a.w_m * r_f, a.w_t * f_t
     f = (f[0] + ks * fc[0] + km * k_m[0] * sm[0] + kt * c[0], f[1] + ks * fc[1] + km * k_m[1] * sm[1] + kt * c[1],
          f[2] + ks * fc[2] + km * k_m[2] * sm[2] + kt * c[2])
@@ -242,7 +244,7 @@ def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
         wi = mf.reflect_h(wo, mf.vndf_sample(wo, a.alpha, u0, u1))
         ok = wi[2] > 0             # a reflection that ends below n is lost
     else:
-        wi, ok = dielectric.lobe_sample(wo, a.eta_g, a.eta_s, a.alpha, False, u0, u1, u_re)
+        wi, ok = dielectric.lobe_sample(wo, a.eta_g, a.eta_s, a.alpha, runtime(False), u0, u1, u_re)
     ws = f32(to_world(wi, a.t, a.b, a.n))
     if is_delta:
         pdf = delta_pdf(a, wi[2])
@@ -268,7 +270,7 @@ def f_pdf(mt, k, c, wg, ws, ns, ng, mode):
 @njit
 def pdf(mt, k, c, wg, ws, ns, ng, d):
     # densities do not depend on the mode; RADIANCE reads the energy factors at wg only
-    _, p, a, wi = f_pdf(mt, k, c, wg, ws, ns, ng, RADIANCE)
+    _, p, a, wi = f_pdf(mt, k, c, wg, ws, ns, ng, runtime(RADIANCE))
     if d:
         return delta_pdf(a, wi[2]) if a.wo_ok else 0.0
     return p
@@ -277,4 +279,4 @@ def pdf(mt, k, c, wg, ws, ns, ng, d):
 @njit
 def eval_pdf(mt, k, c, wg, ws, ns, ng, mode):
     f, fwd, _, _ = f_pdf(mt, k, c, wg, ws, ns, ng, mode)
-    return f, fwd, f_pdf(mt, k, c, ws, wg, ns, ng, RADIANCE)[1]
+    return f, fwd, f_pdf(mt, k, c, ws, wg, ns, ng, runtime(RADIANCE))[1]

@@ -60,7 +60,7 @@ def _leaves(k, kind, color, mix_a, mix_b, factor, out, weight=1.0, tint=(1.0, 1.
 def build(p) -> MaterialTable:
     cols, (mix_a, mix_b, factor) = _rows(p, getattr(p, "table", None))
     kind, n = cols["kind"], len(cols["kind"])
-    start, count = np.zeros(n, np.int32), np.zeros(n, np.int32)
+    start, count = np.zeros(n, np.int64), np.zeros(n, np.int64)
     leaves = []
     is_mix = np.flatnonzero(kind == MIX)
     # rows with the same components and factor share their leaves (a table of per-point
@@ -76,7 +76,7 @@ def build(p) -> MaterialTable:
     c = lambda a, dt: np.ascontiguousarray(a, dt)
     return MaterialTable(
         **{name: c(cols[name], dt) for name, dt in _COLUMNS}, color=c(cols["color"], np.float32),
-        leaf_start=start, leaf_count=count, leaf_mat=c([l[0] for l in leaves], np.int32).reshape(-1),
+        leaf_start=start, leaf_count=count, leaf_mat=c([l[0] for l in leaves], np.int64).reshape(-1),
         leaf_weight=c([l[1] for l in leaves], np.float64).reshape(-1),
         leaf_tint=c([l[2] for l in leaves], np.float32).reshape(-1, 3),
         E=c(t["E"], np.float64), Eavg=c(t["Eavg"], np.float64), S=c(t["S"], np.float64))

@@ -6,8 +6,19 @@ judge the direction the renderer will store and trace."""
 import math
 
 import numpy as np
+from numba.core import types
+from numba.extending import intrinsic
 
 from ..kernels import njit
+
+
+@intrinsic
+def runtime(typingctx, x):
+    """x, typed as a run-time value: a constant argument (a mode, a flag) would compile
+    its own copy of the callee and of everything it calls."""
+    def codegen(context, builder, sig, args):
+        return context.cast(builder, args[0], sig.args[0], sig.return_type)
+    return types.unliteral(x)(x), codegen
 
 
 @njit
@@ -39,7 +50,7 @@ def normalize(a):
 
 @njit
 def f64(a):
-    return (float(a[0]), float(a[1]), float(a[2]))
+    return (np.float64(a[0]), np.float64(a[1]), np.float64(a[2]))
 
 
 @njit
