@@ -24,7 +24,9 @@ quantity is core.bsdfs' (its module docstring); the geometric-versus-shading nor
 correction of light paths is the caller's (core.paths). Plain njit functions (not
 inlined: every kernel that calls them links one compiled copy); they widen their
 arguments to float64 and int64 first, so the BSDFs below compile once whatever the
-caller's types."""
+caller's types. A constant argument (a literal mode or flag in the caller) compiles its own
+copy of the dispatch function; core.bsdfs.vec.runtime(x) passes it as a run-time value.
+The record of a PreparedScene is scene.table.compiled()."""
 import numpy as np
 
 from ..kernels import njit
