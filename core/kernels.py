@@ -63,7 +63,8 @@ def _stamp_core_caches():
     try:
         from numba.core import caching
         bases = [getattr(caching, n) for n in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")]
-        classes = caching._CacheImpl._locator_classes
+        impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")     # numba >= 0.59, older
+        classes = impl._locator_classes
     except (ImportError, AttributeError):
         return
 

@@ -230,3 +230,25 @@ def test_clear_rows_match_numpy(own_pixels):
     assert a[5] == b[5]
     for x, y in zip(a[2:5], b[2:5]):
         np.testing.assert_array_equal(x, y)
+
+
+def test_kernel_caches_see_edits_in_other_files(tmp_path):
+    """A cached kernel carries the compiled functions it calls from other files (the
+    emitters' batch kernels: dispatch, sphere, triangles, ...): its disk cache is stamped
+    with every compiled core file, so an edit in any of them recompiles it (numba alone
+    checks only the kernel's own file and would load stale code)."""
+    import os
+    import shutil
+
+    from core.emitters import batch
+    root = os.path.dirname(os.path.abspath(kernels.__file__))
+    locator = batch.sample_rows._cache._impl.locator
+    assert type(locator).__name__ == "CoreLocator"
+    assert locator.get_source_stamp()[1] == kernels._compiled_sources_stamp(root)
+    copy = tmp_path / "core"
+    shutil.copytree(root, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    stamp = kernels._compiled_sources_stamp.__wrapped__(str(copy))
+    assert stamp == kernels._compiled_sources_stamp(root)
+    sphere = copy / "emitters" / "sphere.py"
+    sphere.write_text(sphere.read_text().replace("2 * np.pi", "1.8 * np.pi"))
+    assert kernels._compiled_sources_stamp.__wrapped__(str(copy)) != stamp
