@@ -133,7 +133,7 @@ def _terms(rec, d, mode, c=None):
         need = need + ("L",)
     f = rows_of(rec, need)
     n = len(f["kind"])
-    empty = rows_of(_EMPTY_ROWS)
+    empty = _EMPTY
     c = np.zeros(0, np.float32) if c is None else np.ascontiguousarray(c, np.float32)
     if len(c) and is_plain(rec):
         d = empty["n"]          # triangles read only the cosines
@@ -179,7 +179,7 @@ def _record(rows: EmitterRows, table, plain=False) -> EmitterSample:
     return rec
 
 
-_EMPTY_ROWS = _record(blank_rows(0), None)
+_EMPTY = rows_of(blank_rows(0))      # stand-ins for the fields a mode does not read
 
 
 class Emitters:
@@ -272,10 +272,9 @@ class Emitters:
 
     def nee_density(self, rec: EmitterSample, x: np.ndarray) -> np.ndarray:
         """Area density with which sample_direct from points x picks the points of rec."""
-        f = rows_of(rec, ("kind", "light", "pdf_origin", "p", "n"))
+        f = rows_of(rec, ("kind", "light", "tri", "p", "n"))
         out = np.empty(len(f["kind"]))
-        batch.nee_rows(self.table, f["kind"], f["light"], f["pdf_origin"], f["p"], f["n"],
-                       np.asfortranarray(x, np.float32), out)
+        batch.nee_rows(self.table, f["kind"], f["light"], f["tri"], f["p"], f["n"], np.asfortranarray(x, np.float32), out)
         return out
 
     def sample_emission(self, u: np.ndarray):

@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import _jit
-from .dispatch import (emitter_emission, emitter_escape, emitter_flags, emitter_nee_pdf, emitter_sample_direct,
-                       emitter_sample_position, emitter_spot_mask, emitter_terms, far_point, sphere_lights_hit)
+from .dispatch import (F0, emitter_emission, emitter_escape, emitter_flags, emitter_index, emitter_nee_pdf,
+                       emitter_position_pdf, emitter_sample_direct, emitter_sample_position, emitter_spot_mask,
+                       emitter_terms, far_point, sphere_lights_hit)
 from .select import nee_select_pdf, pick_nee, pick_origin
-from .table import SPHERE, TRI
+from .table import TRI
 
 
 def _put_flags(et, out, i, k):
@@ -48,16 +49,18 @@ def _sample_rows(et, u, x, direct, emit, out, d, pdf_d):
 sample_rows = _jit(_sample_rows)
 
 
-def _nee_rows(et, kind, light, pdf_origin, p, n, x, out):
-    """Emitters.nee_density: the area density with which sample_direct from x picks p."""
+def _nee_rows(et, kind, light, tri, p, n, x, out):
+    """Emitters.nee_density: the area density with which sample_direct from x picks p
+    (selection included)."""
     for i in range(len(out)):
-        if kind[i] != SPHERE:
-            out[i] = pdf_origin[i]
+        k = emitter_index(et, kind[i], light[i], tri[i])
+        if k < 0:
+            out[i] = 0.0
             continue
-        li = light[i]
-        out[i] = nee_select_pdf(et, li, x[i, 0], x[i, 1], x[i, 2]) * emitter_nee_pdf(
-            et, kind[i], li, x[i, 0], x[i, 1], x[i, 2], p[i, 0], p[i, 1], p[i, 2], n[i, 0], n[i, 1], n[i, 2],
-            pdf_origin[i])
+        pdf_pos = emitter_position_pdf(et, k, n[i, 0], n[i, 1], n[i, 2])
+        out[i] = nee_select_pdf(et, k, x[i, 0], x[i, 1], x[i, 2]) * emitter_nee_pdf(
+            et, kind[i], light[i], x[i, 0], x[i, 1], x[i, 2], p[i, 0], p[i, 1], p[i, 2], n[i, 0], n[i, 1], n[i, 2],
+            pdf_pos)
 
 
 nee_rows = _jit(_nee_rows)
@@ -103,7 +106,7 @@ def _hit_rows(et, tri, out):
         if s >= 0:
             out.L[i, 0], out.L[i, 1], out.L[i, 2] = tt.L[s, 0], tt.L[s, 1], tt.L[s, 2]
             out.two_sided[i] = tt.two_sided[s]
-            out.pdf_origin[i] = tt.tri_select[t] / tt.area[s]
+            out.pdf_origin[i] = tt.tri_select[t] * emitter_position_pdf(et, et.n_lights + s, F0, F0, F0)
         else:
             out.L[i, 0], out.L[i, 1], out.L[i, 2] = 0.0, 0.0, 0.0
             out.two_sided[i] = True
@@ -120,7 +123,7 @@ def _light_hit_rows(et, li, out):
         k = li[i]
         put_flags(et, out, i, k)
         out.L[i, 0], out.L[i, 1], out.L[i, 2] = et.lights.L[k, 0], et.lights.L[k, 1], et.lights.L[k, 2]
-        out.pdf_origin[i] = et.select[k] / (4 * np.pi * et.lights.rad[k] ** 2)
+        out.pdf_origin[i] = et.select[k] * emitter_position_pdf(et, k, out.n[i, 0], out.n[i, 1], out.n[i, 2])
         out.pdf_nee[i] = out.pdf_origin[i]
 
 

@@ -20,6 +20,9 @@ its probability; the densities below are conditional on k, except where named so
         next-event estimation from x: as emitter_sample_position but a sphere light is
         sampled by the cone it subtends from x; pdf_nee the area density of that choice
         (radiance 0 where there is no cone), pdf_pos the light-path density of the point
+    emitter_index(et, kind, li, tri) -> k of a record's row (-1: a triangle that does not emit)
+    emitter_position_pdf(et, k, nx, ny, nz) -> pdf_pos of a point of emitter k (normal n;
+        at infinity n is the direction), as emitter_sample_position draws it
     emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos) -> pdf_nee
         the area density with which next-event estimation from x picks point p of the
         (chosen) emitter: the cone's for spheres, pdf_pos otherwise
@@ -102,7 +105,8 @@ def _emitter_sample_position(et, k, u1, u2):
     if k >= et.n_lights:
         tt, s = et.tris, k - et.n_lights
         px, py, pz = triangle_point(tt.p0, tt.e1, tt.e2, s, u1, u2)
-        return px, py, pz, tt.ng[s, 0], tt.ng[s, 1], tt.ng[s, 2], tt.L[s, 0], tt.L[s, 1], tt.L[s, 2], 1.0 / tt.area[s]
+        return (px, py, pz, tt.ng[s, 0], tt.ng[s, 1], tt.ng[s, 2], tt.L[s, 0], tt.L[s, 1], tt.L[s, 2],
+                emitter_position_pdf(et, k, F0, F0, F0))
     lt = et.lights
     kind = lt.kind[k]
     r, g, b = lt.L[k, 0], lt.L[k, 1], lt.L[k, 2]
@@ -110,8 +114,8 @@ def _emitter_sample_position(et, k, u1, u2):
         return (np.float32(lt.pos[k, 0]), np.float32(lt.pos[k, 1]), np.float32(lt.pos[k, 2]), F0, F0, F0,
                 r, g, b, 1.0)
     if kind == SPHERE:
-        px, py, pz, nx, ny, nz, pdf = area_point(lt.pos[k, 0], lt.pos[k, 1], lt.pos[k, 2], lt.rad[k], u1, u2)
-        return px, py, pz, nx, ny, nz, r, g, b, pdf
+        px, py, pz, nx, ny, nz = area_point(lt.pos[k, 0], lt.pos[k, 1], lt.pos[k, 2], lt.rad[k], u1, u2)
+        return px, py, pz, nx, ny, nz, r, g, b, emitter_position_pdf(et, k, nx, ny, nz)
     wx, wy, wz, pdf_w = infinite_sample(et, k, u1, u2)
     if kind == ENV:
         r, g, b = env_eval(et.env, lt.env[k], wx, wy, wz)
@@ -140,12 +144,42 @@ def _emitter_sample_direct(et, k, xx, xy, xz, u1, u2):
                                                    xx, xy, xz, u1, u2)
         f = np.float32(1.0) if pdf_w > 0 else F0
         return (px, py, pz, nx, ny, nz, lt.L[k, 0] * f, lt.L[k, 1] * f, lt.L[k, 2] * f,
-                sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz), 1.0 / (4 * np.pi * lt.rad[k] ** 2))
+                sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz), emitter_position_pdf(et, k, nx, ny, nz))
     px, py, pz, nx, ny, nz, r, g, b, pdf = emitter_sample_position(et, k, u1, u2)
     return px, py, pz, nx, ny, nz, r, g, b, pdf, pdf
 
 
 emitter_sample_direct = _jit(_emitter_sample_direct)
+
+
+def _emitter_index(et, kind, li, tri):
+    if kind != TRI:
+        return li
+    tt = et.tris
+    s = tt.slot[tri] if 0 <= tri < len(tt.slot) else -1
+    return et.n_lights + s if s >= 0 else np.int64(-1)
+
+
+emitter_index = _jit(_emitter_index)
+
+
+def _emitter_position_pdf(et, k, nx, ny, nz):
+    if k >= et.n_lights:
+        return 1.0 / et.tris.area[k - et.n_lights]
+    lt = et.lights
+    kind = lt.kind[k]
+    if kind == POINT:
+        return 1.0
+    if kind == SPHERE:
+        return 1.0 / (4 * np.pi * lt.rad[k] ** 2)
+    if kind == SUN:
+        if lt.delta[k]:
+            return 1.0
+        return sun_pdf(lt.sun_w[k, 0], lt.sun_w[k, 1], lt.sun_w[k, 2], lt.sun_cos[k], lt.sun_om[k], False, nx, ny, nz)
+    return env_pdf(et.env, lt.env[k], nx, ny, nz)
+
+
+emitter_position_pdf = _jit(_emitter_position_pdf)
 
 
 def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):

@@ -168,12 +168,14 @@ disk_origin = _jit(_disk_origin)
 # --- the objects the scene's lights become (setup in numpy; batches of the functions above)
 
 
+SAMPLE, PDF, EVAL = 0, 1, 2      # the modes of the batches below
+
+
 def _sun_rows(s, cos_max, om, delta, L, w, u, mode, pdf, out):
-    """mode 0: sample (u -> w, pdf); 1: pdf of w; 2: radiance towards w."""
     for i in range(len(pdf)):
-        if mode == 0:
+        if mode == SAMPLE:
             w[i, 0], w[i, 1], w[i, 2], pdf[i] = sun_sample(s[0], s[1], s[2], cos_max, om, delta, u[i, 0], u[i, 1])
-        elif mode == 1:
+        elif mode == PDF:
             pdf[i] = sun_pdf(s[0], s[1], s[2], cos_max, om, delta, w[i, 0], w[i, 1], w[i, 2])
         else:
             f = np.float32(1.0) if sun_inside(s[0], s[1], s[2], cos_max, delta, w[i, 0], w[i, 1], w[i, 2]) else np.float32(0.0)
@@ -184,11 +186,10 @@ _sun_rows_k = _jit(_sun_rows)
 
 
 def _env_rows(env, w, u, mode, pdf, out):
-    """mode 0: sample (u -> w, pdf); 1: pdf of w; 2: radiance towards w (environment 0)."""
     for i in range(len(pdf)):
-        if mode == 0:
+        if mode == SAMPLE:
             w[i, 0], w[i, 1], w[i, 2], pdf[i] = env_sample(env, 0, u[i, 0], u[i, 1])
-        elif mode == 1:
+        elif mode == PDF:
             pdf[i] = env_pdf(env, 0, w[i, 0], w[i, 1], w[i, 2])
         else:
             out[i, 0], out[i, 1], out[i, 2] = env_eval(env, 0, w[i, 0], w[i, 1], w[i, 2])
@@ -197,19 +198,17 @@ def _env_rows(env, w, u, mode, pdf, out):
 _env_rows_k = _jit(_env_rows)
 
 
-def _batch(kernel, args, w=None, u1=None, u2=None):
-    """Run a rows kernel: mode 0 from uniforms u1, u2, modes 1 and 2 on directions w."""
-    if w is None:
-        n = len(u1)
-        u = np.empty((n, 2), np.float32)
+def _run(kernel, args, mode, w=None, u1=None, u2=None):
+    """A batch of _sun_rows or _env_rows: directions w (PDF, EVAL) or uniforms u1, u2
+    (SAMPLE). Returns the directions, densities and radiances (EVAL)."""
+    n = len(w) if w is not None else len(u1)
+    w = geo.vectors(n) if w is None else np.asfortranarray(w, np.float32)
+    u = np.zeros((2, n), np.float32).T
+    if u1 is not None:
         u[:, 0], u[:, 1] = u1, u2
-        w, pdf = geo.vectors(n), np.empty(n)
-        kernel(*args, w, u, 0, pdf, geo.vectors(0))
-        return w, pdf
-    w = np.asfortranarray(w, np.float32)
-    n = len(w)
-    pdf, out = np.zeros(n), geo.vectors(n)
-    return w, pdf, out, n
+    pdf, out = np.zeros(n), geo.vectors(n if mode == EVAL else 0)
+    kernel(*args, w, u, mode, pdf, out)
+    return w, pdf, out
 
 
 class Sun:
@@ -232,17 +231,13 @@ class Sun:
         return self.w, self.cos_max, self.one_minus, self.delta, self.L.astype(np.float32)
 
     def sample(self, u1, u2):
-        return _batch(_sun_rows_k, self._args(), u1=u1, u2=u2)
+        return _run(_sun_rows_k, self._args(), SAMPLE, u1=u1, u2=u2)[:2]
 
     def pdf(self, w):
-        w, pdf, out, n = _batch(_sun_rows_k, (), w)
-        _sun_rows_k(*self._args(), w, np.zeros((n, 2), np.float32), 1, pdf, out)
-        return pdf
+        return _run(_sun_rows_k, self._args(), PDF, w)[1]
 
     def eval(self, w):
-        w, pdf, out, n = _batch(_sun_rows_k, (), w)
-        _sun_rows_k(*self._args(), w, np.zeros((n, 2), np.float32), 2, pdf, out)
-        return out
+        return _run(_sun_rows_k, self._args(), EVAL, w)[2]
 
 
 class Environment:
@@ -289,14 +284,10 @@ class Environment:
         return self._integral
 
     def eval(self, w):
-        w, pdf, out, n = _batch(_env_rows_k, (), w)
-        _env_rows_k(self.table, w, np.zeros((n, 2), np.float32), 2, pdf, out)
-        return out
+        return _run(_env_rows_k, (self.table,), EVAL, w)[2]
 
     def pdf(self, w):
-        w, pdf, out, n = _batch(_env_rows_k, (), w)
-        _env_rows_k(self.table, w, np.zeros((n, 2), np.float32), 1, pdf, out)
-        return pdf
+        return _run(_env_rows_k, (self.table,), PDF, w)[1]
 
     def sample(self, u1, u2):
-        return _batch(_env_rows_k, (self.table,), u1=u1, u2=u2)
+        return _run(_env_rows_k, (self.table,), SAMPLE, u1=u1, u2=u2)[:2]

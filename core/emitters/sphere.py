@@ -16,7 +16,7 @@ cosine-distributed direction about the outward normal, pdf cos / pi.
 Scalar functions (compiled), c = (cx, cy, cz) the centre (float64):
     cone_pdf_at(cx, cy, cz, r, xx, xy, xz) -> pdf_w (float64)
     cone_point(cx, cy, cz, r, xx, xy, xz, u1, u2) -> (y, n: float32 x 6, pdf_w)
-    area_point(cx, cy, cz, r, u1, u2) -> (y, n: float32 x 6, 1 / (4 pi r²))
+    area_point(cx, cy, cz, r, u1, u2) -> (y, n: float32 x 6), density 1 / (4 pi r²)
     hit_distance(cx, cy, cz, r, ox, oy, oz, dx, dy, dz, tmin) -> nearest t > tmin, or inf
 The batch functions below run them over rows (tests, and the walk's crossings)."""
 from __future__ import annotations
@@ -80,7 +80,7 @@ cone_point = _jit(_cone_point)
 def _area_point(cx, cy, cz, r, u1, u2):
     nx, ny, nz = uniform_sphere(u1, u2)
     return (np.float32(cx + r * np.float64(nx)), np.float32(cy + r * np.float64(ny)), np.float32(cz + r * np.float64(nz)),
-            nx, ny, nz, 1.0 / (4 * np.pi * r * r))
+            nx, ny, nz)
 
 
 area_point = _jit(_area_point)
