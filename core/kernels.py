@@ -1,13 +1,14 @@
 """Fused loops for the renderer's hottest steps (most of them for Lambertian scenes),
-compiled by numba when it is installed.
+compiled by numba, and `_jit`, the one way core compiles code (the emitters, core/emitters,
+are compiled code alone).
 
 numpy evaluates an expression one operation at a time, each a pass over the whole batch,
 so a connection (a few dozen operations on gathered rows) spends most of its time
 reading and writing memory. A kernel here does the same arithmetic in one pass per path,
-gathering its inputs as it goes. Each kernel has a general twin in numpy (the code that
-calls it), which runs whenever numba is missing, `DUALITY_JIT=0` is set, or the inputs
-are not the kernel's case; both compute the same formulas, and tests/test_kernels.py
-checks that they agree.
+gathering its inputs as it goes. Each kernel here has a general twin in numpy (the code
+that calls it), which runs whenever `DUALITY_JIT=0` is set or the inputs are not the
+kernel's case; both compute the same formulas, and tests/test_kernels.py checks that they
+agree.
 
 Kernels are batch functions (loops over paths inside compiled code, never Python loops
 over rays), release the GIL (two worker threads), follow IEEE arithmetic (a division by

@@ -5,8 +5,17 @@ of batch.py, and fused walk or connection kernels), with et the EmitterTable (ta
 as one argument.
 
 Emitter index k: 0..n_lights-1 the analytic lights (light index li = k), n_lights + s the
-emissive triangle in slot s. Selection (select.py) is a separate step: it returns k and
-its probability; the densities below are conditional on k, except where named so.
+emissive triangle in slot s. Selection (select.py) is a separate step, returning k and its
+probability:
+    pick_origin(et, u) -> (k, p)                 a light path's emitter (by power)
+    pick_nee(et, u, xx, xy, xz) -> (k, p)        next-event estimation's from x
+    nee_select_pdf(et, k, xx, xy, xz) -> p       the probability pick_nee gives k from x
+the densities below are conditional on k. Next-event estimation from x, say:
+    k, sel = pick_nee(et, u0, xx, xy, xz)
+    px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = emitter_sample_direct(et, k, xx, xy, xz, u1, u2)
+    kind, li, tri, two_sided, is_point, inf, delta_dir, seen = emitter_flags(et, k)
+picks y with area density sel x pdf_nee (a record's pdf_nee), and a light path would
+start there with et.select[k] x pdf_pos (its pdf_origin).
 
     emitter_kind(et, k) -> kind (TRI, POINT, SPHERE, SUN, ENV of table.py)
     emitter_sample_position(et, k, u1, u2)
