@@ -70,14 +70,23 @@ def _pick(cdf, x):
 pick = _jit(_pick, inline="always")
 
 
-def _emitter_point(cdf, select, p0, e1, e2, area, u0, u1, u2):
-    """Emitters.sample_position for emissive triangles: the triangle picked by power (u0),
-    a uniform point on it (sampling.uniform_triangle) and the density of both."""
-    k = pick(cdf, np.float64(u0))
+def _triangle_point(p0, e1, e2, area, k, u1, u2):
+    """A uniform point on emissive triangle k (sampling.uniform_triangle) and its density."""
     su = np.sqrt(u1)
     b1, b2 = u2 * su, np.float32(1.0) - su
-    return (k, p0[k, 0] + e1[k, 0] * b1 + e2[k, 0] * b2, p0[k, 1] + e1[k, 1] * b1 + e2[k, 1] * b2,
-            p0[k, 2] + e1[k, 2] * b1 + e2[k, 2] * b2, select[k] * (1.0 / area[k]))
+    return (p0[k, 0] + e1[k, 0] * b1 + e2[k, 0] * b2, p0[k, 1] + e1[k, 1] * b1 + e2[k, 1] * b2,
+            p0[k, 2] + e1[k, 2] * b1 + e2[k, 2] * b2, 1.0 / area[k])
+
+
+triangle_point = _jit(_triangle_point, inline="always")
+
+
+def _emitter_point(cdf, select, p0, e1, e2, area, u0, u1, u2):
+    """Emitters.sample_position for emissive triangles: the triangle picked by power (u0),
+    a uniform point on it and the density of both."""
+    k = pick(cdf, np.float64(u0))
+    x, y, z, dens = triangle_point(p0, e1, e2, area, k, u1, u2)
+    return k, x, y, z, select[k] * dens
 
 
 emitter_point = _jit(_emitter_point, inline="always")
@@ -437,13 +446,15 @@ def _shadow_between(ax, ay, az, anx, any_, anz, ca, fa, bx, by, bz, bnx, bny, bn
 shadow_between = _jit(_shadow_between, inline="always")
 
 
-def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, tng, tL, ttwo, tarea,
-                 idx, pixel_of, h, bpt, z_tri, t_ids, tri_bound,
+def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, chosen, chosen_pmf, p0, e1, e2, tng, tL, ttwo,
+                 tarea, idx, pixel_of, h, bpt, z_tri, t_ids, tri_bound,
                  cz_fwd, cz_fwd_prev, cz_grev, cz_delta_prev, cz_v_prev, cz_s_prev, cz_has_s,
                  out_i, out_value, out_weight, ray_o, ray_d, ray_t):
     """Technique (1, t), t >= 2, in scenes lit by emissive triangles alone: camera vertex t-1
     (Lambertian) of paths idx joined to a point y on an emitter chosen by power and
     uniform on it (u, as Emitters.sample_direct draws it), as techniques.join computes it;
+    chosen, chosen_pmf (when not empty): the emitter of each path and its probability, picked
+    by the light tree instead;
     `bpt`: the camera-side rivals count too (else path tracing's s = 0 alone competes);
     t_ids: the emitters' scene triangles. Outputs as lambert_join."""
     m = 0
@@ -452,7 +463,17 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
         if pixel_of[k] < 0:
             continue
         # the emitter point (Emitters.sample_position)
-        e, yx, yy, yz, pick_pdf = emitter_point(cdf, select, p0, e1, e2, tarea, u[i, 0], u[i, 1], u[i, 2])
+        # corr: the light path's density of y over next-event's (1 when both pick by power)
+        if len(chosen):
+            e, corr = chosen[i], 0.0
+            if e < 0:
+                continue
+            yx, yy, yz, pick_pdf = triangle_point(p0, e1, e2, tarea, e, u[i, 1], u[i, 2])
+            pick_pdf *= chosen_pmf[i]
+            corr = select[e] / chosen_pmf[i]
+        else:
+            e, yx, yy, yz, pick_pdf = emitter_point(cdf, select, p0, e1, e2, tarea, u[i, 0], u[i, 1], u[i, 2])
+            corr = 1.0
         wx, wy, wz, d2 = edge(zp[a, 0], zp[a, 1], zp[a, 2], yx, yy, yz)
         cg_z, pdf_z_to_y, pdf_z_to_c, fac_z, ok = lambert_end(wx, wy, wz, zng, zns, zcg, zcs, a)
         if not ok:
@@ -470,8 +491,7 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, p0, e1, e2, 
             continue
         c64 = np.float64(c_y)
         pdf_y_to_z = (0.5 * abs(c64) if ttwo[e] else max(c64, 0.0)) / np.pi
-        # next-event and light-path densities of y agree for triangles (the ratio is 1)
-        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * 1.0, h)
+        m_z = mis(pdf_y_to_z * abs(np.float64(cg_z)) / d2 / cz_fwd[k] * corr, h)
         m_y = mis(pdf_z_to_y * abs(c64) / d2 / pick_pdf, h)
         sc = 0.0
         if bpt:

@@ -603,16 +603,20 @@ def link(sub: Subpath) -> None:
 
 
 def _nee_rescale(scene, sub: Subpath) -> None:
-    """Light subpaths from sphere lights: technique s = 1 picks vertex 0 by the cone from
-    vertex 1, not by area. The MIS ratios see this when vertex 0 carries the next-event
-    density and vertex 1 the factor that keeps their product the light path's density."""
+    """Technique s = 1 picks vertex 0 of a light subpath by next-event estimation from
+    vertex 1 (the light tree's pmf there; a sphere light's point by the cone), not as the
+    light path did (by power, and by area). The MIS ratios see this when vertex 0 carries
+    the next-event density and vertex 1 the factor that keeps their product the light
+    path's density."""
     if sub.light is None:
         return
-    i = np.nonzero((sub.light.kind == SPHERE) & (sub.length >= 2))[0]
+    em = scene.emitters
+    reach = sub.length >= 2
+    i = np.nonzero(reach if em.tree is not None else (sub.light.kind == SPHERE) & reach)[0]
     if not len(i):
         return
     rec = take(sub.light, i)
-    nee = scene.emitters.nee_density(rec, vertex_rows(sub, "p", 1, i))
+    nee = em.nee_density(rec, vertex_rows(sub, "p", 1, i), vertex_rows(sub, "ns", 1, i))
     ok = nee > 0
     sub.pdf_fwd[1, i] *= np.where(ok, rec.pdf_origin / np.where(ok, nee, 1), 1.0)
     sub.pdf_fwd[0, i] = np.where(ok, nee, sub.pdf_fwd[0, i])

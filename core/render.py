@@ -45,6 +45,8 @@ class RenderSettings:
     technique_unweighted: bool = True  # ... and their unweighted versions
     time_limit: float = 0.0            # seconds, 0 = none; stops at a pass boundary
     alpha: bool = False                # estimate coverage: the share of camera rays that hit geometry
+    light_sampling: str = "tree"       # next-event estimation picks a light by the light tree
+                                       # (its estimated contribution at the shading point) or by "power"
     batch_size: int = 1 << 17          # samples per batch (see below)
     parallel: str = "auto"             # 'processes', 'threads', or 'auto': processes where
                                        # they are available and the render outweighs their
@@ -71,6 +73,9 @@ class RenderSettings:
             raise SceneError(f"render settings: parallel must be auto, processes or threads, got {self.parallel!r}")
         if self.integrator not in INTEGRATORS:
             raise SceneError(f"render settings: integrator must be one of pt, lt, bpt, got {self.integrator!r}")
+        self.light_sampling = str(self.light_sampling).lower()
+        if self.light_sampling not in ("tree", "power"):
+            raise SceneError(f"render settings: light_sampling must be tree or power, got {self.light_sampling!r}")
         if self.mis not in (BALANCE, POWER, UNIFORM):
             raise SceneError(f"render settings: mis must be balance, power or uniform, got {self.mis!r}")
         for name, lo in (("spp", 1), ("max_length", 1), ("rr_start", 0), ("batch_size", 1), ("technique_max_length", 1)):
@@ -214,6 +219,7 @@ def render_batch_sums(prep: PreparedScene, settings: RenderSettings, plan, films
     n_pix = prep.camera.n_pixels
     rng = batch_rng(settings.seed, b)
     pixel = (np.arange(first, first + count) % n_pix).astype(np.int64)
+    prep.emitters.sampling = settings.light_sampling
     items = INTEGRATORS[settings.integrator].render_batch(prep, settings, pixel, rng)
     coverage = _coverage(prep, pixel, batch_rng(settings.seed, b, 1)) if settings.alpha else None
     return batch_sums(n_pix, count, items, films[0], films[1], coverage)

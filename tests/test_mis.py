@@ -123,6 +123,8 @@ def brute_force_weights(scene, xs, rec, heuristic):
             wf, _ = unit(xs[i + 1]["p"], xs[i + 2]["p"])
             dens = bsdf_pdf(scene, xs[i + 1], wf, w)
         pc[i] = dens * cos_i / d2
+    # s = 1 picks x_0 by next-event estimation from x_1 (the light tree's pmf there)
+    nee0 = float(scene.emitters.nee_density(rec, xs[1]["p"][None], xs[1]["ns"][None])[0]) if k >= 2 else pl[0]
     p = np.zeros(k + 2)
     for s in range(0, k + 2):
         t = k + 1 - s
@@ -135,7 +137,7 @@ def brute_force_weights(scene, xs, rec, heuristic):
             if s == 1 and t == 1 and rec.is_point[0]:
                 possible = False
         if possible:
-            p[s] = np.prod(pl[:s]) * np.prod(pc[s:])
+            p[s] = (nee0 if s == 1 and t >= 2 else np.prod(pl[:s])) * np.prod(pc[s:])
     m = {"balance": p, "power": p * p, "uniform": (p > 0).astype(float)}[heuristic]
     return m / m.sum()
 
@@ -187,7 +189,12 @@ def implementation_weights(scene, xs, rec, heuristic):
         else:
             if s == 1 and t == 1 and rec.is_point[0]:
                 continue
-            c = join(scene, csub, lsub, s, t, np.array([0]), rec if s == 1 else None, heuristic, "bpt")
+            r = None
+            if s == 1:     # as next-event estimation from x_1 would have picked x_0
+                r = take(rec, np.array([0]))
+                if t >= 2:
+                    r.pdf_nee = scene.emitters.nee_density(r, xs[1]["p"][None], xs[1]["ns"][None])
+            c = join(scene, csub, lsub, s, t, np.array([0]), r, heuristic, "bpt")
         assert c is not None and len(c.weight) == 1, f"technique ({s},{t}) produced nothing for a path it can sample"
         out[s] = c.weight[0]
     return out
@@ -212,7 +219,8 @@ def _paths(scene, heuristic, seed, limit=6):
                 # keep the next-event samples so the full path is known
                 sel = (cam.length >= t) & ~cam.delta[t - 1]
                 idx = np.nonzero(sel)[0]
-                rec = scene.emitters.sample_position(rng.random((len(idx), 3), dtype=np.float32))
+                rec = scene.emitters.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32),
+                                                   cam.ns[t - 1, idx])
                 c = join(scene, cam, light, 1, t, idx, rec, heuristic, "bpt")
                 if c is not None:
                     pos = np.searchsorted(idx, c.sample)
@@ -422,8 +430,8 @@ def brute_open(scene, xs, rec, heuristic):
             dens = bsdf_pdf(scene, xs[i + 1], wf, w)
         pc[i] = dens * cos_i / d2
     nee0 = pl[0]
-    if k >= 2 and rec.kind[0] == K_SPHERE:       # s = 1 picks a sphere's point by the cone
-        nee0 = float(em.nee_density(rec, xs[1]["p"][None])[0])
+    if k >= 2:    # s = 1 picks x_0 by the light tree from x_1, a sphere's point by the cone
+        nee0 = float(em.nee_density(rec, xs[1]["p"][None], xs[1]["ns"][None])[0])
     delta_light = bool(rec.is_point[0] or rec.delta_dir[0])
     p = np.zeros(k + 2)
     for s in range(0, k + 2):
@@ -534,7 +542,7 @@ def impl_open(scene, xs, rec, li, heuristic):
             if s == 1:     # as next-event estimation from x_1 would have picked x_0
                 r = take(rec, np.array([0]))
                 if t >= 2:
-                    r.pdf_nee = scene.emitters.nee_density(r, xs[1]["p"][None])
+                    r.pdf_nee = scene.emitters.nee_density(r, xs[1]["p"][None], xs[1]["ns"][None])
             c = join(scene, csub, lsub, s, t, np.array([0]), r, heuristic, "bpt", lens_z=lz)
         assert c is not None and len(c.weight) == 1, f"technique ({s},{t}) produced nothing for a path it can sample"
         out[s] = c.weight[0]
@@ -618,7 +626,7 @@ def _paths_open(scene, heuristic, seed, limit=4):
             if not len(idx):
                 continue
             if s == 1 and t > 1:
-                rec = em.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32))
+                rec = em.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32), cam.ns[t - 1, idx])
             elif s == 1:
                 rec = take(light.light, idx)
             else:

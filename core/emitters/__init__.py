@@ -1,10 +1,11 @@
 """Emitters of radiance: point and spot lights, sphere lights, emissive triangles (meshes,
 rectangles, disks), the sun and the environment.
 
-All of them sit in one list from which both light paths and next-event estimation pick an
-emitter with probability proportional to its power (lights at infinity: the power through
-the disk of the scene's bounding sphere), so the selection probability is the same factor
-in the light-path start pdf, in s = 1 and in s = 0.
+All of them sit in one list. Light paths pick an emitter with probability proportional
+to its power (lights at infinity: the power through the disk of the scene's bounding
+sphere). Next-event estimation (s = 1, and the rival density in s = 0) picks it by the
+light tree (light_tree.py: by its estimated contribution at the shading point) when
+`sampling` is "tree" (the default) and there are two emitters or more, else by power too.
 
 A light vertex (the first vertex of a light subpath, a next-event sample or an emitter hit
 by a camera path) is an `EmitterSample`; the functions every technique needs are
@@ -28,7 +29,7 @@ import numpy as np
 from .. import kernels
 from ..geometry import columns, cross, dot, luminance, put_rows, rows, scale, to_world, vectors, where3, zero_vectors
 from ..sampling import cosine_hemisphere, sample_discrete, uniform_sphere
-from . import infinite, point, sphere, triangles
+from . import infinite, light_tree, point, sphere, triangles
 
 TRI, POINT, SPHERE, SUN, ENV = 0, 1, 2, 3, 4
 
@@ -257,6 +258,63 @@ class Emitters:
         self.has_infinite = bool(np.any((self.kind == SUN) | (self.kind == ENV)))
         # per scene triangle: camera rays see it (set by the scene preparation)
         self.tri_camera_visible = np.ones(0, bool)
+        self.sampling = "tree"      # next-event estimation: "tree" or "power" (RenderSettings.light_sampling)
+        self._tree = self._build_tree(tri_power) if self.count >= 2 and self.total_power > 0 else None
+
+    def _build_tree(self, tri_power) -> light_tree.LightTree:
+        """The light tree over every emitter (light_tree.py): a box, a cone of emission
+        normals and a power per light; lights at infinity beside it."""
+        n, rows_ = self.n_lights, self.rows
+        nt = len(tri_power)
+        lo, hi, axis = np.zeros((n + nt, 3)), np.zeros((n + nt, 3)), np.tile([0.0, 0.0, 1.0], (n + nt, 1))
+        cos_o, cos_e, phi = np.full(n + nt, -1.0), np.zeros(n + nt), np.concatenate([self.select[:n], tri_power])
+        phi[:n] = self.select[:n] * self.total_power
+        two = np.zeros(n + nt, bool)
+        inf = dict(inf_light=[], inf_sun=[], inf_w=[], inf_cos=[], inf_scale=[])
+        for i, r in enumerate(rows_):
+            if r["kind"] in (SUN, ENV):
+                obj = r["obj"]
+                sun = r["kind"] == SUN
+                for key, v in (("inf_light", i), ("inf_sun", sun), ("inf_w", obj.w if sun else np.zeros(3)),
+                               ("inf_cos", obj.cos_max if sun else -1.0), ("inf_scale", obj.luminance_integral())):
+                    inf[key].append(v)
+                continue
+            rad = r.get("r", 0.0)
+            lo[i], hi[i] = r["pos"] - rad, r["pos"] + rad
+            if "axis" in r:       # a spot: full intensity inside the inner cone, none past the outer
+                outer = np.arccos(np.clip(r["cos_o"], -1, 1))
+                inner = np.arccos(np.clip(r["cos_o"] + (1 / r["k"] if np.isfinite(r["k"]) else 0.0), -1, 1))
+                axis[i], cos_o[i] = r["axis"], np.cos(inner)
+                cos_e[i] = np.cos(min(outer - inner + light_tree.SLACK, np.pi))
+                # as a point light's importance, the mask's cone doing the rest
+                phi[i] /= max(_mask_fraction(r["cos_o"], r["k"]), 1e-300)
+        if nt:
+            t = self.tris
+            p0 = t.p0.astype(np.float64)
+            p1, p2 = p0 + t.e1.astype(np.float64), p0 + t.e2.astype(np.float64)
+            lo[n:], hi[n:] = np.minimum(np.minimum(p0, p1), p2), np.maximum(np.maximum(p0, p1), p2)
+            ng = t.ng.astype(np.float64)
+            axis[n:] = ng / np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-300)
+            cos_o[n:] = 1.0
+            two[n:] = t.two_sided
+        local = np.ones(n + nt, bool)
+        local[inf["inf_light"]] = False
+        return light_tree.build(n + nt, local, lo, hi, axis, cos_o, cos_e, phi, two, **inf)
+
+    @property
+    def tree(self):
+        """The light tree next-event estimation samples by, or None (by power)."""
+        return self._tree if self.sampling == "tree" else None
+
+    def emitter_index(self, rec: EmitterSample) -> np.ndarray:
+        """Index of each record's emitter in the selection list (analytic lights, then the
+        emissive triangles)."""
+        light = np.asarray(rec.light, np.int64)
+        if self.tris is None:
+            return light
+        tri = np.asarray(rec.tri, np.int64)
+        slot = self.tris._slot[np.maximum(tri, 0)]
+        return np.where(light >= 0, light, np.where((tri >= 0) & (slot >= 0), self.n_lights + slot, -1))
 
     @property
     def n_points(self):       # kept for callers counting the non-triangle emitters
@@ -312,8 +370,14 @@ class Emitters:
         the start of light paths."""
         if not self.n_lights and kernels.ENABLED and self.tris is not None:
             return self._triangle_points(u)      # the lines below for triangles, in one pass
+        rec, _ = self._at(self._pick(u[:, 0])[0], u)
+        return rec
+
+    def _at(self, idx, u):
+        """Records of emitters idx, a point on each from u[:, 1:3], pdf_origin and pdf_nee
+        their power selection x positional density; and that positional density."""
         n = len(u)
-        idx, analytic = self._pick(u[:, 0])
+        analytic = idx < self.n_lights
         if not self.n_lights:          # emissive triangles only: build the record directly
             p, nrm, L, two, dens = self.tris.sample(idx, u[:, 1], u[:, 2])
             pdf = self.select[idx] * dens
@@ -321,38 +385,38 @@ class Emitters:
             seen = self.tri_camera_visible[tri] if len(self.tri_camera_visible) else None
             rec = EmitterSample(p, nrm, L, two, np.zeros(n, bool), pdf, tri, camera_visible=seen)
             rec.plain = True
-            return rec
+            return rec, dens
         rec = self._blank(n)
-        rec.pdf_origin[:] = self.select[idx]
-        if self.n_lights:
-            a = np.nonzero(analytic)[0]
-            li = idx[a]
-            self._fill_light(rec, a, li)
-            pt = a[self.kind[li] == POINT]
-            put_rows(rec.p, pt, rows(self.pos, idx[pt]))
-            sp = a[self.kind[li] == SPHERE]
-            if len(sp):
-                nrm = uniform_sphere(u[sp, 1], u[sp, 2])
-                put_rows(rec.n, sp, nrm)
-                put_rows(rec.p, sp, (rows(self.pos, idx[sp]) + self.rad[idx[sp], None] * nrm).astype(np.float32))
-                rec.pdf_origin[sp] /= 4 * np.pi * self.rad[idx[sp]] ** 2
-            for li_ in set(idx[a[np.isin(self.kind[li], (SUN, ENV))]].tolist()):
-                i = np.nonzero(idx == li_)[0]
-                w, pw = self.rows[li_]["obj"].sample(u[i, 1], u[i, 2])
-                self._infinite(rec, i, li_, w, pw)
+        dens = np.ones(n)
+        a = np.nonzero(analytic)[0]
+        li = idx[a]
+        self._fill_light(rec, a, li)
+        pt = a[self.kind[li] == POINT]
+        put_rows(rec.p, pt, rows(self.pos, idx[pt]))
+        sp = a[self.kind[li] == SPHERE]
+        if len(sp):
+            nrm = uniform_sphere(u[sp, 1], u[sp, 2])
+            put_rows(rec.n, sp, nrm)
+            put_rows(rec.p, sp, (rows(self.pos, idx[sp]) + self.rad[idx[sp], None] * nrm).astype(np.float32))
+            dens[sp] = 1 / (4 * np.pi * self.rad[idx[sp]] ** 2)
+        for li_ in set(idx[a[np.isin(self.kind[li], (SUN, ENV))]].tolist()):
+            i = np.nonzero(idx == li_)[0]
+            w, pw = self.rows[li_]["obj"].sample(u[i, 1], u[i, 2])
+            self._infinite(rec, i, li_, w, pw)
+            dens[i] = pw
         i = np.nonzero(~analytic)[0]
         if len(i):
             k = idx[i] - self.n_lights
-            p, nrm, L, rec.two_sided[i], dens = self.tris.sample(k, u[i, 1], u[i, 2])
+            p, nrm, L, rec.two_sided[i], dens[i] = self.tris.sample(k, u[i, 1], u[i, 2])
             put_rows(rec.p, i, p)
             put_rows(rec.n, i, nrm)
             put_rows(rec.L, i, L)
-            rec.pdf_origin[i] *= dens
             rec.tri[i] = self.tris.tri_ids[k]
             if len(self.tri_camera_visible):
                 rec.camera_visible[i] = self.tri_camera_visible[rec.tri[i]]
+        rec.pdf_origin[:] = self.select[idx] * dens
         rec.pdf_nee[:] = rec.pdf_origin
-        return rec
+        return rec, dens
 
     def _triangle_points(self, u):
         t = self.tris
@@ -366,10 +430,21 @@ class Emitters:
         rec.plain = True
         return rec
 
-    def sample_direct(self, x: np.ndarray, u: np.ndarray) -> EmitterSample:
-        """Next-event estimation from shading points x (N, 3): like sample_position, but
-        sphere lights are sampled by the cone they subtend from x."""
-        rec = self.sample_position(u)
+    def sample_direct(self, x: np.ndarray, u: np.ndarray, n: np.ndarray = None) -> EmitterSample:
+        """Next-event estimation from shading points x (N, 3) of shading normals n (None: no
+        surface): like sample_position, but the emitter is chosen by the light tree (when
+        there is one) and sphere lights are sampled by the cone they subtend from x."""
+        tree = self.tree
+        if tree is None:
+            rec = self.sample_position(u)
+            pick = None
+        else:
+            idx, pick = light_tree.choose_many(tree, x, n, u[:, 0])
+            found = idx >= 0        # no light reaches x: a record of zero radiance and density
+            rec, dens = self._at(np.where(found, idx, 0), u)
+            rec.pdf_nee = pick * dens
+            if not found.all():
+                rec.L = scale(rec.L, found)
         sp = np.nonzero(rec.kind == SPHERE)[0]
         if len(sp):
             li = rec.light[sp]
@@ -377,7 +452,7 @@ class Emitters:
             y, nrm, pw = sphere.sample_cone(xs, rows(self.pos, li), self.rad[li], u[sp, 1], u[sp, 2])
             put_rows(rec.p, sp, y)
             put_rows(rec.n, sp, nrm)
-            rec.pdf_nee[sp] = self.select[li] * self._area(pw, xs, y, nrm)
+            rec.pdf_nee[sp] = (self.select[li] if pick is None else pick[sp]) * self._area(pw, xs, y, nrm)
             rec.L[sp] *= (pw > 0).astype(np.float32)[:, None]
         return rec
 
@@ -388,15 +463,22 @@ class Emitters:
         c = np.abs(dot(v, n.astype(np.float64))) / np.sqrt(d2)
         return pdf_w * c / d2
 
-    def nee_density(self, rec: EmitterSample, x: np.ndarray) -> np.ndarray:
-        """Area density with which sample_direct from points x picks the points of rec."""
+    def nee_density(self, rec: EmitterSample, x: np.ndarray, n: np.ndarray = None) -> np.ndarray:
+        """Area density with which sample_direct from points x (shading normals n, None:
+        no surface) picks the points of rec."""
+        tree = self.tree
         out = np.asarray(rec.pdf_origin, np.float64).copy()
+        if tree is not None:
+            e = self.emitter_index(rec)
+            sel = self.select[np.maximum(e, 0)]
+            pick = light_tree.pmf_many(tree, x, n, e)
+            out = pick * np.divide(out, sel, out=np.zeros(len(out)), where=(sel > 0) & (e >= 0))
         sp = np.nonzero(rec.kind == SPHERE)[0]
         if len(sp):
             li = rec.light[sp]
             xs = rows(x, sp)
             pw = sphere.cone_pdf(xs, rows(self.pos, li), self.rad[li])
-            out[sp] = self.select[li] * self._area(pw, xs, rows(rec.p, sp), rows(rec.n, sp))
+            out[sp] = (self.select[li] if tree is None else pick[sp]) * self._area(pw, xs, rows(rec.p, sp), rows(rec.n, sp))
         return out
 
     def sample_emission(self, u: np.ndarray):

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import bsdfs, kernels
-from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
+from ..emitters import cos_at, emitted_cos, is_plain, light_tree, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
 from ..sampling import uniform
 from ..sensors.pinhole import Pinhole
@@ -154,7 +154,7 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
         # the rival s = 1 picks this point by next-event estimation from vertex t-2 (t >= 3)
         # or, for t = 2, as a light path's origin joined to the camera
         if t >= 3:
-            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx))
+            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx), vertex_rows(cam, "ns", t - 2, idx))
         else:
             pick = rec.pdf_origin
         m_z = mis_power(np.divide(pick, fwd), heuristic)
@@ -218,7 +218,7 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
                 c = _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope)
                 if c is not False:
                     return c
-            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u)
+            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u, vertex_rows(cam, "ns", t - 1, idx))
     return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
 
 
@@ -550,9 +550,13 @@ def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
     slots = _mis_slots(cam, t - 1, zeros) if bpt else (cam.pdf_fwd[t - 1], zeros, zeros, flags, flags, zeros, False)
     out = _fused_outputs(len(idx))
     em, tr = scene.emitters, scene.emitters.tris
-    m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
-                            idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], bpt, cam.tri[t - 1], tr.tri_ids,
-                            scene.tri_bound, *slots, *out)
+    # the emitter by the light tree from each z (rows zpos of the z arrays), or (empty) by power
+    chosen, chosen_pmf = np.empty(0, np.int64), np.empty(0)
+    if em.tree is not None:
+        chosen, chosen_pmf = light_tree.choose_many(em.tree, z_rows[0], z_rows[2], u[:, 0], z_rows[-1])
+    m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, chosen, chosen_pmf, tr.p0, tr.e1, tr.e2, tr.ng, tr.L,
+                            tr.two_sided, tr.area, idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], bpt,
+                            cam.tri[t - 1], tr.tri_ids, scene.tri_bound, *slots, *out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
