@@ -103,12 +103,15 @@ def test_sphere_nee_density_matches_sampling():
     x = rng(2).normal(size=(n, 3)).astype(np.float32) * 0.3 + np.array([0, -1, 0], np.float32)
     rec = em.sample_direct(x, rng(3).random((n, 3), dtype=np.float32))
     np.testing.assert_allclose(em.nee_density(rec, x), rec.pdf_nee, rtol=1e-4)
-    # solid-angle density x (d² / cos) recovers the cone pdf times the selection
+    # solid-angle density x (d² / cos) recovers the cone pdf times the selection (the light
+    # tree's pmf at x: no normal given)
+    from core.emitters import light_tree
     v = rec.p.astype(np.float64) - x
     d2 = np.sum(v * v, 1)
     cosy = np.abs(np.sum(v * rec.n, 1)) / np.sqrt(d2)
     pw = sphere.cone_pdf(x, em.pos[rec.light], em.rad[rec.light])
-    np.testing.assert_allclose(rec.pdf_nee * d2 / cosy, em.select[rec.light] * pw, rtol=1e-3)
+    pick = light_tree.pmf_many(em.tree, x, None, rec.light)
+    np.testing.assert_allclose(rec.pdf_nee * d2 / cosy, pick * pw, rtol=1e-3)
 
 
 def test_spot_emission_cone_sampling():
