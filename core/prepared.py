@@ -344,10 +344,12 @@ class PreparedScene:
     def _emitters_camera_accel(self, scene, tri, bad, analytic, shape_visible, lo, hi, t_start):
         """Emitters, camera and Embree."""
         emissive = np.nonzero((self.mat_emission[self.tri_mat].max(1) > 0) & ~bad)[0] if len(tri) else np.zeros(0, np.int64)
+        # the light shape (rectangle, disk) of each triangle, -1 for geometry (the light tree)
+        shape = np.concatenate([np.full(self.n_blockers, -1)] + [np.full(len(v), k) for k, v in enumerate(shape_visible)])
         em_tris = EmissiveTriangles(
             emissive, self.p0[emissive], self.e1[emissive], self.e2[emissive], self.ng[emissive],
             self.area[emissive], self.mat_emission[self.tri_mat[emissive]],
-            self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles)
+            self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles, group=shape[emissive])
         # the bounding sphere lights at infinity start their paths from (slightly enlarged)
         self.bound_center = 0.5 * (lo + hi)
         self.bound_radius = max(0.5 * self.extent * 1.01, 1e-3)

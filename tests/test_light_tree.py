@@ -142,7 +142,7 @@ def test_single_light_pmf_one():
     x, nrm = _points(np.random.default_rng(5), 50)
     rec = em.sample_direct(x, np.random.default_rng(6).random((50, 3), dtype=np.float32), nrm)
     np.testing.assert_array_equal(rec.pdf_nee, 1.0)
-    one = light_tree.build(1, [True], [[0, 1, 0]], [[0, 1, 0]], [[0, 0, 1]], [-1.0], [0.0], [4 * np.pi], [False])
+    one = light_tree.build(1, [0], [[0, 1, 0]], [[0, 1, 0]], [[0, 0, 1]], [-1.0], [0.0], [4 * np.pi], [False])
     light, prob = light_tree.choose_many(one, x, nrm, np.random.default_rng(7).random(50))
     np.testing.assert_array_equal(light, 0)
     np.testing.assert_array_equal(prob, 1.0)
@@ -166,7 +166,7 @@ W, H = 24, 18
 MAXLEN = 3
 
 
-def many_light_room() -> Scene:
+def many_light_room(W=W, H=H) -> Scene:
     """A closed room 10 x 3 x 10 of diffuse walls. Its front part (z < 2.5) holds 100 small
     lights of different powers: 80 point lights under the ceiling and along the side walls
     and 20 small one-sided rectangles on the ceiling; a wall closes off the back part, where

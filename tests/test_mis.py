@@ -6,7 +6,8 @@ rectangle light and a point light. Each full path is then split at every s' and 
 the renderer's own weight code (techniques.join / hit_emitter on subpaths rebuilt from the
 path), and, independently, the weights are recomputed by brute force from explicit
 per-vertex area densities (p_s = prod of light-side densities of x_0..x_{s-1} times
-camera-side densities of x_s..x_k). Checked: the implementation equals brute force (1e-4
+camera-side densities of x_s..x_k; s = 1 picks x_0 by the light tree from x_1, light paths
+start by power). Checked: the implementation equals brute force (1e-4
 relative), the weights of all techniques sum to 1 (1e-4), each lies in [0, 1], and the
 impossible ones (a connection touching a delta vertex, s = 0 at a point light, t = 0 at
 the pinhole) get exactly 0 from both. The same box with the rough materials (rough

@@ -260,6 +260,8 @@ class Emitters:
         self.tri_camera_visible = np.ones(0, bool)
         self.sampling = "tree"      # next-event estimation: "tree" or "power" (RenderSettings.light_sampling)
         self._tree = self._build_tree(tri_power) if self.count >= 2 and self.total_power > 0 else None
+        if self._tree is not None and len(self._tree.leaf_of) <= 1 and not len(self._tree.inf_light):
+            self._tree = None       # one item (a rectangle light's triangles): the tree picks by power
 
     def _build_tree(self, tri_power) -> light_tree.LightTree:
         """The light tree over every emitter (light_tree.py): a box, a cone of emission
@@ -297,9 +299,13 @@ class Emitters:
             axis[n:] = ng / np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-300)
             cos_o[n:] = 1.0
             two[n:] = t.two_sided
-        local = np.ones(n + nt, bool)
-        local[inf["inf_light"]] = False
-        return light_tree.build(n + nt, local, lo, hi, axis, cos_o, cos_e, phi, two, **inf)
+        # items (tree leaves): each light, each emissive mesh triangle, each light shape's triangles
+        item = np.arange(n + nt)
+        if nt and self.tris.group is not None:
+            g = self.tris.group
+            item[n:] = np.where(g >= 0, n + nt + g, item[n:])
+        item[inf["inf_light"]] = -1
+        return light_tree.build(n + nt, item, lo, hi, axis, cos_o, cos_e, phi, two, **inf)
 
     @property
     def tree(self):

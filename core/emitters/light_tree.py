@@ -14,7 +14,9 @@ subtends from p taken off; n = 0 (no surface) drops the cos(theta'_i) factor. A 
 the bounding sphere sees the whole sphere of directions (both cosines 1), and its d² is
 clamped at the sphere's squared radius (pbrt clamps at |diagonal| / 2, a length, not a
 squared one). Sampling walks from the root choosing each child by its share of the two
-importances; the pmf of a light is the product of those shares along its path.
+importances; the pmf of a light is the product of those shares along its path. A leaf is
+an item: one light, or the triangles of one rectangle or disk light (the tree cannot tell
+them apart), picked within it by power.
 
 Lights at infinity (sun, world) are not in the tree. They compete with its root at the
 shading point by an importance of the same scale (pbrt's phi / d² of a diffuse emitter is
@@ -38,13 +40,19 @@ import numpy as np
 from ..kernels import _jit
 
 LightTree = namedtuple("LightTree", (
-    "lo", "hi", "axis",      # (M, 3) node box and cone axis
-    "cos_o", "cos_e",        # (M,) cos theta_o (normals' cone), cos theta_e (spread beyond it)
-    "phi", "two",            # (M,) power; bool: some light of the node emits from both faces
-    "right", "parent", "light",   # (M,) right child (-1: a leaf), parent (-1: root), leaf's light
-    "leaf_of", "inf_of",     # (L,) per emitter: its leaf (-1: none), its index among lights at infinity (-1: none)
-    "inf_light", "inf_sun", "inf_w", "inf_cos", "inf_scale",   # (K,) lights at infinity
+    "node",       # (M, 12) per node: box centre (3), squared half diagonal, cone axis (3), cos and
+                  # sin theta_o, cos theta_e, power, 1 if some light of it emits from both faces
+    "right", "parent", "leaf_item",   # (M,) right child (-1: a leaf), parent (-1: root), a leaf's item
+    "leaf_of",                    # (I,) the leaf of each item
+    "item_of", "share",           # (L,) per emitter: its item (-1: none), its share of the item's power
+    "item_start", "member", "member_cdf",   # item i's emitters member[item_start[i]:item_start[i+1]], cumulative shares
+    "inf_of",     # (L,) per emitter: its index among the lights at infinity (-1: none)
+    "inf",        # (K, 6) per light at infinity: 1 for a sun, direction to it (3), cos of its
+                  # half angle, irradiance E (sun) or luminance integral over directions (world)
+    "inf_light",  # (K,) their emitter indices
 ))
+# columns of LightTree.node
+CX, R2, AX, COS_O, SIN_O, COS_E, PHI, TWO = 0, 3, 4, 7, 8, 9, 10, 11
 
 ENV_KIND, SUN_KIND = 0, 1
 
@@ -61,43 +69,93 @@ ONE_MINUS_EPS = 1.0 - 2.0 ** -53
 
 # ------------------------------------------------------------------ build (numpy)
 
-def build(count, local, lo, hi, axis, cos_o, cos_e, phi, two, inf_light=(), inf_sun=(), inf_w=None,
+def build(count, item_of, lo, hi, axis, cos_o, cos_e, phi, two, inf_light=(), inf_sun=(), inf_w=None,
           inf_cos=(), inf_scale=()) -> LightTree:
-    """The tree over `count` emitters: those with `local` True and phi > 0 become leaves
-    (bounds lo, hi, axis, cos_o, cos_e, phi, two: (count, ...) arrays); inf_*: the lights at
-    infinity (emitter index, sun or world, direction towards the sun, cos of its half angle,
-    irradiance E of a sun or the luminance integral of a world)."""
-    ids = np.flatnonzero(np.asarray(local, bool) & (np.asarray(phi, np.float64) > 0))
+    """The tree over `count` emitters (bounds lo, hi, axis, cos_o, cos_e, phi, two: (count, ...)
+    arrays). Its leaves are items: the emitters of one item_of value >= 0 (the triangles of
+    a rectangle light, say) make one leaf, bounded by all of them, within which an emitter
+    is picked by its share of the power; item_of < 0 or phi = 0: not in the tree. inf_*: the
+    lights at infinity (emitter index, sun or world, direction towards the sun, cos of its
+    half angle, irradiance E of a sun or the luminance integral of a world)."""
     lo, hi, axis = (np.asarray(a, np.float64).reshape(-1, 3) for a in (lo, hi, axis))
     cos_o, cos_e, phi = (np.asarray(a, np.float64).reshape(-1) for a in (cos_o, cos_e, phi))
     two = np.asarray(two, bool).reshape(-1)
-    order = ids[_leaf_order(0.5 * (lo[ids] + hi[ids]))] if len(ids) else ids
+    item_of = np.asarray(item_of, np.int64).reshape(-1).copy()
+    item_of[~(phi > 0)] = -1
+    items, item_of[item_of >= 0] = np.unique(item_of[item_of >= 0], return_inverse=True)
+    b = _item_bounds(item_of, len(items), lo, hi, axis, cos_o, cos_e, phi, two)
+    member, item_start, share, member_cdf = b.pop("member"), b.pop("start"), b.pop("share"), b.pop("cdf")
+    order = _leaf_order(0.5 * (b["lo"] + b["hi"])) if len(items) else np.zeros(0, np.int64)
     n = len(order)
     M = max(2 * n - 1, 0)
     nodes = dict(lo=np.zeros((M, 3)), hi=np.zeros((M, 3)), axis=np.zeros((M, 3)), cos_o=np.zeros(M),
                  cos_e=np.zeros(M), phi=np.zeros(M), two=np.zeros(M, bool), right=np.full(M, -1, np.int64),
                  parent=np.full(M, -1, np.int64), light=np.full(M, -1, np.int64))
-    leaf_of = np.full(count, -1, np.int64)
-    levels = _layout(n, nodes)
-    for start, end, idx in reversed(levels):
+    leaf_of = np.full(n, -1, np.int64)
+    for start, end, idx in reversed(_layout(n, nodes)):
         leaf = end - start == 1
-        li = order[start[leaf]]
-        k = idx[leaf]
-        nodes["light"][k] = li
-        leaf_of[li] = k
-        for name, src in (("lo", lo), ("hi", hi), ("axis", axis), ("cos_o", cos_o), ("cos_e", cos_e),
-                          ("phi", phi), ("two", two)):
-            nodes[name][k] = src[li]
+        it, k = order[start[leaf]], idx[leaf]
+        nodes["light"][k] = it
+        leaf_of[it] = k
+        for name in ("lo", "hi", "axis", "cos_o", "cos_e", "phi", "two"):
+            nodes[name][k] = b[name][it]
         _merge(nodes, idx[~leaf])
     inf_light = np.asarray(inf_light, np.int64).reshape(-1)
     inf_of = np.full(count, -1, np.int64)
     inf_of[inf_light] = np.arange(len(inf_light))
     K = len(inf_light)
-    return LightTree(nodes["lo"], nodes["hi"], nodes["axis"], nodes["cos_o"], nodes["cos_e"], nodes["phi"],
-                     nodes["two"], nodes["right"], nodes["parent"], nodes["light"], leaf_of, inf_of, inf_light,
-                     np.asarray(inf_sun, bool).reshape(K),
-                     np.zeros((K, 3)) if inf_w is None else np.asarray(inf_w, np.float64).reshape(K, 3),
-                     np.asarray(inf_cos, np.float64).reshape(K), np.asarray(inf_scale, np.float64).reshape(K))
+    inf = np.zeros((K, 6))
+    inf[:, 0] = np.asarray(inf_sun, bool).reshape(K)
+    if inf_w is not None:
+        inf[:, 1:4] = np.asarray(inf_w, np.float64).reshape(K, 3)
+    inf[:, 4], inf[:, 5] = np.asarray(inf_cos, np.float64).reshape(K), np.asarray(inf_scale, np.float64).reshape(K)
+    return LightTree(_pack(nodes), nodes["right"], nodes["parent"], nodes["light"], leaf_of, item_of, share,
+                     item_start, member, member_cdf, inf_of, inf, inf_light)
+
+
+def _item_bounds(item_of, n_items, lo, hi, axis, cos_o, cos_e, phi, two):
+    """Bounds of each item over its emitters, and the emitters of each (sorted by item)
+    with their shares of its power and the cumulative shares."""
+    member = np.flatnonzero(item_of >= 0)
+    member = member[np.argsort(item_of[member], kind="stable")]
+    it = item_of[member]
+    start = np.searchsorted(it, np.arange(n_items + 1))
+    out = dict(member=member, start=start.astype(np.int64))
+    share = np.zeros(len(item_of))
+    cdf = np.zeros(len(member))
+    if not n_items:
+        return dict(out, share=share, cdf=cdf, lo=np.zeros((0, 3)), hi=np.zeros((0, 3)))
+    s = start[:-1]
+    item_phi = np.add.reduceat(phi[member], s)
+    share[member] = phi[member] / item_phi[it]
+    cdf = np.cumsum(share[member])
+    cdf -= np.concatenate([[0.0], cdf[start[1:-1] - 1]])[it]      # restart in each item
+    cdf[start[1:] - 1] = 1.0
+    # a cone of normals holding every member's: about their mean axis, out to the widest
+    mean = np.add.reduceat(axis[member], s)
+    norm = np.linalg.norm(mean, axis=1)
+    w = np.where(norm[:, None] > 1e-9, mean / np.maximum(norm, 1e-300)[:, None], axis[member[s]])
+    reach = np.arccos(np.clip(cos_o[member], -1, 1)) + np.arccos(np.clip(np.einsum("ij,ij->i", w[it], axis[member]), -1, 1))
+    theta = np.maximum.reduceat(reach, s) + SLACK
+    theta = np.where(norm > 1e-9, theta, np.pi)
+    return dict(out, share=share, cdf=cdf, lo=np.minimum.reduceat(lo[member], s), hi=np.maximum.reduceat(hi[member], s),
+                axis=w, cos_o=np.where(theta < np.pi, np.cos(np.minimum(theta, np.pi)), -1.0),
+                cos_e=np.minimum.reduceat(cos_e[member], s), phi=item_phi,
+                two=np.maximum.reduceat(two[member].astype(np.int8), s).astype(bool))
+
+
+def _pack(nodes):
+    """The node table the compiled code reads (LightTree.node)."""
+    M = len(nodes["phi"])
+    node = np.zeros((M, 12))
+    half = 0.5 * (nodes["hi"] - nodes["lo"])
+    node[:, CX:CX + 3] = 0.5 * (nodes["lo"] + nodes["hi"])
+    node[:, R2] = np.einsum("ij,ij->i", half, half)
+    node[:, AX:AX + 3] = nodes["axis"]
+    node[:, COS_O] = nodes["cos_o"]
+    node[:, SIN_O] = np.sqrt(np.maximum(0.0, 1.0 - nodes["cos_o"] ** 2))
+    node[:, COS_E], node[:, PHI], node[:, TWO] = nodes["cos_e"], nodes["phi"], nodes["two"]
+    return node
 
 
 def _leaf_order(c):
@@ -205,33 +263,31 @@ def _sin_sub(sin_a, cos_a, sin_b, cos_b):
 sin_sub = _compiled(_sin_sub, inline="always")
 
 
-def _importance(tree, i, p, n):
-    """Importance of node i at point p (3-tuple) with normal n (3-tuple; zeros: none)."""
-    lo, hi = tree.lo, tree.hi
-    dx = p[0] - 0.5 * (lo[i, 0] + hi[i, 0])
-    dy = p[1] - 0.5 * (lo[i, 1] + hi[i, 1])
-    dz = p[2] - 0.5 * (lo[i, 2] + hi[i, 2])
-    hx, hy, hz = 0.5 * (hi[i, 0] - lo[i, 0]), 0.5 * (hi[i, 1] - lo[i, 1]), 0.5 * (hi[i, 2] - lo[i, 2])
+def _importance(node, i, p, n):
+    """Importance of node i (a row of LightTree.node) at point p (3-tuple) with normal n
+    (3-tuple; zeros: none)."""
+    dx, dy, dz = p[0] - node[i, CX], p[1] - node[i, CX + 1], p[2] - node[i, CX + 2]
     d2 = dx * dx + dy * dy + dz * dz
-    r2 = hx * hx + hy * hy + hz * hz
+    r2 = node[i, R2]
     # directions from p to the box's bounding sphere: all of them from inside it
-    cos_b = np.sqrt(max(0.0, 1.0 - r2 / d2)) if d2 > r2 else -1.0
-    sin_b = np.sqrt(max(0.0, 1.0 - cos_b * cos_b))
-    dist = np.sqrt(d2)
-    inv = 1.0 / dist if dist > 0 else 0.0
+    if d2 > r2:
+        s2 = r2 / d2
+        cos_b, sin_b = np.sqrt(1.0 - s2), np.sqrt(s2)
+    else:
+        cos_b, sin_b = -1.0, 0.0
+    inv = 1.0 / np.sqrt(d2) if d2 > 0 else 0.0
     wx, wy, wz = dx * inv, dy * inv, dz * inv
-    cos_w = tree.axis[i, 0] * wx + tree.axis[i, 1] * wy + tree.axis[i, 2] * wz
-    if tree.two[i]:
+    cos_w = node[i, AX] * wx + node[i, AX + 1] * wy + node[i, AX + 2] * wz
+    if node[i, TWO] != 0:
         cos_w = abs(cos_w)
     sin_w = np.sqrt(max(0.0, 1.0 - cos_w * cos_w))
-    cos_o = tree.cos_o[i]
-    sin_o = np.sqrt(max(0.0, 1.0 - cos_o * cos_o))
+    cos_o, sin_o = node[i, COS_O], node[i, SIN_O]
     cos_x = cos_sub(sin_w, cos_w, sin_o, cos_o)
     sin_x = sin_sub(sin_w, cos_w, sin_o, cos_o)
     cos_p = cos_sub(sin_x, cos_x, sin_b, cos_b)
-    if cos_p < tree.cos_e[i]:
+    if cos_p < node[i, COS_E]:
         return 0.0
-    imp = tree.phi[i] * cos_p / max(d2, r2, 1e-300)
+    imp = node[i, PHI] * cos_p / max(d2, r2, 1e-300)
     if n[0] != 0.0 or n[1] != 0.0 or n[2] != 0.0:
         cos_i = abs(wx * n[0] + wy * n[1] + wz * n[2])
         sin_i = np.sqrt(max(0.0, 1.0 - cos_i * cos_i))
@@ -242,133 +298,159 @@ def _importance(tree, i, p, n):
 importance = _compiled(_importance)
 
 
-def _infinite_importance(tree, k, n):
-    """Importance of light k at infinity at a point of normal n (module docstring)."""
+def _infinite_importance(inf, k, n):
+    """Importance of light k at infinity (a row of LightTree.inf) at a point of normal n
+    (module docstring)."""
     has_n = n[0] != 0.0 or n[1] != 0.0 or n[2] != 0.0
-    s = tree.inf_scale[k]
-    if not tree.inf_sun[k]:
+    s = inf[k, 5]
+    if inf[k, 0] == 0:
         return np.pi * s * (0.25 if has_n else 1.0)
     if not has_n:
         return np.pi * s
-    w = tree.inf_w[k]
-    cos_i = min(abs(w[0] * n[0] + w[1] * n[1] + w[2] * n[2]), 1.0)
+    cos_i = min(abs(inf[k, 1] * n[0] + inf[k, 2] * n[1] + inf[k, 3] * n[2]), 1.0)
     sin_i = np.sqrt(max(0.0, 1.0 - cos_i * cos_i))
-    cm = tree.inf_cos[k]
+    cm = inf[k, 4]
     return np.pi * s * max(cos_sub(sin_i, cos_i, np.sqrt(max(0.0, 1.0 - cm * cm)), cm), 0.0)
 
 
 infinite_importance = _compiled(_infinite_importance)
 
 
-def _root_importance(tree, p, n):
+def _root_importance(node, inf, p, n):
     """(importance of the tree's root, total with the lights at infinity)."""
-    w_tree = importance(tree, 0, p, n) if len(tree.phi) else 0.0
+    w_tree = importance(node, 0, p, n) if len(node) else 0.0
     total = w_tree
-    for k in range(len(tree.inf_light)):
-        total += infinite_importance(tree, k, n)
+    for k in range(len(inf)):
+        total += infinite_importance(inf, k, n)
     return w_tree, total
 
 
 root_importance = _compiled(_root_importance)
 
 
-def _descend(tree, p, n, u, pmf):
-    """From the root to a leaf, each child by its share of the two importances."""
-    node = 0
-    while tree.right[node] >= 0:
-        a, b = node + 1, tree.right[node]
-        ca, cb = importance(tree, a, p, n), importance(tree, b, p, n)
+def _descend(node, right, leaf_item, p, n, u, pmf):
+    """From the root to a leaf, each child by its share of the two importances: (item, its
+    probability, a uniform left over)."""
+    i = 0
+    while right[i] >= 0:
+        a, b = i + 1, right[i]
+        ca, cb = importance(node, a, p, n), importance(node, b, p, n)
         s = ca + cb
         if not s > 0:
-            return -1, 0.0
+            return -1, 0.0, u
         pa, pb = ca / s, cb / s
         if u < pa:
-            node, pmf, u = a, pmf * pa, min(u / pa, ONE_MINUS_EPS)
+            i, pmf, u = a, pmf * pa, min(u / pa, ONE_MINUS_EPS)
         else:
-            node, pmf, u = b, pmf * pb, min((u - pa) / pb, ONE_MINUS_EPS)
-    return tree.light[node], pmf
+            i, pmf, u = b, pmf * pb, min((u - pa) / pb, ONE_MINUS_EPS)
+    return leaf_item[i], pmf, u
 
 
 descend = _compiled(_descend)
 
 
-def _choose(tree, p, n, u):
+def _choose(node, right, leaf_item, leaf_of, item_of, share, item_start, member, member_cdf, inf_of, inf, inf_light,
+            p, n, u):
     """(emitter index, its probability) for a shading point p with normal n (3-tuples; n
     zeros: no surface, as in a medium) and a uniform u in [0, 1); (-1, 0) when no light
-    can reach p."""
-    w_tree, total = root_importance(tree, p, n)
+    can reach p. The arguments before p are a LightTree's fields."""
+    w_tree, total = root_importance(node, inf, p, n)
     if not total > 0:
         return -1, 0.0
     x = u * total
-    if x < w_tree:
-        return descend(tree, p, n, min(x / w_tree, ONE_MINUS_EPS), w_tree / total)
-    x -= w_tree
-    last = -1
-    for k in range(len(tree.inf_light)):
-        wk = infinite_importance(tree, k, n)
-        if wk > 0:
-            last = k
-            if x < wk:
-                return tree.inf_light[k], wk / total
-            x -= wk
-    # rounding took x past the end
-    if last >= 0:
-        return tree.inf_light[last], infinite_importance(tree, last, n) / total
-    return descend(tree, p, n, ONE_MINUS_EPS, w_tree / total)
+    if not x < w_tree:
+        x -= w_tree
+        last = -1
+        for k in range(len(inf)):
+            wk = infinite_importance(inf, k, n)
+            if wk > 0:
+                last = k
+                if x < wk:
+                    return inf_light[k], wk / total
+                x -= wk
+        if last >= 0:            # rounding took x past the end
+            return inf_light[last], infinite_importance(inf, last, n) / total
+        x = w_tree * ONE_MINUS_EPS
+    item, pmf, u = descend(node, right, leaf_item, p, n, min(x / w_tree, ONE_MINUS_EPS), w_tree / total)
+    if item < 0:
+        return -1, 0.0
+    lo, hi = item_start[item], item_start[item + 1] - 1     # the member by its share of the item's power
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if member_cdf[mid] <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    e = member[lo]
+    return e, pmf * share[e]
 
 
-choose = _compiled(_choose)
+choose_arrays = _compiled(_choose)
 
 
-def _pmf(tree, p, n, light):
-    """The probability with which choose(tree, p, n, .) picks emitter `light`."""
-    w_tree, total = root_importance(tree, p, n)
+def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light):
+    """The probability with which choose picks emitter `light` (the arguments before p: a
+    LightTree's fields)."""
+    w_tree, total = root_importance(node, inf, p, n)
     if not total > 0:
         return 0.0
-    k = tree.inf_of[light]
+    k = inf_of[light]
     if k >= 0:
-        return infinite_importance(tree, k, n) / total
-    node = tree.leaf_of[light]
-    if node < 0:
+        return infinite_importance(inf, k, n) / total
+    item = item_of[light]
+    if item < 0:
         return 0.0
-    pdf = w_tree / total
-    while node != 0:
-        par = tree.parent[node]
-        a, b = par + 1, tree.right[par]
-        ca, cb = importance(tree, a, p, n), importance(tree, b, p, n)
+    i = leaf_of[item]
+    pdf = w_tree / total * share[light]
+    while i != 0:
+        par = parent[i]
+        a, b = par + 1, right[par]
+        ca, cb = importance(node, a, p, n), importance(node, b, p, n)
         s = ca + cb
         if not s > 0:
             return 0.0
-        pdf *= (ca if node == a else cb) / s
-        node = par
+        pdf *= (ca if i == a else cb) / s
+        i = par
     return pdf
 
 
-pmf = _compiled(_pmf)
+pmf_arrays = _compiled(_pmf)
 
 
 # ------------------------------------------------------------------ batches
 
-def _choose_rows(tree, x, nrm, pos, u, out_light, out_pmf):
+def _choose_rows(node, right, leaf_item, leaf_of, item_of, share, item_start, member, member_cdf, inf_of, inf,
+                 inf_light, x, nrm, pos, u, out_light, out_pmf):
     """choose for rows pos[i] of points x and normals nrm (N, 3), uniforms u[i]."""
     for i in range(len(pos)):
         a = pos[i]
         p = (np.float64(x[a, 0]), np.float64(x[a, 1]), np.float64(x[a, 2]))
         n = (np.float64(nrm[a, 0]), np.float64(nrm[a, 1]), np.float64(nrm[a, 2]))
-        out_light[i], out_pmf[i] = choose(tree, p, n, np.float64(u[i]))
+        out_light[i], out_pmf[i] = choose_arrays(node, right, leaf_item, leaf_of, item_of, share, item_start, member,
+                                                 member_cdf, inf_of, inf, inf_light, p, n, np.float64(u[i]))
 
 
 choose_rows = _compiled(_choose_rows)
 
 
-def _pmf_rows(tree, x, nrm, light, out):
+def _pmf_rows(node, right, parent, leaf_of, item_of, share, inf_of, inf, x, nrm, light, out):
     for i in range(len(light)):
         p = (np.float64(x[i, 0]), np.float64(x[i, 1]), np.float64(x[i, 2]))
         n = (np.float64(nrm[i, 0]), np.float64(nrm[i, 1]), np.float64(nrm[i, 2]))
-        out[i] = pmf(tree, p, n, light[i]) if light[i] >= 0 else 0.0
+        out[i] = pmf_arrays(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light[i]) \
+            if light[i] >= 0 else 0.0
 
 
 pmf_rows = _compiled(_pmf_rows)
+
+
+def _choose_fields(t):
+    return (t.node, t.right, t.leaf_item, t.leaf_of, t.item_of, t.share, t.item_start, t.member, t.member_cdf,
+            t.inf_of, t.inf, t.inf_light)
+
+
+def _pmf_fields(t):
+    return t.node, t.right, t.parent, t.leaf_of, t.item_of, t.share, t.inf_of, t.inf
 
 
 def _normals(n, count):
@@ -377,14 +459,28 @@ def _normals(n, count):
 
 def choose_many(tree, x, n, u, pos=None):
     """(emitter index, pmf) for each point x (N, 3) with normals n (None: none) and uniforms
-    u (M,); pos: the rows of x and n to use (default all, M = N)."""
+    u (M,); pos: the rows of x and n to use (default all, M = N). The compiled code reads
+    the tree's arrays one by one (a record passed down by value costs as much as the math)."""
     pos = np.arange(len(u), dtype=np.intp) if pos is None else pos
     light, prob = np.empty(len(pos), np.int64), np.empty(len(pos))
-    choose_rows(tree, x, _normals(n, len(x)), pos, u, light, prob)
+    choose_rows(*_choose_fields(tree), x, _normals(n, len(x)), pos, u, light, prob)
     return light, prob
 
 
 def pmf_many(tree, x, n, light):
     out = np.empty(len(light))
-    pmf_rows(tree, x, _normals(n, len(x)), np.asarray(light, np.int64), out)
+    pmf_rows(*_pmf_fields(tree), x, _normals(n, len(x)), np.asarray(light, np.int64), out)
     return out
+
+
+def choose(tree, p, n, u):
+    """choose_many for one point p (3,), normal n (3,) or None, uniform u: (light, pmf)."""
+    light, prob = choose_many(tree, np.asarray(p, np.float64).reshape(1, 3),
+                              None if n is None else np.asarray(n, np.float64).reshape(1, 3), np.array([float(u)]))
+    return int(light[0]), float(prob[0])
+
+
+def pmf(tree, p, n, light):
+    """pmf_many for one point p (3,), normal n (3,) or None, emitter `light`."""
+    return float(pmf_many(tree, np.asarray(p, np.float64).reshape(1, 3),
+                          None if n is None else np.asarray(n, np.float64).reshape(1, 3), [light])[0])
