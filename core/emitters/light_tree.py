@@ -250,7 +250,7 @@ def _cos_sub(sin_a, cos_a, sin_b, cos_b):
     return cos_a * cos_b + sin_a * sin_b
 
 
-cos_sub = _compiled(_cos_sub, inline="always")
+cos_sub = _compiled(_cos_sub)
 
 
 def _sin_sub(sin_a, cos_a, sin_b, cos_b):
@@ -260,7 +260,7 @@ def _sin_sub(sin_a, cos_a, sin_b, cos_b):
     return sin_a * cos_b - cos_a * sin_b
 
 
-sin_sub = _compiled(_sin_sub, inline="always")
+sin_sub = _compiled(_sin_sub)
 
 
 def _importance(node, i, p, n):
