@@ -6,7 +6,7 @@ emitter sums to one, or, where lights facing away shut out a whole subtree, to o
 probability that `choose` finds no light; `choose`'s frequencies match `pmf` (chi-square,
 the no-light outcome a bin of its own) and the probability it returns is pmf's; a light
 that can send light to a point always has a non-zero pmf there (no bias by omission); a
-single light has pmf 1 (and no tree is built for it).
+single light has pmf 1 (and no tree is built for it); light_sampling "power" picks by power.
 
 A room lit by 100 small lights of different powers and one light 1000x as strong shut
 behind a wall: path tracing and BPT with the tree estimate the image that they and light
@@ -233,3 +233,12 @@ def test_room_tree_mse_three_times_lower(room):
     tree = relative_mse(_images(room, "pt", "tree", 8, seeds), ref)
     power = relative_mse(_images(room, "pt", "power", 8, seeds), ref)
     assert power >= 3 * tree, f"relative MSE: tree {tree:.3g}, power {power:.3g} (ratio {power / tree:.2f})"
+
+
+def test_light_sampling_setting_is_checked():
+    from core.scene import SceneError
+    with pytest.raises(SceneError, match="light_sampling must be tree or power"):
+        RenderSettings(light_sampling="uniform").validate()
+    s = RenderSettings(light_sampling="Power")
+    s.validate()
+    assert s.light_sampling == "power"

@@ -277,16 +277,20 @@ def _importance(node, i, p, n):
         cos_b, sin_b = -1.0, 0.0
     inv = 1.0 / np.sqrt(d2) if d2 > 0 else 0.0
     wx, wy, wz = dx * inv, dy * inv, dz * inv
-    cos_w = node[i, AX] * wx + node[i, AX + 1] * wy + node[i, AX + 2] * wz
-    if node[i, TWO] != 0:
-        cos_w = abs(cos_w)
-    sin_w = np.sqrt(max(0.0, 1.0 - cos_w * cos_w))
-    cos_o, sin_o = node[i, COS_O], node[i, SIN_O]
-    cos_x = cos_sub(sin_w, cos_w, sin_o, cos_o)
-    sin_x = sin_sub(sin_w, cos_w, sin_o, cos_o)
-    cos_p = cos_sub(sin_x, cos_x, sin_b, cos_b)
-    if cos_p < node[i, COS_E]:
-        return 0.0
+    cos_o = node[i, COS_O]
+    if cos_o <= -1.0:          # normals all round (points, spheres): some faces p, cos_p = 1
+        cos_p = 1.0
+    else:
+        cos_w = node[i, AX] * wx + node[i, AX + 1] * wy + node[i, AX + 2] * wz
+        if node[i, TWO] != 0:
+            cos_w = abs(cos_w)
+        sin_w = np.sqrt(max(0.0, 1.0 - cos_w * cos_w))
+        sin_o = node[i, SIN_O]
+        cos_x = cos_sub(sin_w, cos_w, sin_o, cos_o)
+        sin_x = sin_sub(sin_w, cos_w, sin_o, cos_o)
+        cos_p = cos_sub(sin_x, cos_x, sin_b, cos_b)
+        if cos_p < node[i, COS_E]:
+            return 0.0
     imp = node[i, PHI] * cos_p / max(d2, r2, 1e-300)
     if n[0] != 0.0 or n[1] != 0.0 or n[2] != 0.0:
         cos_i = abs(wx * n[0] + wy * n[1] + wz * n[2])
