@@ -462,10 +462,10 @@ def _lambert_nee(zp, zng, zns, zbc, zcg, zcs, zpos, u, cdf, select, chosen, chos
         a, k = zpos[i], idx[i]
         if pixel_of[k] < 0:
             continue
-        # the emitter point (Emitters.sample_position)
-        # corr: the light path's density of y over next-event's (1 when both pick by power)
+        # the emitter point (Emitters.sample_direct); corr: the light path's density of y
+        # over next-event's (1 when both pick by power)
         if len(chosen):
-            e, corr = chosen[i], 0.0
+            e = chosen[i]
             if e < 0:
                 continue
             yx, yy, yz, pick_pdf = triangle_point(p0, e1, e2, tarea, e, u[i, 1], u[i, 2])
