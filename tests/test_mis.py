@@ -28,10 +28,12 @@ from core.scene import Diffuse, Glass, Material, Mesh, Mirror, PinholeCamera, Po
 K = 6   # longest path (edges) in this test
 
 
-def mis_box(rough=False) -> PreparedScene:
+def mis_box(rough=False, many=False) -> PreparedScene:
     """rough: the mirror block becomes a rough conductor, the glass ball a rough Principled
     (metallic 0.2, transmission 0.8), the glowing patch a Mix of diffuse and rough glass
-    (the rough materials; every lobe non-delta, so each vertex's kind says it all)."""
+    (the rough materials; every lobe non-delta, so each vertex's kind says it all).
+    many: six more lights of powers 0.5 to 40 spread around the box (point lights and
+    rectangles), so the light tree's choice differs much from power's."""
     s = 4.0
     walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],      # floor
                    [[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],          # ceiling
@@ -55,6 +57,11 @@ def mis_box(rough=False) -> PreparedScene:
               Mesh(sp, si, 2, normals=sn, name="glass_ball"), Mesh(*glow, 3, name="glow")]
     lights = [RectLight((-1, 3.95, -1), (0, 0, 2), (2, 0, 0), (5, 5, 5), "rect"),
               PointLight((2.0, 2.0, -1.0), (8, 8, 8), "point")]
+    if many:
+        lights += [PointLight((-3.0, -3.0, 3.0), (40, 40, 40), "p1"), PointLight((3.5, -3.5, -3.5), (0.5, 0.5, 0.5), "p2"),
+                   PointLight((0.0, 3.5, 3.5), (3, 3, 3), "p3"), PointLight((-3.5, 0.0, -3.0), (12, 12, 12), "p4"),
+                   RectLight((3.95, -2, 2), (0, 0, 1), (0, 1, 0), (20, 20, 20), "r1"),
+                   RectLight((-2, -3.95, -3), (1, 0, 0), (0, 0, 1), (1, 1, 1), "r2")]
     cam = PinholeCamera((0, 0, -3.5), (0, -1, 0), (0, 1, 0), 48, 48, np.radians(80))
     return PreparedScene(Scene(meshes, mats, lights, cam))
 
@@ -267,6 +274,26 @@ def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
     # the sample must exercise what the test claims to
     assert kinds["delta"] > 10 and kinds["point"] > 10 and kinds["area"] > 10 and kinds["crossed"] > 10, kinds
     assert len(techniques) >= 20, sorted(techniques)
+
+
+@pytest.mark.parametrize("heuristic", ["balance", "power"])
+def test_weights_with_many_lights(heuristic):
+    """Eleven lights of different powers and places: next-event estimation's light-tree
+    density of x_0 (s = 1) differs from the light path's power density (s >= 2, and the
+    s = 0 rival's chain); the weights still sum to one and match brute force."""
+    scene = mis_box(many=True)
+    assert scene.emitters.tree is not None
+    found = _paths(scene, heuristic, seed=13)
+    kinds, techniques = _check_weights(scene, found, heuristic)
+    assert kinds["point"] > 10 and kinds["area"] > 10 and len(techniques) >= 20, (kinds, sorted(techniques))
+    # the tree's pick differs from power's on these paths (else this checks nothing new)
+    ratio = []
+    for s, t, _, (xs, rec) in found:
+        if len(xs) >= 3:
+            nee = scene.emitters.nee_density(rec, xs[1]["p"][None], xs[1]["ns"][None])[0]
+            ratio.append(nee / rec.pdf_origin[0])
+    ratio = np.array(ratio)
+    assert np.mean((ratio > 2) | (ratio < 0.5)) > 0.2, np.percentile(ratio, [10, 50, 90])
 
 
 @pytest.mark.parametrize("heuristic", ["balance", "power"])
