@@ -6,7 +6,8 @@ rectangle light and a point light. Each full path is then split at every s' and 
 the renderer's own weight code (techniques.join / hit_emitter on subpaths rebuilt from the
 path), and, independently, the weights are recomputed by brute force from explicit
 per-vertex area densities (p_s = prod of light-side densities of x_0..x_{s-1} times
-camera-side densities of x_s..x_k). Checked: the implementation equals brute force (1e-4
+camera-side densities of x_s..x_k; s = 1 picks x_0 by the light tree from x_1, light paths
+start by power). Checked: the implementation equals brute force (1e-4
 relative), the weights of all techniques sum to 1 (1e-4), each lies in [0, 1], and the
 impossible ones (a connection touching a delta vertex, s = 0 at a point light, t = 0 at
 the pinhole) get exactly 0 from both. The same box with the rough materials (rough
@@ -27,10 +28,12 @@ from core.scene import Diffuse, Glass, Material, Mesh, Mirror, PinholeCamera, Po
 K = 6   # longest path (edges) in this test
 
 
-def mis_box(rough=False) -> PreparedScene:
+def mis_box(rough=False, many=False) -> PreparedScene:
     """rough: the mirror block becomes a rough conductor, the glass ball a rough Principled
     (metallic 0.2, transmission 0.8), the glowing patch a Mix of diffuse and rough glass
-    (the rough materials; every lobe non-delta, so each vertex's kind says it all)."""
+    (the rough materials; every lobe non-delta, so each vertex's kind says it all).
+    many: six more lights of powers 0.5 to 40 spread around the box (point lights and
+    rectangles), so the light tree's choice differs much from power's."""
     s = 4.0
     walls = quads([[[-s, -s, -s], [s, -s, -s], [s, -s, s], [-s, -s, s]],      # floor
                    [[-s, s, -s], [-s, s, s], [s, s, s], [s, s, -s]],          # ceiling
@@ -54,6 +57,11 @@ def mis_box(rough=False) -> PreparedScene:
               Mesh(sp, si, 2, normals=sn, name="glass_ball"), Mesh(*glow, 3, name="glow")]
     lights = [RectLight((-1, 3.95, -1), (0, 0, 2), (2, 0, 0), (5, 5, 5), "rect"),
               PointLight((2.0, 2.0, -1.0), (8, 8, 8), "point")]
+    if many:
+        lights += [PointLight((-3.0, -3.0, 3.0), (40, 40, 40), "p1"), PointLight((3.5, -3.5, -3.5), (0.5, 0.5, 0.5), "p2"),
+                   PointLight((0.0, 3.5, 3.5), (3, 3, 3), "p3"), PointLight((-3.5, 0.0, -3.0), (12, 12, 12), "p4"),
+                   RectLight((3.95, -2, 2), (0, 0, 1), (0, 1, 0), (20, 20, 20), "r1"),
+                   RectLight((-2, -3.95, -3), (1, 0, 0), (0, 0, 1), (1, 1, 1), "r2")]
     cam = PinholeCamera((0, 0, -3.5), (0, -1, 0), (0, 1, 0), 48, 48, np.radians(80))
     return PreparedScene(Scene(meshes, mats, lights, cam))
 
@@ -123,6 +131,8 @@ def brute_force_weights(scene, xs, rec, heuristic):
             wf, _ = unit(xs[i + 1]["p"], xs[i + 2]["p"])
             dens = bsdf_pdf(scene, xs[i + 1], wf, w)
         pc[i] = dens * cos_i / d2
+    # s = 1 picks x_0 by next-event estimation from x_1 (the light tree's pmf there)
+    nee0 = float(scene.emitters.nee_density(rec, xs[1]["p"][None], xs[1]["ns"][None])[0]) if k >= 2 else pl[0]
     p = np.zeros(k + 2)
     for s in range(0, k + 2):
         t = k + 1 - s
@@ -135,7 +145,7 @@ def brute_force_weights(scene, xs, rec, heuristic):
             if s == 1 and t == 1 and rec.is_point[0]:
                 possible = False
         if possible:
-            p[s] = np.prod(pl[:s]) * np.prod(pc[s:])
+            p[s] = (nee0 if s == 1 and t >= 2 else np.prod(pl[:s])) * np.prod(pc[s:])
     m = {"balance": p, "power": p * p, "uniform": (p > 0).astype(float)}[heuristic]
     return m / m.sum()
 
@@ -187,7 +197,12 @@ def implementation_weights(scene, xs, rec, heuristic):
         else:
             if s == 1 and t == 1 and rec.is_point[0]:
                 continue
-            c = join(scene, csub, lsub, s, t, np.array([0]), rec if s == 1 else None, heuristic, "bpt")
+            r = None
+            if s == 1:     # as next-event estimation from x_1 would have picked x_0
+                r = take(rec, np.array([0]))
+                if t >= 2:
+                    r.pdf_nee = scene.emitters.nee_density(r, xs[1]["p"][None], xs[1]["ns"][None])
+            c = join(scene, csub, lsub, s, t, np.array([0]), r, heuristic, "bpt")
         assert c is not None and len(c.weight) == 1, f"technique ({s},{t}) produced nothing for a path it can sample"
         out[s] = c.weight[0]
     return out
@@ -212,7 +227,8 @@ def _paths(scene, heuristic, seed, limit=6):
                 # keep the next-event samples so the full path is known
                 sel = (cam.length >= t) & ~cam.delta[t - 1]
                 idx = np.nonzero(sel)[0]
-                rec = scene.emitters.sample_position(rng.random((len(idx), 3), dtype=np.float32))
+                rec = scene.emitters.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32),
+                                                   cam.ns[t - 1, idx])
                 c = join(scene, cam, light, 1, t, idx, rec, heuristic, "bpt")
                 if c is not None:
                     pos = np.searchsorted(idx, c.sample)
@@ -258,6 +274,26 @@ def test_weights_partition_unity_and_match_brute_force(scene, heuristic):
     # the sample must exercise what the test claims to
     assert kinds["delta"] > 10 and kinds["point"] > 10 and kinds["area"] > 10 and kinds["crossed"] > 10, kinds
     assert len(techniques) >= 20, sorted(techniques)
+
+
+@pytest.mark.parametrize("heuristic", ["balance", "power"])
+def test_weights_with_many_lights(heuristic):
+    """Eleven lights of different powers and places: next-event estimation's light-tree
+    density of x_0 (s = 1) differs from the light path's power density (s >= 2, and the
+    s = 0 rival's chain); the weights still sum to one and match brute force."""
+    scene = mis_box(many=True)
+    assert scene.emitters.tree is not None
+    found = _paths(scene, heuristic, seed=13)
+    kinds, techniques = _check_weights(scene, found, heuristic)
+    assert kinds["point"] > 10 and kinds["area"] > 10 and len(techniques) >= 20, (kinds, sorted(techniques))
+    # the tree's pick differs from power's on these paths (else this checks nothing new)
+    ratio = []
+    for s, t, _, (xs, rec) in found:
+        if len(xs) >= 3:
+            nee = scene.emitters.nee_density(rec, xs[1]["p"][None], xs[1]["ns"][None])[0]
+            ratio.append(nee / rec.pdf_origin[0])
+    ratio = np.array(ratio)
+    assert np.mean((ratio > 2) | (ratio < 0.5)) > 0.2, np.percentile(ratio, [10, 50, 90])
 
 
 @pytest.mark.parametrize("heuristic", ["balance", "power"])
@@ -422,8 +458,8 @@ def brute_open(scene, xs, rec, heuristic):
             dens = bsdf_pdf(scene, xs[i + 1], wf, w)
         pc[i] = dens * cos_i / d2
     nee0 = pl[0]
-    if k >= 2 and rec.kind[0] == K_SPHERE:       # s = 1 picks a sphere's point by the cone
-        nee0 = float(em.nee_density(rec, xs[1]["p"][None])[0])
+    if k >= 2:    # s = 1 picks x_0 by the light tree from x_1, a sphere's point by the cone
+        nee0 = float(em.nee_density(rec, xs[1]["p"][None], xs[1]["ns"][None])[0])
     delta_light = bool(rec.is_point[0] or rec.delta_dir[0])
     p = np.zeros(k + 2)
     for s in range(0, k + 2):
@@ -534,7 +570,7 @@ def impl_open(scene, xs, rec, li, heuristic):
             if s == 1:     # as next-event estimation from x_1 would have picked x_0
                 r = take(rec, np.array([0]))
                 if t >= 2:
-                    r.pdf_nee = scene.emitters.nee_density(r, xs[1]["p"][None])
+                    r.pdf_nee = scene.emitters.nee_density(r, xs[1]["p"][None], xs[1]["ns"][None])
             c = join(scene, csub, lsub, s, t, np.array([0]), r, heuristic, "bpt", lens_z=lz)
         assert c is not None and len(c.weight) == 1, f"technique ({s},{t}) produced nothing for a path it can sample"
         out[s] = c.weight[0]
@@ -618,7 +654,7 @@ def _paths_open(scene, heuristic, seed, limit=4):
             if not len(idx):
                 continue
             if s == 1 and t > 1:
-                rec = em.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32))
+                rec = em.sample_direct(cam.p[t - 1, idx], rng.random((len(idx), 3), dtype=np.float32), cam.ns[t - 1, idx])
             elif s == 1:
                 rec = take(light.light, idx)
             else:
