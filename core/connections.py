@@ -8,9 +8,13 @@ The kernels read a few named records:
            batch, the material `mat` and triangle `tri`
   Mis      per path of the batch, what the MIS weight reads at that slot j: pdf_fwd at j
            and j-1, g_rev at j, delta and v at j-1, S at j-2 (has_s: whether j >= 2)
+  Light0   light vertex 0 of every path (the fields of its EmitterSample: p, n, L,
+           two_sided, pdf_origin, kind, light, inf, tri), for s = 1
   Outputs  the rows a kernel keeps: index into the listed paths, crop pixel (splats),
            value, weight and the shadow ray (origin, direction, length)
-and return how many rows they wrote. MIS follows techniques.join's formulas (balance,
+and return how many rows they wrote. The camera is its Sensor record (core.sensors.table;
+its math: core.sensors.dispatch), with per path two uniforms `u` for a thin lens's point
+(an empty array for other sensors). MIS follows techniques.join's formulas (balance,
 power or uniform: h = 0, 1, 2); the same shadow-ray rule as there (both ends nudged off
 their surfaces by their float32 bounds, core.kernels.spawn_step)."""
 from __future__ import annotations
@@ -23,9 +27,11 @@ from .bsdfs import IMPORTANCE, RADIANCE
 from .bsdfs.dispatch import bsdf_eval_pdf, bsdf_pdf
 from .emitters.dispatch import emitter_flags, emitter_sample_direct, emitter_terms
 from .emitters.select import pick_nee
-from .kernels import _jit, keep, mis, pinhole_land, rivals, shadow_between, spawn_step, splat_row
+from .kernels import _jit, keep, mis, rivals, shadow_between, shadow_ray, spawn_step
+from .sensors.dispatch import THIN_LENS, sensor_connect, sensor_importance_at, sensor_pdf_dir_at
 
 Vertex = namedtuple("Vertex", "p ng ns wprev beta color pos mat tri")
+Light0 = namedtuple("Light0", "p n L two_sided pdf_origin kind light inf tri")
 Mis = namedtuple("Mis", "fwd fwd_prev g_rev delta_prev v_prev s_prev has_s")
 Outputs = namedtuple("Outputs", "i px value weight ray_o ray_d ray_t")
 
@@ -130,38 +136,131 @@ def _join(z, y, idx, pixel_of, mt, h, tri_bound, mz, my, out):
 join = _jit(_join)
 
 
-def _splat(y, idx, cam, crop, crop_w, area, mt, h, weighted, tri_bound, my, out):
-    """Technique (s, 1), s >= 2: light vertex y (s-1) of paths idx joined to a pinhole
-    camera (cam as core.kernels.pinhole_land reads it): W_e and the crop pixel the
-    direction lands in; light tracing's own weight is 1 (`weighted` false)."""
+def _lens_uniforms(st, u, i):
+    """Path i's uniforms for the sensor point (a thin lens's; other sensors read none)."""
+    if st.kind == THIN_LENS:
+        return u[i, 0], u[i, 1]
+    return np.float32(0.0), np.float32(0.0)
+
+
+lens_uniforms = _jit(_lens_uniforms, inline="always")
+
+
+def _camera_rival(st, pdf_y_to_z, cos, d2, pdf_pos, h):
+    """SC of technique t = 1: the light path one vertex longer hitting the sensor
+    (t = 0), whose density of z converts to area by cos at z; only a thin lens is hit."""
+    if st.kind != THIN_LENS:
+        return 0.0
+    return mis(pdf_y_to_z * abs(cos) / d2 / pdf_pos, h)
+
+
+camera_rival = _jit(_camera_rival, inline="always")
+
+
+def _splat_row(out, m, i, vr, vg, vb, w, pixel, z, y, n, c, floor):
+    """Row m of a splat kernel's outputs: keep's row, the crop pixel and the shadow ray
+    from sensor point z (on no surface) to y, nudged off y's surface (normal n; floor: its
+    triangle's bound) to the side that faces the sensor (c: the cosine there)."""
+    keep(m, i, np.float32(vr), np.float32(vg), np.float32(vb), w, out.i, out.value, out.weight)
+    out.px[m] = pixel
+    e = spawn_step(y[0], y[1], y[2], n[0], n[1], n[2], c, floor)
+    shadow_ray(np.float32(z[0]), np.float32(z[1]), np.float32(z[2]), y[0] + n[0] * e, y[1] + n[1] * e,
+               y[2] + n[2] * e, m, out.ray_o, out.ray_d, out.ray_t)
+
+
+splat_row = _jit(_splat_row, inline="always")
+
+
+def _splat(y, idx, st, u, mt, h, weighted, tri_bound, my, out):
+    """Technique (s, 1), s >= 2: light vertex y (s-1) of paths idx joined to the sensor
+    (sensor_connect; u: the lens uniforms of the listed paths); light tracing's own
+    weight is 1 (`weighted` false)."""
     m = 0
     for i in range(len(idx)):
         b, k = y.pos[i], idx[i]
-        ok, wx, wy, wz, d2, cos, px, py, we = pinhole_land(y.p[b, 0], y.p[b, 1], y.p[b, 2], cam, crop, area)
+        u0, u1 = lens_uniforms(st, u, i)
+        z, w, d2, we, pixel, cos, pdf_pos, pdf_dir, ok = sensor_connect(st, row(y.p, b), u0, u1)
         if not ok:
             continue
-        pdf_cam = we * np.float64(cos)       # the pinhole's density of the direction
-        fr, fg, fb, _, py_l, cg_y, ok = light_vertex_end(y, b, k, mt, (-np.float64(wx), -np.float64(wy),
-                                                                    -np.float64(wz)))
+        fr, fg, fb, py_z, py_l, cg_y, ok = light_vertex_end(y, b, k, mt, (-w[0], -w[1], -w[2]))
         if not ok:
             continue
-        f = pdf_cam / d2
+        f = we * max(cos, 0.0) / pdf_pos / d2
         vr, vg, vb = y.beta[b, 0] * fr * f, y.beta[b, 1] * fg * f, y.beta[b, 2] * fb * f
         if not max(vr, vg, vb) > 0:
             continue
-        w = 1.0
-        if weighted:     # the pinhole cannot be hit: no camera-side rival
-            m_y = mis(pdf_cam * abs(cg_y) / d2 / my.fwd[k], h)
+        wt = 1.0
+        if weighted:
+            m_y = mis(pdf_dir * abs(cg_y) / d2 / my.fwd[k], h)
             m_yp = mis(py_l * my.g_rev[k] / my.fwd_prev[k], h)
-            w = 1.0 / (1.0 + rivals(m_y, m_yp, my.delta_prev[k], my.v_prev[k], my.s_prev[k], my.has_s))
-        splat_row(m, i, np.float32(vr), np.float32(vg), np.float32(vb), w, px, py, crop, crop_w, cam,
-                  y.p[b, 0], y.p[b, 1], y.p[b, 2], y.ng[b, 0], y.ng[b, 1], y.ng[b, 2], np.float32(cg_y),
-                  tri_bound[y.tri[k]], out.i, out.px, out.value, out.weight, out.ray_o, out.ray_d, out.ray_t)
+            sl = rivals(m_y, m_yp, my.delta_prev[k], my.v_prev[k], my.s_prev[k], my.has_s)
+            wt = 1.0 / (1.0 + camera_rival(st, py_z, cos, d2, pdf_pos, h) + sl)
+        splat_row(out, m, i, vr, vg, vb, wt, pixel, z, (y.p[b, 0], y.p[b, 1], y.p[b, 2]),
+                  (y.ng[b, 0], y.ng[b, 1], y.ng[b, 2]), np.float32(cg_y), tri_bound[y.tri[k]])
         m += 1
     return m
 
 
 splat = _jit(_splat)
+
+
+def _sensor_towards(st, y0, k, u0, u1):
+    """sensor_connect towards light vertex 0 of path k; a vertex at infinity is aimed at
+    along its direction from a far point, then given that direction exactly (d2 = 1), as
+    techniques.join does."""
+    p, n = row(y0.p, k), row(y0.n, k)
+    if not y0.inf[k]:
+        return sensor_connect(st, p, u0, u1)
+    far = (st.pos[0] + n[0] * 1e6, st.pos[1] + n[1] * 1e6, st.pos[2] + n[2] * 1e6)
+    z, _, _, _, _, _, pdf_pos, _, _ = sensor_connect(st, far, u0, u1)
+    we, pixel, cos = sensor_importance_at(st, z, n)
+    return z, n, 1.0, we, pixel, cos, pdf_pos, sensor_pdf_dir_at(st, z, n), pixel >= 0 and we > 0
+
+
+sensor_towards = _jit(_sensor_towards, inline="always")
+
+
+def _emitter_splat(y0, idx, u, st, et, h, weighted, tri_bound, out):
+    """Technique (1, 1): light vertex 0 of paths idx (any emitter kind but delta ones,
+    which the caller leaves out) joined to the sensor, as techniques.join computes it:
+    Le |cos| W_e cos / (pdf_pos pdf d²), the MIS weight against the camera ray hitting
+    the emitter (s = 0, t = 2) and, for a thin lens, the light ray hitting the lens
+    (t = 0), and the shadow ray from the sensor point (to infinity along the light's
+    direction for a light at infinity)."""
+    m = 0
+    for i in range(len(idx)):
+        k = idx[i]
+        pick = y0.pdf_origin[k]
+        if not pick > 0:
+            continue
+        u0, u1 = lens_uniforms(st, u, i)
+        z, w, d2, we, pixel, cos, pdf_pos, pdf_dir, ok = sensor_towards(st, y0, k, u0, u1)
+        if not ok:
+            continue
+        c_y = np.float32(-(w[0] * y0.n[k, 0] + w[1] * y0.n[k, 1] + w[2] * y0.n[k, 2]))
+        _, emitted, pdf_y_to_z, cos_y = emitter_terms(et, y0.kind[k], y0.light[k], y0.two_sided[k], c_y,
+                                                      np.float32(-w[0]), np.float32(-w[1]), np.float32(-w[2]))
+        f = emitted * we * max(cos, 0.0) / pdf_pos / pick / d2
+        vr, vg, vb = y0.L[k, 0] * f, y0.L[k, 1] * f, y0.L[k, 2] * f
+        if not max(vr, vg, vb) > 0:
+            continue
+        wt = 1.0
+        if weighted:
+            m_y = mis(pdf_dir * cos_y / d2 / pick, h)
+            wt = 1.0 / (1.0 + camera_rival(st, pdf_y_to_z, cos, d2, pdf_pos, h) + m_y)
+        if y0.inf[k]:
+            keep(m, i, np.float32(vr), np.float32(vg), np.float32(vb), wt, out.i, out.value, out.weight)
+            out.px[m] = pixel
+            shadow_from(z, w, m, out)
+        else:
+            tri = y0.tri[k]
+            splat_row(out, m, i, vr, vg, vb, wt, pixel, z, (y0.p[k, 0], y0.p[k, 1], y0.p[k, 2]),
+                      (y0.n[k, 0], y0.n[k, 1], y0.n[k, 2]), c_y, tri_bound[tri] if tri >= 0 else np.float32(0.0))
+        m += 1
+    return m
+
+
+emitter_splat = _jit(_emitter_splat)
 
 
 def _shadow_along(ox, oy, oz, nx, ny, nz, c, floor, w, m, out):
@@ -176,6 +275,17 @@ def _shadow_along(ox, oy, oz, nx, ny, nz, c, floor, w, m, out):
 
 shadow_along = _jit(_shadow_along, inline="always")
 FAR = np.float32(1e30)     # shadow rays towards lights at infinity
+
+
+def _shadow_from(z, w, m, out):
+    """Row m of a shadow-ray batch from sensor point z (on no surface) along unit w, as
+    far as rays go (a light at infinity)."""
+    out.ray_o[m, 0], out.ray_o[m, 1], out.ray_o[m, 2] = z[0], z[1], z[2]
+    out.ray_d[m, 0], out.ray_d[m, 1], out.ray_d[m, 2] = w[0], w[1], w[2]
+    out.ray_t[m] = FAR
+
+
+shadow_from = _jit(_shadow_from, inline="always")
 
 
 def _light_point(et, k, x, u1, u2):

@@ -150,26 +150,7 @@ def _spawn_step(px, py, pz, nx, ny, nz, c, floor):
 spawn_step = _jit(_spawn_step, inline="always")
 
 
-# --- the walk: primary rays, hits to vertices, Lambert sampling, the next rays
-
-
-def _pinhole_rays(pixel, u, crop_w, crop_x, crop_y, left, top, pw, ph, right, up, fwd, d, cos):
-    """sensors.pinhole.sample_rays: the unit direction through crop pixel `pixel` jittered
-    by u (film plane at distance 1: left and top edges, pixel size pw, ph; the camera's
-    right, up and forward axes, float64) and its cosine to the view axis."""
-    for i in range(len(pixel)):
-        py, px = pixel[i] // crop_w, pixel[i] % crop_w
-        x = left + ((px + np.float64(u[i, 0])) + crop_x) * pw
-        y = top - ((py + np.float64(u[i, 1])) + crop_y) * ph
-        dx = np.float32(x * right[0] + y * up[0] + fwd[0])
-        dy = np.float32(x * right[1] + y * up[1] + fwd[1])
-        dz = np.float32(x * right[2] + y * up[2] + fwd[2])
-        inv = np.float32(1.0) / np.sqrt(dx * dx + dy * dy + dz * dz)
-        d[i, 0], d[i, 1], d[i, 2] = dx * inv, dy * inv, dz * inv
-        cos[i] = inv
-
-
-pinhole_rays = _jit(_pinhole_rays)
+# --- the walk: hits to vertices, Lambert sampling, the next rays (primary rays: core.sensors)
 
 
 def _surface_hits(tri, u, v, prev_p, pdf_dir, beta, idx, p0, e1, e2, ng_tab, tri_mat, mat_color, depth,
@@ -384,82 +365,6 @@ def _shadow_between(ax, ay, az, anx, any_, anz, ca, fa, bx, by, bz, bnx, bny, bn
 
 
 shadow_between = _jit(_shadow_between, inline="always")
-
-
-def _pinhole_land(yx, yy, yz, cam, crop, area):
-    """Pinhole.connect for one point y: the unit direction from the pinhole to y
-    (normalised in float64, as connect does), their squared distance, the cosine with the
-    view axis, the film pixel (px, py) the direction lands in and W_e there; `ok` is false
-    behind the camera and off the crop window. cam: core.integrators.techniques._pinhole_table."""
-    left, top, pw, ph = cam[4, 0], cam[4, 1], cam[4, 2], cam[4, 3]
-    wx, wy, wz = yx - cam[0, 0], yy - cam[0, 1], yz - cam[0, 2]
-    d2 = np.float64(wx * wx + wy * wy + wz * wz)
-    inv = np.float32(1.0 / np.sqrt(max(d2, 1e-30)))
-    wx, wy, wz = wx * inv, wy * inv, wz * inv
-    cos = wx * cam[1, 0] + wy * cam[1, 1] + wz * cam[1, 2]
-    if not cos > np.float32(1e-8):
-        return False, wx, wy, wz, d2, cos, np.int64(0), np.int64(0), 0.0
-    x = (wx * cam[2, 0] + wy * cam[2, 1] + wz * cam[2, 2]) / cos
-    y = (wx * cam[3, 0] + wy * cam[3, 1] + wz * cam[3, 2]) / cos
-    px = np.int64(np.floor((x - left) / pw))
-    py = np.int64(np.floor((top - y) / ph))
-    ok = px >= crop[0] and px < crop[2] and py >= crop[1] and py < crop[3]
-    c2 = np.float64(cos) * np.float64(cos)
-    return ok, wx, wy, wz, d2, cos, px, py, 1.0 / (area * c2 * c2)
-
-
-pinhole_land = _jit(_pinhole_land, inline="always")
-
-
-def _splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, yx, yy, yz, nx, ny, nz, c, floor,
-               out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
-    """Row m of a splat kernel's outputs: keep's row, the crop pixel (px, py) and the
-    shadow ray from the pinhole to y, nudged off y's surface (normal n; floor: its
-    triangle's bound) to the side that faces the camera (c: the cosine there)."""
-    keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight)
-    out_px[m] = (py - crop[1]) * crop_w + (px - crop[0])
-    e = spawn_step(yx, yy, yz, nx, ny, nz, c, floor)
-    shadow_ray(cam[0, 0], cam[0, 1], cam[0, 2], yx + nx * e, yy + ny * e, yz + nz * e, m, ray_o, ray_d, ray_t)
-
-
-splat_row = _jit(_splat_row, inline="always")
-
-
-def _emitter_splat(p, n, L, two_sided, pdf_origin, seen, cam, crop, crop_w, area, h, weighted, tri, tri_bound,
-                   out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t):
-    """Technique (1, 1) with emissive triangles alone: light vertex 0 of every path (its
-    record p, n, L, two_sided, pdf_origin; seen: camera rays see it, empty: all do) joined
-    to a pinhole camera, as techniques.join computes it: Le |cos| W_e cos / (pdf d²), the
-    MIS weight against the camera ray that hits the emitter (s = 0, t = 2; the pinhole
-    itself cannot be hit) and the shadow ray from the pinhole. Outputs as core.connections.splat."""
-    m = 0
-    for i in range(len(pdf_origin)):
-        if len(seen) and not seen[i]:
-            continue
-        ok, wx, wy, wz, d2, cos, px, py, we = pinhole_land(p[i, 0], p[i, 1], p[i, 2], cam, crop, area)
-        pick = pdf_origin[i]
-        if not (ok and pick > 0):
-            continue
-        fac_z = we * np.float64(cos)
-        # the emitter towards the camera: Le |cos| where it emits on that side
-        c_y = -(wx * n[i, 0] + wy * n[i, 1] + wz * n[i, 2])
-        if not (two_sided[i] or c_y > 0):
-            continue
-        le = abs(c_y)
-        f = np.float32(fac_z * (1.0 / pick) / d2)
-        vr, vg, vb = (L[i, 0] * le) * f, (L[i, 1] * le) * f, (L[i, 2] * le) * f
-        if not max(vr, vg, vb) > 0:
-            continue
-        w = 1.0
-        if weighted:
-            w = 1.0 / (1.0 + mis(fac_z * abs(np.float64(c_y)) / d2 / pick, h))
-        splat_row(m, i, vr, vg, vb, w, px, py, crop, crop_w, cam, p[i, 0], p[i, 1], p[i, 2],
-                  n[i, 0], n[i, 1], n[i, 2], c_y, tri_bound[tri[i]], out_i, out_px, out_value, out_weight, ray_o, ray_d, ray_t)
-        m += 1
-    return m
-
-
-emitter_splat = _jit(_emitter_splat)
 
 
 def _clear_rows(clear, out_i, value, weight, idx, pixel_of, px, sample, pixel, val, wt):

@@ -1,9 +1,9 @@
 """The compiled connections (core.connections) compute what techniques.join, the general
 connection, computes for the same vertices: the same render with the connection kernels
 on and off agrees, image and per-technique films, in scenes that reach every kernel
-(flat and smooth normals, one- and two-sided emissive triangles, point, spot, sphere,
-sun and environment lights, glossy, glass, Principled and mixed materials, each MIS
-heuristic). The kernels work in float64 where join rounds to float32
+(pinhole, thin-lens and orthographic cameras, flat and smooth normals, one- and
+two-sided emissive triangles, point, spot, sphere, sun and environment lights, glossy,
+glass, Principled and mixed materials, each MIS heuristic). The kernels work in float64 where join rounds to float32
 (the edge), so the renders differ in rounding only: the test allows 1e-5 of the image's
 maximum (a 0.1% error anywhere in a kernel fails). Other kernels are checked against the
 formulas they implement, written out here."""
@@ -19,8 +19,8 @@ from core import film, paths
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
 from core.sampling import uniform
-from core.scene import (Environment, Glass, Glossy, Material, Mesh, Mix, PinholeCamera, PointLight, Principled,
-                        SphereLight, SpotLight, SunLight)
+from core.scene import (Environment, Glass, Glossy, Material, Mesh, Mix, OrthographicCamera, PinholeCamera, PointLight,
+                        Principled, SphereLight, SpotLight, SunLight, ThinLensCamera)
 from core.sensors.pinhole import Pinhole
 
 from test_adjoint import smooth_sphere_scene
@@ -78,10 +78,30 @@ def _lamps_box():
     return scene
 
 
+def _lens(scene):
+    """The scene seen through a thin lens in place of its pinhole (focused inside the box):
+    t = 1 joins a lens point, and the lens is hittable (t = 0 competes)."""
+    c = scene.camera
+    scene.camera = ThinLensCamera(c.position, c.look_at, c.up, c.width, c.height, c.fov, c.fov_axis,
+                                  aperture_radius=40.0, focus_distance=1050.0)
+    return scene
+
+
+def _ortho(scene):
+    """The scene seen by an orthographic camera: t = 1 projects a vertex onto the film."""
+    c = scene.camera
+    scene.camera = OrthographicCamera(c.position, c.look_at, c.up, c.width, c.height, fov_axis=c.fov_axis,
+                                      ortho_scale=560.0)
+    return scene
+
+
 SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box,
-          "sky": _sky_box, "materials": _materials_box, "lamps": _lamps_box}
+          "sky": _sky_box, "materials": _materials_box, "lamps": _lamps_box,
+          "materials_lens": lambda: _lens(_materials_box()), "materials_ortho": lambda: _ortho(_materials_box()),
+          "sky_lens": lambda: _lens(_sky_box()), "lamps_lens": lambda: _lens(_lamps_box())}
 CONNECTIONS = {"join": (techniques, "_fused_join"), "nee": (techniques, "_fused_nee"),
-               "splat": (techniques, "_fused_splat"), "reverse": (paths, "_fused_reverse")}
+               "splat": (techniques, "_fused_splat"), "emitter_splat": (techniques, "_fused_emitter_splat"),
+               "reverse": (paths, "_fused_reverse")}
 
 
 @pytest.mark.parametrize("scene", list(SCENES))
@@ -97,7 +117,7 @@ def test_connection_kernels_match_join(monkeypatch, scene, integrator, mis):
         return wrapped
 
     s = SCENES[scene]()
-    if scene == "materials":
+    if scene.startswith("materials"):
         names = {m.name for m in s.materials}
         assert {"tall_block", "short_block", "back", "glass"} <= names
     settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
@@ -110,7 +130,8 @@ def test_connection_kernels_match_join(monkeypatch, scene, integrator, mis):
         for name, (mod, fn) in CONNECTIONS.items():
             mp.setattr(mod, fn, lambda *a, **kw: False)       # the general code runs
         off = render(s, settings)
-    expected = {"pt": {"nee"}, "lt": {"splat"}, "bpt": {"nee", "join", "splat", "reverse"}}[integrator]
+    expected = {"pt": {"nee"}, "lt": {"splat", "emitter_splat"},
+                "bpt": {"nee", "join", "splat", "emitter_splat", "reverse"}}[integrator]
     assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
     scale = float(off.image.max())
     assert scale > 0

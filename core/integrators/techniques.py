@@ -4,7 +4,7 @@ A technique joins the first s vertices of a light subpath with the first t verti
 camera subpath into a path of k = s + t - 1 edges:
     s = 0        the camera subpath hits an emitter                    (`hit_emitter`)
     s = 1, t > 1 next-event estimation: a fresh point on an emitter    (`connect`)
-    t = 1        the light subpath is joined to the pinhole and splatted (`connect`)
+    t = 1        the light subpath is joined to the sensor and splatted (`connect`)
     s, t > 1     a shadow ray between two subpath vertices             (`connect`)
 Light path i belongs to camera sample i, so the t = 1 technique needs no extra factor.
 
@@ -20,10 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import bsdfs, connections, kernels
-from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
+from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
 from ..sampling import uniform
-from ..sensors.pinhole import Pinhole
 from ..paths import ESCAPED, _live_pos, at, live_inverse, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
@@ -193,8 +192,6 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
             c = _fused_join(scene, cam, light, s, t, heuristic)
             if c is not False:
                 return c
-        if s == 1 and t == 1 and type(scene.camera) is Pinhole and is_plain(light.light):
-            return _fused_emitter_splat(scene, light, heuristic, scope != "lt")
         sel = np.ones(N, bool)
         if t >= 2:
             sel &= _joinable(scene, cam, t - 1)[0]
@@ -211,6 +208,9 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     rec = None
     if s == 1:
         if t == 1:
+            c = _fused_emitter_splat(scene, light, idx, heuristic, scope != "lt", rng)
+            if c is not False:
+                return c
             rec = take(light.light, idx)
         else:
             u = uniform(rng, len(idx), 3)
@@ -276,8 +276,8 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
     """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
     `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1). For
     t = 1 the sensor point is sampled (thin lens) unless `lens_z` gives it."""
-    if s >= 2 and t == 1 and type(scene.camera) is Pinhole:
-        c = _fused_splat(scene, light, s, idx, heuristic, scope != "lt")
+    if s >= 2 and t == 1 and lens_z is None:
+        c = _fused_splat(scene, light, s, idx, heuristic, scope != "lt", rng)
         if c is not False:
             return c
     e = _Edge(s, t, idx)
@@ -526,50 +526,47 @@ def _fused_visible(scene, cam, idx, m, out, own_pixels=False):
     return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
 
 
-def _fused_splat(scene, light, s, idx, heuristic, weighted):
-    """join for s >= 2, t = 1 (a light vertex to the pinhole), by one kernel
+def _sensor_uniforms(scene, n, rng):
+    """The uniforms of the sensor points of n connections t = 1, drawn as the sensor's
+    connect draws them (a thin lens: two per point; others: none, an empty array)."""
+    camera = scene.camera
+    u = camera.connect_uniforms(rng if rng is not None else np.random.default_rng(0), n)
+    return np.zeros((0, 2), np.float32) if u is None else u
+
+
+def _fused_splat(scene, light, s, idx, heuristic, weighted, rng):
+    """join for s >= 2, t = 1 (a light vertex to the sensor), by one kernel
     (core.connections.splat); False when the kernel cannot read the light vertices."""
     if weighted and light.g_rev is None:
         return False
     y = _listed_vertex(scene, light, s - 1, idx)
     if y is None:
         return False
-    c = scene.camera
     slots = _mis_slots(light, s - 1) if weighted else _pt_slots(light, s - 1)
     out = connections.outputs(len(idx))
-    m = connections.splat(y, idx, _pinhole_table(c), np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                          scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic], weighted, scene.tri_bound,
-                          slots, out)
+    m = connections.splat(y, idx, scene.camera.table, _sensor_uniforms(scene, len(idx), rng), scene.table.compiled(),
+                          kernels.HEURISTIC_CODE[heuristic], weighted, scene.tri_bound, slots, out)
     return _fused_visible(scene, light, idx, m, out, own_pixels=True)
 
 
-def _pinhole_table(c):
-    """A pinhole as the splat kernels read it: position, forward, right and up (rows 0-3)
-    and the film's left and top edges and a pixel's width and height on the plane at
-    distance 1 (row 4)."""
-    cam = np.zeros((5, 4), np.float32)
-    cam[:4, :3] = c.position, c.forward, c.right, c.up
-    cam[4] = c.center_x - c.half_w, c.center_y + c.half_h, c.pixel_w, c.pixel_h
-    return cam
+def _light_zero(rec):
+    """A light subpath's vertex 0 records as core.connections.Light0 (broadcast fields
+    made whole: one compiled signature)."""
+    a = np.ascontiguousarray
+    return connections.Light0(rec.p, rec.n, rec.L, a(rec.two_sided), a(rec.pdf_origin, np.float64), a(rec.kind),
+                              a(rec.light, np.int64), a(rec.inf), a(rec.tri, np.int64))
 
 
-def _fused_emitter_splat(scene, light, heuristic, weighted):
-    """connect for s = t = 1 (light vertex 0 to the pinhole) when every light vertex 0 is
-    on an emissive triangle, by one kernel (core.kernels.emitter_splat: join's formulas
-    for them)."""
-    rec, c = light.light, scene.camera
-    seen = rec.camera_visible
-    if seen.strides[0] == 0:          # one flag for all (a broadcast)
-        if len(seen) and not seen[0]:
-            return None
-        seen = np.empty(0, bool)
-    n = light.N
+def _fused_emitter_splat(scene, light, idx, heuristic, weighted, rng):
+    """connect for s = t = 1: light vertex 0 of paths idx (no delta light, none hidden
+    from the camera) to the sensor, by one kernel (core.connections.emitter_splat:
+    join's formulas for them)."""
+    n = len(idx)
     out = connections.outputs(n)
-    m = kernels.emitter_splat(rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_origin, seen, _pinhole_table(c),
-                              np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              kernels.HEURISTIC_CODE[heuristic], weighted, rec.tri, scene.tri_bound, out.i, out.px,
-                              out.value, out.weight, out.ray_o, out.ray_d, out.ray_t)
-    return _fused_visible(scene, light, np.arange(n), m, out, own_pixels=True)
+    m = connections.emitter_splat(_light_zero(light.light), np.asarray(idx, np.intp), _sensor_uniforms(scene, n, rng),
+                                  scene.camera.table, scene.emitters.table, kernels.HEURISTIC_CODE[heuristic], weighted,
+                                  scene.tri_bound, out)
+    return _fused_visible(scene, light, idx, m, out, own_pixels=True)
 
 
 def _fused_nee(scene, cam, t, idx, u, heuristic, scope):

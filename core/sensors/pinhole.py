@@ -4,14 +4,127 @@ The film is the image rectangle on the plane at distance 1 in front of the pinho
 crop window the sensor's film is that window alone, so W_e integrates to 1 over what is
 rendered and light tracing needs no rescaling. A = film area at distance 1:
     W_e(w) = 1 / (A cos^4 theta),   pdf(w) = 1 / (A cos^3 theta)   on the film, else 0.
-Pixels are addressed top row first; each pixel's filter is the 1x1 box."""
+Pixels are addressed top row first; each pixel's filter is the 1x1 box.
+
+The math is the scalar compiled functions below (st: the camera's Sensor record, table.py;
+points and directions: float64 3-tuples), dispatched with the other kinds' in
+dispatch.py; the class's methods run them over batches (batch.py)."""
 from __future__ import annotations
 
 import numpy as np
 
-from .. import kernels
-from ..geometry import dot, dotc, full_vectors, scale, vectors
+from ..kernels import _jit
 from ..sampling import uniform
+from .table import PINHOLE, sensor_record
+
+
+def _dot3(a, b):
+    return np.float64(a[0]) * b[0] + np.float64(a[1]) * b[1] + np.float64(a[2]) * b[2]
+
+
+dot3 = _jit(_dot3, inline="always")
+
+
+def _unit_from(o, y):
+    """The unit direction from point o to y and their squared distance (float64)."""
+    wx, wy, wz = np.float64(y[0]) - o[0], np.float64(y[1]) - o[1], np.float64(y[2]) - o[2]
+    d2 = wx * wx + wy * wy + wz * wz
+    inv = 1.0 / np.sqrt(max(d2, 1e-30))
+    return (wx * inv, wy * inv, wz * inv), d2
+
+
+unit_from = _jit(_unit_from, inline="always")
+
+
+def _film_pixel(st, x, y):
+    """The crop pixel of film-plane point (x, y), -1 off the crop window (NaN included:
+    the bounds are tested before the floor)."""
+    rx = (x - st.film[0]) / st.film[2]
+    ry = (st.film[1] - y) / st.film[3]
+    c = st.crop
+    if not (rx >= c[0] and rx < c[2] and ry >= c[1] and ry < c[3]):
+        return np.int64(-1)
+    return (np.int64(np.floor(ry)) - c[1]) * st.crop_w + (np.int64(np.floor(rx)) - c[0])
+
+
+film_pixel = _jit(_film_pixel, inline="always")
+
+
+def _pinhole_ray(st, pixel, u0, u1):
+    """The unit direction (float32 values) through crop pixel `pixel` jittered by (u0, u1)
+    and its cosine to the view axis (the inverse length of the film-plane vector, whose
+    forward component is 1)."""
+    py, px = pixel // st.crop_w, pixel % st.crop_w
+    x = st.film[0] + ((px + np.float64(u0)) + st.crop[0]) * st.film[2]
+    y = st.film[1] - ((py + np.float64(u1)) + st.crop[1]) * st.film[3]
+    r, up, f = st.right, st.up, st.fwd
+    dx = np.float32(x * r[0] + y * up[0] + f[0])
+    dy = np.float32(x * r[1] + y * up[1] + f[1])
+    dz = np.float32(x * r[2] + y * up[2] + f[2])
+    inv = np.float32(1.0) / np.sqrt(dx * dx + dy * dy + dz * dz)
+    return (np.float64(dx * inv), np.float64(dy * inv), np.float64(dz * inv)), np.float64(inv)
+
+
+pinhole_ray = _jit(_pinhole_ray, inline="always")
+
+
+def _pinhole_land(st, w):
+    """W_e, the crop pixel and cos theta of unit direction w leaving the pinhole (W_e 0,
+    pixel -1 behind the camera or off the crop window)."""
+    cos = dot3(w, st.fwd)
+    if not cos > 1e-8:
+        return 0.0, np.int64(-1), cos
+    pixel = film_pixel(st, dot3(w, st.right) / cos, dot3(w, st.up) / cos)
+    if pixel < 0:
+        return 0.0, pixel, cos
+    c2 = cos * cos
+    return 1.0 / (st.area * c2 * c2), pixel, cos
+
+
+pinhole_land = _jit(_pinhole_land, inline="always")
+
+
+def _pinhole_sample_ray(st, pixel, u0, u1):
+    """A primary ray: origin (the pinhole), direction, the densities of vertex 0 (1: a delta
+    position) and of the direction (1 / (A cos³): on the film by construction), cos."""
+    d, cos = pinhole_ray(st, pixel, u0, u1)
+    p = st.pos
+    return (np.float64(p[0]), np.float64(p[1]), np.float64(p[2])), d, 1.0, 1.0 / (st.area * cos * cos * cos), cos
+
+
+pinhole_sample_ray = _jit(_pinhole_sample_ray, inline="always")
+
+
+def _pinhole_connect(st, y):
+    """Technique t = 1 towards point y: the pinhole z, the unit w from z to y, their squared
+    distance, W_e, the crop pixel, cos at z, z's density (1) and the pinhole's density of
+    w (for MIS); ok: y lands on the film."""
+    z = (np.float64(st.pos[0]), np.float64(st.pos[1]), np.float64(st.pos[2]))
+    w, d2 = unit_from(z, y)
+    we, pixel, cos = pinhole_land(st, w)
+    return z, w, d2, we, pixel, cos, 1.0, we * max(cos, 0.0), pixel >= 0
+
+
+pinhole_connect = _jit(_pinhole_connect, inline="always")
+
+
+def _pinhole_raster(st, p):
+    """Continuous raster coordinates of world point p (for tests and tools)."""
+    q = (np.float64(p[0]) - st.pos[0], np.float64(p[1]) - st.pos[1], np.float64(p[2]) - st.pos[2])
+    cos = dot3(q, st.fwd)
+    x, y = dot3(q, st.right) / cos, dot3(q, st.up) / cos
+    return (x - st.film[0]) / st.film[2], (st.film[1] - y) / st.film[3]
+
+
+pinhole_raster = _jit(_pinhole_raster, inline="always")
+
+
+
+def _batch():
+    """The batch loops (batch.py), imported when first used: they dispatch over every
+    kind's file, and lens.py imports this one."""
+    from . import batch
+    return batch
 
 
 class Pinhole:
@@ -19,6 +132,7 @@ class Pinhole:
     hittable = False               # a light path cannot hit it (no t = 0)
     inf = False                    # not a delta direction
     area0 = False                  # vertex 0 is a point, no density to convert there
+    kind = PINHOLE
 
     @staticmethod
     def _half_extent(cam):
@@ -54,83 +168,64 @@ class Pinhole:
         self.pixel_h = 2 * self.half_h / self.height
         self.area = self.pixel_w * self.crop_width * self.pixel_h * self.crop_height
         self.n_pixels = self.crop_width * self.crop_height
+        self._lens_setup(cam)
+        self.table = self._record()
+        # the pinhole's own view of this camera: its film rays and W_e (the thin lens's film)
+        self.pinhole = self.table._replace(kind=np.int64(PINHOLE))
 
-    # --- raster <-> film plane
-    def _plane(self, rx, ry):
-        x = self.center_x - self.half_w + rx * self.pixel_w
-        y = self.center_y + self.half_h - ry * self.pixel_h
-        return x, y
+    def _lens_setup(self, cam):
+        pass
+
+    def _record(self):
+        return sensor_record(self.kind, self)
 
     def sample_rays(self, pixel: np.ndarray, u: np.ndarray):
         """Primary rays for crop-window pixel indices (row-major) with jitter u (N, 2).
-        Returns origins, unit directions and cos(theta) to the view axis."""
-        n = len(pixel)
-        d, cos = vectors(n), np.empty(n, np.float32)
-        r, up, f = (v.astype(np.float64) for v in (self.right, self.up, self.forward))
-        kernels.pinhole_rays(np.asarray(pixel, np.int64), u, self.crop_width, self.crop[0], self.crop[1],
-                             self.center_x - self.half_w, self.center_y + self.half_h, self.pixel_w, self.pixel_h,
-                             r, up, f, d, cos)
-        return full_vectors(n, self.position), d, cos
+        Returns origins, unit directions and cos(theta) to the view axis (of the film's
+        rays: the pinhole's for a thin lens)."""
+        o, d, cos, _, _ = _batch().rays(self.pinhole, pixel, u)
+        return o, d, cos
 
     def importance(self, d: np.ndarray):
         """W_e for unit directions d leaving the pinhole, and the crop pixel each lands in
-        (-1 when off the film or behind the camera)."""
-        cos = dotc(d, self.forward)
-        # directions behind the camera are masked off below; clamping their cosine keeps
-        # the arithmetic finite (masks by arithmetic: np.where is slow on mixed masks)
-        safe = np.maximum(cos, np.float32(1e-8))
-        x = dotc(d, self.right) / safe
-        y = dotc(d, self.up) / safe
-        rx = (x - (self.center_x - self.half_w)) / self.pixel_w
-        ry = ((self.center_y + self.half_h) - y) / self.pixel_h
-        px = np.floor(rx).astype(np.int64)
-        py = np.floor(ry).astype(np.int64)
-        x0, y0, x1, y1 = self.crop
-        on = (cos > 1e-8) & (px >= x0) & (px < x1) & (py >= y0) & (py < y1)
-        c2 = safe.astype(np.float64) ** 2
-        we = on / (self.area * c2 * c2)
-        pixel = on * ((py - y0) * self.crop_width + (px - x0) + 1) - 1
+        (-1 when off the film or behind the camera), and cos theta."""
+        we, pixel, cos, _ = _batch().importance(self.pinhole, None, d)
         return we, pixel, cos
 
     def pdf_dir(self, d: np.ndarray) -> np.ndarray:
         """Solid-angle density of a primary ray direction (whole film, as MIS needs)."""
-        we, _, cos = self.importance(d)
-        return we * np.maximum(cos, 0)
+        return _batch().importance(self.pinhole, None, d)[3]
 
     def raster(self, points: np.ndarray):
         """Continuous raster coordinates (x, y) of world points (for tests and tools)."""
-        d = points - self.position
-        cos = d @ self.forward
-        x = (d @ self.right) / cos
-        y = (d @ self.up) / cos
-        return (x - (self.center_x - self.half_w)) / self.pixel_w, ((self.center_y + self.half_h) - y) / self.pixel_h
+        return _batch().raster(self.table, points)
 
     # --- the interface the walks and techniques use (shared with the thin lens and ortho)
     def generate(self, pixel: np.ndarray, rng):
         """Primary rays: origins, directions, vertex-0 positions, the density of vertex 0
-        (1: a delta position) and of the direction (solid angle)."""
-        o, d, cos = self.sample_rays(pixel, uniform(rng, len(pixel), 2))
-        # pdf_dir(d) = 1 / (A cos^3): the rays are on the film by construction, and their
-        # cos to the view axis is the normalisation sample_rays applied
-        c = cos.astype(np.float64)
-        return o, d, o, np.ones(len(pixel)), 1.0 / (self.area * (c * c * c))
+        and of the direction (solid angle; ortho: the planar 1 / A)."""
+        o, d, _, pdf_pos, pdf_dir = _batch().rays(self.table, pixel, *self._generate_uniforms(rng, len(pixel)))
+        return o, d, o, pdf_pos, pdf_dir
+
+    def _generate_uniforms(self, rng, n):
+        return (uniform(rng, n, 2),)
 
     def importance_at(self, z, d):
-        return self.importance(d)
+        """W_e, crop pixel and cos theta of rays leaving sensor points z along d."""
+        we, pixel, cos, _ = _batch().importance(self.table, z, d)
+        return we, pixel, cos
 
     def pdf_dir_at(self, z, d):
-        return self.pdf_dir(d)
+        """The sensor's density of direction d from its point z (MIS)."""
+        return _batch().importance(self.table, z, d)[3]
 
     def connect(self, y: np.ndarray, rng):
         """Technique t = 1 towards points y: the camera point z, unit w from z to y, the
-        squared distance in G, W_e, cos at z, the crop pixel, z's density (1: the pinhole)
-        and the camera-side density of y's direction (for MIS)."""
-        z = full_vectors(len(y), self.position)
-        w = vectors(len(y))
-        for c in range(3):
-            np.subtract(y[:, c], self.position[c], out=w[:, c])
-        d2 = dot(w, w).astype(np.float64)
-        w = scale(w, 1.0 / np.sqrt(np.maximum(d2, 1e-30)))
-        we, pixel, cos = self.importance(w)
-        return dict(z=z, w=w, d2=d2, dist=np.sqrt(d2), we=we, cos=cos, pixel=pixel,
-                    pdf_pos=np.ones(len(y)), pdf_dir=we * np.maximum(cos, 0))
+        squared distance in G, W_e, cos at z, the crop pixel, z's density and the
+        camera-side density of y's direction (for MIS). A thin lens draws its lens points
+        from rng (two uniforms per point, sampling.uniform)."""
+        return _batch().connect(self.table, y, self.connect_uniforms(rng, len(y)))
+
+    def connect_uniforms(self, rng, n):
+        """The uniforms connect draws for n sensor points (the pinhole: none)."""
+        return None
