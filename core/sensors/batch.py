@@ -94,8 +94,7 @@ def connect(st, y, u=None):
                                             np.empty(n), np.empty(n))
     connect_rows(st, np.asarray(y, np.float32), _NONE if u is None else np.asarray(u, np.float32), z, w, d2, we, pixel,
                  cos, pdf_pos, pdf_dir)
-    dist = np.sqrt(((y - z).astype(np.float64) ** 2).sum(axis=1))
-    return dict(z=z, w=w, d2=d2, dist=dist, we=we, cos=cos, pixel=pixel, pdf_pos=pdf_pos, pdf_dir=pdf_dir)
+    return dict(z=z, w=w, d2=d2, we=we, cos=cos, pixel=pixel, pdf_pos=pdf_pos, pdf_dir=pdf_dir)
 
 
 def _hit_rows(st, o, d, tmax, hit, z):
