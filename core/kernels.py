@@ -66,7 +66,9 @@ def _stamp_core_caches():
     try:
         from numba.core import caching
         bases = [getattr(caching, n) for n in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")]
-        classes = caching._CacheImpl._locator_classes
+        # the implementation class is public from numba 0.59 on (CacheImpl), private before
+        classes = getattr(caching, "CacheImpl", None) or caching._CacheImpl
+        classes = classes._locator_classes
     except (ImportError, AttributeError):
         return
 

@@ -9,6 +9,8 @@ maximum (a 0.1% error anywhere in a kernel fails). Other kernels are checked aga
 formulas they implement, written out here."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -256,3 +258,11 @@ def test_clear_rows_match_numpy(own_pixels):
     assert a[5] == b[5]
     for x, y in zip(a[2:5], b[2:5]):
         np.testing.assert_array_equal(x, y)
+
+
+def test_core_caches_know_every_compiled_file():
+    """A kernel's disk cache is stale when any compiled core file changed, not only its
+    own: the cache locators core installs stamp it with the hash of all of them (a kernel
+    carries what it calls from other files, e.g. a sensor's math in a connection)."""
+    stamp = connections.splat._cache._impl._locator.get_source_stamp()      # numba's private caching API
+    assert isinstance(stamp, tuple) and stamp[1] == kernels._compiled_sources_stamp(os.path.dirname(kernels.__file__))
