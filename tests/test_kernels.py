@@ -265,7 +265,6 @@ def test_kernel_caches_see_edits_in_other_files(tmp_path):
     emitters' batch kernels: dispatch, sphere, triangles, ...): its disk cache is stamped
     with every compiled core file, so an edit in any of them recompiles it (numba alone
     checks only the kernel's own file and would load stale code)."""
-    import os
     import shutil
 
     from core.emitters import batch
