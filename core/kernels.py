@@ -1,39 +1,38 @@
 """Fused loops for the renderer's hottest steps (most of them for Lambertian scenes),
-compiled by numba when it is installed.
+compiled by numba.
 
 numpy evaluates an expression one operation at a time, each a pass over the whole batch,
 so a connection (a few dozen operations on gathered rows) spends most of its time
 reading and writing memory. A kernel here does the same arithmetic in one pass per path,
 gathering its inputs as it goes. Each kernel has a general twin in numpy (the code that
-calls it), which runs whenever numba is missing, `DUALITY_JIT=0` is set, or the inputs
-are not the kernel's case; both compute the same formulas, and tests/test_kernels.py
-checks that they agree.
+calls it), which runs when the inputs are not the kernel's case; both compute the same
+formulas, and tests/test_kernels.py checks that they agree.
 
 Kernels are batch functions (loops over paths inside compiled code, never Python loops
 over rays), release the GIL (two worker threads), follow IEEE arithmetic (a division by
 zero gives inf or NaN, as in numpy, and the film drops non-finite samples) and are cached
-on disk after their first compilation."""
+on disk after their first compilation, in the per-user folder core/cachedir.py names."""
 from __future__ import annotations
-
-import os
 
 import numpy as np
 
-try:
-    if os.environ.get("DUALITY_JIT", "1") == "0":
-        raise ImportError("disabled by DUALITY_JIT=0")
-    import numba
-except ImportError:        # numpy alone: the general code paths
-    numba = None
+from . import cachedir
 
-ENABLED = numba is not None
+cachedir.configure()            # before numba's first import: it reads NUMBA_CACHE_DIR then
+try:
+    import numba
+except ImportError as e:
+    raise ImportError(f"Duality's renderer needs numba, which compiles its kernels (core/kernels.py), "
+                      f"and numba does not import: {e}. Install it (pip install numba), or reinstall "
+                      f"the add-on package, which bundles it", name="numba") from e
+numba.core.config.reload_config()   # a numba imported earlier (by other code) reads the folder too
+
+ENABLED = True      # the kernels always run where their case applies
 
 HEURISTIC_CODE = {"balance": 0, "power": 1, "uniform": 2}
 
 
 def _jit(fn, **options):
-    if numba is None:
-        return None
     try:
         return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
     except RuntimeError:       # no writable cache folder: compile in each process instead

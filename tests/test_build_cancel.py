@@ -31,8 +31,6 @@ def grid_scene(k: int) -> Scene:
 
 @pytest.mark.parametrize("use_kernels", [True, False])
 def test_hits_name_scene_triangles_across_geometries(monkeypatch, use_kernels):
-    if use_kernels and not kernels.ENABLED:
-        pytest.skip("numba is not installed")
     monkeypatch.setattr(kernels, "ENABLED", use_kernels)
     monkeypatch.setattr(accel, "CHUNK", 7)
     rng = np.random.default_rng(3)

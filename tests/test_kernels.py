@@ -23,8 +23,6 @@ from core.sensors.pinhole import Pinhole
 
 from test_adjoint import smooth_sphere_scene
 
-pytestmark = pytest.mark.skipif(kernels.numba is None, reason="kernels off (numba not installed, or DUALITY_JIT=0): numpy code paths only")
-
 
 def _glowing_box():
     """The Cornell box whose short block emits too (two-sided mesh emission), and a glowing

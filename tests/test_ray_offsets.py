@@ -112,7 +112,6 @@ def test_shadow_rays_between_facing_surfaces_are_clear(M):
     assert np.all(tmax > 0.9 * g)
 
 
-@pytest.mark.skipif(kernels.numba is None, reason="kernels off: numpy code only")
 def test_kernels_offset_as_numpy():
     """The walk's next-ray kernel moves origins exactly as PreparedScene.offset does, and the
     connection kernels' shadow rays are geometry.spawn and shadow_segment's, bit for bit."""
