@@ -1,6 +1,6 @@
 """Duality: a bidirectional path tracer as a Blender render engine.
 
-register() always succeeds, even when the core's native modules (numpy, embreex) are
+register() always succeeds, even when the core's native modules (numpy, numba, embreex) are
 missing: deps.ensure() (the packaging side) first makes the bundled wheels importable;
 whatever still fails is reported by the engine when asked to render, and the Sampling panel
 says so. The renderer is imported through _core.py (in the zip, the add-on's own subpackage).
@@ -31,7 +31,7 @@ def register():
     except ImportError:               # a source checkout without the packaging helper
         deps = None
     if deps is not None:
-        deps.ensure()
+        deps.ensure(user_folder=_extension_folder())
     from . import engine, properties, ui
     done = []
     try:
@@ -46,6 +46,17 @@ def register():
     problem = engine.dependency_problem()
     if problem:
         print(f"Duality: registered, but rendering is unavailable: {problem}")
+
+
+def _extension_folder():
+    """The extension's own writable folder (Blender >= 4.2 installs the zip as an extension),
+    where the compiled kernels are cached; None for a legacy add-on or the bpy module's
+    checkout, which use the user cache (core/cachedir.py)."""
+    try:
+        import bpy
+        return bpy.utils.extension_path_user(__package__, create=True)
+    except Exception:       # no such API (3.4), or not an extension (ValueError)
+        return None
 
 
 def unregister():

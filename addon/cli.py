@@ -133,7 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
         "package", help="write the installable add-on zip",
         description="Write a zip that Blender >= 4.2 installs as an extension (Install from Disk) "
                     "and Blender 3.4 as a legacy add-on (Preferences > Add-ons > Install), with the "
-                    "renderer and the Linux x86-64 wheels of embreex, OpenImageIO and numpy bundled.")
+                    "renderer and the Linux x86-64 wheels of embreex, numba, llvmlite, OpenImageIO "
+                    "and numpy bundled.")
     k.add_argument("--output", "-o", metavar="DIR", default="dist", help="folder for the zip (default: dist)")
     k.add_argument("--blender-python", default="3.11", choices=("3.11", "3.13"),
                    help="the Python version of the target Blender: 3.11 for Blender 4.2-5.0 and "

@@ -1,9 +1,9 @@
 """Makes the renderer's native dependencies importable inside Blender, or says exactly why not.
 
-Three ways an add-on can find numpy, embreex and OpenImageIO:
+Three ways an add-on can find numpy, numba (with llvmlite), embreex and OpenImageIO:
   * the `bpy` module in the project's venv, or any Python where they are installed: nothing to do;
   * Blender >= 4.2 installs the zip as an extension and pip-installs the wheels its manifest
-    lists (embreex, OpenImageIO) into its own site-packages: nothing to do either;
+    lists (embreex, llvmlite, numba, OpenImageIO) into its own site-packages: nothing to do either;
   * Blender 3.4 (legacy add-on) installs no wheels, and Debian's Blender runs on the system
     Python, which has no numpy unless python3-numpy is installed: here we unpack the bundled
     wheels (`wheels/`, `fallback_wheels/` beside this file) into a private folder and put it on
@@ -12,13 +12,15 @@ Three ways an add-on can find numpy, embreex and OpenImageIO:
 The unpacked folders are trusted only as far as they are checked: each one holds a manifest
 of the files unpacked into it and their sha256, and is verified against it before it goes on
 sys.path (a changed, missing or added file: it is unpacked again); and a folder that another
-user could write into is never used (see _private_folder).
+user could write into is never used (the rule of core/cachedir.py, which the compiled
+kernels' cache follows too: ensure() names that folder in NUMBA_CACHE_DIR before numba is
+first imported).
 
 One more job: Debian's Blender links its own Embree 3, whose symbols would capture embreex's
 calls (see _import_embreex). (The vendored renderer needs nothing: the add-on imports it as its
 own subpackage, see _core.py.)
 
-Call ensure() first, before anything imports numpy, embreex or core.
+Call ensure() first, before anything imports numpy, numba, embreex or core.
 Standard library only, and no bpy, so it runs before anything else of the add-on and in tests.
 """
 from __future__ import annotations
@@ -37,15 +39,36 @@ import tempfile
 import zipfile
 
 # (import name, wheel distribution name, what it is for, needed to render): numpy first, the
-# others import it. OpenImageIO only writes the core's own image files; inside Blender,
-# Blender writes the render's files, so without it the add-on still renders.
+# others import it; llvmlite before numba, which imports it. OpenImageIO only writes the core's
+# own image files; inside Blender, Blender writes the render's files, so without it the add-on
+# still renders.
 REQUIRED = (
     ("numpy", "numpy", "arrays", True),
     ("embreex", "embreex", "Embree ray tracing", True),
+    ("llvmlite", "llvmlite", "the compiler numba uses", True),
+    ("numba", "numba", "the renderer's compiled kernels", True),
     ("OpenImageIO", "openimageio", "the core's image files", False),
 )
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def _load_cachedir():
+    """core/cachedir.py (standard library only) by its path, as this module must work before
+    the renderer's package can be imported: in the zip the renderer is beside the add-on
+    (core/), in the repository beside addon/."""
+    import importlib.util
+    for path in (os.path.join(HERE, "core", "cachedir.py"),
+                 os.path.join(os.path.dirname(HERE), "core", "cachedir.py")):
+        if os.path.isfile(path):
+            spec = importlib.util.spec_from_file_location("_duality_cachedir", path)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            return module
+    raise ImportError(f"core/cachedir.py is neither in {HERE} nor beside it")
+
+
+cachedir = _load_cachedir()
 _WHEEL_DIRS = ("wheels", "fallback_wheels")
 _WHEEL_RE = re.compile(r"^(?P<dist>[^-]+)-(?P<ver>[^-]+)(-\d[^-]*)?-(?P<py>[^-]+)-(?P<abi>[^-]+)-(?P<plat>[^-]+)\.whl$")
 
@@ -96,8 +119,7 @@ def _vendor_roots(addon_dir: str) -> list:
     """Where unpacked wheels may live: inside the add-on (removed with it), else a user cache
     for a read-only system-wide install (the last resort, a private temporary folder, is
     _session_root)."""
-    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return [os.path.join(addon_dir, "_vendor"), os.path.join(cache, "duality", "vendor")]
+    return [os.path.join(addon_dir, "_vendor"), os.path.join(cachedir.user_cache(), "duality", "vendor")]
 
 
 MANIFEST = ".duality-manifest.json"     # inside each unpacked folder: {"wheel", "files": {path: sha256}}
@@ -112,65 +134,6 @@ def _session_root() -> str:
         atexit.register(shutil.rmtree, root, True)
         _SESSION_ROOT.append(root)
     return _SESSION_ROOT[0]
-
-
-def _unsafe(path: str, own: bool) -> str | None:
-    """Why another user could change what is in the folder `path`, or None. Our own folders
-    (`own`) must belong to this user and be writable by no one else; a folder above them must
-    belong to this user or root and be writable by others only with the sticky bit (as /tmp),
-    so that no one else can rename or replace what is below it."""
-    if not hasattr(os, "getuid"):       # no POSIX owners (the zip bundles Linux wheels only)
-        return None
-    st = os.stat(path)
-    if not stat.S_ISDIR(st.st_mode):
-        return f"{path} is not a folder"
-    uid = os.getuid()
-    open_to_others = st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
-    if own:
-        if st.st_uid != uid:
-            return f"{path} belongs to another user (uid {st.st_uid})"
-        if open_to_others:
-            return f"{path} is writable by other users (mode {stat.S_IMODE(st.st_mode):o})"
-        return None
-    if st.st_uid not in (uid, 0):
-        return f"{path} belongs to another user (uid {st.st_uid})"
-    if open_to_others and not st.st_mode & stat.S_ISVTX:
-        return f"{path} is writable by other users (mode {stat.S_IMODE(st.st_mode):o})"
-    return None
-
-
-def _check_chain(path: str, root: str) -> None:
-    """OSError unless `path` and every folder above it pass _unsafe (those from `root` down
-    as our own), through symbolic links; a `path` below `root` must stay below it."""
-    def below(p, top):
-        return p == top or p.startswith(top + os.sep)
-    real_root, real = os.path.realpath(root), os.path.realpath(path)
-    if below(os.path.abspath(path), os.path.abspath(root)) and not below(real, real_root):
-        raise OSError(f"not used: {path} leads out of {root} (a symbolic link)")
-    while True:
-        why = _unsafe(real, own=below(real, real_root))
-        if why:
-            raise OSError(f"not used: {why}")
-        parent = os.path.dirname(real)
-        if parent == real:
-            return
-        real = parent
-
-
-def _private_folder(root: str, sub: str) -> str:
-    """root/sub, made if missing (mode 0700), when only this user can change what is in it
-    (checked before anything is made in it, and after); else OSError saying why."""
-    folder = os.path.abspath(os.path.join(root, sub))
-    missing = []
-    while not os.path.exists(folder):
-        missing.append(folder)
-        folder = os.path.dirname(folder)
-    _check_chain(folder, root)
-    for path in reversed(missing):      # os.makedirs gives the folders above the last one umask's mode
-        os.mkdir(path, 0o700)
-    folder = os.path.join(root, sub)
-    _check_chain(folder, root)
-    return folder
 
 
 def _sha256(path: str) -> str:
@@ -269,7 +232,7 @@ def _unpack(wheel: str, addon_dir: str) -> str:
     for root in _vendor_roots(addon_dir) + [None]:
         try:
             root = root or _session_root()
-            folder = _private_folder(root, python_tag())
+            folder = cachedir.private_folder(root, python_tag())
             target = os.path.join(folder, stem)
             if os.path.lexists(target):
                 problem = verify(target, wheel)
@@ -372,12 +335,15 @@ def _provide(module: str, dist: str, purpose: str, wheels: dict, addon_dir: str)
     return None
 
 
-def ensure(addon_dir: str = HERE) -> str | None:
-    """Make numpy, embreex and OpenImageIO importable. Returns None
-    when the modules needed to render import, else one message naming each missing module and
-    why (MESSAGE; an optional one goes to WARNING). Never raises."""
+def ensure(addon_dir: str = HERE, user_folder: str | None = None) -> str | None:
+    """Make numpy, embreex, numba and OpenImageIO importable, the compiled kernels' cache
+    first named (in `user_folder`, an extension's own folder, else the user cache; see
+    core/cachedir.py). Returns None when the modules needed to render import, else one
+    message naming each missing module and why (MESSAGE; an optional one goes to WARNING).
+    Never raises."""
     global MESSAGE, WARNING
     try:
+        cachedir.configure(user_folder)
         wheels = bundled_wheels(addon_dir)
         needed, optional = [], []
         for module, dist, purpose, required in REQUIRED:

@@ -10,8 +10,9 @@ scripts/addons/, and 4.2+ finds the manifest in a single sub-folder and strips t
                                      `core` goes on sys.path, where other add-ons' would clash
     duality/LICENSE                  the GPL-3.0 text (the manifest's licence)
     duality/blender_manifest.toml    generated here, version from pyproject.toml
-    duality/wheels/*.whl             embreex, OpenImageIO: listed in the manifest, so 4.2+
-                                     installs them; 3.4 gets them unpacked by deps.ensure
+    duality/wheels/*.whl             embreex, numba, llvmlite, OpenImageIO: listed in the
+                                     manifest, so 4.2+ installs them; 3.4 gets them unpacked
+                                     by deps.ensure
     duality/fallback_wheels/*.whl    numpy, deliberately not listed: official Blender builds
                                      bring their own numpy, and an extension's wheels go before
                                      Blender's site-packages on sys.path, so a listed numpy would
@@ -44,11 +45,14 @@ LICENSE = os.path.join(REPO_DIR, "LICENSE")
 PACKAGE = "duality"                      # the folder in the zip = the legacy module name = id
 
 # Pinned, tested together with bpy 5.0.1 (numpy < 2); OpenImageIO 3.0.x is the newest line
-# whose wheels don't require numpy >= 2.
+# whose wheels don't require numpy >= 2. numba 0.68 (with its llvmlite 0.50) takes numpy 1.22
+# to 2.5: the bundled numpy, Debian 12's python3-numpy (1.24) should Blender 3.4 import that
+# one instead, and the numpy of Blender 4.2-5.0 builds.
+NUMBA = {"numba": "0.68.1", "llvmlite": "0.50.0"}
 WHEELS = {
-    "3.11": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "1.26.4"},
+    "3.11": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "1.26.4", **NUMBA},
     # Debian 13's Blender runs on Python 3.13; numpy 1.26 has no cp313 wheels.
-    "3.13": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "2.3.5"},
+    "3.13": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "2.3.5", **NUMBA},
 }
 FALLBACK = {"numpy"}                     # bundled but not in the manifest (see above)
 PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64",
@@ -134,8 +138,7 @@ def _source_files(root: str, exclude_top: set = frozenset()) -> list:
 
 
 def default_cache() -> str:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "duality", "wheels")
+    return os.path.join(deps.cachedir.user_cache(), "duality", "wheels")
 
 
 def _find_cached(cache: str, dist: str, version: str, tag: str) -> str | None:
@@ -210,8 +213,9 @@ def manifest(version: str, wheel_paths: list) -> str:
         'platforms = ["linux-x64"]\n'
         f"wheels = [\n{wheels}]\n"
         "\n[permissions]\n"
-        # deps.ensure writes only when Blender has not provided a module (numpy on Debian).
-        'files = "Unpack bundled wheels when Blender provides no numpy"\n'
+        # deps.ensure unpacks wheels only when Blender has not provided a module (numpy on
+        # Debian); the compiled kernels' cache is the extension's own user folder.
+        'files = "Unpack wheels when Blender has no numpy; cache compiled kernels"\n'
     )
 
 

@@ -17,6 +17,8 @@ import zipfile
 import numpy as np
 import pytest
 
+import kernel_probe
+
 BLENDER = shutil.which("blender")
 if BLENDER is None:
     pytest.skip("no `blender` binary on PATH (.ci/install_blender.sh installs Debian's)",
@@ -26,6 +28,7 @@ import OpenImageIO as oiio  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PY = sys.executable
+CORNELL = os.path.join(REPO, "blend_scenes", "cornell_box.blend")
 
 SETTINGS = dict(integrator="BPT", samples=2, max_length=3, strategy_passes=True,
                 strategy_max_length=3, strategy_unweighted=True, seed=1)
@@ -99,7 +102,7 @@ def blender(args, home, timeout=300, **extra_env):
     env = dict(os.environ, **extra_env)
     for k in ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES"):
         env[k] = os.path.join(home, k.lower())
-    env["XDG_CACHE_HOME"] = os.path.join(home, "cache")
+    env["XDG_CACHE_HOME"] = extra_env.get("XDG_CACHE_HOME", os.path.join(home, "cache"))
     env.pop("PYTHONPATH", None)          # Blender's Python must find only what the add-on brings
     env.pop("PYTHONHOME", None)
     r = subprocess.run([BLENDER, *args], env=env, capture_output=True, text=True, timeout=timeout)
@@ -174,6 +177,21 @@ def test_render_with_the_real_binary_writes_combined_and_technique_layers(instal
     # strategy_max_length == max_length: the MIS-weighted techniques add up to Combined
     total = sum(layers[t][..., :3] for t in TECHNIQUES)
     np.testing.assert_allclose(total, combined, rtol=1e-3, atol=1e-4 * max(1e-6, combined.max()))
+
+
+def test_the_render_runs_compiled_kernels_and_only_the_first_compiles(installed, tmp_path):
+    """Inside the binary (Debian's Blender 3.4: system Python, numba from the zip): the kernels
+    cornell_box.blend's render runs hold compiled signatures, with numba and llvmlite imported
+    from the add-on's unpacked wheels; the first render compiles them into the user cache
+    (duality/numba), and the next Blender session loads every one from there."""
+    home, _ = installed
+    cache = str(tmp_path / "cache")                     # empty: as after an install
+    for cold in (True, False):
+        r, log = blender(["-b", CORNELL, "-E", "DUALITY", "--python-expr", kernel_probe.script("duality")],
+                         home, XDG_CACHE_HOME=cache)
+        assert r.returncode == 0 and "Traceback" not in log, log
+        kernel_probe.check(kernel_probe.report(log), site=os.path.join(home, "blender_user_scripts", "addons", "duality", "_vendor"),
+                           cache=os.path.join(cache, "duality", "numba"), cold=cold)
 
 
 def test_missing_native_dependency_still_enables_and_says_what(installed, tmp_path_factory):

@@ -87,7 +87,7 @@ def test_layout_one_folder_with_manifest_bl_info_core_and_wheels(zip_path):
         listed = [w.removeprefix("./") for w in m["wheels"]]
         assert all(f"duality/{w}" in names for w in listed)
         dists = sorted(os.path.basename(w).split("-")[0].lower() for w in listed)
-        assert dists == ["embreex", "openimageio"]
+        assert dists == ["embreex", "llvmlite", "numba", "openimageio"]
         assert all("-cp311-" in w and "x86_64" in w for w in listed)
         # numpy ships for Pythons without it, but is not listed: a listed wheel would shadow
         # the numpy that official Blender builds bring.
@@ -163,26 +163,71 @@ print("RENDER", rec["ok"], rec["error"], rec["stats"].get("parallel"), rec["warn
     # Blender installed the listed wheels into the extensions' site-packages
     site = glob.glob(str(tmp_path / "blender_user_resources" / "extensions" / ".local" / "lib" /
                          "python3.*" / "site-packages"))
-    assert site and {"embreex", "OpenImageIO"} <= set(os.listdir(site[0])), out
+    assert site and {"embreex", "OpenImageIO", "numba", "llvmlite"} <= set(os.listdir(site[0])), out
+
+
+def test_extension_renders_with_compiled_kernels_in_the_bpy_module(zip_path, tmp_path):
+    """The bpy 5.0 module with the zip installed as an extension: numba and llvmlite come from
+    the wheels Blender installed for it, the kernels cornell_box.blend's render runs hold
+    compiled signatures, cached in the extension's own user folder (extension_path_user), and
+    a second session loads them all from there."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import kernel_probe
+    env = {k: str(tmp_path / k.lower()) for k in
+           ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES")}
+    env.update(PYTHONPATH="", HOME=str(tmp_path), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    env = {k: v for k, v in dict(os.environ, **env).items() if k != "NUMBA_CACHE_DIR"}
+    install = f"""
+import bpy, sys
+if not hasattr(bpy.ops.extensions, "package_install_files"):
+    print("NO-EXTENSIONS"); sys.exit(0)
+bpy.ops.extensions.package_install_files(filepath={zip_path!r}, repo="user_default", enable_on_install=True)
+bpy.ops.wm.save_userpref()
+print("FOLDER", bpy.utils.extension_path_user("bl_ext.user_default.duality"))
+"""
+    r = subprocess.run([PY, "-c", install], cwd=str(tmp_path), env=env, capture_output=True, text=True, timeout=300)
+    out = r.stdout + r.stderr
+    if "NO-EXTENSIONS" in out:
+        pytest.skip("this bpy has no extensions operators")
+    assert r.returncode == 0, out
+    folder = [l for l in out.splitlines() if l.startswith("FOLDER ")][0][7:]
+    site = os.path.join(str(tmp_path), "blender_user_resources", "extensions", ".local", "lib")
+    render = (f"import bpy, addon_utils\n"
+              f"addon_utils.enable('bl_ext.user_default.duality', default_set=True)\n"
+              f"bpy.ops.wm.open_mainfile(filepath={os.path.join(REPO, 'blend_scenes', 'cornell_box.blend')!r})\n"
+              + kernel_probe.script("bl_ext.user_default.duality"))
+    for cold in (True, False):
+        r = subprocess.run([PY, "-c", render], cwd=str(tmp_path), env=env, capture_output=True, text=True,
+                           timeout=300)
+        out = r.stdout + r.stderr
+        assert r.returncode == 0 and "Traceback" not in out, out
+        kernel_probe.check(kernel_probe.report(out), site=site, cache=os.path.join(folder, "numba"), cold=cold)
 
 
 def test_deps_unpack_bundled_wheels_on_a_bare_python(unpacked):
     """Blender 3.4's case without Blender: Debian's Python with no site-packages at all (-S) gets
-    numpy, embreex and OpenImageIO from the bundled wheels, and the vendored core imports."""
+    numpy, numba, embreex and OpenImageIO from the bundled wheels, and the vendored core imports
+    and compiles a kernel into the user cache."""
     if not os.path.exists(SYSTEM_PY):
         pytest.skip(f"no {SYSTEM_PY}")
     ver = run([SYSTEM_PY, "-c", "import sys; print('%d.%d' % sys.version_info[:2])"]).stdout.strip()
     if ver != "3.11":
         pytest.skip(f"{SYSTEM_PY} is Python {ver}; the zip bundles wheels for 3.11")
+    cache = os.path.join(os.path.dirname(unpacked), "cache")
     code = f"""
 import sys
 sys.path.insert(0, {os.path.dirname(unpacked)!r})
 from duality import deps
 assert deps.ensure() is None, deps.MESSAGE
-import numpy, embreex, OpenImageIO, importlib
+import numpy, numba, embreex, OpenImageIO, importlib, os
 render = importlib.import_module("duality.core.render")     # the add-on's own subpackage
 assert render.__file__.startswith({unpacked!r}), render.__file__
 assert numpy.__file__.startswith({unpacked!r}), numpy.__file__
+assert numba.__file__.startswith({unpacked!r}), numba.__file__
+kernels = importlib.import_module("duality.core.kernels")
+assert kernels.pick(numpy.array([0.0, 1.0]), 0.5) == 1 and kernels.pick.signatures
+assert os.environ["NUMBA_CACHE_DIR"] == os.path.join({cache!r}, "duality", "numba")
+assert os.listdir(os.environ["NUMBA_CACHE_DIR"]), "nothing cached"
 assert "core" not in sys.modules and {unpacked!r} not in sys.path   # no top-level `core`
 print("OK", numpy.__version__, OpenImageIO.VERSION_STRING)
 """
@@ -191,7 +236,7 @@ print("OK", numpy.__version__, OpenImageIO.VERSION_STRING)
                         "import importlib.util as u; s = u.spec_from_file_location('deps', "
                         f"{os.path.join(unpacked, 'deps.py')!r}); deps = u.module_from_spec(s); "
                         "s.loader.exec_module(deps)")
-    env = {"PYTHONPATH": "", "XDG_CACHE_HOME": os.path.join(unpacked, "..", "cache")}
+    env = {"PYTHONPATH": "", "XDG_CACHE_HOME": cache}
     r = run([SYSTEM_PY, "-S", "-I", "-c", code], cwd="/", env=env)
     assert r.returncode == 0 and "OK 1.26.4" in r.stdout, r.stdout + r.stderr
     # the second time, the unpacked wheels are reused
@@ -206,12 +251,15 @@ def test_deps_names_what_is_missing_and_never_raises(tmp_path):
     d = tmp_path / "addon"
     d.mkdir()
     (d / "deps.py").write_text(open(os.path.join(REPO, "addon", "deps.py")).read())
+    (d / "core").mkdir()             # as in the zip: the renderer beside deps.py
+    (d / "core" / "cachedir.py").write_text(open(os.path.join(REPO, "core", "cachedir.py")).read())
     code = ("import sys; sys.path.insert(0, %r); import deps; m = deps.ensure(); print(m); print(deps.WARNING)"
             % str(d))
-    r = run([SYSTEM_PY, "-S", "-I", "-c", code], cwd="/", env={"PYTHONPATH": ""})
+    r = run([SYSTEM_PY, "-S", "-I", "-c", code], cwd="/", env={"PYTHONPATH": "", "XDG_CACHE_HOME": str(tmp_path)})
     assert r.returncode == 0, r.stderr
     msg, warning = r.stdout.strip().splitlines()
     assert msg.startswith("Duality cannot render:") and "numpy" in msg and "embreex" in msg, msg
+    assert "numba (the renderer's compiled kernels) is missing" in msg and "llvmlite" in msg, msg
     assert "no wheel" in msg
     # Blender writes the render's files itself: without OpenImageIO the add-on still renders
     assert "OpenImageIO" not in msg and "OpenImageIO" in warning
