@@ -69,6 +69,7 @@ def _load_cachedir():
 
 
 cachedir = _load_cachedir()
+
 _WHEEL_DIRS = ("wheels", "fallback_wheels")
 _WHEEL_RE = re.compile(r"^(?P<dist>[^-]+)-(?P<ver>[^-]+)(-\d[^-]*)?-(?P<py>[^-]+)-(?P<abi>[^-]+)-(?P<plat>[^-]+)\.whl$")
 
