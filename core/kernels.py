@@ -20,7 +20,16 @@ import os
 
 import numpy as np
 
-import numba
+from . import cachedir
+
+cachedir.configure()            # before numba's first import: it reads NUMBA_CACHE_DIR then
+try:
+    import numba
+except ImportError as e:
+    raise ImportError(f"Duality's renderer needs numba, which compiles its kernels (core/kernels.py), "
+                      f"and numba does not import: {e}. Install it (pip install numba), or reinstall "
+                      f"the add-on package, which bundles it", name="numba") from e
+numba.core.config.reload_config()   # a numba imported earlier (by other code) reads the folder too
 
 ENABLED = True        # kept for callers outside core that ask; core compiles always
 
