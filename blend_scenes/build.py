@@ -376,8 +376,164 @@ def lamp_room():
     camera((-1.4, -1.7, 1.5), (1.6, 1.3, 1.1), lens=22.0)
 
 
+# ----------------------------------------------------------------------------- benchmark scenes
+# Built as an artist would: Principled BSDF materials, area and point lights, saved with
+# Cycles as the render engine (the Duality settings are stored too). bench/peers.py renders
+# them with Duality, Cycles, LuxCore and Mitsuba.
+
+def principled(name, base, roughness, metallic=0.0, transmission=0.0, ior=1.5, distribution="MULTI_GGX"):
+    """A Principled BSDF material; inputs by the names of 3.4 or 4.x/5.0 (feature checks)."""
+    mat = node_material(name, "ShaderNodeBsdfPrincipled", color=(0.8, 0.8, 0.8), distribution=distribution)
+    node = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+    node.inputs["Base Color"].default_value = (*base, 1.0)
+    node.inputs["Roughness"].default_value = roughness
+    node.inputs["Metallic"].default_value = metallic
+    node.inputs["IOR"].default_value = ior
+    node.inputs["Transmission Weight" if "Transmission Weight" in node.inputs else "Transmission"].default_value = transmission
+    if "Transmission Roughness" in node.inputs:          # 3.x: its own input; 4.0+: Roughness
+        node.inputs["Transmission Roughness"].default_value = roughness
+    mat.diffuse_color = (*base, 1.0)
+    return mat
+
+
+def cycles_engine(sc, samples=256):
+    sc.render.engine = "CYCLES"
+    sc.cycles.samples = samples
+    sc.cycles.use_denoising = False
+
+
+def closed_room(name, x, y, z, material):
+    """A box room from (-x, -y, 0) to (x, y, z), faces wound inwards."""
+    return quads_object(name, [
+        [(-x, -y, 0), (-x, y, 0), (x, y, 0), (x, -y, 0)][::-1],              # floor (normal +Z)
+        [(-x, -y, z), (-x, y, z), (x, y, z), (x, -y, z)],                     # ceiling (-Z)
+        [(-x, y, 0), (x, y, 0), (x, y, z), (-x, y, z)][::-1],                 # back (-Y)
+        [(-x, -y, 0), (-x, -y, z), (x, -y, z), (x, -y, 0)][::-1],             # front (+Y)
+        [(-x, -y, 0), (-x, y, 0), (-x, y, z), (-x, -y, z)][::-1],             # left (+X)
+        [(x, -y, 0), (x, -y, z), (x, y, z), (x, y, 0)][::-1]], material)      # right (-X)
+
+
+def glossy_room():
+    """A closed 5 x 4 x 2.6 m room with GGX Principled objects of several roughnesses: three
+    metal spheres (roughness 0.1, 0.3, 0.6), a dielectric box (0.15), a glossy floor (0.25),
+    lit by a square area light on the ceiling and a point light in a corner."""
+    new_scene("glossy_room", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    closed_room("walls", 2.5, 2.0, 2.6, principled("wall", (0.7, 0.7, 0.68), 0.8))
+    quads_object("floor", [[(-2.5, -2.0, 0.001), (2.5, -2.0, 0.001), (2.5, 2.0, 0.001), (-2.5, 2.0, 0.001)]],
+                 principled("floor", (0.35, 0.25, 0.18), 0.25))
+    for i, (x, rough, col) in enumerate(((-1.1, 0.1, (0.95, 0.64, 0.54)), (0.0, 0.3, (0.91, 0.92, 0.92)),
+                                         (1.1, 0.6, (1.0, 0.78, 0.34)))):
+        uv_sphere(f"metal_sphere_{rough:g}", (x, 0.6, 0.4), 0.4, principled(f"metal_{rough:g}", col, rough, metallic=1.0),
+                  segments=24, rings=12)
+    box("plastic_box", (-0.4, -0.6, 0.0), (0.4, -0.1, 0.5), principled("red_plastic", (0.6, 0.05, 0.04), 0.15))
+    light("AREA", "ceiling_light", (0.0, 0.0, 2.55), 250.0, shape="SQUARE", size=0.8)
+    light("POINT", "corner_lamp", (-2.1, 1.6, 2.0), 60.0, color=(1.0, 0.8, 0.6), shadow_soft_size=0.05)
+    camera((0.0, -1.9, 1.4), (0.0, 0.5, 0.45), lens=20.0)
+    cycles_engine(bpy.context.scene)
+
+
+def rough_glass():
+    """A rough glass sphere (Principled, transmission 1, roughness 0.2, GGX) and a rough glass
+    slab on a diffuse floor under a disk area light, a checker of two diffuse tiles behind."""
+    new_scene("rough_glass", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    quads_object("floor", [[(-3, -3, 0), (3, -3, 0), (3, 3, 0), (-3, 3, 0)]], principled("floor", (0.7, 0.7, 0.7), 0.9))
+    quads_object("back_wall", [[(-3, 1.5, 0), (3, 1.5, 0), (3, 1.5, 3), (-3, 1.5, 3)][::-1]],
+                 principled("back", (0.2, 0.3, 0.6), 0.9))
+    glass_mat = principled("rough_glass", (1.0, 1.0, 1.0), 0.2, transmission=1.0, ior=1.5, distribution="GGX")
+    uv_sphere("glass_sphere", (-0.5, 0.0, 0.6), 0.6, glass_mat, segments=32, rings=16)
+    box("glass_slab", (0.5, -0.4, 0.0), (1.3, 0.4, 0.9), glass_mat)
+    light("AREA", "key_light", (0.3, -0.6, 2.8), 400.0, shape="DISK", size=0.8)
+    camera((0.0, -4.0, 1.6), (0.2, 0.0, 0.5), lens=32.0)
+    cycles_engine(bpy.context.scene)
+
+
+def _sky_image(width=128, height=64, patch=8):
+    """An HDR-like equirect sky, 8 x 8-texel patches (renderers filter texels differently:
+    the patches keep that to their edges): a blue gradient above the horizon, a warm
+    ground below, and one bright sun patch. Saved as a float EXR and packed into the file."""
+    import tempfile
+    img = bpy.data.images.new("sky", width, height, alpha=False, float_buffer=True)
+    px = []
+    for row in range(height):               # Blender's rows run bottom-up: row 0 is -Z
+        v = (row // patch * patch + patch / 2) / height        # 0 bottom .. 1 top
+        for col in range(width):
+            u = col // patch
+            if v < 0.5:
+                c = (0.25, 0.2, 0.15)
+            else:
+                t = (v - 0.5) * 2
+                c = (0.3 + 0.3 * t, 0.5 + 0.3 * t, 1.0)
+            if u == 5 and row // patch == 5:  # the sun, 40 degrees up
+                c = (60.0, 55.0, 45.0)
+            px += [*c, 1.0]
+    img.pixels.foreach_set(px)
+    path = os.path.join(tempfile.mkdtemp(prefix="duality_sky_"), "sky.exr")
+    img.filepath_raw = path
+    img.file_format = "OPEN_EXR"
+    img.save()
+    img.pack()
+    img.filepath = "//sky.exr"
+    return img
+
+
+def env_sphere():
+    """A glossy metal sphere (Principled metallic, roughness 0.2) and a diffuse sphere on a
+    floor, lit only by the World: an Environment Texture with an HDR-like sky image."""
+    new_scene("env_sphere", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    world = bpy.context.scene.world
+    if world.node_tree is None:
+        world.use_nodes = True
+    nt = world.node_tree
+    bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = _sky_image()
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    bg.inputs["Strength"].default_value = 1.0
+    quads_object("floor", [[(-4, -4, 0), (4, -4, 0), (4, 4, 0), (-4, 4, 0)]], principled("floor", (0.5, 0.5, 0.5), 0.7))
+    uv_sphere("chrome_sphere", (-0.6, 0.0, 0.6), 0.6, principled("chrome", (0.9, 0.9, 0.9), 0.2, metallic=1.0),
+              segments=32, rings=16)
+    uv_sphere("clay_sphere", (0.8, 0.3, 0.45), 0.45, principled("clay", (0.7, 0.35, 0.2), 0.6), segments=24, rings=12)
+    camera((0.0, -4.5, 1.3), (0.0, 0.0, 0.5), lens=35.0)
+    cycles_engine(bpy.context.scene)
+
+
+def many_lights():
+    """A room lit by 64 small lights (48 point lights of radius 0.03 m, 16 small square area
+    lights, 2-6 W each, several colours) and one strong area light behind a partition wall,
+    whose light comes in through a doorway: many lights for the light selection, one of them
+    hidden from most of the room."""
+    new_scene("many_lights", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    closed_room("walls", 4.0, 3.0, 3.0, principled("wall", (0.75, 0.75, 0.75), 0.9))
+    partition = principled("partition", (0.6, 0.6, 0.6), 0.9)
+    # partition at y = 1.2, a doorway 1.2 m wide and 2.2 m high at x in [0.6, 1.8]
+    box("partition_left", (-4.0, 1.15, 0.0), (0.6, 1.25, 3.0), partition)
+    box("partition_right", (1.8, 1.15, 0.0), (4.0, 1.25, 3.0), partition)
+    box("partition_top", (0.6, 1.15, 2.2), (1.8, 1.25, 3.0), partition)
+    light("AREA", "behind_wall", (-1.5, 2.5, 2.9), 3000.0, shape="SQUARE", size=1.0)
+    colours = [(1.0, 0.9, 0.8), (0.8, 0.9, 1.0), (1.0, 0.6, 0.4), (0.6, 1.0, 0.7)]
+    k = 0
+    for i in range(8):
+        for j in range(6):
+            x, y = -3.5 + i * 1.0, -2.6 + j * 0.7
+            light("POINT", f"bulb_{k:02d}", (x, y, 2.6 + 0.2 * ((i + j) % 2)), 2.0 + (k % 3) * 2.0,
+                  color=colours[k % 4], shadow_soft_size=0.03)
+            k += 1
+    for i in range(8):
+        for j in range(2):
+            light("AREA", f"panel_{i}_{j}", (-3.5 + i * 1.0, -2.2 + j * 2.4, 2.98), 4.0, color=colours[(i + j) % 4],
+                  shape="SQUARE", size=0.2)
+    table = principled("table", (0.5, 0.35, 0.2), 0.5)
+    box("table", (-1.0, -1.0, 0.7), (1.0, 0.0, 0.76), table)
+    for i, (x, y) in enumerate(((-0.9, -0.9), (0.9, -0.9), (-0.9, -0.1), (0.9, -0.1))):
+        box(f"table_leg_{i + 1}", (x - 0.04, y - 0.04, 0.0), (x + 0.04, y + 0.04, 0.7), table)
+    uv_sphere("vase", (0.3, -0.5, 0.96), 0.2, principled("vase", (0.2, 0.4, 0.8), 0.3), segments=24, rings=12)
+    camera((-3.2, -2.7, 1.7), (0.8, 0.6, 0.9), lens=18.0)
+    cycles_engine(bpy.context.scene)
+
+
 SCENES = {"cornell_box": cornell_box, "glass_caustic": glass_caustic, "veach_mis": veach_mis,
-          "lamp_room": lamp_room, "dof_caustic": dof_caustic}
+          "lamp_room": lamp_room, "dof_caustic": dof_caustic, "glossy_room": glossy_room, "rough_glass": rough_glass,
+          "env_sphere": env_sphere, "many_lights": many_lights}
 
 
 def main(argv):
