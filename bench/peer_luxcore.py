@@ -9,7 +9,7 @@ mapping, core class -> LuxCore, closest first:
   approximation, not Smith's); Glossy -> disney with metallic 1 (GGX, Schlick Fresnel from
   the colour); Principled -> disney (a Disney diffuse with retro-reflection, specular
   F0 = 0.08 x specular, matched to the core's F0); Mix -> mix.
-- PointLight -> point (colour = intensity W/sr); SphereLight -> sphere (its radiance is
+- PointLight -> point (colour = 4 pi x intensity: 2.11 divides it by 4 pi); SphereLight -> sphere (its radiance is
   colour / (4 pi^2 r^2), so colour = L 4 pi^2 r^2; not hit by camera rays); RectLight /
   DiskLight -> a mesh with a one-sided emission of the same radiance (it blocks rays,
   Blender's area light does not); SunLight -> sharpdistant; Environment -> constantinfinite,
@@ -107,7 +107,10 @@ def _emitter_mesh(folder, name, verts, tris, radiance, visible, out):
 def light(rec: dict, j: int, folder: str, out: list, notes: list) -> None:
     kind, p = rec["type"], f"scene.lights.light_{j}"
     if kind == "PointLight":
-        out += [f"{p}.type = point", f"{p}.position = {_v(rec['position'])}", f"{p}.color = {_v(rec['intensity'])}"]
+        # pyluxcore 2.11 divides a point light's colour by 4 pi (measured: a diffuse floor
+        # under colour = I came out at 1 / (4 pi) of I / d^2), so colour = 4 pi I
+        out += [f"{p}.type = point", f"{p}.position = {_v(rec['position'])}",
+                f"{p}.color = {_v(np.asarray(rec['intensity'], float) * 4 * math.pi)}"]
     elif kind == "SphereLight":
         r = float(rec["radius"])
         out += [f"{p}.type = sphere", f"{p}.position = {_v(rec['position'])}", f"{p}.radius = {r:.9g}",

@@ -9,8 +9,8 @@ nothing; docs/performance.md explains what is measured and how.
 The first run installs the peers (bench/peer_setup.py: venvs under bench/.peers/, which
 is gitignored, plus Debian's libLLVM for Mitsuba's llvm variant when root). Every scene is
 exported once by Duality's add-on (bench/peer_scene.py); each run is a process of its own
-(bench/peer_job.py), in ABAB order over the renderers, repeated; the reference per scene is
-Duality BPT with many samples, cached under bench/.peers/cache/.
+(bench/peer_job.py), in ABAB order over the renderers, repeated; the reference per scene
+(Duality BPT or Cycles with many samples, SCENES) is cached under bench/.peers/cache/.
 """
 from __future__ import annotations
 
@@ -36,11 +36,17 @@ import peer_setup  # noqa: E402
 PEERS_DIR = peer_setup.PEERS_DIR
 BLEND_DIR = os.path.join(REPO, "blend_scenes")
 
-# scene: (samples per pixel of a timed run, max path length in edges)
+# scene: (samples per pixel of a timed run, max path length in edges, reference renderer).
+# Samples are fixed per scene, the same for every renderer; fewer where Duality's numpy
+# code paths (Principled, many lights) make a sample expensive, so the full run stays
+# near 30-40 minutes. The reference is the most converged method at hand: Duality BPT
+# where only a bidirectional method finds the light (caustics of small lights seen through
+# glass), Cycles (Blender's own models, the fastest here) elsewhere.
 SCENES = {
-    "cornell_box": (64, 8), "glass_caustic": (64, 64), "veach_mis": (64, 8), "lamp_room": (64, 8),
-    "dof_caustic": (64, 8), "glossy_room": (64, 8), "rough_glass": (64, 8), "env_sphere": (64, 8),
-    "many_lights": (64, 8),
+    "cornell_box": (64, 8, "Duality BPT"), "glass_caustic": (32, 64, "Duality BPT"),
+    "veach_mis": (32, 8, "Cycles"), "lamp_room": (16, 8, "Duality BPT"), "dof_caustic": (32, 8, "Duality BPT"),
+    "glossy_room": (16, 8, "Cycles"), "rough_glass": (16, 8, "Cycles"), "env_sphere": (16, 8, "Cycles"),
+    "many_lights": (8, 8, "Cycles"),
 }
 # renderer: (runner script, peer (venv), method, Mitsuba variant)
 RENDERERS = {
@@ -54,7 +60,7 @@ RENDERERS = {
     "Mitsuba path (llvm)": ("peer_mitsuba.py", "mitsuba:llvm_ad_rgb", "path", "llvm_ad_rgb"),
     "Mitsuba ptracer (llvm)": ("peer_mitsuba.py", "mitsuba:llvm_ad_rgb", "ptracer", "llvm_ad_rgb"),
 }
-REFERENCE = "Duality BPT"
+CHECK_REFERENCE = "Duality BPT"        # --check compares every peer with Duality
 
 
 def log(msg):
@@ -189,21 +195,22 @@ def _core_sources():
         yield from (os.path.join(root, f) for f in files if f.endswith((".py", ".npz")))
 
 
-def reference(scene, pkg_dir, size, spp, max_length, threads):
-    """(mean, half a, half b) of Duality BPT at `spp` (two independent halves), cached on
-    disk by the package's contents, the core's sources and the settings."""
+def reference(method, scene, pkg_dir, size, spp, max_length, threads):
+    """(mean, half a, half b) of renderer `method` at `spp` (two independent halves),
+    cached on disk by the package's contents, the core's sources and the settings."""
     pkg_files = [os.path.join(pkg_dir, f) for f in os.listdir(pkg_dir) if f.endswith((".json", ".ply", ".npy"))]
     key = _digest(pkg_files + list(_core_sources()))
-    path = os.path.join(PEERS_DIR, "cache", f"ref_{scene}_{size[0]}x{size[1]}_L{max_length}_{spp}_{key}.npz")
+    tag = method.replace(" ", "_")
+    path = os.path.join(PEERS_DIR, "cache", f"ref_{scene}_{tag}_{size[0]}x{size[1]}_L{max_length}_{spp}_{key}.npz")
     if os.path.exists(path):
         with np.load(path) as z:
             return (z["a"] + z["b"]) / 2, z["a"], z["b"]
     os.makedirs(os.path.dirname(path), exist_ok=True)
     halves = []
     for k, seed in enumerate((9001, 9002)):
-        log(f"{scene}: reference half {k + 1}/2 ({REFERENCE}, {spp // 2} spp)")
+        log(f"{scene}: reference half {k + 1}/2 ({method}, {spp // 2} spp)")
         out = os.path.join(PEERS_DIR, "runs", f"{scene}_reference_{k}")
-        r = render_once(REFERENCE, scene, pkg_dir, spp // 2, max_length, seed, size, threads, out, 24 * 3600)
+        r = render_once(method, scene, pkg_dir, spp // 2, max_length, seed, size, threads, out, 24 * 3600)
         if "error" in r:
             raise RuntimeError(f"{scene}: reference render failed: {r['error']}")
         halves.append(r["image"])
@@ -213,10 +220,10 @@ def reference(scene, pkg_dir, size, spp, max_length, threads):
 
 # ----------------------------------------------------------------------------- the runs
 
-def measure_scene(scene, renderers, args, spp, max_length):
+def measure_scene(scene, renderers, args, spp, max_length, ref_method):
     """Every renderer `args.reps` times in ABAB order on one scene; one row per renderer."""
     pkg_dir, size, tris = export(scene, args.width)
-    ref, ref_a, ref_b = reference(scene, pkg_dir, size, spp * args.ref_factor, max_length, args.threads)
+    ref, ref_a, ref_b = reference(ref_method, scene, pkg_dir, size, spp * args.ref_factor, max_length, args.threads)
     runs = {r: [] for r in renderers}
     os.makedirs(os.path.join(PEERS_DIR, "runs"), exist_ok=True)
     for rep in range(args.reps):
@@ -226,7 +233,8 @@ def measure_scene(scene, renderers, args, spp, max_length):
             log(f"{scene} {size[0]}x{size[1]} {spp} spp: {name} rep {rep + 1}: "
                 + (res["error"] if "error" in res else f"{res['stats']['render_seconds']:.2f} s"))
             runs[name].append(res)
-    return [row(scene, name, runs[name], ref, ref_a, ref_b, spp, size, tris) for name in renderers]
+    return [dict(row(scene, name, runs[name], ref, ref_a, ref_b, spp, size, tris), reference=ref_method)
+            for name in renderers]
 
 
 def row(scene, name, results, ref, ref_a, ref_b, spp, size, tris) -> dict:
@@ -287,6 +295,22 @@ def speed_table(rows) -> str:
     return "\n".join(lines)
 
 
+def summary_table(rows) -> str:
+    """Scenes by renderers, each cell the median samples/s and the efficiency (README)."""
+    names = list(dict.fromkeys(r["renderer"] for r in rows))
+    lines = ["| scene | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for scene in dict.fromkeys(r["scene"] for r in rows):
+        cells = []
+        for name in names:
+            r = next((x for x in rows if x["scene"] == scene and x["renderer"] == name), None)
+            if r is None or "error" in r:
+                cells.append("failed" if r is not None else "–")
+            else:
+                cells.append(f"{_si(r['samples_per_second'][1])}/s · {_si(r['efficiency'])}")
+        lines.append(f"| {scene} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def check_table(rows) -> str:
     head = ("| scene | renderer | mean difference | 8x8 block difference | rel. MSE | noise rel. MSE |\n"
             "|---|---|---|---|---|---|")
@@ -314,10 +338,10 @@ def unavailable_lines(status, wanted) -> list:
 # ----------------------------------------------------------------------------- main
 
 MODES = {  # width, spp scale (of SCENES' spp), repetitions, reference spp factor
-    "full": (256, 1.0, 3, 8),
-    "quick": (48, 1 / 16, 1, 8),
+    "full": (256, 1.0, 3, 16),
+    "quick": (48, 1 / 4, 1, 4),
     "check": (64, 4.0, 2, 8),
-    "check-quick": (40, 1.0, 2, 8),
+    "check-quick": (48, 2.0, 2, 8),
 }
 
 
@@ -381,13 +405,21 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     rows = []
     for scene in args.scene_list:
-        base_spp, max_length = SCENES[scene]
+        base_spp, max_length, ref_method = SCENES[scene]
         spp = args.spp or max(2, int(round(base_spp * args.spp_scale)))
-        rows += measure_scene(scene, renderers, args, spp, max_length)
+        if args.check or ref_method not in renderers:
+            ref_method = CHECK_REFERENCE
+        rows += measure_scene(scene, renderers, args, spp, max_length, ref_method)
     print(f"\n{args.mode} run: {args.width} pixels wide, {args.reps} repetition(s) in ABAB order, "
-          f"{args.threads} threads, reference {REFERENCE} at {args.ref_factor}x the samples; "
+          f"{args.threads} threads, references at {args.ref_factor}x the samples "
+          f"({', '.join(sorted({r['scene'] + ': ' + r['reference'] for r in rows}))}); "
           f"{time.perf_counter() - t0:.0f} s\n")
-    print(check_table(rows) if args.check else speed_table(rows))
+    if args.check:
+        print(check_table(rows))
+    else:
+        print(speed_table(rows))
+        print("\nSummary (samples/s · efficiency, medians):\n")
+        print(summary_table(rows))
     missing = unavailable_lines(status, args.renderer_list)
     if missing:
         print("\nNot measured:\n" + "\n".join(missing))
