@@ -115,16 +115,20 @@ def test_package_holds_world_space_parts_per_material(tmp_path):
     assert doc["lights"][0]["type"] == "RectLight" and json.load(open(tmp_path / "scene.json"))["version"] == 1
 
 
-def _peer_render(tmp_path, peer, script, method, variant=None):
-    """Render core's Cornell box (16 x 16) with a peer's runner; its image, or skip."""
+PEERS = [("mitsuba", "peer_mitsuba.py", "path", "scalar_rgb"), ("luxcore", "peer_luxcore.py", "PATHCPU", None)]
+
+
+def _peer_render(tmp_path, peer, script, method, variant=None, scene=None, max_length=8):
+    """Render a core scene (default: the Cornell box, 16 x 16) with a peer's runner; its
+    image, or skip when the peer is not installed."""
     py = peer_setup.venv_python(peer)
     if not os.path.exists(py):
         pytest.skip(f"{peer} is not installed (bench/peers.py installs it into bench/.peers/)")
     from core.canonical import cornell_box
     pkg = tmp_path / "pkg"
-    peer_scene.write_package(cornell_box(16, 16), str(pkg), "cornell")
+    peer_scene.write_package(scene or cornell_box(16, 16), str(pkg), "scene")
     job = {"renderer": peer, "package": str(pkg), "method": method, "variant": variant, "spp": 256,
-           "max_length": 8, "threads": 1, "seed": 1, "width": 16, "height": 16, "out": str(tmp_path / "out")}
+           "max_length": max_length, "threads": 1, "seed": 1, "width": 16, "height": 16, "out": str(tmp_path / "out")}
     (tmp_path / "job.json").write_text(json.dumps(job))
     r = subprocess.run([py, os.path.join(BENCH, script), str(tmp_path / "job.json")], capture_output=True,
                        text=True, timeout=300)
@@ -141,13 +145,40 @@ def _duality_mean():
     return float(np.mean(img @ M.LUMA))
 
 
-@pytest.mark.parametrize("peer,script,method,variant", [
-    ("mitsuba", "peer_mitsuba.py", "path", "scalar_rgb"),
-    ("luxcore", "peer_luxcore.py", "PATHCPU", None),
-])
+@pytest.mark.parametrize("peer,script,method,variant", PEERS)
 def test_peer_renders_the_exported_cornell_box(tmp_path, peer, script, method, variant):
     """The package's Cornell box (diffuse, one area light) loads in the peer and renders an
     image of the right shape whose mean agrees with Duality's within 5% (measured: 1-2%)."""
     img = _peer_render(tmp_path, peer, script, method, variant)
     assert img.shape == (16, 16, 3) and np.all(np.isfinite(img))
     assert float(np.mean(img @ M.LUMA)) == pytest.approx(_duality_mean(), rel=0.05)
+
+
+def _point_over_floor():
+    """A diffuse floor (albedo 0.5) seen straight down from 1 m through a 10-degree pinhole
+    (up +Y: the top row looks towards +Y, the right column towards +X), a point light of
+    10 W/sr at (0.3, 0.3, 0.5), low and off-centre so the floor's radiance changes by ~3%
+    from pixel to pixel; with direct light only each pixel sees L = 0.5 / pi x I cos / d^2
+    at the floor point under its centre. Returns (scene, that (16, 16) image)."""
+    from core.scene import Diffuse, Material, Mesh, PinholeCamera, PointLight, Scene
+    floor = Mesh(np.array([[-50, -50, 0], [50, -50, 0], [50, 50, 0], [-50, 50, 0]], float),
+                 np.array([[0, 1, 2], [0, 2, 3]]), 0, name="floor")
+    cam = PinholeCamera(position=(0, 0, 1), look_at=(0, 0, 0), up=(0, 1, 0), width=16, height=16,
+                        fov=math.radians(10))
+    light = (0.3, 0.3, 0.5)
+    scene = Scene([floor], [Material("floor", Diffuse((0.5, 0.5, 0.5)))], [PointLight(position=light, intensity=(10, 10, 10))], cam)
+    c = ((np.arange(16) + 0.5) / 8 - 1) * math.tan(math.radians(5))
+    x, y = np.meshgrid(c, -c)                  # floor points under the pixel centres (1 m down)
+    d2 = (light[0] - x) ** 2 + (light[1] - y) ** 2 + light[2] ** 2
+    return scene, 0.5 / math.pi * 10 * light[2] / np.sqrt(d2) / d2
+
+
+@pytest.mark.parametrize("peer,script,method,variant", PEERS)
+def test_peer_sees_the_exported_point_light_pixel_for_pixel(tmp_path, peer, script, method, variant):
+    """A point light in W/sr reaches the peer as the same intensity (LuxCore 2.11 divides
+    its colour by 4 pi), and the camera maps the same floor point to each pixel: every
+    pixel within 1% of the analytic image (one row off is ~3%: LuxCore's film needs its
+    screen window moved by a row)."""
+    scene, expected = _point_over_floor()
+    img = _peer_render(tmp_path, peer, script, method, variant, scene=scene, max_length=2)
+    np.testing.assert_allclose(img.mean(-1), expected, rtol=0.01)
