@@ -45,8 +45,8 @@ BLEND_DIR = os.path.join(REPO, "blend_scenes")
 SCENES = {
     "cornell_box": (64, 8, "Duality BPT"), "glass_caustic": (32, 64, "Duality BPT"),
     "veach_mis": (32, 8, "Cycles"), "lamp_room": (16, 8, "Duality BPT"), "dof_caustic": (32, 8, "Duality BPT"),
-    "glossy_room": (16, 8, "Cycles"), "rough_glass": (16, 8, "Cycles"), "env_sphere": (16, 8, "Cycles"),
-    "many_lights": (8, 8, "Cycles"),
+    "glossy_room": (8, 8, "Cycles"), "rough_glass": (8, 8, "Cycles"), "env_sphere": (16, 8, "Cycles"),
+    "many_lights": (4, 8, "Cycles"),
 }
 # renderer: (runner script, peer (venv), method, Mitsuba variant)
 RENDERERS = {
@@ -223,7 +223,8 @@ def reference(method, scene, pkg_dir, size, spp, max_length, threads):
 def measure_scene(scene, renderers, args, spp, max_length, ref_method):
     """Every renderer `args.reps` times in ABAB order on one scene; one row per renderer."""
     pkg_dir, size, tris = export(scene, args.width)
-    ref, ref_a, ref_b = reference(ref_method, scene, pkg_dir, size, spp * args.ref_factor, max_length, args.threads)
+    ref_spp = max(spp * args.ref_factor, args.ref_min)
+    ref, ref_a, ref_b = reference(ref_method, scene, pkg_dir, size, ref_spp, max_length, args.threads)
     runs = {r: [] for r in renderers}
     os.makedirs(os.path.join(PEERS_DIR, "runs"), exist_ok=True)
     for rep in range(args.reps):
@@ -337,11 +338,11 @@ def unavailable_lines(status, wanted) -> list:
 
 # ----------------------------------------------------------------------------- main
 
-MODES = {  # width, spp scale (of SCENES' spp), repetitions, reference spp factor
-    "full": (256, 1.0, 3, 16),
-    "quick": (48, 1 / 4, 1, 4),
-    "check": (64, 4.0, 2, 8),
-    "check-quick": (48, 2.0, 2, 8),
+MODES = {  # width, spp scale (of SCENES' spp), repetitions, reference spp factor, least reference spp
+    "full": (256, 1.0, 3, 8, 256),
+    "quick": (48, 1 / 4, 1, 4, 0),
+    "check": (64, 4.0, 2, 8, 0),
+    "check-quick": (48, 2.0, 2, 8, 0),
 }
 
 
@@ -362,7 +363,7 @@ def parse_args(argv):
     ap.add_argument("--no-llvm", action="store_true", help="skip Mitsuba's llvm_ad_rgb variant")
     args = ap.parse_args(argv)
     mode = ("check-quick" if args.quick else "check") if args.check else ("quick" if args.quick else "full")
-    width, scale, reps, factor = MODES[mode]
+    width, scale, reps, factor, args.ref_min = MODES[mode]
     args.mode = mode
     args.width = args.width or width
     args.reps = args.reps or reps
@@ -411,7 +412,7 @@ def main(argv=None) -> int:
             ref_method = CHECK_REFERENCE
         rows += measure_scene(scene, renderers, args, spp, max_length, ref_method)
     print(f"\n{args.mode} run: {args.width} pixels wide, {args.reps} repetition(s) in ABAB order, "
-          f"{args.threads} threads, references at {args.ref_factor}x the samples "
+          f"{args.threads} threads, references at {args.ref_factor}x the samples (at least {args.ref_min}) "
           f"({', '.join(sorted({r['scene'] + ': ' + r['reference'] for r in rows}))}); "
           f"{time.perf_counter() - t0:.0f} s\n")
     if args.check:
