@@ -327,10 +327,13 @@ def check_table(rows) -> str:
 
 
 def unavailable_lines(status, wanted) -> list:
+    """One line per wanted renderer that cannot run, with the reason setup gave."""
     out = []
     for name in wanted:
         peer = RENDERERS[name][1]
-        s = status.get(peer, {"ok": True}) if peer != "duality" else {"ok": True}
+        if peer == "duality":
+            continue
+        s = status.get(peer, {"ok": False, "detail": "not set up (run without --no-setup)"})
         if not s["ok"]:
             out.append(f"- {name}: not installed ({s['detail'][:160]})")
     return out

@@ -182,3 +182,43 @@ def test_peer_sees_the_exported_point_light_pixel_for_pixel(tmp_path, peer, scri
     scene, expected = _point_over_floor()
     img = _peer_render(tmp_path, peer, script, method, variant, scene=scene, max_length=2)
     np.testing.assert_allclose(img.mean(-1), expected, rtol=0.01)
+
+
+BENCH_SCENES = ["glossy_room", "rough_glass", "env_sphere", "many_lights"]
+
+
+@pytest.mark.parametrize("name", BENCH_SCENES)
+def test_benchmark_scene_is_an_artists_file_that_exports_whole(tmp_path, name):
+    """The four benchmark .blend files: written by Blender 3.4 (so 3.4 and 5.0 open them),
+    saved with Cycles as the engine, Principled materials only; the add-on exports them
+    with no warning beyond Cycles' own defaults (clamping, Filter Glossy, the pixel filter,
+    which the benchmark's Cycles turns off) and point lights' Soft Falloff."""
+    bpy = pytest.importorskip("bpy")
+    path = os.path.join(os.path.dirname(BENCH), "blend_scenes", name + ".blend")
+    assert os.path.isfile(path), "run blender -b --factory-startup --python blend_scenes/build.py -- --output blend_scenes/"
+    bpy.ops.wm.open_mainfile(filepath=path)
+    sc = bpy.context.scene
+    assert tuple(bpy.data.version[:2]) == (3, 4) and sc.render.engine == "CYCLES"
+    kinds = {n.type for m in bpy.data.materials if m.node_tree for n in m.node_tree.nodes} - {"OUTPUT_MATERIAL"}
+    assert kinds == {"BSDF_PRINCIPLED"}
+    doc = peer_scene.export_blend(path, str(tmp_path), 64, 43)
+    assert 0 < doc["triangles"] < 5000 and doc["lights"]
+    allowed = ("render: Cycles' Light Paths", "render: pixel filter", "Soft Falloff")
+    assert [w for w in doc["duality_warnings"] if not any(a in w for a in allowed)] == []
+    if name == "many_lights":
+        assert 50 <= len(doc["lights"]) <= 101
+    if name == "env_sphere":
+        assert doc["lights"][0]["type"] == "Environment" and doc["lights"][0]["image_npy"]
+
+
+def test_a_peer_that_did_not_install_is_reported_not_run():
+    import peers
+    args = peers.parse_args(["--quick", "--renderers", "Duality PT,LuxCore PATHCPU,Mitsuba path (llvm),Cycles"])
+    status = {"luxcore": {"ok": False, "detail": "pip install failed: no matching distribution"},
+              "cycles": {"ok": True, "detail": "bpy 5.0.1"}}
+    assert peers.available(args, status) == ["Duality PT", "Cycles"]
+    lines = peers.unavailable_lines(status, args.renderer_list)
+    assert lines == ["- LuxCore PATHCPU: not installed (pip install failed: no matching distribution)",
+                     "- Mitsuba path (llvm): not installed (not set up (run without --no-setup))"]
+    rows = [{"scene": "s", "renderer": "LuxCore PATHCPU", "error": "exit 1: boom"}]
+    assert "failed: exit 1: boom" in peers.speed_table(rows) and "failed" in peers.summary_table(rows)
