@@ -14,8 +14,9 @@ mapping, core class -> Mitsuba plugin, closest first:
   an emitting rectangle / disk (one-sided, as Blender's area light); SunLight ->
   directional; Environment -> constant, or envmap with the image turned into Blender's
   equirect frame. Mitsuba's emitters are shapes: they block and (black) reflect rays,
-  where Blender's lights are not geometry; hiding a light from the camera alone is not
-  possible per emitter.
+  where Blender's lights are not geometry; lights hidden from the camera (Blender's
+  default) are hidden with the integrator's hide_emitters when all of them are (Mitsuba
+  has no per-emitter switch).
 - Camera: perspective / thinlens with the core's horizontal field of view, a 1-pixel box
   filter.
 """
@@ -161,9 +162,23 @@ def sensor(mi, cam: dict, spp: int) -> dict:
     return s
 
 
+def hidden_emitters(pkg: dict, notes: list) -> bool:
+    """Mitsuba hides emitters from the camera only all at once (the integrator's
+    hide_emitters): True when Blender hides every light from the camera (its default) and
+    nothing else emits; otherwise all are seen, and a hidden one is named in the notes."""
+    lights = pkg["lights"]
+    hidden = [l for l in lights if l.get("camera_visible", True) is False]
+    if hidden and len(hidden) == len(lights) and not any(max(m["emission"]) > 0 for m in pkg["materials"]):
+        return True
+    if hidden:
+        notes.append(f"{len(hidden)} light(s) hidden from the camera in Blender are seen by Mitsuba's camera")
+    return False
+
+
 def scene_dict(mi, pkg: dict, method: str, max_length: int, spp: int, notes: list) -> dict:
     """The Mitsuba scene dict of a package, for integrator `method` ('path', 'ptracer')."""
-    d = {"type": "scene", "integrator": {"type": method, "max_depth": int(max_length)},
+    d = {"type": "scene", "integrator": {"type": method, "max_depth": int(max_length),
+                                          "hide_emitters": hidden_emitters(pkg, notes)},
          "sensor": sensor(mi, pkg["camera"], spp)}
     if any(abs(v) > 1e-9 for v in pkg["camera"]["shift"]):
         notes.append("camera shift is not passed to Mitsuba")

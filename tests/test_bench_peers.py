@@ -222,3 +222,19 @@ def test_a_peer_that_did_not_install_is_reported_not_run():
                      "- Mitsuba path (llvm): not installed (not set up (run without --no-setup))"]
     rows = [{"scene": "s", "renderer": "LuxCore PATHCPU", "error": "exit 1: boom"}]
     assert "failed: exit 1: boom" in peers.speed_table(rows) and "failed" in peers.summary_table(rows)
+
+
+def test_mitsuba_hides_emitters_only_when_blender_hides_them_all():
+    import peer_mitsuba
+    hidden = {"type": "SphereLight", "camera_visible": False}
+    seen = {"type": "RectLight", "camera_visible": True}
+    dark = {"emission": [0, 0, 0]}
+    notes = []
+    assert peer_mitsuba.hidden_emitters({"lights": [hidden, hidden], "materials": [dark]}, notes) is True
+    assert notes == []
+    assert peer_mitsuba.hidden_emitters({"lights": [hidden, seen], "materials": [dark]}, notes) is False
+    assert notes and "1 light(s) hidden" in notes[0]
+    glowing = {"emission": [1, 1, 1]}
+    assert peer_mitsuba.hidden_emitters({"lights": [hidden], "materials": [glowing]}, []) is False
+    assert peer_mitsuba.hidden_emitters({"lights": [{"type": "Environment", "camera_visible": True}],
+                                         "materials": [dark]}, []) is False
