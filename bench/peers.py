@@ -96,7 +96,9 @@ def run_measured(cmd, env, timeout: float):
     """(exit status, peak resident memory of the process tree in bytes, stderr tail): the
     tree's RSS summed every 20 ms (worker processes count), at least the child's own
     ru_maxrss from wait4."""
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # a session of its own, so a timeout or Ctrl-C ends the run's worker processes too
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
     peak, done = [0], threading.Event()
 
     def watch():
@@ -108,22 +110,39 @@ def run_measured(cmd, env, timeout: float):
     reader = threading.Thread(target=lambda: err.append(proc.stderr.read()), daemon=True)
     watcher = threading.Thread(target=watch, daemon=True)
     reader.start(), watcher.start()
-    t0 = time.monotonic()
-    while True:
-        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
-        if pid:
-            break
-        if time.monotonic() - t0 > timeout:
-            proc.kill()
-            pid, status, usage = os.wait4(proc.pid, 0)
-            break
-        time.sleep(0.01)
+    try:
+        status, usage = _wait(proc, timeout)
+    except BaseException:
+        _kill_group(proc)
+        raise
     proc.returncode = os.waitstatus_to_exitcode(status)
     done.set()
     watcher.join()
     reader.join(5)
     tail = (err[0] if err else b"").decode(errors="replace").strip().splitlines()[-12:]
     return proc.returncode, max(peak[0], usage.ru_maxrss * 1024), "\n".join(tail)
+
+
+def _kill_group(proc):
+    try:
+        os.killpg(proc.pid, 9)
+    except OSError:
+        pass
+
+
+def _wait(proc, timeout: float):
+    """(wait status, rusage) of the child; after `timeout` seconds its group is killed."""
+    t0 = time.monotonic()
+    while True:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            _kill_group(proc)              # workers it left behind, if any
+            return status, usage
+        if time.monotonic() - t0 > timeout:
+            _kill_group(proc)
+            _, status, usage = os.wait4(proc.pid, 0)
+            return status, usage
+        time.sleep(0.01)
 
 
 def python_for(peer: str) -> str:
