@@ -2,8 +2,12 @@
 of the .blend, pickled): `pt` or `bpt`, through core.render as `duality render` does.
 
 Run in the project's venv with the worktree on PYTHONPATH: `python peer_duality.py JOB.json`.
-The timed render includes PreparedScene (the Embree build); the warm-up before it starts
-the worker processes and loads the compiled kernels, as a session's first render does.
+The timed render includes PreparedScene (the Embree build) and chooses worker processes
+or threads as `duality render` does ('auto': processes once the first batch shows the
+render outlasts their start, which then falls inside the timed render, as in a session's
+first render). The 1-spp warm-up before it loads the compiled kernels. (A warm-up that
+started the worker pool first made the timed Cornell box renders slower, not faster:
+0.95-1.28 s against 1.44-2.57 s at 128 x 128, 16 spp, threads chosen either way.)
 """
 from __future__ import annotations
 
