@@ -33,7 +33,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from peer_job import Timer, load_job, save_result  # noqa: E402
-from peer_scene import read_package, write_ply  # noqa: E402
+from peer_scene import as_glass, read_package, write_ply  # noqa: E402
 
 # Blender's equirect (u = atan2(y, -x), v = acos(z)) in LuxCore's lat-long frame
 # (u = atan2(y, x), v = acos(z)): local = diag(-1, 1, 1) world
@@ -56,12 +56,8 @@ def material(name: str, b: dict, out: list, notes: list, where: str) -> None:
         out += [f"{p}.type = matte", f"{p}.kd = {_v(b.get('color', (0, 0, 0)))}"]
     elif kind == "Mirror":
         out += [f"{p}.type = mirror", f"{p}.kr = {_v(b['color'])}"]
-    elif kind in ("Glass", "RoughGlass") or (kind == "Principled" and b["transmission"] >= 0.999
-                                             and b["metallic"] <= 1e-3):
-        rough = 0.0 if kind == "Glass" else float(b["roughness"])
-        color = b.get("base_color", b.get("color"))
-        if kind == "RoughGlass" and b.get("refraction_only"):
-            notes.append(f"{where}: Refraction BSDF rendered as rough glass (with reflection)")
+    elif (glass := as_glass(b, notes, where)) is not None:
+        rough, color = glass
         out += [f"{p}.kr = 1 1 1", f"{p}.kt = {_v(color)}", f"{p}.interiorior = {b['ior']:.9g}",
                 f"{p}.exteriorior = 1"]
         if rough < 0.03:

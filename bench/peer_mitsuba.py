@@ -31,7 +31,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from peer_job import Timer, load_job, save_result  # noqa: E402
-from peer_scene import read_package  # noqa: E402
+from peer_scene import as_glass, read_package  # noqa: E402
 
 # core Environment image frame -> Mitsuba's envmap frame (u = atan2(x, -z), v = acos(y)):
 # Blender's equirect has u = atan2(y, -x) and v = acos(z), so local (x, y, z) = (y, z, x)
@@ -56,12 +56,8 @@ def bsdf(b: dict, notes: list, where: str) -> dict:
     if kind == "Mirror":
         return {"type": "twosided", "bsdf": {"type": "conductor", "material": "none",
                                               "specular_reflectance": _rgb(b["color"])}}
-    if kind in ("Glass", "RoughGlass") or (kind == "Principled" and b["transmission"] >= 0.999
-                                           and b["metallic"] <= 1e-3):
-        rough = 0.0 if kind == "Glass" else float(b["roughness"])
-        color = b.get("base_color", b.get("color"))
-        if kind == "RoughGlass" and b.get("refraction_only"):
-            notes.append(f"{where}: Refraction BSDF rendered as rough glass (with reflection)")
+    if (glass := as_glass(b, notes, where)) is not None:
+        rough, color = glass
         d = {"int_ior": float(b["ior"]), "ext_ior": 1.0, "specular_transmittance": _rgb(color)}
         if rough < 0.03:
             return dict(type="dielectric", **d)

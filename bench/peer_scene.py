@@ -173,3 +173,16 @@ def export_blend(blend: str, folder: str, width: int, height: int) -> dict:
     depsgraph = bpy.context.evaluated_depsgraph_get()
     result = export_scene(depsgraph, resolution=(width, height))
     return write_package(result.scene, folder, scene.name, result.warnings)
+
+
+def as_glass(b: dict, notes: list, where: str):
+    """(roughness, transmission colour) when the core BSDF record `b` is rendered by a peer
+    as (rough) glass: Glass, RoughGlass, or a Principled of transmission 1 and no metal;
+    None otherwise. A Refraction BSDF (no reflection lobe) is named in `notes`."""
+    kind = b["type"]
+    if not (kind in ("Glass", "RoughGlass") or (kind == "Principled" and b["transmission"] >= 0.999
+                                                and b["metallic"] <= 1e-3)):
+        return None
+    if kind == "RoughGlass" and b.get("refraction_only"):
+        notes.append(f"{where}: Refraction BSDF rendered as rough glass (with reflection)")
+    return 0.0 if kind == "Glass" else float(b["roughness"]), b.get("base_color", b.get("color"))

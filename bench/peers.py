@@ -298,21 +298,24 @@ def _pair(mm, fmt):
     return fmt(med) if abs(lo - med) <= 1e-12 * max(abs(med), 1) else f"{fmt(lo)} / {fmt(med)}"
 
 
+def _table(columns, rows, cells) -> str:
+    """A markdown table: scene and renderer, then `columns`, one row per run (a failed run:
+    its error in the first column)."""
+    lines = ["| scene | renderer | " + " | ".join(columns) + " |", "|---" * (len(columns) + 2) + "|"]
+    for r in rows:
+        body = [f"failed: {r['error'][:80]}"] + [""] * (len(columns) - 1) if "error" in r else cells(r)
+        lines.append(f"| {r['scene']} | {r['renderer']} | " + " | ".join(body) + " |")
+    return "\n".join(lines)
+
+
 def speed_table(rows) -> str:
     """The markdown table of docs/performance.md (min / median over the repetitions)."""
-    head = ("| scene | renderer | seconds | samples/s | rays/s | in Embree | peak RSS | rel. MSE | "
-            "efficiency | noise efficiency |\n|---|---|---|---|---|---|---|---|---|---|")
-    lines = [head]
-    for r in rows:
-        if "error" in r:
-            lines.append(f"| {r['scene']} | {r['renderer']} | failed: {r['error'][:80]} |  |  |  |  |  |  |  |")
-            continue
-        lines.append(" | ".join([
-            f"| {r['scene']}", r["renderer"], _pair(r["seconds"], lambda v: f"{v:.2f}"),
-            _pair(r["samples_per_second"], _si), _pair(r["rays_per_second"], _si),
-            _pair(r["embree_share"], lambda v: f"{v:.0%}"), _pair(r["peak_rss"], lambda v: _si(v, "B")),
-            f"{r['rel_mse']:.3g}", _si(r["efficiency"]), _si(r["noise_efficiency"])]) + " |")
-    return "\n".join(lines)
+    return _table(("seconds", "samples/s", "rays/s", "in Embree", "peak RSS", "rel. MSE", "efficiency",
+                   "noise efficiency"), rows, lambda r: [
+        _pair(r["seconds"], lambda v: f"{v:.2f}"), _pair(r["samples_per_second"], _si),
+        _pair(r["rays_per_second"], _si), _pair(r["embree_share"], lambda v: f"{v:.0%}"),
+        _pair(r["peak_rss"], lambda v: _si(v, "B")), f"{r['rel_mse']:.3g}", _si(r["efficiency"]),
+        _si(r["noise_efficiency"])])
 
 
 def summary_table(rows) -> str:
@@ -332,17 +335,9 @@ def summary_table(rows) -> str:
 
 
 def check_table(rows) -> str:
-    head = ("| scene | renderer | mean difference | 8x8 block difference | rel. MSE | noise rel. MSE |\n"
-            "|---|---|---|---|---|---|")
-    lines = [head]
-    for r in rows:
-        if "error" in r:
-            lines.append(f"| {r['scene']} | {r['renderer']} | failed: {r['error'][:80]} |  |  |  |")
-            continue
-        noise = "–" if r["noise_rel_mse"] is None else f"{r['noise_rel_mse']:.3g}"
-        lines.append(f"| {r['scene']} | {r['renderer']} | {r['mean_difference']:+.1%} | "
-                     f"{r['block_difference']:.1%} | {r['rel_mse']:.3g} | {noise} |")
-    return "\n".join(lines)
+    return _table(("mean difference", "8x8 block difference", "rel. MSE", "noise rel. MSE"), rows, lambda r: [
+        f"{r['mean_difference']:+.1%}", f"{r['block_difference']:.1%}", f"{r['rel_mse']:.3g}",
+        "–" if r["noise_rel_mse"] is None else f"{r['noise_rel_mse']:.3g}"])
 
 
 def unavailable_lines(status, wanted) -> list:
