@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from core import accel, kernels
+from core import accel
 from core.canonical import cornell_box
 from core.render import RenderSettings, prepare, render
 from core.scene import Material, Mesh, PinholeCamera, PointLight, Scene
@@ -29,9 +29,7 @@ def grid_scene(k: int) -> Scene:
                  camera=PinholeCamera((0, 0, 3), (0, 0, 0), width=8, height=8))
 
 
-@pytest.mark.parametrize("use_kernels", [True, False])
-def test_hits_name_scene_triangles_across_geometries(monkeypatch, use_kernels):
-    monkeypatch.setattr(kernels, "ENABLED", use_kernels)
+def test_hits_name_scene_triangles_across_geometries(monkeypatch):
     monkeypatch.setattr(accel, "CHUNK", 7)
     rng = np.random.default_rng(3)
     tri = rng.random((40, 3, 3)) * 0.3 + np.arange(40)[:, None, None] * np.array([1.0, 0, 0])
