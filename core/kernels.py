@@ -31,7 +31,6 @@ except ImportError as e:
                       f"the add-on package, which bundles it", name="numba") from e
 numba.core.config.reload_config()   # a numba imported earlier (by other code) reads the folder too
 
-ENABLED = True        # kept for callers outside core that ask; core compiles always
 
 HEURISTIC_CODE = {"balance": 0, "power": 1, "uniform": 2}
 
