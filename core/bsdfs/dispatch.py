@@ -26,39 +26,46 @@ inlined: every kernel that calls them links one compiled copy); they widen their
 arguments to float64 and int64 first, so the BSDFs below compile once whatever the
 caller's types. A constant argument (a literal mode or flag in the caller) compiles its own
 copy of the dispatch function; core.bsdfs.vec.runtime(x) passes it as a run-time value.
-The record of a PreparedScene is scene.table.compiled()."""
+The record of a PreparedScene is scene.table.compiled(). Each function holds the record
+only as an uncounted view (core.bsdfs.vec.borrowed: every compiled function that holds an
+array pays two atomic reference counts per call) and hands the BSDFs the row's scalars
+(core.bsdfs.leaf.row) and the albedo tables.
 import numpy as np
 
 from ..kernels import njit
 from . import MIX
 from . import leaf, mix
-from .vec import f64
+from .vec import borrowed, f64
 
 
 @njit
 def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
+    mt = borrowed(mt)
     row, c, g, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ns), f64(ng)
     if mt.kind[row] == MIX:
         ws, w, p, d = mix.sample(mt, row, c, g, s, n, np.float64(u0), np.float64(u1), np.float64(u2), np.int64(mode))
     else:
-        ws, w, p, d = leaf.sample(mt, row, c, g, s, n, np.float64(u0), np.float64(u1), np.float64(u2), np.int64(mode))
+        ws, w, p, d = leaf.sample(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, s, n, np.float64(u0), np.float64(u1),
+                                  np.float64(u2), np.int64(mode))
     return ws[0], ws[1], ws[2], w[0], w[1], w[2], p, d
 
 
 @njit
 def bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
+    mt = borrowed(mt)
     row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
     if mt.kind[row] == MIX:
         f, fwd, rev = mix.eval_pdf(mt, row, c, g, o, s, n, np.int64(mode))
     else:
-        f, fwd, rev = leaf.eval_pdf(mt, row, c, g, o, s, n, np.int64(mode))
+        f, fwd, rev = leaf.eval_pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
     return f[0], f[1], f[2], fwd, rev
 
 
 @njit
 def bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag):
+    mt = borrowed(mt)
     row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
     d = mt.delta_only[row] if delta_flag < 0 else delta_flag > 0
     if mt.kind[row] == MIX:
         return mix.pdf(mt, row, c, g, o, s, n, d)
-    return leaf.pdf(mt, row, c, g, o, s, n, d)
+    return leaf.pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, d)

@@ -32,38 +32,48 @@ def _pick(mt, k, u):
 
 
 @njit
+def _row(mt, j):
+    """Leaf j's material row (core.bsdfs.leaf.Row)."""
+    return leaf.row(mt, mt.leaf_mat[j])
+
+
+@njit
 def pdf(mt, k, c, wg, ws, ns, ng, d):
     p = 0.0
     for j in range(mt.leaf_start[k], mt.leaf_start[k] + mt.leaf_count[k]):
-        p += mt.leaf_weight[j] * leaf.pdf(mt, mt.leaf_mat[j], _tint(mt, j, c), wg, ws, ns, ng, d)
+        p += mt.leaf_weight[j] * leaf.pdf(_row(mt, j), mt.E, mt.Eavg, mt.S, _tint(mt, j, c), wg, ws, ns, ng, d)
     return p
 
 
 @njit
-def evaluate(mt, k, c, wg, ws, ns, ng, mode):
-    fr = fg = fb = 0.0
+def f_pdf(mt, k, c, wg, ws, ns, ng, mode):
+    """Non-delta f (RGB) and mixture density of ws, one pass over the leaves."""
+    fr = fg = fb = p = 0.0
     for j in range(mt.leaf_start[k], mt.leaf_start[k] + mt.leaf_count[k]):
-        f, _, _ = leaf.eval_pdf(mt, mt.leaf_mat[j], _tint(mt, j, c), wg, ws, ns, ng, mode)
+        f, pj = leaf.f_pdf(_row(mt, j), mt.E, mt.Eavg, mt.S, _tint(mt, j, c), wg, ws, ns, ng, mode)
         w = mt.leaf_weight[j]
         fr, fg, fb = fr + w * f[0], fg + w * f[1], fb + w * f[2]
-    return (fr, fg, fb)
+        p += w * pj
+    return (fr, fg, fb), p
 
 
 @njit
 def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
     """(ws, weight RGB, pdf, delta)."""
     j, u_re = _pick(mt, k, u2)
-    ws, w, p, delta = leaf.sample(mt, mt.leaf_mat[j], _tint(mt, j, c), wg, ns, ng, u0, u1, u_re, mode)
+    ws, w, p, delta = leaf.sample(_row(mt, j), mt.E, mt.Eavg, mt.S, _tint(mt, j, c), wg, ns, ng, u0, u1, u_re, mode)
     zero = (0.0, 0.0, 0.0)
     if not p > 0:       # a lost leaf sample (no density there) is lost for the mixture
         return ws, zero, 0.0, delta
-    p = pdf(mt, k, c, wg, ws, ns, ng, delta)
-    if not delta:
-        w = scale(evaluate(mt, k, c, wg, ws, ns, ng, mode), abs(dot(ws, ns)) / p if p > 0 else 0.0)
+    if delta:
+        p = pdf(mt, k, c, wg, ws, ns, ng, delta)
+    else:
+        f, p = f_pdf(mt, k, c, wg, ws, ns, ng, mode)
+        w = scale(f, abs(dot(ws, ns)) / p if p > 0 else 0.0)
     return ws, (w if p > 0 else zero), (p if p > 0 else 0.0), delta
 
 
 @njit
 def eval_pdf(mt, k, c, wg, ws, ns, ng, mode):
-    no = runtime(False)
-    return evaluate(mt, k, c, wg, ws, ns, ng, mode), pdf(mt, k, c, wg, ws, ns, ng, no), pdf(mt, k, c, ws, wg, ns, ng, no)
+    f, fwd = f_pdf(mt, k, c, wg, ws, ns, ng, mode)
+    return f, fwd, pdf(mt, k, c, ws, wg, ns, ng, runtime(False))

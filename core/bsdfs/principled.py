@@ -32,13 +32,12 @@ microfacet.ALPHA_DELTA the S, M and T lobes are delta (mirror, smooth glass) and
 non-delta: the delta samples carry the pseudo-density sum over the delta lobes on ws's side
 (reflection: (P_S + P_M + P_T F) / |wg.n|; refraction: P_T (1-F) (eta_s/eta_g) / |wg.n|).
 
-Scalar compiled code over one point of material row k of the table record mt (which
-holds the albedo tables), colour c (RGB tuple); `at` gathers what depends on wg alone."""
+Scalar compiled code over one point of material row r (core.bsdfs.leaf.Row, scalars),
+colour c (RGB tuple), with the albedo tables E, Eavg, S; `at` gathers what depends on wg
+alone."""
 
 import math
 from collections import namedtuple
-
-import numpy as np
 
 from ..kernels import njit
 from . import IMPORTANCE, RADIANCE
@@ -80,24 +79,24 @@ def _v1(spec, met, tr, c):
 
 
 @njit
-def _view(mt, rough, mu, ms, v1, w_m, c, f0c, eta_c, has_c, fss_c):
+def _view(E, Eavg, S, rough, mu, ms, v1, w_m, c, f0c, eta_c, has_c, fss_c):
     """At view cosine mu: the base's weight B, the specular and metal energy factors K_s
     and K_m (RGB), and the specular layer's albedo A_s."""
     mu = min(max(mu, 0.0), 1.0)
     k_c, dark, k_m = 1.0, 1.0, (1.0, 1.0, 1.0)     # plain GGX (and v1): no energy factors
     if ms:
-        k_c, dark = albedo.ms_scale(mt.E, mt.Eavg, rough, mu, fss_c)
+        k_c, dark = albedo.ms_scale(E, Eavg, rough, mu, fss_c)
         if w_m > 0:
-            k_m = albedo.metal_scale(mt.E, mt.Eavg, c, rough, mu)
+            k_m = albedo.metal_scale(E, Eavg, c, rough, mu)
     f0 = (f0c[0] + f0c[1] + f0c[2]) / 3.0
-    a_c = dark * (f0 + (1 - f0) * albedo.S_at(mt.S, rough, mu, eta_c)) if has_c else 0.0
+    a_c = dark * (f0 + (1 - f0) * albedo.S_at(S, rough, mu, eta_c)) if has_c else 0.0
     base = 1.0 if v1 else min(max(1.0 - a_c, 0.0), 1.0)     # v1: not layered
     return base, k_c, k_m, a_c
 
 
 @njit
-def view(mt, a, mu):
-    return _view(mt, a.rough, mu, a.ms, a.v1, a.w_m, a.color, a.f0c, a.eta_c, a.has_c, a.fss_c)
+def view(E, Eavg, S, a, mu):
+    return _view(E, Eavg, S, a.rough, mu, a.ms, a.v1, a.w_m, a.color, a.f0c, a.eta_c, a.has_c, a.fss_c)
 
 
 @njit
@@ -109,10 +108,9 @@ def _probabilities(e0, e1, e2, e3):
 
 
 @njit
-def at(mt, k, c, wg, ns, ng):
+def at(r, E, Eavg, S, c, wg, ns, ng):
     side, n, t, b = side_frame(wg, ns, ng)
-    ior, alpha = np.float64(mt.ior[k]), np.float64(mt.alpha[k])
-    met, tr, spec = np.float64(mt.metallic[k]), np.float64(mt.transmission[k]), np.float64(mt.specular[k])
+    ior, alpha, met, tr, spec = r.ior, r.alpha, r.metallic, r.transmission, r.specular
     wo = to_local(wg, t, b, n)
     wo_ok = wo[2] > 0
     wo = (wo[0], wo[1], max(wo[2], 1e-9))
@@ -121,15 +119,15 @@ def at(mt, k, c, wg, ns, ng):
     eta_c, f0 = layer_eta(ior, spec)
     F0_eta = albedo.F0_from_ior(eta_c)
     fss_c = f0 + (1 - f0) * min(max((albedo.fresnel_Fss(eta_c) - F0_eta) / max(1 - F0_eta, 1e-9), 0.0), 1.0)
-    v1 = mt.principled_v1[k]
-    ms = mt.multiscatter[k] and not v1
+    v1 = r.v1
+    ms = r.ms and not v1
     if v1:
         eta_c, f0c, has_c, w_s = _v1(spec, met, tr, c)
         w_m = 0.0
     else:
         f0c, has_c, w_s, w_m = (f0, f0, f0), eta_c != 1.0, w_b, met
     rough = math.sqrt(alpha)
-    base_o, kc_o, km_o, a_c = _view(mt, rough, wo[2], ms, v1, w_m, c, f0c, eta_c, has_c, fss_c)
+    base_o, kc_o, km_o, a_c = _view(E, Eavg, S, rough, wo[2], ms, v1, w_m, c, f0c, eta_c, has_c, fss_c)
     cmean = (c[0] + c[1] + c[2]) / 3.0
     sc = mf.schlick(c, wo[2])
     P = _probabilities(w_b * base_o * cmean, w_s * max(a_c, 1e-3) * (1.0 if has_c else 0.0),
@@ -162,11 +160,11 @@ def disney_diffuse(cos_o, cos_i, cos_oi, rough):
 
 
 @njit
-def smooth_f_pdf(mt, a, wi, mode):
+def smooth_f_pdf(E, Eavg, S, a, wi, mode):
     """Non-delta f (RGB) and the mixture density of local direction wi."""
     wo, c, P = a.wo, a.color, a.P
     if mode == IMPORTANCE:
-        base, k_c, k_m, _ = view(mt, a, wi[2])
+        base, k_c, k_m, _ = view(E, Eavg, S, a, wi[2])
     else:
         base, k_c, k_m = a.base_o, a.kc_o, a.km_o
     if a.v1:
@@ -228,9 +226,9 @@ def _delta_sample(a, lobe, pl, u, mode):
 
 
 @njit
-def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
+def sample(r, E, Eavg, S, c, wg, ns, ng, u0, u1, u2, mode):
     """(ws, weight RGB, pdf, delta)."""
-    a = at(mt, k, c, wg, ns, ng)
+    a = at(r, E, Eavg, S, c, wg, ns, ng)
     wo = a.wo
     lobe, pl, u_re = _pick(a.P, u2)
     is_delta = lobe > 0 and not a.rough_lobes
@@ -249,7 +247,7 @@ def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
     if is_delta:
         pdf = delta_pdf(a, wi[2])
     else:
-        f, pdf = smooth_f_pdf(mt, a, wi, mode)
+        f, pdf = smooth_f_pdf(E, Eavg, S, a, wi, mode)
         w = scale(f, abs(wi[2]) / pdf if pdf > 0 else abs(wi[2]))
     ok = ok and a.wo_ok and pdf > 0 and pl > 0
     lit = ok and dielectric.geo_ok(wg, ws, ng, a.side, wi[2])  # the wrong geometric side keeps its density
@@ -257,26 +255,26 @@ def sample(mt, k, c, wg, ns, ng, u0, u1, u2, mode):
 
 
 @njit
-def f_pdf(mt, k, c, wg, ws, ns, ng, mode):
+def f_pdf(r, E, Eavg, S, c, wg, ws, ns, ng, mode):
     """Non-delta f (RGB), its density, the point's `at` record and local ws."""
-    a = at(mt, k, c, wg, ns, ng)
+    a = at(r, E, Eavg, S, c, wg, ns, ng)
     wi = to_local(ws, a.t, a.b, a.n)
-    f, pdf = smooth_f_pdf(mt, a, wi, mode)
+    f, pdf = smooth_f_pdf(E, Eavg, S, a, wi, mode)
     if not a.wo_ok:
         return (0.0, 0.0, 0.0), 0.0, a, wi
     return scale(f, 1.0 if dielectric.geo_ok(wg, ws, ng, a.side, wi[2]) else 0.0), pdf, a, wi
 
 
 @njit
-def pdf(mt, k, c, wg, ws, ns, ng, d):
+def pdf(r, E, Eavg, S, c, wg, ws, ns, ng, d):
     # densities do not depend on the mode; RADIANCE reads the energy factors at wg only
-    _, p, a, wi = f_pdf(mt, k, c, wg, ws, ns, ng, runtime(RADIANCE))
+    _, p, a, wi = f_pdf(r, E, Eavg, S, c, wg, ws, ns, ng, runtime(RADIANCE))
     if d:
         return delta_pdf(a, wi[2]) if a.wo_ok else 0.0
     return p
 
 
 @njit
-def eval_pdf(mt, k, c, wg, ws, ns, ng, mode):
-    f, fwd, _, _ = f_pdf(mt, k, c, wg, ws, ns, ng, mode)
-    return f, fwd, f_pdf(mt, k, c, ws, wg, ns, ng, runtime(RADIANCE))[1]
+def eval_pdf(r, E, Eavg, S, c, wg, ws, ns, ng, mode):
+    f, fwd, _, _ = f_pdf(r, E, Eavg, S, c, wg, ws, ns, ng, mode)
+    return f, fwd, f_pdf(r, E, Eavg, S, c, ws, wg, ns, ng, runtime(RADIANCE))[1]

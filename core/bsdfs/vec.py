@@ -21,6 +21,29 @@ def runtime(typingctx, x):
     return types.unliteral(x)(x), codegen
 
 
+@intrinsic
+def borrowed(typingctx, x):
+    """x (an array, or a tuple such as the material table record) with no reference count
+    on its arrays: compiled code pays two atomic counts per array for every function that
+    holds one. Valid while the caller's x is alive (the caller's arguments are)."""
+    if not (isinstance(x, types.Array) or (isinstance(x, types.BaseTuple) and
+                                           all(isinstance(t, types.Array) for t in x.types))):
+        return None
+
+    def codegen(context, builder, sig, args):
+        def unowned(ty, val):
+            a = context.make_array(ty)(context, builder, value=val)
+            a.meminfo = a.meminfo.type(None)
+            return a._getvalue()
+        if isinstance(sig.args[0], types.Array):
+            return unowned(sig.args[0], args[0])
+        out = args[0]
+        for i, ty in enumerate(sig.args[0].types):
+            out = builder.insert_value(out, unowned(ty, builder.extract_value(args[0], i)), i)
+        return out
+    return x(x), codegen
+
+
 @njit
 def dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
