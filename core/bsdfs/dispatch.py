@@ -29,7 +29,7 @@ copy of the dispatch function; core.bsdfs.vec.runtime(x) passes it as a run-time
 The record of a PreparedScene is scene.table.compiled(). Each function holds the record
 only as an uncounted view (core.bsdfs.vec.borrowed: every compiled function that holds an
 array pays two atomic reference counts per call) and hands the BSDFs the row's scalars
-(core.bsdfs.leaf.row) and the albedo tables.
+(core.bsdfs.leaf.row) and the albedo tables."""
 import numpy as np
 
 from ..kernels import njit
