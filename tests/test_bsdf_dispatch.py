@@ -13,6 +13,7 @@ import numpy as np
 
 from core import bsdfs
 from core.bsdfs.dispatch import bsdf_eval_pdf, bsdf_pdf, bsdf_sample
+from core.bsdfs.vec import borrowed
 
 N = 4000
 COLORS = np.array([[0.8, 0.5, 0.2], [0.9, 0.9, 0.6], [1.0, 0.7, 0.7], [0.5, 1.0, 0.9], [1.0, 1.0, 1.0]], np.float32)
@@ -133,3 +134,17 @@ def test_scalar_dispatch_runs_inside_other_kernels():
     _, _, pdf, delta = bsdfs.sample(m, wg, ns, ng, u, bsdfs.RADIANCE)
     np.testing.assert_allclose(out[:, 6], pdf, rtol=1e-12)
     np.testing.assert_array_equal(out[:, 7] > 0, delta)
+
+
+@numba.njit
+def _borrowed_sums(mt):
+    t = borrowed(mt)
+    return t.color.sum(), t.leaf_weight.sum(), t.S.sum(), borrowed(mt.E).sum(), t.kind.shape[0]
+
+
+def test_borrowed_record_reads_the_same_arrays():
+    # the dispatch holds the record as vec.borrowed's uncounted view: same data, shapes, strides
+    mt = _table().compiled()
+    got = _borrowed_sums(mt)
+    want = (mt.color.sum(), mt.leaf_weight.sum(), mt.S.sum(), mt.E.sum(), len(mt.kind))
+    assert np.allclose(got, want, rtol=1e-6)
