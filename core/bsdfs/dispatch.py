@@ -33,8 +33,8 @@ array pays two atomic reference counts per call) and hands the BSDFs the row's s
 import numpy as np
 
 from ..kernels import njit
-from . import MIX
-from . import leaf, mix
+from . import DIFFUSE, MIX
+from . import diffuse, leaf, mix
 from .vec import borrowed, f64
 
 
@@ -42,7 +42,11 @@ from .vec import borrowed, f64
 def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
     mt = borrowed(mt)
     row, c, g, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ns), f64(ng)
-    if mt.kind[row] == MIX:
+    kind = mt.kind[row]
+    if kind == DIFFUSE:     # the commonest kind skips a call level (one costs about its math)
+        ws, w, p = diffuse.sample(c, g, s, n, np.float64(u0), np.float64(u1))
+        return ws[0], ws[1], ws[2], w[0], w[1], w[2], p, False
+    if kind == MIX:
         ws, w, p, d = mix.sample(mt, row, c, g, s, n, np.float64(u0), np.float64(u1), np.float64(u2), np.int64(mode))
     else:
         ws, w, p, d = leaf.sample(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, s, n, np.float64(u0), np.float64(u1),
@@ -54,7 +58,10 @@ def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
 def bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
     mt = borrowed(mt)
     row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
-    if mt.kind[row] == MIX:
+    kind = mt.kind[row]
+    if kind == DIFFUSE:
+        f, fwd, rev = diffuse.eval_pdf(c, g, o, s, n)
+    elif kind == MIX:
         f, fwd, rev = mix.eval_pdf(mt, row, c, g, o, s, n, np.int64(mode))
     else:
         f, fwd, rev = leaf.eval_pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
@@ -66,6 +73,9 @@ def bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag):
     mt = borrowed(mt)
     row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
     d = mt.delta_only[row] if delta_flag < 0 else delta_flag > 0
-    if mt.kind[row] == MIX:
+    kind = mt.kind[row]
+    if kind == DIFFUSE:
+        return 0.0 if d else diffuse.pdf(g, o, s, n)
+    if kind == MIX:
         return mix.pdf(mt, row, c, g, o, s, n, d)
     return leaf.pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, d)
