@@ -21,8 +21,10 @@ import numpy as np
 
 from .bsdfs import IMPORTANCE, RADIANCE
 from .bsdfs.dispatch import bsdf_eval_pdf, bsdf_pdf
-from .emitters.dispatch import emitter_flags, emitter_sample_direct, emitter_terms
+from .emitters.dispatch import emitter_flags, emitter_terms, infinite_light_point, local_light_point, \
+    triangle_emitter_point
 from .emitters.select import pick_nee
+from .emitters.table import SPHERE
 from .kernels import _jit, keep, mis, pinhole_land, rivals, shadow_between, spawn_step, splat_row
 
 Vertex = namedtuple("Vertex", "p ng ns wprev beta color pos mat tri")
@@ -178,29 +180,31 @@ shadow_along = _jit(_shadow_along, inline="always")
 FAR = np.float32(1e30)     # shadow rays towards lights at infinity
 
 
-def _light_point(et, k, x, u1, u2):
-    """A next-event point on emitter k from x (emitter_sample_direct) with its flags."""
-    px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = emitter_sample_direct(et, k, x[0], x[1], x[2], u1, u2)
-    kind, li, tri, two_sided, is_point, inf, delta_dir, _ = emitter_flags(et, k)
-    return (px, py, pz), (nx, ny, nz), (r, g, b), pdf_nee, pdf_pos, kind, li, tri, two_sided, is_point or delta_dir, inf
-
-
-light_point = _jit(_light_point, inline="always")
-
-
 def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
     """Technique (1, t), t >= 2: camera vertex z (t-1) of paths idx joined to a point on
     an emitter of any kind (core.emitters.dispatch), chosen and placed by u as
     Emitters.sample_direct does; `bpt`: the camera-side rivals count too (path tracing:
     s = 0 alone)."""
     m = 0
+    nl, kinds, select = et.n_lights, et.lights.kind, et.select     # read once (not in the loop's branches)
     for i in range(len(idx)):
         a, k = z.pos[i], idx[i]
         if pixel_of[k] < 0:
             continue
         x = row(z.p, a)
-        e, prob = pick_nee(et, u[i, 0], x[0], x[1], x[2])
-        p, n, L, pdf_nee, pdf_pos, kind, li, tri, two_sided, delta, inf = light_point(et, e, x, u[i, 1], u[i, 2])
+        e, prob = pick_nee(et, u[i, 0], x[0], x[1], x[2], z.ns[a, 0], z.ns[a, 1], z.ns[a, 2])
+        if e < 0:                                 # the light tree finds no light that reaches x
+            continue
+        # emitter_sample_direct, its three kinds chosen here (core.emitters.dispatch)
+        if e >= nl:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, e, u[i, 1], u[i, 2])
+        elif kinds[e] <= SPHERE:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = local_light_point(et, e, True, x[0], x[1], x[2],
+                                                                                  u[i, 1], u[i, 2])
+        else:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = infinite_light_point(et, e, u[i, 1], u[i, 2])
+        kind, li, tri, two_sided, is_point, inf, delta_dir, _ = emitter_flags(et, e)
+        p, n, L, delta = (px, py, pz), (nx, ny, nz), (r, g, b), is_point or delta_dir
         pick = prob * pdf_nee                     # how y was chosen (area; solid angle at infinity)
         if not pick > 0:
             continue
@@ -217,7 +221,7 @@ def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
         if not max(vr, vg, vb) > 0:
             continue
         # the rival s = 2 starts the light path by power and area, not as next-event did
-        corr = et.select[e] * pdf_pos / pick
+        corr = select[e] * pdf_pos / pick
         m_z = mis(pdf_y_to_z * abs(cg_z) / d2 / mz.fwd[k] * corr, h)
         m_y = mis(pz_y * cos_y / d2 / pick, h) * (0.0 if delta else 1.0)
         sc = 0.0

@@ -112,7 +112,7 @@ def test_choose_frequencies_match_pmf(one_sided):
 def test_pmf_positive_wherever_a_light_reaches():
     """No light is shut out where it shines: a spot's mask is positive or a triangle's
     front faces the point (one-sided) -> its pmf is positive (with and without a normal)."""
-    from core.emitters import spot_mask
+    from core.emitters import POINT, EmitterSample, spot_mask
     em = many_emitters(one_sided=True)
     x, nrm = _points(np.random.default_rng(4), 400)
     table = _all_pmfs(em, x, nrm)
@@ -122,13 +122,16 @@ def test_pmf_positive_wherever_a_light_reaches():
     front = np.einsum("pkj,kj->pk", x[:, None, :].astype(np.float64) - c[None], t.ng.astype(np.float64)) > 1e-6
     assert front.any() and (~front).any()
     assert np.all(table[:, n:][front] > 0)
-    spots = np.flatnonzero(em.cos_o > -1.5)
+    spots = np.flatnonzero(em.table.lights.cos_o > -1.5)
     assert len(spots) == 4
     for li in spots:
         d = x.astype(np.float64) - em.pos[li]
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        rec = em._blank(len(x))
-        em._fill_light(rec, np.arange(len(x)), np.full(len(x), li))
+        rec = EmitterSample(np.zeros((len(x), 3), np.float32), np.zeros((len(x), 3), np.float32),
+                            np.ones((len(x), 3), np.float32), np.zeros(len(x), bool), np.ones(len(x), bool),
+                            np.ones(len(x)), np.full(len(x), -1), kind=np.full(len(x), POINT, np.int8),
+                            light=np.full(len(x), li))
+        rec.table = em.table
         lit = spot_mask(rec, d.astype(np.float32)) > 0
         assert lit.any() and (~lit).any()
         assert np.all(table[lit, li] > 0)

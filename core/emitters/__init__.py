@@ -4,10 +4,12 @@ triangles.py, infinite.py); their math is compiled code, one scalar function per
 and kind, dispatched on the kind in dispatch.py (whose docstring lists the functions
 compiled callers use), over rows by the kernels of batch.py.
 
-All of them sit in one list from which both light paths and next-event estimation pick an
-emitter (select.py: with probability proportional to its power; lights at infinity: the
-power through the disk of the scene's bounding sphere), so the selection probability is
-the same factor in the light-path start pdf, in s = 1 and in s = 0.
+All of them sit in one list. Light paths pick an emitter with probability proportional
+to its power (lights at infinity: the power through the disk of the scene's bounding
+sphere). Next-event estimation (s = 1, and the rival density in s = 0) picks it by the
+light tree (light_tree.py: by its estimated contribution at the shading point) when
+`sampling` is "tree" (the default) and there are two emitters or more, else by power too
+(select.py).
 
 A light vertex (the first vertex of a light subpath, a next-event sample or an emitter hit
 by a camera path) is an `EmitterSample`; the functions every technique needs are
@@ -31,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import geometry as geo      # a module: core.geometry may be mid-import (it imports core.kernels)
-from . import batch, infinite
+from . import batch, infinite, light_tree
 from .point import mask_fraction, spot_params
 from .table import (ENV, POINT, SPHERE, SUN, TRI, EmitterRows, EmitterTable, blank_rows, env_table, light_table,
                     rows_of, triangle_table)
@@ -219,12 +221,73 @@ class Emitters:
         self.has_infinite = bool(np.any((self.kind == SUN) | (self.kind == ENV)))
         envs = [r["obj"] for r in rows if r["kind"] == ENV]
         env_index = np.cumsum(self.kind == ENV) - 1
-        self.table = EmitterTable(
+        table = EmitterTable(
             lights=light_table(rows, self.camera_visible, np.where(self.kind == ENV, env_index, -1)),
             tris=triangle_table(tris, self.tri_select, np.ones(0, bool)), env=env_table(envs),
             select=np.ascontiguousarray(self.select, np.float64), cdf=np.ascontiguousarray(self.cdf, np.float64),
             n_lights=np.int64(n), center=np.ascontiguousarray(self.center), radius=np.float64(self.radius),
-            plane=np.float64(self.plane))
+            plane=np.float64(self.plane), tree=light_tree.empty())
+        self.sampling = "tree"      # next-event estimation: "tree" or "power" (RenderSettings.light_sampling)
+        self._tree = self._build_tree(power[n:]) if self.count >= 2 and self.total_power > 0 else None
+        if self._tree is not None and len(self._tree.leaf_of) <= 1 and not len(self._tree.inf_light):
+            self._tree = None       # one item (a rectangle light's triangles): the tree picks by power
+        # the record by power, and the one with the tree (compiled code reads it beside the rest)
+        self._tables = dict(power=table, tree=table if self._tree is None else table._replace(
+            tree=light_tree.LightTree(*(np.ascontiguousarray(a) for a in self._tree))))
+
+    @property
+    def table(self) -> EmitterTable:
+        """The record compiled code reads (its tree: the light_sampling in force)."""
+        return self._tables["tree" if self.sampling == "tree" else "power"]
+
+    @property
+    def tree(self):
+        """The light tree next-event estimation samples by, or None (by power)."""
+        return self._tree if self.sampling == "tree" else None
+
+    def _build_tree(self, tri_power) -> light_tree.LightTree:
+        """The light tree over every emitter (light_tree.py): a box, a cone of emission
+        normals and a power per light; lights at infinity beside it."""
+        n, rows_ = self.n_lights, self.rows
+        nt = len(tri_power)
+        lo, hi, axis = np.zeros((n + nt, 3)), np.zeros((n + nt, 3)), np.tile([0.0, 0.0, 1.0], (n + nt, 1))
+        cos_o, cos_e, phi = np.full(n + nt, -1.0), np.zeros(n + nt), np.concatenate([self.select[:n], tri_power])
+        phi[:n] = self.select[:n] * self.total_power
+        two = np.zeros(n + nt, bool)
+        inf = dict(inf_light=[], inf_sun=[], inf_w=[], inf_cos=[], inf_scale=[])
+        for i, r in enumerate(rows_):
+            if r["kind"] in (SUN, ENV):
+                obj = r["obj"]
+                sun = r["kind"] == SUN
+                for key, v in (("inf_light", i), ("inf_sun", sun), ("inf_w", obj.w if sun else np.zeros(3)),
+                               ("inf_cos", obj.cos_max if sun else -1.0), ("inf_scale", obj.luminance_integral())):
+                    inf[key].append(v)
+                continue
+            rad = r.get("r", 0.0)
+            lo[i], hi[i] = r["pos"] - rad, r["pos"] + rad
+            if "axis" in r:       # a spot: full intensity inside the inner cone, none past the outer
+                outer = np.arccos(np.clip(r["cos_o"], -1, 1))
+                inner = np.arccos(np.clip(r["cos_o"] + (1 / r["k"] if np.isfinite(r["k"]) else 0.0), -1, 1))
+                axis[i], cos_o[i] = r["axis"], np.cos(inner)
+                cos_e[i] = np.cos(min(outer - inner + light_tree.SLACK, np.pi))
+                # as a point light's importance, the mask's cone doing the rest
+                phi[i] /= max(mask_fraction(r["cos_o"], r["k"]), 1e-300)
+        if nt:
+            t = self.tris
+            p0 = t.p0.astype(np.float64)
+            p1, p2 = p0 + t.e1.astype(np.float64), p0 + t.e2.astype(np.float64)
+            lo[n:], hi[n:] = np.minimum(np.minimum(p0, p1), p2), np.maximum(np.maximum(p0, p1), p2)
+            ng = t.ng.astype(np.float64)
+            axis[n:] = ng / np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-300)
+            cos_o[n:] = 1.0
+            two[n:] = t.two_sided
+        # items (tree leaves): each light, each emissive mesh triangle, each light shape's triangles
+        item = np.arange(n + nt)
+        if nt and self.tris.group is not None:
+            g = self.tris.group
+            item[n:] = np.where(g >= 0, n + nt + g, item[n:])
+        item[inf["inf_light"]] = -1
+        return light_tree.build(n + nt, item, lo, hi, axis, cos_o, cos_e, phi, two, **inf)
 
     def _power(self, r):
         if r["kind"] in (POINT, SPHERE):
@@ -241,7 +304,7 @@ class Emitters:
     @tri_camera_visible.setter
     def tri_camera_visible(self, visible):
         tt = self.table.tris._replace(visible=np.ascontiguousarray(visible, bool))
-        self.table = self.table._replace(tris=tt)
+        self._tables = {k: t._replace(tris=tt) for k, t in self._tables.items()}
 
     @property
     def n_points(self):       # kept for callers counting the non-triangle emitters
@@ -252,12 +315,13 @@ class Emitters:
         return self.total_power <= 0
 
     # ------------------------------------------------------------------ sampling
-    def _sample(self, u, x=None, emit=False):
+    def _sample(self, u, x=None, emit=False, ns=None):
         n = len(u)
         out = blank_rows(n)
         d, pdf = (geo.vectors(n), np.zeros(n)) if emit else (geo.vectors(0), np.zeros(0))
         xs = geo.vectors(0) if x is None else np.asfortranarray(x, np.float32)
-        batch.sample_rows(self.table, np.asfortranarray(u, np.float32), xs, x is not None, emit, out, d, pdf)
+        batch.sample_rows(self.table, np.asfortranarray(u, np.float32), xs, _normals(ns, len(xs)), x is not None,
+                          emit, out, d, pdf)
         return _record(out, self.table, plain=not self.n_lights), d, pdf
 
     def sample_position(self, u: np.ndarray) -> EmitterSample:
@@ -265,16 +329,20 @@ class Emitters:
         the start of light paths."""
         return self._sample(u)[0]
 
-    def sample_direct(self, x: np.ndarray, u: np.ndarray) -> EmitterSample:
-        """Next-event estimation from shading points x (N, 3): like sample_position, but
-        sphere lights are sampled by the cone they subtend from x."""
-        return self._sample(u, x)[0]
+    def sample_direct(self, x: np.ndarray, u: np.ndarray, n: np.ndarray = None) -> EmitterSample:
+        """Next-event estimation from shading points x (N, 3) of shading normals n (None: no
+        surface): like sample_position, but the emitter is chosen by the light tree (when
+        there is one) and sphere lights are sampled by the cone they subtend from x. Where
+        no light reaches x the record has radiance and pdf_nee 0."""
+        return self._sample(u, x, ns=n)[0]
 
-    def nee_density(self, rec: EmitterSample, x: np.ndarray) -> np.ndarray:
-        """Area density with which sample_direct from points x picks the points of rec."""
+    def nee_density(self, rec: EmitterSample, x: np.ndarray, n: np.ndarray = None) -> np.ndarray:
+        """Area density with which sample_direct from points x (shading normals n, None:
+        no surface) picks the points of rec."""
         f = rows_of(rec, ("kind", "light", "tri", "p", "n"))
         out = np.empty(len(f["kind"]))
-        batch.nee_rows(self.table, f["kind"], f["light"], f["tri"], f["p"], f["n"], np.asfortranarray(x, np.float32), out)
+        batch.nee_rows(self.table, f["kind"], f["light"], f["tri"], f["p"], f["n"], np.asfortranarray(x, np.float32),
+                       _normals(n, len(out)), out)
         return out
 
     def sample_emission(self, u: np.ndarray):
@@ -343,3 +411,8 @@ def _light_rows(point_pos, point_I, lights):
 
 
 _NO_LIGHTS = []       # the table of no emitters, made when first needed
+
+
+def _normals(n, count):
+    """Shading normals as the kernels read them (None: zeros, no surface)."""
+    return np.zeros((3, count), np.float32).T if n is None else np.asfortranarray(n, np.float32)

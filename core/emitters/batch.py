@@ -7,8 +7,9 @@ import numpy as np
 
 from ..kernels import _jit
 from .dispatch import (F0, emitter_emission, emitter_escape, emitter_flags, emitter_index, emitter_nee_pdf,
-                       emitter_position_pdf, emitter_sample_direct, emitter_sample_position, emitter_spot_mask,
-                       emitter_terms, far_point, sphere_lights_hit)
+                       emitter_position_pdf, emitter_spot_mask, emitter_terms, far_point, infinite_light_point,
+                       local_light_point, sphere_lights_hit, triangle_emitter_point)
+from .table import SPHERE
 from .select import nee_select_pdf, pick_nee, pick_origin
 from .table import TRI
 
@@ -21,44 +22,68 @@ def _put_flags(et, out, i, k):
 put_flags = _jit(_put_flags)
 
 
-def _sample_rows(et, u, x, direct, emit, out, d, pdf_d):
+def _sample_rows(et, u, x, ns, direct, emit, out, d, pdf_d):
     """Emitter points for uniforms u (N, 3): light-path starts, or next-event samples from
-    points x (direct); with `emit` (u: (N, 5)) the light path's first direction d, its
-    density pdf_d, and the origin of paths from infinity (out.p)."""
+    points x of shading normals ns (direct; zero rows: no surface); with `emit` (u: (N, 5))
+    the light path's first direction d, its density pdf_d, and the origin of paths from
+    infinity (out.p). A next-event row whose point no light reaches holds emitter 0 with
+    radiance and densities 0."""
     if len(et.cdf) == 0:
         return
+    # the records' arrays read once, out of the loop (reading a record in a branch of the
+    # loop would count references to its arrays on every row)
+    nl, kinds, select = et.n_lights, et.lights.kind, et.select
+    op, on, oL, o_org, o_nee = out.p, out.n, out.L, out.pdf_origin, out.pdf_nee
+    o_kind, o_light, o_tri, o_two, o_point, o_inf, o_delta, o_seen = (out.kind, out.light, out.tri, out.two_sided,
+                                                                      out.is_point, out.inf, out.delta_dir,
+                                                                      out.camera_visible)
+    missed = False
+    xx = xy = xz = F0
     for i in range(u.shape[0]):
         if direct:
-            k, prob = pick_nee(et, u[i, 0], x[i, 0], x[i, 1], x[i, 2])
-            (out.p[i, 0], out.p[i, 1], out.p[i, 2], out.n[i, 0], out.n[i, 1], out.n[i, 2], out.L[i, 0], out.L[i, 1],
-             out.L[i, 2], pdf_nee, pdf_pos) = emitter_sample_direct(et, k, x[i, 0], x[i, 1], x[i, 2], u[i, 1], u[i, 2])
+            xx, xy, xz = x[i, 0], x[i, 1], x[i, 2]
+            k, prob = pick_nee(et, u[i, 0], xx, xy, xz, ns[i, 0], ns[i, 1], ns[i, 2])
+            missed = k < 0
+            if missed:
+                k, prob = 0, 0.0
         else:
             k, prob = pick_origin(et, u[i, 0])
-            (out.p[i, 0], out.p[i, 1], out.p[i, 2], out.n[i, 0], out.n[i, 1], out.n[i, 2], out.L[i, 0], out.L[i, 1],
-             out.L[i, 2], pdf_pos) = emitter_sample_position(et, k, u[i, 1], u[i, 2])
+        # emitter_sample_direct / _position, its three kinds chosen here (dispatch.py)
+        if k >= nl:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, k, u[i, 1], u[i, 2])
+        elif kinds[k] <= SPHERE:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = local_light_point(et, k, direct, xx, xy, xz, u[i, 1],
+                                                                                  u[i, 2])
+        else:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = infinite_light_point(et, k, u[i, 1], u[i, 2])
+        if direct and missed:
+            r, g, b = F0, F0, F0
+        if not direct:
             pdf_nee = pdf_pos
-        put_flags(et, out, i, k)
-        out.pdf_origin[i] = et.select[k] * pdf_pos
-        out.pdf_nee[i] = prob * pdf_nee
+        op[i, 0], op[i, 1], op[i, 2], on[i, 0], on[i, 1], on[i, 2] = px, py, pz, nx, ny, nz
+        oL[i, 0], oL[i, 1], oL[i, 2] = r, g, b
+        (o_kind[i], o_light[i], o_tri[i], o_two[i], o_point[i], o_inf[i], o_delta[i],
+         o_seen[i]) = emitter_flags(et, k)
+        o_org[i] = select[k] * pdf_pos
+        o_nee[i] = prob * pdf_nee
         if emit:
-            (out.p[i, 0], out.p[i, 1], out.p[i, 2], d[i, 0], d[i, 1], d[i, 2], pdf_d[i]) = emitter_emission(
-                et, out.kind[i], out.light[i], out.two_sided[i], out.p[i, 0], out.p[i, 1], out.p[i, 2],
-                out.n[i, 0], out.n[i, 1], out.n[i, 2], u[i, 3], u[i, 4])
+            op[i, 0], op[i, 1], op[i, 2], d[i, 0], d[i, 1], d[i, 2], pdf_d[i] = emitter_emission(
+                et, o_kind[i], o_light[i], o_two[i], px, py, pz, nx, ny, nz, u[i, 3], u[i, 4])
 
 
 sample_rows = _jit(_sample_rows)
 
 
-def _nee_rows(et, kind, light, tri, p, n, x, out):
-    """Emitters.nee_density: the area density with which sample_direct from x picks p
-    (selection included)."""
+def _nee_rows(et, kind, light, tri, p, n, x, ns, out):
+    """Emitters.nee_density: the area density with which sample_direct from x (shading
+    normals ns) picks p (selection included)."""
     for i in range(len(out)):
         k = emitter_index(et, kind[i], light[i], tri[i])
         if k < 0:
             out[i] = 0.0
             continue
         pdf_pos = emitter_position_pdf(et, k, n[i, 0], n[i, 1], n[i, 2])
-        out[i] = nee_select_pdf(et, k, x[i, 0], x[i, 1], x[i, 2]) * emitter_nee_pdf(
+        out[i] = nee_select_pdf(et, k, x[i, 0], x[i, 1], x[i, 2], ns[i, 0], ns[i, 1], ns[i, 2]) * emitter_nee_pdf(
             et, kind[i], light[i], x[i, 0], x[i, 1], x[i, 2], p[i, 0], p[i, 1], p[i, 2], n[i, 0], n[i, 1], n[i, 2],
             pdf_pos)
 

@@ -8,10 +8,11 @@ Emitter index k: 0..n_lights-1 the analytic lights (light index li = k), n_light
 emissive triangle in slot s. Selection (select.py) is a separate step, returning k and its
 probability:
     pick_origin(et, u) -> (k, p)                 a light path's emitter (by power)
-    pick_nee(et, u, xx, xy, xz) -> (k, p)        next-event estimation's from x
-    nee_select_pdf(et, k, xx, xy, xz) -> p       the probability pick_nee gives k from x
+    pick_nee(et, u, xx, xy, xz, nx, ny, nz) -> (k, p)   next-event estimation's from x of
+                                                 shading normal n (k -1: no light reaches x)
+    nee_select_pdf(et, k, xx, xy, xz, nx, ny, nz) -> p   the probability pick_nee gives k
 the densities below are conditional on k. Next-event estimation from x, say:
-    k, sel = pick_nee(et, u0, xx, xy, xz)
+    k, sel = pick_nee(et, u0, xx, xy, xz, nx, ny, nz)
     px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = emitter_sample_direct(et, k, xx, xy, xz, u1, u2)
     kind, li, tri, two_sided, is_point, inf, delta_dir, seen = emitter_flags(et, k)
 picks y with area density sel x pdf_nee (a record's pdf_nee), and a light path would
@@ -69,6 +70,11 @@ from .triangles import area_pdf_dir, cosine_emission, triangle_point
 
 F0 = np.float32(0.0)
 
+# Every function here that takes et reads what its emitter's kind needs from the record at
+# its top and passes scalars (or the few arrays a kind needs: the environment's) on: a
+# compiled call that receives the record pays for each of its dozens of arrays (reference
+# counts), whether or not its code runs. Inner helpers never take et.
+
 
 def _emitter_kind(et, k):
     return np.int64(et.lights.kind[k]) if k < et.n_lights else np.int64(TRI)
@@ -77,12 +83,42 @@ def _emitter_kind(et, k):
 emitter_kind = _jit(_emitter_kind)
 
 
-def _infinite_sample(et, li, u1, u2):
-    lt = et.lights
-    if lt.kind[li] == SUN:
-        return sun_sample(lt.sun_w[li, 0], lt.sun_w[li, 1], lt.sun_w[li, 2], lt.sun_cos[li], lt.sun_om[li],
-                          lt.delta[li], u1, u2)
-    return env_sample(et.env, lt.env[li], u1, u2)
+def _far(cx, cy, cz, R, wx, wy, wz):
+    """The position of a record at infinity: c + 2 R w."""
+    R2 = 2 * R
+    return (np.float32(cx + R2 * np.float64(wx)), np.float32(cy + R2 * np.float64(wy)),
+            np.float32(cz + R2 * np.float64(wz)))
+
+
+far = _jit(_far)
+
+
+def _far_point(et, wx, wy, wz):
+    c = et.center
+    return far(c[0], c[1], c[2], et.radius, wx, wy, wz)
+
+
+far_point = _jit(_far_point)
+
+
+def _env_point(env, j, cx, cy, cz, R, u1, u2):
+    """A direction sampled from environment j, its far position, radiance and density
+    (the environment alone: its tables are an argument of this function only)."""
+    wx, wy, wz, pdf_w = env_sample(env, j, u1, u2)
+    r, g, b = env_eval(env, j, wx, wy, wz)
+    px, py, pz = far(cx, cy, cz, R, wx, wy, wz)
+    return px, py, pz, wx, wy, wz, r, g, b, pdf_w
+
+
+env_point = _jit(_env_point)
+
+
+def _env_escape(env, j, wx, wy, wz):
+    r, g, b = env_eval(env, j, wx, wy, wz)
+    return r, g, b, env_pdf(env, j, wx, wy, wz)
+
+
+env_escape = _jit(_env_escape)
 
 
 def _emitter_escape(et, li, wx, wy, wz):
@@ -91,48 +127,10 @@ def _emitter_escape(et, li, wx, wy, wz):
         s0, s1, s2, cm, d = lt.sun_w[li, 0], lt.sun_w[li, 1], lt.sun_w[li, 2], lt.sun_cos[li], lt.delta[li]
         f = np.float32(1.0) if sun_inside(s0, s1, s2, cm, d, wx, wy, wz) else F0
         return lt.L[li, 0] * f, lt.L[li, 1] * f, lt.L[li, 2] * f, sun_pdf(s0, s1, s2, cm, lt.sun_om[li], d, wx, wy, wz)
-    j = lt.env[li]
-    r, g, b = env_eval(et.env, j, wx, wy, wz)
-    return r, g, b, env_pdf(et.env, j, wx, wy, wz)
+    return env_escape(et.env, lt.env[li], wx, wy, wz)
 
 
-infinite_sample = _jit(_infinite_sample)
 emitter_escape = _jit(_emitter_escape)
-
-
-def _far_point(et, wx, wy, wz):
-    """The position of a record at infinity: c + 2 R w."""
-    c, R2 = et.center, 2 * et.radius
-    return (np.float32(c[0] + R2 * np.float64(wx)), np.float32(c[1] + R2 * np.float64(wy)),
-            np.float32(c[2] + R2 * np.float64(wz)))
-
-
-far_point = _jit(_far_point)
-
-
-def _emitter_sample_position(et, k, u1, u2):
-    if k >= et.n_lights:
-        tt, s = et.tris, k - et.n_lights
-        px, py, pz = triangle_point(tt.p0, tt.e1, tt.e2, s, u1, u2)
-        return (px, py, pz, tt.ng[s, 0], tt.ng[s, 1], tt.ng[s, 2], tt.L[s, 0], tt.L[s, 1], tt.L[s, 2],
-                emitter_position_pdf(et, k, F0, F0, F0))
-    lt = et.lights
-    kind = lt.kind[k]
-    r, g, b = lt.L[k, 0], lt.L[k, 1], lt.L[k, 2]
-    if kind == POINT:
-        return (np.float32(lt.pos[k, 0]), np.float32(lt.pos[k, 1]), np.float32(lt.pos[k, 2]), F0, F0, F0,
-                r, g, b, 1.0)
-    if kind == SPHERE:
-        px, py, pz, nx, ny, nz = area_point(lt.pos[k, 0], lt.pos[k, 1], lt.pos[k, 2], lt.rad[k], u1, u2)
-        return px, py, pz, nx, ny, nz, r, g, b, emitter_position_pdf(et, k, nx, ny, nz)
-    wx, wy, wz, pdf_w = infinite_sample(et, k, u1, u2)
-    if kind == ENV:
-        r, g, b = env_eval(et.env, lt.env[k], wx, wy, wz)
-    px, py, pz = far_point(et, wx, wy, wz)
-    return px, py, pz, wx, wy, wz, r, g, b, pdf_w
-
-
-emitter_sample_position = _jit(_emitter_sample_position)
 
 
 def _sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz):
@@ -146,19 +144,123 @@ def _sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz):
 sphere_area_pdf = _jit(_sphere_area_pdf)
 
 
+def _sphere_point(cx, cy, cz, r, direct, xx, xy, xz, u1, u2):
+    """A point on a sphere light: by the cone from x (direct) or uniform on it; its
+    normal, next-event density (area; 0 inside the sphere) and light-path density."""
+    pdf_pos = 1.0 / (4 * np.pi * r * r)
+    if not direct:
+        px, py, pz, nx, ny, nz = area_point(cx, cy, cz, r, u1, u2)
+        return px, py, pz, nx, ny, nz, pdf_pos, pdf_pos
+    px, py, pz, nx, ny, nz, pdf_w = cone_point(cx, cy, cz, r, xx, xy, xz, u1, u2)
+    return px, py, pz, nx, ny, nz, sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz), pdf_pos
+
+
+sphere_point = _jit(_sphere_point)
+
+
+def _sun_point(sx, sy, sz, cos_max, om, delta, cx, cy, cz, R, u1, u2):
+    wx, wy, wz, pdf_w = sun_sample(sx, sy, sz, cos_max, om, delta, u1, u2)
+    px, py, pz = far(cx, cy, cz, R, wx, wy, wz)
+    return px, py, pz, wx, wy, wz, pdf_w
+
+
+sun_point = _jit(_sun_point)
+
+
+def _triangle_sample(p0, e1, e2, ng, L, area, s, u1, u2):
+    px, py, pz = triangle_point(p0, e1, e2, s, u1, u2)
+    pdf = 1.0 / area[s]
+    return px, py, pz, ng[s, 0], ng[s, 1], ng[s, 2], L[s, 0], L[s, 1], L[s, 2], pdf, pdf
+
+
+triangle_sample = _jit(_triangle_sample)
+
+
+def _sphere_sample(cx, cy, cz, r, L, k, direct, xx, xy, xz, u1, u2):
+    px, py, pz, nx, ny, nz, pdf_nee, pdf_pos = sphere_point(cx, cy, cz, r, direct, xx, xy, xz, u1, u2)
+    f = np.float32(1.0) if pdf_nee > 0 else F0
+    return px, py, pz, nx, ny, nz, L[k, 0] * f, L[k, 1] * f, L[k, 2] * f, pdf_nee, pdf_pos
+
+
+sphere_sample = _jit(_sphere_sample)
+
+
+def _sun_sample_far(sx, sy, sz, cos_max, om, delta, L, k, c, R, u1, u2):
+    px, py, pz, wx, wy, wz, pdf_w = sun_point(sx, sy, sz, cos_max, om, delta, c[0], c[1], c[2], R, u1, u2)
+    return px, py, pz, wx, wy, wz, L[k, 0], L[k, 1], L[k, 2], pdf_w, pdf_w
+
+
+sun_sample_far = _jit(_sun_sample_far)
+
+
+def _env_sample_far(env, j, c, R, u1, u2):
+    px, py, pz, wx, wy, wz, r, g, b, pdf_w = env_point(env, j, c[0], c[1], c[2], R, u1, u2)
+    return px, py, pz, wx, wy, wz, r, g, b, pdf_w, pdf_w
+
+
+env_sample_far = _jit(_env_sample_far)
+
+
+def _triangle_emitter_point(et, k, u1, u2):
+    """emitter_sample_position of emissive triangle k (>= n_lights): as
+    emitter_sample_direct returns it (both densities)."""
+    p0, e1, e2, ng, L, area, nl = et.tris.p0, et.tris.e1, et.tris.e2, et.tris.ng, et.tris.L, et.tris.area, et.n_lights
+    return triangle_sample(p0, e1, e2, ng, L, area, k - nl, u1, u2)
+
+
+triangle_emitter_point = _jit(_triangle_emitter_point)
+
+
+def _local_light_point(et, k, direct, xx, xy, xz, u1, u2):
+    """emitter_sample_direct (direct) or _position of point or sphere light k."""
+    kinds, pos, rad, L = et.lights.kind, et.lights.pos, et.lights.rad, et.lights.L
+    if kinds[k] == POINT:
+        return (np.float32(pos[k, 0]), np.float32(pos[k, 1]), np.float32(pos[k, 2]), F0, F0, F0,
+                L[k, 0], L[k, 1], L[k, 2], 1.0, 1.0)
+    return sphere_sample(pos[k, 0], pos[k, 1], pos[k, 2], rad[k], L, k, direct, xx, xy, xz, u1, u2)
+
+
+local_light_point = _jit(_local_light_point)
+
+
+def _infinite_light_point(et, k, u1, u2):
+    """emitter_sample_position (= _direct) of the sun or environment k."""
+    kinds, w, cm, om, delta, L, envs, env, c, R = (et.lights.kind, et.lights.sun_w, et.lights.sun_cos,
+                                                   et.lights.sun_om, et.lights.delta, et.lights.L, et.lights.env,
+                                                   et.env, et.center, et.radius)
+    if kinds[k] == SUN:
+        return sun_sample_far(w[k, 0], w[k, 1], w[k, 2], cm[k], om[k], delta[k], L, k, c, R, u1, u2)
+    return env_sample_far(env, envs[k], c, R, u1, u2)
+
+
+infinite_light_point = _jit(_infinite_light_point)
+
+
 def _emitter_sample_direct(et, k, xx, xy, xz, u1, u2):
-    if k < et.n_lights and et.lights.kind[k] == SPHERE:
-        lt = et.lights
-        px, py, pz, nx, ny, nz, pdf_w = cone_point(lt.pos[k, 0], lt.pos[k, 1], lt.pos[k, 2], lt.rad[k],
-                                                   xx, xy, xz, u1, u2)
-        f = np.float32(1.0) if pdf_w > 0 else F0
-        return (px, py, pz, nx, ny, nz, lt.L[k, 0] * f, lt.L[k, 1] * f, lt.L[k, 2] * f,
-                sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz), emitter_position_pdf(et, k, nx, ny, nz))
-    px, py, pz, nx, ny, nz, r, g, b, pdf = emitter_sample_position(et, k, u1, u2)
-    return px, py, pz, nx, ny, nz, r, g, b, pdf, pdf
+    # kernels over rows choose among the three functions themselves, as here (a function
+    # that receives the record and reads it in one branch only keeps a reference count of
+    # every array in it: hot loops call the three directly)
+    if k >= et.n_lights:
+        return triangle_emitter_point(et, k, u1, u2)
+    if et.lights.kind[k] <= SPHERE:
+        return local_light_point(et, k, True, xx, xy, xz, u1, u2)
+    return infinite_light_point(et, k, u1, u2)
 
 
 emitter_sample_direct = _jit(_emitter_sample_direct)
+
+
+def _emitter_sample_position(et, k, u1, u2):
+    if k >= et.n_lights:
+        px, py, pz, nx, ny, nz, r, g, b, pdf, _ = triangle_emitter_point(et, k, u1, u2)
+    elif et.lights.kind[k] <= SPHERE:
+        px, py, pz, nx, ny, nz, r, g, b, _, pdf = local_light_point(et, k, False, F0, F0, F0, u1, u2)
+    else:
+        px, py, pz, nx, ny, nz, r, g, b, pdf, _ = infinite_light_point(et, k, u1, u2)
+    return px, py, pz, nx, ny, nz, r, g, b, pdf
+
+
+emitter_sample_position = _jit(_emitter_sample_position)
 
 
 def _emitter_index(et, kind, li, tri):
@@ -207,8 +309,10 @@ def _emitter_emission(et, kind, li, two_sided, px, py, pz, nx, ny, nz, u1, u2):
         ox, oy, oz = disk_origin(et.center[0], et.center[1], et.center[2], et.radius, nx, ny, nz, u1, u2)
         return ox, oy, oz, -nx, -ny, -nz, et.plane
     if kind == POINT:
-        dx, dy, dz = point_direction(et.lights, li, u1, u2)
-        return px, py, pz, dx, dy, dz, point_pdf_dir(et.lights, li, dx, dy, dz)
+        lt = et.lights
+        cos_o, ax, ay, az = lt.cos_o[li], np.float64(lt.axis[li, 0]), np.float64(lt.axis[li, 1]), np.float64(lt.axis[li, 2])
+        dx, dy, dz = point_direction(cos_o, ax, ay, az, u1, u2)
+        return px, py, pz, dx, dy, dz, point_pdf_dir(cos_o, ax, ay, az, dx, dy, dz)
     dx, dy, dz = cosine_emission(nx, ny, nz, two_sided and kind == TRI, u1, u2)
     return px, py, pz, dx, dy, dz, area_pdf_dir(two_sided, nx * dx + ny * dy + nz * dz)
 
@@ -217,19 +321,37 @@ emitter_emission = _jit(_emitter_emission)
 
 
 def _emitter_spot_mask(et, kind, li, dx, dy, dz):
-    return spot_mask(et.lights, li, dx, dy, dz) if kind == POINT or kind == SPHERE else 1.0
+    if kind != POINT and kind != SPHERE:
+        return 1.0
+    lt = et.lights
+    return spot_mask(lt.cos_o[li], lt.spot_k[li], np.float64(lt.axis[li, 0]), np.float64(lt.axis[li, 1]),
+                     np.float64(lt.axis[li, 2]), dx, dy, dz)
 
 
 emitter_spot_mask = _jit(_emitter_spot_mask)
 
 
+def _point_terms(cos_o, k, ax, ay, az, spot, dx, dy, dz):
+    """emitter_terms' mask and (spot: the light is a point) its emission density."""
+    mask = spot_mask(cos_o, k, ax, ay, az, dx, dy, dz)
+    pdf = point_pdf_dir(cos_o, ax, ay, az, dx, dy, dz) if spot else 0.0
+    return mask, pdf
+
+
+point_terms = _jit(_point_terms)
+
+
 def _emitter_terms(et, kind, li, two_sided, c, dx, dy, dz):
+    plane, cos_o, spot_k, axis = et.plane, et.lights.cos_o, et.lights.spot_k, et.lights.axis
     if kind == SUN or kind == ENV:
-        return 1.0, 1.0, et.plane, 1.0
-    mask = emitter_spot_mask(et, kind, li, dx, dy, dz)
+        return 1.0, 1.0, plane, 1.0
     side = 1.0 if two_sided or c > 0 else 0.0
+    mask, pdf = 1.0, 0.0
+    if kind == POINT or kind == SPHERE:
+        mask, pdf = point_terms(cos_o[li], spot_k[li], np.float64(axis[li, 0]), np.float64(axis[li, 1]),
+                                np.float64(axis[li, 2]), kind == POINT, dx, dy, dz)
     if kind == POINT:
-        return side * mask, mask, point_pdf_dir(et.lights, li, dx, dy, dz), 1.0
+        return side * mask, mask, pdf, 1.0
     a = abs(np.float64(c))
     return side * mask, a * side * mask, area_pdf_dir(two_sided, c), a
 
@@ -238,14 +360,16 @@ emitter_terms = _jit(_emitter_terms)
 
 
 def _emitter_flags(et, k):
-    if k >= et.n_lights:
-        tt, s = et.tris, k - et.n_lights
-        tri = tt.tri_ids[s]
-        seen = tt.visible[tri] if len(tt.visible) else True
-        return np.int64(TRI), np.int64(-1), tri, tt.two_sided[s], False, False, False, seen
-    kind = np.int64(et.lights.kind[k])
-    return (kind, np.int64(k), np.int64(-1), False, kind == POINT, kind == SUN or kind == ENV, et.lights.delta[k],
-            et.lights.visible[k])
+    nl, tri_ids, t_visible, t_two, kinds, delta, visible = (et.n_lights, et.tris.tri_ids, et.tris.visible,
+                                                            et.tris.two_sided, et.lights.kind, et.lights.delta,
+                                                            et.lights.visible)
+    if k >= nl:
+        s = k - nl
+        tri = tri_ids[s]
+        seen = t_visible[tri] if len(t_visible) else True
+        return np.int64(TRI), np.int64(-1), tri, t_two[s], False, False, False, seen
+    kind = np.int64(kinds[k])
+    return kind, np.int64(k), np.int64(-1), False, kind == POINT, kind == SUN or kind == ENV, delta[k], visible[k]
 
 
 emitter_flags = _jit(_emitter_flags)

@@ -421,6 +421,29 @@ def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light)
 pmf_arrays = _compiled(_pmf)
 
 
+def _tree_choose(t, px, py, pz, nx, ny, nz, u):
+    """choose for a LightTree record t (the emitters' record holds one)."""
+    return choose_arrays(t.node, t.right, t.leaf_item, t.leaf_of, t.item_of, t.share, t.item_start, t.member,
+                         t.member_cdf, t.inf_of, t.inf, t.inf_light, (px, py, pz), (nx, ny, nz), u)
+
+
+tree_choose = _compiled(_tree_choose)
+
+
+def _tree_pmf(t, px, py, pz, nx, ny, nz, light):
+    return pmf_arrays(t.node, t.right, t.parent, t.leaf_of, t.item_of, t.share, t.inf_of, t.inf, (px, py, pz),
+                      (nx, ny, nz), light)
+
+
+tree_pmf = _compiled(_tree_pmf)
+
+
+def empty() -> LightTree:
+    """A tree of no lights (the emitters' record without one), arrays of the built dtypes."""
+    i, f = np.zeros(0, np.int64), np.zeros(0)
+    return LightTree(np.zeros((0, 12)), i, i, i, i, i, f, i, i, f, i, np.zeros((0, 6)), i)
+
+
 # ------------------------------------------------------------------ batches
 
 def _choose_rows(node, right, leaf_item, leaf_of, item_of, share, item_start, member, member_cdf, inf_of, inf,

@@ -13,10 +13,11 @@ inside the blend-free core a spot is the point light of the same intensity; its 
 leave uniformly inside its cone, pdf 1 / (2 pi (1 - cos_half)), carrying the mask in the
 emitted value.
 
-Scalar functions (compiled), lt: the LightTable, li: a light index:
-    spot_mask(lt, li, dx, dy, dz) -> float64 mask (1 for a light without a spot)
-    point_direction(lt, li, u1, u2) -> (dx, dy, dz) float32 emission direction
-    point_pdf_dir(lt, li, dx, dy, dz) -> float64 solid-angle density of it
+Scalar functions (compiled), a light's cos_o (NO_SPOT: no spot), spot_k and unit axis a
+(float64), as the LightTable holds them:
+    spot_mask(cos_o, k, ax, ay, az, dx, dy, dz) -> float64 mask (1 for a light without a spot)
+    point_direction(cos_o, ax, ay, az, u1, u2) -> (dx, dy, dz) float32 emission direction
+    point_pdf_dir(cos_o, ax, ay, az, dx, dy, dz) -> float64 solid-angle density of it
 """
 from __future__ import annotations
 
@@ -28,15 +29,12 @@ from .warps import cone_about, uniform_sphere
 NO_SPOT = -2.0      # cos_o of a light without a spot
 
 
-def _spot_mask(lt, li, dx, dy, dz):
-    cos_o = lt.cos_o[li]
+def _spot_mask(cos_o, k, ax, ay, az, dx, dy, dz):
     if cos_o < -1.5:
         return 1.0
-    c = (np.float64(dx) * np.float64(lt.axis[li, 0]) + np.float64(dy) * np.float64(lt.axis[li, 1])
-         + np.float64(dz) * np.float64(lt.axis[li, 2]))
+    c = np.float64(dx) * ax + np.float64(dy) * ay + np.float64(dz) * az
     if not c > cos_o:
         return 0.0
-    k = lt.spot_k[li]
     if np.isinf(k):          # no blend: a step
         return 1.0
     x = min(max((c - cos_o) * k, 0.0), 1.0)
@@ -46,23 +44,20 @@ def _spot_mask(lt, li, dx, dy, dz):
 spot_mask = _jit(_spot_mask)
 
 
-def _point_direction(lt, li, u1, u2):
-    if lt.cos_o[li] < -1.5:
+def _point_direction(cos_o, ax, ay, az, u1, u2):
+    if cos_o < -1.5:
         return uniform_sphere(u1, u2)
     # spots emit only inside their cone: sample it uniformly
-    return cone_about(np.float64(lt.axis[li, 0]), np.float64(lt.axis[li, 1]), np.float64(lt.axis[li, 2]),
-                      lt.cos_o[li], u1, u2)
+    return cone_about(ax, ay, az, cos_o, u1, u2)
 
 
 point_direction = _jit(_point_direction)
 
 
-def _point_pdf_dir(lt, li, dx, dy, dz):
-    cos_o = lt.cos_o[li]
+def _point_pdf_dir(cos_o, ax, ay, az, dx, dy, dz):
     if cos_o < -1.5:
         return 1 / (4 * np.pi)
-    c = (np.float64(dx) * np.float64(lt.axis[li, 0]) + np.float64(dy) * np.float64(lt.axis[li, 1])
-         + np.float64(dz) * np.float64(lt.axis[li, 2]))
+    c = np.float64(dx) * ax + np.float64(dy) * ay + np.float64(dz) * az
     return 1.0 / (2 * np.pi * max(1 - cos_o, 1e-300)) if c >= cos_o else 0.0
 
 

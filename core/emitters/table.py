@@ -1,7 +1,7 @@
 """The emitters as compiled code reads them: named records of arrays (numba takes
 namedtuples of arrays as one argument), built once by `Emitters`.
 
-    EmitterTable(lights, tris, env, select, cdf, n_lights, center, radius, plane)
+    EmitterTable(lights, tris, env, select, cdf, n_lights, center, radius, plane, tree)
       lights  LightTable: the analytic lights (point, spot, sphere, sun, environment), by
               light index 0..n_lights-1
       tris    TriangleTable: the emissive triangles, by slot 0..m-1 (emitter index
@@ -10,6 +10,8 @@ namedtuples of arrays as one argument), built once by `Emitters`.
               offsets per environment)
       select, cdf   selection probability (by power) of every emitter index and its CDF
       center, radius, plane   the scene's bounding sphere; 1 / (pi radius²)
+      tree    the light tree next-event estimation picks by (light_tree.LightTree; empty
+              arrays: by power)
 
     EmitterRows: the arrays of an EmitterSample (emitters/__init__.py), as the kernels
     that fill and read records take them.
@@ -28,7 +30,7 @@ TRI, POINT, SPHERE, SUN, ENV = 0, 1, 2, 3, 4
 LightTable = namedtuple("LightTable", "kind pos rad L axis cos_o spot_k visible sun_w sun_cos sun_om delta env")
 TriangleTable = namedtuple("TriangleTable", "p0 e1 e2 ng L two_sided area tri_ids slot tri_select visible")
 EnvTable = namedtuple("EnvTable", "has_image H W off roff R scale rad pdf_uv col_cdf row_cdf row_p")
-EmitterTable = namedtuple("EmitterTable", "lights tris env select cdf n_lights center radius plane")
+EmitterTable = namedtuple("EmitterTable", "lights tris env select cdf n_lights center radius plane tree")
 EmitterRows = namedtuple("EmitterRows", "p n L two_sided is_point pdf_origin tri kind light pdf_nee inf delta_dir "
                                         "camera_visible")
 

@@ -62,8 +62,11 @@ _points_k = _jit(_points)
 class EmissiveTriangles:
     """The emissive triangles' tables (triangle k: scene triangle tri_ids[k])."""
 
-    def __init__(self, tri_ids, p0, e1, e2, ng, area, radiance, two_sided, n_scene_tris):
+    def __init__(self, tri_ids, p0, e1, e2, ng, area, radiance, two_sided, n_scene_tris, group=None):
+        """group: (n,) the light shape (rectangle, disk) each triangle belongs to, -1 for
+        mesh triangles (the light tree takes a shape as one leaf)."""
         self.tri_ids = np.asarray(tri_ids, np.int64)
+        self.group = None if group is None else np.asarray(group, np.int64)
         self.p0, self.e1, self.e2, self.ng = geo.columns(p0), geo.columns(e1), geo.columns(e2), geo.columns(ng)
         self.area = np.asarray(area, np.float64)
         self.L = geo.columns(np.asarray(radiance, np.float32).reshape(-1, 3))

@@ -154,7 +154,7 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
         # the rival s = 1 picks this point by next-event estimation from vertex t-2 (t >= 3)
         # or, for t = 2, as a light path's origin joined to the camera
         if t >= 3:
-            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx))
+            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx), vertex_rows(cam, "ns", t - 2, idx))
         else:
             pick = rec.pdf_origin
         m_z = mis_power(np.divide(pick, fwd), heuristic)
@@ -218,7 +218,7 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
                 c = _fused_nee(scene, cam, t, idx, u, heuristic, scope)
                 if c is not False:
                     return c
-            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u)
+            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u, vertex_rows(cam, "ns", t - 1, idx))
     return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
 
 
