@@ -21,10 +21,11 @@ import numpy as np
 
 from .bsdfs import IMPORTANCE, RADIANCE
 from .bsdfs.dispatch import bsdf_eval_pdf, bsdf_pdf
-from .emitters.dispatch import emitter_flags, emitter_terms, infinite_light_point, local_light_point, \
-    triangle_emitter_point
-from .emitters.select import pick_nee
-from .emitters.table import SPHERE
+from .emitters.dispatch import emitter_flags, emitter_terms, env_light_point, point_light_point, sphere_light_point, \
+    sun_light_point, triangle_emitter_point
+from .emitters.light_tree import tree_choose
+from .emitters.select import power_pick
+from .emitters.table import POINT, SPHERE, SUN, TRI
 from .kernels import _jit, keep, mis, pinhole_land, rivals, shadow_between, spawn_step, splat_row
 
 Vertex = namedtuple("Vertex", "p ng ns wprev beta color pos mat tri")
@@ -186,23 +187,35 @@ def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
     Emitters.sample_direct does; `bpt`: the camera-side rivals count too (path tracing:
     s = 0 alone)."""
     m = 0
-    nl, kinds, select = et.n_lights, et.lights.kind, et.select     # read once (not in the loop's branches)
+    # the emitters' record read once (not in the loop's branches)
+    nl, kinds, select, cdf, tree = et.n_lights, et.lights.kind, et.select, et.cdf, et.tree
+    by_tree = len(tree.share) > 0
     for i in range(len(idx)):
         a, k = z.pos[i], idx[i]
         if pixel_of[k] < 0:
             continue
         x = row(z.p, a)
-        e, prob = pick_nee(et, u[i, 0], x[0], x[1], x[2], z.ns[a, 0], z.ns[a, 1], z.ns[a, 2])
+        if by_tree:                               # core.emitters.select.pick_nee
+            e, prob = tree_choose(tree, x[0], x[1], x[2], np.float64(z.ns[a, 0]), np.float64(z.ns[a, 1]),
+                                  np.float64(z.ns[a, 2]), np.float64(u[i, 0]))
+        else:
+            e, prob = power_pick(cdf, select, u[i, 0])
         if e < 0:                                 # the light tree finds no light that reaches x
             continue
-        # emitter_sample_direct, its three kinds chosen here (core.emitters.dispatch)
-        if e >= nl:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, e, u[i, 1], u[i, 2])
-        elif kinds[e] <= SPHERE:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = local_light_point(et, e, True, x[0], x[1], x[2],
-                                                                                  u[i, 1], u[i, 2])
+        # emitter_sample_direct, the kind's function chosen here (core.emitters.dispatch)
+        kind = kinds[e] if e < nl else TRI
+        u1, u2 = u[i, 1], u[i, 2]
+        if kind == TRI:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, e, u1, u2)
+        elif kind == POINT:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = point_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
+        elif kind == SPHERE:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sphere_light_point(et, e, True, x[0], x[1], x[2], u1,
+                                                                                   u2)
+        elif kind == SUN:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sun_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
         else:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = infinite_light_point(et, e, u[i, 1], u[i, 2])
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = env_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
         kind, li, tri, two_sided, is_point, inf, delta_dir, _ = emitter_flags(et, e)
         p, n, L, delta = (px, py, pz), (nx, ny, nz), (r, g, b), is_point or delta_dir
         pick = prob * pdf_nee                     # how y was chosen (area; solid angle at infinity)

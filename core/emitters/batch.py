@@ -7,11 +7,12 @@ import numpy as np
 
 from ..kernels import _jit
 from .dispatch import (F0, emitter_emission, emitter_escape, emitter_flags, emitter_index, emitter_nee_pdf,
-                       emitter_position_pdf, emitter_spot_mask, emitter_terms, far_point, infinite_light_point,
-                       local_light_point, sphere_lights_hit, triangle_emitter_point)
-from .table import SPHERE
-from .select import nee_select_pdf, pick_nee, pick_origin
-from .table import TRI
+                       emitter_position_pdf, emitter_spot_mask, emitter_terms, env_light_point, far_point,
+                       point_light_point, sphere_light_point, sphere_lights_hit, sun_light_point,
+                       triangle_emitter_point)
+from .light_tree import tree_choose
+from .select import nee_select_pdf, power_pick
+from .table import POINT, SPHERE, SUN, TRI
 
 
 def _put_flags(et, out, i, k):
@@ -32,7 +33,8 @@ def _sample_rows(et, u, x, ns, direct, emit, out, d, pdf_d):
         return
     # the records' arrays read once, out of the loop (reading a record in a branch of the
     # loop would count references to its arrays on every row)
-    nl, kinds, select = et.n_lights, et.lights.kind, et.select
+    nl, kinds, select, cdf, tree = et.n_lights, et.lights.kind, et.select, et.cdf, et.tree
+    by_tree = len(tree.share) > 0
     op, on, oL, o_org, o_nee = out.p, out.n, out.L, out.pdf_origin, out.pdf_nee
     o_kind, o_light, o_tri, o_two, o_point, o_inf, o_delta, o_seen = (out.kind, out.light, out.tri, out.two_sided,
                                                                       out.is_point, out.inf, out.delta_dir,
@@ -42,20 +44,29 @@ def _sample_rows(et, u, x, ns, direct, emit, out, d, pdf_d):
     for i in range(u.shape[0]):
         if direct:
             xx, xy, xz = x[i, 0], x[i, 1], x[i, 2]
-            k, prob = pick_nee(et, u[i, 0], xx, xy, xz, ns[i, 0], ns[i, 1], ns[i, 2])
+            if by_tree:        # select.pick_nee
+                k, prob = tree_choose(tree, np.float64(xx), np.float64(xy), np.float64(xz), np.float64(ns[i, 0]),
+                                      np.float64(ns[i, 1]), np.float64(ns[i, 2]), np.float64(u[i, 0]))
+            else:
+                k, prob = power_pick(cdf, select, u[i, 0])
             missed = k < 0
             if missed:
                 k, prob = 0, 0.0
         else:
-            k, prob = pick_origin(et, u[i, 0])
-        # emitter_sample_direct / _position, its three kinds chosen here (dispatch.py)
-        if k >= nl:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, k, u[i, 1], u[i, 2])
-        elif kinds[k] <= SPHERE:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = local_light_point(et, k, direct, xx, xy, xz, u[i, 1],
-                                                                                  u[i, 2])
+            k, prob = power_pick(cdf, select, u[i, 0])
+        # emitter_sample_direct / _position, the kind's function chosen here (dispatch.py)
+        kind = kinds[k] if k < nl else TRI
+        u1, u2 = u[i, 1], u[i, 2]
+        if kind == TRI:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, k, u1, u2)
+        elif kind == POINT:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = point_light_point(et, k, direct, xx, xy, xz, u1, u2)
+        elif kind == SPHERE:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sphere_light_point(et, k, direct, xx, xy, xz, u1, u2)
+        elif kind == SUN:
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sun_light_point(et, k, direct, xx, xy, xz, u1, u2)
         else:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = infinite_light_point(et, k, u[i, 1], u[i, 2])
+            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = env_light_point(et, k, direct, xx, xy, xz, u1, u2)
         if direct and missed:
             r, g, b = F0, F0, F0
         if not direct:

@@ -211,52 +211,71 @@ def _triangle_emitter_point(et, k, u1, u2):
 triangle_emitter_point = _jit(_triangle_emitter_point)
 
 
-def _local_light_point(et, k, direct, xx, xy, xz, u1, u2):
-    """emitter_sample_direct (direct) or _position of point or sphere light k."""
-    kinds, pos, rad, L = et.lights.kind, et.lights.pos, et.lights.rad, et.lights.L
-    if kinds[k] == POINT:
-        return (np.float32(pos[k, 0]), np.float32(pos[k, 1]), np.float32(pos[k, 2]), F0, F0, F0,
-                L[k, 0], L[k, 1], L[k, 2], 1.0, 1.0)
-    return sphere_sample(pos[k, 0], pos[k, 1], pos[k, 2], rad[k], L, k, direct, xx, xy, xz, u1, u2)
+def _point_light_point(et, k, direct, xx, xy, xz, u1, u2):
+    pos, L = et.lights.pos, et.lights.L
+    return (np.float32(pos[k, 0]), np.float32(pos[k, 1]), np.float32(pos[k, 2]), F0, F0, F0,
+            L[k, 0], L[k, 1], L[k, 2], 1.0, 1.0)
 
 
-local_light_point = _jit(_local_light_point)
+point_light_point = _jit(_point_light_point)
 
 
-def _infinite_light_point(et, k, u1, u2):
-    """emitter_sample_position (= _direct) of the sun or environment k."""
-    kinds, w, cm, om, delta, L, envs, env, c, R = (et.lights.kind, et.lights.sun_w, et.lights.sun_cos,
-                                                   et.lights.sun_om, et.lights.delta, et.lights.L, et.lights.env,
-                                                   et.env, et.center, et.radius)
-    if kinds[k] == SUN:
-        return sun_sample_far(w[k, 0], w[k, 1], w[k, 2], cm[k], om[k], delta[k], L, k, c, R, u1, u2)
-    return env_sample_far(env, envs[k], c, R, u1, u2)
+def _sphere_light_point(et, k, direct, xx, xy, xz, u1, u2):
+    pos, r, L = et.lights.pos, et.lights.rad, et.lights.L
+    return sphere_sample(pos[k, 0], pos[k, 1], pos[k, 2], r[k], L, k, direct, xx, xy, xz, u1, u2)
 
 
-infinite_light_point = _jit(_infinite_light_point)
+sphere_light_point = _jit(_sphere_light_point)
+
+
+def _sun_light_point(et, k, direct, xx, xy, xz, u1, u2):
+    w, cm, om, delta, L, c, R = (et.lights.sun_w, et.lights.sun_cos, et.lights.sun_om, et.lights.delta, et.lights.L,
+                                 et.center, et.radius)
+    return sun_sample_far(w[k, 0], w[k, 1], w[k, 2], cm[k], om[k], delta[k], L, k, c, R, u1, u2)
+
+
+sun_light_point = _jit(_sun_light_point)
+
+
+def _env_light_point(et, k, direct, xx, xy, xz, u1, u2):
+    env, j, c, R = et.env, et.lights.env[k], et.center, et.radius
+    return env_sample_far(env, j, c, R, u1, u2)
+
+
+env_light_point = _jit(_env_light_point)
 
 
 def _emitter_sample_direct(et, k, xx, xy, xz, u1, u2):
-    # kernels over rows choose among the three functions themselves, as here (a function
-    # that receives the record and reads it in one branch only keeps a reference count of
-    # every array in it: hot loops call the three directly)
-    if k >= et.n_lights:
+    # kernels over rows choose among the kinds' functions themselves, as here (a function
+    # that receives the record and reads it in some branches only counts references to
+    # its arrays on every call: the kinds' functions read it on their one path)
+    kind = emitter_kind(et, k)
+    if kind == TRI:
         return triangle_emitter_point(et, k, u1, u2)
-    if et.lights.kind[k] <= SPHERE:
-        return local_light_point(et, k, True, xx, xy, xz, u1, u2)
-    return infinite_light_point(et, k, u1, u2)
+    if kind == POINT:
+        return point_light_point(et, k, True, xx, xy, xz, u1, u2)
+    if kind == SPHERE:
+        return sphere_light_point(et, k, True, xx, xy, xz, u1, u2)
+    if kind == SUN:
+        return sun_light_point(et, k, True, xx, xy, xz, u1, u2)
+    return env_light_point(et, k, True, xx, xy, xz, u1, u2)
 
 
 emitter_sample_direct = _jit(_emitter_sample_direct)
 
 
 def _emitter_sample_position(et, k, u1, u2):
-    if k >= et.n_lights:
-        px, py, pz, nx, ny, nz, r, g, b, pdf, _ = triangle_emitter_point(et, k, u1, u2)
-    elif et.lights.kind[k] <= SPHERE:
-        px, py, pz, nx, ny, nz, r, g, b, _, pdf = local_light_point(et, k, False, F0, F0, F0, u1, u2)
+    kind = emitter_kind(et, k)
+    if kind == TRI:
+        px, py, pz, nx, ny, nz, r, g, b, _, pdf = triangle_emitter_point(et, k, u1, u2)
+    elif kind == POINT:
+        px, py, pz, nx, ny, nz, r, g, b, _, pdf = point_light_point(et, k, False, F0, F0, F0, u1, u2)
+    elif kind == SPHERE:
+        px, py, pz, nx, ny, nz, r, g, b, _, pdf = sphere_light_point(et, k, False, F0, F0, F0, u1, u2)
+    elif kind == SUN:
+        px, py, pz, nx, ny, nz, r, g, b, _, pdf = sun_light_point(et, k, False, F0, F0, F0, u1, u2)
     else:
-        px, py, pz, nx, ny, nz, r, g, b, pdf, _ = infinite_light_point(et, k, u1, u2)
+        px, py, pz, nx, ny, nz, r, g, b, _, pdf = env_light_point(et, k, False, F0, F0, F0, u1, u2)
     return px, py, pz, nx, ny, nz, r, g, b, pdf
 
 
@@ -360,16 +379,14 @@ emitter_terms = _jit(_emitter_terms)
 
 
 def _emitter_flags(et, k):
-    nl, tri_ids, t_visible, t_two, kinds, delta, visible = (et.n_lights, et.tris.tri_ids, et.tris.visible,
-                                                            et.tris.two_sided, et.lights.kind, et.lights.delta,
-                                                            et.lights.visible)
-    if k >= nl:
-        s = k - nl
-        tri = tri_ids[s]
-        seen = t_visible[tri] if len(t_visible) else True
-        return np.int64(TRI), np.int64(-1), tri, t_two[s], False, False, False, seen
-    kind = np.int64(kinds[k])
-    return kind, np.int64(k), np.int64(-1), False, kind == POINT, kind == SUN or kind == ENV, delta[k], visible[k]
+    if k >= et.n_lights:
+        s = k - et.n_lights
+        tri = et.tris.tri_ids[s]
+        seen = et.tris.visible[tri] if len(et.tris.visible) else True
+        return np.int64(TRI), np.int64(-1), tri, et.tris.two_sided[s], False, False, False, seen
+    kind = np.int64(et.lights.kind[k])
+    return (kind, np.int64(k), np.int64(-1), False, kind == POINT, kind == SUN or kind == ENV, et.lights.delta[k],
+            et.lights.visible[k])
 
 
 emitter_flags = _jit(_emitter_flags)

@@ -13,7 +13,10 @@ Scalar functions (compiled), et: the EmitterTable:
     pick_nee(et, u, xx, xy, xz, nx, ny, nz) -> (k, probability)   the emitter next-event
                                                estimation from x joins (-1, 0: the tree
                                                finds no light that reaches x)
-    nee_select_pdf(et, k, xx, xy, xz, nx, ny, nz) -> probability that pick_nee gives k"""
+    nee_select_pdf(et, k, xx, xy, xz, nx, ny, nz) -> probability that pick_nee gives k
+Loops over rows read et.tree, et.cdf and et.select once, before the loop, and pick by
+tree_choose(tree, ...) or power_pick(cdf, select, u) themselves, as pick_nee does (a
+function that reads a record in a branch counts references to its arrays on every call)."""
 from __future__ import annotations
 
 import numpy as np
