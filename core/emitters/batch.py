@@ -10,8 +10,8 @@ from .dispatch import (F0, emitter_emission, emitter_escape, emitter_flags, emit
                        emitter_position_pdf, emitter_spot_mask, emitter_terms, env_light_point, far_point,
                        point_light_point, sphere_light_point, sphere_lights_hit, sun_light_point,
                        triangle_emitter_point)
-from .light_tree import tree_choose
-from .select import nee_select_pdf, power_pick
+from .light_tree import tree_choose, tree_pmf
+from .select import power_pick
 from .table import POINT, SPHERE, SUN, TRI
 
 
@@ -88,13 +88,19 @@ sample_rows = _jit(_sample_rows)
 def _nee_rows(et, kind, light, tri, p, n, x, ns, out):
     """Emitters.nee_density: the area density with which sample_direct from x (shading
     normals ns) picks p (selection included)."""
+    select, tree = et.select, et.tree
+    by_tree = len(tree.share) > 0
     for i in range(len(out)):
         k = emitter_index(et, kind[i], light[i], tri[i])
         if k < 0:
             out[i] = 0.0
             continue
         pdf_pos = emitter_position_pdf(et, k, n[i, 0], n[i, 1], n[i, 2])
-        out[i] = nee_select_pdf(et, k, x[i, 0], x[i, 1], x[i, 2], ns[i, 0], ns[i, 1], ns[i, 2]) * emitter_nee_pdf(
+        sel = select[k]          # select.nee_select_pdf, the record read before the loop
+        if by_tree:
+            sel = tree_pmf(tree, np.float64(x[i, 0]), np.float64(x[i, 1]), np.float64(x[i, 2]), np.float64(ns[i, 0]),
+                           np.float64(ns[i, 1]), np.float64(ns[i, 2]), k)
+        out[i] = sel * emitter_nee_pdf(
             et, kind[i], light[i], x[i, 0], x[i, 1], x[i, 2], p[i, 0], p[i, 1], p[i, 2], n[i, 0], n[i, 1], n[i, 2],
             pdf_pos)
 

@@ -30,6 +30,13 @@ start there with et.select[k] x pdf_pos (its pdf_origin).
         next-event estimation from x: as emitter_sample_position but a sphere light is
         sampled by the cone it subtends from x; pdf_nee the area density of that choice
         (radiance 0 where there is no cone), pdf_pos the light-path density of the point
+    triangle_emitter_point(et, k, u1, u2), point_light_point, sphere_light_point,
+    sun_light_point, env_light_point(et, k, direct, xx, xy, xz, u1, u2)
+        -> as emitter_sample_direct (direct) for an emitter of that kind: what a loop over
+        rows calls, choosing by the kind itself (kinds = et.lights.kind read before the
+        loop). A compiled function that receives the record and reads it in only some of
+        its branches counts references to every array in it on each call (hundreds of ns):
+        the functions here read it on one path, or in two branches, and pass scalars on.
     emitter_index(et, kind, li, tri) -> k of a record's row (-1: a triangle that does not emit)
     emitter_position_pdf(et, k, nx, ny, nz) -> pdf_pos of a point of emitter k (normal n;
         at infinity n is the direction), as emitter_sample_position draws it
@@ -70,10 +77,8 @@ from .triangles import area_pdf_dir, cosine_emission, triangle_point
 
 F0 = np.float32(0.0)
 
-# Every function here that takes et reads what its emitter's kind needs from the record at
-# its top and passes scalars (or the few arrays a kind needs: the environment's) on: a
-# compiled call that receives the record pays for each of its dozens of arrays (reference
-# counts), whether or not its code runs. Inner helpers never take et.
+# Inner helpers never take et: the functions that do read what a kind needs and pass
+# scalars (or the few arrays a kind needs: the environment's) on (module docstring).
 
 
 def _emitter_kind(et, k):
