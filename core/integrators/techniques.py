@@ -4,7 +4,7 @@ A technique joins the first s vertices of a light subpath with the first t verti
 camera subpath into a path of k = s + t - 1 edges:
     s = 0        the camera subpath hits an emitter                    (`hit_emitter`)
     s = 1, t > 1 next-event estimation: a fresh point on an emitter    (`connect`)
-    t = 1        the light subpath is joined to the pinhole and splatted (`connect`)
+    t = 1        the light subpath is joined to the sensor and splatted (`connect`)
     s, t > 1     a shadow ray between two subpath vertices             (`connect`)
 Light path i belongs to camera sample i, so the t = 1 technique needs no extra factor.
 
@@ -19,11 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import bsdfs, kernels
-from ..emitters import cos_at, emitted_cos, is_plain, pdf_dir, radiance, take
+from .. import bsdfs, connections, kernels
+from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
 from ..sampling import uniform
-from ..sensors.pinhole import Pinhole
 from ..paths import ESCAPED, _live_pos, at, live_inverse, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
 
@@ -154,7 +153,7 @@ def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
         # the rival s = 1 picks this point by next-event estimation from vertex t-2 (t >= 3)
         # or, for t = 2, as a light path's origin joined to the camera
         if t >= 3:
-            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx))
+            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx), vertex_rows(cam, "ns", t - 2, idx))
         else:
             pick = rec.pdf_origin
         m_z = mis_power(np.divide(pick, fwd), heuristic)
@@ -189,12 +188,10 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     elif s >= 2 and t == 1:
         idx = _joinable(scene, light, s - 1)[1]
     else:
-        if s >= 2 and t >= 2 and scope == "bpt" and kernels.ENABLED and getattr(scene, "all_diffuse", False):
-            c = _fused_lambert_join(scene, cam, light, s, t, heuristic)
+        if s >= 2 and t >= 2 and scope == "bpt":
+            c = _fused_join(scene, cam, light, s, t, heuristic)
             if c is not False:
                 return c
-        if s == 1 and t == 1 and kernels.ENABLED and type(scene.camera) is Pinhole and is_plain(light.light):
-            return _fused_emitter_splat(scene, light, heuristic, scope != "lt")
         sel = np.ones(N, bool)
         if t >= 2:
             sel &= _joinable(scene, cam, t - 1)[0]
@@ -211,14 +208,17 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     rec = None
     if s == 1:
         if t == 1:
+            c = _fused_emitter_splat(scene, light, idx, heuristic, scope != "lt", rng)
+            if c is not False:
+                return c
             rec = take(light.light, idx)
         else:
             u = uniform(rng, len(idx), 3)
-            if scope != "lt" and getattr(scene, "all_diffuse", False) and _nee_kernel(scene):
-                c = _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope)
+            if scope != "lt":
+                c = _fused_nee(scene, cam, t, idx, u, heuristic, scope)
                 if c is not False:
                     return c
-            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u)
+            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u, vertex_rows(cam, "ns", t - 1, idx))
     return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
 
 
@@ -228,7 +228,7 @@ def _joinable(scene, sub, j):
     the walk's own array for slot j when they are all of its paths (vertex_rows then reads its rows as they are). Kept per subpath."""
     memo = sub.__dict__.setdefault("_joinable", {})
     if j not in memo:
-        if kernels.ENABLED and hasattr(scene, "mat_delta"):       # the two lines below, in one pass
+        if hasattr(scene, "mat_delta"):       # the two lines below, in one pass
             mask, idx = np.empty(sub.N, bool), np.empty(sub.N, np.intp)
             idx = idx[:kernels.joinable(sub.length, sub.mat[j], sub.light_id[j], scene.mat_delta, j, mask, idx)]
         else:
@@ -241,201 +241,249 @@ def _joinable(scene, sub, j):
     return memo[j]
 
 
+_EDGE_ROWS = ("idx", "pixel", "d2", "c_y", "cg_y", "cg_z", "pdf_y_to_z", "pdf_y_to_l", "pdf_z_to_y", "pdf_z_to_c")
+_EDGE_VECTORS = ("w_zy", "w_yz")
+
+
+class _Edge:
+    """The new edge of technique (s, t) for paths idx, filled step by step by join: its
+    light end y and camera end z (points, normals, whether y is at infinity), the unit
+    direction w_zy and squared length d2 (1 towards infinity), and per end the factor
+    the estimate takes there, the densities MIS needs and the cosines it converts them
+    with."""
+
+    def __init__(self, s, t, idx):
+        self.s, self.t, self.idx = s, t, idx
+        self.inf_y, self.any_inf, self.conn, self.rec = None, False, None, None
+
+    def take(self, kk):
+        """Keep rows kk of the edge's per-path fields."""
+        for name in _EDGE_ROWS:
+            a = getattr(self, name, None)
+            if a is not None:
+                setattr(self, name, a[kk])
+        for name in _EDGE_VECTORS:
+            a = getattr(self, name, None)
+            if a is not None:
+                setattr(self, name, rows(a, kk))
+        if self.rec is not None:
+            self.rec = take(self.rec, kk)
+        if self.conn is not None:
+            self.conn = {k: v[kk] for k, v in self.conn.items() if k in ("pdf_dir", "cos", "pdf_pos")}
+
+
 def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str, rng=None, lens_z=None):
     """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
     `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1). For
     t = 1 the sensor point is sampled (thin lens) unless `lens_z` gives it."""
-    camera = scene.camera
-    mis = scope != "lt"
-    n = len(idx)
-    diffuse = getattr(scene, "all_diffuse", False)
-    # shading normals are the geometric ones on both subpaths (no smooth meshes): the
-    # cosines with ns are those with ng
-    flat = cam.flat_normals and (light is None or light.flat_normals)
-    if diffuse and s >= 2 and t == 1 and type(camera) is Pinhole and kernels.ENABLED:
-        c = _fused_lambert_splat(scene, light, s, idx, heuristic, mis)
+    if s >= 2 and t == 1 and lens_z is None:
+        c = _fused_splat(scene, light, s, idx, heuristic, scope != "lt", rng)
         if c is not False:
             return c
-    # light end y, camera end z, and the new edge between them
-    if s == 1:
-        y, ng_y = rec.p, rec.n
-        inf_y = rec.inf
-    else:
-        y, ng_y = vertex_rows(light, "p", s - 1, idx), vertex_rows(light, "ng", s - 1, idx)
-        ns_y = ng_y if flat else vertex_rows(light, "ns", s - 1, idx)
-        inf_y = None
-    any_inf = inf_y is not None and bool(inf_y.any())
+    e = _Edge(s, t, idx)
+    e.rec = rec
+    # shading normals are the geometric ones on both subpaths (no smooth meshes)
+    flat = cam.flat_normals and (light is None or light.flat_normals)
+    _light_point(e, light, flat)
     if t == 1:
-        target = y
-        if any_inf:    # a direction: aim at a far point along it, then make it exact
-            target = where3(inf_y, camera.position + rec.n.astype(np.float64) * 1e6, y)
-        conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0))
-        if lens_z is not None:
-            conn = _camera_at(camera, target, lens_z)
-        z = conn["z"]
-        w_zy, d2 = conn["w"], conn["d2"]
-        if any_inf:
-            w_zy = where3(inf_y, rec.n, w_zy)
-            d2 = np.where(inf_y, 1.0, d2)
-            we, pixel, cos_cam = camera.importance_at(z, w_zy)
-            conn["we"] = np.where(inf_y, we, conn["we"])
-            conn["pixel"] = np.where(inf_y, pixel, conn["pixel"])
-            conn["cos"] = np.where(inf_y, cos_cam, conn["cos"])
-            conn["pdf_dir"] = np.where(inf_y, camera.pdf_dir_at(z, w_zy), conn["pdf_dir"])
+        _sensor_point(e, scene.camera, rng, lens_z)
     else:
-        z, ng_z = vertex_rows(cam, "p", t - 1, idx), vertex_rows(cam, "ng", t - 1, idx)
-        ns_z = ng_z if flat else vertex_rows(cam, "ns", t - 1, idx)
-        w_zy, d2 = _unit(z, y)
-        if any_inf:    # a light at infinity: the edge is its direction, G has no distance
-            w_zy = where3(inf_y, rec.n, w_zy)
-            d2 = np.where(inf_y, 1.0, d2)
-    w_yz = -w_zy if s == 1 or not diffuse else None
-    # cosines with the geometric normals: ray offsets, Veach's adjoint factor and MIS
-    cg_z = dot(w_zy, ng_z) if t >= 2 else None
-    cg_y = dot(w_zy, ng_y) if s >= 2 else None
-
-    # camera end: importance at the sensor point, or the BSDF (radiance mode) at z
-    if t == 1:
-        pixel = conn["pixel"]
-        fac_z = conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]     # (n,) scalar factor
-        cam_beta = None
-    elif diffuse:      # Lambert inline, with the cosines the walk kept at z
-        pixel = cam.pixel[idx]
-        side, cos_g, cos_s, ok = _lambert(_cosines(cam, t - 1, idx, flat), cg_z, cg_z if flat else dot(w_zy, ns_z))
-        pdf_z_to_y, pdf_z_to_c = _cos_pdf(cos_s), _cos_pdf(cos_g)
-        fac_z = np.abs(cos_s) * (INV_PI * ok)
-        cam_beta = _beta_color(cam, t - 1, idx)
-    else:
-        pixel = cam.pixel[idx]
-        w_zc = vertex_rows(cam, "wprev", t - 1, idx)
-        mz = vertex_bsdf(scene, cam, t - 1, idx)
-        f_z, pdf_z_to_y, pdf_z_to_c = bsdfs.eval_pdf(mz, w_zc, w_zy, ns_z, ng_z, bsdfs.RADIANCE)
-        fac_z = np.abs(dot(w_zy, ns_z))
-        cam_beta = vertex_rows(cam, "beta", t - 1, idx) * f_z
-    # light end: emitted radiance, or the BSDF (importance mode) with Veach's adjoint factor
-    if s == 1:
-        pick = rec.pdf_nee if t >= 2 else rec.pdf_origin     # how y was chosen
-        ok = pick > 0
-        fac_y = ok / np.where(ok, pick, 1)
-        c_y = dot(rec.n, w_yz)         # the cosine at y, for MIS too
-        light_rgb = emitted_cos(rec, w_yz, c_y)
-    elif diffuse:      # Lambert inline (symmetric), wg = w_yl, ws = w_yz = -w_zy
-        cgl, csl = _cosines(light, s - 1, idx, flat)
-        side, cos_g, cos_s, ok = _lambert((cgl, csl), -cg_y, -cg_y if flat else -dot(w_zy, ns_y))
-        pdf_y_to_z, pdf_y_to_l = _cos_pdf(cos_s), _cos_pdf(cos_g)
-        den = np.abs(cgl)
-        corr = np.abs(csl) * np.abs(cg_y) / np.where(den > 0, den, 1)
-        fac_y = corr * ((den > 0) & ok) * INV_PI
-        light_rgb = _beta_color(light, s - 1, idx)
-    else:
-        w_yl = vertex_rows(light, "wprev", s - 1, idx)
-        my = vertex_bsdf(scene, light, s - 1, idx)
-        f_y, pdf_y_to_z, pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, w_yz, ns_y, ng_y, bsdfs.IMPORTANCE)
-        den = np.abs(dot(w_yl, ng_y))
-        corr = np.abs(dot(w_yl, ns_y)) * np.abs(cg_y) / np.where(den > 0, den, 1)
-        fac_y = corr * (den > 0)
-        light_rgb = vertex_rows(light, "beta", s - 1, idx) * f_y
-    rgb = light_rgb if cam_beta is None else cam_beta * light_rgb
-    value = scale(rgb, (fac_z * fac_y / d2).astype(np.float32))
-
-    keep = (max3(value) > 0) & (pixel >= 0)
-    # shadow ray from z to y, both ends nudged off their surfaces (the sensor needs none)
-    k = np.flatnonzero(keep)
-    if len(k):
-        all_k = len(k) == n
-        sub = (lambda a: a) if all_k else (lambda a: rows(a, k))
-        sub1 = (lambda a: a) if all_k else (lambda a: a[k])
-        bound = scene.tri_bound
-        o = sub(z) if t == 1 else spawn(sub(z), sub(ng_z), sub1(cg_z) >= 0, bound[at(cam.tri, t - 1, idx[k])])
-        # y moves to the side w_yz = -w_zy leaves it from (c_y: their cosine, for s = 1)
-        if s >= 2:
-            tgt = spawn(sub(y), sub(ng_y), sub1(cg_y) <= 0, bound[at(light.tri, s - 1, idx[k])])
-        else:
-            tgt = spawn(sub(y), sub(ng_y), sub1(c_y) >= 0, bound[sub1(rec.tri)])
-        dirs, dist = shadow_segment(o, tgt)
-        if any_inf:
-            fin = ~inf_y[k]
-            dirs = where3(fin, dirs, rows(w_zy, k))
-            dist = np.where(fin, dist, FAR).astype(np.float32)
-        vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
-        if not vis.all():
-            keep[k[~vis]] = False
+        _camera_point(e, cam, flat)
+    rgb_z = _camera_end(e, scene, cam)
+    rgb_y = _light_end(e, scene, light)
+    rgb = rgb_y if rgb_z is None else rgb_z * rgb_y
+    value = scale(rgb, (e.fac_z * e.fac_y / e.d2).astype(np.float32))
+    keep = (max3(value) > 0) & (e.pixel >= 0)
+    _shadow_test(e, scene, cam, light, keep)
     if not keep.any():
         return None
     kk = np.flatnonzero(keep)
-    all_kk = len(kk) == n
-    g3 = (lambda a: a) if all_kk else (lambda a: rows(a, kk))
-    g1 = (lambda a: a) if all_kk else (lambda a: a[kk])
-    idx, value, pixel = g1(idx), g3(value), g1(pixel)
-    if not mis:
-        return Contribution(idx, pixel, value, np.ones(len(idx)))
+    if len(kk) < len(idx):
+        e.take(kk)
+        value = rows(value, kk)
+    if scope == "lt":
+        return Contribution(e.idx, e.pixel, value, np.ones(len(e.idx)))
+    return Contribution(e.idx, e.pixel, value, _join_weight(e, scene, cam, light, heuristic, scope))
 
-    # MIS: densities with which the other side would generate each endpoint (area measure)
-    d2 = g1(d2)
+
+def _light_point(e, light, flat):
+    """y, its normals and whether it is a direction at infinity."""
+    if e.s == 1:
+        e.y, e.ng_y = e.rec.p, e.rec.n
+        e.inf_y = e.rec.inf
+        e.any_inf = bool(e.inf_y.any())
+    else:
+        j = e.s - 1
+        e.y, e.ng_y = vertex_rows(light, "p", j, e.idx), vertex_rows(light, "ng", j, e.idx)
+        e.ns_y = e.ng_y if flat else vertex_rows(light, "ns", j, e.idx)
+
+
+def _sensor_point(e, camera, rng, lens_z):
+    """t = 1: the sensor point z joined to y (camera.connect), the edge and the sensor's
+    importance; a y at infinity is aimed at along its direction."""
+    target = e.y
+    if e.any_inf:    # a direction: aim at a far point along it, then make it exact
+        target = where3(e.inf_y, camera.position + e.rec.n.astype(np.float64) * 1e6, e.y)
+    conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0))
+    if lens_z is not None:
+        conn = _camera_at(camera, target, lens_z)
+    e.z, e.w_zy, e.d2 = conn["z"], conn["w"], conn["d2"]
+    if e.any_inf:
+        e.w_zy = where3(e.inf_y, e.rec.n, e.w_zy)
+        e.d2 = np.where(e.inf_y, 1.0, e.d2)
+        we, pixel, cos_cam = camera.importance_at(e.z, e.w_zy)
+        conn["we"] = np.where(e.inf_y, we, conn["we"])
+        conn["pixel"] = np.where(e.inf_y, pixel, conn["pixel"])
+        conn["cos"] = np.where(e.inf_y, cos_cam, conn["cos"])
+        conn["pdf_dir"] = np.where(e.inf_y, camera.pdf_dir_at(e.z, e.w_zy), conn["pdf_dir"])
+    e.conn = conn
+
+
+def _camera_point(e, cam, flat):
+    """t >= 2: camera vertex z and the edge towards y (towards infinity: y's direction,
+    with no distance in G)."""
+    j = e.t - 1
+    e.z, e.ng_z = vertex_rows(cam, "p", j, e.idx), vertex_rows(cam, "ng", j, e.idx)
+    e.ns_z = e.ng_z if flat else vertex_rows(cam, "ns", j, e.idx)
+    e.w_zy, e.d2 = _unit(e.z, e.y)
+    if e.any_inf:
+        e.w_zy = where3(e.inf_y, e.rec.n, e.w_zy)
+        e.d2 = np.where(e.inf_y, 1.0, e.d2)
+
+
+def _camera_end(e, scene, cam):
+    """The camera end's factor: the importance at the sensor point (t = 1, returns None),
+    or the BSDF at z in radiance mode times the throughput there (returned) and |cos|;
+    with the densities of sampling y from z and z's predecessor from z."""
+    if e.t == 1:
+        conn = e.conn
+        e.pixel = conn["pixel"]
+        e.fac_z = conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]
+        return None
+    j = e.t - 1
+    e.pixel = cam.pixel[e.idx]
+    e.cg_z = dot(e.w_zy, e.ng_z)      # with ng: ray offsets and MIS
+    mz = vertex_bsdf(scene, cam, j, e.idx)
+    f_z, e.pdf_z_to_y, e.pdf_z_to_c = bsdfs.eval_pdf(mz, vertex_rows(cam, "wprev", j, e.idx), e.w_zy, e.ns_z, e.ng_z,
+                                                     bsdfs.RADIANCE)
+    e.fac_z = np.abs(dot(e.w_zy, e.ns_z))
+    return vertex_rows(cam, "beta", j, e.idx) * f_z
+
+
+def _light_end(e, scene, light):
+    """The light end's factor: the emitted radiance over the density that picked y
+    (s = 1), or the BSDF at y in importance mode times the throughput there with Veach's
+    adjoint factor (s >= 2); with the densities of sampling z from y and y's
+    predecessor from y."""
+    e.w_yz = -e.w_zy
+    if e.s == 1:
+        rec = e.rec
+        pick = rec.pdf_nee if e.t >= 2 else rec.pdf_origin     # how y was chosen
+        ok = pick > 0
+        e.fac_y = ok / np.where(ok, pick, 1)
+        e.c_y = dot(rec.n, e.w_yz)         # the cosine at y, for MIS too
+        return emitted_cos(rec, e.w_yz, e.c_y)
+    j = e.s - 1
+    e.cg_y = dot(e.w_zy, e.ng_y)
+    w_yl = vertex_rows(light, "wprev", j, e.idx)
+    my = vertex_bsdf(scene, light, j, e.idx)
+    f_y, e.pdf_y_to_z, e.pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, e.w_yz, e.ns_y, e.ng_y, bsdfs.IMPORTANCE)
+    den = np.abs(dot(w_yl, e.ng_y))
+    corr = np.abs(dot(w_yl, e.ns_y)) * np.abs(e.cg_y) / np.where(den > 0, den, 1)
+    e.fac_y = corr * (den > 0)
+    return vertex_rows(light, "beta", j, e.idx) * f_y
+
+
+def _shadow_test(e, scene, cam, light, keep):
+    """Clear `keep` where the shadow ray from z to y is blocked; both ends are nudged off
+    their surfaces (the sensor needs none), y towards the side w_yz leaves it from."""
+    k = np.flatnonzero(keep)
+    if not len(k):
+        return
+    sub = (lambda a: a) if len(k) == len(e.idx) else (lambda a: rows(a, k))
+    sub1 = (lambda a: a) if len(k) == len(e.idx) else (lambda a: a[k])
+    bound = scene.tri_bound
+    if e.t == 1:
+        o = sub(e.z)
+    else:
+        o = spawn(sub(e.z), sub(e.ng_z), sub1(e.cg_z) >= 0, bound[at(cam.tri, e.t - 1, e.idx[k])])
+    if e.s >= 2:
+        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.cg_y) <= 0, bound[at(light.tri, e.s - 1, e.idx[k])])
+    else:
+        tri = sub1(e.rec.tri)        # -1: not on a triangle (no triangle's bound)
+        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.c_y) >= 0, np.where(tri >= 0, bound[tri], np.float32(0)))
+    dirs, dist = shadow_segment(o, tgt)
+    if e.any_inf:
+        fin = ~e.inf_y[k]
+        dirs = where3(fin, dirs, rows(e.w_zy, k))
+        dist = np.where(fin, dist, FAR).astype(np.float32)
+    vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
+    if not vis.all():
+        keep[k[~vis]] = False
+
+
+def _join_weight(e, scene, cam, light, heuristic, scope):
+    """The MIS weight 1 / (1 + SC + SL) from the densities with which the other side
+    would generate each endpoint (area measure) and the subpaths' running sums."""
+    idx, d2, s, t = e.idx, e.d2, e.s, e.t
     corr_z = 1.0
     if s == 1:
-        rec = rec if all_kk else take(rec, kk)
-        c_y = g1(c_y)
-        if not is_plain(rec):          # spots and lights at infinity need the direction
-            w_zy, w_yz = g3(w_zy), g3(w_yz)
-        pdf_y_to_z = pdf_dir(rec, w_yz, c_y)
-        cos_y = cos_at(rec, w_zy, c_y)
+        rec = e.rec
+        pdf_y_to_z = pdf_dir(rec, e.w_yz, e.c_y)
+        cos_y = cos_at(rec, e.w_zy, e.c_y)
         pdf_fwd_y = rec.pdf_nee if t >= 2 else rec.pdf_origin
         hittable_y = ~_delta_light(rec)
         if t >= 2:       # the rival s = 2 starts the light path by area, not by the cone
-            corr_z = np.divide(rec.pdf_origin, rec.pdf_nee, out=np.zeros(len(kk)), where=rec.pdf_nee > 0)
+            corr_z = np.divide(rec.pdf_origin, rec.pdf_nee, out=np.zeros(len(idx)), where=rec.pdf_nee > 0)
     else:
-        pdf_y_to_z, pdf_y_to_l = g1(pdf_y_to_z), g1(pdf_y_to_l)
-        cos_y = np.abs(g1(cg_y)).astype(np.float64)
+        pdf_y_to_z = e.pdf_y_to_z
+        cos_y = np.abs(e.cg_y).astype(np.float64)
         pdf_fwd_y = at(light.pdf_fwd, s - 1, idx)
         hittable_y = None
     if t == 1:
-        pdf_z_to_y = g1(conn["pdf_dir"])
-        cos_z = np.abs(g1(conn["cos"])).astype(np.float64) if camera.area0 else np.ones(len(idx))
-        pdf_fwd_z = g1(conn["pdf_pos"])
+        pdf_z_to_y = e.conn["pdf_dir"]
+        cos_z = np.abs(e.conn["cos"]).astype(np.float64) if scene.camera.area0 else np.ones(len(idx))
+        pdf_fwd_z = e.conn["pdf_pos"]
     else:
-        pdf_z_to_y, pdf_z_to_c = g1(pdf_z_to_y), g1(pdf_z_to_c)
-        cos_z = np.abs(g1(cg_z)).astype(np.float64)
+        pdf_z_to_y = e.pdf_z_to_y
+        cos_z = np.abs(e.cg_z).astype(np.float64)
         pdf_fwd_z = at(cam.pdf_fwd, t - 1, idx)
     m_z = mis_power(pdf_y_to_z * cos_z / d2 / pdf_fwd_z * corr_z, heuristic)
     m_y = mis_power(pdf_z_to_y * cos_y / d2 / pdf_fwd_y, heuristic)
-
     sc = 0.0
     if scope == "bpt":                     # path tracing's s = 1 has no camera-side rival
         m_zp = None
         if t >= 2:
-            rev_c = pdf_z_to_c * _g_rev(cam, t - 1, idx)
+            rev_c = e.pdf_z_to_c * _g_rev(cam, t - 1, idx)
             m_zp = mis_power(rev_c / at(cam.pdf_fwd, t - 2, idx), heuristic)
         sc = _camera_sum(cam, idx, t, m_z, m_zp)
     m_yp = None
     if s >= 2:
-        rev_l = pdf_y_to_l * _g_rev(light, s - 1, idx)
+        rev_l = e.pdf_y_to_l * _g_rev(light, s - 1, idx)
         m_yp = mis_power(rev_l / at(light.pdf_fwd, s - 2, idx), heuristic)
     sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
-    w = 1.0 / (1.0 + sc + sl)
-    return Contribution(idx, pixel, value, w)
+    return 1.0 / (1.0 + sc + sl)
 
 
-def _kernel_rows(sub, j, idx):
-    """The walk's own rows of vertex j (p, ng, ns, beta x colour, wprev.ng, wprev.ns) and
-    the position of each of paths idx among them, for a kernel that gathers as it goes;
-    None when some are not kept there (hand-built subpaths, fields read since)."""
-    fields = _kernel_fields(sub, j)
-    pos = _live_pos(sub, j, idx) if fields is not None else None
-    if pos is None:
-        return None
-    return fields + (np.arange(len(idx)) if isinstance(pos, str) else pos,)
-
-
-def _kernel_fields(sub, j):
-    """The rows of live[j] a connection kernel reads (p, ng, ns, beta x colour, wprev.ng,
-    wprev.ns; flat shading: ng and wprev.ng twice), or None when some are not kept there."""
+def _vertex(scene, sub, j, pos):
+    """Vertex slot j as the connection kernels read it (core.connections.Vertex), with
+    the rows of the listed paths at `pos`; None when the walk's rows are not all kept there
+    (hand-built subpaths, fields read since)."""
     live = sub.live.get(j)
     if live is None:
         return None
-    names = ("p", "ng", "ng", "bc", "cg", "cg") if sub.flat_normals else ("p", "ng", "ns", "bc", "cg", "cs")
     f = live[1]
-    return tuple(f[k] for k in names) if all(k in f for k in names) else None
+    if not all(k in f for k in ("p", "ng", "ns", "wprev", "beta", "color")):
+        return None
+    return connections.Vertex(f["p"], f["ng"], f["ns"], f["wprev"], f["beta"], f["color"], pos, sub.mat[j], sub.tri[j])
+
+
+def _listed_vertex(scene, sub, j, idx):
+    """_vertex for paths idx, or None when some of them have no row in slot j."""
+    pos = _live_pos(sub, j, idx) if j in sub.live else None
+    if pos is None:
+        return None
+    return _vertex(scene, sub, j, np.arange(len(idx)) if isinstance(pos, str) else pos)
 
 
 def _zeros(sub):
@@ -447,146 +495,117 @@ def _zeros(sub):
     return z
 
 
-def _mis_slots(sub, j, zeros):
-    """Per-vertex scalars a connection at vertex j reads for MIS: pdf_fwd at j and j-1,
-    g_rev at j, delta and v at j-1, and S at j-2 (with whether it exists)."""
-    return (sub.pdf_fwd[j], sub.pdf_fwd[j - 1], sub.g_rev[j], sub.delta[j - 1], sub.v[j - 1],
-            sub.S[j - 2] if j >= 2 else zeros, j >= 2)
+def _mis_slots(sub, j):
+    """core.connections.Mis of vertex slot j."""
+    zeros = _zeros(sub)
+    return connections.Mis(sub.pdf_fwd[j], sub.pdf_fwd[j - 1], sub.g_rev[j], sub.delta[j - 1], sub.v[j - 1],
+                           sub.S[j - 2] if j >= 2 else zeros, j >= 2)
 
 
-def _fused_outputs(n):
-    """Outputs of a connection kernel: (index into idx, value, weight, shadow ray o, d, t)."""
-    return (np.empty(n, np.intp), vectors(n), np.empty(n), vectors(n), vectors(n), np.empty(n, np.float32))
+def _pt_slots(sub, j):
+    """The Mis path tracing reads (pdf_fwd at j; the rest: stand-ins of the same types,
+    one compilation for both integrators)."""
+    zeros, flags = _zeros(sub), sub.delta[j - 1]
+    return connections.Mis(sub.pdf_fwd[j], zeros, zeros, flags, flags, zeros, False)
 
 
-def _fused_visible(scene, cam, idx, m, out, pixel=None):
+def _fused_visible(scene, cam, idx, m, out, own_pixels=False):
     """The Contribution of the m rows a connection kernel kept whose shadow ray is clear
-    and whose value and weight are finite (pixel: the kernel's own, else the camera
+    and whose value and weight are finite (own_pixels: the kernel's pixels, else the camera
     paths'), compacted by core.kernels.clear_rows; `dropped` counts the non-finite ones."""
-    out_i, value, weight, ray_o, ray_d, ray_t = out
     if m == 0:
         return None
     # the first m rows of each output (views: Embree reads strided batches)
-    clear = scene.accel.occlusion(ray_o[:m], ray_d[:m], ray_t[:m])
+    clear = scene.accel.occlusion(out.ray_o[:m], out.ray_d[:m], out.ray_t[:m])
     sample, px, val, wt = np.empty(m, np.intp), np.empty(m, np.int64), vectors(m), np.empty(m, np.float32)
     none = np.empty(0, np.int64)
-    n, dropped = kernels.clear_rows(clear, out_i, value, weight, idx, cam.pixel if pixel is None else none,
-                                    none if pixel is None else pixel[:m], sample, px, val, wt)
+    n, dropped = kernels.clear_rows(clear, out.i, out.value, out.weight, idx, none if own_pixels else cam.pixel,
+                                    out.px[:m] if own_pixels else none, sample, px, val, wt)
     if n == 0 and dropped == 0:
         return None
     return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
 
 
-def _fused_lambert_splat(scene, light, s, idx, heuristic, weighted):
-    """join for s >= 2, t = 1 (a Lambertian light vertex to the pinhole), by one kernel
-    (core.kernels.lambert_splat); False when the kernel cannot read the light vertices."""
+def _sensor_uniforms(scene, n, rng):
+    """The uniforms of the sensor points of n connections t = 1, drawn as the sensor's
+    connect draws them (a thin lens: two per point; others: none, an empty array)."""
+    camera = scene.camera
+    u = camera.connect_uniforms(rng if rng is not None else np.random.default_rng(0), n)
+    return np.zeros((0, 2), np.float32) if u is None else u
+
+
+def _fused_splat(scene, light, s, idx, heuristic, weighted, rng):
+    """join for s >= 2, t = 1 (a light vertex to the sensor), by one kernel
+    (core.connections.splat); False when the kernel cannot read the light vertices."""
     if weighted and light.g_rev is None:
         return False
-    y_rows = _kernel_rows(light, s - 1, idx)
-    if y_rows is None:
+    y = _listed_vertex(scene, light, s - 1, idx)
+    if y is None:
         return False
-    c = scene.camera
-    zeros = _zeros(light)
-    slots = _mis_slots(light, s - 1, zeros) if weighted else (zeros,) * 6 + (False,)
+    slots = _mis_slots(light, s - 1) if weighted else _pt_slots(light, s - 1)
+    out = connections.outputs(len(idx))
+    m = connections.splat(y, idx, scene.camera.table, _sensor_uniforms(scene, len(idx), rng), scene.table.compiled(),
+                          kernels.HEURISTIC_CODE[heuristic], weighted, scene.tri_bound, slots, out)
+    return _fused_visible(scene, light, idx, m, out, own_pixels=True)
+
+
+def _light_zero(rec):
+    """A light subpath's vertex 0 records as core.connections.Light0 (broadcast fields
+    made whole: one compiled signature)."""
+    a = np.ascontiguousarray
+    return connections.Light0(rec.p, rec.n, rec.L, a(rec.two_sided), a(rec.pdf_origin, np.float64), a(rec.kind),
+                              a(rec.light, np.int64), a(rec.inf), a(rec.tri, np.int64))
+
+
+def _fused_emitter_splat(scene, light, idx, heuristic, weighted, rng):
+    """connect for s = t = 1: light vertex 0 of paths idx (no delta light, none hidden
+    from the camera) to the sensor, by one kernel (core.connections.emitter_splat:
+    join's formulas for them)."""
     n = len(idx)
-    out = _fused_outputs(n)
-    px = np.empty(n, np.int64)
-    m = kernels.lambert_splat(*y_rows, idx, _pinhole_table(c), np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              kernels.HEURISTIC_CODE[heuristic], weighted, light.tri[s - 1], scene.tri_bound, *slots,
-                              out[0], px, *out[1:])
-    return _fused_visible(scene, light, idx, m, out, px)
+    out = connections.outputs(n)
+    m = connections.emitter_splat(_light_zero(light.light), np.asarray(idx, np.intp), _sensor_uniforms(scene, n, rng),
+                                  scene.camera.table, scene.emitters.table, kernels.HEURISTIC_CODE[heuristic], weighted,
+                                  scene.tri_bound, out)
+    return _fused_visible(scene, light, idx, m, out, own_pixels=True)
 
 
-def _pinhole_table(c):
-    """A pinhole as the splat kernels read it: position, forward, right and up (rows 0-3)
-    and the film's left and top edges and a pixel's width and height on the plane at
-    distance 1 (row 4)."""
-    cam = np.zeros((5, 4), np.float32)
-    cam[:4, :3] = c.position, c.forward, c.right, c.up
-    cam[4] = c.center_x - c.half_w, c.center_y + c.half_h, c.pixel_w, c.pixel_h
-    return cam
-
-
-def _fused_emitter_splat(scene, light, heuristic, weighted):
-    """connect for s = t = 1 (light vertex 0 to the pinhole) when every light vertex 0 is
-    on an emissive triangle, by one kernel (core.kernels.emitter_splat: join's formulas
-    for them)."""
-    rec, c = light.light, scene.camera
-    seen = rec.camera_visible
-    if seen.strides[0] == 0:          # one flag for all (a broadcast)
-        if len(seen) and not seen[0]:
-            return None
-        seen = np.empty(0, bool)
-    n = light.N
-    out = _fused_outputs(n)
-    px = np.empty(n, np.int64)
-    m = kernels.emitter_splat(rec.p, rec.n, rec.L, rec.two_sided, rec.pdf_origin, seen, _pinhole_table(c),
-                              np.array(c.crop, np.int64), c.crop_width, float(c.area),
-                              kernels.HEURISTIC_CODE[heuristic], weighted, rec.tri, scene.tri_bound, out[0], px,
-                              *out[1:])
-    return _fused_visible(scene, light, np.arange(n), m, out, px)
-
-
-def _nee_kernel(scene) -> bool:
-    """Next-event estimation can run as one kernel: every emitter is a triangle."""
-    em = scene.emitters
-    return kernels.ENABLED and not em.n_lights and em.tris is not None
-
-
-def _fused_lambert_nee(scene, cam, t, idx, u, heuristic, scope):
-    """Next-event estimation (s = 1, t >= 2) towards emissive triangles in a scene of
-    Lambertian materials, the emitter point included (u: its uniforms), by one kernel
-    (core.kernels.lambert_nee: Emitters.sample_direct and join's formulas); False when
-    the kernel cannot read the camera vertices."""
-    z_rows = _kernel_rows(cam, t - 1, idx)
-    if z_rows is None:
-        return False
+def _fused_nee(scene, cam, t, idx, u, heuristic, scope):
+    """Next-event estimation (s = 1, t >= 2), the emitter point included (u: its
+    uniforms), by one kernel (core.connections.nee: Emitters.sample_direct and join's
+    formulas); False when the kernel cannot read the camera vertices."""
     bpt = scope == "bpt"
     if bpt and cam.g_rev is None:
         return False
-    zeros = _zeros(cam)
-    # path tracing reads only pdf_fwd (the rest: stand-ins of the same types, one compilation)
-    flags = cam.delta[t - 2]
-    slots = _mis_slots(cam, t - 1, zeros) if bpt else (cam.pdf_fwd[t - 1], zeros, zeros, flags, flags, zeros, False)
-    out = _fused_outputs(len(idx))
-    em, tr = scene.emitters, scene.emitters.tris
-    m = kernels.lambert_nee(*z_rows, u, em.cdf, em.select, tr.p0, tr.e1, tr.e2, tr.ng, tr.L, tr.two_sided, tr.area,
-                            idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], bpt, cam.tri[t - 1], tr.tri_ids,
-                            scene.tri_bound, *slots, *out)
+    z = _listed_vertex(scene, cam, t - 1, idx)
+    if z is None:
+        return False
+    slots = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
+    out = connections.outputs(len(idx))
+    m = connections.nee(z, idx, u, scene.emitters.table, cam.pixel, scene.table.compiled(),
+                        kernels.HEURISTIC_CODE[heuristic], bpt, scene.tri_bound, slots, out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
-def _slot_rows(sub, j):
-    """_kernel_fields of vertex j and the map path -> row (-1: none); None when the kernel
-    cannot read them."""
-    fields = _kernel_fields(sub, j)
-    return None if fields is None else (fields, live_inverse(sub, j))
-
-
-def _fused_lambert_join(scene, cam, light, s, t, heuristic):
-    """connect for s, t >= 2 in a scene of Lambertian materials: the paths whose two
-    vertices can be joined, and the technique evaluated by one kernel
-    (core.kernels.lambert_join: the same formulas as join's Lambert branches); False
-    when the kernel cannot read the vertices (the general code then runs)."""
-    if cam.g_rev is None or light.g_rev is None:
-        return False
-    z, y = _slot_rows(cam, t - 1), _slot_rows(light, s - 1)
-    if z is None or y is None:
+def _fused_join(scene, cam, light, s, t, heuristic):
+    """connect for s, t >= 2: the paths whose two vertices can be joined, and the
+    technique evaluated by one kernel (core.connections.join); False when the kernel
+    cannot read the vertices (the general code then runs)."""
+    if cam.g_rev is None or light.g_rev is None or (t - 1) not in cam.live or (s - 1) not in light.live:
         return False
     (zmask, zidx), (ymask, yidx) = _joinable(scene, cam, t - 1), _joinable(scene, light, s - 1)
     first, other = (zidx, ymask) if len(zidx) <= len(yidx) else (yidx, zmask)    # the shorter list
     n = len(first)
     idx, zpos, ypos = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.intp)
-    n = kernels.pair_rows(first, other, z[1], y[1], idx, zpos, ypos)
+    n = kernels.pair_rows(first, other, live_inverse(cam, t - 1), live_inverse(light, s - 1), idx, zpos, ypos)
     if n <= 0:
         return None if n == 0 else False
-    idx, zpos, ypos = idx[:n], zpos[:n], ypos[:n]
-    z_rows, y_rows = z[0] + (zpos,), y[0] + (ypos,)
-    zeros = _zeros(cam)
-    out = _fused_outputs(len(idx))
-    m = kernels.lambert_join(*z_rows, *y_rows, idx, cam.pixel, kernels.HEURISTIC_CODE[heuristic], cam.tri[t - 1],
-                             light.tri[s - 1], scene.tri_bound,
-                             *_mis_slots(cam, t - 1, zeros), *_mis_slots(light, s - 1, zeros), *out)
+    idx = idx[:n]
+    z, y = _vertex(scene, cam, t - 1, zpos[:n]), _vertex(scene, light, s - 1, ypos[:n])
+    if z is None or y is None:
+        return False
+    out = connections.outputs(n)
+    m = connections.join(z, y, idx, cam.pixel, scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic],
+                         scene.tri_bound, _mis_slots(cam, t - 1), _mis_slots(light, s - 1), out)
     return _fused_visible(scene, cam, idx, m, out)
 
 
@@ -596,37 +615,6 @@ def _g_rev(sub, j, idx):
     if sub.g_rev is not None:
         return at(sub.g_rev, j, idx)
     return vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / at(sub.d2prev, j, idx)
-
-
-INV_PI = np.float32(1 / np.pi)
-
-
-def _beta_color(sub, j, idx):
-    """beta x shading colour at vertex j (the walk keeps the product)."""
-    live = sub.live.get(j)
-    if live is not None and "bc" in live[1]:
-        return vertex_rows(sub, "bc", j, idx)
-    return vertex_rows(sub, "beta", j, idx) * vertex_rows(sub, "color", j, idx)
-
-
-def _cosines(sub, j, idx, flat):
-    """(wprev.ng, wprev.ns) at vertex j >= 1 of paths idx (the walk keeps them)."""
-    cg = vertex_rows(sub, "cg", j, idx)
-    return cg, cg if flat else vertex_rows(sub, "cs", j, idx)
-
-
-def _lambert(cos_given, cg_s, cs_s):
-    """The two-sided Lambert BSDF's terms (bsdfs.diffuse.eval_pdf) from the cosines of the
-    given direction with ng and ns (cos_given) and of the sampled one (cg_s, cs_s):
-    side, cos_given and cos_sampled on that side, and where f is non-zero."""
-    cg_g, cs_g = cos_given
-    side = (cg_g >= 0) * np.float32(2) - np.float32(1)
-    cos_g, cos_s = cs_g * side, cs_s * side
-    return side, cos_g, cos_s, (cg_s * side > 0) & (cos_g > 0) & (cos_s > 0)
-
-
-def _cos_pdf(c):
-    return np.maximum(c, 0).astype(np.float64) * (1 / np.pi)
 
 
 def _camera_at(camera, y, z):

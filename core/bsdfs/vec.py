@@ -1,0 +1,118 @@
+"""Scalar 3-vectors for the BSDFs' compiled code: tuples (x, y, z) of float64.
+
+Directions arrive as float32 (the renderer's batches) and are widened on reading; a
+sampled direction is rounded to float32 (`f32`) before its validity tests, so those tests
+judge the direction the renderer will store and trace."""
+import math
+
+import numpy as np
+from numba.core import types
+from numba.extending import intrinsic
+
+from ..kernels import njit
+
+
+@intrinsic
+def runtime(typingctx, x):
+    """x, typed as a run-time value: a constant argument (a mode, a flag) would compile
+    its own copy of the callee and of everything it calls."""
+    def codegen(context, builder, sig, args):
+        return context.cast(builder, args[0], sig.args[0], sig.return_type)
+    return types.unliteral(x)(x), codegen
+
+
+@intrinsic
+def borrowed(typingctx, x):
+    """x (an array, or a tuple such as the material table record) with no reference count
+    on its arrays: compiled code pays two atomic counts per array for every function that
+    holds one. Valid while the caller's x is alive (the caller's arguments are)."""
+    if not (isinstance(x, types.Array) or (isinstance(x, types.BaseTuple) and
+                                           all(isinstance(t, types.Array) for t in x.types))):
+        return None
+
+    def codegen(context, builder, sig, args):
+        def unowned(ty, val):
+            a = context.make_array(ty)(context, builder, value=val)
+            a.meminfo = a.meminfo.type(None)
+            return a._getvalue()
+        if isinstance(sig.args[0], types.Array):
+            return unowned(sig.args[0], args[0])
+        out = args[0]
+        for i, ty in enumerate(sig.args[0].types):
+            out = builder.insert_value(out, unowned(ty, builder.extract_value(args[0], i)), i)
+        return out
+    return x(x), codegen
+
+
+@njit
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit
+def scale(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+@njit
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit
+def normalize(a):
+    """a / |a|, and |a| (a itself when |a| is 0)."""
+    n = math.sqrt(dot(a, a))
+    return (scale(a, 1.0 / n) if n > 0 else a), n
+
+
+@njit
+def f64(a):
+    return (np.float64(a[0]), np.float64(a[1]), np.float64(a[2]))
+
+
+@njit
+def f32(a):
+    return (np.float64(np.float32(a[0])), np.float64(np.float32(a[1])), np.float64(np.float32(a[2])))
+
+
+@njit
+def reflect(w, n):
+    """Mirror direction of w (pointing away from the surface) about n."""
+    c = 2.0 * dot(w, n)
+    return (n[0] * c - w[0], n[1] * c - w[1], n[2] * c - w[2])
+
+
+@njit
+def frame(n):
+    """Orthonormal tangents (t, b) of unit normal n, branch-free (Duff et al. 2017)."""
+    sign = 1.0 if n[2] >= 0 else -1.0
+    a = -1.0 / (sign + n[2])
+    bxy = n[0] * n[1] * a
+    return (1.0 + sign * n[0] * n[0] * a, sign * bxy, -sign * n[0]), (bxy, sign + n[1] * n[1] * a, -n[1])
+
+
+@njit
+def to_local(w, t, b, n):
+    return (dot(w, t), dot(w, b), dot(w, n))
+
+
+@njit
+def to_world(l, t, b, n):
+    return (l[0] * t[0] + l[1] * b[0] + l[2] * n[0], l[0] * t[1] + l[1] * b[1] + l[2] * n[1],
+            l[0] * t[2] + l[1] * b[2] + l[2] * n[2])
+
+
+@njit
+def side_frame(wg, ns, ng):
+    """side (+1 when wg is on the geometric normal's side), the shading normal on that
+    side and its tangents: the local frame every BSDF works in."""
+    side = 1.0 if dot(wg, ng) >= 0 else -1.0
+    n = scale(ns, side)
+    t, b = frame(n)
+    return side, n, t, b
