@@ -19,11 +19,13 @@ PROBE = """
 import json, os, sys, tempfile
 import numpy as np
 from core import kernels
-assert kernels.pick(np.array([0.0, 0.5, 1.0]), 0.7) == 2
+tri = np.empty(2, np.intp)
+kernels.hit_triangles(np.array([3, 9], np.int32), np.array([1, -1], np.int32), np.array([0, 10], np.int64), tri)
+assert list(tri) == [13, -1]
 folder = os.environ["NUMBA_CACHE_DIR"]
 files = [f for _, _, fs in os.walk(folder) for f in fs]
 print("PROBE " + json.dumps(dict(folder=folder, mode=os.stat(folder).st_mode, files=len(files),
-      signatures=len(kernels.pick.signatures), tmp=tempfile.gettempdir())))
+      signatures=len(kernels.hit_triangles.signatures), tmp=tempfile.gettempdir())))
 """
 
 

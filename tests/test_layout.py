@@ -172,9 +172,8 @@ def test_walks_hand_embree_column_major_batches(monkeypatch, integrator, scene):
 
     monkeypatch.setattr(accel_mod, "_rays", spy("Embree rays", accel_mod._rays))
     monkeypatch.setattr(paths_mod.Subpath, "store", spy("Subpath.store", paths_mod.Subpath.store))
-    for kind, mod in bsdfs.MODULES.items():
-        for name in ("sample", "evaluate", "pdf", "eval_pdf"):
-            monkeypatch.setattr(mod, name, spy(f"{mod.__name__}.{name}", getattr(mod, name)))
+    for name in ("sample", "evaluate", "pdf", "eval_pdf"):
+        monkeypatch.setattr(bsdfs, name, spy(f"bsdfs.{name}", getattr(bsdfs, name)))
     render(SCENES[scene](), RenderSettings(integrator=integrator, spp=2, threads=1, parallel="threads"))
     assert "Embree rays" in c_order and "Subpath.store" in c_order
     bad = {k: v for k, v in c_order.items() if v}

@@ -7,8 +7,12 @@ from __future__ import annotations
 
 import json
 
-# Kernels that every render of blend_scenes/cornell_box.blend (BPT, Lambertian, pinhole) runs.
-USED = ("pinhole_rays", "surface_hits", "lambert_sample", "lambert_nee", "lambert_join")
+# The modules of compiled kernels, and kernels every render of blend_scenes/cornell_box.blend
+# (BPT, pinhole) runs: primary rays, hits to vertices, the BSDF's sample, the walk's next
+# rays, next-event estimation, the (s, t >= 2) join, the light paths' starts.
+MODULES = ("kernels", "connections", "surfaces", "bsdfs.batch", "emitters.batch", "sensors.batch")
+USED = ("sensors.batch.ray_rows", "surfaces.surface_hits", "bsdfs.batch.sample_rows", "kernels.extend",
+        "connections.nee", "connections.join", "emitters.batch.sample_rows")
 
 PROBE = """
 import bpy, sys, os, json
@@ -19,10 +23,10 @@ s.duality.samples = 4
 s.duality.parallel = "THREADS"
 bpy.ops.render.render()
 rec = sys.modules[pkg + ".engine"].LAST_RENDER
-kernels = sys.modules[pkg + ".core.kernels"]
 import numba, llvmlite
 from numba.core.registry import CPUDispatcher
-ds = {{n: d for n, d in vars(kernels).items() if isinstance(d, CPUDispatcher)}}
+ds = {{m + "." + n: d for m in {modules!r} for n, d in vars(sys.modules[pkg + ".core." + m]).items()
+      if isinstance(d, CPUDispatcher)}}
 folder = os.environ.get("NUMBA_CACHE_DIR", "")
 files = [f for _, _, fs in os.walk(folder) for f in fs] if folder else []
 print("PROBE " + json.dumps(dict(
@@ -35,7 +39,7 @@ print("PROBE " + json.dumps(dict(
 
 
 def script(package: str) -> str:
-    return PROBE.format(package=package)
+    return PROBE.format(package=package, modules=MODULES)
 
 
 def report(out: str) -> dict:

@@ -225,7 +225,9 @@ assert render.__file__.startswith({unpacked!r}), render.__file__
 assert numpy.__file__.startswith({unpacked!r}), numpy.__file__
 assert numba.__file__.startswith({unpacked!r}), numba.__file__
 kernels = importlib.import_module("duality.core.kernels")
-assert kernels.pick(numpy.array([0.0, 1.0]), 0.5) == 1 and kernels.pick.signatures
+tri = numpy.empty(1, numpy.intp)
+kernels.hit_triangles(numpy.array([2], numpy.int32), numpy.array([0], numpy.int32), numpy.array([5], numpy.int64), tri)
+assert tri[0] == 7 and kernels.hit_triangles.signatures
 assert os.environ["NUMBA_CACHE_DIR"] == os.path.join({cache!r}, "duality", "numba")
 assert os.listdir(os.environ["NUMBA_CACHE_DIR"]), "nothing cached"
 assert "core" not in sys.modules and {unpacked!r} not in sys.path   # no top-level `core`
