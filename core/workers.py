@@ -34,7 +34,8 @@ from multiprocessing.connection import Connection
 
 START_TIMEOUT = 60.0     # seconds for a worker to import numpy, embreex and the core
 POLL = 0.1               # seconds between the checks of a wait on a worker
-FIRST_BATCH_SECONDS = 60.0  # at least, for a worker's first batch after a load: it may compile kernels
+FIRST_BATCH_SECONDS = 600.0  # at least, for a worker's first batch after a load: with a cold kernel
+# cache it compiles every kernel it runs (a minute or two on two busy cores, once per install)
 
 # The worker's sys.path: its own standard library (it may be another build of this Python
 # version: Debian's Blender embeds the system's libpython but names whatever python3.11 is on

@@ -5,7 +5,7 @@ normals API of 4.1+ (no use_auto_smooth, corner_normals), extensions since 4.2, 
 units and soft falloff of 4.x.
 
 Each version gets a venv of its own under .venv-bpy/ in the repo root (made once, then
-reused; ~350 MB each), with this venv's versions of numpy, embreex, OpenImageIO, pytest and
+reused; ~350 MB each), with this venv's versions of numpy, numba, llvmlite, embreex, OpenImageIO, pytest and
 scipy, and the checkout on PYTHONPATH. Set DUALITY_SKIP_LTS=1 to skip (e.g. offline)."""
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_cycles_agreement.py"]
 VERSIONS = ["4.2.23", "4.5.17"]
-SHARED = ["numpy", "embreex", "OpenImageIO", "pytest", "scipy"]
+SHARED = ["numpy", "numba", "llvmlite", "embreex", "OpenImageIO", "pytest", "scipy"]
 
 
 def _venv(version):
