@@ -105,6 +105,10 @@ def blender(args, home, timeout=300, **extra_env):
     env["XDG_CACHE_HOME"] = extra_env.get("XDG_CACHE_HOME", os.path.join(home, "cache"))
     env.pop("PYTHONPATH", None)          # Blender's Python must find only what the add-on brings
     env.pop("PYTHONHOME", None)
+    # the kernel cache folder this test process's core chose (it sets the variable for its
+    # own workers): Blender picks its own unless a test gives one
+    if "NUMBA_CACHE_DIR" not in extra_env:
+        env.pop("NUMBA_CACHE_DIR", None)
     r = subprocess.run([BLENDER, *args], env=env, capture_output=True, text=True, timeout=timeout)
     return r, r.stdout + r.stderr
 

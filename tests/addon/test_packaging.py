@@ -22,7 +22,9 @@ SYSTEM_PY = "/usr/bin/python3"          # Debian's Blender runs on this interpre
 
 
 def run(args, **kw):
-    env = dict(os.environ, PYTHONPATH=REPO)
+    # without the kernel cache folder this test process's core chose (it sets the variable
+    # for its own workers): the child picks its own unless a test gives one
+    env = {k: v for k, v in dict(os.environ, PYTHONPATH=REPO).items() if k != "NUMBA_CACHE_DIR"}
     env.update(kw.pop("env", {}))
     return subprocess.run(args, cwd=kw.pop("cwd", REPO), env=env, capture_output=True, text=True,
                           timeout=kw.pop("timeout", 600), **kw)
