@@ -603,6 +603,17 @@ def _stats_doc(bpy, blend, scene, outputs, used, total, stats) -> dict:
     return doc
 
 
+def _prestart_workers(args) -> None:
+    """Start the render workers now: they import the renderer and load its compiled
+    kernels while bpy imports and the scene is read and exported (the file's own thread
+    count is not known yet: all cores unless --threads says otherwise)."""
+    from ._core import core_module
+    if args.workers == "threads" or os.environ.get("DUALITY_PARALLEL", "").strip().lower() == "threads":
+        return
+    count, _ = core_module("render").worker_count(args.threads or 0)
+    core_module("workers").prestart(count)
+
+
 def _start(args):
     """Everything before the render: check the files, import bpy, register the add-on, open
     the scene and apply the options; Ctrl-C is looked at between the steps."""
@@ -613,6 +624,7 @@ def _start(args):
                     + [("--output" if args.output else "the default output", p) for p, _ in outputs]
                     + ([("--stats", stats_path)] if stats_path else []))
     _cap_threads(args)
+    _prestart_workers(args)
     _check_interrupt()
     bpy = _import_bpy()
     _catch_sigint()

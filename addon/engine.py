@@ -22,6 +22,7 @@ core is imported lazily so the add-on registers (and says what is missing) witho
 """
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -107,6 +108,17 @@ def settings_from_scene(scene):
     # Film > Transparent: Combined's alpha is the coverage the core estimates
     return RenderSettings(**settings_dict(scene.duality), batch_size=BATCH_SIZE,
                           alpha=bool(getattr(scene.render, "film_transparent", False)))
+
+
+def prestart_workers(parallel: str, threads: int) -> None:
+    """Start the render workers (core.workers.prestart) while the scene is read and
+    exported, unless the render is to use threads; the render decides whether it uses
+    them. DUALITY_PARALLEL overrides `parallel`, as in the core."""
+    forced = os.environ.get("DUALITY_PARALLEL", "").strip().lower()
+    if (forced or str(parallel).lower()) == "threads":
+        return
+    count, _ = core_import("render", "worker_count")(threads)
+    core_import("workers", "prestart")(count)
 
 
 def _write(render_pass, image, alpha=None):
@@ -234,6 +246,7 @@ class _Layer:
         prepare = core_import("render", "prepare")
         settings = settings_from_scene(self.scene)
         LAST_RENDER["settings"] = dict(vars(settings))
+        prestart_workers(settings.parallel, settings.threads)
         exported = self._export()
         lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
         self.tech_passes = passes_mod.render_passes(self.scene.duality, lens)

@@ -2,12 +2,11 @@
 of the .blend, pickled): `pt` or `bpt`, through core.render as `duality render` does.
 
 Run in the project's venv with the worktree on PYTHONPATH: `python peer_duality.py JOB.json`.
-The timed render includes PreparedScene (the Embree build) and chooses worker processes
-or threads as `duality render` does ('auto': processes once the first batch shows the
-render outlasts their start, which then falls inside the timed render, as in a session's
-first render). The 1-spp warm-up before it loads the compiled kernels. (A warm-up that
-started the worker pool first made the timed Cornell box renders slower, not faster:
-0.95-1.28 s against 1.44-2.57 s at 128 x 128, 16 spp, threads chosen either way.)
+As `duality render` does, the job starts the worker processes first (core.workers.prestart:
+they load the compiled kernels while the scene is read), and the timed render chooses them
+or threads as the CLI's does ('auto'). The timed render includes PreparedScene (the Embree
+build) and the workers' load of the scene. The 1-spp warm-up before it loads this
+process's compiled kernels.
 """
 from __future__ import annotations
 
@@ -32,6 +31,8 @@ def render(scene, method, spp, max_length, threads, seed):
 
 def main(argv=None) -> int:
     job = load_job(argv)
+    from core import render as core_render, workers
+    workers.prestart(core_render.worker_count(int(job["threads"]))[0])
     with open(os.path.join(job["package"], "scene.pkl"), "rb") as f:
         scene = pickle.load(f)
     render(scene, job["method"], 1, job["max_length"], job["threads"], job["seed"] + 1000)     # warm-up

@@ -216,9 +216,10 @@ def _core_sources():
 
 def reference(method, scene, pkg_dir, size, spp, max_length, threads):
     """(mean, half a, half b) of renderer `method` at `spp` (two independent halves),
-    cached on disk by the package's contents, the core's sources and the settings."""
+    cached on disk by the package's contents, the settings and, for a Duality reference,
+    the core's sources (a peer's reference does not change with them)."""
     pkg_files = [os.path.join(pkg_dir, f) for f in os.listdir(pkg_dir) if f.endswith((".json", ".ply", ".npy"))]
-    key = _digest(pkg_files + list(_core_sources()))
+    key = _digest(pkg_files + (list(_core_sources()) if method.startswith("Duality") else []))
     tag = method.replace(" ", "_")
     path = os.path.join(PEERS_DIR, "cache", f"ref_{scene}_{tag}_{size[0]}x{size[1]}_L{max_length}_{spp}_{key}.npz")
     if os.path.exists(path):

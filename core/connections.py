@@ -24,7 +24,8 @@ from collections import namedtuple
 import numpy as np
 
 from .bsdfs import IMPORTANCE, RADIANCE
-from .bsdfs.dispatch import bsdf_eval_pdf, bsdf_pdf
+from .bsdfs.dispatch import bsdf_eval_pdf, bsdf_f_pdf, bsdf_pdf
+from .bsdfs.vec import borrowed
 from .emitters.dispatch import emitter_flags, emitter_terms, env_light_point, point_light_point, sphere_light_point, \
     sun_light_point, triangle_emitter_point
 from .emitters.light_tree import tree_choose
@@ -81,6 +82,19 @@ def _surface_end(v, a, k, mt, w, mode):
 surface_end = _jit(_surface_end, inline="always")
 
 
+def _surface_fwd(v, a, k, mt, w):
+    """surface_end on a camera path without the density back (path tracing's rivals need
+    none): f (RGB), the density of w, and w's cosines with ng and ns."""
+    wg, ns, ng = row(v.wprev, a), row(v.ns, a), row(v.ng, a)
+    fr, fg, fb, fwd = bsdf_f_pdf(mt, v.mat[k], v.color[a, 0], v.color[a, 1], v.color[a, 2], wg, w, ns, ng, RADIANCE)
+    cg = w[0] * ng[0] + w[1] * ng[1] + w[2] * ng[2]
+    cs = w[0] * ns[0] + w[1] * ns[1] + w[2] * ns[2]
+    return fr, fg, fb, fwd, cg, cs
+
+
+surface_fwd = _jit(_surface_fwd, inline="always")
+
+
 def _light_vertex_end(y, b, k, mt, w):
     """surface_end at a light-subpath vertex (importance mode) with Veach's adjoint factor
     |wg.ns| |w.ng| / |wg.ng| folded into f: (f RGB, pdf towards w, pdf back, w.ng, ok)."""
@@ -106,6 +120,7 @@ def _join(z, y, idx, pixel_of, mt, h, tri_bound, mz, my, out):
     """Technique (s, t), s >= 2 and t >= 2: camera vertex z (t-1) and light vertex y (s-1)
     of paths idx (rows z.pos[i], y.pos[i]) joined by a shadow ray."""
     m = 0
+    z, y, mt, mz, my, out = borrowed(z), borrowed(y), borrowed(mt), borrowed(mz), borrowed(my), borrowed(out)
     for i in range(len(idx)):
         a, b, k = z.pos[i], y.pos[i], idx[i]
         if pixel_of[k] < 0:
@@ -179,6 +194,7 @@ def _splat(y, idx, st, u, mt, h, weighted, tri_bound, my, out):
     (sensor_connect; u: the lens uniforms of the listed paths); light tracing's own
     weight is 1 (`weighted` false)."""
     m = 0
+    y, st, mt, my, out = borrowed(y), borrowed(st), borrowed(mt), borrowed(my), borrowed(out)
     for i in range(len(idx)):
         b, k = y.pos[i], idx[i]
         u0, u1 = lens_uniforms(st, u, i)
@@ -231,6 +247,7 @@ def _emitter_splat(y0, idx, u, st, et, h, weighted, tri_bound, out):
     (t = 0), and the shadow ray from the sensor point (to infinity along the light's
     direction for a light at infinity)."""
     m = 0
+    y0, st, et, out = borrowed(y0), borrowed(st), borrowed(et), borrowed(out)
     for i in range(len(idx)):
         k = idx[i]
         pick = y0.pdf_origin[k]
@@ -297,6 +314,7 @@ def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
     Emitters.sample_direct does; `bpt`: the camera-side rivals count too (path tracing:
     s = 0 alone)."""
     m = 0
+    z, et, mt, mz, out = borrowed(z), borrowed(et), borrowed(mt), borrowed(mz), borrowed(out)
     # the emitters' record read once (not in the loop's branches)
     nl, kinds, select, cdf, tree = et.n_lights, et.lights.kind, et.select, et.cdf, et.tree
     by_tree = len(tree.share) > 0
@@ -338,7 +356,11 @@ def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
         c_y = np.float32(-(w[0] * n[0] + w[1] * n[1] + w[2] * n[2]))
         rad, emitted, pdf_y_to_z, cos_y = emitter_terms(et, kind, li, two_sided, c_y, np.float32(-w[0]),
                                                         np.float32(-w[1]), np.float32(-w[2]))
-        fr, fg, fb, pz_y, pz_c, cg_z, cs_z, _, _ = surface_end(z, a, k, mt, w, RADIANCE)
+        if bpt:
+            fr, fg, fb, pz_y, pz_c, cg_z, cs_z, _, _ = surface_end(z, a, k, mt, w, RADIANCE)
+        else:
+            fr, fg, fb, pz_y, cg_z, cs_z = surface_fwd(z, a, k, mt, w)
+            pz_c = 0.0
         f = abs(cs_z) * emitted / pick / d2
         vr, vg, vb = z.beta[a, 0] * fr * L[0] * f, z.beta[a, 1] * fg * L[1] * f, z.beta[a, 2] * fb * L[2] * f
         if not max(vr, vg, vb) > 0:
@@ -371,6 +393,7 @@ def _reverse(w, wpos, prev, idx, delta_prev, mt, d2prev, g_rev_prev, g_rev, pdf_
     towards j over their squared distance) and the reverse area density of vertex j-2
     through the BSDF at j-1 (given direction towards j, sampled towards j-2, with the lobe
     kind the walk used there). w: the wprev rows of vertex j (at wpos), prev: vertex j-1."""
+    prev, mt = borrowed(prev), borrowed(mt)
     for i in range(len(idx)):
         a, b, k = wpos[i], prev.pos[i], idx[i]
         wg = (-np.float64(w[a, 0]), -np.float64(w[a, 1]), -np.float64(w[a, 2]))

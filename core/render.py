@@ -386,6 +386,7 @@ class _Runner:
     STALL_FLOOR = 5.0
     STALL_FIRST = 60.0
     LOAD_SECONDS = 60.0         # at least, for the workers to build the scene (see _load_limit)
+    QUICK_BUILD = 0.25          # seconds: a scene the started workers take at once (see __enter__)
 
     def __init__(self, prep, settings, plan, films, threads, warnings):
         self.prep, self.settings, self.plan, self.films = prep, settings, plan, films
@@ -404,9 +405,14 @@ class _Runner:
         self.times = deque(maxlen=64)   # seconds of the last batches (the stall limit)
         self._ended = threading.Event()
         self.wanted = self._processes_wanted()
+        self.wait_load = False      # batches wait for the workers' load (see _pool)
 
     def __enter__(self):
-        if self.wanted and self.settings.parallel == "processes":
+        # 'auto' with workers started ahead (core.workers.prestart) and a scene they build
+        # at once: they render from the first batch, as with 'processes'
+        ready = workers.pending(self.threads) and getattr(self.prep, "build_seconds", 0.0) <= self.QUICK_BUILD
+        if self.wanted and (self.settings.parallel == "processes" or ready):
+            self.wait_load = True
             self._start_loader()        # batches wait for it (see _pool), cancel does not
         return self
 
@@ -483,9 +489,10 @@ class _Runner:
             self._start_loader()
 
     def _pool(self):
-        """The workers that hold the render, if any; with 'processes' after their load."""
+        """The workers that hold the render, if any; with 'processes' (or workers started
+        ahead) after their load."""
         loader = self.loader
-        if self.settings.parallel == "processes" and loader is not None:
+        if self.wait_load and loader is not None:
             while loader.is_alive():
                 loader.join(workers.POLL)
                 if self.aborted():

@@ -19,6 +19,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from .bsdfs.vec import borrowed
 from .kernels import _jit
 
 Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_texture mat_vcol tri_uv tri_col "
@@ -184,6 +185,7 @@ def _surface_hits(g, tri, u, v, rays, slot, out):
     triangle tri[i], the surface point, the link back to the previous vertex, the cosines
     of that direction with ng and ns and the forward area density; slot `depth` of the
     subpath is written for path rays.idx[i]. Returns the hit count."""
+    g, rays, slot, out = borrowed(g), borrowed(rays), borrowed(slot), borrowed(out)
     m = 0
     for i in range(len(tri)):
         t = tri[i]

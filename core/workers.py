@@ -356,6 +356,7 @@ def _first_batch_limit(limit):
 
 _POOL: WorkerPool | None = None
 _POOL_LOCK = threading.Lock()
+_PRESTARTING = 0                # the size of a pool prestart is starting, else 0
 
 
 _LEASE = threading.Lock()       # one render at a time holds the workers
@@ -425,10 +426,40 @@ def shutdown() -> None:
             _POOL = None
 
 
+def prestart(n: int) -> None:
+    """Start the shared pool of n workers in the background, if none is running: a caller
+    that renders soon (the CLI before it opens the .blend, the engine before it exports
+    the scene) finds them started and their kernels loaded (each worker loads them on its
+    own as soon as it is up, see serve). A pool that cannot start is the render's to
+    report: the render tries again and says why."""
+    global _PRESTARTING
+    if n < 2 or not available() or pending(n):
+        return
+
+    def start():
+        global _POOL, _PRESTARTING
+        try:
+            with _POOL_LOCK:
+                if _POOL is None:       # another pool is lease's to replace (it may be in use)
+                    try:
+                        _POOL = WorkerPool(n)
+                    except WorkerError:
+                        pass
+        finally:
+            _PRESTARTING = 0
+    _PRESTARTING = n
+    threading.Thread(target=start, name="duality-prestart", daemon=True).start()
+
+
 def running(n: int) -> bool:
     """True when a pool of n live workers is already started."""
     pool = _POOL
     return pool is not None and not pool.broken and pool.n == n
+
+
+def pending(n: int) -> bool:
+    """True when a pool of n workers is started or being started (prestart)."""
+    return running(n) or _PRESTARTING == n
 
 
 def available() -> bool:
@@ -450,6 +481,7 @@ def serve(fd: int) -> None:
         return
     if not _answer(conn, ("ready",)):
         return
+    threading.Thread(target=_warm, name="duality-warm", daemon=True).start()
     job = None
     while True:
         try:
@@ -478,6 +510,21 @@ def serve(fd: int) -> None:
             reply = ("error", _portable(e))
         if not _answer(conn, reply):
             return
+
+
+def _warm() -> None:
+    """Load the compiled kernels (from the disk cache; after an install or an upgrade,
+    compile them) by rendering a few pixels of a built-in scene with each integrator,
+    beside the first messages: loading them takes ~1 s, which a worker started ahead of
+    its render spends while the parent still reads and exports the scene."""
+    try:
+        from .canonical import cornell_box
+        from .render import RenderSettings, render
+        scene = cornell_box(4, 4)
+        for integrator in ("pt", "bpt"):
+            render(scene, RenderSettings(integrator=integrator, spp=1, threads=1, parallel="threads"))
+    except Exception:               # noqa: BLE001 - the render's own batches load (or report) them
+        pass
 
 
 def _answer(conn: Connection, reply) -> bool:

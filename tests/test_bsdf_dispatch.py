@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+import pytest
 
 from core import bsdfs
-from core.bsdfs.dispatch import bsdf_eval_pdf, bsdf_pdf, bsdf_sample
+from core.bsdfs.dispatch import bsdf_eval_pdf, bsdf_f_pdf, bsdf_pdf, bsdf_sample
 from core.bsdfs.vec import borrowed
 
 N = 4000
@@ -140,6 +141,51 @@ def test_scalar_dispatch_runs_inside_other_kernels():
 def _borrowed_sums(mt):
     t = borrowed(mt)
     return t.color.sum(), t.leaf_weight.sum(), t.S.sum(), borrowed(mt.E).sum(), t.kind.shape[0]
+
+
+@numba.njit
+def _f_pdf_kernel(mt, rows, col, wg, ws, ns, ng, mode, out):
+    for i in range(len(rows)):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = bsdf_f_pdf(
+            mt, rows[i], col[i, 0], col[i, 1], col[i, 2], (wg[i, 0], wg[i, 1], wg[i, 2]), (ws[i, 0], ws[i, 1], ws[i, 2]),
+            (ns[i, 0], ns[i, 1], ns[i, 2]), (ng[i, 0], ng[i, 1], ng[i, 2]), mode)
+
+
+@pytest.mark.parametrize("mode", [bsdfs.RADIANCE, bsdfs.IMPORTANCE])
+def test_f_pdf_is_eval_pdf_without_the_reverse_density(mode):
+    """bsdf_f_pdf (path tracing's next-event estimation) returns what bsdf_eval_pdf does
+    but the reverse density, for every kind: the test table's and Principled BSDFs
+    (layered, metallic, glass, v1) and a Mix of one."""
+    K = bsdfs
+    P = K.PRINCIPLED
+    t = bsdfs.BsdfParams(np.array([K.DIFFUSE, K.CONDUCTOR, K.MIRROR, P, P, P, P, K.MIX], np.int8),
+                         np.tile(COLORS[:4], (2, 1)), np.full(8, 1.45, np.float32),
+                         alpha=np.array([0, 0.09, 0, 0.04, 0.25, 0.1, 0.3, 0], np.float32),
+                         metallic=np.array([0, 0, 0, 0, 1, 0, 0.3, 0], np.float32),
+                         transmission=np.array([0, 0, 0, 0, 0, 1, 0, 0], np.float32),
+                         specular=np.ones(8, np.float32),
+                         multiscatter=np.array([0, 0, 0, 1, 1, 1, 0, 0], bool),
+                         principled_v1=np.array([0, 0, 0, 0, 0, 0, 1, 0], bool),
+                         mix_a=np.array([0, 0, 0, 0, 0, 0, 0, 0], np.int32),
+                         mix_b=np.array([0, 0, 0, 0, 0, 0, 0, 3], np.int32),
+                         mix_factor=np.array([0, 0, 0, 0, 0, 0, 0, 0.6], np.float32))
+    t.table = t
+    rng = np.random.default_rng(8)
+    wg, ws, ns, ng = _points(rng, 800)
+    ws[::3, 2] *= -1                              # some through the surface (glass)
+    ws = (ws / np.linalg.norm(ws, axis=1, keepdims=True)).astype(np.float32)
+    rows = rng.integers(0, 8, 800).astype(np.int32)
+    col = np.ascontiguousarray(t.color[rows])
+    out = np.zeros((800, 4))
+    _f_pdf_kernel(t.compiled(), rows, col, wg, ws, ns, ng, mode, out)
+    f, fwd, _ = bsdfs.eval_pdf(t.take(rows), wg, ws, ns, ng, mode)
+    assert (fwd > 0).mean() > 0.5
+    np.testing.assert_allclose(out[:, :3], f, rtol=1e-6, atol=1e-7)
+    # a mirror's density is its delta pseudo-density in eval_pdf, none in f_pdf (the
+    # connections never evaluate a delta-only material)
+    smooth = rows != 2
+    np.testing.assert_allclose(out[smooth, 3], fwd[smooth], rtol=1e-12)
+    assert (out[~smooth, 3] == 0).all()
 
 
 def test_borrowed_record_reads_the_same_arrays():

@@ -149,6 +149,30 @@ def test_auto_keeps_a_short_render_of_a_costly_scene_in_threads():
     assert r2.stats["parallel"] == "processes", r2.warnings
 
 
+def test_workers_started_ahead_render_a_short_render_from_its_first_batch():
+    """prestart (the CLI calls it before it opens the .blend, the engine before it exports)
+    starts the pool in the background; 'auto' then hands the render to it at once, even
+    one too short to pay for starting workers, with the threads' image."""
+    prep = PreparedScene(cornell_box(40, 30))
+    prep.build_seconds = 0.0
+    threads = _render(prep, "pt", threads=2, parallel="threads")
+    workers.shutdown()
+    short = _render(prep, "pt", threads=2, spp=2)            # two tiny batches: not worth a start
+    assert short.stats["parallel"] == "threads"
+    workers.prestart(2)
+    assert workers.pending(2)
+    deadline = time.monotonic() + 60
+    while not workers.running(2) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert workers.running(2)
+    workers.prestart(2)                                      # a second call starts nothing more
+    pool = workers._POOL
+    ahead = _render(prep, "pt", threads=2)
+    assert ahead.stats["parallel"] == "processes" and not ahead.warnings
+    assert workers._POOL is pool
+    _same(threads, ahead)
+
+
 def test_duality_parallel_overrides_auto_and_says_what_is_wrong(box, monkeypatch):
     monkeypatch.setenv("DUALITY_PARALLEL", "threads")
     r = _render(box, "pt", threads=2, spp=32)

@@ -4,10 +4,12 @@ C-contiguous arrays (the transpose of core.geometry's column-major (n, 3) batche
 every call compiles to one specialisation."""
 from ..kernels import njit
 from .dispatch import bsdf_eval_pdf, bsdf_pdf, bsdf_sample
+from .vec import borrowed
 
 
 @njit
 def sample_rows(mt, rows, col, wg, ns, ng, u, mode, ws, weight, pdf, delta):
+    mt = borrowed(mt)      # no reference counts per row (core.bsdfs.vec.borrowed)
     for i in range(len(rows)):
         r = bsdf_sample(mt, rows[i], col[0, i], col[1, i], col[2, i], (wg[0, i], wg[1, i], wg[2, i]),
                         (ns[0, i], ns[1, i], ns[2, i]), (ng[0, i], ng[1, i], ng[2, i]),
@@ -19,6 +21,7 @@ def sample_rows(mt, rows, col, wg, ns, ng, u, mode, ws, weight, pdf, delta):
 
 @njit
 def eval_pdf_rows(mt, rows, col, wg, ws, ns, ng, mode, f, fwd, rev):
+    mt = borrowed(mt)      # no reference counts per row (core.bsdfs.vec.borrowed)
     for i in range(len(rows)):
         r = bsdf_eval_pdf(mt, rows[i], col[0, i], col[1, i], col[2, i], (wg[0, i], wg[1, i], wg[2, i]),
                           (ws[0, i], ws[1, i], ws[2, i]), (ns[0, i], ns[1, i], ns[2, i]),
@@ -29,6 +32,7 @@ def eval_pdf_rows(mt, rows, col, wg, ws, ns, ng, mode, f, fwd, rev):
 
 @njit
 def pdf_rows(mt, rows, col, wg, ws, ns, ng, flag, out):
+    mt = borrowed(mt)      # no reference counts per row (core.bsdfs.vec.borrowed)
     for i in range(len(rows)):
         out[i] = bsdf_pdf(mt, rows[i], col[0, i], col[1, i], col[2, i], (wg[0, i], wg[1, i], wg[2, i]),
                           (ws[0, i], ws[1, i], ws[2, i]), (ns[0, i], ns[1, i], ns[2, i]),

@@ -4,6 +4,7 @@
         -> (wsx, wsy, wsz, wr, wg, wb, pdf, delta)
     bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode)
         -> (fr, fg, fb, pdf_fwd, pdf_rev)
+    bsdf_f_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode) -> (fr, fg, fb, pdf_fwd)
     bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag) -> pdf
 
   mt          the material table record (core.bsdfs.table.MaterialTable; BsdfParams.compiled())
@@ -66,6 +67,22 @@ def bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
     else:
         f, fwd, rev = leaf.eval_pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
     return f[0], f[1], f[2], fwd, rev
+
+
+@njit
+def bsdf_f_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
+    """bsdf_eval_pdf without the reverse density (path tracing's next-event estimation
+    needs none; a Principled BSDF would spend as long again on it): f RGB, pdf."""
+    mt = borrowed(mt)
+    row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
+    kind = mt.kind[row]
+    if kind == DIFFUSE:
+        f, fwd, _ = diffuse.eval_pdf(c, g, o, s, n)
+    elif kind == MIX:
+        f, fwd = mix.f_pdf(mt, row, c, g, o, s, n, np.int64(mode))
+    else:
+        f, fwd = leaf.f_pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
+    return f[0], f[1], f[2], fwd
 
 
 @njit

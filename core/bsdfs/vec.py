@@ -21,26 +21,34 @@ def runtime(typingctx, x):
     return types.unliteral(x)(x), codegen
 
 
+def _countless(ty):
+    """Whether borrowed can hold a value of type ty without counts: an array, a scalar,
+    or a tuple of such (records nest records)."""
+    if isinstance(ty, types.Array) or isinstance(ty, (types.Number, types.Boolean)):
+        return True
+    return isinstance(ty, types.BaseTuple) and all(_countless(t) for t in ty.types)
+
+
 @intrinsic
 def borrowed(typingctx, x):
-    """x (an array, or a tuple such as the material table record) with no reference count
-    on its arrays: compiled code pays two atomic counts per array for every function that
-    holds one. Valid while the caller's x is alive (the caller's arguments are)."""
-    if not (isinstance(x, types.Array) or (isinstance(x, types.BaseTuple) and
-                                           all(isinstance(t, types.Array) for t in x.types))):
+    """x (an array, or a tuple such as the material table record, nested records and
+    scalar fields included) with no reference count on its arrays: compiled code pays
+    two atomic counts per array for every function that holds one. Valid while the
+    caller's x is alive (the caller's arguments are)."""
+    if not (isinstance(x, (types.Array, types.BaseTuple)) and _countless(x)):
         return None
 
     def codegen(context, builder, sig, args):
         def unowned(ty, val):
-            a = context.make_array(ty)(context, builder, value=val)
-            a.meminfo = a.meminfo.type(None)
-            return a._getvalue()
-        if isinstance(sig.args[0], types.Array):
-            return unowned(sig.args[0], args[0])
-        out = args[0]
-        for i, ty in enumerate(sig.args[0].types):
-            out = builder.insert_value(out, unowned(ty, builder.extract_value(args[0], i)), i)
-        return out
+            if isinstance(ty, types.Array):
+                a = context.make_array(ty)(context, builder, value=val)
+                a.meminfo = a.meminfo.type(None)
+                return a._getvalue()
+            if isinstance(ty, types.BaseTuple):
+                for i, t in enumerate(ty.types):
+                    val = builder.insert_value(val, unowned(t, builder.extract_value(val, i)), i)
+            return val
+        return unowned(sig.args[0], args[0])
     return x(x), codegen
 
 

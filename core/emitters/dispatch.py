@@ -95,7 +95,7 @@ def _far(cx, cy, cz, R, wx, wy, wz):
             np.float32(cz + R2 * np.float64(wz)))
 
 
-far = _jit(_far)
+far = _jit(_far, inline="always")
 
 
 def _far_point(et, wx, wy, wz):
@@ -103,7 +103,7 @@ def _far_point(et, wx, wy, wz):
     return far(c[0], c[1], c[2], et.radius, wx, wy, wz)
 
 
-far_point = _jit(_far_point)
+far_point = _jit(_far_point, inline="always")
 
 
 def _env_point(env, j, cx, cy, cz, R, u1, u2):
@@ -115,7 +115,7 @@ def _env_point(env, j, cx, cy, cz, R, u1, u2):
     return px, py, pz, wx, wy, wz, r, g, b, pdf_w
 
 
-env_point = _jit(_env_point)
+env_point = _jit(_env_point, inline="always")
 
 
 def _env_escape(env, j, wx, wy, wz):
@@ -123,7 +123,7 @@ def _env_escape(env, j, wx, wy, wz):
     return r, g, b, env_pdf(env, j, wx, wy, wz)
 
 
-env_escape = _jit(_env_escape)
+env_escape = _jit(_env_escape, inline="always")
 
 
 def _emitter_escape(et, li, wx, wy, wz):
@@ -146,7 +146,7 @@ def _sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz):
     return pdf_w * c / d2
 
 
-sphere_area_pdf = _jit(_sphere_area_pdf)
+sphere_area_pdf = _jit(_sphere_area_pdf, inline="always")
 
 
 def _sphere_point(cx, cy, cz, r, direct, xx, xy, xz, u1, u2):
@@ -160,7 +160,7 @@ def _sphere_point(cx, cy, cz, r, direct, xx, xy, xz, u1, u2):
     return px, py, pz, nx, ny, nz, sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz), pdf_pos
 
 
-sphere_point = _jit(_sphere_point)
+sphere_point = _jit(_sphere_point, inline="always")
 
 
 def _sun_point(sx, sy, sz, cos_max, om, delta, cx, cy, cz, R, u1, u2):
@@ -169,7 +169,7 @@ def _sun_point(sx, sy, sz, cos_max, om, delta, cx, cy, cz, R, u1, u2):
     return px, py, pz, wx, wy, wz, pdf_w
 
 
-sun_point = _jit(_sun_point)
+sun_point = _jit(_sun_point, inline="always")
 
 
 def _triangle_sample(p0, e1, e2, ng, L, area, s, u1, u2):
@@ -178,7 +178,7 @@ def _triangle_sample(p0, e1, e2, ng, L, area, s, u1, u2):
     return px, py, pz, ng[s, 0], ng[s, 1], ng[s, 2], L[s, 0], L[s, 1], L[s, 2], pdf, pdf
 
 
-triangle_sample = _jit(_triangle_sample)
+triangle_sample = _jit(_triangle_sample, inline="always")
 
 
 def _sphere_sample(cx, cy, cz, r, L, k, direct, xx, xy, xz, u1, u2):
@@ -187,7 +187,7 @@ def _sphere_sample(cx, cy, cz, r, L, k, direct, xx, xy, xz, u1, u2):
     return px, py, pz, nx, ny, nz, L[k, 0] * f, L[k, 1] * f, L[k, 2] * f, pdf_nee, pdf_pos
 
 
-sphere_sample = _jit(_sphere_sample)
+sphere_sample = _jit(_sphere_sample, inline="always")
 
 
 def _sun_sample_far(sx, sy, sz, cos_max, om, delta, L, k, c, R, u1, u2):
@@ -195,7 +195,7 @@ def _sun_sample_far(sx, sy, sz, cos_max, om, delta, L, k, c, R, u1, u2):
     return px, py, pz, wx, wy, wz, L[k, 0], L[k, 1], L[k, 2], pdf_w, pdf_w
 
 
-sun_sample_far = _jit(_sun_sample_far)
+sun_sample_far = _jit(_sun_sample_far, inline="always")
 
 
 def _env_sample_far(env, j, c, R, u1, u2):
@@ -203,7 +203,7 @@ def _env_sample_far(env, j, c, R, u1, u2):
     return px, py, pz, wx, wy, wz, r, g, b, pdf_w, pdf_w
 
 
-env_sample_far = _jit(_env_sample_far)
+env_sample_far = _jit(_env_sample_far, inline="always")
 
 
 def _triangle_emitter_point(et, k, u1, u2):

@@ -49,7 +49,7 @@ def _sun_inside(sx, sy, sz, cos_max, delta, wx, wy, wz):
     return not delta and np.float64(wx) * sx + np.float64(wy) * sy + np.float64(wz) * sz >= cos_max
 
 
-sun_inside = _jit(_sun_inside)
+sun_inside = _jit(_sun_inside, inline="always")
 
 
 def _sun_sample(sx, sy, sz, cos_max, om, delta, u1, u2):
@@ -59,14 +59,14 @@ def _sun_sample(sx, sy, sz, cos_max, om, delta, u1, u2):
     return wx, wy, wz, 1.0 / (2 * np.pi * max(om, 1e-300))
 
 
-sun_sample = _jit(_sun_sample)
+sun_sample = _jit(_sun_sample, inline="always")
 
 
 def _sun_pdf(sx, sy, sz, cos_max, om, delta, wx, wy, wz):
     return 1.0 / (2 * np.pi * max(om, 1e-300)) if sun_inside(sx, sy, sz, cos_max, delta, wx, wy, wz) else 0.0
 
 
-sun_pdf = _jit(_sun_pdf)
+sun_pdf = _jit(_sun_pdf, inline="always")
 
 
 # --- the environment
@@ -89,7 +89,7 @@ def _env_pixel(env, j, wx, wy, wz):
     return env.off[j] + row * W + col, np.sin(theta)
 
 
-env_pixel = _jit(_env_pixel)
+env_pixel = _jit(_env_pixel, inline="always")
 
 
 def _env_eval(env, j, wx, wy, wz):
@@ -99,7 +99,7 @@ def _env_eval(env, j, wx, wy, wz):
     return env.rad[t, 0], env.rad[t, 1], env.rad[t, 2]
 
 
-env_eval = _jit(_env_eval)
+env_eval = _jit(_env_eval, inline="always")
 
 
 def _env_pdf(env, j, wx, wy, wz):
@@ -109,7 +109,7 @@ def _env_pdf(env, j, wx, wy, wz):
     return env.pdf_uv[t] / (2 * np.pi ** 2 * max(s, 1e-300)) if s > 0 else 0.0
 
 
-env_pdf = _jit(_env_pdf)
+env_pdf = _jit(_env_pdf, inline="always")
 
 
 def _env_sample(env, j, u1, u2):
@@ -141,7 +141,7 @@ def _env_sample(env, j, u1, u2):
     return wx, wy, wz, env_pdf(env, j, wx, wy, wz)
 
 
-env_sample = _jit(_env_sample)
+env_sample = _jit(_env_sample, inline="always")
 
 
 # --- light paths from infinity
@@ -162,7 +162,7 @@ def _disk_origin(cx, cy, cz, R, wx, wy, wz, u1, u2):
             np.float32(cz + R * 1.01 * w2 + cp * t2 + sp * b2))
 
 
-disk_origin = _jit(_disk_origin)
+disk_origin = _jit(_disk_origin, inline="always")
 
 
 # --- the objects the scene's lights become (setup in numpy; batches of the functions above)

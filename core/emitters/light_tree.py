@@ -250,7 +250,7 @@ def _cos_sub(sin_a, cos_a, sin_b, cos_b):
     return cos_a * cos_b + sin_a * sin_b
 
 
-cos_sub = _compiled(_cos_sub)
+cos_sub = _compiled(_cos_sub, inline="always")
 
 
 def _sin_sub(sin_a, cos_a, sin_b, cos_b):
@@ -260,7 +260,7 @@ def _sin_sub(sin_a, cos_a, sin_b, cos_b):
     return sin_a * cos_b - cos_a * sin_b
 
 
-sin_sub = _compiled(_sin_sub)
+sin_sub = _compiled(_sin_sub, inline="always")
 
 
 def _importance(node, i, p, n):
@@ -299,7 +299,7 @@ def _importance(node, i, p, n):
     return max(imp, 0.0)
 
 
-importance = _compiled(_importance)
+importance = _compiled(_importance, inline="always")
 
 
 def _infinite_importance(inf, k, n):
@@ -317,7 +317,7 @@ def _infinite_importance(inf, k, n):
     return np.pi * s * max(cos_sub(sin_i, cos_i, np.sqrt(max(0.0, 1.0 - cm * cm)), cm), 0.0)
 
 
-infinite_importance = _compiled(_infinite_importance)
+infinite_importance = _compiled(_infinite_importance, inline="always")
 
 
 def _root_importance(node, inf, p, n):
@@ -329,7 +329,7 @@ def _root_importance(node, inf, p, n):
     return w_tree, total
 
 
-root_importance = _compiled(_root_importance)
+root_importance = _compiled(_root_importance, inline="always")
 
 
 def _descend(node, right, leaf_item, p, n, u, pmf):
@@ -350,7 +350,7 @@ def _descend(node, right, leaf_item, p, n, u, pmf):
     return leaf_item[i], pmf, u
 
 
-descend = _compiled(_descend)
+descend = _compiled(_descend, inline="always")
 
 
 def _choose(node, right, leaf_item, leaf_of, item_of, share, item_start, member, member_cdf, inf_of, inf, inf_light,
@@ -389,7 +389,7 @@ def _choose(node, right, leaf_item, leaf_of, item_of, share, item_start, member,
     return e, pmf * share[e]
 
 
-choose_arrays = _compiled(_choose)
+choose_arrays = _compiled(_choose, inline="always")
 
 
 def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light):
@@ -418,7 +418,7 @@ def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light)
     return pdf
 
 
-pmf_arrays = _compiled(_pmf)
+pmf_arrays = _compiled(_pmf, inline="always")
 
 
 def _tree_choose(t, px, py, pz, nx, ny, nz, u):
@@ -427,7 +427,7 @@ def _tree_choose(t, px, py, pz, nx, ny, nz, u):
                          t.member_cdf, t.inf_of, t.inf, t.inf_light, (px, py, pz), (nx, ny, nz), u)
 
 
-tree_choose = _compiled(_tree_choose)
+tree_choose = _compiled(_tree_choose, inline="always")
 
 
 def _tree_pmf(t, px, py, pz, nx, ny, nz, light):
@@ -435,7 +435,7 @@ def _tree_pmf(t, px, py, pz, nx, ny, nz, light):
                       (nx, ny, nz), light)
 
 
-tree_pmf = _compiled(_tree_pmf)
+tree_pmf = _compiled(_tree_pmf, inline="always")
 
 
 def empty() -> LightTree:
