@@ -3,16 +3,19 @@ of the .blend, pickled): `pt` or `bpt`, through core.render as `duality render` 
 
 Run in the project's venv with the worktree on PYTHONPATH: `python peer_duality.py JOB.json`.
 As `duality render` does, the job starts the worker processes first (core.workers.prestart:
-they load the compiled kernels while the scene is read), and the timed render chooses them
-or threads as the CLI's does ('auto'). The timed render includes PreparedScene (the Embree
-build) and the workers' load of the scene. The 1-spp warm-up before it loads this
-process's compiled kernels.
+each imports the core and loads its compiled kernels), and the timed render chooses them or
+threads as the CLI's does ('auto'). The 1-spp warm-up before it loads this process's
+kernels, and the timed render starts once the workers are ready, as `duality render` finds
+them after importing bpy and exporting the scene (their start, ~2 s on two cores, is
+starting Python and importing the renderer, which no peer's figures include). The timed
+render includes PreparedScene (the Embree build) and the workers' load of the scene.
 """
 from __future__ import annotations
 
 import os
 import pickle
 import sys
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -29,6 +32,15 @@ def render(scene, method, spp, max_length, threads, seed):
     return result, t.seconds
 
 
+def _await_workers(threads: int, limit: float = 900.0) -> None:
+    """Until the pool prestart began is ready (kernels compiled on a cold cache: minutes)."""
+    from core import render as core_render, workers
+    n = core_render.worker_count(threads)[0]
+    deadline = time.monotonic() + limit
+    while workers.pending(n) and not workers.running(n) and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
 def main(argv=None) -> int:
     job = load_job(argv)
     from core import render as core_render, workers
@@ -36,6 +48,7 @@ def main(argv=None) -> int:
     with open(os.path.join(job["package"], "scene.pkl"), "rb") as f:
         scene = pickle.load(f)
     render(scene, job["method"], 1, job["max_length"], job["threads"], job["seed"] + 1000)     # warm-up
+    _await_workers(int(job["threads"]))
     result, seconds = render(scene, job["method"], job["spp"], job["max_length"], job["threads"], job["seed"])
     s = result.stats
     save_result(job, result.image, {

@@ -408,9 +408,9 @@ class _Runner:
         self.wait_load = False      # batches wait for the workers' load (see _pool)
 
     def __enter__(self):
-        # 'auto' with workers started ahead (core.workers.prestart) and a scene they build
-        # at once: they render from the first batch, as with 'processes'
-        ready = workers.pending(self.threads) and getattr(self.prep, "build_seconds", 0.0) <= self.QUICK_BUILD
+        # 'auto' with workers started ahead and ready (core.workers.prestart) and a scene
+        # they build at once: they render from the first batch, as with 'processes'
+        ready = workers.running(self.threads) and getattr(self.prep, "build_seconds", 0.0) <= self.QUICK_BUILD
         if self.wanted and (self.settings.parallel == "processes" or ready):
             self.wait_load = True
             self._start_loader()        # batches wait for it (see _pool), cancel does not

@@ -32,10 +32,11 @@ import time
 import traceback
 from multiprocessing.connection import Connection
 
-START_TIMEOUT = 60.0     # seconds for a worker to import numpy, embreex and the core
 POLL = 0.1               # seconds between the checks of a wait on a worker
 FIRST_BATCH_SECONDS = 600.0  # at least, for a worker's first batch after a load: with a cold kernel
 # cache it compiles every kernel it runs (a minute or two on two busy cores, once per install)
+START_TIMEOUT = FIRST_BATCH_SECONDS  # for a worker to import numpy, embreex and the core and to
+# load its kernels (~1 s; with a cold cache it compiles them, see _warm)
 
 # The worker's sys.path: its own standard library (it may be another build of this Python
 # version: Debian's Blender embeds the system's libpython but names whatever python3.11 is on
@@ -427,11 +428,12 @@ def shutdown() -> None:
 
 
 def prestart(n: int) -> None:
-    """Start the shared pool of n workers in the background, if none is running: a caller
-    that renders soon (the CLI before it opens the .blend, the engine before it exports
-    the scene) finds them started and their kernels loaded (each worker loads them on its
-    own as soon as it is up, see serve). A pool that cannot start is the render's to
-    report: the render tries again and says why."""
+    """Start the shared pool of n workers in the background, if none is running or
+    starting: a caller that renders soon (the CLI before it opens the .blend, the engine
+    before it exports the scene) finds them started and their kernels loaded (each worker
+    loads them before it says it is ready, see serve). A render that comes before they are
+    ready renders in threads until they are (core.render's 'auto'). A pool that cannot
+    start is the render's to report: the render tries again and says why."""
     global _PRESTARTING
     if n < 2 or not available() or pending(n):
         return
@@ -452,7 +454,7 @@ def prestart(n: int) -> None:
 
 
 def running(n: int) -> bool:
-    """True when a pool of n live workers is already started."""
+    """True when a pool of n live workers is already started (their kernels loaded)."""
     pool = _POOL
     return pool is not None and not pool.broken and pool.n == n
 
@@ -479,9 +481,9 @@ def serve(fd: int) -> None:
     except Exception as e:                  # noqa: BLE001 - reported to the parent
         _answer(conn, ("failed", f"{type(e).__name__}: {e}"))
         return
+    _warm()
     if not _answer(conn, ("ready",)):
         return
-    threading.Thread(target=_warm, name="duality-warm", daemon=True).start()
     job = None
     while True:
         try:
@@ -515,8 +517,9 @@ def serve(fd: int) -> None:
 def _warm() -> None:
     """Load the compiled kernels (from the disk cache; after an install or an upgrade,
     compile them) by rendering a few pixels of a built-in scene with each integrator,
-    beside the first messages: loading them takes ~1 s, which a worker started ahead of
-    its render spends while the parent still reads and exports the scene."""
+    before the worker says it is ready: loading them takes ~1 s, which a worker started
+    ahead of its render (prestart) spends while the parent still reads and exports the
+    scene, and a pool is running (`running`) only once its kernels are loaded."""
     try:
         from .canonical import cornell_box
         from .render import RenderSettings, render

@@ -22,8 +22,8 @@ that direction), weight = f |ws.ns| / pdf, pdf 0 for a lost sample, delta a bool
 sample came from a delta lobe" (the pdf is then its pseudo-density). f has no cosine and
 covers the non-delta part; pdf_rev is the density of wg given ws. The meaning of every
 quantity is core.bsdfs' (its module docstring); the geometric-versus-shading normal
-correction of light paths is the caller's (core.paths). Plain njit functions (not
-inlined: every kernel that calls them links one compiled copy); they widen their
+correction of light paths is the caller's (core.paths). Inlined into each kernel that calls
+them (a call would count references to every array of the record, on every row); they widen their
 arguments to float64 and int64 first, so the BSDFs below compile once whatever the
 caller's types. A constant argument (a literal mode or flag in the caller) compiles its own
 copy of the dispatch function; core.bsdfs.vec.runtime(x) passes it as a run-time value.
@@ -39,7 +39,7 @@ from . import diffuse, leaf, mix
 from .vec import borrowed, f64
 
 
-@njit
+@njit(inline="always")
 def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
     mt = borrowed(mt)
     row, c, g, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ns), f64(ng)
@@ -55,7 +55,7 @@ def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
     return ws[0], ws[1], ws[2], w[0], w[1], w[2], p, d
 
 
-@njit
+@njit(inline="always")
 def bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
     mt = borrowed(mt)
     row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
@@ -69,7 +69,7 @@ def bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
     return f[0], f[1], f[2], fwd, rev
 
 
-@njit
+@njit(inline="always")
 def bsdf_f_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
     """bsdf_eval_pdf without the reverse density (path tracing's next-event estimation
     needs none; a Principled BSDF would spend as long again on it): f RGB, pdf."""
@@ -85,7 +85,7 @@ def bsdf_f_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
     return f[0], f[1], f[2], fwd
 
 
-@njit
+@njit(inline="always")
 def bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag):
     mt = borrowed(mt)
     row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)

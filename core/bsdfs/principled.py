@@ -174,8 +174,12 @@ def smooth_f_pdf(E, Eavg, S, a, wi, mode):
     if not a.rough_lobes:
         return f, pdf
     r_pdf, r_f, woh = mf.reflection(wo, wi, a.a2, a.v1)
-    fc, sm = coat(a, woh), mf.schlick(c, woh)
-    f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, runtime(False), mode)
+    # lobes of weight 0 (most materials are opaque dielectrics) are not evaluated
+    fc = coat(a, woh) if a.w_s > 0 else (0.0, 0.0, 0.0)
+    sm = mf.schlick(c, woh) if a.w_m > 0 else (0.0, 0.0, 0.0)
+    f_t, pdf_t = 0.0, 0.0
+    if a.w_t > 0:
+        f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, runtime(False), mode)
     ks, km, kt = a.w_s * k_c * r_f, a.w_m * r_f, a.w_t * f_t
     f = (f[0] + ks * fc[0] + km * k_m[0] * sm[0] + kt * c[0], f[1] + ks * fc[1] + km * k_m[1] * sm[1] + kt * c[1],
          f[2] + ks * fc[2] + km * k_m[2] * sm[2] + kt * c[2])

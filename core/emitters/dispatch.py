@@ -213,7 +213,7 @@ def _triangle_emitter_point(et, k, u1, u2):
     return triangle_sample(p0, e1, e2, ng, L, area, k - nl, u1, u2)
 
 
-triangle_emitter_point = _jit(_triangle_emitter_point)
+triangle_emitter_point = _jit(_triangle_emitter_point, inline="always")
 
 
 def _point_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -222,7 +222,7 @@ def _point_light_point(et, k, direct, xx, xy, xz, u1, u2):
             L[k, 0], L[k, 1], L[k, 2], 1.0, 1.0)
 
 
-point_light_point = _jit(_point_light_point)
+point_light_point = _jit(_point_light_point, inline="always")
 
 
 def _sphere_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -230,7 +230,7 @@ def _sphere_light_point(et, k, direct, xx, xy, xz, u1, u2):
     return sphere_sample(pos[k, 0], pos[k, 1], pos[k, 2], r[k], L, k, direct, xx, xy, xz, u1, u2)
 
 
-sphere_light_point = _jit(_sphere_light_point)
+sphere_light_point = _jit(_sphere_light_point, inline="always")
 
 
 def _sun_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -239,7 +239,7 @@ def _sun_light_point(et, k, direct, xx, xy, xz, u1, u2):
     return sun_sample_far(w[k, 0], w[k, 1], w[k, 2], cm[k], om[k], delta[k], L, k, c, R, u1, u2)
 
 
-sun_light_point = _jit(_sun_light_point)
+sun_light_point = _jit(_sun_light_point, inline="always")
 
 
 def _env_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -247,7 +247,7 @@ def _env_light_point(et, k, direct, xx, xy, xz, u1, u2):
     return env_sample_far(env, j, c, R, u1, u2)
 
 
-env_light_point = _jit(_env_light_point)
+env_light_point = _jit(_env_light_point, inline="always")
 
 
 def _emitter_sample_direct(et, k, xx, xy, xz, u1, u2):
@@ -362,7 +362,7 @@ def _point_terms(cos_o, k, ax, ay, az, spot, dx, dy, dz):
     return mask, pdf
 
 
-point_terms = _jit(_point_terms)
+point_terms = _jit(_point_terms, inline="always")
 
 
 def _emitter_terms(et, kind, li, two_sided, c, dx, dy, dz):
@@ -380,7 +380,7 @@ def _emitter_terms(et, kind, li, two_sided, c, dx, dy, dz):
     return side * mask, a * side * mask, area_pdf_dir(two_sided, c), a
 
 
-emitter_terms = _jit(_emitter_terms)
+emitter_terms = _jit(_emitter_terms, inline="always")
 
 
 def _emitter_flags(et, k):
@@ -394,7 +394,7 @@ def _emitter_flags(et, k):
             et.lights.visible[k])
 
 
-emitter_flags = _jit(_emitter_flags)
+emitter_flags = _jit(_emitter_flags, inline="always")
 
 
 def _sphere_lights_hit(et, ox, oy, oz, dx, dy, dz, tmax, tmin):
