@@ -606,10 +606,15 @@ def _stats_doc(bpy, blend, scene, outputs, used, total, stats) -> dict:
 def _prestart_workers(args) -> None:
     """Start the render workers now: they import the renderer and load its compiled
     kernels while bpy imports and the scene is read and exported (the file's own thread
-    count is not known yet: all cores unless --threads says otherwise)."""
+    count is not known yet: all cores unless --threads says otherwise). Not for a render
+    that --resolution and --samples make small (addon.batching.small_render, as the engine)."""
     from ._core import core_module
     if args.workers == "threads" or os.environ.get("DUALITY_PARALLEL", "").strip().lower() == "threads":
         return
+    if args.resolution and args.samples:
+        from .batching import small_render
+        if small_render(args.resolution[0] * args.resolution[1] * args.samples):
+            return
     count, _ = core_module("render").worker_count(args.threads or 0)
     core_module("workers").prestart(count)
 

@@ -31,17 +31,10 @@ import traceback
 import bpy
 
 from . import passes as passes_mod
+from .batching import BATCH_SIZE, small_render
 from ._core import PACKAGE as CORE_PACKAGE, core_import, core_module
 from .properties import settings_dict
 
-# Samples per core batch: progress (the image, the time limit) comes once per batch (cancel
-# is asked every 0.1 s), so a batch must take well under a second: measured with BPT on one
-# core, ~0.25 s (veach_mis) to ~0.66 s (lamp_room, 8 edges). Worker processes (the default)
-# render as fast with it as with larger batches; threads (the fallback, or Workers: Threads)
-# would gain ~1.3x from 2^17 (GIL handovers per numpy call weigh less) at ~2 s per lamp_room
-# batch. Fixed, because the image of a seed depends on the batch plan: the engine and the CLI
-# give the same pixels.
-BATCH_SIZE = 32768
 UPDATE_INTERVAL = 0.5         # seconds between progressive image updates
 
 LAST_RENDER: dict = {}
@@ -110,15 +103,26 @@ def settings_from_scene(scene):
                           alpha=bool(getattr(scene.render, "film_transparent", False)))
 
 
-def prestart_workers(parallel: str, threads: int) -> None:
+def prestart_workers(parallel: str, threads: int, samples: int = None) -> None:
     """Start the render workers (core.workers.prestart) while the scene is read and
-    exported, unless the render is to use threads; the render decides whether it uses
-    them. DUALITY_PARALLEL overrides `parallel`, as in the core."""
+    exported, unless the render is to use threads or is small (`samples`, camera samples
+    in all: addon.batching.small_render; 'auto' may still hand it to workers once the first
+    batch is done); the render decides whether it uses them. DUALITY_PARALLEL
+    overrides `parallel`, as in the core."""
     forced = os.environ.get("DUALITY_PARALLEL", "").strip().lower()
     if (forced or str(parallel).lower()) == "threads":
         return
+    if samples is not None and small_render(samples):
+        return
     count, _ = core_import("render", "worker_count")(threads)
     core_import("workers", "prestart")(count)
+
+
+def _camera_samples(scene, settings) -> int:
+    """Pixels x samples of the render the scene's settings ask for (the border ignored)."""
+    r = scene.render
+    scale = r.resolution_percentage / 100.0
+    return int(r.resolution_x * scale) * int(r.resolution_y * scale) * int(settings.spp)
 
 
 def _write(render_pass, image, alpha=None):
@@ -246,7 +250,7 @@ class _Layer:
         prepare = core_import("render", "prepare")
         settings = settings_from_scene(self.scene)
         LAST_RENDER["settings"] = dict(vars(settings))
-        prestart_workers(settings.parallel, settings.threads)
+        prestart_workers(settings.parallel, settings.threads, _camera_samples(self.scene, settings))
         exported = self._export()
         lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
         self.tech_passes = passes_mod.render_passes(self.scene.duality, lens)

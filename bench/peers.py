@@ -2,7 +2,7 @@
 and Mitsuba 3 (path, ptracer) on the .blend files of blend_scenes/. Prints figures, asserts
 nothing; docs/performance.md explains what is measured and how.
 
-    .venv/bin/python bench/peers.py            # the full run (~30 min on 2 cores, +15 the first time)
+    .venv/bin/python bench/peers.py            # the full run (~16 min on 2 cores, +15 the first time)
     .venv/bin/python bench/peers.py --quick    # a smoke run: tiny images, one repetition
     .venv/bin/python bench/peers.py --check    # converged images of each peer against Duality's
 
@@ -37,9 +37,9 @@ PEERS_DIR = peer_setup.PEERS_DIR
 BLEND_DIR = os.path.join(REPO, "blend_scenes")
 
 # scene: (samples per pixel of a timed run, max path length in edges, reference renderer).
-# Samples are fixed per scene, the same for every renderer; fewer where Duality's numpy
-# code paths (Principled, many lights) make a sample expensive, so the full run stays
-# near 30 minutes. The reference is the most converged method at hand: Duality BPT
+# Samples are fixed per scene, the same for every renderer; fewer where a Duality sample
+# is expensive (Principled materials, many lights), so the full run stays
+# near a quarter of an hour. The reference is the most converged method at hand: Duality BPT
 # where only a bidirectional method finds the light (caustics of small lights seen through
 # glass), Cycles (Blender's own models, the fastest here) elsewhere.
 SCENES = {

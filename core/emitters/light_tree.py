@@ -38,6 +38,7 @@ from collections import namedtuple
 import numpy as np
 
 from ..kernels import _jit
+from .warps import cdf_index
 
 LightTree = namedtuple("LightTree", (
     "node",       # (M, 12) per node: box centre (3), squared half diagonal, cone axis (3), cos and
@@ -56,10 +57,6 @@ CX, R2, AX, COS_O, SIN_O, COS_E, PHI, TWO = 0, 3, 4, 7, 8, 9, 10, 11
 
 ENV_KIND, SUN_KIND = 0, 1
 
-
-def _compiled(fn, **options):
-    """fn compiled by numba (the Python function itself when numba is off, DUALITY_JIT=0)."""
-    return _jit(fn, **options) or fn
 
 # cones are widened by this much (radians) when merged and for spots: rounding never
 # shuts out a direction that a light does emit along
@@ -250,7 +247,7 @@ def _cos_sub(sin_a, cos_a, sin_b, cos_b):
     return cos_a * cos_b + sin_a * sin_b
 
 
-cos_sub = _compiled(_cos_sub, inline="always")
+cos_sub = _jit(_cos_sub, inline="always")
 
 
 def _sin_sub(sin_a, cos_a, sin_b, cos_b):
@@ -260,7 +257,7 @@ def _sin_sub(sin_a, cos_a, sin_b, cos_b):
     return sin_a * cos_b - cos_a * sin_b
 
 
-sin_sub = _compiled(_sin_sub, inline="always")
+sin_sub = _jit(_sin_sub, inline="always")
 
 
 def _importance(node, i, p, n):
@@ -299,7 +296,7 @@ def _importance(node, i, p, n):
     return max(imp, 0.0)
 
 
-importance = _compiled(_importance, inline="always")
+importance = _jit(_importance, inline="always")
 
 
 def _infinite_importance(inf, k, n):
@@ -317,7 +314,7 @@ def _infinite_importance(inf, k, n):
     return np.pi * s * max(cos_sub(sin_i, cos_i, np.sqrt(max(0.0, 1.0 - cm * cm)), cm), 0.0)
 
 
-infinite_importance = _compiled(_infinite_importance, inline="always")
+infinite_importance = _jit(_infinite_importance, inline="always")
 
 
 def _root_importance(node, inf, p, n):
@@ -329,7 +326,7 @@ def _root_importance(node, inf, p, n):
     return w_tree, total
 
 
-root_importance = _compiled(_root_importance, inline="always")
+root_importance = _jit(_root_importance, inline="always")
 
 
 def _descend(node, right, leaf_item, p, n, u, pmf):
@@ -350,7 +347,7 @@ def _descend(node, right, leaf_item, p, n, u, pmf):
     return leaf_item[i], pmf, u
 
 
-descend = _compiled(_descend, inline="always")
+descend = _jit(_descend, inline="always")
 
 
 def _choose(node, right, leaf_item, leaf_of, item_of, share, item_start, member, member_cdf, inf_of, inf, inf_light,
@@ -378,18 +375,12 @@ def _choose(node, right, leaf_item, leaf_of, item_of, share, item_start, member,
     item, pmf, u = descend(node, right, leaf_item, p, n, min(x / w_tree, ONE_MINUS_EPS), w_tree / total)
     if item < 0:
         return -1, 0.0
-    lo, hi = item_start[item], item_start[item + 1] - 1     # the member by its share of the item's power
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if member_cdf[mid] <= u:
-            lo = mid + 1
-        else:
-            hi = mid
-    e = member[lo]
+    start = item_start[item]                 # the member by its share of the item's power
+    e = member[start + cdf_index(member_cdf, start, item_start[item + 1] - start, u)]
     return e, pmf * share[e]
 
 
-choose_arrays = _compiled(_choose, inline="always")
+choose_arrays = _jit(_choose, inline="always")
 
 
 def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light):
@@ -418,7 +409,7 @@ def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light)
     return pdf
 
 
-pmf_arrays = _compiled(_pmf, inline="always")
+pmf_arrays = _jit(_pmf, inline="always")
 
 
 def _tree_choose(t, px, py, pz, nx, ny, nz, u):
@@ -427,7 +418,7 @@ def _tree_choose(t, px, py, pz, nx, ny, nz, u):
                          t.member_cdf, t.inf_of, t.inf, t.inf_light, (px, py, pz), (nx, ny, nz), u)
 
 
-tree_choose = _compiled(_tree_choose, inline="always")
+tree_choose = _jit(_tree_choose, inline="always")
 
 
 def _tree_pmf(t, px, py, pz, nx, ny, nz, light):
@@ -435,7 +426,7 @@ def _tree_pmf(t, px, py, pz, nx, ny, nz, light):
                       (nx, ny, nz), light)
 
 
-tree_pmf = _compiled(_tree_pmf, inline="always")
+tree_pmf = _jit(_tree_pmf, inline="always")
 
 
 def empty() -> LightTree:
@@ -457,7 +448,7 @@ def _choose_rows(node, right, leaf_item, leaf_of, item_of, share, item_start, me
                                                  member_cdf, inf_of, inf, inf_light, p, n, np.float64(u[i]))
 
 
-choose_rows = _compiled(_choose_rows)
+choose_rows = _jit(_choose_rows)
 
 
 def _pmf_rows(node, right, parent, leaf_of, item_of, share, inf_of, inf, x, nrm, light, out):
@@ -468,7 +459,7 @@ def _pmf_rows(node, right, parent, leaf_of, item_of, share, inf_of, inf, x, nrm,
             if light[i] >= 0 else 0.0
 
 
-pmf_rows = _compiled(_pmf_rows)
+pmf_rows = _jit(_pmf_rows)
 
 
 def _choose_fields(t):
