@@ -616,7 +616,7 @@ def _prestart_workers(args) -> None:
         if small_render(args.resolution[0] * args.resolution[1] * args.samples):
             return
     count, _ = core_module("render").worker_count(args.threads or 0)
-    core_module("workers").prestart(count)
+    core_module("workers").prestart(count, (args.integrator,) if args.integrator else ("pt", "bpt"))
 
 
 def _start(args):

@@ -103,19 +103,19 @@ def settings_from_scene(scene):
                           alpha=bool(getattr(scene.render, "film_transparent", False)))
 
 
-def prestart_workers(parallel: str, threads: int, samples: int = None) -> None:
+def prestart_workers(parallel: str, threads: int, samples: int = None, integrators=("pt", "bpt")) -> None:
     """Start the render workers (core.workers.prestart) while the scene is read and
     exported, unless the render is to use threads or is small (`samples`, camera samples
     in all: addon.batching.small_render; 'auto' may still hand it to workers once the first
     batch is done); the render decides whether it uses them. DUALITY_PARALLEL
-    overrides `parallel`, as in the core."""
+    overrides `parallel`, as in the core. The workers load the kernels of `integrators`."""
     forced = os.environ.get("DUALITY_PARALLEL", "").strip().lower()
     if (forced or str(parallel).lower()) == "threads":
         return
     if samples is not None and small_render(samples):
         return
     count, _ = core_import("render", "worker_count")(threads)
-    core_import("workers", "prestart")(count)
+    core_import("workers", "prestart")(count, tuple(integrators))
 
 
 def _camera_samples(scene, settings) -> int:
@@ -250,7 +250,8 @@ class _Layer:
         prepare = core_import("render", "prepare")
         settings = settings_from_scene(self.scene)
         LAST_RENDER["settings"] = dict(vars(settings))
-        prestart_workers(settings.parallel, settings.threads, _camera_samples(self.scene, settings))
+        prestart_workers(settings.parallel, settings.threads, _camera_samples(self.scene, settings),
+                         (str(settings.integrator).lower(),))
         exported = self._export()
         lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
         self.tech_passes = passes_mod.render_passes(self.scene.duality, lens)

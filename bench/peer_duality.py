@@ -44,7 +44,7 @@ def _await_workers(threads: int, limit: float = 900.0) -> None:
 def main(argv=None) -> int:
     job = load_job(argv)
     from core import render as core_render, workers
-    workers.prestart(core_render.worker_count(int(job["threads"]))[0])
+    workers.prestart(core_render.worker_count(int(job["threads"]))[0], (job["method"],))
     with open(os.path.join(job["package"], "scene.pkl"), "rb") as f:
         scene = pickle.load(f)
     render(scene, job["method"], 1, job["max_length"], job["threads"], job["seed"] + 1000)     # warm-up

@@ -50,7 +50,7 @@ _BOOT = ("import sys, pickle, types; boot = pickle.load(sys.stdin.buffer); "
          "sys.path[:] = [boot['root']] + sys.path + [p for p in boot['path'] if p not in sys.path]\n"
          "for name, path in boot['packages']:\n"
          "    sys.modules[name] = types.ModuleType(name); sys.modules[name].__path__ = path\n"
-         "import importlib; importlib.import_module(boot['module']).serve(boot['fd'])")
+         "import importlib; importlib.import_module(boot['module']).serve(boot['fd'], boot['warm'])")
 
 
 class WorkerError(RuntimeError):
@@ -75,7 +75,7 @@ class _Worker:
     the socket with a timeout, so that no wait, even one on half a message from a worker
     stopped mid-answer, lasts longer than POLL without looking at abort and the limit."""
 
-    def __init__(self):
+    def __init__(self, warm=()):
         parent, child = socket.socketpair()
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
         try:
@@ -95,7 +95,7 @@ class _Worker:
         packages = [(n, list(getattr(sys.modules[n], "__path__", ()))) for n in
                     (".".join(parents[:i + 1]) for i in range(len(parents))) if n in sys.modules]
         boot = {"path": path, "root": root, "module": __spec__.name if __spec__ else "core.workers",
-                "packages": packages, "fd": child.fileno()}
+                "packages": packages, "fd": child.fileno(), "warm": tuple(warm)}
         self.proc.stdin.write(pickle.dumps(boot))
         self.proc.stdin.close()
         child.close()
@@ -234,11 +234,11 @@ class WorkerPool:
     A worker that dies or stalls leaves the pool (which is then `broken`: the next lease
     starts a new one); the others go on."""
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, warm=()):
         self.workers = []
         try:
             for _ in range(n):
-                self.workers.append(_Worker())
+                self.workers.append(_Worker(warm))
         except WorkerError:
             self.close()
             raise
@@ -427,11 +427,12 @@ def shutdown() -> None:
             _POOL = None
 
 
-def prestart(n: int) -> None:
+def prestart(n: int, integrators=("pt", "bpt")) -> None:
     """Start the shared pool of n workers in the background, if none is running or
     starting: a caller that renders soon (the CLI before it opens the .blend, the engine
-    before it exports the scene) finds them started and their kernels loaded (each worker
-    loads them before it says it is ready, see serve). A render that comes before they are
+    before it exports the scene) finds them started and the kernels of `integrators`
+    loaded (each worker loads them before it says it is ready, see serve; a pool that
+    lease starts loads what its batches need as they come). A render that comes before they are
     ready renders in threads until they are (core.render's 'auto'). A pool that cannot
     start is the render's to report: the render tries again and says why."""
     global _PRESTARTING
@@ -454,7 +455,8 @@ def prestart(n: int) -> None:
 
 
 def running(n: int) -> bool:
-    """True when a pool of n live workers is already started (their kernels loaded)."""
+    """True when a pool of n live workers is already started (one that prestart began:
+    with its kernels loaded)."""
     pool = _POOL
     return pool is not None and not pool.broken and pool.n == n
 
@@ -470,7 +472,7 @@ def available() -> bool:
 
 # ---- the worker's side -------------------------------------------------------------------
 
-def serve(fd: int) -> None:
+def serve(fd: int, warm=()) -> None:
     """The worker's loop. It ends, quietly (exit code 0), when the parent's end closes,
     also halfway through an answer (the parent ended, or gave up on this worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's to answer
@@ -481,7 +483,7 @@ def serve(fd: int) -> None:
     except Exception as e:                  # noqa: BLE001 - reported to the parent
         _answer(conn, ("failed", f"{type(e).__name__}: {e}"))
         return
-    _warm()
+    _warm(warm)
     if not _answer(conn, ("ready",)):
         return
     job = None
@@ -514,17 +516,17 @@ def serve(fd: int) -> None:
             return
 
 
-def _warm() -> None:
+def _warm(integrators) -> None:
     """Load the compiled kernels (from the disk cache; after an install or an upgrade,
-    compile them) by rendering a few pixels of a built-in scene with each integrator,
-    before the worker says it is ready: loading them takes ~1 s, which a worker started
+    compile them) by rendering a few pixels of a built-in scene with each of
+    `integrators`, before the worker says it is ready: loading them takes ~1 s, which a worker started
     ahead of its render (prestart) spends while the parent still reads and exports the
-    scene, and a pool is running (`running`) only once its kernels are loaded."""
+    scene, and such a pool is running (`running`) only once its kernels are loaded."""
     try:
         from .canonical import cornell_box
         from .render import RenderSettings, render
         scene = cornell_box(4, 4)
-        for integrator in ("pt", "bpt"):
+        for integrator in integrators:
             render(scene, RenderSettings(integrator=integrator, spp=1, threads=1, parallel="threads"))
     except Exception:               # noqa: BLE001 - the render's own batches load (or report) them
         pass
