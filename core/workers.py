@@ -117,6 +117,7 @@ class _Worker:
         if msg[0] != "ready":
             self.close()
             raise WorkerError(f"a render worker failed to start: {msg[1]}")
+        self.warmed = msg[1]        # the integrators whose kernels it loaded before it was ready
 
     def _died(self) -> WorkerError:
         try:
@@ -445,7 +446,7 @@ def prestart(n: int, integrators=("pt", "bpt")) -> None:
             with _POOL_LOCK:
                 if _POOL is None:       # another pool is lease's to replace (it may be in use)
                     try:
-                        _POOL = WorkerPool(n)
+                        _POOL = WorkerPool(n, integrators)
                     except WorkerError:
                         pass
         finally:
@@ -483,8 +484,7 @@ def serve(fd: int, warm=()) -> None:
     except Exception as e:                  # noqa: BLE001 - reported to the parent
         _answer(conn, ("failed", f"{type(e).__name__}: {e}"))
         return
-    _warm(warm)
-    if not _answer(conn, ("ready",)):
+    if not _answer(conn, ("ready", _warm(warm))):
         return
     job = None
     while True:
@@ -516,20 +516,24 @@ def serve(fd: int, warm=()) -> None:
             return
 
 
-def _warm(integrators) -> None:
+def _warm(integrators) -> tuple:
     """Load the compiled kernels (from the disk cache; after an install or an upgrade,
     compile them) by rendering a few pixels of a built-in scene with each of
     `integrators`, before the worker says it is ready: loading them takes ~1 s, which a worker started
     ahead of its render (prestart) spends while the parent still reads and exports the
-    scene, and such a pool is running (`running`) only once its kernels are loaded."""
+    scene, and such a pool is running (`running`) only once its kernels are loaded.
+    Returns the integrators it rendered."""
+    done = []
     try:
         from .canonical import cornell_box
         from .render import RenderSettings, render
         scene = cornell_box(4, 4)
         for integrator in integrators:
             render(scene, RenderSettings(integrator=integrator, spp=1, threads=1, parallel="threads"))
+            done.append(integrator)
     except Exception:               # noqa: BLE001 - the render's own batches load (or report) them
         pass
+    return tuple(done)
 
 
 def _answer(conn: Connection, reply) -> bool:

@@ -167,10 +167,14 @@ def test_workers_started_ahead_render_a_short_render_from_its_first_batch():
     assert workers.running(2)
     workers.prestart(2)                                      # a second call starts nothing more
     pool = workers._POOL
+    assert [w.warmed for w in pool.workers] == [("pt", "bpt")] * 2    # kernels loaded before ready
     ahead = _render(prep, "pt", threads=2)
     assert ahead.stats["parallel"] == "processes" and not ahead.warnings
     assert workers._POOL is pool
     _same(threads, ahead)
+    workers.shutdown()                                       # a pool a render starts loads nothing ahead
+    _render(prep, "pt", threads=2, parallel="processes")
+    assert [w.warmed for w in workers._POOL.workers] == [()] * 2
 
 
 def test_duality_parallel_overrides_auto_and_says_what_is_wrong(box, monkeypatch):
