@@ -118,6 +118,7 @@ class _Worker:
             self.close()
             raise WorkerError(f"a render worker failed to start: {msg[1]}")
         self.warmed = msg[1]        # the integrators whose kernels it loaded before it was ready
+        self.known = set(self.warmed)   # ... and those it has rendered a batch of since
 
     def _died(self) -> WorkerError:
         try:
@@ -248,7 +249,8 @@ class WorkerPool:
         self._cond = threading.Condition()
         self.broken = False
         self.closing = False        # the lease is ending: no worker is handed out any more
-        self._fresh = set()         # loaded, no batch back yet: their kernels may still load
+        self._fresh = set()         # loaded, and their kernels of its integrator may still load
+        self._integrator = None     # of the render loaded
 
     def _drop(self, w: _Worker) -> None:
         """Take a failed worker out of the pool (killed: it may be stopped, not dead)."""
@@ -282,7 +284,9 @@ class WorkerPool:
                 continue
             if reply[0] == "error":
                 raise reply[1]
-            self._fresh.add(w)
+            if settings.integrator not in w.known:
+                self._fresh.add(w)
+        self._integrator = settings.integrator
         if not self.workers:
             raise WorkerError("; ".join(lost) or "no render worker answered")
         return lost
@@ -324,7 +328,7 @@ class WorkerPool:
                     return None
                 self._cond.wait(POLL)
             w = self._idle.pop()
-            if w in self._fresh:        # its first batch also loads (or compiles) the kernels
+            if w in self._fresh:        # its first batch of this integrator also loads (or compiles) its kernels
                 self._fresh.discard(w)
                 limit = _first_batch_limit(limit)
         try:
@@ -335,6 +339,7 @@ class WorkerPool:
         except BaseException:
             self._give_back(w)
             raise
+        w.known.add(self._integrator)
         self._give_back(w)
         return out
 
