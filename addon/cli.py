@@ -40,9 +40,9 @@ OVERRIDES = (
     ("time_limit", "time_limit", float),
     ("threads", "threads", int),
     ("workers", "parallel", str.upper),
-    ("strategy_passes", "strategy_passes", bool),
-    ("strategy_max_length", "strategy_max_length", int),
-    ("unweighted", "strategy_unweighted", bool),
+    ("technique_passes", "technique_passes", bool),
+    ("technique_max_length", "technique_max_length", int),
+    ("unweighted", "technique_unweighted", bool),
 )
 SETTINGS = [prop for _, prop, _ in OVERRIDES]
 
@@ -112,10 +112,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render threads (0: all cores; more than the machine's cores: as many as it has)")
     r.add_argument("--workers", choices=("processes", "threads"),
                    help="render in worker processes (default: faster) or in threads of one process")
-    r.add_argument("--strategy-passes", action=argparse.BooleanOptionalAction, default=None,
-                   help="add one pass per technique s{s}_t{t} (--no-strategy-passes: none)")
-    r.add_argument("--strategy-max-length", type=_positive("strategy-max-length"), metavar="K",
+    r.add_argument("--technique-passes", action=argparse.BooleanOptionalAction, default=None,
+                   help="add one pass per technique s{s}_t{t} (--no-technique-passes: none)")
+    r.add_argument("--technique-max-length", type=_positive("technique-max-length"), metavar="K",
                    help="technique passes for path lengths up to K")
+    # the options' earlier names, still accepted so that farm scripts keep working
+    r.add_argument("--strategy-passes", dest="technique_passes", action=argparse.BooleanOptionalAction,
+                   default=None, help=argparse.SUPPRESS)
+    r.add_argument("--strategy-max-length", dest="technique_max_length", type=_positive("strategy-max-length"),
+                   help=argparse.SUPPRESS)
     r.add_argument("--unweighted", action=argparse.BooleanOptionalAction, default=None,
                    help="also add the unweighted technique passes s{s}_t{t}_unweighted")
     r.add_argument("--resolution", type=_resolution, metavar="WxH",

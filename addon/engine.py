@@ -373,9 +373,9 @@ def check_memory(settings, width: int, height: int, n_technique_passes: int, len
     check, estimate_bytes = core_import("render", "check_memory", "estimate_bytes")
     films = estimate_bytes(settings, width, height, lens)
     passes = blender_pass_bytes(width, height, n_technique_passes)
-    check(films + passes, f"{width}x{height} with {n_technique_passes} strategy passes "
+    check(films + passes, f"{width}x{height} with {n_technique_passes} technique passes "
                           f"(films {films / 2 ** 30:.1f} GB, Blender's passes {passes / 2 ** 30:.1f} GB)",
-          "turn off Strategy Passes or their Unweighted versions, lower Strategy Max Length, or lower the resolution")
+          "turn off Technique Passes or their Unweighted versions, lower Max Pass Length, or lower the resolution")
 
 
 class DualityRenderEngine(bpy.types.RenderEngine):

@@ -62,8 +62,8 @@ def technique_passes(integrator: str, max_length: int, unweighted: bool, lens: b
 
 
 def render_passes(props, lens: bool = False):
-    """Technique passes for a `scene.duality` property group (empty when strategy passes are
+    """Technique passes for a `scene.duality` property group (empty when technique passes are
     off); `lens`: the camera is a thin lens (depth of field), so BPT has techniques t = 0."""
-    if props is None or not props.strategy_passes:
+    if props is None or not props.technique_passes:
         return []
-    return technique_passes(props.integrator, props.strategy_max_length, props.strategy_unweighted, lens)
+    return technique_passes(props.integrator, props.technique_max_length, props.technique_unweighted, lens)

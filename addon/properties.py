@@ -5,6 +5,7 @@ the core's lower-case RenderSettings values (engine.settings_from_scene uses it)
 from __future__ import annotations
 
 import bpy
+from bpy.app.handlers import persistent
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
 
@@ -62,15 +63,57 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
             ("THREADS", "Threads", "Threads in Blender's process (one Python shared: slower, no extra memory)"),
         ),
         default="PROCESSES")
-    strategy_passes: BoolProperty(
-        name="Strategy Passes", description="Write one render pass per technique (s, t): its MIS-weighted contribution",
+    technique_passes: BoolProperty(
+        name="Technique Passes", description="Write one render pass per technique (s, t): its MIS-weighted contribution",
         default=False, update=_update_passes)
-    strategy_max_length: IntProperty(
-        name="Max Pass Length", description="Strategy passes for path lengths up to this many edges",
+    technique_max_length: IntProperty(
+        name="Max Pass Length", description="Technique passes for path lengths up to this many edges",
         default=4, min=1, soft_max=16, update=_update_passes)
-    strategy_unweighted: BoolProperty(
+    technique_unweighted: BoolProperty(
         name="Unweighted", description="Also write each technique's unweighted estimate (s{s}_t{t}_unweighted)",
         default=False, update=_update_passes)
+
+
+# Settings saved under an earlier name -> their name now. A file saved before the rename
+# keeps its values: they are moved to the new name when the file is opened.
+RENAMED = {
+    "strategy_passes": "technique_passes",
+    "strategy_max_length": "technique_max_length",
+    "strategy_unweighted": "technique_unweighted",
+}
+
+
+def _stored(props):
+    """The container Blender keeps bpy.props values in (a separate one from Blender 5.0 on)."""
+    get = getattr(props, "bl_system_properties_get", None)
+    return get() if get is not None else props
+
+
+def migrate_renamed(props) -> list:
+    """Move values saved under an old name (RENAMED) to the new one; a value saved under the
+    new name wins. Returns the old names found."""
+    stored = _stored(props)
+    if stored is None:
+        return []
+    found = [old for old in RENAMED if old in stored]
+    for old in found:
+        new = RENAMED[old]
+        if new not in stored:
+            setattr(props, new, type(getattr(props, new))(stored[old]))
+        del stored[old]
+    return found
+
+
+@persistent
+def _migrate_on_load(*_args):
+    try:
+        scenes = list(bpy.data.scenes)
+    except AttributeError:       # registered at start-up: no file yet (load_post comes later)
+        return
+    for scene in scenes:
+        props = getattr(scene, "duality", None)
+        if props is not None:
+            migrate_renamed(props)
 
 
 M32 = 0xFFFFFFFF
@@ -125,8 +168,8 @@ def settings_dict(props) -> dict:
         integrator=props.integrator.lower(), spp=int(props.samples), max_length=int(props.max_length),
         rr_start=int(props.rr_start), mis=props.mis.lower(), seed=frame_seed(props),
         threads=int(props.threads), parallel="threads" if props.parallel == "THREADS" else "auto", time_limit=float(props.time_limit),
-        technique_films=bool(props.strategy_passes), technique_max_length=int(props.strategy_max_length),
-        technique_unweighted=bool(props.strategy_passes and props.strategy_unweighted))
+        technique_films=bool(props.technique_passes), technique_max_length=int(props.technique_max_length),
+        technique_unweighted=bool(props.technique_passes and props.technique_unweighted))
 
 
 classes = (DualitySceneSettings,)
@@ -136,9 +179,14 @@ def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     bpy.types.Scene.duality = PointerProperty(type=DualitySceneSettings)
+    if _migrate_on_load not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(_migrate_on_load)
+    _migrate_on_load()           # the file open when the add-on is enabled
 
 
 def unregister():
+    if _migrate_on_load in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_migrate_on_load)
     if hasattr(bpy.types.Scene, "duality"):
         del bpy.types.Scene.duality
     for cls in reversed(classes):

@@ -72,24 +72,24 @@ class DUALITY_RENDER_PT_light_paths(DualityPanel, bpy.types.Panel):
         sub.prop(props, "mis")
 
 
-class DUALITY_RENDER_PT_strategy_passes(DualityPanel, bpy.types.Panel):
-    bl_label = "Strategy Passes"
+class DUALITY_RENDER_PT_technique_passes(DualityPanel, bpy.types.Panel):
+    bl_label = "Technique Passes"
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw_header(self, context):
-        self.layout.prop(context.scene.duality, "strategy_passes", text="")
+        self.layout.prop(context.scene.duality, "technique_passes", text="")
 
     def draw(self, context):
         layout = self.layout
         layout.use_property_split = True
         layout.use_property_decorate = False
         props = context.scene.duality
-        layout.active = props.strategy_passes
+        layout.active = props.technique_passes
         col = layout.column()
-        col.prop(props, "strategy_max_length")
-        col.prop(props, "strategy_unweighted")
+        col.prop(props, "technique_max_length")
+        col.prop(props, "technique_unweighted")
         from .passes import camera_has_lens, render_passes
-        n = len(render_passes(props, camera_has_lens(context.scene.camera))) if props.strategy_passes else 0
+        n = len(render_passes(props, camera_has_lens(context.scene.camera))) if props.technique_passes else 0
         col.label(text=f"{n} passes: s{{s}}_t{{t}} (s light, t camera vertices)")
 
 
@@ -176,7 +176,7 @@ class DUALITY_LIGHT_PT_light(bpy.types.Panel):
             col.prop(obj, "visible_camera", text="Visible to Camera")
 
 
-classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_strategy_passes,
+classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_technique_passes,
            DUALITY_RENDER_PT_pixel_filter, DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light)
 
 

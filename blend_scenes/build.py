@@ -37,8 +37,8 @@ REPO = os.path.dirname(HERE)
 
 # scene.duality defaults for every file (per-scene overrides in SCENES below)
 DEFAULT_SETTINGS = dict(integrator="BPT", samples=64, max_length=8, rr_start=3, mis="BALANCE", seed=0,
-                        time_limit=0.0, threads=0, strategy_passes=True, strategy_max_length=4,
-                        strategy_unweighted=False)
+                        time_limit=0.0, threads=0, technique_passes=True, technique_max_length=4,
+                        technique_unweighted=False)
 ENUM_ITEMS = {"integrator": ("PT", "LT", "BPT"), "mis": ("BALANCE", "POWER", "UNIFORM")}
 
 
@@ -252,7 +252,7 @@ def cornell_box():
     (278, 273, -800) looking along +z with a 39.3 degree field of view; the light quad
     (130 x 105 mm at y = 548.8) emitting down with radiance (17, 12, 4) as in
     core.canonical.cornell_box: P = pi A L (Cycles >= 4.0 area units)."""
-    new_scene("cornell_box", 256, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("cornell_box", 256, 256, dict(samples=64, max_length=8, technique_max_length=4))
     mm = 0.001
     def q(*pts):
         return [yup(p, mm) for p in pts]
@@ -294,7 +294,7 @@ def _caustic_objects():
 
 
 def glass_caustic():
-    new_scene("glass_caustic", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("glass_caustic", 384, 256, dict(samples=64, max_length=8, technique_max_length=4))
     _caustic_objects()
     camera(yup((0, 3.2, 7.0)), yup((0, 0.6, 0)), fov_deg=45.0)
 
@@ -303,7 +303,7 @@ def dof_caustic():
     """glass_caustic seen through a thin lens: focused on the sphere's front, f/0.1
     (aperture radius lens / (2 fstop) = 0.22 m: a strong blur off the focus plane, and a
     lens big enough for light paths to hit it often: technique t = 0)."""
-    new_scene("dof_caustic", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("dof_caustic", 384, 256, dict(samples=64, max_length=8, technique_max_length=4))
     _caustic_objects()
     cam = camera(yup((0, 3.2, 7.0)), yup((0, 0.6, 0)), fov_deg=45.0)
     dof = cam.data.dof
@@ -319,7 +319,7 @@ def veach_mis():
     3.75) of equal power, camera (0, 2, 15) looking at (0, -2, 2.5), horizontal fov 41
     degrees, 3:2. Each plate is tilted so it mirrors the line of lights into the camera; a
     dark diffuse floor and back wall catch the rest."""
-    new_scene("veach_mis", 384, 256, dict(samples=64, max_length=4, mis="POWER", strategy_max_length=2))
+    new_scene("veach_mis", 384, 256, dict(samples=64, max_length=4, mis="POWER", technique_max_length=2))
     cam_p = Vector((0.0, 2.0, 15.0))
     light_line = Vector((0.0, 0.0, 0.0))
     colors = [(1.0, 1.0, 1.0)] * 4          # white: equal power in every channel
@@ -354,7 +354,7 @@ def lamp_room():
     with a glass sphere on it. The light leaves the shade only as two cones (onto the
     ceiling and onto the table and the glass); everything else the camera sees is lit
     indirectly, and the table's caustic only through the glass."""
-    new_scene("lamp_room", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("lamp_room", 384, 256, dict(samples=64, max_length=8, technique_max_length=4))
     wall, floor = diffuse("wall", (0.75, 0.72, 0.68)), diffuse("floor", (0.45, 0.35, 0.25))
     X, Y, Z = 3.0, 2.5, 3.0
     quads_object("floor", [[(-X, -Y, 0), (X, -Y, 0), (X, Y, 0), (-X, Y, 0)]], floor)
@@ -417,7 +417,7 @@ def glossy_room():
     """A closed 5 x 4 x 2.6 m room with GGX Principled objects of several roughnesses: three
     metal spheres (roughness 0.1, 0.3, 0.6), a dielectric box (0.15), a glossy floor (0.25),
     lit by a square area light on the ceiling and a point light in a corner."""
-    new_scene("glossy_room", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("glossy_room", 384, 256, dict(samples=64, max_length=8, technique_max_length=4))
     closed_room("walls", 2.5, 2.0, 2.6, principled("wall", (0.7, 0.7, 0.68), 0.8))
     quads_object("floor", [[(-2.5, -2.0, 0.001), (2.5, -2.0, 0.001), (2.5, 2.0, 0.001), (-2.5, 2.0, 0.001)]],
                  principled("floor", (0.35, 0.25, 0.18), 0.25))
@@ -435,7 +435,7 @@ def glossy_room():
 def rough_glass():
     """A rough glass sphere (Principled, transmission 1, roughness 0.2, GGX) and a rough glass
     slab on a diffuse floor under a disk area light, a checker of two diffuse tiles behind."""
-    new_scene("rough_glass", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("rough_glass", 384, 256, dict(samples=64, max_length=8, technique_max_length=4))
     quads_object("floor", [[(-3, -3, 0), (3, -3, 0), (3, 3, 0), (-3, 3, 0)]], principled("floor", (0.7, 0.7, 0.7), 0.9))
     quads_object("back_wall", [[(-3, 1.5, 0), (3, 1.5, 0), (3, 1.5, 3), (-3, 1.5, 3)][::-1]],
                  principled("back", (0.2, 0.3, 0.6), 0.9))
@@ -479,7 +479,7 @@ def _sky_image(width=128, height=64, patch=8):
 def env_sphere():
     """A glossy metal sphere (Principled metallic, roughness 0.2) and a diffuse sphere on a
     floor, lit only by the World: an Environment Texture with an HDR-like sky image."""
-    new_scene("env_sphere", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("env_sphere", 384, 256, dict(samples=64, max_length=8, technique_max_length=4))
     world = bpy.context.scene.world
     if world.node_tree is None:
         world.use_nodes = True
@@ -502,7 +502,7 @@ def many_lights():
     lights, 2-6 W each, several colours) and one strong area light behind a partition wall,
     whose light comes in through a doorway: many lights for the light selection, one of them
     hidden from most of the room."""
-    new_scene("many_lights", 384, 256, dict(samples=64, max_length=8, strategy_max_length=4))
+    new_scene("many_lights", 384, 256, dict(samples=64, max_length=8, technique_max_length=4))
     closed_room("walls", 4.0, 3.0, 3.0, principled("wall", (0.75, 0.75, 0.75), 0.9))
     partition = principled("partition", (0.6, 0.6, 0.6), 0.9)
     # partition at y = 1.2, a doorway 1.2 m wide and 2.2 m high at x in [0.6, 1.8]

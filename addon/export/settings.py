@@ -121,7 +121,7 @@ def render_settings(scene, view_layer, warn) -> None:
     passes += [name.replace("use_pass_", "") for name in CYCLES_PASSES if getattr(vcyc, name, False)]
     if passes:
         warn(f"{where}: render passes {', '.join(passes)} are not written by the core (only Combined and its "
-             f"strategy passes); they stay empty")
+             f"technique passes); they stay empty")
     for what, items in (("shader AOVs", getattr(view_layer, "aovs", ())),
                         ("light groups", getattr(view_layer, "lightgroups", ()))):
         names = [a.name for a in items]

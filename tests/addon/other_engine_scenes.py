@@ -35,7 +35,7 @@ if engine != "FACTORY":
     scene.render.engine = engine
 if getattr(scene, "duality", None) is not None:      # saved with the add-on enabled
     d = scene.duality
-    d.strategy_passes, d.strategy_unweighted, d.strategy_max_length, d.max_length = True, True, 3, 3
+    d.technique_passes, d.technique_unweighted, d.technique_max_length, d.max_length = True, True, 3, 3
     d.samples = 2
 print("SAVED", scene.render.engine)
 bpy.ops.wm.save_as_mainfile(filepath=path)

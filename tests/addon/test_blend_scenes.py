@@ -36,7 +36,7 @@ def test_blend_file_is_committed_in_the_3_4_format_with_duality_settings(duality
     assert tuple(bpy.data.version[:2]) == (3, 4), bpy.data.version
     assert sc.render.engine == "DUALITY"
     d = sc.duality
-    assert d.integrator == "BPT" and d.samples >= 16 and d.max_length >= 4 and d.strategy_passes
+    assert d.integrator == "BPT" and d.samples >= 16 and d.max_length >= 4 and d.technique_passes
     assert sc.camera is not None
     lights = [o for o in sc.objects if o.type == "LIGHT"]
     assert lights, "every scene is lit by Blender lights"
@@ -62,7 +62,7 @@ def test_blend_scene_renders_with_every_technique_pass(duality, name, integrator
     r.resolution_x = int(round(16 * aspect))
     d = sc.duality
     d.integrator, d.samples, d.max_length, d.seed = integrator, 1, MAX_LENGTH, 3
-    d.strategy_passes, d.strategy_max_length, d.strategy_unweighted = True, MAX_LENGTH, True
+    d.technique_passes, d.technique_max_length, d.technique_unweighted = True, MAX_LENGTH, True
     d.time_limit = 0.0
     layers = S.render_to_exr(sc, name)
     assert LAST_RENDER["ok"], LAST_RENDER.get("error")

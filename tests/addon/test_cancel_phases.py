@@ -36,7 +36,7 @@ S.open_box("AREA_SQUARE")
 sc = bpy.context.scene
 sc.render.resolution_x = sc.render.resolution_y = 32
 d = sc.duality
-d.samples, d.strategy_passes, d.strategy_max_length, d.strategy_unweighted = 64, True, 2, True
+d.samples, d.technique_passes, d.technique_max_length, d.technique_unweighted = 64, True, 2, True
 for phase, marker in PHASES.items():
     for how in ("flag", "interrupt"):
         path = os.path.join(out_dir, f"{phase}_{how}." + fmt.lower())

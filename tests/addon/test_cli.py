@@ -22,8 +22,8 @@ PY = sys.executable
 
 # The tiny scene: a cube on a floor, a point light of radius 0 (a delta light), a camera,
 # 16x16 pixels. Settings saved in the file, which the CLI must keep unless told otherwise.
-SAVED = dict(integrator="PT", samples=3, seed=7, max_length=3, strategy_passes=True,
-             strategy_max_length=2, strategy_unweighted=False)
+SAVED = dict(integrator="PT", samples=3, seed=7, max_length=3, technique_passes=True,
+             technique_max_length=2, technique_unweighted=False)
 
 BUILD = """
 import sys, bpy, mathutils
@@ -112,12 +112,24 @@ def test_help_lists_the_commands_and_options():
     assert r.returncode == 0 and "render" in r.stdout and "package" in r.stdout
     r = run("render", "--help")
     assert r.returncode == 0
-    for opt in ("--integrator", "--samples", "--max-length", "--mis", "--seed", "--strategy-passes",
-                "--strategy-max-length", "--unweighted", "--resolution", "--threads", "--workers", "--output",
+    for opt in ("--integrator", "--samples", "--max-length", "--mis", "--seed", "--technique-passes",
+                "--technique-max-length", "--unweighted", "--resolution", "--threads", "--workers", "--output",
                 "--stats"):
         assert opt in r.stdout, opt
     r = run()
     assert r.returncode == 2 and "render" in r.stderr
+
+
+def test_the_earlier_option_names_still_set_the_technique_passes():
+    """--strategy-passes and --strategy-max-length (the options' names before they were
+    called after techniques) set the same settings, and help lists only the new names."""
+    from addon.cli import build_parser
+    p = build_parser()
+    old = p.parse_args(["render", "x.blend", "--strategy-passes", "--strategy-max-length", "3"])
+    new = p.parse_args(["render", "x.blend", "--technique-passes", "--technique-max-length", "3"])
+    assert (old.technique_passes, old.technique_max_length) == (new.technique_passes, new.technique_max_length) == (True, 3)
+    assert p.parse_args(["render", "x.blend", "--no-strategy-passes"]).technique_passes is False
+    assert "strategy" not in run("render", "--help").stdout
 
 
 def test_console_script_is_declared():
@@ -139,7 +151,7 @@ def test_exr_with_every_pass_and_stats_keep_the_saved_settings(blends, tmp_path)
     assert "Combined" in layers, sorted(layers)
     assert layers["Combined"].shape[:2] == (16, 16)
     assert np.isfinite(layers["Combined"]).all() and layers["Combined"][..., :3].max() > 0
-    # PT up to 2 edges (saved strategy_max_length): techniques with s <= 1 only
+    # PT up to 2 edges (saved technique_max_length): techniques with s <= 1 only
     assert {"s0_t2", "s1_t1", "s0_t3", "s1_t2"} <= set(layers), sorted(layers)
     assert not [n for n in layers if n.endswith("_unweighted")]
     assert "s2_t1" not in layers
@@ -167,7 +179,7 @@ def test_png_and_overrides(blends, tmp_path):
     doc = json.loads(stats.read_text())
     s = doc["settings"]
     assert (s["integrator"], s["samples"], s["mis"], s["max_length"], s["seed"]) == ("bpt", 2, "power", 4, 3)
-    assert s["strategy_max_length"] == SAVED["strategy_max_length"]      # not given: kept
+    assert s["technique_max_length"] == SAVED["technique_max_length"]      # not given: kept
     assert doc["spp"] == 2 and doc["samples"] == 8 * 6 * 2
 
 
@@ -192,7 +204,7 @@ def test_workers_processes_and_threads_write_the_same_image(blends, tmp_path):
 def test_unweighted_passes_on_request(blends, tmp_path):
     scene, _ = blends
     out = os.path.join(os.path.dirname(scene), "uw.exr")       # '//': beside the .blend, as in Blender
-    r = run("render", scene, "--integrator", "bpt", "--samples", "1", "--strategy-max-length", "2",
+    r = run("render", scene, "--integrator", "bpt", "--samples", "1", "--technique-max-length", "2",
             "--unweighted", "--resolution", "8x8", "--output", "//uw.exr", cwd=str(tmp_path))
     assert r.returncode == 0, r.stdout + r.stderr
     layers = set(exr_layers(str(out)))

@@ -99,7 +99,7 @@ def _duality(scene, seed):
     scene.render.engine = "DUALITY"
     d = scene.duality
     d.integrator, d.samples, d.max_length, d.seed, d.rr_start = "BPT", DUALITY_SPP, BOUNCES + 2, seed, 3
-    d.strategy_passes = False
+    d.technique_passes = False
     return _combined(S.render_to_exr(scene, f"duality_{seed}"))
 
 

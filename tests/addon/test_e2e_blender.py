@@ -30,8 +30,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 PY = sys.executable
 CORNELL = os.path.join(REPO, "blend_scenes", "cornell_box.blend")
 
-SETTINGS = dict(integrator="BPT", samples=2, max_length=3, strategy_passes=True,
-                strategy_max_length=3, strategy_unweighted=True, seed=1)
+SETTINGS = dict(integrator="BPT", samples=2, max_length=3, technique_passes=True,
+                technique_max_length=3, technique_unweighted=True, seed=1)
 # BPT techniques (s, t) with path length s + t - 1 <= 3
 TECHNIQUES = [f"s{s}_t{k + 1 - s}" for k in range(1, 4) for s in range(k + 1)]
 
@@ -178,7 +178,7 @@ def test_render_with_the_real_binary_writes_combined_and_technique_layers(instal
     assert combined.shape == (16, 16, 3) and np.isfinite(combined).all() and combined.max() > 0
     missing = [t for t in TECHNIQUES + [t + "_unweighted" for t in TECHNIQUES] if t not in layers]
     assert not missing, f"missing technique layers {missing}; the EXR has {sorted(layers)}"
-    # strategy_max_length == max_length: the MIS-weighted techniques add up to Combined
+    # technique_max_length == max_length: the MIS-weighted techniques add up to Combined
     total = sum(layers[t][..., :3] for t in TECHNIQUES)
     np.testing.assert_allclose(total, combined, rtol=1e-3, atol=1e-4 * max(1e-6, combined.max()))
 

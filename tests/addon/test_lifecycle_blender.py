@@ -169,8 +169,8 @@ def test_file_saved_without_the_addon_renders_the_passes_set_on_the_command_line
     blend = str(tmp_path / "plain.blend")
     r, out = blender(["-b", "--factory-startup", "--python-expr", BUILD, "--", "keep", "CYCLES", blend], home)
     assert "SAVED CYCLES" in out, out
-    settings = ("import bpy; d = bpy.context.scene.duality; d.integrator = 'PT'; d.strategy_passes = True; "
-                "d.max_length = d.strategy_max_length = 2; d.strategy_unweighted = True; d.samples = 2")
+    settings = ("import bpy; d = bpy.context.scene.duality; d.integrator = 'PT'; d.technique_passes = True; "
+                "d.max_length = d.technique_max_length = 2; d.technique_unweighted = True; d.samples = 2")
     r, out = blender(["-b", blend, "--python-expr", settings, "-E", "DUALITY", "-o", str(tmp_path / "f_####"),
                       "-F", "OPEN_EXR_MULTILAYER", "-f", "1"], home)
     exr = str(tmp_path / "f_0001.exr")

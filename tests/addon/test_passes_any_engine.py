@@ -1,5 +1,5 @@
 """Technique passes whatever engine a .blend was saved with (EEVEE, as Blender's factory
-startup; Cycles): `duality render --strategy-passes` writes every s{s}_t{t} (and _unweighted)
+startup; Cycles): `duality render --technique-passes` writes every s{s}_t{t} (and _unweighted)
 layer and the weighted ones add up to Combined; in Blender, the compositor's Render Layers node
 offers exactly the passes of the settings (every integrator, pass length, with and without
 unweighted). Blender 3.4's `blender -b FILE -E DUALITY` is in test_lifecycle_blender.py."""
@@ -45,8 +45,8 @@ def saved(tmp_path_factory):
 def test_cli_writes_every_technique_layer(saved, tmp_path, name, integrator, length, unweighted):
     out = tmp_path / "out.exr"
     r = subprocess.run(
-        [PY, "-m", "addon.cli", "render", saved[name], "--strategy-passes", "--integrator", integrator,
-         "--max-length", str(length), "--strategy-max-length", str(length),
+        [PY, "-m", "addon.cli", "render", saved[name], "--technique-passes", "--integrator", integrator,
+         "--max-length", str(length), "--technique-max-length", str(length),
          "--unweighted" if unweighted else "--no-unweighted", "--samples", "2", "--workers", "threads",
          "--output", str(out)],
         cwd=REPO, env=dict(os.environ, PYTHONPATH=REPO), capture_output=True, text=True, timeout=300)
@@ -80,7 +80,7 @@ def test_blender_offers_and_renders_the_passes_of_every_setting(duality, saved, 
     scene.render.engine = "DUALITY"
     d = scene.duality
     d.samples, d.threads, d.parallel, d.max_length = 1, 1, "THREADS", 4
-    d.strategy_passes = True
+    d.technique_passes = True
     exr = str(tmp_path / "pass.exr")
     scene.render.filepath = exr
     im = scene.render.image_settings
@@ -89,13 +89,13 @@ def test_blender_offers_and_renders_the_passes_of_every_setting(duality, saved, 
     im.file_format = "OPEN_EXR_MULTILAYER"
     im.color_depth = "32"
     for integrator, length, unweighted in itertools.product(("PT", "LT", "BPT"), (1, 2, 3, 4), (False, True)):
-        d.integrator, d.strategy_max_length, d.strategy_unweighted = integrator, length, unweighted
+        d.integrator, d.technique_max_length, d.technique_unweighted = integrator, length, unweighted
         want = expected(integrator, length, unweighted)
         assert _render_layer_outputs(bpy, scene) == want, (integrator, length, unweighted)
         bpy.ops.render.render(write_still=True)
         layers = exr_layers(exr)
         assert set(layers) == {"Combined"} | want, (integrator, length, unweighted, sorted(layers))
-    d.strategy_passes = False
+    d.technique_passes = False
     assert _render_layer_outputs(bpy, scene) == set()
 
 
@@ -107,7 +107,7 @@ def test_pass_settings_of_a_scene_other_than_the_context_one_refresh_its_passes(
     other = bpy.data.scenes.new("Other")
     assert bpy.context.scene != other
     other.render.engine = "DUALITY"
-    other.duality.strategy_passes = True
+    other.duality.technique_passes = True
     assert _render_layer_outputs(bpy, other) == expected("BPT", 4, False)
-    other.duality.integrator, other.duality.strategy_max_length = "PT", 2
+    other.duality.integrator, other.duality.technique_max_length = "PT", 2
     assert _render_layer_outputs(bpy, other) == expected("PT", 2, False)

@@ -87,7 +87,7 @@ def _duality(sc, seed, integrator):
     sc.render.engine = "DUALITY"
     d = sc.duality
     d.integrator, d.samples, d.max_length, d.seed = integrator, SPP, 3, seed
-    d.strategy_passes = False
+    d.technique_passes = False
     return S.rgb(S.render_to_exr(sc, f"duality_{seed}"), "ViewLayer", "Combined").mean(-1)
 
 

@@ -8,6 +8,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import bpy_scenes as S  # noqa: E402
+from bpy.props import BoolProperty, IntProperty, PointerProperty  # noqa: E402
 
 
 def _engine_registered():
@@ -75,15 +76,15 @@ def test_settings_defaults_and_core_settings(scene):
     assert {i.identifier for i in d.bl_rna.properties["integrator"].enum_items} == {"PT", "LT", "BPT"}
     assert {i.identifier for i in d.bl_rna.properties["mis"].enum_items} == {"BALANCE", "POWER", "UNIFORM"}
     for name in ("samples", "max_length", "rr_start", "seed", "time_limit", "threads",
-                 "strategy_passes", "strategy_max_length", "strategy_unweighted"):
+                 "technique_passes", "technique_max_length", "technique_unweighted"):
         assert name in d.bl_rna.properties, name
     d.integrator, d.mis, d.samples, d.max_length, d.seed = "LT", "POWER", 7, 5, 3
-    d.strategy_passes, d.strategy_unweighted, d.time_limit, d.threads = True, True, 2.5, 1
+    d.technique_passes, d.technique_unweighted, d.time_limit, d.threads = True, True, 2.5, 1
     from addon.engine import settings_from_scene
     s = settings_from_scene(scene)
     assert (s.integrator, s.mis, s.spp, s.max_length, s.seed) == ("lt", "power", 7, 5, 3)
     assert s.technique_films and s.technique_unweighted and s.time_limit == 2.5 and s.threads == 1
-    d.strategy_passes = False
+    d.technique_passes = False
     assert not settings_from_scene(scene).technique_unweighted     # no films, no unweighted films
     assert {i.identifier for i in d.bl_rna.properties["parallel"].enum_items} == {"PROCESSES", "THREADS"}
     d.property_unset("parallel")
@@ -91,6 +92,43 @@ def test_settings_defaults_and_core_settings(scene):
     d.parallel = "THREADS"
     assert settings_from_scene(scene).parallel == "threads"
     d.property_unset("parallel")
+
+
+def test_settings_saved_under_their_earlier_names_open_under_the_new_ones(duality, tmp_path):
+    """A file saved when the technique passes were called strategy passes opens with its
+    values under the new names (and the old names are gone from the file's settings); a
+    value saved under the new name is not overwritten."""
+    from addon.properties import RENAMED
+
+    class OldDualitySettings(bpy.types.PropertyGroup):
+        strategy_passes: BoolProperty(default=False)
+        strategy_max_length: IntProperty(default=4)
+        strategy_unweighted: BoolProperty(default=False)
+        samples: IntProperty(default=16)
+
+    path = str(tmp_path / "saved_before_the_rename.blend")
+    duality.unregister()
+    try:
+        bpy.utils.register_class(OldDualitySettings)
+        bpy.types.Scene.duality = PointerProperty(type=OldDualitySettings)
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        sc = bpy.context.scene
+        sc.duality.strategy_passes, sc.duality.strategy_max_length = True, 7
+        sc.duality.strategy_unweighted, sc.duality.samples = True, 5
+        bpy.ops.wm.save_as_mainfile(filepath=path)
+        del bpy.types.Scene.duality
+        bpy.utils.unregister_class(OldDualitySettings)
+    finally:
+        duality.register()
+    bpy.ops.wm.open_mainfile(filepath=path)
+    d = bpy.context.scene.duality
+    assert (d.technique_passes, d.technique_max_length, d.technique_unweighted, d.samples) == (True, 7, True, 5)
+    from addon.properties import _stored
+    assert not set(RENAMED) & set(_stored(d).keys())
+    # both names saved: the new one is the user's latest choice
+    _stored(d)["strategy_max_length"] = 3
+    from addon.properties import migrate_renamed
+    assert migrate_renamed(d) == ["strategy_max_length"] and d.technique_max_length == 7
 
 
 def test_missing_native_module_is_named(scene, monkeypatch):
@@ -155,6 +193,6 @@ def test_panels_draw_real_properties(scene):
             if hasattr(cls, "draw_header"):
                 cls.draw_header(panel, ctx)
             cls.draw(panel, ctx)
-    for name in ("integrator", "samples", "max_length", "mis", "strategy_max_length", "threads", "energy", "size",
+    for name in ("integrator", "samples", "max_length", "mis", "technique_max_length", "threads", "energy", "size",
                  "visible_camera", "pixel_filter_type"):
         assert name in seen, name

@@ -28,7 +28,7 @@ def test_passes_exist_and_sum_to_combined(scene, kind, integrator):
     S.open_box(kind)
     d = scene.duality
     d.integrator, d.samples, d.max_length = integrator, 2, 4
-    d.strategy_passes, d.strategy_max_length, d.strategy_unweighted = True, 4, True
+    d.technique_passes, d.technique_max_length, d.technique_unweighted = True, 4, True
     layers = S.render_to_exr(scene)
     assert LAST_RENDER["ok"] and not LAST_RENDER["cancelled"]
     names = _technique_names(integrator, 4, True)
@@ -63,11 +63,11 @@ def test_passes_registered_for_compositor(scene):
         return [o.name for o in node.outputs if o.enabled]
 
     d = scene.duality
-    d.strategy_passes, d.strategy_max_length, d.integrator = False, 2, "BPT"
+    d.technique_passes, d.technique_max_length, d.integrator = False, 2, "BPT"
     assert "s1_t1" not in outputs()
-    d.strategy_passes = True
+    d.technique_passes = True
     assert [o for o in outputs() if o.startswith("s")] == _technique_names("BPT", 2, False)
-    d.strategy_unweighted = True
+    d.technique_unweighted = True
     d.integrator = "PT"
     assert [o for o in outputs() if o.startswith("s")] == _technique_names("PT", 2, True)
 
@@ -121,7 +121,7 @@ def test_border_render(scene, crop_to_border):
 def test_every_view_layer_gets_its_passes(scene):
     S.open_box("POINT")
     scene.view_layers.new("Second")
-    scene.duality.samples, scene.duality.strategy_passes, scene.duality.strategy_max_length = 1, True, 2
+    scene.duality.samples, scene.duality.technique_passes, scene.duality.technique_max_length = 1, True, 2
     names = {k.rsplit(".", 1)[0] for k in S.render_to_exr(scene)}
     for layer in ("ViewLayer", "Second"):
         assert {f"{layer}.{p}" for p in ["Combined"] + _technique_names("BPT", 2, False)} <= names
@@ -207,7 +207,7 @@ def test_time_limit(scene):
 
 
 def test_a_render_bigger_than_the_memory_is_refused_before_blender_allocates_it(scene, monkeypatch):
-    """7680x4320 with strategy passes on a machine with 8 GB free: the films and Blender's
+    """7680x4320 with technique passes on a machine with 8 GB free: the films and Blender's
     passes are estimated after the export and the render refused with the estimate and
     what to turn off, before any render result is asked of Blender."""
     import core.render
@@ -216,14 +216,14 @@ def test_a_render_bigger_than_the_memory_is_refused_before_blender_allocates_it(
     S.open_box("AREA_SQUARE")
     scene.render.resolution_x, scene.render.resolution_y = 7680, 4320
     d = scene.duality
-    d.strategy_passes, d.strategy_unweighted, d.strategy_max_length = True, True, 4
+    d.technique_passes, d.technique_unweighted, d.technique_max_length = True, True, 4
     with pytest.raises(RuntimeError, match="not enough memory"):
         bpy.ops.render.render()
     rec = engine.LAST_RENDER
     msg = rec["error"]
     assert rec["size"] is None and rec["result"] is None           # no result was begun
     assert "7680x4320" in msg and "8.0 GB is available" in msg and "Blender's passes" in msg, msg
-    assert "Strategy Passes" in msg and "Unweighted" in msg and "Strategy Max Length" in msg, msg
+    assert "Technique Passes" in msg and "Unweighted" in msg and "Max Pass Length" in msg, msg
     films = core.render.estimate_bytes(engine.settings_from_scene(scene), 7680, 4320)
     passes = engine.blender_pass_bytes(7680, 4320, 28)
     assert f"{(films + passes) / 2 ** 30:.1f} GB" in msg, msg
