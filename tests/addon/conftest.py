@@ -41,3 +41,13 @@ def scene(duality):
     """An empty factory scene rendering with Duality, tiny and quick by default."""
     from bpy_scenes import empty_scene
     return empty_scene()
+
+
+@pytest.fixture(scope="session")
+def blender_home(tmp_path_factory):
+    """A user config of the system `blender` (skips without one) with the packaged add-on
+    installed and enabled, shared by the modules that run that binary: its kernel cache
+    (home/cache) is filled by the first render that needs it, so only one of them pays the
+    cold compile (test_e2e_blender's compile test, which runs first, checks that one)."""
+    import test_e2e_blender as e2e        # skips the requesting test when there is no binary
+    return e2e.installed_home(tmp_path_factory)

@@ -144,9 +144,9 @@ def exr_layers(path) -> dict:
     return {k: np.stack(v, axis=-1) for k, v in layers.items()}
 
 
-@pytest.fixture(scope="module")
-def installed(tmp_path_factory):
-    """(user home with the add-on enabled, the scene saved by this Blender)."""
+def installed_home(tmp_path_factory) -> str:
+    """A user home with the add-on installed from the zip and enabled (conftest's
+    blender_home: one for the session)."""
     home = str(tmp_path_factory.mktemp("blender_home"))
     ver = python_version_of_blender(home)
     if ver not in ("3.11", "3.13"):
@@ -157,10 +157,36 @@ def installed(tmp_path_factory):
         f"deps.ensure() before importing the core (it puts the vendored core/ on sys.path and "
         f"unpacks the bundled wheels for Blender 3.4):\n{out}")
     assert "DEPS None" in out, f"the add-on enabled but its dependencies did not load:\n{out}"
+    return home
+
+
+@pytest.fixture(scope="module")
+def installed(blender_home):
+    """(user home with the add-on enabled, the scene saved by this Blender)."""
+    home = blender_home
     scene = os.path.join(home, "e2e.blend")
     r, log = blender(["-b", "--python-expr", SCENE.format(settings=SETTINGS, path=scene)], home)
     assert "SAVED" in log and os.path.isfile(scene), log
     return home, scene
+
+
+def test_the_render_runs_compiled_kernels_and_only_the_first_compiles(installed, tmp_path):
+    """Inside the binary (Debian's Blender 3.4: system Python, numba from the zip): the kernels
+    cornell_box.blend's render runs hold compiled signatures, with numba and llvmlite imported
+    from the add-on's unpacked wheels; the first render compiles them into the user cache
+    (duality/numba), and the next Blender session loads every one from there. First in the
+    session's order, it fills the home's cache for the later tests; run after them, it
+    starts from an empty cache of its own."""
+    home, _ = installed
+    root = os.path.join(home, "cache")
+    if any(files for _, _, files in os.walk(os.path.join(root, "duality", "numba"))):
+        root = str(tmp_path / "cache")
+    for cold in (True, False):
+        r, log = blender(["-b", CORNELL, "-E", "DUALITY", "--python-expr", kernel_probe.script("duality")],
+                         home, XDG_CACHE_HOME=root)
+        assert r.returncode == 0 and "Traceback" not in log, log
+        kernel_probe.check(kernel_probe.report(log), site=os.path.join(home, "blender_user_scripts", "addons", "duality", "_vendor"),
+                           cache=os.path.join(root, "duality", "numba"), cold=cold)
 
 
 def test_render_with_the_real_binary_writes_combined_and_technique_layers(installed):
@@ -181,21 +207,6 @@ def test_render_with_the_real_binary_writes_combined_and_technique_layers(instal
     # technique_max_length == max_length: the MIS-weighted techniques add up to Combined
     total = sum(layers[t][..., :3] for t in TECHNIQUES)
     np.testing.assert_allclose(total, combined, rtol=1e-3, atol=1e-4 * max(1e-6, combined.max()))
-
-
-def test_the_render_runs_compiled_kernels_and_only_the_first_compiles(installed, tmp_path):
-    """Inside the binary (Debian's Blender 3.4: system Python, numba from the zip): the kernels
-    cornell_box.blend's render runs hold compiled signatures, with numba and llvmlite imported
-    from the add-on's unpacked wheels; the first render compiles them into the user cache
-    (duality/numba), and the next Blender session loads every one from there."""
-    home, _ = installed
-    cache = str(tmp_path / "cache")                     # empty: as after an install
-    for cold in (True, False):
-        r, log = blender(["-b", CORNELL, "-E", "DUALITY", "--python-expr", kernel_probe.script("duality")],
-                         home, XDG_CACHE_HOME=cache)
-        assert r.returncode == 0 and "Traceback" not in log, log
-        kernel_probe.check(kernel_probe.report(log), site=os.path.join(home, "blender_user_scripts", "addons", "duality", "_vendor"),
-                           cache=os.path.join(cache, "duality", "numba"), cold=cold)
 
 
 def test_missing_native_dependency_still_enables_and_says_what(installed, tmp_path_factory):

@@ -105,13 +105,10 @@ def _script(tmp_path, name, text) -> str:
 
 
 @pytest.fixture(scope="module")
-def home(zip_path, tmp_path_factory):
-    """A user config with the add-on installed and enabled (the first of the installs)."""
-    home = str(tmp_path_factory.mktemp("blender_home_lifecycle"))
-    script = _script(home, "install.py", INSTALL.format(zip=zip_path))
-    r, out = blender(["-b", "--factory-startup", "--python", script], home)
-    assert r.returncode == 0 and "ENABLED True" in out and "DEPS None" in out, (r.returncode, out)
-    return home
+def home(blender_home):
+    """A user config with the add-on installed and enabled (the session's, whose kernels
+    the end-to-end tests have compiled already when they run first)."""
+    return blender_home
 
 
 def test_install_enable_save_preferences_and_quit_cleanly_three_times(zip_path, tmp_path):

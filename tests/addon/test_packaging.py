@@ -121,21 +121,70 @@ def test_blenders_own_validator_accepts_the_zip(zip_path):
     assert "Success" in r.stdout or "success" in r.stdout.lower(), r.stdout
 
 
-def test_installs_as_extension_in_bpy_and_registers_the_engine(zip_path, tmp_path):
+INSTALL_EXTENSION = """
+import bpy, sys
+if not hasattr(bpy.ops.extensions, "package_install_files"):
+    print("NO-EXTENSIONS"); sys.exit(0)
+bpy.ops.extensions.package_install_files(filepath={zip!r}, repo="user_default", enable_on_install=True)
+print("MODULE", sys.modules.get("bl_ext.user_default.duality") is not None)
+print("ENABLED", "bl_ext.user_default.duality" in bpy.context.preferences.addons)
+bpy.ops.wm.save_userpref()
+print("FOLDER", bpy.utils.extension_path_user("bl_ext.user_default.duality"))
+"""
+
+
+@pytest.fixture(scope="module")
+def extension(zip_path, tmp_path_factory):
+    """The zip installed (Install from Disk) as an extension of the bpy module into a user
+    folder of its own, nothing compiled yet: (folder, environment of its Blender sessions,
+    the extension's user folder, the install's output). The tests below share it, so only
+    the first render compiles the kernels (the compiled-kernels test, first, checks that)."""
+    root = tmp_path_factory.mktemp("extension_home")
+    env = {k: str(root / k.lower()) for k in
+           ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES")}
+    env.update(PYTHONPATH="", HOME=str(root), XDG_CACHE_HOME=str(root / "cache"))
+    env = {k: v for k, v in dict(os.environ, **env).items() if k != "NUMBA_CACHE_DIR"}
+    r = subprocess.run([PY, "-c", INSTALL_EXTENSION.format(zip=zip_path)], cwd=str(root), env=env,
+                       capture_output=True, text=True, timeout=300)
+    out = r.stdout + r.stderr
+    if "NO-EXTENSIONS" in out:
+        pytest.skip("this bpy has no extensions operators")
+    assert r.returncode == 0 and "MODULE True" in out and "ENABLED True" in out, out
+    folder = [l for l in out.splitlines() if l.startswith("FOLDER ")][0][7:]
+    return root, env, folder, out
+
+
+def test_extension_renders_with_compiled_kernels_in_the_bpy_module(extension):
+    """The bpy 5.0 module with the zip installed as an extension: numba and llvmlite come from
+    the wheels Blender installed for it, the kernels cornell_box.blend's render runs hold
+    compiled signatures, cached in the extension's own user folder (extension_path_user), and
+    a second session loads them all from there."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import kernel_probe
+    root, env, folder, _ = extension
+    site = os.path.join(str(root), "blender_user_resources", "extensions", ".local", "lib")
+    render = (f"import bpy, addon_utils\n"
+              f"addon_utils.enable('bl_ext.user_default.duality', default_set=True)\n"
+              f"bpy.ops.wm.open_mainfile(filepath={os.path.join(REPO, 'blend_scenes', 'cornell_box.blend')!r})\n"
+              + kernel_probe.script("bl_ext.user_default.duality"))
+    cached = any(files for _, _, files in os.walk(os.path.join(folder, "numba")))
+    for cold in (not cached, False):     # cold unless a test before it rendered
+        r = subprocess.run([PY, "-c", render], cwd=str(root), env=env, capture_output=True, text=True,
+                           timeout=300)
+        out = r.stdout + r.stderr
+        assert r.returncode == 0 and "Traceback" not in out, out
+        kernel_probe.check(kernel_probe.report(out), site=site, cache=os.path.join(folder, "numba"), cold=cold)
+
+
+def test_installs_as_extension_in_bpy_and_registers_the_engine(extension):
     """The Blender >= 4.2 path, with the bpy module: Install from Disk, wheels installed by
     Blender, the engine registered from the extension's own vendored core, which is the
     extension's subpackage (no top-level `core` that another add-on's would clash with), and
     renders in worker processes (which import it under that name too)."""
-    env = {k: str(tmp_path / k.lower()) for k in
-           ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES")}
-    script = f"""
+    root, env, _, installed = extension
+    script = """
 import bpy, sys, os, addon_utils
-if not hasattr(bpy.ops.extensions, "package_install_files"):
-    print("NO-EXTENSIONS"); sys.exit(0)
-bpy.ops.extensions.package_install_files(filepath={zip_path!r}, repo="user_default", enable_on_install=True)
-mod = sys.modules.get("bl_ext.user_default.duality")
-print("MODULE", mod is not None)
-print("ENABLED", "bl_ext.user_default.duality" in bpy.context.preferences.addons)
+addon_utils.enable("bl_ext.user_default.duality", default_set=True)
 bpy.context.scene.render.engine = "DUALITY"     # TypeError unless the engine is registered
 print("ENGINE", bpy.context.scene.render.engine == "DUALITY")
 print("CORE", sys.modules["bl_ext.user_default.duality.core.render"].__file__)
@@ -148,62 +197,21 @@ bpy.ops.render.render()
 rec = sys.modules["bl_ext.user_default.duality.engine"].LAST_RENDER
 print("RENDER", rec["ok"], rec["error"], rec["stats"].get("parallel"), rec["warnings"])
 """
-    r = run([PY, "-c", script], cwd=str(tmp_path), env=dict(env, PYTHONPATH="", DUALITY_PARALLEL="processes"),
-            timeout=300)
+    r = run([PY, "-c", script], cwd=str(root), env=dict(env, DUALITY_PARALLEL="processes"), timeout=300)
     out = r.stdout + r.stderr
-    if "NO-EXTENSIONS" in out:
-        pytest.skip("this bpy has no extensions operators")
     assert r.returncode == 0, out
-    assert "MODULE True" in out and "ENABLED True" in out and "ENGINE True" in out, out
+    assert "ENGINE True" in out, out
     core_file = [l for l in out.splitlines() if l.startswith("CORE ")][0][5:]
-    assert str(tmp_path) in core_file, f"core imported from outside the extension: {core_file}"
+    assert str(root) in core_file, f"core imported from outside the extension: {core_file}"
     assert "TOPLEVEL []" in out, out
     assert "DEPS None" in out, out
     render = [l for l in out.splitlines() if l.startswith("RENDER ")][0]
     assert render.startswith("RENDER True None processes"), out
     assert "render workers" not in render, out          # the workers started (no fallback)
     # Blender installed the listed wheels into the extensions' site-packages
-    site = glob.glob(str(tmp_path / "blender_user_resources" / "extensions" / ".local" / "lib" /
+    site = glob.glob(str(root / "blender_user_resources" / "extensions" / ".local" / "lib" /
                          "python3.*" / "site-packages"))
-    assert site and {"embreex", "OpenImageIO", "numba", "llvmlite"} <= set(os.listdir(site[0])), out
-
-
-def test_extension_renders_with_compiled_kernels_in_the_bpy_module(zip_path, tmp_path):
-    """The bpy 5.0 module with the zip installed as an extension: numba and llvmlite come from
-    the wheels Blender installed for it, the kernels cornell_box.blend's render runs hold
-    compiled signatures, cached in the extension's own user folder (extension_path_user), and
-    a second session loads them all from there."""
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    import kernel_probe
-    env = {k: str(tmp_path / k.lower()) for k in
-           ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES")}
-    env.update(PYTHONPATH="", HOME=str(tmp_path), XDG_CACHE_HOME=str(tmp_path / "cache"))
-    env = {k: v for k, v in dict(os.environ, **env).items() if k != "NUMBA_CACHE_DIR"}
-    install = f"""
-import bpy, sys
-if not hasattr(bpy.ops.extensions, "package_install_files"):
-    print("NO-EXTENSIONS"); sys.exit(0)
-bpy.ops.extensions.package_install_files(filepath={zip_path!r}, repo="user_default", enable_on_install=True)
-bpy.ops.wm.save_userpref()
-print("FOLDER", bpy.utils.extension_path_user("bl_ext.user_default.duality"))
-"""
-    r = subprocess.run([PY, "-c", install], cwd=str(tmp_path), env=env, capture_output=True, text=True, timeout=300)
-    out = r.stdout + r.stderr
-    if "NO-EXTENSIONS" in out:
-        pytest.skip("this bpy has no extensions operators")
-    assert r.returncode == 0, out
-    folder = [l for l in out.splitlines() if l.startswith("FOLDER ")][0][7:]
-    site = os.path.join(str(tmp_path), "blender_user_resources", "extensions", ".local", "lib")
-    render = (f"import bpy, addon_utils\n"
-              f"addon_utils.enable('bl_ext.user_default.duality', default_set=True)\n"
-              f"bpy.ops.wm.open_mainfile(filepath={os.path.join(REPO, 'blend_scenes', 'cornell_box.blend')!r})\n"
-              + kernel_probe.script("bl_ext.user_default.duality"))
-    for cold in (True, False):
-        r = subprocess.run([PY, "-c", render], cwd=str(tmp_path), env=env, capture_output=True, text=True,
-                           timeout=300)
-        out = r.stdout + r.stderr
-        assert r.returncode == 0 and "Traceback" not in out, out
-        kernel_probe.check(kernel_probe.report(out), site=site, cache=os.path.join(folder, "numba"), cold=cold)
+    assert site and {"embreex", "OpenImageIO", "numba", "llvmlite"} <= set(os.listdir(site[0])), installed
 
 
 def test_deps_unpack_bundled_wheels_on_a_bare_python(unpacked):
