@@ -11,7 +11,8 @@ Thin lens:
     hits the lens) agrees with path tracing for the same path length, as does every other
     unweighted film of that length (BPT at 256 spp: the t = 0 film's se is ~5%; seen to
     fail with the lens 20% smaller for hits than for sampling, 4.3 se, and with the t = 1
-    lens-point density 20% off, 10 se).
+    lens-point density 20% off, 10 se);
+  * a t = 0 row whose value is not finite is left out and counted (no film sees it).
 Orthographic:
   * rays are parallel to the axis and start on the film rectangle (ortho_scale wide);
     connect() projects along the axis into the pixel raster() names;
@@ -25,8 +26,11 @@ import pytest
 from scipy import stats
 
 from core.canonical import box_walls, quads
+from core.integrators.techniques import hit_lens
+from core.paths import light_subpath
 from core.prepared import PreparedScene
-from core.render import RenderSettings, render
+from core.render import RenderSettings, prepare, render
+from core.sampling import batch_rng
 from core.scene import (Diffuse, Material, Mesh, OrthographicCamera, RectLight, Scene, SceneError,
                         ThinLensCamera)
 from core.sensors import Orthographic, ThinLens
@@ -182,6 +186,25 @@ def test_thin_lens_t0_film():
     for st, v in unw.items():
         assert_agree(np.stack(v), np.stack(pt_k), f"thin lens: unweighted {st} vs pt, length 2", grid=1, mean_z=z)
 
+
+
+def test_t0_rows_that_are_not_finite_are_dropped_and_counted():
+    """A lens crossing whose throughput is not finite reaches no film: technique t = 0's
+    kernel (core.lens_hits) leaves that row out and counts it, as the connection kernels
+    count theirs, and keeps every other row as it was."""
+    scene = prepare(box_scene(lens_cam(aperture_radius=0.6, focus_distance=2.0, width=6, height=5)))
+    light = light_subpath(scene, 20000, batch_rng(1, 0), 4, 3, "balance")
+    before = dict(hit_lens(scene, light, 3, "balance"))
+    s = min(before)
+    c = before[s]
+    assert len(c.sample) >= 2 and c.dropped == 0
+    hit = next(h for h in light.lens_hits if h[0] == s - 1)
+    hit[3][list(hit[1]).index(c.sample[0])] = np.nan         # that path's throughput at the lens
+    after = dict(hit_lens(scene, light, 3, "balance"))[s]
+    assert after.dropped == 1 and np.isfinite(after.value).all() and np.isfinite(after.weight).all()
+    np.testing.assert_array_equal(after.sample, c.sample[1:])
+    np.testing.assert_array_equal(after.value, c.value[1:])
+    np.testing.assert_array_equal(after.weight, c.weight[1:])
 
 def ortho_cam(**kw):
     args = dict(position=(0.2, 0.1, -1.9), look_at=(0.2, 0.1, 1), up=(0, 1, 0), width=10, height=8,

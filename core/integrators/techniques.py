@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import bsdfs, connections, kernels
+from .. import bsdfs, connections, kernels, lens_hits
 from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
 from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
 from ..sampling import uniform
@@ -629,50 +629,48 @@ def _camera_at(camera, y, z):
 
 def hit_lens(scene, light, j_max: int, heuristic: str):
     """t = 0: light paths crossing the thin lens (recorded by the walk at slot j: the light
-    vertices 0..j-1 and the lens point z make technique (j + 1, 0), path length j).
-    Returns [(s, Contribution)]."""
-    camera = scene.camera
+    vertices 0..j-1 and the lens point z make technique (j + 1, 0), path length j), by one
+    kernel per slot (core.lens_hits). Returns [(s, Contribution)]."""
+    if light.g_rev is None:
+        raise ValueError("hit_lens reads the light subpath's MIS sums: run paths.finish on it first")
     out = []
+    y0 = seen0 = None
     for j, idx, z, beta, pdf_d, d in light.lens_hits:
         if j > j_max:
             continue
-        w_out = (-d).astype(np.float32)                 # from the lens back into the scene
-        we, pixel, cos = camera.importance_at(z, w_out)
-        ok = (pixel >= 0) & (we > 0)
+        if y0 is None:      # light vertex 0, and whether the camera may see it (t = 0 with j = 1)
+            y0, seen0 = _light_zero(light.light), ~_delta_light(light.light) & light.light.camera_visible
+        idx = np.asarray(idx, np.intp)
         if j == 1:
-            rec0 = take(light.light, idx)
-            ok &= ~_delta_light(rec0) & rec0.camera_visible
-        if not ok.any():
-            continue
-        sel = np.nonzero(ok)[0]
-        idx, pdf_d, we, pixel, cos = idx[sel], pdf_d[sel], we[sel], pixel[sel], cos[sel]
-        z, beta, w_out = rows(z, sel), rows(beta, sel), rows(w_out, sel)
-        value = (beta * we.astype(np.float32)[:, None]).astype(np.float32)
-        # light-side density of z, and the camera's of the light vertex before it
-        seg = (z - vertex_rows(light, "p", j - 1, idx)).astype(np.float64)
-        d2 = dot(seg, seg)
-        if j == 1:
-            d2 = np.where(light.inf0[idx], 1.0, d2)
-        l_z = pdf_d * np.abs(cos) / d2
-        m_z = mis_power(np.divide(1 / camera.lens_area, l_z, out=np.zeros(len(idx)), where=l_z > 0), heuristic)
-        c_y = camera.pdf_dir_at(z, w_out) * vertex_cos(light, j - 1, idx, w_out) / d2
-        fwd_y = light.light.pdf_origin[idx] if j == 1 else at(light.pdf_fwd, j - 1, idx)
-        m_zp = mis_power(c_y / fwd_y, heuristic)
-        v_last = ~at(light.delta, j - 1, idx)
-        inner = at(light.v, j - 1, idx).astype(np.float64)
-        if j >= 2:
-            w_back, d2p = vertex_rows(light, "wprev", j - 1, idx), at(light.d2prev, j - 1, idx)
-            pdf_r = bsdf_pdf_at_light(scene, light, j - 1, idx, rows(d, sel), w_back)
-            rev = pdf_r * vertex_cos(light, j - 2, idx, w_back) / d2p
-            prev = at(light.S, j - 3, idx) if j >= 3 else 0.0
-            inner = inner + mis_power(rev / at(light.pdf_fwd, j - 2, idx), heuristic) * (at(light.v, j - 2, idx) + prev)
-        w = 1.0 / (1.0 + m_z * (v_last + m_zp * inner))
-        out.append((j + 1, Contribution(idx, pixel, value, w)))
+            y, my = _no_vertex(light), _pt_slots(light, 1)      # stand-ins: the kernel reads y0
+        else:
+            y, my = _lens_vertex(light, j - 1, idx), _mis_slots(light, j - 1)
+        cross = lens_hits.Crossings(idx, _c_rows(z), _c_rows(beta), np.asarray(pdf_d, np.float64), _c_rows(d))
+        end = lens_hits.LightEnd(j, light.delta[j - 1], light.v[j - 1], seen0)
+        res = lens_hits.outputs(len(idx))
+        m, dropped = lens_hits.lens_hits(cross, y, y0, my, end, scene.camera.table, scene.emitters.table,
+                                         scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic], res)
+        if m or dropped:
+            value = np.asfortranarray(res.value[:m])     # the films' layout, as the other techniques'
+            out.append((j + 1, Contribution(res.sample[:m], res.px[:m], value, res.weight[:m], dropped)))
     return out
 
 
-def bsdf_pdf_at_light(scene, sub, j, idx, w_given, w_sampled):
-    m = vertex_bsdf(scene, sub, j, idx)
-    # with the lobe kind the walk sampled at j (mixtures have delta and non-delta lobes)
-    return bsdfs.pdf(m, w_given, w_sampled, vertex_rows(sub, "ns", j, idx), vertex_rows(sub, "ng", j, idx),
-                     at(sub.delta, j, idx))
+def _lens_vertex(sub, j, idx):
+    """Vertex slot j of the crossing paths idx as core.lens_hits reads it: their rows
+    gathered (crossings are few) in C order, so that the kernel has one compiled signature
+    whatever their count (numba types a one-row batch as C-ordered)."""
+    f = [_c_rows(vertex_rows(sub, name, j, idx)) for name in ("p", "ng", "ns", "wprev", "beta", "color")]
+    return connections.Vertex(*f, np.arange(len(idx)), sub.mat[j], sub.tri[j])
+
+
+def _c_rows(a):
+    """(n, 3) float32 rows in C order (see _lens_vertex)."""
+    return np.ascontiguousarray(a, np.float32)
+
+
+def _no_vertex(sub):
+    """A Vertex of _lens_vertex's types that the kernel does not read (t = 0 from light
+    vertex 0)."""
+    z = np.zeros((0, 3), np.float32)
+    return connections.Vertex(z, z, z, z, z, z, np.zeros(0, np.intp), sub.mat[0], sub.tri[0])
