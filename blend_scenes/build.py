@@ -441,7 +441,10 @@ def rough_glass():
                  principled("back", (0.2, 0.3, 0.6), 0.9))
     glass_mat = principled("rough_glass", (1.0, 1.0, 1.0), 0.2, transmission=1.0, ior=1.5, distribution="GGX")
     uv_sphere("glass_sphere", (-0.5, 0.0, 0.6), 0.6, glass_mat, segments=32, rings=16)
-    box("glass_slab", (0.5, -0.4, 0.0), (1.3, 0.4, 0.9), glass_mat)
+    # 1 mm above the floor: a glass face coplanar with the floor is two surfaces at one
+    # distance, which renderers tell apart differently (Cycles renders the floor under the
+    # slab dark, Duality lit), so the comparison would measure the tie, not the transport
+    box("glass_slab", (0.5, -0.4, 0.001), (1.3, 0.4, 0.901), glass_mat)
     light("AREA", "key_light", (0.3, -0.6, 2.8), 400.0, shape="DISK", size=0.8)
     camera((0.0, -4.0, 1.6), (0.2, 0.0, 0.5), lens=32.0)
     cycles_engine(bpy.context.scene)
