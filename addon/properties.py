@@ -72,10 +72,25 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
     technique_unweighted: BoolProperty(
         name="Unweighted", description="Also write each technique's unweighted estimate (s{s}_t{t}_unweighted)",
         default=False, update=_update_passes)
+    # The earlier names, for scripts written before the rename: hidden, read and written
+    # through to the settings above, never stored
+    strategy_passes: BoolProperty(
+        name="Technique Passes (earlier name)", description="The setting technique_passes under its earlier name",
+        get=lambda self: self.technique_passes, set=lambda self, v: setattr(self, "technique_passes", v),
+        options={"HIDDEN"})
+    strategy_max_length: IntProperty(
+        name="Max Pass Length (earlier name)", description="The setting technique_max_length under its earlier name",
+        get=lambda self: self.technique_max_length, set=lambda self, v: setattr(self, "technique_max_length", v),
+        options={"HIDDEN"})
+    strategy_unweighted: BoolProperty(
+        name="Unweighted (earlier name)", description="The setting technique_unweighted under its earlier name",
+        get=lambda self: self.technique_unweighted, set=lambda self, v: setattr(self, "technique_unweighted", v),
+        options={"HIDDEN"})
 
 
 # Settings saved under an earlier name -> their name now. A file saved before the rename
-# keeps its values: they are moved to the new name when the file is opened.
+# keeps its values: they are moved to the new name when the file is opened (scripts may
+# still use the earlier names: hidden aliases of the new settings).
 RENAMED = {
     "strategy_passes": "technique_passes",
     "strategy_max_length": "technique_max_length",

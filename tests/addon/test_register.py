@@ -129,6 +129,10 @@ def test_settings_saved_under_their_earlier_names_open_under_the_new_ones(dualit
     _stored(d)["strategy_max_length"] = 3
     from addon.properties import migrate_renamed
     assert migrate_renamed(d) == ["strategy_max_length"] and d.technique_max_length == 7
+    # a script using the earlier names sets the new settings
+    d.strategy_passes, d.strategy_max_length, d.strategy_unweighted = False, 2, False
+    assert (d.technique_passes, d.technique_max_length, d.technique_unweighted) == (False, 2, False)
+    assert d.strategy_max_length == 2 and not set(RENAMED) & set(_stored(d).keys())
 
 
 def test_missing_native_module_is_named(scene, monkeypatch):
