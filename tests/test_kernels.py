@@ -279,3 +279,36 @@ def test_kernel_caches_see_edits_in_other_files(tmp_path):
     sphere = copy / "emitters" / "sphere.py"
     sphere.write_text(sphere.read_text().replace("2 * np.pi", "1.8 * np.pi"))
     assert kernels._compiled_sources_stamp.__wrapped__(str(copy)) != stamp
+
+
+@pytest.mark.parametrize("scope", ["pt", "bpt"])
+def test_emitter_hits_drop_non_finite_rows(scope):
+    """s = 0's kernel (core.emitter_hits) keeps no non-finite row and counts each one it
+    drops, as the connection kernels do: a camera vertex on an emitter with an infinite
+    throughput or a NaN density leaves the other rows as they were."""
+    from core.integrators import collect
+    from core.sampling import batch_rng
+    scene = PreparedScene(_glowing_box())
+    rng = batch_rng(5, 0)
+    t = 3
+    cam = paths.camera_subpath(scene, rng.integers(0, scene.camera.n_pixels, 4000), rng, 5, 99,
+                               "balance" if scope == "bpt" else None)
+    hits = cam.emissive[t - 1]
+    assert len(hits) > 10
+    tri, p, n = paths.at(cam.tri, t - 1, hits), paths.vertex_rows(cam, "p", t - 1, hits), paths.vertex_rows(cam, "ng", t - 1, hits)
+    w, d2, beta, fwd = techniques._stored_vertex(cam, t, hits)
+    clean = techniques._emitter_hit(scene, cam, t, hits, tri, None, p, n, "balance", scope, (w, d2, beta, fwd))
+    assert clean.dropped == 0 and len(clean.sample) > 10
+    beta, fwd = np.array(beta), np.array(fwd)
+    beta[0] = np.inf                  # rows 0 and 1 are kept in the clean run (their values are > 0)
+    fwd[1] = np.nan
+    assert set(hits[:2]) <= set(clean.sample)
+    c = techniques._emitter_hit(scene, cam, t, hits, tri, None, p, n, "balance", scope, (w, d2, beta, fwd))
+    assert c.dropped == 2
+    keep = ~np.isin(clean.sample, hits[:2])
+    np.testing.assert_array_equal(c.sample, clean.sample[keep])
+    np.testing.assert_array_equal(c.value, clean.value[keep])
+    np.testing.assert_array_equal(c.weight, clean.weight[keep])
+    items = []
+    collect(items, 0, t, c)
+    assert items[0][5] == 2 and np.isfinite(items[0][3]).all() and np.isfinite(items[0][4]).all()

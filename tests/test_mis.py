@@ -248,14 +248,20 @@ def _paths(scene, heuristic, seed, limit=6):
     return found
 
 
-def _crossing_paths(scene, cam, t, heuristic, limit):
+def _s0(scene, cam, t, idx, rec, heuristic, vertex=None):
+    """The renderer's s = 0 (techniques._emitter_hit) at the emitter points of record rec
+    as camera vertex t-1 of paths idx."""
     from core.integrators.techniques import _emitter_hit
+    return _emitter_hit(scene, cam, t, idx, rec.tri, rec.light, rec.p, rec.n, heuristic, "bpt", vertex)
+
+
+def _crossing_paths(scene, cam, t, heuristic, limit):
     out = []
     for cr in cam.crossings:
         if cr.slot != t - 1 or cr.tri is None:
             continue
         rec = scene.emitters.at_hit(cr.tri, cr.p, cr.n)
-        c = _emitter_hit(scene, cam, t, cr.idx, rec, heuristic, "bpt", vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd))
+        c = _s0(scene, cam, t, cr.idx, rec, heuristic, vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd))
         if c is None:
             continue
         for n, i in enumerate(c.sample[:limit]):
@@ -358,7 +364,7 @@ def _check_weights(scene, found, heuristic, gen_tol=1e-2):
 # and the light walk's area density from the other side.
 
 from core.emitters import SPHERE as K_SPHERE, Emitters  # noqa: E402
-from core.integrators.techniques import _emitter_hit, hit_lens  # noqa: E402
+from core.integrators.techniques import hit_lens  # noqa: E402
 from core.paths import ESCAPED  # noqa: E402
 from core.scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera  # noqa: E402
 
@@ -546,7 +552,7 @@ def impl_open(scene, xs, rec, li, heuristic):
         if s == 0:
             if rec.is_point[0] or rec.delta_dir[0]:
                 continue
-            c = _emitter_hit(scene, csub, t, np.array([0]), _source_rec(scene, xs[0], li), heuristic, "bpt")
+            c = _s0(scene, csub, t, np.array([0]), _source_rec(scene, xs[0], li), heuristic)
         elif t == 0:
             if not camera.hittable:
                 continue
@@ -626,7 +632,7 @@ def _paths_open(scene, heuristic, seed, limit=4):
                     x0s = [cvx(t - 1, i) for i in g]
                     recs = [_source_rec(scene, x0, li) for x0 in x0s]
                     from core.emitters import concat
-                    keep_s0(_emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt"), t, g, x0s, recs, li)
+                    keep_s0(_s0(scene, cam, t, g, concat(recs), heuristic), t, g, x0s, recs, li)
                 # lights the camera rays passed through (they block nothing): the light
                 # point stands in for vertex t-1, the prefix is the stored subpath
                 from core.emitters import concat
@@ -638,8 +644,8 @@ def _paths_open(scene, heuristic, seed, limit=4):
                     x0s = [_vx(cr.p[m], cr.n[m], cr.n[m], scene.tri_mat[cr.tri[m]] if on_tri else scene.black_material,
                                cr.tri[m] if on_tri else -1, lid=-1 if on_tri else cr.light[m]) for m in range(len(g))]
                     recs = [_source_rec(scene, x0, None) for x0 in x0s]
-                    keep_s0(_emitter_hit(scene, cam, t, g, concat(recs), heuristic, "bpt",
-                                         vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd)), t, g, x0s, recs, None)
+                    keep_s0(_s0(scene, cam, t, g, concat(recs), heuristic, vertex=(cr.wprev, cr.d2prev, cr.beta, cr.pdf_fwd)),
+                            t, g, x0s, recs, None)
                 continue
             sel = np.ones(n, bool)
             if t >= 2:

@@ -15,7 +15,6 @@ A light vertex (the first vertex of a light subpath, a next-event sample or an e
 by a camera path) is an `EmitterSample`; the functions every technique needs are
     emitted_cos(rec, d)  Le(y -> d) |cos theta_y|   (a point light: its intensity; a light
                          at infinity: the radiance it sends along d)
-    radiance(rec, d)     Le(y -> d) (0 behind a one-sided emitter; the spot mask)
     pdf_dir(rec, d)      density of emitting direction d (solid angle; lights at infinity:
                          the planar density 1 / (pi R²) of the light path's origin)
     cos_at(rec, d)       |cos theta_y| for converting a density to area at y (point and
@@ -39,7 +38,7 @@ from .table import (ENV, POINT, SPHERE, SUN, TRI, EmitterRows, EmitterTable, bla
                     rows_of, triangle_table)
 
 __all__ = ["TRI", "POINT", "SPHERE", "SUN", "ENV", "EmitterSample", "Emitters", "take", "concat", "is_plain",
-           "radiance", "emitted_cos", "pdf_dir", "cos_at", "spot_mask"]
+           "emitted_cos", "pdf_dir", "cos_at", "spot_mask"]
 
 
 @dataclass
@@ -131,7 +130,7 @@ def _table(rec):
 def _terms(rec, d, mode, c=None):
     """One of the record functions (batch.term_rows' modes) for directions d leaving rec."""
     need = {batch.SPOT_MASK: ("kind", "light")}.get(mode, ("kind", "light", "two_sided", "n"))
-    if mode in (batch.RADIANCE, batch.EMITTED_COS):
+    if mode == batch.EMITTED_COS:
         need = need + ("L",)
     f = rows_of(rec, need)
     n = len(f["kind"])
@@ -154,11 +153,6 @@ def spot_mask(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
     """Cycles' spot mask smoothstep((cos - cos_half) k), k = 1 / ((1 - cos_half) blend);
     1 where there is no spot."""
     return _terms(rec, d, batch.SPOT_MASK)
-
-
-def radiance(rec: EmitterSample, d: np.ndarray) -> np.ndarray:
-    """Le(y -> d) of surface emitters and lights at infinity (zero behind a one-sided one)."""
-    return _terms(rec, d, batch.RADIANCE)
 
 
 def emitted_cos(rec: EmitterSample, d: np.ndarray, c=None) -> np.ndarray:
@@ -353,7 +347,8 @@ class Emitters:
 
     # ------------------------------------------------------------------ hits
     def at_hit(self, tri: np.ndarray, p: np.ndarray, ng: np.ndarray) -> EmitterSample:
-        """The emitter record of camera-path hits on scene triangles (for s = 0)."""
+        """The emitter record of camera-path hits on scene triangles (s = 0 itself reads the
+        emitters in compiled code: core.emitter_hits; tests rebuild its paths with these)."""
         out = blank_rows(len(tri))._replace(p=geo.columns(p), n=geo.columns(ng))
         batch.hit_rows(self.table, np.ascontiguousarray(tri, np.int64), out)
         return _record(out, self.table, plain=True)

@@ -108,12 +108,12 @@ def _nee_rows(et, kind, light, tri, p, n, x, ns, out):
 nee_rows = _jit(_nee_rows)
 
 
-RADIANCE, EMITTED_COS, PDF_DIR, COS_AT, SPOT_MASK = 0, 1, 2, 3, 4
+EMITTED_COS, PDF_DIR, COS_AT, SPOT_MASK = 0, 1, 2, 3
 
 
 def _term_rows(et, kind, light, two_sided, n, L, d, c, mode, out1, out3):
-    """The record functions over rows: mode RADIANCE and EMITTED_COS fill out3 (L x the
-    factor, float32), PDF_DIR, COS_AT and SPOT_MASK out1 (float64). c: the cosines n . d
+    """The record functions over rows: mode EMITTED_COS fills out3 (L x the factor,
+    float32), PDF_DIR, COS_AT and SPOT_MASK out1 (float64). c: the cosines n . d
     if the caller has them (else empty); d may then be empty too where every row is a
     triangle (which reads no direction)."""
     dx = dy = dz = np.float32(0.0)
@@ -124,13 +124,13 @@ def _term_rows(et, kind, light, two_sided, n, L, d, c, mode, out1, out3):
             out1[i] = emitter_spot_mask(et, kind[i], light[i], dx, dy, dz)
             continue
         cos = c[i] if len(c) else n[i, 0] * dx + n[i, 1] * dy + n[i, 2] * dz
-        f_rad, f_emit, pdf, cos_y = emitter_terms(et, kind[i], light[i], two_sided[i], cos, dx, dy, dz)
+        _, f_emit, pdf, cos_y = emitter_terms(et, kind[i], light[i], two_sided[i], cos, dx, dy, dz)
         if mode == PDF_DIR:
             out1[i] = pdf
         elif mode == COS_AT:
             out1[i] = cos_y
         else:
-            f = np.float32(f_rad if mode == RADIANCE else f_emit)
+            f = np.float32(f_emit)
             out3[i, 0], out3[i, 1], out3[i, 2] = L[i, 0] * f, L[i, 1] * f, L[i, 2] * f
 
 

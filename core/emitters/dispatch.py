@@ -40,6 +40,12 @@ start there with et.select[k] x pdf_pos (its pdf_origin).
     emitter_index(et, kind, li, tri) -> k of a record's row (-1: a triangle that does not emit)
     emitter_position_pdf(et, k, nx, ny, nz) -> pdf_pos of a point of emitter k (normal n;
         at infinity n is the direction), as emitter_sample_position draws it
+    emitter_at(et, k, nx, ny, nz) -> (r, g, b, two_sided, pdf_pos)
+        emitter k at one of its points, of normal n (at infinity n is the direction
+        towards the light), as a ray that meets it there finds it: its radiance L
+        (float32; at infinity the radiance along -n; Le towards a direction is L x
+        emitter_terms' radiance factor), whether it emits from both faces, and
+        emitter_position_pdf there
     emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos) -> pdf_nee
         the area density with which next-event estimation from x picks point p of the
         (chosen) emitter: the cone's for spheres, pdf_pos otherwise
@@ -315,6 +321,24 @@ def _emitter_position_pdf(et, k, nx, ny, nz):
 
 
 emitter_position_pdf = _jit(_emitter_position_pdf)
+
+
+def _emitter_at(et, k, nx, ny, nz):
+    # the kinds' tables read on one path each (module docstring)
+    nl = et.n_lights
+    if k >= nl:
+        s = k - nl
+        L, two_sided, area = et.tris.L, et.tris.two_sided, et.tris.area
+        return L[s, 0], L[s, 1], L[s, 2], two_sided[s], 1.0 / area[s]
+    kind = et.lights.kind[k]
+    if kind == SUN or kind == ENV:
+        r, g, b, pdf_w = emitter_escape(et, k, nx, ny, nz)
+        return r, g, b, False, pdf_w
+    L = et.lights.L
+    return L[k, 0], L[k, 1], L[k, 2], False, emitter_position_pdf(et, k, nx, ny, nz)
+
+
+emitter_at = _jit(_emitter_at)
 
 
 def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):

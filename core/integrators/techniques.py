@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import bsdfs, connections, kernels
-from ..emitters import cos_at, emitted_cos, pdf_dir, radiance, take
+from .. import bsdfs, connections, emitter_hits, kernels
+from ..emitters import cos_at, emitted_cos, pdf_dir, take
 from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
 from ..sampling import uniform
 from ..paths import ESCAPED, _live_pos, at, live_inverse, mis_power, vertex_bsdf, vertex_cos, vertex_rows
@@ -67,18 +67,22 @@ FAR = 1e30     # shadow rays towards lights at infinity
 
 
 def _concat(parts):
-    parts = [c for c in parts if c is not None and len(c.sample)]
+    parts = [c for c in parts if c is not None and (len(c.sample) or c.dropped > 0)]
     if not parts:
         return None
     if len(parts) == 1:
         return parts[0]
-    return Contribution(*(np.concatenate([getattr(c, f) for c in parts]) for f in ("sample", "pixel", "value", "weight")))
+    # the kernels' counts of non-finite rows add up (-1: some part was not checked)
+    dropped = sum(c.dropped for c in parts) if all(c.dropped >= 0 for c in parts) else -1
+    fields = ("sample", "pixel", "value", "weight")
+    return Contribution(*(np.concatenate([getattr(c, f) for c in parts]) for f in fields), dropped)
 
 
 def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
     """s = 0: camera vertex t-1 lies on an emitter (an emissive triangle; a sphere light in
     hand-built subpaths; at infinity the environment or a sun with a non-zero angle), or
-    the ray to it crossed a light (`cam.crossings`: lights block nothing)."""
+    the ray to it crossed a light (`cam.crossings`: lights block nothing); each group of
+    rows by one kernel (core.emitter_hits)."""
     em = scene.emitters
     hits = cam.__dict__.get("emissive", {}).get(t - 1)
     if hits is not None and not len(em.spheres) and not em.escape_lights:
@@ -86,8 +90,7 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
         # crossed are its crossings (nothing else emits)
         parts = _crossed(scene, cam, t, heuristic, scope)
         if len(hits):
-            rec = em.at_hit(at(cam.tri, t - 1, hits), vertex_rows(cam, "p", t - 1, hits), vertex_rows(cam, "ng", t - 1, hits))
-            parts.insert(0, _emitter_hit(scene, cam, t, hits, rec, heuristic, scope))
+            parts.insert(0, _stored_hit(scene, cam, t, hits, at(cam.tri, t - 1, hits), None, heuristic, scope))
         return _concat(parts)
     idx = np.nonzero(cam.length >= t)[0]
     if not len(idx):
@@ -99,75 +102,80 @@ def hit_emitter(scene, cam, t: int, heuristic: str, scope: str):
     if len(on_tri):
         i = on_tri[em.tri_select[tri[on_tri]] > 0]
         if len(i):
-            rec = em.at_hit(tri[i], vertex_rows(cam, "p", t - 1, idx[i]), vertex_rows(cam, "ng", t - 1, idx[i]))
-            parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
+            parts.append(_stored_hit(scene, cam, t, idx[i], tri[i], None, heuristic, scope))
     i = np.nonzero(lid >= 0)[0]
     if len(i):
-        rec = em.at_light_hit(lid[i].astype(np.int64), vertex_rows(cam, "p", t - 1, idx[i]),
-                              vertex_rows(cam, "ng", t - 1, idx[i]))
-        parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
+        parts.append(_stored_hit(scene, cam, t, idx[i], None, lid[i], heuristic, scope))
     i = np.nonzero(lid == ESCAPED)[0]
     if len(i):
+        e = idx[i]
+        w = vertex_rows(cam, "p", t - 1, e)          # the direction the ray left along
+        vertex = _stored_vertex(cam, t, e)
         for li in em.escape_lights:      # each light at infinity is its own emitter
             if t == 2 and not em.camera_visible[li]:
                 continue                 # the sky or sun straight from the camera: hidden
-            rec = em.at_escape(li, vertex_rows(cam, "p", t - 1, idx[i]))
-            parts.append(_emitter_hit(scene, cam, t, idx[i], rec, heuristic, scope))
+            parts.append(_emitter_hit(scene, cam, t, e, None, np.full(len(e), li), w, w, heuristic, scope, vertex))
     return _concat(parts + _crossed(scene, cam, t, heuristic, scope))
+
+
+def _stored_vertex(cam, t, idx):
+    """(wprev, d2prev, beta, pdf_fwd) of the stored camera vertex t-1 of paths idx."""
+    return (vertex_rows(cam, "wprev", t - 1, idx), at(cam.d2prev, t - 1, idx), vertex_rows(cam, "beta", t - 1, idx),
+            at(cam.pdf_fwd, t - 1, idx))
+
+
+def _stored_hit(scene, cam, t, idx, tri, light, heuristic, scope):
+    """s = 0 where the stored camera vertex t-1 of paths idx lies on scene triangles tri or
+    analytic lights `light` (None: not those)."""
+    return _emitter_hit(scene, cam, t, idx, tri, light, vertex_rows(cam, "p", t - 1, idx),
+                        vertex_rows(cam, "ng", t - 1, idx), heuristic, scope, _stored_vertex(cam, t, idx))
 
 
 def _crossed(scene, cam, t, heuristic, scope):
     """s = 0 parts of the lights crossed on the way to camera vertex t-1."""
-    em = scene.emitters
-    parts = []
-    for c in cam.crossings:
-        if c.slot != t - 1:
-            continue
-        rec = em.at_hit(c.tri, c.p, c.n) if c.tri is not None else em.at_light_hit(c.light, c.p, c.n)
-        parts.append(_emitter_hit(scene, cam, t, c.idx, rec, heuristic, scope,
-                                  vertex=(c.wprev, c.d2prev, c.beta, c.pdf_fwd)))
-    return parts
+    return [_emitter_hit(scene, cam, t, c.idx, c.tri, c.light, c.p, c.n, heuristic, scope,
+                         (c.wprev, c.d2prev, c.beta, c.pdf_fwd)) for c in cam.crossings if c.slot == t - 1]
 
 
-def _emitter_hit(scene, cam, t, idx, rec, heuristic, scope, vertex=None):
-    """s = 0 with emitter point `rec` as camera vertex t-1: the stored vertex, or `vertex`
-    = (wprev, d2prev, beta, pdf_fwd) of a light crossed on the way to it (the prefix
-    0..t-2 is the stored subpath either way)."""
-    if vertex is None:
-        w_zc, d2c = vertex_rows(cam, "wprev", t - 1, idx), None
-        beta, fwd = vertex_rows(cam, "beta", t - 1, idx), at(cam.pdf_fwd, t - 1, idx)
-    else:
-        w_zc, d2c, beta, fwd = vertex
-    value = beta * radiance(rec, w_zc)
-    keep = max3(value) > 0
-    if not keep.any():
+def _ids(a, n):
+    return np.full(n, -1, np.int64) if a is None else np.array(a, np.int64)
+
+
+def _prev_vertex(cam, t, idx, weighted):
+    """core.emitter_hits.Prev: camera vertex t-2 of paths idx (when `weighted` reads it)."""
+    if not weighted:
+        z = emitter_hits.batch(np.zeros((0, 3), np.float32))
+        return emitter_hits.Prev(z, z, z, False)
+    f = [emitter_hits.batch(vertex_rows(cam, name, t - 2, idx)) for name in ("p", "ng", "ns")]
+    return emitter_hits.Prev(*f, t >= 3 or bool(cam.area0))
+
+
+def _emitter_hit(scene, cam, t, idx, tri, light, p, n, heuristic, scope, vertex=None):
+    """s = 0 for paths idx whose camera vertex t-1 is a point p (normal n; at infinity n is
+    the direction towards the light) of the emitters on scene triangles tri or analytic
+    lights `light` (either None: none), by one kernel (core.emitter_hits.emitter_hits).
+    vertex = (wprev, d2prev, beta, pdf_fwd) of that point: the stored vertex's
+    (_stored_vertex, the default), or a crossed light's, which is not stored (the
+    prefix 0..t-2 is the stored subpath either way)."""
+    m = len(idx)
+    if not m:
         return None
-    if not keep.all():
-        keep = np.flatnonzero(keep)
-        idx, value, w_zc, fwd = idx[keep], rows(value, keep), rows(w_zc, keep), fwd[keep]
-        d2c = None if d2c is None else d2c[keep]
-        rec = take(rec, keep)
-    if scope == "lt" or (scope == "pt" and t == 2):   # PT has no t = 1 to compete with
-        w = np.ones(len(idx))
-    else:
-        # the rival s = 1 picks this point by next-event estimation from vertex t-2 (t >= 3)
-        # or, for t = 2, as a light path's origin joined to the camera
-        if t >= 3:
-            pick = scene.emitters.nee_density(rec, vertex_rows(cam, "p", t - 2, idx), vertex_rows(cam, "ns", t - 2, idx))
-        else:
-            pick = rec.pdf_origin
-        m_z = mis_power(np.divide(pick, fwd), heuristic)
-        if t == 2 and scene.camera.inf:       # a direction joined to the ortho camera: never
-            m_z = m_z * ~rec.inf
-        m_zp = None
-        if scope != "pt":
-            # a crossed light is not stored: its edge's geometry factor comes from `vertex`
-            g = _g_rev(cam, t - 1, idx) if d2c is None else vertex_cos(cam, t - 2, idx, w_zc) / d2c
-            rev_c = pdf_dir(rec, w_zc) * g
-            rev_c = rev_c * np.divide(rec.pdf_origin, pick, out=np.zeros(len(idx)), where=pick > 0)
-            m_zp = mis_power(rev_c / at(cam.pdf_fwd, t - 2, idx), heuristic)
-        w = 1.0 / (1.0 + _camera_sum(cam, idx, t, m_z, m_zp))
-    return Contribution(idx, cam.pixel[idx], value, w)
+    w, d2, beta, fwd = _stored_vertex(cam, t, idx) if vertex is None else vertex
+    f64 = lambda a: np.ascontiguousarray(a, np.float64)
+    hit = emitter_hits.Hit(_ids(tri, m), _ids(light, m), emitter_hits.batch(p), emitter_hits.batch(n),
+                           emitter_hits.batch(w), f64(d2), emitter_hits.batch(beta), f64(fwd))
+    weighted = scope == "bpt" or (scope == "pt" and t >= 3)    # PT has no t = 1 to compete with
+    bpt = scope == "bpt"
+    out = emitter_hits.outputs(m)
+    idx = np.ascontiguousarray(idx, np.intp)
+    mz = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
+    kept, dropped = emitter_hits.emitter_hits(hit, _prev_vertex(cam, t, idx, weighted), idx, scene.emitters.table,
+                                              kernels.HEURISTIC_CODE[heuristic], weighted, bpt, t >= 3,
+                                              t == 2 and bool(scene.camera.inf), mz, out)
+    if kept == 0 and dropped == 0:
+        return None
+    sample = idx[out.i[:kept]]
+    return Contribution(sample, cam.pixel[sample], out.value[:kept], out.weight[:kept], dropped)
 
 
 def _delta_light(rec):
