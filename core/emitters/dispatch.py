@@ -141,7 +141,7 @@ def _emitter_escape(et, li, wx, wy, wz):
     return env_escape(et.env, lt.env[li], wx, wy, wz)
 
 
-emitter_escape = _jit(_emitter_escape)
+emitter_escape = _jit(_emitter_escape, inline="always")
 
 
 def _sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz):
@@ -301,7 +301,7 @@ def _emitter_index(et, kind, li, tri):
     return et.n_lights + s if s >= 0 else np.int64(-1)
 
 
-emitter_index = _jit(_emitter_index)
+emitter_index = _jit(_emitter_index, inline="always")
 
 
 def _emitter_position_pdf(et, k, nx, ny, nz):
@@ -320,11 +320,12 @@ def _emitter_position_pdf(et, k, nx, ny, nz):
     return env_pdf(et.env, lt.env[k], nx, ny, nz)
 
 
-emitter_position_pdf = _jit(_emitter_position_pdf)
+emitter_position_pdf = _jit(_emitter_position_pdf, inline="always")
 
 
 def _emitter_at(et, k, nx, ny, nz):
-    # the kinds' tables read on one path each (module docstring)
+    # inlined, as what it calls: a call that is passed the record copies its every array
+    # (hundreds of arguments) for a few loads
     nl = et.n_lights
     if k >= nl:
         s = k - nl
@@ -338,7 +339,7 @@ def _emitter_at(et, k, nx, ny, nz):
     return L[k, 0], L[k, 1], L[k, 2], False, emitter_position_pdf(et, k, nx, ny, nz)
 
 
-emitter_at = _jit(_emitter_at)
+emitter_at = _jit(_emitter_at, inline="always")
 
 
 def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):
@@ -349,7 +350,7 @@ def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):
     return sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz)
 
 
-emitter_nee_pdf = _jit(_emitter_nee_pdf)
+emitter_nee_pdf = _jit(_emitter_nee_pdf, inline="always")
 
 
 def _emitter_emission(et, kind, li, two_sided, px, py, pz, nx, ny, nz, u1, u2):
