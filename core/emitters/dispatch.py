@@ -40,6 +40,12 @@ start there with et.select[k] x pdf_pos (its pdf_origin).
     emitter_index(et, kind, li, tri) -> k of a record's row (-1: a triangle that does not emit)
     emitter_position_pdf(et, k, nx, ny, nz) -> pdf_pos of a point of emitter k (normal n;
         at infinity n is the direction), as emitter_sample_position draws it
+    emitter_at(et, k, nx, ny, nz) -> (r, g, b, two_sided, pdf_pos)
+        emitter k at one of its points, of normal n (at infinity n is the direction
+        towards the light), as a ray that meets it there finds it: its radiance L
+        (float32; at infinity the radiance along -n; Le towards a direction is L x
+        emitter_terms' radiance factor), whether it emits from both faces, and
+        emitter_position_pdf there
     emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos) -> pdf_nee
         the area density with which next-event estimation from x picks point p of the
         (chosen) emitter: the cone's for spheres, pdf_pos otherwise
@@ -135,7 +141,7 @@ def _emitter_escape(et, li, wx, wy, wz):
     return env_escape(et.env, lt.env[li], wx, wy, wz)
 
 
-emitter_escape = _jit(_emitter_escape)
+emitter_escape = _jit(_emitter_escape, inline="always")
 
 
 def _sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz):
@@ -295,7 +301,7 @@ def _emitter_index(et, kind, li, tri):
     return et.n_lights + s if s >= 0 else np.int64(-1)
 
 
-emitter_index = _jit(_emitter_index)
+emitter_index = _jit(_emitter_index, inline="always")
 
 
 def _emitter_position_pdf(et, k, nx, ny, nz):
@@ -314,7 +320,26 @@ def _emitter_position_pdf(et, k, nx, ny, nz):
     return env_pdf(et.env, lt.env[k], nx, ny, nz)
 
 
-emitter_position_pdf = _jit(_emitter_position_pdf)
+emitter_position_pdf = _jit(_emitter_position_pdf, inline="always")
+
+
+def _emitter_at(et, k, nx, ny, nz):
+    # inlined, as what it calls: a call that is passed the record copies its every array
+    # (hundreds of arguments) for a few loads
+    nl = et.n_lights
+    if k >= nl:
+        s = k - nl
+        L, two_sided, area = et.tris.L, et.tris.two_sided, et.tris.area
+        return L[s, 0], L[s, 1], L[s, 2], two_sided[s], 1.0 / area[s]
+    kind = et.lights.kind[k]
+    if kind == SUN or kind == ENV:
+        r, g, b, pdf_w = emitter_escape(et, k, nx, ny, nz)
+        return r, g, b, False, pdf_w
+    L = et.lights.L
+    return L[k, 0], L[k, 1], L[k, 2], False, emitter_position_pdf(et, k, nx, ny, nz)
+
+
+emitter_at = _jit(_emitter_at, inline="always")
 
 
 def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):
@@ -325,7 +350,7 @@ def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):
     return sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz)
 
 
-emitter_nee_pdf = _jit(_emitter_nee_pdf)
+emitter_nee_pdf = _jit(_emitter_nee_pdf, inline="always")
 
 
 def _emitter_emission(et, kind, li, two_sided, px, py, pz, nx, ny, nz, u1, u2):
