@@ -9,10 +9,12 @@ import json
 
 # The modules of compiled kernels, and kernels every render of blend_scenes/cornell_box.blend
 # (BPT, pinhole) runs: primary rays, hits to vertices, the BSDF's sample, the walk's next
-# rays, next-event estimation, the (s, t >= 2) join, the light paths' starts.
-MODULES = ("kernels", "connections", "surfaces", "bsdfs.batch", "emitters.batch", "sensors.batch")
+# rays, next-event estimation, the (s, t >= 2) join, the camera rays that hit the light
+# (s = 0), the light paths' starts.
+MODULES = ("kernels", "connections", "emitter_hits", "lens_hits", "surfaces", "bsdfs.batch", "emitters.batch",
+           "sensors.batch")
 USED = ("sensors.batch.ray_rows", "surfaces.surface_hits", "bsdfs.batch.sample_rows", "kernels.extend",
-        "connections.nee", "connections.join", "emitters.batch.sample_rows")
+        "connections.nee", "connections.join", "emitter_hits.emitter_hits", "emitters.batch.sample_rows")
 
 PROBE = """
 import bpy, sys, os, json
