@@ -10,8 +10,10 @@ Three ways an add-on can find numpy, numba (with llvmlite), embreex and OpenImag
     sys.path. A wheel is a zip of an installed package, so unpacking it is installing it.
 
 The unpacked folders are trusted only as far as they are checked: each one holds a manifest
-of the files unpacked into it and their sha256, and is verified against it before it goes on
-sys.path (a changed, missing or added file: it is unpacked again); and a folder that another
+of the files unpacked into it with their sha256, size and modification time, and is verified
+against it before it goes on sys.path (a changed, missing or added file: it is unpacked
+again; the contents are hashed just after unpacking, their sizes and times compared at each
+start, which stays under a tenth of the time); and a folder that another
 user could write into is never used (the rule of core/cachedir.py, which the compiled
 kernels' cache follows too: ensure() names that folder in NUMBA_CACHE_DIR before numba is
 first imported).
@@ -123,7 +125,7 @@ def _vendor_roots(addon_dir: str) -> list:
     return [os.path.join(addon_dir, "_vendor"), os.path.join(cachedir.user_cache(), "duality", "vendor")]
 
 
-MANIFEST = ".duality-manifest.json"     # inside each unpacked folder: {"wheel", "files": {path: sha256}}
+MANIFEST = ".duality-manifest.json"     # inside each unpacked folder: {"wheel", "files": {path: [sha256, size, mtime_ns]}}
 _SESSION_ROOT: list = []                # the private temporary root, once made
 
 
@@ -160,16 +162,35 @@ def _listing(folder: str) -> tuple:
     return sorted(f for f in files if f != MANIFEST), other
 
 
+def _stamp(path: str) -> list:
+    st = os.stat(path)
+    return [st.st_size, st.st_mtime_ns]
+
+
 def _write_manifest(folder: str, wheel: str) -> None:
     files, _ = _listing(folder)
-    doc = {"wheel": os.path.basename(wheel), "files": {f: _sha256(os.path.join(folder, f)) for f in files}}
+    doc = {"wheel": os.path.basename(wheel),
+           "files": {f: [_sha256(os.path.join(folder, f))] + _stamp(os.path.join(folder, f)) for f in files}}
     with open(os.path.join(folder, MANIFEST), "w", encoding="utf-8") as f:
         json.dump(doc, f, indent=0, sort_keys=True)
 
 
-def verify(folder: str, wheel: str) -> str | None:
+def _changed(folder: str, rel: str, entry, thorough: bool) -> bool:
+    """Whether file `rel` differs from its manifest entry: its sha256 when `thorough` (or the
+    entry has nothing else), else its size and modification time, which every write changes
+    (reading 3000 files' bytes at each Blender start took half a second)."""
+    path = os.path.join(folder, rel)
+    digest = entry if isinstance(entry, str) else entry[0]
+    if thorough or isinstance(entry, str):
+        return _sha256(path) != digest
+    return _stamp(path) != list(entry[1:])
+
+
+def verify(folder: str, wheel: str, thorough: bool = False) -> str | None:
     """None when `folder` holds exactly what was unpacked from `wheel` (its manifest: every
-    file, with its sha256, and nothing else); else what differs."""
+    file, with its sha256, size and modification time, and nothing else); else what
+    differs. The contents are hashed when `thorough` (just after unpacking), else each
+    file's size and modification time are compared."""
     if os.path.islink(folder):
         return "it is a symbolic link"
     try:
@@ -189,7 +210,7 @@ def verify(folder: str, wheel: str) -> str | None:
         return "; ".join(part for part in (
             f"{len(extra)} file(s) that were not unpacked ({', '.join(extra[:3])})" if extra else "",
             f"{len(missing)} missing file(s) ({', '.join(missing[:3])})" if missing else "") if part)
-    changed = [f for f in files if _sha256(os.path.join(folder, f)) != expected[f]]
+    changed = [f for f in files if _changed(folder, f, expected[f], thorough)]
     if changed:
         return f"{len(changed)} changed file(s) ({', '.join(changed[:3])})"
     return None
@@ -242,7 +263,7 @@ def _unpack(wheel: str, addon_dir: str) -> str:
                 print(f"Duality: {target} does not hold what was unpacked there ({problem}); unpacking again")
                 _discard(target)
             _extract(wheel, folder, target)
-            problem = verify(target, wheel)
+            problem = verify(target, wheel, thorough=True)
             if problem is not None:
                 raise OSError(f"{target} does not match what was just unpacked: {problem}")
             return target

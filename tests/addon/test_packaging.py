@@ -341,6 +341,21 @@ def test_unpacked_wheel_is_verified_and_a_planted_file_is_not_kept(tmp_path, mon
     assert "changed" in deps.verify(target, wheel)
     deps._unpack(wheel, addon_dir)
     assert open(os.path.join(target, "probe", "__init__.py")).read() == "WHO = 'wheel'\n"
+    # a change of the same size: its modification time tells, and the hash when thorough
+    init = os.path.join(target, "probe", "__init__.py")
+    st = os.stat(init)
+    with open(init, "w") as f:
+        f.write("WHO = 'WHEEL'\n")
+    assert "changed" in deps.verify(target, wheel)
+    os.utime(init, ns=(st.st_atime_ns, st.st_mtime_ns))     # and its time put back: the hash tells
+    assert "changed" in deps.verify(target, wheel, thorough=True)
+    os.utime(init)
+    deps._unpack(wheel, addon_dir)
+    assert open(init).read() == "WHO = 'wheel'\n"
+    # the check at each start reads no file's contents
+    monkeypatch.setattr(deps, "_sha256", lambda path: pytest.fail(f"{path} was read"))
+    assert deps.verify(target, wheel) is None and deps._unpack(wheel, addon_dir) == target
+    monkeypatch.undo()
 
     os.remove(os.path.join(target, "probe", "data.txt"))
     assert "missing" in deps.verify(target, wheel)
