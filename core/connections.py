@@ -25,7 +25,7 @@ import numpy as np
 
 from .bsdfs import IMPORTANCE, RADIANCE
 from .bsdfs.dispatch import bsdf_eval_pdf, bsdf_f_pdf, bsdf_pdf
-from .bsdfs.vec import borrowed
+from .bsdfs.vec import adjoint_cosines, borrowed
 from .emitters.dispatch import emitter_flags, emitter_terms, env_light_point, point_light_point, sphere_light_point, \
     sun_light_point, triangle_emitter_point
 from .emitters.light_tree import tree_choose
@@ -99,10 +99,9 @@ def _light_vertex_end(y, b, k, mt, w):
     """surface_end at a light-subpath vertex (importance mode) with Veach's adjoint factor
     |wg.ns| |w.ng| / |wg.ng| folded into f: (f RGB, pdf towards w, pdf back, w.ng, ok)."""
     fr, fg, fb, fwd, rev, cg, cs, cgi, csi = surface_end(y, b, k, mt, w, IMPORTANCE)
-    den = abs(cgi)
-    if not den > 0:
+    if not abs(cgi) > 0:
         return 0.0, 0.0, 0.0, fwd, rev, cg, False
-    corr = abs(csi) * abs(cg) / den
+    corr = adjoint_cosines(csi, cgi, cg)
     return fr * corr, fg * corr, fb * corr, fwd, rev, cg, True
 
 

@@ -323,13 +323,6 @@ def _may_face_light_shape(scene, o, d):
     return np.flatnonzero(may)
 
 
-def _adjoint_correction(wg, ws, ns, ng):
-    """Veach's shading-normal factor for light paths: |wg.ns| |ws.ng| / (|wg.ng| |ws.ns|)."""
-    num = np.abs(dot(wg, ns)) * np.abs(dot(ws, ng))
-    den = np.abs(dot(wg, ng)) * np.abs(dot(ws, ns))
-    return np.where(den > 0, num / np.where(den > 0, den, 1), 0).astype(np.float32)
-
-
 class _Rays:
     """The rays of the walk's live paths: path indices, origins, directions, the
     throughput they carry, the solid-angle density of each direction and the vertex each
@@ -468,16 +461,8 @@ def _scatter(walk, rays, depth, s, m):
     rnd = uniform(walk.rng, len(idx), 4)
     flat = sub.flat_normals
     wg, ns = s.wprev, s.ng if flat else s.ns
-    ws, weight, pdf, delta = bsdfs.sample(m, wg, ns, s.ng, rnd[:, :3], walk.mode, (s.cg, s.cg if flat else s.cs))
+    ws, weight, pdf, delta = bsdfs.sample(m, wg, ns, s.ng, rnd[:, :3], walk.mode, walk.mode == bsdfs.IMPORTANCE)
     walk.put(sub.delta, depth, idx, delta)       # a sampled vertex: the flag of the lobe it sampled
-    if walk.mode == bsdfs.IMPORTANCE:
-        if flat:                   # the adjoint factor is 1, or 0 where a cosine is
-            flat = (s.cg == 0) | (dot(ws, s.ng) == 0)
-            if flat.any():
-                weight = np.copy(weight)
-                weight[np.flatnonzero(flat)] = 0
-        else:
-            weight = scale(weight, _adjoint_correction(wg, ws, ns, s.ng))
     rr = depth >= walk.rr_start
     alive = np.empty(len(idx), bool)
     n = kernels.survivors(weight, pdf, rnd[:, 3], rr, alive)

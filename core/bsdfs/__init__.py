@@ -159,13 +159,13 @@ def _soa(a, dtype=np.float32):
     return np.ascontiguousarray(np.asarray(a).T, dtype)
 
 
-def sample(m, wg, ns, ng, u, mode, cos_wg=None):
-    """cos_wg: optionally (wg.ng, wg.ns) (the walk keeps them); unused, the compiled code
-    forms them itself."""
+def sample(m, wg, ns, ng, u, mode, adjoint=False):
+    """adjoint: a light walk's weights, with Veach's shading-normal factor applied
+    (core.bsdfs.vec.adjoint_weight)."""
     mt, idx, col = _resolve(m)
     n = len(idx)
     ws, weight, pdf_, delta = vectors(n), vectors(n), np.empty(n), np.empty(n, bool)
-    batch.sample_rows(mt, idx, col, _soa(wg), _soa(ns), _soa(ng), _soa(u, np.float64), int(mode),
+    batch.sample_rows(mt, idx, col, _soa(wg), _soa(ns), _soa(ng), _soa(u, np.float64), int(mode), bool(adjoint),
                       ws.T, weight.T, pdf_, delta)
     return ws, weight, pdf_, delta
 

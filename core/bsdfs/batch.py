@@ -4,18 +4,20 @@ C-contiguous arrays (the transpose of core.geometry's column-major (n, 3) batche
 every call compiles to one specialisation."""
 from ..kernels import njit
 from .dispatch import bsdf_eval_pdf, bsdf_pdf, bsdf_sample
-from .vec import borrowed
+from .vec import adjoint_weight, borrowed
 
 
 @njit
-def sample_rows(mt, rows, col, wg, ns, ng, u, mode, ws, weight, pdf, delta):
+def sample_rows(mt, rows, col, wg, ns, ng, u, mode, adjoint, ws, weight, pdf, delta):
+    """`adjoint`: the weights of a light walk's next edge, with Veach's shading-normal
+    factor (vec.adjoint_weight) applied; else the BSDF's own f |ws.ns| / pdf."""
     mt = borrowed(mt)      # no reference counts per row (core.bsdfs.vec.borrowed)
     for i in range(len(rows)):
-        r = bsdf_sample(mt, rows[i], col[0, i], col[1, i], col[2, i], (wg[0, i], wg[1, i], wg[2, i]),
-                        (ns[0, i], ns[1, i], ns[2, i]), (ng[0, i], ng[1, i], ng[2, i]),
-                        u[0, i], u[1, i], u[2, i], mode)
+        g, n, gn = (wg[0, i], wg[1, i], wg[2, i]), (ns[0, i], ns[1, i], ns[2, i]), (ng[0, i], ng[1, i], ng[2, i])
+        r = bsdf_sample(mt, rows[i], col[0, i], col[1, i], col[2, i], g, n, gn, u[0, i], u[1, i], u[2, i], mode)
+        c = adjoint_weight(g, (r[0], r[1], r[2]), n, gn) if adjoint else 1.0
         ws[0, i], ws[1, i], ws[2, i] = r[0], r[1], r[2]
-        weight[0, i], weight[1, i], weight[2, i] = r[3], r[4], r[5]
+        weight[0, i], weight[1, i], weight[2, i] = r[3] * c, r[4] * c, r[5] * c
         pdf[i], delta[i] = r[6], r[7]
 
 

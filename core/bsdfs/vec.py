@@ -124,3 +124,30 @@ def side_frame(wg, ns, ng):
     n = scale(ns, side)
     t, b = frame(n)
     return side, n, t, b
+
+
+@njit
+def adjoint_cosines(csi, cgi, cg):
+    """Veach's shading-normal factor of an adjoint BSDF (light paths) times the new
+    direction's shading cosine: |wi.ns| |wo.ng| / |wi.ng|, with wi the arriving direction
+    and wo the new one (cosines csi = wi.ns, cgi = wi.ng, cg = wo.ng); 0 when wi lies in
+    the geometric plane."""
+    den = abs(cgi)
+    if not den > 0:
+        return 0.0
+    return abs(csi) * abs(cg) / den
+
+
+@njit
+def adjoint_weight(wg, ws, ns, ng):
+    """The factor a light walk's sample weight f |ws.ns| / pdf takes for the adjoint BSDF:
+    |wg.ns| |ws.ng| / (|wg.ng| |ws.ns|), 0 where a cosine is; exactly 1 on flat shading
+    (ns = ng) where none is."""
+    cgi, cg = dot(wg, ng), dot(ws, ng)
+    if ns[0] == ng[0] and ns[1] == ng[1] and ns[2] == ng[2]:
+        return 1.0 if cgi != 0 and cg != 0 else 0.0
+    cs = abs(dot(ws, ns))
+    if not cs > 0:
+        return 0.0
+    return adjoint_cosines(dot(wg, ns), cgi, cg) / cs
+
