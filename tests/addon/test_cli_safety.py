@@ -50,7 +50,10 @@ elif what == "kill-after-write":
     bpy.app.handlers.render_write.append(killed_after_writing)
 elif what == "interrupt-then-render":
     # Ctrl-C in one render of a script that calls the CLI; what the script does next must
-    # neither be cancelled nor lose Ctrl-C
+    # neither be cancelled nor lose Ctrl-C. The script starts with Python's own handler (a
+    # process started in the background of a shell without job control inherits SIGINT
+    # ignored, which the CLI rightly puts back)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     fired = []
     @persistent
     def interrupt_once(*_):
