@@ -34,7 +34,7 @@ from .emitters.dispatch import emitter_at, emitter_index, emitter_nee_pdf, emitt
 from .emitters.light_tree import tree_pmf
 from .emitters.table import ENV, SUN, TRI
 from .geometry import columns, zero_vectors
-from .kernels import _jit, keep, mis, rivals
+from .kernels import _jit, finite, keep, mis, rivals
 
 Hit = namedtuple("Hit", "tri light p n w d2 beta fwd")
 Prev = namedtuple("Prev", "p ng ns area")
@@ -91,13 +91,6 @@ def _hit_weight(hit, prev, i, k, pick, origin, pdf_dir, h, bpt, hidden, mz):
 
 
 hit_weight = _jit(_hit_weight, inline="always")
-
-
-def _finite(vr, vg, vb, w):
-    return np.isfinite(vr) and np.isfinite(vg) and np.isfinite(vb) and np.isfinite(w)
-
-
-finite = _jit(_finite, inline="always")
 
 
 def _emitter_hits(hit, prev, idx, et, h, weighted, bpt, by_nee, no_inf, mz, out):

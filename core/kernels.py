@@ -299,6 +299,14 @@ def _keep(m, i, vr, vg, vb, w, out_i, out_value, out_weight):
 keep = _jit(_keep, inline="always")
 
 
+def _finite(vr, vg, vb, w):
+    """A contribution no film may see unless all four are finite (value RGB, weight)."""
+    return np.isfinite(vr) and np.isfinite(vg) and np.isfinite(vb) and np.isfinite(w)
+
+
+finite = _jit(_finite, inline="always")
+
+
 def _shadow_ray(ox, oy, oz, tx, ty, tz, m, ray_o, ray_d, ray_t):
     """Row m of a shadow-ray batch from o to the target t, both already off their surfaces
     (geometry.shadow_segment: seg / max(|seg|, 1e-30), and tmax short of t by the float32
@@ -342,7 +350,7 @@ def _clear_rows(clear, out_i, value, weight, idx, pixel_of, px, sample, pixel, v
         if clear[r] == 0:
             continue
         vr, vg, vb, w = value[r, 0], value[r, 1], value[r, 2], weight[r]
-        if not (np.isfinite(vr) and np.isfinite(vg) and np.isfinite(vb) and np.isfinite(w)):
+        if not finite(vr, vg, vb, w):
             dropped += 1
             continue
         k = idx[out_i[r]]

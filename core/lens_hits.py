@@ -33,7 +33,7 @@ from .bsdfs.dispatch import bsdf_pdf
 from .bsdfs.vec import borrowed
 from .connections import row
 from .emitters.dispatch import emitter_terms
-from .kernels import _jit, mis, rivals
+from .kernels import _jit, finite, mis, rivals
 from .sensors.dispatch import sensor_importance_at, sensor_pdf_dir_at
 
 Crossings = namedtuple("Crossings", "idx z beta pdf_dir d")
@@ -137,7 +137,7 @@ def _lens_hits(c, y, y0, my, end, st, et, mt, h, out):
         wt = lens_weight(st, z, w, c.pdf_dir[i], cos, d2, cos_y, fwd_y, tail, end.delta[k], end.v[k], h)
         f = np.float32(we)
         r, g, b = c.beta[i, 0] * f, c.beta[i, 1] * f, c.beta[i, 2] * f
-        if not (np.isfinite(r) and np.isfinite(g) and np.isfinite(b) and np.isfinite(wt)):
+        if not finite(r, g, b, wt):
             dropped += 1
             continue
         put_splat(out, m, k, pixel, r, g, b, wt)
