@@ -37,6 +37,7 @@ OVERRIDES = (
     ("rr_start", "rr_start", int),
     ("mis", "mis", str.upper),
     ("seed", "seed", int),
+    ("pattern", "sampling_pattern", str.upper),
     ("time_limit", "time_limit", float),
     ("threads", "threads", int),
     ("workers", "parallel", str.upper),
@@ -106,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mis", type=str.lower, choices=("balance", "power", "uniform"),
                    help="multiple importance sampling heuristic (bpt)")
     r.add_argument("--seed", type=_positive("seed", 0), metavar="S", help="random seed")
+    r.add_argument("--pattern", type=str.lower, choices=("sobol", "random"),
+                   help="a pixel's samples stratified (Owen-scrambled Sobol) or independent")
     r.add_argument("--time-limit", type=_positive("time-limit", 0, float), metavar="SECONDS",
                    help="stop after this many seconds (0: no limit)")
     r.add_argument("--threads", type=_positive("threads", 0), metavar="N",

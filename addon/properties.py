@@ -46,6 +46,14 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
             ("UNIFORM", "Uniform", "Equal weights for every technique able to make the path"),
         ),
         default="BALANCE")
+    sampling_pattern: EnumProperty(
+        name="Pattern", description="How the random numbers of a pixel's samples are chosen",
+        items=(
+            ("SOBOL", "Sobol-Owen", "Owen-scrambled Sobol points: every power-of-two prefix of a pixel's samples is "
+                                    "stratified, so noise falls faster (as Cycles' Sobol-Burley)"),
+            ("RANDOM", "Random", "Independent uniform numbers (for studying convergence: noise falls as 1/sqrt(samples))"),
+        ),
+        default="SOBOL")
     seed: IntProperty(name="Seed", description="Random seed (same seed, same image)", default=0, min=0)
     use_animated_seed: BoolProperty(
         name="Animated Seed", description="Mix the frame number into the seed (as Cycles), so that an animation's "
@@ -182,6 +190,7 @@ def settings_dict(props) -> dict:
     return dict(
         integrator=props.integrator.lower(), spp=int(props.samples), max_length=int(props.max_length),
         rr_start=int(props.rr_start), mis=props.mis.lower(), seed=frame_seed(props),
+        sampling_pattern=props.sampling_pattern.lower(),
         threads=int(props.threads), parallel="threads" if props.parallel == "THREADS" else "auto", time_limit=float(props.time_limit),
         technique_films=bool(props.technique_passes), technique_max_length=int(props.technique_max_length),
         technique_unweighted=bool(props.technique_passes and props.technique_unweighted))

@@ -56,6 +56,18 @@ class DUALITY_RENDER_PT_sampling(DualityPanel, bpy.types.Panel):
         row.prop(props, "use_animated_seed", text="", icon="TIME")
 
 
+class DUALITY_RENDER_PT_sampling_advanced(DualityPanel, bpy.types.Panel):
+    bl_label = "Advanced"
+    bl_parent_id = "DUALITY_RENDER_PT_sampling"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        layout.prop(context.scene.duality, "sampling_pattern")
+
+
 class DUALITY_RENDER_PT_light_paths(DualityPanel, bpy.types.Panel):
     bl_label = "Light Paths"
 
@@ -176,7 +188,7 @@ class DUALITY_LIGHT_PT_light(bpy.types.Panel):
             col.prop(obj, "visible_camera", text="Visible to Camera")
 
 
-classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_technique_passes,
+classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_sampling_advanced, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_technique_passes,
            DUALITY_RENDER_PT_pixel_filter, DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light)
 
 

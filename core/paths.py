@@ -20,6 +20,7 @@ import numpy as np
 from . import bsdfs, connections, kernels, surfaces
 from .emitters import SPHERE, cos_at, emitted_cos, take
 from .geometry import columns, dot, dotc, full_vectors, offset_bound, put_rows, rows, scale, stack3, vectors, where3
+from . import sampling
 from .sampling import uniform
 
 BALANCE, POWER, UNIFORM = "balance", "power", "uniform"
@@ -458,7 +459,8 @@ def _scatter(walk, rays, depth, s, m):
     """Sample the BSDF at vertex `depth` (with Veach's adjoint factor on light walks),
     apply Russian roulette and make the rays of the surviving paths."""
     sub, idx = walk.sub, rays.idx
-    rnd = uniform(walk.rng, len(idx), 4)
+    group = sampling.camera_bsdf(depth) if walk.camera_walk else sampling.light_bsdf(depth)
+    rnd = uniform(walk.rng, len(idx), 4, group, sampling.BSDF, idx)
     flat = sub.flat_normals
     wg, ns = s.wprev, s.ng if flat else s.ns
     ws, weight, pdf, delta = bsdfs.sample(m, wg, ns, s.ng, rnd[:, :3], walk.mode, walk.mode == bsdfs.IMPORTANCE)
@@ -714,7 +716,7 @@ def light_subpath(scene, n: int, rng, max_vertices: int, rr_start: int, heuristi
     """Trace light subpaths from emitters chosen by power; vertex 0 is on the emitter (or a
     direction at infinity) and carries beta = 1 / (selection x position density)."""
     sub = Subpath(max_vertices, n)
-    rec, d, pdf_d = scene.emitters.sample_emission(uniform(rng, n, 5))
+    rec, d, pdf_d = scene.emitters.sample_emission(uniform(rng, n, 5, sampling.EMIT, sampling.EMISSION))
     sub.light = rec
     sub.tri[0] = rec.tri
     # a zero density (a direction rounded onto a black pixel or the pole): a dead path

@@ -24,7 +24,7 @@ from .film import BatchSums, Film, batch_sums
 from .integrators import bpt, lt, pt
 from .paths import BALANCE, POWER, UNIFORM
 from .prepared import PreparedScene
-from .sampling import batch_rng
+from .sampling import Sampler, batch_rng
 from .scene import Scene, SceneError, ThinLensCamera
 
 INTEGRATORS = {"pt": pt, "lt": lt, "bpt": bpt}
@@ -47,6 +47,8 @@ class RenderSettings:
     alpha: bool = False                # estimate coverage: the share of camera rays that hit geometry
     light_sampling: str = "tree"       # next-event estimation picks a light by the light tree
                                        # (its estimated contribution at the shading point) or by "power"
+    sampling_pattern: str = "sobol"    # a pixel's samples stratified by Owen-scrambled Sobol points
+                                       # (core.sampling.Sampler), or "random": independent uniforms
     batch_size: int = 1 << 17          # samples per batch (see below)
     parallel: str = "auto"             # 'processes', 'threads', or 'auto': processes where
                                        # they are available and the render outweighs their
@@ -76,6 +78,9 @@ class RenderSettings:
         self.light_sampling = str(self.light_sampling).lower()
         if self.light_sampling not in ("tree", "power"):
             raise SceneError(f"render settings: light_sampling must be tree or power, got {self.light_sampling!r}")
+        self.sampling_pattern = str(self.sampling_pattern).lower()
+        if self.sampling_pattern not in ("sobol", "random"):
+            raise SceneError(f"render settings: sampling_pattern must be sobol or random, got {self.sampling_pattern!r}")
         if self.mis not in (BALANCE, POWER, UNIFORM):
             raise SceneError(f"render settings: mis must be balance, power or uniform, got {self.mis!r}")
         for name, lo in (("spp", 1), ("max_length", 1), ("rr_start", 0), ("batch_size", 1), ("technique_max_length", 1)):
@@ -218,7 +223,10 @@ def render_batch_sums(prep: PreparedScene, settings: RenderSettings, plan, films
     first, count = plan[b]
     n_pix = prep.camera.n_pixels
     rng = batch_rng(settings.seed, b)
-    pixel = (np.arange(first, first + count) % n_pix).astype(np.int64)
+    sample = np.arange(first, first + count)
+    pixel = sample % n_pix
+    if settings.sampling_pattern == "sobol":
+        rng = Sampler(settings.seed, pixel, sample // n_pix, rng)
     prep.emitters.sampling = settings.light_sampling
     items = INTEGRATORS[settings.integrator].render_batch(prep, settings, pixel, rng)
     coverage = _coverage(prep, pixel, batch_rng(settings.seed, b, 1)) if settings.alpha else None

@@ -4,7 +4,10 @@ An estimator is rendered R times with independent seeds; the spread of the R ima
 the standard error of their mean, per block of pixels. Two estimators agree when every
 block mean differs by less than z standard errors of the difference, with z from Student's
 t (Welch's degrees of freedom) at a family-wise false-alarm rate ALPHA split over the
-blocks (Bonferroni). The whole-image mean uses the plain 3-standard-error rule."""
+blocks (Bonferroni). A whole-image mean is held to Student's t at ALPHA_MEAN (one
+comparison; a file of many passes its own bound, mean_bound): from 6 seeds, 3 standard
+errors would false-alarm 3% of the time, and renders re-roll every sample whenever the
+sampler or a scene changes."""
 from __future__ import annotations
 
 import copy
@@ -15,6 +18,11 @@ from scipy import stats
 from core.render import RenderSettings, render
 
 ALPHA = 1e-3
+ALPHA_MEAN = 1e-2
+
+
+def _mean_crit(dof) -> float:
+    return float(stats.t.ppf(1 - ALPHA_MEAN / 2, max(float(dof), 1.0)))
 
 
 def runs(scene, seeds, **settings):
@@ -57,13 +65,16 @@ def welch(a: np.ndarray, b: np.ndarray):
     return z, dof, np.sqrt(se2)
 
 
-def assert_agree(a_images, b_images, what: str, grid: int = 8, mask=None, mean_z: float = 3.0):
-    """Image (or masked region) mean within mean_z (default 3) standard errors; grid x grid
+def assert_agree(a_images, b_images, what: str, grid: int = 8, mask=None, mean_z: float | None = None):
+    """Image (or masked region) mean within mean_z standard errors (default: Student's t at
+    ALPHA_MEAN with Welch's degrees of freedom); grid x grid
     block means within the Bonferroni-corrected Student-t bound. Returns the mean z and the
     worst block z. A file making many mean comparisons passes mean_z = mean_bound(...)."""
     ma = blocks(a_images, 1, mask).mean(axis=1, keepdims=True)
     mb = blocks(b_images, 1, mask).mean(axis=1, keepdims=True)
     z, dof, se = welch(ma, mb)
+    if mean_z is None:
+        mean_z = _mean_crit(dof[0])
     assert abs(z[0]) < mean_z, f"{what}: image means differ by {z[0]:.2f} standard errors ({ma.mean():.5g} vs {mb.mean():.5g}, se {se[0]:.3g})"
     ba, bb = blocks(a_images, grid, mask), blocks(b_images, grid, mask)
     keep = (ba.mean(0) + bb.mean(0)) > 0
@@ -85,14 +96,15 @@ def mean_bound(n_checks: int, n_seeds: int, alpha: float = 1e-2) -> float:
 
 
 def assert_value(images, expected, what: str, rel_tol: float):
-    """Image mean equals an analytic value within 3 standard errors and rel_tol. The render
-    must resolve rel_tol (3 standard errors within it): a noisier one would fail the
-    relative bound by chance however right the estimator."""
+    """Image mean equals an analytic value within Student's t bound (ALPHA_MEAN) of its
+    standard error and within rel_tol. The render must resolve rel_tol (3 standard errors
+    within it): a noisier one would fail the relative bound by chance however right the
+    estimator."""
     m = images.reshape(len(images), -1).mean(axis=1)
     mean, se = m.mean(), m.std(ddof=1) / np.sqrt(len(m))
     assert 3 * se <= rel_tol * abs(expected), \
         f"{what}: too few samples to resolve {rel_tol:.0%}: 3 standard errors are {3 * se / abs(expected):.1%}"
-    assert abs(mean - expected) < 3 * se + 1e-12 or abs(mean - expected) < 1e-12, \
+    assert abs(mean - expected) < _mean_crit(len(m) - 1) * se + 1e-12 or abs(mean - expected) < 1e-12, \
         f"{what}: mean {mean:.5f} vs {expected} is {abs(mean - expected) / se:.1f} standard errors off (se {se:.2g})"
     assert abs(mean - expected) <= rel_tol * expected, f"{what}: mean {mean:.5f} vs {expected}: more than {rel_tol:.0%} off"
     return mean, se

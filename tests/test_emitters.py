@@ -375,9 +375,11 @@ def test_sun_irradiance_on_plane(angle):
     expected = E * np.cos(theta) * albedo / np.pi
     # sample counts that resolve the tolerances (3 standard errors at ~60% of them, with
     # room for the spread of a standard error measured from 6 seeds: BPT's cone sun gave
-    # 0.4-1.2% at 64 spp over three seed sets, 0.2-0.4% at 256; LT 3.2% at 768 once)
-    for integ, spp in (("pt", 32), ("lt", 2048), ("bpt", 256)):
-        imgs, _ = runs(scene, range(6), integrator=integ, spp=spp, max_length=3)
+    # 0.4-1.2% at 64 spp over three seed sets, 0.2-0.4% at 256; LT 3.2% at 768 once).
+    # Light tracing's standard error needs more seeds: from 6 its spread made a mean 3.8
+    # estimated standard errors off in one seed set of 0..5, within 2.1 in five sets of 16
+    for integ, spp, seeds in (("pt", 32, 6), ("lt", 768, 16), ("bpt", 256, 6)):
+        imgs, _ = runs(scene, range(seeds), integrator=integ, spp=spp, max_length=3)
         check_value(imgs, expected, f"sun ({integ})", rel_tol=0.01 if integ != "lt" else 0.03)
 
 

@@ -5,11 +5,14 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
     each new material (rough conductor, rough Glass, Refraction, Principled with rough and
     with delta lobes, Principled plastic and metal with Multiscatter GGX, Mix with a delta
     component, nested Mix); image and 4x4-block means
-    within the bounds of stat_utils.assert_agree (standard errors measured over 16 seeds;
-    the image mean within MEAN_Z = 4.5 se, the Student-t bound at a family-wise 1e-2 over
-    the file's 38 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    within the bounds of stat_utils.assert_agree (standard errors measured over 64 seeds;
+    the image mean within MEAN_Z, the Student-t bound at a family-wise 1e-2 over the file's
+    38 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
     family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
-    time: seen once when a scene change re-rolled the samples.
+    time: seen once when a scene change re-rolled the samples. Light tracing through rough
+    refraction and the unweighted joins (1/d² near corners) have long tails, whose
+    standard error 16 seeds underestimate: blocks 5-7 se off in one seed set, within 1.2
+    at 256 seeds.
     LT is compared where it can sample (see MATERIALS).
   * With a rough Principled ball (every vertex connectable), every unweighted (s, t) film
     of length 2 and 3 agrees with path tracing restricted to that length (the densities of
@@ -63,7 +66,7 @@ def bilinear(img, uv):
         out[:, k] = (ch[y0, x0] * (1 - fx) + ch[y0, x1] * fx) * (1 - fy) + (ch[y1, x0] * (1 - fx) + ch[y1, x1] * fx) * fy
     return out
 
-SEEDS = range(16)
+SEEDS = range(64)
 # image-mean comparisons in this file: 10 materials x 2, 7 unweighted films, 2 x 2 textured
 # planes and 2 for the Mix one, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
 MEAN_Z = mean_bound(38, len(SEEDS))
@@ -279,12 +282,13 @@ def test_per_hit_colour_is_material_texture_vertex_colour():
 
 def _pixel_check(imgs, expected, what):
     """Per-pixel means over the R seeds within crit se, se measured from the seeds, crit
-    the Student-t quantile (R - 1 dof) at a family-wise 1e-2 over the 192 pixel channels
-    (Bonferroni, two-sided: 5.6 for R = 16), plus float32 rounding."""
+    the Student-t quantile (R - 1 dof) at a family-wise 1e-3 over the 192 pixel channels
+    (Bonferroni, two-sided: 5.0 for R = 64; at 1e-2 (4.3) one channel of one seed set was 4.4
+    se off, and 256 spp brought it to 1e-4 of its value: chance), plus float32 rounding."""
     from scipy import stats
     m = imgs.mean(0)
     se = imgs.std(0, ddof=1) / np.sqrt(len(imgs))
-    crit = stats.t.ppf(1 - 0.01 / (2 * m.size), len(imgs) - 1)
+    crit = stats.t.ppf(1 - 1e-3 / (2 * m.size), len(imgs) - 1)
     bad = np.abs(m - expected) > crit * se + 2e-6 * np.abs(expected) + 1e-7
     assert not bad.any(), (f"{what}: {bad.sum()} pixel channels off, worst {np.abs(m - expected)[bad].max():.4g} "
                            f"(se {se[bad].max():.2g})")

@@ -22,6 +22,7 @@ import numpy as np
 from .. import bsdfs, connections, emitter_hits, kernels, lens_hits
 from ..emitters import cos_at, emitted_cos, pdf_dir, take
 from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
+from .. import sampling
 from ..sampling import uniform
 from ..paths import ESCAPED, _live_pos, at, live_inverse, mis_power, vertex_bsdf, vertex_cos, vertex_rows
 
@@ -221,7 +222,7 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
                 return c
             rec = take(light.light, idx)
         else:
-            u = uniform(rng, len(idx), 3)
+            u = uniform(rng, len(idx), 3, sampling.camera_nee(t - 1), sampling.PICK_POINT, idx)
             if scope != "lt":
                 c = _fused_nee(scene, cam, t, idx, u, heuristic, scope)
                 if c is not False:
@@ -332,7 +333,8 @@ def _sensor_point(e, camera, rng, lens_z):
     target = e.y
     if e.any_inf:    # a direction: aim at a far point along it, then make it exact
         target = where3(e.inf_y, camera.position + e.rec.n.astype(np.float64) * 1e6, e.y)
-    conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0))
+    conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0), e.idx,
+                          sampling.light_lens(e.s - 1))
     if lens_z is not None:
         conn = _camera_at(camera, target, lens_z)
     e.z, e.w_zy, e.d2 = conn["z"], conn["w"], conn["d2"]
@@ -534,11 +536,13 @@ def _fused_visible(scene, cam, idx, m, out, own_pixels=False):
     return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
 
 
-def _sensor_uniforms(scene, n, rng):
-    """The uniforms of the sensor points of n connections t = 1, drawn as the sensor's
-    connect draws them (a thin lens: two per point; others: none, an empty array)."""
+def _sensor_uniforms(scene, idx, rng, s):
+    """The uniforms of the sensor points of connections t = 1 from light vertex s - 1 of
+    paths idx, drawn as the sensor's connect draws them (a thin lens: two per point;
+    others: none, an empty array)."""
     camera = scene.camera
-    u = camera.connect_uniforms(rng if rng is not None else np.random.default_rng(0), n)
+    u = camera.connect_uniforms(rng if rng is not None else np.random.default_rng(0), len(idx), idx,
+                                sampling.light_lens(s - 1))
     return np.zeros((0, 2), np.float32) if u is None else u
 
 
@@ -552,7 +556,7 @@ def _fused_splat(scene, light, s, idx, heuristic, weighted, rng):
         return False
     slots = _mis_slots(light, s - 1) if weighted else _pt_slots(light, s - 1)
     out = connections.outputs(len(idx))
-    m = connections.splat(y, idx, scene.camera.table, _sensor_uniforms(scene, len(idx), rng), scene.table.compiled(),
+    m = connections.splat(y, idx, scene.camera.table, _sensor_uniforms(scene, idx, rng, s), scene.table.compiled(),
                           kernels.HEURISTIC_CODE[heuristic], weighted, scene.tri_bound, slots, out)
     return _fused_visible(scene, light, idx, m, out, own_pixels=True)
 
@@ -571,7 +575,7 @@ def _fused_emitter_splat(scene, light, idx, heuristic, weighted, rng):
     join's formulas for them)."""
     n = len(idx)
     out = connections.outputs(n)
-    m = connections.emitter_splat(_light_zero(light.light), np.asarray(idx, np.intp), _sensor_uniforms(scene, n, rng),
+    m = connections.emitter_splat(_light_zero(light.light), np.asarray(idx, np.intp), _sensor_uniforms(scene, idx, rng, 1),
                                   scene.camera.table, scene.emitters.table, kernels.HEURISTIC_CODE[heuristic], weighted,
                                   scene.tri_bound, out)
     return _fused_visible(scene, light, idx, m, out, own_pixels=True)

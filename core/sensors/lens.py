@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import _jit
-from ..sampling import uniform
+from ..sampling import FILM, LENS, PAIR, uniform
 from .pinhole import Pinhole, _batch, dot3, film_pixel, pinhole_land, pinhole_ray, unit_from
 from .table import ORTHO, THIN_LENS, sensor_record
 
@@ -198,10 +198,10 @@ class ThinLens(Pinhole):
         return _batch().lens_points(self.table, u)
 
     def _generate_uniforms(self, rng, n):
-        return uniform(rng, n, 2), uniform(rng, n, 2)      # the film point, then the lens point
+        return uniform(rng, n, 2, FILM, PAIR), uniform(rng, n, 2, LENS, PAIR)
 
-    def connect_uniforms(self, rng, n):
-        return uniform(rng, n, 2)          # a lens point per connection
+    def connect_uniforms(self, rng, n, rows=None, group=None):
+        return uniform(rng, n, 2, group, PAIR, rows)          # a lens point per connection
 
     def _focus_direction(self, z, d):
         """The pinhole direction through the focus-plane point of rays (z, d), and cos."""

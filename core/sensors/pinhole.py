@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import _jit
-from ..sampling import uniform
+from ..sampling import FILM, PAIR, uniform
 from .table import PINHOLE, sensor_record
 
 
@@ -208,7 +208,7 @@ class Pinhole:
         return o, d, o, pdf_pos, pdf_dir
 
     def _generate_uniforms(self, rng, n):
-        return (uniform(rng, n, 2),)
+        return (uniform(rng, n, 2, FILM, PAIR),)
 
     def importance_at(self, z, d):
         """W_e, crop pixel and cos theta of rays leaving sensor points z along d."""
@@ -219,13 +219,15 @@ class Pinhole:
         """The sensor's density of direction d from its point z (MIS)."""
         return _batch().importance(self.table, z, d)[3]
 
-    def connect(self, y: np.ndarray, rng):
+    def connect(self, y: np.ndarray, rng, rows=None, group=None):
         """Technique t = 1 towards points y: the camera point z, unit w from z to y, the
         squared distance in G, W_e, cos at z, the crop pixel, z's density and the
         camera-side density of y's direction (for MIS). A thin lens draws its lens points
-        from rng (two uniforms per point, sampling.uniform)."""
-        return _batch().connect(self.table, y, self.connect_uniforms(rng, len(y)))
+        from rng (two uniforms per point, sampling.uniform: a Sampler's for `rows` of its
+        batch in `group`)."""
+        return _batch().connect(self.table, y, self.connect_uniforms(rng, len(y), rows, group))
 
-    def connect_uniforms(self, rng, n):
-        """The uniforms connect draws for n sensor points (the pinhole: none)."""
+    def connect_uniforms(self, rng, n, rows=None, group=None):
+        """The uniforms connect draws for n sensor points (the pinhole: none); a Sampler
+        draws them for `rows` of its batch in `group`."""
         return None

@@ -171,14 +171,15 @@ def test_png_and_overrides(blends, tmp_path):
     scene, _ = blends
     out, stats = tmp_path / "out.png", tmp_path / "stats.json"
     r = run("render", scene, "--integrator", "bpt", "--samples", "2", "--mis", "power",
-            "--max-length", "4", "--resolution", "8x6", "--seed", "3", "--output", str(out),
-            "--stats", str(stats))
+            "--max-length", "4", "--resolution", "8x6", "--seed", "3", "--pattern", "random",
+            "--output", str(out), "--stats", str(stats))
     assert r.returncode == 0, r.stdout + r.stderr
     spec = oiio.ImageInput.open(str(out)).spec()
     assert (spec.width, spec.height) == (8, 6) and spec.nchannels in (3, 4)
     doc = json.loads(stats.read_text())
     s = doc["settings"]
     assert (s["integrator"], s["samples"], s["mis"], s["max_length"], s["seed"]) == ("bpt", 2, "power", 4, 3)
+    assert s["sampling_pattern"] == "random"
     assert s["technique_max_length"] == SAVED["technique_max_length"]      # not given: kept
     assert doc["spp"] == 2 and doc["samples"] == 8 * 6 * 2
 

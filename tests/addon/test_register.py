@@ -92,6 +92,12 @@ def test_settings_defaults_and_core_settings(scene):
     d.parallel = "THREADS"
     assert settings_from_scene(scene).parallel == "threads"
     d.property_unset("parallel")
+    assert {i.identifier for i in d.bl_rna.properties["sampling_pattern"].enum_items} == {"SOBOL", "RANDOM"}
+    d.property_unset("sampling_pattern")
+    assert d.sampling_pattern == "SOBOL" and settings_from_scene(scene).sampling_pattern == "sobol"
+    d.sampling_pattern = "RANDOM"
+    assert settings_from_scene(scene).sampling_pattern == "random"
+    d.property_unset("sampling_pattern")
 
 
 def test_settings_saved_under_their_earlier_names_open_under_the_new_ones(duality, tmp_path):
@@ -198,5 +204,5 @@ def test_panels_draw_real_properties(scene):
                 cls.draw_header(panel, ctx)
             cls.draw(panel, ctx)
     for name in ("integrator", "samples", "max_length", "mis", "technique_max_length", "threads", "energy", "size",
-                 "visible_camera", "pixel_filter_type"):
+                 "visible_camera", "pixel_filter_type", "sampling_pattern"):
         assert name in seen, name
