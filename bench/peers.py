@@ -2,7 +2,7 @@
 and Mitsuba 3 (path, ptracer) on the .blend files of blend_scenes/. Prints figures, asserts
 nothing; docs/performance.md explains what is measured and how.
 
-    .venv/bin/python bench/peers.py            # the full run (~16 min on 2 cores, +15 the first time)
+    .venv/bin/python bench/peers.py            # the full run (~18 min on 2 cores, +15 the first time)
     .venv/bin/python bench/peers.py --quick    # a smoke run: tiny images, one repetition
     .venv/bin/python bench/peers.py --check    # converged images of each peer against Duality's
 
