@@ -148,42 +148,42 @@ def _sha256(path: str) -> str:
 
 
 def _listing(folder: str) -> tuple:
-    """(regular files relative to folder, anything else: symbolic links, devices, pipes)."""
-    files, other = [], []
-    for dirpath, dirnames, filenames in os.walk(folder):
-        for name in dirnames + filenames:
-            path = os.path.join(dirpath, name)
-            rel = os.path.relpath(path, folder).replace(os.sep, "/")
-            mode = os.lstat(path).st_mode
-            if stat.S_ISREG(mode):
-                files.append(rel)
-            elif not stat.S_ISDIR(mode):
-                other.append(rel)
-    return sorted(f for f in files if f != MANIFEST), other
-
-
-def _stamp(path: str) -> list:
-    st = os.stat(path)
-    return [st.st_size, st.st_mtime_ns]
+    """({regular file relative to folder: [size, mtime_ns]}, anything else: symbolic links,
+    devices, pipes), from one lstat per entry (os.scandir gives it with the listing)."""
+    files, other = {}, []
+    stack = [("", folder)]
+    while stack:
+        rel, path = stack.pop()
+        with os.scandir(path) as entries:
+            for e in entries:
+                st = e.stat(follow_symlinks=False)
+                if stat.S_ISDIR(st.st_mode):
+                    stack.append((rel + e.name + "/", e.path))
+                elif stat.S_ISREG(st.st_mode):
+                    files[rel + e.name] = [st.st_size, st.st_mtime_ns]
+                else:
+                    other.append(rel + e.name)
+    files.pop(MANIFEST, None)
+    return files, sorted(other)
 
 
 def _write_manifest(folder: str, wheel: str) -> None:
     files, _ = _listing(folder)
     doc = {"wheel": os.path.basename(wheel),
-           "files": {f: [_sha256(os.path.join(folder, f))] + _stamp(os.path.join(folder, f)) for f in files}}
+           "files": {f: [_sha256(os.path.join(folder, f))] + stamp for f, stamp in sorted(files.items())}}
     with open(os.path.join(folder, MANIFEST), "w", encoding="utf-8") as f:
         json.dump(doc, f, indent=0, sort_keys=True)
 
 
-def _changed(folder: str, rel: str, entry, thorough: bool) -> bool:
-    """Whether file `rel` differs from its manifest entry: its sha256 when `thorough` (or the
-    entry has nothing else), else its size and modification time, which every write changes
-    (reading 3000 files' bytes at each Blender start took half a second)."""
-    path = os.path.join(folder, rel)
+def _changed(folder: str, rel: str, entry, stamp: list, thorough: bool) -> bool:
+    """Whether file `rel` (its size and modification time: stamp) differs from its manifest
+    entry: its sha256 when `thorough` (or the entry has nothing else), else its size and
+    modification time, which every write changes (reading 3000 files' bytes at each Blender
+    start took half a second)."""
     digest = entry if isinstance(entry, str) else entry[0]
     if thorough or isinstance(entry, str):
-        return _sha256(path) != digest
-    return _stamp(path) != list(entry[1:])
+        return _sha256(os.path.join(folder, rel)) != digest
+    return stamp != list(entry[1:])
 
 
 def verify(folder: str, wheel: str, thorough: bool = False) -> str | None:
@@ -210,7 +210,7 @@ def verify(folder: str, wheel: str, thorough: bool = False) -> str | None:
         return "; ".join(part for part in (
             f"{len(extra)} file(s) that were not unpacked ({', '.join(extra[:3])})" if extra else "",
             f"{len(missing)} missing file(s) ({', '.join(missing[:3])})" if missing else "") if part)
-    changed = [f for f in files if _changed(folder, f, expected[f], thorough)]
+    changed = sorted(f for f, stamp in files.items() if _changed(folder, f, expected[f], stamp, thorough))
     if changed:
         return f"{len(changed)} changed file(s) ({', '.join(changed[:3])})"
     return None
