@@ -170,7 +170,7 @@ def test_extension_renders_with_compiled_kernels_in_the_bpy_module(extension):
     cached = any(files for _, _, files in os.walk(os.path.join(folder, "numba")))
     for cold in (not cached, False):     # cold unless a test before it rendered
         r = subprocess.run([PY, "-c", render], cwd=str(root), env=env, capture_output=True, text=True,
-                           timeout=300)
+                           timeout=900 if cold else 300)      # a cold cache compiles: minutes on 2 busy cores
         out = r.stdout + r.stderr
         assert r.returncode == 0 and "Traceback" not in out, out
         kernel_probe.check(kernel_probe.report(out), site=site, cache=os.path.join(folder, "numba"), cold=cold)
