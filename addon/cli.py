@@ -612,17 +612,17 @@ def _stats_doc(bpy, blend, scene, outputs, used, total, stats) -> dict:
 
 
 def _prestart_workers(args) -> None:
-    """Start the render workers now: they import the renderer and load its compiled
-    kernels while bpy imports and the scene is read and exported (the file's own thread
-    count is not known yet: all cores unless --threads says otherwise). Not for a render
-    that --resolution and --samples make small (addon.batching.small_render, as the engine)."""
+    """Start the render workers now, when --resolution and --samples make the render
+    large (addon.batching.small_render, as the engine): they import the renderer and load
+    its compiled kernels while bpy imports and the scene is read and exported (the file's
+    own thread count is not known yet: all cores unless --threads says otherwise). Else
+    the engine decides once the file is read."""
     from ._core import core_module
     if args.workers == "threads" or os.environ.get("DUALITY_PARALLEL", "").strip().lower() == "threads":
         return
-    if args.resolution and args.samples:
-        from .batching import small_render
-        if small_render(args.resolution[0] * args.resolution[1] * args.samples):
-            return
+    from .batching import small_render
+    if not (args.resolution and args.samples) or small_render(args.resolution[0] * args.resolution[1] * args.samples):
+        return
     count, _ = core_module("render").worker_count(args.threads or 0)
     core_module("workers").prestart(count, (args.integrator,) if args.integrator else ("pt", "bpt"))
 

@@ -66,9 +66,10 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
     parallel: EnumProperty(
         name="Workers", description="Where the threads render: in worker processes of their own or in Blender's process",
         items=(
-            ("PROCESSES", "Processes", "Worker processes (one Python each: faster), starting while the first "
-                                  "samples render in Blender; threads when they cannot start"),
-            ("THREADS", "Threads", "Threads in Blender's process (one Python shared: slower, no extra memory)"),
+            ("PROCESSES", "Processes", "Worker processes (one Python each, a few seconds to start: faster on "
+                                  "long renders) once a render is long enough to pay for them; threads in "
+                                  "Blender's process before that, for short renders and when they cannot start"),
+            ("THREADS", "Threads", "Threads in Blender's process only (one Python shared: no extra memory)"),
         ),
         default="PROCESSES")
     technique_passes: BoolProperty(

@@ -2,7 +2,7 @@
 of the .blend, pickled): `pt` or `bpt`, through core.render as `duality render` does.
 
 Run in the project's venv with the worktree on PYTHONPATH: `python peer_duality.py JOB.json`.
-As `duality render` does, the job starts the worker processes first (core.workers.prestart:
+As `duality render` does for a large render, the job starts the worker processes first (core.workers.prestart:
 each imports the core and loads its compiled kernels), and the timed render chooses them or
 threads as the CLI's does ('auto'). The 1-spp warm-up before it loads this process's
 kernels, and the timed render starts once the workers are ready, as `duality render` finds

@@ -3,8 +3,9 @@
 Samples are numbered pass-major (sample i is pixel i % P of pass i // P, P = crop pixels)
 and cut into fixed batches; batch b draws from its own random stream (seed, b) and the film
 adds batches in order, so the same seed gives the same image with any thread count. Batches
-run in worker processes (core.workers: one GIL each) or in worker threads (Embree and numpy
-release the GIL, but two threads still reach only ~1.45x one); both give the same image."""
+run in worker processes (core.workers: one GIL each) or in worker threads (the compiled
+kernels, Embree and numpy release the GIL: on two cores threads render 5-15% slower than
+processes, which take seconds to start); both give the same image."""
 from __future__ import annotations
 
 import os
@@ -378,8 +379,9 @@ class _Runner:
     render, else in this process's threads, and counts the rays and Embree time of both.
     As a context manager it starts the workers (core.workers) and releases them after.
 
-    'auto' starts them only when the render is long enough to pay for it: once the first
-    batch is done, when the rest would take more than WORTH times what a worker needs to
+    'auto' starts them only when the render is long enough to pay for it: once each thread
+    has rendered a batch and one more is done (a thread's first batch also loads the
+    kernels), when the rest would take more than WORTH times what the workers need to
     start and build the scene (a 1M-triangle scene takes seconds to build; a short render of
     it is faster in threads). Until they are ready, threads render.
 
@@ -389,7 +391,7 @@ class _Runner:
     `abort()` (the render has ended) makes every wait on the workers give up."""
 
     WORTH = 4.0
-    START_SECONDS = 0.5         # a new worker's imports
+    START_SECONDS = 2.5         # new workers' start on two cores: Python, imports, kernels
     STALL_FACTOR = 10.0
     STALL_FLOOR = 5.0
     STALL_FIRST = 60.0
@@ -408,6 +410,7 @@ class _Runner:
         self.leased = None
         self.loader = None
         self.considered = False     # 'auto' has weighed starting the workers (once)
+        self.local_done = 0         # batches rendered in this process
         self.done = False           # the render has ended (a late loader releases the lease)
         self.used_processes = False
         self.times = deque(maxlen=64)   # seconds of the last batches (the stall limit)
@@ -489,9 +492,10 @@ class _Runner:
             workers.release(leased, self._load_limit())
 
     def _consider(self, batch_seconds: float) -> None:
-        """After the first batch in 'auto': start the workers if the rest of the render
-        is long enough to pay for them."""
-        rest = batch_seconds * (len(self.plan) - 1) / self.threads
+        """In 'auto', once the kernels are loaded: start the workers if the rest of the
+        render is long enough to pay for them (batch_seconds: a batch's time with every
+        thread rendering)."""
+        rest = batch_seconds * (len(self.plan) - self.local_done) / self.threads
         cost = getattr(self.prep, "build_seconds", 0.0) + (0.0 if workers.running(self.threads) else self.START_SECONDS)
         if rest > self.WORTH * cost:
             self._start_loader()
@@ -547,12 +551,12 @@ class _Runner:
         seconds = time.perf_counter() - t0
         with self.lock:
             self.times.append(seconds)
-        if self.wanted and not self.considered:
-            with self.lock:             # the first batch to finish decides
-                start = not self.considered and self.loader is None and not self.done
-                self.considered = True
-            if start:
-                self._consider(seconds)
+            self.local_done += 1
+            start = (self.wanted and not self.considered and self.local_done > self.threads
+                     and self.loader is None and not self.done)
+            self.considered = self.considered or start
+        if start:
+            self._consider(seconds)
         return sums
 
     def counts(self) -> dict:

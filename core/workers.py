@@ -1,14 +1,15 @@
 """Render worker processes: the batches the worker threads would render, rendered in
-processes of their own, so that two cores are not held back by one GIL (numpy takes and
-drops it on every call: two threads render the Cornell box ~1.8x faster than one at the core's
-batch size, ~1.3x at the add-on's; two processes ~1.9x at either).
+processes of their own, so that the cores are not held back by one GIL (numpy's calls and
+the orchestration between kernels take it: on two cores, two threads render the Cornell box
+at the add-on's batch size 1.5x (BPT) to 1.9x (PT) as fast as one, two processes 5-15% faster
+than two threads once started; starting one takes ~1.6 s of a core).
 
 A worker is a fresh Python (this interpreter, the parent's sys.path) connected to the parent
 by a socket pair. Per render it gets the scene and the settings, builds its own PreparedScene
 (its own Embree scene), and then renders batches by number: each answer is the batch's film
 sums (film.BatchSums) and the rays and Embree seconds it took. The parent adds the sums in
 batch order, so the image is bit for bit the one threads render. Workers outlive a render
-(starting one costs ~0.3 s of imports) and exit, quietly, when the parent's end of the socket
+(starting one costs ~1.6 s of a core: Python, the imports, the kernels) and exit, quietly, when the parent's end of the socket
 closes; they ignore Ctrl-C (the terminal sends it to them too: the parent decides).
 
 The parent never waits on a worker without a limit: every wait polls (POLL seconds) whether

@@ -149,6 +149,21 @@ def test_auto_keeps_a_short_render_of_a_costly_scene_in_threads():
     assert r2.stats["parallel"] == "processes", r2.warnings
 
 
+def test_auto_weighs_the_workers_on_a_batch_after_the_kernels_loaded(monkeypatch):
+    """A thread's first batch also loads the kernels (the first render of a process: the
+    better part of a second), which would make any render look long: 'auto' weighs the
+    workers once, on the first batch after every thread has rendered one, counting only
+    the batches still to come."""
+    prep = PreparedScene(cornell_box(40, 30))
+    prep.build_seconds = 0.0
+    workers.shutdown()
+    seen = []
+    monkeypatch.setattr(_Runner, "_consider", lambda self, seconds: seen.append((self.local_done, seconds)))
+    r = _render(prep, "pt", threads=2, spp=16, parallel="auto", technique_films=False)
+    assert r.stats["parallel"] == "threads"
+    assert len(seen) == 1 and seen[0][0] == 3, seen        # 2 threads: the third batch decides
+
+
 def test_workers_started_ahead_render_a_short_render_from_its_first_batch():
     """prestart (the CLI calls it before it opens the .blend, the engine before it exports)
     starts the pool in the background; 'auto' then hands the render to it at once, even
