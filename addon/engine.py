@@ -38,6 +38,8 @@ from .properties import settings_dict
 UPDATE_INTERVAL = 0.5         # seconds between progressive image updates
 
 LAST_RENDER: dict = {}
+# The material / world / light previews Duality rendered: their count and the last one's size.
+PREVIEWS = {"count": 0, "size": None}
 
 # Set from outside Blender's UI to cancel as Esc does: the `duality render` Ctrl-C handler.
 CANCEL = threading.Event()
@@ -378,15 +380,75 @@ def check_memory(settings, width: int, height: int, n_technique_passes: int, len
           "turn off Technique Passes or their Unweighted versions, lower Max Pass Length, or lower the resolution")
 
 
+def preview_settings(scene):
+    """Material, world and light previews: the viewport's integrator and path length, the
+    Preview Samples, in threads (a preview never waits for worker processes)."""
+    from .viewport import view_settings
+    settings = view_settings(scene)
+    settings.spp = int(scene.duality.preview_samples)
+    settings.batch_size = 1 << 15                # small previews: several batches, each cancellable
+    return settings
+
+
+def render_preview(engine, depsgraph) -> None:
+    """Render a material / world / light preview (Blender's preview scene; the add-on's
+    settings come with it). Silent: its warnings are about Blender's preview objects, not
+    the user's scene; it never touches LAST_RENDER. Esc or a new preview cancels it."""
+    from .export import ExportCancelled, export_scene
+    cancel = lambda: cancel_requested(engine)
+    try:
+        if dependency_problem() is not None:
+            return
+        prepare, core_render = core_import("render", "prepare", "render")
+        res = (engine.resolution_x, engine.resolution_y)
+        exported = export_scene(depsgraph, resolution=res if min(res) > 0 else None, cancel=cancel)
+        prep = prepare(exported.scene, cancel)
+        if prep is None:
+            return
+        settings = preview_settings(depsgraph.scene)
+        width, height = exported.film.size
+        result = engine.begin_result(0, 0, width, height)
+        try:
+            out = core_render(prep, settings, cancel=cancel)
+            _write(result.layers[0].passes[passes_mod.COMBINED], out.image, out.alpha)
+            if not out.cancelled:
+                PREVIEWS.update(count=PREVIEWS["count"] + 1, size=(width, height))
+        finally:
+            engine.end_result(result)
+    except ExportCancelled:
+        pass
+    except Exception:               # noqa: BLE001 - a preview must never break Blender's preview job
+        traceback.print_exc()
+
+
 class DualityRenderEngine(bpy.types.RenderEngine):
     bl_idname = "DUALITY"
     bl_label = "Duality"
-    bl_use_preview = False
+    bl_use_preview = True                    # material, world and light previews render with Duality
     bl_use_shading_nodes_custom = False      # materials use Blender's standard shader nodes
     bl_use_eevee_viewport = True             # Material Preview in the viewport keeps working
 
     def render(self, depsgraph):
-        render_depsgraph(self, depsgraph)
+        if self.is_preview:
+            render_preview(self, depsgraph)
+        else:
+            render_depsgraph(self, depsgraph)
+
+    def view_update(self, context, depsgraph):
+        from .viewport import view_update
+        view_update(self, context, depsgraph)
+
+    def view_draw(self, context, depsgraph):
+        from .viewport import view_draw
+        view_draw(self, context, depsgraph)
+
+    def __del__(self):
+        try:
+            session = getattr(self, "_view_session", None)
+        except ReferenceError:         # Blender freed the engine first: the render loop sees it
+            return
+        if session is not None:
+            session.stop()
 
     def update_render_passes(self, scene=None, renderlayer=None):
         if scene is None or renderlayer is None:
@@ -400,19 +462,35 @@ class DualityRenderEngine(bpy.types.RenderEngine):
 classes = (DualityRenderEngine,)
 
 
+@bpy.app.handlers.persistent
+def _stop_viewports(*_args):
+    """A file is about to load: the rendered viewports of this one end."""
+    viewport = sys.modules.get(f"{__package__}.viewport")
+    if viewport is not None:
+        viewport.stop_all()
+
+
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
+    if _stop_viewports not in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.append(_stop_viewports)
 
 
 def unregister():
+    if _stop_viewports in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(_stop_viewports)
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)
 
 
 def release():
-    """Drop what rendering keeps between renders (the add-on is disabled): the last render's
-    record (its images, the exported scene) and the idle worker processes."""
+    """Drop what rendering keeps between renders (the add-on is disabled): the viewport
+    renders, the last render's record (its images, the exported scene) and the idle worker
+    processes."""
+    viewport = sys.modules.get(f"{__package__}.viewport")
+    if viewport is not None:
+        viewport.stop_all()
     LAST_RENDER.clear()
     workers = sys.modules.get(f"{CORE_PACKAGE}.workers")
     if workers is not None:

@@ -9,6 +9,25 @@ from bpy.app.handlers import persistent
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
 
+INTEGRATORS = (
+    ("PT", "Path Tracing", "Camera paths with next-event estimation (techniques s = 0, 1): the fastest to a first image"),
+    ("LT", "Light Tracing", "Light paths connected to the camera (techniques t = 1)"),
+    ("BPT", "Bidirectional", "Bidirectional path tracing: every technique (s, t), combined with MIS"),
+)
+HEURISTICS = (
+    ("BALANCE", "Balance", "Balance heuristic"),
+    ("POWER", "Power", "Power heuristic (beta = 2)"),
+    ("UNIFORM", "Uniform", "Equal weights for every technique able to make the path"),
+)
+
+
+def _update_pause(self, context):
+    import sys
+    viewport = sys.modules.get(f"{__package__}.viewport")
+    if viewport is not None:
+        viewport.pause_all(self.viewport_pause)
+
+
 def _update_passes(self, context):
     # The compositor and the View Layer list passes only after the engine is asked again:
     # every view layer of the scene these settings belong to (the context's view layer may
@@ -23,12 +42,7 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
     integrator: EnumProperty(
         name="Integrator",
         description="Light transport algorithm",
-        items=(
-            ("PT", "Path Tracing", "Camera paths with next-event estimation (techniques s = 0, 1)"),
-            ("LT", "Light Tracing", "Light paths connected to the camera (techniques t = 1)"),
-            ("BPT", "Bidirectional", "Bidirectional path tracing: every technique (s, t), combined with MIS"),
-        ),
-        default="BPT", update=_update_passes)
+        items=INTEGRATORS, default="BPT", update=_update_passes)
     samples: IntProperty(
         name="Samples", description="Samples per pixel (one light path per camera sample)",
         default=16, min=1, soft_max=4096)
@@ -40,12 +54,7 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
         default=3, min=0, soft_max=64)
     mis: EnumProperty(
         name="MIS", description="Multiple importance sampling heuristic combining the techniques",
-        items=(
-            ("BALANCE", "Balance", "Balance heuristic"),
-            ("POWER", "Power", "Power heuristic (beta = 2)"),
-            ("UNIFORM", "Uniform", "Equal weights for every technique able to make the path"),
-        ),
-        default="BALANCE")
+        items=HEURISTICS, default="BALANCE")
     sampling_pattern: EnumProperty(
         name="Pattern", description="How the random numbers of a pixel's samples are chosen",
         items=(
@@ -81,6 +90,46 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
     technique_unweighted: BoolProperty(
         name="Unweighted", description="Also write each technique's unweighted estimate (s{s}_t{t}_unweighted)",
         default=False, update=_update_passes)
+    # the rendered viewport and the material previews
+    viewport_integrator: EnumProperty(
+        name="Integrator", description="Light transport algorithm of the rendered viewport and the previews",
+        items=INTEGRATORS, default="PT")
+    viewport_mis: EnumProperty(
+        name="MIS", description="Multiple importance sampling heuristic of the rendered viewport (BPT)",
+        items=HEURISTICS, default="BALANCE")
+    viewport_pause: BoolProperty(
+        name="Pause", description="Hold the rendered viewport after its current pass (the image stays); "
+                                  "it goes on from there when unpaused",
+        default=False, update=_update_pause)
+    viewport_samples: IntProperty(
+        name="Viewport Samples", description="Samples per pixel the rendered viewport stops at (0 = no end)",
+        default=1024, min=0, soft_max=4096)
+    viewport_max_length: IntProperty(
+        name="Max Path Length", description="Longest path in edges in the rendered viewport and the previews",
+        default=8, min=1, soft_max=64)
+    viewport_start_resolution: IntProperty(
+        name="Start Resolution", description="The rendered viewport starts at this resolution (its larger side, "
+                                             "in pixels) and doubles it pass by pass up to the view's",
+        default=64, min=8, soft_max=1024)
+    viewport_show: EnumProperty(
+        name="Show", description="What the rendered viewport shows",
+        items=(
+            ("COMBINED", "Combined", "The image: every technique, MIS-weighted"),
+            ("TECHNIQUE", "Technique", "One technique (s, t): s light vertices, t camera vertices"),
+            ("CARRIER", "Carrier Map", "Each pixel in the colour of the technique that brings it the most light "
+                                       "(path lengths up to Max Pass Length)"),
+        ),
+        default="COMBINED")
+    viewport_technique_s: IntProperty(
+        name="s", description="Light subpath vertices of the technique shown", default=1, min=0, soft_max=16)
+    viewport_technique_t: IntProperty(
+        name="t", description="Camera subpath vertices of the technique shown", default=1, min=0, soft_max=16)
+    viewport_unweighted: BoolProperty(
+        name="Unweighted", description="Show the technique's unweighted estimate (without its MIS weight)",
+        default=False)
+    preview_samples: IntProperty(
+        name="Preview Samples", description="Samples per pixel of material, world and light previews",
+        default=16, min=1, soft_max=1024)
     # The earlier names, for scripts written before the rename: hidden, read and written
     # through to the settings above, never stored
     strategy_passes: BoolProperty(

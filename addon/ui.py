@@ -11,20 +11,24 @@ import bpy
 
 ENGINE = "DUALITY"
 
-# generic panels that do not apply to Duality (no preview renders, freestyle, light type only)
-EXCLUDE = {"DATA_PT_light", "DATA_PT_preview", "NODE_DATA_PT_light", "MATERIAL_PT_preview",
-           "RENDER_PT_freestyle", "VIEWLAYER_PT_freestyle"}
+# generic panels that do not apply to Duality (freestyle, light type only)
+EXCLUDE = {"DATA_PT_light", "NODE_DATA_PT_light", "RENDER_PT_freestyle", "VIEWLAYER_PT_freestyle"}
 # (not VIEWLAYER_PT_filter: the core honours none of its toggles; the export warns when one is off)
 EXTRA = ("EEVEE_MATERIAL_PT_context_material", "EEVEE_MATERIAL_PT_surface", "EEVEE_WORLD_PT_surface",
-         "DATA_PT_spot")
+         "DATA_PT_spot", "MATERIAL_PT_preview", "WORLD_PT_preview", "DATA_PT_preview")
 
 _added = []      # panels whose COMPAT_ENGINES we extended, to undo on unregister
 
 
-class DualityPanel:
-    bl_space_type = "PROPERTIES"
-    bl_region_type = "WINDOW"
-    bl_context = "render"
+def split(layout):
+    """`layout` with labels left of the values, as Blender's own panels have them."""
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout
+
+
+class EnginePanel:
+    """A panel shown while Duality is the render engine."""
     COMPAT_ENGINES = {ENGINE}
 
     @classmethod
@@ -32,13 +36,17 @@ class DualityPanel:
         return context.engine in cls.COMPAT_ENGINES
 
 
+class DualityPanel(EnginePanel):
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+
+
 class DUALITY_RENDER_PT_sampling(DualityPanel, bpy.types.Panel):
     bl_label = "Sampling"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = split(self.layout)
         props = context.scene.duality
         from .engine import dependency_problem
         problem = dependency_problem()
@@ -62,19 +70,64 @@ class DUALITY_RENDER_PT_sampling_advanced(DualityPanel, bpy.types.Panel):
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = split(self.layout)
         layout.prop(context.scene.duality, "sampling_pattern")
+
+
+class DUALITY_RENDER_PT_sampling_viewport(DualityPanel, bpy.types.Panel):
+    bl_label = "Viewport"
+    bl_parent_id = "DUALITY_RENDER_PT_sampling"
+
+    def draw(self, context):
+        layout = split(self.layout)
+        props = context.scene.duality
+        col = layout.column()
+        col.prop(props, "viewport_integrator")
+        col.prop(props, "viewport_samples", text="Samples")
+        col.prop(props, "viewport_max_length")
+        sub = col.column()
+        sub.active = props.viewport_integrator == "BPT"
+        sub.prop(props, "viewport_mis")
+        col.prop(props, "viewport_start_resolution")
+        col.prop(context.scene.render, "preview_pixel_size", text="Pixel Size")
+        col.prop(props, "preview_samples")
+
+
+def draw_view_technique(layout, props) -> None:
+    """What the rendered viewport shows: Combined, one technique or the carrier map."""
+    col = layout.column()
+    col.prop(props, "viewport_show")
+    if props.viewport_show == "TECHNIQUE":
+        row = col.row(align=True)
+        row.prop(props, "viewport_technique_s")
+        row.prop(props, "viewport_technique_t")
+        col.prop(props, "viewport_unweighted")
+        s, t = props.viewport_technique_s, props.viewport_technique_t
+        col.label(text=f"Path length {max(s + t - 1, 0)}: {s} light, {t} camera vertices")
+    elif props.viewport_show == "CARRIER":
+        col.prop(props, "technique_max_length")
+
+
+class DUALITY_VIEW3D_PT_view(EnginePanel, bpy.types.Panel):
+    """The rendered viewport's Duality panel (the 3D view's sidebar, N): which technique it shows."""
+    bl_label = "Duality"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Duality"
+
+    def draw(self, context):
+        props = context.scene.duality
+        layout = split(self.layout)
+        layout.prop(props, "viewport_pause", icon="PAUSE")
+        draw_view_technique(layout, props)
+        layout.prop(props, "viewport_integrator")
 
 
 class DUALITY_RENDER_PT_light_paths(DualityPanel, bpy.types.Panel):
     bl_label = "Light Paths"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = split(self.layout)
         props = context.scene.duality
         col = layout.column()
         col.prop(props, "max_length")
@@ -92,9 +145,7 @@ class DUALITY_RENDER_PT_technique_passes(DualityPanel, bpy.types.Panel):
         self.layout.prop(context.scene.duality, "technique_passes", text="")
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = split(self.layout)
         props = context.scene.duality
         layout.active = props.technique_passes
         col = layout.column()
@@ -116,9 +167,7 @@ class DUALITY_RENDER_PT_pixel_filter(DualityPanel, bpy.types.Panel):
         return super().poll(context) and hasattr(context.scene, "cycles")
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = split(self.layout)
         cyc = context.scene.cycles
         layout.prop(cyc, "pixel_filter_type", text="Type")
         if cyc.pixel_filter_type != "BOX":
@@ -130,24 +179,21 @@ class DUALITY_RENDER_PT_performance(DualityPanel, bpy.types.Panel):
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = split(self.layout)
         layout.prop(context.scene.duality, "threads")
         layout.prop(context.scene.duality, "parallel")
 
 
-class DUALITY_LIGHT_PT_light(bpy.types.Panel):
+class DUALITY_LIGHT_PT_light(EnginePanel, bpy.types.Panel):
     """Only the light settings Duality reads (what each version of Blender has)."""
     bl_label = "Light"
     bl_space_type = "PROPERTIES"
     bl_region_type = "WINDOW"
     bl_context = "data"
-    COMPAT_ENGINES = {ENGINE}
 
     @classmethod
     def poll(cls, context):
-        return context.light is not None and context.engine in cls.COMPAT_ENGINES
+        return context.light is not None and super().poll(context)
 
     def draw(self, context):
         layout = self.layout
@@ -188,8 +234,9 @@ class DUALITY_LIGHT_PT_light(bpy.types.Panel):
             col.prop(obj, "visible_camera", text="Visible to Camera")
 
 
-classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_sampling_advanced, DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_technique_passes,
-           DUALITY_RENDER_PT_pixel_filter, DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light)
+classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_sampling_viewport, DUALITY_RENDER_PT_sampling_advanced,
+           DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_technique_passes, DUALITY_RENDER_PT_pixel_filter,
+           DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light, DUALITY_VIEW3D_PT_view)
 
 
 def _compatible_panels():

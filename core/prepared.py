@@ -2,8 +2,10 @@
 list, the sensor and one Embree scene, plus the surface-interaction lookup every walk uses."""
 from __future__ import annotations
 
+import copy
+import hashlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,6 +22,15 @@ DISK_SEGMENTS = 96
 # Embree works in float32 (24 bits, about 7 digits): at 1e7 a coordinate is known to 1, so
 # farther geometry is refused rather than rendered with offsets as coarse as that
 MAX_COORDINATE = 1e7
+
+
+def sensor(camera):
+    """The core sensor of a scene camera."""
+    if isinstance(camera, ThinLensCamera):
+        return ThinLens(camera)
+    if isinstance(camera, OrthographicCamera):
+        return Orthographic(camera)
+    return Pinhole(camera)
 
 
 @dataclass
@@ -211,7 +222,11 @@ class _TriangleLists:
 
 
 class PreparedScene:
-    def __init__(self, scene: Scene):
+    """`reuse`: a PreparedScene made before with `reusable` (the rendered viewport, whose
+    scene changes edit by edit): its Embree scenes are kept when the triangles are the same
+    bytes (a material, light colour or world edit), so only the tables are made anew."""
+
+    def __init__(self, scene: Scene, reuse: "PreparedScene" = None, reusable: bool = False):
         t_start = time.perf_counter()
         scene.validate()
         self.scene = scene
@@ -256,7 +271,12 @@ class PreparedScene:
         self._material_tables(materials)
         self.geometry = surfaces.geometry(self)
         lo, hi = self._bounds(tri, analytic, scene.camera)
-        self._emitters_camera_accel(scene, tri, bad, analytic, shape_visible, lo, hi, t_start)
+        # the digest of the triangles, by which a later PreparedScene knows it may keep Embree's
+        self.tri_digest = hashlib.blake2b(tri.tobytes(), digest_size=16).digest() + \
+            np.int64(self.n_blockers).tobytes() if reusable or reuse is not None else None
+        self.accel_reused = reuse is not None and reuse.tri_digest is not None and reuse.tri_digest == self.tri_digest
+        self._emitters_camera_accel(scene, tri, bad, analytic, shape_visible, lo, hi, t_start,
+                                    reuse.accel if self.accel_reused else None)
 
     def _triangle_tables(self, tri, norms, has_n):
         """Per-triangle geometry, column-major as the batches gathered from it (geometry.py);
@@ -325,8 +345,8 @@ class PreparedScene:
         self.extent = float(np.linalg.norm(hi - lo))
         return lo, hi
 
-    def _emitters_camera_accel(self, scene, tri, bad, analytic, shape_visible, lo, hi, t_start):
-        """Emitters, camera and Embree."""
+    def _emitters_camera_accel(self, scene, tri, bad, analytic, shape_visible, lo, hi, t_start, accel=None):
+        """Emitters, camera and Embree (`accel`: the Embree scenes of the same triangles, kept)."""
         emissive = np.nonzero((self.mat_emission[self.tri_mat].max(1) > 0) & ~bad)[0] if len(tri) else np.zeros(0, np.int64)
         # the light shape (rectangle, disk) of each triangle, -1 for geometry (the light tree)
         shape = np.concatenate([np.full(self.n_blockers, -1)] + [np.full(len(v), k) for k, v in enumerate(shape_visible)])
@@ -346,15 +366,24 @@ class PreparedScene:
         if self.emitters.empty:
             self.warnings.append("scene has no light: no emitter with positive power, the image is black")
 
-        if isinstance(scene.camera, ThinLensCamera):
-            self.camera = ThinLens(scene.camera)
-        elif isinstance(scene.camera, OrthographicCamera):
-            self.camera = Orthographic(scene.camera)
-        else:
-            self.camera = Pinhole(scene.camera)
-        self.accel = Accel(tri, self.n_blockers)
+        self.camera = sensor(scene.camera)
+        self.accel = accel if accel is not None else Accel(tri, self.n_blockers)
         # what a worker process pays to hold this scene (render.py weighs it against the render)
         self.build_seconds = time.perf_counter() - t_start
+
+    def with_camera(self, camera) -> "PreparedScene | None":
+        """This scene seen through another camera (a moved viewport): the tables and Embree
+        are shared. None when the camera lies outside the box the scene was prepared for
+        (the lights at infinity start their paths around that box): prepare it again."""
+        camera.validate()
+        pos = np.asarray(camera.position, np.float64)
+        lo, hi = self.bounds
+        if np.any(pos < lo) or np.any(pos > hi):
+            return None
+        out = copy.copy(self)
+        out.scene = replace(self.scene, camera=camera)
+        out.camera = sensor(camera)
+        return out
 
     # ------------------------------------------------------------------ surface lookup
     def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> Surface:

@@ -148,3 +148,30 @@ def test_threads_0_means_every_core(monkeypatch):
     assert render_mod.worker_count(0) == (16, 16)
     assert render_mod.worker_count(3) == (3, 16)
     assert render_mod.worker_count(40) == (16, 16)
+
+
+def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_another_camera():
+    """PreparedScene(reuse=...) keeps the Embree scenes when the triangles are the same
+    (a material edit) and builds new ones when they moved; with_camera renders the image a
+    scene prepared for that camera renders, and refuses a camera outside the scene's box."""
+    from dataclasses import replace
+    from core.prepared import PreparedScene
+    scene = cornell_box(24, 24)
+    first = PreparedScene(scene, reusable=True)
+    recoloured = replace(scene, materials=[replace(m, bsdf=Diffuse((0.2, 0.3, 0.4))) if i == 0 else m
+                                           for i, m in enumerate(scene.materials)])
+    kept = PreparedScene(recoloured, reuse=first, reusable=True)
+    assert kept.accel_reused and kept.accel is first.accel
+    moved = replace(scene, meshes=[replace(scene.meshes[0], positions=np.asarray(scene.meshes[0].positions) + 0.01)]
+                    + list(scene.meshes[1:]))
+    rebuilt = PreparedScene(moved, reuse=kept, reusable=True)
+    assert not rebuilt.accel_reused and rebuilt.accel is not first.accel
+    assert not PreparedScene(scene).accel_reused
+
+    cam = replace(scene.camera, position=np.asarray(scene.camera.position) * 0.9)
+    settings = dict(integrator="bpt", seed=3, spp=2, max_length=4, batch_size=100)
+    seen = render(first.with_camera(cam), RenderSettings(**settings)).image
+    fresh = render(PreparedScene(replace(scene, camera=cam)), RenderSettings(**settings)).image
+    assert np.array_equal(seen, fresh)
+    outside = replace(scene.camera, position=np.asarray(first.bounds[1]) + 1.0)
+    assert first.with_camera(outside) is None

@@ -43,14 +43,31 @@ def _render_warnings(scene, warn):
         warn("render: stereoscopy / multi-view is not supported; only the first view is rendered")
 
 
+def _camera(depsgraph, camera, resolution, view, warnings):
+    """(evaluated camera object or None, Film, core camera) of the render or the view."""
+    SceneError = core_import("scene", "SceneError")
+    scene = depsgraph.scene
+    if view is not None:
+        return None, Film(int(view.width), int(view.height), None), view
+    cam_obj = camera or scene.camera
+    if cam_obj is None:
+        raise SceneError(f"scene '{scene.name}' has no camera: add one and set it as the scene camera")
+    cam_eval = cam_obj.evaluated_get(depsgraph) if hasattr(cam_obj, "evaluated_get") else cam_obj
+    film = film_from_render(scene.render, resolution)
+    return cam_eval, film, export_camera(cam_eval, scene.render, film, warnings)
+
+
 def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Callable[[], bool]] = None,
-                 warn: Optional[Callable[[str], None]] = None) -> ExportResult:
+                 warn: Optional[Callable[[str], None]] = None, view=None, store=None) -> ExportResult:
     """Export the evaluated scene of `depsgraph`.
 
     camera: camera object to render from (default: the scene camera; the engine passes its
     camera_override). resolution: (width, height) of the full frame (default: from the
     render settings with the percentage). cancel: polled once per object and between the
-    steps of reading a mesh; when it returns True, ExportCancelled is raised. warn: also called with each warning as it arises."""
+    steps of reading a mesh; when it returns True, ExportCancelled is raised. warn: also called with each warning as it arises.
+    view: a core camera to render from instead (the rendered viewport's view; camera and
+    resolution are then unused). store: a meshes.MeshStore keeping the geometry read from
+    one export to the next (stats["meshes_read"] counts what this one read)."""
     Scene, SceneError = core_import("scene", "Scene", "SceneError")
 
     t0 = time.perf_counter()
@@ -61,12 +78,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
 
     warnings = Warnings(warn)
     scene = depsgraph.scene
-    cam_obj = camera or scene.camera
-    if cam_obj is None:
-        raise SceneError(f"scene '{scene.name}' has no camera: add one and set it as the scene camera")
-    cam_eval = cam_obj.evaluated_get(depsgraph) if hasattr(cam_obj, "evaluated_get") else cam_obj
-    film = film_from_render(scene.render, resolution)
-    sensor = export_camera(cam_eval, scene.render, film, warnings)
+    cam_eval, film, sensor = _camera(depsgraph, camera, resolution, view, warnings)
     _render_warnings(scene, warnings)
     view_layer = getattr(depsgraph, "view_layer", None)
     render_settings(scene, view_layer, warnings)
@@ -74,7 +86,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         collection_settings(view_layer.layer_collection, warnings)
 
     materials = MaterialTable(warnings)
-    geometry = GeometryCache(materials, warnings, check)
+    geometry = GeometryCache(materials, warnings, check, store)
     meshes, lights = [], []
     # Curves, text, surfaces and metaballs: recent Blenders also present their evaluated
     # geometry as a separate MESH instance (whose `original` is the curve object), older
@@ -107,12 +119,13 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
             geometry.add_instance(obj, inst.matrix_world, meshes)
     meshes += [m for ptr, m in converted if ptr not in presented]
     lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)))
-    camera_clip(cam_eval, meshes, warnings)
+    if cam_eval is not None:
+        camera_clip(cam_eval, meshes, warnings)
     warnings.flush()
     if not meshes and not lights:
         raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
     out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor)
     stats = {"export_seconds": time.perf_counter() - t0, "instances": n_seen, "mesh_instances": len(meshes),
              "triangles": sum(len(m.indices) for m in meshes), "lights": len(lights),
-             "materials": len(materials.materials)}
+             "materials": len(materials.materials), "meshes_read": list(geometry.read)}
     return ExportResult(out, film, list(warnings), stats)

@@ -231,14 +231,43 @@ def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m:
     return MeshArrays(pos, idx, nrm.reshape(-1, 3), slot, uvs, vcol)
 
 
-class GeometryCache:
-    """Reads each evaluated geometry once and makes a core Mesh per instance of it."""
+class MeshStore:
+    """The arrays read from each geometry, kept from one export to the next (the rendered
+    viewport): an export reads only the geometries that are not in it. `forget(name)`
+    drops what the object of that name had read (its mesh was edited)."""
 
-    def __init__(self, materials, warn, check=lambda: None):
+    def __init__(self):
+        self._arrays = {}        # (geometry key, UV map, colour attribute) -> (MeshArrays or None,)
+        self._users = {}         # object name -> the keys it read
+
+    def get(self, key):
+        """(MeshArrays or None,) as read before, or None when not read."""
+        return self._arrays.get(key)
+
+    def put(self, name, key, arrays) -> None:
+        self._arrays[key] = arrays
+        self._users.setdefault(name, set()).add(key)
+
+    def forget(self, name) -> None:
+        for key in self._users.pop(name, ()):
+            self._arrays.pop(key, None)
+
+    def clear(self) -> None:
+        self._arrays.clear()
+        self._users.clear()
+
+
+class GeometryCache:
+    """Reads each evaluated geometry once and makes a core Mesh per instance of it
+    (`store`: a MeshStore that outlives the export)."""
+
+    def __init__(self, materials, warn, check=lambda: None, store: MeshStore = None):
         self.materials = materials
         self.warn = warn
         self.check = check      # raises to stop the export, also inside a large mesh
         self._arrays = {}
+        self.store = store
+        self.read = []          # the objects whose geometry this export read
 
     def _key(self, obj):
         data = obj.data
@@ -262,20 +291,28 @@ class GeometryCache:
         return uv, col
 
     def _read(self, obj):
-        where = f"object '{obj.name}'"
         if obj.type == "MESH":
-            mat_ids = self._material_ids(obj, obj.data)
-            uv, col = self._needs(obj, mat_ids)
-            return mesh_arrays(obj.data, uv, col, where, self.warn, self.check), mat_ids
+            return self._arrays_of(obj, obj.data)
         mesh = obj.to_mesh()
         try:
             if mesh is None:
                 return None, None
-            mat_ids = self._material_ids(obj, mesh)
-            uv, col = self._needs(obj, mat_ids)
-            return mesh_arrays(mesh, uv, col, where, self.warn, self.check), mat_ids
+            return self._arrays_of(obj, mesh)
         finally:
             obj.to_mesh_clear()
+
+    def _arrays_of(self, obj, mesh):
+        mat_ids = self._material_ids(obj, mesh)
+        uv, col = self._needs(obj, mat_ids)
+        key = (self._key(obj), uv, col)
+        kept = self.store.get(key) if self.store is not None else None
+        if kept is not None:
+            return kept[0], mat_ids
+        arrays = mesh_arrays(mesh, uv, col, f"object '{obj.name}'", self.warn, self.check)
+        self.read.append(obj.name)
+        if self.store is not None:
+            self.store.put(obj.name, key, (arrays,))
+        return arrays, mat_ids
 
     def _material_ids(self, obj, mesh):
         slots = [s.material for s in obj.material_slots]

@@ -19,7 +19,7 @@ import pytest
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_warnings.py", "test_cycles_agreement.py",
-          "test_principled_furnace.py"]
+          "test_principled_furnace.py", "test_viewport.py"]
 
 
 def _blender_python(blender):

@@ -19,7 +19,7 @@ import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_cycles_agreement.py"]
+SUITES = ["test_register.py", "test_export.py", "test_render.py", "test_cycles_agreement.py", "test_viewport.py"]
 VERSIONS = ["4.2.23", "4.5.17"]
 SHARED = ["numpy", "numba", "llvmlite", "embreex", "OpenImageIO", "pytest", "scipy"]
 

@@ -204,5 +204,6 @@ def test_panels_draw_real_properties(scene):
                 cls.draw_header(panel, ctx)
             cls.draw(panel, ctx)
     for name in ("integrator", "samples", "max_length", "mis", "technique_max_length", "threads", "energy", "size",
-                 "visible_camera", "pixel_filter_type", "sampling_pattern"):
+                 "visible_camera", "pixel_filter_type", "sampling_pattern", "viewport_integrator", "viewport_samples",
+                 "viewport_mis", "viewport_show", "viewport_pause", "preview_samples", "preview_pixel_size"):
         assert name in seen, name

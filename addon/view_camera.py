@@ -1,0 +1,76 @@
+"""The core camera of a 3D view: what the rendered viewport renders from.
+
+A 3D view is described by two matrices (RegionView3D): view_matrix takes world space to
+the view's (x right, y up, looking down -z), window_matrix is the projection. Reading the
+camera off the matrices serves every kind of view alike: a free perspective or
+orthographic view, and the camera view, whose window matrix already holds the camera's
+lens, sensor fit and shift and the view's zoom and pan within the region.
+
+Perspective (an off-axis frustum): at unit distance the region spans 2/P[0][0] by
+2/P[1][1] and its centre sits at (P[0][2]/P[0][0], P[1][2]/P[1][1]); the core's pinhole
+has the field of view along its larger axis and the shift in units of that extent (as
+Blender's lens shift), so shift = centre / extent. Orthographic: the extent is 2/P[0][0],
+the centre -P[0][3]/P[0][0]; the core starts the rays on the plane through the camera's
+position, which is moved back to the view's near clipping plane, (P[2][3] + 1) / P[2][2].
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._core import core_import
+
+
+def view_camera(view_matrix, window_matrix, width: int, height: int, name: str = "viewport", crop=None):
+    """PinholeCamera or OrthographicCamera rendering a width x height view (`crop`: the
+    render region within it, (x0, y0, x1, y1) from the top left, end exclusive)."""
+    PinholeCamera, OrthographicCamera, SceneError = core_import(
+        "scene", "PinholeCamera", "OrthographicCamera", "SceneError")
+    v = np.array(view_matrix, np.float64).reshape(4, 4)
+    p = np.array(window_matrix, np.float64).reshape(4, 4)
+    if not (np.all(np.isfinite(v)) and np.all(np.isfinite(p))) or abs(np.linalg.det(v[:3, :3])) < 1e-300:
+        raise SceneError(f"{name}: the view has no valid orientation")
+    to_world = np.linalg.inv(v)
+    right, up, back = (to_world[:3, i] / np.linalg.norm(to_world[:3, i]) for i in range(3))
+    pos = to_world[:3, 3]
+    wide = width >= height
+    common = dict(up=up, width=int(width), height=int(height), fov_axis="x" if wide else "y", name=name,
+                  crop=None if crop is None else tuple(int(c) for c in crop))
+    if p[3, 3] == 0.0:                        # perspective: w = -z
+        half_x, half_y = 1.0 / p[0, 0], 1.0 / p[1, 1]
+        centre_x, centre_y = p[0, 2] * half_x, p[1, 2] * half_y
+        half = half_x if wide else half_y
+        return PinholeCamera(position=pos, look_at=pos - back, fov=2.0 * math.atan(half),
+                             shift=(centre_x / (2 * half), centre_y / (2 * half)), **common)
+    half_x, half_y = 1.0 / p[0, 0], 1.0 / p[1, 1]
+    centre_x, centre_y = -p[0, 3] * half_x, -p[1, 3] * half_y
+    half = half_x if wide else half_y
+    near = (p[2, 3] + 1.0) / p[2, 2]          # along the view axis (negative: behind the view point)
+    start = pos - back * near
+    return OrthographicCamera(position=start, look_at=start - back, ortho_scale=2.0 * half,
+                              shift=(centre_x / (2 * half), centre_y / (2 * half)), **common)
+
+
+def region_camera(region_data, width: int, height: int, crop=None):
+    """view_camera of a RegionView3D (context.region_data) for a width x height image."""
+    return view_camera(region_data.view_matrix, region_data.window_matrix, width, height, crop=crop)
+
+
+def project(view_matrix, window_matrix, points) -> np.ndarray:
+    """Where world points land in the view, as fractions of it (x right, y up, 0..1)."""
+    m = np.array(window_matrix, np.float64).reshape(4, 4) @ np.array(view_matrix, np.float64).reshape(4, 4)
+    p = np.c_[np.asarray(points, np.float64), np.ones(len(points))] @ m.T
+    return 0.5 * (p[:, :2] / p[:, 3:4] + 1.0)
+
+
+def render_region(fractions, width: int, height: int):
+    """The crop (x0, y0, x1, y1), top-left origin, of a render region given as fractions
+    (min_x, min_y, max_x, max_y) of the view, y up; None when it is the whole view or empty."""
+    x0, y0, x1, y1 = fractions
+    # truncated as Blender's border pixels (export.camera.film_from_render), past rounding error
+    px0, px1 = (int(min(max(v, 0.0), 1.0) * width + 1e-3) for v in (x0, x1))
+    py0, py1 = (int(min(max(v, 0.0), 1.0) * height + 1e-3) for v in (y0, y1))
+    if px1 <= px0 or py1 <= py0 or (px0, py0, px1, py1) == (0, 0, width, height):
+        return None
+    return px0, height - py1, px1, height - py0
