@@ -34,7 +34,9 @@ class Display:
         x0, y0, x1, y1 = frame.window            # the render region, when the view has one
         gpu.state.blend_set("ALPHA_PREMULT")
         engine.bind_display_space_shader(scene)
-        draw_texture_2d(texture, (x0 * region.width, y0 * region.height),
-                        (x1 - x0) * region.width, (y1 - y0) * region.height)
-        engine.unbind_display_space_shader()
-        gpu.state.blend_set("NONE")
+        try:
+            draw_texture_2d(texture, (x0 * region.width, y0 * region.height),
+                            (x1 - x0) * region.width, (y1 - y0) * region.height)
+        finally:                                  # Blender's own drawing goes on after this
+            engine.unbind_display_space_shader()
+            gpu.state.blend_set("NONE")

@@ -386,6 +386,7 @@ def preview_settings(scene):
     from .viewport import view_settings
     settings = view_settings(scene)
     settings.spp = int(scene.duality.preview_samples)
+    settings.parallel = "threads"
     settings.batch_size = 1 << 15                # small previews: several batches, each cancellable
     return settings
 

@@ -13,6 +13,7 @@ one technique (s, t), weighted or unweighted, or the map of the technique that c
 most light in each pixel (CARRIER_COLORS, by path length and s)."""
 from __future__ import annotations
 
+import math
 import threading
 import time
 import traceback
@@ -44,7 +45,7 @@ class Frame:
     rgba: np.ndarray                  # (h, w, 4) float32, bottom row first (as OpenGL's textures)
     spp: float                        # samples per pixel in it
     level: int                        # resolution divider of this frame (1: the view's own)
-    version: int                      # counts frames from the start of the loop
+    version: int                      # counts the frames of its job
     note: str = ""                    # a line for the viewport's header (the technique shown)
     window: tuple = (0.0, 0.0, 1.0, 1.0)  # where it lies in the view (progressive.window)
 
@@ -83,9 +84,11 @@ def scaled_camera(camera, divider: int):
         return camera
     w, h = max(1, camera.width // divider), max(1, camera.height // divider)
     crop = camera.crop
-    if crop is not None:
+    if crop is not None:                    # the coarse pixels covering the region
         x0, y0, x1, y1 = crop
-        crop = (min(x0 // divider, w - 1), min(y0 // divider, h - 1), min(-(-x1 // divider), w), min(-(-y1 // divider), h))
+        sx, sy = w / camera.width, h / camera.height
+        crop = (min(int(x0 * sx), w - 1), min(int(y0 * sy), h - 1),
+                min(math.ceil(x1 * sx), w), min(math.ceil(y1 * sy), h))
     return replace(camera, width=w, height=h, crop=crop)
 
 
@@ -114,7 +117,8 @@ def carrier_map(techniques: dict, spp: float) -> np.ndarray:
     keys = sorted(techniques)
     if not keys:
         return None
-    lum = np.stack([techniques[st] @ np.array([0.2126, 0.7152, 0.0722], np.float32) for st in keys])
+    luminance = core_import("geometry", "luminance")
+    lum = np.stack([luminance(np.asarray(techniques[st], np.float32)) for st in keys])
     best = np.argmax(lum, axis=0)
     colors = np.stack([carrier_color(*st) for st in keys])
     out = colors[best]
@@ -153,6 +157,7 @@ class Progressive:
             self._generation += 1
             self.restarts += 1
             self.error = None
+            self._idle = False          # until the loop has rendered this job
             self._cond.notify_all()
 
     def pause(self, paused: bool) -> None:
@@ -210,9 +215,12 @@ class Progressive:
             try:
                 self._render(job, cancel, generation)
             except Exception as exc:          # noqa: BLE001 - shown in the header, the loop goes on
-                if not cancel():
+                with self._cond:
+                    current = not cancel()
+                    if current:
+                        self.error = f"{type(exc).__name__}: {exc}"
+                if current:
                     traceback.print_exc()
-                    self.error = f"{type(exc).__name__}: {exc}"
                     self._redraw_or_stop()
             done_generation = generation
 
@@ -232,18 +240,15 @@ class Progressive:
             return self._stopped
         return cancel
 
-    def _alive_view(self) -> bool:
+    def _alive_view(self, redraw: bool = False) -> bool:
+        """Whether the view still exists (tagging it for a redraw with `redraw`)."""
         try:
-            return self._redraw is not None and self._redraw(False)
+            return self._redraw(redraw)
         except ReferenceError:
             return False
 
     def _redraw_or_stop(self) -> None:
-        try:
-            alive = self._redraw(True)
-        except ReferenceError:
-            alive = False
-        if not alive:
+        if not self._alive_view(True):
             self._stopped = True
 
     def _prepare(self, scene) -> None:
@@ -290,8 +295,11 @@ class Progressive:
                     sums = _Sums(np.zeros_like(out.image), np.zeros(out.image.shape[:2], np.float32))
                 sums.add(out, spp_per_pass, images)
                 version += 1
-                self.frame = Frame(_rgba(job, sums, settings.alpha), sums.spp, divider, version, _note(job),
-                                   window(camera))
+                frame = Frame(_rgba(job, sums, settings.alpha), sums.spp, divider, version, _note(job), window(camera))
+                with self._cond:
+                    if self._generation != generation:     # a new job came meanwhile: not its frame
+                        return
+                    self.frame = frame
                 self._redraw_or_stop()
                 self._hold(generation)
                 seed += 1

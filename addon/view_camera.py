@@ -65,12 +65,8 @@ def project(view_matrix, window_matrix, points) -> np.ndarray:
 
 
 def render_region(fractions, width: int, height: int):
-    """The crop (x0, y0, x1, y1), top-left origin, of a render region given as fractions
-    (min_x, min_y, max_x, max_y) of the view, y up; None when it is the whole view or empty."""
-    x0, y0, x1, y1 = fractions
-    # truncated as Blender's border pixels (export.camera.film_from_render), past rounding error
-    px0, px1 = (int(min(max(v, 0.0), 1.0) * width + 1e-3) for v in (x0, x1))
-    py0, py1 = (int(min(max(v, 0.0), 1.0) * height + 1e-3) for v in (y0, y1))
-    if px1 <= px0 or py1 <= py0 or (px0, py0, px1, py1) == (0, 0, width, height):
-        return None
-    return px0, height - py1, px1, height - py0
+    """The crop of a view's render region, as export.camera.border_crop makes it of the
+    scene's Render Region; the fractions here come from projected points, so they are
+    taken past their rounding error (1e-3 pixel) before Blender's truncation."""
+    from .export.camera import border_crop
+    return border_crop(fractions, width, height, slack=1e-3)

@@ -7,9 +7,10 @@ it read (export.meshes.MeshStore) and Embree's scenes (core.prepared.PreparedSce
 
   * nothing: the camera object (the view's matrices carry it; view_draw follows them) and
     updates that change no data (a selection);
-  * the render settings only (scene.duality, Film > Transparent; a scene update, which
-    also comes with a selection): the render restarts when they changed, nothing is read
-    (view_draw compares them too: a property set from a script tags no update);
+  * the render settings only (scene.duality; a scene update, which also comes with a
+    selection): the render restarts when they changed, nothing is read (view_draw
+    compares them too: a property set from a script tags no update); a scene update that
+    changed what is exported (the visible objects, the world, Film > Transparent) exports;
   * the scene: a moved object, a material, light, world, image or node tree edit, an
     object added, removed or hidden; the scene is exported again from the kept geometry,
     and Embree is rebuilt only when the triangles changed (a moved mesh; not a material);
@@ -33,10 +34,6 @@ class Changes:
     geometry: list = field(default_factory=list)   # objects (names) whose geometry to read again
     meshes: list = field(default_factory=list)     # geometry data-blocks (names) edited: their objects too
     settings: bool = False                         # the scene data-block: compare the render settings
-
-    @property
-    def any(self) -> bool:
-        return self.export or self.settings
 
 
 # ID.id_type (Blender 4.x) from the RNA class of a data-block (3.4 has no id_type)
@@ -77,8 +74,8 @@ def sort_updates(updates) -> Changes:
             if u.is_updated_geometry:
                 out.geometry.append(data.name)
                 out.export = True
-            if u.is_updated_transform or u.is_updated_shading:
-                out.export = True
+            # no flag at all: its visibility (hide_viewport) changed; a selection tags the scene only
+            out.export = True
             continue
         if kind in GEOMETRY_DATA:
             if u.is_updated_geometry:         # not a material of the mesh (is_updated_shading)

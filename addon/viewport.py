@@ -11,6 +11,7 @@ add-on is disabled (stop_all)."""
 from __future__ import annotations
 
 import atexit
+import traceback
 import weakref
 
 import numpy as np
@@ -74,7 +75,8 @@ def view_border(context, scene):
 def view_settings(scene):
     """The core RenderSettings of the viewport's passes: the scene's, with the viewport's
     integrator, MIS heuristic and path length."""
-    RenderSettings = core_settings()
+    from ._core import core_import
+    RenderSettings = core_import("render", "RenderSettings")
     props = scene.duality
     values = settings_dict(props)
     values.update(integrator=props.viewport_integrator.lower(), max_length=int(props.viewport_max_length),
@@ -84,9 +86,13 @@ def view_settings(scene):
     return settings
 
 
-def core_settings():
-    from ._core import core_import
-    return core_import("render", "RenderSettings")
+def export_key(depsgraph) -> tuple:
+    """What of a scene update changes the export though it names no object or data-block:
+    the objects shown (hidden ones leave the depsgraph), the world, Film > Transparent."""
+    scene = depsgraph.scene
+    world = scene.world.as_pointer() if scene.world is not None else 0
+    shown = tuple(sorted(obj.name for obj in depsgraph.objects))
+    return shown, world, bool(getattr(scene.render, "film_transparent", False))
 
 
 def settings_key(scene) -> tuple:
@@ -117,10 +123,18 @@ def _redraw_of(engine):
 def view_update(engine, context, depsgraph) -> None:
     """The engine's view_update: start the session or pass it the update. A scene that
     cannot be rendered is said in the view's header, never raised into Blender's redraw."""
+    from .engine import dependency_problem
+    problem = dependency_problem()
+    if problem is not None:
+        engine.update_stats("", f"Duality cannot render: {problem}")
+        return
     session = getattr(engine, "_view_session", None)
     try:
         if session is None:
             session = engine._view_session = ViewSession(_redraw_of(engine))
+            # Blender invalidates the engine before it drops it, so __del__ cannot reach the
+            # session: the loop ends when the engine's Python object goes, paused or not
+            weakref.finalize(engine, session.loop.stop)
         session.error = None
         session.update(depsgraph, context)
     except Exception as exc:      # noqa: BLE001 - the header says it; the view goes on
@@ -137,20 +151,23 @@ def view_draw(engine, context, depsgraph) -> None:
         return
     scene = depsgraph.scene
     try:
-        session.draw_view(context, scene)
+        session.draw_view(context, depsgraph)
     except Exception as exc:      # noqa: BLE001
         session.error = _message(exc)
-    if getattr(engine, "_display", None) is None:
-        engine._display = Display()
-    loop = session.loop
-    engine._display.draw(engine, context, scene, loop.frame)
-    engine.update_stats("", session.header(scene))
+    try:
+        if getattr(engine, "_display", None) is None:
+            engine._display = Display()
+        engine._display.draw(engine, context, scene, session.loop.frame)
+        engine.update_stats("", session.header(scene))
+    except Exception as exc:      # noqa: BLE001 - a redraw must never raise into Blender
+        traceback.print_exc()
+        engine.update_stats("", f"Duality: {_message(exc)}")
 
 
 def _message(exc) -> str:
-    from ._core import core_import
-    SceneError = core_import("scene", "SceneError")
-    return str(exc) if isinstance(exc, SceneError) else f"internal error {type(exc).__name__}: {exc}"
+    if type(exc).__name__ == "SceneError":
+        return str(exc)
+    return f"internal error {type(exc).__name__}: {exc}"
 
 
 class ViewSession:
@@ -165,6 +182,7 @@ class ViewSession:
         self.camera = None            # the view's core camera (full resolution)
         self.view_key = None
         self.settings_key = None
+        self.export_key = None
         self.exports = []             # meshes_read of each export (tests: what was read again)
         self.loop = progressive.Progressive(redraw)
         self.warnings = []
@@ -187,8 +205,11 @@ class ViewSession:
         spp = f"Sample {frame.spp:.0f}/{total}" if frame.level == 1 and total else (
             f"Sample {frame.spp:.0f}" if frame.level == 1 else f"Resolution 1/{frame.level}")
         parts = [label, spp] + ([frame.note] if frame.note else [])
-        if self.warnings:
-            parts.append(f"{len(self.warnings)} warning{'s' * (len(self.warnings) > 1)} (console)")
+        warnings = self.warnings + [w for w in loop.warnings if w not in self.warnings]
+        if len(warnings) == 1 and loop.warnings:
+            parts.append(warnings[0])                  # e.g. "scene has no light ..."
+        elif warnings:
+            parts.append(f"{len(warnings)} warnings (console)")
         return " | ".join(parts)
 
     # ------------------------------------------------------------------ from Blender
@@ -207,18 +228,22 @@ class ViewSession:
             changes = sort_updates(depsgraph.updates)
             for name in changes.geometry + self._users(depsgraph, changes.meshes):
                 self.store.forget(name)
-            if changes.export:
+            if changes.export or changes.settings and export_key(depsgraph) != self.export_key:
                 self._export(depsgraph)
             elif not (changes.settings and settings_key(scene) != self.settings_key):
                 return
         self._restart(context, scene)
 
-    def draw_view(self, context, scene) -> None:
+    def draw_view(self, context, depsgraph) -> None:
         """view_draw: a moved view restarts the render from its new camera, changed settings
-        with them (nothing is exported)."""
+        with them (nothing is exported; a changed Film > Transparent, set from a script
+        without an update, is)."""
+        scene = depsgraph.scene
         camera, key = self._camera(context, scene)
         if key != self.view_key or settings_key(scene) != self.settings_key:
             self.camera = camera
+            if self.exported is None or export_key(depsgraph) != self.export_key:
+                self._export(depsgraph)
             self._restart(context, scene)
 
     def stop(self, wait: float = 0.0) -> None:
@@ -245,13 +270,16 @@ class ViewSession:
         from .export import export_scene
         if self.camera is None:
             raise RuntimeError("the viewport has no view to render from")
+        self.exported = None          # until this export succeeds: the next update exports again
         exported = export_scene(depsgraph, view=self.camera, store=self.store, warn=None)
         new = [w for w in exported.warnings if w not in self.warnings]
         for w in new:
             self.warn(w)
         self.warnings = list(exported.warnings)
         self.exported = exported
+        self.export_key = export_key(depsgraph)
         self.exports.append(list(exported.stats.get("meshes_read", [])))
+        del self.exports[:-100]
 
     def _restart(self, context, scene) -> None:
         if self.exported is None or self.camera is None:

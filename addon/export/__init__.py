@@ -118,6 +118,8 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         else:
             geometry.add_instance(obj, inst.matrix_world, meshes)
     meshes += [m for ptr, m in converted if ptr not in presented]
+    if store is not None:
+        store.keep_only(geometry.users)
     lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)))
     if cam_eval is not None:
         camera_clip(cam_eval, meshes, warnings)

@@ -46,13 +46,20 @@ def film_from_render(render, resolution=None) -> Film:
     w, h = (max(int(v), 1) for v in resolution)
     crop = None
     if render.use_border:
-        x0, x1 = int(render.border_min_x * w), int(render.border_max_x * w)
-        ymin, ymax = int(render.border_min_y * h), int(render.border_max_y * h)
-        x0, x1 = max(0, min(x0, w)), max(0, min(x1, w))
-        ymin, ymax = max(0, min(ymin, h)), max(0, min(ymax, h))
-        if (x0, ymin, x1, ymax) != (0, 0, w, h) and x1 > x0 and ymax > ymin:
-            crop = (x0, h - ymax, x1, h - ymin)
+        crop = border_crop((render.border_min_x, render.border_min_y, render.border_max_x, render.border_max_y), w, h)
     return Film(w, h, crop)
+
+
+def border_crop(fractions, w: int, h: int, slack: float = 0.0):
+    """The crop (x0, y0, x1, y1), top-left origin, end exclusive, of a border given as
+    fractions (min_x, min_y, max_x, max_y) of a w x h frame, y up: Blender's pixel bounds
+    (truncated, `slack` pixels added first); None for the whole frame or an empty border."""
+    x0, y0, x1, y1 = fractions
+    px0, px1 = (max(0, min(int(float(v) * w + slack), w)) for v in (x0, x1))
+    ymin, ymax = (max(0, min(int(float(v) * h + slack), h)) for v in (y0, y1))
+    if (px0, ymin, px1, ymax) == (0, 0, w, h) or px1 <= px0 or ymax <= ymin:
+        return None
+    return px0, h - ymax, px1, h - ymin
 
 
 def fov_and_shift(cam, render, width, height):

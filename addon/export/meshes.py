@@ -240,9 +240,12 @@ class MeshStore:
         self._arrays = {}        # (geometry key, UV map, colour attribute) -> (MeshArrays or None,)
         self._users = {}         # object name -> the keys it read
 
-    def get(self, key):
-        """(MeshArrays or None,) as read before, or None when not read."""
-        return self._arrays.get(key)
+    def get(self, name, key):
+        """(MeshArrays or None,) as read before (object `name` now uses it too), or None."""
+        kept = self._arrays.get(key)
+        if kept is not None:
+            self._users.setdefault(name, set()).add(key)
+        return kept
 
     def put(self, name, key, arrays) -> None:
         self._arrays[key] = arrays
@@ -252,9 +255,12 @@ class MeshStore:
         for key in self._users.pop(name, ()):
             self._arrays.pop(key, None)
 
-    def clear(self) -> None:
-        self._arrays.clear()
-        self._users.clear()
+    def keep_only(self, names) -> None:
+        """Drop what no object of `names` (the last export's) uses: deleted objects and
+        replaced material slots, whose keys (addresses) a new mesh could take."""
+        self._users = {n: keys for n, keys in self._users.items() if n in names}
+        used = set().union(*self._users.values()) if self._users else set()
+        self._arrays = {k: v for k, v in self._arrays.items() if k in used}
 
 
 class GeometryCache:
@@ -268,6 +274,8 @@ class GeometryCache:
         self._arrays = {}
         self.store = store
         self.read = []          # the objects whose geometry this export read
+        self.users = set()      # the objects whose geometry this export used
+        self._store_keys = {}   # geometry key -> its MeshStore key
 
     def _key(self, obj):
         data = obj.data
@@ -302,10 +310,12 @@ class GeometryCache:
             obj.to_mesh_clear()
 
     def _arrays_of(self, obj, mesh):
+        self.users.add(obj.name)
         mat_ids = self._material_ids(obj, mesh)
         uv, col = self._needs(obj, mat_ids)
         key = (self._key(obj), uv, col)
-        kept = self.store.get(key) if self.store is not None else None
+        self._store_keys[key[0]] = key
+        kept = self.store.get(obj.name, key) if self.store is not None else None
         if kept is not None:
             return kept[0], mat_ids
         arrays = mesh_arrays(mesh, uv, col, f"object '{obj.name}'", self.warn, self.check)
@@ -351,6 +361,9 @@ class GeometryCache:
         if obj.type not in MESH_LIKE:
             return
         key = self._key(obj)
+        if key in self._arrays and self.store is not None and key in self._store_keys:
+            self.users.add(obj.name)                       # another instance of a geometry read
+            self.store.get(obj.name, self._store_keys[key])
         if key not in self._arrays:
             arrays, mat_ids = self._read(obj)
             if arrays is not None:

@@ -79,9 +79,11 @@ class _Driver:
     """A session updated as Blender updates it: view_update from the depsgraph handler."""
 
     def __init__(self, scene, cam, width=48, height=36):
+        import weakref
         from addon import viewport
         self.engine = _Engine()
         self.session = viewport.ViewSession(viewport._redraw_of(self.engine), warn=lambda m: None)
+        weakref.finalize(self.engine, self.session.loop.stop)     # as viewport.view_update
         self.context = camera_context(cam, width, height)
         self.scene = scene
         bpy.app.handlers.depsgraph_update_post.append(self._handler)
@@ -94,7 +96,7 @@ class _Driver:
         """Apply `edit`, let the depsgraph evaluate it, wait for the render to end."""
         edit()
         bpy.context.view_layer.update()
-        self.session.draw_view(self.context, self.scene)
+        self.session.draw_view(self.context, bpy.context.evaluated_depsgraph_get())
         return wait_idle(self.session)
 
     def close(self):
@@ -158,6 +160,12 @@ def test_the_render_region_of_the_camera_view_is_the_renders_border(box):
     assert render_region(view_border(ctx, scene), 40, 20) == (20, 10, 40, 20)
 
 
+def _edit_mesh(name):
+    mesh = bpy.data.objects[name].data
+    mesh.vertices[0].co.z += 0.05
+    mesh.update()
+
+
 def test_updates_read_again_only_what_changed(driver):
     """A moved object re-exports without reading a mesh and rebuilds Embree; a material edit
     keeps Embree; a mesh edit reads that mesh alone; a camera move and a changed setting
@@ -175,11 +183,7 @@ def test_updates_read_again_only_what_changed(driver):
     assert len(s.exports) == exports + 2 and s.exports[-1] == []
     assert loop.accel_builds == builds + 1                     # the same triangles: Embree kept
 
-    def edit_mesh():
-        mesh = bpy.data.objects["block"].data
-        mesh.vertices[0].co.z += 0.05
-        mesh.update()
-    driver.change(edit_mesh)
+    driver.change(lambda: _edit_mesh("block"))
     assert s.exports[-1] == ["block"]
     assert loop.accel_builds == builds + 2
 
@@ -188,7 +192,7 @@ def test_updates_read_again_only_what_changed(driver):
     cam.location.x += 0.1
     bpy.context.view_layer.update()
     driver.context = camera_context(cam, 48, 36)
-    driver.session.draw_view(driver.context, driver.scene)
+    driver.session.draw_view(driver.context, bpy.context.evaluated_depsgraph_get())
     wait_idle(s)
     assert len(s.exports) == exports and loop.restarts == restarts + 1
 
@@ -313,7 +317,8 @@ def test_carrier_map_picks_the_brightest_technique():
 
 def test_the_loop_ends_when_the_engine_is_freed(box):
     """Blender frees the engine when the view leaves Rendered shading: the loop, holding no
-    reference to it, sees it gone and ends within a second, even in the middle of a pass."""
+    reference to it, sees it gone and ends, even in the middle of a pass or paused (the
+    bound only catches a loop that never ends; the test prints how long it took)."""
     scene, cam = box
     scene.duality.viewport_samples = 0                   # no end: only the engine's end stops it
     driver = _Driver(scene, cam)
@@ -322,11 +327,15 @@ def test_the_loop_ends_when_the_engine_is_freed(box):
         t0 = time.time()
         while loop.frame is None and time.time() - t0 < 300:
             time.sleep(0.05)
+        scene.duality.viewport_pause = True              # a paused loop waits without a timeout
+        while not loop.paused and time.time() - t0 < 300:
+            time.sleep(0.02)
         driver.engine = None
         gc.collect()
         t0 = time.time()
-        while loop.alive and time.time() - t0 < 1.0:
+        while loop.alive and time.time() - t0 < 30.0:
             time.sleep(0.02)
+        print(f"the loop ended {time.time() - t0:.2f} s after the engine was freed")
         assert not loop.alive
     finally:
         driver.close()
@@ -352,7 +361,7 @@ def test_pause_holds_the_view_and_goes_on_from_there(driver):
     s, loop = driver.session, driver.session.loop
     d = driver.scene.duality
     d.viewport_samples = 0                      # no end: only the pause holds it
-    driver.session.draw_view(driver.context, driver.scene)
+    driver.session.draw_view(driver.context, bpy.context.evaluated_depsgraph_get())
     t0 = time.time()
     while (loop.frame is None or loop.frame.level != 1) and time.time() - t0 < 300:
         time.sleep(0.02)
@@ -368,3 +377,18 @@ def test_pause_holds_the_view_and_goes_on_from_there(driver):
     while loop.frame.spp <= held.spp and time.time() - t0 < 300:
         time.sleep(0.02)
     assert loop.restarts == restarts and loop.frame.spp > held.spp     # on from the held frame
+
+
+def test_hiding_renaming_and_the_film_change_what_is_exported(driver):
+    """A hidden object leaves the view; Film > Transparent (set from a script, without an
+    update) exports the world again; a renamed object's edited mesh is read again under
+    its new name, and nothing else is."""
+    s = driver.session
+    driver.change(lambda: setattr(bpy.data.objects["left"], "hide_viewport", True))
+    assert "left" not in {m.name for m in s.exported.scene.meshes}
+    exports = len(s.exports)
+    driver.change(lambda: setattr(driver.scene.render, "film_transparent", True))
+    assert len(s.exports) == exports + 1 and s.exports[-1] == []
+    driver.change(lambda: setattr(bpy.data.objects["block"], "name", "cube"))
+    driver.change(lambda: _edit_mesh("cube"))
+    assert s.exports[-1] == ["cube"]

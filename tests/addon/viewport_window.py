@@ -34,7 +34,7 @@ def view3d():
 def shot(name):
     """Screenshot the 3D view, the render paused meanwhile: Blender's screenshot operator,
     called from Python, redraws the window while another Python thread may run, which
-    Blender's Python integration does not support (it crashed here about every other run)."""
+    Blender's Python integration does not support (it can crash Blender)."""
     window, area = view3d()
     path = os.path.join(OUT, name)
     lp = loop()
