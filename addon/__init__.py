@@ -32,10 +32,10 @@ def register():
         deps = None
     if deps is not None:
         deps.ensure(user_folder=_extension_folder())
-    from . import engine, properties, ui
+    from . import engine, properties, ui, warmup
     done = []
     try:
-        for part in (properties, engine, ui):
+        for part in (properties, engine, ui, warmup):
             part.register()
             done.append(part)
     except Exception:
@@ -65,7 +65,8 @@ def unregister():
     global _registered
     if not _registered:
         return
-    from . import engine, properties, ui
+    from . import engine, properties, ui, warmup
+    warmup.unregister()
     ui.unregister()
     engine.unregister()
     properties.unregister()

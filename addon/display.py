@@ -1,9 +1,11 @@
 """Drawing the rendered viewport's frame with Blender's gpu module (Blender 3.4 to 5.x).
 
 The frame (progressive.Frame: RGBA float32, scene linear, bottom row first) becomes a
-half-float texture, drawn over the whole region through the engine's display space
-shader (bind_display_space_shader), so the scene's colour management applies as in
-Cycles. A texture is made only when a new frame arrived; a redraw in between draws the
+half-float texture, drawn over the whole region between bind_display_space_shader and
+its unbind, as Cycles draws: in Blender 3.4 to 5.x that binds the plain image shader, the
+texture is drawn in scene linear and Blender applies the scene's colour management (view
+transform, look, exposure) when it shows the viewport; the texture preset's own image
+shader is that same shader. A texture is made only when a new frame arrived; a redraw in between draws the
 one it has (a few milliseconds)."""
 from __future__ import annotations
 

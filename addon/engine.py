@@ -402,24 +402,33 @@ def render_preview(engine, depsgraph) -> None:
             return
         prepare, core_render = core_import("render", "prepare", "render")
         res = (engine.resolution_x, engine.resolution_y)
-        exported = export_scene(depsgraph, resolution=res if min(res) > 0 else None, cancel=cancel)
+        exported = export_scene(depsgraph, resolution=res if min(res) > 0 else None, cancel=cancel,
+                                allow_empty=True)
+        width, height = exported.film.size
+        if exported.stats["empty"]:              # a black world's preview: nothing there, black
+            _preview_result(engine, width, height, None)
+            return
         prep = prepare(exported.scene, cancel)
         if prep is None:
             return
-        settings = preview_settings(depsgraph.scene)
-        width, height = exported.film.size
-        result = engine.begin_result(0, 0, width, height)
-        try:
-            out = core_render(prep, settings, cancel=cancel)
-            _write(result.layers[0].passes[passes_mod.COMBINED], out.image, out.alpha)
-            if not out.cancelled:
-                PREVIEWS.update(count=PREVIEWS["count"] + 1, size=(width, height))
-        finally:
-            engine.end_result(result)
+        _preview_result(engine, width, height, core_render(prep, preview_settings(depsgraph.scene), cancel=cancel))
     except ExportCancelled:
         pass
     except Exception:               # noqa: BLE001 - a preview must never break Blender's preview job
         traceback.print_exc()
+
+
+def _preview_result(engine, width, height, out) -> None:
+    """Hand a preview's image (the core's render result; None: black) to Blender."""
+    import numpy as np
+    result = engine.begin_result(0, 0, width, height)
+    try:
+        image = out.image if out is not None else np.zeros((height, width, 3), np.float32)
+        _write(result.layers[0].passes[passes_mod.COMBINED], image, out.alpha if out is not None else None)
+        if out is None or not out.cancelled:
+            PREVIEWS.update(count=PREVIEWS["count"] + 1, size=(width, height))
+    finally:
+        engine.end_result(result)
 
 
 class DualityRenderEngine(bpy.types.RenderEngine):

@@ -45,7 +45,6 @@ class Frame:
     rgba: np.ndarray                  # (h, w, 4) float32, bottom row first (as OpenGL's textures)
     spp: float                        # samples per pixel in it
     level: int                        # resolution divider of this frame (1: the view's own)
-    version: int                      # counts the frames of its job
     note: str = ""                    # a line for the viewport's header (the technique shown)
     window: tuple = (0.0, 0.0, 1.0, 1.0)  # where it lies in the view (progressive.window)
 
@@ -277,7 +276,6 @@ class Progressive:
         settings = job.settings
         cam = job.camera
         levels = dividers(cam.width, cam.height, job.start_resolution)
-        version = 0
         for i, divider in enumerate(levels):
             last = i == len(levels) - 1
             camera = scaled_camera(cam, divider)
@@ -294,8 +292,7 @@ class Progressive:
                 if sums is None:
                     sums = _Sums(np.zeros_like(out.image), np.zeros(out.image.shape[:2], np.float32))
                 sums.add(out, spp_per_pass, images)
-                version += 1
-                frame = Frame(_rgba(job, sums, settings.alpha), sums.spp, divider, version, _note(job), window(camera))
+                frame = Frame(_rgba(job, sums, settings.alpha), sums.spp, divider, _note(job), window(camera))
                 with self._cond:
                     if self._generation != generation:     # a new job came meanwhile: not its frame
                         return

@@ -25,7 +25,14 @@ def _update_pause(self, context):
     import sys
     viewport = sys.modules.get(f"{__package__}.viewport")
     if viewport is not None:
-        viewport.pause_all(self.viewport_pause)
+        viewport.pause_scene(self.viewport_pause, self.id_data.name)
+
+
+def _update_viewport_integrator(self, context):
+    import sys
+    warmup = sys.modules.get(f"{__package__}.warmup")
+    if warmup is not None:
+        warmup.warm([self.viewport_integrator.lower()])
 
 
 def _update_passes(self, context):
@@ -93,7 +100,7 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
     # the rendered viewport and the material previews
     viewport_integrator: EnumProperty(
         name="Integrator", description="Light transport algorithm of the rendered viewport and the previews",
-        items=INTEGRATORS, default="PT")
+        items=INTEGRATORS, default="PT", update=_update_viewport_integrator)
     viewport_mis: EnumProperty(
         name="MIS", description="Multiple importance sampling heuristic of the rendered viewport (BPT)",
         items=HEURISTICS, default="BALANCE")

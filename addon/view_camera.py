@@ -9,9 +9,11 @@ lens, sensor fit and shift and the view's zoom and pan within the region.
 Perspective (an off-axis frustum): at unit distance the region spans 2/P[0][0] by
 2/P[1][1] and its centre sits at (P[0][2]/P[0][0], P[1][2]/P[1][1]); the core's pinhole
 has the field of view along its larger axis and the shift in units of that extent (as
-Blender's lens shift), so shift = centre / extent. Orthographic: the extent is 2/P[0][0],
-the centre -P[0][3]/P[0][0]; the core starts the rays on the plane through the camera's
-position, which is moved back to the view's near clipping plane, (P[2][3] + 1) / P[2][2].
+Blender's lens shift), so shift = centre / extent; the clipping planes lie at view depths
+P[2][3] / (P[2][2] - 1) and P[2][3] / (P[2][2] + 1). Orthographic: the extent is 2/P[0][0],
+the centre -P[0][3]/P[0][0], the planes at (P[2][3] + 1) / P[2][2] and (P[2][3] - 1) /
+P[2][2]; the near one may lie behind the view point (Blender's free orthographic views
+clip from -clip_end / 2), so the camera moves there and clips from 0.
 """
 from __future__ import annotations
 
@@ -41,15 +43,26 @@ def view_camera(view_matrix, window_matrix, width: int, height: int, name: str =
         half_x, half_y = 1.0 / p[0, 0], 1.0 / p[1, 1]
         centre_x, centre_y = p[0, 2] * half_x, p[1, 2] * half_y
         half = half_x if wide else half_y
+        near, far = p[2, 3] / (p[2, 2] - 1.0), p[2, 3] / (p[2, 2] + 1.0)
         return PinholeCamera(position=pos, look_at=pos - back, fov=2.0 * math.atan(half),
-                             shift=(centre_x / (2 * half), centre_y / (2 * half)), **common)
+                             shift=(centre_x / (2 * half), centre_y / (2 * half)), **common,
+                             **_clipping(near, far))
     half_x, half_y = 1.0 / p[0, 0], 1.0 / p[1, 1]
     centre_x, centre_y = -p[0, 3] * half_x, -p[1, 3] * half_y
     half = half_x if wide else half_y
-    near = (p[2, 3] + 1.0) / p[2, 2]          # along the view axis (negative: behind the view point)
+    near, far = (p[2, 3] + 1.0) / p[2, 2], (p[2, 3] - 1.0) / p[2, 2]
     start = pos - back * near
     return OrthographicCamera(position=start, look_at=start - back, ortho_scale=2.0 * half,
-                              shift=(centre_x / (2 * half), centre_y / (2 * half)), **common)
+                              shift=(centre_x / (2 * half), centre_y / (2 * half)), **common,
+                              **_clipping(0.0, far - near))
+
+
+def _clipping(near, far) -> dict:
+    """The core camera's clipping range, when the matrix gives a usable one (an infinite
+    far plane rounds to a huge or negative depth: no clip end)."""
+    near = near if np.isfinite(near) and near > 0 else 0.0
+    far = far if np.isfinite(far) and far > near else math.inf
+    return dict(clip_start=near, clip_end=far)
 
 
 def region_camera(region_data, width: int, height: int, crop=None):

@@ -34,10 +34,12 @@ def stop_all(wait: float = 0.0) -> None:
 atexit.register(stop_all, 2.0)      # before Python's own end: no render thread outlives it
 
 
-def pause_all(paused: bool) -> None:
-    """Viewport > Pause: every viewport render holds after its current pass, or goes on."""
+def pause_scene(paused: bool, scene_name: str) -> None:
+    """Viewport > Pause of scene `scene_name`: its viewport renders hold after their current
+    pass, or go on (another scene's views keep their own setting)."""
     for session in list(_SESSIONS):
-        session.loop.pause(paused)
+        if session.scene_name == scene_name:
+            session.loop.pause(paused)
 
 
 def pixel_size(context, scene) -> int:
@@ -184,6 +186,7 @@ class ViewSession:
         self.settings_key = None
         self.export_key = None
         self.exports = []             # meshes_read of each export (tests: what was read again)
+        self.scene_name = None        # the scene the view shows
         self.loop = progressive.Progressive(redraw)
         self.warnings = []
         self.error = None
@@ -217,6 +220,7 @@ class ViewSession:
         """view_update: export what changed and restart. `camera`: the view's core camera
         (else read from the context)."""
         scene = depsgraph.scene
+        self.scene_name = scene.name
         if camera is None and context is not None:
             camera = self._camera(context, scene)[0]
         if camera is not None:

@@ -32,7 +32,7 @@ from .emitters.light_tree import tree_choose
 from .emitters.select import power_pick
 from .emitters.table import POINT, SPHERE, SUN, TRI
 from .kernels import _jit, keep, mis, rivals, shadow_between, shadow_ray, spawn_step
-from .sensors.dispatch import THIN_LENS, sensor_connect, sensor_importance_at, sensor_pdf_dir_at
+from .sensors.dispatch import THIN_LENS, sensor_clip_ray, sensor_connect, sensor_importance_at, sensor_pdf_dir_at
 
 Vertex = namedtuple("Vertex", "p ng ns wprev beta color pos mat tri")
 Light0 = namedtuple("Light0", "p n L two_sided pdf_origin kind light inf tri")
@@ -176,7 +176,7 @@ camera_rival = _jit(_camera_rival, inline="always")
 
 def _splat_row(out, m, i, vr, vg, vb, w, pixel, z, y, n, c, floor):
     """Row m of a splat kernel's outputs: keep's row, the crop pixel and the shadow ray
-    from sensor point z (on no surface) to y, nudged off y's surface (normal n; floor: its
+    from z (the sensor point, or its ray's point on the near clipping plane) to y, nudged off y's surface (normal n; floor: its
     triangle's bound) to the side that faces the sensor (c: the cosine there)."""
     keep(m, i, np.float32(vr), np.float32(vg), np.float32(vb), w, out.i, out.value, out.weight)
     out.px[m] = pixel
@@ -213,7 +213,7 @@ def _splat(y, idx, st, u, mt, h, weighted, tri_bound, my, out):
             m_yp = mis(py_l * my.g_rev[k] / my.fwd_prev[k], h)
             sl = rivals(m_y, m_yp, my.delta_prev[k], my.v_prev[k], my.s_prev[k], my.has_s)
             wt = 1.0 / (1.0 + camera_rival(st, py_z, cos, d2, pdf_pos, h) + sl)
-        splat_row(out, m, i, vr, vg, vb, wt, pixel, z, (y.p[b, 0], y.p[b, 1], y.p[b, 2]),
+        splat_row(out, m, i, vr, vg, vb, wt, pixel, sensor_clip_ray(st, z, w)[0], (y.p[b, 0], y.p[b, 1], y.p[b, 2]),
                   (y.ng[b, 0], y.ng[b, 1], y.ng[b, 2]), np.float32(cg_y), tri_bound[y.tri[k]])
         m += 1
     return m
@@ -270,10 +270,10 @@ def _emitter_splat(y0, idx, u, st, et, h, weighted, tri_bound, out):
         if y0.inf[k]:
             keep(m, i, np.float32(vr), np.float32(vg), np.float32(vb), wt, out.i, out.value, out.weight)
             out.px[m] = pixel
-            shadow_from(z, w, m, out)
+            shadow_from(sensor_clip_ray(st, z, w)[0], w, m, out)
         else:
             tri = y0.tri[k]
-            splat_row(out, m, i, vr, vg, vb, wt, pixel, z, (y0.p[k, 0], y0.p[k, 1], y0.p[k, 2]),
+            splat_row(out, m, i, vr, vg, vb, wt, pixel, sensor_clip_ray(st, z, w)[0], (y0.p[k, 0], y0.p[k, 1], y0.p[k, 2]),
                       (y0.n[k, 0], y0.n[k, 1], y0.n[k, 2]), c_y, tri_bound[tri] if tri >= 0 else np.float32(0.0))
         m += 1
     return m

@@ -408,11 +408,10 @@ def _hit_triangles(prim, geom, first, tri):
 hit_triangles = _jit(_hit_triangles)
 
 
-def _facing_rays(o, d, tri, dist, normals, offsets, sel, oo, ds, far):
+def _facing_rays(o, d, tmax, normals, offsets, sel, oo, ds, far):
     """paths._may_face_light_shape and the gathers after it: the rays moving against one
     of the planes' normals from in front of it (offsets include the tolerance), compacted
-    with their origin, direction and the distance to their hit (inf on a miss: tri -1);
-    returns the count."""
+    with their origin, direction and how far they go (tmax); returns the count."""
     m = 0
     for i in range(o.shape[0]):
         for q in range(normals.shape[0]):
@@ -422,7 +421,7 @@ def _facing_rays(o, d, tri, dist, normals, offsets, sel, oo, ds, far):
                 for j in range(3):
                     oo[m, j] = o[i, j]
                     ds[m, j] = d[i, j]
-                far[m] = dist[i] if tri[i] >= 0 else np.float32(np.inf)
+                far[m] = tmax[i]
                 m += 1
                 break
     return m

@@ -201,13 +201,12 @@ class Crossing:
         self.p, self.n, self.wprev, self.d2prev, self.beta, self.pdf_fwd = p, n, wprev, d2prev, beta, pdf_fwd
 
 
-def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, prev):
+def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
     """Find the lights (shapes, spheres) camera rays o + (0, tmax) d pass through, tmax
-    the distance to their hit (tri, dist; inf on a miss), and keep a Crossing for those
-    whose emitting side faces the ray (prev: the rays' last vertex). Paths of one edge
-    skip lights hidden from the camera."""
+    the distance to their hit (inf on a miss; a clipping camera's reach on its first
+    rays), and keep a Crossing for those whose emitting side faces the ray (prev: the
+    rays' last vertex). Paths of one edge skip lights hidden from the camera."""
     em = scene.emitters
-    tmax = None
     inf = sub.inf0[idx] if depth == 1 else None
 
     def keep(sel, kind_ids, p, n, on_tri):
@@ -228,10 +227,9 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
         if normals is not None:       # few planes: the rays that may face one, by kernel
             n = len(o)
             sel, oo, ds, far = np.empty(n, np.intp), vectors(n), vectors(n), np.empty(n, np.float32)
-            m = kernels.facing_rays(o, d, tri, dist, normals, offsets, sel, oo, ds, far)
+            m = kernels.facing_rays(o, d, tmax, normals, offsets, sel, oo, ds, far)
             sel, oo, ds, far = sel[:m], oo[:m], ds[:m], far[:m]
         else:
-            tmax = np.where(tri >= 0, dist, np.float32(np.inf))
             sel = _may_face_light_shape(scene, o, d)
             oo, far, ds = rows(o, sel), tmax[sel], rows(d, sel)
         for _ in range(MAX_CROSSINGS):
@@ -247,8 +245,6 @@ def _record_crossings(scene, sub, depth, idx, o, d, tri, dist, beta, pdf_dir, pr
             oo = scene.offset(p, n, ds, ltri)               # through the shape, on along the ray
             far = (far - lt).astype(np.float32)
     if len(em.spheres):
-        if tmax is None:
-            tmax = np.where(tri >= 0, dist, np.float32(np.inf))
         sel = np.arange(len(idx))
         tmin = offset_bound(o, d)     # origins nudged off a surface: not on a sphere there
         for _ in range(MAX_CROSSINGS):
@@ -341,8 +337,9 @@ class _Rays:
 class _Walk:
     """What a random walk needs of the scene and the subpath, decided once per walk."""
 
-    def __init__(self, scene, sub, mode, rng, rr_start):
+    def __init__(self, scene, sub, mode, rng, rr_start, reach=None):
         self.scene, self.sub, self.mode, self.rng, self.rr_start = scene, sub, mode, rng, rr_start
+        self.reach = reach
         em = scene.emitters
         self.camera_walk = mode != bsdfs.IMPORTANCE
         self.crossings = self.camera_walk and scene.has_light_shapes
@@ -366,16 +363,17 @@ class _Walk:
             a[depth][idx] = vals
 
 
-def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_vertices: int) -> None:
+def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_vertices: int, reach=None) -> None:
     """Extend every path from vertex 0 along rays (o, d) carrying throughput `beta` (the
     value vertex 1 receives); sub.pdf_dir0 is the density of d. Fills vertices 1.. with
     their forward area densities until a miss, absorption, Russian roulette or max_vertices.
     Lights block nothing: camera rays record the lights they cross (Crossing, for s = 0)
     and go on; camera rays that leave the scene become a vertex at infinity (a light there
     can be hit, or a light was crossed on the way: s = 0 needs the stored direction); light
-    rays crossing a thin lens are recorded for t = 0 (the lens blocks nothing either)."""
+    rays crossing a thin lens are recorded for t = 0 (the lens blocks nothing either).
+    `reach`: how far the first rays see (a clipping camera's; None: unbounded)."""
     sub.flat_normals = not getattr(scene, "any_normals", True)
-    walk = _Walk(scene, sub, mode, rng, rr_start)
+    walk = _Walk(scene, sub, mode, rng, rr_start, reach)
     idx = np.arange(sub.N)
     rays = _Rays(idx, o, d, beta, sub.pdf_dir0, vertex_rows(sub, "p", 0, idx))
     depth = 1
@@ -402,16 +400,26 @@ def _trace(walk, rays, depth):
     scene, sub = walk.scene, walk.sub
     tri, dist, u, v = scene.accel.intersect(rays.o, rays.d, "camera" if walk.camera_walk else "light")
     tri = tri.astype(np.intp, copy=False)      # numpy indexes with int32 arrays ~3x slower
+    reach = None
+    if depth == 1 and walk.reach is not None:  # the camera sees nothing beyond clip end
+        reach = walk.reach
+        tri = np.where(dist > reach, -1, tri)
     if walk.crossings:
-        _record_crossings(scene, sub, depth, rays.idx, rays.o, rays.d, tri, dist, rays.beta, rays.pdf_dir,
-                          rays.prev_p)
+        _record_crossings(scene, sub, depth, rays.idx, rays.o, rays.d, _ray_reach(tri, dist, reach), rays.beta,
+                          rays.pdf_dir, rays.prev_p)
     if walk.lens is not None:
-        tmax = np.where(tri >= 0, dist, np.float32(np.inf))
+        tmax = _ray_reach(tri, dist, None)
         crossed, z = walk.lens.intersect_lens(rays.o, rays.d, tmax)
         if crossed.any():
             c = np.nonzero(crossed)[0]
             sub.lens_hits.append((depth, rays.idx[c], rows(z, c), rows(rays.beta, c), rays.pdf_dir[c], rows(rays.d, c)))
     return tri, dist, u, v
+
+
+def _ray_reach(tri, dist, reach):
+    """How far rays went: to their hit (tri, dist), else to infinity or `reach`."""
+    far = np.where(tri >= 0, dist, np.float32(np.inf))
+    return far if reach is None else np.minimum(far, reach)
 
 
 def _store_escapes(walk, rays, depth, e):
@@ -698,6 +706,7 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
     sub = Subpath(max_vertices, len(pixel))
     sub.pixel = pixel
     o, d, p0, pdf_pos, pdf_d = cam.generate(pixel, rng)
+    o, reach = cam.clip_rays(o, d)            # the camera sees its clipping range only
     n0 = full_vectors(len(pixel), -cam.forward if cam.inf else cam.forward)
     sub.store(0, np.arange(len(pixel)), p=p0, ng=n0, ns=n0, beta=full_vectors(len(pixel), ONE))
     sub.length[:] = 1
@@ -706,7 +715,7 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
     sub.hittable0[:] = cam.hittable
     sub.inf0[:] = cam.inf
     sub.area0 = cam.area0
-    random_walk(scene, sub, o, d, full_vectors(len(pixel), ONE), bsdfs.RADIANCE, rng, rr_start, max_vertices)
+    random_walk(scene, sub, o, d, full_vectors(len(pixel), ONE), bsdfs.RADIANCE, rng, rr_start, max_vertices, reach)
     if heuristic is not None:
         finish(scene, sub, heuristic)
     return sub

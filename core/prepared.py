@@ -325,14 +325,17 @@ class PreparedScene:
 
     def _bounds(self, tri, analytic, camera):
         """The box around the geometry, the camera and the point-like lights (refusing
-        coordinates the float32 geometry cannot hold)."""
+        coordinates the float32 geometry cannot hold). An orthographic camera stays out of
+        it: no light at infinity reaches it directly, and its film plane may lie far out
+        (a free orthographic view starts half its clip end behind the view point)."""
         if len(tri):
             lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
         else:
             lo = hi = np.zeros(3)
         cam = np.asarray(camera.position, np.float64)
         check_coordinates(cam[None], "camera", "its position is")
-        lo, hi = np.minimum(lo, cam), np.maximum(hi, cam)
+        if not isinstance(camera, OrthographicCamera):
+            lo, hi = np.minimum(lo, cam), np.maximum(hi, cam)
         for l in analytic:     # point and sphere lights belong to the scene's extent
             if hasattr(l, "position"):
                 check_coordinates(np.asarray(l.position, np.float64)[None], f"light '{l.name}'", "its position is")
@@ -374,12 +377,14 @@ class PreparedScene:
     def with_camera(self, camera) -> "PreparedScene | None":
         """This scene seen through another camera (a moved viewport): the tables and Embree
         are shared. None when the camera lies outside the box the scene was prepared for
-        (the lights at infinity start their paths around that box): prepare it again."""
+        (the lights at infinity start their paths around that box; an orthographic camera
+        is never outside, see _bounds): prepare it again."""
         camera.validate()
         pos = np.asarray(camera.position, np.float64)
         lo, hi = self.bounds
-        if np.any(pos < lo) or np.any(pos > hi):
+        if not isinstance(camera, OrthographicCamera) and (np.any(pos < lo) or np.any(pos > hi)):
             return None
+        check_coordinates(pos[None], "camera", "its position is")
         out = copy.copy(self)
         out.scene = replace(self.scene, camera=camera)
         out.camera = sensor(camera)

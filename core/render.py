@@ -573,5 +573,30 @@ def _coverage(prep, pixel, rng):
     tracing has none) hits geometry, else 0: the film's alpha, as a transparent film has
     it. Lights and the sky are not coverage."""
     o, d, *_ = prep.camera.generate(pixel, rng)
-    tri = prep.accel.intersect(o, d, "camera")[0]
-    return pixel, (tri >= 0).astype(np.float64)
+    o, reach = prep.camera.clip_rays(o, d)
+    tri, dist = prep.accel.intersect(o, d, "camera")[:2]
+    seen = tri >= 0 if reach is None else (tri >= 0) & (dist <= reach)
+    return pixel, seen.astype(np.float64)
+
+
+def warm_kernels(integrators) -> tuple:
+    """Load the compiled kernels of `integrators` (from the disk cache; after an install or
+    an upgrade, compile them) by rendering a few pixels of a built-in scene with each:
+    loading takes ~1 s, which a worker started ahead of its render, or the rendered
+    viewport before its first frame, spends before it is asked for one. Returns the
+    integrators it rendered (a failure is left to the render's own batches to report)."""
+    done = []
+    try:
+        from dataclasses import replace
+        from .canonical import cornell_box
+        box = cornell_box(4, 4)
+        # looking up at the light through a clipping camera: the kernels of rays that cross a
+        # light and of clipping load too
+        scene = replace(box, camera=replace(box.camera, position=(278, 273, 280), look_at=(278, 548, 280),
+                                            up=(0, 0, 1), fov=np.radians(60.0), clip_start=1.0, clip_end=1e4))
+        for integrator in integrators:
+            render(scene, RenderSettings(integrator=integrator, spp=1, threads=1, parallel="threads"))
+            done.append(integrator)
+    except Exception:               # noqa: BLE001
+        pass
+    return tuple(done)

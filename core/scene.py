@@ -415,7 +415,10 @@ class PinholeCamera:
     """A pinhole camera. `fov` (radians) spans the film along `fov_axis` ('x', 'y', or
     'auto' = the larger film dimension, as Blender's sensor fit AUTO). `shift` moves the
     film window in units of its larger dimension (Blender's lens shift). `crop` =
-    (x0, y0, x1, y1) in pixels, top-left origin, end exclusive: only that window is rendered."""
+    (x0, y0, x1, y1) in pixels, top-left origin, end exclusive: only that window is rendered.
+    The camera sees what lies between `clip_start` and `clip_end` along its view axis (view
+    depth, as Blender's clipping): nearer and farther surfaces are invisible to it, and
+    light from beyond clip end arrives only from lights at infinity."""
     position: Sequence[float]
     look_at: Sequence[float]
     up: Sequence[float] = (0.0, 1.0, 0.0)
@@ -427,9 +430,14 @@ class PinholeCamera:
     pixel_aspect: float = 1.0                       # pixel width / pixel height
     crop: Optional[Sequence[int]] = None
     name: str = "camera"
+    clip_start: float = 0.0
+    clip_end: float = float("inf")
 
     def validate(self) -> None:
         where = f"camera '{self.name}'"
+        start, end = float(self.clip_start), float(self.clip_end)
+        if not (0.0 <= start < end) or np.isnan(end):
+            raise SceneError(f"{where}: clipping must satisfy 0 <= clip_start < clip_end, got {start:g} .. {end:g}")
         p = _vec3(self.position, f"{where} position")
         t = _vec3(self.look_at, f"{where} look_at")
         u = _vec3(self.up, f"{where} up")
@@ -462,6 +470,9 @@ class ThinLensCamera(PinholeCamera):
     def validate(self) -> None:
         super().validate()
         where = f"camera '{self.name}'"
+        if float(self.clip_start) > 0 or np.isfinite(float(self.clip_end)):
+            # a light path reaches the lens through the near region (t = 0): not clipped
+            raise SceneError(f"{where}: a thin lens camera does not clip; clip_start and clip_end must be 0 and inf")
         if not (np.isfinite(float(self.aperture_radius)) and float(self.aperture_radius) > 0):
             raise SceneError(f"{where}: aperture_radius must be positive, got {self.aperture_radius!r}")
         if not (np.isfinite(float(self.focus_distance)) and float(self.focus_distance) > 0):

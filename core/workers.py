@@ -37,7 +37,7 @@ POLL = 0.1               # seconds between the checks of a wait on a worker
 FIRST_BATCH_SECONDS = 600.0  # at least, for a worker's first batch after a load: with a cold kernel
 # cache it compiles every kernel it runs (a minute or two on two busy cores, once per install)
 START_TIMEOUT = FIRST_BATCH_SECONDS  # for a worker to import numpy, embreex and the core and to
-# load its kernels (~1 s; with a cold cache it compiles them, see _warm)
+# load its kernels (~1 s; with a cold cache it compiles them, see render.warm_kernels)
 
 # The worker's sys.path: its own standard library (it may be another build of this Python
 # version: Debian's Blender embeds the system's libpython but names whatever python3.11 is on
@@ -486,11 +486,13 @@ def serve(fd: int, warm=()) -> None:
     conn = Connection(fd)
     try:
         from .prepared import PreparedScene
-        from .render import render_batch_sums
+        from .render import render_batch_sums, warm_kernels
     except Exception as e:                  # noqa: BLE001 - reported to the parent
         _answer(conn, ("failed", f"{type(e).__name__}: {e}"))
         return
-    if not _answer(conn, ("ready", _warm(warm))):
+    # loaded while the parent still reads and exports the scene: a pool is running only
+    # once its kernels are
+    if not _answer(conn, ("ready", warm_kernels(warm))):
         return
     job = None
     while True:
@@ -520,26 +522,6 @@ def serve(fd: int, warm=()) -> None:
             reply = ("error", _portable(e))
         if not _answer(conn, reply):
             return
-
-
-def _warm(integrators) -> tuple:
-    """Load the compiled kernels (from the disk cache; after an install or an upgrade,
-    compile them) by rendering a few pixels of a built-in scene with each of
-    `integrators`, before the worker says it is ready: loading them takes ~1 s, which a worker started
-    ahead of its render (prestart) spends while the parent still reads and exports the
-    scene, and such a pool is running (`running`) only once its kernels are loaded.
-    Returns the integrators it rendered."""
-    done = []
-    try:
-        from .canonical import cornell_box
-        from .render import RenderSettings, render
-        scene = cornell_box(4, 4)
-        for integrator in integrators:
-            render(scene, RenderSettings(integrator=integrator, spp=1, threads=1, parallel="threads"))
-            done.append(integrator)
-    except Exception:               # noqa: BLE001 - the render's own batches load (or report) them
-        pass
-    return tuple(done)
 
 
 def _answer(conn: Connection, reply) -> bool:

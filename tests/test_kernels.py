@@ -208,11 +208,12 @@ def test_ray_query_kernels_match_numpy():
     tri, dist = b[0], b[1]
     sel = paths._may_face_light_shape(prep, o, d)
     assert 0 < len(sel) < n
-    expected = (sel, o[sel], d[sel], np.where(tri >= 0, dist, np.float32(np.inf))[sel])
+    tmax = np.where(tri >= 0, dist, np.float32(np.inf))
+    expected = (sel, o[sel], d[sel], tmax[sel])
     normals, offsets = paths._light_plane_rows(prep)
     got = (np.empty(n, np.intp), np.asfortranarray(np.empty((n, 3), np.float32)), np.asfortranarray(np.empty((n, 3), np.float32)),
            np.empty(n, np.float32))
-    m = kernels.facing_rays(o, d, tri, dist, normals, offsets, *got)
+    m = kernels.facing_rays(o, d, tmax, normals, offsets, *got)
     for x, y in zip(got, expected):
         np.testing.assert_array_equal(x[:m], y)
 

@@ -175,3 +175,12 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     assert np.array_equal(seen, fresh)
     outside = replace(scene.camera, position=np.asarray(first.bounds[1]) + 1.0)
     assert first.with_camera(outside) is None
+    # an orthographic camera far out (a free orthographic view's film plane) sees the scene
+    # as one prepared for it, which leaves it out of its box
+    from core.scene import OrthographicCamera
+    c = scene.camera
+    back = np.asarray(c.position) - (np.asarray(c.look_at) - np.asarray(c.position)) * 200.0
+    ortho = OrthographicCamera(position=back, look_at=c.look_at, up=c.up, width=24, height=24, ortho_scale=2.0)
+    seen = render(first.with_camera(ortho), RenderSettings(**settings)).image
+    fresh_prep = PreparedScene(replace(scene, camera=ortho))
+    assert np.array_equal(seen, render(fresh_prep, RenderSettings(**settings)).image) and seen.mean() > 0

@@ -58,7 +58,8 @@ def _camera(depsgraph, camera, resolution, view, warnings):
 
 
 def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Callable[[], bool]] = None,
-                 warn: Optional[Callable[[str], None]] = None, view=None, store=None) -> ExportResult:
+                 warn: Optional[Callable[[str], None]] = None, view=None, store=None,
+                 allow_empty: bool = False) -> ExportResult:
     """Export the evaluated scene of `depsgraph`.
 
     camera: camera object to render from (default: the scene camera; the engine passes its
@@ -67,8 +68,10 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     steps of reading a mesh; when it returns True, ExportCancelled is raised. warn: also called with each warning as it arises.
     view: a core camera to render from instead (the rendered viewport's view; camera and
     resolution are then unused). store: a meshes.MeshStore keeping the geometry read from
-    one export to the next (stats["meshes_read"] counts what this one read)."""
-    Scene, SceneError = core_import("scene", "Scene", "SceneError")
+    one export to the next (stats["meshes_read"] counts what this one read). allow_empty:
+    a scene with no geometry and no light is exported (stats["empty"]: a preview of a black
+    world is black) instead of refused."""
+    Scene, SceneError, ThinLensCamera = core_import("scene", "Scene", "SceneError", "ThinLensCamera")
 
     t0 = time.perf_counter()
 
@@ -121,13 +124,14 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     if store is not None:
         store.keep_only(geometry.users)
     lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)))
-    if cam_eval is not None:
+    if cam_eval is not None and isinstance(sensor, ThinLensCamera):      # the others clip
         camera_clip(cam_eval, meshes, warnings)
     warnings.flush()
-    if not meshes and not lights:
+    if not meshes and not lights and not allow_empty:
         raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
     out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor)
     stats = {"export_seconds": time.perf_counter() - t0, "instances": n_seen, "mesh_instances": len(meshes),
              "triangles": sum(len(m.indices) for m in meshes), "lights": len(lights),
-             "materials": len(materials.materials), "meshes_read": list(geometry.read)}
+             "materials": len(materials.materials), "meshes_read": list(geometry.read),
+             "empty": not meshes and not lights}
     return ExportResult(out, film, list(warnings), stats)

@@ -146,9 +146,7 @@ def export_camera(cam_obj, render, film: Film, warn):
         scale = ortho_extent(cam)
         if not scale > 0:
             raise SceneError(f"{where}: orthographic scale must be positive")
-        if float(getattr(cam, "clip_start", 0.0)) > 1e-3:
-            pass    # the core starts ortho rays on the camera plane, as Cycles does before clipping
-        return OrthographicCamera(fov=math.radians(40.0), ortho_scale=scale, **common)
+        return OrthographicCamera(fov=math.radians(40.0), ortho_scale=scale, **common, **clipping(cam))
     if not fov < math.pi * 0.999:
         raise SceneError(f"{where}: field of view {math.degrees(fov):.1f} deg is too wide for a pinhole")
     if use_dof:
@@ -163,4 +161,11 @@ def export_camera(cam_obj, render, film: Film, warn):
                                   focus_distance=dist, **common)
         warn(f"{where}: depth of field with f-stop {fstop:g} and focus distance {dist:g} cannot be rendered; "
              f"rendering with a pinhole")
-    return PinholeCamera(fov=fov, **common)
+    return PinholeCamera(fov=fov, **common, **clipping(cam))
+
+
+def clipping(cam) -> dict:
+    """The camera's clip start and end, as the core camera's arguments (a thin lens takes
+    none: export.settings.camera_clip says what it renders that Cycles clips)."""
+    start, end = float(getattr(cam, "clip_start", 0.0)), float(getattr(cam, "clip_end", math.inf))
+    return dict(clip_start=max(start, 0.0), clip_end=end if end > max(start, 0.0) else math.inf)

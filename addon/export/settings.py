@@ -147,8 +147,9 @@ def collection_settings(layer_collection, warn) -> None:
 
 
 def camera_clip(cam_obj, meshes, warn) -> None:
-    """Cycles clips camera rays to clip start .. clip end (view depth); the core does not. Says
-    so when some geometry lies beyond clip end or nearer than clip start inside the view."""
+    """Cycles clips camera rays to clip start .. clip end (view depth); the core's thin lens
+    does not (a light path reaches its lens through the near region). Says so when some
+    geometry lies beyond clip end or nearer than clip start inside the view."""
     cam = cam_obj.data
     start, end = float(getattr(cam, "clip_start", 0.0)), float(getattr(cam, "clip_end", np.inf))
     m = np.array(cam_obj.matrix_world, np.float64)
@@ -173,8 +174,9 @@ def camera_clip(cam_obj, meshes, warn) -> None:
     where = f"camera '{cam_obj.name}'"
     for names, what in ((far, f"clip end {end:g}"), (near, f"clip start {start:g}")):
         if names:
-            warn(f"{where}: {what} is not supported by the core: {owners('object', list(dict.fromkeys(names)))} "
-                 f"extend beyond it: Cycles cuts them off there, the core renders them whole")
+            warn(f"{where}: {what} is not supported by the core with depth of field: "
+                 f"{owners('object', list(dict.fromkeys(names)))} extend beyond it: Cycles cuts them off there, "
+                 f"the core renders them whole")
 
 
 class _View:

@@ -414,7 +414,7 @@ def _shadow_test(e, scene, cam, light, keep):
     sub1 = (lambda a: a) if len(k) == len(e.idx) else (lambda a: a[k])
     bound = scene.tri_bound
     if e.t == 1:
-        o = sub(e.z)
+        o = scene.camera.clip_rays(sub(e.z), sub(e.w_zy))[0]
     else:
         o = spawn(sub(e.z), sub(e.ng_z), sub1(e.cg_z) >= 0, bound[at(cam.tri, e.t - 1, e.idx[k])])
     if e.s >= 2:

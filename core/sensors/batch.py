@@ -97,6 +97,24 @@ def connect(st, y, u=None):
     return dict(z=z, w=w, d2=d2, we=we, cos=cos, pixel=pixel, pdf_pos=pdf_pos, pdf_dir=pdf_dir)
 
 
+def _clip_rows(st, z, w, o, reach):
+    for i in range(len(z)):
+        oi, reach[i] = sd.sensor_clip_ray(st, row(z, i), row(w, i))
+        put(o, i, oi)
+
+
+clip_rows = _jit(_clip_rows)
+
+
+def clip(st, z, w):
+    """sensor_clip_ray over rows: where rays from sensor points z along unit w start
+    (float32) and how far they reach (inf: no clip end)."""
+    n = len(z)
+    o, reach = vectors(n), np.empty(n, np.float32)
+    clip_rows(st, np.asarray(z, np.float32), np.asarray(w, np.float32), o, reach)
+    return o, reach
+
+
 def _hit_rows(st, o, d, tmax, hit, z):
     for i in range(len(o)):
         hit[i], zi = sd.sensor_hit_lens(st, row(o, i), row(d, i), np.float64(tmax[i]))

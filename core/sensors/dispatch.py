@@ -18,7 +18,13 @@ is the crop pixel (row-major in the crop window), -1 off the film.
         lens: a lens point from (u0, u1); ortho: the projection of y along the axis),
         unit w from z to y, their squared distance (ortho: 1, no falloff), W_e, the crop
         pixel, cos theta at z, z's density and the sensor's density of w (MIS); ok: y
-        lands on the film (ortho: in front of it). A y at infinity never reaches ortho.
+        lands on the film (ortho: in front of it) at a view depth within the clipping
+        range. A y at infinity never reaches ortho.
+    sensor_clip_ray(st, z, w) -> (origin, reach)
+        the part of the ray from sensor point z along unit w that the sensor sees: it
+        starts on the near clipping plane (z itself without clip start) and reaches the
+        far one after `reach` (inf without clip end). Primary rays and the shadow rays
+        of connections t = 1 start there: nearer surfaces are invisible to the sensor
     sensor_importance_at(st, z, w) -> (We, pixel, cos)
         W_e of the ray leaving sensor point z along unit w (ortho: 0, a delta
         direction; its pixel is z's), its crop pixel and cos theta
@@ -31,6 +37,8 @@ is the crop pixel (row-major in the crop window), -1 off the film.
         continuous raster coordinates of world point p (tests and tools)
 """
 from __future__ import annotations
+
+import numpy as np
 
 from ..kernels import _jit
 from .lens import (lens_connect, lens_hit, lens_importance_at, lens_sample_ray, ortho_connect, ortho_importance_at,
@@ -50,7 +58,7 @@ def _sensor_sample_ray(st, pixel, u0, u1, u2, u3):
 sensor_sample_ray = _jit(_sensor_sample_ray)
 
 
-def _sensor_connect(st, y, u0, u1):
+def _kind_connect(st, y, u0, u1):
     if st.kind == THIN_LENS:
         return lens_connect(st, y, u0, u1)
     if st.kind == ORTHO:
@@ -58,7 +66,32 @@ def _sensor_connect(st, y, u0, u1):
     return pinhole_connect(st, y)
 
 
+kind_connect = _jit(_kind_connect, inline="always")
+
+
+def _sensor_connect(st, y, u0, u1):
+    z, w, d2, we, pixel, cos, pdf_pos, pdf_dir, ok = kind_connect(st, y, u0, u1)
+    depth = ((y[0] - st.pos[0]) * np.float64(st.fwd[0]) + (y[1] - st.pos[1]) * np.float64(st.fwd[1])
+             + (y[2] - st.pos[2]) * np.float64(st.fwd[2]))
+    if not st.clip[0] <= depth <= st.clip[1]:
+        return z, w, d2, 0.0, np.int64(-1), cos, pdf_pos, 0.0, False
+    return z, w, d2, we, pixel, cos, pdf_pos, pdf_dir, ok
+
+
 sensor_connect = _jit(_sensor_connect)
+
+
+def _sensor_clip_ray(st, z, w):
+    x, y, h = np.float64(z[0]), np.float64(z[1]), np.float64(z[2])
+    if not (st.clip[0] > 0 or st.clip[1] < np.inf):
+        return (x, y, h), np.inf
+    per_depth = 1.0 / max(w[0] * np.float64(st.fwd[0]) + w[1] * np.float64(st.fwd[1]) + w[2] * np.float64(st.fwd[2]),
+                          1e-8)
+    t = st.clip[0] * per_depth
+    return (x + w[0] * t, y + w[1] * t, h + w[2] * t), (st.clip[1] - st.clip[0]) * per_depth
+
+
+sensor_clip_ray = _jit(_sensor_clip_ray)
 
 
 def _sensor_importance_at(st, z, w):

@@ -168,6 +168,8 @@ class Pinhole:
         self.pixel_h = 2 * self.half_h / self.height
         self.area = self.pixel_w * self.crop_width * self.pixel_h * self.crop_height
         self.n_pixels = self.crop_width * self.crop_height
+        self.clip_start, self.clip_end = float(cam.clip_start), float(cam.clip_end)
+        self.clipped = self.clip_start > 0 or np.isfinite(self.clip_end)
         self._lens_setup(cam)
         self.table = self._record()
         # the pinhole's own view of this camera: its film rays and W_e (the thin lens's film)
@@ -206,6 +208,14 @@ class Pinhole:
         and of the direction (solid angle; ortho: the planar 1 / A)."""
         o, d, _, pdf_pos, pdf_dir = _batch().rays(self.table, pixel, *self._generate_uniforms(rng, len(pixel)))
         return o, d, o, pdf_pos, pdf_dir
+
+    def clip_rays(self, o, d):
+        """Where rays from sensor points o along unit d start (the near clipping plane) and
+        how far they reach (the far one; inf without clip end): (o, None) when the camera
+        does not clip."""
+        if not self.clipped:
+            return o, None
+        return _batch().clip(self.table, o, d)
 
     def _generate_uniforms(self, rng, n):
         return (uniform(rng, n, 2, FILM, PAIR),)

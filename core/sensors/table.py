@@ -10,6 +10,7 @@
     crop_w      int64 its width: crop pixel = row * crop_w + column, rows from the top
     area        float64 the crop window's area on that plane (W_e integrates to 1 over it)
     radius, focus, lens_area   float64 the thin lens's disk and focus distance (0 else)
+    clip        (2,) float64 the view depths the sensor sees, clip start and end
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import numpy as np
 
 PINHOLE, THIN_LENS, ORTHO = 0, 1, 2
 
-Sensor = namedtuple("Sensor", "kind pos fwd right up film crop crop_w area radius focus lens_area")
+Sensor = namedtuple("Sensor", "kind pos fwd right up film crop crop_w area radius focus lens_area clip")
 
 
 def sensor_record(kind, c, radius=0.0, focus=0.0) -> Sensor:
@@ -28,4 +29,5 @@ def sensor_record(kind, c, radius=0.0, focus=0.0) -> Sensor:
     film = np.array([c.center_x - c.half_w, c.center_y + c.half_h, c.pixel_w, c.pixel_h], np.float64)
     return Sensor(np.int64(kind), f32(c.position), f32(c.forward), f32(c.right), f32(c.up), film,
                   np.array(c.crop, np.int64), np.int64(c.crop_width), np.float64(c.area), np.float64(radius),
-                  np.float64(focus), np.float64(np.pi * radius * radius))
+                  np.float64(focus), np.float64(np.pi * radius * radius),
+                  np.array([c.clip_start, c.clip_end], np.float64))

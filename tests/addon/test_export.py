@@ -812,14 +812,18 @@ def test_depth_of_field_and_orthographic_cameras(scene):
     cam.data.dof.focus_object = target
     ex = export(scene)
     assert np.isclose(ex.scene.camera.focus_distance, math.sqrt(8 ** 2 + 3 ** 2), atol=1e-5)   # on the view axis
+    assert (c.clip_start, c.clip_end) == (0.0, math.inf)       # a thin lens does not clip
     cam.data.dof.use_dof = False
-    assert type(export(scene).scene.camera) is PinholeCamera
+    cam.data.clip_start, cam.data.clip_end = 0.25, 40.0
+    c = export(scene).scene.camera
+    assert type(c) is PinholeCamera and np.isclose(c.clip_start, 0.25) and np.isclose(c.clip_end, 40.0)
     cam.data.type = "ORTHO"
     cam.data.ortho_scale = 7.5
     cam.data.sensor_fit = "VERTICAL"
     ex = export(scene)
     c = ex.scene.camera
     assert isinstance(c, OrthographicCamera) and np.isclose(c.ortho_scale, 7.5) and c.fov_axis == "y"
+    assert np.isclose(c.clip_start, 0.25) and np.isclose(c.clip_end, 40.0)
     assert not ex.warnings, ex.warnings
 
 

@@ -115,21 +115,28 @@ def driver(box):
 def test_the_view_camera_sees_as_the_render_camera(scene):
     """view_camera on a camera view's matrices makes the camera export_camera makes of the
     camera object: world points land on the same raster positions (perspective with lens
-    shift and a vertical sensor fit, orthographic)."""
+    shift and a vertical sensor fit, orthographic), and they clip at the same depths."""
     from addon.export.camera import export_camera, film_from_render
     from addon.view_camera import region_camera
     from core.prepared import sensor
     cam = S.camera((0.3, -4.0, 1.2), (0, 0, 0.5), lens=42.0)
     cam.data.shift_x, cam.data.shift_y = 0.12, -0.07
+    cam.data.clip_start, cam.data.clip_end = 0.5, 30.0
     pts = np.random.default_rng(1).uniform(-1, 1, (50, 3)).astype(np.float32)
     for kind, fit, (w, h) in (("PERSP", "AUTO", (64, 40)), ("PERSP", "VERTICAL", (40, 64)), ("ORTHO", "AUTO", (64, 40))):
         cam.data.type, cam.data.sensor_fit, cam.data.ortho_scale = kind, fit, 3.0
         scene.render.resolution_x, scene.render.resolution_y = w, h
         bpy.context.view_layer.update()
         ctx = camera_context(cam, w, h)
-        from_view = sensor(region_camera(ctx.region_data, w, h)).raster(pts)
-        from_render = sensor(export_camera(cam, scene.render, film_from_render(scene.render), print)).raster(pts)
+        view_cam = region_camera(ctx.region_data, w, h)
+        from_view = sensor(view_cam).raster(pts)
+        render_cam = export_camera(cam, scene.render, film_from_render(scene.render), print)
+        from_render = sensor(render_cam).raster(pts)
         assert np.allclose(from_view, from_render, atol=2e-3 * max(w, h)), kind
+        # the ortho view starts on its near plane and clips from there
+        moved = float(np.dot(np.subtract(view_cam.position, render_cam.position), cam.matrix_world.col[2][:3]) * -1)
+        assert np.isclose(view_cam.clip_start + moved, 0.5, rtol=1e-4), kind
+        assert np.isclose(view_cam.clip_end + moved, 30.0, rtol=1e-4), kind
 
 
 def test_the_render_region_of_the_camera_view_is_the_renders_border(box):
@@ -357,7 +364,7 @@ def test_a_scene_that_cannot_render_is_said_in_the_header(scene):
 def test_pause_holds_the_view_and_goes_on_from_there(driver):
     """Viewport > Pause: the loop holds after its pass (no Python runs in it meanwhile, so a
     script may call Blender's screenshot operator); unpaused, it goes on to the sample count
-    without starting over."""
+    without starting over. Another scene's Pause holds only its own views."""
     s, loop = driver.session, driver.session.loop
     d = driver.scene.duality
     d.viewport_samples = 0                      # no end: only the pause holds it
@@ -365,6 +372,11 @@ def test_pause_holds_the_view_and_goes_on_from_there(driver):
     t0 = time.time()
     while (loop.frame is None or loop.frame.level != 1) and time.time() - t0 < 300:
         time.sleep(0.02)
+    other = bpy.data.scenes.new("other")
+    other.duality.viewport_pause = True
+    time.sleep(0.3)
+    assert not loop.paused and loop.passes > 0
+    bpy.data.scenes.remove(other)
     d.viewport_pause = True
     while not loop.paused and time.time() - t0 < 300:
         time.sleep(0.02)
@@ -392,3 +404,45 @@ def test_hiding_renaming_and_the_film_change_what_is_exported(driver):
     driver.change(lambda: setattr(bpy.data.objects["block"], "name", "cube"))
     driver.change(lambda: _edit_mesh("cube"))
     assert s.exports[-1] == ["cube"]
+
+
+def test_the_kernels_load_before_the_first_frame(scene, monkeypatch):
+    """A file rendering with Duality loads (load_post), and the viewport's kernels load in
+    a background thread; changing the viewport's integrator loads that one's. Nothing
+    happens in background mode, nor for a scene rendering with another engine."""
+    from addon import warmup
+    monkeypatch.setattr(warmup, "_STARTED", set())
+    monkeypatch.setattr(warmup, "_THREADS", [])
+    assert warmup.warm_for([scene]) is None                 # background mode: the bpy module
+    monkeypatch.setattr(warmup, "background", lambda: False)
+    scene.render.engine = "CYCLES"
+    warmup._on_load()
+    assert warmup._THREADS == []
+    scene.render.engine = "DUALITY"
+    warmup._on_load()
+    (thread,) = warmup._THREADS
+    thread.join(600)
+    assert warmup._STARTED == {"pt"} and not thread.is_alive()
+    warmup._on_load()                                       # loaded: nothing to do
+    assert len(warmup._THREADS) == 1
+    scene.duality.viewport_integrator = "BPT"
+    assert len(warmup._THREADS) == 2 and warmup._STARTED == {"pt", "bpt"}
+    warmup._THREADS[1].join(600)
+
+
+def test_this_blenders_gpu_module_has_what_the_display_draws_with():
+    """display.py's calls exist in this Blender (the bpy module cannot draw: no window):
+    a half-float texture format, the engine's display space shader, the texture preset
+    and the blend modes; the 3D view's region data and render region."""
+    import inspect
+
+    import gpu
+    from gpu_extras.presets import draw_texture_2d
+    assert "``RGBA16F``" in gpu.types.GPUTexture.__doc__
+    assert list(inspect.signature(draw_texture_2d).parameters)[:4] == ["texture", "position", "width", "height"]
+    assert "ALPHA_PREMULT" in gpu.state.blend_set.__doc__
+    functions = bpy.types.RenderEngine.bl_rna.functions.keys()
+    assert {"bind_display_space_shader", "unbind_display_space_shader", "view_update", "view_draw"} <= set(functions)
+    assert {"view_matrix", "window_matrix", "view_perspective"} <= set(bpy.types.RegionView3D.bl_rna.properties.keys())
+    assert {"use_render_border", "render_border_min_x"} <= set(bpy.types.SpaceView3D.bl_rna.properties.keys())
+    assert "preview_pixel_size" in bpy.types.RenderSettings.bl_rna.properties.keys()

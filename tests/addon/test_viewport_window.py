@@ -3,8 +3,8 @@ packaged add-on installed): what a user sees when switching a 3D view to Rendere
 
 One Blender session (viewport_window.py on a timer) opens cornell_box.blend, offers and
 enters Rendered shading in camera view, screenshots the view at 2, 16 and 128 samples,
-moves the camera and an object, goes back to Solid, renders a material preview and quits; this test
-reads its report and the screenshots."""
+moves the camera and an object, goes back to Solid, renders the previews of a material,
+the world and a light, and quits; this test reads its report and the screenshots."""
 from __future__ import annotations
 
 import json
@@ -125,8 +125,20 @@ def test_leaving_rendered_shading_ends_the_render_and_quitting_leaves_nothing(se
     assert left == []
 
 
-def test_a_material_preview_renders_with_duality(session):
+@pytest.mark.parametrize("kind", ["material", "world", "light"])
+def test_previews_render_with_duality(session, kind):
+    """The preview Blender asks for (the Preview panel, a thumbnail) is Duality's render and
+    has lit pixels."""
     steps, log, _, _ = session
-    preview = steps["preview"]
+    preview = steps[f"preview_{kind}"]
     assert preview["duality_previews"] >= 1, log[-4000:]
     assert preview["lit"] > 0 and preview["size"][0] > 0
+
+
+def test_a_black_worlds_preview_is_black_without_an_error(session):
+    """The file's black world: a preview scene with nothing in it renders black, as in
+    Cycles, with no traceback."""
+    steps, log, _, _ = session
+    preview = steps["preview_black_world"]
+    assert preview["duality_previews"] == 1 and preview["lit"] == 0, log[-4000:]
+    assert "has nothing to render" not in log

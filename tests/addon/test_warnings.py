@@ -272,6 +272,23 @@ def test_a_normal_map_of_strength_0_changes_nothing_and_says_nothing(scene):
     assert not [w for w in export(scene).warnings if "material 'flat'" in w]
 
 
+def test_clipping_warns_only_with_depth_of_field(scene):
+    """The pinhole clips as Cycles does; the thin lens renders what Cycles cuts off, and
+    says which objects cross which plane."""
+    lit_floor()
+    far = cube("far", 0.5, (0, 0, -2000))              # beyond the camera's clip end (1000)
+    far.data.materials.append(S.diffuse_material("far", (0.5, 0.5, 0.5)))
+    cube("speck", 0.02, (0, -0.01, 5.95))              # nearer than clip start (0.1), in view
+    assert not [x for x in export(scene).warnings if "clip" in x]
+    cam = bpy.data.objects["Camera"]
+    cam.data.dof.use_dof = True
+    cam.data.dof.focus_distance = 6.0
+    w = export(scene).warnings
+    one(w, "camera 'Camera'", "clip end 1000", "depth of field", "object 'far'")
+    one(w, "camera 'Camera'", "clip start 0.1", "depth of field", "object 'speck'")
+    assert not [x for x in w if "clip" in x and "'floor'" in x]
+
+
 def test_unhonoured_settings_each_warn_once(scene):
     lit_floor()
     udim = bpy.data.images.new("udim", 4, 4, tiled=True)
@@ -285,9 +302,6 @@ def test_unhonoured_settings_each_warn_once(scene):
     catcher = cube("catcher", 0.1, (1, 1, 0.05))
     catcher.is_shadow_catcher = True
     catcher.visible_glossy = catcher.visible_shadow = False
-    far = cube("far", 0.5, (0, 0, -2000))              # beyond the camera's clip end (1000)
-    far.data.materials.append(S.diffuse_material("far", (0.5, 0.5, 0.5)))
-    cube("speck", 0.02, (0, -0.01, 5.95))              # nearer than clip start (0.1), in view
     bulb = bpy.data.objects["bulb"]
     bulb.visible_diffuse = False
     if hasattr(bulb.data.cycles, "cast_shadow"):
@@ -328,9 +342,7 @@ def test_unhonoured_settings_each_warn_once(scene):
     one(w, "objects 'hold0', 'hold1', 'hold2' and 2 more: Holdout")
     one(w, "object 'catcher'", "Shadow Catcher")
     one(w, "object 'catcher'", "ray visibility off (glossy, shadow)")
-    one(w, "camera 'Camera'", "clip end 1000", "object 'far'")
-    one(w, "camera 'Camera'", "clip start 0.1", "object 'speck'")
-    assert not [x for x in w if "clip" in x and "'box'" in x]
+    assert not [x for x in w if "clip" in x]            # the pinhole clips as Cycles does
     one(w, "object 'bulb'", "ray visibility off (diffuse)")
     one(w, "light 'bulb'", "Cast Shadow off")
     if linked:
