@@ -265,11 +265,7 @@ class Progressive:
         if self._prep_scene is not job.scene:
             self._prepare(replace(job.scene, camera=job.camera))
             self._prep_scene = job.scene
-        view = self._prep.with_camera(camera)
-        if view is None:                      # the view left the box the scene was prepared for
-            self._prepare(replace(job.scene, camera=job.camera))
-            view = self._prep.with_camera(camera)
-        return view
+        return self._prep.with_camera(camera)
 
     def _render(self, job: Job, cancel, generation: int) -> None:
         core_render = core_import("render", "render")

@@ -357,12 +357,8 @@ class PreparedScene:
             emissive, self.p0[emissive], self.e1[emissive], self.e2[emissive], self.ng[emissive],
             self.area[emissive], self.mat_emission[self.tri_mat[emissive]],
             self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles, group=shape[emissive])
-        # the bounding sphere lights at infinity start their paths from (slightly enlarged)
-        self.bound_center = 0.5 * (lo + hi)
-        self.bound_radius = max(0.5 * self.extent * 1.01, 1e-3)
-        self.emitters = Emitters(tris=em_tris, lights=analytic, center=self.bound_center, radius=self.bound_radius)
-        # which scene triangles camera rays see (all geometry; light shapes by their flag)
-        self.emitters.tri_camera_visible = np.concatenate([np.ones(self.n_blockers, bool)] + shape_visible)
+        self._emitter_parts = (em_tris, analytic, np.concatenate([np.ones(self.n_blockers, bool)] + shape_visible))
+        self._build_emitters(lo, hi)
         # camera rays may cross lights (shapes or spheres) on their way: the walk looks
         self.has_light_shapes = len(tri) > self.n_blockers or len(self.emitters.spheres) > 0
         self.warnings = []
@@ -374,18 +370,30 @@ class PreparedScene:
         # what a worker process pays to hold this scene (render.py weighs it against the render)
         self.build_seconds = time.perf_counter() - t_start
 
+    def _build_emitters(self, lo, hi) -> None:
+        """The emitters of the scene in the box lo .. hi: lights at infinity start their
+        paths from its (slightly enlarged) bounding sphere."""
+        em_tris, analytic, tri_camera_visible = self._emitter_parts
+        self.bound_center = 0.5 * (lo + hi)
+        self.bound_radius = max(0.5 * float(np.linalg.norm(hi - lo)) * 1.01, 1e-3)
+        self.emitters = Emitters(tris=em_tris, lights=analytic, center=self.bound_center, radius=self.bound_radius)
+        # which scene triangles camera rays see (all geometry; light shapes by their flag)
+        self.emitters.tri_camera_visible = tri_camera_visible
+
     def with_camera(self, camera) -> "PreparedScene | None":
         """This scene seen through another camera (a moved viewport): the tables and Embree
-        are shared. None when the camera lies outside the box the scene was prepared for
-        (the lights at infinity start their paths around that box; an orthographic camera
-        is never outside, see _bounds): prepare it again."""
+        are shared. A camera outside the box the scene was prepared for (not an orthographic
+        one, see _bounds) grows the box, and with lights at infinity, which start their paths
+        around it, the emitters are made again for the new box."""
         camera.validate()
         pos = np.asarray(camera.position, np.float64)
-        lo, hi = self.bounds
-        if not isinstance(camera, OrthographicCamera) and (np.any(pos < lo) or np.any(pos > hi)):
-            return None
         check_coordinates(pos[None], "camera", "its position is")
+        lo, hi = self.bounds
         out = copy.copy(self)
+        if not isinstance(camera, OrthographicCamera) and (np.any(pos < lo) or np.any(pos > hi)):
+            out.bounds = (np.minimum(lo, pos), np.maximum(hi, pos))
+            if self.emitters.has_infinite:
+                out._build_emitters(*out.bounds)
         out.scene = replace(self.scene, camera=camera)
         out.camera = sensor(camera)
         return out

@@ -1,5 +1,4 @@
 """The render call itself: determinism, statistics, files, and clear errors for bad input."""
-import copy
 import threading
 import tracemalloc
 
@@ -9,7 +8,7 @@ import pytest
 from core.canonical import cornell_box
 from core.imageio import read_image, write_exr, write_png
 from core.render import RenderSettings, render, technique_list
-from core.scene import Diffuse, Material, Mesh, PointLight, SceneError
+from core.scene import Diffuse, Environment, Material, PointLight, SceneError
 
 
 def small(**kw):
@@ -173,8 +172,16 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     seen = render(first.with_camera(cam), RenderSettings(**settings)).image
     fresh = render(PreparedScene(replace(scene, camera=cam)), RenderSettings(**settings)).image
     assert np.array_equal(seen, fresh)
-    outside = replace(scene.camera, position=np.asarray(first.bounds[1]) + 1.0)
-    assert first.with_camera(outside) is None
+    # a camera outside the scene's box grows it (with a light at infinity, whose paths start
+    # around the box, the emitters follow): the image of a scene prepared for that camera
+    outside = replace(scene.camera, position=np.asarray(scene.camera.position) * (1, 1, 2))   # twice as far back
+    assert outside.position[2] < first.bounds[0][2]
+    for lit in (scene, replace(scene, lights=list(scene.lights) + [Environment(color=(0.2, 0.3, 0.4))])):
+        prepared = PreparedScene(lit, reusable=True)
+        seen = render(prepared.with_camera(outside), RenderSettings(**settings)).image
+        fresh = render(PreparedScene(replace(lit, camera=outside)), RenderSettings(**settings)).image
+        assert np.array_equal(seen, fresh) and seen.mean() > 0
+        assert np.array_equal(prepared.bounds[1], PreparedScene(lit).bounds[1])     # its own box kept
     # an orthographic camera far out (a free orthographic view's film plane) sees the scene
     # as one prepared for it, which leaves it out of its box
     from core.scene import OrthographicCamera
