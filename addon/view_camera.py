@@ -24,9 +24,12 @@ import numpy as np
 from ._core import core_import
 
 
-def view_camera(view_matrix, window_matrix, width: int, height: int, name: str = "viewport", crop=None):
+def view_camera(view_matrix, window_matrix, width: int, height: int, name: str = "viewport", crop=None,
+                clip=None):
     """PinholeCamera or OrthographicCamera rendering a width x height view (`crop`: the
-    render region within it, (x0, y0, x1, y1) from the top left, end exclusive)."""
+    render region within it, (x0, y0, x1, y1) from the top left, end exclusive). `clip`:
+    a perspective view's (clip start, clip end), exact where the float32 matrix is not (its
+    far plane, read back, is 1% short at 0.001 .. 1000 and lost at 0.001 .. 1e5)."""
     PinholeCamera, OrthographicCamera, SceneError = core_import(
         "scene", "PinholeCamera", "OrthographicCamera", "SceneError")
     v = np.array(view_matrix, np.float64).reshape(4, 4)
@@ -43,7 +46,7 @@ def view_camera(view_matrix, window_matrix, width: int, height: int, name: str =
         half_x, half_y = 1.0 / p[0, 0], 1.0 / p[1, 1]
         centre_x, centre_y = p[0, 2] * half_x, p[1, 2] * half_y
         half = half_x if wide else half_y
-        near, far = p[2, 3] / (p[2, 2] - 1.0), p[2, 3] / (p[2, 2] + 1.0)
+        near, far = clip if clip is not None else (p[2, 3] / (p[2, 2] - 1.0), p[2, 3] / (p[2, 2] + 1.0))
         return PinholeCamera(position=pos, look_at=pos - back, fov=2.0 * math.atan(half),
                              shift=(centre_x / (2 * half), centre_y / (2 * half)), **common,
                              **_clipping(near, far))
@@ -65,9 +68,23 @@ def _clipping(near, far) -> dict:
     return dict(clip_start=near, clip_end=far)
 
 
-def region_camera(region_data, width: int, height: int, crop=None):
+def region_camera(region_data, width: int, height: int, crop=None, clip=None):
     """view_camera of a RegionView3D (context.region_data) for a width x height image."""
-    return view_camera(region_data.view_matrix, region_data.window_matrix, width, height, crop=crop)
+    return view_camera(region_data.view_matrix, region_data.window_matrix, width, height, crop=crop, clip=clip)
+
+
+def view_clip(context, scene):
+    """The clip start and end a view renders with: in camera view its camera's, else the
+    3D view's own (View sidebar > Clip Start / End); None when neither is known."""
+    rv3d, space = context.region_data, getattr(context, "space_data", None)
+    if getattr(rv3d, "view_perspective", "") == "CAMERA":
+        cam = getattr(space, "camera", None) if getattr(space, "use_local_camera", False) else None
+        cam = cam or scene.camera
+        data = getattr(cam, "data", None)
+        return (float(data.clip_start), float(data.clip_end)) if hasattr(data, "clip_start") else None
+    if hasattr(space, "clip_start"):
+        return float(space.clip_start), float(space.clip_end)
+    return None
 
 
 def project(view_matrix, window_matrix, points) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import progressive
 from .properties import settings_dict
-from .view_camera import project, region_camera, render_region
+from .view_camera import project, region_camera, render_region, view_clip
 from .view_updates import sort_updates
 
 _SESSIONS = weakref.WeakSet()
@@ -260,7 +260,7 @@ class ViewSession:
         width, height = max(1, region.width // size), max(1, region.height // size)
         crop = render_region(view_border(context, scene), width, height)
         key = (tuple(map(tuple, rv3d.view_matrix)), tuple(map(tuple, rv3d.window_matrix)), width, height, size, crop)
-        return region_camera(rv3d, width, height, crop), key
+        return region_camera(rv3d, width, height, crop, view_clip(context, scene)), key
 
     def _users(self, depsgraph, meshes) -> list:
         """The objects whose geometry is one of the data-blocks named in `meshes`."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import atexit
 import threading
+import time
 
 import bpy
 from bpy.app.handlers import persistent
@@ -23,14 +24,21 @@ _OWNER = object()              # the msgbus subscription's owner
 
 def warm(integrators) -> threading.Thread | None:
     """Load the kernels of the core integrators ("pt", "lt", "bpt") not loaded yet, in a
-    daemon thread (returned; None when there is nothing to do)."""
+    daemon thread (returned; None when there is nothing to do). The renderer is imported
+    here, in the main thread: two threads importing its modules at once (a view in
+    Rendered shading as the file opens) could each see the other's half-made module."""
     if background():
         return None
     todo = tuple(i for i in dict.fromkeys(integrators) if i not in _STARTED)
     if not todo:
         return None
+    try:
+        load = core_import("render", "warm_kernels")
+    except Exception:           # noqa: BLE001 - a missing dependency: the engine says so when asked to render
+        return None
     _STARTED.update(todo)
-    thread = threading.Thread(target=_load, args=(todo,), name="duality-warm", daemon=True)
+    _THREADS[:] = [t for t in _THREADS if t.is_alive()]
+    thread = threading.Thread(target=_load, args=(load, todo), name="duality-warm", daemon=True)
     thread.start()
     _THREADS.append(thread)
     return thread
@@ -41,11 +49,9 @@ def background() -> bool:
     return bool(bpy.app.background)
 
 
-def _load(integrators) -> None:
-    try:
-        core_import("render", "warm_kernels")(integrators)
-    except Exception:           # noqa: BLE001 - a missing dependency: the engine says so when asked to render
-        _STARTED.difference_update(integrators)
+def _load(load, integrators) -> None:
+    done = load(integrators)
+    _STARTED.difference_update(set(integrators) - set(done))     # failed: tried again next time
 
 
 def warm_for(scenes) -> threading.Thread | None:
@@ -76,9 +82,11 @@ def _on_load(*_args) -> None:
 
 def _join(timeout: float = 5.0) -> None:
     """At quit: let a load in progress end (a thread inside compiled code at interpreter
-    shutdown can crash it)."""
-    for thread in _THREADS:
-        thread.join(timeout)
+    shutdown can crash it), `timeout` seconds at most in all (a cold cache compiles for
+    minutes: Blender then quits without waiting for it)."""
+    end = time.monotonic() + timeout
+    for thread in list(_THREADS):
+        thread.join(max(0.0, end - time.monotonic()))
 
 
 atexit.register(_join)

@@ -270,7 +270,8 @@ def _emitter_splat(y0, idx, u, st, et, h, weighted, tri_bound, out):
         if y0.inf[k]:
             keep(m, i, np.float32(vr), np.float32(vg), np.float32(vb), wt, out.i, out.value, out.weight)
             out.px[m] = pixel
-            shadow_from(sensor_clip_ray(st, z, w)[0], w, m, out)
+            origin, reach = sensor_clip_ray(st, z, w)      # beyond clip end the camera sees the sky
+            shadow_from(origin, w, min(reach, FAR), m, out)
         else:
             tri = y0.tri[k]
             splat_row(out, m, i, vr, vg, vb, wt, pixel, sensor_clip_ray(st, z, w)[0], (y0.p[k, 0], y0.p[k, 1], y0.p[k, 2]),
@@ -296,12 +297,12 @@ shadow_along = _jit(_shadow_along, inline="always")
 FAR = np.float32(1e30)     # shadow rays towards lights at infinity
 
 
-def _shadow_from(z, w, m, out):
-    """Row m of a shadow-ray batch from sensor point z (on no surface) along unit w, as
-    far as rays go (a light at infinity)."""
+def _shadow_from(z, w, tmax, m, out):
+    """Row m of a shadow-ray batch from sensor point z (on no surface) along unit w, tmax
+    long (towards a light at infinity: as far as the sensor sees, FAR at most)."""
     out.ray_o[m, 0], out.ray_o[m, 1], out.ray_o[m, 2] = z[0], z[1], z[2]
     out.ray_d[m, 0], out.ray_d[m, 1], out.ray_d[m, 2] = w[0], w[1], w[2]
-    out.ray_t[m] = FAR
+    out.ray_t[m] = tmax
 
 
 shadow_from = _jit(_shadow_from, inline="always")

@@ -370,13 +370,16 @@ class PreparedScene:
         # what a worker process pays to hold this scene (render.py weighs it against the render)
         self.build_seconds = time.perf_counter() - t_start
 
-    def _build_emitters(self, lo, hi) -> None:
+    def _build_emitters(self, lo, hi, like=None) -> None:
         """The emitters of the scene in the box lo .. hi: lights at infinity start their
-        paths from its (slightly enlarged) bounding sphere."""
+        paths from its (slightly enlarged) bounding sphere (`like`: the emitters of another
+        box, whose light tables are kept)."""
         em_tris, analytic, tri_camera_visible = self._emitter_parts
+        self.bounds, self.extent = (lo, hi), float(np.linalg.norm(hi - lo))
         self.bound_center = 0.5 * (lo + hi)
-        self.bound_radius = max(0.5 * float(np.linalg.norm(hi - lo)) * 1.01, 1e-3)
-        self.emitters = Emitters(tris=em_tris, lights=analytic, center=self.bound_center, radius=self.bound_radius)
+        self.bound_radius = max(0.5 * self.extent * 1.01, 1e-3)
+        self.emitters = Emitters(tris=em_tris, lights=analytic, center=self.bound_center, radius=self.bound_radius,
+                                 like=like)
         # which scene triangles camera rays see (all geometry; light shapes by their flag)
         self.emitters.tri_camera_visible = tri_camera_visible
 
@@ -391,9 +394,11 @@ class PreparedScene:
         lo, hi = self.bounds
         out = copy.copy(self)
         if not isinstance(camera, OrthographicCamera) and (np.any(pos < lo) or np.any(pos > hi)):
-            out.bounds = (np.minimum(lo, pos), np.maximum(hi, pos))
+            lo, hi = np.minimum(lo, pos), np.maximum(hi, pos)
             if self.emitters.has_infinite:
-                out._build_emitters(*out.bounds)
+                out._build_emitters(lo, hi, like=self.emitters)
+            else:
+                out.bounds, out.extent = (lo, hi), float(np.linalg.norm(hi - lo))
         out.scene = replace(self.scene, camera=camera)
         out.camera = sensor(camera)
         return out

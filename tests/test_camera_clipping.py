@@ -8,6 +8,7 @@ view axis, as Blender's clip_start / clip_end.
     fail with the depth test of t = 1 removed, and with its shadow rays starting at the
     pinhole);
   * the near occluder is invisible, the clipped far part is transparent (alpha);
+  * beyond clip end the sky shows, in every technique;
   * a thin lens refuses clipping (a light path reaches its lens through the near region).
 """
 from __future__ import annotations
@@ -18,7 +19,8 @@ from scipy.ndimage import binary_erosion
 
 from core.canonical import quads
 from core.render import RenderSettings, render
-from core.scene import Diffuse, Material, Mesh, OrthographicCamera, PinholeCamera, SceneError, ThinLensCamera
+from core.scene import (Diffuse, Environment, Material, Mesh, OrthographicCamera, PinholeCamera, Scene, SceneError,
+                        ThinLensCamera)
 from core.sensors import Orthographic, Pinhole
 from stat_utils import assert_agree, runs
 from test_sensors_lens import box_scene
@@ -110,3 +112,19 @@ def test_the_near_occluder_is_invisible_and_the_far_part_transparent():
     hole = binary_erosion(seen.alpha == 0)      # without the pixels its edge crosses
     assert 0.1 < float(hole.mean()) < 0.9
     assert np.all(seen.image[hole] == 0)
+
+
+def test_the_sky_shows_beyond_clip_end_in_every_technique():
+    """A floor under a white environment, its far part beyond clip end: there the camera
+    sees the sky, by PT (the ray leaves the range and escapes), LT and BPT (the connection
+    to the sky is tested only up to clip end; seen to fail with its shadow ray unbounded:
+    LT's image mean 10 standard errors below PT's)."""
+    floor = quads([[[-3, 0, -3], [-3, 0, 3], [3, 0, 3], [3, 0, -3]]])
+    cam = PinholeCamera(position=(0, 1, -4), look_at=(0, 1.0, 0), fov=1.0, width=8, height=8, clip_end=5.0)
+    scene = Scene([Mesh(*floor, 0, name="floor")], [Material("floor", Diffuse((0.5, 0.5, 0.5)))],
+                  [Environment((1, 1, 1), 1.0)], cam)
+    pt, _ = runs(scene, SEEDS, integrator="pt", spp=16, max_length=3)
+    lt, _ = runs(scene, SEEDS, integrator="lt", spp=128, max_length=3)
+    bpt, _ = runs(scene, SEEDS, integrator="bpt", spp=16, max_length=3)
+    assert_agree(lt, pt, "sky beyond clip end: lt vs pt", grid=2)
+    assert_agree(bpt, pt, "sky beyond clip end: bpt vs pt", grid=2)

@@ -180,14 +180,19 @@ _EMPTY = rows_of(blank_rows(0))      # stand-ins for the fields a mode does not 
 
 class Emitters:
     def __init__(self, point_pos=(), point_I=(), tris: "triangles.EmissiveTriangles" = None,
-                 lights=(), center=(0.0, 0.0, 0.0), radius=1.0):
+                 lights=(), center=(0.0, 0.0, 0.0), radius=1.0, like: "Emitters" = None):
         """`lights`: scene light objects other than triangles (PointLight, SphereLight,
         SpotLight, SunLight, Environment); point_pos / point_I: extra point lights.
-        center / radius: the scene's bounding sphere (lights at infinity)."""
+        center / radius: the scene's bounding sphere (lights at infinity). `like`: emitters
+        of the same lights in another box, whose light tables (an environment image's) are
+        taken as they are."""
         self.tris = tris
         self.center = np.asarray(center, np.float64)
         self.radius = float(radius)
-        self.rows, visible = _light_rows(point_pos, point_I, lights)
+        if like is not None:
+            self.rows, visible = like.rows, list(like.camera_visible)
+        else:
+            self.rows, visible = _light_rows(point_pos, point_I, lights)
         rows, n = self.rows, len(self.rows)
         self.camera_visible = np.array(visible, bool).reshape(n)
         self.n_lights = n

@@ -413,8 +413,9 @@ def _shadow_test(e, scene, cam, light, keep):
     sub = (lambda a: a) if len(k) == len(e.idx) else (lambda a: rows(a, k))
     sub1 = (lambda a: a) if len(k) == len(e.idx) else (lambda a: a[k])
     bound = scene.tri_bound
+    reach = None
     if e.t == 1:
-        o = scene.camera.clip_rays(sub(e.z), sub(e.w_zy))[0]
+        o, reach = scene.camera.clip_rays(sub(e.z), sub(e.w_zy))
     else:
         o = spawn(sub(e.z), sub(e.ng_z), sub1(e.cg_z) >= 0, bound[at(cam.tri, e.t - 1, e.idx[k])])
     if e.s >= 2:
@@ -423,10 +424,10 @@ def _shadow_test(e, scene, cam, light, keep):
         tri = sub1(e.rec.tri)        # -1: not on a triangle (no triangle's bound)
         tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.c_y) >= 0, np.where(tri >= 0, bound[tri], np.float32(0)))
     dirs, dist = shadow_segment(o, tgt)
-    if e.any_inf:
+    if e.any_inf:          # towards infinity: as far as the sensor sees (clip end), FAR at most
         fin = ~e.inf_y[k]
         dirs = where3(fin, dirs, rows(e.w_zy, k))
-        dist = np.where(fin, dist, FAR).astype(np.float32)
+        dist = np.where(fin, dist, FAR if reach is None else np.minimum(reach, FAR)).astype(np.float32)
     vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
     if not vis.all():
         keep[k[~vis]] = False

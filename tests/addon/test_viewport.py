@@ -137,6 +137,14 @@ def test_the_view_camera_sees_as_the_render_camera(scene):
         moved = float(np.dot(np.subtract(view_cam.position, render_cam.position), cam.matrix_world.col[2][:3]) * -1)
         assert np.isclose(view_cam.clip_start + moved, 0.5, rtol=1e-4), kind
         assert np.isclose(view_cam.clip_end + moved, 30.0, rtol=1e-4), kind
+    # a wide clipping range: the float32 matrix loses its far plane, the camera's own is kept
+    from addon.view_camera import view_clip
+    cam.data.type, cam.data.clip_start, cam.data.clip_end = "PERSP", 0.001, 1e5
+    bpy.context.view_layer.update()
+    ctx = camera_context(cam, 64, 40)
+    assert view_clip(ctx, scene) == pytest.approx((0.001, 1e5))
+    exact = region_camera(ctx.region_data, 64, 40, clip=view_clip(ctx, scene))
+    assert (exact.clip_start, exact.clip_end) == pytest.approx((0.001, 1e5))
 
 
 def test_the_render_region_of_the_camera_view_is_the_renders_border(box):
@@ -424,10 +432,16 @@ def test_the_kernels_load_before_the_first_frame(scene, monkeypatch):
     thread.join(600)
     assert warmup._STARTED == {"pt"} and not thread.is_alive()
     warmup._on_load()                                       # loaded: nothing to do
-    assert len(warmup._THREADS) == 1
+    assert warmup._THREADS == [thread]
     scene.duality.viewport_integrator = "BPT"
-    assert len(warmup._THREADS) == 2 and warmup._STARTED == {"pt", "bpt"}
-    warmup._THREADS[1].join(600)
+    (second,) = warmup._THREADS                             # the finished one is dropped
+    assert second is not thread and warmup._STARTED == {"pt", "bpt"}
+    second.join(600)
+    # an integrator whose load failed is tried again
+    monkeypatch.setattr(warmup, "core_import", lambda *a: lambda integrators: ())
+    scene.duality.viewport_integrator = "LT"
+    warmup._THREADS[-1].join(60)
+    assert warmup._STARTED == {"pt", "bpt"}
 
 
 def test_this_blenders_gpu_module_has_what_the_display_draws_with():
