@@ -449,10 +449,11 @@ def test_this_blenders_gpu_module_has_what_the_display_draws_with():
     a half-float texture format, the engine's display space shader, the texture preset
     and the blend modes; the 3D view's region data and render region."""
     import inspect
+    import re
 
     import gpu
     from gpu_extras.presets import draw_texture_2d
-    assert "``RGBA16F``" in gpu.types.GPUTexture.__doc__
+    assert re.search(r"\bRGBA16F\b", gpu.types.GPUTexture.__doc__)       # its list of formats
     assert list(inspect.signature(draw_texture_2d).parameters)[:4] == ["texture", "position", "width", "height"]
     assert "ALPHA_PREMULT" in gpu.state.blend_set.__doc__
     functions = bpy.types.RenderEngine.bl_rna.functions.keys()
