@@ -146,6 +146,8 @@ class Progressive:
         self.passes = 0               # passes rendered (tests)
         self.prepared = 0             # PreparedScenes made (tests)
         self.accel_builds = 0         # ... of them with a new Embree scene
+        self.accel_moves = 0          # ... of them with parts of the last one's moved
+        self.reuse = True             # False: each scene prepared from nothing (bench/viewport_edits.py)
         self._thread = threading.Thread(target=self._loop, name="duality-viewport", daemon=True)
         self._thread.start()
 
@@ -252,11 +254,12 @@ class Progressive:
 
     def _prepare(self, scene) -> None:
         """Make the PreparedScene of `scene`, keeping Embree's scenes of the last one when
-        the triangles are the same bytes."""
+        the triangles are the same bytes or moving the parts that changed."""
         PreparedScene = core_import("prepared", "PreparedScene")
-        prep = PreparedScene(scene, reuse=self._prep, reusable=True)
+        prep = PreparedScene(scene, reuse=self._prep if self.reuse else None, reusable=True)
         self.prepared += 1
         self.accel_builds += 0 if prep.accel_reused else 1
+        self.accel_moves += 1 if prep.accel_moved else 0
         self._prep = prep
         self.warnings = list(prep.warnings)
 

@@ -9,7 +9,13 @@ Building holds the GIL in embreex (copying a mesh in, ~2.5 us a triangle; the BV
 ~1.2 us, at the first run()), which would keep the thread that polls cancel waiting for
 seconds on a mesh of millions of triangles: meshes go in as geometries of at most CHUNK
 triangles (the GIL is free between them), and the BVH is built here, through Embree's own
-rtcCommitScene without the GIL where embreex's object layout can be checked."""
+rtcCommitScene without the GIL where embreex's object layout can be checked.
+
+A scene that changes object by object (the rendered viewport) is built `movable`: each part
+(a mesh instance) has geometries of its own in a two-level scene (Embree's low build quality
+with the dynamic flag: a BVH per geometry under a small top level), and `move` writes a
+part's new vertices into Embree's buffers, so that Embree rebuilds that part's BVH alone
+and nothing is copied in again."""
 from __future__ import annotations
 
 import ctypes
@@ -40,13 +46,23 @@ def _rays(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def add_triangles(scene, triangles: np.ndarray) -> np.ndarray:
-    """Copy (M, 3, 3) triangles into an empty Embree scene as geometries of at most CHUNK
-    triangles; returns each geometry's first triangle, indexed by geomID (Embree numbers a
-    scene's geometries 0, 1, ... in the order they are attached)."""
-    starts = np.arange(0, len(triangles), CHUNK, dtype=np.intp)
-    for a in starts:
-        TriangleMesh(scene, np.ascontiguousarray(triangles[a:a + CHUNK], dtype=np.float32))
+def geometry_starts(n: int, parts=None) -> np.ndarray:
+    """The first triangle of each Embree geometry of n triangles: at most CHUNK each, and
+    none across the start of a part (`parts`: ascending first triangles)."""
+    bounds = np.unique(np.concatenate([[0], np.asarray(parts if parts is not None else [], np.intp), [n]]))
+    bounds = bounds[(bounds >= 0) & (bounds <= n)]
+    starts = [np.arange(a, b, CHUNK, dtype=np.intp) for a, b in zip(bounds[:-1], bounds[1:])]
+    return np.concatenate(starts) if starts else np.zeros(0, np.intp)
+
+
+def add_triangles(scene, triangles: np.ndarray, parts=None) -> np.ndarray:
+    """Copy (M, 3, 3) triangles into an empty Embree scene as geometries (geometry_starts);
+    returns each geometry's first triangle, indexed by geomID (Embree numbers a scene's
+    geometries 0, 1, ... in the order they are attached)."""
+    starts = geometry_starts(len(triangles), parts)
+    ends = np.append(starts[1:], len(triangles))
+    for a, b in zip(starts, ends):
+        TriangleMesh(scene, np.ascontiguousarray(triangles[a:b], dtype=np.float32))
     return starts
 
 
@@ -58,16 +74,32 @@ def _embree_library():
         for name in ("libembree4*.so*", "libembree4*.dylib", "embree4*.dll"):
             for path in sorted(glob.glob(os.path.join(folder, name))):
                 try:
-                    lib = ctypes.CDLL(path)
-                    lib.rtcCommitScene.argtypes = [ctypes.c_void_p]
-                    lib.rtcCommitScene.restype = None
-                    return lib
+                    return _declare(ctypes.CDLL(path))
                 except (OSError, AttributeError):
                     continue
     return None
 
 
+def _declare(lib):
+    """The Embree calls used here, with their C signatures (rtcore_scene.h, rtcore_geometry.h)."""
+    vp, u = ctypes.c_void_p, ctypes.c_uint
+    for name, args, res in (("rtcCommitScene", [vp], None), ("rtcSetSceneFlags", [vp, ctypes.c_int], None),
+                            ("rtcSetSceneBuildQuality", [vp, ctypes.c_int], None), ("rtcGetGeometry", [vp, u], vp),
+                            ("rtcGetGeometryBufferData", [vp, ctypes.c_int, u], vp),
+                            ("rtcUpdateGeometryBuffer", [vp, ctypes.c_int, u], None),
+                            ("rtcCommitGeometry", [vp], None)):
+        fn = getattr(lib, name)
+        fn.argtypes, fn.restype = args, res
+    return lib
+
+
 _EMBREE = _embree_library()
+RTC_SCENE_FLAG_DYNAMIC = 1
+RTC_BUILD_QUALITY_LOW = 0       # with the dynamic flag: the two-level build
+RTC_BUFFER_TYPE_VERTEX = 1
+# embreex's TriangleMesh stores each triangle's three corners as vertices of 16 bytes
+# (x, y, z, padding), in the order of its input (mesh_construction.pyx)
+VERTEX_FLOATS = 4
 # the fields of embreex's EmbreeScene after the object header: RTCScene scene_i,
 # int is_committed, EmbreeDevice device (rtcore_scene.pxd)
 _SCENE_FIELDS = object.__basicsize__
@@ -108,28 +140,71 @@ def commit(scene, device) -> None:
         scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), query="OCCLUDED")
 
 
+def _movable_scene(scene, device):
+    """The RTCScene handle of an empty embreex scene made two-level, or None (the layout
+    check failed: the scene stays as embreex makes it)."""
+    handle = _scene_handle(scene, device)
+    if handle:
+        _EMBREE.rtcSetSceneFlags(handle, RTC_SCENE_FLAG_DYNAMIC)
+        _EMBREE.rtcSetSceneBuildQuality(handle, RTC_BUILD_QUALITY_LOW)
+    return handle
+
+
 class Accel:
-    def __init__(self, triangles: np.ndarray, n_blockers: int | None = None):
+    def __init__(self, triangles: np.ndarray, n_blockers: int | None = None, parts=None):
         """triangles: (M, 3, 3) world-space vertex positions. The first n_blockers (default:
         all) are geometry; the rest are light shapes, which block nothing and have a scene
-        of their own (`intersect_lights`). Both report triangle indices into `triangles`."""
+        of their own (`intersect_lights`). Both report triangle indices into `triangles`.
+        parts: the first triangle of each part of the geometry that may move on its own;
+        given, the scene is built `movable` when Embree's handle can be reached."""
         n_blockers = len(triangles) if n_blockers is None else int(n_blockers)
         self._device = rtc.EmbreeDevice()
         self._scene = rtcs.EmbreeScene(self._device)
+        self._handle = _movable_scene(self._scene, self._device) if parts is not None else None
+        self.movable = bool(self._handle)
         self.n_triangles = n_blockers
         # scene triangle of (geomID, primID): primID + self._first[geomID]
-        self._first = add_triangles(self._scene, triangles[:n_blockers])
+        self._first = add_triangles(self._scene, triangles[:n_blockers], parts if self.movable else None)
         if self.n_triangles:
             commit(self._scene, self._device)
+        self._set_lights(triangles, n_blockers)
+        self._lock = threading.Lock()
+        self.seconds = 0.0          # thread-seconds spent inside embree
+        self.counts = {"camera": 0, "light": 0, "shadow": 0}
+
+    def _set_lights(self, triangles, n_blockers) -> None:
         self.n_light_triangles = len(triangles) - n_blockers
         self._lights = None
         if self.n_light_triangles:
             self._lights = rtcs.EmbreeScene(self._device)
             self._light_first = add_triangles(self._lights, triangles[n_blockers:]) + n_blockers
             commit(self._lights, self._device)
-        self._lock = threading.Lock()
-        self.seconds = 0.0          # thread-seconds spent inside embree
-        self.counts = {"camera": 0, "light": 0, "shadow": 0}
+
+    def move(self, triangles: np.ndarray, ranges, lights: bool = False) -> None:
+        """New positions for the geometry triangles in `ranges` ((first, end) pairs, each
+        one part or parts whole, as `parts` gave them), taken from `triangles` (all of the
+        scene's, same count and layout as built), and with `lights` for the light shapes.
+        Only a movable Accel moves geometry; no ray query may run meanwhile."""
+        if ranges and not self.movable:
+            raise ValueError("this Embree scene was not built movable")
+        ends = np.append(self._first[1:], self.n_triangles)
+        for a, b in ranges:
+            for gid in np.nonzero((self._first >= a) & (self._first < b))[0]:
+                self._write_vertices(int(gid), triangles[self._first[gid]:ends[gid]])
+        if ranges:
+            self._scene.is_committed = 0
+            commit(self._scene, self._device)
+        if lights:
+            self._set_lights(triangles, self.n_triangles)
+
+    def _write_vertices(self, gid: int, tri: np.ndarray) -> None:
+        geom = _EMBREE.rtcGetGeometry(self._handle, gid)
+        data = _EMBREE.rtcGetGeometryBufferData(geom, RTC_BUFFER_TYPE_VERTEX, 0)
+        n = 3 * len(tri)
+        buf = np.ctypeslib.as_array((ctypes.c_float * (n * VERTEX_FLOATS)).from_address(data))
+        buf.reshape(n, VERTEX_FLOATS)[:, :3] = tri.reshape(n, 3)
+        _EMBREE.rtcUpdateGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0)
+        _EMBREE.rtcCommitGeometry(geom)
 
     def _account(self, dt: float, n: int, kind: str) -> None:
         with self._lock:

@@ -3,9 +3,8 @@ list, the sensor and one Embree scene, plus the surface-interaction lookup every
 from __future__ import annotations
 
 import copy
-import hashlib
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -13,16 +12,13 @@ from . import bsdfs, surfaces
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import columns, dot, offset_bound, spawn, vectors
+from .geometry import columns, dot, spawn, vectors
+from .parts import TABLES, Part, TriangleTables, check_coordinates, same_value
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
 
 DISK_SEGMENTS = 96
-# Embree works in float32 (24 bits, about 7 digits): at 1e7 a coordinate is known to 1, so
-# farther geometry is refused rather than rendered with offsets as coarse as that
-MAX_COORDINATE = 1e7
-
 
 def sensor(camera):
     """The core sensor of a scene camera."""
@@ -42,18 +38,6 @@ class Surface:
     ns: np.ndarray      # (N, 3) unit shading normal, in ng's hemisphere
     mat: np.ndarray     # (N,) material index
     color: np.ndarray = None   # (N, 3) shading colour (material x texture x vertex colour)
-
-
-def check_coordinates(pts: np.ndarray, where: str, what: str = "a vertex lies") -> None:
-    """Refuse world-space points beyond MAX_COORDINATE (and NaN or Inf, which a transform
-    can make of finite vertices), naming `where`."""
-    bad = ~(np.abs(pts) <= MAX_COORDINATE).all(axis=1) if len(pts) else np.zeros(0, bool)
-    if bad.any():
-        p = tuple(float(f"{x:.4g}") for x in pts[np.flatnonzero(bad)[0]])
-        raise SceneError(f"{where}: {what} at {p} in world space, beyond the {MAX_COORDINATE:.0e} "
-                         f"from the origin Duality supports: rays are traced in float32 (about 7 significant "
-                         f"digits), too coarse to place surfaces that far out; move the object closer to the "
-                         f"origin or scale the scene down")
 
 
 def srgb_to_linear(c):
@@ -184,65 +168,37 @@ def _disk_triangles(light: DiskLight):
     return pts, idx
 
 
-class _TriangleLists:
-    """World-space triangles and their per-corner data, as meshes and light shapes add them."""
-
-    def __init__(self):
-        self.tris, self.norms, self.has_n, self.mats = [], [], [], []
-        self.uvs, self.has_uv, self.cols, self.has_col = [], [], [], []
-
-    def add(self, pts, idx, normals, mat, where, xform=None, uv=None, color=None):
-        pts = np.asarray(pts, np.float64)
-        idx = np.asarray(idx, np.int64)
-        if xform is not None:
-            xform = np.asarray(xform, np.float64)
-            with np.errstate(over="ignore", invalid="ignore"):    # refused just below
-                pts = pts @ xform[:3, :3].T + xform[:3, 3]
-        check_coordinates(pts, where)
-        if xform is not None:
-            if normals is not None:   # normals transform with the inverse transpose
-                normals = np.asarray(normals, np.float64) @ np.linalg.inv(xform[:3, :3])
-            # a mirroring transform flips the winding: re-wind to keep ng pointing outside
-            if np.linalg.det(xform[:3, :3]) < 0:
-                idx = idx[:, [0, 2, 1]]
-        self.tris.append(pts[idx])
-        if normals is not None:
-            nn = np.asarray(normals, np.float64)
-            nn = nn / np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-30)
-            self.norms.append(nn[idx])
-            self.has_n.append(np.ones(len(idx), bool))
-        else:
-            self.norms.append(np.zeros((len(idx), 3, 3)))
-            self.has_n.append(np.zeros(len(idx), bool))
-        self.mats.append(np.broadcast_to(np.asarray(mat), (len(idx),)).astype(np.int32))
-        self.uvs.append(np.zeros((len(idx), 3, 2), np.float32) if uv is None else np.asarray(uv, np.float32)[idx])
-        self.has_uv.append(np.full(len(idx), uv is not None))
-        self.cols.append(np.ones((len(idx), 3, 3), np.float32) if color is None else np.asarray(color, np.float32)[:, :3][idx])
-        self.has_col.append(np.full(len(idx), color is not None))
+def _same_lights(a, b) -> bool:
+    """Whether two lists of analytic lights (dataclasses) hold the same values."""
+    return len(a) == len(b) and all(
+        type(x) is type(y) and all(same_value(getattr(x, f.name), getattr(y, f.name)) for f in fields(x))
+        for x, y in zip(a, b))
 
 
 class PreparedScene:
     """`reuse`: a PreparedScene made before with `reusable` (the rendered viewport, whose
-    scene changes edit by edit): its Embree scenes are kept when the triangles are the same
-    bytes (a material, light colour or world edit), so only the tables are made anew."""
+    scene changes edit by edit). The scene's triangles come in parts (core.parts: a mesh
+    instance, a light shape); where `reuse` had the same parts with the same triangle
+    counts, its tables pass on to the new scene, which writes the rows of the parts that
+    differ only, and Embree's scenes are kept (a material, light colour or world edit) or
+    moved part by part (a moved object). `reuse` renders no more once a part differed (its
+    tables and Embree show the new scene), and a scene reuses only once. A reusable scene
+    holds on to its parts' arrays to compare them: change them by new arrays, not in
+    place."""
 
     def __init__(self, scene: Scene, reuse: "PreparedScene" = None, reusable: bool = False):
         t_start = time.perf_counter()
         scene.validate()
         self.scene = scene
         materials = list(scene.materials)
-        lists = _TriangleLists()
-        add = lists.add
-
-        for mesh in scene.meshes:
-            add(mesh.positions, mesh.indices, mesh.normals, mesh.material, f"mesh '{mesh.name}'", mesh.transform,
-                mesh.uvs, mesh.colors)
-
+        parts = [Part(m.positions, m.indices, m.material, f"mesh '{m.name}'", m.normals, m.transform, m.uvs, m.colors)
+                 for m in scene.meshes]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
         analytic = [l for l in scene.lights if isinstance(l, (PointLight, SphereLight, SpotLight, SunLight, Environment))]
         # light shapes (rectangles, disks) come after all geometry: the Embree scene of the
         # geometry is the first n_blockers triangles, the light shapes have their own
-        self.n_blockers = sum(len(t) for t in lists.tris)
+        self.n_blockers = sum(p.count for p in parts)
+        self.n_geometry_parts = len(parts)
         shapes = [l for l in scene.lights if isinstance(l, (RectLight, DiskLight))]
         self.black_material = -1
         if analytic or shapes:   # what an escaped camera path's last vertex is: it absorbs
@@ -253,56 +209,67 @@ class PreparedScene:
             materials.append(Material(name=f"{light.name} (emitter)", bsdf=Black(),
                                       emission=light.radiance, emission_two_sided=False))
             pts, idx = _rect_triangles(light) if isinstance(light, RectLight) else _disk_triangles(light)
-            add(pts, idx, None, len(materials) - 1, f"light '{light.name}'")
+            parts.append(Part(pts, idx, len(materials) - 1, f"light '{light.name}'"))
             shape_visible.append(np.full(len(idx), bool(getattr(light, "camera_visible", True))))
-
-        tri = np.concatenate(lists.tris) if lists.tris else np.zeros((0, 3, 3))
-        if len(tri) == 0 and not analytic:
+        self.n_triangles = sum(p.count for p in parts)
+        if self.n_triangles == 0 and not analytic:
             raise SceneError("scene is empty: no geometry and no lights")
-        self.n_triangles = len(tri)
-        self.tri_mat = np.concatenate(lists.mats) if lists.mats else np.zeros(0, np.int32)
-        bad = self._triangle_tables(tri, lists.norms, lists.has_n)
+
+        changed = self._changed_parts(reuse, parts)
+        like = None
+        if changed is not None:     # the tables pass on (taken first: a failure below leaves none half written)
+            like, reuse.tables = reuse.tables, None
+        tables = TriangleTables(parts, like, changed)
+        tri, tables.tri = tables.tri, None
+        self._take_tables(tables, keep=reusable or reuse is not None)
         self.materials = materials
-        cat = lambda a, shape, dt: np.concatenate(a).astype(dt) if a else np.zeros(shape, dt)
-        self.tri_uv = cat(lists.uvs, (0, 3, 2), np.float32)
-        self.tri_has_uv = cat(lists.has_uv, (0,), bool)
-        self.tri_col = cat(lists.cols, (0, 3, 3), np.float32)
-        self.tri_has_col = cat(lists.has_col, (0,), bool)
         self._material_tables(materials)
         self.geometry = surfaces.geometry(self)
-        lo, hi = self._bounds(tri, analytic, scene.camera)
-        # the digest of the triangles, by which a later PreparedScene knows it may keep Embree's
-        self.tri_digest = hashlib.blake2b(tri.tobytes(), digest_size=16).digest() + \
-            np.int64(self.n_blockers).tobytes() if reusable or reuse is not None else None
-        self.accel_reused = reuse is not None and reuse.tri_digest is not None and reuse.tri_digest == self.tri_digest
-        self._emitters_camera_accel(scene, tri, bad, analytic, shape_visible, lo, hi, t_start,
-                                    reuse.accel if self.accel_reused else None)
+        lo, hi = self._bounds(tables.box(), analytic, scene.camera)
+        accel = self._kept_accel(tri, reuse, changed)
+        lights_like = reuse.emitters if reuse is not None and _same_lights(analytic, reuse._emitter_parts[1]) else None
+        self._emitters_camera_accel(scene, tri, analytic, shape_visible, lo, hi, t_start, accel, reusable, lights_like)
 
-    def _triangle_tables(self, tri, norms, has_n):
-        """Per-triangle geometry, column-major as the batches gathered from it (geometry.py);
-        returns which triangles are degenerate (harmless for Embree, but without a normal)."""
-        self.p0 = columns(tri[:, 0])
-        e1 = tri[:, 1] - tri[:, 0]
-        e2 = tri[:, 2] - tri[:, 0]
-        self.e1, self.e2 = columns(e1), columns(e2)
-        c = np.cross(e1, e2)
-        area2 = np.linalg.norm(c, axis=1)
-        bad = ~(area2 > 0)
-        if bad.any():   # degenerate triangles are harmless for Embree but have no normal
-            c[bad] = [0, 0, 1]
-            area2[bad] = 1
-        self.area = np.where(bad, 0.0, 0.5 * area2)
-        self.ng = columns(c / area2[:, None])
-        # each triangle's offset bound at its vertices' largest coordinates (geometry.spawn's
-        # floor for its points); one more entry, 0, for points on no triangle (index -1)
-        far = np.abs(tri.astype(np.float32)).max(axis=1) if len(tri) else np.zeros((0, 3), np.float32)
-        self.tri_bound = np.append(offset_bound(columns(far), self.ng), np.float32(0))
-        self.vn = np.concatenate(norms).astype(np.float32) if norms else np.zeros((0, 3, 3), np.float32)
-        # the vertex normals of each corner as column-major tables (the smooth-normal gathers)
-        self._vn_corner = [columns(self.vn[:, k]) for k in range(3)]
-        self.has_normals = np.concatenate(has_n) if has_n else np.zeros(0, bool)
+    def _take_tables(self, tables: TriangleTables, keep: bool) -> None:
+        """The per-triangle arrays as attributes (what the walks read); `keep`: the tables
+        themselves too, for a later scene of the same parts."""
+        for name in TABLES:
+            setattr(self, name, getattr(tables, name))
         self.any_normals = bool(self.has_normals.any())
-        return bad
+        self.part_start = tables.start
+        self.tables = tables if keep else None
+
+    def _changed_parts(self, reuse, parts) -> "list | None":
+        """The parts that differ from `reuse`'s, or None where the parts do not correspond
+        (no reuse, or another count of parts or of triangles in one). A changed light shape
+        brings all of them (Embree's scene of the light shapes is made again of all)."""
+        if reuse is None or reuse.tables is None:
+            return None
+        old = reuse.tables.parts
+        if reuse.n_geometry_parts != self.n_geometry_parts or len(old) != len(parts) or \
+                any(a.count != b.count for a, b in zip(parts, old)):
+            return None
+        changed = [k for k, (a, b) in enumerate(zip(parts, old)) if not a.same(b)]
+        shapes = range(self.n_geometry_parts, len(parts))
+        if any(k >= self.n_geometry_parts for k in changed):
+            changed = [k for k in changed if k < self.n_geometry_parts] + list(shapes)
+        return changed
+
+    def _kept_accel(self, tri, reuse, changed):
+        """Embree's scenes of `reuse`, moved to this scene's triangles, or None (build
+        anew). Sets accel_reused (the scenes are kept) and accel_moved (parts moved)."""
+        self.accel_reused = self.accel_moved = False
+        if changed is None or reuse.accel is None:
+            return None
+        geometry = [k for k in changed if k < self.n_geometry_parts]
+        if geometry and not reuse.accel.movable:
+            return None
+        accel = reuse.accel
+        if changed:          # moved under it: `reuse` renders no more
+            reuse.accel = None
+            accel.move(tri, self.tables.ranges(geometry), lights=len(geometry) < len(changed))
+        self.accel_reused, self.accel_moved = True, bool(changed)
+        return accel
 
     def _material_tables(self, materials):
         table = _Table(materials)
@@ -323,15 +290,13 @@ class PreparedScene:
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
 
-    def _bounds(self, tri, analytic, camera):
-        """The box around the geometry, the camera and the point-like lights (refusing
-        coordinates the float32 geometry cannot hold). An orthographic camera stays out of
-        it: no light at infinity reaches it directly, and its film plane may lie far out
-        (a free orthographic view starts half its clip end behind the view point)."""
-        if len(tri):
-            lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
-        else:
-            lo = hi = np.zeros(3)
+    def _bounds(self, box, analytic, camera):
+        """The box around the geometry (`box`: lo, hi or None), the camera and the
+        point-like lights (refusing coordinates the float32 geometry cannot hold). An
+        orthographic camera stays out of it: no light at infinity reaches it directly, and
+        its film plane may lie far out (a free orthographic view starts half its clip end
+        behind the view point)."""
+        lo, hi = box if box is not None else (np.zeros(3), np.zeros(3))
         cam = np.asarray(camera.position, np.float64)
         check_coordinates(cam[None], "camera", "its position is")
         if not isinstance(camera, OrthographicCamera):
@@ -342,23 +307,30 @@ class PreparedScene:
                 r = float(getattr(l, "radius", 0.0))
                 lo = np.minimum(lo, np.asarray(l.position, np.float64) - r)
                 hi = np.maximum(hi, np.asarray(l.position, np.float64) + r)
-        if len(tri) == 0 and not any(hasattr(l, "position") for l in analytic):
+        if box is None and not any(hasattr(l, "position") for l in analytic):
             lo, hi = cam - 1, cam + 1
-        self.bounds = (lo, hi)
-        self.extent = float(np.linalg.norm(hi - lo))
+        self._set_bounds(lo, hi)
         return lo, hi
 
-    def _emitters_camera_accel(self, scene, tri, bad, analytic, shape_visible, lo, hi, t_start, accel=None):
-        """Emitters, camera and Embree (`accel`: the Embree scenes of the same triangles, kept)."""
-        emissive = np.nonzero((self.mat_emission[self.tri_mat].max(1) > 0) & ~bad)[0] if len(tri) else np.zeros(0, np.int64)
-        # the light shape (rectangle, disk) of each triangle, -1 for geometry (the light tree)
-        shape = np.concatenate([np.full(self.n_blockers, -1)] + [np.full(len(v), k) for k, v in enumerate(shape_visible)])
+    def _set_bounds(self, lo, hi) -> None:
+        self.bounds, self.extent = (lo, hi), float(np.linalg.norm(hi - lo))
+
+    def _emitters_camera_accel(self, scene, tri, analytic, shape_visible, lo, hi, t_start, accel=None,
+                               movable=False, lights_like=None):
+        """Emitters, camera and Embree (`accel`: the Embree scenes of these triangles,
+        kept; else built, `movable` part by part; `lights_like`: emitters of the same
+        analytic lights, whose tables are kept)."""
+        emits = self.mat_emission.max(1) > 0
+        # (a degenerate triangle has no normal: it emits nothing)
+        emissive = np.nonzero(emits[self.tri_mat] & (self.area > 0))[0]
+        # the light shape (rectangle, disk) of each emissive triangle, -1 for geometry (the light tree)
+        group = np.searchsorted(self.part_start[self.n_geometry_parts:-1], emissive, side="right") - 1
         em_tris = EmissiveTriangles(
             emissive, self.p0[emissive], self.e1[emissive], self.e2[emissive], self.ng[emissive],
             self.area[emissive], self.mat_emission[self.tri_mat[emissive]],
-            self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles, group=shape[emissive])
+            self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles, group=group)
         self._emitter_parts = (em_tris, analytic, np.concatenate([np.ones(self.n_blockers, bool)] + shape_visible))
-        self._build_emitters(lo, hi)
+        self._build_emitters(lo, hi, like=lights_like)
         # camera rays may cross lights (shapes or spheres) on their way: the walk looks
         self.has_light_shapes = len(tri) > self.n_blockers or len(self.emitters.spheres) > 0
         self.warnings = []
@@ -366,7 +338,9 @@ class PreparedScene:
             self.warnings.append("scene has no light: no emitter with positive power, the image is black")
 
         self.camera = sensor(scene.camera)
-        self.accel = accel if accel is not None else Accel(tri, self.n_blockers)
+        if accel is None:
+            accel = Accel(tri, self.n_blockers, parts=self.part_start[:-1] if movable else None)
+        self.accel = accel
         # what a worker process pays to hold this scene (render.py weighs it against the render)
         self.build_seconds = time.perf_counter() - t_start
 
@@ -375,7 +349,7 @@ class PreparedScene:
         paths from its (slightly enlarged) bounding sphere (`like`: the emitters of another
         box, whose light tables are kept)."""
         em_tris, analytic, tri_camera_visible = self._emitter_parts
-        self.bounds, self.extent = (lo, hi), float(np.linalg.norm(hi - lo))
+        self._set_bounds(lo, hi)
         self.bound_center = 0.5 * (lo + hi)
         self.bound_radius = max(0.5 * self.extent * 1.01, 1e-3)
         self.emitters = Emitters(tris=em_tris, lights=analytic, center=self.bound_center, radius=self.bound_radius,
@@ -383,7 +357,7 @@ class PreparedScene:
         # which scene triangles camera rays see (all geometry; light shapes by their flag)
         self.emitters.tri_camera_visible = tri_camera_visible
 
-    def with_camera(self, camera) -> "PreparedScene | None":
+    def with_camera(self, camera) -> "PreparedScene":
         """This scene seen through another camera (a moved viewport): the tables and Embree
         are shared. A camera outside the box the scene was prepared for (not an orthographic
         one, see _bounds) grows the box, and with lights at infinity, which start their paths
@@ -398,7 +372,7 @@ class PreparedScene:
             if self.emitters.has_infinite:
                 out._build_emitters(lo, hi, like=self.emitters)
             else:
-                out.bounds, out.extent = (lo, hi), float(np.linalg.norm(hi - lo))
+                out._set_bounds(lo, hi)
         out.scene = replace(self.scene, camera=camera)
         out.camera = sensor(camera)
         return out

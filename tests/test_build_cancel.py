@@ -47,6 +47,29 @@ def test_hits_name_scene_triangles_across_geometries(monkeypatch):
     assert miss[0] == -1
 
 
+def test_a_movable_scene_splits_geometries_at_parts_and_moves_them(monkeypatch):
+    """Parts get geometries of their own (CHUNK still bounds each); moving a part, chunked
+    or not, makes rays find its triangles where they went and nowhere else."""
+    monkeypatch.setattr(accel, "CHUNK", 7)
+    np.testing.assert_array_equal(accel.geometry_starts(30, [0, 10, 12, 12, 30]), [0, 7, 10, 12, 19, 26])
+    rng = np.random.default_rng(4)
+    tri = rng.random((30, 3, 3)) * 0.3 + np.arange(30)[:, None, None] * np.array([1.0, 0, 0])
+    a = accel.Accel(tri, parts=[0, 10, 12])
+    assert a.movable and list(a._first) == [0, 7, 10, 12, 19, 26]
+    moved = tri.copy()
+    moved[12:30] += (0.0, 0.0, 5.0)
+    moved[0:10] += (0.0, 3.0, 0.0)
+    a.move(moved, [(0, 10), (12, 30)])
+    centre = moved.mean(axis=1).astype(np.float32)
+    down = np.tile(np.float32([0, 0, -1]), (30, 1))
+    hit, *_ = a.intersect(centre + (0, 0, 1), down)
+    np.testing.assert_array_equal(hit, np.arange(30))
+    old, *_ = a.intersect(tri.mean(axis=1).astype(np.float32)[:10] + (0, 0, 1), down[:10])
+    assert (old == -1).all()
+    with pytest.raises(ValueError, match="movable"):
+        accel.Accel(tri).move(moved, [(0, 10)])
+
+
 def test_chunked_build_renders_the_same_image(monkeypatch):
     settings = RenderSettings(integrator="bpt", spp=2, seed=5, threads=1, parallel="threads")
     whole = render(cornell_box(16, 16), settings).image

@@ -149,10 +149,87 @@ def test_threads_0_means_every_core(monkeypatch):
     assert render_mod.worker_count(40) == (16, 16)
 
 
+def _moved(scene, k, offset):
+    from dataclasses import replace
+    shift = np.eye(4)
+    shift[:3, 3] = offset
+    meshes = list(scene.meshes)
+    m = meshes[k]
+    meshes[k] = replace(m, transform=shift if m.transform is None else shift @ m.transform)
+    return replace(scene, meshes=meshes)
+
+
+def test_a_moved_part_moves_in_embree_and_renders_as_a_scene_prepared_anew():
+    """A reusable scene whose objects moved (the same triangle counts) moves their Embree
+    geometry and copies the other parts' tables: its tables, box and image are those of
+    the moved scene prepared from nothing, for a block, then the light, then both; the
+    scene it reused hands Embree over."""
+    from dataclasses import replace
+    from core.prepared import PreparedScene
+    from core.scene import RectLight
+    scene = cornell_box(24, 24)
+    settings = RenderSettings(integrator="bpt", seed=3, spp=2, max_length=4, batch_size=100)
+    before = render(PreparedScene(scene), settings).image
+    prep = PreparedScene(scene, reusable=True)
+    assert prep.accel.movable
+    block = _moved(scene, 5, (0.05, 0.0, 0.02))
+    light = next(l for l in scene.lights if isinstance(l, RectLight))
+    lit = replace(block, lights=[replace(light, corner=np.asarray(light.corner) + (0.03, 0.0, 0.0))
+                                 if l is light else l for l in scene.lights])
+    both = _moved(lit, 6, (-0.04, 0.0, 0.0))
+    for edited in (block, lit, both):
+        old, prep = prep, PreparedScene(edited, reuse=prep, reusable=True)
+        assert prep.accel_reused and prep.accel_moved and old.accel is None
+        fresh = PreparedScene(edited, reusable=True)
+        for name in ("p0", "e1", "e2", "ng", "area", "tri_bound", "vn", "part_lo", "part_hi"):
+            assert np.array_equal(getattr(prep, name), getattr(fresh, name)), name
+        assert all(np.array_equal(a, b) for a, b in zip(prep.bounds, fresh.bounds))
+        image = render(prep, settings).image
+        assert np.array_equal(image, render(fresh, settings).image)
+        assert not np.allclose(image, before)
+
+
+def test_a_refused_edit_leaves_no_stale_rows_behind():
+    """An edit refused while its rows are written (an object moved beyond the coordinates
+    Duality supports) leaves nothing half made: the next scene, the object back where it
+    was, is the one prepared from nothing."""
+    from core.prepared import PreparedScene
+    scene = cornell_box(24, 24)
+    first = PreparedScene(scene, reusable=True)
+    half = _moved(_moved(scene, 2, (0.0, 0.0, 0.05)), 5, (3e7, 0.0, 0.0))     # part 2 is written first
+    with pytest.raises(SceneError, match="short_block"):
+        PreparedScene(half, reuse=first, reusable=True)
+    again = PreparedScene(scene, reuse=first, reusable=True)
+    fresh = PreparedScene(scene, reusable=True)
+    for name in ("p0", "e1", "e2", "ng", "tri_bound", "part_lo", "part_hi"):
+        assert np.array_equal(getattr(again, name), getattr(fresh, name)), name
+
+
+def test_a_reused_scene_keeps_the_light_tables_of_the_same_lights():
+    """A moved object keeps the tables of lights that did not change (an environment
+    image's); a changed light makes them anew; both render as scenes prepared anew."""
+    from dataclasses import replace
+    from core.prepared import PreparedScene
+    img = np.random.default_rng(2).random((16, 32, 3)).astype(np.float32)
+    scene = cornell_box(24, 24)
+    scene = replace(scene, lights=list(scene.lights) + [Environment(image=img, strength=2.0)])
+    settings = RenderSettings(integrator="bpt", seed=3, spp=2, max_length=4, batch_size=100)
+    first = PreparedScene(scene, reusable=True)
+    moved = _moved(scene, 5, (0.05, 0.0, 0.0))
+    prep = PreparedScene(moved, reuse=first, reusable=True)
+    assert prep.emitters.rows is first.emitters.rows
+    assert np.array_equal(render(prep, settings).image, render(PreparedScene(moved, reusable=True), settings).image)
+    brighter = replace(moved, lights=list(moved.lights[:-1]) + [replace(moved.lights[-1], strength=3.0)])
+    again = PreparedScene(brighter, reuse=prep, reusable=True)
+    assert again.emitters.rows is not prep.emitters.rows
+    assert np.array_equal(render(again, settings).image, render(PreparedScene(brighter, reusable=True), settings).image)
+
+
 def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_another_camera():
     """PreparedScene(reuse=...) keeps the Embree scenes when the triangles are the same
-    (a material edit) and builds new ones when they moved; with_camera renders the image a
-    scene prepared for that camera renders, and refuses a camera outside the scene's box."""
+    (a material edit) and builds new ones when a part's triangle count changed; with_camera
+    renders the image a scene prepared for that camera renders, and refuses a camera
+    outside the scene's box."""
     from dataclasses import replace
     from core.prepared import PreparedScene
     scene = cornell_box(24, 24)
@@ -160,17 +237,17 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     recoloured = replace(scene, materials=[replace(m, bsdf=Diffuse((0.2, 0.3, 0.4))) if i == 0 else m
                                            for i, m in enumerate(scene.materials)])
     kept = PreparedScene(recoloured, reuse=first, reusable=True)
-    assert kept.accel_reused and kept.accel is first.accel
-    moved = replace(scene, meshes=[replace(scene.meshes[0], positions=np.asarray(scene.meshes[0].positions) + 0.01)]
-                    + list(scene.meshes[1:]))
-    rebuilt = PreparedScene(moved, reuse=kept, reusable=True)
+    assert kept.accel_reused and not kept.accel_moved and kept.accel is first.accel
+    grown = replace(scene, meshes=list(scene.meshes) + [scene.meshes[0]])
+    rebuilt = PreparedScene(grown, reuse=kept, reusable=True)
     assert not rebuilt.accel_reused and rebuilt.accel is not first.accel
     assert not PreparedScene(scene).accel_reused
 
     cam = replace(scene.camera, position=np.asarray(scene.camera.position) * 0.9)
     settings = dict(integrator="bpt", seed=3, spp=2, max_length=4, batch_size=100)
     seen = render(first.with_camera(cam), RenderSettings(**settings)).image
-    fresh = render(PreparedScene(replace(scene, camera=cam)), RenderSettings(**settings)).image
+    # (reusable on both sides: Embree's two-level scene rounds hits in the last bit otherwise)
+    fresh = render(PreparedScene(replace(scene, camera=cam), reusable=True), RenderSettings(**settings)).image
     assert np.array_equal(seen, fresh)
     # a camera outside the scene's box grows it (with a light at infinity, whose paths start
     # around the box, the emitters follow): the image of a scene prepared for that camera
@@ -179,7 +256,7 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     for lit in (scene, replace(scene, lights=list(scene.lights) + [Environment(color=(0.2, 0.3, 0.4))])):
         prepared = PreparedScene(lit, reusable=True)
         seen = render(prepared.with_camera(outside), RenderSettings(**settings)).image
-        fresh = render(PreparedScene(replace(lit, camera=outside)), RenderSettings(**settings)).image
+        fresh = render(PreparedScene(replace(lit, camera=outside), reusable=True), RenderSettings(**settings)).image
         assert np.array_equal(seen, fresh) and seen.mean() > 0
         assert np.array_equal(prepared.bounds[1], PreparedScene(lit).bounds[1])     # its own box kept
     # an orthographic camera far out (a free orthographic view's film plane) sees the scene
@@ -189,5 +266,5 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     back = np.asarray(c.position) - (np.asarray(c.look_at) - np.asarray(c.position)) * 200.0
     ortho = OrthographicCamera(position=back, look_at=c.look_at, up=c.up, width=24, height=24, ortho_scale=2.0)
     seen = render(first.with_camera(ortho), RenderSettings(**settings)).image
-    fresh_prep = PreparedScene(replace(scene, camera=ortho))
+    fresh_prep = PreparedScene(replace(scene, camera=ortho), reusable=True)
     assert np.array_equal(seen, render(fresh_prep, RenderSettings(**settings)).image) and seen.mean() > 0

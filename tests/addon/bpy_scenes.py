@@ -351,10 +351,11 @@ def rgb(layers, view_layer, pass_name):
 
 def render_to_exr(scene, name="render"):
     """bpy.ops.render.render(write_still=True) into a temporary multilayer EXR; its layers."""
-    path = os.path.join(tempfile.mkdtemp(prefix="duality_"), name + ".exr")
-    set_exr_output(scene, path)
-    bpy.ops.render.render(write_still=True)
-    return read_exr_layers(path)
+    with tempfile.TemporaryDirectory(prefix="duality_") as folder:
+        path = os.path.join(folder, name + ".exr")
+        set_exr_output(scene, path)
+        bpy.ops.render.render(write_still=True)
+        return read_exr_layers(path)
 
 
 def pixel_grid_scene(width, height, aspect_x=1.0, aspect_y=1.0, shift=(0.0, 0.0), fit="AUTO", seed_cells=7):

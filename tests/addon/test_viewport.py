@@ -182,25 +182,31 @@ def _edit_mesh(name):
 
 
 def test_updates_read_again_only_what_changed(driver):
-    """A moved object re-exports without reading a mesh and rebuilds Embree; a material edit
-    keeps Embree; a mesh edit reads that mesh alone; a camera move and a changed setting
-    restart the render without exporting; a selection does nothing."""
+    """A moved object re-exports without reading a mesh and moves its Embree geometry; a
+    material edit keeps Embree; a mesh edit reads that mesh alone (and moves its geometry
+    while the triangle count stays); a new object builds Embree anew; a camera move and a
+    changed setting restart the render without exporting; a selection does nothing."""
     s, loop = driver.session, driver.session.loop
     assert sorted(s.exports[-1]) == ["back", "block", "floor", "left", "right"]
-    builds, exports, restarts = loop.accel_builds, len(s.exports), loop.restarts
+    builds, moves, exports = loop.accel_builds, loop.accel_moves, len(s.exports)
 
     driver.change(lambda: setattr(bpy.data.objects["block"], "location", (0.1, 0.0, 0.0)))
     assert len(s.exports) == exports + 1 and s.exports[-1] == []
-    assert loop.accel_builds == builds + 1
+    assert (loop.accel_builds, loop.accel_moves) == (builds, moves + 1)
 
     green = bpy.data.materials["green"].node_tree.nodes["Diffuse BSDF"].inputs["Color"]
     driver.change(lambda: setattr(green, "default_value", (0.1, 0.2, 0.8, 1.0)))
     assert len(s.exports) == exports + 2 and s.exports[-1] == []
-    assert loop.accel_builds == builds + 1                     # the same triangles: Embree kept
+    assert (loop.accel_builds, loop.accel_moves) == (builds, moves + 1)    # the same triangles: kept
 
     driver.change(lambda: _edit_mesh("block"))
     assert s.exports[-1] == ["block"]
-    assert loop.accel_builds == builds + 2
+    assert (loop.accel_builds, loop.accel_moves) == (builds, moves + 2)
+
+    def add_cube():
+        bpy.ops.mesh.primitive_cube_add(size=0.2, location=(0.3, 0.3, 0.3))
+    driver.change(add_cube)
+    assert loop.accel_builds == builds + 1
 
     exports, restarts = len(s.exports), loop.restarts
     cam = driver.scene.camera
