@@ -184,6 +184,11 @@ class Progressive:
             self._thread.join(wait)
 
     @property
+    def prepared_scene(self):
+        """The PreparedScene the loop renders (None before its first job)."""
+        return self._prep
+
+    @property
     def alive(self) -> bool:
         return self._thread.is_alive()
 

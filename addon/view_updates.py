@@ -15,7 +15,9 @@ it read (export.meshes.MeshStore) and Embree's scenes (core.prepared.PreparedSce
     object added, removed or hidden; the scene is exported again from the kept geometry,
     and Embree is rebuilt only when the triangles changed (a moved mesh; not a material);
   * geometry: the objects whose mesh changed (an edit, a modifier); their geometry is read
-    again, the rest is kept.
+    again, the rest is kept;
+  * images: an image that changed (painted, reloaded) is read again; the others are kept
+    (export.images.ImageStore).
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ class Changes:
     export: bool = False                           # export the scene again
     geometry: list = field(default_factory=list)   # objects (names) whose geometry to read again
     meshes: list = field(default_factory=list)     # geometry data-blocks (names) edited: their objects too
+    images: list = field(default_factory=list)     # images (names) changed: read again
     settings: bool = False                         # the scene data-block: compare the render settings
 
 
@@ -82,6 +85,8 @@ def sort_updates(updates) -> Changes:
                 out.meshes.append(data.name)
             out.export = True
             continue
+        if kind == "IMAGE":
+            out.images.append(data.name_full if hasattr(data, "name_full") else data.name)
         if kind in SCENE_DATA:
             out.export = True
     return out

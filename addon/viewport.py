@@ -177,8 +177,10 @@ class ViewSession:
     `redraw(tag)` tags the view for redrawing (when `tag`) and says whether it still exists."""
 
     def __init__(self, redraw, warn=print):
+        from .export.images import ImageStore
         from .export.meshes import MeshStore
         self.store = MeshStore()
+        self.images = ImageStore()
         self.warn = warn
         self.exported = None          # export.ExportResult of the last export
         self.camera = None            # the view's core camera (full resolution)
@@ -186,6 +188,8 @@ class ViewSession:
         self.settings_key = None
         self.export_key = None
         self.exports = []             # meshes_read of each export (tests: what was read again)
+        self.images_read = []         # ... and images_read
+        self.reuse = True             # False: images read and scenes prepared anew (bench/viewport_edits.py)
         self.scene_name = None        # the scene the view shows
         self.loop = progressive.Progressive(redraw)
         self.warnings = []
@@ -232,6 +236,8 @@ class ViewSession:
             changes = sort_updates(depsgraph.updates)
             for name in changes.geometry + self._users(depsgraph, changes.meshes):
                 self.store.forget(name)
+            for name in changes.images:
+                self.images.forget(name)
             if changes.export or changes.settings and export_key(depsgraph) != self.export_key:
                 self._export(depsgraph)
             elif not (changes.settings and settings_key(scene) != self.settings_key):
@@ -275,7 +281,8 @@ class ViewSession:
         if self.camera is None:
             raise RuntimeError("the viewport has no view to render from")
         self.exported = None          # until this export succeeds: the next update exports again
-        exported = export_scene(depsgraph, view=self.camera, store=self.store, warn=None)
+        exported = export_scene(depsgraph, view=self.camera, store=self.store, images=self.images if self.reuse else None,
+                                warn=None)
         new = [w for w in exported.warnings if w not in self.warnings]
         for w in new:
             self.warn(w)
@@ -283,6 +290,8 @@ class ViewSession:
         self.exported = exported
         self.export_key = export_key(depsgraph)
         self.exports.append(list(exported.stats.get("meshes_read", [])))
+        self.images_read.append(list(exported.stats.get("images_read", [])))
+        del self.images_read[:-100]
         del self.exports[:-100]
 
     def _restart(self, context, scene) -> None:

@@ -6,11 +6,12 @@ docs/performance.md explains the method.
     .venv/bin/python bench/viewport_edits.py --subdivisions 9 --reps 3
 
 The scene is blend_scenes/cornell_box.blend with an icosphere prop (subdivisions 8:
-327,680 triangles) in a Principled material, seen through the scene camera at 200x150
-pixels with PT. Each edit is timed with the viewport keeping what it prepared (Embree's
-geometry moved part by part, unchanged parts' tables kept) and, alternating with it, with
-every scene prepared from nothing (Progressive.reuse off), so the ratio between the two is
-measured in one run.
+327,680 triangles) in a Principled material with a 4096x4096 colour texture, under a
+2048x1024 HDRI world, seen through the scene camera at 200x150 pixels with PT. Each edit
+is timed with the viewport keeping what it read and prepared (images, Embree's geometry
+moved part by part, the unchanged parts' tables) and, alternating with it, with every
+image read and every scene prepared anew (ViewSession.reuse and Progressive.reuse off),
+so the ratio between the two is measured in one run.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 import bpy  # noqa: E402
+import numpy as np  # noqa: E402
 
 
 class _Engine:
@@ -69,10 +71,27 @@ def open_scene(subdivisions: int):
     bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
     bsdf.inputs["Roughness"].default_value = 0.4
     prop.data.materials.append(mat)
+    # an artist's textures: a 4K colour map on the prop, a 2K HDRI sky
+    rng = np.random.default_rng(1)
+    tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
+    tex.image = _image("prop_color", 4096, 4096, rng, float_buffer=False)
+    mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    world = scene.world or bpy.data.worlds.new("sky")
+    scene.world = world
+    world.use_nodes = True
+    env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+    env.image = _image("sky", 2048, 1024, rng, float_buffer=True)
+    world.node_tree.links.new(env.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
     scene.duality.viewport_start_resolution = 64
     scene.duality.viewport_samples = 1
     bpy.context.view_layer.update()
     return scene, sum(len(p.vertices) - 2 for p in prop.data.polygons), bsdf
+
+
+def _image(name, w, h, rng, float_buffer):
+    img = bpy.data.images.new(name, w, h, float_buffer=float_buffer)
+    img.pixels.foreach_set(rng.random(w * h * 4, np.float32))
+    return img
 
 
 def main() -> None:
@@ -96,22 +115,26 @@ def main() -> None:
     _wait(loop, None)
     print(f"cornell_box.blend with an icosphere of {n_prop} triangles, 200x150 px, PT", flush=True)
     block = bpy.data.objects["short_block"]
-    colour = bsdf.inputs["Base Color"]
+    roughness = bsdf.inputs["Roughness"]
     edits = {
         "object moved": lambda k: setattr(block.location, "x", block.location.x + (0.01 if k % 2 else -0.01)),
-        "material edited": lambda k: setattr(colour, "default_value", (0.5 + 0.1 * (k % 2), 0.5, 0.5, 1.0)),
+        "material edited": lambda k: setattr(roughness, "default_value", 0.4 + 0.1 * (k % 2)),
     }
     times = {(e, r): [] for e in edits for r in (True, False)}
     k = 0
     for _ in range(args.reps):
         for reuse in (True, False):
-            for name, edit in edits.items():
-                loop.reuse = reuse
+            session.reuse = loop.reuse = reuse
+            # one edit unmeasured: what the other mode made (its images, its tables) is not
+            # what this one keeps
+            for name, edit in [("settle", edits["material edited"])] + list(edits.items()):
                 before = loop.frame
                 t0 = time.perf_counter()
                 edit(k)
                 bpy.context.view_layer.update()
-                times[(name, reuse)].append(_wait(loop, before) - t0)
+                shown = _wait(loop, before) - t0
+                if name != "settle":
+                    times[(name, reuse)].append(shown)
                 k += 1
     bpy.app.handlers.depsgraph_update_post.remove(handler)
     session.stop(5.0)

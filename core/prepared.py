@@ -223,8 +223,8 @@ class PreparedScene:
         tri, tables.tri = tables.tri, None
         self._take_tables(tables, keep=reusable or reuse is not None)
         self.materials = materials
-        self._material_tables(materials)
-        self.geometry = surfaces.geometry(self)
+        self._material_tables(materials, reuse)
+        self.geometry = surfaces.geometry(self, like=reuse)
         lo, hi = self._bounds(tables.box(), analytic, scene.camera)
         accel = self._kept_accel(tri, reuse, changed)
         lights_like = reuse.emitters if reuse is not None and _same_lights(analytic, reuse._emitter_parts[1]) else None
@@ -271,21 +271,32 @@ class PreparedScene:
         self.accel_reused, self.accel_moved = True, bool(changed)
         return accel
 
-    def _material_tables(self, materials):
+    def _texture_tables(self, materials, reuse=None) -> None:
+        """The linear texel arrays (one per Texture, however many materials use it) and each
+        material's index into them (-1: none); a Texture `reuse` converted is not again."""
+        kept = reuse.texture_arrays if reuse is not None else {}
+        self.texture_arrays = {}        # id(Texture) -> (Texture, its index, its linear texels)
+        self.mat_texture = np.full(len(materials), -1, np.int32)
+        for i, m in enumerate(materials):
+            tex = getattr(m, "base_color_texture", None)
+            if tex is None:
+                continue
+            if id(tex) not in self.texture_arrays:
+                held = kept.get(id(tex))
+                texels = held[2] if held is not None and held[0] is tex else _texture_array(tex)
+                self.texture_arrays[id(tex)] = (tex, len(self.texture_arrays), texels)
+            self.mat_texture[i] = self.texture_arrays[id(tex)][1]
+        self.textures = [t for _, _, t in self.texture_arrays.values()]
+
+    def _material_tables(self, materials, reuse=None):
         table = _Table(materials)
         self.table = table.params()
         self.table.table = self.table
         self.table.color = columns(self.table.color)
         self.mat_kind, self.mat_color, self.mat_ior = self.table.kind, self.table.color, self.table.ior
         self.mat_delta = self.table.delta_only          # no non-delta lobe: not connectable
-        self.textures = []
-        self.mat_texture = np.full(len(self.mat_kind), -1, np.int32)
-        self.mat_vcol = np.zeros(len(self.mat_kind), bool)
-        for i, m in enumerate(materials):
-            if getattr(m, "base_color_texture", None) is not None:
-                self.mat_texture[i] = len(self.textures)
-                self.textures.append(_texture_array(m.base_color_texture))
-            self.mat_vcol[i] = bool(getattr(m, "use_vertex_color", False))
+        self._texture_tables(materials, reuse)
+        self.mat_vcol = np.array([bool(getattr(m, "use_vertex_color", False)) for m in materials], bool)
         self.mat_emission = np.array([np.asarray(m.emission, np.float32) for m in materials], np.float32).reshape(-1, 3)
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)

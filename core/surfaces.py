@@ -26,22 +26,28 @@ Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_t
                                   "tri_has_col tex_texels tex_start tex_w tex_h")
 
 
-def geometry(prep) -> Geometry:
-    """The Geometry record of a PreparedScene."""
+def geometry(prep, like=None) -> Geometry:
+    """The Geometry record of a PreparedScene (`like`: another one, whose texels are kept
+    when its texture arrays are the same objects)."""
     texels, start, w, h = [np.zeros(0, np.float32)], [], [], []
     at = 0
     for img in prep.textures:
         start.append(at)
         h.append(img.shape[0])
         w.append(img.shape[1])
-        texels.append(np.ascontiguousarray(img, np.float32).reshape(-1))
+        texels.append(img)
         at += img.size
     i64 = lambda a: np.array(a, np.int64)
+    if like is not None and len(like.textures) == len(prep.textures) and \
+            all(a is b for a, b in zip(like.textures, prep.textures)):
+        all_texels = like.geometry.tex_texels
+    else:
+        all_texels = np.concatenate([np.ascontiguousarray(t, np.float32).reshape(-1) for t in texels])
     return Geometry(prep.p0, prep.e1, prep.e2, prep.ng, np.ascontiguousarray(prep.has_normals, bool),
                     np.ascontiguousarray(prep.vn, np.float32), np.ascontiguousarray(prep.tri_mat, np.int32),
                     prep.mat_color, prep.mat_texture, prep.mat_vcol, np.ascontiguousarray(prep.tri_uv, np.float32),
                     np.ascontiguousarray(prep.tri_col, np.float32), np.ascontiguousarray(prep.tri_has_col, bool),
-                    np.concatenate(texels), i64(start), i64(w), i64(h))
+                    all_texels, i64(start), i64(w), i64(h))
 
 
 def _texel(g, k, x, y, c):

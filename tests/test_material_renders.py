@@ -280,6 +280,33 @@ def test_per_hit_colour_is_material_texture_vertex_colour():
     np.testing.assert_allclose(c2, tex2, rtol=2e-4, atol=1e-6)
 
 
+def test_a_texture_is_converted_once_and_kept_by_a_reused_scene():
+    """Materials sharing a Texture share its texel array; a scene reusing one made of the
+    same Texture objects keeps its texels (a moved object in the viewport converts no
+    image again) and shades as a scene prepared anew; a new Texture is converted."""
+    from dataclasses import replace
+    px = texture_pixels()
+    uvs = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64)
+    tex = Texture(px, srgb=True)
+    scene = sun_plane(Material("a", Diffuse((1, 1, 1)), base_color_texture=tex), uvs)
+    scene = replace(scene, materials=list(scene.materials) + [Material("b", Diffuse((0.5, 0.5, 0.5)),
+                                                                       base_color_texture=tex)])
+    first = PreparedScene(scene, reusable=True)
+    assert len(first.textures) == 1 and list(first.mat_texture[:2]) == [0, 0]
+    shift = np.eye(4)
+    shift[:3, 3] = (0.1, 0.0, 0.0)
+    moved = replace(scene, meshes=[replace(scene.meshes[0], transform=shift)])
+    kept = PreparedScene(moved, reuse=first, reusable=True)
+    assert kept.textures[0] is first.textures[0] and kept.geometry.tex_texels is first.geometry.tex_texels
+    tri, u, v = np.array([0, 1]), np.float32([0.2, 0.3]), np.float32([0.3, 0.1])
+    np.testing.assert_array_equal(kept.surface(tri, u, v).color, PreparedScene(moved).surface(tri, u, v).color)
+    other = replace(moved, materials=[replace(moved.materials[0], base_color_texture=Texture(px[::-1].copy()))]
+                    + list(moved.materials[1:]))
+    new = PreparedScene(other, reuse=kept, reusable=True)
+    assert len(new.textures) == 2 and new.textures[1] is kept.textures[0]
+    np.testing.assert_array_equal(new.surface(tri, u, v).color, PreparedScene(other).surface(tri, u, v).color)
+
+
 def _pixel_check(imgs, expected, what):
     """Per-pixel means over the R seeds within crit se, se measured from the seeds, crit
     the Student-t quantile (R - 1 dof) at a family-wise 1e-3 over the 192 pixel channels

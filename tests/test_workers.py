@@ -217,9 +217,12 @@ def _stop_first_worker(stopped):
 
 
 def test_a_stopped_worker_is_killed_and_its_batches_render_elsewhere_to_the_same_image(box, monkeypatch):
+    settings = dict(integrator="bpt", spp=12, seed=3, batch_size=1200, max_length=5)
+    # the workers' first BPT batches first: a worker stopped in its first batch of an
+    # integrator is given FIRST_BATCH_SECONDS (its kernels may be compiling), not the stall limit
+    render(box, RenderSettings(**dict(settings, spp=2), threads=2, parallel="processes"))
     monkeypatch.setattr(_Runner, "STALL_FLOOR", 1.0)
     monkeypatch.setattr(_Runner, "STALL_FACTOR", 4.0)
-    settings = dict(integrator="bpt", spp=12, seed=3, batch_size=1200, max_length=5)
     stopped = []
     r = render(box, RenderSettings(**settings, threads=2, parallel="processes"), progress=_stop_first_worker(stopped))
     assert stopped

@@ -19,6 +19,7 @@ from .materials import MaterialTable
 from .meshes import CONVERTED, GeometryCache
 from .report import Warnings
 from .settings import camera_clip, collection_settings, object_settings, render_settings
+from .images import Images
 from .world import export_world
 from .._core import core_import
 
@@ -59,7 +60,7 @@ def _camera(depsgraph, camera, resolution, view, warnings):
 
 def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Callable[[], bool]] = None,
                  warn: Optional[Callable[[str], None]] = None, view=None, store=None,
-                 allow_empty: bool = False) -> ExportResult:
+                 allow_empty: bool = False, images=None) -> ExportResult:
     """Export the evaluated scene of `depsgraph`.
 
     camera: camera object to render from (default: the scene camera; the engine passes its
@@ -68,7 +69,8 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     steps of reading a mesh; when it returns True, ExportCancelled is raised. warn: also called with each warning as it arises.
     view: a core camera to render from instead (the rendered viewport's view; camera and
     resolution are then unused). store: a meshes.MeshStore keeping the geometry read from
-    one export to the next (stats["meshes_read"] counts what this one read). allow_empty:
+    one export to the next (stats["meshes_read"] counts what this one read); images: an
+    images.ImageStore keeping what was read of each image (stats["images_read"]). allow_empty:
     a scene with no geometry and no light is exported (stats["empty"]: a preview of a black
     world is black) instead of refused."""
     Scene, SceneError, ThinLensCamera = core_import("scene", "Scene", "SceneError", "ThinLensCamera")
@@ -88,7 +90,8 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     if view_layer is not None:
         collection_settings(view_layer.layer_collection, warnings)
 
-    materials = MaterialTable(warnings)
+    read_images = Images(images)
+    materials = MaterialTable(warnings, read_images)
     geometry = GeometryCache(materials, warnings, check, store)
     meshes, lights = [], []
     # Curves, text, surfaces and metaballs: recent Blenders also present their evaluated
@@ -123,7 +126,9 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     meshes += [m for ptr, m in converted if ptr not in presented]
     if store is not None:
         store.keep_only(geometry.users)
-    lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)))
+    lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)),
+                           images=read_images)
+    read_images.finish()
     if cam_eval is not None and isinstance(sensor, ThinLensCamera):      # the others clip
         camera_clip(cam_eval, meshes, warnings)
     warnings.flush()
@@ -133,5 +138,6 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     stats = {"export_seconds": time.perf_counter() - t0, "instances": n_seen, "mesh_instances": len(meshes),
              "triangles": sum(len(m.indices) for m in meshes), "lights": len(lights),
              "materials": len(materials.materials), "meshes_read": list(geometry.read),
+             "images_read": list(read_images.read),
              "empty": not meshes and not lights}
     return ExportResult(out, film, list(warnings), stats)

@@ -196,11 +196,12 @@ class MaterialReader:
     """Reads one material's node tree into a Shade, collecting warnings."""
 
     def __init__(self, material, warn, images=None):
+        from .images import Images
         self.mat = material
         self.where = f"material '{material.name}'"
         self.warn = warn
         self.sockets = SocketReader(self.where, warn)
-        self.images = images if images is not None else {}
+        self.images = images if images is not None else Images()
 
     def note(self, node, text):
         self.warn(f"{self.where}, node '{node.name}': {text}")
@@ -278,18 +279,17 @@ class MaterialReader:
         if getattr(tex, "interpolation", "Linear") != "Linear":
             self.note(tex, f"{tex.interpolation} interpolation is not supported; using linear")
         self.udim_tiles(tex, image)
-        key = image.name_full if hasattr(image, "name_full") else image.name
-        if key not in self.images:
+        where = f"{self.where}, node '{tex.name}'"
+
+        def read(warn):
             px = image_pixels(image)
             if px is None:
-                self.images[key] = None
-            else:
-                if px.shape[2] < 3:
-                    px = np.repeat(px[..., :1], 3, axis=2)
-                px = np.ascontiguousarray(np.nan_to_num(px[..., :3], nan=0.0, posinf=0.0, neginf=0.0), np.float32)
-                srgb = image_is_srgb(image, f"{self.where}, node '{tex.name}'", self.warn)
-                self.images[key] = Texture(pixels=px, srgb=srgb, name=image.name)
-        texture = self.images[key]
+                return None
+            if px.shape[2] < 3:
+                px = np.repeat(px[..., :1], 3, axis=2)
+            px = np.ascontiguousarray(np.nan_to_num(px[..., :3], nan=0.0, posinf=0.0, neginf=0.0), np.float32)
+            return Texture(pixels=px, srgb=image_is_srgb(image, where, warn), name=image.name)
+        texture = self.images.get("texture", image, read, self.warn)
         if texture is None:
             self.note(tex, f"image '{image.name}' ({image_source(image)}) has no pixels (file not found or "
                            f"packed data missing): rendered magenta {MISSING_IMAGE}, as Cycles does")
@@ -609,17 +609,19 @@ def default_surface():
 
 
 class MaterialTable:
-    """Core materials in the order meshes index them; one entry per Blender material.
+    """Core materials in the order meshes index them; one entry per Blender material
+    (`images`: images.Images, what the export reads of each image).
     `needs[i]` = (uv map, colour attribute) the mesh must export for material i (None: not
     needed; '' = the mesh's default one). `no_surface[i]`: why material i has no surface
     (its faces are not exported), for the materials that have none."""
 
-    def __init__(self, warn):
+    def __init__(self, warn, images=None):
+        from .images import Images
         self.warn = warn
         self.materials = []
         self.needs = []
         self._index = {}
-        self._images = {}
+        self._images = images if images is not None else Images()
         self.no_surface = {}
 
     def index(self, material) -> int:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._core import core_import
+from .images import Images
 
 
 def srgb_to_linear(c):
@@ -57,9 +58,10 @@ def world_output_surface(world):
     return tree, out
 
 
-def world_light(world, warn):
+def world_light(world, warn, images: Images = None):
     """(radiance rgb, strength, image or None, rotation or None) of the world: the constant
-    colour when there is no image. None when the world emits nothing."""
+    colour when there is no image. None when the world emits nothing. `images`: what the
+    export reads of each image."""
     if world is None:
         return None
     where = f"world '{world.name}'"
@@ -93,7 +95,7 @@ def world_light(world, warn):
     color = node.inputs["Color"]
     src, sock, sstack = reader.source(color, stack)
     if src is not None and src.type == "TEX_ENVIRONMENT":
-        img, rotation = _environment_image(src, reader, sstack, where, warn)
+        img, rotation = _environment_image(src, reader, sstack, where, warn, images)
         if img is MISSING:
             from .materials import MISSING_IMAGE
             return np.array(MISSING_IMAGE), strength, None, None
@@ -110,7 +112,7 @@ def world_light(world, warn):
 MISSING = "missing"        # _environment_image's pixels when the image has none (Cycles: magenta)
 
 
-def _environment_image(node, reader, stack, where, warn):
+def _environment_image(node, reader, stack, where, warn, images=None):
     """(pixels, rotation): linear float32 (H, W, 3), top row first, of an Environment Texture
     node and the rotation of a Mapping node on its vector (or None); pixels None (with a
     warning) when the image cannot be used, MISSING when there are no pixels (Cycles renders
@@ -133,12 +135,18 @@ def _environment_image(node, reader, stack, where, warn):
             rotation = _mapping_rotation(src, reader, sstack, label, warn)
         elif src is not None and not (src.type == "TEX_COORD" and out is not None and out.name == "Generated"):
             warn(f"{label}: texture vector from '{src.name}' ({src.bl_idname}) is not supported; using the default mapping")
+    return (images or Images()).get("environment", image, lambda said: _environment_pixels(image, label, said),
+                                    warn), rotation
+
+
+def _environment_pixels(image, label, warn):
+    """Linear float32 (H, W, 3), top row first, of an environment image; MISSING without pixels."""
     px = image_pixels(image)
     if px is None:
         from .materials import MISSING_IMAGE, image_source
         warn(f"{label}: image '{image.name}' ({image_source(image)}) has no pixels (file not found or packed "
              f"data missing): rendered magenta {MISSING_IMAGE}, as Cycles does")
-        return MISSING, None
+        return MISSING
     if px.shape[2] >= 3:
         rgb = px[..., :3]
     else:
@@ -146,7 +154,7 @@ def _environment_image(node, reader, stack, where, warn):
     if image_is_srgb(image, label, warn):
         rgb = srgb_to_linear(rgb)
     rgb = np.nan_to_num(np.maximum(rgb, 0), nan=0.0, posinf=0.0)
-    return np.ascontiguousarray(rgb[::-1], np.float32), rotation      # Blender's rows run bottom-up
+    return np.ascontiguousarray(rgb[::-1], np.float32)      # Blender's rows run bottom-up
 
 
 def euler_xyz(rx, ry, rz):
@@ -208,7 +216,7 @@ def world_radiance(world, warn):
     return np.asarray(color, np.float64) * strength
 
 
-def export_world(world, warn, transparent=False):
+def export_world(world, warn, transparent=False, images: Images = None):
     """The core Environment of the world (a list of at most one), nothing when it is black."""
     Environment = core_import("scene", "Environment")
     _, out = world_output_surface(world) if world is not None else (None, None)
@@ -216,7 +224,7 @@ def export_world(world, warn, transparent=False):
     if vol is not None and vol.is_linked:
         warn(f"world '{world.name}': the world volume (a medium filling the scene) is not rendered by the core; "
              f"ignored")
-    lit = world_light(world, warn)
+    lit = world_light(world, warn, images)
     if lit is None:
         return []
     color, strength, image, rotation = lit

@@ -5,6 +5,7 @@ LAST_RENDER["export"]."""
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -937,3 +938,19 @@ def test_light_node_emission_multiplies(scene):
     ex = export(scene)
     (p,) = by_name(ex.scene.lights, "lamp")
     assert np.allclose(p.intensity, 100 * 2 * np.array([1.0, 0.5, 1.0]) / (4 * np.pi))
+
+
+def test_an_image_file_changed_on_disk_is_another_image(scene, tmp_path):
+    """The viewport keeps what it read of each image until the image changes: a file
+    rewritten on disk (a reload tags no image update) has another key, the same file the
+    same one."""
+    from addon.export.images import image_key
+    path = str(tmp_path / "wood.png")
+    img = S.image_from_pixels("wood_src", np.full((4, 8, 4), 0.5, np.float32), float_buffer=False)
+    img.filepath_raw, img.file_format = path, "PNG"
+    img.save()
+    loaded = bpy.data.images.load(path)
+    first = image_key(loaded)
+    assert image_key(loaded) == first
+    os.utime(path, (os.stat(path).st_atime, os.stat(path).st_mtime + 10))
+    assert image_key(loaded) != first

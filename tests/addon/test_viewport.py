@@ -224,6 +224,37 @@ def test_updates_read_again_only_what_changed(driver):
     assert len(s.exports) == exports and loop.restarts == restarts + 2
 
 
+def test_images_are_read_once_and_again_when_they_change(driver):
+    """The images of materials and of the world are read by the export that first meets
+    them: a moved object reads none again, the Embree geometry and the texels are kept; an
+    image whose pixels changed is the one read again."""
+    s, loop = driver.session, driver.session.loop
+    px = np.full((4, 8, 4), 0.5, np.float32)
+    wood, sky = S.image_from_pixels("wood", px), S.image_from_pixels("sky", px)
+
+    def texture_and_sky():
+        bpy.data.objects["floor"].material_slots[0].material = S.textured_material("wood", wood)
+        world = bpy.data.worlds.new("sky") if driver.scene.world is None else driver.scene.world
+        driver.scene.world = world
+        world.use_nodes = True
+        env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+        env.image = sky
+        world.node_tree.links.new(env.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
+    driver.change(texture_and_sky)
+    assert sorted(s.images_read[-1]) == ["sky", "wood"]
+    texels = loop.prepared_scene.geometry.tex_texels
+    driver.change(lambda: setattr(bpy.data.objects["block"], "location", (0.1, 0.0, 0.0)))
+    assert s.images_read[-1] == [] and loop.accel_moves >= 1
+    assert loop.prepared_scene.geometry.tex_texels is texels
+
+    def repaint():        # as painting does: new pixels, the image tagged for the depsgraph
+        wood.pixels.foreach_set(np.full(px.size, 0.8, np.float32))
+        wood.update_tag()
+    driver.change(repaint)
+    assert s.images_read[-1] == ["wood"]
+    assert loop.prepared_scene.geometry.tex_texels is not texels
+
+
 def test_the_view_refines_to_its_sample_count_and_waits(driver):
     """Passes at a coarser resolution first, then samples at the view's until the viewport's
     sample count: then the loop waits (no more passes) and the header says how far it is."""
