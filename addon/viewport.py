@@ -281,6 +281,8 @@ class ViewSession:
         if self.camera is None:
             raise RuntimeError("the viewport has no view to render from")
         self.exported = None          # until this export succeeds: the next update exports again
+        import bpy
+        self.images.forget_released(bpy.data.images.get)
         exported = export_scene(depsgraph, view=self.camera, store=self.store, images=self.images if self.reuse else None,
                                 warn=None)
         new = [w for w in exported.warnings if w not in self.warnings]

@@ -2,8 +2,8 @@
 first frame of the new image, in the bpy module. Prints figures, asserts nothing;
 docs/performance.md explains the method.
 
-    .venv/bin/python bench/viewport_edits.py                 # ~1 min on 2 cores
-    .venv/bin/python bench/viewport_edits.py --subdivisions 9 --reps 3
+    .venv/bin/python bench/viewport_edits.py                 # ~2 min on 2 cores
+    .venv/bin/python bench/viewport_edits.py --subdivisions 9 --reps 2     # ~5 min
 
 The scene is blend_scenes/cornell_box.blend with an icosphere prop (subdivisions 8:
 327,680 triangles) in a Principled material with a 4096x4096 colour texture, under a

@@ -81,14 +81,19 @@ def _embree_library():
 
 
 def _declare(lib):
-    """The Embree calls used here, with their C signatures (rtcore_scene.h, rtcore_geometry.h)."""
-    vp, u = ctypes.c_void_p, ctypes.c_uint
-    for name, args, res in (("rtcCommitScene", [vp], None), ("rtcSetSceneFlags", [vp, ctypes.c_int], None),
-                            ("rtcSetSceneBuildQuality", [vp, ctypes.c_int], None), ("rtcGetGeometry", [vp, u], vp),
-                            ("rtcGetGeometryBufferData", [vp, ctypes.c_int, u], vp),
-                            ("rtcUpdateGeometryBuffer", [vp, ctypes.c_int, u], None),
+    """The Embree calls used here, with their C signatures (rtcore_scene.h, rtcore_geometry.h);
+    `lib.movable`: the calls a movable scene needs are there too."""
+    vp, u, i = ctypes.c_void_p, ctypes.c_uint, ctypes.c_int
+    lib.rtcCommitScene.argtypes, lib.rtcCommitScene.restype = [vp], None
+    lib.movable = True
+    for name, args, res in (("rtcGetSceneFlags", [vp], i), ("rtcSetSceneFlags", [vp, i], None),
+                            ("rtcSetSceneBuildQuality", [vp, i], None), ("rtcGetGeometry", [vp, u], vp),
+                            ("rtcGetGeometryBufferData", [vp, i, u], vp), ("rtcUpdateGeometryBuffer", [vp, i, u], None),
                             ("rtcCommitGeometry", [vp], None)):
-        fn = getattr(lib, name)
+        fn = getattr(lib, name, None)
+        if fn is None:
+            lib.movable = False
+            continue
         fn.argtypes, fn.restype = args, res
     return lib
 
@@ -141,11 +146,12 @@ def commit(scene, device) -> None:
 
 
 def _movable_scene(scene, device):
-    """The RTCScene handle of an empty embreex scene made two-level, or None (the layout
-    check failed: the scene stays as embreex makes it)."""
-    handle = _scene_handle(scene, device)
+    """The RTCScene handle of an empty embreex scene made two-level (its other flags, the
+    robust one embreex sets, kept), or None (the calls or the layout check failed: the
+    scene stays as embreex makes it)."""
+    handle = _scene_handle(scene, device) if _EMBREE is not None and _EMBREE.movable else None
     if handle:
-        _EMBREE.rtcSetSceneFlags(handle, RTC_SCENE_FLAG_DYNAMIC)
+        _EMBREE.rtcSetSceneFlags(handle, _EMBREE.rtcGetSceneFlags(handle) | RTC_SCENE_FLAG_DYNAMIC)
         _EMBREE.rtcSetSceneBuildQuality(handle, RTC_BUILD_QUALITY_LOW)
     return handle
 
@@ -169,33 +175,62 @@ class Accel:
             commit(self._scene, self._device)
         self._set_lights(triangles, n_blockers)
         self._lock = threading.Lock()
+        # queries running, and a move waiting for them to end (batches of a cancelled pass
+        # may still be tracing when the next scene moves parts)
+        self._queries, self._moving = 0, False
+        self._traffic = threading.Condition()
         self.seconds = 0.0          # thread-seconds spent inside embree
         self.counts = {"camera": 0, "light": 0, "shadow": 0}
 
     def _set_lights(self, triangles, n_blockers) -> None:
-        self.n_light_triangles = len(triangles) - n_blockers
-        self._lights = None
-        if self.n_light_triangles:
-            self._lights = rtcs.EmbreeScene(self._device)
-            self._light_first = add_triangles(self._lights, triangles[n_blockers:]) + n_blockers
-            commit(self._lights, self._device)
+        n, lights, first = len(triangles) - n_blockers, None, None
+        if n:
+            lights = rtcs.EmbreeScene(self._device)
+            first = add_triangles(lights, triangles[n_blockers:]) + n_blockers
+            commit(lights, self._device)
+        # made whole first: a query reads the one before or this one
+        self.n_light_triangles, self._lights, self._light_first = n, lights, first
 
     def move(self, triangles: np.ndarray, ranges, lights: bool = False) -> None:
         """New positions for the geometry triangles in `ranges` ((first, end) pairs, each
         one part or parts whole, as `parts` gave them), taken from `triangles` (all of the
         scene's, same count and layout as built), and with `lights` for the light shapes.
-        Only a movable Accel moves geometry; no ray query may run meanwhile."""
+        Only a movable Accel moves geometry; queries wait for the move, the move for the
+        queries running."""
         if ranges and not self.movable:
             raise ValueError("this Embree scene was not built movable")
-        ends = np.append(self._first[1:], self.n_triangles)
-        for a, b in ranges:
-            for gid in np.nonzero((self._first >= a) & (self._first < b))[0]:
-                self._write_vertices(int(gid), triangles[self._first[gid]:ends[gid]])
-        if ranges:
-            self._scene.is_committed = 0
-            commit(self._scene, self._device)
-        if lights:
-            self._set_lights(triangles, self.n_triangles)
+        with self._traffic:
+            self._moving = True
+            while self._queries:
+                self._traffic.wait()
+        try:
+            ends = np.append(self._first[1:], self.n_triangles)
+            for a, b in ranges:
+                for gid in np.nonzero((self._first >= a) & (self._first < b))[0]:
+                    self._write_vertices(int(gid), triangles[self._first[gid]:ends[gid]])
+            if ranges:
+                self._scene.is_committed = 0
+                commit(self._scene, self._device)
+            if lights:
+                self._set_lights(triangles, self.n_triangles)
+        finally:
+            with self._traffic:
+                self._moving = False
+                self._traffic.notify_all()
+
+    def _run(self, scene, *args, **kw):
+        """scene.run(...), never while a move rewrites the scene."""
+        with self._traffic:
+            while self._moving:
+                self._traffic.wait()
+            self._queries += 1
+        try:
+            return scene.run(*args, **kw)
+        finally:
+            with self._traffic:
+                self._queries -= 1
+                if not self._queries:
+                    self._traffic.notify_all()
 
     def _write_vertices(self, gid: int, tri: np.ndarray) -> None:
         geom = _EMBREE.rtcGetGeometry(self._handle, gid)
@@ -220,7 +255,7 @@ class Accel:
             return np.full(n, -1, np.int32), z, z, z
         o, d = _rays(origins), _rays(dirs)
         t0 = time.perf_counter()
-        res = self._scene.run(o, d, query="INTERSECT", output=1)
+        res = self._run(self._scene, o, d, query="INTERSECT", output=1)
         self._account(time.perf_counter() - t0, n, kind)
         tri = np.empty(n, np.intp)         # intp: as the walk indexes
         kernels.hit_triangles(res["primID"], res["geomID"], self._first, tri)
@@ -236,7 +271,7 @@ class Accel:
         o, d = _rays(origins), _rays(dirs)
         far = np.ascontiguousarray(np.minimum(tmax, np.float32(3e38)), dtype=np.float32)
         t0 = time.perf_counter()
-        res = self._lights.run(o, d, dists=far, query="INTERSECT", output=1)
+        res = self._run(self._lights, o, d, dists=far, query="INTERSECT", output=1)
         self._account(time.perf_counter() - t0, n, "camera")
         hit = res["geomID"] >= 0
         tri = np.empty(n, np.intp)
@@ -256,6 +291,6 @@ class Accel:
         o, d = _rays(origins), _rays(dirs)
         dist = np.ascontiguousarray(np.maximum(tmax, 0), dtype=np.float32)
         t0 = time.perf_counter()
-        res = self._scene.run(o, d, dists=dist, query="OCCLUDED")
+        res = self._run(self._scene, o, d, dists=dist, query="OCCLUDED")
         self._account(time.perf_counter() - t0, n, "shadow")
         return res

@@ -41,6 +41,11 @@ def same_value(a, b) -> bool:
     return a == b
 
 
+def same_fields(a, b, names) -> bool:
+    """Whether a and b hold the same values (same_value) in the fields `names`."""
+    return all(same_value(getattr(a, n), getattr(b, n)) for n in names)
+
+
 @dataclass(eq=False)
 class Part:
     """What one part's triangles are made of (object space, as the scene gives them)."""
@@ -58,8 +63,7 @@ class Part:
         return len(self.indices)
 
     def same(self, other: "Part") -> bool:
-        return all(same_value(getattr(self, f), getattr(other, f)) for f in
-                   ("positions", "indices", "material", "normals", "transform", "uvs", "colors"))
+        return same_fields(self, other, ("positions", "indices", "material", "normals", "transform", "uvs", "colors"))
 
     def world(self):
         """(triangles (M, 3, 3) float64, unit corner normals (M, 3, 3) or None, corner

@@ -13,7 +13,7 @@ from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
 from .geometry import columns, dot, spawn, vectors
-from .parts import TABLES, Part, TriangleTables, check_coordinates, same_value
+from .parts import TABLES, Part, TriangleTables, check_coordinates, same_fields
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
@@ -171,20 +171,20 @@ def _disk_triangles(light: DiskLight):
 def _same_lights(a, b) -> bool:
     """Whether two lists of analytic lights (dataclasses) hold the same values."""
     return len(a) == len(b) and all(
-        type(x) is type(y) and all(same_value(getattr(x, f.name), getattr(y, f.name)) for f in fields(x))
-        for x, y in zip(a, b))
+        type(x) is type(y) and same_fields(x, y, [f.name for f in fields(x)]) for x, y in zip(a, b))
 
 
 class PreparedScene:
     """`reuse`: a PreparedScene made before with `reusable` (the rendered viewport, whose
     scene changes edit by edit). The scene's triangles come in parts (core.parts: a mesh
     instance, a light shape); where `reuse` had the same parts with the same triangle
-    counts, its tables pass on to the new scene, which writes the rows of the parts that
-    differ only, and Embree's scenes are kept (a material, light colour or world edit) or
-    moved part by part (a moved object). `reuse` renders no more once a part differed (its
-    tables and Embree show the new scene), and a scene reuses only once. A reusable scene
-    holds on to its parts' arrays to compare them: change them by new arrays, not in
-    place."""
+    counts (and a movable Embree scene, when geometry moved), its tables pass on to the new
+    scene, which writes the rows of the parts that differ only, and Embree's scenes are
+    kept (a material, light colour or world edit) or moved part by part (a moved object).
+    A scene is reused once; it and its with_camera views render only until a scene moves
+    parts in the Embree scene they share (the viewport renders its latest scene alone). A
+    reusable scene holds on to its parts' arrays to compare them: change them by new
+    arrays, not in place."""
 
     def __init__(self, scene: Scene, reuse: "PreparedScene" = None, reusable: bool = False):
         t_start = time.perf_counter()
@@ -217,7 +217,7 @@ class PreparedScene:
 
         changed = self._changed_parts(reuse, parts)
         like = None
-        if changed is not None:     # the tables pass on (taken first: a failure below leaves none half written)
+        if changed is not None:     # taken first: a scene whose rows a failure left half written is not reused
             like, reuse.tables = reuse.tables, None
         tables = TriangleTables(parts, like, changed)
         tri, tables.tri = tables.tri, None
@@ -240,10 +240,11 @@ class PreparedScene:
         self.tables = tables if keep else None
 
     def _changed_parts(self, reuse, parts) -> "list | None":
-        """The parts that differ from `reuse`'s, or None where the parts do not correspond
-        (no reuse, or another count of parts or of triangles in one). A changed light shape
-        brings all of them (Embree's scene of the light shapes is made again of all)."""
-        if reuse is None or reuse.tables is None:
+        """The parts that differ from `reuse`'s, or None where they cannot be followed part
+        by part (no reuse, another count of parts or of triangles in one, or moved geometry
+        in an Embree scene that is not movable). A changed light shape brings all of them
+        (Embree's scene of the light shapes is made again of all)."""
+        if reuse is None or reuse.tables is None or reuse.accel is None:
             return None
         old = reuse.tables.parts
         if reuse.n_geometry_parts != self.n_geometry_parts or len(old) != len(parts) or \
@@ -253,17 +254,17 @@ class PreparedScene:
         shapes = range(self.n_geometry_parts, len(parts))
         if any(k >= self.n_geometry_parts for k in changed):
             changed = [k for k in changed if k < self.n_geometry_parts] + list(shapes)
+        if any(k < self.n_geometry_parts for k in changed) and not reuse.accel.movable:
+            return None      # Embree is built anew, of every part's triangles
         return changed
 
     def _kept_accel(self, tri, reuse, changed):
         """Embree's scenes of `reuse`, moved to this scene's triangles, or None (build
         anew). Sets accel_reused (the scenes are kept) and accel_moved (parts moved)."""
         self.accel_reused = self.accel_moved = False
-        if changed is None or reuse.accel is None:
+        if changed is None:         # (_changed_parts: not None only where reuse's Embree can follow)
             return None
         geometry = [k for k in changed if k < self.n_geometry_parts]
-        if geometry and not reuse.accel.movable:
-            return None
         accel = reuse.accel
         if changed:          # moved under it: `reuse` renders no more
             reuse.accel = None
@@ -386,6 +387,7 @@ class PreparedScene:
                 out._set_bounds(lo, hi)
         out.scene = replace(self.scene, camera=camera)
         out.camera = sensor(camera)
+        out.tables = None        # a view renders; the scene it was made of is the one to reuse
         return out
 
     # ------------------------------------------------------------------ surface lookup

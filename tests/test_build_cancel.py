@@ -70,6 +70,39 @@ def test_a_movable_scene_splits_geometries_at_parts_and_moves_them(monkeypatch):
         accel.Accel(tri).move(moved, [(0, 10)])
 
 
+def test_a_move_waits_for_the_queries_running_and_holds_the_next():
+    """Batches of a cancelled pass may still trace when the next scene moves parts: the
+    move waits for the query running."""
+    rng = np.random.default_rng(5)
+    tri = rng.random((20, 3, 3)) + np.arange(20)[:, None, None] * np.array([1.0, 0, 0])
+    a = accel.Accel(tri, parts=[0, 10])
+    real, events = a._scene, []
+
+    class Slow:             # the scene, its queries slow and logged
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def run(self, *args, **kw):
+            events.append("query starts")
+            time.sleep(0.3)
+            out = real.run(*args, **kw)
+            events.append("query ends")
+            return out
+    a._scene = Slow()
+    o = np.zeros((4, 3), np.float32)
+    d = np.tile(np.float32([1, 0, 0]), (4, 1))
+    t = threading.Thread(target=a.intersect, args=(o, d))
+    t.start()
+    time.sleep(0.1)
+    moved = tri.copy()
+    moved[10:] += (0.0, 0.0, 1.0)
+    a._scene = real          # the move itself talks to the scene
+    a.move(moved, [(10, 20)])
+    events.append("moved")
+    t.join()
+    assert events == ["query starts", "query ends", "moved"]
+
+
 def test_chunked_build_renders_the_same_image(monkeypatch):
     settings = RenderSettings(integrator="bpt", spp=2, seed=5, threads=1, parallel="threads")
     whole = render(cornell_box(16, 16), settings).image

@@ -186,7 +186,34 @@ def test_a_moved_part_moves_in_embree_and_renders_as_a_scene_prepared_anew():
         assert all(np.array_equal(a, b) for a, b in zip(prep.bounds, fresh.bounds))
         image = render(prep, settings).image
         assert np.array_equal(image, render(fresh, settings).image)
+        # Embree's two-level scene finds the hits its one-level scene finds, bit for bit
+        assert np.array_equal(image, render(PreparedScene(edited), settings).image)
         assert not np.allclose(image, before)
+
+
+def test_a_move_in_an_embree_scene_that_cannot_move_builds_it_anew(monkeypatch):
+    """Where Embree's scene is not movable (its handle out of reach, or the scene reused
+    was not made reusable), a moved object builds Embree anew of every triangle and renders
+    as the scene prepared from nothing."""
+    from dataclasses import replace
+    from core import accel
+    from core.prepared import PreparedScene
+    scene = cornell_box(24, 24)
+    settings = RenderSettings(integrator="pt", seed=3, spp=2, max_length=4, batch_size=100)
+    grown = replace(scene, meshes=list(scene.meshes) + [scene.meshes[0]])
+    plain = PreparedScene(grown, reuse=PreparedScene(scene, reusable=True))     # reusable=False: not movable
+    assert not plain.accel.movable
+    moved = _moved(grown, 5, (0.05, 0.0, 0.0))
+    prep = PreparedScene(moved, reuse=plain)
+    assert not prep.accel_reused
+    assert np.array_equal(render(prep, settings).image, render(PreparedScene(moved), settings).image)
+    monkeypatch.setattr(accel, "_movable_scene", lambda scene, device: None)
+    first = PreparedScene(scene, reusable=True)
+    assert not first.accel.movable
+    prep = PreparedScene(_moved(scene, 5, (0.05, 0.0, 0.0)), reuse=first, reusable=True)
+    assert not prep.accel_reused
+    assert np.array_equal(render(prep, settings).image,
+                          render(PreparedScene(_moved(scene, 5, (0.05, 0.0, 0.0))), settings).image)
 
 
 def test_a_refused_edit_leaves_no_stale_rows_behind():
@@ -246,8 +273,7 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     cam = replace(scene.camera, position=np.asarray(scene.camera.position) * 0.9)
     settings = dict(integrator="bpt", seed=3, spp=2, max_length=4, batch_size=100)
     seen = render(first.with_camera(cam), RenderSettings(**settings)).image
-    # (reusable on both sides: Embree's two-level scene rounds hits in the last bit otherwise)
-    fresh = render(PreparedScene(replace(scene, camera=cam), reusable=True), RenderSettings(**settings)).image
+    fresh = render(PreparedScene(replace(scene, camera=cam)), RenderSettings(**settings)).image
     assert np.array_equal(seen, fresh)
     # a camera outside the scene's box grows it (with a light at infinity, whose paths start
     # around the box, the emitters follow): the image of a scene prepared for that camera
@@ -256,7 +282,7 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     for lit in (scene, replace(scene, lights=list(scene.lights) + [Environment(color=(0.2, 0.3, 0.4))])):
         prepared = PreparedScene(lit, reusable=True)
         seen = render(prepared.with_camera(outside), RenderSettings(**settings)).image
-        fresh = render(PreparedScene(replace(lit, camera=outside), reusable=True), RenderSettings(**settings)).image
+        fresh = render(PreparedScene(replace(lit, camera=outside)), RenderSettings(**settings)).image
         assert np.array_equal(seen, fresh) and seen.mean() > 0
         assert np.array_equal(prepared.bounds[1], PreparedScene(lit).bounds[1])     # its own box kept
     # an orthographic camera far out (a free orthographic view's film plane) sees the scene
@@ -266,5 +292,5 @@ def test_a_prepared_scene_keeps_embree_for_the_same_triangles_and_sees_through_a
     back = np.asarray(c.position) - (np.asarray(c.look_at) - np.asarray(c.position)) * 200.0
     ortho = OrthographicCamera(position=back, look_at=c.look_at, up=c.up, width=24, height=24, ortho_scale=2.0)
     seen = render(first.with_camera(ortho), RenderSettings(**settings)).image
-    fresh_prep = PreparedScene(replace(scene, camera=ortho), reusable=True)
+    fresh_prep = PreparedScene(replace(scene, camera=ortho))
     assert np.array_equal(seen, render(fresh_prep, RenderSettings(**settings)).image) and seen.mean() > 0

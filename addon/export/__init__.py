@@ -135,9 +135,13 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     if not meshes and not lights and not allow_empty:
         raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
     out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor)
-    stats = {"export_seconds": time.perf_counter() - t0, "instances": n_seen, "mesh_instances": len(meshes),
-             "triangles": sum(len(m.indices) for m in meshes), "lights": len(lights),
-             "materials": len(materials.materials), "meshes_read": list(geometry.read),
-             "images_read": list(read_images.read),
-             "empty": not meshes and not lights}
+    stats = _stats(out, n_seen, geometry.read, read_images.read)
+    stats["export_seconds"] = time.perf_counter() - t0
     return ExportResult(out, film, list(warnings), stats)
+
+
+def _stats(scene, n_seen: int, meshes_read, images_read) -> dict:
+    return {"instances": n_seen, "mesh_instances": len(scene.meshes),
+            "triangles": sum(len(m.indices) for m in scene.meshes), "lights": len(scene.lights),
+            "materials": len(scene.materials), "meshes_read": list(meshes_read), "images_read": list(images_read),
+            "empty": not scene.meshes and not scene.lights}

@@ -256,7 +256,7 @@ class MaterialReader:
         """ImageRef of an Image Texture node; MISSING_IMAGE (with a warning) when it has no
         image or its image has no pixels."""
         Texture = core_import("scene", "Texture")
-        from .world import image_is_srgb, image_pixels
+        from .world import has_pixels, image_is_srgb, image_pixels
         image = getattr(tex, "image", None)
         if image is None:
             self.note(tex, f"image texture without an image: rendered magenta {MISSING_IMAGE}, as Cycles does")
@@ -279,22 +279,19 @@ class MaterialReader:
         if getattr(tex, "interpolation", "Linear") != "Linear":
             self.note(tex, f"{tex.interpolation} interpolation is not supported; using linear")
         self.udim_tiles(tex, image)
-        where = f"{self.where}, node '{tex.name}'"
-
-        def read(warn):
-            px = image_pixels(image)
-            if px is None:
-                return None
-            if px.shape[2] < 3:
-                px = np.repeat(px[..., :1], 3, axis=2)
-            px = np.ascontiguousarray(np.nan_to_num(px[..., :3], nan=0.0, posinf=0.0, neginf=0.0), np.float32)
-            return Texture(pixels=px, srgb=image_is_srgb(image, where, warn), name=image.name)
-        texture = self.images.get("texture", image, read, self.warn)
-        if texture is None:
+        if not has_pixels(image):
             self.note(tex, f"image '{image.name}' ({image_source(image)}) has no pixels (file not found or "
                            f"packed data missing): rendered magenta {MISSING_IMAGE}, as Cycles does")
             return MISSING_IMAGE
-        return ImageRef(texture, uv_map, tex.name)
+        srgb = image_is_srgb(image, f"{self.where}, node '{tex.name}'", self.warn)
+
+        def read():
+            px = image_pixels(image)
+            if px.shape[2] < 3:
+                px = np.repeat(px[..., :1], 3, axis=2)
+            px = np.ascontiguousarray(np.nan_to_num(px[..., :3], nan=0.0, posinf=0.0, neginf=0.0), np.float32)
+            return Texture(pixels=px, srgb=srgb, name=image.name)
+        return ImageRef(self.images.get(("texture", srgb), image, read), uv_map, tex.name)
 
     def udim_tiles(self, tex, image):
         if getattr(image, "source", "FILE") != "TILED":

@@ -21,13 +21,19 @@ def srgb_to_linear(c):
     return np.where(c <= 0.04045, c / 12.92, ((np.maximum(c, 0) + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
+def has_pixels(image) -> bool:
+    """False for an image without pixels (a missing file)."""
+    w, h = (int(v) for v in image.size)
+    return w >= 1 and h >= 1 and int(image.channels) >= 1
+
+
 def image_pixels(image):
     """(H, W, C) float32 of a Blender image, rows bottom-up as Blender stores them; None
     when the image has no pixels (missing file)."""
+    if not has_pixels(image):
+        return None
     w, h = (int(v) for v in image.size)
     c = int(image.channels)
-    if w < 1 or h < 1 or c < 1:
-        return None
     buf = np.empty(w * h * c, np.float32)
     image.pixels.foreach_get(buf)
     return buf.reshape(h, w, c)
@@ -135,23 +141,23 @@ def _environment_image(node, reader, stack, where, warn, images=None):
             rotation = _mapping_rotation(src, reader, sstack, label, warn)
         elif src is not None and not (src.type == "TEX_COORD" and out is not None and out.name == "Generated"):
             warn(f"{label}: texture vector from '{src.name}' ({src.bl_idname}) is not supported; using the default mapping")
-    return (images or Images()).get("environment", image, lambda said: _environment_pixels(image, label, said),
-                                    warn), rotation
-
-
-def _environment_pixels(image, label, warn):
-    """Linear float32 (H, W, 3), top row first, of an environment image; MISSING without pixels."""
-    px = image_pixels(image)
-    if px is None:
+    if not has_pixels(image):
         from .materials import MISSING_IMAGE, image_source
         warn(f"{label}: image '{image.name}' ({image_source(image)}) has no pixels (file not found or packed "
              f"data missing): rendered magenta {MISSING_IMAGE}, as Cycles does")
-        return MISSING
+        return MISSING, None
+    srgb = image_is_srgb(image, label, warn)
+    return (images or Images()).get(("environment", srgb), image, lambda: _environment_pixels(image, srgb)), rotation
+
+
+def _environment_pixels(image, srgb: bool):
+    """Linear float32 (H, W, 3), top row first, of an environment image (with pixels)."""
+    px = image_pixels(image)
     if px.shape[2] >= 3:
         rgb = px[..., :3]
     else:
         rgb = np.repeat(px[..., :1], 3, axis=2)
-    if image_is_srgb(image, label, warn):
+    if srgb:
         rgb = srgb_to_linear(rgb)
     rgb = np.nan_to_num(np.maximum(rgb, 0), nan=0.0, posinf=0.0)
     return np.ascontiguousarray(rgb[::-1], np.float32)      # Blender's rows run bottom-up

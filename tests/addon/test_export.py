@@ -5,7 +5,6 @@ LAST_RENDER["export"]."""
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -940,17 +939,30 @@ def test_light_node_emission_multiplies(scene):
     assert np.allclose(p.intensity, 100 * 2 * np.array([1.0, 0.5, 1.0]) / (4 * np.pi))
 
 
-def test_an_image_file_changed_on_disk_is_another_image(scene, tmp_path):
-    """The viewport keeps what it read of each image until the image changes: a file
-    rewritten on disk (a reload tags no image update) has another key, the same file the
-    same one."""
-    from addon.export.images import image_key
+def test_a_kept_image_is_read_again_once_reloaded(scene, tmp_path):
+    """What the viewport keeps of an image is read again when Blender let go of its pixels
+    (a reload, which tags no image update: a file changed on disk comes in so); an image of
+    the same name made anew is another image; a movie is read by every export."""
+    from addon.export.images import Images, ImageStore, image_key
     path = str(tmp_path / "wood.png")
-    img = S.image_from_pixels("wood_src", np.full((4, 8, 4), 0.5, np.float32), float_buffer=False)
-    img.filepath_raw, img.file_format = path, "PNG"
-    img.save()
-    loaded = bpy.data.images.load(path)
-    first = image_key(loaded)
-    assert image_key(loaded) == first
-    os.utime(path, (os.stat(path).st_atime, os.stat(path).st_mtime + 10))
-    assert image_key(loaded) != first
+    src = S.image_from_pixels("wood_src", np.full((4, 8, 4), 0.5, np.float32), float_buffer=False)
+    src.filepath_raw, src.file_format = path, "PNG"
+    src.save()
+    image = bpy.data.images.load(path)
+    store, made = ImageStore(), []
+
+    def export():
+        store.forget_released(bpy.data.images.get)     # as the viewport does before an export
+        images = Images(store)
+        images.get("texture", image, lambda: made.append(1) or len(made))
+        images.finish()
+        return images.read
+    assert export() == [image.name] and export() == []
+    image.reload()
+    assert export() == [image.name] and export() == []
+    key = image_key(image)
+    bpy.data.images.remove(image)
+    image = bpy.data.images.new(key[0], 8, 4)
+    assert image_key(image)[0] == key[0] and image_key(image) != key
+    image.source = "MOVIE"
+    assert export() == [image.name] and export() == [image.name]
