@@ -147,7 +147,7 @@ class Progressive:
         self.prepared = 0             # PreparedScenes made (tests)
         self.accel_builds = 0         # ... of them with a new Embree scene
         self.accel_moves = 0          # ... of them with parts of the last one's moved
-        self.reuse = True             # False: each scene prepared from nothing (bench/viewport_edits.py)
+        self.reuse = True             # False: images read and each scene prepared anew (bench/viewport_edits.py)
         self._thread = threading.Thread(target=self._loop, name="duality-viewport", daemon=True)
         self._thread.start()
 

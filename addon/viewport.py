@@ -189,7 +189,6 @@ class ViewSession:
         self.export_key = None
         self.exports = []             # meshes_read of each export (tests: what was read again)
         self.images_read = []         # ... and images_read
-        self.reuse = True             # False: images read and scenes prepared anew (bench/viewport_edits.py)
         self.scene_name = None        # the scene the view shows
         self.loop = progressive.Progressive(redraw)
         self.warnings = []
@@ -283,8 +282,8 @@ class ViewSession:
         self.exported = None          # until this export succeeds: the next update exports again
         import bpy
         self.images.forget_released(bpy.data.images.get)
-        exported = export_scene(depsgraph, view=self.camera, store=self.store, images=self.images if self.reuse else None,
-                                warn=None)
+        images = self.images if self.loop.reuse else None
+        exported = export_scene(depsgraph, view=self.camera, store=self.store, images=images, warn=None)
         new = [w for w in exported.warnings if w not in self.warnings]
         for w in new:
             self.warn(w)

@@ -10,7 +10,7 @@ The scene is blend_scenes/cornell_box.blend with an icosphere prop (subdivisions
 2048x1024 HDRI world, seen through the scene camera at 200x150 pixels with PT. Each edit
 is timed with the viewport keeping what it read and prepared (images, Embree's geometry
 moved part by part, the unchanged parts' tables) and, alternating with it, with every
-image read and every scene prepared anew (ViewSession.reuse and Progressive.reuse off),
+image read and every scene prepared anew (Progressive.reuse off),
 so the ratio between the two is measured in one run.
 """
 from __future__ import annotations
@@ -124,7 +124,7 @@ def main() -> None:
     k = 0
     for _ in range(args.reps):
         for reuse in (True, False):
-            session.reuse = loop.reuse = reuse
+            loop.reuse = reuse
             # one edit unmeasured: what the other mode made (its images, its tables) is not
             # what this one keeps
             for name, edit in [("settle", edits["material edited"])] + list(edits.items()):
