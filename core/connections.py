@@ -14,9 +14,9 @@ The kernels read a few named records:
            value, weight and the shadow ray (origin, direction, length)
 and return how many rows they wrote. The camera is its Sensor record (core.sensors.table;
 its math: core.sensors.dispatch), with per path two uniforms `u` for a thin lens's point
-(an empty array for other sensors). MIS follows techniques.join's formulas (balance,
-power or uniform: h = 0, 1, 2); the same shadow-ray rule as there (both ends nudged off
-their surfaces by their float32 bounds, core.kernels.spawn_step)."""
+(an empty array for other sensors). MIS follows core.integrators.techniques (balance,
+power or uniform: h = 0, 1, 2); shadow rays leave both ends nudged off their surfaces by
+their float32 bounds (core.kernels.spawn_step)."""
 from __future__ import annotations
 
 from collections import namedtuple
@@ -224,8 +224,7 @@ splat = _jit(_splat)
 
 def _sensor_towards(st, y0, k, u0, u1):
     """sensor_connect towards light vertex 0 of path k; a vertex at infinity is aimed at
-    along its direction from a far point, then given that direction exactly (d2 = 1), as
-    techniques.join does."""
+    along its direction from a far point, then given that direction exactly (d2 = 1)."""
     p, n = row(y0.p, k), row(y0.n, k)
     if not y0.inf[k]:
         return sensor_connect(st, p, u0, u1)
@@ -240,7 +239,7 @@ sensor_towards = _jit(_sensor_towards, inline="always")
 
 def _emitter_splat(y0, idx, u, st, et, h, weighted, tri_bound, out):
     """Technique (1, 1): light vertex 0 of paths idx (any emitter kind but delta ones,
-    which the caller leaves out) joined to the sensor, as techniques.join computes it:
+    which the caller leaves out) joined to the sensor:
     Le |cos| W_e cos / (pdf_pos pdf d²), the MIS weight against the camera ray hitting
     the emitter (s = 0, t = 2) and, for a thin lens, the light ray hitting the lens
     (t = 0), and the shadow ray from the sensor point (to infinity along the light's
@@ -308,15 +307,78 @@ def _shadow_from(z, w, tmax, m, out):
 shadow_from = _jit(_shadow_from, inline="always")
 
 
+def _emitter_end(z, a, k, y, pick, corr, et, mt, h, bpt, tri_bound, mz, m, i, out):
+    """Row m of technique (1, t), t >= 2: row a (path k, listed path i) of camera vertex z
+    joined to the emitter point y = (p, n, L, kind, light, tri, two_sided, inf, delta),
+    chosen from z with density `pick` (area; solid angle at infinity); corr: the density
+    the light path starts at y with (by power and area: its rival s = 2) over pick.
+    Whether the row was kept (1) or not (0)."""
+    p, n, L, kind, li, tri, two_sided, inf, delta = y
+    if inf:                                   # the edge is the light's direction, G has no distance
+        w, d2 = (np.float64(n[0]), np.float64(n[1]), np.float64(n[2])), 1.0
+    else:
+        w, d2 = unit_edge(z, a, (np.float64(p[0]), np.float64(p[1]), np.float64(p[2])))
+    c_y = np.float32(-(w[0] * n[0] + w[1] * n[1] + w[2] * n[2]))
+    _, emitted, pdf_y_to_z, cos_y = emitter_terms(et, kind, li, two_sided, c_y, np.float32(-w[0]),
+                                                  np.float32(-w[1]), np.float32(-w[2]))
+    if bpt:
+        fr, fg, fb, pz_y, pz_c, cg_z, cs_z, _, _ = surface_end(z, a, k, mt, w, RADIANCE)
+    else:
+        fr, fg, fb, pz_y, cg_z, cs_z = surface_fwd(z, a, k, mt, w)
+        pz_c = 0.0
+    f = abs(cs_z) * emitted / pick / d2
+    vr, vg, vb = z.beta[a, 0] * fr * L[0] * f, z.beta[a, 1] * fg * L[1] * f, z.beta[a, 2] * fb * L[2] * f
+    if not max(vr, vg, vb) > 0:
+        return 0
+    m_z = mis(pdf_y_to_z * abs(cg_z) / d2 / mz.fwd[k] * corr, h)
+    m_y = mis(pz_y * cos_y / d2 / pick, h) * (0.0 if delta else 1.0)
+    sc = 0.0
+    if bpt:
+        m_zp = mis(pz_c * mz.g_rev[k] / mz.fwd_prev[k], h)
+        sc = rivals(m_z, m_zp, mz.delta_prev[k], mz.v_prev[k], mz.s_prev[k], mz.has_s)
+    put_value(out, m, i, vr, vg, vb, 1.0 / (1.0 + sc + m_y))
+    if inf:
+        shadow_along(z.p[a, 0], z.p[a, 1], z.p[a, 2], z.ng[a, 0], z.ng[a, 1], z.ng[a, 2], np.float32(cg_z),
+                     tri_bound[z.tri[k]], w, m, out)
+    else:
+        shadow_between(z.p[a, 0], z.p[a, 1], z.p[a, 2], z.ng[a, 0], z.ng[a, 1], z.ng[a, 2], np.float32(cg_z),
+                       tri_bound[z.tri[k]], p[0], p[1], p[2], n[0], n[1], n[2], c_y,
+                       tri_bound[tri] if tri >= 0 else np.float32(0.0), m, out.ray_o, out.ray_d, out.ray_t)
+    return 1
+
+
+emitter_end = _jit(_emitter_end, inline="always")
+
+
+def _emitter_point(et, e, x, u1, u2):
+    """Emitter e's point for next-event estimation from x (uniforms u1, u2), by its kind
+    (core.emitters.dispatch): emitter_end's y and the point's area density."""
+    kind, li, tri, two_sided, is_point, inf, delta_dir, _ = emitter_flags(et, e)
+    if kind == TRI:
+        px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, e, u1, u2)
+    elif kind == POINT:
+        px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = point_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
+    elif kind == SPHERE:
+        px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sphere_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
+    elif kind == SUN:
+        px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sun_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
+    else:
+        px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = env_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
+    y = ((px, py, pz), (nx, ny, nz), (r, g, b), kind, li, tri, two_sided, inf, is_point or delta_dir)
+    return y, pdf_nee, pdf_pos
+
+
+emitter_point = _jit(_emitter_point, inline="always")
+
+
 def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
     """Technique (1, t), t >= 2: camera vertex z (t-1) of paths idx joined to a point on
-    an emitter of any kind (core.emitters.dispatch), chosen and placed by u as
-    Emitters.sample_direct does; `bpt`: the camera-side rivals count too (path tracing:
-    s = 0 alone)."""
+    an emitter of any kind, chosen and placed by u as Emitters.sample_direct does; `bpt`:
+    the camera-side rivals count too (path tracing: s = 0 alone)."""
     m = 0
     z, et, mt, mz, out = borrowed(z), borrowed(et), borrowed(mt), borrowed(mz), borrowed(out)
     # the emitters' record read once (not in the loop's branches)
-    nl, kinds, select, cdf, tree = et.n_lights, et.lights.kind, et.select, et.cdf, et.tree
+    select, cdf, tree = et.select, et.cdf, et.tree
     by_tree = len(tree.share) > 0
     for i in range(len(idx)):
         a, k = z.pos[i], idx[i]
@@ -330,62 +392,35 @@ def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
             e, prob = power_pick(cdf, select, u[i, 0])
         if e < 0:                                 # the light tree finds no light that reaches x
             continue
-        # emitter_sample_direct, the kind's function chosen here (core.emitters.dispatch)
-        kind = kinds[e] if e < nl else TRI
-        u1, u2 = u[i, 1], u[i, 2]
-        if kind == TRI:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = triangle_emitter_point(et, e, u1, u2)
-        elif kind == POINT:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = point_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
-        elif kind == SPHERE:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sphere_light_point(et, e, True, x[0], x[1], x[2], u1,
-                                                                                   u2)
-        elif kind == SUN:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = sun_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
-        else:
-            px, py, pz, nx, ny, nz, r, g, b, pdf_nee, pdf_pos = env_light_point(et, e, True, x[0], x[1], x[2], u1, u2)
-        kind, li, tri, two_sided, is_point, inf, delta_dir, _ = emitter_flags(et, e)
-        p, n, L, delta = (px, py, pz), (nx, ny, nz), (r, g, b), is_point or delta_dir
+        y, pdf_nee, pdf_pos = emitter_point(et, e, x, u[i, 1], u[i, 2])
         pick = prob * pdf_nee                     # how y was chosen (area; solid angle at infinity)
-        if not pick > 0:
-            continue
-        if inf:                                   # the edge is the light's direction, G has no distance
-            w, d2 = (np.float64(n[0]), np.float64(n[1]), np.float64(n[2])), 1.0
-        else:
-            w, d2 = unit_edge(z, a, (np.float64(p[0]), np.float64(p[1]), np.float64(p[2])))
-        c_y = np.float32(-(w[0] * n[0] + w[1] * n[1] + w[2] * n[2]))
-        rad, emitted, pdf_y_to_z, cos_y = emitter_terms(et, kind, li, two_sided, c_y, np.float32(-w[0]),
-                                                        np.float32(-w[1]), np.float32(-w[2]))
-        if bpt:
-            fr, fg, fb, pz_y, pz_c, cg_z, cs_z, _, _ = surface_end(z, a, k, mt, w, RADIANCE)
-        else:
-            fr, fg, fb, pz_y, cg_z, cs_z = surface_fwd(z, a, k, mt, w)
-            pz_c = 0.0
-        f = abs(cs_z) * emitted / pick / d2
-        vr, vg, vb = z.beta[a, 0] * fr * L[0] * f, z.beta[a, 1] * fg * L[1] * f, z.beta[a, 2] * fb * L[2] * f
-        if not max(vr, vg, vb) > 0:
-            continue
-        # the rival s = 2 starts the light path by power and area, not as next-event did
-        corr = select[e] * pdf_pos / pick
-        m_z = mis(pdf_y_to_z * abs(cg_z) / d2 / mz.fwd[k] * corr, h)
-        m_y = mis(pz_y * cos_y / d2 / pick, h) * (0.0 if delta else 1.0)
-        sc = 0.0
-        if bpt:
-            m_zp = mis(pz_c * mz.g_rev[k] / mz.fwd_prev[k], h)
-            sc = rivals(m_z, m_zp, mz.delta_prev[k], mz.v_prev[k], mz.s_prev[k], mz.has_s)
-        put_value(out, m, i, vr, vg, vb, 1.0 / (1.0 + sc + m_y))
-        if inf:
-            shadow_along(z.p[a, 0], z.p[a, 1], z.p[a, 2], z.ng[a, 0], z.ng[a, 1], z.ng[a, 2], np.float32(cg_z),
-                         tri_bound[z.tri[k]], w, m, out)
-        else:
-            shadow_between(z.p[a, 0], z.p[a, 1], z.p[a, 2], z.ng[a, 0], z.ng[a, 1], z.ng[a, 2], np.float32(cg_z),
-                           tri_bound[z.tri[k]], p[0], p[1], p[2], n[0], n[1], n[2], c_y,
-                           tri_bound[tri] if tri >= 0 else np.float32(0.0), m, out.ray_o, out.ray_d, out.ray_t)
-        m += 1
+        if pick > 0:
+            m += emitter_end(z, a, k, y, pick, select[e] * pdf_pos / pick, et, mt, h, bpt, tri_bound, mz, m, i, out)
     return m
 
 
 nee = _jit(_nee)
+
+
+def _nee_at(z, idx, y0, pdf_nee, et, pixel_of, mt, h, bpt, tri_bound, mz, out):
+    """Technique (1, t) as nee computes it, for emitter points given per listed path: row i
+    of y0 (a Light0 of the listed paths) with pdf_nee[i], the density next-event estimation
+    picks it with from vertex z (core.emitters.Emitters.nee_density)."""
+    m = 0
+    z, y0, et, mt, mz, out = borrowed(z), borrowed(y0), borrowed(et), borrowed(mt), borrowed(mz), borrowed(out)
+    for i in range(len(idx)):
+        a, k, pick = z.pos[i], idx[i], pdf_nee[i]
+        if pixel_of[k] < 0 or not pick > 0:
+            continue
+        kind, li = np.int64(y0.kind[i]), np.int64(y0.light[i])
+        delta = kind == POINT or (kind != TRI and et.lights.delta[li])
+        y = ((y0.p[i, 0], y0.p[i, 1], y0.p[i, 2]), (y0.n[i, 0], y0.n[i, 1], y0.n[i, 2]),
+             (y0.L[i, 0], y0.L[i, 1], y0.L[i, 2]), kind, li, np.int64(y0.tri[i]), y0.two_sided[i], y0.inf[i], delta)
+        m += emitter_end(z, a, k, y, pick, y0.pdf_origin[i] / pick, et, mt, h, bpt, tri_bound, mz, m, i, out)
+    return m
+
+
+nee_at = _jit(_nee_at)
 
 
 def _reverse(w, wpos, prev, idx, delta_prev, mt, d2prev, g_rev_prev, g_rev, pdf_rev):

@@ -21,7 +21,7 @@ float32, column-major):
         delta and v at t-2, S at t-3 (per path of the batch)
   HitOutputs  the rows kept: index into the listed paths, value, weight (float32)
 and returns how many rows it kept and how many it dropped as non-finite (the film never
-sees them). MIS follows the ratio form of techniques.join (balance, power or uniform:
+sees them). MIS follows the ratio form of core.integrators.techniques (balance, power or uniform:
 h = 0, 1, 2)."""
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels import OFFSET_FLOOR, OFFSET_REL
+from .kernels import offset_bounds, offset_rows
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     p = a * b
@@ -37,6 +37,18 @@ def columns(a, dtype=np.float32) -> np.ndarray:
     if a.ndim == 2 and not a.flags.f_contiguous:
         a = np.asfortranarray(a)
     return a
+
+
+def kernel_batch(a, dtype=np.float32) -> np.ndarray:
+    """`a` (n, k) laid out as the walk's batches, which the compiled kernels are compiled
+    for: column-major with two rows at least (numba types a one-row array as C-ordered, a
+    second signature to compile); rows past n are zeros."""
+    a = np.asarray(a, dtype)
+    if len(a) >= 2 and a.flags.f_contiguous:
+        return a
+    out = np.zeros((a.shape[1], max(len(a), 2)), dtype).T
+    out[:len(a)] = a
+    return out
 
 
 def zero_vectors(n: int, dtype=np.float32) -> np.ndarray:
@@ -178,36 +190,25 @@ def area_density(pdf_solid_angle, cos_at_target, dist2):
     return pdf_solid_angle * np.abs(cos_at_target) / dist2
 
 
-# --- ray offsets: the rule of core.kernels (offset_bound, spawn_step, shadow_ray), in numpy,
-# the same float32 operations in the same order
+# --- ray offsets: the rule of core.kernels over rows
 
 
 def offset_bound(p: np.ndarray, n: np.ndarray) -> np.ndarray:
     """How far off its surface a float32 point p may lie along the unit normal n, as Embree
-    sees it: OFFSET_REL dot(|n|, |p|) + OFFSET_FLOOR (see core.kernels). Each point its own
-    magnitude: a far-away object leaves the offsets near the origin as they were."""
-    a = np.abs(n[:, 0]) * np.abs(p[:, 0]) + np.abs(n[:, 1]) * np.abs(p[:, 1]) + np.abs(n[:, 2]) * np.abs(p[:, 2])
-    return a * OFFSET_REL + OFFSET_FLOOR
+    sees it (core.kernels.offset_bound), for rows of p and n."""
+    p, n = np.asarray(p, np.float32), np.asarray(n, np.float32)
+    out = np.empty(len(p), np.float32)
+    offset_bounds(p, n, out)
+    return out
 
 
-def spawn(p: np.ndarray, n: np.ndarray, positive: np.ndarray, floor=None) -> np.ndarray:
-    """Origins of rays leaving surface points p: p moved by its offset_bound (at least
-    `floor`, the bound of each point's triangle: PreparedScene.tri_bound) along n where
-    `positive` (the ray leaves to n's side: a reflection off the front, a transmission
-    out of the back), against n elsewhere."""
-    e = offset_bound(p, n)
-    if floor is not None:
-        e = np.maximum(e, floor)
-    return p + scale(n, positive * (e + e) - e)
+def offset_rays(p: np.ndarray, n: np.ndarray, d: np.ndarray, floor=None) -> np.ndarray:
+    """Origins of rays leaving surface points p along directions d, moved off the surface
+    as the walk's are (core.kernels.offset_rows; floor: the bound of each point's
+    triangle, PreparedScene.tri_bound)."""
+    out = vectors(len(p))
+    offset_rows(p, n, d, _NO_FLOOR if floor is None else np.asarray(floor, np.float32), out)
+    return out
 
 
-def shadow_segment(o: np.ndarray, target: np.ndarray):
-    """Unit directions and tmax of shadow rays from o to target, both off their surfaces
-    (spawn): tmax stops short of the target by the float32 bound of a point as far out as
-    |o| + the segment, so Embree's rounding of the distance cannot reach the target's own
-    surface."""
-    seg = target - o
-    dist = np.sqrt(dot(seg, seg))
-    dirs = scale(seg, 1.0 / np.maximum(dist, 1e-30))
-    far = np.maximum(np.maximum(np.abs(o[:, 0]), np.abs(o[:, 1])), np.abs(o[:, 2])) + dist
-    return dirs, dist - (far * OFFSET_REL + OFFSET_FLOOR)
+_NO_FLOOR = np.zeros(0, np.float32)

@@ -102,7 +102,7 @@ _stamp_core_caches()
 
 
 def _mis(r, h):
-    """paths.mis_power for one ratio: r (balance, h = 0), r² (power, 1), [r > 0] (uniform, 2)."""
+    """The MIS heuristic of one density ratio: r (balance, h = 0), r² (power, 1), [r > 0] (uniform, 2)."""
     if h == 0:
         return r
     if h == 1:
@@ -125,9 +125,8 @@ def _emitter_point(cdf, select, p0, e1, e2, area, u0, u1, u2):
 emitter_point = _jit(_emitter_point, inline="always")
 
 
-# --- ray offsets (the one rule; core.geometry's offset_bound, spawn and shadow_segment are
-# its numpy twins, and they read these constants: numba freezes a module's globals into its
-# cached code, so they live in this file, whose edits recompile it)
+# --- ray offsets (the one rule, for kernels here and elsewhere and, over rows, for numpy
+# callers: offset_bounds, offset_rows)
 
 # Embree intersects in float32: a coordinate x is known to half an ulp, 2^-24 |x|, and
 # Embree's test of a ray leaving a point rounds the point and the triangle's vertices
@@ -142,7 +141,9 @@ OFFSET_FLOOR = np.float32(1e-6)
 
 
 def _offset_bound(px, py, pz, nx, ny, nz):
-    """The float32 error bound of point p along unit normal n (geometry.offset_bound)."""
+    """The float32 error bound of point p along unit normal n: OFFSET_REL dot(|n|, |p|) +
+    OFFSET_FLOOR. Each point its own magnitude: a far-away object leaves the offsets near
+    the origin as they were."""
     return (abs(nx) * abs(px) + abs(ny) * abs(py) + abs(nz) * abs(pz)) * OFFSET_REL + OFFSET_FLOOR
 
 
@@ -152,12 +153,36 @@ offset_bound = _jit(_offset_bound, inline="always")
 def _spawn_step(px, py, pz, nx, ny, nz, c, floor):
     """The signed distance along n a ray leaving p moves its origin: the bound (at least
     `floor`, its triangle's), on the side of n where the ray's direction has cosine c >= 0
-    with it (geometry.spawn)."""
+    with it."""
     e = max(offset_bound(px, py, pz, nx, ny, nz), floor)
     return e if c >= 0 else -e
 
 
 spawn_step = _jit(_spawn_step, inline="always")
+
+
+def _offset_bounds(p, n, out):
+    """offset_bound of each row of points p and unit normals n."""
+    for i in range(len(p)):
+        out[i] = offset_bound(p[i, 0], p[i, 1], p[i, 2], n[i, 0], n[i, 1], n[i, 2])
+
+
+offset_bounds = _jit(_offset_bounds)
+
+
+def _offset_rows(p, n, d, floor, out):
+    """Ray origins leaving surface points p along directions d: each p moved along its
+    normal n by spawn_step (floor: each point's triangle bound, or an empty array: none),
+    as the walk's next rays leave (extend)."""
+    for i in range(len(p)):
+        c = d[i, 0] * n[i, 0] + d[i, 1] * n[i, 1] + d[i, 2] * n[i, 2]
+        e = spawn_step(p[i, 0], p[i, 1], p[i, 2], n[i, 0], n[i, 1], n[i, 2], c,
+                       floor[i] if len(floor) else np.float32(0.0))
+        for j in range(3):
+            out[i, j] = p[i, j] + n[i, j] * e
+
+
+offset_rows = _jit(_offset_rows)
 
 
 # --- the walk: hits to vertices, Lambert sampling, the next rays (primary rays: core.sensors)
@@ -251,7 +276,7 @@ def _pair_rows(first, other_mask, zinv, yinv, idx, zpos, ypos):
     """Paths whose camera and light vertices can both be joined: those of `first` (the
     sorted joinable paths of one side) that other_mask admits, with the row of each vertex
     among its slot's rows (zinv, yinv: path -> row); returns the count, or -1 when a vertex
-    has no row there (the caller's general code then runs)."""
+    has no row there."""
     m = 0
     for i in range(len(first)):
         k = first[i]
@@ -267,8 +292,8 @@ pair_rows = _jit(_pair_rows)
 
 
 def _edge(ax, ay, az, bx, by, bz):
-    """The unit direction from a to b and their squared distance (float32, as join's
-    _unit, returned as float64)."""
+    """The unit direction from a to b and their squared distance (float32, returned as
+    float64)."""
     wx, wy, wz = bx - ax, by - ay, bz - az
     d2 = wx * wx + wy * wy + wz * wz
     inv = np.float32(1.0) / np.sqrt(max(d2, np.float32(1e-30)))
@@ -279,7 +304,7 @@ edge = _jit(_edge, inline="always")
 
 
 def _rivals(m_near, m_far, delta_prev, v_prev, s_prev, has_s):
-    """One side's MIS sum (join's _camera_sum, _light_sum): the technique one vertex
+    """One side's MIS sum (SC or SL of core.integrators.techniques): the technique one vertex
     shorter on that side (m_near, if the edge before is not delta) and, through it, the
     rest (m_far times v and the subpath's running S)."""
     inner = (1.0 if v_prev else 0.0) + (s_prev if has_s else 0.0)
@@ -309,7 +334,7 @@ finite = _jit(_finite, inline="always")
 
 def _shadow_ray(ox, oy, oz, tx, ty, tz, m, ray_o, ray_d, ray_t):
     """Row m of a shadow-ray batch from o to the target t, both already off their surfaces
-    (geometry.shadow_segment: seg / max(|seg|, 1e-30), and tmax short of t by the float32
+    (the direction seg / max(|seg|, 1e-30), and tmax short of t by the float32
     bound of a point as far out as |o| + |seg|: Embree's distances along the ray are only
     that exact)."""
     sx, sy, sz = tx - ox, ty - oy, tz - oz

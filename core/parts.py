@@ -97,7 +97,7 @@ TABLES = ("tri_mat", "p0", "e1", "e2", "ng", "area", "tri_bound", "vn", "has_nor
 class TriangleTables:
     """Every triangle's tables, column-major where batches gather from them (geometry.py):
     p0, e1, e2, ng (unit, triangle winding), area (0: degenerate), tri_bound (the offset
-    bound at the vertices' largest coordinates, geometry.spawn's floor; one more entry, 0,
+    bound at the vertices' largest coordinates, the ray offsets' floor; one more entry, 0,
     for points on no triangle), vn and has_normals (corner shading normals), tri_mat,
     tri_uv, tri_col and tri_has_col; part_lo / part_hi: each part's box. `tri`: the world
     triangles of the parts written (rows of the others are not; Embree reads them).

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import bsdfs, connections, kernels, surfaces
 from .emitters import SPHERE, cos_at, emitted_cos, take
-from .geometry import columns, dot, dotc, full_vectors, offset_bound, put_rows, rows, scale, stack3, vectors, where3
+from .geometry import columns, dot, dotc, full_vectors, kernel_batch, offset_bound, put_rows, rows, scale, stack3, vectors, where3
 from . import sampling
 from .sampling import uniform
 
@@ -32,16 +32,6 @@ def at(a: np.ndarray, j: int, idx: np.ndarray) -> np.ndarray:
     """a[j, idx] for a (V, N) per-vertex array: np.take of row j is ~2x faster than the
     two-index form (writes likewise use a[j][idx] = ...)."""
     return np.take(a[j], idx)
-
-
-def mis_power(r: np.ndarray, heuristic: str) -> np.ndarray:
-    if heuristic == BALANCE:
-        return r
-    if heuristic == POWER:
-        return r * r
-    if heuristic == UNIFORM:
-        return (r > 0).astype(np.float64)
-    raise ValueError(f"unknown MIS heuristic {heuristic!r}")
 
 
 VECTOR_FIELDS = ("p", "ng", "ns", "color", "wprev", "beta")
@@ -173,20 +163,6 @@ class Subpath:
         self.live[j] = (idx, keep, None)
 
 
-def _link(prev, p, d, inf=None):
-    """Unit direction from points p back to the previous vertices prev, and their squared
-    distance: between the stored vertices, not from the offset ray origin, so forward and
-    reverse densities see the same geometry. `inf`: paths whose previous vertex is a
-    direction at infinity (the direction is exact, -d, and the density planar: d2 = 1)."""
-    seg = prev - p
-    d2 = np.maximum(dot(seg, seg).astype(np.float64), 1e-30)
-    w = scale(seg, np.float32(1) / np.sqrt(d2.astype(np.float32)))
-    if inf is not None:
-        w = where3(inf, -d, w)
-        d2 = np.where(inf, 1.0, d2)
-    return w, d2
-
-
 MAX_CROSSINGS = 8      # lights one ray segment can pass through (per kind: shapes, spheres)
 
 
@@ -207,20 +183,25 @@ def _record_crossings(scene, sub, depth, idx, o, d, tmax, beta, pdf_dir, prev):
     rays), and keep a Crossing for those whose emitting side faces the ray (prev: the
     rays' last vertex). Paths of one edge skip lights hidden from the camera."""
     em = scene.emitters
-    inf = sub.inf0[idx] if depth == 1 else None
+    inf = sub.inf0[idx] if depth == 1 else np.zeros(len(idx), bool)
+    rays = surfaces.Rays(idx, kernel_batch(d), kernel_batch(prev), np.ascontiguousarray(pdf_dir, np.float64),
+                         kernel_batch(beta), inf)
 
     def keep(sel, kind_ids, p, n, on_tri):
-        facing = dot(n, rows(d, sel)) < 0                # one-sided: the front faces the ray
         if depth == 1:
-            facing &= em.tri_camera_visible[kind_ids] if on_tri else em.camera_visible[kind_ids]
-        if not facing.any():
+            seen = em.tri_camera_visible[kind_ids] if on_tri else em.camera_visible[kind_ids]
+        else:
+            seen = np.ones(len(sel), bool)
+        m = len(sel)
+        f, w, d2, fwd = np.empty(m, np.intp), vectors(max(m, 2)), np.empty(m), np.empty(m)
+        m = surfaces.crossing_links(rays, np.ascontiguousarray(sel, np.intp), kernel_batch(p), kernel_batch(n), seen,
+                                    f, w, d2, fwd)
+        if not m:
             return
-        f = np.flatnonzero(facing)
-        sel, kind_ids, p, n = sel[f], kind_ids[f], rows(p, f), rows(n, f)
-        w, d2 = _link(rows(prev, sel), p, rows(d, sel), inf[sel] if inf is not None and inf[sel].any() else None)
-        fwd = pdf_dir[sel] * np.abs(dot(w, n)) / d2
-        sub.crossings.append(Crossing(depth, idx[sel], kind_ids if on_tri else None, None if on_tri else kind_ids,
-                                      p, n, w, d2, rows(beta, sel), fwd))
+        f = f[:m]
+        sub.crossings.append(Crossing(depth, idx[sel[f]], kind_ids[f] if on_tri else None,
+                                      None if on_tri else kind_ids[f], rows(p, f), rows(n, f), w[:m], d2[:m],
+                                      rows(beta, sel[f]), fwd[:m]))
 
     if scene.accel.n_light_triangles:
         normals, offsets = _light_plane_rows(scene)
@@ -645,18 +626,15 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
         idx = _reached(sub, j)
         if not len(idx):
             break
-        if not forward and j >= 2 and _fused_reverse(scene, sub, j, idx, g_rev):
-            continue          # the lines below, by kernel
-        w = vertex_rows(sub, "wprev", j, idx)     # from vertex j towards j-1
-        g_rev[j][idx] = vertex_cos(sub, j - 1, idx, w) / at(sub.d2prev, j, idx)
         if forward:
+            w = vertex_rows(sub, "wprev", j, idx)     # from vertex j towards j-1
             cos_j = vertex_cos(sub, j, idx, -w)
             pdf = sub.pdf_dir0[idx] if j == 1 else bsdf_pdf_at(scene, sub, j - 1, idx, vertex_rows(sub, "wprev", j - 1, idx), -w)
             sub.pdf_fwd[j][idx] = pdf * cos_j / at(sub.d2prev, j, idx)
-        # reverse density of vertex j-2 through vertex j-1 (vertex j the given direction)
-        if j >= 2:
-            pdf_r = bsdf_pdf_at(scene, sub, j - 1, idx, -w, vertex_rows(sub, "wprev", j - 1, idx))
-            sub.pdf_rev[j - 2][idx] = pdf_r * at(g_rev, j - 1, idx)
+        if j == 1:            # vertex 0 is an endpoint: its cosine is the emitter's or the lens's
+            g_rev[1][idx] = vertex_cos(sub, 0, idx, vertex_rows(sub, "wprev", 1, idx)) / at(sub.d2prev, 1, idx)
+        else:
+            _reverse(scene, sub, j, idx, g_rev)
     _nee_rescale(scene, sub)
     # connectability flags and running MIS sums
     sub.v[0] = sub.hittable0
@@ -668,33 +646,50 @@ def finish(scene, sub: Subpath, heuristic: str, forward: bool = False) -> None:
     kernels.mis_sums(sub.pdf_fwd, sub.pdf_rev, sub.v, sub.S, J, kernels.HEURISTIC_CODE[heuristic])
 
 
-def _fused_reverse(scene, sub: Subpath, j: int, idx, g_rev) -> bool:
-    """finish's step for slot j >= 2 by one kernel (core.connections.reverse), reading the
-    walk's own rows: vertex j of the paths that hit a surface there and of those that left
-    the scene (idx: both), vertex j-1 a surface point of each; False (nothing done) when
-    the rows are not all there."""
-    live_j, live_p = sub.live.get(j), sub.live.get(j - 1)
-    names = ("p", "ng", "ns", "wprev", "beta", "color")
-    if live_j is None or live_p is None or not all(k in live_p[1] for k in names):
-        return False
-    parts = [(live_j[0], live_j[1].get("wprev"))]
-    if j in sub.esc:
-        parts.append((sub.esc[j][0], sub.esc[j][1].get("wprev")))
-    if any(w is None for _, w in parts) or sum(len(i) for i, _ in parts) != len(idx):
-        return False
-    where = []
-    for part, _ in parts:
-        pos = _live_pos(sub, j - 1, part)
-        if pos is None:
-            return False
-        where.append(np.arange(len(part)) if isinstance(pos, str) else pos)
-    f = live_p[1]
+def _reverse(scene, sub: Subpath, j: int, idx, g_rev) -> None:
+    """finish's step for slot j >= 2 by one kernel (core.connections.reverse): g_rev at j
+    and the reverse area density of vertex j-2 through vertex j-1, for the paths idx that
+    reached slot j (a surface there, or a direction: they left the scene)."""
     mt = scene.table.compiled()
-    for (part, w), ppos in zip(parts, where):
-        prev = connections.Vertex(*(f[k] for k in names), ppos, sub.mat[j - 1], sub.tri[j - 1])
-        connections.reverse(w, np.arange(len(part)), prev, part, sub.delta[j - 1], mt,
+    for part, w in _wprev_parts(sub, j, idx):
+        prev = slot_vertex(sub, j - 1, part)
+        connections.reverse(kernel_batch(w), np.arange(len(part)), prev, part, sub.delta[j - 1], mt,
                             sub.d2prev[j], g_rev[j - 1], g_rev[j], sub.pdf_rev[j - 2])
-    return True
+
+
+def _wprev_parts(sub: Subpath, j: int, idx):
+    """[(paths, their wprev rows at slot j)] covering idx: the walk's own rows (the paths
+    that hit a surface at j, then those that left the scene there) where it kept them all,
+    else the rows of idx gathered."""
+    live = sub.live.get(j)
+    if live is not None and live[1].get("wprev") is not None:
+        parts = [(live[0], live[1]["wprev"])]
+        esc = sub.esc.get(j)
+        if esc is not None:
+            parts.append((esc[0], esc[1].get("wprev")))
+        if all(w is not None for _, w in parts) and sum(len(p) for p, _ in parts) == len(idx):
+            return parts
+    return [(idx, vertex_rows(sub, "wprev", j, idx))]
+
+
+_VERTEX_ROWS = ("p", "ng", "ns", "wprev", "beta", "color")
+
+
+def slot_vertex(sub: Subpath, j: int, idx, pos=None) -> connections.Vertex:
+    """Vertex slot j of paths idx as the compiled kernels read it (core.connections.Vertex,
+    the i-th of idx at row pos[i]): the walk's own rows where it kept them all (pos: the
+    rows of idx there, when the caller has them), else the rows gathered (subpaths built
+    by hand, fields read since)."""
+    live = sub.live.get(j)
+    if live is not None and all(k in live[1] for k in _VERTEX_ROWS):
+        if pos is None:
+            pos = _live_pos(sub, j, idx)
+        if pos is not None:
+            pos = np.arange(len(idx)) if isinstance(pos, str) else pos
+            f = [kernel_batch(live[1][k]) for k in _VERTEX_ROWS]
+            return connections.Vertex(*f, pos, sub.mat[j], sub.tri[j])
+    f = [kernel_batch(vertex_rows(sub, k, j, idx)) for k in _VERTEX_ROWS]
+    return connections.Vertex(*f, np.arange(len(idx)), sub.mat[j], sub.tri[j])
 
 
 def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: int, heuristic: str | None) -> Subpath:

@@ -12,7 +12,7 @@ from . import bsdfs, surfaces
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
-from .geometry import columns, dot, spawn, vectors
+from .geometry import columns, offset_rays, vectors
 from .parts import TABLES, Part, TriangleTables, check_coordinates, same_fields
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
@@ -412,10 +412,10 @@ class PreparedScene:
         return ~self.mat_delta[mat.astype(np.intp, copy=False)]    # int32 indices are slow
 
     def offset(self, p: np.ndarray, ng: np.ndarray, d: np.ndarray, tri=None) -> np.ndarray:
-        """Move ray origins off the surface, each by its own float32 bound (geometry.spawn;
-        tri: the points' triangles, -1 for none), to the side direction d leaves towards
-        (a reflection's or a transmission's)."""
-        return spawn(p, ng, dot(d, ng) >= 0, None if tri is None else self.tri_bound[tri])
+        """Move ray origins off the surface, each by its own float32 bound (geometry.offset_rays;
+        tri: the points' triangles, -1 for none), to the side direction d leaves towards (a
+        reflection's or a transmission's)."""
+        return offset_rays(p, ng, d, None if tri is None else self.tri_bound[tri])
 
     def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:
         """Material parameters of surface points; `color` overrides the materials' own

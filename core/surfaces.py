@@ -220,3 +220,24 @@ def _surface_hits(g, tri, u, v, rays, slot, out):
 
 
 surface_hits = _jit(_surface_hits)
+
+
+def _crossing_links(rays, sel, p, n, seen, keep, w, d2, fwd):
+    """Rays sel[i] crossing a light at point p[i] (its normal n[i]): those whose emitting
+    side faces the ray (and that the camera may see: seen[i]) are kept, linked back to the
+    ray's vertex and given the forward area density there, as surface_hits links a hit.
+    Writes the kept rows (i, w, d2, fwd) to the front; returns their count."""
+    m = 0
+    for i in range(len(sel)):
+        r = sel[i]
+        if not (n[i, 0] * rays.d[r, 0] + n[i, 1] * rays.d[r, 1] + n[i, 2] * rays.d[r, 2] < 0 and seen[i]):
+            continue
+        wx, wy, wz, dd = link_back(rays, r, (p[i, 0], p[i, 1], p[i, 2]))
+        keep[m], d2[m] = i, dd
+        w[m, 0], w[m, 1], w[m, 2] = wx, wy, wz
+        fwd[m] = rays.pdf_dir[r] * np.float64(abs(wx * n[i, 0] + wy * n[i, 1] + wz * n[i, 2])) / dd
+        m += 1
+    return m
+
+
+crossing_links = _jit(_crossing_links)

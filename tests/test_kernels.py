@@ -1,12 +1,6 @@
-"""The compiled connections (core.connections) compute what techniques.join, the general
-connection, computes for the same vertices: the same render with the connection kernels
-on and off agrees, image and per-technique films, in scenes that reach every kernel
-(pinhole, thin-lens and orthographic cameras, flat and smooth normals, one- and
-two-sided emissive triangles, point, spot, sphere, sun and environment lights, glossy,
-glass, Principled and mixed materials, each MIS heuristic). The kernels work in float64 where join rounds to float32
-(the edge), so the renders differ in rounding only: the test allows 1e-5 of the image's
-maximum (a 0.1% error anywhere in a kernel fails). Other kernels are checked against the
-formulas they implement, written out here."""
+"""Kernels checked against the formulas they implement, written out here (the connections'
+weights are checked against brute force in test_mis, their values by the agreement of PT,
+LT and BPT)."""
 from __future__ import annotations
 
 import os
@@ -15,17 +9,13 @@ import numpy as np
 import pytest
 
 from core import connections, kernels
-from core.canonical import cornell_box, quads, uv_sphere
+from core.canonical import cornell_box, quads
 from core.integrators import techniques
 from core import film, paths
 from core.prepared import PreparedScene
-from core.render import RenderSettings, render
 from core.sampling import uniform
-from core.scene import (Environment, Glass, Glossy, Material, Mesh, Mix, OrthographicCamera, PinholeCamera, PointLight,
-                        Principled, SphereLight, SpotLight, SunLight, ThinLensCamera)
+from core.scene import Material, Mesh, PinholeCamera
 from core.sensors.pinhole import Pinhole
-
-from test_adjoint import smooth_sphere_scene
 
 
 def _glowing_box():
@@ -39,109 +29,6 @@ def _glowing_box():
     p, i = quads([[[380, 350, 100], [480, 350, 100], [480, 450, 100], [380, 450, 100]]])    # normal +z
     scene.meshes.append(Mesh(p, i, len(scene.materials) - 1, name="panel"))
     return scene
-
-
-def _sky_box():
-    """The Cornell box under an environment light: camera rays that leave by the open
-    front become vertices at infinity between the hits the walk stores, and s = 0 reads
-    them."""
-    scene = cornell_box(20, 20)
-    scene.lights.append(Environment(color=(0.3, 0.4, 0.5), strength=2.0))
-    return scene
-
-
-def _materials_box():
-    """The Cornell box with a glossy tall block, a Principled short block (rough dielectric
-    layer, some metal and transmission), a mixed wall and a smooth glass sphere."""
-    scene = cornell_box(20, 20)
-    col = (0.7, 0.5, 0.3)
-    bsdfs = {"tall_block": Glossy((0.8, 0.8, 0.8), 0.3),
-             "short_block": Principled(col, metallic=0.3, roughness=0.4, ior=1.45, transmission=0.3),
-             "back": Mix(Principled(col, roughness=0.2), Glossy(col, 0.5), 0.4)}
-    for m in scene.meshes:
-        if m.name in bsdfs:
-            scene.materials.append(Material(m.name, bsdfs[m.name]))
-            m.material = len(scene.materials) - 1
-    scene.materials.append(Material("glass", Glass(1.5)))
-    sp, si, _ = uv_sphere((180, 80, 120), 70, 16, 8)
-    scene.meshes.append(Mesh(sp, si, len(scene.materials) - 1, name="ball"))
-    return scene
-
-
-def _lamps_box():
-    """The Cornell box of mixed materials lit by every kind of light but triangles: a point,
-    a spot, a sphere light, a sun through the open front and a sun of zero angle."""
-    scene = _materials_box()
-    scene.lights = [PointLight((150, 450, 200), (4e4, 3e4, 2e4)),
-                    SpotLight((400, 500, 150), (0, -1, 0.3), np.radians(50), 0.2, intensity=(6e4, 6e4, 6e4)),
-                    SphereLight((280, 400, 350), 30.0, (40.0, 40.0, 30.0)),
-                    SunLight((0.3, 0.4, -1.0), (2.0, 2.0, 2.0), angle=np.radians(10)),
-                    SunLight((-0.2, 0.5, -1.0), (1.0, 1.0, 1.0))]
-    return scene
-
-
-def _lens(scene):
-    """The scene seen through a thin lens in place of its pinhole (focused inside the box):
-    t = 1 joins a lens point, and the lens is hittable (t = 0 competes)."""
-    c = scene.camera
-    scene.camera = ThinLensCamera(c.position, c.look_at, c.up, c.width, c.height, c.fov, c.fov_axis,
-                                  aperture_radius=40.0, focus_distance=1050.0)
-    return scene
-
-
-def _ortho(scene):
-    """The scene seen by an orthographic camera: t = 1 projects a vertex onto the film."""
-    c = scene.camera
-    scene.camera = OrthographicCamera(c.position, c.look_at, c.up, c.width, c.height, fov_axis=c.fov_axis,
-                                      ortho_scale=560.0)
-    return scene
-
-
-SCENES = {"cornell": lambda: cornell_box(20, 20), "smooth": lambda: smooth_sphere_scene(16, 16), "glowing": _glowing_box,
-          "sky": _sky_box, "materials": _materials_box, "lamps": _lamps_box,
-          "materials_lens": lambda: _lens(_materials_box()), "materials_ortho": lambda: _ortho(_materials_box()),
-          "sky_lens": lambda: _lens(_sky_box()), "lamps_lens": lambda: _lens(_lamps_box())}
-CONNECTIONS = {"join": (techniques, "_fused_join"), "nee": (techniques, "_fused_nee"),
-               "splat": (techniques, "_fused_splat"), "emitter_splat": (techniques, "_fused_emitter_splat"),
-               "reverse": (paths, "_fused_reverse")}
-
-
-@pytest.mark.parametrize("scene", list(SCENES))
-@pytest.mark.parametrize("integrator,mis", [("pt", "balance"), ("lt", "balance"), ("bpt", "balance"), ("bpt", "power"), ("bpt", "uniform")])
-def test_connection_kernels_match_join(monkeypatch, scene, integrator, mis):
-    used = {}
-
-    def spy(name, fn):
-        def wrapped(*a, **kw):
-            out = fn(*a, **kw)
-            used[name] = used.get(name, 0) + (out is not False)
-            return out
-        return wrapped
-
-    s = SCENES[scene]()
-    if scene.startswith("materials"):
-        names = {m.name for m in s.materials}
-        assert {"tall_block", "short_block", "back", "glass"} <= names
-    settings = RenderSettings(integrator=integrator, mis=mis, spp=8, max_length=5, seed=4, threads=1,
-                              parallel="threads", technique_films=True, technique_max_length=4)
-    with monkeypatch.context() as mp:
-        for name, (mod, fn) in CONNECTIONS.items():
-            mp.setattr(mod, fn, spy(name, getattr(mod, fn)))
-        on = render(s, settings)
-    with monkeypatch.context() as mp:
-        for name, (mod, fn) in CONNECTIONS.items():
-            mp.setattr(mod, fn, lambda *a, **kw: False)       # the general code runs
-        off = render(s, settings)
-    expected = {"pt": {"nee"}, "lt": {"splat", "emitter_splat"},
-                "bpt": {"nee", "join", "splat", "emitter_splat", "reverse"}}[integrator]
-    assert expected <= {k for k, v in used.items() if v}, f"kernels not reached: {expected - set(used)}"
-    scale = float(off.image.max())
-    assert scale > 0
-    np.testing.assert_allclose(on.image, off.image, rtol=0, atol=1e-5 * scale)
-    for key in off.techniques:
-        np.testing.assert_allclose(on.techniques[key], off.techniques[key], rtol=0, atol=1e-5 * scale, err_msg=str(key))
-        np.testing.assert_allclose(on.unweighted[key], off.unweighted[key], rtol=0, atol=1e-5 * max(scale, float(off.unweighted[key].max())),
-                                   err_msg=f"unweighted {key}")
 
 
 def test_film_sums_match_numpy():
@@ -192,7 +79,7 @@ def test_ray_query_kernels_match_numpy():
     """Closest-hit triangles (against Embree's own primitive and geometry ids, mapped here)
     and the rays that may face a light shape (against paths._may_face_light_shape), on
     random rays in the Cornell box (hits, misses, both sides of the light)."""
-    prep = PreparedScene(SCENES["cornell"]())
+    prep = PreparedScene(cornell_box(20, 20))
     rng = np.random.default_rng(11)
     n = 20000
     o = np.asfortranarray(rng.uniform(-200, 760, (n, 3)).astype(np.float32))
@@ -226,7 +113,7 @@ def test_clear_rows_match_numpy(own_pixels):
     weights, and the same count dropped."""
     from core.integrators import collect
     from core.geometry import rows, vectors
-    prep = PreparedScene(SCENES["cornell"]())
+    prep = PreparedScene(cornell_box(20, 20))
     rng = np.random.default_rng(13)
     m, N = 6000, 9000
     o = np.asfortranarray(rng.uniform(0, 550, (m, 3)).astype(np.float32))
@@ -248,7 +135,7 @@ def test_clear_rows_match_numpy(own_pixels):
     idx = np.sort(rng.choice(N, m, replace=False)).astype(np.intp)
     n = m - 7                        # the kernel's count: its outputs are longer
     a = []
-    collect(a, 2, 2, techniques._fused_visible(prep, Cam, idx, n, out, own_pixels))
+    collect(a, 2, 2, techniques._visible_rows(prep, Cam, idx, n, out, own_pixels))
     # numpy: the clear rows, their paths' pixels, then collect's check of a plain Contribution
     v = np.flatnonzero(prep.accel.visible(o[:n], d[:n], out.ray_t[:n]))
     sample = idx[out_i[v]]

@@ -10,7 +10,7 @@ import pytest
 
 from core import kernels
 from core.canonical import box_walls, cornell_box, quads
-from core.geometry import columns, dot, rows, shadow_segment, spawn
+from core.geometry import columns, dot, rows
 from core.prepared import PreparedScene
 from core.scene import Black, Diffuse, Material, Mesh, OrthographicCamera, PinholeCamera, PointLight, RectLight, Scene
 from core.scene import SceneError
@@ -86,11 +86,29 @@ def test_spawned_rays_leave_their_triangle(M):
         assert not len(wrong), f"M={M:g}, size {size:g}: {len(wrong)} of {len(tri)} origins on the wrong side"
 
 
+def _shadow_rays(a, na, ca, fa, b, nb, cb, fb):
+    """The connection kernels' shadow rays (core.kernels.shadow_between) from points a to
+    points b: each end moved off its surface (normal n, bound f) to the side its cosine c
+    with the segment says."""
+    import numba
+
+    @numba.njit
+    def between(a, na, ca, fa, b, nb, cb, fb, ray_o, ray_d, ray_t):
+        for m in range(len(ca)):
+            kernels.shadow_between(a[m, 0], a[m, 1], a[m, 2], na[m, 0], na[m, 1], na[m, 2], ca[m], fa[m],
+                                   b[m, 0], b[m, 1], b[m, 2], nb[m, 0], nb[m, 1], nb[m, 2], cb[m], fb[m],
+                                   m, ray_o, ray_d, ray_t)
+
+    n = len(ca)
+    ray_o, ray_d, ray_t = columns(np.zeros((n, 3))), columns(np.zeros((n, 3))), np.zeros(n, np.float32)
+    between(a, na, ca, fa, b, nb, cb, fb, ray_o, ray_d, ray_t)
+    return ray_o, ray_d, ray_t
+
+
 @pytest.mark.parametrize("M", MAGNITUDES)
 def test_shadow_rays_between_facing_surfaces_are_clear(M):
     """Two squares of size M/4 facing each other a gap of M/20 apart, M from the origin:
-    segments between random points of the two, each end moved off its surface, meet
-    neither square."""
+    the connections' shadow rays between random points of the two meet neither square."""
     rng = np.random.default_rng(int(np.log10(M)) + 30)
     s, g, x = 0.125 * M, 0.05 * M, 0.7 * M
     lower = quads([[[x - s, x - s, x], [x + s, x - s, x], [x + s, x + s, x], [x - s, x + s, x]]])
@@ -104,17 +122,15 @@ def test_shadow_rays_between_facing_surfaces_are_clear(M):
     a, b = scene.surface_points(a_tri, ua[:, 0], ua[:, 1]), scene.surface_points(b_tri, ub[:, 0], ub[:, 1])
     na, nb = rows(scene.ng, a_tri), rows(scene.ng, b_tri)
     w = b - a
-    fa, fb = scene.tri_bound[a_tri], scene.tri_bound[b_tri]
-    o, target = spawn(a, na, dot(w, na) >= 0, fa), spawn(b, nb, dot(w, nb) <= 0, fb)
-    dirs, tmax = shadow_segment(o, target)
+    o, dirs, tmax = _shadow_rays(a, na, dot(w, na), scene.tri_bound[a_tri], b, nb, -dot(w, nb), scene.tri_bound[b_tri])
     blocked = np.flatnonzero(~scene.accel.visible(o, dirs, tmax))
     assert not len(blocked), f"M={M:g}: {len(blocked)} of {n} shadow rays blocked by their own ends"
     assert np.all(tmax > 0.9 * g)
 
 
 def test_kernels_offset_as_numpy():
-    """The walk's next-ray kernel moves origins exactly as PreparedScene.offset does, and the
-    connection kernels' shadow rays are geometry.spawn and shadow_segment's, bit for bit."""
+    """The walk's next-ray kernel moves origins exactly as PreparedScene.offset does (the
+    rays through a light shape), bit for bit."""
     rng = np.random.default_rng(5)
     scene = _triangles_scene(100.0, 3.0)
     tri, p, ng = _points(scene, 5, rng)
@@ -125,25 +141,6 @@ def test_kernels_offset_as_numpy():
     out = (np.empty(n, np.intp), np.empty(n)) + tuple(columns(np.zeros((n, 3))) for _ in range(4))
     kernels.extend(alive, np.arange(n), d, w, pdf, beta, p, ng, tri, scene.tri_bound, False, *out)
     assert np.array_equal(out[5], scene.offset(p, ng, d, tri))
-
-    import numba
-
-    @numba.njit
-    def between(a, na, ca, fa, b, nb, cb, fb, ray_o, ray_d, ray_t):
-        for m in range(len(ca)):
-            kernels.shadow_between(a[m, 0], a[m, 1], a[m, 2], na[m, 0], na[m, 1], na[m, 2], ca[m], fa[m],
-                                   b[m, 0], b[m, 1], b[m, 2], nb[m, 0], nb[m, 1], nb[m, 2], cb[m], fb[m],
-                                   m, ray_o, ray_d, ray_t)
-
-    j = rng.permutation(n)
-    b, nb, fa, fb = rows(p, j), rows(ng, j), scene.tri_bound[tri], scene.tri_bound[tri[j]]
-    wab = b - p
-    ca, cb = dot(wab, ng), -dot(wab, nb)
-    ray_o, ray_d, ray_t = columns(np.zeros((n, 3))), columns(np.zeros((n, 3))), np.zeros(n, np.float32)
-    between(p, ng, ca, fa, b, nb, cb, fb, ray_o, ray_d, ray_t)
-    o = spawn(p, ng, ca >= 0, fa)
-    dirs, tmax = shadow_segment(o, spawn(b, nb, cb >= 0, fb))
-    assert np.array_equal(ray_o, o) and np.array_equal(ray_d, dirs) and np.array_equal(ray_t, tmax)
 
 
 # ----------------------------------------------------------------------------- far geometry

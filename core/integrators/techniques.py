@@ -12,19 +12,20 @@ The weight is 1 / (1 + SC + SL): SC sums m(p_other / p_this) over the techniques
 the joint towards the camera, SL towards the light. Only the two vertices at each end of
 the new edge change their reverse densities; the rest of each sum is the subpath's
 running S (core.paths). `scope` restricts the competing techniques to the integrator's
-own: 'bpt' all of them, 'pt' s in {0, 1}, 'lt' t = 1 alone."""
+own: 'bpt' all of them, 'pt' s in {0, 1}, 'lt' t = 1 alone. The per-path math of every
+technique is compiled (core.connections, core.emitter_hits, core.lens_hits); this module
+picks the paths each one joins and hands the kernels their records."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from .. import bsdfs, connections, emitter_hits, kernels, lens_hits
-from ..emitters import cos_at, emitted_cos, pdf_dir, take
-from ..geometry import dot, max3, rows, scale, shadow_segment, spawn, vectors, where3
+from .. import connections, emitter_hits, kernels, lens_hits
+from ..geometry import kernel_batch, vectors
 from .. import sampling
 from ..sampling import uniform
-from ..paths import ESCAPED, _live_pos, at, live_inverse, mis_power, vertex_bsdf, vertex_cos, vertex_rows
+from ..paths import ESCAPED, at, live_inverse, slot_vertex, vertex_rows
 
 
 @dataclass
@@ -34,37 +35,6 @@ class Contribution:
     value: np.ndarray      # (M, 3) unweighted estimate f / p of the technique
     weight: np.ndarray     # (M,) MIS weight
     dropped: int = -1      # non-finite rows already taken out (by a kernel), or -1: not checked
-
-
-def _unit(a, b):
-    w = (b - a).astype(np.float32, copy=False)
-    d2 = dot(w, w)
-    return scale(w, np.float32(1) / np.sqrt(np.maximum(d2, np.float32(1e-30)))), d2.astype(np.float64)
-
-
-def _camera_sum(cam, idx, t, m_z, m_zp):
-    """SC: techniques with fewer camera vertices (t-1, t-2, ...)."""
-    if t == 1:
-        return m_z * cam.hittable0[idx]
-    v_last = ~at(cam.delta, t - 2, idx)
-    if m_zp is None:                       # path tracing: only s + 1 competes
-        return m_z * v_last
-    inner = at(cam.v, t - 2, idx) + (at(cam.S, t - 3, idx) if t >= 3 else 0.0)
-    return m_z * (v_last + m_zp * inner)
-
-
-def _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope):
-    """SL: techniques with fewer light vertices (s-1, s-2, ...)."""
-    if scope == "lt":
-        return 0.0
-    if s == 1:
-        return m_y * hittable_y
-    v_last = ~at(light.delta, s - 2, idx)
-    inner = at(light.v, s - 2, idx) + (at(light.S, s - 3, idx) if s >= 3 else 0.0)
-    return m_y * (v_last + m_yp * inner)
-
-
-FAR = 1e30     # shadow rays towards lights at infinity
 
 
 def _concat(parts):
@@ -187,48 +157,30 @@ def _delta_light(rec):
 
 def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
     """s >= 1, t >= 1: join light vertex s-1 (or a fresh emitter point when s = 1, t > 1)
-    to camera vertex t-1 (a fresh sensor point when t = 1) with a shadow ray."""
-    N = cam.N
-    # escaped vertices (directions) and emitter vertices of hand-built subpaths are not
-    # joined; elsewhere a connection uses the non-delta part of the endpoint's material,
-    # whatever lobe the walk sampled there to continue (mixtures have both)
-    if t >= 2 and s == 1:
+    to camera vertex t-1 (a fresh sensor point when t = 1) with a shadow ray. Escaped
+    vertices (directions) and emitter vertices of hand-built subpaths are not joined;
+    elsewhere a connection uses the non-delta part of the endpoint's material, whatever
+    lobe the walk sampled there to continue (mixtures have both)."""
+    if s == 1 and t >= 2:
         idx = _joinable(scene, cam, t - 1)[1]
-    elif s >= 2 and t == 1:
-        idx = _joinable(scene, light, s - 1)[1]
-    else:
-        if s >= 2 and t >= 2 and scope == "bpt":
-            c = _fused_join(scene, cam, light, s, t, heuristic)
-            if c is not False:
-                return c
-        sel = np.ones(N, bool)
-        if t >= 2:
-            sel &= _joinable(scene, cam, t - 1)[0]
-        if s >= 2:
-            sel &= _joinable(scene, light, s - 1)[0]
-        elif t == 1:
-            # one edge from a light to the camera: not for delta lights, nor lights hidden from it
-            sel &= ~_delta_light(light.light) & light.light.camera_visible
-            if scene.camera.inf:                  # a direction meets the ortho camera's: never
-                sel &= ~light.light.inf
-        idx = np.nonzero(sel)[0]
-    if not len(idx):
-        return None
-    rec = None
-    if s == 1:
-        if t == 1:
-            c = _fused_emitter_splat(scene, light, idx, heuristic, scope != "lt", rng)
-            if c is not False:
-                return c
-            rec = take(light.light, idx)
-        else:
-            u = uniform(rng, len(idx), 3, sampling.camera_nee(t - 1), sampling.PICK_POINT, idx)
-            if scope != "lt":
-                c = _fused_nee(scene, cam, t, idx, u, heuristic, scope)
-                if c is not False:
-                    return c
-            rec = scene.emitters.sample_direct(vertex_rows(cam, "p", t - 1, idx), u, vertex_rows(cam, "ns", t - 1, idx))
-    return join(scene, cam, light, s, t, idx, rec, heuristic, scope, rng)
+        if not len(idx):
+            return None
+        u = uniform(rng, len(idx), 3, sampling.camera_nee(t - 1), sampling.PICK_POINT, idx)
+        return _nee(scene, cam, t, idx, u, heuristic, scope)
+    if t == 1:
+        idx = _joinable(scene, light, s - 1)[1] if s >= 2 else np.flatnonzero(_splattable(scene, light))
+        return join(scene, cam, light, s, 1, idx, None, heuristic, scope, rng)
+    return _join_pairs(scene, cam, light, s, t, heuristic)
+
+
+def _splattable(scene, light):
+    """Light paths whose vertex 0 may be joined straight to the sensor (s = t = 1): no
+    delta light, none hidden from the camera, and no direction towards an orthographic
+    camera (whose rays are parallel: they never meet)."""
+    sel = ~_delta_light(light.light) & light.light.camera_visible
+    if scene.camera.inf:
+        sel &= ~light.light.inf
+    return sel
 
 
 def _joinable(scene, sub, j):
@@ -250,251 +202,31 @@ def _joinable(scene, sub, j):
     return memo[j]
 
 
-_EDGE_ROWS = ("idx", "pixel", "d2", "c_y", "cg_y", "cg_z", "pdf_y_to_z", "pdf_y_to_l", "pdf_z_to_y", "pdf_z_to_c")
-_EDGE_VECTORS = ("w_zy", "w_yz")
-
-
-class _Edge:
-    """The new edge of technique (s, t) for paths idx, filled step by step by join: its
-    light end y and camera end z (points, normals, whether y is at infinity), the unit
-    direction w_zy and squared length d2 (1 towards infinity), and per end the factor
-    the estimate takes there, the densities MIS needs and the cosines it converts them
-    with."""
-
-    def __init__(self, s, t, idx):
-        self.s, self.t, self.idx = s, t, idx
-        self.inf_y, self.any_inf, self.conn, self.rec = None, False, None, None
-
-    def take(self, kk):
-        """Keep rows kk of the edge's per-path fields."""
-        for name in _EDGE_ROWS:
-            a = getattr(self, name, None)
-            if a is not None:
-                setattr(self, name, a[kk])
-        for name in _EDGE_VECTORS:
-            a = getattr(self, name, None)
-            if a is not None:
-                setattr(self, name, rows(a, kk))
-        if self.rec is not None:
-            self.rec = take(self.rec, kk)
-        if self.conn is not None:
-            self.conn = {k: v[kk] for k, v in self.conn.items() if k in ("pdf_dir", "cos", "pdf_pos")}
-
-
 def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str, rng=None, lens_z=None):
-    """Evaluate technique (s, t) for paths `idx` whose endpoints are connectable; for s = 1
-    `rec` is the emitter point (a next-event sample, or light vertex 0 when t = 1). For
-    t = 1 the sensor point is sampled (thin lens) unless `lens_z` gives it."""
-    if s >= 2 and t == 1 and lens_z is None:
-        c = _fused_splat(scene, light, s, idx, heuristic, scope != "lt", rng)
-        if c is not False:
-            return c
-    e = _Edge(s, t, idx)
-    e.rec = rec
-    # shading normals are the geometric ones on both subpaths (no smooth meshes)
-    flat = cam.flat_normals and (light is None or light.flat_normals)
-    _light_point(e, light, flat)
+    """Technique (s, t) for the paths idx whose two endpoints can be joined, by the
+    compiled connection of its kind (core.connections). For s = 1, t >= 2 `rec` holds the
+    emitter point of each path of idx (an EmitterSample with pdf_nee, the density
+    next-event estimation picks it with); for t = 1 the sensor point is sampled (a thin
+    lens's) unless lens_z gives it, and s = 1 joins the light subpath's own vertex 0."""
+    idx = np.ascontiguousarray(idx, np.intp)
+    if not len(idx):
+        return None
     if t == 1:
-        _sensor_point(e, scene.camera, rng, lens_z)
-    else:
-        _camera_point(e, cam, flat)
-    rgb_z = _camera_end(e, scene, cam)
-    rgb_y = _light_end(e, scene, light)
-    rgb = rgb_y if rgb_z is None else rgb_z * rgb_y
-    value = scale(rgb, (e.fac_z * e.fac_y / e.d2).astype(np.float32))
-    keep = (max3(value) > 0) & (e.pixel >= 0)
-    _shadow_test(e, scene, cam, light, keep)
-    if not keep.any():
-        return None
-    kk = np.flatnonzero(keep)
-    if len(kk) < len(idx):
-        e.take(kk)
-        value = rows(value, kk)
-    if scope == "lt":
-        return Contribution(e.idx, e.pixel, value, np.ones(len(e.idx)))
-    return Contribution(e.idx, e.pixel, value, _join_weight(e, scene, cam, light, heuristic, scope))
-
-
-def _light_point(e, light, flat):
-    """y, its normals and whether it is a direction at infinity."""
-    if e.s == 1:
-        e.y, e.ng_y = e.rec.p, e.rec.n
-        e.inf_y = e.rec.inf
-        e.any_inf = bool(e.inf_y.any())
-    else:
-        j = e.s - 1
-        e.y, e.ng_y = vertex_rows(light, "p", j, e.idx), vertex_rows(light, "ng", j, e.idx)
-        e.ns_y = e.ng_y if flat else vertex_rows(light, "ns", j, e.idx)
-
-
-def _sensor_point(e, camera, rng, lens_z):
-    """t = 1: the sensor point z joined to y (camera.connect), the edge and the sensor's
-    importance; a y at infinity is aimed at along its direction."""
-    target = e.y
-    if e.any_inf:    # a direction: aim at a far point along it, then make it exact
-        target = where3(e.inf_y, camera.position + e.rec.n.astype(np.float64) * 1e6, e.y)
-    conn = camera.connect(target, rng if rng is not None else np.random.default_rng(0), e.idx,
-                          sampling.light_lens(e.s - 1))
-    if lens_z is not None:
-        conn = _camera_at(camera, target, lens_z)
-    e.z, e.w_zy, e.d2 = conn["z"], conn["w"], conn["d2"]
-    if e.any_inf:
-        e.w_zy = where3(e.inf_y, e.rec.n, e.w_zy)
-        e.d2 = np.where(e.inf_y, 1.0, e.d2)
-        we, pixel, cos_cam = camera.importance_at(e.z, e.w_zy)
-        conn["we"] = np.where(e.inf_y, we, conn["we"])
-        conn["pixel"] = np.where(e.inf_y, pixel, conn["pixel"])
-        conn["cos"] = np.where(e.inf_y, cos_cam, conn["cos"])
-        conn["pdf_dir"] = np.where(e.inf_y, camera.pdf_dir_at(e.z, e.w_zy), conn["pdf_dir"])
-    e.conn = conn
-
-
-def _camera_point(e, cam, flat):
-    """t >= 2: camera vertex z and the edge towards y (towards infinity: y's direction,
-    with no distance in G)."""
-    j = e.t - 1
-    e.z, e.ng_z = vertex_rows(cam, "p", j, e.idx), vertex_rows(cam, "ng", j, e.idx)
-    e.ns_z = e.ng_z if flat else vertex_rows(cam, "ns", j, e.idx)
-    e.w_zy, e.d2 = _unit(e.z, e.y)
-    if e.any_inf:
-        e.w_zy = where3(e.inf_y, e.rec.n, e.w_zy)
-        e.d2 = np.where(e.inf_y, 1.0, e.d2)
-
-
-def _camera_end(e, scene, cam):
-    """The camera end's factor: the importance at the sensor point (t = 1, returns None),
-    or the BSDF at z in radiance mode times the throughput there (returned) and |cos|;
-    with the densities of sampling y from z and z's predecessor from z."""
-    if e.t == 1:
-        conn = e.conn
-        e.pixel = conn["pixel"]
-        e.fac_z = conn["we"] * np.maximum(conn["cos"], 0) / conn["pdf_pos"]
-        return None
-    j = e.t - 1
-    e.pixel = cam.pixel[e.idx]
-    e.cg_z = dot(e.w_zy, e.ng_z)      # with ng: ray offsets and MIS
-    mz = vertex_bsdf(scene, cam, j, e.idx)
-    f_z, e.pdf_z_to_y, e.pdf_z_to_c = bsdfs.eval_pdf(mz, vertex_rows(cam, "wprev", j, e.idx), e.w_zy, e.ns_z, e.ng_z,
-                                                     bsdfs.RADIANCE)
-    e.fac_z = np.abs(dot(e.w_zy, e.ns_z))
-    return vertex_rows(cam, "beta", j, e.idx) * f_z
-
-
-def _light_end(e, scene, light):
-    """The light end's factor: the emitted radiance over the density that picked y
-    (s = 1), or the BSDF at y in importance mode times the throughput there with Veach's
-    adjoint factor (s >= 2); with the densities of sampling z from y and y's
-    predecessor from y."""
-    e.w_yz = -e.w_zy
-    if e.s == 1:
-        rec = e.rec
-        pick = rec.pdf_nee if e.t >= 2 else rec.pdf_origin     # how y was chosen
-        ok = pick > 0
-        e.fac_y = ok / np.where(ok, pick, 1)
-        e.c_y = dot(rec.n, e.w_yz)         # the cosine at y, for MIS too
-        return emitted_cos(rec, e.w_yz, e.c_y)
-    j = e.s - 1
-    e.cg_y = dot(e.w_zy, e.ng_y)
-    w_yl = vertex_rows(light, "wprev", j, e.idx)
-    my = vertex_bsdf(scene, light, j, e.idx)
-    f_y, e.pdf_y_to_z, e.pdf_y_to_l = bsdfs.eval_pdf(my, w_yl, e.w_yz, e.ns_y, e.ng_y, bsdfs.IMPORTANCE)
-    den = np.abs(dot(w_yl, e.ng_y))
-    corr = np.abs(dot(w_yl, e.ns_y)) * np.abs(e.cg_y) / np.where(den > 0, den, 1)
-    e.fac_y = corr * (den > 0)
-    return vertex_rows(light, "beta", j, e.idx) * f_y
-
-
-def _shadow_test(e, scene, cam, light, keep):
-    """Clear `keep` where the shadow ray from z to y is blocked; both ends are nudged off
-    their surfaces (the sensor needs none), y towards the side w_yz leaves it from."""
-    k = np.flatnonzero(keep)
-    if not len(k):
-        return
-    sub = (lambda a: a) if len(k) == len(e.idx) else (lambda a: rows(a, k))
-    sub1 = (lambda a: a) if len(k) == len(e.idx) else (lambda a: a[k])
-    bound = scene.tri_bound
-    reach = None
-    if e.t == 1:
-        o, reach = scene.camera.clip_rays(sub(e.z), sub(e.w_zy))
-    else:
-        o = spawn(sub(e.z), sub(e.ng_z), sub1(e.cg_z) >= 0, bound[at(cam.tri, e.t - 1, e.idx[k])])
-    if e.s >= 2:
-        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.cg_y) <= 0, bound[at(light.tri, e.s - 1, e.idx[k])])
-    else:
-        tri = sub1(e.rec.tri)        # -1: not on a triangle (no triangle's bound)
-        tgt = spawn(sub(e.y), sub(e.ng_y), sub1(e.c_y) >= 0, np.where(tri >= 0, bound[tri], np.float32(0)))
-    dirs, dist = shadow_segment(o, tgt)
-    if e.any_inf:          # towards infinity: as far as the sensor sees (clip end), FAR at most
-        fin = ~e.inf_y[k]
-        dirs = where3(fin, dirs, rows(e.w_zy, k))
-        dist = np.where(fin, dist, FAR if reach is None else np.minimum(reach, FAR)).astype(np.float32)
-    vis = scene.accel.visible(o, dirs, dist)        # lights block nothing
-    if not vis.all():
-        keep[k[~vis]] = False
-
-
-def _join_weight(e, scene, cam, light, heuristic, scope):
-    """The MIS weight 1 / (1 + SC + SL) from the densities with which the other side
-    would generate each endpoint (area measure) and the subpaths' running sums."""
-    idx, d2, s, t = e.idx, e.d2, e.s, e.t
-    corr_z = 1.0
+        u = _sensor_uniforms(scene, idx, rng, s) if lens_z is None else scene.camera.lens_uniforms(lens_z)
+        if s == 1:
+            return _emitter_splat(scene, light, idx, u, heuristic, scope != "lt")
+        return _splat(scene, light, s, idx, u, heuristic, scope != "lt")
     if s == 1:
-        rec = e.rec
-        pdf_y_to_z = pdf_dir(rec, e.w_yz, e.c_y)
-        cos_y = cos_at(rec, e.w_zy, e.c_y)
-        pdf_fwd_y = rec.pdf_nee if t >= 2 else rec.pdf_origin
-        hittable_y = ~_delta_light(rec)
-        if t >= 2:       # the rival s = 2 starts the light path by area, not by the cone
-            corr_z = np.divide(rec.pdf_origin, rec.pdf_nee, out=np.zeros(len(idx)), where=rec.pdf_nee > 0)
-    else:
-        pdf_y_to_z = e.pdf_y_to_z
-        cos_y = np.abs(e.cg_y).astype(np.float64)
-        pdf_fwd_y = at(light.pdf_fwd, s - 1, idx)
-        hittable_y = None
-    if t == 1:
-        pdf_z_to_y = e.conn["pdf_dir"]
-        cos_z = np.abs(e.conn["cos"]).astype(np.float64) if scene.camera.area0 else np.ones(len(idx))
-        pdf_fwd_z = e.conn["pdf_pos"]
-    else:
-        pdf_z_to_y = e.pdf_z_to_y
-        cos_z = np.abs(e.cg_z).astype(np.float64)
-        pdf_fwd_z = at(cam.pdf_fwd, t - 1, idx)
-    m_z = mis_power(pdf_y_to_z * cos_z / d2 / pdf_fwd_z * corr_z, heuristic)
-    m_y = mis_power(pdf_z_to_y * cos_y / d2 / pdf_fwd_y, heuristic)
-    sc = 0.0
-    if scope == "bpt":                     # path tracing's s = 1 has no camera-side rival
-        m_zp = None
-        if t >= 2:
-            rev_c = e.pdf_z_to_c * _g_rev(cam, t - 1, idx)
-            m_zp = mis_power(rev_c / at(cam.pdf_fwd, t - 2, idx), heuristic)
-        sc = _camera_sum(cam, idx, t, m_z, m_zp)
-    m_yp = None
-    if s >= 2:
-        rev_l = e.pdf_y_to_l * _g_rev(light, s - 1, idx)
-        m_yp = mis_power(rev_l / at(light.pdf_fwd, s - 2, idx), heuristic)
-    sl = _light_sum(light, idx, s, m_y, m_yp, hittable_y, scope)
-    return 1.0 / (1.0 + sc + sl)
+        return _nee_at(scene, cam, t, idx, rec, heuristic, scope)
+    _finished(cam, light)
+    z, y = slot_vertex(cam, t - 1, idx), slot_vertex(light, s - 1, idx)
+    return _join_rows(scene, cam, light, s, t, idx, z, y, heuristic)
 
 
-def _vertex(scene, sub, j, pos):
-    """Vertex slot j as the connection kernels read it (core.connections.Vertex), with
-    the rows of the listed paths at `pos`; None when the walk's rows are not all kept there
-    (hand-built subpaths, fields read since)."""
-    live = sub.live.get(j)
-    if live is None:
-        return None
-    f = live[1]
-    if not all(k in f for k in ("p", "ng", "ns", "wprev", "beta", "color")):
-        return None
-    return connections.Vertex(f["p"], f["ng"], f["ns"], f["wprev"], f["beta"], f["color"], pos, sub.mat[j], sub.tri[j])
-
-
-def _listed_vertex(scene, sub, j, idx):
-    """_vertex for paths idx, or None when some of them have no row in slot j."""
-    pos = _live_pos(sub, j, idx) if j in sub.live else None
-    if pos is None:
-        return None
-    return _vertex(scene, sub, j, np.arange(len(idx)) if isinstance(pos, str) else pos)
+def _finished(*subs):
+    """MIS weights read each subpath's running sums (core.paths.finish)."""
+    if any(sub.g_rev is None for sub in subs):
+        raise ValueError("the MIS weights read the subpaths' running sums: run paths.finish on them first")
 
 
 def _zeros(sub):
@@ -520,7 +252,7 @@ def _pt_slots(sub, j):
     return connections.Mis(sub.pdf_fwd[j], zeros, zeros, flags, flags, zeros, False)
 
 
-def _fused_visible(scene, cam, idx, m, out, own_pixels=False):
+def _visible_rows(scene, cam, idx, m, out, own_pixels=False):
     """The Contribution of the m rows a connection kernel kept whose shadow ray is clear
     and whose value and weight are finite (own_pixels: the kernel's pixels, else the camera
     paths'), compacted by core.kernels.clear_rows; `dropped` counts the non-finite ones."""
@@ -547,97 +279,93 @@ def _sensor_uniforms(scene, idx, rng, s):
     return np.zeros((0, 2), np.float32) if u is None else u
 
 
-def _fused_splat(scene, light, s, idx, heuristic, weighted, rng):
-    """join for s >= 2, t = 1 (a light vertex to the sensor), by one kernel
-    (core.connections.splat); False when the kernel cannot read the light vertices."""
-    if weighted and light.g_rev is None:
-        return False
-    y = _listed_vertex(scene, light, s - 1, idx)
-    if y is None:
-        return False
+def _splat(scene, light, s, idx, u, heuristic, weighted):
+    """Technique (s, 1), s >= 2: light vertex s-1 of paths idx joined to the sensor (u:
+    the lens uniforms), by one kernel (core.connections.splat)."""
+    if weighted:
+        _finished(light)
+    y = slot_vertex(light, s - 1, idx)
     slots = _mis_slots(light, s - 1) if weighted else _pt_slots(light, s - 1)
     out = connections.outputs(len(idx))
-    m = connections.splat(y, idx, scene.camera.table, _sensor_uniforms(scene, idx, rng, s), scene.table.compiled(),
-                          kernels.HEURISTIC_CODE[heuristic], weighted, scene.tri_bound, slots, out)
-    return _fused_visible(scene, light, idx, m, out, own_pixels=True)
+    m = connections.splat(y, idx, scene.camera.table, u, scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic],
+                          weighted, scene.tri_bound, slots, out)
+    return _visible_rows(scene, light, idx, m, out, own_pixels=True)
 
 
-def _light_zero(rec):
+def _light_zero(rec, rows=None):
     """A light subpath's vertex 0 records as core.connections.Light0 (broadcast fields
-    made whole: one compiled signature)."""
+    made whole: one compiled signature); `rows`: the vectors as the walk's batches."""
     a = np.ascontiguousarray
-    return connections.Light0(rec.p, rec.n, rec.L, a(rec.two_sided), a(rec.pdf_origin, np.float64), a(rec.kind),
+    p, n, L = (rec.p, rec.n, rec.L) if rows is None else (rows(rec.p), rows(rec.n), rows(rec.L))
+    return connections.Light0(p, n, L, a(rec.two_sided), a(rec.pdf_origin, np.float64), a(rec.kind),
                               a(rec.light, np.int64), a(rec.inf), a(rec.tri, np.int64))
 
 
-def _fused_emitter_splat(scene, light, idx, heuristic, weighted, rng):
-    """connect for s = t = 1: light vertex 0 of paths idx (no delta light, none hidden
-    from the camera) to the sensor, by one kernel (core.connections.emitter_splat:
-    join's formulas for them)."""
-    n = len(idx)
-    out = connections.outputs(n)
-    m = connections.emitter_splat(_light_zero(light.light), np.asarray(idx, np.intp), _sensor_uniforms(scene, idx, rng, 1),
-                                  scene.camera.table, scene.emitters.table, kernels.HEURISTIC_CODE[heuristic], weighted,
-                                  scene.tri_bound, out)
-    return _fused_visible(scene, light, idx, m, out, own_pixels=True)
+def _emitter_splat(scene, light, idx, u, heuristic, weighted):
+    """Technique (1, 1): light vertex 0 of paths idx (no delta light, none hidden from
+    the camera) joined to the sensor (u: the lens uniforms), by one kernel
+    (core.connections.emitter_splat)."""
+    out = connections.outputs(len(idx))
+    m = connections.emitter_splat(_light_zero(light.light), idx, u, scene.camera.table, scene.emitters.table,
+                                  kernels.HEURISTIC_CODE[heuristic], weighted, scene.tri_bound, out)
+    return _visible_rows(scene, light, idx, m, out, own_pixels=True)
 
 
-def _fused_nee(scene, cam, t, idx, u, heuristic, scope):
+def _nee(scene, cam, t, idx, u, heuristic, scope):
     """Next-event estimation (s = 1, t >= 2), the emitter point included (u: its
-    uniforms), by one kernel (core.connections.nee: Emitters.sample_direct and join's
-    formulas); False when the kernel cannot read the camera vertices."""
+    uniforms), by one kernel (core.connections.nee)."""
     bpt = scope == "bpt"
-    if bpt and cam.g_rev is None:
-        return False
-    z = _listed_vertex(scene, cam, t - 1, idx)
-    if z is None:
-        return False
+    if bpt:
+        _finished(cam)
+    z = slot_vertex(cam, t - 1, idx)
     slots = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
     out = connections.outputs(len(idx))
     m = connections.nee(z, idx, u, scene.emitters.table, cam.pixel, scene.table.compiled(),
                         kernels.HEURISTIC_CODE[heuristic], bpt, scene.tri_bound, slots, out)
-    return _fused_visible(scene, cam, idx, m, out)
+    return _visible_rows(scene, cam, idx, m, out)
 
 
-def _fused_join(scene, cam, light, s, t, heuristic):
-    """connect for s, t >= 2: the paths whose two vertices can be joined, and the
-    technique evaluated by one kernel (core.connections.join); False when the kernel
-    cannot read the vertices (the general code then runs)."""
-    if cam.g_rev is None or light.g_rev is None or (t - 1) not in cam.live or (s - 1) not in light.live:
-        return False
+def _nee_at(scene, cam, t, idx, rec, heuristic, scope):
+    """Technique (1, t) at the given emitter points rec (one per path of idx, with
+    pdf_nee), by one kernel (core.connections.nee_at)."""
+    bpt = scope == "bpt"
+    if bpt:
+        _finished(cam)
+    z = slot_vertex(cam, t - 1, idx)
+    slots = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
+    out = connections.outputs(len(idx))
+    m = connections.nee_at(z, idx, _light_zero(rec, kernel_batch), np.ascontiguousarray(rec.pdf_nee, np.float64),
+                           scene.emitters.table, cam.pixel, scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic],
+                           bpt, scene.tri_bound, slots, out)
+    return _visible_rows(scene, cam, idx, m, out)
+
+
+def _join_pairs(scene, cam, light, s, t, heuristic):
+    """Technique (s, t), s, t >= 2, for every path whose two vertices can be joined; the
+    rows found in one pass over the walk's own rows where it has them."""
+    _finished(cam, light)
     (zmask, zidx), (ymask, yidx) = _joinable(scene, cam, t - 1), _joinable(scene, light, s - 1)
+    if (t - 1) not in cam.live or (s - 1) not in light.live:
+        idx = np.flatnonzero(zmask & ymask)
+        return join(scene, cam, light, s, t, idx, None, heuristic, "bpt")
     first, other = (zidx, ymask) if len(zidx) <= len(yidx) else (yidx, zmask)    # the shorter list
     n = len(first)
     idx, zpos, ypos = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.intp)
     n = kernels.pair_rows(first, other, live_inverse(cam, t - 1), live_inverse(light, s - 1), idx, zpos, ypos)
     if n <= 0:
-        return None if n == 0 else False
+        return None
     idx = idx[:n]
-    z, y = _vertex(scene, cam, t - 1, zpos[:n]), _vertex(scene, light, s - 1, ypos[:n])
-    if z is None or y is None:
-        return False
-    out = connections.outputs(n)
+    z, y = slot_vertex(cam, t - 1, idx, zpos[:n]), slot_vertex(light, s - 1, idx, ypos[:n])
+    return _join_rows(scene, cam, light, s, t, idx, z, y, heuristic)
+
+
+def _join_rows(scene, cam, light, s, t, idx, z, y, heuristic):
+    """Technique (s, t), s, t >= 2, for paths idx: camera vertex z and light vertex y
+    (core.connections.Vertex) joined by one kernel (core.connections.join)."""
+    out = connections.outputs(len(idx))
     m = connections.join(z, y, idx, cam.pixel, scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic],
                          scene.tri_bound, _mis_slots(cam, t - 1), _mis_slots(light, s - 1), out)
-    return _fused_visible(scene, cam, idx, m, out)
-
-
-def _g_rev(sub, j, idx):
-    """|cos| at vertex j-1 towards vertex j over their squared distance: turns a solid-angle
-    density at j into an area density at j-1 (cached by finish, else computed)."""
-    if sub.g_rev is not None:
-        return at(sub.g_rev, j, idx)
-    return vertex_cos(sub, j - 1, idx, vertex_rows(sub, "wprev", j, idx)) / at(sub.d2prev, j, idx)
-
-
-def _camera_at(camera, y, z):
-    """camera.connect with a given sensor point z (thin lens; tests rebuild paths)."""
-    w = (y - z).astype(np.float32)
-    d2 = dot(w, w).astype(np.float64)
-    w = w / np.sqrt(np.maximum(d2, 1e-30)).astype(np.float32)[:, None]
-    we, pixel, cos = camera.importance_at(z, w)
-    return dict(z=z, w=w, d2=d2, dist=np.sqrt(d2), we=we, cos=cos, pixel=pixel,
-                pdf_pos=np.full(len(y), 1 / camera.lens_area), pdf_dir=camera.pdf_dir_at(z, w))
+    return _visible_rows(scene, cam, idx, m, out)
 
 
 def hit_lens(scene, light, j_max: int, heuristic: str):

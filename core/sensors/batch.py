@@ -86,8 +86,9 @@ connect_rows = _jit(_connect_rows)
 
 
 def connect(st, y, u=None):
-    """Technique t = 1 towards points y (u: the lens uniforms) as the dict the general
-    connection (core.integrators.techniques.join) reads."""
+    """Technique t = 1 towards points y (u: the lens uniforms), the sensor's side of it over
+    rows: a dict of the sensor point, the unit direction, d², W_e, pixel, cos and the
+    densities."""
     n = len(y)
     z, w = vectors(n), vectors(n)
     d2, we, pixel, cos, pdf_pos, pdf_dir = (np.empty(n), np.empty(n), np.empty(n, np.int64), np.empty(n, np.float32),

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import kernel_batch
 from ..kernels import _jit
 from ..sampling import FILM, LENS, PAIR, uniform
 from .pinhole import Pinhole, _batch, dot3, film_pixel, pinhole_land, pinhole_ray, unit_from
@@ -196,6 +197,15 @@ class ThinLens(Pinhole):
     def lens_point(self, u):
         """Uniform lens points (float32) from uniforms u (N, 2)."""
         return _batch().lens_points(self.table, u)
+
+    def lens_uniforms(self, z):
+        """The uniforms (N, 2) that lens_point maps to lens points z (N, 3): a path rebuilt
+        from its vertices names its lens point, the connections take uniforms."""
+        q = np.asarray(z, np.float64) - np.asarray(self.position, np.float64)
+        a, b = q @ np.asarray(self.right, np.float64), q @ np.asarray(self.up, np.float64)
+        u0 = np.minimum((a * a + b * b) / self.radius ** 2, 1.0)
+        u1 = np.mod(np.arctan2(b, a) / (2 * np.pi), 1.0)
+        return kernel_batch(np.stack([u0, u1], axis=1))
 
     def _generate_uniforms(self, rng, n):
         return uniform(rng, n, 2, FILM, PAIR), uniform(rng, n, 2, LENS, PAIR)
