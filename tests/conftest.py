@@ -2,7 +2,9 @@
 `-n 2 --dist loadgroup`): each test file runs whole on one worker, so its module fixtures
 are built once, and the files that share the installed Blender home (tests/addon/conftest.py's
 blender_home, whose kernel cache the first of them fills with one cold compile) run on the
-same worker, in file order. Without xdist the marks do nothing."""
+same worker, in file order. The test of Blender's window runs after the rest, alone (the
+README's command): its session once hung with the other worker busy, and its steps are
+timed by a user's clock. Without xdist the marks do nothing."""
 import pytest
 
 # the files that run Debian's `blender` with the session's installed add-on

@@ -48,6 +48,7 @@ def blender_home(tmp_path_factory):
     """A user config of the system `blender` (skips without one) with the packaged add-on
     installed and enabled, shared by the modules that run that binary: its kernel cache
     (home/cache) is filled by the first render that needs it, so only one of them pays the
-    cold compile (test_e2e_blender's compile test, which runs first, checks that one)."""
+    cold compile (test_e2e_blender's compile test, which runs first, checks that one); the
+    window test, in a pytest session of its own (the README's command), fills its own."""
     import test_e2e_blender as e2e        # skips the requesting test when there is no binary
     return e2e.installed_home(tmp_path_factory)

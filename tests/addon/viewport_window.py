@@ -11,6 +11,7 @@ import os
 import sys
 import threading
 import time
+import traceback
 
 import bpy
 
@@ -185,14 +186,35 @@ STEPS = {"start": step_start, "solid": step_solid, "first": step_first, "early":
 
 
 def tick():
-    """One step of the session (STEPS by the current one); returns when to come again."""
+    """One step of the session (STEPS by the current one); returns when to come again. An
+    error ends the session (Blender drops a timer that raises: the window would wait)."""
+    try:
+        return _tick()
+    except Exception:
+        traceback.print_exc()
+        say(step="error", at=state["step"])
+        bpy.ops.wm.quit_blender()
+        return None
+
+
+def _tick():
     if time.time() - state["t0"] > TIMEOUT:
         say(step="timeout", at=state["step"])
         bpy.ops.wm.quit_blender()
         return None
     window, area = view3d()
     lp = loop()
+    if lp is None and state["step"] in ("early", "late", "reference", "move", "moved", "object"):
+        raise RuntimeError(f"the viewport's render loop ended during step {state['step']}")
     return STEPS[state["step"]](window, area, area.spaces.active, bpy.context.scene, lp, lp.frame if lp else None)
 
 
+def watchdog():
+    """Blender's end if the session could not quit it (a dialog waiting for a user)."""
+    time.sleep(TIMEOUT + 60)
+    say(step="watchdog", at=state["step"])
+    os._exit(3)
+
+
+threading.Thread(target=watchdog, daemon=True).start()
 bpy.app.timers.register(tick, first_interval=2.0)
