@@ -166,7 +166,7 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
         if not len(idx):
             return None
         u = uniform(rng, len(idx), 3, sampling.camera_nee(t - 1), sampling.PICK_POINT, idx)
-        return _nee(scene, cam, t, idx, u, heuristic, scope)
+        return _nee(scene, cam, t, idx, heuristic, scope, u=u)
     if t == 1:
         idx = _joinable(scene, light, s - 1)[1] if s >= 2 else np.flatnonzero(_splattable(scene, light))
         return join(scene, cam, light, s, 1, idx, None, heuristic, scope, rng)
@@ -217,7 +217,7 @@ def join(scene, cam, light, s: int, t: int, idx, rec, heuristic: str, scope: str
             return _emitter_splat(scene, light, idx, u, heuristic, scope != "lt")
         return _splat(scene, light, s, idx, u, heuristic, scope != "lt")
     if s == 1:
-        return _nee_at(scene, cam, t, idx, rec, heuristic, scope)
+        return _nee(scene, cam, t, idx, heuristic, scope, rec=rec)
     _finished(cam, light)
     z, y = slot_vertex(cam, t - 1, idx), slot_vertex(light, s - 1, idx)
     return _join_rows(scene, cam, light, s, t, idx, z, y, heuristic)
@@ -311,32 +311,22 @@ def _emitter_splat(scene, light, idx, u, heuristic, weighted):
     return _visible_rows(scene, light, idx, m, out, own_pixels=True)
 
 
-def _nee(scene, cam, t, idx, u, heuristic, scope):
-    """Next-event estimation (s = 1, t >= 2), the emitter point included (u: its
-    uniforms), by one kernel (core.connections.nee)."""
+def _nee(scene, cam, t, idx, heuristic, scope, u=None, rec=None):
+    """Next-event estimation (s = 1, t >= 2) by one kernel, the emitter point chosen and
+    placed by its uniforms u (core.connections.nee) or given per path of idx by rec, an
+    EmitterSample with pdf_nee (core.connections.nee_at)."""
     bpt = scope == "bpt"
     if bpt:
         _finished(cam)
     z = slot_vertex(cam, t - 1, idx)
     slots = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
     out = connections.outputs(len(idx))
-    m = connections.nee(z, idx, u, scene.emitters.table, cam.pixel, scene.table.compiled(),
-                        kernels.HEURISTIC_CODE[heuristic], bpt, scene.tri_bound, slots, out)
-    return _visible_rows(scene, cam, idx, m, out)
-
-
-def _nee_at(scene, cam, t, idx, rec, heuristic, scope):
-    """Technique (1, t) at the given emitter points rec (one per path of idx, with
-    pdf_nee), by one kernel (core.connections.nee_at)."""
-    bpt = scope == "bpt"
-    if bpt:
-        _finished(cam)
-    z = slot_vertex(cam, t - 1, idx)
-    slots = _mis_slots(cam, t - 1) if bpt else _pt_slots(cam, t - 1)
-    out = connections.outputs(len(idx))
-    m = connections.nee_at(z, idx, _light_zero(rec, kernel_batch), np.ascontiguousarray(rec.pdf_nee, np.float64),
-                           scene.emitters.table, cam.pixel, scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic],
-                           bpt, scene.tri_bound, slots, out)
+    et, mt, h = scene.emitters.table, scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic]
+    if rec is None:
+        m = connections.nee(z, idx, u, et, cam.pixel, mt, h, bpt, scene.tri_bound, slots, out)
+    else:
+        m = connections.nee_at(z, idx, _light_zero(rec, kernel_batch), np.ascontiguousarray(rec.pdf_nee, np.float64),
+                               et, cam.pixel, mt, h, bpt, scene.tri_bound, slots, out)
     return _visible_rows(scene, cam, idx, m, out)
 
 
