@@ -368,7 +368,7 @@ def _emitter_point(et, e, x, u1, u2):
     return y, pdf_nee, pdf_pos
 
 
-emitter_point = _jit(_emitter_point, inline="always")
+emitter_point = _jit(_emitter_point)
 
 
 def _nee(z, idx, u, et, pixel_of, mt, h, bpt, tri_bound, mz, out):

@@ -122,7 +122,7 @@ def _emitter_point(cdf, select, p0, e1, e2, area, u0, u1, u2):
     return k, px, py, pz, select[k] * (1.0 / area[k])
 
 
-emitter_point = _jit(_emitter_point, inline="always")
+emitter_point = _jit(_emitter_point)
 
 
 # --- ray offsets (the one rule, for kernels here and elsewhere and, over rows, for numpy

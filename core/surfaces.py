@@ -138,6 +138,7 @@ surface_point = _jit(_surface_point, inline="always")
 
 def _point_rows(g, tri, u, v, p):
     """surface_point's positions for a batch (the lights' crossing points)."""
+    g = borrowed(g)
     for i in range(len(tri)):
         t = tri[i]
         for c in range(3):
@@ -149,6 +150,7 @@ point_rows = _jit(_point_rows)
 
 def _surface_rows(g, tri, u, v, p, ng, ns, mat, color):
     """surface_point for a batch."""
+    g = borrowed(g)
     for i in range(len(tri)):
         q, n_g, n_s, mat[i], col = surface_point(g, tri[i], u[i], v[i])
         for c in range(3):

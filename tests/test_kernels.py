@@ -200,3 +200,52 @@ def test_emitter_hits_drop_non_finite_rows(scope):
     items = []
     collect(items, 0, t, c)
     assert items[0][5] == 2 and np.isfinite(items[0][3]).all() and np.isfinite(items[0][4]).all()
+
+
+def test_borrowed_records_read_what_they_hold():
+    """core.bsdfs.vec.borrowed: a namedtuple (arrays, scalars, a nested record) comes back
+    as a pointer to its copy, which the kernel's callees read field by field, nested
+    records included, in a loop over rows, as they would read the tuple itself."""
+    from collections import namedtuple
+    from core.bsdfs.vec import Borrowed, borrowed
+    from core.kernels import njit
+    Inner = namedtuple("Inner", "a n")
+    Outer = namedtuple("Outer", "x inner k")
+
+    @njit
+    def row_sum(rec, i):
+        return rec.x[i] + rec.inner.a[i, 1] * rec.inner.n + rec.k
+
+    @njit
+    def kernel(rec, out):
+        rec = borrowed(rec)
+        for i in range(len(out)):
+            out[i] = row_sum(rec, i)
+
+    rng = np.random.default_rng(1)
+    rec = Outer(rng.random(7), Inner(rng.random((7, 3)), np.int64(3)), 0.25)
+    out = np.empty(7)
+    kernel(rec, out)
+    np.testing.assert_array_equal(out, rec.x + rec.inner.a[:, 1] * 3 + 0.25)
+    (arg, _), = [s for s in row_sum.signatures]
+    assert isinstance(arg, Borrowed)
+
+
+def test_the_emitter_functions_take_the_table_by_pointer():
+    """Every emitter function a render compiles receives the emitter table as one
+    pointer (a Borrowed record): a kernel that passed the table itself would compile
+    each function it calls a second time, at about a second per function."""
+    from numba.core.registry import CPUDispatcher
+    from core.bsdfs.vec import Borrowed
+    from core.emitters import dispatch, select
+    from core.render import RenderSettings, render
+    for integrator in ("pt", "bpt"):
+        render(cornell_box(16, 16), RenderSettings(spp=1, max_length=4, batch_size=100, integrator=integrator))
+    seen = 0
+    for module in (dispatch, select):
+        for name, d in vars(module).items():
+            if isinstance(d, CPUDispatcher) and d.py_func.__code__.co_varnames[:1] == ("et",):
+                for sig in d.signatures:
+                    seen += 1
+                    assert isinstance(sig[0], Borrowed), (module.__name__, name, sig[0])
+    assert seen > 10

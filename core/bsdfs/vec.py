@@ -6,8 +6,10 @@ judge the direction the renderer will store and trace."""
 import math
 
 import numpy as np
-from numba.core import types
-from numba.extending import intrinsic
+from numba.core import cgutils, types
+from numba.core.imputils import impl_ret_borrowed
+from numba.core.typing.templates import AttributeTemplate
+from numba.extending import infer_getattr, intrinsic, lower_getattr_generic, models, register_model
 
 from ..kernels import njit
 
@@ -21,10 +23,54 @@ def runtime(typingctx, x):
     return types.unliteral(x)(x), codegen
 
 
+class Borrowed(types.Type):
+    """A record (a namedtuple of arrays, scalars and records) held by a pointer to the copy
+    borrowed made, its arrays uncounted. numba passes a tuple as its members, an array as
+    seven values: a record of 50 arrays made every function that takes or holds it cost
+    seconds to compile; by pointer it costs what one argument does. Valid while the kernel
+    that called borrowed runs (the copy lives in its frame)."""
+
+    def __init__(self, record):
+        self.record = record
+        super().__init__(name=f"Borrowed({record})")
+
+    @property
+    def key(self):
+        return self.record
+
+
+@register_model(Borrowed)
+class _BorrowedModel(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, dmm.lookup(fe_type.record).get_value_type().as_pointer())
+
+
+@infer_getattr
+class _BorrowedFields(AttributeTemplate):
+    key = Borrowed
+
+    def generic_resolve(self, ty, attr):
+        rec = ty.record
+        if attr in rec.fields:
+            t = rec.types[rec.fields.index(attr)]
+            return Borrowed(t) if isinstance(t, types.BaseNamedTuple) else t
+        return None
+
+
+@lower_getattr_generic(Borrowed)
+def _borrowed_field(context, builder, ty, val, attr):
+    rec = ty.record
+    i = rec.fields.index(attr)
+    ptr = cgutils.gep_inbounds(builder, val, 0, i)
+    if isinstance(rec.types[i], types.BaseNamedTuple):     # a nested record: its address
+        return ptr
+    return impl_ret_borrowed(context, builder, rec.types[i], builder.load(ptr))
+
+
 def _countless(ty):
     """Whether borrowed can hold a value of type ty without counts: an array, a scalar,
-    or a tuple of such (records nest records)."""
-    if isinstance(ty, types.Array) or isinstance(ty, (types.Number, types.Boolean)):
+    a borrowed record, or a tuple of such (records nest records)."""
+    if isinstance(ty, (types.Array, types.Number, types.Boolean, Borrowed)):
         return True
     return isinstance(ty, types.BaseTuple) and all(_countless(t) for t in ty.types)
 
@@ -33,23 +79,29 @@ def _countless(ty):
 def borrowed(typingctx, x):
     """x (an array, or a tuple such as the material table record, nested records and
     scalar fields included) with no reference count on its arrays: compiled code pays
-    two atomic counts per array for every function that holds one. Valid while the
-    caller's x is alive (the caller's arguments are)."""
+    two atomic counts per array for every function that holds one. A namedtuple comes
+    back as a Borrowed pointer to its uncounted copy. Valid while the caller's x is alive
+    (the caller's arguments are); a Borrowed record must not outlive the caller's frame."""
+    if isinstance(x, Borrowed):
+        return x(x), lambda context, builder, sig, args: args[0]
     if not (isinstance(x, (types.Array, types.BaseTuple)) and _countless(x)):
         return None
 
-    def codegen(context, builder, sig, args):
-        def unowned(ty, val):
-            if isinstance(ty, types.Array):
-                a = context.make_array(ty)(context, builder, value=val)
-                a.meminfo = a.meminfo.type(None)
-                return a._getvalue()
-            if isinstance(ty, types.BaseTuple):
-                for i, t in enumerate(ty.types):
-                    val = builder.insert_value(val, unowned(t, builder.extract_value(val, i)), i)
-            return val
-        return unowned(sig.args[0], args[0])
-    return x(x), codegen
+    def unowned(context, builder, ty, val):
+        if isinstance(ty, types.Array):
+            a = context.make_array(ty)(context, builder, value=val)
+            a.meminfo = a.meminfo.type(None)
+            return a._getvalue()
+        if isinstance(ty, types.BaseTuple):
+            for i, t in enumerate(ty.types):
+                val = builder.insert_value(val, unowned(context, builder, t, builder.extract_value(val, i)), i)
+        return val
+
+    if isinstance(x, types.BaseNamedTuple):
+        def by_pointer(context, builder, sig, args):
+            return cgutils.alloca_once_value(builder, unowned(context, builder, sig.args[0], args[0]))
+        return Borrowed(x)(x), by_pointer
+    return x(x), lambda context, builder, sig, args: unowned(context, builder, sig.args[0], args[0])
 
 
 @njit

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..bsdfs.vec import borrowed
 from ..kernels import _jit
 from .dispatch import (F0, emitter_emission, emitter_escape, emitter_flags, emitter_index, emitter_nee_pdf,
                        emitter_position_pdf, emitter_spot_mask, emitter_terms, env_light_point, far_point,
@@ -29,10 +30,10 @@ def _sample_rows(et, u, x, ns, direct, emit, out, d, pdf_d):
     the light path's first direction d, its density pdf_d, and the origin of paths from
     infinity (out.p). A next-event row whose point no light reaches holds emitter 0 with
     radiance and densities 0."""
+    et = borrowed(et)
     if len(et.cdf) == 0:
         return
-    # the records' arrays read once, out of the loop (reading a record in a branch of the
-    # loop would count references to its arrays on every row)
+    # the records' arrays read once, out of the loop
     nl, kinds, select, cdf, tree = et.n_lights, et.lights.kind, et.select, et.cdf, et.tree
     by_tree = len(tree.share) > 0
     op, on, oL, o_org, o_nee = out.p, out.n, out.L, out.pdf_origin, out.pdf_nee
@@ -88,6 +89,7 @@ sample_rows = _jit(_sample_rows)
 def _nee_rows(et, kind, light, tri, p, n, x, ns, out):
     """Emitters.nee_density: the area density with which sample_direct from x (shading
     normals ns) picks p (selection included)."""
+    et = borrowed(et)
     select, tree = et.select, et.tree
     by_tree = len(tree.share) > 0
     for i in range(len(out)):
@@ -116,6 +118,7 @@ def _term_rows(et, kind, light, two_sided, n, L, d, c, mode, out1, out3):
     float32), PDF_DIR, COS_AT and SPOT_MASK out1 (float64). c: the cosines n . d
     if the caller has them (else empty); d may then be empty too where every row is a
     triangle (which reads no direction)."""
+    et = borrowed(et)
     dx = dy = dz = np.float32(0.0)
     for i in range(len(kind)):
         if len(d):
@@ -140,6 +143,7 @@ term_rows = _jit(_term_rows)
 def _hit_rows(et, tri, out):
     """Emitters.at_hit: camera-path hits on scene triangles tri (radiance 0 where one does
     not emit); out.p and out.n hold the hits."""
+    et = borrowed(et)
     tt = et.tris
     for i in range(len(tri)):
         t = tri[i]
@@ -161,6 +165,7 @@ hit_rows = _jit(_hit_rows)
 
 def _light_hit_rows(et, li, out):
     """Emitters.at_light_hit: camera-path hits on sphere lights li; out.p, out.n hold them."""
+    et = borrowed(et)
     for i in range(len(li)):
         k = li[i]
         put_flags(et, out, i, k)
@@ -174,6 +179,7 @@ light_hit_rows = _jit(_light_hit_rows)
 
 def _escape_rows(et, li, w, out):
     """Emitters.at_escape: light li at infinity for directions w (towards the light)."""
+    et = borrowed(et)
     for i in range(len(w)):
         put_flags(et, out, i, li)
         wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
@@ -188,6 +194,7 @@ escape_rows = _jit(_escape_rows)
 
 
 def _intersect_rows(et, o, d, tmax, tmin, li, t):
+    et = borrowed(et)
     for i in range(len(li)):
         li[i], t[i] = sphere_lights_hit(et, o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2], tmax[i], tmin[i])
 

@@ -2,7 +2,9 @@
 emitter's kind to its own file (point.py: point and spot; sphere.py; triangles.py;
 infinite.py: sun and environment). Compiled code calls them directly (the batch kernels
 of batch.py, and fused walk or connection kernels), with et the EmitterTable (table.py)
-as one argument.
+as one argument: the kernels borrow it (core.bsdfs.vec.borrowed), so it reaches these
+functions as one pointer. They are compiled once each, not inlined into every caller:
+inlined, the emitter functions doubled what the first render compiles.
 
 Emitter index k: 0..n_lights-1 the analytic lights (light index li = k), n_lights + s the
 emissive triangle in slot s. Selection (select.py) is a separate step, returning k and its
@@ -34,9 +36,8 @@ start there with et.select[k] x pdf_pos (its pdf_origin).
     sun_light_point, env_light_point(et, k, direct, xx, xy, xz, u1, u2)
         -> as emitter_sample_direct (direct) for an emitter of that kind: what a loop over
         rows calls, choosing by the kind itself (kinds = et.lights.kind read before the
-        loop). A compiled function that receives the record and reads it in only some of
-        its branches counts references to every array in it on each call (hundreds of ns):
-        the functions here read it on one path, or in two branches, and pass scalars on.
+        loop). The functions here read the record on one path, or in two branches, and
+        pass scalars on.
     emitter_index(et, kind, li, tri) -> k of a record's row (-1: a triangle that does not emit)
     emitter_position_pdf(et, k, nx, ny, nz) -> pdf_pos of a point of emitter k (normal n;
         at infinity n is the direction), as emitter_sample_position draws it
@@ -101,7 +102,7 @@ def _far(cx, cy, cz, R, wx, wy, wz):
             np.float32(cz + R2 * np.float64(wz)))
 
 
-far = _jit(_far, inline="always")
+far = _jit(_far)
 
 
 def _far_point(et, wx, wy, wz):
@@ -109,7 +110,7 @@ def _far_point(et, wx, wy, wz):
     return far(c[0], c[1], c[2], et.radius, wx, wy, wz)
 
 
-far_point = _jit(_far_point, inline="always")
+far_point = _jit(_far_point)
 
 
 def _env_point(env, j, cx, cy, cz, R, u1, u2):
@@ -121,7 +122,7 @@ def _env_point(env, j, cx, cy, cz, R, u1, u2):
     return px, py, pz, wx, wy, wz, r, g, b, pdf_w
 
 
-env_point = _jit(_env_point, inline="always")
+env_point = _jit(_env_point)
 
 
 def _env_escape(env, j, wx, wy, wz):
@@ -129,7 +130,7 @@ def _env_escape(env, j, wx, wy, wz):
     return r, g, b, env_pdf(env, j, wx, wy, wz)
 
 
-env_escape = _jit(_env_escape, inline="always")
+env_escape = _jit(_env_escape)
 
 
 def _emitter_escape(et, li, wx, wy, wz):
@@ -141,7 +142,7 @@ def _emitter_escape(et, li, wx, wy, wz):
     return env_escape(et.env, lt.env[li], wx, wy, wz)
 
 
-emitter_escape = _jit(_emitter_escape, inline="always")
+emitter_escape = _jit(_emitter_escape)
 
 
 def _sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz):
@@ -152,7 +153,7 @@ def _sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz):
     return pdf_w * c / d2
 
 
-sphere_area_pdf = _jit(_sphere_area_pdf, inline="always")
+sphere_area_pdf = _jit(_sphere_area_pdf)
 
 
 def _sphere_point(cx, cy, cz, r, direct, xx, xy, xz, u1, u2):
@@ -166,7 +167,7 @@ def _sphere_point(cx, cy, cz, r, direct, xx, xy, xz, u1, u2):
     return px, py, pz, nx, ny, nz, sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz), pdf_pos
 
 
-sphere_point = _jit(_sphere_point, inline="always")
+sphere_point = _jit(_sphere_point)
 
 
 def _sun_point(sx, sy, sz, cos_max, om, delta, cx, cy, cz, R, u1, u2):
@@ -175,7 +176,7 @@ def _sun_point(sx, sy, sz, cos_max, om, delta, cx, cy, cz, R, u1, u2):
     return px, py, pz, wx, wy, wz, pdf_w
 
 
-sun_point = _jit(_sun_point, inline="always")
+sun_point = _jit(_sun_point)
 
 
 def _triangle_sample(p0, e1, e2, ng, L, area, s, u1, u2):
@@ -184,7 +185,7 @@ def _triangle_sample(p0, e1, e2, ng, L, area, s, u1, u2):
     return px, py, pz, ng[s, 0], ng[s, 1], ng[s, 2], L[s, 0], L[s, 1], L[s, 2], pdf, pdf
 
 
-triangle_sample = _jit(_triangle_sample, inline="always")
+triangle_sample = _jit(_triangle_sample)
 
 
 def _sphere_sample(cx, cy, cz, r, L, k, direct, xx, xy, xz, u1, u2):
@@ -193,7 +194,7 @@ def _sphere_sample(cx, cy, cz, r, L, k, direct, xx, xy, xz, u1, u2):
     return px, py, pz, nx, ny, nz, L[k, 0] * f, L[k, 1] * f, L[k, 2] * f, pdf_nee, pdf_pos
 
 
-sphere_sample = _jit(_sphere_sample, inline="always")
+sphere_sample = _jit(_sphere_sample)
 
 
 def _sun_sample_far(sx, sy, sz, cos_max, om, delta, L, k, c, R, u1, u2):
@@ -201,7 +202,7 @@ def _sun_sample_far(sx, sy, sz, cos_max, om, delta, L, k, c, R, u1, u2):
     return px, py, pz, wx, wy, wz, L[k, 0], L[k, 1], L[k, 2], pdf_w, pdf_w
 
 
-sun_sample_far = _jit(_sun_sample_far, inline="always")
+sun_sample_far = _jit(_sun_sample_far)
 
 
 def _env_sample_far(env, j, c, R, u1, u2):
@@ -209,7 +210,7 @@ def _env_sample_far(env, j, c, R, u1, u2):
     return px, py, pz, wx, wy, wz, r, g, b, pdf_w, pdf_w
 
 
-env_sample_far = _jit(_env_sample_far, inline="always")
+env_sample_far = _jit(_env_sample_far)
 
 
 def _triangle_emitter_point(et, k, u1, u2):
@@ -219,7 +220,7 @@ def _triangle_emitter_point(et, k, u1, u2):
     return triangle_sample(p0, e1, e2, ng, L, area, k - nl, u1, u2)
 
 
-triangle_emitter_point = _jit(_triangle_emitter_point, inline="always")
+triangle_emitter_point = _jit(_triangle_emitter_point)
 
 
 def _point_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -228,7 +229,7 @@ def _point_light_point(et, k, direct, xx, xy, xz, u1, u2):
             L[k, 0], L[k, 1], L[k, 2], 1.0, 1.0)
 
 
-point_light_point = _jit(_point_light_point, inline="always")
+point_light_point = _jit(_point_light_point)
 
 
 def _sphere_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -236,7 +237,7 @@ def _sphere_light_point(et, k, direct, xx, xy, xz, u1, u2):
     return sphere_sample(pos[k, 0], pos[k, 1], pos[k, 2], r[k], L, k, direct, xx, xy, xz, u1, u2)
 
 
-sphere_light_point = _jit(_sphere_light_point, inline="always")
+sphere_light_point = _jit(_sphere_light_point)
 
 
 def _sun_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -245,7 +246,7 @@ def _sun_light_point(et, k, direct, xx, xy, xz, u1, u2):
     return sun_sample_far(w[k, 0], w[k, 1], w[k, 2], cm[k], om[k], delta[k], L, k, c, R, u1, u2)
 
 
-sun_light_point = _jit(_sun_light_point, inline="always")
+sun_light_point = _jit(_sun_light_point)
 
 
 def _env_light_point(et, k, direct, xx, xy, xz, u1, u2):
@@ -253,7 +254,7 @@ def _env_light_point(et, k, direct, xx, xy, xz, u1, u2):
     return env_sample_far(env, j, c, R, u1, u2)
 
 
-env_light_point = _jit(_env_light_point, inline="always")
+env_light_point = _jit(_env_light_point)
 
 
 def _emitter_sample_direct(et, k, xx, xy, xz, u1, u2):
@@ -301,7 +302,7 @@ def _emitter_index(et, kind, li, tri):
     return et.n_lights + s if s >= 0 else np.int64(-1)
 
 
-emitter_index = _jit(_emitter_index, inline="always")
+emitter_index = _jit(_emitter_index)
 
 
 def _emitter_position_pdf(et, k, nx, ny, nz):
@@ -320,12 +321,10 @@ def _emitter_position_pdf(et, k, nx, ny, nz):
     return env_pdf(et.env, lt.env[k], nx, ny, nz)
 
 
-emitter_position_pdf = _jit(_emitter_position_pdf, inline="always")
+emitter_position_pdf = _jit(_emitter_position_pdf)
 
 
 def _emitter_at(et, k, nx, ny, nz):
-    # inlined, as what it calls: a call that is passed the record copies its every array
-    # (hundreds of arguments) for a few loads
     nl = et.n_lights
     if k >= nl:
         s = k - nl
@@ -339,7 +338,7 @@ def _emitter_at(et, k, nx, ny, nz):
     return L[k, 0], L[k, 1], L[k, 2], False, emitter_position_pdf(et, k, nx, ny, nz)
 
 
-emitter_at = _jit(_emitter_at, inline="always")
+emitter_at = _jit(_emitter_at)
 
 
 def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):
@@ -350,7 +349,7 @@ def _emitter_nee_pdf(et, kind, li, xx, xy, xz, px, py, pz, nx, ny, nz, pdf_pos):
     return sphere_area_pdf(pdf_w, xx, xy, xz, px, py, pz, nx, ny, nz)
 
 
-emitter_nee_pdf = _jit(_emitter_nee_pdf, inline="always")
+emitter_nee_pdf = _jit(_emitter_nee_pdf)
 
 
 def _emitter_emission(et, kind, li, two_sided, px, py, pz, nx, ny, nz, u1, u2):
@@ -387,7 +386,7 @@ def _point_terms(cos_o, k, ax, ay, az, spot, dx, dy, dz):
     return mask, pdf
 
 
-point_terms = _jit(_point_terms, inline="always")
+point_terms = _jit(_point_terms)
 
 
 def _emitter_terms(et, kind, li, two_sided, c, dx, dy, dz):
@@ -405,7 +404,7 @@ def _emitter_terms(et, kind, li, two_sided, c, dx, dy, dz):
     return side * mask, a * side * mask, area_pdf_dir(two_sided, c), a
 
 
-emitter_terms = _jit(_emitter_terms, inline="always")
+emitter_terms = _jit(_emitter_terms)
 
 
 def _emitter_flags(et, k):
@@ -419,7 +418,7 @@ def _emitter_flags(et, k):
             et.lights.visible[k])
 
 
-emitter_flags = _jit(_emitter_flags, inline="always")
+emitter_flags = _jit(_emitter_flags)
 
 
 def _sphere_lights_hit(et, ox, oy, oz, dx, dy, dz, tmax, tmin):

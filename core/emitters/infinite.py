@@ -37,6 +37,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import geometry as geo      # a module: core.geometry may be mid-import (it imports core.kernels)
+from ..bsdfs.vec import borrowed
 from ..kernels import _jit
 from .table import env_table
 from .warps import cdf_index, cone_about
@@ -49,7 +50,7 @@ def _sun_inside(sx, sy, sz, cos_max, delta, wx, wy, wz):
     return not delta and np.float64(wx) * sx + np.float64(wy) * sy + np.float64(wz) * sz >= cos_max
 
 
-sun_inside = _jit(_sun_inside, inline="always")
+sun_inside = _jit(_sun_inside)
 
 
 def _sun_sample(sx, sy, sz, cos_max, om, delta, u1, u2):
@@ -59,14 +60,14 @@ def _sun_sample(sx, sy, sz, cos_max, om, delta, u1, u2):
     return wx, wy, wz, 1.0 / (2 * np.pi * max(om, 1e-300))
 
 
-sun_sample = _jit(_sun_sample, inline="always")
+sun_sample = _jit(_sun_sample)
 
 
 def _sun_pdf(sx, sy, sz, cos_max, om, delta, wx, wy, wz):
     return 1.0 / (2 * np.pi * max(om, 1e-300)) if sun_inside(sx, sy, sz, cos_max, delta, wx, wy, wz) else 0.0
 
 
-sun_pdf = _jit(_sun_pdf, inline="always")
+sun_pdf = _jit(_sun_pdf)
 
 
 # --- the environment
@@ -89,7 +90,7 @@ def _env_pixel(env, j, wx, wy, wz):
     return env.off[j] + row * W + col, np.sin(theta)
 
 
-env_pixel = _jit(_env_pixel, inline="always")
+env_pixel = _jit(_env_pixel)
 
 
 def _env_eval(env, j, wx, wy, wz):
@@ -99,7 +100,7 @@ def _env_eval(env, j, wx, wy, wz):
     return env.rad[t, 0], env.rad[t, 1], env.rad[t, 2]
 
 
-env_eval = _jit(_env_eval, inline="always")
+env_eval = _jit(_env_eval)
 
 
 def _env_pdf(env, j, wx, wy, wz):
@@ -109,7 +110,7 @@ def _env_pdf(env, j, wx, wy, wz):
     return env.pdf_uv[t] / (2 * np.pi ** 2 * max(s, 1e-300)) if s > 0 else 0.0
 
 
-env_pdf = _jit(_env_pdf, inline="always")
+env_pdf = _jit(_env_pdf)
 
 
 def _env_sample(env, j, u1, u2):
@@ -141,7 +142,7 @@ def _env_sample(env, j, u1, u2):
     return wx, wy, wz, env_pdf(env, j, wx, wy, wz)
 
 
-env_sample = _jit(_env_sample, inline="always")
+env_sample = _jit(_env_sample)
 
 
 # --- light paths from infinity
@@ -162,7 +163,7 @@ def _disk_origin(cx, cy, cz, R, wx, wy, wz, u1, u2):
             np.float32(cz + R * 1.01 * w2 + cp * t2 + sp * b2))
 
 
-disk_origin = _jit(_disk_origin, inline="always")
+disk_origin = _jit(_disk_origin)
 
 
 # --- the objects the scene's lights become (setup in numpy; batches of the functions above)
@@ -186,6 +187,7 @@ _sun_rows_k = _jit(_sun_rows)
 
 
 def _env_rows(env, w, u, mode, pdf, out):
+    env = borrowed(env)
     for i in range(len(pdf)):
         if mode == SAMPLE:
             w[i, 0], w[i, 1], w[i, 2], pdf[i] = env_sample(env, 0, u[i, 0], u[i, 1])

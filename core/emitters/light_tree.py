@@ -247,7 +247,7 @@ def _cos_sub(sin_a, cos_a, sin_b, cos_b):
     return cos_a * cos_b + sin_a * sin_b
 
 
-cos_sub = _jit(_cos_sub, inline="always")
+cos_sub = _jit(_cos_sub)
 
 
 def _sin_sub(sin_a, cos_a, sin_b, cos_b):
@@ -257,7 +257,7 @@ def _sin_sub(sin_a, cos_a, sin_b, cos_b):
     return sin_a * cos_b - cos_a * sin_b
 
 
-sin_sub = _jit(_sin_sub, inline="always")
+sin_sub = _jit(_sin_sub)
 
 
 def _importance(node, i, p, n):
@@ -296,7 +296,7 @@ def _importance(node, i, p, n):
     return max(imp, 0.0)
 
 
-importance = _jit(_importance, inline="always")
+importance = _jit(_importance)
 
 
 def _infinite_importance(inf, k, n):
@@ -314,7 +314,7 @@ def _infinite_importance(inf, k, n):
     return np.pi * s * max(cos_sub(sin_i, cos_i, np.sqrt(max(0.0, 1.0 - cm * cm)), cm), 0.0)
 
 
-infinite_importance = _jit(_infinite_importance, inline="always")
+infinite_importance = _jit(_infinite_importance)
 
 
 def _root_importance(node, inf, p, n):
@@ -326,7 +326,7 @@ def _root_importance(node, inf, p, n):
     return w_tree, total
 
 
-root_importance = _jit(_root_importance, inline="always")
+root_importance = _jit(_root_importance)
 
 
 def _descend(node, right, leaf_item, p, n, u, pmf):
@@ -347,7 +347,7 @@ def _descend(node, right, leaf_item, p, n, u, pmf):
     return leaf_item[i], pmf, u
 
 
-descend = _jit(_descend, inline="always")
+descend = _jit(_descend)
 
 
 def _choose(node, right, leaf_item, leaf_of, item_of, share, item_start, member, member_cdf, inf_of, inf, inf_light,
@@ -380,7 +380,7 @@ def _choose(node, right, leaf_item, leaf_of, item_of, share, item_start, member,
     return e, pmf * share[e]
 
 
-choose_arrays = _jit(_choose, inline="always")
+choose_arrays = _jit(_choose)
 
 
 def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light):
@@ -409,7 +409,7 @@ def _pmf(node, right, parent, leaf_of, item_of, share, inf_of, inf, p, n, light)
     return pdf
 
 
-pmf_arrays = _jit(_pmf, inline="always")
+pmf_arrays = _jit(_pmf)
 
 
 def _tree_choose(t, px, py, pz, nx, ny, nz, u):
@@ -418,7 +418,7 @@ def _tree_choose(t, px, py, pz, nx, ny, nz, u):
                          t.member_cdf, t.inf_of, t.inf, t.inf_light, (px, py, pz), (nx, ny, nz), u)
 
 
-tree_choose = _jit(_tree_choose, inline="always")
+tree_choose = _jit(_tree_choose)
 
 
 def _tree_pmf(t, px, py, pz, nx, ny, nz, light):
@@ -426,7 +426,7 @@ def _tree_pmf(t, px, py, pz, nx, ny, nz, light):
                       (nx, ny, nz), light)
 
 
-tree_pmf = _jit(_tree_pmf, inline="always")
+tree_pmf = _jit(_tree_pmf)
 
 
 def empty() -> LightTree:

@@ -43,8 +43,6 @@ power_pick = _jit(_power_pick)
 
 
 def _pick_nee(et, u, xx, xy, xz, nx, ny, nz):
-    # the record read at the top (a branch reading it would keep a reference count of each
-    # of its arrays)
     cdf, select, tree = et.cdf, et.select, et.tree
     if len(tree.share) == 0:
         return power_pick(cdf, select, u)

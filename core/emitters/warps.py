@@ -32,7 +32,7 @@ def _to_world(lx, ly, lz, nx, ny, nz):
     return wx, wy, wz
 
 
-to_world = _jit(_to_world, inline="always")
+to_world = _jit(_to_world)
 
 
 def _uniform_sphere(u1, u2):
@@ -42,7 +42,7 @@ def _uniform_sphere(u1, u2):
     return r * np.cos(phi), r * np.sin(phi), z
 
 
-uniform_sphere = _jit(_uniform_sphere, inline="always")
+uniform_sphere = _jit(_uniform_sphere)
 
 
 def _cosine_about(nx, ny, nz, u1, u2):
@@ -53,7 +53,7 @@ def _cosine_about(nx, ny, nz, u1, u2):
     return to_world(r * np.cos(phi), r * np.sin(phi), lz, nx, ny, nz)
 
 
-cosine_about = _jit(_cosine_about, inline="always")
+cosine_about = _jit(_cosine_about)
 
 
 def _cone_about(ax, ay, az, cos_max, u1, u2):
@@ -73,7 +73,7 @@ def _cone_about(ax, ay, az, cos_max, u1, u2):
     return ox, oy, oz
 
 
-cone_about = _jit(_cone_about, inline="always")
+cone_about = _jit(_cone_about)
 
 
 def _cdf_index(cdf, lo, n, x):
@@ -90,4 +90,4 @@ def _cdf_index(cdf, lo, n, x):
     return a - lo
 
 
-cdf_index = _jit(_cdf_index, inline="always")
+cdf_index = _jit(_cdf_index)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import vectors
+from ..bsdfs.vec import borrowed
 from ..kernels import _jit
 from . import dispatch as sd
 from .lens import lens_focus_direction
@@ -29,6 +30,7 @@ row = _jit(_row, inline="always")
 
 
 def _ray_rows(st, pixel, u, ul, o, d, cos, pdf_pos, pdf_dir):
+    st = borrowed(st)
     lens = st.kind == THIN_LENS
     for i in range(len(pixel)):
         u2, u3 = (ul[i, 0], ul[i, 1]) if lens else (np.float32(0), np.float32(0))
@@ -51,6 +53,7 @@ def rays(st, pixel, u, ul=None):
 
 
 def _importance_rows(st, z, d, we, pixel, cos, pdf):
+    st = borrowed(st)
     at_pos = len(z) == 0            # no points: the pinhole's (or the lens centre's) rays
     for i in range(len(d)):
         zi = (np.float64(st.pos[0]), np.float64(st.pos[1]), np.float64(st.pos[2])) if at_pos else row(z, i)
@@ -72,6 +75,7 @@ def importance(st, z, d):
 
 
 def _connect_rows(st, y, u, z, w, d2, we, pixel, cos, pdf_pos, pdf_dir):
+    st = borrowed(st)
     lens = st.kind == THIN_LENS
     for i in range(len(y)):
         u0, u1 = (u[i, 0], u[i, 1]) if lens else (np.float32(0), np.float32(0))
@@ -99,6 +103,7 @@ def connect(st, y, u=None):
 
 
 def _clip_rows(st, z, w, o, reach):
+    st = borrowed(st)
     for i in range(len(z)):
         oi, reach[i] = sd.sensor_clip_ray(st, row(z, i), row(w, i))
         put(o, i, oi)
@@ -117,6 +122,7 @@ def clip(st, z, w):
 
 
 def _hit_rows(st, o, d, tmax, hit, z):
+    st = borrowed(st)
     for i in range(len(o)):
         hit[i], zi = sd.sensor_hit_lens(st, row(o, i), row(d, i), np.float64(tmax[i]))
         put(z, i, zi)
@@ -135,6 +141,7 @@ def hit_lens(st, o, d, tmax):
 
 
 def _lens_rows(st, u, z):
+    st = borrowed(st)
     for i in range(len(u)):
         zi, _, _, _, _, _, _, _, _ = sd.sensor_connect(st, (np.float64(st.pos[0]), np.float64(st.pos[1]),
                                                             np.float64(st.pos[2])), u[i, 0], u[i, 1])

@@ -183,7 +183,7 @@ def test_the_render_runs_compiled_kernels_and_only_the_first_compiles(installed,
         root = str(tmp_path / "cache")
     for cold in (True, False):
         r, log = blender(["-b", CORNELL, "-E", "DUALITY", "--python-expr", kernel_probe.script("duality")],
-                         home, XDG_CACHE_HOME=root)
+                         home, timeout=900 if cold else 300, XDG_CACHE_HOME=root)  # cold: minutes on 2 busy cores
         assert r.returncode == 0 and "Traceback" not in log, log
         kernel_probe.check(kernel_probe.report(log), site=os.path.join(home, "blender_user_scripts", "addons", "duality", "_vendor"),
                            cache=os.path.join(root, "duality", "numba"), cold=cold)
