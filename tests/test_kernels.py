@@ -227,7 +227,7 @@ def test_borrowed_records_read_what_they_hold():
     out = np.empty(7)
     kernel(rec, out)
     np.testing.assert_array_equal(out, rec.x + rec.inner.a[:, 1] * 3 + 0.25)
-    (arg, _), = [s for s in row_sum.signatures]
+    (arg, _), = row_sum.signatures
     assert isinstance(arg, Borrowed)
 
 

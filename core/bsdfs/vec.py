@@ -27,8 +27,8 @@ class Borrowed(types.Type):
     """A record (a namedtuple of arrays, scalars and records) held by a pointer to the copy
     borrowed made, its arrays uncounted. numba passes a tuple as its members, an array as
     seven values: a record of 50 arrays made every function that takes or holds it cost
-    seconds to compile; by pointer it costs what one argument does. Valid while the kernel
-    that called borrowed runs (the copy lives in its frame)."""
+    about a second to compile, however short; by pointer it costs what one argument does.
+    Valid while the kernel that called borrowed runs (the copy lives in its frame)."""
 
     def __init__(self, record):
         self.record = record
