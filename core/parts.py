@@ -57,13 +57,17 @@ class Part:
     transform: Optional[np.ndarray] = None
     uvs: Optional[np.ndarray] = None
     colors: Optional[np.ndarray] = None
+    texture_space: Optional[tuple] = None     # (centre, half size) in object space; None: the box
+    object_color: Optional[tuple] = None      # Object Info > Color
+    object_random: float = 0.0                # Object Info > Random
 
     @property
     def count(self) -> int:
         return len(self.indices)
 
     def same(self, other: "Part") -> bool:
-        return same_fields(self, other, ("positions", "indices", "material", "normals", "transform", "uvs", "colors"))
+        return same_fields(self, other, ("positions", "indices", "material", "normals", "transform", "uvs", "colors",
+                                         "texture_space", "object_color", "object_random"))
 
     def world(self):
         """(triangles (M, 3, 3) float64, unit corner normals (M, 3, 3) or None, corner

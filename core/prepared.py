@@ -9,6 +9,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from . import bsdfs, surfaces
+from .shaders import run as shader_run, tables as shader_tables
 from .accel import Accel
 from .emitters import Emitters
 from .emitters.triangles import EmissiveTriangles
@@ -38,20 +39,6 @@ class Surface:
     ns: np.ndarray      # (N, 3) unit shading normal, in ng's hemisphere
     mat: np.ndarray     # (N,) material index
     color: np.ndarray = None   # (N, 3) shading colour (material x texture x vertex colour)
-
-
-def srgb_to_linear(c):
-    c = np.asarray(c, np.float32)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
-def _texture_array(tex):
-    """Linear float32 (H, W, 3): converted before interpolation, as Blender filters the
-    colour-managed float buffer."""
-    px = np.asarray(tex.pixels)
-    px = px.astype(np.float32) / 255.0 if px.dtype == np.uint8 else px.astype(np.float32)
-    px = px[..., :3]
-    return np.ascontiguousarray(srgb_to_linear(np.clip(px, 0, None)) if tex.srgb else px)
 
 
 class _Table:
@@ -191,8 +178,8 @@ class PreparedScene:
         scene.validate()
         self.scene = scene
         materials = list(scene.materials)
-        parts = [Part(m.positions, m.indices, m.material, f"mesh '{m.name}'", m.normals, m.transform, m.uvs, m.colors)
-                 for m in scene.meshes]
+        parts = [Part(m.positions, m.indices, m.material, f"mesh '{m.name}'", m.normals, m.transform, m.uvs, m.colors,
+                      m.texture_space, m.object_color, m.object_random) for m in scene.meshes]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
         analytic = [l for l in scene.lights if isinstance(l, (PointLight, SphereLight, SpotLight, SunLight, Environment))]
         # light shapes (rectangles, disks) come after all geometry: the Embree scene of the
@@ -224,7 +211,9 @@ class PreparedScene:
         self._take_tables(tables, keep=reusable or reuse is not None)
         self.materials = materials
         self._material_tables(materials, reuse)
+        self.tri_part, *self.part_arrays = shader_tables.part_data(parts, [p.count for p in parts])
         self.geometry = surfaces.geometry(self, like=reuse)
+        self._fold_constant_programs()
         lo, hi = self._bounds(tables.box(), analytic, scene.camera)
         accel = self._kept_accel(tri, reuse, changed)
         lights_like = reuse.emitters if reuse is not None and _same_lights(analytic, reuse._emitter_parts[1]) else None
@@ -272,22 +261,16 @@ class PreparedScene:
         self.accel_reused, self.accel_moved = True, bool(changed)
         return accel
 
-    def _texture_tables(self, materials, reuse=None) -> None:
-        """The linear texel arrays (one per Texture, however many materials use it) and each
-        material's index into them (-1: none); a Texture `reuse` converted is not again."""
-        kept = reuse.texture_arrays if reuse is not None else {}
-        self.texture_arrays = {}        # id(Texture) -> (Texture, its index, its linear texels)
-        self.mat_texture = np.full(len(materials), -1, np.int32)
-        for i, m in enumerate(materials):
-            tex = getattr(m, "base_color_texture", None)
-            if tex is None:
-                continue
-            if id(tex) not in self.texture_arrays:
-                held = kept.get(id(tex))
-                texels = held[2] if held is not None and held[0] is tex else _texture_array(tex)
-                self.texture_arrays[id(tex)] = (tex, len(self.texture_arrays), texels)
-            self.mat_texture[i] = self.texture_arrays[id(tex)][1]
-        self.textures = [t for _, _, t in self.texture_arrays.values()]
+    def _fold_constant_programs(self) -> None:
+        """Programs that read nothing of the shading point run once, here: their result
+        becomes the material's colour."""
+        const = np.flatnonzero(self.shaders.constant & (self.shaders.mat_prog >= 0))
+        if not len(const):
+            return
+        out = np.empty((len(const), 3), np.float32)
+        shader_run.constant_rows(self.geometry, const.astype(np.int32), out)
+        self.mat_color[const] = out
+        self.shaders.mat_prog[const] = -1
 
     def _material_tables(self, materials, reuse=None):
         table = _Table(materials)
@@ -296,8 +279,8 @@ class PreparedScene:
         self.table.color = columns(self.table.color)
         self.mat_kind, self.mat_color, self.mat_ior = self.table.kind, self.table.color, self.table.ior
         self.mat_delta = self.table.delta_only          # no non-delta lobe: not connectable
-        self._texture_tables(materials, reuse)
-        self.mat_vcol = np.array([bool(getattr(m, "use_vertex_color", False)) for m in materials], bool)
+        progs = shader_tables.programs(materials, np.asarray(self.mat_color))
+        self.shaders = shader_tables.build(progs, reuse.shaders if reuse is not None else None)
         self.mat_emission = np.array([np.asarray(m.emission, np.float32) for m in materials], np.float32).reshape(-1, 3)
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)

@@ -124,14 +124,18 @@ class Mix:
 
 @dataclass
 class Texture:
-    """An image for a material's base colour, looked up bilinearly at the mesh's UVs with
-    REPEAT wrapping (Blender's Image Texture defaults: Linear, Repeat). `pixels` is
+    """An image a shader program reads (Material.base_color_texture: looked up bilinearly
+    at the mesh's UVs with REPEAT wrapping, Blender's Image Texture defaults). `pixels` is
     (H, W, 3 or 4), float or uint8 (uint8 / 255), row 0 at v = 0 (the bottom row, the
-    order of Blender's Image.pixels); alpha is ignored. `srgb`: the pixels are sRGB
-    encoded (Blender's colour space 'sRGB'); False for linear data ('Non-Color', EXR)."""
+    order of Blender's Image.pixels). `srgb`: the pixels are sRGB encoded (Blender's
+    colour space 'sRGB'; bytes are decoded after filtering, as Cycles does); False for
+    linear data ('Non-Color', EXR)."""
     pixels: np.ndarray
     srgb: bool = True
     name: str = "texture"
+    # what a 4th channel means (Blender's Alpha mode): STRAIGHT (the core premultiplies, as
+    # Cycles does), PREMUL (already), or NONE (data, channel packed: left alone)
+    alpha: str = "STRAIGHT"
 
     def validate(self, where: str) -> None:
         px = np.asarray(self.pixels)
@@ -141,6 +145,8 @@ class Texture:
             raise SceneError(f"{where}: texture '{self.name}' pixels must be float or uint8, got {px.dtype}")
         if np.issubdtype(px.dtype, np.floating) and not np.all(np.isfinite(px)):
             raise SceneError(f"{where}: texture '{self.name}' pixels contain NaN or Inf")
+        if self.alpha not in ("STRAIGHT", "PREMUL", "NONE"):
+            raise SceneError(f"{where}: texture '{self.name}' alpha must be STRAIGHT, PREMUL or NONE, got {self.alpha!r}")
 
 
 def _unit_interval(value, what: str) -> float:
@@ -193,6 +199,9 @@ class Material:
     # given (a node that replaces Base Color: pass the BSDF colour (1, 1, 1))
     base_color_texture: Optional[Texture] = None
     use_vertex_color: bool = False
+    # the shading colour as a shader program computes it (core.shaders.program.Program;
+    # replaces bsdf colour x texture x vertex colour)
+    color_program: object = None
 
     def validate(self, n_materials: int = 0) -> None:
         where = f"material '{self.name}'"
@@ -201,6 +210,12 @@ class Material:
             if not isinstance(self.base_color_texture, Texture):
                 raise SceneError(f"{where}: base_color_texture must be a Texture, got {type(self.base_color_texture).__name__}")
             self.base_color_texture.validate(where)
+        if self.color_program is not None:
+            from .shaders.program import Program
+            if not isinstance(self.color_program, Program):
+                raise SceneError(f"{where}: color_program must be a core.shaders.program.Program, "
+                                 f"got {type(self.color_program).__name__}")
+            self.color_program.validate(where)
         self.emission = _rgb(self.emission, f"{where} emission")
 
 
@@ -219,6 +234,12 @@ class Mesh:
     name: str = "mesh"
     uvs: Optional[np.ndarray] = None        # (N, 2) per vertex: texture coordinates
     colors: Optional[np.ndarray] = None     # (N, 3) per vertex: linear RGB vertex colour
+    # what shader programs read of the object: its texture space ((centre, half size) in
+    # object space, Generated coordinates span it; None: the mesh's box) and Object Info's
+    # Color and Random
+    texture_space: Optional[tuple] = None
+    object_color: Optional[Sequence[float]] = None
+    object_random: float = 0.0
 
     def validate(self, n_materials: int) -> None:
         where = f"mesh '{self.name}'"
@@ -257,6 +278,14 @@ class Mesh:
             t = np.asarray(self.transform, dtype=np.float64)
             if t.shape != (4, 4) or not np.all(np.isfinite(t)):
                 raise SceneError(f"{where}: transform must be a finite 4x4 matrix")
+        if self.texture_space is not None:
+            ts = np.asarray(self.texture_space, dtype=np.float64)
+            if ts.shape != (2, 3) or not np.all(np.isfinite(ts)):
+                raise SceneError(f"{where}: texture_space must be finite (centre, half size), two 3-vectors")
+        if self.object_color is not None:
+            self.object_color = _rgb(self.object_color, f"{where} object colour")
+        if not np.isfinite(float(self.object_random)):
+            raise SceneError(f"{where}: object_random must be finite, got {self.object_random!r}")
 
     def check_materials(self, materials) -> None:
         """A material with a texture needs UVs (named errors, at prepare time)."""

@@ -4,15 +4,15 @@ colour, and the walk's step that turns Embree's hits into stored vertices.
 The geometry is one record (Geometry, built once per PreparedScene): per triangle its
 corner p0 and edges e1, e2 (float32: the point from its barycentrics carries the
 triangle's rounding, not the ray origin's), unit normal, vertex normals where the mesh is
-smooth, UVs and vertex colours; per material its colour, texture (-1: none) and whether it
-reads vertex colours; the textures packed into one array of texels (linear RGB, rows from
-v = 0, each at tex_start with its width and height).
+smooth, UVs, vertex colours and the part (object) it belongs to; per material its colour
+and its shader program (core.shaders; -1: none); the programs' code and data, the
+per-part data their inputs read and the textures packed into one array of texels (RGBA,
+rows from v = 0, each at tex_start with its width and height).
 
     surface_point(g, t, u, v) -> (p, ng, ns, mat, color)
         p, ng, ns: 3-tuples of float32 (ns the interpolated vertex normal, normalised and
         turned into ng's hemisphere; ng where the triangle is flat), color: float32 RGB
-        (the material's x its texture at the interpolated UV, bilinear with REPEAT wrap
-        and texel centres at (i + 0.5) / W, x the interpolated vertex colour)."""
+        (the material's shader program at the point, or its colour without one)."""
 from __future__ import annotations
 
 from collections import namedtuple
@@ -21,64 +21,37 @@ import numpy as np
 
 from .bsdfs.vec import borrowed
 from .kernels import _jit
+from .shaders.run import shade
 
-Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_texture mat_vcol tri_uv tri_col "
-                                  "tri_has_col tex_texels tex_start tex_w tex_h")
+Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color tri_uv tri_col tri_has_col tri_part "
+                                  "mat_prog mat_prog_len mat_prog_data mat_prog_image prog_code prog_data "
+                                  "prog_images part_inv part_normal part_texspace part_info "
+                                  "tex_texels tex_start tex_w tex_h tex_decode")
 
 
 def geometry(prep, like=None) -> Geometry:
     """The Geometry record of a PreparedScene (`like`: another one, whose texels are kept
     when its texture arrays are the same objects)."""
-    texels, start, w, h = [np.zeros(0, np.float32)], [], [], []
+    sh = prep.shaders
+    start, w, h = [], [], []
     at = 0
-    for img in prep.textures:
+    for img in sh.textures:
         start.append(at)
         h.append(img.shape[0])
         w.append(img.shape[1])
-        texels.append(img)
         at += img.size
     i64 = lambda a: np.array(a, np.int64)
-    if like is not None and len(like.textures) == len(prep.textures) and \
-            all(a is b for a, b in zip(like.textures, prep.textures)):
+    old = like.shaders.textures if like is not None else ()
+    if like is not None and len(old) == len(sh.textures) and all(a is b for a, b in zip(old, sh.textures)):
         all_texels = like.geometry.tex_texels
     else:
-        all_texels = np.concatenate([np.ascontiguousarray(t, np.float32).reshape(-1) for t in texels])
-    return Geometry(prep.p0, prep.e1, prep.e2, prep.ng, np.ascontiguousarray(prep.has_normals, bool),
-                    np.ascontiguousarray(prep.vn, np.float32), np.ascontiguousarray(prep.tri_mat, np.int32),
-                    prep.mat_color, prep.mat_texture, prep.mat_vcol, np.ascontiguousarray(prep.tri_uv, np.float32),
-                    np.ascontiguousarray(prep.tri_col, np.float32), np.ascontiguousarray(prep.tri_has_col, bool),
-                    all_texels, i64(start), i64(w), i64(h))
-
-
-def _texel(g, k, x, y, c):
-    return np.float64(g.tex_texels[g.tex_start[k] + (y * g.tex_w[k] + x) * 3 + c])
-
-
-texel = _jit(_texel, inline="always")
-
-
-def _lerp2(g, k, x0, y0, x1, y1, fx, fy, c):
-    return ((texel(g, k, x0, y0, c) * (1 - fx) + texel(g, k, x1, y0, c) * fx) * (1 - fy)
-            + (texel(g, k, x0, y1, c) * (1 - fx) + texel(g, k, x1, y1, c) * fx) * fy)
-
-
-lerp2 = _jit(_lerp2, inline="always")
-
-
-def _bilinear(g, k, su, sv):
-    """Texture k at (su, sv): bilinear, REPEAT wrapping, texel centres at (i + 0.5) / W."""
-    w, h = g.tex_w[k], g.tex_h[k]
-    x = np.float64(su) * w - 0.5
-    y = np.float64(sv) * h - 0.5
-    fx0, fy0 = np.floor(x), np.floor(y)
-    fx, fy = x - fx0, y - fy0
-    x0, y0 = np.int64(fx0) % w, np.int64(fy0) % h
-    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
-    return (lerp2(g, k, x0, y0, x1, y1, fx, fy, 0), lerp2(g, k, x0, y0, x1, y1, fx, fy, 1),
-            lerp2(g, k, x0, y0, x1, y1, fx, fy, 2))
-
-
-bilinear = _jit(_bilinear)
+        all_texels = np.concatenate([np.zeros(0, np.float32)] + [t.reshape(-1) for t in sh.textures])
+    c = np.ascontiguousarray
+    return Geometry(prep.p0, prep.e1, prep.e2, prep.ng, c(prep.has_normals, bool), c(prep.vn, np.float32),
+                    c(prep.tri_mat, np.int32), prep.mat_color, c(prep.tri_uv, np.float32), c(prep.tri_col, np.float32),
+                    c(prep.tri_has_col, bool), prep.tri_part, sh.mat_prog, sh.mat_prog_len, sh.mat_prog_data,
+                    sh.mat_prog_image, sh.code, sh.data, sh.prog_images, *prep.part_arrays,
+                    all_texels, i64(start), i64(w), i64(h), sh.tex_decode)
 
 
 def _shading_normal(g, t, u, v, ng):
@@ -100,24 +73,12 @@ def _shading_normal(g, t, u, v, ng):
 shading_normal = _jit(_shading_normal, inline="always")
 
 
-def _shading_color(g, t, mat, u, v):
-    """The material's colour x its texture x the vertex colour, at barycentrics (u, v)."""
-    r, gg, b = g.mat_color[mat, 0], g.mat_color[mat, 1], g.mat_color[mat, 2]
-    k = g.mat_texture[mat]
-    vcol = g.mat_vcol[mat] and g.tri_has_col[t]
-    if k < 0 and not vcol:
-        return r, gg, b
-    w0 = np.float32(1.0) - u - v
-    if k >= 0:
-        su = w0 * g.tri_uv[t, 0, 0] + u * g.tri_uv[t, 1, 0] + v * g.tri_uv[t, 2, 0]
-        sv = w0 * g.tri_uv[t, 0, 1] + u * g.tri_uv[t, 1, 1] + v * g.tri_uv[t, 2, 1]
-        tr, tg, tb = bilinear(g, k, su, sv)
-        r, gg, b = np.float32(r * tr), np.float32(gg * tg), np.float32(b * tb)
-    if vcol:
-        r = r * (w0 * g.tri_col[t, 0, 0] + u * g.tri_col[t, 1, 0] + v * g.tri_col[t, 2, 0])
-        gg = gg * (w0 * g.tri_col[t, 0, 1] + u * g.tri_col[t, 1, 1] + v * g.tri_col[t, 2, 1])
-        b = b * (w0 * g.tri_col[t, 0, 2] + u * g.tri_col[t, 1, 2] + v * g.tri_col[t, 2, 2])
-    return r, gg, b
+def _shading_color(g, t, mat, u, v, p, ns, ng):
+    """The material's shader program at the point, or its colour."""
+    if g.mat_prog[mat] < 0:
+        return g.mat_color[mat, 0], g.mat_color[mat, 1], g.mat_color[mat, 2]
+    r, gg, b = shade(g, mat, t, u, v, p, ns, ng)
+    return np.float32(r), np.float32(gg), np.float32(b)
 
 
 shading_color = _jit(_shading_color, inline="always")
@@ -130,7 +91,8 @@ def _surface_point(g, t, u, v):
     ng = (g.ng[t, 0], g.ng[t, 1], g.ng[t, 2])
     ns = shading_normal(g, t, u, v, ng) if g.smooth[t] else ng
     mat = g.tri_mat[t]
-    return (px, py, pz), ng, ns, mat, shading_color(g, t, mat, u, v)
+    p = (px, py, pz)
+    return p, ng, ns, mat, shading_color(g, t, mat, u, v, p, ns, ng)
 
 
 surface_point = _jit(_surface_point, inline="always")

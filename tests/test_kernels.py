@@ -245,7 +245,10 @@ def test_the_emitter_functions_take_the_table_by_pointer():
     for module in (dispatch, select):
         for name, d in vars(module).items():
             if isinstance(d, CPUDispatcher) and d.py_func.__code__.co_varnames[:1] == ("et",):
-                for sig in d.signatures:
+                # compiled here, or (a kernel loaded from the disk cache compiles no callee)
+                # as the cache's index of this function holds them
+                sigs = set(d.signatures) | {key[0] for key in d._cache._cache_file._load_index()}
+                for sig in sigs:
                     seen += 1
                     assert isinstance(sig[0], Borrowed), (module.__name__, name, sig[0])
     assert seen > 10

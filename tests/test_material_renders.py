@@ -249,7 +249,8 @@ def vertex_colors():
 
 def test_per_hit_colour_is_material_texture_vertex_colour():
     """The shading colour at a hit: material colour x bilinear texture at the interpolated
-    UV (sRGB decoded) x interpolated vertex colour."""
+    UV x interpolated vertex colour; a byte sRGB texture is decoded after the filter, as
+    Cycles decodes it."""
     px = texture_pixels()
     cols, _ = vertex_colors()
     uvs = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64) * 2 + 0.1      # repeats twice
@@ -264,13 +265,14 @@ def test_per_hit_colour_is_material_texture_vertex_colour():
     w = np.stack([1 - u - v, u, v], 1)
     uv = np.einsum("ij,ijk->ik", w, uvs[corners])
     vc = np.einsum("ij,ijk->ik", w, cols[corners])
-    lin = srgb_decode(px / 255.0)
+    enc = px / 255.0
     # the bilinear interpolant written out: texel centres at (i + 0.5) / TEX
     x, y = uv[:, 0] * TEX - 0.5, uv[:, 1] * TEX - 0.5
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
     fx, fy = (x - x0)[:, None], (y - y0)[:, None]
-    L = lambda j, i: lin[j % TEX, i % TEX]
-    tex = (1 - fy) * ((1 - fx) * L(y0, x0) + fx * L(y0, x0 + 1)) + fy * ((1 - fx) * L(y0 + 1, x0) + fx * L(y0 + 1, x0 + 1))
+    L = lambda j, i: enc[j % TEX, i % TEX]
+    tex = srgb_decode((1 - fy) * ((1 - fx) * L(y0, x0) + fx * L(y0, x0 + 1))
+                      + fy * ((1 - fx) * L(y0 + 1, x0) + fx * L(y0 + 1, x0 + 1)))
     np.testing.assert_allclose(surf.color, np.array([0.5, 0.8, 1.0]) * tex * vc, rtol=2e-4, atol=1e-6)
     # linear data are not decoded
     prep2 = PreparedScene(sun_plane(Material("lin", Diffuse((1, 1, 1)), base_color_texture=Texture(px, srgb=False)), uvs))
@@ -292,18 +294,19 @@ def test_a_texture_is_converted_once_and_kept_by_a_reused_scene():
     scene = replace(scene, materials=list(scene.materials) + [Material("b", Diffuse((0.5, 0.5, 0.5)),
                                                                        base_color_texture=tex)])
     first = PreparedScene(scene, reusable=True)
-    assert len(first.textures) == 1 and list(first.mat_texture[:2]) == [0, 0]
+    sh = first.shaders
+    assert len(sh.textures) == 1 and list(sh.prog_images[sh.mat_prog_image[:2]]) == [0, 0]
     shift = np.eye(4)
     shift[:3, 3] = (0.1, 0.0, 0.0)
     moved = replace(scene, meshes=[replace(scene.meshes[0], transform=shift)])
     kept = PreparedScene(moved, reuse=first, reusable=True)
-    assert kept.textures[0] is first.textures[0] and kept.geometry.tex_texels is first.geometry.tex_texels
+    assert kept.shaders.textures[0] is sh.textures[0] and kept.geometry.tex_texels is first.geometry.tex_texels
     tri, u, v = np.array([0, 1]), np.float32([0.2, 0.3]), np.float32([0.3, 0.1])
     np.testing.assert_array_equal(kept.surface(tri, u, v).color, PreparedScene(moved).surface(tri, u, v).color)
     other = replace(moved, materials=[replace(moved.materials[0], base_color_texture=Texture(px[::-1].copy()))]
                     + list(moved.materials[1:]))
     new = PreparedScene(other, reuse=kept, reusable=True)
-    assert len(new.textures) == 2 and new.textures[1] is kept.textures[0]
+    assert len(new.shaders.textures) == 2 and new.shaders.textures[1] is kept.shaders.textures[0]
     np.testing.assert_array_equal(new.surface(tri, u, v).color, PreparedScene(other).surface(tri, u, v).color)
 
 
@@ -324,17 +327,18 @@ def _pixel_check(imgs, expected, what):
 @pytest.mark.parametrize("what", ["texture", "vertex_colour", "mix_texture"])
 def test_textured_plane_under_the_sun(what):
     """mix_texture: a Mix material's texture tints both components (a Mix of two diffuse
-    components 0.9 and 1.0 renders as a textured diffuse of their mean)."""
+    components 0.9 and 1.0 renders as a textured diffuse of their mean). The texels are
+    float sRGB, decoded when loaded: the pixel mean is the blur of the decoded texels."""
     uvs = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64)
     base = np.array([0.9, 1.0, 0.7])
     if what == "texture":
         px = texture_pixels()
-        scene = sun_plane(Material("tex", Diffuse(base), base_color_texture=Texture(px)), uvs)
+        scene = sun_plane(Material("tex", Diffuse(base), base_color_texture=Texture(px / 255.0)), uvs)
         expected = expected_textured(px, base)
     elif what == "mix_texture":
         px = texture_pixels()
         mix = Mix(Diffuse(base * 0.9), Mix(Diffuse(base), Diffuse(base), 0.5), 0.5)
-        scene = sun_plane(Material("mix", mix, base_color_texture=Texture(px)), uvs)
+        scene = sun_plane(Material("mix", mix, base_color_texture=Texture(px / 255.0)), uvs)
         expected = expected_textured(px, base * 0.95)
     else:
         cols, at_centre = vertex_colors()

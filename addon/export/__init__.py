@@ -16,7 +16,7 @@ from typing import Callable, Optional
 from .camera import Film, export_camera, film_from_render
 from .lights import export_light
 from .materials import MaterialTable
-from .meshes import CONVERTED, GeometryCache
+from .meshes import CONVERTED, GeometryCache, object_random
 from .report import Warnings
 from .settings import camera_clip, collection_settings, object_settings, render_settings
 from .images import Images
@@ -117,12 +117,13 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         original = obj.original
         if obj.type == "MESH" and original is not None and original.type in CONVERTED:
             presented.add(original.as_pointer())
+        random = object_random(inst)
         if obj.type in CONVERTED:
             out = []
-            geometry.add_instance(obj, inst.matrix_world, out)
+            geometry.add_instance(obj, inst.matrix_world, out, random)
             converted += [(original.as_pointer(), m) for m in out]
         else:
-            geometry.add_instance(obj, inst.matrix_world, meshes)
+            geometry.add_instance(obj, inst.matrix_world, meshes, random)
     meshes += [m for ptr, m in converted if ptr not in presented]
     if store is not None:
         store.keep_only(geometry.users)

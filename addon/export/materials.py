@@ -7,12 +7,12 @@ emitted radiance: Principled BSDF -> core Principled, Diffuse -> Diffuse, Glossy
 exactly into one Diffuse), Add Shader: emission adds, a BSDF plus nothing stays itself.
 Emission adds linearly (Mix scales it by (1 - fac, fac)), so emission is always exact.
 
-Colour sockets fed by an Image Texture (UV map from the mesh) or a Color Attribute /
-Attribute node become the material's base-colour texture / per-vertex colour (the core
-multiplies them into the BSDF colour per hit); the core resolves these only for the
-material's top BSDF, so a texture inside a Mix Shader is replaced by its mean colour with
-a warning. Other socket values are read when unlinked or fed by RGB / Value nodes; any other
-input node gives one warning and the socket's own value. Nothing here raises.
+A colour socket fed by a node graph (image and procedural textures, colour attributes,
+Object Info and the converter nodes between them) becomes the material's shader program
+(shader_graph.py: the core runs it per hit); the core runs it only for the material's top
+BSDF, so a graph inside a Mix Shader is replaced by its image's mean colour or the socket's
+value, with a warning. Other sockets are read when unlinked or fed by RGB / Value nodes;
+any other input node gives one warning and the socket's own value. Nothing here raises.
 
 As in Cycles, a material with only a Volume shader, or a white Transparent BSDF, has no
 surface: rays pass through, so its faces are left out of the export (the medium itself is
@@ -148,10 +148,8 @@ def _input(node, *names):
 
 @dataclass
 class ImageRef:
-    """An Image Texture feeding a colour socket: the core Texture and the UV map it reads
-    ('' = the mesh's active render UV map)."""
+    """An Image Texture node's image: the core Texture."""
     texture: object              # core.scene.Texture
-    uv_map: str
     node: str
 
     def mean(self) -> np.ndarray:
@@ -163,25 +161,37 @@ class ImageRef:
 
 
 @dataclass
+class Colour:
+    """A colour socket fed by a node graph: its shader program, what stands for it where
+    the core cannot run it (`fallback`: the mean of the image the socket reads directly,
+    else the socket's value; `what` names it in warnings) and the UV map and colour
+    attribute it reads (None: none; '' = the mesh's default one)."""
+    program: object
+    fallback: np.ndarray
+    what: str
+    uv_map: Optional[str] = None
+    attribute: Optional[str] = None
+
+
+@dataclass
 class Shade:
     """What a shader socket produces: a core BSDF (None: nothing reflects), the emitted
-    radiance, and the per-hit colour sources multiplying the BSDF's colour."""
+    radiance, and the node graph computing the BSDF's colour per hit (None: its colour)."""
     bsdf: object = None
     emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    image: Optional[ImageRef] = None
-    attribute: Optional[str] = None     # vertex colour attribute ('' = the default one)
+    colour: Optional[Colour] = None
     # not empty: there is no surface (rays pass straight through, as Cycles' volume-only and
     # fully transparent materials), and this says why; the faces are left out of the export
     passthrough: str = ""
 
 
 def _scale_emission(shade: Shade, f: float) -> Shade:
-    return Shade(shade.bsdf, shade.emission * f, shade.image, shade.attribute)
+    return Shade(shade.bsdf, shade.emission * f, shade.colour)
 
 
 def _plain_diffuse(shade: Shade) -> bool:
     Diffuse = core_import("scene", "Diffuse")
-    return isinstance(shade.bsdf, Diffuse) and shade.image is None and shade.attribute is None
+    return isinstance(shade.bsdf, Diffuse) and shade.colour is None
 
 
 def image_source(image) -> str:
@@ -235,22 +245,27 @@ class MaterialReader:
 
     # ------------------------------------------------------------------ colour sources
     def color_source(self, socket, node, stack):
-        """(rgb, ImageRef or None, attribute name or None) of a colour socket: a texture or a
-        colour attribute replaces the colour (rgb 1), anything else is read as a value."""
+        """(rgb, Colour or None) of a colour socket: a node graph gives its program (rgb 1),
+        anything else is read as a value."""
+        from .shader_graph import GraphCompiler
+        compiler = GraphCompiler(self)
+        program = compiler.color(socket, stack)
+        if program is None:
+            return self.sockets.color(socket, node, stack), None
         src, out, sstack = self.sockets.source(socket, stack)
-        if src is not None and src.type == "TEX_IMAGE" and out is not None and out.name == "Color":
-            ref = self.image_ref(src, sstack)
-            if isinstance(ref, ImageRef):
-                return np.ones(3), ref, None
-            return np.array(MISSING_IMAGE), None, None
-        if src is not None and src.type == "VERTEX_COLOR" and out is not None and out.name == "Color":
-            return np.ones(3), None, str(getattr(src, "layer_name", ""))
-        if src is not None and src.type == "ATTRIBUTE" and out is not None and out.name in ("Color", "Vector"):
-            if getattr(src, "attribute_type", "GEOMETRY") == "GEOMETRY" and src.attribute_name:
-                return np.ones(3), None, str(src.attribute_name)
-            self.note(src, f"{src.attribute_type.lower()} attributes are not supported; using the socket's value")
-            return np.array(socket.default_value[:3], np.float64), None, None
-        return self.sockets.color(socket, node, stack), None, None
+        fallback, what = None, f"the node graph from '{src.name}'"
+        if src.type == "TEX_IMAGE" and out.name == "Color":
+            fallback, what = np.array(MISSING_IMAGE), f"texture '{src.name}'"
+            if len(program.images) == 1:
+                fallback = ImageRef(program.images[0], src.name).mean()
+        if fallback is None:
+            fallback = np.clip(np.array(socket.default_value[:3], np.float64), 0, None)
+        for names, what_ in ((compiler.uv_maps, "UV maps"), (compiler.attributes, "colour attributes")):
+            if len(set(names)) > 1:
+                self.note(node, f"the graph reads several {what_} ({', '.join(map(repr, names))}); the core gives "
+                                f"a mesh one, so all read '{names[0]}'")
+        return np.ones(3), Colour(program, fallback, what, compiler.uv_maps[0] if compiler.uv_maps else None,
+                                  compiler.attributes[0] if compiler.attributes else None)
 
     def image_ref(self, tex, stack):
         """ImageRef of an Image Texture node; MISSING_IMAGE (with a warning) when it has no
@@ -261,23 +276,6 @@ class MaterialReader:
         if image is None:
             self.note(tex, f"image texture without an image: rendered magenta {MISSING_IMAGE}, as Cycles does")
             return MISSING_IMAGE
-        uv_map = ""
-        vec = tex.inputs.get("Vector")
-        if vec is not None and vec.is_linked:
-            src, out, _ = self.sockets.source(vec, stack)
-            if src is not None and src.type == "UVMAP":
-                uv_map = str(src.uv_map)
-            elif src is not None and src.type == "TEX_COORD" and out is not None and out.name == "UV":
-                uv_map = ""
-            elif src is not None:
-                self.note(tex, f"texture coordinates from '{src.name}' ({src.bl_idname}) are not supported; "
-                               f"using the mesh's UV map")
-        if getattr(tex, "projection", "FLAT") != "FLAT":
-            self.note(tex, f"{tex.projection.lower()} projection is not supported; using flat (UV)")
-        if getattr(tex, "extension", "REPEAT") != "REPEAT":
-            self.note(tex, f"extension {tex.extension.lower()} is not supported; using repeat")
-        if getattr(tex, "interpolation", "Linear") != "Linear":
-            self.note(tex, f"{tex.interpolation} interpolation is not supported; using linear")
         self.udim_tiles(tex, image)
         if not has_pixels(image):
             self.note(tex, f"image '{image.name}' ({image_source(image)}) has no pixels (file not found or "
@@ -287,11 +285,17 @@ class MaterialReader:
 
         def read():
             px = image_pixels(image)
-            if px.shape[2] < 3:
-                px = np.repeat(px[..., :1], 3, axis=2)
-            px = np.ascontiguousarray(np.nan_to_num(px[..., :3], nan=0.0, posinf=0.0, neginf=0.0), np.float32)
-            return Texture(pixels=px, srgb=srgb, name=image.name)
-        return ImageRef(self.images.get(("texture", srgb), image, read), uv_map, tex.name)
+            if px.shape[2] < 3:     # grey (and alpha): Blender's channels as RGB(A)
+                px = np.concatenate([np.repeat(px[..., :1], 3, axis=2), px[..., 1:2]], axis=2)
+            px = np.nan_to_num(px[..., :4], nan=0.0, posinf=0.0, neginf=0.0)
+            if not getattr(image, "is_float", False):   # byte images stay bytes: Cycles decodes after filtering
+                px = np.round(np.clip(px, 0, 1) * 255).astype(np.uint8)
+            data = image.colorspace_settings.name in ("Non-Color", "Raw", "Non-Colour Data")
+            mode = str(getattr(image, "alpha_mode", "STRAIGHT"))
+            alpha = "NONE" if data or mode in ("CHANNEL_PACKED", "NONE") else mode
+            return Texture(pixels=np.ascontiguousarray(px), srgb=srgb, name=image.name,
+                           alpha=alpha if alpha in ("STRAIGHT", "PREMUL") else "NONE")
+        return ImageRef(self.images.get(("texture", srgb), image, read), tex.name)
 
     def udim_tiles(self, tex, image):
         if getattr(image, "source", "FILE") != "TILED":
@@ -370,8 +374,8 @@ class MaterialReader:
             return self.sockets.value(sock, node, stack)
 
         def colored(bsdf_of_color):
-            rgb, img, attr = cs("Color")
-            return Shade(bsdf_of_color(np.clip(rgb, 0, None)), np.zeros(3), img, attr)
+            rgb, colour = cs("Color")
+            return Shade(bsdf_of_color(np.clip(rgb, 0, None)), np.zeros(3), colour)
 
         self.unsupported_inputs(node, stack)
         if t == "MIX_SHADER":
@@ -412,12 +416,12 @@ class MaterialReader:
         return Shade(Diffuse(np.clip(col, 0, 1)))
 
     def emission(self, node, cs, v) -> Shade:
-        rgb, img, attr = cs("Color")
-        if img is not None:
-            self.note(node, f"a texture ('{img.node}') on emission is not supported; using its mean colour")
-            rgb = img.mean()
-        if attr is not None:
-            self.note(node, "a colour attribute on emission is not supported; using white")
+        rgb, colour = cs("Color")
+        if colour is not None:
+            if colour.program.varying():
+                self.note(node, f"{colour.what} on emission is not supported by the core yet; using "
+                                f"{tuple(np.round(colour.fallback, 3))}")
+            rgb = colour.fallback
         return Shade(None, rgb * v("Strength"))
 
     def glossy(self, node, v, colored) -> Shade:
@@ -458,7 +462,7 @@ class MaterialReader:
 
     def principled(self, node, cs, c, v) -> Shade:
         Principled = core_import("scene", "Principled")
-        base, img, attr = cs("Base Color")
+        base, colour = cs("Base Color")
         metallic = min(max(v("Metallic"), 0.0), 1.0)
         rough = min(max(v("Roughness"), 0.0), 1.0)
         trans_s = _input(node, "Transmission Weight", "Transmission")
@@ -490,7 +494,7 @@ class MaterialReader:
         v1 = bpy.app.version < (4, 0, 0)      # Cycles' older (Disney-based) Principled
         if trans > 0 or v1:   # the core compensates Blender 4's specular layer and metal, not the glass
             self.multiscatter(node, dist, rough)
-        if trans > 0 and not v1 and (img is not None or not np.allclose(base, 1.0, atol=1e-3)):
+        if trans > 0 and not v1 and (colour is not None or not np.allclose(base, 1.0, atol=1e-3)):
             self.note(node, f"Principled Transmission {trans:g}: the glass part's reflection is tinted by Base "
                             f"Color (Cycles leaves it untinted)")
         tr_rough = _input(node, "Transmission Roughness")
@@ -499,7 +503,7 @@ class MaterialReader:
                             "part uses Roughness")
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
                           transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX", v1=v1)
-        return Shade(bsdf, emission, img, attr)
+        return Shade(bsdf, emission, colour)
 
     def multiscatter(self, node, dist, rough):
         """Cycles' Multiscatter GGX keeps the energy single-scattering GGX (the core's) loses
@@ -511,19 +515,14 @@ class MaterialReader:
 
     # ------------------------------------------------------------------ combining
     def _flatten(self, node, shade: Shade):
-        """A component of a Mix: the core ignores components' textures, so they become the
-        texture's mean colour (vertex colours: white)."""
-        if shade.bsdf is None or (shade.image is None and shade.attribute is None):
+        """A component of a Mix: the core runs no program for components, so a graph
+        becomes its image's mean colour or its socket's value."""
+        if shade.bsdf is None or shade.colour is None:
             return shade.bsdf
-        b = shade.bsdf
-        if shade.image is not None:
-            mean = shade.image.mean()
-            self.note(node, f"texture '{shade.image.node}' inside a mix is not supported by the core; "
-                            f"using its mean colour {tuple(np.round(mean, 3))}")
-            b = _with_color(b, np.asarray(b.color, np.float64) * mean)
-        if shade.attribute is not None:
-            self.note(node, "a colour attribute inside a mix is not supported by the core; using white")
-        return b
+        fb = shade.colour.fallback
+        self.note(node, f"{shade.colour.what} inside a mix is not supported by the core yet; using "
+                        f"{tuple(np.round(fb, 3))}")
+        return _with_color(shade.bsdf, np.asarray(shade.bsdf.color, np.float64) * fb)
 
     def mix(self, node, a: Shade, b: Shade, f: float) -> Shade:
         Black, Diffuse, Mix = core_import("scene", "Black", "Diffuse", "Mix")
@@ -534,9 +533,9 @@ class MaterialReader:
             self.opaque(node, a, b)
         emission = a.emission * (1 - f) + b.emission * f
         if f <= 0 or b.bsdf is None and a.bsdf is None:
-            return Shade(a.bsdf, emission, a.image, a.attribute) if f <= 0 else Shade(None, emission)
+            return Shade(a.bsdf, emission, a.colour) if f <= 0 else Shade(None, emission)
         if f >= 1:
-            return Shade(b.bsdf, emission, b.image, b.attribute)
+            return Shade(b.bsdf, emission, b.colour)
         if _plain_diffuse(a) and _plain_diffuse(b):      # Lambertian lobes add exactly
             col = (1 - f) * np.asarray(a.bsdf.color, np.float64) + f * np.asarray(b.bsdf.color, np.float64)
             return Shade(Diffuse(col), emission)
@@ -551,9 +550,9 @@ class MaterialReader:
         self.opaque(node, a, b)
         emission = a.emission + b.emission
         if b.bsdf is None:
-            return Shade(a.bsdf, emission, a.image, a.attribute)
+            return Shade(a.bsdf, emission, a.colour)
         if a.bsdf is None:
-            return Shade(b.bsdf, emission, b.image, b.attribute)
+            return Shade(b.bsdf, emission, b.colour)
         if _plain_diffuse(a) and _plain_diffuse(b):
             col = np.asarray(a.bsdf.color, np.float64) + np.asarray(b.bsdf.color, np.float64)
             if np.any(col > 1):
@@ -582,9 +581,10 @@ def core_material(name, shade: Shade, warn, where):
              f"clamped to 0")
     emission = np.maximum(shade.emission, 0)
     bsdf = shade.bsdf if shade.bsdf is not None else Black()
-    texture = shade.image.texture if shade.image is not None and shade.bsdf is not None else None
-    return Material(name=name, bsdf=bsdf, emission=emission, base_color_texture=texture,
-                    use_vertex_color=shade.attribute is not None and shade.bsdf is not None)
+    program = shade.colour.program if shade.colour is not None and shade.bsdf is not None else None
+    if program is not None:      # where the program does not run (a Mix's component), its stand-in
+        bsdf = _with_color(bsdf, shade.colour.fallback)
+    return Material(name=name, bsdf=bsdf, emission=emission, color_program=program)
 
 
 
@@ -634,8 +634,8 @@ class MaterialTable:
             try:
                 shade = MaterialReader(material, self.warn, self._images).surface()
                 mat = core_material(material.name, shade, self.warn, where)
-                need = (shade.image.uv_map if mat.base_color_texture is not None else None,
-                        shade.attribute if mat.use_vertex_color else None)
+                col = shade.colour if mat.color_program is not None else None
+                need = (col.uv_map, col.attribute) if col is not None else (None, None)
                 if shade.passthrough:
                     self.no_surface[len(self.materials)] = shade.passthrough
             except Exception as exc:      # a node layout nobody foresaw must not stop the render

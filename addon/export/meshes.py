@@ -351,8 +351,9 @@ class GeometryCache:
             if why and why != NO_SURFACE:
                 grouped(self.warn, "object", obj.name, why)
 
-    def add_instance(self, obj, matrix, out: list):
-        """Append the core Mesh of one instance of `obj` (world matrix `matrix`) to `out`."""
+    def add_instance(self, obj, matrix, out: list, random: float = 0.0):
+        """Append the core Mesh of one instance of `obj` (world matrix `matrix`, Object
+        Info's Random `random`) to `out`."""
         Mesh = core_import("scene", "Mesh")
 
         if obj.type in NOT_YET:
@@ -379,5 +380,38 @@ class GeometryCache:
         if not np.all(np.isfinite(m)) or abs(np.linalg.det(m[:3, :3])) < 1e-300:
             self.warn(f"object '{obj.name}': degenerate transform (zero scale); skipped")
             return
+        space = None
+        if obj.type == "MESH" and hasattr(obj.data, "texspace_location"):
+            space = (tuple(obj.data.texspace_location), tuple(obj.data.texspace_size))
         out.append(Mesh(arrays.positions, arrays.indices, materials, normals=arrays.normals,
-                        transform=m, name=obj.name, uvs=arrays.uvs, colors=arrays.colors))
+                        transform=m, name=obj.name, uvs=arrays.uvs, colors=arrays.colors, texture_space=space,
+                        object_color=np.clip(np.array(obj.color[:3], np.float64), 0, None), object_random=random))
+
+
+INT_MAX = 2 ** 31 - 1
+
+
+def _hash_string(name: str) -> int:
+    h = 0
+    for c in name.encode("utf-8"):
+        h = (h * 37 + (c - 256 if c >= 128 else c)) & 0xFFFFFFFF     # C's signed char
+    return h
+
+
+def object_random(inst) -> float:
+    """Object Info > Random of a depsgraph instance, as Blender computes it: a hash of the
+    object's name, and for an instance of its persistent id and of its instancer's name."""
+    from .._core import core_module
+    noise = core_module("shaders.noise")
+    rid = _hash_string(inst.object.name)
+    if getattr(inst, "is_instance", False):
+        for pid in inst.persistent_id:
+            if pid == INT_MAX:
+                break
+            rid = noise.hash2(rid, pid & 0xFFFFFFFF)
+        parent = getattr(inst, "parent", None)
+        if parent is not None and parent.original != inst.object.original:
+            rid ^= noise.hash1(_hash_string(parent.name))
+    else:
+        rid = noise.hash2(rid, 0)
+    return float(np.float32(rid) * np.float32(1.0 / 0xFFFFFFFF))

@@ -514,7 +514,7 @@ def test_material_mapping_and_warnings(scene):
     def textured(nt):
         d = nt.nodes.new("ShaderNodeBsdfDiffuse")
         d.inputs["Color"].default_value = (0.3, 0.3, 0.3, 1.0)
-        tex = nt.nodes.new("ShaderNodeTexChecker")
+        tex = nt.nodes.new("ShaderNodeWireframe")     # a node the core does not compute
         tex.name = "Checks"
         nt.links.new(tex.outputs[0], d.inputs["Color"])
         return d.outputs[0]
@@ -587,7 +587,7 @@ def test_material_mapping_and_warnings(scene):
     for name in ("rough_gloss", "sharp_gloss", "rough_glass", "refraction", "half_glow"):
         assert f"material '{name}'" not in text, text
     assert np.allclose(mats["textured"].bsdf.color, (0.3, 0.3, 0.3), atol=1e-6)
-    assert "material 'textured': node 'Checks'" in text
+    assert "material 'textured', node 'Checks': Wireframe" in text
     assert np.allclose(mats["glowing"].emission, 3.0)
     assert "material 'glowing'" not in text
     assert isinstance(mats["toon"].bsdf, Diffuse) and "material 'toon', node 'Odd'" in text
@@ -604,9 +604,11 @@ def _image(name, pixels, float_buffer, colorspace=None):
 
 
 def test_image_texture_uvs_and_color_attributes(scene):
-    """Image Texture into Base Color / Color -> Material.base_color_texture (Blender's pixels,
-    rows bottom-up = the core's row 0 at v = 0; sRGB vs Non-Color); the mesh's UV map per
-    triangle corner as per-vertex uvs; Color Attribute / Attribute -> Mesh.colors."""
+    """Image Texture into Base Color / Color -> the material's colour program reading the
+    image (Blender's pixels, rows bottom-up = the core's row 0 at v = 0; sRGB bytes kept as
+    bytes, Non-Color float); the mesh's UV map per triangle corner as per-vertex uvs; Color
+    Attribute / Attribute -> Mesh.colors, read by the program."""
+    from core.shaders.program import IMAGE, UV, VERTEX_COLOR
     from core.scene import Diffuse, Mix, Principled
     S.camera((0, -12, 3), (0, 0, 0))
     S.light("POINT", (0, -3, 4), 100.0, "pt", shadow_soft_size=0.0)
@@ -668,20 +670,20 @@ def test_image_texture_uvs_and_color_attributes(scene):
     ex = export(scene)
     mats = {m.name: m for m in ex.scene.materials}
     text = "\n".join(ex.warnings)
-    t = mats["srgb"].base_color_texture
-    assert isinstance(mats["srgb"].bsdf, Principled) and np.allclose(mats["srgb"].bsdf.base_color, 1)
-    assert t is not None and t.srgb and t.pixels.shape == (2, 4, 3)
-    assert np.allclose(t.pixels, px[..., :3], atol=1 / 255 + 1e-6)      # byte image: quantised
-    tl = mats["linear"].base_color_texture
-    assert not tl.srgb and np.allclose(tl.pixels, px[..., :3], atol=1e-6)
+    prog = mats["srgb"].color_program
+    assert isinstance(mats["srgb"].bsdf, Principled) and prog.reads(IMAGE) and prog.reads(UV)
+    (t,) = prog.images
+    assert t.srgb and t.pixels.shape == (2, 4, 4) and t.pixels.dtype == np.uint8
+    assert np.allclose(t.pixels / 255.0, px, atol=0.5 / 255 + 1e-6)      # byte image: quantised
+    (tl,) = mats["linear"].color_program.images
+    assert not tl.srgb and tl.alpha == "NONE" and np.allclose(tl.pixels, px, atol=1e-6)
     for name, scale in (("srgb", 1), ("linear", 2)):                     # active UV map / named 'second'
         m = _mesh(ex, name)
         pos = np.asarray(m.positions, np.float64)[:, [0, 2]] - [3 * list(specs).index(name), 0]
         assert m.uvs is not None and m.uvs.shape == (len(m.positions), 2)
         assert np.allclose(m.uvs, pos * scale, atol=1e-6)                # this quad's UV = its position x scale
     for name in ("attr", "vcol"):
-        assert mats[name].use_vertex_color and isinstance(mats[name].bsdf, Diffuse)
-        assert np.allclose(mats[name].bsdf.color, 1)
+        assert mats[name].color_program.reads(VERTEX_COLOR) and isinstance(mats[name].bsdf, Diffuse)
         m = _mesh(ex, name)
         pos = np.asarray(m.positions, np.float64)[:, [0, 2]] - [3 * list(specs).index(name), 0]
         expect = {(0, 0): (1, 0, 0), (1, 0): (0, 1, 0), (1, 1): (0, 0, 1), (0, 1): (1, 1, 1)}
@@ -689,7 +691,7 @@ def test_image_texture_uvs_and_color_attributes(scene):
             assert np.allclose(c, expect[tuple(p)], atol=1e-6)
         assert _mesh(ex, name).uvs is None
     mt = mats["mixed_texture"]
-    assert isinstance(mt.bsdf, Mix) and mt.base_color_texture is None
+    assert isinstance(mt.bsdf, Mix) and mt.color_program is None
     assert np.allclose(mt.bsdf.a.color, px[..., :3].reshape(-1, 3).mean(0), atol=1e-5)
     assert "material 'mixed_texture', node 'Mix Shader': texture 'Inside'" in text
     assert "material 'srgb'" not in text and "material 'linear'" not in text and "'attr'" not in text and "'vcol'" not in text

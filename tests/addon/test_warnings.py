@@ -156,9 +156,11 @@ def test_missing_image_is_magenta_as_in_cycles(scene):
         return e.outputs[0]
 
     bpy.data.objects["floor"].data.materials[0] = S.textured_material("painted", img)
+    from core.prepared import PreparedScene
     ex = export(scene)
-    (m,) = [m for m in ex.scene.materials if m.name == "painted"]
-    assert m.base_color_texture is None and np.allclose(m.bsdf.color, (1, 0, 1))
+    (i,) = [i for i, m in enumerate(ex.scene.materials) if m.name == "painted"]
+    prep = PreparedScene(ex.scene)      # the program reads nothing of the point: folded into the colour
+    assert prep.shaders.mat_prog[i] == -1 and np.allclose(prep.mat_color[i], (1, 0, 1))
     one(ex.warnings, "material 'painted'", "image 'gone'", "/nonexistent/dir/gone.png", "magenta")
     # the same in Cycles: an emission fed by the missing image, seen head on
     bpy.data.objects["floor"].data.materials[0] = node_material("glow", emitting)

@@ -1,0 +1,205 @@
+"""Blender's colour nodes, compiled, as Cycles computes them: Mix (every blend mode),
+Hue/Saturation/Value, Bright/Contrast, Gamma, Invert, RGB to BW, the colour ramp's table
+lookup and the RGB <-> HSV / HSL conversions. Colours are RGB tuples of float64."""
+import math
+
+from ..kernels import njit
+
+BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE", "ADD", "OVERLAY", "SOFT_LIGHT",
+               "LINEAR_LIGHT", "DIFFERENCE", "EXCLUSION", "SUBTRACT", "DIVIDE", "HUE", "SATURATION", "COLOR",
+               "VALUE")
+(MIX, DARKEN, MULTIPLY, BURN, LIGHTEN, SCREEN, DODGE, ADD, OVERLAY, SOFT_LIGHT, LINEAR_LIGHT, DIFFERENCE,
+ EXCLUSION, SUBTRACT, DIVIDE, HUE, SATURATION, COLOR, VALUE) = range(19)
+# Rec. 709 luminance: Cycles' colour-to-scalar conversion in Blender's default scene space
+LUMA = (0.2126729, 0.7151522, 0.0721750)
+
+
+@njit
+def luminance(c):
+    return LUMA[0] * c[0] + LUMA[1] * c[1] + LUMA[2] * c[2]
+
+
+@njit
+def rgb_to_hsv(c):
+    r, g, b = c
+    cmax, cmin = max(r, g, b), min(r, g, b)
+    delta = cmax - cmin
+    s = delta / cmax if cmax != 0.0 else 0.0
+    if s == 0.0:
+        return (0.0, 0.0, cmax)
+    cr, cg, cb = (cmax - r) / delta, (cmax - g) / delta, (cmax - b) / delta
+    if r == cmax:
+        h = cb - cg
+    elif g == cmax:
+        h = 2.0 + cr - cb
+    else:
+        h = 4.0 + cg - cr
+    h /= 6.0
+    if h < 0.0:
+        h += 1.0
+    return (h, s, cmax)
+
+
+@njit
+def hsv_to_rgb(c):
+    h, s, v = c
+    if s == 0.0:
+        return (v, v, v)
+    if h == 1.0:
+        h = 0.0
+    h *= 6.0
+    i = math.floor(h)
+    f = h - i
+    p, q, t = v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f))
+    if i == 0.0:
+        return (v, t, p)
+    if i == 1.0:
+        return (q, v, p)
+    if i == 2.0:
+        return (p, v, t)
+    if i == 3.0:
+        return (p, q, v)
+    if i == 4.0:
+        return (t, p, v)
+    return (v, p, q)
+
+
+@njit
+def rgb_to_hsl(c):
+    cmax, cmin = max(c[0], c[1], c[2]), min(c[0], c[1], c[2])
+    l = min(1.0, (cmax + cmin) / 2.0)
+    if cmax == cmin:
+        return (0.0, 0.0, l)
+    d = cmax - cmin
+    s = d / (2.0 - cmax - cmin) if l > 0.5 else d / (cmax + cmin)
+    if cmax == c[0]:
+        h = (c[1] - c[2]) / d + (6.0 if c[1] < c[2] else 0.0)
+    elif cmax == c[1]:
+        h = (c[2] - c[0]) / d + 2.0
+    else:
+        h = (c[0] - c[1]) / d + 4.0
+    return (h / 6.0, s, l)
+
+
+@njit
+def hsl_to_rgb(c):
+    h, s, l = c
+    nr = min(max(abs(h * 6.0 - 3.0) - 1.0, 0.0), 1.0)
+    ng = min(max(2.0 - abs(h * 6.0 - 2.0), 0.0), 1.0)
+    nb = min(max(2.0 - abs(h * 6.0 - 4.0), 0.0), 1.0)
+    chroma = (1.0 - abs(2.0 * l - 1.0)) * s
+    return ((nr - 0.5) * chroma + l, (ng - 0.5) * chroma + l, (nb - 0.5) * chroma + l)
+
+
+@njit
+def _lerp(a, b, t):
+    return (a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t)
+
+
+@njit
+def _hsv_blend(mode, t, a, b):
+    """HUE, SATURATION, COLOR, VALUE: a's colour with b's hue / saturation / both / value."""
+    hb, ha = rgb_to_hsv(b), rgb_to_hsv(a)
+    if mode == VALUE:
+        return hsv_to_rgb((ha[0], ha[1], ha[2] + (hb[2] - ha[2]) * t))
+    if mode == SATURATION:
+        return hsv_to_rgb((ha[0], ha[1] + (hb[1] - ha[1]) * t, ha[2])) if ha[1] != 0.0 else a
+    if hb[1] == 0.0:                 # HUE, COLOR from a grey: unchanged
+        return a
+    if mode == HUE:
+        return _lerp(a, hsv_to_rgb((hb[0], ha[1], ha[2])), t)
+    return _lerp(a, hsv_to_rgb((hb[0], hb[1], ha[2])), t)
+
+
+@njit
+def _channel(mode, t, a, b):
+    """One channel of the per-channel blend modes."""
+    tm = 1.0 - t
+    if mode == MULTIPLY:
+        return a * (tm + t * b)
+    if mode == SCREEN:
+        return 1.0 - (tm + t * (1.0 - b)) * (1.0 - a)
+    if mode == OVERLAY:
+        return a * (tm + 2.0 * t * b) if a < 0.5 else 1.0 - (tm + 2.0 * t * (1.0 - b)) * (1.0 - a)
+    if mode == SUBTRACT:
+        return a - t * b
+    if mode == ADD:
+        return a + t * b
+    if mode == DIVIDE:
+        return tm * a + t * a / b if b != 0.0 else a
+    if mode == DIFFERENCE:
+        return a + (abs(a - b) - a) * t
+    if mode == EXCLUSION:
+        return max(a + (a + b - 2.0 * a * b - a) * t, 0.0)
+    if mode == DARKEN:
+        return a + (min(a, b) - a) * t
+    if mode == LIGHTEN:
+        return a + (max(a, b) - a) * t
+    if mode == DODGE:
+        if a == 0.0:
+            return a
+        d = 1.0 - t * b
+        return 1.0 if d <= 0.0 else min(a / d, 1.0)
+    if mode == BURN:
+        d = tm + t * b
+        return 0.0 if d <= 0.0 else min(max(1.0 - (1.0 - a) / d, 0.0), 1.0)
+    if mode == SOFT_LIGHT:
+        scr = 1.0 - (1.0 - b) * (1.0 - a)
+        return tm * a + t * ((1.0 - a) * b * a + a * scr)
+    if mode == LINEAR_LIGHT:
+        return a + t * (2.0 * b - 1.0)
+    return a + (b - a) * t
+
+
+@njit
+def blend(mode, t, a, b):
+    """Blender's Mix (colour) node: blend mode `mode` (an index of BLEND_MODES) of a with b
+    by factor t."""
+    if mode >= HUE:
+        return _hsv_blend(mode, t, a, b)
+    return (_channel(mode, t, a[0], b[0]), _channel(mode, t, a[1], b[1]), _channel(mode, t, a[2], b[2]))
+
+
+@njit
+def hue_saturation_value(h, s, v, fac, c):
+    hsv = rgb_to_hsv(c)
+    x = hsv[0] + h + 0.5
+    rgb = hsv_to_rgb((x - math.floor(x), min(max(hsv[1] * s, 0.0), 1.0), hsv[2] * v))
+    out = _lerp(c, rgb, fac)
+    return (max(out[0], 0.0), max(out[1], 0.0), max(out[2], 0.0))
+
+
+@njit
+def bright_contrast(c, bright, contrast):
+    a = 1.0 + contrast
+    b = bright - contrast * 0.5
+    return (max(a * c[0] + b, 0.0), max(a * c[1] + b, 0.0), max(a * c[2] + b, 0.0))
+
+
+@njit
+def gamma(c, g):
+    if g == 0.0:
+        return (1.0, 1.0, 1.0)
+    return (c[0] ** g if c[0] > 0.0 else c[0], c[1] ** g if c[1] > 0.0 else c[1], c[2] ** g if c[2] > 0.0 else c[2])
+
+
+@njit
+def invert(fac, c):
+    return _lerp(c, (1.0 - c[0], 1.0 - c[1], 1.0 - c[2]), fac)
+
+
+@njit
+def ramp(data, at, fac, interpolate):
+    """The colour ramp's table at data[at:] (its entry count n, then n RGBA entries: the
+    ramp as Blender bakes it for Cycles) at factor fac: the entry below, or linearly
+    between the two around when `interpolate` (every mode but Constant). (r, g, b, alpha)."""
+    n = int(data[at])
+    f = min(max(fac, 0.0), 1.0) * (n - 1)
+    i = min(max(int(f), 0), n - 1)
+    t = f - i
+    o = at + 1 + 4 * i
+    if not interpolate or t <= 0.0 or i == n - 1:
+        return (float(data[o]), float(data[o + 1]), float(data[o + 2]), float(data[o + 3]))
+    n = o + 4
+    return (data[o] * (1 - t) + data[n] * t, data[o + 1] * (1 - t) + data[n + 1] * t,
+            data[o + 2] * (1 - t) + data[n + 2] * t, data[o + 3] * (1 - t) + data[n + 3] * t)

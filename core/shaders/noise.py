@@ -1,0 +1,299 @@
+"""Blender's Noise, White Noise and Voronoi textures, compiled, with Cycles' own hash and
+Perlin noise so that the patterns are Cycles' patterns, point for point.
+
+The hash is Bob Jenkins' lookup3 over 32-bit unsigned words (integer lattice coordinates,
+or the bits of float32 coordinates); a float in [0, 1] is the hash / (2^32 - 1). The noise
+is 3D Perlin noise with the quintic fade and lookup3 gradients, scaled by 0.982 to about
+[-1, 1], and repeated every 100000 on each axis as Cycles does (float precision)."""
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
+
+from ..kernels import njit
+
+_MASK = 0xFFFFFFFF
+_INV_MAX = 1.0 / 4294967295.0
+_SCALE_3D = 0.9820
+# Noise Texture > Type (Blender >= 4.1); Blender before 4.1 had fBm only
+FBM, MULTIFRACTAL, HYBRID_MULTIFRACTAL, RIDGED_MULTIFRACTAL, HETERO_TERRAIN = range(5)
+
+
+@njit
+def _rot(x, k):
+    return ((x << k) | (x >> (32 - k))) & _MASK
+
+
+@njit
+def _final(a, b, c):
+    c = ((c ^ b) - _rot(b, 14)) & _MASK
+    a = ((a ^ c) - _rot(c, 11)) & _MASK
+    b = ((b ^ a) - _rot(a, 25)) & _MASK
+    c = ((c ^ b) - _rot(b, 16)) & _MASK
+    a = ((a ^ c) - _rot(c, 4)) & _MASK
+    b = ((b ^ a) - _rot(a, 14)) & _MASK
+    c = ((c ^ b) - _rot(b, 24)) & _MASK
+    return c
+
+
+@njit
+def _mix(a, b, c):
+    a = ((a - c) & _MASK) ^ _rot(c, 4)
+    c = (c + b) & _MASK
+    b = ((b - a) & _MASK) ^ _rot(a, 6)
+    a = (a + c) & _MASK
+    c = ((c - b) & _MASK) ^ _rot(b, 8)
+    b = (b + a) & _MASK
+    a = ((a - c) & _MASK) ^ _rot(c, 16)
+    c = (c + b) & _MASK
+    b = ((b - a) & _MASK) ^ _rot(a, 19)
+    a = (a + c) & _MASK
+    c = ((c - b) & _MASK) ^ _rot(b, 4)
+    b = (b + a) & _MASK
+    return a, b, c
+
+
+@njit
+def hash1(kx):
+    a = b = c = (0xdeadbeef + (1 << 2) + 13) & _MASK
+    a = (a + kx) & _MASK
+    return _final(a, b, c)
+
+
+@njit
+def hash2(kx, ky):
+    a = b = c = (0xdeadbeef + (2 << 2) + 13) & _MASK
+    b = (b + ky) & _MASK
+    a = (a + kx) & _MASK
+    return _final(a, b, c)
+
+
+@njit
+def hash3(kx, ky, kz):
+    a = b = c = (0xdeadbeef + (3 << 2) + 13) & _MASK
+    c = (c + kz) & _MASK
+    b = (b + ky) & _MASK
+    a = (a + kx) & _MASK
+    return _final(a, b, c)
+
+
+@njit
+def hash4(kx, ky, kz, kw):
+    a = b = c = (0xdeadbeef + (4 << 2) + 13) & _MASK
+    a = (a + kx) & _MASK
+    b = (b + ky) & _MASK
+    c = (c + kz) & _MASK
+    a, b, c = _mix(a, b, c)
+    a = (a + kw) & _MASK
+    return _final(a, b, c)
+
+
+@intrinsic
+def _as_uint32(typingctx, x):
+    """The bits of float32 x, as a uint32."""
+    def codegen(context, builder, sig, args):
+        return builder.bitcast(args[0], ir.IntType(32))
+    return types.uint32(types.float32), codegen
+
+
+@njit
+def bits(x):
+    """The bits of x rounded to float32, as an unsigned word (an int64 below 2^32)."""
+    return np.int64(_as_uint32(np.float32(x)))
+
+
+@njit
+def float3_to_float(p):
+    return hash3(bits(p[0]), bits(p[1]), bits(p[2])) * _INV_MAX
+
+
+@njit
+def float4_to_float(p, w):
+    return hash4(bits(p[0]), bits(p[1]), bits(p[2]), bits(w)) * _INV_MAX
+
+
+@njit
+def float3_to_float3(p):
+    return (float3_to_float(p), float4_to_float(p, 1.0), float4_to_float(p, 2.0))
+
+
+@njit
+def _offset(seed):
+    """The fixed offset Cycles adds to decorrelate a noise's other channels."""
+    s = bits(seed)
+    return (_offset_axis(s, 0.0), _offset_axis(s, 1.0), _offset_axis(s, 2.0))
+
+
+@njit
+def _offset_axis(s, k):
+    return np.float64(np.float32(100.0 + np.float32(hash2(s, bits(k)) * _INV_MAX) * 100.0))
+
+
+@njit
+def _floorfrac(x):
+    f = math.floor(x)
+    return np.int64(f), x - f
+
+
+@njit
+def _fade(t):
+    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+
+
+@njit
+def _grad(h, x, y, z):
+    h = h & 15
+    u = x if h < 8 else y
+    v = y if h < 4 else (x if h == 12 or h == 14 else z)
+    return (-u if h & 1 else u) + (-v if h & 2 else v)
+
+
+@njit
+def _corner(X, Y, Z, dx, dy, dz, fx, fy, fz):
+    return _grad(hash3((X + dx) & _MASK, (Y + dy) & _MASK, (Z + dz) & _MASK), fx - dx, fy - dy, fz - dz)
+
+
+@njit
+def _lerp(a, b, t):
+    return (1.0 - t) * a + t * b
+
+
+@njit
+def perlin(x, y, z):
+    X, fx = _floorfrac(x)
+    Y, fy = _floorfrac(y)
+    Z, fz = _floorfrac(z)
+    u, v, w = _fade(fx), _fade(fy), _fade(fz)
+    z0 = _lerp(_lerp(_corner(X, Y, Z, 0, 0, 0, fx, fy, fz), _corner(X, Y, Z, 1, 0, 0, fx, fy, fz), u),
+               _lerp(_corner(X, Y, Z, 0, 1, 0, fx, fy, fz), _corner(X, Y, Z, 1, 1, 0, fx, fy, fz), u), v)
+    z1 = _lerp(_lerp(_corner(X, Y, Z, 0, 0, 1, fx, fy, fz), _corner(X, Y, Z, 1, 0, 1, fx, fy, fz), u),
+               _lerp(_corner(X, Y, Z, 0, 1, 1, fx, fy, fz), _corner(X, Y, Z, 1, 1, 1, fx, fy, fz), u), v)
+    return _lerp(z0, z1, w)
+
+
+@njit
+def _repeat(x):
+    """A coordinate of the noise, repeated every 100000 (float32 cannot place the lattice
+    farther out; beyond 1e6 shifted by half a cell, as Cycles does)."""
+    x = np.float32(x)
+    return np.float64(np.float32(np.fmod(x, 100000.0))) + (0.5 if abs(x) >= 1000000.0 else 0.0)
+
+
+@njit
+def snoise(p):
+    """Signed 3D noise, about [-1, 1]."""
+    r = perlin(_repeat(p[0]), _repeat(p[1]), _repeat(p[2]))
+    return _SCALE_3D * r if np.isfinite(r) else 0.0
+
+
+@njit
+def fbm(p, detail, roughness, lacunarity, normalize):
+    """Fractal Brownian motion: octaves of snoise, amplitude times roughness and frequency
+    times lacunarity each; a fractional detail blends in the last octave."""
+    fscale, amp, maxamp, total = 1.0, 1.0, 0.0, 0.0
+    for _ in range(int(detail) + 1):
+        total += snoise((fscale * p[0], fscale * p[1], fscale * p[2])) * amp
+        maxamp += amp
+        amp *= roughness
+        fscale = np.float64(np.float32(fscale * lacunarity))    # Cycles' float32 octave scale
+    rmd = detail - math.floor(detail)
+    if rmd == 0.0:
+        return 0.5 * total / maxamp + 0.5 if normalize else total
+    t = snoise((fscale * p[0], fscale * p[1], fscale * p[2]))
+    total2 = total + t * amp
+    if normalize:
+        return _lerp(0.5 * total / maxamp + 0.5, 0.5 * total2 / (maxamp + amp) + 0.5, rmd)
+    return _lerp(total, total2, rmd)
+
+
+@njit
+def _shifted(p, o):
+    return (p[0] + o[0], p[1] + o[1], p[2] + o[2])
+
+
+@njit
+def noise_texture(sub, vec, scale, detail, roughness, lacunarity, distortion):
+    """Blender's Noise Texture (3D, fBm): SUB bit 0 the Color output (else Fac), bit 1
+    normalize."""
+    detail = min(max(detail, 0.0), 15.0)
+    roughness = max(roughness, 0.0)
+    normalize = (sub >> 1) & 1 == 1
+    p = (vec[0] * scale, vec[1] * scale, vec[2] * scale)
+    if distortion != 0.0:
+        p = (p[0] + snoise(_shifted(p, _offset(0.0))) * distortion,
+             p[1] + snoise(_shifted(p, _offset(1.0))) * distortion,
+             p[2] + snoise(_shifted(p, _offset(2.0))) * distortion)
+    value = fbm(p, detail, roughness, lacunarity, normalize)
+    if sub & 1 == 0:
+        return (value, 0.0, 0.0)
+    return (value, fbm(_shifted(p, _offset(3.0)), detail, roughness, lacunarity, normalize),
+            fbm(_shifted(p, _offset(4.0)), detail, roughness, lacunarity, normalize))
+
+
+@njit
+def white_noise(sub, p):
+    """Blender's White Noise Texture (3D): SUB 0 Value, 1 Color."""
+    if sub == 0:
+        return (float3_to_float(p), 0.0, 0.0)
+    return float3_to_float3(p)
+
+
+@njit
+def _wrap32(x):
+    """x as a signed 32-bit integer (two's complement wrap)."""
+    x &= _MASK
+    return x - (1 << 32) if x >= (1 << 31) else x
+
+
+@njit
+def pcg3d(x, y, z):
+    """Blender 5's integer hash of a lattice cell (signed 32-bit, wrapping)."""
+    x, y, z = _wrap32(x * 1664525 + 1013904223), _wrap32(y * 1664525 + 1013904223), _wrap32(z * 1664525 + 1013904223)
+    for rnd in range(2):
+        x = _wrap32(x + y * z)
+        y = _wrap32(y + z * x)
+        z = _wrap32(z + x * y)
+        if rnd == 0:
+            x, y, z = x ^ (x >> 16), y ^ (y >> 16), z ^ (z >> 16)
+    return x & 0x7FFFFFFF, y & 0x7FFFFFFF, z & 0x7FFFFFFF
+
+
+@njit
+def _cell_hash(cx, cy, cz, legacy):
+    """The random point of a Voronoi cell: PCG on its integer corner (Blender >= 5.0), or
+    lookup3 on its float coordinates (`legacy`, before)."""
+    if legacy:
+        return float3_to_float3((np.float64(cx), np.float64(cy), np.float64(cz)))
+    h = pcg3d(cx, cy, cz)
+    s = np.float32(1.0 / 2147483647.0)
+    return (np.float64(np.float32(h[0]) * s), np.float64(np.float32(h[1]) * s), np.float64(np.float32(h[2]) * s))
+
+
+@njit
+def voronoi(sub, vec, scale, randomness):
+    """Blender's Voronoi Texture (3D, F1, Euclidean, one octave): SUB bits 0-1: 0 Distance,
+    1 Color, 2 Position; bit 2: the cell hash before Blender 5.0."""
+    legacy = (sub >> 2) & 1 == 1
+    sub &= 3
+    randomness = min(max(randomness, 0.0), 1.0)
+    p = (np.float32(vec[0] * scale), np.float32(vec[1] * scale), np.float32(vec[2] * scale))
+    cell = (math.floor(p[0]), math.floor(p[1]), math.floor(p[2]))
+    ic = (np.int64(cell[0]), np.int64(cell[1]), np.int64(cell[2]))
+    local = (p[0] - cell[0], p[1] - cell[1], p[2] - cell[2])
+    best, target, at = np.inf, (0, 0, 0), (0.0, 0.0, 0.0)
+    for k in range(-1, 2):
+        for j in range(-1, 2):
+            for i in range(-1, 2):
+                h = _cell_hash(ic[0] + i, ic[1] + j, ic[2] + k, legacy)
+                q = (i + h[0] * randomness, j + h[1] * randomness, k + h[2] * randomness)
+                d = (q[0] - local[0]) ** 2 + (q[1] - local[1]) ** 2 + (q[2] - local[2]) ** 2
+                if d < best:
+                    best, target, at = d, (i, j, k), q
+    if sub == 0:
+        return (math.sqrt(best), 0.0, 0.0)
+    if sub == 1:
+        return _cell_hash(ic[0] + target[0], ic[1] + target[1], ic[2] + target[2], legacy)
+    pos = (at[0] + cell[0], at[1] + cell[1], at[2] + cell[2])
+    return (pos[0] / scale, pos[1] / scale, pos[2] / scale) if scale != 0.0 else (0.0, 0.0, 0.0)

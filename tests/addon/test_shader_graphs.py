@@ -1,0 +1,262 @@
+"""Node graphs on Base Color render as in Cycles: procedural textures (Noise, Voronoi,
+Checker, Gradient, White Noise), image textures with their interpolation and extension
+modes and alpha, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
+colour attributes, through the shader programs the add-on compiles them to.
+
+The scene isolates the colour: square planes of Diffuse BSDF facing up under a uniform
+white world of strength 1, seen straight down by an orthographic camera. Nothing else is
+in view, so a pixel's value is the pixel's mean albedo (the plane sees the sky's upper
+hemisphere: L = albedo E / pi = albedo), in Cycles and in Duality alike; paths of one
+bounce (Duality PT, Cycles with 1 bounce of each kind).
+
+Both engines average the albedo over each pixel with a box filter, from their own random
+positions: the pixel noise is the pattern's variation within a pixel, plus the sky's
+sampling. Each engine renders two seeds; the variance of a pixel's mean is estimated from
+the difference of the two, pooled over 8 x 8 blocks. Pass: every block mean agrees within
+4.5 combined standard errors (about 1e-4 false alarms per block at 64 blocks) and the
+image means within 1 %. A pattern of the wrong hash, offset, order or formula differs by
+far more (a wrong noise octave moves block means by 10-50 standard errors)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import bpy_scenes as S  # noqa: E402
+
+SIZE = 64
+SPP = 32
+SEEDS = (3, 4)
+BLOCK = 8
+Z_MAX = 4.5
+
+
+def _scene():
+    sc = S.empty_scene(SIZE, SIZE, SPP, "PT")
+    S._world_background((1.0, 1.0, 1.0), 1.0)
+    cam = S.camera((0, 0, 5), (0, 0, 0))
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 2.0
+    return sc
+
+
+def _plane(name, material, x0=-1.0, x1=1.0, y0=-1.0, y1=1.0, z=0.0):
+    """A plane facing up with UVs over [0, 1]^2 (Blender's quad, one face)."""
+    obj = S.quad(name, [(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)], material)
+    me = obj.data
+    uv = me.uv_layers.new(name="UVMap")
+    for loop, (u, v) in zip(me.loops, [(0, 0), (1, 0), (1, 1), (0, 1)]):
+        uv.data[loop.index].uv = (u, v)
+    return obj
+
+
+def _material(name, build):
+    """Diffuse BSDF whose Color is build(node_tree, diffuse_node)'s output socket."""
+    def tree(nt):
+        bsdf = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        nt.links.new(build(nt), bsdf.inputs["Color"])
+        return bsdf.outputs[0]
+    return S.node_material(name, tree)
+
+
+def _noise_ramp(nt):
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 4.0
+    noise.inputs["Detail"].default_value = 3.5
+    noise.inputs["Distortion"].default_value = 0.4
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    r = ramp.color_ramp
+    r.interpolation = "EASE"
+    r.elements[0].position, r.elements[0].color = 0.35, (0.05, 0.1, 0.6, 1)
+    r.elements[1].position, r.elements[1].color = 0.65, (0.9, 0.7, 0.1, 1)
+    mid = r.elements.new(0.5)
+    mid.color = (0.8, 0.1, 0.1, 1)
+    nt.links.new(noise.outputs["Fac"], ramp.inputs["Fac"])
+    return ramp.outputs["Color"]
+
+
+def _noise_color(nt):
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 2.5
+    noise.inputs["Roughness"].default_value = 0.7
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    nt.links.new(coords.outputs["Object"], noise.inputs["Vector"])
+    hsv = nt.nodes.new("ShaderNodeHueSaturation")
+    hsv.inputs["Saturation"].default_value = 1.8
+    hsv.inputs["Hue"].default_value = 0.3
+    nt.links.new(noise.outputs["Color"], hsv.inputs["Color"])
+    return hsv.outputs["Color"]
+
+
+def _checker_gradient(nt):
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(30))
+    mapping.inputs["Scale"].default_value = (1.5, 2.0, 1.0)
+    mapping.inputs["Location"].default_value = (0.1, 0.2, 0.0)
+    nt.links.new(coords.outputs["UV"], mapping.inputs["Vector"])
+    checker = nt.nodes.new("ShaderNodeTexChecker")
+    checker.inputs["Scale"].default_value = 3.0
+    checker.inputs["Color1"].default_value = (0.9, 0.8, 0.2, 1)
+    checker.inputs["Color2"].default_value = (0.1, 0.3, 0.7, 1)
+    nt.links.new(mapping.outputs["Vector"], checker.inputs["Vector"])
+    grad = nt.nodes.new("ShaderNodeTexGradient")
+    grad.gradient_type = "RADIAL"
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.blend_type = "OVERLAY"
+    mix.inputs["Factor"].default_value = 0.8
+    nt.links.new(checker.outputs["Color"], mix.inputs["A"])
+    nt.links.new(grad.outputs["Color"], mix.inputs["B"])
+    return mix.outputs["Result"]
+
+
+def _voronoi_math(nt):
+    vor = nt.nodes.new("ShaderNodeTexVoronoi")
+    vor.inputs["Scale"].default_value = 3.0
+    dist = nt.nodes.new("ShaderNodeMath")
+    dist.operation = "POWER"
+    dist.inputs[1].default_value = 0.7
+    nt.links.new(vor.outputs["Distance"], dist.inputs[0])
+    rng = nt.nodes.new("ShaderNodeMapRange")
+    rng.interpolation_type = "SMOOTHSTEP"
+    rng.inputs["From Min"].default_value = 0.1
+    rng.inputs["From Max"].default_value = 0.8
+    nt.links.new(dist.outputs[0], rng.inputs["Value"])
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.blend_type = "MULTIPLY"
+    nt.links.new(rng.outputs["Result"], mix.inputs["Factor"])
+    nt.links.new(vor.outputs["Color"], mix.inputs["A"])
+    mix.inputs["B"].default_value = (0.4, 0.9, 0.6, 1)
+    return mix.outputs["Result"]
+
+
+def _white_noise_attribute(nt):
+    white = nt.nodes.new("ShaderNodeTexWhiteNoise")
+    snap = nt.nodes.new("ShaderNodeVectorMath")
+    snap.operation = "SNAP"
+    snap.inputs[1].default_value = (0.25, 0.25, 0.25)
+    geo = nt.nodes.new("ShaderNodeNewGeometry")
+    nt.links.new(geo.outputs["Position"], snap.inputs[0])
+    nt.links.new(snap.outputs["Vector"], white.inputs["Vector"])
+    attr = nt.nodes.new("ShaderNodeVertexColor")
+    attr.layer_name = "Col"
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.blend_type = "SCREEN"
+    mix.inputs["Factor"].default_value = 0.6
+    nt.links.new(white.outputs["Color"], mix.inputs["A"])
+    nt.links.new(attr.outputs["Color"], mix.inputs["B"])
+    return mix.outputs["Result"]
+
+
+def _object_random(nt):
+    info = nt.nodes.new("ShaderNodeObjectInfo")
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.interpolation = "CONSTANT"
+    ramp.color_ramp.elements[0].color = (0.8, 0.2, 0.1, 1)
+    ramp.color_ramp.elements[1].color = (0.1, 0.5, 0.9, 1)
+    ramp.color_ramp.elements[1].position = 0.3
+    e = ramp.color_ramp.elements.new(0.6)
+    e.color = (0.2, 0.9, 0.3, 1)
+    nt.links.new(info.outputs["Random"], ramp.inputs["Fac"])
+    return ramp.outputs["Color"]
+
+
+def _image(nt):
+    """A byte sRGB image with alpha (straight), Closest and Cubic filtering, Extend and
+    Mirror: the Color output premultiplied (Alpha not used) in one, unassociated (Alpha
+    drives a Mix) in the other."""
+    rng = np.random.default_rng(5)
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = rng.random((8, 8, 3))
+    px[..., 3] = np.where(rng.random((8, 8)) < 0.5, 1.0, 0.4)
+    img = S.image_from_pixels("tile", px, float_buffer=False)
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    scale = nt.nodes.new("ShaderNodeVectorMath")
+    scale.operation = "MULTIPLY_ADD"
+    scale.inputs[1].default_value = (1.6, 1.6, 1.0)
+    scale.inputs[2].default_value = (-0.3, -0.3, 0.0)
+    nt.links.new(coords.outputs["UV"], scale.inputs[0])
+    near = nt.nodes.new("ShaderNodeTexImage")
+    near.image, near.interpolation, near.extension = img, "Closest", "EXTEND"
+    cubic = nt.nodes.new("ShaderNodeTexImage")
+    cubic.image, cubic.interpolation, cubic.extension = img, "Cubic", "MIRROR"
+    for t in (near, cubic):
+        nt.links.new(scale.outputs["Vector"], t.inputs["Vector"])
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    nt.links.new(cubic.outputs["Alpha"], mix.inputs["Factor"])
+    nt.links.new(near.outputs["Color"], mix.inputs["A"])
+    nt.links.new(cubic.outputs["Color"], mix.inputs["B"])
+    return mix.outputs["Result"]
+
+
+GRAPHS = {"noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
+          "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
+          "object_random_ramp": _object_random, "image_modes_alpha": _image}
+
+
+def _build(name):
+    sc = _scene()
+    mat = _material(name, GRAPHS[name])
+    if name == "object_random_ramp":        # four objects: four Random values
+        for i, (x, y) in enumerate([(-1, -1), (0, -1), (-1, 0), (0, 0)]):
+            _plane(f"tile_{i}", mat, x, x + 1, y, y + 1)
+        return sc
+    obj = _plane("plane", mat)
+    obj.rotation_euler = (0, 0, 0.2) if name == "noise_color_hsv" else (0, 0, 0)   # object space differs from world
+    if name == "white_noise_colour_attribute":
+        col = obj.data.color_attributes.new("Col", "FLOAT_COLOR", "POINT")
+        for i, c in enumerate([(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0)]):
+            col.data[i].color = (*c, 1.0)
+    return sc
+
+
+def _render(sc, engine, seed):
+    if engine == "CYCLES":
+        sc.render.engine = "CYCLES"
+        c = sc.cycles
+        c.device, c.samples, c.seed, c.use_animated_seed = "CPU", SPP, seed, False
+        c.use_adaptive_sampling = c.use_denoising = False
+        for k in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces"):
+            setattr(c, k, 1)
+        c.pixel_filter_type = "BOX"
+        sc.render.threads_mode, sc.render.threads = "FIXED", 2
+    else:
+        sc.render.engine = "DUALITY"
+        d = sc.duality
+        d.integrator, d.samples, d.max_length, d.seed = "PT", SPP, 2, seed
+        d.technique_passes = False
+    return S.rgb(S.render_to_exr(sc, f"{engine}_{seed}"), "ViewLayer", "Combined").astype(np.float64)
+
+
+def _blocks(x):
+    b = SIZE // BLOCK
+    return x.reshape(b, BLOCK, b, BLOCK, 3).mean((1, 3))
+
+
+def _mean_and_variance(a, b):
+    """Block means of the mean of two renders and their variances, from the renders' difference."""
+    pix_var = (a - b) ** 2 / 4.0            # variance of the two-render mean, per pixel
+    return _blocks((a + b) / 2), _blocks(pix_var) / BLOCK ** 2
+
+
+@pytest.mark.parametrize("graph", sorted(GRAPHS))
+def test_node_graph_colours_match_cycles(duality, graph):
+    sc = _build(graph)
+    d = [_render(sc, "DUALITY", s) for s in SEEDS]
+    c = [_render(sc, "CYCLES", s) for s in SEEDS]
+    md, vd = _mean_and_variance(*d)
+    mc, vc = _mean_and_variance(*c)
+    # a floor on the variance: blocks of a flat colour have none in either engine
+    z = (md - mc) / np.sqrt(vd + vc + (2e-4 * (md + mc)) ** 2 + 1e-12)
+    worst = np.unravel_index(np.argmax(np.abs(z)), z.shape)
+    assert np.abs(z).max() < Z_MAX, (f"{graph}: block {worst[:2]} channel {worst[2]}: Duality {md[worst]:.4f}, "
+                                     f"Cycles {mc[worst]:.4f} (z = {z[worst]:.1f})")
+    dm, cm = np.mean(d), np.mean(c)
+    assert abs(dm - cm) < 0.01 * cm, (graph, dm, cm)
