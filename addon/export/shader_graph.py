@@ -234,6 +234,26 @@ class GraphCompiler:
         return self.prog.emit(self.P.COLOR_RAMP, fac, sub=sub, k=self.prog.put(table)), \
             (SCALAR if out.name == "Alpha" else TRIPLE)
 
+    def node_curve_rgb(self, node, out, stack):
+        """Blender bakes the curves for Cycles into a table over the x range of their
+        points: each channel's curve applied after the combined one."""
+        m = node.mapping
+        m.initialize()
+        curves = list(m.curves)
+        xs = [p.location[0] for c in curves for p in c.points]
+        lo, hi = min(xs), max(xs)
+        if not hi > lo:
+            lo, hi = 0.0, 1.0
+        n = 256
+        table = [float(n), lo, hi]
+        for i in range(n):
+            t = lo + i / (n - 1) * (hi - lo)
+            base = m.evaluate(curves[3], t)
+            table += [m.evaluate(curves[c], base) for c in range(3)]
+        fac, col = self.ins(node, stack, ("Fac", SCALAR), ("Color", TRIPLE))
+        return self.prog.emit(self.P.RGB_CURVES, fac, col, sub=int(m.extend == "EXTRAPOLATED"),
+                              k=self.prog.put(table)), TRIPLE
+
     def node_map_range(self, node, out, stack):
         if getattr(node, "data_type", "FLOAT") != "FLOAT":
             raise Unsupported("Map Range of vectors")
@@ -291,6 +311,15 @@ class GraphCompiler:
     def node_combrgb(self, node, out, stack):
         return self._combine(node, stack, "RGB")
 
+    def node_sephsv(self, node, out, stack):
+        return self._separate(node, out, stack, ("H", "S", "V"), "HSV")
+
+    def node_combhsv(self, node, out, stack):
+        return self._combine(node, stack, "HSV")
+
+    def node_blackbody(self, node, out, stack):
+        return self.prog.emit(self.P.BLACKBODY, self.input(node.inputs[0], SCALAR, stack)), TRIPLE
+
     def node_combine_color(self, node, out, stack):
         return self._combine(node, stack, node.mode)
 
@@ -319,7 +348,8 @@ class GraphCompiler:
 
     def node_tex_image(self, node, out, stack):
         P = self.P
-        if getattr(node, "projection", "FLAT") != "FLAT":
+        projection = getattr(node, "projection", "FLAT")
+        if projection not in ("FLAT", "BOX"):
             raise Unsupported(f"{str(node.projection).lower()} projection")
         ref = self.reader.image_ref(node, stack)
         if not hasattr(ref, "texture"):          # no pixels: magenta, as Cycles
@@ -332,7 +362,31 @@ class GraphCompiler:
         # Cycles keeps an image's colour premultiplied unless the node's Alpha output is used
         unassociate = node.outputs["Alpha"].is_linked and ref.texture.alpha != "NONE"
         sub = interp | (ext << 2) | (int(alpha) << 4) | (int(unassociate) << 5)
-        return self.prog.emit(P.IMAGE, vec, sub=sub, k=self.prog.image(ref.texture)), SCALAR if alpha else TRIPLE
+        kind = SCALAR if alpha else TRIPLE
+        if projection == "BOX":
+            normal, blend = self.prog.emit(P.OBJECT_NORMAL), self.prog.const(float(node.projection_blend))
+            return self.prog.emit(P.IMAGE_BOX, vec, normal, blend, sub=sub, k=self.prog.image(ref.texture)), kind
+        return self.prog.emit(P.IMAGE, vec, sub=sub, k=self.prog.image(ref.texture)), kind
+
+    def node_tex_wave(self, node, out, stack):
+        P = self.P
+        rings = node.wave_type == "RINGS"
+        direction = (("X", "Y", "Z", "SPHERICAL").index(node.rings_direction) if rings else
+                     ("X", "Y", "Z", "DIAGONAL").index(node.bands_direction))
+        profile = ("SIN", "SAW", "TRI").index(node.wave_profile)
+        vec = self.coordinates(node, stack, "GENERATED")
+        s = self.ins(node, stack, ("Scale", SCALAR), ("Distortion", SCALAR), ("Detail", SCALAR),
+                     ("Detail Scale", SCALAR), ("Detail Roughness", SCALAR), ("Phase Offset", SCALAR))
+        b, c = self.prog.emit(P.COMBINE, *s[:3]), self.prog.emit(P.COMBINE, *s[3:])
+        reg = self.prog.emit(P.WAVE, vec, b, c, sub=int(rings) | direction << 1 | profile << 3)
+        return reg, SCALAR if out.name == "Fac" else TRIPLE
+
+    def node_tex_magic(self, node, out, stack):
+        vec = self.coordinates(node, stack, "GENERATED")
+        scale, distortion = self.ins(node, stack, ("Scale", SCALAR), ("Distortion", SCALAR))
+        fac = out.name == "Fac"
+        return self.prog.emit(self.P.MAGIC, vec, scale, distortion, sub=int(fac), k=int(node.turbulence_depth)), \
+            SCALAR if fac else TRIPLE
 
     def node_tex_checker(self, node, out, stack):
         vec = self.coordinates(node, stack, "GENERATED")

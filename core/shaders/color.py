@@ -3,6 +3,8 @@ Hue/Saturation/Value, Bright/Contrast, Gamma, Invert, RGB to BW, the colour ramp
 lookup and the RGB <-> HSV / HSL conversions. Colours are RGB tuples of float64."""
 import math
 
+import numpy as np
+
 from ..kernels import njit
 
 BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE", "ADD", "OVERLAY", "SOFT_LIGHT",
@@ -160,6 +162,44 @@ def blend(mode, t, a, b):
     return (_channel(mode, t, a[0], b[0]), _channel(mode, t, a[1], b[1]), _channel(mode, t, a[2], b[2]))
 
 
+# Cycles' fit of the Planck locus in Rec. 709 (800 K .. 12000 K), in seven temperature bands:
+# R, G = a / T + b T + c, B = ((a T + b) T + c) T + d
+_BB_EDGES = (965.0, 1167.0, 1449.0, 1902.0, 3315.0, 6365.0)
+_BB_R = ((1.61919106e+03, -2.05010916e-03, 5.02995757e+00), (2.48845471e+03, -1.11330907e-03, 3.22621544e+00),
+         (3.34143193e+03, -4.86551192e-04, 1.76486769e+00), (4.09461742e+03, -1.27446582e-04, 7.25731635e-01),
+         (4.67028036e+03, 2.91258199e-05, 1.26703442e-01), (4.59509185e+03, 2.87495649e-05, 1.50345020e-01),
+         (3.78717450e+03, 9.35907826e-06, 3.99075871e-01))
+_BB_G = ((-4.88999748e+02, 6.04330754e-04, -7.55807526e-02), (-7.55994277e+02, 3.16730098e-04, 4.78306139e-01),
+         (-1.02363977e+03, 1.20223470e-04, 9.36662319e-01), (-1.26571316e+03, 4.87340896e-06, 1.27054498e+00),
+         (-1.42529332e+03, -4.01150431e-05, 1.43972784e+00), (-1.17554822e+03, -2.16378048e-05, 1.30408023e+00),
+         (-5.00799571e+02, -4.59832026e-06, 1.09098763e+00))
+_BB_B = ((5.96945309e-11, -4.85742887e-08, -9.70622247e-05, -4.07936148e-03),
+         (2.40430366e-11, 5.55021075e-08, -1.98503712e-04, 2.89312858e-02),
+         (-1.40949732e-11, 1.89878968e-07, -3.56632824e-04, 9.10767778e-02),
+         (-3.61460868e-11, 2.84822009e-07, -4.93211319e-04, 1.56723440e-01),
+         (-1.97075738e-11, 1.75359352e-07, -2.50542825e-04, -2.22783266e-02),
+         (-1.61997957e-13, -1.64216008e-08, 3.86216271e-04, -7.38077418e-01),
+         (6.72650283e-13, -2.73078809e-08, 4.24098264e-04, -7.52335691e-01))
+
+
+@njit
+def blackbody(t):
+    """Blender's Blackbody node: the linear Rec. 709 colour of temperature t (kelvin),
+    negative components clamped."""
+    if t >= 12000.0:
+        c = (0.8262954810464208, 0.9945080501520986, 1.566307710274283)
+    elif t < 800.0:
+        c = (5.413294490189271, -0.20319390035873933, -0.0822535242887164)
+    else:
+        i = 0
+        for e in _BB_EDGES:
+            if t >= e:
+                i += 1
+        r, g, b = _BB_R[i], _BB_G[i], _BB_B[i]
+        c = (r[0] / t + r[1] * t + r[2], g[0] / t + g[1] * t + g[2], ((b[0] * t + b[1]) * t + b[2]) * t + b[3])
+    return (max(c[0], 0.0), max(c[1], 0.0), max(c[2], 0.0))
+
+
 @njit
 def hue_saturation_value(h, s, v, fac, c):
     hsv = rgb_to_hsv(c)
@@ -186,6 +226,35 @@ def gamma(c, g):
 @njit
 def invert(fac, c):
     return _lerp(c, (1.0 - c[0], 1.0 - c[1], 1.0 - c[2]), fac)
+
+
+@njit
+def _curve_entry(data, o, i, c, n, extrapolate, x):
+    """Channel c of the curves' table (n RGB entries from data[o]) at relative position x."""
+    if extrapolate and (x < 0.0 or x > 1.0):
+        if x < 0.0:
+            t0 = data[o + c]
+            return t0 + (t0 - data[o + 3 + c]) * (-x) * (n - 1)
+        t0 = data[o + 3 * (n - 1) + c]
+        return t0 + (t0 - data[o + 3 * (n - 2) + c]) * (x - 1.0) * (n - 1)
+    f = min(max(x, 0.0), 1.0) * (n - 1)
+    j = min(max(int(f), 0), n - 1)
+    t = f - j
+    a = data[o + 3 * j + c]
+    return (1.0 - t) * a + t * data[o + 3 * (j + 1) + c] if t > 0.0 else np.float64(a)
+
+
+@njit
+def rgb_curves(data, at, fac, c, extrapolate):
+    """Blender's RGB Curves as Blender bakes them for Cycles: the table at data[at:] (its
+    entry count n, the x range, n RGB entries: each channel's curve after the combined
+    one), looked up per channel, mixed with the input by fac."""
+    n, lo, hi = int(data[at]), data[at + 1], data[at + 2]
+    o = at + 3
+    out = (_curve_entry(data, o, 0, 0, n, extrapolate, (c[0] - lo) / (hi - lo)),
+           _curve_entry(data, o, 0, 1, n, extrapolate, (c[1] - lo) / (hi - lo)),
+           _curve_entry(data, o, 0, 2, n, extrapolate, (c[2] - lo) / (hi - lo)))
+    return _lerp(c, out, fac)
 
 
 @njit

@@ -58,6 +58,12 @@ GRADIENT = 32       # SUB: type (textures.GRADIENT_TYPES); A vector -> factor
 NOISE = 33          # A vector, B scale, C detail, D roughness, E lacunarity, F distortion; SUB: output | normalize << 1
 WHITE_NOISE = 34    # A vector; SUB: 0 value, 1 colour
 VORONOI = 35        # A vector, B scale, C randomness; SUB: 0 distance, 1 colour, 2 position | hash before 5.0 << 2
+IMAGE_BOX = 37      # image K projected from a box: A coordinates, B object-space normal, C blend; SUB as IMAGE's
+WAVE = 38           # A vector, B (scale, distortion, detail), C (detail scale, detail roughness, phase);
+                    # SUB: textures.wave's kind -> factor
+MAGIC = 39          # A vector, B scale, C distortion, K turbulence depth; SUB: 0 colour, 1 factor
+RGB_CURVES = 28     # A factor, B colour; SUB 1: extrapolate; data at K: count n, min x, max x, n RGB entries
+BLACKBODY = 29      # A temperature (kelvin) -> linear RGB
 
 
 # operations that read the shading point (a program that reaches none of them is constant)
@@ -155,7 +161,7 @@ class Program:
                 raise SceneError(f"{where}: shader program '{self.name}' images must be Textures")
             t.validate(where)
         for ins in self.code:
-            if ins[OP] == IMAGE and not 0 <= ins[K] < len(self.images):
+            if ins[OP] in (IMAGE, IMAGE_BOX) and not 0 <= ins[K] < len(self.images):
                 raise SceneError(f"{where}: shader program '{self.name}' reads image {ins[K]} of {len(self.images)}")
-            if ins[OP] in (CONST, COLOR_RAMP) and not 0 <= ins[K] < len(self.data):
+            if ins[OP] in (CONST, COLOR_RAMP, RGB_CURVES) and not 0 <= ins[K] < len(self.data):
                 raise SceneError(f"{where}: shader program '{self.name}' reads data at {ins[K]} of {len(self.data)}")

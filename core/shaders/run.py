@@ -16,10 +16,11 @@ import numpy as np
 from ..bsdfs.vec import borrowed
 from ..kernels import njit
 from . import color, mathops, noise, textures
-from .program import (A, B, BRIGHT_CONTRAST, C, CHECKER, CLAMP, COLOR_RAMP, COMBINE, CONST, D, E, F, GAMMA,
-                      GENERATED, GRADIENT, HSV, IMAGE, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR, MIX_FLOAT,
-                      MIX_VECTOR, NOISE, NORMAL, OBJECT, OBJECT_NORMAL, OP, OUT, POSITION, RGB_TO_BW,
-                      SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH, VERTEX_COLOR, WHITE_NOISE)
+from .program import (A, B, BLACKBODY, BRIGHT_CONTRAST, C, CHECKER, CLAMP, COLOR_RAMP, COMBINE, CONST, D, E, F, GAMMA,
+                      GENERATED, GRADIENT, HSV, IMAGE, IMAGE_BOX, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR, MIX_FLOAT,
+                      MIX_VECTOR, NOISE, NORMAL, OBJECT, OBJECT_NORMAL, OP, OUT, POSITION, RGB_CURVES, RGB_TO_BW,
+                      SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH, VERTEX_COLOR, VORONOI, WAVE,
+                      WHITE_NOISE)
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -195,6 +196,10 @@ def _converters(g, op, sub, k, a, b, c, d, e, f, data):
     if op == COLOR_RAMP:
         rgba = color.ramp(data, k, a[0], sub & 2 == 0)
         return (rgba[3], 0.0, 0.0) if sub & 1 else (rgba[0], rgba[1], rgba[2])
+    if op == BLACKBODY:
+        return color.blackbody(a[0])
+    if op == RGB_CURVES:
+        return color.rgb_curves(data, k, a[0], b, sub == 1)
     if op == MAP_RANGE:
         return (_map_range(sub, a[0], b[0], c[0], d[0], e[0], f[0], k), 0.0, 0.0)
     if op == CLAMP:
@@ -238,7 +243,16 @@ def _textures(g, op, sub, k, a, b, c, d, e, f):
         return noise.noise_texture(sub, a, b[0], c[0], d[0], e[0], f[0])
     if op == WHITE_NOISE:
         return noise.white_noise(sub, a)
-    return noise.voronoi(sub, a, b[0], c[0])       # VORONOI
+    if op == VORONOI:
+        return noise.voronoi(sub, a, b[0], c[0])
+    if op == IMAGE_BOX:
+        rgba = textures.image_box(g, k, a, b, c[0], sub & 3, (sub >> 2) & 3, (sub >> 5) & 1 == 1)
+        return (rgba[3], 0.0, 0.0) if (sub >> 4) & 1 else (rgba[0], rgba[1], rgba[2])
+    if op == WAVE:
+        x = textures.wave(sub, (a[0] * b[0], a[1] * b[0], a[2] * b[0]), b[1], b[2], c[0], c[1], c[2])
+        return (x, x, x)
+    m = textures.magic(a, b[0], k, c[0])        # MAGIC
+    return ((m[0] + m[1] + m[2]) / 3.0, 0.0, 0.0) if sub else m
 
 
 @njit
@@ -260,7 +274,8 @@ def shade(g, mat, t, u, v, p, ns, ng):
             if op < IMAGE:
                 x = _converters(g, op, sub, k, a, b, c, d, e, f, data)
             else:
-                x = _textures(g, op, sub, g.prog_images[image_base + k] if op == IMAGE else k, a, b, c, d, e, f)
+                img = op == IMAGE or op == IMAGE_BOX
+                x = _textures(g, op, sub, g.prog_images[image_base + k] if img else k, a, b, c, d, e, f)
         o = ins[OUT]
         r[o, 0], r[o, 1], r[o, 2] = x[0], x[1], x[2]
     last = n - 1

@@ -1,4 +1,5 @@
-"""Blender's Image, Checker and Gradient textures, compiled, as Cycles evaluates them.
+"""Blender's Image (flat and box projected), Checker, Gradient, Wave and Magic textures,
+compiled, as Cycles evaluates them.
 
 Images are the Geometry record's texels (core.surfaces): RGBA float32, rows from v = 0,
 texture k at tex_start[k] with its width and height; `tex_decode[k]` marks sRGB byte images,
@@ -8,6 +9,7 @@ import math
 import numpy as np
 
 from ..kernels import njit
+from . import noise
 from .program import CLIP, CLOSEST, CUBIC, EXTEND, MIRROR
 
 GRADIENT_TYPES = ("LINEAR", "QUADRATIC", "EASING", "DIAGONAL", "SPHERICAL", "QUADRATIC_SPHERE", "RADIAL")
@@ -118,3 +120,114 @@ def gradient(kind, p):
     else:
         f = math.atan2(y, x) / (2.0 * math.pi) + 0.5
     return min(max(f, 0.0), 1.0)
+
+
+@njit
+def _box_weights(n, blend):
+    """The weights of the X, Y and Z faces of a box projection for the object-space
+    normal n (Cycles' triangle of the normal's absolute components)."""
+    ax, ay, az = abs(n[0]), abs(n[1]), abs(n[2])
+    s = ax + ay + az
+    if not s > 0.0:
+        return 1.0, 0.0, 0.0
+    nx, ny, nz = ax / s, ay / s, az / s
+    limit = 0.5 * (1.0 + blend)
+    if nx > limit * (nx + ny) and nx > limit * (nx + nz):
+        return 1.0, 0.0, 0.0
+    if ny > limit * (nx + ny) and ny > limit * (ny + nz):
+        return 0.0, 1.0, 0.0
+    if nz > limit * (nx + nz) and nz > limit * (ny + nz):
+        return 0.0, 0.0, 1.0
+    if not blend > 0.0:
+        return 1.0, 0.0, 0.0
+    if nz < (1.0 - limit) * (ny + nx):
+        wx = min(max((nx / (nx + ny) - 0.5 * (1.0 - blend)) / blend, 0.0), 1.0)
+        return wx, 1.0 - wx, 0.0
+    if nx < (1.0 - limit) * (ny + nz):
+        wy = min(max((ny / (ny + nz) - 0.5 * (1.0 - blend)) / blend, 0.0), 1.0)
+        return 0.0, wy, 1.0 - wy
+    if ny < (1.0 - limit) * (nx + nz):
+        wx = min(max((nx / (nx + nz) - 0.5 * (1.0 - blend)) / blend, 0.0), 1.0)
+        return wx, 0.0, 1.0 - wx
+    d = 2.0 * limit - 1.0
+    return ((2.0 - limit) * nx + (limit - 1.0)) / d, ((2.0 - limit) * ny + (limit - 1.0)) / d, \
+        ((2.0 - limit) * nz + (limit - 1.0)) / d
+
+
+@njit
+def image_box(g, k, co, n, blend, interpolation, extension, unassociate):
+    """Image k projected from the six sides of the object's box (Blender's Box
+    projection): co the coordinates, n the object-space normal; (r, g, b, alpha)."""
+    wx, wy, wz = _box_weights(n, blend)
+    out = (0.0, 0.0, 0.0, 0.0)
+    for face in range(3):
+        w = wx if face == 0 else (wy if face == 1 else wz)
+        if not w > 0.0:
+            continue
+        if face == 0:
+            u, v = (1.0 - co[1] if n[0] < 0.0 else co[1]), co[2]
+        elif face == 1:
+            u, v = (1.0 - co[0] if n[1] > 0.0 else co[0]), co[2]
+        else:
+            u, v = (1.0 - co[1] if n[2] > 0.0 else co[1]), co[0]
+        c = image(g, k, u, v, interpolation, extension, unassociate)
+        out = (out[0] + w * c[0], out[1] + w * c[1], out[2] + w * c[2], out[3] + w * c[3])
+    return out
+
+
+@njit
+def wave(kind, p, distortion, detail, dscale, droughness, phase):
+    """Blender's Wave Texture factor: `kind` bit 0 rings (else bands), bits 1-2 the
+    direction (X, Y, Z, diagonal / spherical), bits 3-4 the profile (sine, saw, triangle);
+    p already scaled."""
+    x, y, z = (p[0] + 0.000001) * 0.999999, (p[1] + 0.000001) * 0.999999, (p[2] + 0.000001) * 0.999999
+    direction, profile = (kind >> 1) & 3, (kind >> 3) & 3
+    if kind & 1 == 0:
+        n = (x * 20.0 if direction == 0 else y * 20.0 if direction == 1 else z * 20.0 if direction == 2
+             else (x + y + z) * 10.0)
+    else:
+        rx, ry, rz = (0.0 if direction == 0 else x), (0.0 if direction == 1 else y), (0.0 if direction == 2 else z)
+        n = math.sqrt(rx * rx + ry * ry + rz * rz) * 20.0
+    n += phase
+    if distortion != 0.0:
+        n += distortion * (noise.fbm((x * dscale, y * dscale, z * dscale), detail, droughness, 2.0, True) * 2.0 - 1.0)
+    if profile == 0:
+        return 0.5 + 0.5 * math.sin(n - 0.5 * math.pi)
+    n /= 2.0 * math.pi
+    if profile == 1:
+        return n - math.floor(n)
+    return abs(n - math.floor(n + 0.5)) * 2.0
+
+
+@njit
+def magic(p, scale, depth, d):
+    """Blender's Magic Texture colour (turbulence depth `depth`, distortion d)."""
+    tau = 2.0 * math.pi
+    px, py, pz = np.fmod(p[0], tau), np.fmod(p[1], tau), np.fmod(p[2], tau)
+    x = math.sin((px + py + pz) * 5.0 * scale)
+    y = math.cos((-px + py - pz) * 5.0 * scale)
+    z = -math.cos((-px - py + pz) * 5.0 * scale)
+    if depth > 0:
+        x, y, z = x * d, y * d, z * d
+        y = -math.cos(x - y + z) * d
+        if depth > 1:
+            x = math.cos(x - y - z) * d
+        if depth > 2:
+            z = math.sin(-x - y - z) * d
+        if depth > 3:
+            x = -math.cos(-x + y - z) * d
+        if depth > 4:
+            y = -math.sin(-x + y + z) * d
+        if depth > 5:
+            y = -math.cos(-x + y + z) * d
+        if depth > 6:
+            x = math.cos(x + y + z) * d
+        if depth > 7:
+            z = math.sin(x + y - z) * d
+        if depth > 8:
+            x = -math.cos(-x - y + z) * d
+        if depth > 9:
+            y = -math.sin(x - y + z) * d
+    if d != 0.0:
+        x, y, z = x / (2.0 * d), y / (2.0 * d), z / (2.0 * d)
+    return 0.5 - x, 0.5 - y, 0.5 - z

@@ -1,6 +1,6 @@
 """Node graphs on Base Color render as in Cycles: procedural textures (Noise, Voronoi,
-Checker, Gradient, White Noise), image textures with their interpolation and extension
-modes and alpha, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
+Checker, Gradient, White Noise, Wave, Magic), image textures with their interpolation and
+extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
 colour attributes, through the shader programs the add-on compiles them to.
 
 The scene isolates the colour: square planes of Diffuse BSDF facing up under a uniform
@@ -196,7 +196,77 @@ def _image(nt):
     return mix.outputs["Result"]
 
 
-GRAPHS = {"noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
+def _wave_magic(nt):
+    wave = nt.nodes.new("ShaderNodeTexWave")
+    wave.wave_type, wave.rings_direction, wave.wave_profile = "RINGS", "SPHERICAL", "SAW"
+    wave.inputs["Scale"].default_value = 1.5
+    wave.inputs["Distortion"].default_value = 2.0
+    wave.inputs["Detail"].default_value = 1.5
+    magic = nt.nodes.new("ShaderNodeTexMagic")
+    magic.turbulence_depth = 3
+    magic.inputs["Scale"].default_value = 2.0
+    magic.inputs["Distortion"].default_value = 1.3
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.blend_type = "SOFT_LIGHT"
+    nt.links.new(wave.outputs["Fac"], mix.inputs["Factor"])
+    nt.links.new(magic.outputs["Color"], mix.inputs["A"])
+    mix.inputs["B"].default_value = (0.9, 0.4, 0.1, 1)
+    return mix.outputs["Result"]
+
+
+def _box_image(nt):
+    """An image projected from the object's box, blended across the faces, on a plane
+    whose object-space normal is tilted towards x and y."""
+    rng = np.random.default_rng(8)
+    px = np.ones((6, 6, 4), np.float32)
+    px[..., :3] = rng.random((6, 6, 3))
+    img = S.image_from_pixels("box", px, float_buffer=True)
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.projection, tex.projection_blend = img, "BOX", 0.4
+    nt.links.new(coords.outputs["Object"], tex.inputs["Vector"])
+    return tex.outputs["Color"]
+
+
+def _curves(nt):
+    """RGB Curves (combined and red curves bent, extrapolated) after a gradient."""
+    grad = nt.nodes.new("ShaderNodeTexGradient")
+    grad.gradient_type = "EASING"
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.elements[0].color = (0.1, 0.3, 0.6, 1)
+    ramp.color_ramp.elements[1].color = (0.9, 0.8, 0.2, 1)
+    nt.links.new(grad.outputs["Fac"], ramp.inputs["Fac"])
+    curves = nt.nodes.new("ShaderNodeRGBCurve")
+    m = curves.mapping
+    m.curves[3].points.new(0.3, 0.6)
+    m.curves[0].points.new(0.5, 0.2)
+    m.curves[0].points[0].location = (0.05, 0.1)
+    m.extend = "EXTRAPOLATED"
+    m.update()
+    curves.inputs["Fac"].default_value = 0.85
+    nt.links.new(ramp.outputs["Color"], curves.inputs["Color"])
+    return curves.outputs["Color"]
+
+
+def _blackbody(nt):
+    """Blackbody over 700 .. 13000 K along x (both clamped ends and every band), scaled."""
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    nt.links.new(coords.outputs["Generated"], sep.inputs[0])
+    rng = nt.nodes.new("ShaderNodeMapRange")
+    rng.inputs["To Min"].default_value, rng.inputs["To Max"].default_value = 700.0, 13000.0
+    nt.links.new(sep.outputs["X"], rng.inputs["Value"])
+    bb = nt.nodes.new("ShaderNodeBlackbody")
+    nt.links.new(rng.outputs["Result"], bb.inputs[0])
+    scale = nt.nodes.new("ShaderNodeVectorMath")
+    scale.operation = "SCALE"
+    scale.inputs["Scale"].default_value = 0.15
+    nt.links.new(bb.outputs[0], scale.inputs[0])
+    return scale.outputs["Vector"]
+
+
+GRAPHS = {"blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
 
@@ -207,6 +277,10 @@ def _build(name):
     if name == "object_random_ramp":        # four objects: four Random values
         for i, (x, y) in enumerate([(-1, -1), (0, -1), (-1, 0), (0, 0)]):
             _plane(f"tile_{i}", mat, x, x + 1, y, y + 1)
+        return sc
+    if name == "box_projection":      # tilted in object space: the normal (1, 0.2, 1.1) blends the X and Z faces
+        z = lambda x, y: (x + 0.2 * y) / 1.1
+        obj = S.quad("plane", [(-1, -1, -z(-1, -1)), (1, -1, -z(1, -1)), (1, 1, -z(1, 1)), (-1, 1, -z(-1, 1))], mat)
         return sc
     obj = _plane("plane", mat)
     obj.rotation_euler = (0, 0, 0.2) if name == "noise_color_hsv" else (0, 0, 0)   # object space differs from world
