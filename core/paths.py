@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import bsdfs, connections, kernels, surfaces
+from .shaders import run as shader_run
 from .emitters import SPHERE, cos_at, emitted_cos, take
 from .geometry import columns, dot, dotc, full_vectors, kernel_batch, offset_bound, put_rows, rows, scale, stack3, vectors, where3
 from . import sampling
@@ -435,6 +436,9 @@ def _surface_vertices(walk, rays, depth, tri, u, v, hit):
     slot = surfaces.Slot(depth, sub.d2prev[depth], sub.pdf_fwd[depth], sub.mat[depth], sub.tri[depth], sub.length)
     h = surfaces.hits_out(n)
     surfaces.surface_hits(scene.geometry, tri, u, v, r, slot, h)
+    if scene.shaders.active:
+        shader_run.shade_rows(scene.geometry, h.tri, h.u, h.v, h.mat, h.p, h.ns, h.ng, h.color)
+        np.multiply(h.beta, h.color, out=h.bc)
     if walk.tri_emits is not None:
         sub.emissive[depth] = h.idx[np.take(walk.tri_emits, h.tri)]
     m = scene.bsdf_params(h.mat, h.color)

@@ -380,8 +380,10 @@ class PreparedScene:
         p, ng, ns, color = vectors(n), vectors(n), vectors(n), vectors(n)
         mat = np.empty(n, np.int32)
         tri = np.asarray(tri, np.intp)
-        surfaces.surface_rows(self.geometry, tri, np.asarray(u, np.float32), np.asarray(v, np.float32), p, ng, ns, mat,
-                              color)
+        u, v = np.asarray(u, np.float32), np.asarray(v, np.float32)
+        surfaces.surface_rows(self.geometry, tri, u, v, p, ng, ns, mat, color)
+        if self.shaders.active:
+            shader_run.shade_rows(self.geometry, tri, u, v, mat, p, ns, ng, color)
         return Surface(tri, p, ng, ns, mat, color)
 
     def surface_points(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:

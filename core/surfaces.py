@@ -11,8 +11,10 @@ rows from v = 0, each at tex_start with its width and height).
 
     surface_point(g, t, u, v) -> (p, ng, ns, mat, color)
         p, ng, ns: 3-tuples of float32 (ns the interpolated vertex normal, normalised and
-        turned into ng's hemisphere; ng where the triangle is flat), color: float32 RGB
-        (the material's shader program at the point, or its colour without one)."""
+        turned into ng's hemisphere; ng where the triangle is flat), color: float32 RGB,
+        the material's colour. Where a material has a shader program, a second pass over
+        the batch (core.shaders.run.shade_rows) writes its colour: a scene without
+        programs never compiles them."""
 from __future__ import annotations
 
 from collections import namedtuple
@@ -21,7 +23,6 @@ import numpy as np
 
 from .bsdfs.vec import borrowed
 from .kernels import _jit
-from .shaders.run import shade
 
 Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color tri_uv tri_col tri_has_col tri_part "
                                   "mat_prog mat_prog_len mat_prog_data mat_prog_image prog_code prog_data "
@@ -73,17 +74,6 @@ def _shading_normal(g, t, u, v, ng):
 shading_normal = _jit(_shading_normal, inline="always")
 
 
-def _shading_color(g, t, mat, u, v, p, ns, ng):
-    """The material's shader program at the point, or its colour."""
-    if g.mat_prog[mat] < 0:
-        return g.mat_color[mat, 0], g.mat_color[mat, 1], g.mat_color[mat, 2]
-    r, gg, b = shade(g, mat, t, u, v, p, ns, ng)
-    return np.float32(r), np.float32(gg), np.float32(b)
-
-
-shading_color = _jit(_shading_color, inline="always")
-
-
 def _surface_point(g, t, u, v):
     px = g.p0[t, 0] + g.e1[t, 0] * u + g.e2[t, 0] * v
     py = g.p0[t, 1] + g.e1[t, 1] * u + g.e2[t, 1] * v
@@ -91,8 +81,7 @@ def _surface_point(g, t, u, v):
     ng = (g.ng[t, 0], g.ng[t, 1], g.ng[t, 2])
     ns = shading_normal(g, t, u, v, ng) if g.smooth[t] else ng
     mat = g.tri_mat[t]
-    p = (px, py, pz)
-    return p, ng, ns, mat, shading_color(g, t, mat, u, v, p, ns, ng)
+    return (px, py, pz), ng, ns, mat, (g.mat_color[mat, 0], g.mat_color[mat, 1], g.mat_color[mat, 2])
 
 
 surface_point = _jit(_surface_point, inline="always")
@@ -127,13 +116,14 @@ surface_rows = _jit(_surface_rows)
 # hits, compacted to the front.
 Rays = namedtuple("Rays", "idx d prev_p pdf_dir beta inf_prev")
 Slot = namedtuple("Slot", "depth d2prev pdf_fwd mat tri length")
-Hits = namedtuple("Hits", "idx tri mat p ng ns wprev cg cs color beta bc")
+Hits = namedtuple("Hits", "idx tri mat p ng ns wprev cg cs color beta bc u v")
 
 
 def hits_out(n: int) -> Hits:
     vec = lambda: np.empty((n, 3), np.float32, order="F")
     return Hits(np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), vec(), vec(), vec(), vec(),
-                np.empty(n, np.float32), np.empty(n, np.float32), vec(), vec(), vec())
+                np.empty(n, np.float32), np.empty(n, np.float32), vec(), vec(), vec(), np.empty(n, np.float32),
+                np.empty(n, np.float32))
 
 
 def _link_back(rays, i, p):
@@ -171,6 +161,7 @@ def _surface_hits(g, tri, u, v, rays, slot, out):
         slot.tri[k] = t
         slot.length[k] = slot.depth + 1
         out.idx[m], out.tri[m], out.mat[m] = k, t, mat
+        out.u[m], out.v[m] = u[i], v[i]
         out.cg[m] = cg
         out.cs[m] = wx * ns[0] + wy * ns[1] + wz * ns[2]
         w = (wx, wy, wz)

@@ -283,6 +283,20 @@ def shade(g, mat, t, u, v, p, ns, ng):
 
 
 @njit
+def shade_rows(g, tri, u, v, mat, p, ns, ng, color):
+    """Rows i on triangle tri[i] at barycentrics (u[i], v[i]), material mat[i], point p[i]
+    and normals: the colour of those whose material has a program, into color[i]."""
+    g = borrowed(g)
+    for i in range(len(tri)):
+        m = mat[i]
+        if g.mat_prog[m] < 0:
+            continue
+        x = shade(g, m, tri[i], u[i], v[i], (p[i, 0], p[i, 1], p[i, 2]), (ns[i, 0], ns[i, 1], ns[i, 2]),
+                  (ng[i, 0], ng[i, 1], ng[i, 2]))
+        color[i, 0], color[i, 1], color[i, 2] = x[0], x[1], x[2]
+
+
+@njit
 def constant_rows(g, mats, out):
     """The result of the (constant) programs of materials `mats`, into out (n, 3)."""
     g = borrowed(g)

@@ -81,6 +81,11 @@ class ShaderTables:
     texture_arrays: dict        # id(Texture) -> (Texture, its index, its texels, decode)
     constant: np.ndarray        # (M,) bool: the program reads nothing of the point (fold it)
 
+    @property
+    def active(self) -> bool:
+        """Whether a program runs at the hits (after folding)."""
+        return bool((self.mat_prog >= 0).any())
+
 
 def build(progs, reuse=None) -> ShaderTables:
     """The tables of `progs` (one Program or None per material; `reuse`: the ShaderTables

@@ -7,7 +7,7 @@ The scene isolates the colour: square planes of Diffuse BSDF facing up under a u
 white world of strength 1, seen straight down by an orthographic camera. Nothing else is
 in view, so a pixel's value is the pixel's mean albedo (the plane sees the sky's upper
 hemisphere: L = albedo E / pi = albedo), in Cycles and in Duality alike; paths of one
-bounce (Duality PT, Cycles with 1 bounce of each kind).
+bounce (Duality PT, and BPT for two graphs; Cycles with 1 bounce of each kind).
 
 Both engines average the albedo over each pixel with a box filter, from their own random
 positions: the pixel noise is the pattern's variation within a pixel, plus the sky's
@@ -62,6 +62,18 @@ def _material(name, build):
     return S.node_material(name, tree)
 
 
+def _mix(nt, mode, a, b, factor=0.5):
+    """A Mix node (colour) of sockets or values a and b by a socket or value factor."""
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type, mix.blend_type = "RGBA", mode
+    for name, x in (("Factor", factor), ("A", a), ("B", b)):
+        if isinstance(x, (int, float, tuple)):
+            mix.inputs[name].default_value = x
+        else:
+            nt.links.new(x, mix.inputs[name])
+    return mix.outputs["Result"]
+
+
 def _noise_ramp(nt):
     noise = nt.nodes.new("ShaderNodeTexNoise")
     noise.inputs["Scale"].default_value = 4.0
@@ -105,13 +117,7 @@ def _checker_gradient(nt):
     nt.links.new(mapping.outputs["Vector"], checker.inputs["Vector"])
     grad = nt.nodes.new("ShaderNodeTexGradient")
     grad.gradient_type = "RADIAL"
-    mix = nt.nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    mix.blend_type = "OVERLAY"
-    mix.inputs["Factor"].default_value = 0.8
-    nt.links.new(checker.outputs["Color"], mix.inputs["A"])
-    nt.links.new(grad.outputs["Color"], mix.inputs["B"])
-    return mix.outputs["Result"]
+    return _mix(nt, "OVERLAY", checker.outputs["Color"], grad.outputs["Color"], 0.8)
 
 
 def _voronoi_math(nt):
@@ -126,13 +132,7 @@ def _voronoi_math(nt):
     rng.inputs["From Min"].default_value = 0.1
     rng.inputs["From Max"].default_value = 0.8
     nt.links.new(dist.outputs[0], rng.inputs["Value"])
-    mix = nt.nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    mix.blend_type = "MULTIPLY"
-    nt.links.new(rng.outputs["Result"], mix.inputs["Factor"])
-    nt.links.new(vor.outputs["Color"], mix.inputs["A"])
-    mix.inputs["B"].default_value = (0.4, 0.9, 0.6, 1)
-    return mix.outputs["Result"]
+    return _mix(nt, "MULTIPLY", vor.outputs["Color"], (0.4, 0.9, 0.6, 1), rng.outputs["Result"])
 
 
 def _white_noise_attribute(nt):
@@ -145,13 +145,7 @@ def _white_noise_attribute(nt):
     nt.links.new(snap.outputs["Vector"], white.inputs["Vector"])
     attr = nt.nodes.new("ShaderNodeVertexColor")
     attr.layer_name = "Col"
-    mix = nt.nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    mix.blend_type = "SCREEN"
-    mix.inputs["Factor"].default_value = 0.6
-    nt.links.new(white.outputs["Color"], mix.inputs["A"])
-    nt.links.new(attr.outputs["Color"], mix.inputs["B"])
-    return mix.outputs["Result"]
+    return _mix(nt, "SCREEN", white.outputs["Color"], attr.outputs["Color"], 0.6)
 
 
 def _object_random(nt):
@@ -188,12 +182,7 @@ def _image(nt):
     cubic.image, cubic.interpolation, cubic.extension = img, "Cubic", "MIRROR"
     for t in (near, cubic):
         nt.links.new(scale.outputs["Vector"], t.inputs["Vector"])
-    mix = nt.nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    nt.links.new(cubic.outputs["Alpha"], mix.inputs["Factor"])
-    nt.links.new(near.outputs["Color"], mix.inputs["A"])
-    nt.links.new(cubic.outputs["Color"], mix.inputs["B"])
-    return mix.outputs["Result"]
+    return _mix(nt, "MIX", near.outputs["Color"], cubic.outputs["Color"], cubic.outputs["Alpha"])
 
 
 def _wave_magic(nt):
@@ -206,13 +195,7 @@ def _wave_magic(nt):
     magic.turbulence_depth = 3
     magic.inputs["Scale"].default_value = 2.0
     magic.inputs["Distortion"].default_value = 1.3
-    mix = nt.nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    mix.blend_type = "SOFT_LIGHT"
-    nt.links.new(wave.outputs["Fac"], mix.inputs["Factor"])
-    nt.links.new(magic.outputs["Color"], mix.inputs["A"])
-    mix.inputs["B"].default_value = (0.9, 0.4, 0.1, 1)
-    return mix.outputs["Result"]
+    return _mix(nt, "SOFT_LIGHT", magic.outputs["Color"], (0.9, 0.4, 0.1, 1), wave.outputs["Fac"])
 
 
 def _box_image(nt):
@@ -291,7 +274,7 @@ def _build(name):
     return sc
 
 
-def _render(sc, engine, seed):
+def _render(sc, engine, seed, integrator="PT"):
     if engine == "CYCLES":
         sc.render.engine = "CYCLES"
         c = sc.cycles
@@ -304,7 +287,7 @@ def _render(sc, engine, seed):
     else:
         sc.render.engine = "DUALITY"
         d = sc.duality
-        d.integrator, d.samples, d.max_length, d.seed = "PT", SPP, 2, seed
+        d.integrator, d.samples, d.max_length, d.seed = integrator, SPP, 2, seed
         d.technique_passes = False
     return S.rgb(S.render_to_exr(sc, f"{engine}_{seed}"), "ViewLayer", "Combined").astype(np.float64)
 
@@ -320,10 +303,13 @@ def _mean_and_variance(a, b):
     return _blocks((a + b) / 2), _blocks(pix_var) / BLOCK ** 2
 
 
-@pytest.mark.parametrize("graph", sorted(GRAPHS))
-def test_node_graph_colours_match_cycles(duality, graph):
+@pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS)]
+                         + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT")])
+def test_node_graph_colours_match_cycles(duality, graph, integrator):
+    """PT for every graph; BPT for two, whose light paths (from the world) shade the
+    planes with the same programs."""
     sc = _build(graph)
-    d = [_render(sc, "DUALITY", s) for s in SEEDS]
+    d = [_render(sc, "DUALITY", s, integrator) for s in SEEDS]
     c = [_render(sc, "CYCLES", s) for s in SEEDS]
     md, vd = _mean_and_variance(*d)
     mc, vc = _mean_and_variance(*c)
