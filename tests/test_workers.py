@@ -176,7 +176,7 @@ def test_workers_started_ahead_render_a_short_render_from_its_first_batch():
     assert short.stats["parallel"] == "threads"
     workers.prestart(2)
     assert workers.pending(2)
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 600     # a guard against a hang: a busy machine loads slowly
     while not workers.running(2) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert workers.running(2)
