@@ -117,13 +117,12 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         original = obj.original
         if obj.type == "MESH" and original is not None and original.type in CONVERTED:
             presented.add(original.as_pointer())
-        random = object_random(inst)
         if obj.type in CONVERTED:
             out = []
-            geometry.add_instance(obj, inst.matrix_world, out, random)
+            geometry.add_instance(obj, inst.matrix_world, out, object_random(inst))
             converted += [(original.as_pointer(), m) for m in out]
         else:
-            geometry.add_instance(obj, inst.matrix_world, meshes, random)
+            geometry.add_instance(obj, inst.matrix_world, meshes, object_random(inst))
     meshes += [m for ptr, m in converted if ptr not in presented]
     if store is not None:
         store.keep_only(geometry.users)
