@@ -23,10 +23,6 @@ EXTENSION = {"REPEAT": "REPEAT", "EXTEND": "EXTEND", "CLIP": "CLIP", "MIRROR": "
 MISSING_IMAGE = (1.0, 0.0, 1.0)
 
 
-def _kind(socket) -> str:
-    return SCALAR if socket.type in ("VALUE", "INT", "BOOLEAN") else TRIPLE
-
-
 class Unsupported(Exception):
     """A node (or a setting of one) the core cannot compute: the message says which."""
 

@@ -17,8 +17,6 @@ from ..kernels import njit
 _MASK = 0xFFFFFFFF
 _INV_MAX = 1.0 / 4294967295.0
 _SCALE_3D = 0.9820
-# Noise Texture > Type (Blender >= 4.1); Blender before 4.1 had fBm only
-FBM, MULTIFRACTAL, HYBRID_MULTIFRACTAL, RIDGED_MULTIFRACTAL, HETERO_TERRAIN = range(5)
 
 
 @njit
