@@ -3,8 +3,8 @@ connections of core.integrators.techniques whatever the materials (each end's BS
 core.bsdfs.dispatch), with the value f / p, the MIS weight and the shadow ray of each path.
 
 The kernels read a few named records:
-  Vertex   one vertex slot of a subpath: the walk's rows p, ng, ns, wprev, beta, color
-           ((n, 3) float32, row pos[i] for the i-th listed path) and, per path of the
+  Vertex   one vertex slot of a subpath: the walk's rows p, ng, ns, wprev, beta, color,
+           inputs ((n, 3) float32, row pos[i] for the i-th listed path) and, per path of the
            batch, the material `mat` and triangle `tri`
   Mis      per path of the batch, what the MIS weight reads at that slot j: pdf_fwd at j
            and j-1, g_rev at j, delta and v at j-1, S at j-2 (has_s: whether j >= 2)
@@ -34,7 +34,7 @@ from .emitters.table import POINT, SPHERE, SUN, TRI
 from .kernels import _jit, keep, mis, rivals, shadow_between, shadow_ray, spawn_step
 from .sensors.dispatch import THIN_LENS, sensor_clip_ray, sensor_connect, sensor_importance_at, sensor_pdf_dir_at
 
-Vertex = namedtuple("Vertex", "p ng ns wprev beta color pos mat tri")
+Vertex = namedtuple("Vertex", "p ng ns wprev beta color inputs pos mat tri")
 Light0 = namedtuple("Light0", "p n L two_sided pdf_origin kind light inf tri")
 Mis = namedtuple("Mis", "fwd fwd_prev g_rev delta_prev v_prev s_prev has_s")
 Outputs = namedtuple("Outputs", "i px value weight ray_o ray_d ray_t")
@@ -70,7 +70,7 @@ def _surface_end(v, a, k, mt, w, mode):
     f (RGB), the density of w given the arriving direction and of that given w, and the
     cosines of w and of the arriving direction with ng and ns."""
     wg, ns, ng = row(v.wprev, a), row(v.ns, a), row(v.ng, a)
-    fr, fg, fb, fwd, rev = bsdf_eval_pdf(mt, v.mat[k], v.color[a, 0], v.color[a, 1], v.color[a, 2], wg, w, ns, ng,
+    fr, fg, fb, fwd, rev = bsdf_eval_pdf(mt, v.mat[k], v.color[a, 0], v.color[a, 1], v.color[a, 2], row(v.inputs, a), wg, w, ns, ng,
                                          mode)
     cg = w[0] * ng[0] + w[1] * ng[1] + w[2] * ng[2]
     cs = w[0] * ns[0] + w[1] * ns[1] + w[2] * ns[2]
@@ -86,7 +86,8 @@ def _surface_fwd(v, a, k, mt, w):
     """surface_end on a camera path without the density back (path tracing's rivals need
     none): f (RGB), the density of w, and w's cosines with ng and ns."""
     wg, ns, ng = row(v.wprev, a), row(v.ns, a), row(v.ng, a)
-    fr, fg, fb, fwd = bsdf_f_pdf(mt, v.mat[k], v.color[a, 0], v.color[a, 1], v.color[a, 2], wg, w, ns, ng, RADIANCE)
+    fr, fg, fb, fwd = bsdf_f_pdf(mt, v.mat[k], v.color[a, 0], v.color[a, 1], v.color[a, 2], row(v.inputs, a), wg, w, ns, ng,
+                                 RADIANCE)
     cg = w[0] * ng[0] + w[1] * ng[1] + w[2] * ng[2]
     cs = w[0] * ns[0] + w[1] * ns[1] + w[2] * ns[2]
     return fr, fg, fb, fwd, cg, cs
@@ -434,8 +435,8 @@ def _reverse(w, wpos, prev, idx, delta_prev, mt, d2prev, g_rev_prev, g_rev, pdf_
         wg = (-np.float64(w[a, 0]), -np.float64(w[a, 1]), -np.float64(w[a, 2]))
         ng = row(prev.ng, b)
         g_rev[k] = abs(wg[0] * ng[0] + wg[1] * ng[1] + wg[2] * ng[2]) / d2prev[k]
-        p = bsdf_pdf(mt, prev.mat[k], prev.color[b, 0], prev.color[b, 1], prev.color[b, 2], wg, row(prev.wprev, b),
-                     row(prev.ns, b), ng, 1 if delta_prev[k] else 0)
+        p = bsdf_pdf(mt, prev.mat[k], prev.color[b, 0], prev.color[b, 1], prev.color[b, 2], row(prev.inputs, b), wg,
+                     row(prev.wprev, b), row(prev.ns, b), ng, 1 if delta_prev[k] else 0)
         pdf_rev[k] = p * g_rev_prev[k]
 
 

@@ -81,8 +81,8 @@ def _surface_end(y, a, k, z, w, mt, my, h, delta):
     ng = row(y.ng, a)
     cos_y = abs(w[0] * ng[0] + w[1] * ng[1] + w[2] * ng[2])
     to_lens = (-w[0], -w[1], -w[2])
-    pdf_r = bsdf_pdf(mt, y.mat[k], y.color[a, 0], y.color[a, 1], y.color[a, 2], to_lens, row(y.wprev, a),
-                     row(y.ns, a), ng, 1 if delta else 0)
+    pdf_r = bsdf_pdf(mt, y.mat[k], y.color[a, 0], y.color[a, 1], y.color[a, 2], row(y.inputs, a), to_lens,
+                     row(y.wprev, a), row(y.ns, a), ng, 1 if delta else 0)
     m_yp = mis(pdf_r * my.g_rev[k] / my.fwd_prev[k], h)
     tail = m_yp * ((1.0 if my.v_prev[k] else 0.0) + (my.s_prev[k] if my.has_s else 0.0))
     return d2, cos_y, my.fwd[k], tail

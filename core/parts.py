@@ -60,6 +60,7 @@ class Part:
     texture_space: Optional[tuple] = None     # (centre, half size) in object space; None: the box
     object_color: Optional[tuple] = None      # Object Info > Color
     object_random: float = 0.0                # Object Info > Random
+    tangents: Optional[np.ndarray] = None     # (N, 4) object-space tangent and bitangent sign
 
     @property
     def count(self) -> int:
@@ -67,7 +68,7 @@ class Part:
 
     def same(self, other: "Part") -> bool:
         return same_fields(self, other, ("positions", "indices", "material", "normals", "transform", "uvs", "colors",
-                                         "texture_space", "object_color", "object_random"))
+                                         "texture_space", "object_color", "object_random", "tangents"))
 
     def world(self):
         """(triangles (M, 3, 3) float64, unit corner normals (M, 3, 3) or None, corner
@@ -95,7 +96,7 @@ class Part:
 
 # the per-triangle arrays, shared with a later scene of the same parts
 TABLES = ("tri_mat", "p0", "e1", "e2", "ng", "area", "tri_bound", "vn", "has_normals", "tri_uv", "tri_col",
-          "tri_has_col", "part_lo", "part_hi")
+          "tri_has_col", "tri_tan", "part_lo", "part_hi")
 
 
 class TriangleTables:
@@ -103,7 +104,8 @@ class TriangleTables:
     p0, e1, e2, ng (unit, triangle winding), area (0: degenerate), tri_bound (the offset
     bound at the vertices' largest coordinates, the ray offsets' floor; one more entry, 0,
     for points on no triangle), vn and has_normals (corner shading normals), tri_mat,
-    tri_uv, tri_col and tri_has_col; part_lo / part_hi: each part's box. `tri`: the world
+    tri_uv, tri_col and tri_has_col, tri_tan (corner tangents and signs in object space; sign
+    0: none); part_lo / part_hi: each part's box. `tri`: the world
     triangles of the parts written (rows of the others are not; Embree reads them).
 
     `like`, `changed`: tables of the same parts whose arrays are taken over, with only the
@@ -137,6 +139,7 @@ class TriangleTables:
         self.tri_uv = np.empty((n, 3, 2), f32)
         self.tri_col = np.empty((n, 3, 3), f32)
         self.tri_has_col = np.empty(n, bool)
+        self.tri_tan = np.empty((n, 3, 4), f32)
         self.part_lo, self.part_hi = np.full((n_parts, 3), np.inf), np.full((n_parts, 3), -np.inf)
 
     def ranges(self, parts) -> list:
@@ -165,6 +168,7 @@ class TriangleTables:
         self.tri_uv[a:b] = 0.0 if part.uvs is None else np.asarray(part.uvs, np.float32)[idx]
         self.tri_col[a:b] = 1.0 if part.colors is None else np.asarray(part.colors, np.float32)[:, :3][idx]
         self.tri_has_col[a:b] = part.colors is not None
+        self.tri_tan[a:b] = 0.0 if part.tangents is None else np.asarray(part.tangents, np.float32)[idx]
 
     def _geometry_rows(self, a: int, b: int) -> None:
         """Rows a .. b of the geometry tables, from the world triangles."""

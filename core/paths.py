@@ -35,7 +35,7 @@ def at(a: np.ndarray, j: int, idx: np.ndarray) -> np.ndarray:
     return np.take(a[j], idx)
 
 
-VECTOR_FIELDS = ("p", "ng", "ns", "color", "wprev", "beta")
+VECTOR_FIELDS = ("p", "ng", "ns", "color", "wprev", "beta", "inputs")
 
 
 def _vector_field(name: str, doc: str):
@@ -59,11 +59,11 @@ def _vector_field(name: str, doc: str):
 
 
 # live fields computed from a vector field (dropped with it)
-_DERIVED = {"p": (), "ng": ("cg",), "ns": ("cs",), "wprev": ("cg", "cs"), "beta": ("bc",), "color": ("bc",)}
+_DERIVED = {"p": (), "ng": ("cg",), "ns": ("cs",), "wprev": ("cg", "cs"), "beta": ("bc",), "color": ("bc",), "inputs": ()}
 
 
 class Subpath:
-    """The (V, N, 3) fields p, ng, ns, color, wprev and beta exist as arrays only once read
+    """The (V, N, 3) fields p, ng, ns, color, wprev, beta and inputs exist as arrays only once read
     (or assigned): the walk keeps, per vertex slot j, the rows of the paths that reached
     it (`live[j]`), and connections read those through `vertex_rows` without gathering
     them back; reading sub.p (say) scatters them into a full array, which then holds them."""
@@ -73,6 +73,7 @@ class Subpath:
     color = _vector_field("color", "shading colour at each vertex")
     wprev = _vector_field("wprev", "unit direction from vertex j to j-1")
     beta = _vector_field("beta", "throughput arriving at vertex j")
+    inputs = _vector_field("inputs", "BSDF inputs at each vertex whose material computes them (BsdfParams.inputs)")
 
     def __init__(self, V: int, N: int):
         self.V, self.N = V, N
@@ -437,13 +438,13 @@ def _surface_vertices(walk, rays, depth, tri, u, v, hit):
     h = surfaces.hits_out(n)
     surfaces.surface_hits(scene.geometry, tri, u, v, r, slot, h)
     if scene.shaders.active:
-        shader_run.shade_rows(scene.geometry, h.tri, h.u, h.v, h.mat, h.p, h.ns, h.ng, h.color)
+        shader_run.shade_rows(scene.geometry, h, walk.camera_walk)
         np.multiply(h.beta, h.color, out=h.bc)
     if walk.tri_emits is not None:
         sub.emissive[depth] = h.idx[np.take(walk.tri_emits, h.tri)]
-    m = scene.bsdf_params(h.mat, h.color)
+    m = scene.bsdf_params(h.mat, h.color, h.inputs)
     sub.store(depth, h.idx, p=h.p, ng=h.ng, ns=h.ng if sub.flat_normals else h.ns, wprev=h.wprev, beta=h.beta,
-              color=h.color, cg=h.cg, cs=h.cg if sub.flat_normals else h.cs, bc=h.bc)
+              color=h.color, inputs=h.inputs, cg=h.cg, cs=h.cg if sub.flat_normals else h.cs, bc=h.bc)
     # the rays' other fields are not read again: the next rays are made from the vertices
     return h, m, _Rays(h.idx, None, None, h.beta, None, None)
 
@@ -567,7 +568,7 @@ def _union_pos(sub: Subpath, j: int, idx):
 
 
 def vertex_bsdf(scene, sub: Subpath, j: int, idx) -> bsdfs.BsdfParams:
-    return scene.bsdf_params(at(sub.mat, j, idx), vertex_rows(sub, "color", j, idx))
+    return scene.bsdf_params(at(sub.mat, j, idx), vertex_rows(sub, "color", j, idx), vertex_rows(sub, "inputs", j, idx))
 
 
 def link(sub: Subpath) -> None:
@@ -676,7 +677,7 @@ def _wprev_parts(sub: Subpath, j: int, idx):
     return [(idx, vertex_rows(sub, "wprev", j, idx))]
 
 
-_VERTEX_ROWS = ("p", "ng", "ns", "wprev", "beta", "color")
+_VERTEX_ROWS = ("p", "ng", "ns", "wprev", "beta", "color", "inputs")
 
 
 def slot_vertex(sub: Subpath, j: int, idx, pos=None) -> connections.Vertex:

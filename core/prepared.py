@@ -39,13 +39,16 @@ class Surface:
     ns: np.ndarray      # (N, 3) unit shading normal, in ng's hemisphere
     mat: np.ndarray     # (N,) material index
     color: np.ndarray = None   # (N, 3) shading colour (material x texture x vertex colour)
+    inputs: np.ndarray = None  # (N, 3) BSDF inputs where the material computes them (BsdfParams.inputs)
 
 
 class _Table:
     """Per-material BSDF parameters (the rows of bsdfs.BsdfParams). Each material maps to
     the simplest kind that describes it (a smooth Glossy is a MIRROR, a Principled with
     metallic 1 a CONDUCTOR, ...), so pure-delta materials have delta kinds; inline Mix
-    components become extra rows after the scene's materials."""
+    components become extra rows after the scene's materials. A material whose roughness,
+    metallic or transmission a node graph computes (Material.input_program) keeps its
+    general rough kind, whatever the values at hand: they change from point to point."""
 
     def __init__(self, materials):
         self.rows = []
@@ -53,7 +56,7 @@ class _Table:
         for m in materials:
             self.rows.append(None)
         for i, m in enumerate(materials):
-            self.rows[i] = self.row(m.bsdf)
+            self.rows[i] = self.row(m.bsdf, getattr(m, "input_program", None) is not None)
 
     def add(self, bsdf) -> int:
         self.rows.append(None)
@@ -61,12 +64,13 @@ class _Table:
         self.rows[i] = self.row(bsdf)
         return i
 
-    def row(self, b):
+    def row(self, b, point_inputs=False):
         from .scene import Glossy, Mix, Principled, RoughGlass
         from .bsdfs.microfacet import ALPHA_DELTA
         r = dict(kind=bsdfs.DIFFUSE, color=(0.0, 0.0, 0.0), ior=1.0, alpha=0.0, metallic=0.0,
                  transmission=0.0, specular=1.0, transmission_only=False, mix_a=0, mix_b=0, mix_factor=0.0,
-                 multiscatter=False, principled_v1=False)
+                 multiscatter=False, principled_v1=False, point_inputs=point_inputs)
+        rough_kind = lambda alpha: point_inputs or alpha >= ALPHA_DELTA
         if isinstance(b, Black):
             return r    # a black diffuse surface: one BSDF kind less to dispatch over
         if isinstance(b, Mix):
@@ -85,10 +89,10 @@ class _Table:
             r.update(kind=bsdfs.GLASS, ior=float(b.ior))
         elif isinstance(b, Glossy):
             alpha = float(b.roughness) ** 2
-            r.update(kind=bsdfs.CONDUCTOR if alpha >= ALPHA_DELTA else bsdfs.MIRROR, alpha=alpha)
+            r.update(kind=bsdfs.CONDUCTOR if rough_kind(alpha) else bsdfs.MIRROR, alpha=alpha)
         elif isinstance(b, RoughGlass):
             alpha = float(b.roughness) ** 2
-            r.update(kind=bsdfs.DIELECTRIC if alpha >= ALPHA_DELTA else bsdfs.GLASS, alpha=alpha,
+            r.update(kind=bsdfs.DIELECTRIC if rough_kind(alpha) else bsdfs.GLASS, alpha=alpha,
                      ior=float(b.ior), transmission_only=bool(b.refraction_only))
         elif isinstance(b, Principled):
             alpha = float(b.roughness) ** 2
@@ -97,7 +101,9 @@ class _Table:
                      transmission=tr, specular=float(b.specular), multiscatter=bool(b.multiscatter),
                      principled_v1=bool(b.v1))
             rough = alpha >= ALPHA_DELTA
-            if met == 1.0 and not b.v1:   # the pure lobes have their own kinds (cheaper, delta when smooth)
+            if point_inputs:
+                pass
+            elif met == 1.0 and not b.v1:   # the pure lobes have their own kinds (cheaper, delta when smooth)
                 # the mirror's metallic 1: the Principled metal's Schlick tint
                 r.update(kind=bsdfs.CONDUCTOR if rough else bsdfs.MIRROR, metallic=0.0 if rough else 1.0)
             elif tr == 1.0:
@@ -112,7 +118,8 @@ class _Table:
                              col("alpha", np.float32), col("metallic", np.float32), col("transmission", np.float32),
                              col("specular", np.float32), col("transmission_only", bool), col("mix_a", np.int32),
                              col("mix_b", np.int32), col("mix_factor", np.float32),
-                             multiscatter=col("multiscatter", bool), principled_v1=col("principled_v1", bool))
+                             multiscatter=col("multiscatter", bool), principled_v1=col("principled_v1", bool),
+                             point_inputs=col("point_inputs", bool))
         # pure delta: delta kinds, and Mixes whose weighted components are all pure delta
         d = p.delta_only.copy()
         for _ in range(len(R)):
@@ -179,7 +186,7 @@ class PreparedScene:
         self.scene = scene
         materials = list(scene.materials)
         parts = [Part(m.positions, m.indices, m.material, f"mesh '{m.name}'", m.normals, m.transform, m.uvs, m.colors,
-                      m.texture_space, m.object_color, m.object_random) for m in scene.meshes]
+                      m.texture_space, m.object_color, m.object_random, m.tangents) for m in scene.meshes]
         # lights the emitter list handles analytically (points, spheres, spots, sun, world)
         analytic = [l for l in scene.lights if isinstance(l, (PointLight, SphereLight, SpotLight, SunLight, Environment))]
         # light shapes (rectangles, disks) come after all geometry: the Embree scene of the
@@ -214,6 +221,8 @@ class PreparedScene:
         self.tri_part, *self.part_arrays = shader_tables.part_data(parts, [p.count for p in parts])
         self.geometry = surfaces.geometry(self, like=reuse)
         self._fold_constant_programs()
+        # a mapped normal differs from the triangle's: the walks keep both
+        self.any_normals = self.any_normals or bool((self.shaders.mat_prog[:, shader_tables.NORMAL] >= 0).any())
         lo, hi = self._bounds(tables.box(), analytic, scene.camera)
         accel = self._kept_accel(tri, reuse, changed)
         lights_like = reuse.emitters if reuse is not None and _same_lights(analytic, reuse._emitter_parts[1]) else None
@@ -263,14 +272,26 @@ class PreparedScene:
 
     def _fold_constant_programs(self) -> None:
         """Programs that read nothing of the shading point run once, here: their result
-        becomes the material's colour."""
-        const = np.flatnonzero(self.shaders.constant & (self.shaders.mat_prog >= 0))
-        if not len(const):
-            return
-        out = np.empty((len(const), 3), np.float32)
-        shader_run.constant_rows(self.geometry, const.astype(np.int32), out)
-        self.mat_color[const] = out
-        self.shaders.mat_prog[const] = -1
+        becomes the material's colour, or its table's alpha, metallic and transmission."""
+        sh = self.shaders
+        mats, progs = sh.constant_rows(shader_tables.COLOR)
+        if len(mats):
+            out = np.empty((len(mats), 3), np.float32)
+            shader_run.constant_rows(self.geometry, progs, False, out)
+            self.mat_color[mats] = out
+            sh.mat_prog[mats, shader_tables.COLOR] = -1
+        mats, progs = sh.constant_rows(shader_tables.INPUTS)
+        if len(mats):
+            out = np.empty((len(mats), 3), np.float32)
+            shader_run.constant_rows(self.geometry, progs, True, out)
+            t = self.table      # new arrays: the compiled record notices them
+            alpha, met, tr, point = t.alpha.copy(), t.metallic.copy(), t.transmission.copy(), t.point_inputs.copy()
+            from .bsdfs.microfacet import ALPHA_DELTA
+            rough = t.kind[mats] != bsdfs.PRINCIPLED      # a lone rough lobe stays rough (leaf.row's rule)
+            alpha[mats] = np.where(rough, np.maximum(out[:, 0], ALPHA_DELTA), out[:, 0])
+            met[mats], tr[mats], point[mats] = out[:, 1], out[:, 2], False
+            t.alpha, t.metallic, t.transmission, t.point_inputs = alpha, met, tr, point
+            sh.mat_prog[mats, shader_tables.INPUTS] = -1
 
     def _material_tables(self, materials, reuse=None):
         table = _Table(materials)
@@ -375,16 +396,17 @@ class PreparedScene:
 
     # ------------------------------------------------------------------ surface lookup
     def surface(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> Surface:
-        """Surface points of triangles tri at barycentrics (u, v) (core.surfaces)."""
+        """Surface points of triangles tri at barycentrics (u, v) (core.surfaces), shaded
+        as a light path's hits (no direction to keep a mapped normal valid for)."""
         n = len(tri)
-        p, ng, ns, color = vectors(n), vectors(n), vectors(n), vectors(n)
-        mat = np.empty(n, np.int32)
+        h = surfaces.hits_out(n)
         tri = np.asarray(tri, np.intp)
-        u, v = np.asarray(u, np.float32), np.asarray(v, np.float32)
-        surfaces.surface_rows(self.geometry, tri, u, v, p, ng, ns, mat, color)
+        h.tri[:], h.u[:], h.v[:] = tri, u, v
+        surfaces.surface_rows(self.geometry, tri, h.u, h.v, h.p, h.ng, h.ns, h.mat, h.color)
         if self.shaders.active:
-            shader_run.shade_rows(self.geometry, tri, u, v, mat, p, ns, ng, color)
-        return Surface(tri, p, ng, ns, mat, color)
+            h.wprev[:] = h.ns
+            shader_run.shade_rows(self.geometry, h, False)
+        return Surface(tri, h.p, h.ng, h.ns, h.mat, h.color, h.inputs)
 
     def surface_points(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Points of triangles tri at barycentrics (u, v), float32 (as the walk's hits)."""
@@ -402,10 +424,12 @@ class PreparedScene:
         reflection's or a transmission's)."""
         return offset_rays(p, ng, d, None if tri is None else self.tri_bound[tri])
 
-    def bsdf_params(self, mat: np.ndarray, color=None) -> bsdfs.BsdfParams:
-        """Material parameters of surface points; `color` overrides the materials' own
-        (the subpaths store each vertex's shading colour)."""
+    def bsdf_params(self, mat: np.ndarray, color=None, inputs=None) -> bsdfs.BsdfParams:
+        """Material parameters of surface points; `color` and `inputs` override the
+        materials' own (the subpaths store each vertex's shading colour and BSDF inputs)."""
         m = self.table.take(mat)
         if color is not None:
             m.color = color
+        if inputs is not None:
+            m.inputs = inputs
         return m

@@ -202,6 +202,13 @@ class Material:
     # the shading colour as a shader program computes it (core.shaders.program.Program;
     # replaces bsdf colour x texture x vertex colour)
     color_program: object = None
+    # the BSDF's (roughness, metallic, transmission) as a shader program computes them per
+    # point: its result's three components, each clamped to [0, 1] (a Glossy or a RoughGlass
+    # reads the roughness, a Principled all three; they replace the BSDF's own values)
+    input_program: object = None
+    # the shading normal as a shader program computes it (a Normal Map): its result, a unit
+    # world-space vector, replaces the mesh's own normal for the BSDF
+    normal_program: object = None
 
     def validate(self, n_materials: int = 0) -> None:
         where = f"material '{self.name}'"
@@ -210,12 +217,17 @@ class Material:
             if not isinstance(self.base_color_texture, Texture):
                 raise SceneError(f"{where}: base_color_texture must be a Texture, got {type(self.base_color_texture).__name__}")
             self.base_color_texture.validate(where)
-        if self.color_program is not None:
-            from .shaders.program import Program
-            if not isinstance(self.color_program, Program):
-                raise SceneError(f"{where}: color_program must be a core.shaders.program.Program, "
-                                 f"got {type(self.color_program).__name__}")
-            self.color_program.validate(where)
+        from .shaders.program import Program
+        for name in ("color_program", "input_program", "normal_program"):
+            prog = getattr(self, name)
+            if prog is None:
+                continue
+            if not isinstance(prog, Program):
+                raise SceneError(f"{where}: {name} must be a core.shaders.program.Program, got {type(prog).__name__}")
+            prog.validate(where)
+        if self.input_program is not None and not isinstance(self.bsdf, (Glossy, RoughGlass, Principled)):
+            raise SceneError(f"{where}: input_program gives roughness, metallic and transmission, which a "
+                             f"{type(self.bsdf).__name__} does not have (only Glossy, RoughGlass and Principled)")
         self.emission = _rgb(self.emission, f"{where} emission")
 
 
@@ -234,6 +246,9 @@ class Mesh:
     name: str = "mesh"
     uvs: Optional[np.ndarray] = None        # (N, 2) per vertex: texture coordinates
     colors: Optional[np.ndarray] = None     # (N, 3) per vertex: linear RGB vertex colour
+    # (N, 4) per vertex: the tangent of the UV map a normal map reads (object space, as
+    # Blender's MikkTSpace tangents) and the bitangent sign (+-1)
+    tangents: Optional[np.ndarray] = None
     # what shader programs read of the object: its texture space ((centre, half size) in
     # object space, Generated coordinates span it; None: the mesh's box) and Object Info's
     # Color and Random
@@ -268,6 +283,11 @@ class Mesh:
             uv = np.asarray(self.uvs, dtype=np.float64)
             if uv.shape != (len(p), 2) or not np.all(np.isfinite(uv)):
                 raise SceneError(f"{where}: uvs must be finite with shape ({len(p)}, 2) (one per vertex), got {uv.shape}")
+        if self.tangents is not None:
+            tg = np.asarray(self.tangents, dtype=np.float64)
+            if tg.shape != (len(p), 4) or not np.all(np.isfinite(tg)):
+                raise SceneError(f"{where}: tangents must be finite with shape ({len(p)}, 4) (tangent and sign per "
+                                 f"vertex), got {tg.shape}")
         if self.colors is not None:
             c = np.asarray(self.colors, dtype=np.float64)
             if c.ndim != 2 or c.shape[0] != len(p) or c.shape[1] not in (3, 4) or not np.all(np.isfinite(c)):

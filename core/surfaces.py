@@ -4,17 +4,18 @@ colour, and the walk's step that turns Embree's hits into stored vertices.
 The geometry is one record (Geometry, built once per PreparedScene): per triangle its
 corner p0 and edges e1, e2 (float32: the point from its barycentrics carries the
 triangle's rounding, not the ray origin's), unit normal, vertex normals where the mesh is
-smooth, UVs, vertex colours and the part (object) it belongs to; per material its colour
-and its shader program (core.shaders; -1: none); the programs' code and data, the
+smooth, UVs, vertex colours, tangents and the part (object) it belongs to; per material its colour
+and its shader programs (core.shaders; -1: none); the programs' code and data, the
 per-part data their inputs read and the textures packed into one array of texels (RGBA,
 rows from v = 0, each at tex_start with its width and height).
 
     surface_point(g, t, u, v) -> (p, ng, ns, mat, color)
         p, ng, ns: 3-tuples of float32 (ns the interpolated vertex normal, normalised and
         turned into ng's hemisphere; ng where the triangle is flat), color: float32 RGB,
-        the material's colour. Where a material has a shader program, a second pass over
-        the batch (core.shaders.run.shade_rows) writes its colour: a scene without
-        programs never compiles them."""
+        the material's colour. Where a material has shader programs, a second pass over
+        the batch (core.shaders.run.shade_rows) writes its colour, its BSDF inputs
+        (Hits.inputs, not written here: only those materials read them) and its mapped
+        shading normal: a scene without programs never compiles them."""
 from __future__ import annotations
 
 from collections import namedtuple
@@ -24,8 +25,8 @@ import numpy as np
 from .bsdfs.vec import borrowed
 from .kernels import _jit
 
-Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color tri_uv tri_col tri_has_col tri_part "
-                                  "mat_prog mat_prog_len mat_prog_data mat_prog_image prog_code prog_data "
+Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color tri_uv tri_col tri_has_col tri_tan tri_part "
+                                  "mat_prog prog_start prog_len prog_dstart prog_istart prog_code prog_data "
                                   "prog_images part_inv part_normal part_texspace part_info "
                                   "tex_texels tex_start tex_w tex_h tex_decode")
 
@@ -50,8 +51,8 @@ def geometry(prep, like=None) -> Geometry:
     c = np.ascontiguousarray
     return Geometry(prep.p0, prep.e1, prep.e2, prep.ng, c(prep.has_normals, bool), c(prep.vn, np.float32),
                     c(prep.tri_mat, np.int32), prep.mat_color, c(prep.tri_uv, np.float32), c(prep.tri_col, np.float32),
-                    c(prep.tri_has_col, bool), prep.tri_part, sh.mat_prog, sh.mat_prog_len, sh.mat_prog_data,
-                    sh.mat_prog_image, sh.code, sh.data, sh.prog_images, *prep.part_arrays,
+                    c(prep.tri_has_col, bool), c(prep.tri_tan, np.float32), prep.tri_part, sh.mat_prog, sh.prog_start, sh.prog_len,
+                    sh.prog_dstart, sh.prog_istart, sh.code, sh.data, sh.prog_images, *prep.part_arrays,
                     all_texels, i64(start), i64(w), i64(h), sh.tex_decode)
 
 
@@ -116,14 +117,14 @@ surface_rows = _jit(_surface_rows)
 # hits, compacted to the front.
 Rays = namedtuple("Rays", "idx d prev_p pdf_dir beta inf_prev")
 Slot = namedtuple("Slot", "depth d2prev pdf_fwd mat tri length")
-Hits = namedtuple("Hits", "idx tri mat p ng ns wprev cg cs color beta bc u v")
+Hits = namedtuple("Hits", "idx tri mat p ng ns wprev cg cs color beta bc u v inputs")
 
 
 def hits_out(n: int) -> Hits:
     vec = lambda: np.empty((n, 3), np.float32, order="F")
     return Hits(np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.int32), vec(), vec(), vec(), vec(),
                 np.empty(n, np.float32), np.empty(n, np.float32), vec(), vec(), vec(), np.empty(n, np.float32),
-                np.empty(n, np.float32))
+                np.empty(n, np.float32), vec())
 
 
 def _link_back(rays, i, p):

@@ -102,6 +102,9 @@ def test_nested_mix_samples_each_leaf_with_its_weight():
     assert np.isfinite(weight).all() and np.isfinite(pdf).all()
 
 
+Z = (0.0, 0.0, 0.0)      # the BSDF inputs no row of these tables reads
+
+
 @numba.njit
 def _kernel(mt, rows, col, wg, ws, ns, ng, u, mode, out):
     """What a fused kernel does: one point at a time, through the scalar dispatch."""
@@ -110,10 +113,10 @@ def _kernel(mt, rows, col, wg, ws, ns, ng, u, mode, out):
         s = (ws[i, 0], ws[i, 1], ws[i, 2])
         n_s = (ns[i, 0], ns[i, 1], ns[i, 2])
         n_g = (ng[i, 0], ng[i, 1], ng[i, 2])
-        fr, fg, fb, fwd, rev = bsdf_eval_pdf(mt, rows[i], col[i, 0], col[i, 1], col[i, 2], g, s, n_s, n_g, mode)
+        fr, fg, fb, fwd, rev = bsdf_eval_pdf(mt, rows[i], col[i, 0], col[i, 1], col[i, 2], Z, g, s, n_s, n_g, mode)
         out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4] = fr, fg, fb, fwd, rev
-        out[i, 5] = bsdf_pdf(mt, rows[i], col[i, 0], col[i, 1], col[i, 2], g, s, n_s, n_g, -1)
-        r = bsdf_sample(mt, rows[i], col[i, 0], col[i, 1], col[i, 2], g, n_s, n_g, u[i, 0], u[i, 1], u[i, 2], mode)
+        out[i, 5] = bsdf_pdf(mt, rows[i], col[i, 0], col[i, 1], col[i, 2], Z, g, s, n_s, n_g, -1)
+        r = bsdf_sample(mt, rows[i], col[i, 0], col[i, 1], col[i, 2], Z, g, n_s, n_g, u[i, 0], u[i, 1], u[i, 2], mode)
         out[i, 6], out[i, 7] = r[6], r[7]
 
 
@@ -147,7 +150,7 @@ def _borrowed_sums(mt):
 def _f_pdf_kernel(mt, rows, col, wg, ws, ns, ng, mode, out):
     for i in range(len(rows)):
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = bsdf_f_pdf(
-            mt, rows[i], col[i, 0], col[i, 1], col[i, 2], (wg[i, 0], wg[i, 1], wg[i, 2]), (ws[i, 0], ws[i, 1], ws[i, 2]),
+            mt, rows[i], col[i, 0], col[i, 1], col[i, 2], Z, (wg[i, 0], wg[i, 1], wg[i, 2]), (ws[i, 0], ws[i, 1], ws[i, 2]),
             (ns[i, 0], ns[i, 1], ns[i, 2]), (ng[i, 0], ng[i, 1], ng[i, 2]), mode)
 
 

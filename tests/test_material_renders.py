@@ -4,10 +4,11 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
   * PT = LT = BPT (power heuristic) on a small diffuse box holding a smooth-shaded ball of
     each new material (rough conductor, rough Glass, Refraction, Principled with rough and
     with delta lobes, Principled plastic and metal with Multiscatter GGX, Mix with a delta
-    component, nested Mix); image and 4x4-block means
+    component, nested Mix, Principled whose roughness, metallic and transmission a shader
+    program computes per point); image and 4x4-block means
     within the bounds of stat_utils.assert_agree (standard errors measured over 64 seeds;
     the image mean within MEAN_Z, the Student-t bound at a family-wise 1e-2 over the file's
-    38 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    40 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
     family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
     time: seen once when a scene change re-rolled the samples. Light tracing through rough
     refraction and the unweighted joins (1/d² near corners) have long tails, whose
@@ -67,9 +68,9 @@ def bilinear(img, uv):
     return out
 
 SEEDS = range(64)
-# image-mean comparisons in this file: 10 materials x 2, 7 unweighted films, 2 x 2 textured
+# image-mean comparisons in this file: 11 materials x 2, 7 unweighted films, 2 x 2 textured
 # planes and 2 for the Mix one, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
-MEAN_Z = mean_bound(38, len(SEEDS))
+MEAN_Z = mean_bound(40, len(SEEDS))
 W = H = 12
 MAXLEN = 4
 COL = (0.9, 0.6, 0.3)
@@ -92,17 +93,36 @@ MATERIALS = {
     "metal.7": (Principled(COL, metallic=1.0, roughness=0.7), True),
     "mix_delta": (Mix(Diffuse(COL), Glass(1.5), 0.5), False),
     "mix_nested": (Mix(Glossy((0.8, 0.8, 0.8), 0.2), Mix(Diffuse(COL), RoughGlass(1.5, (1, 1, 1), 0.3), 0.5), 0.4), False),
+    # roughness, metallic and transmission from a shader program (INPUT_PROGRAMS): each
+    # vertex's own, on camera and light vertices, in every density of the MIS weights
+    "principled_graph": (Principled(COL, ior=1.45), True),
 }
 
 
-def ball_box(bsdf, width=W, height=H):
+def _ball_inputs():
+    """Roughness 0.15 .. 0.75 along a sine of x, metallic a checker, transmission 0.25."""
+    from core.shaders import mathops, program as P
+    M = mathops.MATH_OPS.index
+    p = P.Program(name="ball inputs")
+    pos = p.emit(P.POSITION)
+    wave = p.emit(P.MATH, p.emit(P.MATH, p.emit(P.SEPARATE, pos, sub=0), p.const(4.0), sub=M("MULTIPLY")), sub=M("SINE"))
+    rough = p.emit(P.MATH, wave, p.const(0.3), p.const(0.45), sub=M("MULTIPLY_ADD"))
+    metal = p.emit(P.CHECKER, pos, p.const(1.0), p.const(0.0), p.const(2.0), sub=1)
+    p.emit(P.COMBINE, rough, metal, p.const(0.25))
+    return p
+
+
+INPUT_PROGRAMS = {"principled_graph": _ball_inputs}
+
+
+def ball_box(bsdf, width=W, height=H, input_program=None):
     """A closed diffuse box (walls 0.6), a rectangle light facing down from the ceiling, a
-    smooth-shaded ball of `bsdf` on the floor, a pinhole camera inside."""
+    smooth-shaded ball of `bsdf` (and `input_program`) on the floor, a pinhole camera inside."""
     s = 2.0
     walls = box_walls(s)
     bp, bi, bn = uv_sphere((0.2, -1.1, 0.6), 0.9, 16, 8, smooth=True)
     light = RectLight((-0.7, 1.95, -0.3), (1.4, 0, 0), (0, 0, 1.4), (6, 6, 6), "light")
-    mats = [Material("wall", Diffuse((0.6, 0.6, 0.6))), Material("ball", bsdf)]
+    mats = [Material("wall", Diffuse((0.6, 0.6, 0.6))), Material("ball", bsdf, input_program=input_program)]
     cam = PinholeCamera((0, 0.3, -1.9), (0, -0.5, 0.6), (0, 1, 0), width, height, np.radians(75))
     return Scene([Mesh(*walls, 0, name="walls"), Mesh(bp, bi, 1, normals=bn, name="ball")], mats, [light], cam)
 
@@ -123,7 +143,8 @@ def off_ball_mask(scene):
 @pytest.mark.parametrize("name", list(MATERIALS))
 def test_pt_lt_bpt_agree(name):
     bsdf, lt_everywhere = MATERIALS[name]
-    scene = ball_box(copy.deepcopy(bsdf))
+    program = INPUT_PROGRAMS.get(name)
+    scene = ball_box(copy.deepcopy(bsdf), input_program=program() if program else None)
     imgs = {}
     for integ, spp in (("pt", 8), ("lt", 16), ("bpt", 8)):
         imgs[integ], res = runs(scene, SEEDS, integrator=integ, spp=spp, max_length=MAXLEN, mis="power")
@@ -295,7 +316,7 @@ def test_a_texture_is_converted_once_and_kept_by_a_reused_scene():
                                                                        base_color_texture=tex)])
     first = PreparedScene(scene, reusable=True)
     sh = first.shaders
-    assert len(sh.textures) == 1 and list(sh.prog_images[sh.mat_prog_image[:2]]) == [0, 0]
+    assert len(sh.textures) == 1 and list(sh.prog_images[sh.prog_istart[sh.mat_prog[:2, 0]]]) == [0, 0]
     shift = np.eye(4)
     shift[:3, 3] = (0.1, 0.0, 0.0)
     moved = replace(scene, meshes=[replace(scene.meshes[0], transform=shift)])

@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from core.prepared import PreparedScene
-from core.scene import Diffuse, Material, Mesh, OrthographicCamera, Scene, SceneError, SunLight, Texture
-from core.shaders import color, mathops, noise
+from core import bsdfs
+from core.scene import Diffuse, Glossy, Material, Mesh, OrthographicCamera, Principled, Scene, SceneError, SunLight, Texture
+from core.shaders import color, mathops, noise, run
 from core.shaders import program as P
 
 M = mathops.MATH_OPS.index
@@ -111,13 +112,16 @@ def test_hsv_and_every_blend_mode_are_cycles():
 
 # ----------------------------------------------------------------------------- programs
 
-def plane(program, transform=None, random=0.0, uvs=None, colors=None):
-    """A prepared square [-1, 1]^2 in z = 0 whose material's colour is `program`."""
+def plane(program, transform=None, random=0.0, uvs=None, colors=None, inputs=None, bsdf=None, normal=None,
+          tangents=None):
+    """A prepared square [-1, 1]^2 in z = 0 whose material's colour is `program` (and its
+    BSDF's inputs `inputs`)."""
     pos = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float64)
     mesh = Mesh(pos, np.array([[0, 1, 2], [0, 2, 3]]), 0, name="plane", transform=transform, uvs=uvs, colors=colors,
-                object_random=random)
+                object_random=random, tangents=tangents)
     cam = OrthographicCamera((0, 0, 2), (0, 0, 0), (0, 1, 0), 8, 8, ortho_scale=2.0)
-    mat = Material("m", Diffuse((0.5, 0.5, 0.5)), color_program=program)
+    mat = Material("m", bsdf or Diffuse((0.5, 0.5, 0.5)), color_program=program, input_program=inputs,
+                   normal_program=normal)
     return PreparedScene(Scene([mesh], [mat], [SunLight((0, 0, 1), (1.0,) * 3, 0.0)], cam))
 
 
@@ -186,10 +190,85 @@ def test_dead_code_is_dropped_and_constant_programs_fold():
     code, _ = prog.arrays()
     assert not prog.varying() and len(code) == 4 and P.POSITION not in code[:, P.OP]
     prep = plane(prog)
-    assert prep.shaders.mat_prog[0] == -1                    # folded: no program runs at the hits
+    assert (prep.shaders.mat_prog[0] == -1).all()                   # folded: no program runs at the hits
     np.testing.assert_allclose(prep.mat_color[0], [0.2 * 0.5 + 0.2 * 0.5, 0.4 * 0.5, 0.6 * 0.5], rtol=1e-6)
     _, c = shade(prep, 4)
     np.testing.assert_allclose(c, np.tile(prep.mat_color[0], (4, 1)), rtol=1e-6)
+
+
+def _inputs_program(varying):
+    """(roughness, metallic, transmission): (x / 2 + 0.5 or 0.6, 1.3 (clamped to 1), 0.2)."""
+    prog = P.Program(name="inputs")
+    x = prog.emit(P.SEPARATE, prog.emit(P.POSITION), sub=0) if varying else prog.const(0.2)
+    rough = prog.emit(P.MATH, x, prog.const(0.5), prog.const(0.5), sub=M("MULTIPLY_ADD"))
+    prog.emit(P.COMBINE, rough, prog.const(1.3), prog.const(0.2))
+    return prog
+
+
+def test_bsdf_inputs_come_from_the_program_per_point_or_folded():
+    """A varying inputs program gives each point its GGX alpha = roughness^2, metallic and
+    transmission (clamped as the nodes clamp); the material keeps the general Principled
+    kind though metallic is 1. A constant one is folded into the material's row."""
+    prep = plane(None, inputs=_inputs_program(True), bsdf=Principled((0.8, 0.8, 0.8), metallic=1.0, roughness=0.0))
+    assert prep.table.kind[0] == bsdfs.PRINCIPLED and prep.table.point_inputs[0]
+    s = prep.surface(np.array([0, 1, 0, 1]), np.float32([0.2, 0.5, 0.1, 0.3]), np.float32([0.3, 0.2, 0.6, 0.1]))
+    rough = s.p[:, 0].astype(np.float64) / 2 + 0.5
+    np.testing.assert_allclose(s.inputs, np.stack([rough ** 2, np.ones(4), np.full(4, 0.2)], 1), rtol=1e-5)
+    folded = plane(None, inputs=_inputs_program(False), bsdf=Glossy((0.8, 0.8, 0.8), 0.0))
+    assert (folded.shaders.mat_prog[0] == -1).all() and not folded.table.point_inputs[0]
+    assert folded.table.kind[0] == bsdfs.CONDUCTOR         # a graph-fed roughness keeps the rough lobe
+    np.testing.assert_allclose(folded.table.alpha[0], 0.6 ** 2, rtol=1e-6)
+    with pytest.raises(SceneError, match="input_program.*Diffuse"):
+        plane(None, inputs=_inputs_program(True))
+
+
+def _normal_program(color, strength, space="TANGENT", legacy=False):
+    prog = P.Program(name="normal")
+    sub = P.NORMAL_MAP_SPACES.index(space) | int(legacy) << 3
+    prog.emit(P.NORMAL_MAP, prog.const(color), prog.const(strength), sub=sub)
+    return prog
+
+
+def _unit(x):
+    x = np.asarray(x, np.float64)
+    return x / np.linalg.norm(x)
+
+
+def test_a_normal_map_turns_the_shading_normal_as_cycles_does():
+    """Tangent space (Blender 4's strength on the tangent-space offset, Blender 3's blend in
+    world space), with the object's rotation and its tangents' sign; object space through
+    the normal transform; a mesh without tangents keeps its normal."""
+    turn = np.array([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], np.float64)   # 90 degrees about z
+    tangents = np.tile([1.0, 0.0, 0.0, -1.0], (4, 1))        # object x, bitangent -(n x t) = -y
+    c = (0.75, 0.3, 0.9)
+    x = 2 * (np.array(c) - 0.5)
+
+    def normals(prog, transform=turn, tg=tangents):
+        prep = plane(None, transform=transform, normal=prog, tangents=tg)
+        return prep.surface(np.array([0, 1]), np.float32([0.2, 0.3]), np.float32([0.3, 0.2])).ns.astype(np.float64)
+
+    # object space: N = x t + x sign (n x t) + z n = (x0, -x1, x2); the turn makes it (x1, x0, x2)
+    want = _unit((x[1] * 0.5, x[0] * 0.5, 1 + (x[2] - 1) * 0.5))
+    np.testing.assert_allclose(normals(_normal_program(c, 0.5)), [want, want], atol=1e-6)
+    full = _unit((x[1], x[0], x[2]))
+    blend = _unit(np.array([0, 0, 1]) + (full - [0, 0, 1]) * 0.5)
+    np.testing.assert_allclose(normals(_normal_program(c, 0.5, legacy=True))[0], blend, atol=1e-6)
+    np.testing.assert_allclose(normals(_normal_program(c, 1.0, "OBJECT"))[0], _unit([-x[1], x[0], x[2]]), atol=1e-6)
+    np.testing.assert_allclose(normals(_normal_program(c, 1.0, "WORLD"))[0], _unit(x), atol=1e-6)
+    np.testing.assert_allclose(normals(_normal_program(c, 1.0), tg=None)[0], [0, 0, 1], atol=1e-7)
+
+
+def test_a_mapped_normal_stays_valid_for_the_camera():
+    """Cycles' ensure_valid_specular_reflection: a normal whose mirror direction of wi
+    falls below the surface is turned towards ng until it lies just above; others stay."""
+    ng, wi = (0.0, 0.0, 1.0), tuple(_unit((0.0, 0.3, 1.0)))
+    keep = tuple(_unit((0.1, 0.1, 1.0)))
+    np.testing.assert_allclose(run.valid_reflection(ng, wi, keep), keep)
+    steep = tuple(_unit((0.0, -2.0, 1.0)))
+    n = np.array(run.valid_reflection(ng, wi, steep))
+    r = 2 * np.dot(n, wi) * n - wi
+    assert abs(np.linalg.norm(n) - 1) < 1e-9 and r[2] == pytest.approx(min(0.9 * wi[2], 0.01), abs=1e-9)
+    assert np.cross(n, steep)[0] * np.cross((0, 0, 1), steep)[0] > 0        # turned within their plane, towards ng
 
 
 def test_a_bad_program_is_refused_with_its_material():

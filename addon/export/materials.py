@@ -21,7 +21,7 @@ not rendered, with a warning); an Image Texture without pixels renders magenta.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
@@ -137,6 +137,11 @@ class SocketReader:
             return float(np.array(v[:3], np.float64) @ LUMA)
 
 
+def _key(socket):
+    """A socket's identity across reads (bpy makes a new Python object at each access)."""
+    return socket.as_pointer() if hasattr(socket, "as_pointer") else id(socket)
+
+
 def _input(node, *names):
     """The first input present under one of `names` (socket names differ across versions)."""
     for n in names:
@@ -171,27 +176,34 @@ class Colour:
     what: str
     uv_map: Optional[str] = None
     attribute: Optional[str] = None
+    tangents: bool = False       # it reads the UV map's tangents (a tangent-space normal map)
 
 
 @dataclass
 class Shade:
     """What a shader socket produces: a core BSDF (None: nothing reflects), the emitted
-    radiance, and the node graph computing the BSDF's colour per hit (None: its colour)."""
+    radiance, and the node graphs computing the BSDF's colour and scalar inputs per hit
+    (None: its own)."""
     bsdf: object = None
     emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
     colour: Optional[Colour] = None
+    # the node graph computing the BSDF's roughness, metallic and transmission per hit
+    # (its fallback: the three values the BSDF holds)
+    inputs: Optional[Colour] = None
+    # the node graph computing the BSDF's shading normal (a Normal Map; its fallback: none)
+    normal: Optional[Colour] = None
     # not empty: there is no surface (rays pass straight through, as Cycles' volume-only and
     # fully transparent materials), and this says why; the faces are left out of the export
     passthrough: str = ""
 
 
 def _scale_emission(shade: Shade, f: float) -> Shade:
-    return Shade(shade.bsdf, shade.emission * f, shade.colour)
+    return replace(shade, emission=shade.emission * f)
 
 
 def _plain_diffuse(shade: Shade) -> bool:
     Diffuse = core_import("scene", "Diffuse")
-    return isinstance(shade.bsdf, Diffuse) and shade.colour is None
+    return isinstance(shade.bsdf, Diffuse) and shade.colour is None and shade.inputs is None and shade.normal is None
 
 
 def image_source(image) -> str:
@@ -212,6 +224,7 @@ class MaterialReader:
         self.warn = warn
         self.sockets = SocketReader(self.where, warn)
         self.images = images if images is not None else Images()
+        self.program_fed = set()      # sockets a program computes (as_pointer): read without a warning
 
     def note(self, node, text):
         self.warn(f"{self.where}, node '{node.name}': {text}")
@@ -260,12 +273,52 @@ class MaterialReader:
                 fallback = ImageRef(program.images[0], src.name).mean()
         if fallback is None:
             fallback = np.clip(np.array(socket.default_value[:3], np.float64), 0, None)
+        self._one_uv_map(node, compiler)
+        return np.ones(3), Colour(program, fallback, what, compiler.uv_maps[0] if compiler.uv_maps else None,
+                                  compiler.attributes[0] if compiler.attributes else None)
+
+    def bsdf_inputs(self, node, stack, *names) -> Optional[Colour]:
+        """The program of a BSDF's (roughness, metallic, transmission) sockets (`names`:
+        the socket names of each, tried in order; None: the BSDF has none), when a node
+        graph feeds one of them."""
+        from .shader_graph import GraphCompiler
+        sockets = [None if n is None else _input(node, *((n,) if isinstance(n, str) else n)) for n in names]
+        compiler = GraphCompiler(self)
+        program = compiler.bsdf_inputs(sockets, stack)
+        if program is None:
+            return None
+        fed = [s for s in sockets if s is not None and compiler.fed(s, stack)]
+        self.program_fed.update(_key(s) for s in fed)
+        what = "the node graph on " + ", ".join(f"'{s.name}'" for s in fed)
+        fallback = np.array([float(s.default_value) if s is not None else 0.0 for s in sockets])
+        self._one_uv_map(node, compiler)
+        return Colour(program, fallback, what, compiler.uv_maps[0] if compiler.uv_maps else None,
+                      compiler.attributes[0] if compiler.attributes else None)
+
+    def normal_source(self, node, stack) -> Optional[Colour]:
+        """The program of the shading normal flowing into a BSDF's Normal input, when a node
+        graph computes one (a Normal Map); None: the mesh's normal."""
+        from .shader_graph import GraphCompiler
+        sock = node.inputs.get("Normal")
+        if sock is None:
+            return None
+        src = self.sockets.source(sock, stack)[0]
+        if src is None or src.type != "NORMAL_MAP" or _no_effect(src):     # Bump and others: named by unsupported_inputs
+            return None
+        compiler = GraphCompiler(self)
+        program = compiler.normal(sock, stack)
+        if program is None:
+            return None
+        self._one_uv_map(node, compiler)
+        return Colour(program, np.zeros(3), f"the normal from '{src.name}'",
+                      compiler.uv_maps[0] if compiler.uv_maps else None,
+                      compiler.attributes[0] if compiler.attributes else None, compiler.tangents)
+
+    def _one_uv_map(self, node, compiler):
         for names, what_ in ((compiler.uv_maps, "UV maps"), (compiler.attributes, "colour attributes")):
             if len(set(names)) > 1:
                 self.note(node, f"the graph reads several {what_} ({', '.join(map(repr, names))}); the core gives "
                                 f"a mesh one, so all read '{names[0]}'")
-        return np.ones(3), Colour(program, fallback, what, compiler.uv_maps[0] if compiler.uv_maps else None,
-                                  compiler.attributes[0] if compiler.attributes else None)
 
     def image_ref(self, tex, stack):
         """ImageRef of an Image Texture node; MISSING_IMAGE (with a warning) when it has no
@@ -307,9 +360,10 @@ class MaterialReader:
             self.note(tex, f"UDIM image '{image.name}': tiles {shown} are not supported by the core; only the "
                            f"first tile is read, repeated over every tile")
 
-    def unsupported_inputs(self, node, stack):
-        """Normal / tangent inputs (Normal Map, Bump, ...): the core shades with the mesh's normal."""
-        for name in NORMAL_INPUTS:
+    def unsupported_inputs(self, node, stack, normal_done=False):
+        """Normal / tangent inputs (Bump, a coat's normal, ...): the core shades with the
+        mesh's normal (`normal_done`: the Normal input has a program)."""
+        for name in NORMAL_INPUTS[1:] if normal_done else NORMAL_INPUTS:
             sock = node.inputs.get(name)
             src = self.sockets.source(sock, stack)[0] if sock is not None else None
             if src is not None and not _no_effect(src):
@@ -352,13 +406,19 @@ class MaterialReader:
 
     # ------------------------------------------------------------------ shaders
     def closure(self, socket, depth, stack=()) -> Shade:
-        Diffuse = core_import("scene", "Diffuse")
         node, _, stack = self.sockets.source(socket, stack)
         if node is None:
             return Shade()
         if depth > 32:
             self.note(node, "shader tree is too deep; ignored below this node")
             return Shade()
+        normal = None if node.type in ("MIX_SHADER", "ADD_SHADER") else self.normal_source(node, stack)
+        shade = self.shader(node, depth, stack, normal is not None)
+        return replace(shade, normal=normal) if normal is not None and shade.bsdf is not None else shade
+
+    def shader(self, node, depth, stack, normal_done) -> Shade:
+        """The Shade of shader node `node` (its Normal input aside)."""
+        Diffuse = core_import("scene", "Diffuse")
         t = node.type
 
         def cs(name_or_socket):
@@ -371,13 +431,15 @@ class MaterialReader:
 
         def v(name_or_socket):
             sock = node.inputs[name_or_socket] if isinstance(name_or_socket, (str, int)) else name_or_socket
+            if _key(sock) in self.program_fed:      # computed per hit: the value stands in where it cannot
+                return float(sock.default_value)
             return self.sockets.value(sock, node, stack)
 
         def colored(bsdf_of_color):
             rgb, colour = cs("Color")
             return Shade(bsdf_of_color(np.clip(rgb, 0, None)), np.zeros(3), colour)
 
-        self.unsupported_inputs(node, stack)
+        self.unsupported_inputs(node, stack, normal_done)
         if t == "MIX_SHADER":
             f = min(max(v(0), 0.0), 1.0)
             a = self.closure(node.inputs[1], depth + 1, stack)
@@ -394,13 +456,15 @@ class MaterialReader:
             if rough is not None and v(rough) > 0:
                 self.note(node, "Oren-Nayar roughness is not supported by the core yet; rendered Lambertian")
             return colored(lambda col: Diffuse(np.minimum(col, 1)))
-        if t in GLOSSY_NODES:
-            return self.glossy(node, v, colored)
-        if t in ("BSDF_GLASS", "BSDF_REFRACTION"):
-            return self.glass(node, v, colored)
+        if t in GLOSSY_NODES or t in ("BSDF_GLASS", "BSDF_REFRACTION"):
+            sharp = getattr(node, "distribution", "GGX") == "SHARP"
+            inputs = None if sharp else self.bsdf_inputs(node, stack, "Roughness", None, None)
+            shade = (self.glossy if t in GLOSSY_NODES else self.glass)(node, v, colored, inputs is not None)
+            return replace(shade, inputs=inputs)
         if t == "BSDF_PRINCIPLED":
+            inputs = self.bsdf_inputs(node, stack, "Roughness", "Metallic", ("Transmission Weight", "Transmission"))
             self.principled_unsupported(node, v)
-            return self.principled(node, cs, c, v)
+            return replace(self.principled(node, cs, c, v, inputs is not None), inputs=inputs)
         if t == "BSDF_TRANSPARENT":
             return self.transparent(node, c)
         if t == "HOLDOUT":
@@ -424,7 +488,8 @@ class MaterialReader:
             rgb = colour.fallback
         return Shade(None, rgb * v("Strength"))
 
-    def glossy(self, node, v, colored) -> Shade:
+    def glossy(self, node, v, colored, varying=False) -> Shade:
+        """`varying`: a graph computes the roughness (the BSDF is a rough one whatever its value)."""
         Glossy, Mirror = core_import("scene", "Glossy", "Mirror")
         rough_s = _input(node, "Roughness")
         rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
@@ -432,15 +497,15 @@ class MaterialReader:
         aniso = _input(node, "Anisotropy")
         if aniso is not None and abs(v(aniso)) > 1e-6:
             self.note(node, "anisotropy is not supported by the core; rendered isotropic")
-        if dist == "SHARP" or rough <= 0:
+        if dist == "SHARP" or rough <= 0 and not varying:
             return colored(lambda col: Mirror(np.minimum(col, 1)))
         if dist not in ("GGX", "MULTI_GGX"):
             self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
         self.multiscatter(node, dist, rough)
         return colored(lambda col: Glossy(np.minimum(col, 1), rough))
 
-    def glass(self, node, v, colored) -> Shade:
-        """Glass and Refraction BSDFs."""
+    def glass(self, node, v, colored, varying=False) -> Shade:
+        """Glass and Refraction BSDFs (`varying`: as glossy's)."""
         Glass, RoughGlass = core_import("scene", "Glass", "RoughGlass")
         rough_s = _input(node, "Roughness")
         rough = min(max(v(rough_s), 0.0), 1.0) if rough_s is not None else 0.0
@@ -456,11 +521,12 @@ class MaterialReader:
         self.multiscatter(node, dist, rough)
         if node.type == "BSDF_REFRACTION":
             return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough, refraction_only=True))
-        if rough > 0:
+        if rough > 0 or varying:
             return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough))
         return colored(lambda col: Glass(ior, np.minimum(col, 1)))
 
-    def principled(self, node, cs, c, v) -> Shade:
+    def principled(self, node, cs, c, v, varying=False) -> Shade:
+        """`varying`: a graph computes roughness, metallic or transmission."""
         Principled = core_import("scene", "Principled")
         base, colour = cs("Base Color")
         metallic = min(max(v("Metallic"), 0.0), 1.0)
@@ -517,6 +583,13 @@ class MaterialReader:
     def _flatten(self, node, shade: Shade):
         """A component of a Mix: the core runs no program for components, so a graph
         becomes its image's mean colour or its socket's value."""
+        if shade.bsdf is not None and shade.normal is not None:
+            self.note(node, f"{shade.normal.what} inside a mix is not supported by the core yet; using the mesh's "
+                            f"normal")
+        if shade.bsdf is not None and shade.inputs is not None:
+            names = ("roughness", "metallic", "transmission")
+            vals = ", ".join(f"{n} {x:g}" for n, x in zip(names, shade.inputs.fallback) if n in _scalars(shade.bsdf))
+            self.note(node, f"{shade.inputs.what} inside a mix is not supported by the core yet; using {vals}")
         if shade.bsdf is None or shade.colour is None:
             return shade.bsdf
         fb = shade.colour.fallback
@@ -533,9 +606,9 @@ class MaterialReader:
             self.opaque(node, a, b)
         emission = a.emission * (1 - f) + b.emission * f
         if f <= 0 or b.bsdf is None and a.bsdf is None:
-            return Shade(a.bsdf, emission, a.colour) if f <= 0 else Shade(None, emission)
+            return replace(a, emission=emission, passthrough="") if f <= 0 else Shade(None, emission)
         if f >= 1:
-            return Shade(b.bsdf, emission, b.colour)
+            return replace(b, emission=emission, passthrough="")
         if _plain_diffuse(a) and _plain_diffuse(b):      # Lambertian lobes add exactly
             col = (1 - f) * np.asarray(a.bsdf.color, np.float64) + f * np.asarray(b.bsdf.color, np.float64)
             return Shade(Diffuse(col), emission)
@@ -550,9 +623,9 @@ class MaterialReader:
         self.opaque(node, a, b)
         emission = a.emission + b.emission
         if b.bsdf is None:
-            return Shade(a.bsdf, emission, a.colour)
+            return replace(a, emission=emission, passthrough="")
         if a.bsdf is None:
-            return Shade(b.bsdf, emission, b.colour)
+            return replace(b, emission=emission, passthrough="")
         if _plain_diffuse(a) and _plain_diffuse(b):
             col = np.asarray(a.bsdf.color, np.float64) + np.asarray(b.bsdf.color, np.float64)
             if np.any(col > 1):
@@ -561,6 +634,11 @@ class MaterialReader:
         self.note(node, "adding two BSDFs is not supported by the core (it would not conserve energy); "
                         "rendered as their average (Mix Shader 0.5)")
         return Shade(Mix(self._flatten(node, a), self._flatten(node, b), 0.5), emission)
+
+
+def _scalars(bsdf):
+    """The inputs a core BSDF reads of (roughness, metallic, transmission)."""
+    return ("roughness", "metallic", "transmission") if hasattr(bsdf, "metallic") else ("roughness",)
 
 
 def _with_color(bsdf, color):
@@ -584,8 +662,26 @@ def core_material(name, shade: Shade, warn, where):
     program = shade.colour.program if shade.colour is not None and shade.bsdf is not None else None
     if program is not None:      # where the program does not run (a Mix's component), its stand-in
         bsdf = _with_color(bsdf, shade.colour.fallback)
-    return Material(name=name, bsdf=bsdf, emission=emission, color_program=program)
+    inputs = shade.inputs.program if shade.inputs is not None and shade.bsdf is not None else None
+    normal = shade.normal.program if shade.normal is not None and shade.bsdf is not None else None
+    return Material(name=name, bsdf=bsdf, emission=emission, color_program=program, input_program=inputs,
+                    normal_program=normal)
 
+
+
+def _needs(sources, warn, where):
+    """(UV map, colour attribute, tangents) a material's programs (`sources`: their
+    Colour records or None) read (None, False: none); the core gives a mesh one UV map and
+    one colour attribute, so where programs differ the first one's wins, with a warning."""
+    progs = [p for p in sources if p is not None]
+    out = []
+    for attr, what in (("uv_map", "UV map"), ("attribute", "colour attribute")):
+        names = [getattr(p, attr) for p in progs if getattr(p, attr) is not None]
+        if len(set(names)) > 1:
+            warn(f"{where}: its node graphs read different {what}s ({', '.join(map(repr, names))}); the core "
+                 f"gives a mesh one, so all read '{names[0]}'")
+        out.append(names[0] if names else None)
+    return tuple(out) + (any(p.tangents for p in progs),)
 
 
 def _no_effect(node) -> bool:
@@ -608,7 +704,7 @@ def default_surface():
 class MaterialTable:
     """Core materials in the order meshes index them; one entry per Blender material
     (`images`: images.Images, what the export reads of each image).
-    `needs[i]` = (uv map, colour attribute) the mesh must export for material i (None: not
+    `needs[i]` = (uv map, colour attribute, tangents) the mesh must export for material i (None: not
     needed; '' = the mesh's default one). `no_surface[i]`: why material i has no surface
     (its faces are not exported), for the materials that have none."""
 
@@ -625,7 +721,7 @@ class MaterialTable:
         key = None if material is None else material.original.name_full if hasattr(material, "original") else material.name_full
         if key in self._index:
             return self._index[key]
-        need = (None, None)
+        need = (None, None, False)
         if material is None:
             Material = core_import("scene", "Material")
             mat = Material(name="(no material)", bsdf=default_surface())
@@ -634,8 +730,9 @@ class MaterialTable:
             try:
                 shade = MaterialReader(material, self.warn, self._images).surface()
                 mat = core_material(material.name, shade, self.warn, where)
-                col = shade.colour if mat.color_program is not None else None
-                need = (col.uv_map, col.attribute) if col is not None else (None, None)
+                need = _needs([shade.colour if mat.color_program is not None else None,
+                               shade.inputs if mat.input_program is not None else None,
+                               shade.normal if mat.normal_program is not None else None], self.warn, where)
                 if shade.passthrough:
                     self.no_surface[len(self.materials)] = shade.passthrough
             except Exception as exc:      # a node layout nobody foresaw must not stop the render

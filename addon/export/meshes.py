@@ -41,6 +41,7 @@ class MeshArrays:
     material_slot: np.ndarray        # (M,) material slot index per triangle
     uvs: Optional[np.ndarray] = None     # (N, 2) float32 per vertex
     colors: Optional[np.ndarray] = None  # (N, 3) float32 linear, per vertex
+    tangents: Optional[np.ndarray] = None  # (N, 4) float32 per vertex: the UV map's tangent and sign
 
 
 def _get(collection, attr, n, dtype, width=1):
@@ -82,6 +83,56 @@ def _uv_corners(mesh, name, n_loops, where, warn):
     if layer is None:
         layer = next((l for l in layers if getattr(l, "active_render", False)), None) or layers.active or layers[0]
     return _get(layer.data, "uv", n_loops, np.float32, 2)
+
+
+def _uv_layer(mesh, name):
+    """The UV layer named `name` ('' or missing: the active render one), or None."""
+    layers = getattr(mesh, "uv_layers", None)
+    if layers is None or len(layers) == 0:
+        return None
+    layer = layers.get(name) if name else None
+    return layer or next((l for l in layers if getattr(l, "active_render", False)), None) or layers.active or layers[0]
+
+
+def _corner_tangents(mesh, arrays, uv_map, where, warn):
+    """(3 M, 4) per-corner tangents and bitangent signs of `arrays` (per-corner rows, as
+    mesh_arrays makes them with a UV map): Blender's MikkTSpace ones, as Cycles reads them;
+    where Blender cannot compute those (faces of more than four corners), each triangle's
+    own from its UV derivatives, with a warning."""
+    layer = _uv_layer(mesh, uv_map)
+    n_loops = len(mesh.loops)
+    tl = _get(mesh.loop_triangles, "loops", len(mesh.loop_triangles), np.int32, 3).reshape(-1)
+    if layer is not None:
+        try:
+            mesh.calc_tangents(uvmap=layer.name)
+            t = _get(mesh.loops, "tangent", n_loops, np.float32, 3)
+            sign = _get(mesh.loops, "bitangent_sign", n_loops, np.float32)
+            return np.concatenate([t, sign[:, None]], 1)[tl]
+        except RuntimeError as exc:
+            warn(f"{where}: Blender cannot compute its tangents for the normal map ({exc}); using each "
+                 f"triangle's own (faceted where Cycles' are smooth)")
+    return _triangle_tangents(arrays.positions.reshape(-1, 3, 3), arrays.uvs.reshape(-1, 3, 2),
+                              None if arrays.normals is None else arrays.normals.reshape(-1, 3, 3))
+
+
+def _triangle_tangents(p, uv, n):
+    """(3 M, 4) tangents (the direction of increasing u) and signs of triangles p (M, 3, 3)
+    with UVs uv (M, 3, 2) and corner normals n (None: the face normal)."""
+    p, uv = p.astype(np.float64), uv.astype(np.float64)
+    dp1, dp2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    du1, dv1 = uv[:, 1, 0] - uv[:, 0, 0], uv[:, 1, 1] - uv[:, 0, 1]
+    du2, dv2 = uv[:, 2, 0] - uv[:, 0, 0], uv[:, 2, 1] - uv[:, 0, 1]
+    det = du1 * dv2 - du2 * dv1
+    r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1.0, det), 0.0)[:, None]
+    t = (dp1 * dv2[:, None] - dp2 * dv1[:, None]) * r
+    b = (dp2 * du1[:, None] - dp1 * du2[:, None]) * r
+    face = np.cross(dp1, dp2)
+    nrm = np.repeat(face[:, None], 3, 1) if n is None else n.astype(np.float64)
+    tt = np.repeat(t[:, None], 3, 1)
+    tt = tt - nrm * (np.sum(tt * nrm, 2, keepdims=True) / np.maximum(np.sum(nrm * nrm, 2, keepdims=True), 1e-30))
+    tt /= np.maximum(np.linalg.norm(tt, axis=2, keepdims=True), 1e-30)
+    sign = np.where(np.sum(np.cross(nrm, tt) * b[:, None], 2) < 0, -1.0, 1.0)
+    return np.concatenate([tt, sign[..., None]], 2).reshape(-1, 4).astype(np.float32)
 
 
 def _default_color_name(mesh):
@@ -161,11 +212,21 @@ def _into_face_side(pos, nrm, where, mesh_name, warn, check=lambda: None):
 
 
 def mesh_arrays(mesh, uv_map=None, color_attr=None, where="mesh", warn=lambda m: None,
-                check=lambda: None) -> Optional[MeshArrays]:
+                check=lambda: None, tangents=False) -> Optional[MeshArrays]:
     """Triangles of an evaluated mesh; None when it has none. uv_map / color_attr: names
-    ('' = default) of the UVs / colour attribute to export, None: not needed. check: called
-    between the steps (each a fraction of a second for millions of triangles), may raise
-    to stop the export."""
+    ('' = default) of the UVs / colour attribute to export, None: not needed; `tangents`:
+    the UV map's tangents too (a normal map reads them). check: called between the steps
+    (each a fraction of a second for millions of triangles), may raise to stop the export."""
+    if tangents and uv_map is None:
+        uv_map = ""
+    arrays = _mesh_arrays(mesh, uv_map, color_attr, where, warn, check)
+    if arrays is None or not tangents:
+        return arrays
+    check()
+    return replace(arrays, tangents=_corner_tangents(mesh, arrays, uv_map, where, warn))
+
+
+def _mesh_arrays(mesh, uv_map, color_attr, where, warn, check) -> Optional[MeshArrays]:
     mesh.calc_loop_triangles()
     tris = mesh.loop_triangles
     n_tri = len(tris)
@@ -237,7 +298,7 @@ class MeshStore:
     drops what the object of that name had read (its mesh was edited)."""
 
     def __init__(self):
-        self._arrays = {}        # (geometry key, UV map, colour attribute) -> (MeshArrays or None,)
+        self._arrays = {}        # (geometry key, UV map, colour attribute, tangents) -> (MeshArrays or None,)
         self._users = {}         # object name -> the keys it read
 
     def get(self, name, key):
@@ -286,17 +347,19 @@ class GeometryCache:
         return (obj.type, obj.original.as_pointer(), data.as_pointer() if data else 0, mats)
 
     def _needs(self, obj, mat_ids):
-        """The UV map and colour attribute this object's materials read (None: none)."""
-        uv, col = None, None
+        """The UV map and colour attribute this object's materials read (None: none), and
+        whether one reads the UV map's tangents."""
+        uv, col, tan = None, None, False
         for i in np.unique(mat_ids):
-            u, c = self.materials.needs[int(i)]
+            u, c, t = self.materials.needs[int(i)]
+            tan = tan or t
             for want, have, what in ((u, uv, "UV map"), (c, col, "colour attribute")):
                 if want is not None and have is not None and want != have:
                     self.warn(f"object '{obj.name}': its materials read different {what}s ('{have}', '{want}'); "
                               f"using '{have}' for all")
             uv = u if uv is None else uv
             col = c if col is None else col
-        return uv, col
+        return uv, col, tan
 
     def _read(self, obj):
         if obj.type == "MESH":
@@ -312,13 +375,13 @@ class GeometryCache:
     def _arrays_of(self, obj, mesh):
         self.users.add(obj.name)
         mat_ids = self._material_ids(obj, mesh)
-        uv, col = self._needs(obj, mat_ids)
-        key = (self._key(obj), uv, col)
+        uv, col, tan = self._needs(obj, mat_ids)
+        key = (self._key(obj), uv, col, tan)
         self._store_keys[key[0]] = key
         kept = self.store.get(obj.name, key) if self.store is not None else None
         if kept is not None:
             return kept[0], mat_ids
-        arrays = mesh_arrays(mesh, uv, col, f"object '{obj.name}'", self.warn, self.check)
+        arrays = mesh_arrays(mesh, uv, col, f"object '{obj.name}'", self.warn, self.check, tan)
         self.read.append(obj.name)
         if self.store is not None:
             self.store.put(obj.name, key, (arrays,))
@@ -384,7 +447,8 @@ class GeometryCache:
         if obj.type == "MESH" and hasattr(obj.data, "texspace_location"):
             space = (tuple(obj.data.texspace_location), tuple(obj.data.texspace_size))
         out.append(Mesh(arrays.positions, arrays.indices, materials, normals=arrays.normals,
-                        transform=m, name=obj.name, uvs=arrays.uvs, colors=arrays.colors, texture_space=space,
+                        transform=m, name=obj.name, uvs=arrays.uvs, colors=arrays.colors, tangents=arrays.tangents,
+                        texture_space=space,
                         object_color=np.clip(np.array(obj.color[:3], np.float64), 0, None), object_random=random))
 
 

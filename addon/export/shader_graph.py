@@ -1,11 +1,13 @@
-"""Node graphs feeding a material's colour sockets, compiled to core shader programs
+"""Node graphs feeding a material's colour and scalar sockets, compiled to core shader programs
 (core.shaders.program): each node becomes a few instructions over registers, in Cycles'
 order and with Cycles' meaning, so textures, procedural patterns and the utility nodes
 between them render as they do in Cycles.
 
 `GraphCompiler(reader).color(socket, stack)` returns the program computing what flows into
 `socket`, or None when that is a constant (an unlinked socket, RGB / Value nodes: the
-caller reads its value as before). A node the core cannot compute is named in one warning
+caller reads its value as before); `bsdf_inputs(sockets, stack)` the one program computing
+a BSDF's roughness, metallic and transmission; `normal(socket, stack)` the one computing
+the shading normal fed to a BSDF's Normal input (a Normal Map). A node the core cannot compute is named in one warning
 and replaced by the value of the socket it feeds. Links convert as Cycles converts them: a
 scalar into a colour or vector is repeated, a colour into a scalar is its luminance, a
 vector its average."""
@@ -38,6 +40,7 @@ class GraphCompiler:
         self.colors = core_module("shaders.color")
         self.tex = core_module("shaders.textures")
         self.uv_maps, self.attributes = [], []
+        self.tangents = False       # a tangent-space Normal Map reads the UV map's tangents
 
     # ------------------------------------------------------------------ entry
     def color(self, socket, stack=()):
@@ -53,6 +56,33 @@ class GraphCompiler:
         reg = self.prog.emit(self.P.VECTOR_MATH, reg, self.prog.const(0.0), sub=vm("MAXIMUM"))
         self.prog.emit(self.P.VECTOR_MATH, reg, self.prog.const(1.0), sub=vm("MINIMUM"))
         return self.prog
+
+    def fed(self, socket, stack=()) -> bool:
+        """Whether a node graph (not a constant) flows into `socket`."""
+        node, _, _ = self.reader.sockets.source(socket, stack)
+        return node is not None and node.type not in CONSTANT_NODES
+
+    def bsdf_inputs(self, sockets, stack=()):
+        """The program of the (roughness, metallic, transmission) flowing into `sockets`
+        (None for a socket the BSDF lacks: 0), as core.scene.Material.input_program reads
+        them; None when no graph feeds any of them."""
+        if not any(s is not None and self.fed(s, stack) for s in sockets):
+            return None
+        self.prog = self.P.Program(name=f"{self.reader.mat.name}: BSDF inputs")
+        self._memo = {}
+        regs = [self.input(s, SCALAR, stack) if s is not None else self.prog.const(0.0) for s in sockets]
+        self.prog.emit(self.P.COMBINE, *regs)
+        return self.prog
+
+    def normal(self, socket, stack=()):
+        """The program of the shading normal flowing into a BSDF's Normal input `socket`;
+        None when no graph that reads the point computes one (the mesh's normal stands)."""
+        if not self.fed(socket, stack):
+            return None
+        self.prog = self.P.Program(name=f"{self.reader.mat.name}: {socket.name}")
+        self._memo = {}
+        self.input(socket, TRIPLE, stack)
+        return self.prog if self.prog.varying() else None
 
     # ------------------------------------------------------------------ sockets
     def input(self, socket, want, stack, default=None):
@@ -126,14 +156,14 @@ class GraphCompiler:
 
     def node_tex_coord(self, node, out, stack):
         P = self.P
-        if getattr(node, "object", None) is not None and out.name in ("Object",):
+        if getattr(node, "object", None) is not None and out.identifier in ("Object",):
             raise Unsupported(f"Texture Coordinate's Object output from another object ('{node.object.name}')")
         ops = {"UV": P.UV, "Generated": P.GENERATED, "Object": P.OBJECT, "Normal": P.OBJECT_NORMAL}
-        if out.name not in ops:
+        if out.identifier not in ops:
             raise Unsupported(f"Texture Coordinate's {out.name} output")
-        if out.name == "UV":
+        if out.identifier == "UV":
             self._need(self.uv_maps, "")
-        return self.prog.emit(ops[out.name]), TRIPLE
+        return self.prog.emit(ops[out.identifier]), TRIPLE
 
     def node_uvmap(self, node, out, stack):
         if getattr(node, "from_instancer", False):
@@ -144,15 +174,15 @@ class GraphCompiler:
     def node_new_geometry(self, node, out, stack):
         P = self.P
         ops = {"Position": P.POSITION, "Normal": P.NORMAL, "True Normal": P.TRUE_NORMAL}
-        if out.name not in ops:
+        if out.identifier not in ops:
             raise Unsupported(f"Geometry's {out.name} output")
-        return self.prog.emit(ops[out.name]), TRIPLE
+        return self.prog.emit(ops[out.identifier]), TRIPLE
 
     def node_object_info(self, node, out, stack):
         subs = {"Location": (0, TRIPLE), "Color": (1, TRIPLE), "Random": (2, SCALAR)}
-        if out.name not in subs:
+        if out.identifier not in subs:
             raise Unsupported(f"Object Info's {out.name} output")
-        sub, kind = subs[out.name]
+        sub, kind = subs[out.identifier]
         return self.prog.emit(self.P.OBJECT_INFO, sub=sub), kind
 
     def _need(self, names, name):
@@ -160,7 +190,7 @@ class GraphCompiler:
             names.append(name)
 
     def node_vertex_color(self, node, out, stack):
-        if out.name != "Color":
+        if out.identifier != "Color":
             raise Unsupported(f"Color Attribute's {out.name} output")
         self._need(self.attributes, str(getattr(node, "layer_name", "")))
         return self.prog.emit(self.P.VERTEX_COLOR), TRIPLE
@@ -168,11 +198,11 @@ class GraphCompiler:
     def node_attribute(self, node, out, stack):
         if getattr(node, "attribute_type", "GEOMETRY") != "GEOMETRY" or not node.attribute_name:
             raise Unsupported(f"{str(node.attribute_type).lower()} attributes")
-        if out.name == "Alpha":
+        if out.identifier == "Alpha":
             raise Unsupported("Attribute's Alpha output")
         self._need(self.attributes, str(node.attribute_name))
         reg = self.prog.emit(self.P.VERTEX_COLOR)
-        if out.name == "Fac":
+        if out.identifier == "Fac":
             return self.prog.emit(self.P.TO_FLOAT, reg, sub=1), SCALAR
         return reg, TRIPLE
 
@@ -190,9 +220,9 @@ class GraphCompiler:
         scale = self.input(socks[3], SCALAR, stack) if len(socks) > 3 else self.prog.const(1.0)
         scalar = name in self.math.VECTOR_SCALAR_OPS
         reg = self.prog.emit(self.P.VECTOR_MATH, a, b, c, scale, sub=op, k=int(scalar))
-        if out.name == "Value" and not scalar:
+        if out.identifier == "Value" and not scalar:
             return self.prog.emit(self.P.TO_FLOAT, reg, sub=1), SCALAR
-        if out.name == "Vector" and scalar:
+        if out.identifier == "Vector" and scalar:
             return self.prog.emit(self.P.TO_VECTOR, reg), TRIPLE
         return reg, (SCALAR if scalar else TRIPLE)
 
@@ -226,9 +256,9 @@ class GraphCompiler:
         n = 257 if bpy.app.version >= (4, 0, 0) else 256
         table = [float(n)] + [x for i in range(n) for x in ramp.evaluate(i / (n - 1))]
         fac = self.input(node.inputs[0], SCALAR, stack)
-        sub = (1 if out.name == "Alpha" else 0) | (2 if ramp.interpolation == "CONSTANT" else 0)
+        sub = (1 if out.identifier == "Alpha" else 0) | (2 if ramp.interpolation == "CONSTANT" else 0)
         return self.prog.emit(self.P.COLOR_RAMP, fac, sub=sub, k=self.prog.put(table)), \
-            (SCALAR if out.name == "Alpha" else TRIPLE)
+            (SCALAR if out.identifier == "Alpha" else TRIPLE)
 
     def node_curve_rgb(self, node, out, stack):
         """Blender bakes the curves for Cycles into a table over the x range of their
@@ -284,7 +314,7 @@ class GraphCompiler:
     def _separate(self, node, out, stack, names, mode):
         base = {"RGB": 0, "HSV": 3, "HSL": 6}[mode]
         return self.prog.emit(self.P.SEPARATE, self.input(node.inputs[0], TRIPLE, stack),
-                              sub=base + names.index(out.name)), SCALAR
+                              sub=base + names.index(out.identifier)), SCALAR
 
     def node_sepxyz(self, node, out, stack):
         return self._separate(node, out, stack, ("X", "Y", "Z"), "RGB")
@@ -319,6 +349,19 @@ class GraphCompiler:
     def node_combine_color(self, node, out, stack):
         return self._combine(node, stack, node.mode)
 
+    def node_normal_map(self, node, out, stack):
+        import bpy
+        space = str(node.space)
+        if space not in self.P.NORMAL_MAP_SPACES:
+            raise Unsupported(f"Normal Map in {space.lower()} space")
+        if space == "TANGENT":
+            self._need(self.uv_maps, str(getattr(node, "uv_map", "")))
+            self.tangents = True
+        color, strength = self.ins(node, stack, ("Color", TRIPLE), ("Strength", SCALAR))
+        legacy = bpy.app.version < (4, 0, 0)      # Blender 3 blends every space's result by strength
+        sub = self.P.NORMAL_MAP_SPACES.index(space) | int(legacy) << 3
+        return self.prog.emit(self.P.NORMAL_MAP, color, strength, sub=sub), TRIPLE
+
     def node_mapping(self, node, out, stack):
         kinds = ("POINT", "TEXTURE", "VECTOR", "NORMAL")
         regs = self.ins(node, stack, ("Vector", TRIPLE), ("Location", TRIPLE), ("Rotation", TRIPLE), ("Scale", TRIPLE))
@@ -349,12 +392,12 @@ class GraphCompiler:
             raise Unsupported(f"{str(node.projection).lower()} projection")
         ref = self.reader.image_ref(node, stack)
         if not hasattr(ref, "texture"):          # no pixels: magenta, as Cycles
-            return (self.prog.const(0.0 if out.name == "Alpha" else np.array(MISSING_IMAGE)),
-                    SCALAR if out.name == "Alpha" else TRIPLE)
+            return (self.prog.const(0.0 if out.identifier == "Alpha" else np.array(MISSING_IMAGE)),
+                    SCALAR if out.identifier == "Alpha" else TRIPLE)
         vec = self.coordinates(node, stack, "UV")
         interp = getattr(P, INTERPOLATION.get(node.interpolation, "LINEAR"))
         ext = getattr(P, EXTENSION.get(node.extension, "REPEAT"))
-        alpha = out.name == "Alpha"
+        alpha = out.identifier == "Alpha"
         # Cycles keeps an image's colour premultiplied unless the node's Alpha output is used
         unassociate = node.outputs["Alpha"].is_linked and ref.texture.alpha != "NONE"
         sub = interp | (ext << 2) | (int(alpha) << 4) | (int(unassociate) << 5)
@@ -375,25 +418,25 @@ class GraphCompiler:
                      ("Detail Scale", SCALAR), ("Detail Roughness", SCALAR), ("Phase Offset", SCALAR))
         b, c = self.prog.emit(P.COMBINE, *s[:3]), self.prog.emit(P.COMBINE, *s[3:])
         reg = self.prog.emit(P.WAVE, vec, b, c, sub=int(rings) | direction << 1 | profile << 3)
-        return reg, SCALAR if out.name == "Fac" else TRIPLE
+        return reg, SCALAR if out.identifier == "Fac" else TRIPLE
 
     def node_tex_magic(self, node, out, stack):
         vec = self.coordinates(node, stack, "GENERATED")
         scale, distortion = self.ins(node, stack, ("Scale", SCALAR), ("Distortion", SCALAR))
-        fac = out.name == "Fac"
+        fac = out.identifier == "Fac"
         return self.prog.emit(self.P.MAGIC, vec, scale, distortion, sub=int(fac), k=int(node.turbulence_depth)), \
             SCALAR if fac else TRIPLE
 
     def node_tex_checker(self, node, out, stack):
         vec = self.coordinates(node, stack, "GENERATED")
         c1, c2, scale = self.ins(node, stack, ("Color1", TRIPLE), ("Color2", TRIPLE), ("Scale", SCALAR))
-        fac = out.name == "Fac"
+        fac = out.identifier == "Fac"
         return self.prog.emit(self.P.CHECKER, vec, c1, c2, scale, sub=int(fac)), SCALAR if fac else TRIPLE
 
     def node_tex_gradient(self, node, out, stack):
         vec = self.coordinates(node, stack, "GENERATED")
         reg = self.prog.emit(self.P.GRADIENT, vec, sub=self.tex.GRADIENT_TYPES.index(node.gradient_type))
-        return reg, SCALAR if out.name == "Fac" else TRIPLE
+        return reg, SCALAR if out.identifier == "Fac" else TRIPLE
 
     def node_tex_noise(self, node, out, stack):
         self._dimensions(node)
@@ -405,13 +448,13 @@ class GraphCompiler:
             self.prog.const(2.0)
         dist = self.ins(node, stack, ("Distortion", SCALAR))[0]
         normalize = bool(getattr(node, "normalize", True))
-        color = out.name == "Color"
+        color = out.identifier == "Color"
         reg = self.prog.emit(self.P.NOISE, vec, *regs, lac, dist, sub=int(color) | (int(normalize) << 1))
         return reg, TRIPLE if color else SCALAR
 
     def node_tex_white_noise(self, node, out, stack):
         self._dimensions(node)
-        color = out.name == "Color"
+        color = out.identifier == "Color"
         return self.prog.emit(self.P.WHITE_NOISE, self.coordinates(node, stack, "GENERATED"),
                               sub=int(color)), TRIPLE if color else SCALAR
 
@@ -420,7 +463,7 @@ class GraphCompiler:
         if node.feature != "F1" or node.distance != "EUCLIDEAN":
             raise Unsupported(f"Voronoi {node.feature} with {node.distance.lower()} distance")
         subs = {"Distance": (0, SCALAR), "Color": (1, TRIPLE), "Position": (2, TRIPLE)}
-        if out.name not in subs:
+        if out.identifier not in subs:
             raise Unsupported(f"Voronoi's {out.name} output")
         import bpy
         detail = node.inputs.get("Detail")
@@ -428,6 +471,6 @@ class GraphCompiler:
             raise Unsupported("Voronoi with Detail above 0")
         vec = self.coordinates(node, stack, "GENERATED")
         scale, rnd = self.ins(node, stack, ("Scale", SCALAR), ("Randomness", SCALAR))
-        sub, kind = subs[out.name]
+        sub, kind = subs[out.identifier]
         legacy = bpy.app.version < (5, 0, 0)      # Blender 5 hashes the cells anew
         return self.prog.emit(self.P.VORONOI, vec, scale, rnd, sub=sub | (int(legacy) << 2)), kind

@@ -73,6 +73,9 @@ class BsdfParams:
     multiscatter: np.ndarray = None       # (n,) bool: Multiscatter GGX energy compensation
                                           # (PRINCIPLED; CONDUCTOR with the Principled metal's F)
     principled_v1: np.ndarray = None      # (n,) bool: PRINCIPLED as Blender < 4.0 defines it
+    point_inputs: np.ndarray = None       # (n,) bool: alpha, metallic and transmission are the
+                                          # point's `inputs` (its material's node graph), not these
+    inputs: np.ndarray = None             # (n, 3) float32: a point's (alpha, metallic, transmission)
     table: "BsdfParams" = None            # MIX: every material's parameters (not per row)
 
     def __post_init__(self):
@@ -81,11 +84,13 @@ class BsdfParams:
         for name, dt in (("alpha", np.float32), ("metallic", np.float32), ("transmission", np.float32),
                          ("transmission_only", bool), ("mix_a", np.int32), ("mix_b", np.int32),
                          ("mix_factor", np.float32), ("multiscatter", bool),
-                         ("principled_v1", bool)):
+                         ("principled_v1", bool), ("point_inputs", bool)):
             if getattr(self, name) is None:
                 setattr(self, name, zero(dt))
         if self.specular is None:
             self.specular = np.ones(n, np.float32)
+        if self.inputs is None:
+            self.inputs = np.zeros((n, 3), np.float32)
         if self.delta_only is None:
             self.delta_only = (self.kind == MIRROR) | (self.kind == GLASS)
 
@@ -142,7 +147,7 @@ from . import batch  # noqa: E402  (the BSDF modules import the constants above)
 
 
 def _resolve(m):
-    """(table record, material rows int64, per-row colours as (3, n) float32) of m."""
+    """(table record, material rows int64, per-row colours and inputs as (3, n) float32) of m."""
     if isinstance(m, _Rows):
         src, idx = m._src, m._idx
         while isinstance(src, _Rows):
@@ -150,7 +155,7 @@ def _resolve(m):
         mt, idx = src.compiled(), np.ascontiguousarray(idx, np.int64)
     else:
         mt, idx = m.compiled(), np.arange(len(m), dtype=np.int64)
-    return mt, idx, _soa(m.color)
+    return mt, idx, _soa(m.color), _soa(m.inputs)
 
 
 def _soa(a, dtype=np.float32):
@@ -162,19 +167,19 @@ def _soa(a, dtype=np.float32):
 def sample(m, wg, ns, ng, u, mode, adjoint=False):
     """adjoint: a light walk's weights, with Veach's shading-normal factor applied
     (core.bsdfs.vec.adjoint_weight)."""
-    mt, idx, col = _resolve(m)
+    mt, idx, col, inp = _resolve(m)
     n = len(idx)
     ws, weight, pdf_, delta = vectors(n), vectors(n), np.empty(n), np.empty(n, bool)
-    batch.sample_rows(mt, idx, col, _soa(wg), _soa(ns), _soa(ng), _soa(u, np.float64), int(mode), bool(adjoint),
+    batch.sample_rows(mt, idx, col, inp, _soa(wg), _soa(ns), _soa(ng), _soa(u, np.float64), int(mode), bool(adjoint),
                       ws.T, weight.T, pdf_, delta)
     return ws, weight, pdf_, delta
 
 
 def eval_pdf(m, wg, ws, ns, ng, mode):
-    mt, idx, col = _resolve(m)
+    mt, idx, col, inp = _resolve(m)
     n = len(idx)
     f, fwd, rev = vectors(n), np.empty(n), np.empty(n)
-    batch.eval_pdf_rows(mt, idx, col, _soa(wg), _soa(ws), _soa(ns), _soa(ng), int(mode), f.T, fwd, rev)
+    batch.eval_pdf_rows(mt, idx, col, inp, _soa(wg), _soa(ws), _soa(ns), _soa(ng), int(mode), f.T, fwd, rev)
     return f, fwd, rev
 
 
@@ -185,12 +190,12 @@ def evaluate(m, wg, ws, ns, ng, mode):
 def pdf(m, wg, ws, ns, ng, delta=None):
     """Density of ws given wg; `delta` (per row) picks the delta or the non-delta part
     (see the module docstring), None the material's own kind."""
-    mt, idx, col = _resolve(m)
+    mt, idx, col, inp = _resolve(m)
     n = len(idx)
     flag = np.full(n, -1, np.int8) if delta is None else \
         np.ascontiguousarray(np.broadcast_to(np.asarray(delta, bool), (n,)), np.int8)
     out = np.empty(n)
-    batch.pdf_rows(mt, idx, col, _soa(wg), _soa(ws), _soa(ns), _soa(ng), flag, out)
+    batch.pdf_rows(mt, idx, col, inp, _soa(wg), _soa(ws), _soa(ns), _soa(ng), flag, out)
     return out
 
 

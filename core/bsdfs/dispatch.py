@@ -1,15 +1,17 @@
 """The BSDF of one shading point, by material kind: what every compiled kernel calls.
 
-    bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode)
+    bsdf_sample(mt, k, cr, cg, cb, inputs, wg, ns, ng, u0, u1, u2, mode)
         -> (wsx, wsy, wsz, wr, wg, wb, pdf, delta)
-    bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode)
+    bsdf_eval_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, mode)
         -> (fr, fg, fb, pdf_fwd, pdf_rev)
-    bsdf_f_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode) -> (fr, fg, fb, pdf_fwd)
-    bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag) -> pdf
+    bsdf_f_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, mode) -> (fr, fg, fb, pdf_fwd)
+    bsdf_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, delta_flag) -> pdf
 
   mt          the material table record (core.bsdfs.table.MaterialTable; BsdfParams.compiled())
   k           the material row (any integer type)
   cr, cg, cb  the hit's colour (texture x vertex colour; mt.color[k] when there is none), float
+  inputs      the hit's (GGX alpha, metallic, transmission) where its material computes them
+              per point (mt.point_inputs[k]; read by no other row), 3-tuple of floats
   wg, ws      given and sampled directions, unit, pointing away from the surface
   ns, ng      shading and geometric normals, unit
               (all four: 3-tuples of floats)
@@ -40,9 +42,9 @@ from .vec import borrowed, f64
 
 
 @njit(inline="always")
-def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
+def bsdf_sample(mt, k, cr, cg, cb, inputs, wg, ns, ng, u0, u1, u2, mode):
     mt = borrowed(mt)
-    row, c, g, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ns), f64(ng)
+    row, c, g, s, n, q = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ns), f64(ng), f64(inputs)
     kind = mt.kind[row]
     if kind == DIFFUSE:     # the commonest kind skips a call level (one costs about its math)
         ws, w, p = diffuse.sample(c, g, s, n, np.float64(u0), np.float64(u1))
@@ -50,49 +52,49 @@ def bsdf_sample(mt, k, cr, cg, cb, wg, ns, ng, u0, u1, u2, mode):
     if kind == MIX:
         ws, w, p, d = mix.sample(mt, row, c, g, s, n, np.float64(u0), np.float64(u1), np.float64(u2), np.int64(mode))
     else:
-        ws, w, p, d = leaf.sample(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, s, n, np.float64(u0), np.float64(u1),
+        ws, w, p, d = leaf.sample(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, s, n, np.float64(u0), np.float64(u1),
                                   np.float64(u2), np.int64(mode))
     return ws[0], ws[1], ws[2], w[0], w[1], w[2], p, d
 
 
 @njit(inline="always")
-def bsdf_eval_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
+def bsdf_eval_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, mode):
     mt = borrowed(mt)
-    row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
+    row, c, g, o, s, n, q = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng), f64(inputs)
     kind = mt.kind[row]
     if kind == DIFFUSE:
         f, fwd, rev = diffuse.eval_pdf(c, g, o, s, n)
     elif kind == MIX:
         f, fwd, rev = mix.eval_pdf(mt, row, c, g, o, s, n, np.int64(mode))
     else:
-        f, fwd, rev = leaf.eval_pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
+        f, fwd, rev = leaf.eval_pdf(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
     return f[0], f[1], f[2], fwd, rev
 
 
 @njit(inline="always")
-def bsdf_f_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, mode):
+def bsdf_f_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, mode):
     """bsdf_eval_pdf without the reverse density (path tracing's next-event estimation
     needs none; a Principled BSDF would spend as long again on it): f RGB, pdf."""
     mt = borrowed(mt)
-    row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
+    row, c, g, o, s, n, q = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng), f64(inputs)
     kind = mt.kind[row]
     if kind == DIFFUSE:
         f, fwd, _ = diffuse.eval_pdf(c, g, o, s, n)
     elif kind == MIX:
         f, fwd = mix.f_pdf(mt, row, c, g, o, s, n, np.int64(mode))
     else:
-        f, fwd = leaf.f_pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
+        f, fwd = leaf.f_pdf(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
     return f[0], f[1], f[2], fwd
 
 
 @njit(inline="always")
-def bsdf_pdf(mt, k, cr, cg, cb, wg, ws, ns, ng, delta_flag):
+def bsdf_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, delta_flag):
     mt = borrowed(mt)
-    row, c, g, o, s, n = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng)
+    row, c, g, o, s, n, q = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ws), f64(ns), f64(ng), f64(inputs)
     d = mt.delta_only[row] if delta_flag < 0 else delta_flag > 0
     kind = mt.kind[row]
     if kind == DIFFUSE:
         return 0.0 if d else diffuse.pdf(g, o, s, n)
     if kind == MIX:
         return mix.pdf(mt, row, c, g, o, s, n, d)
-    return leaf.pdf(leaf.row(mt, row), mt.E, mt.Eavg, mt.S, c, g, o, s, n, d)
+    return leaf.pdf(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, o, s, n, d)

@@ -4,6 +4,10 @@ the table record by row()) and the albedo tables E, Eavg, S as the only arrays: 
 code that holds the record's 19 arrays pays their reference counts on every call, so only
 the outermost functions hold it.
 
+A material row reads its GGX alpha, metallic and transmission from the table, or, where
+its material computes them per point (a node graph on those sockets), from the point's
+`inputs`.
+
 sample -> (ws, weight RGB, pdf, delta); eval_pdf -> (f RGB, pdf(wg -> ws), pdf(ws -> wg));
 f_pdf -> (f RGB, pdf(wg -> ws)) (a Mix's leaves);
 pdf(..., d) -> the delta part's pseudo-density when d, else the non-delta density."""
@@ -14,6 +18,7 @@ import numpy as np
 from ..kernels import njit
 from . import CONDUCTOR, DIELECTRIC, DIFFUSE, GLASS, IMPORTANCE, MIRROR, PRINCIPLED
 from . import conductor, dielectric, diffuse, glass, mirror, principled
+from .microfacet import ALPHA_DELTA
 from .vec import runtime, scale
 
 ZERO = (0.0, 0.0, 0.0)
@@ -23,9 +28,16 @@ Row = namedtuple("Row", "kind ior alpha metallic transmission specular tonly ms 
 
 
 @njit
-def row(mt, k):
-    return Row(np.int64(mt.kind[k]), np.float64(mt.ior[k]), np.float64(mt.alpha[k]), np.float64(mt.metallic[k]),
-               np.float64(mt.transmission[k]), np.float64(mt.specular[k]), mt.transmission_only[k],
+def row(mt, k, inputs):
+    """Row k's scalars; a row whose material reads them at the point (mt.point_inputs)
+    takes GGX alpha, metallic and transmission from `inputs` (float64 3-tuple), a rough
+    lobe's alpha kept from the ideal one's range (the kind is fixed per material)."""
+    kind = np.int64(mt.kind[k])
+    alpha, met, tr = np.float64(mt.alpha[k]), np.float64(mt.metallic[k]), np.float64(mt.transmission[k])
+    if mt.point_inputs[k]:
+        alpha = inputs[0] if kind == PRINCIPLED else max(inputs[0], ALPHA_DELTA)
+        met, tr = inputs[1], inputs[2]
+    return Row(kind, np.float64(mt.ior[k]), alpha, met, tr, np.float64(mt.specular[k]), mt.transmission_only[k],
                mt.multiscatter[k], mt.principled_v1[k])
 
 

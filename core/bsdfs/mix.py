@@ -33,8 +33,8 @@ def _pick(mt, k, u):
 
 @njit
 def _row(mt, j):
-    """Leaf j's material row (core.bsdfs.leaf.Row)."""
-    return leaf.row(mt, mt.leaf_mat[j])
+    """Leaf j's material row (core.bsdfs.leaf.Row; a leaf reads nothing per point)."""
+    return leaf.row(mt, mt.leaf_mat[j], (0.0, 0.0, 0.0))
 
 
 @njit

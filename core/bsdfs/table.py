@@ -18,13 +18,14 @@ from . import MIX, albedo
 
 MaterialTable = namedtuple("MaterialTable", [
     "kind", "color", "ior", "alpha", "metallic", "transmission", "specular", "transmission_only", "delta_only",
-    "multiscatter", "principled_v1", "leaf_start", "leaf_count", "leaf_mat", "leaf_weight", "leaf_tint",
+    "multiscatter", "principled_v1", "point_inputs", "leaf_start", "leaf_count", "leaf_mat", "leaf_weight", "leaf_tint",
     "E", "Eavg", "S"])
 
 # (field, dtype) of the per-material columns: fixed, so that compiled code sees one type
 _COLUMNS = (("kind", np.int32), ("ior", np.float32), ("alpha", np.float32), ("metallic", np.float32),
             ("transmission", np.float32), ("specular", np.float32), ("transmission_only", np.bool_),
-            ("delta_only", np.bool_), ("multiscatter", np.bool_), ("principled_v1", np.bool_))
+            ("delta_only", np.bool_), ("multiscatter", np.bool_), ("principled_v1", np.bool_),
+            ("point_inputs", np.bool_))
 MAX_MIX_DEPTH = 64
 
 

@@ -391,7 +391,7 @@ def _lens_vertex(sub, j, idx):
     """Vertex slot j of the crossing paths idx as core.lens_hits reads it: their rows
     gathered (crossings are few) in C order, so that the kernel has one compiled signature
     whatever their count (numba types a one-row batch as C-ordered)."""
-    f = [_c_rows(vertex_rows(sub, name, j, idx)) for name in ("p", "ng", "ns", "wprev", "beta", "color")]
+    f = [_c_rows(vertex_rows(sub, name, j, idx)) for name in ("p", "ng", "ns", "wprev", "beta", "color", "inputs")]
     return connections.Vertex(*f, np.arange(len(idx)), sub.mat[j], sub.tri[j])
 
 
@@ -404,4 +404,4 @@ def _no_vertex(sub):
     """A Vertex of _lens_vertex's types that the kernel does not read (t = 0 from light
     vertex 0)."""
     z = np.zeros((0, 3), np.float32)
-    return connections.Vertex(z, z, z, z, z, z, np.zeros(0, np.intp), sub.mat[0], sub.tri[0])
+    return connections.Vertex(z, z, z, z, z, z, z, np.zeros(0, np.intp), sub.mat[0], sub.tri[0])

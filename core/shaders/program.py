@@ -64,11 +64,15 @@ WAVE = 38           # A vector, B (scale, distortion, detail), C (detail scale, 
 MAGIC = 39          # A vector, B scale, C distortion, K turbulence depth; SUB: 0 colour, 1 factor
 RGB_CURVES = 28     # A factor, B colour; SUB 1: extrapolate; data at K: count n, min x, max x, n RGB entries
 BLACKBODY = 29      # A temperature (kelvin) -> linear RGB
+NORMAL_MAP = 40     # A colour, B strength -> world-space unit normal; SUB: space (NORMAL_MAP_SPACES)
+                    # | Blender < 4's strength (a blend in world space, all spaces) << 3
 
 
 # operations that read the shading point (a program that reaches none of them is constant)
 VARYING = frozenset({UV, POSITION, NORMAL, OBJECT, GENERATED, VERTEX_COLOR, OBJECT_INFO, TRUE_NORMAL,
-                     OBJECT_NORMAL})
+                     OBJECT_NORMAL, NORMAL_MAP})
+# the spaces of NORMAL_MAP, as Blender's Normal Map node names them
+NORMAL_MAP_SPACES = ("TANGENT", "OBJECT", "WORLD", "BLENDER_OBJECT", "BLENDER_WORLD")
 # interpolation and extension codes of IMAGE
 LINEAR, CLOSEST, CUBIC = 0, 1, 2
 REPEAT, EXTEND, CLIP, MIRROR = 0, 1, 2, 3

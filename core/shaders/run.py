@@ -1,24 +1,25 @@
 """Running a material's shader program at a surface point, compiled.
 
-    shade(g, mat, t, u, v, p, ns, ng) -> (r, g, b)
+    shade(g, prog, t, u, v, p, ns, ng) -> (r, g, b)
 
-g: the Geometry record (core.surfaces; borrowed), mat: the material row, t: the triangle,
+g: the Geometry record (core.surfaces; borrowed), prog: the program row, t: the triangle,
 (u, v): the barycentrics of the hit, p, ns, ng: its world position, shading and geometric
-normals (3-tuples). The programs of every material are rows of g.prog_code (material
-`mat`'s from g.mat_prog[mat], g.mat_prog_len[mat] of them, its data from
-g.mat_prog_data[mat] in g.prog_data, its images from g.prog_images[g.mat_prog_image[mat]:]); the object a
+normals (3-tuples). The instructions of every program are rows of g.prog_code (program
+`prog`'s from g.prog_start[prog], g.prog_len[prog] of them, its data from
+g.prog_dstart[prog] in g.prog_data, its images from g.prog_images[g.prog_istart[prog]:]);
+a material's programs are g.mat_prog[mat] (colour, inputs; core.shaders.tables); the object a
 triangle belongs to is g.tri_part[t], whose world-to-object transform, normal transform,
 texture space and Object Info the part_* arrays hold (core.shaders.tables.part_data). Instructions are core.shaders.program's."""
 import math
 
 import numpy as np
 
-from ..bsdfs.vec import borrowed
+from ..bsdfs.vec import borrowed, cross
 from ..kernels import njit
 from . import color, mathops, noise, textures
 from .program import (A, B, BLACKBODY, BRIGHT_CONTRAST, C, CHECKER, CLAMP, COLOR_RAMP, COMBINE, CONST, D, E, F, GAMMA,
                       GENERATED, GRADIENT, HSV, IMAGE, IMAGE_BOX, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR, MIX_FLOAT,
-                      MIX_VECTOR, NOISE, NORMAL, OBJECT, OBJECT_NORMAL, OP, OUT, POSITION, RGB_CURVES, RGB_TO_BW,
+                      MIX_VECTOR, NOISE, NORMAL, NORMAL_MAP, OBJECT, OBJECT_NORMAL, OP, OUT, POSITION, RGB_CURVES, RGB_TO_BW,
                       SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH, VERTEX_COLOR, VORONOI, WAVE,
                       WHITE_NOISE)
 
@@ -256,10 +257,49 @@ def _textures(g, op, sub, k, a, b, c, d, e, f):
 
 
 @njit
-def shade(g, mat, t, u, v, p, ns, ng):
-    first, n = g.mat_prog[mat], g.mat_prog_len[mat]
-    data = g.prog_data[g.mat_prog_data[mat]:]
-    image_base = g.mat_prog_image[mat]
+def _lerp_corners(a, t, u, v, c):
+    """Component c of per-corner table a (T, 3, C) at triangle t's barycentrics (u, v)."""
+    return (1.0 - u - v) * a[t, 0, c] + u * a[t, 1, c] + v * a[t, 2, c]
+
+
+@njit
+def _normal_map(g, sub, t, u, v, ns, c, strength):
+    """Blender's Normal Map node at the point (Cycles' formulas): the world-space unit normal
+    colour c encodes in tangent space (the mesh's tangents; none: ns), object or world
+    space, blended towards ns by strength."""
+    space, legacy = sub & 7, (sub >> 3) & 1 == 1
+    x = (2.0 * (c[0] - 0.5), 2.0 * (c[1] - 0.5), 2.0 * (c[2] - 0.5))
+    part = g.tri_part[t]
+    if space == 0:
+        sign = _lerp_corners(g.tri_tan, t, u, v, 3)
+        if sign == 0.0:
+            return ns
+        tan = (_lerp_corners(g.tri_tan, t, u, v, 0), _lerp_corners(g.tri_tan, t, u, v, 1),
+               _lerp_corners(g.tri_tan, t, u, v, 2))
+        n = _mul(g.part_normal[part], ns, False)          # the shading normal in object space
+        if not legacy:      # Blender 4: the strength scales the tangent-space offset
+            k = min(max(strength, 0.0), 1.0)
+            x = (x[0] * strength, x[1] * strength, 1.0 + (x[2] - 1.0) * k)
+        b = cross(n, tan)
+        x = (x[0] * tan[0] + sign * x[1] * b[0] + x[2] * n[0], x[0] * tan[1] + sign * x[1] * b[1] + x[2] * n[1],
+             x[0] * tan[2] + sign * x[1] * b[2] + x[2] * n[2])
+        space = 1
+    elif space >= 3:        # Blender's own object and world conventions
+        x = (x[0], -x[1], -x[2])
+        space -= 2
+    out = _unit(_mul(g.part_inv[part], x, True)) if space == 1 else _unit(x)
+    if (legacy or sub & 7 != 0) and strength != 1.0:
+        k = max(strength, 0.0)
+        out = _unit((ns[0] + (out[0] - ns[0]) * k, ns[1] + (out[1] - ns[1]) * k, ns[2] + (out[2] - ns[2]) * k))
+    ok = out[0] * out[0] + out[1] * out[1] + out[2] * out[2] > 0.0
+    return out if ok and math.isfinite(out[0] + out[1] + out[2]) else ns
+
+
+@njit
+def shade(g, prog, t, u, v, p, ns, ng):
+    first, n = g.prog_start[prog], g.prog_len[prog]
+    data = g.prog_data[g.prog_dstart[prog]:]
+    image_base = g.prog_istart[prog]
     r = np.empty((n, 3), np.float32)
     for i in range(n):
         ins = g.prog_code[first + i]
@@ -273,6 +313,8 @@ def shade(g, mat, t, u, v, p, ns, ng):
                                 _get(r, ins[F]))
             if op < IMAGE:
                 x = _converters(g, op, sub, k, a, b, c, d, e, f, data)
+            elif op == NORMAL_MAP:
+                x = _normal_map(g, sub, t, u, v, ns, a, b[0])
             else:
                 img = op == IMAGE or op == IMAGE_BOX
                 x = _textures(g, op, sub, g.prog_images[image_base + k] if img else k, a, b, c, d, e, f)
@@ -283,24 +325,85 @@ def shade(g, mat, t, u, v, p, ns, ng):
 
 
 @njit
-def shade_rows(g, tri, u, v, mat, p, ns, ng, color):
-    """Rows i on triangle tri[i] at barycentrics (u[i], v[i]), material mat[i], point p[i]
-    and normals: the colour of those whose material has a program, into color[i]."""
-    g = borrowed(g)
-    for i in range(len(tri)):
-        m = mat[i]
-        if g.mat_prog[m] < 0:
-            continue
-        x = shade(g, m, tri[i], u[i], v[i], (p[i, 0], p[i, 1], p[i, 2]), (ns[i, 0], ns[i, 1], ns[i, 2]),
-                  (ng[i, 0], ng[i, 1], ng[i, 2]))
-        color[i, 0], color[i, 1], color[i, 2] = x[0], x[1], x[2]
+def valid_reflection(ng, wi, n):
+    """Cycles' ensure_valid_specular_reflection: the shading normal n (unit) turned towards
+    ng, both on wi's side, just enough that wi's mirror direction stays above the surface."""
+    c = wi[0] * n[0] + wi[1] * n[1] + wi[2] * n[2]
+    iz = wi[0] * ng[0] + wi[1] * ng[1] + wi[2] * ng[2]
+    threshold = min(0.9 * iz, 0.01)
+    if 2.0 * c * (n[0] * ng[0] + n[1] * ng[1] + n[2] * ng[2]) - iz >= threshold:
+        return n
+    nz0 = n[0] * ng[0] + n[1] * ng[1] + n[2] * ng[2]
+    x = _unit((n[0] - nz0 * ng[0], n[1] - nz0 * ng[1], n[2] - nz0 * ng[2]))
+    ix = wi[0] * x[0] + wi[1] * x[1] + wi[2] * x[2]
+    a = ix * ix + iz * iz
+    b = 2.0 * (a + iz * threshold)
+    cc = (threshold + iz) * (threshold + iz)
+    root = math.sqrt(max(b * b - 4.0 * a * cc, 0.0))
+    nz2 = 0.25 * (b + root) / a if ix < 0 else 0.25 * (b - root) / a
+    nx, nz = math.sqrt(max(1.0 - nz2, 0.0)), math.sqrt(max(nz2, 0.0))
+    return (nx * x[0] + nz * ng[0], nx * x[1] + nz * ng[1], nx * x[2] + nz * ng[2])
 
 
 @njit
-def constant_rows(g, mats, out):
-    """The result of the (constant) programs of materials `mats`, into out (n, 3)."""
+def _mapped_normal(g, prog, t, u, v, p, ns, ng, wi, camera):
+    """The normal program's shading normal; on camera paths kept valid for wi (Cycles'
+    meaning: the direction towards the camera side)."""
+    n = _unit(shade(g, prog, t, u, v, p, ns, ng))
+    if not (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] > 0.5):     # zero or not finite: the mesh's normal
+        return ns
+    if not camera:
+        return n
+    side = 1.0 if wi[0] * ng[0] + wi[1] * ng[1] + wi[2] * ng[2] >= 0.0 else -1.0
+    gs = (side * ng[0], side * ng[1], side * ng[2])
+    m = valid_reflection(gs, wi, (side * n[0], side * n[1], side * n[2]))
+    return (side * m[0], side * m[1], side * m[2])
+
+
+@njit
+def bsdf_inputs(x):
+    """An inputs program's (roughness, metallic, transmission) as the BSDF reads them: GGX
+    alpha = roughness^2, each socket clamped to [0, 1] as the nodes clamp them."""
+    rough = min(max(x[0], 0.0), 1.0)
+    return rough * rough, min(max(x[1], 0.0), 1.0), min(max(x[2], 0.0), 1.0)
+
+
+@njit
+def shade_rows(g, h, camera):
+    """The hits h (core.surfaces.Hits) whose material has programs: the colour into
+    h.color, the BSDF inputs into h.inputs, and the shading normal into h.ns (with
+    h.cs = wprev . ns; `camera`: hits of camera paths, whose normal stays valid for wprev).
+    The colour and inputs read the mesh's normal, as Cycles' texture nodes do."""
+    g, h = borrowed(g), borrowed(h)
+    for i in range(len(h.tri)):
+        m = h.mat[i]
+        pc, pi, pn = g.mat_prog[m, 0], g.mat_prog[m, 1], g.mat_prog[m, 2]
+        if pc < 0 and pi < 0 and pn < 0:
+            continue
+        t, u, v = h.tri[i], h.u[i], h.v[i]
+        p, ns, ng = (h.p[i, 0], h.p[i, 1], h.p[i, 2]), (h.ns[i, 0], h.ns[i, 1], h.ns[i, 2]), \
+            (h.ng[i, 0], h.ng[i, 1], h.ng[i, 2])
+        if pc >= 0:
+            x = shade(g, pc, t, u, v, p, ns, ng)
+            h.color[i, 0], h.color[i, 1], h.color[i, 2] = x[0], x[1], x[2]
+        if pi >= 0:
+            x = bsdf_inputs(shade(g, pi, t, u, v, p, ns, ng))
+            h.inputs[i, 0], h.inputs[i, 1], h.inputs[i, 2] = x[0], x[1], x[2]
+        if pn >= 0:
+            wi = (h.wprev[i, 0], h.wprev[i, 1], h.wprev[i, 2])
+            x = _mapped_normal(g, pn, t, u, v, p, ns, ng, wi, camera)
+            h.ns[i, 0], h.ns[i, 1], h.ns[i, 2] = x[0], x[1], x[2]
+            h.cs[i] = wi[0] * x[0] + wi[1] * x[1] + wi[2] * x[2]
+
+
+@njit
+def constant_rows(g, progs, as_inputs, out):
+    """The result of the (constant) programs `progs` (rows), into out (n, 3); `as_inputs`:
+    as BSDF inputs (bsdf_inputs)."""
     g = borrowed(g)
     z = (np.float32(0.0), np.float32(0.0), np.float32(0.0))     # the walk's types: one compiled shade
-    for i in range(len(mats)):
-        x = shade(g, mats[i], np.intp(0), np.float32(0.0), np.float32(0.0), z, z, z)
+    for i in range(len(progs)):
+        x = shade(g, progs[i], np.intp(0), np.float32(0.0), np.float32(0.0), z, z, z)
+        if as_inputs:
+            x = bsdf_inputs(x)
         out[i, 0], out[i, 1], out[i, 2] = x[0], x[1], x[2]

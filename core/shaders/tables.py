@@ -1,10 +1,13 @@
 """The shader programs of a scene's materials as the arrays the compiled core reads, and
 the per-object data their input operations read.
 
-A material's shading colour is its program's result when it has one: the scene's own
-(Material.color_program), or the one its base-colour texture and vertex colours make
-(colour x texture x vertex colour, each factor when given). A program that reads nothing of
-the shading point is folded into the material's colour and runs no more."""
+A material has up to two programs. Its shading colour is the colour program's result when
+it has one: the scene's own (Material.color_program), or the one its base-colour texture
+and vertex colours make (colour x texture x vertex colour, each factor when given). Its
+inputs program (Material.input_program) gives the BSDF's roughness, metallic and
+transmission per point, its normal program (Material.normal_program) the shading normal.
+A colour or inputs program that reads nothing of the shading point is folded into the
+material's table values and runs no more."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -58,64 +61,83 @@ def default_program(material, color) -> "Program | None":
     return p
 
 
+COLOR, INPUTS, NORMAL = 0, 1, 2      # what a material's program computes (the columns of mat_prog)
+SLOTS = 3
+
+
 def programs(materials, colors) -> list:
-    """Each material's program (None: its table colour is its shading colour)."""
+    """Each material's programs, (colour, inputs, normal) (None: its table values or the
+    mesh's normal stand): the colour's is the scene's own or the one its base-colour
+    texture and vertex colours make."""
     out = []
     for m, c in zip(materials, colors):
         prog = getattr(m, "color_program", None)
-        out.append(prog if prog is not None else default_program(m, c))
+        out.append((prog if prog is not None else default_program(m, c), getattr(m, "input_program", None),
+                    getattr(m, "normal_program", None)))
     return out
 
 
 @dataclass
 class ShaderTables:
+    """Every program of a scene, one row each (its instructions from prog_start, its data
+    from prog_dstart, its images from prog_istart in prog_images), and which row computes
+    what for each material (mat_prog[material, COLOR, INPUTS or NORMAL], -1: none)."""
     code: np.ndarray            # (I, WIDTH) int32: every program's instructions
     data: np.ndarray            # float32: every program's data
-    mat_prog: np.ndarray        # (M,) first instruction of each material's program, -1: none
-    mat_prog_len: np.ndarray
-    mat_prog_data: np.ndarray   # offset of each material's data
-    mat_prog_image: np.ndarray  # where each material's images start in prog_images
+    mat_prog: np.ndarray        # (M, SLOTS) int64: the program row of each material's colour, inputs, normal
+    prog_start: np.ndarray      # (P,) first instruction of each program
+    prog_len: np.ndarray
+    prog_dstart: np.ndarray     # offset of each program's data
+    prog_istart: np.ndarray     # where each program's images start in prog_images
     prog_images: np.ndarray     # the texture (index into textures) of each program image
     textures: list              # RGBA texel arrays, one per Texture
     tex_decode: np.ndarray      # (T,) bool: decode sRGB after filtering
     texture_arrays: dict        # id(Texture) -> (Texture, its index, its texels, decode)
-    constant: np.ndarray        # (M,) bool: the program reads nothing of the point (fold it)
+    constant: np.ndarray        # (P,) bool: the program reads nothing of the point (fold it)
 
     @property
     def active(self) -> bool:
         """Whether a program runs at the hits (after folding)."""
         return bool((self.mat_prog >= 0).any())
 
+    def constant_rows(self, slot: int):
+        """(materials, program rows) of the constant programs computing `slot`."""
+        rows = self.mat_prog[:, slot]
+        mats = np.flatnonzero(rows >= 0)
+        mats = mats[self.constant[rows[mats]]]
+        return mats, rows[mats]
+
 
 def build(progs, reuse=None) -> ShaderTables:
-    """The tables of `progs` (one Program or None per material; `reuse`: the ShaderTables
-    of a scene before, whose converted images are kept)."""
+    """The tables of `progs` (per material a (colour, inputs, normal) Program or None each;
+    `reuse`: the ShaderTables of a scene before, whose converted images are kept)."""
     kept = reuse.texture_arrays if reuse is not None else {}
     arrays, code, data = {}, [np.zeros((0, WIDTH), np.int32)], [np.zeros(0, np.float32)]
-    n = len(progs)
-    start, length, dstart, istart = (np.full(n, -1, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
-                                     np.zeros(n, np.int64))
-    constant = np.zeros(n, bool)
+    mat_prog = np.full((len(progs), SLOTS), -1, np.int64)
+    rows = []       # per program row: (start, length, data start, image start, constant)
     at, dat, refs = 0, 0, []
-    for i, p in enumerate(progs):
-        if p is None:
-            continue
-        c, d = p.arrays()
-        start[i], length[i], dstart[i], istart[i] = at, len(c), dat, len(refs)
-        constant[i] = not p.varying()
-        for tex in p.images:
-            if id(tex) not in arrays:
-                held = kept.get(id(tex))
-                held = (tex, len(arrays)) + (held[2:] if held is not None and held[0] is tex else texels(tex))
-                arrays[id(tex)] = held
-            refs.append(arrays[id(tex)][1])
-        code.append(c)
-        data.append(d)
-        at, dat = at + len(c), dat + len(d)
+    for i, pair in enumerate(progs):
+        for slot, p in enumerate(pair):
+            if p is None:
+                continue
+            c, d = p.arrays()
+            mat_prog[i, slot] = len(rows)
+            rows.append((at, len(c), dat, len(refs), not p.varying()))
+            for tex in p.images:
+                if id(tex) not in arrays:
+                    held = kept.get(id(tex))
+                    held = (tex, len(arrays)) + (held[2:] if held is not None and held[0] is tex else texels(tex))
+                    arrays[id(tex)] = held
+                refs.append(arrays[id(tex)][1])
+            code.append(c)
+            data.append(d)
+            at, dat = at + len(c), dat + len(d)
     held = sorted(arrays.values(), key=lambda h: h[1])
-    return ShaderTables(np.ascontiguousarray(np.concatenate(code), np.int32), np.concatenate(data),
-                        start, length, dstart, istart, np.array(refs, np.int64), [h[2] for h in held],
-                        np.array([h[3] for h in held], bool), arrays, constant)
+    col = lambda j, dt: np.array([r[j] for r in rows], dt)
+    return ShaderTables(np.ascontiguousarray(np.concatenate(code), np.int32), np.concatenate(data), mat_prog,
+                        col(0, np.int64), col(1, np.int64), col(2, np.int64), col(3, np.int64),
+                        np.array(refs, np.int64), [h[2] for h in held], np.array([h[3] for h in held], bool),
+                        arrays, col(4, bool))
 
 
 def part_data(parts, counts):

@@ -1,7 +1,10 @@
 """Node graphs on Base Color render as in Cycles: procedural textures (Noise, Voronoi,
 Checker, Gradient, White Noise, Wave, Magic), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
-colour attributes, through the shader programs the add-on compiles them to.
+colour attributes, through the shader programs the add-on compiles them to; and graphs on
+a BSDF's Roughness and Metallic and a tangent-space Normal Map (Principled and Glossy
+BSDFs under a sun near the mirror direction, where the highlight follows them from point
+to point).
 
 The scene isolates the colour: square planes of Diffuse BSDF facing up under a uniform
 white world of strength 1, seen straight down by an orthographic camera. Nothing else is
@@ -249,6 +252,78 @@ def _blackbody(nt):
     return scale.outputs["Vector"]
 
 
+def _principled_inputs(nt):
+    """Principled (GGX) whose Roughness is Noise through Map Range and whose Metallic is a
+    checker: shader output."""
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.distribution = "GGX"
+    bsdf.inputs["Base Color"].default_value = (0.8, 0.35, 0.1, 1)
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 3.0
+    rng = nt.nodes.new("ShaderNodeMapRange")
+    rng.inputs["From Min"].default_value, rng.inputs["From Max"].default_value = 0.3, 0.7
+    rng.inputs["To Min"].default_value, rng.inputs["To Max"].default_value = 0.08, 0.8
+    nt.links.new(noise.outputs["Fac"], rng.inputs["Value"])
+    nt.links.new(rng.outputs["Result"], bsdf.inputs["Roughness"])
+    checker = nt.nodes.new("ShaderNodeTexChecker")
+    checker.inputs["Scale"].default_value = 2.0
+    nt.links.new(checker.outputs["Fac"], bsdf.inputs["Metallic"])
+    return bsdf.outputs[0]
+
+
+def _glossy_roughness_map(nt):
+    """Glossy (GGX) whose Roughness is a Non-Color image (Closest): shader output."""
+    rng = np.random.default_rng(11)
+    px = np.ones((6, 6, 4), np.float32)
+    px[..., :3] = (0.05 + 0.85 * rng.random((6, 6)))[..., None]
+    img = bpy.data.images.new("roughness", 6, 6, alpha=True, float_buffer=True)
+    img.colorspace_settings.name = "Non-Color"      # before the pixels: the change regenerates the image
+    img.pixels.foreach_set(px.reshape(-1))
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = img, "Closest"
+    bsdf = nt.nodes.new("ShaderNodeBsdfGlossy")
+    bsdf.distribution = "GGX"
+    bsdf.inputs["Color"].default_value = (0.9, 0.8, 0.6, 1)
+    nt.links.new(tex.outputs["Color"], bsdf.inputs["Roughness"])
+    return bsdf.outputs[0]
+
+
+def _normal_map(glossy):
+    """A tangent-space Normal Map of a Non-Color image (Closest) of tilted normals on a
+    Principled BSDF (GGX; strength 0.8, tilts up to 40 degrees) or, with one normal tilted
+    60 degrees (its mirror direction of the view falls below the surface: Cycles turns the
+    normal back towards the surface), on a Glossy BSDF: shader output."""
+    def build(nt):
+        rng = np.random.default_rng(12)
+        tilt = rng.uniform(-0.6, 0.6, (4, 4, 2))
+        if glossy:
+            tilt[1, 2] = (1.7, 0.3)
+        n = np.concatenate([tilt, np.ones((4, 4, 1))], 2)
+        n /= np.linalg.norm(n, axis=2, keepdims=True)
+        px = np.ones((4, 4, 4), np.float32)
+        px[..., :3] = n * 0.5 + 0.5
+        img = bpy.data.images.new("normals", 4, 4, alpha=True, float_buffer=True)
+        img.colorspace_settings.name = "Non-Color"
+        img.pixels.foreach_set(px.reshape(-1))
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.image, tex.interpolation = img, "Closest"
+        nmap = nt.nodes.new("ShaderNodeNormalMap")
+        nmap.inputs["Strength"].default_value = 1.0 if glossy else 0.8
+        nt.links.new(tex.outputs["Color"], nmap.inputs["Color"])
+        bsdf = nt.nodes.new("ShaderNodeBsdfGlossy" if glossy else "ShaderNodeBsdfPrincipled")
+        bsdf.distribution = "GGX"
+        bsdf.inputs["Color" if glossy else "Base Color"].default_value = (0.7, 0.5, 0.3, 1)
+        bsdf.inputs["Roughness"].default_value = 0.3
+        nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+        return bsdf.outputs[0]
+    return build
+
+
+# graphs on a BSDF's scalar inputs and its normal, under a sun near the mirror direction:
+# the highlight's strength and colour follow roughness, metallic and the normal point by point
+INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_roughness_image": _glossy_roughness_map,
+                "normal_map_tangent": _normal_map(False), "normal_map_steep_glossy": _normal_map(True)}
+
 GRAPHS = {"blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
@@ -256,6 +331,16 @@ GRAPHS = {"blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_ma
 
 def _build(name):
     sc = _scene()
+    if name in INPUT_GRAPHS:
+        # under a normal map only the sun: Cycles softens diffuse shading from grazing light
+        # there (its bump shadowing term), which Duality does not model yet
+        world = 0.0 if name.startswith("normal_map") else 0.3
+        next(n for n in sc.world.node_tree.nodes if n.type == "BACKGROUND").inputs["Strength"].default_value = world
+        S.light("SUN", (0, 0, 3), 3.0, rotation=(S.angle(8), S.angle(5), 0))
+        obj = _plane("plane", S.node_material(name, INPUT_GRAPHS[name]))
+        obj.rotation_euler = (0, 0, 0.3)         # the tangents turn with the object
+        obj.scale = (1.45, 1.3, 1.0)           # unequal: normals transform unlike tangents; covers the view
+        return sc
     mat = _material(name, GRAPHS[name])
     if name == "object_random_ramp":        # four objects: four Random values
         for i, (x, y) in enumerate([(-1, -1), (0, -1), (-1, 0), (0, 0)]):
@@ -303,11 +388,12 @@ def _mean_and_variance(a, b):
     return _blocks((a + b) / 2), _blocks(pix_var) / BLOCK ** 2
 
 
-@pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS)]
-                         + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT")])
+@pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS) + sorted(INPUT_GRAPHS)]
+                         + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT"),
+                            ("principled_roughness_metallic", "BPT"), ("normal_map_tangent", "BPT")])
 def test_node_graph_colours_match_cycles(duality, graph, integrator):
-    """PT for every graph; BPT for two, whose light paths (from the world) shade the
-    planes with the same programs."""
+    """PT for every graph; BPT for three, whose light paths (from the world and the sun)
+    shade the planes with the same programs."""
     sc = _build(graph)
     d = [_render(sc, "DUALITY", s, integrator) for s in SEEDS]
     c = [_render(sc, "CYCLES", s) for s in SEEDS]

@@ -160,7 +160,7 @@ def test_missing_image_is_magenta_as_in_cycles(scene):
     ex = export(scene)
     (i,) = [i for i, m in enumerate(ex.scene.materials) if m.name == "painted"]
     prep = PreparedScene(ex.scene)      # the program reads nothing of the point: folded into the colour
-    assert prep.shaders.mat_prog[i] == -1 and np.allclose(prep.mat_color[i], (1, 0, 1))
+    assert (prep.shaders.mat_prog[i] == -1).all() and np.allclose(prep.mat_color[i], (1, 0, 1))
     one(ex.warnings, "material 'painted'", "image 'gone'", "/nonexistent/dir/gone.png", "magenta")
     # the same in Cycles: an emission fed by the missing image, seen head on
     bpy.data.objects["floor"].data.materials[0] = node_material("glow", emitting)
@@ -232,13 +232,14 @@ def test_portal_emits_nothing(scene):
 # ----------------------------------------------------------------------------- many settings
 
 def _shader_warnings_material(udim):
-    """A Principled BSDF with a Normal Map on Normal, a Bump on Coat Normal, Specular Tint,
+    """A Principled BSDF with a Bump on Normal and on Coat Normal, Specular Tint,
     Diffuse Roughness (where it exists), a UDIM texture on Base Color."""
     def build(nt):
         p = nt.nodes.new("ShaderNodeBsdfPrincipled")
         p.name = "Shiny"
-        nmap, bump = nt.nodes.new("ShaderNodeNormalMap"), nt.nodes.new("ShaderNodeBump")
-        nt.links.new(nmap.outputs[0], p.inputs["Normal"])
+        bumpy, bump = nt.nodes.new("ShaderNodeBump"), nt.nodes.new("ShaderNodeBump")
+        bumpy.name = "Bumpy"
+        nt.links.new(bumpy.outputs[0], p.inputs["Normal"])
         coat = p.inputs.get("Coat Normal") or p.inputs.get("Clearcoat Normal")
         nt.links.new(bump.outputs[0], coat)
         tint = p.inputs["Specular Tint"]
@@ -335,8 +336,8 @@ def test_unhonoured_settings_each_warn_once(scene):
     scene.cycles.pixel_filter_type = "GAUSSIAN"
     ex = export(scene)
     w = ex.warnings
-    one(w, "material 'shiny', node 'Shiny'", "'Normal' input from 'Normal Map'")
-    one(w, "material 'shiny', node 'Shiny'", "Normal' input from 'Bump'")
+    one(w, "material 'shiny', node 'Shiny'", "'Normal' input from 'Bumpy'")
+    one(w, "material 'shiny', node 'Shiny'", "Normal' input from 'Bump.001'")
     one(w, "material 'shiny'", "Specular Tint")
     if "Diffuse Roughness" in bpy.data.materials["shiny"].node_tree.nodes["Shiny"].inputs:
         one(w, "material 'shiny'", "Diffuse Roughness")
