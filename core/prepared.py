@@ -123,7 +123,9 @@ class _Table:
         # pure delta: delta kinds, and Mixes whose weighted components are all pure delta
         d = p.delta_only.copy()
         for _ in range(len(R)):
-            mixd = (p.kind == bsdfs.MIX) & np.where(p.mix_factor < 1, d[p.mix_a], True) & np.where(p.mix_factor > 0, d[p.mix_b], True)
+            point = p.point_inputs      # a factor per point: both components count
+            mixd = (p.kind == bsdfs.MIX) & np.where((p.mix_factor < 1) | point, d[p.mix_a], True) & \
+                np.where((p.mix_factor > 0) | point, d[p.mix_b], True)
             new = np.where(p.kind == bsdfs.MIX, mixd, d)
             if np.array_equal(new, d):
                 break
@@ -286,11 +288,14 @@ class PreparedScene:
             shader_run.constant_rows(self.geometry, progs, True, out)
             t = self.table      # new arrays: the compiled record notices them
             alpha, met, tr, point = t.alpha.copy(), t.metallic.copy(), t.transmission.copy(), t.point_inputs.copy()
+            factor = t.mix_factor.copy()
             from .bsdfs.microfacet import ALPHA_DELTA
-            rough = t.kind[mats] != bsdfs.PRINCIPLED      # a lone rough lobe stays rough (leaf.row's rule)
-            alpha[mats] = np.where(rough, np.maximum(out[:, 0], ALPHA_DELTA), out[:, 0])
+            kind, a = t.kind[mats], out[:, 0] ** 2
+            # a lone rough lobe stays rough (leaf.row's rule); a Mix takes its factor
+            alpha[mats] = np.where(kind == bsdfs.PRINCIPLED, a, np.maximum(a, ALPHA_DELTA))
             met[mats], tr[mats], point[mats] = out[:, 1], out[:, 2], False
-            t.alpha, t.metallic, t.transmission, t.point_inputs = alpha, met, tr, point
+            factor[mats] = np.where(kind == bsdfs.MIX, out[:, 0], factor[mats])
+            t.alpha, t.metallic, t.transmission, t.point_inputs, t.mix_factor = alpha, met, tr, point, factor
             sh.mat_prog[mats, shader_tables.INPUTS] = -1
 
     def _material_tables(self, materials, reuse=None):

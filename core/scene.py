@@ -204,7 +204,8 @@ class Material:
     color_program: object = None
     # the BSDF's (roughness, metallic, transmission) as a shader program computes them per
     # point: its result's three components, each clamped to [0, 1] (a Glossy or a RoughGlass
-    # reads the roughness, a Principled all three; they replace the BSDF's own values)
+    # reads the roughness, a Principled all three, a Mix the first as its factor; they
+    # replace the BSDF's own values)
     input_program: object = None
     # the shading normal as a shader program computes it (a Normal Map): its result, a unit
     # world-space vector, replaces the mesh's own normal for the BSDF
@@ -225,9 +226,10 @@ class Material:
             if not isinstance(prog, Program):
                 raise SceneError(f"{where}: {name} must be a core.shaders.program.Program, got {type(prog).__name__}")
             prog.validate(where)
-        if self.input_program is not None and not isinstance(self.bsdf, (Glossy, RoughGlass, Principled)):
-            raise SceneError(f"{where}: input_program gives roughness, metallic and transmission, which a "
-                             f"{type(self.bsdf).__name__} does not have (only Glossy, RoughGlass and Principled)")
+        if self.input_program is not None and not isinstance(self.bsdf, (Glossy, RoughGlass, Principled, Mix)):
+            raise SceneError(f"{where}: input_program gives roughness, metallic and transmission (a Mix's factor), "
+                             f"which a {type(self.bsdf).__name__} does not have (only Glossy, RoughGlass, "
+                             f"Principled and Mix)")
         self.emission = _rgb(self.emission, f"{where} emission")
 
 

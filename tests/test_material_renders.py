@@ -5,10 +5,10 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
     each new material (rough conductor, rough Glass, Refraction, Principled with rough and
     with delta lobes, Principled plastic and metal with Multiscatter GGX, Mix with a delta
     component, nested Mix, Principled whose roughness, metallic and transmission a shader
-    program computes per point); image and 4x4-block means
+    program computes per point, Mix whose factor one computes); image and 4x4-block means
     within the bounds of stat_utils.assert_agree (standard errors measured over 64 seeds;
     the image mean within MEAN_Z, the Student-t bound at a family-wise 1e-2 over the file's
-    40 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    42 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
     family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
     time: seen once when a scene change re-rolled the samples. Light tracing through rough
     refraction and the unweighted joins (1/d² near corners) have long tails, whose
@@ -68,9 +68,9 @@ def bilinear(img, uv):
     return out
 
 SEEDS = range(64)
-# image-mean comparisons in this file: 11 materials x 2, 7 unweighted films, 2 x 2 textured
+# image-mean comparisons in this file: 12 materials x 2, 7 unweighted films, 2 x 2 textured
 # planes and 2 for the Mix one, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
-MEAN_Z = mean_bound(40, len(SEEDS))
+MEAN_Z = mean_bound(42, len(SEEDS))
 W = H = 12
 MAXLEN = 4
 COL = (0.9, 0.6, 0.3)
@@ -96,6 +96,8 @@ MATERIALS = {
     # roughness, metallic and transmission from a shader program (INPUT_PROGRAMS): each
     # vertex's own, on camera and light vertices, in every density of the MIS weights
     "principled_graph": (Principled(COL, ior=1.45), True),
+    # a Mix whose factor a program computes: each side's lobes weighed anew at every vertex
+    "mix_graph": (Mix(Diffuse((0.8, 0.8, 0.8)), Glossy(COL, 0.3), 0.5), True),
 }
 
 
@@ -112,7 +114,19 @@ def _ball_inputs():
     return p
 
 
-INPUT_PROGRAMS = {"principled_graph": _ball_inputs}
+def _mix_factor():
+    """The factor 0 .. 1 along a sine of y (the ball's top and bottom each nearly one side)."""
+    from core.shaders import mathops, program as P
+    M = mathops.MATH_OPS.index
+    p = P.Program(name="mix factor")
+    y = p.emit(P.SEPARATE, p.emit(P.POSITION), sub=1)
+    wave = p.emit(P.MATH, p.emit(P.MATH, y, p.const(3.0), sub=M("MULTIPLY")), sub=M("SINE"))
+    p.emit(P.COMBINE, p.emit(P.MATH, wave, p.const(0.55), p.const(0.5), sub=M("MULTIPLY_ADD")), p.const(0.0),
+           p.const(0.0))
+    return p
+
+
+INPUT_PROGRAMS = {"principled_graph": _ball_inputs, "mix_graph": _mix_factor}
 
 
 def ball_box(bsdf, width=W, height=H, input_program=None):

@@ -14,7 +14,8 @@ import pytest
 
 from core.prepared import PreparedScene
 from core import bsdfs
-from core.scene import Diffuse, Glossy, Material, Mesh, OrthographicCamera, Principled, Scene, SceneError, SunLight, Texture
+from core.scene import (Diffuse, Glossy, Material, Mesh, OrthographicCamera, Principled, Scene, SceneError, SunLight,
+                        Texture)
 from core.shaders import color, mathops, noise, run
 from core.shaders import program as P
 
@@ -206,14 +207,14 @@ def _inputs_program(varying):
 
 
 def test_bsdf_inputs_come_from_the_program_per_point_or_folded():
-    """A varying inputs program gives each point its GGX alpha = roughness^2, metallic and
-    transmission (clamped as the nodes clamp); the material keeps the general Principled
-    kind though metallic is 1. A constant one is folded into the material's row."""
+    """A varying inputs program gives each point its roughness, metallic and transmission
+    (clamped as the nodes clamp); the material keeps the general Principled kind though
+    metallic is 1. A constant one is folded into the material's row (alpha = roughness^2)."""
     prep = plane(None, inputs=_inputs_program(True), bsdf=Principled((0.8, 0.8, 0.8), metallic=1.0, roughness=0.0))
     assert prep.table.kind[0] == bsdfs.PRINCIPLED and prep.table.point_inputs[0]
     s = prep.surface(np.array([0, 1, 0, 1]), np.float32([0.2, 0.5, 0.1, 0.3]), np.float32([0.3, 0.2, 0.6, 0.1]))
     rough = s.p[:, 0].astype(np.float64) / 2 + 0.5
-    np.testing.assert_allclose(s.inputs, np.stack([rough ** 2, np.ones(4), np.full(4, 0.2)], 1), rtol=1e-5)
+    np.testing.assert_allclose(s.inputs, np.stack([rough, np.ones(4), np.full(4, 0.2)], 1), rtol=1e-5)
     folded = plane(None, inputs=_inputs_program(False), bsdf=Glossy((0.8, 0.8, 0.8), 0.0))
     assert (folded.shaders.mat_prog[0] == -1).all() and not folded.table.point_inputs[0]
     assert folded.table.kind[0] == bsdfs.CONDUCTOR         # a graph-fed roughness keeps the rough lobe
@@ -256,6 +257,29 @@ def test_a_normal_map_turns_the_shading_normal_as_cycles_does():
     np.testing.assert_allclose(normals(_normal_program(c, 1.0, "OBJECT"))[0], _unit([-x[1], x[0], x[2]]), atol=1e-6)
     np.testing.assert_allclose(normals(_normal_program(c, 1.0, "WORLD"))[0], _unit(x), atol=1e-6)
     np.testing.assert_allclose(normals(_normal_program(c, 1.0), tg=None)[0], [0, 0, 1], atol=1e-7)
+
+
+def test_a_bump_tilts_the_normal_by_the_height_gradient():
+    """Height 0.3 x (world x) on a plane turned 90 degrees: the normal tilts against the
+    gradient by distance (0.5), reversed by invert, blended by strength; a constant height
+    leaves it."""
+    turn = np.array([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], np.float64)
+
+    def bumped(strength=1.0, invert=False, slope=0.3):
+        prog = P.Program(name="bump")
+        hs = []
+        for k in (0, 1, 2):
+            x = prog.emit(P.SEPARATE, prog.emit(P.POSITION, k=k), sub=0)
+            hs.append(prog.emit(P.MATH, x, prog.const(slope), sub=M("MULTIPLY")))
+        prog.emit(P.BUMP, *hs, prog.const(strength), prog.const(0.5), prog.emit(P.NORMAL), sub=int(invert))
+        prep = plane(None, transform=turn, normal=prog)
+        return prep.surface(np.array([0, 1]), np.float32([0.2, 0.3]), np.float32([0.3, 0.2])).ns.astype(np.float64)
+
+    tilted = _unit((-0.15, 0.0, 1.0))
+    np.testing.assert_allclose(bumped(), [tilted, tilted], atol=2e-5)
+    np.testing.assert_allclose(bumped(invert=True)[0], _unit((0.15, 0.0, 1.0)), atol=2e-5)
+    np.testing.assert_allclose(bumped(strength=0.4)[0], _unit(0.4 * tilted + [0, 0, 0.6]), atol=2e-5)
+    np.testing.assert_allclose(bumped(slope=0.0)[0], [0, 0, 1], atol=1e-7)
 
 
 def test_a_mapped_normal_stays_valid_for_the_camera():

@@ -9,10 +9,13 @@ Emission adds linearly (Mix scales it by (1 - fac, fac)), so emission is always 
 
 A colour socket fed by a node graph (image and procedural textures, colour attributes,
 Object Info and the converter nodes between them) becomes the material's shader program
-(shader_graph.py: the core runs it per hit); the core runs it only for the material's top
-BSDF, so a graph inside a Mix Shader is replaced by its image's mean colour or the socket's
-value, with a warning. Other sockets are read when unlinked or fed by RGB / Value nodes;
-any other input node gives one warning and the socket's own value. Nothing here raises.
+(shader_graph.py: the core runs it per hit), and so do graphs on its top BSDF's
+roughness, metallic and transmission, a Normal Map on its Normal, and the factor of a
+Mix Shader that is the material's top shader. The core runs them only for the material's
+top BSDF, so a graph inside a Mix Shader is replaced by its image's mean colour or the
+socket's value, with a warning. Other sockets are read when unlinked or fed by RGB /
+Value nodes; any other input node gives one warning and the socket's own value. Nothing
+here raises.
 
 As in Cycles, a material with only a Volume shader, or a white Transparent BSDF, has no
 surface: rays pass through, so its faces are left out of the export (the medium itself is
@@ -303,7 +306,7 @@ class MaterialReader:
         if sock is None:
             return None
         src = self.sockets.source(sock, stack)[0]
-        if src is None or src.type != "NORMAL_MAP" or _no_effect(src):     # Bump and others: named by unsupported_inputs
+        if src is None or src.type not in ("NORMAL_MAP", "BUMP") or _no_effect(src):     # others: unsupported_inputs
             return None
         compiler = GraphCompiler(self)
         program = compiler.normal(sock, stack)
@@ -440,11 +443,12 @@ class MaterialReader:
             return Shade(bsdf_of_color(np.clip(rgb, 0, None)), np.zeros(3), colour)
 
         self.unsupported_inputs(node, stack, normal_done)
-        if t == "MIX_SHADER":
+        if t == "MIX_SHADER":       # the material's own Mix may take its factor from a graph
+            inputs = self.bsdf_inputs(node, stack, ("Fac", "Factor"), None, None) if depth == 0 else None
             f = min(max(v(0), 0.0), 1.0)
             a = self.closure(node.inputs[1], depth + 1, stack)
             b = self.closure(node.inputs[2], depth + 1, stack)
-            return self.mix(node, a, b, f)
+            return self.mix(node, a, b, f) if inputs is None else self.varying_mix(node, a, b, f, inputs)
         if t == "ADD_SHADER":
             a = self.closure(node.inputs[0], depth + 1, stack)
             b = self.closure(node.inputs[1], depth + 1, stack)
@@ -587,7 +591,7 @@ class MaterialReader:
             self.note(node, f"{shade.normal.what} inside a mix is not supported by the core yet; using the mesh's "
                             f"normal")
         if shade.bsdf is not None and shade.inputs is not None:
-            names = ("roughness", "metallic", "transmission")
+            names = ("factor",) if hasattr(shade.bsdf, "factor") else ("roughness", "metallic", "transmission")
             vals = ", ".join(f"{n} {x:g}" for n, x in zip(names, shade.inputs.fallback) if n in _scalars(shade.bsdf))
             self.note(node, f"{shade.inputs.what} inside a mix is not supported by the core yet; using {vals}")
         if shade.bsdf is None or shade.colour is None:
@@ -616,6 +620,20 @@ class MaterialReader:
         bb = self._flatten(node, b) if b.bsdf is not None else Black()
         return Shade(Mix(ba, bb, f), emission)
 
+    def varying_mix(self, node, a: Shade, b: Shade, f: float, inputs: Colour) -> Shade:
+        """A Mix Shader whose factor a node graph computes per hit (`inputs`; f: the
+        socket's value, where a constant must stand)."""
+        Black, Mix = core_import("scene", "Black", "Mix")
+        self.opaque(node, a, b)
+        emission = a.emission * (1 - f) + b.emission * f
+        if np.any(a.emission > 0) or np.any(b.emission > 0):
+            self.note(node, f"emission mixed by {inputs.what} is not supported by the core yet; using factor {f:g}")
+        if a.bsdf is None and b.bsdf is None:
+            return Shade(None, emission)
+        ba = self._flatten(node, a) if a.bsdf is not None else Black()
+        bb = self._flatten(node, b) if b.bsdf is not None else Black()
+        return Shade(Mix(ba, bb, f), emission, inputs=inputs)
+
     def add(self, node, a: Shade, b: Shade) -> Shade:
         Diffuse, Mix = core_import("scene", "Diffuse", "Mix")
         if a.passthrough and b.passthrough:
@@ -637,7 +655,9 @@ class MaterialReader:
 
 
 def _scalars(bsdf):
-    """The inputs a core BSDF reads of (roughness, metallic, transmission)."""
+    """The inputs a core BSDF reads of (roughness, metallic, transmission) (a Mix: its factor)."""
+    if hasattr(bsdf, "factor"):
+        return ("factor",)
     return ("roughness", "metallic", "transmission") if hasattr(bsdf, "metallic") else ("roughness",)
 
 

@@ -41,6 +41,7 @@ class GraphCompiler:
         self.tex = core_module("shaders.textures")
         self.uv_maps, self.attributes = [], []
         self.tangents = False       # a tangent-space Normal Map reads the UV map's tangents
+        self.offset = 0             # where input nodes read the point: 0 itself, 1, 2 a Bump's steps
 
     # ------------------------------------------------------------------ entry
     def color(self, socket, stack=()):
@@ -122,7 +123,7 @@ class GraphCompiler:
     def output(self, node, out, stack):
         """(register, kind) of output `out` of `node`, compiled once per graph; None for a
         node the core cannot compute (named in one warning)."""
-        key = (node.as_pointer(), out.identifier, tuple(n.as_pointer() for n in stack))
+        key = (node.as_pointer(), out.identifier, tuple(n.as_pointer() for n in stack), self.offset)
         if key not in self._memo:
             try:
                 self._memo[key] = self.node(node, out, stack)
@@ -163,20 +164,20 @@ class GraphCompiler:
             raise Unsupported(f"Texture Coordinate's {out.name} output")
         if out.identifier == "UV":
             self._need(self.uv_maps, "")
-        return self.prog.emit(ops[out.identifier]), TRIPLE
+        return self.point(ops[out.identifier]), TRIPLE
 
     def node_uvmap(self, node, out, stack):
         if getattr(node, "from_instancer", False):
             raise Unsupported("UV Map from the instancer")
         self._need(self.uv_maps, str(node.uv_map))
-        return self.prog.emit(self.P.UV), TRIPLE
+        return self.point(self.P.UV), TRIPLE
 
     def node_new_geometry(self, node, out, stack):
         P = self.P
         ops = {"Position": P.POSITION, "Normal": P.NORMAL, "True Normal": P.TRUE_NORMAL}
         if out.identifier not in ops:
             raise Unsupported(f"Geometry's {out.name} output")
-        return self.prog.emit(ops[out.identifier]), TRIPLE
+        return self.point(ops[out.identifier]), TRIPLE
 
     def node_object_info(self, node, out, stack):
         subs = {"Location": (0, TRIPLE), "Color": (1, TRIPLE), "Random": (2, SCALAR)}
@@ -193,7 +194,7 @@ class GraphCompiler:
         if out.identifier != "Color":
             raise Unsupported(f"Color Attribute's {out.name} output")
         self._need(self.attributes, str(getattr(node, "layer_name", "")))
-        return self.prog.emit(self.P.VERTEX_COLOR), TRIPLE
+        return self.point(self.P.VERTEX_COLOR), TRIPLE
 
     def node_attribute(self, node, out, stack):
         if getattr(node, "attribute_type", "GEOMETRY") != "GEOMETRY" or not node.attribute_name:
@@ -201,7 +202,7 @@ class GraphCompiler:
         if out.identifier == "Alpha":
             raise Unsupported("Attribute's Alpha output")
         self._need(self.attributes, str(node.attribute_name))
-        reg = self.prog.emit(self.P.VERTEX_COLOR)
+        reg = self.point(self.P.VERTEX_COLOR)
         if out.identifier == "Fac":
             return self.prog.emit(self.P.TO_FLOAT, reg, sub=1), SCALAR
         return reg, TRIPLE
@@ -349,6 +350,27 @@ class GraphCompiler:
     def node_combine_color(self, node, out, stack):
         return self._combine(node, stack, node.mode)
 
+    def point(self, op):
+        """Emit input operation `op` (it reads the shading point, or a Bump's step from it)."""
+        return self.prog.emit(op, k=self.offset)
+
+    def node_bump(self, node, out, stack):
+        """Cycles' Bump: the Height graph at the point and a step along each of the
+        triangle's edges (compiled three times), the normal tilted by its gradient."""
+        height = node.inputs.get("Height")
+        heights = []
+        for k in (0, 1, 2):
+            self.offset = k
+            try:
+                heights.append(self.input(height, SCALAR, stack))
+            finally:
+                self.offset = 0
+        strength, distance = self.ins(node, stack, ("Strength", SCALAR), ("Distance", SCALAR))
+        normal_in = node.inputs.get("Normal")
+        linked = normal_in is not None and self.reader.sockets.source(normal_in, stack)[0] is not None
+        n = self.input(normal_in, TRIPLE, stack) if linked else self.prog.emit(self.P.NORMAL)
+        return self.prog.emit(self.P.BUMP, *heights, strength, distance, n, sub=int(bool(node.invert))), TRIPLE
+
     def node_normal_map(self, node, out, stack):
         import bpy
         space = str(node.space)
@@ -377,8 +399,8 @@ class GraphCompiler:
             return self.input(sock, TRIPLE, stack)
         if implicit == "UV":
             self._need(self.uv_maps, "")
-            return self.prog.emit(self.P.UV)
-        return self.prog.emit(self.P.GENERATED)
+            return self.point(self.P.UV)
+        return self.point(self.P.GENERATED)
 
     def _dimensions(self, node):
         dims = getattr(node, "noise_dimensions", getattr(node, "voronoi_dimensions", "3D"))
@@ -403,7 +425,7 @@ class GraphCompiler:
         sub = interp | (ext << 2) | (int(alpha) << 4) | (int(unassociate) << 5)
         kind = SCALAR if alpha else TRIPLE
         if projection == "BOX":
-            normal, blend = self.prog.emit(P.OBJECT_NORMAL), self.prog.const(float(node.projection_blend))
+            normal, blend = self.point(P.OBJECT_NORMAL), self.prog.const(float(node.projection_blend))
             return self.prog.emit(P.IMAGE_BOX, vec, normal, blend, sub=sub, k=self.prog.image(ref.texture)), kind
         return self.prog.emit(P.IMAGE, vec, sub=sub, k=self.prog.image(ref.texture)), kind
 

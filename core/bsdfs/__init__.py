@@ -73,9 +73,11 @@ class BsdfParams:
     multiscatter: np.ndarray = None       # (n,) bool: Multiscatter GGX energy compensation
                                           # (PRINCIPLED; CONDUCTOR with the Principled metal's F)
     principled_v1: np.ndarray = None      # (n,) bool: PRINCIPLED as Blender < 4.0 defines it
-    point_inputs: np.ndarray = None       # (n,) bool: alpha, metallic and transmission are the
-                                          # point's `inputs` (its material's node graph), not these
-    inputs: np.ndarray = None             # (n, 3) float32: a point's (alpha, metallic, transmission)
+    point_inputs: np.ndarray = None       # (n,) bool: roughness, metallic and transmission (a MIX:
+                                          # its factor) are the point's `inputs` (its material's
+                                          # node graph), not these
+    inputs: np.ndarray = None             # (n, 3) float32: a point's (roughness, metallic,
+                                          # transmission), or a MIX's (factor, 0, 0)
     table: "BsdfParams" = None            # MIX: every material's parameters (not per row)
 
     def __post_init__(self):

@@ -10,8 +10,9 @@
   mt          the material table record (core.bsdfs.table.MaterialTable; BsdfParams.compiled())
   k           the material row (any integer type)
   cr, cg, cb  the hit's colour (texture x vertex colour; mt.color[k] when there is none), float
-  inputs      the hit's (GGX alpha, metallic, transmission) where its material computes them
-              per point (mt.point_inputs[k]; read by no other row), 3-tuple of floats
+  inputs      the hit's (roughness, metallic, transmission), a Mix's (factor, 0, 0), where its
+              material computes them per point (mt.point_inputs[k]; read by no other row),
+              3-tuple of floats
   wg, ws      given and sampled directions, unit, pointing away from the surface
   ns, ng      shading and geometric normals, unit
               (all four: 3-tuples of floats)
@@ -42,6 +43,12 @@ from .vec import borrowed, f64
 
 
 @njit(inline="always")
+def _factor(mt, row, q):
+    """A Mix row's factor at the point (its inputs' first), or -1: the table's."""
+    return q[0] if mt.point_inputs[row] else -1.0
+
+
+@njit(inline="always")
 def bsdf_sample(mt, k, cr, cg, cb, inputs, wg, ns, ng, u0, u1, u2, mode):
     mt = borrowed(mt)
     row, c, g, s, n, q = np.int64(k), f64((cr, cg, cb)), f64(wg), f64(ns), f64(ng), f64(inputs)
@@ -50,7 +57,8 @@ def bsdf_sample(mt, k, cr, cg, cb, inputs, wg, ns, ng, u0, u1, u2, mode):
         ws, w, p = diffuse.sample(c, g, s, n, np.float64(u0), np.float64(u1))
         return ws[0], ws[1], ws[2], w[0], w[1], w[2], p, False
     if kind == MIX:
-        ws, w, p, d = mix.sample(mt, row, c, g, s, n, np.float64(u0), np.float64(u1), np.float64(u2), np.int64(mode))
+        ws, w, p, d = mix.sample(mt, row, _factor(mt, row, q), c, g, s, n, np.float64(u0), np.float64(u1),
+                                 np.float64(u2), np.int64(mode))
     else:
         ws, w, p, d = leaf.sample(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, s, n, np.float64(u0), np.float64(u1),
                                   np.float64(u2), np.int64(mode))
@@ -65,7 +73,7 @@ def bsdf_eval_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, mode):
     if kind == DIFFUSE:
         f, fwd, rev = diffuse.eval_pdf(c, g, o, s, n)
     elif kind == MIX:
-        f, fwd, rev = mix.eval_pdf(mt, row, c, g, o, s, n, np.int64(mode))
+        f, fwd, rev = mix.eval_pdf(mt, row, _factor(mt, row, q), c, g, o, s, n, np.int64(mode))
     else:
         f, fwd, rev = leaf.eval_pdf(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
     return f[0], f[1], f[2], fwd, rev
@@ -81,7 +89,7 @@ def bsdf_f_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, mode):
     if kind == DIFFUSE:
         f, fwd, _ = diffuse.eval_pdf(c, g, o, s, n)
     elif kind == MIX:
-        f, fwd = mix.f_pdf(mt, row, c, g, o, s, n, np.int64(mode))
+        f, fwd = mix.f_pdf(mt, row, _factor(mt, row, q), c, g, o, s, n, np.int64(mode))
     else:
         f, fwd = leaf.f_pdf(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, o, s, n, np.int64(mode))
     return f[0], f[1], f[2], fwd
@@ -96,5 +104,5 @@ def bsdf_pdf(mt, k, cr, cg, cb, inputs, wg, ws, ns, ng, delta_flag):
     if kind == DIFFUSE:
         return 0.0 if d else diffuse.pdf(g, o, s, n)
     if kind == MIX:
-        return mix.pdf(mt, row, c, g, o, s, n, d)
+        return mix.pdf(mt, row, _factor(mt, row, q), c, g, o, s, n, d)
     return leaf.pdf(leaf.row(mt, row, q), mt.E, mt.Eavg, mt.S, c, g, o, s, n, d)

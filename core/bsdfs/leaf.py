@@ -30,12 +30,14 @@ Row = namedtuple("Row", "kind ior alpha metallic transmission specular tonly ms 
 @njit
 def row(mt, k, inputs):
     """Row k's scalars; a row whose material reads them at the point (mt.point_inputs)
-    takes GGX alpha, metallic and transmission from `inputs` (float64 3-tuple), a rough
-    lobe's alpha kept from the ideal one's range (the kind is fixed per material)."""
+    takes roughness (GGX alpha = its square), metallic and transmission from `inputs`
+    (float64 3-tuple), a rough lobe's alpha kept from the ideal one's range (the kind is
+    fixed per material)."""
     kind = np.int64(mt.kind[k])
     alpha, met, tr = np.float64(mt.alpha[k]), np.float64(mt.metallic[k]), np.float64(mt.transmission[k])
     if mt.point_inputs[k]:
-        alpha = inputs[0] if kind == PRINCIPLED else max(inputs[0], ALPHA_DELTA)
+        a = inputs[0] * inputs[0]
+        alpha = a if kind == PRINCIPLED else max(a, ALPHA_DELTA)
         met, tr = inputs[1], inputs[2]
     return Row(kind, np.float64(mt.ior[k]), alpha, met, tr, np.float64(mt.specular[k]), mt.transmission_only[k],
                mt.multiscatter[k], mt.principled_v1[k])

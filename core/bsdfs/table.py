@@ -6,7 +6,9 @@ Mix rows are flattened here: a Mix row k's leaves (the non-Mix materials its nes
 Shaders end in) are rows leaf_start[k] .. leaf_start[k] + leaf_count[k] - 1 of leaf_mat
 (their material rows), leaf_weight (the product of the factors on the way down, float64)
 and leaf_tint (the leaf's table colour times the colours of the Mixes between; the Mix
-row's own colour is the per-hit one). Leaves of weight 0 are left out. The albedo tables
+row's own colour is the per-hit one) and leaf_side (0: under the Mix's first component,
+1: its second). Leaves of weight 0 are left out. A Mix row whose factor comes per point
+(point_inputs) keeps both sides, leaf_weight being a leaf's weight within its side. The albedo tables
 of core.bsdfs.albedo ride along as E, Eavg and S."""
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from . import MIX, albedo
 MaterialTable = namedtuple("MaterialTable", [
     "kind", "color", "ior", "alpha", "metallic", "transmission", "specular", "transmission_only", "delta_only",
     "multiscatter", "principled_v1", "point_inputs", "leaf_start", "leaf_count", "leaf_mat", "leaf_weight", "leaf_tint",
+    "leaf_side",
     "E", "Eavg", "S"])
 
 # (field, dtype) of the per-material columns: fixed, so that compiled code sees one type
@@ -41,21 +44,25 @@ def _rows(p, table):
     return cols, tuple(np.concatenate(r) for r in zip(*refs))
 
 
-def _leaves(k, kind, color, mix_a, mix_b, factor, out, weight=1.0, tint=(1.0, 1.0, 1.0), depth=0):
-    """Append the (material, weight, tint) leaves of Mix row k to out."""
+def _leaves(k, kind, color, mix_a, mix_b, factor, out, weight=1.0, tint=(1.0, 1.0, 1.0), depth=0, side=None,
+            top=None):
+    """Append the (material, weight, tint, side) leaves of Mix row k to out: side 0 under
+    the top Mix's first component, 1 under its second; `top`: the top Mix's weights of
+    its two components (None: 1 - factor and factor)."""
     if depth > MAX_MIX_DEPTH:
         raise ValueError(f"material {k}: Mix Shaders nested deeper than {MAX_MIX_DEPTH} (a cycle?)")
     f = float(factor[k])
-    for child, w in ((int(mix_a[k]), 1.0 - f), (int(mix_b[k]), f)):
+    for i, (child, w) in enumerate(zip((int(mix_a[k]), int(mix_b[k])), top or (1.0 - f, f))):
+        s = i if side is None else side
         if w * weight <= 0:
             continue
         if not 0 <= child < len(kind):
             raise ValueError(f"material {k}: Mix component {child} is not a material of the table")
         t = tuple(tint[c] * float(color[child, c]) for c in range(3))
         if kind[child] == MIX:
-            _leaves(child, kind, color, mix_a, mix_b, factor, out, w * weight, t, depth + 1)
+            _leaves(child, kind, color, mix_a, mix_b, factor, out, w * weight, t, depth + 1, s)
         else:
-            out.append((child, w * weight, t))
+            out.append((child, w * weight, t, s))
 
 
 def build(p) -> MaterialTable:
@@ -66,11 +73,14 @@ def build(p) -> MaterialTable:
     is_mix = np.flatnonzero(kind == MIX)
     # rows with the same components and factor share their leaves (a table of per-point
     # rows repeats them)
-    keys = np.stack([mix_a[is_mix], mix_b[is_mix], factor[is_mix].view(np.int64)], 1)
+    keys = np.stack([mix_a[is_mix], mix_b[is_mix], factor[is_mix].view(np.int64),
+                     cols["point_inputs"][is_mix].astype(np.int64)], 1)
     uniq, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    point = cols["point_inputs"]
     for u, k in enumerate(is_mix[first]):
         s0 = len(leaves)
-        _leaves(k, kind, cols["color"], mix_a, mix_b, factor, leaves)
+        # a factor given per point: both sides' leaves at their weight within the side
+        _leaves(k, kind, cols["color"], mix_a, mix_b, factor, leaves, top=(1.0, 1.0) if point[k] else None)
         start[is_mix[inverse.reshape(-1) == u]] = s0
         count[is_mix[inverse.reshape(-1) == u]] = len(leaves) - s0
     t = albedo.tables()
@@ -80,4 +90,5 @@ def build(p) -> MaterialTable:
         leaf_start=start, leaf_count=count, leaf_mat=c([l[0] for l in leaves], np.int64).reshape(-1),
         leaf_weight=c([l[1] for l in leaves], np.float64).reshape(-1),
         leaf_tint=c([l[2] for l in leaves], np.float32).reshape(-1, 3),
+        leaf_side=c([l[3] for l in leaves], np.int8).reshape(-1),
         E=c(t["E"], np.float64), Eavg=c(t["Eavg"], np.float64), S=c(t["S"], np.float64))

@@ -66,11 +66,16 @@ RGB_CURVES = 28     # A factor, B colour; SUB 1: extrapolate; data at K: count n
 BLACKBODY = 29      # A temperature (kelvin) -> linear RGB
 NORMAL_MAP = 40     # A colour, B strength -> world-space unit normal; SUB: space (NORMAL_MAP_SPACES)
                     # | Blender < 4's strength (a blend in world space, all spaces) << 3
+BUMP = 41           # A height at the point, B, C heights a step along the triangle's first and second
+                    # edge (BUMP_STEP), D strength, E distance, F normal in -> unit normal; SUB 1: invert
+# The input operations UV, POSITION, OBJECT, GENERATED and VERTEX_COLOR read the point a
+# step along the triangle's first (K = 1) or second (K = 2) edge instead of the point
+# itself (K = 0): a Bump's heights there (Cycles evaluates them a ray differential away).
 
 
 # operations that read the shading point (a program that reaches none of them is constant)
 VARYING = frozenset({UV, POSITION, NORMAL, OBJECT, GENERATED, VERTEX_COLOR, OBJECT_INFO, TRUE_NORMAL,
-                     OBJECT_NORMAL, NORMAL_MAP})
+                     OBJECT_NORMAL, NORMAL_MAP, BUMP})
 # the spaces of NORMAL_MAP, as Blender's Normal Map node names them
 NORMAL_MAP_SPACES = ("TANGENT", "OBJECT", "WORLD", "BLENDER_OBJECT", "BLENDER_WORLD")
 # interpolation and extension codes of IMAGE

@@ -17,11 +17,11 @@ import numpy as np
 from ..bsdfs.vec import borrowed, cross
 from ..kernels import njit
 from . import color, mathops, noise, textures
-from .program import (A, B, BLACKBODY, BRIGHT_CONTRAST, C, CHECKER, CLAMP, COLOR_RAMP, COMBINE, CONST, D, E, F, GAMMA,
-                      GENERATED, GRADIENT, HSV, IMAGE, IMAGE_BOX, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR, MIX_FLOAT,
-                      MIX_VECTOR, NOISE, NORMAL, NORMAL_MAP, OBJECT, OBJECT_NORMAL, OP, OUT, POSITION, RGB_CURVES, RGB_TO_BW,
-                      SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH, VERTEX_COLOR, VORONOI, WAVE,
-                      WHITE_NOISE)
+from .program import (A, B, BLACKBODY, BRIGHT_CONTRAST, BUMP, C, CHECKER, CLAMP, COLOR_RAMP, COMBINE, CONST, D, E, F,
+                      GAMMA, GENERATED, GRADIENT, HSV, IMAGE, IMAGE_BOX, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR,
+                      MIX_FLOAT, MIX_VECTOR, NOISE, NORMAL, NORMAL_MAP, OBJECT, OBJECT_INFO, OBJECT_NORMAL, OP, OUT,
+                      POSITION, RGB_CURVES, RGB_TO_BW, SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH,
+                      VERTEX_COLOR, VORONOI, WAVE, WHITE_NOISE)
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -56,9 +56,29 @@ def _unit(x):
     return (x[0] / n, x[1] / n, x[2] / n) if n > 0.0 else x
 
 
+# a Bump's step along a triangle edge: a thousandth of the edge, at most a millimetre
+# (Blender's units: metres), far below the detail of any texture a shading point resolves
+BUMP_STEP, BUMP_STEP_MAX = 1e-3, 1e-3
+
+
 @njit
-def _input(g, op, sub, t, u, v, p, ns, ng):
-    """What the shading point gives an input operation."""
+def bump_step(g, t, k):
+    """The barycentric step of an input's point along triangle t's edge k (1, 2) and that
+    step in world space."""
+    e = g.e1[t] if k == 1 else g.e2[t]
+    length = math.sqrt(np.float64(e[0]) ** 2 + np.float64(e[1]) ** 2 + np.float64(e[2]) ** 2)
+    d = min(BUMP_STEP, BUMP_STEP_MAX / length) if length > 0.0 else BUMP_STEP
+    return d, (e[0] * d, e[1] * d, e[2] * d)
+
+
+@njit
+def _input(g, op, sub, k, t, u, v, p, ns, ng):
+    """What the shading point (k = 0; 1, 2: a Bump's step along an edge) gives an input
+    operation."""
+    if k > 0 and op != NORMAL and op != TRUE_NORMAL and op != OBJECT_NORMAL and op != OBJECT_INFO:
+        d, step = bump_step(g, t, k)
+        u, v = (u + d, v) if k == 1 else (u, v + d)
+        p = (p[0] + step[0], p[1] + step[1], p[2] + step[2])
     part = g.tri_part[t]
     if op == UV:
         return _corners(g.tri_uv, t, u, v)
@@ -296,6 +316,27 @@ def _normal_map(g, sub, t, u, v, ns, c, strength):
 
 
 @njit
+def _bump(g, invert, t, hc, hx, hy, strength, distance, n):
+    """Cycles' Bump node: the normal n tilted by the height's surface gradient (from the
+    heights hx, hy a step along the triangle's edges), scaled by distance and blended by
+    strength."""
+    _, dx = bump_step(g, t, 1)
+    _, dy = bump_step(g, t, 2)
+    rx, ry = cross(dy, n), cross(n, dx)
+    det = dx[0] * rx[0] + dx[1] * rx[1] + dx[2] * rx[2]
+    scale = -distance if invert else distance
+    sgn = 1.0 if det > 0.0 else (-1.0 if det < 0.0 else 0.0)
+    gx, gy = hx - hc, hy - hc
+    out = _unit((abs(det) * n[0] - scale * sgn * (gx * rx[0] + gy * ry[0]),
+                 abs(det) * n[1] - scale * sgn * (gx * rx[1] + gy * ry[1]),
+                 abs(det) * n[2] - scale * sgn * (gx * rx[2] + gy * ry[2])))
+    if out[0] == 0.0 and out[1] == 0.0 and out[2] == 0.0:
+        return n
+    k = max(strength, 0.0)
+    return _unit((k * out[0] + (1.0 - k) * n[0], k * out[1] + (1.0 - k) * n[1], k * out[2] + (1.0 - k) * n[2]))
+
+
+@njit
 def shade(g, prog, t, u, v, p, ns, ng):
     first, n = g.prog_start[prog], g.prog_len[prog]
     data = g.prog_data[g.prog_dstart[prog]:]
@@ -307,7 +348,7 @@ def shade(g, prog, t, u, v, p, ns, ng):
         if op == CONST:
             x = (np.float64(data[k]), np.float64(data[k + 1]), np.float64(data[k + 2]))
         elif op < MATH:
-            x = _input(g, op, sub, t, u, v, p, ns, ng)
+            x = _input(g, op, sub, k, t, u, v, p, ns, ng)
         else:
             a, b, c, d, e, f = (_get(r, ins[A]), _get(r, ins[B]), _get(r, ins[C]), _get(r, ins[D]), _get(r, ins[E]),
                                 _get(r, ins[F]))
@@ -315,6 +356,8 @@ def shade(g, prog, t, u, v, p, ns, ng):
                 x = _converters(g, op, sub, k, a, b, c, d, e, f, data)
             elif op == NORMAL_MAP:
                 x = _normal_map(g, sub, t, u, v, ns, a, b[0])
+            elif op == BUMP:
+                x = _bump(g, sub, t, a[0], b[0], c[0], d[0], e[0], f)
             else:
                 img = op == IMAGE or op == IMAGE_BOX
                 x = _textures(g, op, sub, g.prog_images[image_base + k] if img else k, a, b, c, d, e, f)
@@ -362,10 +405,9 @@ def _mapped_normal(g, prog, t, u, v, p, ns, ng, wi, camera):
 
 @njit
 def bsdf_inputs(x):
-    """An inputs program's (roughness, metallic, transmission) as the BSDF reads them: GGX
-    alpha = roughness^2, each socket clamped to [0, 1] as the nodes clamp them."""
-    rough = min(max(x[0], 0.0), 1.0)
-    return rough * rough, min(max(x[1], 0.0), 1.0), min(max(x[2], 0.0), 1.0)
+    """An inputs program's (roughness, metallic, transmission), or a Mix's (factor, 0, 0),
+    as the BSDF reads them: each clamped to [0, 1], as the nodes clamp them."""
+    return min(max(x[0], 0.0), 1.0), min(max(x[1], 0.0), 1.0), min(max(x[2], 0.0), 1.0)
 
 
 @njit

@@ -2,9 +2,9 @@
 Checker, Gradient, White Noise, Wave, Magic), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
-a BSDF's Roughness and Metallic and a tangent-space Normal Map (Principled and Glossy
-BSDFs under a sun near the mirror direction, where the highlight follows them from point
-to point).
+a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump and a Mix Shader's factor
+(Principled, Glossy and Diffuse BSDFs under a sun near the mirror direction, where the
+highlight follows them from point to point).
 
 The scene isolates the colour: square planes of Diffuse BSDF facing up under a uniform
 white world of strength 1, seen straight down by an orthographic camera. Nothing else is
@@ -319,10 +319,54 @@ def _normal_map(glossy):
     return build
 
 
+def _bump(nt):
+    """A Principled BSDF (GGX) under a Bump (distance 0.3, strength 0.9) of smooth Noise on
+    Object coordinates (Cycles differentiates the height over a tenth of the pixel's
+    footprint, Duality over a millimetre: forward differences that agree where the
+    height's slope changes little over 3 mm): shader output."""
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 0.8
+    noise.inputs["Detail"].default_value = 0.0
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    nt.links.new(coords.outputs["Object"], noise.inputs["Vector"])
+    bump = nt.nodes.new("ShaderNodeBump")
+    bump.inputs["Strength"].default_value = 0.9
+    bump.inputs["Distance"].default_value = 0.3
+    nt.links.new(noise.outputs["Fac"], bump.inputs["Height"])
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.distribution = "GGX"
+    bsdf.inputs["Base Color"].default_value = (0.6, 0.6, 0.7, 1)
+    bsdf.inputs["Roughness"].default_value = 0.45
+    nt.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    return bsdf.outputs[0]
+
+
+def _mix_factor(nt):
+    """A Mix Shader of a Diffuse and a Glossy (GGX) BSDF whose factor is Noise through a
+    colour ramp's alpha: shader output."""
+    diffuse, glossy = nt.nodes.new("ShaderNodeBsdfDiffuse"), nt.nodes.new("ShaderNodeBsdfGlossy")
+    diffuse.inputs["Color"].default_value = (0.2, 0.5, 0.8, 1)
+    glossy.distribution = "GGX"
+    glossy.inputs["Color"].default_value = (0.9, 0.7, 0.4, 1)
+    glossy.inputs["Roughness"].default_value = 0.25
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 2.5
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.elements[0].position, ramp.color_ramp.elements[0].color = 0.35, (0, 0, 0, 0)
+    ramp.color_ramp.elements[1].position, ramp.color_ramp.elements[1].color = 0.65, (1, 1, 1, 1)
+    nt.links.new(noise.outputs["Fac"], ramp.inputs["Fac"])
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    nt.links.new(ramp.outputs["Alpha"], mix.inputs[0])
+    nt.links.new(diffuse.outputs[0], mix.inputs[1])
+    nt.links.new(glossy.outputs[0], mix.inputs[2])
+    return mix.outputs[0]
+
+
 # graphs on a BSDF's scalar inputs and its normal, under a sun near the mirror direction:
 # the highlight's strength and colour follow roughness, metallic and the normal point by point
 INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_roughness_image": _glossy_roughness_map,
-                "normal_map_tangent": _normal_map(False), "normal_map_steep_glossy": _normal_map(True)}
+                "normal_map_tangent": _normal_map(False), "normal_map_steep_glossy": _normal_map(True),
+                "mix_shader_factor": _mix_factor, "normal_bump_noise": _bump}
 
 GRAPHS = {"blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
@@ -334,7 +378,7 @@ def _build(name):
     if name in INPUT_GRAPHS:
         # under a normal map only the sun: Cycles softens diffuse shading from grazing light
         # there (its bump shadowing term), which Duality does not model yet
-        world = 0.0 if name.startswith("normal_map") else 0.3
+        world = 0.0 if name.startswith("normal_") else 0.3
         next(n for n in sc.world.node_tree.nodes if n.type == "BACKGROUND").inputs["Strength"].default_value = world
         S.light("SUN", (0, 0, 3), 3.0, rotation=(S.angle(8), S.angle(5), 0))
         obj = _plane("plane", S.node_material(name, INPUT_GRAPHS[name]))
@@ -390,9 +434,10 @@ def _mean_and_variance(a, b):
 
 @pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS) + sorted(INPUT_GRAPHS)]
                          + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT"),
-                            ("principled_roughness_metallic", "BPT"), ("normal_map_tangent", "BPT")])
+                            ("principled_roughness_metallic", "BPT"), ("normal_map_tangent", "BPT"),
+                            ("mix_shader_factor", "BPT")])
 def test_node_graph_colours_match_cycles(duality, graph, integrator):
-    """PT for every graph; BPT for three, whose light paths (from the world and the sun)
+    """PT for every graph; BPT for five, whose light paths (from the world and the sun)
     shade the planes with the same programs."""
     sc = _build(graph)
     d = [_render(sc, "DUALITY", s, integrator) for s in SEEDS]

@@ -232,7 +232,7 @@ def test_portal_emits_nothing(scene):
 # ----------------------------------------------------------------------------- many settings
 
 def _shader_warnings_material(udim):
-    """A Principled BSDF with a Bump on Normal and on Coat Normal, Specular Tint,
+    """A Principled BSDF with a Bump on Normal (run) and on Coat Normal (not), Specular Tint,
     Diffuse Roughness (where it exists), a UDIM texture on Base Color."""
     def build(nt):
         p = nt.nodes.new("ShaderNodeBsdfPrincipled")
@@ -336,7 +336,7 @@ def test_unhonoured_settings_each_warn_once(scene):
     scene.cycles.pixel_filter_type = "GAUSSIAN"
     ex = export(scene)
     w = ex.warnings
-    one(w, "material 'shiny', node 'Shiny'", "'Normal' input from 'Bumpy'")
+    assert not [m for m in w if "'Bumpy'" in m], w       # a Bump on Normal runs
     one(w, "material 'shiny', node 'Shiny'", "Normal' input from 'Bump.001'")
     one(w, "material 'shiny'", "Specular Tint")
     if "Diffuse Roughness" in bpy.data.materials["shiny"].node_tree.nodes["Shiny"].inputs:
