@@ -93,12 +93,18 @@ def _noise_ramp(nt):
     return ramp.outputs["Color"]
 
 
-def _noise_color(nt):
+def _object_noise(nt, **values):
+    """A Noise Texture on Object coordinates with its inputs set to `values` (Detail=...)."""
     noise = nt.nodes.new("ShaderNodeTexNoise")
-    noise.inputs["Scale"].default_value = 2.5
-    noise.inputs["Roughness"].default_value = 0.7
+    for name, x in values.items():
+        noise.inputs[name].default_value = x
     coords = nt.nodes.new("ShaderNodeTexCoord")
     nt.links.new(coords.outputs["Object"], noise.inputs["Vector"])
+    return noise
+
+
+def _noise_color(nt):
+    noise = _object_noise(nt, Scale=2.5, Roughness=0.7)
     hsv = nt.nodes.new("ShaderNodeHueSaturation")
     hsv.inputs["Saturation"].default_value = 1.8
     hsv.inputs["Hue"].default_value = 0.3
@@ -324,11 +330,7 @@ def _bump(nt):
     Object coordinates (Cycles differentiates the height over a tenth of the pixel's
     footprint, Duality over a millimetre: forward differences that agree where the
     height's slope changes little over 3 mm): shader output."""
-    noise = nt.nodes.new("ShaderNodeTexNoise")
-    noise.inputs["Scale"].default_value = 0.8
-    noise.inputs["Detail"].default_value = 0.0
-    coords = nt.nodes.new("ShaderNodeTexCoord")
-    nt.links.new(coords.outputs["Object"], noise.inputs["Vector"])
+    noise = _object_noise(nt, Scale=0.8, Detail=0.0)
     bump = nt.nodes.new("ShaderNodeBump")
     bump.inputs["Strength"].default_value = 0.9
     bump.inputs["Distance"].default_value = 0.3
