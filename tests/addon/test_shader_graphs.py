@@ -2,7 +2,8 @@
 Checker, Gradient, White Noise, Wave, Magic), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
-a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump and a Mix Shader's factor
+a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor
+and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
 (Principled, Glossy and Diffuse BSDFs under a sun near the mirror direction, where the
 highlight follows them from point to point).
 
@@ -343,6 +344,39 @@ def _bump(nt):
     return bsdf.outputs[0]
 
 
+def _data_image(name, values, size):
+    """A Non-Color byte image (as PBR maps are saved) of `values` (size x size x 3)."""
+    img = bpy.data.images.new(name, size, size, alpha=True, float_buffer=False)
+    img.colorspace_settings.name = "Non-Color"      # before the pixels: the change regenerates the image
+    px = np.ones((size, size, 4), np.float32)
+    px[..., :3] = values
+    img.pixels.foreach_set(px.reshape(-1))
+    return img
+
+
+def _pbr_asset(nt):
+    """A PBR asset's material: a Principled BSDF (GGX) reading an sRGB byte base-colour map,
+    Non-Color roughness and metallic maps and a tangent-space normal map, all on the UV map
+    (Linear filtering, as the asset's defaults): shader output."""
+    rng = np.random.default_rng(21)
+    base = S.image_from_pixels("base", np.concatenate([rng.random((8, 8, 3)), np.ones((8, 8, 1))], 2),
+                               float_buffer=False)
+    rough = _data_image("roughness", (0.15 + 0.7 * rng.random((8, 8)))[..., None], 8)
+    metal = _data_image("metallic", (rng.random((8, 8)) < 0.4)[..., None].astype(np.float32), 8)
+    tilt = np.concatenate([rng.uniform(-0.5, 0.5, (8, 8, 2)), np.ones((8, 8, 1))], 2)
+    normals = _data_image("normal", tilt / np.linalg.norm(tilt, axis=2, keepdims=True) * 0.5 + 0.5, 8)
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.distribution = "GGX"
+    nmap = nt.nodes.new("ShaderNodeNormalMap")
+    for img, socket in ((base, bsdf.inputs["Base Color"]), (rough, bsdf.inputs["Roughness"]),
+                        (metal, bsdf.inputs["Metallic"]), (normals, nmap.inputs["Color"])):
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.image = img
+        nt.links.new(tex.outputs["Color"], socket)
+    nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+    return bsdf.outputs[0]
+
+
 def _mix_factor(nt):
     """A Mix Shader of a Diffuse and a Glossy (GGX) BSDF whose factor is Noise through a
     colour ramp's alpha: shader output."""
@@ -368,7 +402,7 @@ def _mix_factor(nt):
 # the highlight's strength and colour follow roughness, metallic and the normal point by point
 INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_roughness_image": _glossy_roughness_map,
                 "normal_map_tangent": _normal_map(False), "normal_map_steep_glossy": _normal_map(True),
-                "mix_shader_factor": _mix_factor, "normal_bump_noise": _bump}
+                "mix_shader_factor": _mix_factor, "normal_bump_noise": _bump, "normal_pbr_asset": _pbr_asset}
 
 GRAPHS = {"blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
@@ -437,9 +471,9 @@ def _mean_and_variance(a, b):
 @pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS) + sorted(INPUT_GRAPHS)]
                          + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT"),
                             ("principled_roughness_metallic", "BPT"), ("normal_map_tangent", "BPT"),
-                            ("mix_shader_factor", "BPT")])
+                            ("mix_shader_factor", "BPT"), ("normal_pbr_asset", "BPT")])
 def test_node_graph_colours_match_cycles(duality, graph, integrator):
-    """PT for every graph; BPT for five, whose light paths (from the world and the sun)
+    """PT for every graph; BPT for six, whose light paths (from the world and the sun)
     shade the planes with the same programs."""
     sc = _build(graph)
     d = [_render(sc, "DUALITY", s, integrator) for s in SEEDS]
