@@ -56,6 +56,7 @@ class _Table:
         for m in materials:
             self.rows.append(None)
         for i, m in enumerate(materials):
+            _check_components(m, materials)
             self.rows[i] = self.row(m.bsdf, getattr(m, "input_program", None) is not None)
 
     def add(self, bsdf) -> int:
@@ -132,6 +133,23 @@ class _Table:
             d = new
         p.delta_only = d
         return p
+
+
+def _check_components(material, materials) -> None:
+    """A Mix component given as another material's index takes that material's BSDF, not
+    its per-point programs: refuse one that has them rather than render it otherwise."""
+    from .scene import Mix
+    b = material.bsdf
+    if not isinstance(b, Mix):
+        return
+    for c in (b.a, b.b):
+        if isinstance(c, (int, np.integer)) and 0 <= int(c) < len(materials):
+            other = materials[int(c)]
+            progs = [n for n in ("input_program", "normal_program") if getattr(other, n, None) is not None]
+            if progs:
+                raise SceneError(f"material '{material.name}': its Mix component is material '{other.name}', whose "
+                                 f"{' and '.join(progs)} the core runs only for a material's own BSDF; give the Mix "
+                                 f"that material's BSDF without them, or render it on its own")
 
 
 def _bsdf_table(materials):
@@ -310,6 +328,9 @@ class PreparedScene:
         self.mat_emission = np.array([np.asarray(m.emission, np.float32) for m in materials], np.float32).reshape(-1, 3)
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
+        # a mapped normal is kept valid for the view where a lobe is not diffuse (as Cycles)
+        self.mat_valid_normal = np.array([getattr(m, "valid_normals", True) for m in materials], bool) & \
+            (np.asarray(self.mat_kind[:len(materials)]) != bsdfs.DIFFUSE)
 
     def _bounds(self, box, analytic, camera):
         """The box around the geometry (`box`: lo, hi or None), the camera and the

@@ -210,6 +210,9 @@ class Material:
     # the shading normal as a shader program computes it (a Normal Map): its result, a unit
     # world-space vector, replaces the mesh's own normal for the BSDF
     normal_program: object = None
+    # a mapped normal whose mirror direction of the view falls below the surface is turned
+    # back towards it on camera paths (Cycles' Bump Map Correction)
+    valid_normals: bool = True
 
     def validate(self, n_materials: int = 0) -> None:
         where = f"material '{self.name}'"

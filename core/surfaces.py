@@ -25,7 +25,8 @@ import numpy as np
 from .bsdfs.vec import borrowed
 from .kernels import _jit
 
-Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color tri_uv tri_col tri_has_col tri_tan tri_part "
+Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_valid_normal tri_uv tri_col tri_has_col "
+                                  "tri_tan tri_part "
                                   "mat_prog prog_start prog_len prog_dstart prog_istart prog_code prog_data "
                                   "prog_images part_inv part_normal part_texspace part_info "
                                   "tex_texels tex_start tex_w tex_h tex_decode")
@@ -50,8 +51,9 @@ def geometry(prep, like=None) -> Geometry:
         all_texels = np.concatenate([np.zeros(0, np.float32)] + [t.reshape(-1) for t in sh.textures])
     c = np.ascontiguousarray
     return Geometry(prep.p0, prep.e1, prep.e2, prep.ng, c(prep.has_normals, bool), c(prep.vn, np.float32),
-                    c(prep.tri_mat, np.int32), prep.mat_color, c(prep.tri_uv, np.float32), c(prep.tri_col, np.float32),
-                    c(prep.tri_has_col, bool), c(prep.tri_tan, np.float32), prep.tri_part, sh.mat_prog, sh.prog_start, sh.prog_len,
+                    c(prep.tri_mat, np.int32), prep.mat_color, c(prep.mat_valid_normal, bool),
+                    c(prep.tri_uv, np.float32), c(prep.tri_col, np.float32), c(prep.tri_has_col, bool),
+                    c(prep.tri_tan, np.float32), prep.tri_part, sh.mat_prog, sh.prog_start, sh.prog_len,
                     sh.prog_dstart, sh.prog_istart, sh.code, sh.data, sh.prog_images, *prep.part_arrays,
                     all_texels, i64(start), i64(w), i64(h), sh.tex_decode)
 

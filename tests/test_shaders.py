@@ -251,6 +251,8 @@ def test_a_normal_map_turns_the_shading_normal_as_cycles_does():
     # object space: N = x t + x sign (n x t) + z n = (x0, -x1, x2); the turn makes it (x1, x0, x2)
     want = _unit((x[1] * 0.5, x[0] * 0.5, 1 + (x[2] - 1) * 0.5))
     np.testing.assert_allclose(normals(_normal_program(c, 0.5)), [want, want], atol=1e-6)
+    grown = turn @ np.diag([3.0, 3.0, 3.0, 1.0])          # a uniform scale changes no direction
+    np.testing.assert_allclose(normals(_normal_program(c, 0.5), transform=grown)[0], want, atol=1e-6)
     full = _unit((x[1], x[0], x[2]))
     blend = _unit(np.array([0, 0, 1]) + (full - [0, 0, 1]) * 0.5)
     np.testing.assert_allclose(normals(_normal_program(c, 0.5, legacy=True))[0], blend, atol=1e-6)
@@ -280,6 +282,24 @@ def test_a_bump_tilts_the_normal_by_the_height_gradient():
     np.testing.assert_allclose(bumped(invert=True)[0], _unit((0.15, 0.0, 1.0)), atol=2e-5)
     np.testing.assert_allclose(bumped(strength=0.4)[0], _unit(0.4 * tilted + [0, 0, 0.6]), atol=2e-5)
     np.testing.assert_allclose(bumped(slope=0.0)[0], [0, 0, 1], atol=1e-7)
+
+
+def test_a_bump_seen_from_behind_tilts_as_cycles_does():
+    """Cycles bumps the normal facing the ray: seen from below the plane, the height
+    0.3 x tilts the winding's normal the other way (towards +x); a light path's hit from
+    below does the same."""
+    prog = P.Program(name="bump")
+    hs = [prog.emit(P.MATH, prog.emit(P.SEPARATE, prog.emit(P.POSITION, k=k), sub=0), prog.const(0.3),
+                    sub=M("MULTIPLY")) for k in (0, 1, 2)]
+    prog.emit(P.BUMP, *hs, prog.const(1.0), prog.const(0.5), prog.emit(P.NORMAL))
+    prep = plane(None, normal=prog)
+    from core import surfaces
+    h = surfaces.hits_out(2)
+    h.tri[:], h.u[:], h.v[:] = [0, 1], [0.2, 0.3], [0.3, 0.2]
+    surfaces.surface_rows(prep.geometry, h.tri, h.u, h.v, h.p, h.ng, h.ns, h.mat, h.color)
+    h.wprev[:] = (0.0, 0.0, -1.0)                           # arriving from below
+    run.shade_rows(prep.geometry, h, False)
+    np.testing.assert_allclose(h.ns[0], _unit((0.15, 0.0, 1.0)), atol=2e-5)
 
 
 def test_a_mapped_normal_stays_valid_for_the_camera():

@@ -505,7 +505,7 @@ class MaterialReader:
             return colored(lambda col: Mirror(np.minimum(col, 1)))
         if dist not in ("GGX", "MULTI_GGX"):
             self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
-        self.multiscatter(node, dist, rough)
+        self.multiscatter(node, dist, None if varying else rough)
         return colored(lambda col: Glossy(np.minimum(col, 1), rough))
 
     def glass(self, node, v, colored, varying=False) -> Shade:
@@ -522,7 +522,7 @@ class MaterialReader:
             rough = 0.0
         elif dist not in ("GGX", "MULTI_GGX") and rough > 0:
             self.note(node, f"{dist.lower()} distribution is not supported by the core; rendered GGX")
-        self.multiscatter(node, dist, rough)
+        self.multiscatter(node, dist, None if varying else rough)
         if node.type == "BSDF_REFRACTION":
             return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough, refraction_only=True))
         if rough > 0 or varying:
@@ -578,10 +578,12 @@ class MaterialReader:
     def multiscatter(self, node, dist, rough):
         """Cycles' Multiscatter GGX keeps the energy single-scattering GGX (the core's) loses
         between microfacets: noticeable from roughness ~0.3 (measured on a Glossy floor at
-        roughness 0.5: 10 % darker than Cycles)."""
-        if dist == "MULTI_GGX" and round(float(rough), 4) > MULTISCATTER_ROUGHNESS:
-            self.note(node, f"Multiscatter GGX is rendered as single-scattering GGX (the core's): darker than "
-                            f"Cycles at roughness {rough:.2f} (about 10 % at 0.5); choose GGX to match exactly")
+        roughness 0.5: 10 % darker than Cycles). `rough` None: a graph computes it."""
+        if dist != "MULTI_GGX" or rough is not None and round(float(rough), 4) <= MULTISCATTER_ROUGHNESS:
+            return
+        where = "where its roughness graph exceeds 0.3" if rough is None else f"at roughness {rough:.2f}"
+        self.note(node, f"Multiscatter GGX is rendered as single-scattering GGX (the core's): darker than "
+                        f"Cycles {where} (about 10 % at 0.5); choose GGX to match exactly")
 
     # ------------------------------------------------------------------ combining
     def _flatten(self, node, shade: Shade):
@@ -750,6 +752,8 @@ class MaterialTable:
             try:
                 shade = MaterialReader(material, self.warn, self._images).surface()
                 mat = core_material(material.name, shade, self.warn, where)
+                cycles = getattr(material, "cycles", None)
+                mat.valid_normals = bool(getattr(cycles, "use_bump_map_correction", True))
                 need = _needs([shade.colour if mat.color_program is not None else None,
                                shade.inputs if mat.input_program is not None else None,
                                shade.normal if mat.normal_program is not None else None], self.warn, where)

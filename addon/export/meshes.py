@@ -132,6 +132,9 @@ def _triangle_tangents(p, uv, n):
     tt = tt - nrm * (np.sum(tt * nrm, 2, keepdims=True) / np.maximum(np.sum(nrm * nrm, 2, keepdims=True), 1e-30))
     tt /= np.maximum(np.linalg.norm(tt, axis=2, keepdims=True), 1e-30)
     sign = np.where(np.sum(np.cross(nrm, tt) * b[:, None], 2) < 0, -1.0, 1.0)
+    # no UV gradient (a triangle degenerate in UV, a mesh without UVs): sign 0, no tangent
+    # (the normal map then leaves the mesh's normal, as Cycles without tangents)
+    sign = np.where((r[:, 0] == 0)[:, None] | (np.linalg.norm(tt, axis=2) < 0.5), 0.0, sign)
     return np.concatenate([tt, sign[..., None]], 2).reshape(-1, 4).astype(np.float32)
 
 

@@ -1,10 +1,11 @@
 """Running a material's shader program at a surface point, compiled.
 
-    shade(g, prog, t, u, v, p, ns, ng) -> (r, g, b)
+    shade(g, prog, t, u, v, p, ns, ng, side) -> (r, g, b)
 
 g: the Geometry record (core.surfaces; borrowed), prog: the program row, t: the triangle,
 (u, v): the barycentrics of the hit, p, ns, ng: its world position, shading and geometric
-normals (3-tuples). The instructions of every program are rows of g.prog_code (program
+normals (3-tuples), side: -1 where the ray arrives at the back of the triangle's
+winding (a Bump works on that side, as Cycles'), else 1. The instructions of every program are rows of g.prog_code (program
 `prog`'s from g.prog_start[prog], g.prog_len[prog] of them, its data from
 g.prog_dstart[prog] in g.prog_data, its images from g.prog_images[g.prog_istart[prog]:]);
 a material's programs are g.mat_prog[mat] (colour, inputs; core.shaders.tables); the object a
@@ -57,8 +58,10 @@ def _unit(x):
 
 
 # a Bump's step along a triangle edge: a thousandth of the edge, at most a millimetre
-# (Blender's units: metres), far below the detail of any texture a shading point resolves
-BUMP_STEP, BUMP_STEP_MAX = 1e-3, 1e-3
+# (Blender's units: metres), far below the detail of any texture a shading point resolves;
+# at least BUMP_STEP_MIN of the coordinates' size, so that float32 points and heights
+# still resolve the difference on a dense mesh
+BUMP_STEP, BUMP_STEP_MAX, BUMP_STEP_MIN = 1e-3, 1e-3, 2e-5
 
 
 @njit
@@ -67,7 +70,11 @@ def bump_step(g, t, k):
     step in world space."""
     e = g.e1[t] if k == 1 else g.e2[t]
     length = math.sqrt(np.float64(e[0]) ** 2 + np.float64(e[1]) ** 2 + np.float64(e[2]) ** 2)
-    d = min(BUMP_STEP, BUMP_STEP_MAX / length) if length > 0.0 else BUMP_STEP
+    if not length > 0.0:
+        return BUMP_STEP, (0.0, 0.0, 0.0)
+    size = max(abs(np.float64(g.p0[t, 0])), abs(np.float64(g.p0[t, 1])), abs(np.float64(g.p0[t, 2])), 1.0)
+    world = max(min(BUMP_STEP * length, BUMP_STEP_MAX), BUMP_STEP_MIN * size)
+    d = world / length
     return d, (e[0] * d, e[1] * d, e[2] * d)
 
 
@@ -296,7 +303,7 @@ def _normal_map(g, sub, t, u, v, ns, c, strength):
             return ns
         tan = (_lerp_corners(g.tri_tan, t, u, v, 0), _lerp_corners(g.tri_tan, t, u, v, 1),
                _lerp_corners(g.tri_tan, t, u, v, 2))
-        n = _mul(g.part_normal[part], ns, False)          # the shading normal in object space
+        n = _unit(_mul(g.part_normal[part], ns, False))   # the shading normal in object space, unit
         if not legacy:      # Blender 4: the strength scales the tangent-space offset
             k = min(max(strength, 0.0), 1.0)
             x = (x[0] * strength, x[1] * strength, 1.0 + (x[2] - 1.0) * k)
@@ -316,10 +323,18 @@ def _normal_map(g, sub, t, u, v, ns, c, strength):
 
 
 @njit
-def _bump(g, invert, t, hc, hx, hy, strength, distance, n):
-    """Cycles' Bump node: the normal n tilted by the height's surface gradient (from the
+def _bump(g, invert, t, hc, hx, hy, strength, distance, normal, side):
+    """Cycles' Bump node: the normal tilted by the height's surface gradient (from the
     heights hx, hy a step along the triangle's edges), scaled by distance and blended by
-    strength."""
+    strength. Cycles works with the normal on the side the ray arrives from (`side` -1:
+    the back of the triangle's winding): so does this, returning it to the winding's side."""
+    n = (side * normal[0], side * normal[1], side * normal[2])
+    out = _bump_towards(g, invert, t, hc, hx, hy, strength, distance, n)
+    return (side * out[0], side * out[1], side * out[2])
+
+
+@njit
+def _bump_towards(g, invert, t, hc, hx, hy, strength, distance, n):
     _, dx = bump_step(g, t, 1)
     _, dy = bump_step(g, t, 2)
     rx, ry = cross(dy, n), cross(n, dx)
@@ -337,7 +352,7 @@ def _bump(g, invert, t, hc, hx, hy, strength, distance, n):
 
 
 @njit
-def shade(g, prog, t, u, v, p, ns, ng):
+def shade(g, prog, t, u, v, p, ns, ng, side=1.0):
     first, n = g.prog_start[prog], g.prog_len[prog]
     data = g.prog_data[g.prog_dstart[prog]:]
     image_base = g.prog_istart[prog]
@@ -357,7 +372,7 @@ def shade(g, prog, t, u, v, p, ns, ng):
             elif op == NORMAL_MAP:
                 x = _normal_map(g, sub, t, u, v, ns, a, b[0])
             elif op == BUMP:
-                x = _bump(g, sub, t, a[0], b[0], c[0], d[0], e[0], f)
+                x = _bump(g, sub, t, a[0], b[0], c[0], d[0], e[0], f, side)
             else:
                 img = op == IMAGE or op == IMAGE_BOX
                 x = _textures(g, op, sub, g.prog_images[image_base + k] if img else k, a, b, c, d, e, f)
@@ -380,6 +395,8 @@ def valid_reflection(ng, wi, n):
     x = _unit((n[0] - nz0 * ng[0], n[1] - nz0 * ng[1], n[2] - nz0 * ng[2]))
     ix = wi[0] * x[0] + wi[1] * x[1] + wi[2] * x[2]
     a = ix * ix + iz * iz
+    if not a > 0.0:         # wi along the normal's plane: nothing to turn
+        return n
     b = 2.0 * (a + iz * threshold)
     cc = (threshold + iz) * (threshold + iz)
     root = math.sqrt(max(b * b - 4.0 * a * cc, 0.0))
@@ -389,15 +406,17 @@ def valid_reflection(ng, wi, n):
 
 
 @njit
-def _mapped_normal(g, prog, t, u, v, p, ns, ng, wi, camera):
-    """The normal program's shading normal; on camera paths kept valid for wi (Cycles'
-    meaning: the direction towards the camera side)."""
-    n = _unit(shade(g, prog, t, u, v, p, ns, ng))
+def _mapped_normal(g, prog, mat, t, u, v, p, ns, ng, wi, camera):
+    """The normal program's shading normal; on camera paths, where the material asks for
+    it (g.mat_valid_normal: a lobe other than diffuse, and Cycles' Bump Map Correction),
+    kept valid for wi (Cycles' meaning: the direction towards the camera side; Cycles'
+    diffuse closures keep the mapped normal)."""
+    side = 1.0 if wi[0] * ng[0] + wi[1] * ng[1] + wi[2] * ng[2] >= 0.0 else -1.0
+    n = _unit(shade(g, prog, t, u, v, p, ns, ng, side))
     if not (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] > 0.5):     # zero or not finite: the mesh's normal
         return ns
-    if not camera:
+    if not camera or not g.mat_valid_normal[mat]:
         return n
-    side = 1.0 if wi[0] * ng[0] + wi[1] * ng[1] + wi[2] * ng[2] >= 0.0 else -1.0
     gs = (side * ng[0], side * ng[1], side * ng[2])
     m = valid_reflection(gs, wi, (side * n[0], side * n[1], side * n[2]))
     return (side * m[0], side * m[1], side * m[2])
@@ -407,7 +426,13 @@ def _mapped_normal(g, prog, t, u, v, p, ns, ng, wi, camera):
 def bsdf_inputs(x):
     """An inputs program's (roughness, metallic, transmission), or a Mix's (factor, 0, 0),
     as the BSDF reads them: each clamped to [0, 1], as the nodes clamp them."""
-    return min(max(x[0], 0.0), 1.0), min(max(x[1], 0.0), 1.0), min(max(x[2], 0.0), 1.0)
+    return _unit_interval(x[0]), _unit_interval(x[1]), _unit_interval(x[2])
+
+
+@njit
+def _unit_interval(x):
+    """x clamped to [0, 1], NaN to 0 (as Cycles' saturatef)."""
+    return min(x, 1.0) if x > 0.0 else 0.0
 
 
 @njit
@@ -433,7 +458,7 @@ def shade_rows(g, h, camera):
             h.inputs[i, 0], h.inputs[i, 1], h.inputs[i, 2] = x[0], x[1], x[2]
         if pn >= 0:
             wi = (h.wprev[i, 0], h.wprev[i, 1], h.wprev[i, 2])
-            x = _mapped_normal(g, pn, t, u, v, p, ns, ng, wi, camera)
+            x = _mapped_normal(g, pn, m, t, u, v, p, ns, ng, wi, camera)
             h.ns[i, 0], h.ns[i, 1], h.ns[i, 2] = x[0], x[1], x[2]
             h.cs[i] = wi[0] * x[0] + wi[1] * x[1] + wi[2] * x[2]
 
