@@ -100,7 +100,7 @@ def test_the_memory_estimate_is_what_a_render_allocates(technique_films, unweigh
     from core.prepared import PreparedScene
     from core.render import estimate_bytes
     prep = PreparedScene(cornell_box(160, 120))
-    s = RenderSettings(integrator="bpt", spp=1, batch_size=512, threads=1, max_length=4, technique_films=technique_films,
+    s = RenderSettings(integrator="bpt", spp=1, batch_size=128, threads=1, max_length=4, technique_films=technique_films,
                        technique_unweighted=unweighted, technique_max_length=4, alpha=True)
     render(prep, s)                       # the first render compiles and caches what it may
     for t in threading.enumerate():       # earlier renders' workers settling in the background
