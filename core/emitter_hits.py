@@ -110,7 +110,8 @@ def _emitter_hits(hit, prev, idx, et, h, weighted, bpt, by_nee, no_inf, mz, out)
             continue
         kind = np.int64(kinds[k]) if k < nl else np.int64(TRI)
         li = k if k < nl else np.int64(-1)
-        r, g, b, two_sided, pdf_pos = emitter_at(et, k, hit.n[i, 0], hit.n[i, 1], hit.n[i, 2])
+        r, g, b, two_sided, pdf_pos = emitter_at(et, k, hit.p[i, 0], hit.p[i, 1], hit.p[i, 2], hit.n[i, 0],
+                                                 hit.n[i, 1], hit.n[i, 2])
         wx, wy, wz = hit.w[i, 0], hit.w[i, 1], hit.w[i, 2]
         c = hit.n[i, 0] * wx + hit.n[i, 1] * wy + hit.n[i, 2] * wz
         f, _, pdf_dir, _ = emitter_terms(et, kind, li, two_sided, c, wx, wy, wz)

@@ -20,6 +20,8 @@ from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunL
 from .sensors import Orthographic, Pinhole, ThinLens
 
 DISK_SEGMENTS = 96
+# the emission program evaluations a scene spends on its textured emitters' mean radiance
+EMISSION_SAMPLES = 1 << 16
 
 def sensor(camera):
     """The core sensor of a scene camera."""
@@ -292,7 +294,8 @@ class PreparedScene:
 
     def _fold_constant_programs(self) -> None:
         """Programs that read nothing of the shading point run once, here: their result
-        becomes the material's colour, or its table's alpha, metallic and transmission."""
+        becomes the material's colour, its table's alpha, metallic and transmission, or a
+        factor of its emission."""
         sh = self.shaders
         mats, progs = sh.constant_rows(shader_tables.COLOR)
         if len(mats):
@@ -315,6 +318,12 @@ class PreparedScene:
             factor[mats] = np.where(kind == bsdfs.MIX, out[:, 0], factor[mats])
             t.alpha, t.metallic, t.transmission, t.point_inputs, t.mix_factor = alpha, met, tr, point, factor
             sh.mat_prog[mats, shader_tables.INPUTS] = -1
+        mats, progs = sh.constant_rows(shader_tables.EMISSION)
+        if len(mats):
+            out = np.empty((len(mats), 3), np.float32)
+            shader_run.constant_rows(self.geometry, progs, False, out)
+            self.mat_emission[mats] = self.mat_emission[mats] * np.maximum(np.nan_to_num(out), 0)
+            sh.mat_prog[mats, shader_tables.EMISSION] = -1
 
     def _material_tables(self, materials, reuse=None):
         table = _Table(materials)
@@ -367,10 +376,13 @@ class PreparedScene:
         emissive = np.nonzero(emits[self.tri_mat] & (self.area > 0))[0]
         # the light shape (rectangle, disk) of each emissive triangle, -1 for geometry (the light tree)
         group = np.searchsorted(self.part_start[self.n_geometry_parts:-1], emissive, side="right") - 1
+        scale = self.mat_emission[self.tri_mat[emissive]]
+        prog = self.shaders.mat_prog[self.tri_mat[emissive], shader_tables.EMISSION]
         em_tris = EmissiveTriangles(
             emissive, self.p0[emissive], self.e1[emissive], self.e2[emissive], self.ng[emissive],
-            self.area[emissive], self.mat_emission[self.tri_mat[emissive]],
-            self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles, group=group)
+            self.area[emissive], self._mean_emission(emissive, prog, scale),
+            self.mat_two_sided[self.tri_mat[emissive]], self.n_triangles, group=group, prog=prog, scale=scale,
+            shading=self.geometry)
         self._emitter_parts = (em_tris, analytic, np.concatenate([np.ones(self.n_blockers, bool)] + shape_visible))
         self._build_emitters(lo, hi, like=lights_like)
         # camera rays may cross lights (shapes or spheres) on their way: the walk looks
@@ -385,6 +397,19 @@ class PreparedScene:
         self.accel = accel
         # what a worker process pays to hold this scene (render.py weighs it against the render)
         self.build_seconds = time.perf_counter() - t_start
+
+    def _mean_emission(self, emissive, prog, scale) -> np.ndarray:
+        """The mean radiance of each emissive triangle (its power and the light tree's
+        weight): scale, x the mean of its emission program where it has one."""
+        out = np.array(scale, np.float32)
+        textured = np.flatnonzero(prog >= 0)
+        if len(textured):
+            # about EMISSION_SAMPLES points per scene, 4 .. 16 per side of each triangle
+            side = int(np.clip(np.sqrt(EMISSION_SAMPLES / len(textured)), 4, 16))
+            mean = np.empty((len(textured), 3), np.float32)
+            shader_run.emission_means(self.geometry, prog[textured], emissive[textured].astype(np.int64), side, mean)
+            out[textured] = out[textured] * mean
+        return out
 
     def _build_emitters(self, lo, hi, like=None) -> None:
         """The emitters of the scene in the box lo .. hi: lights at infinity start their

@@ -210,6 +210,10 @@ class Material:
     # the shading normal as a shader program computes it (a Normal Map): its result, a unit
     # world-space vector, replaces the mesh's own normal for the BSDF
     normal_program: object = None
+    # the emitted radiance as a shader program computes it (an emission texture): emission x
+    # its result at each point of the material's faces, negative components 0 (the faces
+    # emit only where emission is positive)
+    emission_program: object = None
     # a mapped normal whose mirror direction of the view falls below the surface is turned
     # back towards it on camera paths (Cycles' Bump Map Correction)
     valid_normals: bool = True
@@ -222,7 +226,7 @@ class Material:
                 raise SceneError(f"{where}: base_color_texture must be a Texture, got {type(self.base_color_texture).__name__}")
             self.base_color_texture.validate(where)
         from .shaders.program import Program
-        for name in ("color_program", "input_program", "normal_program"):
+        for name in ("color_program", "input_program", "normal_program", "emission_program"):
             prog = getattr(self, name)
             if prog is None:
                 continue
@@ -234,6 +238,9 @@ class Material:
                              f"which a {type(self.bsdf).__name__} does not have (only Glossy, RoughGlass, "
                              f"Principled and Mix)")
         self.emission = _rgb(self.emission, f"{where} emission")
+        if self.emission_program is not None and not max(self.emission) > 0:
+            raise SceneError(f"{where}: emission_program multiplies emission, which is {tuple(self.emission)}: "
+                             f"nothing would emit (set emission, e.g. (1, 1, 1))")
 
 
 # ----------------------------------------------------------------------------- geometry

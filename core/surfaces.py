@@ -32,6 +32,19 @@ Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_v
                                   "tex_texels tex_start tex_w tex_h tex_decode")
 
 
+def placeholder() -> Geometry:
+    """A Geometry record of no scene, of the types a scene's has (emitters built without a
+    scene hold it: their kernels compile once whatever they are given)."""
+    f3 = lambda: np.zeros((2, 3), np.float32, order="F")
+    z = lambda dt, *shape: np.zeros(shape or (0,), dt)
+    return Geometry(f3(), f3(), f3(), f3(), z(bool), z(np.float32, 0, 3, 3), z(np.int32), f3(), z(bool),
+                    z(np.float32, 0, 3, 2), z(np.float32, 0, 3, 3), z(bool), z(np.float32, 0, 3, 4), z(np.int32),
+                    z(np.int64, 0, 4), z(np.int64), z(np.int64), z(np.int64), z(np.int64), z(np.int32, 0, 10),
+                    z(np.float32), z(np.int64), z(np.float32, 0, 3, 4), z(np.float32, 0, 3, 3),
+                    z(np.float32, 0, 2, 3), z(np.float32, 0, 7), z(np.float32), z(np.int64), z(np.int64),
+                    z(np.int64), z(bool))
+
+
 def geometry(prep, like=None) -> Geometry:
     """The Geometry record of a PreparedScene (`like`: another one, whose texels are kept
     when its texture arrays are the same objects)."""

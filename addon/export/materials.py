@@ -5,7 +5,10 @@ emitted radiance: Principled BSDF -> core Principled, Diffuse -> Diffuse, Glossy
 (Sharp or roughness 0: Mirror), Glass -> Glass / RoughGlass, Refraction -> RoughGlass
 (refraction only), Mix Shader -> core Mix with its factor (two plain Diffuse sides merge
 exactly into one Diffuse), Add Shader: emission adds, a BSDF plus nothing stays itself.
-Emission adds linearly (Mix scales it by (1 - fac, fac)), so emission is always exact.
+Emission adds linearly (Mix scales it by (1 - fac, fac)); a graph on an emission's Color or
+Strength (an emission texture) becomes the material's emission program, exact while no
+other emission is mixed beside it (then each graph stands in by its sockets' values or its
+image's mean colour, with a warning).
 
 A colour socket fed by a node graph (image and procedural textures, colour attributes,
 Object Info and the converter nodes between them) becomes the material's shader program
@@ -195,13 +198,12 @@ class Shade:
     inputs: Optional[Colour] = None
     # the node graph computing the BSDF's shading normal (a Normal Map; its fallback: none)
     normal: Optional[Colour] = None
+    # the node graph computing the emitted radiance per point: then `emission` is what its
+    # result is multiplied by (its fallback: the radiance where the core cannot run it)
+    emit: Optional[Colour] = None
     # not empty: there is no surface (rays pass straight through, as Cycles' volume-only and
     # fully transparent materials), and this says why; the faces are left out of the export
     passthrough: str = ""
-
-
-def _scale_emission(shade: Shade, f: float) -> Shade:
-    return replace(shade, emission=shade.emission * f)
 
 
 def _plain_diffuse(shade: Shade) -> bool:
@@ -296,6 +298,34 @@ class MaterialReader:
         fallback = np.array([float(s.default_value) if s is not None else 0.0 for s in sockets])
         self._one_uv_map(node, compiler)
         return Colour(program, fallback, what, compiler.uv_maps[0] if compiler.uv_maps else None,
+                      compiler.attributes[0] if compiler.attributes else None)
+
+    def emission_source(self, node, stack, color_names, strength_names) -> Optional[Colour]:
+        """The program of an emission's radiance (Color x Strength, each socket tried by
+        its names), when a node graph feeds either; its fallback: the radiance the sockets'
+        values (an image's mean colour) give."""
+        from .shader_graph import GraphCompiler
+        color, strength = _input(node, *color_names), _input(node, *strength_names)
+        if color is None:
+            return None
+        compiler = GraphCompiler(self)
+        program = compiler.emission(color, strength, stack)
+        if program is None:
+            return None
+        fed = [s for s in (color, strength) if s is not None and compiler.fed(s, stack)]
+        self.program_fed.update(_key(s) for s in fed)
+        src, out, _ = self.sockets.source(color, stack)
+        rgb = np.array(color.default_value[:3], np.float64)
+        if src is not None and src.type == "TEX_IMAGE" and out.name == "Color" and len(program.images) == 1:
+            rgb = ImageRef(program.images[0], src.name).mean()
+        elif src is None or src.type in ("RGB", "VALUE"):
+            rgb = self.sockets.color(color, node, stack)
+        value = 1.0
+        if strength is not None:
+            value = float(strength.default_value) if strength in fed else self.sockets.value(strength, node, stack)
+        self._one_uv_map(node, compiler)
+        return Colour(program, np.clip(rgb, 0, None) * value, "the node graph on emission " +
+                      ", ".join(f"'{s.name}'" for s in fed), compiler.uv_maps[0] if compiler.uv_maps else None,
                       compiler.attributes[0] if compiler.attributes else None)
 
     def normal_source(self, node, stack) -> Optional[Colour]:
@@ -454,7 +484,7 @@ class MaterialReader:
             b = self.closure(node.inputs[1], depth + 1, stack)
             return self.add(node, a, b)
         if t == "EMISSION":
-            return self.emission(node, cs, v)
+            return self.emission(node, stack, c, v)
         if t == "BSDF_DIFFUSE":
             rough = _input(node, "Roughness")
             if rough is not None and v(rough) > 0:
@@ -468,7 +498,7 @@ class MaterialReader:
         if t == "BSDF_PRINCIPLED":
             inputs = self.bsdf_inputs(node, stack, "Roughness", "Metallic", ("Transmission Weight", "Transmission"))
             self.principled_unsupported(node, v)
-            return replace(self.principled(node, cs, c, v, inputs is not None), inputs=inputs)
+            return replace(self.principled(node, stack, cs, c, v, inputs is not None), inputs=inputs)
         if t == "BSDF_TRANSPARENT":
             return self.transparent(node, c)
         if t == "HOLDOUT":
@@ -483,14 +513,11 @@ class MaterialReader:
             self.note(node, f"node type {node.bl_idname} is not supported as a shader; rendered as diffuse")
         return Shade(Diffuse(np.clip(col, 0, 1)))
 
-    def emission(self, node, cs, v) -> Shade:
-        rgb, colour = cs("Color")
-        if colour is not None:
-            if colour.program.varying():
-                self.note(node, f"{colour.what} on emission is not supported by the core yet; using "
-                                f"{tuple(np.round(colour.fallback, 3))}")
-            rgb = colour.fallback
-        return Shade(None, rgb * v("Strength"))
+    def emission(self, node, stack, c, v) -> Shade:
+        emit = self.emission_source(node, stack, ("Color",), ("Strength",))
+        if emit is not None:
+            return Shade(None, np.ones(3), emit=emit)
+        return Shade(None, c("Color") * v("Strength"))
 
     def glossy(self, node, v, colored, varying=False) -> Shade:
         """`varying`: a graph computes the roughness (the BSDF is a rough one whatever its value)."""
@@ -529,7 +556,7 @@ class MaterialReader:
             return colored(lambda col: RoughGlass(ior, np.minimum(col, 1), rough))
         return colored(lambda col: Glass(ior, np.minimum(col, 1)))
 
-    def principled(self, node, cs, c, v, varying=False) -> Shade:
+    def principled(self, node, stack, cs, c, v, varying=False) -> Shade:
         """`varying`: a graph computes roughness, metallic or transmission."""
         Principled = core_import("scene", "Principled")
         base, colour = cs("Base Color")
@@ -544,9 +571,13 @@ class MaterialReader:
         # Blender >= 4: Specular IOR Level (0.5 = the IOR's own Fresnel); < 4: Specular (0.5 = F0 0.04)
         spec_s = _input(node, "Specular IOR Level", "Specular")
         specular = 2.0 * max(v(spec_s), 0.0) if spec_s is not None else 1.0
+        emit = self.emission_source(node, stack, ("Emission Color", "Emission"), ("Emission Strength",))
         em_c = _input(node, "Emission Color", "Emission")
         em_s = _input(node, "Emission Strength")
-        emission = c(em_c) * (v(em_s) if em_s is not None else 1.0) if em_c is not None else np.zeros(3)
+        if emit is not None:
+            emission = np.ones(3)
+        else:
+            emission = c(em_c) * (v(em_s) if em_s is not None else 1.0) if em_c is not None else np.zeros(3)
         alpha = _input(node, "Alpha")
         if alpha is not None and v(alpha) < 1:
             self.note(node, "alpha (transparency) is not supported by the core yet; rendered opaque")
@@ -573,7 +604,7 @@ class MaterialReader:
                             "part uses Roughness")
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
                           transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX", v1=v1)
-        return Shade(bsdf, emission, colour)
+        return Shade(bsdf, emission, colour, emit=emit)
 
     def multiscatter(self, node, dist, rough):
         """Cycles' Multiscatter GGX keeps the energy single-scattering GGX (the core's) loses
@@ -610,50 +641,70 @@ class MaterialReader:
             return picked if picked is not None else a
         if picked is None:
             self.opaque(node, a, b)
-        emission = a.emission * (1 - f) + b.emission * f
+        emission, emit = self.emitted(node, (a, 1 - f), (b, f))
         if f <= 0 or b.bsdf is None and a.bsdf is None:
-            return replace(a, emission=emission, passthrough="") if f <= 0 else Shade(None, emission)
+            return replace(a, emission=emission, emit=emit, passthrough="") if f <= 0 else Shade(None, emission,
+                                                                                                  emit=emit)
         if f >= 1:
-            return replace(b, emission=emission, passthrough="")
+            return replace(b, emission=emission, emit=emit, passthrough="")
         if _plain_diffuse(a) and _plain_diffuse(b):      # Lambertian lobes add exactly
             col = (1 - f) * np.asarray(a.bsdf.color, np.float64) + f * np.asarray(b.bsdf.color, np.float64)
-            return Shade(Diffuse(col), emission)
+            return Shade(Diffuse(col), emission, emit=emit)
         ba = self._flatten(node, a) if a.bsdf is not None else Black()
         bb = self._flatten(node, b) if b.bsdf is not None else Black()
-        return Shade(Mix(ba, bb, f), emission)
+        return Shade(Mix(ba, bb, f), emission, emit=emit)
 
     def varying_mix(self, node, a: Shade, b: Shade, f: float, inputs: Colour) -> Shade:
         """A Mix Shader whose factor a node graph computes per hit (`inputs`; f: the
         socket's value, where a constant must stand)."""
         Black, Mix = core_import("scene", "Black", "Mix")
         self.opaque(node, a, b)
-        emission = a.emission * (1 - f) + b.emission * f
+        emission, emit = self.emitted(node, (a, 1 - f), (b, f))
         if np.any(a.emission > 0) or np.any(b.emission > 0):
             self.note(node, f"emission mixed by {inputs.what} is not supported by the core yet; using factor {f:g}")
         if a.bsdf is None and b.bsdf is None:
-            return Shade(None, emission)
+            return Shade(None, emission, emit=emit)
         ba = self._flatten(node, a) if a.bsdf is not None else Black()
         bb = self._flatten(node, b) if b.bsdf is not None else Black()
-        return Shade(Mix(ba, bb, f), emission, inputs=inputs)
+        return Shade(Mix(ba, bb, f), emission, inputs=inputs, emit=emit)
 
     def add(self, node, a: Shade, b: Shade) -> Shade:
         Diffuse, Mix = core_import("scene", "Diffuse", "Mix")
         if a.passthrough and b.passthrough:
             return a
         self.opaque(node, a, b)
-        emission = a.emission + b.emission
+        emission, emit = self.emitted(node, (a, 1.0), (b, 1.0))
         if b.bsdf is None:
-            return replace(a, emission=emission, passthrough="")
+            return replace(a, emission=emission, emit=emit, passthrough="")
         if a.bsdf is None:
-            return replace(b, emission=emission, passthrough="")
+            return replace(b, emission=emission, emit=emit, passthrough="")
         if _plain_diffuse(a) and _plain_diffuse(b):
             col = np.asarray(a.bsdf.color, np.float64) + np.asarray(b.bsdf.color, np.float64)
             if np.any(col > 1):
                 self.note(node, f"added diffuse albedo {tuple(np.round(col, 3))} above 1 is clamped")
-            return Shade(Diffuse(np.minimum(col, 1)), emission)
+            return Shade(Diffuse(np.minimum(col, 1)), emission, emit=emit)
         self.note(node, "adding two BSDFs is not supported by the core (it would not conserve energy); "
                         "rendered as their average (Mix Shader 0.5)")
-        return Shade(Mix(self._flatten(node, a), self._flatten(node, b), 0.5), emission)
+        return Shade(Mix(self._flatten(node, a), self._flatten(node, b), 0.5), emission, emit=emit)
+
+    def emitted(self, node, *parts):
+        """(emission, emit) of shades combined with weights (`parts`: (Shade, weight)
+        pairs): emission adds linearly; one emission graph carries on as long as nothing
+        else emits beside it, else each graph's radiance becomes its fallback (the sockets'
+        values, an image's mean colour)."""
+        graphs = [sh for sh, w in parts if sh.emit is not None and w > 0]
+        others = [sh for sh, w in parts if sh.emit is None and w > 0 and np.any(sh.emission > 0)]
+        if len(graphs) == 1 and not others:
+            sh, w = next((sh, w) for sh, w in parts if sh.emit is not None and w > 0)
+            return sh.emission * w, sh.emit
+        total = np.zeros(3)
+        for sh, w in parts:
+            total = total + sh.emission * (sh.emit.fallback if sh.emit is not None else 1.0) * w
+        if graphs:
+            self.note(node, f"{' and '.join(sh.emit.what for sh in graphs)} mixed with other emission "
+                            f"{'is' if len(graphs) == 1 else 'are'} not supported by the core yet; using the "
+                            f"sockets' own values (an image: its mean colour)")
+        return total, None
 
 
 def _scalars(bsdf):
@@ -686,8 +737,9 @@ def core_material(name, shade: Shade, warn, where):
         bsdf = _with_color(bsdf, shade.colour.fallback)
     inputs = shade.inputs.program if shade.inputs is not None and shade.bsdf is not None else None
     normal = shade.normal.program if shade.normal is not None and shade.bsdf is not None else None
+    emit = shade.emit.program if shade.emit is not None and np.any(emission > 0) else None
     return Material(name=name, bsdf=bsdf, emission=emission, color_program=program, input_program=inputs,
-                    normal_program=normal)
+                    normal_program=normal, emission_program=emit)
 
 
 
@@ -756,7 +808,8 @@ class MaterialTable:
                 mat.valid_normals = bool(getattr(cycles, "use_bump_map_correction", True))
                 need = _needs([shade.colour if mat.color_program is not None else None,
                                shade.inputs if mat.input_program is not None else None,
-                               shade.normal if mat.normal_program is not None else None], self.warn, where)
+                               shade.normal if mat.normal_program is not None else None,
+                               shade.emit if mat.emission_program is not None else None], self.warn, where)
                 if shade.passthrough:
                     self.no_surface[len(self.materials)] = shade.passthrough
             except Exception as exc:      # a node layout nobody foresaw must not stop the render

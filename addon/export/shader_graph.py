@@ -7,7 +7,8 @@ between them render as they do in Cycles.
 `socket`, or None when that is a constant (an unlinked socket, RGB / Value nodes: the
 caller reads its value as before); `bsdf_inputs(sockets, stack)` the one program computing
 a BSDF's roughness, metallic and transmission; `normal(socket, stack)` the one computing
-the shading normal fed to a BSDF's Normal input (a Normal Map). A node the core cannot compute is named in one warning
+the shading normal fed to a BSDF's Normal input (a Normal Map); `emission(color, strength,
+stack)` the one computing an emission's radiance. A node the core cannot compute is named in one warning
 and replaced by the value of the socket it feeds. Links convert as Cycles converts them: a
 scalar into a colour or vector is repeated, a colour into a scalar is its luminance, a
 vector its average."""
@@ -56,6 +57,20 @@ class GraphCompiler:
         vm = self.math.VECTOR_OPS.index
         reg = self.prog.emit(self.P.VECTOR_MATH, reg, self.prog.const(0.0), sub=vm("MAXIMUM"))
         self.prog.emit(self.P.VECTOR_MATH, reg, self.prog.const(1.0), sub=vm("MINIMUM"))
+        return self.prog
+
+    def emission(self, color_socket, strength_socket, stack=()):
+        """The program of the radiance an emission's Color x Strength sockets give
+        (strength_socket None: 1), unclamped as Cycles' emission is; None when no graph
+        feeds either."""
+        if not any(s is not None and self.fed(s, stack) for s in (color_socket, strength_socket)):
+            return None
+        self.prog = self.P.Program(name=f"{self.reader.mat.name}: emission")
+        self._memo = {}
+        reg = self.input(color_socket, TRIPLE, stack)
+        if strength_socket is not None:
+            strength = self.prog.emit(self.P.TO_VECTOR, self.input(strength_socket, SCALAR, stack))
+            reg = self.prog.emit(self.P.VECTOR_MATH, reg, strength, sub=self.math.VECTOR_OPS.index("MULTIPLY"))
         return self.prog
 
     def fed(self, socket, stack=()) -> bool:

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..bsdfs.vec import borrowed
 from ..kernels import _jit
-from .dispatch import (F0, emitter_emission, emitter_escape, emitter_flags, emitter_index, emitter_nee_pdf,
+from .dispatch import (F0, emitter_at, emitter_emission, emitter_escape, emitter_flags, emitter_index, emitter_nee_pdf,
                        emitter_position_pdf, emitter_spot_mask, emitter_terms, env_light_point, far_point,
                        point_light_point, sphere_light_point, sphere_lights_hit, sun_light_point,
                        triangle_emitter_point)
@@ -150,7 +150,8 @@ def _hit_rows(et, tri, out):
         s = tt.slot[t] if 0 <= t < len(tt.slot) else -1
         out.kind[i], out.tri[i], out.light[i] = TRI, t, -1
         if s >= 0:
-            out.L[i, 0], out.L[i, 1], out.L[i, 2] = tt.L[s, 0], tt.L[s, 1], tt.L[s, 2]
+            r, g, b, _, _ = emitter_at(et, et.n_lights + s, out.p[i, 0], out.p[i, 1], out.p[i, 2], F0, F0, F0)
+            out.L[i, 0], out.L[i, 1], out.L[i, 2] = r, g, b
             out.two_sided[i] = tt.two_sided[s]
             out.pdf_origin[i] = tt.tri_select[t] * emitter_position_pdf(et, et.n_lights + s, F0, F0, F0)
         else:

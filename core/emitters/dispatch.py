@@ -41,8 +41,8 @@ start there with et.select[k] x pdf_pos (its pdf_origin).
     emitter_index(et, kind, li, tri) -> k of a record's row (-1: a triangle that does not emit)
     emitter_position_pdf(et, k, nx, ny, nz) -> pdf_pos of a point of emitter k (normal n;
         at infinity n is the direction), as emitter_sample_position draws it
-    emitter_at(et, k, nx, ny, nz) -> (r, g, b, two_sided, pdf_pos)
-        emitter k at one of its points, of normal n (at infinity n is the direction
+    emitter_at(et, k, px, py, pz, nx, ny, nz) -> (r, g, b, two_sided, pdf_pos)
+        emitter k at one of its points p, of normal n (at infinity n is the direction
         towards the light), as a ray that meets it there finds it: its radiance L
         (float32; at infinity the radiance along -n; Le towards a direction is L x
         emitter_terms' radiance factor), whether it emits from both faces, and
@@ -68,6 +68,9 @@ start there with et.select[k] x pdf_pos (its pdf_origin).
         a ray leaving the scene along w reaching light li at infinity: its radiance
         (float32) and the solid-angle density of sampling w
     emitter_flags(et, k) -> (kind, li, tri, two_sided, is_point, inf, delta_dir, camera_visible)
+    triangle_radiance(tt, s, b1, b2) -> (r, g, b) float32: emissive triangle s (tt =
+        et.tris) at barycentrics (b1, b2), its material's emission program run there if
+        it has one (core.shaders.run.emission_at)
     sphere_lights_hit(et, ox, oy, oz, dx, dy, dz, tmax, tmin) -> (li, t)
         the nearest sphere light along a ray within (tmin, tmax), -1 and tmax if none
 """
@@ -80,7 +83,8 @@ from .infinite import disk_origin, env_eval, env_pdf, env_sample, sun_inside, su
 from .point import point_direction, point_pdf_dir, spot_mask
 from .sphere import area_point, cone_pdf_at, cone_point, hit_distance
 from .table import ENV, POINT, SPHERE, SUN, TRI
-from .triangles import area_pdf_dir, cosine_emission, triangle_point
+from .triangles import area_pdf_dir, cosine_emission, triangle_point, triangle_uv, uv_at
+from ..shaders.run import emission_at
 
 F0 = np.float32(0.0)
 
@@ -179,10 +183,25 @@ def _sun_point(sx, sy, sz, cos_max, om, delta, cx, cy, cz, R, u1, u2):
 sun_point = _jit(_sun_point)
 
 
-def _triangle_sample(p0, e1, e2, ng, L, area, s, u1, u2):
-    px, py, pz = triangle_point(p0, e1, e2, s, u1, u2)
-    pdf = 1.0 / area[s]
-    return px, py, pz, ng[s, 0], ng[s, 1], ng[s, 2], L[s, 0], L[s, 1], L[s, 2], pdf, pdf
+def _triangle_radiance(tt, s, b1, b2):
+    """The radiance of emissive triangle s (tt: et.tris) at barycentrics (b1, b2): its L,
+    or where its material has an emission program, the program's factor there x scale."""
+    prog = tt.prog[s]
+    if prog < 0:
+        return tt.L[s, 0], tt.L[s, 1], tt.L[s, 2]
+    x = emission_at(tt.shading, prog, np.intp(tt.tri_ids[s]), b1, b2)
+    return tt.scale[s, 0] * x[0], tt.scale[s, 1] * x[1], tt.scale[s, 2] * x[2]
+
+
+triangle_radiance = _jit(_triangle_radiance)
+
+
+def _triangle_sample(tt, s, u1, u2):
+    px, py, pz = triangle_point(tt.p0, tt.e1, tt.e2, s, u1, u2)
+    b1, b2 = triangle_uv(u1, u2)
+    r, g, b = triangle_radiance(tt, s, b1, b2)
+    pdf = 1.0 / tt.area[s]
+    return px, py, pz, tt.ng[s, 0], tt.ng[s, 1], tt.ng[s, 2], r, g, b, pdf, pdf
 
 
 triangle_sample = _jit(_triangle_sample)
@@ -216,8 +235,7 @@ env_sample_far = _jit(_env_sample_far)
 def _triangle_emitter_point(et, k, u1, u2):
     """emitter_sample_position of emissive triangle k (>= n_lights): as
     emitter_sample_direct returns it (both densities)."""
-    p0, e1, e2, ng, L, area, nl = et.tris.p0, et.tris.e1, et.tris.e2, et.tris.ng, et.tris.L, et.tris.area, et.n_lights
-    return triangle_sample(p0, e1, e2, ng, L, area, k - nl, u1, u2)
+    return triangle_sample(et.tris, k - et.n_lights, u1, u2)
 
 
 triangle_emitter_point = _jit(_triangle_emitter_point)
@@ -324,12 +342,14 @@ def _emitter_position_pdf(et, k, nx, ny, nz):
 emitter_position_pdf = _jit(_emitter_position_pdf)
 
 
-def _emitter_at(et, k, nx, ny, nz):
+def _emitter_at(et, k, px, py, pz, nx, ny, nz):
     nl = et.n_lights
     if k >= nl:
         s = k - nl
-        L, two_sided, area = et.tris.L, et.tris.two_sided, et.tris.area
-        return L[s, 0], L[s, 1], L[s, 2], two_sided[s], 1.0 / area[s]
+        tt = et.tris
+        b1, b2 = uv_at(tt.p0, tt.e1, tt.e2, s, px, py, pz) if tt.prog[s] >= 0 else (np.float32(0.0), np.float32(0.0))
+        r, g, b = triangle_radiance(tt, s, b1, b2)
+        return r, g, b, tt.two_sided[s], 1.0 / tt.area[s]
     kind = et.lights.kind[k]
     if kind == SUN or kind == ENV:
         r, g, b, pdf_w = emitter_escape(et, k, nx, ny, nz)

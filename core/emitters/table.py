@@ -28,7 +28,8 @@ import numpy as np
 TRI, POINT, SPHERE, SUN, ENV = 0, 1, 2, 3, 4
 
 LightTable = namedtuple("LightTable", "kind pos rad L axis cos_o spot_k visible sun_w sun_cos sun_om delta env")
-TriangleTable = namedtuple("TriangleTable", "p0 e1 e2 ng L two_sided area tri_ids slot tri_select visible")
+TriangleTable = namedtuple("TriangleTable", "p0 e1 e2 ng L two_sided area tri_ids slot tri_select visible prog scale "
+                                            "shading")
 EnvTable = namedtuple("EnvTable", "has_image H W off roff R scale rad pdf_uv col_cdf row_cdf row_p")
 EmitterTable = namedtuple("EmitterTable", "lights tris env select cdf n_lights center radius plane tree")
 EmitterRows = namedtuple("EmitterRows", "p n L two_sided is_point pdf_origin tri kind light pdf_nee inf delta_dir "
@@ -64,14 +65,16 @@ def light_table(rows, camera_visible, env_index) -> LightTable:
 def triangle_table(tris, tri_select, visible) -> TriangleTable:
     """tris: EmissiveTriangles or None; tri_select: per scene triangle, its selection
     probability; visible: per scene triangle, camera rays see it (empty: all do)."""
+    from ..surfaces import placeholder
     if tris is None:
-        z3, z1 = np.zeros((0, 3), np.float32), np.zeros(0)
-        return TriangleTable(z3, z3, z3, z3, z3, np.zeros(0, bool), z1, np.zeros(0, np.int64), np.zeros(0, np.int64),
-                             _a(tri_select, np.float64), _a(visible, bool))
+        z3, z1, zi = np.zeros((0, 3), np.float32), np.zeros(0), np.zeros(0, np.int64)
+        return TriangleTable(z3, z3, z3, z3, z3, np.zeros(0, bool), z1, zi, zi, _a(tri_select, np.float64),
+                             _a(visible, bool), zi, z3, placeholder())
     v3 = lambda a: _a(a, np.float32, (-1, 3))
     return TriangleTable(v3(tris.p0), v3(tris.e1), v3(tris.e2), v3(tris.ng), v3(tris.L), _a(tris.two_sided, bool),
                          _a(tris.area, np.float64), _a(tris.tri_ids, np.int64), _a(tris.slot, np.int64),
-                         _a(tri_select, np.float64), _a(visible, bool))
+                         _a(tri_select, np.float64), _a(visible, bool), _a(tris.prog, np.int64), v3(tris.scale),
+                         tris.shading if tris.shading is not None else placeholder())
 
 
 def env_table(envs) -> EnvTable:

@@ -7,8 +7,14 @@ is cosine-distributed about the geometric normal n: one-sided, pdf max(cos, 0) /
 sided, a side picked with probability 1/2 (u1 < 1/2, then rescaled), pdf |cos| / (2 pi).
 Power: pi x area x sides x luminance(L).
 
+A triangle whose material has an emission program (a texture) emits scale x the program's
+factor at each point (core.shaders.run.emission_at); its L is that radiance's mean over the
+triangle, which its power and the light tree take.
+
 Scalar functions (compiled):
     triangle_point(p0, e1, e2, k, u1, u2) -> (px, py, pz) float32, on triangle k of the tables
+    triangle_uv(u1, u2) -> (b1, b2), the barycentrics of that point
+    uv_at(p0, e1, e2, k, px, py, pz) -> (b1, b2) float32 of point p on triangle k
     cosine_emission(nx, ny, nz, two_sided, u1, u2) -> (dx, dy, dz) float32
     area_pdf_dir(two_sided, c) -> float64 solid-angle density of a direction of cosine c"""
 from __future__ import annotations
@@ -20,14 +26,41 @@ from ..kernels import _jit
 from .warps import cosine_about
 
 
-def _triangle_point(p0, e1, e2, k, u1, u2):
+def _triangle_uv(u1, u2):
+    """The barycentrics (b1, b2) of the uniform point of uniforms u1, u2."""
     su = np.sqrt(u1)
-    b1, b2 = u2 * su, np.float32(1.0) - su
+    return u2 * su, np.float32(1.0) - su
+
+
+triangle_uv = _jit(_triangle_uv, inline="always")
+
+
+def _triangle_point(p0, e1, e2, k, u1, u2):
+    b1, b2 = triangle_uv(u1, u2)
     return (p0[k, 0] + e1[k, 0] * b1 + e2[k, 0] * b2, p0[k, 1] + e1[k, 1] * b1 + e2[k, 1] * b2,
             p0[k, 2] + e1[k, 2] * b1 + e2[k, 2] * b2)
 
 
 triangle_point = _jit(_triangle_point)
+
+
+def _uv_at(p0, e1, e2, k, px, py, pz):
+    """The barycentrics (b1, b2) of point p on triangle k (float32, clamped to the
+    triangle: a hit's rounding stays inside)."""
+    dx, dy, dz = np.float64(px - p0[k, 0]), np.float64(py - p0[k, 1]), np.float64(pz - p0[k, 2])
+    ax, ay, az = np.float64(e1[k, 0]), np.float64(e1[k, 1]), np.float64(e1[k, 2])
+    bx, by, bz = np.float64(e2[k, 0]), np.float64(e2[k, 1]), np.float64(e2[k, 2])
+    aa, ab, bb = ax * ax + ay * ay + az * az, ax * bx + ay * by + az * bz, bx * bx + by * by + bz * bz
+    da, db = dx * ax + dy * ay + dz * az, dx * bx + dy * by + dz * bz
+    det = aa * bb - ab * ab
+    if not det > 0.0:
+        return np.float32(0.0), np.float32(0.0)
+    b1 = min(max((bb * da - ab * db) / det, 0.0), 1.0)
+    b2 = min(max((aa * db - ab * da) / det, 0.0), 1.0 - b1)
+    return np.float32(b1), np.float32(b2)
+
+
+uv_at = _jit(_uv_at)
 
 
 def _cosine_emission(nx, ny, nz, two_sided, u1, u2):
@@ -62,9 +95,12 @@ _points_k = _jit(_points)
 class EmissiveTriangles:
     """The emissive triangles' tables (triangle k: scene triangle tri_ids[k])."""
 
-    def __init__(self, tri_ids, p0, e1, e2, ng, area, radiance, two_sided, n_scene_tris, group=None):
+    def __init__(self, tri_ids, p0, e1, e2, ng, area, radiance, two_sided, n_scene_tris, group=None, prog=None,
+                 scale=None, shading=None):
         """group: (n,) the light shape (rectangle, disk) each triangle belongs to, -1 for
-        mesh triangles (the light tree takes a shape as one leaf)."""
+        mesh triangles (the light tree takes a shape as one leaf). prog: (n,) the emission
+        program row of each triangle (-1: none; the row in shading, the scene's
+        core.surfaces.Geometry), scale: (n, 3) what its factor multiplies."""
         self.tri_ids = np.asarray(tri_ids, np.int64)
         self.group = None if group is None else np.asarray(group, np.int64)
         self.p0, self.e1, self.e2, self.ng = geo.columns(p0), geo.columns(e1), geo.columns(e2), geo.columns(ng)
@@ -72,6 +108,10 @@ class EmissiveTriangles:
         self.L = geo.columns(np.asarray(radiance, np.float32).reshape(-1, 3))
         self.two_sided = np.asarray(two_sided, bool)
         self.n_scene_tris = n_scene_tris
+        n = len(self.tri_ids)
+        self.prog = np.full(n, -1, np.int64) if prog is None else np.asarray(prog, np.int64)
+        self.scale = self.L if scale is None else geo.columns(np.asarray(scale, np.float32).reshape(-1, 3))
+        self.shading = shading
         # per scene triangle: its row here, -1 if it does not emit (camera-path hits)
         self.slot = np.full(n_scene_tris, -1, np.int64)
         self.slot[self.tri_ids] = np.arange(len(self.tri_ids))

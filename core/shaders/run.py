@@ -474,3 +474,33 @@ def constant_rows(g, progs, as_inputs, out):
         if as_inputs:
             x = bsdf_inputs(x)
         out[i, 0], out[i, 1], out[i, 2] = x[0], x[1], x[2]
+
+
+@njit
+def emission_at(g, prog, t, u, v):
+    """The emission program `prog`'s factor at barycentrics (u, v) of triangle t, each
+    component at least 0 (NaN: 0). Its normals are the triangle's own, on every path (a
+    light vertex and a camera hit see the same radiance there)."""
+    w, e1, e2 = g.p0[t], g.e1[t], g.e2[t]
+    p = (w[0] + u * e1[0] + v * e2[0], w[1] + u * e1[1] + v * e2[1], w[2] + u * e1[2] + v * e2[2])
+    n = (g.ng[t, 0], g.ng[t, 1], g.ng[t, 2])
+    x = shade(g, prog, t, u, v, p, n, n)
+    return (x[0] if x[0] > 0.0 else np.float32(0.0), x[1] if x[1] > 0.0 else np.float32(0.0),
+            x[2] if x[2] > 0.0 else np.float32(0.0))
+
+
+@njit
+def emission_means(g, progs, tris, count, out):
+    """The mean of emission programs progs[i] over triangles tris[i] (the power lights are
+    picked by): count x count points uniform over each, stratified, into out (n, 3)."""
+    g = borrowed(g)
+    for i in range(len(tris)):
+        sr = sg = sb = 0.0
+        for a in range(count):
+            su = math.sqrt((a + 0.5) / count)          # core.emitters.triangles' warp
+            for b in range(count):
+                x = emission_at(g, progs[i], np.intp(tris[i]), np.float32((b + 0.5) / count * su),
+                                np.float32(1.0 - su))
+                sr, sg, sb = sr + x[0], sg + x[1], sb + x[2]
+        n = count * count
+        out[i, 0], out[i, 1], out[i, 2] = sr / n, sg / n, sb / n

@@ -1,13 +1,14 @@
 """The shader programs of a scene's materials as the arrays the compiled core reads, and
 the per-object data their input operations read.
 
-A material has up to two programs. Its shading colour is the colour program's result when
+A material has up to four programs. Its shading colour is the colour program's result when
 it has one: the scene's own (Material.color_program), or the one its base-colour texture
 and vertex colours make (colour x texture x vertex colour, each factor when given). Its
 inputs program (Material.input_program) gives the BSDF's roughness, metallic and
-transmission per point, its normal program (Material.normal_program) the shading normal.
-A colour or inputs program that reads nothing of the shading point is folded into the
-material's table values and runs no more."""
+transmission per point, its normal program (Material.normal_program) the shading normal,
+its emission program (Material.emission_program) the factor of its emitted radiance. A
+colour, inputs or emission program that reads nothing of the shading point is folded into
+the material's table values and runs no more."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -61,19 +62,20 @@ def default_program(material, color) -> "Program | None":
     return p
 
 
-COLOR, INPUTS, NORMAL = 0, 1, 2      # what a material's program computes (the columns of mat_prog)
-SLOTS = 3
+COLOR, INPUTS, NORMAL, EMISSION = 0, 1, 2, 3    # what a material's program computes (mat_prog's columns)
+SLOTS = 4
+HIT_SLOTS = 3       # the programs the pass after the hits runs (emission runs where emitters are evaluated)
 
 
 def programs(materials, colors) -> list:
-    """Each material's programs, (colour, inputs, normal) (None: its table values or the
-    mesh's normal stand): the colour's is the scene's own or the one its base-colour
+    """Each material's programs, (colour, inputs, normal, emission) (None: its table values
+    or the mesh's normal stand): the colour's is the scene's own or the one its base-colour
     texture and vertex colours make."""
     out = []
     for m, c in zip(materials, colors):
         prog = getattr(m, "color_program", None)
         out.append((prog if prog is not None else default_program(m, c), getattr(m, "input_program", None),
-                    getattr(m, "normal_program", None)))
+                    getattr(m, "normal_program", None), getattr(m, "emission_program", None)))
     return out
 
 
@@ -81,10 +83,11 @@ def programs(materials, colors) -> list:
 class ShaderTables:
     """Every program of a scene, one row each (its instructions from prog_start, its data
     from prog_dstart, its images from prog_istart in prog_images), and which row computes
-    what for each material (mat_prog[material, COLOR, INPUTS or NORMAL], -1: none)."""
+    what for each material (mat_prog[material, COLOR, INPUTS, NORMAL or EMISSION], -1: none)."""
     code: np.ndarray            # (I, WIDTH) int32: every program's instructions
     data: np.ndarray            # float32: every program's data
-    mat_prog: np.ndarray        # (M, SLOTS) int64: the program row of each material's colour, inputs, normal
+    mat_prog: np.ndarray        # (M, SLOTS) int64: the program row of each material's colour, inputs, normal,
+                                # emission
     prog_start: np.ndarray      # (P,) first instruction of each program
     prog_len: np.ndarray
     prog_dstart: np.ndarray     # offset of each program's data
@@ -98,7 +101,7 @@ class ShaderTables:
     @property
     def active(self) -> bool:
         """Whether a program runs at the hits (after folding)."""
-        return bool((self.mat_prog >= 0).any())
+        return bool((self.mat_prog[:, :HIT_SLOTS] >= 0).any())
 
     def constant_rows(self, slot: int):
         """(materials, program rows) of the constant programs computing `slot`."""
@@ -109,7 +112,7 @@ class ShaderTables:
 
 
 def build(progs, reuse=None) -> ShaderTables:
-    """The tables of `progs` (per material a (colour, inputs, normal) Program or None each;
+    """The tables of `progs` (per material a (colour, inputs, normal, emission) Program or None each;
     `reuse`: the ShaderTables of a scene before, whose converted images are kept)."""
     kept = reuse.texture_arrays if reuse is not None else {}
     arrays, code, data = {}, [np.zeros((0, WIDTH), np.int32)], [np.zeros(0, np.float32)]

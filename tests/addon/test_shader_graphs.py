@@ -5,7 +5,9 @@ colour attributes, through the shader programs the add-on compiles them to; and 
 a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor
 and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
 (Principled, Glossy and Diffuse BSDFs under a sun near the mirror direction, where the
-highlight follows them from point to point).
+highlight follows them from point to point); and graphs on an emission's Color and
+Strength (an Emission shader's image, a Principled's Checker colour and Noise strength) on
+a plane seen from above, lighting a diffuse floor below it.
 
 The scene isolates the colour: square planes of Diffuse BSDF facing up under a uniform
 white world of strength 1, seen straight down by an orthographic camera. Nothing else is
@@ -398,6 +400,41 @@ def _mix_factor(nt):
     return mix.outputs[0]
 
 
+def _emission_image(nt):
+    """An Emission shader whose Color is a byte sRGB image (Closest), Strength 3."""
+    rng = np.random.default_rng(8)
+    px = np.concatenate([rng.random((4, 4, 3)) ** 2, np.ones((4, 4, 1))], 2)
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = S.image_from_pixels("glow", px, float_buffer=False), "Closest"
+    emit = nt.nodes.new("ShaderNodeEmission")
+    emit.inputs["Strength"].default_value = 3.0
+    nt.links.new(tex.outputs["Color"], emit.inputs["Color"])
+    return emit.outputs[0]
+
+
+def _principled_emission(nt):
+    """A black Principled BSDF whose Emission Color is a Checker and whose Emission Strength
+    is Noise through Map Range (0.5 .. 6)."""
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.inputs["Base Color"].default_value = (0, 0, 0, 1)
+    checker = nt.nodes.new("ShaderNodeTexChecker")
+    checker.inputs["Scale"].default_value = 3.0
+    checker.inputs["Color1"].default_value = (1.0, 0.6, 0.2, 1)
+    checker.inputs["Color2"].default_value = (0.3, 0.5, 1.0, 1)
+    noise = _object_noise(nt, Scale=3.0)
+    ranged = nt.nodes.new("ShaderNodeMapRange")
+    ranged.inputs["To Min"].default_value, ranged.inputs["To Max"].default_value = 0.5, 6.0
+    nt.links.new(noise.outputs["Fac"], ranged.inputs["Value"])
+    nt.links.new(checker.outputs["Color"], bsdf.inputs.get("Emission Color") or bsdf.inputs["Emission"])
+    nt.links.new(ranged.outputs["Result"], bsdf.inputs["Emission Strength"])
+    return bsdf.outputs[0]
+
+
+# emission graphs: a plane of each, seen from above, over a diffuse floor it lights from
+# below (the camera sees its radiance, the floor what next-event estimation and light
+# paths find on it)
+EMISSION_GRAPHS = {"emission_image": _emission_image, "principled_emission": _principled_emission}
+
 # graphs on a BSDF's scalar inputs and its normal, under a sun near the mirror direction:
 # the highlight's strength and colour follow roughness, metallic and the normal point by point
 INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_roughness_image": _glossy_roughness_map,
@@ -411,6 +448,12 @@ GRAPHS = {"blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_ma
 
 def _build(name):
     sc = _scene()
+    if name in EMISSION_GRAPHS:
+        next(n for n in sc.world.node_tree.nodes if n.type == "BACKGROUND").inputs["Strength"].default_value = 0.0
+        floor = S.node_material("floor", lambda nt: nt.nodes.new("ShaderNodeBsdfDiffuse").outputs[0])
+        _plane("floor", floor)
+        _plane("glow", S.node_material(name, EMISSION_GRAPHS[name]), -0.6, 0.5, -0.5, 0.6, 0.6)
+        return sc
     if name in INPUT_GRAPHS:
         # under a normal map only the sun: Cycles softens diffuse shading from grazing light
         # there (its bump shadowing term), which Duality does not model yet
@@ -468,8 +511,10 @@ def _mean_and_variance(a, b):
     return _blocks((a + b) / 2), _blocks(pix_var) / BLOCK ** 2
 
 
-@pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS) + sorted(INPUT_GRAPHS)]
-                         + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT"),
+@pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS) + sorted(INPUT_GRAPHS)
+                                                + sorted(EMISSION_GRAPHS)]
+                         + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT"), ("emission_image", "BPT"),
+                            ("principled_emission", "BPT"),
                             ("principled_roughness_metallic", "BPT"), ("normal_map_tangent", "BPT"),
                             ("mix_shader_factor", "BPT"), ("normal_pbr_asset", "BPT")])
 def test_node_graph_colours_match_cycles(duality, graph, integrator):

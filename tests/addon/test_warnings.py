@@ -177,8 +177,8 @@ def test_missing_image_is_magenta_as_in_cycles(scene):
         centre = S.rgb(layers, "ViewLayer", "Combined")[3:5, 3:5].reshape(-1, 3)
         assert np.allclose(centre, (1, 0, 1), atol=1e-3), (image, centre)
         ex = export(scene)
-        (m,) = [m for m in ex.scene.materials if m.name == "glow"]
-        assert np.allclose(m.emission, (1, 0, 1)), image
+        (i,) = [i for i, m in enumerate(ex.scene.materials) if m.name == "glow"]
+        assert np.allclose(PreparedScene(ex.scene).mat_emission[i], (1, 0, 1)), image
         one(ex.warnings, "material 'glow', node 'Albedo'", "magenta")
     tex.image = img
     # a world's environment image, likewise
@@ -360,6 +360,30 @@ def test_unhonoured_settings_each_warn_once(scene):
     one(w, "view layer 'ViewLayer'", "shader AOVs 'dirt'")
     one(w, "render: pixel filter Gaussian 1.5 px")
     assert len(w) == len(set(w))
+
+
+def test_two_emission_graphs_in_one_mix_warn_and_use_their_means(scene):
+    """One emission graph per material runs per point: in a Mix of two, each stands in by
+    its sockets' values."""
+    lit_floor()
+
+    def glows(nt):
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        for i, value in ((1, 2.0), (2, 4.0)):
+            e = nt.nodes.new("ShaderNodeEmission")
+            e.inputs["Strength"].default_value = value
+            checker = nt.nodes.new("ShaderNodeTexChecker")
+            nt.links.new(checker.outputs["Color"], e.inputs["Color"])
+            nt.links.new(e.outputs[0], mix.inputs[i])
+        return mix.outputs[0]
+
+    cube("glow", 0.2, (0.5, 0.5, 0.1), [node_material("glows", glows)])
+    ex = export(scene)
+    (m,) = [m for m in ex.scene.materials if m.name == "glows"]
+    assert m.emission_program is None
+    # each Emission's Color socket value (white) stands in for its Checker
+    assert np.allclose(m.emission, 0.5 * 2.0 + 0.5 * 4.0), m.emission
+    one(ex.warnings, "material 'glows', node 'Mix Shader'", "mixed with other emission", "sockets' own values")
 
 
 def test_negative_emission_and_metallic_warn(scene):
