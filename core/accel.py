@@ -246,16 +246,18 @@ class Accel:
             self.seconds += dt
             self.counts[kind] += n
 
-    def intersect(self, origins: np.ndarray, dirs: np.ndarray, kind: str = "camera"):
-        """Closest hits. Returns (tri, t, u, v); tri = -1 on a miss (integer: intp with the
-        kernels, else int32). `kind` ('camera' or 'light') only labels the ray count."""
+    def intersect(self, origins: np.ndarray, dirs: np.ndarray, kind: str = "camera", tmax=None):
+        """Closest hits (before tmax, per ray, where given). Returns (tri, t, u, v); tri = -1
+        on a miss (integer: intp with the kernels, else int32). `kind` ('camera', 'light'
+        or 'shadow') only labels the ray count."""
         n = len(origins)
         if n == 0 or self.n_triangles == 0:
             z = np.zeros(n, np.float32)
             return np.full(n, -1, np.int32), z, z, z
         o, d = _rays(origins), _rays(dirs)
+        far = {} if tmax is None else {"dists": np.ascontiguousarray(np.minimum(tmax, np.float32(3e38)), np.float32)}
         t0 = time.perf_counter()
-        res = self._run(self._scene, o, d, query="INTERSECT", output=1)
+        res = self._run(self._scene, o, d, query="INTERSECT", output=1, **far)
         self._account(time.perf_counter() - t0, n, kind)
         tri = np.empty(n, np.intp)         # intp: as the walk indexes
         kernels.hit_triangles(res["primID"], res["geomID"], self._first, tri)

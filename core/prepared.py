@@ -18,6 +18,7 @@ from .parts import TABLES, Part, TriangleTables, check_coordinates, same_fields
 from .scene import Black, Diffuse, DiskLight, Glass, Material, Mirror, PointLight, RectLight, Scene, SceneError
 from .scene import Environment, OrthographicCamera, SphereLight, SpotLight, SunLight, ThinLensCamera
 from .sensors import Orthographic, Pinhole, ThinLens
+from .transparency import TransparentAccel
 
 DISK_SEGMENTS = 96
 # the emission program evaluations a scene spends on its textured emitters' mean radiance
@@ -285,7 +286,7 @@ class PreparedScene:
         if changed is None:         # (_changed_parts: not None only where reuse's Embree can follow)
             return None
         geometry = [k for k in changed if k < self.n_geometry_parts]
-        accel = reuse.accel
+        accel = reuse.accel.accel if isinstance(reuse.accel, TransparentAccel) else reuse.accel
         if changed:          # moved under it: `reuse` renders no more
             reuse.accel = None
             accel.move(tri, self.tables.ranges(geometry), lights=len(geometry) < len(changed))
@@ -294,8 +295,8 @@ class PreparedScene:
 
     def _fold_constant_programs(self) -> None:
         """Programs that read nothing of the shading point run once, here: their result
-        becomes the material's colour, its table's alpha, metallic and transmission, or a
-        factor of its emission."""
+        becomes the material's colour, its table's alpha, metallic and transmission, a
+        factor of its emission, or its coverage (alpha)."""
         sh = self.shaders
         mats, progs = sh.constant_rows(shader_tables.COLOR)
         if len(mats):
@@ -318,6 +319,12 @@ class PreparedScene:
             factor[mats] = np.where(kind == bsdfs.MIX, out[:, 0], factor[mats])
             t.alpha, t.metallic, t.transmission, t.point_inputs, t.mix_factor = alpha, met, tr, point, factor
             sh.mat_prog[mats, shader_tables.INPUTS] = -1
+        mats, progs = sh.constant_rows(shader_tables.ALPHA)
+        if len(mats):
+            out = np.empty((len(mats), 3), np.float32)
+            shader_run.constant_rows(self.geometry, progs, False, out)
+            self.mat_alpha[mats] = np.clip(np.nan_to_num(out[:, 0]), 0, 1)    # in place: the Geometry holds it
+            sh.mat_prog[mats, shader_tables.ALPHA] = -1
         mats, progs = sh.constant_rows(shader_tables.EMISSION)
         if len(mats):
             out = np.empty((len(mats), 3), np.float32)
@@ -337,6 +344,7 @@ class PreparedScene:
         self.mat_emission = np.array([np.asarray(m.emission, np.float32) for m in materials], np.float32).reshape(-1, 3)
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
+        self.mat_alpha = np.array([float(getattr(m, "alpha", 1.0)) for m in materials], np.float32)
         # a mapped normal is kept valid for the view where a lobe is not diffuse (as Cycles)
         self.mat_valid_normal = np.array([getattr(m, "valid_normals", True) for m in materials], bool) & \
             (np.asarray(self.mat_kind[:len(materials)]) != bsdfs.DIFFUSE)
@@ -395,6 +403,10 @@ class PreparedScene:
         if accel is None:
             accel = Accel(tri, self.n_blockers, parts=self.part_start[:-1] if movable else None)
         self.accel = accel
+        # surfaces rays may pass through: every query follows them (core.transparency)
+        self.has_alpha = bool((self.mat_alpha < 1).any() or (self.shaders.mat_prog[:, shader_tables.ALPHA] >= 0).any())
+        if self.has_alpha:
+            self.accel = TransparentAccel(accel, self.geometry, self.tri_bound, scene.transparent_max_bounces)
         # what a worker process pays to hold this scene (render.py weighs it against the render)
         self.build_seconds = time.perf_counter() - t_start
 

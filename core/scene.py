@@ -214,6 +214,11 @@ class Material:
     # its result at each point of the material's faces, negative components 0 (the faces
     # emit only where emission is positive)
     emission_program: object = None
+    # coverage: rays pass straight through the surface with probability 1 - alpha (a
+    # cut-out leaf, a decal), the alpha program's result (its first component, clamped to
+    # [0, 1]) at each point where given, replacing alpha
+    alpha: float = 1.0
+    alpha_program: object = None
     # a mapped normal whose mirror direction of the view falls below the surface is turned
     # back towards it on camera paths (Cycles' Bump Map Correction)
     valid_normals: bool = True
@@ -226,7 +231,7 @@ class Material:
                 raise SceneError(f"{where}: base_color_texture must be a Texture, got {type(self.base_color_texture).__name__}")
             self.base_color_texture.validate(where)
         from .shaders.program import Program
-        for name in ("color_program", "input_program", "normal_program", "emission_program"):
+        for name in ("color_program", "input_program", "normal_program", "emission_program", "alpha_program"):
             prog = getattr(self, name)
             if prog is None:
                 continue
@@ -238,6 +243,11 @@ class Material:
                              f"which a {type(self.bsdf).__name__} does not have (only Glossy, RoughGlass, "
                              f"Principled and Mix)")
         self.emission = _rgb(self.emission, f"{where} emission")
+        a = float(self.alpha)
+        if not 0.0 <= a <= 1.0:
+            raise SceneError(f"{where}: alpha must be in [0, 1], got {self.alpha!r}")
+        if (a < 1.0 or self.alpha_program is not None) and max(self.emission) > 0:
+            raise SceneError(f"{where}: an emitting material cannot have alpha (the core's emitters are opaque)")
         if self.emission_program is not None and not max(self.emission) > 0:
             raise SceneError(f"{where}: emission_program multiplies emission, which is {tuple(self.emission)}: "
                              f"nothing would emit (set emission, e.g. (1, 1, 1))")
@@ -560,6 +570,9 @@ class Scene:
     materials: list = field(default_factory=list)
     lights: list = field(default_factory=list)
     camera: Optional[PinholeCamera] = None
+    # how many surfaces of alpha < 1 a ray passes at most (Cycles' Transparent bounces);
+    # the next one holds it (core.transparency)
+    transparent_max_bounces: int = 64
 
     def validate(self) -> None:
         if self.camera is None:

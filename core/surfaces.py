@@ -4,8 +4,8 @@ colour, and the walk's step that turns Embree's hits into stored vertices.
 The geometry is one record (Geometry, built once per PreparedScene): per triangle its
 corner p0 and edges e1, e2 (float32: the point from its barycentrics carries the
 triangle's rounding, not the ray origin's), unit normal, vertex normals where the mesh is
-smooth, UVs, vertex colours, tangents and the part (object) it belongs to; per material its colour
-and its shader programs (core.shaders; -1: none); the programs' code and data, the
+smooth, UVs, vertex colours, tangents and the part (object) it belongs to; per material its colour,
+its alpha (core.transparency) and its shader programs (core.shaders; -1: none); the programs' code and data, the
 per-part data their inputs read and the textures packed into one array of texels (RGBA,
 rows from v = 0, each at tex_start with its width and height).
 
@@ -25,7 +25,8 @@ import numpy as np
 from .bsdfs.vec import borrowed
 from .kernels import _jit
 
-Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_valid_normal tri_uv tri_col tri_has_col "
+Geometry = namedtuple("Geometry", "p0 e1 e2 ng smooth vn tri_mat mat_color mat_valid_normal mat_alpha tri_uv tri_col "
+                                  "tri_has_col "
                                   "tri_tan tri_part "
                                   "mat_prog prog_start prog_len prog_dstart prog_istart prog_code prog_data "
                                   "prog_images part_inv part_normal part_texspace part_info "
@@ -38,8 +39,8 @@ def placeholder() -> Geometry:
     f3 = lambda: np.zeros((2, 3), np.float32, order="F")
     z = lambda dt, *shape: np.zeros(shape or (0,), dt)
     return Geometry(f3(), f3(), f3(), f3(), z(bool), z(np.float32, 0, 3, 3), z(np.int32), f3(), z(bool),
-                    z(np.float32, 0, 3, 2), z(np.float32, 0, 3, 3), z(bool), z(np.float32, 0, 3, 4), z(np.int32),
-                    z(np.int64, 0, 4), z(np.int64), z(np.int64), z(np.int64), z(np.int64), z(np.int32, 0, 10),
+                    z(np.float32), z(np.float32, 0, 3, 2), z(np.float32, 0, 3, 3), z(bool), z(np.float32, 0, 3, 4), z(np.int32),
+                    z(np.int64, 0, 5), z(np.int64), z(np.int64), z(np.int64), z(np.int64), z(np.int32, 0, 10),
                     z(np.float32), z(np.int64), z(np.float32, 0, 3, 4), z(np.float32, 0, 3, 3),
                     z(np.float32, 0, 2, 3), z(np.float32, 0, 7), z(np.float32), z(np.int64), z(np.int64),
                     z(np.int64), z(bool))
@@ -65,7 +66,7 @@ def geometry(prep, like=None) -> Geometry:
     c = np.ascontiguousarray
     return Geometry(prep.p0, prep.e1, prep.e2, prep.ng, c(prep.has_normals, bool), c(prep.vn, np.float32),
                     c(prep.tri_mat, np.int32), prep.mat_color, c(prep.mat_valid_normal, bool),
-                    c(prep.tri_uv, np.float32), c(prep.tri_col, np.float32), c(prep.tri_has_col, bool),
+                    c(prep.mat_alpha, np.float32), c(prep.tri_uv, np.float32), c(prep.tri_col, np.float32), c(prep.tri_has_col, bool),
                     c(prep.tri_tan, np.float32), prep.tri_part, sh.mat_prog, sh.prog_start, sh.prog_len,
                     sh.prog_dstart, sh.prog_istart, sh.code, sh.data, sh.prog_images, *prep.part_arrays,
                     all_texels, i64(start), i64(w), i64(h), sh.tex_decode)

@@ -134,10 +134,17 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     warnings.flush()
     if not meshes and not lights and not allow_empty:
         raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
-    out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor)
+    out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor,
+                transparent_max_bounces=transparent_bounces(scene))
     stats = _stats(out, n_seen, geometry.read, read_images.read)
     stats["export_seconds"] = time.perf_counter() - t0
     return ExportResult(out, film, list(warnings), stats)
+
+
+def transparent_bounces(scene) -> int:
+    """How many surfaces of alpha a ray passes at most: Cycles' Light Paths > Max Bounces >
+    Transparent (8 where the scene has no Cycles settings, Cycles' default)."""
+    return max(int(getattr(getattr(scene, "cycles", None), "transparent_max_bounces", 8)), 0)
 
 
 def _stats(scene, n_seen: int, meshes_read, images_read) -> dict:

@@ -32,7 +32,7 @@ from typing import Optional
 
 import numpy as np
 
-from .._core import core_import
+from .._core import core_import, core_module
 
 # Rec. 709 luminance: Blender's colour-to-float socket conversion in the default colour space
 LUMA = np.array([0.2126, 0.7152, 0.0722])
@@ -201,6 +201,10 @@ class Shade:
     # the node graph computing the emitted radiance per point: then `emission` is what its
     # result is multiplied by (its fallback: the radiance where the core cannot run it)
     emit: Optional[Colour] = None
+    # coverage: rays pass through the surface with probability 1 - alpha; `coverage`: the
+    # node graph computing it per point (its result replaces alpha)
+    alpha: float = 1.0
+    coverage: Optional[Colour] = None
     # not empty: there is no surface (rays pass straight through, as Cycles' volume-only and
     # fully transparent materials), and this says why; the faces are left out of the export
     passthrough: str = ""
@@ -326,6 +330,24 @@ class MaterialReader:
         self._one_uv_map(node, compiler)
         return Colour(program, np.clip(rgb, 0, None) * value, "the node graph on emission " +
                       ", ".join(f"'{s.name}'" for s in fed), compiler.uv_maps[0] if compiler.uv_maps else None,
+                      compiler.attributes[0] if compiler.attributes else None)
+
+    def coverage_source(self, node, socket, stack, invert=False, scale=1.0) -> Optional[Colour]:
+        """The program of the alpha a node graph feeding scalar `socket` gives (`invert`:
+        one minus it; `scale`: times that constant), or None when no graph feeds it."""
+        from .shader_graph import GraphCompiler
+        compiler = GraphCompiler(self)
+        program = compiler.coverage(socket, stack, invert)
+        if program is None:
+            return None
+        if scale != 1.0:
+            program.emit(compiler.P.MATH, program.result, program.const(scale),
+                         sub=compiler.math.MATH_OPS.index("MULTIPLY"))
+        self.program_fed.add(_key(socket))
+        value = float(socket.default_value)
+        self._one_uv_map(node, compiler)
+        return Colour(program, np.array([(1 - value if invert else value) * scale, 0.0, 0.0]),
+                      f"the node graph on '{socket.name}'", compiler.uv_maps[0] if compiler.uv_maps else None,
                       compiler.attributes[0] if compiler.attributes else None)
 
     def normal_source(self, node, stack) -> Optional[Colour]:
@@ -478,6 +500,9 @@ class MaterialReader:
             f = min(max(v(0), 0.0), 1.0)
             a = self.closure(node.inputs[1], depth + 1, stack)
             b = self.closure(node.inputs[2], depth + 1, stack)
+            cut = self.cutout(node, stack, a, b, f)
+            if cut is not None:
+                return cut
             return self.mix(node, a, b, f) if inputs is None else self.varying_mix(node, a, b, f, inputs)
         if t == "ADD_SHADER":
             a = self.closure(node.inputs[0], depth + 1, stack)
@@ -578,9 +603,9 @@ class MaterialReader:
             emission = np.ones(3)
         else:
             emission = c(em_c) * (v(em_s) if em_s is not None else 1.0) if em_c is not None else np.zeros(3)
-        alpha = _input(node, "Alpha")
-        if alpha is not None and v(alpha) < 1:
-            self.note(node, "alpha (transparency) is not supported by the core yet; rendered opaque")
+        alpha_s = _input(node, "Alpha")
+        coverage = self.coverage_source(node, alpha_s, stack) if alpha_s is not None else None
+        alpha = min(max(v(alpha_s), 0.0), 1.0) if alpha_s is not None and coverage is None else 1.0
         ignored = []
         for label, names in (("subsurface", ("Subsurface Weight", "Subsurface")), ("coat", ("Coat Weight", "Clearcoat")),
                              ("sheen", ("Sheen Weight", "Sheen")), ("anisotropy", ("Anisotropic",)),
@@ -604,7 +629,7 @@ class MaterialReader:
                             "part uses Roughness")
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
                           transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX", v1=v1)
-        return Shade(bsdf, emission, colour, emit=emit)
+        return Shade(bsdf, emission, colour, emit=emit, alpha=alpha, coverage=coverage)
 
     def multiscatter(self, node, dist, rough):
         """Cycles' Multiscatter GGX keeps the energy single-scattering GGX (the core's) loses
@@ -620,6 +645,9 @@ class MaterialReader:
     def _flatten(self, node, shade: Shade):
         """A component of a Mix: the core runs no program for components, so a graph
         becomes its image's mean colour or its socket's value."""
+        if shade.bsdf is not None and (shade.alpha < 1 or shade.coverage is not None):
+            self.note(node, "alpha (a cut-out) inside a mix is not supported by the core yet; that part renders "
+                            "opaque")
         if shade.bsdf is not None and shade.normal is not None:
             self.note(node, f"{shade.normal.what} inside a mix is not supported by the core yet; using the mesh's "
                             f"normal")
@@ -633,6 +661,40 @@ class MaterialReader:
         self.note(node, f"{shade.colour.what} inside a mix is not supported by the core yet; using "
                         f"{tuple(np.round(fb, 3))}")
         return _with_color(shade.bsdf, np.asarray(shade.bsdf.color, np.float64) * fb)
+
+    def cutout(self, node, stack, a: Shade, b: Shade, f: float) -> Optional[Shade]:
+        """A Mix Shader of a (white) Transparent BSDF and a surface: that surface, covering
+        the fraction f of the point (the transparent side first) or 1 - f, a graph on the
+        factor computing it per point; None for any other mix."""
+        clear = [x.passthrough == NO_SURFACE for x in (a, b)]
+        if clear[0] == clear[1]:
+            return None
+        surface = b if clear[0] else a
+        if surface.bsdf is None or surface.passthrough or np.any(surface.emission > 0) or surface.emit is not None:
+            return None       # mix() says what it does with these
+        weight = f if clear[0] else 1.0 - f
+        fac = node.inputs[0]
+        if surface.coverage is None:
+            coverage = self.coverage_source(node, fac, stack, invert=clear[1], scale=surface.alpha)
+            if coverage is not None:
+                return replace(surface, alpha=1.0, coverage=coverage)
+        elif self.sockets.source(fac, stack)[0] is not None:
+            self.note(node, f"a node graph on the factor of a cut-out that has its own alpha graph is not supported "
+                            f"by the core yet; using factor {f:g}")
+            self.program_fed.add(_key(fac))
+        if surface.coverage is not None:
+            return replace(surface, coverage=self._scaled(surface.coverage, weight))
+        return replace(surface, alpha=surface.alpha * weight)
+
+    @staticmethod
+    def _scaled(coverage: Colour, weight: float) -> Colour:
+        """An alpha graph's Colour times a constant (its program extended by a multiply)."""
+        if weight == 1.0:
+            return coverage
+        P, math_ops = core_module("shaders.program"), core_module("shaders.mathops")
+        p = coverage.program
+        p.emit(P.MATH, p.result, p.const(weight), sub=math_ops.MATH_OPS.index("MULTIPLY"))
+        return replace(coverage, fallback=coverage.fallback * weight)
 
     def mix(self, node, a: Shade, b: Shade, f: float) -> Shade:
         Black, Diffuse, Mix = core_import("scene", "Black", "Diffuse", "Mix")
@@ -738,8 +800,13 @@ def core_material(name, shade: Shade, warn, where):
     inputs = shade.inputs.program if shade.inputs is not None and shade.bsdf is not None else None
     normal = shade.normal.program if shade.normal is not None and shade.bsdf is not None else None
     emit = shade.emit.program if shade.emit is not None and np.any(emission > 0) else None
+    alpha, coverage = (shade.alpha, shade.coverage) if shade.bsdf is not None else (1.0, None)
+    if (alpha < 1 or coverage is not None) and np.any(emission > 0):
+        warn(f"{where}: alpha on an emitting material is not supported by the core; rendered opaque")
+        alpha, coverage = 1.0, None
     return Material(name=name, bsdf=bsdf, emission=emission, color_program=program, input_program=inputs,
-                    normal_program=normal, emission_program=emit)
+                    normal_program=normal, emission_program=emit, alpha=float(alpha),
+                    alpha_program=coverage.program if coverage is not None else None)
 
 
 
@@ -809,7 +876,8 @@ class MaterialTable:
                 need = _needs([shade.colour if mat.color_program is not None else None,
                                shade.inputs if mat.input_program is not None else None,
                                shade.normal if mat.normal_program is not None else None,
-                               shade.emit if mat.emission_program is not None else None], self.warn, where)
+                               shade.emit if mat.emission_program is not None else None,
+                               shade.coverage if mat.alpha_program is not None else None], self.warn, where)
                 if shade.passthrough:
                     self.no_surface[len(self.materials)] = shade.passthrough
             except Exception as exc:      # a node layout nobody foresaw must not stop the render

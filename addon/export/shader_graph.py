@@ -8,7 +8,8 @@ between them render as they do in Cycles.
 caller reads its value as before); `bsdf_inputs(sockets, stack)` the one program computing
 a BSDF's roughness, metallic and transmission; `normal(socket, stack)` the one computing
 the shading normal fed to a BSDF's Normal input (a Normal Map); `emission(color, strength,
-stack)` the one computing an emission's radiance. A node the core cannot compute is named in one warning
+stack)` the one computing an emission's radiance, `coverage(socket, stack)` a surface's
+alpha. A node the core cannot compute is named in one warning
 and replaced by the value of the socket it feeds. Links convert as Cycles converts them: a
 scalar into a colour or vector is repeated, a colour into a scalar is its luminance, a
 vector its average."""
@@ -71,6 +72,18 @@ class GraphCompiler:
         if strength_socket is not None:
             strength = self.prog.emit(self.P.TO_VECTOR, self.input(strength_socket, SCALAR, stack))
             reg = self.prog.emit(self.P.VECTOR_MATH, reg, strength, sub=self.math.VECTOR_OPS.index("MULTIPLY"))
+        return self.prog
+
+    def coverage(self, socket, stack=(), invert=False):
+        """The program of the coverage (alpha) flowing into scalar `socket` (`invert`: one
+        minus it), as core.scene.Material.alpha_program reads it; None when no graph feeds it."""
+        if not self.fed(socket, stack):
+            return None
+        self.prog = self.P.Program(name=f"{self.reader.mat.name}: alpha")
+        self._memo = {}
+        reg = self.input(socket, SCALAR, stack)
+        if invert:
+            self.prog.emit(self.P.MATH, self.prog.const(1.0), reg, sub=self.math.MATH_OPS.index("SUBTRACT"))
         return self.prog
 
     def fed(self, socket, stack=()) -> bool:

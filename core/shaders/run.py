@@ -477,14 +477,21 @@ def constant_rows(g, progs, as_inputs, out):
 
 
 @njit
-def emission_at(g, prog, t, u, v):
-    """The emission program `prog`'s factor at barycentrics (u, v) of triangle t, each
-    component at least 0 (NaN: 0). Its normals are the triangle's own, on every path (a
-    light vertex and a camera hit see the same radiance there)."""
+def shade_at(g, prog, t, u, v):
+    """Program `prog` at barycentrics (u, v) of triangle t, with the triangle's own normal
+    for both normals: what every path sees there, whichever way it arrived (an emitter's
+    radiance, a surface's alpha)."""
     w, e1, e2 = g.p0[t], g.e1[t], g.e2[t]
     p = (w[0] + u * e1[0] + v * e2[0], w[1] + u * e1[1] + v * e2[1], w[2] + u * e1[2] + v * e2[2])
     n = (g.ng[t, 0], g.ng[t, 1], g.ng[t, 2])
-    x = shade(g, prog, t, u, v, p, n, n)
+    return shade(g, prog, t, u, v, p, n, n)
+
+
+@njit
+def emission_at(g, prog, t, u, v):
+    """The emission program `prog`'s factor at barycentrics (u, v) of triangle t (shade_at),
+    each component at least 0 (NaN: 0)."""
+    x = shade_at(g, prog, t, u, v)
     return (x[0] if x[0] > 0.0 else np.float32(0.0), x[1] if x[1] > 0.0 else np.float32(0.0),
             x[2] if x[2] > 0.0 else np.float32(0.0))
 

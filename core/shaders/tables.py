@@ -1,14 +1,15 @@
 """The shader programs of a scene's materials as the arrays the compiled core reads, and
 the per-object data their input operations read.
 
-A material has up to four programs. Its shading colour is the colour program's result when
+A material has up to five programs. Its shading colour is the colour program's result when
 it has one: the scene's own (Material.color_program), or the one its base-colour texture
 and vertex colours make (colour x texture x vertex colour, each factor when given). Its
 inputs program (Material.input_program) gives the BSDF's roughness, metallic and
 transmission per point, its normal program (Material.normal_program) the shading normal,
-its emission program (Material.emission_program) the factor of its emitted radiance. A
-colour, inputs or emission program that reads nothing of the shading point is folded into
-the material's table values and runs no more."""
+its emission program (Material.emission_program) the factor of its emitted radiance, its
+alpha program (Material.alpha_program) its coverage. A colour, inputs, emission or alpha
+program that reads nothing of the shading point is folded into the material's table values
+and runs no more."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,20 +63,22 @@ def default_program(material, color) -> "Program | None":
     return p
 
 
-COLOR, INPUTS, NORMAL, EMISSION = 0, 1, 2, 3    # what a material's program computes (mat_prog's columns)
-SLOTS = 4
-HIT_SLOTS = 3       # the programs the pass after the hits runs (emission runs where emitters are evaluated)
+COLOR, INPUTS, NORMAL, EMISSION, ALPHA = 0, 1, 2, 3, 4     # what a material's program computes (mat_prog's columns)
+SLOTS = 5
+HIT_SLOTS = 3       # the programs the pass after the hits runs (emission runs where emitters are evaluated,
+                    # alpha where rays meet surfaces: core.transparency)
 
 
 def programs(materials, colors) -> list:
-    """Each material's programs, (colour, inputs, normal, emission) (None: its table values
+    """Each material's programs, (colour, inputs, normal, emission, alpha) (None: its table values
     or the mesh's normal stand): the colour's is the scene's own or the one its base-colour
     texture and vertex colours make."""
     out = []
     for m, c in zip(materials, colors):
         prog = getattr(m, "color_program", None)
         out.append((prog if prog is not None else default_program(m, c), getattr(m, "input_program", None),
-                    getattr(m, "normal_program", None), getattr(m, "emission_program", None)))
+                    getattr(m, "normal_program", None), getattr(m, "emission_program", None),
+                    getattr(m, "alpha_program", None)))
     return out
 
 
@@ -83,11 +86,11 @@ def programs(materials, colors) -> list:
 class ShaderTables:
     """Every program of a scene, one row each (its instructions from prog_start, its data
     from prog_dstart, its images from prog_istart in prog_images), and which row computes
-    what for each material (mat_prog[material, COLOR, INPUTS, NORMAL or EMISSION], -1: none)."""
+    what for each material (mat_prog[material, COLOR, INPUTS, NORMAL, EMISSION or ALPHA], -1: none)."""
     code: np.ndarray            # (I, WIDTH) int32: every program's instructions
     data: np.ndarray            # float32: every program's data
     mat_prog: np.ndarray        # (M, SLOTS) int64: the program row of each material's colour, inputs, normal,
-                                # emission
+                                # emission, alpha
     prog_start: np.ndarray      # (P,) first instruction of each program
     prog_len: np.ndarray
     prog_dstart: np.ndarray     # offset of each program's data
@@ -112,7 +115,7 @@ class ShaderTables:
 
 
 def build(progs, reuse=None) -> ShaderTables:
-    """The tables of `progs` (per material a (colour, inputs, normal, emission) Program or None each;
+    """The tables of `progs` (per material a (colour, inputs, normal, emission, alpha) Program or None each;
     `reuse`: the ShaderTables of a scene before, whose converted images are kept)."""
     kept = reuse.texture_arrays if reuse is not None else {}
     arrays, code, data = {}, [np.zeros((0, WIDTH), np.int32)], [np.zeros(0, np.float32)]

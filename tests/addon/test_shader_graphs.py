@@ -7,13 +7,15 @@ and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and norm
 (Principled, Glossy and Diffuse BSDFs under a sun near the mirror direction, where the
 highlight follows them from point to point); and graphs on an emission's Color and
 Strength (an Emission shader's image, a Principled's Checker colour and Noise strength) on
-a plane seen from above, lighting a diffuse floor below it.
+a plane seen from above, lighting a diffuse floor below it; and alpha (a Principled's
+Alpha from an image's alpha channel, a Mix Shader of Transparent and Diffuse by a Checker)
+on a sheet over a floor, seen through and casting its shadow.
 
 The scene isolates the colour: square planes of Diffuse BSDF facing up under a uniform
 white world of strength 1, seen straight down by an orthographic camera. Nothing else is
 in view, so a pixel's value is the pixel's mean albedo (the plane sees the sky's upper
-hemisphere: L = albedo E / pi = albedo), in Cycles and in Duality alike; paths of one
-bounce (Duality PT, and BPT for two graphs; Cycles with 1 bounce of each kind).
+hemisphere: L = albedo E / pi = albedo), in Cycles and in Duality alike; direct light
+only (Duality's paths of length 2, PT and BPT; Cycles with 0 bounces of each kind).
 
 Both engines average the albedo over each pixel with a box filter, from their own random
 positions: the pixel noise is the pattern's variation within a pixel, plus the sky's
@@ -430,6 +432,42 @@ def _principled_emission(nt):
     return bsdf.outputs[0]
 
 
+def _alpha_image(nt):
+    """A Principled BSDF (GGX) whose Alpha is a byte image's alpha channel (Closest: a
+    leaf-like cut-out of whole texels, half of them gone, a quarter half covered)."""
+    rng = np.random.default_rng(12)
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = 0.3 + 0.6 * rng.random((8, 8, 3))
+    px[..., 3] = rng.choice([0.0, 0.5, 1.0], (8, 8), p=[0.5, 0.25, 0.25])
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = S.image_from_pixels("leaf", px, float_buffer=False), "Closest"
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.distribution = "GGX"
+    nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    nt.links.new(tex.outputs["Alpha"], bsdf.inputs["Alpha"])
+    return bsdf.outputs[0]
+
+
+def _alpha_mix_transparent(nt):
+    """A Mix Shader of a Transparent BSDF and a Diffuse one whose factor is a Checker: a
+    cut-out, the older assets' way."""
+    checker = nt.nodes.new("ShaderNodeTexChecker")
+    checker.inputs["Scale"].default_value = 4.0
+    checker.inputs["Color1"].default_value = (1, 1, 1, 1)
+    checker.inputs["Color2"].default_value = (0.3, 0.3, 0.3, 1)
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    diffuse = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    diffuse.inputs["Color"].default_value = (0.8, 0.4, 0.2, 1)
+    nt.links.new(checker.outputs["Fac"], mix.inputs[0])
+    nt.links.new(nt.nodes.new("ShaderNodeBsdfTransparent").outputs[0], mix.inputs[1])
+    nt.links.new(diffuse.outputs[0], mix.inputs[2])
+    return mix.outputs[0]
+
+
+# alpha graphs: a sheet of each at mid height over a diffuse floor under the sun and the
+# world: the camera sees the floor through it, and the sun casts the cut-out's shadow
+ALPHA_GRAPHS = {"alpha_principled_image": _alpha_image, "alpha_mix_transparent": _alpha_mix_transparent}
+
 # emission graphs: a plane of each, seen from above, over a diffuse floor it lights from
 # below (the camera sees its radiance, the floor what next-event estimation and light
 # paths find on it)
@@ -453,6 +491,13 @@ def _build(name):
         floor = S.node_material("floor", lambda nt: nt.nodes.new("ShaderNodeBsdfDiffuse").outputs[0])
         _plane("floor", floor)
         _plane("glow", S.node_material(name, EMISSION_GRAPHS[name]), -0.6, 0.5, -0.5, 0.6, 0.6)
+        return sc
+    if name in ALPHA_GRAPHS:
+        next(n for n in sc.world.node_tree.nodes if n.type == "BACKGROUND").inputs["Strength"].default_value = 0.3
+        S.light("SUN", (0, 0, 3), 3.0, rotation=(S.angle(20), S.angle(10), 0))
+        floor = S.node_material("floor", lambda nt: nt.nodes.new("ShaderNodeBsdfDiffuse").outputs[0])
+        _plane("floor", floor)
+        _plane("sheet", S.node_material(name, ALPHA_GRAPHS[name]), -0.8, 0.8, -0.8, 0.8, 0.4)
         return sc
     if name in INPUT_GRAPHS:
         # under a normal map only the sun: Cycles softens diffuse shading from grazing light
@@ -489,7 +534,7 @@ def _render(sc, engine, seed, integrator="PT"):
         c.device, c.samples, c.seed, c.use_animated_seed = "CPU", SPP, seed, False
         c.use_adaptive_sampling = c.use_denoising = False
         for k in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces"):
-            setattr(c, k, 1)
+            setattr(c, k, 0)        # direct light only (Duality's paths of length 2)
         c.pixel_filter_type = "BOX"
         sc.render.threads_mode, sc.render.threads = "FIXED", 2
     else:
@@ -512,9 +557,10 @@ def _mean_and_variance(a, b):
 
 
 @pytest.mark.parametrize("graph, integrator", [(g, "PT") for g in sorted(GRAPHS) + sorted(INPUT_GRAPHS)
-                                                + sorted(EMISSION_GRAPHS)]
+                                                + sorted(EMISSION_GRAPHS) + sorted(ALPHA_GRAPHS)]
                          + [("noise_ramp", "BPT"), ("image_modes_alpha", "BPT"), ("emission_image", "BPT"),
-                            ("principled_emission", "BPT"),
+                            ("principled_emission", "BPT"), ("alpha_principled_image", "BPT"),
+                            ("alpha_mix_transparent", "BPT"),
                             ("principled_roughness_metallic", "BPT"), ("normal_map_tangent", "BPT"),
                             ("mix_shader_factor", "BPT"), ("normal_pbr_asset", "BPT")])
 def test_node_graph_colours_match_cycles(duality, graph, integrator):

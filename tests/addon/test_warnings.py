@@ -97,8 +97,9 @@ def test_world_volume_warns(scene):
 
 
 def test_transparent_and_holdout_say_what_renders(scene):
-    """A white Transparent BSDF alone is no surface (exact: no warning); a dark one renders
-    black, a mix with transparency opaque, a Holdout black with alpha 1: each says so."""
+    """A white Transparent BSDF alone is no surface (exact: no warning), mixed with a
+    surface a cut-out (exact too); a dark one renders black, one added to a surface opaque, a
+    Holdout black with alpha 1: each says so."""
     from core.scene import Black
     lit_floor()
 
@@ -109,24 +110,29 @@ def test_transparent_and_holdout_say_what_renders(scene):
             return t.outputs[0]
         return build
 
-    def mixed(nt):
-        mix = nt.nodes.new("ShaderNodeMixShader")
-        nt.links.new(nt.nodes.new("ShaderNodeBsdfTransparent").outputs[0], mix.inputs[1])
-        nt.links.new(nt.nodes.new("ShaderNodeBsdfDiffuse").outputs[0], mix.inputs[2])
-        return mix.outputs[0]
+    def combined(kind):
+        def build(nt):
+            mix = nt.nodes.new(kind)
+            nt.links.new(nt.nodes.new("ShaderNodeBsdfTransparent").outputs[0], mix.inputs[-2])
+            nt.links.new(nt.nodes.new("ShaderNodeBsdfDiffuse").outputs[0], mix.inputs[-1])
+            return mix.outputs[0]
+        return build
 
-    specs = dict(clear=transparent((1, 1, 1)), dark=transparent((0.1, 0.1, 0.1)), mixed=mixed,
+    specs = dict(clear=transparent((1, 1, 1)), dark=transparent((0.1, 0.1, 0.1)),
+                 mixed=combined("ShaderNodeMixShader"), added=combined("ShaderNodeAddShader"),
                  hole=lambda nt: nt.nodes.new("ShaderNodeHoldout").outputs[0])
     for i, (name, build) in enumerate(specs.items()):
         cube(name, 0.2, (0.5 * i - 0.75, 0.5, 0.1), [node_material(name, build)])
     ex = export(scene)
     names = {m.name for m in ex.scene.meshes}
-    assert "clear" not in names and {"dark", "mixed", "hole"} <= names
+    assert "clear" not in names and {"dark", "mixed", "added", "hole"} <= names
     assert not [w for w in ex.warnings if "'clear'" in w], ex.warnings
     mats = {m.name: m for m in ex.scene.materials}
     assert isinstance(mats["dark"].bsdf, Black)
     one(ex.warnings, "material 'dark'", "rendered black and opaque")
-    one(ex.warnings, "material 'mixed'", "Transparent BSDF inside a shader mix", "renders opaque")
+    # a Mix Shader of Transparent and a surface is a cut-out: coverage 1 - factor (0.5)
+    assert mats["mixed"].alpha == 0.5 and not [w for w in ex.warnings if "'mixed'" in w], ex.warnings
+    one(ex.warnings, "material 'added'", "Transparent BSDF inside a shader mix", "renders opaque")
     one(ex.warnings, "material 'hole'", "Holdout", "black and opaque (alpha 1)")
     assert not [w for w in ex.warnings if "contributes nothing" in w]
 
@@ -360,6 +366,29 @@ def test_unhonoured_settings_each_warn_once(scene):
     one(w, "view layer 'ViewLayer'", "shader AOVs 'dirt'")
     one(w, "render: pixel filter Gaussian 1.5 px")
     assert len(w) == len(set(w))
+
+
+def test_alpha_is_read_and_an_emitter_keeps_opaque_with_a_warning(scene):
+    """A Principled's constant Alpha becomes the material's (exact: no warning); on an
+    emitting Principled it is dropped, with a warning (the core's emitters are opaque)."""
+    lit_floor()
+
+    def principled(alpha, strength):
+        def build(nt):
+            p = nt.nodes.new("ShaderNodeBsdfPrincipled")
+            p.inputs["Alpha"].default_value = alpha
+            p.inputs["Emission Strength"].default_value = strength
+            (p.inputs.get("Emission Color") or p.inputs["Emission"]).default_value = (1, 1, 1, 1)
+            return p.outputs[0]
+        return build
+
+    cube("veil", 0.2, (0.5, 0.5, 0.1), [node_material("veil", principled(0.4, 0.0))])
+    cube("lamp", 0.2, (-0.5, 0.5, 0.1), [node_material("lamp", principled(0.5, 2.0))])
+    ex = export(scene)
+    mats = {m.name: m for m in ex.scene.materials}
+    assert abs(mats["veil"].alpha - 0.4) < 1e-6 and not [w for w in ex.warnings if "'veil'" in w], ex.warnings
+    assert mats["lamp"].alpha == 1.0 and max(mats["lamp"].emission) > 0
+    one(ex.warnings, "material 'lamp'", "alpha on an emitting material", "opaque")
 
 
 def test_two_emission_graphs_in_one_mix_warn_and_use_their_means(scene):
