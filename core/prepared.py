@@ -73,7 +73,8 @@ class _Table:
         from .bsdfs.microfacet import ALPHA_DELTA
         r = dict(kind=bsdfs.DIFFUSE, color=(0.0, 0.0, 0.0), ior=1.0, alpha=0.0, metallic=0.0,
                  transmission=0.0, specular=1.0, transmission_only=False, mix_a=0, mix_b=0, mix_factor=0.0,
-                 multiscatter=False, principled_v1=False, point_inputs=point_inputs)
+                 multiscatter=False, principled_v1=False, point_inputs=point_inputs, coat=0.0, coat_alpha=0.0,
+                 coat_ior=1.5, coat_tint=(1.0, 1.0, 1.0))
         rough_kind = lambda alpha: point_inputs or alpha >= ALPHA_DELTA
         if isinstance(b, Black):
             return r    # a black diffuse surface: one BSDF kind less to dispatch over
@@ -103,9 +104,11 @@ class _Table:
             met, tr = float(b.metallic), float(b.transmission)
             r.update(kind=bsdfs.PRINCIPLED, alpha=alpha, ior=float(b.ior), metallic=met,
                      transmission=tr, specular=float(b.specular), multiscatter=bool(b.multiscatter),
-                     principled_v1=bool(b.v1))
+                     principled_v1=bool(b.v1), coat=float(b.coat),
+                     coat_alpha=max(float(b.coat_roughness) ** 2, ALPHA_DELTA), coat_ior=float(b.coat_ior),
+                     coat_tint=tuple(np.asarray(b.coat_tint, np.float64)))
             rough = alpha >= ALPHA_DELTA
-            if point_inputs:
+            if point_inputs or b.coat > 0:      # a coat keeps the layered kind
                 pass
             elif met == 1.0 and not b.v1:   # the pure lobes have their own kinds (cheaper, delta when smooth)
                 # the mirror's metallic 1: the Principled metal's Schlick tint
@@ -123,7 +126,9 @@ class _Table:
                              col("specular", np.float32), col("transmission_only", bool), col("mix_a", np.int32),
                              col("mix_b", np.int32), col("mix_factor", np.float32),
                              multiscatter=col("multiscatter", bool), principled_v1=col("principled_v1", bool),
-                             point_inputs=col("point_inputs", bool))
+                             point_inputs=col("point_inputs", bool), coat=col("coat", np.float32),
+                             coat_alpha=col("coat_alpha", np.float32), coat_ior=col("coat_ior", np.float32),
+                             coat_tint=col("coat_tint", np.float32).reshape(-1, 3))
         # pure delta: delta kinds, and Mixes whose weighted components are all pure delta
         d = p.delta_only.copy()
         for _ in range(len(R)):
@@ -345,6 +350,7 @@ class PreparedScene:
         self.mat_emission = columns(self.mat_emission)
         self.mat_two_sided = np.array([m.emission_two_sided for m in materials], bool)
         self.mat_alpha = np.array([float(getattr(m, "alpha", 1.0)) for m in materials], np.float32)
+        self.mat_holdout = np.array([bool(getattr(m, "holdout", False)) for m in materials], bool)
         # a mapped normal is kept valid for the view where a lobe is not diffuse (as Cycles)
         self.mat_valid_normal = np.array([getattr(m, "valid_normals", True) for m in materials], bool) & \
             (np.asarray(self.mat_kind[:len(materials)]) != bsdfs.DIFFUSE)

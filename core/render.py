@@ -571,11 +571,13 @@ class _Runner:
 def _coverage(prep, pixel, rng):
     """Per camera sample, 1 where a primary ray (its own, from a stream of its own: light
     tracing has none) hits geometry, else 0: the film's alpha, as a transparent film has
-    it. Lights and the sky are not coverage."""
+    it. Lights, the sky and holdout surfaces are not coverage."""
     o, d, *_ = prep.camera.generate(pixel, rng)
     o, reach = prep.camera.clip_rays(o, d)
     tri, dist = prep.accel.intersect(o, d, "camera")[:2]
     seen = tri >= 0 if reach is None else (tri >= 0) & (dist <= reach)
+    if prep.mat_holdout.any():
+        seen &= ~prep.mat_holdout[prep.tri_mat[np.maximum(tri, 0)]]
     return pixel, seen.astype(np.float64)
 
 

@@ -101,6 +101,13 @@ class Principled:
     specular: float = 1.0
     multiscatter: bool = True
     v1: bool = False
+    # Blender 4's coat: a GGX dielectric layer of that roughness and IOR over everything,
+    # weighted by `coat`, tinting what it covers by coat_tint^(optical depth) (Cycles'
+    # approximation; not with v1)
+    coat: float = 0.0
+    coat_roughness: float = 0.03
+    coat_ior: float = 1.5
+    coat_tint: Sequence[float] = (1.0, 1.0, 1.0)
 
     @property
     def color(self):
@@ -187,6 +194,14 @@ def validate_bsdf(b, where: str, n_materials: int, depth: int = 0) -> None:
         sp = float(b.specular)
         if not (np.isfinite(sp) and sp >= 0):
             raise SceneError(f"{where}: specular must be >= 0, got {b.specular!r}")
+        b.coat = _unit_interval(b.coat, f"{where}: coat")
+        b.coat_roughness = _unit_interval(b.coat_roughness, f"{where}: coat_roughness")
+        ci = float(b.coat_ior)
+        if not (np.isfinite(ci) and ci >= 1.0):
+            raise SceneError(f"{where}: coat_ior must be >= 1, got {b.coat_ior!r}")
+        b.coat_tint = _rgb(b.coat_tint, f"{where}: coat_tint")
+        if b.coat > 0 and b.v1:
+            raise SceneError(f"{where}: coat is Blender 4's layer; a v1 Principled has none")
 
 
 @dataclass
@@ -219,6 +234,9 @@ class Material:
     # [0, 1]) at each point where given, replacing alpha
     alpha: float = 1.0
     alpha_program: object = None
+    # Blender's Holdout: a camera ray that meets the surface sees a hole in the film (no
+    # coverage, Film > Transparent's alpha 0); give it a Black BSDF, as other rays find it
+    holdout: bool = False
     # a mapped normal whose mirror direction of the view falls below the surface is turned
     # back towards it on camera paths (Cycles' Bump Map Correction)
     valid_normals: bool = True

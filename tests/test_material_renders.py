@@ -3,12 +3,12 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
 
   * PT = LT = BPT (power heuristic) on a small diffuse box holding a smooth-shaded ball of
     each new material (rough conductor, rough Glass, Refraction, Principled with rough and
-    with delta lobes, Principled plastic and metal with Multiscatter GGX, Mix with a delta
-    component, nested Mix, Principled whose roughness, metallic and transmission a shader
+    with delta lobes, Principled plastic and metal with Multiscatter GGX, Principled with a
+    tinted coat, Mix with a delta component, nested Mix, Principled whose roughness, metallic and transmission a shader
     program computes per point, Mix whose factor one computes); image and 4x4-block means
     within the bounds of stat_utils.assert_agree (standard errors measured over 64 seeds;
     the image mean within MEAN_Z, the Student-t bound at a family-wise 1e-2 over the file's
-    42 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    44 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
     family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
     time: seen once when a scene change re-rolled the samples. Light tracing through rough
     refraction and the unweighted joins (1/d² near corners) have long tails, whose
@@ -70,7 +70,7 @@ def bilinear(img, uv):
 SEEDS = range(64)
 # image-mean comparisons in this file: 12 materials x 2, 7 unweighted films, 2 x 2 textured
 # planes and 2 for the Mix one, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
-MEAN_Z = mean_bound(42, len(SEEDS))
+MEAN_Z = mean_bound(44, len(SEEDS))
 W = H = 12
 MAXLEN = 4
 COL = (0.9, 0.6, 0.3)
@@ -91,6 +91,9 @@ MATERIALS = {
     # paths, ws on light paths), so LT and BPT check the adjoint
     "plastic.5": (Principled(COL, roughness=0.5), True),
     "metal.7": (Principled(COL, metallic=1.0, roughness=0.7), True),
+    # Blender 4's coat over a rough base (tinted: the layers under it dim by the view)
+    "coat": (Principled(COL, roughness=0.5, metallic=0.4, coat=0.8, coat_roughness=0.2, coat_ior=1.6,
+                        coat_tint=(0.9, 0.6, 0.4)), True),
     "mix_delta": (Mix(Diffuse(COL), Glass(1.5), 0.5), False),
     "mix_nested": (Mix(Glossy((0.8, 0.8, 0.8), 0.2), Mix(Diffuse(COL), RoughGlass(1.5, (1, 1, 1), 0.3), 0.5), 0.4), False),
     # roughness, metallic and transmission from a shader program (INPUT_PROGRAMS): each

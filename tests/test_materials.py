@@ -49,7 +49,7 @@ def params(kind, n, color=TINT, **kw):
     d = dict(color=np.repeat(np.asarray(color, np.float32)[None], n, 0),
              ior=np.full(n, kw.pop("ior", 1.5), np.float32))
     for k, v in kw.items():
-        d[k] = np.full(n, v, bool if isinstance(v, bool) else np.float32)
+        d[k] = np.tile(np.float32(v), (n, 1)) if np.ndim(v) else np.full(n, v, bool if isinstance(v, bool) else np.float32)
     return bsdfs.BsdfParams(np.full(n, kind, np.int8), **d)
 
 
@@ -93,6 +93,11 @@ MATERIALS = {
     "plastic.5ms": (bsdfs.PRINCIPLED, dict(alpha=0.5 ** 2, metallic=0.3, multiscatter=True)),
     "cond.5ms": (bsdfs.CONDUCTOR, dict(alpha=0.5 ** 2, multiscatter=True)),
     "princ.5v1": (bsdfs.PRINCIPLED, dict(alpha=0.5 ** 2, metallic=0.3, transmission=0.2, principled_v1=True)),
+    # Blender 4's coat: a rough GGX layer over a rough base, and over delta lobes
+    "coat.4": (bsdfs.PRINCIPLED, dict(alpha=0.4 ** 2, metallic=0.3, multiscatter=True, coat=0.8, coat_alpha=0.15 ** 2,
+                                      coat_ior=1.6, coat_tint=(0.9, 0.6, 0.4))),
+    "coat0": (bsdfs.PRINCIPLED, dict(alpha=0.0, transmission=0.3, coat=1.0, coat_alpha=0.2 ** 2, coat_ior=1.5,
+                                     coat_tint=(0.7, 0.8, 1.0))),
     "mix": ("mix", ("cond.3", "diffuse", 0.6)),
     "mixdelta": ("mix", ("mirror", "glass.3", 0.5)),
     "diffuse": (bsdfs.DIFFUSE, {}),
@@ -101,7 +106,7 @@ MATERIALS = {
 
 SAMPLED = ["cond.05", "cond.3", "cond.8", "glass.05", "glass.3", "glass.8", "glass.3w", "glass.05w", "refr.3",
            "princ.3", "princ.8", "princ0", "plastic.05", "plastic.5ms", "cond.5ms", "princ.5v1",
-           "mix", "mixdelta"]
+           "coat.4", "coat0", "mix", "mixdelta"]
 ANGLES = [(0, 1, 0), (45, 1, 20), (80, 1, 0), (60, -1, 0), (85, -1, 20)]
 CASES = [(name, th, side, tilt) for name in SAMPLED for th, side, tilt in ANGLES]
 # chi-square and binomial per hemisphere (the counts that ran are below M)

@@ -11,6 +11,9 @@
     holding only that half of the sheet, opaque (stat_utils.assert_agree's bounds): camera
     and light walks, next-event estimation, light tracing's joins to the camera and BPT's
     connections all pass the cut-away half.
+  * A Holdout sheet there: a hole in the film (alpha 0, black) beside the lit floor (alpha 1);
+    that it still shadows what lies under it, as a black surface does for every other ray,
+    tests/addon/test_cycles_agreement.py checks against Cycles.
   * A ray passes at most transparent_max_bounces surfaces; the next holds it.
 
 Breakages seen to fail (patched into core for one run, then restored): the draw compared
@@ -23,7 +26,7 @@ import numpy as np
 from core.canonical import box_walls, quads
 from core.prepared import PreparedScene
 from core.render import RenderSettings, render
-from core.scene import Diffuse, Material, Mesh, OrthographicCamera, PinholeCamera, RectLight, Scene, SunLight
+from core.scene import Black, Diffuse, Material, Mesh, OrthographicCamera, PinholeCamera, RectLight, Scene, SunLight
 from core.shaders import mathops, program as P
 from stat_utils import assert_agree, assert_value, mean_bound, runs
 
@@ -53,6 +56,14 @@ def test_a_sheet_of_alpha_covers_and_shadows_by_its_alpha():
     a = res.alpha
     np.testing.assert_allclose(a[:, 4:].mean(), 0.3, atol=0.03)
     assert a[:, :4].max() == 0
+
+
+def test_a_holdout_is_a_hole_in_the_film_that_still_casts_its_shadow():
+    scene = sheet_over_floor()
+    scene.materials[1] = Material("hole", Black(), holdout=True)
+    res = render(scene, RenderSettings(spp=64, alpha=True, max_length=2))
+    assert res.alpha[:, 4:].max() == 0 and res.alpha[:, :4].min() == 1
+    assert res.image[:, 4:].max() == 0 and abs(res.image[:, :4].mean() - 0.5) < 0.02
 
 
 def cut_program():

@@ -205,6 +205,8 @@ class Shade:
     # node graph computing it per point (its result replaces alpha)
     alpha: float = 1.0
     coverage: Optional[Colour] = None
+    # Blender's Holdout: camera rays see a hole in the film (no coverage); a black surface
+    holdout: bool = False
     # not empty: there is no surface (rays pass straight through, as Cycles' volume-only and
     # fully transparent materials), and this says why; the faces are left out of the export
     passthrough: str = ""
@@ -417,13 +419,24 @@ class MaterialReader:
 
     def unsupported_inputs(self, node, stack, normal_done=False):
         """Normal / tangent inputs (Bump, a coat's normal, ...): the core shades with the
-        mesh's normal (`normal_done`: the Normal input has a program)."""
+        mesh's normal (`normal_done`: the Normal input has a program). A coat's normal from
+        the Normal input's own source is the mapped normal the coat shades with."""
         for name in NORMAL_INPUTS[1:] if normal_done else NORMAL_INPUTS:
             sock = node.inputs.get(name)
             src = self.sockets.source(sock, stack)[0] if sock is not None else None
-            if src is not None and not _no_effect(src):
-                self.note(node, f"'{name}' input from '{src.name}' ({src.bl_label}) is not supported by the core; "
-                                f"shaded with the mesh's own normal")
+            if src is None or _no_effect(src) or normal_done and name == "Coat Normal" and \
+                    self._same_source(sock, node.inputs.get("Normal"), stack):
+                continue
+            self.note(node, f"'{name}' input from '{src.name}' ({src.bl_label}) is not supported by the core; "
+                            f"shaded with the mesh's own normal")
+
+    def _same_source(self, a, b, stack) -> bool:
+        """Whether sockets a and b are fed by the same output of the same node."""
+        if a is None or b is None:
+            return False
+        (na, oa, _), (nb, ob, _) = self.sockets.source(a, stack), self.sockets.source(b, stack)
+        return na is not None and nb is not None and na.as_pointer() == nb.as_pointer() and \
+            oa.identifier == ob.identifier
 
     def principled_unsupported(self, node, v):
         """Principled inputs the core mapping does not read, and clamped values."""
@@ -458,6 +471,9 @@ class MaterialReader:
         if any(sh.passthrough for sh in shades):
             self.note(node, "a Transparent BSDF inside a shader mix is not supported by the "
                             "core: the surface renders opaque, the transparent share black")
+        if any(sh.holdout for sh in shades):
+            self.note(node, "a Holdout inside a shader mix is not supported by the core yet: its share renders "
+                            "black and opaque (alpha 1), where Cycles cuts part of a hole in the film")
 
     # ------------------------------------------------------------------ shaders
     def closure(self, socket, depth, stack=()) -> Shade:
@@ -526,10 +542,8 @@ class MaterialReader:
             return replace(self.principled(node, stack, cs, c, v, inputs is not None), inputs=inputs)
         if t == "BSDF_TRANSPARENT":
             return self.transparent(node, c)
-        if t == "HOLDOUT":
-            self.note(node, "Holdout is not supported by the core: its share renders black and opaque (alpha 1), "
-                            "where Cycles cuts a hole in the film (alpha 0)")
-            return Shade()
+        if t == "HOLDOUT":      # a hole in the film for camera rays, black for all others
+            return Shade(core_import("scene", "Black")(), holdout=True)
         color = _input(node, "Color", "Base Color")
         col = c(color) if color is not None else np.array(DEFAULT_GREY)
         if t in FALLBACK_NODES:
@@ -606,18 +620,19 @@ class MaterialReader:
         alpha_s = _input(node, "Alpha")
         coverage = self.coverage_source(node, alpha_s, stack) if alpha_s is not None else None
         alpha = min(max(v(alpha_s), 0.0), 1.0) if alpha_s is not None and coverage is None else 1.0
+        import bpy
+        v1 = bpy.app.version < (4, 0, 0)      # Cycles' older (Disney-based) Principled
         ignored = []
-        for label, names in (("subsurface", ("Subsurface Weight", "Subsurface")), ("coat", ("Coat Weight", "Clearcoat")),
-                             ("sheen", ("Sheen Weight", "Sheen")), ("anisotropy", ("Anisotropic",)),
-                             ("thin film", ("Thin Film Thickness",))):
-            s = _input(node, *names)
+        for label, names in (("subsurface", ("Subsurface Weight", "Subsurface")),
+                             ("clearcoat", ("Clearcoat",) if v1 else ()), ("sheen", ("Sheen Weight", "Sheen")),
+                             ("anisotropy", ("Anisotropic",)), ("thin film", ("Thin Film Thickness",))):
+            s = _input(node, *names) if names else None
             if s is not None and abs(v(s)) > 1e-6:
                 ignored.append(label)
         if ignored:
             self.note(node, f"Principled {', '.join(ignored)} not supported by the core yet; ignored")
+        coat = {} if v1 else self.principled_coat(node, stack, v, c, emission)
         dist = getattr(node, "distribution", "GGX")
-        import bpy
-        v1 = bpy.app.version < (4, 0, 0)      # Cycles' older (Disney-based) Principled
         if trans > 0 or v1:   # the core compensates Blender 4's specular layer and metal, not the glass
             self.multiscatter(node, dist, rough)
         if trans > 0 and not v1 and (colour is not None or not np.allclose(base, 1.0, atol=1e-3)):
@@ -628,8 +643,25 @@ class MaterialReader:
             self.note(node, "Principled Transmission Roughness is not supported by the core; the glass "
                             "part uses Roughness")
         bsdf = Principled(base_color=np.clip(base, 0, 1), metallic=metallic, roughness=rough, ior=ior,
-                          transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX", v1=v1)
+                          transmission=trans, specular=specular, multiscatter=dist == "MULTI_GGX", v1=v1, **coat)
         return Shade(bsdf, emission, colour, emit=emit, alpha=alpha, coverage=coverage)
+
+    def principled_coat(self, node, stack, v, c, emission) -> dict:
+        """Blender 4's coat layer as core.scene.Principled's coat fields ({}: no coat)."""
+        weight_s = _input(node, "Coat Weight")
+        weight = min(max(v(weight_s), 0.0), 1.0) if weight_s is not None else 0.0
+        if weight <= 0:
+            return {}
+        ior = max(v("Coat IOR"), 1.0)
+        mapped = self.normal_source(node, stack) is not None
+        if mapped and self.sockets.source(node.inputs["Coat Normal"], stack)[0] is None:
+            self.note(node, "the Principled coat follows the mapped Normal in the core; Cycles keeps an unlinked "
+                            "Coat Normal on the mesh's normal (link Coat Normal to the same map to match)")
+        if np.any(np.asarray(emission) > 0):
+            self.note(node, "emission under a Principled coat is not dimmed by it in the core (Cycles dims it by "
+                            "the coat's reflection and tint)")
+        return dict(coat=weight, coat_roughness=min(max(v("Coat Roughness"), 0.0), 1.0), coat_ior=ior,
+                    coat_tint=np.clip(c("Coat Tint"), 0, None))
 
     def multiscatter(self, node, dist, rough):
         """Cycles' Multiscatter GGX keeps the energy single-scattering GGX (the core's) loses
@@ -806,7 +838,7 @@ def core_material(name, shade: Shade, warn, where):
         alpha, coverage = 1.0, None
     return Material(name=name, bsdf=bsdf, emission=emission, color_program=program, input_program=inputs,
                     normal_program=normal, emission_program=emit, alpha=float(alpha),
-                    alpha_program=coverage.program if coverage is not None else None)
+                    alpha_program=coverage.program if coverage is not None else None, holdout=shade.holdout)
 
 
 

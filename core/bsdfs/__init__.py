@@ -76,6 +76,10 @@ class BsdfParams:
     point_inputs: np.ndarray = None       # (n,) bool: roughness, metallic and transmission (a MIX:
                                           # its factor) are the point's `inputs` (its material's
                                           # node graph), not these
+    coat: np.ndarray = None               # (n,) PRINCIPLED: the coat layer's weight (0: none)
+    coat_alpha: np.ndarray = None         # (n,) its GGX alpha
+    coat_ior: np.ndarray = None           # (n,) its IOR
+    coat_tint: np.ndarray = None          # (n, 3) its tint at normal incidence
     inputs: np.ndarray = None             # (n, 3) float32: a point's (roughness, metallic,
                                           # transmission), or a MIX's (factor, 0, 0)
     table: "BsdfParams" = None            # MIX: every material's parameters (not per row)
@@ -86,9 +90,14 @@ class BsdfParams:
         for name, dt in (("alpha", np.float32), ("metallic", np.float32), ("transmission", np.float32),
                          ("transmission_only", bool), ("mix_a", np.int32), ("mix_b", np.int32),
                          ("mix_factor", np.float32), ("multiscatter", bool),
-                         ("principled_v1", bool), ("point_inputs", bool)):
+                         ("principled_v1", bool), ("point_inputs", bool), ("coat", np.float32),
+                         ("coat_alpha", np.float32)):
             if getattr(self, name) is None:
                 setattr(self, name, zero(dt))
+        if self.coat_ior is None:
+            self.coat_ior = np.full(n, 1.5, np.float32)
+        if self.coat_tint is None:
+            self.coat_tint = np.ones((n, 3), np.float32)
         if self.specular is None:
             self.specular = np.ones(n, np.float32)
         if self.inputs is None:

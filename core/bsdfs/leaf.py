@@ -24,7 +24,7 @@ from .vec import runtime, scale
 ZERO = (0.0, 0.0, 0.0)
 
 # one material row's parameters (core.bsdfs.table.MaterialTable's columns), as scalars
-Row = namedtuple("Row", "kind ior alpha metallic transmission specular tonly ms v1")
+Row = namedtuple("Row", "kind ior alpha metallic transmission specular tonly ms v1 coat coat_alpha coat_ior coat_tint")
 
 
 @njit
@@ -39,8 +39,10 @@ def row(mt, k, inputs):
         a = inputs[0] * inputs[0]
         alpha = a if kind == PRINCIPLED else max(a, ALPHA_DELTA)
         met, tr = inputs[1], inputs[2]
+    tint = mt.coat_tint[k]
     return Row(kind, np.float64(mt.ior[k]), alpha, met, tr, np.float64(mt.specular[k]), mt.transmission_only[k],
-               mt.multiscatter[k], mt.principled_v1[k])
+               mt.multiscatter[k], mt.principled_v1[k], np.float64(mt.coat[k]), np.float64(mt.coat_alpha[k]),
+               np.float64(mt.coat_ior[k]), (np.float64(tint[0]), np.float64(tint[1]), np.float64(tint[2])))
 
 
 @njit

@@ -14,9 +14,17 @@ energy factors 1 + Fms (1 - E(v)) / E(v) (per channel for the metal), and A_s ca
 same darkening, as in Cycles; plain GGX: K = 1. The factors depend on the view direction
 only, as Cycles' do, so f is not reciprocal: light paths evaluate the adjoint f(ws, wg)
 (the factors at ws), and the albedo is <= 1 for every view direction (not for every light
-direction). Emission is the material's, not the BSDF's. Unlike Cycles, the glass lobe's
-reflection is tinted, it has no energy compensation, and there is no sheen, coat,
-subsurface or anisotropy.
+direction). Emission is the material's, not the BSDF's.
+
+The coat (Blender 4's, weight w, its own GGX alpha and IOR, tint) lies over all of it:
+f_coat = w K_cc(v) F(wg.h) D G2 / (4 |wg.n||ws.n|) with the real Fresnel of the coat's IOR
+and Multiscatter energy factor K_cc (Cycles preserves the coat's energy whatever the main
+distribution), and everything under it is multiplied by (1 - w A_coat(v)) mix(1,
+tint^(1 / cos_t(v)), w), A_coat the coat's directional albedo (Cycles' layering weight)
+and cos_t the view cosine refracted into the coat (Cycles' optical depth). Its alpha is at
+least microfacet.ALPHA_DELTA: always a rough lobe, also over delta base lobes. Unlike
+Cycles, the glass lobe's reflection is tinted, it has no energy compensation, and there is
+no sheen, subsurface or anisotropy; the coat uses the shading normal (no Coat Normal).
 
 Rows `principled_v1` follow Blender < 4.0 (Cycles' Principled v1, see _v1): not
 layered, f = (1-m)(1-t) c / pi Disney(wg, ws) + (1 - (1-m) t) F_1(wg.h) D G1 G1 / (4 ..)
@@ -24,9 +32,10 @@ layered, f = (1-m)(1-t) c / pi Disney(wg, ws) + (1 - (1-m) t) F_1(wg.h) D G1 G1 
 [0, 1]), F0 = 0.04 specular (1-m) + c m; reciprocal, and its albedo exceeds 1 towards
 grazing (1.28 white at 85 degrees, roughness 0), as Cycles 3.x's does.
 
-Lobes diffuse D, specular S, metal M, glass T are picked with probabilities proportional
-to (1-m)(1-t) B(wg) mean(c), (1-m)(1-t) A_s(wg), m max(mean Schlick(c, wg.n), 1e-3),
-(1-m) t mean(c) (zero only where that lobe's f is zero); the density of a non-delta sample
+Lobes diffuse D, specular S, metal M, glass T and coat C are picked with probabilities
+proportional to U (1-m)(1-t) B(wg) mean(c), U (1-m)(1-t) A_s(wg), U m max(mean Schlick(c,
+wg.n), 1e-3), U (1-m) t mean(c) and max(w A_coat(wg), 1e-3), U the mean of what the coat
+leaves (zero only where that lobe's f is zero); the density of a non-delta sample
 is the mixture sum_l P_l pdf_l so MIS sees the whole material. With alpha below
 microfacet.ALPHA_DELTA the S, M and T lobes are delta (mirror, smooth glass) and D stays
 non-delta: the delta samples carry the pseudo-density sum over the delta lobes on ws's side
@@ -53,7 +62,10 @@ INV_PI = 1.0 / math.pi
 # f0c (RGB), has_c, fss_c: the specular layer; base_o, kc_o, km_o: view() at wo; P: the
 # lobe probabilities (D, S, M, T).
 _At = namedtuple("_At", "side n t b eta_g eta_s wo wo_ok rough_lobes rough alpha a2 color w_b w_s w_m w_t "
-                        "eta_c f0c has_c fss_c ms v1 base_o kc_o km_o P")
+                        "eta_c f0c has_c fss_c ms v1 base_o kc_o km_o coat under_o kcc_o P")
+# The coat (Blender 4's, over everything): weight, GGX alpha and a2, IOR, tint, the table
+# roughness and the average Fresnel of its energy factor.
+_Coat = namedtuple("_Coat", "w alpha a2 ior tint rough fss")
 
 
 @njit
@@ -100,11 +112,48 @@ def view(E, Eavg, S, a, mu):
 
 
 @njit
-def _probabilities(e0, e1, e2, e3):
-    tot = e0 + e1 + e2 + e3
+def _probabilities(e0, e1, e2, e3, e4):
+    tot = e0 + e1 + e2 + e3 + e4
     if tot > 0:
-        return (e0 / tot, e1 / tot, e2 / tot, e3 / tot)
-    return (0.0, 0.0, 0.0, 0.0)
+        return (e0 / tot, e1 / tot, e2 / tot, e3 / tot, e4 / tot)
+    return (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit
+def coat_of(r):
+    """The coat record of row r (weight 0: none)."""
+    rough = math.sqrt(r.coat_alpha)
+    return _Coat(r.coat, r.coat_alpha, r.coat_alpha * r.coat_alpha, r.coat_ior, r.coat_tint, rough,
+                 albedo.fresnel_Fss(r.coat_ior) if r.coat > 0 else 0.0)
+
+
+@njit
+def coat_view(E, Eavg, S, k, mu):
+    """At view cosine mu: what the coat leaves of the layers under it (RGB: Cycles'
+    closure_layering_weight 1 - w A_coat, times the tint mix(1, tint^(1 / cos_t), w), cos_t
+    the view's cosine refracted into the coat) and the coat lobe's energy factor."""
+    if not k.w > 0:
+        return (1.0, 1.0, 1.0), 1.0
+    mu = min(max(mu, 0.0), 1.0)
+    kc, dark = albedo.ms_scale(E, Eavg, k.rough, mu, k.fss)
+    f0 = albedo.F0_from_ior(k.ior)
+    a_coat = dark * (f0 + (1 - f0) * albedo.S_at(S, k.rough, mu, k.ior))
+    keep = min(max(1.0 - k.w * a_coat, 0.0), 1.0)
+    depth = 1.0 / math.sqrt(max(1.0 - (1.0 - mu * mu) / (k.ior * k.ior), 1e-12))
+    t = k.tint
+    return ((keep * (1 - k.w + k.w * t[0] ** depth), keep * (1 - k.w + k.w * t[1] ** depth),
+             keep * (1 - k.w + k.w * t[2] ** depth)), kc)
+
+
+@njit
+def coat_albedo(E, Eavg, S, k, mu):
+    """The coat's own directional albedo w A_coat at view cosine mu (its lobe's share)."""
+    if not k.w > 0:
+        return 0.0
+    mu = min(max(mu, 0.0), 1.0)
+    _, dark = albedo.ms_scale(E, Eavg, k.rough, mu, k.fss)
+    f0 = albedo.F0_from_ior(k.ior)
+    return k.w * dark * (f0 + (1 - f0) * albedo.S_at(S, k.rough, mu, k.ior))
 
 
 @njit
@@ -130,15 +179,19 @@ def at(r, E, Eavg, S, c, wg, ns, ng):
     base_o, kc_o, km_o, a_c = _view(E, Eavg, S, rough, wo[2], ms, v1, w_m, c, f0c, eta_c, has_c, fss_c)
     cmean = (c[0] + c[1] + c[2]) / 3.0
     sc = mf.schlick(c, wo[2])
-    P = _probabilities(w_b * base_o * cmean, w_s * max(a_c, 1e-3) * (1.0 if has_c else 0.0),
-                       w_m * max((sc[0] + sc[1] + sc[2]) / 3.0, 1e-3), (1 - met) * tr * cmean)
+    k = coat_of(r)
+    under_o, kcc_o = coat_view(E, Eavg, S, k, wo[2])
+    u = (under_o[0] + under_o[1] + under_o[2]) / 3.0
+    P = _probabilities(u * w_b * base_o * cmean, u * w_s * max(a_c, 1e-3) * (1.0 if has_c else 0.0),
+                       u * w_m * max((sc[0] + sc[1] + sc[2]) / 3.0, 1e-3), u * (1 - met) * tr * cmean,
+                       max(coat_albedo(E, Eavg, S, k, wo[2]), 1e-3) if k.w > 0 else 0.0)
     return _At(side, n, t, b, (1.0 if side > 0 else ior), (ior if side > 0 else 1.0), wo, wo_ok,
                alpha >= mf.ALPHA_DELTA, rough, alpha_c, alpha_c * alpha_c, c, w_b, w_s, w_m, (1 - met) * tr,
-               eta_c, f0c, has_c, fss_c, ms, v1, base_o, kc_o, km_o, P)
+               eta_c, f0c, has_c, fss_c, ms, v1, base_o, kc_o, km_o, k, under_o, kcc_o, P)
 
 
 @njit
-def coat(a, cos):
+def specular_fresnel(a, cos):
     """Fresnel (RGB) of the specular lobe: Cycles' F0-remapped real Fresnel of eta_c."""
     if not a.has_c:
         return (0.0, 0.0, 0.0)
@@ -165,17 +218,37 @@ def smooth_f_pdf(E, Eavg, S, a, wi, mode):
     wo, c, P = a.wo, a.color, a.P
     if mode == IMPORTANCE:
         base, k_c, k_m, _ = view(E, Eavg, S, a, wi[2])
+        under, kcc = coat_view(E, Eavg, S, a.coat, wi[2])
     else:
         base, k_c, k_m = a.base_o, a.kc_o, a.km_o
+        under, kcc = a.under_o, a.kcc_o
     if a.v1:
         base = disney_diffuse(wo[2], wi[2], dot(wo, wi), a.rough)
     f = scale(c, a.w_b * base * INV_PI if wi[2] > 0 else 0.0)
     pdf = P[0] * max(wi[2], 0.0) * INV_PI
-    if not a.rough_lobes:
-        return f, pdf
+    if a.rough_lobes:
+        f, pdf = _rough_lobes(a, wo, wi, c, P, f, pdf, k_c, k_m, mode)
+    f = (f[0] * under[0], f[1] * under[1], f[2] * under[2])
+    if a.coat.w > 0 and wi[2] > 0:
+        return _coat_lobe(a.coat, wo, wi, kcc, f, pdf, P[4])
+    return f, pdf
+
+
+@njit
+def _coat_lobe(k, wo, wi, kcc, f, pdf, p_coat):
+    """f and the density with the coat's GGX reflection added (the real Fresnel of its IOR)."""
+    r_pdf, r_f, woh = mf.reflection(wo, wi, k.a2, False)
+    F, _ = mf.fresnel(abs(woh), 1.0, k.ior)
+    fc = k.w * kcc * F * r_f
+    return (f[0] + fc, f[1] + fc, f[2] + fc), pdf + p_coat * r_pdf
+
+
+@njit
+def _rough_lobes(a, wo, wi, c, P, f, pdf, k_c, k_m, mode):
+    """The specular, metal and glass lobes added to f and the density (rough: not delta)."""
     r_pdf, r_f, woh = mf.reflection(wo, wi, a.a2, a.v1)
     # lobes of weight 0 (most materials are opaque dielectrics) are not evaluated
-    fc = coat(a, woh) if a.w_s > 0 else (0.0, 0.0, 0.0)
+    fc = specular_fresnel(a, woh) if a.w_s > 0 else (0.0, 0.0, 0.0)
     sm = mf.schlick(c, woh) if a.w_m > 0 else (0.0, 0.0, 0.0)
     f_t, pdf_t = 0.0, 0.0
     if a.w_t > 0:
@@ -202,7 +275,7 @@ def delta_pdf(a, wi_z):
 def _pick(P, u):
     """Lobe picked by u over the probabilities P, its probability and u remapped to [0, 1)."""
     lobe, lo = 0, 0.0
-    while lobe < 3 and u >= lo + P[lobe]:
+    while lobe < 4 and u >= lo + P[lobe]:
         lo += P[lobe]
         lobe += 1
     pl = P[lobe]
@@ -210,13 +283,22 @@ def _pick(P, u):
 
 
 @njit
-def _delta_sample(a, lobe, pl, u, mode):
-    """Local direction and weight of a delta lobe (mirror about n, or Snell refraction)."""
+def _delta_sample(E, Eavg, S, a, lobe, pl, u, mode):
+    """Local direction and weight of a delta lobe (mirror about n, or Snell refraction),
+    under the coat."""
+    wi, w = _delta_lobe(a, lobe, pl, u, mode)
+    # what the coat leaves, at the view (light paths: at wi; a mirror direction's is wo's)
+    under = coat_view(E, Eavg, S, a.coat, abs(wi[2]))[0] if mode == IMPORTANCE else a.under_o
+    return wi, (w[0] * under[0], w[1] * under[1], w[2] * under[2])
+
+
+@njit
+def _delta_lobe(a, lobe, pl, u, mode):
     wo = a.wo
     inv = 1.0 / pl if pl > 0 else 1.0
     mirror = (-wo[0], -wo[1], wo[2])
     if lobe == 1:
-        return mirror, scale(coat(a, wo[2]), a.w_s * a.kc_o * inv)
+        return mirror, scale(specular_fresnel(a, wo[2]), a.w_s * a.kc_o * inv)
     if lobe == 2:
         sm = mf.schlick(a.color, wo[2])
         s = a.w_m * inv
@@ -235,15 +317,15 @@ def sample(r, E, Eavg, S, c, wg, ns, ng, u0, u1, u2, mode):
     a = at(r, E, Eavg, S, c, wg, ns, ng)
     wo = a.wo
     lobe, pl, u_re = _pick(a.P, u2)
-    is_delta = lobe > 0 and not a.rough_lobes
+    is_delta = 0 < lobe < 4 and not a.rough_lobes
     ok, w = True, (0.0, 0.0, 0.0)
     if is_delta:
-        wi, w = _delta_sample(a, lobe, pl, u_re, mode)
+        wi, w = _delta_sample(E, Eavg, S, a, lobe, pl, u_re, mode)
     elif lobe == 0:
         r, phi = math.sqrt(u0), 2.0 * math.pi * u1
         wi = (r * math.cos(phi), r * math.sin(phi), math.sqrt(max(0.0, 1.0 - u0)))
-    elif lobe < 3:
-        wi = mf.reflect_h(wo, mf.vndf_sample(wo, a.alpha, u0, u1))
+    elif lobe == 4 or lobe < 3:
+        wi = mf.reflect_h(wo, mf.vndf_sample(wo, a.coat.alpha if lobe == 4 else a.alpha, u0, u1))
         ok = wi[2] > 0             # a reflection that ends below n is lost
     else:
         wi, ok = dielectric.lobe_sample(wo, a.eta_g, a.eta_s, a.alpha, runtime(False), u0, u1, u_re)

@@ -20,7 +20,7 @@ from . import MIX, albedo
 
 MaterialTable = namedtuple("MaterialTable", [
     "kind", "color", "ior", "alpha", "metallic", "transmission", "specular", "transmission_only", "delta_only",
-    "multiscatter", "principled_v1", "point_inputs", "leaf_start", "leaf_count", "leaf_mat", "leaf_weight", "leaf_tint",
+    "multiscatter", "principled_v1", "point_inputs", "coat", "coat_alpha", "coat_ior", "coat_tint", "leaf_start", "leaf_count", "leaf_mat", "leaf_weight", "leaf_tint",
     "leaf_side",
     "E", "Eavg", "S"])
 
@@ -28,7 +28,7 @@ MaterialTable = namedtuple("MaterialTable", [
 _COLUMNS = (("kind", np.int32), ("ior", np.float32), ("alpha", np.float32), ("metallic", np.float32),
             ("transmission", np.float32), ("specular", np.float32), ("transmission_only", np.bool_),
             ("delta_only", np.bool_), ("multiscatter", np.bool_), ("principled_v1", np.bool_),
-            ("point_inputs", np.bool_))
+            ("point_inputs", np.bool_), ("coat", np.float32), ("coat_alpha", np.float32), ("coat_ior", np.float32))
 MAX_MIX_DEPTH = 64
 
 
@@ -38,6 +38,7 @@ def _rows(p, table):
     parts = [p] if table is None or table is p else [p, table]
     cols = {name: np.concatenate([np.asarray(q.__getattribute__(name)) for q in parts]) for name, _ in _COLUMNS}
     cols["color"] = np.concatenate([np.asarray(q.color, np.float32).reshape(-1, 3) for q in parts])
+    cols["coat_tint"] = np.concatenate([np.asarray(q.coat_tint, np.float32).reshape(-1, 3) for q in parts])
     off = len(p) if len(parts) == 2 else 0        # p's Mix rows refer to the table's rows
     refs = [(np.asarray(q.mix_a, np.int64) + o, np.asarray(q.mix_b, np.int64) + o,
              np.asarray(q.mix_factor, np.float64)) for q, o in zip(parts, (off, off))]
@@ -87,6 +88,7 @@ def build(p) -> MaterialTable:
     c = lambda a, dt: np.ascontiguousarray(a, dt)
     return MaterialTable(
         **{name: c(cols[name], dt) for name, dt in _COLUMNS}, color=c(cols["color"], np.float32),
+        coat_tint=c(cols["coat_tint"], np.float32),
         leaf_start=start, leaf_count=count, leaf_mat=c([l[0] for l in leaves], np.int64).reshape(-1),
         leaf_weight=c([l[1] for l in leaves], np.float64).reshape(-1),
         leaf_tint=c([l[2] for l in leaves], np.float32).reshape(-1, 3),

@@ -189,6 +189,44 @@ def test_transparent_film_agrees_with_cycles(scene):
         assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < BLOCK_Z), msg
 
 
+def test_holdout_and_cut_out_agree_with_cycles_in_a_transparent_film(scene):
+    """The square-area box on a transparent film, its block a Holdout (a hole in the film
+    that still casts its shadow) under a veil that covers 40 % (a Mix Shader of Transparent
+    and Diffuse): Duality's RGB and alpha (BPT: camera and light paths pass the veil, shadow
+    rays too) agree with Cycles', with no warning."""
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    scene.render.resolution_x = scene.render.resolution_y = SIZE
+    S.open_box("AREA_SQUARE")
+    scene.render.film_transparent = True
+    hole = S.node_material("hole", lambda nt: nt.nodes.new("ShaderNodeHoldout").outputs[0])
+    bpy.data.objects["block"].data.materials[0] = hole
+
+    def veil(nt):
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        mix.inputs[0].default_value = 0.6
+        diffuse = nt.nodes.new("ShaderNodeBsdfDiffuse")
+        diffuse.inputs["Color"].default_value = (0.7, 0.6, 0.3, 1)
+        nt.links.new(diffuse.outputs[0], mix.inputs[1])
+        nt.links.new(nt.nodes.new("ShaderNodeBsdfTransparent").outputs[0], mix.inputs[2])
+        return mix.outputs[0]
+
+    S.quad("veil", [(-0.9, -0.6, 1.0), (0.1, -0.6, 1.0), (0.1, 0.9, 1.0), (-0.9, 0.9, 1.0)],
+           S.node_material("veil", veil))
+    from addon.engine import LAST_RENDER
+    duality = np.stack([_duality(scene, s) for s in SEEDS[:K]])
+    assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
+    cycles = np.stack([_cycles(scene, s) for s in SEEDS[:K]])
+    assert (cycles[..., 3].mean(0) < 1e-6).sum() >= 8, "the holdout must be in view"
+    for what, d, c in (("rgb", duality[..., :3], cycles[..., :3]),
+                       ("alpha", np.repeat(duality[..., 3:], 3, -1), np.repeat(cycles[..., 3:], 3, -1))):
+        z_mean, z_blocks = agreement(d, c)
+        msg = f"holdout and veil, {what}: mean Duality {d.mean():.5f} vs Cycles {c.mean():.5f}, z = {z_mean:.2f}; blocks {np.round(z_blocks, 2)}"
+        assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < BLOCK_Z), msg
+
+
 @pytest.mark.parametrize("camera_kind", ["DOF", "ORTHO"])
 def test_thin_lens_and_orthographic_agree_with_cycles(scene, camera_kind):
     """The square-area scene through Blender's depth of field (f/0.5, focus on the block:

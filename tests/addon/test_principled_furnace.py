@@ -43,7 +43,8 @@ COMBOS = [(r, m) for m in (0.0, 1.0) for r in (0.0, 0.25, 0.5, 1.0)]
 WIDTH = 2.2
 
 
-def _furnace(rough, metal):
+def _furnace(rough, metal, coat=None):
+    """`coat`: Blender 4's coat inputs by name (Coat Weight, Coat Roughness, ...)."""
     sc = S.empty_scene(SIZE, SIZE)
 
     def principled(nt):
@@ -53,6 +54,8 @@ def _furnace(rough, metal):
         node.inputs["Base Color"].default_value = (0.8, 0.8, 0.8, 1.0)
         node.inputs["Roughness"].default_value = rough
         node.inputs["Metallic"].default_value = metal
+        for name, value in (coat or {}).items():
+            node.inputs[name].default_value = value
         return node.outputs[0]
 
     mat = S.node_material("principled", principled)
@@ -113,6 +116,36 @@ def test_principled_furnace_matches_cycles(scene, rough, metal):
             tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
             assert abs(md - mc) <= tol, (f"roughness {rough} metallic {metal} {integrator} {where}: Duality {md:.4f} "
                                          f"vs Cycles {mc:.4f} (ratio {md / mc:.4f}, tolerance {tol:.4f})")
+
+
+# Blender 4's coat: clear and smooth over a plastic, rough and tinted over a metal and over
+# a smooth plastic
+COATS = [(0.5, 0.0, {"Coat Weight": 1.0, "Coat Roughness": 0.03}),
+         (0.25, 1.0, {"Coat Weight": 0.7, "Coat Roughness": 0.3, "Coat IOR": 1.7, "Coat Tint": (0.8, 0.5, 0.3, 1)}),
+         (0.0, 0.0, {"Coat Weight": 1.0, "Coat Roughness": 0.5, "Coat Tint": (0.6, 0.8, 1.0, 1)})]
+
+
+@pytest.mark.parametrize("rough,metal,coat", COATS)
+def test_principled_coat_in_the_furnace_matches_cycles(scene, rough, metal, coat):
+    """The coat layer (its own GGX lobe, the layers under it dimmed by its albedo and tint)
+    against Cycles in the same furnace, PT and BPT."""
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    if bpy.app.version < (4, 0, 0):
+        pytest.skip("the coat is Blender 4's (3.x has the Disney clearcoat, which the exporter names)")
+    sc = _furnace(rough, metal, coat)
+    from addon.engine import LAST_RENDER
+    cyc = [_cycles(sc, s) for s in REPS]
+    for integrator in ("PT", "BPT"):
+        dual = [_duality(sc, s, integrator) for s in REPS]
+        assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
+        for where, mask in _masks().items():
+            (md, sd), (mc, sc_) = _stats(dual, mask), _stats(cyc, mask)
+            tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
+            assert abs(md - mc) <= tol, (f"coat {coat} over roughness {rough} metallic {metal} {integrator} {where}: "
+                                         f"Duality {md:.4f} vs Cycles {mc:.4f} (ratio {md / mc:.4f})")
 
 
 def _backface(rough):

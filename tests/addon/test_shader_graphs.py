@@ -359,9 +359,10 @@ def _data_image(name, values, size):
 
 
 def _pbr_asset(nt):
-    """A PBR asset's material: a Principled BSDF (GGX) reading an sRGB byte base-colour map,
-    Non-Color roughness and metallic maps and a tangent-space normal map, all on the UV map
-    (Linear filtering, as the asset's defaults): shader output."""
+    """A PBR asset's material: a Principled BSDF (GGX, a coat of weight 0.5) reading an sRGB
+    byte base-colour map, Non-Color roughness and metallic maps and a tangent-space normal
+    map (on Normal and Coat Normal), all on the UV map (Linear filtering, as the asset's
+    defaults): shader output."""
     rng = np.random.default_rng(21)
     base = S.image_from_pixels("base", np.concatenate([rng.random((8, 8, 3)), np.ones((8, 8, 1))], 2),
                                float_buffer=False)
@@ -371,6 +372,9 @@ def _pbr_asset(nt):
     normals = _data_image("normal", tilt / np.linalg.norm(tilt, axis=2, keepdims=True) * 0.5 + 0.5, 8)
     bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
     bsdf.distribution = "GGX"
+    if "Coat Weight" in bsdf.inputs:        # Blender 4's coat, over the normal-mapped layers
+        bsdf.inputs["Coat Weight"].default_value = 0.5
+        bsdf.inputs["Coat Roughness"].default_value = 0.3
     nmap = nt.nodes.new("ShaderNodeNormalMap")
     for img, socket in ((base, bsdf.inputs["Base Color"]), (rough, bsdf.inputs["Roughness"]),
                         (metal, bsdf.inputs["Metallic"]), (normals, nmap.inputs["Color"])):
@@ -378,6 +382,8 @@ def _pbr_asset(nt):
         tex.image = img
         nt.links.new(tex.outputs["Color"], socket)
     nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+    if "Coat Normal" in bsdf.inputs:
+        nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Coat Normal"])
     return bsdf.outputs[0]
 
 

@@ -98,8 +98,9 @@ def test_world_volume_warns(scene):
 
 def test_transparent_and_holdout_say_what_renders(scene):
     """A white Transparent BSDF alone is no surface (exact: no warning), mixed with a
-    surface a cut-out (exact too); a dark one renders black, one added to a surface opaque, a
-    Holdout black with alpha 1: each says so."""
+    surface a cut-out, and a Holdout a hole in the film (exact too); a dark Transparent BSDF
+    renders black, one added to a surface opaque, a Holdout mixed with a surface black with
+    alpha 1: each says so."""
     from core.scene import Black
     lit_floor()
 
@@ -109,6 +110,12 @@ def test_transparent_and_holdout_say_what_renders(scene):
             t.inputs["Color"].default_value = (*color, 1.0)
             return t.outputs[0]
         return build
+
+    def half_hole(nt):
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        nt.links.new(nt.nodes.new("ShaderNodeHoldout").outputs[0], mix.inputs[1])
+        nt.links.new(nt.nodes.new("ShaderNodeBsdfDiffuse").outputs[0], mix.inputs[2])
+        return mix.outputs[0]
 
     def combined(kind):
         def build(nt):
@@ -120,7 +127,7 @@ def test_transparent_and_holdout_say_what_renders(scene):
 
     specs = dict(clear=transparent((1, 1, 1)), dark=transparent((0.1, 0.1, 0.1)),
                  mixed=combined("ShaderNodeMixShader"), added=combined("ShaderNodeAddShader"),
-                 hole=lambda nt: nt.nodes.new("ShaderNodeHoldout").outputs[0])
+                 hole=lambda nt: nt.nodes.new("ShaderNodeHoldout").outputs[0], half_hole=half_hole)
     for i, (name, build) in enumerate(specs.items()):
         cube(name, 0.2, (0.5 * i - 0.75, 0.5, 0.1), [node_material(name, build)])
     ex = export(scene)
@@ -133,7 +140,10 @@ def test_transparent_and_holdout_say_what_renders(scene):
     # a Mix Shader of Transparent and a surface is a cut-out: coverage 1 - factor (0.5)
     assert mats["mixed"].alpha == 0.5 and not [w for w in ex.warnings if "'mixed'" in w], ex.warnings
     one(ex.warnings, "material 'added'", "Transparent BSDF inside a shader mix", "renders opaque")
-    one(ex.warnings, "material 'hole'", "Holdout", "black and opaque (alpha 1)")
+    # a Holdout is exact: black, and a hole in the film for camera rays
+    assert mats["hole"].holdout and isinstance(mats["hole"].bsdf, Black)
+    assert not [w for w in ex.warnings if "'hole'" in w], ex.warnings
+    one(ex.warnings, "material 'half_hole'", "Holdout inside a shader mix", "black and opaque (alpha 1)")
     assert not [w for w in ex.warnings if "contributes nothing" in w]
 
 
