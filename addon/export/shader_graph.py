@@ -202,6 +202,8 @@ class GraphCompiler:
 
     def node_new_geometry(self, node, out, stack):
         P = self.P
+        if out.identifier == "Backfacing":
+            return self.prog.emit(P.BACKFACING), SCALAR
         ops = {"Position": P.POSITION, "Normal": P.NORMAL, "True Normal": P.TRUE_NORMAL}
         if out.identifier not in ops:
             raise Unsupported(f"Geometry's {out.name} output")
@@ -482,6 +484,25 @@ class GraphCompiler:
         c1, c2, scale = self.ins(node, stack, ("Color1", TRIPLE), ("Color2", TRIPLE), ("Scale", SCALAR))
         fac = out.identifier == "Fac"
         return self.prog.emit(self.P.CHECKER, vec, c1, c2, scale, sub=int(fac)), SCALAR if fac else TRIPLE
+
+    def node_tex_brick(self, node, out, stack):
+        P, mul = self.P, self.math.VECTOR_OPS.index("MULTIPLY")
+        vec = self.coordinates(node, stack, "GENERATED")
+        c1, c2, mortar, scale, size, smooth, bias, width, height = self.ins(
+            node, stack, ("Color1", TRIPLE), ("Color2", TRIPLE), ("Mortar", TRIPLE), ("Scale", SCALAR),
+            ("Mortar Size", SCALAR), ("Mortar Smooth", SCALAR), ("Bias", SCALAR), ("Brick Width", SCALAR),
+            ("Row Height", SCALAR))
+        co = self.prog.emit(P.VECTOR_MATH, vec, self.prog.emit(P.TO_VECTOR, scale), sub=mul)
+        zero = self.prog.const(0.0)
+        reg = self.prog.emit(P.BRICK, co, self.prog.emit(P.COMBINE, size, smooth, bias),
+                             self.prog.emit(P.COMBINE, width, height, zero),
+                             self.prog.const((float(node.offset), float(node.offset_frequency), 0.0)),
+                             self.prog.const((float(node.squash), float(node.squash_frequency), 0.0)))
+        fac = self.prog.emit(P.SEPARATE, reg, sub=1)
+        if out.identifier == "Fac":
+            return fac, SCALAR
+        brick = self.prog.emit(P.MIX_VECTOR, self.prog.emit(P.SEPARATE, reg, sub=0), c1, c2)
+        return self.prog.emit(P.MIX_VECTOR, fac, brick, mortar), TRIPLE
 
     def node_tex_gradient(self, node, out, stack):
         vec = self.coordinates(node, stack, "GENERATED")

@@ -62,6 +62,9 @@ IMAGE_BOX = 37      # image K projected from a box: A coordinates, B object-spac
 WAVE = 38           # A vector, B (scale, distortion, detail), C (detail scale, detail roughness, phase);
                     # SUB: textures.wave's kind -> factor
 MAGIC = 39          # A vector, B scale, C distortion, K turbulence depth; SUB: 0 colour, 1 factor
+BACKFACING = 43     # 1 where the ray meets the triangle's back (against its winding's normal), else 0
+BRICK = 42          # A vector (scaled), B (mortar size, mortar smooth, bias), C (brick width, row height),
+                    # D (offset, offset frequency), E (squash, squash frequency) -> (tint, mortar, 0)
 RGB_CURVES = 28     # A factor, B colour; SUB 1: extrapolate; data at K: count n, min x, max x, n RGB entries
 BLACKBODY = 29      # A temperature (kelvin) -> linear RGB
 NORMAL_MAP = 40     # A colour, B strength -> world-space unit normal; SUB: space (NORMAL_MAP_SPACES)
@@ -75,7 +78,7 @@ BUMP = 41           # A height at the point, B, C heights a step along the trian
 
 # operations that read the shading point (a program that reaches none of them is constant)
 VARYING = frozenset({UV, POSITION, NORMAL, OBJECT, GENERATED, VERTEX_COLOR, OBJECT_INFO, TRUE_NORMAL,
-                     OBJECT_NORMAL, NORMAL_MAP, BUMP})
+                     OBJECT_NORMAL, NORMAL_MAP, BUMP, BACKFACING})
 # the spaces of NORMAL_MAP, as Blender's Normal Map node names them
 NORMAL_MAP_SPACES = ("TANGENT", "OBJECT", "WORLD", "BLENDER_OBJECT", "BLENDER_WORLD")
 # interpolation and extension codes of IMAGE

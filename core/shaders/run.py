@@ -5,7 +5,9 @@
 g: the Geometry record (core.surfaces; borrowed), prog: the program row, t: the triangle,
 (u, v): the barycentrics of the hit, p, ns, ng: its world position, shading and geometric
 normals (3-tuples), side: -1 where the ray arrives at the back of the triangle's
-winding (a Bump works on that side, as Cycles'), else 1. The instructions of every program are rows of g.prog_code (program
+winding (a Bump works on that side, as Cycles', and Geometry > Backfacing is 1), else 1;
+a light path's vertex has the side its light arrived from (for a surface that only
+reflects, the side of both its directions; emission and alpha programs see the front). The instructions of every program are rows of g.prog_code (program
 `prog`'s from g.prog_start[prog], g.prog_len[prog] of them, its data from
 g.prog_dstart[prog] in g.prog_data, its images from g.prog_images[g.prog_istart[prog]:]);
 a material's programs are g.mat_prog[mat] (colour, inputs; core.shaders.tables); the object a
@@ -18,7 +20,7 @@ import numpy as np
 from ..bsdfs.vec import borrowed, cross
 from ..kernels import njit
 from . import color, mathops, noise, textures
-from .program import (A, B, BLACKBODY, BRIGHT_CONTRAST, BUMP, C, CHECKER, CLAMP, COLOR_RAMP, COMBINE, CONST, D, E, F,
+from .program import (A, B, BACKFACING, BLACKBODY, BRICK, BRIGHT_CONTRAST, BUMP, C, CHECKER, CLAMP, COLOR_RAMP, COMBINE, CONST, D, E, F,
                       GAMMA, GENERATED, GRADIENT, HSV, IMAGE, IMAGE_BOX, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR,
                       MIX_FLOAT, MIX_VECTOR, NOISE, NORMAL, NORMAL_MAP, OBJECT, OBJECT_INFO, OBJECT_NORMAL, OP, OUT,
                       POSITION, RGB_CURVES, RGB_TO_BW, SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH,
@@ -279,6 +281,9 @@ def _textures(g, op, sub, k, a, b, c, d, e, f):
     if op == WAVE:
         x = textures.wave(sub, (a[0] * b[0], a[1] * b[0], a[2] * b[0]), b[1], b[2], c[0], c[1], c[2])
         return (x, x, x)
+    if op == BRICK:
+        x = textures.brick(a, b[0], b[1], b[2], c[0], c[1], d[0], np.int64(d[1]), e[0], np.int64(e[1]))
+        return (x[0], x[1], 0.0)
     m = textures.magic(a, b[0], k, c[0])        # MAGIC
     return ((m[0] + m[1] + m[2]) / 3.0, 0.0, 0.0) if sub else m
 
@@ -362,6 +367,8 @@ def shade(g, prog, t, u, v, p, ns, ng, side=1.0):
         op, sub, k = ins[OP], ins[SUB], ins[K]
         if op == CONST:
             x = (np.float64(data[k]), np.float64(data[k + 1]), np.float64(data[k + 2]))
+        elif op == BACKFACING:
+            x = (1.0 if side < 0.0 else 0.0, 0.0, 0.0)
         elif op < MATH:
             x = _input(g, op, sub, k, t, u, v, p, ns, ng)
         else:
@@ -450,11 +457,13 @@ def shade_rows(g, h, camera):
         t, u, v = h.tri[i], h.u[i], h.v[i]
         p, ns, ng = (h.p[i, 0], h.p[i, 1], h.p[i, 2]), (h.ns[i, 0], h.ns[i, 1], h.ns[i, 2]), \
             (h.ng[i, 0], h.ng[i, 1], h.ng[i, 2])
+        # the side the path arrived from (a light path's: the light's side)
+        side = 1.0 if h.wprev[i, 0] * ng[0] + h.wprev[i, 1] * ng[1] + h.wprev[i, 2] * ng[2] >= 0.0 else -1.0
         if pc >= 0:
-            x = shade(g, pc, t, u, v, p, ns, ng)
+            x = shade(g, pc, t, u, v, p, ns, ng, side)
             h.color[i, 0], h.color[i, 1], h.color[i, 2] = x[0], x[1], x[2]
         if pi >= 0:
-            x = bsdf_inputs(shade(g, pi, t, u, v, p, ns, ng))
+            x = bsdf_inputs(shade(g, pi, t, u, v, p, ns, ng, side))
             h.inputs[i, 0], h.inputs[i, 1], h.inputs[i, 2] = x[0], x[1], x[2]
         if pn >= 0:
             wi = (h.wprev[i, 0], h.wprev[i, 1], h.wprev[i, 2])
@@ -470,7 +479,7 @@ def constant_rows(g, progs, as_inputs, out):
     g = borrowed(g)
     z = (np.float32(0.0), np.float32(0.0), np.float32(0.0))     # the walk's types: one compiled shade
     for i in range(len(progs)):
-        x = shade(g, progs[i], np.intp(0), np.float32(0.0), np.float32(0.0), z, z, z)
+        x = shade(g, progs[i], np.intp(0), np.float32(0.0), np.float32(0.0), z, z, z, 1.0)
         if as_inputs:
             x = bsdf_inputs(x)
         out[i, 0], out[i, 1], out[i, 2] = x[0], x[1], x[2]
@@ -484,7 +493,7 @@ def shade_at(g, prog, t, u, v):
     w, e1, e2 = g.p0[t], g.e1[t], g.e2[t]
     p = (w[0] + u * e1[0] + v * e2[0], w[1] + u * e1[1] + v * e2[1], w[2] + u * e1[2] + v * e2[2])
     n = (g.ng[t, 0], g.ng[t, 1], g.ng[t, 2])
-    return shade(g, prog, t, u, v, p, n, n)
+    return shade(g, prog, t, u, v, p, n, n, 1.0)
 
 
 @njit

@@ -231,3 +231,42 @@ def magic(p, scale, depth, d):
     if d != 0.0:
         x, y, z = x / (2.0 * d), y / (2.0 * d), z / (2.0 * d)
     return 0.5 - x, 0.5 - y, 0.5 - z
+
+
+_M32 = 0xFFFFFFFF
+
+
+@njit
+def _brick_noise(n):
+    """Blender's fast integer noise of the Brick Texture (32-bit unsigned arithmetic), in [0, 1)."""
+    n = (n + 1013) & 0x7FFFFFFF
+    n = ((n >> 13) ^ n) & _M32
+    t = (n * n) & _M32
+    t = (t * 60493 + 19990303) & _M32
+    nn = (n * t + 1376312589) & 0x7FFFFFFF
+    return 0.5 * (nn / 1073741824.0)
+
+
+@njit
+def brick(p, mortar_size, mortar_smooth, bias, brick_width, row_height, offset_amount, offset_frequency,
+          squash_amount, squash_frequency):
+    """Blender's Brick Texture at scaled point p: (tint, mortar), the brick's random tint in
+    [0, 1] and the mortar's share (1 in the mortar, smoothed towards the brick)."""
+    rownum = np.int64(math.floor(p[1] / row_height))
+    offset = 0.0
+    if offset_frequency != 0 and squash_frequency != 0:
+        brick_width *= 1.0 if rownum % squash_frequency != 0 else squash_amount
+        offset = 0.0 if rownum % offset_frequency != 0 else brick_width * offset_amount
+    bricknum = np.int64(math.floor((p[0] + offset) / brick_width))
+    x = (p[0] + offset) - brick_width * bricknum
+    y = p[1] - row_height * rownum
+    tint = min(max(_brick_noise(((rownum << 16) + (bricknum & 0xFFFF)) & _M32) + bias, 0.0), 1.0)
+    min_dist = min(min(x, y), min(brick_width - x, row_height - y))
+    if min_dist >= mortar_size:
+        mortar = 0.0
+    elif mortar_smooth == 0.0:
+        mortar = 1.0
+    else:
+        q = (1.0 - min_dist / mortar_size) / mortar_smooth
+        mortar = 0.0 if q <= 0.0 else 1.0 if q >= 1.0 else q * q * (3.0 - 2.0 * q)
+    return tint, mortar

@@ -1,6 +1,7 @@
 """Node graphs on Base Color render as in Cycles: procedural textures (Noise, Voronoi,
-Checker, Gradient, White Noise, Wave, Magic), image textures with their interpolation and
+Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
+Geometry's Backfacing,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
 a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor
 and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
@@ -197,6 +198,29 @@ def _image(nt):
     for t in (near, cubic):
         nt.links.new(scale.outputs["Vector"], t.inputs["Vector"])
     return _mix(nt, "MIX", near.outputs["Color"], cubic.outputs["Color"], cubic.outputs["Alpha"])
+
+
+def _brick(nt):
+    """A Brick Texture (offset rows, squashed every third row, smoothed mortar, a bias) on
+    Object coordinates."""
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    brick = nt.nodes.new("ShaderNodeTexBrick")
+    brick.offset, brick.offset_frequency, brick.squash, brick.squash_frequency = 0.4, 2, 0.6, 3
+    for name, value in (("Scale", 2.0), ("Mortar Size", 0.04), ("Mortar Smooth", 0.3), ("Bias", 0.2),
+                        ("Brick Width", 0.6), ("Row Height", 0.3)):
+        brick.inputs[name].default_value = value
+    brick.inputs["Color1"].default_value = (0.8, 0.3, 0.2, 1)
+    brick.inputs["Color2"].default_value = (0.5, 0.6, 0.2, 1)
+    brick.inputs["Mortar"].default_value = (0.9, 0.9, 0.85, 1)
+    nt.links.new(coords.outputs["Object"], brick.inputs["Vector"])
+    return brick.outputs["Color"]
+
+
+def _backfacing(nt):
+    """Geometry > Backfacing choosing between two colours (two tiles: one seen from the
+    front, one from the back)."""
+    geometry = nt.nodes.new("ShaderNodeNewGeometry")
+    return _mix(nt, "MIX", (0.8, 0.3, 0.1, 1), (0.1, 0.4, 0.8, 1), geometry.outputs["Backfacing"])
 
 
 def _wave_magic(nt):
@@ -485,7 +509,7 @@ INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_rou
                 "normal_map_tangent": _normal_map(False), "normal_map_steep_glossy": _normal_map(True),
                 "mix_shader_factor": _mix_factor, "normal_bump_noise": _bump, "normal_pbr_asset": _pbr_asset}
 
-GRAPHS = {"blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
+GRAPHS = {"brick": _brick, "geometry_backfacing": _backfacing, "blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
 
@@ -519,6 +543,10 @@ def _build(name):
     if name == "object_random_ramp":        # four objects: four Random values
         for i, (x, y) in enumerate([(-1, -1), (0, -1), (-1, 0), (0, 0)]):
             _plane(f"tile_{i}", mat, x, x + 1, y, y + 1)
+        return sc
+    if name == "geometry_backfacing":       # the right tile wound the other way: seen from its back
+        _plane("front", mat, -1, 0, -1, 1)
+        S.quad("back", [(0, -1, 0), (0, 1, 0), (1, 1, 0), (1, -1, 0)], mat)
         return sc
     if name == "box_projection":      # tilted in object space: the normal (1, 0.2, 1.1) blends the X and Z faces
         z = lambda x, y: (x + 0.2 * y) / 1.1
