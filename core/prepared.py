@@ -60,7 +60,8 @@ class _Table:
             self.rows.append(None)
         for i, m in enumerate(materials):
             _check_components(m, materials)
-            self.rows[i] = self.row(m.bsdf, getattr(m, "input_program", None) is not None)
+            self.rows[i] = self.row(m.bsdf, getattr(m, "input_program", None) is not None,
+                                    getattr(m, "color_side", None))
 
     def add(self, bsdf) -> int:
         self.rows.append(None)
@@ -68,12 +69,13 @@ class _Table:
         self.rows[i] = self.row(bsdf)
         return i
 
-    def row(self, b, point_inputs=False):
+    def row(self, b, point_inputs=False, color_side=None):
         from .scene import Glossy, Mix, Principled, RoughGlass
         from .bsdfs.microfacet import ALPHA_DELTA
         r = dict(kind=bsdfs.DIFFUSE, color=(0.0, 0.0, 0.0), ior=1.0, alpha=0.0, metallic=0.0,
                  transmission=0.0, specular=1.0, transmission_only=False, mix_a=0, mix_b=0, mix_factor=0.0,
-                 multiscatter=False, principled_v1=False, point_inputs=point_inputs, coat=0.0, coat_alpha=0.0,
+                 multiscatter=False, principled_v1=False, point_inputs=point_inputs, color_side=-1, coat=0.0,
+                 coat_alpha=0.0,
                  coat_ior=1.5, coat_tint=(1.0, 1.0, 1.0))
         rough_kind = lambda alpha: point_inputs or alpha >= ALPHA_DELTA
         if isinstance(b, Black):
@@ -83,7 +85,8 @@ class _Table:
             c = int(b.b) if isinstance(b.b, (int, np.integer)) else self.add(b.b)
             # colour 1: the per-hit colour of a Mix row is its material's texture x vertex
             # colour, which bsdfs.mix multiplies into both components' colours
-            r.update(kind=bsdfs.MIX, mix_a=a, mix_b=c, mix_factor=float(b.factor), color=(1.0, 1.0, 1.0))
+            r.update(kind=bsdfs.MIX, mix_a=a, mix_b=c, mix_factor=float(b.factor), color=(1.0, 1.0, 1.0),
+                     color_side=-1 if color_side is None else int(color_side))
             return r
         r["color"] = tuple(np.asarray(b.color, np.float64))
         if isinstance(b, Diffuse):
@@ -126,7 +129,8 @@ class _Table:
                              col("specular", np.float32), col("transmission_only", bool), col("mix_a", np.int32),
                              col("mix_b", np.int32), col("mix_factor", np.float32),
                              multiscatter=col("multiscatter", bool), principled_v1=col("principled_v1", bool),
-                             point_inputs=col("point_inputs", bool), coat=col("coat", np.float32),
+                             point_inputs=col("point_inputs", bool), color_side=col("color_side", np.int8),
+                             coat=col("coat", np.float32),
                              coat_alpha=col("coat_alpha", np.float32), coat_ior=col("coat_ior", np.float32),
                              coat_tint=col("coat_tint", np.float32).reshape(-1, 3))
         # pure delta: delta kinds, and Mixes whose weighted components are all pure delta

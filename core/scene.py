@@ -217,6 +217,10 @@ class Material:
     # the shading colour as a shader program computes it (core.shaders.program.Program;
     # replaces bsdf colour x texture x vertex colour)
     color_program: object = None
+    # a Mix material's per-point colour (its colour program, texture, vertex colours)
+    # tints its first (0) or second (1) component only (a textured BSDF mixed with an
+    # untextured one); None: every component
+    color_side: Optional[int] = None
     # the BSDF's (roughness, metallic, transmission) as a shader program computes them per
     # point: its result's three components, each clamped to [0, 1] (a Glossy or a RoughGlass
     # reads the roughness, a Principled all three, a Mix the first as its factor; they
@@ -256,6 +260,9 @@ class Material:
             if not isinstance(prog, Program):
                 raise SceneError(f"{where}: {name} must be a core.shaders.program.Program, got {type(prog).__name__}")
             prog.validate(where)
+        if self.color_side is not None and (self.color_side not in (0, 1) or not isinstance(self.bsdf, Mix)):
+            raise SceneError(f"{where}: color_side is 0 or 1, the component of a Mix the colour tints; got "
+                             f"{self.color_side!r} on a {type(self.bsdf).__name__}")
         if self.input_program is not None and not isinstance(self.bsdf, (Glossy, RoughGlass, Principled, Mix)):
             raise SceneError(f"{where}: input_program gives roughness, metallic and transmission (a Mix's factor), "
                              f"which a {type(self.bsdf).__name__} does not have (only Glossy, RoughGlass, "

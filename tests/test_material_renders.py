@@ -5,10 +5,11 @@ per-technique films; textures, vertex colours and one-/two-sided emission.
     each new material (rough conductor, rough Glass, Refraction, Principled with rough and
     with delta lobes, Principled plastic and metal with Multiscatter GGX, Principled with a
     tinted coat, Mix with a delta component, nested Mix, Principled whose roughness, metallic and transmission a shader
-    program computes per point, Mix whose factor one computes); image and 4x4-block means
+    program computes per point, Mix whose factor one computes, Mix whose first component a
+    colour program tints); image and 4x4-block means
     within the bounds of stat_utils.assert_agree (standard errors measured over 64 seeds;
     the image mean within MEAN_Z, the Student-t bound at a family-wise 1e-2 over the file's
-    44 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
+    46 mean comparisons; blocks within the Bonferroni-corrected Student-t bound,
     family-wise 1e-3). 3 se over 32 comparisons at 10 seeds would false-alarm ~25% of the
     time: seen once when a scene change re-rolled the samples. Light tracing through rough
     refraction and the unweighted joins (1/d² near corners) have long tails, whose
@@ -70,7 +71,7 @@ def bilinear(img, uv):
 SEEDS = range(64)
 # image-mean comparisons in this file: 12 materials x 2, 7 unweighted films, 2 x 2 textured
 # planes and 2 for the Mix one, 5 for the emitter sides; Bonferroni at a family-wise 1e-2 (Student t, 15 dof)
-MEAN_Z = mean_bound(44, len(SEEDS))
+MEAN_Z = mean_bound(46, len(SEEDS))
 W = H = 12
 MAXLEN = 4
 COL = (0.9, 0.6, 0.3)
@@ -101,6 +102,8 @@ MATERIALS = {
     "principled_graph": (Principled(COL, ior=1.45), True),
     # a Mix whose factor a program computes: each side's lobes weighed anew at every vertex
     "mix_graph": (Mix(Diffuse((0.8, 0.8, 0.8)), Glossy(COL, 0.3), 0.5), True),
+    # a colour program that tints the Mix's first component only (COLOR_PROGRAMS)
+    "mix_side_graph": (Mix(Diffuse((1.0, 1.0, 1.0)), Glossy(COL, 0.3), 0.5), True),
 }
 
 
@@ -132,14 +135,26 @@ def _mix_factor():
 INPUT_PROGRAMS = {"principled_graph": _ball_inputs, "mix_graph": _mix_factor}
 
 
-def ball_box(bsdf, width=W, height=H, input_program=None):
+def _side_colour():
+    """A checker of two colours in world space (the Mix's first component's colour)."""
+    from core.shaders import program as P
+    p = P.Program(name="side colour")
+    p.emit(P.CHECKER, p.emit(P.POSITION), p.const((0.9, 0.2, 0.1)), p.const((0.1, 0.5, 0.9)), p.const(2.0))
+    return p
+
+
+COLOR_PROGRAMS = {"mix_side_graph": (_side_colour, 0)}
+
+
+def ball_box(bsdf, width=W, height=H, input_program=None, color_program=None, color_side=None):
     """A closed diffuse box (walls 0.6), a rectangle light facing down from the ceiling, a
     smooth-shaded ball of `bsdf` (and `input_program`) on the floor, a pinhole camera inside."""
     s = 2.0
     walls = box_walls(s)
     bp, bi, bn = uv_sphere((0.2, -1.1, 0.6), 0.9, 16, 8, smooth=True)
     light = RectLight((-0.7, 1.95, -0.3), (1.4, 0, 0), (0, 0, 1.4), (6, 6, 6), "light")
-    mats = [Material("wall", Diffuse((0.6, 0.6, 0.6))), Material("ball", bsdf, input_program=input_program)]
+    mats = [Material("wall", Diffuse((0.6, 0.6, 0.6))), Material("ball", bsdf, input_program=input_program,
+                                                                color_program=color_program, color_side=color_side)]
     cam = PinholeCamera((0, 0.3, -1.9), (0, -0.5, 0.6), (0, 1, 0), width, height, np.radians(75))
     return Scene([Mesh(*walls, 0, name="walls"), Mesh(bp, bi, 1, normals=bn, name="ball")], mats, [light], cam)
 
@@ -161,7 +176,9 @@ def off_ball_mask(scene):
 def test_pt_lt_bpt_agree(name):
     bsdf, lt_everywhere = MATERIALS[name]
     program = INPUT_PROGRAMS.get(name)
-    scene = ball_box(copy.deepcopy(bsdf), input_program=program() if program else None)
+    colour, side = COLOR_PROGRAMS.get(name, (None, None))
+    scene = ball_box(copy.deepcopy(bsdf), input_program=program() if program else None,
+                     color_program=colour() if colour else None, color_side=side)
     imgs = {}
     for integ, spp in (("pt", 8), ("lt", 16), ("bpt", 8)):
         imgs[integ], res = runs(scene, SEEDS, integrator=integ, spp=spp, max_length=MAXLEN, mis="power")

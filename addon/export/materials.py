@@ -15,8 +15,9 @@ Object Info and the converter nodes between them) becomes the material's shader 
 (shader_graph.py: the core runs it per hit), and so do graphs on its top BSDF's
 roughness, metallic and transmission, a Normal Map on its Normal, and the factor of a
 Mix Shader that is the material's top shader. The core runs them only for the material's
-top BSDF, so a graph inside a Mix Shader is replaced by its image's mean colour or the
-socket's value, with a warning. Other sockets are read when unlinked or fed by RGB /
+top BSDF, and the colour graph of one BSDF of its top Mix Shader where the other has none;
+any other graph inside a Mix Shader is replaced by its image's mean colour or the socket's
+value, with a warning. Other sockets are read when unlinked or fed by RGB /
 Value nodes; any other input node gives one warning and the socket's own value. Nothing
 here raises.
 
@@ -207,6 +208,8 @@ class Shade:
     coverage: Optional[Colour] = None
     # Blender's Holdout: camera rays see a hole in the film (no coverage); a black surface
     holdout: bool = False
+    # a Mix's `colour` tints its first (0) or second (1) component only; None: the whole
+    color_side: Optional[int] = None
     # not empty: there is no surface (rays pass straight through, as Cycles' volume-only and
     # fully transparent materials), and this says why; the faces are left out of the export
     passthrough: str = ""
@@ -519,7 +522,9 @@ class MaterialReader:
             cut = self.cutout(node, stack, a, b, f)
             if cut is not None:
                 return cut
-            return self.mix(node, a, b, f) if inputs is None else self.varying_mix(node, a, b, f, inputs)
+            if inputs is None:
+                return self.mix(node, a, b, f, top=depth == 0)
+            return self.varying_mix(node, a, b, f, inputs)
         if t == "ADD_SHADER":
             a = self.closure(node.inputs[0], depth + 1, stack)
             b = self.closure(node.inputs[1], depth + 1, stack)
@@ -674,9 +679,10 @@ class MaterialReader:
                         f"Cycles {where} (about 10 % at 0.5); choose GGX to match exactly")
 
     # ------------------------------------------------------------------ combining
-    def _flatten(self, node, shade: Shade):
+    def _flatten(self, node, shade: Shade, keep_colour=False):
         """A component of a Mix: the core runs no program for components, so a graph
-        becomes its image's mean colour or its socket's value."""
+        becomes its image's mean colour or its socket's value (`keep_colour`: not its
+        colour's, which the Mix material computes for that side)."""
         if shade.bsdf is not None and (shade.alpha < 1 or shade.coverage is not None):
             self.note(node, "alpha (a cut-out) inside a mix is not supported by the core yet; that part renders "
                             "opaque")
@@ -687,7 +693,7 @@ class MaterialReader:
             names = ("factor",) if hasattr(shade.bsdf, "factor") else ("roughness", "metallic", "transmission")
             vals = ", ".join(f"{n} {x:g}" for n, x in zip(names, shade.inputs.fallback) if n in _scalars(shade.bsdf))
             self.note(node, f"{shade.inputs.what} inside a mix is not supported by the core yet; using {vals}")
-        if shade.bsdf is None or shade.colour is None:
+        if shade.bsdf is None or shade.colour is None or keep_colour:
             return shade.bsdf
         fb = shade.colour.fallback
         self.note(node, f"{shade.colour.what} inside a mix is not supported by the core yet; using "
@@ -728,7 +734,8 @@ class MaterialReader:
         p.emit(P.MATH, p.result, p.const(weight), sub=math_ops.MATH_OPS.index("MULTIPLY"))
         return replace(coverage, fallback=coverage.fallback * weight)
 
-    def mix(self, node, a: Shade, b: Shade, f: float) -> Shade:
+    def mix(self, node, a: Shade, b: Shade, f: float, top: bool = False) -> Shade:
+        """`top`: the material's own top shader (whose colour graph of one side it computes)."""
         Black, Diffuse, Mix = core_import("scene", "Black", "Diffuse", "Mix")
         picked = a if f <= 0 else b if f >= 1 else None
         if picked is not None and picked.passthrough or a.passthrough and b.passthrough:
@@ -744,9 +751,24 @@ class MaterialReader:
         if _plain_diffuse(a) and _plain_diffuse(b):      # Lambertian lobes add exactly
             col = (1 - f) * np.asarray(a.bsdf.color, np.float64) + f * np.asarray(b.bsdf.color, np.float64)
             return Shade(Diffuse(col), emission, emit=emit)
-        ba = self._flatten(node, a) if a.bsdf is not None else Black()
-        bb = self._flatten(node, b) if b.bsdf is not None else Black()
-        return Shade(Mix(ba, bb, f), emission, emit=emit)
+        side = self._coloured_side(a, b) if top else None
+        ba = self._flatten(node, a, side == 0) if a.bsdf is not None else Black()
+        bb = self._flatten(node, b, side == 1) if b.bsdf is not None else Black()
+        colour = None if side is None else (a, b)[side].colour
+        return Shade(Mix(ba, bb, f), emission, colour, emit=emit, color_side=side)
+
+    @staticmethod
+    def _coloured_side(a: Shade, b: Shade) -> Optional[int]:
+        """The component (0, 1) of a material's top Mix whose colour graph the material can
+        compute for that side alone: one BSDF (not a Mix) with a graph, the other without."""
+        Mix = core_import("scene", "Mix")
+        graphs = [x.bsdf is not None and x.colour is not None and not isinstance(x.bsdf, Mix) for x in (a, b)]
+        plain = [x.colour is None for x in (a, b)]
+        if graphs[0] and plain[1]:
+            return 0
+        if graphs[1] and plain[0]:
+            return 1
+        return None
 
     def varying_mix(self, node, a: Shade, b: Shade, f: float, inputs: Colour) -> Shade:
         """A Mix Shader whose factor a node graph computes per hit (`inputs`; f: the
@@ -758,9 +780,11 @@ class MaterialReader:
             self.note(node, f"emission mixed by {inputs.what} is not supported by the core yet; using factor {f:g}")
         if a.bsdf is None and b.bsdf is None:
             return Shade(None, emission, emit=emit)
-        ba = self._flatten(node, a) if a.bsdf is not None else Black()
-        bb = self._flatten(node, b) if b.bsdf is not None else Black()
-        return Shade(Mix(ba, bb, f), emission, inputs=inputs, emit=emit)
+        side = self._coloured_side(a, b)
+        ba = self._flatten(node, a, side == 0) if a.bsdf is not None else Black()
+        bb = self._flatten(node, b, side == 1) if b.bsdf is not None else Black()
+        colour = None if side is None else (a, b)[side].colour
+        return Shade(Mix(ba, bb, f), emission, colour, inputs=inputs, emit=emit, color_side=side)
 
     def add(self, node, a: Shade, b: Shade) -> Shade:
         Diffuse, Mix = core_import("scene", "Diffuse", "Mix")
@@ -838,7 +862,8 @@ def core_material(name, shade: Shade, warn, where):
         alpha, coverage = 1.0, None
     return Material(name=name, bsdf=bsdf, emission=emission, color_program=program, input_program=inputs,
                     normal_program=normal, emission_program=emit, alpha=float(alpha),
-                    alpha_program=coverage.program if coverage is not None else None, holdout=shade.holdout)
+                    alpha_program=coverage.program if coverage is not None else None, holdout=shade.holdout,
+                    color_side=shade.color_side if program is not None else None)
 
 
 

@@ -76,6 +76,7 @@ class BsdfParams:
     point_inputs: np.ndarray = None       # (n,) bool: roughness, metallic and transmission (a MIX:
                                           # its factor) are the point's `inputs` (its material's
                                           # node graph), not these
+    color_side: np.ndarray = None         # (n,) MIX: the component (0, 1) the per-point colour tints; -1: both
     coat: np.ndarray = None               # (n,) PRINCIPLED: the coat layer's weight (0: none)
     coat_alpha: np.ndarray = None         # (n,) its GGX alpha
     coat_ior: np.ndarray = None           # (n,) its IOR
@@ -94,6 +95,8 @@ class BsdfParams:
                          ("coat_alpha", np.float32)):
             if getattr(self, name) is None:
                 setattr(self, name, zero(dt))
+        if self.color_side is None:
+            self.color_side = np.full(n, -1, np.int8)
         if self.coat_ior is None:
             self.coat_ior = np.full(n, 1.5, np.float32)
         if self.coat_tint is None:

@@ -6,7 +6,8 @@ Mix rows are flattened here: a Mix row k's leaves (the non-Mix materials its nes
 Shaders end in) are rows leaf_start[k] .. leaf_start[k] + leaf_count[k] - 1 of leaf_mat
 (their material rows), leaf_weight (the product of the factors on the way down, float64)
 and leaf_tint (the leaf's table colour times the colours of the Mixes between; the Mix
-row's own colour is the per-hit one) and leaf_side (0: under the Mix's first component,
+row's own colour is the per-hit one, which tints the leaves of side color_side[k] only
+where that is 0 or 1) and leaf_side (0: under the Mix's first component,
 1: its second). Leaves of weight 0 are left out. A Mix row whose factor comes per point
 (point_inputs) keeps both sides, leaf_weight being a leaf's weight within its side. The albedo tables
 of core.bsdfs.albedo ride along as E, Eavg and S."""
@@ -20,7 +21,7 @@ from . import MIX, albedo
 
 MaterialTable = namedtuple("MaterialTable", [
     "kind", "color", "ior", "alpha", "metallic", "transmission", "specular", "transmission_only", "delta_only",
-    "multiscatter", "principled_v1", "point_inputs", "coat", "coat_alpha", "coat_ior", "coat_tint", "leaf_start", "leaf_count", "leaf_mat", "leaf_weight", "leaf_tint",
+    "multiscatter", "principled_v1", "point_inputs", "color_side", "coat", "coat_alpha", "coat_ior", "coat_tint", "leaf_start", "leaf_count", "leaf_mat", "leaf_weight", "leaf_tint",
     "leaf_side",
     "E", "Eavg", "S"])
 
@@ -28,7 +29,7 @@ MaterialTable = namedtuple("MaterialTable", [
 _COLUMNS = (("kind", np.int32), ("ior", np.float32), ("alpha", np.float32), ("metallic", np.float32),
             ("transmission", np.float32), ("specular", np.float32), ("transmission_only", np.bool_),
             ("delta_only", np.bool_), ("multiscatter", np.bool_), ("principled_v1", np.bool_),
-            ("point_inputs", np.bool_), ("coat", np.float32), ("coat_alpha", np.float32), ("coat_ior", np.float32))
+            ("point_inputs", np.bool_), ("color_side", np.int8), ("coat", np.float32), ("coat_alpha", np.float32), ("coat_ior", np.float32))
 MAX_MIX_DEPTH = 64
 
 

@@ -644,7 +644,7 @@ def test_image_texture_uvs_and_color_attributes(scene):
         nt.links.new(a.outputs["Color"], d.inputs["Color"])
         return d.outputs[0]
 
-    def mixed_texture(nt):         # the core resolves no texture inside a Mix: its mean colour
+    def mixed_texture(nt):         # a texture on one side of the top Mix: that side's colour program
         mix = nt.nodes.new("ShaderNodeMixShader")
         d = nt.nodes.new("ShaderNodeBsdfDiffuse")
         t = nt.nodes.new("ShaderNodeTexImage")
@@ -655,8 +655,18 @@ def test_image_texture_uvs_and_color_attributes(scene):
         nt.links.new(_glossy_node(nt).outputs[0], mix.inputs[2])
         return mix.outputs[0]
 
+    def two_textures(nt):          # a texture on both sides: each stands in by its mean colour
+        mix = nt.nodes.new("ShaderNodeMixShader")
+        for i, name in ((1, "Inside"), (2, "Other")):
+            d = nt.nodes.new("ShaderNodeBsdfDiffuse")
+            t = nt.nodes.new("ShaderNodeTexImage")
+            t.image, t.name = data_img, name
+            nt.links.new(t.outputs["Color"], d.inputs["Color"])
+            nt.links.new(d.outputs[0], mix.inputs[i])
+        return mix.outputs[0]
+
     specs = dict(srgb=textured(srgb_img), linear=textured(data_img, "second"), attr=by_attribute,
-                 vcol=by_color_attribute, mixed_texture=mixed_texture)
+                 vcol=by_color_attribute, mixed_texture=mixed_texture, two_textures=two_textures)
     for i, (name, build) in enumerate(specs.items()):
         obj = S.quad(name, [(3 * i, 0, 0), (3 * i + 1, 0, 0), (3 * i + 1, 0, 1), (3 * i, 0, 1)],
                      _node_material(name, build))
@@ -691,9 +701,11 @@ def test_image_texture_uvs_and_color_attributes(scene):
             assert np.allclose(c, expect[tuple(p)], atol=1e-6)
         assert _mesh(ex, name).uvs is None
     mt = mats["mixed_texture"]
-    assert isinstance(mt.bsdf, Mix) and mt.color_program is None
-    assert np.allclose(mt.bsdf.a.color, px[..., :3].reshape(-1, 3).mean(0), atol=1e-5)
-    assert "material 'mixed_texture', node 'Mix Shader': texture 'Inside'" in text
+    assert isinstance(mt.bsdf, Mix) and mt.color_program.reads(IMAGE) and mt.color_side == 0
+    assert np.allclose(mt.bsdf.a.color, 1.0) and "'mixed_texture'" not in text
+    two = mats["two_textures"]
+    assert two.color_program is None and np.allclose(two.bsdf.a.color, px[..., :3].reshape(-1, 3).mean(0), atol=1e-5)
+    assert "material 'two_textures', node 'Mix Shader': texture 'Inside' inside a mix" in text
     assert "material 'srgb'" not in text and "material 'linear'" not in text and "'attr'" not in text and "'vcol'" not in text
 
 

@@ -3,8 +3,8 @@ Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their i
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
 Geometry's Backfacing,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
-a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor
-and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
+a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor,
+the colour of one BSDF of a Mix Shader, and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
 (Principled, Glossy and Diffuse BSDFs under a sun near the mirror direction, where the
 highlight follows them from point to point); and graphs on an emission's Color and
 Strength (an Emission shader's image, a Principled's Checker colour and Noise strength) on
@@ -494,6 +494,21 @@ def _alpha_mix_transparent(nt):
     return mix.outputs[0]
 
 
+def _mix_textured_side(nt):
+    """A Mix Shader (factor 0.4) of a Diffuse BSDF coloured by a Noise and Color Ramp and a
+    plain Glossy (GGX) one: the graph colours its own side only."""
+    diffuse, glossy = nt.nodes.new("ShaderNodeBsdfDiffuse"), nt.nodes.new("ShaderNodeBsdfGlossy")
+    nt.links.new(_noise_ramp(nt), diffuse.inputs["Color"])
+    glossy.distribution = "GGX"
+    glossy.inputs["Color"].default_value = (0.9, 0.8, 0.5, 1)
+    glossy.inputs["Roughness"].default_value = 0.3
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    mix.inputs[0].default_value = 0.4
+    nt.links.new(diffuse.outputs[0], mix.inputs[1])
+    nt.links.new(glossy.outputs[0], mix.inputs[2])
+    return mix.outputs[0]
+
+
 # alpha graphs: a sheet of each at mid height over a diffuse floor under the sun and the
 # world: the camera sees the floor through it, and the sun casts the cut-out's shadow
 ALPHA_GRAPHS = {"alpha_principled_image": _alpha_image, "alpha_mix_transparent": _alpha_mix_transparent}
@@ -507,7 +522,7 @@ EMISSION_GRAPHS = {"emission_image": _emission_image, "principled_emission": _pr
 # the highlight's strength and colour follow roughness, metallic and the normal point by point
 INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_roughness_image": _glossy_roughness_map,
                 "normal_map_tangent": _normal_map(False), "normal_map_steep_glossy": _normal_map(True),
-                "mix_shader_factor": _mix_factor, "normal_bump_noise": _bump, "normal_pbr_asset": _pbr_asset}
+                "mix_shader_factor": _mix_factor, "mix_textured_side": _mix_textured_side, "normal_bump_noise": _bump, "normal_pbr_asset": _pbr_asset}
 
 GRAPHS = {"brick": _brick, "geometry_backfacing": _backfacing, "blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
