@@ -71,9 +71,9 @@ def test_noise_texture_is_cycles(p, plain, distorted, rough):
     ((-2.5, 3.25, 0.125), 0.26079306, (0.747459412, 0.287441373, 0.698314369), (-2.45050812, 3.25748825, 0.139662877)),
     ((10.1, -7.3, 4.4), 0.472751051, (0.508804023, 0.916589022, 0.223315075), (10.1017609, -7.21668243, 4.44466305))])
 def test_voronoi_and_white_noise_are_cycles(p, dist, col, pos):
-    assert noise.voronoi(0, p, 5.0, 1.0)[0] == pytest.approx(dist, rel=1e-5)
-    np.testing.assert_allclose(noise.voronoi(1, p, 5.0, 1.0), col, rtol=1e-6)
-    np.testing.assert_allclose(noise.voronoi(2, p, 5.0, 1.0), pos, rtol=1e-5)
+    assert noise.voronoi(0, p, 5.0, 1.0, 1.0, 0.0)[0] == pytest.approx(dist, rel=1e-5)
+    np.testing.assert_allclose(noise.voronoi(1, p, 5.0, 1.0, 1.0, 0.0), col, rtol=1e-6)
+    np.testing.assert_allclose(noise.voronoi(2, p, 5.0, 1.0, 1.0, 0.0), pos, rtol=1e-5)
 
 
 def test_white_noise_is_cycles():

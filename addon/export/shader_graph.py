@@ -531,9 +531,9 @@ class GraphCompiler:
 
     def node_tex_voronoi(self, node, out, stack):
         self._dimensions(node)
-        if node.feature != "F1" or node.distance != "EUCLIDEAN":
-            raise Unsupported(f"Voronoi {node.feature} with {node.distance.lower()} distance")
-        subs = {"Distance": (0, SCALAR), "Color": (1, TRIPLE), "Position": (2, TRIPLE)}
+        noise = core_module("shaders.noise")
+        feature, metric = noise.VORONOI_FEATURES.index(node.feature), noise.VORONOI_METRICS.index(node.distance)
+        subs = {"Distance": (0, SCALAR), "Radius": (0, SCALAR), "Color": (1, TRIPLE), "Position": (2, TRIPLE)}
         if out.identifier not in subs:
             raise Unsupported(f"Voronoi's {out.name} output")
         import bpy
@@ -542,6 +542,9 @@ class GraphCompiler:
             raise Unsupported("Voronoi with Detail above 0")
         vec = self.coordinates(node, stack, "GENERATED")
         scale, rnd = self.ins(node, stack, ("Scale", SCALAR), ("Randomness", SCALAR))
+        exponent = self.ins(node, stack, ("Exponent", SCALAR))[0] if metric == 3 else self.prog.const(1.0)
+        smooth = self.ins(node, stack, ("Smoothness", SCALAR))[0] if feature == 2 else self.prog.const(0.0)
         sub, kind = subs[out.identifier]
         legacy = bpy.app.version < (5, 0, 0)      # Blender 5 hashes the cells anew
-        return self.prog.emit(self.P.VORONOI, vec, scale, rnd, sub=sub | (int(legacy) << 2)), kind
+        sub |= int(legacy) << 2 | feature << 3 | metric << 6 | int(bool(getattr(node, "normalize", False))) << 8
+        return self.prog.emit(self.P.VORONOI, vec, scale, rnd, exponent, smooth, sub=sub), kind

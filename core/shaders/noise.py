@@ -269,29 +269,164 @@ def _cell_hash(cx, cy, cz, legacy):
     return (np.float64(np.float32(h[0]) * s), np.float64(np.float32(h[1]) * s), np.float64(np.float32(h[2]) * s))
 
 
+# Voronoi features and distance metrics, as Blender's node names them (SUB bits 3-5, 6-7)
+VORONOI_FEATURES = ("F1", "F2", "SMOOTH_F1", "DISTANCE_TO_EDGE", "N_SPHERE_RADIUS")
+VORONOI_METRICS = ("EUCLIDEAN", "MANHATTAN", "CHEBYCHEV", "MINKOWSKI")
+
+
 @njit
-def voronoi(sub, vec, scale, randomness):
-    """Blender's Voronoi Texture (3D, F1, Euclidean, one octave): SUB bits 0-1: 0 Distance,
-    1 Color, 2 Position; bit 2: the cell hash before Blender 5.0."""
-    legacy = (sub >> 2) & 1 == 1
-    sub &= 3
+def _vdist(metric, exponent, a, b, bound):
+    """Blender's Voronoi distance of a and b by `metric`; `bound`: the cheaper quantity of
+    the same order (Euclidean: squared; Minkowski: without the root)."""
+    dx, dy, dz = abs(a[0] - b[0]), abs(a[1] - b[1]), abs(a[2] - b[2])
+    if metric == 0:
+        d2 = dx * dx + dy * dy + dz * dz
+        return d2 if bound else math.sqrt(d2)
+    if metric == 1:
+        return dx + dy + dz
+    if metric == 2:
+        return max(dx, max(dy, dz))
+    sm = dx ** exponent + dy ** exponent + dz ** exponent
+    return sm if bound else sm ** (1.0 / exponent)
+
+
+@njit
+def _point(ic, i, j, k, randomness, legacy):
+    h = _cell_hash(ic[0] + i, ic[1] + j, ic[2] + k, legacy)
+    return (i + h[0] * randomness, j + h[1] * randomness, k + h[2] * randomness)
+
+
+@njit
+def _closest(ic, local, metric, exponent, randomness, legacy, second):
+    """(distance, cell offset, point) of the closest feature point, or with `second` of the
+    second closest (F2)."""
+    d1 = d2 = np.inf
+    o1 = o2 = (0, 0, 0)
+    q1 = q2 = (0.0, 0.0, 0.0)
+    for k in range(-1, 2):
+        for j in range(-1, 2):
+            for i in range(-1, 2):
+                q = _point(ic, i, j, k, randomness, legacy)
+                d = _vdist(metric, exponent, q, local, not second)
+                if d < d1:
+                    d2, o2, q2 = d1, o1, q1
+                    d1, o1, q1 = d, (i, j, k), q
+                elif second and d < d2:
+                    d2, o2, q2 = d, (i, j, k), q
+    if second:
+        return d2, o2, q2
+    return _vdist(metric, exponent, q1, local, False), o1, q1
+
+
+@njit
+def _smooth_f1(ic, local, metric, exponent, randomness, legacy, smoothness):
+    """Blender's Smooth F1: (distance, colour, point) blended over the 5 x 5 x 5 cells."""
+    sd, sc, sp, h = 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), -1.0
+    for k in range(-2, 3):
+        for j in range(-2, 3):
+            for i in range(-2, 3):
+                q = _point(ic, i, j, k, randomness, legacy)
+                d = _vdist(metric, exponent, q, local, False)
+                if h == -1.0:
+                    h = 1.0
+                else:
+                    x = min(max(0.5 + 0.5 * (sd - d) / smoothness, 0.0), 1.0)
+                    h = x * x * (3.0 - 2.0 * x)
+                corr = smoothness * h * (1.0 - h)
+                sd = sd + (d - sd) * h - corr
+                corr /= 1.0 + 3.0 * smoothness
+                c = _cell_hash(ic[0] + i, ic[1] + j, ic[2] + k, legacy)
+                sc = (sc[0] + (c[0] - sc[0]) * h - corr, sc[1] + (c[1] - sc[1]) * h - corr,
+                      sc[2] + (c[2] - sc[2]) * h - corr)
+                sp = (sp[0] + (q[0] - sp[0]) * h - corr, sp[1] + (q[1] - sp[1]) * h - corr,
+                      sp[2] + (q[2] - sp[2]) * h - corr)
+    return sd, sc, sp
+
+
+@njit
+def _edge_distance(ic, local, randomness, legacy):
+    """Blender's Distance to Edge (Euclidean whatever the metric, as Blender's)."""
+    best, to_closest = np.inf, (0.0, 0.0, 0.0)
+    for k in range(-1, 2):
+        for j in range(-1, 2):
+            for i in range(-1, 2):
+                q = _point(ic, i, j, k, randomness, legacy)
+                v = (q[0] - local[0], q[1] - local[1], q[2] - local[2])
+                d = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+                if d < best:
+                    best, to_closest = d, v
+    best = np.inf
+    for k in range(-1, 2):
+        for j in range(-1, 2):
+            for i in range(-1, 2):
+                q = _point(ic, i, j, k, randomness, legacy)
+                v = (q[0] - local[0], q[1] - local[1], q[2] - local[2])
+                e = (v[0] - to_closest[0], v[1] - to_closest[1], v[2] - to_closest[2])
+                n2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+                if n2 > 0.0001:
+                    n = math.sqrt(n2)
+                    d = ((to_closest[0] + v[0]) * e[0] + (to_closest[1] + v[1]) * e[1] +
+                         (to_closest[2] + v[2]) * e[2]) / (2.0 * n)
+                    best = min(best, d)
+    return best
+
+
+@njit
+def _sphere_radius(ic, local, randomness, legacy):
+    """Blender's N-Sphere Radius: half the distance from the closest point to its closest."""
+    best, closest, off = np.inf, (0.0, 0.0, 0.0), (0, 0, 0)
+    for k in range(-1, 2):
+        for j in range(-1, 2):
+            for i in range(-1, 2):
+                q = _point(ic, i, j, k, randomness, legacy)
+                d = (q[0] - local[0]) ** 2 + (q[1] - local[1]) ** 2 + (q[2] - local[2]) ** 2
+                if d < best:
+                    best, closest, off = d, q, (i, j, k)
+    best, other = np.inf, (0.0, 0.0, 0.0)
+    for k in range(-1, 2):
+        for j in range(-1, 2):
+            for i in range(-1, 2):
+                if i == 0 and j == 0 and k == 0:
+                    continue
+                q = _point(ic, i + off[0], j + off[1], k + off[2], randomness, legacy)
+                d = (closest[0] - q[0]) ** 2 + (closest[1] - q[1]) ** 2 + (closest[2] - q[2]) ** 2
+                if d < best:
+                    best, other = d, q
+    return 0.5 * math.sqrt((other[0] - closest[0]) ** 2 + (other[1] - closest[1]) ** 2 +
+                           (other[2] - closest[2]) ** 2)
+
+
+@njit
+def voronoi(sub, vec, scale, randomness, exponent, smoothness):
+    """Blender's Voronoi Texture (3D, one octave): SUB bits 0-1: 0 Distance (or Radius),
+    1 Color, 2 Position; bit 2: the cell hash before Blender 5.0; bits 3-5: the feature
+    (VORONOI_FEATURES), 6-7 the metric (VORONOI_METRICS), bit 8: Normalize."""
+    out, legacy = sub & 3, (sub >> 2) & 1 == 1
+    feature, metric, normalize = (sub >> 3) & 7, (sub >> 6) & 3, (sub >> 8) & 1 == 1
     randomness = min(max(randomness, 0.0), 1.0)
+    smoothness = min(max(smoothness / 2.0, 0.0), 0.5)
     p = (np.float32(vec[0] * scale), np.float32(vec[1] * scale), np.float32(vec[2] * scale))
     cell = (math.floor(p[0]), math.floor(p[1]), math.floor(p[2]))
     ic = (np.int64(cell[0]), np.int64(cell[1]), np.int64(cell[2]))
     local = (p[0] - cell[0], p[1] - cell[1], p[2] - cell[2])
-    best, target, at = np.inf, (0, 0, 0), (0.0, 0.0, 0.0)
-    for k in range(-1, 2):
-        for j in range(-1, 2):
-            for i in range(-1, 2):
-                h = _cell_hash(ic[0] + i, ic[1] + j, ic[2] + k, legacy)
-                q = (i + h[0] * randomness, j + h[1] * randomness, k + h[2] * randomness)
-                d = (q[0] - local[0]) ** 2 + (q[1] - local[1]) ** 2 + (q[2] - local[2]) ** 2
-                if d < best:
-                    best, target, at = d, (i, j, k), q
-    if sub == 0:
-        return (math.sqrt(best), 0.0, 0.0)
-    if sub == 1:
-        return _cell_hash(ic[0] + target[0], ic[1] + target[1], ic[2] + target[2], legacy)
+    if feature == 3 or feature == 4:
+        if out != 0:
+            return (0.0, 0.0, 0.0)
+        if feature == 4:
+            return (_sphere_radius(ic, local, randomness, legacy), 0.0, 0.0)
+        d = _edge_distance(ic, local, randomness, legacy)
+        return (d / (0.5 + 0.5 * randomness) if normalize else d, 0.0, 0.0)
+    if feature == 2 and smoothness != 0.0:
+        d, colour, at = _smooth_f1(ic, local, metric, exponent, randomness, legacy, smoothness)
+    else:
+        d, off, at = _closest(ic, local, metric, exponent, randomness, legacy, feature == 1)
+        colour = _cell_hash(ic[0] + off[0], ic[1] + off[1], ic[2] + off[2], legacy)
+    if out == 0:
+        if normalize:
+            r = 0.5 + 0.5 * randomness
+            d /= _vdist(metric, exponent, (0.0, 0.0, 0.0), (r, r, r), False) * (2.0 if feature == 1 else 1.0)
+        return (d, 0.0, 0.0)
+    if out == 1:
+        return colour
     pos = (at[0] + cell[0], at[1] + cell[1], at[2] + cell[2])
     return (pos[0] / scale, pos[1] / scale, pos[2] / scale) if scale != 0.0 else (0.0, 0.0, 0.0)

@@ -57,7 +57,9 @@ CHECKER = 31        # A vector, B colour 1, C colour 2, D scale; SUB: 0 colour, 
 GRADIENT = 32       # SUB: type (textures.GRADIENT_TYPES); A vector -> factor
 NOISE = 33          # A vector, B scale, C detail, D roughness, E lacunarity, F distortion; SUB: output | normalize << 1
 WHITE_NOISE = 34    # A vector; SUB: 0 value, 1 colour
-VORONOI = 35        # A vector, B scale, C randomness; SUB: 0 distance, 1 colour, 2 position | hash before 5.0 << 2
+VORONOI = 35        # A vector, B scale, C randomness, D exponent, E smoothness; SUB: 0 distance, 1 colour,
+                    # 2 position | hash before 5.0 << 2 | feature << 3 | metric << 6 | normalize << 8
+                    # (noise.VORONOI_FEATURES, VORONOI_METRICS)
 IMAGE_BOX = 37      # image K projected from a box: A coordinates, B object-space normal, C blend; SUB as IMAGE's
 WAVE = 38           # A vector, B (scale, distortion, detail), C (detail scale, detail roughness, phase);
                     # SUB: textures.wave's kind -> factor

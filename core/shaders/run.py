@@ -274,7 +274,7 @@ def _textures(g, op, sub, k, a, b, c, d, e, f):
     if op == WHITE_NOISE:
         return noise.white_noise(sub, a)
     if op == VORONOI:
-        return noise.voronoi(sub, a, b[0], c[0])
+        return noise.voronoi(sub, a, b[0], c[0], d[0], e[0])
     if op == IMAGE_BOX:
         rgba = textures.image_box(g, k, a, b, c[0], sub & 3, (sub >> 2) & 3, (sub >> 5) & 1 == 1)
         return (rgba[3], 0.0, 0.0) if (sub >> 4) & 1 else (rgba[0], rgba[1], rgba[2])

@@ -1,5 +1,5 @@
-"""Node graphs on Base Color render as in Cycles: procedural textures (Noise, Voronoi,
-Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
+"""Node graphs on Base Color render as in Cycles: procedural textures (Noise, Voronoi with
+every feature and metric, Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
 Geometry's Backfacing,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
@@ -148,6 +148,36 @@ def _voronoi_math(nt):
     rng.inputs["From Max"].default_value = 0.8
     nt.links.new(dist.outputs[0], rng.inputs["Value"])
     return _mix(nt, "MULTIPLY", vor.outputs["Color"], (0.4, 0.9, 0.6, 1), rng.outputs["Result"])
+
+
+def _voronoi(nt, feature, metric, **inputs):
+    vor = nt.nodes.new("ShaderNodeTexVoronoi")
+    vor.feature, vor.distance = feature, metric
+    for name, value in {"Scale": 3.0, **inputs}.items():
+        vor.inputs[name].default_value = value
+    return vor
+
+
+def _voronoi_features(nt):
+    """Voronoi F2 (Manhattan), Distance to Edge and F1 (Minkowski 1.5) distances, scaled
+    into [0, 1] (the core's colours are clamped there), as the colour's three channels."""
+    xyz = nt.nodes.new("ShaderNodeCombineXYZ")
+    for i, (feature, metric, inputs, scale) in enumerate(
+            (("F2", "MANHATTAN", {}, 0.3), ("DISTANCE_TO_EDGE", "EUCLIDEAN", {}, 1.5),
+             ("F1", "MINKOWSKI", {"Exponent": 1.5}, 0.8))):
+        times = nt.nodes.new("ShaderNodeMath")
+        times.operation, times.use_clamp = "MULTIPLY", True
+        times.inputs[1].default_value = scale
+        nt.links.new(_voronoi(nt, feature, metric, **inputs).outputs["Distance"], times.inputs[0])
+        nt.links.new(times.outputs[0], xyz.inputs[i])
+    return xyz.outputs[0]
+
+
+def _voronoi_smooth(nt):
+    """Voronoi Smooth F1 (Chebyshev, smoothness 0.6) colour darkened by the N-Sphere Radius."""
+    smooth = _voronoi(nt, "SMOOTH_F1", "CHEBYCHEV", Smoothness=0.6, Randomness=0.8)
+    radius = _voronoi(nt, "N_SPHERE_RADIUS", "EUCLIDEAN", Scale=4.0)
+    return _mix(nt, "MULTIPLY", smooth.outputs["Color"], (0.3, 0.3, 0.3, 1), radius.outputs["Radius"])
 
 
 def _white_noise_attribute(nt):
@@ -525,7 +555,8 @@ INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_rou
                 "mix_shader_factor": _mix_factor, "mix_textured_side": _mix_textured_side, "normal_bump_noise": _bump, "normal_pbr_asset": _pbr_asset}
 
 GRAPHS = {"brick": _brick, "geometry_backfacing": _backfacing, "blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
-          "voronoi_math_map_range": _voronoi_math, "white_noise_colour_attribute": _white_noise_attribute,
+          "voronoi_math_map_range": _voronoi_math, "voronoi_features": _voronoi_features,
+          "voronoi_smooth_radius": _voronoi_smooth, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
 
 
