@@ -60,10 +60,10 @@ def test_noise_texture_is_cycles(p, plain, distorted, rough):
     """Scale 5, detail 2, roughness 0.5, lacunarity 2, normalised; with distortion 1.5; and
     detail 3.7, roughness 0.6, lacunarity 2.3 not normalised (Fac)."""
     colour_normalised = 1 | 2
-    np.testing.assert_allclose(noise.noise_texture(colour_normalised, p, 5.0, 2.0, 0.5, 2.0, 0.0), plain, rtol=2e-5)
-    np.testing.assert_allclose(noise.noise_texture(colour_normalised, p, 5.0, 2.0, 0.5, 2.0, 1.5), distorted,
+    np.testing.assert_allclose(noise.noise_texture(colour_normalised, p, 5.0, 2.0, 0.5, (2.0, 0.0, 0.0), 0.0), plain, rtol=2e-5)
+    np.testing.assert_allclose(noise.noise_texture(colour_normalised, p, 5.0, 2.0, 0.5, (2.0, 0.0, 0.0), 1.5), distorted,
                                rtol=5e-5)
-    assert noise.noise_texture(0, p, 5.0, 3.7, 0.6, 2.3, 0.0)[0] == pytest.approx(rough, rel=1e-5)
+    assert noise.noise_texture(0, p, 5.0, 3.7, 0.6, (2.3, 0.0, 0.0), 0.0)[0] == pytest.approx(rough, rel=1e-5)
 
 
 @pytest.mark.parametrize("p, dist, col, pos", [
@@ -153,7 +153,7 @@ def test_a_program_reads_the_point_in_world_object_and_texture_space():
     move[:3, 3] = (0.5, 0.25, 0.0)
     move[:3, :3] *= 2.0
     p, c = shade(plane(prog, transform=move, random=0.125))
-    want_noise = np.array([noise.noise_texture(2, tuple(q), 3.0, 2.0, 0.5, 2.0, 0.0)[0] for q in p])
+    want_noise = np.array([noise.noise_texture(2, tuple(q), 3.0, 2.0, 0.5, (2.0, 0.0, 0.0), 0.0)[0] for q in p])
     np.testing.assert_allclose(c[:, 0], want_noise + 0.125, rtol=1e-5)
     np.testing.assert_allclose(c[:, 1], (p[:, 0] - 0.5) / 2.0, atol=1e-6)          # object x
     np.testing.assert_allclose(c[:, 2], ((p[:, 1] - 0.25) / 2.0 + 1.0) / 2.0, atol=1e-6)   # generated y over the box

@@ -511,16 +511,17 @@ class GraphCompiler:
 
     def node_tex_noise(self, node, out, stack):
         self._dimensions(node)
-        if getattr(node, "noise_type", "FBM") != "FBM":
-            raise Unsupported(f"Noise Texture of type {node.noise_type}")
+        kind = core_module("shaders.noise").NOISE_TYPES.index(getattr(node, "noise_type", "FBM"))
         vec = self.coordinates(node, stack, "GENERATED")
         regs = self.ins(node, stack, ("Scale", SCALAR), ("Detail", SCALAR), ("Roughness", SCALAR))
         lac = self.ins(node, stack, ("Lacunarity", SCALAR))[0] if node.inputs.get("Lacunarity") else \
             self.prog.const(2.0)
+        offset, gain = self.ins(node, stack, ("Offset", SCALAR), ("Gain", SCALAR))
         dist = self.ins(node, stack, ("Distortion", SCALAR))[0]
         normalize = bool(getattr(node, "normalize", True))
         color = out.identifier == "Color"
-        reg = self.prog.emit(self.P.NOISE, vec, *regs, lac, dist, sub=int(color) | (int(normalize) << 1))
+        shape = self.prog.emit(self.P.COMBINE, lac, offset, gain)
+        reg = self.prog.emit(self.P.NOISE, vec, *regs, shape, dist, sub=int(color) | (int(normalize) << 1) | kind << 2)
         return reg, TRIPLE if color else SCALAR
 
     def node_tex_white_noise(self, node, out, stack):

@@ -212,22 +212,108 @@ def _shifted(p, o):
 
 
 @njit
-def noise_texture(sub, vec, scale, detail, roughness, lacunarity, distortion):
-    """Blender's Noise Texture (3D, fBm): SUB bit 0 the Color output (else Fac), bit 1
-    normalize."""
+def _scaled(p, s):
+    """p x s in float32, as Cycles scales a fractal's point octave by octave."""
+    return (np.float64(np.float32(p[0] * s)), np.float64(np.float32(p[1] * s)), np.float64(np.float32(p[2] * s)))
+
+
+# Blender's Noise Texture types (SUB bits 2-4)
+NOISE_TYPES = ("FBM", "MULTIFRACTAL", "RIDGED_MULTIFRACTAL", "HYBRID_MULTIFRACTAL", "HETERO_TERRAIN")
+
+
+@njit
+def multi_fractal(p, detail, roughness, lacunarity):
+    value, pwr = 1.0, 1.0
+    for _ in range(int(detail) + 1):
+        value *= pwr * snoise(p) + 1.0
+        pwr *= roughness
+        p = _scaled(p, lacunarity)
+    rmd = detail - math.floor(detail)
+    if rmd != 0.0:
+        value *= rmd * pwr * snoise(p) + 1.0
+    return value
+
+
+@njit
+def hetero_terrain(p, detail, roughness, lacunarity, offset):
+    pwr = roughness
+    value = offset + snoise(p)          # the first octave unscaled, the later ones by value
+    p = _scaled(p, lacunarity)
+    for _ in range(1, int(detail) + 1):
+        value += (snoise(p) + offset) * pwr * value
+        pwr *= roughness
+        p = _scaled(p, lacunarity)
+    rmd = detail - math.floor(detail)
+    if rmd != 0.0:
+        value += rmd * (snoise(p) + offset) * pwr * value
+    return value
+
+
+@njit
+def hybrid_multi_fractal(p, detail, roughness, lacunarity, offset, gain):
+    pwr, value, weight, i = 1.0, 0.0, 1.0, 0
+    while weight > 0.001 and i <= int(detail):
+        weight = min(weight, 1.0)
+        signal = (snoise(p) + offset) * pwr
+        pwr *= roughness
+        value += weight * signal
+        weight *= gain * signal
+        p = _scaled(p, lacunarity)
+        i += 1
+    rmd = detail - math.floor(detail)
+    if rmd != 0.0 and weight > 0.001:
+        value += rmd * min(weight, 1.0) * (snoise(p) + offset) * pwr
+    return value
+
+
+@njit
+def ridged_multi_fractal(p, detail, roughness, lacunarity, offset, gain):
+    pwr = roughness
+    signal = offset - abs(snoise(p))
+    signal *= signal
+    value, weight = signal, 1.0
+    for _ in range(1, int(detail) + 1):
+        p = _scaled(p, lacunarity)
+        weight = min(max(signal * gain, 0.0), 1.0)
+        signal = offset - abs(snoise(p))
+        signal = signal * signal * weight
+        value += signal * pwr
+        pwr *= roughness
+    return value
+
+
+@njit
+def _fractal(kind, p, detail, roughness, lacunarity, offset, gain, normalize):
+    if kind == 1:
+        return multi_fractal(p, detail, roughness, lacunarity)
+    if kind == 2:
+        return ridged_multi_fractal(p, detail, roughness, lacunarity, offset, gain)
+    if kind == 3:
+        return hybrid_multi_fractal(p, detail, roughness, lacunarity, offset, gain)
+    if kind == 4:
+        return hetero_terrain(p, detail, roughness, lacunarity, offset)
+    return fbm(p, detail, roughness, lacunarity, normalize)
+
+
+@njit
+def noise_texture(sub, vec, scale, detail, roughness, shape, distortion):
+    """Blender's Noise Texture (3D): SUB bit 0 the Color output (else Fac), bit 1 normalize
+    (fBm), bits 2-4 the type (NOISE_TYPES); shape: (lacunarity, offset, gain)."""
     detail = min(max(detail, 0.0), 15.0)
     roughness = max(roughness, 0.0)
     normalize = (sub >> 1) & 1 == 1
+    kind = (sub >> 2) & 7
+    lacunarity, offset, gain = shape[0], shape[1], shape[2]
     p = (vec[0] * scale, vec[1] * scale, vec[2] * scale)
     if distortion != 0.0:
         p = (p[0] + snoise(_shifted(p, _offset(0.0))) * distortion,
              p[1] + snoise(_shifted(p, _offset(1.0))) * distortion,
              p[2] + snoise(_shifted(p, _offset(2.0))) * distortion)
-    value = fbm(p, detail, roughness, lacunarity, normalize)
+    value = _fractal(kind, p, detail, roughness, lacunarity, offset, gain, normalize)
     if sub & 1 == 0:
         return (value, 0.0, 0.0)
-    return (value, fbm(_shifted(p, _offset(3.0)), detail, roughness, lacunarity, normalize),
-            fbm(_shifted(p, _offset(4.0)), detail, roughness, lacunarity, normalize))
+    return (value, _fractal(kind, _shifted(p, _offset(3.0)), detail, roughness, lacunarity, offset, gain, normalize),
+            _fractal(kind, _shifted(p, _offset(4.0)), detail, roughness, lacunarity, offset, gain, normalize))
 
 
 @njit

@@ -55,7 +55,8 @@ IMAGE = 30          # image K at vector A's (x, y); SUB: interpolation | extensi
                     # | unassociate alpha << 5
 CHECKER = 31        # A vector, B colour 1, C colour 2, D scale; SUB: 0 colour, 1 factor
 GRADIENT = 32       # SUB: type (textures.GRADIENT_TYPES); A vector -> factor
-NOISE = 33          # A vector, B scale, C detail, D roughness, E lacunarity, F distortion; SUB: output | normalize << 1
+NOISE = 33          # A vector, B scale, C detail, D roughness, E (lacunarity, offset, gain), F distortion;
+                    # SUB: output | normalize << 1 | type << 2 (noise.NOISE_TYPES)
 WHITE_NOISE = 34    # A vector; SUB: 0 value, 1 colour
 VORONOI = 35        # A vector, B scale, C randomness, D exponent, E smoothness; SUB: 0 distance, 1 colour,
                     # 2 position | hash before 5.0 << 2 | feature << 3 | metric << 6 | normalize << 8

@@ -270,7 +270,7 @@ def _textures(g, op, sub, k, a, b, c, d, e, f):
         x = textures.gradient(sub, a)
         return (x, x, x)
     if op == NOISE:
-        return noise.noise_texture(sub, a, b[0], c[0], d[0], e[0], f[0])
+        return noise.noise_texture(sub, a, b[0], c[0], d[0], e, f[0])
     if op == WHITE_NOISE:
         return noise.white_noise(sub, a)
     if op == VORONOI:

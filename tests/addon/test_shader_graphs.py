@@ -1,5 +1,5 @@
-"""Node graphs on Base Color render as in Cycles: procedural textures (Noise, Voronoi with
-every feature and metric, Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
+"""Node graphs on Base Color render as in Cycles: procedural textures (Noise of every type,
+Voronoi with every feature and metric, Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
 Geometry's Backfacing,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
@@ -148,6 +148,34 @@ def _voronoi_math(nt):
     rng.inputs["From Max"].default_value = 0.8
     nt.links.new(dist.outputs[0], rng.inputs["Value"])
     return _mix(nt, "MULTIPLY", vor.outputs["Color"], (0.4, 0.9, 0.6, 1), rng.outputs["Result"])
+
+
+def _noise_types(nt):
+    """The Noise Texture's four Musgrave types (Blender 4.1 on) as four tiles' colours: the
+    ridged and hybrid multifractals, the hetero terrain and the multifractal, each with an
+    offset and gain of its own, mapped into [0, 1]."""
+    xyz = nt.nodes.new("ShaderNodeCombineXYZ")
+    geometry = nt.nodes.new("ShaderNodeNewGeometry")
+    types = (("RIDGED_MULTIFRACTAL", 0.9, 1.7, 0.3), ("HYBRID_MULTIFRACTAL", 0.4, 1.2, 0.5),
+             ("HETERO_TERRAIN", 0.6, 1.0, 0.25))
+    for i, (kind, offset, gain, scale) in enumerate(types):
+        noise = nt.nodes.new("ShaderNodeTexNoise")
+        noise.noise_type = kind
+        for name, value in (("Scale", 3.0), ("Detail", 4.5), ("Roughness", 0.6), ("Lacunarity", 2.2),
+                            ("Offset", offset), ("Gain", gain)):
+            sock = noise.inputs.get(name)          # a type without the input: none in Blender 5
+            if sock is not None:
+                sock.default_value = value
+        times = nt.nodes.new("ShaderNodeMath")
+        times.operation, times.use_clamp = "MULTIPLY", True
+        times.inputs[1].default_value = scale
+        nt.links.new(geometry.outputs["Position"], noise.inputs["Vector"])
+        nt.links.new(noise.outputs["Fac"], times.inputs[0])
+        nt.links.new(times.outputs[0], xyz.inputs[i])
+    multi = nt.nodes.new("ShaderNodeTexNoise")
+    multi.noise_type = "MULTIFRACTAL"
+    multi.inputs["Detail"].default_value, multi.inputs["Distortion"].default_value = 3.3, 0.3
+    return _mix(nt, "MULTIPLY", xyz.outputs[0], (0.5, 0.5, 0.5, 1), multi.outputs["Fac"])
 
 
 def _voronoi(nt, feature, metric, **inputs):
@@ -556,11 +584,13 @@ INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_rou
 
 GRAPHS = {"brick": _brick, "geometry_backfacing": _backfacing, "blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "voronoi_features": _voronoi_features,
-          "voronoi_smooth_radius": _voronoi_smooth, "white_noise_colour_attribute": _white_noise_attribute,
+          "voronoi_smooth_radius": _voronoi_smooth, "noise_types": _noise_types, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
 
 
 def _build(name):
+    if name == "noise_types" and bpy.app.version < (4, 1, 0):
+        pytest.skip("the Noise Texture's types came with Blender 4.1 (the Musgrave Texture before)")
     sc = _scene()
     if name in EMISSION_GRAPHS:
         next(n for n in sc.world.node_tree.nodes if n.type == "BACKGROUND").inputs["Strength"].default_value = 0.0
