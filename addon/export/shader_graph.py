@@ -377,6 +377,16 @@ class GraphCompiler:
     def node_blackbody(self, node, out, stack):
         return self.prog.emit(self.P.BLACKBODY, self.input(node.inputs[0], SCALAR, stack)), TRIPLE
 
+    def node_vector_rotate(self, node, out, stack):
+        vec, centre, axis, angle, rot = self.ins(node, stack, ("Vector", TRIPLE), ("Center", TRIPLE), ("Axis", TRIPLE),
+                                                 ("Angle", SCALAR), ("Rotation", TRIPLE))
+        kind = self.P.VECTOR_ROTATE_TYPES.index(node.rotation_type)
+        return self.prog.emit(self.P.VECTOR_ROTATE, vec, centre, axis, angle, rot,
+                              sub=kind | int(bool(node.invert)) << 3), TRIPLE
+
+    def node_wavelength(self, node, out, stack):
+        return self.prog.emit(self.P.WAVELENGTH, self.input(node.inputs[0], SCALAR, stack)), TRIPLE
+
     def node_combine_color(self, node, out, stack):
         return self._combine(node, stack, node.mode)
 

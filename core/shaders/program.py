@@ -65,6 +65,9 @@ IMAGE_BOX = 37      # image K projected from a box: A coordinates, B object-spac
 WAVE = 38           # A vector, B (scale, distortion, detail), C (detail scale, detail roughness, phase);
                     # SUB: textures.wave's kind -> factor
 MAGIC = 39          # A vector, B scale, C distortion, K turbulence depth; SUB: 0 colour, 1 factor
+VECTOR_ROTATE = 45  # A vector, B centre, C axis, D angle, E Euler rotation; SUB: type (VECTOR_ROTATE_TYPES)
+                    # | invert << 3
+WAVELENGTH = 44     # A wavelength (nm) -> linear RGB (color.wavelength)
 BACKFACING = 43     # 1 where the ray meets the triangle's back (against its winding's normal), else 0
 BRICK = 42          # A vector (scaled), B (mortar size, mortar smooth, bias), C (brick width, row height),
                     # D (offset, offset frequency), E (squash, squash frequency) -> (tint, mortar, 0)
@@ -82,6 +85,8 @@ BUMP = 41           # A height at the point, B, C heights a step along the trian
 # operations that read the shading point (a program that reaches none of them is constant)
 VARYING = frozenset({UV, POSITION, NORMAL, OBJECT, GENERATED, VERTEX_COLOR, OBJECT_INFO, TRUE_NORMAL,
                      OBJECT_NORMAL, NORMAL_MAP, BUMP, BACKFACING})
+# the rotation types of VECTOR_ROTATE, as Blender's Vector Rotate node names them
+VECTOR_ROTATE_TYPES = ("AXIS_ANGLE", "X_AXIS", "Y_AXIS", "Z_AXIS", "EULER_XYZ")
 # the spaces of NORMAL_MAP, as Blender's Normal Map node names them
 NORMAL_MAP_SPACES = ("TANGENT", "OBJECT", "WORLD", "BLENDER_OBJECT", "BLENDER_WORLD")
 # interpolation and extension codes of IMAGE

@@ -24,7 +24,7 @@ from .program import (A, B, BACKFACING, BLACKBODY, BRICK, BRIGHT_CONTRAST, BUMP,
                       GAMMA, GENERATED, GRADIENT, HSV, IMAGE, IMAGE_BOX, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR,
                       MIX_FLOAT, MIX_VECTOR, NOISE, NORMAL, NORMAL_MAP, OBJECT, OBJECT_INFO, OBJECT_NORMAL, OP, OUT,
                       POSITION, RGB_CURVES, RGB_TO_BW, SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH,
-                      VERTEX_COLOR, VORONOI, WAVE, WHITE_NOISE)
+                      VECTOR_ROTATE, VERTEX_COLOR, VORONOI, WAVE, WAVELENGTH, WHITE_NOISE)
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -178,6 +178,28 @@ def mapping(kind, x, loc, rot, scale):
 
 
 @njit
+def vector_rotate(kind, invert, x, centre, axis, angle, rot):
+    """Blender's Vector Rotate node: x turned about `centre` by angle about an axis (its
+    own, normalised; X, Y or Z) or by the Euler rotation (kind 4); `invert` turns it back."""
+    p = (x[0] - centre[0], x[1] - centre[1], x[2] - centre[2])
+    if kind == 4:
+        return tuple_add(_mul(_euler(rot), p, invert), centre)
+    if kind == 0:
+        n = math.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+        if n == 0.0:
+            return x
+        a = (axis[0] / n, axis[1] / n, axis[2] / n)
+    else:
+        a = (1.0 if kind == 1 else 0.0, 1.0 if kind == 2 else 0.0, 1.0 if kind == 3 else 0.0)
+    angle = -angle if invert else angle
+    c, s = math.cos(angle), math.sin(angle)
+    d = (a[0] * p[0] + a[1] * p[1] + a[2] * p[2]) * (1.0 - c)
+    return (p[0] * c + (a[1] * p[2] - a[2] * p[1]) * s + a[0] * d + centre[0],
+            p[1] * c + (a[2] * p[0] - a[0] * p[2]) * s + a[1] * d + centre[1],
+            p[2] * c + (a[0] * p[1] - a[1] * p[0]) * s + a[2] * d + centre[2])
+
+
+@njit
 def tuple_add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
@@ -281,6 +303,8 @@ def _textures(g, op, sub, k, a, b, c, d, e, f):
     if op == WAVE:
         x = textures.wave(sub, (a[0] * b[0], a[1] * b[0], a[2] * b[0]), b[1], b[2], c[0], c[1], c[2])
         return (x, x, x)
+    if op == WAVELENGTH:
+        return color.wavelength(a[0])
     if op == BRICK:
         x = textures.brick(a, b[0], b[1], b[2], c[0], c[1], d[0], np.int64(d[1]), e[0], np.int64(e[1]))
         return (x[0], x[1], 0.0)
@@ -380,6 +404,8 @@ def shade(g, prog, t, u, v, p, ns, ng, side=1.0):
                 x = _normal_map(g, sub, t, u, v, ns, a, b[0])
             elif op == BUMP:
                 x = _bump(g, sub, t, a[0], b[0], c[0], d[0], e[0], f, side)
+            elif op == VECTOR_ROTATE:
+                x = vector_rotate(sub & 7, (sub >> 3) & 1 == 1, a, b, c, d[0], e)
             else:
                 img = op == IMAGE or op == IMAGE_BOX
                 x = _textures(g, op, sub, g.prog_images[image_base + k] if img else k, a, b, c, d, e, f)

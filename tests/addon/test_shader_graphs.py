@@ -1,7 +1,7 @@
 """Node graphs on Base Color render as in Cycles: procedural textures (Noise of every type,
 Voronoi with every feature and metric, Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
-Geometry's Backfacing,
+Geometry's Backfacing, Wavelength, Vector Rotate,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
 a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor,
 the colour of one BSDF of a Mix Shader, and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
@@ -176,6 +176,39 @@ def _noise_types(nt):
     multi.noise_type = "MULTIFRACTAL"
     multi.inputs["Detail"].default_value, multi.inputs["Distortion"].default_value = 3.3, 0.3
     return _mix(nt, "MULTIPLY", xyz.outputs[0], (0.5, 0.5, 0.5, 1), multi.outputs["Fac"])
+
+
+def _vector_rotate(nt):
+    """Object coordinates turned about an axis through a centre, then back by an inverted
+    Euler rotation and about Z, into a Checker: the squares show each turn."""
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    prev = coords.outputs["Object"]
+    for kind, invert, values in (("AXIS_ANGLE", False, {"Axis": (1, 2, 3), "Angle": 0.7, "Center": (0.3, -0.2, 0)}),
+                                 ("EULER_XYZ", True, {"Rotation": (0.2, -0.5, 0.9)}),
+                                 ("Z_AXIS", True, {"Angle": 0.4})):
+        rot = nt.nodes.new("ShaderNodeVectorRotate")
+        rot.rotation_type, rot.invert = kind, invert
+        for name, value in values.items():
+            rot.inputs[name].default_value = value
+        nt.links.new(prev, rot.inputs["Vector"])
+        prev = rot.outputs["Vector"]
+    checker = nt.nodes.new("ShaderNodeTexChecker")
+    checker.inputs["Scale"].default_value = 3.0
+    nt.links.new(prev, checker.inputs["Vector"])
+    return checker.outputs["Color"]
+
+
+def _wavelength(nt):
+    """The Wavelength node over 370-790 nm along x (both black ends and every step)."""
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    rng = nt.nodes.new("ShaderNodeMapRange")
+    rng.inputs["To Min"].default_value, rng.inputs["To Max"].default_value = 370.0, 790.0
+    wave = nt.nodes.new("ShaderNodeWavelength")
+    nt.links.new(coords.outputs["Generated"], sep.inputs[0])
+    nt.links.new(sep.outputs[0], rng.inputs["Value"])
+    nt.links.new(rng.outputs["Result"], wave.inputs[0])
+    return wave.outputs[0]
 
 
 def _voronoi(nt, feature, metric, **inputs):
@@ -584,13 +617,16 @@ INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_rou
 
 GRAPHS = {"brick": _brick, "geometry_backfacing": _backfacing, "blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "voronoi_features": _voronoi_features,
-          "voronoi_smooth_radius": _voronoi_smooth, "noise_types": _noise_types, "white_noise_colour_attribute": _white_noise_attribute,
+          "voronoi_smooth_radius": _voronoi_smooth, "noise_types": _noise_types, "wavelength": _wavelength,
+          "vector_rotate": _vector_rotate, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
 
 
 def _build(name):
     if name == "noise_types" and bpy.app.version < (4, 1, 0):
         pytest.skip("the Noise Texture's types came with Blender 4.1 (the Musgrave Texture before)")
+    if name == "wavelength" and bpy.app.version < (4, 0, 0):
+        pytest.skip("Blender 3.x's colour configuration defines XYZ otherwise (the core's is D65 to Rec. 709)")
     sc = _scene()
     if name in EMISSION_GRAPHS:
         next(n for n in sc.world.node_tree.nodes if n.type == "BACKGROUND").inputs["Strength"].default_value = 0.0
