@@ -311,6 +311,22 @@ class GraphCompiler:
         return self.prog.emit(self.P.RGB_CURVES, fac, col, sub=int(m.extend == "EXTRAPOLATED"),
                               k=self.prog.put(table)), TRIPLE
 
+    def node_curve_float(self, node, out, stack):
+        """Float Curve: its one curve baked as RGB Curves' table on three equal channels."""
+        m = node.mapping
+        m.initialize()
+        curve = m.curves[0]
+        xs = [p.location[0] for p in curve.points]
+        lo, hi = (min(xs), max(xs)) if max(xs) > min(xs) else (0.0, 1.0)
+        n = 256
+        table = [float(n), lo, hi]
+        for i in range(n):
+            table += [m.evaluate(curve, lo + i / (n - 1) * (hi - lo))] * 3
+        fac, value = self.ins(node, stack, ("Factor", SCALAR), ("Value", SCALAR))
+        reg = self.prog.emit(self.P.RGB_CURVES, fac, self.prog.emit(self.P.TO_VECTOR, value),
+                             sub=int(m.extend == "EXTRAPOLATED"), k=self.prog.put(table))
+        return self.prog.emit(self.P.SEPARATE, reg, sub=0), SCALAR
+
     def node_map_range(self, node, out, stack):
         if getattr(node, "data_type", "FLOAT") != "FLOAT":
             raise Unsupported("Map Range of vectors")

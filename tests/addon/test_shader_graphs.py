@@ -1,7 +1,7 @@
 """Node graphs on Base Color render as in Cycles: procedural textures (Noise of every type,
 Voronoi with every feature and metric, Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
-Geometry's Backfacing, Wavelength, Vector Rotate,
+Geometry's Backfacing, Wavelength, Vector Rotate, Float Curve,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
 a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor,
 the colour of one BSDF of a Mix Shader, and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
@@ -361,6 +361,26 @@ def _curves(nt):
     return curves.outputs["Color"]
 
 
+def _float_curve(nt):
+    """A Float Curve (bent, extrapolated past its points, factor 0.9) on a gradient, as a
+    colour ramp's factor."""
+    grad = nt.nodes.new("ShaderNodeTexGradient")
+    curve = nt.nodes.new("ShaderNodeFloatCurve")
+    m = curve.mapping
+    m.curves[0].points.new(0.4, 0.8)
+    m.curves[0].points[0].location = (0.1, 0.2)
+    m.curves[0].points[-1].location = (0.9, 0.5)
+    m.extend = "EXTRAPOLATED"
+    m.update()
+    curve.inputs["Factor"].default_value = 0.9
+    nt.links.new(grad.outputs["Fac"], curve.inputs["Value"])
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.elements[0].color = (0.1, 0.2, 0.7, 1)
+    ramp.color_ramp.elements[1].color = (0.9, 0.6, 0.1, 1)
+    nt.links.new(curve.outputs["Value"], ramp.inputs["Fac"])
+    return ramp.outputs["Color"]
+
+
 def _blackbody(nt):
     """Blackbody over 700 .. 13000 K along x (both clamped ends and every band), scaled."""
     coords = nt.nodes.new("ShaderNodeTexCoord")
@@ -618,7 +638,7 @@ INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_rou
 GRAPHS = {"brick": _brick, "geometry_backfacing": _backfacing, "blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "voronoi_features": _voronoi_features,
           "voronoi_smooth_radius": _voronoi_smooth, "noise_types": _noise_types, "wavelength": _wavelength,
-          "vector_rotate": _vector_rotate, "white_noise_colour_attribute": _white_noise_attribute,
+          "vector_rotate": _vector_rotate, "float_curve": _float_curve, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
 
 
