@@ -164,17 +164,8 @@ def test_transparent_film_agrees_with_cycles(scene):
     """Film > Transparent on the box under a coloured sky: the sky seen straight from the
     camera is black with alpha 0, the box is lit by it as before; Duality's RGB and alpha
     (the coverage it estimates from camera rays of their own) agree with Cycles'."""
-    try:
-        scene.render.engine = "CYCLES"
-    except TypeError:
-        pytest.skip("Cycles is not available in this Blender")
-    scene.render.resolution_x = scene.render.resolution_y = SIZE
-    S.open_box("WORLD")
-    scene.render.film_transparent = True
-    from addon.engine import LAST_RENDER
-    duality = np.stack([_duality(scene, s) for s in SEEDS[:K]])
-    assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
-    cycles = np.stack([_cycles(scene, s) for s in SEEDS[:K]])
+    _transparent_box(scene, "WORLD")
+    duality, cycles = _both(scene)
     # sky: pixels without coverage in Cycles, nor in their 8 neighbours (an edge pixel's
     # sliver of wall may be hit by one renderer's samples and missed by the other's)
     bare = np.pad(cycles[..., 3].mean(0) < 1e-6, 1, constant_values=True)
@@ -182,10 +173,36 @@ def test_transparent_film_agrees_with_cycles(scene):
                                  for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
     assert sky.sum() >= 16 and (cycles[..., 3].mean(0) > 1 - 1e-6).sum() >= 200, "the view must hold sky and box"
     assert np.all(duality[:, sky, :3] == 0) and np.all(duality[:, sky, 3] == 0)
-    for what, d, c in (("rgb", duality[..., :3], cycles[..., :3]),
-                       ("alpha", np.repeat(duality[..., 3:], 3, -1), np.repeat(cycles[..., 3:], 3, -1))):
+    _rgb_and_alpha_agree(duality, cycles, "transparent film")
+
+
+def _transparent_box(scene, light):
+    """The open box lit by `light` on a transparent film (skipped without Cycles)."""
+    try:
+        scene.render.engine = "CYCLES"
+    except TypeError:
+        pytest.skip("Cycles is not available in this Blender")
+    scene.render.resolution_x = scene.render.resolution_y = SIZE
+    S.open_box(light)
+    scene.render.film_transparent = True
+
+
+def _both(scene):
+    """K replicates of Duality (which warns of nothing) and of Cycles."""
+    from addon.engine import LAST_RENDER
+    duality = np.stack([_duality(scene, s) for s in SEEDS[:K]])
+    assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
+    return duality, np.stack([_cycles(scene, s) for s in SEEDS[:K]])
+
+
+def _rgb_and_alpha_agree(duality, cycles, what):
+    """RGB and alpha (the 4th channel) of replicate stacks agree: mean within 3 z, blocks
+    within BLOCK_Z."""
+    for channel, d, c in (("rgb", duality[..., :3], cycles[..., :3]),
+                          ("alpha", np.repeat(duality[..., 3:], 3, -1), np.repeat(cycles[..., 3:], 3, -1))):
         z_mean, z_blocks = agreement(d, c)
-        msg = f"transparent film, {what}: mean Duality {d.mean():.5f} vs Cycles {c.mean():.5f}, z = {z_mean:.2f}; blocks {np.round(z_blocks, 2)}"
+        msg = (f"{what}, {channel}: mean Duality {d.mean():.5f} vs Cycles {c.mean():.5f}, z = {z_mean:.2f}; "
+               f"blocks {np.round(z_blocks, 2)}")
         assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < BLOCK_Z), msg
 
 
@@ -194,13 +211,7 @@ def test_holdout_and_cut_out_agree_with_cycles_in_a_transparent_film(scene):
     that still casts its shadow) under a veil that covers 40 % (a Mix Shader of Transparent
     and Diffuse): Duality's RGB and alpha (BPT: camera and light paths pass the veil, shadow
     rays too) agree with Cycles', with no warning."""
-    try:
-        scene.render.engine = "CYCLES"
-    except TypeError:
-        pytest.skip("Cycles is not available in this Blender")
-    scene.render.resolution_x = scene.render.resolution_y = SIZE
-    S.open_box("AREA_SQUARE")
-    scene.render.film_transparent = True
+    _transparent_box(scene, "AREA_SQUARE")
     hole = S.node_material("hole", lambda nt: nt.nodes.new("ShaderNodeHoldout").outputs[0])
     bpy.data.objects["block"].data.materials[0] = hole
 
@@ -215,16 +226,9 @@ def test_holdout_and_cut_out_agree_with_cycles_in_a_transparent_film(scene):
 
     S.quad("veil", [(-0.9, -0.6, 1.0), (0.1, -0.6, 1.0), (0.1, 0.9, 1.0), (-0.9, 0.9, 1.0)],
            S.node_material("veil", veil))
-    from addon.engine import LAST_RENDER
-    duality = np.stack([_duality(scene, s) for s in SEEDS[:K]])
-    assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
-    cycles = np.stack([_cycles(scene, s) for s in SEEDS[:K]])
+    duality, cycles = _both(scene)
     assert (cycles[..., 3].mean(0) < 1e-6).sum() >= 8, "the holdout must be in view"
-    for what, d, c in (("rgb", duality[..., :3], cycles[..., :3]),
-                       ("alpha", np.repeat(duality[..., 3:], 3, -1), np.repeat(cycles[..., 3:], 3, -1))):
-        z_mean, z_blocks = agreement(d, c)
-        msg = f"holdout and veil, {what}: mean Duality {d.mean():.5f} vs Cycles {c.mean():.5f}, z = {z_mean:.2f}; blocks {np.round(z_blocks, 2)}"
-        assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < BLOCK_Z), msg
+    _rgb_and_alpha_agree(duality, cycles, "holdout and veil")
 
 
 @pytest.mark.parametrize("camera_kind", ["DOF", "ORTHO"])

@@ -105,7 +105,12 @@ def test_principled_furnace_matches_cycles(scene, rough, metal):
         scene.render.engine = "CYCLES"
     except TypeError:
         pytest.skip("Cycles is not available in this Blender")
-    sc = _furnace(rough, metal)
+    _agrees_with_cycles(_furnace(rough, metal), f"roughness {rough} metallic {metal}")
+
+
+def _agrees_with_cycles(sc, what):
+    """Duality PT and BPT against Cycles on the sphere and its rim: within 1 % plus 3
+    standard errors of the difference, and no warning."""
     from addon.engine import LAST_RENDER
     cyc = [_cycles(sc, s) for s in REPS]
     for integrator in ("PT", "BPT"):
@@ -114,8 +119,8 @@ def test_principled_furnace_matches_cycles(scene, rough, metal):
         for where, mask in _masks().items():
             (md, sd), (mc, sc_) = _stats(dual, mask), _stats(cyc, mask)
             tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
-            assert abs(md - mc) <= tol, (f"roughness {rough} metallic {metal} {integrator} {where}: Duality {md:.4f} "
-                                         f"vs Cycles {mc:.4f} (ratio {md / mc:.4f}, tolerance {tol:.4f})")
+            assert abs(md - mc) <= tol, (f"{what} {integrator} {where}: Duality {md:.4f} vs Cycles {mc:.4f} "
+                                         f"(ratio {md / mc:.4f}, tolerance {tol:.4f})")
 
 
 # Blender 4's coat: clear and smooth over a plastic, rough and tinted over a metal and over
@@ -135,17 +140,7 @@ def test_principled_coat_in_the_furnace_matches_cycles(scene, rough, metal, coat
         pytest.skip("Cycles is not available in this Blender")
     if bpy.app.version < (4, 0, 0):
         pytest.skip("the coat is Blender 4's (3.x has the Disney clearcoat, which the exporter names)")
-    sc = _furnace(rough, metal, coat)
-    from addon.engine import LAST_RENDER
-    cyc = [_cycles(sc, s) for s in REPS]
-    for integrator in ("PT", "BPT"):
-        dual = [_duality(sc, s, integrator) for s in REPS]
-        assert not LAST_RENDER["warnings"], LAST_RENDER["warnings"]
-        for where, mask in _masks().items():
-            (md, sd), (mc, sc_) = _stats(dual, mask), _stats(cyc, mask)
-            tol = 0.01 * mc + 3 * np.hypot(sd, sc_)
-            assert abs(md - mc) <= tol, (f"coat {coat} over roughness {rough} metallic {metal} {integrator} {where}: "
-                                         f"Duality {md:.4f} vs Cycles {mc:.4f} (ratio {md / mc:.4f})")
+    _agrees_with_cycles(_furnace(rough, metal, coat), f"coat {coat} over roughness {rough} metallic {metal}")
 
 
 def _backface(rough):
