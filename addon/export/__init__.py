@@ -74,7 +74,6 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     a scene with no geometry and no light is exported (stats["empty"]: a preview of a black
     world is black) instead of refused."""
     Scene, SceneError, ThinLensCamera = core_import("scene", "Scene", "SceneError", "ThinLensCamera")
-
     t0 = time.perf_counter()
 
     def check():
