@@ -328,9 +328,15 @@ class GraphCompiler:
         return self.prog.emit(self.P.SEPARATE, reg, sub=0), SCALAR
 
     def node_map_range(self, node, out, stack):
-        if getattr(node, "data_type", "FLOAT") != "FLOAT":
-            raise Unsupported("Map Range of vectors")
         kinds = ("LINEAR", "STEPPED", "SMOOTHSTEP", "SMOOTHERSTEP")
+        data = getattr(node, "data_type", "FLOAT")
+        if data == "FLOAT_VECTOR":
+            regs = self.ins(node, stack, ("Vector", TRIPLE), ("From_Min_FLOAT3", TRIPLE), ("From_Max_FLOAT3", TRIPLE),
+                            ("To_Min_FLOAT3", TRIPLE), ("To_Max_FLOAT3", TRIPLE), ("Steps_FLOAT3", TRIPLE))
+            return self.prog.emit(self.P.VECTOR_MAP_RANGE, *regs, sub=kinds.index(node.interpolation_type),
+                                  k=int(node.clamp)), TRIPLE
+        if data != "FLOAT":
+            raise Unsupported(f"Map Range of {data.lower()}")
         regs = self.ins(node, stack, ("Value", SCALAR), ("From Min", SCALAR), ("From Max", SCALAR),
                         ("To Min", SCALAR), ("To Max", SCALAR), ("Steps", SCALAR))
         return self.prog.emit(self.P.MAP_RANGE, *regs, sub=kinds.index(node.interpolation_type),

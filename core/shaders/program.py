@@ -67,6 +67,7 @@ WAVE = 38           # A vector, B (scale, distortion, detail), C (detail scale, 
 MAGIC = 39          # A vector, B scale, C distortion, K turbulence depth; SUB: 0 colour, 1 factor
 VECTOR_ROTATE = 45  # A vector, B centre, C axis, D angle, E Euler rotation; SUB: type (VECTOR_ROTATE_TYPES)
                     # | invert << 3
+VECTOR_MAP_RANGE = 46  # SUB: as MAP_RANGE's; A vector, B..E from/to (vectors), F steps (vector); K 1: clamp
 WAVELENGTH = 44     # A wavelength (nm) -> linear RGB (color.wavelength)
 BACKFACING = 43     # 1 where the ray meets the triangle's back (against its winding's normal), else 0
 BRICK = 42          # A vector (scaled), B (mortar size, mortar smooth, bias), C (brick width, row height),

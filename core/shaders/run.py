@@ -24,7 +24,7 @@ from .program import (A, B, BACKFACING, BLACKBODY, BRICK, BRIGHT_CONTRAST, BUMP,
                       GAMMA, GENERATED, GRADIENT, HSV, IMAGE, IMAGE_BOX, INVERT, K, MAP_RANGE, MAPPING, MATH, MIX_COLOR,
                       MIX_FLOAT, MIX_VECTOR, NOISE, NORMAL, NORMAL_MAP, OBJECT, OBJECT_INFO, OBJECT_NORMAL, OP, OUT,
                       POSITION, RGB_CURVES, RGB_TO_BW, SEPARATE, SUB, TO_FLOAT, TRUE_NORMAL, UV, VECTOR_MATH,
-                      VECTOR_ROTATE, VERTEX_COLOR, VORONOI, WAVE, WAVELENGTH, WHITE_NOISE)
+                      VECTOR_MAP_RANGE, VECTOR_ROTATE, VERTEX_COLOR, VORONOI, WAVE, WAVELENGTH, WHITE_NOISE)
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -175,6 +175,22 @@ def mapping(kind, x, loc, rot, scale):
         return _mul(m, (x[0] * scale[0], x[1] * scale[1], x[2] * scale[2]), False)
     return _unit(_mul(m, (mathops.safe_divide(x[0], scale[0]), mathops.safe_divide(x[1], scale[1]),
                           mathops.safe_divide(x[2], scale[2])), False))
+
+
+@njit
+def _vector_map_range(kind, x, a, b, c, d, steps, clamp):
+    """One component of Blender's Map Range of vectors (which differs from the float one: a
+    zero source range gives factor 0, the smooth kinds clamp the factor, not the range)."""
+    f = (x - a) / (b - a) if b != a else 0.0
+    if kind == 1:
+        f = math.floor(f * (steps + 1.0)) / steps if steps > 0.0 else 0.0
+    elif kind >= 2:
+        f = min(max(f, 0.0), 1.0)
+        f = (3.0 - 2.0 * f) * f * f if kind == 2 else f * f * f * (f * (f * 6.0 - 15.0) + 10.0)
+    out = c + f * (d - c)
+    if clamp and kind < 2:
+        out = min(max(out, d), c) if c > d else min(max(out, c), d)
+    return out
 
 
 @njit
@@ -404,6 +420,10 @@ def shade(g, prog, t, u, v, p, ns, ng, side=1.0):
                 x = _normal_map(g, sub, t, u, v, ns, a, b[0])
             elif op == BUMP:
                 x = _bump(g, sub, t, a[0], b[0], c[0], d[0], e[0], f, side)
+            elif op == VECTOR_MAP_RANGE:
+                x = (_vector_map_range(sub, a[0], b[0], c[0], d[0], e[0], f[0], k),
+                     _vector_map_range(sub, a[1], b[1], c[1], d[1], e[1], f[1], k),
+                     _vector_map_range(sub, a[2], b[2], c[2], d[2], e[2], f[2], k))
             elif op == VECTOR_ROTATE:
                 x = vector_rotate(sub & 7, (sub >> 3) & 1 == 1, a, b, c, d[0], e)
             else:

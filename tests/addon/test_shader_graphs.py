@@ -1,7 +1,7 @@
 """Node graphs on Base Color render as in Cycles: procedural textures (Noise of every type,
 Voronoi with every feature and metric, Checker, Gradient, White Noise, Wave, Magic, Brick), image textures with their interpolation and
 extension modes, alpha and box projection, colour ramps, Mix blend modes, Math, Mapping, Hue/Saturation, Object Info,
-Geometry's Backfacing, Wavelength, Vector Rotate, Float Curve,
+Geometry's Backfacing, Wavelength, Vector Rotate, Float Curve, Map Range of vectors,
 colour attributes, through the shader programs the add-on compiles them to; and graphs on
 a BSDF's Roughness and Metallic, a tangent-space Normal Map, a Bump, a Mix Shader's factor,
 the colour of one BSDF of a Mix Shader, and a PBR asset's maps (sRGB base colour, Non-Color roughness, metallic and normal maps)
@@ -196,6 +196,25 @@ def _vector_rotate(nt):
     checker.inputs["Scale"].default_value = 3.0
     nt.links.new(prev, checker.inputs["Vector"])
     return checker.outputs["Color"]
+
+
+def _vector_map_range(nt):
+    """Object coordinates through a stepped and then a smoothstep Map Range of vectors (each
+    component its own ranges and steps), as the colour."""
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    prev = coords.outputs["Object"]
+    for kind, values in (("STEPPED", {"From_Min_FLOAT3": (-1, -1, -1), "From_Max_FLOAT3": (1, 1, 1),
+                                      "To_Min_FLOAT3": (0, 0, 0), "To_Max_FLOAT3": (1, 1, 1),
+                                      "Steps_FLOAT3": (3, 4, 6)}),
+                         ("SMOOTHSTEP", {"From_Min_FLOAT3": (0.1, 0.9, 0), "From_Max_FLOAT3": (0.9, 0.1, 1),
+                                         "To_Min_FLOAT3": (0.1, 0.2, 0.8), "To_Max_FLOAT3": (0.9, 0.7, 0.2)})):
+        rng = nt.nodes.new("ShaderNodeMapRange")
+        rng.data_type, rng.interpolation_type = "FLOAT_VECTOR", kind
+        for ident, value in values.items():
+            next(sk for sk in rng.inputs if sk.identifier == ident).default_value = value
+        nt.links.new(prev, next(sk for sk in rng.inputs if sk.identifier == "Vector"))
+        prev = next(o for o in rng.outputs if o.identifier == "Vector")
+    return prev
 
 
 def _wavelength(nt):
@@ -638,7 +657,8 @@ INPUT_GRAPHS = {"principled_roughness_metallic": _principled_inputs, "glossy_rou
 GRAPHS = {"brick": _brick, "geometry_backfacing": _backfacing, "blackbody": _blackbody, "rgb_curves": _curves, "wave_magic": _wave_magic, "box_projection": _box_image, "noise_ramp": _noise_ramp, "noise_color_hsv": _noise_color, "checker_mapping_gradient": _checker_gradient,
           "voronoi_math_map_range": _voronoi_math, "voronoi_features": _voronoi_features,
           "voronoi_smooth_radius": _voronoi_smooth, "noise_types": _noise_types, "wavelength": _wavelength,
-          "vector_rotate": _vector_rotate, "float_curve": _float_curve, "white_noise_colour_attribute": _white_noise_attribute,
+          "vector_rotate": _vector_rotate, "float_curve": _float_curve,
+          "vector_map_range": _vector_map_range, "white_noise_colour_attribute": _white_noise_attribute,
           "object_random_ramp": _object_random, "image_modes_alpha": _image}
 
 
