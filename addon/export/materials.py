@@ -345,15 +345,13 @@ class MaterialReader:
         program = compiler.coverage(socket, stack, invert)
         if program is None:
             return None
-        if scale != 1.0:
-            program.emit(compiler.P.MATH, program.result, program.const(scale),
-                         sub=compiler.math.MATH_OPS.index("MULTIPLY"))
         self.program_fed.add(_key(socket))
         value = float(socket.default_value)
         self._one_uv_map(node, compiler)
-        return Colour(program, np.array([(1 - value if invert else value) * scale, 0.0, 0.0]),
-                      f"the node graph on '{socket.name}'", compiler.uv_maps[0] if compiler.uv_maps else None,
-                      compiler.attributes[0] if compiler.attributes else None)
+        coverage = Colour(program, np.array([1 - value if invert else value, 0.0, 0.0]),
+                          f"the node graph on '{socket.name}'", compiler.uv_maps[0] if compiler.uv_maps else None,
+                          compiler.attributes[0] if compiler.attributes else None)
+        return self._scaled(coverage, scale)
 
     def normal_source(self, node, stack) -> Optional[Colour]:
         """The program of the shading normal flowing into a BSDF's Normal input, when a node
