@@ -43,6 +43,7 @@ OVERRIDES = (
     ("workers", "parallel", str.upper),
     ("technique_passes", "technique_passes", bool),
     ("technique_max_length", "technique_max_length", int),
+    ("denoise", "denoise", bool),
     ("unweighted", "technique_unweighted", bool),
 )
 SETTINGS = [prop for _, prop, _ in OVERRIDES]
@@ -126,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=argparse.SUPPRESS)
     r.add_argument("--unweighted", action=argparse.BooleanOptionalAction, default=None,
                    help="also add the unweighted technique passes s{s}_t{t}_unweighted")
+    r.add_argument("--denoise", action=argparse.BooleanOptionalAction, default=None,
+                   help="denoise Combined with Open Image Denoise (the raw image goes to the Noisy Image pass)")
     r.add_argument("--resolution", type=_resolution, metavar="WxH",
                    help="image size in pixels (sets the resolution percentage to 100, or to 25 "
                         "for a side under 4 pixels, the least Blender stores)")

@@ -98,11 +98,12 @@ def _status(engine, text):
     del lines[:-100]
 
 
-def settings_from_scene(scene):
+def settings_from_scene(scene, view_layer=None):
     RenderSettings = core_import("render", "RenderSettings")
     # Film > Transparent: Combined's alpha is the coverage the core estimates
+    data = passes_mod.core_data_passes(passes_mod.data_passes(view_layer, scene.duality))
     return RenderSettings(**settings_dict(scene.duality), batch_size=BATCH_SIZE,
-                          alpha=bool(getattr(scene.render, "film_transparent", False)))
+                          alpha=bool(getattr(scene.render, "film_transparent", False)), data_passes=data)
 
 
 def prestart_workers(parallel: str, threads: int, samples: int = None, integrators=("pt", "bpt")) -> None:
@@ -226,6 +227,7 @@ class _Layer:
         self.result = None          # Blender's render result, between begin_result and end_result
         self.ended = False
         self.tech_passes = []
+        self.data_passes = []
 
     def cancel(self) -> bool:
         return cancel_requested(self.engine)
@@ -250,7 +252,9 @@ class _Layer:
 
     def run(self) -> None:
         prepare = core_import("render", "prepare")
-        settings = settings_from_scene(self.scene)
+        view_layer = self.depsgraph.view_layer
+        settings = settings_from_scene(self.scene, view_layer)
+        self.data_passes = passes_mod.data_passes(view_layer, self.scene.duality)
         LAST_RENDER["settings"] = dict(vars(settings))
         prestart_workers(settings.parallel, settings.threads, _camera_samples(self.scene, settings),
                          (str(settings.integrator).lower(),))
@@ -293,6 +297,8 @@ class _Layer:
         return exported
 
     def _add_passes(self) -> None:
+        for dp in self.data_passes:
+            self.engine.add_pass(dp.name, len(dp.channels), dp.channels, layer=self.view_layer)
         for tp in self.tech_passes:
             self.engine.add_pass(tp.name, 3, "RGB", layer=self.view_layer)
 
@@ -306,7 +312,8 @@ class _Layer:
             raise SceneError(f"render window mismatch: Blender's result is {r.resolution_x}x{r.resolution_y}, "
                              f"the exported camera window {width}x{height} (border {exported.film.crop})")
         LAST_RENDER.update(size=(width, height), frame=(exported.film.width, exported.film.height),
-                           crop=exported.film.crop, passes=[passes_mod.COMBINED] + [p.name for p in self.tech_passes])
+                           crop=exported.film.crop, passes=[passes_mod.COMBINED] + [p.name for p in self.data_passes] +
+                           [p.name for p in self.tech_passes])
 
     def _sample(self, prep, settings):
         core_render = core_import("render", "render")
@@ -320,6 +327,11 @@ class _Layer:
         _status(self.engine, "Duality | Writing passes")
         layer = self.result.layers[0]
         _write(layer.passes[passes_mod.COMBINED], out.image, out.alpha)
+        for dp in self.data_passes:
+            img = out.noisy if dp.core == passes_mod.NOISY else out.data.get(dp.core)
+            rp = layer.passes.get(dp.name)
+            if rp is not None and img is not None:
+                _write(rp, img, out.alpha)
         for tp in self.tech_passes:
             if self.cancel():
                 return True
@@ -465,6 +477,8 @@ class DualityRenderEngine(bpy.types.RenderEngine):
             return
         self.register_pass(scene, renderlayer, passes_mod.COMBINED, 4, "RGBA", "COLOR")
         props = getattr(scene, "duality", None)
+        for dp in passes_mod.data_passes(renderlayer, props):
+            self.register_pass(scene, renderlayer, dp.name, len(dp.channels), dp.channels, dp.kind)
         for tp in passes_mod.render_passes(props, passes_mod.camera_has_lens(getattr(scene, "camera", None))):
             self.register_pass(scene, renderlayer, tp.name, 3, "RGB", "COLOR")
 

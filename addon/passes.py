@@ -67,3 +67,53 @@ def render_passes(props, lens: bool = False):
     if props is None or not props.technique_passes:
         return []
     return technique_passes(props.integrator, props.technique_max_length, props.technique_unweighted, lens)
+
+
+@dataclass(frozen=True)
+class DataPass:
+    name: str           # Blender's pass name, e.g. "Depth"
+    core: str           # the core's data pass (core.data_passes), or NOISY
+    channels: str       # channel ids, as Cycles registers the pass ("Z", "XYZ", "RGB"...)
+    kind: str           # "VALUE", "VECTOR" or "COLOR"
+
+
+NOISY = "noisy"         # Combined before denoising
+
+# (view layer setting, the core's data pass) as Cycles' Data panel lists them; the names,
+# channels and kinds are core.data_passes.BLENDER's
+DATA = (("use_pass_z", "depth"), ("use_pass_mist", "mist"), ("use_pass_position", "position"),
+        ("use_pass_normal", "normal"), ("use_pass_uv", "uv"), ("use_pass_object_index", "object_index"),
+        ("use_pass_material_index", "material_index"))
+DENOISING_DATA = ("denoising_normal", "denoising_albedo")   # Cycles' Denoising Data passes
+BEFORE_5 = {"Object Index": "IndexOB", "Material Index": "IndexMA"}
+# view layer settings whose passes Duality writes (the others are named in a warning)
+WRITTEN = tuple(d[0] for d in DATA) + ("denoising_store_passes",)
+
+
+def _data_pass(core: str) -> DataPass:
+    import sys
+    name, channels, kind = core_import("data_passes", "BLENDER")[core]
+    bpy = sys.modules.get("bpy")
+    if bpy is not None and tuple(bpy.app.version) < (5, 0, 0):
+        name = BEFORE_5.get(name, name)
+    return DataPass(name, core, channels, kind)
+
+
+def data_passes(view_layer, props):
+    """The data passes a view layer asks for (its Data passes, Cycles' Denoising Data) and,
+    when Duality denoises, the Noisy Image."""
+    wanted = [core for attr, core in DATA if view_layer is not None and getattr(view_layer, attr, False)]
+    if getattr(getattr(view_layer, "cycles", None), "denoising_store_passes", False):
+        wanted += DENOISING_DATA
+    try:
+        out = [_data_pass(core) for core in wanted]
+    except ImportError:         # the core does not import: the render says why
+        return []
+    if props is not None and getattr(props, "denoise", False):
+        out.append(DataPass("Noisy Image", NOISY, "RGBA", "COLOR"))
+    return out
+
+
+def core_data_passes(passes) -> tuple:
+    """The core's names of data passes (RenderSettings.data_passes)."""
+    return tuple(p.core for p in passes if p.core != NOISY)

@@ -70,6 +70,11 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
             ("RANDOM", "Random", "Independent uniform numbers (for studying convergence: noise falls as 1/sqrt(samples))"),
         ),
         default="SOBOL")
+    denoise: BoolProperty(
+        name="Denoise", description="Denoise the final render with Open Image Denoise, guided by the albedo and "
+                                    "normal of what the camera sees (the raw image stays in the Noisy Image pass; "
+                                    "technique passes are never denoised)",
+        default=False, update=_update_passes)
     seed: IntProperty(name="Seed", description="Random seed (same seed, same image)", default=0, min=0)
     use_animated_seed: BoolProperty(
         name="Animated Seed", description="Mix the frame number into the seed (as Cycles), so that an animation's "
@@ -250,7 +255,8 @@ def settings_dict(props) -> dict:
         sampling_pattern=props.sampling_pattern.lower(),
         threads=int(props.threads), parallel="threads" if props.parallel == "THREADS" else "auto", time_limit=float(props.time_limit),
         technique_films=bool(props.technique_passes), technique_max_length=int(props.technique_max_length),
-        technique_unweighted=bool(props.technique_passes and props.technique_unweighted))
+        technique_unweighted=bool(props.technique_passes and props.technique_unweighted),
+        denoise=bool(props.denoise))
 
 
 classes = (DualitySceneSettings,)

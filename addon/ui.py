@@ -15,7 +15,8 @@ ENGINE = "DUALITY"
 EXCLUDE = {"DATA_PT_light", "NODE_DATA_PT_light", "RENDER_PT_freestyle", "VIEWLAYER_PT_freestyle"}
 # (not VIEWLAYER_PT_filter: the core honours none of its toggles; the export warns when one is off)
 EXTRA = ("EEVEE_MATERIAL_PT_context_material", "EEVEE_MATERIAL_PT_surface", "EEVEE_WORLD_PT_surface",
-         "DATA_PT_spot", "MATERIAL_PT_preview", "WORLD_PT_preview", "DATA_PT_preview")
+         "DATA_PT_spot", "MATERIAL_PT_preview", "WORLD_PT_preview", "DATA_PT_preview",
+         "VIEWLAYER_PT_layer_passes")     # the empty parent of the passes panels
 
 _added = []      # panels whose COMPAT_ENGINES we extended, to undo on unregister
 
@@ -59,6 +60,7 @@ class DUALITY_RENDER_PT_sampling(DualityPanel, bpy.types.Panel):
         col.prop(props, "integrator")
         col.prop(props, "samples")
         col.prop(props, "time_limit")
+        col.prop(props, "denoise")
         row = col.row(align=True)
         row.prop(props, "seed")
         row.prop(props, "use_animated_seed", text="", icon="TIME")
@@ -156,6 +158,26 @@ class DUALITY_RENDER_PT_technique_passes(DualityPanel, bpy.types.Panel):
         col.label(text=f"{n} passes: s{{s}}_t{{t}} (s light, t camera vertices)")
 
 
+class DUALITY_VIEWLAYER_PT_passes_data(EnginePanel, bpy.types.Panel):
+    """The data passes Duality writes (addon.passes.DATA), under View Layer > Passes."""
+    bl_label = "Data"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "view_layer"
+    bl_parent_id = "VIEWLAYER_PT_layer_passes"
+
+    def draw(self, context):
+        from .passes import DATA
+        layout = split(self.layout)
+        view_layer = context.view_layer
+        col = layout.column(heading="Include", align=True)
+        for attr, *_ in DATA:
+            col.prop(view_layer, attr)
+        cycles = getattr(view_layer, "cycles", None)
+        if cycles is not None and hasattr(cycles, "denoising_store_passes"):
+            col.prop(cycles, "denoising_store_passes", text="Denoising Data")
+
+
 class DUALITY_RENDER_PT_pixel_filter(DualityPanel, bpy.types.Panel):
     """Cycles' pixel filter setting (the one a .blend file carries): Duality filters with a
     1-pixel box and warns about any other, so the setting is shown where it can be changed."""
@@ -236,7 +258,8 @@ class DUALITY_LIGHT_PT_light(EnginePanel, bpy.types.Panel):
 
 classes = (DUALITY_RENDER_PT_sampling, DUALITY_RENDER_PT_sampling_viewport, DUALITY_RENDER_PT_sampling_advanced,
            DUALITY_RENDER_PT_light_paths, DUALITY_RENDER_PT_technique_passes, DUALITY_RENDER_PT_pixel_filter,
-           DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light, DUALITY_VIEW3D_PT_view)
+           DUALITY_RENDER_PT_performance, DUALITY_LIGHT_PT_light, DUALITY_VIEW3D_PT_view,
+           DUALITY_VIEWLAYER_PT_passes_data)
 
 
 def _compatible_panels():

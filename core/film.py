@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import kernels
+from . import data_passes, kernels
 
 
 def _pixel_sums(pixel, columns, n):
@@ -54,12 +54,15 @@ class BatchSums:
     unweighted: dict = field(default_factory=dict)
     alpha: Optional[tuple] = None
     dropped: int = 0
+    data: dict = field(default_factory=dict)     # averaged data passes: name -> (touched, sums)
+    first: dict = field(default_factory=dict)    # one-sample data passes: name -> (pixels, values)
 
 
-def batch_sums(n: int, n_samples: int, items, weighted=(), unweighted=(), coverage=None) -> BatchSums:
+def batch_sums(n: int, n_samples: int, items, weighted=(), unweighted=(), coverage=None, data=None) -> BatchSums:
     """Reduce one render batch on a film of n pixels: items are (s, t, pixel, value, weight,
     dropped) entries (see core.integrators); weighted / unweighted name the techniques that
-    have films; coverage is (pixel, 0/1 per sample) when the render estimates alpha."""
+    have films; coverage is (pixel, 0/1 per sample) when the render estimates alpha; data
+    the batch's data pass values (core.data_passes.Samples)."""
     if items and 4 * sum(len(it[2]) for it in items) >= n:
         # _pixel_sums's dense case by kernel: the same additions in the same order, without
         # concatenating the items
@@ -83,24 +86,40 @@ def batch_sums(n: int, n_samples: int, items, weighted=(), unweighted=(), covera
             out.unweighted[(s, t)] = _pixel_sums(pixel, _rgb(value), n)
     if coverage is not None:
         out.alpha = _pixel_sums(coverage[0], [coverage[1]], n)
+    if data is not None:
+        _data_sums(out, n, data)
     return out
 
 
-def estimate_bytes(width: int, height: int, n_films: int = 1, alpha: bool = False) -> int:
+def _data_sums(out: BatchSums, n: int, data) -> None:
+    first = np.flatnonzero(data.first)
+    for name, v in data.values.items():
+        if name in data_passes.FIRST_SAMPLE:
+            out.first[name] = (data.pixel[first], v[first])
+        else:
+            out.data[name] = _pixel_sums(data.pixel, [v[:, c] for c in range(v.shape[1])], n)
+
+
+def estimate_bytes(width: int, height: int, n_films: int = 1, alpha: bool = False, data_channels: int = 0) -> int:
     """Bytes a render's films take at their peak: Film's float64 sums (n_films images of
-    three channels, and the coverage sums), the float32 images a RenderResult keeps of
-    them (and of the coverage with alpha), and the float64 image being divided."""
+    three channels, the coverage sums and the data passes' channels), the float32 images a
+    RenderResult keeps of them (and of the coverage with alpha), and the float64 image
+    being divided."""
     n = int(width) * int(height)
-    sums = n_films * n * 3 * 8 + n * 8
-    images = n_films * n * 3 * 4 + (n * 4 if alpha else 0)
+    sums = n_films * n * 3 * 8 + n * 8 + data_channels * n * 8
+    images = n_films * n * 3 * 4 + (n * 4 if alpha else 0) + data_channels * n * 4
     return sums + images + n * 3 * 8
 
 
 class Film:
-    def __init__(self, width: int, height: int, techniques=(), unweighted: bool = False):
+    def __init__(self, width: int, height: int, techniques=(), unweighted: bool = False, data=()):
         self.width, self.height = width, height
         self.n = width * height
         self.combined = np.zeros((self.n, 3))
+        # data passes (core.data_passes): sums, or the one-sample passes' values as written
+        self.data = {name: np.full((self.n, data_passes.CHANNELS[name]),
+                                   data_passes.BACKGROUND.get(name, 0.0) if name in data_passes.FIRST_SAMPLE else 0.0)
+                     for name in data}
         self.weighted = {st: np.zeros((self.n, 3)) for st in techniques}
         self.unweighted = {st: np.zeros((self.n, 3)) for st in techniques} if unweighted else {}
         self.alpha = np.zeros(self.n)  # coverage sums (when the render estimates them)
@@ -117,6 +136,10 @@ class Film:
         if sums.alpha is not None:
             idx, val = sums.alpha
             self.alpha[idx] += val[:, 0]
+        for name, (idx, val) in sums.data.items():
+            self.data[name][idx] += val
+        for name, (idx, val) in sums.first.items():
+            self.data[name][idx] = val
         self.dropped += sums.dropped
         self.samples += sums.samples
 
@@ -127,3 +150,10 @@ class Film:
     def image(self, data: np.ndarray) -> np.ndarray:
         spp = self.samples / self.n if self.samples else 1.0
         return (data / spp).reshape(self.height, self.width, 3).astype(np.float32)
+
+    def data_image(self, name: str) -> np.ndarray:
+        """Data pass `name` as an (H, W, channels) float32 image."""
+        a = self.data[name]
+        if name not in data_passes.FIRST_SAMPLE:
+            a = a / (self.samples / self.n if self.samples else 1.0)
+        return a.reshape(self.height, self.width, -1).astype(np.float32)

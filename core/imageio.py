@@ -7,6 +7,8 @@ import os
 import numpy as np
 import OpenImageIO as oiio
 
+from .data_passes import BLENDER
+
 
 def technique_name(s: int, t: int, unweighted: bool = False) -> str:
     return f"s{s}_t{t}" + ("_unweighted" if unweighted else "")
@@ -31,10 +33,19 @@ def _write(path: str, pixels: np.ndarray, channels: list, fmt: str) -> None:
 
 
 def write_exr(path: str, result) -> None:
-    """Combined as R, G, B; each technique as layer 's{s}_t{t}[_unweighted].R/G/B'."""
+    """Combined as R, G, B; each data pass as Blender names its layer ('Depth.Z', 'Normal.X'...),
+    the image before denoising as 'Noisy Image.R/G/B', each technique as layer
+    's{s}_t{t}[_unweighted].R/G/B'."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     layers = [result.image]
     names = ["R", "G", "B"]
+    for name, img in getattr(result, "data", {}).items():
+        layer, channels, _ = BLENDER[name]
+        layers.append(img)
+        names += [f"{layer}.{c}" for c in channels]
+    if getattr(result, "noisy", None) is not None:
+        layers.append(result.noisy)
+        names += [f"Noisy Image.{c}" for c in "RGB"]
     for (s, t), img in sorted(result.techniques.items()):
         layers.append(img)
         names += [f"{technique_name(s, t)}.{c}" for c in "RGB"]

@@ -346,7 +346,8 @@ class _Walk:
             a[depth][idx] = vals
 
 
-def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_vertices: int, reach=None) -> None:
+def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_vertices: int, reach=None,
+                specular_only: bool = False) -> None:
     """Extend every path from vertex 0 along rays (o, d) carrying throughput `beta` (the
     value vertex 1 receives); sub.pdf_dir0 is the density of d. Fills vertices 1.. with
     their forward area densities until a miss, absorption, Russian roulette or max_vertices.
@@ -354,7 +355,10 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
     and go on; camera rays that leave the scene become a vertex at infinity (a light there
     can be hit, or a light was crossed on the way: s = 0 needs the stored direction); light
     rays crossing a thin lens are recorded for t = 0 (the lens blocks nothing either).
-    `reach`: how far the first rays see (a clipping camera's; None: unbounded)."""
+    `reach`: how far the first rays see (a clipping camera's; None: unbounded).
+    `specular_only`: paths go on only from vertices without a non-delta lobe (mirrors,
+    smooth glass), so each ends at the first surface a glossy or diffuse lobe scatters
+    from (what the denoising guides describe: core.data_passes)."""
     sub.flat_normals = not getattr(scene, "any_normals", True)
     walk = _Walk(scene, sub, mode, rng, rr_start, reach)
     idx = np.arange(sub.N)
@@ -369,12 +373,27 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         if found is None:
             break
         s, m, rays = found
+        if specular_only:
+            s, m, rays = _specular_rows(s, m, rays)
+            if not len(rays.idx):
+                break
         if depth + 1 >= max_vertices:
             # the last vertex is not sampled: delta there means "no non-delta lobe"
             walk.put(sub.delta, depth, rays.idx, bsdfs.is_delta(m))
             break
         rays = _scatter(walk, rays, depth, s, m)
         depth += 1
+
+
+def _specular_rows(h, m, rays):
+    """The hits h (core.surfaces.Hits), their BSDF parameters m and rays of the paths whose
+    vertex has only delta lobes."""
+    keep = bsdfs.is_delta(m)
+    if keep.all():
+        return h, m, rays
+    keep = np.flatnonzero(keep)
+    h = surfaces.Hits(*(np.take(a, keep, axis=0) for a in h))
+    return h, m.take(keep), _Rays(h.idx, None, None, h.beta, None, None)
 
 
 def _trace(walk, rays, depth):
@@ -697,11 +716,13 @@ def slot_vertex(sub: Subpath, j: int, idx, pos=None) -> connections.Vertex:
     return connections.Vertex(*f, np.arange(len(idx)), sub.mat[j], sub.tri[j])
 
 
-def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: int, heuristic: str | None) -> Subpath:
+def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: int, heuristic: str | None,
+                   specular_only: bool = False) -> Subpath:
     """Trace camera subpaths through crop pixels `pixel`; vertex 0 is on the sensor (the
     pinhole, a lens point, or the orthographic camera's direction).
     W_e cos / pdf = 1 for the primary ray, so vertex 1 receives beta = 1. `heuristic`
-    None skips the MIS bookkeeping (path and light tracing need only forward densities)."""
+    None skips the MIS bookkeeping (path and light tracing need only forward densities);
+    `specular_only`: see random_walk."""
     cam = scene.camera
     sub = Subpath(max_vertices, len(pixel))
     sub.pixel = pixel
@@ -715,7 +736,8 @@ def camera_subpath(scene, pixel: np.ndarray, rng, max_vertices: int, rr_start: i
     sub.hittable0[:] = cam.hittable
     sub.inf0[:] = cam.inf
     sub.area0 = cam.area0
-    random_walk(scene, sub, o, d, full_vectors(len(pixel), ONE), bsdfs.RADIANCE, rng, rr_start, max_vertices, reach)
+    random_walk(scene, sub, o, d, full_vectors(len(pixel), ONE), bsdfs.RADIANCE, rng, rr_start, max_vertices, reach,
+                specular_only)
     if heuristic is not None:
         finish(scene, sub, heuristic)
     return sub

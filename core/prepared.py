@@ -60,8 +60,10 @@ class _Table:
             self.rows.append(None)
         for i, m in enumerate(materials):
             _check_components(m, materials)
+            textured = getattr(m, "color_program", None) is not None or \
+                getattr(m, "base_color_texture", None) is not None or bool(getattr(m, "use_vertex_color", False))
             self.rows[i] = self.row(m.bsdf, getattr(m, "input_program", None) is not None,
-                                    getattr(m, "color_side", None))
+                                    getattr(m, "color_side", None), textured)
 
     def add(self, bsdf) -> int:
         self.rows.append(None)
@@ -69,7 +71,7 @@ class _Table:
         self.rows[i] = self.row(bsdf)
         return i
 
-    def row(self, b, point_inputs=False, color_side=None):
+    def row(self, b, point_inputs=False, color_side=None, textured=False):
         from .scene import Glossy, Mix, Principled, RoughGlass
         from .bsdfs.microfacet import ALPHA_DELTA
         r = dict(kind=bsdfs.DIFFUSE, color=(0.0, 0.0, 0.0), ior=1.0, alpha=0.0, metallic=0.0,
@@ -116,9 +118,13 @@ class _Table:
             elif met == 1.0 and not b.v1:   # the pure lobes have their own kinds (cheaper, delta when smooth)
                 # the mirror's metallic 1: the Principled metal's Schlick tint
                 r.update(kind=bsdfs.CONDUCTOR if rough else bsdfs.MIRROR, metallic=0.0 if rough else 1.0)
-            elif tr == 1.0:
+            elif tr == 1.0 and (b.v1 or np.allclose(r["color"], 1.0) and not textured):
+                # (a tinted glass keeps the Principled kind: its reflection is untinted, its
+                # refraction tinted by sqrt(c), which the pure glass kinds do not model)
                 r.update(kind=bsdfs.DIELECTRIC if rough else bsdfs.GLASS, transmission=0.0,
                          color=tuple(np.asarray(r["color"]) * 1.0))
+            elif tr == 1.0 and met == 0.0 and not rough:
+                r["delta_only"] = True      # smooth glass alone: no non-delta lobe
         return r
 
     def params(self) -> bsdfs.BsdfParams:
@@ -133,8 +139,9 @@ class _Table:
                              coat=col("coat", np.float32),
                              coat_alpha=col("coat_alpha", np.float32), coat_ior=col("coat_ior", np.float32),
                              coat_tint=col("coat_tint", np.float32).reshape(-1, 3))
-        # pure delta: delta kinds, and Mixes whose weighted components are all pure delta
-        d = p.delta_only.copy()
+        # pure delta: delta kinds, smooth Principled glass, and Mixes whose weighted components
+        # are all pure delta
+        d = p.delta_only | np.array([bool(r.get("delta_only", False)) for r in R], bool)
         for _ in range(len(R)):
             point = p.point_inputs      # a factor per point: both components count
             mixd = (p.kind == bsdfs.MIX) & np.where((p.mix_factor < 1) | point, d[p.mix_a], True) & \
@@ -251,6 +258,11 @@ class PreparedScene:
         self.materials = materials
         self._material_tables(materials, reuse)
         self.tri_part, *self.part_arrays = shader_tables.part_data(parts, [p.count for p in parts])
+        # what the data passes read of each part and material (light shapes: 0, no UVs)
+        self.part_pass_index = np.array([m.pass_index for m in scene.meshes] + [0] * (len(parts) - len(scene.meshes)),
+                                        np.float32)
+        self.part_has_uv = np.array([p.uvs is not None for p in parts], bool)
+        self.mat_pass_index = np.array([m.pass_index for m in materials], np.float32)
         self.geometry = surfaces.geometry(self, like=reuse)
         self._fold_constant_programs()
         # a mapped normal differs from the triangle's: the walks keep both

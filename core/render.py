@@ -20,7 +20,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import workers
-from . import film as film_mod
+from . import data_passes, film as film_mod
+from .denoise import check as check_denoiser, denoise
 from .film import BatchSums, Film, batch_sums
 from .integrators import bpt, lt, pt
 from .paths import BALANCE, POWER, UNIFORM
@@ -46,6 +47,8 @@ class RenderSettings:
     technique_unweighted: bool = True  # ... and their unweighted versions
     time_limit: float = 0.0            # seconds, 0 = none; stops at a pass boundary
     alpha: bool = False                # estimate coverage: the share of camera rays that hit geometry
+    data_passes: tuple = ()            # names of core.data_passes.CHANNELS to write (depth, normal...)
+    denoise: bool = False              # denoise Combined (core.denoise; the noisy image is kept)
     light_sampling: str = "tree"       # next-event estimation picks a light by the light tree
                                        # (its estimated contribution at the shading point) or by "power"
     sampling_pattern: str = "sobol"    # a pixel's samples stratified by Owen-scrambled Sobol points
@@ -89,6 +92,15 @@ class RenderSettings:
                 raise SceneError(f"render settings: {name} must be >= {lo}, got {getattr(self, name)!r}")
         if self.threads < 0 or self.time_limit < 0:
             raise SceneError("render settings: threads and time_limit must not be negative")
+        try:
+            self.data_passes = data_passes.check(self.data_passes)
+        except ValueError as e:
+            raise SceneError(f"render settings: {e}") from None
+        self.denoise = bool(self.denoise)
+
+    def data_names(self) -> tuple:
+        """The data passes the render computes: those asked for, and the denoiser's guides."""
+        return data_passes.check(tuple(self.data_passes) + (data_passes.DENOISING if self.denoise else ()))
 
 
 @dataclass
@@ -111,6 +123,8 @@ class RenderResult:
     stats: dict = field(default_factory=dict)
     crop: tuple = (0, 0, 0, 0)                     # (x0, y0, x1, y1) within the full frame
     alpha: Optional[np.ndarray] = None             # (H, W) float32 coverage, with settings.alpha
+    data: dict = field(default_factory=dict)       # data pass name -> (H, W, channels) float32
+    noisy: Optional[np.ndarray] = None             # Combined before denoising (with settings.denoise)
     cancelled: bool = False
     warnings: list = field(default_factory=list)
 
@@ -143,7 +157,8 @@ def film_count(settings: RenderSettings, lens: bool = False) -> int:
 
 def estimate_bytes(settings: RenderSettings, width: int, height: int, lens: bool = False) -> int:
     """Memory the films of a width x height render take (core.film.estimate_bytes)."""
-    return film_mod.estimate_bytes(width, height, film_count(settings, lens), bool(settings.alpha))
+    channels = sum(data_passes.CHANNELS[n] for n in settings.data_names()) + (3 if settings.denoise else 0)
+    return film_mod.estimate_bytes(width, height, film_count(settings, lens), bool(settings.alpha), channels)
 
 
 def available_memory() -> Optional[int]:
@@ -230,8 +245,13 @@ def render_batch_sums(prep: PreparedScene, settings: RenderSettings, plan, films
         rng = Sampler(settings.seed, pixel, sample // n_pix, rng)
     prep.emitters.sampling = settings.light_sampling
     items = INTEGRATORS[settings.integrator].render_batch(prep, settings, pixel, rng)
-    coverage = _coverage(prep, pixel, batch_rng(settings.seed, b, 1)) if settings.alpha else None
-    return batch_sums(n_pix, count, items, films[0], films[1], coverage)
+    coverage = data = None
+    names = settings.data_names()
+    if settings.alpha or names:
+        # the data passes' camera paths, from a stream of their own (light tracing has none)
+        data = data_passes.sample(prep, pixel, sample < n_pix, names, batch_rng(settings.seed, b, 1))
+        coverage = (pixel, data.coverage) if settings.alpha else None
+    return batch_sums(n_pix, count, items, films[0], films[1], coverage, data if names else None)
 
 
 def prepare(scene: Scene, cancel: Optional[Callable[[], bool]] = None) -> Optional[PreparedScene]:
@@ -268,6 +288,8 @@ def render(scene, settings: Optional[RenderSettings] = None,
     calling thread) and stops the render, within about that long, when it is true."""
     settings = settings or RenderSettings()
     settings.validate()
+    if settings.denoise:
+        check_denoiser()
     _check_film_memory(settings, scene.scene.camera if isinstance(scene, PreparedScene) else scene.camera)
     t_start = time.perf_counter()
     prep = scene if isinstance(scene, PreparedScene) else PreparedScene(scene)
@@ -276,7 +298,7 @@ def render(scene, settings: Optional[RenderSettings] = None,
     n_pix = cam.n_pixels
     lens = getattr(cam, "hittable", False)
     techniques = technique_list(settings.technique_max_length, settings.integrator, lens) if settings.technique_films else []
-    film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted)
+    film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted, settings.data_names())
     films = (tuple(film.weighted), tuple(film.unweighted))
     plan = Plan(n_pix, int(settings.spp), int(settings.batch_size))
     threads, cores = worker_count(settings.threads)
@@ -291,8 +313,9 @@ def render(scene, settings: Optional[RenderSettings] = None,
         film.samples = n_pix * settings.spp
     stats = _stats(settings, prep, film, runner, time.perf_counter() - t_render, t_prep)
     stats.update(threads_requested=int(settings.threads), threads_capped=threads < (settings.threads or 0), cores=cores)
+    image, noisy, data = _finished_images(film, settings)
     return RenderResult(
-        image=film.image(film.combined),
+        image=image, noisy=noisy, data=data,
         spp=film.samples / n_pix,
         techniques={st: film.image(a) for st, a in film.weighted.items()},
         unweighted={st: film.image(a) for st, a in film.unweighted.items()},
@@ -568,17 +591,17 @@ class _Runner:
         return sum(self.counts().values()), self.accel.seconds - self.embree0 + self.remote_embree
 
 
-def _coverage(prep, pixel, rng):
-    """Per camera sample, 1 where a primary ray (its own, from a stream of its own: light
-    tracing has none) hits geometry, else 0: the film's alpha, as a transparent film has
-    it. Lights, the sky and holdout surfaces are not coverage."""
-    o, d, *_ = prep.camera.generate(pixel, rng)
-    o, reach = prep.camera.clip_rays(o, d)
-    tri, dist = prep.accel.intersect(o, d, "camera")[:2]
-    seen = tri >= 0 if reach is None else (tri >= 0) & (dist <= reach)
-    if prep.mat_holdout.any():
-        seen &= ~prep.mat_holdout[prep.tri_mat[np.maximum(tri, 0)]]
-    return pixel, seen.astype(np.float64)
+def _finished_images(film: Film, settings: RenderSettings):
+    """(Combined, the noisy Combined or None, the data passes) of a finished film: Combined
+    denoised with settings.denoise (its albedo and normal guides), the guides kept as
+    passes where they were asked for."""
+    image = film.image(film.combined)
+    data = {name: film.data_image(name) for name in film.data}
+    noisy = None
+    if settings.denoise and film.samples:
+        noisy = image
+        image = denoise(image, data["denoising_albedo"], data["denoising_normal"])
+    return image, noisy, {k: v for k, v in data.items() if k in settings.data_passes}
 
 
 def warm_kernels(integrators) -> tuple:

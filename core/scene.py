@@ -244,6 +244,7 @@ class Material:
     # a mapped normal whose mirror direction of the view falls below the surface is turned
     # back towards it on camera paths (Cycles' Bump Map Correction)
     valid_normals: bool = True
+    pass_index: int = 0                     # the Material Index pass's value (Blender's Pass Index)
 
     def validate(self, n_materials: int = 0) -> None:
         where = f"material '{self.name}'"
@@ -302,6 +303,7 @@ class Mesh:
     texture_space: Optional[tuple] = None
     object_color: Optional[Sequence[float]] = None
     object_random: float = 0.0
+    pass_index: int = 0                     # the Object Index pass's value (Blender's Pass Index)
 
     def validate(self, n_materials: int) -> None:
         where = f"mesh '{self.name}'"
@@ -590,6 +592,23 @@ class OrthographicCamera(PinholeCamera):
 
 
 @dataclass
+class Mist:
+    """The Mist pass's ramp (Blender's World > Mist Pass): 0 at `start` from the camera, 1
+    at start + `depth`, shaped by `falloff` (2: quadratic, 1: linear, 0.5: inverse
+    quadratic, the exponent Cycles raises the ramp to)."""
+    start: float = 5.0
+    depth: float = 25.0
+    falloff: float = 2.0
+
+    def validate(self) -> None:
+        for name in ("start", "depth", "falloff"):
+            if not np.isfinite(float(getattr(self, name))):
+                raise SceneError(f"mist: {name} must be finite, got {getattr(self, name)!r}")
+        if float(self.depth) < 0 or float(self.falloff) <= 0:
+            raise SceneError(f"mist: depth must be >= 0 and falloff > 0, got {self.depth!r} and {self.falloff!r}")
+
+
+@dataclass
 class Scene:
     meshes: list = field(default_factory=list)
     materials: list = field(default_factory=list)
@@ -598,10 +617,12 @@ class Scene:
     # how many surfaces of alpha < 1 a ray passes at most (Cycles' Transparent bounces);
     # the next one holds it (core.transparency)
     transparent_max_bounces: int = 64
+    mist: Mist = field(default_factory=Mist)
 
     def validate(self) -> None:
         if self.camera is None:
             raise SceneError("scene has no camera")
+        self.mist.validate()
         self.camera.validate()
         for m in self.materials:
             m.validate(len(self.materials))

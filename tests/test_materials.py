@@ -495,18 +495,44 @@ def test_principled_pure_lobes_are_the_pure_bsdfs(rough):
     `multiscatter`) and transmission 1 the rough glass (the material table maps them to
     those kinds; the Principled code must agree): equal albedos within the standard error
     of the difference, at normal and grazing incidence, in both modes (the metal's energy
-    factor is taken at wg in one, at ws in the other)."""
+    factor is taken at wg in one, at ws in the other). The glass is white: tinted, the two
+    differ (test_principled_glass_tints_refraction_by_the_root_of_its_colour)."""
     a = rough * rough
     for th in (0, 80):
         for kw, pure in ((dict(metallic=1.0), params(bsdfs.CONDUCTOR, N_FURNACE, alpha=a)),
                          (dict(metallic=1.0, multiscatter=True),
                           params(bsdfs.CONDUCTOR, N_FURNACE, alpha=a, multiscatter=True)),
-                         (dict(transmission=1.0), params(bsdfs.DIELECTRIC, N_FURNACE, alpha=a))):
+                         (dict(transmission=1.0, color=(1, 1, 1)),
+                          params(bsdfs.DIELECTRIC, N_FURNACE, alpha=a, color=(1, 1, 1)))):
             for mode in (bsdfs.IMPORTANCE, bsdfs.RADIANCE):
                 pr = params(bsdfs.PRINCIPLED, N_FURNACE, alpha=a, **kw)
                 e1, s1, *_ = white_albedo(pr, th, 1, mode, 11)
                 e2, s2, *_ = white_albedo(pure, th, 1, mode, 12)
                 assert abs(e1 - e2) <= Z_FURNACE * np.hypot(s1, s2), f"{kw} at {th} deg mode {mode}: {e1:.5f} vs {e2:.5f}"
+
+
+@pytest.mark.parametrize("rough", (0.0, 0.4))
+def test_principled_glass_tints_refraction_by_the_root_of_its_colour(rough):
+    """Blender 4's Principled glass of base colour c, as Cycles': reflection untinted, each
+    refraction tinted by sqrt(c) (a solid object passes c). Its albedo at normal incidence
+    from outside, refraction's eta^2 divided out, is the white glass's reflected part plus
+    sqrt(c) times its refracted part, per channel."""
+    c = np.array([0.25, 0.64, 1.0])
+    white = params(bsdfs.PRINCIPLED, N_FURNACE, alpha=rough * rough, transmission=1.0, color=(1, 1, 1))
+    tinted = params(bsdfs.PRINCIPLED, N_FURNACE, alpha=rough * rough, transmission=1.0, color=tuple(c))
+    parts = []
+    for m, seed in ((white, 21), (tinted, 22)):
+        wg, ns, ng = surface(0, 1, 0, len(m))
+        u = np.random.default_rng(seed).random((len(m), 3), dtype=np.float32)
+        ws, weight, _, _ = bsdfs.sample(m, wg, ns, ng, u, bsdfs.RADIANCE)
+        x = weight.astype(np.float64)
+        refracted = (np.sum(ws * ns, axis=1) < 0)[:, None]
+        x = x * np.where(refracted, (1.0 / 1.5) ** 2, 1.0)
+        parts.append((np.where(refracted, 0.0, x).mean(0), np.where(refracted, x, 0.0).mean(0),
+                      x.std(0, ddof=1) / np.sqrt(len(x))))
+    (r_w, t_w, se_w), (r_t, t_t, se_t) = parts
+    expect = r_w + np.sqrt(c) * t_w
+    assert np.all(np.abs(r_t + t_t - expect) <= Z_FURNACE * np.hypot(se_w, se_t) + 1e-6), (r_t + t_t, expect)
 
 
 @pytest.mark.parametrize("theta", (0, 45, 70, 85))

@@ -91,7 +91,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
 
     read_images = Images(images)
     materials = MaterialTable(warnings, read_images)
-    geometry = GeometryCache(materials, warnings, check, store)
+    geometry = GeometryCache(materials, warnings, check, store, uv_pass=bool(getattr(view_layer, "use_pass_uv", False)))
     meshes, lights = [], []
     # Curves, text, surfaces and metaballs: recent Blenders also present their evaluated
     # geometry as a separate MESH instance (whose `original` is the curve object), older
@@ -134,7 +134,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     if not meshes and not lights and not allow_empty:
         raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
     out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor,
-                transparent_max_bounces=transparent_bounces(scene))
+                transparent_max_bounces=transparent_bounces(scene), mist=mist(scene.world))
     stats = _stats(out, n_seen, geometry.read, read_images.read)
     stats["export_seconds"] = time.perf_counter() - t0
     return ExportResult(out, film, list(warnings), stats)
@@ -144,6 +144,18 @@ def transparent_bounces(scene) -> int:
     """How many surfaces of alpha a ray passes at most: Cycles' Light Paths > Max Bounces >
     Transparent (8 where the scene has no Cycles settings, Cycles' default)."""
     return max(int(getattr(getattr(scene, "cycles", None), "transparent_max_bounces", 8)), 0)
+
+
+MIST_FALLOFF = {"QUADRATIC": 2.0, "LINEAR": 1.0, "INVERSE_QUADRATIC": 0.5}
+
+
+def mist(world):
+    """The Mist pass's ramp from World > Mist Pass (Blender's defaults without a world)."""
+    Mist = core_import("scene", "Mist")
+    settings = getattr(world, "mist_settings", None)
+    if settings is None:
+        return Mist()
+    return Mist(float(settings.start), float(settings.depth), MIST_FALLOFF.get(settings.falloff, 2.0))
 
 
 def _stats(scene, n_seen: int, meshes_read, images_read) -> dict:

@@ -638,9 +638,6 @@ class MaterialReader:
         dist = getattr(node, "distribution", "GGX")
         if trans > 0 or v1:   # the core compensates Blender 4's specular layer and metal, not the glass
             self.multiscatter(node, dist, rough)
-        if trans > 0 and not v1 and (colour is not None or not np.allclose(base, 1.0, atol=1e-3)):
-            self.note(node, f"Principled Transmission {trans:g}: the glass part's reflection is tinted by Base "
-                            f"Color (Cycles leaves it untinted)")
         tr_rough = _input(node, "Transmission Roughness")
         if v1 and trans > 0 and tr_rough is not None and (tr_rough.is_linked or abs(v(tr_rough)) > 1e-6):
             self.note(node, "Principled Transmission Roughness is not supported by the core; the glass "
@@ -939,6 +936,7 @@ class MaterialTable:
                 self.warn(f"{where}: could not be read ({type(exc).__name__}: {exc}); rendered as grey diffuse")
                 Diffuse, Material = core_import("scene", "Diffuse", "Material")
                 mat = Material(name=material.name, bsdf=Diffuse(DEFAULT_GREY))
+        mat.pass_index = int(getattr(material, "pass_index", 0)) if material is not None else 0
         self._index[key] = len(self.materials)
         self.materials.append(mat)
         self.needs.append(need)

@@ -331,8 +331,9 @@ class GeometryCache:
     """Reads each evaluated geometry once and makes a core Mesh per instance of it
     (`store`: a MeshStore that outlives the export)."""
 
-    def __init__(self, materials, warn, check=lambda: None, store: MeshStore = None):
+    def __init__(self, materials, warn, check=lambda: None, store: MeshStore = None, uv_pass: bool = False):
         self.materials = materials
+        self.uv_pass = uv_pass  # the UV pass is written: every mesh's UV map is read
         self.warn = warn
         self.check = check      # raises to stop the export, also inside a large mesh
         self._arrays = {}
@@ -379,6 +380,8 @@ class GeometryCache:
         self.users.add(obj.name)
         mat_ids = self._material_ids(obj, mesh)
         uv, col, tan = self._needs(obj, mat_ids)
+        if uv is None and self.uv_pass and _uv_layer(mesh, "") is not None:
+            uv = ""
         key = (self._key(obj), uv, col, tan)
         self._store_keys[key[0]] = key
         kept = self.store.get(obj.name, key) if self.store is not None else None
@@ -452,7 +455,8 @@ class GeometryCache:
         out.append(Mesh(arrays.positions, arrays.indices, materials, normals=arrays.normals,
                         transform=m, name=obj.name, uvs=arrays.uvs, colors=arrays.colors, tangents=arrays.tangents,
                         texture_space=space,
-                        object_color=np.clip(np.array(obj.color[:3], np.float64), 0, None), object_random=random))
+                        object_color=np.clip(np.array(obj.color[:3], np.float64), 0, None), object_random=random,
+                        pass_index=int(getattr(obj, "pass_index", 0))))
 
 
 INT_MAX = 2 ** 31 - 1

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..passes import WRITTEN
 from .report import grouped, owners
 
 # Object > Visibility > Ray Visibility, beyond Camera (the export honours that one for lights)
@@ -16,7 +17,8 @@ RAY_FLAGS = (("visible_diffuse", "diffuse"), ("visible_glossy", "glossy"),
 FILTER_FLAGS = (("use_sky", "Environment"), ("use_solid", "Surfaces"), ("use_strand", "Curves"),
                 ("use_volumes", "Volumes"), ("use_motion_blur", "Motion Blur"), ("use_ao", "Ambient Occlusion"),
                 ("use_grease_pencil", "Grease Pencil"))
-NOT_PASSES = ("use_pass_combined", "use_pass_cryptomatte_accurate")     # Combined is written; a setting
+# Combined and the data passes are written (addon.passes); a setting
+NOT_PASSES = ("use_pass_combined", "use_pass_cryptomatte_accurate") + WRITTEN
 CYCLES_PASSES = ("use_pass_volume_direct", "use_pass_volume_indirect", "use_pass_volume_scatter",
                  "use_pass_volume_transmit", "use_pass_volume_majorant", "use_pass_shadow_catcher",
                  "denoising_store_passes", "pass_debug_sample_count", "pass_render_time")
@@ -118,10 +120,13 @@ def render_settings(scene, view_layer, warn) -> None:
               if p.identifier.startswith("use_pass_") and p.identifier not in NOT_PASSES
               and getattr(view_layer, p.identifier, False)]
     vcyc = getattr(view_layer, "cycles", None)
-    passes += [name.replace("use_pass_", "") for name in CYCLES_PASSES if getattr(vcyc, name, False)]
+    passes += [name.replace("use_pass_", "") for name in CYCLES_PASSES
+               if name not in WRITTEN and getattr(vcyc, name, False)]
+    if getattr(vcyc, "denoising_store_passes", False):
+        passes.append("Denoising Depth")
     if passes:
-        warn(f"{where}: render passes {', '.join(passes)} are not written by the core (only Combined and its "
-             f"technique passes); they stay empty")
+        warn(f"{where}: render passes {', '.join(passes)} are not written by the core (it writes Combined, the "
+             f"Data passes, Denoising Normal and Albedo, and its technique passes); they stay empty")
     for what, items in (("shader AOVs", getattr(view_layer, "aovs", ())),
                         ("light groups", getattr(view_layer, "lightgroups", ()))):
         names = [a.name for a in items]

@@ -4,10 +4,11 @@ conductor by metallic m and to rough glass by transmission t. With base colour c
 direction v (towards the camera: wg on camera paths, ws on light paths) and alpha, IOR:
   f = (1-m)(1-t) [ B(v) c / pi  +  K_s(v) F_s(wg.h) D G2 / (4 |wg.n||ws.n|) ]
     + m  K_m(v) Schlick(c, wg.h) D G2 / (4 |wg.n||ws.n|)                 (rough conductor)
-    + (1-m) t  c  f_dielectric(alpha, IOR)                                  (rough glass)
+    + (1-m) t  g  f_dielectric(alpha, IOR)                                  (rough glass)
 F_s is the dielectric Fresnel of the specular layer's IOR eta: Blender's Specular IOR
 Level 0.5 (`specular` 1) is the IOR itself, otherwise F0 = F0(IOR) * specular and eta the
-IOR of that F0 (0: no specular layer). Layering (Cycles' closure_layering_weight): the base
+IOR of that F0 (0: no specular layer). The glass tint g is 1 on reflection and sqrt(c) on
+refraction, as Cycles' (a solid object passes c). Layering (Cycles' closure_layering_weight): the base
 keeps B(v) = 1 - A_s(v), A_s the specular layer's directional albedo from the tables of
 core.bsdfs.albedo. Multiscatter GGX (`multiscatter`, Blender's default): K_s, K_m are the
 energy factors 1 + Fms (1 - E(v)) / E(v) (per channel for the metal), and A_s carries the
@@ -23,7 +24,7 @@ distribution), and everything under it is multiplied by (1 - w A_coat(v)) mix(1,
 tint^(1 / cos_t(v)), w), A_coat the coat's directional albedo (Cycles' layering weight)
 and cos_t the view cosine refracted into the coat (Cycles' optical depth). Its alpha is at
 least microfacet.ALPHA_DELTA: always a rough lobe, also over delta base lobes. Unlike
-Cycles, the glass lobe's reflection is tinted, it has no energy compensation, and there is
+Cycles, the glass lobe has no energy compensation, and there is
 no sheen, subsurface or anisotropy; the coat uses the shading normal (no Coat Normal).
 
 Rows `principled_v1` follow Blender < 4.0 (Cycles' Principled v1, see _v1): not
@@ -254,8 +255,9 @@ def _rough_lobes(a, wo, wi, c, P, f, pdf, k_c, k_m, mode):
     if a.w_t > 0:
         f_t, pdf_t = dielectric.lobe_f_pdf(wo, wi, a.eta_g, a.eta_s, a.a2, runtime(False), mode)
     ks, km, kt = a.w_s * k_c * r_f, a.w_m * r_f, a.w_t * f_t
-    f = (f[0] + ks * fc[0] + km * k_m[0] * sm[0] + kt * c[0], f[1] + ks * fc[1] + km * k_m[1] * sm[1] + kt * c[1],
-         f[2] + ks * fc[2] + km * k_m[2] * sm[2] + kt * c[2])
+    g = glass_tint(a, wi[2] > 0)
+    f = (f[0] + ks * fc[0] + km * k_m[0] * sm[0] + kt * g[0], f[1] + ks * fc[1] + km * k_m[1] * sm[1] + kt * g[1],
+         f[2] + ks * fc[2] + km * k_m[2] * sm[2] + kt * g[2])
     return f, pdf + (P[1] + P[2]) * r_pdf + P[3] * pdf_t
 
 
@@ -305,10 +307,23 @@ def _delta_lobe(a, lobe, pl, u, mode):
         return mirror, (s * a.km_o[0] * sm[0], s * a.km_o[1] * sm[1], s * a.km_o[2] * sm[2])
     F, cos_t = mf.fresnel(wo[2], a.eta_g, a.eta_s)
     if u < F:
-        return mirror, scale(a.color, a.w_t * inv)
+        return mirror, scale(glass_tint(a, True), a.w_t * inv)
     eta = a.eta_g / a.eta_s
     s = 1.0 if mode == IMPORTANCE else eta * eta
-    return (-eta * wo[0], -eta * wo[1], -cos_t), scale(a.color, a.w_t * s * inv)
+    return (-eta * wo[0], -eta * wo[1], -cos_t), scale(glass_tint(a, False), a.w_t * s * inv)
+
+
+@njit
+def glass_tint(a, reflected):
+    """The glass lobe's tint: as Cycles from Blender 4.0, none on reflection and the square
+    root of the base colour on each refraction (a solid object passes the base colour);
+    Blender < 4.0 tints both by the base colour."""
+    c = a.color
+    if a.v1:
+        return c
+    if reflected:
+        return (1.0, 1.0, 1.0)
+    return (math.sqrt(max(c[0], 0.0)), math.sqrt(max(c[1], 0.0)), math.sqrt(max(c[2], 0.0)))
 
 
 @njit

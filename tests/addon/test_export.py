@@ -557,12 +557,9 @@ def test_material_mapping_and_warnings(scene):
     assert np.isclose(p.roughness, 0.3) and np.isclose(p.metallic, 0.25) and np.isclose(p.transmission, 0.5)
     assert np.isclose(p.ior, 1.6) and np.isclose(p.specular, 1.0)       # Specular (IOR Level) 0.5 -> 1
     assert np.allclose(mats["plastic"].emission, (2.0, 1.0, 0.0), atol=1e-6)
-    # the tinted glass parts (Transmission 0.5 and 1) are the one thing named: they differ from Cycles'
-    for name, amount in (("plastic", "0.5"), ("glass", "1")):
-        said = [w for w in text.splitlines() if f"material '{name}'" in w]
-        assert all(f"Transmission {amount}: the glass part's reflection is tinted" in w for w in said), said
-        assert said or bpy.app.version < (4, 0, 0), name
-    assert "material 'metal'" not in text
+    # tinted glass parts render as Cycles' (untinted reflection, sqrt(base) per refraction): nothing to say
+    for name in ("plastic", "glass", "metal"):
+        assert f"material '{name}'" not in text, text
     mx = mats["mixed"].bsdf
     assert isinstance(mx, Mix) and np.isclose(mx.factor, 0.3)
     assert isinstance(mx.a, Diffuse) and np.allclose(mx.a.color, (0.7, 0.1, 0.1), atol=1e-6)

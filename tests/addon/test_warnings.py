@@ -346,7 +346,8 @@ def test_unhonoured_settings_each_warn_once(scene):
     vl = bpy.context.view_layer
     vl.use_sky = False
     vl.material_override = bpy.data.materials["grey"]
-    vl.use_pass_z = vl.use_pass_mist = True
+    vl.use_pass_z = vl.use_pass_mist = True       # written: no warning
+    vl.use_pass_diffuse_direct = True
     vl.cycles.use_pass_shadow_catcher = True
     vl.aovs.add().name = "dirt"
     scene.cycles.pixel_filter_type = "GAUSSIAN"
@@ -372,7 +373,8 @@ def test_unhonoured_settings_each_warn_once(scene):
     one(w, "collection 'masked'", "Holdout")
     one(w, "view layer 'ViewLayer'", "Filter > Environment off")
     one(w, "view layer 'ViewLayer'", "Material Override 'grey'")
-    one(w, "view layer 'ViewLayer'", "render passes", "z", "mist", "shadow_catcher")
+    passes = one(w, "view layer 'ViewLayer'", "render passes", "diffuse_direct", "shadow_catcher")
+    assert "z," not in passes and "mist" not in passes, passes
     one(w, "view layer 'ViewLayer'", "shader AOVs 'dirt'")
     one(w, "render: pixel filter Gaussian 1.5 px")
     assert len(w) == len(set(w))
@@ -449,7 +451,9 @@ def test_negative_emission_and_metallic_warn(scene):
     one(ex.warnings, "material 'odd_metal'", "Metallic -0.25", "clamped to 0")
 
 
-def test_principled_glass_part_says_how_it_differs(scene):
+def test_principled_glass_part_renders_without_a_warning(scene):
+    """A Principled BSDF part glass renders as Cycles' (untinted reflection, sqrt(base) per
+    refraction): nothing to say."""
     if bpy.app.version < (4, 0, 0):
         pytest.skip("Blender 4's Principled glass; 3.x's (Principled v1) is another model")
     lit_floor()
@@ -461,7 +465,7 @@ def test_principled_glass_part_says_how_it_differs(scene):
 
     cube("frosted", 0.2, (0.5, 0.5, 0.1), [node_material("frosted", frosted)])
     ex = export(scene)
-    one(ex.warnings, "material 'frosted'", "Transmission 0.5", "tinted by Base Color")
+    assert not [w for w in ex.warnings if "'frosted'" in w and "Transmission" in w], ex.warnings
 
 
 def test_grouped_warning_names_the_first_few_and_counts():
