@@ -50,6 +50,11 @@ REQUIRED = (
     ("llvmlite", "llvmlite", "the compiler numba uses", True),
     ("numba", "numba", "the renderer's compiled kernels", True),
     ("OpenImageIO", "openimageio", "the core's image files", False),
+    # the denoiser (Render > Sampling > Denoise): pyoidn calls Open Image Denoise through
+    # cffi, which parses its declarations with pycparser
+    ("pycparser", "pycparser", "the C parser cffi uses", False),
+    ("cffi", "cffi", "the C calls of the denoiser", False),
+    ("pyoidn", "pyoidn", "denoising (Open Image Denoise)", False),
 )
 
 HERE = os.path.dirname(os.path.abspath(__file__))

@@ -10,7 +10,8 @@ scripts/addons/, and 4.2+ finds the manifest in a single sub-folder and strips t
                                      `core` goes on sys.path, where other add-ons' would clash
     duality/LICENSE                  the GPL-3.0 text (the manifest's licence)
     duality/blender_manifest.toml    generated here, version from pyproject.toml
-    duality/wheels/*.whl             embreex, numba, llvmlite, OpenImageIO: listed in the
+    duality/wheels/*.whl             embreex, numba, llvmlite, OpenImageIO, and pyoidn with
+                                     cffi and pycparser (the denoiser): listed in the
                                      manifest, so 4.2+ installs them; 3.4 gets them unpacked
                                      by deps.ensure
     duality/fallback_wheels/*.whl    numpy, deliberately not listed: official Blender builds
@@ -49,10 +50,12 @@ PACKAGE = "duality"                      # the folder in the zip = the legacy mo
 # to 2.5: the bundled numpy, Debian 12's python3-numpy (1.24) should Blender 3.4 import that
 # one instead, and the numpy of Blender 4.2-5.0 builds.
 NUMBA = {"numba": "0.68.1", "llvmlite": "0.50.0"}
+# the denoiser: pyoidn (Open Image Denoise with its CPU device, ~88 MB) calls it through cffi
+OIDN = {"pyoidn": "2.5.1.0", "cffi": "2.1.1", "pycparser": "3.12"}
 WHEELS = {
-    "3.11": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "1.26.4", **NUMBA},
+    "3.11": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "1.26.4", **NUMBA, **OIDN},
     # Debian 13's Blender runs on Python 3.13; numpy 1.26 has no cp313 wheels.
-    "3.13": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "2.3.5", **NUMBA},
+    "3.13": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "2.3.5", **NUMBA, **OIDN},
 }
 FALLBACK = {"numpy"}                     # bundled but not in the manifest (see above)
 PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64",

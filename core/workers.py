@@ -461,6 +461,18 @@ def prestart(n: int, integrators=("pt", "bpt")) -> None:
     threading.Thread(target=start, name="duality-prestart", daemon=True).start()
 
 
+def run_alone(*msg):
+    """One job in a worker of its own, started for it and stopped after it: for a library
+    that must not share this process (the denoiser inside Blender, core.denoise)."""
+    if not available():
+        raise WorkerError("worker processes are not available here")
+    w = _Worker()
+    try:
+        return w.call(*msg)
+    finally:
+        w.close()
+
+
 def running(n: int) -> bool:
     """True when a pool of n live workers is already started (one that prestart began:
     with its kernels loaded)."""
@@ -511,6 +523,9 @@ def serve(fd: int, warm=()) -> None:
             elif msg[0] == "unload":
                 job = None
                 reply = ("ok",)
+            elif msg[0] == "denoise":
+                from .denoise import denoise_here
+                reply = ("ok", denoise_here(*msg[1:]))
             else:
                 prep, settings, plan, films = job
                 accel = prep.accel

@@ -220,12 +220,15 @@ def test_unweighted_techniques_with_a_rough_principled_ball():
 def test_roughness_zero_is_the_ideal_bsdf():
     """Glossy / Glass / Refraction at roughness 0 are the mirror and the smooth dielectric
     (delta: not connectable); any roughness above ~0.032 (alpha 1e-3) is the rough lobe.
-    Principled with metallic 1 is the conductor, transmission 1 the rough glass; a Mix of
-    two delta materials is delta, a Mix with a rough part is not."""
+    Principled with metallic 1 is the conductor, white with transmission 1 the rough glass
+    (tinted, it stays a Principled: its reflection is untinted, its refraction tinted by
+    the root of its colour; smooth, it is delta); a Mix of two delta materials is delta, a
+    Mix with a rough part is not."""
     mats = [Glossy(COL, 0.0), Glossy(COL, 0.05), RoughGlass(1.5, COL, 0.0), RoughGlass(1.5, COL, 0.05),
             RoughGlass(1.5, COL, 0.0, refraction_only=True), Principled(COL, metallic=1.0, roughness=0.0),
-            Principled(COL, metallic=1.0, roughness=0.4), Principled(COL, transmission=1.0, roughness=0.4),
-            Principled(COL, roughness=0.0), Mix(Mirror(), Glass(1.5), 0.3), Mix(Mirror(), Glossy(COL, 0.3), 0.3)]
+            Principled(COL, metallic=1.0, roughness=0.4), Principled((1, 1, 1), transmission=1.0, roughness=0.4),
+            Principled(COL, roughness=0.0), Mix(Mirror(), Glass(1.5), 0.3), Mix(Mirror(), Glossy(COL, 0.3), 0.3),
+            Principled(COL, transmission=1.0, roughness=0.0), Principled(COL, transmission=1.0, roughness=0.4)]
     scene = Scene([Mesh(*quads([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]]), 0)],
                   [Material(f"m{i}", b) for i, b in enumerate(mats)], [SunLight((0, 0, 1), (1, 1, 1))],
                   PinholeCamera((0.5, 0.5, 3), (0.5, 0.5, 0), (0, 1, 0), 4, 4, np.radians(30)))
@@ -233,9 +236,9 @@ def test_roughness_zero_is_the_ideal_bsdf():
     kinds = list(prep.mat_kind[:len(mats)])
     B = bsdfs
     assert kinds == [B.MIRROR, B.CONDUCTOR, B.GLASS, B.DIELECTRIC, B.GLASS, B.MIRROR, B.CONDUCTOR, B.DIELECTRIC,
-                     B.PRINCIPLED, B.MIX, B.MIX]
+                     B.PRINCIPLED, B.MIX, B.MIX, B.PRINCIPLED, B.PRINCIPLED]
     delta = list(prep.mat_delta[:len(mats)])
-    assert delta == [True, False, True, False, True, True, False, False, False, True, False]
+    assert delta == [True, False, True, False, True, True, False, False, False, True, False, True, False]
     np.testing.assert_allclose(prep.mat_color[0], COL, rtol=1e-6)        # the mirror reflects the colour
 
 

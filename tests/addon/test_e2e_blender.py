@@ -209,6 +209,26 @@ def test_render_with_the_real_binary_writes_combined_and_technique_layers(instal
     np.testing.assert_allclose(total, combined, rtol=1e-3, atol=1e-4 * max(1e-6, combined.max()))
 
 
+def test_the_real_binary_denoises_with_the_bundled_denoiser(installed):
+    """Denoise on, with the Data passes: Open Image Denoise runs from the zip's pyoidn, cffi
+    and pycparser wheels (Debian's Python has none of them); the raw image is the Noisy
+    Image pass, the guides and Depth are written."""
+    home, scene = installed
+    out_dir = os.path.join(home, "out_denoised")
+    setup = ("import bpy; s = bpy.context.scene; s.duality.denoise = True; s.duality.samples = 4; "
+             "vl = s.view_layers[0]; vl.use_pass_z = True; vl.cycles.denoising_store_passes = True")
+    r, log = blender(["-b", scene, "--python-expr", setup, "-E", "DUALITY", "-o", os.path.join(out_dir, "frame_####"),
+                      "-F", "OPEN_EXR_MULTILAYER", "-f", "1"], home)
+    exr = os.path.join(out_dir, "frame_0001.exr")
+    assert r.returncode == 0 and os.path.isfile(exr) and "Traceback" not in log, log
+    assert "pyoidn" not in log, log
+    layers = exr_layers(exr)
+    for name in ("Noisy Image", "Denoising Albedo", "Denoising Normal", "Depth"):
+        assert name in layers, sorted(layers)
+    combined, noisy = layers["Combined"][..., :3], layers["Noisy Image"][..., :3]
+    assert np.isfinite(combined).all() and combined.max() > 0 and not np.allclose(combined, noisy)
+
+
 def test_missing_native_dependency_still_enables_and_says_what(installed, tmp_path_factory):
     """A zip without its wheels on a Python without embreex: the add-on enables,
     names what is missing, and a render reports it instead of crashing."""

@@ -89,8 +89,10 @@ def test_layout_one_folder_with_manifest_bl_info_core_and_wheels(zip_path):
         listed = [w.removeprefix("./") for w in m["wheels"]]
         assert all(f"duality/{w}" in names for w in listed)
         dists = sorted(os.path.basename(w).split("-")[0].lower() for w in listed)
-        assert dists == ["embreex", "llvmlite", "numba", "openimageio"]
-        assert all("-cp311-" in w and "x86_64" in w for w in listed)
+        assert dists == ["cffi", "embreex", "llvmlite", "numba", "openimageio", "pycparser", "pyoidn"]
+        # the compiled ones for Blender's Python, the others for any Python 3
+        assert all(("-cp311-" in w or "-py3-none-" in w) and ("x86_64" in w or w.endswith("-any.whl"))
+                   for w in listed), listed
         # numpy ships for Pythons without it, but is not listed: a listed wheel would shadow
         # the numpy that official Blender builds bring.
         fallback = [n for n in names if n.startswith("duality/fallback_wheels/")]

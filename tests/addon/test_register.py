@@ -188,6 +188,7 @@ class _Layout:
 class _Context:
     def __init__(self, scene, light=None, obj=None):
         self.scene, self.light, self.object, self.engine = scene, light, obj, "DUALITY"
+        self.view_layer = scene.view_layers[0]
 
 
 def test_panels_draw_real_properties(scene):
@@ -205,5 +206,6 @@ def test_panels_draw_real_properties(scene):
             cls.draw(panel, ctx)
     for name in ("integrator", "samples", "max_length", "mis", "technique_max_length", "threads", "energy", "size",
                  "visible_camera", "pixel_filter_type", "sampling_pattern", "viewport_integrator", "viewport_samples",
-                 "viewport_mis", "viewport_show", "viewport_pause", "preview_samples", "preview_pixel_size"):
+                 "viewport_mis", "viewport_show", "viewport_pause", "preview_samples", "preview_pixel_size",
+                 "denoise", "use_pass_z", "use_pass_mist", "use_pass_normal", "use_pass_object_index"):
         assert name in seen, name
