@@ -179,8 +179,7 @@ class DUALITY_VIEWLAYER_PT_passes_data(EnginePanel, bpy.types.Panel):
 
 
 class DUALITY_RENDER_PT_pixel_filter(DualityPanel, bpy.types.Panel):
-    """Cycles' pixel filter setting (the one a .blend file carries): Duality filters with a
-    1-pixel box and warns about any other, so the setting is shown where it can be changed."""
+    """Cycles' pixel filter setting (the one a .blend file carries), which Duality renders."""
     bl_label = "Pixel Filter"
     bl_options = {"DEFAULT_CLOSED"}
 
@@ -193,7 +192,7 @@ class DUALITY_RENDER_PT_pixel_filter(DualityPanel, bpy.types.Panel):
         cyc = context.scene.cycles
         layout.prop(cyc, "pixel_filter_type", text="Type")
         if cyc.pixel_filter_type != "BOX":
-            layout.label(text="Duality renders a 1-pixel Box filter", icon="ERROR")
+            layout.prop(cyc, "filter_width", text="Width")
 
 
 class DUALITY_RENDER_PT_performance(DualityPanel, bpy.types.Panel):

@@ -509,6 +509,20 @@ class Environment:
 # ----------------------------------------------------------------------------- sensor
 
 @dataclass
+class PixelFilter:
+    """Film > Pixel Filter, as Cycles defines it (core.sensors.filter): 'box',
+    'gaussian' or 'blackman_harris' of `width` pixels (Blender's Filter Size)."""
+    kind: str = "box"
+    width: float = 1.0
+
+    def validate(self, where: str) -> None:
+        if self.kind not in ("box", "gaussian", "blackman_harris"):
+            raise SceneError(f"{where}: pixel filter must be box, gaussian or blackman_harris, got {self.kind!r}")
+        if not (np.isfinite(float(self.width)) and 0.01 <= float(self.width) <= 100.0):
+            raise SceneError(f"{where}: pixel filter width must be in [0.01, 100] pixels, got {self.width!r}")
+
+
+@dataclass
 class PinholeCamera:
     """A pinhole camera. `fov` (radians) spans the film along `fov_axis` ('x', 'y', or
     'auto' = the larger film dimension, as Blender's sensor fit AUTO). `shift` moves the
@@ -530,9 +544,13 @@ class PinholeCamera:
     name: str = "camera"
     clip_start: float = 0.0
     clip_end: float = float("inf")
+    pixel_filter: PixelFilter = field(default_factory=PixelFilter)
 
     def validate(self) -> None:
         where = f"camera '{self.name}'"
+        if not isinstance(self.pixel_filter, PixelFilter):
+            raise SceneError(f"{where}: pixel_filter must be a PixelFilter, got {type(self.pixel_filter).__name__}")
+        self.pixel_filter.validate(where)
         start, end = float(self.clip_start), float(self.clip_end)
         if not (0.0 <= start < end) or np.isnan(end):
             raise SceneError(f"{where}: clipping must satisfy 0 <= clip_start < clip_end, got {start:g} .. {end:g}")

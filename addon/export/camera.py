@@ -137,7 +137,7 @@ def export_camera(cam_obj, render, film: Film, warn):
     common = dict(position=pos, look_at=pos - back, up=up, width=film.width, height=film.height,
                   fov_axis=axis, shift=shift,
                   pixel_aspect=float(render.pixel_aspect_x) / float(render.pixel_aspect_y),
-                  crop=film.crop, name=cam_obj.name)
+                  crop=film.crop, name=cam_obj.name, pixel_filter=pixel_filter(render))
     dof = getattr(cam, "dof", None)
     use_dof = dof is not None and getattr(dof, "use_dof", False)
     if kind == "ORTHO":
@@ -162,6 +162,21 @@ def export_camera(cam_obj, render, film: Film, warn):
         warn(f"{where}: depth of field with f-stop {fstop:g} and focus distance {dist:g} cannot be rendered; "
              f"rendering with a pinhole")
     return PinholeCamera(fov=fov, **common, **clipping(cam))
+
+
+FILTERS = {"BOX": "box", "GAUSSIAN": "gaussian", "BLACKMAN_HARRIS": "blackman_harris"}
+
+
+def pixel_filter(render):
+    """Render > Film > Pixel Filter (Cycles' setting, which every .blend carries; Cycles'
+    default, Blackman-Harris 1.5 px, where Cycles is not registered)."""
+    PixelFilter = core_import("scene", "PixelFilter")
+    cyc = getattr(getattr(render, "id_data", None), "cycles", None)
+    if cyc is None:
+        return PixelFilter("blackman_harris", 1.5)
+    kind = FILTERS.get(cyc.pixel_filter_type, "blackman_harris")
+    # Cycles' Box is one pixel wide whatever the width (its panel hides the width then)
+    return PixelFilter(kind, 1.0 if kind == "box" else float(cyc.filter_width))
 
 
 def clipping(cam) -> dict:

@@ -93,19 +93,14 @@ def cycles_shortcuts(cyc) -> list:
 
 
 def render_settings(scene, view_layer, warn) -> None:
-    """Pixel filter, Cycles' biased shortcuts, view layer filter, material override, passes,
-    AOVs, light groups."""
+    """Cycles' biased shortcuts, view layer filter, material override, passes, AOVs, light
+    groups."""
     cyc = getattr(scene, "cycles", None)
     shortcuts = cycles_shortcuts(cyc) if cyc is not None else []
     if shortcuts:
         warn(f"render: Cycles' Light Paths {', '.join(shortcuts)} are not applied: Duality renders the unbiased "
              f"image (highlights and caustics as bright as they are; Render properties > Duality > Light Paths "
              f"sets the path length)")
-    kind = getattr(cyc, "pixel_filter_type", "BOX")
-    if kind != "BOX":
-        warn(f"render: pixel filter {kind.replace('_', '-').title()} {float(cyc.filter_width):g} px is not "
-             f"supported by the core; it filters with a 1-pixel box (Cycles' Box): sharper, with other noise "
-             f"(Render properties > Pixel Filter > Box renders the same and says nothing)")
     if view_layer is None:
         return
     where = f"view layer '{view_layer.name}'"

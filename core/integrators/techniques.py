@@ -26,6 +26,7 @@ from ..geometry import kernel_batch, vectors
 from .. import sampling
 from ..sampling import uniform
 from ..paths import ESCAPED, at, live_inverse, slot_vertex, vertex_rows
+from ..sensors import filter as pixel_filter
 
 
 @dataclass
@@ -266,7 +267,20 @@ def _visible_rows(scene, cam, idx, m, out, own_pixels=False):
                                     out.px[:m] if own_pixels else none, sample, px, val, wt)
     if n == 0 and dropped == 0:
         return None
-    return Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
+    c = Contribution(sample[:n], px[:n], val[:n], wt[:n], dropped)
+    return _filtered(scene, c) if own_pixels else c
+
+
+def _filtered(scene, c):
+    """Contribution c of film points (techniques t = 0 and t = 1) spread over the pixels
+    whose pixel filter covers each point (core.sensors.filter); as it is with the 1-pixel
+    box, whose film points are their pixels."""
+    camera = scene.camera
+    if camera.filter.unit_box or not len(c.sample):
+        return c
+    rows, pixel, w = pixel_filter.splat_weights(camera.filter, c.pixel, camera.crop)
+    value = np.asfortranarray((np.take(c.value, rows, axis=0) * w[:, None]).astype(np.float32))
+    return Contribution(c.sample[rows], pixel, value, c.weight[rows], c.dropped)
 
 
 def _sensor_uniforms(scene, idx, rng, s):
@@ -383,7 +397,8 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
                                          scene.table.compiled(), kernels.HEURISTIC_CODE[heuristic], res)
         if m or dropped:
             value = np.asfortranarray(res.value[:m])     # the films' layout, as the other techniques'
-            out.append((j + 1, Contribution(res.sample[:m], res.px[:m], value, res.weight[:m], dropped)))
+            c = Contribution(res.sample[:m], res.px[:m], value, res.weight[:m], dropped)
+            out.append((j + 1, _filtered(scene, c)))
     return out
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from ..geometry import kernel_batch
 from ..kernels import _jit
 from ..sampling import FILM, LENS, PAIR, uniform
-from .pinhole import Pinhole, _batch, dot3, film_pixel, pinhole_land, pinhole_ray, unit_from
+from .pinhole import Pinhole, _batch, dot3, film_pixel, film_point, pinhole_land, pinhole_ray, unit_from
 from .table import ORTHO, THIN_LENS, sensor_record
 
 
@@ -136,9 +136,9 @@ def _ortho_sample_ray(st, pixel, u0, u1):
     """A primary ray along the view axis from the jittered point of crop pixel `pixel` on
     the film plane: origin, direction, pseudo-density 1 of vertex 0 (a direction), the
     planar 1 / A of the first hit, cos 1."""
-    py, px = pixel // st.crop_w, pixel % st.crop_w
-    x = st.film[0] + (px + st.crop[0] + np.float64(u0)) * st.film[2]
-    y = st.film[1] - (py + st.crop[1] + np.float64(u1)) * st.film[3]
+    fx, fy = film_point(st, pixel, u0, u1)
+    x = st.film[0] + fx * st.film[2]
+    y = st.film[1] - fy * st.film[3]
     p, r, up, f = st.pos, st.right, st.up, st.fwd
     o = f32_point(p[0] + x * r[0] + y * up[0], p[1] + x * r[1] + y * up[1], p[2] + x * r[2] + y * up[2])
     return o, (np.float64(f[0]), np.float64(f[1]), np.float64(f[2])), 1.0, 1.0 / st.area, 1.0

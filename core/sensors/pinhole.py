@@ -4,7 +4,8 @@ The film is the image rectangle on the plane at distance 1 in front of the pinho
 crop window the sensor's film is that window alone, so W_e integrates to 1 over what is
 rendered and light tracing needs no rescaling. A = film area at distance 1:
     W_e(w) = 1 / (A cos^4 theta),   pdf(w) = 1 / (A cos^3 theta)   on the film, else 0.
-Pixels are addressed top row first; each pixel's filter is the 1x1 box.
+Pixels are addressed top row first; each pixel's filter is the camera's pixel filter
+(filter.py; the 1-pixel box by default).
 
 The math is the scalar compiled functions below (st: the camera's Sensor record, table.py;
 points and directions: float64 3-tuples), dispatched with the other kinds' in
@@ -15,6 +16,8 @@ import numpy as np
 
 from ..kernels import _jit
 from ..sampling import FILM, PAIR, uniform
+from . import filter as pixel_filter
+from .filter import offset, pack
 from .table import PINHOLE, sensor_record
 
 
@@ -38,10 +41,14 @@ unit_from = _jit(_unit_from, inline="always")
 
 def _film_pixel(st, x, y):
     """The crop pixel of film-plane point (x, y), -1 off the crop window (NaN included:
-    the bounds are tested before the floor)."""
+    the bounds are tested before the floor); with a pixel filter other than the 1-pixel
+    box, the point packed (filter.pack: -1 off the widened window)."""
     rx = (x - st.film[0]) / st.film[2]
     ry = (st.film[1] - y) / st.film[3]
     c = st.crop
+    if st.filt_packed:
+        m = st.filt_margin
+        return pack(rx, ry, c, m, c[2] - c[0] + 2 * m)
     if not (rx >= c[0] and rx < c[2] and ry >= c[1] and ry < c[3]):
         return np.int64(-1)
     return (np.int64(np.floor(ry)) - c[1]) * st.crop_w + (np.int64(np.floor(rx)) - c[0])
@@ -50,13 +57,26 @@ def _film_pixel(st, x, y):
 film_pixel = _jit(_film_pixel, inline="always")
 
 
+def _film_point(st, pixel, u0, u1):
+    """Raster coordinates of crop pixel `pixel`'s camera sample (u0, u1): jittered within
+    the pixel (the 1-pixel box), or offset from its centre by the pixel filter."""
+    py, px = pixel // st.crop_w, pixel % st.crop_w
+    if st.filt_packed:
+        return (px + st.crop[0] + 0.5 + offset(st.filt_cdf, st.filt_r, np.float64(u0)),
+                py + st.crop[1] + 0.5 + offset(st.filt_cdf, st.filt_r, np.float64(u1)))
+    return (px + np.float64(u0)) + st.crop[0], (py + np.float64(u1)) + st.crop[1]
+
+
+film_point = _jit(_film_point, inline="always")
+
+
 def _pinhole_ray(st, pixel, u0, u1):
     """The unit direction (float32 values) through crop pixel `pixel` jittered by (u0, u1)
     and its cosine to the view axis (the inverse length of the film-plane vector, whose
     forward component is 1)."""
-    py, px = pixel // st.crop_w, pixel % st.crop_w
-    x = st.film[0] + ((px + np.float64(u0)) + st.crop[0]) * st.film[2]
-    y = st.film[1] - ((py + np.float64(u1)) + st.crop[1]) * st.film[3]
+    fx, fy = film_point(st, pixel, u0, u1)
+    x = st.film[0] + fx * st.film[2]
+    y = st.film[1] - fy * st.film[3]
     r, up, f = st.right, st.up, st.fwd
     dx = np.float32(x * r[0] + y * up[0] + f[0])
     dy = np.float32(x * r[1] + y * up[1] + f[1])
@@ -170,6 +190,7 @@ class Pinhole:
         self.n_pixels = self.crop_width * self.crop_height
         self.clip_start, self.clip_end = float(cam.clip_start), float(cam.clip_end)
         self.clipped = self.clip_start > 0 or np.isfinite(self.clip_end)
+        self.filter = pixel_filter.table(cam.pixel_filter.kind, cam.pixel_filter.width)
         self._lens_setup(cam)
         self.table = self._record()
         # the pinhole's own view of this camera: its film rays and W_e (the thin lens's film)

@@ -388,7 +388,7 @@ def test_each_warning_is_printed_once(cornell, tmp_path):
     r = run("render", str(cornell), "-o", str(tmp_path / "out.exr"), *QUICK)
     assert r.returncode == 0, r.stdout + r.stderr
     warnings = [line for line in r.stderr.splitlines() if line.startswith("duality render: warning: ")]
-    assert warnings, r.stderr                     # the file's pixel filter, at least
+    assert warnings, r.stderr                     # the file's Cycles clamping, at least
     for w in warnings:
         text = w[len("duality render: warning: "):]
         assert (r.stdout + r.stderr).count(text) == 1, (text, r.stdout)

@@ -338,7 +338,7 @@ def test_unhonoured_settings_each_warn_once(scene):
     lawn.particle_systems[0].settings.type = "HAIR"
     hair = S.link(bpy.data.objects.new("fur", bpy.data.hair_curves.new("fur")))
     assert hair.type == "CURVES"
-    # collections, view layer, passes, pixel filter
+    # collections, view layer, passes (the pixel filter is rendered: no warning)
     group = bpy.data.collections.new("masked")
     scene.collection.children.link(group)
     group.objects.link(cube("masked_cube", 0.1, (0.5, -1, 0.05)))
@@ -376,7 +376,7 @@ def test_unhonoured_settings_each_warn_once(scene):
     passes = one(w, "view layer 'ViewLayer'", "render passes", "diffuse_direct", "shadow_catcher")
     assert "z," not in passes and "mist" not in passes, passes
     one(w, "view layer 'ViewLayer'", "shader AOVs 'dirt'")
-    one(w, "render: pixel filter Gaussian 1.5 px")
+    assert not [m for m in w if "pixel filter" in m], w
     assert len(w) == len(set(w))
 
 
