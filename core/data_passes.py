@@ -82,6 +82,8 @@ def sample(prep, pixel: np.ndarray, first: np.ndarray, names, rng) -> Samples:
     coverage[hit] = 1.0
     if len(prep.mat_holdout) and prep.mat_holdout.any():
         coverage[hit] = ~prep.mat_holdout[at(cam.mat, 1, hit)]
+    if prep.tri_holdout is not None:
+        coverage[hit] *= ~prep.tri_holdout[at(cam.tri, 1, hit)]
     if len(hit):
         _first_surface(prep, cam, hit, values)
     if specular:

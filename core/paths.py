@@ -373,6 +373,10 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         if found is None:
             break
         s, m, rays = found
+        if depth == 1 and walk.camera_walk and getattr(scene, "tri_holdout", None) is not None:
+            s, m, rays = _past_holdouts(scene, sub, s, m, rays)
+            if not len(rays.idx):
+                break
         if specular_only:
             s, m, rays = _specular_rows(s, m, rays)
             if not len(rays.idx):
@@ -385,15 +389,29 @@ def random_walk(scene, sub: Subpath, o, d, beta, mode, rng, rr_start: int, max_v
         depth += 1
 
 
+def _past_holdouts(scene, sub, h, m, rays):
+    """Camera paths whose first vertex lies on a holdout mesh carry nothing (the film has a
+    hole there: beta 0 at that vertex) and end there; the others go on."""
+    hold = np.take(scene.tri_holdout, h.tri)
+    if not hold.any():
+        return h, m, rays
+    sub.beta[1][h.idx[hold]] = 0.0
+    return _rows_of(h, m, np.flatnonzero(~hold))
+
+
+def _rows_of(h, m, keep):
+    """Rows `keep` of the hits h, their BSDF parameters m and the rays of their paths."""
+    h = surfaces.Hits(*(np.take(a, keep, axis=0) for a in h))
+    return h, m.take(keep), _Rays(h.idx, None, None, h.beta, None, None)
+
+
 def _specular_rows(h, m, rays):
     """The hits h (core.surfaces.Hits), their BSDF parameters m and rays of the paths whose
     vertex has only delta lobes."""
     keep = bsdfs.is_delta(m)
     if keep.all():
         return h, m, rays
-    keep = np.flatnonzero(keep)
-    h = surfaces.Hits(*(np.take(a, keep, axis=0) for a in h))
-    return h, m.take(keep), _Rays(h.idx, None, None, h.beta, None, None)
+    return _rows_of(h, m, np.flatnonzero(keep))
 
 
 def _trace(walk, rays, depth):

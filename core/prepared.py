@@ -262,6 +262,9 @@ class PreparedScene:
         self.part_pass_index = np.array([m.pass_index for m in scene.meshes] + [0] * (len(parts) - len(scene.meshes)),
                                         np.float32)
         self.part_has_uv = np.array([p.uvs is not None for p in parts], bool)
+        # triangles of holdout meshes (Mesh.holdout); None: the scene has none
+        hold = np.array([bool(m.holdout) for m in scene.meshes] + [False] * (len(parts) - len(scene.meshes)), bool)
+        self.tri_holdout = hold[self.tri_part] if hold.any() else None
         self.mat_pass_index = np.array([m.pass_index for m in materials], np.float32)
         self.geometry = surfaces.geometry(self, like=reuse)
         self._fold_constant_programs()

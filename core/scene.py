@@ -304,6 +304,9 @@ class Mesh:
     object_color: Optional[Sequence[float]] = None
     object_random: float = 0.0
     pass_index: int = 0                     # the Object Index pass's value (Blender's Pass Index)
+    # Blender's object (or collection) Holdout: where a camera ray meets the mesh first the
+    # film has a hole (black, alpha 0); every other ray sees its material as it is
+    holdout: bool = False
 
     def validate(self, n_materials: int) -> None:
         where = f"mesh '{self.name}'"

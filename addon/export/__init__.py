@@ -116,12 +116,13 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         original = obj.original
         if obj.type == "MESH" and original is not None and original.type in CONVERTED:
             presented.add(original.as_pointer())
+        hold = is_holdout(inst, view_layer)
         if obj.type in CONVERTED:
             out = []
-            geometry.add_instance(obj, inst.matrix_world, out, object_random(inst))
+            geometry.add_instance(obj, inst.matrix_world, out, object_random(inst), hold)
             converted += [(original.as_pointer(), m) for m in out]
         else:
-            geometry.add_instance(obj, inst.matrix_world, meshes, object_random(inst))
+            geometry.add_instance(obj, inst.matrix_world, meshes, object_random(inst), hold)
     meshes += [m for ptr, m in converted if ptr not in presented]
     if store is not None:
         store.keep_only(geometry.users)
@@ -144,6 +145,26 @@ def transparent_bounces(scene) -> int:
     """How many surfaces of alpha a ray passes at most: Cycles' Light Paths > Max Bounces >
     Transparent (8 where the scene has no Cycles settings, Cycles' default)."""
     return max(int(getattr(getattr(scene, "cycles", None), "transparent_max_bounces", 8)), 0)
+
+
+def is_holdout(inst, view_layer) -> bool:
+    """Whether a depsgraph instance is a Holdout: its object's Visibility > Holdout, or a
+    Holdout collection of the view layer it is in (Blender's Object.holdout_get, which
+    Cycles reads), or the same of the object instancing it."""
+    for obj in (inst.object, getattr(inst, "parent", None) if getattr(inst, "is_instance", False) else None):
+        if obj is None:
+            continue
+        original = getattr(obj, "original", None) or obj
+        if getattr(original, "is_holdout", False):
+            return True
+        get = getattr(original, "holdout_get", None)
+        if get is not None and view_layer is not None:
+            try:
+                if get(view_layer=view_layer):
+                    return True
+            except (TypeError, RuntimeError):
+                pass
+    return False
 
 
 MIST_FALLOFF = {"QUADRATIC": 2.0, "LINEAR": 1.0, "INVERSE_QUADRATIC": 0.5}

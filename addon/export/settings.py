@@ -29,7 +29,7 @@ def _off(idblock, flags):
 
 
 def object_settings(obj, warn) -> None:
-    """Ray visibility, holdout, shadow catcher, light group and light linking of an object
+    """Ray visibility, shadow catcher, light group and light linking of an object
     (mesh or light) the core renders."""
     off = _off(obj, RAY_FLAGS)
     if obj.type != "LIGHT" and not getattr(obj, "visible_shadow", True):
@@ -41,8 +41,6 @@ def object_settings(obj, warn) -> None:
     if obj.type != "LIGHT":       # lights: the export honours Camera; Holdout / Shadow Catcher do not apply
         if not getattr(obj, "visible_camera", True):
             grouped(warn, "object", obj.name, "'visible to camera' off is not supported yet; the object is shown")
-        if getattr(obj, "is_holdout", False):
-            grouped(warn, "object", obj.name, "Holdout is not supported by the core; rendered as a normal object")
         if getattr(obj, "is_shadow_catcher", False):
             grouped(warn, "object", obj.name, "Shadow Catcher is not supported by the core; rendered as a normal "
                                               "object")
@@ -135,11 +133,11 @@ def render_settings(scene, view_layer, warn) -> None:
 
 
 def collection_settings(layer_collection, warn) -> None:
-    """Holdout and Indirect Only of the view layer's collections (Cycles only)."""
+    """Indirect Only of the view layer's collections (Cycles only)."""
     for child in layer_collection.children:
         if getattr(child, "exclude", False):
             continue
-        for attr, label in (("holdout", "Holdout"), ("indirect_only", "Indirect Only")):
+        for attr, label in (("indirect_only", "Indirect Only"),):      # Holdout is rendered
             if getattr(child, attr, False):
                 warn(f"collection '{child.name}': {label} is not supported by the core; its objects are "
                      f"rendered as normal objects")

@@ -170,8 +170,17 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
         return _nee(scene, cam, t, idx, heuristic, scope, u=u)
     if t == 1:
         idx = _joinable(scene, light, s - 1)[1] if s >= 2 else np.flatnonzero(_splattable(scene, light))
-        return join(scene, cam, light, s, 1, idx, None, heuristic, scope, rng)
+        return join(scene, cam, light, s, 1, _not_held_out(scene, light, s - 1, idx), None, heuristic, scope, rng)
     return _join_pairs(scene, cam, light, s, t, heuristic)
+
+
+def _not_held_out(scene, light, j, idx):
+    """The paths of idx whose light vertex j, joined to the sensor, is not on a holdout
+    mesh (the camera sees a hole there: such a path carries nothing, in any technique)."""
+    if getattr(scene, "tri_holdout", None) is None or not len(idx):
+        return idx
+    tri = np.asarray(light.light.tri)[idx] if j == 0 else at(light.tri, j, idx)
+    return idx[~((tri >= 0) & np.take(scene.tri_holdout, np.maximum(tri, 0)))]
 
 
 def _splattable(scene, light):
@@ -385,6 +394,10 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
             continue
         if y0 is None:      # light vertex 0, and whether the camera may see it (t = 0 with j = 1)
             y0, seen0 = _light_zero(light.light), ~_delta_light(light.light) & light.light.camera_visible
+        keep = np.isin(idx, _not_held_out(scene, light, j - 1, np.asarray(idx, np.intp)))
+        idx, z, beta, pdf_d, d = (np.asarray(a)[keep] for a in (idx, z, beta, pdf_d, d))
+        if not len(idx):
+            continue
         idx = np.asarray(idx, np.intp)
         if j == 1:
             y, my = _no_vertex(light), _pt_slots(light, 1)      # stand-ins: the kernel reads y0

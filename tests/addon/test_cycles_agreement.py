@@ -231,6 +231,28 @@ def test_holdout_and_cut_out_agree_with_cycles_in_a_transparent_film(scene):
     _rgb_and_alpha_agree(duality, cycles, "holdout and veil")
 
 
+@pytest.mark.parametrize("how", ["object", "collection"])
+def test_object_holdout_agrees_with_cycles_in_a_transparent_film(scene, how):
+    """The square-area box on a transparent film, its block an object Holdout (or in a
+    Holdout collection): a hole in the film for camera rays, while light bounces off the
+    block's own white material and it casts its shadow (unlike the Holdout shader, black
+    for every ray); RGB and alpha agree with Cycles', with no warning."""
+    _transparent_box(scene, "AREA_SQUARE")
+    block = bpy.data.objects["block"]
+    if how == "object":
+        block.is_holdout = True
+    else:
+        group = bpy.data.collections.new("held")
+        scene.collection.children.link(group)
+        for c in list(block.users_collection):
+            c.objects.unlink(block)
+        group.objects.link(block)
+        bpy.context.view_layer.layer_collection.children["held"].holdout = True
+    duality, cycles = _both(scene)
+    assert (cycles[..., 3].mean(0) < 1e-6).sum() >= 8, "the holdout must be in view"
+    _rgb_and_alpha_agree(duality, cycles, f"{how} holdout")
+
+
 @pytest.mark.parametrize("camera_kind", ["DOF", "ORTHO"])
 def test_thin_lens_and_orthographic_agree_with_cycles(scene, camera_kind):
     """The square-area scene through Blender's depth of field (f/0.5, focus on the block:

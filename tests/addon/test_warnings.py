@@ -314,10 +314,12 @@ def test_unhonoured_settings_each_warn_once(scene):
     udim.tiles.new(1002)
     box = cube("box", 0.3, (0, 0.5, 0.15), [_shader_warnings_material(udim)])
     box.data.uv_layers.new(name="UVMap")
-    # five objects with Holdout: one warning naming three and counting two
+    # five objects hidden from the camera: one warning naming three and counting two; and
+    # an object with Holdout (rendered: no warning)
     for i in range(5):
         o = cube(f"hold{i}", 0.1, (-1 + 0.3 * i, -1, 0.05))
-        o.is_holdout = True
+        o.visible_camera = False
+    cube("holdout", 0.1, (-1, 0.5, 0.05)).is_holdout = True
     catcher = cube("catcher", 0.1, (1, 1, 0.05))
     catcher.is_shadow_catcher = True
     catcher.visible_glossy = catcher.visible_shadow = False
@@ -343,6 +345,7 @@ def test_unhonoured_settings_each_warn_once(scene):
     scene.collection.children.link(group)
     group.objects.link(cube("masked_cube", 0.1, (0.5, -1, 0.05)))
     bpy.context.view_layer.layer_collection.children["masked"].holdout = True
+    bpy.context.view_layer.layer_collection.children["masked"].indirect_only = True
     vl = bpy.context.view_layer
     vl.use_sky = False
     vl.material_override = bpy.data.materials["grey"]
@@ -359,7 +362,10 @@ def test_unhonoured_settings_each_warn_once(scene):
     if "Diffuse Roughness" in bpy.data.materials["shiny"].node_tree.nodes["Shiny"].inputs:
         one(w, "material 'shiny'", "Diffuse Roughness")
     one(w, "material 'shiny', node 'Tiles'", "UDIM image 'udim'", "1002")
-    one(w, "objects 'hold0', 'hold1', 'hold2' and 2 more: Holdout")
+    one(w, "objects 'hold0', 'hold1', 'hold2' and 2 more: 'visible to camera' off")
+    assert not [m for m in w if "Holdout" in m and "material" not in m], w
+    held = {m.name for m in ex.scene.meshes if m.holdout}
+    assert held == {"holdout", "masked_cube"}, held
     one(w, "object 'catcher'", "Shadow Catcher")
     one(w, "object 'catcher'", "ray visibility off (glossy, shadow)")
     assert not [x for x in w if "clip" in x]            # the pinhole clips as Cycles does
@@ -370,7 +376,7 @@ def test_unhonoured_settings_each_warn_once(scene):
     one(w, "object 'bulb'", "light group 'key'")
     one(w, "object 'lawn'", "hair particles", "not rendered")
     one(w, "object 'fur'", "hair curves", "skipped")
-    one(w, "collection 'masked'", "Holdout")
+    one(w, "collection 'masked'", "Indirect Only")
     one(w, "view layer 'ViewLayer'", "Filter > Environment off")
     one(w, "view layer 'ViewLayer'", "Material Override 'grey'")
     passes = one(w, "view layer 'ViewLayer'", "render passes", "diffuse_direct", "shadow_catcher")
