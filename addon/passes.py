@@ -84,7 +84,7 @@ NOISY = "noisy"         # Combined before denoising
 DATA = (("use_pass_z", "depth"), ("use_pass_mist", "mist"), ("use_pass_position", "position"),
         ("use_pass_normal", "normal"), ("use_pass_uv", "uv"), ("use_pass_object_index", "object_index"),
         ("use_pass_material_index", "material_index"))
-DENOISING_DATA = ("denoising_normal", "denoising_albedo")   # Cycles' Denoising Data passes
+DENOISING_DATA = ("denoising_normal", "denoising_albedo", "denoising_depth")   # Cycles' Denoising Data
 BEFORE_5 = {"Object Index": "IndexOB", "Material Index": "IndexMA"}
 # view layer settings whose passes Duality writes (the others are named in a warning)
 WRITTEN = tuple(d[0] for d in DATA) + ("denoising_store_passes",)

@@ -12,6 +12,8 @@ the guides a denoiser reads.
                       Fresnel weights carried), plus the emission met on the way
     denoising_normal  that surface's shading normal in camera space (x right, y up, z
                       along the view, as Cycles writes it)
+    denoising_depth   the length of each edge up to that surface, each times the mean
+                      throughput arriving at its end (Cycles' sum)
 
 Depth, position and the two indices are one sample's (each pixel's first), as Cycles writes
 them, so an edge pixel holds one object's values, not a blend; the others average over the
@@ -42,10 +44,11 @@ BLENDER = {"depth": ("Depth", "Z", "VALUE"), "mist": ("Mist", "Z", "VALUE"),
            "uv": ("UV", "UVA", "VECTOR"), "object_index": ("Object Index", "X", "VALUE"),
            "material_index": ("Material Index", "X", "VALUE"),
            "denoising_normal": ("Denoising Normal", "XYZ", "VECTOR"),
-           "denoising_albedo": ("Denoising Albedo", "RGB", "COLOR")}
+           "denoising_albedo": ("Denoising Albedo", "RGB", "COLOR"),
+           "denoising_depth": ("Denoising Depth", "Z", "VALUE")}
 CHANNELS = {name: len(b[1]) for name, b in BLENDER.items()}
 FIRST_SAMPLE = ("depth", "position", "object_index", "material_index")
-DENOISING = ("denoising_albedo", "denoising_normal")
+DENOISING = ("denoising_albedo", "denoising_normal", "denoising_depth")
 BACKGROUND = {"depth": 1e10, "mist": 1.0}     # a pass's value where the camera sees no surface
 # the denoising guides look through at most this many mirror and glass surfaces
 SPECULAR_VERTICES = 8
@@ -127,6 +130,19 @@ def _first_surface(prep, cam, hit, values) -> None:
         values["mist"][hit, 0] = ramp ** float(mist.falloff)
 
 
+def _near(prep, cam, idx) -> np.ndarray:
+    """How far along the first edge of paths idx the camera's ray started: at the near
+    clipping plane (Cycles' ray tmin, which its Denoising Depth leaves out)."""
+    sensor = prep.camera
+    start = float(getattr(sensor, "clip_start", 0.0))
+    if start <= 0:
+        return np.zeros(len(idx))
+    if sensor.inf:
+        return np.full(len(idx), start)
+    cos = -np.asarray(vertex_rows(cam, "wprev", 1, idx), np.float64) @ np.asarray(sensor.forward, np.float64)
+    return start / np.maximum(cos, 1e-6)
+
+
 def _uv(prep, tri, p) -> np.ndarray:
     """(u, v, 1) of the meshes' UV maps at points p on triangles tri; (0, 0, 0) on meshes
     without one."""
@@ -150,8 +166,13 @@ def _denoising(prep, cam, values, rng) -> None:
     not purely specular), and the emission the path met up to there."""
     albedo = np.zeros((cam.N, 3))
     normal = np.zeros((cam.N, 3))
+    depth = np.zeros(cam.N)
     last = cam.length - 1
     for j in range(1, cam.V):
+        on = np.flatnonzero((last >= j) & (cam.light_id[j] != ESCAPED) & (cam.tri[j] >= 0))
+        if len(on):
+            beta = np.asarray(vertex_rows(cam, "beta", j, on), np.float64).mean(1)
+            depth[on] += beta * (np.sqrt(at(cam.d2prev, j, on)) - (_near(prep, cam, on) if j == 1 else 0.0))
         idx = np.flatnonzero((last == j) & (cam.light_id[j] != ESCAPED) & (cam.tri[j] >= 0))
         if not len(idx):
             continue
@@ -170,6 +191,8 @@ def _denoising(prep, cam, values, rng) -> None:
             np.add.at(albedo, seen.sample, np.nan_to_num(np.asarray(seen.value, np.float64)))
     if "denoising_albedo" in values:
         values["denoising_albedo"][:] = albedo
+    if "denoising_depth" in values:
+        values["denoising_depth"][:, 0] = depth
     if "denoising_normal" in values:
         s = prep.camera
         basis = np.array([s.right, s.up, s.forward], np.float64)

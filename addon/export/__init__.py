@@ -91,7 +91,8 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
 
     read_images = Images(images)
     materials = MaterialTable(warnings, read_images)
-    geometry = GeometryCache(materials, warnings, check, store, uv_pass=bool(getattr(view_layer, "use_pass_uv", False)))
+    geometry = GeometryCache(materials, warnings, check, store, uv_pass=bool(getattr(view_layer, "use_pass_uv", False)),
+                             override=getattr(view_layer, "material_override", None))
     meshes, lights = [], []
     # Curves, text, surfaces and metaballs: recent Blenders also present their evaluated
     # geometry as a separate MESH instance (whose `original` is the curve object), older

@@ -331,9 +331,11 @@ class GeometryCache:
     """Reads each evaluated geometry once and makes a core Mesh per instance of it
     (`store`: a MeshStore that outlives the export)."""
 
-    def __init__(self, materials, warn, check=lambda: None, store: MeshStore = None, uv_pass: bool = False):
+    def __init__(self, materials, warn, check=lambda: None, store: MeshStore = None, uv_pass: bool = False,
+                 override=None):
         self.materials = materials
         self.uv_pass = uv_pass  # the UV pass is written: every mesh's UV map is read
+        self.override = override  # View Layer > Material Override: every slot's material
         self.warn = warn
         self.check = check      # raises to stop the export, also inside a large mesh
         self._arrays = {}
@@ -399,6 +401,8 @@ class GeometryCache:
             slots = list(mesh.materials)
         if not slots:
             slots = [None]
+        if self.override is not None:
+            slots = [self.override] * len(slots)
         return np.array([self.materials.index(m) for m in slots], np.int64)
 
     def _with_surface(self, arrays, materials):

@@ -91,8 +91,7 @@ def cycles_shortcuts(cyc) -> list:
 
 
 def render_settings(scene, view_layer, warn) -> None:
-    """Cycles' biased shortcuts, view layer filter, material override, passes, AOVs, light
-    groups."""
+    """Cycles' biased shortcuts, view layer filter, passes, AOVs, light groups."""
     cyc = getattr(scene, "cycles", None)
     shortcuts = cycles_shortcuts(cyc) if cyc is not None else []
     if shortcuts:
@@ -105,21 +104,15 @@ def render_settings(scene, view_layer, warn) -> None:
     off = _off(view_layer, FILTER_FLAGS)
     if off:
         warn(f"{where}: Filter > {', '.join(off)} off is not supported by the core; rendered as if on")
-    override = getattr(view_layer, "material_override", None)
-    if override is not None:
-        warn(f"{where}: Material Override '{override.name}' is not supported by the core; the objects' own "
-             f"materials are rendered")
     passes = [p.identifier[len("use_pass_"):] for p in view_layer.bl_rna.properties
               if p.identifier.startswith("use_pass_") and p.identifier not in NOT_PASSES
               and getattr(view_layer, p.identifier, False)]
     vcyc = getattr(view_layer, "cycles", None)
     passes += [name.replace("use_pass_", "") for name in CYCLES_PASSES
                if name not in WRITTEN and getattr(vcyc, name, False)]
-    if getattr(vcyc, "denoising_store_passes", False):
-        passes.append("Denoising Depth")
     if passes:
         warn(f"{where}: render passes {', '.join(passes)} are not written by the core (it writes Combined, the "
-             f"Data passes, Denoising Normal and Albedo, and its technique passes); they stay empty")
+             f"Data passes, the Denoising Data, and its technique passes); they stay empty")
     for what, items in (("shader AOVs", getattr(view_layer, "aovs", ())),
                         ("light groups", getattr(view_layer, "lightgroups", ()))):
         names = [a.name for a in items]

@@ -84,12 +84,11 @@ offset = _jit(_offset, inline="always")
 
 
 def density(tbl: Table, d: np.ndarray) -> np.ndarray:
-    """g at offsets d (pixels): the tabulated profile, 0 beyond R."""
-    n = N_BINS
-    x = (np.asarray(d, np.float64) + tbl.radius) / (2 * tbl.radius) * n
-    i = np.clip(np.floor(x).astype(np.int64), 0, n - 1)
-    inside = (x >= 0) & (x < n)
-    return np.where(inside, np.diff(tbl.cdf)[i] * n / (2 * tbl.radius), 0.0)
+    """g at offsets d (pixels): the tabulated profile, 0 beyond R (g_at over an array)."""
+    d = np.ascontiguousarray(d, np.float64)
+    out = np.empty(d.shape)
+    density_rows(tbl.cdf, float(tbl.radius), d.reshape(-1), out.reshape(-1))
+    return out
 
 
 def margin(r: float) -> int:
@@ -125,29 +124,64 @@ def unpack(code: np.ndarray, crop, m: int):
     return rx, ry
 
 
+def _g(cdf, r, d):
+    """The tabulated profile at offset d (pixels): 0 beyond R."""
+    n = len(cdf) - 1
+    x = (d + r) / (2.0 * r) * n
+    if not (x >= 0.0 and x < n):
+        return 0.0
+    i = int(x)
+    return (cdf[i + 1] - cdf[i]) * n / (2.0 * r)
+
+
+g_at = _jit(_g, inline="always")
+
+
+def _density_rows(cdf, r, d, out):
+    for i in range(len(d)):
+        out[i] = g_at(cdf, r, d[i])
+
+
+density_rows = _jit(_density_rows)
+
+
+def _spread(cdf, r, code, crop, m, rows, pix, wt):
+    """splat_weights' entries for packed film points `code`, into rows / pix / wt (room for
+    every pixel of each footprint); returns how many."""
+    w_ext = crop[2] - crop[0] + 2 * m
+    w = crop[2] - crop[0]
+    k = 0
+    for e in range(len(code)):
+        c = code[e]
+        qx = c % QUANT
+        c //= QUANT
+        qy = c % QUANT
+        c //= QUANT
+        rx = c % w_ext + (crop[0] - m) + (qx + 0.5) / QUANT
+        ry = c // w_ext + (crop[1] - m) + (qy + 0.5) / QUANT
+        x0, x1 = int(math.floor(rx - r - 0.5)) + 1, int(math.floor(rx + r - 0.5))
+        y0, y1 = int(math.floor(ry - r - 0.5)) + 1, int(math.floor(ry + r - 0.5))
+        for py in range(max(y0, crop[1]), min(y1, crop[3] - 1) + 1):
+            gy = g_at(cdf, r, ry - (py + 0.5))
+            if gy <= 0.0:
+                continue
+            for px in range(max(x0, crop[0]), min(x1, crop[2] - 1) + 1):
+                g = gy * g_at(cdf, r, rx - (px + 0.5))
+                if g > 0.0:
+                    rows[k], pix[k], wt[k] = e, (py - crop[1]) * w + (px - crop[0]), g
+                    k += 1
+    return k
+
+
+spread = _jit(_spread)
+
+
 def splat_weights(tbl: Table, code: np.ndarray, crop):
     """For packed film points: (row of each entry, crop pixel, weight), every pixel of the
-    crop window whose filter covers the point (weights g(dx) g(dy))."""
-    m = margin(tbl.radius)
-    rx, ry = unpack(code, crop, m)
-    span = int(math.ceil(2 * tbl.radius)) + 1
-    w = crop[2] - crop[0]
-    rows, pix, wt = [], [], []
-    base_x = np.floor(rx - tbl.radius - 0.5).astype(np.int64)
-    base_y = np.floor(ry - tbl.radius - 0.5).astype(np.int64)
-    idx = np.arange(len(rx))
-    for j in range(span + 1):
-        py = base_y + j
-        gy = density(tbl, ry - (py + 0.5))
-        for i in range(span + 1):
-            px = base_x + i
-            g = gy * density(tbl, rx - (px + 0.5))
-            keep = (g > 0) & (px >= crop[0]) & (px < crop[2]) & (py >= crop[1]) & (py < crop[3])
-            if keep.any():
-                k = np.flatnonzero(keep)
-                rows.append(idx[k])
-                pix.append((py[k] - crop[1]) * w + (px[k] - crop[0]))
-                wt.append(g[k])
-    if not rows:
-        return np.zeros(0, np.intp), np.zeros(0, np.int64), np.zeros(0)
-    return np.concatenate(rows), np.concatenate(pix), np.concatenate(wt)
+    crop window whose filter covers the point (weights g(dx) g(dy)), by one compiled loop."""
+    code = np.ascontiguousarray(code, np.int64)
+    side = int(math.ceil(2 * tbl.radius)) + 1
+    n = len(code) * side * side
+    rows, pix, wt = np.empty(n, np.intp), np.empty(n, np.int64), np.empty(n)
+    k = spread(tbl.cdf, float(tbl.radius), code, np.asarray(crop, np.int64), margin(tbl.radius), rows, pix, wt)
+    return rows[:k], pix[:k], wt[:k]

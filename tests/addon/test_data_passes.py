@@ -9,7 +9,7 @@ View Layer > Passes > Data and Cycles' Denoising Data.
 Depth, Position and the two indices are one sample per pixel in both engines (each pixel's
 first): away from edges they agree to float rounding, so the test counts the pixels that
 agree (edges, where the two samples may see different objects, are the rest). The averaged
-passes (Normal, UV, Mist, Denoising Normal and Albedo) are compared pixel by pixel within
+passes (Normal, UV, Mist, Denoising Normal, Depth and Albedo) are compared pixel by pixel within
 tolerances a few times their measured sampling noise at 64 samples. Cycles counts only
 lobes rougher than 0.075 in the albedo and Duality the BSDF's whole directional albedo,
 so the surfaces here are rough or purely specular, where the two agree: through the glass
@@ -115,7 +115,7 @@ def test_one_sample_passes_match_cycles(renders, name, channels):
 
 
 @pytest.mark.parametrize("name, channels, tol", [("Normal", "XYZ", 0.06), ("UV", "UVA", 0.06), ("Mist", "Z", 0.03),
-                                                 ("Denoising Normal", "XYZ", 0.06)])
+                                                 ("Denoising Normal", "XYZ", 0.06), ("Denoising Depth", "Z", 0.15)])
 def test_averaged_passes_match_cycles(renders, name, channels, tol):
     cycles, duality = (_pass(r, name, channels) for r in renders)
     diff = np.abs(duality - cycles)

@@ -308,6 +308,19 @@ def test_clipping_warns_only_with_depth_of_field(scene):
     assert not [x for x in w if "clip" in x and "'floor'" in x]
 
 
+def test_material_override_renders_every_object_with_it(scene):
+    """View Layer > Material Override: every mesh renders with that material (the
+    objects' own are not read, so their nodes say nothing), lights and world as they are."""
+    lit_floor()
+    cube("box", 0.3, (0, 0.5, 0.15), [_shader_warnings_material(bpy.data.images.new("img", 4, 4))])
+    red = S.diffuse_material("red", (0.8, 0.1, 0.1))
+    bpy.context.view_layer.material_override = red
+    ex = export(scene)
+    assert {ex.scene.materials[int(i)].name for m in ex.scene.meshes for i in np.unique(m.material)} == {"red"}
+    assert not [w for w in ex.warnings if "material" in w or "Override" in w], ex.warnings
+    assert ex.scene.lights
+
+
 def test_unhonoured_settings_each_warn_once(scene):
     lit_floor()
     udim = bpy.data.images.new("udim", 4, 4, tiled=True)
@@ -348,7 +361,6 @@ def test_unhonoured_settings_each_warn_once(scene):
     bpy.context.view_layer.layer_collection.children["masked"].indirect_only = True
     vl = bpy.context.view_layer
     vl.use_sky = False
-    vl.material_override = bpy.data.materials["grey"]
     vl.use_pass_z = vl.use_pass_mist = True       # written: no warning
     vl.use_pass_diffuse_direct = True
     vl.cycles.use_pass_shadow_catcher = True
@@ -378,7 +390,6 @@ def test_unhonoured_settings_each_warn_once(scene):
     one(w, "object 'fur'", "hair curves", "skipped")
     one(w, "collection 'masked'", "Indirect Only")
     one(w, "view layer 'ViewLayer'", "Filter > Environment off")
-    one(w, "view layer 'ViewLayer'", "Material Override 'grey'")
     passes = one(w, "view layer 'ViewLayer'", "render passes", "diffuse_direct", "shadow_catcher")
     assert "z," not in passes and "mist" not in passes, passes
     one(w, "view layer 'ViewLayer'", "shader AOVs 'dirt'")
