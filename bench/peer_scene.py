@@ -170,6 +170,7 @@ def export_blend(blend: str, folder: str, width: int, height: int) -> dict:
     from addon.export import export_scene
     bpy.ops.wm.open_mainfile(filepath=os.path.abspath(blend))
     scene = bpy.context.scene
+    scene.cycles.pixel_filter_type = "BOX"      # every renderer's 1-pixel box (docs/performance.md)
     depsgraph = bpy.context.evaluated_depsgraph_get()
     result = export_scene(depsgraph, resolution=(width, height))
     return write_package(result.scene, folder, scene.name, result.warnings)
@@ -185,4 +186,9 @@ def as_glass(b: dict, notes: list, where: str):
         return None
     if kind == "RoughGlass" and b.get("refraction_only"):
         notes.append(f"{where}: Refraction BSDF rendered as rough glass (with reflection)")
-    return 0.0 if kind == "Glass" else float(b["roughness"]), b.get("base_color", b.get("color"))
+    color = b.get("base_color", b.get("color"))
+    if kind == "Principled" and not b.get("v1", False):
+        # Blender 4's Principled glass tints each refraction by sqrt(base colour), the
+        # peers' kt / specular_transmittance per interface (core.bsdfs.principled.glass_tint)
+        color = [math.sqrt(max(float(c), 0.0)) for c in color]
+    return 0.0 if kind == "Glass" else float(b["roughness"]), color

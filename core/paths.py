@@ -418,7 +418,11 @@ def _trace(walk, rays, depth):
     """Embree's hits of the rays (triangle, distance, barycentrics), noting the lights
     camera rays cross and the lens light rays cross on the way."""
     scene, sub = walk.scene, walk.sub
-    tri, dist, u, v = scene.accel.intersect(rays.o, rays.d, "camera" if walk.camera_walk else "light")
+    if depth == 1 and walk.camera_walk and getattr(scene, "tri_camera_hidden", None) is not None:
+        # the camera's own rays pass the meshes hidden from it
+        tri, dist, u, v = scene.accel.intersect(rays.o, rays.d, "camera", camera_edge=True)
+    else:
+        tri, dist, u, v = scene.accel.intersect(rays.o, rays.d, "camera" if walk.camera_walk else "light")
     tri = tri.astype(np.intp, copy=False)      # numpy indexes with int32 arrays ~3x slower
     reach = None
     if depth == 1 and walk.reach is not None:  # the camera sees nothing beyond clip end

@@ -265,6 +265,10 @@ class PreparedScene:
         # triangles of holdout meshes (Mesh.holdout); None: the scene has none
         hold = np.array([bool(m.holdout) for m in scene.meshes] + [False] * (len(parts) - len(scene.meshes)), bool)
         self.tri_holdout = hold[self.tri_part] if hold.any() else None
+        # triangles camera rays pass (Mesh.camera_visible off); None: the scene has none
+        hidden = np.array([not m.camera_visible for m in scene.meshes] + [False] * (len(parts) - len(scene.meshes)),
+                          bool)
+        self.tri_camera_hidden = hidden[self.tri_part] if hidden.any() else None
         self.mat_pass_index = np.array([m.pass_index for m in materials], np.float32)
         self.geometry = surfaces.geometry(self, like=reuse)
         self._fold_constant_programs()
@@ -430,8 +434,16 @@ class PreparedScene:
         self.accel = accel
         # surfaces rays may pass through: every query follows them (core.transparency)
         self.has_alpha = bool((self.mat_alpha < 1).any() or (self.shaders.mat_prog[:, shader_tables.ALPHA] >= 0).any())
-        if self.has_alpha:
-            self.accel = TransparentAccel(accel, self.geometry, self.tri_bound, scene.transparent_max_bounces)
+        if self.has_alpha or self.tri_camera_hidden is not None:
+            self.accel = TransparentAccel(accel, self.geometry, self.tri_bound, scene.transparent_max_bounces,
+                                          alpha=self.has_alpha, hidden=self.tri_camera_hidden)
+        if self.tri_camera_hidden is not None and getattr(self.camera, "hittable", False):
+            # light paths cross the lens from the surface they leave, which may be one the
+            # camera does not see: technique t = 0 is off (every other technique samples
+            # those paths, and the MIS weights count t = 0 out)
+            self.camera.hittable = False
+            self.warnings.append("depth of field with objects hidden from the camera: light paths do not hit "
+                                 "the lens (technique t = 0 is off; the image is unbiased without it)")
         # what a worker process pays to hold this scene (render.py weighs it against the render)
         self.build_seconds = time.perf_counter() - t_start
 

@@ -307,6 +307,9 @@ class Mesh:
     # Blender's object (or collection) Holdout: where a camera ray meets the mesh first the
     # film has a hole (black, alpha 0); every other ray sees its material as it is
     holdout: bool = False
+    # Blender's Visibility > Ray Visibility > Camera: off, camera rays pass the mesh as if it
+    # were not there (every other ray meets it)
+    camera_visible: bool = True
 
     def validate(self, n_materials: int) -> None:
         where = f"mesh '{self.name}'"

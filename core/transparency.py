@@ -44,18 +44,22 @@ def _alpha_at(g, t, u, v):
 alpha_at = _jit(_alpha_at)
 
 
-def _passes(g, tri_bound, tri, u, v, o, d, xi, origin, advance):
-    """For the rays i that hit triangle tri[i] (barycentrics u, v) from origins o along d: whether they pass the surface there (xi[i], their draw, >= its
-    alpha); where they do, the origin beyond it to go on from and how far along d that
-    origin lies from o."""
+def _passes(g, tri_bound, tri, u, v, o, d, xi, hidden, origin, advance):
+    """For the rays i that hit triangle tri[i] (barycentrics u, v) from origins o along d:
+    whether they pass the surface there (hidden[k]: the triangle is not there for these
+    rays, an empty `hidden` none is; else xi[i], their draw, >= its alpha); where they do,
+    the origin beyond it to go on from and how far along d that origin lies from o."""
     g = borrowed(g)
     out = np.zeros(len(tri), np.bool_)
     for i in range(len(tri)):
         k = tri[i]
-        if k < 0 or g.mat_alpha[g.tri_mat[k]] >= 1.0 and g.mat_prog[g.tri_mat[k], ALPHA] < 0:
+        if k < 0:
             continue
-        if xi[i] < alpha_at(g, k, u[i], v[i]):
-            continue
+        if not (len(hidden) > 0 and hidden[k]):
+            if g.mat_alpha[g.tri_mat[k]] >= 1.0 and g.mat_prog[g.tri_mat[k], ALPHA] < 0:
+                continue
+            if xi[i] < alpha_at(g, k, u[i], v[i]):
+                continue
         out[i] = True
         px = g.p0[k, 0] + g.e1[k, 0] * u[i] + g.e2[k, 0] * v[i]
         py = g.p0[k, 1] + g.e1[k, 1] * u[i] + g.e2[k, 1] * v[i]
@@ -87,18 +91,32 @@ def draws(o: np.ndarray, d: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return (h >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
 
 
+NONE_HIDDEN = np.zeros(0, np.bool_)
+
+
 class TransparentAccel:
     """An Accel whose queries pass through surfaces by their alpha (geometry: the scene's
-    core.surfaces.Geometry, tri_bound: PreparedScene.tri_bound)."""
+    core.surfaces.Geometry, tri_bound: PreparedScene.tri_bound; `alpha`: some surface has
+    alpha) and, for rays of the camera's own edge (camera_edge: a camera ray, or the
+    shadow ray of a light vertex joined to the sensor), through the triangles hidden from
+    the camera (`hidden`, per triangle; None: none)."""
 
-    def __init__(self, accel, geometry, tri_bound, max_layers: int = 64):
+    def __init__(self, accel, geometry, tri_bound, max_layers: int = 64, alpha: bool = True, hidden=None):
         self.accel, self.geometry, self.tri_bound = accel, geometry, np.ascontiguousarray(tri_bound, np.float32)
         self.max_layers = int(max_layers)
+        self.alpha = bool(alpha)
+        self.hidden = NONE_HIDDEN if hidden is None else np.ascontiguousarray(hidden, np.bool_)
+
+    def _hidden(self, camera_edge):
+        """The hidden flags a query passes (None: the query passes nothing, Embree's own)."""
+        if camera_edge and len(self.hidden):
+            return self.hidden
+        return NONE_HIDDEN if self.alpha else None
 
     def __getattr__(self, name):
         return getattr(self.accel, name)
 
-    def _through(self, o, d, tri, t, u, v, todo, query):
+    def _through(self, o, d, tri, t, u, v, todo, query, hidden):
         """Rays `todo` (rows of o, d whose first hits are tri, t, u, v) followed through
         the surfaces they pass: `query(origins, dirs, rows)` gives the next hits of rows
         from new origins. Updates tri, t (from the first origin), u, v in place."""
@@ -108,7 +126,7 @@ class TransparentAccel:
             oo, dd = o[todo], d[todo]
             origin, advance = np.empty((len(todo), 3), np.float32), np.empty(len(todo))
             go = passes(self.geometry, self.tri_bound, tri[todo], u[todo], v[todo], oo, dd, draws(oo, dd, tri[todo]),
-                        origin, advance)
+                        hidden, origin, advance)
             todo, origin, advance = todo[go], origin[go], advance[go]
             if not len(todo):
                 return
@@ -116,7 +134,10 @@ class TransparentAccel:
             tri[todo], u[todo], v[todo] = nt, nu, nv
             t[todo] = np.where(nt >= 0, advance + nd, np.inf).astype(t.dtype)
 
-    def intersect(self, origins, dirs, kind: str = "camera"):
+    def intersect(self, origins, dirs, kind: str = "camera", camera_edge: bool = False):
+        hidden = self._hidden(camera_edge)
+        if hidden is None:
+            return self.accel.intersect(origins, dirs, kind)
         tri, t, u, v = self.accel.intersect(origins, dirs, kind)
         tri, t, u, v = tri.copy(), np.array(t, np.float32), np.array(u, np.float32), np.array(v, np.float32)
         o, d = np.asarray(origins, np.float32), np.asarray(dirs, np.float32)
@@ -124,10 +145,13 @@ class TransparentAccel:
         def query(origin, dd, rows, advance):
             return self.accel.intersect(columns(origin), columns(dd), kind)
 
-        self._through(o, d, tri, t, u, v, np.flatnonzero(tri >= 0), query)
+        self._through(o, d, tri, t, u, v, np.flatnonzero(tri >= 0), query, hidden)
         return tri, t, u, v
 
-    def occlusion(self, origins, dirs, tmax):
+    def occlusion(self, origins, dirs, tmax, camera_edge: bool = False):
+        hidden = self._hidden(camera_edge)
+        if hidden is None:
+            return self.accel.occlusion(origins, dirs, tmax)
         clear = np.array(self.accel.occlusion(origins, dirs, tmax))
         blocked = np.flatnonzero(clear == 0)
         if not len(blocked):
@@ -141,9 +165,9 @@ class TransparentAccel:
             rest = np.maximum(far[rows] - advance, 0).astype(np.float32)
             return self.accel.intersect(columns(origin), columns(dd), "shadow", tmax=rest)
 
-        self._through(o, d, tri, t, u, v, np.flatnonzero(tri >= 0), query)
+        self._through(o, d, tri, t, u, v, np.flatnonzero(tri >= 0), query, hidden)
         clear[blocked[tri < 0]] = 1
         return clear
 
-    def visible(self, origins, dirs, tmax):
-        return self.occlusion(origins, dirs, tmax) != 0
+    def visible(self, origins, dirs, tmax, camera_edge: bool = False):
+        return self.occlusion(origins, dirs, tmax, camera_edge) != 0

@@ -117,13 +117,13 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         original = obj.original
         if obj.type == "MESH" and original is not None and original.type in CONVERTED:
             presented.add(original.as_pointer())
-        hold = is_holdout(inst, view_layer)
+        hold, seen = is_holdout(inst, view_layer), bool(getattr(obj, "visible_camera", True))
         if obj.type in CONVERTED:
             out = []
-            geometry.add_instance(obj, inst.matrix_world, out, object_random(inst), hold)
+            geometry.add_instance(obj, inst.matrix_world, out, object_random(inst), hold, seen)
             converted += [(original.as_pointer(), m) for m in out]
         else:
-            geometry.add_instance(obj, inst.matrix_world, meshes, object_random(inst), hold)
+            geometry.add_instance(obj, inst.matrix_world, meshes, object_random(inst), hold, seen)
     meshes += [m for ptr, m in converted if ptr not in presented]
     if store is not None:
         store.keep_only(geometry.users)

@@ -424,10 +424,11 @@ class GeometryCache:
             if why and why != NO_SURFACE:
                 grouped(self.warn, "object", obj.name, why)
 
-    def add_instance(self, obj, matrix, out: list, random: float = 0.0, holdout: bool = False):
+    def add_instance(self, obj, matrix, out: list, random: float = 0.0, holdout: bool = False,
+                     camera_visible: bool = True):
         """Append the core Mesh of one instance of `obj` (world matrix `matrix`, Object
         Info's Random `random`; `holdout`: the object, or a collection it is in, is a
-        Holdout) to `out`."""
+        Holdout; `camera_visible`: its Ray Visibility > Camera) to `out`."""
         Mesh = core_import("scene", "Mesh")
 
         if obj.type in NOT_YET:
@@ -461,7 +462,8 @@ class GeometryCache:
                         transform=m, name=obj.name, uvs=arrays.uvs, colors=arrays.colors, tangents=arrays.tangents,
                         texture_space=space,
                         object_color=np.clip(np.array(obj.color[:3], np.float64), 0, None), object_random=random,
-                        pass_index=int(getattr(obj, "pass_index", 0)), holdout=bool(holdout)))
+                        pass_index=int(getattr(obj, "pass_index", 0)), holdout=bool(holdout),
+                        camera_visible=bool(camera_visible)))
 
 
 INT_MAX = 2 ** 31 - 1

@@ -38,9 +38,7 @@ def object_settings(obj, warn) -> None:
         what = "lights every surface" if obj.type == "LIGHT" else "is seen by every ray"
         grouped(warn, "object", obj.name, f"ray visibility off ({', '.join(off)}) is not supported by the "
                                           f"core; it {what}")
-    if obj.type != "LIGHT":       # lights: the export honours Camera; Holdout / Shadow Catcher do not apply
-        if not getattr(obj, "visible_camera", True):
-            grouped(warn, "object", obj.name, "'visible to camera' off is not supported yet; the object is shown")
+    if obj.type != "LIGHT":       # Camera visibility and Holdout are honoured; Shadow Catcher does not apply to lights
         if getattr(obj, "is_shadow_catcher", False):
             grouped(warn, "object", obj.name, "Shadow Catcher is not supported by the core; rendered as a normal "
                                               "object")

@@ -175,12 +175,20 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
 
 
 def _not_held_out(scene, light, j, idx):
-    """The paths of idx whose light vertex j, joined to the sensor, is not on a holdout
-    mesh (the camera sees a hole there: such a path carries nothing, in any technique)."""
-    if getattr(scene, "tri_holdout", None) is None or not len(idx):
+    """The paths of idx whose light vertex j, joined to the sensor, is neither on a holdout
+    mesh (the camera sees a hole there: such a path carries nothing, in any technique) nor
+    on one hidden from the camera (which its rays pass: no camera-side technique makes
+    such a path either)."""
+    masks = [m for m in (getattr(scene, "tri_holdout", None), getattr(scene, "tri_camera_hidden", None))
+             if m is not None]
+    if not masks or not len(idx):
         return idx
     tri = np.asarray(light.light.tri)[idx] if j == 0 else at(light.tri, j, idx)
-    return idx[~((tri >= 0) & np.take(scene.tri_holdout, np.maximum(tri, 0)))]
+    on = tri >= 0
+    out = np.zeros(len(idx), bool)
+    for m in masks:
+        out |= on & np.take(m, np.maximum(tri, 0))
+    return idx[~out]
 
 
 def _splattable(scene, light):
@@ -268,8 +276,12 @@ def _visible_rows(scene, cam, idx, m, out, own_pixels=False):
     paths'), compacted by core.kernels.clear_rows; `dropped` counts the non-finite ones."""
     if m == 0:
         return None
-    # the first m rows of each output (views: Embree reads strided batches)
-    clear = scene.accel.occlusion(out.ray_o[:m], out.ray_d[:m], out.ray_t[:m])
+    # the first m rows of each output (views: Embree reads strided batches); a splat's
+    # shadow ray is the camera's own edge, which passes the meshes hidden from the camera
+    if own_pixels and getattr(scene, "tri_camera_hidden", None) is not None:
+        clear = scene.accel.occlusion(out.ray_o[:m], out.ray_d[:m], out.ray_t[:m], camera_edge=True)
+    else:
+        clear = scene.accel.occlusion(out.ray_o[:m], out.ray_d[:m], out.ray_t[:m])
     sample, px, val, wt = np.empty(m, np.intp), np.empty(m, np.int64), vectors(m), np.empty(m, np.float32)
     none = np.empty(0, np.int64)
     n, dropped = kernels.clear_rows(clear, out.i, out.value, out.weight, idx, none if own_pixels else cam.pixel,

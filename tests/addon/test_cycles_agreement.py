@@ -253,6 +253,18 @@ def test_object_holdout_agrees_with_cycles_in_a_transparent_film(scene, how):
     _rgb_and_alpha_agree(duality, cycles, f"{how} holdout")
 
 
+def test_a_block_hidden_from_the_camera_agrees_with_cycles(scene):
+    """The square-area box with its block's Ray Visibility > Camera off: the camera sees the
+    floor and wall behind it, the light still casts the block's shadow and bounces off it;
+    Duality BPT agrees with Cycles, with no warning."""
+    scene.render.resolution_x = scene.render.resolution_y = SIZE
+    S.open_box("AREA_SQUARE")
+    bpy.data.objects["block"].visible_camera = False
+    duality, cycles = _both(scene)
+    z_mean, z_blocks = agreement(duality, cycles)
+    assert abs(z_mean) < 3 and np.all(np.abs(z_blocks) < BLOCK_Z), (z_mean, np.round(z_blocks, 2))
+
+
 @pytest.mark.parametrize("camera_kind", ["DOF", "ORTHO"])
 def test_thin_lens_and_orthographic_agree_with_cycles(scene, camera_kind):
     """The square-area scene through Blender's depth of field (f/0.5, focus on the block:

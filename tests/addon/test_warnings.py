@@ -327,12 +327,13 @@ def test_unhonoured_settings_each_warn_once(scene):
     udim.tiles.new(1002)
     box = cube("box", 0.3, (0, 0.5, 0.15), [_shader_warnings_material(udim)])
     box.data.uv_layers.new(name="UVMap")
-    # five objects hidden from the camera: one warning naming three and counting two; and
-    # an object with Holdout (rendered: no warning)
+    # five objects casting no shadow: one warning naming three and counting two; an object with
+    # Holdout and one hidden from the camera (rendered: no warning)
     for i in range(5):
         o = cube(f"hold{i}", 0.1, (-1 + 0.3 * i, -1, 0.05))
-        o.visible_camera = False
+        o.visible_shadow = False
     cube("holdout", 0.1, (-1, 0.5, 0.05)).is_holdout = True
+    cube("unseen", 0.1, (-0.7, 0.5, 0.05)).visible_camera = False
     catcher = cube("catcher", 0.1, (1, 1, 0.05))
     catcher.is_shadow_catcher = True
     catcher.visible_glossy = catcher.visible_shadow = False
@@ -374,8 +375,10 @@ def test_unhonoured_settings_each_warn_once(scene):
     if "Diffuse Roughness" in bpy.data.materials["shiny"].node_tree.nodes["Shiny"].inputs:
         one(w, "material 'shiny'", "Diffuse Roughness")
     one(w, "material 'shiny', node 'Tiles'", "UDIM image 'udim'", "1002")
-    one(w, "objects 'hold0', 'hold1', 'hold2' and 2 more: 'visible to camera' off")
+    one(w, "objects 'hold0', 'hold1', 'hold2' and 2 more: ray visibility off (shadow)")
     assert not [m for m in w if "Holdout" in m and "material" not in m], w
+    assert not [m for m in w if "'unseen'" in m], w
+    assert [m.name for m in ex.scene.meshes if not m.camera_visible] == ["unseen"]
     held = {m.name for m in ex.scene.meshes if m.holdout}
     assert held == {"holdout", "masked_cube"}, held
     one(w, "object 'catcher'", "Shadow Catcher")
