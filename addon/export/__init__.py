@@ -93,6 +93,28 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
     materials = MaterialTable(warnings, read_images)
     geometry = GeometryCache(materials, warnings, check, store, uv_pass=bool(getattr(view_layer, "use_pass_uv", False)),
                              override=getattr(view_layer, "material_override", None))
+    meshes, lights, n_seen = _instances(depsgraph, geometry, warnings, check, view_layer)
+    if store is not None:
+        store.keep_only(geometry.users)
+    lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)),
+                           images=read_images)
+    read_images.finish()
+    if cam_eval is not None and isinstance(sensor, ThinLensCamera):      # the others clip
+        camera_clip(cam_eval, meshes, warnings)
+    warnings.flush()
+    if not meshes and not lights and not allow_empty:
+        raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
+    out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor,
+                transparent_max_bounces=transparent_bounces(scene), mist=mist(scene.world))
+    stats = _stats(out, n_seen, geometry.read, read_images.read)
+    stats["export_seconds"] = time.perf_counter() - t0
+    return ExportResult(out, film, list(warnings), stats)
+
+
+def _instances(depsgraph, geometry, warnings, check, view_layer):
+    """(meshes, lights, instances seen) of the depsgraph's object instances: each mesh-like
+    instance through `geometry` (a GeometryCache), each light exported; the objects'
+    unhonoured settings named once per object."""
     meshes, lights = [], []
     # Curves, text, surfaces and metaballs: recent Blenders also present their evaluated
     # geometry as a separate MESH instance (whose `original` is the curve object), older
@@ -125,21 +147,7 @@ def export_scene(depsgraph, camera=None, resolution=None, cancel: Optional[Calla
         else:
             geometry.add_instance(obj, inst.matrix_world, meshes, object_random(inst), hold, seen)
     meshes += [m for ptr, m in converted if ptr not in presented]
-    if store is not None:
-        store.keep_only(geometry.users)
-    lights += export_world(scene.world, warnings, transparent=bool(getattr(scene.render, "film_transparent", False)),
-                           images=read_images)
-    read_images.finish()
-    if cam_eval is not None and isinstance(sensor, ThinLensCamera):      # the others clip
-        camera_clip(cam_eval, meshes, warnings)
-    warnings.flush()
-    if not meshes and not lights and not allow_empty:
-        raise SceneError(f"scene '{scene.name}' has nothing to render: no visible geometry and no lights")
-    out = Scene(meshes=meshes, materials=materials.materials, lights=lights, camera=sensor,
-                transparent_max_bounces=transparent_bounces(scene), mist=mist(scene.world))
-    stats = _stats(out, n_seen, geometry.read, read_images.read)
-    stats["export_seconds"] = time.perf_counter() - t0
-    return ExportResult(out, film, list(warnings), stats)
+    return meshes, lights, n_seen
 
 
 def transparent_bounces(scene) -> int:
