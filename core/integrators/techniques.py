@@ -175,20 +175,26 @@ def connect(scene, cam, light, s: int, t: int, heuristic: str, scope: str, rng):
 
 
 def _not_held_out(scene, light, j, idx):
-    """The paths of idx whose light vertex j, joined to the sensor, is neither on a holdout
-    mesh (the camera sees a hole there: such a path carries nothing, in any technique) nor
-    on one hidden from the camera (which its rays pass: no camera-side technique makes
-    such a path either)."""
+    """The paths of idx whose light vertex j may be joined to the sensor (_unseen)."""
+    out = _unseen(scene, light, j, idx)
+    return idx if out is None else idx[~out]
+
+
+def _unseen(scene, light, j, idx):
+    """Per path of idx, whether its light vertex j lies on a holdout mesh (the camera sees
+    a hole there: such a path carries nothing, in any technique) or on one hidden from the
+    camera (which its rays pass: no camera-side technique makes such a path either); None
+    where the scene has neither."""
     masks = [m for m in (getattr(scene, "tri_holdout", None), getattr(scene, "tri_camera_hidden", None))
              if m is not None]
     if not masks or not len(idx):
-        return idx
+        return None
     tri = np.asarray(light.light.tri)[idx] if j == 0 else at(light.tri, j, idx)
     on = tri >= 0
     out = np.zeros(len(idx), bool)
     for m in masks:
         out |= on & np.take(m, np.maximum(tri, 0))
-    return idx[~out]
+    return out
 
 
 def _splattable(scene, light):
@@ -406,11 +412,12 @@ def hit_lens(scene, light, j_max: int, heuristic: str):
             continue
         if y0 is None:      # light vertex 0, and whether the camera may see it (t = 0 with j = 1)
             y0, seen0 = _light_zero(light.light), ~_delta_light(light.light) & light.light.camera_visible
-        keep = np.isin(idx, _not_held_out(scene, light, j - 1, np.asarray(idx, np.intp)))
-        idx, z, beta, pdf_d, d = (np.asarray(a)[keep] for a in (idx, z, beta, pdf_d, d))
-        if not len(idx):
-            continue
         idx = np.asarray(idx, np.intp)
+        unseen = _unseen(scene, light, j - 1, idx)
+        if unseen is not None:
+            idx, z, beta, pdf_d, d = (np.asarray(a)[~unseen] for a in (idx, z, beta, pdf_d, d))
+            if not len(idx):
+                continue
         if j == 1:
             y, my = _no_vertex(light), _pt_slots(light, 1)      # stand-ins: the kernel reads y0
         else:

@@ -112,15 +112,32 @@ def _pack(rx, ry, crop, m, w_ext):
 pack = _jit(_pack, inline="always")
 
 
-def unpack(code: np.ndarray, crop, m: int):
-    """Raster coordinates (rx, ry) of packed film points (cell centres of 1/QUANT px)."""
-    code = np.asarray(code, np.int64)
+def _unpack(c, crop, m, w_ext):
+    """Raster coordinates (rx, ry) of packed film point c (its cell of 1/QUANT px, centred)."""
+    qx = c % QUANT
+    c //= QUANT
+    qy = c % QUANT
+    c //= QUANT
+    return (c % w_ext + (crop[0] - m) + (qx + 0.5) / QUANT, c // w_ext + (crop[1] - m) + (qy + 0.5) / QUANT)
+
+
+unpack_one = _jit(_unpack, inline="always")
+
+
+def _unpack_rows(code, crop, m, rx, ry):
     w_ext = crop[2] - crop[0] + 2 * m
-    qx, rest = code % QUANT, code // QUANT
-    qy, cell = rest % QUANT, rest // QUANT
-    iy, ix = cell // w_ext, cell % w_ext
-    rx = ix + (crop[0] - m) + (qx + 0.5) / QUANT
-    ry = iy + (crop[1] - m) + (qy + 0.5) / QUANT
+    for i in range(len(code)):
+        rx[i], ry[i] = unpack_one(code[i], crop, m, w_ext)
+
+
+unpack_rows = _jit(_unpack_rows)
+
+
+def unpack(code: np.ndarray, crop, m: int):
+    """Raster coordinates (rx, ry) of packed film points (unpack_one over an array)."""
+    code = np.ascontiguousarray(code, np.int64)
+    rx, ry = np.empty(len(code)), np.empty(len(code))
+    unpack_rows(code, np.asarray(crop, np.int64), np.int64(m), rx, ry)
     return rx, ry
 
 
@@ -152,13 +169,7 @@ def _spread(cdf, r, code, crop, m, rows, pix, wt):
     w = crop[2] - crop[0]
     k = 0
     for e in range(len(code)):
-        c = code[e]
-        qx = c % QUANT
-        c //= QUANT
-        qy = c % QUANT
-        c //= QUANT
-        rx = c % w_ext + (crop[0] - m) + (qx + 0.5) / QUANT
-        ry = c // w_ext + (crop[1] - m) + (qy + 0.5) / QUANT
+        rx, ry = unpack_one(code[e], crop, m, w_ext)
         x0, x1 = int(math.floor(rx - r - 0.5)) + 1, int(math.floor(rx + r - 0.5))
         y0, y1 = int(math.floor(ry - r - 0.5)) + 1, int(math.floor(ry + r - 0.5))
         for py in range(max(y0, crop[1]), min(y1, crop[3] - 1) + 1):
