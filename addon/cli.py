@@ -45,6 +45,7 @@ OVERRIDES = (
     ("technique_max_length", "technique_max_length", int),
     ("denoise", "denoise", bool),
     ("unweighted", "technique_unweighted", bool),
+    ("dask", "dask_scheduler", str),
 )
 SETTINGS = [prop for _, prop, _ in OVERRIDES]
 
@@ -83,6 +84,42 @@ def _resolution(text):
     if not (1 <= w <= 65536 and 1 <= h <= 65536):
         raise argparse.ArgumentTypeError(f"resolution must be between 1x1 and 65536x65536, got {text!r}")
     return w, h
+
+
+def _dask_address(text):
+    from ._core import core_module
+    try:
+        return core_module("cluster").parse_address(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e))
+
+
+def _frames(text):
+    first, sep, last = text.partition("..")
+    try:
+        a, b = int(first), int(last if sep else first)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"frames must be A..B (or one frame A), like 1..250, got {text!r}")
+    if not (-1048574 <= a <= b <= 1048574):             # Blender's frame range
+        raise argparse.ArgumentTypeError(f"frames must be A..B with A <= B, within Blender's frames "
+                                         f"(-1048574..1048574), got {text!r}")
+    return range(a, b + 1)
+
+
+def frame_path(path: str, frame: int) -> str:
+    """A frame's file: the last run of '#' in the name becomes the frame number, zero-padded
+    to its length (as Blender's output path), else the number comes before the extension
+    with four digits (out.exr -> out0001.exr)."""
+    folder, name = os.path.split(path)
+    stem, ext = os.path.splitext(name)
+    end = stem.rfind("#")
+    if end < 0:
+        return os.path.join(folder, f"{stem}{frame:04d}{ext}")
+    start = end
+    while start > 0 and stem[start - 1] == "#":
+        start -= 1
+    digits = f"{abs(frame):0{end - start + 1}d}"
+    return os.path.join(folder, stem[:start] + ("-" if frame < 0 else "") + digits + stem[end + 1:] + ext)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -129,6 +166,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also add the unweighted technique passes s{s}_t{t}_unweighted")
     r.add_argument("--denoise", action=argparse.BooleanOptionalAction, default=None,
                    help="denoise Combined with Open Image Denoise (the raw image goes to the Noisy Image pass)")
+    r.add_argument("--frames", type=_frames, metavar="A..B",
+                   help="render frames A to B of the animation, one file per frame per --output "
+                        "('#' in its name marks where the frame number goes; else it comes before the "
+                        "extension: out.exr -> out0001.exr); default: the file's current frame, to --output as given")
+    r.add_argument("--dask", type=_dask_address, metavar="ADDRESS",
+                   help="render on a Dask cluster: tcp://HOST:PORT of a running scheduler, or local:N for N "
+                        "worker processes on this machine (each worker needs the project installed: "
+                        "pip install 'duality[dask]')")
     r.add_argument("--resolution", type=_resolution, metavar="WxH",
                    help="image size in pixels (sets the resolution percentage to 100, or to 25 "
                         "for a side under 4 pixels, the least Blender stores)")
@@ -546,18 +591,8 @@ def _render(bpy, scene, path: str, ext: str, tmp: str):
         if isinstance(getattr(eng, name, None), dict):
             getattr(eng, name).clear()
     _check_interrupt()
-    quiet = getattr(eng, "CALLER_PRINTS_WARNINGS", None)
-    if quiet is not None:
-        quiet.set()                       # printed below, once, on stderr
     t0 = time.perf_counter()
-    try:
-        result = bpy.ops.render.render(write_still=True, scene=scene.name)
-    except RuntimeError as e:
-        _check_interrupt()
-        raise CLIError(f"render failed: {_blender_error(e)}")
-    finally:
-        if quiet is not None:
-            quiet.clear()
+    result = _quiet_render(lambda: bpy.ops.render.render(write_still=True, scene=scene.name), "render failed")
     total = time.perf_counter() - t0
     _check_interrupt()                    # Ctrl-C during the render: whatever was written goes
     record = _engine_record() or {}
@@ -572,6 +607,22 @@ def _render(bpy, scene, path: str, ext: str, tmp: str):
     if not os.path.isfile(tmp) or os.path.getsize(tmp) == 0:
         raise CLIError(f"Blender did not write {path}")
     return record, total
+
+
+def _quiet_render(call, what: str):
+    """call() (a Blender render) with the engine's warnings kept for this command to print
+    once, on stderr; Blender's errors as a CLIError starting with `what`."""
+    quiet = getattr(sys.modules.get("addon.engine"), "CALLER_PRINTS_WARNINGS", None)
+    if quiet is not None:
+        quiet.set()
+    try:
+        return call()
+    except RuntimeError as e:
+        _check_interrupt()
+        raise CLIError(f"{what}: {_blender_error(e)}")
+    finally:
+        if quiet is not None:
+            quiet.clear()
 
 
 def _save_extra(bpy, scene, path: str, ext: str, tmp: str) -> None:
@@ -589,6 +640,7 @@ def _stats_doc(bpy, blend, scene, outputs, used, total, stats) -> dict:
     doc = {
         "scene": blend,
         "scene_name": scene.name,
+        "frame": scene.frame_current,
         "output": outputs[0],
         "outputs": list(outputs),
         "blender_version": bpy.app.version_string,
@@ -659,6 +711,41 @@ def _start(args):
 
 def _render_and_write(args) -> int:
     bpy, blend, scene, outputs, stats_path, used = _start(args)
+    if args.frames is None:
+        _render_frame(bpy, blend, scene, outputs, stats_path, used)
+        return 0
+    from . import frames as ahead
+    address = scene.duality.dask_scheduler.strip()
+    frames = list(args.frames)
+    try:
+        if address:
+            _issue(bpy, scene, frames[0])
+        for i, f in enumerate(frames):
+            if address and i + 1 < len(frames):      # the workers go on to it as this frame ends
+                _issue(bpy, scene, frames[i + 1])
+            scene.frame_set(f)
+            outs = [(frame_path(p, f), ext) for p, ext in outputs]
+            stats_f = frame_path(stats_path, f) if stats_path else None
+            _check_distinct([("the scene", blend)] + [("--output", p) for p, _ in outs]
+                            + ([("--stats", stats_f)] if stats_f else []))
+            _render_frame(bpy, blend, scene, outs, stats_f, used)
+    finally:
+        ahead.drop_all()
+    return 0
+
+
+def _issue(bpy, scene, frame: int) -> None:
+    """Export `frame` and issue its chunks to the cluster (addon.frames)."""
+    from . import frames as ahead
+    _quiet_render(lambda: ahead.issue(bpy, scene, frame), f"frame {frame}")
+    _check_interrupt()
+    record = _engine_record() or {}
+    if record.get("error"):
+        raise CLIError(f"frame {frame}: render failed: {record['error']}")
+
+
+def _render_frame(bpy, blend, scene, outputs, stats_path, used) -> None:
+    """Render the scene's current frame and move its files into place (or none of them)."""
     finals = [p for p, _ in outputs] + ([stats_path] if stats_path else [])
     moves = [(_temp_path(p, n), p) for n, p in enumerate(finals)]
     _TEMPS[:] = [tmp for tmp, _ in moves]
@@ -685,10 +772,11 @@ def _render_and_write(args) -> int:
     summary = f"{used['resolution'][0]}x{used['resolution'][1]}, {used.get('integrator', '?')}"
     if stats:
         summary += f", {stats.get('spp', 0):g} spp, {stats.get('rays_per_second', 0) / 1e6:.2f} Mrays/s"
-        if stats.get("threads", 1) > 1:
+        if stats.get("parallel") == "dask":
+            summary += f", Dask: {stats.get('workers', 0)} workers"
+        elif stats.get("threads", 1) > 1:
             summary += f", {stats['threads']} {stats.get('parallel', 'threads')}"
-    print(f"{PROG} render: wrote {out} ({summary}) in {total:.2f} s")
-    return 0
+    print(f"{PROG} render: wrote {out} ({summary}) in {total:.2f} s", flush=True)
 
 
 def cmd_render(args) -> int:

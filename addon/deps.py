@@ -30,6 +30,7 @@ from __future__ import annotations
 import atexit
 import hashlib
 import importlib
+import importlib.util
 import json
 import os
 import platform
@@ -77,7 +78,7 @@ def _load_cachedir():
 
 cachedir = _load_cachedir()
 
-_WHEEL_DIRS = ("wheels", "fallback_wheels")
+_WHEEL_DIRS = ("wheels", "fallback_wheels", "cluster_wheels")
 _WHEEL_RE = re.compile(r"^(?P<dist>[^-]+)-(?P<ver>[^-]+)(-\d[^-]*)?-(?P<py>[^-]+)-(?P<abi>[^-]+)-(?P<plat>[^-]+)\.whl$")
 
 # The last result of ensure(): None when the modules needed to render import, else the message
@@ -101,7 +102,10 @@ def wheel_matches(filename: str, tag: str | None = None) -> bool:
     pys = m["py"].split(".")
     abis = m["abi"].split(".")
     plats = m["plat"].split(".")
-    py_ok = tag in pys and (tag in abis or "abi3" in abis or "none" in abis) or "py3" in pys
+    # a stable-ABI wheel (abi3) of CPython 3.X serves every CPython from 3.X on
+    stable = "abi3" in abis and any(p.startswith("cp3") and p[3:].isdigit() and int(p[3:]) <= int(tag[3:] or 0)
+                                    for p in pys)
+    py_ok = tag in pys and (tag in abis or "abi3" in abis or "none" in abis) or "py3" in pys or stable
     if "any" in plats:
         return py_ok
     host_ok = sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
@@ -382,6 +386,44 @@ def ensure(addon_dir: str = HERE, user_folder: str | None = None) -> str | None:
     except Exception as e:              # the add-on must still enable and say what went wrong
         MESSAGE = f"Duality cannot render: checking its dependencies failed: {type(e).__name__}: {e}."
     return MESSAGE
+
+
+# (import name, wheel distribution name) of dask.distributed and what it imports, the
+# wheels the zip bundles in cluster_wheels/ (addon/packaging.py CLUSTER)
+CLUSTER = (
+    ("zipp", "zipp"), ("lazy_importer", "lazy-importer"), ("importlib_metadata", "importlib-metadata"), ("packaging", "packaging"),
+    ("yaml", "pyyaml"), ("markupsafe", "markupsafe"), ("jinja2", "jinja2"), ("click", "click"),
+    ("locket", "locket"), ("fsspec", "fsspec"), ("toolz", "toolz"), ("partd", "partd"),
+    ("cloudpickle", "cloudpickle"), ("msgpack", "msgpack"), ("psutil", "psutil"), ("tornado", "tornado"),
+    ("tblib", "tblib"), ("sortedcontainers", "sortedcontainers"), ("zict", "zict"),
+    ("dask", "dask"), ("distributed", "distributed"),
+)
+
+
+def provide_cluster(addon_dir: str = HERE) -> str | None:
+    """Make dask.distributed importable for a render on a Dask cluster: each module Blender's
+    Python lacks is unpacked from the bundled wheel and put at the end of sys.path (a module
+    Blender has is never replaced). None on success, else why not. Never raises."""
+    if _try_import("distributed") is None:
+        return None
+    try:
+        wheels = bundled_wheels(addon_dir)
+        for module, dist in CLUSTER:
+            if importlib.util.find_spec(module) is not None:
+                continue
+            fits = [w for w in wheels.get(dist, []) if wheel_matches(w)]
+            if not fits:
+                return (f"rendering on a Dask cluster needs the Python module {module}, which this "
+                        f"Blender's Python lacks and the add-on does not bundle for it")
+            path = _unpack(fits[0], addon_dir)
+            if path not in sys.path:
+                sys.path.append(path)
+                ADDED_PATHS.append(path)
+        importlib.invalidate_caches()
+    except (OSError, ValueError, ImportError) as e:
+        return f"rendering on a Dask cluster: unpacking its modules failed: {e}"
+    err = _try_import("distributed")
+    return None if err is None else f"rendering on a Dask cluster: dask.distributed does not load: {err}"
 
 
 def forget() -> None:

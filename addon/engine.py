@@ -30,7 +30,7 @@ import traceback
 
 import bpy
 
-from . import passes as passes_mod
+from . import frames, passes as passes_mod
 from .batching import BATCH_SIZE, small_render
 from ._core import PACKAGE as CORE_PACKAGE, core_import, core_module
 from .properties import settings_dict
@@ -87,6 +87,8 @@ def cancel_requested(engine) -> bool:
 
 def _workers(stats) -> str:
     n = stats.get("threads", 1)
+    if stats.get("parallel") == "dask":
+        return f" | Dask: {stats.get('workers', 0)} workers, {n} threads"
     return f" | {n} {stats.get('parallel', 'threads')}" if n > 1 else ""
 
 
@@ -157,8 +159,8 @@ def _rate(rays_per_second):
 class _Progress:
     """The core's progress callback: stats line, progress bar, and the image every 0.5 s."""
 
-    def __init__(self, engine, result, prep, settings):
-        self.engine, self.result, self.prep, self.settings = engine, result, prep, settings
+    def __init__(self, engine, result, settings):
+        self.engine, self.result, self.settings = engine, result, settings
         self.label = f"Duality {settings.integrator.upper()}"
         self.last_image = 0.0
         self.spp_total = settings.spp
@@ -251,29 +253,34 @@ class _Layer:
             self.fail(f"Duality: internal error {type(exc).__name__}: {exc}")
 
     def run(self) -> None:
-        prepare = core_import("render", "prepare")
         view_layer = self.depsgraph.view_layer
         settings = settings_from_scene(self.scene, view_layer)
         self.data_passes = passes_mod.data_passes(view_layer, self.scene.duality)
         LAST_RENDER["settings"] = dict(vars(settings))
-        prestart_workers(settings.parallel, settings.threads, _camera_samples(self.scene, settings),
-                         (str(settings.integrator).lower(),))
-        exported = self._export()
+        address = self.scene.duality.dask_scheduler.strip()
+        if not address:
+            prestart_workers(settings.parallel, settings.threads, _camera_samples(self.scene, settings),
+                             (str(settings.integrator).lower(),))
+        exported, job = self._prefetched(address, settings)
         lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
         self.tech_passes = passes_mod.render_passes(self.scene.duality, lens)
         check_memory(settings, *exported.film.size, len(self.tech_passes), lens)
-        _status(self.engine, "Duality | Building acceleration structure")
-        t_prep = time.perf_counter()
-        prep = prepare(exported.scene, self.cancel)
-        if prep is None or self.cancel():
-            raise _Cancelled()
-        prepare_seconds = time.perf_counter() - t_prep
-        for w in prep.warnings:
-            self.warn(w)
-            LAST_RENDER["warnings"].append(w)
+        if address:
+            prepare_seconds = 0.0           # the workers build the scene
+            job = job or self._cluster_job(address, exported.scene, settings)
+            if frames.ISSUING.is_set():     # `duality render --frames`: issued now, rendered next
+                frames.keep(self.scene, self.view_layer, address, exported, job, settings)
+                LAST_RENDER.update(ok=True, issued=True)
+                return
+        else:
+            t_prep = time.perf_counter()
+            prep = self._prepare(exported.scene)
+            prepare_seconds = time.perf_counter() - t_prep
         self._begin(exported)
-        out = self._sample(prep, settings)
+        progress = _Progress(self.engine, self.result, settings)
+        out = job.collect(progress, self.cancel) if address else self._sample(prep, settings, progress)
         cancelled = self._write(out) or out.cancelled
+        self._stamp(out, settings)
         self._end()
         stats = dict(out.stats)
         stats.update(exported.stats)
@@ -281,6 +288,37 @@ class _Layer:
         stats["total_seconds"] = time.perf_counter() - self.t_start
         LAST_RENDER.update(ok=True, cancelled=cancelled, stats=stats, result=out)
         self._report(out, stats, settings, cancelled)
+
+    def _prepare(self, scene):
+        prepare = core_import("render", "prepare")
+        _status(self.engine, "Duality | Building acceleration structure")
+        prep = prepare(scene, self.cancel)
+        if prep is None or self.cancel():
+            raise _Cancelled()
+        for w in prep.warnings:
+            self.warn(w)
+            LAST_RENDER["warnings"].append(w)
+        return prep
+
+    def _prefetched(self, address, settings):
+        """(the exported scene, its cluster job or None): the frame's job when `duality
+        render --frames` issued it ahead (addon.frames) for these settings, else a new export."""
+        ahead = frames.take(self.scene, self.view_layer, address, settings) if address and not frames.ISSUING.is_set() else None
+        if ahead is None:
+            return self._export(), None
+        LAST_RENDER["warnings"] = list(ahead.exported.warnings)
+        LAST_RENDER["export"] = ahead.exported
+        for w in ahead.exported.warnings:
+            self.warn(w)
+        return ahead.exported, ahead.job
+
+    def _cluster_job(self, address, scene, settings):
+        from . import deps
+        problem = deps.provide_cluster()
+        if problem is not None:
+            raise core_import("scene", "SceneError")(problem)
+        _status(self.engine, f"Duality | Sending the scene to the Dask cluster at {address}")
+        return core_import("cluster", "Job")(core_import("cluster", "connect")(address), scene, settings)
 
     def _export(self):
         from .export import export_scene
@@ -315,10 +353,9 @@ class _Layer:
                            crop=exported.film.crop, passes=[passes_mod.COMBINED] + [p.name for p in self.data_passes] +
                            [p.name for p in self.tech_passes])
 
-    def _sample(self, prep, settings):
+    def _sample(self, prep, settings, progress):
         core_render = core_import("render", "render")
-        return core_render(prep, settings, progress=_Progress(self.engine, self.result, prep, settings),
-                           cancel=self.cancel)
+        return core_render(prep, settings, progress=progress, cancel=self.cancel)
 
     def _write(self, out) -> bool:
         """Write the passes into the result, Combined first; True when cancel came before
@@ -341,6 +378,21 @@ class _Layer:
             if rp is not None:
                 _write(rp, img if img is not None else np.zeros_like(out.image))
         return False
+
+    def _stamp(self, out, settings) -> None:
+        """The render's figures in the file's metadata, as Cycles writes its own
+        (duality.<view layer>.samples ...): an EXR says how many samples it holds."""
+        get_result = getattr(self.engine, "get_result", None)
+        result = get_result() if get_result is not None else None
+        if result is None or not hasattr(result, "stamp_data_add_field"):
+            return
+        prefix = f"duality.{self.view_layer}."
+        fields = {"samples": out.stats.get("samples", 0), "spp": f"{out.spp:g}", "integrator": settings.integrator,
+                  "seed": settings.seed, "render_time": f"{out.stats.get('wall_seconds', 0.0):.3f}"}
+        if out.stats.get("parallel") == "dask":
+            fields.update(dask_workers=out.stats.get("workers", 0), dask_chunks=out.stats.get("chunks", 0))
+        for name, value in fields.items():
+            result.stamp_data_add_field(prefix + name, str(value))
 
     def _end(self) -> None:
         result, self.result = self.result, None
@@ -516,6 +568,10 @@ def release():
     if viewport is not None:
         viewport.stop_all()
     LAST_RENDER.clear()
+    frames.drop_all()
+    cluster = sys.modules.get(f"{CORE_PACKAGE}.cluster")
+    if cluster is not None:             # clients closed, local clusters stopped
+        cluster.disconnect()
     workers = sys.modules.get(f"{CORE_PACKAGE}.workers")
     if workers is not None:
         workers.shutdown()

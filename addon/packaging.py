@@ -14,6 +14,9 @@ scripts/addons/, and 4.2+ finds the manifest in a single sub-folder and strips t
                                      cffi and pycparser (the denoiser): listed in the
                                      manifest, so 4.2+ installs them; 3.4 gets them unpacked
                                      by deps.ensure
+    duality/cluster_wheels/*.whl     dask.distributed and its dependencies (CLUSTER), not
+                                     listed either: unpacked by deps.provide_cluster for a
+                                     render on a Dask cluster, where Blender's Python lacks them
     duality/fallback_wheels/*.whl    numpy, deliberately not listed: official Blender builds
                                      bring their own numpy, and an extension's wheels go before
                                      Blender's site-packages on sys.path, so a listed numpy would
@@ -52,10 +55,19 @@ PACKAGE = "duality"                      # the folder in the zip = the legacy mo
 NUMBA = {"numba": "0.68.1", "llvmlite": "0.50.0"}
 # the denoiser: pyoidn (Open Image Denoise with its CPU device, ~88 MB) calls it through cffi
 OIDN = {"pyoidn": "2.5.1.0", "cffi": "2.1.1", "pycparser": "3.12"}
+# rendering on a Dask cluster (Performance > Dask Scheduler): dask.distributed and what it
+# imports. Not in the manifest: deps.provide_cluster unpacks those Blender's Python lacks
+# when a render asks for a cluster, behind Blender's own packages on sys.path
+CLUSTER = {"dask": "2026.8.0", "distributed": "2026.8.0", "cloudpickle": "3.1.3", "toolz": "1.2.0",
+           "msgpack": "1.2.4", "psutil": "7.2.2", "tornado": "6.6.2", "tblib": "3.2.2",
+           "sortedcontainers": "2.4.0", "zict": "3.0.0", "partd": "1.4.2", "fsspec": "2026.9.0",
+           "locket": "1.0.0", "pyyaml": "6.0.5", "click": "8.5.1", "jinja2": "3.1.6", "markupsafe": "3.0.4",
+           "packaging": "26.4", "importlib_metadata": "10.2.0", "lazy_importer": "0.1.0",
+           "zipp": "4.1.2"}
 WHEELS = {
-    "3.11": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "1.26.4", **NUMBA, **OIDN},
+    "3.11": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "1.26.4", **NUMBA, **OIDN, **CLUSTER},
     # Debian 13's Blender runs on Python 3.13; numpy 1.26 has no cp313 wheels.
-    "3.13": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "2.3.5", **NUMBA, **OIDN},
+    "3.13": {"embreex": "4.4.0.post1", "openimageio": "3.0.21.0", "numpy": "2.3.5", **NUMBA, **OIDN, **CLUSTER},
 }
 FALLBACK = {"numpy"}                     # bundled but not in the manifest (see above)
 PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64",
@@ -130,8 +142,8 @@ def _source_files(root: str, exclude_top: set = frozenset()) -> list:
     """(path, path relative to root) of the files to ship: no caches, no unpacked wheels."""
     out = []
     for dirpath, dirnames, filenames in os.walk(root):
-        dirnames[:] = sorted(d for d in dirnames if d not in ("__pycache__", "_vendor", "wheels",
-                                                               "fallback_wheels") and not d.startswith("."))
+        dirnames[:] = sorted(d for d in dirnames if d not in ("__pycache__", "_vendor", "wheels", "fallback_wheels",
+                                                               "cluster_wheels") and not d.startswith("."))
         for name in sorted(filenames):
             rel = os.path.relpath(os.path.join(dirpath, name), root)
             if name.endswith((".pyc", ".pyo")) or name.startswith(".") or rel in exclude_top:
@@ -195,6 +207,11 @@ def fetch_wheels(blender_python: str, cache: str | None = None, offline: bool = 
     return out
 
 
+def _folder(dist: str) -> str:
+    """The zip's folder for a bundled wheel (see the module docstring)."""
+    return "fallback_wheels" if dist in FALLBACK else "cluster_wheels" if dist in CLUSTER else "wheels"
+
+
 def _toml_str(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
@@ -249,7 +266,7 @@ def build(output_dir: str = "dist", blender_python: str = "3.11", cache: str | N
                            f"and _core.core_import for the renderer): {where}")
 
     wheels = fetch_wheels(blender_python, cache, offline)
-    listed = [f"./wheels/{os.path.basename(p)}" for d, p in sorted(wheels.items()) if d not in FALLBACK]
+    listed = [f"./wheels/{os.path.basename(p)}" for d, p in sorted(wheels.items()) if _folder(d) == "wheels"]
 
     os.makedirs(output_dir, exist_ok=True)
     tag = "py" + blender_python.replace(".", "")
@@ -264,7 +281,7 @@ def build(output_dir: str = "dist", blender_python: str = "3.11", cache: str | N
             z.write(LICENSE, f"{PACKAGE}/LICENSE")
             z.writestr(f"{PACKAGE}/blender_manifest.toml", manifest(version, listed))
             for dist, path in sorted(wheels.items()):
-                sub = "fallback_wheels" if dist in FALLBACK else "wheels"
+                sub = _folder(dist)
                 # Wheels are zips already: store them, don't compress twice.
                 z.write(path, f"{PACKAGE}/{sub}/{os.path.basename(path)}", zipfile.ZIP_STORED)
         os.replace(tmp, out)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import bpy
 from bpy.app.handlers import persistent
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 
 INTEGRATORS = (
@@ -93,6 +93,12 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
             ("THREADS", "Threads", "Threads in Blender's process only (one Python shared: no extra memory)"),
         ),
         default="PROCESSES")
+    dask_scheduler: StringProperty(
+        name="Dask Scheduler",
+        description="Render on a Dask cluster: the address of its scheduler (tcp://host:8786), or local:N for N "
+                    "worker processes on this machine; empty renders here. Each worker needs the project "
+                    "installed with its dask extra (pip install 'duality[dask]'), the same version as this add-on",
+        default="")
     technique_passes: BoolProperty(
         name="Technique Passes", description="Write one render pass per technique (s, t): its MIS-weighted contribution",
         default=False, update=_update_passes)

@@ -201,8 +201,13 @@ class DUALITY_RENDER_PT_performance(DualityPanel, bpy.types.Panel):
 
     def draw(self, context):
         layout = split(self.layout)
-        layout.prop(context.scene.duality, "threads")
-        layout.prop(context.scene.duality, "parallel")
+        props = context.scene.duality
+        cluster = bool(props.dask_scheduler.strip())
+        col = layout.column()
+        col.active = not cluster            # the cluster's workers render, not this machine's threads
+        col.prop(props, "threads")
+        col.prop(props, "parallel")
+        layout.prop(props, "dask_scheduler")
 
 
 class DUALITY_LIGHT_PT_light(EnginePanel, bpy.types.Panel):

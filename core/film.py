@@ -125,6 +125,8 @@ class Film:
         self.alpha = np.zeros(self.n)  # coverage sums (when the render estimates them)
         self.samples = 0              # camera samples (= light paths) accumulated
         self.dropped = 0              # non-finite contributions discarded
+        # the pixels whose one-sample data passes a batch wrote (merge takes those)
+        self.first_written = np.zeros(self.n, bool) if any(n in data_passes.FIRST_SAMPLE for n in data) else None
 
     def add(self, sums: BatchSums) -> None:
         """Add one batch's sums (batches in order: see the module docstring)."""
@@ -140,8 +142,28 @@ class Film:
             self.data[name][idx] += val
         for name, (idx, val) in sums.first.items():
             self.data[name][idx] = val
+            self.first_written[idx] = True
         self.dropped += sums.dropped
         self.samples += sums.samples
+
+    def merge(self, other: "Film") -> None:
+        """Add the sums of another film of the same render (films of consecutive batches,
+        merged in their order: core.cluster). A pixel's one-sample data passes come from
+        the film whose batches hold that pixel's first sample."""
+        self.combined += other.combined
+        for mine, theirs in ((self.weighted, other.weighted), (self.unweighted, other.unweighted)):
+            for st, a in theirs.items():
+                mine[st] += a
+        self.alpha += other.alpha
+        for name, a in other.data.items():
+            if name in data_passes.FIRST_SAMPLE:
+                m = other.first_written
+                self.data[name][m] = a[m]
+                self.first_written |= m
+            else:
+                self.data[name] += a
+        self.dropped += other.dropped
+        self.samples += other.samples
 
     def alpha_image(self) -> np.ndarray:
         spp = self.samples / self.n if self.samples else 1.0

@@ -313,13 +313,18 @@ def render(scene, settings: Optional[RenderSettings] = None,
         film.samples = n_pix * settings.spp
     stats = _stats(settings, prep, film, runner, time.perf_counter() - t_render, t_prep)
     stats.update(threads_requested=int(settings.threads), threads_capped=threads < (settings.threads or 0), cores=cores)
+    return finished_result(film, settings, stats, cam.crop, cancelled, warnings)
+
+
+def finished_result(film: Film, settings: RenderSettings, stats: dict, crop, cancelled: bool, warnings) -> RenderResult:
+    """The RenderResult of a film whose samples are all in (here, or merged from a cluster)."""
     image, noisy, data = _finished_images(film, settings)
     return RenderResult(
         image=image, noisy=noisy, data=data,
-        spp=film.samples / n_pix,
+        spp=film.samples / film.n,
         techniques={st: film.image(a) for st, a in film.weighted.items()},
         unweighted={st: film.image(a) for st, a in film.unweighted.items()},
-        stats=stats, crop=cam.crop, cancelled=cancelled, warnings=warnings,
+        stats=stats, crop=crop, cancelled=cancelled, warnings=warnings,
         alpha=film.alpha_image() if settings.alpha else None)
 
 

@@ -108,3 +108,20 @@ def assert_value(images, expected, what: str, rel_tol: float):
         f"{what}: mean {mean:.5f} vs {expected} is {abs(mean - expected) / se:.1f} standard errors off (se {se:.2g})"
     assert abs(mean - expected) <= rel_tol * expected, f"{what}: mean {mean:.5f} vs {expected}: more than {rel_tol:.0%} off"
     return mean, se
+
+
+def assert_identical(a, b):
+    """Two RenderResults hold the same images bit for bit: Combined, alpha, every technique
+    (weighted and unweighted) and every data pass."""
+    assert np.array_equal(a.image, b.image)
+    assert (a.alpha is None) == (b.alpha is None)
+    if a.alpha is not None:
+        assert np.array_equal(a.alpha, b.alpha)
+    assert a.techniques.keys() == b.techniques.keys() and a.unweighted.keys() == b.unweighted.keys()
+    for st in a.techniques:
+        assert np.array_equal(a.techniques[st], b.techniques[st]), st
+    for st in a.unweighted:
+        assert np.array_equal(a.unweighted[st], b.unweighted[st]), st
+    assert a.data.keys() == b.data.keys()
+    for name in a.data:
+        assert np.array_equal(a.data[name], b.data[name]), name

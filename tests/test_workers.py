@@ -17,6 +17,7 @@ from core import workers
 from core.canonical import cornell_box
 from core.prepared import PreparedScene
 from core.render import Plan, RenderSettings, _Runner, render
+from stat_utils import assert_identical
 
 pytestmark = pytest.mark.skipif(not workers.available(), reason="worker processes need POSIX")
 
@@ -35,13 +36,7 @@ def _render(scene, integrator, **kw):
 
 
 def _same(a, b):
-    assert np.array_equal(a.image, b.image)
-    assert np.array_equal(a.alpha, b.alpha)
-    assert a.techniques.keys() == b.techniques.keys() and a.unweighted.keys() == b.unweighted.keys()
-    for st in a.techniques:
-        assert np.array_equal(a.techniques[st], b.techniques[st]), st
-    for st in a.unweighted:
-        assert np.array_equal(a.unweighted[st], b.unweighted[st]), st
+    assert_identical(a, b)
     for k in ("camera_rays", "light_rays", "shadow_rays", "samples"):
         assert a.stats[k] == b.stats[k], k
 
