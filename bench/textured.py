@@ -9,7 +9,7 @@ graphs").
     .venv/bin/python bench/textured.py blend_scenes/glossy_room.blend /tmp/tex
 writes /tmp/tex/glossy_room_constant.blend (the file as it was, saved by this Blender),
 /tmp/tex/glossy_room_textured.blend and /tmp/tex/glossy_room_pbr.blend, and prints the
-`duality render` commands to pair with farm-bench."""
+`duality render` commands to time in pairs (docs/performance.md, "Paired timings")."""
 import os
 import sys
 
