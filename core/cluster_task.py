@@ -18,8 +18,13 @@ def chunk(prefix, token, scene_blob, job_blob, index, first, stop):
     """On a worker: core.cluster.render_chunk of the frame's scene and settings. What goes
     wrong comes back as a message (the client may not read the core's exception classes
     under the worker's names): a scene error, or another error with its type."""
-    import core.cluster as cluster
-    from core.scene import SceneError
+    try:
+        import core.cluster as cluster
+        from core.scene import SceneError
+    except Exception as e:              # noqa: BLE001 - a worker that joined without the core
+        from distributed import get_worker
+        return {"error": f"Dask worker {get_worker().address} cannot import the Duality core "
+                         f"({type(e).__name__}: {e})", "scene_error": False}
     try:
         return cluster.render_chunk(prefix, token, scene_blob, job_blob, index, first, stop)
     except SceneError as e:

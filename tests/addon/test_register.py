@@ -207,5 +207,5 @@ def test_panels_draw_real_properties(scene):
     for name in ("integrator", "samples", "max_length", "mis", "technique_max_length", "threads", "energy", "size",
                  "visible_camera", "pixel_filter_type", "sampling_pattern", "viewport_integrator", "viewport_samples",
                  "viewport_mis", "viewport_show", "viewport_pause", "preview_samples", "preview_pixel_size",
-                 "denoise", "use_pass_z", "use_pass_mist", "use_pass_normal", "use_pass_object_index"):
+                 "denoise", "use_pass_z", "use_pass_mist", "use_pass_normal", "use_pass_object_index", "dask_scheduler"):
         assert name in seen, name
