@@ -173,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dask", type=_dask_address, metavar="ADDRESS",
                    help="render on a Dask cluster: tcp://HOST:PORT of a running scheduler, or local:N for N "
                         "worker processes on this machine (each worker needs the project installed: "
-                        "pip install 'duality[dask]')")
+                        "pip install '.[dask]' in a checkout of the project)")
     r.add_argument("--resolution", type=_resolution, metavar="WxH",
                    help="image size in pixels (sets the resolution percentage to 100, or to 25 "
                         "for a side under 4 pixels, the least Blender stores)")
@@ -719,10 +719,10 @@ def _render_and_write(args) -> int:
     frames = list(args.frames)
     try:
         if address:
-            _issue(bpy, scene, frames[0])
+            _issue_ahead(bpy, scene, frames[0])
         for i, f in enumerate(frames):
             if address and i + 1 < len(frames):      # the workers go on to it as this frame ends
-                _issue(bpy, scene, frames[i + 1])
+                _issue_ahead(bpy, scene, frames[i + 1])
             scene.frame_set(f)
             outs = [(frame_path(p, f), ext) for p, ext in outputs]
             stats_f = frame_path(stats_path, f) if stats_path else None
@@ -734,14 +734,15 @@ def _render_and_write(args) -> int:
     return 0
 
 
-def _issue(bpy, scene, frame: int) -> None:
-    """Export `frame` and issue its chunks to the cluster (addon.frames)."""
+def _issue_ahead(bpy, scene, frame: int) -> None:
+    """Export `frame` and issue its chunks to the cluster (addon.frames). A frame that
+    cannot be issued is left to its own render, which says why, after the frames before it."""
     from . import frames as ahead
-    _quiet_render(lambda: ahead.issue(bpy, scene, frame), f"frame {frame}")
+    try:
+        _quiet_render(lambda: ahead.issue(bpy, scene, frame), f"frame {frame}")
+    except CLIError:
+        pass
     _check_interrupt()
-    record = _engine_record() or {}
-    if record.get("error"):
-        raise CLIError(f"frame {frame}: render failed: {record['error']}")
 
 
 def _render_frame(bpy, blend, scene, outputs, stats_path, used) -> None:

@@ -5,9 +5,12 @@ so the workers go on to it as the last chunks of frame f finish instead of waiti
 next export. The export goes through Blender's render of that frame (`issue`: Blender
 evaluates the frame for rendering, the engine exports it and issues its chunks and renders
 nothing), so it is the export the frame's own render would make; the frame's render then
-takes the job (`take`) instead of exporting again."""
+takes the job (`take`) instead of exporting again. That render runs without the compositor
+and the sequencer (it has nothing to show); Blender's render handlers run for it as for any
+render."""
 from __future__ import annotations
 
+import copy
 import threading
 from dataclasses import dataclass
 
@@ -36,11 +39,24 @@ def keep(scene, view_layer: str, address: str, exported, job, settings) -> None:
     _AHEAD[_key(scene, view_layer, address)] = Ahead(exported, job, dict(vars(settings)))
 
 
+# settings that say how this machine renders, not what: a cluster job ignores them
+_LOCAL_ONLY = ("parallel", "threads")
+
+
+def _what(settings: dict) -> dict:
+    return {k: v for k, v in settings.items() if k not in _LOCAL_ONLY}
+
+
 def take(scene, view_layer: str, address: str, settings):
     """The Ahead of this frame, if it was issued with these settings (else None, and a job
-    issued with others is cancelled)."""
+    issued with others is cancelled). The job's settings are validated: so is a copy of
+    these before they are compared."""
     ahead = _AHEAD.pop(_key(scene, view_layer, address), None)
-    if ahead is not None and ahead.settings != dict(vars(settings)):
+    if ahead is None:
+        return None
+    fresh = copy.copy(settings)
+    fresh.validate()
+    if _what(ahead.settings) != _what(dict(vars(fresh))):
         ahead.job.cancel()
         return None
     return ahead
@@ -50,11 +66,17 @@ def issue(bpy, scene, frame: int) -> None:
     """Export `frame` of `scene` through Blender's render and issue its chunks (every view
     layer Blender renders); the scene is left at that frame."""
     scene.frame_set(frame)
+    r = scene.render
+    # the render issues and shows nothing: the compositor (its File Output nodes would
+    # write this frame's files from an empty result) and the sequencer stay out of it
+    kept = r.use_compositing, r.use_sequencer
+    r.use_compositing = r.use_sequencer = False
     ISSUING.set()
     try:
         bpy.ops.render.render(write_still=False, scene=scene.name)
     finally:
         ISSUING.clear()
+        r.use_compositing, r.use_sequencer = kept
 
 
 def drop_all() -> None:

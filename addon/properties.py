@@ -97,7 +97,7 @@ class DualitySceneSettings(bpy.types.PropertyGroup):
         name="Dask Scheduler",
         description="Render on a Dask cluster: the address of its scheduler (tcp://host:8786), or local:N for N "
                     "worker processes on this machine; empty renders here. Each worker needs the project "
-                    "installed with its dask extra (pip install 'duality[dask]'), the same version as this add-on",
+                    "installed from a checkout of the same version as this add-on, with its dask extra (pip install '.[dask]')",
         default="")
     technique_passes: BoolProperty(
         name="Technique Passes", description="Write one render pass per technique (s, t): its MIS-weighted contribution",

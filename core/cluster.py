@@ -1,23 +1,28 @@
-"""Rendering across machines with Dask (dask.distributed).
+"""Rendering across machines with Dask (dask.distributed): the client.
 
-A frame's render plan (core.render.Plan) is cut into chunks, runs of consecutive batches.
-Batch b draws from its own random streams (seed, b) whatever process renders it, so chunk k
-gives the same film sums on any worker; the client merges the chunks' films in chunk order.
-The image is therefore bit for bit that of the same chunks rendered one after another in one
-process (`render_serially`), and a sample of the same render as core.render.render gives
-(its films are added batch by batch, these chunk by chunk: the float64 sums differ in their
-last bits).
+A frame's render plan (core.render.Plan) is cut into chunks of consecutive batches
+(core.cluster_chunks). Batch b draws from its own random streams (seed, b) whatever process
+renders it, so chunk k gives the same film sums on any worker (core.cluster_worker); the
+client merges the chunks' films in chunk order. The image is therefore bit for bit that of
+the same chunks rendered one after another in one process (`render_serially`): the same
+settings on a cluster of the same worker threads give the same image, on another count
+the same up to rounding (the chunks are cut per thread), and it is a sample of the render
+core.render.render makes (whose films are added batch by batch).
 
-The client sends the core Scene once: pickled, scattered to every worker, and kept there by
-its token; each worker builds its PreparedScene (its Embree scene) once per frame. Chunks
-are issued as they are needed, a few per worker thread ahead; with a time limit, issuing
-stops at the deadline and the image holds exactly the chunks that were issued, all of them
-finished. A worker killed mid-chunk costs that chunk: Dask gives it to another worker.
+The client sends the core Scene once: pickled, scattered to the workers, and kept there
+by its token; each worker builds its PreparedScene (its Embree scene) once per frame.
+Chunks go only to workers that passed a probe (they can import the renderer, with the
+client's core version) and hold the Dask resource it grants (RESOURCE, one per thread);
+a worker that joins later is probed as it appears. Chunks are issued as they are needed,
+a few per worker thread ahead of the merge; with a time limit, issuing stops at the
+deadline and the image holds exactly the chunks that were issued, all of them finished. A
+worker lost mid-chunk costs that chunk: Dask gives it to another worker. When no worker
+that can render is left for WORKERS_SECONDS, the frame fails, saying so.
 
-What a worker needs: Python >= 3.11 with the project installed, `pip install
-'duality[dask]'` (numpy, numba, embreex, dask.distributed; no Blender, no bpy), the same
-core sources as the client (`core_version`: a worker with other sources refuses, naming
-both), and its kernels compiled once (the first chunk after an install compiles them).
+What a worker needs: Python >= 3.11 with the project installed from a checkout of the same
+version as the client (`pip install '.[dask]'`: numpy, numba, embreex, dask.distributed; no
+Blender, no bpy), and its kernels compiled once (its first chunk after an install
+compiles them).
 
 Addresses: `tcp://host:port` (or `host:port`) of a running scheduler, or `local:N`, a
 LocalCluster of N single-threaded worker processes on this machine, started on first use
@@ -25,61 +30,37 @@ and kept for the process's later renders."""
 from __future__ import annotations
 
 import atexit
-import functools
-import hashlib
-import importlib
-import importlib.abc
-import importlib.machinery
 import os
 import pickle
+import subprocess
 import sys
 import threading
 import time
 import uuid
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-
-from . import cluster_task
-from .film import Film
-from .render import (Plan, Progress, RenderResult, RenderSettings, _check_film_memory, check_denoiser,
-                     finished_result, render_batch_sums, technique_list)
+from . import cluster_task, data_passes
+from .cluster_chunks import _Merge, _check, _job_blob, _result, chunk_ranges, render_serially  # noqa: F401
+from .cluster_worker import CORE, ClusterError, CoreVersionError, core_version  # noqa: F401
+from .film import estimate_bytes as film_bytes
+from .render import Progress, RenderResult, RenderSettings, available_memory, film_count
 from .scene import Scene, SceneError
 
-CORE = __name__.rpartition(".")[0]      # this renderer's package: "core", or an add-on's "<add-on>.core"
 LOCAL = "local:"
+RESOURCE = cluster_task.RESOURCE
 CONNECT_SECONDS = 5.0         # for a scheduler to answer
-WORKERS_SECONDS = 10.0        # for a scheduler that answered to have a worker
-CHUNKS_PER_SLOT = 3           # chunks per worker thread in a frame: few enough that each
-                              # film's transfer is small beside its render, enough to balance
+WORKERS_SECONDS = 10.0        # for a cluster to have a worker that can render
+START_SECONDS = 120.0         # for a local cluster's workers to start (Python, the imports; two busy cores)
+PROBE_SECONDS = 30.0          # for the workers to answer the probe (they import the renderer)
+REFRESH = 2.0                 # seconds between the looks for workers that joined or left
 AHEAD = 2                     # chunks issued per worker thread beyond those running
-RETRIES = 2                   # re-runs of a chunk that raised on a worker (a lost worker is Dask's)
 POLL = 0.1                    # seconds between the checks of cancel while chunks render
 CHUNK_SECONDS = 0.25          # at least, for a chunk of a time-limited frame
-KEEP = 3                      # PreparedScenes a worker keeps (the frame, and frames ahead)
-
-
-class ClusterError(SceneError):
-    """The cluster cannot render: no answer, no usable worker, a chunk that failed."""
-
-
-class CoreVersionError(ClusterError):
-    """A worker holds other core sources than the client."""
-
-
-@functools.lru_cache(maxsize=None)
-def core_version() -> str:
-    """A stamp of this core's sources: client and workers must render with the same code."""
-    root = os.path.dirname(os.path.abspath(__file__))
-    h = hashlib.sha256()
-    for folder, dirs, files in sorted(os.walk(root)):
-        dirs.sort()
-        for name in sorted(f for f in files if f.endswith(".py")):
-            path = os.path.join(folder, name)
-            with open(path, "rb") as f:
-                h.update(os.path.relpath(path, root).encode() + b"\0" + f.read())
-    return h.hexdigest()[:16]
+# the client's parent packages of its renderer and their folders (none for `core`): a worker
+# on this machine imports the renderer under the client's own name (core.cluster_task)
+PACKAGES = tuple((name, tuple(getattr(sys.modules.get(name), "__path__", ())))
+                 for name in (CORE.rsplit(".", k)[0] for k in range(CORE.count("."), 0, -1)))
 
 
 def parse_address(text: str) -> str:
@@ -99,259 +80,12 @@ def parse_address(text: str) -> str:
     return text
 
 
-# --------------------------------------------------------------------------- worker side
-
-_PREPARED: "OrderedDict[str, object]" = OrderedDict()
-_PREPARED_LOCK = threading.Lock()
-
-
-class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Imports of the client's package name (`<add-on>.core.*`) give this worker's `core.*`,
-    so that what the client pickled reads back here; the packages above it are empty."""
-
-    def __init__(self, prefix: str):
-        self.prefix = prefix
-
-    def _ours(self, name: str) -> bool:
-        return name == self.prefix or name.startswith(self.prefix + ".")
-
-    def find_spec(self, name, path=None, target=None):
-        if self._ours(name):
-            return importlib.machinery.ModuleSpec(name, self)
-        if self.prefix.startswith(name + "."):
-            spec = importlib.machinery.ModuleSpec(name, self, is_package=True)
-            spec.submodule_search_locations = []
-            return spec
-        return None
-
-    def create_module(self, spec):
-        if self._ours(spec.name):
-            return importlib.import_module(CORE + spec.name[len(self.prefix):])
-        return None
-
-    def exec_module(self, module):
-        pass
-
-
-def _alias(prefix: str) -> None:
-    if prefix == CORE or any(isinstance(f, _Alias) and f.prefix == prefix for f in sys.meta_path):
-        return
-    sys.meta_path.insert(0, _Alias(prefix))
-
-
-def _prepared(prefix: str, token: str, scene_blob: bytes):
-    """The PreparedScene of the scene `token` names, built once per worker process."""
-    from .prepared import PreparedScene
-    with _PREPARED_LOCK:            # the worker's threads build a scene once, not once each
-        prep = _PREPARED.get(token)
-        if prep is None:
-            _alias(prefix)
-            prep = PreparedScene(pickle.loads(scene_blob))
-            _PREPARED[token] = prep
-            while len(_PREPARED) > KEEP:
-                _PREPARED.popitem(last=False)
-        _PREPARED.move_to_end(token)
-        return prep
-
-
-def worker_name() -> str:
-    try:
-        from distributed import get_worker
-        return get_worker().address
-    except (ImportError, ValueError):
-        return f"process {os.getpid()}"
-
-
-_MALLOC_TUNED: list = []
-
-
-def _tune_malloc() -> None:
-    """Dask starts its workers with MALLOC_TRIM_THRESHOLD_ set, which also fixes glibc's
-    mmap threshold at 128 KiB: every batch's arrays are then mapped and unmapped afresh, and
-    a chunk renders ~20% slower. Put the threshold where glibc's own adjustment takes it
-    (32 MiB), once per process, and trim above 128 MiB."""
-    if _MALLOC_TUNED or "MALLOC_TRIM_THRESHOLD_" not in os.environ or not sys.platform.startswith("linux"):
-        return
-    _MALLOC_TUNED.append(True)
-    try:
-        import ctypes
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(-3, 32 << 20)      # M_MMAP_THRESHOLD
-        libc.mallopt(-1, 128 << 20)     # M_TRIM_THRESHOLD
-    except (OSError, AttributeError):   # not glibc: its allocator is its own
-        pass
-
-
-def _wanted() -> Callable[[], bool]:
-    """Whether the task running this chunk is still wanted: Dask does not stop a running
-    task it cancels, so the chunk asks between its batches (always True outside a worker)."""
-    try:
-        from distributed import get_worker
-        worker = get_worker()
-        key = worker.get_current_task()
-    except (ImportError, ValueError):
-        return lambda: True
-
-    def wanted() -> bool:
-        task = worker.state.tasks.get(key)
-        return task is not None and task.state not in ("cancelled", "released", "forgotten")
-    return wanted
-
-
-def render_chunk(prefix: str, token: str, scene_blob: bytes, job_blob: bytes, index: int, first: int, stop: int) -> dict:
-    """Render batches first..stop-1 of the frame into a film of their own. Returns plain
-    data (the film's fields, counters), which any client reads whatever its package name."""
-    _alias(prefix)
-    version, settings, plan = pickle.loads(job_blob)
-    if version != core_version():
-        raise CoreVersionError(f"worker {worker_name()} has Duality core {core_version()}, the client "
-                               f"{version}: install the same version of the project on every worker")
-    _tune_malloc()
-    t0 = time.perf_counter()
-    prep = _prepared(prefix, token, scene_blob)
-    cam = prep.camera
-    if cam.n_pixels != plan.n_pix:
-        raise ClusterError(f"chunk {index}: the worker's camera has {cam.n_pixels} pixels, the plan {plan.n_pix}")
-    techniques = (technique_list(settings.technique_max_length, settings.integrator, getattr(cam, "hittable", False))
-                  if settings.technique_films else [])
-    film = Film(cam.crop_width, cam.crop_height, techniques, settings.technique_unweighted, settings.data_names())
-    films = (tuple(film.weighted), tuple(film.unweighted))
-    prep.emitters.sampling = settings.light_sampling
-    wanted = _wanted()
-    for b in range(first, stop):
-        if not wanted():            # the client cancelled it: the worker is free for the next
-            return {"error": "cancelled", "scene_error": False, "index": index}
-        if prep.emitters.empty:     # nothing emits: black, as core.render renders it
-            film.samples += plan[b][1]
-        else:
-            film.add(render_batch_sums(prep, settings, plan, films, b))
-    return {"error": None, "index": index, "film": vars(film), "seconds": time.perf_counter() - t0,
-            "counter": (worker_name(), id(prep)), "rays": dict(prep.accel.counts),
-            "embree_seconds": float(prep.accel.seconds), "triangles": int(prep.n_triangles),
-            "warnings": list(prep.warnings)}
-
-
-# --------------------------------------------------------------------------- chunks and merging
-
-def chunk_ranges(plan: Plan, slots: int, whole_passes: bool, chunks: Optional[int] = None) -> list:
-    """The batch ranges (first, stop) of a frame's chunks: about CHUNKS_PER_SLOT per worker
-    thread (or `chunks`), of whole passes where there are enough passes (always with
-    `whole_passes`: a time limit then stops the image at a pass boundary)."""
-    want = max(1, int(chunks) if chunks else CHUNKS_PER_SLOT * max(1, slots))
-    unit = plan.chunks or 1                     # batches per pass, or 1 when batches hold whole passes
-    if not whole_passes and len(plan) // unit < want:
-        unit = 1
-    units = -(-len(plan) // unit)
-    n = min(want, units)
-    bounds = [min(len(plan), (k * units // n) * unit) for k in range(n + 1)]
-    return [(a, b) for a, b in zip(bounds, bounds[1:]) if b > a]
-
-
-class _Merge:
-    """Chunk results merged into one film in chunk order, whatever order they come back in;
-    the rays and Embree seconds counted once per worker's scene (its counters are cumulative)."""
-
-    def __init__(self):
-        self.film: Optional[Film] = None
-        self.waiting = {}
-        self.next = 0
-        self.counters = {}
-        self.warnings = []
-        self.triangles = 0
-
-    def add(self, result: dict) -> bool:
-        """Take one chunk's result; True when it (or the ones it released) reached the film."""
-        self.waiting[result["index"]] = result
-        merged = False
-        while self.next in self.waiting:
-            self._merge(self.waiting.pop(self.next))
-            self.next += 1
-            merged = True
-        return merged
-
-    def _merge(self, r: dict) -> None:
-        film = Film.__new__(Film)
-        film.__dict__.update(r["film"])
-        if self.film is None:
-            self.film = film
-        else:
-            self.film.merge(film)
-        self.counters[r["counter"]] = (r["rays"], r["embree_seconds"])
-        self.triangles = r["triangles"]
-        for w in r["warnings"]:
-            if w not in self.warnings:
-                self.warnings.append(w)
-
-    def traced(self):
-        """(rays by kind, Embree seconds) over the chunks merged."""
-        rays = {}
-        for counts, _ in self.counters.values():
-            for k, n in counts.items():
-                rays[k] = rays.get(k, 0) + n
-        return rays, sum(s for _, s in self.counters.values())
-
-
-def _job_blob(settings: RenderSettings, plan: Plan) -> bytes:
-    return pickle.dumps((core_version(), settings, plan), protocol=pickle.HIGHEST_PROTOCOL)
-
-
-def _check(scene: Scene, settings: RenderSettings) -> Plan:
-    """The render's plan, after the checks core.render makes before it builds anything."""
-    settings.validate()
-    if settings.denoise:
-        check_denoiser()
-    scene.validate()
-    _check_film_memory(settings, scene.camera)
-    cam = scene.camera
-    x0, y0, x1, y1 = cam.crop if cam.crop is not None else (0, 0, cam.width, cam.height)
-    return Plan((int(x1) - int(x0)) * (int(y1) - int(y0)), int(settings.spp), int(settings.batch_size))
-
-
-def render_serially(scene: Scene, settings: RenderSettings, slots: int = 1, chunks: Optional[int] = None) -> RenderResult:
-    """The chunks a cluster of `slots` worker threads would render, rendered one after
-    another in this process and merged as the cluster merges them: the same image, bit for bit."""
-    plan = _check(scene, settings)
-    token, blob, job = uuid.uuid4().hex, pickle.dumps(scene), _job_blob(settings, plan)
-    merge = _Merge()
-    t0 = time.perf_counter()
-    try:
-        for k, (a, b) in enumerate(chunk_ranges(plan, slots, bool(settings.time_limit), chunks)):
-            merge.add(render_chunk(CORE, token, blob, job, k, a, b))
-    finally:
-        _PREPARED.pop(token, None)
-    return _result(merge, settings, scene, time.perf_counter() - t0, slots, 1, False)
-
-
-def _result(merge: _Merge, settings, scene, wall: float, slots: int, n_workers: int, cancelled: bool) -> RenderResult:
-    film = merge.film
-    if film is None:                        # cancelled before any chunk came back
-        cam = scene.camera
-        x0, y0, x1, y1 = cam.crop if cam.crop is not None else (0, 0, cam.width, cam.height)
-        film = Film(int(x1) - int(x0), int(y1) - int(y0), data=settings.data_names())
-    rays, embree = merge.traced()
-    total = sum(rays.values())
-    stats = {
-        "integrator": settings.integrator, "wall_seconds": wall, "prepare_seconds": 0.0,
-        "samples": film.samples, "spp": film.samples / film.n,
-        "samples_per_second": film.samples / wall if wall > 0 else 0.0,
-        "camera_rays": rays.get("camera", 0), "light_rays": rays.get("light", 0), "shadow_rays": rays.get("shadow", 0),
-        "rays": total, "rays_per_second": total / wall if wall > 0 else 0.0,
-        "embree_seconds": embree, "embree_share": embree / (wall * slots) if wall > 0 and slots else 0.0,
-        "threads": slots, "parallel": "dask", "workers": n_workers, "chunks": merge.next,
-        "triangles": merge.triangles, "dropped_nonfinite": film.dropped,
-    }
-    crop = scene.camera.crop or (0, 0, scene.camera.width, scene.camera.height)
-    return finished_result(film, settings, stats, tuple(crop), cancelled, list(merge.warnings))
-
-
-# --------------------------------------------------------------------------- the client
-
 def _distributed():
     try:
         import distributed
     except ImportError as e:
-        raise ClusterError(f"rendering on a Dask cluster needs the 'distributed' package ({e}); "
-                           "install the project with its 'dask' extra: pip install 'duality[dask]'") from None
+        raise ClusterError(f"rendering on a Dask cluster needs the 'distributed' package ({e}); install the "
+                           "project with its 'dask' extra, from its checkout: pip install '.[dask]'") from None
     return distributed
 
 
@@ -370,32 +104,76 @@ class _ByValue:
         self.fn = fn
         self.__name__ = fn.__name__
 
-    def __call__(self, *args):
-        return self.fn(*args)
+    def __call__(self, *args, **kwargs):
+        return self.fn(*args, **kwargs)
 
     def __reduce__(self):
         import cloudpickle
         return cloudpickle.loads, (self.blob,)
 
 
+class _LocalCluster:
+    """A scheduler in this process and N single-threaded Dask workers, each a Python of its
+    own started as core.workers starts its workers (this interpreter with its own standard
+    library and this process's packages: inside Blender, multiprocessing's children would
+    get Blender's standard library, which another build of Python cannot load). The workers
+    leave their session (Ctrl-C is this process's to answer) and stop when the scheduler
+    has been gone for DEATH_SECONDS."""
+
+    DEATH_SECONDS = 20
+
+    def __init__(self, distributed, n: int):
+        from . import workers
+        self.scheduler = distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None,
+                                                  silence_logs=40)
+        # Dask's profiler samples every worker thread's stack 100 times a second, holding the
+        # GIL the chunk needs: a render runs ~7% faster without it
+        env = dict(os.environ, DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED="False")
+        self.procs = []
+        for k in range(n):
+            argv = [self.scheduler.scheduler_address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                    "--name", f"duality-local-{k}", "--death-timeout", str(self.DEATH_SECONDS)]
+            # cwd "/": a `core` in this process's folder must not shadow the renderer it was given
+            proc = subprocess.Popen([sys.executable, "-S", "-c", workers._BOOT], stdin=subprocess.PIPE, env=env,
+                                    cwd="/", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                    start_new_session=True)
+            proc.stdin.write(workers.boot("cluster_worker", "run_dask_worker", argv))
+            proc.stdin.close()
+            self.procs.append(proc)
+
+    @property
+    def scheduler_address(self) -> str:
+        return self.scheduler.scheduler_address
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+        self.scheduler.close()
+
+
 class Cluster:
-    """A client of a Dask scheduler, or of a LocalCluster this process started."""
+    """A client of a Dask scheduler, or of a LocalCluster this process started; which of
+    its workers can render (`refresh`)."""
 
     def __init__(self, address: str):
         distributed = _distributed()
         self.address = parse_address(address)
         self.local = None
-        self.probe, self.chunk = _ByValue(cluster_task.probe), _ByValue(cluster_task.chunk)
+        self.probe, self.grant, self.chunk = (_ByValue(cluster_task.probe), _ByValue(cluster_task.grant),
+                                              _ByValue(cluster_task.chunk))
+        self.good = {}              # worker address -> threads, probed and granted the resource
+        self.bad = {}               # worker address -> why it renders nothing
         try:
             if self.address.startswith(LOCAL):
-                n = int(self.address[len(LOCAL):])
-                import dask
-                # Dask's profiler samples every worker thread's stack 100 times a second,
-                # holding the GIL the chunk needs: a render runs ~7% faster without it
-                with dask.config.set({"distributed.worker.profile.enabled": False}):
-                    self.local = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                          dashboard_address=None, silence_logs=40)
-                self.client = distributed.Client(self.local, set_as_default=False)
+                self.local = _LocalCluster(distributed, int(self.address[len(LOCAL):]))
+                self.client = distributed.Client(self.local.scheduler_address, set_as_default=False)
             else:
                 self.client = distributed.Client(self.address, timeout=CONNECT_SECONDS, set_as_default=False)
         except (OSError, TimeoutError) as e:
@@ -414,31 +192,74 @@ class Cluster:
                 except Exception:       # noqa: BLE001 - already gone
                     pass
 
-    def usable_workers(self):
-        """({worker address: threads} able to render, [warnings naming the others]);
-        ClusterError when there is none."""
+    def wait_for_workers(self) -> None:
+        """At least one worker (all of a local cluster's, which are on their way), within
+        WORKERS_SECONDS (a local cluster's workers: START_SECONDS)."""
+        n = len(self.local.procs) if self.local is not None else 1
+        limit = START_SECONDS if self.local is not None else WORKERS_SECONDS
         try:
-            self.client.wait_for_workers(1, timeout=WORKERS_SECONDS)
+            self.client.wait_for_workers(n, timeout=limit)
         except (TimeoutError, OSError):
             raise ClusterError(f"the Dask scheduler at {self.address} has no worker "
-                               f"(none joined within {WORKERS_SECONDS:g} s)") from None
+                               f"(fewer than {n} joined within {limit:g} s)") from None
+
+    def refresh(self) -> list:
+        """Probe the workers not seen before, grant the resource to those that can render;
+        forget the ones that left. Returns a warning for each new one that cannot."""
         threads = self.client.nthreads()
-        answers = self.client.run(self.probe, on_error="return")
-        good, warnings = {}, []
-        for worker, answer in sorted(answers.items()):
-            if isinstance(answer, BaseException):
-                answer = ("error", f"{type(answer).__name__}: {answer}")
-            status, what = answer
-            if status == "ok" and what == core_version():
-                good[worker] = threads.get(worker, 1)
-            elif status == "ok":
-                warnings.append(f"Dask worker {worker} has Duality core {what}, this client {core_version()}: "
-                                "it renders nothing (install the same version of the project there)")
+        for known in (self.good, self.bad):     # a worker back at an address is probed again
+            for gone in set(known) - set(threads):
+                del known[gone]
+        new = sorted(set(threads) - set(self.good) - set(self.bad))
+        if not new:
+            return []
+        warnings = []
+        for worker, answer in self._run(self.probe, new, CORE, PACKAGES).items():
+            problem = self._problem(answer)
+            if problem is None:
+                self.good[worker] = threads[worker]
             else:
-                warnings.append(f"Dask worker {worker}: {what}; it renders nothing")
-        if not good:
-            raise ClusterError(f"no worker of the Dask scheduler at {self.address} can render: " + "; ".join(warnings))
-        return good, warnings
+                self.bad[worker] = problem
+                warnings.append(f"Dask worker {worker} {problem}; it renders nothing")
+        for worker, answer in self._run(self.grant, [w for w in new if w in self.good]).items():
+            if isinstance(answer, BaseException):
+                self.bad[worker] = f"took no resource ({type(answer).__name__}: {answer})"
+                self.good.pop(worker, None)
+        return warnings
+
+    def _run(self, fn, workers, *args) -> dict:
+        """fn(*args) on each of `workers`, {worker: answer or exception}, within PROBE_SECONDS."""
+        if not workers:
+            return {}
+        try:
+            return self.client.sync(self.client._run, fn, *args, workers=workers, wait=True, nanny=False,
+                                    on_error="return", callback_timeout=PROBE_SECONDS)
+        except (TimeoutError, OSError) as e:
+            raise ClusterError(f"the Dask workers at {self.address} did not answer within "
+                               f"{PROBE_SECONDS:g} s ({type(e).__name__}: {e})") from None
+
+    @staticmethod
+    def _problem(answer):
+        if isinstance(answer, BaseException):
+            return f"failed the probe ({type(answer).__name__}: {answer})"
+        status, what = answer
+        if status != "ok":
+            return what
+        if what != core_version():
+            return (f"has Duality core {what}, this client {core_version()} (install the same version "
+                    "of the project there)")
+        return None
+
+    def usable_workers(self):
+        """({worker address: threads} that render, [a warning naming each other worker, every
+        render]); ClusterError when there is none."""
+        self.wait_for_workers()
+        self.refresh()
+        warnings = [f"Dask worker {w} {p}; it renders nothing" for w, p in sorted(self.bad.items())]
+        if not self.good:
+            why = "; ".join(f"{w} {p}" for w, p in sorted(self.bad.items()))
+            raise ClusterError(f"no worker of the Dask scheduler at {self.address} can render: {why}")
+        return dict(self.good), warnings
 
 
 _CLUSTERS: dict = {}
@@ -468,6 +289,19 @@ def disconnect() -> None:
 _ORDER = iter(range(1 << 62))               # submission order: earlier frames' chunks run first
 
 
+def _window(settings: RenderSettings, slots: int, width: int, height: int, lens: bool) -> int:
+    """Chunks a frame may have out beyond the merge: a few per worker thread (one with a
+    time limit: the deadline then stops the image near it), fewer where the films they
+    return would not fit in memory (each is a whole film, held until its turn to merge)."""
+    want = slots * (1 if settings.time_limit else 1 + AHEAD)
+    channels = sum(data_passes.CHANNELS[n] for n in settings.data_names())
+    one = film_bytes(width, height, film_count(settings, lens), bool(settings.alpha), channels)
+    free = available_memory()
+    if free is None:
+        return want
+    return max(1, min(want, int(free // max(one, 1)) - 2))
+
+
 @dataclass
 class Job:
     """One frame on a cluster: its scene scattered, its first chunks issued. `collect`
@@ -483,7 +317,22 @@ class Job:
         self.workers, found = self.cluster.usable_workers()
         self.warnings.extend(found)
         self.slots = sum(self.workers.values())
-        self.restrict = list(self.workers) if found else None   # chunks only where they can render
+        self._cut_plan()
+        cam = self.scene.camera
+        x0, y0, x1, y1 = cam.crop if cam.crop is not None else (0, 0, cam.width, cam.height)
+        self.window = _window(self.settings, self.slots, x1 - x0, y1 - y0, type(cam).__name__ == "ThinLensCamera")
+        self.token = uuid.uuid4().hex
+        self.priority = -next(_ORDER)
+        self.scene_future = self.cluster.client.scatter(
+            pickle.dumps(self.scene, protocol=pickle.HIGHEST_PROTOCOL), workers=list(self.workers), broadcast=True, hash=False)
+        self.job_blob = _job_blob(self.settings, self.plan)
+        self.pending = {}                   # chunk -> future
+        self.finished = threading.Event()   # set as a chunk's future finishes
+        self.issued = self.merged = 0
+        self.t0 = self.t_turn = time.perf_counter()
+        self._issue()
+
+    def _cut_plan(self) -> None:
         # a time-limited frame's chunks are cut as they are issued (see _next_range): the
         # deadline can stop only what has not been issued
         limited = bool(self.settings.time_limit) and not self.chunks
@@ -491,17 +340,6 @@ class Job:
         self.unit = self.plan.chunks or 1       # batches per pass (or 1: batches of whole passes)
         self.size = 1 if limited else 0         # passes in the next chunk of a time-limited frame
         self.cut = 0                            # batches cut into chunks so far
-        self.token = uuid.uuid4().hex
-        self.priority = -next(_ORDER)
-        client = self.cluster.client
-        self.scene_future = client.scatter(pickle.dumps(self.scene, protocol=pickle.HIGHEST_PROTOCOL),
-                                           workers=list(self.workers), broadcast=True, hash=False)
-        self.job_blob = _job_blob(self.settings, self.plan)
-        self.pending = {}                   # chunk -> future
-        self.finished = threading.Event()   # set as a chunk's future finishes
-        self.issued = 0
-        self.t0 = time.perf_counter()
-        self._issue(self.slots * (1 + AHEAD))
 
     def _finished(self, _future) -> None:
         self.finished.set()
@@ -525,20 +363,20 @@ class Job:
             per_pass = seconds / max(1.0, (b - a) / self.unit)
             self.size = max(1, int(max(CHUNK_SECONDS, self.settings.time_limit / 10) / max(per_pass, 1e-6)))
 
-    def _issue(self, n: int) -> None:
-        while n > 0:
+    def _issue(self) -> None:
+        """Issue chunks while fewer than `window` are out beyond the merge."""
+        while self.issued - self.merged < self.window:
             r = self._next_range()
             if r is None:
                 return
             k = self.issued
             a, b = r
             self.pending[k] = self.cluster.client.submit(
-                self.cluster.chunk, CORE, self.token, self.scene_future, self.job_blob, k, a, b,
-                key=f"duality-chunk-{self.token}-{k}", pure=False, retries=RETRIES,
-                priority=self.priority, workers=self.restrict)
+                self.cluster.chunk, CORE, PACKAGES, core_version(), self.token, self.scene_future, self.job_blob,
+                k, a, b, key=f"duality-chunk-{self.token}-{k}", pure=False, priority=self.priority,
+                resources={RESOURCE: 1})
             self.pending[k].add_done_callback(self._finished)
             self.issued += 1
-            n -= 1
 
     def _deadline_passed(self) -> bool:
         """The time limit counts from the frame's turn (`collect`): a frame issued ahead
@@ -556,28 +394,33 @@ class Job:
 
     def collect(self, progress: Optional[Callable[[Progress], None]] = None,
                 cancel: Optional[Callable[[], bool]] = None) -> RenderResult:
+        """Issue and merge the frame's chunks until all are in, the deadline, or cancel.
+        The frame's time (stats, progress, the deadline) counts from here."""
         merge = _Merge()
         cancelled = False
         self.t_turn = time.perf_counter()
+        self.watch = _Watch(self.cluster)
         try:
             while self.pending:
                 if cancel is not None and cancel():
                     cancelled = True
                     break
-                done = self._wait()
-                for k in done:
+                for k in self._wait():
                     result = self._result(k)
                     self._learn(k, result["seconds"])
                     if merge.add(result) and progress is not None:
                         self._progress(merge, progress)
+                self.merged = merge.next
+                self.warnings.extend(self.watch.look())
                 if not self._deadline_passed():
-                    self._issue(len(done))
+                    self._issue()
         except BaseException:
             self.cancel()
             raise
         self.cancel()                   # the chunks not needed, and the scene in the workers' memory
-        wall = time.perf_counter() - self.t0
-        out = _result(merge, self.settings, self.scene, wall, self.slots, len(self.workers), cancelled)
+        wall = time.perf_counter() - self.t_turn
+        out = _result(merge, self.settings, self.scene, wall, self.slots, merge.workers(), cancelled)
+        out.stats["issued_ahead_seconds"] = self.t_turn - self.t0
         out.warnings[:0] = [w for w in self.warnings if w not in out.warnings]
         return out
 
@@ -596,6 +439,9 @@ class Job:
         try:
             out = future.result()
         except Exception as e:          # noqa: BLE001 - a chunk Dask could not run ends the frame
+            if "cancelled" in type(e).__name__.lower():     # not by us: its input is gone
+                raise ClusterError(f"chunk {k} was lost: every worker that held the frame's scene left the "
+                                   f"Dask scheduler at {self.cluster.address} ({e})") from None
             raise ClusterError(f"chunk {k} failed on the cluster at "
                                f"{self.cluster.address}: {type(e).__name__}: {e}") from None
         if out["error"] is not None:
@@ -606,7 +452,33 @@ class Job:
         film = merge.film
         rays, embree = merge.traced()
         progress(Progress(film.samples, self.plan.total, film.samples / self.plan.n_pix,
-                          time.perf_counter() - self.t0, film, sum(rays.values()), embree))
+                          time.perf_counter() - self.t_turn, film, sum(rays.values()), embree))
+
+
+class _Watch:
+    """Every REFRESH seconds while a frame renders: probe the workers that joined, and end
+    the frame when no worker that can render has been there for WORKERS_SECONDS (its chunks
+    would wait for one for ever)."""
+
+    def __init__(self, cluster: Cluster):
+        self.cluster = cluster
+        self.last = time.perf_counter()
+        self.alone_since = None
+
+    def look(self) -> list:
+        now = time.perf_counter()
+        if now - self.last < REFRESH:
+            return []
+        self.last = now
+        warnings = self.cluster.refresh()
+        if self.cluster.good:
+            self.alone_since = None
+        elif self.alone_since is None:
+            self.alone_since = now
+        elif now - self.alone_since >= WORKERS_SECONDS:
+            raise ClusterError(f"every worker that could render left the Dask scheduler at {self.cluster.address} "
+                               f"(none for {WORKERS_SECONDS:g} s): the frame's chunks cannot be rendered")
+        return warnings
 
 
 def render(scene: Scene, settings: Optional[RenderSettings], address: str,

@@ -51,7 +51,23 @@ _BOOT = ("import sys, pickle, types; boot = pickle.load(sys.stdin.buffer); "
          "sys.path[:] = [boot['root']] + sys.path + [p for p in boot['path'] if p not in sys.path]\n"
          "for name, path in boot['packages']:\n"
          "    sys.modules[name] = types.ModuleType(name); sys.modules[name].__path__ = path\n"
-         "import importlib; importlib.import_module(boot['module']).serve(boot['fd'], boot['warm'])")
+         "import importlib; getattr(importlib.import_module(boot['module']), boot['entry'])(*boot['args'])")
+
+
+def boot(module: str, entry: str, *args) -> bytes:
+    """What a Python started as `sys.executable -S -c _BOOT` reads on its stdin to call
+    core.<module>.<entry>(*args) with this process's packages (see _BOOT)."""
+    stdlib = (sys.base_prefix, sys.base_exec_prefix)
+    path = [p for p in sys.path if not (os.path.isabs(p) and p.startswith(stdlib) and "-packages" not in p)]
+    package = __spec__.name.rpartition(".")[0] if __spec__ else "core"
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for _ in range(package.count(".")):     # core vendored as a subpackage: go up further
+        root = os.path.dirname(root)
+    parents = package.split(".")[:-1]
+    packages = [(n, list(getattr(sys.modules[n], "__path__", ()))) for n in
+                (".".join(parents[:i + 1]) for i in range(len(parents))) if n in sys.modules]
+    return pickle.dumps({"path": path, "root": root, "module": f"{package}.{module}", "entry": entry,
+                         "packages": packages, "args": args})
 
 
 class WorkerError(RuntimeError):
@@ -86,18 +102,7 @@ class _Worker:
             parent.close()
             child.close()
             raise WorkerError(f"cannot start {sys.executable!r}: {e}") from None
-        stdlib = (sys.base_prefix, sys.base_exec_prefix)
-        path = [p for p in sys.path if not (os.path.isabs(p) and p.startswith(stdlib) and "-packages" not in p)]
-        package = __spec__.name.rpartition(".")[0] if __spec__ else "core"
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        for _ in range(package.count(".")):     # core vendored as a subpackage: go up further
-            root = os.path.dirname(root)
-        parents = package.split(".")[:-1]
-        packages = [(n, list(getattr(sys.modules[n], "__path__", ()))) for n in
-                    (".".join(parents[:i + 1]) for i in range(len(parents))) if n in sys.modules]
-        boot = {"path": path, "root": root, "module": __spec__.name if __spec__ else "core.workers",
-                "packages": packages, "fd": child.fileno(), "warm": tuple(warm)}
-        self.proc.stdin.write(pickle.dumps(boot))
+        self.proc.stdin.write(boot("workers", "serve", child.fileno(), tuple(warm)))
         self.proc.stdin.close()
         child.close()
         self.sock = parent

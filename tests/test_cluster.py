@@ -13,7 +13,7 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from core import cluster
+from core import cluster, cluster_chunks, cluster_worker
 from core.canonical import cornell_box
 from core.render import Plan, RenderSettings, render
 from dask_processes import start_cluster, stop
@@ -78,7 +78,7 @@ def test_chunks_cover_the_plan_once(n_pix, spp, batch, whole):
         ranges = cluster.chunk_ranges(plan, slots, whole)
         assert ranges[0][0] == 0 and ranges[-1][1] == len(plan)
         assert all(a < b for a, b in ranges) and all(b == c for (_, b), (c, _) in zip(ranges, ranges[1:]))
-        assert len(ranges) <= cluster.CHUNKS_PER_SLOT * slots
+        assert len(ranges) <= cluster_chunks.CHUNKS_PER_SLOT * slots
         if whole:       # each chunk ends at a pass boundary
             for a, b in ranges:
                 first, count = plan[b - 1]
@@ -123,43 +123,71 @@ def test_a_worker_with_other_core_sources_is_named_and_renders_nothing():
         c = cluster.Cluster(lc.scheduler_address)
         try:
             odd = sorted(c.client.nthreads())[0]
-            c.client.run(lambda: setattr(__import__("core.cluster").cluster, "core_version", lambda: "0ther"),
-                         workers=[odd])
+            c.client.run(lambda: setattr(__import__("core.cluster_worker").cluster_worker, "core_version",
+                                         lambda: "0ther"), workers=[odd])
             out = cluster.Job(c, box(), settings(integrator="pt", spp=4)).collect()
             assert any(odd in w and "0ther" in w for w in out.warnings), out.warnings
             assert out.stats["workers"] == 1 and out.stats["samples"] == 24 * 24 * 4
-            c.client.run(lambda: setattr(__import__("core.cluster").cluster, "core_version", lambda: "0ther"))
+            c.client.run(lambda: setattr(__import__("core.cluster_worker").cluster_worker, "core_version",
+                                         lambda: "0ther"))
             with pytest.raises(cluster.ClusterError, match="can render.*0ther"):
-                cluster.Job(c, box(), settings(integrator="pt", spp=4))
+                cluster.Job(cluster.Cluster(lc.scheduler_address), box(), settings(integrator="pt", spp=4))
         finally:
             c.close()
 
 
-def test_a_chunk_for_other_core_sources_is_refused():
-    job = cluster.pickle.dumps(("0ther", settings(), Plan(4, 1, 4)))
+def test_a_chunk_for_other_core_sources_is_refused_before_it_is_read():
+    # the job's bytes are no pickle: the version is checked before them
     with pytest.raises(cluster.CoreVersionError, match="0ther"):
-        cluster.render_chunk(cluster.CORE, "t", b"", job, 0, 0, 1)
+        cluster_worker.render_chunk(cluster.CORE, "0ther", "t", b"", b"not a pickle", 0, 0, 1)
 
 
-def test_a_worker_that_cannot_import_the_core_is_named():
+def coreless_worker(address):
+    """A worker whose Python has no `core` (sys.modules[name] = None makes importing it fail)."""
+    boot = "import sys; sys.modules['core'] = None; from distributed.cli.dask_worker import main; sys.exit(main())"
+    return subprocess.Popen([sys.executable, "-c", boot, address, "--nthreads", "1", "--no-nanny", "--name",
+                             "coreless"], cwd="/", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, PYTHONPATH=""))
+
+
+@pytest.mark.parametrize("joins", ["before", "during"])
+def test_a_worker_that_cannot_import_the_core_is_named_and_renders_nothing(joins):
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None, silence_logs=40) as lc:
-        # a worker whose Python has no `core` (sys.modules[name] = None makes importing it fail)
-        boot = ("import sys; sys.modules['core'] = None; "
-                "from distributed.cli.dask_worker import main; sys.exit(main())")
-        bad = subprocess.Popen([sys.executable, "-c", boot, lc.scheduler_address, "--nthreads", "1", "--no-nanny",
-                                "--name", "coreless"], cwd="/", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               env=dict(os.environ, PYTHONPATH=""))
         c = cluster.Cluster(lc.scheduler_address)
+        bad = coreless_worker(lc.scheduler_address) if joins == "before" else None
         try:
-            c.client.wait_for_workers(2, timeout=60)
-            out = cluster.Job(c, box(), settings(integrator="pt", spp=4)).collect()
+            if bad is not None:
+                c.client.wait_for_workers(2, timeout=60)
+            # long enough for the watch to see a worker join (it looks every REFRESH s)
+            job = cluster.Job(c, box(), settings(integrator="pt", spp=4 if bad else 3000))
+            if bad is None:
+                bad = coreless_worker(lc.scheduler_address)
+                c.client.wait_for_workers(2, timeout=60)
+            out = job.collect()
             named = [w for w in out.warnings if "cannot import the Duality core" in w]
             assert len(named) == 1 and "tcp://" in named[0], out.warnings
-            assert out.stats["workers"] == 1 and out.stats["samples"] == 24 * 24 * 4
+            assert out.stats["workers"] == 1 and out.stats["samples"] == out.stats["spp"] * 24 * 24
+            assert out.stats["spp"] == (4 if joins == "before" else 3000)
         finally:
             c.close()
             bad.kill()
             bad.wait(30)
+
+
+def test_a_frame_whose_workers_are_all_gone_fails_saying_so(monkeypatch):
+    monkeypatch.setattr(cluster, "WORKERS_SECONDS", 1.0)
+    monkeypatch.setattr(cluster, "REFRESH", 0.2)
+    address, procs = start_cluster(1)
+    c = cluster.Cluster(address)
+    try:
+        job = cluster.Job(c, box(), settings(integrator="pt", spp=100000))
+        procs[1].kill()
+        with pytest.raises(cluster.ClusterError, match="left the Dask scheduler"):
+            job.collect()
+        assert job.pending == {}
+    finally:
+        c.close()
+        stop(procs)
 
 
 def test_an_address_nobody_answers_is_a_clear_error():
@@ -189,6 +217,8 @@ def test_a_client_holding_the_core_under_another_name_renders(tmp_path):
         "import vendor_addon.core.cluster as c\n"
         "from vendor_addon.core.canonical import cornell_box\n"
         "from vendor_addon.core.render import RenderSettings\n"
+        "# as on another machine: the client's files are not where the worker looks\n"
+        "c.PACKAGES = (('vendor_addon', ('/nonexistent/vendor_addon',)),)\n"
         "if __name__ == '__main__':\n"
         "    out = c.render(cornell_box(16, 16), RenderSettings(integrator='pt', spp=2, batch_size=256), sys.argv[2])\n"
         "    assert 'core' not in sys.modules, 'the client imported a top-level core'\n"
@@ -207,12 +237,12 @@ def test_a_client_holding_the_core_under_another_name_renders(tmp_path):
 def test_chunks_merge_in_their_order_whatever_order_they_come_back_in():
     s = settings(integrator="bpt", spp=12, technique_films=True, technique_max_length=2)
     scene = box()
-    plan = cluster._check(scene, s)
-    blob, job = cluster.pickle.dumps(scene), cluster._job_blob(s, plan)
-    results = [cluster.render_chunk(cluster.CORE, "order", blob, job, k, a, b)
+    plan = cluster_chunks._check(scene, s)
+    blob, job = cluster_worker.pickle.dumps(scene), cluster_chunks._job_blob(s, plan)
+    results = [cluster_worker.render_chunk(cluster.CORE, cluster.core_version(), "order", blob, job, k, a, b)
                for k, (a, b) in enumerate(cluster.chunk_ranges(plan, 1, False, chunks=6))]
-    cluster._PREPARED.pop("order", None)
-    in_order, shuffled = cluster._Merge(), cluster._Merge()
+    cluster_worker._PREPARED.pop("order", None)
+    in_order, shuffled = cluster_chunks._Merge(), cluster_chunks._Merge()
     for r in results:
         in_order.add(copy.deepcopy(r))
     for r in results[::-1]:

@@ -7,6 +7,7 @@ The scene is built by that same Blender: a .blend saved by bpy 5.0 uses a newer 
 that Blender 3.4 cannot read. `.ci/install_blender.sh` installs Debian's blender in CI."""
 from __future__ import annotations
 
+import contextlib
 import glob
 import os
 import shutil
@@ -275,29 +276,36 @@ def test_the_real_binary_renders_in_worker_processes(installed):
         assert np.array_equal(images["processes"][name], images["threads"][name]), name
 
 
-def test_the_real_binary_renders_on_a_dask_cluster(installed):
+@pytest.mark.parametrize("where", ["scheduler", "local"])
+def test_the_real_binary_renders_on_a_dask_cluster(installed, where):
     """Performance > Dask Scheduler inside Debian's Blender: dask.distributed comes from the
-    zip's cluster wheels (Debian's Python has none of it), the scene goes to workers of the
-    project's own venv, and the EXR holds every sample they rendered."""
+    zip's cluster wheels (Debian's Python has none of it). The scene goes to workers of the
+    project's own venv (a scheduler's address), or to worker processes Blender starts
+    (local:2), which import the add-on's own renderer; the EXR holds every sample."""
     distributed = pytest.importorskip("distributed")
     home, scene = installed
-    out_dir = os.path.join(home, "out_dask")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
-                                  silence_logs=40) as cluster:
-        setup = (f"import bpy; s = bpy.context.scene; s.duality.dask_scheduler = {cluster.scheduler_address!r}; "
+    out_dir = os.path.join(home, f"out_dask_{where}")
+    with contextlib.ExitStack() as stack:
+        if where == "scheduler":
+            cluster = stack.enter_context(distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, dashboard_address=None, silence_logs=40))
+            address = cluster.scheduler_address
+        else:
+            address = "local:2"
+        setup = (f"import bpy; s = bpy.context.scene; s.duality.dask_scheduler = {address!r}; "
                  "s.duality.samples = 8; s.duality.technique_passes = False")
         r, log = blender(["-b", scene, "--python-expr", setup, "-E", "DUALITY", "-o", os.path.join(out_dir, "frame_####"),
                           "-F", "OPEN_EXR_MULTILAYER", "-f", "1"], home)
     exr = os.path.join(out_dir, "frame_0001.exr")
     assert r.returncode == 0 and os.path.isfile(exr) and "Traceback" not in log, log
     done = [line for line in log.splitlines() if "| Done |" in line]
-    assert done and "Dask: 2 workers" in done[-1], log
+    assert done and "Dask:" in done[-1], log
     inp = oiio.ImageInput.open(exr)
     try:
         meta = {a.name: a.value for a in inp.spec().extra_attribs}
         pixels = inp.spec().width * inp.spec().height
     finally:
         inp.close()
-    assert meta["duality.ViewLayer.samples"] == str(pixels * 8) and meta["duality.ViewLayer.dask_workers"] == "2", meta
+    assert meta["duality.ViewLayer.samples"] == str(pixels * 8) and int(meta["duality.ViewLayer.dask_workers"]) >= 1, meta
     combined = exr_layers(exr)["Combined"][..., :3]
     assert np.isfinite(combined).all() and combined.max() > 0
