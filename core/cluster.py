@@ -273,10 +273,13 @@ def connect(address: str) -> Cluster:
         cluster = _CLUSTERS.get(address)
         if cluster is None or not cluster.alive:
             cluster = _CLUSTERS[address] = Cluster(address)
+            # at exit, before distributed's own handlers (registered earlier, run later): a
+            # client whose scheduler they stopped first spends 30 s trying to reconnect
+            atexit.unregister(disconnect)
+            atexit.register(disconnect)
         return cluster
 
 
-@atexit.register
 def disconnect() -> None:
     """Close every client and stop the local clusters this process started."""
     with _CLUSTERS_LOCK:
