@@ -262,6 +262,7 @@ class _Layer:
             prestart_workers(settings.parallel, settings.threads, _camera_samples(self.scene, settings),
                              (str(settings.integrator).lower(),))
         exported, job = self._prefetched(address, settings)
+        ahead = job is not None             # issued while the frame before rendered
         lens = type(exported.scene.camera).__name__ == "ThinLensCamera"
         self.tech_passes = passes_mod.render_passes(self.scene.duality, lens)
         check_memory(settings, *exported.film.size, len(self.tech_passes), lens)
@@ -286,6 +287,8 @@ class _Layer:
         stats.update(exported.stats)
         stats["prepare_seconds"] = prepare_seconds
         stats["total_seconds"] = time.perf_counter() - self.t_start
+        if address:
+            stats["issued_ahead"] = ahead
         LAST_RENDER.update(ok=True, cancelled=cancelled, stats=stats, result=out)
         self._report(out, stats, settings, cancelled)
 

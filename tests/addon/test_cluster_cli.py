@@ -5,6 +5,7 @@ process id."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import signal
 import subprocess
@@ -165,11 +166,16 @@ def animated(tmp_path_factory):
 
 def test_frames_on_a_cluster_are_the_frames_rendered_one_by_one(animated, tmp_path):
     common = ("--dask", "local:2", "--integrator", "bpt", "--samples", "8", "--resolution", "24x24")
-    r = cli("render", str(animated), *common, "--frames", "1..3", "-o", str(tmp_path / "f_##.exr"),
-            "--stats", str(tmp_path / "s.json"))
+    # --workers processes: a local-only setting, which must not make the frames issued ahead
+    # look like other renders
+    r = cli("render", str(animated), *common, "--workers", "processes", "--frames", "1..3",
+            "-o", str(tmp_path / "f_##.exr"), "--stats", str(tmp_path / "s.json"))
     assert r.returncode == 0, r.stdout + r.stderr
     files = [tmp_path / f"f_{f:02d}.exr" for f in (1, 2, 3)]
     assert all(f.exists() for f in files) and all((tmp_path / f"s{f:04d}.json").exists() for f in (1, 2, 3))
+    for f in (1, 2, 3):         # issued while the frame before rendered, then taken by its render
+        stats = json.loads((tmp_path / f"s{f:04d}.json").read_text())["engine_stats"]
+        assert stats["issued_ahead"] is True, stats
     images = [combined(f) for f in files]
     assert not np.array_equal(images[0], images[1]), "Animated Seed: each frame its own noise"
     for f in files:
