@@ -142,8 +142,11 @@ def _write(render_pass, image, alpha=None):
         data[:, :, 3] = alpha[::-1]
     try:
         render_pass.rect.foreach_set(data.ravel())
-    except (AttributeError, TypeError):            # older bpy without foreach_set on arrays
-        render_pass.rect = data.reshape(-1, ch).tolist()
+    except (AttributeError, TypeError):
+        try:                                       # Blender 3.x: one row per pixel
+            render_pass.rect.foreach_set(data.reshape(-1, ch))
+        except (AttributeError, TypeError):        # a list: ~100x slower (0.05 s for 256x256)
+            render_pass.rect = data.reshape(-1, ch).tolist()
 
 
 def _hms(seconds):
