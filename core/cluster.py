@@ -44,8 +44,8 @@ from . import cluster_task, data_passes
 from .cluster_chunks import _Merge, _check, _job_blob, _result, chunk_ranges, render_serially  # noqa: F401
 from .cluster_worker import CORE, ClusterError, CoreVersionError, core_version  # noqa: F401
 from .film import estimate_bytes as film_bytes
-from .render import Progress, RenderResult, RenderSettings, available_memory, film_count
-from .scene import Scene, SceneError
+from .render import Progress, RenderResult, RenderSettings, available_memory, film_count, film_window
+from .scene import Scene, SceneError, ThinLensCamera
 
 LOCAL = "local:"
 RESOURCE = cluster_task.RESOURCE
@@ -322,8 +322,8 @@ class Job:
         self.slots = sum(self.workers.values())
         self._cut_plan()
         cam = self.scene.camera
-        x0, y0, x1, y1 = cam.crop if cam.crop is not None else (0, 0, cam.width, cam.height)
-        self.window = _window(self.settings, self.slots, x1 - x0, y1 - y0, type(cam).__name__ == "ThinLensCamera")
+        x0, y0, x1, y1 = film_window(cam)
+        self.window = _window(self.settings, self.slots, x1 - x0, y1 - y0, isinstance(cam, ThinLensCamera))
         self.token = uuid.uuid4().hex
         self.priority = -next(_ORDER)
         self.scene_future = self.cluster.client.scatter(

@@ -10,7 +10,8 @@ from typing import Optional
 
 from .cluster_worker import CORE, _PREPARED, core_version, render_chunk
 from .film import Film
-from .render import Plan, RenderResult, RenderSettings, _check_film_memory, check_denoiser, finished_result
+from .render import (Plan, RenderResult, RenderSettings, _check_film_memory, check_denoiser, film_window,
+                     finished_result)
 from .scene import Scene
 
 CHUNKS_PER_SLOT = 3           # chunks per worker thread in a frame: few enough that each
@@ -90,9 +91,8 @@ def _check(scene: Scene, settings: RenderSettings) -> Plan:
         check_denoiser()
     scene.validate()
     _check_film_memory(settings, scene.camera)
-    cam = scene.camera
-    x0, y0, x1, y1 = cam.crop if cam.crop is not None else (0, 0, cam.width, cam.height)
-    return Plan((int(x1) - int(x0)) * (int(y1) - int(y0)), int(settings.spp), int(settings.batch_size))
+    x0, y0, x1, y1 = film_window(scene.camera)
+    return Plan((x1 - x0) * (y1 - y0), int(settings.spp), int(settings.batch_size))
 
 
 def render_serially(scene: Scene, settings: RenderSettings, slots: int = 1, chunks: Optional[int] = None) -> RenderResult:
@@ -112,10 +112,10 @@ def render_serially(scene: Scene, settings: RenderSettings, slots: int = 1, chun
 
 def _result(merge: _Merge, settings, scene, wall: float, slots: int, n_workers: int, cancelled: bool) -> RenderResult:
     film = merge.film
+    window = film_window(scene.camera)
     if film is None:                        # cancelled before any chunk came back
-        cam = scene.camera
-        x0, y0, x1, y1 = cam.crop if cam.crop is not None else (0, 0, cam.width, cam.height)
-        film = Film(int(x1) - int(x0), int(y1) - int(y0), data=settings.data_names())
+        x0, y0, x1, y1 = window
+        film = Film(x1 - x0, y1 - y0, data=settings.data_names())
     rays, embree = merge.traced()
     total = sum(rays.values())
     stats = {
@@ -128,5 +128,4 @@ def _result(merge: _Merge, settings, scene, wall: float, slots: int, n_workers: 
         "threads": slots, "parallel": "dask", "workers": n_workers, "chunks": merge.next,
         "triangles": merge.triangles, "dropped_nonfinite": film.dropped,
     }
-    crop = scene.camera.crop or (0, 0, scene.camera.width, scene.camera.height)
-    return finished_result(film, settings, stats, tuple(crop), cancelled, list(merge.warnings))
+    return finished_result(film, settings, stats, window, cancelled, list(merge.warnings))

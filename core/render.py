@@ -177,12 +177,18 @@ def available_memory() -> Optional[int]:
         return None
 
 
+def film_window(camera) -> tuple:
+    """(x0, y0, x1, y1): the pixels of a scene camera's frame the films hold (its crop)."""
+    x0, y0, x1, y1 = camera.crop if camera.crop is not None else (0, 0, camera.width, camera.height)
+    return int(x0), int(y0), int(x1), int(y1)
+
+
 def _check_film_memory(settings: RenderSettings, camera) -> None:
     """Refuse, before the scene is built, a render whose films do not fit in memory."""
     if camera is None:
         return                      # the scene's validation says what is missing
-    x0, y0, x1, y1 = camera.crop if camera.crop is not None else (0, 0, camera.width, camera.height)
-    w, h = int(x1) - int(x0), int(y1) - int(y0)
+    x0, y0, x1, y1 = film_window(camera)
+    w, h = x1 - x0, y1 - y0
     lens = isinstance(camera, ThinLensCamera)
     if w > 0 and h > 0:
         check_memory(estimate_bytes(settings, w, h, lens),
